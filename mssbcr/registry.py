@@ -1,0 +1,168 @@
+"""The method registry: backends declare themselves, the registry checks, the import waits.
+
+A backend package (``solvers.*`` in this distribution, or any third-party package) publishes a
+:class:`MethodSpec` through the ``mssbcr.solvers`` entry-point group::
+
+    [project.entry-points."mssbcr.solvers"]
+    greedy = "solvers.heuristics.specs:GREEDY"
+
+The module named there must be light (it imports nothing heavy); the spec's ``target`` names the callable
+that does the work, imported only when that method is solved. The callable has the signature::
+
+    run(instance: Instance, *, time_limit: float | None, seed: int, **params) -> Outcome
+
+:mod:`mssbcr` itself never imports a backend.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import warnings
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+from typing import Any
+
+from .exceptions import MissingDependencyError, UnknownMethodError
+from .solution import Solution
+from .status import Status
+
+ENTRY_POINT_GROUP = "mssbcr.solvers"
+
+
+@dataclass
+class Outcome:
+    """What a backend returns to :func:`mssbcr.solve`, which checks every number in it.
+
+    - ``solution``: ``None`` only with status ``NO_SOLUTION``.
+    - ``objective``: the reward the backend believes its solution has (checked against the checker).
+    - ``bound``: a valid upper bound on the optimum, if the backend proves one.
+    - ``incumbents``: ``(seconds since start, reward)`` for each improving solution (anytime methods).
+    - ``stats``: the method's own statistics (JSON-serialisable values).
+    """
+
+    solution: Solution | None
+    status: Status = Status.FEASIBLE
+    objective: float | None = None
+    bound: float | None = None
+    incumbents: list[tuple[float, float]] = field(default_factory=list)
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """Declaration of one method.
+
+    - ``name``: the ``method=`` string.
+    - ``target``: ``"module:attribute"`` of the backend callable (imported lazily).
+    - ``description``: one line for ``mssbcr methods``.
+    - ``requires``: top-level modules the backend imports (checked with ``importlib.util.find_spec``,
+      without importing them).
+    - ``extra``: the pip extra that installs ``requires``.
+    - ``exact``: the method proves bounds (status OPTIMAL possible).
+    - ``anytime``: the method improves with time and honours ``time_limit``.
+    - ``accepts_initial``: the backend accepts an ``initial=Solution`` parameter (warm start / refinement).
+    """
+
+    name: str
+    target: str
+    description: str
+    requires: tuple[str, ...] = ()
+    extra: str | None = None
+    exact: bool = False
+    anytime: bool = False
+    accepts_initial: bool = False
+
+    def missing(self) -> list[str]:
+        """Required modules that are not installed."""
+        out = []
+        for mod in self.requires:
+            try:
+                found = importlib.util.find_spec(mod) is not None
+            except (ImportError, ValueError):
+                found = False
+            if not found:
+                out.append(mod)
+        return out
+
+    @property
+    def available(self) -> bool:
+        return not self.missing()
+
+    def load(self) -> Callable[..., Outcome]:
+        """Import and return the backend callable; raises :class:`MissingDependencyError` if unavailable."""
+        missing = self.missing()
+        if missing:
+            hint = f"pip install 'mssbcr[{self.extra}]'" if self.extra else "pip install " + " ".join(missing)
+            raise MissingDependencyError(
+                f"method {self.name!r} needs {', '.join(missing)}, which is not installed; install it with {hint}"
+            )
+        module_name, _, attr = self.target.partition(":")
+        module = importlib.import_module(module_name)
+        return getattr(module, attr)
+
+
+_REGISTRY: dict[str, MethodSpec] | None = None
+_MANUAL: dict[str, MethodSpec] = {}
+
+
+def _load_entry_points() -> dict[str, MethodSpec]:
+    found: dict[str, MethodSpec] = {}
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        try:
+            spec = ep.load()
+        except (ImportError, AttributeError) as exc:
+            warnings.warn(f"method {ep.name!r} ({ep.value}) could not be loaded: {exc}", RuntimeWarning, stacklevel=2)
+            continue
+        if not isinstance(spec, MethodSpec):
+            raise TypeError(f"entry point {ep.name!r} ({ep.value}) does not give a MethodSpec")
+        found[spec.name] = spec
+    return found
+
+
+def refresh() -> None:
+    """Forget the cached entry points (after installing a backend in a running interpreter)."""
+    global _REGISTRY
+    _REGISTRY = None
+
+
+def register(spec: MethodSpec) -> None:
+    """Register a method programmatically (it shadows an entry point of the same name)."""
+    _MANUAL[spec.name] = spec
+
+
+def unregister(name: str) -> None:
+    """Remove a programmatically registered method."""
+    _MANUAL.pop(name, None)
+
+
+def all_specs() -> Mapping[str, MethodSpec]:
+    """Every registered method, installed or not, sorted by name."""
+    global _REGISTRY
+    if _REGISTRY is None:
+        _REGISTRY = _load_entry_points()
+    merged = {**_REGISTRY, **_MANUAL}
+    return dict(sorted(merged.items()))
+
+
+def get(name: str) -> MethodSpec:
+    """The spec registered as ``name``; :class:`UnknownMethodError` lists what is available."""
+    specs = all_specs()
+    if not isinstance(name, str) or name not in specs:
+        listing = ", ".join(
+            n if s.available else f"{n} (needs mssbcr[{s.extra}])" for n, s in specs.items()
+        ) or "none (is mssbcr installed with pip?)"
+        raise UnknownMethodError(f"unknown method {name!r}; available methods: {listing}")
+    return specs[name]
+
+
+def methods() -> dict[str, str]:
+    """``{name: one-line description}`` for every registered method (missing extras are marked)."""
+    out = {}
+    for name, spec in all_specs().items():
+        desc = spec.description
+        if not spec.available:
+            desc += f" [not installed: pip install 'mssbcr[{spec.extra}]']"
+        out[name] = desc
+    return out

@@ -1,0 +1,97 @@
+"""Results are records: one per (instance, method, seed), printable and writable as a CSV row."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+from .solution import Evaluation, Solution
+from .status import Status
+
+#: Columns of the results CSV, in order (see :mod:`mssbcr.io`).
+RECORD_FIELDS = (
+    "instance",
+    "method",
+    "seed",
+    "status",
+    "reward",
+    "length",
+    "rpcb",
+    "vlp",
+    "feasible",
+    "bound",
+    "gap",
+    "time_s",
+    "num_nodes",
+    "num_agents",
+    "num_visited",
+    "error",
+    "params",
+)
+
+
+@dataclass(frozen=True)
+class Result:
+    """The checked outcome of :func:`mssbcr.solve`.
+
+    ``evaluation`` is always the checker's (:func:`mssbcr.evaluate`), never the backend's own numbers.
+    ``gap`` is :func:`mssbcr.metrics.gap` of the reward against ``bound``. ``incumbents`` holds
+    ``(seconds, reward)`` pairs for anytime methods.
+    """
+
+    instance: str
+    method: str
+    seed: int
+    status: Status
+    solution: Solution | None
+    evaluation: Evaluation | None
+    bound: float | None
+    gap: float | None
+    runtime: float
+    num_nodes: int
+    num_agents: int
+    stats: dict[str, Any] = field(default_factory=dict)
+    incumbents: tuple[tuple[float, float], ...] = ()
+    params: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def reward(self) -> float:
+        """Total reward (0 when there is no solution)."""
+        return self.evaluation.reward if self.evaluation else 0.0
+
+    @property
+    def feasible(self) -> bool:
+        return bool(self.evaluation and self.evaluation.feasible)
+
+    def summary(self) -> str:
+        head = f"{self.method} on {self.instance} (seed {self.seed}): {self.status}, {self.runtime:.3f} s"
+        lines = [head]
+        if self.evaluation is not None:
+            lines.append(self.evaluation.summary())
+        if self.bound is not None:
+            lines.append(f"bound {self.bound:.6g}  gap {100 * (self.gap or 0.0):.4f}%")
+        return "\n".join(lines)
+
+    def to_record(self) -> dict[str, Any]:
+        """One flat row for the results CSV (keys: :data:`RECORD_FIELDS`)."""
+        ev = self.evaluation
+        return {
+            "instance": self.instance,
+            "method": self.method,
+            "seed": self.seed,
+            "status": str(self.status),
+            "reward": ev.reward if ev else "",
+            "length": ev.length if ev else "",
+            "rpcb": ev.rpcb if ev else "",
+            "vlp": ev.vlp if ev else "",
+            "feasible": ev.feasible if ev else "",
+            "bound": "" if self.bound is None else self.bound,
+            "gap": "" if self.gap is None else self.gap,
+            "time_s": round(self.runtime, 6),
+            "num_nodes": self.num_nodes,
+            "num_agents": self.num_agents,
+            "num_visited": ev.num_visited if ev else "",
+            "error": "",
+            "params": json.dumps(self.params, sort_keys=True, default=str) if self.params else "",
+        }
