@@ -38,6 +38,11 @@ class MissingDependencyError(MssbcrError, ImportError):
     """The method exists but a module it needs is not installed; the message names the pip extra."""
 
 
+class DataNotFoundError(MssbcrError, FileNotFoundError):
+    """The shipped data folder (``instances/``) or a file in it cannot be found; the message says where it
+    looked and how to point ``$MSSBCR_DATA`` at a copy."""
+
+
 class InvalidParameterError(MssbcrError, ValueError):
     """A solver parameter (time limit, seed, backend option) is out of range or unknown."""
 

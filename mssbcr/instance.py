@@ -59,8 +59,10 @@ def _int_array(name: str, value: Any, length: int, upper: int, what: str) -> np.
     if arr.ndim != 1 or arr.shape[0] != length:
         raise InvalidInstanceError(f"{name} must have one entry per agent ({length}), got shape {arr.shape}")
     out = np.empty(length, dtype=np.int64)
-    for j, v in enumerate(arr.tolist()):
-        if isinstance(v, bool) or not float(v).is_integer():
+    items = list(value) if isinstance(value, list | tuple) else arr.tolist()  # asarray would hide a bool
+    for j, v in enumerate(items):
+        number = isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool | np.bool_)
+        if not number or not float(v).is_integer():
             raise InvalidInstanceError(f"agents[{j}].{what} must be an integer depot index, got {v!r}")
         if not 0 <= int(v) < upper:
             raise InvalidInstanceError(
@@ -330,10 +332,11 @@ class Instance:
                     raise InvalidInstanceError(f"graph node {dst!r} cannot be reached from {src!r}")
                 dist[a, b] = 0.0 if a == b else lengths[dst]
         if isinstance(rewards, str):
-            try:
-                rew = [float(graph.nodes[s][rewards]) for s in sites]
-            except KeyError as exc:
-                raise InvalidInstanceError(f"site {exc.args[0]!r} has no attribute {rewards!r}") from exc
+            rew = []
+            for s in sites:
+                if rewards not in graph.nodes[s]:
+                    raise InvalidInstanceError(f"site {s!r} has no attribute {rewards!r}")
+                rew.append(float(graph.nodes[s][rewards]))
         elif isinstance(rewards, Mapping):
             rew = [float(rewards[s]) for s in sites]
         else:

@@ -15,6 +15,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from .csvio import ResultsFile, ResultsWriter, read_results  # noqa: F401 (re-exported results CSV io)
 from .exceptions import FormatError, InvalidInstanceError
 from .instance import Instance
 from .solution import Solution
@@ -104,13 +105,39 @@ def _load_json(path: PathLike) -> Any:
     except UnicodeDecodeError as exc:
         raise FormatError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
 
-    def _reject_constant(c: str) -> float:
-        raise FormatError(f"{p}: {c} is not allowed in mssbcr files (use finite numbers)")
+    constants: list[_Constant] = []
+
+    def _mark_constant(c: str) -> _Constant:
+        constants.append(_Constant(c))
+        return constants[-1]
 
     try:
-        return json.loads(text, parse_constant=_reject_constant)
+        data = json.loads(text, parse_constant=_mark_constant)
     except json.JSONDecodeError as exc:
         raise FormatError(f"{p}: malformed JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}") from None
+    if constants:
+        where, c = ("", str(data)) if isinstance(data, _Constant) else _find_constant(data)
+        what = f"field {where}" if where else "the top-level value"
+        raise FormatError(f"{p}: {what} is {c}, which is not allowed in mssbcr files (use finite numbers)")
+    return data
+
+
+class _Constant(str):
+    """Placeholder for a NaN / Infinity / -Infinity literal, so the error can name its field."""
+
+
+def _find_constant(obj: Any, where: str = "") -> tuple[str, str]:
+    """``(path, literal)`` of the first :class:`_Constant` in parsed JSON, e.g. ``('rewards[0]', 'NaN')``."""
+    items = obj.items() if isinstance(obj, dict) else enumerate(obj) if isinstance(obj, list) else ()
+    for key, value in items:
+        path = f"{where}[{key}]" if isinstance(key, int) else (f"{where}.{key}" if where else str(key))
+        if isinstance(value, _Constant):
+            return path, str(value)
+        if isinstance(value, dict | list):
+            found = _find_constant(value, path)
+            if found[0]:
+                return found
+    return "", ""
 
 
 def read_instance(path: PathLike) -> Instance:

@@ -1,0 +1,113 @@
+"""What ``refine`` adds to the greedy heuristics, and the metrics of ``insertion`` itself.
+
+For each scale ``<M, N>`` and seeds ``0..S-1`` of :func:`mssbcr.generators.uniform`, every base method
+(``insertion``, and ``greedy`` where installed) is solved alone and with ``refine=True``; the table gives the
+mean R, RPCB and VLP (all from the checker), the mean per-instance time, and the mean relative reward gain
+of the refined solution over the base one. ``refine`` runs to a local optimum (no time limit).
+
+Reduced scale (what produced the committed table on a shared 2-core machine)::
+
+    OMP_NUM_THREADS=1 python benchmarks/refine_gain.py --scale 5,50,200 --scale 10,100,200 \
+        --scale 5,200,20 --scale 20,1000,3
+
+Full scale::
+
+    OMP_NUM_THREADS=1 python benchmarks/refine_gain.py --scale 5,50,200 --scale 10,100,200 \
+        --scale 5,200,200 --scale 20,1000,50
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import mssbcr
+
+RESULTS = Path(__file__).parent / "results" / "refine_gain.md"
+
+
+def _scale(text: str) -> tuple[int, int, int]:
+    try:
+        m, n, s = (int(v) for v in text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--scale must be M,N,SEEDS, got {text!r}") from exc
+    return m, n, s
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scale", type=_scale, action="append", help="M,N,SEEDS (repeatable)")
+    ap.add_argument("--methods", nargs="+", default=["insertion", "greedy"])
+    ap.add_argument("--out", type=Path, default=RESULTS)
+    args = ap.parse_args(argv)
+    scales = args.scale or [(5, 50, 200), (10, 100, 200), (5, 200, 20), (20, 1000, 3)]
+    available = mssbcr.methods()
+    methods = [m for m in args.methods if m in available and "not installed" not in available[m]]
+
+    warm = mssbcr.generators.uniform(2, 10, seed=0)
+    for m in methods:
+        mssbcr.solve(warm, m, refine=True)  # numba compilation / cache load outside the timings
+
+    rows = []
+    for M, N, S in scales:
+        insts = [mssbcr.generators.uniform(M, N, seed=s) for s in range(S)]
+        for inst in insts:
+            inst.dist  # noqa: B018  (the distance matrix is built outside the timings)
+        for m in methods:
+            keys = ("R", "RPCB", "VLP", "t", "Rr", "RPCBr", "VLPr", "tr")
+            stats: dict[str, list[float]] = {k: [] for k in keys}
+            gains = []
+            for inst in insts:
+                a = mssbcr.solve(inst, m)
+                b = mssbcr.solve(inst, m, refine=True)
+                for suffix, res in (("", a), ("r", b)):
+                    stats["R" + suffix].append(res.evaluation.reward)
+                    stats["RPCB" + suffix].append(res.evaluation.rpcb)
+                    stats["VLP" + suffix].append(res.evaluation.vlp)
+                    stats["t" + suffix].append(res.runtime)
+                gains.append((b.reward - a.reward) / a.reward if a.reward > 0 else 0.0)
+            mean = {k: float(np.mean(v)) for k, v in stats.items()}
+            gain = float(np.mean(gains))
+            better = sum(r2 > r1 + 1e-9 for r1, r2 in zip(stats["R"], stats["Rr"], strict=True))
+            rows.append((M, N, S, m, mean, gain, better))
+            print(
+                f"<{M},{N}> x{S} {m}: R {mean['R']:.3f} -> {mean['Rr']:.3f} (+{100 * gain:.2f}%, better on "
+                f"{better}/{S}); RPCB {mean['RPCB']:.3f} -> {mean['RPCBr']:.3f}; VLP {mean['VLP']:.3f} -> "
+                f"{mean['VLPr']:.3f}; time {mean['t'] * 1e3:.1f} ms -> {mean['tr'] * 1e3:.1f} ms",
+                flush=True,
+            )
+
+    cmd = " ".join(f"--scale {M},{N},{S}" for M, N, S in scales)
+    lines = [
+        "# Refine gain",
+        "",
+        "Uniform instances (`mssbcr.generators.uniform`, seeds 0..S-1). Each base method alone, then with",
+        "`refine=True` (local search to a local optimum: 2-opt/or-opt, insertion, exchange, relocate, swap).",
+        "All metrics are the checker's; time is per instance (mean, wall clock, single thread, after",
+        "warm-up; the refined time includes the base method). Gain = mean over instances of",
+        "(R_refined - R_base) / R_base.",
+        "",
+        f"Command: `OMP_NUM_THREADS=1 python benchmarks/refine_gain.py {cmd}`",
+        "",
+        "| scale | seeds | method | R | RPCB | VLP | time ms | R +refine | RPCB +refine | VLP +refine "
+        "| time ms +refine | gain | improved |",
+        "|:---|---:|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for M, N, S, m, mean, gain, better in rows:
+        lines.append(
+            f"| ⟨{M},{N}⟩ | {S} | {m} | {mean['R']:.3f} | {mean['RPCB']:.3f} | {mean['VLP']:.3f} | "
+            f"{mean['t'] * 1e3:.1f} | {mean['Rr']:.3f} | {mean['RPCBr']:.3f} | {mean['VLPr']:.3f} | "
+            f"{mean['tr'] * 1e3:.1f} | {100 * gain:+.2f}% | {better}/{S} |"
+        )
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("\n".join(lines) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,287 @@
+"""What the exact backends share: parameters, preprocessing, warm starts and the float-safe finish.
+
+The float scheme (see ``FORMULATION.md``): each backend first solves a *relaxed* model — distances rounded
+down, budgets rounded up by the checker's tolerance — whose optimum and dual bound are valid upper bounds for
+the float instance. Its solutions are then checked in floats by :func:`mssbcr.evaluate`; a tour that the
+rounding let slip over budget is re-ordered and, if still over, trimmed (:func:`make_feasible`). Only when the
+best float-feasible value does not meet the relaxed bound does a backend run a *restricted* second solve
+(distances rounded up, budgets rounded down) whose every solution is float-feasible.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+
+from mssbcr import (
+    FEASIBILITY_TOL,
+    Instance,
+    InvalidParameterError,
+    Solution,
+    evaluate,
+)
+
+# --------------------------------------------------------------------------------------------- parameters
+
+
+@dataclass(frozen=True)
+class ExactParams:
+    """Options shared by ``cpsat`` and ``milp``.
+
+    - ``workers``: solver threads (CP-SAT ``num_workers``, HiGHS ``threads``); >= 1, default 2.
+    - ``warm_start``: seed the solver with the ``insertion`` heuristic's solution (and ``initial``).
+    - ``preprocess``: drop agent–node pairs and arcs that no feasible tour can use.
+    - ``symmetry_breaking``: order interchangeable agents (same depots and budget) by collected reward.
+    - ``initial``: an optional feasible :class:`mssbcr.Solution` used as a hint / incumbent.
+    - ``log``: print the solver's log.
+    """
+
+    workers: int = 2
+    warm_start: bool = True
+    preprocess: bool = True
+    symmetry_breaking: bool = True
+    initial: Solution | None = None
+    log: bool = False
+
+    def __post_init__(self) -> None:
+        check_int("workers", self.workers, 1)
+        for name in ("warm_start", "preprocess", "symmetry_breaking", "log"):
+            check_bool(name, getattr(self, name))
+        if self.initial is not None and not isinstance(self.initial, Solution):
+            raise InvalidParameterError(
+                f"initial must be a mssbcr.Solution or None, got {self.initial!r:.80}"
+            )
+
+
+def check_int(name: str, value: Any, lo: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
+        raise InvalidParameterError(f"{name} must be an integer >= {lo}, got {value!r}")
+
+
+def check_bool(name: str, value: Any) -> None:
+    if not isinstance(value, bool):
+        raise InvalidParameterError(f"{name} must be True or False, got {value!r}")
+
+
+def check_positive(name: str, value: Any) -> None:
+    number = not isinstance(value, bool) and isinstance(value, int | float)
+    if not (number and math.isfinite(value) and value > 0):
+        raise InvalidParameterError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+def make_params(cls: type, method: str, params: dict[str, Any]) -> Any:
+    known = {f.name for f in fields(cls)}
+    for name in params:
+        if name not in known:
+            raise InvalidParameterError(
+                f"{method} got an unknown parameter {name!r}; it takes {', '.join(sorted(known))}"
+            )
+    return cls(**params)
+
+
+# --------------------------------------------------------------------------------------------- clock
+
+
+@dataclass
+class Clock:
+    """Wall-clock bookkeeping for one call; ``time_limit=None`` means no limit."""
+
+    time_limit: float | None
+    t0: float = field(default_factory=time.perf_counter)
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def remaining(self) -> float:
+        return math.inf if self.time_limit is None else self.time_limit - self.elapsed()
+
+
+# --------------------------------------------------------------------------------------------- preprocessing
+
+
+def shortest_paths(cost: np.ndarray) -> np.ndarray:
+    """All-pairs shortest path lengths (Floyd–Warshall); a lower bound on any walk, metric or not."""
+    sp = np.array(cost, copy=True)
+    for k in range(sp.shape[0]):
+        np.minimum(sp, sp[:, k : k + 1] + sp[k : k + 1, :], out=sp)
+    return sp
+
+
+@dataclass(frozen=True)
+class AgentGraph:
+    """One agent's reduced graph: vertex 0 is its depot (start and end merged), vertex ``v >= 1`` is node
+    ``nodes[v - 1]``. ``arcs`` is a list of ``(u, v)`` vertex pairs (``u != v``) that may lie on a tour;
+    ``cost`` the ``(n+1, n+1)`` arc costs (``cost[0, v] = d(start, node)``, ``cost[v, 0] = d(node, end)``)."""
+
+    nodes: np.ndarray
+    arcs: list[tuple[int, int]]
+    cost: np.ndarray
+    budget: float
+    head: np.ndarray  # (n+1,) lower bound on the length from the start depot to each vertex (0 at the depot)
+    tail: np.ndarray  # (n+1,) lower bound on the length from each vertex to the end depot (0 at the depot)
+
+
+def agent_graphs(
+    instance: Instance, dist: np.ndarray, budgets: Sequence[float], preprocess: bool
+) -> list[AgentGraph]:
+    """Per agent, the nodes and arcs that can lie on a tour of length <= budget under costs ``dist``.
+
+    A node ``i`` stays iff ``sp(s, i) + sp(i, e) <= B``; an arc ``(i, j)`` iff ``sp(s, i) + d(i, j) + sp(j, e)
+    <= B`` (``sp``: shortest paths under ``dist``, so no triangle inequality is assumed). With
+    ``preprocess=False`` every node and arc is kept. The tests are exact in the units of ``dist`` (a CP-SAT
+    model passes integer costs), so removal never cuts off a tour that the model itself allows.
+    """
+    D, N = instance.num_depots, instance.num_nodes
+    sp = shortest_paths(dist)
+    out = []
+    for j, agent in enumerate(instance.agents):
+        s, e, B = agent.start, agent.end, budgets[j]
+        locs = np.arange(D, D + N)
+        if preprocess:
+            keep = sp[s, locs] + sp[locs, e] <= B
+            locs = locs[keep]
+        verts = np.concatenate([[-1], locs])  # -1 marks the depot vertex
+        n = len(locs)
+        cost = np.zeros((n + 1, n + 1), dtype=dist.dtype)
+        if n:
+            cost[0, 1:] = dist[s, locs]
+            cost[1:, 0] = dist[locs, e]
+            cost[1:, 1:] = dist[np.ix_(locs, locs)]
+        arcs = []
+        for u in range(n + 1):
+            for v in range(n + 1):
+                if u == v or (u == 0 and v == 0):
+                    continue
+                if preprocess:
+                    head = 0 if u == 0 else sp[s, verts[u]]
+                    tail = 0 if v == 0 else sp[verts[v], e]
+                    if head + cost[u, v] + tail > B:
+                        continue
+                arcs.append((u, v))
+        head = np.concatenate([[0], sp[s, locs]]).astype(dist.dtype)
+        tail = np.concatenate([[0], sp[locs, e]]).astype(dist.dtype)
+        out.append(AgentGraph(nodes=locs - D, arcs=arcs, cost=cost, budget=B, head=head, tail=tail))
+    return out
+
+
+def symmetry_classes(instance: Instance) -> list[list[int]]:
+    """Groups (size >= 2) of interchangeable agents: same start, end and budget (exactly)."""
+    groups: dict[tuple[int, int, float], list[int]] = {}
+    for j, a in enumerate(instance.agents):
+        groups.setdefault((a.start, a.end, a.budget), []).append(j)
+    return [g for g in groups.values() if len(g) > 1]
+
+
+def order_for_symmetry(solution: Solution, instance: Instance, classes: list[list[int]]) -> Solution:
+    """Permute the tours within each class so collected rewards are non-increasing (the symmetry order)."""
+    tours = list(solution.tours)
+    r = instance.rewards
+    for g in classes:
+        ts = sorted((tours[j] for j in g), key=lambda t: -float(r[list(t)].sum()) if t else 0.0)
+        for j, t in zip(g, ts, strict=True):
+            tours[j] = t
+    return Solution(tours)
+
+
+def all_integer(values: np.ndarray, limit: float = 2.0**40) -> bool:
+    return bool(np.all(values == np.round(values)) and np.all(np.abs(values) < limit))
+
+
+# --------------------------------------------------------------------------------------------- float finish
+
+
+def tour_length(instance: Instance, j: int, tour: Sequence[int]) -> float:
+    """Length of agent ``j``'s tour, summed as :func:`mssbcr.evaluate` does."""
+    if not tour:
+        return 0.0
+    d, D = instance.dist, instance.num_depots
+    locs = np.asarray(tour, dtype=np.int64) + D
+    return float(
+        d[instance.starts[j], locs[0]] + d[locs[:-1], locs[1:]].sum() + d[locs[-1], instance.ends[j]]
+    )
+
+
+def within_budget(instance: Instance, j: int, length: float) -> bool:
+    b = float(instance.budgets[j])
+    return length - b <= FEASIBILITY_TOL * max(1.0, b)
+
+
+def _reorder(instance: Instance, j: int, tour: list[int]) -> list[int]:
+    try:
+        from solvers.routing import improve_tour
+    except ImportError:
+        return tour
+    D = instance.num_depots
+    locs = np.asarray(tour, dtype=np.int64) + D
+    new, _ = improve_tour(instance.dist, int(instance.starts[j]), int(instance.ends[j]), locs)
+    return [int(v) - D for v in new]
+
+
+def make_feasible(instance: Instance, solution: Solution) -> tuple[Solution, int]:
+    """Return a float-feasible solution close to ``solution`` and the number of tours that needed fixing.
+
+    An over-budget tour is re-ordered (2-opt/or-opt from :mod:`solvers.routing`, kept only if shorter);
+    while still over, the node whose removal loses the least reward per unit of length saved is dropped.
+    """
+    tours = [list(t) for t in solution.tours]
+    fixed = 0
+    r = instance.rewards
+    for j, t in enumerate(tours):
+        L = tour_length(instance, j, t)
+        if within_budget(instance, j, L):
+            continue
+        fixed += 1
+        t2 = _reorder(instance, j, t)
+        if tour_length(instance, j, t2) < L:
+            t, L = t2, tour_length(instance, j, t2)
+        while t and not within_budget(instance, j, L):
+            best, arg = math.inf, -1
+            for p in range(len(t)):
+                cand = t[:p] + t[p + 1 :]
+                saved = L - tour_length(instance, j, cand)
+                score = float(r[t[p]]) / saved if saved > 0 else math.inf
+                if score < best:
+                    best, arg = score, p
+            if arg < 0:
+                arg = 0
+            t = t[:arg] + t[arg + 1 :]
+            L = tour_length(instance, j, t)
+        tours[j] = t
+    return Solution(tours), fixed
+
+
+def warm_start(instance: Instance, params: ExactParams, clock: Clock, share: float = 0.1) -> Solution | None:
+    """The best float-feasible start: ``initial`` and, if ``warm_start``, the ``insertion`` heuristic.
+
+    The heuristic gets ``share`` of the remaining time (at most 5 s); it is skipped when
+    :mod:`solvers.heuristics.insertion` is not importable (it is optional for this backend).
+    """
+    cands: list[Solution] = []
+    if params.initial is not None:
+        ev = evaluate(instance, params.initial)
+        if ev.feasible:
+            cands.append(params.initial)
+    if params.warm_start and instance.num_nodes:
+        try:
+            from solvers.heuristics.insertion import run as insertion
+        except ImportError:
+            insertion = None
+        if insertion is not None:
+            rem = clock.remaining()
+            limit = min(5.0, share * rem) if math.isfinite(rem) else 5.0
+            if limit > 0.01:
+                out = insertion(instance, time_limit=limit, seed=0)
+                if out.solution is not None and evaluate(instance, out.solution).feasible:
+                    cands.append(out.solution)
+    if not cands:
+        return None
+    return max(cands, key=lambda s: evaluate(instance, s).reward)
+
+
+def reward_of(instance: Instance, solution: Solution | None) -> float:
+    return 0.0 if solution is None else evaluate(instance, solution).reward

@@ -1,0 +1,358 @@
+"""Exact backend ``cpsat``: OR-Tools CP-SAT, one circuit per agent over its depot and optional nodes.
+
+Model (per agent ``k``, on its reduced graph, see :func:`solvers.exact._common.agent_graphs`): vertex 0 is
+the depot with start and end merged (arc ``0 -> v`` costs ``d(s_k, v)``, ``v -> 0`` costs ``d(v, e_k)``), so
+start != end needs no dummy arc; ``AddCircuit`` over the arc literals, a self-loop literal per node (node
+skipped) and one on the depot (agent idle: then every node is skipped, and its length is 0). Constraints:
+``sum c_a x_a <= B_k``; a redundant knapsack ``sum_v y_kv (min_in(v) + min_out(v)) + (1 - idle_k)(min_in(0)
++ min_out(0)) <= 2 B_k`` (every visited vertex has one arc in and one out) that CP propagation can use; each
+node served by at most one agent; interchangeable agents ordered by collected reward. Objective: maximise
+``sum w_i y_ki``.
+
+Floats (CP-SAT is integer): distances are scaled by ``K = distance_resolution / max budget``.
+
+- **Relaxed solve (the bound).** ``c = floor(K d)``, ``B = floor(K (b + FEASIBILITY_TOL max(1, b)))``. Every
+  float-feasible tour satisfies it, so its dual bound is a valid bound for the float instance. Rewards: exact
+  integers when the instance's rewards are integers; otherwise ``w = ceil(Kr r)`` with ``Kr`` chosen so
+  that ``N / Kr <= OPTIMALITY_TOL max(1, H) / 4`` (``H``: a lower bound on the optimum), hence
+  ``bound_int / Kr`` is a valid bound and a solution proven optimal for ``w`` is within
+  ``OPTIMALITY_TOL / 4`` of the float optimum.
+- **Finish.** The relaxed optimum is checked by :func:`mssbcr.evaluate`; a tour the rounding let slip over its
+  float budget (at most ``n_arcs / K``, i.e. ``~1e-6`` relative by default) is re-ordered, then trimmed.
+- **Restricted solve (only if the finish lost value).** ``c = ceil(K d)``, ``B = floor(K b)``: every solution
+  is float-feasible; it is hinted with the best solution so far and gets the remaining time. The bound stays
+  the relaxed one.
+
+Status OPTIMAL iff the float value meets the valid bound within :data:`mssbcr.metrics.OPTIMALITY_TOL`.
+Incumbents are recorded from the CP-SAT solution callback with their float reward after the finish
+(``stats["bound_trace"]`` holds ``(seconds, bound)`` at each of them).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mssbcr import (
+    FEASIBILITY_TOL,
+    Instance,
+    InvalidParameterError,
+    Outcome,
+    Solution,
+    SolverError,
+    Status,
+    evaluate,
+)
+from mssbcr.metrics import OPTIMALITY_TOL, meets
+
+from ._common import (
+    Clock,
+    ExactParams,
+    agent_graphs,
+    all_integer,
+    check_bool,
+    check_int,
+    check_positive,
+    make_feasible,
+    make_params,
+    order_for_symmetry,
+    symmetry_classes,
+    warm_start,
+)
+
+
+@dataclass(frozen=True)
+class CpsatParams(ExactParams):
+    """:class:`~solvers.exact._common.ExactParams` plus
+
+    - ``distance_resolution``: integer units per largest budget (default ``1e6``).
+    - ``linearization_level``: CP-SAT's LP strength (0, 1 or 2; default 2: circuit cuts in the LP).
+    - ``arrival_times``: add per-node arrival-length variables (MTZ on lengths) for propagation.
+    - ``flow``: add the single-commodity "length flow" of ``FORMULATION.md`` (a much stronger LP).
+    """
+
+    distance_resolution: float = 1e6
+    linearization_level: int = 2
+    arrival_times: bool = False
+    flow: bool = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_positive("distance_resolution", self.distance_resolution)
+        check_int("linearization_level", self.linearization_level, 0)
+        check_bool("arrival_times", self.arrival_times)
+        check_bool("flow", self.flow)
+        if self.linearization_level > 2:
+            raise InvalidParameterError(
+                f"linearization_level must be 0, 1 or 2, got {self.linearization_level}"
+            )
+
+
+_EPS = 1e-12  # relative guard against float rounding when scaling to integers
+
+
+@dataclass
+class _Model:
+    model: Any
+    arcs: list[list[tuple[int, int, Any]]]  # per agent: (u, v, literal)
+    node_of: list[np.ndarray]  # per agent: vertex v >= 1 -> node index
+    y: list[dict[int, Any]]  # per agent: node index -> "visited" literal
+
+
+def _scaled(instance: Instance, K: float, relaxed: bool) -> tuple[np.ndarray, list[int]]:
+    d = instance.dist * K
+    b = instance.budgets
+    if relaxed:
+        budgets = [math.floor(K * (bj + FEASIBILITY_TOL * max(1.0, bj)) * (1 + _EPS)) for bj in b]
+        cost = np.floor(d * (1 - _EPS))
+    else:
+        budgets = [math.floor(K * bj * (1 - _EPS)) for bj in b]
+        cost = np.ceil(d * (1 + _EPS))
+    cap = max(budgets) + 1
+    return np.minimum(cost, cap).astype(np.int64), budgets
+
+
+def _build(instance, cost, budgets, weights, params, classes, hint: Solution | None):
+    from ortools.sat.python import cp_model
+
+    m = cp_model.CpModel()
+    graphs = agent_graphs(instance, cost, budgets, params.preprocess)
+    M, N = instance.num_agents, instance.num_nodes
+    all_arcs, node_of, ys = [], [], []
+    per_node: list[list[Any]] = [[] for _ in range(N)]
+    collected = []
+    hint_succ: list[dict[int, int]] = []
+    if hint is not None:
+        for t in hint.tours:
+            seq = [-1, *t, -1]
+            hint_succ.append({seq[p]: seq[p + 1] for p in range(len(seq) - 1)} if t else {})
+    for k, g in enumerate(graphs):
+        n = len(g.nodes)
+        c = g.cost
+        lits = []
+        circuit = []
+        idle = m.NewBoolVar(f"idle{k}")
+        circuit.append((0, 0, idle))
+        y = {}
+        for v in range(1, n + 1):
+            yv = m.NewBoolVar(f"y{k}_{g.nodes[v - 1]}")
+            circuit.append((v, v, yv.Not()))
+            m.AddImplication(yv, idle.Not())
+            y[int(g.nodes[v - 1])] = yv
+            per_node[int(g.nodes[v - 1])].append(yv)
+        for u, v in g.arcs:
+            x = m.NewBoolVar(f"x{k}_{u}_{v}")
+            circuit.append((u, v, x))
+            lits.append((u, v, x))
+        if n:
+            m.AddCircuit(circuit)
+            m.Add(sum(int(c[u, v]) * x for u, v, x in lits) <= g.budget)
+            if params.flow:
+                # time flow: f_uv = length travelled when leaving u along (u, v); LP-strong, subtour-free
+                f = {}
+                for u, v, x in lits:
+                    lo = int(g.head[u] + c[u, v]) if u else int(c[0, v])
+                    hi = int(g.budget - g.tail[v])
+                    if u == 0:
+                        f[u, v] = int(c[0, v]) * x
+                        continue
+                    fv = m.NewIntVar(0, max(hi, 0), f"f{k}_{u}_{v}")
+                    m.Add(fv >= lo * x)
+                    m.Add(fv <= hi * x)
+                    f[u, v] = fv
+                outs: list[list[tuple[int, int, Any]]] = [[] for _ in range(n + 1)]
+                ins: list[list[tuple[int, int, Any]]] = [[] for _ in range(n + 1)]
+                for u, v, x in lits:
+                    outs[u].append((u, v, x))
+                    ins[v].append((u, v, x))
+                for v in range(1, n + 1):
+                    if outs[v] or ins[v]:
+                        m.Add(
+                            sum(f[a, b] for a, b, _ in outs[v]) - sum(f[a, b] for a, b, _ in ins[v])
+                            == sum(int(c[a, b]) * x for a, b, x in outs[v])
+                        )
+                m.Add(sum(f[a, b] for a, b, _ in ins[0]) <= g.budget)
+            if params.arrival_times:
+                # t_v: length travelled on arrival at v (MTZ with lengths), in [head_v, B - tail_v]
+                t = [None] + [
+                    m.NewIntVar(int(g.head[v]), max(int(g.head[v]), int(g.budget - g.tail[v])), f"t{k}_{v}")
+                    for v in range(1, n + 1)
+                ]
+                for u, v, x in lits:
+                    if u == 0:
+                        m.Add(t[v] <= int(c[0, v])).OnlyEnforceIf(x)
+                    elif v == 0:
+                        m.Add(t[u] + int(c[u, 0]) <= g.budget).OnlyEnforceIf(x)
+                    else:
+                        m.Add(t[v] >= t[u] + int(c[u, v])).OnlyEnforceIf(x)
+            # redundant knapsack on the visit literals: each visited vertex has one arc in and one arc out
+            mins_in = np.full(n + 1, g.budget + 1, dtype=np.int64)
+            mins_out = np.full(n + 1, g.budget + 1, dtype=np.int64)
+            for u, v, _ in lits:
+                mins_out[u] = min(mins_out[u], c[u, v])
+                mins_in[v] = min(mins_in[v], c[u, v])
+            deg = np.minimum(mins_in + mins_out, 2 * g.budget + 2)
+            m.Add(
+                sum(int(deg[v]) * y[int(g.nodes[v - 1])] for v in range(1, n + 1)) + int(deg[0]) * (1 - idle)
+                <= 2 * g.budget
+            )
+        else:
+            m.Add(idle == 1)
+        collected.append(sum(int(weights[i]) * yv for i, yv in y.items()) if y else 0)
+        all_arcs.append(lits)
+        node_of.append(np.asarray(g.nodes, dtype=np.int64))
+        ys.append(y)
+        if hint is not None:
+            succ = hint_succ[k]
+            m.AddHint(idle, not succ)
+            for i, yv in y.items():
+                m.AddHint(yv, i in hint.tours[k])
+            for u, v, x in lits:
+                a = -1 if u == 0 else int(g.nodes[u - 1])
+                b = -1 if v == 0 else int(g.nodes[v - 1])
+                m.AddHint(x, succ.get(a) == b)
+    for lits_i in per_node:
+        if len(lits_i) > 1:
+            m.AddAtMostOne(lits_i)
+    for g in classes:
+        for a, b in itertools.pairwise(g):
+            if not isinstance(collected[a], int):
+                m.Add(collected[a] >= collected[b])
+    m.Maximize(sum(collected[k] for k in range(M)))
+    return _Model(m, all_arcs, node_of, ys)
+
+
+def _tours(mod: _Model, value) -> Solution:
+    tours = []
+    for k, lits in enumerate(mod.arcs):
+        succ = {u: v for u, v, x in lits if value(x)}
+        t = []
+        v = succ.get(0)
+        while v is not None and v != 0 and len(t) <= len(lits):
+            t.append(int(mod.node_of[k][v - 1]))
+            v = succ.get(v)
+        tours.append(t)
+    return Solution(tours)
+
+
+def _solve(mod: _Model, params: CpsatParams, seconds: float, seed: int, gap_units: float,
+           on_solution) -> tuple[Any, Any]:
+    from ortools.sat.python import cp_model
+
+    class _Callback(cp_model.CpSolverSolutionCallback):
+        def on_solution_callback(self) -> None:
+            on_solution(_tours(mod, self.BooleanValue), self.BestObjectiveBound())
+
+    solver = cp_model.CpSolver()
+    p = solver.parameters
+    p.num_workers = params.workers
+    p.max_time_in_seconds = max(seconds, 0.01)
+    p.random_seed = seed
+    p.log_search_progress = params.log
+    p.linearization_level = params.linearization_level
+    if gap_units > 0:
+        p.absolute_gap_limit = gap_units
+    status = solver.Solve(mod.model, _Callback())
+    return solver, status
+
+
+def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, **params: Any) -> Outcome:
+    """Solve with CP-SAT; see the module docstring for the model and the float scheme."""
+    from ortools.sat.python import cp_model
+
+    clock = Clock(time_limit)
+    prm: CpsatParams = make_params(CpsatParams, "cpsat", params)
+    N = instance.num_nodes
+    classes = symmetry_classes(instance) if prm.symmetry_breaking else []
+    start = warm_start(instance, prm, clock)
+    if start is not None and classes:
+        start = order_for_symmetry(start, instance, classes)
+    best = start
+    best_val = evaluate(instance, start).reward if start is not None else -math.inf
+    incumbents: list[tuple[float, float]] = []
+    trace: list[tuple[float, float]] = []
+    if start is not None:
+        incumbents.append((clock.elapsed(), best_val))
+
+    r = instance.rewards
+    bmax = float(np.max(instance.budgets))
+    K = prm.distance_resolution / bmax if bmax > 0 else 1.0
+    if all_integer(r):
+        Kr, weights, gap_units = 1.0, r.astype(np.int64), 0.0
+    else:
+        H = max(best_val, float(r.max()) if N else 0.0, 0.0)
+        Kr = 4.0 * max(N, 1) / (OPTIMALITY_TOL * max(1.0, H))
+        Kr = min(Kr, 2.0**50 / max(1.0, float(r.sum())))
+        weights = np.ceil(r * Kr * (1 + _EPS)).astype(np.int64)
+        gap_units = float(max(N, 1)) if Kr * OPTIMALITY_TOL * max(1.0, H) >= 4 * max(N, 1) else 0.0
+
+    cost, budgets = _scaled(instance, K, relaxed=True)
+    mod = _build(instance, cost, budgets, weights, prm, classes, start)
+    state = {"best": best, "val": best_val}
+
+    def record(sol: Solution, bound_int: float) -> None:
+        sol2, _ = make_feasible(instance, sol)
+        v = evaluate(instance, sol2).reward
+        t = clock.elapsed()
+        trace.append((t, bound_int / Kr))
+        if v > state["val"] + 1e-12:
+            state["best"], state["val"] = sol2, v
+            incumbents.append((t, v))
+
+    solver, status = _solve(mod, prm, clock.remaining() - 0.05, seed, gap_units, record)
+    stats: dict[str, Any] = {
+        "cpsat_status": solver.StatusName(status),
+        "distance_scale": K,
+        "reward_scale": Kr,
+        "num_arcs": int(sum(len(a) for a in mod.arcs)),
+        "warm_start": None if start is None else float(best_val),
+        "branches": int(solver.NumBranches()),
+        "restricted_solve": False,
+    }
+    if status == cp_model.MODEL_INVALID:
+        raise SolverError(f"cpsat built an invalid model: {mod.model.Validate()}")
+    if status == cp_model.INFEASIBLE:
+        raise SolverError("cpsat reports the relaxed model infeasible, but the all-idle solution is feasible")
+    raw_bound = float(solver.BestObjectiveBound())
+    if Kr == 1.0:
+        bound = math.floor(raw_bound + 1e-9)
+    else:
+        bound = raw_bound / Kr * (1 + _EPS)
+    bound = min(bound, float(r.sum()))
+    fixed = 0
+    if status in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        sol, fixed = make_feasible(instance, _tours(mod, solver.BooleanValue))
+        v = evaluate(instance, sol).reward
+        if v > state["val"] + 1e-12:
+            state["best"], state["val"] = sol, v
+            incumbents.append((clock.elapsed(), v))
+    stats["tours_repaired"] = fixed
+    if state["best"] is not None and not meets(state["val"], bound) and fixed and clock.remaining() > 0.2:
+        stats["restricted_solve"] = True
+        cost_u, budgets_u = _scaled(instance, K, relaxed=False)
+        mod_u = _build(instance, cost_u, budgets_u, weights, prm, classes, state["best"])
+        solver_u, status_u = _solve(mod_u, prm, clock.remaining() - 0.05, seed, gap_units, lambda s, b: None)
+        if status_u in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+            sol, _ = make_feasible(instance, _tours(mod_u, solver_u.BooleanValue))
+            v = evaluate(instance, sol).reward
+            if v > state["val"] + 1e-12:
+                state["best"], state["val"] = sol, v
+                incumbents.append((clock.elapsed(), v))
+    trace.append((clock.elapsed(), bound))
+    stats["bound_trace"] = trace
+    if state["best"] is None:
+        return Outcome(None, Status.NO_SOLUTION, bound=bound, incumbents=incumbents, stats=stats)
+    value = state["val"]
+    bound = max(bound, value) if meets(value, bound) else bound
+    return Outcome(
+        solution=state["best"],
+        status=Status.OPTIMAL if meets(value, bound) else Status.FEASIBLE,
+        objective=value,
+        bound=bound,
+        incumbents=incumbents,
+        stats=stats,
+    )

@@ -1,0 +1,112 @@
+"""Checkpoints: save, weights-only load, and a per-process cache of loaded policies.
+
+A checkpoint is a ``torch.save`` of a plain dict (tensors, numbers, strings, lists, dicts only, so that
+``torch.load(..., weights_only=True)`` can read it without unpickling arbitrary objects)::
+
+    {"format": "mssbcr-grip/1", "model_config": {...}, "train_config": {...}, "step": int,
+     "state_dict": {...}, "optimizer": {...} (optional), "metrics": {...} (optional)}
+
+The configuration that made a checkpoint is also written as ``args.json`` beside it (by the trainer).
+"""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+from typing import Any
+
+from mssbcr.exceptions import FormatError, InvalidParameterError
+
+from .policy import GripPolicy, ModelConfig
+
+FORMAT = "mssbcr-grip/1"
+
+#: The weights shipped inside the package (``checkpoint=None``).
+SHIPPED = Path(__file__).resolve().parent / "weights" / "grip.pt"
+
+_CACHE: dict[tuple[str, str], GripPolicy] = {}
+_LOCK = threading.Lock()
+
+
+def save_checkpoint(
+    path: str | Path,
+    model: GripPolicy,
+    *,
+    step: int = 0,
+    train_config: dict[str, Any] | None = None,
+    optimizer: Any = None,
+    metrics: dict[str, Any] | None = None,
+) -> Path:
+    """Write a checkpoint atomically (temp file + rename); returns its path."""
+    import torch
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
+    blob: dict[str, Any] = {
+        "format": FORMAT,
+        "model_config": model.config.to_dict(),
+        "train_config": dict(train_config or {}),
+        "step": int(step),
+        "state_dict": state,
+        "metrics": dict(metrics or {}),
+    }
+    if optimizer is not None:
+        blob["optimizer"] = optimizer.state_dict()
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(blob, tmp)
+    tmp.replace(path)
+    return path
+
+
+def load_checkpoint(path: str | Path, device: str = "cpu") -> dict[str, Any]:
+    """Read a checkpoint dict with ``weights_only=True``; :class:`FormatError` if it is not one of ours."""
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise InvalidParameterError(f"checkpoint must be an existing file, got {str(path)!r}")
+    try:
+        blob = torch.load(path, map_location=device, weights_only=True)
+    except (RuntimeError, OSError, EOFError, ValueError) as exc:  # torch raises these for unreadable files
+        raise FormatError(f"checkpoint {str(path)!r} could not be read: {exc}") from exc
+    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
+        got = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
+        raise FormatError(f"checkpoint {str(path)!r} must have format {FORMAT!r}, got {got!r}")
+    return blob
+
+
+def policy_from_checkpoint(blob: dict[str, Any], device: str = "cpu") -> GripPolicy:
+    """A :class:`GripPolicy` in eval mode with the checkpoint's configuration and weights."""
+    model = GripPolicy(ModelConfig.from_dict(blob["model_config"]))
+    model.load_state_dict(blob["state_dict"])
+    model.to(device)
+    model.eval()
+    return model
+
+
+def load_policy(path: str | Path | None = None, device: str = "cpu") -> GripPolicy:
+    """The policy of ``path`` (``None`` = the shipped weights), loaded once per process and device.
+
+    The cache is keyed by the resolved path and the device; a Dask worker solving many instances reads
+    the file
+    once. Treat the returned model as read-only (it is shared).
+    """
+    p = SHIPPED if path is None else Path(path)
+    if path is None and not p.is_file():
+        raise InvalidParameterError(
+            f"no shipped GRIP weights at {str(p)!r}; pass checkpoint= or train with `mssbcr train`"
+        )
+    key = (str(p.resolve()), str(device))
+    with _LOCK:
+        model = _CACHE.get(key)
+        if model is None:
+            model = policy_from_checkpoint(load_checkpoint(p, device), device)
+            _CACHE[key] = model
+    return model
+
+
+def clear_cache() -> None:
+    """Forget every loaded policy (tests; after overwriting a checkpoint file)."""
+    with _LOCK:
+        _CACHE.clear()

@@ -1,0 +1,110 @@
+"""``mssbcr train``: the GRIP training subcommand (loaded through the ``mssbcr.commands`` entry point).
+
+Example (the paper's configuration, CPU, one thread)::
+
+    mssbcr train --run-dir runs/grip --steps 20000 --lr 5e-5
+    mssbcr train --run-dir runs/grip --resume runs/grip/last.pt --steps 40000
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+
+def register(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``train`` subparser; its ``func(args) -> int`` runs :func:`solvers.grip.trainer.train`."""
+    p = subparsers.add_parser(
+        "train",
+        help="train the GRIP policy (S-sample REINFORCE on the uniform generator)",
+        description="Train GRIP. Defaults are the paper's "
+        "(S=12, lr=5e-5, alpha=0.7, M in [5,10], N in [5M,100]).",
+    )
+    p.add_argument("--run-dir", default="runs/grip", help="output folder (args.json, curve.csv, *.pt)")
+    p.add_argument("--config", help="JSON file of training config fields (command-line flags override it)")
+    p.add_argument("--resume", help="checkpoint to resume from (model, optimizer and step)")
+    p.add_argument("--steps", type=int)
+    p.add_argument("--batch-size", type=int)
+    p.add_argument("--samples", type=int, help="S, assignments sampled per instance")
+    p.add_argument("--lr", type=float)
+    p.add_argument("--alpha", type=float, help="pruning trade-off")
+    p.add_argument("--pruning", choices=("intended", "printed"))
+    p.add_argument("--reoptimize", action="store_true", default=None, help="extension: re-improve tours")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--device", choices=("auto", "cpu", "cuda"))
+    p.add_argument("--threads", type=int, help="torch CPU threads")
+    p.add_argument("--val-size", type=int)
+    p.add_argument("--val-every", type=int)
+    p.add_argument("--checkpoint-every", type=float, dest="checkpoint_every_s", help="seconds")
+    p.add_argument("--time-limit", type=float, dest="time_limit_s", help="stop after this many seconds")
+    p.add_argument("--embed-dim", type=int)
+    p.add_argument("--layers", type=int)
+    p.add_argument("--heads", type=int)
+    p.add_argument("--ff-hidden", type=int)
+    p.add_argument("--c1", type=float)
+    p.add_argument("--beta", type=float)
+    p.add_argument(
+        "--unassigned", action="store_true", default=None, help="extension: leave-unassigned column"
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run_train)
+    return p
+
+
+_TRAIN_FIELDS = (
+    "steps",
+    "batch_size",
+    "samples",
+    "lr",
+    "alpha",
+    "pruning",
+    "reoptimize",
+    "seed",
+    "device",
+    "threads",
+    "val_size",
+    "val_every",
+    "checkpoint_every_s",
+    "time_limit_s",
+)
+_MODEL_FIELDS = ("embed_dim", "layers", "heads", "ff_hidden", "c1", "beta", "unassigned")
+
+
+def config_from_args(args: argparse.Namespace) -> Any:
+    """The :class:`~solvers.grip.trainer.TrainConfig` of the parsed arguments."""
+    from .policy import ModelConfig
+    from .trainer import TrainConfig
+
+    base: dict[str, Any] = {}
+    if args.config:
+        base = json.loads(Path(args.config).read_text())
+        base.pop("resolved_device", None)
+    for name in _TRAIN_FIELDS:
+        v = getattr(args, name, None)
+        if v is not None:
+            base[name] = v
+    model = dict(ModelConfig().to_dict(), **base.get("model", {}))
+    for name in _MODEL_FIELDS:
+        v = getattr(args, name, None)
+        if v is not None:
+            model[name] = v
+    base["model"] = model
+    return TrainConfig.from_dict(base)
+
+
+def run_train(args: argparse.Namespace) -> int:
+    from .trainer import train
+
+    cfg = config_from_args(args)
+    res = train(cfg, args.run_dir, resume=args.resume, progress=not args.no_progress)
+    log.info("best validation reward %.4f after %d steps", res["best_val_reward"], res["steps"])
+    print(
+        f"best validation reward {res['best_val_reward']:.4f} after {res['steps']} steps; "
+        f"best checkpoint {res['best_path']}; network {res['net_s']:.1f}s, rollouts {res['rollout_s']:.1f}s"
+    )
+    return 0

@@ -1,0 +1,192 @@
+"""Backend of ``method="grip"``: encode, assign (Stage I-II), prune and reinsert (Stage III-IV).
+
+Faithful configuration (the defaults): the shipped weights, greedy decoding (``argmax_j p_ij`` per node,
+deterministic), Stage III with the *intended* pruning score, Stage IV reinsertion. Options:
+
+- ``stages``: ``"full"`` (I-IV), ``"s1s2s3"`` (no reinsertion), ``"s3s4"`` and ``"s3"`` (no learned
+assignment:
+  every node is assigned to an agent uniformly at random from ``seed`` -- the only assignment that carries no
+  guidance, which is how we read the paper's GRIP-S3 -- or to the agent with the nearest start depot with
+  ``base_assignment="nearest"``), for the ablation of the paper's Table 3.
+- ``pruning``: ``"intended"`` or ``"printed"`` (see :mod:`solvers.grip.rollout`); ``alpha`` its trade-off.
+- ``reoptimize``: extension -- 2-opt + or-opt after every pruning removal and reinsertion.
+- ``samples``: K sampled assignments in addition to the greedy one, the best kept (ties: the greedy one);
+  sampling uses a torch generator seeded from ``seed``.
+- ``augment``: greedy decoding on the eight symmetries of the unit square (coordinates transformed in the
+  features only; routing uses the true distances), the best kept.
+- ``refine``: pass the result through the ``refine`` local search within the remaining time.
+- ``checkpoint``: another checkpoint file (weights-only load); ``None`` = the shipped weights. Weights
+are loaded
+  once per process (see :func:`solvers.grip.checkpoint.load_policy`).
+- ``device``: ``"cpu"``, ``"cuda"`` or ``"auto"``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status
+
+from .rollout import InstanceArrays, RolloutConfig, rollout_rewards, rollout_tours
+
+STAGES = {
+    "full": (True, True),
+    "s1s2s3": (True, False),
+    "s3s4": (False, True),
+    "s3": (False, False),
+}
+BASE_ASSIGNMENTS = ("random", "nearest")
+
+
+@dataclass(frozen=True)
+class GripParams:
+    """Parameters of ``method="grip"`` (see the module docstring)."""
+
+    checkpoint: str | None = None
+    stages: str = "full"
+    pruning: str = "intended"
+    alpha: float = 0.7
+    reoptimize: bool = False
+    samples: int = 0
+    augment: bool = False
+    refine: bool = False
+    base_assignment: str = "random"
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        if self.checkpoint is not None and not isinstance(self.checkpoint, str):
+            raise InvalidParameterError(f"checkpoint must be a file path or None, got {self.checkpoint!r}")
+        if self.stages not in STAGES:
+            raise InvalidParameterError(
+                f"stages must be one of {', '.join(map(repr, STAGES))}, got {self.stages!r}"
+            )
+        if self.base_assignment not in BASE_ASSIGNMENTS:
+            raise InvalidParameterError(
+                f"base_assignment must be one of {', '.join(map(repr, BASE_ASSIGNMENTS))}, "
+                f"got {self.base_assignment!r}"
+            )
+        s = self.samples
+        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
+            raise InvalidParameterError(f"samples must be an integer >= 0, got {s!r}")
+        for name in ("augment", "refine"):
+            if not isinstance(getattr(self, name), bool):
+                raise InvalidParameterError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        if self.device not in ("cpu", "cuda", "auto"):
+            raise InvalidParameterError(f"device must be 'cpu', 'cuda' or 'auto', got {self.device!r}")
+        _ = self.rollout  # validates alpha, pruning, reoptimize
+
+    @property
+    def rollout(self) -> RolloutConfig:
+        return RolloutConfig(
+            alpha=self.alpha,
+            pruning=self.pruning,
+            reoptimize=self.reoptimize,
+            reinsert=STAGES[self.stages][1],
+        )
+
+    @property
+    def learned(self) -> bool:
+        return STAGES[self.stages][0]
+
+    @classmethod
+    def from_kwargs(cls, **params: Any) -> GripParams:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(params) - known)
+        if unknown:
+            raise InvalidParameterError(
+                f"unknown parameter(s) for method 'grip': {', '.join(unknown)}; "
+                f"known: {', '.join(sorted(known))}"
+            )
+        return cls(**params)
+
+
+def _learned_candidates(instance: Instance, p: GripParams, seed: int) -> tuple[np.ndarray, float]:
+    """Candidate assignments ``(C, N)`` from the policy (greedy first, then augmented greedy, then samples)
+    and the model's ``beta``."""
+    import torch
+
+    from .checkpoint import load_policy
+    from .features import collate
+    from .policy import assignments_from
+    from .trainer import resolve_device
+
+    device = resolve_device(p.device)
+    model = load_policy(p.checkpoint, device)
+    syms = list(range(8)) if p.augment else [0]
+    N = instance.num_nodes
+    with torch.no_grad():
+        batch = collate([instance] * len(syms), model.config.beta, syms).to(device)
+        logp = model(batch)  # (len(syms), N, A)
+        greedy, _ = assignments_from(logp, batch, 1, True, None)  # (len(syms), 1, N)
+        cands = [greedy[:, 0, :N].cpu().numpy()]
+        if p.samples:
+            gen = torch.Generator(device=device).manual_seed(int(seed))
+            sampled, _ = assignments_from(logp[:1], _first(batch), p.samples, False, gen)
+            cands.append(sampled[0, :, :N].cpu().numpy())
+    return np.concatenate(cands, axis=0), float(model.config.beta)
+
+
+def _first(batch: Any) -> Any:
+    from .features import Batch
+
+    return Batch(
+        batch.nodes[:1], batch.node_mask[:1], batch.agents[:1], batch.agent_mask[:1], batch.sizes[:1]
+    )
+
+
+def _base_candidates(instance: Instance, p: GripParams, seed: int) -> np.ndarray:
+    """Unlearned assignments ``(1 + samples, N)``: random (seeded) or nearest start depot."""
+    M, N = instance.num_agents, instance.num_nodes
+    rng = np.random.default_rng(seed)
+    if p.base_assignment == "nearest":
+        d = instance.dist[np.asarray(instance.starts)][:, instance.num_depots :]  # (M, N)
+        first = d.argmin(axis=0)[None, :]
+    else:
+        first = rng.integers(0, M, size=(1, N))
+    if p.samples:
+        return np.concatenate([first, rng.integers(0, M, size=(p.samples, N))], axis=0)
+    return first
+
+
+def run(instance: Instance, *, time_limit: float | None, seed: int, **params: Any) -> Outcome:
+    """Solve ``instance`` with GRIP (see the module docstring for ``params``)."""
+    t0 = time.perf_counter()
+    p = GripParams.from_kwargs(**params)
+    M, N = instance.num_agents, instance.num_nodes
+    stats: dict[str, Any] = {"stages": p.stages, "pruning": p.pruning, "candidates": 0}
+    if N == 0:
+        return Outcome(solution=Solution.empty(M), status=Status.FEASIBLE, objective=0.0, stats=stats)
+    if p.learned:
+        cands, beta = _learned_candidates(instance, p, seed)
+    else:
+        cands = _base_candidates(instance, p, seed)
+        beta = 1.0
+    t1 = time.perf_counter()
+    arr = InstanceArrays.of(instance, beta)
+    cfg = p.rollout
+    scores = rollout_rewards(arr, cands, cfg)
+    best = int(np.argmax(scores))  # first maximum: the greedy decoding wins ties
+    tours, _, reward = rollout_tours(arr, cands[best], cfg)
+    t2 = time.perf_counter()
+    stats.update(
+        candidates=int(cands.shape[0]),
+        chosen=best,
+        network_s=round(t1 - t0, 6),
+        rollout_s=round(t2 - t1, 6),
+        reward_before_refine=reward,
+    )
+    solution = Solution(tours)
+    if p.refine:
+        from mssbcr import registry
+
+        remaining = None if time_limit is None else max(time_limit - (time.perf_counter() - t0), 1e-3)
+        ref = registry.get("refine").load()(instance, time_limit=remaining, seed=seed, initial=solution)
+        if ref.solution is not None and ref.objective is not None and ref.objective >= reward:
+            solution, reward = ref.solution, float(ref.objective)
+        stats["refine_s"] = round(time.perf_counter() - t2, 6)
+    return Outcome(solution=solution, status=Status.FEASIBLE, objective=float(reward), stats=stats)

@@ -1,0 +1,382 @@
+"""Stages III-IV: from a node-to-agent assignment to feasible tours (numba).
+
+Given an assignment ``assign (N,)`` (agent index per node, ``-1`` = unassigned):
+
+- **Stage III** (per agent): a tour through its assigned nodes with the routing kernel (cheapest
+insertion, then
+  2-opt + or-opt when ``improve``), then *bi-criteria pruning* while the tour is over budget (Algorithm 1):
+  for each node ``v`` of the tour, ``dL`` = length saved by shortcutting it (the whole length if it is
+  the only
+  node) and ``dR = r_v``; the node with the largest score is removed.
+
+  * ``pruning="intended"`` (default): ``delta = alpha * dL / L + (1 - alpha) * (1 - dR / R)`` -- prefer nodes
+    that save much length and cost little reward, which is what the text says the heuristic does ("removal of
+    nodes that contribute least in terms of information per unit path cost").
+  * ``pruning="printed"``: ``delta = alpha * (1 - dL / L) + (1 - alpha) * dR / R`` exactly as printed in
+    Algorithm 1; with argmax it removes the node of *largest* reward and *smallest* saving, contradicting the
+    text. Kept to measure it.
+
+  ``L`` and ``R`` are the current tour's length and reward (``dR / R = 0`` when ``R = 0``). After a
+  removal the
+  length is recomputed exactly; with ``reoptimize`` (extension) the tour is re-improved by 2-opt + or-opt
+  first.
+- **Stage IV** (Algorithm 2, ``reinsert``): over all unassigned nodes ``u``, all agents ``j`` and all
+insertion
+  points, insert the move with the largest ``gamma = phi_u / dL`` (eq. 18-19) that keeps ``L_j + dL <= B_j``;
+  repeat until none fits. ``gamma > 0`` is required (as ``gamma* = 0`` initially), so zero-reward nodes are
+  never inserted; ``dL <= 0`` (possible on non-metric matrices) counts as an infinite ratio. The best
+  insertion
+  of every (agent, node) pair is cached and only the changed agent's row is recomputed after an
+  insertion, so a
+  round costs ``O(M N)`` plus ``O(N n_j)`` for the changed tour. With ``reoptimize`` the changed tour is
+  re-improved after each insertion (it may get shorter, so more may fit).
+
+All tour primitives (construction, 2-opt/or-opt, insertion costs) come from :mod:`solvers.routing.kernel`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from mssbcr.exceptions import InvalidParameterError
+from mssbcr.instance import Instance
+from solvers.routing import kernel as rk
+
+PRUNING_MODES = {"intended": 0, "printed": 1}
+
+
+@dataclass(frozen=True)
+class RolloutConfig:
+    """Stage III-IV options.
+
+    - ``alpha``: the pruning trade-off (paper: 0.7).
+    - ``pruning``: ``"intended"`` (default) or ``"printed"`` (see the module docstring).
+    - ``improve``: 2-opt + or-opt on each constructed tour (the paper uses "a standard TSP solver").
+    - ``reoptimize``: extension -- re-improve a tour after every pruning removal and every reinsertion.
+    - ``reinsert``: run Stage IV.
+    """
+
+    alpha: float = 0.7
+    pruning: str = "intended"
+    improve: bool = True
+    reoptimize: bool = False
+    reinsert: bool = True
+
+    def __post_init__(self) -> None:
+        a = self.alpha
+        if isinstance(a, bool) or not isinstance(a, int | float) or not 0.0 <= a <= 1.0:
+            raise InvalidParameterError(f"alpha must be a number in [0, 1], got {a!r}")
+        if self.pruning not in PRUNING_MODES:
+            raise InvalidParameterError(
+                f"pruning must be one of {', '.join(map(repr, PRUNING_MODES))}, got {self.pruning!r}"
+            )
+        for name in ("improve", "reoptimize", "reinsert"):
+            if not isinstance(getattr(self, name), bool):
+                raise InvalidParameterError(f"{name} must be a bool, got {getattr(self, name)!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class InstanceArrays:
+    """The numeric view of an instance the numba stages use.
+
+    ``dist (L, L)`` float64 C-contiguous; ``starts``/``ends (M,)`` int64 locations; ``budgets (M,)``;
+    ``rew_loc``/``phi_loc (L,)``: reward / potential per location (0 at depots); ``D`` depots, ``N`` nodes.
+    """
+
+    dist: np.ndarray
+    starts: np.ndarray
+    ends: np.ndarray
+    budgets: np.ndarray
+    rew_loc: np.ndarray
+    phi_loc: np.ndarray
+    D: int
+    N: int
+
+    @property
+    def M(self) -> int:
+        return int(self.budgets.shape[0])
+
+    @classmethod
+    def of(cls, instance: Instance, beta: float = 1.0) -> InstanceArrays:
+        D = instance.num_depots
+        rew = np.zeros(instance.num_locations)
+        rew[D:] = instance.rewards
+        return cls(
+            dist=np.ascontiguousarray(instance.dist, dtype=np.float64),
+            starts=np.ascontiguousarray(instance.starts, dtype=np.int64),
+            ends=np.ascontiguousarray(instance.ends, dtype=np.int64),
+            budgets=np.ascontiguousarray(instance.budgets, dtype=np.float64),
+            rew_loc=rew,
+            phi_loc=beta * rew,
+            D=D,
+            N=instance.num_nodes,
+        )
+
+
+# ---------------------------------------------------------------------------------------------- numba core
+@njit(cache=True)
+def _prune_nb(dist, route, m, rew_loc, budget, alpha, mode, reoptimize, removed, n_removed):
+    """Algorithm 1 on ``route[:m]`` in place; removed locations appended to ``removed``. Returns ``(m,
+    L)``."""
+    L = rk.route_length_nb(dist, route, m)
+    while L > budget and m > 2:
+        R = 0.0
+        for p in range(1, m - 1):
+            R += rew_loc[route[p]]
+        best = -np.inf
+        best_p = 1
+        for p in range(1, m - 1):
+            if m == 3:
+                dL = L
+            else:
+                a = route[p - 1]
+                x = route[p]
+                b = route[p + 1]
+                dL = dist[a, x] + dist[x, b] - dist[a, b]
+            fl = dL / L if L > 0 else 0.0
+            fr = rew_loc[route[p]] / R if R > 0 else 0.0
+            if mode == 0:
+                score = alpha * fl + (1.0 - alpha) * (1.0 - fr)
+            else:
+                score = alpha * (1.0 - fl) + (1.0 - alpha) * fr
+            if score > best:
+                best = score
+                best_p = p
+        removed[n_removed] = route[best_p]
+        n_removed += 1
+        for t in range(best_p, m - 1):
+            route[t] = route[t + 1]
+        m -= 1
+        if reoptimize and m > 3:
+            rk.improve_route_nb(dist, route, m, -1)
+        L = rk.route_length_nb(dist, route, m)
+    return m, L, n_removed
+
+
+@njit(cache=True)
+def _reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reoptimize):
+    """Algorithm 2 over ``pool[:n_pool]`` (locations); routes updated in place. Returns the number
+    inserted."""
+    M = routes.shape[0]
+    cost = np.empty((M, n_pool))
+    pos = np.empty((M, n_pool), dtype=np.int64)
+    alive = np.ones(n_pool, dtype=np.bool_)
+    for j in range(M):
+        m = ms[j]
+        for u in range(n_pool):
+            p, c = rk.best_insertion_nb(dist, routes[j, 0], routes[j, m - 1], routes[j, 1:], m - 2, pool[u])
+            pos[j, u] = p
+            cost[j, u] = c
+    inserted = 0
+    while True:
+        best = 0.0
+        bj = -1
+        bu = -1
+        for j in range(M):
+            slack = budgets[j] - lengths[j]
+            for u in range(n_pool):
+                if not alive[u]:
+                    continue
+                c = cost[j, u]
+                if c > slack:
+                    continue
+                phi = phi_loc[pool[u]]
+                if phi <= 0.0:
+                    continue
+                g = np.inf if c <= 0.0 else phi / c
+                if g > best:
+                    best = g
+                    bj = j
+                    bu = u
+        if bj < 0:
+            break
+        m = ms[bj]
+        p = pos[bj, bu] + 1  # route index: after the start depot
+        for t in range(m, p, -1):
+            routes[bj, t] = routes[bj, t - 1]
+        routes[bj, p] = pool[bu]
+        m += 1
+        ms[bj] = m
+        alive[bu] = False
+        inserted += 1
+        if reoptimize and m > 3:
+            rk.improve_route_nb(dist, routes[bj], m, -1)
+        lengths[bj] = rk.route_length_nb(dist, routes[bj], m)
+        for u in range(n_pool):
+            if alive[u]:
+                pp, c = rk.best_insertion_nb(
+                    dist, routes[bj, 0], routes[bj, m - 1], routes[bj, 1:], m - 2, pool[u]
+                )
+                pos[bj, u] = pp
+                cost[bj, u] = c
+    return inserted
+
+
+@njit(cache=True)
+def rollout_nb(
+    dist,
+    starts,
+    ends,
+    budgets,
+    rew_loc,
+    phi_loc,
+    D,
+    assign,
+    alpha,
+    mode,
+    improve,
+    reoptimize,
+    reinsert,
+    routes,
+    ms,
+    lengths,
+):
+    """Stages III-IV for one assignment ``assign (N,)``; fills ``routes (M, N+2)``, ``ms (M,)`` (route sizes,
+    depots included) and ``lengths (M,)``; returns the total reward."""
+    M = budgets.shape[0]
+    N = assign.shape[0]
+    counts = np.zeros(M, dtype=np.int64)
+    for i in range(N):
+        if assign[i] >= 0:
+            counts[assign[i]] += 1
+    pool = np.empty(N, dtype=np.int64)
+    n_pool = 0
+    for i in range(N):
+        if assign[i] < 0:
+            pool[n_pool] = D + i
+            n_pool += 1
+    for j in range(M):
+        locs = np.empty(counts[j], dtype=np.int64)
+        k = 0
+        for i in range(N):
+            if assign[i] == j:
+                locs[k] = D + i
+                k += 1
+        s = starts[j]
+        e = ends[j]
+        routes[j, 0] = s
+        if k == 0:
+            routes[j, 1] = e
+            ms[j] = 2
+            lengths[j] = 0.0
+            continue
+        tour = rk.build_tour_nb(dist, s, e, locs, rk.CHEAPEST)
+        for t in range(k):
+            routes[j, t + 1] = tour[t]
+        routes[j, k + 1] = e
+        m = k + 2
+        if improve and k > 1:
+            rk.improve_route_nb(dist, routes[j], m, -1)
+        m, L, n_pool = _prune_nb(
+            dist, routes[j], m, rew_loc, budgets[j], alpha, mode, reoptimize, pool, n_pool
+        )
+        ms[j] = m
+        lengths[j] = L
+    if reinsert and n_pool > 0:
+        _reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reoptimize)
+    total = 0.0
+    for j in range(M):
+        for t in range(1, ms[j] - 1):
+            total += rew_loc[routes[j, t]]
+    return total
+
+
+@njit(cache=True)
+def rollout_many_nb(
+    dist, starts, ends, budgets, rew_loc, phi_loc, D, assigns, alpha, mode, improve, reoptimize, reinsert
+):
+    """``rollout_nb`` for each row of ``assigns (S, N)``; returns the rewards ``(S,)``."""
+    S = assigns.shape[0]
+    M = budgets.shape[0]
+    N = assigns.shape[1]
+    out = np.empty(S)
+    routes = np.empty((M, N + 2), dtype=np.int64)
+    ms = np.empty(M, dtype=np.int64)
+    lengths = np.empty(M)
+    for s in range(S):
+        out[s] = rollout_nb(
+            dist,
+            starts,
+            ends,
+            budgets,
+            rew_loc,
+            phi_loc,
+            D,
+            assigns[s],
+            alpha,
+            mode,
+            improve,
+            reoptimize,
+            reinsert,
+            routes,
+            ms,
+            lengths,
+        )
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- Python API
+def _check_assign(arr: InstanceArrays, assign: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(assign, dtype=np.int64)
+    if a.shape[-1] != arr.N:
+        raise InvalidParameterError(f"assign must have one entry per node ({arr.N}), got shape {a.shape}")
+    if a.size and (a.min() < -1 or a.max() >= arr.M):
+        raise InvalidParameterError(f"assign entries must be agent indices in [-1, {arr.M - 1}]")
+    return a
+
+
+def rollout_rewards(arr: InstanceArrays, assigns: np.ndarray, cfg: RolloutConfig) -> np.ndarray:
+    """Total reward after stages III-IV for each assignment row of ``assigns (S, N)`` -> ``(S,)``."""
+    a = _check_assign(arr, assigns)
+    if a.ndim != 2:
+        raise InvalidParameterError(f"assigns must be 2-D (S, N), got shape {a.shape}")
+    return rollout_many_nb(
+        arr.dist,
+        arr.starts,
+        arr.ends,
+        arr.budgets,
+        arr.rew_loc,
+        arr.phi_loc,
+        arr.D,
+        a,
+        float(cfg.alpha),
+        PRUNING_MODES[cfg.pruning],
+        cfg.improve,
+        cfg.reoptimize,
+        cfg.reinsert,
+    )
+
+
+def rollout_tours(
+    arr: InstanceArrays, assign: np.ndarray, cfg: RolloutConfig
+) -> tuple[list[list[int]], np.ndarray, float]:
+    """Stages III-IV for one assignment ``(N,)``: ``(tours as node indices per agent, lengths (M,),
+    reward)``."""
+    a = _check_assign(arr, assign)
+    M, N = arr.M, arr.N
+    routes = np.empty((M, N + 2), dtype=np.int64)
+    ms = np.empty(M, dtype=np.int64)
+    lengths = np.empty(M)
+    reward = rollout_nb(
+        arr.dist,
+        arr.starts,
+        arr.ends,
+        arr.budgets,
+        arr.rew_loc,
+        arr.phi_loc,
+        arr.D,
+        a,
+        float(cfg.alpha),
+        PRUNING_MODES[cfg.pruning],
+        cfg.improve,
+        cfg.reoptimize,
+        cfg.reinsert,
+        routes,
+        ms,
+        lengths,
+    )
+    tours = [[int(v) - arr.D for v in routes[j, 1 : ms[j] - 1]] for j in range(M)]
+    return tours, lengths.copy(), float(reward)

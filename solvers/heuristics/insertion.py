@@ -1,0 +1,121 @@
+"""``insertion``: the cost-benefit insertion greedy.
+
+Repeatedly insert the (node, agent, position) with the highest reward per unit of added tour length that
+keeps the agent within its budget, re-optimise the changed tour with 2-opt + or-opt (after which more may
+fit), until nothing fits. Insertion costs live in an ``(M, N)`` matrix of which only the changed agent's
+row is recomputed after each step. Deterministic: ties go to the higher reward, the smaller added length,
+the lower node, the lower agent (see :func:`solvers.heuristics._local_search.select_insertion_nb`);
+``seed`` is unused.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mssbcr import Instance, InvalidParameterError, Outcome, Status
+
+from . import _local_search as ls
+
+RATIOS = {"reward_per_length": ls.RATIO_REWARD_PER_LENGTH, "reward": ls.RATIO_REWARD}
+
+#: Insertions done per compiled call between two checks of the time limit.
+STEPS_PER_CHECK = 64
+
+
+@dataclass(frozen=True)
+class InsertionParams:
+    """Parameters of ``insertion``.
+
+    - ``improve``: re-optimise the changed tour with 2-opt + or-opt after every insertion.
+    - ``ratio``: the greedy key, ``"reward_per_length"`` (reward / added length; a zero added length counts as
+      an infinite ratio) or ``"reward"`` (largest reward that fits).
+    """
+
+    improve: bool = True
+    ratio: str = "reward_per_length"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.improve, bool):
+            raise InvalidParameterError(f"improve must be True or False, got {self.improve!r}")
+        if self.ratio not in RATIOS:
+            raise InvalidParameterError(
+                f"ratio must be one of {', '.join(repr(r) for r in RATIOS)}, got {self.ratio!r}"
+            )
+
+    @classmethod
+    def from_kwargs(cls, **params: Any) -> InsertionParams:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(params) - known)
+        if unknown:
+            raise InvalidParameterError(
+                f"unknown parameter(s) for method 'insertion': {', '.join(unknown)}; "
+                f"known: {', '.join(sorted(known))}"
+            )
+        return cls(**params)
+
+
+def greedy_fill(
+    instance: Instance,
+    T: np.ndarray,
+    cnt: np.ndarray,
+    lens: np.ndarray,
+    visited: np.ndarray,
+    caps: np.ndarray,
+    *,
+    improve: bool = True,
+    ratio: str = "reward_per_length",
+    deadline: float | None = None,
+) -> int:
+    """Cost-benefit insertion into the given state (edited in place) until nothing fits or ``deadline``
+    (a ``time.perf_counter()`` value) passes. Returns the number of insertions."""
+    M = instance.num_agents
+    D = instance.num_depots
+    dist = instance.dist
+    starts = np.asarray(instance.starts, dtype=np.int64)
+    ends = np.asarray(instance.ends, dtype=np.int64)
+    rewards = np.asarray(instance.rewards, dtype=np.float64)
+    N = instance.num_nodes
+    pos = np.zeros((M, N), dtype=np.int64)
+    cost = np.full((M, N), np.inf)
+    rbuf = np.empty(N + 2, dtype=np.int64)
+    for j in range(M):
+        ls.recompute_row_nb(dist, starts, ends, T, cnt, j, D, visited, pos, cost)
+    total = 0
+    while True:
+        steps = ls.greedy_insert_nb(
+            dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, pos, cost, RATIOS[ratio], improve,
+            STEPS_PER_CHECK, rbuf,
+        )
+        total += int(steps)
+        if steps < STEPS_PER_CHECK or (deadline is not None and time.perf_counter() >= deadline):
+            return total
+
+
+def run(instance: Instance, *, time_limit: float | None, seed: int, **params: Any) -> Outcome:
+    """Backend of ``method="insertion"`` (see the module docstring)."""
+    t0 = time.perf_counter()
+    p = InsertionParams.from_kwargs(**params)
+    deadline = None if time_limit is None else t0 + time_limit
+    T, cnt, lens, visited = ls.empty_state(instance)
+    caps = ls.caps_for(instance)
+    steps = greedy_fill(
+        instance, T, cnt, lens, visited, caps, improve=p.improve, ratio=p.ratio, deadline=deadline
+    )
+    solution = ls.state_to_solution(T, cnt, instance.num_depots)
+    reward = float(np.asarray(instance.rewards)[visited].sum())
+    return Outcome(
+        solution=solution,
+        status=Status.FEASIBLE,
+        objective=reward,
+        stats={
+            "insertions": steps,
+            "length": float(lens.sum()),
+            "time_s": time.perf_counter() - t0,
+            "stopped_by_time": bool(deadline is not None and time.perf_counter() >= deadline),
+        },
+    )

@@ -1,0 +1,111 @@
+"""Shared plumbing of the integer reference solvers (OR-Tools, PyVRP).
+
+Both solvers want integer distances and prizes. The rounding is chosen so that a tour the integer model
+accepts is also within the float budget:
+
+- distances are rounded **up**: ``D[a, b] = ceil(d[a, b] * scale)``, so ``scale * L_float <= L_int``;
+- budgets are rounded **down**: ``B_j = floor(b_j * scale)``, so ``L_int <= B_j`` implies ``L_float <= b_j``.
+
+The float checker remains the judge: :func:`repair_tours` re-measures every route on the float matrix and,
+should a route still break its budget (it cannot by the argument above, barring float round-off), drops
+the node with the least reward per unit of length saved until it fits. A backend therefore never returns
+an infeasible solution.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from mssbcr import FEASIBILITY_TOL, Instance, InvalidParameterError
+
+#: Largest integer distance entry the scaled matrix aims for (headroom for int64 sums and penalties).
+TARGET_MAX_DIST = 1_000_000
+
+
+def make_params(cls: type, method: str, params: dict[str, Any]) -> Any:
+    """Build the frozen params dataclass ``cls`` from keywords; unknown keywords name themselves."""
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(params) - known)
+    if unknown:
+        raise InvalidParameterError(
+            f"{method} got unknown parameter(s) {', '.join(repr(u) for u in unknown)}; "
+            f"known: {', '.join(sorted(known))}"
+        )
+    return cls(**params)
+
+
+def distance_scale(dist: np.ndarray) -> float:
+    """A power of ten that maps the largest distance to at most :data:`TARGET_MAX_DIST`."""
+    top = float(dist.max()) if dist.size else 0.0
+    if top <= 0.0:
+        return 1.0
+    return 10.0 ** math.floor(math.log10(TARGET_MAX_DIST / top))
+
+
+def scaled_distances(dist: np.ndarray, scale: float) -> np.ndarray:
+    """``ceil(dist * scale)`` as int64 (rounded up: integer tours are never shorter than float ones)."""
+    out = np.ceil(dist * scale).astype(np.int64)
+    np.fill_diagonal(out, 0)
+    return out
+
+
+def scaled_budgets(budgets: np.ndarray, scale: float) -> np.ndarray:
+    """``floor(budget * scale)`` as int64 (rounded down)."""
+    return np.floor(np.asarray(budgets, dtype=np.float64) * scale).astype(np.int64)
+
+
+def scaled_prizes(rewards: np.ndarray, prize_scale: float) -> np.ndarray:
+    """``round(reward * prize_scale)`` as int64, at least 1 for a positive reward (so it is worth a visit)."""
+    r = np.asarray(rewards, dtype=np.float64)
+    out = np.rint(r * prize_scale).astype(np.int64)
+    out[(r > 0) & (out < 1)] = 1
+    return out
+
+
+def _length(dist: np.ndarray, s: int, e: int, locs: Sequence[int]) -> float:
+    if not locs:
+        return 0.0
+    a = np.asarray(locs, dtype=np.int64)
+    return float(dist[s, a[0]] + dist[a[:-1], a[1:]].sum() + dist[a[-1], e])
+
+
+def within_budget(length: float, budget: float) -> bool:
+    """The checker's test (:func:`mssbcr.evaluate`)."""
+    return length <= budget + FEASIBILITY_TOL * max(1.0, budget)
+
+
+def repair_tours(instance: Instance, tours: Sequence[Sequence[int]]) -> tuple[list[list[int]], int]:
+    """Make every tour (node indices) fit its float budget by dropping nodes; returns (tours, dropped).
+
+    The node dropped next is the one with the smallest ``reward / length saved`` (a zero saving sorts last);
+    removal keeps the order of the remaining nodes, so an integer-feasible tour stays as it was.
+    """
+    dist = instance.dist
+    D = instance.num_depots
+    rewards = instance.rewards
+    out: list[list[int]] = []
+    dropped = 0
+    for j, tour in enumerate(tours):
+        s, e, b = int(instance.starts[j]), int(instance.ends[j]), float(instance.budgets[j])
+        t = [int(i) for i in tour]
+        while t and not within_budget(_length(dist, s, e, [D + i for i in t]), b):
+            locs = [s] + [D + i for i in t] + [e]
+            best, best_key = 0, math.inf
+            for k in range(len(t)):
+                saving = (
+                    dist[locs[k], locs[k + 1]] + dist[locs[k + 1], locs[k + 2]] - dist[locs[k], locs[k + 2]]
+                )
+                if len(t) == 1:
+                    saving = _length(dist, s, e, [D + t[0]])
+                key = rewards[t[k]] / saving if saving > 0 else math.inf
+                if key < best_key:
+                    best, best_key = k, key
+            del t[best]
+            dropped += 1
+        out.append(t)
+    return out, dropped

@@ -1,0 +1,229 @@
+"""OR-Tools routing reference: a prize-collecting multi-depot VRP with one vehicle per agent.
+
+Model
+-----
+- One vehicle per agent, with its own start and end depot (``RoutingIndexManager(L, M, starts, ends)``).
+- Integer distances ``ceil(d * scale)`` registered once with ``RegisterTransitMatrix`` (a Python transit
+  callback is several times slower), used both as the arc cost and as a ``"distance"`` dimension whose
+  per-vehicle capacity is ``floor(budget * scale)`` (see :mod:`solvers.references._scaling`: rounding
+  distances up and budgets down makes every integer-feasible route float-feasible).
+- Every node is a disjunction with penalty ``round(reward * prize_weight * scale)``: dropping a node costs
+  its reward, expressed in length units ``prize_weight`` times larger than a unit of length, so that the
+  objective is essentially "maximise reward" with the route length as a tie-breaker.
+- On Euclidean instances (metric; rounding up keeps the triangle inequality), nodes that no agent can
+  reach and return from within its budget are left out of the model, and every node only allows the
+  vehicles that can reach it (the others are removed from its ``VehicleVar``). Depots that are no
+  vehicle's start or end are left out too (OR-Tools would treat them as nodes to visit).
+- Idle agents: OR-Tools still counts an unused vehicle's ``start -> end`` arc, which would make an agent
+  with ``start != end`` and ``d(start, end) > budget`` infeasible (and cost a real ``d(start, end)`` where
+  the problem counts 0). Each such agent therefore ends at its own *virtual end* location, a copy of its
+  end depot whose column is ``d(., end)`` except ``d(start, virtual end) = 0``: the empty route costs 0,
+  every non-empty route costs exactly its true length. Unused vehicles are returned as empty tours.
+- Search: ``first_solution`` strategy then guided local search until the time limit. The default first
+  solution is ``ALL_UNPERFORMED`` (every node dropped; GLS then inserts): measured on uniform ⟨5,50⟩ and
+  ⟨5,200⟩ with 2 s it ends 5-10% above ``PATH_CHEAPEST_ARC`` and 13-18% above the cheapest-insertion starts,
+  which commit to long routes that GLS struggles to undo under the budget dimension (one instance each,
+  so a hint rather than a study). ``time_limit=None`` means 1 s per 100 nodes (at least 1 s). The model
+  building time is subtracted from the time limit.
+
+The returned tours are re-measured on the float matrix and repaired (node dropping) should one still break
+its budget, so the solution is always feasible. OR-Tools' search has no random seed; ``seed`` is accepted
+for the common interface. With a ``solution_limit`` (instead of a time limit) a run is reproducible.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
+
+from ._scaling import (
+    distance_scale,
+    make_params,
+    repair_tours,
+    scaled_budgets,
+    scaled_distances,
+    scaled_prizes,
+)
+
+_FIRST_SOLUTION = (
+    "PATH_CHEAPEST_ARC",
+    "PARALLEL_CHEAPEST_INSERTION",
+    "LOCAL_CHEAPEST_INSERTION",
+    "SEQUENTIAL_CHEAPEST_INSERTION",
+    "BEST_INSERTION",
+    "SAVINGS",
+    "ALL_UNPERFORMED",
+    "AUTOMATIC",
+)
+_METAHEURISTICS = ("GUIDED_LOCAL_SEARCH", "SIMULATED_ANNEALING", "TABU_SEARCH", "GREEDY_DESCENT", "AUTOMATIC")
+
+#: OR-Tools' RoutingSearchStatus codes (routing_enums.proto), by number.
+STATUS_NAMES = {
+    0: "ROUTING_NOT_SOLVED",
+    1: "ROUTING_SUCCESS",
+    2: "ROUTING_PARTIAL_SUCCESS_LOCAL_OPTIMUM_NOT_REACHED",
+    3: "ROUTING_FAIL",
+    4: "ROUTING_FAIL_TIMEOUT",
+    5: "ROUTING_INVALID",
+    6: "ROUTING_INFEASIBLE",
+    7: "ROUTING_OPTIMAL",
+}
+
+#: Default search time when ``time_limit`` is None: seconds per node (1 s per 100 nodes), at least 1 s.
+SECONDS_PER_NODE = 0.01
+
+
+@dataclass(frozen=True)
+class OrtoolsParams:
+    """Parameters of the OR-Tools backend.
+
+    - ``prize_weight``: length units one unit of reward is worth in the objective (> 0). Large values make
+      the objective pure reward; the default 100 keeps the length as a tie-breaker.
+    - ``first_solution``: an OR-Tools ``FirstSolutionStrategy`` name.
+    - ``metaheuristic``: an OR-Tools ``LocalSearchMetaheuristic`` name.
+    - ``solution_limit``: stop after this many solutions (``None``: no limit); makes a run reproducible.
+    """
+
+    prize_weight: float = 100.0
+    first_solution: str = "ALL_UNPERFORMED"
+    metaheuristic: str = "GUIDED_LOCAL_SEARCH"
+    solution_limit: int | None = None
+
+    def __post_init__(self) -> None:
+        pw = self.prize_weight
+        if isinstance(pw, bool) or not isinstance(pw, int | float) or not (math.isfinite(pw) and pw > 0):
+            raise InvalidParameterError(f"prize_weight must be a finite number > 0, got {pw!r}")
+        if self.first_solution not in _FIRST_SOLUTION:
+            raise InvalidParameterError(
+                f"first_solution must be one of {', '.join(_FIRST_SOLUTION)}, got {self.first_solution!r}"
+            )
+        if self.metaheuristic not in _METAHEURISTICS:
+            raise InvalidParameterError(
+                f"metaheuristic must be one of {', '.join(_METAHEURISTICS)}, got {self.metaheuristic!r}"
+            )
+        sl = self.solution_limit
+        if sl is not None and (isinstance(sl, bool) or not isinstance(sl, int) or sl < 1):
+            raise InvalidParameterError(f"solution_limit must be None or an integer >= 1, got {sl!r}")
+
+
+def run(instance: Instance, *, time_limit: float | None, seed: int, **params: Any) -> Outcome:
+    """Solve ``instance`` with OR-Tools routing (see the module docstring)."""
+    t0 = time.perf_counter()
+    p = make_params(OrtoolsParams, "ortools", params)
+    from ortools.constraint_solver import pywrapcp, routing_enums_pb2
+
+    M, N, D = instance.num_agents, instance.num_nodes, instance.num_depots
+    dist = instance.dist
+    scale = distance_scale(dist)
+    idist = scaled_distances(dist, scale)
+    budgets = scaled_budgets(instance.budgets, scale)
+    starts = [int(s) for s in instance.starts]
+    ends = [int(e) for e in instance.ends]
+
+    # nodes some agent can reach and return from within its (integer) budget; allowed vehicles per node
+    node_locs = D + np.arange(N)
+    trip = idist[np.asarray(starts)][:, node_locs] + idist[node_locs][:, np.asarray(ends)].T  # (M, N)
+    allowed = trip <= budgets[:, None]
+    if instance.distances is not None:
+        # an explicit matrix need not obey the triangle inequality: a detour can be shorter than the direct
+        # arc, so the out-and-back test proves nothing there
+        allowed[:] = True
+    kept = np.flatnonzero(allowed.any(axis=0))
+
+    # model locations: the depots some vehicle starts or ends at, the kept nodes, then one virtual end per
+    # agent with start != end. A location that is no vehicle's depot would be a node OR-Tools must visit,
+    # so unused depots (and the real end depots replaced by virtual ones) are left out.
+    virt = [j for j in range(M) if starts[j] != ends[j]]
+    used = sorted(set(starts) | {ends[j] for j in range(M) if starts[j] == ends[j]})
+    where = {dep: k for k, dep in enumerate(used)}
+    base = np.concatenate([np.asarray(used, dtype=np.int64), D + kept])
+    U, K = len(used), base.size
+    L = K + len(virt)
+    mat = np.zeros((L, L), dtype=np.int64)
+    mat[:K, :K] = idist[np.ix_(base, base)]
+    model_start = [where[s] for s in starts]
+    model_end = [where[e] if starts[j] == e else -1 for j, e in enumerate(ends)]
+    for k, j in enumerate(virt):
+        col = K + k
+        mat[:K, col] = idist[base, ends[j]]
+        mat[model_start[j], col] = 0
+        model_end[j] = col
+
+    prizes = scaled_prizes(instance.rewards, p.prize_weight * scale)
+    manager = pywrapcp.RoutingIndexManager(L, M, model_start, model_end)
+    routing = pywrapcp.RoutingModel(manager)
+    transit = routing.RegisterTransitMatrix(mat.tolist())
+    routing.SetArcCostEvaluatorOfAllVehicles(transit)
+    routing.AddDimensionWithVehicleCapacity(transit, 0, [int(b) for b in budgets], True, "distance")
+    node_index = []
+    for k, i in enumerate(kept):
+        idx = manager.NodeToIndex(U + k)
+        node_index.append(idx)
+        routing.AddDisjunction([idx], int(prizes[i]))
+        forbidden = np.flatnonzero(~allowed[:, i])
+        if forbidden.size:
+            # SetAllowedVehiclesForIndex's absl::Span argument is not wrapped in the Python API (9.15)
+            routing.VehicleVar(idx).RemoveValues([int(v) for v in forbidden])
+
+    total_prize = int(prizes[kept].sum())
+    incumbents: list[tuple[float, float]] = []
+    best_cost = [math.inf]
+    rewards = instance.rewards
+
+    def on_solution() -> None:
+        cost = routing.CostVar().Value()
+        if cost < best_cost[0]:
+            best_cost[0] = cost
+            got = sum(
+                float(rewards[kept[k]])
+                for k, idx in enumerate(node_index)
+                if routing.NextVar(idx).Value() != idx
+            )
+            incumbents.append((time.perf_counter() - t0, got))
+
+    routing.AddAtSolutionCallback(on_solution)
+
+    search = pywrapcp.DefaultRoutingSearchParameters()
+    search.first_solution_strategy = getattr(routing_enums_pb2.FirstSolutionStrategy, p.first_solution)
+    search.local_search_metaheuristic = getattr(routing_enums_pb2.LocalSearchMetaheuristic, p.metaheuristic)
+    budget_s = max(1.0, SECONDS_PER_NODE * N) if time_limit is None else float(time_limit)
+    build_s = time.perf_counter() - t0
+    search_s = max(budget_s - build_s - 0.02, 0.01)
+    search.time_limit.FromMilliseconds(max(1, int(search_s * 1000)))
+    if p.solution_limit is not None:
+        search.solution_limit = p.solution_limit
+
+    assignment = routing.SolveWithParameters(search)
+    status_name = STATUS_NAMES.get(int(routing.status()), f"UNKNOWN_{int(routing.status())}")
+
+    tours: list[list[int]] = [[] for _ in range(M)]
+    if assignment is not None:
+        for v in range(M):
+            idx = routing.Start(v)
+            idx = assignment.Value(routing.NextVar(idx))
+            while not routing.IsEnd(idx):
+                tours[v].append(int(kept[manager.IndexToNode(idx) - U]))
+                idx = assignment.Value(routing.NextVar(idx))
+    tours, dropped = repair_tours(instance, tours)
+    solution = Solution(tours)
+    ev = evaluate(instance, solution)
+    stats = {
+        "ortools_status": status_name,
+        "solutions": len(incumbents),
+        "objective": None if assignment is None else int(assignment.ObjectiveValue()),
+        "total_prize": total_prize,
+        "scale": scale,
+        "model_nodes": int(kept.size),
+        "build_s": round(build_s, 6),
+        "search_s": round(search_s, 6),
+        "repair_dropped": dropped,
+    }
+    return Outcome(
+        solution=solution, status=Status.FEASIBLE, objective=ev.reward, incumbents=incumbents, stats=stats
+    )

@@ -1,0 +1,168 @@
+"""PyVRP reference (optional extra ``references``): a prize-collecting VRP solved by PyVRP's iterated
+local search.
+
+Model (built directly as a ``pyvrp.ProblemData``, no per-edge Python loop)
+-----
+- Locations: the depots, then the nodes; on Euclidean instances (metric) only the nodes some agent can
+  reach and return from within its budget (the others cannot be visited).
+- One vehicle type per agent (``num_available=1``) with its own ``start_depot``/``end_depot`` and
+  ``max_distance = floor(budget * scale)``; distances ``ceil(d * scale)`` (see
+  :mod:`solvers.references._scaling`: every integer-feasible route is float-feasible). PyVRP leaves unused
+  vehicles out of the solution, which is exactly the problem's idle agent (length 0, even when
+  ``start != end``).
+- Every node is an optional client (``required=False``) with ``prize = round(reward * prize_weight * scale)``:
+  PyVRP minimises distance + uncollected prizes, so one unit of reward is worth ``prize_weight`` units of
+  length and the route length is only a tie-breaker.
+- PyVRP enforces ``max_distance`` through a penalty that it adapts between ``min_penalty`` and
+  ``max_penalty``. With prizes that dominate distances the default bound (1e5 per unit of excess) may be
+  too weak to make over-long routes unattractive, so ``max_penalty`` is raised to ``penalty_factor`` times
+  the largest prize (per unit of excess distance).
+- PyVRP's best solution is the best *feasible* one it met (its cost of an infeasible solution is infinite),
+  except that it starts from its initial solution, which may be infeasible: in that case (and as a guard in
+  general) the routes are re-measured on the float matrix and repaired by dropping nodes, so the returned
+  solution is always feasible.
+
+``time_limit`` covers the whole call (``None``: 1 s per 100 nodes, at least 1 s); ``max_iterations`` stops
+earlier and makes runs reproducible. ``seed`` seeds PyVRP's random number generator.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
+
+from ._scaling import (
+    distance_scale,
+    make_params,
+    repair_tours,
+    scaled_budgets,
+    scaled_distances,
+    scaled_prizes,
+)
+
+#: Default search time when ``time_limit`` is None: seconds per node (1 s per 100 nodes), at least 1 s.
+SECONDS_PER_NODE = 0.01
+
+
+@dataclass(frozen=True)
+class PyvrpParams:
+    """Parameters of the PyVRP backend.
+
+    - ``prize_weight``: length units one unit of reward is worth (> 0).
+    - ``penalty_factor``: ``max_penalty = penalty_factor * max prize`` per unit of excess distance (> 0),
+      never below PyVRP's default 1e5.
+    - ``max_iterations``: stop after this many iterations as well (``None``: time only).
+    """
+
+    prize_weight: float = 100.0
+    penalty_factor: float = 10.0
+    max_iterations: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("prize_weight", "penalty_factor"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
+                raise InvalidParameterError(f"{name} must be a finite number > 0, got {v!r}")
+        it = self.max_iterations
+        if it is not None and (isinstance(it, bool) or not isinstance(it, int) or it < 1):
+            raise InvalidParameterError(f"max_iterations must be None or an integer >= 1, got {it!r}")
+
+
+def run(instance: Instance, *, time_limit: float | None, seed: int, **params: Any) -> Outcome:
+    """Solve ``instance`` with PyVRP (see the module docstring)."""
+    t0 = time.perf_counter()
+    p = make_params(PyvrpParams, "pyvrp", params)
+    import pyvrp
+    from pyvrp.stop import MaxIterations, MaxRuntime, MultipleCriteria
+
+    M, N, D = instance.num_agents, instance.num_nodes, instance.num_depots
+    dist = instance.dist
+    scale = distance_scale(dist)
+    idist = scaled_distances(dist, scale)
+    budgets = scaled_budgets(instance.budgets, scale)
+    starts = np.asarray(instance.starts, dtype=np.int64)
+    ends = np.asarray(instance.ends, dtype=np.int64)
+    node_locs = D + np.arange(N)
+    trip = idist[starts][:, node_locs] + idist[node_locs][:, ends].T  # (M, N)
+    reach = trip <= budgets[:, None]
+    if instance.distances is not None:
+        reach[:] = True  # an explicit matrix need not be metric: the out-and-back test proves nothing there
+    kept = np.flatnonzero(reach.any(axis=0))
+
+    budget_s = max(1.0, SECONDS_PER_NODE * N) if time_limit is None else float(time_limit)
+    if kept.size == 0:
+        sol = Solution.empty(M)
+        return Outcome(
+            solution=sol,
+            status=Status.FEASIBLE,
+            objective=0.0,
+            stats={"pyvrp_status": "no reachable node", "iterations": 0, "model_nodes": 0},
+        )
+
+    base = np.concatenate([np.arange(D), D + kept])
+    mat = np.ascontiguousarray(idist[np.ix_(base, base)])
+    prizes = scaled_prizes(instance.rewards[kept], p.prize_weight * scale)
+    coords = instance.coords[base]
+    locations = [pyvrp.Location(x=float(x), y=float(y)) for x, y in coords]
+    depots = [pyvrp.Depot(location=k) for k in range(D)]
+    clients = [pyvrp.Client(location=D + k, prize=int(prizes[k]), required=False) for k in range(kept.size)]
+    vehicles = [
+        pyvrp.VehicleType(
+            num_available=1,
+            start_depot=int(starts[j]),
+            end_depot=int(ends[j]),
+            max_distance=int(budgets[j]),
+            unit_distance_cost=1,
+            name=f"agent{j}",
+        )
+        for j in range(M)
+    ]
+    data = pyvrp.ProblemData(locations, clients, depots, vehicles, [mat], [np.zeros_like(mat)])
+
+    rewards = instance.rewards
+    incumbents: list[tuple[float, float]] = []
+
+    def reward_of(sol: Any) -> float:
+        return float(sum(rewards[kept[a.idx]] for r in sol.routes() for a in r if a.is_client()))
+
+    class _Track(pyvrp.IteratedLocalSearchCallbacks):
+        def on_best(self, best: Any) -> None:
+            if best.is_feasible():
+                incumbents.append((time.perf_counter() - t0, reward_of(best)))
+
+    max_pen = max(1e5, p.penalty_factor * float(prizes.max(initial=1)))
+    solve_params = pyvrp.SolveParams(
+        ils=pyvrp.IteratedLocalSearchParams(callbacks=_Track()),
+        penalty=pyvrp.PenaltyParams(max_penalty=max_pen),
+    )
+    remaining = max(budget_s - (time.perf_counter() - t0) - 0.02, 0.01)
+    stop = MaxRuntime(remaining)
+    if p.max_iterations is not None:
+        stop = MultipleCriteria([stop, MaxIterations(p.max_iterations)])
+    result = pyvrp.solve(data, stop=stop, seed=seed, collect_stats=False, display=False, params=solve_params)
+
+    best = result.best
+    tours: list[list[int]] = [[] for _ in range(M)]
+    for route in best.routes():
+        tours[route.vehicle_type()] = [int(kept[a.idx]) for a in route if a.is_client()]
+    tours, dropped = repair_tours(instance, tours)
+    solution = Solution(tours)
+    ev = evaluate(instance, solution)
+    stats = {
+        "pyvrp_status": "feasible" if best.is_feasible() else "infeasible best (repaired)",
+        "iterations": int(result.num_iterations),
+        "pyvrp_cost": None if not best.is_feasible() else float(result.cost()),
+        "scale": scale,
+        "max_penalty": max_pen,
+        "model_nodes": int(kept.size),
+        "repair_dropped": dropped,
+    }
+    return Outcome(
+        solution=solution, status=Status.FEASIBLE, objective=ev.reward, incumbents=incumbents, stats=stats
+    )

@@ -1,0 +1,120 @@
+"""``method="grip"`` through mssbcr.solve (so the checker verifies every solution): feasibility, determinism,
+options, ablation stages, errors."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import mssbcr
+from mssbcr.generators import uniform
+from solvers.grip import checkpoint as ckpt
+
+INSTANCES = [(2, 6, 0), (3, 12, 1), (5, 30, 2), (1, 4, 3)]
+
+
+def quiet_instance(**kwargs) -> mssbcr.Instance:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mssbcr.InstanceWarning)
+        return mssbcr.Instance(**kwargs)
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        {},
+        {"samples": 8},
+        {"augment": True},
+        {"reoptimize": True},
+        {"pruning": "printed"},
+        {"stages": "s1s2s3"},
+        {"stages": "s3s4"},
+        {"stages": "s3"},
+        {"stages": "s3s4", "base_assignment": "nearest"},
+        {"samples": 4, "augment": True, "refine": True},
+    ],
+    ids=lambda p: ",".join(f"{k}={v}" for k, v in p.items()) or "faithful",
+)
+def test_feasible_and_deterministic(tiny_checkpoint, params):
+    for M, N, seed in INSTANCES:
+        inst = uniform(M, N, seed=seed)
+        a = mssbcr.solve(inst, "grip", seed=1, checkpoint=tiny_checkpoint, **params)
+        b = mssbcr.solve(inst, "grip", seed=1, checkpoint=tiny_checkpoint, **params)
+        assert a.evaluation.feasible  # solve() has already refused anything infeasible
+        assert a.solution == b.solution
+
+
+def test_more_candidates_never_lower_the_reward(tiny_checkpoint):
+    for M, N, seed in INSTANCES:
+        inst = uniform(M, N, seed=seed)
+        base = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint).evaluation.reward
+        more = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint, samples=16, augment=True)
+        assert more.evaluation.reward >= base - 1e-12
+        assert more.stats["candidates"] == 8 + 16
+
+
+def test_reinsertion_stage_never_lowers_the_reward(tiny_checkpoint):
+    inst = uniform(4, 40, seed=5)
+    full = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint).evaluation.reward
+    s123 = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint, stages="s1s2s3").evaluation.reward
+    assert full >= s123 - 1e-12
+
+
+def test_explicit_asymmetric_distances_and_big_coordinates(tiny_checkpoint):
+    rng = np.random.default_rng(0)
+    d = rng.uniform(10, 200, size=(9, 9))
+    np.fill_diagonal(d, 0.0)
+    inst = quiet_instance(
+        depots=rng.random((2, 2)) * 1000, nodes=rng.random((7, 2)) * 1000, rewards=rng.random(7) * 30,
+        budgets=[300.0, 500.0], distances=d,
+    )
+    res = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint, augment=True, samples=4)
+    assert res.evaluation.feasible
+
+
+def test_instance_without_nodes(tiny_checkpoint):
+    inst = quiet_instance(depots=np.zeros((1, 2)), nodes=np.zeros((0, 2)), rewards=[], budgets=[1.0])
+    res = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint)
+    assert res.solution.tours == ((),)
+
+
+def test_weights_load_once_per_process(tiny_checkpoint):
+    ckpt.clear_cache()
+    m1 = ckpt.load_policy(tiny_checkpoint)
+    m2 = ckpt.load_policy(tiny_checkpoint)
+    assert m1 is m2 and not m1.training
+
+
+@pytest.mark.parametrize(
+    "params, message",
+    [
+        ({"stages": "s4"}, "stages must be one of 'full', 's1s2s3', 's3s4', 's3', got 's4'"),
+        ({"samples": -1}, "samples must be an integer >= 0, got -1"),
+        ({"pruning": "x"}, "pruning must be one of 'intended', 'printed', got 'x'"),
+        ({"temperature": 2}, "unknown parameter(s) for method 'grip': temperature"),
+        ({"checkpoint": "/nonexistent/grip.pt"}, "checkpoint must be an existing file, got '/nonexistent/grip.pt'"),
+    ],
+)
+def test_parameter_errors_name_the_parameter(params, message):
+    with pytest.raises(mssbcr.InvalidParameterError) as err:
+        mssbcr.solve(uniform(2, 5, seed=0), "grip", **params)
+    assert message in str(err.value)
+
+
+def test_not_a_checkpoint_is_a_format_error(tmp_path):
+    import torch
+
+    bad = tmp_path / "bad.pt"
+    torch.save({"weights": torch.zeros(2)}, bad)
+    with pytest.raises(mssbcr.FormatError, match="must have format 'mssbcr-grip/1'"):
+        mssbcr.solve(uniform(2, 5, seed=0), "grip", checkpoint=str(bad))
+
+
+@pytest.mark.skipif(not ckpt.SHIPPED.is_file(), reason="no shipped weights in this checkout")
+def test_shipped_weights_solve_out_of_the_box():
+    inst = uniform(5, 50, seed=0)
+    a = mssbcr.solve(inst, "grip")
+    b = mssbcr.solve(inst, "grip")
+    assert a.evaluation.feasible and a.solution == b.solution and a.evaluation.reward > 0

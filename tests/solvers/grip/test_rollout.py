@@ -1,0 +1,126 @@
+"""Stages III-IV: pruning (both scores), reinsertion, feasibility, against recomputed lengths."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import mssbcr
+from mssbcr.exceptions import InvalidParameterError
+from mssbcr.generators import uniform
+from solvers.grip.rollout import InstanceArrays, RolloutConfig, rollout_rewards, rollout_tours
+
+
+def quiet_instance(**kwargs) -> mssbcr.Instance:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mssbcr.InstanceWarning)
+        return mssbcr.Instance(**kwargs)
+
+
+def test_intended_pruning_removes_far_cheap_node(line_two_nodes):
+    arr = InstanceArrays.of(line_two_nodes)
+    tours, lengths, reward = rollout_tours(arr, np.array([0, 0]), RolloutConfig(reinsert=False))
+    assert tours == [[0]] and reward == pytest.approx(1.0) and lengths[0] == pytest.approx(0.2)
+
+
+def test_printed_pruning_removes_the_high_reward_node(line_two_nodes):
+    arr = InstanceArrays.of(line_two_nodes)
+    cfg = RolloutConfig(pruning="printed", reinsert=False)
+    tours, _lengths, reward = rollout_tours(arr, np.array([0, 0]), cfg)
+    # printed score: node 0: 0.7*(1-0.2/2)+0.3*1/1.2 = 0.88; node 1: 0.7*(1-1.8/2)+0.3*0.2/1.2 = 0.12
+    # -> node 0 (reward 1) goes; the rest (node 1 alone, length 2) is still over budget and goes too
+    assert tours == [[]] and reward == 0.0
+    # reinsertion then recovers node 0 (gamma = 1 / 0.2)
+    tours, _, reward = rollout_tours(arr, np.array([0, 0]), RolloutConfig(pruning="printed"))
+    assert tours == [[0]] and reward == pytest.approx(1.0)
+
+
+def test_reinsertion_takes_the_best_ratio_that_fits():
+    # agent budget 2.1 from the origin; unassigned nodes: A at (0.5, 0) reward 0.5 (ratio 0.5/1.0),
+    # B at (0, 0.1) reward 0.1 (ratio 0.1/0.2). A goes first; then B costs
+    # d(O,B)+d(B,A)-d(O,A) = 0.1 + 0.5099 - 0.5 = 0.1099 (ratio 0.91) and fits (1.0 + 0.11 <= 2.1).
+    inst = quiet_instance(
+        depots=np.array([[0.0, 0.0]]),
+        nodes=np.array([[0.5, 0.0], [0.0, 0.1]]),
+        rewards=np.array([0.5, 0.1]),
+        budgets=np.array([1.05]),
+    )
+    arr = InstanceArrays.of(inst)
+    tours, _lengths, reward = rollout_tours(arr, np.array([-1, -1]), RolloutConfig())
+    # budget 1.05: A (length 1.0) first, then B needs 0.1099 more: does not fit
+    assert tours == [[0]] and reward == pytest.approx(0.5)
+    tours, _, reward = rollout_tours(arr, np.array([-1, -1]), RolloutConfig(reinsert=False))
+    assert tours == [[]] and reward == 0.0
+
+
+@pytest.mark.parametrize("pruning", ["intended", "printed"])
+@pytest.mark.parametrize("reoptimize", [False, True])
+def test_every_rollout_is_feasible_and_matches_the_checker(pruning, reoptimize):
+    rng = np.random.default_rng(0)
+    cfg = RolloutConfig(pruning=pruning, reoptimize=reoptimize)
+    for seed, (M, N) in enumerate([(2, 6), (3, 15), (5, 40), (1, 9)]):
+        inst = uniform(M, N, seed=seed)
+        arr = InstanceArrays.of(inst)
+        assigns = rng.integers(-1, M, size=(6, N))
+        scores = rollout_rewards(arr, assigns, cfg)
+        for a, s in zip(assigns, scores, strict=True):
+            tours, lengths, reward = rollout_tours(arr, a, cfg)
+            ev = mssbcr.evaluate(inst, tours)
+            assert ev.feasible
+            assert ev.reward == pytest.approx(reward) == pytest.approx(s)
+            np.testing.assert_allclose(ev.lengths, lengths, atol=1e-9)
+
+
+def test_reinsertion_never_lowers_the_reward():
+    rng = np.random.default_rng(1)
+    inst = uniform(4, 30, seed=2)
+    arr = InstanceArrays.of(inst)
+    assigns = rng.integers(0, 4, size=(10, 30))
+    with_iv = rollout_rewards(arr, assigns, RolloutConfig())
+    without = rollout_rewards(arr, assigns, RolloutConfig(reinsert=False))
+    assert (with_iv >= without - 1e-12).all() and (with_iv > without).any()
+
+
+def test_asymmetric_matrix_and_open_tours():
+    rng = np.random.default_rng(3)
+    L = 2 + 6
+    d = rng.uniform(0.1, 1.0, size=(L, L))
+    np.fill_diagonal(d, 0.0)
+    inst = quiet_instance(
+        depots=np.zeros((2, 2)),
+        nodes=rng.random((6, 2)),
+        rewards=rng.random(6),
+        budgets=np.array([1.5, 2.0]),
+        starts=[0, 1],
+        ends=[1, 0],
+        distances=d,
+    )
+    arr = InstanceArrays.of(inst)
+    for a in rng.integers(-1, 2, size=(8, 6)):
+        tours, _lengths, reward = rollout_tours(arr, a, RolloutConfig())
+        ev = mssbcr.evaluate(inst, tours)
+        assert ev.feasible and ev.reward == pytest.approx(reward)
+
+
+def test_bad_assignment_is_an_error():
+    arr = InstanceArrays.of(uniform(2, 4, seed=0))
+    with pytest.raises(InvalidParameterError, match="one entry per node"):
+        rollout_tours(arr, np.array([0, 1]), RolloutConfig())
+    with pytest.raises(InvalidParameterError, match=r"agent indices in \[-1, 1\]"):
+        rollout_tours(arr, np.array([0, 1, 2, 0]), RolloutConfig())
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"alpha": 1.5}, "alpha must be a number in [0, 1], got 1.5"),
+        ({"pruning": "best"}, "pruning must be one of 'intended', 'printed', got 'best'"),
+        ({"reinsert": 1}, "reinsert must be a bool, got 1"),
+    ],
+)
+def test_config_errors_name_the_field(kwargs, message):
+    with pytest.raises(InvalidParameterError) as err:
+        RolloutConfig(**kwargs)
+    assert str(err.value) == message

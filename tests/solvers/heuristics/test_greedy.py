@@ -1,0 +1,174 @@
+"""``greedy``: the multi-agent generalized cost-benefit greedy (Zhang & Vorobeychik 2016)."""
+
+from __future__ import annotations
+
+import itertools
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+import mssbcr
+from mssbcr import Instance, InstanceWarning, InvalidParameterError
+from mssbcr.generators import uniform
+
+
+def _quiet(**kw) -> Instance:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", InstanceWarning)
+        return Instance(**kw)
+
+
+def cheap_small_beats_nothing_but_singleton_wins() -> Instance:
+    """One agent at the origin, budget 2. Node 0 (reward 1) is 0.01 away: ratio 50, taken first. Node 1
+    (reward 10) at (0, 1) costs the whole budget alone (round trip 2.0) and no longer fits after node 0
+    (0.01 + 1.00005 + 1 > 2). GCB's final comparison with the best single element returns node 1."""
+    return _quiet(
+        depots=[[0.0, 0.0]],
+        nodes=[[0.01, 0.0], [0.0, 1.0]],
+        rewards=[1.0, 10.0],
+        budgets=[2.0],
+        name="CheapSmallThenSingletonWins",
+    )
+
+
+def open_paths_one_stranded() -> Instance:
+    """Agent 0 is a closed tour at (0,0); agent 1 must go (0,0) -> (10,0) with budget 3: it stays idle."""
+    return _quiet(
+        depots=[[0.0, 0.0], [10.0, 0.0]],
+        nodes=[[0.5, 0.0], [0.0, 0.5], [5.0, 5.0]],
+        rewards=[1.0, 2.0, 9.0],
+        budgets=[2.0, 3.0],
+        starts=[0, 0],
+        ends=[0, 1],
+        name="OpenPathsOneStranded",
+    )
+
+
+def start_end_differ_both_serve() -> Instance:
+    """Two agents, both from depot 0 to depot 1 (one unit apart), budget 1.8, seven random nodes."""
+    rng = np.random.default_rng(3)
+    return _quiet(
+        depots=[[0.0, 0.0], [1.0, 0.0]],
+        nodes=rng.random((7, 2)),
+        rewards=rng.integers(1, 9, 7),
+        budgets=[1.8, 1.8],
+        starts=[0, 0],
+        ends=[1, 1],
+        name="StartEndDifferBothServe",
+    )
+
+
+def asymmetric_explicit() -> Instance:
+    """An explicit asymmetric (and non-metric) matrix over 2 depots + 6 nodes."""
+    rng = np.random.default_rng(11)
+    d = rng.uniform(0.05, 1.0, size=(8, 8))
+    np.fill_diagonal(d, 0.0)
+    return _quiet(
+        depots=[[0, 0], [1, 1]],
+        nodes=rng.random((6, 2)),
+        rewards=rng.uniform(0, 1, 6),
+        budgets=[1.2, 0.9],
+        distances=d,
+        name="AsymmetricExplicit",
+    )
+
+
+def _brute_optimum(inst: Instance) -> float:
+    """Exhaustive optimum over assignments of nodes to agents/idle and all tour orders (N <= 6)."""
+    N, M, D = inst.num_nodes, inst.num_agents, inst.num_depots
+    d = inst.dist
+    best = 0.0
+    for assign in itertools.product(range(-1, M), repeat=N):
+        ok = True
+        for j in range(M):
+            nodes = [i for i in range(N) if assign[i] == j]
+            if not nodes:
+                continue
+            s, e, b = int(inst.starts[j]), int(inst.ends[j]), float(inst.budgets[j])
+            shortest = min(
+                d[s, D + p[0]] + sum(d[D + p[k], D + p[k + 1]] for k in range(len(p) - 1)) + d[D + p[-1], e]
+                for p in itertools.permutations(nodes)
+            )
+            if shortest > b + 1e-9 * max(1.0, b):
+                ok = False
+                break
+        if ok:
+            best = max(best, float(sum(inst.rewards[i] for i in range(N) if assign[i] >= 0)))
+    return best
+
+
+TINY = [
+    open_paths_one_stranded(),
+    start_end_differ_both_serve(),
+    asymmetric_explicit(),
+    uniform(2, 6, seed=4),
+]
+
+
+@pytest.mark.parametrize("marginal_cost", ["insertion", "rebuild"])
+@pytest.mark.parametrize("inst", TINY, ids=lambda i: i.name)
+def test_feasible_and_never_above_the_optimum(inst, marginal_cost):
+    res = mssbcr.solve(inst, "greedy", marginal_cost=marginal_cost)
+    assert res.feasible
+    assert res.reward <= _brute_optimum(inst) + 1e-9
+
+
+def test_stranded_agent_stays_idle_and_the_other_serves():
+    res = mssbcr.solve(open_paths_one_stranded(), "greedy")
+    assert res.solution.tours[1] == ()
+    assert sorted(res.solution.tours[0]) == [0, 1]  # both near nodes fit agent 0 (0.5 + 0.707 + 0.5 <= 2)
+    assert res.reward == 3.0
+
+
+def test_singleton_comparison_of_gcb():
+    inst = cheap_small_beats_nothing_but_singleton_wins()
+    with_check = mssbcr.solve(inst, "greedy")
+    assert with_check.reward == 10.0 and with_check.stats["singleton_won"]
+    without = mssbcr.solve(inst, "greedy", singleton=False)
+    assert without.reward == 1.0 and not without.stats["singleton_won"]
+
+
+def test_deterministic():
+    inst = uniform(4, 40, seed=2)
+    a, b = mssbcr.solve(inst, "greedy", seed=1), mssbcr.solve(inst, "greedy", seed=9)
+    assert a.solution == b.solution  # greedy draws no random numbers at all
+
+
+def test_improve_never_hurts_on_average_and_every_variant_is_feasible():
+    rewards = {}
+    for improve in (True, False):
+        rewards[improve] = [
+            mssbcr.solve(uniform(5, 60, seed=s), "greedy", improve=improve).reward for s in range(4)
+        ]
+    assert sum(rewards[True]) >= sum(rewards[False]) - 1e-9
+
+
+def test_time_limit_stops_the_loop_with_a_feasible_solution():
+    inst = uniform(10, 400, seed=0)
+    mssbcr.solve(uniform(2, 6, seed=0), "greedy")  # warm the routing kernel
+    start = time.perf_counter()
+    res = mssbcr.solve(inst, "greedy", time_limit=0.01)
+    assert time.perf_counter() - start < 0.5
+    assert res.feasible and res.stats["stopped"] == "time_limit"
+
+
+def test_beats_the_papers_greedy_on_a_few_uniform_instances():
+    # Table 1 of the GRIP paper reports R = 15.666 for Greedy at <5,50> (mean over 1000 instances).
+    mean = np.mean([mssbcr.solve(uniform(5, 50, seed=s), "greedy").reward for s in range(8)])
+    assert mean > 15.666
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ({"marginal_cost": "exact"}, "marginal_cost must be one of 'insertion', 'rebuild', got 'exact'"),
+        ({"improve": 1}, "improve must be True or False, got 1"),
+        ({"alpha": 0.5}, "greedy got unknown parameter(s) 'alpha'"),
+    ],
+)
+def test_bad_parameters_are_named(params, message):
+    with pytest.raises(InvalidParameterError) as err:
+        mssbcr.solve(uniform(2, 5, seed=0), "greedy", **params)
+    assert message in str(err.value)

@@ -1,0 +1,153 @@
+"""``pyvrp``: PyVRP's iterated local search on the prize-collecting model (optional extra 'references')."""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+import mssbcr
+from mssbcr import Instance, InstanceWarning, InvalidParameterError
+from mssbcr.generators import uniform
+
+pytest.importorskip("pyvrp", reason="pyvrp is the 'references' extra: pip install 'mssbcr[references]'")
+
+
+def _quiet(**kw) -> Instance:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", InstanceWarning)
+        return Instance(**kw)
+
+
+def open_paths_one_stranded() -> Instance:
+    """Agent 1 must go (0,0) -> (10,0) with budget 3: it can only stay idle. Agent 0 serves the near nodes."""
+    return _quiet(
+        depots=[[0.0, 0.0], [10.0, 0.0]],
+        nodes=[[0.5, 0.0], [0.0, 0.5], [5.0, 5.0]],
+        rewards=[1.0, 2.0, 9.0],
+        budgets=[2.0, 3.0],
+        starts=[0, 0],
+        ends=[0, 1],
+        name="OpenPathsOneStranded",
+    )
+
+
+def start_end_differ_both_serve() -> Instance:
+    """Two agents, both from depot 0 to depot 1 (one unit apart), budget 1.8, seven random nodes."""
+    rng = np.random.default_rng(3)
+    return _quiet(
+        depots=[[0.0, 0.0], [1.0, 0.0]],
+        nodes=rng.random((7, 2)),
+        rewards=rng.integers(1, 9, 7),
+        budgets=[1.8, 1.8],
+        starts=[0, 0],
+        ends=[1, 1],
+        name="StartEndDifferBothServe",
+    )
+
+
+def agent_reaches_nothing() -> Instance:
+    """Agent 1 has budget 0: it must stay idle."""
+    return _quiet(
+        depots=[[0.0, 0.0], [0.9, 0.9]],
+        nodes=[[0.1, 0.1], [0.2, 0.3], [0.4, 0.1], [0.3, 0.3], [0.5, 0.5]],
+        rewards=[1.0, 2.0, 3.0, 1.5, 0.5],
+        budgets=[1.2, 0.0],
+        name="AgentReachesNothing",
+    )
+
+
+def asymmetric_explicit() -> Instance:
+    """An explicit asymmetric (and non-metric) matrix over 2 depots + 6 nodes."""
+    rng = np.random.default_rng(11)
+    d = rng.uniform(0.05, 1.0, size=(8, 8))
+    np.fill_diagonal(d, 0.0)
+    return _quiet(
+        depots=[[0, 0], [1, 1]],
+        nodes=rng.random((6, 2)),
+        rewards=rng.uniform(0, 1, 6),
+        budgets=[1.2, 0.9],
+        distances=d,
+        name="AsymmetricExplicit",
+    )
+
+
+def nothing_reachable() -> Instance:
+    """One agent with budget 0.1 and every node farther than 0.05: the empty solution is the only one."""
+    return _quiet(
+        depots=[[0.0, 0.0]],
+        nodes=[[0.5, 0.5], [0.9, 0.1]],
+        rewards=[1.0, 2.0],
+        budgets=[0.1],
+        name="NothingReachable",
+    )
+
+
+TINY = [
+    open_paths_one_stranded(),
+    start_end_differ_both_serve(),
+    agent_reaches_nothing(),
+    asymmetric_explicit(),
+    uniform(2, 7, seed=3),
+]
+
+
+@pytest.mark.parametrize("inst", TINY, ids=lambda i: i.name)
+def test_feasible_and_never_above_bruteforce(inst):
+    res = mssbcr.solve(inst, "pyvrp", time_limit=0.3)
+    opt = mssbcr.solve(inst, "bruteforce").reward
+    assert res.feasible
+    assert res.reward <= opt + 1e-9 * max(1.0, opt)
+    assert res.reward >= 0.9 * opt  # a real search, not the empty solution
+
+
+def test_idle_agents_are_empty_tours():
+    res = mssbcr.solve(open_paths_one_stranded(), "pyvrp", time_limit=0.3)
+    assert res.solution.tours[1] == () and res.reward == 3.0
+    res = mssbcr.solve(agent_reaches_nothing(), "pyvrp", time_limit=0.3)
+    assert res.solution.tours[1] == ()
+
+
+def test_nothing_reachable_gives_the_empty_solution():
+    res = mssbcr.solve(nothing_reachable(), "pyvrp", time_limit=0.3)
+    assert res.reward == 0.0 and res.solution.tours == ((),)
+
+
+def test_same_seed_same_answer_with_an_iteration_limit():
+    inst = uniform(3, 25, seed=4)
+    a = mssbcr.solve(inst, "pyvrp", seed=2, time_limit=10.0, max_iterations=300)
+    b = mssbcr.solve(inst, "pyvrp", seed=2, time_limit=10.0, max_iterations=300)
+    assert a.solution == b.solution and a.stats["iterations"] == 300
+
+
+def test_time_limit_covers_model_building():
+    mssbcr.solve(uniform(2, 6, seed=0), "pyvrp", time_limit=0.1)  # import PyVRP outside the timing
+    start = time.perf_counter()
+    res = mssbcr.solve(uniform(5, 200, seed=0), "pyvrp", time_limit=0.5)
+    assert time.perf_counter() - start <= 0.5 + 0.1
+    assert res.feasible and res.incumbents
+    assert res.incumbents[-1][1] == pytest.approx(res.reward)
+
+
+def test_beats_greedy_at_5x200():
+    inst = uniform(5, 200, seed=1)
+    ref = mssbcr.solve(inst, "pyvrp", time_limit=2.0)
+    greedy = mssbcr.solve(inst, "greedy")
+    assert ref.reward > 1.03 * greedy.reward
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ({"prize_weight": -1.0}, "prize_weight must be a finite number > 0, got -1.0"),
+        ({"penalty_factor": float("inf")}, "penalty_factor must be a finite number > 0, got inf"),
+        ({"max_iterations": 0}, "max_iterations must be None or an integer >= 1, got 0"),
+        ({"population": 25}, "pyvrp got unknown parameter(s) 'population'"),
+    ],
+)
+def test_bad_parameters_are_named(params, message):
+    with pytest.raises(InvalidParameterError) as err:
+        mssbcr.solve(uniform(2, 5, seed=0), "pyvrp", time_limit=0.1, **params)
+    assert message in str(err.value)

@@ -1,0 +1,136 @@
+"""One conformance suite over every registered backend (cvxpy's solver_test_helpers in spirit).
+
+For every method: feasible and checker-consistent on every tiny fixture (solve() itself refuses anything
+else), never above the exact optimum, deterministic for a seed where the method is not wall-clock bound,
+and the time limit honoured. A method whose extra is missing is skipped with its reason.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+import mssbcr
+from mssbcr import Status, registry
+from mssbcr.generators import uniform
+
+SHIPPED = ("insertion", "greedy", "el", "refine", "ortools", "pyvrp", "cpsat", "milp", "bruteforce", "grip")
+
+#: Per-method settings that keep the suite fast on tiny instances.
+FAST = {"el": {"time_limit": 2.0}, "ortools": {"time_limit": 1.0}, "pyvrp": {"time_limit": 1.0},
+        "cpsat": {"time_limit": 20.0}, "milp": {"time_limit": 20.0}}
+
+
+def _quiet(**kwargs) -> mssbcr.Instance:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mssbcr.InstanceWarning)
+        return mssbcr.Instance(**kwargs)
+
+
+def _fixtures() -> dict[str, mssbcr.Instance]:
+    rng = np.random.default_rng(7)
+    asym = rng.uniform(0.1, 1.0, size=(7, 7))
+    np.fill_diagonal(asym, 0.0)
+    return {
+        "uniform_2x6": uniform(2, 6, seed=0),
+        "uniform_3x8": uniform(3, 8, seed=1),
+        "shared_start_end_differ": _quiet(
+            depots=[[0.0, 0.0], [1.0, 1.0]],
+            nodes=rng.random((7, 2)).tolist(),
+            rewards=rng.integers(1, 10, size=7).astype(float).tolist(),
+            budgets=[1.8, 1.8],
+            starts=[0, 0],
+            ends=[1, 1],
+            name="shared_start_end_differ",
+        ),
+        "agent_reaches_nothing": _quiet(
+            depots=[[0.0, 0.0], [0.9, 0.9]],
+            nodes=[[0.1, 0.1], [0.2, 0.3], [0.4, 0.1], [0.3, 0.3], [0.5, 0.5]],
+            rewards=[1.0, 2.0, 3.0, 1.5, 0.5],
+            budgets=[1.2, 0.0],
+            name="agent_reaches_nothing",
+        ),
+        "single_agent": uniform(1, 8, seed=3),
+        "explicit_asymmetric": _quiet(
+            depots=[[0.0, 0.0], [1.0, 0.0]],
+            nodes=rng.random((5, 2)).tolist(),
+            rewards=[1.0, 1.0, 2.0, 3.0, 5.0],
+            budgets=[1.5, 1.0],
+            distances=asym.tolist(),
+            name="explicit_asymmetric",
+        ),
+        "no_nodes": _quiet(depots=[[0.0, 0.0]], nodes=[], rewards=[], budgets=[1.0, 2.0], name="no_nodes"),
+    }
+
+
+FIXTURES = _fixtures()
+
+
+def _spec_or_skip(name: str) -> registry.MethodSpec:
+    spec = registry.get(name)
+    missing = spec.missing()
+    if missing:
+        pytest.skip(f"{name} needs {', '.join(missing)} (pip install 'mssbcr[{spec.extra}]')")
+    return spec
+
+
+def _solve(name: str, inst: mssbcr.Instance, seed: int = 0, **extra) -> mssbcr.Result:
+    kwargs = {**FAST.get(name, {}), **extra}
+    return mssbcr.solve(inst, name, seed=seed, **kwargs)
+
+
+_OPTIMA: dict[str, float] = {}
+
+
+def _optimum(key: str) -> float:
+    if key not in _OPTIMA:
+        res = mssbcr.solve(FIXTURES[key], "bruteforce")
+        assert res.status is Status.OPTIMAL
+        _OPTIMA[key] = res.reward
+    return _OPTIMA[key]
+
+
+@pytest.mark.parametrize("method", SHIPPED)
+@pytest.mark.parametrize("key", list(FIXTURES))
+def test_feasible_and_below_optimum(method, key):
+    _spec_or_skip(method)
+    inst = FIXTURES[key]
+    res = _solve(method, inst)
+    assert res.status in (Status.OPTIMAL, Status.FEASIBLE)
+    assert res.feasible and res.evaluation == mssbcr.evaluate(inst, res.solution)
+    opt = _optimum(key)
+    assert res.reward <= opt + 1e-6 * max(1.0, opt)
+    if registry.get(method).exact:
+        assert res.status is Status.OPTIMAL and res.reward == pytest.approx(opt, rel=1e-6, abs=1e-9)
+        assert res.bound is not None and res.bound >= res.reward - 1e-9
+
+
+@pytest.mark.parametrize("method", SHIPPED)
+def test_same_seed_same_answer(method):
+    spec = _spec_or_skip(method)
+    inst = FIXTURES["uniform_3x8"]
+    a, b = _solve(method, inst, seed=5), _solve(method, inst, seed=5)
+    if spec.exact:
+        assert a.reward == pytest.approx(b.reward, rel=1e-9)
+    elif spec.anytime and method != "refine":
+        pytest.skip(f"{method} stops on the wall clock, so its search length varies between runs")
+    else:
+        assert a.solution == b.solution
+
+
+@pytest.mark.parametrize("method", [m for m in SHIPPED if m != "bruteforce"])
+def test_time_limit_honoured(method):
+    spec = _spec_or_skip(method)
+    if not spec.anytime:
+        pytest.skip(f"{method} is not time-limited (it runs to completion)")
+    _solve(method, FIXTURES["uniform_2x6"])  # warm-up: JIT compilation and imports are not the method's time
+    inst = uniform(4, 60, seed=11)
+    limit = 1.0
+    start = time.perf_counter()
+    res = mssbcr.solve(inst, method, time_limit=limit, seed=0)
+    wall = time.perf_counter() - start
+    assert res.runtime <= wall
+    assert wall <= limit * 1.10 + 0.25, f"{method} took {wall:.2f}s under a {limit}s limit"

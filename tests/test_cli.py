@@ -1,0 +1,374 @@
+"""The ``mssbcr`` command line, run in-process through ``mssbcr.cli.main``."""
+
+from __future__ import annotations
+
+import csv
+import importlib.metadata
+import json
+import logging
+import textwrap
+import warnings
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+import mssbcr
+from mssbcr import registry
+from mssbcr.cli import UsageError, parse_params
+from mssbcr.io import read_instance, read_solution, write_instance, write_solution
+
+
+def _read(path: Path) -> mssbcr.Instance:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mssbcr.InstanceWarning)  # tiny random instances: unreachable nodes
+        return read_instance(path)
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _keys(rows: list[dict[str, str]]) -> Counter:
+    return Counter((r["instance"], r["method"], int(r["seed"])) for r in rows)
+
+
+def _one_error_line(err: str) -> str:
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("mssbcr: error: "), err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+# ---------------------------------------------------------------------------------------------- solve
+def test_solve_folder_one_row_per_instance_and_seed(cli, tiny_dir, tmp_path):
+    out, sols = tmp_path / "res.csv", tmp_path / "sols"
+    rc, _, err = cli("solve", tiny_dir, "--method", "insertion", "--seed", "0", "1", "--out", out,
+                     "--solutions", sols, "--no-progress")
+    assert rc == 0, err
+    rows = _rows(out)
+    files = sorted(str(p) for p in tiny_dir.glob("*.json"))
+    assert _keys(rows) == Counter({(f, "insertion", s): 1 for f in files for s in (0, 1)})
+    assert all(r["error"] == "" and r["feasible"] == "True" for r in rows)
+    # every solution file is there and the checker reproduces the row's reward
+    written = sorted(sols.glob("*.json"))
+    assert len(written) == len(rows)
+    for r in rows:
+        stem = Path(r["instance"]).with_suffix("").name
+        (sol_file,) = [p for p in written if p.name.endswith(f"{stem}.insertion.s{r['seed']}.json")]
+        ev = mssbcr.evaluate(_read(r["instance"]), read_solution(sol_file))
+        assert ev.feasible and float(r["reward"]) == pytest.approx(ev.reward, rel=1e-12)
+    assert "8 row(s) written" in err
+
+
+def test_solve_with_refine_and_params(cli, tiny_dir, tmp_path):
+    out = tmp_path / "res.csv"
+    one = sorted(tiny_dir.glob("*.json"))[0]
+    rc, _, err = cli("solve", one, "--method", "bruteforce", "--refine", "--out", out, "--no-progress")
+    assert rc == 0, err
+    (row,) = _rows(out)
+    assert row["method"] == "bruteforce+refine" and row["status"] == "optimal"
+    # an unknown parameter is the backend's error, recorded in the row (JSON value parsed: 3 -> int)
+    out2 = tmp_path / "res2.csv"
+    rc, _, err = cli("solve", one, "--method", "bruteforce", "--param", "depth=3", "--out", out2,
+                     "--no-progress")
+    assert rc == 1
+    (row,) = _rows(out2)
+    assert "depth" in row["error"] and json.loads(row["params"]) == {"depth": 3}
+
+
+def test_resume_after_interrupted_batch(cli, tiny_dir, tmp_path):
+    out = tmp_path / "res.csv"
+    argv = ("solve", tiny_dir, "--method", "bruteforce", "--seed", "0", "1", "2", "--out", out,
+            "--no-progress")
+    first = sorted(tiny_dir.glob("*.json"))[:2]
+    # a first run on part of the folder ...
+    rc, _, err = cli("solve", *first, "--method", "bruteforce", "--seed", "0", "1", "2", "--out", out,
+                     "--no-progress")
+    assert rc == 0, err
+    lines = out.read_text(encoding="utf-8").splitlines(keepends=True)
+    assert len(lines) == 1 + 6
+    # ... killed while writing its last row: half of that row, no newline
+    out.write_text("".join(lines[:-1]) + lines[-1][: len(lines[-1]) // 2], encoding="utf-8")
+    kept = lines[1:-1]
+    rc, _, err = cli(*argv)
+    assert rc == 0, err
+    rows = _rows(out)
+    files = sorted(str(p) for p in tiny_dir.glob("*.json"))
+    assert _keys(rows) == Counter({(f, "bruteforce", s): 1 for f in files for s in (0, 1, 2)})
+    text = out.read_text(encoding="utf-8")
+    assert text.startswith(lines[0] + "".join(kept))  # finished rows untouched, not rerun
+    assert "7 row(s) written" in err and "5 of 12 already done" in err
+    # a third run finds everything done and writes nothing
+    rc, _, err = cli(*argv)
+    assert rc == 0 and out.read_text(encoding="utf-8") == text
+    assert "0 row(s) written" in err
+
+
+def test_failing_instance_inside_batch(cli, tiny_dir, tmp_path):
+    (tiny_dir / "broken.json").write_text('{"format": "mssbcr.instance.v1", "name": ', encoding="utf-8")
+    big = mssbcr.generators.uniform(num_agents=2, num_nodes=12, seed=3)
+    write_instance(big, tiny_dir / "sub" / "too_big_for_bruteforce.json")
+    out = tmp_path / "res.csv"
+    argv = ("solve", tiny_dir, "--method", "bruteforce", "--out", out, "--no-progress")
+    rc, _, err = cli(*argv)
+    assert rc == 1
+    rows = {r["instance"]: r for r in _rows(out)}
+    assert len(rows) == 6
+    broken = rows[str(tiny_dir / "broken.json")]
+    assert "malformed JSON" in broken["error"] and broken["reward"] == ""
+    too_big = rows[str(tiny_dir / "sub" / "too_big_for_bruteforce.json")]
+    assert "at most 9 nodes" in too_big["error"] and too_big["num_nodes"] == "12"
+    good = [r for k, r in rows.items() if "uniform_M2" in k]
+    assert len(good) == 4 and all(r["error"] == "" and r["status"] == "optimal" for r in good)
+    assert "2 failed" in err and "mssbcr: failed: " in err and "Traceback" not in err
+    # a rerun retries the two error rows and replaces them: still one row per key
+    rc, _, err = cli(*argv)
+    assert rc == 1 and "2 row(s) written" in err
+    assert sorted(_keys(_rows(out)).values()) == [1] * 6
+    # with --no-retry-errors the error rows count as done, and the exit code still reports them
+    rc, _, err = cli(*argv, "--no-retry-errors")
+    assert rc == 1 and "0 row(s) written" in err and "2 failed" in err
+
+
+def test_solve_jobs_two(cli, tiny_dir, tmp_path):
+    out = tmp_path / "res.csv"
+    rc, _, err = cli("solve", tiny_dir, "--method", "bruteforce", "--jobs", "2", "--out", out,
+                     "--no-progress")
+    assert rc == 0, err
+    assert len(_rows(out)) == 4
+
+
+# ---------------------------------------------------------------------------------------------- bad input
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        # unknown method: the message lists what is available
+        (["solve", "{tiny}", "--method", "no_such_method", "--out", "{out}"], "available methods: "),
+        # a path that does not exist
+        (["solve", "{tiny}/missing.json", "--method", "insertion", "--out", "{out}"], "no such file"),
+        # negative time limit (argparse type check)
+        (["solve", "{tiny}", "--method", "insertion", "--time-limit", "-1", "--out", "{out}"], "> 0"),
+        (["solve", "{tiny}", "--method", "insertion", "--time-limit", "nan", "--out", "{out}"], "> 0"),
+        (["solve", "{tiny}", "--method", "insertion", "--seed", "-3", "--out", "{out}"], "--seed"),
+        (["solve", "{tiny}", "--method", "insertion", "--jobs", "0", "--out", "{out}"], "--jobs"),
+        # --param without '=' and twice the same key
+        (["solve", "{tiny}", "--method", "insertion", "--param", "oops", "--out", "{out}"], "KEY=VALUE"),
+        (["solve", "{tiny}", "--method", "insertion", "--param", "a=1", "--param", "a=2", "--out", "{out}"],
+         "given twice"),
+        # a solve() argument passed as a method parameter
+        (["solve", "{tiny}", "--method", "insertion", "--param", "seed=3", "--out", "{out}"], "'seed'"),
+        (["solve", "{tiny}", "--method", "insertion", "--scheduler", "tcp://x:1", "--out", "{out}"],
+         "--executor dask"),
+        # missing required option
+        (["solve", "{tiny}", "--method", "insertion"], "--out"),
+        # an empty folder
+        (["solve", "{empty}", "--method", "insertion", "--out", "{out}"], "no instance files"),
+        # the results file is not a results CSV
+        (["solve", "{tiny}", "--method", "insertion", "--out", "{notcsv}"], "not a mssbcr results CSV"),
+        (["frobnicate"], "invalid choice"),
+        ([], "COMMAND"),
+        (["evaluate", "{tiny}/missing.json", "{tiny}/missing.json"], "no such file"),
+        (["generate", "incidents", "--size", "2x5", "-o", "{out}"], "--city"),
+        (["generate", "uniform", "--size", "2by5", "-o", "{out}"], "MxN"),
+        (["generate", "uniform", "--size", "2x5", "--budget-range", "3", "1", "-o", "{out}"], "budget_range"),
+        (["plot", "{tiny}/missing.json", "-o", "{out}"], "no such file"),
+    ],
+)
+def test_bad_arguments_give_one_error_line(cli, tiny_dir, tmp_path, argv, needle):
+    (tmp_path / "empty").mkdir()
+    notcsv = tmp_path / "notes.csv"
+    notcsv.write_text("a,b\n1,2\n", encoding="utf-8")
+    subst = {"tiny": str(tiny_dir), "out": str(tmp_path / "o.csv"), "empty": str(tmp_path / "empty"),
+             "notcsv": str(notcsv)}
+    rc, _, err = cli(*[a.format(**subst) for a in argv])
+    assert rc != 0
+    line = _one_error_line(err)
+    assert needle in line
+    if argv[:3] == ["solve", "{tiny}", "--method"] and argv[3] == "no_such_method":
+        assert "insertion" in line and "bruteforce" in line
+
+
+def test_missing_extra_is_one_line(cli, tiny_dir, tmp_path):
+    spec = registry.MethodSpec(name="needs_xyz", target="mssbcr_nowhere:run", description="test spec",
+                               requires=("mssbcr_surely_missing_module",), extra="xyz")
+    registry.register(spec)
+    try:
+        rc, out, err = cli("solve", tiny_dir, "--method", "needs_xyz", "--out", tmp_path / "o.csv")
+        assert rc == 1 and "mssbcr[xyz]" in _one_error_line(err)
+        rc, out, err = cli("methods")
+        assert rc == 0
+        (line,) = [ln for ln in out.splitlines() if ln.startswith("needs_xyz ")]
+        assert "needs mssbcr[xyz] (mssbcr_surely_missing_module)" in line and "test spec" in line
+    finally:
+        registry.unregister("needs_xyz")
+    assert not (tmp_path / "o.csv").exists()
+
+
+@pytest.mark.parametrize(
+    ("items", "expected"),
+    [
+        (["lr=1e-3"], {"lr": 0.001}),
+        (["n=3", "flag=true", "none=null"], {"n": 3, "flag": True, "none": None}),
+        (["sizes=[1, 2]"], {"sizes": [1, 2]}),
+        (["mode=fast"], {"mode": "fast"}),  # not JSON: kept as text
+        (["name=\"quoted\""], {"name": "quoted"}),
+        (["expr=a=b"], {"expr": "a=b"}),  # only the first '=' splits
+        (["empty="], {"empty": ""}),
+    ],
+)
+def test_parse_params(items, expected):
+    assert parse_params(items) == expected
+
+
+@pytest.mark.parametrize("items", [["noequals"], ["=3"], ["1x=3"], ["a=1", "a=2"]])
+def test_parse_params_rejects(items):
+    with pytest.raises(UsageError, match="--param"):
+        parse_params(items)
+
+
+# ---------------------------------------------------------------------------------------------- evaluate
+def test_evaluate_exit_codes(cli, line_instance, tmp_path):
+    inst = write_instance(line_instance, tmp_path / "line.json")
+    good = write_solution(mssbcr.Solution([[0, 1], [2]]), tmp_path / "good.json", "line")
+    over = write_solution(mssbcr.Solution([[0, 1, 3], [2]]), tmp_path / "over.json", "line")
+    twice = write_solution(mssbcr.Solution([[0, 1], [1]]), tmp_path / "twice.json", "line")
+
+    rc, out, err = cli("evaluate", inst, good)
+    assert rc == 0 and "reward 6 " in out and "(feasible, 3 nodes visited)" in out
+    # the instance's diagnostic (node 3 is out of reach) is one warning line, not a Python warning dump
+    assert err.splitlines() == ["mssbcr: warning: line: 1 node(s) cannot be reached by any agent within its "
+                                "budget (nodes 3)"]
+    rc, out, _ = cli("evaluate", inst, over)
+    assert rc == 1 and "INFEASIBLE" in out and "agent 0" in out and "OVER BUDGET" in out
+    rc, out, err = cli("evaluate", inst, twice)
+    err = "\n".join(ln for ln in err.splitlines() if not ln.startswith("mssbcr: warning: line: 1 node"))
+    assert rc == 1 and out == "" and "visited twice" in _one_error_line(err)
+    rc, out, _ = cli("evaluate", inst, good, "--json")
+    data = json.loads(out)
+    assert rc == 0 and data["instance"] == "line" and data["reward"] == 6.0 and data["feasible"] is True
+
+
+# ---------------------------------------------------------------------------------------------- methods
+def test_methods_lists_every_registered_method(cli):
+    rc, out, _ = cli("methods")
+    assert rc == 0
+    names = [ln.split()[0] for ln in out.splitlines()]
+    assert names == list(registry.all_specs())
+    for name, spec in registry.all_specs().items():
+        (line,) = [ln for ln in out.splitlines() if ln.split()[0] == name]
+        assert spec.description in line
+        assert ("available" in line) == spec.available
+    rc, out, _ = cli("methods", "--json")
+    assert rc == 0 and [r["name"] for r in json.loads(out)] == names
+
+
+# ---------------------------------------------------------------------------------------------- generate
+def test_generate_uniform_is_deterministic(cli, tmp_path):
+    args = ["generate", "uniform", "--size", "2x5", "3x7", "--count", "2", "--seed", "4"]
+    rc, out, _ = cli(*args, "-o", tmp_path / "a")
+    assert rc == 0
+    rc, _, _ = cli(*args, "-o", tmp_path / "b")
+    assert rc == 0
+    names = sorted(p.name for p in (tmp_path / "a").iterdir())
+    assert names == ["uniform_M2_N5_s4.json", "uniform_M2_N5_s5.json", "uniform_M3_N7_s4.json",
+                     "uniform_M3_N7_s5.json"]
+    assert out.split() == [str(tmp_path / "a" / n) for n in sorted(names, key=lambda n: (n[9], n))]
+    for n in names:
+        assert (tmp_path / "a" / n).read_bytes() == (tmp_path / "b" / n).read_bytes()
+    inst = _read(tmp_path / "a" / "uniform_M3_N7_s5.json")
+    assert (inst.num_agents, inst.num_nodes) == (3, 7)
+    assert inst == mssbcr.generators.uniform(3, 7, seed=5)
+    rc, _, _ = cli("generate", "uniform", "--size", "2x5", "--seed", "5", "-o", tmp_path / "c")
+    assert (tmp_path / "c" / "uniform_M2_N5_s5.json").read_bytes() == (tmp_path / "a" / names[1]).read_bytes()
+    assert (tmp_path / "c" / "uniform_M2_N5_s5.json").read_bytes() != (tmp_path / "a" / names[0]).read_bytes()
+
+
+def test_generate_incidents_is_deterministic(cli, tmp_path):
+    cities = mssbcr.generators.cities()
+    if not cities:
+        pytest.skip("no city incident data shipped")
+    args = ["generate", "incidents", "--city", cities[0], "--size", "2x6", "--max-points", "500"]
+    assert cli(*args, "-o", tmp_path / "a")[0] == 0
+    assert cli(*args, "-o", tmp_path / "b")[0] == 0
+    (a,) = (tmp_path / "a").iterdir()
+    assert a.read_bytes() == (tmp_path / "b" / a.name).read_bytes()
+    inst = _read(a)
+    assert (inst.num_agents, inst.num_nodes) == (2, 6) and inst.rewards.min() >= 1
+    rc, _, err = cli("generate", "incidents", "--city", "atlantis", "--size", "2x6", "-o", tmp_path / "c")
+    assert rc == 2 and "atlantis" in _one_error_line(err)
+
+
+# ---------------------------------------------------------------------------------------------- plot
+def test_plot_writes_png(cli, line_instance, tmp_path):
+    inst = write_instance(line_instance, tmp_path / "line.json")
+    sol = write_solution(mssbcr.Solution([[0, 1], [2]]), tmp_path / "sol.json", "line")
+    for extra in ([sol], []):
+        png = tmp_path / f"out{len(extra)}.png"
+        rc, out, err = cli("plot", inst, *extra, "-o", png)
+        assert rc == 0, err
+        assert out.strip() == str(png)
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
+
+
+# ---------------------------------------------------------------------------------------------- plugins
+PLUGIN_SOURCE = textwrap.dedent(
+    """
+    def run(args):
+        print("hello", args.who)
+        return 0
+
+    def register(subparsers):
+        p = subparsers.add_parser("hello", help="say hello (test plugin)")
+        p.add_argument("who")
+        p.set_defaults(func=run)
+    """
+)
+
+
+@pytest.fixture
+def plugins(monkeypatch, tmp_path):
+    """A working plugin ``hello`` and a broken one ``broken`` (its module does not exist)."""
+    (tmp_path / "mssbcr_test_plugin.py").write_text(PLUGIN_SOURCE, encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    eps = [
+        importlib.metadata.EntryPoint("hello", "mssbcr_test_plugin:register", "mssbcr.commands"),
+        importlib.metadata.EntryPoint("broken", "mssbcr_no_such_plugin_module:register", "mssbcr.commands"),
+    ]
+    monkeypatch.setattr("mssbcr.cli.entry_points", lambda group: eps if group == "mssbcr.commands" else [])
+
+
+def test_plugin_commands(cli, plugins):
+    rc, out, err = cli("hello", "world")
+    assert (rc, out, err) == (0, "hello world\n", "")
+    # a built-in command never imports plugins, so a broken one cannot disturb it
+    rc, out, err = cli("methods")
+    assert rc == 0 and err == ""
+    # the help lists the plugin and warns about the broken one, in one line
+    rc, out, err = cli("--help")
+    assert rc == 0 and "hello" in out and "say hello" in out
+    (warning,) = err.splitlines()
+    assert warning.startswith("mssbcr: warning: command 'broken' is unavailable")
+    assert "ModuleNotFoundError" in warning
+    # naming the broken command is a one-line error
+    rc, out, err = cli("broken", "--some", "args")
+    assert rc == 1 and "command 'broken' is unavailable" in _one_error_line(err)
+
+
+def test_logging_is_configured_only_inside_main(cli):
+    log = logging.getLogger("mssbcr")
+    before = list(log.handlers)
+    assert cli("methods")[0] == 0
+    assert log.handlers == before
+
+
+def test_python_dash_m(tmp_path):
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "mssbcr", "evaluate", str(tmp_path / "x.json"), "y.json"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1
+    assert proc.stderr.strip().splitlines() == [f"mssbcr: error: {tmp_path / 'x.json'}: no such file"]
