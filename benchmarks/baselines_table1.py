@@ -12,7 +12,7 @@ infeasible solution would stop the run). Written:
 
 Time limits: ``--time-limit auto`` (default) gives the anytime methods (``el``, ``ortools``, ``pyvrp``) 1 s
 per 100 nodes; a number gives them that many seconds. ``insertion``, ``greedy`` and ``refine`` run to
-completion (``el`` also stops at its own iteration budget, 20 mutations per candidate node and agent).
+completion (``el`` also stops at its own iteration budget, 100 mutations per candidate node and agent).
 
 Reduced scale (what produced the committed table, on a shared 2-core machine)::
 

@@ -87,12 +87,15 @@ def main(argv: list[str] | None = None) -> None:
         "# Refine gain",
         "",
         "Uniform instances (`mssbcr.generators.uniform`, seeds 0..S-1). Each base method alone, then with",
-        "`refine=True` (local search to a local optimum: 2-opt/or-opt, insertion, exchange, relocate, swap).",
+        "`refine=True` (local search to a local optimum: 2-opt/or-opt, insertion, exchange,",
+        "eject-and-refill, relocate, swap).",
         "All metrics are the checker's; time is per instance (mean, wall clock, single thread, after",
         "warm-up; the refined time includes the base method). Gain = mean over instances of",
         "(R_refined - R_base) / R_base.",
         "",
         f"Command: `OMP_NUM_THREADS=1 python benchmarks/refine_gain.py {cmd}`",
+        f"Machine: {os.cpu_count()} logical CPUs (shared; load average {os.getloadavg()[0]:.1f} at the end "
+        "of the run, so timings are pessimistic).",
         "",
         "| scale | seeds | method | R | RPCB | VLP | time ms | R +refine | RPCB +refine | VLP +refine "
         "| time ms +refine | gain | improved |",

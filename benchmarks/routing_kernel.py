@@ -145,7 +145,8 @@ def main(argv: list[str] | None = None) -> None:
         "",
         f"Command: `OMP_NUM_THREADS=1 python benchmarks/routing_kernel.py --tours {args.tours} "
         f"--ortools-tours {args.ortools_tours} --ortools-time {args.ortools_time:g}`",
-        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} logical CPUs (shared).",
+        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} logical CPUs (shared; load "
+        f"average {os.getloadavg()[0]:.1f} at the end of the run, so timings are pessimistic).",
         "",
         f"Import + first calls of `build_tour`, `insertion_costs`, `removal_gains` in a fresh process: "
         f"{cold:.2f} s with an empty numba cache (compilation), {warm_s:.2f} s once the cache exists.",

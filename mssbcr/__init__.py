@@ -9,8 +9,9 @@ every number it reports comes from the checker :func:`evaluate`.
 >>> res = mssbcr.solve(inst, method="greedy")  # doctest: +SKIP
 """
 
-from . import generators, metrics
+from . import datasets, generators, metrics, top
 from .exceptions import (
+    DataNotFoundError,
     FormatError,
     InvalidInstanceError,
     InvalidParameterError,
@@ -21,7 +22,7 @@ from .exceptions import (
     UnknownMethodError,
 )
 from .instance import Agent, Instance, InstanceWarning
-from .io import read_instance, read_solution, write_instance, write_solution
+from .io import read_instance, read_results, read_solution, write_instance, write_solution
 from .registry import MethodSpec, Outcome, methods
 from .result import Result
 from .solution import FEASIBILITY_TOL, Evaluation, Solution, evaluate
@@ -33,6 +34,7 @@ __version__ = "0.1.0"
 __all__ = [
     "FEASIBILITY_TOL",
     "Agent",
+    "DataNotFoundError",
     "Evaluation",
     "FormatError",
     "Instance",
@@ -50,13 +52,16 @@ __all__ = [
     "Status",
     "UnknownMethodError",
     "__version__",
+    "datasets",
     "evaluate",
     "generators",
     "methods",
     "metrics",
     "read_instance",
+    "read_results",
     "read_solution",
     "solve",
+    "top",
     "write_instance",
     "write_solution",
 ]

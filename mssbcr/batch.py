@@ -296,6 +296,8 @@ class LocalExecutor:
     Workers are started with ``spawn`` (safe with the threads numba, torch and tqdm start) and see the
     methods registered with :func:`mssbcr.registry.register` in the parent. Each worker runs one task at a
     time; set ``OMP_NUM_THREADS=1`` in the environment to keep ``jobs`` workers from oversubscribing cores.
+    As always with ``spawn``, a script that uses ``jobs > 1`` needs the ``if __name__ == "__main__":``
+    guard (the workers import the main module); the ``mssbcr`` command and notebooks need nothing.
     """
 
     def __init__(self, jobs: int = 1) -> None:
@@ -327,16 +329,20 @@ class LocalExecutor:
             return
         pool = self._get_pool()
         futures = {pool.submit(fn, t): t for t in tasks}
+        broken = False
         try:
             for fut in cf.as_completed(futures):
                 try:
                     yield fut.result()
                 except cf.process.BrokenProcessPool as exc:
-                    self._pool = None  # unusable now; the next call starts a fresh pool
+                    broken = True
                     yield failure_record(futures[fut], f"worker process died ({error_message(exc)})")
         finally:
             for fut in futures:
                 fut.cancel()
+            if broken:  # the pool is unusable now; the next call starts a fresh one
+                pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = None
 
     def close(self) -> None:
         if self._pool is not None:

@@ -18,15 +18,18 @@ skipped with a one-line warning, and naming it gives a one-line error.
 
 Exit codes: 0 success; 1 a failure (an infeasible solution, a batch with failed rows, a file that cannot be
 read); 2 a usage error (argparse, an unknown method, a malformed ``--param``); 130 interrupted. Every error
-is one line on stderr, ``mssbcr: error: ...``, never a traceback (``-vv`` logs the traceback of failed runs).
+is one line on stderr, ``mssbcr: error: ...``, never a traceback (``-vv`` logs the traceback of a run that
+failed with an unexpected exception, when it ran in this process: ``--jobs 1``).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import math
+import os
 import sys
 import warnings
 from collections.abc import Sequence
@@ -121,8 +124,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
     params = parse_params(args.param)
     if args.scheduler is not None and args.executor != "dask":
         raise UsageError("--scheduler needs --executor dask")
-    if args.executor == "dask" and args.jobs != 1:
-        raise UsageError("--jobs applies to --executor local; a Dask cluster sizes itself")
+    if args.executor == "dask" and args.scheduler is not None and args.jobs is not None:
+        raise UsageError("--jobs sizes a local pool or LocalCluster; an external Dask cluster sizes itself")
     try:
         tasks = make_tasks(
             args.paths,
@@ -140,9 +143,12 @@ def cmd_solve(args: argparse.Namespace) -> int:
             from .dask_executor import DaskExecutor
         except ImportError as exc:
             raise UsageError(f"--executor dask is not available: {exc}") from None
-        executor = DaskExecutor(scheduler=args.scheduler)
+        if args.scheduler is not None:
+            executor = DaskExecutor(scheduler=args.scheduler)
+        else:  # a LocalCluster of --jobs workers (default: one per core)
+            executor = DaskExecutor(scheduler=None, n_workers=args.jobs)
     else:
-        executor = LocalExecutor(args.jobs)
+        executor = LocalExecutor(args.jobs or 1)
     try:
         summary = run_batch(
             tasks, args.out, executor, progress=not args.no_progress, retry_errors=not args.no_retry_errors
@@ -262,9 +268,10 @@ def _add_solve(sub: Any) -> None:
     p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S",
                    help="seconds per run (default: the method decides)")
     p.add_argument("--seed", type=_int_at_least(0), nargs="+", action="extend", default=None, metavar="N",
-                   help="one or more seeds, one run each (default: 0)")
-    p.add_argument("--jobs", type=_int_at_least(1), default=1, metavar="K",
-                   help="worker processes for --executor local (default: 1, in this process)")
+                   help="one or more seeds, one run each (default: 0); put it after the files")
+    p.add_argument("--jobs", type=_int_at_least(1), default=None, metavar="K",
+                   help="worker processes (default: 1, in this process; with --executor dask and no "
+                   "--scheduler: the LocalCluster's workers, default one per core)")
     p.add_argument("--out", required=True, metavar="CSV", help="results CSV (appended; created if missing)")
     p.add_argument("--solutions", metavar="DIR", default=None,
                    help="also write each solution as JSON into DIR")
@@ -430,6 +437,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 lg.setLevel(level)
             try:
                 return int(args.func(args))
+            except BrokenPipeError:  # the reader went away (mssbcr generate ... | head): nothing to say
+                with contextlib.suppress(OSError, ValueError, AttributeError):
+                    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+                return 1
             except UsageError as exc:
                 print(f"mssbcr: error: {_one_line_error(exc)}", file=sys.stderr)
                 return 2

@@ -101,7 +101,12 @@ def _describe(exc: BaseException, retries: int) -> str:
     """The ``error`` column of a task the cluster gave up on."""
     name = type(exc).__name__
     if name == "KilledWorker":
-        return f"dask: gave up after the workers running this task died ({' '.join(str(exc).split())})"
+        tries = getattr(exc, "allowed_failures", retries) + 1
+        last = getattr(getattr(exc, "last_worker", None), "address", "?")
+        return (
+            f"dask: gave up after {tries} workers died running this task (the last was {last}; "
+            "see its log: killed for memory? a crash in native code?)"
+        )
     return f"dask: task raised {name} after {retries} retries: {' '.join(str(exc).split())}"
 
 

@@ -128,9 +128,10 @@ def _cluster(
 
     Incident data repeat locations a lot (blurred to the hundred block or intersection: about 18,000
     distinct locations among Toronto's 198,409 points), so K-Means runs on the distinct locations weighted
-    by their multiplicity. That is the same algorithm as on the raw points (the k-means++ seeding draws with
-    probability proportional to weight x squared distance, and each Lloyd step takes weighted means), 5 to
-    30 times faster. One thread, for results that do not depend on the core count.
+    by their multiplicity. That is the same algorithm and objective as on the raw points (k-means++ draws
+    with probability proportional to weight x squared distance, each Lloyd step takes weighted means),
+    though not the same random draws, and 3 to 30 times faster. One thread, so that results do not depend
+    on the core count.
     """
     from sklearn.cluster import KMeans
     from threadpoolctl import threadpool_limits
@@ -170,9 +171,10 @@ def incidents(
     while another BLAS build may change centres in the last bits. The default name is
     ``<city>_M<M>_N<N>_s<seed>`` (plus ``_p<max_points>`` when subsampling).
 
-    Time on one core of a shared 2-core machine (scikit-learn 1.9, all points, data already loaded):
-    ``<5, 50>`` 0.1-0.3 s, ``<10, 500>`` 0.7-1.4 s (los_angeles, seattle, toronto) and 4-5 s (denver, whose
-    56,528 distinct locations are the most); ``max_points=20_000`` gives 0.05-0.1 s and 0.3-0.7 s.
+    Time per instance on one core of a busy shared 2-core machine (scikit-learn 1.9, points already
+    loaded, all points): ``<5, 50>`` 0.1-0.9 s; ``<10, 500>`` 0.8-2.4 s for los_angeles, seattle and
+    toronto, 4-8 s for denver (56,528 distinct locations, the most). ``max_points=20_000``: 0.1-0.2 s and
+    0.5-1.0 s.
     """
     _check_count("num_agents", num_agents, 1)
     _check_count("num_nodes", num_nodes, 0)

@@ -236,17 +236,23 @@ class Instance:
     def diagnostics(self) -> list[str]:
         """Human-readable findings about legal but suspicious data (also emitted as warnings)."""
         out: list[str] = []
-        d = self.dist
         D = self.num_depots
+        s, e = self.starts, self.ends
+        if self.distances is None:  # Euclidean: the direct leg is the shortest
+            d_from, d_to = self.dist[s], self.dist[:, e].T  # (M, L) each
+        else:  # an explicit matrix may break the triangle inequality: use shortest paths
+            from scipy.sparse.csgraph import shortest_path
+
+            d_from = shortest_path(self.dist, directed=True, indices=s)
+            d_to = shortest_path(self.dist.T, directed=True, indices=e)
         for j, a in enumerate(self.agents):
-            if a.start != a.end and d[a.start, a.end] > a.budget:
+            if a.start != a.end and d_from[j, a.end] > a.budget:
                 out.append(
                     f"{self.name}: agents[{j}].budget {a.budget:g} cannot reach its end depot {a.end} "
-                    f"(distance {d[a.start, a.end]:g}); it can only stay idle"
+                    f"(distance {d_from[j, a.end]:g}); it can only stay idle"
                 )
         if self.num_nodes:
-            s, e = self.starts, self.ends
-            trip = d[s][:, D:] + d[D:, :][:, e].T  # (M, N) out-and-back via the node
+            trip = d_from[:, D:] + d_to[:, D:]  # (M, N) shortest out-and-back via the node
             reachable = (trip <= self.budgets[:, None] * (1 + 1e-9) + 1e-12).any(axis=0)
             bad = np.flatnonzero(~reachable)
             if bad.size:

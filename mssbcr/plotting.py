@@ -32,6 +32,11 @@ MAX_LEGEND_AGENTS = 12
 UNVISITED_COLOR = "#b5b5b5"
 
 
+def _num(x: float) -> str:
+    """Short text of a number: ``25170`` -> ``25,170``, ``0.45163`` -> ``0.4516``."""
+    return f"{x:,.0f}" if abs(x) >= 1000 else f"{x:.4g}"
+
+
 def agent_colors(num_agents: int) -> list[tuple[float, float, float, float]]:
     """One distinct RGBA colour per agent (tab10, tab20, then evenly spaced hues)."""
     from matplotlib import colormaps
@@ -100,7 +105,7 @@ def plot_solution(
                 continue
             locs = [int(instance.starts[j]), *(D + i for i in tour), int(instance.ends[j])]
             xy = coords[locs]
-            label = f"agent {j}: R={ev.rewards[j]:.4g}, L={ev.lengths[j]:.4g}/{instance.budgets[j]:.4g}"
+            label = f"agent {j}: R={_num(ev.rewards[j])}, L={_num(ev.lengths[j])}/{_num(instance.budgets[j])}"
             if ev.excess[j] > 0:
                 label += " (OVER BUDGET)"
             ax.plot(
@@ -120,7 +125,7 @@ def plot_solution(
         title = instance.name
         if ev is not None:
             title += (
-                f"\nR={ev.reward:.4g}  RPCB={ev.rpcb:.4g}  VLP={ev.vlp:.3f}"
+                f"\nR={_num(ev.reward)}  RPCB={_num(ev.rpcb)}  VLP={ev.vlp:.3f}"
                 + ("" if ev.feasible else "  INFEASIBLE")
             )
     ax.set_title(title, fontsize=10)

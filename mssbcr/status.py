@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 
 
-class Status(str, Enum):
+class Status(StrEnum):
     """Outcome of one solve.
 
     - ``OPTIMAL``: the solution is proven optimal: a valid upper bound meets its reward within
@@ -18,6 +18,3 @@ class Status(str, Enum):
     OPTIMAL = "optimal"
     FEASIBLE = "feasible"
     NO_SOLUTION = "no_solution"
-
-    def __str__(self) -> str:
-        return self.value

@@ -11,7 +11,6 @@ import textwrap
 import time
 import warnings
 from collections import Counter
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -123,7 +122,8 @@ def test_local_executor_rejects_bad_jobs():
 def test_kill_9_mid_batch_then_resume(tmp_path):
     folder = tmp_path / "inst"
     for k in range(2):
-        write_instance(mssbcr.generators.uniform(2, 9, seed=k, budget_range=(1.0, 2.0)), folder / f"i{k}.json")
+        inst = mssbcr.generators.uniform(2, 9, seed=k, budget_range=(1.0, 2.0))
+        write_instance(inst, folder / f"i{k}.json")
     out = tmp_path / "res.csv"
     seeds = [str(s) for s in range(25)]
     cmd = [sys.executable, "-m", "mssbcr", "solve", str(folder), "--method", "bruteforce", "--seed", *seeds,
@@ -139,6 +139,7 @@ def test_kill_9_mid_batch_then_resume(tmp_path):
     finally:
         proc.wait(timeout=30)
     before = read_results(out)  # whatever the kill left, cut last line included
+    print(f"killed after {len(before)} of 50 rows (exit {proc.returncode})")
     assert len(before) >= 3
     summary = run_batch(make_tasks([folder], "bruteforce", seeds=range(25)), out, progress=False)
     rows = read_results(out)
@@ -151,13 +152,13 @@ def test_kill_9_mid_batch_then_resume(tmp_path):
 # ---------------------------------------------------------------------------------------------- tasks
 def test_find_instance_files(tmp_path):
     root = tmp_path / "data"
-    for rel in ("b.json", "a/x.json", "a/y.txt", "a/notes.md", ".hidden/z.json", "a/.ipynb_checkpoints/w.json",
-                "sols/s.json"):
+    for rel in ("b.json", "a/x.json", "a/y.txt", "a/notes.md", ".hidden/z.json",
+                "a/.ipynb_checkpoints/w.json", "sols/s.json"):
         (root / rel).parent.mkdir(parents=True, exist_ok=True)
         (root / rel).write_text("{}", encoding="utf-8")
     found = find_instance_files([root, root / "b.json", str(root) + "/./a/x.json"], exclude=[root / "sols"])
     assert found == [str(root / "a/x.json"), str(root / "a/y.txt"), str(root / "b.json")]
-    with pytest.raises(FormatError, match="nope.json: no such file or directory"):
+    with pytest.raises(FormatError, match=r"nope\.json: no such file or directory"):
         find_instance_files([root / "nope.json"])
     (tmp_path / "empty").mkdir()
     with pytest.raises(FormatError, match=r"no instance files \(\*.json, \*.txt\)"):
@@ -242,7 +243,7 @@ def test_run_task_records(tmp_path):
 def test_run_task_never_raises(changes, match):
     rec = run_task(_task(**changes))
     assert match in rec["error"]
-    assert rec["reward"] == "" if "reward" in rec else True
+    assert rec.get("reward", "") == "" and rec["status"] == ""
     assert rec["instance"] == "a.json" and rec["method"] == "bruteforce" and rec["seed"] == 0
     line = format_row(rec)
     assert line.count("\n") == 1
@@ -275,7 +276,8 @@ def test_cut_last_line_is_ignored_and_repaired(tmp_path):
     with ResultsWriter(path) as w:
         w.write(_record("c"))
     assert [r["instance"] for r in read_results(path)] == ["a", "c"]
-    assert path.read_text(encoding="utf-8") == HEADER_LINE + format_row(_record("a")) + format_row(_record("c"))
+    expected = HEADER_LINE + format_row(_record("a")) + format_row(_record("c"))
+    assert path.read_text(encoding="utf-8") == expected
 
 
 def test_cut_header_gives_a_fresh_file(tmp_path):
@@ -332,7 +334,8 @@ def test_csv_io_is_reexported_from_io():
 
 def test_batch_reads_no_instance_warnings_to_stderr(tiny_dir, tmp_path, capfd):
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # an InstanceWarning escaping make_tasks/run_task would raise here
+        # an InstanceWarning escaping make_tasks/run_task would raise here (the tiny instances have some)
+        warnings.simplefilter("error", mssbcr.InstanceWarning)
         tasks = make_tasks([tiny_dir], "bruteforce")
         run_batch(tasks, tmp_path / "r.csv", progress=False)
     assert capfd.readouterr().err == ""

@@ -141,6 +141,20 @@ def test_solve_jobs_two(cli, tiny_dir, tmp_path):
     assert len(_rows(out)) == 4
 
 
+def test_solve_on_a_dask_local_cluster_matches_local(cli, tiny_dir, tmp_path):
+    pytest.importorskip("distributed")
+    argv = ("solve", tiny_dir, "--method", "insertion", "--seed", "0", "1", "--no-progress")
+    assert cli(*argv, "--out", tmp_path / "local.csv")[0] == 0
+    rc, _, err = cli(*argv, "--executor", "dask", "--jobs", "1", "--out", tmp_path / "dask.csv")
+    assert rc == 0, err
+
+    def strip(rows):
+        return sorted(({k: v for k, v in r.items() if k != "time_s"} for r in rows),
+                      key=lambda r: (r["instance"], r["seed"]))
+
+    assert strip(_rows(tmp_path / "dask.csv")) == strip(_rows(tmp_path / "local.csv"))
+
+
 # ---------------------------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize(
     ("argv", "needle"),
@@ -162,6 +176,8 @@ def test_solve_jobs_two(cli, tiny_dir, tmp_path):
         (["solve", "{tiny}", "--method", "insertion", "--param", "seed=3", "--out", "{out}"], "'seed'"),
         (["solve", "{tiny}", "--method", "insertion", "--scheduler", "tcp://x:1", "--out", "{out}"],
          "--executor dask"),
+        (["solve", "{tiny}", "--method", "insertion", "--executor", "dask", "--scheduler", "tcp://x:1",
+          "--jobs", "2", "--out", "{out}"], "external Dask cluster"),
         # missing required option
         (["solve", "{tiny}", "--method", "insertion"], "--out"),
         # an empty folder
@@ -275,7 +291,7 @@ def test_generate_uniform_is_deterministic(cli, tmp_path):
     names = sorted(p.name for p in (tmp_path / "a").iterdir())
     assert names == ["uniform_M2_N5_s4.json", "uniform_M2_N5_s5.json", "uniform_M3_N7_s4.json",
                      "uniform_M3_N7_s5.json"]
-    assert out.split() == [str(tmp_path / "a" / n) for n in sorted(names, key=lambda n: (n[9], n))]
+    assert out.split() == [str(tmp_path / "a" / n) for n in names]  # written size by size, then seed
     for n in names:
         assert (tmp_path / "a" / n).read_bytes() == (tmp_path / "b" / n).read_bytes()
     inst = _read(tmp_path / "a" / "uniform_M3_N7_s5.json")

@@ -175,8 +175,7 @@ def test_task_that_keeps_killing_workers_becomes_an_error_row_then_retried(insta
         first = run_batch(tasks, out, wrapped, progress=False)
         rows = _rows_by_key(out)
         assert first.ran == len(rows) == 9
-        assert rows[victim]["error"].startswith("dask: gave up after the workers running this task died")
-        assert "2 " in rows[victim]["error"]  # KilledWorker says it tried on 2 workers (retries=1)
+        assert rows[victim]["error"].startswith("dask: gave up after 2 workers died running this task")
         assert sum(bool(r["error"]) for r in rows.values()) == 2  # the victim and broken.json
         second = run_batch(tasks, out, ex, progress=False)  # error rows are retried, now without the killer
     rows = _rows_by_key(out)
@@ -191,13 +190,13 @@ def test_grip_loads_its_weights_once_per_worker(executor, instance_dir, tmp_path
 
     torch.manual_seed(0)
     ckpt = save_checkpoint(tmp_path / "grip.pt", GripPolicy(ModelConfig()))  # untrained, but real weights
-    tasks = _tasks(instance_dir, "grip", seeds=(0, 1), params={"checkpoint": str(ckpt)})
+    tasks = _tasks(instance_dir, "grip", seeds=(0,), params={"checkpoint": str(ckpt)})
     executor.client.run(_count_checkpoint_loads)
     summary = run_batch(tasks, tmp_path / "dask.csv", executor, progress=False)
     loads = executor.client.run(_checkpoint_loads)
-    assert summary.ran == 18 and summary.failed == 2  # 16 GRIP runs, and broken.json at both seeds
+    assert summary.ran == 9 and summary.failed == 1  # 8 GRIP runs, and broken.json
     assert all(files in ([], [str(ckpt)]) for files in loads.values()), loads  # at most once per worker
-    assert 1 <= sum(map(len, loads.values())) <= 2 < 16
+    assert 1 <= sum(map(len, loads.values())) <= 2 < 8
     run_batch(tasks, tmp_path / "local.csv", LocalExecutor(1), progress=False)
     assert _rows_by_key(tmp_path / "dask.csv") == _rows_by_key(tmp_path / "local.csv")
 

@@ -60,7 +60,10 @@ def test_base_instance_is_valid_and_quiet():
         (dict(rewards=[1.0, NAN, 3.0, 4.0]), "rewards[1] must be finite, got nan"),
         (dict(budgets=[4.5, INF]), "budgets[1] must be finite, got inf"),
         (dict(depots=[[0.0, NAN], [4.0, 0.0]]), "depots[0][1] must be finite, got nan"),
-        (dict(nodes=[[1.0, 0.0], [2.0, 0.0], [-INF, 0.0], [0.0, 1.0]]), "nodes[2][0] must be finite, got -inf"),
+        (
+            dict(nodes=[[1.0, 0.0], [2.0, 0.0], [-INF, 0.0], [0.0, 1.0]]),
+            "nodes[2][0] must be finite, got -inf",
+        ),
         (dict(distances=_matrix(d_1_2=NAN)), "distances[1][2] must be finite, got nan"),
         # negative reward or budget
         (dict(rewards=[1.0, -0.5, 3.0, 4.0]), "rewards[1] must be >= 0, got -0.5"),
@@ -80,6 +83,8 @@ def test_base_instance_is_valid_and_quiet():
         (dict(ends=[-1, 1]), "agents[0].end must be a depot index in [0, 1], got -1"),
         (dict(starts=[0.5, 1]), "agents[0].start must be an integer depot index, got 0.5"),
         (dict(starts=[True, 1]), "agents[0].start must be an integer depot index, got True"),
+        (dict(starts=[0, "1"]), "agents[1].start must be an integer depot index, got '1'"),
+        (dict(ends=np.array([False, True])), "agents[0].end must be an integer depot index, got False"),
         # three depots, two agents: which depot is whose cannot be guessed
         (
             dict(depots=[[0.0, 0.0], [4.0, 0.0], [2.0, 2.0]]),
@@ -107,9 +112,17 @@ def test_invalid_instance_error_is_a_value_error():
 
 def test_warns_when_a_budget_cannot_reach_the_end_depot():
     # one agent from depot 0 to depot 1, 3 apart, with budget 1: it can only stay idle
-    with pytest.warns(InstanceWarning, match=re.escape("agents[0].budget 1 cannot reach its end depot 1 (distance 3)")):
+    with pytest.warns(
+        InstanceWarning, match=re.escape("agents[0].budget 1 cannot reach its end depot 1 (distance 3)")
+    ):
         inst = Instance(
-            depots=[[0.0, 0.0], [3.0, 0.0]], nodes=[], rewards=[], budgets=[1.0], starts=[0], ends=[1], name="x"
+            depots=[[0.0, 0.0], [3.0, 0.0]],
+            nodes=[],
+            rewards=[],
+            budgets=[1.0],
+            starts=[0],
+            ends=[1],
+            name="x",
         )
     assert inst.num_nodes == 0
     assert len(inst.diagnostics()) == 1
@@ -118,7 +131,10 @@ def test_warns_when_a_budget_cannot_reach_the_end_depot():
 def test_warns_for_an_unreachable_node():
     # node 3 at (0, 3) needs a round trip of 6 from depot 0 (budget 4.5) and 10 from depot 1 (budget 2)
     nodes = [[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [0.0, 3.0]]
-    with pytest.warns(InstanceWarning, match=re.escape("far: 1 node(s) cannot be reached by any agent within its budget (nodes 3)")):
+    with pytest.warns(
+        InstanceWarning,
+        match=re.escape("far: 1 node(s) cannot be reached by any agent within its budget (nodes 3)"),
+    ):
         Instance(**_base(nodes=nodes, name="far"))
 
 
@@ -150,11 +166,14 @@ def test_fields_cannot_be_reassigned():
 
 def test_replace_makes_a_validated_copy():
     inst = Instance(**_base())
-    other = inst.replace(budgets=[1.0, 1.0], name="tight")
+    with pytest.warns(InstanceWarning, match=r"tight: 4 node\(s\) cannot be reached"):  # replace() validates
+        other = inst.replace(budgets=[1.0, 1.0], name="tight")
     assert other.name == "tight" and other.budgets.tolist() == [1.0, 1.0]
     assert inst.budgets.tolist() == [4.5, 2.0]  # the original is unchanged
     assert not other.budgets.flags.writeable
-    with pytest.raises(InvalidInstanceError, match=re.escape("agents[1].budget must be finite and >= 0, got -2.0")):
+    with pytest.raises(
+        InvalidInstanceError, match=re.escape("agents[1].budget must be finite and >= 0, got -2.0")
+    ):
         inst.replace(budgets=[1.0, -2.0])
     with pytest.raises(InvalidInstanceError, match=re.escape("rewards[0] must be >= 0, got -1.0")):
         inst.replace(rewards=[-1.0, 0.0, 0.0, 0.0])
@@ -175,7 +194,7 @@ def test_defaults_for_starts_and_ends():
     # D == M: agent j at depot j; D == 1: everyone at depot 0; ends default to starts (closed tours)
     own = Instance(**_base())
     assert own.starts.tolist() == [0, 1] and own.ends.tolist() == [0, 1]
-    shared = Instance(**_base(depots=[[0.0, 0.0]], budgets=[4.5, 4.5, 4.5]))
+    shared = Instance(**_base(depots=[[0.0, 0.0]], budgets=[6.0, 6.0, 6.0]))
     assert shared.starts.tolist() == [0, 0, 0] and shared.ends.tolist() == [0, 0, 0]
 
 
@@ -207,7 +226,9 @@ def _street():
 def test_from_graph_uses_shortest_paths():
     g = _street()
     with pytest.warns(InstanceWarning, match=r"nodes 2\)"):  # site e (node 2) is 14 away: out of reach
-        inst = Instance.from_graph(g, depots=["a"], sites=["c", "d", "e"], rewards="calls", budgets=[8.0], name="g")
+        inst = Instance.from_graph(
+            g, depots=["a"], sites=["c", "d", "e"], rewards="calls", budgets=[8.0], name="g"
+        )
     assert inst.distances is not None
     assert inst.dist[0, 1] == 2.0  # a -> c through b, not the 5.0 edge
     assert inst.dist[0, 2] == 4.0  # a -> d
@@ -232,9 +253,15 @@ def test_from_graph_rewards_as_mapping_and_without_positions():
     ("kwargs", "message"),
     [
         # a site that is not in the graph
-        (dict(depots=["a"], sites=["z"], rewards=[1.0], budgets=[1.0]), "sites[0] = 'z' is not a node of the graph"),
+        (
+            dict(depots=["a"], sites=["z"], rewards=[1.0], budgets=[1.0]),
+            "sites[0] = 'z' is not a node of the graph",
+        ),
         # a site without the reward attribute
-        (dict(depots=["a"], sites=["b"], rewards="missing", budgets=[1.0]), "site 'b' has no attribute 'missing'"),
+        (
+            dict(depots=["a"], sites=["b"], rewards="missing", budgets=[1.0]),
+            "site 'b' has no attribute 'missing'",
+        ),
     ],
 )
 def test_from_graph_errors(kwargs, message):
@@ -247,10 +274,14 @@ def test_from_graph_rejects_negative_weights_and_disconnected_sites():
 
     g = _street()
     g.add_edge("d", "e", weight=-1.0)
-    with pytest.raises(InvalidInstanceError, match=re.escape("edge ('d', 'e') weight must be finite and >= 0, got -1.0")):
+    with pytest.raises(
+        InvalidInstanceError, match=re.escape("edge ('d', 'e') weight must be finite and >= 0, got -1.0")
+    ):
         Instance.from_graph(g, depots=["a"], sites=["e"], rewards=[1.0], budgets=[1.0])
     g = nx.Graph()
     g.add_edge("a", "b", weight=1.0)
     g.add_node("island")
     with pytest.raises(InvalidInstanceError, match="graph node 'island' cannot be reached from 'a'"):
-        Instance.from_graph(g, depots=["a"], sites=["b", "island"], rewards=[1.0, 1.0], budgets=[1.0], pos=None)
+        Instance.from_graph(
+            g, depots=["a"], sites=["b", "island"], rewards=[1.0, 1.0], budgets=[1.0], pos=None
+        )

@@ -100,6 +100,15 @@ class Clock:
     def remaining(self) -> float:
         return math.inf if self.time_limit is None else self.time_limit - self.elapsed()
 
+    def check(self, reserve: float = 0.05) -> None:
+        """Raise :class:`OutOfTime` when less than ``reserve`` seconds are left (used while building)."""
+        if self.remaining() < reserve:
+            raise OutOfTime
+
+
+class OutOfTime(Exception):
+    """Internal: the time limit ran out while a model was being built (caught by the backend)."""
+
 
 # --------------------------------------------------------------------------------------------- preprocessing
 
@@ -127,7 +136,11 @@ class AgentGraph:
 
 
 def agent_graphs(
-    instance: Instance, dist: np.ndarray, budgets: Sequence[float], preprocess: bool
+    instance: Instance,
+    dist: np.ndarray,
+    budgets: Sequence[float],
+    preprocess: bool,
+    clock: Clock | None = None,
 ) -> list[AgentGraph]:
     """Per agent, the nodes and arcs that can lie on a tour of length <= budget under costs ``dist``.
 
@@ -140,6 +153,8 @@ def agent_graphs(
     sp = shortest_paths(dist)
     out = []
     for j, agent in enumerate(instance.agents):
+        if clock is not None:
+            clock.check()
         s, e, B = agent.start, agent.end, budgets[j]
         locs = np.arange(D, D + N)
         if preprocess:
@@ -285,3 +300,30 @@ def warm_start(instance: Instance, params: ExactParams, clock: Clock, share: flo
 
 def reward_of(instance: Instance, solution: Solution | None) -> float:
     return 0.0 if solution is None else evaluate(instance, solution).reward
+
+
+def out_of_time(
+    instance: Instance,
+    candidates: Sequence[np.ndarray] | None,
+    start: Solution | None,
+    incumbents: list[tuple[float, float]],
+    stats: dict[str, Any],
+) -> Any:
+    """The outcome when the time limit is spent before the solver could run (model building included).
+
+    The bound is the total reward of the nodes some agent can reach at all (valid: preprocessing keeps
+    every node of every float-feasible tour; all nodes when ``candidates`` is None); the solution is the
+    warm start, or none (NO_SOLUTION).
+    """
+    from mssbcr import Outcome, Status
+
+    reach = np.zeros(instance.num_nodes, dtype=bool)
+    for c in candidates if candidates is not None else [np.arange(instance.num_nodes)]:
+        reach[np.asarray(c, dtype=np.int64)] = True
+    bound = float(instance.rewards[reach].sum())
+    stats = {**stats, "timed_out_before_solve": True}
+    if start is None:
+        return Outcome(None, Status.NO_SOLUTION, bound=bound, incumbents=incumbents, stats=stats)
+    value = evaluate(instance, start).reward
+    return Outcome(start, Status.FEASIBLE, objective=value, bound=max(bound, value), incumbents=incumbents,
+                   stats=stats)

@@ -52,6 +52,7 @@ from mssbcr.metrics import OPTIMALITY_TOL, meets
 from ._common import (
     Clock,
     ExactParams,
+    OutOfTime,
     agent_graphs,
     all_integer,
     check_bool,
@@ -60,6 +61,7 @@ from ._common import (
     make_feasible,
     make_params,
     order_for_symmetry,
+    out_of_time,
     symmetry_classes,
     warm_start,
 )
@@ -116,11 +118,11 @@ def _scaled(instance: Instance, K: float, relaxed: bool) -> tuple[np.ndarray, li
     return np.minimum(cost, cap).astype(np.int64), budgets
 
 
-def _build(instance, cost, budgets, weights, params, classes, hint: Solution | None):
+def _build(instance, cost, budgets, weights, params, classes, hint: Solution | None, clock: Clock):
     from ortools.sat.python import cp_model
 
     m = cp_model.CpModel()
-    graphs = agent_graphs(instance, cost, budgets, params.preprocess)
+    graphs = agent_graphs(instance, cost, budgets, params.preprocess, clock)
     M, N = instance.num_agents, instance.num_nodes
     all_arcs, node_of, ys = [], [], []
     per_node: list[list[Any]] = [[] for _ in range(N)]
@@ -131,6 +133,7 @@ def _build(instance, cost, budgets, weights, params, classes, hint: Solution | N
             seq = [-1, *t, -1]
             hint_succ.append({seq[p]: seq[p + 1] for p in range(len(seq) - 1)} if t else {})
     for k, g in enumerate(graphs):
+        clock.check()
         n = len(g.nodes)
         c = g.cost
         lits = []
@@ -272,7 +275,7 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     if start is not None and classes:
         start = order_for_symmetry(start, instance, classes)
     best = start
-    best_val = evaluate(instance, start).reward if start is not None else -math.inf
+    best_val = evaluate(instance, start).reward if start is not None else -1.0
     incumbents: list[tuple[float, float]] = []
     trace: list[tuple[float, float]] = []
     if start is not None:
@@ -290,58 +293,64 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         weights = np.ceil(r * Kr * (1 + _EPS)).astype(np.int64)
         gap_units = float(max(N, 1)) if Kr * OPTIMALITY_TOL * max(1.0, H) >= 4 * max(N, 1) else 0.0
 
-    cost, budgets = _scaled(instance, K, relaxed=True)
-    mod = _build(instance, cost, budgets, weights, prm, classes, start)
-    state = {"best": best, "val": best_val}
+    state: dict[str, Any] = {"best": best, "val": best_val}
 
-    def record(sol: Solution, bound_int: float) -> None:
-        sol2, _ = make_feasible(instance, sol)
+    def offer(sol: Solution) -> int:
+        sol2, fixed = make_feasible(instance, sol)
         v = evaluate(instance, sol2).reward
-        t = clock.elapsed()
-        trace.append((t, bound_int / Kr))
         if v > state["val"] + 1e-12:
             state["best"], state["val"] = sol2, v
-            incumbents.append((t, v))
-
-    solver, status = _solve(mod, prm, clock.remaining() - 0.05, seed, gap_units, record)
-    stats: dict[str, Any] = {
-        "cpsat_status": solver.StatusName(status),
-        "distance_scale": K,
-        "reward_scale": Kr,
-        "num_arcs": int(sum(len(a) for a in mod.arcs)),
-        "warm_start": None if start is None else float(best_val),
-        "branches": int(solver.NumBranches()),
-        "restricted_solve": False,
-    }
-    if status == cp_model.MODEL_INVALID:
-        raise SolverError(f"cpsat built an invalid model: {mod.model.Validate()}")
-    if status == cp_model.INFEASIBLE:
-        raise SolverError("cpsat reports the relaxed model infeasible, but the all-idle solution is feasible")
-    raw_bound = float(solver.BestObjectiveBound())
-    if Kr == 1.0:
-        bound = math.floor(raw_bound + 1e-9)
-    else:
-        bound = raw_bound / Kr * (1 + _EPS)
-    bound = min(bound, float(r.sum()))
-    fixed = 0
-    if status in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-        sol, fixed = make_feasible(instance, _tours(mod, solver.BooleanValue))
-        v = evaluate(instance, sol).reward
-        if v > state["val"] + 1e-12:
-            state["best"], state["val"] = sol, v
             incumbents.append((clock.elapsed(), v))
-    stats["tours_repaired"] = fixed
-    if state["best"] is not None and not meets(state["val"], bound) and fixed and clock.remaining() > 0.2:
-        stats["restricted_solve"] = True
-        cost_u, budgets_u = _scaled(instance, K, relaxed=False)
-        mod_u = _build(instance, cost_u, budgets_u, weights, prm, classes, state["best"])
-        solver_u, status_u = _solve(mod_u, prm, clock.remaining() - 0.05, seed, gap_units, lambda s, b: None)
-        if status_u in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-            sol, _ = make_feasible(instance, _tours(mod_u, solver_u.BooleanValue))
-            v = evaluate(instance, sol).reward
-            if v > state["val"] + 1e-12:
-                state["best"], state["val"] = sol, v
-                incumbents.append((clock.elapsed(), v))
+        return fixed
+
+    def record(sol: Solution, bound_int: float) -> None:
+        trace.append((clock.elapsed(), bound_int / Kr))
+        offer(sol)
+
+    stats: dict[str, Any] = {"reward_scale": Kr, "warm_start": None if start is None else float(best_val)}
+    bound = float(r.sum())
+    attempt = 0
+    while True:
+        # relaxed solve at resolution K; repeated at a 1000x finer K while a tour had to be repaired
+        cost, budgets = _scaled(instance, K, relaxed=True)
+        try:
+            mod = _build(instance, cost, budgets, weights, prm, classes, state["best"], clock)
+        except OutOfTime:
+            if attempt == 0:
+                return out_of_time(instance, None, start, incumbents, {})
+            break
+        if clock.remaining() < 0.1:
+            if attempt == 0:
+                arcs = {"num_arcs": sum(map(len, mod.arcs))}
+                return out_of_time(instance, mod.node_of, start, incumbents, arcs)
+            break
+        solver, status = _solve(mod, prm, clock.remaining() - 0.05, seed, gap_units, record)
+        if status == cp_model.MODEL_INVALID:
+            raise SolverError(f"cpsat built an invalid model: {mod.model.Validate()}")
+        if status == cp_model.INFEASIBLE:
+            raise SolverError("cpsat finds the relaxed model infeasible, yet all-idle is feasible")
+        if attempt == 0:
+            stats.update(
+                cpsat_status=solver.StatusName(status),
+                distance_scale=K,
+                branches=int(solver.NumBranches()),
+                num_arcs=int(sum(len(a) for a in mod.arcs)),
+            )
+        if status == cp_model.UNKNOWN:  # nothing proven yet: the rewards the agents can reach at all
+            reach = set().union(*map(set, mod.node_of))
+            raw = float(sum(int(weights[i]) for i in reach))
+        else:
+            raw = float(solver.BestObjectiveBound())
+        new = math.floor(raw + 1e-9) if Kr == 1.0 else raw / Kr * (1 + _EPS)
+        bound = min(bound, new)
+        found = status in (cp_model.OPTIMAL, cp_model.FEASIBLE)
+        fixed = offer(_tours(mod, solver.BooleanValue)) if found else 0
+        stats["tours_repaired"] = stats.get("tours_repaired", 0) + fixed
+        attempt += 1
+        if meets(max(state["val"], 0.0), bound) or not fixed or attempt > 2 or clock.remaining() < 0.2:
+            break
+        K *= 1000.0
+        stats["refined_distance_scale"] = K
     trace.append((clock.elapsed(), bound))
     stats["bound_trace"] = trace
     if state["best"] is None:

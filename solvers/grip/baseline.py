@@ -16,8 +16,7 @@ class SharedBaseline:
 
     ``loss(rewards (B, S), logp (B, S)) -> scalar``: ``-mean_{b,s} A_{b,s} * log P(pi_s | g_b)``, eq. (21)
     averaged over the batch and the samples (the sum over ``s`` in eq. (21) differs by the constant
-    ``S``, which
-    Adam's scale invariance makes immaterial). Advantages carry no gradient.
+    ``S``, which Adam's scale invariance makes immaterial). Advantages carry no gradient.
     """
 
     def advantage(self, rewards: torch.Tensor) -> torch.Tensor:

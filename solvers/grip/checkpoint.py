@@ -89,8 +89,7 @@ def load_policy(path: str | Path | None = None, device: str = "cpu") -> GripPoli
     """The policy of ``path`` (``None`` = the shipped weights), loaded once per process and device.
 
     The cache is keyed by the resolved path and the device; a Dask worker solving many instances reads
-    the file
-    once. Treat the returned model as read-only (it is shared).
+    the file once. Treat the returned model as read-only (it is shared).
     """
     p = SHIPPED if path is None else Path(path)
     if path is None and not p.is_file():

@@ -33,7 +33,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, help="S, assignments sampled per instance")
     p.add_argument("--lr", type=float)
     p.add_argument("--alpha", type=float, help="pruning trade-off")
-    p.add_argument("--pruning", choices=("intended", "printed"))
+    p.add_argument("--pruning", choices=("intended", "printed", "ratio"))
     p.add_argument("--reoptimize", action="store_true", default=None, help="extension: re-improve tours")
     p.add_argument("--seed", type=int)
     p.add_argument("--device", choices=("auto", "cpu", "cuda"))

@@ -64,8 +64,7 @@ class MultiHeadAttention(nn.Module):
 
     ``forward(q (B, Tq, d), kv (B, Tk, d), key_mask (B, Tk) bool) -> (B, Tq, d)``: queries ``W_q q``, keys
     ``W_y kv``, values ``W_s kv``, scores scaled by ``1/sqrt(d_head)``, masked keys excluded, heads
-    combined by
-    ``W_a``. A query with no valid key gets 0.
+    combined by ``W_a``. A query with no valid key gets 0.
     """
 
     def __init__(self, dim: int, heads: int) -> None:
@@ -86,6 +85,10 @@ class MultiHeadAttention(nn.Module):
         Q = self.wq(q).view(B, Tq, K, dh).transpose(1, 2)  # (B, K, Tq, dh)
         Y = self.wy(kv).view(B, Tk, K, dh).transpose(1, 2)  # (B, K, Tk, dh)
         S = self.ws(kv).view(B, Tk, K, dh).transpose(1, 2)
+        if Tk > 0 and not torch.is_grad_enabled() and bool(key_mask.all()):
+            # no padding (e.g. one instance at inference): the fused kernel, same softmax attention
+            out = torch.nn.functional.scaled_dot_product_attention(Q, Y, S)
+            return self.wa(out.transpose(1, 2).reshape(B, Tq, d))
         u = Q @ Y.transpose(-1, -2) / math.sqrt(dh)  # (B, K, Tq, Tk)
         u = u.masked_fill(~key_mask[:, None, None, :], float("-inf"))
         t = torch.softmax(u, dim=-1)

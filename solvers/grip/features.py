@@ -5,17 +5,15 @@ Per instance (``N`` nodes, ``M`` agents):
 - node features ``(N, 3)``: ``[x, y, phi]`` with ``phi = beta * r`` (eq. 5);
 - agent features ``(M, 7)``: ``[c_x, c_y, s_x, s_y, e_x, e_y, B]``: current position ``c`` (the start depot
   before any move), start depot ``s`` and end depot ``e`` (the paper's single depot ``d``, split because
-  agents
-  here may end elsewhere; equal for closed tours) and the budget ``B``.
+  agents here may end elsewhere; equal for closed tours) and the budget ``B``.
 
 Normalisation (one scale per instance). Coordinates are mapped by ``x' = (x - lo) / s`` with
 ``lo = min(0, min coords)`` per axis and ``s = max(1, max extent of the shifted coordinates)``; budgets become
 ``B / s`` (lengths scale with coordinates); rewards become ``r / max(1, max r)``. Data inside ``[0,
-1]^2`` with
-rewards in ``[0, 1]`` (the paper's distribution) is therefore left exactly as it is, and TOP files or graph
+1]^2`` with rewards in ``[0, 1]`` (the paper's distribution) is therefore left exactly as it is, and TOP files
+or graph
 instances with large coordinates are brought to the unit box the model was trained on. The routing stages
-never
-use features: they run on the instance's true distance matrix.
+never use features: they run on the instance's true distance matrix.
 
 A batch pads instances with different ``M`` and ``N`` to ``(B, N_max, .)`` / ``(B, M_max, .)`` with boolean
 masks (True = a real entry).

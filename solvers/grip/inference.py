@@ -4,11 +4,13 @@ Faithful configuration (the defaults): the shipped weights, greedy decoding (``a
 deterministic), Stage III with the *intended* pruning score, Stage IV reinsertion. Options:
 
 - ``stages``: ``"full"`` (I-IV), ``"s1s2s3"`` (no reinsertion), ``"s3s4"`` and ``"s3"`` (no learned
-assignment:
-  every node is assigned to an agent uniformly at random from ``seed`` -- the only assignment that carries no
-  guidance, which is how we read the paper's GRIP-S3 -- or to the agent with the nearest start depot with
-  ``base_assignment="nearest"``), for the ablation of the paper's Table 3.
-- ``pruning``: ``"intended"`` or ``"printed"`` (see :mod:`solvers.grip.rollout`); ``alpha`` its trade-off.
+  assignment), for the ablation of the paper's Table 3. Without Stage I-II the assignment is
+  ``base_assignment``: ``"random"`` (default: every node to an agent uniformly at random from ``seed``, the
+  assignment without any guidance, which is how we read the paper's GRIP-S3), ``"nearest"`` (the agent with
+  the nearest start depot) or ``"none"`` (every node unassigned: with ``"s3s4"`` this is Stage IV alone,
+  Algorithm 2 from empty tours).
+- ``pruning``: ``"intended"``, ``"printed"`` or ``"ratio"`` (see :mod:`solvers.grip.rollout`); ``alpha``
+  the trade-off of the first two.
 - ``reoptimize``: extension -- 2-opt + or-opt after every pruning removal and reinsertion.
 - ``samples``: K sampled assignments in addition to the greedy one, the best kept (ties: the greedy one);
   sampling uses a torch generator seeded from ``seed``.
@@ -16,9 +18,12 @@ assignment:
   features only; routing uses the true distances), the best kept.
 - ``refine``: pass the result through the ``refine`` local search within the remaining time.
 - ``checkpoint``: another checkpoint file (weights-only load); ``None`` = the shipped weights. Weights
-are loaded
-  once per process (see :func:`solvers.grip.checkpoint.load_policy`).
+  are loaded once per process (see :func:`solvers.grip.checkpoint.load_policy`).
 - ``device``: ``"cpu"``, ``"cuda"`` or ``"auto"``.
+
+Time: without a time limit every candidate is scored (deterministic). Under ``time_limit`` the candidates
+(greedy first) are scored in chunks of :data:`CHUNK` until 90 % of the limit is used (50 % with ``refine``,
+which gets the rest); the greedy decoding is always scored.
 """
 
 from __future__ import annotations
@@ -40,7 +45,10 @@ STAGES = {
     "s3s4": (False, True),
     "s3": (False, False),
 }
-BASE_ASSIGNMENTS = ("random", "nearest")
+BASE_ASSIGNMENTS = ("random", "nearest", "none")
+
+#: Candidate assignments scored per compiled call between two checks of the time limit.
+CHUNK = 8
 
 
 @dataclass(frozen=True)
@@ -119,7 +127,7 @@ def _learned_candidates(instance: Instance, p: GripParams, seed: int) -> tuple[n
     model = load_policy(p.checkpoint, device)
     syms = list(range(8)) if p.augment else [0]
     N = instance.num_nodes
-    with torch.no_grad():
+    with torch.inference_mode():
         batch = collate([instance] * len(syms), model.config.beta, syms).to(device)
         logp = model(batch)  # (len(syms), N, A)
         greedy, _ = assignments_from(logp, batch, 1, True, None)  # (len(syms), 1, N)
@@ -140,9 +148,12 @@ def _first(batch: Any) -> Any:
 
 
 def _base_candidates(instance: Instance, p: GripParams, seed: int) -> np.ndarray:
-    """Unlearned assignments ``(1 + samples, N)``: random (seeded) or nearest start depot."""
+    """Unlearned assignments ``(1 + samples, N)``: random (seeded) or nearest start depot; or ``(1, N)``
+    all unassigned (``"none"``)."""
     M, N = instance.num_agents, instance.num_nodes
     rng = np.random.default_rng(seed)
+    if p.base_assignment == "none":
+        return np.full((1, N), -1, dtype=np.int64)
     if p.base_assignment == "nearest":
         d = instance.dist[np.asarray(instance.starts)][:, instance.num_depots :]  # (M, N)
         first = d.argmin(axis=0)[None, :]
@@ -169,12 +180,23 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     t1 = time.perf_counter()
     arr = InstanceArrays.of(instance, beta)
     cfg = p.rollout
-    scores = rollout_rewards(arr, cands, cfg)
-    best = int(np.argmax(scores))  # first maximum: the greedy decoding wins ties
+    if cands.shape[0] == 1:
+        best, evaluated = 0, 1
+    else:
+        # score the candidates in chunks; under a time limit stop when its share for this phase is used
+        share = None if time_limit is None else (0.5 if p.refine else 0.9) * time_limit
+        scores = []
+        for k in range(0, cands.shape[0], CHUNK):
+            scores.append(rollout_rewards(arr, cands[k : k + CHUNK], cfg))
+            if share is not None and time.perf_counter() - t0 > share:
+                break
+        flat = np.concatenate(scores)
+        best, evaluated = int(np.argmax(flat)), int(flat.shape[0])  # first maximum: greedy wins ties
     tours, _, reward = rollout_tours(arr, cands[best], cfg)
     t2 = time.perf_counter()
     stats.update(
         candidates=int(cands.shape[0]),
+        evaluated=evaluated,
         chosen=best,
         network_s=round(t1 - t0, 6),
         rollout_s=round(t2 - t1, 6),

@@ -2,34 +2,33 @@
 
 Given an assignment ``assign (N,)`` (agent index per node, ``-1`` = unassigned):
 
-- **Stage III** (per agent): a tour through its assigned nodes with the routing kernel (cheapest
-insertion, then
-  2-opt + or-opt when ``improve``), then *bi-criteria pruning* while the tour is over budget (Algorithm 1):
-  for each node ``v`` of the tour, ``dL`` = length saved by shortcutting it (the whole length if it is
-  the only
-  node) and ``dR = r_v``; the node with the largest score is removed.
+- **Stage III** (per agent): a tour through its assigned nodes with the routing kernel (cheapest insertion,
+  then 2-opt + or-opt when ``improve``), then *bi-criteria pruning* while the tour is over budget
+  (Algorithm 1): for each node ``v`` of the tour, ``dL`` = length saved by shortcutting it (the whole length
+  if it is the only node) and ``dR = r_v``; the node with the largest score is removed.
 
-  * ``pruning="intended"`` (default): ``delta = alpha * dL / L + (1 - alpha) * (1 - dR / R)`` -- prefer nodes
-    that save much length and cost little reward, which is what the text says the heuristic does ("removal of
-    nodes that contribute least in terms of information per unit path cost").
+  * ``pruning="intended"`` (default): ``delta = alpha * dL / L + (1 - alpha) * (1 - dR / R)`` -- prefer
+    nodes that save much length and cost little reward, which is what the text says the heuristic does
+    ("removal of nodes that contribute least in terms of information per unit path cost").
   * ``pruning="printed"``: ``delta = alpha * (1 - dL / L) + (1 - alpha) * dR / R`` exactly as printed in
-    Algorithm 1; with argmax it removes the node of *largest* reward and *smallest* saving, contradicting the
-    text. Kept to measure it.
+    Algorithm 1; with argmax it removes the node of *largest* reward and *smallest* saving, contradicting
+    the text. Kept to measure it.
+  * ``pruning="ratio"`` (extension): remove the node of largest ``dL / r_v`` (least reward per unit of
+    length saved; zero-reward nodes first). Unlike the additive score it does not let ``1 - dR / R``
+    dominate on long tours, where every ``dL / L`` is tiny.
 
-  ``L`` and ``R`` are the current tour's length and reward (``dR / R = 0`` when ``R = 0``). After a
-  removal the
-  length is recomputed exactly; with ``reoptimize`` (extension) the tour is re-improved by 2-opt + or-opt
-  first.
+  ``L`` and ``R`` are the current tour's length and reward (``dR / R = 0`` when ``R = 0``). After a removal
+  the length is recomputed exactly; with ``reoptimize`` (extension) the tour is first re-improved by 2-opt +
+  or-opt.
 - **Stage IV** (Algorithm 2, ``reinsert``): over all unassigned nodes ``u``, all agents ``j`` and all
-insertion
-  points, insert the move with the largest ``gamma = phi_u / dL`` (eq. 18-19) that keeps ``L_j + dL <= B_j``;
-  repeat until none fits. ``gamma > 0`` is required (as ``gamma* = 0`` initially), so zero-reward nodes are
-  never inserted; ``dL <= 0`` (possible on non-metric matrices) counts as an infinite ratio. The best
-  insertion
-  of every (agent, node) pair is cached and only the changed agent's row is recomputed after an
-  insertion, so a
-  round costs ``O(M N)`` plus ``O(N n_j)`` for the changed tour. With ``reoptimize`` the changed tour is
-  re-improved after each insertion (it may get shorter, so more may fit).
+  insertion points, insert the move with the largest ``gamma = phi_u / dL`` (eq. 18-19) that keeps
+  ``L_j + dL <= B_j``; repeat until none fits. ``gamma > 0`` is required (``gamma* = 0`` initially), so
+  zero-reward nodes are never inserted; ``dL <= 0`` (possible on non-metric matrices) counts as an infinite
+  ratio. The best insertion of every (agent, node) pair is cached; after an insertion of ``x`` between
+  ``a`` and ``b`` only the changed agent's row is updated, by comparing the two new edges ``(a, x)``,
+  ``(x, b)`` (a full rescan of that tour only for the nodes whose best edge was ``(a, b)``), so a round
+  costs about ``O(M N)``. With
+  ``reoptimize`` the changed tour is re-improved after each insertion (it may get shorter, so more may fit).
 
 All tour primitives (construction, 2-opt/or-opt, insertion costs) come from :mod:`solvers.routing.kernel`.
 """
@@ -45,7 +44,7 @@ from mssbcr.exceptions import InvalidParameterError
 from mssbcr.instance import Instance
 from solvers.routing import kernel as rk
 
-PRUNING_MODES = {"intended": 0, "printed": 1}
+PRUNING_MODES = {"intended": 0, "printed": 1, "ratio": 2}
 
 
 @dataclass(frozen=True)
@@ -53,7 +52,7 @@ class RolloutConfig:
     """Stage III-IV options.
 
     - ``alpha``: the pruning trade-off (paper: 0.7).
-    - ``pruning``: ``"intended"`` (default) or ``"printed"`` (see the module docstring).
+    - ``pruning``: ``"intended"`` (default), ``"printed"`` or ``"ratio"`` (see the module docstring).
     - ``improve``: 2-opt + or-opt on each constructed tour (the paper uses "a standard TSP solver").
     - ``reoptimize``: extension -- re-improve a tour after every pruning removal and every reinsertion.
     - ``reinsert``: run Stage IV.
@@ -119,8 +118,9 @@ class InstanceArrays:
 # ---------------------------------------------------------------------------------------------- numba core
 @njit(cache=True)
 def _prune_nb(dist, route, m, rew_loc, budget, alpha, mode, reoptimize, removed, n_removed):
-    """Algorithm 1 on ``route[:m]`` in place; removed locations appended to ``removed``. Returns ``(m,
-    L)``."""
+    """Algorithm 1 on ``route[:m]`` in place; removed locations are appended to ``removed``.
+
+    Returns ``(m, L, n_removed)``."""
     L = rk.route_length_nb(dist, route, m)
     while L > budget and m > 2:
         R = 0.0
@@ -140,8 +140,10 @@ def _prune_nb(dist, route, m, rew_loc, budget, alpha, mode, reoptimize, removed,
             fr = rew_loc[route[p]] / R if R > 0 else 0.0
             if mode == 0:
                 score = alpha * fl + (1.0 - alpha) * (1.0 - fr)
-            else:
+            elif mode == 1:
                 score = alpha * (1.0 - fl) + (1.0 - alpha) * fr
+            else:
+                score = dL / max(rew_loc[route[p]], 1e-300)
             if score > best:
                 best = score
                 best_p = p
@@ -158,8 +160,7 @@ def _prune_nb(dist, route, m, rew_loc, budget, alpha, mode, reoptimize, removed,
 
 @njit(cache=True)
 def _reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reoptimize):
-    """Algorithm 2 over ``pool[:n_pool]`` (locations); routes updated in place. Returns the number
-    inserted."""
+    """Algorithm 2 over ``pool[:n_pool]`` (locations); routes updated in place. Returns the count inserted."""
     M = routes.shape[0]
     cost = np.empty((M, n_pool))
     pos = np.empty((M, n_pool), dtype=np.int64)
@@ -194,24 +195,42 @@ def _reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reop
         if bj < 0:
             break
         m = ms[bj]
-        p = pos[bj, bu] + 1  # route index: after the start depot
-        for t in range(m, p, -1):
+        q = pos[bj, bu]  # tour position: between route[q] and route[q + 1]
+        x = pool[bu]
+        for t in range(m, q + 1, -1):
             routes[bj, t] = routes[bj, t - 1]
-        routes[bj, p] = pool[bu]
+        routes[bj, q + 1] = x
         m += 1
         ms[bj] = m
         alive[bu] = False
         inserted += 1
+        changed = False
         if reoptimize and m > 3:
-            rk.improve_route_nb(dist, routes[bj], m, -1)
+            changed = rk.improve_route_nb(dist, routes[bj], m, -1) > 0
         lengths[bj] = rk.route_length_nb(dist, routes[bj], m)
+        a = routes[bj, q]
+        b = routes[bj, q + 2]
         for u in range(n_pool):
-            if alive[u]:
-                pp, c = rk.best_insertion_nb(
-                    dist, routes[bj, 0], routes[bj, m - 1], routes[bj, 1:], m - 2, pool[u]
-                )
+            if not alive[u]:
+                continue
+            y = pool[u]
+            if changed or pos[bj, u] == q:
+                # the best edge of u was broken (or the tour was re-optimised): rescan the tour
+                pp, c = rk.best_insertion_nb(dist, routes[bj, 0], routes[bj, m - 1], routes[bj, 1:], m - 2, y)
                 pos[bj, u] = pp
                 cost[bj, u] = c
+            else:
+                # only the two new edges (a, x) and (x, b) can beat the old best
+                if pos[bj, u] > q:
+                    pos[bj, u] += 1
+                c1 = dist[a, y] + dist[y, x] - dist[a, x]
+                if c1 < cost[bj, u]:
+                    cost[bj, u] = c1
+                    pos[bj, u] = q
+                c2 = dist[x, y] + dist[y, b] - dist[x, b]
+                if c2 < cost[bj, u]:
+                    cost[bj, u] = c2
+                    pos[bj, u] = q + 1
     return inserted
 
 
@@ -353,8 +372,7 @@ def rollout_rewards(arr: InstanceArrays, assigns: np.ndarray, cfg: RolloutConfig
 def rollout_tours(
     arr: InstanceArrays, assign: np.ndarray, cfg: RolloutConfig
 ) -> tuple[list[list[int]], np.ndarray, float]:
-    """Stages III-IV for one assignment ``(N,)``: ``(tours as node indices per agent, lengths (M,),
-    reward)``."""
+    """Stages III-IV for one assignment ``(N,)`` -> ``(tours of node indices, lengths (M,), reward)``."""
     a = _check_assign(arr, assign)
     M, N = arr.M, arr.N
     routes = np.empty((M, N + 2), dtype=np.int64)

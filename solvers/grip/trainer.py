@@ -8,8 +8,7 @@ the same data as an uninterrupted one.
 
 Validation: greedy decoding on a fixed seeded set (``val_size`` instances from ``default_rng([val_seed])``,
 independent of ``seed``); the curve records its mean R and the ratio to the ``insertion`` greedy on the
-same set.
-The run directory holds ``args.json`` (the full configuration), ``curve.csv``, ``last.pt`` (every
+same set. The run directory holds ``args.json`` (the full configuration), ``curve.csv``, ``last.pt`` (every
 ``checkpoint_every_s`` seconds and at the end) and ``best.pt`` (best validation R).
 """
 
@@ -71,6 +70,7 @@ class TrainConfig:
     alpha: float = 0.7
     pruning: str = "intended"
     reoptimize: bool = False
+    reinsert: bool = True
     min_agents: int = 5
     max_agents: int = 10
     min_nodes_per_agent: int = 5
@@ -124,12 +124,14 @@ class TrainConfig:
             raise InvalidParameterError(f"time_limit_s must be > 0 or None, got {self.time_limit_s!r}")
         if self.device not in ("auto", "cpu", "cuda"):
             raise InvalidParameterError(f"device must be 'auto', 'cpu' or 'cuda', got {self.device!r}")
-        RolloutConfig(alpha=self.alpha, pruning=self.pruning, reoptimize=self.reoptimize)
+        _ = self.rollout  # validates alpha, pruning, reoptimize, reinsert
         ModelConfig.from_dict(self.model)
 
     @property
     def rollout(self) -> RolloutConfig:
-        return RolloutConfig(alpha=self.alpha, pruning=self.pruning, reoptimize=self.reoptimize)
+        return RolloutConfig(
+            alpha=self.alpha, pruning=self.pruning, reoptimize=self.reoptimize, reinsert=self.reinsert
+        )
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -236,11 +236,12 @@ def _best_insertion_skip(dist, s, e, tour, n, skip, loc):
 
 
 @njit(cache=True)
-def relocate_nb(dist, starts, ends, caps, T, cnt, lens, changed):
+def relocate_nb(dist, starts, ends, caps, T, cnt, lens, changed, active):
     """Move one visited node to another agent where that shortens the total length and fits the cap.
 
     First improvement over (agent a, position p, agent b); returns the number of moves applied and marks the
-    agents touched in ``changed``.
+    agents touched in ``changed``. Only pairs with an ``active`` agent are tried (a pair of tours that had no
+    improving move before has none while both stay unchanged); agents it modifies become active.
     """
     M = cnt.shape[0]
     moves = 0
@@ -252,6 +253,8 @@ def relocate_nb(dist, starts, ends, caps, T, cnt, lens, changed):
             gain = lens[a] - new_a
             done = False
             for b in range(M):
+                if not (active[a] or active[b]):
+                    continue
                 if b == a:
                     continue
                 q, c = best_insertion_nb(dist, starts[b], ends[b], T[b], cnt[b], x)
@@ -264,6 +267,8 @@ def relocate_nb(dist, starts, ends, caps, T, cnt, lens, changed):
                     lens[b] = tour_length_nb(dist, starts[b], ends[b], T[b, : cnt[b]])
                     changed[a] = True
                     changed[b] = True
+                    active[a] = True
+                    active[b] = True
                     moves += 1
                     done = True
                     break
@@ -273,26 +278,52 @@ def relocate_nb(dist, starts, ends, caps, T, cnt, lens, changed):
 
 
 @njit(cache=True)
-def swap_nb(dist, starts, ends, caps, T, cnt, lens, changed):
+def _cross_row(dist, s, e, tour, n, other, m, rc, rp):
+    """Best insertion of each ``other[q]`` (``q < m``) into ``tour[:n]``: ``rc[q]``, ``rp[q]``."""
+    for q in range(m):
+        pq, cq = best_insertion_nb(dist, s, e, tour, n, other[q])
+        rp[q] = pq
+        rc[q] = cq
+
+
+@njit(cache=True)
+def swap_nb(dist, starts, ends, caps, T, cnt, lens, changed, active):
     """Exchange two nodes of different agents (each re-inserted at its best position) where that shortens the
-    total length and both tours fit their caps. First improvement; returns the number of moves applied."""
+    total length and both tours fit their caps. First improvement; returns the number of moves applied.
+    Pairs and ``active`` as for :func:`relocate_nb`. Each node's best insertion into the other tour is kept
+    per pair, so the cost into the tour without the partner comes in O(1) (:func:`_skip_cost`)."""
     M = cnt.shape[0]
+    N = T.shape[1]
+    ra_c = np.empty(N, dtype=np.float64)  # T[b, q] into tour a
+    ra_p = np.empty(N, dtype=np.int64)
+    rb_c = np.empty(N, dtype=np.float64)  # T[a, p] into tour b
+    rb_p = np.empty(N, dtype=np.int64)
     moves = 0
     for a in range(M):
+        sa = starts[a]
+        ea = ends[a]
         for b in range(a + 1, M):
+            if not (active[a] or active[b]):
+                continue
+            if cnt[a] == 0 or cnt[b] == 0:
+                continue
+            sb = starts[b]
+            eb = ends[b]
+            _cross_row(dist, sa, ea, T[a], cnt[a], T[b], cnt[b], ra_c, ra_p)
+            _cross_row(dist, sb, eb, T[b], cnt[b], T[a], cnt[a], rb_c, rb_p)
             p = 0
             while p < cnt[a]:
                 x = T[a, p]
-                wo_a = _len_without(dist, starts[a], ends[a], T[a], cnt[a], p, lens[a])
+                wo_a = _len_without(dist, sa, ea, T[a], cnt[a], p, lens[a])
                 applied = False
                 for q in range(cnt[b]):
                     y = T[b, q]
-                    pa, ca = _best_insertion_skip(dist, starts[a], ends[a], T[a], cnt[a], p, y)
+                    pa, ca = _skip_cost(dist, sa, ea, T[a], cnt[a], p, y, ra_c[q], ra_p[q])
                     new_a = wo_a + ca
                     if new_a > caps[a]:
                         continue
-                    wo_b = _len_without(dist, starts[b], ends[b], T[b], cnt[b], q, lens[b])
-                    pb, cb = _best_insertion_skip(dist, starts[b], ends[b], T[b], cnt[b], q, x)
+                    wo_b = _len_without(dist, sb, eb, T[b], cnt[b], q, lens[b])
+                    pb, cb = _skip_cost(dist, sb, eb, T[b], cnt[b], q, x, rb_c[p], rb_p[p])
                     new_b = wo_b + cb
                     if new_b > caps[b]:
                         continue
@@ -301,12 +332,16 @@ def swap_nb(dist, starts, ends, caps, T, cnt, lens, changed):
                         insert_at_nb(T, cnt, a, pa, y)
                         remove_at_nb(T, cnt, b, q)
                         insert_at_nb(T, cnt, b, pb, x)
-                        lens[a] = tour_length_nb(dist, starts[a], ends[a], T[a, : cnt[a]])
-                        lens[b] = tour_length_nb(dist, starts[b], ends[b], T[b, : cnt[b]])
+                        lens[a] = tour_length_nb(dist, sa, ea, T[a, : cnt[a]])
+                        lens[b] = tour_length_nb(dist, sb, eb, T[b, : cnt[b]])
                         changed[a] = True
                         changed[b] = True
+                        active[a] = True
+                        active[b] = True
                         moves += 1
                         applied = True
+                        _cross_row(dist, sa, ea, T[a], cnt[a], T[b], cnt[b], ra_c, ra_p)
+                        _cross_row(dist, sb, eb, T[b], cnt[b], T[a], cnt[a], rb_c, rb_p)
                         break
                 if not applied:
                     p += 1
@@ -314,21 +349,93 @@ def swap_nb(dist, starts, ends, caps, T, cnt, lens, changed):
 
 
 @njit(cache=True)
-def exchange_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed):
+def _agent_row_nb(dist, s, e, tour, n, D, visited, rc, rp):
+    """Best insertion (cost ``rc[u]``, position ``rp[u]``) of every unvisited node ``u`` into ``tour[:n]``."""
+    for u in range(visited.shape[0]):
+        if not visited[u]:
+            q, c = best_insertion_nb(dist, s, e, tour, n, D + u)
+            rp[u] = q
+            rc[u] = c
+
+
+@njit(cache=True)
+def _skip_cost(dist, s, e, tour, n, p, loc, rc_u, rp_u):
+    """:func:`_best_insertion_skip` in O(1) from ``loc``'s best insertion ``(rc_u, rp_u)`` into the full tour.
+
+    Removing ``tour[p]`` deletes the edges at positions ``p`` and ``p + 1`` and creates one at ``p``;
+    positions after it shift down by one. Only when ``loc``'s best edge was a deleted one is the tour
+    rescanned. The result is identical to the rescan (same formula, ties to the lowest position).
+    """
+    if n == 1:
+        return 0, dist[s, loc] + dist[loc, e]
+    if rp_u == p or rp_u == p + 1:
+        return _best_insertion_skip(dist, s, e, tour, n, p, loc)
+    prv = s if p == 0 else tour[p - 1]
+    nxt = e if p == n - 1 else tour[p + 1]
+    cn = dist[prv, loc] + dist[loc, nxt] - dist[prv, nxt]
+    if rp_u < p:
+        if rc_u <= cn:
+            return rp_u, rc_u
+        return p, cn
+    if cn <= rc_u:
+        return p, cn
+    return rp_u - 1, rc_u
+
+
+@njit(cache=True)
+def _row_after_insert(dist, s, e, tour, n, q, D, visited, skip, rc, rp):
+    """Update best insertions ``rc``/``rp`` of the unvisited nodes (except location ``skip``) after
+    ``tour[q]`` was inserted (the tour now has ``n`` nodes). Identical to recomputing them: only nodes whose
+    best edge was the one replaced are rescanned; the others compare with the two new edges."""
+    ins = tour[q]
+    A = s if q == 0 else tour[q - 1]
+    B = e if q == n - 1 else tour[q + 1]
+    for u in range(visited.shape[0]):
+        loc = D + u
+        if visited[u] or loc == skip:
+            continue
+        if n == 1 or rp[u] == q:
+            qq, cc = best_insertion_nb(dist, s, e, tour, n, loc)
+            rp[u] = qq
+            rc[u] = cc
+            continue
+        if rp[u] > q:
+            rp[u] += 1
+        c1 = dist[A, loc] + dist[loc, ins] - dist[A, ins]
+        if c1 < rc[u] or (c1 == rc[u] and q < rp[u]):
+            rc[u] = c1
+            rp[u] = q
+        c2 = dist[ins, loc] + dist[loc, B] - dist[ins, B]
+        if c2 < rc[u] or (c2 == rc[u] and q + 1 < rp[u]):
+            rc[u] = c2
+            rp[u] = q + 1
+
+
+@njit(cache=True)
+def exchange_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, active):
     """Replace a visited node by an unvisited one of higher reward (at its best position) within the cap.
 
     For each visited node, the unvisited replacement of largest reward gain (ties: shorter tour, lower node)
-    is applied. Returns the number of moves applied.
+    is applied. Returns the number of moves applied. Only ``active`` agents are tried (an unchanged tour has
+    no new exchange unless a node became unvisited); a move makes every agent active. The insertion costs
+    into the tour without the node come in O(1) from the agent's row (:func:`_skip_cost`).
     """
     M = cnt.shape[0]
     N = visited.shape[0]
+    rc = np.empty(N, dtype=np.float64)
+    rp = np.empty(N, dtype=np.int64)
     moves = 0
     for a in range(M):
+        if not active[a]:
+            continue
+        s = starts[a]
+        e = ends[a]
+        _agent_row_nb(dist, s, e, T[a], cnt[a], D, visited, rc, rp)
         p = 0
         while p < cnt[a]:
             x = T[a, p]
             rx = rewards[x - D]
-            wo = _len_without(dist, starts[a], ends[a], T[a], cnt[a], p, lens[a])
+            wo = _len_without(dist, s, e, T[a], cnt[a], p, lens[a])
             best_gain = 0.0
             best_len = np.inf
             bu = -1
@@ -339,7 +446,7 @@ def exchange_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, cha
                 g = rewards[u] - rx
                 if g <= 0.0 or g < best_gain:
                     continue
-                q, c = _best_insertion_skip(dist, starts[a], ends[a], T[a], cnt[a], p, D + u)
+                q, c = _skip_cost(dist, s, e, T[a], cnt[a], p, D + u, rc[u], rp[u])
                 nl = wo + c
                 if nl > caps[a]:
                     continue
@@ -353,46 +460,66 @@ def exchange_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, cha
                 insert_at_nb(T, cnt, a, bq, D + bu)
                 visited[x - D] = False
                 visited[bu] = True
-                lens[a] = tour_length_nb(dist, starts[a], ends[a], T[a, : cnt[a]])
+                lens[a] = tour_length_nb(dist, s, e, T[a, : cnt[a]])
                 changed[a] = True
+                active[:] = True  # a node became unvisited: every agent may use it
                 moves += 1
+                _agent_row_nb(dist, s, e, T[a], cnt[a], D, visited, rc, rp)
             p += 1
     return moves
 
 
 @njit(cache=True)
-def eject_refill_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, mode, saved, added):
+def eject_refill_nb(
+    dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, active, mode, saved, added
+):
     """Remove one visited node and refill its agent's tour greedily (cost-benefit insertion) with unvisited
     nodes, never the one just removed; keep the change if the reward rises, else restore the tour.
 
     This reaches "one out, several in" trades that the single exchange cannot. ``saved`` and ``added`` are
-    ``(N,)`` int64 scratch buffers. Returns the number of moves kept.
+    ``(N,)`` int64 scratch buffers. Only ``active`` agents are tried; a kept move makes every agent active.
+    Insertion costs are kept per agent and updated incrementally (:func:`_skip_cost`,
+    :func:`_row_after_insert`). Returns the number of moves kept.
     """
     N = visited.shape[0]
     M = cnt.shape[0]
+    rc = np.empty(N, dtype=np.float64)
+    rp = np.empty(N, dtype=np.int64)
+    rc2 = np.empty(N, dtype=np.float64)
+    rp2 = np.empty(N, dtype=np.int64)
     moves = 0
     for a in range(M):
+        if not active[a]:
+            continue
+        s = starts[a]
+        e = ends[a]
+        _agent_row_nb(dist, s, e, T[a], cnt[a], D, visited, rc, rp)
         p = 0
         while p < cnt[a]:
             n0 = cnt[a]
             len0 = lens[a]
             for t in range(n0):
                 saved[t] = T[a, t]
-            x = remove_at_nb(T, cnt, a, p)
-            lens[a] = tour_length_nb(dist, starts[a], ends[a], T[a, : cnt[a]])
+            x = T[a, p]
+            for u in range(N):
+                if not visited[u]:
+                    q, c = _skip_cost(dist, s, e, T[a], n0, p, D + u, rc[u], rp[u])
+                    rp2[u] = q
+                    rc2[u] = c
+            remove_at_nb(T, cnt, a, p)
+            lens[a] = tour_length_nb(dist, s, e, T[a, : cnt[a]])
             gained = -rewards[x - D]
             k = 0
             while True:
                 bu = -1
-                bq = 0
                 bkey = -np.inf
                 br = -np.inf
                 bc = np.inf
                 for u in range(N):
                     r = rewards[u]
-                    if visited[u] or r <= 0.0 or D + u == x:
+                    if visited[u] or r <= 0.0:
                         continue
-                    q, c = best_insertion_nb(dist, starts[a], ends[a], T[a], cnt[a], D + u)
+                    c = rc2[u]
                     if lens[a] + c > caps[a]:
                         continue
                     if mode == RATIO_REWARD_PER_LENGTH:
@@ -401,22 +528,25 @@ def eject_refill_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited,
                         key = r
                     if bu < 0 or _better(key, r, c, bkey, br, bc):
                         bu = u
-                        bq = q
                         bkey = key
                         br = r
                         bc = c
                 if bu < 0:
                     break
-                insert_at_nb(T, cnt, a, bq, D + bu)
+                q = rp2[bu]
+                insert_at_nb(T, cnt, a, q, D + bu)
                 visited[bu] = True
                 added[k] = bu
                 k += 1
-                lens[a] = tour_length_nb(dist, starts[a], ends[a], T[a, : cnt[a]])
+                lens[a] = tour_length_nb(dist, s, e, T[a, : cnt[a]])
                 gained += rewards[bu]
+                _row_after_insert(dist, s, e, T[a], cnt[a], q, D, visited, x, rc2, rp2)
             if gained > 1e-12:
                 visited[x - D] = False
                 changed[a] = True
+                active[:] = True  # the unvisited set changed
                 moves += 1
+                _agent_row_nb(dist, s, e, T[a], cnt[a], D, visited, rc, rp)
             else:
                 for t in range(k):
                     visited[added[t]] = False

@@ -28,7 +28,9 @@ with an explicit matrix, which need not obey the triangle inequality, every unvi
 
 Budget: ``iterations`` per agent (default ``iterations_per_node * n_j`` for ``n_j`` candidates) and the
 call's ``time_limit``, split over the agents still to run (an agent that finishes early leaves its time to
-the next ones). Tour lengths of subsets already seen are cached. Every random draw comes from
+the next ones). The default of 100 mutations per candidate is our choice: on uniform ⟨5,100⟩ (10 instances)
+20 per node gives R = 24.3, about the paper's EL, 50 gives 27.4 and 100 gives 29.1, at about 1 s per
+instance. Tour lengths of subsets already seen are cached. Every random draw comes from
 ``numpy.random.default_rng(seed)``: with ``time_limit=None`` a run is reproducible.
 """
 
@@ -40,9 +42,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from mssbcr import FEASIBILITY_TOL, Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
-from solvers.routing import build_tour
+from solvers.routing import BUILD_METHODS
+from solvers.routing import kernel as _k
 
 _VARIANTS = ("eamc", "pomc")
 _METHODS = ("cheapest", "farthest", "nearest")
@@ -60,7 +64,7 @@ class ElParams:
 
     variant: str = "eamc"
     iterations: int | None = None
-    iterations_per_node: float = 20.0
+    iterations_per_node: float = 100.0
     tour_method: str = "cheapest"
 
     def __post_init__(self) -> None:
@@ -90,6 +94,22 @@ def _params(params: dict[str, Any]) -> ElParams:
     return ElParams(**params)
 
 
+@njit(cache=True)
+def _route_subset_nb(dist, start, end, locs, method):
+    """:func:`solvers.routing.build_tour` (construction + 2-opt/or-opt) in one compiled call: ``(tour, length)``.
+
+    EL evaluates tens of thousands of subsets per agent; the Python API's argument checks would cost more
+    than the routing itself, so this calls the kernel's low-level functions directly.
+    """
+    tour = _k.build_tour_nb(dist, start, end, locs, method)
+    if tour.shape[0] >= 2:
+        r = _k.make_route_nb(start, end, tour)
+        m = r.shape[0]
+        _k.improve_route_nb(dist, r, m, -1)
+        tour = r[1 : m - 1].copy()
+    return tour, _k.tour_length_nb(dist, start, end, tour)
+
+
 class _Evaluator:
     """``(f, c, tour)`` of candidate subsets of one agent, cached by bit pattern."""
 
@@ -116,7 +136,7 @@ class _Evaluator:
         if idx.size == 0:
             out = (0.0, 0.0, np.empty(0, dtype=np.int64))
         else:
-            tour, length = build_tour(self.dist, self.start, self.end, self.locs[idx], method=self.method)
+            tour, length = _route_subset_nb(self.dist, self.start, self.end, self.locs[idx], self.method)
             out = (float(self.rewards[idx].sum()), float(length), tour)
         self.evaluations += 1
         self.cache[k] = out
@@ -140,16 +160,17 @@ def _eamc(ev: _Evaluator, n: int, budget: float, fits, rng, iters: int, deadline
         denom = -math.expm1(-c / budget)
         return math.inf if denom <= 0.0 else f / denom
 
-    # bins: size -> [x_g, (f, c, g) of x_g, x_f, (f, c, g) of x_f]
+    # bins: size -> [x_g, (f, c, g) of x_g, x_f, (f, c, g) of x_f]; the population is the distinct
+    # solutions of all bins, listed in ``pool`` as (size, slot) with slot 0 = x_g and 2 = x_f
     bins: dict[int, list] = {0: [empty, (0.0, 0.0, 0.0), empty, (0.0, 0.0, 0.0)]}
-    members: list[np.ndarray] = [empty]
+    pool: list[tuple[int, int]] = [(0, 0)]
     done = 0
     while done < iters:
         if deadline is not None and time.perf_counter() > deadline:
             break
         done += 1
-        parent = members[int(rng.integers(len(members)))]
-        child = _mutate(rng, parent)
+        size0, slot = pool[int(rng.integers(len(pool)))]
+        child = _mutate(rng, bins[size0][slot])
         f, c, _ = ev(child)
         if not fits(c):
             continue
@@ -158,24 +179,23 @@ def _eamc(ev: _Evaluator, n: int, budget: float, fits, rng, iters: int, deadline
         b = bins.get(size)
         if b is None:
             bins[size] = [child, (f, c, gc), child, (f, c, gc)]
-        else:
-            changed = False
-            if gc >= b[1][2]:
-                b[0], b[1], changed = child, (f, c, gc), True
-            if f >= b[3][0]:
-                b[2], b[3], changed = child, (f, c, gc), True
-            if not changed:
-                continue
-        members = []
-        for b in bins.values():
-            members.append(b[0])
-            if b[2] is not b[0]:
-                members.append(b[2])
+            pool.append((size, 0))
+            continue
+        was_two = b[0] is not b[2]
+        if gc >= b[1][2]:
+            b[0], b[1] = child, (f, c, gc)
+        if f >= b[3][0]:
+            b[2], b[3] = child, (f, c, gc)
+        is_two = b[0] is not b[2]
+        if is_two and not was_two:
+            pool.append((size, 2))
+        elif was_two and not is_two:
+            pool.remove((size, 2))
     best_x, best_f = empty, 0.0
     for b in bins.values():
         if b[3][0] > best_f:
             best_x, best_f = b[2], b[3][0]
-    return best_x, best_f, ev(best_x)[2], done, len(members)
+    return best_x, best_f, ev(best_x)[2], done, len(pool)
 
 
 def _pomc(ev: _Evaluator, n: int, budget: float, fits, rng, iters: int, deadline: float | None) -> tuple:
@@ -246,7 +266,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         agent_deadline = None
         if deadline is not None:
             agent_deadline = time.perf_counter() + max(deadline - time.perf_counter(), 0.0) / (M - j)
-        ev = _Evaluator(dist, s, e, D + cand, rewards[cand], p.tour_method)
+        ev = _Evaluator(dist, s, e, (D + cand).astype(np.int64), rewards[cand], BUILD_METHODS[p.tour_method])
         x, f, tour, done, pop = search(ev, n, B, fits, rng, iters, agent_deadline)
         per_agent.append(
             {"candidates": n, "iterations": done, "evaluations": ev.evaluations, "population": pop}

@@ -71,6 +71,35 @@ class RefineParams:
         return cls(**params)
 
 
+class _Sweep:
+    """What a neighbourhood saw at its last sweep, to skip agents whose moves cannot have changed.
+
+    ``depends_on_unvisited``: ``"gained"`` (the moves of an unchanged tour change only when a node becomes
+    unvisited: exchange), ``"any"`` (they change whenever the unvisited set does: eject-and-refill, whose
+    greedy refill is not monotone in the candidate set) or ``None`` (they depend on the tours only:
+    relocate, swap).
+    """
+
+    def __init__(self, depends_on_unvisited: str | None) -> None:
+        self.depends = depends_on_unvisited
+        self.cnt: np.ndarray | None = None
+        self.lens: np.ndarray | None = None
+        self.visited: np.ndarray | None = None
+
+    def active(self, cnt: np.ndarray, lens: np.ndarray, visited: np.ndarray) -> np.ndarray:
+        """The agents to try now (and remember the state for the next sweep)."""
+        if self.cnt is None or self.lens is None or self.visited is None:
+            act = np.ones(cnt.shape[0], dtype=np.bool_)
+        else:
+            act = (cnt != self.cnt) | (lens != self.lens)
+            if self.depends == "gained" and bool((self.visited & ~visited).any()):
+                act[:] = True
+            elif self.depends == "any" and bool((self.visited != visited).any()):
+                act[:] = True
+        self.cnt, self.lens, self.visited = cnt.copy(), lens.copy(), visited.copy()
+        return act
+
+
 def _initial_state(instance: Instance, initial: Solution | None):
     if initial is None:
         return ls.empty_state(instance)
@@ -116,6 +145,8 @@ def run(
     counts = {"rounds": 0, "insertions": 0, "exchanges": 0, "ejections": 0, "relocates": 0, "swaps": 0}
     incumbents = [(0.0, start_reward)]
     converged = False
+    sweeps = {name: _Sweep(dep) for name, dep in
+              (("exchange", "gained"), ("eject", "any"), ("relocate", None), ("swap", None))}
 
     def out_of_time() -> bool:
         return deadline is not None and time.perf_counter() >= deadline
@@ -132,24 +163,28 @@ def run(
         counts["insertions"] += k
         moved += k
         if p.exchange and not out_of_time():
-            k = int(ls.exchange_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed))
+            act = sweeps["exchange"].active(cnt, lens, visited)
+            k = int(ls.exchange_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, act))
             counts["exchanges"] += k
             moved += k
         if p.eject and not out_of_time():
+            act = sweeps["eject"].active(cnt, lens, visited)
             k = int(
                 ls.eject_refill_nb(
-                    dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, RATIOS[p.ratio],
-                    saved, added,
+                    dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, act,
+                    RATIOS[p.ratio], saved, added,
                 )
             )
             counts["ejections"] += k
             moved += k
         if p.inter and M > 1 and not out_of_time():
-            k = int(ls.relocate_nb(dist, starts, ends, caps, T, cnt, lens, changed))
+            act = sweeps["relocate"].active(cnt, lens, visited)
+            k = int(ls.relocate_nb(dist, starts, ends, caps, T, cnt, lens, changed, act))
             counts["relocates"] += k
             moved += k
             if not out_of_time():
-                k = int(ls.swap_nb(dist, starts, ends, caps, T, cnt, lens, changed))
+                act = sweeps["swap"].active(cnt, lens, visited)
+                k = int(ls.swap_nb(dist, starts, ends, caps, T, cnt, lens, changed, act))
                 counts["swaps"] += k
                 moved += k
         reward = float(rewards[visited].sum())

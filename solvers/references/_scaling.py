@@ -59,6 +59,15 @@ def scaled_budgets(budgets: np.ndarray, scale: float) -> np.ndarray:
     return np.floor(np.asarray(budgets, dtype=np.float64) * scale).astype(np.int64)
 
 
+def prize_scale(rewards: np.ndarray, idist: np.ndarray, prize_weight: float) -> float:
+    """Integer prize per unit of reward: the largest reward is worth ``prize_weight`` times the largest
+    (integer) distance, whatever the units of rewards and distances (so prizes stay far from int64 limits
+    and dominate the length term of the objective by about ``prize_weight``)."""
+    top = float(np.max(rewards, initial=0.0))
+    longest = float(idist.max(initial=1))
+    return prize_weight * max(longest, 1.0) / top if top > 0 else 1.0
+
+
 def scaled_prizes(rewards: np.ndarray, prize_scale: float) -> np.ndarray:
     """``round(reward * prize_scale)`` as int64, at least 1 for a positive reward (so it is worth a visit)."""
     r = np.asarray(rewards, dtype=np.float64)

@@ -7,9 +7,9 @@ Model
   callback is several times slower), used both as the arc cost and as a ``"distance"`` dimension whose
   per-vehicle capacity is ``floor(budget * scale)`` (see :mod:`solvers.references._scaling`: rounding
   distances up and budgets down makes every integer-feasible route float-feasible).
-- Every node is a disjunction with penalty ``round(reward * prize_weight * scale)``: dropping a node costs
-  its reward, expressed in length units ``prize_weight`` times larger than a unit of length, so that the
-  objective is essentially "maximise reward" with the route length as a tie-breaker.
+- Every node is a disjunction whose penalty is its reward scaled so that the largest reward is worth
+  ``prize_weight`` times the longest arc (:func:`~solvers.references._scaling.prize_scale`): the objective
+  (length + dropped prizes) is essentially "maximise reward", with the route length as a tie-breaker.
 - On Euclidean instances (metric; rounding up keeps the triangle inequality), nodes that no agent can
   reach and return from within its budget are left out of the model, and every node only allows the
   vehicles that can reach it (the others are removed from its ``VehicleVar``). Depots that are no
@@ -45,6 +45,7 @@ from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status, e
 from ._scaling import (
     distance_scale,
     make_params,
+    prize_scale,
     repair_tours,
     scaled_budgets,
     scaled_distances,
@@ -83,8 +84,8 @@ SECONDS_PER_NODE = 0.01
 class OrtoolsParams:
     """Parameters of the OR-Tools backend.
 
-    - ``prize_weight``: length units one unit of reward is worth in the objective (> 0). Large values make
-      the objective pure reward; the default 100 keeps the length as a tie-breaker.
+    - ``prize_weight``: how many longest arcs the largest reward is worth in the objective (> 0). Large
+      values make the objective pure reward; the default 100 keeps the length as a tie-breaker.
     - ``first_solution``: an OR-Tools ``FirstSolutionStrategy`` name.
     - ``metaheuristic``: an OR-Tools ``LocalSearchMetaheuristic`` name.
     - ``solution_limit``: stop after this many solutions (``None``: no limit); makes a run reproducible.
@@ -155,7 +156,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         mat[model_start[j], col] = 0
         model_end[j] = col
 
-    prizes = scaled_prizes(instance.rewards, p.prize_weight * scale)
+    prizes = scaled_prizes(instance.rewards, prize_scale(instance.rewards, mat, p.prize_weight))
     manager = pywrapcp.RoutingIndexManager(L, M, model_start, model_end)
     routing = pywrapcp.RoutingModel(manager)
     transit = routing.RegisterTransitMatrix(mat.tolist())

@@ -10,9 +10,9 @@ Model (built directly as a ``pyvrp.ProblemData``, no per-edge Python loop)
   :mod:`solvers.references._scaling`: every integer-feasible route is float-feasible). PyVRP leaves unused
   vehicles out of the solution, which is exactly the problem's idle agent (length 0, even when
   ``start != end``).
-- Every node is an optional client (``required=False``) with ``prize = round(reward * prize_weight * scale)``:
-  PyVRP minimises distance + uncollected prizes, so one unit of reward is worth ``prize_weight`` units of
-  length and the route length is only a tie-breaker.
+- Every node is an optional client (``required=False``) whose prize is its reward scaled so that the largest
+  reward is worth ``prize_weight`` times the longest arc (:func:`~solvers.references._scaling.prize_scale`):
+  PyVRP minimises distance + uncollected prizes, so the route length is only a tie-breaker.
 - PyVRP enforces ``max_distance`` through a penalty that it adapts between ``min_penalty`` and
   ``max_penalty``. With prizes that dominate distances the default bound (1e5 per unit of excess) may be
   too weak to make over-long routes unattractive, so ``max_penalty`` is raised to ``penalty_factor`` times
@@ -40,6 +40,7 @@ from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status, e
 from ._scaling import (
     distance_scale,
     make_params,
+    prize_scale,
     repair_tours,
     scaled_budgets,
     scaled_distances,
@@ -54,7 +55,7 @@ SECONDS_PER_NODE = 0.01
 class PyvrpParams:
     """Parameters of the PyVRP backend.
 
-    - ``prize_weight``: length units one unit of reward is worth (> 0).
+    - ``prize_weight``: how many longest arcs the largest reward is worth (> 0).
     - ``penalty_factor``: ``max_penalty = penalty_factor * max prize`` per unit of excess distance (> 0),
       never below PyVRP's default 1e5.
     - ``max_iterations``: stop after this many iterations as well (``None``: time only).
@@ -107,7 +108,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
 
     base = np.concatenate([np.arange(D), D + kept])
     mat = np.ascontiguousarray(idist[np.ix_(base, base)])
-    prizes = scaled_prizes(instance.rewards[kept], p.prize_weight * scale)
+    prizes = scaled_prizes(instance.rewards[kept], prize_scale(instance.rewards, mat, p.prize_weight))
     coords = instance.coords[base]
     locations = [pyvrp.Location(x=float(x), y=float(y)) for x, y in coords]
     depots = [pyvrp.Depot(location=k) for k in range(D)]
@@ -137,6 +138,8 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
                 incumbents.append((time.perf_counter() - t0, reward_of(best)))
 
     max_pen = max(1e5, p.penalty_factor * float(prizes.max(initial=1)))
+    # penalty * excess must stay inside int64: a route is at most (n + 1) longest arcs long
+    max_pen = min(max_pen, 2.0**62 / ((kept.size + 1) * float(max(mat.max(), 1))))
     solve_params = pyvrp.SolveParams(
         ils=pyvrp.IteratedLocalSearchParams(callbacks=_Track()),
         penalty=pyvrp.PenaltyParams(max_penalty=max_pen),

@@ -26,7 +26,14 @@ def _dist(dist: Any) -> np.ndarray:
     d = np.asarray(dist, dtype=np.float64)
     if d.ndim != 2 or d.shape[0] != d.shape[1]:
         raise InvalidParameterError(f"dist must be a square 2-D matrix, got shape {d.shape}")
-    return d if d.flags.c_contiguous else np.ascontiguousarray(d)
+    if not d.flags.c_contiguous:
+        d = np.ascontiguousarray(d)
+    if d.flags.writeable:
+        # one compiled specialisation for every caller: numba types read-only arrays separately, and
+        # Instance.dist is read-only, so hand the kernels a read-only view of writable matrices too
+        d = d.view()
+        d.setflags(write=False)
+    return d
 
 
 def _index(name: str, v: Any, L: int) -> int:
@@ -44,6 +51,8 @@ def _locs(name: str, tour: Any, L: int) -> np.ndarray:
             f"{name} must be a 1-D array of integer location indices, got {tour!r:.80}"
         )
     t = np.ascontiguousarray(t, dtype=np.int64)
+    if not t.flags.writeable:
+        t = t.copy()  # keep to the one (writable) compiled specialisation
     lo, hi = int(t.min()), int(t.max())
     if lo < 0 or hi >= L:
         bad = lo if lo < 0 else hi

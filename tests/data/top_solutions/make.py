@@ -31,7 +31,7 @@ def solve(inst: mssbcr.Instance, seconds: float) -> mssbcr.Solution:
     D = inst.num_depots
     depots = [model.add_depot(locs[k]) for k in range(D)]
     for i, r in enumerate(inst.rewards):
-        model.add_client(locs[D + i], prize=int(round(r * PRIZE_SCALE)), required=False)
+        model.add_client(locs[D + i], prize=round(float(r) * PRIZE_SCALE), required=False)
     for a in inst.agents:
         model.add_vehicle_type(
             1,
@@ -64,7 +64,7 @@ def main() -> None:
             mssbcr.write_solution(sol, here / f"{stem}.json", instance_name=stem)
             print(f"{stem}: reward {ev.reward:g} = best known, written")
         else:
-            print(f"{stem}: reward {ev.reward:g} (feasible {ev.feasible}), best known {target:g}: not written")
+            print(f"{stem}: reward {ev.reward:g} (feasible {ev.feasible}), best known {target:g}: skipped")
 
 
 if __name__ == "__main__":

@@ -111,3 +111,39 @@ def naive_optimum(instance: Instance) -> float:
         if ok:
             best = max(best, float(sum(instance.rewards[i] for i in range(N) if assign[i] < M)))
     return best
+
+
+def rounding_trap() -> Instance:
+    """One agent, two nodes, every distance 1.0, budget 3 - 2e-6: the full tour (length 3) is over budget in
+    floats by 2e-6, yet distances rounded down at 1e6 units per budget accept it. The optimum is 1."""
+    d = np.ones((3, 3)) - np.eye(3)
+    return _quiet(
+        depots=[[0.0, 0.0]], nodes=[[1.0, 0.0], [0.5, 0.8]], rewards=[1.0, 1.0], budgets=[3.0 - 2e-6],
+        distances=d, name="RoundingTrapTourJustOverBudget",
+    )
+
+
+def hinted_tolerance_trap() -> Instance:
+    """As :func:`rounding_trap` with the budget 5e-8 short: within a MILP solver's 1e-7 row tolerance, but
+    over the checker's budget (tolerance 1e-9 relative). The optimum is 1."""
+    return rounding_trap().replace(budgets=[3.0 - 5e-8], name="ToleranceTrapTourJustOverBudget")
+
+
+TINY = [
+    ("line_single_agent", line_single_agent),
+    ("line_budget_short", line_budget_short),
+    ("stranded_agent", stranded_agent),
+    ("rounding_trap", rounding_trap),
+    ("tolerance_trap", hinted_tolerance_trap),
+    ("closed_M2_N7", lambda: random_instance(2, 7, 20)),
+    ("closed_M3_N8", lambda: random_instance(3, 8, 21)),
+    ("open_M2_N8", lambda: random_instance(2, 8, 22, open_paths=True)),
+    ("open_M3_N7", lambda: random_instance(3, 7, 23, open_paths=True)),
+    ("shared_depot_M3_N8", lambda: random_instance(3, 8, 24, shared_depot=True)),
+    ("shared_depot_M2_N8", lambda: random_instance(2, 8, 25, shared_depot=True)),
+    ("nonmetric_M2_N7", lambda: random_instance(2, 7, 26, non_metric=True)),
+    ("open_nonmetric_M2_N7", lambda: random_instance(2, 7, 27, open_paths=True, non_metric=True)),
+    ("single_agent_N8", lambda: random_instance(1, 8, 28)),
+    ("uniform_M3_N8", lambda: uniform(3, 8, 29)),
+    ("uniform_M4_N8", lambda: uniform(4, 8, 30)),
+]

@@ -92,9 +92,9 @@ def test_weights_load_once_per_process(tiny_checkpoint):
     [
         ({"stages": "s4"}, "stages must be one of 'full', 's1s2s3', 's3s4', 's3', got 's4'"),
         ({"samples": -1}, "samples must be an integer >= 0, got -1"),
-        ({"pruning": "x"}, "pruning must be one of 'intended', 'printed', got 'x'"),
+        ({"pruning": "x"}, "pruning must be one of 'intended', 'printed', 'ratio', got 'x'"),
         ({"temperature": 2}, "unknown parameter(s) for method 'grip': temperature"),
-        ({"checkpoint": "/nonexistent/grip.pt"}, "checkpoint must be an existing file, got '/nonexistent/grip.pt'"),
+        ({"checkpoint": "/nonexistent/g.pt"}, "checkpoint must be an existing file, got '/nonexistent/g.pt'"),
     ],
 )
 def test_parameter_errors_name_the_parameter(params, message):

@@ -116,7 +116,7 @@ def test_bad_assignment_is_an_error():
     "kwargs, message",
     [
         ({"alpha": 1.5}, "alpha must be a number in [0, 1], got 1.5"),
-        ({"pruning": "best"}, "pruning must be one of 'intended', 'printed', got 'best'"),
+        ({"pruning": "best"}, "pruning must be one of 'intended', 'printed', 'ratio', got 'best'"),
         ({"reinsert": 1}, "reinsert must be a bool, got 1"),
     ],
 )

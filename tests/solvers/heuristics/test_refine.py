@@ -152,6 +152,21 @@ def test_never_worse_than_a_random_feasible_initial(seed, M, N):
         assert res.evaluation.length <= before.length + 1e-9
 
 
+@settings(max_examples=15, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 10_000), N=st.integers(1, 20))
+def test_asymmetric_matrix_with_distinct_depots(seed, N):
+    rng = np.random.default_rng(seed)
+    depots, nodes = rng.random((3, 2)), rng.random((N, 2))
+    c = np.vstack([depots, nodes])
+    d = np.sqrt(((c[:, None] - c[None]) ** 2).sum(-1)) + rng.random((N + 3, N + 3)) * 0.4
+    np.fill_diagonal(d, 0.0)
+    inst = instance(depots=depots, nodes=nodes, rewards=rng.random(N), budgets=rng.uniform(0.5, 2.5, 2),
+                    starts=[0, 1], ends=[2, 0], distances=d)
+    base = mssbcr.solve(inst, "insertion")
+    res = mssbcr.solve(inst, "insertion", refine=True)  # solve() checks feasibility and claimed reward
+    assert res.reward >= base.reward - 1e-12
+
+
 @pytest.mark.parametrize("seed", range(12))
 def test_never_above_the_brute_force_optimum_and_often_on_it(seed):
     inst = mssbcr.generators.uniform(2, 6, seed=seed, budget_range=(0.5, 2.0))

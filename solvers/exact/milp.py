@@ -1,0 +1,385 @@
+"""Exact backend ``milp``: a compact single-commodity *length-flow* MILP (cvxpy model, HiGHS solver).
+
+Formulation (written out in ``FORMULATION.md``): per agent ``k`` and arc ``a = (u, v)`` of its reduced graph
+(vertex 0 = its depot with start and end merged), a binary ``x_ka``; per node a binary ``y_ki``; per agent a
+binary ``z_k`` (agent used); a continuous ``f_ka`` = length travelled when leaving ``u`` along ``a``.
+Degrees: ``out(v) = in(v) = y_kv``, ``out(0) = in(0) = z_k``; flow conservation ``out_f(v) - in_f(v) =
+sum_out c x`` at nodes and ``f_k(0,v) = c x`` at the depot; bounds ``(head_u + c_uv) x <= f <= (B - tail_v)
+x``; each node served at most once; ``y_kv <= z_k``; interchangeable agents ordered by reward. The flow
+increases strictly along a tour, so it eliminates subtours (zero-length arcs get ``+eps`` in the flow, with
+the budget raised to match: still a relaxation) and its LP is much stronger than MTZ's big-M.
+
+Why cvxpy *and* highspy: cvxpy builds the model from sparse matrices (readable, vectorised). Its HIGHS
+interface does not expose a user warm start, callbacks or the MIP dual bound, so the standard-form data is
+taken from ``problem.get_problem_data(cvxpy.HIGHS)`` and passed to a ``highspy.Highs`` object directly,
+which then gets ``setSolution`` (warm start), ``cbMipImprovingSolution`` (anytime incumbents with times),
+``time_limit``, ``mip_rel_gap``/``mip_abs_gap``, ``threads`` and reads ``mip_dual_bound``.
+
+Floats: the **relaxed** model uses the float distances with budgets ``b + FEASIBILITY_TOL max(1, b)``, so
+every float-feasible solution is feasible in it and HiGHS's dual bound is a valid bound (up to HiGHS's own
+feasibility tolerances, 1e-7 on rows; integer rewards: the bound is floored). Its solution is rounded,
+re-measured by :func:`mssbcr.evaluate`, and a tour that HiGHS's tolerances let slip over the budget is
+re-ordered or trimmed. Only if that lost value is the model solved again with HiGHS's primal and
+integrality tolerances at 1e-10, warm-started from the best solution. Status OPTIMAL iff value and bound
+meet within :data:`mssbcr.metrics.OPTIMALITY_TOL`. Incumbents: from HiGHS's improving-solution callback
+(times and float rewards after the finish).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mssbcr import FEASIBILITY_TOL, Instance, Outcome, Solution, SolverError, Status, evaluate
+from mssbcr.metrics import OPTIMALITY_TOL, meets
+
+from ._common import (
+    AgentGraph,
+    Clock,
+    ExactParams,
+    OutOfTime,
+    agent_graphs,
+    all_integer,
+    check_bool,
+    make_feasible,
+    make_params,
+    order_for_symmetry,
+    out_of_time,
+    symmetry_classes,
+    warm_start,
+)
+
+
+@dataclass(frozen=True)
+class MilpParams(ExactParams):
+    """:class:`~solvers.exact._common.ExactParams` (``workers`` = HiGHS ``threads``) plus
+
+    - ``presolve``: HiGHS presolve on/off; ``None`` (default): on only when more than 20 s are left (its
+      presolve of these models removes little and cannot be interrupted).
+    """
+
+    presolve: bool | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.presolve is not None:
+            check_bool("presolve", self.presolve)
+
+
+@dataclass
+class _Model:
+    graphs: list[AgentGraph]
+    arc_agent: np.ndarray  # (A,) agent of each arc
+    arc_u: np.ndarray  # (A,) tail vertex
+    arc_v: np.ndarray  # (A,) head vertex
+    y_agent: np.ndarray  # (P,) agent of each (agent, node) pair
+    y_node: np.ndarray  # (P,) node index
+    cols: dict[str, tuple[int, int]]  # variable name -> (first column, size) in the standard form
+    data: dict[str, Any]
+    is_int: np.ndarray  # (num columns,) integrality
+
+
+def _sparse(rows, cols, vals, shape):
+    import scipy.sparse as sp
+
+    return sp.csr_array((np.asarray(vals, dtype=float), (np.asarray(rows, dtype=np.int64),
+                                                          np.asarray(cols, dtype=np.int64))), shape=shape)
+
+
+def _build(
+    instance: Instance, budgets: list[float], params: MilpParams, classes: list[list[int]], clock: Clock
+) -> _Model:
+    """The cvxpy model on the reduced graphs, in standard form (``get_problem_data``)."""
+    import cvxpy as cp
+
+    graphs = agent_graphs(instance, instance.dist, budgets, params.preprocess, clock)
+    M, N = instance.num_agents, instance.num_nodes
+    au, av, ak, cost, flow_cost, lo, hi = [], [], [], [], [], [], []
+    yk, yn = [], []
+    ypos: list[dict[int, int]] = []  # per agent: vertex -> position in y
+    for k, g in enumerate(graphs):
+        n = len(g.nodes)
+        c = g.cost
+        inner = c[1:, 1:][~np.eye(n, dtype=bool)]
+        # zero-length arcs would allow a detached zero-length cycle: give every arc +eps in the flow
+        eps = 0.0 if inner.size == 0 or inner.min() > 0 else 1e-7 * max(g.budget, 1e-9) / (n + 1)
+        ypos.append({v: len(yk) + v - 1 for v in range(1, n + 1)})
+        yk += [k] * n
+        yn += [int(i) for i in g.nodes]
+        for u, v in g.arcs:
+            au.append(u)
+            av.append(v)
+            ak.append(k)
+            cost.append(c[u, v])
+            flow_cost.append(c[u, v] + eps)
+            lo.append((g.head[u] if u else 0.0) + c[u, v] + eps)
+            hi.append(g.budget + eps * (n + 1) - (g.tail[v] if v else 0.0))
+    A, P = len(au), len(yk)
+    ar = np.arange(A)
+    # every "vertex row": (agent, node) pairs first, then one depot row per agent
+    head_row = [ypos[k][v] if v else P + k for k, v in zip(ak, av, strict=True)]
+    tail_row = [ypos[k][u] if u else P + k for k, u in zip(ak, au, strict=True)]
+    x = cp.Variable(max(A, 1), boolean=True, name="x")
+    y = cp.Variable(max(P, 1), boolean=True, name="y")
+    z = cp.Variable(M, boolean=True, name="z")
+    f = cp.Variable(max(A, 1), nonneg=True, name="f")
+    cons = []
+    if A:
+        shape = (P + M, max(A, 1))
+        In = _sparse(head_row, ar, np.ones(A), shape)
+        Out = _sparse(tail_row, ar, np.ones(A), shape)
+        yz = cp.hstack([y, z]) if P else z
+        if not P:
+            In, Out = In[P:], Out[P:]
+        cons += [In @ x == yz, Out @ x == yz]
+        cons += [f >= cp.multiply(np.array(lo), x), f <= cp.multiply(np.array(hi), x)]
+        dep = [a for a in range(A) if au[a] == 0]
+        if dep:
+            D0 = _sparse(range(len(dep)), dep, np.ones(len(dep)), (len(dep), A))
+            cons += [D0 @ f == D0 @ cp.multiply(np.array(flow_cost), x)]
+        out_n = [a for a in range(A) if au[a] != 0]
+        in_n = [a for a in range(A) if av[a] != 0]
+        if P and out_n:
+            Fo = _sparse([tail_row[a] for a in out_n], out_n, np.ones(len(out_n)), (P, A))
+            Fi = _sparse([head_row[a] for a in in_n], in_n, np.ones(len(in_n)), (P, A))
+            Co = _sparse([tail_row[a] for a in out_n], out_n, [flow_cost[a] for a in out_n], (P, A))
+            cons += [Fo @ f - Fi @ f == Co @ x]
+        # plain budget per agent (implied by the flow into the depot; helps presolve and cuts)
+        cons += [_sparse(ak, ar, cost, (M, A)) @ x <= np.array(budgets)]
+    else:
+        cons += [z == 0]
+    r_y = instance.rewards[np.array(yn, dtype=np.int64)] if P else np.zeros(1)
+    if P:
+        cons += [y <= z[np.array(yk)]]
+        cons += [_sparse(yn, range(P), np.ones(P), (N, P)) @ y <= 1]
+        yk_ = np.array(yk)
+        for g in classes:
+            for a, b in itertools.pairwise(g):
+                if (yk_ == a).any():
+                    cons += [(r_y * (yk_ == a)) @ y >= (r_y * (yk_ == b)) @ y]
+    prob = cp.Problem(cp.Maximize(r_y @ y if P else 0 * cp.sum(z)), cons)
+    clock.check()
+    data, _, _ = prob.get_problem_data(cp.HIGHS)
+    clock.check()
+    var_cols = data["param_prob"].var_id_to_col
+    cols = {v.name(): (var_cols[v.id], v.size) for v in (x, y, z, f)}
+    is_int = np.zeros(data["c"].shape[0], dtype=bool)
+    is_int[list(data["bool_vars_idx"]) + list(data["int_vars_idx"])] = True
+    return _Model(graphs, np.array(ak, dtype=np.int64), np.array(au, dtype=np.int64),
+                  np.array(av, dtype=np.int64), np.array(yk, dtype=np.int64), np.array(yn, dtype=np.int64),
+                  cols, data, is_int)
+
+
+def _vector(mod: _Model, instance: Instance, sol: Solution) -> np.ndarray:
+    """The standard-form column vector of a solution (for ``setSolution``)."""
+    ncol = mod.data["c"].shape[0]
+    out = np.zeros(ncol)
+    x0, _ = mod.cols["x"]
+    y0, _ = mod.cols["y"]
+    z0, _ = mod.cols["z"]
+    f0, _ = mod.cols["f"]
+    triples = zip(mod.arc_agent.tolist(), mod.arc_u.tolist(), mod.arc_v.tolist(), strict=True)
+    arc_pos = {kuv: a for a, kuv in enumerate(triples)}
+    y_pos = {(int(k), int(i)): p for p, (k, i) in enumerate(zip(mod.y_agent, mod.y_node, strict=True))}
+    for k, t in enumerate(sol.tours):
+        if not t:
+            continue
+        g = mod.graphs[k]
+        vert = {int(i): v + 1 for v, i in enumerate(g.nodes)}
+        seq = [0, *(vert[i] for i in t), 0]
+        out[z0 + k] = 1.0
+        run = 0.0
+        for u, v in itertools.pairwise(seq):
+            a = arc_pos[(k, u, v)]
+            run += g.cost[u, v]
+            out[x0 + a] = 1.0
+            out[f0 + a] = run
+        for i in t:
+            out[y0 + y_pos[(k, int(i))]] = 1.0
+    return out
+
+
+def _tours(mod: _Model, col: np.ndarray, M: int) -> Solution:
+    x0, nx = mod.cols["x"]
+    xs = col[x0 : x0 + nx] > 0.5
+    succ: list[dict[int, int]] = [{} for _ in range(M)]
+    for a in np.flatnonzero(xs[: len(mod.arc_u)]):
+        succ[int(mod.arc_agent[a])][int(mod.arc_u[a])] = int(mod.arc_v[a])
+    tours = []
+    for k in range(M):
+        t, v = [], succ[k].get(0)
+        nodes = mod.graphs[k].nodes
+        while v is not None and v != 0 and len(t) <= len(nodes):
+            t.append(int(nodes[v - 1]))
+            v = succ[k].get(v)
+        tours.append(t)
+    return Solution(tours)
+
+
+def _highs(mod: _Model, params: MilpParams, seconds: float, seed: int, int_rewards: bool,
+           hint: np.ndarray | None, on_solution, tight: bool = False) -> Any:
+    import highspy
+
+    data = mod.data
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", bool(params.log))
+    A = data["A"].tocsc()
+    b = data["b"]
+    n_eq = data["dims"].zero
+    inf = highspy.kHighsInf
+    lower = np.concatenate([b[:n_eq], np.full(A.shape[0] - n_eq, -inf)])
+    lp = highspy.HighsLp()
+    lp.num_col_ = A.shape[1]
+    lp.num_row_ = A.shape[0]
+    lp.col_cost_ = data["c"]
+    lb = data["lower_bounds"]
+    ub = data["upper_bounds"]
+    lo = np.full(lp.num_col_, -inf) if lb is None else np.asarray(lb, dtype=float).copy()
+    hi = np.full(lp.num_col_, inf) if ub is None else np.asarray(ub, dtype=float).copy()
+    lo[mod.is_int] = np.maximum(lo[mod.is_int], 0.0)
+    hi[mod.is_int] = np.minimum(hi[mod.is_int], 1.0)
+    lp.col_lower_ = lo
+    lp.col_upper_ = hi
+    lp.row_lower_ = lower
+    lp.row_upper_ = b
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = A.indptr
+    lp.a_matrix_.index_ = A.indices
+    lp.a_matrix_.value_ = A.data
+    kinds = highspy.HighsVarType
+    lp.integrality_ = [kinds.kInteger if v else kinds.kContinuous for v in mod.is_int]
+    h.passModel(lp)
+    h.setOptionValue("time_limit", max(float(seconds), 0.01))
+    h.setOptionValue("threads", int(params.workers))
+    h.setOptionValue("random_seed", int(seed) % (2**31 - 1))
+    h.setOptionValue("mip_rel_gap", 0.0 if int_rewards else 0.25 * OPTIMALITY_TOL)
+    h.setOptionValue("mip_abs_gap", 1.0 - 1e-6 if int_rewards else 0.25 * OPTIMALITY_TOL)
+    presolve = params.presolve if params.presolve is not None else seconds > 20
+    h.setOptionValue("presolve", "on" if presolve else "off")
+    if tight:
+        for name in ("primal_feasibility_tolerance", "mip_feasibility_tolerance"):
+            h.setOptionValue(name, 1e-10)
+    if hint is not None:
+        s = highspy.HighsSolution()
+        s.col_value = list(hint)
+        s.value_valid = True
+        h.setSolution(s)
+
+    def cb(e) -> None:
+        on_solution(np.asarray(e.data_out.mip_solution), float(e.data_out.mip_dual_bound))
+
+    h.cbMipImprovingSolution.subscribe(cb)
+    # HiGHS checks its own time_limit coarsely; these interrupts stop it at the deadline
+    deadline = time.perf_counter() + max(float(seconds), 0.01)
+
+    def stop(e) -> None:
+        if time.perf_counter() > deadline:
+            e.interrupt()
+
+    h.cbMipInterrupt.subscribe(stop)
+    h.cbSimplexInterrupt.subscribe(stop)
+    h.run()
+    return h
+
+
+def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, **params: Any) -> Outcome:
+    """Solve with the length-flow MILP; see the module docstring for the model and the float scheme."""
+    import highspy
+
+    clock = Clock(time_limit)
+    prm: MilpParams = make_params(MilpParams, "milp", params)
+    M = instance.num_agents
+    r = instance.rewards
+    int_rewards = all_integer(r)
+    classes = symmetry_classes(instance) if prm.symmetry_breaking else []
+    start = warm_start(instance, prm, clock)
+    if start is not None and classes:
+        start = order_for_symmetry(start, instance, classes)
+    first = -1.0 if start is None else evaluate(instance, start).reward
+    state: dict[str, Any] = {"best": start, "val": first}
+    incumbents: list[tuple[float, float]] = []
+    trace: list[tuple[float, float]] = []
+    if start is not None:
+        incumbents.append((clock.elapsed(), state["val"]))
+
+    relaxed = [float(b) + FEASIBILITY_TOL * max(1.0, float(b)) for b in instance.budgets]
+    try:
+        mod = _build(instance, relaxed, prm, classes, clock)
+    except OutOfTime:
+        return out_of_time(instance, None, start, incumbents, {})
+
+    def offer(col: np.ndarray, mod_: _Model, bound: float | None) -> int:
+        sol, fixed = make_feasible(instance, _tours(mod_, col, M))
+        v = evaluate(instance, sol).reward
+        t = clock.elapsed()
+        if bound is not None:
+            if math.isfinite(bound):
+                trace.append((t, -bound))
+        if v > state["val"] + 1e-12:
+            state["best"], state["val"] = sol, v
+            incumbents.append((t, v))
+        return fixed
+
+    hint = _vector(mod, instance, start) if start is not None else None
+    if clock.remaining() < 0.1:
+        return out_of_time(instance, [g.nodes for g in mod.graphs], start, incumbents,
+                           {"num_arcs": len(mod.arc_u)})
+    h = _highs(mod, prm, clock.remaining() - 0.05, seed, int_rewards, hint, lambda c, b: offer(c, mod, b))
+    ms = h.getModelStatus()
+    info = h.getInfo()
+    stats: dict[str, Any] = {
+        "highs_status": h.modelStatusToString(ms),
+        "num_arcs": len(mod.arc_u),
+        "warm_start": None if start is None else float(state["val"]),
+        "nodes": int(info.mip_node_count),
+    }
+    hs = highspy.HighsModelStatus
+    if ms in (hs.kModelError, hs.kSolveError, hs.kLoadError, hs.kPresolveError, hs.kPostsolveError):
+        raise SolverError(f"milp: HiGHS failed with status {h.modelStatusToString(ms)}")
+    if ms == hs.kInfeasible:
+        raise SolverError("milp: HiGHS finds the relaxed model infeasible, yet all-idle is feasible")
+    dual = float(info.mip_dual_bound)
+    total = float(r.sum())
+    # data["c"] is the minimisation of -reward, so the dual bound is on -reward
+    bound = -dual if math.isfinite(dual) else total
+    if int_rewards:
+        bound = math.floor(bound + 1e-6)
+    bound = min(bound, total)
+    fixed = 0
+    sol_info = h.getSolution()
+    if sol_info.value_valid and ms != highspy.HighsModelStatus.kInfeasible:
+        fixed = offer(np.asarray(sol_info.col_value), mod, None)
+    stats["tours_repaired"] = fixed
+    if state["best"] is not None and not meets(state["val"], bound) and fixed and clock.remaining() > 0.2:
+        # HiGHS's tolerances let a tour slip over its budget: solve again with tolerances 1e4 times tighter
+        stats["tolerance_retry"] = True
+        hint = _vector(mod, instance, state["best"])
+        seconds = clock.remaining() - 0.05
+        h2 = _highs(mod, prm, seconds, seed, int_rewards, hint, lambda c, b: offer(c, mod, b), tight=True)
+        if h2.getModelStatus() in (hs.kOptimal, hs.kTimeLimit, hs.kInterrupt, hs.kHighsInterrupt):
+            b2 = -float(h2.getInfo().mip_dual_bound)
+            if math.isfinite(b2):
+                bound = min(bound, math.floor(b2 + 1e-6) if int_rewards else b2)
+        s2 = h2.getSolution()
+        if s2.value_valid:
+            offer(np.asarray(s2.col_value), mod, None)
+    trace.append((clock.elapsed(), bound))
+    stats["bound_trace"] = trace
+    if state["best"] is None:
+        return Outcome(None, Status.NO_SOLUTION, bound=bound, incumbents=incumbents, stats=stats)
+    value = state["val"]
+    if meets(value, bound):
+        bound = max(bound, value)
+    return Outcome(
+        solution=state["best"],
+        status=Status.OPTIMAL if meets(value, bound) else Status.FEASIBLE,
+        objective=value,
+        bound=bound,
+        incumbents=incumbents,
+        stats=stats,
+    )

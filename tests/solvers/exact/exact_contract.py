@@ -1,0 +1,121 @@
+"""The contract both exact backends (``cpsat``, ``milp``) meet; each test file imports these tests and
+defines the ``method`` fixture.
+
+Everything goes through :func:`mssbcr.solve`, so every solution is re-checked by :func:`mssbcr.evaluate`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from exact_instances import TINY, line_single_agent, random_instance, stranded_agent, uniform
+
+import mssbcr
+from mssbcr import InvalidParameterError, Solution, Status
+from mssbcr.metrics import OPTIMALITY_TOL
+
+HEURISTICS = ("insertion", "greedy", "el", "ortools", "pyvrp")
+
+
+@pytest.mark.parametrize(("name", "make"), TINY, ids=[n for n, _ in TINY])
+def test_equals_bruteforce(method, name, make):
+    inst = make()
+    oracle = mssbcr.solve(inst, method="bruteforce")
+    res = mssbcr.solve(inst, method=method, time_limit=30)
+    assert res.status is Status.OPTIMAL, res.summary()
+    assert res.reward == pytest.approx(oracle.reward, rel=1e-9, abs=1e-12)
+    assert res.bound >= oracle.reward - OPTIMALITY_TOL * max(1.0, oracle.reward)
+
+
+def test_bound_covers_every_heuristic(method):
+    insts = [random_instance(3, 12, 40), random_instance(2, 12, 41, open_paths=True)]
+    for inst in insts:
+        res = mssbcr.solve(inst, method=method, time_limit=30)
+        assert res.status is Status.OPTIMAL
+        ran = 0
+        for h in HEURISTICS:
+            spec = mssbcr.registry.all_specs().get(h)
+            if spec is None or not spec.available:
+                continue
+            try:
+                spec.load()
+            except (ImportError, AttributeError):
+                continue  # that backend is not written yet
+            other = mssbcr.solve(inst, method=h, time_limit=1.0)
+            assert other.reward <= res.bound + 1e-9, f"{h} beats the {method} bound on {inst.name}"
+            ran += 1
+        assert ran >= 1
+
+
+def test_agent_that_reaches_nothing_stays_idle(method):
+    res = mssbcr.solve(stranded_agent(), method=method, time_limit=10)
+    assert res.status is Status.OPTIMAL
+    assert res.solution.tours[1] == ()
+    assert res.evaluation.lengths[1] == 0.0
+    assert res.reward == pytest.approx(3.0)
+
+
+def test_single_agent_takes_the_whole_line(method):
+    res = mssbcr.solve(line_single_agent(), method=method, time_limit=10)
+    assert res.status is Status.OPTIMAL
+    assert sorted(res.solution.tours[0]) == [0, 1, 2]  # length 6 = budget exactly
+
+
+def test_no_incumbent_gives_no_solution(method):
+    inst = uniform(3, 40, 7)
+    mssbcr.solve(uniform(2, 5, 0), method=method, time_limit=5)  # imports and compilation done here
+    res = mssbcr.solve(inst, method=method, time_limit=0.005, warm_start=False)
+    assert res.status is Status.NO_SOLUTION
+    assert res.solution is None and res.evaluation is None
+    assert res.bound is not None and res.bound >= 0.0
+
+
+def test_time_limit_is_respected_and_incumbent_kept(method):
+    inst = uniform(4, 45, 8)
+    mssbcr.solve(uniform(2, 5, 0), method=method, time_limit=5)
+    limit = 2.0
+    t0 = time.perf_counter()
+    res = mssbcr.solve(inst, method=method, time_limit=limit)
+    wall = time.perf_counter() - t0
+    assert wall <= limit * 1.1 + 0.3, f"{method} ran {wall:.2f} s for a {limit} s limit"
+    assert res.status in (Status.FEASIBLE, Status.OPTIMAL)
+    assert res.feasible and res.reward > 0
+    assert res.bound >= res.reward
+    times = [t for t, _ in res.incumbents]
+    values = [v for _, v in res.incumbents]
+    assert times == sorted(times) and values == sorted(values)
+    assert values[-1] == pytest.approx(res.reward)
+
+
+def test_initial_solution_is_used(method):
+    inst = random_instance(2, 9, 42)
+    seed_sol = mssbcr.solve(inst, method="bruteforce").solution
+    res = mssbcr.solve(inst, method=method, time_limit=10, warm_start=False, initial=seed_sol)
+    assert res.incumbents[0][1] == pytest.approx(mssbcr.evaluate(inst, seed_sol).reward)
+    assert res.status is Status.OPTIMAL
+
+
+def test_initial_must_be_a_solution(method):
+    with pytest.raises(InvalidParameterError, match=r"initial must be a mssbcr\.Solution"):
+        mssbcr.solve(line_single_agent(), method=method, initial=[[0, 1]])
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ({"workers": 0}, "workers must be an integer >= 1, got 0"),
+        ({"workers": 1.5}, "workers must be an integer >= 1, got 1.5"),
+        ({"warm_start": "yes"}, "warm_start must be True or False, got 'yes'"),
+        ({"bogus": 1}, "unknown parameter 'bogus'"),
+    ],
+)
+def test_parameters_are_validated(method, params, message):
+    with pytest.raises(InvalidParameterError, match=message):
+        mssbcr.solve(line_single_agent(), method=method, **params)
+
+
+def test_empty_instance(method):
+    res = mssbcr.solve(uniform(2, 0, 0), method=method, time_limit=5)
+    assert res.status is Status.OPTIMAL and res.reward == 0.0
+    assert res.solution == Solution.empty(2)

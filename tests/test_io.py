@@ -1,0 +1,146 @@
+"""JSON instance and solution files: exact round trips, and malformed files that raise FormatError naming
+the file and the field."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import mssbcr
+from mssbcr import FormatError, InvalidInstanceError
+from mssbcr.io import INSTANCE_FORMAT, instance_from_dict, instance_to_dict
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.mark.parametrize(
+    "fixture", ["TinyTwoAgentsOwnDepots", "StartNotEndDepots", "ExplicitAsymmetricMatrix"]
+)
+def test_instance_round_trip_is_exact(fixture, tmp_path):
+    inst = mssbcr.read_instance(DATA / f"{fixture}.json")
+    assert inst.name == fixture
+    back = mssbcr.read_instance(mssbcr.write_instance(inst, tmp_path / "deep" / "er" / "x.json"))
+    assert back == inst
+    assert (back.distances is None) == (inst.distances is None)
+
+
+def test_round_trip_keeps_every_float_bit(tmp_path):
+    # values that do not survive a short decimal repr unless written with repr precision
+    inst = mssbcr.Instance(
+        depots=[[0.1 + 0.2, 1 / 3]],
+        nodes=[[np.nextafter(0.5, 1.0), 2.0 / 7.0]],
+        rewards=[1e-300],
+        budgets=[np.pi],
+        name="bits",
+    )
+    back = mssbcr.read_instance(mssbcr.write_instance(inst, tmp_path / "bits.json"))
+    assert back == inst
+    assert back.depots[0, 0] == 0.1 + 0.2 and back.budgets[0] == np.pi
+
+
+def test_files_are_deterministic(tmp_path):
+    inst = mssbcr.read_instance(DATA / "TinyTwoAgentsOwnDepots.json")
+    a = mssbcr.write_instance(inst, tmp_path / "a.json").read_bytes()
+    b = mssbcr.write_instance(inst, tmp_path / "b.json").read_bytes()
+    assert a == b
+    assert json.loads(a)["format"] == INSTANCE_FORMAT
+
+
+def test_dict_form_round_trip_and_agents():
+    inst = mssbcr.read_instance(DATA / "StartNotEndDepots.json")
+    d = instance_to_dict(inst)
+    assert d["agents"] == [{"start": 0, "end": 1, "budget": 3.7}]
+    assert d["distances"] is None
+    assert instance_from_dict(d) == inst
+
+
+def test_an_agent_without_end_is_a_closed_tour():
+    d = instance_to_dict(mssbcr.read_instance(DATA / "TinyTwoAgentsOwnDepots.json"))
+    for a in d["agents"]:
+        del a["end"]
+    inst = instance_from_dict(d)
+    assert inst.ends.tolist() == inst.starts.tolist() == [0, 1]
+
+
+def test_solution_round_trip(tmp_path):
+    sol = mssbcr.read_solution(DATA / "SolutionTinyTwoAgents.json")
+    assert sol.tours == ((0, 1), (2,))
+    back = mssbcr.read_solution(mssbcr.write_solution(sol, tmp_path / "s.json", instance_name="tiny"))
+    assert back == sol
+    inst = mssbcr.read_instance(DATA / "TinyTwoAgentsOwnDepots.json")
+    assert mssbcr.evaluate(inst, back).reward == 6.0
+
+
+def test_txt_files_go_to_the_top_reader():
+    inst = mssbcr.read_instance(DATA / "TinyChaoStartNotEnd.txt")
+    assert inst.name == "TinyChaoStartNotEnd" and inst.num_depots == 2
+
+
+@pytest.mark.parametrize(
+    ("fixture", "error", "message"),
+    [
+        # truncated JSON: the line and column of the problem
+        ("MalformedJson", FormatError, "malformed JSON at line 6, column 1"),
+        # a file of another format or version
+        (
+            "WrongFormatTag",
+            FormatError,
+            "field 'format' must be 'mssbcr.instance.v1', got 'mssbcr.instance.v0'",
+        ),
+        # a required field missing
+        ("MissingRewards", FormatError, "missing field 'rewards'"),
+        # NaN and Infinity are not JSON numbers; the message names the field holding them
+        ("NaNReward", FormatError, "field rewards[0] is NaN, which is not allowed"),
+        ("InfinityBudget", FormatError, "field agents[0].budget is Infinity, which is not allowed"),
+        # an agent without its budget
+        ("AgentMissingBudget", FormatError, "agents[1] is missing field 'budget'"),
+        # a field of the wrong JSON type
+        ("RewardsNotAList", FormatError, "field 'rewards' must be list, got str"),
+        ("AgentBudgetIsText", FormatError, "agents[0].budget must be a number, got '5'"),
+        # not an object at all
+        ("TopLevelList", FormatError, "expected a JSON object, got list"),
+        # well-formed JSON with invalid data: the model's error, prefixed with the file
+        ("NegativeBudget", InvalidInstanceError, "agents[0].budget must be finite and >= 0, got -1.0"),
+    ],
+)
+def test_malformed_instance_files(fixture, error, message):
+    path = DATA / f"{fixture}.json"
+    with pytest.raises(error, match=re.escape(f"{path}: {message}")):
+        mssbcr.read_instance(path)
+
+
+@pytest.mark.parametrize(
+    ("fixture", "message"),
+    [
+        # an instance tag where a solution is expected
+        ("SolutionWrongFormatTag", "field 'format' must be 'mssbcr.solution.v1', got 'mssbcr.instance.v1'"),
+        # a node index that is not an integer
+        ("SolutionFloatNode", "tours[0][0] must be an integer node index, got 0.5"),
+        # no tours at all
+        ("SolutionMissingTours", "missing field 'tours'"),
+    ],
+)
+def test_malformed_solution_files(fixture, message):
+    path = DATA / f"{fixture}.json"
+    with pytest.raises(FormatError, match=re.escape(f"{path}: {message}")):
+        mssbcr.read_solution(path)
+
+
+def test_missing_file_directory_and_binary(tmp_path):
+    with pytest.raises(FormatError, match=re.escape(f"{tmp_path / 'nope.json'}: no such file")):
+        mssbcr.read_instance(tmp_path / "nope.json")
+    (tmp_path / "dir.json").mkdir()
+    with pytest.raises(FormatError, match="is a directory"):
+        mssbcr.read_instance(tmp_path / "dir.json")
+    (tmp_path / "bin.json").write_bytes(b'{"format": "\xff\xfe"}')
+    with pytest.raises(FormatError, match=re.escape(f"{tmp_path / 'bin.json'}: not UTF-8 text")):
+        mssbcr.read_instance(tmp_path / "bin.json")
+
+
+def test_format_error_is_a_value_error():
+    with pytest.raises(ValueError, match="missing field 'rewards'"):
+        mssbcr.read_instance(DATA / "MissingRewards.json")
