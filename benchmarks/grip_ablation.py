@@ -5,7 +5,8 @@ variant solved through :func:`mssbcr.solve` (checked). Variants (``method="grip"
 
 - Table 3: ``GRIP-S3`` (``stages="s3"``: random assignment + pruning), ``GRIP-S3S4`` (``"s3s4"``),
   ``GRIP-S1S2S3`` (``"s1s2s3"``), ``GRIP-Full`` (``"full"``, the faithful configuration);
-- pruning as printed in Algorithm 1 (``pruning="printed"``) with and without Stage IV;
+- pruning as printed in Algorithm 1 (``pruning="printed"``) and the ``"ratio"`` extension, with and without
+  Stage IV;
 - unlearned assignments for reference: nearest start depot, and none at all (Stage IV alone);
 - extensions one at a time: ``reoptimize``, ``samples`` 16 / 64, ``augment``, ``refine`` (1 s), the
   "leave unassigned" policy (a separately trained checkpoint, ``--unassigned-checkpoint``), and all together;
@@ -59,6 +60,8 @@ def variants(unassigned_ck: str | None, ck: str | None) -> dict[str, tuple[str, 
         "GRIP-Full": ("grip", dict(c)),
         "S1S2S3 printed pruning": ("grip", dict(c, stages="s1s2s3", pruning="printed")),
         "Full printed pruning": ("grip", dict(c, pruning="printed")),
+        "S1S2S3 ratio pruning": ("grip", dict(c, stages="s1s2s3", pruning="ratio")),
+        "Full ratio pruning": ("grip", dict(c, pruning="ratio")),
         "S3S4 nearest-depot assignment": ("grip", dict(c, stages="s3s4", base_assignment="nearest")),
         "S4 only (nothing assigned)": ("grip", dict(c, stages="s3s4", base_assignment="none")),
         "Full + reoptimize": ("grip", dict(c, reoptimize=True)),

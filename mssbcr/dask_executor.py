@@ -70,10 +70,8 @@ def _check_count(name: str, value: Any, lo: int) -> int:
     return int(value)
 
 
-def _call_on_worker(
-    fn: Callable[[Any], dict[str, Any]], task: Any, specs: tuple[Any, ...] = ()
-) -> tuple[dict[str, Any], str | None]:
-    """Run ``fn(task)`` on a worker and return ``(record, solution text or None)``.
+def _call_on_worker(fn: Callable[[Any], dict[str, Any]], task: Any, specs: tuple[Any, ...] = ()) -> dict[str, Any]:
+    """Run ``fn(task)`` on a worker and return ``{"record": record, "solution": text or None}``.
 
     ``specs`` (programmatically registered :class:`~mssbcr.registry.MethodSpec` objects of the client) are
     registered first. A solution file is written into a private temporary folder and its text returned, so
@@ -86,7 +84,7 @@ def _call_on_worker(
             registry.register(spec)
     path = getattr(task, "solution_path", None)
     if not path:
-        return fn(task), None
+        return {"record": fn(task), "solution": None}
     with tempfile.TemporaryDirectory(prefix="mssbcr-sol-") as tmp:
         local = os.path.join(tmp, Path(path).name or "solution.json")
         record = fn(dataclasses.replace(task, solution_path=local))
@@ -94,7 +92,7 @@ def _call_on_worker(
             text = Path(local).read_text(encoding="utf-8")
         except FileNotFoundError:  # an error record, or no solution found: nothing to write
             text = None
-    return record, text
+    return {"record": record, "solution": text}
 
 
 def _describe(exc: BaseException, retries: int) -> str:
@@ -203,9 +201,7 @@ class DaskExecutor:
             threads = 0
         return max(16, 4 * threads)
 
-    def map_unordered(
-        self, fn: Callable[[Any], dict[str, Any]], tasks: Iterable[Any]
-    ) -> Iterator[dict[str, Any]]:
+    def map_unordered(self, fn: Callable[[Any], dict[str, Any]], tasks: Iterable[Any]) -> Iterator[dict[str, Any]]:
         """Yield ``fn(task)`` for every task, in the order tasks complete; each task key at most once.
 
         ``fn`` must be importable on the workers (normally :func:`mssbcr.batch.run_task`) and ``tasks`` are
@@ -256,26 +252,31 @@ class DaskExecutor:
                 task = in_flight.pop(fut, None)
                 if task is None:  # this task was yielded already: never twice
                     continue
-                if fut.status == "error":
-                    _typ, exc, _tb = result
-                    record = failure_record(task, _describe(exc, self.retries))
-                elif fut.status == "cancelled":
-                    raise ConnectionError(
-                        f"dask: the task for {task.key} was cancelled (scheduler restarted or connection "
-                        "lost); the rows written so far are kept, rerun the batch to resume"
-                    )
-                else:
-                    record, solution_text = result
+                # the result says what happened, even if the future's status changed since it was queued:
+                # a dict from _call_on_worker, (type, exception, traceback) of an error, or CancelledError
+                if isinstance(result, dict):
+                    record, solution_text = result["record"], result["solution"]
                     if solution_text is not None:
                         out = Path(task.solution_path)
                         out.parent.mkdir(parents=True, exist_ok=True)
                         out.write_text(solution_text, encoding="utf-8")
+                elif isinstance(result, tuple) and len(result) == 3 and isinstance(result[1], BaseException):
+                    record = failure_record(task, _describe(result[1], self.retries))
+                else:
+                    raise ConnectionError(
+                        f"dask: the task for {task.key} was cancelled (scheduler restarted, connection "
+                        "lost, or cancelled by another client); the rows written so far are kept, rerun "
+                        "the batch to resume"
+                    )
                 fut.release()
                 submit_more()
                 yield record
         finally:
             if in_flight:  # the consumer stopped early, or the loop failed: leave no work on the cluster
-                self.client.cancel(list(in_flight))
+                try:
+                    self.client.cancel(list(in_flight))
+                except OSError:  # the scheduler is gone, and its tasks with it
+                    pass
 
     def close(self) -> None:
         """Close the client (if this executor made it) and the LocalCluster (if it started one)."""

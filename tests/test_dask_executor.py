@@ -122,6 +122,13 @@ def _checkpoint_loads() -> list[str]:
     return list(getattr(checkpoint, "loads_seen_by_test", []))
 
 
+def _slow_after_first(fn, first: tuple, seconds: float, task):
+    """``fn(task)``, after ``seconds`` of sleep for every task but ``first``."""
+    if task.key != first:
+        time.sleep(seconds)
+    return fn(task)
+
+
 class _Wrapped:
     """An executor that runs ``wrap(fn)`` instead of ``fn`` on ``inner`` (to inject worker deaths)."""
 
@@ -248,6 +255,17 @@ def test_stopping_early_cancels_the_rest(executor, instance_dir):
     assert _wait_until(lambda: not executor.client.futures), executor.client.futures
 
 
+def test_tasks_cancelled_on_the_cluster_raise_connection_error(executor, instance_dir):
+    tasks = _tasks(instance_dir, seeds=(0,))
+    fn = functools.partial(_slow_after_first, run_task, tasks[0].key, 2.0)
+    gen = executor.map_unordered(fn, tasks)
+    assert row_key(next(gen)) == tasks[0].key  # the only fast task
+    executor.client.cancel(list(executor.client.futures))  # as a scheduler restart would
+    with pytest.raises(ConnectionError, match=r"was cancelled .* rerun the batch to resume"):
+        next(gen)
+    assert _wait_until(lambda: not executor.client.futures), executor.client.futures
+
+
 def test_connects_by_address_and_by_scheduler_file(executor, instance_dir, tmp_path):
     tasks = _tasks(instance_dir, seeds=(0,))[:3]
     sched_file = tmp_path / "scheduler.json"
@@ -266,9 +284,7 @@ def test_unreachable_scheduler_names_the_address():
     dask = pytest.importorskip("dask")
 
     with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
-        with pytest.raises(
-            ConnectionError, match=r"could not connect to the Dask scheduler 'tcp://127\.0\.0\.1:9'"
-        ):
+        with pytest.raises(ConnectionError, match=r"could not connect to the Dask scheduler 'tcp://127\.0\.0\.1:9'"):
             DaskExecutor("tcp://127.0.0.1:9")
 
 

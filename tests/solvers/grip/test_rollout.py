@@ -38,24 +38,30 @@ def test_printed_pruning_removes_the_high_reward_node(line_two_nodes):
 
 
 def test_reinsertion_takes_the_best_ratio_that_fits():
-    # agent budget 2.1 from the origin; unassigned nodes: A at (0.5, 0) reward 0.5 (ratio 0.5/1.0),
-    # B at (0, 0.1) reward 0.1 (ratio 0.1/0.2). A goes first; then B costs
-    # d(O,B)+d(B,A)-d(O,A) = 0.1 + 0.5099 - 0.5 = 0.1099 (ratio 0.91) and fits (1.0 + 0.11 <= 2.1).
+    # one agent at the origin, budget 1.05, both nodes unassigned: A at (0.5, 0) reward 0.5 (gamma 0.5/1.0),
+    # B at (0, 0.1) reward 0.09 (gamma 0.09/0.2 = 0.45). A goes first; then B would add
+    # d(O,B) + d(B,A) - d(O,A) = 0.1 + 0.5099 - 0.5 = 0.1099 and does not fit (1.0 + 0.11 > 1.05).
     inst = quiet_instance(
         depots=np.array([[0.0, 0.0]]),
         nodes=np.array([[0.5, 0.0], [0.0, 0.1]]),
-        rewards=np.array([0.5, 0.1]),
+        rewards=np.array([0.5, 0.09]),
         budgets=np.array([1.05]),
     )
     arr = InstanceArrays.of(inst)
     tours, _lengths, reward = rollout_tours(arr, np.array([-1, -1]), RolloutConfig())
-    # budget 1.05: A (length 1.0) first, then B needs 0.1099 more: does not fit
     assert tours == [[0]] and reward == pytest.approx(0.5)
     tours, _, reward = rollout_tours(arr, np.array([-1, -1]), RolloutConfig(reinsert=False))
     assert tours == [[]] and reward == 0.0
 
 
-@pytest.mark.parametrize("pruning", ["intended", "printed"])
+def test_ratio_pruning_removes_least_reward_per_saved_length(line_two_nodes):
+    arr = InstanceArrays.of(line_two_nodes)
+    # node 0: dL/r = 0.2/1 ; node 1: 1.8/0.2 = 9 -> node 1 goes
+    tours, _, reward = rollout_tours(arr, np.array([0, 0]), RolloutConfig(pruning="ratio", reinsert=False))
+    assert tours == [[0]] and reward == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("pruning", ["intended", "printed", "ratio"])
 @pytest.mark.parametrize("reoptimize", [False, True])
 def test_every_rollout_is_feasible_and_matches_the_checker(pruning, reoptimize):
     rng = np.random.default_rng(0)
