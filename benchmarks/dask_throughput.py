@@ -86,9 +86,7 @@ def main(argv: list[str] | None = None) -> int:
             warnings.simplefilter("ignore", InstanceWarning)
             tasks = make_tasks([folder / "set"], args.method, seeds=(0,), time_limit=args.time_limit)
         local = _timed(lambda: LocalExecutor(args.workers), tasks, folder, "local")
-        dask = _timed(
-            lambda: DaskExecutor(n_workers=args.workers, threads_per_worker=1), tasks, folder, "dask"
-        )
+        dask = _timed(lambda: DaskExecutor(n_workers=args.workers, threads_per_worker=1), tasks, folder, "dask")
         same = _rows(folder / "local_warm.csv") == _rows(folder / "dask_warm.csv")
         same_cold = _rows(folder / "local_cold.csv") == _rows(folder / "dask_cold.csv")
 

@@ -8,7 +8,7 @@ variant solved through :func:`mssbcr.solve` (checked). Variants (``method="grip"
 - pruning as printed in Algorithm 1 (``pruning="printed"``) and the ``"ratio"`` extension, with and without
   Stage IV;
 - unlearned assignments for reference: nearest start depot, and none at all (Stage IV alone);
-- extensions one at a time: ``reoptimize``, ``samples`` 16 / 64, ``augment``, ``refine`` (1 s), the
+- extensions one at a time: ``reoptimize``, ``samples`` 16 / 64, ``augment``, ``rescore``, ``refine`` (1 s), the
   "leave unassigned" policy (a separately trained checkpoint, ``--unassigned-checkpoint``), and all together;
 - ``insertion`` (the cost-benefit greedy with 2-opt) as the yardstick.
 
@@ -68,10 +68,11 @@ def variants(unassigned_ck: str | None, ck: str | None) -> dict[str, tuple[str, 
         "Full + samples 16": ("grip", dict(c, samples=16)),
         "Full + samples 64": ("grip", dict(c, samples=64)),
         "Full + augment": ("grip", dict(c, augment=True)),
+        "Full + samples 64 + rescore 8": ("grip", dict(c, samples=64, rescore=8)),
         "Full + refine (1 s)": ("grip", dict(c, refine=True, time_limit=1.0)),
         "Full + all (1 s)": (
             "grip",
-            dict(c, samples=64, augment=True, reoptimize=True, refine=True, time_limit=1.0),
+            dict(c, samples=64, augment=True, rescore=8, refine=True, time_limit=1.0),
         ),
         "insertion": ("insertion", {}),
     }

@@ -28,7 +28,10 @@ Failures:
   scheduler. With the :class:`~distributed.LocalCluster` this executor starts itself, ``retries`` is the
   number of worker deaths one task may cause before it is given up (the scheduler's ``allowed_failures``);
   on an external cluster that number is the cluster's own ``distributed.scheduler.allowed-failures`` setting
-  (default 3), and ``retries`` covers exceptions raised by the task itself.
+  (default 3), and ``retries`` covers exceptions raised by the task itself. The LocalCluster's scheduler
+  also runs with ``distributed.scheduler.worker-saturation: 1.0`` (a worker holds only the tasks it runs),
+  so that a task merely queued on a dying worker is not counted as one of its suspects; set the same on an
+  external scheduler (``DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION=1.0``) for the same behaviour.
 - A task given up (a :class:`~distributed.KilledWorker`, or an exception still raised after its retries)
   yields :func:`mssbcr.batch.failure_record` (the ``error`` column says why), so the CSV gets a row for
   every instance; :func:`mssbcr.batch.run_batch` retries error rows on the next run.
@@ -102,7 +105,8 @@ def _describe(exc: BaseException, retries: int) -> str:
         tries = getattr(exc, "allowed_failures", retries) + 1
         last = getattr(getattr(exc, "last_worker", None), "address", "?")
         return (
-            f"dask: gave up after {tries} workers died running this task (the last was {last}; "
+            f"dask: gave up after {tries} worker{'s' if tries != 1 else ''} died running this task "
+            f"(the last was {last}; "
             "see its log: killed for memory? a crash in native code?)"
         )
     return f"dask: task raised {name} after {retries} retries: {' '.join(str(exc).split())}"
@@ -154,6 +158,13 @@ class DaskExecutor:
             raise InvalidParameterError(
                 f"give either scheduler or client, not both (got scheduler={str(scheduler)!r} and a client)"
             )
+        if client is not None or scheduler is not None:
+            for name, value in (("n_workers", n_workers), ("cluster_kwargs", cluster_kwargs)):
+                if value:
+                    raise InvalidParameterError(
+                        f"{name} sizes the LocalCluster started without scheduler and client; "
+                        f"an existing cluster sizes itself (got {name}={value!r})"
+                    )
         distributed = _import_distributed()
         self._distributed = distributed
         self.max_pending = max_pending
@@ -181,12 +192,18 @@ class DaskExecutor:
                 kwargs["dashboard_address"] = None
                 scheduler_kwargs["dashboard_address"] = ":0"
             kwargs["scheduler_kwargs"] = {**scheduler_kwargs, **kwargs.get("scheduler_kwargs", {})}
-            self._cluster = distributed.LocalCluster(
-                n_workers=n_workers or os.cpu_count() or 1,
-                threads_per_worker=threads_per_worker,
-                processes=True,
-                **kwargs,
-            )
+            import dask
+
+            # worker-saturation 1.0: a worker holds only the tasks it is running, so a worker that dies
+            # takes only those with it; with the default 1.1 it also holds a queued task, which the
+            # scheduler then counts as a suspect too and may give up on (retries=0) although it never ran
+            with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+                self._cluster = distributed.LocalCluster(
+                    n_workers=n_workers or os.cpu_count() or 1,
+                    threads_per_worker=threads_per_worker,
+                    processes=True,
+                    **kwargs,
+                )
             self.client = distributed.Client(self._cluster)
 
     # -- executor interface -------------------------------------------------------------------------------

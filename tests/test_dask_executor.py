@@ -1,6 +1,7 @@
 """DaskExecutor: a real LocalCluster (2 worker processes, 1 thread each) gives the local results row for row,
-survives a worker killed mid-batch with each instance once in the CSV, writes solution files on the client,
-and says which extra to install when ``distributed`` is missing.
+survives a worker killed mid-batch with each instance once in the CSV, turns a task that keeps killing
+workers into an error row that the next run retries, writes solution files on the client, loads GRIP's
+weights once per worker, and says which extra to install when ``distributed`` is missing.
 
 One cluster serves the module (starting one costs ~1 s); the tests that kill workers rely on the nanny
 restarting them. A test that hangs stops the run after ``HANG_TIMEOUT`` seconds with a traceback.
@@ -32,7 +33,7 @@ except ImportError:
 else:  # the helpers below that run on workers travel by value: workers cannot import this test module
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
 
-#: Seconds one test may take on the cluster before the run is stopped with a traceback (normal: < 5 s).
+#: Seconds one test may take before the run is stopped with a traceback (normal: < 15 s, on 2 busy cores).
 HANG_TIMEOUT = 120.0
 
 
@@ -54,7 +55,7 @@ def executor():
 
 @pytest.fixture(scope="module")
 def instance_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Eight uniform instances (2 agents x 5..8 nodes, seeds 0 and 1) and one file that is not an instance."""
+    """Eight uniform instances (2-3 agents x 5-8 nodes, two of each size) and one file that is not one."""
     folder = tmp_path_factory.mktemp("dask") / "set"
     generators.write_set(folder, "uniform", [(2, 5), (2, 6), (3, 7), (2, 8)], count=2, seed=0)
     (folder / "broken.json").write_text('{"format": "mssbcr.instance.v1", "name": "x"', encoding="utf-8")
@@ -176,18 +177,23 @@ def test_task_that_keeps_killing_workers_becomes_an_error_row_then_retried(insta
     pytest.importorskip("distributed")
     tasks = _tasks(instance_dir, seeds=(0,))
     victim = next(t.key for t in tasks if "uniform_M2_N6_s1" in t.instance)
+    broken = next(t.key for t in tasks if t.read_error is not None)
     out = tmp_path / "dask.csv"
-    with DaskExecutor(n_workers=2, retries=1) as ex:
+    with DaskExecutor(n_workers=2, retries=0) as ex:  # give up at the first death (one restart)
         wrapped = _Wrapped(ex, lambda fn: functools.partial(_kill_worker_always, fn, victim))
         first = run_batch(tasks, out, wrapped, progress=False)
         rows = _rows_by_key(out)
         assert first.ran == len(rows) == 9
-        assert rows[victim]["error"].startswith("dask: gave up after 2 workers died running this task")
-        assert sum(bool(r["error"]) for r in rows.values()) == 2  # the victim and broken.json
+        assert rows[victim]["error"].startswith("dask: gave up after 1 worker died running this task")
+        # a task the scheduler had already placed on the dying worker may be given up with the victim
+        # (worker-saturation 1.0 makes that rare); whatever failed is an error row, never a missing one
+        gave_up = {k for k, r in rows.items() if r["error"].startswith("dask: gave up")}
+        assert victim in gave_up and {k for k, r in rows.items() if r["error"]} == gave_up | {broken}
         second = run_batch(tasks, out, ex, progress=False)  # error rows are retried, now without the killer
     rows = _rows_by_key(out)
-    assert second.ran == 2 and len(rows) == 9
+    assert second.ran == len(gave_up) + 1 and len(rows) == 9
     assert rows[victim]["error"] == "" and rows[victim]["status"] == "feasible"
+    assert {k for k, r in rows.items() if r["error"]} == {broken}
 
 
 def test_grip_loads_its_weights_once_per_worker(executor, instance_dir, tmp_path):
@@ -260,7 +266,9 @@ def test_tasks_cancelled_on_the_cluster_raise_connection_error(executor, instanc
     fn = functools.partial(_slow_after_first, run_task, tasks[0].key, 2.0)
     gen = executor.map_unordered(fn, tasks)
     assert row_key(next(gen)) == tasks[0].key  # the only fast task
-    executor.client.cancel(list(executor.client.futures))  # as a scheduler restart would
+    distributed = pytest.importorskip("distributed")
+    held = [distributed.Future(key, executor.client) for key in executor.client.futures]
+    executor.client.cancel(held)  # as a scheduler restart would
     with pytest.raises(ConnectionError, match=r"was cancelled .* rerun the batch to resume"):
         next(gen)
     assert _wait_until(lambda: not executor.client.futures), executor.client.futures
@@ -297,10 +305,13 @@ def test_unreachable_scheduler_names_the_address():
         ({"threads_per_worker": 1.5}, "threads_per_worker must be an integer >= 1, got 1.5"),
         ({"max_pending": 0}, "max_pending must be an integer >= 1, got 0"),
         ({"scheduler": "tcp://x:1", "client": object()}, "give either scheduler or client, not both"),
+        # an existing cluster is not sized from here
+        ({"scheduler": "tcp://x:1", "n_workers": 4}, "n_workers sizes the LocalCluster .*got n_workers=4"),
+        ({"client": object(), "cluster_kwargs": {"memory_limit": "1GB"}}, "cluster_kwargs sizes the LocalCluster"),
     ],
 )
 def test_invalid_parameters_name_the_parameter(kwargs, message):
-    with pytest.raises(mssbcr.InvalidParameterError, match=message.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(mssbcr.InvalidParameterError, match=message):
         DaskExecutor(**kwargs)
 
 

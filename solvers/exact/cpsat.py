@@ -65,6 +65,7 @@ from ._common import (
     symmetry_classes,
     warm_start,
 )
+from ._cuts import RootCuts, root_cuts
 
 
 @dataclass(frozen=True)
@@ -75,12 +76,14 @@ class CpsatParams(ExactParams):
     - ``linearization_level``: CP-SAT's LP strength (0, 1 or 2; default 2: circuit cuts in the LP).
     - ``arrival_times``: add per-node arrival-length variables (MTZ on lengths) for propagation.
     - ``flow``: add the single-commodity "length flow" of ``FORMULATION.md`` (a much stronger LP).
+    - ``root_cuts``: add pair conflicts and the GSECs of an LP cutting-plane loop (:mod:`._cuts`).
     """
 
     distance_resolution: float = 1e6
     linearization_level: int = 2
     arrival_times: bool = False
     flow: bool = True
+    root_cuts: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -88,6 +91,7 @@ class CpsatParams(ExactParams):
         check_int("linearization_level", self.linearization_level, 0)
         check_bool("arrival_times", self.arrival_times)
         check_bool("flow", self.flow)
+        check_bool("root_cuts", self.root_cuts)
         if self.linearization_level > 2:
             raise InvalidParameterError(
                 f"linearization_level must be 0, 1 or 2, got {self.linearization_level}"
@@ -118,7 +122,7 @@ def _scaled(instance: Instance, K: float, relaxed: bool) -> tuple[np.ndarray, li
     return np.minimum(cost, cap).astype(np.int64), budgets
 
 
-def _build(instance, cost, budgets, weights, params, classes, hint: Solution | None, clock: Clock):
+def _build(instance, cost, budgets, weights, params, classes, hint: Solution | None, clock: Clock, cuts=None):
     from ortools.sat.python import cp_model
 
     m = cp_model.CpModel()
@@ -225,8 +229,23 @@ def _build(instance, cost, budgets, weights, params, classes, hint: Solution | N
         for a, b in itertools.pairwise(g):
             if not isinstance(collected[a], int):
                 m.Add(collected[a] >= collected[b])
+    if cuts is not None:
+        _add_cuts(m, cuts, all_arcs, node_of, ys)
     m.Maximize(sum(collected[k] for k in range(M)))
     return _Model(m, all_arcs, node_of, ys)
+
+
+def _add_cuts(m, cuts: RootCuts, all_arcs, node_of, ys) -> None:
+    """Pair conflicts and GSECs (valid for every float-feasible tour) on this model's own variables."""
+    for k, i, j in cuts.pairs:
+        if i in ys[k] and j in ys[k]:
+            m.AddBoolOr([ys[k][i].Not(), ys[k][j].Not()])
+    for k, S, v in cuts.gsecs:
+        if v not in ys[k]:
+            continue
+        nodes = node_of[k]
+        entering = [x for a, b, x in all_arcs[k] if b and int(nodes[b - 1]) in S and not (a and int(nodes[a - 1]) in S)]
+        m.Add(sum(entering) >= ys[k][v])
 
 
 def _tours(mod: _Model, value) -> Solution:
@@ -308,13 +327,21 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         offer(sol)
 
     stats: dict[str, Any] = {"reward_scale": Kr, "warm_start": None if start is None else float(best_val)}
+    cuts = None
+    if prm.root_cuts and N:
+        relaxed = [float(b) + FEASIBILITY_TOL * max(1.0, float(b)) for b in instance.budgets]
+        rem = clock.remaining()
+        seconds = min(5.0, 0.15 * rem) if math.isfinite(rem) else 5.0
+        cuts = root_cuts(agent_graphs(instance, instance.dist, relaxed, True), r, N, classes, seconds)
+        stats.update(pair_cuts=len(cuts.pairs), gsec_cuts=len(cuts.gsecs), cut_rounds=cuts.rounds,
+                     lp_bound=cuts.lp_bound, lp_bound_before_cuts=cuts.lp_bound_before)
     bound = float(r.sum())
     attempt = 0
     while True:
         # relaxed solve at resolution K; repeated at a 1000x finer K while a tour had to be repaired
         cost, budgets = _scaled(instance, K, relaxed=True)
         try:
-            mod = _build(instance, cost, budgets, weights, prm, classes, state["best"], clock)
+            mod = _build(instance, cost, budgets, weights, prm, classes, state["best"], clock, cuts)
         except OutOfTime:
             if attempt == 0:
                 return out_of_time(instance, None, start, incumbents, {})

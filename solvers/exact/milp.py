@@ -93,7 +93,7 @@ def _sparse(rows, cols, vals, shape):
 
 def _build(
     instance: Instance, budgets: list[float], params: MilpParams, classes: list[list[int]], clock: Clock
-) -> _Model:
+) -> _Model | None:
     """The cvxpy model on the reduced graphs, in standard form (``get_problem_data``)."""
     import cvxpy as cp
 
@@ -120,6 +120,8 @@ def _build(
             lo.append((g.head[u] if u else 0.0) + c[u, v] + eps)
             hi.append(g.budget + eps * (n + 1) - (g.tail[v] if v else 0.0))
     A, P = len(au), len(yk)
+    if A == 0:
+        return None  # no agent can serve any node: the all-idle solution is optimal
     ar = np.arange(A)
     # every "vertex row": (agent, node) pairs first, then one depot row per agent
     head_row = [ypos[k][v] if v else P + k for k, v in zip(ak, av, strict=True)]
@@ -312,6 +314,9 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         mod = _build(instance, relaxed, prm, classes, clock)
     except OutOfTime:
         return out_of_time(instance, None, start, incumbents, {})
+    if mod is None:
+        empty = Solution.empty(M)
+        return Outcome(empty, Status.OPTIMAL, objective=0.0, bound=0.0, stats={"num_arcs": 0})
 
     def offer(col: np.ndarray, mod_: _Model, bound: float | None) -> int:
         sol, fixed = make_feasible(instance, _tours(mod_, col, M))
@@ -335,7 +340,7 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     stats: dict[str, Any] = {
         "highs_status": h.modelStatusToString(ms),
         "num_arcs": len(mod.arc_u),
-        "warm_start": None if start is None else float(state["val"]),
+        "warm_start": None if start is None else float(first),
         "nodes": int(info.mip_node_count),
     }
     hs = highspy.HighsModelStatus

@@ -22,8 +22,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "train",
         help="train the GRIP policy (S-sample REINFORCE on the uniform generator)",
-        description="Train GRIP. Defaults are the paper's "
-        "(S=12, lr=5e-5, alpha=0.7, M in [5,10], N in [5M,100]).",
+        description="Train GRIP. Defaults are the paper's (S=12, lr=5e-5, alpha=0.7, M in [5,10], N in [5M,100]).",
     )
     p.add_argument("--run-dir", default="runs/grip", help="output folder (args.json, curve.csv, *.pt)")
     p.add_argument("--config", help="JSON file of training config fields (command-line flags override it)")
@@ -35,6 +34,13 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=float, help="pruning trade-off")
     p.add_argument("--pruning", choices=("intended", "printed", "ratio"))
     p.add_argument("--reoptimize", action="store_true", default=None, help="extension: re-improve tours")
+    p.add_argument(
+        "--no-reinsert",
+        action="store_false",
+        dest="reinsert",
+        default=None,
+        help="extension: train on the Stage III reward (validation still runs stages III-IV)",
+    )
     p.add_argument("--seed", type=int)
     p.add_argument("--device", choices=("auto", "cpu", "cuda"))
     p.add_argument("--threads", type=int, help="torch CPU threads")
@@ -48,9 +54,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--ff-hidden", type=int)
     p.add_argument("--c1", type=float)
     p.add_argument("--beta", type=float)
-    p.add_argument(
-        "--unassigned", action="store_true", default=None, help="extension: leave-unassigned column"
-    )
+    p.add_argument("--unassigned", action="store_true", default=None, help="extension: leave-unassigned column")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_train)
     return p
@@ -64,6 +68,7 @@ _TRAIN_FIELDS = (
     "alpha",
     "pruning",
     "reoptimize",
+    "reinsert",
     "seed",
     "device",
     "threads",

@@ -6,10 +6,10 @@ Shapes: ``B`` instances, ``N`` (padded) nodes, ``M`` (padded) agents, ``d`` = ``
 Departures from the printed equations, each stated where it happens:
 
 - Eq. (10) as printed normalises the raw dot products ``t = u / sum u``; that is not a distribution (the
-  products can be negative or sum to zero). We use softmax attention, ``t = softmax_n(u)``, the standard
-  reading.
-- Eq. (12) gives no residual or normalisation for the node stream; we apply the agent stream's eq. (14) to the
-  nodes too (``h <- FC_n(BN_n(MHA_nn(h) + h))``), otherwise L stacked node layers would be a pure
+  products can be negative or sum to zero). We use softmax attention, ``t = softmax_n(u)``, the
+  standard reading.
+- Eq. (12) gives no residual or normalisation for the node stream; we apply the agent stream's eq. (14)
+  to the nodes too (``h <- FC_n(BN_n(MHA_nn(h) + h))``), otherwise L stacked node layers would be a pure
   attention chain.
 - Batch normalisation is *masked*: statistics are computed over the valid (unpadded) entries only. Plain
   ``BatchNorm1d`` over a padded tensor would count the padding in the mean and variance, so an instance's

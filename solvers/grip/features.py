@@ -9,11 +9,10 @@ Per instance (``N`` nodes, ``M`` agents):
 
 Normalisation (one scale per instance). Coordinates are mapped by ``x' = (x - lo) / s`` with
 ``lo = min(0, min coords)`` per axis and ``s = max(1, max extent of the shifted coordinates)``; budgets become
-``B / s`` (lengths scale with coordinates); rewards become ``r / max(1, max r)``. Data inside ``[0,
-1]^2`` with rewards in ``[0, 1]`` (the paper's distribution) is therefore left exactly as it is, and TOP files
-or graph
-instances with large coordinates are brought to the unit box the model was trained on. The routing stages
-never use features: they run on the instance's true distance matrix.
+``B / s`` (lengths scale with coordinates); rewards become ``r / max(1, max r)``. Data inside
+``[0, 1]^2`` with rewards in ``[0, 1]`` (the paper's distribution) is therefore left exactly as it is, and
+TOP files or graph instances with large coordinates are brought to the unit box the model was trained on.
+The routing stages never use features: they run on the instance's true distance matrix.
 
 A batch pads instances with different ``M`` and ``N`` to ``(B, N_max, .)`` / ``(B, M_max, .)`` with boolean
 masks (True = a real entry).

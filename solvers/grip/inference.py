@@ -14,6 +14,8 @@ deterministic), Stage III with the *intended* pruning score, Stage IV reinsertio
 - ``reoptimize``: extension -- 2-opt + or-opt after every pruning removal and reinsertion.
 - ``samples``: K sampled assignments in addition to the greedy one, the best kept (ties: the greedy one);
   sampling uses a torch generator seeded from ``seed``.
+- ``rescore``: extension -- re-run the ``rescore`` best candidates with ``reoptimize`` on and keep the better
+  (a cheap way to most of ``reoptimize``'s gain when many candidates are scored).
 - ``augment``: greedy decoding on the eight symmetries of the unit square (coordinates transformed in the
   features only; routing uses the true distances), the best kept.
 - ``refine``: pass the result through the ``refine`` local search within the remaining time.
@@ -61,6 +63,7 @@ class GripParams:
     alpha: float = 0.7
     reoptimize: bool = False
     samples: int = 0
+    rescore: int = 0
     augment: bool = False
     refine: bool = False
     base_assignment: str = "random"
@@ -78,9 +81,10 @@ class GripParams:
                 f"base_assignment must be one of {', '.join(map(repr, BASE_ASSIGNMENTS))}, "
                 f"got {self.base_assignment!r}"
             )
-        s = self.samples
-        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
-            raise InvalidParameterError(f"samples must be an integer >= 0, got {s!r}")
+        for name in ("samples", "rescore"):
+            s = getattr(self, name)
+            if isinstance(s, bool) or not isinstance(s, int) or s < 0:
+                raise InvalidParameterError(f"{name} must be an integer >= 0, got {s!r}")
         for name in ("augment", "refine"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidParameterError(f"{name} must be a bool, got {getattr(self, name)!r}")
@@ -180,18 +184,25 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     t1 = time.perf_counter()
     arr = InstanceArrays.of(instance, beta)
     cfg = p.rollout
-    if cands.shape[0] == 1:
-        best, evaluated = 0, 1
+    share = None if time_limit is None else (0.5 if p.refine else 0.9) * time_limit
+    if cands.shape[0] == 1 and not p.rescore:
+        flat = np.zeros(1)
     else:
         # score the candidates in chunks; under a time limit stop when its share for this phase is used
-        share = None if time_limit is None else (0.5 if p.refine else 0.9) * time_limit
         scores = []
         for k in range(0, cands.shape[0], CHUNK):
             scores.append(rollout_rewards(arr, cands[k : k + CHUNK], cfg))
             if share is not None and time.perf_counter() - t0 > share:
                 break
         flat = np.concatenate(scores)
-        best, evaluated = int(np.argmax(flat)), int(flat.shape[0])  # first maximum: greedy wins ties
+    best, evaluated = int(np.argmax(flat)), int(flat.shape[0])  # first maximum: greedy wins ties
+    if p.rescore and not p.reoptimize and (share is None or time.perf_counter() - t0 < share):
+        # extension: the top candidates once more with re-optimised tours (tried in score order)
+        top = np.argsort(-flat, kind="stable")[: p.rescore]
+        cfg_re = dataclasses.replace(cfg, reoptimize=True)
+        again = rollout_rewards(arr, cands[top], cfg_re)
+        if again.max() > flat[best]:
+            best, cfg = int(top[int(np.argmax(again))]), cfg_re
     tours, _, reward = rollout_tours(arr, cands[best], cfg)
     t2 = time.perf_counter()
     stats.update(

@@ -111,9 +111,7 @@ def assignments_from(
     ``log_probs (B, N, A)`` -> ``(assign (B, S, N) int64, logp (B, S))``: ``S = num_samples`` draws per node
     (independent over nodes, eq. 22), or the argmax (``greedy``, then ``S = 1``). ``logp`` is the
     log-likelihood ``sum_i log p_{i, j_i}`` over real nodes. In ``assign`` the unassigned column (if any) is
-    encoded as
-    ``-1``;
-    padded nodes are ``-1`` too.
+    encoded as ``-1``; padded nodes are ``-1`` too.
     """
     B, N, A = log_probs.shape
     n_agents = batch.agent_mask.shape[1]

@@ -6,6 +6,9 @@ one padded batch), encode them, sample ``S`` complete assignments per instance, 
 comes from ``numpy.random.default_rng([seed, k])`` and a torch generator seeded from it, so a resumed run sees
 the same data as an uninterrupted one.
 
+``reinsert=False`` trains on the Stage III reward only (extension: without Stage IV in the reward the policy
+cannot fall back on reinsertion and must learn a real partition); validation always runs the full pipeline.
+
 Validation: greedy decoding on a fixed seeded set (``val_size`` instances from ``default_rng([val_seed])``,
 independent of ``seed``); the curve records its mean R and the ratio to the ``insertion`` greedy on the
 same set. The run directory holds ``args.json`` (the full configuration), ``curve.csv``, ``last.pt`` (every
@@ -242,6 +245,7 @@ def train(
         start_step = int(blob["step"])
     baseline = SharedBaseline()
     rcfg = cfg.rollout
+    val_cfg = dataclasses.replace(rcfg, reinsert=True)  # validation always measures GRIP-Full
     val = validation_set(cfg)
     ins_path = run_dir / "val_insertion.json"
     ins = None
@@ -276,7 +280,7 @@ def train(
 
     def validate(step: int) -> None:
         nonlocal best, acc_r, acc_l
-        vr = float(greedy_rewards(model, val, rcfg, device).mean()) if cfg.val_size else math.nan
+        vr = float(greedy_rewards(model, val, val_cfg, device).mean()) if cfg.val_size else math.nan
         ratio = vr / float(ins.mean()) if ins is not None and ins.mean() > 0 else math.nan
         row = {
             "step": step,

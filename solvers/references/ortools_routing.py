@@ -19,12 +19,14 @@ Model
   the problem counts 0). Each such agent therefore ends at its own *virtual end* location, a copy of its
   end depot whose column is ``d(., end)`` except ``d(start, virtual end) = 0``: the empty route costs 0,
   every non-empty route costs exactly its true length. Unused vehicles are returned as empty tours.
-- Search: ``first_solution`` strategy then guided local search until the time limit. The default first
-  solution is ``ALL_UNPERFORMED`` (every node dropped; GLS then inserts): measured on uniform ⟨5,50⟩ and
-  ⟨5,200⟩ with 2 s it ends 5-10% above ``PATH_CHEAPEST_ARC`` and 13-18% above the cheapest-insertion starts,
-  which commit to long routes that GLS struggles to undo under the budget dimension (one instance each,
-  so a hint rather than a study). ``time_limit=None`` means 1 s per 100 nodes (at least 1 s). The model
-  building time is subtracted from the time limit.
+- Search: ``first_solution`` strategy then guided local search until the time limit. By default the first
+  solution depends on the size (measured on one uniform instance each, so a hint rather than a study):
+  up to :data:`ALL_UNPERFORMED_MAX_NODES` nodes ``ALL_UNPERFORMED`` (every node dropped; GLS then inserts)
+  - at ⟨5,50⟩ and ⟨5,200⟩ with 2 s it ends 5-10% above ``PATH_CHEAPEST_ARC`` and 13-18% above the
+  cheapest-insertion starts, which commit to long routes GLS struggles to undo under the budget dimension;
+  above it ``PATH_CHEAPEST_ARC`` - at ⟨10,500⟩ with 5 s, 110 against 65 for ``ALL_UNPERFORMED`` (GLS
+  inserts too slowly) and 93 for the cheapest-insertion starts. ``time_limit=None`` means 1 s per 100
+  nodes (at least 1 s). The model building time is subtracted from the time limit.
 
 The returned tours are re-measured on the float matrix and repaired (node dropping) should one still break
 its budget, so the solution is always feasible. OR-Tools' search has no random seed; ``seed`` is accepted
@@ -76,6 +78,13 @@ STATUS_NAMES = {
     7: "ROUTING_OPTIMAL",
 }
 
+#: Time kept back from ``time_limit`` for reading the routes and the checker: seconds + fraction.
+RESERVE_S = 0.03
+RESERVE_FRACTION = 0.01
+
+#: Largest N for which the default first solution is ALL_UNPERFORMED (PATH_CHEAPEST_ARC above).
+ALL_UNPERFORMED_MAX_NODES = 250
+
 #: Default search time when ``time_limit`` is None: seconds per node (1 s per 100 nodes), at least 1 s.
 SECONDS_PER_NODE = 0.01
 
@@ -86,13 +95,14 @@ class OrtoolsParams:
 
     - ``prize_weight``: how many longest arcs the largest reward is worth in the objective (> 0). Large
       values make the objective pure reward; the default 100 keeps the length as a tie-breaker.
-    - ``first_solution``: an OR-Tools ``FirstSolutionStrategy`` name.
+    - ``first_solution``: an OR-Tools ``FirstSolutionStrategy`` name; ``None`` picks by size (see the module
+      docstring).
     - ``metaheuristic``: an OR-Tools ``LocalSearchMetaheuristic`` name.
     - ``solution_limit``: stop after this many solutions (``None``: no limit); makes a run reproducible.
     """
 
     prize_weight: float = 100.0
-    first_solution: str = "ALL_UNPERFORMED"
+    first_solution: str | None = None
     metaheuristic: str = "GUIDED_LOCAL_SEARCH"
     solution_limit: int | None = None
 
@@ -100,7 +110,7 @@ class OrtoolsParams:
         pw = self.prize_weight
         if isinstance(pw, bool) or not isinstance(pw, int | float) or not (math.isfinite(pw) and pw > 0):
             raise InvalidParameterError(f"prize_weight must be a finite number > 0, got {pw!r}")
-        if self.first_solution not in _FIRST_SOLUTION:
+        if self.first_solution is not None and self.first_solution not in _FIRST_SOLUTION:
             raise InvalidParameterError(
                 f"first_solution must be one of {', '.join(_FIRST_SOLUTION)}, got {self.first_solution!r}"
             )
@@ -191,11 +201,14 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     routing.AddAtSolutionCallback(on_solution)
 
     search = pywrapcp.DefaultRoutingSearchParameters()
-    search.first_solution_strategy = getattr(routing_enums_pb2.FirstSolutionStrategy, p.first_solution)
+    first = p.first_solution
+    if first is None:
+        first = "ALL_UNPERFORMED" if N <= ALL_UNPERFORMED_MAX_NODES else "PATH_CHEAPEST_ARC"
+    search.first_solution_strategy = getattr(routing_enums_pb2.FirstSolutionStrategy, first)
     search.local_search_metaheuristic = getattr(routing_enums_pb2.LocalSearchMetaheuristic, p.metaheuristic)
     budget_s = max(1.0, SECONDS_PER_NODE * N) if time_limit is None else float(time_limit)
     build_s = time.perf_counter() - t0
-    search_s = max(budget_s - build_s - 0.02, 0.01)
+    search_s = max(budget_s - build_s - RESERVE_S - RESERVE_FRACTION * budget_s, 0.01)
     search.time_limit.FromMilliseconds(max(1, int(search_s * 1000)))
     if p.solution_limit is not None:
         search.solution_limit = p.solution_limit
@@ -216,6 +229,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     ev = evaluate(instance, solution)
     stats = {
         "ortools_status": status_name,
+        "first_solution": first,
         "solutions": len(incumbents),
         "objective": None if assignment is None else int(assignment.ObjectiveValue()),
         "total_prize": total_prize,

@@ -51,6 +51,21 @@ from ._scaling import (
 SECONDS_PER_NODE = 0.01
 
 
+#: Time kept back from ``time_limit`` for building the result and the checker: seconds + fraction.
+RESERVE_S = 0.03
+RESERVE_FRACTION = 0.01
+
+
+class _Deadline:
+    """A PyVRP stopping criterion: stop once ``time.perf_counter()`` passes ``deadline``."""
+
+    def __init__(self, deadline: float) -> None:
+        self.deadline = deadline
+
+    def __call__(self, best_cost: float) -> bool:
+        return time.perf_counter() >= self.deadline
+
+
 @dataclass(frozen=True)
 class PyvrpParams:
     """Parameters of the PyVRP backend.
@@ -80,7 +95,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     t0 = time.perf_counter()
     p = make_params(PyvrpParams, "pyvrp", params)
     import pyvrp
-    from pyvrp.stop import MaxIterations, MaxRuntime, MultipleCriteria
+    from pyvrp.stop import MaxIterations, MultipleCriteria
 
     M, N, D = instance.num_agents, instance.num_nodes, instance.num_depots
     dist = instance.dist
@@ -144,8 +159,9 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         ils=pyvrp.IteratedLocalSearchParams(callbacks=_Track()),
         penalty=pyvrp.PenaltyParams(max_penalty=max_pen),
     )
-    remaining = max(budget_s - (time.perf_counter() - t0) - 0.02, 0.01)
-    stop = MaxRuntime(remaining)
+    # PyVRP's MaxRuntime starts counting at its first call, after the neighbourhoods and the initial local
+    # search (a large share of the time at N = 1000); a deadline on our own clock covers them too.
+    stop: Any = _Deadline(t0 + budget_s - RESERVE_S - RESERVE_FRACTION * budget_s)
     if p.max_iterations is not None:
         stop = MultipleCriteria([stop, MaxIterations(p.max_iterations)])
     result = pyvrp.solve(data, stop=stop, seed=seed, collect_stats=False, display=False, params=solve_params)

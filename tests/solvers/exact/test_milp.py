@@ -21,7 +21,7 @@ def method() -> str:
 AGREE = [uniform(2, 10, s) for s in range(3)] + [
     uniform(3, 12, 10),
     random_instance(3, 11, 50, open_paths=True),
-    random_instance(2, 12, 51, shared_depot=True),
+    random_instance(2, 10, 51, shared_depot=True),
     random_instance(4, 12, 52),
     random_instance(3, 10, 53, non_metric=True),
 ]

@@ -34,6 +34,8 @@ def quiet_instance(**kwargs) -> mssbcr.Instance:
         {"stages": "s3"},
         {"stages": "s3s4", "base_assignment": "nearest"},
         {"samples": 4, "augment": True, "refine": True},
+        {"samples": 4, "rescore": 2},
+        {"rescore": 1, "pruning": "ratio"},
     ],
     ids=lambda p: ",".join(f"{k}={v}" for k, v in p.items()) or "faithful",
 )
@@ -53,6 +55,8 @@ def test_more_candidates_never_lower_the_reward(tiny_checkpoint):
         more = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint, samples=16, augment=True)
         assert more.evaluation.reward >= base - 1e-12
         assert more.stats["candidates"] == 8 + 16
+        again = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint, samples=16, augment=True, rescore=4)
+        assert again.evaluation.reward >= more.evaluation.reward - 1e-12
 
 
 def test_reinsertion_stage_never_lowers_the_reward(tiny_checkpoint):

@@ -21,8 +21,18 @@ from solvers.grip.trainer import TrainConfig, train
 torch = pytest.importorskip("torch")
 
 TINY = dict(
-    steps=6, batch_size=4, samples=4, lr=1e-2, min_agents=2, max_agents=3, min_nodes_per_agent=3,
-    max_nodes=16, val_size=8, val_every=2, seed=0, device="cpu",
+    steps=6,
+    batch_size=4,
+    samples=4,
+    lr=1e-2,
+    min_agents=2,
+    max_agents=3,
+    min_nodes_per_agent=3,
+    max_nodes=16,
+    val_size=8,
+    val_every=2,
+    seed=0,
+    device="cpu",
     model=ModelConfig(embed_dim=16, heads=2, layers=1).to_dict(),
 )
 
@@ -53,6 +63,15 @@ def test_training_smoke_loss_finite_and_validation_moves(tmp_path):
         assert len(list(csv.DictReader(f))) == 4
     best = ckpt.load_checkpoint(tmp_path / "run" / "best.pt")
     assert best["metrics"]["val_reward"] == pytest.approx(max(r["val_reward"] for r in rows))
+
+
+def test_stage_iii_reward_training_still_validates_the_full_pipeline(tmp_path):
+    cfg = TrainConfig(**{**TINY, "steps": 2, "reinsert": False})
+    res = train(cfg, tmp_path / "s3", progress=False)
+    full = train(TrainConfig(**{**TINY, "steps": 2}), tmp_path / "full", progress=False)
+    # same initial weights, same validation pipeline (stages III-IV): the same step-0 validation reward
+    assert res["curve"][0]["val_reward"] == pytest.approx(full["curve"][0]["val_reward"])
+    assert res["curve"][1]["train_reward"] < full["curve"][1]["train_reward"]  # Stage III alone earns less
 
 
 def test_training_is_reproducible_and_resumes_where_it_stopped(tmp_path):
@@ -89,11 +108,25 @@ def test_cli_registers_train_and_builds_the_config(tmp_path):
     cfg_file = tmp_path / "cfg.json"
     cfg_file.write_text(json.dumps({k: v for k, v in TINY.items() if k != "steps"}))
     args = parser.parse_args(
-        ["train", "--config", str(cfg_file), "--steps", "2", "--lr", "0.005", "--embed-dim", "8",
-         "--run-dir", str(tmp_path / "cli"), "--no-progress"]
+        [
+            "train",
+            "--config",
+            str(cfg_file),
+            "--steps",
+            "2",
+            "--lr",
+            "0.005",
+            "--embed-dim",
+            "8",
+            "--run-dir",
+            str(tmp_path / "cli"),
+            "--no-progress",
+        ]
     )
     cfg = config_from_args(args)
     assert cfg.steps == 2 and cfg.lr == 0.005 and cfg.model["embed_dim"] == 8 and cfg.batch_size == 4
+    assert cfg.reinsert is True
+    assert config_from_args(parser.parse_args(["train", "--no-reinsert"])).reinsert is False
     assert args.func(args) == 0
     assert (tmp_path / "cli" / "best.pt").is_file() and (tmp_path / "cli" / "args.json").is_file()
 
@@ -112,3 +145,14 @@ def test_train_config_errors_name_the_field(kwargs, message):
     with pytest.raises(InvalidParameterError) as err:
         TrainConfig(**kwargs)
     assert str(err.value) == message
+
+
+def test_mssbcr_train_through_the_cli_entry_point(tmp_path, capsys):
+    from mssbcr.cli import main
+
+    cfg_file = tmp_path / "cfg.json"
+    cfg_file.write_text(json.dumps({k: v for k, v in TINY.items() if k != "steps"}))
+    code = main(["train", "--config", str(cfg_file), "--steps", "1", "--run-dir", str(tmp_path / "r"), "--no-progress"])
+    assert code == 0
+    assert "best validation reward" in capsys.readouterr().out
+    assert ckpt.load_checkpoint(tmp_path / "r" / "last.pt")["step"] == 1

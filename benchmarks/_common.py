@@ -1,0 +1,444 @@
+"""Shared pieces of the experiment scripts (table2_cities, fig1_scaling, fig2_routes, optimality_gap).
+
+Every script follows the same path, so that reruns resume and every number comes from the checker:
+
+1. :func:`ensure_instances` writes the instance set as ``mssbcr.instance.v1`` JSON (a file is generated only
+   when it is missing, so a rerun reuses the set and the CSV keys stay the same);
+2. :func:`run_methods` runs each method with :func:`mssbcr.batch.make_tasks` and :func:`mssbcr.batch.run_batch`
+   into one results CSV (rows already there are skipped, error rows are retried);
+3. :func:`load_rows` reads the CSV back (:func:`mssbcr.read_results`), keeps the rows of the instances of this
+   run and converts the numbers, and the script summarises them in markdown (:func:`md_table`).
+
+The results CSV's key is ``(instance, method, seed)``: a time limit is not part of it. So the settings that
+change a row's value (time limits, seed, generator options) are kept beside the CSV in
+``<csv>.settings.json``, and :func:`check_settings` refuses to resume a CSV made with other settings (pass
+another ``--tag`` or delete the CSV).
+
+Method names on the command line are registry names, optionally with ``+refine`` (``insertion+refine`` runs
+``insertion`` and then the ``refine`` local search, as ``mssbcr.solve(..., refine=True)``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import warnings
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import mssbcr
+from mssbcr import registry
+from mssbcr.batch import BatchSummary, LocalExecutor, Task, error_message, make_tasks, record_method, run_batch
+from mssbcr.exceptions import InvalidParameterError, MssbcrError
+
+#: Default output folder of the scripts.
+RESULTS = Path(__file__).resolve().parent / "results"
+
+#: Numeric columns of the results CSV converted by :func:`load_rows` (empty text becomes ``nan``).
+NUMERIC = ("reward", "length", "rpcb", "vlp", "bound", "gap", "time_s", "num_nodes", "num_agents", "num_visited")
+
+
+# ---------------------------------------------------------------------------------------------- parsing
+@dataclass(frozen=True)
+class MethodRun:
+    """One entry of ``--methods``: a registry ``method``, with or without ``refine`` afterwards.
+
+    ``name`` is the text of the CSV's ``method`` column (``greedy``, ``greedy+refine``).
+    """
+
+    method: str
+    refine: bool
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.method, str) or not self.method:
+            raise InvalidParameterError(f"MethodRun.method must be a non-empty string, got {self.method!r}")
+
+    @property
+    def name(self) -> str:
+        return record_method(self.method, self.refine)
+
+    @property
+    def spec(self) -> registry.MethodSpec:
+        return registry.get(self.method)
+
+    @property
+    def anytime(self) -> bool:
+        return self.spec.anytime
+
+    @property
+    def exact(self) -> bool:
+        return self.spec.exact
+
+
+def parse_methods(text: str) -> list[MethodRun]:
+    """``"greedy,insertion+refine,grip"`` -> method runs, in order, each once.
+
+    Unknown names raise :class:`mssbcr.UnknownMethodError` (listing the registered ones). Methods whose
+    dependencies are missing are kept: their runs become error rows naming the pip extra.
+    """
+    out: dict[str, MethodRun] = {}
+    for raw in text.split(","):
+        item = raw.strip()
+        if not item:
+            continue
+        base, plus, suffix = item.partition("+")
+        if plus and suffix != "refine":
+            raise InvalidParameterError(f"method {item!r}: the only suffix is '+refine', got '+{suffix}'")
+        registry.get(base)  # raises UnknownMethodError with the list of methods
+        run = MethodRun(base, bool(plus))
+        out.setdefault(run.name, run)
+    if not out:
+        raise InvalidParameterError(f"--methods must name at least one method, got {text!r}")
+    return list(out.values())
+
+
+def parse_sizes(text: str) -> list[tuple[int, int]]:
+    """``"5x50,10x100"`` -> ``[(5, 50), (10, 100)]`` (M agents x N nodes), each once, in order."""
+    out: dict[tuple[int, int], None] = {}
+    for raw in text.split(","):
+        item = raw.strip().lower()
+        if not item:
+            continue
+        m, sep, n = item.partition("x")
+        try:
+            size = (int(m), int(n))
+        except ValueError:
+            raise InvalidParameterError(f"size {raw.strip()!r} must be MxN, e.g. 5x50") from None
+        if not sep or size[0] < 1 or size[1] < 1:
+            raise InvalidParameterError(f"size {raw.strip()!r} must be MxN with M >= 1 and N >= 1")
+        out[size] = None
+    if not out:
+        raise InvalidParameterError(f"sizes must hold at least one MxN, got {text!r}")
+    return list(out)
+
+
+def parse_floats(text: str, label: str) -> list[float]:
+    """``"0.1,1,3"`` -> ``[0.1, 1.0, 3.0]``: positive finite numbers, each once, sorted."""
+    out = set()
+    for raw in text.split(","):
+        if not raw.strip():
+            continue
+        try:
+            v = float(raw)
+        except ValueError:
+            raise InvalidParameterError(f"{label}: {raw.strip()!r} is not a number") from None
+        if not (math.isfinite(v) and v > 0):
+            raise InvalidParameterError(f"{label}: values must be finite and > 0, got {v}")
+        out.add(v)
+    if not out:
+        raise InvalidParameterError(f"{label} must hold at least one number, got {text!r}")
+    return sorted(out)
+
+
+def time_limit_for(run: MethodRun, num_nodes: int, setting: str) -> float | None:
+    """The time limit given to ``run`` on instances of ``num_nodes`` nodes.
+
+    ``setting`` is the ``--time-limit`` text: ``auto`` gives the anytime methods (``el``, ``ortools``,
+    ``pyvrp``, the exact solvers) ``0.01 * N`` seconds, at least 0.1 s, as the Table 1 baselines do, and the
+    others none (they run to completion); ``none`` gives nobody a limit (anytime methods then use their own
+    default stopping rule); a number gives that many seconds to the anytime methods only.
+    """
+    if not run.anytime:
+        return None
+    if setting == "auto":
+        return max(0.1, 0.01 * num_nodes)
+    if setting == "none":
+        return None
+    try:
+        v = float(setting)
+    except ValueError:
+        raise InvalidParameterError(f"--time-limit must be 'auto', 'none' or seconds, got {setting!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise InvalidParameterError(f"--time-limit must be finite and > 0, got {setting!r}")
+    return v
+
+
+def add_common_options(ap: argparse.ArgumentParser, *, methods: str, count: int, out: Path = RESULTS) -> None:
+    """``--methods --count --seed --time-limit --jobs --out --tag --no-progress`` (the same in every script)."""
+    ap.add_argument("--methods", default=methods, help=f"comma-separated registry names, '+refine' allowed "
+                    f"(default: {methods})")
+    ap.add_argument("--count", type=int, default=count, help=f"instances per size (default: {count})")
+    ap.add_argument("--seed", type=int, default=0,
+                    help="the k-th instance of a size uses generator seed SEED+k; every method gets seed 0")
+    ap.add_argument("--time-limit", default="auto",
+                    help="'auto' (anytime methods get 0.01 s per node, at least 0.1 s), 'none', or seconds")
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    ap.add_argument("--out", type=Path, default=out, help=f"output folder (default: {out})")
+    ap.add_argument("--tag", default="", help="suffix of the output file names, for another configuration")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_redo_option(ap)
+
+
+def add_redo_option(ap: argparse.ArgumentParser) -> None:
+    """``--redo``: methods whose existing rows are removed first, so they run again."""
+    ap.add_argument("--redo", default="", help="comma-separated methods whose rows are removed from the CSVs "
+                    "first and rerun (e.g. grip after new weights)")
+
+
+def redo(csv_paths: Iterable[Path], text: str, log: Callable[[str], None] = print) -> None:
+    """Apply ``--redo`` to every CSV of a script."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    for p in csv_paths:
+        k = drop_method_rows(p, names)
+        if k:
+            log(f"removed {k} row(s) of {', '.join(names)} from {p}")
+
+
+def command_line(script: str, argv: Sequence[str] | None) -> str:
+    """The command that reproduces a run (for the markdown summaries)."""
+    import shlex
+    import sys
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    return "OMP_NUM_THREADS=1 python " + " ".join([f"benchmarks/{script}", *map(shlex.quote, args)])
+
+
+# ---------------------------------------------------------------------------------------------- instances
+@dataclass(frozen=True)
+class InstanceFile:
+    """One instance of a run: its key in the results CSV, its file, and what it is.
+
+    ``path`` is the file's path relative to the output folder (``table2_instances/denver/...json``), so that
+    a results CSV stays valid when the repository moves; ``file`` is where it is now.
+    """
+
+    path: str
+    file: Path
+    kind: str
+    num_agents: int
+    num_nodes: int
+    seed: int
+
+
+def ensure_instances(
+    root: Path,
+    subfolder: str,
+    kind: str,
+    sizes: Iterable[tuple[int, int]],
+    count: int,
+    seed: int = 0,
+    *,
+    max_points: int | None = None,
+    log: Callable[[str], None] = print,
+) -> list[InstanceFile]:
+    """The ``count`` instances of each size of ``kind`` (``uniform`` or a city) in ``root/subfolder``,
+    generating only the missing files.
+
+    Instance ``k`` of a size uses generator seed ``seed + k`` and is written as ``<name>.json`` with the
+    generator's default name, as :func:`mssbcr.generators.write_set` does.
+    """
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise InvalidParameterError(f"count must be an integer >= 1, got {count!r}")
+    folder = root / subfolder
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    made = 0
+    for m, n in sizes:
+        for k in range(count):
+            s = seed + k
+            name = f"{kind}_M{m}_N{n}_s{s}" + (f"_p{max_points}" if max_points is not None else "")
+            path = folder / f"{name}.json"
+            if not path.exists():
+                inst = mssbcr.generators.generate(kind, m, n, s, max_points=max_points)
+                tmp = path.with_name(path.name + ".tmp")
+                mssbcr.write_instance(inst, tmp)
+                os.replace(tmp, path)  # a killed run never leaves a half-written instance behind
+                made += 1
+            out.append(InstanceFile(f"{Path(subfolder).as_posix()}/{name}.json", path, kind, m, n, s))
+    if made:
+        log(f"generated {made} {kind} instance(s) in {folder}")
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- running
+def check_settings(csv_path: Path, settings: dict[str, Any]) -> None:
+    """Refuse to resume ``csv_path`` if it was made with other settings; record the settings otherwise.
+
+    ``settings`` maps a name to a JSON value; a name missing from the recorded file is added (new methods,
+    new time limits), a name recorded with another value is an :class:`InvalidParameterError`.
+    """
+    side = csv_path.with_name(csv_path.name + ".settings.json")
+    old: dict[str, Any] = {}
+    if side.exists() and csv_path.exists():
+        old = json.loads(side.read_text())
+        clash = {k: (old[k], v) for k, v in settings.items() if k in old and old[k] != v}
+        if clash:
+            text = "; ".join(f"{k}: {a!r} before, {b!r} now" for k, (a, b) in sorted(clash.items()))
+            raise InvalidParameterError(
+                f"{csv_path} was made with other settings ({text}); pass another --tag or delete the CSV"
+            )
+    merged = {**old, **settings}
+    side.parent.mkdir(parents=True, exist_ok=True)
+    side.write_text(json.dumps(merged, indent=1, sort_keys=True) + "\n")
+
+
+def drop_method_rows(csv_path: Path, names: Iterable[str]) -> int:
+    """Remove the rows of the methods ``names`` (CSV ``method`` text) from ``csv_path``, atomically, so that
+    the next batch runs them again (``--redo``, e.g. after new GRIP weights); returns how many were removed."""
+    from mssbcr.csvio import ResultsFile, ResultsWriter, row_key
+
+    wanted = set(names)
+    if not wanted or not csv_path.exists():
+        return 0
+    keys = {row_key(r) for r in ResultsFile.read(csv_path).rows if r["method"] in wanted}
+    if keys:
+        ResultsWriter(csv_path, drop_keys=keys).close()
+    return len(keys)
+
+
+def run_methods(
+    instances: Sequence[InstanceFile],
+    runs: Sequence[MethodRun],
+    csv_path: Path,
+    *,
+    root: Path,
+    limit: Callable[[MethodRun, int], float | None],
+    jobs: int = 1,
+    progress: bool = True,
+    solutions_dir: Path | None = None,
+    log: Callable[[str], None] = print,
+) -> list[BatchSummary]:
+    """Run every method on every instance into ``csv_path`` (resumable), one batch per (method, N).
+
+    ``root`` is the folder the instances' keys are relative to (the output folder, see
+    :func:`ensure_instances`); ``solutions_dir``, if given, must be absolute.
+    ``limit(run, N)`` is the time limit of ``run`` on instances with N nodes. Every method is run with seed 0.
+    A method that cannot be loaded (missing dependency) gets error rows like any failing run. Returns the
+    batch summaries; failures are logged with their first error.
+    """
+    summaries = []
+    by_n: dict[int, list[str]] = {}
+    for f in instances:
+        by_n.setdefault(f.num_nodes, []).append(f.path)
+    with LocalExecutor(jobs) as ex:
+        for run in runs:
+            for n, paths in by_n.items():
+                try:
+                    with contextlib.chdir(root):  # keys relative to the output folder (see InstanceFile)
+                        tasks = make_tasks(paths, run.method, seeds=[0], time_limit=limit(run, n),
+                                           refine=run.refine, solutions_dir=solutions_dir)
+                except MssbcrError as exc:  # e.g. a missing extra: one error row per instance, batch goes on
+                    tasks = [Task(p, None, error_message(exc), run.method, 0,
+                                               limit(run, n), run.refine) for p in paths]
+                s = run_batch(tasks, csv_path, ex, progress=progress)
+                summaries.append(s)
+                if s.failures:
+                    log(f"{run.name} N={n}: {len(s.failures)} failed, e.g. {s.failures[0][1]}")
+    return summaries
+
+
+# ---------------------------------------------------------------------------------------------- reading
+def load_rows(csv_path: Path, instances: Sequence[InstanceFile] | None = None) -> list[dict[str, Any]]:
+    """The rows of ``csv_path`` (of ``instances`` only, if given), numbers converted, with the instance's
+    ``kind``, ``M``, ``N`` and ``instance_seed`` added (when ``instances`` is given).
+
+    Numeric columns (:data:`NUMERIC`) become floats (``nan`` when empty); ``feasible`` becomes a bool.
+    """
+    if not csv_path.exists():
+        return []
+    meta = {f.path: f for f in instances} if instances is not None else None
+    out = []
+    for row in mssbcr.read_results(csv_path):
+        rec: dict[str, Any] = dict(row)
+        if meta is not None:
+            f = meta.get(row["instance"])
+            if f is None:
+                continue
+            rec.update(kind=f.kind, M=f.num_agents, N=f.num_nodes, instance_seed=f.seed)
+        for k in NUMERIC:
+            rec[k] = float(row[k]) if row[k] != "" else math.nan
+        rec["feasible"] = row["feasible"] == "True"
+        out.append(rec)
+    return out
+
+
+def mean(values: Iterable[float]) -> float:
+    """Mean of the finite values (``nan`` when there are none)."""
+    v = [x for x in values if isinstance(x, int | float) and math.isfinite(x)]
+    return float(np.mean(v)) if v else math.nan
+
+
+def fmt(x: float, digits: int = 3) -> str:
+    """A table cell: ``nan`` is empty; large values get thousands separators and no decimals."""
+    if not isinstance(x, int | float) or not math.isfinite(x):
+        return ""
+    if abs(x) >= 10_000:
+        return f"{x:,.0f}"
+    if abs(x) < 0.5 * 10.0**-digits:
+        x = 0.0  # no "-0.00" for a value that rounds to zero
+    return f"{x:.{digits}f}"
+
+
+def md_table(header: Sequence[str], rows: Iterable[Sequence[Any]], align: str | None = None) -> list[str]:
+    """Markdown table lines; ``align`` is one character per column (``l`` left, ``r`` right; default: first
+    column left, the others right)."""
+    header = list(header)
+    align = align or "l" + "r" * (len(header) - 1)
+    if len(align) != len(header):
+        raise InvalidParameterError(f"align must have one character per column ({len(header)}), got {align!r}")
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---:" if a == "r" else "---" for a in align) + "|"]
+    for r in rows:
+        lines.append("| " + " | ".join(str(c) for c in r) + " |")
+    return lines
+
+
+def errors_section(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """Markdown lines listing failed runs per method (count and the first message), or nothing."""
+    failed: dict[str, list[str]] = {}
+    for r in rows:
+        if r.get("error"):
+            failed.setdefault(r["method"], []).append(r["error"])
+    if not failed:
+        return []
+    lines = ["## Failed runs", "", "Failed runs are left out of every mean above (they are retried on a rerun).", ""]
+    lines += md_table(["method", "failed runs", "first error"],
+                      [(m, len(e), e[0][:200].replace("|", "/")) for m, e in sorted(failed.items())], "lrl")
+    return [*lines, ""]
+
+
+def new_figure(nrows: int, ncols: int, width: float, height: float) -> tuple[Any, np.ndarray]:
+    """A matplotlib Figure (Agg, no pyplot state) and its ``(nrows, ncols)`` array of axes."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), layout="constrained")
+    axes = np.asarray(fig.subplots(nrows, ncols, squeeze=False))
+    return fig, axes
+
+
+def quiet_instance_warnings() -> None:
+    """Generated instances often have nodes no agent can reach: legal, and not worth a warning per file."""
+    warnings.simplefilter("ignore", mssbcr.InstanceWarning)
+
+
+__all__ = [
+    "NUMERIC",
+    "RESULTS",
+    "InstanceFile",
+    "MethodRun",
+    "add_common_options",
+    "add_redo_option",
+    "check_settings",
+    "command_line",
+    "drop_method_rows",
+    "ensure_instances",
+    "errors_section",
+    "fmt",
+    "load_rows",
+    "md_table",
+    "mean",
+    "new_figure",
+    "parse_floats",
+    "parse_methods",
+    "parse_sizes",
+    "quiet_instance_warnings",
+    "redo",
+    "run_methods",
+    "time_limit_for",
+]

@@ -1,0 +1,476 @@
+"""How far every method is from the exact optimum, on the sizes the exact solvers prove.
+
+Full run (100 instances per size; a few hours on one core)::
+
+    OMP_NUM_THREADS=1 python benchmarks/optimality_gap.py --count 100 --curve-count 10
+
+Reduced run that produced the committed files (shared 2-core machine)::
+
+    OMP_NUM_THREADS=1 python benchmarks/optimality_gap.py --count 3 --exact-time-limit 30 \
+        --anytime-limits 0.1,0.3,1 --curve-count 2
+
+Steps (each resumable: results CSVs through :func:`mssbcr.batch.run_batch`, reruns skip finished rows):
+
+1. Instances: :func:`mssbcr.generators.uniform` at ``--sizes`` (default ⟨2,10⟩, ⟨3,15⟩, ⟨3,20⟩), generator
+   seeds ``SEED..SEED+count-1``, written once into ``<out>/gap_instances/``.
+2. The optimum: every ``--exact`` method (default ``milp,cpsat``) with ``--exact-time-limit`` seconds
+   (``gap_exact.csv``). An instance counts only if some exact method proves it (status ``optimal``); when
+   two prove it, their values must agree (a disagreement is reported in the summary). The exact methods are
+   also scored against that optimum (a timed-out one may have a gap).
+3. Every ``--methods`` entry with ``--time-limit`` (``gap_methods.csv``): gap = (optimum - R) / optimum
+   (:func:`mssbcr.metrics.gap_to_reference`), a run without a solution counting as R = 0.
+4. Gap against time: the ``--anytime`` methods (default ``el,ortools,pyvrp``) at each of ``--anytime-limits``
+   seconds (one CSV per limit, ``gap_anytime_t<limit>.csv``, since the CSV key has no time limit), and the
+   incumbent curves (``Result.incumbents``: seconds and reward of each improving solution) of the
+   ``--curve-methods`` (default the exact solvers and the anytime methods) on the first ``--curve-count``
+   instances of each size, in ``gap_curves.jsonl`` (one JSON object per run: the results CSV has no column
+   for a curve).
+
+Written into ``<out>`` (with ``--tag`` appended to every name): the CSVs and JSONL above,
+``gap_summary.md`` (tables: per method mean / median / max gap, share at gap 0, times; per size; against
+time), ``gap_distribution.png`` (box plots of gap and time per method, histogram of gaps) and
+``gap_vs_time.png`` (gap against time limit, and mean incumbent-curve gap against time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _common as C
+import numpy as np
+
+import mssbcr
+from mssbcr.metrics import OPTIMALITY_TOL, gap_to_reference
+
+SIZES = [(2, 10), (3, 15), (3, 20)]
+METHODS = "insertion,insertion+refine,greedy,greedy+refine,el,ortools,pyvrp,grip"
+EXACT = "milp,cpsat"
+ANYTIME = "el,ortools,pyvrp"
+ANYTIME_LIMITS = "0.1,0.3,1,3"
+CURVE_METHODS = "cpsat,milp,ortools,pyvrp,el"
+
+#: A gap at or below this counts as "gap 0" (the solver tolerance of OPTIMAL, relative).
+ZERO_GAP = OPTIMALITY_TOL
+
+
+def _limit_text(limit: float) -> str:
+    return f"{limit:g}"
+
+
+def paths(out: Path, tag: str = "", anytime_limits: Iterable[float] = ()) -> dict[str, Any]:
+    """The files this script writes under ``out`` (``anytime``: limit -> CSV)."""
+    return {
+        "exact": out / f"gap_exact{tag}.csv",
+        "methods": out / f"gap_methods{tag}.csv",
+        "anytime": {lim: out / f"gap_anytime_t{_limit_text(lim)}{tag}.csv" for lim in anytime_limits},
+        "curves": out / f"gap_curves{tag}.jsonl",
+        "md": out / f"gap_summary{tag}.md",
+        "dist_png": out / f"gap_distribution{tag}.png",
+        "time_png": out / f"gap_vs_time{tag}.png",
+    }
+
+
+def anytime_csvs(out: Path, tag: str = "") -> dict[float, Path]:
+    """The ``gap_anytime_t<limit><tag>.csv`` files present in ``out``, by limit (for readers such as the
+    notebooks, which do not know the limits of the run)."""
+    found = {}
+    for p in out.glob(f"gap_anytime_t*{tag}.csv"):
+        text = p.name[len("gap_anytime_t"): len(p.name) - len(f"{tag}.csv")]
+        try:
+            found[float(text)] = p
+        except ValueError:
+            continue
+    return dict(sorted(found.items()))
+
+
+# ---------------------------------------------------------------------------------------------- analysis
+def optima(exact_rows: Sequence[dict]) -> tuple[dict[str, float], list[str]]:
+    """``({instance: proven optimum}, [disagreement messages])`` from the exact methods' rows.
+
+    Only rows with status ``optimal`` count. When two methods prove an instance with values that differ by more
+    than :data:`mssbcr.metrics.OPTIMALITY_TOL` (relative), the instance is left out and a message says so.
+    """
+    proven: dict[str, list[tuple[str, float]]] = {}
+    for r in exact_rows:
+        if r["status"] == "optimal" and not r["error"]:
+            proven.setdefault(r["instance"], []).append((r["method"], r["reward"]))
+    out, bad = {}, []
+    for inst, vals in proven.items():
+        values = [v for _, v in vals]
+        if max(values) - min(values) > OPTIMALITY_TOL * max(1.0, abs(max(values))):
+            bad.append(f"{inst}: " + ", ".join(f"{m} proves {v:.10g}" for m, v in vals))
+            continue
+        out[inst] = max(values)
+    return out, bad
+
+
+def gap_records(rows: Sequence[dict], opt: dict[str, float]) -> list[dict[str, Any]]:
+    """One record per row on a proven instance: ``instance, method, M, N, gap, time_s, status``.
+
+    Rows with an error are left out; a row without a solution (``no_solution``) has R = 0, so gap 1.
+    """
+    out = []
+    for r in rows:
+        if r["error"] or r["instance"] not in opt:
+            continue
+        reward = r["reward"] if math.isfinite(r["reward"]) else 0.0
+        out.append({
+            "instance": r["instance"], "method": r["method"], "M": int(r["num_agents"]), "N": int(r["num_nodes"]),
+            "gap": gap_to_reference(reward, opt[r["instance"]]), "time_s": r["time_s"], "status": r["status"],
+        })
+    return out
+
+
+def summarize(records: Sequence[dict], by: Sequence[str] = ("method",)) -> dict[tuple, dict[str, float]]:
+    """Per group of ``by`` fields: ``n``, ``mean``, ``median``, ``max`` gap, ``zero`` (share with gap at most
+    :data:`ZERO_GAP`), ``time_mean``, ``time_median``, ``optimal`` (share with status optimal)."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in records:
+        groups.setdefault(tuple(r[k] for k in by), []).append(r)
+    out = {}
+    for key, rs in groups.items():
+        g = np.array([r["gap"] for r in rs])
+        t = np.array([r["time_s"] for r in rs])
+        out[key] = {
+            "n": len(rs), "mean": float(g.mean()), "median": float(np.median(g)), "max": float(g.max()),
+            "zero": float(np.mean(g <= ZERO_GAP)), "time_mean": float(t.mean()), "time_median": float(np.median(t)),
+            "optimal": float(np.mean([r["status"] == "optimal" for r in rs])),
+        }
+    return out
+
+
+def read_curves(path: Path) -> list[dict[str, Any]]:
+    """The incumbent-curve records of ``gap_curves.jsonl`` (a cut last line is ignored)."""
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        if line.strip():
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue  # a line cut by a killed run
+    return out
+
+
+def curve_gaps(curves: Sequence[dict], opt: dict[str, float], grid: np.ndarray) -> dict[str, np.ndarray]:
+    """``method -> mean gap at each time of grid`` over the curve runs on proven instances.
+
+    At time t a run's gap is that of its best incumbent found by t (gap 1 before its first), as long as
+    ``t`` is within its time limit (afterwards its final solution's gap).
+    """
+    per: dict[str, list[np.ndarray]] = {}
+    for c in curves:
+        if c.get("error") or c["instance"] not in opt:
+            continue
+        best = opt[c["instance"]]
+        g = np.ones_like(grid)
+        for t, v in sorted(c["incumbents"]):
+            g[grid >= t] = np.minimum(g[grid >= t], gap_to_reference(v, best))
+        if c.get("reward") is not None:
+            final = gap_to_reference(c["reward"], best)
+            g[grid >= c["time_s"]] = np.minimum(g[grid >= c["time_s"]], final)
+        per.setdefault(c["method"], []).append(g)
+    return {m: np.mean(gs, axis=0) for m, gs in sorted(per.items())}
+
+
+def load_study(out: Path, tag: str = "") -> dict[str, Any]:
+    """Everything a reader needs from a finished (or partial) study in ``out``: the rows of every CSV, the
+    optima, the gap records of the methods, per anytime limit, and the curves (for the notebooks)."""
+    exact_rows = C.load_rows(out / f"gap_exact{tag}.csv")
+    opt, bad = optima(exact_rows)
+    method_rows = C.load_rows(out / f"gap_methods{tag}.csv")
+    anytime = {lim: gap_records(C.load_rows(p), opt) for lim, p in anytime_csvs(out, tag).items()}
+    return {
+        "optima": opt, "disagreements": bad, "exact_rows": exact_rows,
+        "records": gap_records([*exact_rows, *method_rows], opt),
+        "anytime": anytime, "curves": read_curves(out / f"gap_curves{tag}.jsonl"),
+        "instances": sorted({r["instance"] for r in exact_rows}),
+    }
+
+
+# ---------------------------------------------------------------------------------------------- curves
+def run_curves(instances: Sequence[C.InstanceFile], runs: Sequence[C.MethodRun], path: Path,
+               limits: dict[str, float], log=print) -> int:
+    """Solve each instance with each method directly (:func:`mssbcr.solve`) and append one JSON line per run
+    with its incumbents to ``path``, skipping the (instance, method, time limit) already there. Returns the
+    number of runs made."""
+    done = {(c["instance"], c["method"], c["time_limit"]) for c in read_curves(path) if not c.get("error")}
+    made = 0
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for f in instances:
+        inst = None
+        for run in runs:
+            lim = limits[run.name]
+            if (f.path, run.name, lim) in done:
+                continue
+            inst = inst or mssbcr.read_instance(f.file)
+            rec: dict[str, Any] = {"instance": f.path, "method": run.name, "time_limit": lim}
+            t0 = time.perf_counter()
+            try:
+                res = mssbcr.solve(inst, run.method, time_limit=lim, seed=0, refine=run.refine)
+                rec.update(status=str(res.status), reward=res.reward if res.solution is not None else None,
+                           bound=res.bound, time_s=res.runtime, incumbents=[list(p) for p in res.incumbents],
+                           error="")
+            except mssbcr.MssbcrError as exc:
+                rec.update(status="", reward=None, bound=None, time_s=time.perf_counter() - t0, incumbents=[],
+                           error=mssbcr.batch.error_message(exc))
+                log(f"curve {run.name} on {f.path} failed: {rec['error']}")
+            with path.open("a") as fh:
+                fh.write(json.dumps(rec) + "\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+            made += 1
+    return made
+
+
+def redo_curves(path: Path, text: str) -> None:
+    """``--redo`` for the curves file: drop the lines of those methods (rewritten atomically)."""
+    names = {n.strip() for n in text.split(",") if n.strip()}
+    if not names or not path.exists():
+        return
+    kept = [c for c in read_curves(path) if c["method"] not in names]
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text("".join(json.dumps(c) + "\n" for c in kept))
+    os.replace(tmp, path)
+
+
+# ---------------------------------------------------------------------------------------------- output
+def plot_distribution(records: Sequence[dict], methods: Sequence[str], path: Path) -> Path:
+    """Box plots of the gap and of the time per method, and a histogram of the gaps."""
+    from mssbcr.plotting import agent_colors
+
+    present = [m for m in methods if any(r["method"] == m for r in records)]
+    fig, axes = C.new_figure(1, 3, 17.0, 5.0)
+    gaps = [[100 * r["gap"] for r in records if r["method"] == m] for m in present]
+    times = [[max(r["time_s"], 1e-4) for r in records if r["method"] == m] for m in present]
+    ax = axes[0, 0]
+    if present:
+        ax.boxplot(gaps, tick_labels=present, showmeans=True)
+    ax.set_ylabel("gap to the optimum (%)")
+    ax.set_title("gap per method (triangle: mean)")
+    ax.tick_params(axis="x", rotation=45, labelsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    ax = axes[0, 1]
+    if present:
+        ax.boxplot(times, tick_labels=present)
+    ax.set_yscale("log")
+    ax.set_ylabel("wall time per instance (s)")
+    ax.set_title("time per method")
+    ax.tick_params(axis="x", rotation=45, labelsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    ax = axes[0, 2]
+    top = max([max(g) for g in gaps if g] + [1.0])
+    bins = np.linspace(0, top, 21)
+    colors = agent_colors(max(1, len(present)))
+    for k, (m, g) in enumerate(zip(present, gaps, strict=True)):
+        ax.hist(g, bins=bins, histtype="step", linewidth=1.4, color=colors[k], label=m)
+    ax.set_xlabel("gap to the optimum (%)")
+    ax.set_ylabel("instances")
+    ax.set_title("distribution of gaps")
+    if present:
+        ax.legend(fontsize=7)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    return path
+
+
+def plot_vs_time(anytime: dict[float, list[dict]], curves: dict[str, np.ndarray], grid: np.ndarray,
+                 path: Path) -> Path:
+    """Left: mean gap against the time limit of the anytime methods; right: mean incumbent-curve gap."""
+    fig, axes = C.new_figure(1, 2, 12.0, 4.6)
+    ax = axes[0, 0]
+    methods = sorted({r["method"] for recs in anytime.values() for r in recs})
+    for m in methods:
+        xs, ys, meds = [], [], []
+        for lim, recs in sorted(anytime.items()):
+            g = [r["gap"] for r in recs if r["method"] == m]
+            if g:
+                xs.append(lim)
+                ys.append(100 * float(np.mean(g)))
+                meds.append(100 * float(np.median(g)))
+        line = ax.plot(xs, ys, marker="o", label=f"{m} (mean)")[0]
+        ax.plot(xs, meds, marker="x", linestyle="--", color=line.get_color(), label=f"{m} (median)")
+    ax.set_xscale("log")
+    ax.set_xlabel("time limit (s)")
+    ax.set_ylabel("gap to the optimum (%)")
+    ax.set_title("anytime methods at several time limits")
+    ax.grid(alpha=0.3)
+    if methods:
+        ax.legend(fontsize=7)
+    ax = axes[0, 1]
+    for m, g in curves.items():
+        ax.step(grid, 100 * g, where="post", label=m)
+    ax.set_xscale("log")
+    ax.set_xlabel("seconds since start")
+    ax.set_ylabel("mean gap of the best incumbent (%)")
+    ax.set_title("incumbent curves (Result.incumbents)")
+    ax.grid(alpha=0.3)
+    if curves:
+        ax.legend(fontsize=7)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    return path
+
+
+def summary_markdown(study: dict[str, Any], methods: Sequence[str], command: str, files: dict[str, Any],
+                     grid: np.ndarray, curve_means: dict[str, np.ndarray], num_instances: int) -> str:
+    recs = study["records"]
+    opt = study["optima"]
+    lines = [
+        "# Optimality gap: every method against the exact optimum",
+        "",
+        f"Uniform instances (`mssbcr.generators.uniform`); {len(opt)} of {num_instances} proven optimal by an "
+        "exact method (only those count). Gap = (optimum − R) / optimum (`mssbcr.metrics.gap_to_reference`); "
+        f"`gap 0` = share of instances with gap ≤ {ZERO_GAP:g}; `optimal` = share where the method itself "
+        "reports a proof; times are wall seconds per instance on one core of a shared machine.",
+        "",
+        f"Command: `{command}`",
+        "",
+        f"Figures: `{files['dist_png'].name}`, `{files['time_png'].name}`.",
+        "",
+    ]
+    if study["disagreements"]:
+        lines += ["**Exact methods disagree** (instances left out):", ""]
+        lines += [f"- {d}" for d in study["disagreements"]] + [""]
+    per_size: dict[tuple, int] = {}
+    for inst in opt:
+        for r in study["exact_rows"]:
+            if r["instance"] == inst:
+                per_size[(int(r["num_agents"]), int(r["num_nodes"]))] = per_size.get(
+                    (int(r["num_agents"]), int(r["num_nodes"])), 0) + 1
+                break
+    exact_ok = [{"method": r["method"], "M": int(r["num_agents"]), "N": int(r["num_nodes"]), "gap": 0.0,
+                 "time_s": r["time_s"], "status": r["status"]} for r in study["exact_rows"] if not r["error"]]
+    exact_table = [[key[0], f"⟨{key[1]},{key[2]}⟩", s["n"], f"{100 * s['optimal']:.0f}%", C.fmt(s["time_mean"], 2),
+                    C.fmt(s["time_median"], 2)] for key, s in sorted(summarize(exact_ok, ("method", "M", "N")).items())]
+    lines += ["## Exact methods: share proven and time", ""]
+    lines += C.md_table(["method", "size", "instances", "proven", "mean time", "median time"], exact_table, "llrrrr")
+    lines += ["", "Proven instances per size: " + ", ".join(f"⟨{m},{n}⟩ {c}" for (m, n), c in sorted(
+        per_size.items())) + ".", ""]
+
+    summ = summarize(recs)
+    order = [m for m in [*methods, *sorted({r["method"] for r in recs})] if (m,) in summ]
+    order = list(dict.fromkeys(order))
+    table = [[m, summ[(m,)]["n"], C.fmt(100 * summ[(m,)]["mean"], 2), C.fmt(100 * summ[(m,)]["median"], 2),
+              C.fmt(100 * summ[(m,)]["max"], 2), f"{100 * summ[(m,)]['zero']:.0f}%",
+              C.fmt(summ[(m,)]["time_mean"], 3), C.fmt(summ[(m,)]["time_median"], 3)] for m in order]
+    lines += ["## Gap per method (all sizes)", ""]
+    lines += C.md_table(["method", "n", "mean gap %", "median gap %", "max gap %", "gap 0", "mean time",
+                         "median time"], table)
+    lines.append("")
+
+    by_size = summarize(recs, ("method", "M", "N"))
+    sizes = sorted({(k[1], k[2]) for k in by_size})
+    table = [[m, *(C.fmt(100 * by_size[(m, *s)]["mean"], 2) if (m, *s) in by_size else "" for s in sizes)]
+             for m in order]
+    lines += ["## Mean gap % per size", ""]
+    lines += C.md_table(["method", *(f"⟨{a},{b}⟩" for a, b in sizes)], table)
+    lines.append("")
+
+    if study["anytime"]:
+        lims = sorted(study["anytime"])
+        ms = sorted({r["method"] for v in study["anytime"].values() for r in v})
+        table = []
+        for m in ms:
+            cells = [m]
+            for lim in lims:
+                s = summarize([r for r in study["anytime"][lim] if r["method"] == m]).get((m,))
+                cells.append("" if s is None else f"{100 * s['mean']:.2f} / {100 * s['median']:.2f} / "
+                             f"{100 * s['zero']:.0f}%")
+            table.append(cells)
+        lines += ["## Anytime methods at several time limits", "",
+                  "Each cell: mean gap % / median gap % / share at gap 0.", ""]
+        lines += C.md_table(["method", *(f"{_limit_text(lim)} s" for lim in lims)], table)
+        lines.append("")
+    if curve_means:
+        marks = [t for t in (0.01, 0.1, 1.0, 10.0, 60.0) if t <= grid[-1]]
+        idx = [int(np.searchsorted(grid, t, side="right") - 1) for t in marks]
+        n_curves = {m: sum(1 for c in study["curves"] if c["method"] == m and not c.get("error")
+                           and c["instance"] in opt) for m in curve_means}
+        table = [[m, n_curves[m], *(C.fmt(100 * g[i], 2) for i in idx)] for m, g in curve_means.items()]
+        lines += ["## Incumbent curves: mean gap % of the best solution found by time t", ""]
+        lines += C.md_table(["method", "runs", *(f"t = {t:g} s" for t in marks)], table)
+        lines.append("")
+    lines += C.errors_section([*study["exact_rows"], *C.load_rows(files["methods"])])
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    C.add_common_options(ap, methods=METHODS, count=100)
+    ap.add_argument("--sizes", default=",".join(f"{m}x{n}" for m, n in SIZES), help="comma-separated MxN")
+    ap.add_argument("--exact", default=EXACT, help=f"exact methods that give the optimum (default: {EXACT})")
+    ap.add_argument("--exact-time-limit", type=float, default=60.0, help="seconds per exact run (default 60)")
+    ap.add_argument("--anytime", default=ANYTIME, help=f"methods run at every --anytime-limits (default: {ANYTIME})")
+    ap.add_argument("--anytime-limits", default=ANYTIME_LIMITS, help=f"seconds (default: {ANYTIME_LIMITS})")
+    ap.add_argument("--curve-methods", default=CURVE_METHODS,
+                    help=f"methods whose incumbent curves are recorded (default: {CURVE_METHODS}); '' for none")
+    ap.add_argument("--curve-count", type=int, default=5, help="instances per size with curves (default 5)")
+    args = ap.parse_args(argv)
+    args.out = args.out.resolve()
+    C.quiet_instance_warnings()
+    runs = C.parse_methods(args.methods)
+    exact = C.parse_methods(args.exact)
+    anytime = C.parse_methods(args.anytime)
+    curve_runs = C.parse_methods(args.curve_methods) if args.curve_methods.strip() else []
+    sizes = C.parse_sizes(args.sizes)
+    limits = C.parse_floats(args.anytime_limits, "--anytime-limits")
+    if not (math.isfinite(args.exact_time_limit) and args.exact_time_limit > 0):
+        raise mssbcr.InvalidParameterError(f"--exact-time-limit must be finite and > 0, got {args.exact_time_limit}")
+    files = paths(args.out, args.tag, limits)
+    progress = not args.no_progress
+    instances = C.ensure_instances(args.out, "gap_instances", "uniform", sizes, args.count, args.seed)
+
+    redo_curves(files["curves"], args.redo)
+    C.redo([files["exact"], files["methods"], *files["anytime"].values()], args.redo)
+    C.check_settings(files["exact"], {f"time_limit[{r.name}]": args.exact_time_limit for r in exact})
+    C.run_methods(instances, exact, files["exact"], root=args.out, jobs=args.jobs, progress=progress,
+                  limit=lambda r, n: args.exact_time_limit)
+    C.check_settings(files["methods"], {f"time_limit[{r.name}]": args.time_limit for r in runs if r.anytime})
+    C.run_methods(instances, runs, files["methods"], root=args.out, jobs=args.jobs, progress=progress,
+                  limit=lambda r, n: args.exact_time_limit if r.exact else C.time_limit_for(r, n, args.time_limit))
+    for lim in limits:
+        C.run_methods(instances, anytime, files["anytime"][lim], root=args.out, jobs=args.jobs, progress=progress,
+                      limit=lambda r, n, lim=lim: lim)
+    if curve_runs:
+        curve_limits = {r.name: args.exact_time_limit if r.exact else max(limits) for r in curve_runs}
+        chosen = [f for f in instances if f.seed < args.seed + args.curve_count]
+        made = run_curves(chosen, curve_runs, files["curves"], curve_limits)
+        print(f"{made} incumbent curve run(s) added to {files['curves']}")
+
+    keep = {f.path for f in instances}
+    study = load_study(args.out, args.tag)
+    study["exact_rows"] = [r for r in study["exact_rows"] if r["instance"] in keep]
+    study["records"] = [r for r in study["records"] if r["instance"] in keep]
+    study["anytime"] = {lim: [r for r in recs if r["instance"] in keep] for lim, recs in study["anytime"].items()
+                        if lim in limits}
+    study["curves"] = [c for c in study["curves"] if c["instance"] in keep]
+    study["optima"] = {k: v for k, v in study["optima"].items() if k in keep}
+    grid = np.geomspace(1e-3, max([args.exact_time_limit, *limits]), 400)
+    curve_means = curve_gaps(study["curves"], study["optima"], grid)
+    names = [r.name for r in [*exact, *runs]]
+    plot_distribution(study["records"], names, files["dist_png"])
+    plot_vs_time(study["anytime"], curve_means, grid, files["time_png"])
+    md = summary_markdown(study, names, C.command_line("optimality_gap.py", argv), files, grid, curve_means,
+                          len(instances))
+    files["md"].write_text(md)
+    print(md)
+    print(f"wrote {files['md']}, {files['dist_png']} and {files['time_png']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
