@@ -51,7 +51,9 @@ PAPER = {
 }
 
 
-def variants(unassigned_ck: str | None, ck: str | None) -> dict[str, tuple[str, dict]]:
+def variants(
+    unassigned_ck: str | None, ck: str | None, extra: dict[str, str] | None = None
+) -> dict[str, tuple[str, dict]]:
     c = {} if ck is None else {"checkpoint": ck}
     out = {
         "GRIP-S3": ("grip", dict(c, stages="s3")),
@@ -72,10 +74,25 @@ def variants(unassigned_ck: str | None, ck: str | None) -> dict[str, tuple[str, 
         "Full + refine (1 s)": ("grip", dict(c, refine=True, time_limit=1.0)),
         "Full + all (1 s)": (
             "grip",
-            dict(c, samples=64, augment=True, rescore=8, refine=True, time_limit=1.0),
+            dict(c, samples=64, augment=True, rescore=8, refine=True, refine_top=8, time_limit=1.0),
         ),
         "insertion": ("insertion", {}),
     }
+    for label, path in (extra or {}).items():
+        out[f"GRIP-Full, {label} policy"] = ("grip", {"checkpoint": path})
+        out[f"GRIP-S1S2S3, {label} policy"] = ("grip", {"checkpoint": path, "stages": "s1s2s3"})
+        out[f"Full + all (1 s), {label} policy"] = (
+            "grip",
+            {
+                "checkpoint": path,
+                "samples": 64,
+                "augment": True,
+                "rescore": 8,
+                "refine": True,
+                "refine_top": 8,
+                "time_limit": 1.0,
+            },
+        )
     if unassigned_ck is not None:
         out["Full, unassigned-column policy"] = ("grip", {"checkpoint": unassigned_ck})
         out["Full, unassigned-column policy + samples 64"] = (
@@ -89,8 +106,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--count", type=int, default=50)
     ap.add_argument("--checkpoint", default=None, help="GRIP checkpoint (default: shipped weights)")
+    ap.add_argument("--unassigned-checkpoint", default=None, help="checkpoint of a policy with unassigned=True")
     ap.add_argument(
-        "--unassigned-checkpoint", default=None, help="checkpoint of a policy with unassigned=True"
+        "--extra-checkpoint",
+        nargs="*",
+        default=[],
+        metavar="LABEL=PATH",
+        help="more policies to compare (GRIP-Full, GRIP-S1S2S3 and Full + all for each)",
     )
     ap.add_argument("--only", nargs="*", help="run only these variants")
     ap.add_argument("--out", default="grip_ablation")
@@ -99,7 +121,8 @@ def main() -> None:
 
     torch.set_num_threads(1)
     t_all = time.perf_counter()
-    var = variants(args.unassigned_checkpoint, args.checkpoint)
+    extra = dict(item.split("=", 1) for item in args.extra_checkpoint)
+    var = variants(args.unassigned_checkpoint, args.checkpoint, extra)
     if args.only:
         var = {k: v for k, v in var.items() if k in args.only}
     rows = []
@@ -125,6 +148,7 @@ def main() -> None:
         "",
         f"Command: `OMP_NUM_THREADS=1 python benchmarks/grip_ablation.py --count {args.count}"
         + (f" --unassigned-checkpoint {args.unassigned_checkpoint}" if args.unassigned_checkpoint else "")
+        + (" --extra-checkpoint " + " ".join(args.extra_checkpoint) if args.extra_checkpoint else "")
         + f"`; shared 2-core CPU, one torch thread; total {time.perf_counter() - t_all:.0f} s. "
         "Time: wall seconds per instance (inflated by other jobs on the machine) and process CPU seconds.",
         "",
@@ -133,9 +157,7 @@ def main() -> None:
     ]
     for M, N in SCALES:
         sc = f"{M}x{N}"
-        full = np.mean(
-            [r["reward"] for r in rows if r["scale"] == sc and r["variant"] == "GRIP-Full"] or [np.nan]
-        )
+        full = np.mean([r["reward"] for r in rows if r["scale"] == sc and r["variant"] == "GRIP-Full"] or [np.nan])
         for name in var:
             rs = [r for r in rows if r["scale"] == sc and r["variant"] == name]
             R = np.mean([r["reward"] for r in rs])

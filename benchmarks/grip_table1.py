@@ -6,8 +6,8 @@ For each scale ⟨M, N⟩ of Table 1 (NT: ⟨5,50⟩ ⟨5,100⟩ ⟨7,70⟩ ⟨1
 
 - ``grip``: GRIP-Full, faithful configuration, greedy decoding (deterministic);
 - ``grip_best``: GRIP with its best inference options under a 1 s budget per instance: 64 sampled
-  assignments, the 8 symmetries, the best 8 re-scored with re-optimised tours (``rescore``), then ``refine``
-  (``time_limit`` 1 s for the whole call);
+  assignments, the 8 symmetries, the best 8 re-scored with re-optimised tours (``rescore``), then
+  ``refine`` on the best 8 (``refine_top``), ``time_limit`` 1 s for the whole call;
 - ``insertion``: the cost-benefit insertion greedy with 2-opt (runs to completion);
 - ``insertion+refine``: the same followed by the ``refine`` local search (1 s);
 - ``pyvrp``: PyVRP's ILS at the same 1 s time limit.
@@ -65,7 +65,7 @@ def method_calls(budget: float, checkpoint: str | None) -> dict[str, tuple[str, 
         "grip": ("grip", dict(ck)),
         "grip_best": (
             "grip",
-            dict(ck, samples=BEST_SAMPLES, augment=True, rescore=8, refine=True, time_limit=budget),
+            dict(ck, samples=BEST_SAMPLES, augment=True, rescore=8, refine=True, refine_top=8, time_limit=budget),
         ),
         "insertion": ("insertion", {}),
         "insertion+refine": ("insertion", {"refine": True, "time_limit": budget}),
@@ -97,9 +97,7 @@ def run(args: argparse.Namespace) -> list[dict]:
                 rec = res.to_record()
                 rec.update(group=group, scale=f"{M}x{N}", method=name, time_limit=tl)
                 rows.append(rec)
-            print(
-                f"{group} <{M},{N}> {name}: {count} instances in {time.perf_counter() - t0:.1f}s", flush=True
-            )
+            print(f"{group} <{M},{N}> {name}: {count} instances in {time.perf_counter() - t0:.1f}s", flush=True)
     return rows
 
 
@@ -124,9 +122,7 @@ def table(rows: list[dict]) -> str:
             vl = np.mean([r["vlp"] for r in rs])
             t = np.mean([r["time_s"] for r in rs])
             paper = PAPER_GRIP[(M, N)][0] if m == "grip" else ""
-            lines.append(
-                f"| ⟨{M},{N}⟩ | {len(rs)} | {m} | {R:.3f} | {rp:.3f} | {vl:.3f} | {t:.3f} | {paper} |"
-            )
+            lines.append(f"| ⟨{M},{N}⟩ | {len(rs)} | {m} | {R:.3f} | {rp:.3f} | {vl:.3f} | {t:.3f} | {paper} |")
     lines += ["", "Relative reward difference (mean over the same instances):", ""]
     lines += [
         "| ⟨M,N⟩ | grip / insertion - 1 | grip_best / insertion - 1 | grip_best / pyvrp - 1 |",
@@ -143,8 +139,7 @@ def table(rows: list[dict]) -> str:
             return "" if x is None or y is None or y == 0 else f"{100 * (x / y - 1):+.2f}%"
 
         lines.append(
-            f"| {sc} | {rel('grip', 'insertion')} | {rel('grip_best', 'insertion')} | "
-            f"{rel('grip_best', 'pyvrp')} |"
+            f"| {sc} | {rel('grip', 'insertion')} | {rel('grip_best', 'insertion')} | {rel('grip_best', 'pyvrp')} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -153,13 +148,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--count-nt", type=int, default=50)
     ap.add_argument("--count-gt", type=int, default=10)
-    ap.add_argument(
-        "--time-limit", type=float, default=1.0, help="seconds per instance for the timed methods"
-    )
+    ap.add_argument("--time-limit", type=float, default=1.0, help="seconds per instance for the timed methods")
     ap.add_argument("--checkpoint", default=None, help="GRIP checkpoint (default: the shipped weights)")
-    ap.add_argument(
-        "--methods", nargs="+", default=["grip", "grip_best", "insertion", "insertion+refine", "pyvrp"]
-    )
+    ap.add_argument("--methods", nargs="+", default=["grip", "grip_best", "insertion", "insertion+refine", "pyvrp"])
     ap.add_argument(
         "--only-first-scales",
         nargs="*",
@@ -177,16 +168,13 @@ def main() -> None:
         w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
-    cmd = (
-        f"OMP_NUM_THREADS=1 python benchmarks/grip_table1.py --count-nt {args.count_nt} "
-        f"--count-gt {args.count_gt}"
-    )
+    cmd = f"OMP_NUM_THREADS=1 python benchmarks/grip_table1.py --count-nt {args.count_nt} --count-gt {args.count_gt}"
     head = (
         f"# GRIP on Table 1 scales ({args.count_nt} NT / {args.count_gt} GT instances per scale, "
         "seeds 0..n-1)\n\n"
         f"Command: `{cmd}`; shared 2-core CPU, 1 torch thread; "
         f"total {time.perf_counter() - t0:.0f} s.\n"
-        f"grip_best = samples={BEST_SAMPLES}, augment, rescore=8, refine, "
+        f"grip_best = samples={BEST_SAMPLES}, augment, rescore=8, refine, refine_top=8, "
         f"time_limit={args.time_limit} s.\n\n"
     )
     (RESULTS / f"{args.out}.md").write_text(head + table(rows))

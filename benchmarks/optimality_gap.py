@@ -52,6 +52,7 @@ import _common as C
 import numpy as np
 
 import mssbcr
+from mssbcr.batch import error_message
 from mssbcr.metrics import OPTIMALITY_TOL, gap_to_reference
 
 SIZES = [(2, 10), (3, 15), (3, 20)]
@@ -226,7 +227,7 @@ def run_curves(instances: Sequence[C.InstanceFile], runs: Sequence[C.MethodRun],
                            error="")
             except mssbcr.MssbcrError as exc:
                 rec.update(status="", reward=None, bound=None, time_s=time.perf_counter() - t0, incumbents=[],
-                           error=mssbcr.batch.error_message(exc))
+                           error=error_message(exc))
                 log(f"curve {run.name} on {f.path} failed: {rec['error']}")
             with path.open("a") as fh:
                 fh.write(json.dumps(rec) + "\n")
@@ -400,9 +401,14 @@ def summary_markdown(study: dict[str, Any], methods: Sequence[str], command: str
         idx = [int(np.searchsorted(grid, t, side="right") - 1) for t in marks]
         n_curves = {m: sum(1 for c in study["curves"] if c["method"] == m and not c.get("error")
                            and c["instance"] in opt) for m in curve_means}
-        table = [[m, n_curves[m], *(C.fmt(100 * g[i], 2) for i in idx)] for m, g in curve_means.items()]
-        lines += ["## Incumbent curves: mean gap % of the best solution found by time t", ""]
-        lines += C.md_table(["method", "runs", *(f"t = {t:g} s" for t in marks)], table)
+        bare = {m: sum(1 for c in study["curves"] if c["method"] == m and not c.get("error")
+                       and c["instance"] in opt and not c["incumbents"]) for m in curve_means}
+        table = [[m, n_curves[m], bare[m], *(C.fmt(100 * g[i], 2) for i in idx)] for m, g in curve_means.items()]
+        lines += ["## Incumbent curves: mean gap % of the best solution found by time t", "",
+                  "`no incumbents`: runs whose `Result.incumbents` is empty; their solution counts only from the "
+                  "end of the run (so an early solution the backend did not record shows as gap 100 % until then).",
+                  ""]
+        lines += C.md_table(["method", "runs", "no incumbents", *(f"t = {t:g} s" for t in marks)], table)
         lines.append("")
     lines += C.errors_section([*study["exact_rows"], *C.load_rows(files["methods"])])
     return "\n".join(lines) + "\n"
@@ -439,7 +445,8 @@ def main(argv: list[str] | None = None) -> int:
     C.check_settings(files["exact"], {f"time_limit[{r.name}]": args.exact_time_limit for r in exact})
     C.run_methods(instances, exact, files["exact"], root=args.out, jobs=args.jobs, progress=progress,
                   limit=lambda r, n: args.exact_time_limit)
-    C.check_settings(files["methods"], {f"time_limit[{r.name}]": args.time_limit for r in runs if r.anytime})
+    C.check_settings(files["methods"], {f"time_limit[{r.name}]": args.exact_time_limit if r.exact else args.time_limit
+                                        for r in runs if r.anytime})
     C.run_methods(instances, runs, files["methods"], root=args.out, jobs=args.jobs, progress=progress,
                   limit=lambda r, n: args.exact_time_limit if r.exact else C.time_limit_for(r, n, args.time_limit))
     for lim in limits:

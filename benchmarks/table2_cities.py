@@ -156,7 +156,8 @@ def summary_markdown(rows: Sequence[dict], cities: Sequence[str], sizes: Sequenc
                     cells += ["0" if a is None else f"0 ({a['failed']} failed)", "", "", "", ""]
                 else:
                     n_text = str(a["n"]) + (f" ({a['failed']} failed)" if a["failed"] else "")
-                    cells += [n_text, C.fmt(a["R"], 1), C.fmt(a["RPCB"]), C.fmt(a["VLP"]), C.fmt(a["time"], 2)]
+                    rpcb = C.fmt(a["RPCB"], 0 if a["RPCB"] >= 100 else 3)
+                    cells += [n_text, C.fmt(a["R"], 1), rpcb, C.fmt(a["VLP"]), C.fmt(a["time"], 2)]
                 cells += ["", "", ""] if p is None else [C.fmt(p[0], 0), C.fmt(p[1]), C.fmt(p[2])]
                 table.append(cells)
         lines += C.md_table(["size", "method", "n", "R", "RPCB", "VLP", "time", "paper R", "paper RPCB",
@@ -173,7 +174,7 @@ def summary_markdown(rows: Sequence[dict], cities: Sequence[str], sizes: Sequenc
     table = []
     for city in cities:
         for size in sizes:
-            paper = {k: v[size][0] for k, v in PAPER.get(city, {}).items()}
+            paper = {k: v[size][0] for k, v in PAPER.get(city, {}).items() if size in v}
             ours_paper = {PAPER_NAME[m]: agg[(city, size, m)]["R"] for m in methods
                           if m in PAPER_NAME and (city, size, m) in agg and agg[(city, size, m)]["n"]}
             ours = {m: agg[(city, size, m)]["R"] for m in methods

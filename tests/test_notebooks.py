@@ -9,7 +9,6 @@ committed results, when there are any.
 
 from __future__ import annotations
 
-import os
 import shutil
 from pathlib import Path
 
@@ -50,7 +49,7 @@ def _run(name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, results: Pa
     shutil.copytree(NOTEBOOKS, work)
     monkeypatch.delenv("MSSBCR_NOTEBOOK_FULL", raising=False)
     monkeypatch.setenv("OMP_NUM_THREADS", "1")
-    monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.delenv("MPLBACKEND", raising=False)  # the kernel's inline backend renders every figure
     if results is None:
         monkeypatch.delenv("MSSBCR_RESULTS_DIR", raising=False)
     else:
@@ -60,6 +59,10 @@ def _run(name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, results: Pa
                                      resources={"metadata": {"path": str(work)}})
     client.execute()  # raises CellExecutionError naming the cell and its traceback
     return book
+
+
+def _images(book: nbformat.NotebookNode) -> int:
+    return sum("image/png" in o.get("data", {}) for c in book.cells for o in c.get("outputs", []))
 
 
 def _text(book: nbformat.NotebookNode) -> str:
@@ -78,6 +81,7 @@ def test_quickstart_runs(tmp_path, monkeypatch):
     assert "feasible" in text and "INFEASIBLE" in text  # the over-budget solution is measured, not refused
     assert "a node twice raises" in text
     assert "rerun: 0 row(s) written" in text  # the batch resumes
+    assert _images(book) == 2
 
 
 def test_gap_notebook_runs_its_own_tiny_study(tmp_path, monkeypatch):
@@ -87,6 +91,7 @@ def test_gap_notebook_runs_its_own_tiny_study(tmp_path, monkeypatch):
     text = _text(book)
     assert "running one into" in text
     assert "instances proven optimal" in text
+    assert _images(book) == 3  # gap vs size, gap vs time, time per method
     written = tmp_path / "notebooks" / "notebook_results"
     assert (written / "gap_exact.csv").exists() and (written / "gap_summary.md").exists()
     assert not list(empty.iterdir())  # nothing written into the results folder it only reads

@@ -3,9 +3,9 @@
 The float scheme (see ``FORMULATION.md``): each backend first solves a *relaxed* model — distances rounded
 down, budgets rounded up by the checker's tolerance — whose optimum and dual bound are valid upper bounds for
 the float instance. Its solutions are then checked in floats by :func:`mssbcr.evaluate`; a tour that the
-rounding let slip over budget is re-ordered and, if still over, trimmed (:func:`make_feasible`). Only when the
-best float-feasible value does not meet the relaxed bound does a backend run a *restricted* second solve
-(distances rounded up, budgets rounded down) whose every solution is float-feasible.
+rounding let slip over budget is re-ordered and, if still over, trimmed (:func:`make_feasible`). Only when that
+repair lost value does a backend solve again more precisely (CP-SAT: a 1000x finer distance scale; HiGHS:
+tolerances 1e-10), keeping the smallest valid bound.
 """
 
 from __future__ import annotations
@@ -271,10 +271,11 @@ def make_feasible(instance: Instance, solution: Solution) -> tuple[Solution, int
 
 
 def warm_start(instance: Instance, params: ExactParams, clock: Clock, share: float = 0.1) -> Solution | None:
-    """The best float-feasible start: ``initial`` and, if ``warm_start``, the ``insertion`` heuristic.
+    """The best float-feasible start: ``initial`` and, if ``warm_start``, the ``insertion`` heuristic, the
+    better of the two then improved by the ``refine`` local search.
 
-    The heuristic gets ``share`` of the remaining time (at most 5 s); it is skipped when
-    :mod:`solvers.heuristics.insertion` is not importable (it is optional for this backend).
+    ``insertion`` gets ``share`` of the remaining time (at most 5 s), ``refine`` half that (at most 2 s); each
+    is skipped when its module (:mod:`solvers.heuristics.insertion`, ``.refine``) is not importable.
     """
     cands: list[Solution] = []
     if params.initial is not None:
@@ -293,6 +294,18 @@ def warm_start(instance: Instance, params: ExactParams, clock: Clock, share: flo
                 out = insertion(instance, time_limit=limit, seed=0)
                 if out.solution is not None and evaluate(instance, out.solution).feasible:
                     cands.append(out.solution)
+    if params.warm_start and cands:
+        try:
+            from solvers.heuristics.refine import run as refine
+        except ImportError:
+            refine = None
+        rem = clock.remaining()
+        limit = min(2.0, 0.5 * share * rem) if math.isfinite(rem) else 2.0
+        if refine is not None and limit > 0.01:
+            best = max(cands, key=lambda s: evaluate(instance, s).reward)
+            out = refine(instance, time_limit=limit, seed=0, initial=best)
+            if out.solution is not None and evaluate(instance, out.solution).feasible:
+                cands.append(out.solution)
     if not cands:
         return None
     return max(cands, key=lambda s: evaluate(instance, s).reward)

@@ -31,6 +31,16 @@ class RootCuts:
     lp_bound: float | None  # the LP bound after the cuts (reward), None if not computed
     lp_bound_before: float | None
     rounds: int
+    # reduced-cost fixing against ``incumbent``: arcs (agent, tail node, head node; -1 = depot) and
+    # (agent, node) pairs that no solution better than ``incumbent`` can use
+    fixed_arcs: frozenset[tuple[int, int, int]] = frozenset()
+    fixed_pairs: frozenset[tuple[int, int]] = frozenset()
+    incumbent: float = 0.0
+
+    @property
+    def safe_bound(self) -> float | None:
+        """``lp_bound`` plus a margin for the LP solver's tolerances (1e-7 relative and absolute)."""
+        return None if self.lp_bound is None else self.lp_bound * (1 + 1e-7) + 1e-7
 
 
 def pair_conflicts(graphs: list[AgentGraph]) -> list[tuple[int, int, int]]:
@@ -57,8 +67,17 @@ def root_cuts(
     classes: list[list[int]],
     seconds: float,
     max_rounds: int = 30,
+    incumbent: float | None = None,
+    int_rewards: bool = False,
 ) -> RootCuts:
-    """Pair conflicts plus GSECs separated on the length-flow LP for at most ``seconds`` (and ``max_rounds``)."""
+    """Pair conflicts plus GSECs separated on the length-flow LP for at most ``seconds`` (and ``max_rounds``).
+
+    With ``incumbent`` (the reward of a feasible solution), also *reduced-cost fixing* on the last LP: a
+    column at 0 with reduced cost ``d`` bounds every solution that uses it by ``LP - d``; when that cannot
+    beat the incumbent (integer rewards: ``floor(LP - d) <= incumbent``; else ``LP - d`` plus a 1e-7 margin
+    ``<= incumbent``) the arc or agent–node pair is fixed to 0. A model restricted so keeps every solution
+    better than the incumbent, so ``max(its bound, incumbent)`` is a valid bound.
+    """
     import scipy.sparse as sp
     from scipy.optimize import linprog
     from scipy.sparse.csgraph import breadth_first_order, maximum_flow
@@ -179,6 +198,7 @@ def root_cuts(
     gsecs: list[tuple[int, frozenset[int], int]] = []
     cut_rows: list[tuple[list[int], int]] = []
     first = last = None
+    last_res = None
     rounds = 0
     arc_by_agent = [np.flatnonzero(np.asarray(ak) == k) for k in range(M)]
     au_, av_ = np.asarray(au), np.asarray(av)
@@ -195,6 +215,7 @@ def root_cuts(
         if res.status != 0:
             break
         last = -float(res.fun)
+        last_res = res
         if first is None:
             first = last
         sol = res.x
@@ -231,4 +252,35 @@ def root_cuts(
         rounds += 1
         if not added:
             break
-    return RootCuts(pairs, gsecs, last, first, rounds)
+    fixed_arcs: set[tuple[int, int, int]] = set()
+    fixed_pairs: set[tuple[int, int]] = set()
+    if incumbent is not None and last is not None:
+        rc = np.asarray(last_res.lower.marginals)
+        cap = last - rc  # bound on the reward of any solution that sets the column to 1
+        beaten = np.floor(cap + 1e-6) <= incumbent if int_rewards else cap * (1 + 1e-7) + 1e-7 <= incumbent
+        nodes_of = [np.asarray(g.nodes) for g in graphs]
+        for a in np.flatnonzero(beaten[X : X + A] & (last_res.x[X : X + A] < 1e-9)):
+            k = ak[a]
+            u = -1 if au[a] == 0 else int(nodes_of[k][au[a] - 1])
+            v = -1 if av[a] == 0 else int(nodes_of[k][av[a] - 1])
+            fixed_arcs.add((k, u, v))
+        for p in np.flatnonzero(beaten[Y : Y + P] & (last_res.x[Y : Y + P] < 1e-9)):
+            fixed_pairs.add((yk[p], yn[p]))
+    return RootCuts(pairs, gsecs, last, first, rounds, frozenset(fixed_arcs), frozenset(fixed_pairs),
+                    float(incumbent or 0.0))
+
+
+def restrict(graphs: list[AgentGraph], cuts: RootCuts | None) -> list[AgentGraph]:
+    """The graphs without the arcs that reduced-cost fixing removed (arcs at a fixed agent–node pair too)."""
+    if cuts is None or not (cuts.fixed_arcs or cuts.fixed_pairs):
+        return graphs
+    out = []
+    for k, g in enumerate(graphs):
+        node = [-1, *(int(i) for i in g.nodes)]
+        keep = [
+            (u, v) for u, v in g.arcs
+            if (k, node[u], node[v]) not in cuts.fixed_arcs
+            and (k, node[u]) not in cuts.fixed_pairs and (k, node[v]) not in cuts.fixed_pairs
+        ]
+        out.append(AgentGraph(g.nodes, keep, g.cost, g.budget, g.head, g.tail))
+    return out

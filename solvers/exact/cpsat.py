@@ -4,10 +4,11 @@ Model (per agent ``k``, on its reduced graph, see :func:`solvers.exact._common.a
 the depot with start and end merged (arc ``0 -> v`` costs ``d(s_k, v)``, ``v -> 0`` costs ``d(v, e_k)``), so
 start != end needs no dummy arc; ``AddCircuit`` over the arc literals, a self-loop literal per node (node
 skipped) and one on the depot (agent idle: then every node is skipped, and its length is 0). Constraints:
-``sum c_a x_a <= B_k``; a redundant knapsack ``sum_v y_kv (min_in(v) + min_out(v)) + (1 - idle_k)(min_in(0)
-+ min_out(0)) <= 2 B_k`` (every visited vertex has one arc in and one out) that CP propagation can use; each
-node served by at most one agent; interchangeable agents ordered by collected reward. Objective: maximise
-``sum w_i y_ki``.
+``sum c_a x_a <= B_k``; the length flow of ``FORMULATION.md`` (for CP-SAT's LP); a redundant knapsack
+``sum_v y_kv (min_in(v) + min_out(v)) + (1 - idle_k)(min_in(0) + min_out(0)) <= 2 B_k`` (every visited vertex
+has one arc in and one out) for propagation; each node served by at most one agent; interchangeable agents
+ordered by collected reward; the root cuts of :mod:`solvers.exact._cuts` (pair conflicts, GSECs) and the
+objective capped by their LP bound. Objective: maximise ``sum w_i y_ki``.
 
 Floats (CP-SAT is integer): distances are scaled by ``K = distance_resolution / max budget``.
 
@@ -17,11 +18,10 @@ Floats (CP-SAT is integer): distances are scaled by ``K = distance_resolution / 
   that ``N / Kr <= OPTIMALITY_TOL max(1, H) / 4`` (``H``: a lower bound on the optimum), hence
   ``bound_int / Kr`` is a valid bound and a solution proven optimal for ``w`` is within
   ``OPTIMALITY_TOL / 4`` of the float optimum.
-- **Finish.** The relaxed optimum is checked by :func:`mssbcr.evaluate`; a tour the rounding let slip over its
-  float budget (at most ``n_arcs / K``, i.e. ``~1e-6`` relative by default) is re-ordered, then trimmed.
-- **Restricted solve (only if the finish lost value).** ``c = ceil(K d)``, ``B = floor(K b)``: every solution
-  is float-feasible; it is hinted with the best solution so far and gets the remaining time. The bound stays
-  the relaxed one.
+- **Finish.** Each solution is checked by :func:`mssbcr.evaluate`; a tour the rounding let slip over its
+  float budget (at most ``n_arcs / K``, ``~1e-5`` relative by default) is re-ordered, then trimmed.
+- **Refinement (only if the finish lost value).** The relaxed model is solved again at a 1000x finer ``K``
+  (at most twice), hinted with the best solution; the bound is the smallest valid one found.
 
 Status OPTIMAL iff the float value meets the valid bound within :data:`mssbcr.metrics.OPTIMALITY_TOL`.
 Incumbents are recorded from the CP-SAT solution callback with their float reward after the finish
@@ -65,7 +65,7 @@ from ._common import (
     symmetry_classes,
     warm_start,
 )
-from ._cuts import RootCuts, root_cuts
+from ._cuts import RootCuts, restrict, root_cuts
 
 
 @dataclass(frozen=True)
@@ -77,6 +77,8 @@ class CpsatParams(ExactParams):
     - ``arrival_times``: add per-node arrival-length variables (MTZ on lengths) for propagation.
     - ``flow``: add the single-commodity "length flow" of ``FORMULATION.md`` (a much stronger LP).
     - ``root_cuts``: add pair conflicts and the GSECs of an LP cutting-plane loop (:mod:`._cuts`).
+    - ``reduced_cost_fixing``: drop arcs and agent–node pairs whose root-LP reduced cost shows they cannot
+      beat the warm start.
     """
 
     distance_resolution: float = 1e6
@@ -84,6 +86,7 @@ class CpsatParams(ExactParams):
     arrival_times: bool = False
     flow: bool = True
     root_cuts: bool = True
+    reduced_cost_fixing: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -92,6 +95,7 @@ class CpsatParams(ExactParams):
         check_bool("arrival_times", self.arrival_times)
         check_bool("flow", self.flow)
         check_bool("root_cuts", self.root_cuts)
+        check_bool("reduced_cost_fixing", self.reduced_cost_fixing)
         if self.linearization_level > 2:
             raise InvalidParameterError(
                 f"linearization_level must be 0, 1 or 2, got {self.linearization_level}"
@@ -122,11 +126,12 @@ def _scaled(instance: Instance, K: float, relaxed: bool) -> tuple[np.ndarray, li
     return np.minimum(cost, cap).astype(np.int64), budgets
 
 
-def _build(instance, cost, budgets, weights, params, classes, hint: Solution | None, clock: Clock, cuts=None):
+def _build(instance, cost, budgets, weights, params, classes, hint: Solution | None, clock: Clock, cuts=None,
+           reward_scale: float = 1.0):
     from ortools.sat.python import cp_model
 
     m = cp_model.CpModel()
-    graphs = agent_graphs(instance, cost, budgets, params.preprocess, clock)
+    graphs = restrict(agent_graphs(instance, cost, budgets, params.preprocess, clock), cuts)
     M, N = instance.num_agents, instance.num_nodes
     all_arcs, node_of, ys = [], [], []
     per_node: list[list[Any]] = [[] for _ in range(N)]
@@ -229,9 +234,15 @@ def _build(instance, cost, budgets, weights, params, classes, hint: Solution | N
         for a, b in itertools.pairwise(g):
             if not isinstance(collected[a], int):
                 m.Add(collected[a] >= collected[b])
+    total = sum(collected[k] for k in range(M))
     if cuts is not None:
         _add_cuts(m, cuts, all_arcs, node_of, ys)
-    m.Maximize(sum(collected[k] for k in range(M)))
+        if cuts.safe_bound is not None and not isinstance(total, int):
+            # the LP bound caps the objective: sum ceil(Kr r) y <= Kr * LP + (number of nodes)
+            cap = math.floor(cuts.safe_bound) if reward_scale == 1.0 else math.floor(
+                reward_scale * cuts.safe_bound) + instance.num_nodes
+            m.Add(total <= cap)
+    m.Maximize(total)
     return _Model(m, all_arcs, node_of, ys)
 
 
@@ -306,7 +317,13 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     if all_integer(r):
         Kr, weights, gap_units = 1.0, r.astype(np.int64), 0.0
     else:
-        H = max(best_val, float(r.max()) if N else 0.0, 0.0)
+        # H: a lower bound on the optimum (the warm start, or the best node some agent reaches alone)
+        D, d = instance.num_depots, instance.dist
+        alone = [
+            float(r[i]) for i in range(N)
+            if any(d[a.start, D + i] + d[D + i, a.end] <= a.budget for a in instance.agents)
+        ]
+        H = max(best_val, max(alone, default=0.0), 0.0)
         Kr = 4.0 * max(N, 1) / (OPTIMALITY_TOL * max(1.0, H))
         Kr = min(Kr, 2.0**50 / max(1.0, float(r.sum())))
         weights = np.ceil(r * Kr * (1 + _EPS)).astype(np.int64)
@@ -332,16 +349,19 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         relaxed = [float(b) + FEASIBILITY_TOL * max(1.0, float(b)) for b in instance.budgets]
         rem = clock.remaining()
         seconds = min(5.0, 0.15 * rem) if math.isfinite(rem) else 5.0
-        cuts = root_cuts(agent_graphs(instance, instance.dist, relaxed, True), r, N, classes, seconds)
+        inc = best_val if start is not None and prm.reduced_cost_fixing else None
+        cuts = root_cuts(agent_graphs(instance, instance.dist, relaxed, True), r, N, classes, seconds,
+                         incumbent=inc, int_rewards=Kr == 1.0)
         stats.update(pair_cuts=len(cuts.pairs), gsec_cuts=len(cuts.gsecs), cut_rounds=cuts.rounds,
-                     lp_bound=cuts.lp_bound, lp_bound_before_cuts=cuts.lp_bound_before)
+                     lp_bound=cuts.lp_bound, lp_bound_before_cuts=cuts.lp_bound_before,
+                     fixed_arcs=len(cuts.fixed_arcs), fixed_pairs=len(cuts.fixed_pairs))
     bound = float(r.sum())
     attempt = 0
     while True:
         # relaxed solve at resolution K; repeated at a 1000x finer K while a tour had to be repaired
         cost, budgets = _scaled(instance, K, relaxed=True)
         try:
-            mod = _build(instance, cost, budgets, weights, prm, classes, state["best"], clock, cuts)
+            mod = _build(instance, cost, budgets, weights, prm, classes, state["best"], clock, cuts, Kr)
         except OutOfTime:
             if attempt == 0:
                 return out_of_time(instance, None, start, incumbents, {})
@@ -370,6 +390,10 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
             raw = float(solver.BestObjectiveBound())
         new = math.floor(raw + 1e-9) if Kr == 1.0 else raw / Kr * (1 + _EPS)
         bound = min(bound, new)
+        if cuts is not None and cuts.safe_bound is not None:
+            bound = min(bound, math.floor(cuts.safe_bound) if Kr == 1.0 else cuts.safe_bound)
+        if cuts is not None and (cuts.fixed_arcs or cuts.fixed_pairs):
+            bound = max(bound, cuts.incumbent)  # what was fixed cannot beat that incumbent
         found = status in (cp_model.OPTIMAL, cp_model.FEASIBLE)
         fixed = offer(_tours(mod, solver.BooleanValue)) if found else 0
         stats["tours_repaired"] = stats.get("tours_repaired", 0) + fixed

@@ -30,7 +30,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -53,6 +53,7 @@ from ._common import (
     symmetry_classes,
     warm_start,
 )
+from ._cuts import RootCuts, restrict, root_cuts
 
 
 @dataclass(frozen=True)
@@ -61,14 +62,21 @@ class MilpParams(ExactParams):
 
     - ``presolve``: HiGHS presolve on/off; ``None`` (default): on only when more than 20 s are left (its
       presolve of these models removes little and cannot be interrupted).
+    - ``root_cuts``: add pair conflicts and the GSECs of an LP cutting-plane loop (:mod:`._cuts`).
+    - ``reduced_cost_fixing``: drop arcs and agent–node pairs whose root-LP reduced cost shows they cannot
+      beat the warm start.
     """
 
     presolve: bool | None = None
+    root_cuts: bool = True
+    reduced_cost_fixing: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.presolve is not None:
             check_bool("presolve", self.presolve)
+        check_bool("root_cuts", self.root_cuts)
+        check_bool("reduced_cost_fixing", self.reduced_cost_fixing)
 
 
 @dataclass
@@ -82,6 +90,27 @@ class _Model:
     cols: dict[str, tuple[int, int]]  # variable name -> (first column, size) in the standard form
     data: dict[str, Any]
     is_int: np.ndarray  # (num columns,) integrality
+    cut_rows: list[tuple[float, list[int], list[float]]] = field(default_factory=list)  # rows lo <= a x
+
+    def add_cuts(self, cuts: RootCuts) -> None:
+        """Pair conflicts and GSECs as rows on this model's columns."""
+        x0, _ = self.cols["x"]
+        y0, _ = self.cols["y"]
+        ypos = {(int(k), int(i)): p for p, (k, i) in enumerate(zip(self.y_agent, self.y_node, strict=True))}
+        for k, i, j in cuts.pairs:
+            if (k, i) in ypos and (k, j) in ypos:
+                self.cut_rows.append((-1.0, [y0 + ypos[k, i], y0 + ypos[k, j]], [-1.0, -1.0]))
+        for k, S, v in cuts.gsecs:
+            if (k, v) not in ypos:
+                continue
+            nodes = self.graphs[k].nodes
+            sel = np.flatnonzero(self.arc_agent == k)
+            cols = [
+                x0 + int(a) for a in sel
+                if self.arc_v[a] and int(nodes[self.arc_v[a] - 1]) in S
+                and not (self.arc_u[a] and int(nodes[self.arc_u[a] - 1]) in S)
+            ]
+            self.cut_rows.append((0.0, [*cols, y0 + ypos[k, v]], [1.0] * len(cols) + [-1.0]))
 
 
 def _sparse(rows, cols, vals, shape):
@@ -92,12 +121,13 @@ def _sparse(rows, cols, vals, shape):
 
 
 def _build(
-    instance: Instance, budgets: list[float], params: MilpParams, classes: list[list[int]], clock: Clock
+    instance: Instance, budgets: list[float], params: MilpParams, classes: list[list[int]], clock: Clock,
+    cuts: RootCuts | None = None,
 ) -> _Model | None:
     """The cvxpy model on the reduced graphs, in standard form (``get_problem_data``)."""
     import cvxpy as cp
 
-    graphs = agent_graphs(instance, instance.dist, budgets, params.preprocess, clock)
+    graphs = restrict(agent_graphs(instance, instance.dist, budgets, params.preprocess, clock), cuts)
     M, N = instance.num_agents, instance.num_nodes
     au, av, ak, cost, flow_cost, lo, hi = [], [], [], [], [], [], []
     yk, yn = [], []
@@ -256,6 +286,10 @@ def _highs(mod: _Model, params: MilpParams, seconds: float, seed: int, int_rewar
     kinds = highspy.HighsVarType
     lp.integrality_ = [kinds.kInteger if v else kinds.kContinuous for v in mod.is_int]
     h.passModel(lp)
+    if mod.cut_rows:
+        inf_ = highspy.kHighsInf
+        for lo_, idx, vals in mod.cut_rows:
+            h.addRow(lo_, inf_, len(idx), np.asarray(idx, dtype=np.int32), np.asarray(vals, dtype=float))
     h.setOptionValue("time_limit", max(float(seconds), 0.01))
     h.setOptionValue("threads", int(params.workers))
     h.setOptionValue("random_seed", int(seed) % (2**31 - 1))
@@ -310,8 +344,20 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         incumbents.append((clock.elapsed(), state["val"]))
 
     relaxed = [float(b) + FEASIBILITY_TOL * max(1.0, float(b)) for b in instance.budgets]
+    cut_stats: dict[str, Any] = {}
+    cuts = None
     try:
-        mod = _build(instance, relaxed, prm, classes, clock)
+        if prm.root_cuts and instance.num_nodes:
+            rem = clock.remaining()
+            seconds = min(5.0, 0.15 * rem) if math.isfinite(rem) else 5.0
+            inc = first if start is not None and prm.reduced_cost_fixing else None
+            graphs0 = agent_graphs(instance, instance.dist, relaxed, prm.preprocess, clock)
+            cuts = root_cuts(graphs0, r, instance.num_nodes, classes, seconds, incumbent=inc,
+                             int_rewards=int_rewards)
+            cut_stats = {"pair_cuts": len(cuts.pairs), "gsec_cuts": len(cuts.gsecs), "cut_rounds": cuts.rounds,
+                         "lp_bound": cuts.lp_bound, "lp_bound_before_cuts": cuts.lp_bound_before,
+                         "fixed_arcs": len(cuts.fixed_arcs), "fixed_pairs": len(cuts.fixed_pairs)}
+        mod = _build(instance, relaxed, prm, classes, clock, cuts)
     except OutOfTime:
         return out_of_time(instance, None, start, incumbents, {})
     if mod is None:
@@ -330,7 +376,12 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
             incumbents.append((t, v))
         return fixed
 
-    hint = _vector(mod, instance, start) if start is not None else None
+    if cuts is not None:
+        mod.add_cuts(cuts)
+    try:
+        hint = _vector(mod, instance, start) if start is not None else None
+    except KeyError:  # the warm start uses an arc that reduced-cost fixing removed (a tie with the LP)
+        hint = None
     if clock.remaining() < 0.1:
         return out_of_time(instance, [g.nodes for g in mod.graphs], start, incumbents,
                            {"num_arcs": len(mod.arc_u)})
@@ -342,6 +393,7 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         "num_arcs": len(mod.arc_u),
         "warm_start": None if start is None else float(first),
         "nodes": int(info.mip_node_count),
+        **cut_stats,
     }
     hs = highspy.HighsModelStatus
     if ms in (hs.kModelError, hs.kSolveError, hs.kLoadError, hs.kPresolveError, hs.kPostsolveError):
@@ -352,6 +404,8 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     total = float(r.sum())
     # data["c"] is the minimisation of -reward, so the dual bound is on -reward
     bound = -dual if math.isfinite(dual) else total
+    if cuts is not None and cuts.safe_bound is not None:
+        bound = min(bound, cuts.safe_bound)
     if int_rewards:
         bound = math.floor(bound + 1e-6)
     bound = min(bound, total)
@@ -363,7 +417,10 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     if state["best"] is not None and not meets(state["val"], bound) and fixed and clock.remaining() > 0.2:
         # HiGHS's tolerances let a tour slip over its budget: solve again with tolerances 1e4 times tighter
         stats["tolerance_retry"] = True
-        hint = _vector(mod, instance, state["best"])
+        try:
+            hint = _vector(mod, instance, state["best"])
+        except KeyError:
+            hint = None
         seconds = clock.remaining() - 0.05
         h2 = _highs(mod, prm, seconds, seed, int_rewards, hint, lambda c, b: offer(c, mod, b), tight=True)
         if h2.getModelStatus() in (hs.kOptimal, hs.kTimeLimit, hs.kInterrupt, hs.kHighsInterrupt):
@@ -373,6 +430,8 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         s2 = h2.getSolution()
         if s2.value_valid:
             offer(np.asarray(s2.col_value), mod, None)
+    if cuts is not None and (cuts.fixed_arcs or cuts.fixed_pairs):
+        bound = max(bound, cuts.incumbent)  # what was fixed cannot beat that incumbent
     trace.append((clock.elapsed(), bound))
     stats["bound_trace"] = trace
     if state["best"] is None:

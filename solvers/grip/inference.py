@@ -18,7 +18,9 @@ deterministic), Stage III with the *intended* pruning score, Stage IV reinsertio
   (a cheap way to most of ``reoptimize``'s gain when many candidates are scored).
 - ``augment``: greedy decoding on the eight symmetries of the unit square (coordinates transformed in the
   features only; routing uses the true distances), the best kept.
-- ``refine``: pass the result through the ``refine`` local search within the remaining time.
+- ``refine``: pass the result through the ``refine`` local search within the remaining time;
+  ``refine_top`` > 1 (extension) refines that many of the best candidates (the remaining time split evenly)
+  and keeps the best.
 - ``checkpoint``: another checkpoint file (weights-only load); ``None`` = the shipped weights. Weights
   are loaded once per process (see :func:`solvers.grip.checkpoint.load_policy`).
 - ``device``: ``"cpu"``, ``"cuda"`` or ``"auto"``.
@@ -31,6 +33,7 @@ which gets the rest); the greedy decoding is always scored.
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -66,10 +69,13 @@ class GripParams:
     rescore: int = 0
     augment: bool = False
     refine: bool = False
+    refine_top: int = 1
     base_assignment: str = "random"
     device: str = "cpu"
 
     def __post_init__(self) -> None:
+        if isinstance(self.checkpoint, os.PathLike):
+            object.__setattr__(self, "checkpoint", os.fspath(self.checkpoint))
         if self.checkpoint is not None and not isinstance(self.checkpoint, str):
             raise InvalidParameterError(f"checkpoint must be a file path or None, got {self.checkpoint!r}")
         if self.stages not in STAGES:
@@ -81,10 +87,10 @@ class GripParams:
                 f"base_assignment must be one of {', '.join(map(repr, BASE_ASSIGNMENTS))}, "
                 f"got {self.base_assignment!r}"
             )
-        for name in ("samples", "rescore"):
+        for name, lo in (("samples", 0), ("rescore", 0), ("refine_top", 1)):
             s = getattr(self, name)
-            if isinstance(s, bool) or not isinstance(s, int) or s < 0:
-                raise InvalidParameterError(f"{name} must be an integer >= 0, got {s!r}")
+            if isinstance(s, bool) or not isinstance(s, int) or s < lo:
+                raise InvalidParameterError(f"{name} must be an integer >= {lo}, got {s!r}")
         for name in ("augment", "refine"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidParameterError(f"{name} must be a bool, got {getattr(self, name)!r}")
@@ -195,15 +201,19 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
             if share is not None and time.perf_counter() - t0 > share:
                 break
         flat = np.concatenate(scores)
-    best, evaluated = int(np.argmax(flat)), int(flat.shape[0])  # first maximum: greedy wins ties
+    evaluated = int(flat.shape[0])
+    known = [(float(v), cfg) for v in flat]  # best known score of each candidate and the config giving it
     if p.rescore and not p.reoptimize and (share is None or time.perf_counter() - t0 < share):
-        # extension: the top candidates once more with re-optimised tours (tried in score order)
+        # extension: the top candidates once more with re-optimised tours
         top = np.argsort(-flat, kind="stable")[: p.rescore]
         cfg_re = dataclasses.replace(cfg, reoptimize=True)
         again = rollout_rewards(arr, cands[top], cfg_re)
-        if again.max() > flat[best]:
-            best, cfg = int(top[int(np.argmax(again))]), cfg_re
-    tours, _, reward = rollout_tours(arr, cands[best], cfg)
+        for k, i in enumerate(top):
+            if again[k] > known[i][0]:
+                known[i] = (float(again[k]), cfg_re)
+    order = sorted(range(evaluated), key=lambda i: (-known[i][0], i))  # ties: the greedy decoding first
+    best = order[0]
+    tours, _, reward = rollout_tours(arr, cands[best], known[best][1])
     t2 = time.perf_counter()
     stats.update(
         candidates=int(cands.shape[0]),
@@ -217,9 +227,19 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     if p.refine:
         from mssbcr import registry
 
-        remaining = None if time_limit is None else max(time_limit - (time.perf_counter() - t0), 1e-3)
-        ref = registry.get("refine").load()(instance, time_limit=remaining, seed=seed, initial=solution)
-        if ref.solution is not None and ref.objective is not None and ref.objective >= reward:
-            solution, reward = ref.solution, float(ref.objective)
+        run_refine = registry.get("refine").load()
+        picks = order[: p.refine_top]
+        for rank, i in enumerate(picks):
+            remaining = None
+            if time_limit is not None:
+                left = time_limit - (time.perf_counter() - t0)
+                if rank and left <= 0:
+                    break
+                remaining = max(left / (len(picks) - rank), 1e-3)
+            start = solution if rank == 0 else Solution(rollout_tours(arr, cands[i], known[i][1])[0])
+            ref = run_refine(instance, time_limit=remaining, seed=seed, initial=start)
+            if ref.solution is not None and ref.objective is not None and ref.objective > reward:
+                solution, reward = ref.solution, float(ref.objective)
+                stats["chosen"] = i
         stats["refine_s"] = round(time.perf_counter() - t2, 6)
     return Outcome(solution=solution, status=Status.FEASIBLE, objective=float(reward), stats=stats)

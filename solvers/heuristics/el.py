@@ -110,6 +110,18 @@ def _route_subset_nb(dist, start, end, locs, method):
     return tour, _k.tour_length_nb(dist, start, end, tour)
 
 
+def _warm_up() -> None:
+    """Load the compiled evaluation (and the kernel functions it calls) once, when the backend is imported:
+    loading numba's on-disk cache takes about a second, which would otherwise be charged to the first
+    time-limited run. ``run`` passes ``instance.dist``, a read-only array, hence the read-only warm-up."""
+    d = np.zeros((3, 3))
+    d.setflags(write=False)
+    _route_subset_nb(d, 0, 0, np.array([1, 2], dtype=np.int64), BUILD_METHODS["cheapest"])
+
+
+_warm_up()
+
+
 class _Evaluator:
     """``(f, c, tour)`` of candidate subsets of one agent, cached by bit pattern."""
 

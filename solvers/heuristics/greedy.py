@@ -145,6 +145,8 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         if deadline is not None and time.perf_counter() > deadline:
             stopped = "time_limit"
             break
+        if key.size == 0:  # no nodes at all
+            break
         flat = int(np.argmax(key))
         if key.flat[flat] == -np.inf:
             break

@@ -230,7 +230,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     stats = {
         "ortools_status": status_name,
         "first_solution": first,
-        "solutions": len(incumbents),
+        "improvements": len(incumbents),  # solutions that lowered OR-Tools' objective
         "objective": None if assignment is None else int(assignment.ObjectiveValue()),
         "total_prize": total_prize,
         "scale": scale,

@@ -164,6 +164,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     stop: Any = _Deadline(t0 + budget_s - RESERVE_S - RESERVE_FRACTION * budget_s)
     if p.max_iterations is not None:
         stop = MultipleCriteria([stop, MaxIterations(p.max_iterations)])
+    build_s = time.perf_counter() - t0
     result = pyvrp.solve(data, stop=stop, seed=seed, collect_stats=False, display=False, params=solve_params)
 
     best = result.best
@@ -177,9 +178,11 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         "pyvrp_status": "feasible" if best.is_feasible() else "infeasible best (repaired)",
         "iterations": int(result.num_iterations),
         "pyvrp_cost": None if not best.is_feasible() else float(result.cost()),
+        "pyvrp_distance": int(best.distance()),  # integer length of its routes: >= scale * float length
         "scale": scale,
         "max_penalty": max_pen,
         "model_nodes": int(kept.size),
+        "build_s": round(build_s, 6),
         "repair_dropped": dropped,
     }
     return Outcome(

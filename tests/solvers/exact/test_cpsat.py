@@ -19,7 +19,8 @@ def method() -> str:
 
 def test_rounding_trap_refines_the_scale():
     # rounded down at 1e6 units the over-budget tour fits; the backend must notice and refine, not claim 2
-    res = mssbcr.solve(rounding_trap(), method="cpsat", time_limit=10)
+    # (root cuts off: their float pair conflict would forbid the tour before the rounding is ever tested)
+    res = mssbcr.solve(rounding_trap(), method="cpsat", time_limit=10, root_cuts=False)
     assert res.status is Status.OPTIMAL
     assert res.reward == 1.0 and res.bound == 1.0
     assert res.stats["tours_repaired"] >= 1

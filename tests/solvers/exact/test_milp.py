@@ -36,9 +36,13 @@ def test_agrees_with_cpsat(inst):
     assert a.reward == pytest.approx(b.reward, rel=1e-6)
 
 
-def test_warm_start_solution_is_the_first_incumbent():
-    inst = uniform(3, 12, 10)
+def test_warm_start_is_the_first_incumbent():
+    # the warm start is insertion, then refine: at least insertion's value, recorded first
+    inst = uniform(2, 10, 1)
     heur = mssbcr.solve(inst, method="insertion")
     res = mssbcr.solve(inst, method="milp", time_limit=30)
-    assert res.incumbents[0][1] == pytest.approx(heur.reward)
-    assert res.stats["warm_start"] == pytest.approx(heur.reward)
+    assert res.stats["warm_start"] >= heur.reward - 1e-12
+    assert res.incumbents[0][1] == pytest.approx(res.stats["warm_start"])
+    off = mssbcr.solve(inst, method="milp", time_limit=30, warm_start=False)
+    assert off.stats["warm_start"] is None
+    assert off.reward == pytest.approx(res.reward)

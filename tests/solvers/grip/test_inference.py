@@ -35,6 +35,7 @@ def quiet_instance(**kwargs) -> mssbcr.Instance:
         {"stages": "s3s4", "base_assignment": "nearest"},
         {"samples": 4, "augment": True, "refine": True},
         {"samples": 4, "rescore": 2},
+        {"samples": 6, "refine": True, "refine_top": 3},
         {"rescore": 1, "pruning": "ratio"},
     ],
     ids=lambda p: ",".join(f"{k}={v}" for k, v in p.items()) or "faithful",
@@ -85,10 +86,15 @@ def test_instance_without_nodes(tiny_checkpoint):
 
 
 def test_weights_load_once_per_process(tiny_checkpoint):
+    from pathlib import Path
+
     ckpt.clear_cache()
     m1 = ckpt.load_policy(tiny_checkpoint)
-    m2 = ckpt.load_policy(tiny_checkpoint)
+    m2 = ckpt.load_policy(Path(tiny_checkpoint))
     assert m1 is m2 and not m1.training
+    inst = uniform(2, 6, seed=0)
+    assert mssbcr.solve(inst, "grip", checkpoint=Path(tiny_checkpoint)).evaluation.feasible
+    assert ckpt.load_policy(tiny_checkpoint) is m1  # solve() reused the cached policy
 
 
 @pytest.mark.parametrize(

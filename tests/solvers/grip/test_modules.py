@@ -53,7 +53,8 @@ def test_policy_shapes_and_distribution(mixed_instances, unassigned):
     model = _model(unassigned=unassigned)
     model.eval()
     batch = collate(mixed_instances)
-    logp = model(batch)
+    with torch.no_grad():
+        logp = model(batch)
     A = 4 + int(unassigned)
     assert tuple(logp.shape) == (3, 9, A)
     p = logp.exp()

@@ -172,3 +172,9 @@ def test_bad_parameters_are_named(params, message):
     with pytest.raises(InvalidParameterError) as err:
         mssbcr.solve(uniform(2, 5, seed=0), "greedy", **params)
     assert message in str(err.value)
+
+
+def test_an_instance_without_nodes_gives_empty_tours():
+    inst = _quiet(depots=[[0.0, 0.0]], nodes=[], rewards=[], budgets=[1.0, 2.0], name="NoNodes")
+    res = mssbcr.solve(inst, "greedy")
+    assert res.solution.tours == ((), ()) and res.reward == 0.0

@@ -151,3 +151,13 @@ def test_bad_parameters_are_named(params, message):
     with pytest.raises(InvalidParameterError) as err:
         mssbcr.solve(uniform(2, 5, seed=0), "pyvrp", time_limit=0.1, **params)
     assert message in str(err.value)
+
+
+def test_routes_read_back_are_the_routes_pyvrp_measured():
+    # PyVRP's integer distance of its routes must be our float length, scaled and rounded up per arc: a wrong
+    # client -> node mapping would give unrelated numbers
+    inst = uniform(3, 30, seed=2)
+    res = mssbcr.solve(inst, "pyvrp", time_limit=0.5)
+    scaled = sum(res.evaluation.lengths) * res.stats["scale"]
+    arcs = sum(len(t) + 1 for t in res.solution.tours if t)
+    assert scaled <= res.stats["pyvrp_distance"] <= scaled + arcs

@@ -1,0 +1,160 @@
+"""The experiment scripts benchmarks/{table2_cities,fig1_scaling,fig2_routes,optimality_gap}.py and their
+shared helpers (benchmarks/_common.py): option parsing, the gap arithmetic over hand-made rows, and tiny
+end-to-end runs (greedy and insertion only, a few small instances) that check resuming and the settings guard.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+import mssbcr
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+sys.path.insert(0, str(BENCH))
+
+import _common as C  # noqa: E402
+import fig1_scaling  # noqa: E402
+import fig2_routes  # noqa: E402
+import optimality_gap as G  # noqa: E402
+import table2_cities as T  # noqa: E402
+
+
+# ---------------------------------------------------------------------------------------------- parsing
+def test_parse_methods_keeps_order_and_refine_suffix():
+    runs = C.parse_methods("greedy, insertion+refine,greedy")
+    assert [r.name for r in runs] == ["greedy", "insertion+refine"]
+    assert runs[1].method == "insertion" and runs[1].refine
+
+
+@pytest.mark.parametrize(
+    ("text", "error", "message"),
+    [
+        ("nosuch", mssbcr.UnknownMethodError, "unknown method 'nosuch'"),
+        ("greedy+polish", mssbcr.InvalidParameterError, r"only suffix is '\+refine'"),  # a typo of +refine
+        (" , ", mssbcr.InvalidParameterError, "at least one method"),
+    ],
+)
+def test_parse_methods_rejects(text, error, message):
+    with pytest.raises(error, match=message):
+        C.parse_methods(text)
+
+
+def test_parse_sizes_and_floats():
+    assert C.parse_sizes("5x50, 10X100,5x50") == [(5, 50), (10, 100)]
+    assert C.parse_floats("1,0.1,1", "--limits") == [0.1, 1.0]
+    with pytest.raises(mssbcr.InvalidParameterError, match="'5-50' must be MxN"):
+        C.parse_sizes("5-50")
+    with pytest.raises(mssbcr.InvalidParameterError, match=r"--limits: values must be finite and > 0, got 0\.0"):
+        C.parse_floats("0", "--limits")
+
+
+def test_time_limit_for_gives_limits_to_anytime_methods_only():
+    greedy, el = C.parse_methods("greedy,el")
+    assert C.time_limit_for(greedy, 500, "auto") is None
+    assert C.time_limit_for(el, 500, "auto") == pytest.approx(5.0)
+    assert C.time_limit_for(el, 10, "auto") == pytest.approx(0.1)  # at least 0.1 s
+    assert C.time_limit_for(el, 10, "2.5") == 2.5
+    assert C.time_limit_for(el, 10, "none") is None
+    with pytest.raises(mssbcr.InvalidParameterError, match="--time-limit must be 'auto', 'none' or seconds"):
+        C.time_limit_for(el, 10, "soon")
+
+
+def test_fmt_and_ranking_with_ties():
+    assert C.fmt(-1e-9, 2) == "0.00"
+    assert C.fmt(123456.0) == "123,456"
+    assert C.fmt(math.nan) == ""
+    assert T.ranking({"EL": 1.0, "Greedy": 3.0, "GRIP": 3.0, "none": math.nan}) == "GRIP = Greedy > EL"
+
+
+# ---------------------------------------------------------------------------------------------- gap arithmetic
+def _row(instance, method, status, reward, error=""):
+    return {"instance": instance, "method": method, "status": status, "reward": reward, "error": error,
+            "num_agents": 2.0, "num_nodes": 10.0, "time_s": 0.5}
+
+
+def test_optima_take_proven_rows_only_and_report_disagreement():
+    rows = [
+        _row("a", "milp", "optimal", 4.0),
+        _row("a", "cpsat", "optimal", 4.0 + 1e-9),  # agrees within OPTIMALITY_TOL
+        _row("b", "milp", "feasible", 3.0),  # not proven: b does not count
+        _row("c", "milp", "optimal", 5.0),
+        _row("c", "cpsat", "optimal", 5.5),  # disagreement: c is left out
+    ]
+    opt, bad = G.optima(rows)
+    assert set(opt) == {"a"} and opt["a"] == pytest.approx(4.0)
+    assert len(bad) == 1 and bad[0].startswith("c: ") and "cpsat proves 5.5" in bad[0]
+
+
+def test_gap_records_count_no_solution_as_zero_reward_and_skip_errors():
+    opt = {"a": 4.0}
+    rows = [
+        _row("a", "greedy", "feasible", 3.0),
+        _row("a", "cpsat", "no_solution", math.nan),
+        _row("a", "grip", "", math.nan, error="no weights"),
+        _row("z", "greedy", "feasible", 1.0),  # not a proven instance
+    ]
+    recs = {r["method"]: r for r in G.gap_records(rows, opt)}
+    assert set(recs) == {"greedy", "cpsat"}
+    assert recs["greedy"]["gap"] == pytest.approx(0.25)
+    assert recs["cpsat"]["gap"] == pytest.approx(1.0)
+    s = G.summarize(list(recs.values()))
+    assert s[("greedy",)]["zero"] == 0.0 and s[("greedy",)]["n"] == 1
+
+
+def test_curve_gaps_follow_the_best_incumbent():
+    import numpy as np
+
+    grid = [0.001, 0.01, 0.1, 1.0]
+    curves = [{"instance": "a", "method": "ortools", "incumbents": [[0.005, 2.0], [0.05, 4.0]], "reward": 4.0,
+               "time_s": 0.5, "error": ""}]
+    g = G.curve_gaps(curves, {"a": 4.0}, np.array(grid))["ortools"]
+    assert g.tolist() == pytest.approx([1.0, 0.5, 0.0, 0.0])
+
+
+# ---------------------------------------------------------------------------------------------- end to end
+def test_gap_study_end_to_end_resumes_and_guards_settings(tmp_path, capsys):
+    args = ["--count", "2", "--sizes", "2x6", "--exact", "bruteforce", "--methods", "greedy,insertion",
+            "--anytime", "el", "--anytime-limits", "0.05", "--curve-methods", "", "--out", str(tmp_path),
+            "--no-progress"]
+    assert G.main(args) == 0
+    study = G.load_study(tmp_path)
+    assert len(study["optima"]) == 2  # bruteforce proves both
+    assert {r["method"] for r in study["records"]} == {"bruteforce", "greedy", "insertion"}
+    assert all(r["gap"] >= -1e-9 for r in study["records"])  # nobody beats the optimum
+    assert [r["gap"] for r in study["records"] if r["method"] == "bruteforce"] == [0.0, 0.0]
+    before = (tmp_path / "gap_methods.csv").read_text()
+    capsys.readouterr()
+    assert G.main(args) == 0  # a rerun computes nothing new
+    assert (tmp_path / "gap_methods.csv").read_text() == before
+    assert "Gap per method" in (tmp_path / "gap_summary.md").read_text()
+    with pytest.raises(mssbcr.InvalidParameterError, match="was made with other settings"):
+        G.main([*args[:-1], "--exact-time-limit", "5", "--no-progress"])
+
+
+def test_redo_drops_only_that_methods_rows(tmp_path):
+    args = ["--count", "1", "--sizes", "2x6", "--methods", "greedy,insertion", "--out", str(tmp_path),
+            "--no-progress"]
+    assert fig1_scaling.main(args) == 0
+    csv = tmp_path / "fig1_scaling.csv"
+    assert C.drop_method_rows(csv, ["insertion"]) == 1
+    assert [r["method"] for r in mssbcr.read_results(csv)] == ["greedy"]
+    assert fig1_scaling.main(args) == 0
+    assert sorted(r["method"] for r in mssbcr.read_results(csv)) == ["greedy", "insertion"]
+    assert (tmp_path / "fig1_scaling.png").stat().st_size > 0
+
+
+def test_city_scripts_tiny(tmp_path):
+    assert T.main(["--count", "1", "--cities", "los_angeles", "--sizes", "2x10", "--methods", "greedy",
+                   "--max-points", "2000", "--out", str(tmp_path), "--no-progress"]) == 0
+    md = (tmp_path / "table2_cities.md").read_text()
+    assert "## Los Angeles" in md and "| ⟨2,10⟩ | greedy | 1 |" in md
+    rows = mssbcr.read_results(tmp_path / "table2_cities.csv")
+    assert [r["instance"] for r in rows] == ["table2_instances/los_angeles/los_angeles_M2_N10_s0_p2000.json"]
+    assert fig2_routes.main(["--method", "greedy", "--cities", "los_angeles", "--size", "2x10", "--out",
+                             str(tmp_path), "--no-progress"]) == 0
+    assert (tmp_path / "fig2_routes.png").stat().st_size > 0
+    assert "| Los Angeles |" in (tmp_path / "fig2_routes.md").read_text()
