@@ -125,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
                 rec = run_one(inst, b, args.time_limit, args.workers, f"uniform_M{m}_N{n}")
                 rec["cpu_note"] = note
                 uni_rows.append(rec)
+                write_csv(args.out / "exact_uniform.csv", uni_rows)  # after every run: partial results survive
                 print(f"{rec['group']} {inst.name} {b}: {rec.get('status', 'error')} {rec['time_s']} s", flush=True)
     top_rows: list[dict] = []
     sets = [int(s) for s in args.top_sets.split(",") if s.strip()]
@@ -137,11 +138,8 @@ def main(argv: list[str] | None = None) -> int:
             rec = run_one(inst, b, args.time_limit, args.workers, f"top_set{f.name.split('.')[0][1:]}")
             rec["cpu_note"] = note
             top_rows.append(rec)
+            write_csv(args.out / "exact_top.csv", top_rows)
             print(f"{rec['group']} {inst.name} {b}: {rec.get('status', 'error')} {rec['time_s']} s", flush=True)
-    if uni_rows:
-        write_csv(args.out / "exact_uniform.csv", uni_rows)
-    if top_rows:
-        write_csv(args.out / "exact_top.csv", top_rows)
     cmd = "python benchmarks/exact.py " + " ".join(argv if argv is not None else sys.argv[1:])
     md = [
         "# Exact backends: proven optima and times",

@@ -93,9 +93,10 @@ def run(args: argparse.Namespace) -> list[dict]:
             t0 = time.perf_counter()
             for seed in range(count):
                 inst = mssbcr.generators.uniform(M, N, seed=seed)
+                c0 = time.process_time()
                 res = mssbcr.solve(inst, method, time_limit=tl, seed=0, **params)
                 rec = res.to_record()
-                rec.update(group=group, scale=f"{M}x{N}", method=name, time_limit=tl)
+                rec.update(group=group, scale=f"{M}x{N}", method=name, time_limit=tl, cpu_s=time.process_time() - c0)
                 rows.append(rec)
             print(f"{group} <{M},{N}> {name}: {count} instances in {time.perf_counter() - t0:.1f}s", flush=True)
     return rows
@@ -108,8 +109,8 @@ def table(rows: list[dict]) -> str:
     methods = list(dict.fromkeys(r["method"] for r in rows))
     scales = list(dict.fromkeys(r["scale"] for r in rows))
     lines = [
-        "| ⟨M,N⟩ | n | method | R | RPCB | VLP | s/instance | paper GRIP R |",
-        "|---|---|---|---|---|---|---|---|",
+        "| ⟨M,N⟩ | n | method | R | RPCB | VLP | wall s/instance | CPU s/instance | paper GRIP R |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for sc in scales:
         M, N = (int(v) for v in sc.split("x"))
@@ -121,8 +122,11 @@ def table(rows: list[dict]) -> str:
             rp = np.mean([r["rpcb"] for r in rs])
             vl = np.mean([r["vlp"] for r in rs])
             t = np.mean([r["time_s"] for r in rs])
+            c = np.mean([r["cpu_s"] for r in rs])
             paper = PAPER_GRIP[(M, N)][0] if m == "grip" else ""
-            lines.append(f"| ⟨{M},{N}⟩ | {len(rs)} | {m} | {R:.3f} | {rp:.3f} | {vl:.3f} | {t:.3f} | {paper} |")
+            lines.append(
+                f"| ⟨{M},{N}⟩ | {len(rs)} | {m} | {R:.3f} | {rp:.3f} | {vl:.3f} | {t:.3f} | {c:.3f} | {paper} |"
+            )
     lines += ["", "Relative reward difference (mean over the same instances):", ""]
     lines += [
         "| ⟨M,N⟩ | grip / insertion - 1 | grip_best / insertion - 1 | grip_best / pyvrp - 1 |",
@@ -163,7 +167,7 @@ def main() -> None:
     t0 = time.perf_counter()
     rows = run(args)
     RESULTS.mkdir(exist_ok=True)
-    fields = ["group", "scale", "time_limit", *RECORD_FIELDS]
+    fields = ["group", "scale", "time_limit", "cpu_s", *RECORD_FIELDS]
     with (RESULTS / f"{args.out}.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
         w.writeheader()

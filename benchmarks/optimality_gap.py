@@ -389,7 +389,7 @@ def summary_markdown(study: dict[str, Any], methods: Sequence[str], command: str
             cells = [m]
             for lim in lims:
                 s = summarize([r for r in study["anytime"][lim] if r["method"] == m]).get((m,))
-                cells.append("" if s is None else f"{100 * s['mean']:.2f} / {100 * s['median']:.2f} / "
+                cells.append("" if s is None else f"{C.fmt(100 * s['mean'], 2)} / {C.fmt(100 * s['median'], 2)} / "
                              f"{100 * s['zero']:.0f}%")
             table.append(cells)
         lines += ["## Anytime methods at several time limits", "",

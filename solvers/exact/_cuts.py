@@ -211,7 +211,11 @@ def root_cuts(
             ub.append(0.0)
             nr += 1
         A_ub = sp.csr_array((uv, (ur, uc)), shape=(nr, ncol))
-        res = linprog(obj, A_ub=A_ub, b_ub=ub, A_eq=A_eq, b_eq=eq_b, bounds=bounds_list, method="highs")
+        left = t_end - time.perf_counter()
+        if left <= 0.01:
+            break
+        res = linprog(obj, A_ub=A_ub, b_ub=ub, A_eq=A_eq, b_eq=eq_b, bounds=bounds_list, method="highs",
+                      options={"time_limit": left})
         if res.status != 0:
             break
         last = -float(res.fun)

@@ -12,7 +12,9 @@ cannot fall back on reinsertion and must learn a real partition); validation alw
 Validation: greedy decoding on a fixed seeded set (``val_size`` instances from ``default_rng([val_seed])``,
 independent of ``seed``); the curve records its mean R and the ratio to the ``insertion`` greedy on the
 same set. The run directory holds ``args.json`` (the full configuration), ``curve.csv``, ``last.pt`` (every
-``checkpoint_every_s`` seconds and at the end) and ``best.pt`` (best validation R).
+``checkpoint_every_s`` seconds and at the end) and ``best.pt`` (best validation R). ``curve.csv`` also records
+the cumulative seconds spent in the network (``net_s``: features, forward, sampling, backward, Adam step) and in
+the numba rollouts (``rollout_s``: stages III-IV of ``batch_size x samples`` assignments per step).
 """
 
 from __future__ import annotations
