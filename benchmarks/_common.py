@@ -197,6 +197,11 @@ def command_line(script: str, argv: Sequence[str] | None) -> str:
     import sys
 
     args = list(sys.argv[1:] if argv is None else argv)
+    for opt in ("--redo", "--no-progress"):  # actions of one run, not settings of the results
+        while opt in args:
+            k = args.index(opt)
+            del args[k : k + (2 if opt == "--redo" else 1)]
+        args = [a for a in args if not a.startswith(opt + "=")]
     return "OMP_NUM_THREADS=1 python " + " ".join([f"benchmarks/{script}", *map(shlex.quote, args)])
 
 
@@ -293,6 +298,19 @@ def drop_method_rows(csv_path: Path, names: Iterable[str]) -> int:
     return len(keys)
 
 
+def warm_up(runs: Sequence[MethodRun]) -> None:
+    """Solve a tiny instance once with each method (result discarded), so that one-off costs - numba
+    compilation, importing torch or OR-Tools, loading GRIP's weights - do not land in the first instance's
+    time. Only for in-process runs (``jobs=1``); a method that fails here fails again, with its error row, in
+    the batch."""
+    tiny = mssbcr.generators.uniform(2, 6, seed=0)
+    for run in runs:
+        try:
+            mssbcr.solve(tiny, run.method, time_limit=0.1 if run.anytime else None, refine=run.refine)
+        except MssbcrError:
+            continue
+
+
 def run_methods(
     instances: Sequence[InstanceFile],
     runs: Sequence[MethodRun],
@@ -310,10 +328,13 @@ def run_methods(
     ``root`` is the folder the instances' keys are relative to (the output folder, see
     :func:`ensure_instances`); ``solutions_dir``, if given, must be absolute.
     ``limit(run, N)`` is the time limit of ``run`` on instances with N nodes. Every method is run with seed 0.
-    A method that cannot be loaded (missing dependency) gets error rows like any failing run. Returns the
-    batch summaries; failures are logged with their first error.
+    A method that cannot be loaded (missing dependency) gets error rows like any failing run. With ``jobs=1``
+    every method is first warmed up (:func:`warm_up`). Returns the batch summaries; failures are logged with
+    their first error.
     """
     summaries = []
+    if jobs == 1:
+        warm_up(runs)
     by_n: dict[int, list[str]] = {}
     for f in instances:
         by_n.setdefault(f.num_nodes, []).append(f.path)
@@ -441,4 +462,5 @@ __all__ = [
     "redo",
     "run_methods",
     "time_limit_for",
+    "warm_up",
 ]

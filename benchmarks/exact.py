@@ -3,8 +3,9 @@
 Groups: ``uniform`` <M, N> instances (seeds ``0..count-1``) and the classic TOP sets 1–3 of Chao et al. (1996)
 (start != end). Every run goes through :func:`mssbcr.solve`, so each reported value is the checker's.
 
-Writes ``<out>/exact_uniform.csv`` and ``<out>/exact_top.csv`` (one :meth:`mssbcr.Result.to_record` row per
-run plus ``group``, ``proven`` and ``cpu_note``) and ``<out>/exact_summary.md``.
+Writes ``<out>/exact[_<tag>]_uniform.csv`` and ``<out>/exact[_<tag>]_top.csv`` (one
+:meth:`mssbcr.Result.to_record` row per run plus ``group``, ``proven`` and ``cpu_note``) and
+``<out>/exact[_<tag>]_summary.md``.
 
 Full scale (as the issue asks; hours on 2 cores)::
 
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import os
 import statistics
 import sys
@@ -54,10 +56,11 @@ def top_files(sets: list[int], every: int) -> list[Path]:
     return []
 
 
-def run_one(inst: mssbcr.Instance, backend: str, time_limit: float, workers: int, group: str) -> dict:
+def run_one(inst: mssbcr.Instance, backend: str, time_limit: float, workers: int, group: str,
+            params: dict | None = None) -> dict:
     t0 = time.perf_counter()
     try:
-        res = mssbcr.solve(inst, method=backend, time_limit=time_limit, workers=workers)
+        res = mssbcr.solve(inst, method=backend, time_limit=time_limit, workers=workers, **(params or {}))
     except mssbcr.MssbcrError as exc:  # recorded, not hidden: the row says what failed
         return {"instance": inst.name, "method": backend, "group": group, "error": str(exc),
                 "time_s": round(time.perf_counter() - t0, 3), "proven": False}
@@ -112,8 +115,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     ap.add_argument("--note", default="", help="free text stored with every row (e.g. 'CPU shared with 6 jobs')")
+    ap.add_argument("--params", default="{}", help='JSON backend parameters, e.g. \'{"root_cuts": false}\'')
+    ap.add_argument("--tag", default="", help="file name tag: exact_<tag>_uniform.csv, ... (default none)")
     args = ap.parse_args(argv)
     backends = [b for b in args.backends.split(",") if b]
+    params = json.loads(args.params)
+    stem = f"exact_{args.tag}_" if args.tag else "exact_"
     args.out.mkdir(parents=True, exist_ok=True)
     note = args.note or f"{os.cpu_count()} CPUs seen, load average {os.getloadavg()[0]:.1f} at start"
 
@@ -122,10 +129,10 @@ def main(argv: list[str] | None = None) -> int:
         for seed in range(args.count):
             inst = mssbcr.generators.uniform(m, n, seed=seed)
             for b in backends:
-                rec = run_one(inst, b, args.time_limit, args.workers, f"uniform_M{m}_N{n}")
+                rec = run_one(inst, b, args.time_limit, args.workers, f"uniform_M{m}_N{n}", params)
                 rec["cpu_note"] = note
                 uni_rows.append(rec)
-                write_csv(args.out / "exact_uniform.csv", uni_rows)  # after every run: partial results survive
+                write_csv(args.out / f"{stem}uniform.csv", uni_rows)  # after every run: partial results survive
                 print(f"{rec['group']} {inst.name} {b}: {rec.get('status', 'error')} {rec['time_s']} s", flush=True)
     top_rows: list[dict] = []
     sets = [int(s) for s in args.top_sets.split(",") if s.strip()]
@@ -135,22 +142,22 @@ def main(argv: list[str] | None = None) -> int:
     for f in files:
         inst = mssbcr.read_instance(f)
         for b in backends:
-            rec = run_one(inst, b, args.time_limit, args.workers, f"top_set{f.name.split('.')[0][1:]}")
+            rec = run_one(inst, b, args.time_limit, args.workers, f"top_set{f.name.split('.')[0][1:]}", params)
             rec["cpu_note"] = note
             top_rows.append(rec)
-            write_csv(args.out / "exact_top.csv", top_rows)
+            write_csv(args.out / f"{stem}top.csv", top_rows)
             print(f"{rec['group']} {inst.name} {b}: {rec.get('status', 'error')} {rec['time_s']} s", flush=True)
     cmd = "python benchmarks/exact.py " + " ".join(argv if argv is not None else sys.argv[1:])
     md = [
         "# Exact backends: proven optima and times",
         "",
         f"Command: `{cmd.strip()}`  ",
-        f"Time limit {args.time_limit:g} s per run, {args.workers} workers; {note}.",
+        f"Time limit {args.time_limit:g} s per run, {args.workers} workers, parameters {params}; {note}.",
         "",
         summarise(uni_rows + top_rows, args.time_limit),
         "",
     ]
-    (args.out / "exact_summary.md").write_text("\n".join(md), encoding="utf-8")
+    (args.out / f"{stem}summary.md").write_text("\n".join(md), encoding="utf-8")
     print("\n".join(md))
     return 0
 

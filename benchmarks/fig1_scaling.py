@@ -4,11 +4,10 @@ Full run (100 instances per point; hours on one core, use --jobs on a bigger mac
 
     OMP_NUM_THREADS=1 python benchmarks/fig1_scaling.py --count 100
 
-Reduced run that produced the committed files (shared 2-core machine)::
+Reduced run that produced the committed files (3 instances per point, shared 2-core machine, about 10
+minutes; GRIP's rows were then redone with the shipped weights by adding ``--redo grip``)::
 
-    OMP_NUM_THREADS=1 python benchmarks/fig1_scaling.py --count 2 \
-        --sizes 5x50,5x100,5x200,5x300,10x100,10x200,10x300,10x500 \
-        --methods insertion,greedy,el,ortools,pyvrp,grip
+    OMP_NUM_THREADS=1 python benchmarks/fig1_scaling.py --count 3
 
 Instances: :func:`mssbcr.generators.uniform` (the paper's synthetic distribution), generator seeds
 ``SEED..SEED+count-1`` for each size ⟨M, N⟩, written once into ``<out>/fig1_instances/``. The default grid is

@@ -4,10 +4,8 @@ Full run (the paper's figure: GRIP's routes on four city instances)::
 
     OMP_NUM_THREADS=1 python benchmarks/fig2_routes.py --method grip
 
-Run that produced the committed files (before GRIP's weights were shipped, another method may stand in;
-the markdown names the method used)::
-
-    OMP_NUM_THREADS=1 python benchmarks/fig2_routes.py --method grip
+The committed files come from that command, with ``--redo grip`` once the final weights were shipped (the
+markdown names the method used; ``--method pyvrp`` etc. draws another method's routes).
 
 Instances: :func:`mssbcr.generators.incidents` for each city of ``--cities`` (default Denver, Los Angeles,
 Seattle, Toronto) at ``--size`` (default ⟨5,100⟩; the paper does not state its figure's size), generator seed

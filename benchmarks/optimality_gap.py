@@ -4,10 +4,11 @@ Full run (100 instances per size; a few hours on one core)::
 
     OMP_NUM_THREADS=1 python benchmarks/optimality_gap.py --count 100 --curve-count 10
 
-Reduced run that produced the committed files (shared 2-core machine)::
+Reduced run that produced the committed files (10 instances per size, shared 2-core machine, about 10
+minutes; GRIP's rows were then redone with the shipped weights by adding ``--redo grip``)::
 
-    OMP_NUM_THREADS=1 python benchmarks/optimality_gap.py --count 3 --exact-time-limit 30 \
-        --anytime-limits 0.1,0.3,1 --curve-count 2
+    OMP_NUM_THREADS=1 python benchmarks/optimality_gap.py --count 10 --exact-time-limit 30 \
+        --anytime-limits 0.1,0.3,1 --curve-count 3
 
 Steps (each resumable: results CSVs through :func:`mssbcr.batch.run_batch`, reruns skip finished rows):
 
@@ -28,7 +29,7 @@ Steps (each resumable: results CSVs through :func:`mssbcr.batch.run_batch`, reru
 
 Written into ``<out>`` (with ``--tag`` appended to every name): the CSVs and JSONL above,
 ``gap_summary.md`` (tables: per method mean / median / max gap, share at gap 0, times; per size; against
-time), ``gap_distribution.png`` (box plots of gap and time per method, histogram of gaps) and
+time), ``gap_distribution.png`` (box plots of gap and time per method, cumulative distribution of the gaps) and
 ``gap_vs_time.png`` (gap against time limit, and mean incumbent-curve gap against time).
 """
 
@@ -250,7 +251,7 @@ def redo_curves(path: Path, text: str) -> None:
 
 # ---------------------------------------------------------------------------------------------- output
 def plot_distribution(records: Sequence[dict], methods: Sequence[str], path: Path) -> Path:
-    """Box plots of the gap and of the time per method, and a histogram of the gaps."""
+    """Box plots of the gap and of the time per method, and the cumulative distribution of the gaps."""
     from mssbcr.plotting import agent_colors
 
     present = [m for m in methods if any(r["method"] == m for r in records)]
@@ -273,16 +274,17 @@ def plot_distribution(records: Sequence[dict], methods: Sequence[str], path: Pat
     ax.tick_params(axis="x", rotation=45, labelsize=8)
     ax.grid(alpha=0.3, axis="y")
     ax = axes[0, 2]
-    top = max([max(g) for g in gaps if g] + [1.0])
-    bins = np.linspace(0, top, 21)
     colors = agent_colors(max(1, len(present)))
     for k, (m, g) in enumerate(zip(present, gaps, strict=True)):
-        ax.hist(g, bins=bins, histtype="step", linewidth=1.4, color=colors[k], label=m)
+        xs = np.sort(np.maximum(np.asarray(g), 0.0))
+        ax.step(np.concatenate([[0.0], xs]), np.arange(xs.size + 1) / xs.size, where="post", color=colors[k],
+                linewidth=1.4, label=m)
     ax.set_xlabel("gap to the optimum (%)")
-    ax.set_ylabel("instances")
-    ax.set_title("distribution of gaps")
+    ax.set_ylabel("share of instances with at most this gap")
+    ax.set_title("distribution of gaps (cumulative)")
+    ax.grid(alpha=0.3)
     if present:
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="lower right")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     return path
@@ -455,6 +457,7 @@ def main(argv: list[str] | None = None) -> int:
     if curve_runs:
         curve_limits = {r.name: args.exact_time_limit if r.exact else max(limits) for r in curve_runs}
         chosen = [f for f in instances if f.seed < args.seed + args.curve_count]
+        C.warm_up(curve_runs)  # imports and compilation out of the first curve's clock
         made = run_curves(chosen, curve_runs, files["curves"], curve_limits)
         print(f"{made} incumbent curve run(s) added to {files['curves']}")
 

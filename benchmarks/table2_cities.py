@@ -5,10 +5,10 @@ machine)::
 
     OMP_NUM_THREADS=1 python benchmarks/table2_cities.py --count 100
 
-Reduced run that produced the committed files (2 instances per city and size, shared 2-core machine)::
+Reduced run that produced the committed files (5 instances per city and size, shared 2-core machine, about
+10 minutes; GRIP's rows were then redone with the shipped weights by adding ``--redo grip``)::
 
-    OMP_NUM_THREADS=1 python benchmarks/table2_cities.py --count 2 \
-        --methods insertion,insertion+refine,greedy,el,ortools,pyvrp,grip
+    OMP_NUM_THREADS=1 python benchmarks/table2_cities.py --count 5
 
 Instances: :func:`mssbcr.generators.incidents` (all of a city's points, K-Means into M + N clusters, cluster
 sizes as rewards), generator seeds ``SEED..SEED+count-1`` for each city and size ⟨M, N⟩ of the paper's

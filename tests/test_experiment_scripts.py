@@ -158,3 +158,8 @@ def test_city_scripts_tiny(tmp_path):
                              str(tmp_path), "--no-progress"]) == 0
     assert (tmp_path / "fig2_routes.png").stat().st_size > 0
     assert "| Los Angeles |" in (tmp_path / "fig2_routes.md").read_text()
+
+
+def test_command_line_leaves_out_one_off_actions():
+    text = C.command_line("fig1_scaling.py", ["--count", "3", "--redo", "grip", "--no-progress", "--tag", "_a"])
+    assert text == "OMP_NUM_THREADS=1 python benchmarks/fig1_scaling.py --count 3 --tag _a"
