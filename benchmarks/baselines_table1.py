@@ -28,6 +28,8 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import shlex
+import sys
 import time
 from pathlib import Path
 
@@ -167,12 +169,7 @@ def _markdown(rows: list[dict], scales: list, methods: list[str], args: argparse
         "reported in Table 1; ours are means over far fewer instances (see the counts), so differences of "
         "a few percent are noise.",
         "",
-        f"Command: `OMP_NUM_THREADS=1 python benchmarks/baselines_table1.py --count-nt {args.count_nt} "
-        f"--count-gt {args.count_gt} --time-limit {args.time_limit}"
-        + (f" --count {args.count}" if args.count is not None else "")
-        + (f" --methods {args.methods}" if args.methods != ",".join(METHODS) else "")
-        + (f" --scales {args.scales}" if args.scales else "")
-        + "`",
+        f"Command: `OMP_NUM_THREADS=1 python {shlex.join(sys.argv)}`",
         "",
     ]
     for group in ("NT", "GT"):
