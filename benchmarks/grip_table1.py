@@ -5,7 +5,7 @@ For each scale ⟨M, N⟩ of Table 1 (NT: ⟨5,50⟩ ⟨5,100⟩ ⟨7,70⟩ ⟨1
 :func:`mssbcr.solve` (every number comes from the checker). Methods:
 
 - ``grip``: GRIP-Full, faithful configuration, greedy decoding (deterministic);
-- ``grip_best``: GRIP with its best inference options under a 1 s budget per instance: 64 sampled
+- ``grip_best``: GRIP with its best inference options under a 1 s budget per instance: up to 1024 sampled
   assignments, the 8 symmetries, the best 8 re-scored with re-optimised tours (``rescore``), then
   ``refine`` on the best 8 (``refine_top``), ``time_limit`` 1 s for the whole call;
 - ``insertion``: the cost-benefit insertion greedy with 2-opt (runs to completion);
@@ -56,7 +56,7 @@ PAPER_GRIP = {
     (20, 1000): (367.544, 18.704, 0.669),
 }
 
-BEST_SAMPLES = 64
+BEST_SAMPLES = 1024
 
 
 def method_calls(budget: float, checkpoint: str | None) -> dict[str, tuple[str, dict]]:

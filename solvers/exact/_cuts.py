@@ -69,6 +69,7 @@ def root_cuts(
     max_rounds: int = 30,
     incumbent: float | None = None,
     int_rewards: bool = False,
+    caps: list[int] | None = None,
 ) -> RootCuts:
     """Pair conflicts plus GSECs separated on the length-flow LP for at most ``seconds`` (and ``max_rounds``).
 
@@ -77,14 +78,19 @@ def root_cuts(
     beat the incumbent (integer rewards: ``floor(LP - d) <= incumbent``; else ``LP - d`` plus a 1e-7 margin
     ``<= incumbent``) the arc or agent–node pair is fixed to 0. A model restricted so keeps every solution
     better than the incumbent, so ``max(its bound, incumbent)`` is a valid bound.
+
+    ``caps``: routes per graph (default 1 each). A graph with ``caps[k] = m > 1`` stands for ``m`` identical
+    agents aggregated into one two-index model (``milp``): its depot degree is at most ``m``, its arcs'
+    total length at most ``m B``, and it gets no pair conflicts (two routes may serve the pair).
     """
     import scipy.sparse as sp
     from scipy.optimize import linprog
     from scipy.sparse.csgraph import breadth_first_order, maximum_flow
 
     t_end = time.perf_counter() + seconds
-    pairs = pair_conflicts(graphs)
     M = len(graphs)
+    routes = [1] * M if caps is None else [int(c) for c in caps]
+    pairs = [p for p in pair_conflicts(graphs) if routes[p[0]] == 1]
     # columns: x (A) | y (P) | z (M) | f (A)
     au, av, ak, cost, lo, hi = [], [], [], [], [], []
     ycol: list[dict[int, int]] = []
@@ -162,7 +168,7 @@ def root_cuts(
                 ub_r.append(r2)
                 ub_c.append(X + a)
                 ub_v.append(cost[a])
-        ub_b.append(float(graphs[k].budget))
+        ub_b.append(float(routes[k] * graphs[k].budget))
         r2 += 1
     for p in range(P):  # y <= z
         ub_r += [r2, r2]
@@ -191,6 +197,7 @@ def root_cuts(
     obj[Y : Y + P] = -np.asarray(rewards, dtype=float)[np.array(yn)]
     bounds = np.zeros((ncol, 2))
     bounds[:, 1] = 1.0
+    bounds[Z : Z + M, 1] = routes
     bounds[F:, 1] = None
     bounds_list = [(float(a), None if np.isnan(b) else float(b)) for a, b in bounds]
     del classes  # symmetry constraints are not needed for separation

@@ -65,11 +65,15 @@ class MilpParams(ExactParams):
     - ``root_cuts``: add pair conflicts and the GSECs of an LP cutting-plane loop (:mod:`._cuts`).
     - ``reduced_cost_fixing``: drop arcs and agent–node pairs whose root-LP reduced cost shows they cannot
       beat the warm start.
+    - ``aggregate``: model each class of interchangeable agents (same depots and budget) as *one* two-index
+      graph with up to ``|class|`` routes out of its depot, instead of one copy per agent (no symmetry left
+      to break; TOP instances become a single graph). Off: one graph per agent, classes ordered by reward.
     """
 
     presolve: bool | None = None
     root_cuts: bool = True
     reduced_cost_fixing: bool = True
+    aggregate: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -77,19 +81,22 @@ class MilpParams(ExactParams):
             check_bool("presolve", self.presolve)
         check_bool("root_cuts", self.root_cuts)
         check_bool("reduced_cost_fixing", self.reduced_cost_fixing)
+        check_bool("aggregate", self.aggregate)
 
 
 @dataclass
 class _Model:
-    graphs: list[AgentGraph]
-    arc_agent: np.ndarray  # (A,) agent of each arc
+    graphs: list[AgentGraph]  # one per group
+    groups: list[list[int]]  # the agents each graph stands for (its depot has up to len(group) routes)
+    arc_agent: np.ndarray  # (A,) group of each arc
     arc_u: np.ndarray  # (A,) tail vertex
     arc_v: np.ndarray  # (A,) head vertex
-    y_agent: np.ndarray  # (P,) agent of each (agent, node) pair
+    y_agent: np.ndarray  # (P,) group of each (group, node) pair
     y_node: np.ndarray  # (P,) node index
     cols: dict[str, tuple[int, int]]  # variable name -> (first column, size) in the standard form
     data: dict[str, Any]
     is_int: np.ndarray  # (num columns,) integrality
+    is_bool: np.ndarray  # (num columns,) binary columns (integer ones are the groups' route counts)
     cut_rows: list[tuple[float, list[int], list[float]]] = field(default_factory=list)  # rows lo <= a x
 
     def add_cuts(self, cuts: RootCuts) -> None:
@@ -120,15 +127,34 @@ def _sparse(rows, cols, vals, shape):
                                                           np.asarray(cols, dtype=np.int64))), shape=shape)
 
 
+def _groups(instance: Instance, params: MilpParams) -> tuple[list[list[int]], list[list[int]]]:
+    """``(groups, classes)``: the agents each graph of the model stands for, and the classes of
+    interchangeable *graphs* whose rewards get ordered (none when the classes are aggregated)."""
+    classes = symmetry_classes(instance) if params.symmetry_breaking or params.aggregate else []
+    if not params.aggregate:
+        return [[k] for k in range(instance.num_agents)], classes if params.symmetry_breaking else []
+    in_class = {k for g in classes for k in g}
+    groups = classes + [[k] for k in range(instance.num_agents) if k not in in_class]
+    return sorted(groups), []
+
+
+def _graphs(instance: Instance, budgets: list[float], params: MilpParams, groups: list[list[int]],
+            clock: Clock) -> list[AgentGraph]:
+    """One reduced graph per group (its agents share depots and budget, hence the graph)."""
+    graphs = agent_graphs(instance, instance.dist, budgets, params.preprocess, clock)
+    return [graphs[g[0]] for g in groups]
+
+
 def _build(
-    instance: Instance, budgets: list[float], params: MilpParams, classes: list[list[int]], clock: Clock,
-    cuts: RootCuts | None = None,
+    instance: Instance, budgets: list[float], params: MilpParams, groups: list[list[int]],
+    classes: list[list[int]], clock: Clock, cuts: RootCuts | None = None,
 ) -> _Model | None:
-    """The cvxpy model on the reduced graphs, in standard form (``get_problem_data``)."""
+    """The cvxpy model on the groups' reduced graphs, in standard form (``get_problem_data``)."""
     import cvxpy as cp
 
-    graphs = restrict(agent_graphs(instance, instance.dist, budgets, params.preprocess, clock), cuts)
-    M, N = instance.num_agents, instance.num_nodes
+    graphs = restrict(_graphs(instance, budgets, params, groups, clock), cuts)
+    M, N = len(groups), instance.num_nodes
+    routes = np.array([len(g) for g in groups], dtype=float)
     au, av, ak, cost, flow_cost, lo, hi = [], [], [], [], [], [], []
     yk, yn = [], []
     ypos: list[dict[int, int]] = []  # per agent: vertex -> position in y
@@ -158,7 +184,8 @@ def _build(
     tail_row = [ypos[k][u] if u else P + k for k, u in zip(ak, au, strict=True)]
     x = cp.Variable(max(A, 1), boolean=True, name="x")
     y = cp.Variable(max(P, 1), boolean=True, name="y")
-    z = cp.Variable(M, boolean=True, name="z")
+    # z: routes out of each group's depot (binary for a single agent)
+    z = cp.Variable(M, boolean=True, name="z") if routes.max() == 1 else cp.Variable(M, integer=True, name="z")
     f = cp.Variable(max(A, 1), nonneg=True, name="f")
     cons = []
     if A:
@@ -182,9 +209,11 @@ def _build(
             Co = _sparse([tail_row[a] for a in out_n], out_n, [flow_cost[a] for a in out_n], (P, A))
             cons += [Fo @ f - Fi @ f == Co @ x]
         # plain budget per agent (implied by the flow into the depot; helps presolve and cuts)
-        cons += [_sparse(ak, ar, cost, (M, A)) @ x <= np.array(budgets)]
+        cons += [_sparse(ak, ar, cost, (M, A)) @ x <= routes * np.array([g.budget for g in graphs])]
     else:
         cons += [z == 0]
+    if routes.max() > 1:
+        cons += [z >= 0, z <= routes]
     r_y = instance.rewards[np.array(yn, dtype=np.int64)] if P else np.zeros(1)
     if P:
         cons += [y <= z[np.array(yk)]]
@@ -202,9 +231,11 @@ def _build(
     cols = {v.name(): (var_cols[v.id], v.size) for v in (x, y, z, f)}
     is_int = np.zeros(data["c"].shape[0], dtype=bool)
     is_int[list(data["bool_vars_idx"]) + list(data["int_vars_idx"])] = True
-    return _Model(graphs, np.array(ak, dtype=np.int64), np.array(au, dtype=np.int64),
+    is_bool = np.zeros_like(is_int)
+    is_bool[list(data["bool_vars_idx"])] = True
+    return _Model(graphs, groups, np.array(ak, dtype=np.int64), np.array(au, dtype=np.int64),
                   np.array(av, dtype=np.int64), np.array(yk, dtype=np.int64), np.array(yn, dtype=np.int64),
-                  cols, data, is_int)
+                  cols, data, is_int, is_bool)
 
 
 def _vector(mod: _Model, instance: Instance, sol: Solution) -> np.ndarray:
@@ -218,13 +249,15 @@ def _vector(mod: _Model, instance: Instance, sol: Solution) -> np.ndarray:
     triples = zip(mod.arc_agent.tolist(), mod.arc_u.tolist(), mod.arc_v.tolist(), strict=True)
     arc_pos = {kuv: a for a, kuv in enumerate(triples)}
     y_pos = {(int(k), int(i)): p for p, (k, i) in enumerate(zip(mod.y_agent, mod.y_node, strict=True))}
-    for k, t in enumerate(sol.tours):
+    group_of = {a: k for k, grp in enumerate(mod.groups) for a in grp}
+    for agent, t in enumerate(sol.tours):
         if not t:
             continue
+        k = group_of[agent]
         g = mod.graphs[k]
         vert = {int(i): v + 1 for v, i in enumerate(g.nodes)}
         seq = [0, *(vert[i] for i in t), 0]
-        out[z0 + k] = 1.0
+        out[z0 + k] += 1.0
         run = 0.0
         for u, v in itertools.pairwise(seq):
             a = arc_pos[(k, u, v)]
@@ -237,19 +270,28 @@ def _vector(mod: _Model, instance: Instance, sol: Solution) -> np.ndarray:
 
 
 def _tours(mod: _Model, col: np.ndarray, M: int) -> Solution:
+    """The routes of a column vector: per group, one route per arc out of its depot, given to its agents
+    in order (the model allows at most ``len(group)`` such arcs)."""
     x0, nx = mod.cols["x"]
     xs = col[x0 : x0 + nx] > 0.5
-    succ: list[dict[int, int]] = [{} for _ in range(M)]
+    G = len(mod.groups)
+    succ: list[dict[int, int]] = [{} for _ in range(G)]
+    first: list[list[int]] = [[] for _ in range(G)]
     for a in np.flatnonzero(xs[: len(mod.arc_u)]):
-        succ[int(mod.arc_agent[a])][int(mod.arc_u[a])] = int(mod.arc_v[a])
-    tours = []
-    for k in range(M):
-        t, v = [], succ[k].get(0)
+        k, u, v = int(mod.arc_agent[a]), int(mod.arc_u[a]), int(mod.arc_v[a])
+        if u:
+            succ[k][u] = v
+        else:
+            first[k].append(v)
+    tours: list[list[int]] = [[] for _ in range(M)]
+    for k, grp in enumerate(mod.groups):
         nodes = mod.graphs[k].nodes
-        while v is not None and v != 0 and len(t) <= len(nodes):
-            t.append(int(nodes[v - 1]))
-            v = succ[k].get(v)
-        tours.append(t)
+        for agent, v in zip(grp, first[k], strict=False):
+            t: list[int] = []
+            while v is not None and v != 0 and len(t) <= len(nodes):
+                t.append(int(nodes[v - 1]))
+                v = succ[k].get(v)
+            tours[agent] = t
     return Solution(tours)
 
 
@@ -274,7 +316,7 @@ def _highs(mod: _Model, params: MilpParams, seconds: float, seed: int, int_rewar
     lo = np.full(lp.num_col_, -inf) if lb is None else np.asarray(lb, dtype=float).copy()
     hi = np.full(lp.num_col_, inf) if ub is None else np.asarray(ub, dtype=float).copy()
     lo[mod.is_int] = np.maximum(lo[mod.is_int], 0.0)
-    hi[mod.is_int] = np.minimum(hi[mod.is_int], 1.0)
+    hi[mod.is_bool] = np.minimum(hi[mod.is_bool], 1.0)
     lp.col_lower_ = lo
     lp.col_upper_ = hi
     lp.row_lower_ = lower
@@ -333,6 +375,7 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     r = instance.rewards
     int_rewards = all_integer(r)
     classes = symmetry_classes(instance) if prm.symmetry_breaking else []
+    groups, graph_classes = _groups(instance, prm)
     start = warm_start(instance, prm, clock)
     if start is not None and classes:
         start = order_for_symmetry(start, instance, classes)
@@ -351,13 +394,13 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
             rem = clock.remaining()
             seconds = min(5.0, 0.15 * rem) if math.isfinite(rem) else 5.0
             inc = first if start is not None and prm.reduced_cost_fixing else None
-            graphs0 = agent_graphs(instance, instance.dist, relaxed, prm.preprocess, clock)
-            cuts = root_cuts(graphs0, r, instance.num_nodes, classes, seconds, incumbent=inc,
-                             int_rewards=int_rewards)
+            graphs0 = _graphs(instance, relaxed, prm, groups, clock)
+            cuts = root_cuts(graphs0, r, instance.num_nodes, graph_classes, seconds, incumbent=inc,
+                             int_rewards=int_rewards, caps=[len(g) for g in groups])
             cut_stats = {"pair_cuts": len(cuts.pairs), "gsec_cuts": len(cuts.gsecs), "cut_rounds": cuts.rounds,
                          "lp_bound": cuts.lp_bound, "lp_bound_before_cuts": cuts.lp_bound_before,
                          "fixed_arcs": len(cuts.fixed_arcs), "fixed_pairs": len(cuts.fixed_pairs)}
-        mod = _build(instance, relaxed, prm, classes, clock, cuts)
+        mod = _build(instance, relaxed, prm, groups, graph_classes, clock, cuts)
     except OutOfTime:
         return out_of_time(instance, None, start, incumbents, {})
     if mod is None:
@@ -393,6 +436,7 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         "num_arcs": len(mod.arc_u),
         "warm_start": None if start is None else float(first),
         "nodes": int(info.mip_node_count),
+        "graphs": len(groups),
         **cut_stats,
     }
     hs = highspy.HighsModelStatus

@@ -55,9 +55,7 @@ def _transform(xy: np.ndarray, symmetry: int) -> np.ndarray:
     return out
 
 
-def instance_features(
-    instance: Instance, beta: float = 1.0, symmetry: int = 0
-) -> tuple[np.ndarray, np.ndarray]:
+def instance_features(instance: Instance, beta: float = 1.0, symmetry: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """``(node_feat (N, 3), agent_feat (M, 7))`` float32 for one instance.
 
     ``symmetry`` in ``0..7`` applies one of :data:`SYMMETRIES` to the normalised coordinates (test-time
@@ -99,9 +97,7 @@ class Batch:
         )
 
 
-def collate(
-    instances: Sequence[Instance], beta: float = 1.0, symmetries: Sequence[int] | None = None
-) -> Batch:
+def collate(instances: Sequence[Instance], beta: float = 1.0, symmetries: Sequence[int] | None = None) -> Batch:
     """Pad the features of ``instances`` into one :class:`Batch` (``symmetries[b]`` per instance)."""
     import torch
 

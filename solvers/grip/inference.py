@@ -1,7 +1,9 @@
 """Backend of ``method="grip"``: encode, assign (Stage I-II), prune and reinsert (Stage III-IV).
 
 Faithful configuration (the defaults): the shipped weights, greedy decoding (``argmax_j p_ij`` per node,
-deterministic), Stage III with the *intended* pruning score, Stage IV reinsertion. Options:
+deterministic), Stage III with the *intended* pruning score, Stage IV reinsertion. The shipped policy was
+trained on the Stage III reward (a measured departure, see ``solvers/grip/weights/README.md``); the
+architecture and the inference pipeline are the paper's. Options:
 
 - ``stages``: ``"full"`` (I-IV), ``"s1s2s3"`` (no reinsertion), ``"s3s4"`` and ``"s3"`` (no learned
   assignment), for the ablation of the paper's Table 3. Without Stage I-II the assignment is
@@ -79,13 +81,10 @@ class GripParams:
         if self.checkpoint is not None and not isinstance(self.checkpoint, str):
             raise InvalidParameterError(f"checkpoint must be a file path or None, got {self.checkpoint!r}")
         if self.stages not in STAGES:
-            raise InvalidParameterError(
-                f"stages must be one of {', '.join(map(repr, STAGES))}, got {self.stages!r}"
-            )
+            raise InvalidParameterError(f"stages must be one of {', '.join(map(repr, STAGES))}, got {self.stages!r}")
         if self.base_assignment not in BASE_ASSIGNMENTS:
             raise InvalidParameterError(
-                f"base_assignment must be one of {', '.join(map(repr, BASE_ASSIGNMENTS))}, "
-                f"got {self.base_assignment!r}"
+                f"base_assignment must be one of {', '.join(map(repr, BASE_ASSIGNMENTS))}, got {self.base_assignment!r}"
             )
         for name, lo in (("samples", 0), ("rescore", 0), ("refine_top", 1)):
             s = getattr(self, name)
@@ -117,8 +116,7 @@ class GripParams:
         unknown = sorted(set(params) - known)
         if unknown:
             raise InvalidParameterError(
-                f"unknown parameter(s) for method 'grip': {', '.join(unknown)}; "
-                f"known: {', '.join(sorted(known))}"
+                f"unknown parameter(s) for method 'grip': {', '.join(unknown)}; known: {', '.join(sorted(known))}"
             )
         return cls(**params)
 
@@ -152,9 +150,7 @@ def _learned_candidates(instance: Instance, p: GripParams, seed: int) -> tuple[n
 def _first(batch: Any) -> Any:
     from .features import Batch
 
-    return Batch(
-        batch.nodes[:1], batch.node_mask[:1], batch.agents[:1], batch.agent_mask[:1], batch.sizes[:1]
-    )
+    return Batch(batch.nodes[:1], batch.node_mask[:1], batch.agents[:1], batch.agent_mask[:1], batch.sizes[:1])
 
 
 def _base_candidates(instance: Instance, p: GripParams, seed: int) -> np.ndarray:

@@ -44,9 +44,7 @@ class ModelConfig:
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise InvalidParameterError(f"{name} must be an integer >= 1, got {v!r}")
         if self.embed_dim % self.heads:
-            raise InvalidParameterError(
-                f"embed_dim must be divisible by heads ({self.heads}), got {self.embed_dim}"
-            )
+            raise InvalidParameterError(f"embed_dim must be divisible by heads ({self.heads}), got {self.embed_dim}")
         if isinstance(self.ff_hidden, bool) or not isinstance(self.ff_hidden, int) or self.ff_hidden < 0:
             raise InvalidParameterError(f"ff_hidden must be an integer >= 0, got {self.ff_hidden!r}")
         for name in ("c1", "beta"):

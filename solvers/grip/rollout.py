@@ -289,9 +289,7 @@ def rollout_nb(
         m = k + 2
         if improve and k > 1:
             rk.improve_route_nb(dist, routes[j], m, -1)
-        m, L, n_pool = _prune_nb(
-            dist, routes[j], m, rew_loc, budgets[j], alpha, mode, reoptimize, pool, n_pool
-        )
+        m, L, n_pool = _prune_nb(dist, routes[j], m, rew_loc, budgets[j], alpha, mode, reoptimize, pool, n_pool)
         ms[j] = m
         lengths[j] = L
     if reinsert and n_pool > 0:

@@ -113,9 +113,7 @@ class TrainConfig:
         if self.samples < 2:
             raise InvalidParameterError(f"samples must be >= 2 for the shared baseline, got {self.samples}")
         if self.min_agents > self.max_agents:
-            raise InvalidParameterError(
-                f"min_agents must be <= max_agents ({self.max_agents}), got {self.min_agents}"
-            )
+            raise InvalidParameterError(f"min_agents must be <= max_agents ({self.max_agents}), got {self.min_agents}")
         if self.min_nodes_per_agent * self.max_agents > self.max_nodes:
             raise InvalidParameterError(
                 f"max_nodes must be >= min_nodes_per_agent * max_agents "
@@ -134,9 +132,7 @@ class TrainConfig:
 
     @property
     def rollout(self) -> RolloutConfig:
-        return RolloutConfig(
-            alpha=self.alpha, pruning=self.pruning, reoptimize=self.reoptimize, reinsert=self.reinsert
-        )
+        return RolloutConfig(alpha=self.alpha, pruning=self.pruning, reoptimize=self.reoptimize, reinsert=self.reinsert)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -236,8 +232,7 @@ def train(
         blob = load_checkpoint(resume, device)
         if blob["model_config"] != model.config.to_dict():
             raise InvalidParameterError(
-                f"resume checkpoint has model config {blob['model_config']}, "
-                f"the run has {model.config.to_dict()}"
+                f"resume checkpoint has model config {blob['model_config']}, the run has {model.config.to_dict()}"
             )
         model.load_state_dict(blob["state_dict"])
         if "optimizer" in blob:

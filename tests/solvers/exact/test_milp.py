@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from exact_contract import *  # noqa: F403  (the shared contract tests)
 from exact_instances import random_instance, uniform
@@ -46,3 +47,35 @@ def test_warm_start_is_the_first_incumbent():
     off = mssbcr.solve(inst, method="milp", time_limit=30, warm_start=False)
     assert off.stats["warm_start"] is None
     assert off.reward == pytest.approx(res.reward)
+
+
+def two_identical_open_agents_plus_one() -> mssbcr.Instance:
+    """Agents 0 and 2 share start 0, end 1 and budget 1.6 (one class, aggregated); agent 1 is a closed tour
+    at depot 2 with budget 1.1. Nine random nodes: small enough for the brute-force oracle."""
+    rng = np.random.default_rng(7)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mssbcr.InstanceWarning)
+        return mssbcr.Instance(
+            depots=[[0.0, 0.0], [1.0, 1.0], [0.5, 0.0]], nodes=rng.random((9, 2)), rewards=rng.integers(1, 9, 9),
+            budgets=[1.6, 1.1, 1.6], starts=[0, 2, 0], ends=[1, 2, 1], name="TwoIdenticalOpenAgentsPlusOne",
+        )
+
+
+MIXED = [two_identical_open_agents_plus_one(), random_instance(3, 9, 60, shared_depot=True)]
+
+
+@pytest.mark.parametrize("inst", MIXED, ids=lambda i: i.name)
+@pytest.mark.parametrize("warm", [True, False], ids=["warm", "cold"])
+def test_aggregated_classes_equal_bruteforce_and_per_agent_model(inst, warm):
+    oracle = mssbcr.solve(inst, method="bruteforce")
+    agg = mssbcr.solve(inst, method="milp", time_limit=30, warm_start=warm)
+    per = mssbcr.solve(inst, method="milp", time_limit=30, warm_start=warm, aggregate=False)
+    assert agg.status is Status.OPTIMAL and per.status is Status.OPTIMAL
+    assert agg.reward == pytest.approx(oracle.reward, rel=1e-9)
+    assert per.reward == pytest.approx(oracle.reward, rel=1e-9)
+    # one graph per class of interchangeable agents, one per agent without aggregation
+    assert agg.stats["graphs"] == len({(a.start, a.end, a.budget) for a in inst.agents})
+    assert per.stats["graphs"] == inst.num_agents
+

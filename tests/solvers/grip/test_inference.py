@@ -72,8 +72,11 @@ def test_explicit_asymmetric_distances_and_big_coordinates(tiny_checkpoint):
     d = rng.uniform(10, 200, size=(9, 9))
     np.fill_diagonal(d, 0.0)
     inst = quiet_instance(
-        depots=rng.random((2, 2)) * 1000, nodes=rng.random((7, 2)) * 1000, rewards=rng.random(7) * 30,
-        budgets=[300.0, 500.0], distances=d,
+        depots=rng.random((2, 2)) * 1000,
+        nodes=rng.random((7, 2)) * 1000,
+        rewards=rng.random(7) * 30,
+        budgets=[300.0, 500.0],
+        distances=d,
     )
     res = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint, augment=True, samples=4)
     assert res.evaluation.feasible

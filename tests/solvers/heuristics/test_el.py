@@ -3,55 +3,21 @@
 from __future__ import annotations
 
 import time
-import warnings
 
 import numpy as np
 import pytest
+from fixtures import quiet, tiny
 
 import mssbcr
-from mssbcr import Instance, InstanceWarning, InvalidParameterError
+from mssbcr import Instance, InvalidParameterError
 from mssbcr.generators import uniform
 
 VARIANTS = ["eamc", "pomc"]
 
 
-def _quiet(**kw) -> Instance:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)
-        return Instance(**kw)
-
-
-def open_paths_one_stranded() -> Instance:
-    """Agent 0 is a closed tour at (0,0); agent 1 must go (0,0) -> (10,0) with budget 3: it stays idle."""
-    return _quiet(
-        depots=[[0.0, 0.0], [10.0, 0.0]],
-        nodes=[[0.5, 0.0], [0.0, 0.5], [5.0, 5.0]],
-        rewards=[1.0, 2.0, 9.0],
-        budgets=[2.0, 3.0],
-        starts=[0, 0],
-        ends=[0, 1],
-        name="OpenPathsOneStranded",
-    )
-
-
-def asymmetric_explicit() -> Instance:
-    """An explicit asymmetric (and non-metric) matrix over 2 depots + 6 nodes."""
-    rng = np.random.default_rng(11)
-    d = rng.uniform(0.05, 1.0, size=(8, 8))
-    np.fill_diagonal(d, 0.0)
-    return _quiet(
-        depots=[[0, 0], [1, 1]],
-        nodes=rng.random((6, 2)),
-        rewards=rng.uniform(0, 1, 6),
-        budgets=[1.2, 0.9],
-        distances=d,
-        name="AsymmetricExplicit",
-    )
-
-
 def line_single_agent() -> Instance:
     """One agent at 0 on a line, nodes at 1, 2, 3 (rewards 1, 1, 5), budget 6: the optimum takes all (7)."""
-    return _quiet(
+    return quiet(
         depots=[[0.0, 0.0]],
         nodes=[[1.0, 0.0], [2.0, 0.0], [3.0, 0.0]],
         rewards=[1, 1, 5],
@@ -60,7 +26,12 @@ def line_single_agent() -> Instance:
     )
 
 
-TINY = [open_paths_one_stranded(), asymmetric_explicit(), uniform(2, 7, seed=1), uniform(3, 8, seed=2)]
+#: tests/data fixtures (the conformance suite runs only the default variant, and not on these) and two random ones
+TINY = [
+    *map(tiny, ["OpenPathsOneStranded", "AsymmetricNonMetricExplicit", "StartEndDifferBothServe"]),
+    uniform(2, 7, seed=1),
+    uniform(3, 8, seed=2),
+]
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
@@ -70,6 +41,7 @@ def test_feasible_and_never_above_bruteforce(inst, variant):
     opt = mssbcr.solve(inst, "bruteforce").reward
     assert res.feasible
     assert res.reward <= opt + 1e-9 * max(1.0, opt)
+    assert res.reward >= 0.7 * opt  # a real search, not the empty solution (worst here: 0.75)
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
@@ -79,10 +51,23 @@ def test_finds_the_obvious_optimum(variant):
 
 
 def test_stranded_agent_stays_idle():
-    res = mssbcr.solve(open_paths_one_stranded(), "el", iterations=200)
+    res = mssbcr.solve(tiny("OpenPathsOneStranded"), "el", iterations=200)
     assert res.solution.tours[1] == ()
     assert res.reward == 3.0
 
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="el skips every agent whose budget is 0 (el.py: `if n == 0 or B <= 0.0`), even when a candidate "
+    "costs nothing; insertion, greedy, refine and the exact methods all take the node",
+)
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_zero_budget_agent_serves_a_node_on_its_depot(variant):
+    # node 0 sits on the depot: its tour has length 0 and fits budget 0; node 1 is out of reach
+    inst = quiet(depots=[[0.0, 0.0]], nodes=[[0.0, 0.0], [1.0, 0.0]], rewards=[1.0, 2.0], budgets=[0.0])
+    assert mssbcr.solve(inst, "bruteforce").reward == 1.0
+    assert mssbcr.solve(inst, "el", variant=variant, iterations=200).reward == 1.0
 
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_same_seed_same_answer_and_seeds_matter(variant):
@@ -97,8 +82,7 @@ def test_same_seed_same_answer_and_seeds_matter(variant):
 def test_later_agents_skip_nodes_taken_earlier():
     inst = uniform(4, 40, seed=8)
     res = mssbcr.solve(inst, "el", iterations=500)
-    visited = res.solution.visited
-    assert len(visited) == len(set(visited))  # also checked by evaluate(); here it is the broadcast at work
+    # a node twice would not even make a Solution: what can fail here is the later agents finding nothing left
     assert sum(1 for t in res.solution.tours if t) >= 2
 
 
@@ -112,6 +96,7 @@ def test_time_limit_is_split_over_agents_and_honoured(variant):
     assert wall <= 0.8 + 0.05
     assert res.feasible and res.stats["stopped"] == "time_limit"
     searched = [a for a in res.stats["agents"] if a["candidates"]]
+    assert len(searched) >= 2  # else the check below is over (nearly) nothing
     assert all(a["iterations"] > 0 for a in searched)  # no agent is starved by its predecessors
 
 

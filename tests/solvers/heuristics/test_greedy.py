@@ -2,29 +2,22 @@
 
 from __future__ import annotations
 
-import itertools
 import time
-import warnings
 
 import numpy as np
 import pytest
+from fixtures import quiet, tiny
 
 import mssbcr
-from mssbcr import Instance, InstanceWarning, InvalidParameterError
+from mssbcr import Instance, InvalidParameterError
 from mssbcr.generators import uniform
-
-
-def _quiet(**kw) -> Instance:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)
-        return Instance(**kw)
 
 
 def cheap_small_beats_nothing_but_singleton_wins() -> Instance:
     """One agent at the origin, budget 2. Node 0 (reward 1) is 0.01 away: ratio 50, taken first. Node 1
     (reward 10) at (0, 1) costs the whole budget alone (round trip 2.0) and no longer fits after node 0
     (0.01 + 1.00005 + 1 > 2). GCB's final comparison with the best single element returns node 1."""
-    return _quiet(
+    return quiet(
         depots=[[0.0, 0.0]],
         nodes=[[0.01, 0.0], [0.0, 1.0]],
         rewards=[1.0, 10.0],
@@ -33,76 +26,9 @@ def cheap_small_beats_nothing_but_singleton_wins() -> Instance:
     )
 
 
-def open_paths_one_stranded() -> Instance:
-    """Agent 0 is a closed tour at (0,0); agent 1 must go (0,0) -> (10,0) with budget 3: it stays idle."""
-    return _quiet(
-        depots=[[0.0, 0.0], [10.0, 0.0]],
-        nodes=[[0.5, 0.0], [0.0, 0.5], [5.0, 5.0]],
-        rewards=[1.0, 2.0, 9.0],
-        budgets=[2.0, 3.0],
-        starts=[0, 0],
-        ends=[0, 1],
-        name="OpenPathsOneStranded",
-    )
-
-
-def start_end_differ_both_serve() -> Instance:
-    """Two agents, both from depot 0 to depot 1 (one unit apart), budget 1.8, seven random nodes."""
-    rng = np.random.default_rng(3)
-    return _quiet(
-        depots=[[0.0, 0.0], [1.0, 0.0]],
-        nodes=rng.random((7, 2)),
-        rewards=rng.integers(1, 9, 7),
-        budgets=[1.8, 1.8],
-        starts=[0, 0],
-        ends=[1, 1],
-        name="StartEndDifferBothServe",
-    )
-
-
-def asymmetric_explicit() -> Instance:
-    """An explicit asymmetric (and non-metric) matrix over 2 depots + 6 nodes."""
-    rng = np.random.default_rng(11)
-    d = rng.uniform(0.05, 1.0, size=(8, 8))
-    np.fill_diagonal(d, 0.0)
-    return _quiet(
-        depots=[[0, 0], [1, 1]],
-        nodes=rng.random((6, 2)),
-        rewards=rng.uniform(0, 1, 6),
-        budgets=[1.2, 0.9],
-        distances=d,
-        name="AsymmetricExplicit",
-    )
-
-
-def _brute_optimum(inst: Instance) -> float:
-    """Exhaustive optimum over assignments of nodes to agents/idle and all tour orders (N <= 6)."""
-    N, M, D = inst.num_nodes, inst.num_agents, inst.num_depots
-    d = inst.dist
-    best = 0.0
-    for assign in itertools.product(range(-1, M), repeat=N):
-        ok = True
-        for j in range(M):
-            nodes = [i for i in range(N) if assign[i] == j]
-            if not nodes:
-                continue
-            s, e, b = int(inst.starts[j]), int(inst.ends[j]), float(inst.budgets[j])
-            shortest = min(
-                d[s, D + p[0]] + sum(d[D + p[k], D + p[k + 1]] for k in range(len(p) - 1)) + d[D + p[-1], e]
-                for p in itertools.permutations(nodes)
-            )
-            if shortest > b + 1e-9 * max(1.0, b):
-                ok = False
-                break
-        if ok:
-            best = max(best, float(sum(inst.rewards[i] for i in range(N) if assign[i] >= 0)))
-    return best
-
-
+#: tests/data fixtures and one random instance, for both marginal costs (conformance runs only the default)
 TINY = [
-    open_paths_one_stranded(),
-    start_end_differ_both_serve(),
-    asymmetric_explicit(),
+    *map(tiny, ["OpenPathsOneStranded", "StartEndDifferBothServe", "AsymmetricNonMetricExplicit"]),
     uniform(2, 6, seed=4),
 ]
 
@@ -111,12 +37,14 @@ TINY = [
 @pytest.mark.parametrize("inst", TINY, ids=lambda i: i.name)
 def test_feasible_and_never_above_the_optimum(inst, marginal_cost):
     res = mssbcr.solve(inst, "greedy", marginal_cost=marginal_cost)
+    opt = mssbcr.solve(inst, "bruteforce").reward
     assert res.feasible
-    assert res.reward <= _brute_optimum(inst) + 1e-9
+    assert res.reward <= opt + 1e-9 * max(1.0, opt)
+    assert res.reward >= 0.9 * opt  # a real construction, not the empty solution (worst here: 0.917)
 
 
 def test_stranded_agent_stays_idle_and_the_other_serves():
-    res = mssbcr.solve(open_paths_one_stranded(), "greedy")
+    res = mssbcr.solve(tiny("OpenPathsOneStranded"), "greedy")
     assert res.solution.tours[1] == ()
     assert sorted(res.solution.tours[0]) == [0, 1]  # both near nodes fit agent 0 (0.5 + 0.707 + 0.5 <= 2)
     assert res.reward == 3.0
@@ -173,8 +101,3 @@ def test_bad_parameters_are_named(params, message):
         mssbcr.solve(uniform(2, 5, seed=0), "greedy", **params)
     assert message in str(err.value)
 
-
-def test_an_instance_without_nodes_gives_empty_tours():
-    inst = _quiet(depots=[[0.0, 0.0]], nodes=[], rewards=[], budgets=[1.0, 2.0], name="NoNodes")
-    res = mssbcr.solve(inst, "greedy")
-    assert res.solution.tours == ((), ()) and res.reward == 0.0

@@ -4,52 +4,15 @@ from __future__ import annotations
 
 import itertools
 import time
-import warnings
-from functools import cache
 
 import numpy as np
 import pytest
+from fixtures import quiet
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import mssbcr
-from mssbcr import Instance, InstanceWarning, InvalidParameterError, InvalidSolutionError, Solution
-from mssbcr.solution import FEASIBILITY_TOL
-
-
-def instance(**kw) -> Instance:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)
-        return Instance(**kw)
-
-
-def brute_optimum(inst: Instance) -> float:
-    """Exact optimum by enumeration (every assignment of nodes to agents or none, every order)."""
-    D, dist = inst.num_depots, inst.dist
-
-    @cache
-    def shortest(j: int, subset: frozenset) -> float:
-        if not subset:
-            return 0.0
-        s, e = int(inst.starts[j]), int(inst.ends[j])
-        return min(
-            sum(dist[a, b] for a, b in itertools.pairwise([s, *(D + i for i in perm), e]))
-            for perm in itertools.permutations(sorted(subset))
-        )
-
-    best = 0.0
-    M, N = inst.num_agents, inst.num_nodes
-    for assign in itertools.product(range(M + 1), repeat=N):
-        ok = True
-        for j in range(M):
-            b = float(inst.budgets[j])
-            mine = frozenset(i for i in range(N) if assign[i] == j)
-            if shortest(j, mine) > b + FEASIBILITY_TOL * max(1, b):
-                ok = False
-                break
-        if ok:
-            best = max(best, sum(float(inst.rewards[i]) for i in range(N) if assign[i] < M))
-    return best
+from mssbcr import Instance, InvalidParameterError, InvalidSolutionError, Solution
 
 
 def random_feasible(inst: Instance, seed: int) -> Solution:
@@ -77,7 +40,7 @@ def relocate_frees_budget() -> Instance:
     agent 0, node 1 at (0, 3) (reward 1) is near it. Initial: agent 0 serves node 0 (length 18); node 1 does
     not fit beside it (21.5) and has a lower reward (no exchange). Relocating node 0 to agent 1 (length 2)
     frees agent 0 for node 1."""
-    return instance(depots=[[0, 0], [10, 0]], nodes=[[9, 0], [0, 3]], rewards=[2.0, 1.0], budgets=[18.5, 5.0])
+    return quiet(depots=[[0, 0], [10, 0]], nodes=[[9, 0], [0, 3]], rewards=[2.0, 1.0], budgets=[18.5, 5.0])
 
 
 def test_relocate_frees_budget_for_an_insertion():
@@ -93,7 +56,7 @@ def test_relocate_frees_budget_for_an_insertion():
 def exchange_for_higher_reward() -> Instance:
     """One agent at the origin, budget 2: node 0 at (1, 0) reward 0.5, node 1 at (0, 1) reward 0.9. Either
     fits alone (length 2), both do not (3.41)."""
-    return instance(depots=[[0, 0]], nodes=[[1, 0], [0, 1]], rewards=[0.5, 0.9], budgets=[2.0])
+    return quiet(depots=[[0, 0]], nodes=[[1, 0], [0, 1]], rewards=[0.5, 0.9], budgets=[2.0])
 
 
 def test_exchange_swaps_in_the_higher_reward():
@@ -109,7 +72,7 @@ def one_out_two_in() -> Instance:
     """One agent at the origin, budget 2: node 0 at (1, 0) reward 1 (length 2 alone); nodes 1 at (0, 0.5) and
     2 at (0, 0.9), reward 0.6 each (length 1.8 together). Neither fits beside node 0 and neither alone beats
     it, so only eject-and-refill finds the 1.2 solution."""
-    return instance(
+    return quiet(
         depots=[[0, 0]], nodes=[[1, 0], [0, 0.5], [0, 0.9]], rewards=[1.0, 0.6, 0.6], budgets=[2.0]
     )
 
@@ -126,7 +89,7 @@ def test_eject_and_refill_trades_one_node_for_two():
 
 def test_intra_tour_moves_shorten_a_crossing_tour():
     # four corners of a square visited in a crossing order
-    inst = instance(depots=[[0, 0]], nodes=[[1, 0], [0, 1], [1, 1]], rewards=[1, 1, 1], budgets=[10.0])
+    inst = quiet(depots=[[0, 0]], nodes=[[1, 0], [0, 1], [1, 1]], rewards=[1, 1, 1], budgets=[10.0])
     res = mssbcr.solve(inst, "refine", initial=Solution([[0, 1, 2]]))
     assert res.evaluation.length == pytest.approx(4.0)
 
@@ -160,7 +123,7 @@ def test_asymmetric_matrix_with_distinct_depots(seed, N):
     c = np.vstack([depots, nodes])
     d = np.sqrt(((c[:, None] - c[None]) ** 2).sum(-1)) + rng.random((N + 3, N + 3)) * 0.4
     np.fill_diagonal(d, 0.0)
-    inst = instance(depots=depots, nodes=nodes, rewards=rng.random(N), budgets=rng.uniform(0.5, 2.5, 2),
+    inst = quiet(depots=depots, nodes=nodes, rewards=rng.random(N), budgets=rng.uniform(0.5, 2.5, 2),
                     starts=[0, 1], ends=[2, 0], distances=d)
     base = mssbcr.solve(inst, "insertion")
     res = mssbcr.solve(inst, "insertion", refine=True)  # solve() checks feasibility and claimed reward
@@ -170,7 +133,7 @@ def test_asymmetric_matrix_with_distinct_depots(seed, N):
 @pytest.mark.parametrize("seed", range(12))
 def test_never_above_the_brute_force_optimum_and_often_on_it(seed):
     inst = mssbcr.generators.uniform(2, 6, seed=seed, budget_range=(0.5, 2.0))
-    opt = brute_optimum(inst)
+    opt = mssbcr.solve(inst, "bruteforce").reward
     res = mssbcr.solve(inst, "insertion", refine=True)
     assert res.reward <= opt + 1e-9
     # the local search is not exact, but on these tiny instances it is within 25% of the optimum
@@ -185,13 +148,13 @@ def test_deterministic():
 
 
 def test_refine_improves_the_greedy_on_average():
-    gain = 0.0
+    gains = []
     for seed in range(5):
         inst = mssbcr.generators.uniform(5, 100, seed=seed)
         base = mssbcr.solve(inst, "insertion").reward
-        gain += mssbcr.solve(inst, "insertion", refine=True).reward - base
-        assert gain >= -1e-9
-    assert gain > 0
+        gains.append(mssbcr.solve(inst, "insertion", refine=True).reward - base)
+    assert min(gains) >= -1e-9  # never worse on any instance (it starts from the greedy)
+    assert sum(gains) > 0
 
 
 def test_time_limit_is_honoured():

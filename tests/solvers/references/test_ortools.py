@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import time
-import warnings
 
 import numpy as np
 import pytest
+from fixtures import quiet, tiny
 
 import mssbcr
-from mssbcr import Instance, InstanceWarning, InvalidParameterError, Solution
+from mssbcr import Instance, InvalidParameterError, Solution
 from mssbcr.generators import uniform
 
 pytest.importorskip("ortools", reason="ortools is the 'references' extra: pip install 'mssbcr[references]'")
@@ -22,83 +22,18 @@ from solvers.references._scaling import (
 )
 
 
-def _quiet(**kw) -> Instance:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)
-        return Instance(**kw)
-
-
-def open_paths_one_stranded() -> Instance:
-    """Agent 1 must go (0,0) -> (10,0) with budget 3 (it can only stay idle); OR-Tools would count its
-    unused start->end arc (10) against that budget without the virtual end depot."""
-    return _quiet(
-        depots=[[0.0, 0.0], [10.0, 0.0]],
-        nodes=[[0.5, 0.0], [0.0, 0.5], [5.0, 5.0]],
-        rewards=[1.0, 2.0, 9.0],
-        budgets=[2.0, 3.0],
-        starts=[0, 0],
-        ends=[0, 1],
-        name="OpenPathsOneStranded",
-    )
-
-
-def start_end_differ_both_serve() -> Instance:
-    """Two agents, both from depot 0 to depot 1 (one unit apart), budget 1.8, seven random nodes."""
-    rng = np.random.default_rng(3)
-    return _quiet(
-        depots=[[0.0, 0.0], [1.0, 0.0]],
-        nodes=rng.random((7, 2)),
-        rewards=rng.integers(1, 9, 7),
-        budgets=[1.8, 1.8],
-        starts=[0, 0],
-        ends=[1, 1],
-        name="StartEndDifferBothServe",
-    )
-
-
-def agent_reaches_nothing() -> Instance:
-    """Agent 1 has budget 0: it must stay idle; agent 0 can serve a few of the five nodes."""
-    return _quiet(
-        depots=[[0.0, 0.0], [0.9, 0.9]],
-        nodes=[[0.1, 0.1], [0.2, 0.3], [0.4, 0.1], [0.3, 0.3], [0.5, 0.5]],
-        rewards=[1.0, 2.0, 3.0, 1.5, 0.5],
-        budgets=[1.2, 0.0],
-        name="AgentReachesNothing",
-    )
-
-
-def asymmetric_explicit() -> Instance:
-    """An explicit asymmetric (and non-metric) matrix over 2 depots + 6 nodes."""
-    rng = np.random.default_rng(11)
-    d = rng.uniform(0.05, 1.0, size=(8, 8))
-    np.fill_diagonal(d, 0.0)
-    return _quiet(
-        depots=[[0, 0], [1, 1]],
-        nodes=rng.random((6, 2)),
-        rewards=rng.uniform(0, 1, 6),
-        budgets=[1.2, 0.9],
-        distances=d,
-        name="AsymmetricExplicit",
-    )
-
-
 def tight_budget_on_the_rounding() -> Instance:
     """One agent, budget exactly the float length of the round trip to node 0 (2 * 0.3333...): rounding the
     distances up makes the integer trip longer than the rounded-down budget, so the model must leave it out
     rather than return a tour the float checker refuses."""
     x = 1.0 / 3.0
-    return _quiet(
-        depots=[[0.0, 0.0]], nodes=[[x, 0.0]], rewards=[1.0], budgets=[2 * x], name="TightBudgetOnTheRounding"
-    )
+    return quiet(depots=[[0.0, 0.0]], nodes=[[x, 0.0]], rewards=[1.0], budgets=[2 * x], name="TightBudgetOnTheRounding")
 
 
-TINY = [
-    open_paths_one_stranded(),
-    start_end_differ_both_serve(),
-    agent_reaches_nothing(),
-    asymmetric_explicit(),
-    uniform(2, 7, seed=3),
-]
+#: tests/data fixtures and one random instance; OpenPathsOneStranded is the virtual-end-depot trap: without
+#: it OR-Tools counts agent 1's unused start->end arc (10) against its budget (3)
+NAMED = ("OpenPathsOneStranded", "StartEndDifferBothServe", "AgentReachesNothing", "AsymmetricNonMetricExplicit")
+TINY = [*map(tiny, NAMED), uniform(2, 7, seed=3)]
 
 
 @pytest.mark.parametrize("inst", TINY, ids=lambda i: i.name)
@@ -110,12 +45,10 @@ def test_feasible_and_never_above_bruteforce(inst):
     assert res.reward >= 0.9 * opt  # a real search, not the empty solution
 
 
-def test_stranded_and_idle_agents_are_empty_tours():
-    res = mssbcr.solve(open_paths_one_stranded(), "ortools", time_limit=0.3)
+def test_stranded_agent_is_an_empty_tour_and_the_other_serves():
+    res = mssbcr.solve(tiny("OpenPathsOneStranded"), "ortools", time_limit=0.3)
     assert res.solution.tours[1] == ()
     assert res.reward == 3.0
-    res = mssbcr.solve(agent_reaches_nothing(), "ortools", time_limit=0.3)
-    assert res.solution.tours[1] == ()
 
 
 def test_rounding_never_returns_an_infeasible_tour():
@@ -154,7 +87,7 @@ def test_scaling_rounds_distances_up_and_budgets_down():
 def test_repair_drops_the_least_reward_per_saving():
     # one agent at (0,0), budget 2.1; nodes 0 (0.5,0) r=1, 1 (1,0) r=5, 2 (0,1) r=0.5. The tour 0,1,2 is
     # 0.5 + 0.5 + sqrt(2) + 1 = 3.41 > 2.1; dropping node 2 saves 1.41 for reward 0.5 (the least per saving).
-    inst = _quiet(
+    inst = quiet(
         depots=[[0.0, 0.0]],
         nodes=[[0.5, 0.0], [1.0, 0.0], [0.0, 1.0]],
         rewards=[1.0, 5.0, 0.5],

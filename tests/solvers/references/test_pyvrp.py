@@ -3,80 +3,20 @@
 from __future__ import annotations
 
 import time
-import warnings
 
-import numpy as np
 import pytest
+from fixtures import quiet, tiny
 
 import mssbcr
-from mssbcr import Instance, InstanceWarning, InvalidParameterError
+from mssbcr import Instance, InvalidParameterError
 from mssbcr.generators import uniform
 
 pytest.importorskip("pyvrp", reason="pyvrp is the 'references' extra: pip install 'mssbcr[references]'")
 
 
-def _quiet(**kw) -> Instance:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)
-        return Instance(**kw)
-
-
-def open_paths_one_stranded() -> Instance:
-    """Agent 1 must go (0,0) -> (10,0) with budget 3: it can only stay idle. Agent 0 serves the near nodes."""
-    return _quiet(
-        depots=[[0.0, 0.0], [10.0, 0.0]],
-        nodes=[[0.5, 0.0], [0.0, 0.5], [5.0, 5.0]],
-        rewards=[1.0, 2.0, 9.0],
-        budgets=[2.0, 3.0],
-        starts=[0, 0],
-        ends=[0, 1],
-        name="OpenPathsOneStranded",
-    )
-
-
-def start_end_differ_both_serve() -> Instance:
-    """Two agents, both from depot 0 to depot 1 (one unit apart), budget 1.8, seven random nodes."""
-    rng = np.random.default_rng(3)
-    return _quiet(
-        depots=[[0.0, 0.0], [1.0, 0.0]],
-        nodes=rng.random((7, 2)),
-        rewards=rng.integers(1, 9, 7),
-        budgets=[1.8, 1.8],
-        starts=[0, 0],
-        ends=[1, 1],
-        name="StartEndDifferBothServe",
-    )
-
-
-def agent_reaches_nothing() -> Instance:
-    """Agent 1 has budget 0: it must stay idle."""
-    return _quiet(
-        depots=[[0.0, 0.0], [0.9, 0.9]],
-        nodes=[[0.1, 0.1], [0.2, 0.3], [0.4, 0.1], [0.3, 0.3], [0.5, 0.5]],
-        rewards=[1.0, 2.0, 3.0, 1.5, 0.5],
-        budgets=[1.2, 0.0],
-        name="AgentReachesNothing",
-    )
-
-
-def asymmetric_explicit() -> Instance:
-    """An explicit asymmetric (and non-metric) matrix over 2 depots + 6 nodes."""
-    rng = np.random.default_rng(11)
-    d = rng.uniform(0.05, 1.0, size=(8, 8))
-    np.fill_diagonal(d, 0.0)
-    return _quiet(
-        depots=[[0, 0], [1, 1]],
-        nodes=rng.random((6, 2)),
-        rewards=rng.uniform(0, 1, 6),
-        budgets=[1.2, 0.9],
-        distances=d,
-        name="AsymmetricExplicit",
-    )
-
-
 def nothing_reachable() -> Instance:
     """One agent with budget 0.1 and every node farther than 0.05: the empty solution is the only one."""
-    return _quiet(
+    return quiet(
         depots=[[0.0, 0.0]],
         nodes=[[0.5, 0.5], [0.9, 0.1]],
         rewards=[1.0, 2.0],
@@ -85,13 +25,9 @@ def nothing_reachable() -> Instance:
     )
 
 
-TINY = [
-    open_paths_one_stranded(),
-    start_end_differ_both_serve(),
-    agent_reaches_nothing(),
-    asymmetric_explicit(),
-    uniform(2, 7, seed=3),
-]
+#: tests/data fixtures (OpenPathsOneStranded: agent 1 can only stay idle) and one random instance
+NAMED = ("OpenPathsOneStranded", "StartEndDifferBothServe", "AgentReachesNothing", "AsymmetricNonMetricExplicit")
+TINY = [*map(tiny, NAMED), uniform(2, 7, seed=3)]
 
 
 @pytest.mark.parametrize("inst", TINY, ids=lambda i: i.name)
@@ -103,11 +39,9 @@ def test_feasible_and_never_above_bruteforce(inst):
     assert res.reward >= 0.9 * opt  # a real search, not the empty solution
 
 
-def test_idle_agents_are_empty_tours():
-    res = mssbcr.solve(open_paths_one_stranded(), "pyvrp", time_limit=0.3)
+def test_stranded_agent_is_an_empty_tour_and_the_other_serves():
+    res = mssbcr.solve(tiny("OpenPathsOneStranded"), "pyvrp", time_limit=0.3)
     assert res.solution.tours[1] == () and res.reward == 3.0
-    res = mssbcr.solve(agent_reaches_nothing(), "pyvrp", time_limit=0.3)
-    assert res.solution.tours[1] == ()
 
 
 def test_nothing_reachable_gives_the_empty_solution():
