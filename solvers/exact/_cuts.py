@@ -1,6 +1,7 @@
-"""Root cuts shared by ``cpsat`` and ``milp``: pair conflicts and connectivity cuts (GSECs) from an LP loop.
+"""Root cuts shared by ``cpsat`` and ``milp``: pair conflicts, connectivity cuts (GSECs) and clique cuts
+from an LP loop.
 
-Both kinds are valid for *any* tour of the (relaxed) instance, whatever model they are added to:
+All three are valid for *any* tour of the (relaxed) instance, whatever model they are added to:
 
 - **Pair conflicts**: agent ``k`` cannot serve both ``i`` and ``j`` when every tour through both is longer
   than its budget: ``min(head_i + c_ij + tail_j, head_j + c_ji + tail_i) > B_k`` (``head``/``tail``:
@@ -9,6 +10,9 @@ Both kinds are valid for *any* tour of the (relaxed) instance, whatever model th
   ``sum_{a in delta^-(S)} x_ka >= y_kv``. Separated by max-flow on the LP solution of the length-flow
   relaxation (``FORMULATION.md``), solved with SciPy's HiGHS LP (``scipy.optimize.linprog``), for a few
   rounds within a time budget.
+- **Clique cuts**: no route serves two nodes of a clique ``K`` of the pair-conflict graph, so a graph with
+  ``m`` routes (1 per agent; ``m`` for ``m`` aggregated identical agents) has ``sum_{i in K} y_ki <= m``;
+  separated greedily on the LP's ``y`` in the same loop.
 
 A cut is returned as ``(agent, frozenset S of node indices, node v)``; a model adds the sum of *its own*
 arc variables entering ``S`` (any superset of the LP's arcs keeps the cut valid).
@@ -17,7 +21,7 @@ arc variables entering ``S`` (any superset of the LP's arcs keeps the cut valid)
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -36,11 +40,23 @@ class RootCuts:
     fixed_arcs: frozenset[tuple[int, int, int]] = frozenset()
     fixed_pairs: frozenset[tuple[int, int]] = frozenset()
     incumbent: float = 0.0
+    # (graph, K, m): sum_{i in K} y_ki <= m for a clique K of pairwise conflicting nodes, m = routes of the graph
+    cliques: list[tuple[int, frozenset[int], int]] = field(default_factory=list)
 
     @property
     def safe_bound(self) -> float | None:
         """``lp_bound`` plus a margin for the LP solver's tolerances (1e-7 relative and absolute)."""
         return None if self.lp_bound is None else self.lp_bound * (1 + 1e-7) + 1e-7
+
+
+def conflict_matrix(g: AgentGraph) -> np.ndarray:
+    """``(n, n)`` bool: vertices ``a + 1`` and ``b + 1`` cannot lie on one tour of ``g`` (every tour through
+    both is longer than the budget, by the ``head``/``tail`` bounds)."""
+    c, H, T = g.cost[1:, 1:], g.head[1:], g.tail[1:]
+    one = H[:, None] + c + T[None, :]
+    bad = np.minimum(one, one.T) > g.budget
+    np.fill_diagonal(bad, False)
+    return bad
 
 
 def pair_conflicts(graphs: list[AgentGraph]) -> list[tuple[int, int, int]]:
@@ -50,13 +66,31 @@ def pair_conflicts(graphs: list[AgentGraph]) -> list[tuple[int, int, int]]:
         n = len(g.nodes)
         if n < 2:
             continue
-        c, H, T = g.cost[1:, 1:], g.head[1:], g.tail[1:]
-        one = H[:, None] + c + T[None, :]
-        both = np.minimum(one, one.T)
+        bad = conflict_matrix(g)
         iu, ju = np.triu_indices(n, 1)
-        bad = both[iu, ju] > g.budget
-        for a, b in zip(iu[bad], ju[bad], strict=True):
+        sel = bad[iu, ju]
+        for a, b in zip(iu[sel], ju[sel], strict=True):
             out.append((k, int(g.nodes[a]), int(g.nodes[b])))
+    return out
+
+
+def _clique_cuts(adj: np.ndarray, yv: np.ndarray, m: int, seen: set[frozenset[int]]) -> list[list[int]]:
+    """Greedy cliques ``K`` of the conflict graph (vertices ``0..n-1``) with ``sum y_K > m`` (each route
+    serves at most one node of ``K``), one grown from each vertex in decreasing ``y``; new ones only."""
+    order = np.argsort(-yv, kind="stable")
+    out = []
+    for seed in order:
+        if yv[seed] < 1e-3:
+            break
+        K, cand = [int(seed)], adj[seed].copy()
+        for w in order:
+            if cand[w] and yv[w] > 1e-6:
+                K.append(int(w))
+                cand &= adj[w]
+        key = frozenset(K)
+        if len(K) > m and yv[K].sum() > m + 1e-4 and key not in seen:
+            seen.add(key)
+            out.append(K)
     return out
 
 
@@ -70,6 +104,7 @@ def root_cuts(
     incumbent: float | None = None,
     int_rewards: bool = False,
     caps: list[int] | None = None,
+    cliques: bool = True,
 ) -> RootCuts:
     """Pair conflicts plus GSECs separated on the length-flow LP for at most ``seconds`` (and ``max_rounds``).
 
@@ -82,6 +117,10 @@ def root_cuts(
     ``caps``: routes per graph (default 1 each). A graph with ``caps[k] = m > 1`` stands for ``m`` identical
     agents aggregated into one two-index model (``milp``): its depot degree is at most ``m``, its arcs'
     total length at most ``m B``, and it gets no pair conflicts (two routes may serve the pair).
+
+    **Clique cuts** are separated with the GSECs: for a clique ``K`` of pairwise conflicting nodes of graph
+    ``k`` (no route serves two of them), ``sum_{i in K} y_ki <= caps[k]``; found greedily on the LP's ``y``
+    (``cliques=False``: none).
     """
     import scipy.sparse as sp
     from scipy.optimize import linprog
@@ -204,6 +243,10 @@ def root_cuts(
 
     gsecs: list[tuple[int, frozenset[int], int]] = []
     cut_rows: list[tuple[list[int], int]] = []
+    clique_cuts: list[tuple[int, frozenset[int], int]] = []
+    clique_rows: list[tuple[list[int], int]] = []
+    seen = [set() for _ in range(M)]
+    adjs = [conflict_matrix(g) if len(g.nodes) > 1 else None for g in graphs]
     first = last = None
     last_res = None
     rounds = 0
@@ -216,6 +259,12 @@ def root_cuts(
             uc += [X + a for a in cols] + [Y + p]
             uv += [-1.0] * len(cols) + [1.0]
             ub.append(0.0)
+            nr += 1
+        for ps, m in clique_rows:  # sum y_K <= m
+            ur += [nr] * len(ps)
+            uc += [Y + p for p in ps]
+            uv += [1.0] * len(ps)
+            ub.append(float(m))
             nr += 1
         A_ub = sp.csr_array((uv, (ur, uc)), shape=(nr, ncol))
         left = t_end - time.perf_counter()
@@ -260,6 +309,12 @@ def root_cuts(
                 cut_rows.append((cols, p))
                 gsecs.append((k, frozenset(int(g.nodes[w - 1]) for w in S), int(g.nodes[v - 1])))
                 added += 1
+            if cliques and adjs[k] is not None:
+                yv = np.array([sol[Y + ycol[k][v]] for v in range(1, n + 1)])
+                for K in _clique_cuts(adjs[k], yv, routes[k], seen[k]):
+                    clique_rows.append(([ycol[k][w + 1] for w in K], routes[k]))
+                    clique_cuts.append((k, frozenset(int(g.nodes[w]) for w in K), routes[k]))
+                    added += 1
         rounds += 1
         if not added:
             break
@@ -278,7 +333,7 @@ def root_cuts(
         for p in np.flatnonzero(beaten[Y : Y + P] & (last_res.x[Y : Y + P] < 1e-9)):
             fixed_pairs.add((yk[p], yn[p]))
     return RootCuts(pairs, gsecs, last, first, rounds, frozenset(fixed_arcs), frozenset(fixed_pairs),
-                    float(incumbent or 0.0))
+                    float(incumbent or 0.0), clique_cuts)
 
 
 def restrict(graphs: list[AgentGraph], cuts: RootCuts | None) -> list[AgentGraph]:

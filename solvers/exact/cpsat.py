@@ -77,6 +77,7 @@ class CpsatParams(ExactParams):
     - ``arrival_times``: add per-node arrival-length variables (MTZ on lengths) for propagation.
     - ``flow``: add the single-commodity "length flow" of ``FORMULATION.md`` (a much stronger LP).
     - ``root_cuts``: add pair conflicts and the GSECs of an LP cutting-plane loop (:mod:`._cuts`).
+    - ``clique_cuts``: separate clique cuts on the pair-conflict graph in that loop too.
     - ``reduced_cost_fixing``: drop arcs and agent–node pairs whose root-LP reduced cost shows they cannot
       beat the warm start.
     """
@@ -86,6 +87,7 @@ class CpsatParams(ExactParams):
     arrival_times: bool = False
     flow: bool = True
     root_cuts: bool = True
+    clique_cuts: bool = True
     reduced_cost_fixing: bool = True
 
     def __post_init__(self) -> None:
@@ -95,6 +97,7 @@ class CpsatParams(ExactParams):
         check_bool("arrival_times", self.arrival_times)
         check_bool("flow", self.flow)
         check_bool("root_cuts", self.root_cuts)
+        check_bool("clique_cuts", self.clique_cuts)
         check_bool("reduced_cost_fixing", self.reduced_cost_fixing)
         if self.linearization_level > 2:
             raise InvalidParameterError(
@@ -247,7 +250,8 @@ def _build(instance, cost, budgets, weights, params, classes, hint: Solution | N
 
 
 def _add_cuts(m, cuts: RootCuts, all_arcs, node_of, ys) -> None:
-    """Pair conflicts and GSECs (valid for every float-feasible tour) on this model's own variables."""
+    """Pair conflicts, GSECs and clique cuts (valid for every float-feasible tour) on this model's own
+    variables."""
     for k, i, j in cuts.pairs:
         if i in ys[k] and j in ys[k]:
             m.AddBoolOr([ys[k][i].Not(), ys[k][j].Not()])
@@ -257,6 +261,10 @@ def _add_cuts(m, cuts: RootCuts, all_arcs, node_of, ys) -> None:
         nodes = node_of[k]
         entering = [x for a, b, x in all_arcs[k] if b and int(nodes[b - 1]) in S and not (a and int(nodes[a - 1]) in S)]
         m.Add(sum(entering) >= ys[k][v])
+    for k, K, routes in cuts.cliques:  # per-agent graphs: routes == 1
+        lits = [ys[k][i] for i in K if i in ys[k]]
+        if len(lits) > routes:
+            m.Add(sum(lits) <= routes)
 
 
 def _tours(mod: _Model, value) -> Solution:
@@ -351,8 +359,9 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         seconds = min(5.0, 0.15 * rem) if math.isfinite(rem) else 5.0
         inc = best_val if start is not None and prm.reduced_cost_fixing else None
         cuts = root_cuts(agent_graphs(instance, instance.dist, relaxed, True), r, N, classes, seconds,
-                         incumbent=inc, int_rewards=Kr == 1.0)
-        stats.update(pair_cuts=len(cuts.pairs), gsec_cuts=len(cuts.gsecs), cut_rounds=cuts.rounds,
+                         incumbent=inc, int_rewards=Kr == 1.0, cliques=prm.clique_cuts)
+        stats.update(pair_cuts=len(cuts.pairs), gsec_cuts=len(cuts.gsecs), clique_cuts=len(cuts.cliques),
+                     cut_rounds=cuts.rounds,
                      lp_bound=cuts.lp_bound, lp_bound_before_cuts=cuts.lp_bound_before,
                      fixed_arcs=len(cuts.fixed_arcs), fixed_pairs=len(cuts.fixed_pairs))
     bound = float(r.sum())

@@ -5,7 +5,8 @@ Formulation (written out in ``FORMULATION.md``): per agent ``k`` and arc ``a = (
 binary ``z_k`` (agent used); a continuous ``f_ka`` = length travelled when leaving ``u`` along ``a``.
 Degrees: ``out(v) = in(v) = y_kv``, ``out(0) = in(0) = z_k``; flow conservation ``out_f(v) - in_f(v) =
 sum_out c x`` at nodes and ``f_k(0,v) = c x`` at the depot; bounds ``(head_u + c_uv) x <= f <= (B - tail_v)
-x``; each node served at most once; ``y_kv <= z_k``; interchangeable agents ordered by reward. The flow
+x``; each node served at most once; ``y_kv <= z_k``; interchangeable agents ordered by reward, or (default)
+each class of interchangeable agents aggregated into one graph with ``z_k <= |class|`` routes. The flow
 increases strictly along a tour, so it eliminates subtours (zero-length arcs get ``+eps`` in the flow, with
 the budget raised to match: still a relaxation) and its LP is much stronger than MTZ's big-M.
 
@@ -63,15 +64,18 @@ class MilpParams(ExactParams):
     - ``presolve``: HiGHS presolve on/off; ``None`` (default): on only when more than 20 s are left (its
       presolve of these models removes little and cannot be interrupted).
     - ``root_cuts``: add pair conflicts and the GSECs of an LP cutting-plane loop (:mod:`._cuts`).
+    - ``clique_cuts``: separate clique cuts on the pair-conflict graph in that loop too.
     - ``reduced_cost_fixing``: drop arcs and agent–node pairs whose root-LP reduced cost shows they cannot
       beat the warm start.
     - ``aggregate``: model each class of interchangeable agents (same depots and budget) as *one* two-index
       graph with up to ``|class|`` routes out of its depot, instead of one copy per agent (no symmetry left
-      to break; TOP instances become a single graph). Off: one graph per agent, classes ordered by reward.
+      to break; TOP instances become a single graph). Off: one graph per agent, classes ordered by reward
+      (so ``symmetry_breaking`` only matters with ``aggregate=False``).
     """
 
     presolve: bool | None = None
     root_cuts: bool = True
+    clique_cuts: bool = True
     reduced_cost_fixing: bool = True
     aggregate: bool = True
 
@@ -80,6 +84,7 @@ class MilpParams(ExactParams):
         if self.presolve is not None:
             check_bool("presolve", self.presolve)
         check_bool("root_cuts", self.root_cuts)
+        check_bool("clique_cuts", self.clique_cuts)
         check_bool("reduced_cost_fixing", self.reduced_cost_fixing)
         check_bool("aggregate", self.aggregate)
 
@@ -100,7 +105,7 @@ class _Model:
     cut_rows: list[tuple[float, list[int], list[float]]] = field(default_factory=list)  # rows lo <= a x
 
     def add_cuts(self, cuts: RootCuts) -> None:
-        """Pair conflicts and GSECs as rows on this model's columns."""
+        """Pair conflicts, GSECs and clique cuts as rows on this model's columns."""
         x0, _ = self.cols["x"]
         y0, _ = self.cols["y"]
         ypos = {(int(k), int(i)): p for p, (k, i) in enumerate(zip(self.y_agent, self.y_node, strict=True))}
@@ -118,6 +123,10 @@ class _Model:
                 and not (self.arc_u[a] and int(nodes[self.arc_u[a] - 1]) in S)
             ]
             self.cut_rows.append((0.0, [*cols, y0 + ypos[k, v]], [1.0] * len(cols) + [-1.0]))
+        for k, K, routes in cuts.cliques:  # sum_{i in K} y_ki <= routes
+            ps = [y0 + ypos[k, i] for i in K if (k, i) in ypos]
+            if len(ps) > routes:
+                self.cut_rows.append((-float(routes), ps, [-1.0] * len(ps)))
 
 
 def _sparse(rows, cols, vals, shape):
@@ -396,8 +405,9 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
             inc = first if start is not None and prm.reduced_cost_fixing else None
             graphs0 = _graphs(instance, relaxed, prm, groups, clock)
             cuts = root_cuts(graphs0, r, instance.num_nodes, graph_classes, seconds, incumbent=inc,
-                             int_rewards=int_rewards, caps=[len(g) for g in groups])
-            cut_stats = {"pair_cuts": len(cuts.pairs), "gsec_cuts": len(cuts.gsecs), "cut_rounds": cuts.rounds,
+                             int_rewards=int_rewards, caps=[len(g) for g in groups], cliques=prm.clique_cuts)
+            cut_stats = {"pair_cuts": len(cuts.pairs), "gsec_cuts": len(cuts.gsecs),
+                         "clique_cuts": len(cuts.cliques), "cut_rounds": cuts.rounds,
                          "lp_bound": cuts.lp_bound, "lp_bound_before_cuts": cuts.lp_bound_before,
                          "fixed_arcs": len(cuts.fixed_arcs), "fixed_pairs": len(cuts.fixed_pairs)}
         mod = _build(instance, relaxed, prm, groups, graph_classes, clock, cuts)

@@ -271,8 +271,21 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
             trip = dist[s, D + cand] + dist[D + cand, e]
             cand = cand[trip <= tol]
         n = int(cand.size)
-        if n == 0 or B <= 0.0:
-            per_agent.append({"candidates": n, "iterations": 0, "evaluations": 0, "population": 1})
+        if n and B <= 0.0:
+            # the surrogate divides by B: with no budget only nodes costing nothing can be served, so take
+            # every zero-cost candidate at once (a tour through them has length 0 when each trip is 0)
+            free = cand[dist[s, D + cand] + dist[D + cand, e] <= tol]
+            if free.size:
+                locs = (D + free).astype(np.int64)
+                tour_locs, length = _route_subset_nb(dist, s, e, locs, BUILD_METHODS[p.tour_method])
+                if fits(length):
+                    tours[j] = [int(v) - D for v in tour_locs]
+                    visited[free] = True
+                    total += float(rewards[free].sum())
+                    incumbents.append((time.perf_counter() - t0, total))
+            n = 0
+        if n == 0:
+            per_agent.append({"candidates": int(cand.size), "iterations": 0, "evaluations": 0, "population": 1})
             continue
         iters = p.iterations if p.iterations is not None else math.ceil(p.iterations_per_node * n)
         agent_deadline = None

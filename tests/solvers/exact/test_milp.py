@@ -79,3 +79,9 @@ def test_aggregated_classes_equal_bruteforce_and_per_agent_model(inst, warm):
     assert agg.stats["graphs"] == len({(a.start, a.end, a.budget) for a in inst.agents})
     assert per.stats["graphs"] == inst.num_agents
 
+
+
+@pytest.mark.parametrize("name", ["aggregate", "clique_cuts"])
+def test_model_switches_are_validated(name):
+    with pytest.raises(mssbcr.InvalidParameterError, match=f"{name} must be True or False, got 'yes'"):
+        mssbcr.solve(uniform(2, 10, 0), method="milp", time_limit=5, **{name: "yes"})

@@ -39,6 +39,8 @@ def test_optimal_tours_survive_preprocessing_and_cuts(name, make):
                 seq_nodes = [-1, *tour, -1]
                 enters = any(a not in S and b in S for a, b in itertools.pairwise(seq_nodes))
                 assert enters, f"{name}: GSEC {sorted(S)} -> {v} cuts off the optimum"
+        for kk, K, m in cuts.cliques:
+            assert kk != k or len(visited & K) <= m, f"{name}: clique cut {sorted(K)} <= {m} is wrong"
 
 
 def test_root_cuts_tighten_the_lp():
@@ -59,3 +61,40 @@ def test_pair_conflicts_on_a_line():
 def test_shortest_paths_fix_a_non_metric_matrix():
     d = np.array([[0.0, 5.0, 1.0], [5.0, 0.0, 1.0], [1.0, 1.0, 0.0]])
     assert shortest_paths(d)[0, 1] == 2.0
+
+
+
+def four_far_nodes_and_a_hub() -> mssbcr.Instance:
+    """Depot at the origin, budget 4, nodes 0-3 at distance 1.5 on the four half-axes (reward 1 each) and a
+    hub, node 4, at (0.3, 0.3) (reward 0). Any tour through two of nodes 0-3 is >= 1.5 + 2.12 + 1.5 > 4, so
+    they form a clique of the conflict graph; the hub's arcs let the LP split its route between them."""
+    pts = [[1.5, 0], [-1.5, 0], [0, 1.5], [0, -1.5], [0.3, 0.3]]
+    return mssbcr.Instance(depots=[[0, 0]], nodes=pts, rewards=[1, 1, 1, 1, 0], budgets=[4.0])
+
+
+def test_clique_cuts_close_the_lp_of_pairwise_conflicting_nodes():
+    inst = four_far_nodes_and_a_hub()
+    graphs = agent_graphs(inst, inst.dist, [4.0], preprocess=True)
+    # flow LP, pair cuts and GSECs: about 1.29 nodes of 0-3 in total; the clique cut leaves the optimum, 1
+    plain = root_cuts(graphs, inst.rewards, inst.num_nodes, [], seconds=5.0, cliques=False)
+    assert plain.lp_bound > 1.2
+    assert plain.cliques == []
+    cut = root_cuts(graphs, inst.rewards, inst.num_nodes, [], seconds=5.0)
+    assert frozenset({0, 1, 2, 3}) in {K for _, K, _ in cut.cliques}
+    assert cut.lp_bound == pytest.approx(1.0, abs=1e-6)
+    assert mssbcr.solve(inst, method="bruteforce").reward == 1.0
+
+
+def test_clique_cuts_on_an_aggregated_graph_allow_one_node_per_route():
+    inst = four_far_nodes_and_a_hub()
+    graphs = agent_graphs(inst, inst.dist, [4.0], preprocess=True)
+    # one graph standing for two identical agents: no pair cuts, each clique allows two of its nodes
+    plain = root_cuts(graphs, inst.rewards, inst.num_nodes, [], seconds=5.0, caps=[2], cliques=False)
+    assert plain.lp_bound > 2.2
+    cut = root_cuts(graphs, inst.rewards, inst.num_nodes, [], seconds=5.0, caps=[2])
+    assert cut.pairs == []
+    assert cut.cliques and all(m == 2 and len(K) >= 3 for _, K, m in cut.cliques)
+    assert cut.lp_bound == pytest.approx(2.0, abs=1e-6)
+    two = inst.replace(budgets=[4.0, 4.0], starts=[0, 0], ends=[0, 0])
+    assert mssbcr.solve(two, method="bruteforce").reward == 2.0
+    assert mssbcr.solve(two, method="milp", time_limit=10).reward == 2.0

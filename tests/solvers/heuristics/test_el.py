@@ -56,18 +56,13 @@ def test_stranded_agent_stays_idle():
     assert res.reward == 3.0
 
 
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="el skips every agent whose budget is 0 (el.py: `if n == 0 or B <= 0.0`), even when a candidate "
-    "costs nothing; insertion, greedy, refine and the exact methods all take the node",
-)
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_zero_budget_agent_serves_a_node_on_its_depot(variant):
     # node 0 sits on the depot: its tour has length 0 and fits budget 0; node 1 is out of reach
     inst = quiet(depots=[[0.0, 0.0]], nodes=[[0.0, 0.0], [1.0, 0.0]], rewards=[1.0, 2.0], budgets=[0.0])
     assert mssbcr.solve(inst, "bruteforce").reward == 1.0
     assert mssbcr.solve(inst, "el", variant=variant, iterations=200).reward == 1.0
+
 
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_same_seed_same_answer_and_seeds_matter(variant):

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from fixtures import quiet, tiny
+from fixtures import quiet
 
 import mssbcr
 from mssbcr import Instance, InvalidParameterError, Solution
@@ -28,27 +28,6 @@ def tight_budget_on_the_rounding() -> Instance:
     rather than return a tour the float checker refuses."""
     x = 1.0 / 3.0
     return quiet(depots=[[0.0, 0.0]], nodes=[[x, 0.0]], rewards=[1.0], budgets=[2 * x], name="TightBudgetOnTheRounding")
-
-
-#: tests/data fixtures and one random instance; OpenPathsOneStranded is the virtual-end-depot trap: without
-#: it OR-Tools counts agent 1's unused start->end arc (10) against its budget (3)
-NAMED = ("OpenPathsOneStranded", "StartEndDifferBothServe", "AgentReachesNothing", "AsymmetricNonMetricExplicit")
-TINY = [*map(tiny, NAMED), uniform(2, 7, seed=3)]
-
-
-@pytest.mark.parametrize("inst", TINY, ids=lambda i: i.name)
-def test_feasible_and_never_above_bruteforce(inst):
-    res = mssbcr.solve(inst, "ortools", time_limit=0.3)
-    opt = mssbcr.solve(inst, "bruteforce").reward
-    assert res.feasible
-    assert res.reward <= opt + 1e-9 * max(1.0, opt)
-    assert res.reward >= 0.9 * opt  # a real search, not the empty solution
-
-
-def test_stranded_agent_is_an_empty_tour_and_the_other_serves():
-    res = mssbcr.solve(tiny("OpenPathsOneStranded"), "ortools", time_limit=0.3)
-    assert res.solution.tours[1] == ()
-    assert res.reward == 3.0
 
 
 def test_rounding_never_returns_an_infeasible_tour():

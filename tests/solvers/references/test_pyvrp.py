@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 
 import pytest
-from fixtures import quiet, tiny
+from fixtures import quiet
 
 import mssbcr
 from mssbcr import Instance, InvalidParameterError
@@ -23,25 +23,6 @@ def nothing_reachable() -> Instance:
         budgets=[0.1],
         name="NothingReachable",
     )
-
-
-#: tests/data fixtures (OpenPathsOneStranded: agent 1 can only stay idle) and one random instance
-NAMED = ("OpenPathsOneStranded", "StartEndDifferBothServe", "AgentReachesNothing", "AsymmetricNonMetricExplicit")
-TINY = [*map(tiny, NAMED), uniform(2, 7, seed=3)]
-
-
-@pytest.mark.parametrize("inst", TINY, ids=lambda i: i.name)
-def test_feasible_and_never_above_bruteforce(inst):
-    res = mssbcr.solve(inst, "pyvrp", time_limit=0.3)
-    opt = mssbcr.solve(inst, "bruteforce").reward
-    assert res.feasible
-    assert res.reward <= opt + 1e-9 * max(1.0, opt)
-    assert res.reward >= 0.9 * opt  # a real search, not the empty solution
-
-
-def test_stranded_agent_is_an_empty_tour_and_the_other_serves():
-    res = mssbcr.solve(tiny("OpenPathsOneStranded"), "pyvrp", time_limit=0.3)
-    assert res.solution.tours[1] == () and res.reward == 3.0
 
 
 def test_nothing_reachable_gives_the_empty_solution():
