@@ -191,6 +191,18 @@ def redo(csv_paths: Iterable[Path], text: str, log: Callable[[str], None] = prin
             log(f"removed {k} row(s) of {', '.join(names)} from {p}")
 
 
+def run_cli(main: Callable[[], int]) -> int:
+    """Run a script's ``main()``; a usage error (an :class:`mssbcr.MssbcrError`: unknown method, bad size,
+    settings clash) is printed as one ``error:`` line with exit status 2 instead of a traceback."""
+    import sys
+
+    try:
+        return main()
+    except MssbcrError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
 def command_line(script: str, argv: Sequence[str] | None) -> str:
     """The command that reproduces a run (for the markdown summaries)."""
     import shlex
@@ -460,6 +472,7 @@ __all__ = [
     "parse_sizes",
     "quiet_instance_warnings",
     "redo",
+    "run_cli",
     "run_methods",
     "time_limit_for",
     "warm_up",

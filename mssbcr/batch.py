@@ -211,6 +211,8 @@ def make_tasks(
             raise InvalidParameterError(f"seed must be an integer >= 0, got {s!r}")
     params = dict(params or {})
     sol_dir = None if solutions_dir is None else Path(solutions_dir)
+    if sol_dir is not None and sol_dir.exists() and not sol_dir.is_dir():  # else every row fails on it
+        raise InvalidParameterError(f"solutions_dir must be a folder, got the file {str(sol_dir)!r}")
     files = find_instance_files(paths, exclude=[sol_dir] if sol_dir is not None else [])
     name = record_method(method, refine)
     tasks = []

@@ -165,12 +165,22 @@ def cmd_solve(args: argparse.Namespace) -> int:
     return 0 if summary.ok else 1
 
 
+def _read_solution_for(inst: Any, path: str) -> Any:
+    """Read a solution file, warning when it names another instance (its numbers would be meaningless)."""
+    from .io import _load_json, solution_from_dict
+
+    sol, name = solution_from_dict(_load_json(path), where=str(path))
+    if name and name != inst.name:
+        logger.warning("%s was written for instance %r, not %r", path, name, inst.name)
+    return sol
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from .io import read_instance, read_solution
+    from .io import read_instance
     from .solution import evaluate
 
     inst = read_instance(args.instance)
-    ev = evaluate(inst, read_solution(args.solution))
+    ev = evaluate(inst, _read_solution_for(inst, args.solution))
     if args.json:
         from dataclasses import asdict
 
@@ -244,11 +254,11 @@ def cmd_methods(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from .io import read_instance, read_solution
+    from .io import read_instance
     from .plotting import save_plot
 
     inst = read_instance(args.instance)
-    sol = None if args.solution is None else read_solution(args.solution)
+    sol = None if args.solution is None else _read_solution_for(inst, args.solution)
     path = save_plot(inst, sol, args.out, title=args.title, dpi=args.dpi)
     print(path)
     return 0
@@ -447,6 +457,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             except (MssbcrError, OSError) as exc:
                 logger.debug("traceback", exc_info=True)
                 print(f"mssbcr: error: {_one_line_error(exc)}", file=sys.stderr)
+                return 1
+            except MemoryError:  # e.g. generate --size 100000000x100000000, a TOP file with m = 10**11
+                logger.debug("traceback", exc_info=True)
+                print("mssbcr: error: out of memory: the instance or its distance matrix is too large",
+                      file=sys.stderr)
                 return 1
             except KeyboardInterrupt:
                 print("mssbcr: interrupted (rows already written are kept; rerun to resume)", file=sys.stderr)

@@ -37,11 +37,66 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _float_array(name: str, value: Any, ndim: int) -> np.ndarray:
+def _ragged_row(name: str, value: Any) -> str | None:
+    """The message for the first row of ``value`` whose length differs from row 0's, if any."""
+    if not isinstance(value, list | tuple) or not value:
+        return None
+
+    def size(r: Any) -> str:
+        if not isinstance(r, list | tuple | np.ndarray):
+            return "a single number"
+        return f"{len(r)} entr{'y' if len(r) == 1 else 'ies'}"
+
+    sizes = [size(r) for r in value]
+    for k, n in enumerate(sizes):
+        if n != sizes[0]:
+            return f"{name}[{k}] has {n} but {name}[0] has {sizes[0]}: every row must have the same length"
+    return None
+
+
+def _first_non_number(value: Any, where: str) -> tuple[str, Any] | None:
+    """``(path, entry)`` of the first entry of nested lists that is not a real number (a bool, text, None).
+
+    ``np.asarray`` would read ``"3"`` as 3.0 and ``True`` as 1.0, so a mistyped file would pass silently.
+    """
+    if not isinstance(value, list | tuple | np.ndarray | str | bytes) and (
+        hasattr(value, "__array__") or hasattr(value, "__iter__")
+    ):
+        value = np.asarray(value)  # a range, a pandas Series, a tensor, ...
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind in "iuf":
+            return None
+        value = value.tolist()
+    if isinstance(value, list | tuple):
+        if all(type(v) is float or type(v) is int for v in value):  # the common case, fast
+            return None
+        for k, v in enumerate(value):
+            found = _first_non_number(v, f"{where}[{k}]")
+            if found is not None:
+                return found
+        return None
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.integer | np.floating):
+        return where, value
+    return None
+
+
+def _float_array(name: str, value: Any, ndim: int, item: Any = None) -> np.ndarray:
+    """``value`` as a float64 array of ``ndim`` dimensions, every entry a finite real number.
+
+    ``item(i)`` names entry ``i`` of a 1-D array in messages (default ``name[i]``).
+    """
+    found = _first_non_number(value, name)
+    if found is not None:
+        where, v = found
+        if item is not None and where.startswith(f"{name}[") and where.count("[") == 1:
+            where = item(int(where[len(name) + 1 : -1]))
+        raise InvalidInstanceError(f"{where} must be a number, got {v!r:.60}")
+    raw = value
     try:
-        arr = np.asarray(value, dtype=np.float64)
+        arr = np.asarray(raw, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise InvalidInstanceError(f"{name} must be numeric, got {value!r:.80}") from exc
+        ragged = _ragged_row(name, value)
+        raise InvalidInstanceError(ragged or f"{name} must be numeric, got {value!r:.80}") from exc
     if ndim == 2 and arr.size == 0 and arr.ndim < 2:
         arr = arr.reshape(0, 2)
     if arr.ndim != ndim:
@@ -49,7 +104,10 @@ def _float_array(name: str, value: Any, ndim: int) -> np.ndarray:
     bad = np.argwhere(~np.isfinite(arr))
     if bad.size:
         idx = tuple(int(i) for i in bad[0])
-        where = f"{name}[{idx[0]}]" if ndim == 1 else f"{name}[{idx[0]}][{idx[1]}]"
+        if ndim == 1:
+            where = item(idx[0]) if item is not None else f"{name}[{idx[0]}]"
+        else:
+            where = f"{name}[{idx[0]}][{idx[1]}]"
         raise InvalidInstanceError(f"{where} must be finite, got {arr[idx]}")
     return arr
 
@@ -133,7 +191,7 @@ class Instance:
         neg = np.flatnonzero(rewards < 0)
         if neg.size:
             raise InvalidInstanceError(f"rewards[{neg[0]}] must be >= 0, got {rewards[neg[0]]}")
-        budgets = _float_array("budgets", self.budgets, 1)
+        budgets = _float_array("budgets", self.budgets, 1, item=lambda j: f"agents[{j}].budget")
         M, D = budgets.shape[0], depots.shape[0]
         if M == 0:
             raise InvalidInstanceError("budgets must hold at least one agent, got none")

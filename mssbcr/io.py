@@ -49,6 +49,20 @@ def _require(data: dict[str, Any], key: str, types: type | tuple[type, ...], whe
     return value
 
 
+INSTANCE_FIELDS = ("format", "name", "depots", "nodes", "rewards", "agents", "distances")
+AGENT_FIELDS = ("start", "end", "budget")
+SOLUTION_FIELDS = ("format", "instance", "tours")
+
+
+def _reject_unknown(data: dict[str, Any], known: tuple[str, ...], where: str, what: str) -> None:
+    """A misspelt optional field (``"distance"``, ``"ned"``) would silently fall back to its default."""
+    unknown = [k for k in data if k not in known]
+    if unknown:
+        raise FormatError(
+            f"{where}: unknown field {unknown[0]!r} in {what} (known fields: {', '.join(known)})"
+        )
+
+
 def instance_from_dict(data: Any, where: str = "instance") -> Instance:
     """Build an instance from a ``mssbcr.instance.v1`` dictionary (errors name the field)."""
     if not isinstance(data, dict):
@@ -56,6 +70,7 @@ def instance_from_dict(data: Any, where: str = "instance") -> Instance:
     fmt = data.get("format")
     if fmt != INSTANCE_FORMAT:
         raise FormatError(f"{where}: field 'format' must be {INSTANCE_FORMAT!r}, got {fmt!r}")
+    _reject_unknown(data, INSTANCE_FIELDS, where, "the instance")
     name = _require(data, "name", str, where)
     depots = _require(data, "depots", list, where)
     nodes = _require(data, "nodes", list, where)
@@ -68,6 +83,7 @@ def instance_from_dict(data: Any, where: str = "instance") -> Instance:
     for j, a in enumerate(agents):
         if not isinstance(a, dict):
             raise FormatError(f"{where}: agents[{j}] must be an object with start, end, budget")
+        _reject_unknown(a, AGENT_FIELDS, where, f"agents[{j}]")
         for key in ("start", "budget"):
             if key not in a:
                 raise FormatError(f"{where}: agents[{j}] is missing field {key!r}")
@@ -97,7 +113,7 @@ def instance_from_dict(data: Any, where: str = "instance") -> Instance:
 def _load_json(path: PathLike) -> Any:
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_text(encoding="utf-8-sig")  # a leading byte-order mark (Windows editors) is harmless
     except FileNotFoundError:
         raise FormatError(f"{p}: no such file") from None
     except IsADirectoryError:
@@ -169,6 +185,7 @@ def solution_from_dict(data: Any, where: str = "solution") -> tuple[Solution, st
     fmt = data.get("format")
     if fmt != SOLUTION_FORMAT:
         raise FormatError(f"{where}: field 'format' must be {SOLUTION_FORMAT!r}, got {fmt!r}")
+    _reject_unknown(data, SOLUTION_FIELDS, where, "the solution")
     name = _require(data, "instance", str, where)
     tours = _require(data, "tours", list, where)
     for j, t in enumerate(tours):

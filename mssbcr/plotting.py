@@ -158,8 +158,13 @@ def save_plot(
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(size, size), layout="constrained")
-    plot_solution(instance, solution, ax=fig.add_subplot(), title=title)
     p = Path(path)
+    kinds = fig.canvas.get_supported_filetypes()
+    if p.suffix and p.suffix.lower().lstrip(".") not in kinds:  # no suffix: matplotlib's default (png)
+        raise InvalidParameterError(
+            f"path must end in an image suffix ({', '.join('.' + k for k in sorted(kinds))}), got {str(p)!r}"
+        )
+    plot_solution(instance, solution, ax=fig.add_subplot(), title=title)
     p.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(p, dpi=dpi)
     return p

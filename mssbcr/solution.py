@@ -110,16 +110,16 @@ def evaluate(instance: Instance, solution: Solution | Sequence[Sequence[int]]) -
         raise InvalidSolutionError(
             f"solution must have one tour per agent ({M}), got {solution.num_agents}"
         )
-    seen: dict[int, int] = {}
+    seen: dict[int, tuple[int, int]] = {}
     for j, tour in enumerate(solution.tours):
         for k, i in enumerate(tour):
             if not 0 <= i < N:
                 raise InvalidSolutionError(f"tours[{j}][{k}] = {i} is not a node index in [0, {N - 1}]")
             if i in seen:
                 raise InvalidSolutionError(
-                    f"node {i} is visited twice (tours[{seen[i]}] and tours[{j}][{k}])"
+                    f"node {i} is visited twice (tours[{seen[i][0]}][{seen[i][1]}] and tours[{j}][{k}])"
                 )
-            seen[i] = j
+            seen[i] = (j, k)
     dist = instance.dist
     D = instance.num_depots
     lengths, rewards, excess = [], [], []

@@ -110,6 +110,8 @@ def solve(
         instance = read_instance(instance)
     time_limit = _check_time_limit(time_limit)
     seed = _check_seed(seed)
+    if not isinstance(refine, bool):  # a truthy "no" or -1 must not switch the local search on
+        raise InvalidParameterError(f"refine must be True or False, got {refine!r}")
     spec = registry.get(method)
     run = spec.load()
     start = time.perf_counter()

@@ -191,6 +191,21 @@ def test_solve_on_a_dask_local_cluster_matches_local(cli, tiny_dir, tmp_path):
         (["generate", "uniform", "--size", "2by5", "-o", "{out}"], "MxN"),
         (["generate", "uniform", "--size", "2x5", "--budget-range", "3", "1", "-o", "{out}"], "budget_range"),
         (["plot", "{tiny}/missing.json", "-o", "{out}"], "no such file"),
+        # an image suffix matplotlib cannot write: refused before drawing (was a ValueError traceback)
+        (["plot", "{one}", "-o", "{tmp}/fig.xyz"], "path must end in an image suffix (.avif, "),
+        # --solutions naming a file: one usage error, not a FileExistsError in every row
+        (["solve", "{tiny}", "--method", "insertion", "--solutions", "{one}", "--out", "{out}"],
+         "solutions_dir must be a folder, got the file"),
+        # sizes whose arrays cannot be allocated: one line, not a MemoryError traceback
+        (["generate", "uniform", "--size", "100000000x100000000", "-o", "{tmp}/gen"], "out of memory"),
+        # bad sizes are argparse errors
+        (["generate", "uniform", "--size", "0x5", "-o", "{tmp}/gen"], "needs at least 1 agent"),
+        (["generate", "uniform", "--size", "5x-1", "-o", "{tmp}/gen"], "needs at least 1 agent"),
+        (["generate", "incidents", "--size", "2x5", "--city", "atlantis", "-o", "{tmp}/gen"],
+         "--city must be one of: "),
+        (["solve", "{tiny}", "--method", "insertion", "--time-limit", "abc", "--out", "{out}"],
+         "must be a number of seconds, got 'abc'"),
+        (["solve", "{tiny}", "--method", "insertion", "--jobs", "-1", "--out", "{out}"], "--jobs"),
     ],
 )
 def test_bad_arguments_give_one_error_line(cli, tiny_dir, tmp_path, argv, needle):
@@ -198,7 +213,8 @@ def test_bad_arguments_give_one_error_line(cli, tiny_dir, tmp_path, argv, needle
     notcsv = tmp_path / "notes.csv"
     notcsv.write_text("a,b\n1,2\n", encoding="utf-8")
     subst = {"tiny": str(tiny_dir), "out": str(tmp_path / "o.csv"), "empty": str(tmp_path / "empty"),
-             "notcsv": str(notcsv)}
+             "notcsv": str(notcsv), "tmp": str(tmp_path),
+             "one": str(Path(__file__).parent / "data" / "TinyTwoAgentsOwnDepots.json")}
     rc, _, err = cli(*[a.format(**subst) for a in argv])
     assert rc != 0
     line = _one_error_line(err)
@@ -265,6 +281,42 @@ def test_evaluate_exit_codes(cli, line_instance, tmp_path):
     rc, out, _ = cli("evaluate", inst, good, "--json")
     data = json.loads(out)
     assert rc == 0 and data["instance"] == "line" and data["reward"] == 6.0 and data["feasible"] is True
+
+
+def test_a_solution_written_for_another_instance_is_flagged(cli, line_instance, tmp_path):
+    # same shape, other instance: the numbers would be meaningless, so evaluate and plot say so
+    inst = write_instance(line_instance, tmp_path / "line.json")
+    other = write_solution(mssbcr.Solution([[0, 1], [2]]), tmp_path / "other.json", "not_line")
+    for argv in (["evaluate", inst, other], ["plot", inst, other, "-o", tmp_path / "o.png"]):
+        rc, _, err = cli(*argv)
+        assert rc == 0, err
+        assert f"mssbcr: warning: {other} was written for instance 'not_line', not 'line'" in err.splitlines()
+
+
+@pytest.mark.parametrize(
+    ("change", "needle"),
+    [
+        # a JSON true where a reward belongs (numpy would read it as 1.0)
+        ({"rewards": [1.0, True, 1.0, 1.0]}, "rewards[1] must be a number, got True"),
+        # a quoted number in the distance matrix
+        ({"distances": [["0"] * 6] * 6}, "distances[0][0] must be a number, got '0'"),
+        # a misspelt field would silently mean Euclidean distances
+        ({"distance": None}, "unknown field 'distance' in the instance"),
+    ],
+)
+def test_bad_instance_data_is_one_line_and_one_row(cli, line_instance, tmp_path, change, needle):
+    from mssbcr.io import instance_to_dict
+
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({**instance_to_dict(line_instance), **change}), encoding="utf-8")
+    sol = write_solution(mssbcr.Solution([[], []]), tmp_path / "empty_sol.json", "line")
+    rc, out, err = cli("evaluate", bad, sol)
+    assert rc == 1 and out == ""
+    assert needle in _one_error_line(err)
+    # in a batch: one row holding the error, exit 1, no traceback
+    rc, _, err = cli("solve", bad, "--method", "insertion", "--out", tmp_path / "o.csv", "--no-progress")
+    (row,) = _rows(tmp_path / "o.csv")
+    assert rc == 1 and needle in row["error"] and "Traceback" not in err
 
 
 # ---------------------------------------------------------------------------------------------- methods

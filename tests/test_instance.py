@@ -58,7 +58,7 @@ def test_base_instance_is_valid_and_quiet():
     [
         # NaN or inf anywhere
         (dict(rewards=[1.0, NAN, 3.0, 4.0]), "rewards[1] must be finite, got nan"),
-        (dict(budgets=[4.5, INF]), "budgets[1] must be finite, got inf"),
+        (dict(budgets=[4.5, INF]), "agents[1].budget must be finite, got inf"),
         (dict(depots=[[0.0, NAN], [4.0, 0.0]]), "depots[0][1] must be finite, got nan"),
         (
             dict(nodes=[[1.0, 0.0], [2.0, 0.0], [-INF, 0.0], [0.0, 1.0]]),
@@ -77,7 +77,19 @@ def test_base_instance_is_valid_and_quiet():
         (dict(budgets=[]), "budgets must hold at least one agent, got none"),
         (dict(starts=[0, 1, 1]), "starts must have one entry per agent (2), got shape (3,)"),
         (dict(starts=[0, 1], ends=[0]), "ends must have one entry per agent (2), got shape (1,)"),
-        (dict(rewards=["one", 2.0, 3.0, 4.0]), "rewards must be numeric, got ['one', 2.0, 3.0, 4.0]"),
+        (dict(rewards=["one", 2.0, 3.0, 4.0]), "rewards[0] must be a number, got 'one'"),
+        # text that looks like a number, a bool or None is not a number (np.asarray would take them)
+        (dict(rewards=["3", 2.0, 3.0, 4.0]), "rewards[0] must be a number, got '3'"),
+        (dict(rewards=[1.0, True, 3.0, 4.0]), "rewards[1] must be a number, got True"),
+        (dict(rewards=np.array([True, False, True, True])), "rewards[0] must be a number, got True"),
+        (dict(budgets=[4.5, None]), "agents[1].budget must be a number, got None"),
+        (dict(nodes=[[1.0, 0.0], [2.0, False], [3.0, 0.0], [0.0, 1.0]]), "nodes[1][1] must be a number, got False"),
+        (dict(distances=[["0"] * 6] * 6), "distances[0][0] must be a number, got '0'"),
+        # a ragged list: the first row whose length differs
+        (dict(nodes=[[1.0, 0.0], [2.0], [3.0, 0.0], [0.0, 1.0]]),
+         "nodes[1] has 1 entry but nodes[0] has 2 entries: every row must have the same length"),
+        (dict(depots=[[0.0, 0.0], 4.0]),
+         "depots[1] has a single number but depots[0] has 2 entries: every row must have the same length"),
         # depot index out of range, or not an index
         (dict(starts=[0, 2]), "agents[1].start must be a depot index in [0, 1], got 2"),
         (dict(ends=[-1, 1]), "agents[0].end must be a depot index in [0, 1], got -1"),
@@ -103,6 +115,12 @@ def test_base_instance_is_valid_and_quiet():
 def test_bad_input_names_field_index_and_value(changes, message):
     with pytest.raises(InvalidInstanceError, match=re.escape(message)):
         Instance(**_base(**changes))
+
+
+def test_array_likes_other_than_lists_are_accepted():
+    # a range, a tuple and a float32 array are numbers: the type check must not refuse them
+    inst = Instance(**_base(rewards=range(1, 5), budgets=(4.5, 2.0), nodes=np.ones((4, 2), np.float32)))
+    assert inst.rewards.tolist() == [1.0, 2.0, 3.0, 4.0] and inst.budgets.dtype == np.float64
 
 
 def test_invalid_instance_error_is_a_value_error():

@@ -105,6 +105,18 @@ def test_txt_files_go_to_the_top_reader():
         ("TopLevelList", FormatError, "expected a JSON object, got list"),
         # well-formed JSON with invalid data: the model's error, prefixed with the file
         ("NegativeBudget", InvalidInstanceError, "agents[0].budget must be finite and >= 0, got -1.0"),
+        # a JSON true or a quoted number where a number belongs: numpy would read them as 1.0 and 3.0
+        ("RewardIsTrue", InvalidInstanceError, "rewards[1] must be a number, got True"),
+        ("NodeCoordIsText", InvalidInstanceError, "nodes[2][0] must be a number, got '3.0'"),
+        ("DistancesAsText", InvalidInstanceError, "distances[0][1] must be a number, got '1.0'"),
+        # rows of different lengths: the message names the row, not the whole array
+        ("NodeWithThreeCoords", InvalidInstanceError,
+         "nodes[1] has 2 entries but nodes[0] has 3 entries: every row must have the same length"),
+        ("DistancesRaggedRow", InvalidInstanceError,
+         "distances[3] has 5 entries but distances[0] has 6 entries: every row must have the same length"),
+        # a misspelt optional field would silently fall back to its default (Euclidean, a closed tour)
+        ("MisspeltDistancesField", FormatError, "unknown field 'distance' in the instance (known fields: "),
+        ("AgentMisspeltEnd", FormatError, "unknown field 'ned' in agents[1] (known fields: start, end, budget)"),
     ],
 )
 def test_malformed_instance_files(fixture, error, message):
@@ -122,6 +134,8 @@ def test_malformed_instance_files(fixture, error, message):
         ("SolutionFloatNode", "tours[0][0] must be an integer node index, got 0.5"),
         # no tours at all
         ("SolutionMissingTours", "missing field 'tours'"),
+        # a field the format does not have (a claimed reward is never read back, so it is refused)
+        ("SolutionExtraField", "unknown field 'reward' in the solution (known fields: format, instance, tours)"),
     ],
 )
 def test_malformed_solution_files(fixture, message):
@@ -139,6 +153,13 @@ def test_missing_file_directory_and_binary(tmp_path):
     (tmp_path / "bin.json").write_bytes(b'{"format": "\xff\xfe"}')
     with pytest.raises(FormatError, match=re.escape(f"{tmp_path / 'bin.json'}: not UTF-8 text")):
         mssbcr.read_instance(tmp_path / "bin.json")
+
+
+def test_a_byte_order_mark_is_ignored():
+    # Windows editors save UTF-8 with a leading BOM; it is not part of the JSON
+    assert (DATA / "TinyWithByteOrderMark.json").read_bytes()[:3] == b"\xef\xbb\xbf"
+    inst = mssbcr.read_instance(DATA / "TinyWithByteOrderMark.json")
+    assert inst.name == "TinyWithByteOrderMark" and inst.num_nodes == 4
 
 
 def test_format_error_is_a_value_error():

@@ -193,10 +193,10 @@ def test_integral_floats_and_numpy_integers_are_accepted():
 
 def test_node_twice_within_one_tour_names_both_places(tiny):
     with pytest.raises(
-        InvalidSolutionError, match=re.escape("node 1 is visited twice (tours[0] and tours[0][2])")
+        InvalidSolutionError, match=re.escape("node 1 is visited twice (tours[0][0] and tours[0][2])")
     ):
         evaluate(tiny, [[1, 0, 1], []])
     with pytest.raises(
-        InvalidSolutionError, match=re.escape("node 2 is visited twice (tours[0] and tours[1][0])")
+        InvalidSolutionError, match=re.escape("node 2 is visited twice (tours[0][0] and tours[1][0])")
     ):
         evaluate(tiny, [[2], [2]])

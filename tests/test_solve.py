@@ -115,6 +115,8 @@ def test_structural_error_in_backend_solution(inst, backend):
         ({"time_limit": "5"}, r"time_limit must be a number of seconds or None, got '5'"),  # wrong type
         ({"seed": -3}, r"seed must be an integer >= 0, got -3"),  # negative seed
         ({"seed": 1.5}, r"seed must be an integer >= 0, got 1.5"),  # non-integer seed
+        ({"refine": "no"}, r"refine must be True or False, got 'no'"),  # a truthy string would refine
+        ({"refine": 0}, r"refine must be True or False, got 0"),
     ],
 )
 def test_bad_solve_arguments(inst, backend, kwargs, message):

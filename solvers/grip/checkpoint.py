@@ -11,6 +11,7 @@ The configuration that made a checkpoint is also written as ``args.json`` beside
 
 from __future__ import annotations
 
+import pickle
 import threading
 from pathlib import Path
 from typing import Any
@@ -68,8 +69,13 @@ def load_checkpoint(path: str | Path, device: str = "cpu") -> dict[str, Any]:
         raise InvalidParameterError(f"checkpoint must be an existing file, got {str(path)!r}")
     try:
         blob = torch.load(path, map_location=device, weights_only=True)
-    except (RuntimeError, OSError, EOFError, ValueError) as exc:  # torch raises these for unreadable files
-        raise FormatError(f"checkpoint {str(path)!r} could not be read: {exc}") from exc
+    except (RuntimeError, OSError, EOFError, ValueError, pickle.UnpicklingError) as exc:  # unreadable file
+        # torch's own message runs to a paragraph about weights_only; its first line is the cause
+        text = " ".join(str(exc).split())
+        first = text.split(". ")[0].rstrip(".") if text else type(exc).__name__
+        raise FormatError(
+            f"checkpoint {str(path)!r} is not a readable GRIP checkpoint ({first[:160]})"
+        ) from exc
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         got = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
         raise FormatError(f"checkpoint {str(path)!r} must have format {FORMAT!r}, got {got!r}")

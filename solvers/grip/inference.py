@@ -80,7 +80,7 @@ class GripParams:
             object.__setattr__(self, "checkpoint", os.fspath(self.checkpoint))
         if self.checkpoint is not None and not isinstance(self.checkpoint, str):
             raise InvalidParameterError(f"checkpoint must be a file path or None, got {self.checkpoint!r}")
-        if self.stages not in STAGES:
+        if not isinstance(self.stages, str) or self.stages not in STAGES:
             raise InvalidParameterError(f"stages must be one of {', '.join(map(repr, STAGES))}, got {self.stages!r}")
         if self.base_assignment not in BASE_ASSIGNMENTS:
             raise InvalidParameterError(
@@ -90,6 +90,8 @@ class GripParams:
             s = getattr(self, name)
             if isinstance(s, bool) or not isinstance(s, int) or s < lo:
                 raise InvalidParameterError(f"{name} must be an integer >= {lo}, got {s!r}")
+            if s >= 2**63:  # torch takes counts as int64 and would overflow
+                raise InvalidParameterError(f"{name} must be below 2**63, got {s!r}")
         for name in ("augment", "refine"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidParameterError(f"{name} must be a bool, got {getattr(self, name)!r}")

@@ -68,7 +68,7 @@ class RolloutConfig:
         a = self.alpha
         if isinstance(a, bool) or not isinstance(a, int | float) or not 0.0 <= a <= 1.0:
             raise InvalidParameterError(f"alpha must be a number in [0, 1], got {a!r}")
-        if self.pruning not in PRUNING_MODES:
+        if not isinstance(self.pruning, str) or self.pruning not in PRUNING_MODES:
             raise InvalidParameterError(
                 f"pruning must be one of {', '.join(map(repr, PRUNING_MODES))}, got {self.pruning!r}"
             )

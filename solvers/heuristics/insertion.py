@@ -42,7 +42,7 @@ class InsertionParams:
     def __post_init__(self) -> None:
         if not isinstance(self.improve, bool):
             raise InvalidParameterError(f"improve must be True or False, got {self.improve!r}")
-        if self.ratio not in RATIOS:
+        if not isinstance(self.ratio, str) or self.ratio not in RATIOS:
             raise InvalidParameterError(
                 f"ratio must be one of {', '.join(repr(r) for r in RATIOS)}, got {self.ratio!r}"
             )

@@ -51,7 +51,7 @@ class RefineParams:
             v = getattr(self, name)
             if not isinstance(v, bool):
                 raise InvalidParameterError(f"{name} must be True or False, got {v!r}")
-        if self.ratio not in RATIOS:
+        if not isinstance(self.ratio, str) or self.ratio not in RATIOS:
             raise InvalidParameterError(
                 f"ratio must be one of {', '.join(repr(r) for r in RATIOS)}, got {self.ratio!r}"
             )

@@ -26,6 +26,9 @@ from mssbcr import FEASIBILITY_TOL, Instance, InvalidParameterError
 #: Largest integer distance entry the scaled matrix aims for (headroom for int64 sums and penalties).
 TARGET_MAX_DIST = 1_000_000
 
+#: Largest sum of integer prizes (exact in float64, far from the int64 limit).
+MAX_TOTAL_PRIZE = 2.0**53
+
 
 def make_params(cls: type, method: str, params: dict[str, Any]) -> Any:
     """Build the frozen params dataclass ``cls`` from keywords; unknown keywords name themselves."""
@@ -65,7 +68,14 @@ def prize_scale(rewards: np.ndarray, idist: np.ndarray, prize_weight: float) -> 
     and dominate the length term of the objective by about ``prize_weight``)."""
     top = float(np.max(rewards, initial=0.0))
     longest = float(idist.max(initial=1))
-    return prize_weight * max(longest, 1.0) / top if top > 0 else 1.0
+    scale = prize_weight * max(longest, 1.0) / top if top > 0 else 1.0
+    total = float(np.sum(rewards)) * scale
+    if total > MAX_TOTAL_PRIZE:  # the integer objective would lose exactness or wrap around in int64
+        raise InvalidParameterError(
+            f"prize_weight is too large for this instance, got {prize_weight!r}: the integer prizes would sum "
+            f"to {total:.3g}, beyond 2**53"
+        )
+    return scale
 
 
 def scaled_prizes(rewards: np.ndarray, prize_scale: float) -> np.ndarray:

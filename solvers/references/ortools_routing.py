@@ -119,8 +119,8 @@ class OrtoolsParams:
                 f"metaheuristic must be one of {', '.join(_METAHEURISTICS)}, got {self.metaheuristic!r}"
             )
         sl = self.solution_limit
-        if sl is not None and (isinstance(sl, bool) or not isinstance(sl, int) or sl < 1):
-            raise InvalidParameterError(f"solution_limit must be None or an integer >= 1, got {sl!r}")
+        if sl is not None and (isinstance(sl, bool) or not isinstance(sl, int) or not 1 <= sl < 2**63):
+            raise InvalidParameterError(f"solution_limit must be None or an integer in [1, 2**63 - 1], got {sl!r}")
 
 
 def run(instance: Instance, *, time_limit: float | None, seed: int, **params: Any) -> Outcome:

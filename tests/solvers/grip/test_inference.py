@@ -108,12 +108,27 @@ def test_weights_load_once_per_process(tiny_checkpoint):
         ({"pruning": "x"}, "pruning must be one of 'intended', 'printed', 'ratio', got 'x'"),
         ({"temperature": 2}, "unknown parameter(s) for method 'grip': temperature"),
         ({"checkpoint": "/nonexistent/g.pt"}, "checkpoint must be an existing file, got '/nonexistent/g.pt'"),
+        # unhashable values (from --param stages=[1]) must not reach the dict lookups
+        ({"stages": [1]}, "stages must be one of 'full', 's1s2s3', 's3s4', 's3', got [1]"),
+        ({"pruning": {}}, "pruning must be one of 'intended', 'printed', 'ratio', got {}"),
+        # torch takes the count as int64
+        ({"samples": 2**70}, f"samples must be below 2**63, got {2**70}"),
     ],
 )
 def test_parameter_errors_name_the_parameter(params, message):
     with pytest.raises(mssbcr.InvalidParameterError) as err:
         mssbcr.solve(uniform(2, 5, seed=0), "grip", **params)
     assert message in str(err.value)
+
+
+def test_a_file_that_is_not_a_torch_file_is_one_short_format_error(tmp_path):
+    # torch.load raises pickle.UnpicklingError with a paragraph about weights_only; the user gets one line
+    notes = tmp_path / "notes.txt"
+    notes.write_text("not weights\n", encoding="utf-8")
+    with pytest.raises(mssbcr.FormatError) as err:
+        mssbcr.solve(uniform(2, 5, seed=0), "grip", checkpoint=str(notes))
+    assert str(err.value).startswith(f"checkpoint {str(notes)!r} is not a readable GRIP checkpoint (")
+    assert "\n" not in str(err.value) and len(str(err.value)) < 300
 
 
 def test_not_a_checkpoint_is_a_format_error(tmp_path):

@@ -168,6 +168,8 @@ def test_large_instance_is_fast():
         ({"improv": True}, "unknown parameter\\(s\\) for method 'insertion': improv"),
         ({"ratio": "length"}, "ratio must be one of 'reward_per_length', 'reward', got 'length'"),
         ({"improve": 1}, "improve must be True or False, got 1"),
+        # a JSON list from --param ratio=[1] is unhashable: it must not reach the dict lookup
+        ({"ratio": [1]}, "ratio must be one of 'reward_per_length', 'reward', got \\[1\\]"),
     ],
 )
 def test_bad_parameters_raise_naming_them(params, message):

@@ -199,6 +199,8 @@ def test_structurally_wrong_initial_is_refused():
         ({"inter": "yes"}, "inter must be True or False, got 'yes'"),
         ({"eject": None}, "eject must be True or False, got None"),
         ({"ratio": "x"}, "ratio must be one of 'reward_per_length', 'reward', got 'x'"),
+        # an unhashable value (--param ratio={}) must not reach the dict lookup
+        ({"ratio": {}}, "ratio must be one of 'reward_per_length', 'reward', got {}"),
     ],
 )
 def test_bad_parameters_raise_naming_them(params, message):

@@ -84,7 +84,11 @@ def test_repair_drops_the_least_reward_per_saving():
         ({"prize_weight": 0}, "prize_weight must be a finite number > 0, got 0"),
         ({"first_solution": "MAGIC"}, "first_solution must be one of"),
         ({"metaheuristic": "ANNEAL"}, "metaheuristic must be one of"),
-        ({"solution_limit": 0}, "solution_limit must be None or an integer >= 1, got 0"),
+        ({"solution_limit": 0}, "solution_limit must be None or an integer in [1, 2**63 - 1], got 0"),
+        # beyond int64: OR-Tools would raise "Value out of range"
+        ({"solution_limit": 2**64}, f"solution_limit must be None or an integer in [1, 2**63 - 1], got {2**64}"),
+        # integer prizes beyond 2**53 lose exactness and wrap around in int64 (the search then visits nothing)
+        ({"prize_weight": 1e30}, "prize_weight is too large for this instance, got 1e+30"),
         ({"vehicles": 3}, "ortools got unknown parameter(s) 'vehicles'"),
     ],
 )

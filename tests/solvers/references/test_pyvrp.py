@@ -59,6 +59,8 @@ def test_beats_greedy_at_5x200():
         ({"prize_weight": -1.0}, "prize_weight must be a finite number > 0, got -1.0"),
         ({"penalty_factor": float("inf")}, "penalty_factor must be a finite number > 0, got inf"),
         ({"max_iterations": 0}, "max_iterations must be None or an integer >= 1, got 0"),
+        # integer prizes beyond 2**53 lose exactness and wrap around in int64 (the search then visits nothing)
+        ({"prize_weight": 1e30}, "prize_weight is too large for this instance, got 1e+30"),
         ({"population": 25}, "pyvrp got unknown parameter(s) 'population'"),
     ],
 )
