@@ -182,13 +182,14 @@ def add_redo_option(ap: argparse.ArgumentParser) -> None:
                     "first and rerun (e.g. grip after new weights)")
 
 
-def redo(csv_paths: Iterable[Path], text: str, log: Callable[[str], None] = print) -> None:
-    """Apply ``--redo`` to every CSV of a script."""
+def redo(csv_paths: Iterable[Path], text: str, log: Callable[[str], None] = print) -> list[str]:
+    """Apply ``--redo`` to every CSV of a script; returns the method names (for :func:`check_settings`)."""
     names = [n.strip() for n in text.split(",") if n.strip()]
     for p in csv_paths:
         k = drop_method_rows(p, names)
         if k:
             log(f"removed {k} row(s) of {', '.join(names)} from {p}")
+    return names
 
 
 def run_cli(main: Callable[[], int]) -> int:
@@ -275,25 +276,45 @@ def ensure_instances(
 
 
 # ---------------------------------------------------------------------------------------------- running
-def check_settings(csv_path: Path, settings: dict[str, Any]) -> None:
+def check_settings(csv_path: Path, settings: dict[str, Any], forget: Iterable[str] = ()) -> None:
     """Refuse to resume ``csv_path`` if it was made with other settings; record the settings otherwise.
 
     ``settings`` maps a name to a JSON value; a name missing from the recorded file is added (new methods,
-    new time limits), a name recorded with another value is an :class:`InvalidParameterError`.
+    new time limits), a name recorded with another value is an :class:`InvalidParameterError`. Recorded names
+    of the form ``...[method]`` with ``method`` in ``forget`` (the ``--redo`` methods, whose rows were just
+    removed) are dropped first.
     """
     side = csv_path.with_name(csv_path.name + ".settings.json")
     old: dict[str, Any] = {}
+    gone = set(forget)
     if side.exists() and csv_path.exists():
-        old = json.loads(side.read_text())
+        old = {k: v for k, v in json.loads(side.read_text()).items()
+               if not (k.endswith("]") and k[k.rfind("[") + 1: -1] in gone)}
         clash = {k: (old[k], v) for k, v in settings.items() if k in old and old[k] != v}
         if clash:
             text = "; ".join(f"{k}: {a!r} before, {b!r} now" for k, (a, b) in sorted(clash.items()))
-            raise InvalidParameterError(
-                f"{csv_path} was made with other settings ({text}); pass another --tag or delete the CSV"
-            )
+            hint = "pass another --tag, --redo those methods, or delete the CSV"
+            raise InvalidParameterError(f"{csv_path} was made with other settings ({text}); {hint}")
     merged = {**old, **settings}
     side.parent.mkdir(parents=True, exist_ok=True)
     side.write_text(json.dumps(merged, indent=1, sort_keys=True) + "\n")
+
+
+def weights_settings(runs: Iterable[MethodRun]) -> dict[str, str]:
+    """``{"weights[grip]": <sha256 prefix of the shipped weights>}`` for GRIP runs, so that a CSV made with
+    other weights is not silently resumed (:func:`check_settings`; ``--redo grip`` reruns GRIP's rows)."""
+    import hashlib
+    import importlib.util
+
+    out = {}
+    for run in runs:
+        if run.method != "grip":
+            continue
+        spec = importlib.util.find_spec("solvers.grip")
+        path = None if spec is None or spec.origin is None else Path(spec.origin).parent / "weights" / "grip.pt"
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16] if path and path.exists() else "missing"
+        out[f"weights[{run.name}]"] = digest
+    return out
 
 
 def drop_method_rows(csv_path: Path, names: Iterable[str]) -> int:
@@ -476,4 +497,5 @@ __all__ = [
     "run_methods",
     "time_limit_for",
     "warm_up",
+    "weights_settings",
 ]

@@ -133,8 +133,9 @@ def main(argv: list[str] | None = None) -> int:
     sizes = C.parse_sizes(args.sizes)
     files = paths(args.out, args.tag)
     instances = C.ensure_instances(args.out, "fig1_instances", "uniform", sizes, args.count, args.seed)
-    C.redo([files["csv"]], args.redo)
-    C.check_settings(files["csv"], {f"time_limit[{r.name}]": args.time_limit for r in runs if r.anytime})
+    redone = C.redo([files["csv"]], args.redo)
+    C.check_settings(files["csv"], {**{f"time_limit[{r.name}]": args.time_limit for r in runs if r.anytime},
+                                    **C.weights_settings(runs)}, forget=redone)
     C.run_methods(instances, runs, files["csv"], root=args.out, jobs=args.jobs, progress=not args.no_progress,
                   limit=lambda r, n: C.time_limit_for(r, n, args.time_limit))
     rows = C.load_rows(files["csv"], instances)

@@ -81,8 +81,9 @@ def main(argv: list[str] | None = None) -> int:
     instances = []
     for city in cities:
         instances += C.ensure_instances(args.out, "fig2_instances", city, [size], 1, args.seed)
-    C.redo([files["csv"]], args.redo)
-    C.check_settings(files["csv"], {f"time_limit[{run.name}]": args.time_limit})
+    redone = C.redo([files["csv"]], args.redo)
+    C.check_settings(files["csv"], {f"time_limit[{run.name}]": args.time_limit, **C.weights_settings([run])},
+                     forget=redone)
     C.run_methods(instances, [run], files["csv"], root=args.out, progress=not args.no_progress,
                   solutions_dir=files["solutions"], limit=lambda r, n: C.time_limit_for(r, n, args.time_limit))
     rows = {r["instance"]: r for r in C.load_rows(files["csv"], instances) if r["method"] == run.name}

@@ -443,12 +443,14 @@ def main(argv: list[str] | None = None) -> int:
     instances = C.ensure_instances(args.out, "gap_instances", "uniform", sizes, args.count, args.seed)
 
     redo_curves(files["curves"], args.redo)
-    C.redo([files["exact"], files["methods"], *files["anytime"].values()], args.redo)
-    C.check_settings(files["exact"], {f"time_limit[{r.name}]": args.exact_time_limit for r in exact})
+    redone = C.redo([files["exact"], files["methods"], *files["anytime"].values()], args.redo)
+    C.check_settings(files["exact"], {f"time_limit[{r.name}]": args.exact_time_limit for r in exact}, forget=redone)
     C.run_methods(instances, exact, files["exact"], root=args.out, jobs=args.jobs, progress=progress,
                   limit=lambda r, n: args.exact_time_limit)
-    C.check_settings(files["methods"], {f"time_limit[{r.name}]": args.exact_time_limit if r.exact else args.time_limit
-                                        for r in runs if r.anytime})
+    C.check_settings(files["methods"], {
+        **{f"time_limit[{r.name}]": args.exact_time_limit if r.exact else args.time_limit for r in runs if r.anytime},
+        **C.weights_settings(runs),
+    }, forget=redone)
     C.run_methods(instances, runs, files["methods"], root=args.out, jobs=args.jobs, progress=progress,
                   limit=lambda r, n: args.exact_time_limit if r.exact else C.time_limit_for(r, n, args.time_limit))
     for lim in limits:

@@ -221,11 +221,12 @@ def main(argv: list[str] | None = None) -> int:
     for city in cities:
         instances += C.ensure_instances(args.out, f"table2_instances/{city}", city, sizes, args.count, args.seed,
                                         max_points=args.max_points)
-    C.redo([files["csv"]], args.redo)
+    redone = C.redo([files["csv"]], args.redo)
     C.check_settings(files["csv"], {
         "max_points": args.max_points,
         **{f"time_limit[{r.name}]": args.time_limit for r in runs if r.anytime},
-    })
+        **C.weights_settings(runs),
+    }, forget=redone)
     C.run_methods(instances, runs, files["csv"], root=args.out, jobs=args.jobs, progress=not args.no_progress,
                   limit=lambda r, n: C.time_limit_for(r, n, args.time_limit))
     rows = C.load_rows(files["csv"], instances)

@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from . import registry
-from .csvio import Key, ResultsFile, ResultsWriter
+from .csvio import Key, ResultsFile, ResultsWriter, results_lock
 from .exceptions import FormatError, InvalidParameterError, MssbcrError
 from .instance import InstanceWarning
 from .io import instance_from_dict, instance_to_dict, read_instance, write_solution
@@ -404,39 +404,40 @@ def run_batch(
     unique: dict[Key, Task] = {}
     for t in tasks:
         unique.setdefault(t.key, t)
-    existing = ResultsFile.read(out)
-    done = existing.keys(with_errors=not retry_errors)
-    old_errors = existing.error_keys()
-    pending = [t for k, t in unique.items() if k not in done]
-    retried = {t.key for t in pending} & old_errors
-    kept_errors = len((set(unique) & old_errors) - retried)
-    own = executor is None
-    if own:
-        executor = LocalExecutor(1)
-    failures: list[tuple[Key, str]] = []
-    ran = 0
-    try:
-        from tqdm import tqdm
-
-        with (
-            ResultsWriter(out, drop_keys=retried) as writer,
-            tqdm(
-                total=len(pending), desc="solve", unit="run", file=sys.stderr, disable=not progress,
-                dynamic_ncols=True,
-            ) as bar,
-        ):
-            if pending:
-                for record in executor.map_unordered(run_task, pending):
-                    writer.write(record)
-                    ran += 1
-                    if record.get("error"):
-                        failures.append(((str(record["instance"]), str(record["method"]),
-                                          int(record["seed"])), str(record["error"])))
-                        bar.set_postfix(failed=len(failures))
-                    bar.update(1)
-    finally:
+    with results_lock(out):  # one writer per file: a second batch would run the same keys again
+        existing = ResultsFile.read(out)
+        done = existing.keys(with_errors=not retry_errors)
+        old_errors = existing.error_keys()
+        pending = [t for k, t in unique.items() if k not in done]
+        retried = {t.key for t in pending} & old_errors
+        kept_errors = len((set(unique) & old_errors) - retried)
+        own = executor is None
         if own:
-            executor.close()
+            executor = LocalExecutor(1)
+        failures: list[tuple[Key, str]] = []
+        ran = 0
+        try:
+            from tqdm import tqdm
+
+            with (
+                ResultsWriter(out, drop_keys=retried) as writer,
+                tqdm(
+                    total=len(pending), desc="solve", unit="run", file=sys.stderr, disable=not progress,
+                    dynamic_ncols=True,
+                ) as bar,
+            ):
+                if pending:
+                    for record in executor.map_unordered(run_task, pending):
+                        writer.write(record)
+                        ran += 1
+                        if record.get("error"):
+                            failures.append(((str(record["instance"]), str(record["method"]),
+                                              int(record["seed"])), str(record["error"])))
+                            bar.set_postfix(failed=len(failures))
+                        bar.update(1)
+        finally:
+            if own:
+                executor.close()
     return BatchSummary(
         out_csv=out,
         total=len(unique),

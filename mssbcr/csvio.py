@@ -9,22 +9,26 @@ The header is :data:`mssbcr.result.RECORD_FIELDS`. The file is written so that a
 - string values are written on one line (``\\r`` and ``\\n`` become spaces), so every row is exactly one
   physical line and "ends with a newline" means "complete".
 
-Only one batch may write a given file at a time (there is no lock).
+Only one batch may write a given file at a time: :func:`results_lock` holds an exclusive lock on
+``<file>.lock`` (POSIX ``flock``, released by the OS even after ``kill -9``) from reading the done keys to
+the last row; a second batch on the same file fails at once with :class:`~mssbcr.ResultsBusyError`
+instead of running the same keys again and duplicating their rows.
 
 The *key* of a row is ``(instance, method, seed)`` with ``seed`` an ``int``; see :meth:`ResultsFile.read`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .exceptions import FormatError
+from .exceptions import FormatError, ResultsBusyError
 from .result import RECORD_FIELDS
 
 Key = tuple[str, str, int]
@@ -176,9 +180,51 @@ class ResultsWriter:
         self.close()
 
 
+@contextlib.contextmanager
+def results_lock(path: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold the exclusive writer lock of the results CSV ``path`` (see the module docstring).
+
+    Raises :class:`~mssbcr.ResultsBusyError` at once if another process holds it. Where ``fcntl`` does
+    not exist (Windows), no lock is taken.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    lock = p.with_name(p.name + ".lock")
+    while True:
+        fh = open(lock, "a+b")  # closed below (the lock goes with it)
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.close()
+            raise ResultsBusyError(
+                f"{p}: another batch is writing this results file right now (lock {lock}); "
+                "wait for it to finish or write to another --out"
+            ) from None
+        try:
+            same = os.stat(lock).st_ino == os.fstat(fh.fileno()).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        fh.close()  # the holder removed the file between our open and flock: lock the new one
+    try:
+        yield
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(lock)  # while still locked, so that no one locks a file that is going away
+        fh.close()
+
+
 def read_results(path: str | os.PathLike[str]) -> list[dict[str, str]]:
     """The complete rows of a results CSV, as text dictionaries keyed by :data:`RECORD_FIELDS`."""
     return list(ResultsFile.read(path).rows)
 
 
-__all__ = ["HEADER_LINE", "ResultsFile", "ResultsWriter", "format_row", "read_results", "row_key"]
+__all__ = [
+    "HEADER_LINE", "ResultsFile", "ResultsWriter", "format_row", "read_results", "results_lock", "row_key",
+]

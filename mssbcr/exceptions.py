@@ -47,6 +47,10 @@ class InvalidParameterError(MssbcrError, ValueError):
     """A solver parameter (time limit, seed, backend option) is out of range or unknown."""
 
 
+class ResultsBusyError(MssbcrError, BlockingIOError):
+    """Another batch is writing the same results CSV right now (two writers would duplicate rows)."""
+
+
 class SolverError(MssbcrError, RuntimeError):
     """A backend failed, or returned something the checker refuses (infeasible, wrong claimed value,
     a bound below its own solution, OPTIMAL without a matching bound)."""

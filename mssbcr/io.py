@@ -6,6 +6,10 @@ Formats (also specified in the README):
   "rewards": [r, ...], "agents": [{"start": int, "end": int, "budget": float}, ...],
   "distances": null | [[...], ...]}``
 - solution: ``{"format": "mssbcr.solution.v1", "instance": str, "tours": [[node, ...], ...]}``
+
+A field outside these (a misspelt ``"distance"`` or ``"ned"``) is a :class:`FormatError`: ignoring it would
+silently change the instance. Numbers must be JSON numbers (``true`` or ``"3"`` is refused by
+:class:`Instance`); a leading UTF-8 byte-order mark is allowed.
 """
 
 from __future__ import annotations

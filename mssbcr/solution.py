@@ -29,7 +29,11 @@ class Solution:
 
     def __init__(self, tours: Iterable[Iterable[int]]) -> None:
         out = []
+        if isinstance(tours, str | bytes) or not hasattr(tours, "__iter__"):  # a string would iterate
+            raise InvalidSolutionError(f"tours must be a list of tours (lists of node indices), got {tours!r:.60}")
         for j, tour in enumerate(tours):
+            if isinstance(tour, str | bytes) or not hasattr(tour, "__iter__"):
+                raise InvalidSolutionError(f"tours[{j}] must be a list of node indices, got {tour!r:.60}")
             t = []
             for k, v in enumerate(tour):
                 if isinstance(v, bool | np.bool_) or not isinstance(v, int | np.integer):

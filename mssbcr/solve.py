@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import time
 from typing import Any
@@ -31,7 +32,7 @@ def _check_time_limit(time_limit: float | None) -> float | None:
 
 
 def _check_seed(seed: int) -> int:
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:  # numpy ints too
         raise InvalidParameterError(f"seed must be an integer >= 0, got {seed!r}")
     return int(seed)
 
@@ -105,6 +106,8 @@ def solve(
     :class:`~mssbcr.exceptions.SolverError`.
     """
     if not isinstance(instance, Instance):
+        if not isinstance(instance, str | os.PathLike):
+            raise InvalidParameterError(f"instance must be an Instance or a file path, got {instance!r:.60}")
         from .io import read_instance
 
         instance = read_instance(instance)

@@ -25,7 +25,7 @@ from mssbcr.batch import (
     run_batch,
     run_task,
 )
-from mssbcr.csvio import HEADER_LINE, ResultsFile, ResultsWriter, format_row, read_results
+from mssbcr.csvio import HEADER_LINE, ResultsFile, ResultsWriter, format_row, read_results, results_lock
 from mssbcr.exceptions import FormatError, InvalidParameterError, UnknownMethodError
 from mssbcr.io import instance_to_dict, write_instance
 from mssbcr.result import RECORD_FIELDS
@@ -189,12 +189,29 @@ def test_make_tasks_reads_each_file_once_and_keeps_read_errors(tiny_dir, tmp_pat
         ({"seeds": []}, InvalidParameterError, "at least one seed"),
         ({"seeds": [-1]}, InvalidParameterError, "seed must be an integer >= 0, got -1"),
         ({"seeds": [True]}, InvalidParameterError, "seed must be an integer >= 0, got True"),
+        # a file where the solutions folder belongs: refused once, not a FileExistsError in every row
+        ({"solutions_dir": "{file}"}, InvalidParameterError, "solutions_dir must be a folder, got the file"),
     ],
 )
-def test_make_tasks_rejects(tiny_dir, kwargs, error, match):
+def test_make_tasks_rejects(tiny_dir, tmp_path, kwargs, error, match):
+    (tmp_path / "a_file").write_text("x", encoding="utf-8")
+    kwargs = {k: (str(tmp_path / "a_file") if v == "{file}" else v) for k, v in kwargs.items()}
     args = {"method": "bruteforce", "seeds": [0], **kwargs}
     with pytest.raises(error, match=match):
         make_tasks([tiny_dir], **args)
+
+
+def test_a_second_batch_on_the_same_csv_is_refused_and_the_lock_goes_away(tiny_dir, tmp_path):
+    # two batches on one CSV would both see the same keys as pending and write each row twice
+    out = tmp_path / "r.csv"
+    tasks = make_tasks([tiny_dir], "insertion", seeds=[0])
+    with results_lock(out):  # another batch holds the file (flock: per open file, so this process counts)
+        with pytest.raises(mssbcr.exceptions.ResultsBusyError, match="another batch is writing this results"):
+            run_batch(tasks, out, progress=False)
+    assert not out.exists() or read_results(out) == []
+    summary = run_batch(tasks, out, progress=False)
+    assert summary.ran == len(tasks) and len(read_results(out)) == len(tasks)
+    assert not (tmp_path / "r.csv.lock").exists()
 
 
 @pytest.mark.parametrize(

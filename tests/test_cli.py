@@ -196,8 +196,9 @@ def test_solve_on_a_dask_local_cluster_matches_local(cli, tiny_dir, tmp_path):
         # --solutions naming a file: one usage error, not a FileExistsError in every row
         (["solve", "{tiny}", "--method", "insertion", "--solutions", "{one}", "--out", "{out}"],
          "solutions_dir must be a folder, got the file"),
-        # sizes whose arrays cannot be allocated: one line, not a MemoryError traceback
-        (["generate", "uniform", "--size", "100000000x100000000", "-o", "{tmp}/gen"], "out of memory"),
+        # a TOP file with m = 10**15 agents (8 PB of list, beyond any address space, so it fails at once even
+        # with memory overcommit): one line, not a MemoryError traceback
+        (["evaluate", "{data}/ChaoQuadrillionVehicles.txt", "{one}"], "out of memory"),
         # bad sizes are argparse errors
         (["generate", "uniform", "--size", "0x5", "-o", "{tmp}/gen"], "needs at least 1 agent"),
         (["generate", "uniform", "--size", "5x-1", "-o", "{tmp}/gen"], "needs at least 1 agent"),
@@ -214,13 +215,27 @@ def test_bad_arguments_give_one_error_line(cli, tiny_dir, tmp_path, argv, needle
     notcsv.write_text("a,b\n1,2\n", encoding="utf-8")
     subst = {"tiny": str(tiny_dir), "out": str(tmp_path / "o.csv"), "empty": str(tmp_path / "empty"),
              "notcsv": str(notcsv), "tmp": str(tmp_path),
-             "one": str(Path(__file__).parent / "data" / "TinyTwoAgentsOwnDepots.json")}
+             "one": str(Path(__file__).parent / "data" / "TinyTwoAgentsOwnDepots.json"),
+             "data": str(Path(__file__).parent / "data")}
     rc, _, err = cli(*[a.format(**subst) for a in argv])
     assert rc != 0
     line = _one_error_line(err)
     assert needle in line
     if argv[:3] == ["solve", "{tiny}", "--method"] and argv[3] == "no_such_method":
         assert "insertion" in line and "bruteforce" in line
+
+
+def test_two_batches_on_one_csv(cli, tiny_dir, tmp_path):
+    # while another batch writes o.csv, a second one gets one line and exit 1, and o.csv is untouched
+    from mssbcr.csvio import results_lock
+
+    out = tmp_path / "o.csv"
+    with results_lock(out):
+        rc, _, err = cli("solve", tiny_dir, "--method", "insertion", "--out", out, "--no-progress")
+    assert rc == 1 and "another batch is writing this results file right now" in _one_error_line(err)
+    assert not out.exists()
+    rc, _, err = cli("solve", tiny_dir, "--method", "insertion", "--out", out, "--no-progress")
+    assert rc == 0, err
 
 
 def test_missing_extra_is_one_line(cli, tiny_dir, tmp_path):

@@ -163,3 +163,20 @@ def test_city_scripts_tiny(tmp_path):
 def test_command_line_leaves_out_one_off_actions():
     text = C.command_line("fig1_scaling.py", ["--count", "3", "--redo", "grip", "--no-progress", "--tag", "_a"])
     assert text == "OMP_NUM_THREADS=1 python benchmarks/fig1_scaling.py --count 3 --tag _a"
+
+
+def test_settings_guard_names_the_clash_and_forgets_redone_methods(tmp_path):
+    csv = tmp_path / "x.csv"
+    csv.write_text("")  # the guard only applies to an existing CSV
+    C.check_settings(csv, {"weights[grip]": "aaaa", "time_limit[el]": "auto"})
+    with pytest.raises(mssbcr.InvalidParameterError, match=r"weights\[grip\]: 'aaaa' before, 'bbbb' now"):
+        C.check_settings(csv, {"weights[grip]": "bbbb", "time_limit[el]": "auto"})
+    C.check_settings(csv, {"weights[grip]": "bbbb", "time_limit[el]": "auto"}, forget=["grip"])  # after --redo grip
+    with pytest.raises(mssbcr.InvalidParameterError, match=r"time_limit\[el\]: 'auto' before, '1' now"):
+        C.check_settings(csv, {"time_limit[el]": "1"}, forget=["grip"])
+
+
+def test_weights_settings_fingerprint_grip_only():
+    got = C.weights_settings(C.parse_methods("greedy,grip"))
+    assert list(got) == ["weights[grip]"]
+    assert len(got["weights[grip]"]) == 16 or got["weights[grip]"] == "missing"

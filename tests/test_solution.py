@@ -179,6 +179,12 @@ def test_within_the_tolerance_is_feasible():
         ([[], ["1"]], "tours[1][0] must be an integer node index, got '1'"),
         # a bool is not a node index
         ([[True], []], "tours[0][0] must be an integer node index, got True"),
+        # a string as the whole solution or as one tour would iterate character by character
+        ("01", "tours must be a list of tours (lists of node indices), got '01'"),
+        ([[0], "12"], "tours[1] must be a list of node indices, got '12'"),
+        # None, or a bare index where a tour belongs
+        (None, "tours must be a list of tours (lists of node indices), got None"),
+        ([[0], 3], "tours[1] must be a list of node indices, got 3"),
     ],
 )
 def test_solution_entries_must_be_integers(tours, message):

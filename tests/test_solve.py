@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 import mssbcr
@@ -117,12 +118,24 @@ def test_structural_error_in_backend_solution(inst, backend):
         ({"seed": 1.5}, r"seed must be an integer >= 0, got 1.5"),  # non-integer seed
         ({"refine": "no"}, r"refine must be True or False, got 'no'"),  # a truthy string would refine
         ({"refine": 0}, r"refine must be True or False, got 0"),
+        ({"seed": True}, r"seed must be an integer >= 0, got True"),  # a bool is not a seed
     ],
 )
 def test_bad_solve_arguments(inst, backend, kwargs, message):
     name = backend("noop", Outcome(Solution([[], []])))
     with pytest.raises(mssbcr.InvalidParameterError, match=message):
         mssbcr.solve(inst, name, **kwargs)
+
+
+@pytest.mark.parametrize("instance", [None, 5, ["not", "an", "instance"]])
+def test_instance_must_be_an_instance_or_a_path(instance):
+    with pytest.raises(mssbcr.InvalidParameterError, match="instance must be an Instance or a file path, got "):
+        mssbcr.solve(instance, "greedy")
+
+
+def test_numpy_integer_seed_is_accepted(inst, backend):
+    name = backend("noop_np_seed", Outcome(Solution([[], []])))
+    assert mssbcr.solve(inst, name, seed=np.int64(3)).seed == 3
 
 
 def test_unknown_method_lists_available(inst):
