@@ -30,6 +30,8 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import shlex
+import sys
 import time
 from pathlib import Path
 
@@ -172,7 +174,7 @@ def main() -> None:
         w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
-    cmd = f"OMP_NUM_THREADS=1 python benchmarks/grip_table1.py --count-nt {args.count_nt} --count-gt {args.count_gt}"
+    cmd = f"OMP_NUM_THREADS=1 python {shlex.join(sys.argv)}"
     head = (
         f"# GRIP on Table 1 scales ({args.count_nt} NT / {args.count_gt} GT instances per scale, "
         "seeds 0..n-1)\n\n"
