@@ -74,7 +74,7 @@ def variants(
         "Full + refine (1 s)": ("grip", dict(c, refine=True, time_limit=1.0)),
         "Full + all (1 s)": (
             "grip",
-            dict(c, samples=64, augment=True, rescore=8, refine=True, refine_top=8, time_limit=1.0),
+            dict(c, samples=64, augment=True, rescore=8, refine=True, time_limit=1.0),
         ),
         "insertion": ("insertion", {}),
     }
@@ -89,7 +89,6 @@ def variants(
                 "augment": True,
                 "rescore": 8,
                 "refine": True,
-                "refine_top": 8,
                 "time_limit": 1.0,
             },
         )

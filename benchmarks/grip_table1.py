@@ -6,8 +6,8 @@ For each scale ⟨M, N⟩ of Table 1 (NT: ⟨5,50⟩ ⟨5,100⟩ ⟨7,70⟩ ⟨1
 
 - ``grip``: GRIP-Full, faithful configuration, greedy decoding (deterministic);
 - ``grip_best``: GRIP with its best inference options under a 1 s budget per instance: up to 1024 sampled
-  assignments, the 8 symmetries, the best 8 re-scored with re-optimised tours (``rescore``), then
-  ``refine`` on the best 8 (``refine_top``), ``time_limit`` 1 s for the whole call;
+  assignments, the 8 symmetries, the best 8 re-scored with re-optimised tours (``rescore``), then the
+  ``refine`` local search on the chosen solution (``solve(..., refine=True)``), 1 s for the whole call;
 - ``insertion``: the cost-benefit insertion greedy with 2-opt (runs to completion);
 - ``insertion+refine``: the same followed by the ``refine`` local search (1 s);
 - ``pyvrp``: PyVRP's ILS at the same 1 s time limit.
@@ -67,7 +67,7 @@ def method_calls(budget: float, checkpoint: str | None) -> dict[str, tuple[str, 
         "grip": ("grip", dict(ck)),
         "grip_best": (
             "grip",
-            dict(ck, samples=BEST_SAMPLES, augment=True, rescore=8, refine=True, refine_top=8, time_limit=budget),
+            dict(ck, samples=BEST_SAMPLES, augment=True, rescore=8, refine=True, time_limit=budget),
         ),
         "insertion": ("insertion", {}),
         "insertion+refine": ("insertion", {"refine": True, "time_limit": budget}),
@@ -180,7 +180,7 @@ def main() -> None:
         "seeds 0..n-1)\n\n"
         f"Command: `{cmd}`; shared 2-core CPU, 1 torch thread; "
         f"total {time.perf_counter() - t0:.0f} s.\n"
-        f"grip_best = samples={BEST_SAMPLES}, augment, rescore=8, refine, refine_top=8, "
+        f"grip_best = samples={BEST_SAMPLES}, augment, rescore=8, then solve(refine=True), "
         f"time_limit={args.time_limit} s.\n\n"
     )
     (RESULTS / f"{args.out}.md").write_text(head + table(rows))

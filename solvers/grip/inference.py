@@ -20,15 +20,15 @@ architecture and the inference pipeline are the paper's. Options:
   (a cheap way to most of ``reoptimize``'s gain when many candidates are scored).
 - ``augment``: greedy decoding on the eight symmetries of the unit square (coordinates transformed in the
   features only; routing uses the true distances), the best kept.
-- ``refine``: pass the result through the ``refine`` local search within the remaining time;
-  ``refine_top`` > 1 (extension) refines that many of the best candidates (the remaining time split evenly)
-  and keeps the best.
+- ``refine_top``: extension -- pass the ``refine_top`` best candidates through the ``refine`` local search
+  (the remaining time split evenly) and keep the best; 0 (default) = off. To refine only the final answer,
+  use ``mssbcr.solve(..., refine=True)``, which works for every method.
 - ``checkpoint``: another checkpoint file (weights-only load); ``None`` = the shipped weights. Weights
   are loaded once per process (see :func:`solvers.grip.checkpoint.load_policy`).
 - ``device``: ``"cpu"``, ``"cuda"`` or ``"auto"``.
 
 Time: without a time limit every candidate is scored (deterministic). Under ``time_limit`` the candidates
-(greedy first) are scored in chunks of :data:`CHUNK` until 90 % of the limit is used (50 % with ``refine``,
+(greedy first) are scored in chunks of :data:`CHUNK` until 90 % of the limit is used (50 % with ``refine_top``,
 which gets the rest); the greedy decoding is always scored.
 """
 
@@ -70,8 +70,7 @@ class GripParams:
     samples: int = 0
     rescore: int = 0
     augment: bool = False
-    refine: bool = False
-    refine_top: int = 1
+    refine_top: int = 0
     base_assignment: str = "random"
     device: str = "cpu"
 
@@ -86,15 +85,14 @@ class GripParams:
             raise InvalidParameterError(
                 f"base_assignment must be one of {', '.join(map(repr, BASE_ASSIGNMENTS))}, got {self.base_assignment!r}"
             )
-        for name, lo in (("samples", 0), ("rescore", 0), ("refine_top", 1)):
+        for name, lo in (("samples", 0), ("rescore", 0), ("refine_top", 0)):
             s = getattr(self, name)
             if isinstance(s, bool) or not isinstance(s, int) or s < lo:
                 raise InvalidParameterError(f"{name} must be an integer >= {lo}, got {s!r}")
             if s >= 2**63:  # torch takes counts as int64 and would overflow
                 raise InvalidParameterError(f"{name} must be below 2**63, got {s!r}")
-        for name in ("augment", "refine"):
-            if not isinstance(getattr(self, name), bool):
-                raise InvalidParameterError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        if not isinstance(self.augment, bool):
+            raise InvalidParameterError(f"augment must be a bool, got {self.augment!r}")
         if self.device not in ("cpu", "cuda", "auto"):
             raise InvalidParameterError(f"device must be 'cpu', 'cuda' or 'auto', got {self.device!r}")
         _ = self.rollout  # validates alpha, pruning, reoptimize
@@ -188,7 +186,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     t1 = time.perf_counter()
     arr = InstanceArrays.of(instance, beta)
     cfg = p.rollout
-    share = None if time_limit is None else (0.5 if p.refine else 0.9) * time_limit
+    share = None if time_limit is None else (0.5 if p.refine_top else 0.9) * time_limit
     if cands.shape[0] == 1 and not p.rescore:
         flat = np.zeros(1)
     else:
@@ -222,7 +220,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         reward_before_refine=reward,
     )
     solution = Solution(tours)
-    if p.refine:
+    if p.refine_top:
         from mssbcr import registry
 
         run_refine = registry.get("refine").load()

@@ -35,7 +35,7 @@ def quiet_instance(**kwargs) -> mssbcr.Instance:
         {"stages": "s3s4", "base_assignment": "nearest"},
         {"samples": 4, "augment": True, "refine": True},
         {"samples": 4, "rescore": 2},
-        {"samples": 6, "refine": True, "refine_top": 3},
+        {"samples": 6, "refine_top": 3},
         {"rescore": 1, "pruning": "ratio"},
     ],
     ids=lambda p: ",".join(f"{k}={v}" for k, v in p.items()) or "faithful",
