@@ -58,9 +58,10 @@ class ExactParams:
             )
 
 
-def check_int(name: str, value: Any, lo: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
-        raise InvalidParameterError(f"{name} must be an integer >= {lo}, got {value!r}")
+def check_int(name: str, value: Any, lo: int, hi: int = 2**31 - 1) -> None:
+    """``lo <= value <= hi`` for an integer (the default ``hi`` is what the solvers' C++ ints hold)."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or not lo <= value <= hi:
+        raise InvalidParameterError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
 
 
 def check_bool(name: str, value: Any) -> None:

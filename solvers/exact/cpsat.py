@@ -93,6 +93,10 @@ class CpsatParams(ExactParams):
     def __post_init__(self) -> None:
         super().__post_init__()
         check_positive("distance_resolution", self.distance_resolution)
+        if self.distance_resolution > 1e12:  # scaled lengths must stay well inside CP-SAT's int64 arithmetic
+            raise InvalidParameterError(
+                f"distance_resolution must be at most 1e12, got {self.distance_resolution!r}"
+            )
         check_int("linearization_level", self.linearization_level, 0)
         check_bool("arrival_times", self.arrival_times)
         check_bool("flow", self.flow)

@@ -104,8 +104,9 @@ def test_initial_must_be_a_solution(method):
 @pytest.mark.parametrize(
     ("params", "message"),
     [
-        ({"workers": 0}, "workers must be an integer >= 1, got 0"),
-        ({"workers": 1.5}, "workers must be an integer >= 1, got 1.5"),
+        ({"workers": 0}, r"workers must be an integer in \[1, 2147483647\], got 0"),
+        ({"workers": 1.5}, r"workers must be an integer in \[1, 2147483647\], got 1.5"),
+        ({"workers": 10**30}, r"workers must be an integer in \[1, 2147483647\], got 10+"),  # overflows C++ int
         ({"warm_start": "yes"}, "warm_start must be True or False, got 'yes'"),
         ({"bogus": 1}, "unknown parameter 'bogus'"),
     ],

@@ -41,6 +41,7 @@ def test_symmetry_breaking_orders_interchangeable_agents():
     [
         ({"distance_resolution": 0}, "distance_resolution must be a finite number > 0, got 0"),
         ({"linearization_level": 3}, "linearization_level must be 0, 1 or 2, got 3"),
+        ({"distance_resolution": 1e30}, "distance_resolution must be at most 1e12, got 1e"),  # int64 overflow
     ],
 )
 def test_cpsat_parameters(params, message):
