@@ -122,6 +122,10 @@ def cmd_solve(args: argparse.Namespace) -> int:
     from .batch import LocalExecutor, make_tasks, run_batch
 
     params = parse_params(args.param)
+    if args.params_file is not None:
+        from .params import load_params
+
+        params = {**load_params(args.params_file, args.method), **params}  # --param wins over the file
     if args.scheduler is not None and args.executor != "dask":
         raise UsageError("--scheduler needs --executor dask")
     if args.executor == "dask" and args.scheduler is not None and args.jobs is not None:
@@ -287,6 +291,8 @@ def _add_solve(sub: Any) -> None:
                    help="also write each solution as JSON into DIR")
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                    help="a method parameter; VALUE is parsed as JSON when possible (repeatable)")
+    p.add_argument("--params-file", metavar="TOML", default=None,
+                   help="method parameters from a TOML file (its [METHOD] table if present); --param overrides")
     p.add_argument("--refine", action="store_true", help="pass each solution through the 'refine' method")
     p.add_argument("--executor", choices=("local", "dask"), default="local", help="where runs happen")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,

@@ -455,3 +455,14 @@ def test_python_dash_m(tmp_path):
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1
     assert proc.stderr.strip().splitlines() == [f"mssbcr: error: {tmp_path / 'x.json'}: no such file"]
+
+
+def test_params_file_feeds_the_method_and_param_overrides(cli, tiny_dir, tmp_path):
+    toml = tmp_path / "p.toml"
+    toml.write_text('[insertion]\nimprove = false\nratio = "reward"\n', encoding="utf-8")
+    out = tmp_path / "r.csv"
+    code, _, err = cli("solve", str(tiny_dir), "--method", "insertion", "--params-file", str(toml),
+                       "--param", "ratio=reward_per_length", "--out", str(out))
+    assert code == 0, err
+    rows = mssbcr.read_results(out)
+    assert rows and all(json.loads(r["params"]) == {"improve": False, "ratio": "reward_per_length"} for r in rows)

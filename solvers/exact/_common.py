@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -73,16 +73,6 @@ def check_positive(name: str, value: Any) -> None:
     number = not isinstance(value, bool) and isinstance(value, int | float)
     if not (number and math.isfinite(value) and value > 0):
         raise InvalidParameterError(f"{name} must be a finite number > 0, got {value!r}")
-
-
-def make_params(cls: type, method: str, params: dict[str, Any]) -> Any:
-    known = {f.name for f in fields(cls)}
-    for name in params:
-        if name not in known:
-            raise InvalidParameterError(
-                f"{method} got an unknown parameter {name!r}; it takes {', '.join(sorted(known))}"
-            )
-    return cls(**params)
 
 
 # --------------------------------------------------------------------------------------------- clock

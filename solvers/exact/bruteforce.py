@@ -36,6 +36,7 @@ from mssbcr import (
     Status,
     evaluate,
 )
+from mssbcr.params import make_params
 
 #: Largest N the enumeration accepts.
 MAX_NODES = 9
@@ -47,11 +48,7 @@ class BruteforceParams:
 
 
 def _params(params: dict) -> BruteforceParams:
-    try:
-        return BruteforceParams(**params)
-    except TypeError:
-        name = next(iter(params))
-        raise InvalidParameterError(f"bruteforce got an unknown parameter {name!r}; it takes none") from None
+    return make_params(BruteforceParams, "bruteforce", params)
 
 
 def _held_karp(dist: np.ndarray, start: int, D: int, N: int) -> tuple[list[list[float]], list[list[int]]]:

@@ -48,6 +48,7 @@ from mssbcr import (
     evaluate,
 )
 from mssbcr.metrics import OPTIMALITY_TOL, meets
+from mssbcr.params import make_params
 
 from ._common import (
     Clock,
@@ -59,7 +60,6 @@ from ._common import (
     check_int,
     check_positive,
     make_feasible,
-    make_params,
     order_for_symmetry,
     out_of_time,
     symmetry_classes,

@@ -38,6 +38,7 @@ import numpy as np
 
 from mssbcr import FEASIBILITY_TOL, Instance, Outcome, Solution, SolverError, Status, evaluate
 from mssbcr.metrics import OPTIMALITY_TOL, meets
+from mssbcr.params import make_params
 
 from ._common import (
     AgentGraph,
@@ -48,7 +49,6 @@ from ._common import (
     all_integer,
     check_bool,
     make_feasible,
-    make_params,
     order_for_symmetry,
     out_of_time,
     symmetry_classes,

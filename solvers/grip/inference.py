@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status
+from mssbcr.params import make_params
 
 from .rollout import InstanceArrays, RolloutConfig, rollout_rewards, rollout_tours
 
@@ -112,13 +113,7 @@ class GripParams:
 
     @classmethod
     def from_kwargs(cls, **params: Any) -> GripParams:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(params) - known)
-        if unknown:
-            raise InvalidParameterError(
-                f"unknown parameter(s) for method 'grip': {', '.join(unknown)}; known: {', '.join(sorted(known))}"
-            )
-        return cls(**params)
+        return make_params(cls, "grip", params)
 
 
 def _learned_candidates(instance: Instance, p: GripParams, seed: int) -> tuple[np.ndarray, float]:

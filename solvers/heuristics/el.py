@@ -45,6 +45,7 @@ import numpy as np
 from numba import njit
 
 from mssbcr import FEASIBILITY_TOL, Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
+from mssbcr.params import make_params
 from solvers.routing import BUILD_METHODS
 from solvers.routing import kernel as _k
 
@@ -85,13 +86,7 @@ class ElParams:
 
 
 def _params(params: dict[str, Any]) -> ElParams:
-    unknown = sorted(set(params) - set(ElParams.__dataclass_fields__))
-    if unknown:
-        raise InvalidParameterError(
-            f"el got unknown parameter(s) {', '.join(repr(u) for u in unknown)}; "
-            f"known: {', '.join(ElParams.__dataclass_fields__)}"
-        )
-    return ElParams(**params)
+    return make_params(ElParams, "el", params)
 
 
 @njit(cache=True)

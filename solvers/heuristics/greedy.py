@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from mssbcr import FEASIBILITY_TOL, Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
+from mssbcr.params import make_params
 from solvers.routing import build_tour, improve_tour, insertion_costs
 
 _COSTS = ("insertion", "rebuild")
@@ -80,13 +81,7 @@ class GreedyParams:
 
 
 def _params(params: dict[str, Any]) -> GreedyParams:
-    unknown = sorted(set(params) - set(GreedyParams.__dataclass_fields__))
-    if unknown:
-        raise InvalidParameterError(
-            f"greedy got unknown parameter(s) {', '.join(repr(u) for u in unknown)}; "
-            f"known: {', '.join(GreedyParams.__dataclass_fields__)}"
-        )
-    return GreedyParams(**params)
+    return make_params(GreedyParams, "greedy", params)
 
 
 def _fits(length: float, budget: float) -> bool:

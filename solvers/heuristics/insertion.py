@@ -10,7 +10,6 @@ the lower node, the lower agent (see :func:`solvers.heuristics._local_search.sel
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -18,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from mssbcr import Instance, InvalidParameterError, Outcome, Status
+from mssbcr.params import make_params
 
 from . import _local_search as ls
 
@@ -49,14 +49,7 @@ class InsertionParams:
 
     @classmethod
     def from_kwargs(cls, **params: Any) -> InsertionParams:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(params) - known)
-        if unknown:
-            raise InvalidParameterError(
-                f"unknown parameter(s) for method 'insertion': {', '.join(unknown)}; "
-                f"known: {', '.join(sorted(known))}"
-            )
-        return cls(**params)
+        return make_params(cls, "insertion", params)
 
 
 def greedy_fill(

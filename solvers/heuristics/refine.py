@@ -16,7 +16,6 @@ strictly decreases, so the search terminates. The result is never worse than ``i
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -24,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
+from mssbcr.params import make_params
 
 from . import _local_search as ls
 from .insertion import RATIOS, greedy_fill
@@ -61,14 +61,7 @@ class RefineParams:
 
     @classmethod
     def from_kwargs(cls, **params: Any) -> RefineParams:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(params) - known)
-        if unknown:
-            raise InvalidParameterError(
-                f"unknown parameter(s) for method 'refine': {', '.join(unknown)}; "
-                f"known: {', '.join(sorted(known))}"
-            )
-        return cls(**params)
+        return make_params(cls, "refine", params)
 
 
 class _Sweep:

@@ -14,10 +14,8 @@ an infeasible solution.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 
@@ -28,18 +26,6 @@ TARGET_MAX_DIST = 1_000_000
 
 #: Largest sum of integer prizes (exact in float64, far from the int64 limit).
 MAX_TOTAL_PRIZE = 2.0**53
-
-
-def make_params(cls: type, method: str, params: dict[str, Any]) -> Any:
-    """Build the frozen params dataclass ``cls`` from keywords; unknown keywords name themselves."""
-    known = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(params) - known)
-    if unknown:
-        raise InvalidParameterError(
-            f"{method} got unknown parameter(s) {', '.join(repr(u) for u in unknown)}; "
-            f"known: {', '.join(sorted(known))}"
-        )
-    return cls(**params)
 
 
 def distance_scale(dist: np.ndarray) -> float:

@@ -36,10 +36,10 @@ from typing import Any
 import numpy as np
 
 from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
+from mssbcr.params import make_params
 
 from ._scaling import (
     distance_scale,
-    make_params,
     prize_scale,
     repair_tours,
     scaled_budgets,

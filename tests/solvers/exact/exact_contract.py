@@ -108,7 +108,7 @@ def test_initial_must_be_a_solution(method):
         ({"workers": 1.5}, r"workers must be an integer in \[1, 2147483647\], got 1.5"),
         ({"workers": 10**30}, r"workers must be an integer in \[1, 2147483647\], got 10+"),  # overflows C++ int
         ({"warm_start": "yes"}, "warm_start must be True or False, got 'yes'"),
-        ({"bogus": 1}, "unknown parameter 'bogus'"),
+        ({"bogus": 1}, r"unknown parameter\(s\) for method '(cpsat|milp)': bogus"),
     ],
 )
 def test_parameters_are_validated(method, params, message):

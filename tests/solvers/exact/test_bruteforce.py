@@ -70,7 +70,8 @@ def test_ten_nodes_refused_with_the_count():
 
 
 def test_unknown_parameter_named():
-    with pytest.raises(InvalidParameterError, match="'workers'"):
+    message = r"unknown parameter\(s\) for method 'bruteforce': workers; known: none"
+    with pytest.raises(InvalidParameterError, match=message):
         mssbcr.solve(line_single_agent(), method="bruteforce", workers=2)
 
 

@@ -108,7 +108,7 @@ def test_beats_the_papers_el_on_a_few_uniform_instances():
         ({"iterations": -1}, "iterations must be None or an integer >= 0, got -1"),
         ({"iterations_per_node": 0}, "iterations_per_node must be a finite number > 0, got 0"),
         ({"tour_method": "random"}, "tour_method must be one of"),
-        ({"population": 3}, "el got unknown parameter(s) 'population'"),
+        ({"population": 3}, "unknown parameter(s) for method 'el': population"),
     ],
 )
 def test_bad_parameters_are_named(params, message):

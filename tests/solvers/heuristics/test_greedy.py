@@ -93,7 +93,7 @@ def test_beats_the_papers_greedy_on_a_few_uniform_instances():
     [
         ({"marginal_cost": "exact"}, "marginal_cost must be one of 'insertion', 'rebuild', got 'exact'"),
         ({"improve": 1}, "improve must be True or False, got 1"),
-        ({"alpha": 0.5}, "greedy got unknown parameter(s) 'alpha'"),
+        ({"alpha": 0.5}, "unknown parameter(s) for method 'greedy': alpha"),
     ],
 )
 def test_bad_parameters_are_named(params, message):

@@ -89,7 +89,7 @@ def test_repair_drops_the_least_reward_per_saving():
         ({"solution_limit": 2**64}, f"solution_limit must be None or an integer in [1, 2**63 - 1], got {2**64}"),
         # integer prizes beyond 2**53 lose exactness and wrap around in int64 (the search then visits nothing)
         ({"prize_weight": 1e30}, "prize_weight is too large for this instance, got 1e+30"),
-        ({"vehicles": 3}, "ortools got unknown parameter(s) 'vehicles'"),
+        ({"vehicles": 3}, "unknown parameter(s) for method 'ortools': vehicles"),
     ],
 )
 def test_bad_parameters_are_named(params, message):

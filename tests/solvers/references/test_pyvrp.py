@@ -61,7 +61,7 @@ def test_beats_greedy_at_5x200():
         ({"max_iterations": 0}, "max_iterations must be None or an integer >= 1, got 0"),
         # integer prizes beyond 2**53 lose exactness and wrap around in int64 (the search then visits nothing)
         ({"prize_weight": 1e30}, "prize_weight is too large for this instance, got 1e+30"),
-        ({"population": 25}, "pyvrp got unknown parameter(s) 'population'"),
+        ({"population": 25}, "unknown parameter(s) for method 'pyvrp': population"),
     ],
 )
 def test_bad_parameters_are_named(params, message):
