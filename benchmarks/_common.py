@@ -1,4 +1,5 @@
-"""Shared pieces of the experiment scripts (table2_cities, fig1_scaling, fig2_routes, optimality_gap).
+"""Shared pieces of the experiment scripts (table2_cities, fig1_scaling, fig2_routes, optimality_gap,
+baselines_table1, grip_table1, grip_ablation).
 
 Every script follows the same path, so that reruns resume and every number comes from the checker:
 
@@ -15,7 +16,10 @@ change a row's value (time limits, seed, generator options) are kept beside the 
 another ``--tag`` or delete the CSV).
 
 Method names on the command line are registry names, optionally with ``+refine`` (``insertion+refine`` runs
-``insertion`` and then the ``refine`` local search, as ``mssbcr.solve(..., refine=True)``).
+``insertion`` and then the ``refine`` local search, as ``mssbcr.solve(..., refine=True)``). A script that
+compares several parameter sets of one method (GRIP's stages, pruning, checkpoints, inference options) makes
+each a :func:`variant`: a ``(label, method, params)`` triple whose label is the CSV's ``method`` text (the
+batch key), with its parameters recorded by :func:`params_settings`.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ import math
 import os
 import warnings
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -48,21 +52,28 @@ NUMERIC = ("reward", "length", "rpcb", "vlp", "bound", "gap", "time_s", "num_nod
 # ---------------------------------------------------------------------------------------------- parsing
 @dataclass(frozen=True)
 class MethodRun:
-    """One entry of ``--methods``: a registry ``method``, with or without ``refine`` afterwards.
+    """One entry of ``--methods``: a registry ``method``, with or without ``refine`` afterwards, and, for a
+    variant (several parameter sets of one method, e.g. GRIP's stages), its ``label`` and ``params``.
 
-    ``name`` is the text of the CSV's ``method`` column (``greedy``, ``greedy+refine``).
+    ``name`` is the text of the CSV's ``method`` column (``greedy``, ``greedy+refine``, or the ``label``).
     """
 
     method: str
     refine: bool
+    label: str | None = None
+    params: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not isinstance(self.method, str) or not self.method:
             raise InvalidParameterError(f"MethodRun.method must be a non-empty string, got {self.method!r}")
+        if self.label is not None and (not isinstance(self.label, str) or not self.label.strip()):
+            raise InvalidParameterError(f"MethodRun.label must be None or a non-empty string, got {self.label!r}")
+        if not isinstance(self.params, dict):
+            raise InvalidParameterError(f"MethodRun.params must be a dict, got {self.params!r}")
 
     @property
     def name(self) -> str:
-        return record_method(self.method, self.refine)
+        return self.label if self.label is not None else record_method(self.method, self.refine)
 
     @property
     def spec(self) -> registry.MethodSpec:
@@ -97,6 +108,18 @@ def parse_methods(text: str) -> list[MethodRun]:
     if not out:
         raise InvalidParameterError(f"--methods must name at least one method, got {text!r}")
     return list(out.values())
+
+
+def variant(label: str, method: str, params: dict | None = None) -> MethodRun:
+    """A labelled run of ``method`` with ``params`` (a ``(label, method, params)`` triple); ``params`` may
+    hold ``refine`` (run the ``refine`` local search afterwards, as ``solve(..., refine=True)``). The
+    method must be registered (:class:`mssbcr.UnknownMethodError`)."""
+    registry.get(method)
+    p = dict(params or {})
+    refine = p.pop("refine", False)
+    if not isinstance(refine, bool):
+        raise InvalidParameterError(f"variant {label!r}: refine must be True or False, got {refine!r}")
+    return MethodRun(method, refine, label, p)
 
 
 def parse_sizes(text: str) -> list[tuple[int, int]]:
@@ -317,6 +340,13 @@ def weights_settings(runs: Iterable[MethodRun]) -> dict[str, str]:
     return out
 
 
+def params_settings(runs: Iterable[MethodRun]) -> dict[str, str]:
+    """``{"params[<label>]": <params and refine as sorted JSON>}`` for the labelled runs (variants), so that a
+    CSV made with other parameters under the same label is not silently resumed (:func:`check_settings`)."""
+    return {f"params[{r.name}]": json.dumps({**r.params, "refine": r.refine}, sort_keys=True)
+            for r in runs if r.label is not None}
+
+
 def drop_method_rows(csv_path: Path, names: Iterable[str]) -> int:
     """Remove the rows of the methods ``names`` (CSV ``method`` text) from ``csv_path``, atomically, so that
     the next batch runs them again (``--redo``, e.g. after new GRIP weights); returns how many were removed."""
@@ -339,7 +369,8 @@ def warm_up(runs: Sequence[MethodRun]) -> None:
     tiny = mssbcr.generators.uniform(2, 6, seed=0)
     for run in runs:
         try:
-            mssbcr.solve(tiny, run.method, time_limit=0.1 if run.anytime else None, refine=run.refine)
+            mssbcr.solve(tiny, run.method, time_limit=0.1 if run.anytime else None,
+                         refine=run.refine, **run.params)
         except MssbcrError:
             continue
 
@@ -377,10 +408,11 @@ def run_methods(
                 try:
                     with contextlib.chdir(root):  # keys relative to the output folder (see InstanceFile)
                         tasks = make_tasks(paths, run.method, seeds=[0], time_limit=limit(run, n),
-                                           refine=run.refine, solutions_dir=solutions_dir)
+                                           refine=run.refine, params=run.params, solutions_dir=solutions_dir)
+                    tasks = [replace(t, label=run.label) for t in tasks]
                 except MssbcrError as exc:  # e.g. a missing extra: one error row per instance, batch goes on
                     tasks = [Task(p, None, error_message(exc), run.method, 0,
-                                               limit(run, n), run.refine) for p in paths]
+                                  limit(run, n), run.refine, dict(run.params), label=run.label) for p in paths]
                 s = run_batch(tasks, csv_path, ex, progress=progress)
                 summaries.append(s)
                 if s.failures:
@@ -488,6 +520,7 @@ __all__ = [
     "md_table",
     "mean",
     "new_figure",
+    "params_settings",
     "parse_floats",
     "parse_methods",
     "parse_sizes",
@@ -496,6 +529,7 @@ __all__ = [
     "run_cli",
     "run_methods",
     "time_limit_for",
+    "variant",
     "warm_up",
     "weights_settings",
 ]

@@ -3,16 +3,26 @@
 For each scale ⟨M, N⟩ of the paper's Table 1 (normal testing ⟨5,50⟩ ⟨5,100⟩ ⟨7,70⟩ ⟨10,100⟩, generalisation
 testing ⟨5,200⟩ ⟨5,300⟩ ⟨10,500⟩ ⟨20,1000⟩) and seeds ``0..count-1`` of :func:`mssbcr.generators.uniform`,
 every method is solved through :func:`mssbcr.solve` (so every number comes from the checker and an
-infeasible solution would stop the run). Written:
+infeasible solution would stop the run). Instances are written once as ``mssbcr.instance.v1`` JSON into
+``<out>/table1_instances/`` (shared with ``grip_table1.py`` and ``grip_ablation.py``), and each method solves
+them through
+:func:`mssbcr.batch.run_batch` (resumable: a rerun runs only the rows the CSV lacks and retries failed ones;
+``--redo METHOD`` reruns a method). Written (``<tag>`` = ``table1`` by default):
 
-- ``benchmarks/results/baselines_table1.csv``: one row per (instance, method) - the ``Result`` record plus
-  the scale and the time limit given;
-- ``benchmarks/results/baselines_table1.md``: mean R, RPCB, VLP and time per instance in Table 1's layout,
-  beside the paper's EL / Greedy / GRIP rows.
+- ``<out>/baselines_<tag>_records.csv``: one ``mssbcr`` results row per (instance, method)
+  (:data:`mssbcr.result.RECORD_FIELDS`, readable with :func:`mssbcr.read_results`), with the settings that
+  change a row's value (time limits) beside it in ``.settings.json``;
+- ``<out>/baselines_<tag>.md``: mean R, RPCB, VLP and time per instance in Table 1's layout, beside the
+  paper's EL / Greedy / GRIP rows, computed from the CSV rows of this run's instances.
 
 Time limits: ``--time-limit auto`` (default) gives the anytime methods (``el``, ``ortools``, ``pyvrp``) 1 s
-per 100 nodes; a number gives them that many seconds. ``insertion``, ``greedy`` and ``refine`` run to
-completion (``el`` also stops at its own iteration budget, 100 mutations per candidate node and agent).
+per 100 nodes (at least 0.1 s); a number gives them that many seconds. ``insertion``, ``greedy`` and
+``refine`` run to completion (``el`` also stops at its own iteration budget, 100 mutations per candidate node
+and agent). Methods that are not installed are skipped.
+
+The committed ``baselines_table1.csv`` / ``.md`` (and ``baselines_fast_full``, ``baselines_foundation_1000``)
+were written by the earlier, non-resumable version of this script (its own CSV layout), with the commands
+below.
 
 Reduced scale (what produced the committed table, on a shared 2-core machine)::
 
@@ -26,25 +36,22 @@ Full scale (the paper's 1000 instances per size; hours)::
 from __future__ import annotations
 
 import argparse
-import csv
 import os
-import shlex
 import sys
-import time
+from collections.abc import Sequence
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import numpy as np
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _common as C
 
 import mssbcr
-from mssbcr.result import RECORD_FIELDS
 
-RESULTS = Path(__file__).parent / "results"
 NT = [(5, 50), (5, 100), (7, 70), (10, 100)]
 GT = [(5, 200), (5, 300), (10, 500), (20, 1000)]
 METHODS = ("insertion", "insertion+refine", "greedy", "el", "ortools", "pyvrp")
-ANYTIME = {"el", "ortools", "pyvrp"}
 
 #: Table 1 of the GRIP paper: (R, RPCB, VLP) per method and scale (means over 1000 uniform instances).
 PAPER = {
@@ -81,30 +88,36 @@ PAPER = {
 }
 
 
-def _solve(inst: mssbcr.Instance, method: str, limit: float | None) -> mssbcr.Result:
-    if method.endswith("+refine"):
-        return mssbcr.solve(inst, method.removesuffix("+refine"), refine=True)
-    return mssbcr.solve(inst, method, time_limit=limit if method in ANYTIME else None)
+def paths(out: Path, tag: str = "table1") -> dict[str, Path]:
+    """The files this script writes under ``out``."""
+    return {"csv": out / f"baselines_{tag}_records.csv", "md": out / f"baselines_{tag}.md"}
 
 
-def _limit(arg: str, n: int) -> float | None:
-    if arg == "auto":
-        return 0.01 * n
-    if arg == "none":
-        return None
-    return float(arg)
+def select_scales(text: str | None) -> list[tuple[tuple[int, int], str]]:
+    """Table 1's scales with their group (``NT``/``GT``), in Table 1's order; ``text`` (``"5x50,20x1000"``)
+    keeps a subset. A size that is not one of Table 1's is an :class:`mssbcr.InvalidParameterError`."""
+    scales = [(s, "NT") for s in NT] + [(s, "GT") for s in GT]
+    if not text:
+        return scales
+    wanted = C.parse_sizes(text)
+    unknown = [f"{m}x{n}" for m, n in wanted if (m, n) not in NT + GT]
+    if unknown:
+        raise mssbcr.InvalidParameterError(
+            f"--scales: {', '.join(unknown)} not among Table 1's ({', '.join(f'{m}x{n}' for m, n in NT + GT)})"
+        )
+    return [(s, g) for s, g in scales if s in wanted]
 
 
-def _available(methods: list[str]) -> list[str]:
+def available(runs: Sequence[C.MethodRun], log=print) -> list[C.MethodRun]:
+    """The runs whose methods (and ``refine``) are installed; the others are skipped with a message."""
     specs = mssbcr.registry.all_specs()
     out = []
-    for m in methods:
-        base = m.removesuffix("+refine")
-        needed = [base] + (["refine"] if m.endswith("+refine") else [])
+    for r in runs:
+        needed = [r.method] + (["refine"] if r.refine else [])
         if all(n in specs and specs[n].available for n in needed):
-            out.append(m)
+            out.append(r)
         else:
-            print(f"skipping {m}: not installed")
+            log(f"skipping {r.name}: not installed")
     return out
 
 
@@ -114,52 +127,49 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--count-gt", type=int, default=5, help="instances per generalisation-testing scale")
     ap.add_argument("--count", type=int, default=None, help="the same count for every scale")
     ap.add_argument("--methods", default=",".join(METHODS), help="comma-separated, e.g. greedy,el")
-    ap.add_argument("--time-limit", default="auto", help="'auto' (1 s per 100 nodes), 'none', or seconds")
+    ap.add_argument("--time-limit", default="auto",
+                    help="'auto' (anytime methods get 1 s per 100 nodes, at least 0.1 s), 'none', or seconds")
     ap.add_argument("--scales", default=None, help="subset of scales, e.g. '5x50,20x1000'")
-    ap.add_argument("--tag", default="table1", help="output files baselines_<tag>.csv / .md")
+    ap.add_argument("--tag", default="table1", help="output files baselines_<tag>_records.csv / baselines_<tag>.md")
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    ap.add_argument("--out", type=Path, default=C.RESULTS, help=f"output folder (default: {C.RESULTS})")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    C.add_redo_option(ap)
     args = ap.parse_args(argv)
-
-    methods = _available([m.strip() for m in args.methods.split(",") if m.strip()])
-    scales = [(s, "NT") for s in NT] + [(s, "GT") for s in GT]
-    if args.scales:
-        wanted = {tuple(int(v) for v in t.split("x")) for t in args.scales.split(",")}
-        scales = [(s, g) for s, g in scales if s in wanted]
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    csv_path = RESULTS / f"baselines_{args.tag}.csv"
-    rows: list[dict] = []
-    fields = ["group", "scale", "time_limit", *RECORD_FIELDS]
-    with csv_path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=fields)
-        writer.writeheader()
-        for (M, N), group in scales:
-            count = (
-                args.count if args.count is not None else (args.count_nt if group == "NT" else args.count_gt)
-            )
-            limit = _limit(args.time_limit, N)
-            for method in methods:
-                t0 = time.perf_counter()
-                for seed in range(count):
-                    inst = mssbcr.generators.uniform(M, N, seed=seed)
-                    res = _solve(inst, method, limit)
-                    rec = res.to_record()
-                    rec["method"] = method
-                    row = {"group": group, "scale": f"{M}x{N}", "time_limit": limit, **rec}
-                    writer.writerow(row)
-                    rows.append(row)
-                fh.flush()
-                mine = [r for r in rows if r["scale"] == f"{M}x{N}" and r["method"] == method]
-                print(
-                    f"<{M},{N}> {method:17s} R {np.mean([r['reward'] for r in mine]):8.3f}  "
-                    f"({time.perf_counter() - t0:.1f} s for {count})",
-                    flush=True,
-                )
-    md = _markdown(rows, scales, methods, args)
-    (RESULTS / f"baselines_{args.tag}.md").write_text(md)
+    args.out = args.out.resolve()
+    C.quiet_instance_warnings()
+    runs = available(C.parse_methods(args.methods))
+    scales = select_scales(args.scales)
+    for r in runs:
+        C.time_limit_for(r, 100, args.time_limit)  # a bad --time-limit fails before any work
+    instances: list[C.InstanceFile] = []
+    for group in ("NT", "GT"):
+        count = args.count if args.count is not None else (args.count_nt if group == "NT" else args.count_gt)
+        sizes = [s for s, g in scales if g == group]
+        if sizes:
+            instances += C.ensure_instances(args.out, "table1_instances", "uniform", sizes, count)
+    files = paths(args.out, args.tag)
+    redone = C.redo([files["csv"]], args.redo)
+    C.check_settings(files["csv"], {
+        **{f"time_limit[{r.name}]": args.time_limit for r in runs if r.anytime},
+        **C.weights_settings(runs),
+    }, forget=redone)
+    if runs:
+        C.run_methods(instances, runs, files["csv"], root=args.out, jobs=args.jobs, progress=not args.no_progress,
+                      limit=lambda r, n: C.time_limit_for(r, n, args.time_limit))
+    rows = C.load_rows(files["csv"], instances)
+    md = markdown(rows, scales, [r.name for r in runs], C.command_line("baselines_table1.py", argv))
+    files["md"].write_text(md)
     print(md)
+    print(f"wrote {files['csv']} and {files['md']}")
     return 0
 
 
-def _markdown(rows: list[dict], scales: list, methods: list[str], args: argparse.Namespace) -> str:
+def markdown(rows: Sequence[dict], scales: Sequence[tuple[tuple[int, int], str]], methods: Sequence[str],
+             command: str) -> str:
+    """Table 1's layout (one table per group, one row per method, R / RPCB / VLP / time per scale) from the
+    CSV rows (failed runs are left out of the means and listed at the end)."""
+    ok = [r for r in rows if not r["error"]]
     lines = [
         "# Baselines on the GRIP paper's Table 1 scales",
         "",
@@ -169,7 +179,7 @@ def _markdown(rows: list[dict], scales: list, methods: list[str], args: argparse
         "reported in Table 1; ours are means over far fewer instances (see the counts), so differences of "
         "a few percent are noise.",
         "",
-        f"Command: `OMP_NUM_THREADS=1 python {shlex.join(sys.argv)}`",
+        f"Command: `{command}`",
         "",
     ]
     for group in ("NT", "GT"):
@@ -187,23 +197,17 @@ def _markdown(rows: list[dict], scales: list, methods: list[str], args: argparse
         for method in methods:
             cells = []
             for m, n in sc:
-                mine = [r for r in rows if r["scale"] == f"{m}x{n}" and r["method"] == method]
+                mine = [r for r in ok if (r["M"], r["N"]) == (m, n) and r["method"] == method]
                 if not mine:
                     cells += ["", "", "", ""]
                     continue
-                cells += [
-                    f"{np.mean([r['reward'] for r in mine]):.3f}",
-                    f"{np.mean([r['rpcb'] for r in mine]):.3f}",
-                    f"{np.mean([r['vlp'] for r in mine]):.3f}",
-                    f"{np.mean([r['time_s'] for r in mine]):.3f}",
-                ]
+                cells += [f"{C.mean(r[k] for r in mine):.3f}" for k in ("reward", "rpcb", "vlp", "time_s")]
             lines.append(f"| {method} | " + " | ".join(cells) + " |")
-        counts = sorted(
-            {len([r for r in rows if r["scale"] == f"{m}x{n}"]) // max(1, len(methods)) for m, n in sc}
-        )
+        counts = sorted({len({r["instance"] for r in rows if (r["M"], r["N"]) == s}) for s in sc})
         lines += ["", f"Instances per scale: {', '.join(str(c) for c in counts)}.", ""]
+    lines += C.errors_section(rows)
     return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(C.run_cli(main))

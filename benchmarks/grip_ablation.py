@@ -12,8 +12,21 @@ variant solved through :func:`mssbcr.solve` (checked). Variants (``method="grip"
   "leave unassigned" policy (a separately trained checkpoint, ``--unassigned-checkpoint``), and all together;
 - ``insertion`` (the cost-benefit greedy with 2-opt) as the yardstick.
 
-Written: ``benchmarks/results/grip_ablation.csv`` and ``.md`` (mean R, RPCB, VLP, time, difference to
-GRIP-Full).
+Each variant is a labelled method (the ``method`` column holds the label) with its parameters. Instances are
+written once as ``mssbcr.instance.v1`` JSON into ``<out-dir>/table1_instances/`` (shared with
+``baselines_table1.py`` and ``grip_table1.py``), and every variant solves them through
+:func:`mssbcr.batch.run_batch` (resumable: a rerun runs only the rows the CSV lacks and retries failed ones;
+``--redo LABEL`` reruns a variant). Written (``<out>`` = ``grip_ablation`` by default, in ``--out-dir``,
+default ``benchmarks/results``):
+
+- ``<out>_records.csv``: one ``mssbcr`` results row per (instance, variant)
+  (:data:`mssbcr.result.RECORD_FIELDS`, readable with :func:`mssbcr.read_results`), with each variant's
+  parameters, time limit and weights beside it in ``.settings.json``;
+- ``<out>.md``: mean R, RPCB, VLP, wall time and difference to GRIP-Full, beside the paper's Table 3, computed
+  from the CSV rows of this run's instances.
+
+The committed ``grip_ablation.csv`` / ``.md`` were written by the earlier, non-resumable version of this
+script (its own CSV layout, with a CPU-seconds column that the results CSV does not hold).
 
 Reduced scale (committed table)::
 
@@ -27,19 +40,19 @@ Full scale (the paper's 1000 instances per size)::
 from __future__ import annotations
 
 import argparse
-import csv
 import os
-import time
+import sys
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import numpy as np
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _common as C
 
 import mssbcr
-from mssbcr.result import RECORD_FIELDS
+from mssbcr.batch import record_method
 
-RESULTS = Path(__file__).parent / "results"
 SCALES = [(5, 50), (5, 100)]
 
 #: Paper Table 3: R per variant.
@@ -101,7 +114,31 @@ def variants(
     return out
 
 
-def main() -> None:
+def variant_runs(var: dict[str, tuple[str, dict]]) -> tuple[list[C.MethodRun], dict[str, float | None]]:
+    """The labelled runs of :func:`variants` and the time limit of each (``time_limit`` is ``solve()``'s)."""
+    runs, limits = [], {}
+    for label, (method, params) in var.items():
+        params = dict(params)
+        limits[label] = params.pop("time_limit", None)
+        run = C.variant(label, method, params)
+        if run.label == record_method(run.method, run.refine) and not run.params:
+            run = C.MethodRun(run.method, run.refine)  # a plain method (insertion): no label needed
+        runs.append(run)
+    return runs, limits
+
+
+def parse_extra(items: list[str]) -> dict[str, str]:
+    """``["big=ck/big.pt"]`` -> ``{"big": "ck/big.pt"}``; an item without ``=`` is refused by name."""
+    out = {}
+    for item in items:
+        label, sep, path = item.partition("=")
+        if not sep or not label or not path:
+            raise mssbcr.InvalidParameterError(f"--extra-checkpoint: {item!r} must be LABEL=PATH")
+        out[label] = path
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--count", type=int, default=50)
     ap.add_argument("--checkpoint", default=None, help="GRIP checkpoint (default: shipped weights)")
@@ -114,62 +151,74 @@ def main() -> None:
         help="more policies to compare (GRIP-Full, GRIP-S1S2S3 and Full + all for each)",
     )
     ap.add_argument("--only", nargs="*", help="run only these variants")
-    ap.add_argument("--out", default="grip_ablation")
-    args = ap.parse_args()
+    ap.add_argument("--out", default="grip_ablation", help="stem of the output files (<out>_records.csv, <out>.md)")
+    ap.add_argument("--out-dir", type=Path, default=C.RESULTS, help=f"output folder (default: {C.RESULTS})")
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    C.add_redo_option(ap)
+    args = ap.parse_args(argv)
+    root = args.out_dir.resolve()
+    C.quiet_instance_warnings()
     import torch
 
     torch.set_num_threads(1)
-    t_all = time.perf_counter()
-    extra = dict(item.split("=", 1) for item in args.extra_checkpoint)
-    var = variants(args.unassigned_checkpoint, args.checkpoint, extra)
+    var = variants(args.unassigned_checkpoint, args.checkpoint, parse_extra(args.extra_checkpoint))
     if args.only:
+        unknown = [v for v in args.only if v not in var]
+        if unknown:
+            raise mssbcr.InvalidParameterError(f"--only: unknown variant(s) {', '.join(map(repr, unknown))}; "
+                                               f"choose from {', '.join(map(repr, var))}")
         var = {k: v for k, v in var.items() if k in args.only}
-    rows = []
-    for M, N in SCALES:
-        insts = [mssbcr.generators.uniform(M, N, seed=s) for s in range(args.count)]
-        for name, (method, params) in var.items():
-            params = dict(params)
-            tl = params.pop("time_limit", None)
-            t0 = time.perf_counter()
-            for inst in insts:
-                c0 = time.process_time()
-                rec = mssbcr.solve(inst, method, time_limit=tl, seed=0, **params).to_record()
-                rec.update(scale=f"{M}x{N}", variant=name, cpu_s=time.process_time() - c0)
-                rows.append(rec)
-            print(f"<{M},{N}> {name}: {time.perf_counter() - t0:.1f}s", flush=True)
-    RESULTS.mkdir(exist_ok=True)
-    with (RESULTS / f"{args.out}.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["scale", "variant", "cpu_s", *RECORD_FIELDS], extrasaction="ignore")
-        w.writeheader()
-        w.writerows(rows)
+    runs, limits = variant_runs(var)
+    instances = C.ensure_instances(root, "table1_instances", "uniform", SCALES, args.count)
+    csv_path = root / f"{args.out}_records.csv"
+    redone = C.redo([csv_path], args.redo)
+    C.check_settings(csv_path, {
+        **{f"time_limit[{r.name}]": limits[r.name] for r in runs},
+        **C.params_settings(runs),
+        **C.weights_settings(runs),
+    }, forget=redone)
+    C.run_methods(instances, runs, csv_path, root=root, jobs=args.jobs, progress=not args.no_progress,
+                  limit=lambda r, n: limits[r.name])
+    rows = C.load_rows(csv_path, instances)
+    text = markdown(rows, [r.name for r in runs], args.count, C.command_line("grip_ablation.py", argv))
+    (root / f"{args.out}.md").write_text(text)
+    print(text)
+    print(f"wrote {csv_path} and {root / f'{args.out}.md'}")
+    return 0
+
+
+def markdown(rows: list[dict], names: list[str], count: int, command: str) -> str:
+    """Table 3's layout from the CSV rows (failed runs left out of the means and listed at the end)."""
+    ok = [r for r in rows if not r["error"]]
+    total = sum(r["time_s"] for r in rows if r["time_s"] == r["time_s"])
     lines = [
-        f"# GRIP ablation ({args.count} uniform instances per scale, seeds 0..{args.count - 1})",
+        f"# GRIP ablation ({count} uniform instances per scale, seeds 0..{count - 1})",
         "",
-        f"Command: `OMP_NUM_THREADS=1 python benchmarks/grip_ablation.py --count {args.count}"
-        + (f" --unassigned-checkpoint {args.unassigned_checkpoint}" if args.unassigned_checkpoint else "")
-        + (" --extra-checkpoint " + " ".join(args.extra_checkpoint) if args.extra_checkpoint else "")
-        + f"`; shared 2-core CPU, one torch thread; total {time.perf_counter() - t_all:.0f} s. "
-        "Time: wall seconds per instance (inflated by other jobs on the machine) and process CPU seconds.",
+        f"Command: `{command}`; shared 2-core CPU, one torch thread; total solve time {total:.0f} s. "
+        "Time: wall seconds per instance (inflated by other jobs on the machine).",
         "",
-        "| ⟨M,N⟩ | variant | R | vs GRIP-Full | RPCB | VLP | wall s | CPU s | paper R |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| ⟨M,N⟩ | variant | R | vs GRIP-Full | RPCB | VLP | wall s | paper R |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for M, N in SCALES:
-        sc = f"{M}x{N}"
-        full = np.mean([r["reward"] for r in rows if r["scale"] == sc and r["variant"] == "GRIP-Full"] or [np.nan])
-        for name in var:
-            rs = [r for r in rows if r["scale"] == sc and r["variant"] == name]
-            R = np.mean([r["reward"] for r in rs])
+        mine = [r for r in ok if (r["M"], r["N"]) == (M, N)]
+        full = C.mean(r["reward"] for r in mine if r["method"] == "GRIP-Full")
+        for name in names:
+            rs = [r for r in mine if r["method"] == name]
+            if not rs:
+                continue
+            R = C.mean(r["reward"] for r in rs)
+            vs = f"{100 * (R / full - 1):+.2f}%" if full == full and full else ""
             lines.append(
-                f"| ⟨{M},{N}⟩ | {name} | {R:.3f} | {100 * (R / full - 1):+.2f}% | "
-                f"{np.mean([r['rpcb'] for r in rs]):.3f} | {np.mean([r['vlp'] for r in rs]):.3f} | "
-                f"{np.mean([r['time_s'] for r in rs]):.4f} | {np.mean([r['cpu_s'] for r in rs]):.4f} | "
-                f"{PAPER.get(name, {}).get((M, N), '')} |"
+                f"| ⟨{M},{N}⟩ | {name} | {R:.3f} | {vs} | "
+                f"{C.mean(r['rpcb'] for r in rs):.3f} | {C.mean(r['vlp'] for r in rs):.3f} | "
+                f"{C.mean(r['time_s'] for r in rs):.4f} | {PAPER.get(name, {}).get((M, N), '')} |"
             )
-    text = "\n".join(lines) + "\n"
-    (RESULTS / f"{args.out}.md").write_text(text)
-    print(text)
+    lines.append("")
+    lines += C.errors_section(rows)
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(C.run_cli(main))

@@ -12,9 +12,22 @@ For each scale ⟨M, N⟩ of Table 1 (NT: ⟨5,50⟩ ⟨5,100⟩ ⟨7,70⟩ ⟨1
 - ``insertion+refine``: the same followed by the ``refine`` local search (1 s);
 - ``pyvrp``: PyVRP's ILS at the same 1 s time limit.
 
-Written: ``benchmarks/results/grip_table1.csv`` (one ``Result`` record per instance and method) and
-``benchmarks/results/grip_table1.md`` (means in Table 1's layout, beside the paper's GRIP row, and the
-relative gap of ``grip_best`` to ``insertion`` and ``pyvrp``).
+Instances are written once as ``mssbcr.instance.v1`` JSON into ``<out-dir>/table1_instances/`` (shared with
+``baselines_table1.py`` and ``grip_ablation.py``); each method solves them through
+:func:`mssbcr.batch.run_batch` (resumable: a rerun runs only the rows the CSV lacks and retries failed ones;
+``--redo grip,grip_best`` reruns those methods, e.g. after new weights). Written (``<out>`` = ``grip_table1``
+by default, in ``--out-dir``, default ``benchmarks/results``):
+
+- ``<out>_records.csv``: one ``mssbcr`` results row per (instance, method)
+  (:data:`mssbcr.result.RECORD_FIELDS`, readable with :func:`mssbcr.read_results`; the ``method`` column holds
+  the labels above), with the settings that change a row's value (time limits, GRIP's parameters and
+  weights) beside it in ``.settings.json``;
+- ``<out>.md``: means in Table 1's layout, beside the paper's GRIP row, and the relative gap of ``grip`` and
+  ``grip_best`` to ``insertion`` and ``pyvrp``, computed from the CSV rows of this run's instances.
+
+The committed ``grip_table1.csv`` / ``.md`` and ``grip_table1_full.csv`` / ``.md`` were written by the earlier,
+non-resumable version of this script (its own CSV layout, with a CPU-seconds column that the results CSV does
+not hold), with the commands below.
 
 Reduced scale (what produced the committed table, shared 2-core machine, one thread)::
 
@@ -28,23 +41,24 @@ Full scale (1000 instances per size, as in the paper; hours)::
 from __future__ import annotations
 
 import argparse
-import csv
 import os
-import shlex
 import sys
-import time
+from collections.abc import Sequence
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import numpy as np
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _common as C
 
 import mssbcr
-from mssbcr.result import RECORD_FIELDS
+from mssbcr.batch import record_method
 
-RESULTS = Path(__file__).parent / "results"
 NT = [(5, 50), (5, 100), (7, 70), (10, 100)]
 GT = [(5, 200), (5, 300), (10, 500), (20, 1000)]
+FIRST_SCALES = ((5, 50), (5, 200))
+METHODS = ("grip", "grip_best", "insertion", "insertion+refine", "pyvrp")
 
 #: Paper Table 1, GRIP: (R, RPCB, VLP).
 PAPER_GRIP = {
@@ -62,6 +76,7 @@ BEST_SAMPLES = 1024
 
 
 def method_calls(budget: float, checkpoint: str | None) -> dict[str, tuple[str, dict]]:
+    """Label -> (registry method, parameters); ``time_limit`` and ``refine`` are ``solve()``'s own."""
     ck = {} if checkpoint is None else {"checkpoint": checkpoint}
     return {
         "grip": ("grip", dict(ck)),
@@ -75,88 +90,38 @@ def method_calls(budget: float, checkpoint: str | None) -> dict[str, tuple[str, 
     }
 
 
-def run(args: argparse.Namespace) -> list[dict]:
-    import torch
-
-    torch.set_num_threads(1)
-    calls = method_calls(args.time_limit, args.checkpoint)
-    scales = [("NT", s, args.count_nt) for s in NT] + [("GT", s, args.count_gt) for s in GT]
-    if args.scales:
-        wanted = {tuple(int(v) for v in s.split("x")) for s in args.scales}
-        scales = [x for x in scales if x[1] in wanted]
-    rows = []
-    for group, (M, N), count in scales:
-        for name in args.methods:
-            method, params = calls[name]
-            if name in args.only_first_scales and (M, N) not in ((5, 50), (5, 200)):
-                continue
-            params = dict(params)
-            tl = params.pop("time_limit", None)
-            t0 = time.perf_counter()
-            for seed in range(count):
-                inst = mssbcr.generators.uniform(M, N, seed=seed)
-                c0 = time.process_time()
-                res = mssbcr.solve(inst, method, time_limit=tl, seed=0, **params)
-                rec = res.to_record()
-                rec.update(group=group, scale=f"{M}x{N}", method=name, time_limit=tl, cpu_s=time.process_time() - c0)
-                rows.append(rec)
-            print(f"{group} <{M},{N}> {name}: {count} instances in {time.perf_counter() - t0:.1f}s", flush=True)
-    return rows
+def method_runs(names: Sequence[str], budget: float, checkpoint: str | None
+                ) -> tuple[list[C.MethodRun], dict[str, float | None]]:
+    """The runs of ``--methods`` (labels of :func:`method_calls`) and the time limit of each."""
+    calls = method_calls(budget, checkpoint)
+    unknown = [n for n in names if n not in calls]
+    if unknown:
+        raise mssbcr.InvalidParameterError(f"--methods: unknown {', '.join(map(repr, unknown))}; "
+                                           f"choose from {', '.join(calls)}")
+    runs, limits = [], {}
+    for name in dict.fromkeys(names):
+        method, params = calls[name]
+        params = dict(params)
+        limits[name] = params.pop("time_limit", None)
+        run = C.variant(name, method, params)
+        if run.label == record_method(run.method, run.refine) and not run.params:
+            run = C.MethodRun(run.method, run.refine)  # a plain method: no label needed
+        runs.append(run)
+    return runs, limits
 
 
-def table(rows: list[dict]) -> str:
-    by: dict[tuple[str, str], list[dict]] = {}
-    for r in rows:
-        by.setdefault((r["scale"], r["method"]), []).append(r)
-    methods = list(dict.fromkeys(r["method"] for r in rows))
-    scales = list(dict.fromkeys(r["scale"] for r in rows))
-    lines = [
-        "| ⟨M,N⟩ | n | method | R | RPCB | VLP | wall s/instance | CPU s/instance | paper GRIP R |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for sc in scales:
-        M, N = (int(v) for v in sc.split("x"))
-        for m in methods:
-            rs = by.get((sc, m))
-            if not rs:
-                continue
-            R = np.mean([r["reward"] for r in rs])
-            rp = np.mean([r["rpcb"] for r in rs])
-            vl = np.mean([r["vlp"] for r in rs])
-            t = np.mean([r["time_s"] for r in rs])
-            c = np.mean([r["cpu_s"] for r in rs])
-            paper = PAPER_GRIP[(M, N)][0] if m == "grip" else ""
-            lines.append(
-                f"| ⟨{M},{N}⟩ | {len(rs)} | {m} | {R:.3f} | {rp:.3f} | {vl:.3f} | {t:.3f} | {c:.3f} | {paper} |"
-            )
-    lines += ["", "Relative reward difference (mean over the same instances):", ""]
-    lines += [
-        "| ⟨M,N⟩ | grip / insertion - 1 | grip_best / insertion - 1 | grip_best / pyvrp - 1 |",
-        "|---|---|---|---|",
-    ]
-    for sc in scales:
-
-        def mean(m: str, sc: str = sc) -> float | None:
-            rs = by.get((sc, m))
-            return float(np.mean([r["reward"] for r in rs])) if rs else None
-
-        def rel(a: str, b: str) -> str:
-            x, y = mean(a), mean(b)
-            return "" if x is None or y is None or y == 0 else f"{100 * (x / y - 1):+.2f}%"
-
-        lines.append(
-            f"| {sc} | {rel('grip', 'insertion')} | {rel('grip_best', 'insertion')} | {rel('grip_best', 'pyvrp')} |"
-        )
-    return "\n".join(lines) + "\n"
+def paths(out_dir: Path, out: str = "grip_table1") -> dict[str, Path]:
+    """The files this script writes."""
+    return {"csv": out_dir / f"{out}_records.csv", "md": out_dir / f"{out}.md"}
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--count-nt", type=int, default=50)
     ap.add_argument("--count-gt", type=int, default=10)
     ap.add_argument("--time-limit", type=float, default=1.0, help="seconds per instance for the timed methods")
     ap.add_argument("--checkpoint", default=None, help="GRIP checkpoint (default: the shipped weights)")
-    ap.add_argument("--methods", nargs="+", default=["grip", "grip_best", "insertion", "insertion+refine", "pyvrp"])
+    ap.add_argument("--methods", nargs="+", default=list(METHODS))
     ap.add_argument(
         "--only-first-scales",
         nargs="*",
@@ -164,28 +129,97 @@ def main() -> None:
         help="methods run only at <5,50> and <5,200> (the 1 s comparison)",
     )
     ap.add_argument("--scales", nargs="*", help="subset, e.g. 5x50 20x1000")
-    ap.add_argument("--out", default="grip_table1")
-    args = ap.parse_args()
-    t0 = time.perf_counter()
-    rows = run(args)
-    RESULTS.mkdir(exist_ok=True)
-    fields = ["group", "scale", "time_limit", "cpu_s", *RECORD_FIELDS]
-    with (RESULTS / f"{args.out}.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
-        w.writeheader()
-        w.writerows(rows)
-    cmd = f"OMP_NUM_THREADS=1 python {shlex.join(sys.argv)}"
+    ap.add_argument("--out", default="grip_table1", help="stem of the output files (<out>_records.csv, <out>.md)")
+    ap.add_argument("--out-dir", type=Path, default=C.RESULTS, help=f"output folder (default: {C.RESULTS})")
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    C.add_redo_option(ap)
+    args = ap.parse_args(argv)
+    root = args.out_dir.resolve()
+    C.quiet_instance_warnings()
+    import torch
+
+    torch.set_num_threads(1)
+    runs, limits = method_runs(args.methods, args.time_limit, args.checkpoint)
+    scales = [("NT", s, args.count_nt) for s in NT] + [("GT", s, args.count_gt) for s in GT]
+    if args.scales:
+        wanted = C.parse_sizes(",".join(args.scales))
+        scales = [x for x in scales if x[1] in wanted]
+    instances: list[C.InstanceFile] = []
+    for _group, size, count in scales:
+        instances += C.ensure_instances(root, "table1_instances", "uniform", [size], count)
+    files = paths(root, args.out)
+    redone = C.redo([files["csv"]], args.redo)
+    C.check_settings(files["csv"], {
+        **{f"time_limit[{r.name}]": limits[r.name] for r in runs},
+        **C.params_settings(runs),
+        **C.weights_settings(runs),
+    }, forget=redone)
+    first = [r for r in runs if r.name in args.only_first_scales]
+    every = [r for r in runs if r.name not in args.only_first_scales]
+    first_instances = [f for f in instances if (f.num_agents, f.num_nodes) in FIRST_SCALES]
+    for group_runs, group_instances in ((every, instances), (first, first_instances)):
+        if group_runs and group_instances:
+            C.run_methods(group_instances, group_runs, files["csv"], root=root, jobs=args.jobs,
+                          progress=not args.no_progress, limit=lambda r, n: limits[r.name])
+    rows = C.load_rows(files["csv"], instances)
+    command = C.command_line("grip_table1.py", argv)
+    counts = {g: c for g, _s, c in scales}
     head = (
-        f"# GRIP on Table 1 scales ({args.count_nt} NT / {args.count_gt} GT instances per scale, "
+        f"# GRIP on Table 1 scales ({counts.get('NT', 0)} NT / {counts.get('GT', 0)} GT instances per scale, "
         "seeds 0..n-1)\n\n"
-        f"Command: `{cmd}`; shared 2-core CPU, 1 torch thread; "
-        f"total {time.perf_counter() - t0:.0f} s.\n"
+        f"Command: `{command}`; shared 2-core CPU, 1 torch thread; "
+        f"total solve time {sum(r['time_s'] for r in rows if r['time_s'] == r['time_s']):.0f} s.\n"
         f"grip_best = samples={BEST_SAMPLES}, augment, rescore=8, then solve(refine=True), "
         f"time_limit={args.time_limit} s.\n\n"
     )
-    (RESULTS / f"{args.out}.md").write_text(head + table(rows))
-    print(head + table(rows))
+    text = head + table(rows, [s for _g, s, _c in scales], [r.name for r in runs]) + "".join(
+        line + "\n" for line in C.errors_section(rows))
+    files["md"].write_text(text)
+    print(text)
+    print(f"wrote {files['csv']} and {files['md']}")
+    return 0
+
+
+def table(rows: Sequence[dict], scales: Sequence[tuple[int, int]], methods: Sequence[str]) -> str:
+    """The means per scale and method (rows without an error) and the relative reward differences."""
+    by: dict[tuple[tuple[int, int], str], list[dict]] = {}
+    for r in rows:
+        if not r["error"]:
+            by.setdefault(((r["M"], r["N"]), r["method"]), []).append(r)
+    lines = [
+        "| ⟨M,N⟩ | n | method | R | RPCB | VLP | wall s/instance | paper GRIP R |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for M, N in scales:
+        for m in methods:
+            rs = by.get(((M, N), m))
+            if not rs:
+                continue
+            R, rp, vl, t = (C.mean(r[k] for r in rs) for k in ("reward", "rpcb", "vlp", "time_s"))
+            paper = PAPER_GRIP[(M, N)][0] if m == "grip" else ""
+            lines.append(f"| ⟨{M},{N}⟩ | {len(rs)} | {m} | {R:.3f} | {rp:.3f} | {vl:.3f} | {t:.3f} | {paper} |")
+    lines += ["", "Relative reward difference (mean over the same instances):", ""]
+    lines += [
+        "| ⟨M,N⟩ | grip / insertion - 1 | grip_best / insertion - 1 | grip_best / pyvrp - 1 |",
+        "|---|---|---|---|",
+    ]
+    for size in scales:
+
+        def mean(m: str, size: tuple[int, int] = size) -> float | None:
+            rs = by.get((size, m))
+            return C.mean(r["reward"] for r in rs) if rs else None
+
+        def rel(a: str, b: str) -> str:
+            x, y = mean(a), mean(b)
+            return "" if x is None or y is None or y == 0 else f"{100 * (x / y - 1):+.2f}%"
+
+        sc = f"{size[0]}x{size[1]}"
+        lines.append(
+            f"| {sc} | {rel('grip', 'insertion')} | {rel('grip_best', 'insertion')} | {rel('grip_best', 'pyvrp')} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(C.run_cli(main))

@@ -87,6 +87,9 @@ class Task:
     refine: bool
     params: dict = field(default_factory=dict)
     solution_path: str | None = None
+    #: The CSV ``method`` text of this run, when one method with several parameter sets is compared (the
+    #: experiment scripts' GRIP variants); ``None``: ``method`` or ``method+refine``.
+    label: str | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.instance, str) or not self.instance:
@@ -106,6 +109,8 @@ class Task:
             raise InvalidParameterError(f"Task.time_limit must be None or finite and > 0, got {tl!r}")
         if not isinstance(self.params, dict) or not all(isinstance(k, str) for k in self.params):
             raise InvalidParameterError(f"Task.params must be a dict with string keys, got {self.params!r}")
+        if self.label is not None and (not isinstance(self.label, str) or not self.label):
+            raise InvalidParameterError(f"Task.label must be None or a non-empty string, got {self.label!r}")
         reserved = sorted(set(self.params) & _RESERVED_PARAMS)
         if reserved:
             raise InvalidParameterError(
@@ -119,7 +124,12 @@ class Task:
     @property
     def key(self) -> Key:
         """``(instance, method, seed)`` as written in the CSV (method ``name+refine`` with ``refine``)."""
-        return (self.instance, record_method(self.method, self.refine), self.seed)
+        return (self.instance, self.name, self.seed)
+
+    @property
+    def name(self) -> str:
+        """The CSV ``method`` text: ``label`` if set, else ``method`` or ``method+refine``."""
+        return self.label if self.label is not None else record_method(self.method, self.refine)
 
 
 # ---------------------------------------------------------------------------------------------- tasks
@@ -242,7 +252,7 @@ def failure_record(
     """The CSV record of a run that failed with ``message`` (no solution: the result columns are empty)."""
     return {
         "instance": task.instance,
-        "method": record_method(task.method, task.refine),
+        "method": task.name,
         "seed": task.seed,
         "status": "",
         "time_s": round(elapsed, 6),
@@ -281,6 +291,7 @@ def run_task(task: Task) -> dict[str, Any]:
         return failure_record(task, error_message(exc), elapsed=time.perf_counter() - start, **sizes)
     record = result.to_record()
     record["instance"] = task.instance
+    record["method"] = task.name
     return record
 
 
