@@ -215,8 +215,9 @@ def markdown(rows: list[dict], names: list[str], count: int, command: str) -> st
                 f"{C.mean(r['rpcb'] for r in rs):.3f} | {C.mean(r['vlp'] for r in rs):.3f} | "
                 f"{C.mean(r['time_s'] for r in rs):.4f} | {PAPER.get(name, {}).get((M, N), '')} |"
             )
-    lines.append("")
-    lines += C.errors_section(rows)
+    errors = C.errors_section(rows)
+    if errors:
+        lines += ["", *errors]
     return "\n".join(lines) + "\n"
 
 

@@ -1,4 +1,5 @@
-"""The experiment scripts benchmarks/{table2_cities,fig1_scaling,fig2_routes,optimality_gap}.py and their
+"""The experiment scripts benchmarks/{table2_cities,fig1_scaling,fig2_routes,optimality_gap,baselines_table1,
+grip_table1,grip_ablation}.py and their
 shared helpers (benchmarks/_common.py): option parsing, the gap arithmetic over hand-made rows, and tiny
 end-to-end runs (greedy and insertion only, a few small instances) that check resuming and the settings guard.
 """
@@ -17,8 +18,11 @@ BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 sys.path.insert(0, str(BENCH))
 
 import _common as C  # noqa: E402
+import baselines_table1 as B1  # noqa: E402
 import fig1_scaling  # noqa: E402
 import fig2_routes  # noqa: E402
+import grip_ablation as GA  # noqa: E402
+import grip_table1 as G1  # noqa: E402
 import optimality_gap as G  # noqa: E402
 import table2_cities as T  # noqa: E402
 
@@ -180,3 +184,56 @@ def test_weights_settings_fingerprint_grip_only():
     got = C.weights_settings(C.parse_methods("greedy,grip"))
     assert list(got) == ["weights[grip]"]
     assert len(got["weights[grip]"]) == 16 or got["weights[grip]"] == "missing"
+
+
+# ---------------------------------------------------------------------------------------------- Table 1 / Table 3
+def test_baselines_table1_resumes_and_keeps_table1_layout(tmp_path, capsys):
+    args = ["--count", "2", "--scales", "5x50,5x200", "--methods", "greedy,insertion+refine", "--out", str(tmp_path),
+            "--no-progress"]
+    assert B1.main(args) == 0
+    csv = tmp_path / "baselines_table1_records.csv"
+    rows = mssbcr.read_results(csv)  # the shared results layout
+    assert len(rows) == 8 and {r["method"] for r in rows} == {"greedy", "insertion+refine"}
+    md = (tmp_path / "baselines_table1.md").read_text()
+    assert "## NT" in md and "## GT" in md and "| paper GRIP | 17.329 | 3.930 | 0.661 |  |" in md
+    assert "| greedy | " in md and "Instances per scale: 2." in md
+    assert "Command: `OMP_NUM_THREADS=1 python benchmarks/baselines_table1.py --count 2" in md
+    before = csv.read_text()
+    capsys.readouterr()
+    assert B1.main(args) == 0  # a rerun computes nothing new
+    assert csv.read_text() == before
+    with pytest.raises(mssbcr.InvalidParameterError, match="not among Table 1's"):
+        B1.main(["--scales", "3x30", "--out", str(tmp_path)])
+
+
+def test_grip_scripts_label_variants_and_resume(tmp_path, capsys):
+    pytest.importorskip("torch")
+    args = ["--count-nt", "1", "--scales", "5x50", "--methods", "grip", "grip_best", "insertion", "--time-limit",
+            "0.1", "--out-dir", str(tmp_path), "--no-progress"]
+    assert G1.main(args) == 0
+    csv = tmp_path / "grip_table1_records.csv"
+    rows = mssbcr.read_results(csv)
+    assert sorted(r["method"] for r in rows) == ["grip", "grip_best", "insertion"]
+    assert '"samples": 1024' in next(r["params"] for r in rows if r["method"] == "grip_best")
+    md = (tmp_path / "grip_table1.md").read_text()
+    assert "| ⟨5,50⟩ | 1 | grip | " in md and md.count("| 17.329 |") == 1
+    assert "| 5x50 | " in md and "%" in md.split("Relative reward difference")[1]
+    before = csv.read_text()
+    assert G1.main(args) == 0  # resumed: nothing new
+    assert csv.read_text() == before
+
+    only = ["GRIP-S3", "GRIP-Full", "Full + refine (1 s)"]
+    args = ["--count", "1", "--only", *only, "--out-dir", str(tmp_path), "--no-progress"]
+    assert GA.main(args) == 0
+    rows = mssbcr.read_results(tmp_path / "grip_ablation_records.csv")
+    assert len(rows) == 6 and {r["method"] for r in rows} == set(only)
+    md = (tmp_path / "grip_ablation.md").read_text()
+    assert "| ⟨5,50⟩ | GRIP-Full | " in md and "| +0.00% |" in md and md.rstrip().endswith("|")
+    assert "| ⟨5,100⟩ | GRIP-S3 | " in md and "| 9.157 |" in md
+    capsys.readouterr()
+    assert GA.main([*args, "--redo", "GRIP-S3"]) == 0
+    assert "removed 2 row(s) of GRIP-S3" in capsys.readouterr().out
+    assert len(mssbcr.read_results(tmp_path / "grip_ablation_records.csv")) == 6
+    # the same label with other parameters is not resumed silently
+    with pytest.raises(mssbcr.InvalidParameterError, match=r"params\[GRIP-Full\]"):
+        GA.main([*args, "--checkpoint", "other.pt"])
