@@ -533,3 +533,14 @@ __all__ = [
     "warm_up",
     "weights_settings",
 ]
+
+
+def parse_extra(items: list[str]) -> dict[str, str]:
+    """``["big=ck/big.pt"]`` -> ``{"big": "ck/big.pt"}``; an item without ``=`` is refused by name."""
+    out: dict[str, str] = {}
+    for item in items:
+        label, sep, path = item.partition("=")
+        if not sep or not label or not path:
+            raise mssbcr.InvalidParameterError(f"--extra-checkpoint: {item!r} must be LABEL=PATH")
+        out[label] = path
+    return out

@@ -127,17 +127,6 @@ def variant_runs(var: dict[str, tuple[str, dict]]) -> tuple[list[C.MethodRun], d
     return runs, limits
 
 
-def parse_extra(items: list[str]) -> dict[str, str]:
-    """``["big=ck/big.pt"]`` -> ``{"big": "ck/big.pt"}``; an item without ``=`` is refused by name."""
-    out = {}
-    for item in items:
-        label, sep, path = item.partition("=")
-        if not sep or not label or not path:
-            raise mssbcr.InvalidParameterError(f"--extra-checkpoint: {item!r} must be LABEL=PATH")
-        out[label] = path
-    return out
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--count", type=int, default=50)
@@ -162,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    var = variants(args.unassigned_checkpoint, args.checkpoint, parse_extra(args.extra_checkpoint))
+    var = variants(args.unassigned_checkpoint, args.checkpoint, C.parse_extra(args.extra_checkpoint))
     if args.only:
         unknown = [v for v in args.only if v not in var]
         if unknown:

@@ -90,10 +90,19 @@ def method_calls(budget: float, checkpoint: str | None) -> dict[str, tuple[str, 
     }
 
 
-def method_runs(names: Sequence[str], budget: float, checkpoint: str | None
+def method_runs(names: Sequence[str], budget: float, checkpoint: str | None, extra: dict[str, str] | None = None
                 ) -> tuple[list[C.MethodRun], dict[str, float | None]]:
-    """The runs of ``--methods`` (labels of :func:`method_calls`) and the time limit of each."""
+    """The runs of ``--methods`` (labels of :func:`method_calls`) and the time limit of each; each
+    ``extra`` policy ``LABEL -> PATH`` adds ``grip[LABEL]`` (greedy decoding) and, where ``grip_best`` is
+    asked for, ``grip_best[LABEL]``."""
     calls = method_calls(budget, checkpoint)
+    names = list(names)
+    for label, path in (extra or {}).items():
+        for base in ("grip", "grip_best"):
+            if base in names:
+                method, params = method_calls(budget, path)[base]
+                calls[f"{base}[{label}]"] = (method, params)
+                names.append(f"{base}[{label}]")
     unknown = [n for n in names if n not in calls]
     if unknown:
         raise mssbcr.InvalidParameterError(f"--methods: unknown {', '.join(map(repr, unknown))}; "
@@ -133,6 +142,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out-dir", type=Path, default=C.RESULTS, help=f"output folder (default: {C.RESULTS})")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument(
+        "--extra-checkpoint",
+        nargs="*",
+        default=[],
+        metavar="LABEL=PATH",
+        help="more GRIP policies: grip[LABEL] (greedy decoding), grip_best[LABEL] where grip_best runs",
+    )
     C.add_redo_option(ap)
     args = ap.parse_args(argv)
     root = args.out_dir.resolve()
@@ -140,7 +156,10 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    runs, limits = method_runs(args.methods, args.time_limit, args.checkpoint)
+    extra = C.parse_extra(args.extra_checkpoint)
+    runs, limits = method_runs(args.methods, args.time_limit, args.checkpoint, extra)
+    args.only_first_scales = [*args.only_first_scales,
+                              *(f"{m}[{label}]" for m in args.only_first_scales for label in extra)]
     scales = [("NT", s, args.count_nt) for s in NT] + [("GT", s, args.count_gt) for s in GT]
     if args.scales:
         wanted = C.parse_sizes(",".join(args.scales))
@@ -197,27 +216,25 @@ def table(rows: Sequence[dict], scales: Sequence[tuple[int, int]], methods: Sequ
             if not rs:
                 continue
             R, rp, vl, t = (C.mean(r[k] for r in rs) for k in ("reward", "rpcb", "vlp", "time_s"))
-            paper = PAPER_GRIP[(M, N)][0] if m == "grip" else ""
+            paper = PAPER_GRIP[(M, N)][0] if m == "grip" or m.startswith("grip[") else ""
             lines.append(f"| ⟨{M},{N}⟩ | {len(rs)} | {m} | {R:.3f} | {rp:.3f} | {vl:.3f} | {t:.3f} | {paper} |")
-    lines += ["", "Relative reward difference (mean over the same instances):", ""]
-    lines += [
-        "| ⟨M,N⟩ | grip / insertion - 1 | grip_best / insertion - 1 | grip_best / pyvrp - 1 |",
-        "|---|---|---|---|",
-    ]
+    lines += ["", "Relative reward difference (means over the same instances):", ""]
+    lines += ["| ⟨M,N⟩ | method | vs insertion | vs pyvrp | vs paper GRIP R |", "|---|---|---|---|---|"]
     for size in scales:
 
         def mean(m: str, size: tuple[int, int] = size) -> float | None:
             rs = by.get((size, m))
             return C.mean(r["reward"] for r in rs) if rs else None
 
-        def rel(a: str, b: str) -> str:
-            x, y = mean(a), mean(b)
+        def rel(x: float | None, y: float | None) -> str:
             return "" if x is None or y is None or y == 0 else f"{100 * (x / y - 1):+.2f}%"
 
-        sc = f"{size[0]}x{size[1]}"
-        lines.append(
-            f"| {sc} | {rel('grip', 'insertion')} | {rel('grip_best', 'insertion')} | {rel('grip_best', 'pyvrp')} |"
-        )
+        for m in methods:
+            if not m.startswith("grip") or mean(m) is None:
+                continue
+            paper = PAPER_GRIP[size][0] if m == "grip" or m.startswith("grip[") else None
+            lines.append(f"| {size[0]}x{size[1]} | {m} | {rel(mean(m), mean('insertion'))} | "
+                         f"{rel(mean(m), mean('pyvrp'))} | {rel(mean(m), paper)} |")
     return "\n".join(lines) + "\n"
 
 

@@ -221,6 +221,16 @@ def test_grip_scripts_label_variants_and_resume(tmp_path, capsys):
     before = csv.read_text()
     assert G1.main(args) == 0  # resumed: nothing new
     assert csv.read_text() == before
+    untrained = Path(__file__).resolve().parents[1] / "solvers/grip/weights/ablation/grip_untrained.pt"
+    extra = ["--count-nt", "1", "--scales", "5x50", "--methods", "grip", "insertion", "--extra-checkpoint",
+             f"u={untrained}", "--out", "extra", "--out-dir", str(tmp_path), "--no-progress"]
+    assert G1.main(extra) == 0
+    rows = mssbcr.read_results(tmp_path / "extra_records.csv")
+    assert sorted(r["method"] for r in rows) == ["grip", "grip[u]", "insertion"]
+    md = (tmp_path / "extra.md").read_text()
+    assert "| 5x50 | grip[u] | " in md and md.count("| 17.329 |") == 2
+    with pytest.raises(mssbcr.InvalidParameterError, match="LABEL=PATH"):
+        G1.main([*extra[:-5], "--extra-checkpoint", "nolabel", "--out-dir", str(tmp_path)])
 
     only = ["GRIP-S3", "GRIP-Full", "Full + refine (1 s)"]
     args = ["--count", "1", "--only", *only, "--out-dir", str(tmp_path), "--no-progress"]

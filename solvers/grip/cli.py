@@ -41,6 +41,24 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         default=None,
         help="extension: train on the Stage III reward (validation still runs stages III-IV)",
     )
+    p.add_argument(
+        "--imitation-data",
+        nargs="+",
+        help="extension: teacher label files (python -m solvers.grip.imitation) for a supervised warm start",
+    )
+    p.add_argument("--imitation-steps", type=int, help="supervised steps before REINFORCE (needs --imitation-data)")
+    p.add_argument("--imitation-lr", type=float, help="Adam learning rate of the supervised steps")
+    p.add_argument(
+        "--imitation-visited-only",
+        action="store_true",
+        default=None,
+        help="fit only the nodes the teacher visits (label rows need 'visited')",
+    )
+    p.add_argument(
+        "--objective",
+        choices=("reinforce", "self_imitation"),
+        help="reinforce (paper) or self_imitation (extension: fit the best of greedy + S samples)",
+    )
     p.add_argument("--seed", type=int)
     p.add_argument("--device", choices=("auto", "cpu", "cuda"))
     p.add_argument("--threads", type=int, help="torch CPU threads")
@@ -55,6 +73,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--c1", type=float)
     p.add_argument("--beta", type=float)
     p.add_argument("--unassigned", action="store_true", default=None, help="extension: leave-unassigned column")
+    p.add_argument("--edge-bias", action="store_true", default=None, help="extension: node-agent geometry in eq. 16")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_train)
     return p
@@ -76,8 +95,13 @@ _TRAIN_FIELDS = (
     "val_every",
     "checkpoint_every_s",
     "time_limit_s",
+    "imitation_data",
+    "imitation_steps",
+    "imitation_lr",
+    "imitation_visited_only",
+    "objective",
 )
-_MODEL_FIELDS = ("embed_dim", "layers", "heads", "ff_hidden", "c1", "beta", "unassigned")
+_MODEL_FIELDS = ("embed_dim", "layers", "heads", "ff_hidden", "c1", "beta", "unassigned", "edge_bias")
 
 
 def config_from_args(args: argparse.Namespace) -> Any:

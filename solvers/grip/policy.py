@@ -28,6 +28,11 @@ class ModelConfig:
     - ``c1``: the tanh clipping constant C1 of eq. (16).
     - ``beta``: the potential scale of eq. (5), ``phi = beta * r``.
     - ``unassigned``: add a "leave unassigned" column to the softmax (extension; off = faithful).
+    - ``edge_bias``: extension (off = faithful) -- add a learned function of the node-agent geometry inside
+      the tanh of eq. (16): ``u_ij = C1 tanh(h_i . f_j + g(z_ij))`` with ``z_ij = [d(s_j, i) / B_j,
+      d(i, e_j) / B_j, (d(s_j, i) + d(i, e_j)) / B_j, B_j]`` (normalised coordinates, ratios capped at 10,
+      ``B_j`` floored at 0.01) and ``g`` a 4-32-1 ReLU MLP. The faithful head can only express proximity
+      through dot products of embeddings; ``z`` gives it reachability under the budget directly.
     """
 
     embed_dim: int = 128
@@ -37,6 +42,7 @@ class ModelConfig:
     c1: float = 10.0
     beta: float = 1.0
     unassigned: bool = False
+    edge_bias: bool = False
 
     def __post_init__(self) -> None:
         for name in ("embed_dim", "heads", "layers"):
@@ -51,8 +57,9 @@ class ModelConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
                 raise InvalidParameterError(f"{name} must be a number > 0, got {v!r}")
-        if not isinstance(self.unassigned, bool):
-            raise InvalidParameterError(f"unassigned must be a bool, got {self.unassigned!r}")
+        for name in ("unassigned", "edge_bias"):
+            if not isinstance(getattr(self, name), bool):
+                raise InvalidParameterError(f"{name} must be a bool, got {getattr(self, name)!r}")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -84,13 +91,18 @@ class GripPolicy(nn.Module):
         self.w_pn = nn.Linear(c.embed_dim, c.embed_dim, bias=False)
         if c.unassigned:
             self.f_null = nn.Parameter(torch.randn(c.embed_dim) / c.embed_dim**0.5)
+        if c.edge_bias:
+            self.g_edge = nn.Sequential(nn.Linear(4, 32), nn.ReLU(), nn.Linear(32, 1))
 
     def logits(self, batch: Batch) -> torch.Tensor:
         """``u (B, N, A)`` with ``-inf`` at padded agents (padded node rows: 0)."""
         h, f = self.encoder(batch.nodes, batch.agents, batch.node_mask, batch.agent_mask)
         hp = self.w_pn(h)  # (B, N, d)
         fp = self.w_pa(f)  # (B, M, d)
-        u = self.config.c1 * torch.tanh(hp @ fp.transpose(1, 2))  # (B, N, M)
+        score = hp @ fp.transpose(1, 2)  # (B, N, M)
+        if self.config.edge_bias:
+            score = score + self.g_edge(edge_features(batch))[..., 0]
+        u = self.config.c1 * torch.tanh(score)
         u = u.masked_fill(~batch.agent_mask[:, None, :], float("-inf"))
         if self.config.unassigned:
             u0 = self.config.c1 * torch.tanh(hp @ self.f_null)  # (B, N)
@@ -99,6 +111,18 @@ class GripPolicy(nn.Module):
 
     def forward(self, batch: Batch) -> torch.Tensor:
         return torch.log_softmax(self.logits(batch), dim=-1)
+
+
+def edge_features(batch: Batch) -> torch.Tensor:
+    """``z (B, N, M, 4)`` of the ``edge_bias`` extension from the normalised features of ``batch``."""
+    xy = batch.nodes[..., :2]  # (B, N, 2)
+    s = batch.agents[..., 2:4]  # (B, M, 2) start depot
+    e = batch.agents[..., 4:6]  # end depot
+    b = batch.agents[..., 6].clamp_min(0.01)[:, None, :]  # (B, 1, M)
+    ds = torch.linalg.vector_norm(xy[:, :, None, :] - s[:, None, :, :], dim=-1)  # (B, N, M)
+    de = torch.linalg.vector_norm(xy[:, :, None, :] - e[:, None, :, :], dim=-1)
+    z = torch.stack([ds / b, de / b, (ds + de) / b], dim=-1).clamp_max(10.0)
+    return torch.cat([z, b[..., None].expand((*z.shape[:-1], 1))], dim=-1)
 
 
 def assignments_from(

@@ -6,6 +6,20 @@ one padded batch), encode them, sample ``S`` complete assignments per instance, 
 comes from ``numpy.random.default_rng([seed, k])`` and a torch generator seeded from it, so a resumed run sees
 the same data as an uninterrupted one.
 
+Imitation warm start (extension, :mod:`solvers.grip.imitation`): with ``imitation_data`` (label files) the
+first ``imitation_steps`` steps are supervised instead -- a batch of labelled instances, each under a random
+one of the eight unit-square symmetries, and Adam at ``imitation_lr`` on the mean negative log-likelihood of
+the teacher's agent per node (labels of ``-1`` train the "leave unassigned" column when the model has one,
+and are ignored otherwise; ``imitation_visited_only`` makes the nodes the teacher leaves out ``-1``).
+REINFORCE at ``lr`` (or ``objective``) follows for the remaining steps. ``imitation_steps=0`` (default) is the
+paper's training.
+
+Self-imitation (extension, ``objective="self_imitation"``): instead of the REINFORCE loss, each step scores
+the greedy decoding and the ``samples`` sampled assignments of every instance with stages III-IV and raises
+the per-node log-likelihood of the best of them (ties: the greedy one). Greedy decoding is what inference
+uses; this trains its argmax towards the policy's own best-of-S sample, which best-of-S inference shows is
+several percent better.
+
 ``reinsert=False`` trains on the Stage III reward only (extension: without Stage IV in the reward the policy
 cannot fall back on reinsertion and must learn a real partition); validation always runs the full pipeline.
 
@@ -43,6 +57,8 @@ from .policy import GripPolicy, ModelConfig, assignments_from
 from .rollout import InstanceArrays, RolloutConfig, rollout_rewards
 
 log = logging.getLogger(__name__)
+
+OBJECTIVES = ("reinforce", "self_imitation")
 
 CURVE_FIELDS = (
     "step",
@@ -88,6 +104,11 @@ class TrainConfig:
     seed: int = 0
     device: str = "auto"
     threads: int = 1
+    imitation_data: tuple[str, ...] = ()
+    imitation_steps: int = 0
+    imitation_lr: float = 5e-4
+    imitation_visited_only: bool = False
+    objective: str = "reinforce"
     model: dict[str, Any] = dataclasses.field(default_factory=lambda: ModelConfig().to_dict())
 
     def __post_init__(self) -> None:
@@ -104,10 +125,11 @@ class TrainConfig:
             "seed",
             "threads",
             "val_seed",
+            "imitation_steps",
         )
         for name in ints:
             v = getattr(self, name)
-            lo = 0 if name in ("seed", "val_seed", "val_size") else 1
+            lo = 0 if name in ("seed", "val_seed", "val_size", "imitation_steps") else 1
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise InvalidParameterError(f"{name} must be an integer >= {lo}, got {v!r}")
         if self.samples < 2:
@@ -119,7 +141,20 @@ class TrainConfig:
                 f"max_nodes must be >= min_nodes_per_agent * max_agents "
                 f"({self.min_nodes_per_agent * self.max_agents}), got {self.max_nodes}"
             )
-        for name in ("lr", "grad_clip", "checkpoint_every_s"):
+        if not isinstance(self.imitation_visited_only, bool):
+            raise InvalidParameterError(f"imitation_visited_only must be a bool, got {self.imitation_visited_only!r}")
+        if self.objective not in OBJECTIVES:
+            raise InvalidParameterError(
+                f"objective must be one of {', '.join(map(repr, OBJECTIVES))}, got {self.objective!r}"
+            )
+        if isinstance(self.imitation_data, str) or not all(isinstance(x, str) for x in self.imitation_data):
+            raise InvalidParameterError(
+                f"imitation_data must be a list of label file paths, got {self.imitation_data!r}"
+            )
+        object.__setattr__(self, "imitation_data", tuple(self.imitation_data))
+        if self.imitation_steps and not self.imitation_data:
+            raise InvalidParameterError(f"imitation_steps={self.imitation_steps} needs imitation_data (label files)")
+        for name in ("lr", "grad_clip", "checkpoint_every_s", "imitation_lr"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
                 raise InvalidParameterError(f"{name} must be a finite number > 0, got {v!r}")
@@ -135,7 +170,9 @@ class TrainConfig:
         return RolloutConfig(alpha=self.alpha, pruning=self.pruning, reoptimize=self.reoptimize, reinsert=self.reinsert)
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        d["imitation_data"] = list(self.imitation_data)
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
@@ -230,7 +267,7 @@ def train(
     start_step = 0
     if resume is not None:
         blob = load_checkpoint(resume, device)
-        if blob["model_config"] != model.config.to_dict():
+        if ModelConfig.from_dict(blob["model_config"]) != model.config:
             raise InvalidParameterError(
                 f"resume checkpoint has model config {blob['model_config']}, the run has {model.config.to_dict()}"
             )
@@ -244,12 +281,15 @@ def train(
     rcfg = cfg.rollout
     val_cfg = dataclasses.replace(rcfg, reinsert=True)  # validation always measures GRIP-Full
     val = validation_set(cfg)
-    ins_path = run_dir / "val_insertion.json"
+    sizes = f"{cfg.min_agents}-{cfg.max_agents}_{cfg.min_nodes_per_agent}_{cfg.max_nodes}"
+    val_key = f"{cfg.val_seed}_{cfg.val_size}_{sizes}"
+    ins_path = run_dir / f"val_insertion_{val_key}.json"  # the insertion rewards of this validation set
     ins = None
     if cfg.val_size:
-        if ins_path.is_file():
-            ins = np.asarray(json.loads(ins_path.read_text()))
-        else:
+        cached = json.loads(ins_path.read_text()) if ins_path.is_file() else None
+        if isinstance(cached, list) and len(cached) == len(val):
+            ins = np.asarray(cached)
+        else:  # none yet, or written for another validation set size
             ins = insertion_rewards(val)
             if ins is not None:
                 ins_path.write_text(json.dumps(ins.tolist()))
@@ -289,7 +329,7 @@ def train(
             "val_ratio_insertion": ratio,
             "net_s": round(net_s, 2),
             "rollout_s": round(roll_s, 2),
-            "lr": cfg.lr,
+            "lr": opt.param_groups[0]["lr"],
         }
         writer.writerow(row)
         curve_f.flush()
@@ -303,6 +343,75 @@ def train(
         if on_validate is not None:
             on_validate(row)
 
+    imit = None
+    if cfg.imitation_steps > start_step:
+        from .imitation import load_labels
+
+        imit = load_labels(cfg.imitation_data, visited_only=cfg.imitation_visited_only)
+        log.info("imitation warm start: %d labelled instances", len(imit[0]))
+    n_agents_col = model.config.unassigned
+
+    def imitation_loss(rng: np.random.Generator) -> torch.Tensor:
+        insts_all, labels_all, _ = imit
+        idx = rng.integers(len(insts_all), size=cfg.batch_size)
+        insts = [insts_all[i] for i in idx]
+        syms = rng.integers(8, size=cfg.batch_size)
+        batch = collate(insts, model.config.beta, syms).to(device)
+        logp_all = model(batch)  # (B, N, A)
+        B, Nn, A = logp_all.shape
+        target = np.full((B, Nn), -100, dtype=np.int64)
+        for b, i in enumerate(idx):
+            lab = labels_all[i].copy()
+            if n_agents_col:
+                lab[lab < 0] = A - 1
+            else:
+                lab[lab < 0] = -100
+            target[b, : lab.shape[0]] = lab
+        tgt = torch.as_tensor(target, device=device)
+        safe = torch.nan_to_num(logp_all, neginf=-1e9)
+        loss = torch.nn.functional.nll_loss(safe.reshape(B * Nn, A), tgt.reshape(-1), ignore_index=-100)
+        return loss
+
+    def reinforce_step(rng: np.random.Generator) -> float:
+        nonlocal net_s, roll_s
+        gen = torch.Generator(device=device).manual_seed(int(rng.integers(2**62)))
+        insts = sample_instances(rng, cfg, cfg.batch_size)
+        ta = time.perf_counter()
+        batch = collate(insts, model.config.beta).to(device)
+        logp_all = model(batch)
+        assign, logp = assignments_from(logp_all, batch, cfg.samples, False, gen)
+        if cfg.objective == "self_imitation":
+            g_assign, g_logp = assignments_from(logp_all, batch, 1, True, None)
+            assign = torch.cat([g_assign, assign], dim=1)  # the greedy decoding is candidate 0
+            logp = torch.cat([g_logp, logp], dim=1)
+        assign_np = assign.cpu().numpy()
+        tb = time.perf_counter()
+        rewards = np.empty((len(insts), assign_np.shape[1]))
+        for b, inst in enumerate(insts):
+            arr = InstanceArrays.of(inst, model.config.beta)
+            rewards[b] = rollout_rewards(arr, assign_np[b, :, : inst.num_nodes], rcfg)
+        tc = time.perf_counter()
+        if cfg.objective == "self_imitation":
+            # raise the likelihood of the best candidate (ties: the greedy one), per node
+            best = torch.as_tensor(rewards.argmax(axis=1), device=device)
+            n_nodes = batch.node_mask.sum(dim=1).clamp_min(1)
+            loss = -(logp[torch.arange(len(insts), device=device), best] / n_nodes).mean()
+        else:
+            loss = baseline.loss(torch.as_tensor(rewards, dtype=logp.dtype, device=device), logp)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+        opt.step()
+        td = time.perf_counter()
+        net_s += (tb - ta) + (td - tc)
+        roll_s += tc - tb
+        lv = float(loss.detach())
+        if not math.isfinite(lv):
+            raise FloatingPointError(f"training loss is not finite at step {step}: {lv}")
+        acc_r.append(float(rewards.mean()))
+        acc_l.append(lv)
+        return lv
+
     step = start_step
     if start_step == 0:
         validate(0)
@@ -312,32 +421,24 @@ def train(
             if cfg.time_limit_s is not None and time.perf_counter() - t0 > cfg.time_limit_s:
                 break
             rng = np.random.default_rng([cfg.seed, step])
-            gen = torch.Generator(device=device).manual_seed(int(rng.integers(2**62)))
-            insts = sample_instances(rng, cfg, cfg.batch_size)
-            ta = time.perf_counter()
-            batch = collate(insts, model.config.beta).to(device)
-            logp_all = model(batch)
-            assign, logp = assignments_from(logp_all, batch, cfg.samples, False, gen)
-            assign_np = assign.cpu().numpy()
-            tb = time.perf_counter()
-            rewards = np.empty((len(insts), cfg.samples))
-            for b, inst in enumerate(insts):
-                arr = InstanceArrays.of(inst, model.config.beta)
-                rewards[b] = rollout_rewards(arr, assign_np[b, :, : inst.num_nodes], rcfg)
-            tc = time.perf_counter()
-            loss = baseline.loss(torch.as_tensor(rewards, dtype=logp.dtype, device=device), logp)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-            opt.step()
-            td = time.perf_counter()
-            net_s += (tb - ta) + (td - tc)
-            roll_s += tc - tb
-            lv = float(loss.detach())
-            if not math.isfinite(lv):
-                raise FloatingPointError(f"training loss is not finite at step {step}: {lv}")
-            acc_r.append(float(rewards.mean()))
-            acc_l.append(lv)
+            if step < cfg.imitation_steps:
+                ta = time.perf_counter()
+                for g in opt.param_groups:
+                    g["lr"] = cfg.imitation_lr
+                loss = imitation_loss(rng)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+                opt.step()
+                net_s += time.perf_counter() - ta
+                lv = float(loss.detach())
+                if not math.isfinite(lv):
+                    raise FloatingPointError(f"imitation loss is not finite at step {step}: {lv}")
+                acc_l.append(lv)
+            else:
+                for g in opt.param_groups:
+                    g["lr"] = cfg.lr
+                reinforce_step(rng)
             step += 1
             if bar is not None:
                 bar.update(1)
@@ -362,3 +463,4 @@ def train(
         "net_s": net_s,
         "rollout_s": roll_s,
     }
+

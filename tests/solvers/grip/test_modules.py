@@ -48,9 +48,9 @@ def test_masked_batchnorm_uses_valid_entries_only():
     assert torch.allclose(bn(x2, mask).detach()[mask], valid, atol=1e-5)
 
 
-@pytest.mark.parametrize("unassigned", [False, True])
-def test_policy_shapes_and_distribution(mixed_instances, unassigned):
-    model = _model(unassigned=unassigned)
+@pytest.mark.parametrize("unassigned, edge_bias", [(False, False), (True, False), (False, True), (True, True)])
+def test_policy_shapes_and_distribution(mixed_instances, unassigned, edge_bias):
+    model = _model(unassigned=unassigned, edge_bias=edge_bias)
     model.eval()
     batch = collate(mixed_instances)
     with torch.no_grad():
@@ -64,9 +64,10 @@ def test_policy_shapes_and_distribution(mixed_instances, unassigned):
     assert torch.isfinite(logp[batch.node_mask][..., :1]).all()
 
 
+@pytest.mark.parametrize("edge_bias", [False, True])
 @pytest.mark.parametrize("training", [False, True])
-def test_padded_entries_cannot_change_valid_outputs(mixed_instances, training):
-    model = _model()
+def test_padded_entries_cannot_change_valid_outputs(mixed_instances, training, edge_bias):
+    model = _model(edge_bias=edge_bias)
     model.train(training)
     batch = collate(mixed_instances)
     out = model(batch)
@@ -125,8 +126,27 @@ def test_unassigned_column_decodes_to_minus_one(mixed_instances):
         ({"layers": 0}, "layers must be an integer >= 1, got 0"),
         ({"c1": -1.0}, "c1 must be a number > 0, got -1.0"),
         ({"ff_hidden": -2}, "ff_hidden must be an integer >= 0, got -2"),
+        ({"edge_bias": 1}, "edge_bias must be a bool, got 1"),
     ],
 )
 def test_model_config_errors_name_the_field(kwargs, message):
     with pytest.raises(InvalidParameterError, match=message.replace("(", r"\(").replace(")", r"\)")):
         ModelConfig(**kwargs)
+
+
+def test_edge_features_are_budget_scaled_distances():
+    from mssbcr.generators import uniform
+    from solvers.grip.policy import edge_features
+
+    inst = uniform(3, 6, seed=5)
+    batch = collate([inst])
+    z = edge_features(batch)[0]  # (N, M, 4)
+    assert tuple(z.shape) == (6, 3, 4)
+    D = inst.num_depots
+    for i in range(6):
+        for j in range(3):
+            b = max(float(inst.budgets[j]), 0.01)
+            ds = float(inst.dist[inst.starts[j], D + i])
+            de = float(inst.dist[D + i, inst.ends[j]])
+            expect = [min(ds / b, 10), min(de / b, 10), min((ds + de) / b, 10), b]
+            assert z[i, j].tolist() == pytest.approx(expect, rel=1e-5)

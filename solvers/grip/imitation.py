@@ -1,0 +1,208 @@
+"""Imitation warm start for GRIP (extension): teacher partitions as supervised labels for Stage II.
+
+REINFORCE on GRIP's reward learns slowly on a CPU (see ``solvers/grip/weights/README.md``): after stages
+III-IV almost every sampled assignment scores about the same, so the advantage carries little signal. This
+module gives the policy a supervised start instead. A *teacher* (by default ``pyvrp`` with a short time
+limit) solves instances of the training distribution; its partition becomes a node-to-agent label:
+
+- a node the teacher visits is labelled with the agent that visits it;
+- a node the teacher leaves out is labelled with the agent whose *start depot is nearest* (rule
+  ``"nearest_start"``), or with the agent whose tour it is cheapest to insert into (``"nearest_tour"``).
+  The faithful model has no "leave unassigned" output, so every node needs a label; Stage III's pruning
+  then drops it again. With the ``unassigned`` model extension, ``"unassigned"`` labels it ``-1`` (the
+  extra column).
+
+Measured on 30 uniform instances of ``<10,100>`` (``pyvrp`` 0.25 s as teacher, stages III-IV with the
+intended pruning on the teacher's labels): nearest_start 46.29, nearest_tour 46.04, unassigned 46.55, the
+teacher itself 46.60, insertion 43.53 -- so a policy that reproduces the labels would beat the paper's
+GRIP (45.44) with greedy decoding.
+
+The label file is JSON lines, one instance per line, ``{"M", "N", "seed", "assign", "visited",
+"teacher_reward"}`` (``visited``: 1 where the teacher visits the node); the trainer's
+``imitation_visited_only`` fits only the visited nodes (the ones whose label matters: on held-out
+``<[5,10],[5M,100]>`` instances, replacing a policy's labels of the teacher-visited nodes by the teacher's
+recovers all of the teacher's advantage, replacing those of the unvisited nodes none of it);
+the instance is ``mssbcr.generators.uniform(M, N, seed=seed)``, regenerated on load. Writing is resumable
+(an existing file is extended up to ``count`` lines) and each line is flushed as it is written.
+
+Command line (two processes on two cores give two files; pass both to ``mssbcr train --imitation-data``)::
+
+    python -m solvers.grip.imitation --out runs/labels_0.jsonl --count 4000 --seed 0 --time-limit 0.25
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from mssbcr.exceptions import InvalidParameterError
+from mssbcr.generators import uniform
+from mssbcr.instance import Instance
+from mssbcr.solution import Solution
+
+LABEL_RULES = ("nearest_start", "nearest_tour", "unassigned")
+
+
+def teacher_assignment(instance: Instance, solution: Solution, rule: str = "nearest_start") -> np.ndarray:
+    """The label ``(N,)`` int64 of ``solution`` on ``instance`` under ``rule`` (see the module docstring)."""
+    if rule not in LABEL_RULES:
+        raise InvalidParameterError(f"rule must be one of {', '.join(map(repr, LABEL_RULES))}, got {rule!r}")
+    N, D = instance.num_nodes, instance.num_depots
+    a = np.full(N, -1, dtype=np.int64)
+    for j, tour in enumerate(solution.tours):
+        for v in tour:
+            a[v] = j
+    left = np.flatnonzero(a < 0)
+    if rule == "unassigned" or left.size == 0:
+        return a
+    dist = instance.dist
+    starts = np.asarray(instance.starts)
+    if rule == "nearest_start":
+        a[left] = np.argmin(dist[starts][:, D + left], axis=0)
+        return a
+    for i in left:
+        best, bj = np.inf, 0
+        for j, tour in enumerate(solution.tours):
+            route = [int(instance.starts[j]), *(D + v for v in tour), int(instance.ends[j])]
+            c = min(
+                dist[route[k], D + i] + dist[D + i, route[k + 1]] - dist[route[k], route[k + 1]]
+                for k in range(len(route) - 1)
+            )
+            if c < best:
+                best, bj = c, j
+        a[i] = bj
+    return a
+
+
+def draw_sizes(
+    rng: np.random.Generator, min_agents: int, max_agents: int, min_per_agent: int, max_nodes: int
+) -> tuple[int, int, int]:
+    """``(M, N, seed)`` of one training instance (the trainer's distribution)."""
+    M = int(rng.integers(min_agents, max_agents + 1))
+    N = int(rng.integers(min_per_agent * M, max_nodes + 1))
+    return M, N, int(rng.integers(2**31 - 1))
+
+
+def make_labels(
+    out: str | Path,
+    count: int,
+    *,
+    seed: int = 0,
+    teacher: str = "pyvrp",
+    time_limit: float | None = 0.25,
+    rule: str = "nearest_start",
+    sizes: tuple[int, int, int, int] = (5, 10, 5, 100),
+    progress: bool = True,
+) -> Path:
+    """Write (or extend) the label file ``out`` to ``count`` instances; returns its path.
+
+    Instance ``k`` of the file uses sizes drawn from ``default_rng([seed, k])``, so an extended file equals
+    one written in one go."""
+    import mssbcr
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    done = 0
+    if out.is_file():
+        lines = out.read_text().splitlines()
+        good = []
+        for line in lines:
+            try:
+                good.append(json.loads(line))
+            except json.JSONDecodeError:
+                break  # a truncated last line from an interrupted run
+        done = len(good)
+        if done != len(lines):
+            out.write_text("".join(json.dumps(g) + "\n" for g in good))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=count, initial=min(done, count), desc=f"labels ({teacher})", dynamic_ncols=True)
+    with out.open("a") as f:
+        for k in range(done, count):
+            M, N, s = draw_sizes(np.random.default_rng([seed, k]), *sizes)
+            inst = uniform(M, N, seed=s)
+            res = mssbcr.solve(inst, teacher, time_limit=time_limit, seed=0)
+            a = teacher_assignment(inst, res.solution, rule)
+            visited = np.zeros(N, dtype=bool)
+            for tour in res.solution.tours:
+                visited[list(tour)] = True
+            row = {
+                "M": M,
+                "N": N,
+                "seed": s,
+                "assign": a.tolist(),
+                "visited": visited.astype(int).tolist(),
+                "teacher_reward": res.evaluation.reward,
+            }
+            f.write(json.dumps(row) + "\n")
+            f.flush()
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+    return out
+
+
+def load_labels(
+    paths: Sequence[str | Path], *, visited_only: bool = False
+) -> tuple[list[Instance], list[np.ndarray], np.ndarray]:
+    """``(instances, labels, teacher_rewards)`` from one or more label files.
+
+    ``visited_only``: label the nodes the teacher left out ``-1`` (rows must have the ``visited`` field)."""
+    insts, labels, rewards = [], [], []
+    for p in paths:
+        p = Path(p)
+        if not p.is_file():
+            raise InvalidParameterError(f"imitation data file {str(p)!r} does not exist")
+        for n, line in enumerate(p.read_text().splitlines(), 1):
+            try:
+                row = json.loads(line)
+                M, N, s, a = int(row["M"]), int(row["N"]), int(row["seed"]), np.asarray(row["assign"], np.int64)
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+                raise InvalidParameterError(f"imitation data {str(p)!r} line {n} is not a label row: {exc}") from None
+            if a.shape != (N,) or a.min(initial=0) < -1 or a.max(initial=-1) >= M:
+                raise InvalidParameterError(f"imitation data {str(p)!r} line {n}: assign does not fit M={M}, N={N}")
+            if visited_only:
+                if "visited" not in row:
+                    raise InvalidParameterError(
+                        f"imitation data {str(p)!r} line {n} has no 'visited' field, needed by visited_only"
+                    )
+                vis = np.asarray(row["visited"], dtype=bool)
+                if vis.shape != (N,):
+                    raise InvalidParameterError(f"imitation data {str(p)!r} line {n}: visited does not fit N={N}")
+                a = np.where(vis, a, -1)
+            insts.append(uniform(M, N, seed=s))
+            labels.append(a)
+            rewards.append(float(row.get("teacher_reward", np.nan)))
+    if not insts:
+        raise InvalidParameterError("imitation data holds no label rows")
+    return insts, labels, np.asarray(rewards)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description="Write teacher labels for GRIP's imitation warm start.")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--count", type=int, required=True)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--teacher", default="pyvrp")
+    ap.add_argument("--time-limit", type=float, default=0.25)
+    ap.add_argument("--rule", choices=LABEL_RULES, default="nearest_start")
+    ap.add_argument("--no-progress", action="store_true")
+    a = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    make_labels(
+        a.out, a.count, seed=a.seed, teacher=a.teacher, time_limit=a.time_limit, rule=a.rule, progress=not a.no_progress
+    )
+    print(f"{a.out}: {a.count} rows in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
