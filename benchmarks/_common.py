@@ -324,17 +324,21 @@ def check_settings(csv_path: Path, settings: dict[str, Any], forget: Iterable[st
 
 
 def weights_settings(runs: Iterable[MethodRun]) -> dict[str, str]:
-    """``{"weights[grip]": <sha256 prefix of the shipped weights>}`` for GRIP runs, so that a CSV made with
-    other weights is not silently resumed (:func:`check_settings`; ``--redo grip`` reruns GRIP's rows)."""
+    """``{"weights[grip]": <sha256 prefix of the weights file>}`` for GRIP runs (the shipped weights, or the
+    run's ``checkpoint`` parameter), so that a CSV made with other weights is not silently resumed
+    (:func:`check_settings`; ``--redo grip`` reruns GRIP's rows)."""
     import hashlib
-    import importlib.util
 
     out = {}
     for run in runs:
         if run.method != "grip":
             continue
-        spec = importlib.util.find_spec("solvers.grip")
-        path = None if spec is None or spec.origin is None else Path(spec.origin).parent / "weights" / "grip.pt"
+        try:
+            from solvers.grip.checkpoint import resolve_checkpoint
+
+            path = resolve_checkpoint(run.params.get("checkpoint"))
+        except (ImportError, InvalidParameterError):
+            path = None
         digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16] if path and path.exists() else "missing"
         out[f"weights[{run.name}]"] = digest
     return out

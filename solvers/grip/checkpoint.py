@@ -25,6 +25,33 @@ FORMAT = "mssbcr-grip/1"
 #: The weights shipped inside the package (``checkpoint=None``).
 SHIPPED = Path(__file__).resolve().parent / "weights" / "grip.pt"
 
+#: Prefix of a shipped checkpoint named instead of given by path: ``checkpoint="shipped:grip_edge"`` is
+#: ``weights/grip_edge.pt`` (or ``weights/ablation/grip_edge.pt``) inside the package.
+SHIPPED_PREFIX = "shipped:"
+
+
+def shipped_names() -> list[str]:
+    """The names ``shipped:NAME`` accepts (every ``.pt`` in ``weights/`` and ``weights/ablation/``)."""
+    root = SHIPPED.parent
+    return sorted({p.stem for p in [*root.glob("*.pt"), *root.glob("ablation/*.pt")]})
+
+
+def resolve_checkpoint(path: str | Path | None) -> Path:
+    """The file of ``checkpoint=``: ``None`` = the shipped ``grip.pt``; ``"shipped:NAME"`` = a shipped file by
+    name; anything else = a path."""
+    if path is None:
+        return SHIPPED
+    if isinstance(path, str) and path.startswith(SHIPPED_PREFIX):
+        name = path[len(SHIPPED_PREFIX) :]
+        for cand in (SHIPPED.parent / f"{name}.pt", SHIPPED.parent / "ablation" / f"{name}.pt"):
+            if name and "/" not in name and cand.is_file():
+                return cand
+        raise InvalidParameterError(
+            f"checkpoint {path!r} names no shipped weights; choose from "
+            f"{', '.join(SHIPPED_PREFIX + n for n in shipped_names())}"
+        )
+    return Path(path)
+
 _CACHE: dict[tuple[str, str], GripPolicy] = {}
 _LOCK = threading.Lock()
 
@@ -92,12 +119,13 @@ def policy_from_checkpoint(blob: dict[str, Any], device: str = "cpu") -> GripPol
 
 
 def load_policy(path: str | Path | None = None, device: str = "cpu") -> GripPolicy:
-    """The policy of ``path`` (``None`` = the shipped weights), loaded once per process and device.
+    """The policy of ``path`` (``None`` = the shipped weights, ``"shipped:NAME"`` = other shipped weights, see
+    :func:`resolve_checkpoint`), loaded once per process and device.
 
     The cache is keyed by the resolved path and the device; a Dask worker solving many instances reads
     the file once. Treat the returned model as read-only (it is shared).
     """
-    p = SHIPPED if path is None else Path(path)
+    p = resolve_checkpoint(path)
     if path is None and not p.is_file():
         raise InvalidParameterError(
             f"no shipped GRIP weights at {str(p)!r}; pass checkpoint= or train with `mssbcr train`"

@@ -23,8 +23,10 @@ architecture and the inference pipeline are the paper's. Options:
 - ``refine_top``: extension -- pass the ``refine_top`` best candidates through the ``refine`` local search
   (the remaining time split evenly) and keep the best; 0 (default) = off. To refine only the final answer,
   use ``mssbcr.solve(..., refine=True)``, which works for every method.
-- ``checkpoint``: another checkpoint file (weights-only load); ``None`` = the shipped weights. Weights
-  are loaded once per process (see :func:`solvers.grip.checkpoint.load_policy`).
+- ``checkpoint``: another checkpoint file (weights-only load); ``None`` = the shipped weights;
+  ``"shipped:NAME"`` = another file shipped in ``solvers/grip/weights/`` (e.g. ``"shipped:grip_edge"``, see
+  :func:`solvers.grip.checkpoint.shipped_names`). Weights are loaded once per process (see
+  :func:`solvers.grip.checkpoint.load_policy`).
 - ``device``: ``"cpu"``, ``"cuda"`` or ``"auto"``.
 
 Time: without a time limit every candidate is scored (deterministic). Under ``time_limit`` the candidates
@@ -79,7 +81,9 @@ class GripParams:
         if isinstance(self.checkpoint, os.PathLike):
             object.__setattr__(self, "checkpoint", os.fspath(self.checkpoint))
         if self.checkpoint is not None and not isinstance(self.checkpoint, str):
-            raise InvalidParameterError(f"checkpoint must be a file path or None, got {self.checkpoint!r}")
+            raise InvalidParameterError(
+                f"checkpoint must be a file path, 'shipped:NAME' or None, got {self.checkpoint!r}"
+            )
         if not isinstance(self.stages, str) or self.stages not in STAGES:
             raise InvalidParameterError(f"stages must be one of {', '.join(map(repr, STAGES))}, got {self.stages!r}")
         if self.base_assignment not in BASE_ASSIGNMENTS:

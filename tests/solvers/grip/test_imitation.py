@@ -132,3 +132,25 @@ def test_self_imitation_objective_trains_and_moves_validation(tmp_path):
     assert len({round(r["val_reward"], 9) for r in rows}) > 1
     with pytest.raises(InvalidParameterError, match="objective"):
         TrainConfig(objective="ppo")
+
+
+def test_visited_only_labels(tmp_path):
+    out = tmp_path / "labels.jsonl"
+    # a tight budget so that the teacher leaves nodes out
+    make_labels(out, 6, seed=3, teacher="insertion", time_limit=None, sizes=SIZES, progress=False)
+    insts, full, _ = load_labels([out])
+    _, vis_only, _ = load_labels([out], visited_only=True)
+    left_out = 0
+    for inst, a, v in zip(insts, full, vis_only, strict=True):
+        sol = mssbcr.solve(inst, "insertion").solution
+        visited = np.zeros(inst.num_nodes, dtype=bool)
+        for tour in sol.tours:
+            visited[list(tour)] = True
+        assert (v[visited] == a[visited]).all() and (v[~visited] == -1).all()
+        left_out += int((~visited).sum())
+    assert left_out > 0
+    old = tmp_path / "old.jsonl"
+    old.write_text(json.dumps({"M": 2, "N": 3, "seed": 0, "assign": [0, 1, 1]}) + "\n")
+    assert len(load_labels([old])[0]) == 1
+    with pytest.raises(InvalidParameterError, match="no 'visited' field"):
+        load_labels([old], visited_only=True)

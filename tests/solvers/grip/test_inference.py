@@ -146,3 +146,18 @@ def test_shipped_weights_solve_out_of_the_box():
     a = mssbcr.solve(inst, "grip")
     b = mssbcr.solve(inst, "grip")
     assert a.evaluation.feasible and a.solution == b.solution and a.evaluation.reward > 0
+
+
+def test_shipped_weights_by_name():
+    names = ckpt.shipped_names()
+    assert "grip" in names and "grip_untrained" in names
+    assert ckpt.resolve_checkpoint(None) == ckpt.SHIPPED
+    assert ckpt.resolve_checkpoint("shipped:grip") == ckpt.SHIPPED
+    assert ckpt.resolve_checkpoint("shipped:grip_untrained").parent.name == "ablation"
+    inst = uniform(5, 50, seed=0)
+    a = mssbcr.solve(inst, "grip", checkpoint="shipped:grip_untrained")
+    assert a.evaluation.feasible
+    with pytest.raises(mssbcr.InvalidParameterError, match="names no shipped weights; choose from shipped:"):
+        mssbcr.solve(inst, "grip", checkpoint="shipped:nope")
+    with pytest.raises(mssbcr.InvalidParameterError, match="names no shipped weights"):
+        mssbcr.solve(inst, "grip", checkpoint="shipped:../grip")
