@@ -93,16 +93,12 @@ def method_calls(budget: float, checkpoint: str | None) -> dict[str, tuple[str, 
 def method_runs(names: Sequence[str], budget: float, checkpoint: str | None, extra: dict[str, str] | None = None
                 ) -> tuple[list[C.MethodRun], dict[str, float | None]]:
     """The runs of ``--methods`` (labels of :func:`method_calls`) and the time limit of each; each
-    ``extra`` policy ``LABEL -> PATH`` adds ``grip[LABEL]`` (greedy decoding) and, where ``grip_best`` is
-    asked for, ``grip_best[LABEL]``."""
+    ``extra`` policy ``LABEL -> PATH`` adds ``grip[LABEL]`` (greedy decoding)."""
     calls = method_calls(budget, checkpoint)
     names = list(names)
     for label, path in (extra or {}).items():
-        for base in ("grip", "grip_best"):
-            if base in names:
-                method, params = method_calls(budget, path)[base]
-                calls[f"{base}[{label}]"] = (method, params)
-                names.append(f"{base}[{label}]")
+        calls[f"grip[{label}]"] = method_calls(budget, path)["grip"]
+        names.append(f"grip[{label}]")
     unknown = [n for n in names if n not in calls]
     if unknown:
         raise mssbcr.InvalidParameterError(f"--methods: unknown {', '.join(map(repr, unknown))}; "
@@ -147,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         nargs="*",
         default=[],
         metavar="LABEL=PATH",
-        help="more GRIP policies: grip[LABEL] (greedy decoding), grip_best[LABEL] where grip_best runs",
+        help="more GRIP policies, each run as grip[LABEL] (greedy decoding) at every scale",
     )
     C.add_redo_option(ap)
     args = ap.parse_args(argv)
@@ -158,8 +154,6 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     extra = C.parse_extra(args.extra_checkpoint)
     runs, limits = method_runs(args.methods, args.time_limit, args.checkpoint, extra)
-    args.only_first_scales = [*args.only_first_scales,
-                              *(f"{m}[{label}]" for m in args.only_first_scales for label in extra)]
     scales = [("NT", s, args.count_nt) for s in NT] + [("GT", s, args.count_gt) for s in GT]
     if args.scales:
         wanted = C.parse_sizes(",".join(args.scales))

@@ -60,6 +60,10 @@ BASE_ASSIGNMENTS = ("random", "nearest", "none")
 #: Candidate assignments scored per compiled call between two checks of the time limit.
 CHUNK = 8
 
+#: At most this many (sample, node) entries are drawn (all candidates are drawn before scoring; 2**27
+#: int64 entries are 1 GiB).
+MAX_SAMPLED_ENTRIES = 2**27
+
 
 @dataclass(frozen=True)
 class GripParams:
@@ -177,6 +181,11 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     stats: dict[str, Any] = {"stages": p.stages, "pruning": p.pruning, "candidates": 0}
     if N == 0:
         return Outcome(solution=Solution.empty(M), status=Status.FEASIBLE, objective=0.0, stats=stats)
+    if p.samples * N > MAX_SAMPLED_ENTRIES:
+        raise InvalidParameterError(
+            f"samples={p.samples} is too many for {N} nodes: the candidates would hold {p.samples * N:,} "
+            f"assignments, at most {MAX_SAMPLED_ENTRIES:,} (samples <= {MAX_SAMPLED_ENTRIES // N:,} here)"
+        )
     if p.learned:
         cands, beta = _learned_candidates(instance, p, seed)
     else:

@@ -161,3 +161,9 @@ def test_shipped_weights_by_name():
         mssbcr.solve(inst, "grip", checkpoint="shipped:nope")
     with pytest.raises(mssbcr.InvalidParameterError, match="names no shipped weights"):
         mssbcr.solve(inst, "grip", checkpoint="shipped:../grip")
+
+
+def test_too_many_samples_is_one_clear_error(tiny_checkpoint):
+    inst = uniform(3, 20, seed=0)
+    with pytest.raises(mssbcr.InvalidParameterError, match=r"samples=1000000000000 is too many for 20 nodes"):
+        mssbcr.solve(inst, "grip", checkpoint=str(tiny_checkpoint), samples=10**12)
