@@ -25,12 +25,12 @@ default ``benchmarks/results``):
 - ``<out>.md``: mean R, RPCB, VLP, wall time and difference to GRIP-Full, beside the paper's Table 3, computed
   from the CSV rows of this run's instances.
 
-The committed ``grip_ablation.csv`` / ``.md`` were written by the earlier, non-resumable version of this
-script (its own CSV layout, with a CPU-seconds column that the results CSV does not hold).
+Reduced scale (what produced the committed ``grip_ablation_records.csv`` / ``grip_ablation.md``; the extra
+policies are the shipped ones, see ``solvers/grip/weights/README.md``)::
 
-Reduced scale (committed table)::
-
-    OMP_NUM_THREADS=1 python benchmarks/grip_ablation.py --count 50
+    OMP_NUM_THREADS=1 python benchmarks/grip_ablation.py --count 50 --unassigned-checkpoint shipped:grip_unassigned \
+        --extra-checkpoint previous=shipped:grip_s3reward edge=shipped:grip_edge \
+        faithful-reward=shipped:grip_faithful_reward untrained=shipped:grip_untrained --jobs 2
 
 Full scale (the paper's 1000 instances per size)::
 

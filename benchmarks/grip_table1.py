@@ -25,15 +25,18 @@ by default, in ``--out-dir``, default ``benchmarks/results``):
 - ``<out>.md``: means in Table 1's layout, beside the paper's GRIP row, and the relative gap of ``grip`` and
   ``grip_best`` to ``insertion`` and ``pyvrp``, computed from the CSV rows of this run's instances.
 
-The committed ``grip_table1.csv`` / ``.md`` and ``grip_table1_full.csv`` / ``.md`` were written by the earlier,
-non-resumable version of this script (its own CSV layout, with a CPU-seconds column that the results CSV does
-not hold), with the commands below.
+``--extra-checkpoint LABEL=PATH`` (``shipped:NAME`` accepted) adds ``grip[LABEL]``, greedy decoding with other
+weights, at every scale.
 
-Reduced scale (what produced the committed table, shared 2-core machine, one thread)::
+What produced the committed ``grip_table1_full_records.csv`` / ``grip_table1_full.md`` (instances written to
+a scratch folder, not committed; they are regenerated from their seeds)::
 
-    OMP_NUM_THREADS=1 python benchmarks/grip_table1.py --count-nt 50 --count-gt 10
+    OMP_NUM_THREADS=1 python benchmarks/grip_table1.py --count-nt 1000 --count-gt 50 \
+        --methods grip grip_best insertion pyvrp \
+        --extra-checkpoint previous=shipped:grip_s3reward edge=shipped:grip_edge \
+        --out grip_table1_full --out-dir /tmp/t1 --jobs 2
 
-Full scale (1000 instances per size, as in the paper; hours)::
+Full scale (1000 instances at every size; hours)::
 
     OMP_NUM_THREADS=1 python benchmarks/grip_table1.py --count-nt 1000 --count-gt 1000
 """

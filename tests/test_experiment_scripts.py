@@ -247,3 +247,17 @@ def test_grip_scripts_label_variants_and_resume(tmp_path, capsys):
     # the same label with other parameters is not resumed silently
     with pytest.raises(mssbcr.InvalidParameterError, match=r"params\[GRIP-Full\]"):
         GA.main([*args, "--checkpoint", "other.pt"])
+
+
+def test_grip_imitation_study(tmp_path):
+    pytest.importorskip("torch")
+    import grip_imitation as GI
+
+    out = tmp_path / "gi.md"
+    assert GI.main(["--checkpoint", "u=shipped:grip_untrained", "--out", str(out)]) == 0
+    md = out.read_text()
+    assert "150 held-out instances" in md and "| u | " in md
+    row = next(line for line in md.splitlines() if line.startswith("| u | "))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    # putting the teacher's labels in for the visited nodes helps an untrained policy
+    assert float(cells[4]) > float(cells[3])

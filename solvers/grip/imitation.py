@@ -23,7 +23,8 @@ The label file is JSON lines, one instance per line, ``{"M", "N", "seed", "assig
 ``<[5,10],[5M,100]>`` instances, replacing a policy's labels of the teacher-visited nodes by the teacher's
 recovers all of the teacher's advantage, replacing those of the unvisited nodes none of it);
 the instance is ``mssbcr.generators.uniform(M, N, seed=seed)``, regenerated on load. Writing is resumable
-(an existing file is extended up to ``count`` lines) and each line is flushed as it is written.
+(an existing file is extended up to ``count`` lines) and each line is flushed as it is written; a finished
+file may be gzipped (``.jsonl.gz`` is read as well).
 
 Command line (two processes on two cores give two files; pass both to ``mssbcr train --imitation-data``)::
 
@@ -33,6 +34,7 @@ Command line (two processes on two cores give two files; pass both to ``mssbcr t
 from __future__ import annotations
 
 import argparse
+import gzip
 import json
 import time
 from collections.abc import Sequence
@@ -161,7 +163,8 @@ def load_labels(
         p = Path(p)
         if not p.is_file():
             raise InvalidParameterError(f"imitation data file {str(p)!r} does not exist")
-        for n, line in enumerate(p.read_text().splitlines(), 1):
+        text = gzip.decompress(p.read_bytes()).decode() if p.suffix == ".gz" else p.read_text()
+        for n, line in enumerate(text.splitlines(), 1):
             try:
                 row = json.loads(line)
                 M, N, s, a = int(row["M"]), int(row["N"]), int(row["seed"]), np.asarray(row["assign"], np.int64)

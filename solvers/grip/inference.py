@@ -2,8 +2,9 @@
 
 Faithful configuration (the defaults): the shipped weights, greedy decoding (``argmax_j p_ij`` per node,
 deterministic), Stage III with the *intended* pruning score, Stage IV reinsertion. The shipped policy was
-trained on the Stage III reward (a measured departure, see ``solvers/grip/weights/README.md``); the
-architecture and the inference pipeline are the paper's. Options:
+trained by an imitation warm start on PyVRP partitions instead of REINFORCE (a measured departure in training
+only, see ``solvers/grip/weights/README.md``); the architecture and the inference pipeline are the paper's.
+Options:
 
 - ``stages``: ``"full"`` (I-IV), ``"s1s2s3"`` (no reinsertion), ``"s3s4"`` and ``"s3"`` (no learned
   assignment), for the ablation of the paper's Table 3. Without Stage I-II the assignment is

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
 
@@ -49,6 +50,11 @@ def test_label_file_round_trip_and_resume(tmp_path):
     for inst, lab, r in zip(insts, labels, rewards, strict=True):
         assert lab.shape == (inst.num_nodes,) and (lab >= 0).all() and lab.max() < inst.num_agents
         assert r == pytest.approx(mssbcr.solve(inst, "insertion").evaluation.reward)
+    gz = tmp_path / "labels.jsonl.gz"
+    gz.write_bytes(gzip.compress(out.read_bytes()))
+    insts_gz, labels_gz, _ = load_labels([gz])
+    assert [i.name for i in insts_gz] == [i.name for i in insts]
+    assert all((a == b).all() for a, b in zip(labels_gz, labels, strict=True))
     # a truncated last line (interrupted run) is dropped and rewritten
     out.write_text(out.read_text()[:-10])
     make_labels(out, 5, seed=1, teacher="insertion", time_limit=None, sizes=SIZES, progress=False)

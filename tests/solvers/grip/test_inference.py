@@ -150,7 +150,9 @@ def test_shipped_weights_solve_out_of_the_box():
 
 def test_shipped_weights_by_name():
     names = ckpt.shipped_names()
-    assert "grip" in names and "grip_untrained" in names
+    if "grip_untrained" not in names:
+        pytest.skip("the ablation checkpoints ship with the repository, not with a wheel")
+    assert "grip" in names
     assert ckpt.resolve_checkpoint(None) == ckpt.SHIPPED
     assert ckpt.resolve_checkpoint("shipped:grip") == ckpt.SHIPPED
     assert ckpt.resolve_checkpoint("shipped:grip_untrained").parent.name == "ablation"
