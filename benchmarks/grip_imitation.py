@@ -65,23 +65,24 @@ def main(argv: list[str] | None = None) -> int:
     ins = np.asarray([mssbcr.solve(i, "insertion").evaluation.reward for i in insts])
     arrs = [InstanceArrays.of(i) for i in insts]
 
-    def nearest_start(inst: mssbcr.Instance) -> np.ndarray:
+    nearest = []  # the nearest start depot of every node, per instance
+    for inst in insts:
         d = inst.dist[np.asarray(inst.starts)][:, inst.num_depots :]
-        return d.argmin(axis=0)
+        nearest.append(d.argmin(axis=0))
 
     def ratio(values: list[float]) -> float:
         return float(np.mean(values) / ins.mean())
 
     teacher_roll = []
-    for inst, lab, arr in zip(insts, labels, arrs, strict=True):
-        a = np.where(lab >= 0, lab, nearest_start(inst))
+    for lab, ns, arr in zip(labels, nearest, arrs, strict=True):
+        a = np.where(lab >= 0, lab, ns)
         teacher_roll.append(float(rollout_rewards(arr, a[None], cfg)[0]))
     noisy: dict[float, float] = {}
     rng = np.random.default_rng(0)
     for share in NOISE:
         vals = []
-        for inst, lab, arr in zip(insts, labels, arrs, strict=True):
-            a = np.where(lab >= 0, lab, nearest_start(inst))
+        for inst, lab, ns, arr in zip(insts, labels, nearest, arrs, strict=True):
+            a = np.where(lab >= 0, lab, ns)
             flip = rng.random(a.size) < share
             a[flip] = rng.integers(inst.num_agents, size=int(flip.sum()))
             vals.append(float(rollout_rewards(arr, a[None], cfg)[0]))
@@ -109,11 +110,10 @@ def main(argv: list[str] | None = None) -> int:
         model = load_policy(path or label, "cpu")
         acc_v, acc_u, r_pol, r_vis, r_unv = [], [], [], [], []
         with torch.inference_mode():
-            for inst, lab, arr in zip(insts, labels, arrs, strict=True):
+            for inst, lab, ns, arr in zip(insts, labels, nearest, arrs, strict=True):
                 a = model(collate([inst], model.config.beta))[0, : inst.num_nodes].argmax(-1).numpy()
                 a = np.where(a >= inst.num_agents, -1, a).astype(np.int64)
                 vis = lab >= 0
-                ns = nearest_start(inst)
                 if vis.any():
                     acc_v.append(float((a[vis] == lab[vis]).mean()))
                 if (~vis).any():

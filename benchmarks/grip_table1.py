@@ -197,6 +197,11 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def greedy_grip(label: str) -> bool:
+    """Whether ``label`` is GRIP with greedy decoding (``grip`` or ``grip[LABEL]``), the paper's GRIP row."""
+    return label == "grip" or label.startswith("grip[")
+
+
 def table(rows: Sequence[dict], scales: Sequence[tuple[int, int]], methods: Sequence[str]) -> str:
     """The means per scale and method (rows without an error) and the relative reward differences."""
     by: dict[tuple[tuple[int, int], str], list[dict]] = {}
@@ -213,7 +218,7 @@ def table(rows: Sequence[dict], scales: Sequence[tuple[int, int]], methods: Sequ
             if not rs:
                 continue
             R, rp, vl, t = (C.mean(r[k] for r in rs) for k in ("reward", "rpcb", "vlp", "time_s"))
-            paper = PAPER_GRIP[(M, N)][0] if m == "grip" or m.startswith("grip[") else ""
+            paper = PAPER_GRIP[(M, N)][0] if greedy_grip(m) else ""
             lines.append(f"| ⟨{M},{N}⟩ | {len(rs)} | {m} | {R:.3f} | {rp:.3f} | {vl:.3f} | {t:.3f} | {paper} |")
     lines += ["", "Relative reward difference (means over the same instances):", ""]
     lines += ["| ⟨M,N⟩ | method | vs insertion | vs pyvrp | vs paper GRIP R |", "|---|---|---|---|---|"]
@@ -229,7 +234,7 @@ def table(rows: Sequence[dict], scales: Sequence[tuple[int, int]], methods: Sequ
         for m in methods:
             if not m.startswith("grip") or mean(m) is None:
                 continue
-            paper = PAPER_GRIP[size][0] if m == "grip" or m.startswith("grip[") else None
+            paper = PAPER_GRIP[size][0] if greedy_grip(m) else None
             lines.append(f"| {size[0]}x{size[1]} | {m} | {rel(mean(m), mean('insertion'))} | "
                          f"{rel(mean(m), mean('pyvrp'))} | {rel(mean(m), paper)} |")
     return "\n".join(lines) + "\n"

@@ -43,9 +43,10 @@ def resolve_checkpoint(path: str | Path | None) -> Path:
         return SHIPPED
     if isinstance(path, str) and path.startswith(SHIPPED_PREFIX):
         name = path[len(SHIPPED_PREFIX) :]
-        for cand in (SHIPPED.parent / f"{name}.pt", SHIPPED.parent / "ablation" / f"{name}.pt"):
-            if name and "/" not in name and cand.is_file():
-                return cand
+        if name and "/" not in name:
+            for cand in (SHIPPED.parent / f"{name}.pt", SHIPPED.parent / "ablation" / f"{name}.pt"):
+                if cand.is_file():
+                    return cand
         raise InvalidParameterError(
             f"checkpoint {path!r} names no shipped weights; choose from "
             f"{', '.join(SHIPPED_PREFIX + n for n in shipped_names())}"

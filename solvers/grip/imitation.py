@@ -12,16 +12,16 @@ limit) solves instances of the training distribution; its partition becomes a no
   then drops it again. With the ``unassigned`` model extension, ``"unassigned"`` labels it ``-1`` (the
   extra column).
 
-Measured on 30 uniform instances of ``<10,100>`` (``pyvrp`` 0.25 s as teacher, stages III-IV with the
-intended pruning on the teacher's labels): nearest_start 46.29, nearest_tour 46.04, unassigned 46.55, the
-teacher itself 46.60, insertion 43.53 -- so a policy that reproduces the labels would beat the paper's
-GRIP (45.44) with greedy decoding.
+What a perfect imitation would be worth: on 150 held-out instances of the training distribution
+(``benchmarks/grip_imitation.py``, ``benchmarks/results/grip_imitation.md``), the partition of ``pyvrp``
+(0.25 s) with the left-out nodes labelled ``"nearest_start"`` scores 1.059 of ``insertion`` after stages
+III-IV.
 
 The label file is JSON lines, one instance per line, ``{"M", "N", "seed", "assign", "visited",
 "teacher_reward"}`` (``visited``: 1 where the teacher visits the node); the trainer's
-``imitation_visited_only`` fits only the visited nodes (the ones whose label matters: on held-out
-``<[5,10],[5M,100]>`` instances, replacing a policy's labels of the teacher-visited nodes by the teacher's
-recovers all of the teacher's advantage, replacing those of the unvisited nodes none of it);
+``imitation_visited_only`` fits only the visited nodes (the ones whose label matters: in the same study,
+putting the teacher's agent in for the teacher-visited nodes of the shipped policy lifts it from 1.0086 to
+1.0538, putting the nearest-start rule in for the others leaves it at 1.0095);
 the instance is ``mssbcr.generators.uniform(M, N, seed=seed)``, regenerated on load. Writing is resumable
 (an existing file is extended up to ``count`` lines) and each line is flushed as it is written; a finished
 file may be gzipped (``.jsonl.gz`` is read as well).

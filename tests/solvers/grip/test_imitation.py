@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from test_training import TINY  # the tiny training configuration (same folder)
 
 import mssbcr
 from mssbcr.exceptions import InvalidParameterError
@@ -19,7 +20,7 @@ from solvers.grip.trainer import TrainConfig, train
 
 torch = pytest.importorskip("torch")
 
-SIZES = (2, 3, 3, 16)
+SIZES = (2, 3, 3, 16)  # TINY's training distribution: M in [2, 3], N in [3M, 16]
 
 
 def test_teacher_assignment_rules():
@@ -77,22 +78,16 @@ def test_imitation_steps_fit_the_labels(tmp_path):
     out = tmp_path / "labels.jsonl"
     make_labels(out, 8, seed=2, teacher="insertion", time_limit=None, sizes=SIZES, progress=False)
     cfg = TrainConfig(
-        steps=40,
-        batch_size=8,
-        samples=4,
-        lr=1e-2,
-        imitation_lr=1e-2,
-        imitation_data=(str(out),),
-        imitation_steps=36,
-        min_agents=2,
-        max_agents=3,
-        min_nodes_per_agent=3,
-        max_nodes=16,
-        val_size=4,
-        val_every=4,
-        seed=0,
-        device="cpu",
-        model=ModelConfig(embed_dim=16, heads=2, layers=1).to_dict(),
+        **{
+            **TINY,
+            "steps": 40,
+            "batch_size": 8,
+            "imitation_lr": 1e-2,
+            "imitation_data": (str(out),),
+            "imitation_steps": 36,
+            "val_size": 4,
+            "val_every": 4,
+        }
     )
     res = train(cfg, tmp_path / "run", progress=False)
     rows = res["curve"]
@@ -115,22 +110,8 @@ def test_imitation_config_errors():
 
 
 def test_self_imitation_objective_trains_and_moves_validation(tmp_path):
-    cfg = TrainConfig(
-        steps=6,
-        batch_size=4,
-        samples=6,
-        lr=1e-2,
-        objective="self_imitation",
-        min_agents=2,
-        max_agents=3,
-        min_nodes_per_agent=3,
-        max_nodes=16,
-        val_size=8,
-        val_every=2,
-        seed=0,
-        device="cpu",
-        model=ModelConfig(embed_dim=16, heads=2, layers=1, edge_bias=True).to_dict(),
-    )
+    model = ModelConfig(embed_dim=16, heads=2, layers=1, edge_bias=True).to_dict()
+    cfg = TrainConfig(**{**TINY, "samples": 6, "objective": "self_imitation", "model": model})
     res = train(cfg, tmp_path / "run", progress=False)
     rows = res["curve"]
     # the loss is the per-node NLL of the best candidate: positive and finite
