@@ -42,7 +42,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -55,6 +55,9 @@ from .checkpoint import load_checkpoint, save_checkpoint
 from .features import collate
 from .policy import GripPolicy, ModelConfig, assignments_from
 from .rollout import InstanceArrays, RolloutConfig, rollout_rewards
+
+if TYPE_CHECKING:
+    import torch
 
 log = logging.getLogger(__name__)
 
@@ -109,7 +112,7 @@ class TrainConfig:
     imitation_lr: float = 5e-4
     imitation_visited_only: bool = False
     objective: str = "reinforce"
-    model: dict[str, Any] = dataclasses.field(default_factory=lambda: ModelConfig().to_dict())
+    model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
 
     def __post_init__(self) -> None:
         ints = (
@@ -163,7 +166,10 @@ class TrainConfig:
         if self.device not in ("auto", "cpu", "cuda"):
             raise InvalidParameterError(f"device must be 'auto', 'cpu' or 'cuda', got {self.device!r}")
         _ = self.rollout  # validates alpha, pruning, reoptimize, reinsert
-        ModelConfig.from_dict(self.model)
+        if isinstance(self.model, dict):  # as read from args.json / a checkpoint
+            object.__setattr__(self, "model", ModelConfig.from_dict(self.model))
+        elif not isinstance(self.model, ModelConfig):
+            raise InvalidParameterError(f"model must be a ModelConfig or a dict of its fields, got {self.model!r}")
 
     @property
     def rollout(self) -> RolloutConfig:
@@ -172,6 +178,7 @@ class TrainConfig:
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["imitation_data"] = list(self.imitation_data)
+        d["model"] = self.model.to_dict()
         return d
 
     @classmethod
@@ -241,6 +248,227 @@ def insertion_rewards(instances: list[Instance]) -> np.ndarray | None:
         return None
 
 
+@dataclass
+class TrainState:
+    """What a run carries from step to step: the step counter, the best validation reward, the time split
+    (network vs rollouts) and the training rewards/losses since the last validation."""
+
+    step: int = 0
+    best: float = -math.inf
+    net_s: float = 0.0
+    roll_s: float = 0.0
+    rewards: list[float] = dataclasses.field(default_factory=list)
+    losses: list[float] = dataclasses.field(default_factory=list)
+
+    def record(self, loss: float, reward: float | None = None) -> None:
+        self.losses.append(loss)
+        if reward is not None:
+            self.rewards.append(reward)
+
+    def drain(self) -> tuple[float, float]:
+        """Mean training reward and loss since the last call (NaN when none), then forget them."""
+        r = float(np.mean(self.rewards)) if self.rewards else math.nan
+        loss = float(np.mean(self.losses)) if self.losses else math.nan
+        self.rewards, self.losses = [], []
+        return r, loss
+
+
+class CurveWriter:
+    """``curve.csv``: one row per validation, flushed as written; appends when resuming an existing curve."""
+
+    def __init__(self, path: Path, append: bool) -> None:
+        append = append and path.is_file()
+        self._f = path.open("a" if append else "w", newline="")
+        self._writer = csv.DictWriter(self._f, fieldnames=CURVE_FIELDS)
+        if not append:
+            self._writer.writeheader()
+        self.rows: list[dict[str, Any]] = []
+
+    def write(self, row: dict[str, Any]) -> None:
+        self._writer.writerow(row)
+        self._f.flush()
+        self.rows.append(row)
+
+    def close(self) -> None:
+        self._f.close()
+
+
+# ---------------------------------------------------------------------------------------------- losses
+def imitation_loss(logp_all: torch.Tensor, labels: list[np.ndarray], unassigned_column: bool) -> torch.Tensor:
+    """Mean NLL of the teacher's agent per node. ``logp_all``: ``(B, N, A)`` log-probabilities; ``labels[b]``
+    the teacher's agent per node of instance ``b`` (``-1``: unvisited, the last column when the model has an
+    "unassigned" column, ignored otherwise)."""
+    import torch
+
+    B, Nn, A = logp_all.shape
+    target = np.full((B, Nn), -100, dtype=np.int64)
+    for b, lab in enumerate(labels):
+        lab = lab.copy()
+        lab[lab < 0] = A - 1 if unassigned_column else -100
+        target[b, : lab.shape[0]] = lab
+    tgt = torch.as_tensor(target, device=logp_all.device)
+    safe = torch.nan_to_num(logp_all, neginf=-1e9)
+    return torch.nn.functional.nll_loss(safe.reshape(B * Nn, A), tgt.reshape(-1), ignore_index=-100)
+
+
+def self_imitation_loss(rewards: np.ndarray, logp: torch.Tensor, node_mask: torch.Tensor) -> torch.Tensor:
+    """Per-node NLL of the best candidate per instance (ties: the first, the greedy decoding).
+    ``rewards``: ``(B, K)``; ``logp``: ``(B, K)`` log-likelihoods of the candidates; ``node_mask``: ``(B, N)``."""
+    import torch
+
+    best = torch.as_tensor(rewards.argmax(axis=1), device=logp.device)
+    n_nodes = node_mask.sum(dim=1).clamp_min(1)
+    return -(logp[torch.arange(len(rewards), device=logp.device), best] / n_nodes).mean()
+
+
+def optimizer_step(model: GripPolicy, opt: Any, loss: torch.Tensor, grad_clip: float, what: str, step: int) -> float:
+    """Backward, clip, Adam step; returns the loss value (a non-finite loss raises ``FloatingPointError``)."""
+    import torch
+
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
+    opt.step()
+    lv = float(loss.detach())
+    if not math.isfinite(lv):
+        raise FloatingPointError(f"{what} loss is not finite at step {step}: {lv}")
+    return lv
+
+
+def _set_lr(opt: Any, lr: float) -> None:
+    for g in opt.param_groups:
+        g["lr"] = lr
+
+
+# ---------------------------------------------------------------------------------------------- steps
+def imitation_step(
+    model: GripPolicy, opt: Any, cfg: TrainConfig, imit: tuple, rng: np.random.Generator, device: str,
+    state: TrainState,
+) -> None:
+    """One supervised step on a batch of labelled instances, each under a random unit-square symmetry."""
+    ta = time.perf_counter()
+    insts_all, labels_all, _ = imit
+    idx = rng.integers(len(insts_all), size=cfg.batch_size)
+    syms = rng.integers(8, size=cfg.batch_size)
+    batch = collate([insts_all[i] for i in idx], model.config.beta, syms).to(device)
+    loss = imitation_loss(model(batch), [labels_all[i] for i in idx], model.config.unassigned)
+    _set_lr(opt, cfg.imitation_lr)
+    lv = optimizer_step(model, opt, loss, cfg.grad_clip, "imitation", state.step)
+    state.net_s += time.perf_counter() - ta
+    state.record(lv)
+
+
+def reinforce_step(
+    model: GripPolicy, opt: Any, cfg: TrainConfig, baseline: SharedBaseline, rng: np.random.Generator, device: str,
+    state: TrainState,
+) -> None:
+    """One policy-gradient step (REINFORCE with the shared baseline, or self-imitation) on fresh instances."""
+    import torch
+
+    _set_lr(opt, cfg.lr)
+    gen = torch.Generator(device=device).manual_seed(int(rng.integers(2**62)))
+    insts = sample_instances(rng, cfg, cfg.batch_size)
+    ta = time.perf_counter()
+    batch = collate(insts, model.config.beta).to(device)
+    logp_all = model(batch)
+    assign, logp = assignments_from(logp_all, batch, cfg.samples, False, gen)
+    if cfg.objective == "self_imitation":
+        g_assign, g_logp = assignments_from(logp_all, batch, 1, True, None)
+        assign = torch.cat([g_assign, assign], dim=1)  # the greedy decoding is candidate 0
+        logp = torch.cat([g_logp, logp], dim=1)
+    assign_np = assign.cpu().numpy()
+    tb = time.perf_counter()
+    rewards = np.empty((len(insts), assign_np.shape[1]))
+    for b, inst in enumerate(insts):
+        arr = InstanceArrays.of(inst, model.config.beta)
+        rewards[b] = rollout_rewards(arr, assign_np[b, :, : inst.num_nodes], cfg.rollout)
+    tc = time.perf_counter()
+    if cfg.objective == "self_imitation":
+        loss = self_imitation_loss(rewards, logp, batch.node_mask)
+    else:
+        loss = baseline.loss(torch.as_tensor(rewards, dtype=logp.dtype, device=device), logp)
+    lv = optimizer_step(model, opt, loss, cfg.grad_clip, "training", state.step)
+    state.net_s += (tb - ta) + (time.perf_counter() - tc)
+    state.roll_s += tc - tb
+    state.record(lv, float(rewards.mean()))
+
+
+# ---------------------------------------------------------------------------------------------- set-up
+def _model_and_optimizer(cfg: TrainConfig, device: str, resume: str | Path | None) -> tuple[Any, Any, int]:
+    """The policy and its Adam optimiser, restored from ``resume`` when given; returns (model, opt, step)."""
+    import torch
+
+    torch.manual_seed(cfg.seed)
+    model = GripPolicy(cfg.model).to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    if resume is None:
+        return model, opt, 0
+    blob = load_checkpoint(resume, device)
+    if ModelConfig.from_dict(blob["model_config"]) != model.config:
+        raise InvalidParameterError(
+            f"resume checkpoint has model config {blob['model_config']}, the run has {model.config.to_dict()}"
+        )
+    model.load_state_dict(blob["state_dict"])
+    if "optimizer" in blob:
+        opt.load_state_dict(blob["optimizer"])
+        _set_lr(opt, cfg.lr)
+    return model, opt, int(blob["step"])
+
+
+def _validation_insertion(cfg: TrainConfig, val: list[Instance], run_dir: Path) -> np.ndarray | None:
+    """The ``insertion`` rewards of the validation set, cached in the run folder under a key of the set."""
+    if not cfg.val_size:
+        return None
+    sizes = f"{cfg.min_agents}-{cfg.max_agents}_{cfg.min_nodes_per_agent}_{cfg.max_nodes}"
+    path = run_dir / f"val_insertion_{cfg.val_seed}_{cfg.val_size}_{sizes}.json"
+    cached = json.loads(path.read_text()) if path.is_file() else None
+    if isinstance(cached, list) and len(cached) == len(val):
+        return np.asarray(cached)
+    ins = insertion_rewards(val)  # none yet, or written for another validation set size
+    if ins is not None:
+        path.write_text(json.dumps(ins.tolist()))
+    return ins
+
+
+class _Validator:
+    """Greedy decoding on the fixed validation set: writes a curve row, keeps ``best.pt``."""
+
+    def __init__(self, cfg: TrainConfig, run_dir: Path, device: str, curve: CurveWriter,
+                 on_validate: Callable[[dict[str, Any]], None] | None, bar: Any) -> None:
+        self.cfg, self.device, self.curve, self.on_validate, self.bar = cfg, device, curve, on_validate, bar
+        self.t0 = time.perf_counter()  # the run's clock; train() resets it once set-up is done
+        self.val = validation_set(cfg)
+        self.ins = _validation_insertion(cfg, self.val, run_dir)
+        self.rollout = dataclasses.replace(cfg.rollout, reinsert=True)  # validation always measures GRIP-Full
+        self.best_path = run_dir / "best.pt"
+
+    def __call__(self, model: GripPolicy, opt: Any, state: TrainState) -> None:
+        cfg, ins = self.cfg, self.ins
+        vr = float(greedy_rewards(model, self.val, self.rollout, self.device).mean()) if cfg.val_size else math.nan
+        ratio = vr / float(ins.mean()) if ins is not None and ins.mean() > 0 else math.nan
+        train_reward, loss = state.drain()
+        row = {
+            "step": state.step,
+            "elapsed_s": round(time.perf_counter() - self.t0, 2),
+            "instances_seen": state.step * cfg.batch_size,
+            "train_reward": train_reward,
+            "loss": loss,
+            "val_reward": vr,
+            "val_ratio_insertion": ratio,
+            "net_s": round(state.net_s, 2),
+            "rollout_s": round(state.roll_s, 2),
+            "lr": opt.param_groups[0]["lr"],
+        }
+        self.curve.write(row)
+        if vr > state.best:
+            state.best = vr
+            save_checkpoint(self.best_path, model, step=state.step, train_config=cfg.to_dict(), metrics=row)
+        if self.bar is not None:
+            self.bar.set_postfix(val=f"{vr:.3f}", ratio=f"{ratio:.3f}")
+        if self.on_validate is not None:
+            self.on_validate(row)
+
+
 def train(
     cfg: TrainConfig,
     run_dir: str | Path,
@@ -261,206 +489,63 @@ def train(
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "args.json").write_text(json.dumps({**cfg.to_dict(), "resolved_device": device}, indent=2))
-    torch.manual_seed(cfg.seed)
-    model = GripPolicy(ModelConfig.from_dict(cfg.model)).to(device)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    start_step = 0
-    if resume is not None:
-        blob = load_checkpoint(resume, device)
-        if ModelConfig.from_dict(blob["model_config"]) != model.config:
-            raise InvalidParameterError(
-                f"resume checkpoint has model config {blob['model_config']}, the run has {model.config.to_dict()}"
-            )
-        model.load_state_dict(blob["state_dict"])
-        if "optimizer" in blob:
-            opt.load_state_dict(blob["optimizer"])
-            for g in opt.param_groups:
-                g["lr"] = cfg.lr
-        start_step = int(blob["step"])
-    baseline = SharedBaseline()
-    rcfg = cfg.rollout
-    val_cfg = dataclasses.replace(rcfg, reinsert=True)  # validation always measures GRIP-Full
-    val = validation_set(cfg)
-    sizes = f"{cfg.min_agents}-{cfg.max_agents}_{cfg.min_nodes_per_agent}_{cfg.max_nodes}"
-    val_key = f"{cfg.val_seed}_{cfg.val_size}_{sizes}"
-    ins_path = run_dir / f"val_insertion_{val_key}.json"  # the insertion rewards of this validation set
-    ins = None
-    if cfg.val_size:
-        cached = json.loads(ins_path.read_text()) if ins_path.is_file() else None
-        if isinstance(cached, list) and len(cached) == len(val):
-            ins = np.asarray(cached)
-        else:  # none yet, or written for another validation set size
-            ins = insertion_rewards(val)
-            if ins is not None:
-                ins_path.write_text(json.dumps(ins.tolist()))
-    curve_path = run_dir / "curve.csv"
-    new_curve = not (resume is not None and curve_path.is_file())
-    curve_f = curve_path.open("w" if new_curve else "a", newline="")
-    writer = csv.DictWriter(curve_f, fieldnames=CURVE_FIELDS)
-    if new_curve:
-        writer.writeheader()
-    rows: list[dict[str, Any]] = []
-    best = -math.inf
+    model, opt, start_step = _model_and_optimizer(cfg, device, resume)
+    state = TrainState(step=start_step)
     best_path, last_path = run_dir / "best.pt", run_dir / "last.pt"
     if resume is not None and best_path.is_file():
-        best = float(load_checkpoint(best_path).get("metrics", {}).get("val_reward", -math.inf))
-    t0 = time.perf_counter()
-    last_ckpt = t0
-    net_s = roll_s = 0.0
-    acc_r: list[float] = []
-    acc_l: list[float] = []
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=cfg.steps, initial=start_step, desc="grip train", dynamic_ncols=True)
-
-    def validate(step: int) -> None:
-        nonlocal best, acc_r, acc_l
-        vr = float(greedy_rewards(model, val, val_cfg, device).mean()) if cfg.val_size else math.nan
-        ratio = vr / float(ins.mean()) if ins is not None and ins.mean() > 0 else math.nan
-        row = {
-            "step": step,
-            "elapsed_s": round(time.perf_counter() - t0, 2),
-            "instances_seen": step * cfg.batch_size,
-            "train_reward": float(np.mean(acc_r)) if acc_r else math.nan,
-            "loss": float(np.mean(acc_l)) if acc_l else math.nan,
-            "val_reward": vr,
-            "val_ratio_insertion": ratio,
-            "net_s": round(net_s, 2),
-            "rollout_s": round(roll_s, 2),
-            "lr": opt.param_groups[0]["lr"],
-        }
-        writer.writerow(row)
-        curve_f.flush()
-        rows.append(row)
-        acc_r, acc_l = [], []
-        if vr > best:
-            best = vr
-            save_checkpoint(best_path, model, step=step, train_config=cfg.to_dict(), metrics=row)
-        if bar is not None:
-            bar.set_postfix(val=f"{vr:.3f}", ratio=f"{ratio:.3f}")
-        if on_validate is not None:
-            on_validate(row)
-
+        state.best = float(load_checkpoint(best_path).get("metrics", {}).get("val_reward", -math.inf))
     imit = None
     if cfg.imitation_steps > start_step:
         from .imitation import load_labels
 
         imit = load_labels(cfg.imitation_data, visited_only=cfg.imitation_visited_only)
         log.info("imitation warm start: %d labelled instances", len(imit[0]))
-    n_agents_col = model.config.unassigned
+    curve = CurveWriter(run_dir / "curve.csv", append=resume is not None)
+    bar = None
+    if progress:
+        from tqdm import tqdm
 
-    def imitation_loss(rng: np.random.Generator) -> torch.Tensor:
-        insts_all, labels_all, _ = imit
-        idx = rng.integers(len(insts_all), size=cfg.batch_size)
-        insts = [insts_all[i] for i in idx]
-        syms = rng.integers(8, size=cfg.batch_size)
-        batch = collate(insts, model.config.beta, syms).to(device)
-        logp_all = model(batch)  # (B, N, A)
-        B, Nn, A = logp_all.shape
-        target = np.full((B, Nn), -100, dtype=np.int64)
-        for b, i in enumerate(idx):
-            lab = labels_all[i].copy()
-            if n_agents_col:
-                lab[lab < 0] = A - 1
-            else:
-                lab[lab < 0] = -100
-            target[b, : lab.shape[0]] = lab
-        tgt = torch.as_tensor(target, device=device)
-        safe = torch.nan_to_num(logp_all, neginf=-1e9)
-        loss = torch.nn.functional.nll_loss(safe.reshape(B * Nn, A), tgt.reshape(-1), ignore_index=-100)
-        return loss
+        bar = tqdm(total=cfg.steps, initial=start_step, desc="grip train", dynamic_ncols=True)
+    validate = _Validator(cfg, run_dir, device, curve, on_validate, bar)  # computes the insertion baseline
+    t0 = last_ckpt = validate.t0 = time.perf_counter()
+    baseline = SharedBaseline()
 
-    def reinforce_step(rng: np.random.Generator) -> float:
-        nonlocal net_s, roll_s
-        gen = torch.Generator(device=device).manual_seed(int(rng.integers(2**62)))
-        insts = sample_instances(rng, cfg, cfg.batch_size)
-        ta = time.perf_counter()
-        batch = collate(insts, model.config.beta).to(device)
-        logp_all = model(batch)
-        assign, logp = assignments_from(logp_all, batch, cfg.samples, False, gen)
-        if cfg.objective == "self_imitation":
-            g_assign, g_logp = assignments_from(logp_all, batch, 1, True, None)
-            assign = torch.cat([g_assign, assign], dim=1)  # the greedy decoding is candidate 0
-            logp = torch.cat([g_logp, logp], dim=1)
-        assign_np = assign.cpu().numpy()
-        tb = time.perf_counter()
-        rewards = np.empty((len(insts), assign_np.shape[1]))
-        for b, inst in enumerate(insts):
-            arr = InstanceArrays.of(inst, model.config.beta)
-            rewards[b] = rollout_rewards(arr, assign_np[b, :, : inst.num_nodes], rcfg)
-        tc = time.perf_counter()
-        if cfg.objective == "self_imitation":
-            # raise the likelihood of the best candidate (ties: the greedy one), per node
-            best = torch.as_tensor(rewards.argmax(axis=1), device=device)
-            n_nodes = batch.node_mask.sum(dim=1).clamp_min(1)
-            loss = -(logp[torch.arange(len(insts), device=device), best] / n_nodes).mean()
-        else:
-            loss = baseline.loss(torch.as_tensor(rewards, dtype=logp.dtype, device=device), logp)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-        opt.step()
-        td = time.perf_counter()
-        net_s += (tb - ta) + (td - tc)
-        roll_s += tc - tb
-        lv = float(loss.detach())
-        if not math.isfinite(lv):
-            raise FloatingPointError(f"training loss is not finite at step {step}: {lv}")
-        acc_r.append(float(rewards.mean()))
-        acc_l.append(lv)
-        return lv
+    def checkpoint() -> None:
+        save_checkpoint(last_path, model, step=state.step, train_config=cfg.to_dict(), optimizer=opt)
 
-    step = start_step
-    if start_step == 0:
-        validate(0)
-    model.train()
     try:
-        while step < cfg.steps:
+        if start_step == 0:
+            validate(model, opt, state)
+        model.train()
+        while state.step < cfg.steps:
             if cfg.time_limit_s is not None and time.perf_counter() - t0 > cfg.time_limit_s:
                 break
-            rng = np.random.default_rng([cfg.seed, step])
-            if step < cfg.imitation_steps:
-                ta = time.perf_counter()
-                for g in opt.param_groups:
-                    g["lr"] = cfg.imitation_lr
-                loss = imitation_loss(rng)
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-                opt.step()
-                net_s += time.perf_counter() - ta
-                lv = float(loss.detach())
-                if not math.isfinite(lv):
-                    raise FloatingPointError(f"imitation loss is not finite at step {step}: {lv}")
-                acc_l.append(lv)
+            rng = np.random.default_rng([cfg.seed, state.step])
+            if state.step < cfg.imitation_steps:
+                imitation_step(model, opt, cfg, imit, rng, device, state)
             else:
-                for g in opt.param_groups:
-                    g["lr"] = cfg.lr
-                reinforce_step(rng)
-            step += 1
+                reinforce_step(model, opt, cfg, baseline, rng, device, state)
+            state.step += 1
             if bar is not None:
                 bar.update(1)
-            if step % cfg.val_every == 0:
-                validate(step)
+            if state.step % cfg.val_every == 0:
+                validate(model, opt, state)
             if time.perf_counter() - last_ckpt > cfg.checkpoint_every_s:
-                save_checkpoint(last_path, model, step=step, train_config=cfg.to_dict(), optimizer=opt)
+                checkpoint()
                 last_ckpt = time.perf_counter()
-        if step % cfg.val_every != 0:
-            validate(step)
-        save_checkpoint(last_path, model, step=step, train_config=cfg.to_dict(), optimizer=opt)
+        if state.step % cfg.val_every != 0:
+            validate(model, opt, state)
+        checkpoint()
     finally:
-        curve_f.close()
+        curve.close()
         if bar is not None:
             bar.close()
     return {
-        "best_val_reward": best,
-        "steps": step,
-        "curve": rows,
+        "best_val_reward": state.best,
+        "steps": state.step,
+        "curve": curve.rows,
         "best_path": str(best_path),
         "last_path": str(last_path),
-        "net_s": net_s,
-        "rollout_s": roll_s,
+        "net_s": state.net_s,
+        "rollout_s": state.roll_s,
     }
-

@@ -124,7 +124,7 @@ def test_cli_registers_train_and_builds_the_config(tmp_path):
         ]
     )
     cfg = config_from_args(args)
-    assert cfg.steps == 2 and cfg.lr == 0.005 and cfg.model["embed_dim"] == 8 and cfg.batch_size == 4
+    assert cfg.steps == 2 and cfg.lr == 0.005 and cfg.model.embed_dim == 8 and cfg.batch_size == 4
     assert cfg.reinsert is True
     assert config_from_args(parser.parse_args(["train", "--no-reinsert"])).reinsert is False
     assert args.func(args) == 0
