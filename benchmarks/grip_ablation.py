@@ -49,6 +49,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import _common as C
+import paper
 
 import mssbcr
 from mssbcr.batch import record_method
@@ -56,12 +57,7 @@ from mssbcr.batch import record_method
 SCALES = [(5, 50), (5, 100)]
 
 #: Paper Table 3: R per variant.
-PAPER = {
-    "GRIP-S3": {(5, 50): 6.319, (5, 100): 9.157},
-    "GRIP-S3S4": {(5, 50): 14.067, (5, 100): 22.842},
-    "GRIP-S1S2S3": {(5, 50): 16.352, (5, 100): 26.084},
-    "GRIP-Full": {(5, 50): 17.329, (5, 100): 28.696},
-}
+PAPER = paper.table3()
 
 
 def variants(

@@ -54,6 +54,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import _common as C
+import paper
 
 import mssbcr
 from mssbcr.batch import record_method
@@ -64,16 +65,7 @@ FIRST_SCALES = ((5, 50), (5, 200))
 METHODS = ("grip", "grip_best", "insertion", "insertion+refine", "pyvrp")
 
 #: Paper Table 1, GRIP: (R, RPCB, VLP).
-PAPER_GRIP = {
-    (5, 50): (17.329, 3.930, 0.661),
-    (5, 100): (28.696, 6.048, 0.520),
-    (7, 70): (28.680, 4.533, 0.791),
-    (10, 100): (45.442, 5.255, 0.889),
-    (5, 200): (43.272, 8.877, 0.369),
-    (5, 300): (54.062, 10.805, 0.299),
-    (10, 500): (138.061, 13.976, 0.478),
-    (20, 1000): (367.544, 18.704, 0.669),
-}
+PAPER_GRIP = paper.table1()["GRIP"]
 
 BEST_SAMPLES = 1024
 
