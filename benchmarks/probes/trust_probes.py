@@ -83,47 +83,19 @@ def _rows(csv_path: Path) -> list[dict]:
 
 
 # ------------------------------------------------------------------------------------------- certificates
-NONMETRIC = """
-import numpy as np, mssbcr, warnings
-warnings.simplefilter("ignore")
-rng = np.random.default_rng(12345)
-wrong = {"cpsat": 0, "milp": 0}; n = 0; worst = {}
-for k in range(COUNT):
-    N = int(rng.integers(3, 8)); M = int(rng.integers(1, 3)); D = M
-    L = D + N
-    pts = rng.random((L, 2))
-    dist = np.sqrt(((pts[:, None] - pts[None]) ** 2).sum(-1))
-    if k % 2:
-        dist = np.round(dist * 10)
-    if k % 3 == 0:
-        dist = dist * (1 + 0.5 * rng.random((L, L)))
-    for _ in range(int(rng.integers(1, 6))):
-        a, b = rng.integers(0, L, 2)
-        if a != b:
-            dist[a, b] *= rng.uniform(5, 12)
-    np.fill_diagonal(dist, 0)
-    starts = list(range(M)); ends = [(j + 1) % D if k % 4 == 0 else j for j in range(M)]
-    inst = mssbcr.Instance(depots=pts[:D], nodes=pts[D:], rewards=rng.integers(1, 10, N).astype(float),
-                           budgets=rng.uniform(0.5, 2.5, M) * (10 if k % 2 else 1), starts=starts, ends=ends,
-                           distances=dist)
-    opt = mssbcr.solve(inst, method="bruteforce").reward
-    n += 1
-    for m in wrong:
-        r = mssbcr.solve(inst, method=m, time_limit=20)
-        if str(r.status) == "optimal" and r.reward < opt - 1e-6 * max(1, opt):
-            wrong[m] += 1
-print(json.dumps({"n": n, "wrong": wrong}) if False else repr((n, wrong)))
-"""
-
-
 @probe
 def nonmetric_certificates(ctx: Ctx) -> dict:
-    rc, out, err, _wall = ctx.py(NONMETRIC.replace("COUNT", "150"), timeout=900)
-    if rc != 0:
-        return {"ok": False, "result": f"crashed rc={rc}: {err.strip().splitlines()[-1:] if err else ''}"}
-    n, wrong = eval(out.strip().splitlines()[-1])
-    return {"ok": sum(wrong.values()) == 0,
-            "result": f"wrong OPTIMAL on {n} non-metric instances: cpsat {wrong['cpsat']}, milp {wrong['milp']}"}
+    """The generator of ``nonmetric_exact.py`` (this folder): N <= 7, a few direct arcs made 5-12x longer."""
+    script = Path(__file__).resolve().parent / "nonmetric_exact.py"
+    t0 = time.perf_counter()
+    p = subprocess.run([sys.executable, str(script), "--count", "300"], capture_output=True, text=True,
+                       env=ctx.env, cwd=ctx.work, timeout=1800)
+    lines = [ln for ln in p.stdout.splitlines() if "wrong certificates" in ln]
+    if not lines:
+        return {"ok": False, "result": f"crashed rc={p.returncode}: {p.stderr.strip().splitlines()[-1:]}"}
+    wrong = [int(ln.split(":")[1].split("/")[0]) for ln in lines]
+    return {"ok": sum(wrong) == 0, "result": "; ".join(ln.split(" (")[0] for ln in lines)
+            + f" ({time.perf_counter() - t0:.0f} s)"}
 
 
 @probe
