@@ -49,10 +49,10 @@ def paths(out: Path, tag: str = "") -> dict[str, Path]:
 def solution_file(folder: Path, f: C.InstanceFile, method: str) -> Path | None:
     """The solution :func:`mssbcr.batch.run_task` saved for instance ``f`` and ``method`` (seed 0), if any.
 
-    ``make_tasks`` names it ``<instance path, flattened>.<method>.s0.json``; the instance file's own name
-    ends the flattened path, so it is found without depending on the flattening rule.
+    ``make_tasks`` names it ``<instance path, flattened>.<method>.s0.<hash>.json``; the instance file's own
+    name ends the flattened path, so it is found without depending on the flattening rule.
     """
-    found = sorted(folder.glob(f"*{Path(f.path).stem}.{method}.s0.json"))
+    found = sorted(folder.glob(f"*{Path(f.path).stem}.{method}.s0.*.json"))
     return found[0] if len(found) == 1 else None
 
 

@@ -1,7 +1,10 @@
-"""The results CSV: one row per (instance, method, seed), appended and made durable one row at a time.
+"""The results CSV: one row per run, appended and made durable one row at a time.
 
-The header is :data:`mssbcr.result.RECORD_FIELDS`. The file is written so that a batch killed at any moment
-(``kill -9``, a power cut) loses at most the row being written and never duplicates a finished one:
+The header is :data:`FIELDS`: :data:`mssbcr.result.RECORD_FIELDS` (what :meth:`mssbcr.Result.to_record`
+gives) followed by the batch columns ``time_limit`` (the requested seconds, ``none`` for no limit),
+``solution`` (the solution file written for the row, if any) and ``warnings`` (the warnings the run raised,
+one line, `` | `` between them). The file is written so that a batch killed at any moment (``kill -9``, a
+power cut) loses at most the row being written and never duplicates a finished one:
 
 - each row is written with one ``write``, then flushed and ``fsync``-ed before the next task's row;
 - on opening an existing file, a last line without its newline (a row cut by the kill) is removed, so the
@@ -14,7 +17,19 @@ Only one batch may write a given file at a time: :func:`results_lock` holds an e
 the last row; a second batch on the same file fails at once with :class:`~mssbcr.ResultsBusyError`
 instead of running the same keys again and duplicating their rows.
 
-The *key* of a row is ``(instance, method, seed)`` with ``seed`` an ``int``; see :meth:`ResultsFile.read`.
+The lock and every read and write go through the real path of the file (``os.path.realpath``), so a
+symlink to a CSV in use is refused like the CSV itself.
+
+The *key* of a row (:func:`row_key`) is ``(instance, method, seed, time_limit, params)``: ``seed`` an
+``int``, ``time_limit`` its canonical text (``none``, or the seconds as ``repr(float)``), ``params`` the
+canonical JSON of the method's parameters (sorted keys; ``""`` for none). Rerunning with another time
+limit or other parameters therefore runs again into new rows instead of skipping.
+
+A file that is not a results CSV (another header, or a first line that is not the start of the header)
+is refused with :class:`~mssbcr.FormatError` and never modified. A CSV written by an older mssbcr
+(header :data:`LEGACY_FIELDS`, without the batch columns) can still be read (:attr:`ResultsFile.legacy`,
+the batch columns empty: unknown), but :class:`ResultsWriter` refuses to append to it, since its rows
+cannot be matched to a time limit.
 """
 
 from __future__ import annotations
@@ -22,6 +37,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import io
+import json
 import os
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
@@ -31,22 +47,71 @@ from typing import Any
 from .exceptions import FormatError, ResultsBusyError
 from .result import RECORD_FIELDS
 
-Key = tuple[str, str, int]
+#: The columns a batch adds to :data:`mssbcr.result.RECORD_FIELDS` (see the module docstring).
+BATCH_FIELDS = ("time_limit", "solution", "warnings")
+#: The header of a results CSV.
+FIELDS = (*RECORD_FIELDS, *BATCH_FIELDS)
+#: The header of a results CSV written before the batch columns existed (readable, not appendable).
+LEGACY_FIELDS = tuple(RECORD_FIELDS)
+
+#: ``(instance, method, seed, time_limit text, params canonical JSON)``, see :func:`row_key`.
+Key = tuple[str, str, int, str, str]
+
+
+def time_limit_text(time_limit: float | None) -> str:
+    """The ``time_limit`` cell of a run: ``none`` for no limit, else the seconds as ``repr(float)``."""
+    return "none" if time_limit is None else repr(float(time_limit))
+
+
+def params_text(params: Mapping[str, Any] | None) -> str:
+    """The ``params`` cell of a run: its keywords as JSON with sorted keys, ``""`` for none."""
+    return json.dumps(dict(params), sort_keys=True, default=str) if params else ""
+
+
+def _canonical_time_limit(text: str) -> str:
+    if text in ("", "none"):
+        return text  # "": unknown (an older CSV)
+    try:
+        return time_limit_text(float(text))
+    except ValueError:
+        return text
+
+
+def _canonical_params(text: str) -> str:
+    if not text:
+        return ""
+    try:
+        value = json.loads(text)
+    except ValueError:
+        return text
+    return params_text(value) if isinstance(value, dict) else text
 
 
 def row_key(row: Mapping[str, Any], where: str = "row") -> Key:
-    """``(instance, method, seed)`` of a record; ``seed`` must be an integer (or its decimal text)."""
+    """The key of a record (see the module docstring); ``seed`` must be an integer (or its decimal text).
+
+    ``time_limit`` and ``params`` are canonicalised (``20`` and ``20.0`` are one limit; JSON key order does
+    not matter), so a row written by hand or by another version keys like the run that made it.
+    """
     seed = row.get("seed")
     try:
         seed_int = int(seed)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise FormatError(f"{where}: field 'seed' must be an integer, got {seed!r}") from None
-    return (str(row.get("instance", "")), str(row.get("method", "")), seed_int)
+    return (
+        str(row.get("instance", "")),
+        str(row.get("method", "")),
+        seed_int,
+        _canonical_time_limit(str(row.get("time_limit", "") or "")),
+        _canonical_params(str(row.get("params", "") or "")),
+    )
 
 
 def _cell(value: Any) -> str:
     if value is None:
         return ""
+    if isinstance(value, list | tuple):
+        return " | ".join(_cell(v) for v in value)
     if isinstance(value, float):
         return repr(float(value))  # shortest text that round-trips (also for numpy floats)
     text = str(value)
@@ -55,40 +120,49 @@ def _cell(value: Any) -> str:
     return text
 
 
-def format_row(record: Mapping[str, Any]) -> str:
-    """One CSV line (with its newline) of ``record`` in :data:`RECORD_FIELDS` order; missing fields are empty.
+def format_row(record: Mapping[str, Any], fields: tuple[str, ...] = FIELDS) -> str:
+    """One CSV line (with its newline) of ``record`` in :data:`FIELDS` order; missing fields are empty.
 
-    A key outside :data:`RECORD_FIELDS` is an error (it would be silently lost otherwise).
+    A key outside the columns is an error (it would be silently lost otherwise).
     """
-    extra = sorted(set(record) - set(RECORD_FIELDS))
+    extra = sorted(set(record) - set(fields))
     if extra:
-        raise FormatError(f"record has fields outside RECORD_FIELDS: {', '.join(extra)}")
+        raise FormatError(f"record has fields outside the results CSV columns: {', '.join(extra)}")
     buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerow([_cell(record.get(f)) for f in RECORD_FIELDS])
+    csv.writer(buf, lineterminator="\n").writerow([_cell(record.get(f)) for f in fields])
     return buf.getvalue()
 
 
-HEADER_LINE = ",".join(RECORD_FIELDS) + "\n"
+HEADER_LINE = ",".join(FIELDS) + "\n"
+
+
+def _real(path: str | os.PathLike[str]) -> Path:
+    """The real path of ``path`` (symlinks resolved), so one file has one lock whatever it is called."""
+    return Path(os.path.realpath(os.fspath(path)))
 
 
 @dataclass(frozen=True)
 class ResultsFile:
-    """What an existing results CSV holds: its complete rows (as text dicts) and whether its tail was cut."""
+    """What an existing results CSV holds: its complete rows (as text dicts keyed by :data:`FIELDS`),
+    whether its tail was cut, and whether it is an older file without the batch columns (``legacy``: those
+    columns are ``""`` in ``rows``, meaning unknown)."""
 
     path: Path
     rows: tuple[dict[str, str], ...]
     truncated_tail: bool
+    legacy: bool = False
 
     @classmethod
     def read(cls, path: str | os.PathLike[str]) -> ResultsFile:
         """Read ``path`` tolerantly: a missing or empty file has no rows; a cut last line is ignored.
 
-        Raises :class:`FormatError` if the header is not :data:`RECORD_FIELDS` or a complete line does not
-        have one value per column (the file is not a results CSV written by mssbcr).
+        Raises :class:`FormatError` if the header is neither :data:`FIELDS` nor :data:`LEGACY_FIELDS`, if
+        the file has no complete line and is not the start of the header (a file that is not a results CSV,
+        e.g. a one-line JSON file), or if a complete line does not have one value per column.
         """
         p = Path(path)
         try:
-            data = p.read_bytes()
+            data = _real(p).read_bytes()
         except FileNotFoundError:
             return cls(p, (), False)
         text = data.decode("utf-8", errors="replace")
@@ -96,24 +170,30 @@ class ResultsFile:
         if truncated:
             text = text[: text.rfind("\n") + 1]
         if not text:
+            if data and not HEADER_LINE.startswith(data.decode("utf-8", errors="replace")):
+                head = " ".join(data[:40].decode("utf-8", errors="replace").split())
+                raise FormatError(
+                    f"{p}: not a mssbcr results CSV (it starts with {head!r}, not with the header "
+                    f"{','.join(FIELDS[:3])},...); refusing to overwrite it, choose another file"
+                )
             return cls(p, (), truncated)
         lines = text.splitlines(keepends=True)
-        header = next(csv.reader([lines[0]]))
-        if tuple(header) != RECORD_FIELDS:
+        header = tuple(next(csv.reader([lines[0]]), []))
+        if header not in (FIELDS, LEGACY_FIELDS):
             raise FormatError(
-                f"{p}: not a mssbcr results CSV: header must be {','.join(RECORD_FIELDS)!r}, "
-                f"got {','.join(header)!r}"
+                f"{p}: not a mssbcr results CSV: header must be {','.join(FIELDS)!r}, "
+                f"got {','.join(header)[:200]!r}"
             )
+        legacy = header == LEGACY_FIELDS
+        missing = dict.fromkeys(BATCH_FIELDS, "") if legacy else {}
         rows = []
         for lineno, values in enumerate(csv.reader(lines[1:]), start=2):
             if not values:
                 continue
-            if len(values) != len(RECORD_FIELDS):
-                raise FormatError(
-                    f"{p}: line {lineno} has {len(values)} values, expected {len(RECORD_FIELDS)}"
-                )
-            rows.append(dict(zip(RECORD_FIELDS, values, strict=True)))
-        return cls(p, tuple(rows), truncated)
+            if len(values) != len(header):
+                raise FormatError(f"{p}: line {lineno} has {len(values)} values, expected {len(header)}")
+            rows.append({**dict(zip(header, values, strict=True)), **missing})
+        return cls(p, tuple(rows), truncated, legacy)
 
     def keys(self, *, with_errors: bool = True) -> set[Key]:
         """Keys of the rows; ``with_errors=False`` leaves out rows whose ``error`` is non-empty."""
@@ -126,6 +206,18 @@ class ResultsFile:
         return self.keys() - self.keys(with_errors=False)
 
 
+def check_appendable(path: str | os.PathLike[str]) -> ResultsFile:
+    """Read ``path`` (:meth:`ResultsFile.read`) and refuse it with :class:`FormatError` if rows cannot be
+    appended to it: it is not a results CSV, or it is an older one without the time_limit column."""
+    existing = ResultsFile.read(path)
+    if existing.legacy:
+        raise FormatError(
+            f"{path}: this results CSV was written by an older mssbcr without the time_limit column, so "
+            "its rows cannot be matched to a time limit; write to a new file (reading it still works)"
+        )
+    return existing
+
+
 class ResultsWriter:
     """Append rows to a results CSV, durably, one at a time. Use as a context manager.
 
@@ -135,8 +227,8 @@ class ResultsWriter:
     """
 
     def __init__(self, path: str | os.PathLike[str], *, drop_keys: Iterable[Key] = ()) -> None:
-        self.path = Path(path)
-        existing = ResultsFile.read(self.path)  # validates the header and every complete line
+        self.path = _real(path)
+        existing = check_appendable(path)  # validates the header and every complete line
         drop = set(drop_keys)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if drop and any(row_key(r) in drop for r in existing.rows):
@@ -165,7 +257,7 @@ class ResultsWriter:
         os.fsync(self._fh.fileno())
 
     def write(self, record: Mapping[str, Any]) -> None:
-        """Append one record (keys from :data:`RECORD_FIELDS`) and make it durable before returning."""
+        """Append one record (keys from :data:`FIELDS`) and make it durable before returning."""
         self._write(format_row(record))
         self.rows_written += 1
 
@@ -192,7 +284,7 @@ def results_lock(path: str | os.PathLike[str]) -> Iterator[None]:
     except ImportError:  # pragma: no cover - not POSIX
         yield
         return
-    p = Path(path)
+    p = _real(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     lock = p.with_name(p.name + ".lock")
     while True:
@@ -221,10 +313,12 @@ def results_lock(path: str | os.PathLike[str]) -> Iterator[None]:
 
 
 def read_results(path: str | os.PathLike[str]) -> list[dict[str, str]]:
-    """The complete rows of a results CSV, as text dictionaries keyed by :data:`RECORD_FIELDS`."""
+    """The complete rows of a results CSV, as text dictionaries keyed by :data:`FIELDS`."""
     return list(ResultsFile.read(path).rows)
 
 
 __all__ = [
-    "HEADER_LINE", "ResultsFile", "ResultsWriter", "format_row", "read_results", "results_lock", "row_key",
+    "BATCH_FIELDS", "FIELDS", "HEADER_LINE", "LEGACY_FIELDS", "ResultsFile", "ResultsWriter", "check_appendable",
+    "format_row",
+    "params_text", "read_results", "results_lock", "row_key", "time_limit_text",
 ]

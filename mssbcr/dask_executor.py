@@ -15,8 +15,13 @@ What travels and what comes back:
 - Each task travels with its instance as JSON (:attr:`mssbcr.batch.Task.instance_json`, read on the
   client by :func:`mssbcr.batch.make_tasks`), so workers need no access to the instance files.
 - A task that asks for a solution file (``Task.solution_path``) writes it on the worker into a private
-  temporary folder; the text comes back with the record and the *client* writes ``solution_path``. Workers
-  need no shared file system at all.
+  temporary folder; the text comes back with the record and the *client* writes ``solution_path``
+  (atomically, never through a symlink; a file it cannot write makes the row an error). Workers need no
+  shared file system at all.
+- Warnings a run raises on a worker come back in the record's ``warnings`` (see
+  :func:`mssbcr.batch.run_task`); :func:`mssbcr.batch.run_batch` logs them one line each.
+- On SIGINT/SIGTERM in the client, :func:`mssbcr.batch.run_batch` stops consuming, the tasks still in
+  flight are cancelled on the cluster and their results are discarded (no row), so a rerun resumes them.
 - Methods registered programmatically on the client (:func:`mssbcr.registry.register`) travel with each
   task and are registered on the worker before it runs, as :class:`~mssbcr.batch.LocalExecutor` does.
 - Workers need ``mssbcr`` (and the extras of the methods in the batch) installed, the same version as the
@@ -96,6 +101,28 @@ def _call_on_worker(fn: Callable[[Any], dict[str, Any]], task: Any, specs: tuple
         except FileNotFoundError:  # an error record, or no solution found: nothing to write
             text = None
     return {"record": record, "solution": text}
+
+
+def _write_on_client(task: Any, record: dict[str, Any], text: str) -> dict[str, Any]:
+    """Write the solution text a worker sent back to ``task.solution_path`` (atomically, as
+    :func:`mssbcr.batch.write_solution_file` does) and return the record, whose ``solution`` column then
+    names that path; a file that cannot be written makes the record an error row instead (not done)."""
+    from .batch import failure_record, write_solution_file
+
+    out = Path(task.solution_path)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_solution_file(text, out)
+    except OSError as exc:
+        failed = failure_record(
+            task, f"could not write the solution file {task.solution_path}: {exc.strerror or exc}",
+            elapsed=float(record.get("time_s") or 0.0), num_nodes=record.get("num_nodes", ""),
+            num_agents=record.get("num_agents", ""),
+        )
+        if record.get("warnings"):
+            failed["warnings"] = record["warnings"]
+        return failed
+    return {**record, "solution": str(task.solution_path)}
 
 
 def _describe(exc: BaseException, retries: int) -> str:
@@ -274,9 +301,7 @@ class DaskExecutor:
                 if isinstance(result, dict):
                     record, solution_text = result["record"], result["solution"]
                     if solution_text is not None:
-                        out = Path(task.solution_path)
-                        out.parent.mkdir(parents=True, exist_ok=True)
-                        out.write_text(solution_text, encoding="utf-8")
+                        record = _write_on_client(task, record, solution_text)
                 elif isinstance(result, tuple) and len(result) == 3 and isinstance(result[1], BaseException):
                     record = failure_record(task, _describe(result[1], self.retries))
                 else:

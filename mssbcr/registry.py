@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import threading
+import time
 import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -63,6 +65,10 @@ class MethodSpec:
     - ``exact``: the method proves bounds (status OPTIMAL possible).
     - ``anytime``: the method improves with time and honours ``time_limit``.
     - ``accepts_initial``: the backend accepts an ``initial=Solution`` parameter (warm start / refinement).
+    - ``warmup``: ``"module:function"`` (imported lazily, like ``target``) or a callable taking no arguments
+      that compiles or loads what the backend's first call would otherwise pay for (numba specialisations,
+      weights). :func:`mssbcr.solve` runs it once per process, before its clock starts (see
+      :meth:`warm_up`).
     """
 
     name: str
@@ -73,6 +79,7 @@ class MethodSpec:
     exact: bool = False
     anytime: bool = False
     accepts_initial: bool = False
+    warmup: str | Callable[[], object] | None = None
 
     def missing(self) -> list[str]:
         """Required modules that are not installed."""
@@ -98,9 +105,46 @@ class MethodSpec:
             raise MissingDependencyError(
                 f"method {self.name!r} needs {', '.join(missing)}, which is not installed; install it with {hint}"
             )
-        module_name, _, attr = self.target.partition(":")
-        module = importlib.import_module(module_name)
-        return getattr(module, attr)
+        return _import_target(self.target)
+
+    def warm_up(self) -> float | None:
+        """Run :attr:`warmup` if this process has not run it yet; returns the seconds it took, or ``None``
+        when there is none or it already ran (also in another thread, which this call then waits for).
+
+        Specs naming the same warm-up share one run. A warm-up that fails is reported as a
+        ``RuntimeWarning`` once and not retried: the solve itself goes on (and shows any real error).
+        """
+        if self.warmup is None:
+            return None
+        key = self.warmup
+        with _WARM_LOCK:
+            if key in _WARMED:
+                return None
+            t0 = time.perf_counter()
+            try:
+                fn = _import_target(key) if isinstance(key, str) else key
+                fn()
+            except Exception as exc:  # a warm-up only saves time; it must never be what breaks a solve
+                warnings.warn(
+                    f"warm-up of method {self.name!r} ({key!r}) failed: {type(exc).__name__}: {exc}",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+            seconds = time.perf_counter() - t0
+            _WARMED[key] = seconds
+            return seconds
+
+
+def _import_target(target: str) -> Any:
+    """The attribute named by ``"module:attribute"``."""
+    module_name, _, attr = target.partition(":")
+    module = importlib.import_module(module_name)
+    return getattr(module, attr)
+
+
+#: Warm-ups done in this process (key: the spec's ``warmup``) and the seconds each took.
+_WARMED: dict[object, float] = {}
+_WARM_LOCK = threading.RLock()
 
 
 _REGISTRY: dict[str, MethodSpec] | None = None

@@ -37,7 +37,9 @@ class Result:
 
     ``evaluation`` is always the checker's (:func:`mssbcr.evaluate`), never the backend's own numbers.
     ``gap`` is :func:`mssbcr.metrics.gap` of the reward against ``bound``. ``incumbents`` holds
-    ``(seconds, reward)`` pairs for anytime methods.
+    ``(seconds, reward)`` pairs for anytime methods. ``runtime`` is the wall-clock seconds of the solve (the
+    method and the checks); the method's once-per-process warm-up (compilation, weights) runs before that clock
+    starts and is reported as ``stats["warmup_s"]`` by the call that ran it.
     """
 
     instance: str

@@ -101,6 +101,10 @@ def solve(
     params:
         Method-specific keyword parameters (see the method's documentation); unknown ones are an error.
 
+    The method's warm-up (:meth:`MethodSpec.warm_up <mssbcr.registry.MethodSpec.warm_up>`: numba compilation,
+    weights) runs once per process before the clock starts; its seconds are in ``stats["warmup_s"]`` of the
+    call that ran it, never in ``runtime`` or the time limit.
+
     Every solution is re-evaluated with :func:`mssbcr.evaluate`: an infeasible solution, a claimed reward the
     checker does not reproduce, a bound below the solution, or OPTIMAL without a matching bound raise
     :class:`~mssbcr.exceptions.SolverError`.
@@ -117,17 +121,22 @@ def solve(
         raise InvalidParameterError(f"refine must be True or False, got {refine!r}")
     spec = registry.get(method)
     run = spec.load()
+    refining = refine and method != "refine"
+    run_refine = registry.get("refine").load() if refining else None
+    # compilation and weight loading, once per process, are not the method's time: warm up before the clock
+    warm = [w for w in (spec.warm_up(), registry.get("refine").warm_up() if refining else None) if w is not None]
     start = time.perf_counter()
     outcome = run(instance, time_limit=time_limit, seed=seed, **params)
     solution, ev, status, bound = _checked(instance, method, outcome)
     stats = dict(outcome.stats)
+    if warm:
+        stats["warmup_s"] = round(sum(warm), 6)  # spent before the clock started, not in the runtime
     incumbents = [(float(t), float(v)) for t, v in outcome.incumbents]
     name = method
-    if refine and method != "refine":
+    if run_refine is not None:
         if solution is None:
             solution = Solution.empty(instance.num_agents)
         remaining = None if time_limit is None else max(time_limit - (time.perf_counter() - start), 1e-3)
-        run_refine = registry.get("refine").load()
         ref = run_refine(instance, time_limit=remaining, seed=seed, initial=solution)
         solution, ev2, _, _ = _checked(instance, "refine", ref)
         stats["refine"] = dict(ref.stats)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -11,6 +12,7 @@ import textwrap
 import time
 import warnings
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,7 +27,7 @@ from mssbcr.batch import (
     run_batch,
     run_task,
 )
-from mssbcr.csvio import HEADER_LINE, ResultsFile, ResultsWriter, format_row, read_results, results_lock
+from mssbcr.csvio import FIELDS, HEADER_LINE, ResultsFile, ResultsWriter, format_row, read_results, results_lock
 from mssbcr.exceptions import FormatError, InvalidParameterError, UnknownMethodError
 from mssbcr.io import instance_to_dict, write_instance
 from mssbcr.result import RECORD_FIELDS
@@ -234,15 +236,16 @@ def test_task_validation(changes, match):
 
 
 def test_task_key_names_refine_like_solve():
-    assert _task().key == ("a.json", "bruteforce", 0)
-    assert _task(refine=True, seed=4).key == ("a.json", "bruteforce+refine", 4)
+    assert _task().key == ("a.json", "bruteforce", 0, "none", "")
+    assert _task(refine=True, seed=4).key == ("a.json", "bruteforce+refine", 4, "none", "")
 
 
 # ---------------------------------------------------------------------------------------------- run_task
 def test_run_task_records(tmp_path):
     sol = tmp_path / "s" / "a.json"
     rec = run_task(_task(solution_path=str(sol)))
-    assert set(rec) == set(RECORD_FIELDS) and rec["error"] == "" and rec["status"] == "optimal"
+    assert set(rec) <= set(FIELDS) and set(RECORD_FIELDS) <= set(rec)
+    assert rec["error"] == "" and rec["status"] == "optimal" and rec["solution"] == str(sol)
     assert rec["instance"] == "a.json"  # the path, not the instance name
     assert mssbcr.read_solution(sol).num_agents == 2
 
@@ -312,7 +315,7 @@ def test_not_a_results_csv(tmp_path):
     with pytest.raises(FormatError, match="not a mssbcr results CSV: header must be 'instance,method"):
         ResultsFile.read(path)
     path.write_text(HEADER_LINE + "x,y\n", encoding="utf-8")
-    with pytest.raises(FormatError, match=f"line 2 has 2 values, expected {len(RECORD_FIELDS)}"):
+    with pytest.raises(FormatError, match=f"line 2 has 2 values, expected {len(FIELDS)}"):
         ResultsWriter(path)
 
 
@@ -326,7 +329,7 @@ def test_values_are_one_line_and_floats_round_trip(tmp_path):
     (row,) = read_results(path)
     assert row["error"] == 'line one line two three, "quoted"'
     assert float(row["reward"]) == x
-    with pytest.raises(FormatError, match="outside RECORD_FIELDS: bogus"):
+    with pytest.raises(FormatError, match="outside the results CSV columns: bogus"):
         format_row({"bogus": 1})
 
 
@@ -335,8 +338,8 @@ def test_drop_keys_rewrites_without_them(tmp_path):
     with ResultsWriter(path) as w:
         for name in "abc":
             w.write(_record(name, error="boom" if name == "b" else ""))
-    assert ResultsFile.read(path).error_keys() == {("b", "m", 0)}
-    with ResultsWriter(path, drop_keys=[("b", "m", 0)]) as w:
+    assert ResultsFile.read(path).error_keys() == {("b", "m", 0, "", "")}
+    with ResultsWriter(path, drop_keys=[("b", "m", 0, "", "")]) as w:
         w.write(_record("b"))
     assert [r["instance"] for r in read_results(path)] == ["a", "c", "b"]
     assert ResultsFile.read(path).error_keys() == set()
@@ -357,3 +360,334 @@ def test_batch_reads_no_instance_warnings_to_stderr(tiny_dir, tmp_path, capfd):
         run_batch(tasks, tmp_path / "r.csv", progress=False)
     assert capfd.readouterr().err == ""
     assert os.path.getsize(tmp_path / "r.csv") > 0
+
+
+# ---------------------------------------------------------------------------------------------- interrupts
+SLOW_METHOD = textwrap.dedent(
+    """
+    import os, signal, threading, time
+    from pathlib import Path
+    from mssbcr import Outcome, Solution, Status
+
+    def run(instance, *, time_limit, seed):
+        '''The empty solution. Instances named slow* first wait $SLOW_SECONDS, catching Ctrl-C itself and
+        returning early as if the time limit was reached (what OR-Tools CP-SAT does).'''
+        if instance.name.startswith("slow"):
+            Path(os.environ["SLOW_STARTED"], instance.name).touch()
+            stop = []
+            main = threading.current_thread() is threading.main_thread()
+            old = signal.signal(signal.SIGINT, lambda s, f: stop.append(s)) if main else None
+            deadline = time.monotonic() + float(os.environ.get("SLOW_SECONDS", "0"))
+            while not stop and time.monotonic() < deadline:
+                time.sleep(0.01)
+            if main:
+                signal.signal(signal.SIGINT, old)
+        return Outcome(Solution.empty(instance.num_agents), Status.FEASIBLE, objective=0.0)
+    """
+)
+
+DRIVER = textwrap.dedent(
+    """
+    import sys
+    from mssbcr import MethodSpec, registry
+    from mssbcr.cli import main
+
+    registry.register(MethodSpec(name="test_slow", target="mssbcr_test_slow:run", description="slow"))
+    if __name__ == "__main__":
+        raise SystemExit(main(sys.argv[1:]))
+    """
+)
+
+
+@pytest.fixture
+def slow_batch(tmp_path):
+    """``start(jobs, seconds) -> Popen`` of ``mssbcr solve`` (own process group) on one fast and two slow
+    instances with the ``test_slow`` method; ``tmp_path/started`` gets a file per slow run begun."""
+    (tmp_path / "mssbcr_test_slow.py").write_text(SLOW_METHOD, encoding="utf-8")
+    (tmp_path / "driver.py").write_text(DRIVER, encoding="utf-8")
+    folder = tmp_path / "inst"
+    for name in ("fast0", "slow1", "slow2"):
+        write_instance(mssbcr.generators.uniform(2, 3, seed=0, name=name), folder / f"{name}.json")
+    started = tmp_path / "started"
+    started.mkdir()
+    out = tmp_path / "res.csv"
+
+    def start(jobs: int, seconds: float, *extra: str) -> subprocess.Popen:
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]),
+               "SLOW_STARTED": str(started), "SLOW_SECONDS": str(seconds)}
+        cmd = [sys.executable, str(tmp_path / "driver.py"), "solve", str(folder), "--method", "test_slow",
+               "--jobs", str(jobs), "--out", str(out), "--no-progress", *extra]
+        return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                                start_new_session=True)
+
+    return start, out, started
+
+
+def _wait_for(predicate, proc, seconds=60.0):
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        if proc.poll() is not None:
+            raise AssertionError(f"the batch ended early (exit {proc.returncode}): {proc.communicate()}")
+        time.sleep(0.02)
+    raise AssertionError("timed out waiting for the batch")
+
+
+def _children(pid):
+    psutil = pytest.importorskip("psutil")
+    return psutil.Process(pid).children(recursive=True)
+
+
+def _all_gone(procs, seconds=10.0):
+    psutil = pytest.importorskip("psutil")
+    _, alive = psutil.wait_procs(procs, timeout=seconds)
+    return [p.pid for p in alive]
+
+
+@pytest.mark.parametrize(("jobs", "extra"), [(1, ()), (2, ()), (2, ("--executor", "dask"))],
+                         ids=["in-process", "workers", "dask"])
+def test_ctrl_c_stops_the_batch_with_130_and_the_cut_run_gets_no_row(slow_batch, jobs, extra):
+    if extra:
+        pytest.importorskip("distributed")
+    start, out, started = slow_batch
+    proc = start(jobs, 30, *extra)
+    try:
+        _wait_for(lambda: any(started.iterdir()) and out.exists() and len(read_results(out)) == 1, proc)
+        workers = _children(proc.pid) if jobs > 1 else []
+        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole process group
+        _, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("mssbcr")]  # (dask's workers log on their own)
+    assert len(lines) == 1 and "interrupted (SIGINT): 1 row(s) written" in lines[0], err
+    assert "rerun the same command to resume" in lines[0] and "Traceback" not in err
+    rows = read_results(out)
+    assert [Path(r["instance"]).stem for r in rows] == ["fast0"]  # the cut run is not recorded as done
+    assert _all_gone(workers) == []
+    # the rerun does the two slow runs, and only those
+    proc = start(jobs, 0, *extra)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert "2 row(s) written" in err and "1 of 3 already done" in err
+    rows = read_results(out)
+    assert sorted(Path(r["instance"]).stem for r in rows) == ["fast0", "slow1", "slow2"]
+    assert all(r["error"] == "" and r["status"] == "feasible" for r in rows)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_workers_go_when_the_parent_is_killed(slow_batch, sig):
+    start, out, started = slow_batch
+    proc = start(2, 60)
+    try:
+        _wait_for(lambda: any(started.iterdir()), proc)
+        workers = _children(proc.pid)
+        assert len(workers) >= 2
+        os.kill(proc.pid, sig)  # the parent only
+        _, err = proc.communicate(timeout=20)
+        assert _all_gone(workers, 10.0) == []
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)  # leave nothing behind if the test failed
+    if sig == signal.SIGTERM:  # handled like Ctrl-C
+        assert proc.returncode == 143, err
+        assert "interrupted (SIGTERM)" in err and "Traceback" not in err
+    assert all(not Path(r["instance"]).stem.startswith("slow") for r in read_results(out))
+
+
+# ---------------------------------------------------------------------------------------------- settings in the key
+def test_another_time_limit_or_params_runs_again_into_new_rows(tiny_dir, tmp_path):
+    out = tmp_path / "r.csv"
+    first = run_batch(make_tasks([tiny_dir], "insertion"), out, progress=False)
+    again = run_batch(make_tasks([tiny_dir], "insertion", time_limit=5), out, progress=False)
+    other = run_batch(make_tasks([tiny_dir], "insertion", time_limit=5, params={"improve": False}), out,
+                      progress=False)
+    refined = run_batch(make_tasks([tiny_dir], "insertion", time_limit=5, refine=True), out, progress=False)
+    same = run_batch(make_tasks([tiny_dir], "insertion", time_limit=5.0), out, progress=False)  # 5 == 5.0
+    assert [s.ran for s in (first, again, other, refined, same)] == [4, 4, 4, 4, 0]
+    rows = read_results(out)
+    assert Counter((r["time_limit"], r["params"], r["method"]) for r in rows) == {
+        ("none", "", "insertion"): 4, ("5.0", "", "insertion"): 4, ("5.0", '{"improve": false}', "insertion"): 4,
+        ("5.0", "", "insertion+refine"): 4,
+    }
+
+
+def test_an_older_csv_without_time_limit_is_read_but_not_appended_to(tiny_dir, tmp_path):
+    path = tmp_path / "old.csv"
+    legacy = ",".join(RECORD_FIELDS) + "\n" + ",".join(["a.json", "greedy", "0"] + [""] * (len(RECORD_FIELDS) - 3))
+    path.write_text(legacy + "\n", encoding="utf-8")
+    got = ResultsFile.read(path)
+    assert got.legacy and got.rows[0]["instance"] == "a.json" and got.rows[0]["time_limit"] == ""
+    before = path.read_bytes()
+    with pytest.raises(FormatError, match="older mssbcr without the time_limit column"):
+        run_batch(make_tasks([tiny_dir], "insertion"), path, progress=False)
+    assert path.read_bytes() == before
+
+
+# ---------------------------------------------------------------------------------------------- the results file
+def test_a_symlink_to_a_csv_in_use_is_refused_and_writes_go_to_the_real_file(tiny_dir, tmp_path):
+    real, link = tmp_path / "real.csv", tmp_path / "link.csv"
+    link.symlink_to(real)
+    tasks = make_tasks([tiny_dir], "insertion")
+    with results_lock(real), pytest.raises(mssbcr.exceptions.ResultsBusyError):
+        run_batch(tasks, link, progress=False)
+    assert run_batch(tasks, link, progress=False).ran == 4
+    assert link.is_symlink() and len(read_results(real)) == 4
+    assert run_batch(tasks, real, progress=False).ran == 0  # one file, one set of keys, whatever its name
+
+
+@pytest.mark.parametrize("content", [b'{"a": 1}', b"hello,world", b"\x00\x01binary"])
+def test_a_file_that_is_not_a_results_csv_is_refused_and_kept(tiny_dir, tmp_path, content):
+    path = tmp_path / "x.json"
+    path.write_bytes(content)
+    with pytest.raises(FormatError, match="not a mssbcr results CSV"):
+        run_batch(make_tasks([tiny_dir], "insertion"), path, progress=False)
+    assert path.read_bytes() == content
+    empty = tmp_path / "empty.csv"
+    empty.write_bytes(b"")
+    assert run_batch(make_tasks([tiny_dir], "insertion"), empty, progress=False).ran == 4
+
+
+# ---------------------------------------------------------------------------------------------- solution files
+def _solve_with_solutions(folder, names, tmp_path):
+    for name in names:
+        write_instance(mssbcr.generators.uniform(2, 4, seed=len(name), name=Path(name).stem), folder / name)
+    sols = tmp_path / "sols"
+    tasks = make_tasks([folder], "insertion", solutions_dir=sols)
+    summary = run_batch(tasks, tmp_path / "r.csv", progress=False)
+    return summary, sols, read_results(tmp_path / "r.csv")
+
+
+@pytest.mark.parametrize(
+    "names",
+    [
+        ["a/b.json", "a b.json", "a__b.json"],  # one flattened name before
+        ["ä.json", "ö.json", "日本.json"],  # non-ASCII names collapsed to one
+        [("x" * 120) + "/" + ("y" * 200) + ".json", ("x" * 120) + "/" + ("y" * 199) + "z.json"],  # too long
+    ],
+)
+def test_every_run_writes_its_own_solution_file_inside_the_folder(tmp_path, names):
+    summary, sols, rows = _solve_with_solutions(tmp_path / "d", names, tmp_path)
+    assert summary.ran == len(names) and summary.failed == 0
+    files = sorted(sols.iterdir())
+    assert len(files) == len(names) and all(f.parent == sols for f in files)
+    assert all(len(f.name.encode("utf-8")) <= 200 for f in files)
+    for r in rows:  # each file holds the solution of its own row
+        assert Path(r["solution"]) in files
+        data = json.loads(Path(r["solution"]).read_text(encoding="utf-8"))
+        assert data["instance"] == Path(r["instance"]).stem
+    if "ä.json" in names:
+        assert any(f.name.endswith(f"_d_ä.insertion.s0.{f.name.split('.')[-2]}.json") for f in files)  # readable
+
+
+def test_a_symlink_planted_in_the_solutions_folder_is_not_followed(tmp_path):
+    folder = tmp_path / "d"
+    write_instance(mssbcr.generators.uniform(2, 4, seed=0, name="a"), folder / "a.json")
+    outside = tmp_path / "outside.txt"
+    outside.write_text("keep me", encoding="utf-8")
+    (task,) = make_tasks([folder], "insertion", solutions_dir=tmp_path / "sols")
+    Path(task.solution_path).symlink_to(outside)
+    summary = run_batch([task], tmp_path / "r.csv", progress=False)
+    assert summary.failed == 0 and outside.read_text(encoding="utf-8") == "keep me"
+    assert not Path(task.solution_path).is_symlink()
+    assert mssbcr.read_solution(task.solution_path).num_agents == 2
+    assert [p.name for p in (tmp_path / "sols").iterdir()] == [Path(task.solution_path).name]  # no temp left
+
+
+def test_a_solution_that_cannot_be_written_is_an_error_row_retried_on_resume(tmp_path):
+    folder = tmp_path / "d"
+    write_instance(mssbcr.generators.uniform(2, 4, seed=0, name="a"), folder / "a.json")
+    (task,) = make_tasks([folder], "insertion", solutions_dir=tmp_path / "sols")
+    Path(task.solution_path).mkdir()  # something in the way that no write can replace
+    out = tmp_path / "r.csv"
+    summary = run_batch([task], out, progress=False)
+    (row,) = read_results(out)
+    assert summary.failed == 1 and row["error"].startswith("could not write the solution file")
+    assert row["solution"] == "" and "\n" not in row["error"]
+    Path(task.solution_path).rmdir()
+    again = run_batch([task], out, progress=False)
+    assert again.ran == 1 and again.failed == 0 and read_results(out)[0]["solution"] == task.solution_path
+
+
+def test_solution_file_names_differ_by_settings():
+    from mssbcr.batch import solution_file_name
+
+    names = {solution_file_name("d/a.json", "greedy", 0), solution_file_name("d/a.json", "greedy", 0, 5.0),
+             solution_file_name("d/a.json", "greedy", 0, None, {"improve": False}),
+             solution_file_name("d/a.json", "greedy", 1), solution_file_name("d/a.json", "greedy+refine", 0)}
+    assert len(names) == 5 and all(n.startswith("d_a.greedy") for n in names)
+    long = solution_file_name("/data/" + "x" * 300 + "/inst_7.json", "greedy", 0)
+    assert len(long.encode()) <= 200 and "_inst_7.greedy.s0." in long  # the end of a long path is kept
+
+
+# ---------------------------------------------------------------------------------------------- parameters
+def test_check_params_refuses_a_misspelt_parameter_before_any_run():
+    from mssbcr.batch import check_params
+
+    with pytest.raises(InvalidParameterError, match=r"unknown parameter.*'greedy': dept"):
+        check_params("greedy", {"dept": 3})
+    with pytest.raises(InvalidParameterError, match="ratio must be one of"):
+        check_params("insertion", {"ratio": "nope"})
+    check_params("insertion", {"improve": False})
+    check_params("bruteforce", {})
+
+
+# ---------------------------------------------------------------------------------------------- warnings
+WARNY_METHOD = textwrap.dedent(
+    """
+    import warnings
+    from mssbcr import Outcome, Solution, Status
+
+    def run(instance, *, time_limit, seed):
+        '''The empty solution, with a two-line warning (twice: one row keeps it once).'''
+        for _ in range(2):
+            warnings.warn("first line\\nsecond line", UserWarning)
+        return Outcome(Solution.empty(instance.num_agents), Status.FEASIBLE, objective=0.0)
+    """
+)
+
+
+@pytest.fixture
+def warny_method(tmp_path, monkeypatch):
+    (tmp_path / "mssbcr_test_warny.py").write_text(WARNY_METHOD, encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    registry.register(mssbcr.MethodSpec(name="test_warny", target="mssbcr_test_warny:run", description="warns"))
+    yield "test_warny"
+    registry.unregister("test_warny")
+
+
+def test_warnings_of_worker_runs_are_one_line_each_with_the_run(warny_method, tiny_dir, tmp_path, capfd):
+    from mssbcr.cli import main
+
+    out = tmp_path / "r.csv"
+    rc = main(["solve", str(tiny_dir), "--method", warny_method, "--jobs", "2", "--out", str(out), "--no-progress"])
+    err = capfd.readouterr().err
+    assert rc == 0, err
+    lines = [ln for ln in err.splitlines() if "UserWarning" in ln]
+    files = sorted(str(p) for p in tiny_dir.glob("*.json"))
+    assert sorted(lines) == [f"mssbcr: warning: {f} (test_warny, seed 0): UserWarning: first line second line"
+                             for f in files], err
+    assert "first line\nsecond" not in err and "warnings.warn" not in err  # nothing raw from the workers
+    assert all(r["warnings"] == "UserWarning: first line second line" for r in read_results(out))
+
+
+# ---------------------------------------------------------------------------------------------- scanning folders
+def test_solution_files_in_a_searched_folder_are_skipped_but_not_when_named(tiny_dir, tmp_path, caplog):
+    sols = tiny_dir / "old_solutions"
+    sols.mkdir()
+    sol = sols / "x.json"
+    mssbcr.write_solution(mssbcr.Solution.empty(2), sol, "x")
+    with caplog.at_level("WARNING", logger="mssbcr"):
+        tasks = make_tasks([tiny_dir], "insertion")
+    assert len(tasks) == 4 and all(t.read_error is None for t in tasks)
+    assert "skipped 1 JSON file(s) that are not instances (1 'mssbcr.solution.v1')" in caplog.text
+    (named,) = make_tasks([sol], "insertion")
+    assert "field 'format' must be 'mssbcr.instance.v1'" in named.read_error
+    with pytest.raises(FormatError, match="no instance files to solve"):
+        make_tasks([sols], "insertion")

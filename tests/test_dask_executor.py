@@ -206,7 +206,8 @@ def test_grip_loads_its_weights_once_per_worker(executor, instance_dir, tmp_path
     tasks = _tasks(instance_dir, "grip", seeds=(0,), params={"checkpoint": str(ckpt)})
     executor.client.run(_count_checkpoint_loads)
     summary = run_batch(tasks, tmp_path / "dask.csv", executor, progress=False)
-    loads = executor.client.run(_checkpoint_loads)
+    # the warm-up also loads the shipped default weights once per worker: count the run's checkpoint only
+    loads = {w: [f for f in files if f == str(ckpt)] for w, files in executor.client.run(_checkpoint_loads).items()}
     assert summary.ran == 9 and summary.failed == 1  # 8 GRIP runs, and broken.json
     assert all(files in ([], [str(ckpt)]) for files in loads.values()), loads  # at most once per worker
     assert 1 <= sum(map(len, loads.values())) <= 2 < 8
@@ -226,6 +227,22 @@ def test_solution_files_are_written_on_the_client(executor, instance_dir, tmp_pa
         assert (tmp_path / "dask_sol" / name).read_text() == (tmp_path / "local_sol" / name).read_text()
     # each worker wrote into a private temporary folder, not next to the client's path
     assert all(not t.solution_path or Path(t.solution_path).parent == tmp_path / "dask_sol" for t in tasks)
+
+
+def test_client_writes_solutions_safely_and_names_them_in_the_csv(executor, instance_dir, tmp_path):
+    tasks = [t for t in _tasks(instance_dir, seeds=(0,), solutions_dir=tmp_path / "sol") if t.read_error is None]
+    outside = tmp_path / "outside.txt"
+    outside.write_text("keep me", encoding="utf-8")
+    Path(tasks[0].solution_path).symlink_to(outside)  # planted: replaced, never followed
+    Path(tasks[1].solution_path).mkdir()  # in the way: that run is an error row, not done
+    summary = run_batch(tasks, tmp_path / "dask.csv", executor, progress=False)
+    rows = {r["instance"]: r for r in read_results(tmp_path / "dask.csv")}
+    assert summary.ran == len(tasks) and summary.failed == 1
+    assert outside.read_text(encoding="utf-8") == "keep me" and not Path(tasks[0].solution_path).is_symlink()
+    assert rows[tasks[1].instance]["error"].startswith("could not write the solution file")
+    for t in tasks[:1] + tasks[2:]:
+        assert rows[t.instance]["solution"] == t.solution_path
+        assert mssbcr.read_solution(t.solution_path).num_agents >= 2
 
 
 def test_duplicate_keys_are_solved_and_yielded_once(executor, instance_dir):

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import time
+import warnings
+
 import numpy as np
 import pytest
 
@@ -166,3 +169,42 @@ def test_solve_reads_paths(inst, tmp_path, backend):
     name = backend("good2", Outcome(Solution([[0, 1], [2]]), Status.FEASIBLE))
     with pytest.warns(mssbcr.InstanceWarning):
         assert mssbcr.solve(path, name).reward == pytest.approx(6.0)
+
+
+# --------------------------------------------------------------------------- warm-up outside the clock
+def test_warm_up_runs_once_before_the_clock(inst, backend):
+    calls = []
+
+    def warm():
+        time.sleep(0.3)  # what compiling or loading weights would cost the first call
+        calls.append("warm")
+
+    name = backend("warmed", Outcome(Solution([[0, 1], [2]]), Status.FEASIBLE), warmup=warm)
+    first = mssbcr.solve(inst, name)
+    assert calls == ["warm"]
+    assert first.stats["warmup_s"] >= 0.3
+    assert first.runtime < first.stats["warmup_s"]  # the warm-up is not the method's time
+    second = mssbcr.solve(inst, name)
+    assert calls == ["warm"] and "warmup_s" not in second.stats
+
+
+def test_refine_is_warmed_up_before_the_clock_too(inst, backend, monkeypatch):
+    key = mssbcr.registry.get("refine").warmup
+    monkeypatch.setattr(mssbcr.registry, "_WARMED", {})  # as in a fresh process (compiled code stays loaded)
+    name = backend("to-refine", Outcome(Solution([[0], [2]]), Status.FEASIBLE))
+    res = mssbcr.solve(inst, name, refine=True)
+    assert res.reward == pytest.approx(6.0) and res.method == "to-refine+refine"
+    assert res.stats["warmup_s"] == pytest.approx(mssbcr.registry._WARMED[key], abs=1e-5)
+
+
+def test_a_failing_warm_up_warns_once_and_the_solve_goes_on(inst, backend):
+    def broken():
+        raise ValueError("no weights here")
+
+    name = backend("bad-warm", Outcome(Solution([[0, 1], [2]]), Status.FEASIBLE), warmup=broken)
+    with pytest.warns(RuntimeWarning, match=r"warm-up of method 'bad-warm' .* failed: ValueError: no weights here"):
+        res = mssbcr.solve(inst, name)
+    assert res.reward == pytest.approx(6.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        assert mssbcr.solve(inst, name).reward == pytest.approx(6.0)

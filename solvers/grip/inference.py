@@ -248,3 +248,20 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
                 stats["chosen"] = i
         stats["refine_s"] = round(time.perf_counter() - t2, 6)
     return Outcome(solution=solution, status=Status.FEASIBLE, objective=float(reward), stats=stats)
+
+
+def warm_up() -> None:
+    """``MethodSpec.warmup`` of ``grip``: import torch, load the shipped weights (cached per process, see
+    :func:`solvers.grip.checkpoint.load_policy`), run the network once and compile (or load from numba's cache)
+    the rollouts, on a tiny instance; then the ``refine`` warm-up, which ``refine_top`` uses. Without shipped
+    weights only the rollouts are warmed (the weights of ``checkpoint=`` are loaded by the first call)."""
+    from solvers.heuristics.warmup import refine, tiny_instance
+
+    from .checkpoint import resolve_checkpoint
+
+    inst = tiny_instance()
+    if resolve_checkpoint(None).is_file():
+        run(inst, time_limit=None, seed=0, samples=2, rescore=1)
+    else:
+        run(inst, time_limit=None, seed=0, stages="s3s4", samples=2, rescore=1)
+    refine()

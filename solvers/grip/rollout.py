@@ -38,11 +38,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from mssbcr.exceptions import InvalidParameterError
 from mssbcr.instance import Instance
 from solvers.routing import kernel as rk
+from solvers.routing.kernel import njit_cached
 
 PRUNING_MODES = {"intended": 0, "printed": 1, "ratio": 2}
 
@@ -116,7 +116,7 @@ class InstanceArrays:
 
 
 # ---------------------------------------------------------------------------------------------- numba core
-@njit(cache=True)
+@njit_cached
 def _prune_nb(dist, route, m, rew_loc, budget, alpha, mode, reoptimize, removed, n_removed):
     """Algorithm 1 on ``route[:m]`` in place; removed locations are appended to ``removed``.
 
@@ -158,7 +158,7 @@ def _prune_nb(dist, route, m, rew_loc, budget, alpha, mode, reoptimize, removed,
     return m, L, n_removed
 
 
-@njit(cache=True)
+@njit_cached
 def _reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reoptimize):
     """Algorithm 2 over ``pool[:n_pool]`` (locations); routes updated in place. Returns the count inserted."""
     M = routes.shape[0]
@@ -234,7 +234,7 @@ def _reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reop
     return inserted
 
 
-@njit(cache=True)
+@njit_cached
 def rollout_nb(
     dist,
     starts,
@@ -301,7 +301,7 @@ def rollout_nb(
     return total
 
 
-@njit(cache=True)
+@njit_cached
 def rollout_many_nb(
     dist, starts, ends, budgets, rew_loc, phi_loc, D, assigns, alpha, mode, improve, reoptimize, reinsert
 ):

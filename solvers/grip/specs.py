@@ -5,6 +5,7 @@ from mssbcr.registry import MethodSpec
 GRIP = MethodSpec(
     name="grip",
     target="solvers.grip.inference:run",
+    warmup="solvers.grip.inference:warm_up",
     description="GRIP (learned): attention encoder, node-to-agent policy, pruning and reinsertion",
     requires=("torch",),
     extra="grip",

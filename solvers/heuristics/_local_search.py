@@ -18,13 +18,13 @@ Tours are edited in place; the routing itself (2-opt, or-opt, insertion deltas) 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from mssbcr import FEASIBILITY_TOL, Instance, Solution
 from solvers.routing.kernel import (
     IMPROVE_EPS,
     best_insertion_nb,
     improve_route_nb,
+    njit_cached,
     route_length_nb,
     tour_length_nb,
 )
@@ -77,7 +77,7 @@ def state_to_solution(T: np.ndarray, cnt: np.ndarray, D: int) -> Solution:
 
 
 # ---------------------------------------------------------------------------------------------- primitives
-@njit(cache=True)
+@njit_cached
 def insert_at_nb(T, cnt, j, p, loc):
     """Insert location ``loc`` before position ``p`` of agent ``j``'s tour."""
     n = cnt[j]
@@ -87,7 +87,7 @@ def insert_at_nb(T, cnt, j, p, loc):
     cnt[j] = n + 1
 
 
-@njit(cache=True)
+@njit_cached
 def remove_at_nb(T, cnt, j, p):
     """Remove position ``p`` of agent ``j``'s tour; returns the location removed."""
     n = cnt[j]
@@ -98,7 +98,7 @@ def remove_at_nb(T, cnt, j, p):
     return loc
 
 
-@njit(cache=True)
+@njit_cached
 def improve_agent_nb(dist, starts, ends, T, cnt, lens, j, rbuf):
     """2-opt + or-opt agent ``j``'s tour in place and refresh ``lens[j]`` (exact recomputed length)."""
     n = cnt[j]
@@ -113,7 +113,7 @@ def improve_agent_nb(dist, starts, ends, T, cnt, lens, j, rbuf):
     lens[j] = tour_length_nb(dist, starts[j], ends[j], T[j, :n])
 
 
-@njit(cache=True)
+@njit_cached
 def recompute_row_nb(dist, starts, ends, T, cnt, j, D, visited, pos, cost):
     """Best insertion of every unvisited node into agent ``j``'s tour (row ``j`` of ``pos``, ``cost``)."""
     N = visited.shape[0]
@@ -127,7 +127,7 @@ def recompute_row_nb(dist, starts, ends, T, cnt, j, D, visited, pos, cost):
         cost[j, i] = c
 
 
-@njit(cache=True)
+@njit_cached
 def _better(key, r, c, bkey, br, bc):
     if key != bkey:
         return key > bkey
@@ -136,7 +136,7 @@ def _better(key, r, c, bkey, br, bc):
     return c < bc
 
 
-@njit(cache=True)
+@njit_cached
 def select_insertion_nb(cost, lens, caps, rewards, visited, mode):
     """The (agent, node) insertion that fits its agent's cap with the best key, or (-1, -1).
 
@@ -172,7 +172,7 @@ def select_insertion_nb(cost, lens, caps, rewards, visited, mode):
     return bj, bi
 
 
-@njit(cache=True)
+@njit_cached
 def greedy_insert_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, pos, cost, mode, improve,
                      max_steps, rbuf):
     """Up to ``max_steps`` cost-benefit insertions (``cost``/``pos`` must be current for every agent).
@@ -199,7 +199,7 @@ def greedy_insert_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited
 
 
 # ---------------------------------------------------------------------------------------------- refine moves
-@njit(cache=True)
+@njit_cached
 def _len_without(dist, s, e, tour, n, p, full):
     """Length of ``tour[:n]`` (of length ``full``) without position ``p`` (0 when it was the only node)."""
     if n == 1:
@@ -210,7 +210,7 @@ def _len_without(dist, s, e, tour, n, p, full):
     return full - (dist[u, x] + dist[x, w] - dist[u, w])
 
 
-@njit(cache=True)
+@njit_cached
 def _best_insertion_skip(dist, s, e, tour, n, skip, loc):
     """Best insertion of ``loc`` into ``tour[:n]`` with position ``skip`` removed: ``(p, delta)``, ``p``
     indexing the shortened tour."""
@@ -235,7 +235,7 @@ def _best_insertion_skip(dist, s, e, tour, n, skip, loc):
     return bp, best
 
 
-@njit(cache=True)
+@njit_cached
 def relocate_nb(dist, starts, ends, caps, T, cnt, lens, changed, active):
     """Move one visited node to another agent where that shortens the total length and fits the cap.
 
@@ -277,7 +277,7 @@ def relocate_nb(dist, starts, ends, caps, T, cnt, lens, changed, active):
     return moves
 
 
-@njit(cache=True)
+@njit_cached
 def _cross_row(dist, s, e, tour, n, other, m, rc, rp):
     """Best insertion of each ``other[q]`` (``q < m``) into ``tour[:n]``: ``rc[q]``, ``rp[q]``."""
     for q in range(m):
@@ -286,7 +286,7 @@ def _cross_row(dist, s, e, tour, n, other, m, rc, rp):
         rc[q] = cq
 
 
-@njit(cache=True)
+@njit_cached
 def swap_nb(dist, starts, ends, caps, T, cnt, lens, changed, active):
     """Exchange two nodes of different agents (each re-inserted at its best position) where that shortens the
     total length and both tours fit their caps. First improvement; returns the number of moves applied.
@@ -348,7 +348,7 @@ def swap_nb(dist, starts, ends, caps, T, cnt, lens, changed, active):
     return moves
 
 
-@njit(cache=True)
+@njit_cached
 def _agent_row_nb(dist, s, e, tour, n, D, visited, rc, rp):
     """Best insertion (cost ``rc[u]``, position ``rp[u]``) of every unvisited node ``u`` into ``tour[:n]``."""
     for u in range(visited.shape[0]):
@@ -358,7 +358,7 @@ def _agent_row_nb(dist, s, e, tour, n, D, visited, rc, rp):
             rc[u] = c
 
 
-@njit(cache=True)
+@njit_cached
 def _skip_cost(dist, s, e, tour, n, p, loc, rc_u, rp_u):
     """:func:`_best_insertion_skip` in O(1) from ``loc``'s best insertion ``(rc_u, rp_u)`` into the full tour.
 
@@ -382,7 +382,7 @@ def _skip_cost(dist, s, e, tour, n, p, loc, rc_u, rp_u):
     return rp_u - 1, rc_u
 
 
-@njit(cache=True)
+@njit_cached
 def _row_after_insert(dist, s, e, tour, n, q, D, visited, skip, rc, rp):
     """Update best insertions ``rc``/``rp`` of the unvisited nodes (except location ``skip``) after
     ``tour[q]`` was inserted (the tour now has ``n`` nodes). Identical to recomputing them: only nodes whose
@@ -411,7 +411,7 @@ def _row_after_insert(dist, s, e, tour, n, q, D, visited, skip, rc, rp):
             rp[u] = q + 1
 
 
-@njit(cache=True)
+@njit_cached
 def exchange_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, active):
     """Replace a visited node by an unvisited one of higher reward (at its best position) within the cap.
 
@@ -469,7 +469,7 @@ def exchange_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, cha
     return moves
 
 
-@njit(cache=True)
+@njit_cached
 def eject_refill_nb(
     dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, active, mode, saved, added
 ):
@@ -558,7 +558,7 @@ def eject_refill_nb(
     return moves
 
 
-@njit(cache=True)
+@njit_cached
 def total_length_nb(lens):
     s = 0.0
     for j in range(lens.shape[0]):

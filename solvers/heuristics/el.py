@@ -42,12 +42,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from mssbcr import FEASIBILITY_TOL, Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
 from mssbcr.params import make_params
 from solvers.routing import BUILD_METHODS
 from solvers.routing import kernel as _k
+from solvers.routing.kernel import njit_cached
 
 _VARIANTS = ("eamc", "pomc")
 _METHODS = ("cheapest", "farthest", "nearest")
@@ -89,7 +89,7 @@ def _params(params: dict[str, Any]) -> ElParams:
     return make_params(ElParams, "el", params)
 
 
-@njit(cache=True)
+@njit_cached
 def _route_subset_nb(dist, start, end, locs, method):
     """:func:`solvers.routing.build_tour` (construction + 2-opt/or-opt) in one compiled call: ``(tour, length)``.
 
@@ -103,18 +103,6 @@ def _route_subset_nb(dist, start, end, locs, method):
         _k.improve_route_nb(dist, r, m, -1)
         tour = r[1 : m - 1].copy()
     return tour, _k.tour_length_nb(dist, start, end, tour)
-
-
-def _warm_up() -> None:
-    """Load the compiled evaluation (and the kernel functions it calls) once, when the backend is imported:
-    loading numba's on-disk cache takes about a second, which would otherwise be charged to the first
-    time-limited run. ``run`` passes ``instance.dist``, a read-only array, hence the read-only warm-up."""
-    d = np.zeros((3, 3))
-    d.setflags(write=False)
-    _route_subset_nb(d, 0, 0, np.array([1, 2], dtype=np.int64), BUILD_METHODS["cheapest"])
-
-
-_warm_up()
 
 
 class _Evaluator:

@@ -172,10 +172,8 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     transit = routing.RegisterTransitMatrix(mat.tolist())
     routing.SetArcCostEvaluatorOfAllVehicles(transit)
     routing.AddDimensionWithVehicleCapacity(transit, 0, [int(b) for b in budgets], True, "distance")
-    node_index = []
     for k, i in enumerate(kept):
         idx = manager.NodeToIndex(U + k)
-        node_index.append(idx)
         routing.AddDisjunction([idx], int(prizes[i]))
         forbidden = np.flatnonzero(~allowed[:, i])
         if forbidden.size:
@@ -186,17 +184,33 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     incumbents: list[tuple[float, float]] = []
     best_cost = [math.inf]
     rewards = instance.rewards
+    best_seen: list = [-math.inf, None]  # highest reward of a solution met so far, and its tours
+
+    def read_tours(value) -> list[list[int]]:
+        """The tours (node indices) of the solution whose ``value(NextVar)`` is given."""
+        tours: list[list[int]] = [[] for _ in range(M)]
+        for v in range(M):
+            idx = value(routing.NextVar(routing.Start(v)))
+            while not routing.IsEnd(idx):
+                tours[v].append(int(kept[manager.IndexToNode(idx) - U]))
+                idx = value(routing.NextVar(idx))
+        return tours
+
+    def reward_of(tours: list[list[int]]) -> float:
+        # summed as the checker sums it (mssbcr.evaluate: per agent, then over the agents)
+        return float(sum(float(rewards[t].sum()) if t else 0.0 for t in tours))
 
     def on_solution() -> None:
+        # an incumbent: a solution that lowers OR-Tools' cost (length + dropped prizes) and collects more
+        # reward than any before it (a lower cost can collect less; the highest-reward one is kept)
         cost = routing.CostVar().Value()
         if cost < best_cost[0]:
             best_cost[0] = cost
-            got = sum(
-                float(rewards[kept[k]])
-                for k, idx in enumerate(node_index)
-                if routing.NextVar(idx).Value() != idx
-            )
-            incumbents.append((time.perf_counter() - t0, got))
+            tours = read_tours(lambda var: var.Value())
+            got = reward_of(tours)
+            if got > best_seen[0]:
+                best_seen[:] = [got, tours]
+                incumbents.append((time.perf_counter() - t0, got))
 
     routing.AddAtSolutionCallback(on_solution)
 
@@ -216,21 +230,19 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     assignment = routing.SolveWithParameters(search)
     status_name = STATUS_NAMES.get(int(routing.status()), f"UNKNOWN_{int(routing.status())}")
 
-    tours: list[list[int]] = [[] for _ in range(M)]
-    if assignment is not None:
-        for v in range(M):
-            idx = routing.Start(v)
-            idx = assignment.Value(routing.NextVar(idx))
-            while not routing.IsEnd(idx):
-                tours[v].append(int(kept[manager.IndexToNode(idx) - U]))
-                idx = assignment.Value(routing.NextVar(idx))
+    tours: list[list[int]] = [[] for _ in range(M)] if assignment is None else read_tours(assignment.Value)
+    chosen = "ortools best"
+    if best_seen[1] is not None and best_seen[0] > reward_of(tours):
+        tours, chosen = best_seen[1], "higher-reward incumbent"  # OR-Tools' best by cost collects less
     tours, dropped = repair_tours(instance, tours)
     solution = Solution(tours)
     ev = evaluate(instance, solution)
+    if not incumbents or ev.reward > incumbents[-1][1]:
+        incumbents.append((time.perf_counter() - t0, ev.reward))
     stats = {
         "ortools_status": status_name,
         "first_solution": first,
-        "improvements": len(incumbents),  # solutions that lowered OR-Tools' objective
+        "improvements": len(incumbents),  # solutions that raised the reward (see on_solution)
         "objective": None if assignment is None else int(assignment.ObjectiveValue()),
         "total_prize": total_prize,
         "scale": scale,
@@ -238,6 +250,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         "build_s": round(build_s, 6),
         "search_s": round(search_s, 6),
         "repair_dropped": dropped,
+        "chosen": chosen,
     }
     return Outcome(
         solution=solution, status=Status.FEASIBLE, objective=ev.reward, incumbents=incumbents, stats=stats

@@ -144,46 +144,81 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     rewards = instance.rewards
     incumbents: list[tuple[float, float]] = []
 
-    def reward_of(sol: Any) -> float:
-        return float(sum(rewards[kept[a.idx]] for r in sol.routes() for a in r if a.is_client()))
+    def tours_of(sol: Any) -> list[list[int]]:
+        tours: list[list[int]] = [[] for _ in range(M)]
+        for route in sol.routes():
+            tours[route.vehicle_type()] = [int(kept[a.idx]) for a in route if a.is_client()]
+        return tours
+
+    def reward_of(tours: list[list[int]]) -> float:
+        # summed as the checker sums it (mssbcr.evaluate: per agent, then over the agents), so an incumbent's
+        # reward is exactly what the checker measures for that solution
+        return float(sum(float(rewards[t].sum()) if t else 0.0 for t in tours))
 
     class _Track(pyvrp.IteratedLocalSearchCallbacks):
-        def on_best(self, best: Any) -> None:
-            if best.is_feasible():
-                incumbents.append((time.perf_counter() - t0, reward_of(best)))
+        """Anytime incumbents: every feasible solution PyVRP makes its best (the initial one included) whose
+        reward beats the best so far. PyVRP ranks by cost (length + uncollected prizes), so a new best can
+        collect less; the highest-reward one is kept (``best_tours``)."""
 
+        def __init__(self) -> None:
+            self.best_tours: list[list[int]] | None = None
+            self.best_reward = -math.inf
+            self.best_solution: Any = None
+
+        def _see(self, sol: Any) -> None:
+            if sol.is_feasible():
+                tours = tours_of(sol)
+                got = reward_of(tours)
+                if got > self.best_reward:
+                    self.best_tours, self.best_reward, self.best_solution = tours, got, sol
+                    incumbents.append((time.perf_counter() - t0, got))
+
+        def on_start(self, ils: Any) -> None:
+            self._see(ils.initial_solution)
+
+        def on_best(self, best: Any) -> None:
+            self._see(best)
+
+    track = _Track()
     max_pen = max(1e5, p.penalty_factor * float(prizes.max(initial=1)))
     # penalty * excess must stay inside int64: a route is at most (n + 1) longest arcs long
     max_pen = min(max_pen, 2.0**62 / ((kept.size + 1) * float(max(mat.max(), 1))))
     solve_params = pyvrp.SolveParams(
-        ils=pyvrp.IteratedLocalSearchParams(callbacks=_Track()),
+        ils=pyvrp.IteratedLocalSearchParams(callbacks=track),
         penalty=pyvrp.PenaltyParams(max_penalty=max_pen),
     )
     # PyVRP's MaxRuntime starts counting at its first call, after the neighbourhoods and the initial local
     # search (a large share of the time at N = 1000); a deadline on our own clock covers them too.
-    stop: Any = _Deadline(t0 + budget_s - RESERVE_S - RESERVE_FRACTION * budget_s)
+    stop_at = budget_s - RESERVE_S - RESERVE_FRACTION * budget_s  # seconds after t0
+    stop: Any = _Deadline(t0 + stop_at)
     if p.max_iterations is not None:
         stop = MultipleCriteria([stop, MaxIterations(p.max_iterations)])
     build_s = time.perf_counter() - t0
     result = pyvrp.solve(data, stop=stop, seed=seed, collect_stats=False, display=False, params=solve_params)
 
     best = result.best
-    tours: list[list[int]] = [[] for _ in range(M)]
-    for route in best.routes():
-        tours[route.vehicle_type()] = [int(kept[a.idx]) for a in route if a.is_client()]
+    tours = tours_of(best)
+    chosen, picked = "pyvrp best", best
+    if track.best_tours is not None and track.best_reward > reward_of(tours):
+        # PyVRP's best by cost collects less than an earlier incumbent: return that one
+        tours, chosen, picked = track.best_tours, "higher-reward incumbent", track.best_solution
     tours, dropped = repair_tours(instance, tours)
     solution = Solution(tours)
     ev = evaluate(instance, solution)
+    if not incumbents or ev.reward > incumbents[-1][1]:  # e.g. an infeasible best, repaired
+        incumbents.append((time.perf_counter() - t0, ev.reward))
     stats = {
         "pyvrp_status": "feasible" if best.is_feasible() else "infeasible best (repaired)",
         "iterations": int(result.num_iterations),
         "pyvrp_cost": None if not best.is_feasible() else float(result.cost()),
-        "pyvrp_distance": int(best.distance()),  # integer length of its routes: >= scale * float length
+        "pyvrp_distance": int(picked.distance()),  # integer length of its routes: >= scale * float length
         "scale": scale,
         "max_penalty": max_pen,
         "model_nodes": int(kept.size),
         "build_s": round(build_s, 6),
+        "stop_at_s": round(stop_at, 6),  # when the search was told to stop, in seconds since the call began
         "repair_dropped": dropped,
+        "chosen": chosen,
     }
     return Outcome(
         solution=solution, status=Status.FEASIBLE, objective=ev.reward, incumbents=incumbents, stats=stats

@@ -11,13 +11,28 @@ Conventions shared by every function here:
   the segment's backward and forward internal lengths, read from prefix sums. On a symmetric matrix that
   difference is exactly 0 (the same additions in the same order), so no separate symmetric path is needed.
 
-The functions are compiled lazily with ``cache=True`` (the on-disk cache makes later processes start fast).
+The functions are compiled lazily with numba's on-disk cache where one can be written (:func:`njit_cached`;
+the cache makes later processes start fast). ``mssbcr.solve`` compiles or loads them before its clock starts
+(the methods' warm-ups, :mod:`solvers.heuristics.warmup`), so compilation is never charged to a time limit.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+
+def njit_cached(fn):
+    """``numba.njit(cache=True)``, or plain ``njit`` where numba finds no place to keep a cache.
+
+    numba keeps the cache next to the source (``__pycache__``), else in the user's cache directory, else in
+    ``NUMBA_CACHE_DIR`` if set; when none of them is writable (a read-only install and home) ``cache=True``
+    raises at decoration time. The function is then compiled once per process instead.
+    """
+    try:
+        return njit(cache=True)(fn)
+    except RuntimeError:  # "cannot cache function ...: no locator available"
+        return njit(fn)
 
 #: A move is applied only if it shortens the route by more than ``IMPROVE_EPS * (1 + route length)``; this
 #: keeps floating-point noise from cycling the local searches.
@@ -26,7 +41,7 @@ IMPROVE_EPS = 1e-10
 CHEAPEST, FARTHEST, NEAREST = 0, 1, 2
 
 
-@njit(cache=True)
+@njit_cached
 def tour_length_nb(dist, start, end, tour):
     """Length of ``start -> tour -> end``; 0.0 for an empty tour."""
     n = tour.shape[0]
@@ -38,7 +53,7 @@ def tour_length_nb(dist, start, end, tour):
     return s + dist[tour[n - 1], end]
 
 
-@njit(cache=True)
+@njit_cached
 def route_length_nb(dist, route, m):
     """Length of the first ``m`` entries of ``route`` (depots included); 0.0 when ``m <= 2``."""
     if m <= 2:
@@ -49,7 +64,7 @@ def route_length_nb(dist, route, m):
     return s
 
 
-@njit(cache=True)
+@njit_cached
 def make_route_nb(start, end, tour):
     """``[start, *tour, end]`` as a new int64 array."""
     n = tour.shape[0]
@@ -61,7 +76,7 @@ def make_route_nb(start, end, tour):
     return r
 
 
-@njit(cache=True)
+@njit_cached
 def _prefix(dist, r, m, F, B):
     """Forward ``F[k] = sum_{t<k} d[r_t, r_{t+1}]`` and backward ``B[k] = sum_{t<k} d[r_{t+1}, r_t]``."""
     F[0] = 0.0
@@ -71,7 +86,7 @@ def _prefix(dist, r, m, F, B):
         B[t + 1] = B[t] + dist[r[t + 1], r[t]]
 
 
-@njit(cache=True)
+@njit_cached
 def two_opt_route_nb(dist, r, m):
     """First-improvement 2-opt on ``r[:m]`` in place (depots ``r[0]``, ``r[m-1]`` fixed). True if improved.
 
@@ -112,7 +127,7 @@ def two_opt_route_nb(dist, r, m):
     return any_improved
 
 
-@njit(cache=True)
+@njit_cached
 def _move_segment(r, m, i, k, a, reverse, buf):
     """Move ``r[i:i+k]`` to after ``r[a]`` (``a`` outside ``[i-1, i+k-1]``), reversed if asked. In place."""
     seg = buf[:k]
@@ -132,7 +147,7 @@ def _move_segment(r, m, i, k, a, reverse, buf):
         r[base + t] = seg[t]
 
 
-@njit(cache=True)
+@njit_cached
 def or_opt_route_nb(dist, r, m):
     """First-improvement or-opt on ``r[:m]`` in place: move a segment of 1..3 nodes elsewhere, either
     orientation. True if improved."""
@@ -188,7 +203,7 @@ def or_opt_route_nb(dist, r, m):
     return any_improved
 
 
-@njit(cache=True)
+@njit_cached
 def improve_route_nb(dist, r, m, max_iter):
     """Alternate 2-opt and or-opt on ``r[:m]`` until neither improves (or ``max_iter`` rounds, < 0 = no
     limit). Returns the number of rounds that improved."""
@@ -202,7 +217,7 @@ def improve_route_nb(dist, r, m, max_iter):
     return rounds
 
 
-@njit(cache=True)
+@njit_cached
 def best_insertion_nb(dist, start, end, tour, n, loc):
     """Best position to insert ``loc`` into ``tour[:n]``: ``(p, delta)``, insert before ``tour[p]``.
 
@@ -228,7 +243,7 @@ def best_insertion_nb(dist, start, end, tour, n, loc):
     return best_p, best
 
 
-@njit(cache=True)
+@njit_cached
 def insertion_costs_nb(dist, start, end, tour, n, locs, pos_out, delta_out):
     """``best_insertion_nb`` for every entry of ``locs`` (written into ``pos_out``, ``delta_out``)."""
     for t in range(locs.shape[0]):
@@ -237,7 +252,7 @@ def insertion_costs_nb(dist, start, end, tour, n, locs, pos_out, delta_out):
         delta_out[t] = c
 
 
-@njit(cache=True)
+@njit_cached
 def removal_gains_nb(dist, start, end, tour, n, out):
     """Length saved by removing ``tour[p]`` for each ``p < n`` (the only node: the whole tour length)."""
     if n == 1:
@@ -250,7 +265,7 @@ def removal_gains_nb(dist, start, end, tour, n, out):
         out[p] = dist[u, x] + dist[x, w] - dist[u, w]
 
 
-@njit(cache=True)
+@njit_cached
 def build_tour_nb(dist, start, end, locs, method):
     """Insertion construction of a tour through all of ``locs``.
 
@@ -342,7 +357,7 @@ def build_tour_nb(dist, start, end, locs, method):
     return out
 
 
-@njit(cache=True)
+@njit_cached
 def is_symmetric_nb(dist):
     """True when ``dist`` equals its transpose exactly."""
     L = dist.shape[0]

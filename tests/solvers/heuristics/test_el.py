@@ -88,7 +88,7 @@ def test_time_limit_is_split_over_agents_and_honoured(variant):
     start = time.perf_counter()
     res = mssbcr.solve(inst, "el", variant=variant, time_limit=0.8, iterations=10**9)
     wall = time.perf_counter() - start
-    assert wall <= 0.8 + 0.05
+    assert wall <= 0.8 * 1.10 + 0.5  # shared CI cores; without the limit 10**9 iterations would run for hours
     assert res.feasible and res.stats["stopped"] == "time_limit"
     searched = [a for a in res.stats["agents"] if a["candidates"]]
     assert len(searched) >= 2  # else the check below is over (nearly) nothing

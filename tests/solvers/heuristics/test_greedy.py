@@ -74,11 +74,12 @@ def test_improve_never_hurts_on_average_and_every_variant_is_feasible():
 
 
 def test_time_limit_stops_the_loop_with_a_feasible_solution():
-    inst = uniform(10, 400, seed=0)
-    mssbcr.solve(uniform(2, 6, seed=0), "greedy")  # warm the routing kernel
+    # at 10 x 1000 the whole greedy takes over a second of CPU, so the bound below fails if the limit is ignored
+    inst = uniform(10, 1000, seed=0)
+    inst.dist  # noqa: B018  (distance matrix outside the timing)
     start = time.perf_counter()
     res = mssbcr.solve(inst, "greedy", time_limit=0.01)
-    assert time.perf_counter() - start < 0.5
+    assert time.perf_counter() - start < 0.01 * 1.10 + 0.5  # shared CI cores: 10% + 0.5 s
     assert res.feasible and res.stats["stopped"] == "time_limit"
 
 

@@ -154,11 +154,11 @@ def test_large_instance_is_fast():
     inst = mssbcr.generators.uniform(20, 1000, seed=0)
     mssbcr.solve(mssbcr.generators.uniform(2, 10, seed=0), "insertion")  # compile / load the cache first
     inst.dist  # noqa: B018  (distance matrix outside the timing)
-    t = time.perf_counter()
+    t = time.process_time()  # the algorithm's own cost: CPU seconds do not stretch on shared CI cores
     res = mssbcr.solve(inst, "insertion")
-    elapsed = time.perf_counter() - t
+    elapsed = time.process_time() - t
     assert res.evaluation.num_visited > 300
-    assert elapsed < 2.0
+    assert elapsed < 2.0  # about 0.2 s here
 
 
 # --------------------------------------------------------------------------- parameters

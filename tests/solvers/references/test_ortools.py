@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import time
 
 import numpy as np
@@ -48,7 +49,10 @@ def test_time_limit_covers_model_building():
     mssbcr.solve(uniform(2, 6, seed=0), "ortools", time_limit=0.1)  # import OR-Tools outside the timing
     start = time.perf_counter()
     res = mssbcr.solve(inst, "ortools", time_limit=0.5)
-    assert time.perf_counter() - start <= 0.5 + 0.1
+    assert time.perf_counter() - start <= 0.5 * 1.10 + 0.5  # the whole call, on shared CI cores
+    # the search got what model building left (a wall-clock bound tight enough to see the building's
+    # few tens of milliseconds would fail on a loaded machine)
+    assert res.stats["build_s"] + res.stats["search_s"] <= 0.5
     assert res.feasible and res.incumbents
     times = [t for t, _ in res.incumbents]
     assert times == sorted(times) and res.incumbents[-1][1] <= res.reward + 1e-9
@@ -96,3 +100,14 @@ def test_bad_parameters_are_named(params, message):
     with pytest.raises(InvalidParameterError) as err:
         mssbcr.solve(uniform(2, 5, seed=0), "ortools", time_limit=0.1, **params)
     assert message in str(err.value)
+
+
+def test_incumbents_rise_in_reward_and_end_at_the_checked_reward():
+    res = mssbcr.solve(uniform(5, 100, seed=0), "ortools", time_limit=1.0)
+    times = [t for t, _ in res.incumbents]
+    values = [v for _, v in res.incumbents]
+    assert len(values) >= 3
+    assert all(a < b for a, b in itertools.pairwise(times))
+    # OR-Tools' cost (length + dropped prizes) can fall while the reward falls too: those are no incumbents
+    assert all(a < b for a, b in itertools.pairwise(values))
+    assert values[-1] == res.reward  # summed as the checker sums it

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import time
 
 import pytest
@@ -41,7 +42,10 @@ def test_time_limit_covers_model_building():
     mssbcr.solve(uniform(2, 6, seed=0), "pyvrp", time_limit=0.1)  # import PyVRP outside the timing
     start = time.perf_counter()
     res = mssbcr.solve(uniform(5, 200, seed=0), "pyvrp", time_limit=0.5)
-    assert time.perf_counter() - start <= 0.5 + 0.1
+    assert time.perf_counter() - start <= 0.5 * 1.10 + 0.5  # the whole call, on shared CI cores
+    # the search stops on the call's clock, model building included (a wall-clock bound tight enough to see
+    # the building's few tens of milliseconds would fail on a loaded machine)
+    assert res.stats["build_s"] < res.stats["stop_at_s"] <= 0.5
     assert res.feasible and res.incumbents
     assert res.incumbents[-1][1] == pytest.approx(res.reward)
 
@@ -78,3 +82,22 @@ def test_routes_read_back_are_the_routes_pyvrp_measured():
     scaled = sum(res.evaluation.lengths) * res.stats["scale"]
     arcs = sum(len(t) + 1 for t in res.solution.tours if t)
     assert scaled <= res.stats["pyvrp_distance"] <= scaled + arcs
+
+
+def test_anytime_incumbents_are_recorded_during_the_search():
+    inst = uniform(5, 100, seed=0)
+    res = mssbcr.solve(inst, "pyvrp", time_limit=1.0)
+    times = [t for t, _ in res.incumbents]
+    values = [v for _, v in res.incumbents]
+    assert len(res.incumbents) >= 3
+    assert all(a < b for a, b in itertools.pairwise(times))
+    assert all(a < b for a, b in itertools.pairwise(values))
+    assert values[-1] == res.reward  # the final solution, as the checker measures it
+    assert times[0] < 0.5  # the first incumbent comes early, not at the end of the search
+
+
+def test_a_best_initial_solution_is_an_incumbent_from_the_start():
+    # on a tiny instance PyVRP's initial solution is already its best: it must still show on the curve
+    res = mssbcr.solve(uniform(2, 10, seed=0), "pyvrp", time_limit=0.5)
+    assert res.incumbents and res.incumbents[0][0] < 0.25
+    assert res.incumbents[-1][1] == res.reward

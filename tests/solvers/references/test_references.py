@@ -42,3 +42,18 @@ def test_stranded_agent_is_an_empty_tour_and_the_other_serves(method):
     res = mssbcr.solve(tiny("OpenPathsOneStranded"), method, time_limit=0.3)
     assert res.solution.tours[1] == ()
     assert res.reward == 3.0
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_warm_up_imports_the_solver_before_the_clock(method):
+    _needs(method)
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, mssbcr; from mssbcr import registry; spec = registry.get(sys.argv[1]); spec.load(); "
+        "seconds = spec.warm_up(); print(sys.argv[1] in sys.modules, seconds is not None)"
+    )
+    out = subprocess.run([sys.executable, "-c", code, method], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["True", "True"]  # imported (and searched once) outside solve's clock

@@ -1,0 +1,60 @@
+"""Warm-ups of the heuristics (``MethodSpec.warmup``): compile, or load from numba's on-disk cache, every
+specialisation a backend's first call would otherwise compile inside its time limit.
+
+Each warm-up runs the backend itself, without a time limit, on a tiny instance built the way every instance
+is (read-only float64 distances, read-only int64 depot indices): the compiled functions it reaches get the
+argument types of a real call, and a function numba compiles is compiled whole, whichever branch a tiny
+instance takes. ``mssbcr.solve`` runs each once per process, before its clock starts.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+from mssbcr import Instance, Solution
+
+
+@cache
+def tiny_instance() -> Instance:
+    """Two agents (own depots, one with start != end) and seven nodes, every move of the searches reachable."""
+    return Instance(
+        depots=[[0.0, 0.0], [1.0, 1.0], [0.0, 1.0]],
+        nodes=[[0.2, 0.1], [0.4, 0.3], [0.8, 0.9], [0.5, 0.5], [0.9, 0.6], [0.1, 0.7], [0.6, 0.2]],
+        rewards=[1.0, 2.0, 3.0, 1.5, 2.5, 0.5, 1.0],
+        budgets=[1.6, 1.4],
+        starts=[0, 1],
+        ends=[0, 2],
+        name="warmup",
+    )
+
+
+def insertion() -> None:
+    from .insertion import run
+
+    inst = tiny_instance()
+    for ratio in ("reward_per_length", "reward"):
+        run(inst, time_limit=None, seed=0, ratio=ratio)
+
+
+def greedy() -> None:
+    from .greedy import run
+
+    run(tiny_instance(), time_limit=None, seed=0)
+
+
+def el() -> None:
+    from .el import run
+
+    for variant in ("eamc", "pomc"):
+        run(tiny_instance(), time_limit=None, seed=0, variant=variant, iterations=20)
+
+
+def refine() -> None:
+    """``refine`` from empty tours and from a solution (which reads its tours' lengths), and ``insertion``,
+    whose greedy fill it uses."""
+    from .refine import run
+
+    insertion()
+    inst = tiny_instance()
+    run(inst, time_limit=None, seed=0)
+    run(inst, time_limit=None, seed=0, initial=Solution([[0, 1], [2]]))
