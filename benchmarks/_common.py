@@ -40,6 +40,7 @@ import numpy as np
 import mssbcr
 from mssbcr import registry
 from mssbcr.batch import BatchSummary, LocalExecutor, Task, error_message, make_tasks, record_method, run_batch
+from mssbcr.csvio import upgrade_legacy
 from mssbcr.exceptions import InvalidParameterError, MssbcrError
 
 #: Default output folder of the scripts.
@@ -406,21 +407,29 @@ def run_methods(
     by_n: dict[int, list[str]] = {}
     for f in instances:
         by_n.setdefault(f.num_nodes, []).append(f.path)
+    batches: list[tuple[MethodRun, int, list[Task]]] = []
+    for run in runs:
+        for n, paths in by_n.items():
+            try:
+                with contextlib.chdir(root):  # keys relative to the output folder (see InstanceFile)
+                    tasks = make_tasks(paths, run.method, seeds=[0], time_limit=limit(run, n),
+                                       refine=run.refine, params=run.params, solutions_dir=solutions_dir)
+                tasks = [replace(t, label=run.label) for t in tasks]
+            except MssbcrError as exc:  # e.g. a missing extra: one error row per instance, batch goes on
+                tasks = [Task(p, None, error_message(exc), run.method, 0,
+                              limit(run, n), run.refine, dict(run.params), label=run.label) for p in paths]
+            batches.append((run, n, tasks))
+    # a CSV from before the time_limit column: its settings were checked (check_settings), so its rows take
+    # the time limits of these runs; a row none of them made keeps the file as it is (one error sentence)
+    upgraded = upgrade_legacy(csv_path, (t for _, _, tasks in batches for t in tasks))
+    if upgraded:
+        log(f"{csv_path.name}: {upgraded} row(s) from an older mssbcr given their time_limit column")
     with LocalExecutor(jobs) as ex:
-        for run in runs:
-            for n, paths in by_n.items():
-                try:
-                    with contextlib.chdir(root):  # keys relative to the output folder (see InstanceFile)
-                        tasks = make_tasks(paths, run.method, seeds=[0], time_limit=limit(run, n),
-                                           refine=run.refine, params=run.params, solutions_dir=solutions_dir)
-                    tasks = [replace(t, label=run.label) for t in tasks]
-                except MssbcrError as exc:  # e.g. a missing extra: one error row per instance, batch goes on
-                    tasks = [Task(p, None, error_message(exc), run.method, 0,
-                                  limit(run, n), run.refine, dict(run.params), label=run.label) for p in paths]
-                s = run_batch(tasks, csv_path, ex, progress=progress)
-                summaries.append(s)
-                if s.failures:
-                    log(f"{run.name} N={n}: {len(s.failures)} failed, e.g. {s.failures[0][1]}")
+        for run, n, tasks in batches:
+            s = run_batch(tasks, csv_path, ex, progress=progress)
+            summaries.append(s)
+            if s.failures:
+                log(f"{run.name} N={n}: {len(s.failures)} failed, e.g. {s.failures[0][1]}")
     return summaries
 
 

@@ -29,7 +29,7 @@ A file that is not a results CSV (another header, or a first line that is not th
 is refused with :class:`~mssbcr.FormatError` and never modified. A CSV written by an older mssbcr
 (header :data:`LEGACY_FIELDS`, without the batch columns) can still be read (:attr:`ResultsFile.legacy`,
 the batch columns empty: unknown), but :class:`ResultsWriter` refuses to append to it, since its rows
-cannot be matched to a time limit.
+cannot be matched to a time limit; :func:`upgrade_legacy` converts one whose runs are known.
 """
 
 from __future__ import annotations
@@ -218,6 +218,47 @@ def check_appendable(path: str | os.PathLike[str]) -> ResultsFile:
     return existing
 
 
+def upgrade_legacy(path: str | os.PathLike[str], tasks: Iterable[Any]) -> int:
+    """Rewrite an older results CSV (header :data:`LEGACY_FIELDS`) in the current format, taking each row's
+    ``time_limit`` from the task that made it; returns the number of rows upgraded (0 for a current file).
+
+    ``tasks`` are the runs that made the file (:class:`mssbcr.batch.Task`, or anything with its ``key``): a row
+    belongs to the task whose key agrees on instance, method, seed and params. The caller vouches that the
+    rows were made with these tasks' time limits (the experiment scripts keep them in ``<csv>.settings.json``
+    and refuse other settings). A row no task accounts for, or one that two tasks with different time limits
+    both match, leaves the file as it is and raises :class:`FormatError`. The rewrite is atomic (temporary
+    file + ``os.replace``) and holds the writer lock (:func:`results_lock`).
+    """
+    real = _real(path)
+    with results_lock(real):
+        existing = ResultsFile.read(real)
+        if not existing.legacy:
+            return 0
+        limits: dict[tuple[str, str, int, str], set[str]] = {}
+        for t in tasks:
+            instance, method, seed, limit, params = t.key
+            limits.setdefault((instance, method, seed, params), set()).add(limit)
+        upgraded = []
+        for lineno, row in enumerate(existing.rows, start=2):
+            instance, method, seed, _, params = row_key(row, f"{path}: line {lineno}")
+            found = limits.get((instance, method, seed, params), set())
+            if len(found) != 1:
+                why = "matches none of the runs given" if not found else "matches runs with different time limits"
+                raise FormatError(
+                    f"{path}: line {lineno} ({instance}, {method}, seed {seed}) predates the time_limit column and "
+                    f"{why}; write to a new file (reading it still works)"
+                )
+            upgraded.append({**row, "time_limit": next(iter(found))})
+        tmp = real.with_name(real.name + ".tmp")
+        with open(tmp, "w", encoding="utf-8", newline="") as fh:
+            fh.write(HEADER_LINE)
+            fh.writelines(format_row(r) for r in upgraded)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, real)
+        return len(upgraded)
+
+
 class ResultsWriter:
     """Append rows to a results CSV, durably, one at a time. Use as a context manager.
 
@@ -320,5 +361,5 @@ def read_results(path: str | os.PathLike[str]) -> list[dict[str, str]]:
 __all__ = [
     "BATCH_FIELDS", "FIELDS", "HEADER_LINE", "LEGACY_FIELDS", "ResultsFile", "ResultsWriter", "check_appendable",
     "format_row",
-    "params_text", "read_results", "results_lock", "row_key", "time_limit_text",
+    "params_text", "read_results", "results_lock", "row_key", "time_limit_text", "upgrade_legacy",
 ]

@@ -206,6 +206,33 @@ def test_baselines_table1_resumes_and_keeps_table1_layout(tmp_path, capsys):
         B1.main(["--scales", "3x30", "--out", str(tmp_path)])
 
 
+def test_a_csv_from_before_the_time_limit_column_is_upgraded_and_resumed(tmp_path, capsys):
+    """The committed result CSVs predate the batch columns: a rerun with the same settings gives every row
+    its time limit and computes nothing; a row no run accounts for keeps the file as it is."""
+    from mssbcr.csvio import LEGACY_FIELDS, ResultsFile, format_row
+
+    args = ["--count", "1", "--scales", "5x50", "--methods", "greedy,el", "--out", str(tmp_path), "--no-progress"]
+    assert B1.main(args) == 0
+    csv = tmp_path / "baselines_table1_records.csv"
+    rows = mssbcr.read_results(csv)
+    limits = {r["method"]: r["time_limit"] for r in rows}
+    assert limits == {"greedy": "none", "el": "0.5"}  # el is anytime: 1 s per 100 nodes
+    old = [{k: r[k] for k in LEGACY_FIELDS} for r in rows]
+    legacy = ",".join(LEGACY_FIELDS) + "\n" + "".join(format_row(r, LEGACY_FIELDS) for r in old)
+    csv.write_text(legacy)
+    assert ResultsFile.read(csv).legacy
+    capsys.readouterr()
+    assert B1.main(args) == 0
+    assert "2 row(s) from an older mssbcr given their time_limit column" in capsys.readouterr().out
+    after = mssbcr.read_results(csv)
+    assert [(r["method"], r["time_limit"], r["reward"]) for r in after] == [
+        (r["method"], r["time_limit"], r["reward"]) for r in rows]  # nothing recomputed
+    csv.write_text(legacy)
+    with pytest.raises(mssbcr.FormatError, match="predates the time_limit column and matches none"):
+        B1.main(["--count", "1", "--scales", "5x50", "--methods", "greedy", "--out", str(tmp_path), "--no-progress"])
+    assert csv.read_text() == legacy
+
+
 def test_grip_scripts_label_variants_and_resume(tmp_path, capsys):
     pytest.importorskip("torch")
     args = ["--count-nt", "1", "--scales", "5x50", "--methods", "grip", "grip_best", "insertion", "--time-limit",
