@@ -59,7 +59,7 @@ import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 from . import registry
 from .csvio import Key, ResultsFile, ResultsWriter, params_text, results_lock, row_key, time_limit_text
@@ -509,6 +509,21 @@ def _in_worker(fn: Callable[[Task], dict], task: Task) -> dict:
             signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+@runtime_checkable
+class Executor(Protocol):
+    """Where a batch's runs happen: :class:`LocalExecutor` (this machine) and
+    :class:`mssbcr.dask_executor.DaskExecutor` (a Dask cluster) both are one; so is anything with these
+    methods. ``map_unordered`` yields ``fn(task)`` for every task in completion order (a task whose worker
+    died comes back as a :func:`failure_record`); ``terminate`` stops the workers at once, dropping what they
+    run (on an interrupt); ``close`` releases them after a batch."""
+
+    def map_unordered(self, fn: Callable[[Task], dict], tasks: Iterable[Task]) -> Iterator[dict]: ...
+
+    def terminate(self) -> None: ...
+
+    def close(self) -> None: ...
+
+
 class LocalExecutor:
     """Run tasks on this machine: in this process (``jobs=1``) or in ``jobs`` worker processes.
 
@@ -535,7 +550,7 @@ class LocalExecutor:
                 max_workers=self.jobs,
                 mp_context=multiprocessing.get_context("spawn"),
                 initializer=_init_worker,
-                initargs=(dict(registry._MANUAL), logging.getLogger("mssbcr").getEffectiveLevel(), os.getpid(),
+                initargs=(registry.manual_specs(), logging.getLogger("mssbcr").getEffectiveLevel(), os.getpid(),
                           main),
             )
         return self._pool
@@ -716,14 +731,14 @@ class _StopSignals:
 def run_batch(
     tasks: Iterable[Task],
     out_csv: str | Path,
-    executor: Any = None,
+    executor: Executor | None = None,
     progress: bool = True,
     *,
     retry_errors: bool = True,
 ) -> BatchSummary:
     """Run the tasks whose key ``out_csv`` does not hold yet and append their records as they finish.
 
-    ``executor`` has ``map_unordered(fn, tasks)`` (default: a :class:`LocalExecutor` with one job, closed at
+    ``executor`` is an :class:`Executor` (default: a :class:`LocalExecutor` with one job, closed at
     the end; an executor passed in is left open, but its workers are terminated on an interrupt when it has
     ``terminate()``). ``progress`` shows a tqdm bar on stderr. Rows with an error are retried unless
     ``retry_errors=False`` (see the module docstring). Tasks with the same key are run once. ``out_csv`` is
@@ -801,6 +816,7 @@ __all__ = [
     "MAX_NAME_BYTES",
     "BatchInterrupted",
     "BatchSummary",
+    "Executor",
     "LocalExecutor",
     "Task",
     "check_params",

@@ -259,7 +259,7 @@ class DaskExecutor:
 
         distributed = self._distributed
         token = uuid.uuid4().hex[:12]
-        specs = tuple(registry._MANUAL.values())
+        specs = tuple(registry.manual_specs().values())
         pending = iter(tasks)
         in_flight: dict[Any, Any] = {}  # future -> task, until that task's record is yielded
         seen: set[Any] = set()
@@ -319,6 +319,12 @@ class DaskExecutor:
                     self.client.cancel(list(in_flight))
                 except OSError:  # the scheduler is gone, and its tasks with it
                     pass
+
+    def terminate(self) -> None:
+        """Stop at once (on an interrupt): the tasks in flight are cancelled as :meth:`map_unordered` closes,
+        and the client and LocalCluster this executor started are closed (a cluster it was given keeps
+        running)."""
+        self.close()
 
     def close(self) -> None:
         """Close the client (if this executor made it) and the LocalCluster (if it started one)."""

@@ -181,6 +181,12 @@ def unregister(name: str) -> None:
     _MANUAL.pop(name, None)
 
 
+def manual_specs() -> dict[str, MethodSpec]:
+    """The methods registered with :func:`register` (a copy): what a worker process must register again to
+    see what its parent sees (entry points it finds by itself)."""
+    return dict(_MANUAL)
+
+
 def all_specs() -> Mapping[str, MethodSpec]:
     """Every registered method, installed or not, sorted by name."""
     global _REGISTRY

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import signal
@@ -691,3 +692,23 @@ def test_solution_files_in_a_searched_folder_are_skipped_but_not_when_named(tiny
     assert "field 'format' must be 'mssbcr.instance.v1'" in named.read_error
     with pytest.raises(FormatError, match="no instance files to solve"):
         make_tasks([sols], "insertion")
+
+
+def test_both_executors_are_executors_and_workers_see_manual_specs():
+    from mssbcr import registry
+    from mssbcr.batch import Executor, LocalExecutor
+
+    assert isinstance(LocalExecutor(1), Executor)
+    assert not isinstance(object(), Executor)
+    dask_executor = pytest.importorskip("mssbcr.dask_executor")
+    assert issubclass(dask_executor.DaskExecutor, Executor)
+    spec = registry.get("greedy")
+    registry.register(dataclasses.replace(spec, name="greedy_alias"))
+    try:
+        specs = registry.manual_specs()
+        assert "greedy_alias" in specs
+        specs.clear()  # a copy: the registry is not changed through it
+        assert "greedy_alias" in registry.manual_specs()
+    finally:
+        registry.unregister("greedy_alias")
+    assert "greedy_alias" not in registry.manual_specs()
