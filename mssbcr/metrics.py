@@ -31,9 +31,20 @@ def gap_to_reference(value: float, reference: float) -> float:
     return (reference - value) / max(abs(reference), 1e-12)
 
 
+#: Absolute difference below which a value and a bound meet whatever their scale (float dust around 0).
+MEETS_ABS_FLOOR = 1e-12
+
+
 def meets(value: float, bound: float, tol: float = OPTIMALITY_TOL) -> bool:
-    """True when ``bound`` is within ``tol`` (relative to ``max(1, |bound|)``) of ``value``."""
-    return abs(bound - value) <= tol * max(1.0, abs(bound))
+    """True when ``value`` and ``bound`` agree within the relative tolerance ``tol``:
+    ``|bound - value| <= tol * max(|bound|, |value|)``, or ``|bound - value| <= 1e-12`` (:data:`MEETS_ABS_FLOOR`).
+
+    Relative at every scale: an instance whose rewards are all about ``1e-9`` is certified like the same
+    instance with rewards about 1 (a tolerance relative to ``max(1, |bound|)`` would call any answer of it
+    optimal).
+    """
+    diff = abs(bound - value)
+    return diff <= tol * max(abs(bound), abs(value)) or diff <= MEETS_ABS_FLOOR
 
 
 def rpcb(reward: float, length: float) -> float:

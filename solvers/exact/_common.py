@@ -10,6 +10,7 @@ tolerances 1e-10), keeping the smallest valid bound.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Sequence
@@ -97,6 +98,48 @@ class Clock:
             raise OutOfTime
 
 
+def interruptible(call: Any, stop: Any) -> Any:
+    """``call()``, run so that Ctrl-C (SIGINT) interrupts it: the solver runs in a worker thread while the
+    main thread waits (a wait that Python's signal handling interrupts); on :class:`KeyboardInterrupt`,
+    ``stop()`` asks the solver to end its search, the worker is joined for a moment and the interrupt is
+    raised again, so a backend never turns Ctrl-C into a normal return. Off the main thread (which never sees
+    SIGINT) ``call()`` runs directly."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return call()
+    box: dict[str, Any] = {}
+    # An Event, not Thread.join: on Python 3.11 a KeyboardInterrupt that lands inside join() can leave the
+    # thread marked finished while the native solver still runs, and the process then aborts at exit.
+    done = threading.Event()
+
+    def target() -> None:
+        try:
+            box["value"] = call()
+        except BaseException as exc:  # handed to the caller below
+            box["error"] = exc
+        finally:
+            done.set()
+
+    worker = threading.Thread(target=target, name="mssbcr-exact-solve", daemon=True)
+    worker.start()
+    try:
+        while not done.wait(0.05):
+            pass
+    except KeyboardInterrupt:
+        stop()
+        with contextlib.suppress(KeyboardInterrupt):  # a second Ctrl-C must not leave the solver running
+            done.wait(STOP_WAIT_S)
+        raise
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
+
+
+#: How long an interrupted solve waits for the native solver to end its search before re-raising.
+STOP_WAIT_S = 10.0
+
+
 class OutOfTime(Exception):
     """Internal: the time limit ran out while a model was being built (caught by the backend)."""
 
@@ -104,26 +147,102 @@ class OutOfTime(Exception):
 # --------------------------------------------------------------------------------------------- preprocessing
 
 
-def shortest_paths(cost: np.ndarray) -> np.ndarray:
-    """All-pairs shortest path lengths (Floyd–Warshall); a lower bound on any walk, metric or not."""
+def shortest_paths(cost: np.ndarray, clock: Clock | None = None) -> np.ndarray:
+    """All-pairs shortest path lengths (Floyd–Warshall); a lower bound on any walk, metric or not.
+
+    ``O(n^3)``: with ``clock``, checked once per pivot (raises :class:`OutOfTime`)."""
     sp = np.array(cost, copy=True)
     for k in range(sp.shape[0]):
+        if clock is not None and k % 16 == 0:
+            clock.check()
         np.minimum(sp, sp[:, k : k + 1] + sp[k : k + 1, :], out=sp)
     return sp
+
+
+#: Float lower bounds on lengths are multiplied by this before they are compared with a budget: a
+#: shortest-path sum (or a Euclidean direct leg) may round differently from the checker's own sum of the tour.
+LB_MARGIN = 1.0 - 1e-11
+
+
+def is_metric(instance: Instance, dist: np.ndarray) -> bool:
+    """True when ``dist`` is the instance's own Euclidean matrix (or an exact power-of-two multiple of it,
+    which the caller vouches for): the direct leg is then a lower bound on any walk (up to float rounding,
+    covered by :data:`LB_MARGIN`). An explicit matrix, or integer-rounded distances, may break the triangle
+    inequality."""
+    return instance.distances is None and dist is instance.dist
+
+
+def _dijkstra(d: np.ndarray, sources: np.ndarray, num_depots: int, clock: Clock | None) -> np.ndarray:
+    """``(S, L)`` shortest path lengths from each source over the dense non-negative matrix ``d``, with only
+    *nodes* (locations ``>= num_depots``) as intermediate stops (a tour never passes through a depot).
+    Vectorised over the sources: ``O(L)`` steps of ``O(S L)`` each."""
+    S, L = len(sources), d.shape[0]
+    rows = np.arange(S)
+    out = np.array(d[sources], dtype=np.float64)
+    out[rows, sources] = 0.0
+    done = np.zeros((S, L), dtype=bool)
+    done[:, :num_depots] = True  # depots are never expanded (their entries stay direct legs)
+    done[rows, sources] = True
+    dd = np.asarray(d, dtype=np.float64)
+    for it in range(L - num_depots):
+        if clock is not None and it % 64 == 0:
+            clock.check()
+        cand = np.where(done, np.inf, out)
+        u = cand.argmin(axis=1)
+        du = cand[rows, u]
+        live = np.isfinite(du)
+        if not live.any():
+            break
+        done[rows[live], u[live]] = True
+        out[live] = np.minimum(out[live], du[live, None] + dd[u[live]])
+    return out
+
+
+def depot_bounds(
+    instance: Instance, dist: np.ndarray, metric: bool, clock: Clock | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(head, tail)``, each ``(M, N)``: lower bounds on the length from agent ``j``'s start depot to node
+    ``i`` and from node ``i`` to its end depot, in the units of ``dist``. Direct legs when ``metric``;
+    otherwise shortest paths (Dijkstra from each depot, nodes as intermediate stops), valid for any matrix."""
+    D = instance.num_depots
+    s, e = np.asarray(instance.starts), np.asarray(instance.ends)
+    if metric:
+        return np.asarray(dist[s, D:], dtype=np.float64), np.asarray(dist[D:, e].T, dtype=np.float64)
+    us, inv_s = np.unique(s, return_inverse=True)
+    ue, inv_e = np.unique(e, return_inverse=True)
+    head = _dijkstra(dist, us, D, clock)[inv_s][:, D:]
+    tail = _dijkstra(np.asarray(dist).T, ue, D, clock)[inv_e][:, D:]
+    return head, tail
+
+
+def reachable(
+    instance: Instance, dist: np.ndarray, budgets: Sequence[float], metric: bool, clock: Clock | None = None
+) -> list[np.ndarray]:
+    """Per agent, the nodes with ``head + tail <= budget`` (the nodes :func:`agent_graphs` keeps), without
+    building any graph: cheap, for sizing a model before it is built and for the "reachable rewards" bound."""
+    heads, tails = depot_bounds(instance, dist, metric, clock)
+    margin = 1.0 if np.issubdtype(np.asarray(dist).dtype, np.integer) else LB_MARGIN
+    return [np.flatnonzero((heads[j] + tails[j]) * margin <= budgets[j]) for j in range(instance.num_agents)]
 
 
 @dataclass(frozen=True)
 class AgentGraph:
     """One agent's reduced graph: vertex 0 is its depot (start and end merged), vertex ``v >= 1`` is node
-    ``nodes[v - 1]``. ``arcs`` is a list of ``(u, v)`` vertex pairs (``u != v``) that may lie on a tour;
-    ``cost`` the ``(n+1, n+1)`` arc costs (``cost[0, v] = d(start, node)``, ``cost[v, 0] = d(node, end)``)."""
+    ``nodes[v - 1]``. ``arcs`` is an ``(A, 2)`` int array of ``(u, v)`` vertex pairs (``u != v``) that may lie
+    on a tour; ``cost`` the ``(n+1, n+1)`` arc costs (``cost[0, v] = d(start, node)``, ``cost[v, 0] = d(node,
+    end)``). ``metric``: the node-to-node costs satisfy the triangle inequality (Euclidean instance), so the
+    direct arc is a lower bound on any path between two nodes; otherwise use shortest paths."""
 
     nodes: np.ndarray
-    arcs: list[tuple[int, int]]
+    arcs: np.ndarray
     cost: np.ndarray
     budget: float
     head: np.ndarray  # (n+1,) lower bound on the length from the start depot to each vertex (0 at the depot)
     tail: np.ndarray  # (n+1,) lower bound on the length from each vertex to the end depot (0 at the depot)
+    metric: bool = False
+
+    def arc_list(self) -> list[tuple[int, int]]:
+        return [(int(u), int(v)) for u, v in self.arcs.tolist()]
 
 
 def agent_graphs(
@@ -132,46 +251,51 @@ def agent_graphs(
     budgets: Sequence[float],
     preprocess: bool,
     clock: Clock | None = None,
+    metric: bool | None = None,
 ) -> list[AgentGraph]:
     """Per agent, the nodes and arcs that can lie on a tour of length <= budget under costs ``dist``.
 
-    A node ``i`` stays iff ``sp(s, i) + sp(i, e) <= B``; an arc ``(i, j)`` iff ``sp(s, i) + d(i, j) + sp(j, e)
-    <= B`` (``sp``: shortest paths under ``dist``, so no triangle inequality is assumed). With
-    ``preprocess=False`` every node and arc is kept. The tests are exact in the units of ``dist`` (a CP-SAT
-    model passes integer costs), so removal never cuts off a tour that the model itself allows.
+    A node ``i`` stays iff ``head(i) + tail(i) <= B``; an arc ``(i, j)`` iff ``head(i) + d(i, j) + tail(j)
+    <= B``, where ``head``/``tail`` are lower bounds on the length from the start / to the end depot
+    (:func:`depot_bounds`: shortest paths unless ``metric``; no triangle inequality is assumed). Float lower
+    bounds are compared after :data:`LB_MARGIN`; integer ones (a CP-SAT model's costs) exactly, so removal
+    never cuts off a tour that the model itself allows. With ``preprocess=False`` every node and arc is kept.
+    ``metric`` defaults to :func:`is_metric`. Vectorised; ``clock`` is checked per agent.
     """
-    D, N = instance.num_depots, instance.num_nodes
-    sp = shortest_paths(dist)
+    N = instance.num_nodes
+    D = instance.num_depots
+    if metric is None:
+        metric = is_metric(instance, dist)
+    integral = np.issubdtype(np.asarray(dist).dtype, np.integer)
+    margin = 1.0 if integral else LB_MARGIN
+    heads, tails = depot_bounds(instance, dist, metric, clock)
     out = []
     for j, agent in enumerate(instance.agents):
         if clock is not None:
             clock.check()
         s, e, B = agent.start, agent.end, budgets[j]
-        locs = np.arange(D, D + N)
+        locs = np.arange(N)
+        h, t = heads[j], tails[j]
         if preprocess:
-            keep = sp[s, locs] + sp[locs, e] <= B
-            locs = locs[keep]
-        verts = np.concatenate([[-1], locs])  # -1 marks the depot vertex
+            locs = locs[(h + t) * margin <= B]
         n = len(locs)
         cost = np.zeros((n + 1, n + 1), dtype=dist.dtype)
         if n:
-            cost[0, 1:] = dist[s, locs]
-            cost[1:, 0] = dist[locs, e]
-            cost[1:, 1:] = dist[np.ix_(locs, locs)]
-        arcs = []
-        for u in range(n + 1):
-            for v in range(n + 1):
-                if u == v or (u == 0 and v == 0):
-                    continue
-                if preprocess:
-                    head = 0 if u == 0 else sp[s, verts[u]]
-                    tail = 0 if v == 0 else sp[verts[v], e]
-                    if head + cost[u, v] + tail > B:
-                        continue
-                arcs.append((u, v))
-        head = np.concatenate([[0], sp[s, locs]]).astype(dist.dtype)
-        tail = np.concatenate([[0], sp[locs, e]]).astype(dist.dtype)
-        out.append(AgentGraph(nodes=locs - D, arcs=arcs, cost=cost, budget=B, head=head, tail=tail))
+            cost[0, 1:] = dist[s, D + locs]
+            cost[1:, 0] = dist[D + locs, e]
+            cost[1:, 1:] = dist[np.ix_(D + locs, D + locs)]
+        hh = np.concatenate([[0.0], h[locs]])
+        tt = np.concatenate([[0.0], t[locs]])
+        if preprocess:
+            ok = (hh[:, None] + cost + tt[None, :]) * margin <= B
+        else:
+            ok = np.ones((n + 1, n + 1), dtype=bool)
+        np.fill_diagonal(ok, False)
+        arcs = np.argwhere(ok).astype(np.int32)
+        if integral:
+            hh, tt = np.round(hh), np.round(tt)
+        out.append(AgentGraph(nodes=locs, arcs=arcs, cost=cost, budget=B, head=hh.astype(dist.dtype),
+                              tail=tt.astype(dist.dtype), metric=bool(metric)))
     return out
 
 

@@ -25,12 +25,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._common import AgentGraph
+from ._common import LB_MARGIN, AgentGraph
 
 
 @dataclass(frozen=True)
 class RootCuts:
-    pairs: list[tuple[int, int, int]]  # (agent, node i, node j): y_ki + y_kj <= 1
+    pairs: np.ndarray  # (p, 3) int rows (agent, node i, node j): y_ki + y_kj <= 1
     gsecs: list[tuple[int, frozenset[int], int]]  # (agent, S, v): x(delta^-(S)) >= y_kv
     lp_bound: float | None  # the LP bound after the cuts (reward), None if not computed
     lp_bound_before: float | None
@@ -49,28 +49,54 @@ class RootCuts:
         return None if self.lp_bound is None else self.lp_bound * (1 + 1e-7) + 1e-7
 
 
-def conflict_matrix(g: AgentGraph) -> np.ndarray:
-    """``(n, n)`` bool: vertices ``a + 1`` and ``b + 1`` cannot lie on one tour of ``g`` (every tour through
-    both is longer than the budget, by the ``head``/``tail`` bounds)."""
-    c, H, T = g.cost[1:, 1:], g.head[1:], g.tail[1:]
-    one = H[:, None] + c + T[None, :]
-    bad = np.minimum(one, one.T) > g.budget
+def _node_paths(g: AgentGraph, deadline: float | None = None) -> np.ndarray | None:
+    """``(n, n)`` lower bounds on the length of any path from node vertex ``a + 1`` to ``b + 1`` inside ``g``
+    (a tour between two stops passes only through nodes): the direct arcs when ``g.metric``, otherwise
+    Floyd–Warshall over the node block (``None`` when ``deadline``, a ``perf_counter`` time, passes first)."""
+    c = np.asarray(g.cost[1:, 1:], dtype=np.float64)
+    if g.metric:
+        return c
+    sp = c.copy()
+    for k in range(sp.shape[0]):
+        if deadline is not None and k % 16 == 0 and time.perf_counter() > deadline:
+            return None
+        np.minimum(sp, sp[:, k : k + 1] + sp[k : k + 1, :], out=sp)
+    return sp
+
+
+def conflict_matrix(g: AgentGraph, deadline: float | None = None) -> np.ndarray | None:
+    """``(n, n)`` bool: vertices ``a + 1`` and ``b + 1`` cannot lie on one tour of ``g``: every tour through
+    both is longer than the budget, by ``head_a + path(a, b) + tail_b`` with ``path`` a lower bound on the
+    length from ``a`` to ``b`` through any other nodes (:func:`_node_paths`; never the direct arc alone of a
+    non-metric matrix). Float bounds are compared after :data:`LB_MARGIN`. ``None`` if ``deadline`` passed."""
+    paths = _node_paths(g, deadline)
+    if paths is None:
+        return None
+    H = np.asarray(g.head[1:], dtype=np.float64)
+    T = np.asarray(g.tail[1:], dtype=np.float64)
+    one = H[:, None] + paths + T[None, :]
+    margin = 1.0 if np.issubdtype(g.cost.dtype, np.integer) else LB_MARGIN
+    bad = np.minimum(one, one.T) * margin > g.budget
     np.fill_diagonal(bad, False)
     return bad
+
+
+def _pairs_of(k: int, g: AgentGraph, bad: np.ndarray) -> np.ndarray:
+    """``(p, 3)`` int64 rows ``(k, i, j)``, ``i < j`` node indices, from a conflict matrix."""
+    iu, ju = np.nonzero(np.triu(bad, 1))
+    out = np.empty((len(iu), 3), dtype=np.int64)
+    out[:, 0] = k
+    out[:, 1] = np.asarray(g.nodes)[iu]
+    out[:, 2] = np.asarray(g.nodes)[ju]
+    return out
 
 
 def pair_conflicts(graphs: list[AgentGraph]) -> list[tuple[int, int, int]]:
     """Every ``(k, i, j)`` (``i < j`` node indices) that agent ``k`` cannot serve together."""
     out = []
     for k, g in enumerate(graphs):
-        n = len(g.nodes)
-        if n < 2:
-            continue
-        bad = conflict_matrix(g)
-        iu, ju = np.triu_indices(n, 1)
-        sel = bad[iu, ju]
-        for a, b in zip(iu[sel], ju[sel], strict=True):
-            out.append((k, int(g.nodes[a]), int(g.nodes[b])))
+        if len(g.nodes) >= 2:
+            out += [tuple(int(x) for x in row) for row in _pairs_of(k, g, conflict_matrix(g)).tolist()]
     return out
 
 
@@ -94,6 +120,11 @@ def _clique_cuts(adj: np.ndarray, yv: np.ndarray, m: int, seen: set[frozenset[in
     return out
 
 
+#: The root LP is not attempted when it has more arcs than this per second of its time budget (building and
+#: solving it would only spend the time limit without a bound; pair conflicts are still returned).
+ARCS_PER_SECOND = 100_000
+
+
 def root_cuts(
     graphs: list[AgentGraph],
     rewards: np.ndarray,
@@ -107,6 +138,10 @@ def root_cuts(
     cliques: bool = True,
 ) -> RootCuts:
     """Pair conflicts plus GSECs separated on the length-flow LP for at most ``seconds`` (and ``max_rounds``).
+
+    ``seconds`` bounds the whole call: conflict matrices, LP building, each LP (HiGHS ``time_limit``) and the
+    separation loops check the same deadline; whatever is not done by then is skipped (cuts are optional, so
+    stopping early never makes a bound invalid).
 
     With ``incumbent`` (the reward of a feasible solution), also *reduced-cost fixing* on the last LP: a
     column at 0 with reduced cost ``d`` bounds every solution that uses it by ``LP - d``; when that cannot
@@ -126,151 +161,142 @@ def root_cuts(
     from scipy.optimize import linprog
     from scipy.sparse.csgraph import breadth_first_order, maximum_flow
 
-    t_end = time.perf_counter() + seconds
+    t_end = time.perf_counter() + max(float(seconds), 0.0)
+    del classes  # symmetry constraints are not needed for separation
     M = len(graphs)
     routes = [1] * M if caps is None else [int(c) for c in caps]
-    pairs = [p for p in pair_conflicts(graphs) if routes[p[0]] == 1]
-    # columns: x (A) | y (P) | z (M) | f (A)
-    au, av, ak, cost, lo, hi = [], [], [], [], [], []
-    ycol: list[dict[int, int]] = []
-    yk, yn = [], []
-    for k, g in enumerate(graphs):
-        ycol.append({v: len(yk) + v - 1 for v in range(1, len(g.nodes) + 1)})
-        yk += [k] * len(g.nodes)
-        yn += [int(i) for i in g.nodes]
-        for u, v in g.arcs:
-            au.append(u)
-            av.append(v)
-            ak.append(k)
-            cost.append(float(g.cost[u, v]))
-            lo.append(float((g.head[u] if u else 0) + g.cost[u, v]))
-            hi.append(float(g.budget - (g.tail[v] if v else 0)))
-    A, P = len(au), len(yk)
-    if A == 0 or P == 0:
+    # conflict matrices (valid for any matrix: shortest-path lower bounds); only what the deadline allows
+    adjs: list[np.ndarray | None] = []
+    for g in graphs:
+        adjs.append(conflict_matrix(g, t_end) if len(g.nodes) > 1 and time.perf_counter() < t_end else None)
+    pair_blocks = [_pairs_of(k, g, adjs[k]) for k, g in enumerate(graphs)
+                   if routes[k] == 1 and adjs[k] is not None]
+    pairs = np.concatenate(pair_blocks) if pair_blocks else np.zeros((0, 3), dtype=np.int64)
+    n_of = np.array([len(g.nodes) for g in graphs], dtype=np.int64)
+    A_of = np.array([len(g.arcs) for g in graphs], dtype=np.int64)
+    A, P = int(A_of.sum()), int(n_of.sum())
+    if A == 0 or P == 0 or A > ARCS_PER_SECOND * max(seconds, 0.0) or time.perf_counter() > t_end:
         return RootCuts(pairs, [], None, None, 0)
+    # columns: x (A) | y (P) | z (M) | f (A)
+    yoff = np.concatenate([[0], np.cumsum(n_of)[:-1]]).astype(np.int64)
+    ak = np.repeat(np.arange(M), A_of)
+    arcs = np.concatenate([np.asarray(g.arcs, dtype=np.int64).reshape(-1, 2) for g in graphs])
+    au, av = arcs[:, 0], arcs[:, 1]
+    cost = np.concatenate([np.asarray(g.cost, dtype=np.float64)[g.arcs[:, 0], g.arcs[:, 1]] if len(g.arcs)
+                           else np.zeros(0) for g in graphs])
+    headu = np.concatenate([np.asarray(g.head, dtype=np.float64)[g.arcs[:, 0]] if len(g.arcs) else np.zeros(0)
+                            for g in graphs])
+    tailv = np.concatenate([np.asarray(g.tail, dtype=np.float64)[g.arcs[:, 1]] if len(g.arcs) else np.zeros(0)
+                            for g in graphs])
+    budget = np.array([float(g.budget) for g in graphs])
+    lo = np.where(au > 0, headu, 0.0) + cost
+    hi = budget[ak] - np.where(av > 0, tailv, 0.0)
+    yk = np.repeat(np.arange(M), n_of)
+    yn = np.concatenate([np.asarray(g.nodes, dtype=np.int64) for g in graphs])
     X, Y, Z, F = 0, A, A + P, A + P + M
     ncol = F + A
-    eq_r, eq_c, eq_v, eq_b = [], [], [], []
-    row = 0
+    ar, pr, mr = np.arange(A), np.arange(P), np.arange(M)
 
-    def vrow(k: int, v: int) -> int:
-        return ycol[k][v] if v else P + k
+    def vrow(v: np.ndarray) -> np.ndarray:  # vertex row of each arc end: (agent, node) pairs, then depots
+        return np.where(v > 0, yoff[ak] + v - 1, P + ak)
 
-    # degrees: in(v) - y_v = 0, out(v) - y_v = 0 (depot: z_k)
-    for which in (av, au):
-        for a in range(A):
-            eq_r.append(row + vrow(ak[a], which[a]))
-            eq_c.append(X + a)
-            eq_v.append(1.0)
-        for p in range(P):
-            eq_r.append(row + p)
-            eq_c.append(Y + p)
-            eq_v.append(-1.0)
-        for k in range(M):
-            eq_r.append(row + P + k)
-            eq_c.append(Z + k)
-            eq_v.append(-1.0)
-        eq_b += [0.0] * (P + M)
-        row += P + M
-    # flow conservation at nodes: out_f - in_f - sum_out c x = 0; depot: f_0v - c x = 0
-    for a in range(A):
-        k, u, v = ak[a], au[a], av[a]
-        if u:
-            eq_r += [row + ycol[k][u], row + ycol[k][u]]
-            eq_c += [F + a, X + a]
-            eq_v += [1.0, -cost[a]]
-        if v:
-            eq_r.append(row + ycol[k][v])
-            eq_c.append(F + a)
-            eq_v.append(-1.0)
-    eq_b += [0.0] * P
-    row += P
-    for a in range(A):
-        if au[a] == 0:
-            eq_r += [row, row]
-            eq_c += [F + a, X + a]
-            eq_v += [1.0, -cost[a]]
-            eq_b.append(0.0)
-            row += 1
-    A_eq = sp.csr_array((eq_v, (eq_r, eq_c)), shape=(row, ncol))
-    ub_r, ub_c, ub_v, ub_b = [], [], [], []
-    r2 = 0
-    for a in range(A):  # lo x - f <= 0 ; f - hi x <= 0
-        ub_r += [r2, r2, r2 + 1, r2 + 1]
-        ub_c += [X + a, F + a, F + a, X + a]
-        ub_v += [lo[a], -1.0, 1.0, -hi[a]]
-        ub_b += [0.0, 0.0]
-        r2 += 2
-    for k in range(M):  # budget
-        for a in range(A):
-            if ak[a] == k:
-                ub_r.append(r2)
-                ub_c.append(X + a)
-                ub_v.append(cost[a])
-        ub_b.append(float(routes[k] * graphs[k].budget))
-        r2 += 1
-    for p in range(P):  # y <= z
-        ub_r += [r2, r2]
-        ub_c += [Y + p, Z + yk[p]]
-        ub_v += [1.0, -1.0]
-        ub_b.append(0.0)
-        r2 += 1
-    for i in range(num_nodes):  # each node at most once
-        cols = [Y + p for p in range(P) if yn[p] == i]
-        if len(cols) > 1:
-            ub_r += [r2] * len(cols)
-            ub_c += cols
-            ub_v += [1.0] * len(cols)
-            ub_b.append(1.0)
-            r2 += 1
-    for k, i, j in pairs:
-        pi = next(p for v, p in ycol[k].items() if yn[p] == i)
-        pj = next(p for v, p in ycol[k].items() if yn[p] == j)
-        ub_r += [r2, r2]
-        ub_c += [Y + pi, Y + pj]
-        ub_v += [1.0, 1.0]
-        ub_b.append(1.0)
-        r2 += 1
-    base_ub = (ub_r, ub_c, ub_v, ub_b, r2)
+    er, ec, ev = [], [], []
+    # degrees: in(v) - y_v = 0 (rows 0..P+M-1), out(v) - y_v = 0 (rows P+M..); depot rows use z_k
+    for base, ends in ((0, av), (P + M, au)):
+        er += [base + vrow(ends), base + pr, base + P + mr]
+        ec += [X + ar, Y + pr, Z + mr]
+        ev += [np.ones(A), -np.ones(P), -np.ones(M)]
+    base = 2 * (P + M)
+    # flow conservation at nodes: out_f - in_f - sum_out c x = 0
+    fu, fv = np.flatnonzero(au > 0), np.flatnonzero(av > 0)
+    er += [base + yoff[ak[fu]] + au[fu] - 1] * 2 + [base + yoff[ak[fv]] + av[fv] - 1]
+    ec += [F + fu, X + fu, F + fv]
+    ev += [np.ones(len(fu)), -cost[fu], -np.ones(len(fv))]
+    base += P
+    # depot: f_0v - c x = 0
+    d0 = np.flatnonzero(au == 0)
+    er += [base + np.arange(len(d0))] * 2
+    ec += [F + d0, X + d0]
+    ev += [np.ones(len(d0)), -cost[d0]]
+    n_eq = base + len(d0)
+    A_eq = sp.csr_array((np.concatenate(ev), (np.concatenate(er), np.concatenate(ec))), shape=(n_eq, ncol))
+    b_eq = np.zeros(n_eq)
+    ur, uc, uv, ubl = [], [], [], []
+    # lo x - f <= 0 ; f - hi x <= 0
+    ur += [2 * ar, 2 * ar, 2 * ar + 1, 2 * ar + 1]
+    uc += [X + ar, F + ar, F + ar, X + ar]
+    uv += [lo, -np.ones(A), np.ones(A), -hi]
+    ubl.append(np.zeros(2 * A))
+    r2 = 2 * A
+    # budget per graph
+    ur.append(r2 + ak)
+    uc.append(X + ar)
+    uv.append(cost)
+    ubl.append(np.array(routes, dtype=float) * budget)
+    r2 += M
+    # y <= z
+    ur += [r2 + pr, r2 + pr]
+    uc += [Y + pr, Z + yk]
+    uv += [np.ones(P), -np.ones(P)]
+    ubl.append(np.zeros(P))
+    r2 += P
+    # each node at most once (over the graphs that keep it)
+    cnt = np.bincount(yn, minlength=num_nodes)
+    multi = cnt[yn] > 1
+    rank = np.cumsum(cnt > 1) - 1
+    ur.append(r2 + rank[yn[multi]])
+    uc.append(Y + pr[multi])
+    uv.append(np.ones(int(multi.sum())))
+    nm = int((cnt > 1).sum())
+    ubl.append(np.ones(nm))
+    r2 += nm
+    # pair conflicts
+    if len(pairs):
+        # position of node i in graph k's y block
+        pos = [np.full(num_nodes, -1, dtype=np.int64) for _ in range(M)]
+        for k, g in enumerate(graphs):
+            pos[k][np.asarray(g.nodes, dtype=np.int64)] = np.arange(len(g.nodes))
+        posm = np.stack(pos)
+        pi = yoff[pairs[:, 0]] + posm[pairs[:, 0], pairs[:, 1]]
+        pj = yoff[pairs[:, 0]] + posm[pairs[:, 0], pairs[:, 2]]
+        q = np.arange(len(pairs))
+        ur += [r2 + q, r2 + q]
+        uc += [Y + pi, Y + pj]
+        uv += [np.ones(len(q)), np.ones(len(q))]
+        ubl.append(np.ones(len(q)))
+        r2 += len(q)
+    base_ub = sp.csr_array((np.concatenate(uv), (np.concatenate(ur), np.concatenate(uc))), shape=(r2, ncol))
+    base_b = np.concatenate(ubl)
     obj = np.zeros(ncol)
-    obj[Y : Y + P] = -np.asarray(rewards, dtype=float)[np.array(yn)]
+    obj[Y : Y + P] = -np.asarray(rewards, dtype=float)[yn]
     bounds = np.zeros((ncol, 2))
     bounds[:, 1] = 1.0
     bounds[Z : Z + M, 1] = routes
-    bounds[F:, 1] = None
-    bounds_list = [(float(a), None if np.isnan(b) else float(b)) for a, b in bounds]
-    del classes  # symmetry constraints are not needed for separation
+    bounds[F:, 1] = np.inf
 
     gsecs: list[tuple[int, frozenset[int], int]] = []
-    cut_rows: list[tuple[list[int], int]] = []
     clique_cuts: list[tuple[int, frozenset[int], int]] = []
-    clique_rows: list[tuple[list[int], int]] = []
     seen = [set() for _ in range(M)]
-    adjs = [conflict_matrix(g) if len(g.nodes) > 1 else None for g in graphs]
     first = last = None
     last_res = None
     rounds = 0
-    arc_by_agent = [np.flatnonzero(np.asarray(ak) == k) for k in range(M)]
-    au_, av_ = np.asarray(au), np.asarray(av)
+    arc_by_agent = [np.flatnonzero(ak == k) for k in range(M)]
+    extra_r: list[np.ndarray] = []
+    extra_c: list[np.ndarray] = []
+    extra_v: list[np.ndarray] = []
+    extra_b: list[float] = []
     while time.perf_counter() < t_end and rounds < max_rounds:
-        ur, uc, uv, ub, nr = [list(v) if isinstance(v, list) else v for v in base_ub]
-        for cols, p in cut_rows:  # -x(delta^-(S)) + y <= 0
-            ur += [nr] * (len(cols) + 1)
-            uc += [X + a for a in cols] + [Y + p]
-            uv += [-1.0] * len(cols) + [1.0]
-            ub.append(0.0)
-            nr += 1
-        for ps, m in clique_rows:  # sum y_K <= m
-            ur += [nr] * len(ps)
-            uc += [Y + p for p in ps]
-            uv += [1.0] * len(ps)
-            ub.append(float(m))
-            nr += 1
-        A_ub = sp.csr_array((uv, (ur, uc)), shape=(nr, ncol))
+        if extra_b:
+            ext = sp.csr_array((np.concatenate(extra_v), (np.concatenate(extra_r), np.concatenate(extra_c))),
+                               shape=(len(extra_b), ncol))
+            A_ub = sp.vstack([base_ub, ext], format="csr")
+            b_ub = np.concatenate([base_b, extra_b])
+        else:
+            A_ub, b_ub = base_ub, base_b
         left = t_end - time.perf_counter()
         if left <= 0.01:
             break
-        res = linprog(obj, A_ub=A_ub, b_ub=ub, A_eq=A_eq, b_eq=eq_b, bounds=bounds_list, method="highs",
+        res = linprog(obj, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs",
                       options={"time_limit": left})
         if res.status != 0:
             break
@@ -280,7 +306,16 @@ def root_cuts(
             first = last
         sol = res.x
         added = 0
+
+        def add_row(cols: np.ndarray, vals: np.ndarray, rhs: float) -> None:
+            extra_r.append(np.full(len(cols), len(extra_b), dtype=np.int64))
+            extra_c.append(cols)
+            extra_v.append(vals)
+            extra_b.append(rhs)
+
         for k in range(M):
+            if time.perf_counter() > t_end:
+                break
             g = graphs[k]
             n = len(g.nodes)
             sel = arc_by_agent[k]
@@ -288,11 +323,13 @@ def root_cuts(
             keep = cap > 0
             if not keep.any():
                 continue
-            graph = sp.csr_array((cap[keep], (au_[sel][keep], av_[sel][keep])), shape=(n + 1, n + 1))
+            graph = sp.csr_array((cap[keep], (au[sel][keep], av[sel][keep])), shape=(n + 1, n + 1))
             for v in range(1, n + 1):
-                p = ycol[k][v]
-                if sol[Y + p] < 1e-3 or time.perf_counter() > t_end:
+                p = int(yoff[k]) + v - 1
+                if sol[Y + p] < 1e-3:
                     continue
+                if time.perf_counter() > t_end:
+                    break
                 mf = maximum_flow(graph, 0, v)
                 if mf.flow_value / 1e6 >= sol[Y + p] - 1e-3:
                     continue
@@ -300,19 +337,22 @@ def root_cuts(
                 resid = (graph - mf.flow).tocsr()
                 resid.data[resid.data < 0] = 0
                 resid.eliminate_zeros()
-                src_side = set(breadth_first_order(resid, 0, directed=True, return_predecessors=False).tolist())
-                S = [w for w in range(1, n + 1) if w not in src_side]
-                if v not in S:
+                src = breadth_first_order(resid, 0, directed=True, return_predecessors=False)
+                in_S = np.ones(n + 1, dtype=bool)
+                in_S[0] = False
+                in_S[src] = False
+                if not in_S[v]:
                     continue
-                Sset = set(S)
-                cols = [int(a) for a in sel if au_[a] not in Sset and av_[a] in Sset]
-                cut_rows.append((cols, p))
-                gsecs.append((k, frozenset(int(g.nodes[w - 1]) for w in S), int(g.nodes[v - 1])))
+                cols = sel[~in_S[au[sel]] & in_S[av[sel]]]
+                # -x(delta^-(S)) + y <= 0
+                add_row(np.concatenate([X + cols, [Y + p]]), np.concatenate([-np.ones(len(cols)), [1.0]]), 0.0)
+                S = np.flatnonzero(in_S) - 1
+                gsecs.append((k, frozenset(int(i) for i in np.asarray(g.nodes)[S]), int(g.nodes[v - 1])))
                 added += 1
             if cliques and adjs[k] is not None:
-                yv = np.array([sol[Y + ycol[k][v]] for v in range(1, n + 1)])
+                yv = sol[Y + yoff[k] : Y + yoff[k] + n]
                 for K in _clique_cuts(adjs[k], yv, routes[k], seen[k]):
-                    clique_rows.append(([ycol[k][w + 1] for w in K], routes[k]))
+                    add_row(Y + yoff[k] + np.asarray(K, dtype=np.int64), np.ones(len(K)), float(routes[k]))
                     clique_cuts.append((k, frozenset(int(g.nodes[w]) for w in K), routes[k]))
                     added += 1
         rounds += 1
@@ -322,16 +362,14 @@ def root_cuts(
     fixed_pairs: set[tuple[int, int]] = set()
     if incumbent is not None and last is not None:
         rc = np.asarray(last_res.lower.marginals)
-        cap = last - rc  # bound on the reward of any solution that sets the column to 1
-        beaten = np.floor(cap + 1e-6) <= incumbent if int_rewards else cap * (1 + 1e-7) + 1e-7 <= incumbent
-        nodes_of = [np.asarray(g.nodes) for g in graphs]
-        for a in np.flatnonzero(beaten[X : X + A] & (last_res.x[X : X + A] < 1e-9)):
-            k = ak[a]
-            u = -1 if au[a] == 0 else int(nodes_of[k][au[a] - 1])
-            v = -1 if av[a] == 0 else int(nodes_of[k][av[a] - 1])
-            fixed_arcs.add((k, u, v))
-        for p in np.flatnonzero(beaten[Y : Y + P] & (last_res.x[Y : Y + P] < 1e-9)):
-            fixed_pairs.add((yk[p], yn[p]))
+        capv = last - rc  # bound on the reward of any solution that sets the column to 1
+        beaten = np.floor(capv + 1e-6) <= incumbent if int_rewards else capv * (1 + 1e-7) + 1e-7 <= incumbent
+        node_u = np.where(au > 0, yn[np.clip(yoff[ak] + au - 1, 0, max(P - 1, 0))], -1)
+        node_v = np.where(av > 0, yn[np.clip(yoff[ak] + av - 1, 0, max(P - 1, 0))], -1)
+        fa = np.flatnonzero(beaten[X : X + A] & (last_res.x[X : X + A] < 1e-9))
+        fixed_arcs = set(zip(ak[fa].tolist(), node_u[fa].tolist(), node_v[fa].tolist(), strict=True))
+        fp = np.flatnonzero(beaten[Y : Y + P] & (last_res.x[Y : Y + P] < 1e-9))
+        fixed_pairs = set(zip(yk[fp].tolist(), yn[fp].tolist(), strict=True))
     return RootCuts(pairs, gsecs, last, first, rounds, frozenset(fixed_arcs), frozenset(fixed_pairs),
                     float(incumbent or 0.0), clique_cuts)
 
@@ -341,12 +379,16 @@ def restrict(graphs: list[AgentGraph], cuts: RootCuts | None) -> list[AgentGraph
     if cuts is None or not (cuts.fixed_arcs or cuts.fixed_pairs):
         return graphs
     out = []
+    fa = np.array(sorted(cuts.fixed_arcs), dtype=np.int64).reshape(-1, 3)
+    fp = np.array(sorted(cuts.fixed_pairs), dtype=np.int64).reshape(-1, 2)
     for k, g in enumerate(graphs):
-        node = [-1, *(int(i) for i in g.nodes)]
-        keep = [
-            (u, v) for u, v in g.arcs
-            if (k, node[u], node[v]) not in cuts.fixed_arcs
-            and (k, node[u]) not in cuts.fixed_pairs and (k, node[v]) not in cuts.fixed_pairs
-        ]
-        out.append(AgentGraph(g.nodes, keep, g.cost, g.budget, g.head, g.tail))
+        node = np.concatenate([[-1], np.asarray(g.nodes, dtype=np.int64)])
+        W = int(max(node.max(), fa[:, 1:].max(initial=0))) + 2
+        arcs = np.asarray(g.arcs, dtype=np.int64).reshape(-1, 2)
+        nu, nv = node[arcs[:, 0]], node[arcs[:, 1]]
+        mine = fa[fa[:, 0] == k]
+        drop = np.isin((nu + 1) * W + (nv + 1), (mine[:, 1] + 1) * W + (mine[:, 2] + 1))
+        gone = fp[fp[:, 0] == k, 1]
+        drop |= np.isin(nu, gone) | np.isin(nv, gone)
+        out.append(AgentGraph(g.nodes, g.arcs[~drop], g.cost, g.budget, g.head, g.tail, g.metric))
     return out

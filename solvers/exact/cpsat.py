@@ -24,6 +24,12 @@ Floats (CP-SAT is integer): distances are scaled by ``K = distance_resolution / 
   (at most twice), hinted with the best solution; the bound is the smallest valid one found.
 
 Status OPTIMAL iff the float value meets the valid bound within :data:`mssbcr.metrics.OPTIMALITY_TOL`.
+
+Time and Ctrl-C (``FORMULATION.md``, "Warm start and time"): one :class:`~solvers.exact._common.Clock` is
+checked while the graphs, the root cuts and the model are built (every 2048 arcs); a model that could not be
+built in the time left even at an optimistic rate is not started; CP-SAT gets only the time that is left. When
+the deadline comes first, the warm start is returned with the reachable-rewards bound. CP-SAT runs with
+``catch_sigint_signal = False`` in a worker thread, so Ctrl-C stops it and raises ``KeyboardInterrupt``.
 Incumbents are recorded from the CP-SAT solution callback with their float reward after the finish
 (``stats["bound_trace"]`` holds ``(seconds, bound)`` at each of them).
 """
@@ -59,9 +65,12 @@ from ._common import (
     check_bool,
     check_int,
     check_positive,
+    interruptible,
+    is_metric,
     make_feasible,
     order_for_symmetry,
     out_of_time,
+    reachable,
     symmetry_classes,
     warm_start,
 )
@@ -133,6 +142,12 @@ def _scaled(instance: Instance, K: float, relaxed: bool) -> tuple[np.ndarray, li
     return np.minimum(cost, cap).astype(np.int64), budgets
 
 
+_CHECK_EVERY = 2048  # model building checks the clock every so many arcs
+#: A fast machine's CP-SAT model building time per arc (measured 7e-5 s on a loaded 2-core machine): a model whose
+#: predicted size, ``sum (reachable nodes + 1)^2``, takes longer than the time left even so is not started
+OPTIMISTIC_SECONDS_PER_ARC = 5e-6
+
+
 def _build(instance, cost, budgets, weights, params, classes, hint: Solution | None, clock: Clock, cuts=None,
            reward_scale: float = 1.0):
     from ortools.sat.python import cp_model
@@ -148,6 +163,14 @@ def _build(instance, cost, budgets, weights, params, classes, hint: Solution | N
         for t in hint.tours:
             seq = [-1, *t, -1]
             hint_succ.append({seq[p]: seq[p + 1] for p in range(len(seq) - 1)} if t else {})
+    tick = 0
+
+    def check() -> None:
+        nonlocal tick
+        tick += 1
+        if tick % _CHECK_EVERY == 0:
+            clock.check()
+
     for k, g in enumerate(graphs):
         clock.check()
         n = len(g.nodes)
@@ -163,17 +186,21 @@ def _build(instance, cost, budgets, weights, params, classes, hint: Solution | N
             m.AddImplication(yv, idle.Not())
             y[int(g.nodes[v - 1])] = yv
             per_node[int(g.nodes[v - 1])].append(yv)
-        for u, v in g.arcs:
+        arc_list = g.arc_list()
+        for u, v in arc_list:
+            check()
             x = m.NewBoolVar(f"x{k}_{u}_{v}")
             circuit.append((u, v, x))
             lits.append((u, v, x))
         if n:
             m.AddCircuit(circuit)
             m.Add(sum(int(c[u, v]) * x for u, v, x in lits) <= g.budget)
+            clock.check()
             if params.flow:
                 # time flow: f_uv = length travelled when leaving u along (u, v); LP-strong, subtour-free
                 f = {}
                 for u, v, x in lits:
+                    check()
                     lo = int(g.head[u] + c[u, v]) if u else int(c[0, v])
                     hi = int(g.budget - g.tail[v])
                     if u == 0:
@@ -189,6 +216,7 @@ def _build(instance, cost, budgets, weights, params, classes, hint: Solution | N
                     outs[u].append((u, v, x))
                     ins[v].append((u, v, x))
                 for v in range(1, n + 1):
+                    check()
                     if outs[v] or ins[v]:
                         m.Add(
                             sum(f[a, b] for a, b, _ in outs[v]) - sum(f[a, b] for a, b, _ in ins[v])
@@ -202,6 +230,7 @@ def _build(instance, cost, budgets, weights, params, classes, hint: Solution | N
                     for v in range(1, n + 1)
                 ]
                 for u, v, x in lits:
+                    check()
                     if u == 0:
                         m.Add(t[v] <= int(c[0, v])).OnlyEnforceIf(x)
                     elif v == 0:
@@ -211,9 +240,10 @@ def _build(instance, cost, budgets, weights, params, classes, hint: Solution | N
             # redundant knapsack on the visit literals: each visited vertex has one arc in and one arc out
             mins_in = np.full(n + 1, g.budget + 1, dtype=np.int64)
             mins_out = np.full(n + 1, g.budget + 1, dtype=np.int64)
-            for u, v, _ in lits:
-                mins_out[u] = min(mins_out[u], c[u, v])
-                mins_in[v] = min(mins_in[v], c[u, v])
+            if len(g.arcs):
+                ac = c[g.arcs[:, 0], g.arcs[:, 1]]
+                np.minimum.at(mins_out, g.arcs[:, 0], ac)
+                np.minimum.at(mins_in, g.arcs[:, 1], ac)
             deg = np.minimum(mins_in + mins_out, 2 * g.budget + 2)
             m.Add(
                 sum(int(deg[v]) * y[int(g.nodes[v - 1])] for v in range(1, n + 1)) + int(deg[0]) * (1 - idle)
@@ -231,6 +261,7 @@ def _build(instance, cost, budgets, weights, params, classes, hint: Solution | N
             for i, yv in y.items():
                 m.AddHint(yv, i in hint.tours[k])
             for u, v, x in lits:
+                check()
                 a = -1 if u == 0 else int(g.nodes[u - 1])
                 b = -1 if v == 0 else int(g.nodes[v - 1])
                 m.AddHint(x, succ.get(a) == b)
@@ -243,28 +274,39 @@ def _build(instance, cost, budgets, weights, params, classes, hint: Solution | N
                 m.Add(collected[a] >= collected[b])
     total = sum(collected[k] for k in range(M))
     if cuts is not None:
-        _add_cuts(m, cuts, all_arcs, node_of, ys)
+        _add_cuts(m, cuts, all_arcs, node_of, ys, check)
         if cuts.safe_bound is not None and not isinstance(total, int):
             # the LP bound caps the objective: sum ceil(Kr r) y <= Kr * LP + (number of nodes)
             cap = math.floor(cuts.safe_bound) if reward_scale == 1.0 else math.floor(
                 reward_scale * cuts.safe_bound) + instance.num_nodes
             m.Add(total <= cap)
+    clock.check()
     m.Maximize(total)
     return _Model(m, all_arcs, node_of, ys)
 
 
-def _add_cuts(m, cuts: RootCuts, all_arcs, node_of, ys) -> None:
+def _add_cuts(m, cuts: RootCuts, all_arcs, node_of, ys, check=lambda: None) -> None:
     """Pair conflicts, GSECs and clique cuts (valid for every float-feasible tour) on this model's own
     variables."""
-    for k, i, j in cuts.pairs:
-        if i in ys[k] and j in ys[k]:
-            m.AddBoolOr([ys[k][i].Not(), ys[k][j].Not()])
+    pairs = np.asarray(cuts.pairs, dtype=np.int64).reshape(-1, 3)
+    for lo in range(0, len(pairs), 4096):  # in chunks: no Python list of all pairs at once
+        for k, i, j in pairs[lo : lo + 4096].tolist():
+            check()
+            if i in ys[k] and j in ys[k]:
+                m.AddBoolOr([ys[k][i].Not(), ys[k][j].Not()])
+    ends: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     for k, S, v in cuts.gsecs:
         if v not in ys[k]:
             continue
-        nodes = node_of[k]
-        entering = [x for a, b, x in all_arcs[k] if b and int(nodes[b - 1]) in S and not (a and int(nodes[a - 1]) in S)]
-        m.Add(sum(entering) >= ys[k][v])
+        check()
+        if k not in ends:  # node index at each arc end (-1: the depot)
+            node = np.concatenate([[-1], node_of[k]])
+            uv = np.array([(a, b) for a, b, _ in all_arcs[k]], dtype=np.int64).reshape(-1, 2)
+            ends[k] = (node[uv[:, 0]], node[uv[:, 1]])
+        nu, nv = ends[k]
+        Sa = np.fromiter(S, dtype=np.int64)
+        sel = np.flatnonzero(np.isin(nv, Sa) & ~np.isin(nu, Sa))
+        m.Add(sum(all_arcs[k][a][2] for a in sel.tolist()) >= ys[k][v])
     for k, K, routes in cuts.cliques:  # per-agent graphs: routes == 1
         lits = [ys[k][i] for i in K if i in ys[k]]
         if len(lits) > routes:
@@ -299,9 +341,11 @@ def _solve(mod: _Model, params: CpsatParams, seconds: float, seed: int, gap_unit
     p.random_seed = seed
     p.log_search_progress = params.log
     p.linearization_level = params.linearization_level
+    # CP-SAT would trap Ctrl-C and return its incumbent as a normal answer; the caller re-raises it instead
+    p.catch_sigint_signal = False
     if gap_units > 0:
         p.absolute_gap_limit = gap_units
-    status = solver.Solve(mod.model, _Callback())
+    status = interruptible(lambda: solver.Solve(mod.model, _Callback()), solver.StopSearch)
     return solver, status
 
 
@@ -357,12 +401,22 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
 
     stats: dict[str, Any] = {"reward_scale": Kr, "warm_start": None if start is None else float(best_val)}
     cuts = None
+    relaxed = [float(b) + FEASIBILITY_TOL * max(1.0, float(b)) for b in instance.budgets]
+    reach = None
+    try:  # float graphs: every float-feasible tour lies in them (root cuts; reachable nodes for a bound)
+        reach = reachable(instance, instance.dist, relaxed, is_metric(instance, instance.dist), clock)
+        if math.isfinite(clock.remaining()) and sum(
+                float(len(n) + 1) ** 2 for n in reach) * OPTIMISTIC_SECONDS_PER_ARC > clock.remaining():
+            # even at an optimistic rate the model could not be built in the time left: skip to the end
+            return out_of_time(instance, reach, start, incumbents, {**stats, "model_too_large": True})
+        fgraphs = agent_graphs(instance, instance.dist, relaxed, True, clock)
+    except OutOfTime:
+        return out_of_time(instance, reach, start, incumbents, stats)
     if prm.root_cuts and N:
-        relaxed = [float(b) + FEASIBILITY_TOL * max(1.0, float(b)) for b in instance.budgets]
         rem = clock.remaining()
         seconds = min(5.0, 0.15 * rem) if math.isfinite(rem) else 5.0
         inc = best_val if start is not None and prm.reduced_cost_fixing else None
-        cuts = root_cuts(agent_graphs(instance, instance.dist, relaxed, True), r, N, classes, seconds,
+        cuts = root_cuts(fgraphs, r, N, classes, seconds,
                          incumbent=inc, int_rewards=Kr == 1.0, cliques=prm.clique_cuts)
         stats.update(pair_cuts=len(cuts.pairs), gsec_cuts=len(cuts.gsecs), clique_cuts=len(cuts.cliques),
                      cut_rounds=cuts.rounds,
@@ -377,12 +431,12 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
             mod = _build(instance, cost, budgets, weights, prm, classes, state["best"], clock, cuts, Kr)
         except OutOfTime:
             if attempt == 0:
-                return out_of_time(instance, None, start, incumbents, {})
+                return out_of_time(instance, reach, start, incumbents, stats)
             break
         if clock.remaining() < 0.1:
             if attempt == 0:
-                arcs = {"num_arcs": sum(map(len, mod.arcs))}
-                return out_of_time(instance, mod.node_of, start, incumbents, arcs)
+                return out_of_time(instance, mod.node_of, start, incumbents,
+                                   {**stats, "num_arcs": sum(map(len, mod.arcs))})
             break
         solver, status = _solve(mod, prm, clock.remaining() - 0.05, seed, gap_units, record)
         if status == cp_model.MODEL_INVALID:

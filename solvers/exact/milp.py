@@ -24,6 +24,13 @@ re-ordered or trimmed. Only if that lost value is the model solved again with Hi
 integrality tolerances at 1e-10, warm-started from the best solution. Status OPTIMAL iff value and bound
 meet within :data:`mssbcr.metrics.OPTIMALITY_TOL`. Incumbents: from HiGHS's improving-solution callback
 (times and float rewards after the finish).
+
+Lengths and non-integer rewards are scaled by powers of two (exact in floats) so that HiGHS sees budgets and
+rewards of order 1; bounds are scaled back. Time: one deadline through graphs, root cuts and cut rows (added in
+one ``addRows``); cvxpy's canonicalisation and HiGHS's root LP cannot be interrupted, so they are not started
+when the model's size says they would overrun (:data:`SECONDS_PER_ARC`, :data:`HIGHS_SECONDS_PER_ARC`); the
+warm start is returned instead. HiGHS runs in a worker thread: Ctrl-C interrupts it and raises
+``KeyboardInterrupt``.
 """
 
 from __future__ import annotations
@@ -48,13 +55,22 @@ from ._common import (
     agent_graphs,
     all_integer,
     check_bool,
+    interruptible,
     make_feasible,
     order_for_symmetry,
     out_of_time,
+    reachable,
     symmetry_classes,
     warm_start,
 )
 from ._cuts import RootCuts, restrict, root_cuts
+
+#: cvxpy's canonicalisation time (SciPy backend) per predicted arc, ``(reachable nodes + 1)^2`` per graph: measured
+#: 3e-5 s per actual arc on uniform <10,200> (1e5 arcs, a loaded 2-core machine); the prediction counts ~1.4x more
+SECONDS_PER_ARC = 3e-5
+#: HiGHS's MIP root LP checks neither its time limit nor the interrupt callbacks; it took 8 s for the 1e5 arcs of
+#: uniform <10,200> (loaded 2-core machine), so a model is only handed to HiGHS with this much time per arc left
+HIGHS_SECONDS_PER_ARC = 8e-5
 
 
 @dataclass(frozen=True)
@@ -102,31 +118,70 @@ class _Model:
     data: dict[str, Any]
     is_int: np.ndarray  # (num columns,) integrality
     is_bool: np.ndarray  # (num columns,) binary columns (integer ones are the groups' route counts)
-    cut_rows: list[tuple[float, list[int], list[float]]] = field(default_factory=list)  # rows lo <= a x
+    # cut rows ``lo <= a x`` in bulk: (lower bounds, CSR rows over the model's columns) blocks
+    cut_blocks: list[tuple[np.ndarray, Any]] = field(default_factory=list)
 
-    def add_cuts(self, cuts: RootCuts) -> None:
-        """Pair conflicts, GSECs and clique cuts as rows on this model's columns."""
+    def add_cuts(self, cuts: RootCuts, clock: Clock | None = None) -> None:
+        """Pair conflicts, GSECs and clique cuts as rows on this model's columns (vectorised, in bulk)."""
+        import scipy.sparse as sp
+
         x0, _ = self.cols["x"]
         y0, _ = self.cols["y"]
-        ypos = {(int(k), int(i)): p for p, (k, i) in enumerate(zip(self.y_agent, self.y_node, strict=True))}
-        for k, i, j in cuts.pairs:
-            if (k, i) in ypos and (k, j) in ypos:
-                self.cut_rows.append((-1.0, [y0 + ypos[k, i], y0 + ypos[k, j]], [-1.0, -1.0]))
+        ncol = self.data["c"].shape[0]
+        G = len(self.graphs)
+        N = int(max([int(np.max(g.nodes, initial=-1)) for g in self.graphs] + [-1])) + 1
+        posm = np.full((G, max(N, 1)), -1, dtype=np.int64)  # (group, node) -> position in y, -1 if absent
+        posm[self.y_agent, self.y_node] = np.arange(len(self.y_node))
+        pairs = np.asarray(cuts.pairs, dtype=np.int64).reshape(-1, 3)
+        if len(pairs):
+            pairs = pairs[(pairs[:, 0] < G) & (pairs[:, 1] < N) & (pairs[:, 2] < N)]
+            pi, pj = posm[pairs[:, 0], pairs[:, 1]], posm[pairs[:, 0], pairs[:, 2]]
+            ok = (pi >= 0) & (pj >= 0)
+            pi, pj = pi[ok], pj[ok]
+            q = len(pi)
+            if q:  # -y_i - y_j >= -1
+                rows = sp.csr_array((-np.ones(2 * q), (np.repeat(np.arange(q), 2),
+                                                       np.stack([y0 + pi, y0 + pj], 1).ravel())), shape=(q, ncol))
+                self.cut_blocks.append((np.full(q, -1.0), rows))
+        lo_, r_, c_, v_ = [], [], [], []
+        ends: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         for k, S, v in cuts.gsecs:
-            if (k, v) not in ypos:
+            if clock is not None:
+                clock.check()
+            if k >= G or v >= N or posm[k, v] < 0:
                 continue
-            nodes = self.graphs[k].nodes
-            sel = np.flatnonzero(self.arc_agent == k)
-            cols = [
-                x0 + int(a) for a in sel
-                if self.arc_v[a] and int(nodes[self.arc_v[a] - 1]) in S
-                and not (self.arc_u[a] and int(nodes[self.arc_u[a] - 1]) in S)
-            ]
-            self.cut_rows.append((0.0, [*cols, y0 + ypos[k, v]], [1.0] * len(cols) + [-1.0]))
+            if k not in ends:
+                node = np.concatenate([[-1], np.asarray(self.graphs[k].nodes, dtype=np.int64)])
+                sel = np.flatnonzero(self.arc_agent == k)
+                ends[k] = (sel, node[self.arc_u[sel]], node[self.arc_v[sel]])
+            sel, nu, nv = ends[k]
+            Sa = np.fromiter(S, dtype=np.int64)
+            cols = x0 + sel[np.isin(nv, Sa) & ~np.isin(nu, Sa)]
+            row = len(lo_)
+            lo_.append(0.0)  # x(delta^-(S)) - y_v >= 0
+            r_.append(np.full(len(cols) + 1, row))
+            c_.append(np.concatenate([cols, [y0 + posm[k, v]]]))
+            v_.append(np.concatenate([np.ones(len(cols)), [-1.0]]))
         for k, K, routes in cuts.cliques:  # sum_{i in K} y_ki <= routes
-            ps = [y0 + ypos[k, i] for i in K if (k, i) in ypos]
+            if k >= G:
+                continue
+            Ka = np.fromiter(K, dtype=np.int64)
+            ps = posm[k, Ka[Ka < N]]
+            ps = ps[ps >= 0]
             if len(ps) > routes:
-                self.cut_rows.append((-float(routes), ps, [-1.0] * len(ps)))
+                row = len(lo_)
+                lo_.append(-float(routes))
+                r_.append(np.full(len(ps), row))
+                c_.append(y0 + ps)
+                v_.append(-np.ones(len(ps)))
+        if lo_:
+            rows = sp.csr_array((np.concatenate(v_), (np.concatenate(r_), np.concatenate(c_))),
+                                shape=(len(lo_), ncol))
+            self.cut_blocks.append((np.asarray(lo_), rows))
+
+    @property
+    def num_cut_rows(self) -> int:
+        return sum(len(lo) for lo, _ in self.cut_blocks)
 
 
 def _sparse(rows, cols, vals, shape):
@@ -147,94 +202,141 @@ def _groups(instance: Instance, params: MilpParams) -> tuple[list[list[int]], li
     return sorted(groups), []
 
 
-def _graphs(instance: Instance, budgets: list[float], params: MilpParams, groups: list[list[int]],
-            clock: Clock) -> list[AgentGraph]:
-    """One reduced graph per group (its agents share depots and budget, hence the graph)."""
-    graphs = agent_graphs(instance, instance.dist, budgets, params.preprocess, clock)
+def _graphs(instance: Instance, dist: np.ndarray, budgets: list[float], params: MilpParams,
+            groups: list[list[int]], clock: Clock) -> list[AgentGraph]:
+    """One reduced graph per group (its agents share depots and budget, hence the graph). ``dist`` is the
+    instance's matrix times a power of two (:func:`_pow2`), so it is Euclidean exactly when the instance is."""
+    graphs = agent_graphs(instance, dist, budgets, params.preprocess, clock, metric=instance.distances is None)
     return [graphs[g[0]] for g in groups]
+
+
+def _pow2(x: float) -> float:
+    """A power of two ``s`` with ``s * x`` in ``[0.5, 1)`` (1 when ``x`` is 0 or not finite): multiplying by it
+    is exact in floats, so every comparison of sums the checker makes is unchanged by it."""
+    if not (x > 0 and math.isfinite(x)):
+        return 1.0
+    return math.ldexp(1.0, -math.frexp(x)[1])
+
+
+def _no_solve(instance: Instance, reach, start, incumbents, cuts: RootCuts | None, Rs: float, int_rewards: bool,
+              stats: dict[str, Any]) -> Outcome:
+    """The outcome when the model was built but the time left cannot hold a HiGHS run: the warm start with
+    the reachable-rewards bound, tightened by the root LP's bound when the cut loop computed one."""
+    out = out_of_time(instance, reach, start, incumbents, stats)
+    if cuts is None or cuts.safe_bound is None or out.bound is None:
+        return out
+    lp = cuts.safe_bound / Rs
+    lp = math.floor(lp + 1e-6) if int_rewards else lp
+    if cuts.fixed_arcs or cuts.fixed_pairs:
+        lp = max(lp, cuts.incumbent / Rs)
+    value = out.objective if out.objective is not None else 0.0
+    bound = max(min(out.bound, lp), value)
+    status = out.status
+    if out.solution is not None and meets(value, bound):
+        status = Status.OPTIMAL
+    return Outcome(out.solution, status, objective=out.objective, bound=bound, incumbents=out.incumbents,
+                   stats=out.stats)
+
+
+def _fits(arcs: float, clock: Clock, optimistic: bool = False) -> bool:
+    """Whether cvxpy can canonicalise a model of ``arcs`` arcs in the time left. ``get_problem_data`` cannot
+    be interrupted, so it is not started when ``arcs * SECONDS_PER_ARC`` would overrun the limit (the call
+    then returns the warm start); ``optimistic`` assumes a machine 8x faster (a first, cheap test on the
+    predicted size ``sum (reachable nodes + 1)^2``, before any graph is built)."""
+    rem = clock.remaining()
+    if not math.isfinite(rem):
+        return True
+    return arcs * SECONDS_PER_ARC / (8.0 if optimistic else 1.0) <= 0.8 * rem
 
 
 def _build(
     instance: Instance, budgets: list[float], params: MilpParams, groups: list[list[int]],
-    classes: list[list[int]], clock: Clock, cuts: RootCuts | None = None,
+    classes: list[list[int]], clock: Clock, cuts: RootCuts | None = None, dist: np.ndarray | None = None,
+    rewards: np.ndarray | None = None,
 ) -> _Model | None:
-    """The cvxpy model on the groups' reduced graphs, in standard form (``get_problem_data``)."""
+    """The cvxpy model on the groups' reduced graphs, in standard form (``get_problem_data``); ``dist``,
+    ``budgets`` and ``rewards`` in the model's (scaled) units."""
     import cvxpy as cp
 
-    graphs = restrict(_graphs(instance, budgets, params, groups, clock), cuts)
+    dist = instance.dist if dist is None else dist
+    rewards = instance.rewards if rewards is None else rewards
+    graphs = restrict(_graphs(instance, dist, budgets, params, groups, clock), cuts)
     M, N = len(groups), instance.num_nodes
     routes = np.array([len(g) for g in groups], dtype=float)
-    au, av, ak, cost, flow_cost, lo, hi = [], [], [], [], [], [], []
-    yk, yn = [], []
-    ypos: list[dict[int, int]] = []  # per agent: vertex -> position in y
-    for k, g in enumerate(graphs):
-        n = len(g.nodes)
-        c = g.cost
-        inner = c[1:, 1:][~np.eye(n, dtype=bool)]
-        # zero-length arcs would allow a detached zero-length cycle: give every arc +eps in the flow
-        eps = 0.0 if inner.size == 0 or inner.min() > 0 else 1e-7 * max(g.budget, 1e-9) / (n + 1)
-        ypos.append({v: len(yk) + v - 1 for v in range(1, n + 1)})
-        yk += [k] * n
-        yn += [int(i) for i in g.nodes]
-        for u, v in g.arcs:
-            au.append(u)
-            av.append(v)
-            ak.append(k)
-            cost.append(c[u, v])
-            flow_cost.append(c[u, v] + eps)
-            lo.append((g.head[u] if u else 0.0) + c[u, v] + eps)
-            hi.append(g.budget + eps * (n + 1) - (g.tail[v] if v else 0.0))
-    A, P = len(au), len(yk)
+    n_of = np.array([len(g.nodes) for g in graphs], dtype=np.int64)
+    A_of = np.array([len(g.arcs) for g in graphs], dtype=np.int64)
+    A, P = int(A_of.sum()), int(n_of.sum())
     if A == 0:
         return None  # no agent can serve any node: the all-idle solution is optimal
+    clock.check()
+    eps = np.zeros(M)
+    for k, g in enumerate(graphs):
+        n = len(g.nodes)
+        inner = g.cost[1:, 1:][~np.eye(n, dtype=bool)]
+        # zero-length arcs would allow a detached zero-length cycle: give every arc +eps in the flow
+        eps[k] = 0.0 if inner.size == 0 or inner.min() > 0 else 1e-7 * max(g.budget, 1e-9) / (n + 1)
+    ak = np.repeat(np.arange(M), A_of)
+    arcs = np.concatenate([np.asarray(g.arcs, dtype=np.int64).reshape(-1, 2) for g in graphs])
+    au, av = arcs[:, 0], arcs[:, 1]
+
+    def per_arc(get) -> np.ndarray:
+        return np.concatenate([np.asarray(get(g), dtype=np.float64) for g in graphs])
+
+    cost = per_arc(lambda g: g.cost[g.arcs[:, 0], g.arcs[:, 1]] if len(g.arcs) else np.zeros(0))
+    headu = per_arc(lambda g: g.head[g.arcs[:, 0]] if len(g.arcs) else np.zeros(0))
+    tailv = per_arc(lambda g: g.tail[g.arcs[:, 1]] if len(g.arcs) else np.zeros(0))
+    bud = np.array([float(g.budget) for g in graphs])
+    flow_cost = cost + eps[ak]
+    lo = np.where(au > 0, headu, 0.0) + flow_cost
+    hi = bud[ak] + eps[ak] * (n_of[ak] + 1) - np.where(av > 0, tailv, 0.0)
+    yoff = np.concatenate([[0], np.cumsum(n_of)[:-1]]).astype(np.int64)
+    yk = np.repeat(np.arange(M), n_of)
+    yn = np.concatenate([np.asarray(g.nodes, dtype=np.int64) for g in graphs])
     ar = np.arange(A)
     # every "vertex row": (agent, node) pairs first, then one depot row per agent
-    head_row = [ypos[k][v] if v else P + k for k, v in zip(ak, av, strict=True)]
-    tail_row = [ypos[k][u] if u else P + k for k, u in zip(ak, au, strict=True)]
-    x = cp.Variable(max(A, 1), boolean=True, name="x")
+    head_row = np.where(av > 0, yoff[ak] + av - 1, P + ak)
+    tail_row = np.where(au > 0, yoff[ak] + au - 1, P + ak)
+    x = cp.Variable(A, boolean=True, name="x")
     y = cp.Variable(max(P, 1), boolean=True, name="y")
     # z: routes out of each group's depot (binary for a single agent)
     z = cp.Variable(M, boolean=True, name="z") if routes.max() == 1 else cp.Variable(M, integer=True, name="z")
-    f = cp.Variable(max(A, 1), nonneg=True, name="f")
+    f = cp.Variable(A, nonneg=True, name="f")
     cons = []
-    if A:
-        shape = (P + M, max(A, 1))
-        In = _sparse(head_row, ar, np.ones(A), shape)
-        Out = _sparse(tail_row, ar, np.ones(A), shape)
-        yz = cp.hstack([y, z]) if P else z
-        if not P:
-            In, Out = In[P:], Out[P:]
-        cons += [In @ x == yz, Out @ x == yz]
-        cons += [f >= cp.multiply(np.array(lo), x), f <= cp.multiply(np.array(hi), x)]
-        dep = [a for a in range(A) if au[a] == 0]
-        if dep:
-            D0 = _sparse(range(len(dep)), dep, np.ones(len(dep)), (len(dep), A))
-            cons += [D0 @ f == D0 @ cp.multiply(np.array(flow_cost), x)]
-        out_n = [a for a in range(A) if au[a] != 0]
-        in_n = [a for a in range(A) if av[a] != 0]
-        if P and out_n:
-            Fo = _sparse([tail_row[a] for a in out_n], out_n, np.ones(len(out_n)), (P, A))
-            Fi = _sparse([head_row[a] for a in in_n], in_n, np.ones(len(in_n)), (P, A))
-            Co = _sparse([tail_row[a] for a in out_n], out_n, [flow_cost[a] for a in out_n], (P, A))
-            cons += [Fo @ f - Fi @ f == Co @ x]
-        # plain budget per agent (implied by the flow into the depot; helps presolve and cuts)
-        cons += [_sparse(ak, ar, cost, (M, A)) @ x <= routes * np.array([g.budget for g in graphs])]
-    else:
-        cons += [z == 0]
+    shape = (P + M, A)
+    In = _sparse(head_row, ar, np.ones(A), shape)
+    Out = _sparse(tail_row, ar, np.ones(A), shape)
+    yz = cp.hstack([y, z]) if P else z
+    if not P:
+        In, Out = In[P:], Out[P:]
+    cons += [In @ x == yz, Out @ x == yz]
+    cons += [f >= cp.multiply(lo, x), f <= cp.multiply(hi, x)]
+    dep = np.flatnonzero(au == 0)
+    if len(dep):
+        D0 = _sparse(np.arange(len(dep)), dep, np.ones(len(dep)), (len(dep), A))
+        cons += [D0 @ f == D0 @ cp.multiply(flow_cost, x)]
+    out_n = np.flatnonzero(au != 0)
+    in_n = np.flatnonzero(av != 0)
+    if P and len(out_n):
+        Fo = _sparse(tail_row[out_n], out_n, np.ones(len(out_n)), (P, A))
+        Fi = _sparse(head_row[in_n], in_n, np.ones(len(in_n)), (P, A))
+        Co = _sparse(tail_row[out_n], out_n, flow_cost[out_n], (P, A))
+        cons += [Fo @ f - Fi @ f == Co @ x]
+    # plain budget per agent (implied by the flow into the depot; helps presolve and cuts)
+    cons += [_sparse(ak, ar, cost, (M, A)) @ x <= routes * bud]
     if routes.max() > 1:
         cons += [z >= 0, z <= routes]
-    r_y = instance.rewards[np.array(yn, dtype=np.int64)] if P else np.zeros(1)
+    r_y = np.asarray(rewards, dtype=np.float64)[yn] if P else np.zeros(1)
     if P:
-        cons += [y <= z[np.array(yk)]]
-        cons += [_sparse(yn, range(P), np.ones(P), (N, P)) @ y <= 1]
-        yk_ = np.array(yk)
+        cons += [y <= z[yk]]
+        cons += [_sparse(yn, np.arange(P), np.ones(P), (N, P)) @ y <= 1]
+        yk_ = yk
         for g in classes:
             for a, b in itertools.pairwise(g):
                 if (yk_ == a).any():
                     cons += [(r_y * (yk_ == a)) @ y >= (r_y * (yk_ == b)) @ y]
     prob = cp.Problem(cp.Maximize(r_y @ y if P else 0 * cp.sum(z)), cons)
     clock.check()
-    data, _, _ = prob.get_problem_data(cp.HIGHS)
+    data, _, _ = prob.get_problem_data(cp.HIGHS, canon_backend=cp.SCIPY_CANON_BACKEND)
     clock.check()
     var_cols = data["param_prob"].var_id_to_col
     cols = {v.name(): (var_cols[v.id], v.size) for v in (x, y, z, f)}
@@ -242,9 +344,8 @@ def _build(
     is_int[list(data["bool_vars_idx"]) + list(data["int_vars_idx"])] = True
     is_bool = np.zeros_like(is_int)
     is_bool[list(data["bool_vars_idx"])] = True
-    return _Model(graphs, groups, np.array(ak, dtype=np.int64), np.array(au, dtype=np.int64),
-                  np.array(av, dtype=np.int64), np.array(yk, dtype=np.int64), np.array(yn, dtype=np.int64),
-                  cols, data, is_int, is_bool)
+    return _Model(graphs, groups, ak.astype(np.int64), au.astype(np.int64), av.astype(np.int64),
+                  yk.astype(np.int64), yn.astype(np.int64), cols, data, is_int, is_bool)
 
 
 def _vector(mod: _Model, instance: Instance, sol: Solution) -> np.ndarray:
@@ -357,10 +458,14 @@ def _highs(mod: _Model, params: MilpParams, seconds: float, seed: int, int_rewar
     kinds = highspy.HighsVarType
     lp.integrality_ = [kinds.kInteger if v else kinds.kContinuous for v in mod.is_int]
     h.passModel(lp)
-    if mod.cut_rows:
-        inf_ = highspy.kHighsInf
-        for lo_, idx, vals in mod.cut_rows:
-            h.addRow(lo_, inf_, len(idx), np.asarray(idx, dtype=np.int32), np.asarray(vals, dtype=float))
+    if mod.cut_blocks:  # all cut rows in one call (one row at a time costs seconds on large models)
+        import scipy.sparse as sp
+
+        lo_rows = np.concatenate([lo_ for lo_, _ in mod.cut_blocks])
+        rows = sp.vstack([m for _, m in mod.cut_blocks], format="csr")
+        rows.sort_indices()
+        h.addRows(len(lo_rows), lo_rows.astype(np.float64), np.full(len(lo_rows), highspy.kHighsInf), rows.nnz,
+                  rows.indptr[:-1].astype(np.int32), rows.indices.astype(np.int32), rows.data.astype(np.float64))
     h.setOptionValue("time_limit", max(float(seconds), 0.01))
     h.setOptionValue("threads", int(params.workers))
     h.setOptionValue("random_seed", int(seed) % (2**31 - 1))
@@ -381,16 +486,22 @@ def _highs(mod: _Model, params: MilpParams, seconds: float, seed: int, int_rewar
         on_solution(np.asarray(e.data_out.mip_solution), float(e.data_out.mip_dual_bound))
 
     h.cbMipImprovingSolution.subscribe(cb)
-    # HiGHS checks its own time_limit coarsely; these interrupts stop it at the deadline
+    # HiGHS checks its own time_limit coarsely; these interrupts stop it at the deadline (or on Ctrl-C)
     deadline = time.perf_counter() + max(float(seconds), 0.01)
+    halt = {"now": False}
 
     def stop(e) -> None:
-        if time.perf_counter() > deadline:
+        if halt["now"] or time.perf_counter() > deadline:
             e.interrupt()
 
     h.cbMipInterrupt.subscribe(stop)
     h.cbSimplexInterrupt.subscribe(stop)
-    h.run()
+    h.cbIpmInterrupt.subscribe(stop)
+
+    def halt_now() -> None:
+        halt["now"] = True
+
+    interruptible(h.run, halt_now)
     return h
 
 
@@ -416,26 +527,49 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         incumbents.append((clock.elapsed(), state["val"]))
 
     relaxed = [float(b) + FEASIBILITY_TOL * max(1.0, float(b)) for b in instance.budgets]
-    cut_stats: dict[str, Any] = {}
+    # scale lengths and (non-integer) rewards by powers of two so that budgets and rewards are O(1) for HiGHS:
+    # exact in floats, so the scaled model is the same model; bounds are divided back (also exact)
+    Ls = _pow2(max(relaxed, default=0.0))
+    Rs = 1.0 if int_rewards else _pow2(float(np.max(r, initial=0.0)))
+    dist = instance.dist * Ls if Ls != 1.0 else instance.dist
+    budgets = [b * Ls for b in relaxed]
+    rw = r * Rs if Rs != 1.0 else r
+    cut_stats: dict[str, Any] = {"length_scale": Ls, "reward_scale": Rs}
     cuts = None
+    reach = None
     try:
+        reach_all = reachable(instance, dist, budgets, instance.distances is None, clock)
+        reach = [reach_all[g[0]] for g in groups]
+        if not _fits(sum(float(len(n) + 1) ** 2 for n in reach), clock, optimistic=True):
+            return out_of_time(instance, reach, start, incumbents, {**cut_stats, "model_too_large": True})
+        graphs0 = _graphs(instance, dist, budgets, prm, groups, clock)
+        if not _fits(sum(len(g.arcs) for g in graphs0), clock):  # cvxpy could not build it in the time left
+            return out_of_time(instance, reach, start, incumbents, {**cut_stats, "model_too_large": True})
         if prm.root_cuts and instance.num_nodes:
             rem = clock.remaining()
             seconds = min(5.0, 0.15 * rem) if math.isfinite(rem) else 5.0
-            inc = first if start is not None and prm.reduced_cost_fixing else None
-            graphs0 = _graphs(instance, relaxed, prm, groups, clock)
-            cuts = root_cuts(graphs0, r, instance.num_nodes, graph_classes, seconds, incumbent=inc,
+            inc = first * Rs if start is not None and prm.reduced_cost_fixing else None
+            cuts = root_cuts(graphs0, rw, instance.num_nodes, graph_classes, seconds, incumbent=inc,
                              int_rewards=int_rewards, caps=[len(g) for g in groups], cliques=prm.clique_cuts)
-            cut_stats = {"pair_cuts": len(cuts.pairs), "gsec_cuts": len(cuts.gsecs),
-                         "clique_cuts": len(cuts.cliques), "cut_rounds": cuts.rounds,
-                         "lp_bound": cuts.lp_bound, "lp_bound_before_cuts": cuts.lp_bound_before,
-                         "fixed_arcs": len(cuts.fixed_arcs), "fixed_pairs": len(cuts.fixed_pairs)}
-        mod = _build(instance, relaxed, prm, groups, graph_classes, clock, cuts)
+            cut_stats.update({"pair_cuts": len(cuts.pairs), "gsec_cuts": len(cuts.gsecs),
+                              "clique_cuts": len(cuts.cliques), "cut_rounds": cuts.rounds,
+                              "lp_bound": None if cuts.lp_bound is None else cuts.lp_bound / Rs,
+                              "lp_bound_before_cuts": None if cuts.lp_bound_before is None
+                              else cuts.lp_bound_before / Rs,
+                              "fixed_arcs": len(cuts.fixed_arcs), "fixed_pairs": len(cuts.fixed_pairs)})
+        arcs_left = sum(len(g.arcs) for g in graphs0) - (0 if cuts is None else len(cuts.fixed_arcs))
+        del graphs0
+        if not _fits(arcs_left, clock):
+            return out_of_time(instance, reach, start, incumbents, {**cut_stats, "model_too_large": True})
+        mod = _build(instance, budgets, prm, groups, graph_classes, clock, cuts, dist, rw)
+        if mod is not None and cuts is not None:
+            mod.add_cuts(cuts, clock)
     except OutOfTime:
-        return out_of_time(instance, None, start, incumbents, {})
-    if mod is None:
-        empty = Solution.empty(M)
-        return Outcome(empty, Status.OPTIMAL, objective=0.0, bound=0.0, stats={"num_arcs": 0})
+        return out_of_time(instance, reach, start, incumbents, cut_stats)
+    if mod is None:  # no arc left: nothing can be served, or nothing can beat the warm start (fixing)
+        best = start if start is not None else Solution.empty(M)
+        value = max(first, 0.0)
+        return Outcome(best, Status.OPTIMAL, objective=value, bound=value, stats={"num_arcs": 0, **cut_stats})
 
     def offer(col: np.ndarray, mod_: _Model, bound: float | None) -> int:
         sol, fixed = make_feasible(instance, _tours(mod_, col, M))
@@ -443,21 +577,20 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         t = clock.elapsed()
         if bound is not None:
             if math.isfinite(bound):
-                trace.append((t, -bound))
+                trace.append((t, -bound / Rs))
         if v > state["val"] + 1e-12:
             state["best"], state["val"] = sol, v
             incumbents.append((t, v))
         return fixed
 
-    if cuts is not None:
-        mod.add_cuts(cuts)
     try:
         hint = _vector(mod, instance, start) if start is not None else None
     except KeyError:  # the warm start uses an arc that reduced-cost fixing removed (a tie with the LP)
         hint = None
-    if clock.remaining() < 0.1:
-        return out_of_time(instance, [g.nodes for g in mod.graphs], start, incumbents,
-                           {"num_arcs": len(mod.arc_u)})
+    if clock.remaining() < max(0.1, HIGHS_SECONDS_PER_ARC * len(mod.arc_u)):
+        # HiGHS's root LP ignores interrupts and its own time limit: not started when it would overrun
+        return _no_solve(instance, reach, start, incumbents, cuts, Rs, int_rewards,
+                         {**cut_stats, "num_arcs": len(mod.arc_u)})
     h = _highs(mod, prm, clock.remaining() - 0.05, seed, int_rewards, hint, lambda c, b: offer(c, mod, b))
     ms = h.getModelStatus()
     info = h.getInfo()
@@ -477,9 +610,9 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     dual = float(info.mip_dual_bound)
     total = float(r.sum())
     # data["c"] is the minimisation of -reward, so the dual bound is on -reward
-    bound = -dual if math.isfinite(dual) else total
+    bound = -dual / Rs if math.isfinite(dual) else total
     if cuts is not None and cuts.safe_bound is not None:
-        bound = min(bound, cuts.safe_bound)
+        bound = min(bound, cuts.safe_bound / Rs)
     if int_rewards:
         bound = math.floor(bound + 1e-6)
     bound = min(bound, total)
@@ -498,14 +631,14 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         seconds = clock.remaining() - 0.05
         h2 = _highs(mod, prm, seconds, seed, int_rewards, hint, lambda c, b: offer(c, mod, b), tight=True)
         if h2.getModelStatus() in (hs.kOptimal, hs.kTimeLimit, hs.kInterrupt, hs.kHighsInterrupt):
-            b2 = -float(h2.getInfo().mip_dual_bound)
+            b2 = -float(h2.getInfo().mip_dual_bound) / Rs
             if math.isfinite(b2):
                 bound = min(bound, math.floor(b2 + 1e-6) if int_rewards else b2)
         s2 = h2.getSolution()
         if s2.value_valid:
             offer(np.asarray(s2.col_value), mod, None)
     if cuts is not None and (cuts.fixed_arcs or cuts.fixed_pairs):
-        bound = max(bound, cuts.incumbent)  # what was fixed cannot beat that incumbent
+        bound = max(bound, cuts.incumbent / Rs)  # what was fixed cannot beat that incumbent
     trace.append((clock.elapsed(), bound))
     stats["bound_trace"] = trace
     if state["best"] is None:

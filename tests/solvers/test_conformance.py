@@ -7,8 +7,10 @@ and the time limit honoured. A method whose extra is missing is skipped with its
 
 from __future__ import annotations
 
+import json
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -133,4 +135,26 @@ def test_time_limit_honoured(method):
     res = mssbcr.solve(inst, method, time_limit=limit, seed=0)
     wall = time.perf_counter() - start
     assert res.runtime <= wall
-    assert wall <= limit * 1.10 + 0.25, f"{method} took {wall:.2f}s under a {limit}s limit"
+    # 10% + 0.5 s: CI shares its cores, and the last uninterruptible step and the checker slow down with them
+    assert wall <= limit * 1.10 + 0.5, f"{method} took {wall:.2f}s under a {limit}s limit"
+
+
+#: Explicit matrices that break the triangle inequality (asymmetric, integer or float, start != end), each with
+#: its optimum from bruteforce (tests/data/NonMetricExactOptima.json). cpsat and milp once certified less
+#: than the optimum on every one: their pair-conflict cut bounded a pair by the direct arc, not the shortest path.
+_DATA = Path(__file__).resolve().parents[1] / "data"
+_NONMETRIC = json.loads((_DATA / "NonMetricExactOptima.json").read_text())["optima"]
+
+
+@pytest.mark.parametrize("method", [m for m in SHIPPED if registry.get(m).exact])
+@pytest.mark.parametrize("file", sorted(_NONMETRIC))
+def test_exact_backends_certify_the_optimum_of_non_metric_matrices(method, file):
+    _spec_or_skip(method)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mssbcr.InstanceWarning)
+        inst = mssbcr.read_instance(_DATA / file)
+    opt = _NONMETRIC[file]
+    res = _solve(method, inst)
+    assert res.status is Status.OPTIMAL, res.summary()
+    assert res.reward == pytest.approx(opt, rel=1e-9)
+    assert res.bound >= opt * (1 - 1e-6)

@@ -120,3 +120,88 @@ def test_empty_instance(method):
     res = mssbcr.solve(uniform(2, 0, 0), method=method, time_limit=5)
     assert res.status is Status.OPTIMAL and res.reward == 0.0
     assert res.solution == Solution.empty(2)
+
+
+# ------------------------------------------------------------------ time limits, Ctrl-C, scale (issue #11)
+
+
+def _warm(method: str) -> None:
+    mssbcr.solve(uniform(2, 5, 0), method=method, time_limit=5)  # imports and compilation are not timed
+
+
+@pytest.mark.parametrize(("M", "N", "seed"), [(5, 400, 3), (10, 200, 0)])
+def test_one_second_limit_on_a_model_too_large_for_it(method, M, N, seed):
+    # <5,400> (8e5 arcs): cpsat built its model for ~10 s before; <10,200>: milp's root cuts and cvxpy ran ~3 s
+    inst = uniform(M, N, seed)
+    _warm(method)
+    limit = 1.0
+    t0 = time.perf_counter()
+    res = mssbcr.solve(inst, method=method, time_limit=limit)
+    wall = time.perf_counter() - t0
+    assert wall <= limit * 1.1 + 0.5 + 0.8, f"{method} ran {wall:.2f} s for a {limit} s limit"
+    assert res.status is Status.FEASIBLE and res.feasible and res.reward > 0  # the warm start
+    assert res.bound is not None and res.bound >= res.reward
+    assert res.bound <= float(inst.rewards.sum()) + 1e-9
+
+
+def test_limit_spent_before_any_model_gives_a_valid_bound(method):
+    # no warm start and a limit too short for any model: NO_SOLUTION with the reachable-rewards bound
+    inst = uniform(3, 150, 5)
+    _warm(method)
+    t0 = time.perf_counter()
+    res = mssbcr.solve(inst, method=method, time_limit=0.3, warm_start=False)
+    assert time.perf_counter() - t0 <= 0.3 * 1.1 + 0.5 + 1.0
+    assert res.status is Status.NO_SOLUTION and res.bound is not None
+    assert res.bound >= mssbcr.solve(inst, method="insertion").reward
+
+
+_SIGINT_CHILD = """
+import sys, time, mssbcr
+from mssbcr.generators import uniform
+method = sys.argv[1]
+mssbcr.solve(uniform(2, 5, 0), method=method, time_limit=5)
+inst = uniform(6, 70, 4)
+print("solving", flush=True)
+t = time.perf_counter()
+res = mssbcr.solve(inst, method=method, time_limit=30, warm_start=False, root_cuts=False)
+print("RETURNED", res.status.value, round(time.perf_counter() - t, 2), flush=True)
+"""
+
+
+def test_ctrl_c_raises_keyboard_interrupt_promptly(method):
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", _SIGINT_CHILD, method], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "solving"
+        time.sleep(3.0)  # inside the solver by now (no warm start, no root cuts: the model builds in < 1 s)
+        assert proc.poll() is None, "the solve ended before the interrupt: pick a harder instance"
+        t0 = time.perf_counter()
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=20)
+        waited = time.perf_counter() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert "RETURNED" not in out, f"{method} turned Ctrl-C into a normal return: {out.strip()}"
+    assert "KeyboardInterrupt" in err
+    assert proc.returncode != 0
+    assert waited <= 3.0, f"{method} took {waited:.2f} s to stop after Ctrl-C"
+
+
+@pytest.mark.parametrize(("length", "reward"), [(1e12, 1e12), (1e-9, 1.0)], ids=["1e12", "1e-9"])
+def test_scaled_instance_gives_the_scaled_optimum(method, length, reward):
+    # milp failed here before ("HiGHS failed with status Solve error"): HiGHS saw budgets and rewards of 1e12
+    base = random_instance(2, 7, 31, open_paths=True)
+    big = base.replace(depots=base.depots * length, nodes=base.nodes * length, rewards=base.rewards * reward,
+                       budgets=base.budgets * length, name=f"scaled_{length:g}")
+    oracle = mssbcr.solve(big, method="bruteforce")
+    if length > 1:  # (tiny budgets: the checker's absolute 1e-9 tolerance makes it another instance)
+        assert oracle.reward == pytest.approx(reward * mssbcr.solve(base, method="bruteforce").reward, rel=1e-9)
+    res = mssbcr.solve(big, method=method, time_limit=30)
+    assert res.status is Status.OPTIMAL, res.summary()
+    assert res.reward == pytest.approx(oracle.reward, rel=1e-9)
+    assert res.bound >= oracle.reward * (1 - OPTIMALITY_TOL)

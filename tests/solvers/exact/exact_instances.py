@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import itertools
+import json
 import warnings
+from pathlib import Path
 
 import numpy as np
 
@@ -146,4 +148,23 @@ TINY = [
     ("single_agent_N8", lambda: random_instance(1, 8, 28)),
     ("uniform_M3_N8", lambda: uniform(3, 8, 29)),
     ("uniform_M4_N8", lambda: uniform(4, 8, 30)),
+]
+
+
+DATA = Path(__file__).resolve().parents[2] / "data"
+
+
+def _read_quiet(path: Path) -> Instance:
+    from mssbcr import read_instance
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", InstanceWarning)
+        return read_instance(path)
+
+
+#: tests/data/NonMetric*.json: explicit matrices that break the triangle inequality (the optima are stored in
+#: tests/data/NonMetricExactOptima.json; the conformance suite checks every exact backend against them)
+NONMETRIC_FILES = [
+    (name.removesuffix(".json"), lambda name=name: _read_quiet(DATA / name))
+    for name in sorted(json.loads((DATA / "NonMetricExactOptima.json").read_text())["optima"])
 ]

@@ -6,7 +6,7 @@ import itertools
 
 import numpy as np
 import pytest
-from exact_instances import TINY, random_instance
+from exact_instances import NONMETRIC_FILES, TINY, random_instance
 
 import mssbcr
 from mssbcr import FEASIBILITY_TOL
@@ -18,7 +18,7 @@ def _relaxed(inst):
     return [float(b) + FEASIBILITY_TOL * max(1.0, float(b)) for b in inst.budgets]
 
 
-@pytest.mark.parametrize(("name", "make"), TINY, ids=[n for n, _ in TINY])
+@pytest.mark.parametrize(("name", "make"), TINY + NONMETRIC_FILES, ids=[n for n, _ in TINY + NONMETRIC_FILES])
 def test_optimal_tours_survive_preprocessing_and_cuts(name, make):
     inst = make()
     opt = mssbcr.solve(inst, method="bruteforce").solution
@@ -28,7 +28,7 @@ def test_optimal_tours_survive_preprocessing_and_cuts(name, make):
         vert = {int(i): v + 1 for v, i in enumerate(g.nodes)}
         assert set(tour) <= set(vert), f"{name}: agent {k} lost a node of the optimum"
         seq = [0, *(vert[i] for i in tour), 0] if tour else []
-        arcs = set(g.arcs)
+        arcs = set(g.arc_list())
         for u, v in itertools.pairwise(seq):
             assert (u, v) in arcs, f"{name}: agent {k} lost arc {(u, v)} of the optimum"
         visited = set(tour)
@@ -56,6 +56,30 @@ def test_pair_conflicts_on_a_line():
     inst = mssbcr.Instance(depots=[[0, 0]], nodes=[[1.5, 0], [-1.5, 0], [1, 0]], rewards=[1, 1, 1], budgets=[4.0])
     graphs = agent_graphs(inst, inst.dist, [4.0], preprocess=True)
     assert pair_conflicts(graphs) == [(0, 0, 1), (0, 1, 2)]
+
+
+def test_pair_conflicts_bound_a_pair_by_the_shortest_path_not_the_direct_arc():
+    # depot, a, b, c: the direct arc a -> b is 10, but a -> c -> b is 2, so 0 -> a -> c -> b -> 0 (length 4) fits
+    # the budget 5; bounding the pair by the direct arc (1 + 10 + 1 > 5) called a and b a conflict
+    d = [[0, 1, 1, 1], [1, 0, 10, 1], [1, 10, 0, 1], [1, 1, 1, 0]]
+    inst = mssbcr.Instance(depots=[[0, 0]], nodes=[[0, 1], [1, 0], [1, 1]], rewards=[1, 1, 1], budgets=[5.0],
+                           distances=d)
+    graphs = agent_graphs(inst, inst.dist, [5.0], preprocess=True)
+    assert pair_conflicts(graphs) == []
+    assert mssbcr.solve(inst, method="bruteforce").reward == 3.0
+    # with a budget of 3.9 no tour serves all three: a and b (head 1 + path 2 + tail 1 = 4) do conflict
+    tight = agent_graphs(inst, inst.dist, [3.9], preprocess=True)
+    assert pair_conflicts(tight) == [(0, 0, 1)]
+
+
+def test_depot_bounds_are_shortest_paths_through_nodes():
+    # start depot 0 -> node 1 directly costs 9, via node 0 it costs 2: head must be 2 (a valid lower bound)
+    from solvers.exact._common import depot_bounds
+
+    d = [[0, 1, 9], [1, 0, 1], [9, 1, 0]]
+    inst = mssbcr.Instance(depots=[[0, 0]], nodes=[[0, 1], [1, 0]], rewards=[1, 1], budgets=[5.0], distances=d)
+    head, tail = depot_bounds(inst, inst.dist, metric=False)
+    assert head.tolist() == [[1.0, 2.0]] and tail.tolist() == [[1.0, 2.0]]
 
 
 def test_shortest_paths_fix_a_non_metric_matrix():
@@ -92,7 +116,7 @@ def test_clique_cuts_on_an_aggregated_graph_allow_one_node_per_route():
     plain = root_cuts(graphs, inst.rewards, inst.num_nodes, [], seconds=5.0, caps=[2], cliques=False)
     assert plain.lp_bound > 2.2
     cut = root_cuts(graphs, inst.rewards, inst.num_nodes, [], seconds=5.0, caps=[2])
-    assert cut.pairs == []
+    assert len(cut.pairs) == 0
     assert cut.cliques and all(m == 2 and len(K) >= 3 for _, K, m in cut.cliques)
     assert cut.lp_bound == pytest.approx(2.0, abs=1e-6)
     two = inst.replace(budgets=[4.0, 4.0], starts=[0, 0], ends=[0, 0])

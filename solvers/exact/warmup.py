@@ -1,0 +1,38 @@
+"""Warm-ups of the exact backends (``MethodSpec.warmup``): what their first call would otherwise spend inside
+its time limit — importing OR-Tools / cvxpy / HiGHS (seconds each on a loaded machine) and compiling the warm
+start's numba routing code (``insertion`` and ``refine``). Each runs the backend itself, without a time limit,
+on the heuristics' tiny warm-up instance; ``mssbcr.solve`` runs it once per process before its clock starts.
+"""
+
+from __future__ import annotations
+
+
+def _heuristics() -> None:
+    try:
+        from solvers.heuristics import warmup
+    except ImportError:
+        return
+    for name in ("insertion", "refine"):
+        fn = getattr(warmup, name, None)
+        if fn is not None:
+            fn()
+
+
+def _tiny():
+    from solvers.heuristics.warmup import tiny_instance
+
+    return tiny_instance()
+
+
+def cpsat() -> None:
+    from .cpsat import run
+
+    _heuristics()
+    run(_tiny(), time_limit=None, seed=0)
+
+
+def milp() -> None:
+    from .milp import run
+
+    _heuristics()
+    run(_tiny(), time_limit=None, seed=0)

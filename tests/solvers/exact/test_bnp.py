@@ -1,0 +1,246 @@
+"""``bnp`` (branch-and-price) against the brute-force oracle, its pricing against plain route enumeration, and
+the exact-backend contract."""
+
+from __future__ import annotations
+
+import itertools
+import time
+import warnings
+
+import numpy as np
+import pytest
+from exact_contract import *  # noqa: F403  (the shared contract tests)
+from exact_instances import line_single_agent, random_instance, uniform
+
+import mssbcr
+from mssbcr import FEASIBILITY_TOL, InvalidParameterError, Status
+
+pytest.importorskip("highspy")
+pytest.importorskip("numba")
+
+
+@pytest.fixture
+def method() -> str:
+    return "bnp"
+
+
+def _random_small(seed: int) -> mssbcr.Instance:
+    """N <= 8, M <= 4: explicit asymmetric non-metric integer matrices, perturbed Euclidean matrices or plain
+    Euclidean; start != end, shared depots (identical agents), zero budgets, zero and integer rewards."""
+    rng = np.random.default_rng(seed)
+    N, M, kind, D = int(rng.integers(0, 9)), int(rng.integers(1, 5)), int(rng.integers(0, 5)), int(rng.integers(1, 4))
+    starts = rng.integers(0, D, size=M)
+    ends = starts.copy() if rng.random() < 0.5 else rng.integers(0, D, size=M)
+    if rng.random() < 0.4:  # identical agents: one type, one shared pricing
+        starts[:] = starts[0]
+        ends[:] = ends[0]
+    depots, nodes = rng.random((D, 2)), rng.random((N, 2))
+    rewards = rng.uniform(0, 1, N) if rng.random() < 0.5 else rng.integers(0, 5, N).astype(float)
+    if N and rng.random() < 0.2:
+        rewards[rng.integers(0, N)] = 0.0
+    dist = None
+    if kind == 0:  # integer, asymmetric, no triangle inequality, zero-length arcs
+        dist = rng.integers(0, 10, size=(D + N, D + N)).astype(float)
+        np.fill_diagonal(dist, 0.0)
+        budgets = rng.integers(0, 25, size=M).astype(float)
+    elif kind == 1:
+        c = np.concatenate([depots, nodes])
+        dist = np.linalg.norm(c[:, None] - c[None], axis=-1) * rng.uniform(0.5, 1.5, size=(D + N, D + N))
+        np.fill_diagonal(dist, 0.0)
+        budgets = rng.uniform(0, 2.5, size=M)
+    else:
+        budgets = rng.uniform(0, 2.5, size=M)
+    if rng.random() < 0.1:
+        budgets[0] = 0.0
+    if rng.random() < 0.4:
+        budgets[:] = budgets[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mssbcr.InstanceWarning)
+        return mssbcr.Instance(depots=depots, nodes=nodes, rewards=rewards, budgets=budgets, starts=starts,
+                               ends=ends, distances=dist, name=f"small{seed}")
+
+
+# seeds 166 and 245 need arc branching; the rest is a random draw (all agree on 2000 seeds offline)
+SEEDS = [166, 245, *range(40)]
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_random_small_agrees_with_bruteforce(seed):
+    inst = _random_small(seed)
+    oracle = mssbcr.solve(inst, method="bruteforce")
+    # no warm start and no master MIP: the tree alone must find and prove the optimum
+    res = mssbcr.solve(inst, method="bnp", time_limit=30, warm_start=False, root_mip=False)
+    assert res.status is Status.OPTIMAL, res.summary()
+    assert res.reward == pytest.approx(oracle.reward, rel=1e-9, abs=1e-12)
+    assert res.bound >= oracle.reward - 1e-9
+
+
+def test_arc_branching_is_exercised():
+    res = mssbcr.solve(_random_small(166), method="bnp", time_limit=30, warm_start=False, root_mip=False)
+    assert res.stats.get("branch_arc", 0) >= 1 and res.status is Status.OPTIMAL
+
+
+# ------------------------------------------------------------------------------------------------ pricing
+
+
+def _best_route(cs, cc, ce, prize, budget):
+    """Max prize over every elementary route start -> ... -> end of length <= budget (plain enumeration)."""
+    n = len(cs)
+    best = 0.0
+    for k in range(1, n + 1):
+        for perm in itertools.permutations(range(n), k):
+            L = cs[perm[0]] + sum(cc[a, b] for a, b in itertools.pairwise(perm)) + ce[perm[-1]]
+            if L <= budget:
+                best = max(best, float(sum(prize[list(perm)])))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_pricing_finds_the_best_route(seed):
+    from solvers.exact._common import shortest_paths
+    from solvers.exact._pricing import bidir_pricing, label_pricing
+
+    rng = np.random.default_rng(100 + seed)
+    n = int(rng.integers(1, 7))
+    metric = seed % 2 == 0
+    if metric:
+        pts = rng.random((n + 2, 2))
+        full = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+        prize = rng.uniform(0.05, 1.0, n)  # the metric pricing sees positive prizes only
+    else:
+        full = rng.integers(0, 6, size=(n + 2, n + 2)).astype(float)
+        np.fill_diagonal(full, 0.0)
+        prize = rng.uniform(-0.5, 1.0, n)
+    sp = shortest_paths(full)
+    s, e = 0, 1
+    cs, ce = full[s, 2:].copy(), full[2:, e].copy()
+    cc = full[2:, 2:].copy()
+    np.fill_diagonal(cc, np.inf)
+    budget = float(rng.uniform(0.5, 2.5) if metric else rng.integers(0, 14))
+    truth = _best_route(cs, cc, ce, prize, budget)
+    skip = 1e-12 if metric else -1.0
+    spl, tail, head = sp[2:, 2:].copy(), sp[2:, e].copy(), sp[s, 2:].copy()
+    succ = np.tile(np.arange(n, dtype=np.int64), (n, 1))
+    stop = np.zeros(1, dtype=np.int64)
+    mono = label_pricing(cs, cc, ce, spl, tail, prize, budget, 0.0, succ, n, 5, 10**9, 10**6, skip, stop)
+    bi = bidir_pricing(cs, cc, ce, spl, tail, head, prize, budget, 0.0, 5, 10**9, 10**6, skip, stop)
+    for vals, _, m, ub, _, complete, _ in (mono, bi):
+        assert complete
+        assert ub == pytest.approx(max(truth, 0.0), abs=1e-12)
+        assert (vals[:m].max() if m else 0.0) == pytest.approx(truth if truth > 0 else 0.0, abs=1e-12)
+    # a stop flag or a work limit that ends the search early still gives a valid bound
+    halted = np.ones(1, dtype=np.int64)
+    assert label_pricing(cs, cc, ce, spl, tail, prize, budget, 0.0, succ, n, 5, 10**9, 10**6, skip, halted)[3] >= truth
+    assert bidir_pricing(cs, cc, ce, spl, tail, head, prize, budget, 0.0, 5, 10**9, 10**6, skip, halted)[3] >= truth
+    for cut in (label_pricing(cs, cc, ce, spl, tail, prize, budget, 0.0, succ, n, 5, 3, 10**6, skip, stop),
+                bidir_pricing(cs, cc, ce, spl, tail, head, prize, budget, 0.0, 5, 3, 10**6, skip, stop)):
+        assert cut[3] >= truth - 1e-12
+
+
+# ------------------------------------------------------------------------------------------------ bounds
+
+
+def test_bound_under_time_out_covers_the_optimum():
+    pytest.importorskip("ortools")
+    inst = uniform(3, 16, 3)
+    opt = mssbcr.solve(inst, method="cpsat", time_limit=60)
+    assert opt.status is Status.OPTIMAL
+    mssbcr.solve(uniform(2, 5, 0), method="bnp", time_limit=5)
+    for limit in (0.05, 0.3, 1.0):
+        res = mssbcr.solve(inst, method="bnp", time_limit=limit)
+        assert res.bound >= opt.reward - 1e-9 * max(1.0, opt.reward)
+        assert res.reward <= opt.reward + 1e-9
+
+
+def test_agrees_with_milp_on_nonmetric_open_instance():
+    pytest.importorskip("cvxpy")
+    inst = random_instance(3, 11, 53, non_metric=True, open_paths=True)
+    a = mssbcr.solve(inst, method="bnp", time_limit=30)
+    b = mssbcr.solve(inst, method="milp", time_limit=30)
+    assert a.status is Status.OPTIMAL and b.status is Status.OPTIMAL
+    assert a.reward == pytest.approx(b.reward, rel=1e-6)
+
+
+def test_forward_only_pricing_agrees():
+    inst = uniform(3, 14, 5)
+    a = mssbcr.solve(inst, method="bnp", time_limit=30)
+    b = mssbcr.solve(inst, method="bnp", time_limit=30, bidirectional=False, heuristic_neighbours=0)
+    assert a.status is Status.OPTIMAL and b.status is Status.OPTIMAL
+    assert a.reward == pytest.approx(b.reward, rel=1e-9)
+
+
+def test_statistics_are_reported():
+    res = mssbcr.solve(uniform(3, 14, 6), method="bnp", time_limit=30, warm_start=False)
+    st = res.stats
+    for key in ("root_bound", "root_gap", "columns", "nodes", "time_pricing", "time_master", "bound_trace"):
+        assert key in st, key
+    assert st["columns"] > 0 and st["nodes"] >= 1
+    assert st["root_bound"] >= res.reward - 1e-9
+    assert 0 < st["time_pricing"] + st["time_master"] <= res.runtime
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ({"workers": 0}, r"workers must be an integer in \[1, 2147483647\], got 0"),
+        ({"warm_start": "yes"}, "warm_start must be True or False, got 'yes'"),
+        ({"columns_per_pricing": 0}, r"columns_per_pricing must be an integer in \[1, 10000\], got 0"),
+        ({"heuristic_neighbours": -1}, r"heuristic_neighbours must be an integer in \[0, 10000\], got -1"),
+        ({"max_labels": 10}, r"max_labels must be an integer in \[1000, 1000000000\], got 10"),
+        ({"bidirectional": 1}, "bidirectional must be True or False, got 1"),
+        ({"bogus": 1}, r"unknown parameter\(s\) for method 'bnp': bogus"),
+    ],
+)
+def test_parameters_are_validated(method, params, message):  # replaces the contract's version (its names)
+    with pytest.raises(InvalidParameterError, match=message):
+        mssbcr.solve(line_single_agent(), method=method, **params)
+
+
+def test_budget_tolerance_matches_the_checker():
+    # one node whose round trip is over the budget by less than the checker's tolerance: it must be taken
+    x = 0.5 + 0.4 * FEASIBILITY_TOL
+    d = np.array([[0.0, x], [x, 0.0]])
+    inst = mssbcr.Instance(depots=[[0, 0]], nodes=[[0.5, 0]], rewards=[1.0], budgets=[1.0], distances=d)
+    assert mssbcr.evaluate(inst, [[0]]).feasible
+    res = mssbcr.solve(inst, method="bnp", time_limit=10, warm_start=False)
+    assert res.status is Status.OPTIMAL and res.reward == mssbcr.solve(inst, method="bruteforce").reward > 0
+
+
+def test_workers_can_change_between_calls():
+    # HiGHS sizes one thread scheduler per process at its first run; bnp resets it so workers always applies
+    inst = uniform(2, 8, 3)
+    values = {mssbcr.solve(inst, method="bnp", time_limit=10, workers=w).reward for w in (2, 1, 2)}
+    assert len(values) == 1
+
+
+_SIGINT_CHILD = """
+import sys, time, mssbcr
+from mssbcr.generators import uniform
+mssbcr.solve(uniform(2, 5, 0), method="bnp", time_limit=5)
+print("solving", flush=True)
+res = mssbcr.solve(uniform(6, 70, 4), method="bnp", time_limit=60, warm_start=False)
+print("RETURNED", res.status.value, flush=True)
+"""
+
+
+def test_ctrl_c_raises_keyboard_interrupt_promptly(method):  # replaces the contract's version (its parameters)
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", _SIGINT_CHILD], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        assert proc.stdout.readline().strip() == "solving"
+        time.sleep(3.0)  # inside the pricing or the master by now
+        assert proc.poll() is None, "the solve ended before the interrupt: pick a harder instance"
+        t0 = time.perf_counter()
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=20)
+        waited = time.perf_counter() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert "RETURNED" not in out, f"bnp turned Ctrl-C into a normal return: {out.strip()}"
+    assert "KeyboardInterrupt" in err and proc.returncode != 0
+    assert waited <= 3.0, f"bnp took {waited:.2f} s to stop after Ctrl-C"
