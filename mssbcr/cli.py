@@ -17,9 +17,11 @@ Plugins are imported only when the command line does not name a built-in command
 skipped with a one-line warning, and naming it gives a one-line error.
 
 Exit codes: 0 success; 1 a failure (an infeasible solution, a batch with failed rows, a file that cannot be
-read); 2 a usage error (argparse, an unknown method, a malformed ``--param``); 130 interrupted. Every error
-is one line on stderr, ``mssbcr: error: ...``, never a traceback (``-vv`` logs the traceback of a run that
-failed with an unexpected exception, when it ran in this process: ``--jobs 1``).
+read); 2 a usage error (argparse, an unknown method, a malformed or unknown ``--param``, ``train`` without
+PyTorch); 130 interrupted
+(``solve``: 143 after SIGTERM). Every error is one line on stderr, ``mssbcr: error: ...``, never a traceback
+(``-vv`` logs the traceback of a run that failed with an unexpected exception, when it ran in this process:
+``--jobs 1``; an unexpected exception outside a batch is one ``unexpected <type>: ...`` line, exit 1).
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from importlib.metadata import entry_points
 from typing import Any, NoReturn
 
 from . import __version__
-from .exceptions import InvalidParameterError, MssbcrError, UnknownMethodError
+from .exceptions import InvalidParameterError, InvalidSolutionError, MssbcrError, UnknownMethodError
 
 logger = logging.getLogger("mssbcr")
 
@@ -119,7 +121,8 @@ def parse_params(items: Sequence[str]) -> dict[str, Any]:
 
 # ---------------------------------------------------------------------------------------------- commands
 def cmd_solve(args: argparse.Namespace) -> int:
-    from .batch import LocalExecutor, make_tasks, run_batch
+    from .batch import BatchInterrupted, LocalExecutor, check_params, make_tasks, run_batch
+    from .csvio import check_appendable
 
     params = parse_params(args.param)
     if args.params_file is not None:
@@ -130,6 +133,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         raise UsageError("--scheduler needs --executor dask")
     if args.executor == "dask" and args.scheduler is not None and args.jobs is not None:
         raise UsageError("--jobs sizes a local pool or LocalCluster; an external Dask cluster sizes itself")
+    check_appendable(args.out)  # not a results CSV, or an older one: refused before any work, file untouched
     try:
         tasks = make_tasks(
             args.paths,
@@ -140,6 +144,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
             params=params,
             solutions_dir=args.solutions,
         )
+        check_params(args.method, params, refine=args.refine)  # a misspelt --param: once, not in every row
     except (UnknownMethodError, InvalidParameterError) as exc:
         raise UsageError(str(exc)) from None
     if args.executor == "dask":
@@ -157,11 +162,14 @@ def cmd_solve(args: argparse.Namespace) -> int:
         summary = run_batch(
             tasks, args.out, executor, progress=not args.no_progress, retry_errors=not args.no_retry_errors
         )
+    except BatchInterrupted as exc:  # SIGINT/SIGTERM: no row for the runs it cut; workers are stopped
+        print(f"mssbcr: {exc.message()}", file=sys.stderr)
+        return exc.exit_code
     finally:
         executor.close()
     print(f"mssbcr: {summary.summary()}", file=sys.stderr)
     shown = summary.failures[:3]
-    for (inst, method, seed), err in shown:
+    for (inst, method, seed, *_), err in shown:
         print(f"mssbcr: failed: {inst} ({method}, seed {seed}): {err}", file=sys.stderr)
     if summary.failed > len(shown):
         more = summary.failed - len(shown)
@@ -184,7 +192,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from .solution import evaluate
 
     inst = read_instance(args.instance)
-    ev = evaluate(inst, _read_solution_for(inst, args.solution))
+    sol = _read_solution_for(inst, args.solution)
+    try:
+        ev = evaluate(inst, sol)
+    except InvalidSolutionError as exc:  # a node index out of range, a node twice, ...: name the file
+        raise InvalidSolutionError(f"{args.solution}: {exc}") from None
     if args.json:
         from dataclasses import asdict
 
@@ -263,7 +275,10 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
     inst = read_instance(args.instance)
     sol = None if args.solution is None else _read_solution_for(inst, args.solution)
-    path = save_plot(inst, sol, args.out, title=args.title, dpi=args.dpi)
+    try:
+        path = save_plot(inst, sol, args.out, title=args.title, dpi=args.dpi)
+    except InvalidSolutionError as exc:  # the drawing checks the solution first: name the file
+        raise InvalidSolutionError(f"{args.solution}: {exc}") from None
     print(path)
     return 0
 
@@ -274,8 +289,11 @@ def _add_solve(sub: Any) -> None:
         "solve",
         help="solve instance files (resumable batch, one CSV row per instance and seed)",
         description="Solve every instance in FILES_OR_DIRS (folders are searched recursively for *.json and "
-        "*.txt) with one method and append one row per (instance, seed) to --out. Rerunning with the same "
-        "--out skips the rows already there (rows with an error are retried), so a killed batch resumes.",
+        "*.txt; solution files found there are skipped) with one method and append one row per (instance, "
+        "seed) to --out. A row is identified by instance, method, seed, time limit and parameters: rerunning "
+        "with the same --out and settings skips the rows already there (rows with an error are retried), so "
+        "a killed or interrupted batch resumes; other settings add new rows. Ctrl-C (or SIGTERM) stops the "
+        "batch at once with exit code 130 (143), recording no interrupted run.",
     )
     p.add_argument("paths", nargs="+", metavar="FILE_OR_DIR", help="instance files or folders")
     p.add_argument("--method", required=True, help="a method from 'mssbcr methods'")
@@ -288,7 +306,8 @@ def _add_solve(sub: Any) -> None:
                    "--scheduler: the LocalCluster's workers, default one per core)")
     p.add_argument("--out", required=True, metavar="CSV", help="results CSV (appended; created if missing)")
     p.add_argument("--solutions", metavar="DIR", default=None,
-                   help="also write each solution as JSON into DIR")
+                   help="also write each solution as JSON into DIR, one file per run (named "
+                   "<instance path>.<method>.s<seed>.<hash>.json; the CSV's solution column has the path)")
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                    help="a method parameter; VALUE is parsed as JSON when possible (repeatable)")
     p.add_argument("--params-file", metavar="TOML", default=None,
@@ -468,6 +487,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 logger.debug("traceback", exc_info=True)
                 print("mssbcr: error: out of memory: the instance or its distance matrix is too large",
                       file=sys.stderr)
+                return 1
+            except Exception as exc:  # a bug (here or in a plugin): still one line; -vv logs the traceback
+                logger.debug("traceback", exc_info=True)
+                print(f"mssbcr: error: unexpected {type(exc).__name__}: {_one_line_error(exc)[:300]} (this is a "
+                      "bug; rerun with -vv for the traceback)", file=sys.stderr)
                 return 1
             except KeyboardInterrupt:
                 print("mssbcr: interrupted (rows already written are kept; rerun to resume)", file=sys.stderr)

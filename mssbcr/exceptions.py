@@ -54,3 +54,24 @@ class ResultsBusyError(MssbcrError, BlockingIOError):
 class SolverError(MssbcrError, RuntimeError):
     """A backend failed, or returned something the checker refuses (infeasible, wrong claimed value,
     a bound below its own solution, OPTIMAL without a matching bound)."""
+
+
+def shown(value: object, width: int = 60) -> str:
+    """``value`` as it belongs in a one-line message: short, and never an error of its own.
+
+    A list or dict is named by its kind and size (its ``repr`` may be huge or nested too deeply to print),
+    an integer of more than 20 digits by its digit count (``str`` of one with over 4300 digits raises), and
+    anything else by its ``repr`` cut to ``width`` characters.
+    """
+    if isinstance(value, list | tuple):
+        return f"a list of {len(value)} entr{'y' if len(value) == 1 else 'ies'}"
+    if isinstance(value, dict):
+        return f"an object with {len(value)} field{'' if len(value) == 1 else 's'}"
+    if isinstance(value, int) and not isinstance(value, bool) and not -(10**20) < value < 10**20:
+        digits = value.bit_length() * 0.30103  # log10(2): no str() of a huge integer
+        return f"an integer of about {int(digits) + 1} digits"
+    try:
+        text = repr(value)
+    except (RecursionError, ValueError):  # a nested container or an oversized int inside an object
+        return f"a {type(value).__name__}"
+    return text if len(text) <= width else text[: width - 3] + "..."

@@ -16,7 +16,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .exceptions import InvalidInstanceError
+from .exceptions import InvalidInstanceError, shown
 
 
 class InstanceWarning(UserWarning):
@@ -29,6 +29,10 @@ class Agent(NamedTuple):
     start: int
     end: int
     budget: float
+
+
+#: Coordinates are at most this large in absolute value, so that no Euclidean distance overflows.
+MAX_COORDINATE = 1e150
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -54,29 +58,47 @@ def _ragged_row(name: str, value: Any) -> str | None:
     return None
 
 
-def _first_non_number(value: Any, where: str) -> tuple[str, Any] | None:
-    """``(path, entry)`` of the first entry of nested lists that is not a real number (a bool, text, None).
+#: The largest float64; a Python int beyond it cannot become one (``float(10**400)`` raises OverflowError).
+_FLOAT_MAX = float(np.finfo(np.float64).max)
+
+
+def _first_non_number(value: Any, where: str, depth: int, huge: bool = False) -> tuple[str, str] | None:
+    """``(path, problem)`` of the first entry of nested lists, ``depth`` levels deep, that is not a real number
+    (a bool, text, None, a list where a number belongs, an int no float can hold), e.g.
+    ``('nodes[2][0]', "must be a number, got '3.0'")``.
 
     ``np.asarray`` would read ``"3"`` as 3.0 and ``True`` as 1.0, so a mistyped file would pass silently.
+    The walk stops ``depth`` levels down, so a list nested thousands of levels deep is one message, not a
+    RecursionError. Ints too large for a float are looked for only with ``huge`` (after ``np.asarray`` raised
+    OverflowError), which keeps the common path a type check.
     """
     if not isinstance(value, list | tuple | np.ndarray | str | bytes) and (
         hasattr(value, "__array__") or hasattr(value, "__iter__")
     ):
-        value = np.asarray(value)  # a range, a pandas Series, a tensor, ...
+        try:
+            value = np.asarray(value)  # a range, a pandas Series, a tensor, ...
+        except (TypeError, ValueError, OverflowError, RecursionError):
+            return where, f"must be a number or a list of numbers, got {shown(value)}"
     if isinstance(value, np.ndarray):
         if value.dtype.kind in "iuf":
             return None
         value = value.tolist()
     if isinstance(value, list | tuple):
-        if all(type(v) is float or type(v) is int for v in value):  # the common case, fast
-            return None
+        if depth == 0:  # one level too deep: a row of numbers gets the shape message, anything deeper stops here
+            if all(isinstance(v, int | float) for v in value):
+                return None
+            return where, f"must be a number, got {shown(value)}"
+        if not huge and all(type(v) is float or type(v) is int for v in value):
+            return None  # the common case, fast
         for k, v in enumerate(value):
-            found = _first_non_number(v, f"{where}[{k}]")
+            found = _first_non_number(v, f"{where}[{k}]", depth - 1, huge)
             if found is not None:
                 return found
         return None
     if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.integer | np.floating):
-        return where, value
+        return where, f"must be a number, got {shown(value)}"
+    if isinstance(value, int) and not -_FLOAT_MAX <= value <= _FLOAT_MAX:
+        return where, f"must be finite, got {shown(value)}, beyond the largest float (1.8e308)"
     return None
 
 
@@ -85,18 +107,27 @@ def _float_array(name: str, value: Any, ndim: int, item: Any = None) -> np.ndarr
 
     ``item(i)`` names entry ``i`` of a 1-D array in messages (default ``name[i]``).
     """
-    found = _first_non_number(value, name)
-    if found is not None:
-        where, v = found
+
+    def fail(found: tuple[str, str]) -> InvalidInstanceError:
+        where, problem = found
         if item is not None and where.startswith(f"{name}[") and where.count("[") == 1:
             where = item(int(where[len(name) + 1 : -1]))
-        raise InvalidInstanceError(f"{where} must be a number, got {v!r:.60}")
+        return InvalidInstanceError(f"{where} {problem}")
+
+    found = _first_non_number(value, name, ndim)
+    if found is not None:
+        raise fail(found)
     raw = value
     try:
         arr = np.asarray(raw, dtype=np.float64)
+    except OverflowError as exc:  # an int beyond the largest float: name it
+        found = _first_non_number(value, name, ndim, huge=True)
+        if found is not None:
+            raise fail(found) from exc
+        raise InvalidInstanceError(f"{name} must be numeric, got {shown(value)}") from exc
     except (TypeError, ValueError) as exc:
         ragged = _ragged_row(name, value)
-        raise InvalidInstanceError(ragged or f"{name} must be numeric, got {value!r:.80}") from exc
+        raise InvalidInstanceError(ragged or f"{name} must be numeric, got {shown(value)}") from exc
     if ndim == 2 and arr.size == 0 and arr.ndim < 2:
         arr = arr.reshape(0, 2)
     if arr.ndim != ndim:
@@ -113,18 +144,25 @@ def _float_array(name: str, value: Any, ndim: int, item: Any = None) -> np.ndarr
 
 
 def _int_array(name: str, value: Any, length: int, upper: int, what: str) -> np.ndarray:
-    arr = np.asarray(value)
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError, OverflowError, RecursionError):  # ragged, or nested beyond numpy
+        raise InvalidInstanceError(
+            f"{name} must be one depot index per agent ({length}), got {shown(value)}"
+        ) from None
     if arr.ndim != 1 or arr.shape[0] != length:
         raise InvalidInstanceError(f"{name} must have one entry per agent ({length}), got shape {arr.shape}")
     out = np.empty(length, dtype=np.int64)
     items = list(value) if isinstance(value, list | tuple) else arr.tolist()  # asarray would hide a bool
     for j, v in enumerate(items):
         number = isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool | np.bool_)
-        if not number or not float(v).is_integer():
-            raise InvalidInstanceError(f"agents[{j}].{what} must be an integer depot index, got {v!r}")
+        if number and isinstance(v, float | np.floating):
+            number = float(v).is_integer()  # float(huge int) would overflow: ints are compared as ints
+        if not number:
+            raise InvalidInstanceError(f"agents[{j}].{what} must be an integer depot index, got {shown(v)}")
         if not 0 <= int(v) < upper:
             raise InvalidInstanceError(
-                f"agents[{j}].{what} must be a depot index in [0, {upper - 1}], got {int(v)}"
+                f"agents[{j}].{what} must be a depot index in [0, {upper - 1}], got {shown(int(v))}"
             )
         out[j] = int(v)
     return out
@@ -137,11 +175,12 @@ class Instance:
     Parameters
     ----------
     depots:
-        ``(D, 2)`` depot coordinates.
+        ``(D, 2)`` depot coordinates, each at most :data:`MAX_COORDINATE` (1e150) in absolute value so that no
+        distance overflows (so are the nodes').
     nodes:
         ``(N, 2)`` candidate node coordinates.
     rewards:
-        ``(N,)`` non-negative node rewards.
+        ``(N,)`` non-negative node rewards with a finite total.
     budgets:
         ``(M,)`` non-negative route-length budgets, one per agent.
     starts:
@@ -175,12 +214,19 @@ class Instance:
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         if not isinstance(self.name, str):
-            raise InvalidInstanceError(f"name must be a string, got {self.name!r}")
+            raise InvalidInstanceError(f"name must be a string, got {shown(self.name)}")
         depots = _float_array("depots", self.depots, 2)
         nodes = _float_array("nodes", self.nodes, 2)
         for label, arr in (("depots", depots), ("nodes", nodes)):
             if arr.shape[1] != 2:
                 raise InvalidInstanceError(f"{label} must have shape (n, 2), got {arr.shape}")
+            big = np.argwhere(np.abs(arr) > MAX_COORDINATE)
+            if big.size:
+                a, b = (int(v) for v in big[0])
+                raise InvalidInstanceError(
+                    f"{label}[{a}][{b}] must be at most {MAX_COORDINATE:g} in absolute value (the distances "
+                    f"would overflow), got {arr[a, b]:g}"
+                )
         if depots.shape[0] == 0:
             raise InvalidInstanceError("depots must hold at least one depot, got none")
         rewards = _float_array("rewards", self.rewards, 1)
@@ -191,6 +237,13 @@ class Instance:
         neg = np.flatnonzero(rewards < 0)
         if neg.size:
             raise InvalidInstanceError(f"rewards[{neg[0]}] must be >= 0, got {rewards[neg[0]]}")
+        with np.errstate(over="ignore"):
+            total = float(rewards.sum())
+        if not math.isfinite(total):
+            raise InvalidInstanceError(
+                f"rewards must add up to a finite total, got {rewards.size} rewards summing beyond the largest "
+                "float (1.8e308)"
+            )
         budgets = _float_array("budgets", self.budgets, 1, item=lambda j: f"agents[{j}].budget")
         M, D = budgets.shape[0], depots.shape[0]
         if M == 0:

@@ -10,17 +10,24 @@ Formats (also specified in the README):
 A field outside these (a misspelt ``"distance"`` or ``"ned"``) is a :class:`FormatError`: ignoring it would
 silently change the instance. Numbers must be JSON numbers (``true`` or ``"3"`` is refused by
 :class:`Instance`); a leading UTF-8 byte-order mark is allowed.
+
+Hostile files are one :class:`FormatError` (or :class:`InvalidInstanceError`) sentence naming the file and the
+field, never a RecursionError, OverflowError or digit-limit ValueError: lists nested past what the JSON parser
+can hold (``field nodes[0][0]... is nested too deeply``), an integer literal of more than 4300 digits
+(``field rewards[3] is an integer of 5001 digits``) or beyond the largest float, NaN/Infinity, binary or
+unreadable files.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 from typing import Any
 
 from .csvio import ResultsFile, ResultsWriter, read_results  # noqa: F401 (re-exported results CSV io)
-from .exceptions import FormatError, InvalidInstanceError
+from .exceptions import FormatError, InvalidInstanceError, shown
 from .instance import Instance
 from .solution import Solution
 
@@ -94,7 +101,7 @@ def instance_from_dict(data: Any, where: str = "instance") -> Instance:
         for key in ("start", "end", "budget"):
             v = a.get(key)
             if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)):
-                raise FormatError(f"{where}: agents[{j}].{key} must be a number, got {v!r}")
+                raise FormatError(f"{where}: agents[{j}].{key} must be a number, got {shown(v)}")
         starts.append(a["start"])
         ends.append(a.get("end", a["start"]))
         b = a["budget"]
@@ -114,55 +121,155 @@ def instance_from_dict(data: Any, where: str = "instance") -> Instance:
         raise InvalidInstanceError(f"{where}: {exc}") from None
 
 
-def _load_json(path: PathLike) -> Any:
-    p = Path(path)
+def _read_text(p: Path) -> str:
+    """The text of ``p``; every reason it cannot be read is a :class:`FormatError` naming the file."""
     try:
-        text = p.read_text(encoding="utf-8-sig")  # a leading byte-order mark (Windows editors) is harmless
+        return p.read_text(encoding="utf-8-sig")  # a leading byte-order mark (Windows editors) is harmless
     except FileNotFoundError:
         raise FormatError(f"{p}: no such file") from None
     except IsADirectoryError:
         raise FormatError(f"{p}: is a directory, not a file") from None
     except UnicodeDecodeError as exc:
         raise FormatError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:  # no permission, a name too long, a device error, ...
+        raise FormatError(f"{p}: cannot be read ({exc.strerror or type(exc).__name__})") from None
+    except ValueError as exc:  # "embedded null byte" in the name
+        raise FormatError(f"{str(p)!r}: not a usable file name ({exc})") from None
 
+
+def _path(path: Any) -> Path:
+    try:
+        return Path(path)
+    except TypeError:
+        raise FormatError(f"path must be a file name (str or os.PathLike), got {shown(path)}") from None
+
+
+#: Nesting beyond this many levels of ``[`` and ``{`` is reported by :func:`_too_deep` (the formats need 3).
+MAX_DEPTH = 100
+
+
+def _load_json(path: PathLike) -> Any:
+    p = _path(path)
+    text = _read_text(p)
     constants: list[_Constant] = []
 
     def _mark_constant(c: str) -> _Constant:
         constants.append(_Constant(c))
         return constants[-1]
 
+    def _mark_huge(digits: str) -> int | _Constant:
+        if len(digits) <= 400:  # beyond 309 digits no float holds it; Instance names those
+            return int(digits)
+        constants.append(_Constant(digits, huge=True))
+        return constants[-1]
+
     try:
-        data = json.loads(text, parse_constant=_mark_constant)
+        try:
+            data = json.loads(text, parse_constant=_mark_constant)
+        except json.JSONDecodeError:
+            raise
+        except ValueError:  # an integer literal beyond Python's 4300-digit str-to-int limit: name its field
+            constants.clear()
+            data = json.loads(text, parse_constant=_mark_constant, parse_int=_mark_huge)
     except json.JSONDecodeError as exc:
         raise FormatError(f"{p}: malformed JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}") from None
+    except RecursionError:
+        raise _nested_too_deeply(p, text) from None
     if constants:
-        where, c = ("", str(data)) if isinstance(data, _Constant) else _find_constant(data)
+        where, c = ("", data) if isinstance(data, _Constant) else _find_constant(data)
         what = f"field {where}" if where else "the top-level value"
+        if c.huge:
+            raise FormatError(f"{p}: {what} is an integer of {len(c.lstrip('-'))} digits, too large for a number")
         raise FormatError(f"{p}: {what} is {c}, which is not allowed in mssbcr files (use finite numbers)")
     return data
 
 
 class _Constant(str):
-    """Placeholder for a NaN / Infinity / -Infinity literal, so the error can name its field."""
+    """Placeholder for a NaN / Infinity / -Infinity literal (or, ``huge``, an integer of too many digits),
+    so the error can name its field."""
+
+    huge: bool
+
+    def __new__(cls, text: str, huge: bool = False) -> _Constant:
+        self = super().__new__(cls, text)
+        self.huge = huge
+        return self
 
 
-def _find_constant(obj: Any, where: str = "") -> tuple[str, str]:
-    """``(path, literal)`` of the first :class:`_Constant` in parsed JSON, e.g. ``('rewards[0]', 'NaN')``."""
-    items = obj.items() if isinstance(obj, dict) else enumerate(obj) if isinstance(obj, list) else ()
-    for key, value in items:
-        path = f"{where}[{key}]" if isinstance(key, int) else (f"{where}.{key}" if where else str(key))
+def _find_constant(obj: Any) -> tuple[str, _Constant]:
+    """``(path, literal)`` of the first :class:`_Constant` in parsed JSON, e.g. ``('rewards[0]', 'NaN')``.
+
+    Iterative (a file may nest as deeply as the JSON parser allows); the caller knows there is one.
+    """
+    stack: list[tuple[str, Any]] = [("", obj)]
+    while stack:
+        where, value = stack.pop()
         if isinstance(value, _Constant):
-            return path, str(value)
-        if isinstance(value, dict | list):
-            found = _find_constant(value, path)
-            if found[0]:
-                return found
-    return "", ""
+            return where, value
+        items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+        children = []
+        for key, v in items:
+            if isinstance(v, dict | list | _Constant):
+                path = f"{where}[{key}]" if isinstance(key, int) else (f"{where}.{key}" if where else str(key))
+                children.append((path, v))
+        stack.extend(reversed(children))  # depth-first, in file order
+    return "", _Constant("")
+
+
+_TOKEN = re.compile(r'"(?:[^"\\]|\\.)*"|[\[\]{},:]')
+
+
+def _too_deep(text: str, limit: int = MAX_DEPTH, shown_levels: int = 3) -> str | None:
+    """Where ``text`` first nests more than ``limit`` levels deep: the path of that value, cut after
+    ``shown_levels`` steps (``nodes[0][0]...``), '' for the top-level value, None if it does not.
+
+    A scan of the brackets (strings skipped), for files the JSON parser refused with a RecursionError.
+    """
+    frames: list[list[Any]] = []  # per open container: [kind, path steps, index or key, expecting a key]
+    for m in _TOKEN.finditer(text):
+        tok = m.group()
+        top = frames[-1] if frames else None
+        if tok in "[{":
+            steps: list[str] = []
+            if top is not None:
+                steps = [*top[1], f"[{top[2]}]" if top[0] == "[" else str(top[2])]
+            frames.append([tok, steps, 0 if tok == "[" else "", tok == "{"])
+            if len(frames) > limit:
+                if not steps or steps[0].startswith("["):
+                    return ""
+                head = steps[0] + "".join(st if st.startswith("[") else f".{st}" for st in steps[1:shown_levels])
+                return head + ("..." if len(steps) > shown_levels else "")
+        elif tok in "]}":
+            if frames:
+                frames.pop()
+        elif top is None:
+            continue
+        elif tok == ",":
+            if top[0] == "[":
+                top[2] += 1
+            else:
+                top[3] = True
+        elif tok == ":":
+            top[3] = False
+        elif top[0] == "{" and top[3]:  # a string in key position
+            try:
+                top[2] = json.loads(tok)
+            except ValueError:
+                top[2] = tok[1:-1]
+    return None
+
+
+def _nested_too_deeply(p: Path, text: str) -> FormatError:
+    where = _too_deep(text)
+    if where is None:
+        return FormatError(f"{p}: nested too deeply to be read here (lists and objects inside each other)")
+    what = f"field {where}" if where else "the top-level value"
+    return FormatError(f"{p}: {what} is nested too deeply (more than {MAX_DEPTH} levels of lists and objects)")
 
 
 def read_instance(path: PathLike) -> Instance:
     """Read an instance file: ``mssbcr.instance.v1`` JSON, or a Chao TOP / multi-source TOP text file."""
-    p = Path(path)
+    p = _path(path)
     if p.suffix.lower() == ".txt":
         from .top import read_top
 
@@ -194,10 +301,10 @@ def solution_from_dict(data: Any, where: str = "solution") -> tuple[Solution, st
     tours = _require(data, "tours", list, where)
     for j, t in enumerate(tours):
         if not isinstance(t, list):
-            raise FormatError(f"{where}: tours[{j}] must be a list of node indices")
+            raise FormatError(f"{where}: tours[{j}] must be a list of node indices, got {shown(t)}")
         for k, v in enumerate(t):
             if isinstance(v, bool) or not isinstance(v, int):
-                raise FormatError(f"{where}: tours[{j}][{k}] must be an integer node index, got {v!r}")
+                raise FormatError(f"{where}: tours[{j}][{k}] must be an integer node index, got {shown(v)}")
     return Solution(tours), name
 
 

@@ -5,11 +5,14 @@ parameter."""
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import os
+import re
 import tomllib
+from collections.abc import Callable
 from typing import Any, TypeVar
 
-from .exceptions import FormatError, InvalidParameterError
+from .exceptions import FormatError, InvalidParameterError, shown
 
 P = TypeVar("P")
 
@@ -26,16 +29,73 @@ def make_params(cls: type[P], method: str, params: dict[str, Any]) -> P:
     return cls(**params)
 
 
+def _toml_problem_line(text: str, bad: Callable[[str], bool]) -> str:
+    """``", line N (key K)"`` of the first line of ``text`` where ``bad(line)`` ('' if there is none)."""
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        if bad(line):
+            key, eq, _ = line.partition("=")
+            return f", line {lineno}" + (f" (key {shown(key.strip())})" if eq and key.strip() else "")
+    return ""
+
+
+def _check_value(path: str, key: str, value: Any) -> None:
+    """Parameters are TOML numbers, booleans, strings or arrays of them: a date or a table is refused."""
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, list):
+            stack.extend(v)
+        elif isinstance(v, dict):
+            raise FormatError(f"{path}: {key} is a table, but a parameter must be a value (key = value)")
+        elif isinstance(v, datetime.date | datetime.time):
+            raise FormatError(
+                f"{path}: {key} is a TOML date or time ({v}), which no parameter takes (quote it to pass text)"
+            )
+
+
 def load_params(path: str | os.PathLike[str], method: str | None = None) -> dict[str, Any]:
     """Keyword parameters from a TOML file: its top-level table, or its ``[method]`` table when ``method``
-    is given and the file has one (so one file can hold the settings of several methods)."""
+    is given and the file has one (so one file can hold the settings of several methods).
+
+    Every problem with the file (missing, not UTF-8, malformed, nested too deeply, ``[method]`` not a table,
+    a date or a sub-table where a parameter value belongs) is a :class:`FormatError` naming the file.
+    """
     try:
         with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+            raw = fh.read()
     except FileNotFoundError:
         raise FormatError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise FormatError(f"{path}: is a directory, not a file") from None
+    except OSError as exc:
+        raise FormatError(f"{path}: cannot be read ({exc.strerror or type(exc).__name__})") from None
+    except (TypeError, ValueError) as exc:  # not a path; an embedded null byte
+        raise FormatError(f"--params-file {path!r:.80}: not a usable file name ({exc})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise FormatError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise FormatError(f"{path}: malformed TOML: {exc}") from None
-    if method is not None and isinstance(data.get(method), dict):
-        data = data[method]
-    return {k: v for k, v in data.items() if not isinstance(v, dict)}
+    except RecursionError:
+        where = _toml_problem_line(text, lambda line: line.count("[") + line.count("{") > 50)
+        raise FormatError(f"{path}{where}: a value is nested too deeply (arrays or inline tables)") from None
+    except ValueError:  # an integer beyond Python's 4300-digit str-to-int limit
+        where = _toml_problem_line(text, lambda line: re.search(r"[0-9_]{4300}", line) is not None)
+        raise FormatError(f"{path}{where}: an integer has too many digits") from None
+    if method is not None and method in data:
+        table = data[method]
+        if not isinstance(table, dict):
+            raise FormatError(
+                f"{path}: {method} must be a table of parameters ([{method}]), got {type(table).__name__} "
+                f"{shown(table)}"
+            )
+        for key, value in table.items():
+            _check_value(str(path), f"{method}.{key}", value)
+        return dict(table)
+    out = {k: v for k, v in data.items() if not isinstance(v, dict)}  # the other tables: other methods'
+    for key, value in out.items():
+        _check_value(str(path), key, value)
+    return out

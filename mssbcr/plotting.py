@@ -30,6 +30,8 @@ DEPOT_SIZE = 110.0
 #: Agents beyond this many are drawn but left out of the legend.
 MAX_LEGEND_AGENTS = 12
 UNVISITED_COLOR = "#b5b5b5"
+#: matplotlib's Agg renderer draws images of fewer than this many pixels a side.
+MAX_PIXELS = 2**16
 
 
 def _num(x: float) -> str:
@@ -155,6 +157,10 @@ def save_plot(
         raise InvalidParameterError(f"dpi must be an integer >= 10, got {dpi!r}")
     if not (isinstance(size, int | float) and np.isfinite(size) and size > 0):
         raise InvalidParameterError(f"size must be a positive number of inches, got {size!r}")
+    if size * dpi >= MAX_PIXELS:  # matplotlib refuses such an image only after drawing, with a traceback
+        raise InvalidParameterError(
+            f"dpi must keep the image under {MAX_PIXELS} pixels a side ({size:g} inches x dpi), got {dpi}"
+        )
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(size, size), layout="constrained")

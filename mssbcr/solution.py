@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .exceptions import InvalidSolutionError
+from .exceptions import InvalidInstanceError, InvalidSolutionError, shown
 from .instance import Instance
 from .metrics import rpcb as _rpcb
 
@@ -30,17 +30,17 @@ class Solution:
     def __init__(self, tours: Iterable[Iterable[int]]) -> None:
         out = []
         if isinstance(tours, str | bytes) or not hasattr(tours, "__iter__"):  # a string would iterate
-            raise InvalidSolutionError(f"tours must be a list of tours (lists of node indices), got {tours!r:.60}")
+            raise InvalidSolutionError(f"tours must be a list of tours (lists of node indices), got {shown(tours)}")
         for j, tour in enumerate(tours):
             if isinstance(tour, str | bytes) or not hasattr(tour, "__iter__"):
-                raise InvalidSolutionError(f"tours[{j}] must be a list of node indices, got {tour!r:.60}")
+                raise InvalidSolutionError(f"tours[{j}] must be a list of node indices, got {shown(tour)}")
             t = []
             for k, v in enumerate(tour):
                 if isinstance(v, bool | np.bool_) or not isinstance(v, int | np.integer):
                     if isinstance(v, float | np.floating) and float(v).is_integer():
                         v = int(v)
                     else:
-                        raise InvalidSolutionError(f"tours[{j}][{k}] must be an integer node index, got {v!r}")
+                        raise InvalidSolutionError(f"tours[{j}][{k}] must be an integer node index, got {shown(v)}")
                 t.append(int(v))
             out.append(tuple(t))
         object.__setattr__(self, "tours", tuple(out))
@@ -107,6 +107,8 @@ def evaluate(instance: Instance, solution: Solution | Sequence[Sequence[int]]) -
     than M, a node index out of range, a node visited twice (within or across tours). Budget violations are
     measured, not raised: see :class:`Evaluation`.
     """
+    if not isinstance(instance, Instance):
+        raise InvalidInstanceError(f"instance must be an Instance, got {shown(instance)}")
     if not isinstance(solution, Solution):
         solution = Solution(solution)
     M, N = instance.num_agents, instance.num_nodes
@@ -118,7 +120,7 @@ def evaluate(instance: Instance, solution: Solution | Sequence[Sequence[int]]) -
     for j, tour in enumerate(solution.tours):
         for k, i in enumerate(tour):
             if not 0 <= i < N:
-                raise InvalidSolutionError(f"tours[{j}][{k}] = {i} is not a node index in [0, {N - 1}]")
+                raise InvalidSolutionError(f"tours[{j}][{k}] = {shown(i)} is not a node index in [0, {N - 1}]")
             if i in seen:
                 raise InvalidSolutionError(
                     f"node {i} is visited twice (tours[{seen[i][0]}][{seen[i][1]}] and tours[{j}][{k}])"

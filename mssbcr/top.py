@@ -31,12 +31,16 @@ from __future__ import annotations
 
 import csv
 import math
+import sys
 import warnings
 from pathlib import Path
 from typing import NamedTuple
 
-from .exceptions import FormatError
+from .exceptions import FormatError, InvalidInstanceError, shown
 from .instance import Instance, InstanceWarning
+
+#: The largest point or vehicle count a header may declare (a Python list index; larger is refused).
+MAX_COUNT = sys.maxsize
 
 #: Column names of a point row, by format.
 CHAO_COLUMNS = ("x", "y", "score")
@@ -60,6 +64,10 @@ def _read_text(p: Path) -> str:
         raise FormatError(f"{p}: is a directory, not a file") from None
     except UnicodeDecodeError as exc:
         raise FormatError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:  # no permission, a name too long, a device error, ...
+        raise FormatError(f"{p}: cannot be read ({exc.strerror or type(exc).__name__})") from None
+    except ValueError as exc:  # "embedded null byte" in the name
+        raise FormatError(f"{str(p)!r}: not a usable file name ({exc})") from None
 
 
 def _header(p: Path, lines: list[tuple[int, str]], k: int, key: str, what: str, integer: bool) -> float:
@@ -68,16 +76,18 @@ def _header(p: Path, lines: list[tuple[int, str]], k: int, key: str, what: str, 
     lineno, text = lines[k]
     parts = text.split()
     if len(parts) != 2 or parts[0] != key:
-        raise FormatError(f"{p}, line {lineno}: expected '{key} <{what}>', got {text.strip()!r}")
+        raise FormatError(f"{p}, line {lineno}: expected '{key} <{what}>', got {shown(text.strip())}")
     try:
         value = float(parts[1])
     except ValueError:
-        raise FormatError(f"{p}, line {lineno}: {key} must be a number, got {parts[1]!r}") from None
+        raise FormatError(f"{p}, line {lineno}: {key} must be a number, got {shown(parts[1])}") from None
     if not math.isfinite(value) or value < 0 or (integer and not value.is_integer()):
         kind = "a non-negative integer" if integer else "a finite number >= 0"
-        raise FormatError(f"{p}, line {lineno}: {key} must be {kind}, got {parts[1]!r}")
+        raise FormatError(f"{p}, line {lineno}: {key} must be {kind}, got {shown(parts[1])}")
     if integer and "." in parts[1]:
-        raise FormatError(f"{p}, line {lineno}: {key} must be an integer, got {parts[1]!r}")
+        raise FormatError(f"{p}, line {lineno}: {key} must be an integer, got {shown(parts[1])}")
+    if integer and value > MAX_COUNT:
+        raise FormatError(f"{p}, line {lineno}: {key} must be at most {MAX_COUNT}, got {shown(parts[1])}")
     return value
 
 
@@ -108,12 +118,12 @@ def _rows(p: Path, lines: list[tuple[int, str]]) -> tuple[tuple[str, ...], list[
             try:
                 v = float(s)
             except ValueError:
-                raise FormatError(f"{p}, line {lineno}: {col} must be a number, got {s!r}") from None
+                raise FormatError(f"{p}, line {lineno}: {col} must be a number, got {shown(s)}") from None
             if not math.isfinite(v):
-                raise FormatError(f"{p}, line {lineno}: {col} must be finite, got {s!r}")
+                raise FormatError(f"{p}, line {lineno}: {col} must be finite, got {shown(s)}")
             values.append(v)
         if values[2] < 0:
-            raise FormatError(f"{p}, line {lineno}: score must be >= 0, got {parts[2]!r}")
+            raise FormatError(f"{p}, line {lineno}: score must be >= 0, got {shown(parts[2])}")
         out.append((lineno, values))
     return columns, out
 
@@ -149,15 +159,18 @@ def read_top(path: str | Path) -> Instance:
         depots, nodes, rewards, starts, ends = _mstop(p, rows, m, lines[1][0])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", InstanceWarning)
-        return Instance(
-            depots=depots,
-            nodes=nodes,
-            rewards=rewards,
-            budgets=[tmax] * m,
-            starts=starts,
-            ends=ends,
-            name=p.stem,
-        )
+        try:
+            return Instance(
+                depots=depots,
+                nodes=nodes,
+                rewards=rewards,
+                budgets=[tmax] * m,
+                starts=starts,
+                ends=ends,
+                name=p.stem,
+            )
+        except InvalidInstanceError as exc:  # e.g. coordinates too large for their distances
+            raise InvalidInstanceError(f"{p}: {exc}") from None
 
 
 def _chao(p: Path, rows: list[tuple[int, list[float]]], m: int):
@@ -190,6 +203,11 @@ def _mstop(p: Path, rows: list[tuple[int, list[float]]], m: int, m_line: int):
             if v < 1:
                 raise FormatError(f"{p}, line {lineno}: a source must start v >= 1 vehicles, got {v:g}")
             _zero_score(p, lineno, [x, y, score], "source")
+            if len(starts) + v > m:  # checked before the list grows (v may be 1e30)
+                raise FormatError(
+                    f"{p}, line {m_line}: m = {m} vehicles, but the sources start more (sum of v, up to line "
+                    f"{lineno}: {len(starts) + v:.0f})"
+                )
             starts.extend([len(depots)] * int(v))
             depots.append([x, y])
         elif v != 0:

@@ -55,9 +55,10 @@ def test_solve_folder_one_row_per_instance_and_seed(cli, tiny_dir, tmp_path):
     # every solution file is there and the checker reproduces the row's reward
     written = sorted(sols.glob("*.json"))
     assert len(written) == len(rows)
-    for r in rows:
+    for r in rows:  # the solution column names the row's file: inside sols/, one per row
+        sol_file = Path(r["solution"])
         stem = Path(r["instance"]).with_suffix("").name
-        (sol_file,) = [p for p in written if p.name.endswith(f"{stem}.insertion.s{r['seed']}.json")]
+        assert sol_file.parent == sols and stem in sol_file.name and f".insertion.s{r['seed']}." in sol_file.name
         ev = mssbcr.evaluate(_read(r["instance"]), read_solution(sol_file))
         assert ev.feasible and float(r["reward"]) == pytest.approx(ev.reward, rel=1e-12)
     assert "8 row(s) written" in err
@@ -70,13 +71,13 @@ def test_solve_with_refine_and_params(cli, tiny_dir, tmp_path):
     assert rc == 0, err
     (row,) = _rows(out)
     assert row["method"] == "bruteforce+refine" and row["status"] == "optimal"
-    # an unknown parameter is the backend's error, recorded in the row (JSON value parsed: 3 -> int)
+    # a known parameter reaches the method and the row (JSON value parsed: false -> False)
     out2 = tmp_path / "res2.csv"
-    rc, _, err = cli("solve", one, "--method", "bruteforce", "--param", "depth=3", "--out", out2,
+    rc, _, err = cli("solve", one, "--method", "insertion", "--param", "improve=false", "--out", out2,
                      "--no-progress")
-    assert rc == 1
+    assert rc == 0, err
     (row,) = _rows(out2)
-    assert "depth" in row["error"] and json.loads(row["params"]) == {"depth": 3}
+    assert row["error"] == "" and json.loads(row["params"]) == {"improve": False}
 
 
 def test_resume_after_interrupted_batch(cli, tiny_dir, tmp_path):
@@ -466,3 +467,172 @@ def test_params_file_feeds_the_method_and_param_overrides(cli, tiny_dir, tmp_pat
     assert code == 0, err
     rows = mssbcr.read_results(out)
     assert rows and all(json.loads(r["params"]) == {"improve": False, "ratio": "reward_per_length"} for r in rows)
+
+
+# ---------------------------------------------------------------------------------------------- solve: trust
+def test_a_misspelt_param_is_a_usage_error_before_any_row(cli, tiny_dir, tmp_path):
+    out = tmp_path / "res.csv"
+    rc, _, err = cli("solve", tiny_dir, "--method", "insertion", "--param", "improv=false", "--out", out,
+                     "--no-progress")
+    assert rc == 2
+    line = _one_error_line(err)
+    assert "unknown parameter(s) for method 'insertion': improv" in line and "known: improve" in line
+    assert not out.exists() or _rows(out) == []
+
+
+def test_out_that_is_not_a_results_csv_is_refused_byte_for_byte(cli, tiny_dir, tmp_path):
+    out = tmp_path / "config.json"
+    out.write_bytes(b'{"keep": "me"}')
+    rc, _, err = cli("solve", tiny_dir, "--method", "insertion", "--out", out, "--no-progress")
+    assert rc == 1 and "not a mssbcr results CSV" in _one_error_line(err)
+    assert out.read_bytes() == b'{"keep": "me"}'
+
+
+def test_another_time_limit_is_not_skipped_and_is_recorded(cli, tiny_dir, tmp_path):
+    out = tmp_path / "res.csv"
+    for limit, written in (("1", "4 row(s) written"), ("2", "4 row(s) written"), ("2", "0 row(s) written")):
+        rc, _, err = cli("solve", tiny_dir, "--method", "insertion", "--time-limit", limit, "--out", out,
+                         "--no-progress")
+        assert rc == 0 and written in err, err
+    assert Counter(r["time_limit"] for r in _rows(out)) == {"1.0": 4, "2.0": 4}
+
+
+# ---------------------------------------------------------------------------------------------- hostile input
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        # deep nesting: RecursionError tracebacks in evaluate and plot
+        (["evaluate", "{data}/DeeplyNestedInstance.json", "{sol}"], "field nodes[0][0]... is nested too deeply"),
+        (["evaluate", "{inst}", "{data}/DeeplyNestedSolution.json"], "field tours[1][0]... is nested too deeply"),
+        (["plot", "{data}/DeeplyNestedInstance.json", "-o", "{tmp}/f.png"], "is nested too deeply"),
+        (["plot", "{inst}", "{data}/DeeplyNestedSolution.json", "-o", "{tmp}/f.png"], "is nested too deeply"),
+        # hundreds or thousands of digits: ValueError (int digit limit) and OverflowError (float(int))
+        (["evaluate", "{data}/RewardWith5001Digits.json", "{sol}"], "field rewards[1] is an integer of 5001 digits"),
+        (["evaluate", "{data}/BudgetWith401Digits.json", "{sol}"], "agents[0].budget must be finite, got an integer"),
+        (["evaluate", "{data}/StartDepotWith401Digits.json", "{sol}"], "agents[0].start must be a depot index"),
+        (["evaluate", "{data}/DistanceWith401Digits.json", "{sol}"], "distances[1][2] must be finite"),
+        (["evaluate", "{inst}", "{data}/SolutionNodeWith5001Digits.json"], "field tours[0][0] is an integer of 5001"),
+        (["plot", "{inst}", "{data}/SolutionNodeWith5001Digits.json", "-o", "{tmp}/f.png"], "5001 digits"),
+        # a structurally wrong solution names its file
+        (["evaluate", "{inst}", "{data}/SolutionNodeWith401Digits.json"],
+         "SolutionNodeWith401Digits.json: tours[0][0] = an integer of about 401 digits is not a node index"),
+        # coordinates whose distances overflow: plot raised "Axis limits cannot be NaN or Inf"
+        (["plot", "{data}/CoordinateTooLargeForDistances.json", "-o", "{tmp}/f.png"], "must be at most 1e+150"),
+        (["evaluate", "{data}/ChaoCoordinateTooLarge.txt", "{sol}"], "ChaoCoordinateTooLarge.txt: nodes[0][0]"),
+        # binary, empty, a folder, NaN/Infinity, shapes that do not match
+        (["evaluate", "{tmp}/garbage.json", "{sol}"], "garbage.json: not UTF-8 text"),
+        (["evaluate", "{tmp}/garbage.txt", "{sol}"], "garbage.txt: not UTF-8 text"),
+        (["evaluate", "{inst}", "{tmp}/garbage.json"], "garbage.json: not UTF-8 text"),
+        (["evaluate", "{tmp}/empty.json", "{sol}"], "empty.json: malformed JSON at line 1, column 1"),
+        (["evaluate", "{tmp}/empty.txt", "{sol}"], "empty.txt: expected header line 1 'n <number of points>'"),
+        (["evaluate", "{inst}", "{tmp}/empty.json"], "empty.json: malformed JSON"),
+        (["evaluate", "{tmp}", "{sol}"], "is a directory, not a file"),
+        (["evaluate", "{inst}", "{tmp}"], "is a directory, not a file"),
+        (["plot", "{tmp}", "-o", "{tmp}/f.png"], "is a directory, not a file"),
+        (["evaluate", "{data}/NaNReward.json", "{sol}"], "field rewards[0] is NaN"),
+        (["evaluate", "{data}/InfinityBudget.json", "{sol}"], "field agents[0].budget is Infinity"),
+        (["evaluate", "{tmp}/mismatch.json", "{sol}"], "rewards must have one entry per node (100000), got 2"),
+        # TOP files: garbage lines, negative and huge vehicle counts, 10**6 points declared and 3 given
+        (["evaluate", "{data}/ChaoGarbageLine.txt", "{sol}"], "line 5: x must be a number, got 'hello'"),
+        (["evaluate", "{data}/ChaoNegativeVehicles.txt", "{sol}"], "m must be a non-negative integer, got '-2'"),
+        (["evaluate", "{data}/ChaoVehicleCountBeyondIndex.txt", "{sol}"], "m must be at most 9223372036854775807"),
+        (["evaluate", "{data}/MstopSourceWith1e30Vehicles.txt", "{sol}"], "the sources start more"),
+        (["evaluate", "{data}/ChaoMillionPointsDeclaredThreeGiven.txt", "{sol}"], "n = 1000000 points, but 3"),
+        # a DPI matplotlib cannot render: ValueError "Image size ... is too large" after drawing
+        (["plot", "{inst}", "-o", "{tmp}/f.png", "--dpi", "100000"], "dpi must keep the image under 65536 pixels"),
+        # --params-file: not UTF-8, nested too deeply, [METHOD] not a table
+        (["solve", "{inst}", "--method", "greedy", "--params-file", "{tmp}/latin1.toml", "--out", "{tmp}/r.csv"],
+         "latin1.toml: not UTF-8 text"),
+        (["solve", "{inst}", "--method", "greedy", "--params-file", "{tmp}/deep.toml", "--out", "{tmp}/r.csv"],
+         "deep.toml, line 1 (key 'x'): a value is nested too deeply"),
+        (["solve", "{inst}", "--method", "greedy", "--params-file", "{tmp}/scalar.toml", "--out", "{tmp}/r.csv"],
+         "scalar.toml: greedy must be a table of parameters ([greedy]), got int 3"),
+        (["solve", "{inst}", "--method", "greedy", "--params-file", "{tmp}", "--out", "{tmp}/r.csv"],
+         "is a directory, not a file"),
+        # train --config: a JSON that is not a config object
+        (["train", "--config", "{sol}", "--steps", "1", "--run-dir", "{tmp}/run"], "unknown training config field"),
+        (["train", "--config", "{data}/DeeplyNestedInstance.json", "--run-dir", "{tmp}/run"], "nested too deeply"),
+        (["train", "--config", "{data}/TopLevelList.json", "--run-dir", "{tmp}/run"], "expected a JSON object"),
+        (["train", "--config", "{tmp}/empty.json", "--run-dir", "{tmp}/run"], "empty.json: malformed JSON"),
+    ],
+)
+def test_hostile_files_give_one_error_line(cli, tmp_path, argv, needle):
+    if argv[0] == "train":
+        pytest.importorskip("torch")
+    (tmp_path / "garbage.json").write_bytes(bytes(range(128, 256)) * 8)
+    (tmp_path / "garbage.txt").write_bytes(bytes(range(128, 256)) * 8)
+    (tmp_path / "empty.json").write_text("", encoding="utf-8")
+    (tmp_path / "empty.txt").write_text("", encoding="utf-8")
+    mismatch = json.loads((DATA / "TinyOneAgentTwoNodes.json").read_text(encoding="utf-8"))
+    mismatch["nodes"] = [[0.5, 0.5]] * 100_000
+    (tmp_path / "mismatch.json").write_text(json.dumps(mismatch), encoding="utf-8")
+    (tmp_path / "latin1.toml").write_bytes(b"x = '\xe9'\n")
+    (tmp_path / "deep.toml").write_bytes(b"x = " + b"[" * 5000 + b"]" * 5000 + b"\n")
+    (tmp_path / "scalar.toml").write_bytes(b"greedy = 3\n")
+    subst = {"data": str(DATA), "tmp": str(tmp_path), "inst": str(DATA / "TinyOneAgentTwoNodes.json"),
+             "sol": str(DATA / "SolutionTinyOneAgent.json")}
+    rc, _, err = cli(*[a.format(**subst) for a in argv])
+    assert rc != 0
+    line = _one_error_line(err)
+    assert needle in line and len(line) < 300, line
+    assert not (tmp_path / "r.csv").exists()
+
+
+def test_hostile_instances_in_a_batch_are_one_line_rows(cli, tmp_path):
+    # solve records a file it cannot read as an error row; the reason is the reader's sentence, not a traceback
+    files = [DATA / n for n in ("DeeplyNestedInstance.json", "RewardWith5001Digits.json", "BudgetWith401Digits.json")]
+    out = tmp_path / "r.csv"
+    rc, _, err = cli("solve", *files, "--method", "greedy", "--out", out, "--no-progress")
+    assert rc == 1 and "Traceback" not in err
+    errors = {Path(r["instance"]).name: r["error"] for r in _rows(out)}
+    assert "field nodes[0][0]... is nested too deeply" in errors["DeeplyNestedInstance.json"]
+    assert "field rewards[1] is an integer of 5001 digits" in errors["RewardWith5001Digits.json"]
+    assert "agents[0].budget must be finite" in errors["BudgetWith401Digits.json"]
+
+
+def test_train_without_torch_names_the_extra(tmp_path):
+    # a core install: `import torch` fails (sys.modules['torch'] = None makes it raise ModuleNotFoundError)
+    import os
+    import subprocess
+    import sys
+
+    (tmp_path / "sitecustomize.py").write_text("import sys\nsys.modules['torch'] = None\n", encoding="utf-8")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])}
+    run = [sys.executable, "-m", "mssbcr", "train", "--steps", "1", "--run-dir", str(tmp_path / "run"),
+           "--no-progress"]
+    proc = subprocess.run(run, capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        "mssbcr: error: mssbcr train needs PyTorch, which is not installed; install it with "
+        "pip install 'mssbcr[grip]'"
+    ]
+    assert not (tmp_path / "run").exists()
+    helped = subprocess.run([*run[:4], "--help"], capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path)
+    assert helped.returncode == 0 and "--run-dir" in helped.stdout and helped.stderr == ""
+
+
+CRASHING_PLUGIN_SOURCE = textwrap.dedent(
+    """
+    def run(args):
+        raise ValueError("a plugin bug\\nover two lines")
+
+    def register(subparsers):
+        subparsers.add_parser("crash", help="raise an unexpected error (test plugin)").set_defaults(func=run)
+    """
+)
+
+
+def test_an_unexpected_exception_is_still_one_line(cli, monkeypatch, tmp_path):
+    (tmp_path / "mssbcr_crash_plugin.py").write_text(CRASHING_PLUGIN_SOURCE, encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    eps = [importlib.metadata.EntryPoint("crash", "mssbcr_crash_plugin:register", "mssbcr.commands")]
+    monkeypatch.setattr("mssbcr.cli.entry_points", lambda group: eps if group == "mssbcr.commands" else [])
+    rc, _, err = cli("crash")
+    assert rc == 1
+    assert _one_error_line(err) == ("mssbcr: error: unexpected ValueError: a plugin bug over two lines (this is a "
+                                    "bug; rerun with -vv for the traceback)")
+    rc, _, err = cli("-vv", "crash")
+    assert rc == 1 and "Traceback" in err and "ValueError: a plugin bug" in err

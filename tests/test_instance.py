@@ -303,3 +303,45 @@ def test_from_graph_rejects_negative_weights_and_disconnected_sites():
         Instance.from_graph(
             g, depots=["a"], sites=["b", "island"], rewards=[1.0, 1.0], budgets=[1.0], pos=None
         )
+
+
+def _nested(levels):
+    """``[[[...[1.0]...]]]``, ``levels`` lists deep."""
+    x = [1.0]
+    for _ in range(levels - 1):
+        x = [x]
+    return x
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        # a Python int beyond the largest float: float(int) raised OverflowError
+        (dict(rewards=[1.0, 10**400, 3.0, 4.0]),
+         "rewards[1] must be finite, got an integer of about 401 digits, beyond the largest float"),
+        (dict(budgets=[5.0, -(10**400)]), "agents[1].budget must be finite, got an integer of about 401 digits"),
+        (dict(nodes=[[1.0, 0.0], [2.0, 10**5000], [3.0, 0.0], [1.0, 1.0]]),
+         "nodes[1][1] must be finite, got an integer of about 5001 digits"),  # str() of it would raise too
+        (dict(starts=[0, 10**400]), "agents[1].start must be a depot index in [0, 1], got an integer of about 401"),
+        (dict(ends=[10**5000, 0]), "agents[0].end must be a depot index in [0, 1], got an integer of about 5001"),
+        # a list nested far deeper than the array: one message where the number belongs, not a RecursionError
+        (dict(rewards=[1.0, 2.0, 3.0, _nested(5000)]), "rewards[3] must be a number, got a list of 1 entry"),
+        (dict(nodes=[[1.0, 0.0], [2.0, _nested(5000)], [3.0, 0.0], [1.0, 1.0]]),
+         "nodes[1][1] must be a number, got a list of 1 entry"),
+        (dict(starts=[0, _nested(5000)]), "starts must be one depot index per agent (2), got a list of 2 entries"),
+        # finite coordinates whose Euclidean distance (or total reward) is not
+        (dict(depots=[[0.0, 0.0], [-2e150, 0.0]]), "depots[1][0] must be at most 1e+150 in absolute value"),
+        (dict(rewards=[1e308, 1e308, 0.0, 0.0]), "rewards must add up to a finite total"),
+    ],
+)
+def test_huge_and_deep_values_give_one_sentence(changes, message):
+    with pytest.raises(InvalidInstanceError) as info:
+        Instance(**_base(**changes))
+    text = str(info.value)
+    assert message in text and "\n" not in text and len(text) < 200
+
+
+def test_coordinates_at_the_limit_keep_finite_distances():
+    with pytest.warns(InstanceWarning, match="cannot be reached"):  # budgets of 4.5 and 2 reach nothing there
+        inst = Instance(**_base(depots=[[0.0, 0.0], [-1e150, 1e150]], nodes=[[1e150, -1e150]] * 4))
+    assert np.isfinite(inst.dist).all()

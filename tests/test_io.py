@@ -165,3 +165,81 @@ def test_a_byte_order_mark_is_ignored():
 def test_format_error_is_a_value_error():
     with pytest.raises(ValueError, match="missing field 'rewards'"):
         mssbcr.read_instance(DATA / "MissingRewards.json")
+
+
+# ---------------------------------------------------------------------------------------------- hostile files
+@pytest.mark.parametrize(
+    ("fixture", "error", "message"),
+    [
+        # 5000 levels of [[[...]]]: json.loads raised RecursionError; the message names the field
+        ("DeeplyNestedInstance.json", FormatError,
+         "field nodes[0][0]... is nested too deeply (more than 100 levels of lists and objects)"),
+        # deep, but within the parser's reach: the walk stops at the level where a number belongs
+        ("NodesNested900Deep.json", InvalidInstanceError, "nodes[0][0] must be a number, got a list of 1 entry"),
+        # beyond Python's 4300-digit int limit: json.loads raised ValueError
+        ("RewardWith5001Digits.json", FormatError, "field rewards[1] is an integer of 5001 digits, too large"),
+        # beyond the largest float: float(int) raised OverflowError
+        ("BudgetWith401Digits.json", InvalidInstanceError,
+         "agents[0].budget must be finite, got an integer of about 401 digits, beyond the largest float"),
+        ("DistanceWith401Digits.json", InvalidInstanceError,
+         "distances[1][2] must be finite, got an integer of about 401 digits"),
+        ("StartDepotWith401Digits.json", InvalidInstanceError,
+         "agents[0].start must be a depot index in [0, 0], got an integer of about 401 digits"),
+        # finite coordinates whose distance is not (it was inf, and plot crashed on the axis limits)
+        ("CoordinateTooLargeForDistances.json", InvalidInstanceError,
+         "nodes[0][0] must be at most 1e+150 in absolute value (the distances would overflow), got 1e+200"),
+        ("RewardsSumOverflows.json", InvalidInstanceError, "rewards must add up to a finite total"),
+        ("ChaoCoordinateTooLarge.txt", InvalidInstanceError, "nodes[0][0] must be at most 1e+150"),
+    ],
+)
+def test_hostile_instance_files_give_one_sentence(fixture, error, message):
+    path = DATA / fixture
+    with pytest.raises(error) as info:
+        mssbcr.read_instance(path)
+    text = str(info.value)
+    assert text.startswith(f"{path}: ") and message in text and "\n" not in text and len(text) < 300
+
+
+@pytest.mark.parametrize(
+    ("fixture", "message"),
+    [
+        ("DeeplyNestedSolution.json", "field tours[1][0]... is nested too deeply"),
+        ("SolutionNodeWith5001Digits.json", "field tours[0][0] is an integer of 5001 digits, too large"),
+    ],
+)
+def test_hostile_solution_files_give_one_sentence(fixture, message):
+    path = DATA / fixture
+    with pytest.raises(FormatError, match=re.escape(f"{path}: {message}")):
+        mssbcr.read_solution(path)
+
+
+def test_a_node_index_of_401_digits_is_named_not_printed():
+    inst = mssbcr.read_instance(DATA / "TinyOneAgentTwoNodes.json")
+    sol = mssbcr.read_solution(DATA / "SolutionNodeWith401Digits.json")
+    with pytest.raises(mssbcr.InvalidSolutionError, match=re.escape(
+            "tours[0][0] = an integer of about 401 digits is not a node index in [0, 1]")):
+        mssbcr.evaluate(inst, sol)
+    # an index too long for str() (over 4300 digits) built in Python: the message is still made
+    with pytest.raises(mssbcr.InvalidSolutionError, match="an integer of about 5001 digits"):
+        mssbcr.evaluate(inst, [[10**5000]])
+
+
+def test_unreadable_paths_are_format_errors(tmp_path):
+    with pytest.raises(FormatError, match="not a usable file name"):
+        mssbcr.read_instance(str(tmp_path / "a\0b.json"))  # open() raised ValueError: embedded null byte
+    with pytest.raises(FormatError, match="path must be a file name"):
+        mssbcr.read_instance(12)  # Path(12) raised TypeError
+    with pytest.raises(FormatError, match="cannot be read"):
+        mssbcr.read_instance(tmp_path / ("x" * 300 + ".json"))  # OSError: File name too long
+    empty = tmp_path / "empty.json"
+    empty.write_text("", encoding="utf-8")
+    with pytest.raises(FormatError, match="malformed JSON at line 1, column 1"):
+        mssbcr.read_solution(empty)
+
+
+def test_nesting_path_names_objects_and_the_top_level():
+    from mssbcr.io import _too_deep
+
+    assert _too_deep('{"a": "[[[\\"[[", "b": {"c": ' + "[" * 200) == "b.c[0]..."
+    assert _too_deep("[" * 200) == ""
+    assert _too_deep('{"nodes": [[1, 2]]}') is None

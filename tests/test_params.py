@@ -43,3 +43,37 @@ def test_load_params_bad_files(tmp_path, text, message):
         load_params(path)
     with pytest.raises(FormatError, match="no such file"):
         load_params(tmp_path / "missing.toml")
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        # tomllib raised UnicodeDecodeError
+        (b"x = '\xe9'\n", "bad.toml: not UTF-8 text (invalid continuation byte at byte 5)"),
+        (b"\xa7\x00\xff", "bad.toml: not UTF-8 text"),
+        # tomllib raised RecursionError (arrays, inline tables)
+        (b"x = " + b"[" * 5000 + b"]" * 5000 + b"\n", "bad.toml, line 1 (key 'x'): a value is nested too deeply"),
+        (b"[greedy]\ny = " + b"{a = " * 3000 + b"1" + b"}" * 3000 + b"\n",
+         "bad.toml, line 2 (key 'y'): a value is nested too deeply"),
+        # tomllib raised ValueError: Exceeds the limit (4300 digits) for integer string conversion
+        (b"[greedy]\nx = 1" + b"0" * 5000 + b"\n", "bad.toml, line 2 (key 'x'): an integer has too many digits"),
+        # a [METHOD] that is not a table was read as a parameter named after the method
+        (b"greedy = 3\n", "bad.toml: greedy must be a table of parameters ([greedy]), got int 3"),
+        # a sub-table was silently dropped; a date failed later as 'not JSON serializable', naming no file
+        (b"[greedy]\n[greedy.sub]\na = 1\n", "bad.toml: greedy.sub is a table, but a parameter must be a value"),
+        (b"[greedy]\nwhen = 1979-05-27\n", "bad.toml: greedy.when is a TOML date or time (1979-05-27)"),
+        (b"when = [07:32:00]\n", "bad.toml: when is a TOML date or time (07:32:00)"),
+    ],
+)
+def test_hostile_params_files_give_one_sentence(tmp_path, content, message):
+    path = tmp_path / "bad.toml"
+    path.write_bytes(content)
+    with pytest.raises(FormatError) as info:
+        load_params(path, "greedy")
+    text = str(info.value)
+    assert text.startswith(str(tmp_path / message)) and "\n" not in text
+
+
+def test_params_file_that_is_a_directory(tmp_path):
+    with pytest.raises(FormatError, match=r"is a directory, not a file$"):
+        load_params(tmp_path)

@@ -103,3 +103,10 @@ def test_matplotlib_is_imported_lazily():
             "print(sorted(m for m in ('matplotlib', 'torch', 'tqdm') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_an_image_too_large_to_render_is_refused_before_drawing(tmp_path, line_instance):
+    # matplotlib raised "ValueError: Image size of 70000x70000 pixels is too large" after drawing everything
+    with pytest.raises(InvalidParameterError, match=r"dpi must keep the image under 65536 pixels a side .*got 10000"):
+        save_plot(line_instance, None, tmp_path / "big.png", dpi=10000)
+    assert not (tmp_path / "big.png").exists()

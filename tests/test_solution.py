@@ -206,3 +206,32 @@ def test_node_twice_within_one_tour_names_both_places(tiny):
         InvalidSolutionError, match=re.escape("node 2 is visited twice (tours[0][0] and tours[1][0])")
     ):
         evaluate(tiny, [[2], [2]])
+
+
+def _deep_list(levels):
+    x = [0]
+    for _ in range(levels - 1):
+        x = [x]
+    return x
+
+
+@pytest.mark.parametrize(
+    ("instance", "tours", "error", "message"),
+    [
+        # str() of an int of over 4300 digits raises ValueError: the message names its size instead
+        ("tiny", [[10**5000], []], InvalidSolutionError,
+         "tours[0][0] = an integer of about 5001 digits is not a node index in [0, 3]"),
+        ("tiny", [[-(10**400)], []], InvalidSolutionError, "tours[0][0] = an integer of about 401 digits"),
+        # a nested list is named, not printed (its repr may be huge, or nested too deeply to print)
+        ("tiny", [[0], [_deep_list(5000)]], InvalidSolutionError,
+         "tours[1][0] must be an integer node index, got a list of 1 entry"),
+        # not an instance: an AttributeError before
+        (None, [[0], []], mssbcr.InvalidInstanceError, "instance must be an Instance, got None"),
+    ],
+)
+def test_odd_values_give_one_short_sentence(request, instance, tours, error, message):
+    inst = request.getfixturevalue(instance) if instance else instance
+    with pytest.raises(error) as info:
+        evaluate(inst, tours)
+    assert str(info.value) == message or str(info.value).startswith(message)
+    assert len(str(info.value)) < 120

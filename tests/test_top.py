@@ -290,3 +290,25 @@ def test_malformed_best_known(text, message, tmp_path):
     path.write_text(text)
     with pytest.raises(FormatError, match=re.escape(f"{path}, {message}")):
         read_top_best_known(path)
+
+
+@pytest.mark.parametrize(
+    ("fixture", "message"),
+    [
+        ("ChaoGarbageLine.txt", "line 5: x must be a number, got 'hello'"),
+        ("ChaoMillionPointsDeclaredThreeGiven.txt", "header line 1 says n = 1000000 points, but 3 point rows follow"),
+        ("ChaoNegativeVehicles.txt", "line 2: m must be a non-negative integer, got '-2'"),
+        # [tmax] * 10**20 raised OverflowError: cannot fit 'int' into an index-sized integer
+        ("ChaoVehicleCountBeyondIndex.txt", "line 2: m must be at most 9223372036854775807, got '100000000000000"),
+        # the score is echoed cut short, not as 5001 digits
+        ("ChaoScoreWith5001Digits.txt", "line 5: score must be finite, got '1000000000"),
+        # [0] * int(1e30) raised OverflowError: the count is checked against m before the list grows
+        ("MstopSourceWith1e30Vehicles.txt", "line 2: m = 1 vehicles, but the sources start more (sum of v, up to"),
+    ],
+)
+def test_hostile_top_files_give_one_short_sentence(fixture, message):
+    path = DATA / fixture
+    with pytest.raises(FormatError) as info:
+        read_top(path)
+    text = str(info.value)
+    assert text.startswith(f"{path}") and message in text and "\n" not in text and len(text) < 200

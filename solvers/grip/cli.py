@@ -9,9 +9,7 @@ Example (the paper's configuration, CPU, one thread)::
 from __future__ import annotations
 
 import argparse
-import json
 import logging
-from pathlib import Path
 from typing import Any
 
 log = logging.getLogger(__name__)
@@ -106,13 +104,22 @@ _MODEL_FIELDS = ("embed_dim", "layers", "heads", "ff_hidden", "c1", "beta", "una
 
 def config_from_args(args: argparse.Namespace) -> Any:
     """The :class:`~solvers.grip.trainer.TrainConfig` of the parsed arguments."""
+    from mssbcr.exceptions import FormatError
+    from mssbcr.io import _load_json
+
     from .policy import ModelConfig
     from .trainer import TrainConfig
 
     base: dict[str, Any] = {}
     if args.config:
-        base = json.loads(Path(args.config).read_text())
+        base = _load_json(args.config)  # FormatError naming the file: missing, not JSON, NaN, too deep, ...
+        if not isinstance(base, dict):
+            raise FormatError(f"{args.config}: expected a JSON object of training config fields, got "
+                              f"{type(base).__name__}")
         base.pop("resolved_device", None)
+        if not isinstance(base.get("model", {}), dict):
+            raise FormatError(f"{args.config}: field 'model' must be an object of model config fields, got "
+                              f"{type(base['model']).__name__}")
     for name in _TRAIN_FIELDS:
         v = getattr(args, name, None)
         if v is not None:
@@ -126,7 +133,22 @@ def config_from_args(args: argparse.Namespace) -> Any:
     return TrainConfig.from_dict(base)
 
 
+#: The sentence ``mssbcr train`` gives when PyTorch cannot be imported (exit code 2, like a usage error).
+NEEDS_TORCH = "mssbcr train needs PyTorch, which is not installed; install it with pip install 'mssbcr[grip]'"
+
+
+def _require_torch() -> None:
+    from mssbcr.cli import UsageError
+
+    try:
+        import torch  # noqa: F401
+    except ImportError as exc:  # not installed, or a broken install (a missing shared library)
+        detail = "" if isinstance(exc, ModuleNotFoundError) and exc.name == "torch" else f" ({exc})"
+        raise UsageError(NEEDS_TORCH + detail) from None
+
+
 def run_train(args: argparse.Namespace) -> int:
+    _require_torch()  # before the trainer's own imports, which would raise ModuleNotFoundError
     from .trainer import train
 
     cfg = config_from_args(args)
