@@ -25,9 +25,15 @@ def _rng(seed: int) -> np.random.Generator:
     return np.random.default_rng(int(seed))
 
 
-def _check_count(label: str, v: object, lo: int) -> None:
+#: The most agents or nodes one generated instance may have (its distance matrix is dense, (M+N)^2 floats).
+MAX_LOCATIONS = 100_000
+
+
+def _check_count(label: str, v: object, lo: int, hi: int | None = None) -> None:
     if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
         raise InvalidParameterError(f"{label} must be an integer >= {lo}, got {v!r}")
+    if hi is not None and v > hi:
+        raise InvalidParameterError(f"{label} must be at most {hi:,} (a dense distance matrix), got {v:,}")
 
 
 def _check_range(label: str, r: object) -> tuple[float, float]:
@@ -63,8 +69,8 @@ def uniform(
     >>> inst.num_agents, inst.num_nodes, inst.name
     (2, 10, 'uniform_M2_N10_s1')
     """
-    _check_count("num_agents", num_agents, 1)
-    _check_count("num_nodes", num_nodes, 0)
+    _check_count("num_agents", num_agents, 1, MAX_LOCATIONS)
+    _check_count("num_nodes", num_nodes, 0, MAX_LOCATIONS)
     reward_range = _check_range("reward_range", reward_range)
     budget_range = _check_range("budget_range", budget_range)
     rng = _rng(seed)
@@ -176,8 +182,8 @@ def incidents(
     toronto, 4-8 s for denver (56,528 distinct locations, the most). ``max_points=20_000``: 0.1-0.2 s and
     0.5-1.0 s.
     """
-    _check_count("num_agents", num_agents, 1)
-    _check_count("num_nodes", num_nodes, 0)
+    _check_count("num_agents", num_agents, 1, MAX_LOCATIONS)
+    _check_count("num_nodes", num_nodes, 0, MAX_LOCATIONS)
     budget_range = _check_range("budget_range", budget_range)
     if max_points is not None:
         _check_count("max_points", max_points, 1)
@@ -293,8 +299,8 @@ def write_set(
     for q, size in enumerate(sizes):
         if not isinstance(size, Sequence) or isinstance(size, str) or len(size) != 2:
             raise InvalidParameterError(f"sizes[{q}] must be a pair (num_agents, num_nodes), got {size!r}")
-        _check_count(f"sizes[{q}] num_agents", size[0], 1)
-        _check_count(f"sizes[{q}] num_nodes", size[1], 0)
+        _check_count(f"sizes[{q}] num_agents", size[0], 1, MAX_LOCATIONS)
+        _check_count(f"sizes[{q}] num_nodes", size[1], 0, MAX_LOCATIONS)
         pairs.append((int(size[0]), int(size[1])))
     if not pairs:
         raise InvalidParameterError("sizes must hold at least one (num_agents, num_nodes) pair, got none")

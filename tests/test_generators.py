@@ -92,6 +92,9 @@ def test_uniform_distribution_shape():
             dict(num_agents=2, num_nodes=5, budget_range="ab"),
             "budget_range must be a pair (low, high) of numbers",
         ),
+        # refused at once, not after minutes of drawing points and running out of memory
+        (dict(num_agents=2, num_nodes=10**8), "num_nodes must be at most 100,000 (a dense distance matrix)"),
+        (dict(num_agents=10**8, num_nodes=5), "num_agents must be at most 100,000"),
     ],
 )
 def test_uniform_parameter_validation(kwargs, message):

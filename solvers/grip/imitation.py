@@ -163,12 +163,17 @@ def load_labels(
         p = Path(p)
         if not p.is_file():
             raise InvalidParameterError(f"imitation data file {str(p)!r} does not exist")
-        text = gzip.decompress(p.read_bytes()).decode() if p.suffix == ".gz" else p.read_text()
+        try:
+            text = gzip.decompress(p.read_bytes()).decode() if p.suffix == ".gz" else p.read_text(encoding="utf-8")
+        except (OSError, EOFError, UnicodeDecodeError) as exc:  # gzip.BadGzipFile is an OSError
+            raise InvalidParameterError(f"imitation data {str(p)!r} is not a UTF-8 label file: {exc}") from None
         for n, line in enumerate(text.splitlines(), 1):
             try:
                 row = json.loads(line)
                 M, N, s, a = int(row["M"]), int(row["N"]), int(row["seed"]), np.asarray(row["assign"], np.int64)
-            except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+            except RecursionError:
+                raise InvalidParameterError(f"imitation data {str(p)!r} line {n} is nested too deeply") from None
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError, OverflowError) as exc:
                 raise InvalidParameterError(f"imitation data {str(p)!r} line {n} is not a label row: {exc}") from None
             if a.shape != (N,) or a.min(initial=0) < -1 or a.max(initial=-1) >= M:
                 raise InvalidParameterError(f"imitation data {str(p)!r} line {n}: assign does not fit M={M}, N={N}")

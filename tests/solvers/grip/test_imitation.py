@@ -72,6 +72,16 @@ def test_load_labels_names_bad_rows(tmp_path):
         load_labels([bad])
     with pytest.raises(InvalidParameterError, match="does not exist"):
         load_labels([tmp_path / "missing.jsonl"])
+    bad.write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(InvalidParameterError, match="not a UTF-8 label file"):
+        load_labels([bad])
+    bad.write_text("[" * 100000 + "]" * 100000 + "\n")
+    with pytest.raises(InvalidParameterError, match="line 1 is nested too deeply"):
+        load_labels([bad])
+    gz = tmp_path / "bad.jsonl.gz"
+    gz.write_bytes(b"not gzip at all")
+    with pytest.raises(InvalidParameterError, match="not a UTF-8 label file"):
+        load_labels([gz])
 
 
 def test_imitation_steps_fit_the_labels(tmp_path):
