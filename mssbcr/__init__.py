@@ -25,7 +25,7 @@ from .instance import Agent, Instance, InstanceWarning
 from .io import read_instance, read_results, read_solution, write_instance, write_solution
 from .registry import MethodSpec, Outcome, methods
 from .result import Result
-from .solution import FEASIBILITY_TOL, Evaluation, Solution, evaluate
+from .solution import FEASIBILITY_TOL, Evaluation, Solution, budget_limit, evaluate, within_budget
 from .solve import solve
 from .status import Status
 
@@ -52,6 +52,7 @@ __all__ = [
     "Status",
     "UnknownMethodError",
     "__version__",
+    "budget_limit",
     "datasets",
     "evaluate",
     "generators",
@@ -62,6 +63,7 @@ __all__ = [
     "read_solution",
     "solve",
     "top",
+    "within_budget",
     "write_instance",
     "write_solution",
 ]

@@ -364,7 +364,9 @@ class Instance:
                 )
         if self.num_nodes:
             trip = d_from[:, D:] + d_to[:, D:]  # (M, N) shortest out-and-back via the node
-            reachable = (trip <= self.budgets[:, None] * (1 + 1e-9) + 1e-12).any(axis=0)
+            from .solution import budget_limit  # the checker's rule (solution imports this module)
+
+            reachable = (trip <= budget_limit(self.budgets)[:, None]).any(axis=0)
             bad = np.flatnonzero(~reachable)
             if bad.size:
                 shown = ", ".join(str(int(i)) for i in bad[:10]) + (", ..." if bad.size > 10 else "")

@@ -16,6 +16,21 @@ from .metrics import rpcb as _rpcb
 FEASIBILITY_TOL = 1e-9
 
 
+def budget_limit(budget: float | np.ndarray, share: float = 1.0) -> float | np.ndarray:
+    """The longest length the checker accepts for ``budget``: ``budget + share * FEASIBILITY_TOL *
+    max(1, budget)`` (elementwise for arrays). ``share < 1`` keeps a margin inside the checker's tolerance
+    (for heuristics whose sums may be taken in another order than the checker's)."""
+    if isinstance(budget, np.ndarray):
+        return budget + share * FEASIBILITY_TOL * np.maximum(1.0, budget)
+    budget = float(budget)
+    return budget + share * FEASIBILITY_TOL * max(1.0, budget)
+
+
+def within_budget(length: float, budget: float) -> bool:
+    """The checker's budget rule (:func:`evaluate`): ``length <= budget_limit(budget)``."""
+    return float(length) <= budget_limit(float(budget))
+
+
 @dataclass(frozen=True, eq=True)
 class Solution:
     """One ordered tour of node indices (``0..N-1``) per agent, depots implied.
@@ -136,7 +151,7 @@ def evaluate(instance: Instance, solution: Solution | Sequence[Sequence[int]]) -
         over = L - b
         lengths.append(L)
         rewards.append(float(instance.rewards[list(tour)].sum()) if tour else 0.0)
-        excess.append(over if over > FEASIBILITY_TOL * max(1.0, b) else 0.0)
+        excess.append(0.0 if within_budget(L, b) else over)
     reward = float(sum(rewards))
     total = float(sum(lengths))
     return Evaluation(

@@ -235,3 +235,19 @@ def test_odd_values_give_one_short_sentence(request, instance, tours, error, mes
         evaluate(inst, tours)
     assert str(info.value) == message or str(info.value).startswith(message)
     assert len(str(info.value)) < 120
+
+
+def test_one_budget_rule_for_the_checker_and_everyone_else():
+    from mssbcr import Instance, budget_limit, within_budget
+
+    assert within_budget(2.0 + 0.9 * FEASIBILITY_TOL * 2.0, 2.0)
+    assert not within_budget(2.0 + 1.1 * FEASIBILITY_TOL * 2.0, 2.0)
+    assert within_budget(0.5 * FEASIBILITY_TOL, 0.0) and not within_budget(2 * FEASIBILITY_TOL, 0.0)  # floor 1
+    arr = budget_limit(np.array([0.0, 3.0]), share=0.5)
+    assert arr.tolist() == [0.5 * FEASIBILITY_TOL, 3.0 + 1.5 * FEASIBILITY_TOL]
+    # the checker applies exactly this rule: a tour at the limit is feasible, a hair beyond it is not
+    inst = Instance(depots=[[0.0, 0.0]], nodes=[[1.0, 0.0]], rewards=[1.0], budgets=[2.0])
+    assert evaluate(inst, Solution([[0]])).feasible
+    tight = Instance(depots=[[0.0, 0.0]], nodes=[[1.0, 0.0]], rewards=[1.0], budgets=[2.0 - 3 * FEASIBILITY_TOL])
+    ev = evaluate(tight, Solution([[0]]))
+    assert not ev.feasible and not within_budget(ev.lengths[0], float(tight.budgets[0]))

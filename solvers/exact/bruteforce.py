@@ -27,7 +27,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from mssbcr import (
-    FEASIBILITY_TOL,
     Instance,
     InvalidParameterError,
     Outcome,
@@ -37,6 +36,7 @@ from mssbcr import (
     evaluate,
 )
 from mssbcr.params import make_params
+from mssbcr.solution import budget_limit
 
 #: Largest N the enumeration accepts.
 MAX_NODES = 9
@@ -118,7 +118,7 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
             hk[agent.start] = _held_karp(dist, agent.start, D, N)
         f, _ = hk[agent.start]
         back = [float(dist[D + i, agent.end]) for i in range(N)]
-        limit = agent.budget + FEASIBILITY_TOL * max(1.0, agent.budget)
+        limit = budget_limit(agent.budget)
         feas = [True] + [False] * (full - 1)
         last = [-1] * full
         for S in range(1, full):

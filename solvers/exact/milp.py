@@ -43,9 +43,10 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import FEASIBILITY_TOL, Instance, Outcome, Solution, SolverError, Status, evaluate
+from mssbcr import Instance, Outcome, Solution, SolverError, Status, evaluate
 from mssbcr.metrics import OPTIMALITY_TOL, meets
 from mssbcr.params import make_params
+from mssbcr.solution import budget_limit
 
 from ._common import (
     AgentGraph,
@@ -526,7 +527,7 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     if start is not None:
         incumbents.append((clock.elapsed(), state["val"]))
 
-    relaxed = [float(b) + FEASIBILITY_TOL * max(1.0, float(b)) for b in instance.budgets]
+    relaxed = [budget_limit(float(b)) for b in instance.budgets]
     # scale lengths and (non-integer) rewards by powers of two so that budgets and rewards are O(1) for HiGHS:
     # exact in floats, so the scaled model is the same model; bounds are divided back (also exact)
     Ls = _pow2(max(relaxed, default=0.0))

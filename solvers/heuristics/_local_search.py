@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mssbcr import FEASIBILITY_TOL, Instance, Solution
+from mssbcr import Instance, Solution
+from mssbcr.solution import budget_limit
 from solvers.routing.kernel import (
     IMPROVE_EPS,
     best_insertion_nb,
@@ -41,7 +42,7 @@ CAP_SHARE = 0.1
 def caps_for(instance: Instance) -> np.ndarray:
     """``(M,)`` length caps: each budget plus ``CAP_SHARE`` of the checker's tolerance."""
     b = np.asarray(instance.budgets, dtype=np.float64)
-    return b + CAP_SHARE * FEASIBILITY_TOL * np.maximum(1.0, b)
+    return budget_limit(b, share=CAP_SHARE)
 
 
 def empty_state(instance: Instance) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -43,8 +43,9 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import FEASIBILITY_TOL, Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
+from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
 from mssbcr.params import make_params
+from mssbcr.solution import budget_limit
 from solvers.routing import BUILD_METHODS
 from solvers.routing import kernel as _k
 from solvers.routing.kernel import njit_cached
@@ -244,7 +245,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     total = 0.0
     for j in range(M):
         s, e, B = int(instance.starts[j]), int(instance.ends[j]), float(instance.budgets[j])
-        tol = B + 0.5 * FEASIBILITY_TOL * max(1.0, B)
+        tol = budget_limit(B, share=0.5)
 
         def fits(c: float, tol: float = tol) -> bool:
             return c <= tol

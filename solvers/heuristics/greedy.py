@@ -46,8 +46,9 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import FEASIBILITY_TOL, Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
+from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
 from mssbcr.params import make_params
+from mssbcr.solution import budget_limit
 from solvers.routing import build_tour, improve_tour, insertion_costs
 
 _COSTS = ("insertion", "rebuild")
@@ -86,7 +87,7 @@ def _params(params: dict[str, Any]) -> GreedyParams:
 
 def _fits(length: float, budget: float) -> bool:
     """Inside the checker's budget test, with half of its tolerance to spare for summation order."""
-    return length <= budget + 0.5 * FEASIBILITY_TOL * max(1.0, budget)
+    return length <= budget_limit(budget, share=0.5)
 
 
 #: key for a zero/negative marginal cost: above every finite ratio, ordered by reward.
@@ -181,7 +182,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     if p.singleton and N:
         trip = dist[np.asarray(starts)][:, locs] + dist[locs][:, np.asarray(ends)].T  # (M, N)
         b = np.asarray(budgets)
-        ok = trip <= (b + 0.5 * FEASIBILITY_TOL * np.maximum(1.0, b))[:, None]
+        ok = trip <= budget_limit(b.astype(np.float64), share=0.5)[:, None]
         if ok.any():
             masked = np.where(ok, rewards[None, :], -np.inf)
             j, i = divmod(int(np.argmax(masked)), N)

@@ -19,7 +19,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mssbcr import FEASIBILITY_TOL, Instance, InvalidParameterError
+from mssbcr import Instance, InvalidParameterError
+from mssbcr.solution import within_budget
 
 #: Largest integer distance entry the scaled matrix aims for (headroom for int64 sums and penalties).
 TARGET_MAX_DIST = 1_000_000
@@ -77,11 +78,6 @@ def _length(dist: np.ndarray, s: int, e: int, locs: Sequence[int]) -> float:
         return 0.0
     a = np.asarray(locs, dtype=np.int64)
     return float(dist[s, a[0]] + dist[a[:-1], a[1:]].sum() + dist[a[-1], e])
-
-
-def within_budget(length: float, budget: float) -> bool:
-    """The checker's test (:func:`mssbcr.evaluate`)."""
-    return length <= budget + FEASIBILITY_TOL * max(1.0, budget)
 
 
 def repair_tours(instance: Instance, tours: Sequence[Sequence[int]]) -> tuple[list[list[int]], int]:
