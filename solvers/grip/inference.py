@@ -29,6 +29,14 @@ Options:
   :func:`solvers.grip.checkpoint.shipped_names`). Weights are loaded once per process (see
   :func:`solvers.grip.checkpoint.load_policy`).
 - ``device``: ``"cpu"``, ``"cuda"`` or ``"auto"``.
+- ``threads``: torch's intra-op threads while the network runs (restored afterwards); ``None`` (default)
+  leaves torch's setting. Search mode sets 1: its other phases are single-threaded, and on a shared machine
+  an oversubscribed thread pool made the forward pass 10x slower in our measurements.
+- ``search``: extension -- search mode (needs a ``time_limit``, which it spends whole): GRIP's decodings,
+  ``refine`` on the best few, then PyVRP warm-started from the best (see :mod:`solvers.grip.search`); with it
+  ``augment``, ``samples``, ``rescore`` and ``refine_top`` default to
+  :data:`solvers.grip.search.SEARCH_DEFAULTS`. ``start="insertion"`` runs the same search from the
+  ``insertion`` heuristic instead of GRIP (the ablation of the learned start).
 
 Time: without a time limit every candidate is scored (deterministic). Under ``time_limit`` the candidates
 (greedy first) are scored in chunks of :data:`CHUNK` until 90 % of the limit is used (50 % with ``refine_top``,
@@ -37,9 +45,11 @@ which gets the rest); the greedy decoding is always scored.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -57,6 +67,8 @@ STAGES = {
     "s3": (False, False),
 }
 BASE_ASSIGNMENTS = ("random", "nearest", "none")
+#: Starting solutions of search mode (``start=``).
+START_SOLUTIONS = ("grip", "insertion")
 
 #: Candidate assignments scored per compiled call between two checks of the time limit.
 CHUNK = 8
@@ -81,6 +93,9 @@ class GripParams:
     refine_top: int = 0
     base_assignment: str = "random"
     device: str = "cpu"
+    threads: int | None = None
+    search: bool = False
+    start: str = "grip"
 
     def __post_init__(self) -> None:
         if isinstance(self.checkpoint, os.PathLike):
@@ -105,6 +120,17 @@ class GripParams:
             raise InvalidParameterError(f"augment must be a bool, got {self.augment!r}")
         if self.device not in ("cpu", "cuda", "auto"):
             raise InvalidParameterError(f"device must be 'cpu', 'cuda' or 'auto', got {self.device!r}")
+        t = self.threads
+        if t is not None and (isinstance(t, bool) or not isinstance(t, int) or not 1 <= t <= 4096):
+            raise InvalidParameterError(f"threads must be None or an integer from 1 to 4096, got {t!r}")
+        if not isinstance(self.search, bool):
+            raise InvalidParameterError(f"search must be True or False, got {self.search!r}")
+        if not isinstance(self.start, str) or self.start not in START_SOLUTIONS:
+            raise InvalidParameterError(
+                f"start must be one of {', '.join(map(repr, START_SOLUTIONS))}, got {self.start!r}"
+            )
+        if self.start != "grip" and not self.search:
+            raise InvalidParameterError(f"start={self.start!r} is a search-mode option: pass search=True with it")
         _ = self.rollout  # validates alpha, pruning, reoptimize
 
     @property
@@ -122,6 +148,10 @@ class GripParams:
 
     @classmethod
     def from_kwargs(cls, **params: Any) -> GripParams:
+        if params.get("search") is True:
+            from .search import SEARCH_DEFAULTS
+
+            params = {**SEARCH_DEFAULTS, **params}
         return make_params(cls, "grip", params)
 
 
@@ -139,7 +169,7 @@ def _learned_candidates(instance: Instance, p: GripParams, seed: int) -> tuple[n
     model = load_policy(p.checkpoint, device)
     syms = list(range(8)) if p.augment else [0]
     N = instance.num_nodes
-    with torch.inference_mode():
+    with torch_threads(p.threads), torch.inference_mode():
         batch = collate([instance] * len(syms), model.config.beta, syms).to(device)
         logp = model(batch)  # (len(syms), N, A)
         greedy, _ = assignments_from(logp, batch, 1, True, None)  # (len(syms), 1, N)
@@ -149,6 +179,22 @@ def _learned_candidates(instance: Instance, p: GripParams, seed: int) -> tuple[n
             sampled, _ = assignments_from(logp[:1], _first(batch), p.samples, False, gen)
             cands.append(sampled[0, :, :N].cpu().numpy())
     return np.concatenate(cands, axis=0), float(model.config.beta)
+
+
+@contextlib.contextmanager
+def torch_threads(n: int | None) -> Iterator[None]:
+    """Run the block with ``n`` torch intra-op threads (``None``: as set), restoring the setting after."""
+    if n is None:
+        yield
+        return
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def _first(batch: Any) -> Any:
@@ -178,6 +224,8 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     """Solve ``instance`` with GRIP (see the module docstring for ``params``)."""
     t0 = time.perf_counter()
     p = GripParams.from_kwargs(**params)
+    if p.search and time_limit is None:
+        raise InvalidParameterError("search=True needs a time_limit (search mode spends the whole limit), got None")
     M, N = instance.num_agents, instance.num_nodes
     stats: dict[str, Any] = {"stages": p.stages, "pruning": p.pruning, "candidates": 0}
     if N == 0:
@@ -187,6 +235,10 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
             f"samples={p.samples} is too many for {N} nodes: the candidates would hold {p.samples * N:,} "
             f"assignments, at most {MAX_SAMPLED_ENTRIES:,} (samples <= {MAX_SAMPLED_ENTRIES // N:,} here)"
         )
+    if p.search:
+        from .search import run_search
+
+        return run_search(instance, time_limit=time_limit, seed=seed, p=p, t0=t0)
     if p.learned:
         cands, beta = _learned_candidates(instance, p, seed)
     else:
@@ -254,7 +306,8 @@ def warm_up() -> None:
     """``MethodSpec.warmup`` of ``grip``: import torch, load the shipped weights (cached per process, see
     :func:`solvers.grip.checkpoint.load_policy`), run the network once and compile (or load from numba's cache)
     the rollouts, on a tiny instance; then the ``refine`` warm-up, which ``refine_top`` uses. Without shipped
-    weights only the rollouts are warmed (the weights of ``checkpoint=`` are loaded by the first call)."""
+    weights only the rollouts are warmed (the weights of ``checkpoint=`` are loaded by the first call). With the
+    ``references`` extra installed, also the ``pyvrp`` warm-up, which search mode uses."""
     from solvers.heuristics.warmup import refine, tiny_instance
 
     from .checkpoint import resolve_checkpoint
@@ -265,3 +318,8 @@ def warm_up() -> None:
     else:
         run(inst, time_limit=None, seed=0, stages="s3s4", samples=2, rescore=1)
     refine()
+    from mssbcr import registry
+
+    pyvrp_spec = registry.get("pyvrp")
+    if pyvrp_spec.available:
+        pyvrp_spec.warm_up()

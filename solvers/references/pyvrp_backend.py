@@ -22,6 +22,14 @@ Model (built directly as a ``pyvrp.ProblemData``, no per-edge Python loop)
   general) the routes are re-measured on the float matrix and repaired by dropping nodes, so the returned
   solution is always feasible.
 
+Warm start: ``initial=Solution`` (feasible, one tour per agent) becomes PyVRP's initial solution instead of its
+random start and the exhaustive local search PyVRP runs on it (a large share of a short limit at N = 1000).
+Each tour is mapped to a route of its agent's vehicle type, in PyVRP's client indexing (the kept nodes, in
+order); a node the model left out as unreachable is left out of the route (counted in ``stats``). Its integer
+length may exceed the scaled budget by the rounding of its arcs, in which case PyVRP starts from an infeasible
+solution; either way the answer is never below ``initial``'s reward (``initial`` itself is returned when
+PyVRP finds nothing better) and ``initial`` is the first incumbent.
+
 ``time_limit`` covers the whole call (``None``: 1 s per 100 nodes, at least 1 s); ``max_iterations`` stops
 earlier and makes runs reproducible. ``seed`` seeds PyVRP's random number generator.
 """
@@ -35,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
+from mssbcr import Instance, InvalidParameterError, InvalidSolutionError, Outcome, Solution, Status, evaluate
 from mssbcr.params import make_params
 
 from ._scaling import (
@@ -90,10 +98,31 @@ class PyvrpParams:
             raise InvalidParameterError(f"max_iterations must be None or an integer >= 1, got {it!r}")
 
 
-def run(instance: Instance, *, time_limit: float | None, seed: int, **params: Any) -> Outcome:
-    """Solve ``instance`` with PyVRP (see the module docstring)."""
+def _check_initial(instance: Instance, initial: Any) -> float | None:
+    """The reward of a feasible ``initial`` (``None`` for no warm start); refuses anything else."""
+    if initial is None:
+        return None
+    if not isinstance(initial, Solution):
+        raise InvalidParameterError(f"initial must be a mssbcr.Solution or None, got {type(initial).__name__}")
+    try:
+        ev = evaluate(instance, initial)
+    except InvalidSolutionError as exc:
+        raise InvalidParameterError(f"initial is not a solution of this instance: {exc}") from exc
+    if not ev.feasible:
+        j = max(range(len(ev.excess)), key=lambda k: ev.excess[k])
+        raise InvalidParameterError(
+            f"initial must be feasible, got agents[{j}] over budget by {ev.excess[j]:.6g} (length {ev.lengths[j]:.6g})"
+        )
+    return float(ev.reward)
+
+
+def run(
+    instance: Instance, *, time_limit: float | None, seed: int, initial: Solution | None = None, **params: Any
+) -> Outcome:
+    """Solve ``instance`` with PyVRP (see the module docstring); ``initial`` warm-starts the search."""
     t0 = time.perf_counter()
     p = make_params(PyvrpParams, "pyvrp", params)
+    initial_reward = _check_initial(instance, initial)
     import pyvrp
     from pyvrp.stop import MaxIterations, MultipleCriteria
 
@@ -112,6 +141,12 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     kept = np.flatnonzero(reach.any(axis=0))
 
     budget_s = max(1.0, SECONDS_PER_NODE * N) if time_limit is None else float(time_limit)
+    if kept.size == 0 and initial is not None and initial_reward:
+        # cannot happen on a metric instance (a visited node is reachable), kept as a guard
+        return Outcome(solution=initial, status=Status.FEASIBLE, objective=initial_reward,
+                       incumbents=[(time.perf_counter() - t0, initial_reward)],
+                       stats={"pyvrp_status": "no reachable node", "iterations": 0, "model_nodes": 0,
+                              "chosen": "initial solution"})
     if kept.size == 0:
         sol = Solution.empty(M)
         return Outcome(
@@ -143,6 +178,22 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
 
     rewards = instance.rewards
     incumbents: list[tuple[float, float]] = []
+    warm: Any = None
+    warm_dropped = 0
+    warm_stats: dict[str, Any] = {}
+    if initial is not None:
+        client_of = np.full(N, -1, dtype=np.int64)
+        client_of[kept] = np.arange(kept.size)
+        routes = []
+        for j, tour in enumerate(initial.tours):
+            visits = [int(client_of[i]) for i in tour if client_of[i] >= 0]
+            warm_dropped += len(tour) - len(visits)
+            if visits:
+                routes.append(pyvrp.Route(data, visits, j))
+        warm = pyvrp.Solution(data, routes)
+        warm_stats = {"initial_pyvrp_distance": int(warm.distance())}  # integer length PyVRP measures
+        if initial_reward:
+            incumbents.append((time.perf_counter() - t0, initial_reward))
 
     def tours_of(sol: Any) -> list[list[int]]:
         tours: list[list[int]] = [[] for _ in range(M)]
@@ -171,7 +222,8 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
                 got = reward_of(tours)
                 if got > self.best_reward:
                     self.best_tours, self.best_reward, self.best_solution = tours, got, sol
-                    incumbents.append((time.perf_counter() - t0, got))
+                    if not incumbents or got > incumbents[-1][1]:  # the warm start may be the first one
+                        incumbents.append((time.perf_counter() - t0, got))
 
         def on_start(self, ils: Any) -> None:
             self._see(ils.initial_solution)
@@ -194,7 +246,9 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     if p.max_iterations is not None:
         stop = MultipleCriteria([stop, MaxIterations(p.max_iterations)])
     build_s = time.perf_counter() - t0
-    result = pyvrp.solve(data, stop=stop, seed=seed, collect_stats=False, display=False, params=solve_params)
+    result = pyvrp.solve(
+        data, stop=stop, seed=seed, collect_stats=False, display=False, params=solve_params, initial_solution=warm
+    )
 
     best = result.best
     tours = tours_of(best)
@@ -205,8 +259,11 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     tours, dropped = repair_tours(instance, tours)
     solution = Solution(tours)
     ev = evaluate(instance, solution)
-    if not incumbents or ev.reward > incumbents[-1][1]:  # e.g. an infeasible best, repaired
-        incumbents.append((time.perf_counter() - t0, ev.reward))
+    reward = float(ev.reward)
+    if initial is not None and initial_reward is not None and initial_reward > reward:
+        solution, reward, chosen = initial, initial_reward, "initial solution"  # PyVRP found nothing better
+    if not incumbents or reward > incumbents[-1][1]:  # e.g. an infeasible best, repaired
+        incumbents.append((time.perf_counter() - t0, reward))
     stats = {
         "pyvrp_status": "feasible" if best.is_feasible() else "infeasible best (repaired)",
         "iterations": int(result.num_iterations),
@@ -220,6 +277,8 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         "repair_dropped": dropped,
         "chosen": chosen,
     }
+    if initial is not None:
+        stats.update(initial_reward=initial_reward, initial_dropped=warm_dropped, **warm_stats)
     return Outcome(
-        solution=solution, status=Status.FEASIBLE, objective=ev.reward, incumbents=incumbents, stats=stats
+        solution=solution, status=Status.FEASIBLE, objective=reward, incumbents=incumbents, stats=stats
     )

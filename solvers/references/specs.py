@@ -19,4 +19,5 @@ PYVRP = MethodSpec(
     requires=("pyvrp",),
     extra="references",
     anytime=True,
+    accepts_initial=True,
 )

@@ -101,3 +101,58 @@ def test_a_best_initial_solution_is_an_incumbent_from_the_start():
     res = mssbcr.solve(uniform(2, 10, seed=0), "pyvrp", time_limit=0.5)
     assert res.incumbents and res.incumbents[0][0] < 0.25
     assert res.incumbents[-1][1] == res.reward
+
+
+# ---------------------------------------------------------------------------------------------- warm start
+def test_spec_accepts_an_initial_solution():
+    assert mssbcr.registry.get("pyvrp").accepts_initial
+
+
+def test_warm_start_is_mapped_to_pyvrps_clients():
+    # small budgets leave many nodes unreachable, so PyVRP's client k is not node k: a wrong mapping would
+    # make PyVRP measure another route than ours (its integer length is our float length, scaled, rounded up)
+    inst = uniform(3, 40, seed=5, budget_range=(0.4, 0.9))
+    start = mssbcr.solve(inst, "insertion")
+    res = mssbcr.solve(inst, "pyvrp", time_limit=5.0, max_iterations=1, initial=start.solution)
+    s = res.stats
+    assert s["model_nodes"] < inst.num_nodes and s["initial_dropped"] == 0
+    scaled = sum(start.evaluation.lengths) * s["scale"]
+    arcs = sum(len(t) + 1 for t in start.solution.tours if t)
+    assert scaled <= s["initial_pyvrp_distance"] <= scaled + arcs
+    assert res.incumbents[0][1] == pytest.approx(start.reward)  # the warm start is the first incumbent
+    assert res.reward >= start.reward
+
+
+def test_warm_start_is_never_lost():
+    # a long run's answer as the start of a one-iteration run with another seed: the answer cannot drop
+    inst = uniform(4, 60, seed=3)
+    good = mssbcr.solve(inst, "pyvrp", time_limit=1.0)
+    again = mssbcr.solve(inst, "pyvrp", seed=7, time_limit=5.0, max_iterations=1, initial=good.solution)
+    cold = mssbcr.solve(inst, "pyvrp", seed=7, time_limit=5.0, max_iterations=1)
+    assert again.reward >= good.reward > cold.reward
+
+
+def test_warm_start_skips_pyvrps_own_construction():
+    # from a start PyVRP need not build and exhaustively improve a random solution: at N = 1000 that is most
+    # of a short limit, so a warm start gets its first incumbent (the start) at once
+    inst = uniform(20, 1000, seed=0)
+    start = mssbcr.solve(inst, "insertion")
+    mssbcr.solve(uniform(2, 6, seed=0), "pyvrp", time_limit=0.1)  # import PyVRP outside the timing
+    warm = mssbcr.solve(inst, "pyvrp", time_limit=0.5, initial=start.solution)
+    assert warm.incumbents[0][0] < 0.25 and warm.reward >= start.reward
+
+
+@pytest.mark.parametrize(
+    ("initial", "message"),
+    [
+        ([[0]], "initial must be a mssbcr.Solution or None, got list"),
+        (mssbcr.Solution([[0]]), "initial is not a solution of this instance"),
+        (mssbcr.Solution([[0, 1, 2, 3, 4], []]), "initial must be feasible, got agents[0] over budget"),
+    ],
+)
+def test_bad_initial_is_named(initial, message):
+    inst = quiet(depots=[[0.0, 0.0]], nodes=[[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, 2.0], [0.5, 0.5]],
+                 rewards=[1.0] * 5, budgets=[1.0, 1.0], starts=[0, 0], ends=[0, 0])
+    with pytest.raises(InvalidParameterError) as err:
+        mssbcr.solve(inst, "pyvrp", time_limit=0.2, initial=initial)
+    assert message in str(err.value)

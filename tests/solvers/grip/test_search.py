@@ -1,0 +1,124 @@
+"""GRIP's search mode (``method="grip", search=True``): the time it spends, its phases, its ablation start, its
+errors; and a tiny end-to-end run of benchmarks/grip_search.py."""
+
+from __future__ import annotations
+
+import itertools
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import mssbcr
+from mssbcr import InvalidParameterError
+from mssbcr.generators import uniform
+from solvers.grip import checkpoint as ckpt
+
+pytest.importorskip("pyvrp", reason="search mode's last phase is PyVRP: pip install 'mssbcr[references]'")
+needs_weights = pytest.mark.skipif(not ckpt.resolve_checkpoint(None).is_file(), reason="no shipped GRIP weights")
+
+
+@needs_weights
+def test_search_spends_the_limit_and_beats_its_own_start():
+    inst = uniform(5, 60, seed=3)
+    plain = mssbcr.solve(inst, "grip")
+    res = mssbcr.solve(inst, "grip", search=True, time_limit=0.6)
+    s = res.stats
+    # every phase ran, in order, and each is at least as good as the one before
+    assert s["search"] and s["start"] == "grip" and s["pyvrp_iterations"] > 0
+    assert s["start_reward"] <= s["refine_reward"] <= s["pyvrp_reward"] == pytest.approx(res.reward)
+    assert res.reward >= plain.reward - 1e-9  # sampling keeps the greedy decoding among its candidates
+    assert s["search_s"] >= 0.5 * 0.6  # it used the limit, not only GRIP's fraction of a second
+    times = [t for t, _ in res.incumbents]
+    values = [v for _, v in res.incumbents]
+    assert len(values) >= 2 and values[-1] == res.reward
+    assert all(a <= b for a, b in itertools.pairwise(times)) and all(a < b for a, b in itertools.pairwise(values))
+    assert times[0] < 0.3 * 0.6  # GRIP's decoding comes first, within its share
+    assert values[0] == pytest.approx(plain.reward)  # the first incumbent is the greedy decoding
+
+
+@needs_weights
+def test_the_whole_call_honours_the_limit_on_a_large_instance():
+    # without deadlines the sampling, refine's rounds and PyVRP's default time (5 s here) would take far longer
+    inst = uniform(10, 500, seed=0)
+    mssbcr.solve(uniform(2, 6, seed=0), "grip", search=True, time_limit=0.1)  # warm-ups outside the timing
+    start = time.perf_counter()
+    res = mssbcr.solve(inst, "grip", search=True, time_limit=0.8, samples=256)
+    assert time.perf_counter() - start <= 0.8 * 1.10 + 0.5
+    assert res.feasible and res.incumbents[-1][1] == res.reward
+
+
+def test_insertion_start_is_the_same_search_from_insertion():
+    inst = uniform(4, 40, seed=1)
+    ins = mssbcr.solve(inst, "insertion")
+    res = mssbcr.solve(inst, "grip", search=True, start="insertion", time_limit=0.4)
+    assert res.stats["start"] == "insertion"
+    assert res.stats["start_reward"] == pytest.approx(ins.reward)
+    assert res.incumbents[0][1] == pytest.approx(ins.reward)
+    assert res.reward >= ins.reward and res.stats["pyvrp_iterations"] > 0
+
+
+def test_search_with_an_unlearned_stage_needs_no_weights(tiny_checkpoint):
+    # the untrained tiny policy: the search still returns the best of its phases, checked by mssbcr.solve
+    inst = uniform(3, 25, seed=2)
+    res = mssbcr.solve(inst, "grip", search=True, time_limit=0.3, checkpoint=tiny_checkpoint, samples=8)
+    assert res.feasible and res.reward >= res.stats["start_reward"]
+    s3 = mssbcr.solve(inst, "grip", search=True, time_limit=0.3, stages="s3s4", base_assignment="nearest")
+    assert s3.feasible and s3.reward >= s3.stats["start_reward"]
+
+
+def test_search_defaults_yield_to_explicit_keywords(tiny_checkpoint):
+    from solvers.grip.inference import GripParams
+    from solvers.grip.search import SEARCH_DEFAULTS
+
+    p = GripParams.from_kwargs(search=True, samples=5)
+    assert p.samples == 5 and p.augment == SEARCH_DEFAULTS["augment"] and p.threads == 1
+    assert GripParams.from_kwargs().samples == 0  # no search, no search defaults
+
+
+@pytest.mark.parametrize(
+    ("params", "limit", "message"),
+    [
+        ({"search": True}, None, "search=True needs a time_limit (search mode spends the whole limit), got None"),
+        ({"search": "yes"}, 1.0, "search must be True or False, got 'yes'"),
+        ({"start": "insertion"}, 1.0, "start='insertion' is a search-mode option: pass search=True with it"),
+        ({"search": True, "start": "greedy"}, 1.0, "start must be one of 'grip', 'insertion', got 'greedy'"),
+        ({"threads": 0}, 1.0, "threads must be None or an integer from 1 to 4096, got 0"),
+    ],
+)
+def test_bad_search_parameters_are_named(params, limit, message):
+    with pytest.raises(InvalidParameterError) as err:
+        mssbcr.solve(uniform(2, 5, seed=0), "grip", time_limit=limit, **params)
+    assert message in str(err.value)
+
+
+def test_cli_param_search_true(tmp_path):
+    from mssbcr.cli import main
+    from mssbcr.io import write_instance
+
+    path = tmp_path / "u.json"
+    write_instance(uniform(2, 12, seed=0), path)
+    out = tmp_path / "r.csv"
+    code = main(["solve", str(path), "--method", "grip", "--time-limit", "0.3", "--param", "search=true",
+                 "--param", "start=insertion", "--out", str(out), "--no-progress", "--jobs", "1"])
+    assert code == 0
+    rows = mssbcr.read_results(out)
+    assert len(rows) == 1 and float(rows[0]["reward"]) > 0
+
+
+@needs_weights
+def test_benchmark_script_tiny(tmp_path):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "benchmarks"))
+    import grip_search
+
+    stem = tmp_path / "gs"
+    argv = ["--sizes", "2x10", "--count", "1", "--limit", "0.15", "--curve-size", "2x10", "--curve-count", "1",
+            "--curve-limits", "0.1", "--large-sizes", "--top", "p1.2.h", "--out", str(stem)]
+    assert grip_search.main(argv) == 0
+    text = stem.with_suffix(".md").read_text()
+    assert "| table | <2,10> | 0.15 | 1 |" in text and "p1.2.h" in text and stem.with_suffix(".png").is_file()
+    lines = stem.with_suffix(".csv").read_text().splitlines()
+    assert len(lines) == 1 + 3 * 3  # header + three methods on three instances
+    assert grip_search.main(argv) == 0  # a rerun measures nothing again
+    assert len(stem.with_suffix(".csv").read_text().splitlines()) == len(lines)
