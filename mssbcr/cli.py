@@ -119,6 +119,18 @@ def parse_params(items: Sequence[str]) -> dict[str, Any]:
     return out
 
 
+def _exit_now_if_a_solver_still_runs(code: int) -> None:
+    """After an interrupt: if a native solver is still busy in its thread (HiGHS's root LP does not check
+    for interrupts, see ``solvers.exact._common.interruptible``), end the process now with ``code`` instead
+    of letting the C++ runtime abort at interpreter exit (exit -6). Every row was already made durable."""
+    import threading
+
+    if any(t.name == "mssbcr-exact-solve" and t.is_alive() for t in threading.enumerate()):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+
 # ---------------------------------------------------------------------------------------------- commands
 def cmd_solve(args: argparse.Namespace) -> int:
     from .batch import BatchInterrupted, LocalExecutor, check_params, make_tasks, run_batch
@@ -164,6 +176,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         )
     except BatchInterrupted as exc:  # SIGINT/SIGTERM: no row for the runs it cut; workers are stopped
         print(f"mssbcr: {exc.message()}", file=sys.stderr)
+        _exit_now_if_a_solver_still_runs(exc.exit_code)
         return exc.exit_code
     finally:
         executor.close()
@@ -495,6 +508,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return 1
             except KeyboardInterrupt:
                 print("mssbcr: interrupted (rows already written are kept; rerun to resume)", file=sys.stderr)
+                _exit_now_if_a_solver_still_runs(130)
                 return 130
     finally:
         for lg, lvl, prop in saved:

@@ -137,7 +137,7 @@ def interruptible(call: Any, stop: Any) -> Any:
 
 
 #: How long an interrupted solve waits for the native solver to end its search before re-raising.
-STOP_WAIT_S = 10.0
+STOP_WAIT_S = 1.0
 
 
 class OutOfTime(Exception):
