@@ -163,7 +163,11 @@ mssbcr.solve(uniform(2, 5, 0), method=method, time_limit=5)
 inst = uniform(6, 70, 4)
 print("solving", flush=True)
 t = time.perf_counter()
-res = mssbcr.solve(inst, method=method, time_limit=30, warm_start=False, root_cuts=False)
+try:
+    res = mssbcr.solve(inst, method=method, time_limit=30, warm_start=False, root_cuts=False)
+except KeyboardInterrupt:
+    print("KeyboardInterrupt", flush=True)  # the moment the backend gave the interrupt back
+    raise
 print("RETURNED", res.status.value, round(time.perf_counter() - t, 2), flush=True)
 """
 
@@ -181,15 +185,17 @@ def test_ctrl_c_raises_keyboard_interrupt_promptly(method):
         assert proc.poll() is None, "the solve ended before the interrupt: pick a harder instance"
         t0 = time.perf_counter()
         proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=20)
+        first = proc.stdout.readline().strip()  # blocks until the backend raises (or returns)
         waited = time.perf_counter() - t0
+        out, err = proc.communicate(timeout=20)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert "RETURNED" not in out, f"{method} turned Ctrl-C into a normal return: {out.strip()}"
+    assert first == "KeyboardInterrupt", f"{method} turned Ctrl-C into a normal return: {first} {out.strip()}"
     assert "KeyboardInterrupt" in err
     assert proc.returncode != 0
-    assert waited <= 3.0, f"{method} took {waited:.2f} s to stop after Ctrl-C"
+    # the promise is about the backend: it gives the interrupt back within its 1 s stop wait (plus load)
+    assert waited <= 3.0, f"{method} took {waited:.2f} s to raise KeyboardInterrupt after Ctrl-C"
 
 
 @pytest.mark.parametrize(("length", "reward"), [(1e12, 1e12), (1e-9, 1.0)], ids=["1e12", "1e-9"])
