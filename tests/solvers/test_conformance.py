@@ -19,11 +19,14 @@ import mssbcr
 from mssbcr import Status, registry
 from mssbcr.generators import uniform
 
-SHIPPED = ("insertion", "greedy", "el", "refine", "ortools", "pyvrp", "cpsat", "milp", "bruteforce", "grip")
+#: Every backend registered through an entry point: a new one is in every test below from its first day.
+SHIPPED = tuple(name for name in registry.all_specs() if name not in registry.manual_specs())
+#: The backends this repository ships; each must be registered (a lost entry point fails, it is not skipped).
+EXPECTED = ("insertion", "greedy", "el", "refine", "ortools", "pyvrp", "cpsat", "milp", "bnp", "bruteforce", "grip")
 
 #: Per-method settings that keep the suite fast on tiny instances.
 FAST = {"el": {"time_limit": 2.0}, "ortools": {"time_limit": 1.0}, "pyvrp": {"time_limit": 1.0},
-        "cpsat": {"time_limit": 20.0}, "milp": {"time_limit": 20.0}}
+        "cpsat": {"time_limit": 20.0}, "milp": {"time_limit": 20.0}, "bnp": {"time_limit": 20.0}}
 
 
 def _quiet(**kwargs) -> mssbcr.Instance:
@@ -93,6 +96,10 @@ def _optimum(key: str) -> float:
         assert res.status is Status.OPTIMAL
         _OPTIMA[key] = res.reward
     return _OPTIMA[key]
+
+
+def test_every_shipped_backend_is_registered_and_tested():
+    assert set(EXPECTED) <= set(SHIPPED), f"not registered: {sorted(set(EXPECTED) - set(SHIPPED))}"
 
 
 @pytest.mark.parametrize("method", SHIPPED)
