@@ -1,0 +1,161 @@
+"""Benchmark of the branch-and-price backend ``bnp`` (issue #13), side by side with ``milp`` and ``cpsat``.
+
+Groups: ``uniform`` <M, N> instances (:func:`mssbcr.generators.uniform`, seeds ``0..count-1``) and the classic
+TOP sets of Chao et al. (1996) (``instances/top/chao1996``). Every run goes through :func:`mssbcr.solve`, so
+each value and bound is checked; the rows also keep bnp's statistics (root bound and gap, columns, nodes,
+seconds in pricing and in the master LP).
+
+Writes ``<out>/bnp_<tag>.csv`` one row per (group, instance, method), flushed as it goes; a rerun skips the
+rows already there (resumable), and ``<out>/bnp_<tag>.md``, the summary.
+
+Examples (one process at a time on a shared machine)::
+
+    OMP_NUM_THREADS=1 python benchmarks/bnp.py --tag uniform --sizes 5x50 --count 10 --time-limit 60 \\
+        --methods bnp,milp,cpsat --top-sets ""
+    OMP_NUM_THREADS=1 python benchmarks/bnp.py --tag top --sizes "" --top-sets 1,2,3 --top-every 8 \\
+        --time-limit 60 --methods bnp
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import mssbcr
+from mssbcr import Status
+
+ROOT = Path(__file__).resolve().parent.parent
+TOP_DIR = ROOT / "instances" / "top" / "chao1996"
+OUT = ROOT / "benchmarks" / "results"
+FIELDS = ("group", "instance", "method", "status", "reward", "bound", "gap", "time_s", "proven", "root_bound",
+          "root_gap", "root_time", "columns", "nodes", "open_nodes", "time_pricing", "time_master", "time_mip",
+          "exact_pricing_calls", "incomplete_pricing", "warm_start", "error")
+
+
+def instances(sizes: str, count: int, top_sets: str, top_every: int) -> list[tuple[str, mssbcr.Instance]]:
+    out = []
+    for part in filter(None, (p.strip() for p in sizes.split(","))):
+        m, _, n = part.partition("x")
+        if not (m.isdigit() and n.isdigit()):
+            raise SystemExit(f"--sizes: expected MxN items like 5x50, got {part!r}")
+        for s in range(count):
+            out.append((f"uniform_M{m}_N{n}", mssbcr.generators.uniform(int(m), int(n), seed=s)))
+    sets = [int(x) for x in top_sets.split(",") if x.strip()]
+    files = sorted(p for s in sets for p in TOP_DIR.glob(f"p{s}.*.txt"))[::top_every]
+    for f in files:
+        out.append((f"top_set{f.name.split('.')[0][1:]}", mssbcr.read_instance(f)))
+    return out
+
+
+def run_one(group: str, inst: mssbcr.Instance, method: str, limit: float, workers: int) -> dict:
+    t0 = time.perf_counter()
+    row: dict = {"group": group, "instance": inst.name, "method": method}
+    try:
+        res = mssbcr.solve(inst, method=method, time_limit=limit, workers=workers)
+    except mssbcr.MssbcrError as exc:  # recorded, not hidden
+        row.update(error=str(exc), time_s=round(time.perf_counter() - t0, 3), proven=False)
+        return row
+    st = res.stats
+    row.update(status=str(res.status), reward=res.reward, bound=res.bound, gap=res.gap, time_s=round(res.runtime, 3),
+               proven=res.status is Status.OPTIMAL)
+    for k in FIELDS[9:-1]:
+        v = st.get(k, "")
+        row[k] = round(v, 4) if isinstance(v, float) else v
+    if method != "bnp":
+        row["root_bound"] = st.get("lp_bound", "")
+    return row
+
+
+def summarise(rows: list[dict], limit: float) -> str:
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["group"], r["method"]), []).append(r)
+
+    def num(r, k):
+        v = r.get(k, "")
+        return None if v in ("", None) else float(v)
+
+    lines = [f"time limit {limit:g} s per run; every value and bound checked by mssbcr.solve", "",
+             "| group | method | n | proven | median time (s) | mean gap | max gap | mean root gap | "
+             "median columns | median nodes | pricing s | master s |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for (g, m), rs in sorted(groups.items()):
+        ok = [r for r in rs if not r.get("error")]
+        gaps = [num(r, "gap") for r in ok if num(r, "gap") is not None]
+        rgaps = [num(r, "root_gap") for r in ok if num(r, "root_gap") is not None]
+        cols = [num(r, "columns") for r in ok if num(r, "columns") is not None]
+        nodes = [num(r, "nodes") for r in ok if num(r, "nodes") is not None]
+        tp = [num(r, "time_pricing") for r in ok if num(r, "time_pricing") is not None]
+        tm = [num(r, "time_master") for r in ok if num(r, "time_master") is not None]
+
+        def f(xs, fn, pct=False):
+            if not xs:
+                return "-"
+            v = fn(xs)
+            return f"{100 * v:.2f}%" if pct else f"{v:.1f}"
+
+        proven = sum(str(r.get("proven")) == "True" for r in rs)
+        lines.append(f"| {g} | {m} | {len(rs)} | {proven} | {f([float(r['time_s']) for r in rs], statistics.median)} "
+                     f"| {f(gaps, statistics.mean, True)} | {f(gaps, max, True)} | {f(rgaps, statistics.mean, True)} "
+                     f"| {f(cols, statistics.median)} | {f(nodes, statistics.median)} | {f(tp, sum)} | "
+                     f"{f(tm, sum)} |")
+    errs = [r for r in rows if r.get("error")]
+    if errs:
+        lines += ["", "errors:"] + [f"- {r['instance']} {r['method']}: {r['error']}" for r in errs]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tag", default="run")
+    ap.add_argument("--sizes", default="5x50", help="uniform sizes MxN, comma separated ('' for none)")
+    ap.add_argument("--count", type=int, default=5)
+    ap.add_argument("--top-sets", default="", help="TOP sets, e.g. 1,2,3 ('' for none)")
+    ap.add_argument("--top-every", type=int, default=1, help="every k-th TOP file in sorted order")
+    ap.add_argument("--methods", default="bnp")
+    ap.add_argument("--time-limit", type=float, default=60.0)
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--out", type=Path, default=OUT)
+    args = ap.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / f"bnp_{args.tag}.csv"
+    done: set[tuple[str, str]] = set()
+    rows: list[dict] = []
+    if path.exists():
+        with open(path, newline="") as fh:
+            for r in csv.DictReader(fh):
+                rows.append(r)
+                done.add((r["instance"], r["method"]))
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    todo = instances(args.sizes, args.count, args.top_sets, args.top_every)
+    new = not path.exists()
+    with open(path, "a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS, extrasaction="ignore")
+        if new:
+            w.writeheader()
+        for group, inst in todo:
+            for m in methods:
+                if (inst.name, m) in done:
+                    continue
+                row = run_one(group, inst, m, args.time_limit, args.workers)
+                w.writerow(row)
+                fh.flush()
+                rows.append({k: ("" if row.get(k) is None else str(row.get(k, ""))) for k in FIELDS})
+                print(json.dumps({k: row.get(k) for k in ("instance", "method", "status", "reward", "bound",
+                                                          "time_s", "root_gap", "nodes")}, default=str), flush=True)
+    md = args.out / f"bnp_{args.tag}.md"
+    md.write_text(f"# bnp benchmark `{args.tag}`\n\ncommand: `OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', '')} "
+                  f"python benchmarks/bnp.py {' '.join(sys.argv[1:] if argv is None else argv)}`\n\n"
+                  + summarise(rows, args.time_limit))
+    print(md.read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,623 @@
+"""Pricing of the branch-and-price backend: an elementary orienteering problem on reduced prizes (numba).
+
+One call prices one agent type on a *local* graph of ``n`` vertices (the type's candidate nodes):
+
+- ``cs[v]``: cost start depot -> v, ``ce[v]``: cost v -> end depot, ``cc[u, v]``: cost u -> v; an arc that
+  branching removed is ``inf`` (so is the diagonal). These are the instance's direct distances: no triangle
+  inequality is assumed anywhere.
+- ``sp[u, v]`` and ``tail[v]``: *lower bounds* on the length of any walk u ~> v and v ~> end (shortest paths
+  of the full matrix); used only to prune and to declare nodes unreachable.
+- ``prize[v]``: reward minus dual, any sign.
+- ``budget``: the budget *relaxed* beyond the checker's tolerance (the caller adds a margin covering any
+  difference between the checker's float summation and this code's left-to-right sums), so every route the
+  checker accepts is generated or dominated here.
+
+Labels ``(vertex, length, prize, U)`` grow from the start depot, where ``U`` holds the visited nodes plus
+every node that can no longer be reached within the budget (Feillet et al. 2004). Label A dominates B at the
+same vertex iff ``L_A <= L_B``, ``P_A >= P_B`` and ``U_A`` is a subset of ``U_B`` (float sums are monotone, so
+every completion of B is a completion of A). A label is dropped when an upper bound on any of its completions,
+``P + knapsack``, cannot beat ``thr`` (the fractional knapsack over unreached positive-prize nodes, each
+weighing half its two cheapest arcs to distinct neighbours (:func:`_weights`), a lower bound on the length it
+adds, with capacity
+``budget - L - (min out-arc of the vertex + min in-arc of the end) / 2``).
+
+``stop`` is a one-element int64 array polled between labels: another thread sets it to end the search early
+(the kernels release the GIL, so the caller's thread stays responsive to Ctrl-C and its clock).
+
+The return value ``ub`` is a valid upper bound on the best route's prize whenever every successor was allowed
+(``succ`` complete): ``max(thr, best found, the bounds of labels left unexpanded when the work limit hit)``.
+With a reduced ``succ`` (the heuristic pricing) ``ub`` means nothing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def _knap(order, prize, weight, U, cap):
+    """Fractional knapsack over positive-prize vertices (in ``order``: best ratio first) outside ``U``."""
+    if cap < 0.0:
+        return 0.0
+    acc = 0.0
+    for k in range(order.shape[0]):
+        v = order[k]
+        if (U[v >> 6] >> np.uint64(v & 63)) & np.uint64(1):
+            continue
+        w = weight[v]
+        if w <= cap:
+            acc += prize[v]
+            cap -= w
+        else:
+            acc += prize[v] * (cap / w)
+            break
+    return acc
+
+
+@njit(cache=True, nogil=True)
+def _weights(cs, cc, ce, prize):
+    """Knapsack weights of the completion bound: ``w_v = min over predecessor p != successor s of
+    (c(p, v) + c(v, s)) / 2`` (p may be the start depot, s the end depot: distinct vertices even at one
+    location), a lower bound on the length a path's visit to ``v`` takes when each arc is split half to its
+    tail and half to its head. Returns ``(weights, positive-prize vertices by ratio, min out-arc, min in-arc
+    of the end depot)``."""
+    n = cs.shape[0]
+    weight = np.empty(n)
+    minout = np.empty(n)
+    for v in range(n):
+        i1 = cs[v]
+        i1a = -1
+        i2 = np.inf
+        for u in range(n):
+            c = cc[u, v]
+            if c < i1:
+                i2 = i1
+                i1 = c
+                i1a = u
+            elif c < i2:
+                i2 = c
+        o1 = ce[v]
+        o1a = -2
+        o2 = np.inf
+        for u in range(n):
+            c = cc[v, u]
+            if c < o1:
+                o2 = o1
+                o1 = c
+                o1a = u
+            elif c < o2:
+                o2 = c
+        minout[v] = o1
+        if i1a != o1a:
+            weight[v] = 0.5 * (i1 + o1)
+        else:
+            weight[v] = 0.5 * min(i1 + o2, i2 + o1)
+    minin_end = np.inf
+    for v in range(n):
+        if ce[v] < minin_end:
+            minin_end = ce[v]
+    if not minin_end < np.inf:
+        minin_end = 0.0
+    ratio = np.empty(n)
+    npos = 0
+    for v in range(n):
+        if prize[v] > 0.0 and weight[v] < np.inf:
+            npos += 1
+            ratio[v] = np.inf if weight[v] <= 0.0 else prize[v] / weight[v]
+        else:
+            ratio[v] = -1.0
+    order = np.argsort(-ratio)[:npos]
+    return weight, order, minout, minin_end
+
+
+_DEBRUIJN = 0x03F79D71B4CB0A89
+_CTZ = np.zeros(64, dtype=np.int64)  # trailing-zero count of an isolated bit: _CTZ[(bit * _DEBRUIJN) >> 58]
+for _b in range(64):
+    _CTZ[(((1 << _b) * _DEBRUIJN) & 0xFFFFFFFFFFFFFFFF) >> 58] = _b
+assert len(set(_CTZ.tolist())) == 64
+_DEBRUIJN = np.uint64(_DEBRUIJN)
+
+
+@njit(cache=True, nogil=True)
+def _covers(Ua, Ub, W, skip, short_enough, slack, pos, ppos):
+    """Whether label A (set ``Ua``) dominates B (set ``Ub``), given ``L_A <= L_B`` and ``P_A - P_B = slack >= 0``.
+
+    Always when ``Ua`` is a subset of ``Ub``. With ``skip`` (metric matrix) also when the positive prizes of
+    ``Ua \\ Ub`` sum to at most ``slack`` and ``short_enough`` (``L_A`` plus the skip margin is <= ``L_B``): B's
+    completions, with those nodes skipped, are completions of A that are no longer and collect no less.
+    """
+    subset = True
+    for w in range(W):
+        if Ua[w] & ~Ub[w]:
+            subset = False
+            break
+    if subset:
+        return True
+    if not skip or not short_enough:
+        return False
+    pen = 0.0
+    for w in range(W):
+        m = Ua[w] & ~Ub[w] & pos[w]
+        while m:
+            low = m & (~m + np.uint64(1))
+            b = _CTZ[((low * _DEBRUIJN) >> np.uint64(58))]
+            pen += ppos[w * 64 + b]
+            if pen > slack:
+                return False
+            m ^= low
+    return True
+
+
+@njit(cache=True, nogil=True)
+def label_pricing(cs, cc, ce, sp, tail, prize, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta,
+                  stop):
+    """Best routes of prize > ``thr`` on the local graph; see the module docstring.
+
+    Returns ``(vals (K,), routes (K, n) padded with -1, count, ub, work, complete, labels stored)``;
+    ``complete`` is False when the work or label limit stopped the search (``ub`` still bounds every route).
+    """
+    n = cs.shape[0]
+    W = max(1, (n + 63) // 64)
+    one = np.uint64(1)
+    skip = skip_delta >= 0.0
+    nskip = (n + 1) * max(skip_delta, 0.0)
+    pos = np.zeros(W, dtype=np.uint64)  # bitset of positive-prize vertices
+    ppos = np.zeros(W * 64)
+    for v in range(n):
+        if prize[v] > 0.0:
+            pos[v >> 6] |= one << np.uint64(v & 63)
+            ppos[v] = prize[v]
+    # weights and ratio order for the completion bound
+    weight, order, minout, minin_end = _weights(cs, cc, ce, prize)
+
+    cap = 1024
+    lv = np.empty(cap, dtype=np.int32)
+    lL = np.empty(cap)
+    lP = np.empty(cap)
+    lB = np.empty(cap)
+    lpar = np.empty(cap, dtype=np.int32)
+    lnext = np.empty(cap, dtype=np.int32)
+    lalive = np.empty(cap, dtype=np.bool_)
+    lU = np.empty((cap, W), dtype=np.uint64)
+    bucket = np.full(n, -1, dtype=np.int32)
+    count = 0
+
+    vals = np.full(K, -np.inf)
+    ends = np.full(K, -1, dtype=np.int32)
+    found = 0
+    kth = thr  # prune threshold: max(thr, K-th best value found)
+    work = 0
+    complete = True
+    Unew = np.empty(W, dtype=np.uint64)
+
+    ptr = -1  # label being expanded (-1: the start depot)
+    while True:
+        if ptr < 0:
+            v0 = -1
+            L0 = 0.0
+            P0 = 0.0
+            U0 = np.zeros(W, dtype=np.uint64)
+            ns = n
+        else:
+            if ptr >= count:
+                break
+            if not lalive[ptr]:
+                ptr += 1
+                continue
+            if lB[ptr] <= kth:
+                ptr += 1
+                continue
+            if work > work_limit or count >= max_labels or stop[0] != 0:
+                complete = False
+                break
+            v0 = lv[ptr]
+            L0 = lL[ptr]
+            P0 = lP[ptr]
+            U0 = lU[ptr]
+            ns = nsucc
+        for k in range(ns):
+            x = k if v0 < 0 else succ[v0, k]
+            if (U0[x >> 6] >> np.uint64(x & 63)) & one:
+                continue
+            L1 = (cs[x] if v0 < 0 else L0 + cc[v0, x])
+            work += 1
+            if not L1 + tail[x] <= budget:
+                continue
+            P1 = P0 + prize[x]
+            for w in range(W):
+                Unew[w] = U0[w]
+            Unew[x >> 6] |= one << np.uint64(x & 63)
+            for i in range(n):
+                if not (Unew[i >> 6] >> np.uint64(i & 63)) & one:
+                    if not L1 + sp[x, i] + tail[i] <= budget:
+                        Unew[i >> 6] |= one << np.uint64(i & 63)
+            work += n // 8 + 1
+            B1 = P1 + _knap(order, prize, weight, Unew, budget - L1 - 0.5 * (minout[x] + minin_end))
+            if B1 <= kth:
+                continue
+            # dominance against the labels at x
+            dominated = False
+            prev = -1
+            e = bucket[x]
+            while e >= 0:
+                work += 1
+                nxt = lnext[e]
+                if lL[e] <= L1 and lP[e] >= P1:
+                    if _covers(lU[e], Unew, W, skip, lL[e] + nskip <= L1, lP[e] - P1, pos, ppos):
+                        dominated = True
+                        break
+                if L1 <= lL[e] and P1 >= lP[e]:
+                    if _covers(Unew, lU[e], W, skip, L1 + nskip <= lL[e], P1 - lP[e], pos, ppos):
+                        lalive[e] = False
+                        if prev < 0:
+                            bucket[x] = nxt
+                        else:
+                            lnext[prev] = nxt
+                        e = nxt
+                        continue
+                prev = e
+                e = nxt
+            if dominated:
+                continue
+            if count >= cap:
+                cap2 = 2 * cap
+                lv = np.concatenate((lv, np.empty(cap, dtype=np.int32)))
+                lL = np.concatenate((lL, np.empty(cap)))
+                lP = np.concatenate((lP, np.empty(cap)))
+                lB = np.concatenate((lB, np.empty(cap)))
+                lpar = np.concatenate((lpar, np.empty(cap, dtype=np.int32)))
+                lnext = np.concatenate((lnext, np.empty(cap, dtype=np.int32)))
+                lalive = np.concatenate((lalive, np.empty(cap, dtype=np.bool_)))
+                lU2 = np.empty((cap2, W), dtype=np.uint64)
+                lU2[:cap] = lU
+                lU = lU2
+                if ptr >= 0:
+                    U0 = lU[ptr]
+                cap = cap2
+            c = count
+            count += 1
+            lv[c] = x
+            lL[c] = L1
+            lP[c] = P1
+            lB[c] = B1
+            lpar[c] = ptr
+            lalive[c] = True
+            for w in range(W):
+                lU[c, w] = Unew[w]
+            lnext[c] = bucket[x]
+            bucket[x] = c
+            # close the route here
+            if P1 > kth and L1 + ce[x] <= budget:
+                # replace the worst of the K best
+                worst = 0
+                for q in range(1, K):
+                    if vals[q] < vals[worst]:
+                        worst = q
+                if vals[worst] == -np.inf:
+                    found += 1
+                vals[worst] = P1
+                ends[worst] = c
+                if found >= K:
+                    kth = thr
+                    mn = vals[0]
+                    for q in range(1, K):
+                        if vals[q] < mn:
+                            mn = vals[q]
+                    if mn > kth:
+                        kth = mn
+        ptr += 1
+
+    ub = thr
+    for q in range(K):
+        if vals[q] > ub:
+            ub = vals[q]
+    if not complete:
+        for c in range(ptr, count):
+            if lalive[c] and lB[c] > ub:
+                ub = lB[c]
+    routes = np.full((K, n), -1, dtype=np.int32)
+    out_vals = np.full(K, -np.inf)
+    m = 0
+    for q in range(K):
+        if ends[q] < 0:
+            continue
+        c = ends[q]
+        depth = 0
+        while c >= 0:
+            depth += 1
+            c = lpar[c]
+        c = ends[q]
+        pos = depth - 1
+        while c >= 0:
+            routes[m, pos] = lv[c]
+            pos -= 1
+            c = lpar[c]
+        out_vals[m] = vals[q]
+        m += 1
+    return out_vals, routes, m, ub, work, complete, count
+
+
+# --------------------------------------------------------------------------------------------- bidirectional
+
+
+@njit(cache=True, nogil=True)
+def _offer(kv, kf, kb, kth, val, f, b):
+    """Put ``(val, forward label f, backward label b)`` among the K best; returns the new threshold."""
+    K = kv.shape[0]
+    worst = 0
+    for q in range(1, K):
+        if kv[q] < kv[worst]:
+            worst = q
+    kv[worst] = val
+    kf[worst] = f
+    kb[worst] = b
+    mn = kv[0]
+    for q in range(1, K):
+        if kv[q] < mn:
+            mn = kv[q]
+    return max(kth, mn)
+
+
+@njit(cache=True, nogil=True)
+def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, kv, kf, kb, kth0, backward, work_limit,
+            max_labels, stop):
+    """One direction of the bidirectional labelling: labels of length <= ``half`` from the depot, each route
+    closed at creation when it fits (entered into the K best). Returns the label store, the threshold and
+    whether the search finished."""
+    n = cs.shape[0]
+    W = max(1, (n + 63) // 64)
+    one = np.uint64(1)
+    skip = skip_delta >= 0.0
+    nskip = (n + 1) * max(skip_delta, 0.0)
+    pos = np.zeros(W, dtype=np.uint64)
+    ppos = np.zeros(W * 64)
+    for v in range(n):
+        if prize[v] > 0.0:
+            pos[v >> 6] |= one << np.uint64(v & 63)
+            ppos[v] = prize[v]
+    weight, order, minout, minin_end = _weights(cs, cc, ce, prize)
+
+    cap = 1024
+    lv = np.empty(cap, dtype=np.int32)
+    lL = np.empty(cap)
+    lP = np.empty(cap)
+    lB = np.empty(cap)
+    lpar = np.empty(cap, dtype=np.int32)
+    lnext = np.empty(cap, dtype=np.int32)
+    lalive = np.empty(cap, dtype=np.bool_)
+    lU = np.empty((cap, W), dtype=np.uint64)
+    lV = np.empty((cap, W), dtype=np.uint64)
+    bucket = np.full(n, -1, dtype=np.int32)
+    count = 0
+    kth = kth0
+    work = 0
+    complete = True
+    Unew = np.empty(W, dtype=np.uint64)
+    Vnew = np.empty(W, dtype=np.uint64)
+    zeroW = np.zeros(W, dtype=np.uint64)
+    ptr = -1
+    while True:
+        if ptr < 0:
+            v0 = -1
+            L0 = 0.0
+            P0 = 0.0
+            U0 = zeroW
+            V0 = zeroW
+        else:
+            if ptr >= count:
+                break
+            if not lalive[ptr] or lB[ptr] <= kth:
+                ptr += 1
+                continue
+            if work > work_limit or count >= max_labels or stop[0] != 0:
+                complete = False
+                break
+            v0 = lv[ptr]
+            L0 = lL[ptr]
+            P0 = lP[ptr]
+            U0 = lU[ptr]
+            V0 = lV[ptr]
+        for x in range(n):
+            if (U0[x >> 6] >> np.uint64(x & 63)) & one:
+                continue
+            L1 = cs[x] if v0 < 0 else L0 + cc[v0, x]
+            work += 1
+            if not L1 <= half or not L1 + tail[x] <= budget:
+                continue
+            P1 = P0 + prize[x]
+            for w in range(W):
+                Unew[w] = U0[w]
+                Vnew[w] = V0[w]
+            Unew[x >> 6] |= one << np.uint64(x & 63)
+            Vnew[x >> 6] |= one << np.uint64(x & 63)
+            for i in range(n):
+                if not (Unew[i >> 6] >> np.uint64(i & 63)) & one:
+                    if not L1 + sp[x, i] + tail[i] <= budget:
+                        Unew[i >> 6] |= one << np.uint64(i & 63)
+            work += n // 8 + 1
+            B1 = P1 + _knap(order, prize, weight, Unew, budget - L1 - 0.5 * (minout[x] + minin_end))
+            if B1 <= kth:
+                continue
+            dominated = False
+            prev = -1
+            e = bucket[x]
+            while e >= 0:
+                work += 1
+                nxt = lnext[e]
+                if lL[e] <= L1 and lP[e] >= P1:
+                    if _covers(lU[e], Unew, W, skip, lL[e] + nskip <= L1, lP[e] - P1, pos, ppos):
+                        dominated = True
+                        break
+                if L1 <= lL[e] and P1 >= lP[e]:
+                    if _covers(Unew, lU[e], W, skip, L1 + nskip <= lL[e], P1 - lP[e], pos, ppos):
+                        lalive[e] = False
+                        if prev < 0:
+                            bucket[x] = nxt
+                        else:
+                            lnext[prev] = nxt
+                        e = nxt
+                        continue
+                prev = e
+                e = nxt
+            if dominated:
+                continue
+            if count >= cap:
+                cap2 = 2 * cap
+                lv = np.concatenate((lv, np.empty(cap, dtype=np.int32)))
+                lL = np.concatenate((lL, np.empty(cap)))
+                lP = np.concatenate((lP, np.empty(cap)))
+                lB = np.concatenate((lB, np.empty(cap)))
+                lpar = np.concatenate((lpar, np.empty(cap, dtype=np.int32)))
+                lnext = np.concatenate((lnext, np.empty(cap, dtype=np.int32)))
+                lalive = np.concatenate((lalive, np.empty(cap, dtype=np.bool_)))
+                lU2 = np.empty((cap2, W), dtype=np.uint64)
+                lU2[:cap] = lU
+                lU = lU2
+                lV2 = np.empty((cap2, W), dtype=np.uint64)
+                lV2[:cap] = lV
+                lV = lV2
+                if ptr >= 0:
+                    U0 = lU[ptr]
+                    V0 = lV[ptr]
+                cap = cap2
+            c = count
+            count += 1
+            lv[c] = x
+            lL[c] = L1
+            lP[c] = P1
+            lB[c] = B1
+            lpar[c] = ptr
+            lalive[c] = True
+            for w in range(W):
+                lU[c, w] = Unew[w]
+                lV[c, w] = Vnew[w]
+            lnext[c] = bucket[x]
+            bucket[x] = c
+            if P1 > kth and L1 + ce[x] <= budget:
+                if backward:
+                    kth = _offer(kv, kf, kb, kth, P1, -1, c)
+                else:
+                    kth = _offer(kv, kf, kb, kth, P1, c, -1)
+        ptr += 1
+    return lv, lL, lP, lB, lpar, lalive, lU, lV, count, ptr, kth, work, complete
+
+
+@njit(cache=True, nogil=True)
+def bidir_pricing(cs, cc, ce, sp, tail, head, prize, budget, thr, K, work_limit, max_labels, skip_delta, stop):
+    """Exact pricing by bidirectional labelling (forward and backward labels up to half the budget, then
+    joined over every arc); the same contract as :func:`label_pricing` with every successor allowed.
+
+    Every route of length <= ``budget`` splits at its arc ``(u, v)`` where the forward length first exceeds
+    ``budget / 2``: the prefix up to ``u`` is a forward label of length <= budget/2, the suffix from ``v`` a
+    backward one shorter than budget/2 (or the route is closed by one side alone). Dominance on either side
+    keeps a label whose join is at least as good: a dominating prefix's set ``U`` is within the dominated
+    one's, so it meets the suffix's visited nodes no more than the dominated prefix did.
+    """
+    n = cs.shape[0]
+    W = max(1, (n + 63) // 64)
+    kv = np.full(K, -np.inf)
+    kf = np.full(K, -1, dtype=np.int32)
+    kb = np.full(K, -1, dtype=np.int32)
+    half_f = 0.5 * budget
+    half_b = 0.5 * budget * (1.0 + 1e-12) + 1e-300
+    wl = work_limit // 3
+    fv, fL, fP, fB, fpar, falive, fU, _fV, fcount, _fptr, kth, wf, cf = _search(
+        cs, cc, ce, sp, tail, prize, budget, half_f, skip_delta, kv, kf, kb, thr, False, wl, max_labels // 2, stop)
+    ccT = np.ascontiguousarray(cc.T)
+    spT = np.ascontiguousarray(sp.T)
+    bv, bL, bP, bB, bpar, balive, _bU, bV, bcount, _bptr, kth, wb, cb = _search(
+        ce, ccT, cs, spT, head, prize, budget, half_b, skip_delta, kv, kf, kb, kth, True, work_limit - wf - wl,
+        max_labels // 2, stop)
+    work = wf + wb
+    complete = cf and cb
+    joined = False
+    if complete:
+        # backward labels per vertex, best prize first
+        bstart = np.zeros(n + 1, dtype=np.int64)
+        for c in range(bcount):
+            if balive[c]:
+                bstart[bv[c] + 1] += 1
+        for v in range(n):
+            bstart[v + 1] += bstart[v]
+        fill = bstart[:n].copy()
+        blist = np.empty(bstart[n], dtype=np.int64)
+        for c in range(bcount):
+            if balive[c]:
+                blist[fill[bv[c]]] = c
+                fill[bv[c]] += 1
+        bmax = np.full(n, -np.inf)
+        for v in range(n):
+            seg = blist[bstart[v]:bstart[v + 1]]
+            if seg.shape[0]:
+                o = np.argsort(-bP[seg])
+                blist[bstart[v]:bstart[v + 1]] = seg[o]
+                bmax[v] = bP[blist[bstart[v]]]
+        joined = True
+        for f in range(fcount):
+            if not falive[f] or fB[f] <= kth:
+                continue
+            if work > work_limit or stop[0] != 0:
+                joined = False
+                break
+            u = fv[f]
+            Lf = fL[f]
+            Pf = fP[f]
+            for v in range(n):
+                cuv = cc[u, v]
+                if Pf + bmax[v] <= kth or not Lf + cuv <= budget:
+                    continue
+                if (fU[f, v >> 6] >> np.uint64(v & 63)) & np.uint64(1):
+                    continue
+                for q in range(bstart[v], bstart[v + 1]):
+                    b = blist[q]
+                    work += 1
+                    if Pf + bP[b] <= kth:
+                        break
+                    if not Lf + cuv + bL[b] <= budget:
+                        continue
+                    ok = True
+                    for w in range(W):
+                        if fU[f, w] & bV[b, w]:
+                            ok = False
+                            break
+                    if ok:
+                        kth = _offer(kv, kf, kb, kth, Pf + bP[b], f, b)
+    ub = thr
+    for q in range(K):
+        if kv[q] > ub:
+            ub = kv[q]
+    if not joined:
+        complete = False
+        for f in range(fcount):
+            if falive[f] and fB[f] > ub:
+                ub = fB[f]
+        for c in range(bcount):  # a route closed by the backward side alone
+            if balive[c] and bB[c] > ub:
+                ub = bB[c]
+    routes = np.full((K, n), -1, dtype=np.int32)
+    out_vals = np.full(K, -np.inf)
+    m = 0
+    for q in range(K):
+        if kv[q] == -np.inf:
+            continue
+        depth = 0
+        c = kf[q]
+        while c >= 0:
+            depth += 1
+            c = fpar[c]
+        pos = depth - 1
+        c = kf[q]
+        while c >= 0:
+            routes[m, pos] = fv[c]
+            pos -= 1
+            c = fpar[c]
+        pos = depth
+        c = kb[q]
+        while c >= 0:
+            routes[m, pos] = bv[c]
+            pos += 1
+            c = bpar[c]
+        out_vals[m] = kv[q]
+        m += 1
+    return out_vals, routes, m, ub, work, complete, fcount + bcount

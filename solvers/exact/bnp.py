@@ -1,0 +1,906 @@
+"""Exact backend ``bnp``: branch-and-price on the set-packing formulation (Boussier, Feillet & Gendreau 2007).
+
+**Master.** Agents with the same start, end and budget form one *type* ``t`` with ``m_t`` copies. A column is
+``(t, route)``: an elementary route that an agent of type ``t`` can drive within its budget, measured as the
+checker measures it (:func:`mssbcr.within_budget`); its value is the route's
+reward. The LP ``max sum r_c l_c`` s.t. ``sum_{c ni i} l_c <= 1`` per node (``= 1`` where branching forces
+the node), ``sum_{c in t} l_c <= m_t`` per type, ``l >= 0`` is solved by HiGHS (highspy), columns added with
+``addCols`` and every re-solve warm-started from the previous basis.
+
+**Pricing** (:mod:`._pricing`) per type on prizes ``r_i - pi_i``: first a restricted labelling (each vertex
+extends only to its nearest successors), then the exact elementary labelling, which returns a valid upper
+bound ``ub_t`` on the best route's prize whatever stopped it. No triangle inequality is assumed: the labelling
+walks the direct arcs; shortest paths serve only as lower bounds on lengths. Only when the matrix is metric
+(checked, to a tolerance that the relaxed budget covers) are nodes of non-positive prize left out.
+
+**Bounds.** For any duals ``pi`` (``>= 0`` on ``<=`` rows, free on forced rows) the Lagrangian bound
+``sum_i pi_i + sum_t m_t max(0, ub_t)`` is valid for the node's integer problem, so it is computed from
+HiGHS's duals at every pricing round with exact pricing, in floats plus a relative margin of 1e-9 (floored when
+all rewards are integers). It is never the LP value itself.
+
+**Branching** (best bound first), in this order, each child pair covering the parent's solutions:
+node-type ``y_ti`` (``i`` not served by ``t`` | ``i`` served by ``t``: removed from the other types, its row
+forced to 1 with an artificial column so the LP stays feasible), then arcs ``x_tuv`` (removed | the only arc
+out of ``u`` and into ``v`` for ``t``). An LP optimum with every ``y`` and ``x`` integral is integral.
+
+**Incumbents**: the warm start (``initial``, ``insertion`` + ``refine``; after a root that leaves a gap, ``pyvrp``
+for min(2 s, 5%) when installed), the restricted master solved as a
+MIP at the root (and again when the pool has grown), and integral node LPs. The time limit covers the call;
+at a time-out the best incumbent returns with the largest bound of the open nodes.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mssbcr import (
+    Instance,
+    InvalidParameterError,
+    Outcome,
+    Solution,
+    SolverError,
+    Status,
+    budget_limit,
+    evaluate,
+    within_budget,
+)
+from mssbcr.metrics import meets
+from mssbcr.params import make_params
+
+from ._common import (
+    Clock,
+    ExactParams,
+    all_integer,
+    check_bool,
+    check_int,
+    interruptible,
+    shortest_paths,
+    warm_start,
+)
+
+#: Relative margin added to every Lagrangian bound (covers float error in duals and prize sums).
+BOUND_MARGIN = 1e-9
+#: A column enters the master when its reduced cost exceeds this (relative to the largest reward).
+RC_EPS = 1e-9
+FRAC_EPS = 1e-6
+
+
+@dataclass(frozen=True)
+class BnpParams(ExactParams):
+    """:class:`~solvers.exact._common.ExactParams` (``workers``: HiGHS threads; ``preprocess`` and
+    ``symmetry_breaking`` have no effect: reachability is always used and identical agents always share one
+    type) plus
+
+    - ``columns_per_pricing``: most columns one pricing call adds per type (default 30).
+    - ``heuristic_neighbours``: successors per vertex in the restricted (heuristic) labelling; 0 = exact only.
+    - ``root_mip``: solve the restricted master as a MIP for incumbents (root, and when the pool grew).
+    - ``max_labels``: label store limit of one exact pricing call (bounds memory; the bound stays valid).
+    - ``bidirectional``: exact pricing by bidirectional labelling (default) or forward-only labelling.
+    - ``smoothing``: Wentges dual smoothing factor in ``[0, 1)`` (0: price at the LP's duals).
+    - ``dive``: after the root, dive for an incumbent (fix the largest fractional column, re-price, repeat).
+    """
+
+    columns_per_pricing: int = 30
+    heuristic_neighbours: int = 6
+    root_mip: bool = True
+    max_labels: int = 3_000_000
+    bidirectional: bool = True
+    smoothing: float = 0.5
+    dive: bool = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_int("columns_per_pricing", self.columns_per_pricing, 1, 10_000)
+        check_int("heuristic_neighbours", self.heuristic_neighbours, 0, 10_000)
+        check_bool("root_mip", self.root_mip)
+        check_int("max_labels", self.max_labels, 1000, 10**9)
+        check_bool("bidirectional", self.bidirectional)
+        check_bool("dive", self.dive)
+        number = isinstance(self.smoothing, int | float) and not isinstance(self.smoothing, bool)
+        if not (number and 0.0 <= self.smoothing < 1.0):
+            raise InvalidParameterError(f"smoothing must be a number in [0, 1), got {self.smoothing!r}")
+
+
+# --------------------------------------------------------------------------------------------- the problem
+
+
+@dataclass
+class _Type:
+    agents: list[int]
+    start: int
+    end: int
+    budget: float
+    relaxed: float  # the pricing's budget: checker tolerance plus float margin (and metric slack)
+    reach: np.ndarray  # (N,) bool: sp(s, i) + sp(i, e) <= relaxed
+
+
+@dataclass
+class _Node:
+    bound: float
+    decisions: tuple  # ((kind, t, a, b), ...)
+    depth: int = 0
+
+
+@dataclass
+class _State:
+    best: Solution | None = None
+    value: float = -1.0
+    incumbents: list[tuple[float, float]] = field(default_factory=list)
+
+
+def _types(instance: Instance, sp: np.ndarray, metric_slack: float) -> list[_Type]:
+    D, N = instance.num_depots, instance.num_nodes
+    groups: dict[tuple[int, int, float], list[int]] = {}
+    for j, a in enumerate(instance.agents):
+        groups.setdefault((int(a.start), int(a.end), float(a.budget)), []).append(j)
+    out = []
+    for (s, e, b), agents in groups.items():
+        relaxed = float(budget_limit(b)) + 1e-11 * max(1.0, b) + metric_slack
+        locs = np.arange(D, D + N)
+        reach = sp[s, locs] + sp[locs, e] <= relaxed
+        out.append(_Type(agents, s, e, b, relaxed, reach))
+    return out
+
+
+def _skip_margin(dist: np.ndarray, sp: np.ndarray, budgets: np.ndarray) -> float | None:
+    """``None`` if the matrix is not metric; else ``delta``, a bound on how much *longer* a route gets when one
+    node is skipped (``dist <= sp + delta0`` plus the float error of the running sums)."""
+    scale = float(dist.max()) if dist.size else 0.0
+    delta0 = 1e-12 * max(1.0, scale)
+    if np.all(dist <= sp + delta0):
+        return delta0 + 1e-15 * max(1.0, float(budgets.max()) if budgets.size else 1.0)
+    return None
+
+
+def _route_length(dist: np.ndarray, s: int, e: int, locs: list[int]) -> float:
+    if not locs:
+        return 0.0
+    a = np.asarray(locs, dtype=np.int64)
+    return float(dist[s, a[0]] + dist[a[:-1], a[1:]].sum() + dist[a[-1], e])
+
+
+def _interruptible(fn: Any, args: tuple, deadline: float) -> Any:
+    """``fn(*args, stop)`` for a pricing kernel (numba, GIL released) in a worker thread: this thread keeps
+    its clock and Ctrl-C. At ``deadline`` (perf_counter seconds) or on any exception here (KeyboardInterrupt),
+    ``stop`` is set and the kernel returns within milliseconds; the exception is then re-raised."""
+    import threading
+
+    stop = np.zeros(1, dtype=np.int64)
+    out: list[Any] = []
+    th = threading.Thread(target=lambda: out.append(fn(*args, stop)), daemon=True)
+    th.start()
+    try:
+        while th.is_alive():
+            th.join(0.02 if math.isfinite(deadline) else 0.1)
+            if time.perf_counter() > deadline:
+                stop[0] = 1
+    except BaseException:
+        stop[0] = 1
+        th.join()
+        raise
+    if not out:
+        raise SolverError("bnp: the pricing kernel failed (see the thread's traceback above)")
+    return out[0]
+
+
+def _new_highs(verbose: bool) -> Any:
+    """A ``highspy.Highs`` without its banner on stdout (printed by the constructor; HiGHS issue #1932)."""
+    import os
+    import sys
+
+    import highspy
+
+    if verbose:
+        return highspy.Highs()
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            return highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+# --------------------------------------------------------------------------------------------- the solver
+
+
+class _BranchAndPrice:
+    def __init__(self, instance: Instance, prm: BnpParams, clock: Clock, seed: int) -> None:
+        import highspy
+
+        self.hs = highspy
+        self.inst = instance
+        self.prm = prm
+        self.clock = clock
+        self.N = N = instance.num_nodes
+        self.D = instance.num_depots
+        self.dist = np.asarray(instance.dist, dtype=np.float64)
+        self.sp = shortest_paths(self.dist)
+        self.skip = _skip_margin(self.dist, self.sp, np.asarray(instance.budgets, dtype=float))
+        self.metric = self.skip is not None
+        # dropping non-positive prizes skips up to N nodes of a route: the pricing's budget covers it
+        self.types = _types(instance, self.sp, 0.0 if self.skip is None else (N + 2) * self.skip)
+        self.T = len(self.types)
+        self.r = np.asarray(instance.rewards, dtype=np.float64)
+        self.int_rewards = all_integer(self.r)
+        self.scale = max(1.0, float(self.r.max()) if N else 1.0)
+        self.big = float(self.r.sum()) + 1.0
+        # column pool
+        self.col_type: list[int] = []
+        self.col_route: list[tuple[int, ...]] = []
+        self.col_reward: list[float] = []
+        self.col_keys: dict[tuple[int, tuple[int, ...]], int] = {}
+        self.n_art = N  # columns 0..N-1 are the artificial columns of the node rows
+        self.stats: dict[str, Any] = {
+            "types": self.T, "metric": self.metric, "lp_solves": 0, "pricing_calls": 0, "exact_pricing_calls": 0,
+            "incomplete_pricing": 0, "time_pricing": 0.0, "time_master": 0.0, "time_mip": 0.0, "labels_work": 0,
+        }
+        # HiGHS keeps one thread scheduler per process, sized by the first run: start a fresh one so that
+        # ``workers`` applies whatever ran before in this process
+        highspy.Highs.resetThreadScheduler(False)
+        self._rot = 0  # the type an exact pricing round starts with
+        self.slice = [1.0] * self.T  # seconds an exact pricing call of each type may take (see price)
+        self._build_master(seed)
+
+    # ---- master LP
+
+    def _build_master(self, seed: int) -> None:
+        hs = self.hs
+        h = _new_highs(self.prm.log)
+        h.setOptionValue("output_flag", bool(self.prm.log))
+        h.setOptionValue("threads", int(self.prm.workers))
+        h.setOptionValue("random_seed", int(seed) % (2**31 - 1))
+        h.changeObjectiveSense(hs.ObjSense.kMaximize)
+        inf = hs.kHighsInf
+        N, T = self.N, self.T
+        lo = np.zeros(N + T)
+        hi = np.concatenate([np.ones(N), [float(len(t.agents)) for t in self.types]])
+        h.addRows(N + T, lo, hi, 0, np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32), np.zeros(0))
+        if N:
+            idx = np.arange(N, dtype=np.int32)
+            h.addCols(N, np.full(N, -self.big), np.zeros(N), np.zeros(N), N, idx, idx, np.ones(N))
+        self.h = h
+        self.inf = inf
+
+    def add_columns(self, t: int, routes: list[tuple[int, ...]], pi: np.ndarray | None = None,
+                    mu: float = 0.0) -> int:
+        """Add the checker-feasible, new routes of type ``t``; returns how many were added (with duals
+        ``pi``, ``mu``: how many of them have a positive reduced cost there)."""
+        ty = self.types[t]
+        D = self.D
+        costs, starts, index, vals = [], [], [], []
+        nnz = 0
+        positive = 0
+        for route in routes:
+            key = (t, route)
+            if not route or key in self.col_keys:
+                continue
+            L = _route_length(self.dist, ty.start, ty.end, [D + i for i in route])
+            if not within_budget(L, ty.budget):
+                continue  # only the relaxed budget admits it: it stays out (the bound counted it)
+            self.col_keys[key] = self.n_art + len(self.col_type)
+            self.col_type.append(t)
+            self.col_route.append(route)
+            rew = float(self.r[list(route)].sum())
+            self.col_reward.append(rew)
+            if pi is None or rew - float(pi[list(route)].sum()) - mu > RC_EPS * self.scale:
+                positive += 1
+            costs.append(rew)
+            starts.append(nnz)
+            index.extend(route)
+            index.append(self.N + t)
+            vals.extend([1.0] * (len(route) + 1))
+            nnz += len(route) + 1
+        if costs:
+            k = len(costs)
+            self.h.addCols(k, np.asarray(costs), np.zeros(k), np.full(k, self.inf), nnz,
+                           np.asarray(starts, dtype=np.int32), np.asarray(index, dtype=np.int32),
+                           np.asarray(vals))
+        return positive
+
+    def solve_lp(self) -> bool:
+        t0 = time.perf_counter()
+        h = self.h
+        rem = self.clock.remaining()
+        # HiGHS's time_limit counts the object's run time over every run so far
+        h.setOptionValue("time_limit", h.getRunTime() + max(0.05, rem - 0.05) if math.isfinite(rem) else self.inf)
+        h.run()
+        self.stats["lp_solves"] += 1
+        self.stats["time_master"] += time.perf_counter() - t0
+        ms = h.getModelStatus()
+        self.last_lp_status = h.modelStatusToString(ms)
+        return ms == self.hs.HighsModelStatus.kOptimal
+
+    # ---- node restrictions
+
+    def restrictions(self, decisions: tuple) -> tuple[np.ndarray, list[set], np.ndarray]:
+        """``(allowed (T, N) bool, forbidden arcs per type as {(u, v)} with -1 = depot, forced (N,) bool)``."""
+        T, N = self.T, self.N
+        allowed = np.array([ty.reach for ty in self.types], dtype=bool).reshape(T, N)
+        forb: list[set] = [set() for _ in range(T)]
+        forced = np.zeros(N, dtype=bool)
+        for kind, t, a, b in decisions:
+            if kind == "rm_node":
+                allowed[t, a] = False
+            elif kind == "only":
+                keep = allowed[t, a]
+                allowed[:, a] = False
+                allowed[t, a] = keep
+                forced[a] = True
+            elif kind == "rm_arc":
+                forb[t].add((a, b))
+            elif kind == "force_arc":
+                for k in range(-1, N):
+                    if a >= 0 and k != b:
+                        forb[t].add((a, k))
+                    if b >= 0 and k != a:
+                        forb[t].add((k, b))
+                for i in (a, b):
+                    if i >= 0:
+                        keep = allowed[t, i]
+                        allowed[:, i] = False
+                        allowed[t, i] = keep
+        return allowed, forb, forced
+
+    def column_ok(self, allowed: np.ndarray, forb: list[set]) -> np.ndarray:
+        ok = np.ones(len(self.col_type), dtype=bool)
+        any_forb = any(forb)
+        for c, (t, route) in enumerate(zip(self.col_type, self.col_route, strict=True)):
+            if not allowed[t, list(route)].all():
+                ok[c] = False
+            elif any_forb and forb[t]:
+                f = forb[t]
+                prev = -1
+                for i in (*route, -1):
+                    if (prev, i) in f:
+                        ok[c] = False
+                        break
+                    prev = i
+        return ok
+
+    def apply(self, decisions: tuple) -> tuple[np.ndarray, list[set], np.ndarray, np.ndarray]:
+        allowed, forb, forced = self.restrictions(decisions)
+        ok = self.column_ok(allowed, forb)
+        self._set_bounds(ok, forced)
+        return allowed, forb, forced, ok
+
+    def _set_bounds(self, ok: np.ndarray, forced: np.ndarray) -> None:
+        N = self.N
+        h = self.h
+        if N:
+            idx = np.arange(N, dtype=np.int32)
+            h.changeRowsBounds(N, idx, forced.astype(float), np.ones(N))
+            h.changeColsBounds(N, idx, np.zeros(N), forced.astype(float))
+        C = len(ok)
+        if C:
+            idx = np.arange(self.n_art, self.n_art + C, dtype=np.int32)
+            h.changeColsBounds(C, idx, np.zeros(C), np.where(ok, self.inf, 0.0))
+
+    # ---- pricing
+
+    def price(self, t: int, allowed: np.ndarray, forb: set, pi: np.ndarray, mu: float, exact: bool,
+              forced: np.ndarray) -> tuple[list[tuple[int, ...]], float, bool]:
+        """Routes of type ``t`` with reduced cost > 0, and ``ub`` (exact only: a bound on the best prize)."""
+        from ._pricing import bidir_pricing, label_pricing
+
+        ty = self.types[t]
+        D = self.D
+        prize_all = self.r - pi
+        cand = allowed[t].copy()
+        if self.metric:
+            cand &= prize_all > 0
+        nodes = np.flatnonzero(cand)
+        n = len(nodes)
+        thr = mu + RC_EPS * self.scale
+        if n == 0:
+            return [], max(thr, 0.0), True
+        locs = nodes + D
+        cs = self.dist[ty.start, locs].copy()
+        ce = self.dist[locs, ty.end].copy()
+        cc = self.dist[np.ix_(locs, locs)].copy()
+        np.fill_diagonal(cc, np.inf)
+        if forb:
+            pos = {int(i): k for k, i in enumerate(nodes)}
+            for a, b in forb:
+                if a == -1 and b in pos:
+                    cs[pos[b]] = np.inf
+                elif b == -1 and a in pos:
+                    ce[pos[a]] = np.inf
+                elif a in pos and b in pos:
+                    cc[pos[a], pos[b]] = np.inf
+        spl = np.ascontiguousarray(self.sp[np.ix_(locs, locs)])
+        tail = np.ascontiguousarray(self.sp[locs, ty.end])
+        prize = np.ascontiguousarray(prize_all[nodes])
+        K = self.prm.columns_per_pricing
+        deadline = math.inf
+        if exact:
+            succ = np.tile(np.arange(n, dtype=np.int64), (n, 1))
+            nsucc = n
+            rem = self.clock.remaining()
+            # a time slice per type, doubled each time it ran out without a column, and at most half the time
+            # left: a call cut short still bounds its type (ub) and returns the routes it found
+            seconds = min(self.slice[t], 0.5 * rem, rem - 0.1)
+            deadline = time.perf_counter() + max(0.02, seconds)
+            work_limit = 2**62
+            max_labels = self.prm.max_labels
+        else:
+            k = min(n, self.prm.heuristic_neighbours)
+            succ = np.argsort(cc, axis=1, kind="stable")[:, :k].astype(np.int64)
+            nsucc = k
+            work_limit = 2_000_000
+            max_labels = 200_000
+        t0 = time.perf_counter()
+        skip = -1.0 if self.skip is None else float(self.skip)
+        if exact and self.prm.bidirectional:
+            head = np.ascontiguousarray(self.sp[ty.start, locs])
+            args = (cs, cc, ce, spl, tail, head, prize, float(ty.relaxed), float(thr), K, work_limit, max_labels,
+                    skip)
+            fn = bidir_pricing
+        else:
+            args = (cs, cc, ce, spl, tail, prize, float(ty.relaxed), float(thr), succ, nsucc, K, work_limit,
+                    max_labels, skip)
+            fn = label_pricing
+        _, routes, m, ub, work, complete, _ = _interruptible(fn, args, deadline)
+        dt = time.perf_counter() - t0
+        self.stats["time_pricing"] += dt
+        self.stats["pricing_calls"] += 1
+        self.stats["labels_work"] += int(work)
+        if exact:
+            self.stats["exact_pricing_calls"] += 1
+            if not complete:
+                self.stats["incomplete_pricing"] += 1
+                if m == 0:
+                    self.slice[t] *= 2.0
+        out = []
+        for q in range(m):
+            row = routes[q]
+            out.append(tuple(int(nodes[v]) for v in row[row >= 0]))
+        return out, float(ub), bool(complete and exact)
+
+    # ---- incumbents
+
+    def solution_of(self, chosen: list[int]) -> Solution:
+        tours: list[list[int]] = [[] for _ in range(self.inst.num_agents)]
+        used = [0] * self.T
+        for c in chosen:
+            t = self.col_type[c]
+            ty = self.types[t]
+            if used[t] < len(ty.agents):
+                tours[ty.agents[used[t]]] = list(self.col_route[c])
+                used[t] += 1
+        return Solution(tours)
+
+    def offer(self, state: _State, sol: Solution) -> None:
+        ev = evaluate(self.inst, sol)
+        if ev.feasible and ev.reward > state.value + 1e-12:
+            state.best, state.value = sol, ev.reward
+            state.incumbents.append((self.clock.elapsed(), ev.reward))
+
+    def master_mip(self, state: _State, seconds: float) -> None:
+        """The restricted master over every pooled column as a MIP (incumbents only)."""
+        if not self.col_type or seconds < 0.05:
+            return
+        t0 = time.perf_counter()
+        hs = self.hs
+        lp = self.h.getLp()
+        m = _new_highs(self.prm.log)
+        m.setOptionValue("output_flag", bool(self.prm.log))
+        m.setOptionValue("threads", int(self.prm.workers))
+        m.passModel(lp)
+        C = len(self.col_type)
+        N = self.N
+        if N:
+            idx = np.arange(N, dtype=np.int32)
+            m.changeRowsBounds(N, idx, np.zeros(N), np.ones(N))
+            m.changeColsBounds(N, idx, np.zeros(N), np.zeros(N))
+        idx = np.arange(self.n_art, self.n_art + C, dtype=np.int32)
+        m.changeColsBounds(C, idx, np.zeros(C), np.ones(C))
+        m.changeColsIntegrality(C, idx, np.array([hs.HighsVarType.kInteger] * C))
+        m.setOptionValue("time_limit", float(seconds))
+        m.setOptionValue("mip_rel_gap", 0.0)
+        deadline = time.perf_counter() + seconds
+        halt = {"now": False}
+
+        def stop(e) -> None:
+            if halt["now"] or time.perf_counter() > deadline:
+                e.interrupt()
+
+        def halt_now() -> None:
+            halt["now"] = True
+
+        m.cbMipInterrupt.subscribe(stop)
+        m.cbSimplexInterrupt.subscribe(stop)
+        if state.best is not None:
+            start = np.zeros(self.n_art + C)
+            ok = True
+            for j, tour in enumerate(state.best.tours):
+                if tour:
+                    t = next(k for k, ty in enumerate(self.types) if j in ty.agents)
+                    c = self.col_keys.get((t, tuple(tour)))
+                    if c is None:
+                        ok = False
+                        break
+                    start[c] = 1.0
+            if ok:
+                s = hs.HighsSolution()
+                s.col_value = list(start)
+                s.value_valid = True
+                m.setSolution(s)
+        interruptible(m.run, halt_now)  # Ctrl-C: HiGHS stops at its next callback, KeyboardInterrupt re-raised
+        sol = m.getSolution()
+        if sol.value_valid:
+            x = np.asarray(sol.col_value)[self.n_art:]
+            chosen = [self.n_art + int(c) for c in np.flatnonzero(x > 0.5)]
+            self.offer(state, self.solution_of([c - self.n_art for c in chosen]))
+        self.stats["time_mip"] += time.perf_counter() - t0
+        self.stats["mip_solves"] = self.stats.get("mip_solves", 0) + 1
+
+    def dive(self, state: _State, allowed, forb, forced, ok: np.ndarray, seconds: float) -> None:
+        """Incumbent by diving: fix the largest fractional column to 1, re-solve with heuristic pricing, until
+        the LP is integral (or ``seconds`` pass). The node's bounds are restored afterwards."""
+        t_end = time.perf_counter() + seconds
+        t0 = time.perf_counter()
+        h = self.h
+        fixed: list[int] = []
+        try:
+            for _ in range(4 * self.inst.num_agents + 4):
+                if time.perf_counter() > t_end or self.clock.remaining() < 0.2:
+                    break
+                for _round in range(3):
+                    if not self.solve_lp():
+                        return
+                    sol = h.getSolution()
+                    y = np.asarray(sol.row_dual)
+                    pi = np.where(forced, y[: self.N], np.maximum(y[: self.N], 0.0))
+                    mu = np.maximum(y[self.N:], 0.0)
+                    improving = 0
+                    if self.prm.heuristic_neighbours > 0:
+                        for t in range(self.T):
+                            routes, _, _ = self.price(t, allowed, forb[t], pi, float(mu[t]), False, forced)
+                            improving += self.add_columns(t, routes, pi, float(mu[t]))
+                    if not improving:
+                        break
+                x = np.asarray(h.getSolution().col_value)
+                if np.any(x[: self.n_art] > 1e-9):
+                    return
+                lam = x[self.n_art:]
+                frac = [(v, c) for c, v in enumerate(lam) if 1e-6 < v < 1 - 1e-6 and c not in fixed]
+                if not frac:
+                    self.offer(state, self.integral_solution(x))
+                    return
+                _, c = max(frac)
+                fixed.append(c)
+                h.changeColBounds(self.n_art + c, 1.0, self.inf)
+        finally:
+            for c in fixed:
+                h.changeColBounds(self.n_art + c, 0.0, self.inf)
+            self.stats["time_dive"] = self.stats.get("time_dive", 0.0) + time.perf_counter() - t0
+
+    # ---- one node: column generation
+
+    def lagrangian(self, pi: np.ndarray, forced: np.ndarray, ubs: list[float]) -> float:
+        val = float(pi.sum()) + sum(len(ty.agents) * max(0.0, u) for ty, u in zip(self.types, ubs, strict=True))
+        val += BOUND_MARGIN * (float(np.abs(pi).sum()) + float(self.r.sum()) + 1.0)
+        if self.int_rewards:
+            val = math.floor(val + 1e-9)
+        return val
+
+    def column_generation(self, node: _Node, state: _State, allowed, forb, forced,
+                          on_slow: Any = None) -> tuple[float, np.ndarray | None, bool]:
+        """Returns ``(bound, lp solution or None, converged)``; the bound is valid for the node.
+
+        Duals are smoothed (Wentges): pricing runs at ``alpha * center + (1 - alpha) * LP duals``, the center
+        being the duals of the best Lagrangian bound so far; any ``pi >= 0`` gives a valid bound, so bounds at
+        smoothed duals count too. A round that finds nothing improving the LP at smoothed duals (mispricing) is
+        repeated at the LP's own duals, and only a round at the LP's duals ends the node's column generation.
+        ``on_slow()`` (the root's incumbent search) runs once when a third of the time limit has passed.
+        """
+        bound = node.bound
+        x = None
+        center: tuple[np.ndarray, np.ndarray] | None = None
+        alpha = self.prm.smoothing
+        while True:
+            if self.clock.remaining() < 0.05:
+                return bound, x, False
+            tl = self.clock.time_limit
+            if on_slow is not None and x is not None and tl is not None and self.clock.elapsed() > tl / 3:
+                on_slow(x)
+                on_slow = None
+            if not self.solve_lp():
+                return bound, None, False
+            sol = self.h.getSolution()
+            x = np.asarray(sol.col_value)
+            y = np.asarray(sol.row_dual)
+            pi_lp = y[: self.N].copy()  # maximisation: HiGHS's duals of <= rows are >= 0
+            pi_lp = np.where(forced, pi_lp, np.maximum(pi_lp, 0.0))
+            # nodes in no type's graph: their dual plays no part in pricing (keep the bound tight)
+            free = ~allowed.any(axis=0) & ~forced
+            pi_lp[free] = 0.0
+            mu_lp = np.maximum(y[self.N:], 0.0)
+            a = alpha if center is not None else 0.0
+            if a > 0.0:
+                pi = a * center[0] + (1.0 - a) * pi_lp
+                mu = a * center[1] + (1.0 - a) * mu_lp
+            else:
+                pi, mu = pi_lp, mu_lp
+            lp_value = float(self.h.getInfo().objective_function_value)
+            improving = 0  # new columns with a positive reduced cost at the LP's duals
+            if self.prm.heuristic_neighbours > 0:
+                for t in range(self.T):
+                    routes, _, _ = self.price(t, allowed, forb[t], pi, float(mu[t]), False, forced)
+                    improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))
+                if improving:
+                    continue
+            ubs = [math.inf] * self.T
+            exact_all = True
+            full = True
+            for k in range(self.T):
+                t = (self._rot + k) % self.T
+                routes, ub, exact = self.price(t, allowed, forb[t], pi, float(mu[t]), True, forced)
+                exact_all &= exact
+                ubs[t] = ub
+                improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))
+                if improving and k < self.T - 1:
+                    # columns found: re-solve the LP before pricing the other types (no bound this round)
+                    self._rot = (t + 1) % self.T
+                    full = False
+                    break
+            self.stats["exact_rounds"] = self.stats.get("exact_rounds", 0) + 1
+            if full:
+                lag = self.lagrangian(pi, forced, ubs)  # valid even when a pricing was cut short (ub bounds it)
+                if lag < bound or center is None:
+                    center = (pi.copy(), mu.copy())
+                bound = min(bound, lag)
+                if bound <= self._prune_level(state) or (state.best is not None and meets(state.value, bound)):
+                    return bound, x, True
+                if exact_all and bound <= lp_value + BOUND_MARGIN * (abs(lp_value) + 1.0):
+                    return bound, x, True  # the bound meets the LP: the LP is optimal for the node
+            if not improving:
+                if a > 0.0:
+                    alpha = 0.0  # mispricing: go on at the LP's own duals
+                    continue
+                if full and exact_all:
+                    return bound, x, True
+                # a pricing ran out of its time slice (now doubled) without a column: price again
+
+    def _prune_level(self, state: _State) -> float:
+        """A node whose bound is at most this cannot hold a better solution than the incumbent."""
+        if state.best is None:
+            return -math.inf
+        return state.value
+
+    # ---- the tree
+
+    def branch_candidates(self, x: np.ndarray, ok: np.ndarray) -> tuple | None:
+        cols = np.flatnonzero(x[self.n_art:] > 1e-9)
+        if len(cols) == 0:
+            return None
+        yt: dict[tuple[int, int], float] = {}
+        xa: dict[tuple[int, int, int], float] = {}
+        for c in cols:
+            lam = float(x[self.n_art + c])
+            t = self.col_type[c]
+            route = self.col_route[c]
+            prev = -1
+            for i in route:
+                yt[t, i] = yt.get((t, i), 0.0) + lam
+                xa[t, prev, i] = xa.get((t, prev, i), 0.0) + lam
+                prev = i
+            xa[t, prev, -1] = xa.get((t, prev, -1), 0.0) + lam
+        best, arg = 0.0, None
+        for (t, i), v in yt.items():
+            f = min(v - math.floor(v), math.ceil(v) - v)
+            if f > FRAC_EPS and f + 1e-9 * self.r[i] > best:
+                best, arg = f + 1e-9 * self.r[i], ("node", t, i)
+        if arg is not None:
+            return arg
+        for (t, u, v), val in xa.items():
+            f = min(val - math.floor(val), math.ceil(val) - val)
+            if f > FRAC_EPS and f > best:
+                best, arg = f, ("arc", t, u, v)
+        return arg
+
+    def integral_solution(self, x: np.ndarray) -> Solution:
+        cols = [int(c) for c in np.flatnonzero(x[self.n_art:] > 0.5)]
+        return self.solution_of(cols)
+
+
+def _trivial_bound(bp: _BranchAndPrice) -> float:
+    reach = np.zeros(bp.N, dtype=bool)
+    for ty in bp.types:
+        reach |= ty.reach
+    return float(bp.r[reach].sum())
+
+
+def _pyvrp_start(instance: Instance, state: _State, clock: Clock, seed: int) -> None:
+    """Improve the warm start with ``pyvrp`` (when installed) for a short while: min(2 s, 5% of the time)."""
+    from mssbcr import MssbcrError, registry
+
+    spec = registry.all_specs().get("pyvrp")
+    rem = clock.remaining()
+    limit = min(2.0, 0.05 * rem) if math.isfinite(rem) else 2.0
+    if spec is None or not spec.available or limit < 0.2:
+        return
+    try:
+        out = spec.load()(instance, time_limit=limit, seed=seed, initial=state.best)
+    except (ImportError, MssbcrError):  # a reference heuristic that cannot run here only costs the warm start
+        return
+    if out.solution is not None:
+        ev = evaluate(instance, out.solution)
+        if ev.feasible and ev.reward > state.value + 1e-12:
+            state.best, state.value = out.solution, ev.reward
+            state.incumbents.append((clock.elapsed(), ev.reward))
+
+
+def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, **params: Any) -> Outcome:
+    """Branch-and-price; see the module docstring."""
+    clock = Clock(time_limit)
+    prm: BnpParams = make_params(BnpParams, "bnp", params)
+    N, M = instance.num_nodes, instance.num_agents
+    state = _State()
+    start = warm_start(instance, prm, clock)
+    if start is not None:
+        ev = evaluate(instance, start)
+        state.best, state.value = start, ev.reward
+        state.incumbents.append((clock.elapsed(), ev.reward))
+    bp = _BranchAndPrice(instance, prm, clock, seed)
+    root_bound = _trivial_bound(bp)
+    stats = bp.stats
+    if N == 0 or root_bound == 0.0:
+        empty = Solution.empty(M)
+        if state.best is None:
+            state.best, state.value = empty, 0.0
+            state.incumbents.append((clock.elapsed(), 0.0))
+        return Outcome(state.best, Status.OPTIMAL, objective=state.value, bound=state.value,
+                       incumbents=state.incumbents, stats=stats)
+    # initial columns: the warm start's tours and every reachable single node
+    for t, ty in enumerate(bp.types):
+        routes = [(int(i),) for i in np.flatnonzero(ty.reach)]
+        if start is not None:
+            routes += [tuple(start.tours[j]) for j in ty.agents if start.tours[j]]
+        bp.add_columns(t, routes)
+
+    bound_trace: list[tuple[float, float]] = [(clock.elapsed(), root_bound)]
+    heap: list[tuple[float, int, _Node]] = []
+    counter = 0
+    heapq.heappush(heap, (-root_bound, counter, _Node(root_bound, ())))
+    tol_pruned = -math.inf  # largest bound of a node pruned only because it met the incumbent within tolerance
+    nodes_done = 0
+    root_done = False
+    incumbent_search_done = False
+    last_mip_pool = 0
+    global_bound = root_bound
+    current: _Node | None = None
+    while heap:
+        if clock.remaining() < 0.1:
+            break
+        _negb, _, node = heapq.heappop(heap)
+        current = node
+        if state.best is not None and node.bound <= state.value:
+            current = None
+            continue
+        if state.best is not None and meets(state.value, node.bound):
+            tol_pruned = max(tol_pruned, node.bound)  # within the optimality tolerance: its bound still counts
+            current = None
+            continue
+        allowed, forb, forced, ok = bp.apply(node.decisions)
+
+        def incumbent_search(bound_now: float, x_now: np.ndarray | None, allowed=allowed, forb=forb, forced=forced,
+                             ok=ok, node=node) -> None:
+            """The root's incumbent search: master MIP, then pyvrp and a dive while a gap remains."""
+            nonlocal incumbent_search_done, last_mip_pool
+            incumbent_search_done = True
+            if prm.root_mip and clock.remaining() > 0.3:
+                rem = clock.remaining()
+                bp.master_mip(state, min(20.0, 0.25 * rem) if math.isfinite(rem) else 20.0)
+                last_mip_pool = len(bp.col_type)
+            open_gap = state.best is None or not (bound_now <= state.value or meets(state.value, bound_now))
+            if prm.warm_start and N >= 15 and open_gap:
+                _pyvrp_start(instance, state, clock, seed)  # only when the root left a gap
+                if state.best is not None:  # its routes join the pool (the tree's later MIPs can use them)
+                    for t, ty in enumerate(bp.types):
+                        bp.add_columns(t, [tuple(state.best.tours[j]) for j in ty.agents if state.best.tours[j]])
+            open_gap = state.best is None or not (bound_now <= state.value or meets(state.value, bound_now))
+            if x_now is not None and prm.dive and open_gap and clock.remaining() > 0.5:
+                rem = clock.remaining()
+                bp.dive(state, allowed, forb, forced, ok, min(10.0, 0.1 * rem) if math.isfinite(rem) else 10.0)
+                bp.apply(node.decisions)  # the dive changed column bounds: the node's own come back
+
+        slow = None if root_done else (lambda x_now, b=node.bound: incumbent_search(b, x_now))
+        bound, x, converged = bp.column_generation(node, state, allowed, forb, forced, slow)
+        node.bound = bound
+        nodes_done += 1
+        if not root_done:
+            root_done = True
+            stats["root_bound"] = bound
+            stats["root_lp"] = float(bp.h.getInfo().objective_function_value) if x is not None else None
+            stats["root_converged"] = converged
+            stats["root_time"] = clock.elapsed()
+            stats["root_columns"] = len(bp.col_type)
+            if not incumbent_search_done:
+                incumbent_search(bound, x)
+        if x is not None and converged and state.best is not None and bound <= state.value:
+            current = None
+            continue
+        if x is None or not converged:
+            # interrupted (time) or a pricing that could not finish: keep the node open with its bound
+            if clock.remaining() < 0.1:
+                break
+            if x is None:
+                raise SolverError(f"bnp: HiGHS could not solve the restricted master LP ({bp.last_lp_status})")
+        cand = bp.branch_candidates(x, ok)
+        if cand is None:
+            # integral LP optimum: a solution (artificials at 0 unless the node is infeasible)
+            if np.all(x[: bp.n_art] < 1e-9):
+                bp.offer(state, bp.integral_solution(x))
+            if converged:
+                if state.best is not None and not bound <= state.value and meets(state.value, bound):
+                    tol_pruned = max(tol_pruned, bound)
+                current = None
+                continue
+            break  # pricing could not finish and nothing to branch on: stop with the node's bound
+        if meets(max(state.value, 0.0), bound) and state.best is not None:
+            tol_pruned = max(tol_pruned, bound)
+            current = None
+            continue
+        key = f"branch_{cand[0]}"
+        stats[key] = stats.get(key, 0) + 1
+        if cand[0] == "node":
+            _, t, i = cand
+            kids = [("rm_node", t, i, -1), ("only", t, i, -1)]
+        else:
+            _, t, u, v = cand
+            kids = [("rm_arc", t, u, v), ("force_arc", t, u, v)]
+        for d in kids:
+            counter += 1
+            heapq.heappush(heap, (-bound, counter, _Node(bound, (*node.decisions, d), node.depth + 1)))
+        current = None
+        if prm.root_mip and len(bp.col_type) > 1.5 * last_mip_pool + 50 and clock.remaining() > 1.0:
+            rem = clock.remaining()
+            bp.master_mip(state, min(5.0, 0.05 * rem) if math.isfinite(rem) else 5.0)
+            last_mip_pool = len(bp.col_type)
+        open_b = max([-b for b, _, _ in heap], default=-math.inf)
+        gb = max(open_b, tol_pruned, state.value)
+        if gb < global_bound:
+            global_bound = gb
+            bound_trace.append((clock.elapsed(), gb))
+    open_bounds = [nd.bound for _, _, nd in heap]
+    if current is not None:
+        open_bounds.append(current.bound)
+    final = max([*open_bounds, tol_pruned, state.value if state.best is not None else 0.0])
+    final = min(final, root_bound)
+    if state.best is not None and meets(state.value, final):
+        final = max(final, state.value)
+    bound_trace.append((clock.elapsed(), final))
+    stats.update({
+        "nodes": nodes_done, "open_nodes": len(open_bounds), "columns": len(bp.col_type),
+        "bound_trace": bound_trace, "warm_start": None if start is None else float(evaluate(instance, start).reward),
+    })
+    if "root_bound" in stats and state.best is not None and stats["root_bound"] > 0:
+        stats["root_gap"] = (stats["root_bound"] - state.value) / stats["root_bound"]
+    if state.best is None:
+        return Outcome(None, Status.NO_SOLUTION, bound=final, incumbents=state.incumbents, stats=stats)
+    status = Status.OPTIMAL if meets(state.value, final) else Status.FEASIBLE
+    return Outcome(state.best, status, objective=state.value, bound=final, incumbents=state.incumbents, stats=stats)
+
+
+def warm_up() -> None:
+    """Compile the pricing kernels and the warm start's routing code (``MethodSpec.warmup``)."""
+    from mssbcr import UnknownMethodError, registry
+
+    for name in ("insertion", "refine"):
+        try:
+            registry.get(name).warm_up()
+        except UnknownMethodError:  # that heuristic is not installed: the warm start skips it too
+            pass
+    from solvers.heuristics.warmup import tiny_instance
+
+    run(tiny_instance(), time_limit=None, seed=0, warm_start=False)
