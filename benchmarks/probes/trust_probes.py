@@ -131,6 +131,7 @@ def _timed(ctx: Ctx, method: str, m: int, n: int, limit: float, cap: float, extr
     import time, mssbcr, warnings
     warnings.simplefilter("ignore")
     inst = mssbcr.generators.uniform({m}, {n}, seed=0)
+    mssbcr.solve(mssbcr.generators.uniform(2, 6, seed=0), method="{method}", time_limit=1)  # imports, warm-up
     t0 = time.perf_counter()
     r = mssbcr.solve(inst, method="{method}", time_limit={limit}{extra})
     print(time.perf_counter() - t0, r.reward, r.status)
