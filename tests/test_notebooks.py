@@ -9,6 +9,8 @@ committed results, when there are any.
 
 from __future__ import annotations
 
+import csv
+import json
 import shutil
 from pathlib import Path
 
@@ -97,6 +99,27 @@ def test_gap_notebook_runs_its_own_tiny_study(tmp_path, monkeypatch):
     assert not list(empty.iterdir())  # nothing written into the results folder it only reads
 
 
+@pytest.mark.skipif(not (REPO / "benchmarks" / "results" / "gap_curves.jsonl").exists(),
+                    reason="no committed gap study in benchmarks/results/")
+def test_gap_notebook_says_which_curves_are_end_only(tmp_path, monkeypatch):
+    book = _run("02_optimality_gap.ipynb", tmp_path, monkeypatch, None)
+    text = _text(book)
+    assert "running one into" not in text  # it read the committed study
+    assert _images(book) == 3
+    with open(REPO / "benchmarks" / "results" / "gap_exact.csv", newline="") as fh:
+        optima = {r["instance"] for r in csv.DictReader(fh) if r["status"] == "optimal"}
+    bare: dict[str, list[int]] = {}
+    for line in (REPO / "benchmarks" / "results" / "gap_curves.jsonl").read_text().splitlines():
+        c = json.loads(line)
+        if c["instance"] in optima and not c.get("error"):
+            n_k = bare.setdefault(c["method"], [0, 0])
+            n_k[0] += 1
+            n_k[1] += not c["incumbents"]
+    for m, (n, k) in bare.items():
+        said = f"{m}: {k} of {n} curve runs recorded no incumbent"
+        assert (said in text) == (k > 0), f"the notebook does not say right whether {m}'s curve is end-only"
+
+
 def test_paper_notebook_runs_without_results(tmp_path, monkeypatch):
     empty = tmp_path / "no_results"
     empty.mkdir()
@@ -113,3 +136,21 @@ def test_paper_notebook_reads_the_committed_results(tmp_path, monkeypatch):
     text = _text(book)
     assert "no Table 2 results" not in text
     assert "Rankings by mean R" in text
+    # Table 1 is the README's: every row of ours there (1000 NT / 50 GT and 20 / 5 instances) is recomputed
+    assert "instances per size: 1000 NT, 50 GT" in text and "instances per size: 20 NT, 5 GT" in text
+    rows = _readme_table1_rows()
+    assert len(rows) >= 10
+    for label, cells in rows:
+        assert " | ".join(cells) + " |" in text, f"README Table 1 row {label} is not what the notebook computes"
+
+
+def _readme_table1_rows() -> list[tuple[str, list[str]]]:
+    """(label, the 8 mean-R cells) of our rows (labels in backticks) in the README's two Table 1 tables."""
+    text = (REPO / "README.md").read_text()
+    part = text[text.index("**Table 1, uniform instances"):text.index("What this says:")]
+    out = []
+    for line in part.splitlines():
+        if line.startswith("| `"):
+            cells = [c.strip().strip("*") for c in line.strip().strip("|").split("|")]
+            out.append((cells[0], cells[1:]))
+    return out

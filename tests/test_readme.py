@@ -1,0 +1,171 @@
+"""The README's commands run as written, and CI installs exactly as the README says.
+
+Every fenced ```bash and ```python block of README.md is found here (not a hand-copied list, so a README edit
+cannot escape this file) and run in a fresh temporary folder that sees the repository's ``instances/`` through a
+symlink, with the current interpreter's ``bin/`` first on ``PATH`` (so ``mssbcr`` and ``python`` are this
+project's). Each block must exit 0 without a traceback. The only parts not run are the set-up and test commands
+themselves (:data:`SETUP_COMMANDS`: creating the venv, installing, linting and running this suite), which CI runs
+(``.ci/run``, checked here to hold the README's two set-up commands verbatim). ```json blocks are the file-format
+examples: they are read with mssbcr's own readers.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+import mssbcr
+
+REPO = Path(__file__).resolve().parents[1]
+README = REPO / "README.md"
+#: ``&&``-separated commands of a bash block that are not run here: the set-up (venv, install) and the test
+#: commands (lint, this suite). CI runs them (``.ci/run``).
+SETUP_COMMANDS = ("python3 -m venv ", ". .venv/bin/activate", "pip install ", "ruff check", "pytest")
+#: Fence languages a README block may have: the runnable ones, the file formats, and "" (the layout tree).
+KNOWN_LANGUAGES = {"bash", "python", "json", ""}
+#: Seconds one block may take (the slowest, the command-line block, needs about 30 s on a loaded machine).
+BLOCK_TIMEOUT = 300
+
+_FENCE = re.compile(r"^```([A-Za-z0-9_+-]*)[ \t]*\n(.*?)^```[ \t]*$", re.S | re.M)
+
+
+def readme_blocks(text: str | None = None) -> list[tuple[str, int, str]]:
+    """``(language, first line number, body)`` of every fenced block of the README, in order."""
+    text = README.read_text(encoding="utf-8") if text is None else text
+    return [(m.group(1), text.count("\n", 0, m.start()) + 1, m.group(2)) for m in _FENCE.finditer(text)]
+
+
+def is_setup(command: str) -> bool:
+    return command.strip().startswith(SETUP_COMMANDS)
+
+
+def runnable(body: str) -> str:
+    """The block without its set-up/test commands (each line split on ``&&``; comments kept)."""
+    lines = []
+    for line in body.splitlines():
+        kept = [part.strip() for part in line.split("&&") if not is_setup(part)]
+        if any(kept):
+            lines.append(" && ".join(k for k in kept if k))
+    return "\n".join(lines)
+
+
+def setup_commands(body: str) -> list[str]:
+    """The lines of a bash block that hold a set-up command (what CI must run verbatim)."""
+    return [line.strip() for line in body.splitlines() if any(is_setup(p) for p in line.split("&&"))]
+
+
+BLOCKS = readme_blocks()
+RUNNABLE = [(lang, line, body) for lang, line, body in BLOCKS
+            if lang == "python" or (lang == "bash" and runnable(body).strip())]
+
+
+def test_the_readme_has_runnable_blocks():
+    assert sum(lang == "bash" for lang, _, _ in RUNNABLE) >= 2  # the main job and the command-line tour
+    assert sum(lang == "python" for lang, _, _ in RUNNABLE) >= 2
+
+
+def test_every_block_has_a_language_this_file_knows():
+    odd = [(lang, line) for lang, line, _ in BLOCKS if lang not in KNOWN_LANGUAGES]
+    assert not odd, f"README blocks with a fence language this test does not run (use bash or python): {odd}"
+
+
+@pytest.mark.parametrize("lang,line,body", [b for b in BLOCKS if b[0] in ("bash", "python")],
+                         ids=[f"{b[0]}-line{b[1]}" for b in BLOCKS if b[0] in ("bash", "python")])
+def test_no_placeholders_in_commands(lang, line, body):
+    code = "\n".join(x.split("#", 1)[0] for x in body.splitlines())  # comments may say anything
+    holes = re.findall(r"<[A-Za-z_][\w .-]*>|\.\.\.(?!\w)", code) if lang == "bash" else re.findall(r"<[a-z_]+>", code)
+    assert not holes, f"README line {line}: placeholder(s) {holes} in a command; use names the commands produce"
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
+    env.update(OMP_NUM_THREADS="1", MPLBACKEND="Agg", PYTHONDONTWRITEBYTECODE="1")
+    env.pop("MSSBCR_RESULTS_DIR", None)
+    return env
+
+
+@pytest.mark.parametrize("lang,line,body", RUNNABLE, ids=[f"{b[0]}-line{b[1]}" for b in RUNNABLE])
+def test_readme_block_runs_as_written(lang, line, body, tmp_path):
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "instances").symlink_to(REPO / "instances", target_is_directory=True)
+    if lang == "bash":
+        script = work / "block.sh"
+        script.write_text("set -euo pipefail\n" + runnable(body) + "\n")
+        argv = ["bash", str(script)]
+    else:
+        script = work / "block.py"
+        script.write_text(body)
+        argv = [sys.executable, str(script)]
+    proc = subprocess.run(argv, cwd=work, env=_env(), capture_output=True, text=True, timeout=BLOCK_TIMEOUT)
+    where = f"README line {line} ({lang} block)"
+    assert proc.returncode == 0, f"{where} exits {proc.returncode}:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    assert "Traceback" not in proc.stderr, f"{where} printed a traceback:\n{proc.stderr[-3000:]}"
+
+
+def test_json_blocks_are_what_the_readers_accept(tmp_path):
+    docs = [json.loads(body) for lang, _, body in BLOCKS if lang == "json"]
+    kinds = {d.get("format") for d in docs}
+    assert {"mssbcr.instance.v1", "mssbcr.solution.v1"} <= kinds
+    inst_doc = next(d for d in docs if d["format"] == "mssbcr.instance.v1")
+    (tmp_path / "example.json").write_text(json.dumps(inst_doc))
+    inst = mssbcr.read_instance(tmp_path / "example.json")
+    for doc in docs:
+        if doc["format"] == "mssbcr.solution.v1":
+            assert doc["instance"] == inst.name
+            (tmp_path / "sol.json").write_text(json.dumps(doc))
+            mssbcr.evaluate(inst, mssbcr.read_solution(tmp_path / "sol.json"))  # raises if structurally wrong
+
+
+# ------------------------------------------------------------------------------------- install and CI
+def _readme_setup_commands() -> list[str]:
+    return [c for lang, _, body in BLOCKS if lang == "bash" for c in setup_commands(body)]
+
+
+def test_ci_runs_the_readmes_two_setup_commands_verbatim():
+    readme = _readme_setup_commands()
+    assert len(readme) == 2, f"expected the two set-up commands (install and run; tests), found {readme}"
+    ci = [line.strip() for line in (REPO / ".ci" / "run").read_text().splitlines()
+          if line.strip() and not line.lstrip().startswith("#") and any(is_setup(p) for p in line.split("&&"))]
+    assert ci == readme, f".ci/run runs {ci}, the README says {readme}"
+
+
+def test_torch_is_a_range_in_the_extra_and_pinned_in_the_constraints_file():
+    meta = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    torch_specs = [s for s in meta["grip"] if re.match(r"torch\b", s)]
+    assert torch_specs and all("==" not in s for s in torch_specs), f"the grip extra pins torch: {torch_specs}"
+    pins = [x.split("#", 1)[0].strip() for x in (REPO / "constraints.txt").read_text().splitlines()]
+    assert "torch==2.13.0" in pins
+    for command in _readme_setup_commands():
+        for part in command.split("&&"):
+            if part.strip().startswith("pip install ") and ".[" in part:
+                assert "-c constraints.txt" in part, f"this install does not use the constraints file: {part!r}"
+
+
+def test_the_method_table_lists_every_registered_method():
+    text = README.read_text(encoding="utf-8")
+    table = text[text.index("| method | what it is | extra |"):text.index("## Install and run")]
+    listed = {m.group(1): m.group(2) for m in re.finditer(r"^\| `([a-z_]+)` \|.*\| `?([a-z]+)`? \|$", table, re.M)}
+    specs = mssbcr.registry.all_specs()
+    assert set(listed) == set(specs), f"README method table {sorted(listed)} != registered {sorted(specs)}"
+    for name, extra in listed.items():
+        want = specs[name].extra or "core"
+        assert extra == want, f"README: {name} is in the extra {extra!r}, its spec says {want!r}"
+
+
+def test_the_results_csv_columns_are_the_ones_written():
+    from mssbcr.csvio import FIELDS
+
+    text = README.read_text(encoding="utf-8")
+    part = text[text.index("**Results CSV**"):]
+    listed = part[part.index("`") + 1:]
+    listed = listed[:listed.index("`")]
+    assert [c.strip() for c in listed.split(",")] == list(FIELDS)
