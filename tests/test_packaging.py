@@ -1,0 +1,78 @@
+"""Packaging: the version written once, the SPDX licence, and a wheel that works without the repository.
+
+The wheel test builds a wheel of this checkout (no dependencies, no network), installs it into a fresh virtual
+environment that borrows the test environment's third-party packages, and runs it from a folder outside the
+repository: the shipped data (instances, TOP files, city points) and GRIP's weights must be found from the wheel,
+not from an editable install.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import os
+import site
+import subprocess
+import sys
+import sysconfig
+import textwrap
+from pathlib import Path
+
+import pytest
+
+import mssbcr
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_version_is_written_once_and_the_licence_is_spdx():
+    assert importlib.metadata.version("mssbcr") == mssbcr.__version__
+    meta = importlib.metadata.metadata("mssbcr")
+    assert meta["License-Expression"] == "MIT"
+    text = (ROOT / "pyproject.toml").read_text()
+    assert 'dynamic = ["version"]' in text and "\nversion =" not in text.split("[tool.setuptools.dynamic]")[0]
+
+
+_CHECK = textwrap.dedent("""
+    import sys, mssbcr
+    from pathlib import Path
+    assert "site-packages" in mssbcr.__file__, mssbcr.__file__
+    data = mssbcr.datasets.data_dir()
+    assert not str(data).startswith(sys.argv[1]), data  # not the checkout
+    tops = sorted((data / "top" / "chao1996").glob("p*.txt"))
+    inst = mssbcr.read_instance(tops[0])
+    ex = sorted((data / "examples").glob("*.json"))
+    res = mssbcr.solve(ex[0], method="greedy")
+    assert res.feasible
+    assert mssbcr.generators.cities()
+    from solvers.grip.checkpoint import resolve_checkpoint
+    assert resolve_checkpoint(None).is_file()
+    print("OK", len(tops), data)
+""")
+
+
+@pytest.mark.slow
+def test_a_wheel_install_finds_its_data_outside_the_repository(tmp_path):
+    wheels = tmp_path / "wheels"
+    build = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels),
+         str(ROOT)], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert build.returncode == 0, build.stderr[-2000:]
+    wheel = next(wheels.glob("mssbcr-*.whl"))
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
+    py = venv / "bin" / "python"
+    target = Path(subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                                 capture_output=True, text=True, check=True).stdout.strip())
+    # install the wheel with this environment's pip into the new one (data files under its prefix)
+    inst = subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--no-deps", "--no-index", "-q", "--prefix", str(venv),
+         str(wheel)], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert inst.returncode == 0, inst.stderr[-2000:]
+    # the third-party packages come from the test environment; its editable mssbcr does not (.pth files in a
+    # folder named by another .pth are not processed)
+    deps = sysconfig.get_paths()["purelib"]
+    (target / "borrowed.pth").write_text(f"{deps}\n" + "".join(f"{p}\n" for p in site.getsitepackages() if p != deps))
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "MSSBCR_DATA")}
+    run = subprocess.run([py, "-c", _CHECK, str(ROOT)], capture_output=True, text=True, timeout=600,
+                         cwd=tmp_path, env=env)
+    assert run.returncode == 0 and run.stdout.startswith("OK"), run.stdout + run.stderr[-3000:]
