@@ -464,8 +464,10 @@ def readme_commands(ctx: Ctx) -> dict:
             if not line.startswith("mssbcr "):
                 continue
             ran += 1
-            args = line.split()[1:]
-            rc, _, _err, _ = ctx.cli(*args, cwd=work, env=env, timeout=600)
+            shell = line.replace("mssbcr ", f"{sys.executable} -m mssbcr ", 1)  # through bash: globs expand
+            p = subprocess.run(["bash", "-c", shell], capture_output=True, text=True, cwd=work, env=env,
+                               timeout=600)
+            rc = p.returncode
             if rc != 0:
                 failed.append(f"`{line[:50]}` exit {rc}")
     return {"ok": not failed, "result": f"{ran - len(failed)}/{ran} README CLI lines ran"
