@@ -524,6 +524,25 @@ class Executor(Protocol):
     def close(self) -> None: ...
 
 
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """Ignore SIGINT in this process for the block (main thread only).
+
+    A worker process spawned in the block inherits the ignored disposition (it survives ``exec``, and Python
+    keeps an ignored SIGINT), so a Ctrl-C that lands while the worker is still importing cannot print a
+    ``KeyboardInterrupt`` traceback from it; the worker's initializer then ignores SIGINT for good. The block
+    only starts processes (milliseconds each); a Ctrl-C inside it is ignored, and the next one stops the batch.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class LocalExecutor:
     """Run tasks on this machine: in this process (``jobs=1``) or in ``jobs`` worker processes.
 
@@ -566,8 +585,9 @@ class LocalExecutor:
             for t in tasks:
                 yield fn(t)
             return
-        pool = self._get_pool()
-        futures = {pool.submit(_in_worker, fn, t): t for t in tasks}
+        with _sigint_ignored():  # the workers spawned by these submits start with SIGINT ignored
+            pool = self._get_pool()
+            futures = {pool.submit(_in_worker, fn, t): t for t in tasks}
         broken = False
         try:
             for fut in cf.as_completed(futures):

@@ -15,6 +15,7 @@ import subprocess
 import sys
 import sysconfig
 import textwrap
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -63,11 +64,18 @@ def test_a_wheel_install_finds_its_data_outside_the_repository(tmp_path):
     py = venv / "bin" / "python"
     target = Path(subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                                  capture_output=True, text=True, check=True).stdout.strip())
-    # install the wheel with this environment's pip into the new one (data files under its prefix)
-    inst = subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--no-deps", "--no-index", "-q", "--prefix", str(venv),
-         str(wheel)], capture_output=True, text=True, timeout=600, cwd=tmp_path)
-    assert inst.returncode == 0, inst.stderr[-2000:]
+    # install the wheel by hand, as pip lays it out (pip itself, run from this environment, would first
+    # uninstall this environment's mssbcr): packages into site-packages, <name>.data/data/ under the prefix
+    with zipfile.ZipFile(wheel) as zf:
+        for name in zf.namelist():
+            head, _, rest = name.partition("/")
+            if head.endswith(".data"):
+                kind, _, inner = rest.partition("/")
+                dest = (venv if kind == "data" else target) / inner
+            else:
+                dest = target / name
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            dest.write_bytes(zf.read(name))
     # the third-party packages come from the test environment; its editable mssbcr does not (.pth files in a
     # folder named by another .pth are not processed)
     deps = sysconfig.get_paths()["purelib"]
