@@ -12,6 +12,8 @@ import argparse
 import logging
 from typing import Any
 
+from .options import DEVICES, OBJECTIVES, PRUNING_RULES
+
 log = logging.getLogger(__name__)
 
 
@@ -30,7 +32,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, help="S, assignments sampled per instance")
     p.add_argument("--lr", type=float)
     p.add_argument("--alpha", type=float, help="pruning trade-off")
-    p.add_argument("--pruning", choices=("intended", "printed", "ratio"))
+    p.add_argument("--pruning", choices=PRUNING_RULES)
     p.add_argument("--reoptimize", action="store_true", default=None, help="extension: re-improve tours")
     p.add_argument(
         "--no-reinsert",
@@ -54,11 +56,11 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--objective",
-        choices=("reinforce", "self_imitation"),
+        choices=OBJECTIVES,
         help="reinforce (paper) or self_imitation (extension: fit the best of greedy + S samples)",
     )
     p.add_argument("--seed", type=int)
-    p.add_argument("--device", choices=("auto", "cpu", "cuda"))
+    p.add_argument("--device", choices=DEVICES)
     p.add_argument("--threads", type=int, help="torch CPU threads")
     p.add_argument("--val-size", type=int)
     p.add_argument("--val-every", type=int)

@@ -44,7 +44,9 @@ from mssbcr.instance import Instance
 from solvers.routing import kernel as rk
 from solvers.routing.kernel import njit_cached
 
-PRUNING_MODES = {"intended": 0, "printed": 1, "ratio": 2}
+from .options import PRUNING_RULES
+
+PRUNING_MODES = {name: code for code, name in enumerate(PRUNING_RULES)}  # the kernels' integer codes
 
 
 @dataclass(frozen=True)

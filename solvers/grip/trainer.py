@@ -53,6 +53,7 @@ from mssbcr.instance import Instance
 from .baseline import SharedBaseline
 from .checkpoint import load_checkpoint, save_checkpoint
 from .features import collate
+from .options import DEVICES, OBJECTIVES
 from .policy import GripPolicy, ModelConfig, assignments_from
 from .rollout import InstanceArrays, RolloutConfig, rollout_rewards
 
@@ -60,8 +61,6 @@ if TYPE_CHECKING:
     import torch
 
 log = logging.getLogger(__name__)
-
-OBJECTIVES = ("reinforce", "self_imitation")
 
 CURVE_FIELDS = (
     "step",
@@ -163,7 +162,7 @@ class TrainConfig:
                 raise InvalidParameterError(f"{name} must be a finite number > 0, got {v!r}")
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise InvalidParameterError(f"time_limit_s must be > 0 or None, got {self.time_limit_s!r}")
-        if self.device not in ("auto", "cpu", "cuda"):
+        if self.device not in DEVICES:
             raise InvalidParameterError(f"device must be 'auto', 'cpu' or 'cuda', got {self.device!r}")
         _ = self.rollout  # validates alpha, pruning, reoptimize, reinsert
         if isinstance(self.model, dict):  # as read from args.json / a checkpoint
