@@ -17,15 +17,20 @@ from .exceptions import FormatError, InvalidParameterError, shown
 P = TypeVar("P")
 
 
-def make_params(cls: type[P], method: str, params: dict[str, Any]) -> P:
-    """``cls(**params)``, refusing unknown keywords: ``unknown parameter(s) for method 'x': a, b; known: ...``."""
+def make_params(cls: type[P], method: str, params: dict[str, Any], *, what: str | None = None) -> P:
+    """``cls(**params)``, refusing unknown keywords: ``unknown parameter(s) for method 'x': a, b; known: ...``.
+
+    ``what`` names something other than a method's parameters (``"training config"``: ``unknown training config
+    field(s): a; known: ...``); ``params`` must be a mapping with string keys."""
+    if not isinstance(params, dict) or not all(isinstance(k, str) for k in params):
+        raise InvalidParameterError(f"{what or f'parameters of method {method!r}'} must be a mapping of names, "
+                                    f"got {type(params).__name__}")
     known = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     unknown = sorted(set(params) - known)
     if unknown:
         listing = ", ".join(sorted(known)) or "none"
-        raise InvalidParameterError(
-            f"unknown parameter(s) for method {method!r}: {', '.join(unknown)}; known: {listing}"
-        )
+        head = f"unknown {what} field(s)" if what else f"unknown parameter(s) for method {method!r}"
+        raise InvalidParameterError(f"{head}: {', '.join(unknown)}; known: {listing}")
     return cls(**params)
 
 

@@ -77,3 +77,21 @@ def test_hostile_params_files_give_one_sentence(tmp_path, content, message):
 def test_params_file_that_is_a_directory(tmp_path):
     with pytest.raises(FormatError, match=r"is a directory, not a file$"):
         load_params(tmp_path)
+
+
+def test_make_params_names_what_it_builds():
+    import dataclasses
+
+    from mssbcr.params import make_params
+
+    @dataclasses.dataclass(frozen=True)
+    class P:
+        a: int = 1
+
+    assert make_params(P, "m", {"a": 2}).a == 2
+    with pytest.raises(InvalidParameterError, match=r"unknown parameter\(s\) for method 'm': b; known: a"):
+        make_params(P, "m", {"b": 1})
+    with pytest.raises(InvalidParameterError, match=r"unknown model config field\(s\): b; known: a"):
+        make_params(P, "grip", {"b": 1}, what="model config")
+    with pytest.raises(InvalidParameterError, match="must be a mapping of names, got list"):
+        make_params(P, "m", [1])

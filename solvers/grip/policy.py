@@ -14,6 +14,7 @@ import torch
 from torch import nn
 
 from mssbcr.exceptions import InvalidParameterError
+from mssbcr.params import make_params
 
 from .encoder import Encoder
 from .features import AGENT_DIM, NODE_DIM, Batch
@@ -66,11 +67,7 @@ class ModelConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ModelConfig:
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise InvalidParameterError(f"unknown model config field(s): {', '.join(unknown)}")
-        return cls(**d)
+        return make_params(cls, "grip", d, what="model config")
 
 
 class GripPolicy(nn.Module):

@@ -49,6 +49,7 @@ import numpy as np
 from mssbcr.exceptions import InvalidParameterError
 from mssbcr.generators import uniform
 from mssbcr.instance import Instance
+from mssbcr.params import make_params
 
 from .baseline import SharedBaseline
 from .checkpoint import load_checkpoint, save_checkpoint
@@ -182,11 +183,7 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise InvalidParameterError(f"unknown training config field(s): {', '.join(unknown)}")
-        return cls(**d)
+        return make_params(cls, "train", d, what="training config")
 
 
 def sample_instances(rng: np.random.Generator, cfg: TrainConfig, count: int) -> list[Instance]:
