@@ -21,16 +21,19 @@ def make_params(cls: type[P], method: str, params: dict[str, Any], *, what: str 
     """``cls(**params)``, refusing unknown keywords: ``unknown parameter(s) for method 'x': a, b; known: ...``.
 
     ``what`` names something other than a method's parameters (``"training config"``: ``unknown training config
-    field(s): a; known: ...``); ``params`` must be a mapping with string keys."""
+    field(s): a``); ``params`` must be a mapping with string keys."""
     if not isinstance(params, dict) or not all(isinstance(k, str) for k in params):
         raise InvalidParameterError(f"{what or f'parameters of method {method!r}'} must be a mapping of names, "
                                     f"got {type(params).__name__}")
     known = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     unknown = sorted(set(params) - known)
     if unknown:
+        if what:  # a config of many fields: the sentence names what is wrong, the docs list the fields
+            raise InvalidParameterError(f"unknown {what} field(s): {', '.join(unknown)}")
         listing = ", ".join(sorted(known)) or "none"
-        head = f"unknown {what} field(s)" if what else f"unknown parameter(s) for method {method!r}"
-        raise InvalidParameterError(f"{head}: {', '.join(unknown)}; known: {listing}")
+        raise InvalidParameterError(
+            f"unknown parameter(s) for method {method!r}: {', '.join(unknown)}; known: {listing}"
+        )
     return cls(**params)
 
 

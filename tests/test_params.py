@@ -91,7 +91,7 @@ def test_make_params_names_what_it_builds():
     assert make_params(P, "m", {"a": 2}).a == 2
     with pytest.raises(InvalidParameterError, match=r"unknown parameter\(s\) for method 'm': b; known: a"):
         make_params(P, "m", {"b": 1})
-    with pytest.raises(InvalidParameterError, match=r"unknown model config field\(s\): b; known: a"):
+    with pytest.raises(InvalidParameterError, match=r"unknown model config field\(s\): b$"):
         make_params(P, "grip", {"b": 1}, what="model config")
     with pytest.raises(InvalidParameterError, match="must be a mapping of names, got list"):
         make_params(P, "m", [1])
