@@ -98,15 +98,16 @@ class Clock:
             raise OutOfTime
 
 
-def interruptible(call: Any, stop: Any) -> Any:
+def interruptible(call: Any, stop: Any, deadline: float | None = None) -> Any:
     """``call()``, run so that Ctrl-C (SIGINT) interrupts it: the solver runs in a worker thread while the
-    main thread waits (a wait that Python's signal handling interrupts); on :class:`KeyboardInterrupt`,
-    ``stop()`` asks the solver to end its search, the worker is joined for a moment and the interrupt is
-    raised again, so a backend never turns Ctrl-C into a normal return. Off the main thread (which never sees
-    SIGINT) ``call()`` runs directly."""
+    calling thread waits (a wait that Python's signal handling interrupts); on :class:`KeyboardInterrupt`,
+    ``stop()`` asks the solver to end its search, the worker is waited for a moment and the interrupt is
+    raised again, so a backend never turns Ctrl-C into a normal return. With ``deadline`` (``perf_counter``
+    seconds) ``stop()`` is also called once that moment has passed, for solvers without a clock of their own.
+    Off the main thread (which never sees SIGINT) and without a deadline, ``call()`` runs directly."""
     import threading
 
-    if threading.current_thread() is not threading.main_thread():
+    if deadline is None and threading.current_thread() is not threading.main_thread():
         return call()
     box: dict[str, Any] = {}
     # An Event, not Thread.join: on Python 3.11 a KeyboardInterrupt that lands inside join() can leave the
@@ -123,9 +124,13 @@ def interruptible(call: Any, stop: Any) -> Any:
 
     worker = threading.Thread(target=target, name="mssbcr-exact-solve", daemon=True)
     worker.start()
+    poll = 0.02 if deadline is not None else 0.05
+    stopped = False
     try:
-        while not done.wait(0.05):
-            pass
+        while not done.wait(poll):
+            if deadline is not None and not stopped and time.perf_counter() > deadline:
+                stop()
+                stopped = True
     except KeyboardInterrupt:
         stop()
         with contextlib.suppress(KeyboardInterrupt):  # a second Ctrl-C must not leave the solver running
@@ -134,6 +139,28 @@ def interruptible(call: Any, stop: Any) -> Any:
     if "error" in box:
         raise box["error"]
     return box["value"]
+
+
+def new_highs(verbose: bool = False) -> Any:
+    """A ``highspy.Highs`` without its copyright banner on stdout (highspy 1.16 prints it in the constructor,
+    before any option can be set; HiGHS issue #1932), unless ``verbose``: stdout's file descriptor is pointed
+    at /dev/null for the constructor only."""
+    import os
+    import sys
+
+    import highspy
+
+    if verbose:
+        return highspy.Highs()
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            return highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 #: How long an interrupted solve waits for the native solver to end its search before re-raising.

@@ -60,6 +60,7 @@ from ._common import (
     check_bool,
     check_int,
     interruptible,
+    new_highs,
     shortest_paths,
     warm_start,
 )
@@ -165,50 +166,6 @@ def _route_length(dist: np.ndarray, s: int, e: int, locs: list[int]) -> float:
     return float(dist[s, a[0]] + dist[a[:-1], a[1:]].sum() + dist[a[-1], e])
 
 
-def _interruptible(fn: Any, args: tuple, deadline: float) -> Any:
-    """``fn(*args, stop)`` for a pricing kernel (numba, GIL released) in a worker thread: this thread keeps
-    its clock and Ctrl-C. At ``deadline`` (perf_counter seconds) or on any exception here (KeyboardInterrupt),
-    ``stop`` is set and the kernel returns within milliseconds; the exception is then re-raised."""
-    import threading
-
-    stop = np.zeros(1, dtype=np.int64)
-    out: list[Any] = []
-    th = threading.Thread(target=lambda: out.append(fn(*args, stop)), daemon=True)
-    th.start()
-    try:
-        while th.is_alive():
-            th.join(0.02 if math.isfinite(deadline) else 0.1)
-            if time.perf_counter() > deadline:
-                stop[0] = 1
-    except BaseException:
-        stop[0] = 1
-        th.join()
-        raise
-    if not out:
-        raise SolverError("bnp: the pricing kernel failed (see the thread's traceback above)")
-    return out[0]
-
-
-def _new_highs(verbose: bool) -> Any:
-    """A ``highspy.Highs`` without its banner on stdout (printed by the constructor; HiGHS issue #1932)."""
-    import os
-    import sys
-
-    import highspy
-
-    if verbose:
-        return highspy.Highs()
-    sys.stdout.flush()
-    saved = os.dup(1)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
-            return highspy.Highs()
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-
-
 # --------------------------------------------------------------------------------------------- the solver
 
 
@@ -254,7 +211,7 @@ class _BranchAndPrice:
 
     def _build_master(self, seed: int) -> None:
         hs = self.hs
-        h = _new_highs(self.prm.log)
+        h = new_highs(self.prm.log)
         h.setOptionValue("output_flag", bool(self.prm.log))
         h.setOptionValue("threads", int(self.prm.workers))
         h.setOptionValue("random_seed", int(seed) % (2**31 - 1))
@@ -448,7 +405,10 @@ class _BranchAndPrice:
             args = (cs, cc, ce, spl, tail, prize, float(ty.relaxed), float(thr), succ, nsucc, K, work_limit,
                     max_labels, skip)
             fn = label_pricing
-        _, routes, m, ub, work, complete, _ = _interruptible(fn, args, deadline)
+        stop = np.zeros(1, dtype=np.int64)  # the kernel returns within milliseconds once stop[0] is set
+        _, routes, m, ub, work, complete, _ = interruptible(
+            lambda: fn(*args, stop), lambda: stop.__setitem__(0, 1), deadline
+        )
         dt = time.perf_counter() - t0
         self.stats["time_pricing"] += dt
         self.stats["pricing_calls"] += 1
@@ -491,7 +451,7 @@ class _BranchAndPrice:
         t0 = time.perf_counter()
         hs = self.hs
         lp = self.h.getLp()
-        m = _new_highs(self.prm.log)
+        m = new_highs(self.prm.log)
         m.setOptionValue("output_flag", bool(self.prm.log))
         m.setOptionValue("threads", int(self.prm.workers))
         m.passModel(lp)

@@ -58,6 +58,7 @@ from ._common import (
     check_bool,
     interruptible,
     make_feasible,
+    new_highs,
     order_for_symmetry,
     out_of_time,
     reachable,
@@ -406,32 +407,12 @@ def _tours(mod: _Model, col: np.ndarray, M: int) -> Solution:
     return Solution(tours)
 
 
-def _new_highs(highspy: Any, verbose: bool) -> Any:
-    """A ``highspy.Highs`` without its copyright banner on stdout (highspy 1.16 prints it in the constructor,
-    before any option can be set; HiGHS issue #1932), unless ``verbose``: stdout's file descriptor is pointed
-    at /dev/null for the constructor only."""
-    if verbose:
-        return highspy.Highs()
-    import os
-    import sys
-
-    sys.stdout.flush()
-    saved = os.dup(1)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
-            return highspy.Highs()
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-
-
 def _highs(mod: _Model, params: MilpParams, seconds: float, seed: int, int_rewards: bool,
            hint: np.ndarray | None, on_solution, tight: bool = False) -> Any:
     import highspy
 
     data = mod.data
-    h = _new_highs(highspy, verbose=bool(params.log))
+    h = new_highs(verbose=bool(params.log))
     h.setOptionValue("output_flag", bool(params.log))
     A = data["A"].tocsc()
     b = data["b"]
