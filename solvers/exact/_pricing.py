@@ -150,6 +150,140 @@ def _covers(Ua, Ub, W, skip, short_enough, slack, pos, ppos):
 
 
 @njit(cache=True, nogil=True)
+def _prize_bits(prize, n, W):
+    """Bitset of the positive-prize vertices among ``0..n-1`` and their prizes by bit (for :func:`_covers`)."""
+    one = np.uint64(1)
+    pos = np.zeros(W, dtype=np.uint64)
+    ppos = np.zeros(W * 64)
+    for v in range(n):
+        if prize[v] > 0.0:
+            pos[v >> 6] |= one << np.uint64(v & 63)
+            ppos[v] = prize[v]
+    return pos, ppos
+
+
+@njit(cache=True, nogil=True)
+def _unreachable(Unew, x, L1, sp, tail, budget, n):
+    """Add to ``Unew`` (which holds ``x``) every vertex that a label at ``x`` of length ``L1`` can no longer
+    reach and still end within ``budget``."""
+    one = np.uint64(1)
+    for i in range(n):
+        if not (Unew[i >> 6] >> np.uint64(i & 63)) & one:
+            if not L1 + sp[x, i] + tail[i] <= budget:
+                Unew[i >> 6] |= one << np.uint64(i & 63)
+
+
+@njit(cache=True, nogil=True)
+def _dominated(x, L1, P1, Unew, bucket, lnext, lL, lP, lU, lalive, W, skip, nskip, pos, ppos):
+    """Dominance of a new label ``(x, L1, P1, Unew)`` against the labels stored at ``x``: the labels it
+    dominates are unlinked from ``x``'s bucket and marked dead. Returns ``(dominated, work)``."""
+    work = 0
+    prev = -1
+    e = bucket[x]
+    while e >= 0:
+        work += 1
+        nxt = lnext[e]
+        if lL[e] <= L1 and lP[e] >= P1:
+            if _covers(lU[e], Unew, W, skip, lL[e] + nskip <= L1, lP[e] - P1, pos, ppos):
+                return True, work
+        if L1 <= lL[e] and P1 >= lP[e]:
+            if _covers(Unew, lU[e], W, skip, L1 + nskip <= lL[e], P1 - lP[e], pos, ppos):
+                lalive[e] = False
+                if prev < 0:
+                    bucket[x] = nxt
+                else:
+                    lnext[prev] = nxt
+                e = nxt
+                continue
+        prev = e
+        e = nxt
+    return False, work
+
+
+@njit(cache=True, nogil=True)
+def _grow(lv, lL, lP, lB, lpar, lnext, lalive):
+    """The label store's per-label arrays at twice their length."""
+    cap = lv.shape[0]
+    return (np.concatenate((lv, np.empty(cap, dtype=np.int32))), np.concatenate((lL, np.empty(cap))),
+            np.concatenate((lP, np.empty(cap))), np.concatenate((lB, np.empty(cap))),
+            np.concatenate((lpar, np.empty(cap, dtype=np.int32))),
+            np.concatenate((lnext, np.empty(cap, dtype=np.int32))),
+            np.concatenate((lalive, np.empty(cap, dtype=np.bool_))))
+
+
+@njit(cache=True, nogil=True)
+def _grow_sets(lU):
+    """The label store's ``(cap, W)`` bitsets at twice the rows."""
+    cap = lU.shape[0]
+    lU2 = np.empty((2 * cap, lU.shape[1]), dtype=np.uint64)
+    lU2[:cap] = lU
+    return lU2
+
+
+@njit(cache=True, nogil=True)
+def _store(c, x, L1, P1, B1, parent, Unew, lv, lL, lP, lB, lpar, lalive, lU, lnext, bucket):
+    """Write label ``c`` and link it at the head of ``x``'s bucket."""
+    lv[c] = x
+    lL[c] = L1
+    lP[c] = P1
+    lB[c] = B1
+    lpar[c] = parent
+    lalive[c] = True
+    for w in range(Unew.shape[0]):
+        lU[c, w] = Unew[w]
+    lnext[c] = bucket[x]
+    bucket[x] = c
+
+
+@njit(cache=True, nogil=True)
+def _write_prefix(route, lv, lpar, c):
+    """Write the path of label ``c`` (its vertices from the depot) at the start of ``route``; its length."""
+    depth = 0
+    e = c
+    while e >= 0:
+        depth += 1
+        e = lpar[e]
+    pos = depth - 1
+    while c >= 0:
+        route[pos] = lv[c]
+        pos -= 1
+        c = lpar[c]
+    return depth
+
+
+@njit(cache=True, nogil=True)
+def _best(kv, lo):
+    """The largest of ``lo`` and the values ``kv``."""
+    best = lo
+    for q in range(kv.shape[0]):
+        if kv[q] > best:
+            best = kv[q]
+    return best
+
+
+@njit(cache=True, nogil=True)
+def _assemble(kv, kf, kb, fv, fpar, bv, bpar, n):
+    """The K best as ``(values, routes padded with -1, count)``: entry ``q`` joins forward label ``kf[q]``
+    (its path from the start depot) and backward label ``kb[q]`` (its path back to the end depot); -1 = none."""
+    K = kv.shape[0]
+    routes = np.full((K, n), -1, dtype=np.int32)
+    out_vals = np.full(K, -np.inf)
+    m = 0
+    for q in range(K):
+        if kv[q] == -np.inf:
+            continue
+        pos = _write_prefix(routes[m], fv, fpar, kf[q])
+        c = kb[q]
+        while c >= 0:
+            routes[m, pos] = bv[c]
+            pos += 1
+            c = bpar[c]
+        out_vals[m] = kv[q]
+        m += 1
+    return out_vals, routes, m
+
+
+@njit(cache=True, nogil=True)
 def label_pricing(cs, cc, ce, sp, tail, prize, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta,
                   stop):
     """Best routes of prize > ``thr`` on the local graph; see the module docstring.
@@ -162,22 +296,13 @@ def label_pricing(cs, cc, ce, sp, tail, prize, budget, thr, succ, nsucc, K, work
     one = np.uint64(1)
     skip = skip_delta >= 0.0
     nskip = (n + 1) * max(skip_delta, 0.0)
-    pos = np.zeros(W, dtype=np.uint64)  # bitset of positive-prize vertices
-    ppos = np.zeros(W * 64)
-    for v in range(n):
-        if prize[v] > 0.0:
-            pos[v >> 6] |= one << np.uint64(v & 63)
-            ppos[v] = prize[v]
+    pos, ppos = _prize_bits(prize, n, W)
     # weights and ratio order for the completion bound
     weight, order, minout, minin_end = _weights(cs, cc, ce, prize)
 
     cap = 1024
-    lv = np.empty(cap, dtype=np.int32)
-    lL = np.empty(cap)
-    lP = np.empty(cap)
-    lB = np.empty(cap)
-    lpar = np.empty(cap, dtype=np.int32)
-    lnext = np.empty(cap, dtype=np.int32)
+    lv, lL, lP, lB = np.empty(cap, dtype=np.int32), np.empty(cap), np.empty(cap), np.empty(cap)
+    lpar, lnext = np.empty(cap, dtype=np.int32), np.empty(cap, dtype=np.int32)
     lalive = np.empty(cap, dtype=np.bool_)
     lU = np.empty((cap, W), dtype=np.uint64)
     bucket = np.full(n, -1, dtype=np.int32)
@@ -185,7 +310,7 @@ def label_pricing(cs, cc, ce, sp, tail, prize, budget, thr, succ, nsucc, K, work
 
     vals = np.full(K, -np.inf)
     ends = np.full(K, -1, dtype=np.int32)
-    found = 0
+    unused = np.full(K, -1, dtype=np.int32)
     kth = thr  # prune threshold: max(thr, K-th best value found)
     work = 0
     complete = True
@@ -202,10 +327,7 @@ def label_pricing(cs, cc, ce, sp, tail, prize, budget, thr, succ, nsucc, K, work
         else:
             if ptr >= count:
                 break
-            if not lalive[ptr]:
-                ptr += 1
-                continue
-            if lB[ptr] <= kth:
+            if not lalive[ptr] or lB[ptr] <= kth:
                 ptr += 1
                 continue
             if work > work_limit or count >= max_labels or stop[0] != 0:
@@ -228,113 +350,35 @@ def label_pricing(cs, cc, ce, sp, tail, prize, budget, thr, succ, nsucc, K, work
             for w in range(W):
                 Unew[w] = U0[w]
             Unew[x >> 6] |= one << np.uint64(x & 63)
-            for i in range(n):
-                if not (Unew[i >> 6] >> np.uint64(i & 63)) & one:
-                    if not L1 + sp[x, i] + tail[i] <= budget:
-                        Unew[i >> 6] |= one << np.uint64(i & 63)
+            _unreachable(Unew, x, L1, sp, tail, budget, n)
             work += n // 8 + 1
             B1 = P1 + _knap(order, prize, weight, Unew, budget - L1 - 0.5 * (minout[x] + minin_end))
             if B1 <= kth:
                 continue
-            # dominance against the labels at x
-            dominated = False
-            prev = -1
-            e = bucket[x]
-            while e >= 0:
-                work += 1
-                nxt = lnext[e]
-                if lL[e] <= L1 and lP[e] >= P1:
-                    if _covers(lU[e], Unew, W, skip, lL[e] + nskip <= L1, lP[e] - P1, pos, ppos):
-                        dominated = True
-                        break
-                if L1 <= lL[e] and P1 >= lP[e]:
-                    if _covers(Unew, lU[e], W, skip, L1 + nskip <= lL[e], P1 - lP[e], pos, ppos):
-                        lalive[e] = False
-                        if prev < 0:
-                            bucket[x] = nxt
-                        else:
-                            lnext[prev] = nxt
-                        e = nxt
-                        continue
-                prev = e
-                e = nxt
+            dominated, dwork = _dominated(x, L1, P1, Unew, bucket, lnext, lL, lP, lU, lalive, W, skip, nskip,
+                                          pos, ppos)
+            work += dwork
             if dominated:
                 continue
             if count >= cap:
-                cap2 = 2 * cap
-                lv = np.concatenate((lv, np.empty(cap, dtype=np.int32)))
-                lL = np.concatenate((lL, np.empty(cap)))
-                lP = np.concatenate((lP, np.empty(cap)))
-                lB = np.concatenate((lB, np.empty(cap)))
-                lpar = np.concatenate((lpar, np.empty(cap, dtype=np.int32)))
-                lnext = np.concatenate((lnext, np.empty(cap, dtype=np.int32)))
-                lalive = np.concatenate((lalive, np.empty(cap, dtype=np.bool_)))
-                lU2 = np.empty((cap2, W), dtype=np.uint64)
-                lU2[:cap] = lU
-                lU = lU2
+                lv, lL, lP, lB, lpar, lnext, lalive = _grow(lv, lL, lP, lB, lpar, lnext, lalive)
+                lU = _grow_sets(lU)
                 if ptr >= 0:
                     U0 = lU[ptr]
-                cap = cap2
+                cap = 2 * cap
             c = count
             count += 1
-            lv[c] = x
-            lL[c] = L1
-            lP[c] = P1
-            lB[c] = B1
-            lpar[c] = ptr
-            lalive[c] = True
-            for w in range(W):
-                lU[c, w] = Unew[w]
-            lnext[c] = bucket[x]
-            bucket[x] = c
-            # close the route here
-            if P1 > kth and L1 + ce[x] <= budget:
-                # replace the worst of the K best
-                worst = 0
-                for q in range(1, K):
-                    if vals[q] < vals[worst]:
-                        worst = q
-                if vals[worst] == -np.inf:
-                    found += 1
-                vals[worst] = P1
-                ends[worst] = c
-                if found >= K:
-                    kth = thr
-                    mn = vals[0]
-                    for q in range(1, K):
-                        if vals[q] < mn:
-                            mn = vals[q]
-                    if mn > kth:
-                        kth = mn
+            _store(c, x, L1, P1, B1, ptr, Unew, lv, lL, lP, lB, lpar, lalive, lU, lnext, bucket)
+            if P1 > kth and L1 + ce[x] <= budget:  # close the route here: among the K best
+                kth = _offer(vals, ends, unused, kth, P1, c, -1)
         ptr += 1
 
-    ub = thr
-    for q in range(K):
-        if vals[q] > ub:
-            ub = vals[q]
+    ub = _best(vals, thr)
     if not complete:
         for c in range(ptr, count):
             if lalive[c] and lB[c] > ub:
                 ub = lB[c]
-    routes = np.full((K, n), -1, dtype=np.int32)
-    out_vals = np.full(K, -np.inf)
-    m = 0
-    for q in range(K):
-        if ends[q] < 0:
-            continue
-        c = ends[q]
-        depth = 0
-        while c >= 0:
-            depth += 1
-            c = lpar[c]
-        c = ends[q]
-        pos = depth - 1
-        while c >= 0:
-            routes[m, pos] = lv[c]
-            pos -= 1
-            c = lpar[c]
-        out_vals[m] = vals[q]
-        m += 1
+    out_vals, routes, m = _assemble(vals, ends, unused, lv, lpar, lv, lpar, n)
     return out_vals, routes, m, ub, work, complete, count
 
 
@@ -370,24 +414,15 @@ def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, kv, kf, kb, k
     one = np.uint64(1)
     skip = skip_delta >= 0.0
     nskip = (n + 1) * max(skip_delta, 0.0)
-    pos = np.zeros(W, dtype=np.uint64)
-    ppos = np.zeros(W * 64)
-    for v in range(n):
-        if prize[v] > 0.0:
-            pos[v >> 6] |= one << np.uint64(v & 63)
-            ppos[v] = prize[v]
+    pos, ppos = _prize_bits(prize, n, W)
     weight, order, minout, minin_end = _weights(cs, cc, ce, prize)
 
     cap = 1024
-    lv = np.empty(cap, dtype=np.int32)
-    lL = np.empty(cap)
-    lP = np.empty(cap)
-    lB = np.empty(cap)
-    lpar = np.empty(cap, dtype=np.int32)
-    lnext = np.empty(cap, dtype=np.int32)
+    lv, lL, lP, lB = np.empty(cap, dtype=np.int32), np.empty(cap), np.empty(cap), np.empty(cap)
+    lpar, lnext = np.empty(cap, dtype=np.int32), np.empty(cap, dtype=np.int32)
     lalive = np.empty(cap, dtype=np.bool_)
     lU = np.empty((cap, W), dtype=np.uint64)
-    lV = np.empty((cap, W), dtype=np.uint64)
+    lV = np.empty((cap, W), dtype=np.uint64)  # the visited nodes alone (U also holds the unreachable ones)
     bucket = np.full(n, -1, dtype=np.int32)
     count = 0
     kth = kth0
@@ -431,69 +466,29 @@ def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, kv, kf, kb, k
                 Vnew[w] = V0[w]
             Unew[x >> 6] |= one << np.uint64(x & 63)
             Vnew[x >> 6] |= one << np.uint64(x & 63)
-            for i in range(n):
-                if not (Unew[i >> 6] >> np.uint64(i & 63)) & one:
-                    if not L1 + sp[x, i] + tail[i] <= budget:
-                        Unew[i >> 6] |= one << np.uint64(i & 63)
+            _unreachable(Unew, x, L1, sp, tail, budget, n)
             work += n // 8 + 1
             B1 = P1 + _knap(order, prize, weight, Unew, budget - L1 - 0.5 * (minout[x] + minin_end))
             if B1 <= kth:
                 continue
-            dominated = False
-            prev = -1
-            e = bucket[x]
-            while e >= 0:
-                work += 1
-                nxt = lnext[e]
-                if lL[e] <= L1 and lP[e] >= P1:
-                    if _covers(lU[e], Unew, W, skip, lL[e] + nskip <= L1, lP[e] - P1, pos, ppos):
-                        dominated = True
-                        break
-                if L1 <= lL[e] and P1 >= lP[e]:
-                    if _covers(Unew, lU[e], W, skip, L1 + nskip <= lL[e], P1 - lP[e], pos, ppos):
-                        lalive[e] = False
-                        if prev < 0:
-                            bucket[x] = nxt
-                        else:
-                            lnext[prev] = nxt
-                        e = nxt
-                        continue
-                prev = e
-                e = nxt
+            dominated, dwork = _dominated(x, L1, P1, Unew, bucket, lnext, lL, lP, lU, lalive, W, skip, nskip,
+                                          pos, ppos)
+            work += dwork
             if dominated:
                 continue
             if count >= cap:
-                cap2 = 2 * cap
-                lv = np.concatenate((lv, np.empty(cap, dtype=np.int32)))
-                lL = np.concatenate((lL, np.empty(cap)))
-                lP = np.concatenate((lP, np.empty(cap)))
-                lB = np.concatenate((lB, np.empty(cap)))
-                lpar = np.concatenate((lpar, np.empty(cap, dtype=np.int32)))
-                lnext = np.concatenate((lnext, np.empty(cap, dtype=np.int32)))
-                lalive = np.concatenate((lalive, np.empty(cap, dtype=np.bool_)))
-                lU2 = np.empty((cap2, W), dtype=np.uint64)
-                lU2[:cap] = lU
-                lU = lU2
-                lV2 = np.empty((cap2, W), dtype=np.uint64)
-                lV2[:cap] = lV
-                lV = lV2
+                lv, lL, lP, lB, lpar, lnext, lalive = _grow(lv, lL, lP, lB, lpar, lnext, lalive)
+                lU = _grow_sets(lU)
+                lV = _grow_sets(lV)
                 if ptr >= 0:
                     U0 = lU[ptr]
                     V0 = lV[ptr]
-                cap = cap2
+                cap = 2 * cap
             c = count
             count += 1
-            lv[c] = x
-            lL[c] = L1
-            lP[c] = P1
-            lB[c] = B1
-            lpar[c] = ptr
-            lalive[c] = True
+            _store(c, x, L1, P1, B1, ptr, Unew, lv, lL, lP, lB, lpar, lalive, lU, lnext, bucket)
             for w in range(W):
-                lU[c, w] = Unew[w]
                 lV[c, w] = Vnew[w]
-            lnext[c] = bucket[x]
-            bucket[x] = c
             if P1 > kth and L1 + ce[x] <= budget:
                 if backward:
                     kth = _offer(kv, kf, kb, kth, P1, -1, c)
@@ -501,6 +496,72 @@ def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, kv, kf, kb, k
                     kth = _offer(kv, kf, kb, kth, P1, c, -1)
         ptr += 1
     return lv, lL, lP, lB, lpar, lalive, lU, lV, count, ptr, kth, work, complete
+
+
+@njit(cache=True, nogil=True)
+def _by_vertex(bv, bP, balive, bcount, n):
+    """The live backward labels grouped by vertex, best prize first: ``(start (n+1,), labels, best prize per
+    vertex)``; vertex ``v``'s labels are ``labels[start[v]:start[v + 1]]``."""
+    bstart = np.zeros(n + 1, dtype=np.int64)
+    for c in range(bcount):
+        if balive[c]:
+            bstart[bv[c] + 1] += 1
+    for v in range(n):
+        bstart[v + 1] += bstart[v]
+    fill = bstart[:n].copy()
+    blist = np.empty(bstart[n], dtype=np.int64)
+    for c in range(bcount):
+        if balive[c]:
+            blist[fill[bv[c]]] = c
+            fill[bv[c]] += 1
+    bmax = np.full(n, -np.inf)
+    for v in range(n):
+        seg = blist[bstart[v]:bstart[v + 1]]
+        if seg.shape[0]:
+            o = np.argsort(-bP[seg])
+            blist[bstart[v]:bstart[v + 1]] = seg[o]
+            bmax[v] = bP[blist[bstart[v]]]
+    return bstart, blist, bmax
+
+
+@njit(cache=True, nogil=True)
+def _join(fv, fL, fP, fB, falive, fU, fcount, bv, bL, bP, bV, balive, bcount, cc, budget, kv, kf, kb, kth, work,
+          work_limit, stop):
+    """Join every live forward label with the backward labels over each arc (disjoint visited sets, within
+    ``budget``), entering the joins into the K best. Returns ``(kth, work, joined)``; ``joined`` is False when
+    the work limit or ``stop`` ended the join early."""
+    n = cc.shape[0]
+    W = fU.shape[1]
+    bstart, blist, bmax = _by_vertex(bv, bP, balive, bcount, n)
+    for f in range(fcount):
+        if not falive[f] or fB[f] <= kth:
+            continue
+        if work > work_limit or stop[0] != 0:
+            return kth, work, False
+        u = fv[f]
+        Lf = fL[f]
+        Pf = fP[f]
+        for v in range(n):
+            cuv = cc[u, v]
+            if Pf + bmax[v] <= kth or not Lf + cuv <= budget:
+                continue
+            if (fU[f, v >> 6] >> np.uint64(v & 63)) & np.uint64(1):
+                continue
+            for q in range(bstart[v], bstart[v + 1]):
+                b = blist[q]
+                work += 1
+                if Pf + bP[b] <= kth:
+                    break
+                if not Lf + cuv + bL[b] <= budget:
+                    continue
+                ok = True
+                for w in range(W):
+                    if fU[f, w] & bV[b, w]:
+                        ok = False
+                        break
+                if ok:
+                    kth = _offer(kv, kf, kb, kth, Pf + bP[b], f, b)
+    return kth, work, True
 
 
 @njit(cache=True, nogil=True)
@@ -515,7 +576,6 @@ def bidir_pricing(cs, cc, ce, sp, tail, head, prize, budget, thr, K, work_limit,
     one's, so it meets the suffix's visited nodes no more than the dominated prefix did.
     """
     n = cs.shape[0]
-    W = max(1, (n + 63) // 64)
     kv = np.full(K, -np.inf)
     kf = np.full(K, -1, dtype=np.int32)
     kb = np.full(K, -1, dtype=np.int32)
@@ -533,60 +593,9 @@ def bidir_pricing(cs, cc, ce, sp, tail, head, prize, budget, thr, K, work_limit,
     complete = cf and cb
     joined = False
     if complete:
-        # backward labels per vertex, best prize first
-        bstart = np.zeros(n + 1, dtype=np.int64)
-        for c in range(bcount):
-            if balive[c]:
-                bstart[bv[c] + 1] += 1
-        for v in range(n):
-            bstart[v + 1] += bstart[v]
-        fill = bstart[:n].copy()
-        blist = np.empty(bstart[n], dtype=np.int64)
-        for c in range(bcount):
-            if balive[c]:
-                blist[fill[bv[c]]] = c
-                fill[bv[c]] += 1
-        bmax = np.full(n, -np.inf)
-        for v in range(n):
-            seg = blist[bstart[v]:bstart[v + 1]]
-            if seg.shape[0]:
-                o = np.argsort(-bP[seg])
-                blist[bstart[v]:bstart[v + 1]] = seg[o]
-                bmax[v] = bP[blist[bstart[v]]]
-        joined = True
-        for f in range(fcount):
-            if not falive[f] or fB[f] <= kth:
-                continue
-            if work > work_limit or stop[0] != 0:
-                joined = False
-                break
-            u = fv[f]
-            Lf = fL[f]
-            Pf = fP[f]
-            for v in range(n):
-                cuv = cc[u, v]
-                if Pf + bmax[v] <= kth or not Lf + cuv <= budget:
-                    continue
-                if (fU[f, v >> 6] >> np.uint64(v & 63)) & np.uint64(1):
-                    continue
-                for q in range(bstart[v], bstart[v + 1]):
-                    b = blist[q]
-                    work += 1
-                    if Pf + bP[b] <= kth:
-                        break
-                    if not Lf + cuv + bL[b] <= budget:
-                        continue
-                    ok = True
-                    for w in range(W):
-                        if fU[f, w] & bV[b, w]:
-                            ok = False
-                            break
-                    if ok:
-                        kth = _offer(kv, kf, kb, kth, Pf + bP[b], f, b)
-    ub = thr
-    for q in range(K):
-        if kv[q] > ub:
-            ub = kv[q]
+        kth, work, joined = _join(fv, fL, fP, fB, falive, fU, fcount, bv, bL, bP, bV, balive, bcount, cc, budget,
+                                  kv, kf, kb, kth, work, work_limit, stop)
+    ub = _best(kv, thr)
     if not joined:
         complete = False
         for f in range(fcount):
@@ -595,29 +604,5 @@ def bidir_pricing(cs, cc, ce, sp, tail, head, prize, budget, thr, K, work_limit,
         for c in range(bcount):  # a route closed by the backward side alone
             if balive[c] and bB[c] > ub:
                 ub = bB[c]
-    routes = np.full((K, n), -1, dtype=np.int32)
-    out_vals = np.full(K, -np.inf)
-    m = 0
-    for q in range(K):
-        if kv[q] == -np.inf:
-            continue
-        depth = 0
-        c = kf[q]
-        while c >= 0:
-            depth += 1
-            c = fpar[c]
-        pos = depth - 1
-        c = kf[q]
-        while c >= 0:
-            routes[m, pos] = fv[c]
-            pos -= 1
-            c = fpar[c]
-        pos = depth
-        c = kb[q]
-        while c >= 0:
-            routes[m, pos] = bv[c]
-            pos += 1
-            c = bpar[c]
-        out_vals[m] = kv[q]
-        m += 1
+    out_vals, routes, m = _assemble(kv, kf, kb, fv, fpar, bv, bpar, n)
     return out_vals, routes, m, ub, work, complete, fcount + bcount
