@@ -55,6 +55,20 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         help="fit only the nodes the teacher visits (label rows need 'visited')",
     )
     p.add_argument(
+        "--imitation-lr-final",
+        type=float,
+        help="decay the supervised learning rate geometrically to this value at --imitation-steps",
+    )
+    p.add_argument(
+        "--imitation-tokens",
+        type=int,
+        help="batch instances of similar size, about this many nodes per batch (0: --batch-size uniform draws)",
+    )
+    p.add_argument(
+        "--init-weights",
+        help="initialise the parameters that fit from this checkpoint (path or shipped:NAME) before step 0",
+    )
+    p.add_argument(
         "--objective",
         choices=OBJECTIVES,
         help="reinforce (paper) or self_imitation (extension: fit the best of greedy + S samples)",
@@ -74,6 +88,13 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--beta", type=float)
     p.add_argument("--unassigned", action="store_true", default=None, help="extension: leave-unassigned column")
     p.add_argument("--edge-bias", action="store_true", default=None, help="extension: node-agent geometry in eq. 16")
+    p.add_argument(
+        "--feedback",
+        action="store_true",
+        default=None,
+        help="extension (GRIP v2): decode in rounds with each agent's committed nodes fed back (needs --unassigned)",
+    )
+    p.add_argument("--rounds", type=int, help="decoding rounds of a --feedback model")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_train)
     return p
@@ -99,9 +120,14 @@ _TRAIN_FIELDS = (
     "imitation_steps",
     "imitation_lr",
     "imitation_visited_only",
+    "imitation_lr_final",
+    "imitation_tokens",
+    "init_weights",
     "objective",
 )
-_MODEL_FIELDS = ("embed_dim", "layers", "heads", "ff_hidden", "c1", "beta", "unassigned", "edge_bias")
+_MODEL_FIELDS = (
+    "embed_dim", "layers", "heads", "ff_hidden", "c1", "beta", "unassigned", "edge_bias", "feedback", "rounds"
+)
 
 
 def config_from_args(args: argparse.Namespace) -> Any:

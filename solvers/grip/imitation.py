@@ -22,7 +22,8 @@ The label file is JSON lines, one instance per line, ``{"M", "N", "seed", "assig
 ``imitation_visited_only`` fits only the visited nodes (the ones whose label matters: in the same study,
 putting the teacher's agent in for the teacher-visited nodes of the shipped policy lifts it from 1.0086 to
 1.0538, putting the nearest-start rule in for the others leaves it at 1.0095);
-the instance is ``mssbcr.generators.uniform(M, N, seed=seed)``, regenerated on load. Writing is resumable
+the instance is ``mssbcr.generators.uniform(M, N, seed=seed)``, or another ``kind`` (row field, see
+:func:`label_instance`), regenerated on load. Writing is resumable
 (an existing file is extended up to ``count`` lines) and each line is flushed as it is written; a finished
 file may be gzipped (``.jsonl.gz`` is read as well).
 
@@ -37,6 +38,7 @@ import argparse
 import gzip
 import json
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -44,10 +46,58 @@ import numpy as np
 
 from mssbcr.exceptions import InvalidParameterError
 from mssbcr.generators import uniform
-from mssbcr.instance import Instance
+from mssbcr.instance import Instance, InstanceWarning
 from mssbcr.solution import Solution
 
 LABEL_RULES = ("nearest_start", "nearest_tour", "unassigned")
+#: Instance kinds of a label file (row field ``kind``; rows without it are ``"uniform"``).
+KINDS = ("uniform", "open", "shared")
+
+
+def label_instance(kind: str, M: int, N: int, seed: int) -> Instance:
+    """The instance of a label row (regenerated from its fields).
+
+    - ``"uniform"``: :func:`mssbcr.generators.uniform` (the paper's distribution, closed tours, own depots);
+    - ``"open"``: the same with agent ``j`` ending at its own extra uniform point (start != end), drawn from
+      ``default_rng([seed, 7])``;
+    - ``"shared"``: TOP-like -- ``N`` uniform nodes with rewards ``U[0.05, 1]``, one start depot for all
+      agents, the same end depot (with probability 1/2) or another uniform point, one budget ``U[0.1, 3]``
+      for all (identical agents, as in the Chao benchmark), all from ``default_rng([seed, 8])``.
+    """
+    if kind == "uniform":
+        return uniform(M, N, seed=seed)
+    if kind == "open":
+        base = uniform(M, N, seed=seed)
+        ends = np.random.default_rng([seed, 7]).random((M, 2))
+        return Instance(
+            depots=np.vstack([base.depots, ends]),
+            nodes=base.nodes,
+            rewards=base.rewards,
+            budgets=base.budgets,
+            starts=np.arange(M),
+            ends=M + np.arange(M),
+            name=f"open_M{M}_N{N}_s{seed}",
+        )
+    if kind == "shared":
+        rng = np.random.default_rng([seed, 8])
+        nodes = rng.random((N, 2))
+        start = rng.random(2)
+        end = start if rng.random() < 0.5 else rng.random(2)
+        closed = bool((end == start).all())
+        depots = start[None] if closed else np.vstack([start, end])
+        budget = rng.uniform(0.1, 3.0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", InstanceWarning)
+            return Instance(
+                depots=depots,
+                nodes=nodes,
+                rewards=rng.uniform(0.05, 1.0, size=N),
+                budgets=np.full(M, budget),
+                starts=np.zeros(M, dtype=np.int64),
+                ends=np.full(M, 0 if closed else 1, dtype=np.int64),
+                name=f"shared_M{M}_N{N}_s{seed}",
+            )
+    raise InvalidParameterError(f"kind must be one of {', '.join(map(repr, KINDS))}, got {kind!r}")
 
 
 def teacher_assignment(instance: Instance, solution: Solution, rule: str = "nearest_start") -> np.ndarray:
@@ -99,6 +149,7 @@ def make_labels(
     time_limit: float | None = 0.25,
     rule: str = "nearest_start",
     sizes: tuple[int, int, int, int] = (5, 10, 5, 100),
+    kind: str = "uniform",
     progress: bool = True,
 ) -> Path:
     """Write (or extend) the label file ``out`` to ``count`` instances; returns its path.
@@ -129,13 +180,14 @@ def make_labels(
     with out.open("a") as f:
         for k in range(done, count):
             M, N, s = draw_sizes(np.random.default_rng([seed, k]), *sizes)
-            inst = uniform(M, N, seed=s)
+            inst = label_instance(kind, M, N, s)
             res = mssbcr.solve(inst, teacher, time_limit=time_limit, seed=0)
             a = teacher_assignment(inst, res.solution, rule)
             visited = np.zeros(N, dtype=bool)
             for tour in res.solution.tours:
                 visited[list(tour)] = True
             row = {
+                **({} if kind == "uniform" else {"kind": kind}),
                 "M": M,
                 "N": N,
                 "seed": s,
@@ -171,6 +223,7 @@ def load_labels(
             try:
                 row = json.loads(line)
                 M, N, s, a = int(row["M"]), int(row["N"]), int(row["seed"]), np.asarray(row["assign"], np.int64)
+                kind = row.get("kind", "uniform")
             except RecursionError:
                 raise InvalidParameterError(f"imitation data {str(p)!r} line {n} is nested too deeply") from None
             except (json.JSONDecodeError, KeyError, TypeError, ValueError, OverflowError) as exc:
@@ -186,7 +239,9 @@ def load_labels(
                 if vis.shape != (N,):
                     raise InvalidParameterError(f"imitation data {str(p)!r} line {n}: visited does not fit N={N}")
                 a = np.where(vis, a, -1)
-            insts.append(uniform(M, N, seed=s))
+            if kind not in KINDS:
+                raise InvalidParameterError(f"imitation data {str(p)!r} line {n}: unknown kind {kind!r}")
+            insts.append(label_instance(kind, M, N, s))
             labels.append(a)
             rewards.append(float(row.get("teacher_reward", np.nan)))
     if not insts:
@@ -202,11 +257,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--teacher", default="pyvrp")
     ap.add_argument("--time-limit", type=float, default=0.25)
     ap.add_argument("--rule", choices=LABEL_RULES, default="nearest_start")
+    ap.add_argument(
+        "--sizes",
+        type=int,
+        nargs=4,
+        default=(5, 10, 5, 100),
+        metavar=("MIN_AGENTS", "MAX_AGENTS", "MIN_PER_AGENT", "MAX_NODES"),
+        help="the size distribution: M uniform in [MIN_AGENTS, MAX_AGENTS], N in [MIN_PER_AGENT * M, MAX_NODES]",
+    )
+    ap.add_argument("--kind", choices=KINDS, default="uniform", help="instance kind (see label_instance)")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
     make_labels(
-        a.out, a.count, seed=a.seed, teacher=a.teacher, time_limit=a.time_limit, rule=a.rule, progress=not a.no_progress
+        a.out,
+        a.count,
+        seed=a.seed,
+        teacher=a.teacher,
+        time_limit=a.time_limit,
+        rule=a.rule,
+        sizes=tuple(a.sizes),
+        kind=a.kind,
+        progress=not a.no_progress,
     )
     print(f"{a.out}: {a.count} rows in {time.perf_counter() - t0:.0f} s")
     return 0

@@ -28,6 +28,8 @@ Options:
   ``"shipped:NAME"`` = another file shipped in ``solvers/grip/weights/`` (e.g. ``"shipped:grip_edge"``, see
   :func:`solvers.grip.checkpoint.shipped_names`). Weights are loaded once per process (see
   :func:`solvers.grip.checkpoint.load_policy`).
+- ``rounds``: decoding rounds of a ``feedback`` checkpoint (GRIP v2, see :class:`solvers.grip.policy.ModelConfig`);
+  ``None`` = the checkpoint's own; ignored by faithful checkpoints, which decode every node independently.
 - ``device``: ``"cpu"``, ``"cuda"`` or ``"auto"``.
 - ``threads``: torch's intra-op threads while the network runs (restored afterwards); ``None`` (default)
   leaves torch's setting. Search mode sets 1: its other phases are single-threaded, and on a shared machine
@@ -96,6 +98,7 @@ class GripParams:
     threads: int | None = None
     search: bool = False
     start: str = "grip"
+    rounds: int | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.checkpoint, os.PathLike):
@@ -123,6 +126,9 @@ class GripParams:
         t = self.threads
         if t is not None and (isinstance(t, bool) or not isinstance(t, int) or not 1 <= t <= 4096):
             raise InvalidParameterError(f"threads must be None or an integer from 1 to 4096, got {t!r}")
+        r = self.rounds
+        if r is not None and (isinstance(r, bool) or not isinstance(r, int) or not 1 <= r <= 1000):
+            raise InvalidParameterError(f"rounds must be None or an integer from 1 to 1000, got {r!r}")
         if not isinstance(self.search, bool):
             raise InvalidParameterError(f"search must be True or False, got {self.search!r}")
         if not isinstance(self.start, str) or self.start not in START_SOLUTIONS:
@@ -162,7 +168,7 @@ def _learned_candidates(instance: Instance, p: GripParams, seed: int) -> tuple[n
 
     from .checkpoint import load_policy
     from .features import collate
-    from .policy import assignments_from
+    from .policy import decode
     from .trainer import resolve_device
 
     device = resolve_device(p.device)
@@ -171,12 +177,11 @@ def _learned_candidates(instance: Instance, p: GripParams, seed: int) -> tuple[n
     N = instance.num_nodes
     with torch_threads(p.threads), torch.inference_mode():
         batch = collate([instance] * len(syms), model.config.beta, syms).to(device)
-        logp = model(batch)  # (len(syms), N, A)
-        greedy, _ = assignments_from(logp, batch, 1, True, None)  # (len(syms), 1, N)
+        greedy = decode(model, batch, rounds=p.rounds)  # (len(syms), 1, N)
         cands = [greedy[:, 0, :N].cpu().numpy()]
         if p.samples:
             gen = torch.Generator(device=device).manual_seed(int(seed))
-            sampled, _ = assignments_from(logp[:1], _first(batch), p.samples, False, gen)
+            sampled = decode(model, _first(batch), greedy=False, num_samples=p.samples, generator=gen, rounds=p.rounds)
             cands.append(sampled[0, :, :N].cpu().numpy())
     return np.concatenate(cands, axis=0), float(model.config.beta)
 

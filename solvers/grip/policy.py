@@ -34,6 +34,14 @@ class ModelConfig:
       d(i, e_j) / B_j, (d(s_j, i) + d(i, e_j)) / B_j, B_j]`` (normalised coordinates, ratios capped at 10,
       ``B_j`` floored at 0.01) and ``g`` a 4-32-1 ReLU MLP. The faithful head can only express proximity
       through dot products of embeddings; ``z`` gives it reachability under the budget directly.
+    - ``feedback``: extension (GRIP v2; off = faithful) -- the assignment is decoded in ``rounds`` rounds
+      instead of independently per node. Each round the head sees what earlier rounds committed: per agent
+      the mean embedding of its committed nodes, their count and an estimate of their tour length against
+      the budget; per node-agent pair the distance to the nearest committed node of that agent (or its
+      depots) over the budget (see :class:`FeedbackHead`). The most confident nodes are committed first, so a
+      region that went to one agent pulls its neighbours with it and a full agent stops taking nodes.
+      Needs ``unassigned`` (the "leave unassigned" column is how a node stays out of every full agent).
+    - ``rounds``: the number of decoding rounds of a ``feedback`` model (ignored otherwise).
     """
 
     embed_dim: int = 128
@@ -44,6 +52,8 @@ class ModelConfig:
     beta: float = 1.0
     unassigned: bool = False
     edge_bias: bool = False
+    feedback: bool = False
+    rounds: int = 6
 
     def __post_init__(self) -> None:
         for name in ("embed_dim", "heads", "layers"):
@@ -58,9 +68,13 @@ class ModelConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
                 raise InvalidParameterError(f"{name} must be a number > 0, got {v!r}")
-        for name in ("unassigned", "edge_bias"):
+        for name in ("unassigned", "edge_bias", "feedback"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidParameterError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        if isinstance(self.rounds, bool) or not isinstance(self.rounds, int) or not 1 <= self.rounds <= 1000:
+            raise InvalidParameterError(f"rounds must be an integer from 1 to 1000, got {self.rounds!r}")
+        if self.feedback and not self.unassigned:
+            raise InvalidParameterError("feedback=True needs unassigned=True (the column a node stays out by)")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -90,10 +104,18 @@ class GripPolicy(nn.Module):
             self.f_null = nn.Parameter(torch.randn(c.embed_dim) / c.embed_dim**0.5)
         if c.edge_bias:
             self.g_edge = nn.Sequential(nn.Linear(4, 32), nn.ReLU(), nn.Linear(32, 1))
+        if c.feedback:
+            self.feedback_head = FeedbackHead(c.embed_dim, c.c1)
 
-    def logits(self, batch: Batch) -> torch.Tensor:
-        """``u (B, N, A)`` with ``-inf`` at padded agents (padded node rows: 0)."""
+    def logits(self, batch: Batch, committed: torch.Tensor | None = None) -> torch.Tensor:
+        """``u (B, N, A)`` with ``-inf`` at padded agents (padded node rows: 0).
+
+        ``committed (B, N)`` (feedback models only): the agent each node is committed to, ``-1`` for none;
+        ``None`` = nothing committed (the first round)."""
         h, f = self.encoder(batch.nodes, batch.agents, batch.node_mask, batch.agent_mask)
+        if self.config.feedback:
+            geo = Geometry.of(batch)
+            return self.head(batch, geo, h, f, committed)
         hp = self.w_pn(h)  # (B, N, d)
         fp = self.w_pa(f)  # (B, M, d)
         score = hp @ fp.transpose(1, 2)  # (B, N, M)
@@ -106,8 +128,244 @@ class GripPolicy(nn.Module):
             u = torch.cat([u, u0[..., None]], dim=-1)
         return torch.where(batch.node_mask[..., None], u, torch.zeros((), dtype=u.dtype))
 
-    def forward(self, batch: Batch) -> torch.Tensor:
-        return torch.log_softmax(self.logits(batch), dim=-1)
+    def forward(self, batch: Batch, committed: torch.Tensor | None = None) -> torch.Tensor:
+        return torch.log_softmax(self.logits(batch, committed), dim=-1)
+
+    def head(
+        self, batch: Batch, geo: Geometry, h: torch.Tensor, f: torch.Tensor, committed: torch.Tensor | None
+    ) -> torch.Tensor:
+        """The feedback head's logits ``(B, N, M + 1)`` for encoder outputs ``h, f`` (feedback models)."""
+        if committed is None:
+            committed = torch.full(batch.node_mask.shape, -1, dtype=torch.long, device=h.device)
+        u = self.feedback_head(self.w_pn(h), self.w_pa(f), self.f_null, h, batch, geo, committed)
+        return torch.where(batch.node_mask[..., None], u, torch.zeros((), dtype=u.dtype))
+
+
+@dataclass(frozen=True, eq=False)
+class Geometry:
+    """Distances of a batch in its normalised coordinates: ``dnn (B, N, N)`` node-node, ``ds``/``de``
+    ``(B, N, M)`` node to each agent's start / end depot, ``b (B, M)`` budgets (floored at 0.01), ``dse (B, M)``
+    start to end depot. Padded nodes are at distance ``1e4`` from everything, and so is every node from itself."""
+
+    dnn: torch.Tensor
+    ds: torch.Tensor
+    de: torch.Tensor
+    b: torch.Tensor
+    dse: torch.Tensor
+
+    @classmethod
+    def of(cls, batch: Batch) -> Geometry:
+        xy = batch.nodes[..., :2]
+        s, e = batch.agents[..., 2:4], batch.agents[..., 4:6]
+        dnn = torch.cdist(xy, xy)
+        pad = ~batch.node_mask
+        eye = torch.eye(dnn.shape[1], dtype=torch.bool, device=dnn.device)[None]
+        dnn = dnn.masked_fill(pad[:, None, :] | pad[:, :, None] | eye, 1e4)
+        ds = torch.cdist(xy, s)
+        de = torch.cdist(xy, e)
+        b = batch.agents[..., 6].clamp_min(0.01)
+        dse = torch.linalg.vector_norm(s - e, dim=-1)
+        return cls(dnn, ds, de, b, dse)
+
+
+class FeedbackHead(nn.Module):
+    """The ``feedback`` extension's assignment head (see :class:`ModelConfig`).
+
+    Given the committed agent per node ``c (B, N)`` (``-1`` = none), per agent ``j``: ``S_j`` the mean encoder
+    embedding of its committed nodes, ``n_j`` their count, ``L_j`` an estimate of their tour length (the sum
+    over them of the distance to the nearest other point of ``{committed nodes of j, s_j, e_j}``, plus
+    ``d(s_j, e_j)`` when none); per pair ``(i, j)``: ``m_ij`` the distance from node ``i`` to the nearest of
+    those points. Then ``f'_j = f_j + MLP([S_j, L_j / B_j, log(1 + n_j), [n_j > 0]])``,
+    ``u_ij = C1 tanh(h_i . f'_j + g(z_ij))`` with ``z_ij = [d(s_j, i), d(i, e_j), d(s_j, i) + d(i, e_j), m_ij,
+    L_j, L_j + 2 m_ij] / B_j`` (capped at 10) ``+ [B_j, log(1 + n_j)]``, and the "leave unassigned" column
+    ``u_i0 = C1 tanh(h_i . f_null + g0([min_j m_ij / B_j, min_j (L_j + 2 m_ij) / B_j, phi_i]))``.
+    """
+
+    def __init__(self, dim: int, c1: float) -> None:
+        super().__init__()
+        self.c1 = c1
+        self.agent_update = nn.Sequential(nn.Linear(dim + 3, dim), nn.ReLU(), nn.Linear(dim, dim))
+        self.g = nn.Sequential(nn.Linear(8, 64), nn.ReLU(), nn.Linear(64, 1))
+        self.g0 = nn.Sequential(nn.Linear(3, 32), nn.ReLU(), nn.Linear(32, 1))
+
+    def forward(
+        self,
+        hp: torch.Tensor,
+        fp: torch.Tensor,
+        f_null: torch.Tensor,
+        h: torch.Tensor,
+        batch: Batch,
+        geo: Geometry,
+        committed: torch.Tensor,
+    ) -> torch.Tensor:
+        B, N, M = geo.ds.shape
+        c = torch.where(batch.node_mask, committed, torch.full_like(committed, -1))
+        onehot = torch.nn.functional.one_hot(c + 1, M + 1)[..., 1:].to(h.dtype)  # (B, N, M)
+        count = onehot.sum(dim=1)  # (B, M)
+        pooled = onehot.transpose(1, 2) @ h / count.clamp_min(1.0)[..., None]  # (B, M, d)
+        big = torch.tensor(1e4, dtype=h.dtype, device=h.device)
+        with torch.no_grad():  # geometry of the commitments: inputs, no parameters
+            m, length = _commitment_geometry(geo, c, onehot, count, big)
+        b = geo.b
+        lr = (length / b).clamp_max(10.0)
+        has = (count > 0).to(h.dtype)
+        lc = torch.log1p(count)
+        f2 = fp + self.agent_update(torch.cat([pooled, lr[..., None], lc[..., None], has[..., None]], dim=-1))
+        bb = b[:, None, :]
+        z = torch.stack(
+            [
+                (geo.ds / bb).clamp_max(10.0),
+                (geo.de / bb).clamp_max(10.0),
+                ((geo.ds + geo.de) / bb).clamp_max(10.0),
+                (m / bb).clamp_max(10.0),
+                lr[:, None, :].expand(B, N, M),
+                ((length[:, None, :] + 2 * m) / bb).clamp_max(10.0),
+                bb.expand(B, N, M),
+                lc[:, None, :].expand(B, N, M),
+            ],
+            dim=-1,
+        )
+        u = self.c1 * torch.tanh(hp @ f2.transpose(1, 2) + self.g(z)[..., 0])
+        u = u.masked_fill(~batch.agent_mask[:, None, :], float("-inf"))
+        amask = batch.agent_mask[:, None, :]
+        z0 = torch.stack(
+            [
+                torch.where(amask, z[..., 3], big).amin(dim=-1),
+                torch.where(amask, z[..., 5], big).amin(dim=-1),
+                batch.nodes[..., 2],
+            ],
+            dim=-1,
+        ).clamp_max(10.0)
+        u0 = self.c1 * torch.tanh(hp @ f_null + self.g0(z0)[..., 0])
+        return torch.cat([u, u0[..., None]], dim=-1)
+
+
+def _commitment_geometry(
+    geo: Geometry, c: torch.Tensor, onehot: torch.Tensor, count: torch.Tensor, big: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(m (B, N, M), L (B, M))`` of :class:`FeedbackHead`, in one ``O(B N^2)`` pass (``dnn`` has ``1e4`` on
+    its diagonal, so a committed node's own entry is its distance to the *other* points of its agent)."""
+    B, N, M = geo.ds.shape
+    bins = torch.where(c >= 0, c, torch.full_like(c, M))  # uncommitted nodes into a dump bin
+    to_committed = torch.full((B, N, M + 1), 1e4, dtype=geo.dnn.dtype, device=c.device)
+    to_committed.scatter_reduce_(2, bins[:, None, :].expand(B, N, N), geo.dnn, reduce="amin", include_self=True)
+    m = torch.minimum(to_committed[..., :M], torch.minimum(geo.ds, geo.de))
+    near = m.gather(2, c.clamp_min(0)[..., None])[..., 0]  # (B, N)
+    length = (onehot * near[..., None]).sum(dim=1)  # (B, M)
+    return m, torch.where(count > 0, length, geo.dse)
+
+
+def decode(
+    model: GripPolicy,
+    batch: Batch,
+    *,
+    greedy: bool = True,
+    num_samples: int = 1,
+    generator: torch.Generator | None = None,
+    rounds: int | None = None,
+) -> torch.Tensor:
+    """Assignments ``(B, S, N)`` int64 (``-1`` = unassigned or padding) of ``model`` on ``batch``: the greedy
+    decoding (``S = 1``) or ``num_samples`` samples. Independent per node (eq. 17, 22) for a faithful model; in
+    ``rounds`` rounds (default: the model's) for a ``feedback`` model (see :func:`decode_rounds`)."""
+    if not model.config.feedback:
+        return assignments_from(model(batch), batch, num_samples, greedy, generator)[0]
+    R = rounds or model.config.rounds
+    if greedy:
+        return decode_rounds(model, batch, R, True, 1, None)
+    N = batch.node_mask.shape[1]
+    chunk = max(1, MAX_DECODE_ENTRIES // max(1, batch.node_mask.shape[0] * N * N))  # samples side by side
+    parts = [
+        decode_rounds(model, batch, R, False, min(chunk, num_samples - k), generator)
+        for k in range(0, num_samples, chunk)
+    ]
+    return torch.cat(parts, dim=1)
+
+
+#: Sampled decodings of a ``feedback`` model run side by side up to this many node-node distances.
+MAX_DECODE_ENTRIES = 2**24
+
+
+def _seed_twins(
+    model: GripPolicy, batch: Batch, geo: Geometry, h: torch.Tensor, f: torch.Tensor, committed: torch.Tensor
+) -> torch.Tensor:
+    """Break the ties of identical agents (same depots and budget: every logit equal) before the rounds.
+
+    For each agent ``j`` that has a twin, in index order: the head is re-run and ``j`` gets the free node it
+    is most likely to take, unless "unassigned" is likelier for that node. Without this, round 1 would give all
+    the twins' nodes to the first of them (the argmax of equal logits) and commit a scattered set; with a seed
+    each twin has a place to grow from, chosen knowing the earlier seeds. ``M`` head calls at most, none when
+    no two agents are alike (as in the training distribution)."""
+    a = batch.agents[..., 2:]  # start, end, budget
+    real = batch.agent_mask[:, :, None] & batch.agent_mask[:, None, :]
+    same = (a[:, :, None, :] == a[:, None, :, :]).all(dim=-1) & real
+    twin = same.sum(dim=2) > 1  # (B, M)
+    if not bool(twin.any()):
+        return committed
+    M = a.shape[1]
+    for j in range(M):
+        rows = twin[:, j]
+        if not bool(rows.any()):
+            continue
+        logp = torch.log_softmax(model.head(batch, geo, h, f, committed), dim=-1)
+        free = batch.node_mask & (committed < 0) & (logp[..., j] >= logp[..., M])
+        score = torch.where(free, logp[..., j], torch.full_like(logp[..., j], float("-inf")))
+        best = score.argmax(dim=1)  # (B,)
+        ok = rows & free.any(dim=1)
+        idx = torch.arange(batch.node_mask.shape[0], device=h.device)[ok]
+        committed[idx, best[ok]] = j
+    return committed
+
+
+def decode_rounds(
+    model: GripPolicy,
+    batch: Batch,
+    rounds: int,
+    greedy: bool,
+    num_samples: int,
+    generator: torch.Generator | None,
+) -> torch.Tensor:
+    """Round-based decoding of a ``feedback`` model: ``(B, S, N)``.
+
+    The encoder runs once. In round ``r`` of ``R`` the head scores every uncommitted node given the current
+    commitments; each node's choice is its argmax (greedy) or a draw from its distribution; of the nodes whose
+    choice is an agent, the ``ceil(k / (R - r + 1))`` most confident (largest probability of the choice) are
+    committed, ``k`` being their number. In the last round every uncommitted node takes its choice (an agent
+    or "unassigned"). Samples are decoded side by side as a batch of ``B * S``.
+    """
+    B, N = batch.node_mask.shape
+    S = num_samples
+    rep = (lambda t: t.repeat_interleave(S, dim=0)) if S > 1 else (lambda t: t)
+    h, f = model.encoder(batch.nodes, batch.agents, batch.node_mask, batch.agent_mask)
+    big = Batch(rep(batch.nodes), rep(batch.node_mask), rep(batch.agents), rep(batch.agent_mask),
+                tuple(sz for sz in batch.sizes for _ in range(S)))
+    h, f = rep(h), rep(f)
+    geo = Geometry.of(big)
+    M = batch.agent_mask.shape[1]
+    nmask = big.node_mask
+    committed = torch.full(nmask.shape, -1, dtype=torch.long, device=h.device)
+    committed = _seed_twins(model, big, geo, h, f, committed)
+    for r in range(rounds):
+        logp = torch.log_softmax(model.head(big, geo, h, f, committed), dim=-1)  # (BS, N, M + 1)
+        if greedy:
+            choice = logp.argmax(dim=-1)
+        else:
+            probs = torch.nan_to_num(logp.exp(), nan=0.0).reshape(-1, M + 1)
+            probs = torch.where(nmask.reshape(-1, 1), probs, torch.full_like(probs, 1.0 / (M + 1)))
+            choice = torch.multinomial(probs, 1, generator=generator).reshape(nmask.shape)
+        conf = logp.gather(2, choice[..., None])[..., 0]
+        free = nmask & (committed < 0)
+        if r == rounds - 1:
+            committed = torch.where(free & (choice < M), choice, committed)
+            break
+        cand = free & (choice < M)
+        k = cand.sum(dim=1)  # (BS,)
+        take = torch.ceil(k.to(conf.dtype) / (rounds - r)).long()
+        score = torch.where(cand, conf, torch.full_like(conf, float("-inf")))
+        rank = score.argsort(dim=1, descending=True).argsort(dim=1)
+        pick = cand & (rank < take[:, None])
+        committed = torch.where(pick, choice, committed)
+    committed = torch.where(nmask, committed, torch.full_like(committed, -1))
+    return committed.reshape(B, S, N)
 
 
 def edge_features(batch: Batch) -> torch.Tensor:

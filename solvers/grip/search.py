@@ -84,7 +84,7 @@ def _grip_phase(
     from .checkpoint import load_policy
     from .features import collate
     from .inference import CHUNK, _base_candidates, torch_threads
-    from .policy import assignments_from
+    from .policy import decode
     from .trainer import resolve_device
 
     N = instance.num_nodes
@@ -97,8 +97,7 @@ def _grip_phase(
         with torch_threads(p.threads), torch.inference_mode():
             t_net = time.perf_counter()
             batch = collate([instance], beta, [0]).to(device)
-            logp = model(batch)  # (1, N, A)
-            greedy, _ = assignments_from(logp, batch, 1, True, None)
+            greedy = decode(model, batch, rounds=p.rounds)  # (1, 1, N)
             net_s = time.perf_counter() - t_net
             cands = [greedy[:, 0, :N].cpu().numpy()]
             scores = [float(rollout_tours(arr, cands[0][0], cfg)[2])]
@@ -108,11 +107,11 @@ def _grip_phase(
             stats["augmented"] = bool(p.augment and 7 * net_s * AUGMENT_MARGIN < left)
             if stats["augmented"]:
                 batch8 = collate([instance] * 7, beta, list(range(1, 8))).to(device)
-                more, _ = assignments_from(model(batch8), batch8, 1, True, None)
+                more = decode(model, batch8, rounds=p.rounds)
                 cands.append(more[:, 0, :N].cpu().numpy())
             if p.samples and time.perf_counter() < deadline:
                 gen = torch.Generator(device=device).manual_seed(int(seed))
-                sampled, _ = assignments_from(logp, batch, p.samples, False, gen)
+                sampled = decode(model, batch, greedy=False, num_samples=p.samples, generator=gen, rounds=p.rounds)
                 cands.append(sampled[0, :, :N].cpu().numpy())
         cand = np.concatenate(cands, axis=0)
     else:

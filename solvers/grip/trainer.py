@@ -55,7 +55,7 @@ from .baseline import SharedBaseline
 from .checkpoint import load_checkpoint, save_checkpoint
 from .features import collate
 from .options import DEVICES, OBJECTIVES
-from .policy import GripPolicy, ModelConfig, assignments_from
+from .policy import GripPolicy, ModelConfig, assignments_from, decode
 from .rollout import InstanceArrays, RolloutConfig, rollout_rewards
 
 if TYPE_CHECKING:
@@ -84,6 +84,13 @@ class TrainConfig:
     Paper defaults: ``samples`` S = 12, ``lr`` = 5e-5, ``alpha`` = 0.7, ``M in [5, 10]``, ``N in [5M, 100]``.
     ``steps``/``time_limit_s`` bound the run (whichever comes first; ``time_limit_s=None``: steps only).
     ``device``: ``"auto"`` = CUDA when present, else CPU.
+    ``imitation_lr_final``: when set, the imitation learning rate decays geometrically from ``imitation_lr``
+    at step 0 to this value at step ``imitation_steps``. ``imitation_tokens``: when > 0, each imitation batch
+    holds instances of similar size (drawn around a random anchor in the size-sorted label set) and
+    ``min(batch_size, max(4, imitation_tokens // N_anchor))`` of them, so a step costs about the same at every
+    size; 0 = ``batch_size`` instances drawn uniformly. ``init_weights``: a checkpoint (a path or
+    ``"shipped:NAME"``) whose tensors initialise every parameter of the same name and shape before step 0
+    (e.g. the encoder of the shipped faithful model under a new head); ignored when resuming.
     """
 
     steps: int = 10000
@@ -111,6 +118,9 @@ class TrainConfig:
     imitation_steps: int = 0
     imitation_lr: float = 5e-4
     imitation_visited_only: bool = False
+    imitation_lr_final: float | None = None
+    imitation_tokens: int = 0
+    init_weights: str | None = None
     objective: str = "reinforce"
     model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
 
@@ -157,6 +167,15 @@ class TrainConfig:
         object.__setattr__(self, "imitation_data", tuple(self.imitation_data))
         if self.imitation_steps and not self.imitation_data:
             raise InvalidParameterError(f"imitation_steps={self.imitation_steps} needs imitation_data (label files)")
+        if isinstance(self.imitation_tokens, bool) or not isinstance(self.imitation_tokens, int) or (
+            self.imitation_tokens < 0
+        ):
+            raise InvalidParameterError(f"imitation_tokens must be an integer >= 0, got {self.imitation_tokens!r}")
+        if self.init_weights is not None and not isinstance(self.init_weights, str):
+            raise InvalidParameterError(f"init_weights must be a checkpoint path or None, got {self.init_weights!r}")
+        f = self.imitation_lr_final
+        if f is not None and (isinstance(f, bool) or not isinstance(f, int | float) or not math.isfinite(f) or f <= 0):
+            raise InvalidParameterError(f"imitation_lr_final must be None or a finite number > 0, got {f!r}")
         for name in ("lr", "grad_clip", "checkpoint_every_s", "imitation_lr"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
@@ -224,8 +243,7 @@ def greedy_rewards(
         for k in range(0, len(instances), chunk):
             part = instances[k : k + chunk]
             batch = collate(part, model.config.beta).to(device)
-            assign, _ = assignments_from(model(batch), batch, 1, True, None)
-            assign = assign.cpu().numpy()
+            assign = decode(model, batch).cpu().numpy()
             for b, inst in enumerate(part):
                 arr = InstanceArrays.of(inst, model.config.beta)
                 out.append(float(rollout_rewards(arr, assign[b, :, : inst.num_nodes], cfg)[0]))
@@ -293,14 +311,15 @@ class CurveWriter:
 def imitation_loss(logp_all: torch.Tensor, labels: list[np.ndarray], unassigned_column: bool) -> torch.Tensor:
     """Mean NLL of the teacher's agent per node. ``logp_all``: ``(B, N, A)`` log-probabilities; ``labels[b]``
     the teacher's agent per node of instance ``b`` (``-1``: unvisited, the last column when the model has an
-    "unassigned" column, ignored otherwise)."""
+    "unassigned" column, ignored otherwise; ``-100``: ignored)."""
     import torch
 
     B, Nn, A = logp_all.shape
     target = np.full((B, Nn), -100, dtype=np.int64)
     for b, lab in enumerate(labels):
         lab = lab.copy()
-        lab[lab < 0] = A - 1 if unassigned_column else -100
+        lab[lab == -1] = A - 1 if unassigned_column else -100
+        lab[lab < 0] = -100
         target[b, : lab.shape[0]] = lab
     tgt = torch.as_tensor(target, device=logp_all.device)
     safe = torch.nan_to_num(logp_all, neginf=-1e9)
@@ -337,18 +356,63 @@ def _set_lr(opt: Any, lr: float) -> None:
 
 
 # ---------------------------------------------------------------------------------------------- steps
+def imitation_lr_at(cfg: TrainConfig, step: int) -> float:
+    """The imitation learning rate at ``step`` (constant, or the geometric decay of ``imitation_lr_final``)."""
+    if cfg.imitation_lr_final is None or not cfg.imitation_steps:
+        return cfg.imitation_lr
+    t = min(1.0, step / cfg.imitation_steps)
+    return cfg.imitation_lr * (cfg.imitation_lr_final / cfg.imitation_lr) ** t
+
+
+def imitation_indices(cfg: TrainConfig, sizes: np.ndarray, order: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """The labelled instances of one imitation batch (see ``imitation_tokens``); ``sizes`` their N,
+    ``order`` the size-sorted permutation."""
+    if not cfg.imitation_tokens:
+        return rng.integers(len(sizes), size=cfg.batch_size)
+    anchor = int(rng.integers(len(order)))
+    n = max(1, int(sizes[order[anchor]]))
+    count = min(cfg.batch_size, max(4, cfg.imitation_tokens // n))
+    lo = max(0, min(anchor - 2 * count, len(order) - 4 * count))
+    window = order[lo : lo + 4 * count]
+    return window[rng.integers(len(window), size=count)]
+
+
+def commitments(labels: list[np.ndarray], n_max: int, rng: np.random.Generator) -> np.ndarray:
+    """Teacher-forced commitments ``(B, n_max)`` for a ``feedback`` model: each instance draws ``q ~ U(0, 1)``
+    and commits each teacher-visited node (label >= 0) to its teacher agent with probability ``q``; ``-1``
+    elsewhere."""
+    out = np.full((len(labels), n_max), -1, dtype=np.int64)
+    for b, lab in enumerate(labels):
+        q = rng.random()
+        keep = (lab >= 0) & (rng.random(lab.shape[0]) < q)
+        out[b, : lab.shape[0]] = np.where(keep, lab, -1)
+    return out
+
+
 def imitation_step(
     model: GripPolicy, opt: Any, cfg: TrainConfig, imit: tuple, rng: np.random.Generator, device: str,
     state: TrainState,
 ) -> None:
-    """One supervised step on a batch of labelled instances, each under a random unit-square symmetry."""
+    """One supervised step on a batch of labelled instances, each under a random unit-square symmetry.
+
+    A ``feedback`` model is trained with teacher-forced commitments (:func:`commitments`): the loss is the
+    NLL of the uncommitted nodes given the committed ones."""
+    import torch
+
     ta = time.perf_counter()
-    insts_all, labels_all, _ = imit
-    idx = rng.integers(len(insts_all), size=cfg.batch_size)
-    syms = rng.integers(8, size=cfg.batch_size)
+    insts_all, labels_all, _, sizes, order = imit
+    idx = imitation_indices(cfg, sizes, order, rng)
+    syms = rng.integers(8, size=len(idx))
     batch = collate([insts_all[i] for i in idx], model.config.beta, syms).to(device)
-    loss = imitation_loss(model(batch), [labels_all[i] for i in idx], model.config.unassigned)
-    _set_lr(opt, cfg.imitation_lr)
+    labels = [labels_all[i] for i in idx]
+    if model.config.feedback:
+        fixed = commitments(labels, batch.node_mask.shape[1], rng)
+        logp = model(batch, torch.as_tensor(fixed, device=device))
+        labels = [np.where(fixed[b, : lab.shape[0]] >= 0, -100, lab) for b, lab in enumerate(labels)]
+    else:
+        logp = model(batch)
+    loss = imitation_loss(logp, labels, model.config.unassigned)
+    _set_lr(opt, imitation_lr_at(cfg, state.step))
     lv = optimizer_step(model, opt, loss, cfg.grad_clip, "imitation", state.step)
     state.net_s += time.perf_counter() - ta
     state.record(lv)
@@ -390,6 +454,21 @@ def reinforce_step(
 
 
 # ---------------------------------------------------------------------------------------------- set-up
+def init_from(model: GripPolicy, path: str, device: str) -> int:
+    """Copy into ``model`` every tensor of checkpoint ``path`` with a matching name and shape; returns how many
+    (an ``InvalidParameterError`` when none match)."""
+    from .checkpoint import resolve_checkpoint
+
+    blob = load_checkpoint(resolve_checkpoint(path), device)
+    own = model.state_dict()
+    take = {k: v for k, v in blob["state_dict"].items() if k in own and own[k].shape == v.shape}
+    if not take:
+        raise InvalidParameterError(f"init_weights {path!r} has no tensor that fits the model")
+    model.load_state_dict(take, strict=False)
+    log.info("init_weights: %d of %d tensors from %s", len(take), len(own), path)
+    return len(take)
+
+
 def _model_and_optimizer(cfg: TrainConfig, device: str, resume: str | Path | None) -> tuple[Any, Any, int]:
     """The policy and its Adam optimiser, restored from ``resume`` when given; returns (model, opt, step)."""
     import torch
@@ -398,6 +477,8 @@ def _model_and_optimizer(cfg: TrainConfig, device: str, resume: str | Path | Non
     model = GripPolicy(cfg.model).to(device)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     if resume is None:
+        if cfg.init_weights is not None:
+            init_from(model, cfg.init_weights, device)
         return model, opt, 0
     blob = load_checkpoint(resume, device)
     if ModelConfig.from_dict(blob["model_config"]) != model.config:
@@ -495,6 +576,8 @@ def train(
         from .imitation import load_labels
 
         imit = load_labels(cfg.imitation_data, visited_only=cfg.imitation_visited_only)
+        sizes = np.asarray([inst.num_nodes for inst in imit[0]])
+        imit = (*imit, sizes, np.argsort(sizes, kind="stable"))
         log.info("imitation warm start: %d labelled instances", len(imit[0]))
     curve = CurveWriter(run_dir / "curve.csv", append=resume is not None)
     bar = None

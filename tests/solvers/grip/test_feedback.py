@@ -1,0 +1,175 @@
+"""GRIP v2's ``feedback`` model: round-based decoding with each agent's committed nodes fed back."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import mssbcr
+from mssbcr.exceptions import InvalidParameterError
+from mssbcr.generators import uniform
+from solvers.grip.checkpoint import load_checkpoint, save_checkpoint
+from solvers.grip.features import collate
+from solvers.grip.imitation import make_labels
+from solvers.grip.policy import Geometry, GripPolicy, ModelConfig, _commitment_geometry, decode
+from solvers.grip.trainer import (
+    TrainConfig,
+    commitments,
+    imitation_indices,
+    imitation_lr_at,
+    init_from,
+    train,
+)
+
+torch = pytest.importorskip("torch")
+
+CFG = ModelConfig(embed_dim=16, heads=4, layers=2, unassigned=True, feedback=True, rounds=3)
+
+
+def _model(**kw) -> GripPolicy:
+    torch.manual_seed(0)
+    return GripPolicy(ModelConfig(**{**CFG.to_dict(), **kw})).eval()
+
+
+def test_feedback_needs_the_unassigned_column_and_valid_rounds():
+    with pytest.raises(InvalidParameterError, match="unassigned"):
+        ModelConfig(feedback=True)
+    with pytest.raises(InvalidParameterError, match="rounds"):
+        ModelConfig(unassigned=True, feedback=True, rounds=0)
+    with pytest.raises(InvalidParameterError, match="rounds"):
+        mssbcr.solve(uniform(2, 5, seed=0), "grip", rounds=True)
+
+
+def test_commitment_geometry_matches_brute_force():
+    insts = [uniform(3, 9, seed=1), uniform(2, 5, seed=2)]
+    batch = collate(insts)
+    geo = Geometry.of(batch)
+    c = torch.tensor([[0, -1, 2, 0, -1, 1, 1, -1, 0], [1, -1, 1, 0, -1, -1, -1, -1, -1]])
+    c[1, 5:] = -1  # padding
+    M = batch.agent_mask.shape[1]
+    onehot = torch.nn.functional.one_hot(c + 1, M + 1)[..., 1:].float()
+    count = onehot.sum(dim=1)
+    m, length = _commitment_geometry(geo, c, onehot, count, torch.tensor(1e4))
+    xy = batch.nodes[..., :2].numpy()
+    s, e = batch.agents[..., 2:4].numpy(), batch.agents[..., 4:6].numpy()
+    for b, (n, mb) in enumerate(batch.sizes):
+        for j in range(mb):
+            own = [k for k in range(n) if c[b, k] == j]
+            for i in range(n):
+                pts = [xy[b, k] for k in own if k != i] + [s[b, j], e[b, j]]
+                want = min(float(np.linalg.norm(xy[b, i] - p)) for p in pts)
+                assert m[b, i, j].item() == pytest.approx(want, abs=1e-5)
+            if own:
+                want_len = sum(m[b, i, j].item() for i in own)
+            else:
+                want_len = float(np.linalg.norm(s[b, j] - e[b, j]))
+            assert length[b, j].item() == pytest.approx(want_len, abs=1e-5)
+
+
+def test_decode_shapes_determinism_and_padding_invariance():
+    model = _model()
+    insts = [uniform(3, 9, seed=1), uniform(4, 14, seed=2)]
+    with torch.inference_mode():
+        both = decode(model, collate(insts))
+        alone = decode(model, collate(insts[:1]))
+        again = decode(model, collate(insts))
+        gen = torch.Generator().manual_seed(0)
+        samples = decode(model, collate(insts), greedy=False, num_samples=5, generator=gen)
+        gen = torch.Generator().manual_seed(0)
+        samples2 = decode(model, collate(insts), greedy=False, num_samples=5, generator=gen)
+    assert both.shape == (2, 1, 14) and samples.shape == (2, 5, 14)
+    assert torch.equal(both, again) and torch.equal(samples, samples2)
+    assert torch.equal(both[0, 0, :9], alone[0, 0])  # padding to 14 nodes / 4 agents changes nothing
+    assert (both[0, 0, 9:] == -1).all()  # padded nodes are never assigned
+    for t, M in ((both, 3), (samples, 3)):
+        assert int(t[0].max()) < M and int(t.min()) >= -1
+
+
+def test_commitments_change_the_other_nodes_scores():
+    model = _model()
+    batch = collate([uniform(3, 12, seed=4)])
+    with torch.inference_mode():
+        free = model(batch)
+        c = torch.full((1, 12), -1)
+        c[0, :6] = 1
+        fed = model(batch, c)
+    assert free.shape == (1, 12, 4)
+    assert not torch.allclose(free[0, 6:], fed[0, 6:])
+    assert torch.isfinite(fed[0]).all()
+    assert torch.allclose(fed.exp().sum(-1), torch.ones(1, 12), atol=1e-5)
+
+
+def test_commitments_lr_schedule_and_size_buckets():
+    rng = np.random.default_rng(0)
+    labels = [np.array([0, 1, -1, 2, 0, 1, 1, 0]), np.array([1, -1, 0])]
+    fixed = commitments(labels, 8, rng)
+    assert fixed.shape == (2, 8) and (fixed[1, 3:] == -1).all()
+    for b, lab in enumerate(labels):
+        kept = fixed[b, : lab.shape[0]] >= 0
+        assert (fixed[b, : lab.shape[0]][kept] == lab[kept]).all() and not kept[lab < 0].any()
+    cfg = TrainConfig(imitation_data=("x",), imitation_steps=100, imitation_lr=1e-3, imitation_lr_final=1e-5)
+    assert imitation_lr_at(cfg, 0) == pytest.approx(1e-3)
+    assert imitation_lr_at(cfg, 50) == pytest.approx(1e-4)
+    assert imitation_lr_at(cfg, 100) == imitation_lr_at(cfg, 500) == pytest.approx(1e-5)
+    sizes = np.array([10] * 50 + [200] * 50)
+    order = np.argsort(sizes, kind="stable")
+    cfg = TrainConfig(batch_size=32, imitation_tokens=800)
+    for k in range(20):
+        idx = imitation_indices(cfg, sizes, order, np.random.default_rng(k))
+        n = sizes[idx]
+        assert len(idx) in (32, 4)  # 800 // 10 capped at 32; 800 // 200 = 4
+        assert n.max() <= 20 * n.min()
+    with pytest.raises(InvalidParameterError, match="imitation_tokens"):
+        TrainConfig(imitation_tokens=-1)
+    with pytest.raises(InvalidParameterError, match="imitation_lr_final"):
+        TrainConfig(imitation_lr_final=math.nan)
+
+
+def test_init_weights_copies_the_tensors_that_fit(tmp_path):
+    faithful = GripPolicy(ModelConfig(embed_dim=16, heads=4, layers=2))
+    path = save_checkpoint(tmp_path / "f.pt", faithful)
+    model = _model()
+    assert init_from(model, str(path), "cpu") == len(faithful.state_dict())
+    for k, v in faithful.state_dict().items():
+        assert torch.equal(model.state_dict()[k], v)
+    other = save_checkpoint(tmp_path / "o.pt", GripPolicy(ModelConfig(embed_dim=8, heads=2, layers=1)))
+    with pytest.raises(InvalidParameterError, match="no tensor"):
+        init_from(_model(), str(other), "cpu")
+
+
+def test_feedback_training_fits_labels_and_solves_feasibly(tmp_path):
+    out = tmp_path / "labels.jsonl"
+    make_labels(out, 8, seed=2, teacher="insertion", time_limit=None, sizes=(2, 3, 2, 12), progress=False)
+    init = save_checkpoint(tmp_path / "f.pt", GripPolicy(ModelConfig(embed_dim=16, heads=4, layers=2)))
+    cfg = TrainConfig(
+        steps=30,
+        batch_size=8,
+        min_agents=2,
+        max_agents=3,
+        min_nodes_per_agent=2,
+        max_nodes=12,
+        imitation_data=(str(out),),
+        imitation_steps=30,
+        imitation_lr=1e-2,
+        imitation_lr_final=1e-3,
+        imitation_visited_only=True,
+        imitation_tokens=48,
+        init_weights=str(init),
+        val_size=4,
+        val_every=10,
+        threads=1,
+        device="cpu",
+        model=CFG,
+    )
+    res = train(cfg, tmp_path / "run", progress=False)
+    losses = [r["loss"] for r in res["curve"][1:]]
+    assert all(math.isfinite(v) for v in losses) and losses[-1] < losses[0]
+    assert res["curve"][-1]["lr"] == pytest.approx(1e-3, rel=0.1)  # the last step's rate, near the final one
+    blob = load_checkpoint(res["last_path"])
+    assert blob["model_config"]["feedback"] is True
+    inst = uniform(3, 12, seed=9)
+    for kw in ({}, {"rounds": 1}, {"samples": 4, "augment": True}):
+        r = mssbcr.solve(inst, "grip", checkpoint=res["best_path"], **kw)
+        assert r.feasible and r.reward == pytest.approx(r.evaluation.reward)
