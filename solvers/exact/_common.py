@@ -23,9 +23,13 @@ from mssbcr import (
     FEASIBILITY_TOL,
     Instance,
     InvalidParameterError,
+    Outcome,
     Solution,
+    SolverError,
+    Status,
     evaluate,
 )
+from mssbcr.metrics import meets
 
 # --------------------------------------------------------------------------------------------- parameters
 
@@ -96,6 +100,11 @@ class Clock:
         """Raise :class:`OutOfTime` when less than ``reserve`` seconds are left (used while building)."""
         if self.remaining() < reserve:
             raise OutOfTime
+
+    def share(self, fraction: float, cap: float) -> float:
+        """``fraction`` of the time left, at most ``cap`` seconds (``cap`` without a limit)."""
+        rem = self.remaining()
+        return min(cap, fraction * rem) if math.isfinite(rem) else cap
 
 
 def interruptible(call: Any, stop: Any, deadline: float | None = None) -> Any:
@@ -470,8 +479,6 @@ def out_of_time(
     every node of every float-feasible tour; all nodes when ``candidates`` is None); the solution is the
     warm start, or none (NO_SOLUTION).
     """
-    from mssbcr import Outcome, Status
-
     reach = np.zeros(instance.num_nodes, dtype=bool)
     for c in candidates if candidates is not None else [np.arange(instance.num_nodes)]:
         reach[np.asarray(c, dtype=np.int64)] = True
@@ -482,3 +489,87 @@ def out_of_time(
     value = evaluate(instance, start).reward
     return Outcome(start, Status.FEASIBLE, objective=value, bound=max(bound, value), incumbents=incumbents,
                    stats=stats)
+
+
+# --------------------------------------------------------------------------------------------- the skeleton
+
+
+@dataclass
+class Incumbent:
+    """What every exact backend tracks during a call: the best float-feasible solution, its value (-1 while
+    there is none), the incumbent history and the bound trace; :meth:`outcome` turns them into the result."""
+
+    clock: Clock
+    best: Solution | None = None
+    value: float = -1.0
+    incumbents: list[tuple[float, float]] = field(default_factory=list)
+    trace: list[tuple[float, float]] = field(default_factory=list)
+
+    @classmethod
+    def warm(cls, instance: Instance, params: ExactParams, clock: Clock,
+             classes: list[list[int]] | None = None) -> tuple[Incumbent, Solution | None]:
+        """The incumbent after the warm start (:func:`warm_start`, put in the symmetry order of ``classes``),
+        and that start (or None)."""
+        start = warm_start(instance, params, clock)
+        if start is not None and classes:
+            start = order_for_symmetry(start, instance, classes)
+        inc = cls(clock)
+        if start is not None:
+            inc.take(start, evaluate(instance, start).reward)
+        return inc, start
+
+    @property
+    def found(self) -> bool:
+        return self.best is not None
+
+    def take(self, solution: Solution, value: float, at: float | None = None) -> bool:
+        """Keep ``solution`` (of float-feasible ``value``) when it beats the incumbent by more than 1e-12;
+        ``at`` is the moment to record (default: now)."""
+        if value > self.value + 1e-12:
+            self.best, self.value = solution, value
+            self.incumbents.append((self.clock.elapsed() if at is None else at, value))
+            return True
+        return False
+
+    def repair(self, instance: Instance, solution: Solution, bound: float | None = None) -> int:
+        """Offer a solver's solution made float-feasible (:func:`make_feasible`); with ``bound``, the solver's
+        bound at that moment joins the trace. Returns the number of tours that needed fixing."""
+        sol, fixed = make_feasible(instance, solution)
+        value = evaluate(instance, sol).reward
+        t = self.clock.elapsed()
+        if bound is not None:
+            self.trace.append((t, bound))
+        self.take(sol, value, at=t)
+        return fixed
+
+    def outcome(self, bound: float, stats: dict[str, Any]) -> Outcome:
+        """The final :class:`mssbcr.Outcome`: ``bound`` ends the trace (``stats["bound_trace"]``); a bound met
+        within the optimality tolerance is raised to the incumbent's value and the status is OPTIMAL, otherwise
+        FEASIBLE (NO_SOLUTION without an incumbent)."""
+        self.trace.append((self.clock.elapsed(), bound))
+        stats["bound_trace"] = self.trace
+        if self.best is None:
+            return Outcome(None, Status.NO_SOLUTION, bound=bound, incumbents=self.incumbents, stats=stats)
+        value = self.value
+        if meets(value, bound):
+            bound = max(bound, value)
+        status = Status.OPTIMAL if meets(value, bound) else Status.FEASIBLE
+        return Outcome(self.best, status, objective=value, bound=bound, incumbents=self.incumbents, stats=stats)
+
+
+#: What a native solver status means to a backend's ``STATUS_MAP`` (native status name -> one of these): the
+#: solver ran (its bound and solution are read), it proved nothing (the bound falls back to the reachable
+#: rewards), it found the relaxed model infeasible, or it failed. A name not in the table means RAN.
+RAN, UNPROVEN, INFEASIBLE, FAILED = "ran", "unproven", "infeasible", "failed"
+
+
+def native_status(method: str, name: str, table: dict[str, str], detail: Any = None) -> str:
+    """The meaning of native status ``name`` in ``table``; raise :class:`mssbcr.SolverError` for INFEASIBLE (the
+    relaxed model always has the all-idle solution, so that is a modelling error) and FAILED (``detail()``, when
+    given, says what failed)."""
+    kind = table.get(name, RAN)
+    if kind == INFEASIBLE:
+        raise SolverError(f"{method} finds the relaxed model infeasible, yet all-idle is feasible")
+    if kind == FAILED:
+        raise SolverError(f"{method} failed: {detail() if detail is not None else name}")
+    return kind

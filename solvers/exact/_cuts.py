@@ -50,6 +50,21 @@ class RootCuts:
         """``lp_bound`` plus a margin for the LP solver's tolerances (1e-7 relative and absolute)."""
         return None if self.lp_bound is None else self.lp_bound * (1 + 1e-7) + 1e-7
 
+    def fixing_floor(self, bound: float, scale: float = 1.0) -> float:
+        """``bound`` of a model restricted by reduced-cost fixing: what was fixed cannot beat the incumbent, so
+        the bound is at least the incumbent (``scale``: the model's reward scale)."""
+        if self.fixed_arcs or self.fixed_pairs:
+            return max(bound, self.incumbent / scale)
+        return bound
+
+    def stats(self, scale: float = 1.0) -> dict[str, Any]:
+        """The cut counts and LP bounds (divided by the model's reward ``scale``) for an outcome's stats."""
+        return {"pair_cuts": len(self.pairs), "gsec_cuts": len(self.gsecs), "clique_cuts": len(self.cliques),
+                "cut_rounds": self.rounds,
+                "lp_bound": None if self.lp_bound is None else self.lp_bound / scale,
+                "lp_bound_before_cuts": None if self.lp_bound_before is None else self.lp_bound_before / scale,
+                "fixed_arcs": len(self.fixed_arcs), "fixed_pairs": len(self.fixed_pairs)}
+
 
 def _node_paths(g: AgentGraph, deadline: float | None = None) -> np.ndarray | None:
     """``(n, n)`` lower bounds on the length of any path from node vertex ``a + 1`` to ``b + 1`` inside ``g``

@@ -34,7 +34,7 @@ from __future__ import annotations
 import heapq
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -56,13 +56,13 @@ from mssbcr.params import make_params
 from ._common import (
     Clock,
     ExactParams,
+    Incumbent,
     all_integer,
     check_bool,
     check_int,
     interruptible,
     new_highs,
     shortest_paths,
-    warm_start,
 )
 
 #: Relative margin added to every Lagrangian bound (covers float error in duals and prize sums).
@@ -126,13 +126,6 @@ class _Node:
     bound: float
     decisions: tuple  # ((kind, t, a, b), ...)
     depth: int = 0
-
-
-@dataclass
-class _State:
-    best: Solution | None = None
-    value: float = -1.0
-    incumbents: list[tuple[float, float]] = field(default_factory=list)
 
 
 def _types(instance: Instance, sp: np.ndarray, metric_slack: float) -> list[_Type]:
@@ -438,13 +431,12 @@ class _BranchAndPrice:
                 used[t] += 1
         return Solution(tours)
 
-    def offer(self, state: _State, sol: Solution) -> None:
+    def offer(self, state: Incumbent, sol: Solution) -> None:
         ev = evaluate(self.inst, sol)
-        if ev.feasible and ev.reward > state.value + 1e-12:
-            state.best, state.value = sol, ev.reward
-            state.incumbents.append((self.clock.elapsed(), ev.reward))
+        if ev.feasible:
+            state.take(sol, ev.reward)
 
-    def master_mip(self, state: _State, seconds: float) -> None:
+    def master_mip(self, state: Incumbent, seconds: float) -> None:
         """The restricted master over every pooled column as a MIP (incumbents only)."""
         if not self.col_type or seconds < 0.05:
             return
@@ -503,7 +495,7 @@ class _BranchAndPrice:
         self.stats["time_mip"] += time.perf_counter() - t0
         self.stats["mip_solves"] = self.stats.get("mip_solves", 0) + 1
 
-    def dive(self, state: _State, allowed, forb, forced, ok: np.ndarray, seconds: float) -> None:
+    def dive(self, state: Incumbent, allowed, forb, forced, ok: np.ndarray, seconds: float) -> None:
         """Incumbent by diving: fix the largest fractional column to 1, re-solve with heuristic pricing, until
         the LP is integral (or ``seconds`` pass). The node's bounds are restored afterwards."""
         t_end = time.perf_counter() + seconds
@@ -553,7 +545,7 @@ class _BranchAndPrice:
             val = math.floor(val + 1e-9)
         return val
 
-    def column_generation(self, node: _Node, state: _State, allowed, forb, forced,
+    def column_generation(self, node: _Node, state: Incumbent, allowed, forb, forced,
                           on_slow: Any = None) -> tuple[float, np.ndarray | None, bool]:
         """Returns ``(bound, lp solution or None, converged)``; the bound is valid for the node.
 
@@ -631,7 +623,7 @@ class _BranchAndPrice:
                     return bound, x, True
                 # a pricing ran out of its time slice (now doubled) without a column: price again
 
-    def _prune_level(self, state: _State) -> float:
+    def _prune_level(self, state: Incumbent) -> float:
         """A node whose bound is at most this cannot hold a better solution than the incumbent."""
         if state.best is None:
             return -math.inf
@@ -680,13 +672,12 @@ def _trivial_bound(bp: _BranchAndPrice) -> float:
     return float(bp.r[reach].sum())
 
 
-def _pyvrp_start(instance: Instance, state: _State, clock: Clock, seed: int) -> None:
+def _pyvrp_start(instance: Instance, state: Incumbent, clock: Clock, seed: int) -> None:
     """Improve the warm start with ``pyvrp`` (when installed) for a short while: min(2 s, 5% of the time)."""
     from mssbcr import MssbcrError, registry
 
     spec = registry.all_specs().get("pyvrp")
-    rem = clock.remaining()
-    limit = min(2.0, 0.05 * rem) if math.isfinite(rem) else 2.0
+    limit = clock.share(0.05, 2.0)
     if spec is None or not spec.available or limit < 0.2:
         return
     try:
@@ -695,9 +686,8 @@ def _pyvrp_start(instance: Instance, state: _State, clock: Clock, seed: int) -> 
         return
     if out.solution is not None:
         ev = evaluate(instance, out.solution)
-        if ev.feasible and ev.reward > state.value + 1e-12:
-            state.best, state.value = out.solution, ev.reward
-            state.incumbents.append((clock.elapsed(), ev.reward))
+        if ev.feasible:
+            state.take(out.solution, ev.reward)
 
 
 def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, **params: Any) -> Outcome:
@@ -705,20 +695,13 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     clock = Clock(time_limit)
     prm: BnpParams = make_params(BnpParams, "bnp", params)
     N, M = instance.num_nodes, instance.num_agents
-    state = _State()
-    start = warm_start(instance, prm, clock)
-    if start is not None:
-        ev = evaluate(instance, start)
-        state.best, state.value = start, ev.reward
-        state.incumbents.append((clock.elapsed(), ev.reward))
+    state, start = Incumbent.warm(instance, prm, clock)
     bp = _BranchAndPrice(instance, prm, clock, seed)
     root_bound = _trivial_bound(bp)
     stats = bp.stats
     if N == 0 or root_bound == 0.0:
-        empty = Solution.empty(M)
         if state.best is None:
-            state.best, state.value = empty, 0.0
-            state.incumbents.append((clock.elapsed(), 0.0))
+            state.take(Solution.empty(M), 0.0)
         return Outcome(state.best, Status.OPTIMAL, objective=state.value, bound=state.value,
                        incumbents=state.incumbents, stats=stats)
     # initial columns: the warm start's tours and every reachable single node
@@ -727,73 +710,88 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         if start is not None:
             routes += [tuple(start.tours[j]) for j in ty.agents if start.tours[j]]
         bp.add_columns(t, routes)
+    tree = _Tree(instance, prm, clock, seed, bp, state, root_bound)
+    tree.run()
+    final = tree.final_bound()
+    stats.update({
+        "nodes": tree.nodes_done, "open_nodes": tree.open_nodes, "columns": len(bp.col_type),
+        "warm_start": None if start is None else float(evaluate(instance, start).reward),
+    })
+    if "root_bound" in stats and state.best is not None and stats["root_bound"] > 0:
+        stats["root_gap"] = (stats["root_bound"] - state.value) / stats["root_bound"]
+    return state.outcome(final, stats)
 
-    bound_trace: list[tuple[float, float]] = [(clock.elapsed(), root_bound)]
-    heap: list[tuple[float, int, _Node]] = []
-    counter = 0
-    heapq.heappush(heap, (-root_bound, counter, _Node(root_bound, ())))
-    tol_pruned = -math.inf  # largest bound of a node pruned only because it met the incumbent within tolerance
-    nodes_done = 0
-    root_done = False
-    incumbent_search_done = False
-    last_mip_pool = 0
-    global_bound = root_bound
-    current: _Node | None = None
-    while heap:
-        if clock.remaining() < 0.1:
-            break
-        _negb, _, node = heapq.heappop(heap)
-        current = node
-        if state.best is not None and node.bound <= state.value:
-            current = None
-            continue
-        if state.best is not None and meets(state.value, node.bound):
-            tol_pruned = max(tol_pruned, node.bound)  # within the optimality tolerance: its bound still counts
-            current = None
-            continue
+
+class _Tree:
+    """The branch-and-bound tree over :class:`_BranchAndPrice` nodes, best bound first: the heap of open
+    nodes, the incumbent search at the root, the branching, and the bound of what is left open."""
+
+    def __init__(self, instance: Instance, prm: BnpParams, clock: Clock, seed: int, bp: _BranchAndPrice,
+                 state: Incumbent, root_bound: float) -> None:
+        self.instance, self.prm, self.clock, self.seed, self.bp, self.state = instance, prm, clock, seed, bp, state
+        self.root_bound = root_bound
+        state.trace.append((clock.elapsed(), root_bound))
+        self.heap: list[tuple[float, int, _Node]] = []
+        self.counter = 0
+        heapq.heappush(self.heap, (-root_bound, self.counter, _Node(root_bound, ())))
+        self.tol_pruned = -math.inf  # largest bound of a node pruned only because it met the incumbent within tol.
+        self.nodes_done = 0
+        self.open_nodes = 0
+        self.root_done = False
+        self.incumbent_search_done = False
+        self.last_mip_pool = 0
+        self.global_bound = root_bound
+        self.current: _Node | None = None
+
+    def run(self) -> None:
+        while self.heap:
+            if self.clock.remaining() < 0.1:
+                break
+            _negb, _, node = heapq.heappop(self.heap)
+            self.current = node
+            if self._pruned(node.bound) or not self._process(node):
+                if self.current is not None:  # the search stops at this node
+                    break
+            self.current = None
+
+    def _pruned(self, bound: float) -> bool:
+        """Whether the incumbent prunes a node of ``bound`` (within the optimality tolerance: the bound still
+        counts for the final bound)."""
+        state = self.state
+        if state.best is not None and bound <= state.value:
+            self.current = None
+            return True
+        if state.best is not None and meets(state.value, bound):
+            self.tol_pruned = max(self.tol_pruned, bound)
+            self.current = None
+            return True
+        return False
+
+    def _process(self, node: _Node) -> bool:
+        """Solve ``node`` by column generation, then prune it, take its integral solution or branch. False when
+        the search must stop here (time, or a pricing that could not finish with nothing to branch on; the node
+        stays open with its bound)."""
+        bp, state, clock = self.bp, self.state, self.clock
         allowed, forb, forced, ok = bp.apply(node.decisions)
 
-        def incumbent_search(bound_now: float, x_now: np.ndarray | None, allowed=allowed, forb=forb, forced=forced,
-                             ok=ok, node=node) -> None:
-            """The root's incumbent search: master MIP, then pyvrp and a dive while a gap remains."""
-            nonlocal incumbent_search_done, last_mip_pool
-            incumbent_search_done = True
-            if prm.root_mip and clock.remaining() > 0.3:
-                rem = clock.remaining()
-                bp.master_mip(state, min(20.0, 0.25 * rem) if math.isfinite(rem) else 20.0)
-                last_mip_pool = len(bp.col_type)
-            open_gap = state.best is None or not (bound_now <= state.value or meets(state.value, bound_now))
-            if prm.warm_start and N >= 15 and open_gap:
-                _pyvrp_start(instance, state, clock, seed)  # only when the root left a gap
-                if state.best is not None:  # its routes join the pool (the tree's later MIPs can use them)
-                    for t, ty in enumerate(bp.types):
-                        bp.add_columns(t, [tuple(state.best.tours[j]) for j in ty.agents if state.best.tours[j]])
-            open_gap = state.best is None or not (bound_now <= state.value or meets(state.value, bound_now))
-            if x_now is not None and prm.dive and open_gap and clock.remaining() > 0.5:
-                rem = clock.remaining()
-                bp.dive(state, allowed, forb, forced, ok, min(10.0, 0.1 * rem) if math.isfinite(rem) else 10.0)
-                bp.apply(node.decisions)  # the dive changed column bounds: the node's own come back
+        def search(x_now: np.ndarray | None, b: float = node.bound) -> None:
+            self._incumbent_search(b, x_now, allowed, forb, forced, ok, node)
 
-        slow = None if root_done else (lambda x_now, b=node.bound: incumbent_search(b, x_now))
-        bound, x, converged = bp.column_generation(node, state, allowed, forb, forced, slow)
+        bound, x, converged = bp.column_generation(node, state, allowed, forb, forced,
+                                                   None if self.root_done else search)
         node.bound = bound
-        nodes_done += 1
-        if not root_done:
-            root_done = True
-            stats["root_bound"] = bound
-            stats["root_lp"] = float(bp.h.getInfo().objective_function_value) if x is not None else None
-            stats["root_converged"] = converged
-            stats["root_time"] = clock.elapsed()
-            stats["root_columns"] = len(bp.col_type)
-            if not incumbent_search_done:
-                incumbent_search(bound, x)
+        self.nodes_done += 1
+        if not self.root_done:
+            self._root_done(bound, x, converged)
+            if not self.incumbent_search_done:
+                self._incumbent_search(bound, x, allowed, forb, forced, ok, node)
         if x is not None and converged and state.best is not None and bound <= state.value:
-            current = None
-            continue
+            self.current = None
+            return True
         if x is None or not converged:
             # interrupted (time) or a pricing that could not finish: keep the node open with its bound
             if clock.remaining() < 0.1:
-                break
+                return False
             if x is None:
                 raise SolverError(f"bnp: HiGHS could not solve the restricted master LP ({bp.last_lp_status})")
         cand = bp.branch_candidates(x, ok)
@@ -803,14 +801,51 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
                 bp.offer(state, bp.integral_solution(x))
             if converged:
                 if state.best is not None and not bound <= state.value and meets(state.value, bound):
-                    tol_pruned = max(tol_pruned, bound)
-                current = None
-                continue
-            break  # pricing could not finish and nothing to branch on: stop with the node's bound
+                    self.tol_pruned = max(self.tol_pruned, bound)
+                self.current = None
+                return True
+            return False  # pricing could not finish and nothing to branch on: stop with the node's bound
         if meets(max(state.value, 0.0), bound) and state.best is not None:
-            tol_pruned = max(tol_pruned, bound)
-            current = None
-            continue
+            self.tol_pruned = max(self.tol_pruned, bound)
+            self.current = None
+            return True
+        self._branch(node, cand, bound)
+        return True
+
+    def _root_done(self, bound: float, x: np.ndarray | None, converged: bool) -> None:
+        self.root_done = True
+        stats = self.bp.stats
+        stats["root_bound"] = bound
+        stats["root_lp"] = float(self.bp.h.getInfo().objective_function_value) if x is not None else None
+        stats["root_converged"] = converged
+        stats["root_time"] = self.clock.elapsed()
+        stats["root_columns"] = len(self.bp.col_type)
+
+    def _open_gap(self, bound_now: float) -> bool:
+        state = self.state
+        return state.best is None or not (bound_now <= state.value or meets(state.value, bound_now))
+
+    def _incumbent_search(self, bound_now: float, x_now: np.ndarray | None, allowed, forb, forced, ok,
+                          node: _Node) -> None:
+        """The root's incumbent search: master MIP, then pyvrp and a dive while a gap remains."""
+        bp, prm, clock, state = self.bp, self.prm, self.clock, self.state
+        self.incumbent_search_done = True
+        if prm.root_mip and clock.remaining() > 0.3:
+            bp.master_mip(state, clock.share(0.25, 20.0))
+            self.last_mip_pool = len(bp.col_type)
+        if prm.warm_start and self.instance.num_nodes >= 15 and self._open_gap(bound_now):
+            _pyvrp_start(self.instance, state, clock, self.seed)  # only when the root left a gap
+            if state.best is not None:  # its routes join the pool (the tree's later MIPs can use them)
+                for t, ty in enumerate(bp.types):
+                    bp.add_columns(t, [tuple(state.best.tours[j]) for j in ty.agents if state.best.tours[j]])
+        if x_now is not None and prm.dive and self._open_gap(bound_now) and clock.remaining() > 0.5:
+            bp.dive(state, allowed, forb, forced, ok, clock.share(0.1, 10.0))
+            bp.apply(node.decisions)  # the dive changed column bounds: the node's own come back
+
+    def _branch(self, node: _Node, cand: tuple, bound: float) -> None:
+        """Push the two children of ``node`` on candidate ``cand``; the master MIP again when the pool has grown;
+        the global bound lowered when the open nodes allow."""
+        bp, prm, clock, state, stats = self.bp, self.prm, self.clock, self.state, self.bp.stats
         key = f"branch_{cand[0]}"
         stats[key] = stats.get(key, 0) + 1
         if cand[0] == "node":
@@ -820,36 +855,31 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
             _, t, u, v = cand
             kids = [("rm_arc", t, u, v), ("force_arc", t, u, v)]
         for d in kids:
-            counter += 1
-            heapq.heappush(heap, (-bound, counter, _Node(bound, (*node.decisions, d), node.depth + 1)))
-        current = None
-        if prm.root_mip and len(bp.col_type) > 1.5 * last_mip_pool + 50 and clock.remaining() > 1.0:
-            rem = clock.remaining()
-            bp.master_mip(state, min(5.0, 0.05 * rem) if math.isfinite(rem) else 5.0)
-            last_mip_pool = len(bp.col_type)
-        open_b = max([-b for b, _, _ in heap], default=-math.inf)
-        gb = max(open_b, tol_pruned, state.value)
-        if gb < global_bound:
-            global_bound = gb
-            bound_trace.append((clock.elapsed(), gb))
-    open_bounds = [nd.bound for _, _, nd in heap]
-    if current is not None:
-        open_bounds.append(current.bound)
-    final = max([*open_bounds, tol_pruned, state.value if state.best is not None else 0.0])
-    final = min(final, root_bound)
-    if state.best is not None and meets(state.value, final):
-        final = max(final, state.value)
-    bound_trace.append((clock.elapsed(), final))
-    stats.update({
-        "nodes": nodes_done, "open_nodes": len(open_bounds), "columns": len(bp.col_type),
-        "bound_trace": bound_trace, "warm_start": None if start is None else float(evaluate(instance, start).reward),
-    })
-    if "root_bound" in stats and state.best is not None and stats["root_bound"] > 0:
-        stats["root_gap"] = (stats["root_bound"] - state.value) / stats["root_bound"]
-    if state.best is None:
-        return Outcome(None, Status.NO_SOLUTION, bound=final, incumbents=state.incumbents, stats=stats)
-    status = Status.OPTIMAL if meets(state.value, final) else Status.FEASIBLE
-    return Outcome(state.best, status, objective=state.value, bound=final, incumbents=state.incumbents, stats=stats)
+            self.counter += 1
+            heapq.heappush(self.heap, (-bound, self.counter, _Node(bound, (*node.decisions, d), node.depth + 1)))
+        self.current = None
+        if prm.root_mip and len(bp.col_type) > 1.5 * self.last_mip_pool + 50 and clock.remaining() > 1.0:
+            bp.master_mip(state, clock.share(0.05, 5.0))
+            self.last_mip_pool = len(bp.col_type)
+        open_b = max([-b for b, _, _ in self.heap], default=-math.inf)
+        gb = max(open_b, self.tol_pruned, state.value)
+        if gb < self.global_bound:
+            self.global_bound = gb
+            state.trace.append((clock.elapsed(), gb))
+
+    def final_bound(self) -> float:
+        """The largest bound left: open nodes (the one being solved included), tolerance-pruned ones and the
+        incumbent, at most the root's trivial bound, raised to the incumbent when it meets it."""
+        state = self.state
+        open_bounds = [nd.bound for _, _, nd in self.heap]
+        if self.current is not None:
+            open_bounds.append(self.current.bound)
+        self.open_nodes = len(open_bounds)
+        final = max([*open_bounds, self.tol_pruned, state.value if state.best is not None else 0.0])
+        final = min(final, self.root_bound)
+        if state.best is not None and meets(state.value, final):
+            final = max(final, state.value)
+        return final
 
 
 def warm_up() -> None:

@@ -49,16 +49,18 @@ from mssbcr import (
     InvalidParameterError,
     Outcome,
     Solution,
-    SolverError,
-    Status,
-    evaluate,
 )
 from mssbcr.metrics import OPTIMALITY_TOL, meets
 from mssbcr.params import make_params
 
 from ._common import (
+    FAILED,
+    INFEASIBLE,
+    RAN,
+    UNPROVEN,
     Clock,
     ExactParams,
+    Incumbent,
     OutOfTime,
     agent_graphs,
     all_integer,
@@ -67,12 +69,10 @@ from ._common import (
     check_positive,
     interruptible,
     is_metric,
-    make_feasible,
-    order_for_symmetry,
+    native_status,
     out_of_time,
     reachable,
     symmetry_classes,
-    warm_start,
 )
 from ._cuts import RootCuts, restrict, root_cuts
 
@@ -158,113 +158,19 @@ def _build(instance, cost, budgets, weights, params, classes, hint: Solution | N
     all_arcs, node_of, ys = [], [], []
     per_node: list[list[Any]] = [[] for _ in range(N)]
     collected = []
-    hint_succ: list[dict[int, int]] = []
-    if hint is not None:
-        for t in hint.tours:
-            seq = [-1, *t, -1]
-            hint_succ.append({seq[p]: seq[p + 1] for p in range(len(seq) - 1)} if t else {})
-    tick = 0
-
-    def check() -> None:
-        nonlocal tick
-        tick += 1
-        if tick % _CHECK_EVERY == 0:
-            clock.check()
-
+    hint_succ = _hint_successors(hint)
+    check = _ticker(clock)
     for k, g in enumerate(graphs):
         clock.check()
-        n = len(g.nodes)
-        c = g.cost
-        lits = []
-        circuit = []
-        idle = m.NewBoolVar(f"idle{k}")
-        circuit.append((0, 0, idle))
-        y = {}
-        for v in range(1, n + 1):
-            yv = m.NewBoolVar(f"y{k}_{g.nodes[v - 1]}")
-            circuit.append((v, v, yv.Not()))
-            m.AddImplication(yv, idle.Not())
-            y[int(g.nodes[v - 1])] = yv
-            per_node[int(g.nodes[v - 1])].append(yv)
-        arc_list = g.arc_list()
-        for u, v in arc_list:
-            check()
-            x = m.NewBoolVar(f"x{k}_{u}_{v}")
-            circuit.append((u, v, x))
-            lits.append((u, v, x))
-        if n:
-            m.AddCircuit(circuit)
-            m.Add(sum(int(c[u, v]) * x for u, v, x in lits) <= g.budget)
-            clock.check()
-            if params.flow:
-                # time flow: f_uv = length travelled when leaving u along (u, v); LP-strong, subtour-free
-                f = {}
-                for u, v, x in lits:
-                    check()
-                    lo = int(g.head[u] + c[u, v]) if u else int(c[0, v])
-                    hi = int(g.budget - g.tail[v])
-                    if u == 0:
-                        f[u, v] = int(c[0, v]) * x
-                        continue
-                    fv = m.NewIntVar(0, max(hi, 0), f"f{k}_{u}_{v}")
-                    m.Add(fv >= lo * x)
-                    m.Add(fv <= hi * x)
-                    f[u, v] = fv
-                outs: list[list[tuple[int, int, Any]]] = [[] for _ in range(n + 1)]
-                ins: list[list[tuple[int, int, Any]]] = [[] for _ in range(n + 1)]
-                for u, v, x in lits:
-                    outs[u].append((u, v, x))
-                    ins[v].append((u, v, x))
-                for v in range(1, n + 1):
-                    check()
-                    if outs[v] or ins[v]:
-                        m.Add(
-                            sum(f[a, b] for a, b, _ in outs[v]) - sum(f[a, b] for a, b, _ in ins[v])
-                            == sum(int(c[a, b]) * x for a, b, x in outs[v])
-                        )
-                m.Add(sum(f[a, b] for a, b, _ in ins[0]) <= g.budget)
-            if params.arrival_times:
-                # t_v: length travelled on arrival at v (MTZ with lengths), in [head_v, B - tail_v]
-                t = [None] + [
-                    m.NewIntVar(int(g.head[v]), max(int(g.head[v]), int(g.budget - g.tail[v])), f"t{k}_{v}")
-                    for v in range(1, n + 1)
-                ]
-                for u, v, x in lits:
-                    check()
-                    if u == 0:
-                        m.Add(t[v] <= int(c[0, v])).OnlyEnforceIf(x)
-                    elif v == 0:
-                        m.Add(t[u] + int(c[u, 0]) <= g.budget).OnlyEnforceIf(x)
-                    else:
-                        m.Add(t[v] >= t[u] + int(c[u, v])).OnlyEnforceIf(x)
-            # redundant knapsack on the visit literals: each visited vertex has one arc in and one arc out
-            mins_in = np.full(n + 1, g.budget + 1, dtype=np.int64)
-            mins_out = np.full(n + 1, g.budget + 1, dtype=np.int64)
-            if len(g.arcs):
-                ac = c[g.arcs[:, 0], g.arcs[:, 1]]
-                np.minimum.at(mins_out, g.arcs[:, 0], ac)
-                np.minimum.at(mins_in, g.arcs[:, 1], ac)
-            deg = np.minimum(mins_in + mins_out, 2 * g.budget + 2)
-            m.Add(
-                sum(int(deg[v]) * y[int(g.nodes[v - 1])] for v in range(1, n + 1)) + int(deg[0]) * (1 - idle)
-                <= 2 * g.budget
-            )
-        else:
-            m.Add(idle == 1)
+        idle, y, lits = _agent(m, k, g, params, clock, check)
+        for i, yv in y.items():
+            per_node[i].append(yv)
         collected.append(sum(int(weights[i]) * yv for i, yv in y.items()) if y else 0)
         all_arcs.append(lits)
         node_of.append(np.asarray(g.nodes, dtype=np.int64))
         ys.append(y)
         if hint is not None:
-            succ = hint_succ[k]
-            m.AddHint(idle, not succ)
-            for i, yv in y.items():
-                m.AddHint(yv, i in hint.tours[k])
-            for u, v, x in lits:
-                check()
-                a = -1 if u == 0 else int(g.nodes[u - 1])
-                b = -1 if v == 0 else int(g.nodes[v - 1])
-                m.AddHint(x, succ.get(a) == b)
+            _add_hint(m, g, hint.tours[k], hint_succ[k], idle, y, lits, check)
     for lits_i in per_node:
         if len(lits_i) > 1:
             m.AddAtMostOne(lits_i)
@@ -283,6 +189,136 @@ def _build(instance, cost, budgets, weights, params, classes, hint: Solution | N
     clock.check()
     m.Maximize(total)
     return _Model(m, all_arcs, node_of, ys)
+
+
+def _ticker(clock: Clock) -> Any:
+    """A ``check()`` for the building loops: the clock is checked every :data:`_CHECK_EVERY` calls."""
+    tick = 0
+
+    def check() -> None:
+        nonlocal tick
+        tick += 1
+        if tick % _CHECK_EVERY == 0:
+            clock.check()
+
+    return check
+
+
+def _hint_successors(hint: Solution | None) -> list[dict[int, int]]:
+    """Per tour of ``hint``, each stop's successor (-1: the depot); an empty dict for an idle agent."""
+    out: list[dict[int, int]] = []
+    if hint is not None:
+        for t in hint.tours:
+            seq = [-1, *t, -1]
+            out.append({seq[p]: seq[p + 1] for p in range(len(seq) - 1)} if t else {})
+    return out
+
+
+def _agent(m, k: int, g, params, clock: Clock, check) -> tuple[Any, dict[int, Any], list[tuple[int, int, Any]]]:
+    """Agent ``k``'s variables and constraints on its graph ``g``: the circuit over its visit and arc literals,
+    its budget, the length flow or arrival times (``params``) and a redundant knapsack. Returns ``(idle
+    literal, node -> visit literal, (u, v, arc literal) list)``."""
+    n = len(g.nodes)
+    c = g.cost
+    lits = []
+    circuit = []
+    idle = m.NewBoolVar(f"idle{k}")
+    circuit.append((0, 0, idle))
+    y = {}
+    for v in range(1, n + 1):
+        yv = m.NewBoolVar(f"y{k}_{g.nodes[v - 1]}")
+        circuit.append((v, v, yv.Not()))
+        m.AddImplication(yv, idle.Not())
+        y[int(g.nodes[v - 1])] = yv
+    for u, v in g.arc_list():
+        check()
+        x = m.NewBoolVar(f"x{k}_{u}_{v}")
+        circuit.append((u, v, x))
+        lits.append((u, v, x))
+    if not n:
+        m.Add(idle == 1)
+        return idle, y, lits
+    m.AddCircuit(circuit)
+    m.Add(sum(int(c[u, v]) * x for u, v, x in lits) <= g.budget)
+    clock.check()
+    if params.flow:
+        _add_flow(m, k, g, lits, check)
+    if params.arrival_times:
+        _add_arrival_times(m, k, g, lits, check)
+    # redundant knapsack on the visit literals: each visited vertex has one arc in and one arc out
+    mins_in = np.full(n + 1, g.budget + 1, dtype=np.int64)
+    mins_out = np.full(n + 1, g.budget + 1, dtype=np.int64)
+    if len(g.arcs):
+        ac = c[g.arcs[:, 0], g.arcs[:, 1]]
+        np.minimum.at(mins_out, g.arcs[:, 0], ac)
+        np.minimum.at(mins_in, g.arcs[:, 1], ac)
+    deg = np.minimum(mins_in + mins_out, 2 * g.budget + 2)
+    m.Add(
+        sum(int(deg[v]) * y[int(g.nodes[v - 1])] for v in range(1, n + 1)) + int(deg[0]) * (1 - idle)
+        <= 2 * g.budget
+    )
+    return idle, y, lits
+
+
+def _add_flow(m, k: int, g, lits, check) -> None:
+    """The time flow: ``f_uv`` = length travelled when leaving ``u`` along ``(u, v)``; LP-strong, subtour-free."""
+    n = len(g.nodes)
+    c = g.cost
+    f = {}
+    for u, v, x in lits:
+        check()
+        lo = int(g.head[u] + c[u, v]) if u else int(c[0, v])
+        hi = int(g.budget - g.tail[v])
+        if u == 0:
+            f[u, v] = int(c[0, v]) * x
+            continue
+        fv = m.NewIntVar(0, max(hi, 0), f"f{k}_{u}_{v}")
+        m.Add(fv >= lo * x)
+        m.Add(fv <= hi * x)
+        f[u, v] = fv
+    outs: list[list[tuple[int, int, Any]]] = [[] for _ in range(n + 1)]
+    ins: list[list[tuple[int, int, Any]]] = [[] for _ in range(n + 1)]
+    for u, v, x in lits:
+        outs[u].append((u, v, x))
+        ins[v].append((u, v, x))
+    for v in range(1, n + 1):
+        check()
+        if outs[v] or ins[v]:
+            m.Add(
+                sum(f[a, b] for a, b, _ in outs[v]) - sum(f[a, b] for a, b, _ in ins[v])
+                == sum(int(c[a, b]) * x for a, b, x in outs[v])
+            )
+    m.Add(sum(f[a, b] for a, b, _ in ins[0]) <= g.budget)
+
+
+def _add_arrival_times(m, k: int, g, lits, check) -> None:
+    """``t_v``: length travelled on arrival at ``v`` (MTZ with lengths), in ``[head_v, B - tail_v]``."""
+    n = len(g.nodes)
+    c = g.cost
+    t = [None] + [
+        m.NewIntVar(int(g.head[v]), max(int(g.head[v]), int(g.budget - g.tail[v])), f"t{k}_{v}")
+        for v in range(1, n + 1)
+    ]
+    for u, v, x in lits:
+        check()
+        if u == 0:
+            m.Add(t[v] <= int(c[0, v])).OnlyEnforceIf(x)
+        elif v == 0:
+            m.Add(t[u] + int(c[u, 0]) <= g.budget).OnlyEnforceIf(x)
+        else:
+            m.Add(t[v] >= t[u] + int(c[u, v])).OnlyEnforceIf(x)
+
+
+def _add_hint(m, g, tour, succ: dict[int, int], idle, y: dict[int, Any], lits, check) -> None:
+    """Hint one agent's literals with its tour of the warm start (``succ``: its successors)."""
+    m.AddHint(idle, not succ)
+    for i, yv in y.items():
+        m.AddHint(yv, i in tour)
+    for u, v, x in lits:
+        check()
+        a = -1 if u == 0 else int(g.nodes[u - 1])
+        b = -1 if v == 0 else int(g.nodes[v - 1])
+        m.AddHint(x, succ.get(a) == b)
 
 
 def _add_cuts(m, cuts: RootCuts, all_arcs, node_of, ys, check=lambda: None) -> None:
@@ -349,57 +385,44 @@ def _solve(mod: _Model, params: CpsatParams, seconds: float, seed: int, gap_unit
     return solver, status
 
 
+#: CP-SAT's statuses (``CpSolver.StatusName``) as the exact skeleton reads them; OPTIMAL and FEASIBLE: it ran.
+STATUS_MAP = {"OPTIMAL": RAN, "FEASIBLE": RAN, "UNKNOWN": UNPROVEN, "INFEASIBLE": INFEASIBLE,
+              "MODEL_INVALID": FAILED}
+
+
+def _reward_scale(instance: Instance, value: float) -> tuple[float, np.ndarray, float]:
+    """``(Kr, integer weights, absolute gap in weight units)``: integer rewards as they are; otherwise scaled so
+    that rounding each reward up costs less than the optimality tolerance of a lower bound on the optimum
+    (``value``, the warm start's, or the best node some agent reaches alone)."""
+    r = instance.rewards
+    N = instance.num_nodes
+    if all_integer(r):
+        return 1.0, r.astype(np.int64), 0.0
+    D, d = instance.num_depots, instance.dist
+    alone = [
+        float(r[i]) for i in range(N)
+        if any(d[a.start, D + i] + d[D + i, a.end] <= a.budget for a in instance.agents)
+    ]
+    H = max(value, max(alone, default=0.0), 0.0)
+    Kr = 4.0 * max(N, 1) / (OPTIMALITY_TOL * max(1.0, H))
+    Kr = min(Kr, 2.0**50 / max(1.0, float(r.sum())))
+    weights = np.ceil(r * Kr * (1 + _EPS)).astype(np.int64)
+    gap_units = float(max(N, 1)) if Kr * OPTIMALITY_TOL * max(1.0, H) >= 4 * max(N, 1) else 0.0
+    return Kr, weights, gap_units
+
+
 def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, **params: Any) -> Outcome:
     """Solve with CP-SAT; see the module docstring for the model and the float scheme."""
-    from ortools.sat.python import cp_model
+    import ortools.sat.python.cp_model  # noqa: F401  (imported before the clock starts, as always)
 
     clock = Clock(time_limit)
     prm: CpsatParams = make_params(CpsatParams, "cpsat", params)
     N = instance.num_nodes
     classes = symmetry_classes(instance) if prm.symmetry_breaking else []
-    start = warm_start(instance, prm, clock)
-    if start is not None and classes:
-        start = order_for_symmetry(start, instance, classes)
-    best = start
-    best_val = evaluate(instance, start).reward if start is not None else -1.0
-    incumbents: list[tuple[float, float]] = []
-    trace: list[tuple[float, float]] = []
-    if start is not None:
-        incumbents.append((clock.elapsed(), best_val))
-
+    inc, start = Incumbent.warm(instance, prm, clock, classes)
     r = instance.rewards
-    bmax = float(np.max(instance.budgets))
-    K = prm.distance_resolution / bmax if bmax > 0 else 1.0
-    if all_integer(r):
-        Kr, weights, gap_units = 1.0, r.astype(np.int64), 0.0
-    else:
-        # H: a lower bound on the optimum (the warm start, or the best node some agent reaches alone)
-        D, d = instance.num_depots, instance.dist
-        alone = [
-            float(r[i]) for i in range(N)
-            if any(d[a.start, D + i] + d[D + i, a.end] <= a.budget for a in instance.agents)
-        ]
-        H = max(best_val, max(alone, default=0.0), 0.0)
-        Kr = 4.0 * max(N, 1) / (OPTIMALITY_TOL * max(1.0, H))
-        Kr = min(Kr, 2.0**50 / max(1.0, float(r.sum())))
-        weights = np.ceil(r * Kr * (1 + _EPS)).astype(np.int64)
-        gap_units = float(max(N, 1)) if Kr * OPTIMALITY_TOL * max(1.0, H) >= 4 * max(N, 1) else 0.0
-
-    state: dict[str, Any] = {"best": best, "val": best_val}
-
-    def offer(sol: Solution) -> int:
-        sol2, fixed = make_feasible(instance, sol)
-        v = evaluate(instance, sol2).reward
-        if v > state["val"] + 1e-12:
-            state["best"], state["val"] = sol2, v
-            incumbents.append((clock.elapsed(), v))
-        return fixed
-
-    def record(sol: Solution, bound_int: float) -> None:
-        trace.append((clock.elapsed(), bound_int / Kr))
-        offer(sol)
-
-    stats: dict[str, Any] = {"reward_scale": Kr, "warm_start": None if start is None else float(best_val)}
+    Kr, weights, gap_units = _reward_scale(instance, inc.value)
+    stats: dict[str, Any] = {"reward_scale": Kr, "warm_start": None if start is None else float(inc.value)}
     cuts = None
     relaxed = [float(b) + FEASIBILITY_TOL * max(1.0, float(b)) for b in instance.budgets]
     reach = None
@@ -408,78 +431,91 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         if math.isfinite(clock.remaining()) and sum(
                 float(len(n) + 1) ** 2 for n in reach) * OPTIMISTIC_SECONDS_PER_ARC > clock.remaining():
             # even at an optimistic rate the model could not be built in the time left: skip to the end
-            return out_of_time(instance, reach, start, incumbents, {**stats, "model_too_large": True})
+            return out_of_time(instance, reach, start, inc.incumbents, {**stats, "model_too_large": True})
         fgraphs = agent_graphs(instance, instance.dist, relaxed, True, clock)
     except OutOfTime:
-        return out_of_time(instance, reach, start, incumbents, stats)
+        return out_of_time(instance, reach, start, inc.incumbents, stats)
     if prm.root_cuts and N:
-        rem = clock.remaining()
-        seconds = min(5.0, 0.15 * rem) if math.isfinite(rem) else 5.0
-        inc = best_val if start is not None and prm.reduced_cost_fixing else None
-        cuts = root_cuts(fgraphs, r, N, classes, seconds,
-                         incumbent=inc, int_rewards=Kr == 1.0, cliques=prm.clique_cuts)
-        stats.update(pair_cuts=len(cuts.pairs), gsec_cuts=len(cuts.gsecs), clique_cuts=len(cuts.cliques),
-                     cut_rounds=cuts.rounds,
-                     lp_bound=cuts.lp_bound, lp_bound_before_cuts=cuts.lp_bound_before,
-                     fixed_arcs=len(cuts.fixed_arcs), fixed_pairs=len(cuts.fixed_pairs))
-    bound = float(r.sum())
-    attempt = 0
-    while True:
-        # relaxed solve at resolution K; repeated at a 1000x finer K while a tour had to be repaired
-        cost, budgets = _scaled(instance, K, relaxed=True)
-        try:
-            mod = _build(instance, cost, budgets, weights, prm, classes, state["best"], clock, cuts, Kr)
-        except OutOfTime:
+        use = inc.value if start is not None and prm.reduced_cost_fixing else None
+        cuts = root_cuts(fgraphs, r, N, classes, clock.share(0.15, 5.0),
+                         incumbent=use, int_rewards=Kr == 1.0, cliques=prm.clique_cuts)
+        stats.update(cuts.stats())
+    solve = _Rounds(instance, prm, classes, clock, inc, cuts, Kr, weights, gap_units, seed, stats)
+    bound = solve.run(reach, start)
+    if isinstance(bound, Outcome):
+        return bound
+    return inc.outcome(bound, stats)
+
+
+@dataclass
+class _Rounds:
+    """The relaxed solves: at distance resolution ``K``, repeated at a 1000x finer one while a tour of the
+    solver's had to be repaired (at most three solves), keeping the smallest valid bound."""
+
+    instance: Instance
+    prm: CpsatParams
+    classes: list[list[int]]
+    clock: Clock
+    inc: Incumbent
+    cuts: RootCuts | None
+    Kr: float
+    weights: np.ndarray
+    gap_units: float
+    seed: int
+    stats: dict[str, Any]
+
+    def record(self, sol: Solution, bound_int: float) -> None:
+        self.inc.trace.append((self.clock.elapsed(), bound_int / self.Kr))
+        self.inc.repair(self.instance, sol)
+
+    def run(self, reach: list[np.ndarray] | None, start: Solution | None) -> float | Outcome:
+        """The bound after the solves, or the outcome when the time ran out before the first one."""
+        instance, clock, inc, cuts, stats, Kr = self.instance, self.clock, self.inc, self.cuts, self.stats, self.Kr
+        bmax = float(np.max(instance.budgets))
+        K = self.prm.distance_resolution / bmax if bmax > 0 else 1.0
+        bound = float(instance.rewards.sum())
+        attempt = 0
+        while True:
+            cost, budgets = _scaled(instance, K, relaxed=True)
+            try:
+                mod = _build(instance, cost, budgets, self.weights, self.prm, self.classes, inc.best, clock, cuts,
+                             Kr)
+            except OutOfTime:
+                if attempt == 0:
+                    return out_of_time(instance, reach, start, inc.incumbents, stats)
+                break
+            if clock.remaining() < 0.1:
+                if attempt == 0:
+                    return out_of_time(instance, mod.node_of, start, inc.incumbents,
+                                       {**stats, "num_arcs": sum(map(len, mod.arcs))})
+                break
+            solver, status = _solve(mod, self.prm, clock.remaining() - 0.05, self.seed, self.gap_units,
+                                    self.record)
+            kind = native_status("cpsat", solver.StatusName(status), STATUS_MAP,
+                                 lambda mod=mod: f"it built an invalid model: {mod.model.Validate()}")
             if attempt == 0:
-                return out_of_time(instance, reach, start, incumbents, stats)
-            break
-        if clock.remaining() < 0.1:
-            if attempt == 0:
-                return out_of_time(instance, mod.node_of, start, incumbents,
-                                   {**stats, "num_arcs": sum(map(len, mod.arcs))})
-            break
-        solver, status = _solve(mod, prm, clock.remaining() - 0.05, seed, gap_units, record)
-        if status == cp_model.MODEL_INVALID:
-            raise SolverError(f"cpsat built an invalid model: {mod.model.Validate()}")
-        if status == cp_model.INFEASIBLE:
-            raise SolverError("cpsat finds the relaxed model infeasible, yet all-idle is feasible")
-        if attempt == 0:
-            stats.update(
-                cpsat_status=solver.StatusName(status),
-                distance_scale=K,
-                branches=int(solver.NumBranches()),
-                num_arcs=int(sum(len(a) for a in mod.arcs)),
-            )
-        if status == cp_model.UNKNOWN:  # nothing proven yet: the rewards the agents can reach at all
+                stats.update(cpsat_status=solver.StatusName(status), distance_scale=K,
+                             branches=int(solver.NumBranches()), num_arcs=int(sum(len(a) for a in mod.arcs)))
+            bound = min(bound, self._bound(solver, mod, kind))
+            if cuts is not None and cuts.safe_bound is not None:
+                bound = min(bound, math.floor(cuts.safe_bound) if Kr == 1.0 else cuts.safe_bound)
+            if cuts is not None:
+                bound = cuts.fixing_floor(bound)
+            found = solver.StatusName(status) in ("OPTIMAL", "FEASIBLE")
+            fixed = inc.repair(instance, _tours(mod, solver.BooleanValue)) if found else 0
+            stats["tours_repaired"] = stats.get("tours_repaired", 0) + fixed
+            attempt += 1
+            if meets(max(inc.value, 0.0), bound) or not fixed or attempt > 2 or clock.remaining() < 0.2:
+                break
+            K *= 1000.0
+            stats["refined_distance_scale"] = K
+        return bound
+
+    def _bound(self, solver: Any, mod: _Model, kind: str) -> float:
+        """The solve's bound on the float instance's reward."""
+        if kind == UNPROVEN:  # nothing proven yet: the rewards the agents can reach at all
             reach = set().union(*map(set, mod.node_of))
-            raw = float(sum(int(weights[i]) for i in reach))
+            raw = float(sum(int(self.weights[i]) for i in reach))
         else:
             raw = float(solver.BestObjectiveBound())
-        new = math.floor(raw + 1e-9) if Kr == 1.0 else raw / Kr * (1 + _EPS)
-        bound = min(bound, new)
-        if cuts is not None and cuts.safe_bound is not None:
-            bound = min(bound, math.floor(cuts.safe_bound) if Kr == 1.0 else cuts.safe_bound)
-        if cuts is not None and (cuts.fixed_arcs or cuts.fixed_pairs):
-            bound = max(bound, cuts.incumbent)  # what was fixed cannot beat that incumbent
-        found = status in (cp_model.OPTIMAL, cp_model.FEASIBLE)
-        fixed = offer(_tours(mod, solver.BooleanValue)) if found else 0
-        stats["tours_repaired"] = stats.get("tours_repaired", 0) + fixed
-        attempt += 1
-        if meets(max(state["val"], 0.0), bound) or not fixed or attempt > 2 or clock.remaining() < 0.2:
-            break
-        K *= 1000.0
-        stats["refined_distance_scale"] = K
-    trace.append((clock.elapsed(), bound))
-    stats["bound_trace"] = trace
-    if state["best"] is None:
-        return Outcome(None, Status.NO_SOLUTION, bound=bound, incumbents=incumbents, stats=stats)
-    value = state["val"]
-    bound = max(bound, value) if meets(value, bound) else bound
-    return Outcome(
-        solution=state["best"],
-        status=Status.OPTIMAL if meets(value, bound) else Status.FEASIBLE,
-        objective=value,
-        bound=bound,
-        incumbents=incumbents,
-        stats=stats,
-    )
+        return math.floor(raw + 1e-9) if self.Kr == 1.0 else raw / self.Kr * (1 + _EPS)

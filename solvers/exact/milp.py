@@ -43,27 +43,28 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance, Outcome, Solution, SolverError, Status, evaluate
+from mssbcr import Instance, Outcome, Solution, Status
 from mssbcr.metrics import OPTIMALITY_TOL, meets
 from mssbcr.params import make_params
 from mssbcr.solution import budget_limit
 
 from ._common import (
+    FAILED,
+    INFEASIBLE,
     AgentGraph,
     Clock,
     ExactParams,
+    Incumbent,
     OutOfTime,
     agent_graphs,
     all_integer,
     check_bool,
     interruptible,
-    make_feasible,
+    native_status,
     new_highs,
-    order_for_symmetry,
     out_of_time,
     reachable,
     symmetry_classes,
-    warm_start,
 )
 from ._cuts import RootCuts, restrict, root_cuts
 
@@ -229,8 +230,7 @@ def _no_solve(instance: Instance, reach, start, incumbents, cuts: RootCuts | Non
         return out
     lp = cuts.safe_bound / Rs
     lp = math.floor(lp + 1e-6) if int_rewards else lp
-    if cuts.fixed_arcs or cuts.fixed_pairs:
-        lp = max(lp, cuts.incumbent / Rs)
+    lp = cuts.fixing_floor(lp, Rs)
     value = out.objective if out.objective is not None else 0.0
     bound = max(min(out.bound, lp), value)
     status = out.status
@@ -487,93 +487,46 @@ def _highs(mod: _Model, params: MilpParams, seconds: float, seed: int, int_rewar
     return h
 
 
+#: HiGHS's model statuses (``HighsModelStatus`` member names) as the exact skeleton reads them; any other: it ran.
+STATUS_MAP = {"kModelError": FAILED, "kSolveError": FAILED, "kLoadError": FAILED, "kPresolveError": FAILED,
+              "kPostsolveError": FAILED, "kInfeasible": INFEASIBLE}
+#: The statuses after which a tight retry's dual bound is read.
+_BOUND_READ = ("kOptimal", "kTimeLimit", "kInterrupt", "kHighsInterrupt")
+
+
 def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, **params: Any) -> Outcome:
     """Solve with the length-flow MILP; see the module docstring for the model and the float scheme."""
-    import highspy
+    import highspy  # noqa: F401  (imported before the clock starts, as always)
 
     clock = Clock(time_limit)
     prm: MilpParams = make_params(MilpParams, "milp", params)
     M = instance.num_agents
-    r = instance.rewards
-    int_rewards = all_integer(r)
+    int_rewards = all_integer(instance.rewards)
     classes = symmetry_classes(instance) if prm.symmetry_breaking else []
     groups, graph_classes = _groups(instance, prm)
-    start = warm_start(instance, prm, clock)
-    if start is not None and classes:
-        start = order_for_symmetry(start, instance, classes)
-    first = -1.0 if start is None else evaluate(instance, start).reward
-    state: dict[str, Any] = {"best": start, "val": first}
-    incumbents: list[tuple[float, float]] = []
-    trace: list[tuple[float, float]] = []
-    if start is not None:
-        incumbents.append((clock.elapsed(), state["val"]))
-
-    relaxed = [budget_limit(float(b)) for b in instance.budgets]
-    # scale lengths and (non-integer) rewards by powers of two so that budgets and rewards are O(1) for HiGHS:
-    # exact in floats, so the scaled model is the same model; bounds are divided back (also exact)
-    Ls = _pow2(max(relaxed, default=0.0))
-    Rs = 1.0 if int_rewards else _pow2(float(np.max(r, initial=0.0)))
-    dist = instance.dist * Ls if Ls != 1.0 else instance.dist
-    budgets = [b * Ls for b in relaxed]
-    rw = r * Rs if Rs != 1.0 else r
-    cut_stats: dict[str, Any] = {"length_scale": Ls, "reward_scale": Rs}
-    cuts = None
-    reach = None
-    try:
-        reach_all = reachable(instance, dist, budgets, instance.distances is None, clock)
-        reach = [reach_all[g[0]] for g in groups]
-        if not _fits(sum(float(len(n) + 1) ** 2 for n in reach), clock, optimistic=True):
-            return out_of_time(instance, reach, start, incumbents, {**cut_stats, "model_too_large": True})
-        graphs0 = _graphs(instance, dist, budgets, prm, groups, clock)
-        if not _fits(sum(len(g.arcs) for g in graphs0), clock):  # cvxpy could not build it in the time left
-            return out_of_time(instance, reach, start, incumbents, {**cut_stats, "model_too_large": True})
-        if prm.root_cuts and instance.num_nodes:
-            rem = clock.remaining()
-            seconds = min(5.0, 0.15 * rem) if math.isfinite(rem) else 5.0
-            inc = first * Rs if start is not None and prm.reduced_cost_fixing else None
-            cuts = root_cuts(graphs0, rw, instance.num_nodes, graph_classes, seconds, incumbent=inc,
-                             int_rewards=int_rewards, caps=[len(g) for g in groups], cliques=prm.clique_cuts)
-            cut_stats.update({"pair_cuts": len(cuts.pairs), "gsec_cuts": len(cuts.gsecs),
-                              "clique_cuts": len(cuts.cliques), "cut_rounds": cuts.rounds,
-                              "lp_bound": None if cuts.lp_bound is None else cuts.lp_bound / Rs,
-                              "lp_bound_before_cuts": None if cuts.lp_bound_before is None
-                              else cuts.lp_bound_before / Rs,
-                              "fixed_arcs": len(cuts.fixed_arcs), "fixed_pairs": len(cuts.fixed_pairs)})
-        arcs_left = sum(len(g.arcs) for g in graphs0) - (0 if cuts is None else len(cuts.fixed_arcs))
-        del graphs0
-        if not _fits(arcs_left, clock):
-            return out_of_time(instance, reach, start, incumbents, {**cut_stats, "model_too_large": True})
-        mod = _build(instance, budgets, prm, groups, graph_classes, clock, cuts, dist, rw)
-        if mod is not None and cuts is not None:
-            mod.add_cuts(cuts, clock)
-    except OutOfTime:
-        return out_of_time(instance, reach, start, incumbents, cut_stats)
+    inc, start = Incumbent.warm(instance, prm, clock, classes)
+    first = inc.value
+    sc = _Scaled.of(instance, int_rewards)
+    cut_stats: dict[str, Any] = {"length_scale": sc.Ls, "reward_scale": sc.Rs}
+    ready = _prepare(instance, prm, clock, groups, graph_classes, sc, inc, start, int_rewards, cut_stats)
+    if isinstance(ready, Outcome):
+        return ready
+    mod, cuts, reach = ready
     if mod is None:  # no arc left: nothing can be served, or nothing can beat the warm start (fixing)
         best = start if start is not None else Solution.empty(M)
         value = max(first, 0.0)
         return Outcome(best, Status.OPTIMAL, objective=value, bound=value, stats={"num_arcs": 0, **cut_stats})
 
-    def offer(col: np.ndarray, mod_: _Model, bound: float | None) -> int:
-        sol, fixed = make_feasible(instance, _tours(mod_, col, M))
-        v = evaluate(instance, sol).reward
-        t = clock.elapsed()
-        if bound is not None:
-            if math.isfinite(bound):
-                trace.append((t, -bound / Rs))
-        if v > state["val"] + 1e-12:
-            state["best"], state["val"] = sol, v
-            incumbents.append((t, v))
-        return fixed
+    def offer(col: np.ndarray, bound: float | None) -> int:
+        at = -bound / sc.Rs if bound is not None and math.isfinite(bound) else None
+        return inc.repair(instance, _tours(mod, col, M), at)
 
-    try:
-        hint = _vector(mod, instance, start) if start is not None else None
-    except KeyError:  # the warm start uses an arc that reduced-cost fixing removed (a tie with the LP)
-        hint = None
+    hint = _hint(mod, instance, start)
     if clock.remaining() < max(0.1, HIGHS_SECONDS_PER_ARC * len(mod.arc_u)):
         # HiGHS's root LP ignores interrupts and its own time limit: not started when it would overrun
-        return _no_solve(instance, reach, start, incumbents, cuts, Rs, int_rewards,
+        return _no_solve(instance, reach, start, inc.incumbents, cuts, sc.Rs, int_rewards,
                          {**cut_stats, "num_arcs": len(mod.arc_u)})
-    h = _highs(mod, prm, clock.remaining() - 0.05, seed, int_rewards, hint, lambda c, b: offer(c, mod, b))
+    h = _highs(mod, prm, clock.remaining() - 0.05, seed, int_rewards, hint, offer)
     ms = h.getModelStatus()
     info = h.getInfo()
     stats: dict[str, Any] = {
@@ -584,55 +537,102 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         "graphs": len(groups),
         **cut_stats,
     }
-    hs = highspy.HighsModelStatus
-    if ms in (hs.kModelError, hs.kSolveError, hs.kLoadError, hs.kPresolveError, hs.kPostsolveError):
-        raise SolverError(f"milp: HiGHS failed with status {h.modelStatusToString(ms)}")
-    if ms == hs.kInfeasible:
-        raise SolverError("milp: HiGHS finds the relaxed model infeasible, yet all-idle is feasible")
-    dual = float(info.mip_dual_bound)
-    total = float(r.sum())
-    # data["c"] is the minimisation of -reward, so the dual bound is on -reward
+    native_status("milp", ms.name, STATUS_MAP, lambda: f"HiGHS status {h.modelStatusToString(ms)}")
+    bound = _bound(float(info.mip_dual_bound), float(instance.rewards.sum()), sc.Rs, cuts, int_rewards)
+    fixed = 0
+    sol_info = h.getSolution()
+    if sol_info.value_valid:
+        fixed = offer(np.asarray(sol_info.col_value), None)
+    stats["tours_repaired"] = fixed
+    if inc.found and not meets(inc.value, bound) and fixed and clock.remaining() > 0.2:
+        # HiGHS's tolerances let a tour slip over its budget: solve again with tolerances 1e4 times tighter
+        stats["tolerance_retry"] = True
+        h2 = _highs(mod, prm, clock.remaining() - 0.05, seed, int_rewards, _hint(mod, instance, inc.best), offer,
+                    tight=True)
+        if h2.getModelStatus().name in _BOUND_READ:
+            b2 = -float(h2.getInfo().mip_dual_bound) / sc.Rs
+            if math.isfinite(b2):
+                bound = min(bound, math.floor(b2 + 1e-6) if int_rewards else b2)
+        s2 = h2.getSolution()
+        if s2.value_valid:
+            offer(np.asarray(s2.col_value), None)
+    if cuts is not None:
+        bound = cuts.fixing_floor(bound, sc.Rs)
+    return inc.outcome(bound, stats)
+
+
+@dataclass(frozen=True)
+class _Scaled:
+    """Lengths and (non-integer) rewards scaled by powers of two so that budgets and rewards are O(1) for
+    HiGHS: exact in floats, so the scaled model is the same model; bounds are divided back (also exact)."""
+
+    Ls: float
+    Rs: float
+    dist: np.ndarray
+    budgets: list[float]
+    rewards: np.ndarray
+
+    @classmethod
+    def of(cls, instance: Instance, int_rewards: bool) -> _Scaled:
+        r = instance.rewards
+        relaxed = [budget_limit(float(b)) for b in instance.budgets]
+        Ls = _pow2(max(relaxed, default=0.0))
+        Rs = 1.0 if int_rewards else _pow2(float(np.max(r, initial=0.0)))
+        dist = instance.dist * Ls if Ls != 1.0 else instance.dist
+        return cls(Ls, Rs, dist, [b * Ls for b in relaxed], r * Rs if Rs != 1.0 else r)
+
+
+def _prepare(instance: Instance, prm: MilpParams, clock: Clock, groups: list[list[int]],
+             graph_classes: list[list[int]], sc: _Scaled, inc: Incumbent, start: Solution | None, int_rewards: bool,
+             cut_stats: dict[str, Any]) -> tuple[_Model | None, RootCuts | None, list[np.ndarray]] | Outcome:
+    """The model with its root cuts, ``(model or None when no arc is left, cuts, reachable nodes per graph)``,
+    or the outcome when the time limit cannot hold building it (``cut_stats`` gets the cuts' statistics)."""
+    cuts = None
+    reach = None
+    too_large = {**cut_stats, "model_too_large": True}
+    try:
+        reach_all = reachable(instance, sc.dist, sc.budgets, instance.distances is None, clock)
+        reach = [reach_all[g[0]] for g in groups]
+        if not _fits(sum(float(len(n) + 1) ** 2 for n in reach), clock, optimistic=True):
+            return out_of_time(instance, reach, start, inc.incumbents, too_large)
+        graphs0 = _graphs(instance, sc.dist, sc.budgets, prm, groups, clock)
+        if not _fits(sum(len(g.arcs) for g in graphs0), clock):  # cvxpy could not build it in the time left
+            return out_of_time(instance, reach, start, inc.incumbents, too_large)
+        if prm.root_cuts and instance.num_nodes:
+            use = inc.value * sc.Rs if start is not None and prm.reduced_cost_fixing else None
+            cuts = root_cuts(graphs0, sc.rewards, instance.num_nodes, graph_classes, clock.share(0.15, 5.0),
+                             incumbent=use, int_rewards=int_rewards, caps=[len(g) for g in groups],
+                             cliques=prm.clique_cuts)
+            cut_stats.update(cuts.stats(sc.Rs))
+        arcs_left = sum(len(g.arcs) for g in graphs0) - (0 if cuts is None else len(cuts.fixed_arcs))
+        del graphs0
+        if not _fits(arcs_left, clock):
+            return out_of_time(instance, reach, start, inc.incumbents, {**cut_stats, "model_too_large": True})
+        mod = _build(instance, sc.budgets, prm, groups, graph_classes, clock, cuts, sc.dist, sc.rewards)
+        if mod is not None and cuts is not None:
+            mod.add_cuts(cuts, clock)
+    except OutOfTime:
+        return out_of_time(instance, reach, start, inc.incumbents, cut_stats)
+    return mod, cuts, reach
+
+
+def _hint(mod: _Model, instance: Instance, sol: Solution | None) -> np.ndarray | None:
+    """``sol`` as a start vector of the model, or None (no solution; or it uses an arc that reduced-cost fixing
+    removed: a tie with the LP)."""
+    if sol is None:
+        return None
+    try:
+        return _vector(mod, instance, sol)
+    except KeyError:
+        return None
+
+
+def _bound(dual: float, total: float, Rs: float, cuts: RootCuts | None, int_rewards: bool) -> float:
+    """The bound on the float instance's reward from HiGHS's dual bound (of the minimisation of -reward, in the
+    model's reward units), capped by the root LP and by the total reward."""
     bound = -dual / Rs if math.isfinite(dual) else total
     if cuts is not None and cuts.safe_bound is not None:
         bound = min(bound, cuts.safe_bound / Rs)
     if int_rewards:
         bound = math.floor(bound + 1e-6)
-    bound = min(bound, total)
-    fixed = 0
-    sol_info = h.getSolution()
-    if sol_info.value_valid and ms != highspy.HighsModelStatus.kInfeasible:
-        fixed = offer(np.asarray(sol_info.col_value), mod, None)
-    stats["tours_repaired"] = fixed
-    if state["best"] is not None and not meets(state["val"], bound) and fixed and clock.remaining() > 0.2:
-        # HiGHS's tolerances let a tour slip over its budget: solve again with tolerances 1e4 times tighter
-        stats["tolerance_retry"] = True
-        try:
-            hint = _vector(mod, instance, state["best"])
-        except KeyError:
-            hint = None
-        seconds = clock.remaining() - 0.05
-        h2 = _highs(mod, prm, seconds, seed, int_rewards, hint, lambda c, b: offer(c, mod, b), tight=True)
-        if h2.getModelStatus() in (hs.kOptimal, hs.kTimeLimit, hs.kInterrupt, hs.kHighsInterrupt):
-            b2 = -float(h2.getInfo().mip_dual_bound) / Rs
-            if math.isfinite(b2):
-                bound = min(bound, math.floor(b2 + 1e-6) if int_rewards else b2)
-        s2 = h2.getSolution()
-        if s2.value_valid:
-            offer(np.asarray(s2.col_value), mod, None)
-    if cuts is not None and (cuts.fixed_arcs or cuts.fixed_pairs):
-        bound = max(bound, cuts.incumbent / Rs)  # what was fixed cannot beat that incumbent
-    trace.append((clock.elapsed(), bound))
-    stats["bound_trace"] = trace
-    if state["best"] is None:
-        return Outcome(None, Status.NO_SOLUTION, bound=bound, incumbents=incumbents, stats=stats)
-    value = state["val"]
-    if meets(value, bound):
-        bound = max(bound, value)
-    return Outcome(
-        solution=state["best"],
-        status=Status.OPTIMAL if meets(value, bound) else Status.FEASIBLE,
-        objective=value,
-        bound=bound,
-        incumbents=incumbents,
-        stats=stats,
-    )
+    return min(bound, total)
