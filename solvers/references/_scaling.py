@@ -73,6 +73,28 @@ def scaled_prizes(rewards: np.ndarray, prize_scale: float) -> np.ndarray:
     return out
 
 
+def reachable_pairs(instance: Instance, idist: np.ndarray, budgets: np.ndarray) -> np.ndarray:
+    """``(M, N)`` bool: agent ``j`` can reach node ``i`` and return within its integer budget (out and back on
+    the integer matrix ``idist``). All True on an explicit matrix: it need not obey the triangle inequality
+    (a detour can be shorter than the direct arc), so the out-and-back test proves nothing there."""
+    D, N = instance.num_depots, instance.num_nodes
+    starts = np.asarray(instance.starts, dtype=np.int64)
+    ends = np.asarray(instance.ends, dtype=np.int64)
+    node_locs = D + np.arange(N)
+    trip = idist[starts][:, node_locs] + idist[node_locs][:, ends].T  # (M, N)
+    allowed = trip <= budgets[:, None]
+    if instance.distances is not None:
+        allowed[:] = True
+    return allowed
+
+
+def checker_reward(instance: Instance, tours: Sequence[Sequence[int]]) -> float:
+    """The reward of ``tours`` summed as the checker sums it (:func:`mssbcr.evaluate`: per agent, then over the
+    agents), so an incumbent's reward is exactly what the checker measures for that solution."""
+    rewards = instance.rewards
+    return float(sum(float(rewards[list(t)].sum()) if t else 0.0 for t in tours))
+
+
 def _length(dist: np.ndarray, s: int, e: int, locs: Sequence[int]) -> float:
     if not locs:
         return 0.0

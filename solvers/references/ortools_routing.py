@@ -46,8 +46,10 @@ from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status, e
 from mssbcr.params import make_params
 
 from ._scaling import (
+    checker_reward,
     distance_scale,
     prize_scale,
+    reachable_pairs,
     repair_tours,
     scaled_budgets,
     scaled_distances,
@@ -129,45 +131,16 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     p = make_params(OrtoolsParams, "ortools", params)
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
-    M, N, D = instance.num_agents, instance.num_nodes, instance.num_depots
-    dist = instance.dist
-    scale = distance_scale(dist)
-    idist = scaled_distances(dist, scale)
+    M, N = instance.num_agents, instance.num_nodes
+    scale = distance_scale(instance.dist)
+    idist = scaled_distances(instance.dist, scale)
     budgets = scaled_budgets(instance.budgets, scale)
-    starts = [int(s) for s in instance.starts]
-    ends = [int(e) for e in instance.ends]
-
     # nodes some agent can reach and return from within its (integer) budget; allowed vehicles per node
-    node_locs = D + np.arange(N)
-    trip = idist[np.asarray(starts)][:, node_locs] + idist[node_locs][:, np.asarray(ends)].T  # (M, N)
-    allowed = trip <= budgets[:, None]
-    if instance.distances is not None:
-        # an explicit matrix need not obey the triangle inequality: a detour can be shorter than the direct
-        # arc, so the out-and-back test proves nothing there
-        allowed[:] = True
+    allowed = reachable_pairs(instance, idist, budgets)
     kept = np.flatnonzero(allowed.any(axis=0))
-
-    # model locations: the depots some vehicle starts or ends at, the kept nodes, then one virtual end per
-    # agent with start != end. A location that is no vehicle's depot would be a node OR-Tools must visit,
-    # so unused depots (and the real end depots replaced by virtual ones) are left out.
-    virt = [j for j in range(M) if starts[j] != ends[j]]
-    used = sorted(set(starts) | {ends[j] for j in range(M) if starts[j] == ends[j]})
-    where = {dep: k for k, dep in enumerate(used)}
-    base = np.concatenate([np.asarray(used, dtype=np.int64), D + kept])
-    U, K = len(used), base.size
-    L = K + len(virt)
-    mat = np.zeros((L, L), dtype=np.int64)
-    mat[:K, :K] = idist[np.ix_(base, base)]
-    model_start = [where[s] for s in starts]
-    model_end = [where[e] if starts[j] == e else -1 for j, e in enumerate(ends)]
-    for k, j in enumerate(virt):
-        col = K + k
-        mat[:K, col] = idist[base, ends[j]]
-        mat[model_start[j], col] = 0
-        model_end[j] = col
-
+    mat, model_start, model_end, U = _model_matrix(instance, idist, kept)
     prizes = scaled_prizes(instance.rewards, prize_scale(instance.rewards, mat, p.prize_weight))
-    manager = pywrapcp.RoutingIndexManager(L, M, model_start, model_end)
+    manager = pywrapcp.RoutingIndexManager(len(mat), M, model_start, model_end)
     routing = pywrapcp.RoutingModel(manager)
     transit = routing.RegisterTransitMatrix(mat.tolist())
     routing.SetArcCostEvaluatorOfAllVehicles(transit)
@@ -183,7 +156,6 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     total_prize = int(prizes[kept].sum())
     incumbents: list[tuple[float, float]] = []
     best_cost = [math.inf]
-    rewards = instance.rewards
     best_seen: list = [-math.inf, None]  # highest reward of a solution met so far, and its tours
 
     def read_tours(value) -> list[list[int]]:
@@ -196,10 +168,6 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
                 idx = value(routing.NextVar(idx))
         return tours
 
-    def reward_of(tours: list[list[int]]) -> float:
-        # summed as the checker sums it (mssbcr.evaluate: per agent, then over the agents)
-        return float(sum(float(rewards[t].sum()) if t else 0.0 for t in tours))
-
     def on_solution() -> None:
         # an incumbent: a solution that lowers OR-Tools' cost (length + dropped prizes) and collects more
         # reward than any before it (a lower cost can collect less; the highest-reward one is kept)
@@ -207,7 +175,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         if cost < best_cost[0]:
             best_cost[0] = cost
             tours = read_tours(lambda var: var.Value())
-            got = reward_of(tours)
+            got = checker_reward(instance, tours)
             if got > best_seen[0]:
                 best_seen[:] = [got, tours]
                 incumbents.append((time.perf_counter() - t0, got))
@@ -232,7 +200,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
 
     tours: list[list[int]] = [[] for _ in range(M)] if assignment is None else read_tours(assignment.Value)
     chosen = "ortools best"
-    if best_seen[1] is not None and best_seen[0] > reward_of(tours):
+    if best_seen[1] is not None and best_seen[0] > checker_reward(instance, tours):
         tours, chosen = best_seen[1], "higher-reward incumbent"  # OR-Tools' best by cost collects less
     tours, dropped = repair_tours(instance, tours)
     solution = Solution(tours)
@@ -255,3 +223,31 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     return Outcome(
         solution=solution, status=Status.FEASIBLE, objective=ev.reward, incumbents=incumbents, stats=stats
     )
+
+
+def _model_matrix(instance: Instance, idist: np.ndarray, kept: np.ndarray
+                  ) -> tuple[np.ndarray, list[int], list[int], int]:
+    """``(integer matrix, start and end location per vehicle, number of depot locations)`` of the model.
+
+    Its locations: the depots some vehicle starts or ends at, the kept nodes, then one virtual end per agent
+    with start != end. A location that is no vehicle's depot would be a node OR-Tools must visit, so unused
+    depots (and the real end depots replaced by virtual ones) are left out."""
+    M, D = instance.num_agents, instance.num_depots
+    starts = [int(s) for s in instance.starts]
+    ends = [int(e) for e in instance.ends]
+    virt = [j for j in range(M) if starts[j] != ends[j]]
+    used = sorted(set(starts) | {ends[j] for j in range(M) if starts[j] == ends[j]})
+    where = {dep: k for k, dep in enumerate(used)}
+    base = np.concatenate([np.asarray(used, dtype=np.int64), D + kept])
+    U, K = len(used), base.size
+    L = K + len(virt)
+    mat = np.zeros((L, L), dtype=np.int64)
+    mat[:K, :K] = idist[np.ix_(base, base)]
+    model_start = [where[s] for s in starts]
+    model_end = [where[e] if starts[j] == e else -1 for j, e in enumerate(ends)]
+    for k, j in enumerate(virt):
+        col = K + k
+        mat[:K, col] = idist[base, ends[j]]
+        mat[model_start[j], col] = 0
+        model_end[j] = col
+    return mat, model_start, model_end, U

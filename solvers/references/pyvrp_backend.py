@@ -47,8 +47,10 @@ from mssbcr import Instance, InvalidParameterError, InvalidSolutionError, Outcom
 from mssbcr.params import make_params
 
 from ._scaling import (
+    checker_reward,
     distance_scale,
     prize_scale,
+    reachable_pairs,
     repair_tours,
     scaled_budgets,
     scaled_distances,
@@ -126,112 +128,19 @@ def run(
     import pyvrp
     from pyvrp.stop import MaxIterations, MultipleCriteria
 
-    M, N, D = instance.num_agents, instance.num_nodes, instance.num_depots
-    dist = instance.dist
-    scale = distance_scale(dist)
-    idist = scaled_distances(dist, scale)
+    scale = distance_scale(instance.dist)
+    idist = scaled_distances(instance.dist, scale)
     budgets = scaled_budgets(instance.budgets, scale)
-    starts = np.asarray(instance.starts, dtype=np.int64)
-    ends = np.asarray(instance.ends, dtype=np.int64)
-    node_locs = D + np.arange(N)
-    trip = idist[starts][:, node_locs] + idist[node_locs][:, ends].T  # (M, N)
-    reach = trip <= budgets[:, None]
-    if instance.distances is not None:
-        reach[:] = True  # an explicit matrix need not be metric: the out-and-back test proves nothing there
-    kept = np.flatnonzero(reach.any(axis=0))
-
-    budget_s = max(1.0, SECONDS_PER_NODE * N) if time_limit is None else float(time_limit)
-    if kept.size == 0 and initial is not None and initial_reward:
-        # cannot happen on a metric instance (a visited node is reachable), kept as a guard
-        return Outcome(solution=initial, status=Status.FEASIBLE, objective=initial_reward,
-                       incumbents=[(time.perf_counter() - t0, initial_reward)],
-                       stats={"pyvrp_status": "no reachable node", "iterations": 0, "model_nodes": 0,
-                              "chosen": "initial solution"})
+    kept = np.flatnonzero(reachable_pairs(instance, idist, budgets).any(axis=0))
+    budget_s = max(1.0, SECONDS_PER_NODE * instance.num_nodes) if time_limit is None else float(time_limit)
     if kept.size == 0:
-        sol = Solution.empty(M)
-        return Outcome(
-            solution=sol,
-            status=Status.FEASIBLE,
-            objective=0.0,
-            stats={"pyvrp_status": "no reachable node", "iterations": 0, "model_nodes": 0},
-        )
-
-    base = np.concatenate([np.arange(D), D + kept])
-    mat = np.ascontiguousarray(idist[np.ix_(base, base)])
-    prizes = scaled_prizes(instance.rewards[kept], prize_scale(instance.rewards, mat, p.prize_weight))
-    coords = instance.coords[base]
-    locations = [pyvrp.Location(x=float(x), y=float(y)) for x, y in coords]
-    depots = [pyvrp.Depot(location=k) for k in range(D)]
-    clients = [pyvrp.Client(location=D + k, prize=int(prizes[k]), required=False) for k in range(kept.size)]
-    vehicles = [
-        pyvrp.VehicleType(
-            num_available=1,
-            start_depot=int(starts[j]),
-            end_depot=int(ends[j]),
-            max_distance=int(budgets[j]),
-            unit_distance_cost=1,
-            name=f"agent{j}",
-        )
-        for j in range(M)
-    ]
-    data = pyvrp.ProblemData(locations, clients, depots, vehicles, [mat], [np.zeros_like(mat)])
-
-    rewards = instance.rewards
+        return _nothing_reachable(instance, initial, initial_reward, t0)
+    data, prizes, mat = _problem(pyvrp, instance, kept, idist, budgets, p)
     incumbents: list[tuple[float, float]] = []
-    warm: Any = None
-    warm_dropped = 0
-    warm_stats: dict[str, Any] = {}
-    if initial is not None:
-        client_of = np.full(N, -1, dtype=np.int64)
-        client_of[kept] = np.arange(kept.size)
-        routes = []
-        for j, tour in enumerate(initial.tours):
-            visits = [int(client_of[i]) for i in tour if client_of[i] >= 0]
-            warm_dropped += len(tour) - len(visits)
-            if visits:
-                routes.append(pyvrp.Route(data, visits, j))
-        warm = pyvrp.Solution(data, routes)
-        warm_stats = {"initial_pyvrp_distance": int(warm.distance())}  # integer length PyVRP measures
-        if initial_reward:
-            incumbents.append((time.perf_counter() - t0, initial_reward))
-
-    def tours_of(sol: Any) -> list[list[int]]:
-        tours: list[list[int]] = [[] for _ in range(M)]
-        for route in sol.routes():
-            tours[route.vehicle_type()] = [int(kept[a.idx]) for a in route if a.is_client()]
-        return tours
-
-    def reward_of(tours: list[list[int]]) -> float:
-        # summed as the checker sums it (mssbcr.evaluate: per agent, then over the agents), so an incumbent's
-        # reward is exactly what the checker measures for that solution
-        return float(sum(float(rewards[t].sum()) if t else 0.0 for t in tours))
-
-    class _Track(pyvrp.IteratedLocalSearchCallbacks):
-        """Anytime incumbents: every feasible solution PyVRP makes its best (the initial one included) whose
-        reward beats the best so far. PyVRP ranks by cost (length + uncollected prizes), so a new best can
-        collect less; the highest-reward one is kept (``best_tours``)."""
-
-        def __init__(self) -> None:
-            self.best_tours: list[list[int]] | None = None
-            self.best_reward = -math.inf
-            self.best_solution: Any = None
-
-        def _see(self, sol: Any) -> None:
-            if sol.is_feasible():
-                tours = tours_of(sol)
-                got = reward_of(tours)
-                if got > self.best_reward:
-                    self.best_tours, self.best_reward, self.best_solution = tours, got, sol
-                    if not incumbents or got > incumbents[-1][1]:  # the warm start may be the first one
-                        incumbents.append((time.perf_counter() - t0, got))
-
-        def on_start(self, ils: Any) -> None:
-            self._see(ils.initial_solution)
-
-        def on_best(self, best: Any) -> None:
-            self._see(best)
-
-    track = _Track()
+    warm, warm_dropped, warm_stats = _warm_solution(pyvrp, data, instance, kept, initial)
+    if initial is not None and initial_reward:
+        incumbents.append((time.perf_counter() - t0, initial_reward))
+    track = _tracker(pyvrp, instance, kept, incumbents, t0)
     max_pen = max(1e5, p.penalty_factor * float(prizes.max(initial=1)))
     # penalty * excess must stay inside int64: a route is at most (n + 1) longest arcs long
     max_pen = min(max_pen, 2.0**62 / ((kept.size + 1) * float(max(mat.max(), 1))))
@@ -251,9 +160,9 @@ def run(
     )
 
     best = result.best
-    tours = tours_of(best)
+    tours = _tours_of(best, instance.num_agents, kept)
     chosen, picked = "pyvrp best", best
-    if track.best_tours is not None and track.best_reward > reward_of(tours):
+    if track.best_tours is not None and track.best_reward > checker_reward(instance, tours):
         # PyVRP's best by cost collects less than an earlier incumbent: return that one
         tours, chosen, picked = track.best_tours, "higher-reward incumbent", track.best_solution
     tours, dropped = repair_tours(instance, tours)
@@ -282,3 +191,107 @@ def run(
     return Outcome(
         solution=solution, status=Status.FEASIBLE, objective=reward, incumbents=incumbents, stats=stats
     )
+
+
+def _nothing_reachable(instance: Instance, initial: Solution | None, initial_reward: float | None,
+                       t0: float) -> Outcome:
+    """The outcome when no agent reaches any node: the warm start if it collects anything, else all idle."""
+    if initial is not None and initial_reward:
+        # cannot happen on a metric instance (a visited node is reachable), kept as a guard
+        return Outcome(solution=initial, status=Status.FEASIBLE, objective=initial_reward,
+                       incumbents=[(time.perf_counter() - t0, initial_reward)],
+                       stats={"pyvrp_status": "no reachable node", "iterations": 0, "model_nodes": 0,
+                              "chosen": "initial solution"})
+    return Outcome(
+        solution=Solution.empty(instance.num_agents),
+        status=Status.FEASIBLE,
+        objective=0.0,
+        stats={"pyvrp_status": "no reachable node", "iterations": 0, "model_nodes": 0},
+    )
+
+
+def _problem(pyvrp: Any, instance: Instance, kept: np.ndarray, idist: np.ndarray, budgets: np.ndarray,
+             p: PyvrpParams) -> tuple[Any, np.ndarray, np.ndarray]:
+    """``(pyvrp.ProblemData, integer prizes, integer matrix)`` over the depots and the ``kept`` nodes: optional
+    clients, one vehicle type per agent with its depots and budget."""
+    D = instance.num_depots
+    starts = np.asarray(instance.starts, dtype=np.int64)
+    ends = np.asarray(instance.ends, dtype=np.int64)
+    base = np.concatenate([np.arange(D), D + kept])
+    mat = np.ascontiguousarray(idist[np.ix_(base, base)])
+    prizes = scaled_prizes(instance.rewards[kept], prize_scale(instance.rewards, mat, p.prize_weight))
+    coords = instance.coords[base]
+    locations = [pyvrp.Location(x=float(x), y=float(y)) for x, y in coords]
+    depots = [pyvrp.Depot(location=k) for k in range(D)]
+    clients = [pyvrp.Client(location=D + k, prize=int(prizes[k]), required=False) for k in range(kept.size)]
+    vehicles = [
+        pyvrp.VehicleType(
+            num_available=1,
+            start_depot=int(starts[j]),
+            end_depot=int(ends[j]),
+            max_distance=int(budgets[j]),
+            unit_distance_cost=1,
+            name=f"agent{j}",
+        )
+        for j in range(instance.num_agents)
+    ]
+    return pyvrp.ProblemData(locations, clients, depots, vehicles, [mat], [np.zeros_like(mat)]), prizes, mat
+
+
+def _warm_solution(pyvrp: Any, data: Any, instance: Instance, kept: np.ndarray,
+                   initial: Solution | None) -> tuple[Any, int, dict[str, Any]]:
+    """``initial`` as a PyVRP solution (its visits of nodes outside ``kept`` dropped), how many were dropped,
+    and its integer length as PyVRP measures it; ``(None, 0, {})`` without one."""
+    if initial is None:
+        return None, 0, {}
+    client_of = np.full(instance.num_nodes, -1, dtype=np.int64)
+    client_of[kept] = np.arange(kept.size)
+    routes = []
+    dropped = 0
+    for j, tour in enumerate(initial.tours):
+        visits = [int(client_of[i]) for i in tour if client_of[i] >= 0]
+        dropped += len(tour) - len(visits)
+        if visits:
+            routes.append(pyvrp.Route(data, visits, j))
+    warm = pyvrp.Solution(data, routes)
+    return warm, dropped, {"initial_pyvrp_distance": int(warm.distance())}
+
+
+def _tours_of(sol: Any, M: int, kept: np.ndarray) -> list[list[int]]:
+    """A PyVRP solution's routes as node tours, one per agent."""
+    tours: list[list[int]] = [[] for _ in range(M)]
+    for route in sol.routes():
+        tours[route.vehicle_type()] = [int(kept[a.idx]) for a in route if a.is_client()]
+    return tours
+
+
+def _tracker(pyvrp: Any, instance: Instance, kept: np.ndarray, incumbents: list[tuple[float, float]],
+             t0: float) -> Any:
+    """A PyVRP callback that records anytime incumbents (seconds since ``t0``) in ``incumbents``."""
+
+    class _Track(pyvrp.IteratedLocalSearchCallbacks):
+        """Anytime incumbents: every feasible solution PyVRP makes its best (the initial one included) whose
+        reward beats the best so far. PyVRP ranks by cost (length + uncollected prizes), so a new best can
+        collect less; the highest-reward one is kept (``best_tours``)."""
+
+        def __init__(self) -> None:
+            self.best_tours: list[list[int]] | None = None
+            self.best_reward = -math.inf
+            self.best_solution: Any = None
+
+        def _see(self, sol: Any) -> None:
+            if sol.is_feasible():
+                tours = _tours_of(sol, instance.num_agents, kept)
+                got = checker_reward(instance, tours)
+                if got > self.best_reward:
+                    self.best_tours, self.best_reward, self.best_solution = tours, got, sol
+                    if not incumbents or got > incumbents[-1][1]:  # the warm start may be the first one
+                        incumbents.append((time.perf_counter() - t0, got))
+
+        def on_start(self, ils: Any) -> None:
+            self._see(ils.initial_solution)
+
+        def on_best(self, best: Any) -> None:
+            self._see(best)
+
+    return _Track()
