@@ -100,6 +100,29 @@ def _keys(rewards: np.ndarray, cost: np.ndarray) -> np.ndarray:
     return np.where(cost > 1e-12, ratio, _INF_RATIO * (1.0 + rewards * 1e-3))
 
 
+def _best_singleton(instance: Instance, result: list[list[int]]) -> list[list[int]] | None:
+    """The single-node solution worth more than ``result``: the best reward some agent reaches out and back
+    within half its budget (the paper's singleton check), or None."""
+    M, N, D = instance.num_agents, instance.num_nodes, instance.num_depots
+    dist = np.ascontiguousarray(instance.dist)
+    rewards = np.asarray(instance.rewards, dtype=np.float64)
+    locs = D + np.arange(N, dtype=np.int64)
+    total = float(sum(rewards[t].sum() for t in result if t))
+    starts = [int(s) for s in instance.starts]
+    ends = [int(e) for e in instance.ends]
+    trip = dist[np.asarray(starts)][:, locs] + dist[locs][:, np.asarray(ends)].T  # (M, N)
+    b = np.asarray([float(b) for b in instance.budgets])
+    ok = trip <= budget_limit(b.astype(np.float64), share=0.5)[:, None]
+    if ok.any():
+        masked = np.where(ok, rewards[None, :], -np.inf)
+        j, i = divmod(int(np.argmax(masked)), N)
+        if rewards[i] > total:
+            out: list[list[int]] = [[] for _ in range(M)]
+            out[j] = [int(i)]
+            return out
+    return None
+
+
 def run(instance: Instance, *, time_limit: float | None, seed: int, **params: Any) -> Outcome:
     """Multi-agent GCB greedy (see the module docstring)."""
     t0 = time.perf_counter()
@@ -177,19 +200,9 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         refresh(j)
 
     result = [[int(x) - D for x in t] for t in tours]
-    total = float(sum(rewards[t].sum() for t in result if t))
-    singleton_won = False
-    if p.singleton and N:
-        trip = dist[np.asarray(starts)][:, locs] + dist[locs][:, np.asarray(ends)].T  # (M, N)
-        b = np.asarray(budgets)
-        ok = trip <= budget_limit(b.astype(np.float64), share=0.5)[:, None]
-        if ok.any():
-            masked = np.where(ok, rewards[None, :], -np.inf)
-            j, i = divmod(int(np.argmax(masked)), N)
-            if rewards[i] > total:
-                result = [[] for _ in range(M)]
-                result[j] = [int(i)]
-                singleton_won = True
+    singleton = _best_singleton(instance, result) if p.singleton and N else None
+    if singleton is not None:
+        result = singleton
     solution = Solution(result)
     ev = evaluate(instance, solution)
     stats = {
@@ -197,7 +210,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         "accepted": accepted,
         "discarded": discarded,
         "stopped": stopped,
-        "singleton_won": singleton_won,
+        "singleton_won": singleton is not None,
         "marginal_cost": p.marginal_cost,
     }
     return Outcome(solution=solution, status=Status.FEASIBLE, objective=ev.reward, stats=stats)
