@@ -335,21 +335,11 @@ def make_tasks(
                 skipped[fmt] = skipped.get(fmt, 0) + 1
                 continue
         for seed in seeds:
-            tasks.append(
-                Task(
-                    instance=path,
-                    instance_json=text,
-                    read_error=err,
-                    method=method,
-                    seed=seed,
-                    time_limit=time_limit,
-                    refine=refine,
-                    params=params,
-                    solution_path=None if sol_dir is None else str(
-                        sol_dir / solution_file_name(path, name, seed, time_limit, params)
-                    ),
-                )
+            sol_path = None if sol_dir is None else str(
+                sol_dir / solution_file_name(path, name, seed, time_limit, params)
             )
+            tasks.append(Task(instance=path, instance_json=text, read_error=err, method=method, seed=seed,
+                              time_limit=time_limit, refine=refine, params=params, solution_path=sol_path))
     if skipped:
         what = ", ".join(f"{n} {fmt!r}" for fmt, n in sorted(skipped.items()))
         logger.warning("skipped %d JSON file(s) that are not instances (%s)", sum(skipped.values()), what)

@@ -7,6 +7,9 @@ offending value, e.g. ``agents[2].budget must be finite and >= 0, got -1.0``.
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+
 
 class MssbcrError(Exception):
     """Base class of every error raised by mssbcr."""
@@ -75,3 +78,22 @@ def shown(value: object, width: int = 60) -> str:
     except (RecursionError, ValueError):  # a nested container or an oversized int inside an object
         return f"a {type(value).__name__}"
     return text if len(text) <= width else text[: width - 3] + "..."
+
+
+@contextlib.contextmanager
+def file_errors(path: object, unusable: str | None = None) -> Iterator[None]:
+    """Read a file inside this block: every reason it cannot be read (missing, a directory, not UTF-8, no
+    permission, a bad name) becomes one :class:`FormatError` sentence naming ``path`` (``unusable``: how the
+    sentence names something that is no usable file name at all; default its quoted text)."""
+    try:
+        yield
+    except FileNotFoundError:
+        raise FormatError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise FormatError(f"{path}: is a directory, not a file") from None
+    except UnicodeDecodeError as exc:
+        raise FormatError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:  # no permission, a name too long, a device error, ...
+        raise FormatError(f"{path}: cannot be read ({exc.strerror or type(exc).__name__})") from None
+    except (TypeError, ValueError) as exc:  # not a path; "embedded null byte" in the name
+        raise FormatError(f"{unusable or repr(str(path))}: not a usable file name ({exc})") from None

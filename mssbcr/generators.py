@@ -243,15 +243,8 @@ def incident_clusters(
 
 
 # ---------------------------------------------------------------------------------------------- sets
-def generate(
-    kind: str,
-    num_agents: int,
-    num_nodes: int,
-    seed: int = 0,
-    *,
-    budget_range: tuple[float, float] = (0.0, 2.0),
-    max_points: int | None = None,
-) -> Instance:
+def generate(kind: str, num_agents: int, num_nodes: int, seed: int = 0, *,
+             budget_range: tuple[float, float] = (0.0, 2.0), max_points: int | None = None) -> Instance:
     """One instance of ``kind``: ``"uniform"`` (:func:`uniform`) or a city name (:func:`incidents`)."""
     if kind == "uniform":
         if max_points is not None:

@@ -470,16 +470,8 @@ class Instance:
         if coords is None:
             coords = _classical_mds(dist)
         D = len(depots)
-        return cls(
-            depots=coords[:D],
-            nodes=coords[D:].reshape(-1, 2),
-            rewards=rew,
-            budgets=budgets,
-            starts=starts,
-            ends=ends,
-            distances=dist,
-            name=name,
-        )
+        return cls(depots=coords[:D], nodes=coords[D:].reshape(-1, 2), rewards=rew, budgets=budgets, starts=starts,
+                   ends=ends, distances=dist, name=name)
 
 
 def _classical_mds(dist: np.ndarray) -> np.ndarray:

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from .csvio import ResultsFile, ResultsWriter, read_results  # noqa: F401 (re-exported results CSV io)
-from .exceptions import FormatError, InvalidInstanceError, shown
+from .exceptions import FormatError, InvalidInstanceError, file_errors, shown
 from .instance import Instance
 from .solution import Solution
 
@@ -74,14 +74,19 @@ def _reject_unknown(data: dict[str, Any], known: tuple[str, ...], where: str, wh
         )
 
 
-def instance_from_dict(data: Any, where: str = "instance") -> Instance:
-    """Build an instance from a ``mssbcr.instance.v1`` dictionary (errors name the field)."""
+def _check_object(data: Any, where: str, fmt: str, fields: Any, what: str) -> None:
+    """``data`` is a JSON object of format ``fmt`` with no field outside ``fields`` (``what`` names it)."""
     if not isinstance(data, dict):
         raise FormatError(f"{where}: expected a JSON object, got {type(data).__name__}")
-    fmt = data.get("format")
-    if fmt != INSTANCE_FORMAT:
-        raise FormatError(f"{where}: field 'format' must be {INSTANCE_FORMAT!r}, got {fmt!r}")
-    _reject_unknown(data, INSTANCE_FIELDS, where, "the instance")
+    got = data.get("format")
+    if got != fmt:
+        raise FormatError(f"{where}: field 'format' must be {fmt!r}, got {got!r}")
+    _reject_unknown(data, fields, where, what)
+
+
+def instance_from_dict(data: Any, where: str = "instance") -> Instance:
+    """Build an instance from a ``mssbcr.instance.v1`` dictionary (errors name the field)."""
+    _check_object(data, where, INSTANCE_FORMAT, INSTANCE_FIELDS, "the instance")
     name = _require(data, "name", str, where)
     depots = _require(data, "depots", list, where)
     nodes = _require(data, "nodes", list, where)
@@ -107,34 +112,16 @@ def instance_from_dict(data: Any, where: str = "instance") -> Instance:
         b = a["budget"]
         budgets.append(b)
     try:
-        return Instance(
-            depots=depots if depots else [],
-            nodes=nodes if nodes else [],
-            rewards=rewards,
-            budgets=budgets,
-            starts=starts,
-            ends=ends,
-            distances=distances,
-            name=name,
-        )
+        return Instance(depots=depots if depots else [], nodes=nodes if nodes else [], rewards=rewards,
+                        budgets=budgets, starts=starts, ends=ends, distances=distances, name=name)
     except InvalidInstanceError as exc:
         raise InvalidInstanceError(f"{where}: {exc}") from None
 
 
 def _read_text(p: Path) -> str:
     """The text of ``p``; every reason it cannot be read is a :class:`FormatError` naming the file."""
-    try:
+    with file_errors(p):
         return p.read_text(encoding="utf-8-sig")  # a leading byte-order mark (Windows editors) is harmless
-    except FileNotFoundError:
-        raise FormatError(f"{p}: no such file") from None
-    except IsADirectoryError:
-        raise FormatError(f"{p}: is a directory, not a file") from None
-    except UnicodeDecodeError as exc:
-        raise FormatError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except OSError as exc:  # no permission, a name too long, a device error, ...
-        raise FormatError(f"{p}: cannot be read ({exc.strerror or type(exc).__name__})") from None
-    except ValueError as exc:  # "embedded null byte" in the name
-        raise FormatError(f"{str(p)!r}: not a usable file name ({exc})") from None
 
 
 def _path(path: Any) -> Path:
@@ -291,12 +278,7 @@ def solution_to_dict(solution: Solution, instance_name: str) -> dict[str, Any]:
 
 def solution_from_dict(data: Any, where: str = "solution") -> tuple[Solution, str]:
     """``(solution, instance name)`` from a ``mssbcr.solution.v1`` dictionary."""
-    if not isinstance(data, dict):
-        raise FormatError(f"{where}: expected a JSON object, got {type(data).__name__}")
-    fmt = data.get("format")
-    if fmt != SOLUTION_FORMAT:
-        raise FormatError(f"{where}: field 'format' must be {SOLUTION_FORMAT!r}, got {fmt!r}")
-    _reject_unknown(data, SOLUTION_FIELDS, where, "the solution")
+    _check_object(data, where, SOLUTION_FORMAT, SOLUTION_FIELDS, "the solution")
     name = _require(data, "instance", str, where)
     tours = _require(data, "tours", list, where)
     for j, t in enumerate(tours):

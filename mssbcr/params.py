@@ -12,7 +12,7 @@ import tomllib
 from collections.abc import Callable
 from typing import Any, TypeVar
 
-from .exceptions import FormatError, InvalidParameterError, shown
+from .exceptions import FormatError, InvalidParameterError, file_errors, shown
 
 P = TypeVar("P")
 
@@ -68,17 +68,8 @@ def load_params(path: str | os.PathLike[str], method: str | None = None) -> dict
     Every problem with the file (missing, not UTF-8, malformed, nested too deeply, ``[method]`` not a table,
     a date or a sub-table where a parameter value belongs) is a :class:`FormatError` naming the file.
     """
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read()
-    except FileNotFoundError:
-        raise FormatError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise FormatError(f"{path}: is a directory, not a file") from None
-    except OSError as exc:
-        raise FormatError(f"{path}: cannot be read ({exc.strerror or type(exc).__name__})") from None
-    except (TypeError, ValueError) as exc:  # not a path; an embedded null byte
-        raise FormatError(f"--params-file {path!r:.80}: not a usable file name ({exc})") from None
+    with file_errors(path, unusable=f"--params-file {path!r:.80}"), open(path, "rb") as fh:
+        raw = fh.read()
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:

@@ -36,7 +36,7 @@ import warnings
 from pathlib import Path
 from typing import NamedTuple
 
-from .exceptions import FormatError, InvalidInstanceError, shown
+from .exceptions import FormatError, InvalidInstanceError, file_errors, shown
 from .instance import Instance, InstanceWarning
 
 #: The largest point or vehicle count a header may declare (a Python list index; larger is refused).
@@ -56,18 +56,8 @@ class BestKnown(NamedTuple):
 
 
 def _read_text(p: Path) -> str:
-    try:
+    with file_errors(p):
         return p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FormatError(f"{p}: no such file") from None
-    except IsADirectoryError:
-        raise FormatError(f"{p}: is a directory, not a file") from None
-    except UnicodeDecodeError as exc:
-        raise FormatError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except OSError as exc:  # no permission, a name too long, a device error, ...
-        raise FormatError(f"{p}: cannot be read ({exc.strerror or type(exc).__name__})") from None
-    except ValueError as exc:  # "embedded null byte" in the name
-        raise FormatError(f"{str(p)!r}: not a usable file name ({exc})") from None
 
 
 def _header(p: Path, lines: list[tuple[int, str]], k: int, key: str, what: str, integer: bool) -> float:
