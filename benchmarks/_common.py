@@ -42,6 +42,7 @@ from mssbcr import registry
 from mssbcr.batch import BatchSummary, LocalExecutor, Task, error_message, make_tasks, record_method, run_batch
 from mssbcr.csvio import upgrade_legacy
 from mssbcr.exceptions import InvalidParameterError, MssbcrError
+from mssbcr.params import check_int
 
 #: Default output folder of the scripts.
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -276,8 +277,7 @@ def ensure_instances(
     Instance ``k`` of a size uses generator seed ``seed + k`` and is written as ``<name>.json`` with the
     generator's default name, as :func:`mssbcr.generators.write_set` does.
     """
-    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-        raise InvalidParameterError(f"count must be an integer >= 1, got {count!r}")
+    check_int("count", count, 1)
     folder = root / subfolder
     folder.mkdir(parents=True, exist_ok=True)
     out = []

@@ -66,6 +66,7 @@ from .csvio import Key, ResultsFile, ResultsWriter, params_text, results_lock, r
 from .exceptions import FormatError, InvalidParameterError, MssbcrError
 from .instance import InstanceWarning
 from .io import INSTANCE_FORMAT, instance_from_dict, instance_to_dict, read_instance, solution_to_dict
+from .params import check_int
 from .solve import solve
 
 logger = logging.getLogger(__name__)
@@ -126,8 +127,7 @@ class Task:
             )
         if not isinstance(self.method, str) or not self.method:
             raise InvalidParameterError(f"Task.method must be a non-empty string, got {self.method!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise InvalidParameterError(f"Task.seed must be an integer >= 0, got {self.seed!r}")
+        check_int("Task.seed", self.seed, 0)
         tl = self.time_limit
         if tl is not None and (
             isinstance(tl, bool) or not isinstance(tl, int | float) or not (math.isfinite(tl) and tl > 0)
@@ -310,8 +310,7 @@ def make_tasks(
     if not seeds:
         raise InvalidParameterError("seeds must hold at least one seed, got none")
     for s in seeds:
-        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
-            raise InvalidParameterError(f"seed must be an integer >= 0, got {s!r}")
+        check_int("seed", s, 0)
     params = dict(params or {})
     sol_dir = None if solutions_dir is None else Path(solutions_dir)
     if sol_dir is not None and sol_dir.exists() and not sol_dir.is_dir():  # else every row fails on it
@@ -546,8 +545,7 @@ class LocalExecutor:
     """
 
     def __init__(self, jobs: int = 1) -> None:
-        if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-            raise InvalidParameterError(f"jobs must be an integer >= 1, got {jobs!r}")
+        check_int("jobs", jobs, 1)
         self.jobs = jobs
         self._pool: cf.ProcessPoolExecutor | None = None
 

@@ -59,6 +59,7 @@ from pathlib import Path
 from typing import Any
 
 from .exceptions import InvalidParameterError, MissingDependencyError
+from .params import check_int
 
 #: The message of the :class:`~mssbcr.exceptions.MissingDependencyError` raised without ``distributed``.
 MISSING_MESSAGE = "--executor dask needs dask.distributed; install it with pip install 'mssbcr[dask]'"
@@ -73,8 +74,7 @@ def _import_distributed() -> Any:
 
 
 def _check_count(name: str, value: Any, lo: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
-        raise InvalidParameterError(f"{name} must be an integer >= {lo}, got {value!r}")
+    check_int(name, value, lo)
     return int(value)
 
 

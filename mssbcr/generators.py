@@ -17,11 +17,11 @@ import numpy as np
 
 from .exceptions import InvalidParameterError
 from .instance import Instance, InstanceWarning
+from .params import check_int
 
 
 def _rng(seed: int) -> np.random.Generator:
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise InvalidParameterError(f"seed must be an integer >= 0, got {seed!r}")
+    check_int("seed", seed, 0, numpy=True)
     return np.random.default_rng(int(seed))
 
 
@@ -30,8 +30,7 @@ MAX_LOCATIONS = 100_000
 
 
 def _check_count(label: str, v: object, lo: int, hi: int | None = None) -> None:
-    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
-        raise InvalidParameterError(f"{label} must be an integer >= {lo}, got {v!r}")
+    check_int(label, v, lo, numpy=True)
     if hi is not None and v > hi:
         raise InvalidParameterError(f"{label} must be at most {hi:,} (a dense distance matrix), got {v:,}")
 

@@ -1,11 +1,15 @@
 """Backend parameters: every backend keeps its options in a small frozen dataclass validated in
 ``__post_init__``; this module builds one from keywords or from a TOML file, with errors that name the
-parameter."""
+parameter, and holds the validators every such check uses (:func:`check_int`, :func:`check_bool`,
+:func:`check_positive`, :func:`check_choice`): each raises :class:`InvalidParameterError` with one sentence
+naming the parameter and the value (``workers must be an integer in [1, 64], got 0``)."""
 
 from __future__ import annotations
 
 import dataclasses
 import datetime
+import math
+import numbers
 import os
 import re
 import tomllib
@@ -15,6 +19,56 @@ from typing import Any, TypeVar
 from .exceptions import FormatError, InvalidParameterError, file_errors, shown
 
 P = TypeVar("P")
+
+#: The int64 limit, written so in messages.
+INT64_MAX = 2**63 - 1
+
+
+def _limit(x: int) -> str:
+    return "2**63 - 1" if x == INT64_MAX else str(x)
+
+
+def check_int(name: str, value: Any, lo: int | None = None, hi: int | None = None, *, none: bool = False,
+              numpy: bool = False) -> None:
+    """``value`` is an integer in ``[lo, hi]`` (either end open when None), never a bool; ``None`` too when
+    ``none``; numpy integers too when ``numpy``. Otherwise: ``{name} must be [None or ]an integer in [lo, hi]``
+    (or ``>= lo``, ``<= hi``) ``, got {value!r}``."""
+    if none and value is None:
+        return
+    kind = numbers.Integral if numpy else int
+    if (not isinstance(value, bool) and isinstance(value, kind) and (lo is None or value >= lo)
+            and (hi is None or value <= hi)):
+        return
+    if lo is not None and hi is not None:
+        where = f" in [{_limit(lo)}, {_limit(hi)}]"
+    elif lo is not None:
+        where = f" >= {_limit(lo)}"
+    else:
+        where = "" if hi is None else f" <= {_limit(hi)}"
+    raise InvalidParameterError(f"{name} must be {'None or ' if none else ''}an integer{where}, got {value!r}")
+
+
+def check_bool(name: str, value: Any) -> None:
+    """``value`` is True or False (not 0, 1 or a truthy string): ``{name} must be True or False, got ...``."""
+    if not isinstance(value, bool):
+        raise InvalidParameterError(f"{name} must be True or False, got {value!r}")
+
+
+def check_positive(name: str, value: Any, *, none: bool = False) -> None:
+    """``value`` is a finite int or float > 0 (not a bool); ``None`` too when ``none``:
+    ``{name} must be [None or ]a finite number > 0, got ...``."""
+    if none and value is None:
+        return
+    number = not isinstance(value, bool) and isinstance(value, int | float)
+    if not (number and math.isfinite(value) and value > 0):
+        raise InvalidParameterError(f"{name} must be {'None or ' if none else ''}a finite number > 0, got {value!r}")
+
+
+def check_choice(name: str, value: Any, choices: Any) -> None:
+    """``value`` is one of the strings ``choices``: ``{name} must be one of 'a', 'b', got ...``."""
+    if not isinstance(value, str) or value not in choices:
+        listing = ", ".join(repr(c) for c in choices)
+        raise InvalidParameterError(f"{name} must be one of {listing}, got {value!r}")
 
 
 def make_params(cls: type[P], method: str, params: dict[str, Any], *, what: str | None = None) -> P:

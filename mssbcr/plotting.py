@@ -19,6 +19,7 @@ import numpy as np
 
 from .exceptions import InvalidParameterError
 from .instance import Instance
+from .params import check_int
 from .solution import Solution, evaluate
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -153,8 +154,7 @@ def save_plot(
     size: float = 7.0,
 ) -> Path:
     """Draw with :func:`plot_solution` and write the figure to ``path`` (format from the suffix)."""
-    if isinstance(dpi, bool) or not isinstance(dpi, int) or dpi < 10:
-        raise InvalidParameterError(f"dpi must be an integer >= 10, got {dpi!r}")
+    check_int("dpi", dpi, 10)
     if not (isinstance(size, int | float) and np.isfinite(size) and size > 0):
         raise InvalidParameterError(f"size must be a positive number of inches, got {size!r}")
     if size * dpi >= MAX_PIXELS:  # matplotlib refuses such an image only after drawing, with a traceback

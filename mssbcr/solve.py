@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import numbers
 import os
 import time
 from typing import Any
@@ -12,6 +11,7 @@ from . import registry
 from .exceptions import InvalidParameterError, SolverError
 from .instance import Instance
 from .metrics import OPTIMALITY_TOL, gap, meets
+from .params import check_int
 from .registry import Outcome
 from .result import Result
 from .solution import Solution, evaluate
@@ -32,8 +32,7 @@ def _check_time_limit(time_limit: float | None) -> float | None:
 
 
 def _check_seed(seed: int) -> int:
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:  # numpy ints too
-        raise InvalidParameterError(f"seed must be an integer >= 0, got {seed!r}")
+    check_int("seed", seed, 0, numpy=True)
     return int(seed)
 
 

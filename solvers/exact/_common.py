@@ -30,6 +30,7 @@ from mssbcr import (
     evaluate,
 )
 from mssbcr.metrics import meets
+from mssbcr.params import check_bool, check_int
 
 # --------------------------------------------------------------------------------------------- parameters
 
@@ -54,7 +55,7 @@ class ExactParams:
     log: bool = False
 
     def __post_init__(self) -> None:
-        check_int("workers", self.workers, 1)
+        check_int("workers", self.workers, 1, C_INT_MAX, numpy=True)
         for name in ("warm_start", "preprocess", "symmetry_breaking", "log"):
             check_bool(name, getattr(self, name))
         if self.initial is not None and not isinstance(self.initial, Solution):
@@ -63,21 +64,8 @@ class ExactParams:
             )
 
 
-def check_int(name: str, value: Any, lo: int, hi: int = 2**31 - 1) -> None:
-    """``lo <= value <= hi`` for an integer (the default ``hi`` is what the solvers' C++ ints hold)."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or not lo <= value <= hi:
-        raise InvalidParameterError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
-
-
-def check_bool(name: str, value: Any) -> None:
-    if not isinstance(value, bool):
-        raise InvalidParameterError(f"{name} must be True or False, got {value!r}")
-
-
-def check_positive(name: str, value: Any) -> None:
-    number = not isinstance(value, bool) and isinstance(value, int | float)
-    if not (number and math.isfinite(value) and value > 0):
-        raise InvalidParameterError(f"{name} must be a finite number > 0, got {value!r}")
+#: The largest integer the solvers' C++ ints hold (the default upper end of an exact backend's integer option).
+C_INT_MAX = 2**31 - 1
 
 
 # --------------------------------------------------------------------------------------------- clock

@@ -51,15 +51,13 @@ from mssbcr import (
     within_budget,
 )
 from mssbcr.metrics import meets
-from mssbcr.params import make_params
+from mssbcr.params import check_bool, check_int, make_params
 
 from ._common import (
     Clock,
     ExactParams,
     Incumbent,
     all_integer,
-    check_bool,
-    check_int,
     interruptible,
     new_highs,
     shortest_paths,
@@ -97,10 +95,10 @@ class BnpParams(ExactParams):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        check_int("columns_per_pricing", self.columns_per_pricing, 1, 10_000)
-        check_int("heuristic_neighbours", self.heuristic_neighbours, 0, 10_000)
+        check_int("columns_per_pricing", self.columns_per_pricing, 1, 10_000, numpy=True)
+        check_int("heuristic_neighbours", self.heuristic_neighbours, 0, 10_000, numpy=True)
         check_bool("root_mip", self.root_mip)
-        check_int("max_labels", self.max_labels, 1000, 10**9)
+        check_int("max_labels", self.max_labels, 1000, 10**9, numpy=True)
         check_bool("bidirectional", self.bidirectional)
         check_bool("dive", self.dive)
         number = isinstance(self.smoothing, int | float) and not isinstance(self.smoothing, bool)

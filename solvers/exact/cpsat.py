@@ -51,9 +51,10 @@ from mssbcr import (
     Solution,
 )
 from mssbcr.metrics import OPTIMALITY_TOL, meets
-from mssbcr.params import make_params
+from mssbcr.params import check_bool, check_int, check_positive, make_params
 
 from ._common import (
+    C_INT_MAX,
     FAILED,
     INFEASIBLE,
     RAN,
@@ -64,9 +65,6 @@ from ._common import (
     OutOfTime,
     agent_graphs,
     all_integer,
-    check_bool,
-    check_int,
-    check_positive,
     interruptible,
     is_metric,
     native_status,
@@ -106,7 +104,7 @@ class CpsatParams(ExactParams):
             raise InvalidParameterError(
                 f"distance_resolution must be at most 1e12, got {self.distance_resolution!r}"
             )
-        check_int("linearization_level", self.linearization_level, 0)
+        check_int("linearization_level", self.linearization_level, 0, C_INT_MAX, numpy=True)
         check_bool("arrival_times", self.arrival_times)
         check_bool("flow", self.flow)
         check_bool("root_cuts", self.root_cuts)

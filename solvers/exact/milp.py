@@ -45,7 +45,7 @@ import numpy as np
 
 from mssbcr import Instance, Outcome, Solution, Status
 from mssbcr.metrics import OPTIMALITY_TOL, meets
-from mssbcr.params import make_params
+from mssbcr.params import check_bool, make_params
 from mssbcr.solution import budget_limit
 
 from ._common import (
@@ -58,7 +58,6 @@ from ._common import (
     OutOfTime,
     agent_graphs,
     all_integer,
-    check_bool,
     interruptible,
     native_status,
     new_highs,

@@ -43,8 +43,8 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
-from mssbcr.params import make_params
+from mssbcr import Instance, Outcome, Solution, Status, evaluate
+from mssbcr.params import check_choice, check_int, check_positive, make_params
 from mssbcr.solution import budget_limit
 from solvers.routing import BUILD_METHODS
 from solvers.routing import kernel as _k
@@ -70,20 +70,10 @@ class ElParams:
     tour_method: str = "cheapest"
 
     def __post_init__(self) -> None:
-        if self.variant not in _VARIANTS:
-            raise InvalidParameterError(
-                f"variant must be one of {', '.join(repr(v) for v in _VARIANTS)}, got {self.variant!r}"
-            )
-        it = self.iterations
-        if it is not None and (isinstance(it, bool) or not isinstance(it, int) or it < 0):
-            raise InvalidParameterError(f"iterations must be None or an integer >= 0, got {it!r}")
-        ipn = self.iterations_per_node
-        if isinstance(ipn, bool) or not isinstance(ipn, int | float) or not (math.isfinite(ipn) and ipn > 0):
-            raise InvalidParameterError(f"iterations_per_node must be a finite number > 0, got {ipn!r}")
-        if self.tour_method not in _METHODS:
-            raise InvalidParameterError(
-                f"tour_method must be one of {', '.join(repr(m) for m in _METHODS)}, got {self.tour_method!r}"
-            )
+        check_choice("variant", self.variant, _VARIANTS)
+        check_int("iterations", self.iterations, 0, none=True)
+        check_positive("iterations_per_node", self.iterations_per_node)
+        check_choice("tour_method", self.tour_method, _METHODS)
 
 
 def _params(params: dict[str, Any]) -> ElParams:

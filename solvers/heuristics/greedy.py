@@ -46,8 +46,8 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
-from mssbcr.params import make_params
+from mssbcr import Instance, Outcome, Solution, Status, evaluate
+from mssbcr.params import check_bool, check_choice, make_params
 from mssbcr.solution import budget_limit
 from solvers.routing import build_tour, improve_tour, insertion_costs
 
@@ -71,14 +71,9 @@ class GreedyParams:
     singleton: bool = True
 
     def __post_init__(self) -> None:
-        if self.marginal_cost not in _COSTS:
-            raise InvalidParameterError(
-                f"marginal_cost must be one of {', '.join(repr(c) for c in _COSTS)}, "
-                f"got {self.marginal_cost!r}"
-            )
+        check_choice("marginal_cost", self.marginal_cost, _COSTS)
         for name in ("improve", "singleton"):
-            if not isinstance(getattr(self, name), bool):
-                raise InvalidParameterError(f"{name} must be True or False, got {getattr(self, name)!r}")
+            check_bool(name, getattr(self, name))
 
 
 def _params(params: dict[str, Any]) -> GreedyParams:

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance, InvalidParameterError, Outcome, Status
-from mssbcr.params import make_params
+from mssbcr import Instance, Outcome, Status
+from mssbcr.params import check_bool, check_choice, make_params
 
 from . import _local_search as ls
 
@@ -40,12 +40,8 @@ class InsertionParams:
     ratio: str = "reward_per_length"
 
     def __post_init__(self) -> None:
-        if not isinstance(self.improve, bool):
-            raise InvalidParameterError(f"improve must be True or False, got {self.improve!r}")
-        if not isinstance(self.ratio, str) or self.ratio not in RATIOS:
-            raise InvalidParameterError(
-                f"ratio must be one of {', '.join(repr(r) for r in RATIOS)}, got {self.ratio!r}"
-            )
+        check_bool("improve", self.improve)
+        check_choice("ratio", self.ratio, RATIOS)
 
     @classmethod
     def from_kwargs(cls, **params: Any) -> InsertionParams:

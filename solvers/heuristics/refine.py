@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
-from mssbcr.params import make_params
+from mssbcr.params import check_bool, check_choice, check_int, make_params
 
 from . import _local_search as ls
 from .insertion import RATIOS, greedy_fill
@@ -48,16 +48,9 @@ class RefineParams:
 
     def __post_init__(self) -> None:
         for name in ("inter", "exchange", "eject"):
-            v = getattr(self, name)
-            if not isinstance(v, bool):
-                raise InvalidParameterError(f"{name} must be True or False, got {v!r}")
-        if not isinstance(self.ratio, str) or self.ratio not in RATIOS:
-            raise InvalidParameterError(
-                f"ratio must be one of {', '.join(repr(r) for r in RATIOS)}, got {self.ratio!r}"
-            )
-        mr = self.max_rounds
-        if mr is not None and (isinstance(mr, bool) or not isinstance(mr, int) or mr < 1):
-            raise InvalidParameterError(f"max_rounds must be None or an integer >= 1, got {mr!r}")
+            check_bool(name, getattr(self, name))
+        check_choice("ratio", self.ratio, RATIOS)
+        check_int("max_rounds", self.max_rounds, 1, none=True)
 
     @classmethod
     def from_kwargs(cls, **params: Any) -> RefineParams:

@@ -42,8 +42,8 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
-from mssbcr.params import make_params
+from mssbcr import Instance, Outcome, Solution, Status, evaluate
+from mssbcr.params import INT64_MAX, check_choice, check_int, check_positive, make_params
 
 from ._scaling import (
     checker_reward,
@@ -109,20 +109,11 @@ class OrtoolsParams:
     solution_limit: int | None = None
 
     def __post_init__(self) -> None:
-        pw = self.prize_weight
-        if isinstance(pw, bool) or not isinstance(pw, int | float) or not (math.isfinite(pw) and pw > 0):
-            raise InvalidParameterError(f"prize_weight must be a finite number > 0, got {pw!r}")
-        if self.first_solution is not None and self.first_solution not in _FIRST_SOLUTION:
-            raise InvalidParameterError(
-                f"first_solution must be one of {', '.join(_FIRST_SOLUTION)}, got {self.first_solution!r}"
-            )
-        if self.metaheuristic not in _METAHEURISTICS:
-            raise InvalidParameterError(
-                f"metaheuristic must be one of {', '.join(_METAHEURISTICS)}, got {self.metaheuristic!r}"
-            )
-        sl = self.solution_limit
-        if sl is not None and (isinstance(sl, bool) or not isinstance(sl, int) or not 1 <= sl < 2**63):
-            raise InvalidParameterError(f"solution_limit must be None or an integer in [1, 2**63 - 1], got {sl!r}")
+        check_positive("prize_weight", self.prize_weight)
+        if self.first_solution is not None:
+            check_choice("first_solution", self.first_solution, _FIRST_SOLUTION)
+        check_choice("metaheuristic", self.metaheuristic, _METAHEURISTICS)
+        check_int("solution_limit", self.solution_limit, 1, INT64_MAX, none=True)
 
 
 def run(instance: Instance, *, time_limit: float | None, seed: int, **params: Any) -> Outcome:

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from mssbcr import Instance, InvalidParameterError, InvalidSolutionError, Outcome, Solution, Status, evaluate
-from mssbcr.params import make_params
+from mssbcr.params import check_int, check_positive, make_params
 
 from ._scaling import (
     checker_reward,
@@ -92,12 +92,8 @@ class PyvrpParams:
 
     def __post_init__(self) -> None:
         for name in ("prize_weight", "penalty_factor"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
-                raise InvalidParameterError(f"{name} must be a finite number > 0, got {v!r}")
-        it = self.max_iterations
-        if it is not None and (isinstance(it, bool) or not isinstance(it, int) or it < 1):
-            raise InvalidParameterError(f"max_iterations must be None or an integer >= 1, got {it!r}")
+            check_positive(name, getattr(self, name))
+        check_int("max_iterations", self.max_iterations, 1, none=True)
 
 
 def _check_initial(instance: Instance, initial: Any) -> float | None:

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from mssbcr.exceptions import InvalidParameterError
+from mssbcr.params import check_choice, check_int
 
 from . import kernel as _k
 
@@ -104,8 +105,7 @@ def improve_tour(
     ``max_iter`` caps the number of improving rounds (``None``: until no move improves). Returns
     ``(tour, length)``; the length never exceeds the input's.
     """
-    if max_iter is not None and (isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 0):
-        raise InvalidParameterError(f"max_iter must be None or an integer >= 0, got {max_iter!r}")
+    check_int("max_iter", max_iter, 0, none=True)
     d, s, e, t = _args(dist, start, end, tour)
     return _improve(d, s, e, t, "both", max_iter)
 
@@ -127,10 +127,7 @@ def build_tour(
 ) -> tuple[np.ndarray, float]:
     """A tour through all of ``locs``: ``"cheapest"``, ``"farthest"`` or ``"nearest"`` insertion, then
     :func:`improve_tour` if ``improve``. Returns ``(tour, length)``."""
-    if method not in BUILD_METHODS:
-        raise InvalidParameterError(
-            f"method must be one of {', '.join(repr(m) for m in BUILD_METHODS)}, got {method!r}"
-        )
+    check_choice("method", method, BUILD_METHODS)
     d, s, e, t = _args(dist, start, end, locs, "locs")
     tour = _k.build_tour_nb(d, s, e, t, BUILD_METHODS[method])
     if improve:
