@@ -150,13 +150,8 @@ def parse_floats(text: str, label: str) -> list[float]:
     for raw in text.split(","):
         if not raw.strip():
             continue
-        try:
-            v = float(raw)
-        except ValueError:
-            raise InvalidParameterError(f"{label}: {raw.strip()!r} is not a number") from None
-        if not (math.isfinite(v) and v > 0):
-            raise InvalidParameterError(f"{label}: values must be finite and > 0, got {v}")
-        out.add(v)
+        out.add(_positive(raw, f"{label}: {raw.strip()!r} is not a number",
+                          lambda v: f"{label}: values must be finite and > 0, got {v}"))
     if not out:
         raise InvalidParameterError(f"{label} must hold at least one number, got {text!r}")
     return sorted(out)
@@ -176,12 +171,18 @@ def time_limit_for(run: MethodRun, num_nodes: int, setting: str) -> float | None
         return max(0.1, 0.01 * num_nodes)
     if setting == "none":
         return None
+    return _positive(setting, f"--time-limit must be 'auto', 'none' or seconds, got {setting!r}",
+                     lambda v: f"--time-limit must be finite and > 0, got {setting!r}")
+
+
+def _positive(text: str, not_a_number: str, not_positive: Callable[[float], str]) -> float:
+    """``float(text)``, finite and > 0; otherwise :class:`InvalidParameterError` with the sentence given."""
     try:
-        v = float(setting)
+        v = float(text)
     except ValueError:
-        raise InvalidParameterError(f"--time-limit must be 'auto', 'none' or seconds, got {setting!r}") from None
+        raise InvalidParameterError(not_a_number) from None
     if not (math.isfinite(v) and v > 0):
-        raise InvalidParameterError(f"--time-limit must be finite and > 0, got {setting!r}")
+        raise InvalidParameterError(not_positive(v))
     return v
 
 
@@ -516,6 +517,34 @@ def quiet_instance_warnings() -> None:
     warnings.simplefilter("ignore", mssbcr.InstanceWarning)
 
 
+def parse_args(ap: argparse.ArgumentParser, argv: Sequence[str] | None) -> argparse.Namespace:
+    """The script's arguments with ``--out`` resolved to an absolute folder; instance warnings silenced
+    (:func:`quiet_instance_warnings`)."""
+    args = ap.parse_args(argv)
+    args.out = args.out.resolve()
+    quiet_instance_warnings()
+    return args
+
+
+def run_timed(instances: Sequence[InstanceFile], runs: Sequence[MethodRun], csv_path: Path,
+              args: argparse.Namespace) -> list[dict[str, Any]]:
+    """:func:`run_methods` with the common options (``--out``, ``--jobs``, ``--no-progress``, ``--time-limit``
+    as :func:`time_limit_for` reads it), then the CSV's rows of ``instances`` (:func:`load_rows`)."""
+    if runs:
+        run_methods(instances, runs, csv_path, root=args.out, jobs=args.jobs, progress=not args.no_progress,
+                    limit=lambda r, n: time_limit_for(r, n, args.time_limit))
+    return load_rows(csv_path, instances)
+
+
+def report(md: str, md_path: Path, *written: Path) -> int:
+    """Write the summary ``md`` to ``md_path``, print it and the files the script wrote; the exit status, 0."""
+    md_path.write_text(md)
+    print(md)
+    names = [str(p) for p in written]
+    print("wrote " + (", ".join(names[:-1]) + " and " + names[-1] if len(names) > 1 else names[0]))
+    return 0
+
+
 __all__ = [
     "NUMERIC",
     "RESULTS",
@@ -534,13 +563,16 @@ __all__ = [
     "mean",
     "new_figure",
     "params_settings",
+    "parse_args",
     "parse_floats",
     "parse_methods",
     "parse_sizes",
     "quiet_instance_warnings",
     "redo",
+    "report",
     "run_cli",
     "run_methods",
+    "run_timed",
     "time_limit_for",
     "variant",
     "warm_up",

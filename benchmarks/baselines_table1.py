@@ -105,9 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=C.RESULTS, help=f"output folder (default: {C.RESULTS})")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     C.add_redo_option(ap)
-    args = ap.parse_args(argv)
-    args.out = args.out.resolve()
-    C.quiet_instance_warnings()
+    args = C.parse_args(ap, argv)
     runs = available(C.parse_methods(args.methods))
     scales = select_scales(args.scales)
     for r in runs:
@@ -124,15 +122,9 @@ def main(argv: list[str] | None = None) -> int:
         **{f"time_limit[{r.name}]": args.time_limit for r in runs if r.anytime},
         **C.weights_settings(runs),
     }, forget=redone)
-    if runs:
-        C.run_methods(instances, runs, files["csv"], root=args.out, jobs=args.jobs, progress=not args.no_progress,
-                      limit=lambda r, n: C.time_limit_for(r, n, args.time_limit))
-    rows = C.load_rows(files["csv"], instances)
+    rows = C.run_timed(instances, runs, files["csv"], args)
     md = markdown(rows, scales, [r.name for r in runs], C.command_line("baselines_table1.py", argv))
-    files["md"].write_text(md)
-    print(md)
-    print(f"wrote {files['csv']} and {files['md']}")
-    return 0
+    return C.report(md, files["md"], files["csv"], files["md"])
 
 
 def markdown(rows: Sequence[dict], scales: Sequence[tuple[tuple[int, int], str]], methods: Sequence[str],

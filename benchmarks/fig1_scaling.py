@@ -126,9 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     C.add_common_options(ap, methods=METHODS, count=100)
     ap.add_argument("--sizes", default=",".join(f"{m}x{n}" for m, n in SIZES),
                     help="comma-separated MxN (default: N = 50..1000 at M = 5 and N = 100..1000 at M = 10)")
-    args = ap.parse_args(argv)
-    args.out = args.out.resolve()
-    C.quiet_instance_warnings()
+    args = C.parse_args(ap, argv)
     runs = C.parse_methods(args.methods)
     sizes = C.parse_sizes(args.sizes)
     files = paths(args.out, args.tag)
@@ -136,16 +134,11 @@ def main(argv: list[str] | None = None) -> int:
     redone = C.redo([files["csv"]], args.redo)
     C.check_settings(files["csv"], {**{f"time_limit[{r.name}]": args.time_limit for r in runs if r.anytime},
                                     **C.weights_settings(runs)}, forget=redone)
-    C.run_methods(instances, runs, files["csv"], root=args.out, jobs=args.jobs, progress=not args.no_progress,
-                  limit=lambda r, n: C.time_limit_for(r, n, args.time_limit))
-    rows = C.load_rows(files["csv"], instances)
+    rows = C.run_timed(instances, runs, files["csv"], args)
     names = [r.name for r in runs]
     plot(rows, names, files["png"])
     md = summary_markdown(rows, names, C.command_line("fig1_scaling.py", argv), files["png"].name)
-    files["md"].write_text(md)
-    print(md)
-    print(f"wrote {files['csv']}, {files['png']} and {files['md']}")
-    return 0
+    return C.report(md, files["md"], files["csv"], files["png"], files["md"])
 
 
 if __name__ == "__main__":

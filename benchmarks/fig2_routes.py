@@ -68,9 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tag", default="", help="suffix of the output file names, for another configuration")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     C.add_redo_option(ap)
-    args = ap.parse_args(argv)
-    args.out = args.out.resolve()
-    C.quiet_instance_warnings()
+    args = C.parse_args(ap, argv)
     runs = C.parse_methods(args.method)
     if len(runs) != 1:
         raise mssbcr.InvalidParameterError(f"--method must name one method, got {args.method!r}")
@@ -125,11 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         *C.md_table(["city", "instance", "R", "RPCB", "VLP", "time (s)", "error"], table, "llrrrrl"),
         "",
     ]
-    md = "\n".join(lines)
-    files["md"].write_text(md)
-    print(md)
-    print(f"wrote {files['csv']}, {files['png']} and {files['md']}")
-    return 0
+    return C.report("\n".join(lines), files["md"], files["csv"], files["png"], files["md"])
 
 
 if __name__ == "__main__":

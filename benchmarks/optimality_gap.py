@@ -290,6 +290,17 @@ def plot_distribution(records: Sequence[dict], methods: Sequence[str], path: Pat
     return path
 
 
+def _log_axes(ax: Any, xlabel: str, ylabel: str, title: str, legend: bool) -> None:
+    """A log-x panel's labels, title and grid (and a small legend)."""
+    ax.set_xscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    if legend:
+        ax.legend(fontsize=7)
+
+
 def plot_vs_time(anytime: dict[float, list[dict]], curves: dict[str, np.ndarray], grid: np.ndarray,
                  path: Path) -> Path:
     """Left: mean gap against the time limit of the anytime methods; right: mean incumbent-curve gap."""
@@ -306,23 +317,12 @@ def plot_vs_time(anytime: dict[float, list[dict]], curves: dict[str, np.ndarray]
                 meds.append(100 * float(np.median(g)))
         line = ax.plot(xs, ys, marker="o", label=f"{m} (mean)")[0]
         ax.plot(xs, meds, marker="x", linestyle="--", color=line.get_color(), label=f"{m} (median)")
-    ax.set_xscale("log")
-    ax.set_xlabel("time limit (s)")
-    ax.set_ylabel("gap to the optimum (%)")
-    ax.set_title("anytime methods at several time limits")
-    ax.grid(alpha=0.3)
-    if methods:
-        ax.legend(fontsize=7)
+    _log_axes(ax, "time limit (s)", "gap to the optimum (%)", "anytime methods at several time limits", bool(methods))
     ax = axes[0, 1]
     for m, g in curves.items():
         ax.step(grid, 100 * g, where="post", label=m)
-    ax.set_xscale("log")
-    ax.set_xlabel("seconds since start")
-    ax.set_ylabel("mean gap of the best incumbent (%)")
-    ax.set_title("incumbent curves (Result.incumbents)")
-    ax.grid(alpha=0.3)
-    if curves:
-        ax.legend(fontsize=7)
+    _log_axes(ax, "seconds since start", "mean gap of the best incumbent (%)", "incumbent curves (Result.incumbents)",
+              bool(curves))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     return path
@@ -427,9 +427,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--curve-methods", default=CURVE_METHODS,
                     help=f"methods whose incumbent curves are recorded (default: {CURVE_METHODS}); '' for none")
     ap.add_argument("--curve-count", type=int, default=5, help="instances per size with curves (default 5)")
-    args = ap.parse_args(argv)
-    args.out = args.out.resolve()
-    C.quiet_instance_warnings()
+    args = C.parse_args(ap, argv)
     runs = C.parse_methods(args.methods)
     exact = C.parse_methods(args.exact)
     anytime = C.parse_methods(args.anytime)
@@ -478,10 +476,7 @@ def main(argv: list[str] | None = None) -> int:
     plot_vs_time(study["anytime"], curve_means, grid, files["time_png"])
     md = summary_markdown(study, names, C.command_line("optimality_gap.py", argv), files, grid, curve_means,
                           len(instances))
-    files["md"].write_text(md)
-    print(md)
-    print(f"wrote {files['md']}, {files['dist_png']} and {files['time_png']}")
-    return 0
+    return C.report(md, files["md"], files["md"], files["dist_png"], files["time_png"])
 
 
 if __name__ == "__main__":

@@ -186,9 +186,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma-separated MxN (default: the paper's Table 2 sizes)")
     ap.add_argument("--max-points", type=int, default=None,
                     help="subsample each city to this many points first (default: all points, as the paper)")
-    args = ap.parse_args(argv)
-    args.out = args.out.resolve()
-    C.quiet_instance_warnings()
+    args = C.parse_args(ap, argv)
     runs = C.parse_methods(args.methods)
     sizes = C.parse_sizes(args.sizes)
     cities = [c.strip() for c in args.cities.split(",") if c.strip()]
@@ -203,14 +201,9 @@ def main(argv: list[str] | None = None) -> int:
         **{f"time_limit[{r.name}]": args.time_limit for r in runs if r.anytime},
         **C.weights_settings(runs),
     }, forget=redone)
-    C.run_methods(instances, runs, files["csv"], root=args.out, jobs=args.jobs, progress=not args.no_progress,
-                  limit=lambda r, n: C.time_limit_for(r, n, args.time_limit))
-    rows = C.load_rows(files["csv"], instances)
+    rows = C.run_timed(instances, runs, files["csv"], args)
     md = summary_markdown(rows, cities, sizes, [r.name for r in runs], C.command_line("table2_cities.py", argv))
-    files["md"].write_text(md)
-    print(md)
-    print(f"wrote {files['csv']} and {files['md']}")
-    return 0
+    return C.report(md, files["md"], files["csv"], files["md"])
 
 
 if __name__ == "__main__":

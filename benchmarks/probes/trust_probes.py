@@ -12,6 +12,7 @@ on Ctrl-C, one sentence and no traceback, ...). Probes that took minutes before 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import signal
@@ -148,24 +149,11 @@ def _timed(ctx: Ctx, method: str, m: int, n: int, limit: float, cap: float, extr
             f"{allowed:.1f}), {status}, R={float(reward):.2f}"}
 
 
-@probe
-def milp_time_10x200(ctx):
-    return _timed(ctx, "milp", 10, 200, 5, 200)
-
-
-@probe
-def milp_time_10x3000(ctx):
-    return _timed(ctx, "milp", 10, 3000, 3, 150)
-
-
-@probe
-def cpsat_time_10x200(ctx):
-    return _timed(ctx, "cpsat", 10, 200, 2, 100)
-
-
-@probe
-def cpsat_time_10x1000(ctx):
-    return _timed(ctx, "cpsat", 10, 1000, 3, 150)
+#: The exact backends' time-limit probes: (method, M, N, limit, cap), each registered as ``<method>_time_<M>x<N>``.
+TIMED = [("milp", 10, 200, 5, 200), ("milp", 10, 3000, 3, 150), ("cpsat", 10, 200, 2, 100),
+         ("cpsat", 10, 1000, 3, 150)]
+for _method, _m, _n, _limit, _cap in TIMED:
+    PROBES[f"{_method}_time_{_m}x{_n}"] = functools.partial(_timed, method=_method, m=_m, n=_n, limit=_limit, cap=_cap)
 
 
 @probe
