@@ -503,6 +503,11 @@ def errors_section(rows: Sequence[dict[str, Any]]) -> list[str]:
     return [*lines, ""]
 
 
+def markdown(lines: Sequence[str], rows: Sequence[dict[str, Any]]) -> str:
+    """A summary's ``lines`` and the errors section of ``rows`` (:func:`errors_section`) as one text."""
+    return "\n".join([*lines, *errors_section(rows)]) + "\n"
+
+
 def new_figure(nrows: int, ncols: int, width: float, height: float) -> tuple[Any, np.ndarray]:
     """A matplotlib Figure (Agg, no pyplot state) and its ``(nrows, ncols)`` array of axes."""
     from matplotlib.figure import Figure
@@ -559,6 +564,7 @@ __all__ = [
     "errors_section",
     "fmt",
     "load_rows",
+    "markdown",
     "md_table",
     "mean",
     "new_figure",

@@ -167,8 +167,7 @@ def markdown(rows: Sequence[dict], scales: Sequence[tuple[tuple[int, int], str]]
             lines.append(f"| {method} | " + " | ".join(cells) + " |")
         counts = sorted({len({r["instance"] for r in rows if (r["M"], r["N"]) == s}) for s in sc})
         lines += ["", f"Instances per scale: {', '.join(str(c) for c in counts)}.", ""]
-    lines += C.errors_section(rows)
-    return "\n".join(lines) + "\n"
+    return C.markdown(lines, rows)
 
 
 if __name__ == "__main__":

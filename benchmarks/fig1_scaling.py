@@ -117,8 +117,7 @@ def summary_markdown(rows: Sequence[dict], methods: Sequence[str], command: str,
         lines += [f"## M = {m}", ""]
         lines += C.md_table(["method", *(f"N = {n}" for n in ns)], table)
         lines.append("")
-    lines += C.errors_section(rows)
-    return "\n".join(lines) + "\n"
+    return C.markdown(lines, rows)
 
 
 def main(argv: list[str] | None = None) -> int:

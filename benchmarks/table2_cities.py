@@ -174,8 +174,7 @@ def summary_markdown(rows: Sequence[dict], cities: Sequence[str], sizes: Sequenc
         lines += ["## VLP against the paper", ""]
         lines += C.md_table(["city", "size", "method", "our VLP", "paper VLP", "difference"], vlp_rows, "lllrrr")
         lines.append("")
-    lines += C.errors_section(rows)
-    return "\n".join(lines) + "\n"
+    return C.markdown(lines, rows)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -127,16 +127,21 @@ def milp_scaled_1e12(ctx: Ctx) -> dict:
 
 
 # ------------------------------------------------------------------------------------------- time limits
+def _on_uniform(m: int, n: int, body: str) -> str:
+    """A probe script: mssbcr imported with warnings off, ``inst`` the uniform ``<m, n>`` instance of seed 0,
+    then ``body``."""
+    head = ('import time, mssbcr, warnings\nwarnings.simplefilter("ignore")\n'
+            f"inst = mssbcr.generators.uniform({m}, {n}, seed=0)\n")
+    return head + textwrap.dedent(body)
+
+
 def _timed(ctx: Ctx, method: str, m: int, n: int, limit: float, cap: float, extra: str = "") -> dict:
-    code = f"""
-    import time, mssbcr, warnings
-    warnings.simplefilter("ignore")
-    inst = mssbcr.generators.uniform({m}, {n}, seed=0)
+    code = _on_uniform(m, n, f"""
     mssbcr.solve(mssbcr.generators.uniform(2, 6, seed=0), method="{method}", time_limit=1)  # imports, warm-up
     t0 = time.perf_counter()
     r = mssbcr.solve(inst, method="{method}", time_limit={limit}{extra})
     print(time.perf_counter() - t0, r.reward, r.status)
-    """
+    """)
     rc, out, err, _wall = ctx.py(code, timeout=cap)
     allowed = 1.1 * limit + 0.5
     if rc is None:
@@ -158,17 +163,14 @@ for _method, _m, _n, _limit, _cap in TIMED:
 
 @probe
 def cold_numba_refine(ctx: Ctx) -> dict:
-    code = """
-    import time, mssbcr, warnings
-    warnings.simplefilter("ignore")
-    inst = mssbcr.generators.uniform(5, 100, seed=0)
+    code = _on_uniform(5, 100, """
     t0 = time.perf_counter()
     r = mssbcr.solve(inst, method="insertion", refine=True, time_limit=1)
     w1 = time.perf_counter() - t0
     t0 = time.perf_counter()
     r2 = mssbcr.solve(inst, method="insertion", refine=True, time_limit=1)
     print(w1, r.reward, r.runtime, time.perf_counter() - t0, r2.reward)
-    """
+    """)
     with tempfile.TemporaryDirectory() as cache:
         rc, out, err, _ = ctx.py(code, timeout=200, env={**ctx.env, "NUMBA_CACHE_DIR": cache})
     if rc != 0:
@@ -181,14 +183,11 @@ def cold_numba_refine(ctx: Ctx) -> dict:
 
 @probe
 def cold_grip_first_call(ctx: Ctx) -> dict:
-    code = """
-    import time, mssbcr, warnings
-    warnings.simplefilter("ignore")
-    inst = mssbcr.generators.uniform(5, 50, seed=0)
+    code = _on_uniform(5, 50, """
     t0 = time.perf_counter()
     r = mssbcr.solve(inst, method="grip", time_limit=2)
     print(time.perf_counter() - t0, r.runtime, r.reward)
-    """
+    """)
     with tempfile.TemporaryDirectory() as cache:
         rc, out, err, _ = ctx.py(code, timeout=200, env={**ctx.env, "NUMBA_CACHE_DIR": cache})
     if rc != 0:
