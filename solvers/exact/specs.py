@@ -2,42 +2,19 @@
 
 from mssbcr.registry import MethodSpec
 
-CPSAT = MethodSpec(
-    name="cpsat",
-    target="solvers.exact.cpsat:run",
-    warmup="solvers.exact.warmup:cpsat",
-    description="exact: OR-Tools CP-SAT circuit model with optional nodes; certified optimum or bound",
-    requires=("ortools",),
-    extra="exact",
-    exact=True,
-    anytime=True,
-    accepts_initial=True,
-)
-MILP = MethodSpec(
-    name="milp",
-    target="solvers.exact.milp:run",
-    warmup="solvers.exact.warmup:milp",
-    description="exact: compact MILP (cvxpy model, HiGHS via highspy); certified optimum or bound",
-    requires=("cvxpy", "highspy"),
-    extra="exact",
-    exact=True,
-    anytime=True,
-    accepts_initial=True,
-)
-BNP = MethodSpec(
-    name="bnp",
-    target="solvers.exact.bnp:run",
-    warmup="solvers.exact.bnp:warm_up",
-    description="exact: branch-and-price (set-packing LP in HiGHS, numba labelling pricing); optimum or bound",
-    requires=("highspy", "numba"),
-    extra="exact",
-    exact=True,
-    anytime=True,
-    accepts_initial=True,
-)
-BRUTEFORCE = MethodSpec(
-    name="bruteforce",
-    target="solvers.exact.bruteforce:run",
-    description="exact by enumeration, for tiny instances only (N <= 9); the test oracle",
-    exact=True,
-)
+
+def _solver(name: str, warmup: str, requires: tuple[str, ...], description: str) -> MethodSpec:
+    """An exact backend of the ``exact`` extra, anytime and warm-startable: ``solvers.exact.<name>:run``."""
+    return MethodSpec(name=name, target=f"solvers.exact.{name}:run", warmup=f"solvers.exact.{warmup}",
+                      description=description, requires=requires, extra="exact", exact=True, anytime=True,
+                      accepts_initial=True)
+
+
+CPSAT = _solver("cpsat", "warmup:cpsat", ("ortools",),
+                "exact: OR-Tools CP-SAT circuit model with optional nodes; certified optimum or bound")
+MILP = _solver("milp", "warmup:milp", ("cvxpy", "highspy"),
+               "exact: compact MILP (cvxpy model, HiGHS via highspy); certified optimum or bound")
+BNP = _solver("bnp", "bnp:warm_up", ("highspy", "numba"),
+              "exact: branch-and-price (set-packing LP in HiGHS, numba labelling pricing); optimum or bound")
+BRUTEFORCE = MethodSpec(name="bruteforce", target="solvers.exact.bruteforce:run", exact=True,
+                        description="exact by enumeration, for tiny instances only (N <= 9); the test oracle")
