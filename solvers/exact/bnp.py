@@ -39,29 +39,13 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import (
-    Instance,
-    InvalidParameterError,
-    Outcome,
-    Solution,
-    SolverError,
-    Status,
-    budget_limit,
-    evaluate,
-    within_budget,
-)
+from mssbcr import Instance, InvalidParameterError, Outcome, Solution, SolverError, Status, evaluate
 from mssbcr.metrics import meets
 from mssbcr.params import check_bool, check_int, make_params
+from mssbcr.solution import budget_limit, within_budget
 
-from ._common import (
-    Clock,
-    ExactParams,
-    Incumbent,
-    all_integer,
-    interruptible,
-    new_highs,
-    shortest_paths,
-)
+from ._common import Clock, ExactParams, all_integer, shortest_paths
+from ._skeleton import Incumbent, interruptible, new_highs
 
 #: Relative margin added to every Lagrangian bound (covers float error in duals and prize sums).
 BOUND_MARGIN = 1e-9

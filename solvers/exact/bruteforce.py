@@ -26,15 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mssbcr import (
-    Instance,
-    InvalidParameterError,
-    Outcome,
-    Solution,
-    SolverError,
-    Status,
-    evaluate,
-)
+from mssbcr import Instance, InvalidParameterError, Outcome, Solution, SolverError, Status, evaluate
 from mssbcr.params import make_params
 from mssbcr.solution import budget_limit
 

@@ -55,24 +55,17 @@ from mssbcr.params import check_bool, check_int, check_positive, make_params
 
 from ._common import (
     C_INT_MAX,
-    FAILED,
-    INFEASIBLE,
-    RAN,
-    UNPROVEN,
     Clock,
     ExactParams,
-    Incumbent,
     OutOfTime,
     agent_graphs,
     all_integer,
-    interruptible,
     is_metric,
-    native_status,
-    out_of_time,
     reachable,
     symmetry_classes,
 )
 from ._cuts import RootCuts, restrict, root_cuts
+from ._skeleton import FAILED, INFEASIBLE, RAN, UNPROVEN, Incumbent, interruptible, native_status, out_of_time
 
 
 @dataclass(frozen=True)

@@ -48,24 +48,9 @@ from mssbcr.metrics import OPTIMALITY_TOL, meets
 from mssbcr.params import check_bool, make_params
 from mssbcr.solution import budget_limit
 
-from ._common import (
-    FAILED,
-    INFEASIBLE,
-    AgentGraph,
-    Clock,
-    ExactParams,
-    Incumbent,
-    OutOfTime,
-    agent_graphs,
-    all_integer,
-    interruptible,
-    native_status,
-    new_highs,
-    out_of_time,
-    reachable,
-    symmetry_classes,
-)
+from ._common import AgentGraph, Clock, ExactParams, OutOfTime, agent_graphs, all_integer, reachable, symmetry_classes
 from ._cuts import RootCuts, restrict, root_cuts
+from ._skeleton import FAILED, INFEASIBLE, Incumbent, interruptible, native_status, new_highs, out_of_time
 
 #: cvxpy's canonicalisation time (SciPy backend) per predicted arc, ``(reachable nodes + 1)^2`` per graph: measured
 #: 3e-5 s per actual arc on uniform <10,200> (1e5 arcs, a loaded 2-core machine); the prediction counts ~1.4x more
