@@ -73,6 +73,16 @@ def scaled_prizes(rewards: np.ndarray, prize_scale: float) -> np.ndarray:
     return out
 
 
+def integer_model(instance: Instance) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """``(scale, integer distances, integer budgets, (M, N) reachable pairs)``: what both reference solvers
+    build their integer model from (:func:`distance_scale`, :func:`scaled_distances`, :func:`scaled_budgets`,
+    :func:`reachable_pairs`)."""
+    scale = distance_scale(instance.dist)
+    idist = scaled_distances(instance.dist, scale)
+    budgets = scaled_budgets(instance.budgets, scale)
+    return scale, idist, budgets, reachable_pairs(instance, idist, budgets)
+
+
 def reachable_pairs(instance: Instance, idist: np.ndarray, budgets: np.ndarray) -> np.ndarray:
     """``(M, N)`` bool: agent ``j`` can reach node ``i`` and return within its integer budget (out and back on
     the integer matrix ``idist``). All True on an explicit matrix: it need not obey the triangle inequality

@@ -45,16 +45,7 @@ import numpy as np
 from mssbcr import Instance, Outcome, Solution, Status, evaluate
 from mssbcr.params import INT64_MAX, check_choice, check_int, check_positive, make_params
 
-from ._scaling import (
-    checker_reward,
-    distance_scale,
-    prize_scale,
-    reachable_pairs,
-    repair_tours,
-    scaled_budgets,
-    scaled_distances,
-    scaled_prizes,
-)
+from ._scaling import checker_reward, integer_model, prize_scale, repair_tours, scaled_prizes
 
 _FIRST_SOLUTION = (
     "PATH_CHEAPEST_ARC",
@@ -123,11 +114,8 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
     M, N = instance.num_agents, instance.num_nodes
-    scale = distance_scale(instance.dist)
-    idist = scaled_distances(instance.dist, scale)
-    budgets = scaled_budgets(instance.budgets, scale)
-    # nodes some agent can reach and return from within its (integer) budget; allowed vehicles per node
-    allowed = reachable_pairs(instance, idist, budgets)
+    # allowed: the nodes each agent can reach and return from within its (integer) budget
+    scale, idist, budgets, allowed = integer_model(instance)
     kept = np.flatnonzero(allowed.any(axis=0))
     mat, model_start, model_end, U = _model_matrix(instance, idist, kept)
     prizes = scaled_prizes(instance.rewards, prize_scale(instance.rewards, mat, p.prize_weight))

@@ -46,16 +46,7 @@ import numpy as np
 from mssbcr import Instance, InvalidParameterError, InvalidSolutionError, Outcome, Solution, Status, evaluate
 from mssbcr.params import check_int, check_positive, make_params
 
-from ._scaling import (
-    checker_reward,
-    distance_scale,
-    prize_scale,
-    reachable_pairs,
-    repair_tours,
-    scaled_budgets,
-    scaled_distances,
-    scaled_prizes,
-)
+from ._scaling import checker_reward, integer_model, prize_scale, repair_tours, scaled_prizes
 
 #: Default search time when ``time_limit`` is None: seconds per node (1 s per 100 nodes), at least 1 s.
 SECONDS_PER_NODE = 0.01
@@ -124,10 +115,8 @@ def run(
     import pyvrp
     from pyvrp.stop import MaxIterations, MultipleCriteria
 
-    scale = distance_scale(instance.dist)
-    idist = scaled_distances(instance.dist, scale)
-    budgets = scaled_budgets(instance.budgets, scale)
-    kept = np.flatnonzero(reachable_pairs(instance, idist, budgets).any(axis=0))
+    scale, idist, budgets, allowed = integer_model(instance)
+    kept = np.flatnonzero(allowed.any(axis=0))
     budget_s = max(1.0, SECONDS_PER_NODE * instance.num_nodes) if time_limit is None else float(time_limit)
     if kept.size == 0:
         return _nothing_reachable(instance, initial, initial_reward, t0)
