@@ -4,7 +4,9 @@ At ⟨5,50⟩ and ⟨5,100⟩ (Table 3's scales), seeds ``0..count-1`` of :func:
 variant solved through :func:`mssbcr.solve` (checked). Variants (``method="grip"`` parameters):
 
 - Table 3: ``GRIP-S3`` (``stages="s3"``: random assignment + pruning), ``GRIP-S3S4`` (``"s3s4"``),
-  ``GRIP-S1S2S3`` (``"s1s2s3"``), ``GRIP-Full`` (``"full"``, the faithful configuration);
+  ``GRIP-S1S2S3`` (``"s1s2s3"``), ``GRIP-Full`` (``"full"``), all in the faithful configuration
+  (``faithful=True``), as is every variant below unless it says otherwise;
+- GRIP v2, the default (``feedback`` policy, re-optimised tours), and its policy in the faithful pipeline;
 - pruning as printed in Algorithm 1 (``pruning="printed"``) and the ``"ratio"`` extension, with and without
   Stage IV;
 - unlearned assignments for reference: nearest start depot, and none at all (Stage IV alone);
@@ -63,8 +65,10 @@ PAPER = paper.table3()
 def variants(
     unassigned_ck: str | None, ck: str | None, extra: dict[str, str] | None = None
 ) -> dict[str, tuple[str, dict]]:
-    c = {} if ck is None else {"checkpoint": ck}
+    c = {"faithful": True} if ck is None else {"faithful": True, "checkpoint": ck}
     out = {
+        "GRIP v2 (the default)": ("grip", {}),
+        "GRIP v2 policy, faithful pipeline": ("grip", {"checkpoint": "shipped:grip", "reoptimize": False}),
         "GRIP-S3": ("grip", dict(c, stages="s3")),
         "GRIP-S3S4": ("grip", dict(c, stages="s3s4")),
         "GRIP-S1S2S3": ("grip", dict(c, stages="s1s2s3")),
@@ -88,11 +92,12 @@ def variants(
         "insertion": ("insertion", {}),
     }
     for label, path in (extra or {}).items():
-        out[f"GRIP-Full, {label} policy"] = ("grip", {"checkpoint": path})
-        out[f"GRIP-S1S2S3, {label} policy"] = ("grip", {"checkpoint": path, "stages": "s1s2s3"})
+        out[f"GRIP-Full, {label} policy"] = ("grip", {"faithful": True, "checkpoint": path})
+        out[f"GRIP-S1S2S3, {label} policy"] = ("grip", {"faithful": True, "checkpoint": path, "stages": "s1s2s3"})
         out[f"Full + all (1 s), {label} policy"] = (
             "grip",
             {
+                "faithful": True,
                 "checkpoint": path,
                 "samples": 64,
                 "augment": True,
@@ -102,10 +107,10 @@ def variants(
             },
         )
     if unassigned_ck is not None:
-        out["Full, unassigned-column policy"] = ("grip", {"checkpoint": unassigned_ck})
+        out["Full, unassigned-column policy"] = ("grip", {"faithful": True, "checkpoint": unassigned_ck})
         out["Full, unassigned-column policy + samples 64"] = (
             "grip",
-            {"checkpoint": unassigned_ck, "samples": 64},
+            {"faithful": True, "checkpoint": unassigned_ck, "samples": 64},
         )
     return out
 

@@ -8,16 +8,20 @@ checker); one CSV row per (part, instance, method), resumable (a rerun solves on
   for N <= 100, ``--count-gt`` above);
 - ``open``: start != end, ⟨4,40⟩: a ``uniform`` instance whose agents each end at a second uniform point of
   their own (drawn after the instance from ``default_rng([seed, 1])``);
-- ``cities``: the committed Table 2 city instances (``benchmarks/results/table2_instances``), no retraining;
+- ``cities``: the Table 2 city instances in ``--cities-dir`` (default: the committed ones,
+  ``benchmarks/results/table2_instances``, 5 per city and size), no retraining;
 - ``chao``: the 387 Chao TOP files (``instances/top/chao1996``), ratio to the best-known values
   (``instances/top/best_known.csv``; instances whose best-known value is 0 are skipped in the ratio);
 - ``small``: ``uniform`` at ⟨2,10⟩ ⟨3,15⟩ ⟨4,20⟩ ⟨5,25⟩ (``--count-small`` each, seeds from 500), gap to the
-  optimum proven by ``cpsat`` (row ``optimum``; an instance without a proof within ``--exact-limit`` is left
-  out of the gap and counted).
+  optimum proven by ``--exact-method`` (default ``bnp``; row ``optimum``; an instance without a proof within
+  ``--exact-limit`` is left out of the gap and counted).
 
-Methods: ``insertion`` and, per ``--grip LABEL=CHECKPOINT`` (``shipped:NAME`` or a path; the default
-compares ``faithful=shipped:grip_faithful`` with ``v2=shipped:grip``), ``grip[LABEL]``: greedy decoding,
-``time_limit=None`` (deterministic). ``--threads 1`` for torch (set before any timing).
+Methods: ``insertion`` and, per ``--grip LABEL:K=V,K=V`` (``method="grip"`` parameters, values parsed as
+``mssbcr solve --param`` does; ``LABEL`` alone = the defaults), ``grip[LABEL]``: greedy decoding,
+``time_limit=None`` (deterministic), torch on one thread. The default compares ``faithful:faithful=true``
+(the paper's model and pipeline) with ``v2`` (the default, GRIP v2), and separates the two changes:
+``v2-policy:reoptimize=false`` (the new policy in the paper's pipeline) and
+``faithful-policy:checkpoint=shipped:grip_faithful`` (the paper's policy in the new pipeline).
 
 Summary (``<out>.md``): per part and size the ratio of mean rewards to ``insertion`` (what the targets
 say), the mean of the per-instance ratios, and the mean seconds per instance of each method.
@@ -41,6 +45,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 
 import mssbcr
+from mssbcr.cli import parse_params
 from mssbcr.generators import uniform
 from mssbcr.top import read_top_best_known
 
@@ -78,7 +83,7 @@ def instances(part: str, a: argparse.Namespace) -> Iterator[tuple[str, mssbcr.In
         for s in range(a.count_open):
             yield "<4,40>", open_instance(4, 40, s)
     elif part == "cities":
-        for path in sorted((RESULTS / "table2_instances").glob("*/*.json")):
+        for path in sorted(Path(a.cities_dir).glob("*/*.json")):
             inst = mssbcr.read_instance(path)
             yield f"{path.parent.name} <{inst.num_agents},{inst.num_nodes}>", inst
     elif part == "chao":
@@ -104,7 +109,7 @@ def _done(path: Path, redo: set[str]) -> set[tuple[str, str, str]]:
     return {(r["part"], r["instance"], r["method"]) for r in keep}
 
 
-def measure(a: argparse.Namespace, path: Path, grips: dict[str, str]) -> None:
+def measure(a: argparse.Namespace, path: Path, grips: dict[str, dict]) -> None:
     done = _done(path, set(a.redo))
     new = not path.is_file()
     with path.open("a", newline="") as f:
@@ -114,13 +119,13 @@ def measure(a: argparse.Namespace, path: Path, grips: dict[str, str]) -> None:
         for part in a.parts:
             for group, inst in instances(part, a):
                 todo = [("insertion", "insertion", {})]
-                todo += [(f"grip[{lab}]", "grip", {"checkpoint": ck, "threads": 1}) for lab, ck in grips.items()]
+                todo += [(f"grip[{lab}]", "grip", {**kw, "threads": 1}) for lab, kw in grips.items()]
                 if part == "small":
-                    todo.append(("optimum", "cpsat", {}))
+                    todo.append(("optimum", a.exact_method, {}))
                 for label, method, params in todo:
                     if (part, inst.name, label) in done:
                         continue
-                    limit = a.exact_limit if method == "cpsat" else None
+                    limit = a.exact_limit if label == "optimum" else None
                     t = time.perf_counter()
                     r = mssbcr.solve(inst, method, time_limit=limit, seed=0, **params)
                     w.writerow(
@@ -180,7 +185,7 @@ def summarise(path: Path, md: Path, command: str) -> str:
         lines += _table(part_rows, labels, "insertion", part)
         if part == "chao":
             best = read_top_best_known()
-            lines += ["Mean ratio to the best-known value (all Chao instances with best-known > 0; target >= 0.95):", ""]
+            lines += ["Mean ratio to the best-known value (Chao instances with best-known > 0; target >= 0.95):", ""]
             for lab in labels:
                 rat = [float(r["reward"]) / best[r["instance"]].value for r in part_rows
                        if r["method"] == lab and r["instance"] in best and best[r["instance"]].value > 0]
@@ -188,7 +193,7 @@ def summarise(path: Path, md: Path, command: str) -> str:
             lines.append("")
         if part == "small":
             opt = {r["instance"]: r for r in rows if r["part"] == "small" and r["method"] == "optimum"}
-            lines += ["Mean gap to the proven optimum (`cpsat`; target <= 2 %):", "",
+            lines += ["Mean gap to the proven optimum (target <= 2 %):", "",
                       "| group | proven | " + " | ".join(labels) + " |", "|---" * (2 + len(labels)) + "|"]
             for group in dict.fromkeys(r["group"] for r in part_rows):
                 proven = {k: o for k, o in opt.items() if o["group"] == group and o["status"] == "optimal"}
@@ -217,13 +222,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--count-open", type=int, default=200)
     ap.add_argument("--count-small", type=int, default=25)
     ap.add_argument("--exact-limit", type=float, default=60.0)
-    ap.add_argument("--grip", nargs="+", default=["faithful=shipped:grip_faithful", "v2=shipped:grip"],
-                    metavar="LABEL=CHECKPOINT")
+    ap.add_argument("--exact-method", default="bnp")
+    ap.add_argument("--cities-dir", default=str(RESULTS / "table2_instances"))
+    ap.add_argument(
+        "--grip",
+        nargs="+",
+        default=["faithful:faithful=true", "v2", "v2-policy:reoptimize=false",
+                 "faithful-policy:checkpoint=shipped:grip_faithful"],
+        metavar="LABEL:K=V,K=V",
+    )
     ap.add_argument("--redo", type=lambda s: [x for x in s.split(",") if x], default=[])
     ap.add_argument("--out", default=str(RESULTS / "grip_one_pass"), help="output stem (.csv, .md)")
     ap.add_argument("--summary-only", action="store_true")
     a = ap.parse_args(argv)
-    grips = dict(g.split("=", 1) for g in a.grip)
+    grips = {}
+    for g in a.grip:
+        label, _, spec = g.partition(":")
+        grips[label] = parse_params([kv for kv in spec.split(",") if kv])
     import torch
 
     torch.set_num_threads(1)

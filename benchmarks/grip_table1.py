@@ -4,7 +4,9 @@ For each scale ⟨M, N⟩ of Table 1 (NT: ⟨5,50⟩ ⟨5,100⟩ ⟨7,70⟩ ⟨1
 ⟨20,1000⟩) and seeds ``0..count-1`` of :func:`mssbcr.generators.uniform`, every method is solved through
 :func:`mssbcr.solve` (every number comes from the checker). Methods:
 
-- ``grip``: GRIP-Full, faithful configuration, greedy decoding (deterministic);
+- ``grip``: GRIP-Full, the default configuration (GRIP v2: the ``feedback`` model decoded in rounds,
+  re-optimised tours), greedy decoding (deterministic);
+- ``grip_faithful``: GRIP-Full in the paper's configuration (``faithful=True``), greedy decoding;
 - ``grip_best``: GRIP with its best inference options under a 1 s budget per instance: up to 1024 sampled
   assignments, the 8 symmetries, the best 8 re-scored with re-optimised tours (``rescore``), then the
   ``refine`` local search on the chosen solution (``solve(..., refine=True)``), 1 s for the whole call;
@@ -62,7 +64,7 @@ from mssbcr.batch import record_method
 NT = [(5, 50), (5, 100), (7, 70), (10, 100)]
 GT = [(5, 200), (5, 300), (10, 500), (20, 1000)]
 FIRST_SCALES = ((5, 50), (5, 200))
-METHODS = ("grip", "grip_best", "insertion", "insertion+refine", "pyvrp")
+METHODS = ("grip", "grip_faithful", "grip_best", "insertion", "insertion+refine", "pyvrp")
 
 #: Paper Table 1, GRIP: (R, RPCB, VLP).
 PAPER_GRIP = paper.table1()["GRIP"]
@@ -75,6 +77,7 @@ def method_calls(budget: float, checkpoint: str | None) -> dict[str, tuple[str, 
     ck = {} if checkpoint is None else {"checkpoint": checkpoint}
     return {
         "grip": ("grip", dict(ck)),
+        "grip_faithful": ("grip", {"faithful": True}),
         "grip_best": (
             "grip",
             dict(ck, samples=BEST_SAMPLES, augment=True, rescore=8, refine=True, time_limit=budget),

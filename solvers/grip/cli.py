@@ -65,6 +65,11 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         help="batch instances of similar size, about this many nodes per batch (0: --batch-size uniform draws)",
     )
     p.add_argument(
+        "--imitation-commit",
+        choices=("uniform", "mixed"),
+        help="feedback models: teacher-forced commitments uniform, or half of them grown from the depots",
+    )
+    p.add_argument(
         "--init-weights",
         help="initialise the parameters that fit from this checkpoint (path or shipped:NAME) before step 0",
     )
@@ -123,6 +128,7 @@ _TRAIN_FIELDS = (
     "imitation_lr_final",
     "imitation_tokens",
     "init_weights",
+    "imitation_commit",
     "objective",
 )
 _MODEL_FIELDS = (

@@ -249,7 +249,8 @@ def load_labels(
     return insts, labels, np.asarray(rewards)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m solvers.grip.imitation``."""
     ap = argparse.ArgumentParser(description="Write teacher labels for GRIP's imitation warm start.")
     ap.add_argument("--out", required=True)
     ap.add_argument("--count", type=int, required=True)
@@ -267,7 +268,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     ap.add_argument("--kind", choices=KINDS, default="uniform", help="instance kind (see label_instance)")
     ap.add_argument("--no-progress", action="store_true")
-    a = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    a = build_parser().parse_args(argv)
     t0 = time.perf_counter()
     make_labels(
         a.out,

@@ -1,9 +1,17 @@
 """Backend of ``method="grip"``: encode, assign (Stage I-II), prune and reinsert (Stage III-IV).
 
-Faithful configuration (the defaults): the shipped weights, greedy decoding (``argmax_j p_ij`` per node,
-deterministic), Stage III with the *intended* pruning score, Stage IV reinsertion. The shipped policy was
-trained by an imitation warm start on PyVRP partitions instead of REINFORCE (a measured departure in training
-only, see ``solvers/grip/weights/README.md``); the architecture and the inference pipeline are the paper's.
+Two configurations, both greedy decoding (deterministic), Stage III with the *intended* pruning score and
+Stage IV reinsertion:
+
+- **the default, GRIP v2**: the shipped ``grip.pt``, a ``feedback`` model (see
+  :class:`solvers.grip.policy.ModelConfig`: the assignment is decoded in rounds, each agent's committed nodes
+  fed back, with a "leave unassigned" column), and ``reoptimize=True`` (tours re-improved after every pruning
+  removal and reinsertion);
+- **faithful** (``faithful=True``, which sets :data:`FAITHFUL_DEFAULTS`; explicit keywords win): the paper's
+  architecture (``shipped:grip_faithful``, every node assigned independently, eq. 17) and pipeline
+  (``reoptimize=False``). Its weights were trained by an imitation warm start on PyVRP partitions instead of
+  REINFORCE (a measured departure in training only, see ``solvers/grip/weights/README.md``).
+
 Options:
 
 - ``stages``: ``"full"`` (I-IV), ``"s1s2s3"`` (no reinsertion), ``"s3s4"`` and ``"s3"`` (no learned
@@ -14,7 +22,8 @@ Options:
   Algorithm 2 from empty tours).
 - ``pruning``: ``"intended"``, ``"printed"`` or ``"ratio"`` (see :mod:`solvers.grip.rollout`); ``alpha``
   the trade-off of the first two.
-- ``reoptimize``: extension -- 2-opt + or-opt after every pruning removal and reinsertion.
+- ``reoptimize``: extension (on by default; off in the faithful configuration) -- 2-opt + or-opt after every
+  pruning removal and reinsertion.
 - ``samples``: K sampled assignments in addition to the greedy one, the best kept (ties: the greedy one);
   sampling uses a torch generator seeded from ``seed``.
 - ``rescore``: extension -- re-run the ``rescore`` best candidates with ``reoptimize`` on and keep the better
@@ -88,7 +97,7 @@ class GripParams:
     stages: str = "full"
     pruning: str = "intended"
     alpha: float = 0.7
-    reoptimize: bool = False
+    reoptimize: bool = True
     samples: int = 0
     rescore: int = 0
     augment: bool = False
@@ -99,6 +108,7 @@ class GripParams:
     search: bool = False
     start: str = "grip"
     rounds: int | None = None
+    faithful: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.checkpoint, os.PathLike):
@@ -126,6 +136,8 @@ class GripParams:
         t = self.threads
         if t is not None and (isinstance(t, bool) or not isinstance(t, int) or not 1 <= t <= 4096):
             raise InvalidParameterError(f"threads must be None or an integer from 1 to 4096, got {t!r}")
+        if not isinstance(self.faithful, bool):
+            raise InvalidParameterError(f"faithful must be True or False, got {self.faithful!r}")
         r = self.rounds
         if r is not None and (isinstance(r, bool) or not isinstance(r, int) or not 1 <= r <= 1000):
             raise InvalidParameterError(f"rounds must be None or an integer from 1 to 1000, got {r!r}")
@@ -154,11 +166,17 @@ class GripParams:
 
     @classmethod
     def from_kwargs(cls, **params: Any) -> GripParams:
+        if params.get("faithful") is True:
+            params = {**FAITHFUL_DEFAULTS, **params}
         if params.get("search") is True:
             from .search import SEARCH_DEFAULTS
 
             params = {**SEARCH_DEFAULTS, **params}
         return make_params(cls, "grip", params)
+
+
+#: What ``faithful=True`` sets (explicit keywords win): the paper's model and pipeline.
+FAITHFUL_DEFAULTS: dict[str, Any] = {"checkpoint": "shipped:grip_faithful", "reoptimize": False}
 
 
 def _learned_candidates(instance: Instance, p: GripParams, seed: int) -> tuple[np.ndarray, float]:

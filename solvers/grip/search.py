@@ -2,11 +2,12 @@
 
 Phases, on one clock that starts when the call does (model building and the network included):
 
-1. **Start** (until :data:`START_SHARE` of the limit): GRIP's greedy decoding first (scored at once, the first
-   incumbent); then, when the time the first forward pass took says the seven other symmetries fit in what is
-   left of the share, the augmented decodings (``augment``); then ``samples`` sampled assignments, scored in
-   chunks of :data:`~solvers.grip.inference.CHUNK` until the share is used; then the ``rescore`` best once more
-   with re-optimised tours. With ``start="insertion"`` this phase is the ``insertion`` heuristic alone (the
+1. **Start** (until :data:`START_SHARE` of the limit): GRIP's greedy decoding first (scored at once with
+   re-optimised tours, as one pass scores it by default: the first incumbent); then, when the time the first
+   forward pass took says the seven other symmetries fit in what is left of the share, the augmented
+   decodings (``augment``); then ``samples`` sampled assignments, scored in chunks of
+   :data:`~solvers.grip.inference.CHUNK` until the share is used; then the ``rescore`` best once more with
+   re-optimised tours. With ``start="insertion"`` this phase is the ``insertion`` heuristic alone (the
    ablation: the same search from an unlearned start).
 2. **Refine** (until :data:`REFINE_SHARE` more of the limit, at least half of that from the end of phase 1):
    the ``refine`` local search on each of the ``refine_top`` best distinct candidates, the time split evenly;
@@ -36,7 +37,14 @@ if TYPE_CHECKING:
     from .inference import GripParams
 
 #: What ``search=True`` sets unless the call names the keyword itself.
-SEARCH_DEFAULTS: dict[str, Any] = {"augment": True, "samples": 64, "rescore": 4, "refine_top": 3, "threads": 1}
+SEARCH_DEFAULTS: dict[str, Any] = {
+    "augment": True,
+    "samples": 64,
+    "rescore": 4,
+    "refine_top": 3,
+    "threads": 1,
+    "reoptimize": False,  # many candidates: plain rollouts, the best few re-scored with re-optimised tours
+}
 
 #: Phase 1 (GRIP decoding, augmentation, sampling) ends at this fraction of the limit.
 START_SHARE = 0.15
@@ -89,6 +97,7 @@ def _grip_phase(
 
     N = instance.num_nodes
     cfg = p.rollout
+    cfg0 = dataclasses.replace(cfg, reoptimize=True)  # the first candidate as one pass scores it (by default)
     if p.learned:
         device = resolve_device(p.device)
         model = load_policy(p.checkpoint, device)
@@ -100,7 +109,7 @@ def _grip_phase(
             greedy = decode(model, batch, rounds=p.rounds)  # (1, 1, N)
             net_s = time.perf_counter() - t_net
             cands = [greedy[:, 0, :N].cpu().numpy()]
-            scores = [float(rollout_tours(arr, cands[0][0], cfg)[2])]
+            scores = [float(rollout_tours(arr, cands[0][0], cfg0)[2])]
             curve.add(scores[0])
             stats["network_s"] = round(net_s, 6)
             left = deadline - time.perf_counter()
@@ -117,14 +126,14 @@ def _grip_phase(
     else:
         arr = InstanceArrays.of(instance, 1.0)
         cand = _base_candidates(instance, p, seed)
-        scores = [float(rollout_tours(arr, cand[0], cfg)[2])]
+        scores = [float(rollout_tours(arr, cand[0], cfg0)[2])]
         curve.add(scores[0])
     for k in range(1, cand.shape[0], CHUNK):
         if time.perf_counter() >= deadline:
             break
         scores.extend(float(v) for v in rollout_rewards(arr, cand[k : k + CHUNK], cfg))
         curve.add(max(scores))
-    configs = [cfg] * len(scores)
+    configs = [cfg0] + [cfg] * (len(scores) - 1)
     if p.rescore and not p.reoptimize and time.perf_counter() < deadline:
         cfg_re = dataclasses.replace(cfg, reoptimize=True)
         top = np.argsort(-np.asarray(scores), kind="stable")[: p.rescore]

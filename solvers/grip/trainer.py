@@ -77,6 +77,10 @@ CURVE_FIELDS = (
 )
 
 
+#: How a ``feedback`` model's teacher-forced commitments are drawn (``TrainConfig.imitation_commit``).
+COMMIT_RULES = ("uniform", "mixed")
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Everything that defines a training run (written to ``args.json``).
@@ -91,6 +95,10 @@ class TrainConfig:
     size; 0 = ``batch_size`` instances drawn uniformly. ``init_weights``: a checkpoint (a path or
     ``"shipped:NAME"``) whose tensors initialise every parameter of the same name and shape before step 0
     (e.g. the encoder of the shipped faithful model under a new head); ignored when resuming.
+    ``imitation_commit`` (``feedback`` models): how the teacher-forced commitments are drawn -- ``"uniform"``
+    (a uniform random share of the teacher-visited nodes) or ``"mixed"`` (half the instances so, the other half
+    grown from the depots: the share of each agent's nodes nearest its start depot, distances jittered by a
+    log-normal factor, which is closer to what round-based decoding commits first).
     """
 
     steps: int = 10000
@@ -121,6 +129,7 @@ class TrainConfig:
     imitation_lr_final: float | None = None
     imitation_tokens: int = 0
     init_weights: str | None = None
+    imitation_commit: str = "uniform"
     objective: str = "reinforce"
     model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
 
@@ -171,6 +180,10 @@ class TrainConfig:
             self.imitation_tokens < 0
         ):
             raise InvalidParameterError(f"imitation_tokens must be an integer >= 0, got {self.imitation_tokens!r}")
+        if self.imitation_commit not in COMMIT_RULES:
+            raise InvalidParameterError(
+                f"imitation_commit must be one of {', '.join(map(repr, COMMIT_RULES))}, got {self.imitation_commit!r}"
+            )
         if self.init_weights is not None and not isinstance(self.init_weights, str):
             raise InvalidParameterError(f"init_weights must be a checkpoint path or None, got {self.init_weights!r}")
         f = self.imitation_lr_final
@@ -377,14 +390,36 @@ def imitation_indices(cfg: TrainConfig, sizes: np.ndarray, order: np.ndarray, rn
     return window[rng.integers(len(window), size=count)]
 
 
-def commitments(labels: list[np.ndarray], n_max: int, rng: np.random.Generator) -> np.ndarray:
-    """Teacher-forced commitments ``(B, n_max)`` for a ``feedback`` model: each instance draws ``q ~ U(0, 1)``
-    and commits each teacher-visited node (label >= 0) to its teacher agent with probability ``q``; ``-1``
-    elsewhere."""
+def commitments(
+    labels: list[np.ndarray],
+    n_max: int,
+    rng: np.random.Generator,
+    instances: list[Instance] | None = None,
+    rule: str = "uniform",
+) -> np.ndarray:
+    """Teacher-forced commitments ``(B, n_max)`` for a ``feedback`` model; ``-1`` = not committed.
+
+    Each instance draws ``q ~ U(0, 1)``. ``"uniform"``: each teacher-visited node (label >= 0) is committed to
+    its teacher agent with probability ``q``. ``"mixed"`` (needs ``instances``): every other instance so; the
+    rest commit, per agent, the share ``q`` of its teacher nodes nearest its start depot (distances times a
+    log-normal jitter, sigma 0.5)."""
     out = np.full((len(labels), n_max), -1, dtype=np.int64)
     for b, lab in enumerate(labels):
         q = rng.random()
-        keep = (lab >= 0) & (rng.random(lab.shape[0]) < q)
+        if rule == "mixed" and b % 2 == 1 and instances is not None:
+            inst = instances[b]
+            vis = np.flatnonzero(lab >= 0)
+            starts = np.asarray(inst.starts)[lab[vis]]
+            key = inst.dist[starts, inst.num_depots + vis] * rng.lognormal(0.0, 0.5, size=vis.size)
+            keep_idx = []
+            for j in np.unique(lab[vis]):
+                own = vis[lab[vis] == j]
+                k = round(q * own.size)
+                keep_idx.extend(own[np.argsort(key[lab[vis] == j], kind="stable")[:k]])
+            keep = np.zeros(lab.shape[0], dtype=bool)
+            keep[np.asarray(keep_idx, dtype=np.int64)] = True
+        else:
+            keep = (lab >= 0) & (rng.random(lab.shape[0]) < q)
         out[b, : lab.shape[0]] = np.where(keep, lab, -1)
     return out
 
@@ -406,7 +441,8 @@ def imitation_step(
     batch = collate([insts_all[i] for i in idx], model.config.beta, syms).to(device)
     labels = [labels_all[i] for i in idx]
     if model.config.feedback:
-        fixed = commitments(labels, batch.node_mask.shape[1], rng)
+        picked = [insts_all[i] for i in idx]
+        fixed = commitments(labels, batch.node_mask.shape[1], rng, picked, cfg.imitation_commit)
         logp = model(batch, torch.as_tensor(fixed, device=device))
         labels = [np.where(fixed[b, : lab.shape[0]] >= 0, -100, lab) for b, lab in enumerate(labels)]
     else:

@@ -173,3 +173,33 @@ def test_feedback_training_fits_labels_and_solves_feasibly(tmp_path):
     for kw in ({}, {"rounds": 1}, {"samples": 4, "augment": True}):
         r = mssbcr.solve(inst, "grip", checkpoint=res["best_path"], **kw)
         assert r.feasible and r.reward == pytest.approx(r.evaluation.reward)
+
+
+def test_mixed_commitments_grow_from_the_depots():
+    inst = uniform(2, 40, seed=5)
+    lab = np.array([k % 2 for k in range(40)])
+    # instance 1 of a batch is the "grown" half: per agent, the committed nodes are near its start depot
+    near, far = [], []
+    for k in range(200):
+        fixed = commitments([lab, lab], 40, np.random.default_rng(k), [inst, inst], "mixed")[1]
+        for j in (0, 1):
+            own = np.flatnonzero(lab == j)
+            d = inst.dist[inst.starts[j], inst.num_depots + own]
+            kept = fixed[own] == j
+            if 0 < kept.sum() < own.size:
+                near.append(d[kept].mean())
+                far.append(d[~kept].mean())
+    assert near and np.mean(near) < 0.8 * np.mean(far)
+    with pytest.raises(InvalidParameterError, match="imitation_commit"):
+        TrainConfig(imitation_commit="random")
+
+
+def test_faithful_preset_is_the_paper_configuration():
+    from solvers.grip.inference import FAITHFUL_DEFAULTS, GripParams
+
+    p = GripParams.from_kwargs(faithful=True)
+    assert p.checkpoint == FAITHFUL_DEFAULTS["checkpoint"] and p.reoptimize is False
+    assert GripParams.from_kwargs(faithful=True, reoptimize=True).reoptimize is True  # explicit keywords win
+    assert GripParams.from_kwargs().reoptimize is True  # the default pipeline re-optimises tours
+    with pytest.raises(InvalidParameterError, match="faithful"):
+        GripParams.from_kwargs(faithful="yes")
