@@ -87,6 +87,16 @@ def _prefix(dist, r, m, F, B):
 
 
 @njit_cached
+def _lengths(dist, r, m):
+    """``(F, B, eps)`` of the route ``r[:m]``: its prefix lengths ``F`` and reversed-prefix lengths ``B``
+    (:func:`_prefix`) and the smallest gain that counts as an improvement."""
+    F = np.empty(m, dtype=np.float64)
+    B = np.empty(m, dtype=np.float64)
+    _prefix(dist, r, m, F, B)
+    return F, B, IMPROVE_EPS * (1.0 + F[m - 1])
+
+
+@njit_cached
 def two_opt_route_nb(dist, r, m):
     """First-improvement 2-opt on ``r[:m]`` in place (depots ``r[0]``, ``r[m-1]`` fixed). True if improved.
 
@@ -96,10 +106,7 @@ def two_opt_route_nb(dist, r, m):
     n = m - 2
     if n < 2:
         return False
-    F = np.empty(m, dtype=np.float64)
-    B = np.empty(m, dtype=np.float64)
-    _prefix(dist, r, m, F, B)
-    eps = IMPROVE_EPS * (1.0 + F[m - 1])
+    F, B, eps = _lengths(dist, r, m)
     any_improved = False
     improved = True
     while improved:
@@ -154,11 +161,8 @@ def or_opt_route_nb(dist, r, m):
     n = m - 2
     if n < 2:
         return False
-    F = np.empty(m, dtype=np.float64)
-    B = np.empty(m, dtype=np.float64)
     buf = np.empty(3, dtype=np.int64)
-    _prefix(dist, r, m, F, B)
-    eps = IMPROVE_EPS * (1.0 + F[m - 1])
+    F, B, eps = _lengths(dist, r, m)
     any_improved = False
     improved = True
     while improved:
