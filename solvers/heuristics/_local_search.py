@@ -129,6 +129,15 @@ def recompute_row_nb(dist, starts, ends, T, cnt, j, D, visited, pos, cost):
 
 
 @njit_cached
+def _key(mode, r, c):
+    """The insertion key of a node of reward ``r`` at added length ``c``: ``r / c`` (infinite for a free
+    insertion) under RATIO_REWARD_PER_LENGTH, else ``r``."""
+    if mode == RATIO_REWARD_PER_LENGTH:
+        return np.inf if c <= 0.0 else r / c
+    return r
+
+
+@njit_cached
 def _better(key, r, c, bkey, br, bc):
     if key != bkey:
         return key > bkey
@@ -160,10 +169,7 @@ def select_insertion_nb(cost, lens, caps, rewards, visited, mode):
             c = cost[j, i]
             if lens[j] + c > caps[j]:
                 continue
-            if mode == RATIO_REWARD_PER_LENGTH:
-                key = np.inf if c <= 0.0 else r / c
-            else:
-                key = r
+            key = _key(mode, r, c)
             if bj < 0 or _better(key, r, c, bkey, br, bc):
                 bj = j
                 bi = i
@@ -523,10 +529,7 @@ def eject_refill_nb(
                     c = rc2[u]
                     if lens[a] + c > caps[a]:
                         continue
-                    if mode == RATIO_REWARD_PER_LENGTH:
-                        key = np.inf if c <= 0.0 else r / c
-                    else:
-                        key = r
+                    key = _key(mode, r, c)
                     if bu < 0 or _better(key, r, c, bkey, br, bc):
                         bu = u
                         bkey = key
