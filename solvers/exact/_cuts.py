@@ -27,7 +27,29 @@ from typing import Any
 
 import numpy as np
 
-from ._common import LB_MARGIN, AgentGraph
+from mssbcr.params import check_bool
+
+from ._common import LB_MARGIN, AgentGraph, ExactParams
+
+
+@dataclass(frozen=True)
+class CutParams(ExactParams):
+    """:class:`~solvers.exact._common.ExactParams` plus the root cuts' options (``cpsat`` and ``milp``):
+
+    - ``root_cuts``: add pair conflicts and the GSECs of an LP cutting-plane loop (:func:`root_cuts`).
+    - ``clique_cuts``: separate clique cuts on the pair-conflict graph in that loop too.
+    - ``reduced_cost_fixing``: drop arcs and agent–node pairs whose root-LP reduced cost shows they cannot
+      beat the warm start.
+    """
+
+    root_cuts: bool = True
+    clique_cuts: bool = True
+    reduced_cost_fixing: bool = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("root_cuts", "clique_cuts", "reduced_cost_fixing"):
+            check_bool(name, getattr(self, name))
 
 
 @dataclass(frozen=True)

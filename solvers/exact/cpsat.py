@@ -56,7 +56,6 @@ from mssbcr.params import check_bool, check_int, check_positive, make_params
 from ._common import (
     C_INT_MAX,
     Clock,
-    ExactParams,
     OutOfTime,
     agent_graphs,
     all_integer,
@@ -64,31 +63,24 @@ from ._common import (
     reachable,
     symmetry_classes,
 )
-from ._cuts import RootCuts, restrict, root_cuts
+from ._cuts import CutParams, RootCuts, restrict, root_cuts
 from ._skeleton import FAILED, INFEASIBLE, RAN, UNPROVEN, Incumbent, interruptible, native_status, out_of_time
 
 
 @dataclass(frozen=True)
-class CpsatParams(ExactParams):
-    """:class:`~solvers.exact._common.ExactParams` plus
+class CpsatParams(CutParams):
+    """:class:`~solvers.exact._cuts.CutParams` plus
 
     - ``distance_resolution``: integer units per largest budget (default ``1e6``).
     - ``linearization_level``: CP-SAT's LP strength (0, 1 or 2; default 2: circuit cuts in the LP).
     - ``arrival_times``: add per-node arrival-length variables (MTZ on lengths) for propagation.
     - ``flow``: add the single-commodity "length flow" of ``FORMULATION.md`` (a much stronger LP).
-    - ``root_cuts``: add pair conflicts and the GSECs of an LP cutting-plane loop (:mod:`._cuts`).
-    - ``clique_cuts``: separate clique cuts on the pair-conflict graph in that loop too.
-    - ``reduced_cost_fixing``: drop arcs and agent–node pairs whose root-LP reduced cost shows they cannot
-      beat the warm start.
     """
 
     distance_resolution: float = 1e6
     linearization_level: int = 2
     arrival_times: bool = False
     flow: bool = True
-    root_cuts: bool = True
-    clique_cuts: bool = True
-    reduced_cost_fixing: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -100,9 +92,6 @@ class CpsatParams(ExactParams):
         check_int("linearization_level", self.linearization_level, 0, C_INT_MAX, numpy=True)
         check_bool("arrival_times", self.arrival_times)
         check_bool("flow", self.flow)
-        check_bool("root_cuts", self.root_cuts)
-        check_bool("clique_cuts", self.clique_cuts)
-        check_bool("reduced_cost_fixing", self.reduced_cost_fixing)
         if self.linearization_level > 2:
             raise InvalidParameterError(
                 f"linearization_level must be 0, 1 or 2, got {self.linearization_level}"

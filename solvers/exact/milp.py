@@ -48,8 +48,8 @@ from mssbcr.metrics import OPTIMALITY_TOL, meets
 from mssbcr.params import check_bool, make_params
 from mssbcr.solution import budget_limit
 
-from ._common import AgentGraph, Clock, ExactParams, OutOfTime, agent_graphs, all_integer, reachable, symmetry_classes
-from ._cuts import RootCuts, restrict, root_cuts
+from ._common import AgentGraph, Clock, OutOfTime, agent_graphs, all_integer, reachable, symmetry_classes
+from ._cuts import CutParams, RootCuts, restrict, root_cuts
 from ._skeleton import FAILED, INFEASIBLE, Incumbent, interruptible, native_status, new_highs, out_of_time
 
 #: cvxpy's canonicalisation time (SciPy backend) per predicted arc, ``(reachable nodes + 1)^2`` per graph: measured
@@ -61,15 +61,11 @@ HIGHS_SECONDS_PER_ARC = 8e-5
 
 
 @dataclass(frozen=True)
-class MilpParams(ExactParams):
-    """:class:`~solvers.exact._common.ExactParams` (``workers`` = HiGHS ``threads``) plus
+class MilpParams(CutParams):
+    """:class:`~solvers.exact._cuts.CutParams` (``workers`` = HiGHS ``threads``) plus
 
     - ``presolve``: HiGHS presolve on/off; ``None`` (default): on only when more than 20 s are left (its
       presolve of these models removes little and cannot be interrupted).
-    - ``root_cuts``: add pair conflicts and the GSECs of an LP cutting-plane loop (:mod:`._cuts`).
-    - ``clique_cuts``: separate clique cuts on the pair-conflict graph in that loop too.
-    - ``reduced_cost_fixing``: drop arcs and agent–node pairs whose root-LP reduced cost shows they cannot
-      beat the warm start.
     - ``aggregate``: model each class of interchangeable agents (same depots and budget) as *one* two-index
       graph with up to ``|class|`` routes out of its depot, instead of one copy per agent (no symmetry left
       to break; TOP instances become a single graph). Off: one graph per agent, classes ordered by reward
@@ -77,18 +73,12 @@ class MilpParams(ExactParams):
     """
 
     presolve: bool | None = None
-    root_cuts: bool = True
-    clique_cuts: bool = True
-    reduced_cost_fixing: bool = True
     aggregate: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.presolve is not None:
             check_bool("presolve", self.presolve)
-        check_bool("root_cuts", self.root_cuts)
-        check_bool("clique_cuts", self.clique_cuts)
-        check_bool("reduced_cost_fixing", self.reduced_cost_fixing)
         check_bool("aggregate", self.aggregate)
 
 
