@@ -32,7 +32,8 @@ import mssbcr
 from mssbcr import Status
 
 ROOT = Path(__file__).resolve().parent.parent
-TOP_DIRS = (ROOT / "instances" / "top" / "chao1996", Path("/work/shared/benchmarks/top/chao1996"))
+#: the Chao et al. (1996) TOP files shipped with the repository (``--top-dir`` reads another copy)
+TOP_DIR = ROOT / "instances" / "top" / "chao1996"
 #: the issue's targets: (group prefix, seconds)
 TARGETS = {"uniform_M3_N20": 10.0, "uniform_M5_N25": 60.0, "top": 60.0}
 
@@ -47,13 +48,9 @@ def _sizes(text: str) -> list[tuple[int, int]]:
     return out
 
 
-def top_files(sets: list[int], every: int) -> list[Path]:
-    """Chao TOP files of the given sets (every ``every``-th in sorted order), from the first dir that has them."""
-    for d in TOP_DIRS:
-        files = sorted(p for s in sets for p in d.glob(f"p{s}.*.txt"))
-        if files:
-            return files[::every]
-    return []
+def top_files(sets: list[int], every: int, folder: Path = TOP_DIR) -> list[Path]:
+    """Chao TOP files of the given sets in ``folder`` (every ``every``-th in sorted order)."""
+    return sorted(p for s in sets for p in folder.glob(f"p{s}.*.txt"))[::every]
 
 
 def run_one(inst: mssbcr.Instance, backend: str, time_limit: float, workers: int, group: str,
@@ -111,6 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--count", type=int, default=20, help="uniform instances per size (seeds 0..count-1)")
     ap.add_argument("--top-sets", default="1,2,3", help="Chao TOP sets ('' for none)")
     ap.add_argument("--top-every", type=int, default=1, help="take every k-th TOP file (1 = all 147)")
+    ap.add_argument("--top-dir", type=Path, default=TOP_DIR,
+                    help="folder of the Chao TOP files p<set>.*.txt (default: the repository's copy)")
     ap.add_argument("--time-limit", type=float, default=60.0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
@@ -136,9 +135,9 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{rec['group']} {inst.name} {b}: {rec.get('status', 'error')} {rec['time_s']} s", flush=True)
     top_rows: list[dict] = []
     sets = [int(s) for s in args.top_sets.split(",") if s.strip()]
-    files = top_files(sets, args.top_every) if sets else []
+    files = top_files(sets, args.top_every, args.top_dir) if sets else []
     if sets and not files:
-        print("no TOP files found in " + ", ".join(map(str, TOP_DIRS)), file=sys.stderr)
+        print(f"no TOP files found in {args.top_dir}", file=sys.stderr)
     for f in files:
         inst = mssbcr.read_instance(f)
         for b in backends:
