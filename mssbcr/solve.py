@@ -149,9 +149,19 @@ def solve(
         name = f"{method}+refine"
     runtime = time.perf_counter() - start
     return Result(
-        instance=instance.name, method=name, seed=seed, status=status, solution=solution, evaluation=ev,
-        bound=bound, gap=gap(ev.reward if ev else 0.0, bound), runtime=runtime, num_nodes=instance.num_nodes,
-        num_agents=instance.num_agents, stats=stats, incumbents=tuple(incumbents),
+        instance=instance.name,
+        method=name,
+        seed=seed,
+        status=status,
+        solution=solution,
+        evaluation=ev,
+        bound=bound,
+        gap=gap(ev.reward if ev else 0.0, bound),
+        runtime=runtime,
+        num_nodes=instance.num_nodes,
+        num_agents=instance.num_agents,
+        stats=stats,
+        incumbents=tuple(incumbents),
         params={k: v for k, v in params.items() if k != "initial"},
     )
 

@@ -110,9 +110,7 @@ def out_of_time(
     if start is None:
         return Outcome(None, Status.NO_SOLUTION, bound=bound, incumbents=incumbents, stats=stats)
     value = evaluate(instance, start).reward
-    return Outcome(start, Status.FEASIBLE, objective=value, bound=max(bound, value), incumbents=incumbents,
-                   stats=stats)
-
+    return Outcome(start, Status.FEASIBLE, objective=value, bound=max(bound, value), incumbents=incumbents, stats=stats)
 
 
 @dataclass
@@ -127,8 +125,9 @@ class Incumbent:
     trace: list[tuple[float, float]] = field(default_factory=list)
 
     @classmethod
-    def warm(cls, instance: Instance, params: ExactParams, clock: Clock,
-             classes: list[list[int]] | None = None) -> tuple[Incumbent, Solution | None]:
+    def warm(
+        cls, instance: Instance, params: ExactParams, clock: Clock, classes: list[list[int]] | None = None
+    ) -> tuple[Incumbent, Solution | None]:
         """The incumbent after the warm start (:func:`warm_start`, put in the symmetry order of ``classes``),
         and that start (or None)."""
         start = warm_start(instance, params, clock)

@@ -5,15 +5,27 @@ from mssbcr.registry import MethodSpec
 
 def _heuristic(name: str, description: str, **flags: bool) -> MethodSpec:
     """A core heuristic, ``solvers.heuristics.<name>:run``, warmed up by ``solvers.heuristics.warmup:<name>``."""
-    return MethodSpec(name=name, target=f"solvers.heuristics.{name}:run",
-                      warmup=f"solvers.heuristics.warmup:{name}", description=description, **flags)
+    return MethodSpec(
+        name=name,
+        target=f"solvers.heuristics.{name}:run",
+        warmup=f"solvers.heuristics.warmup:{name}",
+        description=description,
+        **flags,
+    )
 
 
 INSERTION = _heuristic(
-    "insertion", "cost-benefit insertion greedy: best reward per added length over (node, agent, position), 2-opt")
+    "insertion", "cost-benefit insertion greedy: best reward per added length over (node, agent, position), 2-opt"
+)
 GREEDY = _heuristic(
-    "greedy", "generalized cost-benefit greedy of Zhang & Vorobeychik (2016) extended to M agents (paper baseline)")
-EL = _heuristic("el", "evolutionary subset search per agent (EAMC, Bian et al. 2020; POMC variant), paper baseline",
-                anytime=True)
-REFINE = _heuristic("refine", "local search from an initial solution: 2-opt, or-opt, relocate, swap, insert, exchange",
-                    anytime=True, accepts_initial=True)
+    "greedy", "generalized cost-benefit greedy of Zhang & Vorobeychik (2016) extended to M agents (paper baseline)"
+)
+EL = _heuristic(
+    "el", "evolutionary subset search per agent (EAMC, Bian et al. 2020; POMC variant), paper baseline", anytime=True
+)
+REFINE = _heuristic(
+    "refine",
+    "local search from an initial solution: 2-opt, or-opt, relocate, swap, insert, exchange",
+    anytime=True,
+    accepts_initial=True,
+)
