@@ -56,6 +56,24 @@ def _knap(order, prize, weight, U, cap):
 
 
 @njit(cache=True, nogil=True)
+def _two_cheapest(first, first_at, costs):
+    """``(cheapest, where, second cheapest)`` of ``first`` (at index ``first_at``) and ``costs[u]`` (at ``u``),
+    taken in that order (ties keep the earlier one)."""
+    c1 = first
+    at = first_at
+    c2 = np.inf
+    for u in range(costs.shape[0]):
+        c = costs[u]
+        if c < c1:
+            c2 = c1
+            c1 = c
+            at = u
+        elif c < c2:
+            c2 = c
+    return c1, at, c2
+
+
+@njit(cache=True, nogil=True)
 def _weights(cs, cc, ce, prize):
     """Knapsack weights of the completion bound: ``w_v = min over predecessor p != successor s of
     (c(p, v) + c(v, s)) / 2`` (p may be the start depot, s the end depot: distinct vertices even at one
@@ -66,28 +84,8 @@ def _weights(cs, cc, ce, prize):
     weight = np.empty(n)
     minout = np.empty(n)
     for v in range(n):
-        i1 = cs[v]
-        i1a = -1
-        i2 = np.inf
-        for u in range(n):
-            c = cc[u, v]
-            if c < i1:
-                i2 = i1
-                i1 = c
-                i1a = u
-            elif c < i2:
-                i2 = c
-        o1 = ce[v]
-        o1a = -2
-        o2 = np.inf
-        for u in range(n):
-            c = cc[v, u]
-            if c < o1:
-                o2 = o1
-                o1 = c
-                o1a = u
-            elif c < o2:
-                o2 = c
+        i1, i1a, i2 = _two_cheapest(cs[v], -1, cc[:, v])  # arcs into v: from the start depot or a vertex
+        o1, o1a, o2 = _two_cheapest(ce[v], -2, cc[v])  # arcs out of v: to the end depot or a vertex
         minout[v] = o1
         if i1a != o1a:
             weight[v] = 0.5 * (i1 + o1)
@@ -292,87 +290,12 @@ def label_pricing(cs, cc, ce, sp, tail, prize, budget, thr, succ, nsucc, K, work
     ``complete`` is False when the work or label limit stopped the search (``ub`` still bounds every route).
     """
     n = cs.shape[0]
-    W = max(1, (n + 63) // 64)
-    one = np.uint64(1)
-    skip = skip_delta >= 0.0
-    nskip = (n + 1) * max(skip_delta, 0.0)
-    pos, ppos = _prize_bits(prize, n, W)
-    # weights and ratio order for the completion bound
-    weight, order, minout, minin_end = _weights(cs, cc, ce, prize)
-
-    cap = 1024
-    lv, lL, lP, lB = np.empty(cap, dtype=np.int32), np.empty(cap), np.empty(cap), np.empty(cap)
-    lpar, lnext = np.empty(cap, dtype=np.int32), np.empty(cap, dtype=np.int32)
-    lalive = np.empty(cap, dtype=np.bool_)
-    lU = np.empty((cap, W), dtype=np.uint64)
-    bucket = np.full(n, -1, dtype=np.int32)
-    count = 0
-
     vals = np.full(K, -np.inf)
     ends = np.full(K, -1, dtype=np.int32)
     unused = np.full(K, -1, dtype=np.int32)
-    kth = thr  # prune threshold: max(thr, K-th best value found)
-    work = 0
-    complete = True
-    Unew = np.empty(W, dtype=np.uint64)
-
-    ptr = -1  # label being expanded (-1: the start depot)
-    while True:
-        if ptr < 0:
-            v0 = -1
-            L0 = 0.0
-            P0 = 0.0
-            U0 = np.zeros(W, dtype=np.uint64)
-            ns = n
-        else:
-            if ptr >= count:
-                break
-            if not lalive[ptr] or lB[ptr] <= kth:
-                ptr += 1
-                continue
-            if work > work_limit or count >= max_labels or stop[0] != 0:
-                complete = False
-                break
-            v0 = lv[ptr]
-            L0 = lL[ptr]
-            P0 = lP[ptr]
-            U0 = lU[ptr]
-            ns = nsucc
-        for k in range(ns):
-            x = k if v0 < 0 else succ[v0, k]
-            if (U0[x >> 6] >> np.uint64(x & 63)) & one:
-                continue
-            L1 = (cs[x] if v0 < 0 else L0 + cc[v0, x])
-            work += 1
-            if not L1 + tail[x] <= budget:
-                continue
-            P1 = P0 + prize[x]
-            for w in range(W):
-                Unew[w] = U0[w]
-            Unew[x >> 6] |= one << np.uint64(x & 63)
-            _unreachable(Unew, x, L1, sp, tail, budget, n)
-            work += n // 8 + 1
-            B1 = P1 + _knap(order, prize, weight, Unew, budget - L1 - 0.5 * (minout[x] + minin_end))
-            if B1 <= kth:
-                continue
-            dominated, dwork = _dominated(x, L1, P1, Unew, bucket, lnext, lL, lP, lU, lalive, W, skip, nskip,
-                                          pos, ppos)
-            work += dwork
-            if dominated:
-                continue
-            if count >= cap:
-                lv, lL, lP, lB, lpar, lnext, lalive = _grow(lv, lL, lP, lB, lpar, lnext, lalive)
-                lU = _grow_sets(lU)
-                if ptr >= 0:
-                    U0 = lU[ptr]
-                cap = 2 * cap
-            c = count
-            count += 1
-            _store(c, x, L1, P1, B1, ptr, Unew, lv, lL, lP, lB, lpar, lalive, lU, lnext, bucket)
-            if P1 > kth and L1 + ce[x] <= budget:  # close the route here: among the K best
-                kth = _offer(vals, ends, unused, kth, P1, c, -1)
-        ptr += 1
-
+    lv, _lL, _lP, lB, lpar, lalive, _lU, _lV, count, ptr, _kth, work, complete = _search(
+        cs, cc, ce, sp, tail, prize, budget, np.inf, skip_delta, vals, ends, unused, thr, False, work_limit,
+        max_labels, stop, succ, nsucc, False, False)
     ub = _best(vals, thr)
     if not complete:
         for c in range(ptr, count):
@@ -405,10 +328,12 @@ def _offer(kv, kf, kb, kth, val, f, b):
 
 @njit(cache=True, nogil=True)
 def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, kv, kf, kb, kth0, backward, work_limit,
-            max_labels, stop):
-    """One direction of the bidirectional labelling: labels of length <= ``half`` from the depot, each route
-    closed at creation when it fits (entered into the K best). Returns the label store, the threshold and
-    whether the search finished."""
+            max_labels, stop, succ, nsucc, full, track_v):
+    """The labelling: labels of length <= ``half`` from the depot, each route closed at creation when it fits
+    (entered into the K best ``kv``; ``backward``: as the backward label of the pair). The depot extends to every
+    vertex; a label at ``v`` to every vertex when ``full``, else to ``succ[v, :nsucc]`` (the heuristic pricing).
+    ``track_v``: keep each label's visited set apart from ``U`` (the bidirectional join needs it). Returns the
+    label store, the threshold and whether the search finished."""
     n = cs.shape[0]
     W = max(1, (n + 63) // 64)
     one = np.uint64(1)
@@ -422,7 +347,7 @@ def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, kv, kf, kb, k
     lpar, lnext = np.empty(cap, dtype=np.int32), np.empty(cap, dtype=np.int32)
     lalive = np.empty(cap, dtype=np.bool_)
     lU = np.empty((cap, W), dtype=np.uint64)
-    lV = np.empty((cap, W), dtype=np.uint64)  # the visited nodes alone (U also holds the unreachable ones)
+    lV = np.empty((cap if track_v else 1, W), dtype=np.uint64)  # the visited nodes alone (U: unreachable too)
     bucket = np.full(n, -1, dtype=np.int32)
     count = 0
     kth = kth0
@@ -452,8 +377,11 @@ def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, kv, kf, kb, k
             L0 = lL[ptr]
             P0 = lP[ptr]
             U0 = lU[ptr]
-            V0 = lV[ptr]
-        for x in range(n):
+            if track_v:
+                V0 = lV[ptr]
+        every = v0 < 0 or full
+        for k in range(n if every else nsucc):
+            x = k if every else succ[v0, k]
             if (U0[x >> 6] >> np.uint64(x & 63)) & one:
                 continue
             L1 = cs[x] if v0 < 0 else L0 + cc[v0, x]
@@ -463,9 +391,11 @@ def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, kv, kf, kb, k
             P1 = P0 + prize[x]
             for w in range(W):
                 Unew[w] = U0[w]
-                Vnew[w] = V0[w]
             Unew[x >> 6] |= one << np.uint64(x & 63)
-            Vnew[x >> 6] |= one << np.uint64(x & 63)
+            if track_v:
+                for w in range(W):
+                    Vnew[w] = V0[w]
+                Vnew[x >> 6] |= one << np.uint64(x & 63)
             _unreachable(Unew, x, L1, sp, tail, budget, n)
             work += n // 8 + 1
             B1 = P1 + _knap(order, prize, weight, Unew, budget - L1 - 0.5 * (minout[x] + minin_end))
@@ -479,16 +409,19 @@ def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, kv, kf, kb, k
             if count >= cap:
                 lv, lL, lP, lB, lpar, lnext, lalive = _grow(lv, lL, lP, lB, lpar, lnext, lalive)
                 lU = _grow_sets(lU)
-                lV = _grow_sets(lV)
+                if track_v:
+                    lV = _grow_sets(lV)
                 if ptr >= 0:
                     U0 = lU[ptr]
-                    V0 = lV[ptr]
+                    if track_v:
+                        V0 = lV[ptr]
                 cap = 2 * cap
             c = count
             count += 1
             _store(c, x, L1, P1, B1, ptr, Unew, lv, lL, lP, lB, lpar, lalive, lU, lnext, bucket)
-            for w in range(W):
-                lV[c, w] = Vnew[w]
+            if track_v:
+                for w in range(W):
+                    lV[c, w] = Vnew[w]
             if P1 > kth and L1 + ce[x] <= budget:
                 if backward:
                     kth = _offer(kv, kf, kb, kth, P1, -1, c)
@@ -582,13 +515,15 @@ def bidir_pricing(cs, cc, ce, sp, tail, head, prize, budget, thr, K, work_limit,
     half_f = 0.5 * budget
     half_b = 0.5 * budget * (1.0 + 1e-12) + 1e-300
     wl = work_limit // 3
+    every = np.zeros((1, 1), dtype=np.int64)  # no successor lists: every vertex follows every vertex
     fv, fL, fP, fB, fpar, falive, fU, _fV, fcount, _fptr, kth, wf, cf = _search(
-        cs, cc, ce, sp, tail, prize, budget, half_f, skip_delta, kv, kf, kb, thr, False, wl, max_labels // 2, stop)
+        cs, cc, ce, sp, tail, prize, budget, half_f, skip_delta, kv, kf, kb, thr, False, wl, max_labels // 2, stop,
+        every, n, True, True)
     ccT = np.ascontiguousarray(cc.T)
     spT = np.ascontiguousarray(sp.T)
     bv, bL, bP, bB, bpar, balive, _bU, bV, bcount, _bptr, kth, wb, cb = _search(
         ce, ccT, cs, spT, head, prize, budget, half_b, skip_delta, kv, kf, kb, kth, True, work_limit - wf - wl,
-        max_labels // 2, stop)
+        max_labels // 2, stop, every, n, True, True)
     work = wf + wb
     complete = cf and cb
     joined = False
