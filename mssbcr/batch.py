@@ -681,6 +681,7 @@ class _StopSignals:
 
     def __init__(self) -> None:
         self.signum: int | None = None
+        self._held = self._deferred = False
         self._old: dict[int, Any] = {}
         self._pipe: tuple[int, int] | None = None
         self._old_fd = -1
@@ -705,6 +706,22 @@ class _StopSignals:
     def _handler(self, signum: int, frame: Any) -> None:
         if self.signum is None:
             self.signum = signum
+            if self._held:
+                self._deferred = True
+                return
+            raise KeyboardInterrupt
+
+    @contextlib.contextmanager
+    def held(self) -> Iterator[None]:
+        """A block a stop signal does not cut: one arriving inside it is raised (as :class:`KeyboardInterrupt`)
+        when the block ends, so a row is written *and* counted, or neither."""
+        self._held, self._deferred = True, False
+        try:
+            yield
+        finally:
+            self._held = False
+        if self._deferred:
+            self._deferred = False
             raise KeyboardInterrupt
 
     def arm(self) -> None:
@@ -798,10 +815,12 @@ def run_batch(
                                 for line in lines:
                                     logger.warning("%s (%s, seed %s): %s", record.get("instance"),
                                                    record.get("method"), record.get("seed"), line)
-                            writer.write(record)
-                            ran += 1
+                            with stop.held():  # written and counted together
+                                writer.write(record)
+                                ran += 1
+                                if record.get("error"):
+                                    failures.append((row_key(record), str(record["error"])))
                             if record.get("error"):
-                                failures.append((row_key(record), str(record["error"])))
                                 bar.set_postfix(failed=len(failures))
                             bar.update(1)
                             stop.arm()

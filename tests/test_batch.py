@@ -712,3 +712,16 @@ def test_both_executors_are_executors_and_workers_see_manual_specs():
     finally:
         registry.unregister("greedy_alias")
     assert "greedy_alias" not in registry.manual_specs()
+
+
+def test_a_stop_signal_inside_a_held_block_is_raised_when_the_block_ends():
+    from mssbcr.batch import _StopSignals
+
+    done = []
+    with _StopSignals() as stop, pytest.raises(KeyboardInterrupt):
+        with stop.held():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)  # the handler runs here, inside the block: it must not cut it
+            done.append("written")
+            done.append("counted")
+    assert done == ["written", "counted"] and stop.signum == signal.SIGINT
