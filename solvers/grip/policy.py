@@ -152,6 +152,7 @@ class Geometry:
     de: torch.Tensor
     b: torch.Tensor
     dse: torch.Tensor
+    cache: dict = dataclasses.field(default_factory=dict)
 
     @classmethod
     def of(cls, batch: Batch) -> Geometry:
@@ -166,6 +167,11 @@ class Geometry:
         b = batch.agents[..., 6].clamp_min(0.01)
         dse = torch.linalg.vector_norm(s - e, dim=-1)
         return cls(dnn, ds, de, b, dse)
+
+
+#: Columns of ``z`` (see :class:`FeedbackHead`) that do not depend on the commitments, and those that do.
+STATIC = [0, 1, 2, 6]
+DYNAMIC = [3, 4, 5, 7]
 
 
 class FeedbackHead(nn.Module):
@@ -187,6 +193,27 @@ class FeedbackHead(nn.Module):
         self.agent_update = nn.Sequential(nn.Linear(dim + 3, dim), nn.ReLU(), nn.Linear(dim, dim))
         self.g = nn.Sequential(nn.Linear(8, 64), nn.ReLU(), nn.Linear(64, 1))
         self.g0 = nn.Sequential(nn.Linear(3, 32), nn.ReLU(), nn.Linear(32, 1))
+
+    def _static_part(self, geo: Geometry, bb: torch.Tensor) -> torch.Tensor:
+        """``W_static z_static + b`` of ``g``'s first layer: the commitment-free features, computed once per
+        batch (cached on ``geo`` while the weights are not being trained)."""
+        first = self.g[0]
+        key = ("g_static", id(self))
+        if not torch.is_grad_enabled() and key in geo.cache:
+            return geo.cache[key]
+        zs = torch.stack(
+            [
+                (geo.ds / bb).clamp_max(10.0),
+                (geo.de / bb).clamp_max(10.0),
+                ((geo.ds + geo.de) / bb).clamp_max(10.0),
+                bb.expand_as(geo.ds),
+            ],
+            dim=-1,
+        )
+        out = zs @ first.weight[:, STATIC].T + first.bias
+        if not torch.is_grad_enabled():
+            geo.cache[key] = out
+        return out
 
     def forward(
         self,
@@ -212,26 +239,19 @@ class FeedbackHead(nn.Module):
         lc = torch.log1p(count)
         f2 = fp + self.agent_update(torch.cat([pooled, lr[..., None], lc[..., None], has[..., None]], dim=-1))
         bb = b[:, None, :]
-        z = torch.stack(
-            [
-                (geo.ds / bb).clamp_max(10.0),
-                (geo.de / bb).clamp_max(10.0),
-                ((geo.ds + geo.de) / bb).clamp_max(10.0),
-                (m / bb).clamp_max(10.0),
-                lr[:, None, :].expand(B, N, M),
-                ((length[:, None, :] + 2 * m) / bb).clamp_max(10.0),
-                bb.expand(B, N, M),
-                lc[:, None, :].expand(B, N, M),
-            ],
-            dim=-1,
-        )
-        u = self.c1 * torch.tanh(hp @ f2.transpose(1, 2) + self.g(z)[..., 0])
+        zm = (m / bb).clamp_max(10.0)
+        zl = ((length[:, None, :] + 2 * m) / bb).clamp_max(10.0)
+        dyn = torch.stack([zm, lr[:, None, :].expand(B, N, M), zl, lc[:, None, :].expand(B, N, M)], dim=-1)
+        first, last = self.g[0], self.g[2]
+        pre = self._static_part(geo, bb) + dyn @ first.weight[:, DYNAMIC].T  # = first(z), z in the documented order
+        score = hp @ f2.transpose(1, 2) + last(torch.relu(pre))[..., 0]
+        u = self.c1 * torch.tanh(score)
         u = u.masked_fill(~batch.agent_mask[:, None, :], float("-inf"))
         amask = batch.agent_mask[:, None, :]
         z0 = torch.stack(
             [
-                torch.where(amask, z[..., 3], big).amin(dim=-1),
-                torch.where(amask, z[..., 5], big).amin(dim=-1),
+                torch.where(amask, zm, big).amin(dim=-1),
+                torch.where(amask, zl, big).amin(dim=-1),
                 batch.nodes[..., 2],
             ],
             dim=-1,
