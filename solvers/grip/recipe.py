@@ -1,6 +1,6 @@
 """One command that reproduces the shipped GRIP weights from scratch: labels, the faithful model, GRIP v2.
 
-    python -m solvers.grip.recipe --run-dir runs/recipe            # about 2.5 h on 2 CPU cores
+    python -m solvers.grip.recipe --run-dir runs/recipe            # about 2.3 h on 2 CPU cores
 
 Every step is resumable and skipped when its output exists, so an interrupted run goes on where it stopped
 (rerun the same command). Steps:
@@ -14,8 +14,9 @@ Every step is resumable and skipped when its output exists, so an interrupted ru
    the two uniform files, Adam from 3e-4 decaying to 3e-5 over 10,000 steps (the shipped file was trained
    with the same data and schedule in three hand-lowered phases, see ``weights/README.md``).
 3. **GRIP v2** (``grip.pt``): the ``feedback`` model with the "leave unassigned" column, initialised from
-   step 2's encoder, supervised with teacher-forced commitments on all label files (the large file twice),
-   batches of about 3,200 nodes of similar size, Adam from 3e-4 decaying to 1e-5 over 12,000 steps.
+   step 2's encoder, supervised with teacher-forced commitments (``mixed``: half uniform, half grown from the
+   depots) on all label files (the large file twice), batches of about 3,200 nodes of similar size, Adam from
+   3e-4 decaying to 1e-5 over 8,000 steps.
 
 Each training step writes its run folder (``args.json``, ``curve.csv``, ``best.pt``, ``last.pt``); the
 shipped files are the ``best.pt`` of steps 2 and 3. PyVRP under a time limit is not bit-reproducible, so the
@@ -48,8 +49,9 @@ FAITHFUL = [
 ]  # fmt: skip
 
 V2 = [
-    "--steps", "12000", "--imitation-steps", "12000", "--imitation-lr", "3e-4", "--imitation-lr-final", "1e-5",
+    "--steps", "8000", "--imitation-steps", "8000", "--imitation-lr", "3e-4", "--imitation-lr-final", "1e-5",
     "--imitation-visited-only", "--imitation-tokens", "3200", "--unassigned", "--feedback",
+    "--imitation-commit", "mixed",
     "--val-size", "128", "--val-every", "500", "--checkpoint-every", "300", "--seed", "0", "--threads", "1",
 ]  # fmt: skip
 

@@ -36,4 +36,4 @@ def test_training_steps_are_valid_configs():
     assert not faithful.model.feedback and faithful.imitation_lr_final == 3e-5
     v2 = _train_config([*recipe.V2, "--imitation-data", "a", "--init-weights", "f.pt"])
     assert v2.model.feedback and v2.model.unassigned and v2.imitation_tokens == 3200
-    assert v2.imitation_steps == v2.steps and v2.init_weights == "f.pt"
+    assert v2.imitation_steps == v2.steps and v2.init_weights == "f.pt" and v2.imitation_commit == "mixed"
