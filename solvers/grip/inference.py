@@ -179,7 +179,9 @@ class GripParams:
 FAITHFUL_DEFAULTS: dict[str, Any] = {"checkpoint": "shipped:grip_faithful", "reoptimize": False}
 
 
-def _learned_candidates(instance: Instance, p: GripParams, seed: int) -> tuple[np.ndarray, float]:
+def _learned_candidates(
+    instance: Instance, p: GripParams, seed: int, deadline: float | None = None
+) -> tuple[np.ndarray, float]:
     """Candidate assignments ``(C, N)`` from the policy (greedy first, then augmented greedy, then samples)
     and the model's ``beta``."""
     import torch
@@ -199,7 +201,10 @@ def _learned_candidates(instance: Instance, p: GripParams, seed: int) -> tuple[n
         cands = [greedy[:, 0, :N].cpu().numpy()]
         if p.samples:
             gen = torch.Generator(device=device).manual_seed(int(seed))
-            sampled = decode(model, _first(batch), greedy=False, num_samples=p.samples, generator=gen, rounds=p.rounds)
+            sampled = decode(
+                model, _first(batch), greedy=False, num_samples=p.samples, generator=gen, rounds=p.rounds,
+                deadline=deadline,
+            )
             cands.append(sampled[0, :, :N].cpu().numpy())
     return np.concatenate(cands, axis=0), float(model.config.beta)
 
@@ -263,7 +268,8 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
 
         return run_search(instance, time_limit=time_limit, seed=seed, p=p, t0=t0)
     if p.learned:
-        cands, beta = _learned_candidates(instance, p, seed)
+        share = None if time_limit is None else t0 + (0.5 if p.refine_top else 0.9) * time_limit
+        cands, beta = _learned_candidates(instance, p, seed, deadline=share)
     else:
         cands = _base_candidates(instance, p, seed)
         beta = 1.0

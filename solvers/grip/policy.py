@@ -7,6 +7,7 @@ Shapes: ``B`` instances, ``N`` (padded) nodes, ``M`` (padded) agents, ``A = M`` 
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -283,26 +284,33 @@ def decode(
     num_samples: int = 1,
     generator: torch.Generator | None = None,
     rounds: int | None = None,
+    deadline: float | None = None,
 ) -> torch.Tensor:
     """Assignments ``(B, S, N)`` int64 (``-1`` = unassigned or padding) of ``model`` on ``batch``: the greedy
     decoding (``S = 1``) or ``num_samples`` samples. Independent per node (eq. 17, 22) for a faithful model; in
-    ``rounds`` rounds (default: the model's) for a ``feedback`` model (see :func:`decode_rounds`)."""
+    ``rounds`` rounds (default: the model's) for a ``feedback`` model (see :func:`decode_rounds`).
+
+    ``deadline`` (a :func:`time.perf_counter` value; sampling of ``feedback`` models only, which costs a
+    decoding per sample): no new chunk of samples starts after it, so fewer than ``num_samples`` (maybe none)
+    come back."""
     if not model.config.feedback:
         return assignments_from(model(batch), batch, num_samples, greedy, generator)[0]
     R = rounds or model.config.rounds
     if greedy:
         return decode_rounds(model, batch, R, True, 1, None)
-    N = batch.node_mask.shape[1]
-    chunk = max(1, MAX_DECODE_ENTRIES // max(1, batch.node_mask.shape[0] * N * N))  # samples side by side
-    parts = [
-        decode_rounds(model, batch, R, False, min(chunk, num_samples - k), generator)
-        for k in range(0, num_samples, chunk)
-    ]
+    B, N = batch.node_mask.shape
+    chunk = max(1, MAX_DECODE_ENTRIES // max(1, B * N * N))  # samples side by side
+    parts = [torch.empty((B, 0, N), dtype=torch.long, device=batch.node_mask.device)]
+    for k in range(0, num_samples, chunk):
+        if deadline is not None and time.perf_counter() >= deadline:
+            break
+        parts.append(decode_rounds(model, batch, R, False, min(chunk, num_samples - k), generator))
     return torch.cat(parts, dim=1)
 
 
-#: Sampled decodings of a ``feedback`` model run side by side up to this many node-node distances.
-MAX_DECODE_ENTRIES = 2**24
+#: Sampled decodings of a ``feedback`` model run side by side up to this many node-node distances (2**22:
+#: 16 samples at N = 500, 4 at N = 1000).
+MAX_DECODE_ENTRIES = 2**22
 
 
 def _seed_twins(
