@@ -361,10 +361,36 @@ def drop_method_rows(csv_path: Path, names: Iterable[str]) -> int:
     wanted = set(names)
     if not wanted or not csv_path.exists():
         return 0
-    keys = {row_key(r) for r in ResultsFile.read(csv_path).rows if r["method"] in wanted}
+    existing = ResultsFile.read(csv_path)
+    if existing.legacy:  # an older file (no time_limit column): rewritten as it is, less those rows
+        return _drop_legacy_rows(csv_path, wanted)
+    keys = {row_key(r) for r in existing.rows if r["method"] in wanted}
     if keys:
         ResultsWriter(csv_path, drop_keys=keys).close()
     return len(keys)
+
+
+def _drop_legacy_rows(csv_path: Path, wanted: set[str]) -> int:
+    """:func:`drop_method_rows` for a results CSV of the older format, which ``ResultsWriter`` does not append
+    to (:func:`run_methods` upgrades it afterwards): atomic rewrite under the writer lock, its header kept."""
+    import csv
+
+    from mssbcr.csvio import ResultsFile, results_lock
+
+    with results_lock(csv_path):
+        rows = ResultsFile.read(csv_path).rows
+        with csv_path.open(newline="") as f:
+            header = next(csv.reader(f))
+        keep = [r for r in rows if r["method"] not in wanted]
+        if len(keep) == len(rows):
+            return 0
+        tmp = csv_path.with_name(csv_path.name + ".tmp")
+        with tmp.open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=header, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(keep)
+        os.replace(tmp, csv_path)
+    return len(rows) - len(keep)
 
 
 def warm_up(runs: Sequence[MethodRun]) -> None:

@@ -231,6 +231,13 @@ def test_a_csv_from_before_the_time_limit_column_is_upgraded_and_resumed(tmp_pat
     with pytest.raises(mssbcr.FormatError, match="predates the time_limit column and matches none"):
         B1.main(["--count", "1", "--scales", "5x50", "--methods", "greedy", "--out", str(tmp_path), "--no-progress"])
     assert csv.read_text() == legacy
+    # --redo on such a file drops that method's rows (keeping the old header), then the run upgrades the rest
+    capsys.readouterr()
+    assert B1.main([*args, "--redo", "el"]) == 0
+    out = capsys.readouterr().out
+    assert "removed 1 row(s) of el" in out and "1 row(s) from an older mssbcr given their time_limit column" in out
+    redone = mssbcr.read_results(csv)
+    assert sorted((r["method"], r["time_limit"]) for r in redone) == [("el", "0.5"), ("greedy", "none")]
 
 
 def test_grip_scripts_label_variants_and_resume(tmp_path, capsys):

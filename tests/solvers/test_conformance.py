@@ -130,6 +130,19 @@ def test_same_seed_same_answer(method):
         assert a.solution == b.solution
 
 
+#: Search-length limits that make the wall-clock references reproducible (their time limit is then generous).
+COUNTED = {"pyvrp": {"max_iterations": 300}, "ortools": {"solution_limit": 40}}
+
+
+@pytest.mark.parametrize("method", sorted(COUNTED))
+def test_wall_clock_references_repeat_under_a_search_length_limit(method):
+    _spec_or_skip(method)
+    inst = FIXTURES["uniform_3x8"]
+    a, b = (mssbcr.solve(inst, method, time_limit=30.0, seed=5, **COUNTED[method]) for _ in range(2))
+    assert a.solution == b.solution and a.reward == b.reward
+    assert a.runtime < 25.0  # the counted limit stopped it, not the clock
+
+
 @pytest.mark.parametrize("method", [m for m in SHIPPED if m != "bruteforce"])
 def test_time_limit_honoured(method):
     spec = _spec_or_skip(method)
