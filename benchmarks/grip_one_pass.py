@@ -48,6 +48,7 @@ import mssbcr
 from mssbcr.cli import parse_params
 from mssbcr.generators import uniform
 from mssbcr.top import read_top_best_known
+from solvers.grip.imitation import with_own_ends
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
@@ -60,17 +61,8 @@ FIELDS = ["part", "group", "instance", "M", "N", "method", "reward", "time_s", "
 
 def open_instance(M: int, N: int, seed: int) -> mssbcr.Instance:
     """``uniform(M, N, seed)`` with agent ``j`` ending at its own extra uniform point (start != end)."""
-    base = uniform(M, N, seed)
     ends = np.random.default_rng([seed, 1]).random((M, 2))
-    return mssbcr.Instance(
-        depots=np.vstack([base.depots, ends]),
-        nodes=base.nodes,
-        rewards=base.rewards,
-        budgets=base.budgets,
-        starts=np.arange(M),
-        ends=M + np.arange(M),
-        name=f"open_M{M}_N{N}_s{seed}",
-    )
+    return with_own_ends(uniform(M, N, seed), ends, f"open_M{M}_N{N}_s{seed}")
 
 
 def instances(part: str, a: argparse.Namespace) -> Iterator[tuple[str, mssbcr.Instance]]:

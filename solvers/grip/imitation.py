@@ -54,6 +54,20 @@ LABEL_RULES = ("nearest_start", "nearest_tour", "unassigned")
 KINDS = ("uniform", "open", "shared")
 
 
+def with_own_ends(base: Instance, ends: np.ndarray, name: str) -> Instance:
+    """``base`` (one depot per agent, closed tours) with agent ``j`` ending at the point ``ends[j]`` instead."""
+    M = base.num_agents
+    return Instance(
+        depots=np.vstack([base.depots, ends]),
+        nodes=base.nodes,
+        rewards=base.rewards,
+        budgets=base.budgets,
+        starts=np.arange(M),
+        ends=M + np.arange(M),
+        name=name,
+    )
+
+
 def label_instance(kind: str, M: int, N: int, seed: int) -> Instance:
     """The instance of a label row (regenerated from its fields).
 
@@ -67,17 +81,8 @@ def label_instance(kind: str, M: int, N: int, seed: int) -> Instance:
     if kind == "uniform":
         return uniform(M, N, seed=seed)
     if kind == "open":
-        base = uniform(M, N, seed=seed)
         ends = np.random.default_rng([seed, 7]).random((M, 2))
-        return Instance(
-            depots=np.vstack([base.depots, ends]),
-            nodes=base.nodes,
-            rewards=base.rewards,
-            budgets=base.budgets,
-            starts=np.arange(M),
-            ends=M + np.arange(M),
-            name=f"open_M{M}_N{N}_s{seed}",
-        )
+        return with_own_ends(uniform(M, N, seed=seed), ends, f"open_M{M}_N{N}_s{seed}")
     if kind == "shared":
         rng = np.random.default_rng([seed, 8])
         nodes = rng.random((N, 2))
