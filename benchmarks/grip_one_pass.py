@@ -27,12 +27,18 @@ Summary (``<out>.md``): per part and size the ratio of mean rewards to ``inserti
 say), the mean of the per-instance ratios, and the mean seconds per instance of each method.
 
     OMP_NUM_THREADS=1 python benchmarks/grip_one_pass.py --count-nt 1000 --count-gt 50
+
+The committed ``benchmarks/results/grip_one_pass.csv.gz`` is that run's CSV, compressed
+(``--summary-only`` reads it as it is); ``grip_one_pass_cities100.*`` is
+``--parts cities --cities-dir DIR --grip faithful:faithful=true v2`` on 100 instances per city and size
+(``DIR`` written by ``benchmarks/table2_cities.py --count 100``'s instance step, seeds 0..99).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import gzip
 import os
 import sys
 import time
@@ -163,8 +169,13 @@ def _table(rows: list[dict], labels: list[str], ref: str, title: str) -> list[st
 
 
 def summarise(path: Path, md: Path, command: str) -> str:
-    with path.open(newline="") as f:
-        rows = list(csv.DictReader(f))
+    gz = path.with_name(path.name + ".gz")
+    if not path.is_file() and gz.is_file():  # the committed results are compressed
+        with gzip.open(gz, "rt", newline="") as f:
+            rows = list(csv.DictReader(f))
+    else:
+        with path.open(newline="") as f:
+            rows = list(csv.DictReader(f))
     labels = sorted({r["method"] for r in rows if r["method"] != "optimum"}, key=lambda s: (s != "insertion", s))
     grips = [lab for lab in labels if lab != "insertion"]
     lines = ["# GRIP one pass against `insertion`", "", f"Command: `{command}`", "",

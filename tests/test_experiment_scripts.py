@@ -295,3 +295,29 @@ def test_grip_imitation_study(tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
     # putting the teacher's labels in for the visited nodes helps an untrained policy
     assert float(cells[4]) > float(cells[3])
+
+
+def test_grip_one_pass_compares_configurations_resumes_and_summarises(tmp_path, capsys):
+    pytest.importorskip("torch")
+    import grip_one_pass as OP
+
+    out = tmp_path / "op"
+    args = ["--parts", "open", "small", "--count-open", "2", "--count-small", "1", "--exact-limit", "20",
+            "--grip", "v2", "faithful:faithful=true", "--out", str(out)]
+    assert OP.main(args) == 0
+    import csv
+
+    with out.with_suffix(".csv").open(newline="") as f:
+        got = list(csv.DictReader(f))
+    methods = {r["method"] for r in got}
+    assert methods == {"insertion", "grip[v2]", "grip[faithful]", "optimum"}
+    assert len(got) == 2 * 3 + 4 * 4 and all(r["feasible"] == "True" for r in got)
+    text = capsys.readouterr().out
+    assert "### open" in text and "Mean gap to the proven optimum" in text and "grip[v2] / insertion" in text
+    assert OP.main(args) == 0  # resumed: nothing new
+    with out.with_suffix(".csv").open(newline="") as f:
+        assert len(list(csv.DictReader(f))) == len(got)
+    assert OP.main([*args, "--redo", "grip[v2]"]) == 0  # those rows again, the others kept
+    with out.with_suffix(".csv").open(newline="") as f:
+        again = list(csv.DictReader(f))
+    assert len(again) == len(got) and [r["method"] for r in again[-6:]].count("grip[v2]") == 6
