@@ -326,8 +326,9 @@ def check_settings(csv_path: Path, settings: dict[str, Any], forget: Iterable[st
 
 
 def weights_settings(runs: Iterable[MethodRun]) -> dict[str, str]:
-    """``{"weights[grip]": <sha256 prefix of the weights file>}`` for GRIP runs (the shipped weights, or the
-    run's ``checkpoint`` parameter), so that a CSV made with other weights is not silently resumed
+    """``{"weights[grip]": <sha256 prefix of the weights file>}`` for GRIP runs (the shipped weights, the run's
+    ``checkpoint`` parameter, or the faithful weights of ``faithful=True``), so that a CSV made with other
+    weights is not silently resumed
     (:func:`check_settings`; ``--redo grip`` reruns GRIP's rows)."""
     import hashlib
 
@@ -337,8 +338,10 @@ def weights_settings(runs: Iterable[MethodRun]) -> dict[str, str]:
             continue
         try:
             from solvers.grip.checkpoint import resolve_checkpoint
+            from solvers.grip.inference import GripParams
 
-            path = resolve_checkpoint(run.params.get("checkpoint"))
+            params = {k: v for k, v in run.params.items() if k in {"checkpoint", "faithful", "search"}}
+            path = resolve_checkpoint(GripParams.from_kwargs(**params).checkpoint)  # faithful=True names one
         except (ImportError, InvalidParameterError):
             path = None
         digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16] if path and path.exists() else "missing"
