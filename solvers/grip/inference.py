@@ -268,7 +268,8 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
 
         return run_search(instance, time_limit=time_limit, seed=seed, p=p, t0=t0)
     if p.learned:
-        share = None if time_limit is None else t0 + (0.5 if p.refine_top else 0.9) * time_limit
+        # sampling (a decoding per sample for feedback models) may use half of the scoring phase's share
+        share = None if time_limit is None else t0 + 0.5 * (0.5 if p.refine_top else 0.9) * time_limit
         cands, beta = _learned_candidates(instance, p, seed, deadline=share)
     else:
         cands = _base_candidates(instance, p, seed)

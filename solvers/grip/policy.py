@@ -299,7 +299,7 @@ def decode(
     if greedy:
         return decode_rounds(model, batch, R, True, 1, None)
     B, N = batch.node_mask.shape
-    chunk = max(1, MAX_DECODE_ENTRIES // max(1, B * N * N))  # samples side by side
+    chunk = max(1, min(MAX_DECODE_CHUNK, MAX_DECODE_ENTRIES // max(1, B * N * N)))  # samples side by side
     parts = [torch.empty((B, 0, N), dtype=torch.long, device=batch.node_mask.device)]
     for k in range(0, num_samples, chunk):
         if deadline is not None and time.perf_counter() >= deadline:
@@ -309,8 +309,9 @@ def decode(
 
 
 #: Sampled decodings of a ``feedback`` model run side by side up to this many node-node distances (2**22:
-#: 16 samples at N = 500, 4 at N = 1000).
+#: 16 samples at N = 500, 4 at N = 1000) and this many samples (the deadline is checked between chunks).
 MAX_DECODE_ENTRIES = 2**22
+MAX_DECODE_CHUNK = 32
 
 
 def _seed_twins(

@@ -120,9 +120,10 @@ def _grip_phase(
                 cands.append(more[:, 0, :N].cpu().numpy())
             if p.samples and time.perf_counter() < deadline:
                 gen = torch.Generator(device=device).manual_seed(int(seed))
+                now = time.perf_counter()  # half of what is left for the samples, the rest to score them
                 sampled = decode(
                     model, batch, greedy=False, num_samples=p.samples, generator=gen, rounds=p.rounds,
-                    deadline=deadline,
+                    deadline=now + 0.5 * (deadline - now),
                 )
                 cands.append(sampled[0, :, :N].cpu().numpy())
         cand = np.concatenate(cands, axis=0)
