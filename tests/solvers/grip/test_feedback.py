@@ -203,3 +203,18 @@ def test_faithful_preset_is_the_paper_configuration():
     assert GripParams.from_kwargs().reoptimize is True  # the default pipeline re-optimises tours
     with pytest.raises(InvalidParameterError, match="faithful"):
         GripParams.from_kwargs(faithful="yes")
+
+
+def test_sampling_the_shipped_feedback_model_honours_the_time_limit():
+    import time
+
+    from solvers.grip.checkpoint import load_policy
+
+    if not load_policy(None).config.feedback:
+        pytest.skip("the shipped weights are not a feedback model")
+    mssbcr.solve(uniform(2, 6, seed=0), "grip", samples=4)  # weights and compilation outside the clock
+    inst = uniform(5, 50, seed=1)
+    start = time.perf_counter()
+    res = mssbcr.solve(inst, "grip", samples=1024, augment=True, time_limit=0.4)
+    assert time.perf_counter() - start <= 0.4 * 1.1 + 0.5
+    assert res.stats["evaluated"] >= 1 and res.feasible
