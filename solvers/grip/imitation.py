@@ -55,8 +55,16 @@ KINDS = ("uniform", "open", "shared")
 
 
 def with_own_ends(base: Instance, ends: np.ndarray, name: str) -> Instance:
-    """``base`` (one depot per agent, closed tours) with agent ``j`` ending at the point ``ends[j]`` instead."""
+    """``base`` (one depot per agent, closed tours) with agent ``j`` ending at the point ``ends[j]`` instead.
+    Suspicious-data warnings are silenced, as the generators do (an agent whose budget cannot reach its end
+    depot is common here: it stays idle)."""
     M = base.num_agents
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", InstanceWarning)
+        return _own_ends(base, ends, name, M)
+
+
+def _own_ends(base: Instance, ends: np.ndarray, name: str, M: int) -> Instance:
     return Instance(
         depots=np.vstack([base.depots, ends]),
         nodes=base.nodes,
