@@ -359,11 +359,7 @@ def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, kv, kf, kb, k
     ptr = -1
     while True:
         if ptr < 0:
-            v0 = -1
-            L0 = 0.0
-            P0 = 0.0
-            U0 = zeroW
-            V0 = zeroW
+            v0, L0, P0, U0, V0 = -1, 0.0, 0.0, zeroW, zeroW
         else:
             if ptr >= count:
                 break
@@ -422,11 +418,8 @@ def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, kv, kf, kb, k
             if track_v:
                 for w in range(W):
                     lV[c, w] = Vnew[w]
-            if P1 > kth and L1 + ce[x] <= budget:
-                if backward:
-                    kth = _offer(kv, kf, kb, kth, P1, -1, c)
-                else:
-                    kth = _offer(kv, kf, kb, kth, P1, c, -1)
+            if P1 > kth and L1 + ce[x] <= budget:  # a closed route: the forward (or backward) half of a pair
+                kth = _offer(kv, kf, kb, kth, P1, -1 if backward else c, c if backward else -1)
         ptr += 1
     return lv, lL, lP, lB, lpar, lalive, lU, lV, count, ptr, kth, work, complete
 
