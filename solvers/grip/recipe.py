@@ -106,7 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     uniform_files = [str(p) for p in labels[:2]]
     _train(root / "faithful", [*FAITHFUL, "--imitation-data", *uniform_files])
     files = [str(p) for p in labels]
-    files.insert(4, files[3])  # the large file twice: 590 rows among 21,000
+    files.insert(4, files[3])  # the large file twice: 590 rows among 21,590
     _train(root / "v2", [*V2, "--imitation-data", *files, "--init-weights", str(root / "faithful" / "best.pt")])
     print(f"faithful: {root / 'faithful' / 'best.pt'}; GRIP v2: {root / 'v2' / 'best.pt'}")
     return 0
