@@ -67,7 +67,7 @@ from typing import Any
 import numpy as np
 
 from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status
-from mssbcr.params import make_params
+from mssbcr.params import check_bool, check_int, make_params
 
 from .rollout import InstanceArrays, RolloutConfig, rollout_rewards, rollout_tours
 
@@ -136,11 +136,8 @@ class GripParams:
         t = self.threads
         if t is not None and (isinstance(t, bool) or not isinstance(t, int) or not 1 <= t <= 4096):
             raise InvalidParameterError(f"threads must be None or an integer from 1 to 4096, got {t!r}")
-        if not isinstance(self.faithful, bool):
-            raise InvalidParameterError(f"faithful must be True or False, got {self.faithful!r}")
-        r = self.rounds
-        if r is not None and (isinstance(r, bool) or not isinstance(r, int) or not 1 <= r <= 1000):
-            raise InvalidParameterError(f"rounds must be None or an integer from 1 to 1000, got {r!r}")
+        check_bool("faithful", self.faithful)
+        check_int("rounds", self.rounds, 1, 1000, none=True)
         if not isinstance(self.search, bool):
             raise InvalidParameterError(f"search must be True or False, got {self.search!r}")
         if not isinstance(self.start, str) or self.start not in START_SOLUTIONS:

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from mssbcr.exceptions import InvalidParameterError
-from mssbcr.params import make_params
+from mssbcr.params import check_int, make_params
 
 from .encoder import Encoder
 from .features import AGENT_DIM, NODE_DIM, Batch
@@ -72,8 +72,7 @@ class ModelConfig:
         for name in ("unassigned", "edge_bias", "feedback"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidParameterError(f"{name} must be a bool, got {getattr(self, name)!r}")
-        if isinstance(self.rounds, bool) or not isinstance(self.rounds, int) or not 1 <= self.rounds <= 1000:
-            raise InvalidParameterError(f"rounds must be an integer from 1 to 1000, got {self.rounds!r}")
+        check_int("rounds", self.rounds, 1, 1000)
         if self.feedback and not self.unassigned:
             raise InvalidParameterError("feedback=True needs unassigned=True (the column a node stays out by)")
 
@@ -202,16 +201,7 @@ class FeedbackHead(nn.Module):
         key = ("g_static", id(self))
         if not torch.is_grad_enabled() and key in geo.cache:
             return geo.cache[key]
-        zs = torch.stack(
-            [
-                (geo.ds / bb).clamp_max(10.0),
-                (geo.de / bb).clamp_max(10.0),
-                ((geo.ds + geo.de) / bb).clamp_max(10.0),
-                bb.expand_as(geo.ds),
-            ],
-            dim=-1,
-        )
-        out = zs @ first.weight[:, STATIC].T + first.bias
+        out = reach_features(geo.ds, geo.de, bb) @ first.weight[:, STATIC].T + first.bias
         if not torch.is_grad_enabled():
             geo.cache[key] = out
         return out
@@ -233,7 +223,7 @@ class FeedbackHead(nn.Module):
         pooled = onehot.transpose(1, 2) @ h / count.clamp_min(1.0)[..., None]  # (B, M, d)
         big = torch.tensor(1e4, dtype=h.dtype, device=h.device)
         with torch.no_grad():  # geometry of the commitments: inputs, no parameters
-            m, length = _commitment_geometry(geo, c, onehot, count, big)
+            m, length = _commitment_geometry(geo, c, onehot, count)
         b = geo.b
         lr = (length / b).clamp_max(10.0)
         has = (count > 0).to(h.dtype)
@@ -262,7 +252,7 @@ class FeedbackHead(nn.Module):
 
 
 def _commitment_geometry(
-    geo: Geometry, c: torch.Tensor, onehot: torch.Tensor, count: torch.Tensor, big: torch.Tensor
+    geo: Geometry, c: torch.Tensor, onehot: torch.Tensor, count: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """``(m (B, N, M), L (B, M))`` of :class:`FeedbackHead`, in one ``O(B N^2)`` pass (``dnn`` has ``1e4`` on
     its diagonal, so a committed node's own entry is its distance to the *other* points of its agent)."""
@@ -405,6 +395,13 @@ def edge_features(batch: Batch) -> torch.Tensor:
     b = batch.agents[..., 6].clamp_min(0.01)[:, None, :]  # (B, 1, M)
     ds = torch.linalg.vector_norm(xy[:, :, None, :] - s[:, None, :, :], dim=-1)  # (B, N, M)
     de = torch.linalg.vector_norm(xy[:, :, None, :] - e[:, None, :, :], dim=-1)
+    return reach_features(ds, de, b)
+
+
+def reach_features(ds: torch.Tensor, de: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``[d(s_j, i), d(i, e_j), d(s_j, i) + d(i, e_j)] / B_j`` (capped at 10) and ``B_j``, ``(B, N, M, 4)``, from
+    the node-depot distances ``(B, N, M)`` and the floored budgets ``b (B, 1, M)``: the ``edge_bias`` term's
+    input and the commitment-free part of the ``feedback`` head's."""
     z = torch.stack([ds / b, de / b, (ds + de) / b], dim=-1).clamp_max(10.0)
     return torch.cat([z, b[..., None].expand((*z.shape[:-1], 1))], dim=-1)
 

@@ -49,7 +49,7 @@ import numpy as np
 from mssbcr.exceptions import InvalidParameterError
 from mssbcr.generators import uniform
 from mssbcr.instance import Instance
-from mssbcr.params import make_params
+from mssbcr.params import check_choice, check_int, check_positive, make_params
 
 from .baseline import SharedBaseline
 from .checkpoint import load_checkpoint, save_checkpoint
@@ -176,19 +176,11 @@ class TrainConfig:
         object.__setattr__(self, "imitation_data", tuple(self.imitation_data))
         if self.imitation_steps and not self.imitation_data:
             raise InvalidParameterError(f"imitation_steps={self.imitation_steps} needs imitation_data (label files)")
-        if isinstance(self.imitation_tokens, bool) or not isinstance(self.imitation_tokens, int) or (
-            self.imitation_tokens < 0
-        ):
-            raise InvalidParameterError(f"imitation_tokens must be an integer >= 0, got {self.imitation_tokens!r}")
-        if self.imitation_commit not in COMMIT_RULES:
-            raise InvalidParameterError(
-                f"imitation_commit must be one of {', '.join(map(repr, COMMIT_RULES))}, got {self.imitation_commit!r}"
-            )
+        check_int("imitation_tokens", self.imitation_tokens, 0)
+        check_choice("imitation_commit", self.imitation_commit, COMMIT_RULES)
         if self.init_weights is not None and not isinstance(self.init_weights, str):
             raise InvalidParameterError(f"init_weights must be a checkpoint path or None, got {self.init_weights!r}")
-        f = self.imitation_lr_final
-        if f is not None and (isinstance(f, bool) or not isinstance(f, int | float) or not math.isfinite(f) or f <= 0):
-            raise InvalidParameterError(f"imitation_lr_final must be None or a finite number > 0, got {f!r}")
+        check_positive("imitation_lr_final", self.imitation_lr_final, none=True)
         for name in ("lr", "grad_clip", "checkpoint_every_s", "imitation_lr"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
@@ -413,9 +405,8 @@ def commitments(
             key = inst.dist[starts, inst.num_depots + vis] * rng.lognormal(0.0, 0.5, size=vis.size)
             keep_idx = []
             for j in np.unique(lab[vis]):
-                own = vis[lab[vis] == j]
-                k = round(q * own.size)
-                keep_idx.extend(own[np.argsort(key[lab[vis] == j], kind="stable")[:k]])
+                mine = lab[vis] == j
+                keep_idx.extend(vis[mine][np.argsort(key[mine], kind="stable")[: round(q * mine.sum())]])
             keep = np.zeros(lab.shape[0], dtype=bool)
             keep[np.asarray(keep_idx, dtype=np.int64)] = True
         else:

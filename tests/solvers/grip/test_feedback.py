@@ -51,7 +51,7 @@ def test_commitment_geometry_matches_brute_force():
     M = batch.agent_mask.shape[1]
     onehot = torch.nn.functional.one_hot(c + 1, M + 1)[..., 1:].float()
     count = onehot.sum(dim=1)
-    m, length = _commitment_geometry(geo, c, onehot, count, torch.tensor(1e4))
+    m, length = _commitment_geometry(geo, c, onehot, count)
     xy = batch.nodes[..., :2].numpy()
     s, e = batch.agents[..., 2:4].numpy(), batch.agents[..., 4:6].numpy()
     for b, (n, mb) in enumerate(batch.sizes):
