@@ -1,11 +1,15 @@
 """Benchmark of the exact backends: proven-optimal counts and solve times (not a unit test).
 
-Groups: ``uniform`` <M, N> instances (seeds ``0..count-1``) and the classic TOP sets 1–3 of Chao et al. (1996)
-(start != end). Every run goes through :func:`mssbcr.solve`, so each reported value is the checker's.
+Groups: ``uniform`` <M, N> instances (generator seeds ``0..count-1``, written once into
+``<out>/exact_instances/``) and the classic TOP sets 1–3 of Chao et al. (1996) (start != end; ``--top-dir``,
+default the repository's copy). Every run goes through :func:`mssbcr.batch.run_batch` (so through
+:func:`mssbcr.solve`: each reported value is the checker's), with the backend parameters ``--params`` plus
+``workers``; reruns skip the rows already there (``--redo`` reruns a backend's).
 
-Writes ``<out>/exact[_<tag>]_uniform.csv`` and ``<out>/exact[_<tag>]_top.csv`` (one
-:meth:`mssbcr.Result.to_record` row per run plus ``group``, ``proven`` and ``cpu_note``) and
-``<out>/exact[_<tag>]_summary.md``.
+Writes ``<out>/exact[_<tag>]_uniform.csv`` and ``<out>/exact[_<tag>]_top.csv`` (results CSVs, one row per run:
+:data:`mssbcr.csvio.FIELDS`; the ``instance`` column is the file's path relative to ``<out>`` or to
+``--top-dir``) and ``<out>/exact[_<tag>]_summary.md`` (per group and backend: the runs of this command's time
+limit and parameters; a run is *proven* when its status is ``optimal``).
 
 Full scale (as the issue asks; hours on 2 cores)::
 
@@ -22,30 +26,26 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import os
 import statistics
 import sys
-import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _common as C
+
 import mssbcr
-from mssbcr import Status
+from mssbcr.csvio import params_text, time_limit_text
 
 ROOT = Path(__file__).resolve().parent.parent
 #: the Chao et al. (1996) TOP files shipped with the repository (``--top-dir`` reads another copy)
 TOP_DIR = ROOT / "instances" / "top" / "chao1996"
 #: the issue's targets: (group prefix, seconds)
 TARGETS = {"uniform_M3_N20": 10.0, "uniform_M5_N25": 60.0, "top": 60.0}
-
-
-def _sizes(text: str) -> list[tuple[int, int]]:
-    out = []
-    for part in text.split(","):
-        m, _, n = part.strip().partition("x")
-        if not (m.isdigit() and n.isdigit()):
-            raise SystemExit(f"--sizes: expected MxN items like 3x20, got {part!r}")
-        out.append((int(m), int(n)))
-    return out
+#: columns of the CSVs the earlier version of this script wrote (not results CSVs: not resumed)
+OLD_COLUMNS = ("group", "proven", "cpu_note")
 
 
 def top_files(sets: list[int], every: int, folder: Path = TOP_DIR) -> list[Path]:
@@ -53,20 +53,47 @@ def top_files(sets: list[int], every: int, folder: Path = TOP_DIR) -> list[Path]
     return sorted(p for s in sets for p in folder.glob(f"p{s}.*.txt"))[::every]
 
 
-def run_one(inst: mssbcr.Instance, backend: str, time_limit: float, workers: int, group: str,
-            params: dict | None = None) -> dict:
-    t0 = time.perf_counter()
-    try:
-        res = mssbcr.solve(inst, method=backend, time_limit=time_limit, workers=workers, **(params or {}))
-    except mssbcr.MssbcrError as exc:  # recorded, not hidden: the row says what failed
-        return {"instance": inst.name, "method": backend, "group": group, "error": str(exc),
-                "time_s": round(time.perf_counter() - t0, 3), "proven": False}
-    rec = res.to_record()
-    rec["group"] = group
-    rec["proven"] = res.status is Status.OPTIMAL
-    rec["warm_start"] = res.stats.get("warm_start", "")
-    rec["lp_bound"] = res.stats.get("lp_bound", "")
-    return rec
+def top_instances(files: list[Path], folder: Path) -> list[C.InstanceFile]:
+    """The TOP ``files`` as batch instances keyed by their path relative to ``folder`` (kind ``top_set<k>``)."""
+    out = []
+    for f in files:
+        inst = mssbcr.read_instance(f)
+        kind = f"top_set{f.name.split('.')[0][1:]}"
+        out.append(C.InstanceFile(f.relative_to(folder).as_posix(), f, kind, inst.num_agents, inst.num_nodes, 0))
+    return out
+
+
+def group(f: C.InstanceFile) -> str:
+    """``uniform_M<m>_N<n>`` or ``top_set<k>``: the rows the summary puts together."""
+    return f"uniform_M{f.num_agents}_N{f.num_nodes}" if f.kind == "uniform" else f.kind
+
+
+def check_not_old(csv_path: Path) -> None:
+    """Refuse, in one sentence, a CSV written by the earlier version of this script (its own columns)."""
+    if not csv_path.exists():
+        return
+    with csv_path.open(newline="", encoding="utf-8") as fh:
+        header = next(csv.reader(fh), [])
+    if all(c in header for c in OLD_COLUMNS):
+        raise mssbcr.InvalidParameterError(
+            f"{csv_path} was written by an earlier benchmarks/exact.py (columns {', '.join(OLD_COLUMNS)}), not a "
+            "results CSV; pass another --tag or --out"
+        )
+
+
+def rows_of(csv_path: Path, instances: list[C.InstanceFile], backends: list[str], time_limit: float,
+            params: dict) -> list[dict]:
+    """This command's rows of ``csv_path`` (its instances, backends, time limit and parameters), each with its
+    ``group`` and ``proven`` (status ``optimal``, no error)."""
+    by_key = {f.path: f for f in instances}
+    tl, pt = time_limit_text(time_limit), params_text(params)
+    out = []
+    for r in C.load_rows(csv_path, instances):
+        if r["method"] in backends and r["time_limit"] == tl and r["params"] == pt:
+            r["group"] = group(by_key[r["instance"]])
+            r["proven"] = r["status"] == "optimal" and not r["error"]
+            out.append(r)
+    return out
 
 
 def summarise(rows: list[dict], time_limit: float) -> str:
@@ -78,27 +105,17 @@ def summarise(rows: list[dict], time_limit: float) -> str:
         "mean gap (%) |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for (group, method), rs in sorted(groups.items()):
+    for (grp, method), rs in sorted(groups.items()):
         times = [float(r["time_s"]) for r in rs]
         proven = [r for r in rs if r.get("proven")]
-        target = next((v for k, v in TARGETS.items() if group.startswith(k)), None)
+        target = next((v for k, v in TARGETS.items() if grp.startswith(k)), None)
         within = "" if target is None else f"{sum(float(r['time_s']) <= target for r in proven)} (<= {target:g} s)"
-        gaps = [float(r["gap"]) for r in rs if r.get("gap") not in ("", None)]
+        gaps = [float(r["gap"]) for r in rs if isinstance(r.get("gap"), float) and math.isfinite(r["gap"])]
         lines.append(
-            f"| {group} | {method} | {len(rs)} | {len(proven)} | {within} | {statistics.median(times):.2f} | "
+            f"| {grp} | {method} | {len(rs)} | {len(proven)} | {within} | {statistics.median(times):.2f} | "
             f"{max(times):.2f} | {100 * statistics.mean(gaps) if gaps else float('nan'):.2f} |"
         )
     return "\n".join(lines)
-
-
-def write_csv(path: Path, rows: list[dict]) -> None:
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -113,53 +130,50 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--time-limit", type=float, default=60.0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
-    ap.add_argument("--note", default="", help="free text stored with every row (e.g. 'CPU shared with 6 jobs')")
+    ap.add_argument("--note", default="", help="free text for the summary (e.g. 'CPU shared with 6 jobs')")
     ap.add_argument("--params", default="{}", help='JSON backend parameters, e.g. \'{"root_cuts": false}\'')
     ap.add_argument("--tag", default="", help="file name tag: exact_<tag>_uniform.csv, ... (default none)")
-    args = ap.parse_args(argv)
-    backends = [b for b in args.backends.split(",") if b]
-    params = json.loads(args.params)
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    C.add_redo_option(ap)
+    args = C.parse_args(ap, argv)
+    runs = C.parse_methods(args.backends)
+    backends = [r.name for r in runs]
+    params = {**json.loads(args.params), "workers": args.workers}
+    runs = [C.MethodRun(r.method, r.refine, params=params) for r in runs]
     stem = f"exact_{args.tag}_" if args.tag else "exact_"
-    args.out.mkdir(parents=True, exist_ok=True)
+    csvs = {"uniform": args.out / f"{stem}uniform.csv", "top": args.out / f"{stem}top.csv"}
     note = args.note or f"{os.cpu_count()} CPUs seen, load average {os.getloadavg()[0]:.1f} at start"
 
-    uni_rows: list[dict] = []
-    for m, n in _sizes(args.sizes) if args.sizes else []:
-        for seed in range(args.count):
-            inst = mssbcr.generators.uniform(m, n, seed=seed)
-            for b in backends:
-                rec = run_one(inst, b, args.time_limit, args.workers, f"uniform_M{m}_N{n}", params)
-                rec["cpu_note"] = note
-                uni_rows.append(rec)
-                write_csv(args.out / f"{stem}uniform.csv", uni_rows)  # after every run: partial results survive
-                print(f"{rec['group']} {inst.name} {b}: {rec.get('status', 'error')} {rec['time_s']} s", flush=True)
-    top_rows: list[dict] = []
     sets = [int(s) for s in args.top_sets.split(",") if s.strip()]
-    files = top_files(sets, args.top_every, args.top_dir) if sets else []
-    if sets and not files:
+    top_dir = args.top_dir.resolve()
+    top = top_instances(top_files(sets, args.top_every, top_dir), top_dir) if sets else []
+    if sets and not top:
         print(f"no TOP files found in {args.top_dir}", file=sys.stderr)
-    for f in files:
-        inst = mssbcr.read_instance(f)
-        for b in backends:
-            rec = run_one(inst, b, args.time_limit, args.workers, f"top_set{f.name.split('.')[0][1:]}", params)
-            rec["cpu_note"] = note
-            top_rows.append(rec)
-            write_csv(args.out / f"{stem}top.csv", top_rows)
-            print(f"{rec['group']} {inst.name} {b}: {rec.get('status', 'error')} {rec['time_s']} s", flush=True)
-    cmd = "python benchmarks/exact.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    sizes = C.parse_sizes(args.sizes) if args.sizes.strip() and args.count > 0 else []
+    for part, wanted in (("uniform", sizes), ("top", top)):
+        if wanted:
+            check_not_old(csvs[part])  # before any instance is generated or run
+    uniform = C.ensure_instances(args.out, "exact_instances", "uniform", sizes, args.count) if sizes else []
+    rows = []
+    for part, instances, root in (("uniform", uniform, args.out), ("top", top, top_dir)):
+        if not instances:
+            continue
+        C.redo([csvs[part]], args.redo)
+        C.run_methods(instances, runs, csvs[part], root=root, progress=not args.no_progress,
+                      limit=lambda r, n: args.time_limit)
+        rows += rows_of(csvs[part], instances, backends, args.time_limit, params)
     md = [
         "# Exact backends: proven optima and times",
         "",
-        f"Command: `{cmd.strip()}`  ",
+        f"Command: `{C.command_line('exact.py', argv)}`  ",
         f"Time limit {args.time_limit:g} s per run, {args.workers} workers, parameters {params}; {note}.",
         "",
-        summarise(uni_rows + top_rows, args.time_limit),
+        summarise(rows, args.time_limit),
         "",
     ]
-    (args.out / f"{stem}summary.md").write_text("\n".join(md), encoding="utf-8")
-    print("\n".join(md))
-    return 0
+    path = args.out / f"{stem}summary.md"
+    return C.report(C.markdown(md, rows), path, *(p for p in csvs.values() if p.exists()), path)
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(C.run_cli(main))
