@@ -124,18 +124,18 @@ def test_same_seed_same_answer(method):
     a, b = _solve(method, inst, seed=5), _solve(method, inst, seed=5)
     if spec.exact:
         assert a.reward == pytest.approx(b.reward, rel=1e-9)
-    elif spec.anytime and method != "refine":
-        pytest.skip(f"{method} stops on the wall clock, so its search length varies between runs")
+    elif spec.anytime and method != "refine":  # stops on the wall clock: repeated under a search-length limit
+        assert method in COUNTED, f"{method} stops on the wall clock: give it a search-length limit in COUNTED"
     else:
         assert a.solution == b.solution
 
 
-#: Search-length limits that make the wall-clock references reproducible (their time limit is then generous).
-COUNTED = {"pyvrp": {"max_iterations": 300}, "ortools": {"solution_limit": 40}}
+#: Search-length limits that make the wall-clock methods reproducible (their time limit is then generous).
+COUNTED = {"pyvrp": {"max_iterations": 300}, "ortools": {"solution_limit": 40}, "el": {"iterations": 200}}
 
 
 @pytest.mark.parametrize("method", sorted(COUNTED))
-def test_wall_clock_references_repeat_under_a_search_length_limit(method):
+def test_wall_clock_methods_repeat_under_a_search_length_limit(method):
     _spec_or_skip(method)
     inst = FIXTURES["uniform_3x8"]
     a, b = (mssbcr.solve(inst, method, time_limit=30.0, seed=5, **COUNTED[method]) for _ in range(2))
