@@ -109,7 +109,11 @@ class Evaluation:
         return "\n".join(lines)
 
 
-def _tour_length(dist: np.ndarray, start: int, end: int, locs: np.ndarray) -> float:
+def tour_length(dist: np.ndarray, start: int, end: int, locs: Sequence[int] | np.ndarray) -> float:
+    """The length of the tour ``start -> locs... -> end`` (location indices: depots first, node ``i`` is
+    ``D + i``) summed as the checker sums it (:func:`evaluate`); 0 for no locations. Backends that must agree
+    with the checker to the last bit (a float-feasibility repair) measure with this."""
+    locs = np.asarray(locs, dtype=np.int64)
     if locs.size == 0:
         return 0.0
     return float(dist[start, locs[0]] + dist[locs[:-1], locs[1:]].sum() + dist[locs[-1], end])
@@ -146,7 +150,7 @@ def evaluate(instance: Instance, solution: Solution | Sequence[Sequence[int]]) -
     lengths, rewards, excess = [], [], []
     for j, tour in enumerate(solution.tours):
         locs = np.asarray(tour, dtype=np.int64) + D
-        L = _tour_length(dist, int(instance.starts[j]), int(instance.ends[j]), locs)
+        L = tour_length(dist, int(instance.starts[j]), int(instance.ends[j]), locs)
         b = float(instance.budgets[j])
         over = L - b
         lengths.append(L)

@@ -17,8 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mssbcr import FEASIBILITY_TOL, Instance, InvalidParameterError, Solution, evaluate
+from mssbcr import Instance, InvalidParameterError, Solution, evaluate
 from mssbcr.params import check_bool, check_int
+from mssbcr.solution import tour_length as checker_length
+from mssbcr.solution import within_budget as checker_within_budget
 
 # --------------------------------------------------------------------------------------------- parameters
 
@@ -269,19 +271,14 @@ def all_integer(values: np.ndarray, limit: float = 2.0**40) -> bool:
 
 
 def tour_length(instance: Instance, j: int, tour: Sequence[int]) -> float:
-    """Length of agent ``j``'s tour, summed as :func:`mssbcr.evaluate` does."""
-    if not tour:
-        return 0.0
-    d, D = instance.dist, instance.num_depots
-    locs = np.asarray(tour, dtype=np.int64) + D
-    return float(
-        d[instance.starts[j], locs[0]] + d[locs[:-1], locs[1:]].sum() + d[locs[-1], instance.ends[j]]
-    )
+    """Length of agent ``j``'s tour (node indices), summed as :func:`mssbcr.evaluate` does."""
+    locs = np.asarray(tour, dtype=np.int64) + instance.num_depots
+    return checker_length(instance.dist, int(instance.starts[j]), int(instance.ends[j]), locs)
 
 
 def within_budget(instance: Instance, j: int, length: float) -> bool:
-    b = float(instance.budgets[j])
-    return length - b <= FEASIBILITY_TOL * max(1.0, b)
+    """The checker's budget rule (:func:`mssbcr.within_budget`) for agent ``j``."""
+    return checker_within_budget(length, float(instance.budgets[j]))
 
 
 def _reorder(instance: Instance, j: int, tour: list[int]) -> list[int]:

@@ -44,7 +44,6 @@ from typing import Any
 import numpy as np
 
 from mssbcr import (
-    FEASIBILITY_TOL,
     Instance,
     InvalidParameterError,
     Outcome,
@@ -52,6 +51,7 @@ from mssbcr import (
 )
 from mssbcr.metrics import OPTIMALITY_TOL, meets
 from mssbcr.params import check_bool, check_int, check_positive, make_params
+from mssbcr.solution import budget_limit
 
 from ._common import (
     C_INT_MAX,
@@ -113,7 +113,7 @@ def _scaled(instance: Instance, K: float, relaxed: bool) -> tuple[np.ndarray, li
     d = instance.dist * K
     b = instance.budgets
     if relaxed:
-        budgets = [math.floor(K * (bj + FEASIBILITY_TOL * max(1.0, bj)) * (1 + _EPS)) for bj in b]
+        budgets = [math.floor(K * budget_limit(bj) * (1 + _EPS)) for bj in b]
         cost = np.floor(d * (1 - _EPS))
     else:
         budgets = [math.floor(K * bj * (1 - _EPS)) for bj in b]
@@ -404,7 +404,7 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     Kr, weights, gap_units = _reward_scale(instance, inc.value)
     stats: dict[str, Any] = {"reward_scale": Kr, "warm_start": None if start is None else float(inc.value)}
     cuts = None
-    relaxed = [float(b) + FEASIBILITY_TOL * max(1.0, float(b)) for b in instance.budgets]
+    relaxed = [budget_limit(b) for b in instance.budgets]
     reach = None
     try:  # float graphs: every float-feasible tour lies in them (root cuts; reachable nodes for a bound)
         reach = reachable(instance, instance.dist, relaxed, is_metric(instance, instance.dist), clock)

@@ -20,6 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from mssbcr import Instance, InvalidParameterError
+from mssbcr.solution import tour_length as _length
 from mssbcr.solution import within_budget
 
 #: Largest integer distance entry the scaled matrix aims for (headroom for int64 sums and penalties).
@@ -103,13 +104,6 @@ def checker_reward(instance: Instance, tours: Sequence[Sequence[int]]) -> float:
     agents), so an incumbent's reward is exactly what the checker measures for that solution."""
     rewards = instance.rewards
     return float(sum(float(rewards[list(t)].sum()) if t else 0.0 for t in tours))
-
-
-def _length(dist: np.ndarray, s: int, e: int, locs: Sequence[int]) -> float:
-    if not locs:
-        return 0.0
-    a = np.asarray(locs, dtype=np.int64)
-    return float(dist[s, a[0]] + dist[a[:-1], a[1:]].sum() + dist[a[-1], e])
 
 
 def repair_tours(instance: Instance, tours: Sequence[Sequence[int]]) -> tuple[list[list[int]], int]:
