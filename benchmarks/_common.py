@@ -10,10 +10,10 @@ Every script follows the same path, so that reruns resume and every number comes
 3. :func:`load_rows` reads the CSV back (:func:`mssbcr.read_results`), keeps the rows of the instances of this
    run and converts the numbers, and the script summarises them in markdown (:func:`md_table`).
 
-The results CSV's key is ``(instance, method, seed)``: a time limit is not part of it. So the settings that
-change a row's value (time limits, seed, generator options) are kept beside the CSV in
-``<csv>.settings.json``, and :func:`check_settings` refuses to resume a CSV made with other settings (pass
-another ``--tag`` or delete the CSV).
+The results CSV's key is ``(instance, method, seed, time_limit, params)`` (:func:`mssbcr.csvio.row_key`). The
+settings that change a row's value outside that key (generator options, a fingerprint of GRIP's weights) are
+kept beside the CSV in ``<csv>.settings.json``, and :func:`mssbcr.csvio.check_settings` refuses to resume a CSV
+made with other settings (pass another ``--tag``, ``--redo`` the methods, or delete the CSV).
 
 Method names on the command line are registry names, optionally with ``+refine`` (``insertion+refine`` runs
 ``insertion`` and then the ``refine`` local search, as ``mssbcr.solve(..., refine=True)``). A script that
@@ -40,7 +40,7 @@ import numpy as np
 import mssbcr
 from mssbcr import registry
 from mssbcr.batch import BatchSummary, LocalExecutor, Task, error_message, make_tasks, record_method, run_batch
-from mssbcr.csvio import upgrade_legacy
+from mssbcr.csvio import check_settings, drop_method_rows, upgrade_legacy
 from mssbcr.exceptions import InvalidParameterError, MssbcrError
 from mssbcr.params import check_int
 
@@ -301,30 +301,6 @@ def ensure_instances(
 
 
 # ---------------------------------------------------------------------------------------------- running
-def check_settings(csv_path: Path, settings: dict[str, Any], forget: Iterable[str] = ()) -> None:
-    """Refuse to resume ``csv_path`` if it was made with other settings; record the settings otherwise.
-
-    ``settings`` maps a name to a JSON value; a name missing from the recorded file is added (new methods,
-    new time limits), a name recorded with another value is an :class:`InvalidParameterError`. Recorded names
-    of the form ``...[method]`` with ``method`` in ``forget`` (the ``--redo`` methods, whose rows were just
-    removed) are dropped first.
-    """
-    side = csv_path.with_name(csv_path.name + ".settings.json")
-    old: dict[str, Any] = {}
-    gone = set(forget)
-    if side.exists() and csv_path.exists():
-        old = {k: v for k, v in json.loads(side.read_text()).items()
-               if not (k.endswith("]") and k[k.rfind("[") + 1: -1] in gone)}
-        clash = {k: (old[k], v) for k, v in settings.items() if k in old and old[k] != v}
-        if clash:
-            text = "; ".join(f"{k}: {a!r} before, {b!r} now" for k, (a, b) in sorted(clash.items()))
-            hint = "pass another --tag, --redo those methods, or delete the CSV"
-            raise InvalidParameterError(f"{csv_path} was made with other settings ({text}); {hint}")
-    merged = {**old, **settings}
-    side.parent.mkdir(parents=True, exist_ok=True)
-    side.write_text(json.dumps(merged, indent=1, sort_keys=True) + "\n")
-
-
 def weights_settings(runs: Iterable[MethodRun]) -> dict[str, str]:
     """``{"weights[grip]": <sha256 prefix of the weights file>}`` for GRIP runs (the shipped weights, the run's
     ``checkpoint`` parameter, or the faithful weights of ``faithful=True``), so that a CSV made with other
@@ -354,46 +330,6 @@ def params_settings(runs: Iterable[MethodRun]) -> dict[str, str]:
     CSV made with other parameters under the same label is not silently resumed (:func:`check_settings`)."""
     return {f"params[{r.name}]": json.dumps({**r.params, "refine": r.refine}, sort_keys=True)
             for r in runs if r.label is not None}
-
-
-def drop_method_rows(csv_path: Path, names: Iterable[str]) -> int:
-    """Remove the rows of the methods ``names`` (CSV ``method`` text) from ``csv_path``, atomically, so that
-    the next batch runs them again (``--redo``, e.g. after new GRIP weights); returns how many were removed."""
-    from mssbcr.csvio import ResultsFile, ResultsWriter, row_key
-
-    wanted = set(names)
-    if not wanted or not csv_path.exists():
-        return 0
-    existing = ResultsFile.read(csv_path)
-    if existing.legacy:  # an older file (no time_limit column): rewritten as it is, less those rows
-        return _drop_legacy_rows(csv_path, wanted)
-    keys = {row_key(r) for r in existing.rows if r["method"] in wanted}
-    if keys:
-        ResultsWriter(csv_path, drop_keys=keys).close()
-    return len(keys)
-
-
-def _drop_legacy_rows(csv_path: Path, wanted: set[str]) -> int:
-    """:func:`drop_method_rows` for a results CSV of the older format, which ``ResultsWriter`` does not append
-    to (:func:`run_methods` upgrades it afterwards): atomic rewrite under the writer lock, its header kept."""
-    import csv
-
-    from mssbcr.csvio import ResultsFile, results_lock
-
-    with results_lock(csv_path):
-        rows = ResultsFile.read(csv_path).rows
-        with csv_path.open(newline="") as f:
-            header = next(csv.reader(f))
-        keep = [r for r in rows if r["method"] not in wanted]
-        if len(keep) == len(rows):
-            return 0
-        tmp = csv_path.with_name(csv_path.name + ".tmp")
-        with tmp.open("w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=header, extrasaction="ignore")
-            w.writeheader()
-            w.writerows(keep)
-        os.replace(tmp, csv_path)
-    return len(rows) - len(keep)
 
 
 def warm_up(runs: Sequence[MethodRun]) -> None:

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .exceptions import FormatError, ResultsBusyError
+from .exceptions import FormatError, InvalidParameterError, ResultsBusyError
 from .result import RECORD_FIELDS
 
 #: The columns a batch adds to :data:`mssbcr.result.RECORD_FIELDS` (see the module docstring).
@@ -358,8 +358,79 @@ def read_results(path: str | os.PathLike[str]) -> list[dict[str, str]]:
     return list(ResultsFile.read(path).rows)
 
 
+# ---------------------------------------------------------------------------------------------- reruns
+def drop_method_rows(path: str | os.PathLike[str], methods: Iterable[str]) -> int:
+    """Remove the rows whose ``method`` text is one of ``methods`` from the results CSV ``path``, atomically
+    and under :func:`results_lock`, so that the next batch runs them again (a ``--redo``, e.g. after new
+    weights); returns how many were removed (0 for a missing file). A file of the older format
+    (:attr:`ResultsFile.legacy`) is rewritten as it is, its header kept, less those rows."""
+    wanted = set(methods)
+    p = Path(path)
+    if not wanted or not p.exists():
+        return 0
+    existing = ResultsFile.read(p)
+    if existing.legacy:
+        return _drop_legacy_rows(p, wanted)
+    keys = {row_key(r) for r in existing.rows if r["method"] in wanted}
+    if keys:
+        ResultsWriter(p, drop_keys=keys).close()
+    return len(keys)
+
+
+def _drop_legacy_rows(path: Path, wanted: set[str]) -> int:
+    """:func:`drop_method_rows` for a file of the older format, which :class:`ResultsWriter` does not append
+    to: an atomic rewrite under the writer lock, its header kept."""
+    with results_lock(path):
+        rows = ResultsFile.read(path).rows
+        with path.open(newline="") as f:
+            header = next(csv.reader(f))
+        keep = [r for r in rows if r["method"] not in wanted]
+        if len(keep) == len(rows):
+            return 0
+        tmp = path.with_name(path.name + ".tmp")
+        with tmp.open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=header, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(keep)
+        os.replace(tmp, path)
+    return len(rows) - len(keep)
+
+
+def settings_path(path: str | os.PathLike[str]) -> Path:
+    """The settings fingerprint kept beside a results CSV: ``<csv>.settings.json``."""
+    p = Path(path)
+    return p.with_name(p.name + ".settings.json")
+
+
+def check_settings(path: str | os.PathLike[str], settings: Mapping[str, Any], forget: Iterable[str] = ()) -> None:
+    """Refuse to resume the results CSV ``path`` if it was made with other settings; record them otherwise.
+
+    The settings that change a row's value but are not part of its key (a generator option, a fingerprint of
+    a weights file) are kept in :func:`settings_path`. ``settings`` maps a name to a JSON value; a name
+    missing from the recorded file is added, a name recorded with another value is an
+    :class:`~mssbcr.InvalidParameterError` naming each clash. Recorded names of the form ``...[method]`` with
+    ``method`` in ``forget`` (methods whose rows were just removed, :func:`drop_method_rows`) are dropped
+    first.
+    """
+    p = Path(path)
+    side = settings_path(p)
+    old: dict[str, Any] = {}
+    gone = set(forget)
+    if side.exists() and p.exists():
+        old = {k: v for k, v in json.loads(side.read_text()).items()
+               if not (k.endswith("]") and k[k.rfind("[") + 1: -1] in gone)}
+        clash = {k: (old[k], v) for k, v in settings.items() if k in old and old[k] != v}
+        if clash:
+            text = "; ".join(f"{k}: {a!r} before, {b!r} now" for k, (a, b) in sorted(clash.items()))
+            hint = "pass another --tag, --redo those methods, or delete the CSV"
+            raise InvalidParameterError(f"{p} was made with other settings ({text}); {hint}")
+    merged = {**old, **settings}
+    side.parent.mkdir(parents=True, exist_ok=True)
+    side.write_text(json.dumps(merged, indent=1, sort_keys=True) + "\n")
+
+
 __all__ = [
     "BATCH_FIELDS", "FIELDS", "HEADER_LINE", "LEGACY_FIELDS", "ResultsFile", "ResultsWriter", "check_appendable",
-    "format_row",
-    "params_text", "read_results", "results_lock", "row_key", "time_limit_text", "upgrade_legacy",
+    "check_settings", "drop_method_rows", "format_row", "params_text", "read_results", "results_lock", "row_key",
+    "settings_path", "time_limit_text", "upgrade_legacy",
 ]

@@ -347,6 +347,22 @@ def test_drop_keys_rewrites_without_them(tmp_path):
     assert not any(p.name.endswith(".tmp") for p in tmp_path.iterdir())
 
 
+def test_reruns_drop_a_methods_rows_and_guard_the_settings(tmp_path):
+    from mssbcr.csvio import check_settings, drop_method_rows, settings_path
+
+    path = tmp_path / "r.csv"
+    with ResultsWriter(path) as w:
+        for name in "ab":
+            w.write({**_record(name), "method": "m"})
+            w.write({**_record(name), "method": "other"})
+    assert drop_method_rows(path, ["other"]) == 2 and drop_method_rows(tmp_path / "none.csv", ["m"]) == 0
+    assert [(r["instance"], r["method"]) for r in read_results(path)] == [("a", "m"), ("b", "m")]
+    check_settings(path, {"weights[m]": "aa"})
+    assert json.loads(settings_path(path).read_text()) == {"weights[m]": "aa"}
+    with pytest.raises(InvalidParameterError, match=r"other settings \(weights\[m\]: 'aa' before, 'bb' now\)"):
+        check_settings(path, {"weights[m]": "bb"})
+    check_settings(path, {"weights[m]": "bb"}, forget=["m"])  # its rows were redone
+
 def test_csv_io_is_reexported_from_io():
     import mssbcr.io
 
