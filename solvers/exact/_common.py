@@ -21,6 +21,7 @@ from mssbcr import Instance, InvalidParameterError, Solution, evaluate
 from mssbcr.params import check_bool, check_int
 from mssbcr.solution import tour_length as checker_length
 from mssbcr.solution import within_budget as checker_within_budget
+from solvers.routing import improve_tour, trim_to_budget
 
 # --------------------------------------------------------------------------------------------- parameters
 
@@ -281,47 +282,28 @@ def within_budget(instance: Instance, j: int, length: float) -> bool:
     return checker_within_budget(length, float(instance.budgets[j]))
 
 
-def _reorder(instance: Instance, j: int, tour: list[int]) -> list[int]:
-    try:
-        from solvers.routing import improve_tour
-    except ImportError:
-        return tour
-    D = instance.num_depots
-    locs = np.asarray(tour, dtype=np.int64) + D
-    new, _ = improve_tour(instance.dist, int(instance.starts[j]), int(instance.ends[j]), locs)
-    return [int(v) - D for v in new]
-
-
 def make_feasible(instance: Instance, solution: Solution) -> tuple[Solution, int]:
     """Return a float-feasible solution close to ``solution`` and the number of tours that needed fixing.
 
-    An over-budget tour is re-ordered (2-opt/or-opt from :mod:`solvers.routing`, kept only if shorter);
-    while still over, the node whose removal loses the least reward per unit of length saved is dropped.
+    An over-budget tour is first re-ordered (:func:`solvers.routing.improve_tour`, 2-opt/or-opt, kept only if
+    shorter), then, if still over, trimmed by :func:`solvers.routing.trim_to_budget` (drop the node with the
+    least reward per unit of length saved until it fits).
     """
+    D = instance.num_depots
     tours = [list(t) for t in solution.tours]
     fixed = 0
-    r = instance.rewards
     for j, t in enumerate(tours):
         L = tour_length(instance, j, t)
         if within_budget(instance, j, L):
             continue
         fixed += 1
-        t2 = _reorder(instance, j, t)
-        if tour_length(instance, j, t2) < L:
-            t, L = t2, tour_length(instance, j, t2)
-        while t and not within_budget(instance, j, L):
-            best, arg = math.inf, -1
-            for p in range(len(t)):
-                cand = t[:p] + t[p + 1 :]
-                saved = L - tour_length(instance, j, cand)
-                score = float(r[t[p]]) / saved if saved > 0 else math.inf
-                if score < best:
-                    best, arg = score, p
-            if arg < 0:
-                arg = 0
-            t = t[:arg] + t[arg + 1 :]
-            L = tour_length(instance, j, t)
-        tours[j] = t
+        s, e = int(instance.starts[j]), int(instance.ends[j])
+        locs = np.asarray(t, dtype=np.int64) + D
+        new, _ = improve_tour(instance.dist, s, e, locs)
+        if checker_length(instance.dist, s, e, new) < L:
+            locs = new
+        kept, _ = trim_to_budget(instance.dist, s, e, locs, instance.rewards[locs - D], float(instance.budgets[j]))
+        tours[j] = [int(v) - D for v in kept]
     return Solution(tours), fixed
 
 

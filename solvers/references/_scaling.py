@@ -8,8 +8,8 @@ accepts is also within the float budget:
 
 The float checker remains the judge: :func:`repair_tours` re-measures every route on the float matrix and,
 should a route still break its budget (it cannot by the argument above, barring float round-off), drops
-the node with the least reward per unit of length saved until it fits. A backend therefore never returns
-an infeasible solution.
+the node with the least reward per unit of length saved until it fits (:func:`solvers.routing.trim_to_budget`).
+A backend therefore never returns an infeasible solution.
 """
 
 from __future__ import annotations
@@ -20,8 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from mssbcr import Instance, InvalidParameterError
-from mssbcr.solution import tour_length as _length
-from mssbcr.solution import within_budget
+from solvers.routing import trim_to_budget
 
 #: Largest integer distance entry the scaled matrix aims for (headroom for int64 sums and penalties).
 TARGET_MAX_DIST = 1_000_000
@@ -109,30 +108,19 @@ def checker_reward(instance: Instance, tours: Sequence[Sequence[int]]) -> float:
 def repair_tours(instance: Instance, tours: Sequence[Sequence[int]]) -> tuple[list[list[int]], int]:
     """Make every tour (node indices) fit its float budget by dropping nodes; returns (tours, dropped).
 
-    The node dropped next is the one with the smallest ``reward / length saved`` (a zero saving sorts last);
-    removal keeps the order of the remaining nodes, so an integer-feasible tour stays as it was.
+    Each tour goes through :func:`solvers.routing.trim_to_budget` (the node with the smallest ``reward /
+    length saved`` first, a zero saving last); removal keeps the order of the remaining nodes, so an
+    integer-feasible tour stays as it was.
     """
-    dist = instance.dist
     D = instance.num_depots
-    rewards = instance.rewards
     out: list[list[int]] = []
     dropped = 0
     for j, tour in enumerate(tours):
-        s, e, b = int(instance.starts[j]), int(instance.ends[j]), float(instance.budgets[j])
-        t = [int(i) for i in tour]
-        while t and not within_budget(_length(dist, s, e, [D + i for i in t]), b):
-            locs = [s] + [D + i for i in t] + [e]
-            best, best_key = 0, math.inf
-            for k in range(len(t)):
-                saving = (
-                    dist[locs[k], locs[k + 1]] + dist[locs[k + 1], locs[k + 2]] - dist[locs[k], locs[k + 2]]
-                )
-                if len(t) == 1:
-                    saving = _length(dist, s, e, [D + t[0]])
-                key = rewards[t[k]] / saving if saving > 0 else math.inf
-                if key < best_key:
-                    best, best_key = k, key
-            del t[best]
-            dropped += 1
-        out.append(t)
+        locs = np.asarray([int(i) for i in tour], dtype=np.int64) + D
+        kept, _ = trim_to_budget(
+            instance.dist, int(instance.starts[j]), int(instance.ends[j]), locs,
+            instance.rewards[locs - D], float(instance.budgets[j]),
+        )
+        dropped += len(locs) - len(kept)
+        out.append([int(v) - D for v in kept])
     return out, dropped

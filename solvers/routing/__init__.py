@@ -21,6 +21,7 @@ from .api import (
     or_opt,
     removal_gains,
     tour_length,
+    trim_to_budget,
     two_opt,
 )
 
@@ -34,5 +35,6 @@ __all__ = [
     "or_opt",
     "removal_gains",
     "tour_length",
+    "trim_to_budget",
     "two_opt",
 ]

@@ -15,6 +15,8 @@ import numpy as np
 
 from mssbcr.exceptions import InvalidParameterError
 from mssbcr.params import check_choice, check_int
+from mssbcr.solution import tour_length as checker_length
+from mssbcr.solution import within_budget
 
 from . import kernel as _k
 
@@ -163,3 +165,38 @@ def removal_gains(dist: Any, start: int, end: int, tour: IntArrayLike) -> np.nda
     if t.shape[0]:
         _k.removal_gains_nb(d, s, e, t, t.shape[0], out)
     return out
+
+
+def trim_to_budget(
+    dist: Any, start: int, end: int, tour: IntArrayLike, rewards: Any, budget: float
+) -> tuple[np.ndarray, float]:
+    """Drop nodes from ``start -> tour -> end`` until it is within ``budget``; returns ``(tour, length)``.
+
+    ``rewards[p]`` is the reward of ``tour[p]`` (one finite value per position). While the tour's length,
+    summed as the checker sums it (:func:`mssbcr.solution.tour_length`), breaks the checker's budget rule
+    (:func:`mssbcr.within_budget`), the position with the smallest ``reward / saving`` is removed, where the
+    saving is :func:`removal_gains`'s exact local arc difference ``d[u, x] + d[x, w] - d[u, w]`` on ``dist``
+    as given (asymmetric or non-metric alike; the only node saves the whole length). A saving ``<= 0`` (a
+    non-metric detour) sorts last; ties go to the earliest position. The remaining nodes keep their order, so
+    a tour already within budget comes back as it was, and the empty tour (length 0) always fits. The returned
+    length is the checker's sum for the returned tour. Re-ordering the tour first is the caller's choice
+    (:func:`improve_tour`).
+    """
+    d, s, e, t = _args(dist, start, end, tour)
+    r = np.asarray(rewards, dtype=np.float64)
+    if r.shape != t.shape or not np.all(np.isfinite(r)):
+        raise InvalidParameterError(
+            f"rewards must hold one finite reward per tour position ({t.shape[0]}), got {rewards!r:.80}"
+        )
+    b = float(budget)
+    length = checker_length(d, s, e, t)
+    while t.shape[0] and not within_budget(length, b):
+        out = np.empty(t.shape[0], dtype=np.float64)
+        _k.removal_gains_nb(d, s, e, t, t.shape[0], out)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            score = np.where(out > 0, r / np.where(out > 0, out, 1.0), np.inf)
+        p = int(np.argmin(score))  # the first minimum; all infinite: position 0
+        t = np.delete(t, p)
+        r = np.delete(r, p)
+        length = checker_length(d, s, e, t)
+    return t, length

@@ -10,6 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mssbcr import InvalidParameterError
+from mssbcr.solution import tour_length as checker_length
+from mssbcr.solution import within_budget
 from solvers.routing import (
     best_insertion,
     build_tour,
@@ -19,6 +21,7 @@ from solvers.routing import (
     or_opt,
     removal_gains,
     tour_length,
+    trim_to_budget,
     two_opt,
 )
 
@@ -227,6 +230,46 @@ def test_removing_the_only_node_saves_the_whole_tour():
     assert removal_gains(d, 0, 1, [4])[0] == d[0, 4] + d[4, 1]
     assert removal_gains(d, 0, 1, []).shape == (0,)
 
+
+# --------------------------------------------------------------------------- trimming to a budget
+def naive_trim(d, s, e, tour, rewards, budget):
+    """The contract spelt out: drop the first position with the least reward per recomputed saving."""
+    tour, rewards = list(tour), list(rewards)
+    while tour and not within_budget(checker_length(d, s, e, tour), budget):
+        base = naive_length(d, s, e, tour)
+        keys = []
+        for p in range(len(tour)):
+            saved = base - naive_length(d, s, e, tour[:p] + tour[p + 1 :])
+            keys.append(rewards[p] / saved if saved > 1e-12 else np.inf)
+        p = int(np.argmin(keys))
+        del tour[p], rewards[p]
+    return tour
+
+
+@pytest.mark.parametrize("maker", [euclid, asym])
+@pytest.mark.parametrize("budget", [0.0, 0.9, 1.6, 2.5, 100.0])
+def test_trim_to_budget_drops_the_least_reward_per_saving(maker, budget):
+    d = maker(10, 21)
+    tour = [3, 8, 5, 6, 9, 2, 4]
+    rewards = np.random.default_rng(3).uniform(0.5, 2.0, len(tour))
+    kept, length = trim_to_budget(d, 0, 1, tour, rewards, budget)
+    assert kept.tolist() == naive_trim(d, 0, 1, tour, rewards, budget)
+    assert length == checker_length(d, 0, 1, kept) and within_budget(length, budget)
+    assert [v for v in tour if v in kept.tolist()] == kept.tolist()  # the order is kept
+
+
+def test_trim_to_budget_on_a_non_metric_matrix_drops_a_detour_node_last():
+    # the arc 0 -> 3 costs 10, the detour 0 -> 2 -> 3 costs 2: removing node 2 would lengthen the tour
+    d = np.array([[0.0, 10.0, 1.0, 10.0], [10.0, 0.0, 1.0, 1.0], [1.0, 1.0, 0.0, 1.0], [10.0, 1.0, 1.0, 0.0]])
+    kept, length = trim_to_budget(d, 0, 1, [2, 3], [0.1, 5.0], 2.5)
+    assert kept.tolist() == [2] and length == 2.0  # node 3 goes (saving 1), though worth far more
+    assert trim_to_budget(d, 0, 1, [2], [1.0], 0.5)[0].tolist() == []  # the only node saves the whole tour
+    assert trim_to_budget(d, 0, 1, [2, 3], [1.0, 1.0], 7.0)[0].tolist() == [2, 3]  # within budget: as it was
+
+
+def test_trim_to_budget_wants_one_reward_per_position():
+    with pytest.raises(InvalidParameterError, match="rewards must hold one finite reward per tour position"):
+        trim_to_budget(euclid(5, 0), 0, 0, [1, 2], [1.0], 1.0)
 
 # --------------------------------------------------------------------------- validation and helpers
 def test_is_symmetric():
