@@ -7,12 +7,12 @@ and the time limit honoured. A method whose extra is missing is skipped with its
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import time
 import warnings
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import mssbcr
@@ -29,49 +29,20 @@ FAST = {"el": {"time_limit": 2.0}, "ortools": {"time_limit": 1.0}, "pyvrp": {"ti
         "cpsat": {"time_limit": 20.0}, "milp": {"time_limit": 20.0}, "bnp": {"time_limit": 20.0}}
 
 
-def _quiet(**kwargs) -> mssbcr.Instance:
+#: The tiny fixtures, named files in tests/data (tests/data/make_conformance_fixtures.py wrote them), with their
+#: optima from bruteforce stored beside them (ConformanceOptima.json); test_stored_optima_are_bruteforce_optima
+#: re-derives every stored value, so it cannot rot silently.
+_DATA = Path(__file__).resolve().parents[1] / "data"
+_STORED = json.loads((_DATA / "ConformanceOptima.json").read_text())["optima"]
+
+
+def _read_quiet(path: Path) -> mssbcr.Instance:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", mssbcr.InstanceWarning)
-        return mssbcr.Instance(**kwargs)
+        return mssbcr.read_instance(path)
 
 
-def _fixtures() -> dict[str, mssbcr.Instance]:
-    rng = np.random.default_rng(7)
-    asym = rng.uniform(0.1, 1.0, size=(7, 7))
-    np.fill_diagonal(asym, 0.0)
-    return {
-        "uniform_2x6": uniform(2, 6, seed=0),
-        "uniform_3x8": uniform(3, 8, seed=1),
-        "shared_start_end_differ": _quiet(
-            depots=[[0.0, 0.0], [1.0, 1.0]],
-            nodes=rng.random((7, 2)).tolist(),
-            rewards=rng.integers(1, 10, size=7).astype(float).tolist(),
-            budgets=[1.8, 1.8],
-            starts=[0, 0],
-            ends=[1, 1],
-            name="shared_start_end_differ",
-        ),
-        "agent_reaches_nothing": _quiet(
-            depots=[[0.0, 0.0], [0.9, 0.9]],
-            nodes=[[0.1, 0.1], [0.2, 0.3], [0.4, 0.1], [0.3, 0.3], [0.5, 0.5]],
-            rewards=[1.0, 2.0, 3.0, 1.5, 0.5],
-            budgets=[1.2, 0.0],
-            name="agent_reaches_nothing",
-        ),
-        "single_agent": uniform(1, 8, seed=3),
-        "explicit_asymmetric": _quiet(
-            depots=[[0.0, 0.0], [1.0, 0.0]],
-            nodes=rng.random((5, 2)).tolist(),
-            rewards=[1.0, 1.0, 2.0, 3.0, 5.0],
-            budgets=[1.5, 1.0],
-            distances=asym.tolist(),
-            name="explicit_asymmetric",
-        ),
-        "no_nodes": _quiet(depots=[[0.0, 0.0]], nodes=[], rewards=[], budgets=[1.0, 2.0], name="no_nodes"),
-    }
-
-
-FIXTURES = _fixtures()
+FIXTURES = {file.removesuffix(".json"): _read_quiet(_DATA / file) for file in _STORED}
 
 
 def _spec_or_skip(name: str) -> registry.MethodSpec:
@@ -87,15 +58,26 @@ def _solve(name: str, inst: mssbcr.Instance, seed: int = 0, **extra) -> mssbcr.R
     return mssbcr.solve(inst, name, seed=seed, **kwargs)
 
 
-_OPTIMA: dict[str, float] = {}
-
-
 def _optimum(key: str) -> float:
-    if key not in _OPTIMA:
-        res = mssbcr.solve(FIXTURES[key], "bruteforce")
+    return _STORED[f"{key}.json"]
+
+
+def test_stored_optima_are_bruteforce_optima():
+    assert len(FIXTURES) == 7
+    for key, inst in FIXTURES.items():
+        res = mssbcr.solve(inst, "bruteforce")
         assert res.status is Status.OPTIMAL
-        _OPTIMA[key] = res.reward
-    return _OPTIMA[key]
+        assert res.reward == pytest.approx(_optimum(key), rel=1e-12, abs=1e-12), key
+
+
+def test_fixture_files_are_what_their_script_writes():
+    spec = importlib.util.spec_from_file_location("make_conformance_fixtures", _DATA / "make_conformance_fixtures.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    built = script.fixtures()
+    assert sorted(built) == sorted(_STORED)
+    for file, inst in built.items():
+        assert inst == FIXTURES[file.removesuffix(".json")], file
 
 
 def test_every_shipped_backend_is_registered_and_tested():
@@ -120,7 +102,7 @@ def test_feasible_and_below_optimum(method, key):
 @pytest.mark.parametrize("method", SHIPPED)
 def test_same_seed_same_answer(method):
     spec = _spec_or_skip(method)
-    inst = FIXTURES["uniform_3x8"]
+    inst = FIXTURES["ConformanceUniformM3N8"]
     a, b = _solve(method, inst, seed=5), _solve(method, inst, seed=5)
     if spec.exact:
         assert a.reward == pytest.approx(b.reward, rel=1e-9)
@@ -137,7 +119,7 @@ COUNTED = {"pyvrp": {"max_iterations": 300}, "ortools": {"solution_limit": 40}, 
 @pytest.mark.parametrize("method", sorted(COUNTED))
 def test_wall_clock_methods_repeat_under_a_search_length_limit(method):
     _spec_or_skip(method)
-    inst = FIXTURES["uniform_3x8"]
+    inst = FIXTURES["ConformanceUniformM3N8"]
     a, b = (mssbcr.solve(inst, method, time_limit=30.0, seed=5, **COUNTED[method]) for _ in range(2))
     assert a.solution == b.solution and a.reward == b.reward
     assert a.runtime < 25.0  # the counted limit stopped it, not the clock
@@ -148,7 +130,7 @@ def test_time_limit_honoured(method):
     spec = _spec_or_skip(method)
     if not spec.anytime:
         pytest.skip(f"{method} is not time-limited (it runs to completion)")
-    _solve(method, FIXTURES["uniform_2x6"])  # warm-up: JIT compilation and imports are not the method's time
+    _solve(method, FIXTURES["ConformanceUniformM2N6"])  # warm-up: JIT compilation and imports are not the method's time
     inst = uniform(4, 60, seed=11)
     limit = 1.0
     start = time.perf_counter()
@@ -162,7 +144,6 @@ def test_time_limit_honoured(method):
 #: Explicit matrices that break the triangle inequality (asymmetric, integer or float, start != end), each with
 #: its optimum from bruteforce (tests/data/NonMetricExactOptima.json). cpsat and milp once certified less
 #: than the optimum on every one: their pair-conflict cut bounded a pair by the direct arc, not the shortest path.
-_DATA = Path(__file__).resolve().parents[1] / "data"
 _NONMETRIC = json.loads((_DATA / "NonMetricExactOptima.json").read_text())["optima"]
 
 
