@@ -27,7 +27,8 @@ REPO = Path(__file__).resolve().parents[1]
 README = REPO / "README.md"
 #: ``&&``-separated commands of a bash block that are not run here: the set-up (venv, install) and the test
 #: commands (lint, this suite). CI runs them (``.ci/run``).
-SETUP_COMMANDS = ("python3 -m venv ", ". .venv/bin/activate", "pip install ", "ruff check", "pytest")
+SETUP_COMMANDS = ("python3 -m venv ", ". .venv/bin/activate", "pip install ", "python -m pip install ", "ruff check",
+                  "pytest")
 #: Fence languages a README block may have: the runnable ones, the file formats, and "" (the layout tree).
 KNOWN_LANGUAGES = {"bash", "python", "json", ""}
 #: Seconds one block may take (the slowest, the command-line block, needs about 30 s on a loaded machine).
@@ -146,8 +147,22 @@ def test_torch_is_a_range_in_the_extra_and_pinned_in_the_constraints_file():
     assert "torch==2.13.0" in pins
     for command in _readme_setup_commands():
         for part in command.split("&&"):
-            if part.strip().startswith("pip install ") and ".[" in part:
+            if part.strip().startswith(("pip install ", "python -m pip install ")):
                 assert "-c constraints.txt" in part, f"this install does not use the constraints file: {part!r}"
+
+
+def test_the_dev_tools_are_a_dependency_group_the_test_command_installs():
+    meta = tomllib.loads((REPO / "pyproject.toml").read_text())
+    group = meta["dependency-groups"]["test"]
+    names = {re.match(r"[A-Za-z0-9_.-]+", s).group(0).lower() for s in group}
+    assert {"pytest", "ruff", "hypothesis", "nbmake"} <= names, f"the test group holds {group}"
+    assert "test" not in meta["project"]["optional-dependencies"], "the dev tools are a group, not an extra"
+    tests = [c for c in _readme_setup_commands() if "pytest" in c]
+    assert len(tests) == 1, tests
+    parts = [p.strip() for p in tests[0].split("&&")]
+    upgrade = next(i for i, p in enumerate(parts) if p.startswith("python -m pip install ") and '"pip>=25.1"' in p)
+    grouped = next(i for i, p in enumerate(parts) if p.startswith("pip install ") and "--group test" in p)
+    assert upgrade < grouped, f"pip >= 25.1 (for --group) must be installed before the group: {tests[0]!r}"
 
 
 def test_the_method_table_lists_every_registered_method():
