@@ -12,7 +12,7 @@ import argparse
 import logging
 from typing import Any
 
-from .options import DEVICES, OBJECTIVES, PRUNING_RULES
+from .options import COMMIT_RULES, DEVICES, OBJECTIVES, PRUNING_RULES, RL_INSTANCES
 
 log = logging.getLogger(__name__)
 
@@ -66,7 +66,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--imitation-commit",
-        choices=("uniform", "mixed"),
+        choices=COMMIT_RULES,
         help="feedback models: teacher-forced commitments uniform, or half of them grown from the depots",
     )
     p.add_argument(
@@ -77,6 +77,16 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         "--objective",
         choices=OBJECTIVES,
         help="reinforce (paper) or self_imitation (extension: fit the best of greedy + S samples)",
+    )
+    p.add_argument(
+        "--rl-instances",
+        choices=RL_INSTANCES,
+        help="policy-gradient steps on fresh uniform instances, or on the label files' instances",
+    )
+    p.add_argument(
+        "--imitation-mix",
+        type=float,
+        help="add this multiple of a labelled batch's supervised loss to every policy-gradient step",
     )
     p.add_argument("--seed", type=int)
     p.add_argument("--device", choices=DEVICES)
@@ -130,6 +140,8 @@ _TRAIN_FIELDS = (
     "init_weights",
     "imitation_commit",
     "objective",
+    "rl_instances",
+    "imitation_mix",
 )
 _MODEL_FIELDS = (
     "embed_dim", "layers", "heads", "ff_hidden", "c1", "beta", "unassigned", "edge_bias", "feedback", "rounds"

@@ -123,23 +123,15 @@ class GripParams:
             raise InvalidParameterError(
                 f"base_assignment must be one of {', '.join(map(repr, BASE_ASSIGNMENTS))}, got {self.base_assignment!r}"
             )
-        for name, lo in (("samples", 0), ("rescore", 0), ("refine_top", 0)):
-            s = getattr(self, name)
-            if isinstance(s, bool) or not isinstance(s, int) or s < lo:
-                raise InvalidParameterError(f"{name} must be an integer >= {lo}, got {s!r}")
-            if s >= 2**63:  # torch takes counts as int64 and would overflow
-                raise InvalidParameterError(f"{name} must be below 2**63, got {s!r}")
-        if not isinstance(self.augment, bool):
-            raise InvalidParameterError(f"augment must be a bool, got {self.augment!r}")
+        for name in ("samples", "rescore", "refine_top"):
+            check_int(name, getattr(self, name), 0, 2**63 - 1)  # torch takes counts as int64
+        check_bool("augment", self.augment)
         if self.device not in ("cpu", "cuda", "auto"):
             raise InvalidParameterError(f"device must be 'cpu', 'cuda' or 'auto', got {self.device!r}")
-        t = self.threads
-        if t is not None and (isinstance(t, bool) or not isinstance(t, int) or not 1 <= t <= 4096):
-            raise InvalidParameterError(f"threads must be None or an integer from 1 to 4096, got {t!r}")
+        check_int("threads", self.threads, 1, 4096, none=True)
         check_bool("faithful", self.faithful)
         check_int("rounds", self.rounds, 1, 1000, none=True)
-        if not isinstance(self.search, bool):
-            raise InvalidParameterError(f"search must be True or False, got {self.search!r}")
+        check_bool("search", self.search)
         if not isinstance(self.start, str) or self.start not in START_SOLUTIONS:
             raise InvalidParameterError(
                 f"start must be one of {', '.join(map(repr, START_SOLUTIONS))}, got {self.start!r}"

@@ -9,3 +9,8 @@ PRUNING_RULES = ("intended", "printed", "ratio")
 OBJECTIVES = ("reinforce", "self_imitation")
 #: Where training runs: CUDA when present (``auto``), or the named device.
 DEVICES = ("auto", "cpu", "cuda")
+#: How a ``feedback`` model's teacher-forced commitments are drawn (``TrainConfig.imitation_commit``).
+COMMIT_RULES = ("uniform", "mixed")
+#: Where policy-gradient steps draw their instances (``TrainConfig.rl_instances``): fresh ``uniform`` ones,
+#: or the instances of the label files (every kind and size the labels hold).
+RL_INSTANCES = ("uniform", "labels")

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from mssbcr.exceptions import InvalidParameterError
-from mssbcr.params import check_int, make_params
+from mssbcr.params import check_bool, check_int, check_positive, make_params
 
 from .encoder import Encoder
 from .features import AGENT_DIM, NODE_DIM, Batch
@@ -58,20 +58,14 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         for name in ("embed_dim", "heads", "layers"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise InvalidParameterError(f"{name} must be an integer >= 1, got {v!r}")
+            check_int(name, getattr(self, name), 1)
         if self.embed_dim % self.heads:
             raise InvalidParameterError(f"embed_dim must be divisible by heads ({self.heads}), got {self.embed_dim}")
-        if isinstance(self.ff_hidden, bool) or not isinstance(self.ff_hidden, int) or self.ff_hidden < 0:
-            raise InvalidParameterError(f"ff_hidden must be an integer >= 0, got {self.ff_hidden!r}")
+        check_int("ff_hidden", self.ff_hidden, 0)
         for name in ("c1", "beta"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
-                raise InvalidParameterError(f"{name} must be a number > 0, got {v!r}")
+            check_positive(name, getattr(self, name))
         for name in ("unassigned", "edge_bias", "feedback"):
-            if not isinstance(getattr(self, name), bool):
-                raise InvalidParameterError(f"{name} must be a bool, got {getattr(self, name)!r}")
+            check_bool(name, getattr(self, name))
         check_int("rounds", self.rounds, 1, 1000)
         if self.feedback and not self.unassigned:
             raise InvalidParameterError("feedback=True needs unassigned=True (the column a node stays out by)")
@@ -342,7 +336,8 @@ def decode_rounds(
     greedy: bool,
     num_samples: int,
     generator: torch.Generator | None,
-) -> torch.Tensor:
+    with_logp: bool = False,
+) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
     """Round-based decoding of a ``feedback`` model: ``(B, S, N)``.
 
     The encoder runs once. In round ``r`` of ``R`` the head scores every uncommitted node given the current
@@ -350,6 +345,11 @@ def decode_rounds(
     choice is an agent, the ``ceil(k / (R - r + 1))`` most confident (largest probability of the choice) are
     committed, ``k`` being their number. In the last round every uncommitted node takes its choice (an agent
     or "unassigned"). Samples are decoded side by side as a batch of ``B * S``.
+
+    ``with_logp``: also return ``(B, S)`` the log-likelihood of each decoding, the sum over nodes of the
+    log-probability of the choice it was committed with in the round that committed it (a node left
+    unassigned: its choice in the last round); the twins' seeds count 0. This is what round-based REINFORCE
+    differentiates (the draws of nodes that a round does not commit are discarded, so they count nothing).
     """
     B, N = batch.node_mask.shape
     S = num_samples
@@ -363,6 +363,7 @@ def decode_rounds(
     nmask = big.node_mask
     committed = torch.full(nmask.shape, -1, dtype=torch.long, device=h.device)
     committed = _seed_twins(model, big, geo, h, f, committed)
+    lp_sum = torch.zeros(nmask.shape[0], dtype=h.dtype, device=h.device)
     for r in range(rounds):
         logp = torch.log_softmax(model.head(big, geo, h, f, committed), dim=-1)  # (BS, N, M + 1)
         if greedy:
@@ -375,6 +376,8 @@ def decode_rounds(
         free = nmask & (committed < 0)
         if r == rounds - 1:
             committed = torch.where(free & (choice < M), choice, committed)
+            if with_logp:
+                lp_sum = lp_sum + torch.where(free, conf, torch.zeros_like(conf)).sum(dim=1)
             break
         cand = free & (choice < M)
         k = cand.sum(dim=1)  # (BS,)
@@ -383,8 +386,10 @@ def decode_rounds(
         rank = score.argsort(dim=1, descending=True).argsort(dim=1)
         pick = cand & (rank < take[:, None])
         committed = torch.where(pick, choice, committed)
-    committed = torch.where(nmask, committed, torch.full_like(committed, -1))
-    return committed.reshape(B, S, N)
+        if with_logp:
+            lp_sum = lp_sum + torch.where(pick, conf, torch.zeros_like(conf)).sum(dim=1)
+    committed = torch.where(nmask, committed, torch.full_like(committed, -1)).reshape(B, S, N)
+    return (committed, lp_sum.reshape(B, S)) if with_logp else committed
 
 
 def edge_features(batch: Batch) -> torch.Tensor:

@@ -41,6 +41,7 @@ import numpy as np
 
 from mssbcr.exceptions import InvalidParameterError
 from mssbcr.instance import Instance
+from mssbcr.params import check_bool, check_choice
 from solvers.routing import kernel as rk
 from solvers.routing.kernel import njit_cached
 
@@ -70,13 +71,9 @@ class RolloutConfig:
         a = self.alpha
         if isinstance(a, bool) or not isinstance(a, int | float) or not 0.0 <= a <= 1.0:
             raise InvalidParameterError(f"alpha must be a number in [0, 1], got {a!r}")
-        if not isinstance(self.pruning, str) or self.pruning not in PRUNING_MODES:
-            raise InvalidParameterError(
-                f"pruning must be one of {', '.join(map(repr, PRUNING_MODES))}, got {self.pruning!r}"
-            )
+        check_choice("pruning", self.pruning, PRUNING_MODES)
         for name in ("improve", "reoptimize", "reinsert"):
-            if not isinstance(getattr(self, name), bool):
-                raise InvalidParameterError(f"{name} must be a bool, got {getattr(self, name)!r}")
+            check_bool(name, getattr(self, name))
 
 
 @dataclass(frozen=True, eq=False)

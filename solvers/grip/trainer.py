@@ -49,12 +49,12 @@ import numpy as np
 from mssbcr.exceptions import InvalidParameterError
 from mssbcr.generators import uniform
 from mssbcr.instance import Instance
-from mssbcr.params import check_choice, check_int, check_positive, make_params
+from mssbcr.params import check_bool, check_choice, check_int, check_positive, make_params
 
 from .baseline import SharedBaseline
 from .checkpoint import load_checkpoint, save_checkpoint
 from .features import collate
-from .options import DEVICES, OBJECTIVES
+from .options import COMMIT_RULES, DEVICES, OBJECTIVES, RL_INSTANCES
 from .policy import GripPolicy, ModelConfig, assignments_from, decode
 from .rollout import InstanceArrays, RolloutConfig, rollout_rewards
 
@@ -77,8 +77,6 @@ CURVE_FIELDS = (
 )
 
 
-#: How a ``feedback`` model's teacher-forced commitments are drawn (``TrainConfig.imitation_commit``).
-COMMIT_RULES = ("uniform", "mixed")
 
 
 @dataclass(frozen=True)
@@ -95,6 +93,10 @@ class TrainConfig:
     size; 0 = ``batch_size`` instances drawn uniformly. ``init_weights``: a checkpoint (a path or
     ``"shipped:NAME"``) whose tensors initialise every parameter of the same name and shape before step 0
     (e.g. the encoder of the shipped faithful model under a new head); ignored when resuming.
+    ``rl_instances``: where the policy-gradient steps draw their instances (``"uniform"``: fresh ones of the
+    ``M``/``N`` ranges; ``"labels"``: the label files' instances, in size-bucketed batches like the imitation
+    steps'). ``imitation_mix``: add this multiple of a labelled batch's supervised loss to every
+    policy-gradient step (0: none). A ``feedback`` model's policy-gradient steps sample round-based decodings.
     ``imitation_commit`` (``feedback`` models): how the teacher-forced commitments are drawn -- ``"uniform"``
     (a uniform random share of the teacher-visited nodes) or ``"mixed"`` (half the instances so, the other half
     grown from the depots: the share of each agent's nodes nearest its start depot, distances jittered by a
@@ -131,6 +133,8 @@ class TrainConfig:
     init_weights: str | None = None
     imitation_commit: str = "uniform"
     objective: str = "reinforce"
+    rl_instances: str = "uniform"
+    imitation_mix: float = 0.0
     model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
 
     def __post_init__(self) -> None:
@@ -150,10 +154,8 @@ class TrainConfig:
             "imitation_steps",
         )
         for name in ints:
-            v = getattr(self, name)
             lo = 0 if name in ("seed", "val_seed", "val_size", "imitation_steps") else 1
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-                raise InvalidParameterError(f"{name} must be an integer >= {lo}, got {v!r}")
+            check_int(name, getattr(self, name), lo)
         if self.samples < 2:
             raise InvalidParameterError(f"samples must be >= 2 for the shared baseline, got {self.samples}")
         if self.min_agents > self.max_agents:
@@ -163,8 +165,7 @@ class TrainConfig:
                 f"max_nodes must be >= min_nodes_per_agent * max_agents "
                 f"({self.min_nodes_per_agent * self.max_agents}), got {self.max_nodes}"
             )
-        if not isinstance(self.imitation_visited_only, bool):
-            raise InvalidParameterError(f"imitation_visited_only must be a bool, got {self.imitation_visited_only!r}")
+        check_bool("imitation_visited_only", self.imitation_visited_only)
         if self.objective not in OBJECTIVES:
             raise InvalidParameterError(
                 f"objective must be one of {', '.join(map(repr, OBJECTIVES))}, got {self.objective!r}"
@@ -178,13 +179,20 @@ class TrainConfig:
             raise InvalidParameterError(f"imitation_steps={self.imitation_steps} needs imitation_data (label files)")
         check_int("imitation_tokens", self.imitation_tokens, 0)
         check_choice("imitation_commit", self.imitation_commit, COMMIT_RULES)
+        check_choice("rl_instances", self.rl_instances, RL_INSTANCES)
+        if isinstance(self.imitation_mix, bool) or not isinstance(self.imitation_mix, int | float) or not (
+            math.isfinite(self.imitation_mix) and self.imitation_mix >= 0
+        ):
+            raise InvalidParameterError(f"imitation_mix must be a finite number >= 0, got {self.imitation_mix!r}")
+        if (self.imitation_mix or self.rl_instances == "labels") and not self.imitation_data:
+            raise InvalidParameterError(
+                "imitation_mix > 0 and rl_instances='labels' need imitation_data (label files)"
+            )
         if self.init_weights is not None and not isinstance(self.init_weights, str):
             raise InvalidParameterError(f"init_weights must be a checkpoint path or None, got {self.init_weights!r}")
         check_positive("imitation_lr_final", self.imitation_lr_final, none=True)
         for name in ("lr", "grad_clip", "checkpoint_every_s", "imitation_lr"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
-                raise InvalidParameterError(f"{name} must be a finite number > 0, got {v!r}")
+            check_positive(name, getattr(self, name))
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise InvalidParameterError(f"time_limit_s must be > 0 or None, got {self.time_limit_s!r}")
         if self.device not in DEVICES:
@@ -194,6 +202,8 @@ class TrainConfig:
             object.__setattr__(self, "model", ModelConfig.from_dict(self.model))
         elif not isinstance(self.model, ModelConfig):
             raise InvalidParameterError(f"model must be a ModelConfig or a dict of its fields, got {self.model!r}")
+        if self.objective == "self_imitation" and self.model.feedback:
+            raise InvalidParameterError("objective='self_imitation' is for models without feedback=True")
 
     @property
     def rollout(self) -> RolloutConfig:
@@ -415,17 +425,15 @@ def commitments(
     return out
 
 
-def imitation_step(
-    model: GripPolicy, opt: Any, cfg: TrainConfig, imit: tuple, rng: np.random.Generator, device: str,
-    state: TrainState,
-) -> None:
-    """One supervised step on a batch of labelled instances, each under a random unit-square symmetry.
+def imitation_batch_loss(
+    model: GripPolicy, cfg: TrainConfig, imit: tuple, rng: np.random.Generator, device: str
+) -> torch.Tensor:
+    """The supervised loss of one batch of labelled instances, each under a random unit-square symmetry.
 
     A ``feedback`` model is trained with teacher-forced commitments (:func:`commitments`): the loss is the
     NLL of the uncommitted nodes given the committed ones."""
     import torch
 
-    ta = time.perf_counter()
     insts_all, labels_all, _, sizes, order = imit
     idx = imitation_indices(cfg, sizes, order, rng)
     syms = rng.integers(8, size=len(idx))
@@ -438,31 +446,66 @@ def imitation_step(
         labels = [np.where(fixed[b, : lab.shape[0]] >= 0, -100, lab) for b, lab in enumerate(labels)]
     else:
         logp = model(batch)
-    loss = imitation_loss(logp, labels, model.config.unassigned)
+    return imitation_loss(logp, labels, model.config.unassigned)
+
+
+def imitation_step(
+    model: GripPolicy, opt: Any, cfg: TrainConfig, imit: tuple, rng: np.random.Generator, device: str,
+    state: TrainState,
+) -> None:
+    """One supervised step (:func:`imitation_batch_loss`) at the imitation learning rate."""
+    ta = time.perf_counter()
+    loss = imitation_batch_loss(model, cfg, imit, rng, device)
     _set_lr(opt, imitation_lr_at(cfg, state.step))
     lv = optimizer_step(model, opt, loss, cfg.grad_clip, "imitation", state.step)
     state.net_s += time.perf_counter() - ta
     state.record(lv)
 
 
+def _rl_instances(cfg: TrainConfig, imit: tuple | None, rng: np.random.Generator) -> tuple[list[Instance], Any]:
+    """The instances of one policy-gradient step and their symmetries (``None``: as generated)."""
+    if cfg.rl_instances == "uniform" or imit is None:
+        return sample_instances(rng, cfg, cfg.batch_size), None
+    idx = imitation_indices(cfg, imit[3], imit[4], rng)
+    return [imit[0][i] for i in idx], rng.integers(8, size=len(idx))
+
+
+def _policy_samples(model: GripPolicy, batch: Any, cfg: TrainConfig, gen: Any) -> tuple[Any, Any]:
+    """``(assign (B, S, N), logp (B, S))``: ``S`` sampled assignments and their log-likelihoods (independent
+    per node for a faithful model; decoded in the model's rounds for a ``feedback`` model)."""
+    from .policy import decode_rounds
+
+    if model.config.feedback:
+        return decode_rounds(model, batch, model.config.rounds, False, cfg.samples, gen, with_logp=True)
+    return assignments_from(model(batch), batch, cfg.samples, False, gen)
+
+
 def reinforce_step(
     model: GripPolicy, opt: Any, cfg: TrainConfig, baseline: SharedBaseline, rng: np.random.Generator, device: str,
-    state: TrainState,
+    state: TrainState, imit: tuple | None = None,
 ) -> None:
-    """One policy-gradient step (REINFORCE with the shared baseline, or self-imitation) on fresh instances."""
+    """One policy-gradient step (REINFORCE with the shared baseline, or self-imitation).
+
+    Instances: fresh ``uniform`` ones, or a batch of the label files' (``rl_instances="labels"``, each under a
+    random symmetry). A ``feedback`` model samples whole round-based decodings (:func:`decode_rounds` with
+    their log-likelihoods), and its advantages are relative to the instance's mean sample reward, so that
+    instances of every size weigh alike. ``imitation_mix > 0`` adds that multiple of the supervised loss of a
+    batch of labelled instances (:func:`imitation_batch_loss`), which keeps the policy near its teacher."""
     import torch
 
     _set_lr(opt, cfg.lr)
     gen = torch.Generator(device=device).manual_seed(int(rng.integers(2**62)))
-    insts = sample_instances(rng, cfg, cfg.batch_size)
+    insts, syms = _rl_instances(cfg, imit, rng)
     ta = time.perf_counter()
-    batch = collate(insts, model.config.beta).to(device)
-    logp_all = model(batch)
-    assign, logp = assignments_from(logp_all, batch, cfg.samples, False, gen)
+    batch = collate(insts, model.config.beta, syms).to(device)
     if cfg.objective == "self_imitation":
+        logp_all = model(batch)
+        assign, logp = assignments_from(logp_all, batch, cfg.samples, False, gen)
         g_assign, g_logp = assignments_from(logp_all, batch, 1, True, None)
         assign = torch.cat([g_assign, assign], dim=1)  # the greedy decoding is candidate 0
         logp = torch.cat([g_logp, logp], dim=1)
+    else:
+        assign, logp = _policy_samples(model, batch, cfg, gen)
     assign_np = assign.cpu().numpy()
     tb = time.perf_counter()
     rewards = np.empty((len(insts), assign_np.shape[1]))
@@ -473,7 +516,12 @@ def reinforce_step(
     if cfg.objective == "self_imitation":
         loss = self_imitation_loss(rewards, logp, batch.node_mask)
     else:
-        loss = baseline.loss(torch.as_tensor(rewards, dtype=logp.dtype, device=device), logp)
+        r = torch.as_tensor(rewards, dtype=logp.dtype, device=device)
+        if model.config.feedback:
+            r = r / r.mean(dim=1, keepdim=True).clamp_min(1e-9)
+        loss = baseline.loss(r, logp)
+    if cfg.imitation_mix and imit is not None:
+        loss = loss + cfg.imitation_mix * imitation_batch_loss(model, cfg, imit, rng, device)
     lv = optimizer_step(model, opt, loss, cfg.grad_clip, "training", state.step)
     state.net_s += (tb - ta) + (time.perf_counter() - tc)
     state.roll_s += tc - tb
@@ -599,7 +647,7 @@ def train(
     if resume is not None and best_path.is_file():
         state.best = float(load_checkpoint(best_path).get("metrics", {}).get("val_reward", -math.inf))
     imit = None
-    if cfg.imitation_steps > start_step:
+    if cfg.imitation_steps > start_step or cfg.imitation_mix or cfg.rl_instances == "labels":
         from .imitation import load_labels
 
         imit = load_labels(cfg.imitation_data, visited_only=cfg.imitation_visited_only)
@@ -630,7 +678,7 @@ def train(
             if state.step < cfg.imitation_steps:
                 imitation_step(model, opt, cfg, imit, rng, device, state)
             else:
-                reinforce_step(model, opt, cfg, baseline, rng, device, state)
+                reinforce_step(model, opt, cfg, baseline, rng, device, state, imit)
             state.step += 1
             if bar is not None:
                 bar.update(1)

@@ -218,3 +218,60 @@ def test_sampling_the_shipped_feedback_model_honours_the_time_limit():
     res = mssbcr.solve(inst, "grip", samples=1024, augment=True, time_limit=0.4)
     assert time.perf_counter() - start <= 0.4 * 1.1 + 0.5
     assert res.stats["evaluated"] >= 1 and res.feasible
+
+
+def test_round_decoding_log_likelihood_is_the_sum_of_committed_choices():
+    """``with_logp``: the same assignments as without, and a log-likelihood that a replay of the rounds
+    (each node scored in the round that committed it) reproduces; gradients flow to the head."""
+    from solvers.grip.policy import decode_rounds
+
+    model = _model()
+    insts = [uniform(3, 10, seed=1), uniform(2, 7, seed=2)]
+    batch = collate(insts, 1.0)
+    gen = torch.Generator().manual_seed(5)
+    with torch.no_grad():
+        plain = decode_rounds(model, batch, 3, False, 4, torch.Generator().manual_seed(5))
+    assign, logp = decode_rounds(model, batch, 3, False, 4, gen, with_logp=True)
+    assert torch.equal(assign, plain) and logp.shape == (2, 4)
+    assert bool((logp <= 0).all()) and bool(torch.isfinite(logp).all())
+    logp.sum().backward()
+    assert any(p.grad is not None and float(p.grad.abs().sum()) > 0 for p in model.feedback_head.parameters())
+    # greedy decoding with the log-likelihood gives the greedy assignment
+    g, glp = decode_rounds(model, batch, 3, True, 1, None, with_logp=True)
+    assert torch.equal(g, decode(model, batch, rounds=3)) and glp.shape == (2, 1)
+
+
+def test_round_reinforce_fine_tunes_a_feedback_model_on_label_instances(tmp_path):
+    out = tmp_path / "labels.jsonl"
+    make_labels(out, 8, seed=3, teacher="insertion", time_limit=None, sizes=(2, 3, 2, 12), progress=False)
+    init = save_checkpoint(tmp_path / "v2.pt", _model())
+    common = dict(
+        steps=6, batch_size=4, samples=3, lr=1e-3, min_agents=2, max_agents=3, min_nodes_per_agent=2,
+        max_nodes=12, imitation_data=(str(out),), imitation_visited_only=True, imitation_tokens=24,
+        init_weights=str(init), val_size=4, val_every=3, threads=1, device="cpu", model=CFG, reoptimize=True,
+    )
+    res = train(TrainConfig(**common, rl_instances="labels", imitation_mix=0.5), tmp_path / "rl", progress=False)
+    rows = res["curve"][1:]
+    assert len(rows) == 2 and all(math.isfinite(r["loss"]) and r["train_reward"] > 0 for r in rows)
+    before = load_checkpoint(init)["state_dict"]
+    after = load_checkpoint(res["last_path"])["state_dict"]
+    assert any(not torch.equal(before[k], after[k]) for k in before)  # the policy moved
+    r = mssbcr.solve(uniform(3, 12, seed=4), "grip", checkpoint=res["last_path"])
+    assert r.feasible
+    # uniform instances, no imitation term: also runs
+    res2 = train(TrainConfig(**{**common, "steps": 2, "val_every": 2}), tmp_path / "rl2", progress=False)
+    assert res2["steps"] == 2
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"imitation_mix": -1.0}, "imitation_mix must be a finite number >= 0, got -1.0"),
+        ({"rl_instances": "cities"}, "rl_instances must be one of 'uniform', 'labels', got 'cities'"),
+        ({"rl_instances": "labels"}, "imitation_mix > 0 and rl_instances='labels' need imitation_data"),
+        ({"objective": "self_imitation", "model": CFG}, "objective='self_imitation' is for models without"),
+    ],
+)
+def test_policy_gradient_options_are_checked(kwargs, message):
+    with pytest.raises(InvalidParameterError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        TrainConfig(**kwargs)

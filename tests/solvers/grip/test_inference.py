@@ -104,7 +104,7 @@ def test_weights_load_once_per_process(tiny_checkpoint):
     "params, message",
     [
         ({"stages": "s4"}, "stages must be one of 'full', 's1s2s3', 's3s4', 's3', got 's4'"),
-        ({"samples": -1}, "samples must be an integer >= 0, got -1"),
+        ({"samples": -1}, "samples must be an integer in [0, 2**63 - 1], got -1"),
         ({"pruning": "x"}, "pruning must be one of 'intended', 'printed', 'ratio', got 'x'"),
         ({"temperature": 2}, "unknown parameter(s) for method 'grip': temperature"),
         ({"checkpoint": "/nonexistent/g.pt"}, "checkpoint must be an existing file, got '/nonexistent/g.pt'"),
@@ -112,7 +112,7 @@ def test_weights_load_once_per_process(tiny_checkpoint):
         ({"stages": [1]}, "stages must be one of 'full', 's1s2s3', 's3s4', 's3', got [1]"),
         ({"pruning": {}}, "pruning must be one of 'intended', 'printed', 'ratio', got {}"),
         # torch takes the count as int64
-        ({"samples": 2**70}, f"samples must be below 2**63, got {2**70}"),
+        ({"samples": 2**70}, f"samples must be an integer in [0, 2**63 - 1], got {2**70}"),
     ],
 )
 def test_parameter_errors_name_the_parameter(params, message):

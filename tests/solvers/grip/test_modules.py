@@ -124,9 +124,9 @@ def test_unassigned_column_decodes_to_minus_one(mixed_instances):
     [
         ({"embed_dim": 10, "heads": 4}, "embed_dim must be divisible by heads (4), got 10"),
         ({"layers": 0}, "layers must be an integer >= 1, got 0"),
-        ({"c1": -1.0}, "c1 must be a number > 0, got -1.0"),
+        ({"c1": -1.0}, "c1 must be a finite number > 0, got -1.0"),
         ({"ff_hidden": -2}, "ff_hidden must be an integer >= 0, got -2"),
-        ({"edge_bias": 1}, "edge_bias must be a bool, got 1"),
+        ({"edge_bias": 1}, "edge_bias must be True or False, got 1"),
     ],
 )
 def test_model_config_errors_name_the_field(kwargs, message):

@@ -123,7 +123,7 @@ def test_bad_assignment_is_an_error():
     [
         ({"alpha": 1.5}, "alpha must be a number in [0, 1], got 1.5"),
         ({"pruning": "best"}, "pruning must be one of 'intended', 'printed', 'ratio', got 'best'"),
-        ({"reinsert": 1}, "reinsert must be a bool, got 1"),
+        ({"reinsert": 1}, "reinsert must be True or False, got 1"),
         # an unhashable value must not reach the dict lookup
         ({"pruning": ["intended"]}, "pruning must be one of 'intended', 'printed', 'ratio', got ['intended']"),
     ],

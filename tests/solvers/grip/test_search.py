@@ -84,7 +84,7 @@ def test_search_defaults_yield_to_explicit_keywords(tiny_checkpoint):
         ({"search": "yes"}, 1.0, "search must be True or False, got 'yes'"),
         ({"start": "insertion"}, 1.0, "start='insertion' is a search-mode option: pass search=True with it"),
         ({"search": True, "start": "greedy"}, 1.0, "start must be one of 'grip', 'insertion', got 'greedy'"),
-        ({"threads": 0}, 1.0, "threads must be None or an integer from 1 to 4096, got 0"),
+        ({"threads": 0}, 1.0, "threads must be None or an integer in [1, 4096], got 0"),
     ],
 )
 def test_bad_search_parameters_are_named(params, limit, message):
