@@ -14,6 +14,10 @@ Examples (one process at a time on a shared machine)::
         --methods bnp,milp,cpsat --top-sets ""
     OMP_NUM_THREADS=1 python benchmarks/bnp.py --tag top --sizes "" --top-sets 1,2,3 --top-every 8 \\
         --time-limit 60 --methods bnp
+    OMP_NUM_THREADS=1 python benchmarks/bnp.py --tag ng --sizes 5x50 --count 10 --top-sets "" --time-limit 60 \\
+        --methods "bnp[ng_size=0],bnp"      # elementary pricing against the ng-route pricing, per instance
+
+A method may carry parameters in brackets (``bnp[ng_size=0;smoothing=0.3]``); the label is the row's method.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import argparse
 import csv
 import json
 import os
+import re
 import statistics
 import sys
 import time
@@ -35,7 +40,7 @@ TOP_DIR = ROOT / "instances" / "top" / "chao1996"
 OUT = ROOT / "benchmarks" / "results"
 FIELDS = ("group", "instance", "method", "status", "reward", "bound", "gap", "time_s", "proven", "root_bound",
           "root_gap", "root_time", "columns", "nodes", "open_nodes", "time_pricing", "time_master", "time_mip",
-          "exact_pricing_calls", "incomplete_pricing", "warm_start", "error")
+          "exact_pricing_calls", "incomplete_pricing", "warm_start", "ng_reprice", "ng_cyclic_routes", "error")
 
 
 def instances(sizes: str, count: int, top_sets: str, top_every: int) -> list[tuple[str, mssbcr.Instance]]:
@@ -53,11 +58,34 @@ def instances(sizes: str, count: int, top_sets: str, top_every: int) -> list[tup
     return out
 
 
-def run_one(group: str, inst: mssbcr.Instance, method: str, limit: float, workers: int) -> dict:
+def parse_methods(text: str) -> list[tuple[str, str, dict]]:
+    """``"bnp,bnp[ng_size=0;smoothing=0.3],milp"`` as ``(label, method, params)`` triples; values are read as
+    JSON (numbers, true/false), else kept as strings."""
+    out = []
+    for label in re.findall(r"[^,\[\]]+(?:\[[^\]]*\])?", text):
+        label = label.strip()
+        if not label:
+            continue
+        name, _, rest = label.partition("[")
+        params = {}
+        for item in filter(None, rest.rstrip("]").split(";")):
+            k, _, v = item.partition("=")
+            try:
+                params[k.strip()] = json.loads(v)
+            except json.JSONDecodeError:
+                params[k.strip()] = v.strip()
+        out.append((label, name.strip(), params))
+    return out
+
+
+def run_one(group: str, inst: mssbcr.Instance, label: str, limit: float, workers: int, method: str | None = None,
+            params: dict | None = None) -> dict:
+    """One solve of ``inst`` by ``method`` (default: ``label``) with ``params``; its row, named ``label``."""
+    method = label if method is None else method
     t0 = time.perf_counter()
-    row: dict = {"group": group, "instance": inst.name, "method": method}
+    row: dict = {"group": group, "instance": inst.name, "method": label}
     try:
-        res = mssbcr.solve(inst, method=method, time_limit=limit, workers=workers)
+        res = mssbcr.solve(inst, method=method, time_limit=limit, workers=workers, **(params or {}))
     except mssbcr.MssbcrError as exc:  # recorded, not hidden
         row.update(error=str(exc), time_s=round(time.perf_counter() - t0, 3), proven=False)
         return row
@@ -118,7 +146,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--count", type=int, default=5)
     ap.add_argument("--top-sets", default="", help="TOP sets, e.g. 1,2,3 ('' for none)")
     ap.add_argument("--top-every", type=int, default=1, help="every k-th TOP file in sorted order")
-    ap.add_argument("--methods", default="bnp")
+    ap.add_argument("--top-files", default="", help="only these TOP files, e.g. p3.2.r,p1.2.q (with --top-sets)")
+    ap.add_argument("--methods", default="bnp", help="comma separated; parameters in brackets: bnp[ng_size=0]")
     ap.add_argument("--time-limit", type=float, default=60.0)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", type=Path, default=OUT)
@@ -132,18 +161,21 @@ def main(argv: list[str] | None = None) -> int:
             for r in csv.DictReader(fh):
                 rows.append(r)
                 done.add((r["instance"], r["method"]))
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    methods = parse_methods(args.methods)
     todo = instances(args.sizes, args.count, args.top_sets, args.top_every)
+    if args.top_files:
+        keep = {f.strip() for f in args.top_files.split(",")}
+        todo = [(g, i) for g, i in todo if not g.startswith("top_") or i.name in keep]
     new = not path.exists()
     with open(path, "a", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=FIELDS, extrasaction="ignore")
         if new:
             w.writeheader()
         for group, inst in todo:
-            for m in methods:
-                if (inst.name, m) in done:
+            for label, m, params in methods:
+                if (inst.name, label) in done:
                     continue
-                row = run_one(group, inst, m, args.time_limit, args.workers)
+                row = run_one(group, inst, label, args.time_limit, args.workers, m, params)
                 w.writerow(row)
                 fh.flush()
                 rows.append({k: ("" if row.get(k) is None else str(row.get(k, ""))) for k in FIELDS})

@@ -21,6 +21,19 @@ weighing half its two cheapest arcs to distinct neighbours (:func:`_weights`), a
 adds, with capacity
 ``budget - L - (min out-arc of the vertex + min in-arc of the end) / 2``).
 
+**ng-route relaxation** (Baldacci, Mingozzi & Roberti 2011). ``ng[x]`` is a bitset over the local vertices,
+holding ``x`` (its *neighbourhood*): a label extended to ``x`` keeps only the part of its set inside ``ng[x]``,
+``U' = (U & ng[x]) | {x} | unreachable``, so it forgets the visits to vertices far from ``x`` and may visit them
+again later. With every ``ng[x]`` full this is the elementary labelling above. Otherwise the search runs over a
+superset of the elementary routes (the ng-routes): the sets are small, dominance prunes far more, and ``ub``
+still bounds the best *elementary* route. The argument is the elementary one with "visited" replaced by
+"remembered": every label admits, as a completion, any sequence of distinct vertices outside its ``U`` that
+fits the budget (the mask never removes a vertex that such a completion could meet), dominance (``U_A`` within
+``U_B``, or the skip rule) keeps a label admitting a completion at least as good, and the knapsack bound
+counts exactly the vertices outside ``U``. Returned routes may repeat a vertex: the caller keeps only the
+elementary ones as columns and grows the neighbourhoods on the cycles found (decremental state-space
+relaxation), then prices again. :func:`ng_bits` packs a boolean neighbourhood matrix.
+
 ``stop`` is a one-element int64 array polled between labels: another thread sets it to end the search early
 (the kernels release the GIL, so the caller's thread stays responsive to Ctrl-C and its clock).
 
@@ -33,6 +46,16 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+
+def ng_bits(mask: np.ndarray) -> np.ndarray:
+    """``(n, W)`` uint64 bitsets of the rows of a boolean ``(n, n)`` matrix (bit ``j`` of row ``i`` is
+    ``mask[i, j]``; ``W = max(1, ceil(n / 64))``), the ``ng`` argument of the kernels."""
+    n = mask.shape[0]
+    W = max(1, (n + 63) // 64)
+    padded = np.zeros((n, 64 * W), dtype=bool)
+    padded[:, : mask.shape[1]] = mask
+    return np.ascontiguousarray(np.packbits(padded, axis=1, bitorder="little").view("<u8").astype(np.uint64))
 
 
 @njit(cache=True, nogil=True)
@@ -234,13 +257,19 @@ def _store(c, x, L1, P1, B1, parent, Unew, lv, lL, lP, lB, lpar, lalive, lU, lne
 
 
 @njit(cache=True, nogil=True)
+def _depth(lpar, c):
+    """The number of vertices on the path of label ``c`` (0 for ``c = -1``)."""
+    depth = 0
+    while c >= 0:
+        depth += 1
+        c = lpar[c]
+    return depth
+
+
+@njit(cache=True, nogil=True)
 def _write_prefix(route, lv, lpar, c):
     """Write the path of label ``c`` (its vertices from the depot) at the start of ``route``; its length."""
-    depth = 0
-    e = c
-    while e >= 0:
-        depth += 1
-        e = lpar[e]
+    depth = _depth(lpar, c)
     pos = depth - 1
     while c >= 0:
         route[pos] = lv[c]
@@ -264,7 +293,11 @@ def _assemble(kv, kf, kb, fv, fpar, bv, bpar, n):
     """The K best as ``(values, routes padded with -1, count)``: entry ``q`` joins forward label ``kf[q]``
     (its path from the start depot) and backward label ``kb[q]`` (its path back to the end depot); -1 = none."""
     K = kv.shape[0]
-    routes = np.full((K, n), -1, dtype=np.int32)
+    width = n
+    for q in range(K):
+        if kv[q] != -np.inf:
+            width = max(width, _depth(fpar, kf[q]) + _depth(bpar, kb[q]))
+    routes = np.full((K, width), -1, dtype=np.int32)
     out_vals = np.full(K, -np.inf)
     m = 0
     for q in range(K):
@@ -283,10 +316,10 @@ def _assemble(kv, kf, kb, fv, fpar, bv, bpar, n):
 
 @njit(cache=True, nogil=True)
 def label_pricing(cs, cc, ce, sp, tail, prize, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta,
-                  stop):
+                  ng, stop):
     """Best routes of prize > ``thr`` on the local graph; see the module docstring.
 
-    Returns ``(vals (K,), routes (K, n) padded with -1, count, ub, work, complete, labels stored)``;
+    Returns ``(vals (K,), routes (K, >= n) padded with -1, count, ub, work, complete, labels stored)``;
     ``complete`` is False when the work or label limit stopped the search (``ub`` still bounds every route).
     """
     n = cs.shape[0]
@@ -294,7 +327,7 @@ def label_pricing(cs, cc, ce, sp, tail, prize, budget, thr, succ, nsucc, K, work
     ends = np.full(K, -1, dtype=np.int32)
     unused = np.full(K, -1, dtype=np.int32)
     lv, _lL, _lP, lB, lpar, lalive, _lU, _lV, count, ptr, _kth, work, complete = _search(
-        cs, cc, ce, sp, tail, prize, budget, np.inf, skip_delta, vals, ends, unused, thr, False, work_limit,
+        cs, cc, ce, sp, tail, prize, budget, np.inf, skip_delta, ng, vals, ends, unused, thr, False, work_limit,
         max_labels, stop, succ, nsucc, False, False)
     ub = _best(vals, thr)
     if not complete:
@@ -327,12 +360,13 @@ def _offer(kv, kf, kb, kth, val, f, b):
 
 
 @njit(cache=True, nogil=True)
-def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, kv, kf, kb, kth0, backward, work_limit,
+def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_limit,
             max_labels, stop, succ, nsucc, full, track_v):
     """The labelling: labels of length <= ``half`` from the depot, each route closed at creation when it fits
     (entered into the K best ``kv``; ``backward``: as the backward label of the pair). The depot extends to every
     vertex; a label at ``v`` to every vertex when ``full``, else to ``succ[v, :nsucc]`` (the heuristic pricing).
-    ``track_v``: keep each label's visited set apart from ``U`` (the bidirectional join needs it). Returns the
+    ``track_v``: keep each label's memory apart from ``U`` (the bidirectional join needs it). ``ng[x]``: the
+    bitset of vertices that a label remembers across a visit to ``x`` (see the module docstring). Returns the
     label store, the threshold and whether the search finished."""
     n = cs.shape[0]
     W = max(1, (n + 63) // 64)
@@ -386,11 +420,11 @@ def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, kv, kf, kb, k
                 continue
             P1 = P0 + prize[x]
             for w in range(W):
-                Unew[w] = U0[w]
+                Unew[w] = U0[w] & ng[x, w]
             Unew[x >> 6] |= one << np.uint64(x & 63)
             if track_v:
                 for w in range(W):
-                    Vnew[w] = V0[w]
+                    Vnew[w] = V0[w] & ng[x, w]
                 Vnew[x >> 6] |= one << np.uint64(x & 63)
             _unreachable(Unew, x, L1, sp, tail, budget, n)
             work += n // 8 + 1
@@ -491,7 +525,7 @@ def _join(fv, fL, fP, fB, falive, fU, fcount, bv, bL, bP, bV, balive, bcount, cc
 
 
 @njit(cache=True, nogil=True)
-def bidir_pricing(cs, cc, ce, sp, tail, head, prize, budget, thr, K, work_limit, max_labels, skip_delta, stop):
+def bidir_pricing(cs, cc, ce, sp, tail, head, prize, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop):
     """Exact pricing by bidirectional labelling (forward and backward labels up to half the budget, then
     joined over every arc); the same contract as :func:`label_pricing` with every successor allowed.
 
@@ -510,12 +544,12 @@ def bidir_pricing(cs, cc, ce, sp, tail, head, prize, budget, thr, K, work_limit,
     wl = work_limit // 3
     every = np.zeros((1, 1), dtype=np.int64)  # no successor lists: every vertex follows every vertex
     fv, fL, fP, fB, fpar, falive, fU, _fV, fcount, _fptr, kth, wf, cf = _search(
-        cs, cc, ce, sp, tail, prize, budget, half_f, skip_delta, kv, kf, kb, thr, False, wl, max_labels // 2, stop,
-        every, n, True, True)
+        cs, cc, ce, sp, tail, prize, budget, half_f, skip_delta, ng, kv, kf, kb, thr, False, wl, max_labels // 2,
+        stop, every, n, True, True)
     ccT = np.ascontiguousarray(cc.T)
     spT = np.ascontiguousarray(sp.T)
     bv, bL, bP, bB, bpar, balive, _bU, bV, bcount, _bptr, kth, wb, cb = _search(
-        ce, ccT, cs, spT, head, prize, budget, half_b, skip_delta, kv, kf, kb, kth, True, work_limit - wf - wl,
+        ce, ccT, cs, spT, head, prize, budget, half_b, skip_delta, ng, kv, kf, kb, kth, True, work_limit - wf - wl,
         max_labels // 2, stop, every, n, True, True)
     work = wf + wb
     complete = cf and cb

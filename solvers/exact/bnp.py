@@ -8,8 +8,13 @@ the node), ``sum_{c in t} l_c <= m_t`` per type, ``l >= 0`` is solved by HiGHS (
 ``addCols`` and every re-solve warm-started from the previous basis.
 
 **Pricing** (:mod:`._pricing`) per type on prizes ``r_i - pi_i``: first a restricted labelling (each vertex
-extends only to its nearest successors), then the exact elementary labelling, which returns a valid upper
-bound ``ub_t`` on the best route's prize whatever stopped it. No triangle inequality is assumed: the labelling
+extends only to its nearest successors), then the exact labelling, which returns a valid upper bound ``ub_t``
+on the best elementary route's prize whatever stopped it. The exact labelling runs over *ng-routes*
+(``ng_size``): a label remembers its visits only within each vertex's neighbourhood, so it prices a superset
+of the elementary routes (its ``ub_t`` is still a bound) with far fewer labels. Only elementary routes become
+columns; when every route it returns repeats a node, each cycle's node joins the neighbourhoods along the cycle
+(kept for the rest of the solve) and the type is priced again (DSSR), so column generation ends only when no
+ng-route, hence no elementary route, has a positive reduced cost. No triangle inequality is assumed: the labelling
 walks the direct arcs; shortest paths serve only as lower bounds on lengths. Only when the matrix is metric
 (checked, to a tolerance that the relaxed budget covers) are nodes of non-positive prize left out.
 
@@ -67,6 +72,9 @@ class BnpParams(ExactParams):
     - ``bidirectional``: exact pricing by bidirectional labelling (default) or forward-only labelling.
     - ``smoothing``: Wentges dual smoothing factor in ``[0, 1)`` (0: price at the LP's duals).
     - ``dive``: after the root, dive for an incumbent (fix the largest fractional column, re-price, repeat).
+    - ``ng_size``: exact pricing over ng-routes whose neighbourhoods start as each node and its
+      ``ng_size - 1`` nearest (by ``d(i, j) + d(j, i)``) and grow on the cycles that pricing returns (default
+      8); 0 (or ``>= N``): elementary labelling throughout.
     """
 
     columns_per_pricing: int = 30
@@ -76,6 +84,7 @@ class BnpParams(ExactParams):
     bidirectional: bool = True
     smoothing: float = 0.5
     dive: bool = True
+    ng_size: int = 8
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -85,6 +94,7 @@ class BnpParams(ExactParams):
         check_int("max_labels", self.max_labels, 1000, 10**9, numpy=True)
         check_bool("bidirectional", self.bidirectional)
         check_bool("dive", self.dive)
+        check_int("ng_size", self.ng_size, 0, 10**6, numpy=True)
         number = isinstance(self.smoothing, int | float) and not isinstance(self.smoothing, bool)
         if not (number and 0.0 <= self.smoothing < 1.0):
             raise InvalidParameterError(f"smoothing must be a number in [0, 1), got {self.smoothing!r}")
@@ -134,6 +144,20 @@ def _skip_margin(dist: np.ndarray, sp: np.ndarray, budgets: np.ndarray) -> float
     return None
 
 
+def _ng_neighbourhoods(dist: np.ndarray, D: int, N: int, size: int) -> np.ndarray | None:
+    """``(N, N)`` bool: row ``i`` holds ``i`` and its ``size - 1`` nearest nodes by ``d(i, j) + d(j, i)``;
+    None (elementary pricing) when ``size`` is 0 or covers every node."""
+    if size <= 0 or size >= N:
+        return None
+    block = dist[D:, D:]
+    sym = block + block.T
+    np.fill_diagonal(sym, -np.inf)  # each node first in its own list
+    near = np.argsort(sym, axis=1, kind="stable")[:, :size]
+    ng = np.zeros((N, N), dtype=bool)
+    ng[np.repeat(np.arange(N), size), near.ravel()] = True
+    return ng
+
+
 def _route_length(dist: np.ndarray, s: int, e: int, locs: list[int]) -> float:
     if not locs:
         return 0.0
@@ -161,6 +185,7 @@ class _BranchAndPrice:
         # dropping non-positive prizes skips up to N nodes of a route: the pricing's budget covers it
         self.types = _types(instance, self.sp, 0.0 if self.skip is None else (N + 2) * self.skip)
         self.T = len(self.types)
+        self.ng = _ng_neighbourhoods(self.dist, self.D, N, int(prm.ng_size))  # grown by _grow_ng (DSSR)
         self.r = np.asarray(instance.rewards, dtype=np.float64)
         self.int_rewards = all_integer(self.r)
         self.scale = max(1.0, float(self.r.max()) if N else 1.0)
@@ -213,8 +238,8 @@ class _BranchAndPrice:
         positive = 0
         for route in routes:
             key = (t, route)
-            if not route or key in self.col_keys:
-                continue
+            if not route or key in self.col_keys or len(set(route)) < len(route):
+                continue  # a column is an elementary route (an ng-route with a cycle never enters the master)
             L = _route_length(self.dist, ty.start, ty.end, [D + i for i in route])
             if not within_budget(L, ty.budget):
                 continue  # only the relaxed budget admits it: it stays out (the bound counted it)
@@ -320,21 +345,49 @@ class _BranchAndPrice:
 
     def price(self, t: int, allowed: np.ndarray, forb: set, pi: np.ndarray, mu: float, exact: bool,
               forced: np.ndarray) -> tuple[list[tuple[int, ...]], float, bool]:
-        """Routes of type ``t`` with reduced cost > 0, and ``ub`` (exact only: a bound on the best prize)."""
-        from ._pricing import bidir_pricing, label_pricing
-
-        ty = self.types[t]
-        D = self.D
+        """Elementary routes of type ``t`` with reduced cost > 0, and ``ub`` (exact only: a bound on the best
+        elementary route's prize). The exact pricing runs over ng-routes: while it returns routes of positive
+        reduced cost and none of them is elementary, the neighbourhoods grow on their cycles and it runs again
+        (every run's ``ub`` is valid; the smallest is returned)."""
         prize_all = self.r - pi
         cand = allowed[t].copy()
         if self.metric:
             cand &= prize_all > 0
         nodes = np.flatnonzero(cand)
-        n = len(nodes)
         thr = mu + RC_EPS * self.scale
-        if n == 0:
+        if len(nodes) == 0:
             return [], max(thr, 0.0), True
-        locs = nodes + D
+        rem = self.clock.remaining()
+        if rem < 0.05:
+            return [], math.inf, False  # no time left: no route, the trivial bound
+        graph = self._pricing_graph(t, nodes, forb, prize_all)
+        deadline = time.perf_counter() + max(0.02, rem - 0.05)  # the heuristic pricing stops at the time limit
+        if exact:
+            # a time slice per type, doubled each time it ran out without a column, and at most half the time
+            # left: a call cut short still bounds its type (ub) and returns the routes it found
+            seconds = min(self.slice[t], 0.5 * rem, rem - 0.1)
+            deadline = time.perf_counter() + max(0.02, seconds)
+        best_ub = math.inf
+        while True:
+            ngl = self.ng[np.ix_(nodes, nodes)] if exact and self.ng is not None else None
+            routes, ub, complete = self._kernel(t, graph, thr, exact, ngl, deadline)
+            best_ub = min(best_ub, ub)
+            out = [r for r in routes if len(set(r)) == len(r)]
+            cycles = len(out) < len(routes)
+            if cycles:
+                self.stats["ng_cyclic_routes"] = self.stats.get("ng_cyclic_routes", 0) + len(routes) - len(out)
+                self._grow_ng([r for r in routes if len(set(r)) < len(r)])
+            if out or not cycles or time.perf_counter() > deadline:  # (a run cut short by cycles: again)
+                proven = exact and complete and not (cycles and not out)  # no column and cycles left: unproven
+                if exact and not proven and not out:
+                    self.slice[t] *= 2.0
+                return out, float(best_ub), proven
+            self.stats["ng_reprice"] = self.stats.get("ng_reprice", 0) + 1
+
+    def _pricing_graph(self, t: int, nodes: np.ndarray, forb: set, prize_all: np.ndarray) -> dict[str, Any]:
+        """The local graph of type ``t`` on ``nodes`` (global indices), with the arcs in ``forb`` removed."""
+        ty = self.types[t]
+        locs = nodes + self.D
         cs = self.dist[ty.start, locs].copy()
         ce = self.dist[locs, ty.end].copy()
         cc = self.dist[np.ix_(locs, locs)].copy()
@@ -348,57 +401,64 @@ class _BranchAndPrice:
                     ce[pos[a]] = np.inf
                 elif a in pos and b in pos:
                     cc[pos[a], pos[b]] = np.inf
-        spl = np.ascontiguousarray(self.sp[np.ix_(locs, locs)])
-        tail = np.ascontiguousarray(self.sp[locs, ty.end])
-        prize = np.ascontiguousarray(prize_all[nodes])
+        return {"nodes": nodes, "cs": cs, "ce": ce, "cc": cc,
+                "sp": np.ascontiguousarray(self.sp[np.ix_(locs, locs)]),
+                "tail": np.ascontiguousarray(self.sp[locs, ty.end]),
+                "head": np.ascontiguousarray(self.sp[ty.start, locs]),
+                "prize": np.ascontiguousarray(prize_all[nodes])}
+
+    def _kernel(self, t: int, g: dict[str, Any], thr: float, exact: bool, ng: np.ndarray | None,
+                deadline: float) -> tuple[list[tuple[int, ...]], float, bool]:
+        """One labelling run on the local graph ``g``: exact (``ng``: the local neighbourhoods, None =
+        elementary) or restricted to the nearest successors; ``(routes in global indices, ub, complete)``."""
+        from ._pricing import bidir_pricing, label_pricing, ng_bits
+
+        n = len(g["nodes"])
+        ty = self.types[t]
         K = self.prm.columns_per_pricing
-        deadline = math.inf
-        if exact:
-            succ = np.tile(np.arange(n, dtype=np.int64), (n, 1))
-            nsucc = n
-            rem = self.clock.remaining()
-            # a time slice per type, doubled each time it ran out without a column, and at most half the time
-            # left: a call cut short still bounds its type (ub) and returns the routes it found
-            seconds = min(self.slice[t], 0.5 * rem, rem - 0.1)
-            deadline = time.perf_counter() + max(0.02, seconds)
-            work_limit = 2**62
-            max_labels = self.prm.max_labels
-        else:
-            k = min(n, self.prm.heuristic_neighbours)
-            succ = np.argsort(cc, axis=1, kind="stable")[:, :k].astype(np.int64)
-            nsucc = k
-            work_limit = 2_000_000
-            max_labels = 200_000
-        t0 = time.perf_counter()
+        bits = ng_bits(np.ones((n, n), dtype=bool) if ng is None else ng)
         skip = -1.0 if self.skip is None else float(self.skip)
+        common = (g["cs"], g["cc"], g["ce"], g["sp"], g["tail"])
         if exact and self.prm.bidirectional:
-            head = np.ascontiguousarray(self.sp[ty.start, locs])
-            args = (cs, cc, ce, spl, tail, head, prize, float(ty.relaxed), float(thr), K, work_limit, max_labels,
-                    skip)
+            args = (*common, g["head"], g["prize"], float(ty.relaxed), float(thr), K, 2**62, self.prm.max_labels,
+                    skip, bits)
             fn = bidir_pricing
         else:
-            args = (cs, cc, ce, spl, tail, prize, float(ty.relaxed), float(thr), succ, nsucc, K, work_limit,
-                    max_labels, skip)
+            if exact:
+                succ, nsucc, work_limit, max_labels = np.tile(np.arange(n), (n, 1)), n, 2**62, self.prm.max_labels
+            else:
+                nsucc = min(n, self.prm.heuristic_neighbours)
+                succ = np.argsort(g["cc"], axis=1, kind="stable")[:, :nsucc]
+                work_limit, max_labels = 2_000_000, 200_000
+            args = (*common, g["prize"], float(ty.relaxed), float(thr), succ.astype(np.int64), nsucc, K,
+                    work_limit, max_labels, skip, bits)
             fn = label_pricing
+        t0 = time.perf_counter()
         stop = np.zeros(1, dtype=np.int64)  # the kernel returns within milliseconds once stop[0] is set
         _, routes, m, ub, work, complete, _ = interruptible(
             lambda: fn(*args, stop), lambda: stop.__setitem__(0, 1), deadline
         )
-        dt = time.perf_counter() - t0
-        self.stats["time_pricing"] += dt
+        self.stats["time_pricing"] += time.perf_counter() - t0
         self.stats["pricing_calls"] += 1
         self.stats["labels_work"] += int(work)
         if exact:
             self.stats["exact_pricing_calls"] += 1
             if not complete:
                 self.stats["incomplete_pricing"] += 1
-                if m == 0:
-                    self.slice[t] *= 2.0
-        out = []
-        for q in range(m):
-            row = routes[q]
-            out.append(tuple(int(nodes[v]) for v in row[row >= 0]))
-        return out, float(ub), bool(complete and exact)
+        nodes = g["nodes"]
+        out = [tuple(int(nodes[v]) for v in routes[q][routes[q] >= 0]) for q in range(m)]
+        return out, float(ub), bool(complete)
+
+    def _grow_ng(self, routes: list[tuple[int, ...]]) -> None:
+        """Decremental state-space relaxation: for each cycle ``i, v_1, ..., v_k, i`` of a route, ``i`` joins
+        the neighbourhoods of ``v_1..v_k``, so no later ng-route repeats that cycle."""
+        for route in routes:
+            last: dict[int, int] = {}
+            for q, i in enumerate(route):
+                p = last.get(i)
+                if p is not None:
+                    self.ng[list(route[p + 1:q]), i] = True
+                last[i] = q
 
     # ---- incumbents
 

@@ -98,7 +98,7 @@ def _best_route(cs, cc, ce, prize, budget):
 @pytest.mark.parametrize("seed", range(12))
 def test_pricing_finds_the_best_route(seed):
     from solvers.exact._common import shortest_paths
-    from solvers.exact._pricing import bidir_pricing, label_pricing
+    from solvers.exact._pricing import bidir_pricing, label_pricing, ng_bits
 
     rng = np.random.default_rng(100 + seed)
     n = int(rng.integers(1, 7))
@@ -122,19 +122,105 @@ def test_pricing_finds_the_best_route(seed):
     spl, tail, head = sp[2:, 2:].copy(), sp[2:, e].copy(), sp[s, 2:].copy()
     succ = np.tile(np.arange(n, dtype=np.int64), (n, 1))
     stop = np.zeros(1, dtype=np.int64)
-    mono = label_pricing(cs, cc, ce, spl, tail, prize, budget, 0.0, succ, n, 5, 10**9, 10**6, skip, stop)
-    bi = bidir_pricing(cs, cc, ce, spl, tail, head, prize, budget, 0.0, 5, 10**9, 10**6, skip, stop)
+    ng = ng_bits(np.ones((n, n), dtype=bool))  # full neighbourhoods: elementary labelling
+    mono = label_pricing(cs, cc, ce, spl, tail, prize, budget, 0.0, succ, n, 5, 10**9, 10**6, skip, ng, stop)
+    bi = bidir_pricing(cs, cc, ce, spl, tail, head, prize, budget, 0.0, 5, 10**9, 10**6, skip, ng, stop)
     for vals, _, m, ub, _, complete, _ in (mono, bi):
         assert complete
         assert ub == pytest.approx(max(truth, 0.0), abs=1e-12)
         assert (vals[:m].max() if m else 0.0) == pytest.approx(truth if truth > 0 else 0.0, abs=1e-12)
     # a stop flag or a work limit that ends the search early still gives a valid bound
     halted = np.ones(1, dtype=np.int64)
-    assert label_pricing(cs, cc, ce, spl, tail, prize, budget, 0.0, succ, n, 5, 10**9, 10**6, skip, halted)[3] >= truth
-    assert bidir_pricing(cs, cc, ce, spl, tail, head, prize, budget, 0.0, 5, 10**9, 10**6, skip, halted)[3] >= truth
-    for cut in (label_pricing(cs, cc, ce, spl, tail, prize, budget, 0.0, succ, n, 5, 3, 10**6, skip, stop),
-                bidir_pricing(cs, cc, ce, spl, tail, head, prize, budget, 0.0, 5, 3, 10**6, skip, stop)):
+    assert label_pricing(cs, cc, ce, spl, tail, prize, budget, 0.0, succ, n, 5, 10**9, 10**6, skip, ng,
+                         halted)[3] >= truth
+    assert bidir_pricing(cs, cc, ce, spl, tail, head, prize, budget, 0.0, 5, 10**9, 10**6, skip, ng,
+                         halted)[3] >= truth
+    for cut in (label_pricing(cs, cc, ce, spl, tail, prize, budget, 0.0, succ, n, 5, 3, 10**6, skip, ng, stop),
+                bidir_pricing(cs, cc, ce, spl, tail, head, prize, budget, 0.0, 5, 3, 10**6, skip, ng, stop)):
         assert cut[3] >= truth - 1e-12
+
+
+def _pricing_case(seed: int):
+    """A local pricing graph of 3..7 vertices: metric (positive prizes) for even seeds, else a non-metric integer
+    matrix with prizes of both signs; ``(cs, cc, ce, sp, tail, head, prize, budget, skip)``."""
+    from solvers.exact._common import shortest_paths
+
+    rng = np.random.default_rng(500 + seed)
+    n = int(rng.integers(3, 8))
+    if seed % 2 == 0:
+        pts = rng.random((n + 2, 2))
+        full = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+        prize, budget, skip = rng.uniform(0.05, 1.0, n), float(rng.uniform(1.0, 3.0)), 1e-12
+    else:
+        full = rng.integers(0, 6, size=(n + 2, n + 2)).astype(float)
+        np.fill_diagonal(full, 0.0)
+        prize, budget, skip = rng.uniform(-0.5, 1.0, n), float(rng.integers(4, 16)), -1.0
+    sp = shortest_paths(full)
+    cc = full[2:, 2:].copy()
+    np.fill_diagonal(cc, np.inf)
+    return full[0, 2:].copy(), cc, full[2:, 1].copy(), sp[2:, 2:].copy(), sp[2:, 1].copy(), sp[0, 2:].copy(), \
+        prize, budget, skip
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_ng_pricing_bounds_the_elementary_best_and_dssr_makes_it_exact(seed):
+    """ng-route pricing with the smallest neighbourhoods (each vertex alone, so 2-cycles are allowed) bounds the
+    best elementary route; growing the neighbourhoods on the returned cycles (bnp's DSSR) until no route repeats a
+    vertex makes the bound exact."""
+    from types import SimpleNamespace
+
+    from solvers.exact._pricing import bidir_pricing, label_pricing, ng_bits
+    from solvers.exact.bnp import _BranchAndPrice
+
+    cs, cc, ce, spl, tail, head, prize, budget, skip = _pricing_case(seed)
+    n = len(cs)
+    truth = max(_best_route(cs, cc, ce, prize, budget), 0.0)
+    succ = np.tile(np.arange(n, dtype=np.int64), (n, 1))
+    stop = np.zeros(1, dtype=np.int64)
+    for bidir in (True, False):
+        holder = SimpleNamespace(ng=np.eye(n, dtype=bool))
+        for _ in range(n * n + 1):
+            ng = ng_bits(holder.ng)
+            if bidir:  # zero-length cycles make labels without end: a label limit stops those runs
+                out = bidir_pricing(cs, cc, ce, spl, tail, head, prize, budget, 0.0, 3, 10**7, 20_000, skip, ng, stop)
+            else:
+                out = label_pricing(cs, cc, ce, spl, tail, prize, budget, 0.0, succ, n, 3, 10**7, 20_000, skip, ng,
+                                    stop)
+            vals, routes, m, ub, _, complete, _ = out
+            assert ub >= truth - 1e-12  # complete or not
+            rows = [tuple(int(v) for v in routes[q][routes[q] >= 0]) for q in range(m)]
+            cyclic = [r for r in rows if len(set(r)) < len(r)]
+            if not cyclic:
+                break
+            _BranchAndPrice._grow_ng(holder, cyclic)
+        assert not cyclic and complete, "DSSR did not end"
+        assert ub == pytest.approx(truth, abs=1e-12)
+        assert (vals[:m].max() if m else 0.0) == pytest.approx(truth, abs=1e-12)
+
+
+# seeds where ng_size=1 pricing returns cycles (non-metric: 5, 18, 20, 52, 78; metric: 13, 85, 246)
+NG_SEEDS = [5, 13, 18, 20, 52, 78, 85, 246]
+
+
+@pytest.mark.parametrize("seed", NG_SEEDS)
+def test_ng_relaxed_pricing_agrees_with_bruteforce(seed):
+    inst = _random_small(seed)
+    oracle = mssbcr.solve(inst, method="bruteforce")
+    res = mssbcr.solve(inst, method="bnp", time_limit=30, warm_start=False, root_mip=False, ng_size=1)
+    assert res.stats.get("ng_cyclic_routes", 0) > 0  # the relaxation found cycles, and none reached a solution
+    assert res.status is Status.OPTIMAL, res.summary()
+    assert res.reward == pytest.approx(oracle.reward, rel=1e-9, abs=1e-12)
+    assert res.bound >= oracle.reward - 1e-9
+
+
+def test_a_route_with_a_cycle_never_enters_the_master():
+    from solvers.exact._common import Clock
+    from solvers.exact.bnp import BnpParams, _BranchAndPrice
+
+    inst = uniform(1, 4, 0)
+    bp = _BranchAndPrice(inst, BnpParams(), Clock(None), 0)
+    assert bp.add_columns(0, [(0, 1, 0), (2, 3, 2, 3)]) == 0 and bp.col_route == []
+    assert bp.add_columns(0, [(0, 1)]) <= 1
 
 
 # ------------------------------------------------------------------------------------------------ bounds
@@ -188,6 +274,7 @@ def test_statistics_are_reported():
         ({"heuristic_neighbours": -1}, r"heuristic_neighbours must be an integer in \[0, 10000\], got -1"),
         ({"max_labels": 10}, r"max_labels must be an integer in \[1000, 1000000000\], got 10"),
         ({"bidirectional": 1}, "bidirectional must be True or False, got 1"),
+        ({"ng_size": -1}, r"ng_size must be an integer in \[0, 1000000\], got -1"),
         ({"bogus": 1}, r"unknown parameter\(s\) for method 'bnp': bogus"),
     ],
 )
