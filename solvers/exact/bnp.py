@@ -21,7 +21,8 @@ walks the direct arcs; shortest paths serve only as lower bounds on lengths. Onl
 **Bounds.** For any duals ``pi`` (``>= 0`` on ``<=`` rows, free on forced rows) the Lagrangian bound
 ``sum_i pi_i + sum_t m_t max(0, ub_t)`` is valid for the node's integer problem, so it is computed from
 HiGHS's duals at every pricing round with exact pricing, in floats plus a relative margin of 1e-9 (floored when
-all rewards are integers). It is never the LP value itself.
+all rewards are integers). It is never the LP value itself. When the LP is already below what the incumbent
+prunes, exact pricing looks only for routes above thresholds lifted so that finding none prunes the node.
 
 **Branching** (best bound first), in this order, each child pair covering the parent's solutions:
 node-type ``y_ti`` (``i`` not served by ``t`` | ``i`` served by ``t``: removed from the other types, its row
@@ -344,17 +345,18 @@ class _BranchAndPrice:
     # ---- pricing
 
     def price(self, t: int, allowed: np.ndarray, forb: set, pi: np.ndarray, mu: float, exact: bool,
-              forced: np.ndarray) -> tuple[list[tuple[int, ...]], float, bool]:
-        """Elementary routes of type ``t`` with reduced cost > 0, and ``ub`` (exact only: a bound on the best
-        elementary route's prize). The exact pricing runs over ng-routes: while it returns routes of positive
-        reduced cost and none of them is elementary, the neighbourhoods grow on their cycles and it runs again
-        (every run's ``ub`` is valid; the smallest is returned)."""
+              forced: np.ndarray, lift: float | None = None) -> tuple[list[tuple[int, ...]], float, bool]:
+        """Elementary routes of type ``t`` with reduced cost > 0 (prize above ``lift`` when given), and ``ub``
+        (exact only: a bound on the best elementary route's prize, at least the threshold). The exact pricing
+        runs over ng-routes: while it returns routes of positive reduced cost and none of them is elementary,
+        the neighbourhoods grow on their cycles and it runs again (every run's ``ub`` is valid; the smallest is
+        returned)."""
         prize_all = self.r - pi
         cand = allowed[t].copy()
         if self.metric:
             cand &= prize_all > 0
         nodes = np.flatnonzero(cand)
-        thr = mu + RC_EPS * self.scale
+        thr = mu + RC_EPS * self.scale if lift is None else max(lift, mu + RC_EPS * self.scale)
         if len(nodes) == 0:
             return [], max(thr, 0.0), True
         rem = self.clock.remaining()
@@ -583,7 +585,7 @@ class _BranchAndPrice:
     def lagrangian(self, pi: np.ndarray, forced: np.ndarray, ubs: list[float]) -> float:
         val = float(pi.sum()) + sum(len(ty.agents) * max(0.0, u) for ty, u in zip(self.types, ubs, strict=True))
         val += BOUND_MARGIN * (float(np.abs(pi).sum()) + float(self.r.sum()) + 1.0)
-        if self.int_rewards:
+        if self.int_rewards and math.isfinite(val):
             val = math.floor(val + 1e-9)
         return val
 
@@ -596,11 +598,15 @@ class _BranchAndPrice:
         smoothed duals count too. A round that finds nothing improving the LP at smoothed duals (mispricing) is
         repeated at the LP's own duals, and only a round at the LP's duals ends the node's column generation.
         ``on_slow()`` (the root's incumbent search) runs once when a third of the time limit has passed.
+        When the LP is already below what the incumbent prunes, exact pricing looks only for routes above the
+        lifted thresholds of :meth:`_lift`; a lifted round that neither prunes nor finds a column is repeated at
+        the plain thresholds, so only a plain round (or a prune) ends the node.
         """
         bound = node.bound
         x = None
         center: tuple[np.ndarray, np.ndarray] | None = None
         alpha = self.prm.smoothing
+        plain = False  # True: exact pricing at the plain thresholds (see _lift)
         while True:
             if self.clock.remaining() < 0.05:
                 return bound, x, False
@@ -633,21 +639,9 @@ class _BranchAndPrice:
                     improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))
                 if improving:
                     continue
-            ubs = [math.inf] * self.T
-            exact_all = True
-            full = True
-            for k in range(self.T):
-                t = (self._rot + k) % self.T
-                routes, ub, exact = self.price(t, allowed, forb[t], pi, float(mu[t]), True, forced)
-                exact_all &= exact
-                ubs[t] = ub
-                improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))
-                if improving and k < self.T - 1:
-                    # columns found: re-solve the LP before pricing the other types (no bound this round)
-                    self._rot = (t + 1) % self.T
-                    full = False
-                    break
-            self.stats["exact_rounds"] = self.stats.get("exact_rounds", 0) + 1
+            lift = None if plain else self._lift(state, pi, mu)
+            improving, ubs, exact_all, full = self._exact_round(allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift)
+            plain = plain and not improving
             if full:
                 lag = self.lagrangian(pi, forced, ubs)  # valid even when a pricing was cut short (ub bounds it)
                 if lag < bound or center is None:
@@ -658,12 +652,53 @@ class _BranchAndPrice:
                 if exact_all and bound <= lp_value + BOUND_MARGIN * (abs(lp_value) + 1.0):
                     return bound, x, True  # the bound meets the LP: the LP is optimal for the node
             if not improving:
+                if lift is not None:
+                    plain = True  # the lifted thresholds did not prune the node: price at the plain ones
+                    continue
                 if a > 0.0:
                     alpha = 0.0  # mispricing: go on at the LP's own duals
                     continue
                 if full and exact_all:
                     return bound, x, True
                 # a pricing ran out of its time slice (now doubled) without a column: price again
+
+    def _exact_round(self, allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift) -> tuple[int, list, bool, bool]:
+        """Exact pricing of every type, starting with the one after the last round's stop, at duals ``pi, mu``
+        (thresholds ``lift`` when given); stops after the first type with columns. ``(improving columns at the
+        LP's duals, ub per type, every pricing proven, every type priced)``."""
+        ubs = [math.inf] * self.T
+        improving, exact_all, full = 0, True, True
+        for k in range(self.T):
+            t = (self._rot + k) % self.T
+            routes, ub, exact = self.price(t, allowed, forb[t], pi, float(mu[t]), True, forced,
+                                           None if lift is None else lift[t])
+            exact_all &= exact
+            ubs[t] = ub
+            improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))
+            if improving and k < self.T - 1:
+                # columns found: re-solve the LP before pricing the other types (no bound this round)
+                self._rot = (t + 1) % self.T
+                full = False
+                break
+        self.stats["exact_rounds"] = self.stats.get("exact_rounds", 0) + 1
+        return improving, ubs, exact_all, full
+
+    def _lift(self, state: Incumbent, pi: np.ndarray, mu: np.ndarray) -> list[float] | None:
+        """Pricing thresholds per type such that, if no type has a route above its threshold, the Lagrangian
+        bound prunes the node: the slack between the prune level and the bound at the plain thresholds
+        (``mu_t`` plus the column tolerance), shared over the agents. None when there is no slack."""
+        if state.best is None:
+            return None
+        level = state.value + (1.0 - 1e-6) if self.int_rewards else state.value  # integer bounds are floored
+        base = [float(m) + RC_EPS * self.scale for m in mu]
+        val = float(pi.sum()) + sum(len(ty.agents) * max(0.0, b) for ty, b in zip(self.types, base, strict=True))
+        val += BOUND_MARGIN * (float(np.abs(pi).sum()) + float(self.r.sum()) + 1.0)  # as in lagrangian
+        slack = level - val
+        if not slack > 1e-9 * self.scale:
+            return None
+        self.stats["lifted_rounds"] = self.stats.get("lifted_rounds", 0) + 1
+        share = 0.999 * slack / sum(len(ty.agents) for ty in self.types)
+        return [b + share for b in base]
 
     def _prune_level(self, state: Incumbent) -> float:
         """A node whose bound is at most this cannot hold a better solution than the incumbent."""

@@ -213,6 +213,22 @@ def test_ng_relaxed_pricing_agrees_with_bruteforce(seed):
     assert res.bound >= oracle.reward - 1e-9
 
 
+# seeds where a node's LP falls below the incumbent, so its exact pricing runs at lifted thresholds (18, 75, 355:
+# non-metric)
+LIFT_SEEDS = [7, 18, 71, 75, 150, 355]
+
+
+@pytest.mark.parametrize("seed", LIFT_SEEDS)
+def test_lifted_pricing_thresholds_agree_with_bruteforce(seed):
+    inst = _random_small(seed)
+    oracle = mssbcr.solve(inst, method="bruteforce")
+    res = mssbcr.solve(inst, method="bnp", time_limit=30, ng_size=1)
+    assert res.stats.get("lifted_rounds", 0) > 0
+    assert res.status is Status.OPTIMAL, res.summary()
+    assert res.reward == pytest.approx(oracle.reward, rel=1e-9, abs=1e-12)
+    assert res.bound >= oracle.reward - 1e-9
+
+
 def test_a_route_with_a_cycle_never_enters_the_master():
     from solvers.exact._common import Clock
     from solvers.exact.bnp import BnpParams, _BranchAndPrice
