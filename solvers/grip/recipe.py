@@ -1,6 +1,6 @@
 """One command that reproduces the shipped GRIP weights from scratch: labels, the faithful model, GRIP v2.
 
-    python -m solvers.grip.recipe --run-dir runs/recipe            # about 2.3 h on 2 CPU cores
+    python -m solvers.grip.recipe --run-dir runs/recipe            # about 3 h on 2 CPU cores
 
 Every step is resumable and skipped when its output exists, so an interrupted run goes on where it stopped
 (rerun the same command). Steps:
@@ -13,13 +13,18 @@ Every step is resumable and skipped when its output exists, so an interrupted ru
 2. **Faithful model** (``grip_faithful.pt``): the paper's architecture, supervised on the visited nodes of
    the two uniform files, Adam from 3e-4 decaying to 3e-5 over 10,000 steps (the shipped file was trained
    with the same data and schedule in three hand-lowered phases, see ``weights/README.md``).
-3. **GRIP v2** (``grip.pt``): the ``feedback`` model with the "leave unassigned" column, initialised from
-   step 2's encoder, supervised with teacher-forced commitments (``mixed``: half uniform, half grown from the
-   depots) on all label files (the large file twice), batches of about 3,200 nodes of similar size, Adam from
-   3e-4 decaying to 1e-5 over 8,000 steps.
+3. **GRIP v2, supervised** (``grip_v2_imitation.pt``): the ``feedback`` model with the "leave unassigned"
+   column, initialised from step 2's encoder, supervised with teacher-forced commitments (``mixed``: half
+   uniform, half grown from the depots) on all label files (the large file twice), batches of about 3,200
+   nodes of similar size, Adam from 3e-4 decaying to 1e-5 over 8,000 steps.
+4. **GRIP v2** (``grip.pt``): step 3's weights fine-tuned by round-based REINFORCE on the label files'
+   instances (8 sampled decodings per instance through stages III-IV with re-optimised tours, advantages
+   relative to the instance's mean, plus half the supervised loss), Adam at 2e-5, batches of about 1,600
+   nodes, 1,000 steps (the shipped run was stopped by hand at step 1,000, its validation having peaked
+   at step 400; about 20 min alone on a core).
 
 Each training step writes its run folder (``args.json``, ``curve.csv``, ``best.pt``, ``last.pt``); the
-shipped files are the ``best.pt`` of steps 2 and 3. PyVRP under a time limit is not bit-reproducible, so the
+shipped files are the ``best.pt`` of steps 2, 3 and 4. PyVRP under a time limit is not bit-reproducible, so the
 labels, and with them the weights, differ slightly from run to run.
 """
 
@@ -53,6 +58,14 @@ V2 = [
     "--imitation-visited-only", "--imitation-tokens", "3200", "--unassigned", "--feedback",
     "--imitation-commit", "mixed",
     "--val-size", "128", "--val-every", "500", "--checkpoint-every", "300", "--seed", "0", "--threads", "1",
+]  # fmt: skip
+
+
+RL = [
+    "--steps", "1000", "--samples", "8", "--lr", "2e-5", "--reoptimize", "--imitation-steps", "0",
+    "--imitation-visited-only", "--imitation-tokens", "1600", "--imitation-commit", "mixed",
+    "--rl-instances", "labels", "--imitation-mix", "0.5", "--unassigned", "--feedback", "--rounds", "12",
+    "--val-size", "128", "--val-every", "100", "--checkpoint-every", "300", "--seed", "1", "--threads", "1",
 ]  # fmt: skip
 
 
@@ -108,7 +121,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     files = [str(p) for p in labels]
     files.insert(4, files[3])  # the large file twice: 590 rows among 21,590
     _train(root / "v2", [*V2, "--imitation-data", *files, "--init-weights", str(root / "faithful" / "best.pt")])
-    print(f"faithful: {root / 'faithful' / 'best.pt'}; GRIP v2: {root / 'v2' / 'best.pt'}")
+    rl_files = [str(p) for p in labels]  # the large file once
+    _train(root / "rl", [*RL, "--imitation-data", *rl_files, "--init-weights", str(root / "v2" / "best.pt")])
+    print(f"faithful: {root / 'faithful' / 'best.pt'}; GRIP v2 supervised: {root / 'v2' / 'best.pt'}; "
+          f"GRIP v2: {root / 'rl' / 'best.pt'}")
     return 0
 
 

@@ -20,6 +20,13 @@ the per-node log-likelihood of the best of them (ties: the greedy one). Greedy d
 uses; this trains its argmax towards the policy's own best-of-S sample, which best-of-S inference shows is
 several percent better.
 
+Round-based REINFORCE (extension, ``feedback`` models): the same shared-baseline loss, with each sample a
+whole round-based decoding (:func:`~solvers.grip.policy.decode_rounds`, ``with_logp``: its log-likelihood
+sums the log-probability of each node's choice in the round that committed it) and advantages relative to
+the instance's mean sample reward. With ``rl_instances="labels"`` the instances come from the label files
+(every kind and size), and ``imitation_mix`` adds a multiple of the supervised loss, so the policy
+fine-tunes on its own decodings without drifting from its teacher.
+
 ``reinsert=False`` trains on the Stage III reward only (extension: without Stage IV in the reward the policy
 cannot fall back on reinsertion and must learn a real partition); validation always runs the full pipeline.
 

@@ -37,3 +37,9 @@ def test_training_steps_are_valid_configs():
     v2 = _train_config([*recipe.V2, "--imitation-data", "a", "--init-weights", "f.pt"])
     assert v2.model.feedback and v2.model.unassigned and v2.imitation_tokens == 3200
     assert v2.imitation_steps == v2.steps and v2.init_weights == "f.pt" and v2.imitation_commit == "mixed"
+
+
+def test_the_fine_tuning_step_is_round_based_reinforce_from_the_supervised_v2():
+    rl = _train_config([*recipe.RL, "--imitation-data", "a", "--init-weights", "v2.pt"])
+    assert rl.model.feedback and rl.model.rounds == 12 and rl.imitation_steps == 0 and rl.objective == "reinforce"
+    assert rl.rl_instances == "labels" and rl.imitation_mix == 0.5 and rl.reoptimize and rl.init_weights == "v2.pt"
