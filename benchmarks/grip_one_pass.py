@@ -28,10 +28,12 @@ say), the mean of the per-instance ratios, and the mean seconds per instance of 
 
     OMP_NUM_THREADS=1 python benchmarks/grip_one_pass.py --count-nt 1000 --count-gt 50
 
-The committed ``benchmarks/results/grip_one_pass.csv.gz`` is that run's CSV, compressed
-(``--summary-only`` reads it as it is); ``grip_one_pass_cities100.*`` is
-``--parts cities --cities-dir DIR --grip faithful:faithful=true v2`` on 100 instances per city and size
-(``DIR`` written by ``benchmarks/table2_cities.py --count 100``'s instance step, seeds 0..99).
+The committed ``benchmarks/results/grip_one_pass.csv.gz`` is that run's CSV with two more labels,
+``v2-imitation:checkpoint=shipped:grip_v2_imitation`` and the same with ``reoptimize=false`` (the supervised
+GRIP v2 before its REINFORCE fine-tune; the command is in the ``.md``), compressed (``--summary-only`` reads it
+as it is); ``grip_one_pass_cities100.*`` is ``--parts cities --cities-dir DIR --grip faithful:faithful=true v2
+v2-imitation:checkpoint=shipped:grip_v2_imitation`` on 100 instances per city and size (``DIR`` written by
+``benchmarks/table2_cities.py --count 100``'s instance step, seeds 0..99).
 """
 
 from __future__ import annotations

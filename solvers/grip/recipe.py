@@ -21,7 +21,7 @@ Every step is resumable and skipped when its output exists, so an interrupted ru
    instances (8 sampled decodings per instance through stages III-IV with re-optimised tours, advantages
    relative to the instance's mean, plus half the supervised loss), Adam at 2e-5, batches of about 1,600
    nodes, 1,000 steps (the shipped run was stopped by hand at step 1,000, its validation having peaked
-   at step 400; about 20 min alone on a core).
+   at step 400; about 35 min alone on a core).
 
 Each training step writes its run folder (``args.json``, ``curve.csv``, ``best.pt``, ``last.pt``); the
 shipped files are the ``best.pt`` of steps 2, 3 and 4. PyVRP under a time limit is not bit-reproducible, so the
