@@ -218,18 +218,10 @@ def _reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reop
                 pp, c = rk.best_insertion_nb(dist, routes[bj, 0], routes[bj, m - 1], routes[bj, 1:], m - 2, y)
                 pos[bj, u] = pp
                 cost[bj, u] = c
-            else:
-                # only the two new edges (a, x) and (x, b) can beat the old best
-                if pos[bj, u] > q:
-                    pos[bj, u] += 1
-                c1 = dist[a, y] + dist[y, x] - dist[a, x]
-                if c1 < cost[bj, u]:
-                    cost[bj, u] = c1
-                    pos[bj, u] = q
-                c2 = dist[x, y] + dist[y, b] - dist[x, b]
-                if c2 < cost[bj, u]:
-                    cost[bj, u] = c2
-                    pos[bj, u] = q + 1
+            else:  # only the two new edges (a, x) and (x, b) can beat the old best
+                pos[bj, u], cost[bj, u] = rk.insertion_after_insert_nb(
+                    dist, a, x, b, q, y, pos[bj, u], cost[bj, u], False
+                )
     return inserted
 
 

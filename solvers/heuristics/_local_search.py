@@ -25,6 +25,7 @@ from solvers.routing.kernel import (
     IMPROVE_EPS,
     best_insertion_nb,
     improve_route_nb,
+    insertion_after_insert_nb,
     njit_cached,
     route_length_nb,
     tour_length_nb,
@@ -406,16 +407,7 @@ def _row_after_insert(dist, s, e, tour, n, q, D, visited, skip, rc, rp):
             rp[u] = qq
             rc[u] = cc
             continue
-        if rp[u] > q:
-            rp[u] += 1
-        c1 = dist[A, loc] + dist[loc, ins] - dist[A, ins]
-        if c1 < rc[u] or (c1 == rc[u] and q < rp[u]):
-            rc[u] = c1
-            rp[u] = q
-        c2 = dist[ins, loc] + dist[loc, B] - dist[ins, B]
-        if c2 < rc[u] or (c2 == rc[u] and q + 1 < rp[u]):
-            rc[u] = c2
-            rp[u] = q + 1
+        rp[u], rc[u] = insertion_after_insert_nb(dist, A, ins, B, q, loc, rp[u], rc[u], True)
 
 
 @njit_cached

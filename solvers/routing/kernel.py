@@ -222,6 +222,27 @@ def improve_route_nb(dist, r, m, max_iter):
 
 
 @njit_cached
+def insertion_after_insert_nb(dist, a, x, b, q, y, pos, cost, prefer_earlier):
+    """``(pos, cost)``: the best insertion of ``y`` after ``x`` was inserted at position ``q``, between ``a``
+    and ``b``, given ``y``'s best ``(pos, cost)`` from before, whose edge must not be the replaced ``(a, b)``
+    (the caller rescans those). Positions after ``q`` shift by one, and only the two new edges can beat the
+    old best: ``(a, x)`` at position ``q``, ``(x, b)`` at ``q + 1``. Position ``p`` means whatever the caller
+    counts (before ``tour[p]``, or after ``route[p]``); ties go to the earlier position when
+    ``prefer_earlier``, otherwise the old best stays (identical to a rescan with that tie rule)."""
+    if pos > q:
+        pos += 1
+    c1 = dist[a, y] + dist[y, x] - dist[a, x]
+    if c1 < cost or (prefer_earlier and c1 == cost and q < pos):
+        cost = c1
+        pos = q
+    c2 = dist[x, y] + dist[y, b] - dist[x, b]
+    if c2 < cost or (prefer_earlier and c2 == cost and q + 1 < pos):
+        cost = c2
+        pos = q + 1
+    return pos, cost
+
+
+@njit_cached
 def best_insertion_nb(dist, start, end, tour, n, loc):
     """Best position to insert ``loc`` into ``tour[:n]``: ``(p, delta)``, insert before ``tour[p]``.
 
