@@ -43,13 +43,14 @@ FIELDS = ("group", "instance", "method", "status", "reward", "bound", "gap", "ti
           "exact_pricing_calls", "incomplete_pricing", "warm_start", "ng_reprice", "ng_cyclic_routes", "error")
 
 
-def instances(sizes: str, count: int, top_sets: str, top_every: int) -> list[tuple[str, mssbcr.Instance]]:
+def instances(sizes: str, count: int, top_sets: str, top_every: int,
+              seeds: str = "") -> list[tuple[str, mssbcr.Instance]]:
     out = []
     for part in filter(None, (p.strip() for p in sizes.split(","))):
         m, _, n = part.partition("x")
         if not (m.isdigit() and n.isdigit()):
             raise SystemExit(f"--sizes: expected MxN items like 5x50, got {part!r}")
-        for s in range(count):
+        for s in [int(x) for x in seeds.split(",")] if seeds.strip() else range(count):
             out.append((f"uniform_M{m}_N{n}", mssbcr.generators.uniform(int(m), int(n), seed=s)))
     sets = [int(x) for x in top_sets.split(",") if x.strip()]
     files = sorted(p for s in sets for p in TOP_DIR.glob(f"p{s}.*.txt"))[::top_every]
@@ -144,6 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tag", default="run")
     ap.add_argument("--sizes", default="5x50", help="uniform sizes MxN, comma separated ('' for none)")
     ap.add_argument("--count", type=int, default=5)
+    ap.add_argument("--seeds", default="", help="only these uniform seeds, e.g. 6,9 (instead of 0..count-1)")
     ap.add_argument("--top-sets", default="", help="TOP sets, e.g. 1,2,3 ('' for none)")
     ap.add_argument("--top-every", type=int, default=1, help="every k-th TOP file in sorted order")
     ap.add_argument("--top-files", default="", help="only these TOP files, e.g. p3.2.r,p1.2.q (with --top-sets)")
@@ -162,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append(r)
                 done.add((r["instance"], r["method"]))
     methods = parse_methods(args.methods)
-    todo = instances(args.sizes, args.count, args.top_sets, args.top_every)
+    todo = instances(args.sizes, args.count, args.top_sets, args.top_every, args.seeds)
     if args.top_files:
         keep = {f.strip() for f in args.top_files.split(",")}
         todo = [(g, i) for g, i in todo if not g.startswith("top_") or i.name in keep]
