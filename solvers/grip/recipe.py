@@ -1,6 +1,6 @@
 """One command that reproduces the shipped GRIP weights from scratch: labels, the faithful model, GRIP v2.
 
-    python -m solvers.grip.recipe --run-dir runs/recipe            # about 3 h on 2 CPU cores
+    python -m solvers.grip.recipe --run-dir runs/recipe            # about 3.2 h on 2 CPU cores
 
 Every step is resumable and skipped when its output exists, so an interrupted run goes on where it stopped
 (rerun the same command). Steps:
@@ -21,7 +21,7 @@ Every step is resumable and skipped when its output exists, so an interrupted ru
    instances (8 sampled decodings per instance through stages III-IV with re-optimised tours, advantages
    relative to the instance's mean, plus half the supervised loss), Adam at 2e-5, batches of about 1,600
    nodes, 1,000 steps (the shipped run was stopped by hand at step 1,000, its validation having peaked
-   at step 400; about 35 min alone on a core).
+   at step 400; 53 min on a core shared with a second run for half of it).
 
 Each training step writes its run folder (``args.json``, ``curve.csv``, ``best.pt``, ``last.pt``); the
 shipped files are the ``best.pt`` of steps 2, 3 and 4. PyVRP under a time limit is not bit-reproducible, so the

@@ -62,7 +62,7 @@ from .baseline import SharedBaseline
 from .checkpoint import load_checkpoint, save_checkpoint
 from .features import collate
 from .options import COMMIT_RULES, DEVICES, OBJECTIVES, RL_INSTANCES
-from .policy import GripPolicy, ModelConfig, assignments_from, decode
+from .policy import GripPolicy, ModelConfig, assignments_from, decode, decode_rounds
 from .rollout import InstanceArrays, RolloutConfig, rollout_rewards
 
 if TYPE_CHECKING:
@@ -480,8 +480,6 @@ def _rl_instances(cfg: TrainConfig, imit: tuple | None, rng: np.random.Generator
 def _policy_samples(model: GripPolicy, batch: Any, cfg: TrainConfig, gen: Any) -> tuple[Any, Any]:
     """``(assign (B, S, N), logp (B, S))``: ``S`` sampled assignments and their log-likelihoods (independent
     per node for a faithful model; decoded in the model's rounds for a ``feedback`` model)."""
-    from .policy import decode_rounds
-
     if model.config.feedback:
         return decode_rounds(model, batch, model.config.rounds, False, cfg.samples, gen, with_logp=True)
     return assignments_from(model(batch), batch, cfg.samples, False, gen)
