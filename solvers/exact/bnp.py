@@ -62,7 +62,8 @@ BOUND_MARGIN = 1e-9
 #: A column enters the master when its reduced cost exceeds this (relative to the largest reward).
 RC_EPS = 1e-9
 FRAC_EPS = 1e-6
-#: Every this many exact rounds in a row, one prices every type even after columns were found (a bound).
+#: Default of ``full_round_every``: every this many exact rounds in a row, one prices every type even after
+#: columns were found (so a Lagrangian bound exists).
 FULL_ROUND_EVERY = 4
 
 
@@ -85,6 +86,8 @@ class BnpParams(ExactParams):
     - ``qpath_buckets``: length buckets of the exact pricing's second completion bound, the best 2-cycle-free
       walk to the end depot (:func:`~solvers.exact._pricing._qpath_table`; default 256); 0: the knapsack bound
       alone.
+    - ``full_round_every``: every this many exact rounds in a row, one prices every agent type even after a
+      type returned columns (only such a round gives a Lagrangian bound; default 4, 1 = every round).
     """
 
     columns_per_pricing: int = 30
@@ -96,6 +99,7 @@ class BnpParams(ExactParams):
     dive: bool = True
     ng_size: int = 8
     qpath_buckets: int = 256
+    full_round_every: int = FULL_ROUND_EVERY
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -107,6 +111,7 @@ class BnpParams(ExactParams):
         check_bool("dive", self.dive)
         check_int("ng_size", self.ng_size, 0, 10**6, numpy=True)
         check_int("qpath_buckets", self.qpath_buckets, 0, 4096, numpy=True)  # table memory: n x 8 x buckets
+        check_int("full_round_every", self.full_round_every, 1, 10**6, numpy=True)
         number = isinstance(self.smoothing, int | float) and not isinstance(self.smoothing, bool)
         if not (number and 0.0 <= self.smoothing < 1.0):
             raise InvalidParameterError(f"smoothing must be a number in [0, 1), got {self.smoothing!r}")
@@ -679,7 +684,7 @@ class _BranchAndPrice:
     def _exact_round(self, allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift) -> tuple[int, list, bool, bool]:
         """Exact pricing of every type, starting with the one after the last round's stop, at duals ``pi, mu``
         (thresholds ``lift`` when given); stops after the first type with columns, except every
-        :data:`FULL_ROUND_EVERY`-th round in a row, which prices every type so that a Lagrangian bound exists
+        ``full_round_every``-th round in a row, which prices every type so that a Lagrangian bound exists
         (with many types, some type nearly always has columns, and the bound would never move). ``(improving
         columns at the LP's duals, ub per type, every pricing proven, every type priced)``."""
         ubs = [math.inf] * self.T
@@ -691,7 +696,7 @@ class _BranchAndPrice:
             exact_all &= exact
             ubs[t] = ub
             improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))
-            if improving and k < self.T - 1 and self._partial < FULL_ROUND_EVERY - 1:
+            if improving and k < self.T - 1 and self._partial < self.prm.full_round_every - 1:
                 # columns found: re-solve the LP before pricing the other types (no bound this round)
                 self._rot = (t + 1) % self.T
                 full = False

@@ -360,6 +360,7 @@ def test_statistics_are_reported():
         ({"bidirectional": 1}, "bidirectional must be True or False, got 1"),
         ({"ng_size": -1}, r"ng_size must be an integer in \[0, 1000000\], got -1"),
         ({"qpath_buckets": 5000}, r"qpath_buckets must be an integer in \[0, 4096\], got 5000"),
+        ({"full_round_every": 0}, r"full_round_every must be an integer in \[1, 1000000\], got 0"),
         ({"bogus": 1}, r"unknown parameter\(s\) for method 'bnp': bogus"),
     ],
 )
@@ -420,22 +421,26 @@ def test_ctrl_c_raises_keyboard_interrupt_promptly(method):  # replaces the cont
     assert waited <= 3.0, f"bnp took {waited:.2f} s to stop after Ctrl-C"
 
 
-def test_every_fourth_exact_round_prices_every_type():
+@pytest.mark.parametrize("every", [None, 1, 2])
+def test_every_fourth_exact_round_prices_every_type(every):
     """With many agent types some type nearly always has columns, and a round that stops there gives no bound:
-    every FULL_ROUND_EVERY-th round in a row prices every type, so a Lagrangian bound exists."""
+    every ``full_round_every``-th round in a row (default FULL_ROUND_EVERY) prices every type, so a Lagrangian
+    bound exists."""
     from solvers.exact._common import Clock
     from solvers.exact.bnp import FULL_ROUND_EVERY, BnpParams, _BranchAndPrice
 
     inst = mssbcr.generators.uniform(4, 12, seed=3)  # four agents, four depots and budgets: four types
-    bp = _BranchAndPrice(inst, BnpParams(), Clock(30.0), 0)
+    prm = BnpParams() if every is None else BnpParams(full_round_every=every)
+    k = FULL_ROUND_EVERY if every is None else every
+    bp = _BranchAndPrice(inst, prm, Clock(30.0), 0)
     assert bp.T == 4
     allowed, forb, forced, _ = bp.apply(())
     zero_pi, zero_mu = np.zeros(inst.num_nodes), np.zeros(bp.T)
     fulls = []
-    for _ in range(FULL_ROUND_EVERY):
+    for _ in range(2 * k):
         bp.col_keys.clear()  # every pricing finds its routes again as new columns (duals 0: all improve)
         improving, ubs, _, full = bp._exact_round(allowed, forb, forced, zero_pi, zero_mu, zero_pi, zero_mu, None)
         assert improving > 0
         fulls.append(full)
-    assert fulls == [False] * (FULL_ROUND_EVERY - 1) + [True]
+    assert fulls == ([False] * (k - 1) + [True]) * 2
     assert all(np.isfinite(u) for u in ubs)  # the full round bounds every type
