@@ -68,7 +68,12 @@ def variants(
     c = {"faithful": True} if ck is None else {"faithful": True, "checkpoint": ck}
     out = {
         "GRIP v2 (the default)": ("grip", {}),
-        "GRIP v2 policy, faithful pipeline": ("grip", {"checkpoint": "shipped:grip", "reoptimize": False}),
+        "GRIP v2 policy, faithful pipeline": (
+            "grip", {"checkpoint": "shipped:grip", "reoptimize": False, "pruning": "intended", "polish": 0}
+        ),
+        "GRIP v2, intended pruning": ("grip", {"pruning": "intended"}),
+        "GRIP v2, no polish": ("grip", {"polish": 0}),
+        "GRIP v2, 12 rounds": ("grip", {"rounds": 12}),
         "GRIP-S3": ("grip", dict(c, stages="s3")),
         "GRIP-S3S4": ("grip", dict(c, stages="s3s4")),
         "GRIP-S1S2S3": ("grip", dict(c, stages="s1s2s3")),

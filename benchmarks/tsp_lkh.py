@@ -3,11 +3,12 @@
 For each tour size n, ``--count`` random uniform instances (one depot, start = end, n nodes): the kernel's
 ``build_tour`` (cheapest insertion + 2-opt + or-opt) and LKH-3 through ``elkai`` (``runs`` restarts; the float
 matrix scaled by 1e6 and rounded, since elkai truncates floats to integers; LKH's tour re-measured on the float
-matrix). Reports the mean length ratio kernel / LKH and the mean seconds per tour of each, measured side by
-side in one process.
+matrix). With ``--kicks K ...`` also the kernel's iterated local search (``perturb_route_nb`` with ``K``
+kicks, from the same constructed tour), GRIP's ``polish`` option. Reports the mean length ratio to LKH and the
+mean seconds per tour of each, measured side by side in one process.
 
     pip install elkai
-    OMP_NUM_THREADS=1 python benchmarks/tsp_lkh.py --sizes 20 50 100 200 --count 10 --runs 1
+    OMP_NUM_THREADS=1 python benchmarks/tsp_lkh.py --sizes 20 50 100 200 --count 10 --runs 1 --kicks 25 100
 
 Writes ``benchmarks/results/tsp_lkh.md``.
 """
@@ -25,6 +26,7 @@ import numpy as np
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from solvers.routing import build_tour, tour_length
+from solvers.routing.kernel import make_route_nb, perturb_route_nb, route_length_nb
 
 RESULTS = Path(__file__).parent / "results" / "tsp_lkh.md"
 
@@ -44,6 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--count", type=int, default=10)
     ap.add_argument("--runs", type=int, default=1, help="LKH restarts per tour")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--kicks", type=int, nargs="*", default=[], help="also the iterated local search, K kicks")
     ap.add_argument("--out", type=Path, default=RESULTS)
     a = ap.parse_args(argv)
     try:
@@ -53,33 +56,47 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     rng = np.random.default_rng(a.seed)
     warm = rng.random((6, 2))
-    build_tour(np.sqrt(((warm[:, None] - warm[None]) ** 2).sum(-1)), 0, 0, np.arange(1, 6))  # compile first
+    wd = np.sqrt(((warm[:, None] - warm[None]) ** 2).sum(-1))
+    build_tour(wd, 0, 0, np.arange(1, 6))  # compile first
+    perturb_route_nb(wd, make_route_nb(0, 0, np.arange(1, 6)), 7, 1, 0)
     rows = []
     for n in a.sizes:
         ratios, t_kernel, t_lkh = [], [], []
-        for _ in range(a.count):
+        ils = {k: ([], []) for k in a.kicks}
+        for i in range(a.count):
             pts = rng.random((n + 1, 2))
             dist = np.sqrt(((pts[:, None] - pts[None]) ** 2).sum(-1))
             t0 = time.perf_counter()
-            _, ours = build_tour(dist, 0, 0, np.arange(1, n + 1))
+            tour, ours = build_tour(dist, 0, 0, np.arange(1, n + 1))
             t1 = time.perf_counter()
             lkh = tour_length(dist, 0, 0, lkh_tour(dist, a.runs))
             t2 = time.perf_counter()
             ratios.append(ours / lkh)
             t_kernel.append(t1 - t0)
             t_lkh.append(t2 - t1)
-        rows.append((n, float(np.mean(ratios)), float(np.max(ratios)), float(np.mean(t_kernel)), float(np.mean(t_lkh))))
+            for k in a.kicks:
+                r = make_route_nb(0, 0, tour)
+                t3 = time.perf_counter()
+                perturb_route_nb(dist, r, r.shape[0], k, i)
+                ils[k][1].append(t1 - t0 + time.perf_counter() - t3)
+                ils[k][0].append(route_length_nb(dist, r, r.shape[0]) / lkh)
+        extra = [(k, float(np.mean(v[0])), float(np.mean(v[1]))) for k, v in ils.items()]
+        rows.append((n, float(np.mean(ratios)), float(np.max(ratios)), float(np.mean(t_kernel)),
+                     float(np.mean(t_lkh)), extra))
         print(f"n={n}: kernel/LKH length {rows[-1][1]:.4f} (max {rows[-1][2]:.4f}), "
-              f"kernel {rows[-1][3] * 1e3:.1f} ms, LKH {rows[-1][4] * 1e3:.0f} ms per tour", flush=True)
+              f"kernel {rows[-1][3] * 1e3:.1f} ms, LKH {rows[-1][4] * 1e3:.0f} ms per tour; "
+              + ", ".join(f"{k} kicks {r:.4f} in {t * 1e3:.1f} ms" for k, r, t in extra), flush=True)
     lines = [
         "# Routing kernel against LKH-3 (elkai)",
         "",
         f"`python benchmarks/tsp_lkh.py {' '.join(argv if argv is not None else sys.argv[1:])}`; "
         f"{a.count} random uniform tours per size, LKH runs={a.runs}, one process, side by side.",
         "",
-        "| n | kernel / LKH length (mean) | max | kernel ms/tour | LKH ms/tour |",
-        "|---|---|---|---|---|",
-        *(f"| {n} | {r:.4f} | {mx:.4f} | {tk * 1e3:.1f} | {tl * 1e3:.0f} |" for n, r, mx, tk, tl in rows),
+        "| n | kernel / LKH length (mean) | max | kernel ms/tour | LKH ms/tour |"
+        + "".join(f" kernel + {k} kicks / LKH | ms/tour |" for k in a.kicks),
+        "|---|---|---|---|---|" + "---|---|" * len(a.kicks),
+        *(f"| {n} | {r:.4f} | {mx:.4f} | {tk * 1e3:.1f} | {tl * 1e3:.0f} |"
+          + "".join(f" {rk:.4f} | {tt * 1e3:.1f} |" for _, rk, tt in ex) for n, r, mx, tk, tl, ex in rows),
         "",
     ]
     a.out.write_text("\n".join(lines))

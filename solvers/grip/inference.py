@@ -1,16 +1,17 @@
 """Backend of ``method="grip"``: encode, assign (Stage I-II), prune and reinsert (Stage III-IV).
 
-Two configurations, both greedy decoding (deterministic), Stage III with the *intended* pruning score and
-Stage IV reinsertion:
+Two configurations, both greedy decoding (deterministic), Stage III pruning and Stage IV reinsertion:
 
 - **the default, GRIP v2**: the shipped ``grip.pt``, a ``feedback`` model (see
   :class:`solvers.grip.policy.ModelConfig`: the assignment is decoded in rounds, each agent's committed nodes
-  fed back, with a "leave unassigned" column), and ``reoptimize=True`` (tours re-improved after every pruning
-  removal and reinsertion);
+  fed back, with a "leave unassigned" column), ``reoptimize=True`` (tours re-improved after every pruning
+  removal and reinsertion), ``pruning="ratio"`` and ``polish=10`` (the tours' iterated local search, with
+  Stage IV again on the length it frees);
 - **faithful** (``faithful=True``, which sets :data:`FAITHFUL_DEFAULTS`; explicit keywords win): the paper's
   architecture (``shipped:grip_faithful``, every node assigned independently, eq. 17) and pipeline
-  (``reoptimize=False``). Its weights were trained by an imitation warm start on PyVRP partitions instead of
-  REINFORCE (a measured departure in training only, see ``solvers/grip/weights/README.md``).
+  (``reoptimize=False``, the *intended* pruning score, no polish). Its weights were trained by an imitation
+  warm start on PyVRP partitions instead of REINFORCE (a measured departure in training only, see
+  ``solvers/grip/weights/README.md``).
 
 Options:
 
@@ -20,8 +21,11 @@ Options:
   assignment without any guidance, which is how we read the paper's GRIP-S3), ``"nearest"`` (the agent with
   the nearest start depot) or ``"none"`` (every node unassigned: with ``"s3s4"`` this is Stage IV alone,
   Algorithm 2 from empty tours).
-- ``pruning``: ``"intended"``, ``"printed"`` or ``"ratio"`` (see :mod:`solvers.grip.rollout`); ``alpha``
-  the trade-off of the first two.
+- ``pruning``: ``"intended"``, ``"printed"`` or ``"ratio"`` (default; see :mod:`solvers.grip.rollout`);
+  ``alpha`` the trade-off of the first two.
+- ``polish``: extension -- kicks of the iterated local search on every tour (before pruning, after it, and
+  after Stage IV, which then runs again on the length freed; see :mod:`solvers.grip.rollout`); default 10,
+  0 = off.
 - ``reoptimize``: extension (on by default; off in the faithful configuration) -- 2-opt + or-opt after every
   pruning removal and reinsertion.
 - ``samples``: K sampled assignments in addition to the greedy one, the best kept (ties: the greedy one);
@@ -38,7 +42,9 @@ Options:
   :func:`solvers.grip.checkpoint.shipped_names`). Weights are loaded once per process (see
   :func:`solvers.grip.checkpoint.load_policy`).
 - ``rounds``: decoding rounds of a ``feedback`` checkpoint (GRIP v2, see :class:`solvers.grip.policy.ModelConfig`);
-  ``None`` = the checkpoint's own; ignored by faithful checkpoints, which decode every node independently.
+  ``None`` = the checkpoint's own (12), or one round per 16 nodes when that is more
+  (:func:`solvers.grip.policy.default_rounds`); ignored by faithful checkpoints, which decode every node
+  independently.
 - ``device``: ``"cpu"``, ``"cuda"`` or ``"auto"``.
 - ``threads``: torch's intra-op threads while the network runs (restored afterwards); ``None`` (default)
   leaves torch's setting. Search mode sets 1: its other phases are single-threaded, and on a shared machine
@@ -95,9 +101,10 @@ class GripParams:
 
     checkpoint: str | None = None
     stages: str = "full"
-    pruning: str = "intended"
+    pruning: str = "ratio"
     alpha: float = 0.7
     reoptimize: bool = True
+    polish: int = 10
     samples: int = 0
     rescore: int = 0
     augment: bool = False
@@ -138,7 +145,7 @@ class GripParams:
             )
         if self.start != "grip" and not self.search:
             raise InvalidParameterError(f"start={self.start!r} is a search-mode option: pass search=True with it")
-        _ = self.rollout  # validates alpha, pruning, reoptimize
+        _ = self.rollout  # validates alpha, pruning, reoptimize, polish
 
     @property
     def rollout(self) -> RolloutConfig:
@@ -147,6 +154,7 @@ class GripParams:
             pruning=self.pruning,
             reoptimize=self.reoptimize,
             reinsert=STAGES[self.stages][1],
+            polish=self.polish,
         )
 
     @property
@@ -165,7 +173,9 @@ class GripParams:
 
 
 #: What ``faithful=True`` sets (explicit keywords win): the paper's model and pipeline.
-FAITHFUL_DEFAULTS: dict[str, Any] = {"checkpoint": "shipped:grip_faithful", "reoptimize": False}
+FAITHFUL_DEFAULTS: dict[str, Any] = {
+    "checkpoint": "shipped:grip_faithful", "reoptimize": False, "pruning": "intended", "polish": 0,
+}
 
 
 def _learned_candidates(

@@ -7,6 +7,7 @@ Shapes: ``B`` instances, ``N`` (padded) nodes, ``M`` (padded) agents, ``A = M`` 
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -260,6 +261,19 @@ def _commitment_geometry(
     return m, torch.where(count > 0, length, geo.dse)
 
 
+#: A ``feedback`` model decodes an instance of ``N`` nodes in ``max(model rounds, ceil(N / ROUND_NODES))``
+#: rounds unless told otherwise: a round commits about ``N / R`` nodes before the agents' states are fed back,
+#: and on large instances the checkpoint's 12 rounds commit too many at once (one pass at ⟨10,500⟩ went from
+#: 1.044 to 1.072 x ``insertion`` with 32 rounds, at ⟨20,1000⟩ from 1.052 to 1.062 with 64; 30 instances each,
+#: ``benchmarks/grip_one_pass.py``). Training decodes in the checkpoint's rounds.
+ROUND_NODES = 16
+
+
+def default_rounds(model_rounds: int, num_nodes: int) -> int:
+    """Decoding rounds of a ``feedback`` model with ``model_rounds`` on an instance of ``num_nodes`` nodes."""
+    return max(int(model_rounds), math.ceil(num_nodes / ROUND_NODES))
+
+
 def decode(
     model: GripPolicy,
     batch: Batch,
@@ -272,23 +286,35 @@ def decode(
 ) -> torch.Tensor:
     """Assignments ``(B, S, N)`` int64 (``-1`` = unassigned or padding) of ``model`` on ``batch``: the greedy
     decoding (``S = 1``) or ``num_samples`` samples. Independent per node (eq. 17, 22) for a faithful model; in
-    ``rounds`` rounds (default: the model's) for a ``feedback`` model (see :func:`decode_rounds`).
+    ``rounds`` rounds for a ``feedback`` model (see :func:`decode_rounds`; default :func:`default_rounds` of the
+    batch's padded size).
 
     ``deadline`` (a :func:`time.perf_counter` value; sampling of ``feedback`` models only, which costs a
-    decoding per sample): no new chunk of samples starts after it, so fewer than ``num_samples`` (maybe none)
-    come back."""
+    decoding per sample): the first chunk is one sample, and no later chunk starts that the slowest seconds per
+    sample so far would take past it, so fewer than ``num_samples`` (maybe none) come back."""
     if not model.config.feedback:
         return assignments_from(model(batch), batch, num_samples, greedy, generator)[0]
-    R = rounds or model.config.rounds
+    R = rounds or default_rounds(model.config.rounds, batch.node_mask.shape[1])
     if greedy:
         return decode_rounds(model, batch, R, True, 1, None)
     B, N = batch.node_mask.shape
     chunk = max(1, min(MAX_DECODE_CHUNK, MAX_DECODE_ENTRIES // max(1, B * N * N)))  # samples side by side
     parts = [torch.empty((B, 0, N), dtype=torch.long, device=batch.node_mask.device)]
-    for k in range(0, num_samples, chunk):
-        if deadline is not None and time.perf_counter() >= deadline:
-            break
-        parts.append(decode_rounds(model, batch, R, False, min(chunk, num_samples - k), generator))
+    done = 0
+    per_sample = 0.0  # seconds per sample so far (with a deadline: the first chunk is one sample)
+    while done < num_samples:
+        size = min(chunk, num_samples - done)
+        if deadline is not None:
+            left = deadline - time.perf_counter()
+            if left <= 0.0:
+                break
+            size = 1 if done == 0 else min(size, int(left / max(per_sample, 1e-9)))
+            if size < 1:
+                break
+        t = time.perf_counter()
+        parts.append(decode_rounds(model, batch, R, False, size, generator))
+        per_sample = max(per_sample, (time.perf_counter() - t) / size)
+        done += size
     return torch.cat(parts, dim=1)
 
 

@@ -30,6 +30,12 @@ Given an assignment ``assign (N,)`` (agent index per node, ``-1`` = unassigned):
   costs about ``O(M N)``. With
   ``reoptimize`` the changed tour is re-improved after each insertion (it may get shorter, so more may fit).
 
+- **Polish** (extension, ``polish = K > 0``): every constructed tour gets ``K`` kicks of the kernel's iterated
+  local search before pruning (2-opt + or-opt stop about 4 % above LKH-3 at 50 nodes; 30 kicks come within
+  0.2 %, ``benchmarks/tsp_lkh.py``), a pruned tour again after its last removal, and after Stage IV every tour
+  that gained nodes; while that shortens a tour, Stage IV runs again on the length freed (at most
+  :data:`POLISH_ROUNDS` times). Kicks are seeded by the agent index, so a rollout stays deterministic.
+
 All tour primitives (construction, 2-opt/or-opt, insertion costs) come from :mod:`solvers.routing.kernel`.
 """
 
@@ -41,13 +47,15 @@ import numpy as np
 
 from mssbcr.exceptions import InvalidParameterError
 from mssbcr.instance import Instance
-from mssbcr.params import check_bool, check_choice
+from mssbcr.params import check_bool, check_choice, check_int
 from solvers.routing import kernel as rk
 from solvers.routing.kernel import njit_cached
 
 from .options import PRUNING_RULES
 
 PRUNING_MODES = {name: code for code, name in enumerate(PRUNING_RULES)}  # the kernels' integer codes
+#: Most Stage IV re-runs after polishing (each only while polishing freed length and Stage IV inserted).
+POLISH_ROUNDS = 3
 
 
 @dataclass(frozen=True)
@@ -59,6 +67,9 @@ class RolloutConfig:
     - ``improve``: 2-opt + or-opt on each constructed tour (the paper uses "a standard TSP solver").
     - ``reoptimize``: extension -- re-improve a tour after every pruning removal and every reinsertion.
     - ``reinsert``: run Stage IV.
+    - ``polish``: extension -- kicks of the routing kernel's iterated local search
+      (:func:`~solvers.routing.kernel.perturb_route_nb`) on every tour before pruning and after Stage IV, with
+      Stage IV run again on the length it frees (0 = off, the paper's pipeline).
     """
 
     alpha: float = 0.7
@@ -66,6 +77,7 @@ class RolloutConfig:
     improve: bool = True
     reoptimize: bool = False
     reinsert: bool = True
+    polish: int = 0
 
     def __post_init__(self) -> None:
         a = self.alpha
@@ -74,6 +86,7 @@ class RolloutConfig:
         check_choice("pruning", self.pruning, PRUNING_MODES)
         for name in ("improve", "reoptimize", "reinsert"):
             check_bool(name, getattr(self, name))
+        check_int("polish", self.polish, 0, 100_000, numpy=True)
 
 
 @dataclass(frozen=True, eq=False)
@@ -226,6 +239,39 @@ def _reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reop
 
 
 @njit_cached
+def _polish_reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reoptimize, polish, before):
+    """Polish every tour that Stage IV grew (``ms > before``), then run Stage IV again on the nodes of
+    ``pool[:n_pool]`` still unvisited; repeat while a tour got shorter and Stage IV inserted (at most
+    :data:`POLISH_ROUNDS` times). ``before`` is updated in place."""
+    M = routes.shape[0]
+    L = dist.shape[0]
+    rest = np.empty(n_pool, dtype=np.int64)
+    for _ in range(POLISH_ROUNDS):
+        shorter = False
+        for j in range(M):
+            if ms[j] > before[j]:
+                rk.perturb_route_nb(dist, routes[j], ms[j], polish, j)
+                new = rk.route_length_nb(dist, routes[j], ms[j])
+                if new < lengths[j]:
+                    shorter = True
+                lengths[j] = new
+            before[j] = ms[j]
+        if not shorter:
+            return
+        on = np.zeros(L, dtype=np.bool_)
+        for j in range(M):
+            for t in range(1, ms[j] - 1):
+                on[routes[j, t]] = True
+        n_rest = 0
+        for u in range(n_pool):
+            if not on[pool[u]]:
+                rest[n_rest] = pool[u]
+                n_rest += 1
+        if n_rest == 0 or _reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, rest, n_rest, reoptimize) == 0:
+            return
+
+
+@njit_cached
 def rollout_nb(
     dist,
     starts,
@@ -240,12 +286,13 @@ def rollout_nb(
     improve,
     reoptimize,
     reinsert,
+    polish,
     routes,
     ms,
     lengths,
 ):
     """Stages III-IV for one assignment ``assign (N,)``; fills ``routes (M, N+2)``, ``ms (M,)`` (route sizes,
-    depots included) and ``lengths (M,)``; returns the total reward."""
+    depots included) and ``lengths (M,)``; returns the total reward. ``polish``: kicks (0 = off)."""
     M = budgets.shape[0]
     N = assign.shape[0]
     counts = np.zeros(M, dtype=np.int64)
@@ -280,11 +327,20 @@ def rollout_nb(
         m = k + 2
         if improve and k > 1:
             rk.improve_route_nb(dist, routes[j], m, -1)
+        if polish > 0:
+            rk.perturb_route_nb(dist, routes[j], m, polish, j)
+        m0 = m
         m, L, n_pool = _prune_nb(dist, routes[j], m, rew_loc, budgets[j], alpha, mode, reoptimize, pool, n_pool)
+        if polish > 0 and m < m0:
+            rk.perturb_route_nb(dist, routes[j], m, polish, j)
+            L = rk.route_length_nb(dist, routes[j], m)
         ms[j] = m
         lengths[j] = L
     if reinsert and n_pool > 0:
+        before = ms.copy()
         _reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reoptimize)
+        if polish > 0:
+            _polish_reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reoptimize, polish, before)
     total = 0.0
     for j in range(M):
         for t in range(1, ms[j] - 1):
@@ -294,7 +350,7 @@ def rollout_nb(
 
 @njit_cached
 def rollout_many_nb(
-    dist, starts, ends, budgets, rew_loc, phi_loc, D, assigns, alpha, mode, improve, reoptimize, reinsert
+    dist, starts, ends, budgets, rew_loc, phi_loc, D, assigns, alpha, mode, improve, reoptimize, reinsert, polish
 ):
     """``rollout_nb`` for each row of ``assigns (S, N)``; returns the rewards ``(S,)``."""
     S = assigns.shape[0]
@@ -319,6 +375,7 @@ def rollout_many_nb(
             improve,
             reoptimize,
             reinsert,
+            polish,
             routes,
             ms,
             lengths,
@@ -355,6 +412,7 @@ def rollout_rewards(arr: InstanceArrays, assigns: np.ndarray, cfg: RolloutConfig
         cfg.improve,
         cfg.reoptimize,
         cfg.reinsert,
+        int(cfg.polish),
     )
 
 
@@ -381,6 +439,7 @@ def rollout_tours(
         cfg.improve,
         cfg.reoptimize,
         cfg.reinsert,
+        int(cfg.polish),
         routes,
         ms,
         lengths,

@@ -37,6 +37,8 @@ if TYPE_CHECKING:
     from .inference import GripParams
 
 #: What ``search=True`` sets unless the call names the keyword itself.
+#: The polish of the candidates that search mode scores as one pass does (the first, and the re-scored).
+ONE_PASS_POLISH = 10
 SEARCH_DEFAULTS: dict[str, Any] = {
     "augment": True,
     "samples": 64,
@@ -44,6 +46,7 @@ SEARCH_DEFAULTS: dict[str, Any] = {
     "refine_top": 3,
     "threads": 1,
     "reoptimize": False,  # many candidates: plain rollouts, the best few re-scored with re-optimised tours
+    "polish": 0,  # ... and polished ones (the first candidate is scored as one pass scores it)
 }
 
 #: Phase 1 (GRIP decoding, augmentation, sampling) ends at this fraction of the limit.
@@ -97,7 +100,8 @@ def _grip_phase(
 
     N = instance.num_nodes
     cfg = p.rollout
-    cfg0 = dataclasses.replace(cfg, reoptimize=True)  # the first candidate as one pass scores it (by default)
+    one_pass = dataclasses.replace(cfg, reoptimize=True, polish=max(cfg.polish, ONE_PASS_POLISH))
+    cfg0 = one_pass  # the first candidate as one pass scores it (by default)
     if p.learned:
         device = resolve_device(p.device)
         model = load_policy(p.checkpoint, device)
@@ -139,7 +143,7 @@ def _grip_phase(
         curve.add(max(scores))
     configs = [cfg0] + [cfg] * (len(scores) - 1)
     if p.rescore and not p.reoptimize and time.perf_counter() < deadline:
-        cfg_re = dataclasses.replace(cfg, reoptimize=True)
+        cfg_re = one_pass
         top = np.argsort(-np.asarray(scores), kind="stable")[: p.rescore]
         for i in top:  # one at a time: a re-optimised rollout at N = 1000 takes a noticeable time
             if time.perf_counter() >= deadline:

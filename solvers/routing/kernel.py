@@ -222,6 +222,61 @@ def improve_route_nb(dist, r, m, max_iter):
 
 
 @njit_cached
+def _xorshift(state):
+    """One step of a 64-bit xorshift generator: ``(new state, value)`` (deterministic kicks below)."""
+    x = state
+    x ^= (x << np.uint64(13)) & np.uint64(0xFFFFFFFFFFFFFFFF)
+    x ^= x >> np.uint64(7)
+    x ^= (x << np.uint64(17)) & np.uint64(0xFFFFFFFFFFFFFFFF)
+    return x, x
+
+
+@njit_cached
+def perturb_route_nb(dist, r, m, kicks, seed):
+    """Iterated local search on ``r[:m]`` in place: :func:`improve_route_nb`, then ``kicks`` times exchange
+    two adjacent random segments (a double bridge with fixed depots, ``A B C D -> A C B D``: no segment is
+    reversed, so it is the same move on an asymmetric matrix) and improve again; a kicked route is kept only
+    when it is shorter than the best by more than the improvement threshold. The segment lengths are drawn
+    from ``1..min(n // 3, 30)`` (local kicks: 2-opt and or-opt repair them cheaply). Deterministic for a given
+    ``seed``; the route never gets longer. Returns the number of kicks kept."""
+    n = m - 2
+    improve_route_nb(dist, r, m, -1)
+    if n < 6 or kicks <= 0:
+        return 0
+    best_len = route_length_nb(dist, r, m)
+    eps = IMPROVE_EPS * (1.0 + best_len)
+    cur = r[:m].copy()
+    smax = min(n // 3, 30)
+    state = np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(0x632BE59BD9B4E019)
+    if state == np.uint64(0):
+        state = np.uint64(1)
+    kept = 0
+    for _ in range(kicks):
+        state, v = _xorshift(state)
+        l1 = 1 + int(v % np.uint64(smax))
+        state, v = _xorshift(state)
+        l2 = 1 + int(v % np.uint64(smax))
+        state, v = _xorshift(state)
+        i = 1 + int(v % np.uint64(n - l1 - l2 + 1))
+        for t in range(l2):
+            r[i + t] = cur[i + l1 + t]
+        for t in range(l1):
+            r[i + l2 + t] = cur[i + t]
+        improve_route_nb(dist, r, m, -1)
+        length = route_length_nb(dist, r, m)
+        if length < best_len - eps:
+            best_len = length
+            eps = IMPROVE_EPS * (1.0 + best_len)
+            for t in range(m):
+                cur[t] = r[t]
+            kept += 1
+        else:
+            for t in range(m):
+                r[t] = cur[t]
+    return kept
+
+
+@njit_cached
 def insertion_after_insert_nb(dist, a, x, b, q, y, pos, cost, prefer_earlier):
     """``(pos, cost)``: the best insertion of ``y`` after ``x`` was inserted at position ``q``, between ``a``
     and ``b``, given ``y``'s best ``(pos, cost)`` from before, whose edge must not be the replaced ``(a, b)``

@@ -201,6 +201,9 @@ def test_faithful_preset_is_the_paper_configuration():
     assert p.checkpoint == FAITHFUL_DEFAULTS["checkpoint"] and p.reoptimize is False
     assert GripParams.from_kwargs(faithful=True, reoptimize=True).reoptimize is True  # explicit keywords win
     assert GripParams.from_kwargs().reoptimize is True  # the default pipeline re-optimises tours
+    assert (p.pruning, p.polish) == ("intended", 0)  # the paper's pruning score, no polished tours
+    v2 = GripParams.from_kwargs()
+    assert (v2.pruning, v2.polish) == ("ratio", 10) and v2.rollout.polish == 10
     with pytest.raises(InvalidParameterError, match="faithful"):
         GripParams.from_kwargs(faithful="yes")
 
@@ -275,3 +278,33 @@ def test_round_reinforce_fine_tunes_a_feedback_model_on_label_instances(tmp_path
 def test_policy_gradient_options_are_checked(kwargs, message):
     with pytest.raises(InvalidParameterError, match=message.replace("(", r"\(").replace(")", r"\)")):
         TrainConfig(**kwargs)
+
+
+def test_rounds_grow_with_the_instance_unless_given():
+    """A feedback model decodes in ``max(its rounds, ceil(N / ROUND_NODES))`` rounds by default."""
+    from solvers.grip.policy import ROUND_NODES, default_rounds
+
+    assert default_rounds(12, 50) == 12 and default_rounds(12, 12 * ROUND_NODES) == 12
+    assert default_rounds(12, 12 * ROUND_NODES + 1) == 13 and default_rounds(12, 1000) == math.ceil(1000 / 16)
+    model = _model()  # rounds=3: at 60 nodes the default is 4 rounds
+    batch = collate([uniform(3, 60, seed=2)], 1.0, [0])
+    with torch.inference_mode():
+        auto = decode(model, batch)
+        assert torch.equal(auto, decode(model, batch, rounds=default_rounds(3, 60)))
+        assert default_rounds(3, 60) == 4
+
+
+def test_sampling_with_a_deadline_starts_with_one_sample_and_stops_in_time():
+    import time
+
+    model = _model()
+    batch = collate([uniform(3, 60, seed=2)], 1.0, [0])
+    gen = torch.Generator().manual_seed(0)
+    with torch.inference_mode():
+        past = decode(model, batch, greedy=False, num_samples=8, generator=gen, deadline=time.perf_counter() - 1)
+        assert past.shape == (1, 0, 60)
+        t = time.perf_counter()
+        some = decode(model, batch, greedy=False, num_samples=10_000, generator=gen, deadline=t + 0.3)
+        assert time.perf_counter() - t < 0.3 + 0.5 and 1 <= some.shape[1] < 10_000
+        every = decode(model, batch, greedy=False, num_samples=5, generator=gen, deadline=time.perf_counter() + 60)
+        assert every.shape == (1, 5, 60)

@@ -124,6 +124,7 @@ def test_bad_assignment_is_an_error():
         ({"alpha": 1.5}, "alpha must be a number in [0, 1], got 1.5"),
         ({"pruning": "best"}, "pruning must be one of 'intended', 'printed', 'ratio', got 'best'"),
         ({"reinsert": 1}, "reinsert must be True or False, got 1"),
+        ({"polish": -1}, "polish must be an integer in [0, 100000], got -1"),
         # an unhashable value must not reach the dict lookup
         ({"pruning": ["intended"]}, "pruning must be one of 'intended', 'printed', 'ratio', got ['intended']"),
     ],
@@ -132,3 +133,36 @@ def test_config_errors_name_the_field(kwargs, message):
     with pytest.raises(InvalidParameterError) as err:
         RolloutConfig(**kwargs)
     assert str(err.value) == message
+
+
+@pytest.mark.parametrize("symmetric", [True, False])
+def test_polished_rollouts_are_feasible_deterministic_and_keep_every_node_once(symmetric):
+    """``polish``: kicks before and after pruning and after Stage IV, Stage IV again on the freed length."""
+    rng = np.random.default_rng(7)
+    inst = uniform(3, 60, seed=11)
+    if not symmetric:
+        d = np.array(inst.dist) * rng.uniform(0.8, 1.25, size=inst.dist.shape)
+        np.fill_diagonal(d, 0.0)
+        inst = quiet_instance(depots=inst.depots, nodes=inst.nodes, rewards=inst.rewards, budgets=inst.budgets,
+                              starts=inst.starts, ends=inst.ends, distances=d)
+    arr = InstanceArrays.of(inst)
+    cfg = RolloutConfig(pruning="ratio", reoptimize=True, polish=10)
+    assigns = rng.integers(-1, 3, size=(6, 60))
+    for a in assigns:
+        tours, lengths, reward = rollout_tours(arr, a, cfg)
+        ev = mssbcr.evaluate(inst, tours)
+        assert ev.feasible and ev.reward == pytest.approx(reward)
+        again = rollout_tours(arr, a, cfg)
+        assert again[0] == tours and again[2] == reward
+    np.testing.assert_array_equal(rollout_rewards(arr, assigns, cfg), rollout_rewards(arr, assigns, cfg))
+
+
+def test_polish_frees_length_that_stage_iv_fills():
+    """Over many random assignments at 60 nodes per agent the polished pipeline collects more in total."""
+    inst = uniform(2, 120, seed=3)
+    arr = InstanceArrays.of(inst)
+    rng = np.random.default_rng(0)
+    assigns = rng.integers(0, 2, size=(20, 120))
+    plain = rollout_rewards(arr, assigns, RolloutConfig(pruning="ratio", reoptimize=True))
+    polished = rollout_rewards(arr, assigns, RolloutConfig(pruning="ratio", reoptimize=True, polish=10))
+    assert polished.sum() > plain.sum()

@@ -292,3 +292,49 @@ def test_is_symmetric():
 def test_bad_arguments_raise_naming_them(call, message):
     with pytest.raises(InvalidParameterError, match=message):
         call(euclid(5, 14))
+
+
+@pytest.mark.parametrize("symmetric", [True, False])
+@pytest.mark.parametrize("seed", range(4))
+def test_perturbation_never_lengthens_keeps_the_nodes_and_is_deterministic(seed, symmetric):
+    from solvers.routing.kernel import make_route_nb, perturb_route_nb, route_length_nb
+
+    rng = np.random.default_rng(seed)
+    n = 30
+    d = np.array(euclid(n + 2, seed)) if symmetric else rng.uniform(0.1, 1.0, size=(n + 2, n + 2))
+    np.fill_diagonal(d, 0.0)
+    tour, _ = build_tour(d, 0, 1, np.arange(2, n + 2))
+    improved, before = improve_tour(d, 0, 1, tour)
+    runs = []
+    for _ in range(2):
+        r = make_route_nb(0, 1, tour)
+        kept = perturb_route_nb(d, r, r.shape[0], 20, seed)
+        runs.append((r.copy(), kept))
+        assert r[0] == 0 and r[-1] == 1 and sorted(r[1:-1]) == list(range(2, n + 2))
+        assert route_length_nb(d, r, r.shape[0]) <= before + 1e-12
+    assert np.array_equal(runs[0][0], runs[1][0]) and runs[0][1] == runs[1][1]
+
+
+def test_perturbation_beats_the_local_searches_on_fifty_node_tours():
+    """2-opt + or-opt stop about 4 % above LKH-3 at 50 nodes (benchmarks/tsp_lkh.py); 30 kicks come within
+    0.2 %. Here: on five random tours the kicks shorten the locally optimal tour by more than 1 % on average."""
+    from solvers.routing.kernel import make_route_nb, perturb_route_nb, route_length_nb
+
+    gains = []
+    for seed in range(5):
+        d = euclid(51, 100 + seed)
+        tour, plain = build_tour(d, 0, 0, np.arange(1, 51))
+        r = make_route_nb(0, 0, tour)
+        perturb_route_nb(d, r, r.shape[0], 30, seed)
+        gains.append(1.0 - route_length_nb(d, r, r.shape[0]) / plain)
+    assert min(gains) >= 0.0 and np.mean(gains) > 0.01
+
+
+def test_perturbation_leaves_short_tours_to_the_local_searches():
+    from solvers.routing.kernel import make_route_nb, perturb_route_nb
+
+    d = euclid(7, 0)
+    tour, _ = build_tour(d, 0, 0, np.arange(1, 6))
+    r = make_route_nb(0, 0, tour)
+    assert perturb_route_nb(d, r, r.shape[0], 50, 0) == 0  # fewer than six nodes: no kicks
+    assert np.array_equal(r[1:-1], tour)
