@@ -250,11 +250,27 @@ def _commitment_geometry(
     geo: Geometry, c: torch.Tensor, onehot: torch.Tensor, count: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """``(m (B, N, M), L (B, M))`` of :class:`FeedbackHead`, in one ``O(B N^2)`` pass (``dnn`` has ``1e4`` on
-    its diagonal, so a committed node's own entry is its distance to the *other* points of its agent)."""
+    its diagonal, so a committed node's own entry is its distance to the *other* points of its agent). The
+    per-agent minima are kept on ``geo.cache``: when the previous call's commitments are a subset of ``c``
+    (the rounds of one decoding), only the new commitments are folded in."""
     B, N, M = geo.ds.shape
     bins = torch.where(c >= 0, c, torch.full_like(c, M))  # uncommitted nodes into a dump bin
-    to_committed = torch.full((B, N, M + 1), 1e4, dtype=geo.dnn.dtype, device=c.device)
-    to_committed.scatter_reduce_(2, bins[:, None, :].expand(B, N, N), geo.dnn, reduce="amin", include_self=True)
+    prev = geo.cache.get("commitments")
+    if prev is not None and prev[0].shape == c.shape and bool(((prev[0] < 0) | (prev[0] == c)).all()):
+        # the previous call's commitments are a subset of these (a decoding adds commitments round by round):
+        # fold in only the new ones, O(B N K) for K new nodes instead of O(B N^2)
+        to_committed = prev[1].clone()
+        fresh = torch.nonzero(((prev[0] < 0) & (c >= 0)).any(dim=0))[:, 0]
+        if fresh.numel():
+            sub_bins = torch.where(prev[0][:, fresh] < 0, bins[:, fresh], torch.full_like(bins[:, fresh], M))
+            to_committed.scatter_reduce_(
+                2, sub_bins[:, None, :].expand(B, N, fresh.numel()), geo.dnn[:, :, fresh], reduce="amin",
+                include_self=True,
+            )
+    else:
+        to_committed = torch.full((B, N, M + 1), 1e4, dtype=geo.dnn.dtype, device=c.device)
+        to_committed.scatter_reduce_(2, bins[:, None, :].expand(B, N, N), geo.dnn, reduce="amin", include_self=True)
+    geo.cache["commitments"] = (c.clone(), to_committed)
     m = torch.minimum(to_committed[..., :M], torch.minimum(geo.ds, geo.de))
     near = m.gather(2, c.clamp_min(0)[..., None])[..., 0]  # (B, N)
     length = (onehot * near[..., None]).sum(dim=1)  # (B, M)

@@ -308,3 +308,26 @@ def test_sampling_with_a_deadline_starts_with_one_sample_and_stops_in_time():
         assert time.perf_counter() - t < 0.3 + 0.5 and 1 <= some.shape[1] < 10_000
         every = decode(model, batch, greedy=False, num_samples=5, generator=gen, deadline=time.perf_counter() + 60)
         assert every.shape == (1, 5, 60)
+
+
+def test_incremental_commitment_geometry_equals_the_full_pass(monkeypatch):
+    """Within a decoding the per-agent minima are updated with the new commitments only; the decodings (greedy
+    and sampled, several instances side by side) are those of a full recomputation every round."""
+    import solvers.grip.policy as pol
+
+    model = _model()
+    batch = collate([uniform(3, 40, seed=1), uniform(3, 33, seed=4)], 1.0, [0, 3])
+    with torch.inference_mode():
+        fast = [decode(model, batch, rounds=5),
+                decode(model, batch, greedy=False, num_samples=3, generator=torch.Generator().manual_seed(1))]
+        full = pol._commitment_geometry
+
+        def always_full(geo, c, onehot, count):
+            geo.cache.pop("commitments", None)
+            return full(geo, c, onehot, count)
+
+        monkeypatch.setattr(pol, "_commitment_geometry", always_full)
+        slow = [decode(model, batch, rounds=5),
+                decode(model, batch, greedy=False, num_samples=3, generator=torch.Generator().manual_seed(1))]
+    for a, b in zip(fast, slow, strict=True):
+        assert torch.equal(a, b)
