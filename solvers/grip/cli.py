@@ -12,7 +12,7 @@ import argparse
 import logging
 from typing import Any
 
-from .options import COMMIT_RULES, DEVICES, OBJECTIVES, PRUNING_RULES, RL_INSTANCES
+from .options import BASELINES, COMMIT_RULES, DEVICES, OBJECTIVES, PRUNING_RULES, RL_INSTANCES
 
 log = logging.getLogger(__name__)
 
@@ -40,6 +40,12 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         dest="reinsert",
         default=None,
         help="extension: train on the Stage III reward (validation still runs stages III-IV)",
+    )
+    p.add_argument("--polish", type=int, help="extension: kicks of the tours' iterated local search in rollouts")
+    p.add_argument(
+        "--baseline",
+        choices=BASELINES,
+        help="REINFORCE baseline: the S samples' mean (paper) or the greedy decoding's reward (self-critical)",
     )
     p.add_argument(
         "--imitation-data",
@@ -124,6 +130,8 @@ _TRAIN_FIELDS = (
     "pruning",
     "reoptimize",
     "reinsert",
+    "polish",
+    "baseline",
     "seed",
     "device",
     "threads",

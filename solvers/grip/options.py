@@ -14,3 +14,6 @@ COMMIT_RULES = ("uniform", "mixed")
 #: Where policy-gradient steps draw their instances (``TrainConfig.rl_instances``): fresh ``uniform`` ones,
 #: or the instances of the label files (every kind and size the labels hold).
 RL_INSTANCES = ("uniform", "labels")
+#: The REINFORCE baseline of each sample (``TrainConfig.baseline``): the mean reward of the instance's ``S``
+#: samples (the paper's shared baseline), or the reward of the instance's greedy decoding (self-critical).
+BASELINES = ("shared", "greedy")

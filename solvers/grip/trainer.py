@@ -61,7 +61,7 @@ from mssbcr.params import check_bool, check_choice, check_int, check_positive, m
 from .baseline import SharedBaseline
 from .checkpoint import load_checkpoint, save_checkpoint
 from .features import collate
-from .options import COMMIT_RULES, DEVICES, OBJECTIVES, RL_INSTANCES
+from .options import BASELINES, COMMIT_RULES, DEVICES, OBJECTIVES, RL_INSTANCES
 from .policy import GripPolicy, ModelConfig, assignments_from, decode, decode_rounds
 from .rollout import InstanceArrays, RolloutConfig, rollout_rewards
 
@@ -108,6 +108,10 @@ class TrainConfig:
     (a uniform random share of the teacher-visited nodes) or ``"mixed"`` (half the instances so, the other half
     grown from the depots: the share of each agent's nodes nearest its start depot, distances jittered by a
     log-normal factor, which is closer to what round-based decoding commits first).
+    ``polish``: Stage III-IV's tour polish (:class:`~solvers.grip.rollout.RolloutConfig`) in the training and
+    validation rollouts (0: none). ``baseline`` (REINFORCE): ``"shared"`` (the paper's: each instance's mean
+    sample reward) or ``"greedy"`` (self-critical: the reward of the instance's greedy decoding, which is what
+    one pass uses).
     """
 
     steps: int = 10000
@@ -119,6 +123,8 @@ class TrainConfig:
     pruning: str = "intended"
     reoptimize: bool = False
     reinsert: bool = True
+    polish: int = 0
+    baseline: str = "shared"
     min_agents: int = 5
     max_agents: int = 10
     min_nodes_per_agent: int = 5
@@ -187,6 +193,9 @@ class TrainConfig:
         check_int("imitation_tokens", self.imitation_tokens, 0)
         check_choice("imitation_commit", self.imitation_commit, COMMIT_RULES)
         check_choice("rl_instances", self.rl_instances, RL_INSTANCES)
+        check_choice("baseline", self.baseline, BASELINES)
+        if self.baseline == "greedy" and self.objective != "reinforce":
+            raise InvalidParameterError("baseline='greedy' is for objective='reinforce'")
         if isinstance(self.imitation_mix, bool) or not isinstance(self.imitation_mix, int | float) or not (
             math.isfinite(self.imitation_mix) and self.imitation_mix >= 0
         ):
@@ -204,7 +213,7 @@ class TrainConfig:
             raise InvalidParameterError(f"time_limit_s must be > 0 or None, got {self.time_limit_s!r}")
         if self.device not in DEVICES:
             raise InvalidParameterError(f"device must be 'auto', 'cpu' or 'cuda', got {self.device!r}")
-        _ = self.rollout  # validates alpha, pruning, reoptimize, reinsert
+        _ = self.rollout  # validates alpha, pruning, reoptimize, reinsert, polish
         if isinstance(self.model, dict):  # as read from args.json / a checkpoint
             object.__setattr__(self, "model", ModelConfig.from_dict(self.model))
         elif not isinstance(self.model, ModelConfig):
@@ -214,7 +223,8 @@ class TrainConfig:
 
     @property
     def rollout(self) -> RolloutConfig:
-        return RolloutConfig(alpha=self.alpha, pruning=self.pruning, reoptimize=self.reoptimize, reinsert=self.reinsert)
+        return RolloutConfig(alpha=self.alpha, pruning=self.pruning, reoptimize=self.reoptimize, reinsert=self.reinsert,
+                             polish=self.polish)
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -511,6 +521,13 @@ def reinforce_step(
         logp = torch.cat([g_logp, logp], dim=1)
     else:
         assign, logp = _policy_samples(model, batch, cfg, gen)
+        if cfg.baseline == "greedy":
+            with torch.no_grad():  # the greedy decoding, candidate S (its reward is the baseline)
+                if model.config.feedback:
+                    g_assign = decode_rounds(model, batch, model.config.rounds, True, 1, None)
+                else:
+                    g_assign = assignments_from(model(batch), batch, 1, True, None)[0]
+            assign = torch.cat([assign, g_assign], dim=1)
     assign_np = assign.cpu().numpy()
     tb = time.perf_counter()
     rewards = np.empty((len(insts), assign_np.shape[1]))
@@ -522,9 +539,17 @@ def reinforce_step(
         loss = self_imitation_loss(rewards, logp, batch.node_mask)
     else:
         r = torch.as_tensor(rewards, dtype=logp.dtype, device=device)
+        if cfg.baseline == "greedy":
+            r, g = r[:, :-1], r[:, -1:]
         if model.config.feedback:
-            r = r / r.mean(dim=1, keepdim=True).clamp_min(1e-9)
-        loss = baseline.loss(r, logp)
+            scale = r.mean(dim=1, keepdim=True).clamp_min(1e-9)
+            r = r / scale
+            if cfg.baseline == "greedy":
+                g = g / scale
+        if cfg.baseline == "greedy":
+            loss = -((r - g).detach() * logp).mean()  # self-critical: the greedy decoding's reward as baseline
+        else:
+            loss = baseline.loss(r, logp)
     if cfg.imitation_mix and imit is not None:
         loss = loss + cfg.imitation_mix * imitation_batch_loss(model, cfg, imit, rng, device)
     lv = optimizer_step(model, opt, loss, cfg.grad_clip, "training", state.step)

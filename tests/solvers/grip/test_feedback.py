@@ -264,6 +264,12 @@ def test_round_reinforce_fine_tunes_a_feedback_model_on_label_instances(tmp_path
     # uniform instances, no imitation term: also runs
     res2 = train(TrainConfig(**{**common, "steps": 2, "val_every": 2}), tmp_path / "rl2", progress=False)
     assert res2["steps"] == 2
+    # self-critical baseline (the greedy decoding's reward) with polished rollouts: the policy moves too
+    res3 = train(TrainConfig(**{**common, "steps": 2, "val_every": 2}, baseline="greedy", polish=5),
+                 tmp_path / "rl3", progress=False)
+    after3 = load_checkpoint(res3["last_path"])["state_dict"]
+    assert res3["steps"] == 2 and any(not torch.equal(before[k], after3[k]) for k in before)
+    assert all(math.isfinite(r["loss"]) for r in res3["curve"][1:])
 
 
 @pytest.mark.parametrize(
@@ -273,10 +279,15 @@ def test_round_reinforce_fine_tunes_a_feedback_model_on_label_instances(tmp_path
         ({"rl_instances": "cities"}, "rl_instances must be one of 'uniform', 'labels', got 'cities'"),
         ({"rl_instances": "labels"}, "imitation_mix > 0 and rl_instances='labels' need imitation_data"),
         ({"objective": "self_imitation", "model": CFG}, "objective='self_imitation' is for models without"),
+        ({"baseline": "critic"}, "baseline must be one of 'shared', 'greedy', got 'critic'"),
+        ({"baseline": "greedy", "objective": "self_imitation"}, "baseline='greedy' is for objective='reinforce'"),
+        ({"polish": -2}, "polish must be an integer in [0, 100000], got -2"),
     ],
 )
 def test_policy_gradient_options_are_checked(kwargs, message):
-    with pytest.raises(InvalidParameterError, match=message.replace("(", r"\(").replace(")", r"\)")):
+    import re
+
+    with pytest.raises(InvalidParameterError, match=re.escape(message)):
         TrainConfig(**kwargs)
 
 
