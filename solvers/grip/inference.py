@@ -42,7 +42,7 @@ Options:
   :func:`solvers.grip.checkpoint.shipped_names`). Weights are loaded once per process (see
   :func:`solvers.grip.checkpoint.load_policy`).
 - ``rounds``: decoding rounds of a ``feedback`` checkpoint (GRIP v2, see :class:`solvers.grip.policy.ModelConfig`);
-  ``None`` = the checkpoint's own (12), or one round per 16 nodes when that is more
+  ``None`` = the checkpoint's own (12), or one round per 20 nodes when that is more
   (:func:`solvers.grip.policy.default_rounds`); ignored by faithful checkpoints, which decode every node
   independently.
 - ``device``: ``"cpu"``, ``"cuda"`` or ``"auto"``.

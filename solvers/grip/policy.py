@@ -127,13 +127,26 @@ class GripPolicy(nn.Module):
         return torch.log_softmax(self.logits(batch, committed), dim=-1)
 
     def head(
-        self, batch: Batch, geo: Geometry, h: torch.Tensor, f: torch.Tensor, committed: torch.Tensor | None
+        self,
+        batch: Batch,
+        geo: Geometry,
+        h: torch.Tensor,
+        f: torch.Tensor,
+        committed: torch.Tensor | None,
+        rows: torch.Tensor | None = None,
+        proj: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> torch.Tensor:
-        """The feedback head's logits ``(B, N, M + 1)`` for encoder outputs ``h, f`` (feedback models)."""
+        """The feedback head's logits ``(B, N, M + 1)`` for encoder outputs ``h, f`` (feedback models).
+
+        ``rows (B, K)``: score only these nodes (distinct indices per row), ``(B, K, M + 1)``; the commitments
+        still count every node. ``proj``: ``(w_pn(h), w_pa(f))`` when the caller already has them (a decoding
+        computes them once for all its rounds)."""
         if committed is None:
             committed = torch.full(batch.node_mask.shape, -1, dtype=torch.long, device=h.device)
-        u = self.feedback_head(self.w_pn(h), self.w_pa(f), self.f_null, h, batch, geo, committed)
-        return torch.where(batch.node_mask[..., None], u, torch.zeros((), dtype=u.dtype))
+        hp, fp = (self.w_pn(h), self.w_pa(f)) if proj is None else proj
+        u = self.feedback_head(hp, fp, self.f_null, h, batch, geo, committed, rows)
+        mask = batch.node_mask if rows is None else batch.node_mask.gather(1, rows)
+        return torch.where(mask[..., None], u, torch.zeros((), dtype=u.dtype))
 
 
 @dataclass(frozen=True, eq=False)
@@ -210,6 +223,7 @@ class FeedbackHead(nn.Module):
         batch: Batch,
         geo: Geometry,
         committed: torch.Tensor,
+        rows: torch.Tensor | None = None,
     ) -> torch.Tensor:
         B, N, M = geo.ds.shape
         c = torch.where(batch.node_mask, committed, torch.full_like(committed, -1))
@@ -225,11 +239,16 @@ class FeedbackHead(nn.Module):
         lc = torch.log1p(count)
         f2 = fp + self.agent_update(torch.cat([pooled, lr[..., None], lc[..., None], has[..., None]], dim=-1))
         bb = b[:, None, :]
+        static = self._static_part(geo, bb)
+        phi = batch.nodes[..., 2]
+        if rows is not None:  # only these nodes are scored
+            m, hp, static, phi = (_take_rows(t, rows) for t in (m, hp, static, phi))
+            N = rows.shape[1]
         zm = (m / bb).clamp_max(10.0)
         zl = ((length[:, None, :] + 2 * m) / bb).clamp_max(10.0)
         dyn = torch.stack([zm, lr[:, None, :].expand(B, N, M), zl, lc[:, None, :].expand(B, N, M)], dim=-1)
         first, last = self.g[0], self.g[2]
-        pre = self._static_part(geo, bb) + dyn @ first.weight[:, DYNAMIC].T  # = first(z), z in the documented order
+        pre = static + dyn @ first.weight[:, DYNAMIC].T  # = first(z), z in the documented order
         score = hp @ f2.transpose(1, 2) + last(torch.relu(pre))[..., 0]
         u = self.c1 * torch.tanh(score)
         u = u.masked_fill(~batch.agent_mask[:, None, :], float("-inf"))
@@ -238,12 +257,20 @@ class FeedbackHead(nn.Module):
             [
                 torch.where(amask, zm, big).amin(dim=-1),
                 torch.where(amask, zl, big).amin(dim=-1),
-                batch.nodes[..., 2],
+                phi,
             ],
             dim=-1,
         ).clamp_max(10.0)
         u0 = self.c1 * torch.tanh(hp @ f_null + self.g0(z0)[..., 0])
         return torch.cat([u, u0[..., None]], dim=-1)
+
+
+def _take_rows(x: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+    """``x[b, rows[b]]`` for ``x (B, N, ...)`` and ``rows (B, K)``: ``(B, K, ...)`` (one ``index_select`` of
+    whole rows, much faster than ``gather`` on the wide ``(B, N, M, 64)`` tensors)."""
+    B, N = x.shape[:2]
+    flat = (rows + torch.arange(B, device=rows.device)[:, None] * N).reshape(-1)
+    return x.reshape(B * N, *x.shape[2:]).index_select(0, flat).reshape(B, rows.shape[1], *x.shape[2:])
 
 
 def _commitment_geometry(
@@ -280,9 +307,10 @@ def _commitment_geometry(
 #: A ``feedback`` model decodes an instance of ``N`` nodes in ``max(model rounds, ceil(N / ROUND_NODES))``
 #: rounds unless told otherwise: a round commits about ``N / R`` nodes before the agents' states are fed back,
 #: and on large instances the checkpoint's 12 rounds commit too many at once (one pass at ⟨10,500⟩ went from
-#: 1.044 to 1.072 x ``insertion`` with 32 rounds, at ⟨20,1000⟩ from 1.052 to 1.062 with 64; 30 instances each,
-#: ``benchmarks/grip_one_pass.py``). Training decodes in the checkpoint's rounds.
-ROUND_NODES = 16
+#: 1.044 to 1.072 x ``insertion`` with 32 rounds, at ⟨20,1000⟩ from 1.052 to 1.062-1.069 with 32 to 128; 30
+#: instances each, ``benchmarks/grip_one_pass.py``). 20 nodes a round keeps the one pass at ⟨20,1000⟩ (50
+#: rounds, about 6 ms each) within half a second. Training decodes in the checkpoint's rounds.
+ROUND_NODES = 20
 
 
 def default_rounds(model_rounds: int, num_nodes: int) -> int:
@@ -406,8 +434,21 @@ def decode_rounds(
     committed = torch.full(nmask.shape, -1, dtype=torch.long, device=h.device)
     committed = _seed_twins(model, big, geo, h, f, committed)
     lp_sum = torch.zeros(nmask.shape[0], dtype=h.dtype, device=h.device)
+    proj = (model.w_pn(h), model.w_pa(f))  # the same in every round
+    N = nmask.shape[1]
     for r in range(rounds):
-        logp = torch.log_softmax(model.head(big, geo, h, f, committed), dim=-1)  # (BS, N, M + 1)
+        free = nmask & (committed < 0)
+        K = int(free.sum(dim=1).max())
+        if K == 0:  # every node committed
+            break
+        if K < N:  # score the free nodes only (first in each row; the rest are committed nodes, ignored)
+            rows = free.to(torch.uint8).argsort(dim=1, descending=True, stable=True)[:, :K]
+            sub = torch.log_softmax(model.head(big, geo, h, f, committed, rows, proj), dim=-1)
+            logp = torch.zeros((*nmask.shape, M + 1), dtype=sub.dtype, device=sub.device).scatter(
+                1, rows[..., None].expand(*rows.shape, M + 1), sub
+            )
+        else:
+            logp = torch.log_softmax(model.head(big, geo, h, f, committed, None, proj), dim=-1)  # (BS, N, M + 1)
         if greedy:
             choice = logp.argmax(dim=-1)
         else:
@@ -415,7 +456,6 @@ def decode_rounds(
             probs = torch.where(nmask.reshape(-1, 1), probs, torch.full_like(probs, 1.0 / (M + 1)))
             choice = torch.multinomial(probs, 1, generator=generator).reshape(nmask.shape)
         conf = logp.gather(2, choice[..., None])[..., 0]
-        free = nmask & (committed < 0)
         if r == rounds - 1:
             committed = torch.where(free & (choice < M), choice, committed)
             if with_logp:
@@ -425,7 +465,8 @@ def decode_rounds(
         k = cand.sum(dim=1)  # (BS,)
         take = torch.ceil(k.to(conf.dtype) / (rounds - r)).long()
         score = torch.where(cand, conf, torch.full_like(conf, float("-inf")))
-        rank = score.argsort(dim=1, descending=True).argsort(dim=1)
+        order = score.argsort(dim=1, descending=True)
+        rank = torch.empty_like(order).scatter_(1, order, torch.arange(N, device=order.device).expand_as(order))
         pick = cand & (rank < take[:, None])
         committed = torch.where(pick, choice, committed)
         if with_logp:

@@ -296,13 +296,13 @@ def test_rounds_grow_with_the_instance_unless_given():
     from solvers.grip.policy import ROUND_NODES, default_rounds
 
     assert default_rounds(12, 50) == 12 and default_rounds(12, 12 * ROUND_NODES) == 12
-    assert default_rounds(12, 12 * ROUND_NODES + 1) == 13 and default_rounds(12, 1000) == math.ceil(1000 / 16)
-    model = _model()  # rounds=3: at 60 nodes the default is 4 rounds
-    batch = collate([uniform(3, 60, seed=2)], 1.0, [0])
+    assert default_rounds(12, 12 * ROUND_NODES + 1) == 13 and default_rounds(12, 1000) == 50
+    model = _model()  # rounds=3: at 70 nodes the default is 4 rounds
+    batch = collate([uniform(3, 70, seed=2)], 1.0, [0])
     with torch.inference_mode():
         auto = decode(model, batch)
-        assert torch.equal(auto, decode(model, batch, rounds=default_rounds(3, 60)))
-        assert default_rounds(3, 60) == 4
+        assert torch.equal(auto, decode(model, batch, rounds=default_rounds(3, 70)))
+        assert default_rounds(3, 70) == 4
 
 
 def test_sampling_with_a_deadline_starts_with_one_sample_and_stops_in_time():
@@ -338,6 +338,29 @@ def test_incremental_commitment_geometry_equals_the_full_pass(monkeypatch):
             return full(geo, c, onehot, count)
 
         monkeypatch.setattr(pol, "_commitment_geometry", always_full)
+        slow = [decode(model, batch, rounds=5),
+                decode(model, batch, greedy=False, num_samples=3, generator=torch.Generator().manual_seed(1))]
+    for a, b in zip(fast, slow, strict=True):
+        assert torch.equal(a, b)
+
+
+def test_scoring_only_the_free_nodes_decodes_as_scoring_all(monkeypatch):
+    """Each round scores only the uncommitted nodes (``rows``); the decodings equal those of a head that scores
+    every node and keeps those rows."""
+    import solvers.grip.policy as pol
+
+    model = _model()
+    batch = collate([uniform(3, 40, seed=1), uniform(3, 33, seed=4)], 1.0, [0, 3])
+    with torch.inference_mode():
+        fast = [decode(model, batch, rounds=5),
+                decode(model, batch, greedy=False, num_samples=3, generator=torch.Generator().manual_seed(1))]
+        forward = pol.FeedbackHead.forward
+
+        def every_node(self, hp, fp, f_null, h, batch, geo, committed, rows=None):
+            u = forward(self, hp, fp, f_null, h, batch, geo, committed, None)
+            return u if rows is None else u.gather(1, rows[..., None].expand(*rows.shape, u.shape[-1]))
+
+        monkeypatch.setattr(pol.FeedbackHead, "forward", every_node)
         slow = [decode(model, batch, rounds=5),
                 decode(model, batch, greedy=False, num_samples=3, generator=torch.Generator().manual_seed(1))]
     for a, b in zip(fast, slow, strict=True):

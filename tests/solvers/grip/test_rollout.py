@@ -149,7 +149,7 @@ def test_polished_rollouts_are_feasible_deterministic_and_keep_every_node_once(s
     cfg = RolloutConfig(pruning="ratio", reoptimize=True, polish=10)
     assigns = rng.integers(-1, 3, size=(6, 60))
     for a in assigns:
-        tours, lengths, reward = rollout_tours(arr, a, cfg)
+        tours, _lengths, reward = rollout_tours(arr, a, cfg)
         ev = mssbcr.evaluate(inst, tours)
         assert ev.feasible and ev.reward == pytest.approx(reward)
         again = rollout_tours(arr, a, cfg)

@@ -304,7 +304,7 @@ def test_perturbation_never_lengthens_keeps_the_nodes_and_is_deterministic(seed,
     d = np.array(euclid(n + 2, seed)) if symmetric else rng.uniform(0.1, 1.0, size=(n + 2, n + 2))
     np.fill_diagonal(d, 0.0)
     tour, _ = build_tour(d, 0, 1, np.arange(2, n + 2))
-    improved, before = improve_tour(d, 0, 1, tour)
+    tour, before = improve_tour(d, 0, 1, tour)
     runs = []
     for _ in range(2):
         r = make_route_nb(0, 1, tour)
