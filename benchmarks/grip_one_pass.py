@@ -22,8 +22,8 @@ Methods: ``insertion`` and, per ``--grip LABEL:K=V,K=V`` (``method="grip"`` para
 (the paper's model and pipeline) with ``v2`` (the default, GRIP v2), and separates the two changes:
 ``v2-policy:reoptimize=false,pruning=intended,polish=0`` (the new policy in the paper's pipeline) and
 ``faithful-policy:checkpoint=shipped:grip_faithful`` (the paper's policy in the new pipeline);
-``v2-previous:pruning=intended,polish=0,rounds=12`` is the previous release's default (before ratio pruning,
-polished tours and size-dependent rounds).
+``v2-previous:pruning=intended,polish=0,rounds=12,unassigned_bias=0`` is the previous release's default
+(before ratio pruning, polished tours, size-dependent rounds and the unassigned bias).
 
 Summary (``<out>.md``): per part and size the ratio of mean rewards to ``insertion`` (what the targets
 say), the mean of the per-instance ratios, and the mean seconds per instance of each method.
@@ -235,7 +235,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--grip",
         nargs="+",
         default=["faithful:faithful=true", "v2", "v2-policy:reoptimize=false,pruning=intended,polish=0",
-                 "faithful-policy:checkpoint=shipped:grip_faithful", "v2-previous:pruning=intended,polish=0,rounds=12"],
+                 "faithful-policy:checkpoint=shipped:grip_faithful",
+                 "v2-previous:pruning=intended,polish=0,rounds=12,unassigned_bias=0"],
         metavar="LABEL:K=V,K=V",
     )
     ap.add_argument("--redo", type=lambda s: [x for x in s.split(",") if x], default=[])

@@ -45,6 +45,10 @@ Options:
   ``None`` = the checkpoint's own (12), or one round per 20 nodes when that is more
   (:func:`solvers.grip.policy.default_rounds`); ignored by faithful checkpoints, which decode every node
   independently.
+- ``unassigned_bias``: extension -- added to a ``feedback`` checkpoint's "leave unassigned" logit while
+  decoding: negative commits more nodes to agents and leaves fewer to Stage IV. Default -1, chosen from
+  0, -1, -2, -3 on uniform seeds 7000+ (away from the benchmarks' seeds), where it added 0.25-0.45 % at
+  N <= 100 and 0.2-1.2 % at three of four larger sizes; 0 = the policy as trained.
 - ``device``: ``"cpu"``, ``"cuda"`` or ``"auto"``.
 - ``threads``: torch's intra-op threads while the network runs (restored afterwards); ``None`` (default)
   leaves torch's setting. Search mode sets 1: its other phases are single-threaded, and on a shared machine
@@ -64,6 +68,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import math
 import os
 import time
 from collections.abc import Iterator
@@ -115,6 +120,7 @@ class GripParams:
     search: bool = False
     start: str = "grip"
     rounds: int | None = None
+    unassigned_bias: float = -1.0
     faithful: bool = False
 
     def __post_init__(self) -> None:
@@ -138,6 +144,9 @@ class GripParams:
         check_int("threads", self.threads, 1, 4096, none=True)
         check_bool("faithful", self.faithful)
         check_int("rounds", self.rounds, 1, 1000, none=True)
+        b = self.unassigned_bias
+        if isinstance(b, bool) or not isinstance(b, int | float) or not math.isfinite(b):
+            raise InvalidParameterError(f"unassigned_bias must be a finite number, got {b!r}")
         check_bool("search", self.search)
         if not isinstance(self.start, str) or self.start not in START_SOLUTIONS:
             raise InvalidParameterError(
@@ -175,6 +184,7 @@ class GripParams:
 #: What ``faithful=True`` sets (explicit keywords win): the paper's model and pipeline.
 FAITHFUL_DEFAULTS: dict[str, Any] = {
     "checkpoint": "shipped:grip_faithful", "reoptimize": False, "pruning": "intended", "polish": 0,
+    "unassigned_bias": 0.0,
 }
 
 
@@ -196,13 +206,13 @@ def _learned_candidates(
     N = instance.num_nodes
     with torch_threads(p.threads), torch.inference_mode():
         batch = collate([instance] * len(syms), model.config.beta, syms).to(device)
-        greedy = decode(model, batch, rounds=p.rounds)  # (len(syms), 1, N)
+        greedy = decode(model, batch, rounds=p.rounds, unassigned_bias=p.unassigned_bias)  # (len(syms), 1, N)
         cands = [greedy[:, 0, :N].cpu().numpy()]
         if p.samples:
             gen = torch.Generator(device=device).manual_seed(int(seed))
             sampled = decode(
                 model, _first(batch), greedy=False, num_samples=p.samples, generator=gen, rounds=p.rounds,
-                deadline=deadline,
+                deadline=deadline, unassigned_bias=p.unassigned_bias,
             )
             cands.append(sampled[0, :, :N].cpu().numpy())
     return np.concatenate(cands, axis=0), float(model.config.beta)

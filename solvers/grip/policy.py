@@ -327,11 +327,12 @@ def decode(
     generator: torch.Generator | None = None,
     rounds: int | None = None,
     deadline: float | None = None,
+    unassigned_bias: float = 0.0,
 ) -> torch.Tensor:
     """Assignments ``(B, S, N)`` int64 (``-1`` = unassigned or padding) of ``model`` on ``batch``: the greedy
     decoding (``S = 1``) or ``num_samples`` samples. Independent per node (eq. 17, 22) for a faithful model; in
     ``rounds`` rounds for a ``feedback`` model (see :func:`decode_rounds`; default :func:`default_rounds` of the
-    batch's padded size).
+    batch's padded size; ``unassigned_bias`` as there, feedback models only).
 
     ``deadline`` (a :func:`time.perf_counter` value; sampling of ``feedback`` models only, which costs a
     decoding per sample): the first chunk is one sample, and no later chunk starts that the slowest seconds per
@@ -340,7 +341,7 @@ def decode(
         return assignments_from(model(batch), batch, num_samples, greedy, generator)[0]
     R = rounds or default_rounds(model.config.rounds, batch.node_mask.shape[1])
     if greedy:
-        return decode_rounds(model, batch, R, True, 1, None)
+        return decode_rounds(model, batch, R, True, 1, None, unassigned_bias=unassigned_bias)
     B, N = batch.node_mask.shape
     chunk = max(1, min(MAX_DECODE_CHUNK, MAX_DECODE_ENTRIES // max(1, B * N * N)))  # samples side by side
     parts = [torch.empty((B, 0, N), dtype=torch.long, device=batch.node_mask.device)]
@@ -356,7 +357,7 @@ def decode(
             if size < 1:
                 break
         t = time.perf_counter()
-        parts.append(decode_rounds(model, batch, R, False, size, generator))
+        parts.append(decode_rounds(model, batch, R, False, size, generator, unassigned_bias=unassigned_bias))
         per_sample = max(per_sample, (time.perf_counter() - t) / size)
         done += size
     return torch.cat(parts, dim=1)
@@ -368,8 +369,16 @@ MAX_DECODE_ENTRIES = 2**22
 MAX_DECODE_CHUNK = 32
 
 
+def _biased(u: torch.Tensor, bias: float) -> torch.Tensor:
+    """Logits ``u (..., M + 1)`` with ``bias`` added to the last ("leave unassigned") column."""
+    if not bias:
+        return u
+    return torch.cat([u[..., :-1], u[..., -1:] + bias], dim=-1)
+
+
 def _seed_twins(
-    model: GripPolicy, batch: Batch, geo: Geometry, h: torch.Tensor, f: torch.Tensor, committed: torch.Tensor
+    model: GripPolicy, batch: Batch, geo: Geometry, h: torch.Tensor, f: torch.Tensor, committed: torch.Tensor,
+    unassigned_bias: float = 0.0,
 ) -> torch.Tensor:
     """Break the ties of identical agents (same depots and budget: every logit equal) before the rounds.
 
@@ -389,7 +398,7 @@ def _seed_twins(
         rows = twin[:, j]
         if not bool(rows.any()):
             continue
-        logp = torch.log_softmax(model.head(batch, geo, h, f, committed), dim=-1)
+        logp = torch.log_softmax(_biased(model.head(batch, geo, h, f, committed), unassigned_bias), dim=-1)
         free = batch.node_mask & (committed < 0) & (logp[..., j] >= logp[..., M])
         score = torch.where(free, logp[..., j], torch.full_like(logp[..., j], float("-inf")))
         best = score.argmax(dim=1)  # (B,)
@@ -407,6 +416,7 @@ def decode_rounds(
     num_samples: int,
     generator: torch.Generator | None,
     with_logp: bool = False,
+    unassigned_bias: float = 0.0,
 ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
     """Round-based decoding of a ``feedback`` model: ``(B, S, N)``.
 
@@ -415,6 +425,9 @@ def decode_rounds(
     choice is an agent, the ``ceil(k / (R - r + 1))`` most confident (largest probability of the choice) are
     committed, ``k`` being their number. In the last round every uncommitted node takes its choice (an agent
     or "unassigned"). Samples are decoded side by side as a batch of ``B * S``.
+
+    ``unassigned_bias`` is added to the "leave unassigned" logit before every softmax (0: the trained policy;
+    negative: fewer nodes left to Stage IV).
 
     ``with_logp``: also return ``(B, S)`` the log-likelihood of each decoding, the sum over nodes of the
     log-probability of the choice it was committed with in the round that committed it (a node left
@@ -432,7 +445,7 @@ def decode_rounds(
     M = batch.agent_mask.shape[1]
     nmask = big.node_mask
     committed = torch.full(nmask.shape, -1, dtype=torch.long, device=h.device)
-    committed = _seed_twins(model, big, geo, h, f, committed)
+    committed = _seed_twins(model, big, geo, h, f, committed, unassigned_bias)
     lp_sum = torch.zeros(nmask.shape[0], dtype=h.dtype, device=h.device)
     proj = (model.w_pn(h), model.w_pa(f))  # the same in every round
     N = nmask.shape[1]
@@ -443,12 +456,12 @@ def decode_rounds(
             break
         if K < N:  # score the free nodes only (first in each row; the rest are committed nodes, ignored)
             rows = free.to(torch.uint8).argsort(dim=1, descending=True, stable=True)[:, :K]
-            sub = torch.log_softmax(model.head(big, geo, h, f, committed, rows, proj), dim=-1)
+            sub = torch.log_softmax(_biased(model.head(big, geo, h, f, committed, rows, proj), unassigned_bias), -1)
             logp = torch.zeros((*nmask.shape, M + 1), dtype=sub.dtype, device=sub.device).scatter(
                 1, rows[..., None].expand(*rows.shape, M + 1), sub
             )
         else:
-            logp = torch.log_softmax(model.head(big, geo, h, f, committed, None, proj), dim=-1)  # (BS, N, M + 1)
+            logp = torch.log_softmax(_biased(model.head(big, geo, h, f, committed, None, proj), unassigned_bias), -1)
         if greedy:
             choice = logp.argmax(dim=-1)
         else:

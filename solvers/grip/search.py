@@ -110,7 +110,7 @@ def _grip_phase(
         with torch_threads(p.threads), torch.inference_mode():
             t_net = time.perf_counter()
             batch = collate([instance], beta, [0]).to(device)
-            greedy = decode(model, batch, rounds=p.rounds)  # (1, 1, N)
+            greedy = decode(model, batch, rounds=p.rounds, unassigned_bias=p.unassigned_bias)  # (1, 1, N)
             net_s = time.perf_counter() - t_net
             cands = [greedy[:, 0, :N].cpu().numpy()]
             scores = [float(rollout_tours(arr, cands[0][0], cfg0)[2])]
@@ -120,14 +120,14 @@ def _grip_phase(
             stats["augmented"] = bool(p.augment and 7 * net_s * AUGMENT_MARGIN < left)
             if stats["augmented"]:
                 batch8 = collate([instance] * 7, beta, list(range(1, 8))).to(device)
-                more = decode(model, batch8, rounds=p.rounds)
+                more = decode(model, batch8, rounds=p.rounds, unassigned_bias=p.unassigned_bias)
                 cands.append(more[:, 0, :N].cpu().numpy())
             if p.samples and time.perf_counter() < deadline:
                 gen = torch.Generator(device=device).manual_seed(int(seed))
                 now = time.perf_counter()  # half of what is left for the samples, the rest to score them
                 sampled = decode(
                     model, batch, greedy=False, num_samples=p.samples, generator=gen, rounds=p.rounds,
-                    deadline=now + 0.5 * (deadline - now),
+                    deadline=now + 0.5 * (deadline - now), unassigned_bias=p.unassigned_bias,
                 )
                 cands.append(sampled[0, :, :N].cpu().numpy())
         cand = np.concatenate(cands, axis=0)

@@ -201,9 +201,11 @@ def test_faithful_preset_is_the_paper_configuration():
     assert p.checkpoint == FAITHFUL_DEFAULTS["checkpoint"] and p.reoptimize is False
     assert GripParams.from_kwargs(faithful=True, reoptimize=True).reoptimize is True  # explicit keywords win
     assert GripParams.from_kwargs().reoptimize is True  # the default pipeline re-optimises tours
-    assert (p.pruning, p.polish) == ("intended", 0)  # the paper's pruning score, no polished tours
+    assert (p.pruning, p.polish, p.unassigned_bias) == ("intended", 0, 0.0)  # the paper's pipeline
     v2 = GripParams.from_kwargs()
-    assert (v2.pruning, v2.polish) == ("ratio", 10) and v2.rollout.polish == 10
+    assert (v2.pruning, v2.polish, v2.unassigned_bias) == ("ratio", 10, -1.0) and v2.rollout.polish == 10
+    with pytest.raises(InvalidParameterError, match="unassigned_bias must be a finite number, got nan"):
+        GripParams.from_kwargs(unassigned_bias=float("nan"))
     with pytest.raises(InvalidParameterError, match="faithful"):
         GripParams.from_kwargs(faithful="yes")
 
@@ -365,3 +367,14 @@ def test_scoring_only_the_free_nodes_decodes_as_scoring_all(monkeypatch):
                 decode(model, batch, greedy=False, num_samples=3, generator=torch.Generator().manual_seed(1))]
     for a, b in zip(fast, slow, strict=True):
         assert torch.equal(a, b)
+
+
+def test_the_unassigned_bias_moves_nodes_between_the_agents_and_stage_iv():
+    """A negative bias on the "leave unassigned" logit leaves no more nodes unassigned, a positive one no fewer;
+    a huge positive one leaves every node to Stage IV."""
+    model = _model()
+    batch = collate([uniform(3, 40, seed=1), uniform(3, 33, seed=4)], 1.0, [0, 3])
+    with torch.inference_mode():
+        left = {b: int((decode(model, batch, rounds=4, unassigned_bias=b)[batch.node_mask[:, None, :]] < 0).sum())
+                for b in (-50.0, -1.0, 0.0, 1.0, 50.0)}
+    assert left[-50.0] <= left[-1.0] <= left[0.0] <= left[1.0] <= left[50.0] == 73 and left[-50.0] < left[50.0]
