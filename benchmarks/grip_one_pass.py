@@ -2,7 +2,7 @@
 
 Every method solves the same instances through :func:`mssbcr.solve` in one run (every number comes from the
 checker); one CSV row per (part, instance, method), resumable (a rerun solves only the rows the CSV lacks;
-``--redo LABEL,...`` drops those methods' rows first). Parts:
+``--redo LABEL,...`` drops those methods' rows first: ``insertion``, ``optimum`` or a ``--grip`` label). Parts:
 
 - ``table1``: :func:`mssbcr.generators.uniform` at Table 1's sizes, seeds ``0..count-1`` (``--count-nt``
   for N <= 100, ``--count-gt`` above);
@@ -102,6 +102,7 @@ def _done(path: Path, redo: set[str]) -> set[tuple[str, str, str]]:
         return set()
     with path.open(newline="") as f:
         rows = list(csv.DictReader(f))
+    redo = redo | {f"grip[{x}]" for x in redo}  # a --grip LABEL names the method grip[LABEL]
     keep = [r for r in rows if r["method"] not in redo]
     if len(keep) != len(rows):
         with path.open("w", newline="") as f:
