@@ -74,6 +74,7 @@ def variants(
         "GRIP v2, intended pruning": ("grip", {"pruning": "intended"}),
         "GRIP v2, no polish": ("grip", {"polish": 0}),
         "GRIP v2, 12 rounds": ("grip", {"rounds": 12}),
+        "GRIP v2, no unassigned bias": ("grip", {"unassigned_bias": 0.0}),
         "GRIP-S3": ("grip", dict(c, stages="s3")),
         "GRIP-S3S4": ("grip", dict(c, stages="s3s4")),
         "GRIP-S1S2S3": ("grip", dict(c, stages="s1s2s3")),
