@@ -37,6 +37,12 @@ out of ``u`` and into ``v`` for ``t``). An LP optimum with every ``y`` and ``x``
 for min(10 s, 5%) when installed), the restricted master solved as a
 MIP at the root (and again when the pool has grown), and integral node LPs. The time limit covers the call;
 at a time-out the best incumbent returns with the largest bound of the open nodes.
+
+**Hand-over to the compact model** (``compact_nodes``): on an instance with at most that many reachable
+nodes, branch-and-price first gets :data:`COMPACT_SHARE` of the limit. If its root's pricing has not converged
+by then (long budgets on a small graph: the labels explode, TOP's p3.2.o-r), the rest of the limit goes to the
+compact MILP (``milp``, when cvxpy is installed) started from the incumbent; the answer is the better solution
+and the smaller of the two certified bounds. If the root converged, branch-and-price goes on alone.
 """
 
 from __future__ import annotations
@@ -65,6 +71,8 @@ FRAC_EPS = 1e-6
 #: Default of ``full_round_every``: every this many exact rounds in a row, one prices every type even after
 #: columns were found (so a Lagrangian bound exists).
 FULL_ROUND_EVERY = 4
+#: The share of the time limit that branch-and-price has alone before a hand-over (``compact_nodes``).
+COMPACT_SHARE = 0.3
 
 
 @dataclass(frozen=True)
@@ -88,6 +96,9 @@ class BnpParams(ExactParams):
       alone.
     - ``full_round_every``: every this many exact rounds in a row, one prices every agent type even after a
       type returned columns (only such a round gives a Lagrangian bound; default 4, 1 = every round).
+    - ``compact_nodes``: instances with at most this many reachable nodes hand the rest of the time to the
+      compact MILP when the root's pricing has not converged within :data:`COMPACT_SHARE` of the limit
+      (default 40; 0 = never; only with a time limit).
     """
 
     columns_per_pricing: int = 30
@@ -100,6 +111,7 @@ class BnpParams(ExactParams):
     ng_size: int = 8
     qpath_buckets: int = 256
     full_round_every: int = FULL_ROUND_EVERY
+    compact_nodes: int = 40
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -112,6 +124,7 @@ class BnpParams(ExactParams):
         check_int("ng_size", self.ng_size, 0, 10**6, numpy=True)
         check_int("qpath_buckets", self.qpath_buckets, 0, 4096, numpy=True)  # table memory: n x 8 x buckets
         check_int("full_round_every", self.full_round_every, 1, 10**6, numpy=True)
+        check_int("compact_nodes", self.compact_nodes, 0, 10**6, numpy=True)
         number = isinstance(self.smoothing, int | float) and not isinstance(self.smoothing, bool)
         if not (number and 0.0 <= self.smoothing < 1.0):
             raise InvalidParameterError(f"smoothing must be a number in [0, 1), got {self.smoothing!r}")
@@ -764,11 +777,43 @@ class _BranchAndPrice:
         return self.solution_of(cols)
 
 
-def _trivial_bound(bp: _BranchAndPrice) -> float:
+def _reach(bp: _BranchAndPrice) -> np.ndarray:
+    """The nodes some agent type can reach at all."""
     reach = np.zeros(bp.N, dtype=bool)
     for ty in bp.types:
         reach |= ty.reach
-    return float(bp.r[reach].sum())
+    return reach
+
+
+def _trivial_bound(bp: _BranchAndPrice) -> float:
+    return float(bp.r[_reach(bp)].sum())
+
+
+def _compact(instance: Instance, prm: BnpParams, clock: Clock, seed: int, state: Incumbent, bound: float,
+             stats: dict[str, Any]) -> float:
+    """The hand-over: the compact MILP for the time left, from the incumbent; returns the smaller bound (both
+    are certified for the float instance) and keeps the better solution. Without cvxpy, ``bound`` as it is."""
+    from mssbcr import registry
+
+    spec = registry.all_specs().get("milp")
+    if spec is None or not spec.available:  # the compact model needs cvxpy
+        stats["compact"] = "unavailable"
+        return bound
+    from . import milp
+
+    at = clock.elapsed()
+    out = milp.run(instance, time_limit=max(0.1, clock.remaining() - 0.1), seed=seed, initial=state.best,
+                   warm_start=False, workers=prm.workers)
+    stats.update(compact="milp", compact_start=round(at, 3), compact_bound=out.bound,
+                 compact_status=out.status.value)
+    if out.solution is not None:
+        ev = evaluate(instance, out.solution)
+        if ev.feasible:
+            state.take(out.solution, ev.reward)
+    if out.bound is not None and math.isfinite(out.bound):
+        bound = min(bound, float(out.bound))
+        state.trace.append((clock.elapsed(), bound))
+    return bound
 
 
 def _pyvrp_start(instance: Instance, state: Incumbent, clock: Clock, seed: int) -> None:
@@ -810,8 +855,20 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
             routes += [tuple(start.tours[j]) for j in ty.agents if start.tours[j]]
         bp.add_columns(t, routes)
     tree = _Tree(instance, prm, clock, seed, bp, state, root_bound)
+    full = clock.time_limit
+    handover = full is not None and 0 < int(_reach(bp).sum()) <= prm.compact_nodes
+    if handover:  # branch-and-price alone for a share of the limit
+        clock.time_limit = clock.elapsed() + COMPACT_SHARE * clock.remaining()
     tree.run()
     final = tree.final_bound()
+    if handover:
+        clock.time_limit = full
+        if not (state.best is not None and meets(state.value, final)) and clock.remaining() > 0.5:
+            if stats.get("root_converged", False):
+                tree.resume()  # the pricing is tractable: branch-and-price goes on alone
+                final = tree.final_bound()
+            else:
+                final = _compact(instance, prm, clock, seed, state, final, stats)
     stats.update({
         "nodes": tree.nodes_done, "open_nodes": tree.open_nodes, "columns": len(bp.col_type),
         "warm_start": None if start is None else float(evaluate(instance, start).reward),
@@ -852,6 +909,15 @@ class _Tree:
                 if self.current is not None:  # the search stops at this node
                     break
             self.current = None
+
+    def resume(self) -> None:
+        """Go on after :meth:`run` stopped for time: the node it was solving goes back on the heap (its columns
+        stay in the pool), then :meth:`run` again."""
+        if self.current is not None:
+            self.counter += 1
+            heapq.heappush(self.heap, (-self.current.bound, self.counter, self.current))
+            self.current = None
+        self.run()
 
     def _pruned(self, bound: float) -> bool:
         """Whether the incumbent prunes a node of ``bound`` (within the optimality tolerance: the bound still
@@ -985,11 +1051,13 @@ def warm_up() -> None:
     """Compile the pricing kernels and the warm start's routing code (``MethodSpec.warmup``)."""
     from mssbcr import UnknownMethodError, registry
 
-    for name in ("insertion", "refine"):
+    for name in ("insertion", "refine", "milp"):  # milp: the compact hand-over (``compact_nodes``)
         try:
-            registry.get(name).warm_up()
-        except UnknownMethodError:  # that heuristic is not installed: the warm start skips it too
-            pass
+            spec = registry.get(name)
+        except UnknownMethodError:  # not installed: the warm start (or the hand-over) skips it too
+            continue
+        if spec.available:
+            spec.warm_up()
     from solvers.heuristics.warmup import tiny_instance
 
     run(tiny_instance(), time_limit=None, seed=0, warm_start=False)

@@ -361,6 +361,7 @@ def test_statistics_are_reported():
         ({"ng_size": -1}, r"ng_size must be an integer in \[0, 1000000\], got -1"),
         ({"qpath_buckets": 5000}, r"qpath_buckets must be an integer in \[0, 4096\], got 5000"),
         ({"full_round_every": 0}, r"full_round_every must be an integer in \[1, 1000000\], got 0"),
+        ({"compact_nodes": -1}, r"compact_nodes must be an integer in \[0, 1000000\], got -1"),
         ({"bogus": 1}, r"unknown parameter\(s\) for method 'bnp': bogus"),
     ],
 )
@@ -444,3 +445,33 @@ def test_every_fourth_exact_round_prices_every_type(every):
         fulls.append(full)
     assert fulls == ([False] * (k - 1) + [True]) * 2
     assert all(np.isfinite(u) for u in ubs)  # the full round bounds every type
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_hand_over_to_the_compact_model_keeps_the_answer_exact(monkeypatch, seed):
+    """With no time of its own (COMPACT_SHARE tiny) the root cannot converge and the compact MILP takes over:
+    the result is still the optimum, with the MILP named in the stats."""
+    pytest.importorskip("cvxpy")
+    import solvers.exact.bnp as bnp_mod
+
+    monkeypatch.setattr(bnp_mod, "COMPACT_SHARE", 1e-9)
+    inst = mssbcr.generators.uniform(2, 8, seed=40 + seed)
+    oracle = mssbcr.solve(inst, method="bruteforce")
+    res = mssbcr.solve(inst, method="bnp", time_limit=20.0, warm_start=False)  # no incumbent to prove
+    assert res.stats["compact"] == "milp" and res.stats["compact_start"] < 5.0
+    assert res.status is Status.OPTIMAL and res.reward == pytest.approx(oracle.reward, abs=1e-9)
+    assert res.bound == pytest.approx(oracle.reward, abs=1e-6)
+    # compact_nodes=0: no hand-over, branch-and-price alone (it proves these in its own time)
+    alone = mssbcr.solve(inst, method="bnp", time_limit=20.0, compact_nodes=0)
+    assert "compact" not in alone.stats and alone.reward == pytest.approx(oracle.reward, abs=1e-9)
+
+
+def test_no_hand_over_when_the_root_converges_or_the_instance_is_large(monkeypatch):
+    import solvers.exact.bnp as bnp_mod
+
+    inst = mssbcr.generators.uniform(2, 8, seed=3)
+    res = mssbcr.solve(inst, method="bnp", time_limit=20.0)  # proven within its share: nothing handed over
+    assert res.status is Status.OPTIMAL and "compact" not in res.stats
+    monkeypatch.setattr(bnp_mod, "COMPACT_SHARE", 1e-9)
+    res = mssbcr.solve(inst, method="bnp", time_limit=20.0, compact_nodes=3, warm_start=False)  # 8 nodes > 3
+    assert res.status is Status.OPTIMAL and "compact" not in res.stats
