@@ -41,7 +41,7 @@ at a time-out the best incumbent returns with the largest bound of the open node
 **Hand-over to the compact model** (``compact_nodes``): on an instance with at most that many reachable
 nodes, branch-and-price first gets :data:`COMPACT_SHARE` of the limit. If its root's pricing has not converged
 by then (long budgets on a small graph: the labels explode, TOP's p3.2.o-r), the rest of the limit goes to the
-compact MILP (``milp``, when cvxpy is installed) started from the incumbent; the answer is the better solution
+compact MILP (``milp``, when cvxpy is installed, from its own warm start); the answer is the better solution
 and the smaller of the two certified bounds. If the root converged, branch-and-price goes on alone.
 """
 
@@ -791,8 +791,8 @@ def _trivial_bound(bp: _BranchAndPrice) -> float:
 
 def _compact(instance: Instance, prm: BnpParams, clock: Clock, seed: int, state: Incumbent, bound: float,
              stats: dict[str, Any]) -> float:
-    """The hand-over: the compact MILP for the time left, from the incumbent; returns the smaller bound (both
-    are certified for the float instance) and keeps the better solution. Without cvxpy, ``bound`` as it is."""
+    """The hand-over: the compact MILP for the time left; returns the smaller bound (both are certified for the
+    float instance) and keeps the better solution. Without cvxpy, ``bound`` as it is."""
     from mssbcr import registry
 
     spec = registry.all_specs().get("milp")
@@ -802,8 +802,10 @@ def _compact(instance: Instance, prm: BnpParams, clock: Clock, seed: int, state:
     from . import milp
 
     at = clock.elapsed()
-    out = milp.run(instance, time_limit=max(0.1, clock.remaining() - 0.1), seed=seed, initial=state.best,
-                   warm_start=False, workers=prm.workers)
+    # from its own warm start, not the incumbent: reduced-cost fixing against a (near-)optimal incumbent removes
+    # that incumbent's own arcs, HiGHS then has no start, and p3.2.p stayed open in 42 s where a cold start
+    # proves it in 12-30 s; the better of the two solutions is kept below
+    out = milp.run(instance, time_limit=max(0.1, clock.remaining() - 0.1), seed=seed, workers=prm.workers)
     stats.update(compact="milp", compact_start=round(at, 3), compact_bound=out.bound,
                  compact_status=out.status.value)
     if out.solution is not None:
