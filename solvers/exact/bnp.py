@@ -39,10 +39,11 @@ MIP at the root (and again when the pool has grown), and integral node LPs. The 
 at a time-out the best incumbent returns with the largest bound of the open nodes.
 
 **Hand-over to the compact model** (``compact_nodes``): on an instance with at most that many reachable
-nodes, branch-and-price first gets :data:`COMPACT_SHARE` of the limit. If its root's pricing has not converged
-by then (long budgets on a small graph: the labels explode, TOP's p3.2.o-r), the rest of the limit goes to the
-compact MILP (``milp``, when cvxpy is installed, from its own warm start); the answer is the better solution
-and the smaller of the two certified bounds. If the root converged, branch-and-price goes on alone.
+nodes, branch-and-price first gets :data:`COMPACT_SHARE` of the limit. If by then its root's pricing has not
+converged, or the tree has solved fewer than :data:`COMPACT_MIN_NODES` nodes (long budgets on a small graph: the
+labels explode, TOP's p3.2.o-r), the rest of the limit goes to the compact MILP (``milp``, when cvxpy is
+installed, from its own warm start); the answer is the better solution and the smaller of the two certified
+bounds. Otherwise branch-and-price goes on alone.
 """
 
 from __future__ import annotations
@@ -72,7 +73,9 @@ FRAC_EPS = 1e-6
 #: columns were found (so a Lagrangian bound exists).
 FULL_ROUND_EVERY = 4
 #: The share of the time limit that branch-and-price has alone before a hand-over (``compact_nodes``).
-COMPACT_SHARE = 0.3
+COMPACT_SHARE = 0.25
+#: A tree that has solved fewer nodes than this in that share is slow (each node's pricing is expensive).
+COMPACT_MIN_NODES = 20
 
 
 @dataclass(frozen=True)
@@ -97,8 +100,8 @@ class BnpParams(ExactParams):
     - ``full_round_every``: every this many exact rounds in a row, one prices every agent type even after a
       type returned columns (only such a round gives a Lagrangian bound; default 4, 1 = every round).
     - ``compact_nodes``: instances with at most this many reachable nodes hand the rest of the time to the
-      compact MILP when the root's pricing has not converged within :data:`COMPACT_SHARE` of the limit
-      (default 40; 0 = never; only with a time limit).
+      compact MILP when, after :data:`COMPACT_SHARE` of the limit, the root's pricing has not converged or the
+      tree is slow (default 40; 0 = never; only with a time limit).
     """
 
     columns_per_pricing: int = 30
@@ -789,6 +792,12 @@ def _trivial_bound(bp: _BranchAndPrice) -> float:
     return float(bp.r[_reach(bp)].sum())
 
 
+def _hand_over(root_converged: bool, nodes_done: int) -> bool:
+    """Whether an instance still open after :data:`COMPACT_SHARE` goes to the compact MILP: its root's pricing
+    has not converged, or its tree is slow (fewer than :data:`COMPACT_MIN_NODES` nodes solved)."""
+    return not root_converged or nodes_done < COMPACT_MIN_NODES
+
+
 def _compact(instance: Instance, prm: BnpParams, clock: Clock, seed: int, state: Incumbent, bound: float,
              stats: dict[str, Any]) -> float:
     """The hand-over: the compact MILP for the time left; returns the smaller bound (both are certified for the
@@ -866,11 +875,11 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     if handover:
         clock.time_limit = full
         if not (state.best is not None and meets(state.value, final)) and clock.remaining() > 0.5:
-            if stats.get("root_converged", False):
-                tree.resume()  # the pricing is tractable: branch-and-price goes on alone
-                final = tree.final_bound()
-            else:
+            if _hand_over(bool(stats.get("root_converged", False)), tree.nodes_done):
                 final = _compact(instance, prm, clock, seed, state, final, stats)
+            else:
+                tree.resume()  # the pricing is tractable and the tree moves: branch-and-price goes on alone
+                final = tree.final_bound()
     stats.update({
         "nodes": tree.nodes_done, "open_nodes": tree.open_nodes, "columns": len(bp.col_type),
         "warm_start": None if start is None else float(evaluate(instance, start).reward),

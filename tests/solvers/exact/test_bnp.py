@@ -475,3 +475,11 @@ def test_no_hand_over_when_the_root_converges_or_the_instance_is_large(monkeypat
     monkeypatch.setattr(bnp_mod, "COMPACT_SHARE", 1e-9)
     res = mssbcr.solve(inst, method="bnp", time_limit=20.0, compact_nodes=3, warm_start=False)  # 8 nodes > 3
     assert res.status is Status.OPTIMAL and "compact" not in res.stats
+
+
+def test_a_slow_tree_or_an_unconverged_root_is_handed_over():
+    from solvers.exact.bnp import COMPACT_MIN_NODES, _hand_over
+
+    assert _hand_over(False, 10**6)  # the root's pricing never converged
+    assert _hand_over(True, COMPACT_MIN_NODES - 1)  # converged, but each node is expensive
+    assert not _hand_over(True, COMPACT_MIN_NODES)  # a tree that moves stays with branch-and-price
