@@ -39,7 +39,8 @@ MIP at the root (and again when the pool has grown), and integral node LPs. The 
 at a time-out the best incumbent returns with the largest bound of the open nodes.
 
 **Hand-over to the compact model** (``compact_nodes``): on an instance with at most that many reachable
-nodes, branch-and-price first gets :data:`COMPACT_SHARE` of the limit. If by then its root's pricing has not
+nodes (or up to :data:`COMPACT_LONG_NODES` whose warm start has a route of :data:`COMPACT_LONG_ROUTE` nodes or
+more), branch-and-price first gets :data:`COMPACT_SHARE` of the limit. If by then its root's pricing has not
 converged, or the tree has solved fewer than :data:`COMPACT_MIN_NODES` nodes (long budgets on a small graph: the
 labels explode, TOP's p3.2.o-r), the rest of the limit goes to the compact MILP (``milp``, when cvxpy is
 installed, from its own warm start); the answer is the better solution and the smaller of the two certified
@@ -76,6 +77,11 @@ FULL_ROUND_EVERY = 4
 COMPACT_SHARE = 0.25
 #: A tree that has solved fewer nodes than this in that share is slow (each node's pricing is expensive).
 COMPACT_MIN_NODES = 20
+#: Instances of up to this many reachable nodes qualify too when the warm start has a route of at least
+#: :data:`COMPACT_LONG_ROUTE` nodes (long routes are where the labelling explodes and the MILP does well:
+#: TOP's p6.2.m and p6.2.n, open after 600 s of branch-and-price, are proven by ``milp`` in 63 s and 30 s).
+COMPACT_LONG_NODES = 64
+COMPACT_LONG_ROUTE = 20
 
 
 @dataclass(frozen=True)
@@ -99,9 +105,10 @@ class BnpParams(ExactParams):
       alone.
     - ``full_round_every``: every this many exact rounds in a row, one prices every agent type even after a
       type returned columns (only such a round gives a Lagrangian bound; default 4, 1 = every round).
-    - ``compact_nodes``: instances with at most this many reachable nodes hand the rest of the time to the
-      compact MILP when, after :data:`COMPACT_SHARE` of the limit, the root's pricing has not converged or the
-      tree is slow (default 40; 0 = never; only with a time limit).
+    - ``compact_nodes``: instances with at most this many reachable nodes (or up to
+      :data:`COMPACT_LONG_NODES` with a warm-start route of :data:`COMPACT_LONG_ROUTE` nodes or more) hand the
+      rest of the time to the compact MILP when, after :data:`COMPACT_SHARE` of the limit, the root's pricing
+      has not converged or the tree is slow (default 40; 0 = never; only with a time limit).
     """
 
     columns_per_pricing: int = 30
@@ -792,6 +799,14 @@ def _trivial_bound(bp: _BranchAndPrice) -> float:
     return float(bp.r[_reach(bp)].sum())
 
 
+def _may_hand_over(reachable: int, longest: int, compact_nodes: int) -> bool:
+    """Whether an instance of ``reachable`` nodes whose warm start's longest route has ``longest`` nodes may go
+    to the compact MILP (``compact_nodes``; :data:`COMPACT_LONG_NODES`, :data:`COMPACT_LONG_ROUTE`)."""
+    if compact_nodes <= 0 or reachable <= 0:
+        return False
+    return reachable <= compact_nodes or (reachable <= COMPACT_LONG_NODES and longest >= COMPACT_LONG_ROUTE)
+
+
 def _hand_over(root_converged: bool, nodes_done: int) -> bool:
     """Whether an instance still open after :data:`COMPACT_SHARE` goes to the compact MILP: its root's pricing
     has not converged, or its tree is slow (fewer than :data:`COMPACT_MIN_NODES` nodes solved)."""
@@ -867,7 +882,9 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         bp.add_columns(t, routes)
     tree = _Tree(instance, prm, clock, seed, bp, state, root_bound)
     full = clock.time_limit
-    handover = full is not None and 0 < int(_reach(bp).sum()) <= prm.compact_nodes
+    reachable = int(_reach(bp).sum())
+    longest = max((len(t) for t in state.best.tours), default=0) if state.best is not None else 0
+    handover = full is not None and _may_hand_over(reachable, longest, prm.compact_nodes)
     if handover:  # branch-and-price alone for a share of the limit
         clock.time_limit = clock.elapsed() + COMPACT_SHARE * clock.remaining()
     tree.run()

@@ -483,3 +483,13 @@ def test_a_slow_tree_or_an_unconverged_root_is_handed_over():
     assert _hand_over(False, 10**6)  # the root's pricing never converged
     assert _hand_over(True, COMPACT_MIN_NODES - 1)  # converged, but each node is expensive
     assert not _hand_over(True, COMPACT_MIN_NODES)  # a tree that moves stays with branch-and-price
+
+
+def test_which_instances_may_hand_over():
+    from solvers.exact.bnp import COMPACT_LONG_NODES, COMPACT_LONG_ROUTE, _may_hand_over
+
+    assert _may_hand_over(33, 5, 40) and not _may_hand_over(41, 5, 40)  # small graphs
+    assert _may_hand_over(COMPACT_LONG_NODES, COMPACT_LONG_ROUTE, 40)  # up to 64 nodes with long routes (TOP set 6)
+    assert not _may_hand_over(50, COMPACT_LONG_ROUTE - 1, 40)  # <5,50>: routes of at most 17 nodes
+    assert not _may_hand_over(COMPACT_LONG_NODES + 1, 60, 40)  # <10,100>: the MILP is hopeless there
+    assert not _may_hand_over(10, 5, 0) and not _may_hand_over(0, 0, 40)  # off; nothing reachable
