@@ -5,7 +5,9 @@ checker); one CSV row per (part, instance, method), resumable (a rerun solves on
 ``--redo LABEL,...`` drops those methods' rows first: ``insertion``, ``optimum`` or a ``--grip`` label). Parts:
 
 - ``table1``: :func:`mssbcr.generators.uniform` at Table 1's sizes, seeds ``0..count-1`` (``--count-nt``
-  for N <= 100, ``--count-gt`` above);
+  for N <= 100, ``--count-gt`` above), or from ``--seed-offset`` on (instances no benchmark reports, for
+  choosing settings: ``grip_settings_sweep.md`` is ``--parts table1 --seed-offset 7000 --count-nt 100
+  --count-gt 25`` with one ``--grip`` label per setting);
 - ``open``: start != end, ⟨4,40⟩: a ``uniform`` instance whose agents each end at a second uniform point of
   their own (drawn after the instance from ``default_rng([seed, 1])``);
 - ``cities``: the Table 2 city instances in ``--cities-dir`` (default: the committed ones,
@@ -80,7 +82,7 @@ def instances(part: str, a: argparse.Namespace) -> Iterator[tuple[str, mssbcr.In
     if part == "table1":
         for M, N in NT + GT:
             for s in range(a.count_nt if N <= 100 else a.count_gt):
-                yield f"<{M},{N}>", uniform(M, N, s)
+                yield f"<{M},{N}>", uniform(M, N, a.seed_offset + s)
     elif part == "open":
         for s in range(a.count_open):
             yield "<4,40>", open_instance(4, 40, s)
@@ -229,6 +231,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--count-gt", type=int, default=50)
     ap.add_argument("--count-open", type=int, default=200)
     ap.add_argument("--count-small", type=int, default=25)
+    ap.add_argument("--seed-offset", type=int, default=0, help="table1 seeds start here")
     ap.add_argument("--exact-limit", type=float, default=60.0)
     ap.add_argument("--exact-method", default="bnp")
     ap.add_argument("--cities-dir", default=str(RESULTS / "table2_instances"))

@@ -8,7 +8,7 @@ kicks, from the same constructed tour), GRIP's ``polish`` option. Reports the me
 mean seconds per tour of each, measured side by side in one process.
 
     pip install elkai
-    OMP_NUM_THREADS=1 python benchmarks/tsp_lkh.py --sizes 20 50 100 200 --count 10 --runs 1 --kicks 25 100
+    OMP_NUM_THREADS=1 python benchmarks/tsp_lkh.py --sizes 20 50 100 200 --count 10 --runs 1 --kicks 10 30 100
 
 Writes ``benchmarks/results/tsp_lkh.md``.
 """

@@ -17,13 +17,16 @@ class SharedBaseline:
     ``loss(rewards (B, S), logp (B, S)) -> scalar``: ``-mean_{b,s} A_{b,s} * log P(pi_s | g_b)``, eq. (21)
     averaged over the batch and the samples (the sum over ``s`` in eq. (21) differs by the constant
     ``S``, which Adam's scale invariance makes immaterial). Advantages carry no gradient.
+
+    ``reference (B, 1)``, when given, replaces the mean as each instance's baseline (the self-critical
+    extension, ``TrainConfig.baseline="greedy"``: the reward of the instance's greedy decoding).
     """
 
-    def advantage(self, rewards: torch.Tensor) -> torch.Tensor:
+    def advantage(self, rewards: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
         if rewards.dim() != 2:
             raise ValueError(f"rewards must be (B, S), got shape {tuple(rewards.shape)}")
-        return rewards - rewards.mean(dim=1, keepdim=True)
+        return rewards - (rewards.mean(dim=1, keepdim=True) if reference is None else reference)
 
-    def loss(self, rewards: torch.Tensor, logp: torch.Tensor) -> torch.Tensor:
-        adv = self.advantage(rewards).detach()
+    def loss(self, rewards: torch.Tensor, logp: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
+        adv = self.advantage(rewards, reference).detach()
         return -(adv * logp).mean()

@@ -46,9 +46,10 @@ Options:
   (:func:`solvers.grip.policy.default_rounds`); ignored by faithful checkpoints, which decode every node
   independently.
 - ``unassigned_bias``: extension -- added to a ``feedback`` checkpoint's "leave unassigned" logit while
-  decoding: negative commits more nodes to agents and leaves fewer to Stage IV. Default -1, chosen from
-  0, -1, -2, -3 on uniform seeds 7000+ (away from the benchmarks' seeds), where it added 0.25-0.45 % at
-  N <= 100 and 0.2-1.2 % at three of four larger sizes; 0 = the policy as trained.
+  decoding: negative commits more nodes to agents and leaves fewer to Stage IV. Default -1, chosen on
+  uniform seeds 7000+, away from the benchmarks' seeds (``benchmarks/results/grip_settings_sweep.md``: against
+  0 it adds 0.25-0.45 % at N <= 100, 0.1-1.2 % at three of the four larger sizes and -0.6 % at ⟨5,200⟩);
+  0 = the policy as trained.
 - ``device``: ``"cpu"``, ``"cuda"`` or ``"auto"``.
 - ``threads``: torch's intra-op threads while the network runs (restored afterwards); ``None`` (default)
   leaves torch's setting. Search mode sets 1: its other phases are single-threaded, and on a shared machine
@@ -80,7 +81,7 @@ import numpy as np
 from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status
 from mssbcr.params import check_bool, check_int, make_params
 
-from .rollout import InstanceArrays, RolloutConfig, rollout_rewards, rollout_tours
+from .rollout import V2_POLISH, InstanceArrays, RolloutConfig, rollout_rewards, rollout_tours
 
 STAGES = {
     "full": (True, True),
@@ -109,7 +110,7 @@ class GripParams:
     pruning: str = "ratio"
     alpha: float = 0.7
     reoptimize: bool = True
-    polish: int = 10
+    polish: int = V2_POLISH
     samples: int = 0
     rescore: int = 0
     augment: bool = False

@@ -306,10 +306,11 @@ def _commitment_geometry(
 
 #: A ``feedback`` model decodes an instance of ``N`` nodes in ``max(model rounds, ceil(N / ROUND_NODES))``
 #: rounds unless told otherwise: a round commits about ``N / R`` nodes before the agents' states are fed back,
-#: and on large instances the checkpoint's 12 rounds commit too many at once (one pass at ⟨10,500⟩ went from
-#: 1.044 to 1.072 x ``insertion`` with 32 rounds, at ⟨20,1000⟩ from 1.052 to 1.062-1.069 with 32 to 128; 30
-#: instances each, ``benchmarks/grip_one_pass.py``). 20 nodes a round keeps the one pass at ⟨20,1000⟩ (50
-#: rounds, about 6 ms each) within half a second. Training decodes in the checkpoint's rounds.
+#: and on large instances the checkpoint's 12 rounds commit too many at once. On uniform seeds 7000+
+#: (``benchmarks/results/grip_settings_sweep.md``, 25 instances per size) one pass at ⟨20,1000⟩ is 1.044 x
+#: ``insertion`` with 12 rounds and 1.065 with these 50 (1.065 with 64), at ⟨10,500⟩ 1.073 with 12 and 1.081
+#: with these 25; 50 rounds keep the one pass at ⟨20,1000⟩ within half a second. Training decodes in the
+#: checkpoint's rounds.
 ROUND_NODES = 20
 
 

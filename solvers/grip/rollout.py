@@ -54,6 +54,8 @@ from solvers.routing.kernel import njit_cached
 from .options import PRUNING_RULES
 
 PRUNING_MODES = {name: code for code, name in enumerate(PRUNING_RULES)}  # the kernels' integer codes
+#: GRIP v2's polish (kicks per tour): one pass's default, and what search mode scores its first candidate with.
+V2_POLISH = 10
 #: Most Stage IV re-runs after polishing (each only while polishing freed length and Stage IV inserted).
 POLISH_ROUNDS = 3
 
@@ -325,10 +327,10 @@ def rollout_nb(
             routes[j, t + 1] = tour[t]
         routes[j, k + 1] = e
         m = k + 2
-        if improve and k > 1:
-            rk.improve_route_nb(dist, routes[j], m, -1)
-        if polish > 0:
+        if polish > 0:  # improves first, then kicks
             rk.perturb_route_nb(dist, routes[j], m, polish, j)
+        elif improve and k > 1:
+            rk.improve_route_nb(dist, routes[j], m, -1)
         m0 = m
         m, L, n_pool = _prune_nb(dist, routes[j], m, rew_loc, budgets[j], alpha, mode, reoptimize, pool, n_pool)
         if polish > 0 and m < m0:
@@ -337,7 +339,7 @@ def rollout_nb(
         ms[j] = m
         lengths[j] = L
     if reinsert and n_pool > 0:
-        before = ms.copy()
+        before = ms.copy() if polish > 0 else ms  # the route sizes before Stage IV (polish only)
         _reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reoptimize)
         if polish > 0:
             _polish_reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reoptimize, polish, before)

@@ -31,14 +31,12 @@ import numpy as np
 
 from mssbcr import Instance, Outcome, Solution, Status, evaluate, registry
 
-from .rollout import InstanceArrays, rollout_rewards, rollout_tours
+from .rollout import V2_POLISH, InstanceArrays, rollout_rewards, rollout_tours
 
 if TYPE_CHECKING:
     from .inference import GripParams
 
 #: What ``search=True`` sets unless the call names the keyword itself.
-#: The polish of the candidates that search mode scores as one pass does (the first, and the re-scored).
-ONE_PASS_POLISH = 10
 SEARCH_DEFAULTS: dict[str, Any] = {
     "augment": True,
     "samples": 64,
@@ -100,8 +98,8 @@ def _grip_phase(
 
     N = instance.num_nodes
     cfg = p.rollout
-    one_pass = dataclasses.replace(cfg, reoptimize=True, polish=max(cfg.polish, ONE_PASS_POLISH))
-    cfg0 = one_pass  # the first candidate as one pass scores it (by default)
+    # the first candidate as one pass scores it (by default); the re-scored ones the same way
+    cfg0 = dataclasses.replace(cfg, reoptimize=True, polish=max(cfg.polish, V2_POLISH))
     if p.learned:
         device = resolve_device(p.device)
         model = load_policy(p.checkpoint, device)
@@ -143,7 +141,7 @@ def _grip_phase(
         curve.add(max(scores))
     configs = [cfg0] + [cfg] * (len(scores) - 1)
     if p.rescore and not p.reoptimize and time.perf_counter() < deadline:
-        cfg_re = one_pass
+        cfg_re = cfg0
         top = np.argsort(-np.asarray(scores), kind="stable")[: p.rescore]
         for i in top:  # one at a time: a re-optimised rollout at N = 1000 takes a noticeable time
             if time.perf_counter() >= deadline:

@@ -539,17 +539,13 @@ def reinforce_step(
         loss = self_imitation_loss(rewards, logp, batch.node_mask)
     else:
         r = torch.as_tensor(rewards, dtype=logp.dtype, device=device)
-        if cfg.baseline == "greedy":
-            r, g = r[:, :-1], r[:, -1:]
-        if model.config.feedback:
+        g = r[:, -1:] if cfg.baseline == "greedy" else None  # self-critical: the greedy decoding's reward
+        if g is not None:
+            r = r[:, :-1]
+        if model.config.feedback:  # rewards relative to the instance's mean sample reward
             scale = r.mean(dim=1, keepdim=True).clamp_min(1e-9)
-            r = r / scale
-            if cfg.baseline == "greedy":
-                g = g / scale
-        if cfg.baseline == "greedy":
-            loss = -((r - g).detach() * logp).mean()  # self-critical: the greedy decoding's reward as baseline
-        else:
-            loss = baseline.loss(r, logp)
+            r, g = r / scale, None if g is None else g / scale
+        loss = baseline.loss(r, logp, g)
     if cfg.imitation_mix and imit is not None:
         loss = loss + cfg.imitation_mix * imitation_batch_loss(model, cfg, imit, rng, device)
     lv = optimizer_step(model, opt, loss, cfg.grad_clip, "training", state.step)

@@ -223,12 +223,12 @@ def improve_route_nb(dist, r, m, max_iter):
 
 @njit_cached
 def _xorshift(state):
-    """One step of a 64-bit xorshift generator: ``(new state, value)`` (deterministic kicks below)."""
+    """One step of a 64-bit xorshift generator: the new state, which is also the value drawn."""
     x = state
     x ^= (x << np.uint64(13)) & np.uint64(0xFFFFFFFFFFFFFFFF)
     x ^= x >> np.uint64(7)
     x ^= (x << np.uint64(17)) & np.uint64(0xFFFFFFFFFFFFFFFF)
-    return x, x
+    return x
 
 
 @njit_cached
@@ -252,12 +252,12 @@ def perturb_route_nb(dist, r, m, kicks, seed):
         state = np.uint64(1)
     kept = 0
     for _ in range(kicks):
-        state, v = _xorshift(state)
-        l1 = 1 + int(v % np.uint64(smax))
-        state, v = _xorshift(state)
-        l2 = 1 + int(v % np.uint64(smax))
-        state, v = _xorshift(state)
-        i = 1 + int(v % np.uint64(n - l1 - l2 + 1))
+        state = _xorshift(state)
+        l1 = 1 + int(state % np.uint64(smax))
+        state = _xorshift(state)
+        l2 = 1 + int(state % np.uint64(smax))
+        state = _xorshift(state)
+        i = 1 + int(state % np.uint64(n - l1 - l2 + 1))
         for t in range(l2):
             r[i + t] = cur[i + l1 + t]
         for t in range(l1):
