@@ -20,6 +20,8 @@ What travels and what comes back:
   shared file system at all.
 - Warnings a run raises on a worker come back in the record's ``warnings`` (see
   :func:`mssbcr.batch.run_task`); :func:`mssbcr.batch.run_batch` logs them one line each.
+- The workers of the LocalCluster it starts ignore SIGINT (Ctrl-C reaches the whole process group; the
+  client handles it and stops them), so no worker prints a ``KeyboardInterrupt`` traceback.
 - On SIGINT/SIGTERM in the client, :func:`mssbcr.batch.run_batch` stops consuming, the tasks still in
   flight are cancelled on the cluster and their results are discarded (no row), so a rerun resumes them.
 - Methods registered programmatically on the client (:func:`mssbcr.registry.register`) travel with each
@@ -224,6 +226,10 @@ class DaskExecutor:
             # worker-saturation 1.0: a worker holds only the tasks it is running, so a worker that dies
             # takes only those with it; with the default 1.1 it also holds a queued task, which the
             # scheduler then counts as a suspect too and may give up on (retries=0) although it never ran
+            # the workers ignore SIGINT (Ctrl-C reaches the whole process group; the client handles it)
+            preload = kwargs.get("preload") or []
+            preload = [preload] if isinstance(preload, str) else list(preload)
+            kwargs["preload"] = [*preload, "mssbcr._dask_worker_setup"]
             with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
                 self._cluster = distributed.LocalCluster(
                     n_workers=n_workers or os.cpu_count() or 1,

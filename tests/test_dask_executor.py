@@ -215,6 +215,20 @@ def test_grip_loads_its_weights_once_per_worker(executor, instance_dir, tmp_path
     assert _rows_by_key(tmp_path / "dask.csv") == _rows_by_key(tmp_path / "local.csv")
 
 
+def _sigint_disposition() -> str:
+    import signal
+
+    handler = signal.getsignal(signal.SIGINT)
+    return getattr(handler, "name", None) or getattr(handler, "__name__", repr(handler))
+
+
+def test_workers_ignore_sigint_so_ctrl_c_prints_no_worker_traceback(executor):
+    # Ctrl-C reaches the workers too (one process group); the client handles it and stops them. The
+    # workers restarted by the kill tests above got the same preload.
+    dispositions = executor.client.run(_sigint_disposition)
+    assert len(dispositions) == 2 and set(dispositions.values()) == {"SIG_IGN"}, dispositions
+
+
 def test_solution_files_are_written_on_the_client(executor, instance_dir, tmp_path):
     tasks = _tasks(instance_dir, seeds=(0,), solutions_dir=tmp_path / "dask_sol")
     local_tasks = _tasks(instance_dir, seeds=(0,), solutions_dir=tmp_path / "local_sol")
