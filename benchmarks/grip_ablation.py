@@ -69,10 +69,15 @@ def variants(
     out = {
         "GRIP v2 (the default)": ("grip", {}),
         "GRIP v2 policy, faithful pipeline": (
-            "grip", {"checkpoint": "shipped:grip", "reoptimize": False, "pruning": "intended", "polish": 0}
+            "grip",
+            {"checkpoint": "shipped:grip", "reoptimize": False, "pruning": "intended", "polish": 0, "exchange": False},
+        ),
+        "GRIP v2 pipeline, no policy (S4 + V from empty tours)": (
+            "grip", {"stages": "s3s4", "base_assignment": "none"}
         ),
         "GRIP v2, intended pruning": ("grip", {"pruning": "intended"}),
         "GRIP v2, no polish": ("grip", {"polish": 0}),
+        "GRIP v2, no exchanges (Stage V)": ("grip", {"exchange": False}),
         "GRIP v2, 12 rounds": ("grip", {"rounds": 12}),
         "GRIP v2, no unassigned bias": ("grip", {"unassigned_bias": 0.0}),
         "GRIP-S3": ("grip", dict(c, stages="s3")),
@@ -86,6 +91,7 @@ def variants(
         "S3S4 nearest-depot assignment": ("grip", dict(c, stages="s3s4", base_assignment="nearest")),
         "S4 only (nothing assigned)": ("grip", dict(c, stages="s3s4", base_assignment="none")),
         "Full + reoptimize": ("grip", dict(c, reoptimize=True)),
+        "Full + exchanges (Stage V)": ("grip", dict(c, exchange=True)),
         "Full + samples 16": ("grip", dict(c, samples=16)),
         "Full + samples 64": ("grip", dict(c, samples=64)),
         "Full + augment": ("grip", dict(c, augment=True)),

@@ -22,10 +22,14 @@ Methods: ``insertion`` and, per ``--grip LABEL:K=V,K=V`` (``method="grip"`` para
 ``mssbcr solve --param`` does; ``LABEL`` alone = the defaults), ``grip[LABEL]``: greedy decoding,
 ``time_limit=None`` (deterministic), torch on one thread. The default compares ``faithful:faithful=true``
 (the paper's model and pipeline) with ``v2`` (the default, GRIP v2), and separates the two changes:
-``v2-policy:reoptimize=false,pruning=intended,polish=0`` (the new policy in the paper's pipeline) and
-``faithful-policy:checkpoint=shipped:grip_faithful`` (the paper's policy in the new pipeline);
-``v2-previous:pruning=intended,polish=0,rounds=12,unassigned_bias=0`` is the previous release's default
-(before ratio pruning, polished tours, size-dependent rounds and the unassigned bias).
+``v2-policy:reoptimize=false,pruning=intended,polish=0,exchange=false,empty_start=false`` (the new policy in
+the paper's pipeline) and ``faithful-policy:checkpoint=shipped:grip_faithful`` (the paper's policy in the new
+pipeline). What is not learned is measured on its own: ``v2-no-empty:empty_start=false`` is the policy's
+candidate alone (no second rollout from empty tours), ``v2-no-exchange:exchange=false,empty_start=false`` that
+without Stage V (the exchanges), and ``v2-no-policy:stages=s3s4,base_assignment=none`` the v2 pipeline with no
+policy at all (Stage IV from empty tours, then Stage V). ``v2-previous:pruning=intended,polish=0,rounds=12,
+unassigned_bias=0,exchange=false,empty_start=false`` is the release before those (before ratio pruning, polished
+tours, size-dependent rounds, the unassigned bias, Stage V and the empty start).
 
 Summary (``<out>.md``): per part and size the ratio of mean rewards to ``insertion`` (what the targets
 say), the mean of the per-instance ratios, and the mean seconds per instance of each method.
@@ -187,7 +191,8 @@ def summarise(path: Path, md: Path, command: str) -> str:
     grips = [lab for lab in labels if lab != "insertion"]
     lines = ["# GRIP one pass against `insertion`", "", f"Command: `{command}`", "",
              "Ratio of mean rewards to `insertion` in bold (the targets' measure: >= 1.05), the mean of the "
-             "per-instance ratios in parentheses. One pass = greedy decoding + stages III-IV, no time limit.", ""]
+             "per-instance ratios in parentheses. One pass = greedy decoding + stages III-V (with the default "
+             "empty start), no time limit.", ""]
     for part in PARTS:
         part_rows = [r for r in rows if r["part"] == part and r["method"] != "optimum"]
         if not part_rows:
@@ -238,9 +243,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument(
         "--grip",
         nargs="+",
-        default=["faithful:faithful=true", "v2", "v2-policy:reoptimize=false,pruning=intended,polish=0",
-                 "faithful-policy:checkpoint=shipped:grip_faithful",
-                 "v2-previous:pruning=intended,polish=0,rounds=12,unassigned_bias=0"],
+        default=["faithful:faithful=true", "v2",
+                 "v2-policy:reoptimize=false,pruning=intended,polish=0,exchange=false,empty_start=false",
+                 "faithful-policy:checkpoint=shipped:grip_faithful", "v2-no-empty:empty_start=false",
+                 "v2-no-exchange:exchange=false,empty_start=false", "v2-no-policy:stages=s3s4,base_assignment=none",
+                 "v2-previous:pruning=intended,polish=0,rounds=12,unassigned_bias=0,exchange=false,empty_start=false"],
         metavar="LABEL:K=V,K=V",
     )
     ap.add_argument("--redo", type=lambda s: [x for x in s.split(",") if x], default=[])

@@ -26,6 +26,14 @@ Options:
 - ``polish``: extension -- kicks of the iterated local search on every tour (before pruning, after it, and
   after Stage IV, which then runs again on the length freed; see :mod:`solvers.grip.rollout`); default 10,
   0 = off.
+- ``exchange``: extension -- Stage V after Stage IV: swap unvisited nodes in for visited ones of smaller
+  reward where the tour still fits (see :mod:`solvers.grip.rollout`); on by default, off in the faithful
+  configuration and for search mode's many candidates.
+- ``empty_start``: extension -- also run Stages III-V from empty tours (no node assigned: Stage IV builds the
+  tours, Stage V exchanges) and keep the better of that and the learned candidates (ties: the learned
+  one; ``stats["empty_start_won"]`` says which), at N <= :data:`EMPTY_START_MAX_NODES` (above, it costs about
+  as much as the rest of the pass); on by default, off in the faithful configuration. It is not learned:
+  the ``grip_one_pass`` benchmark reports the policy's candidate alone too (``v2-no-empty``).
 - ``reoptimize``: extension (on by default; off in the faithful configuration) -- 2-opt + or-opt after every
   pruning removal and reinsertion.
 - ``samples``: K sampled assignments in addition to the greedy one, the best kept (ties: the greedy one);
@@ -93,6 +101,9 @@ BASE_ASSIGNMENTS = ("random", "nearest", "none")
 #: Starting solutions of search mode (``start=``).
 START_SOLUTIONS = ("grip", "insertion")
 
+#: ``empty_start`` runs at most at this many nodes.
+EMPTY_START_MAX_NODES = 500
+
 #: Candidate assignments scored per compiled call between two checks of the time limit.
 CHUNK = 8
 
@@ -111,6 +122,8 @@ class GripParams:
     alpha: float = 0.7
     reoptimize: bool = True
     polish: int = V2_POLISH
+    exchange: bool = True
+    empty_start: bool = True
     samples: int = 0
     rescore: int = 0
     augment: bool = False
@@ -140,6 +153,7 @@ class GripParams:
         for name in ("samples", "rescore", "refine_top"):
             check_int(name, getattr(self, name), 0, 2**63 - 1)  # torch takes counts as int64
         check_bool("augment", self.augment)
+        check_bool("empty_start", self.empty_start)
         if self.device not in ("cpu", "cuda", "auto"):
             raise InvalidParameterError(f"device must be 'cpu', 'cuda' or 'auto', got {self.device!r}")
         check_int("threads", self.threads, 1, 4096, none=True)
@@ -155,7 +169,7 @@ class GripParams:
             )
         if self.start != "grip" and not self.search:
             raise InvalidParameterError(f"start={self.start!r} is a search-mode option: pass search=True with it")
-        _ = self.rollout  # validates alpha, pruning, reoptimize, polish
+        _ = self.rollout  # validates alpha, pruning, reoptimize, polish, exchange
 
     @property
     def rollout(self) -> RolloutConfig:
@@ -165,6 +179,7 @@ class GripParams:
             reoptimize=self.reoptimize,
             reinsert=STAGES[self.stages][1],
             polish=self.polish,
+            exchange=self.exchange if STAGES[self.stages][1] else False,
         )
 
     @property
@@ -185,7 +200,7 @@ class GripParams:
 #: What ``faithful=True`` sets (explicit keywords win): the paper's model and pipeline.
 FAITHFUL_DEFAULTS: dict[str, Any] = {
     "checkpoint": "shipped:grip_faithful", "reoptimize": False, "pruning": "intended", "polish": 0,
-    "unassigned_bias": 0.0,
+    "exchange": False, "empty_start": False, "unassigned_bias": 0.0,
 }
 
 
@@ -281,8 +296,14 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         # sampling (a decoding per sample for feedback models) may use half of the scoring phase's share
         share = None if time_limit is None else t0 + 0.5 * (0.5 if p.refine_top else 0.9) * time_limit
         cands, beta = _learned_candidates(instance, p, seed, deadline=share)
+        if p.empty_start and STAGES[p.stages][1] and N <= EMPTY_START_MAX_NODES:
+            cands = np.concatenate([cands, np.full((1, N), -1, dtype=cands.dtype)], axis=0)
+            empty = cands.shape[0] - 1
+        else:
+            empty = -1
     else:
         cands = _base_candidates(instance, p, seed)
+        empty = -1
         beta = 1.0
     t1 = time.perf_counter()
     arr = InstanceArrays.of(instance, beta)
@@ -308,14 +329,17 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         for k, i in enumerate(top):
             if again[k] > known[i][0]:
                 known[i] = (float(again[k]), cfg_re)
-    order = sorted(range(evaluated), key=lambda i: (-known[i][0], i))  # ties: the greedy decoding first
-    best = order[0]
+    # ties (up to the order the rewards were summed in): the earlier candidate, so the greedy decoding first
+    top = max(v for v, _ in known)
+    best = min(i for i in range(evaluated) if known[i][0] >= top - 1e-9 * max(1.0, abs(top)))
+    order = [best, *(i for i in sorted(range(evaluated), key=lambda i: (-known[i][0], i)) if i != best)]
     tours, _, reward = rollout_tours(arr, cands[best], known[best][1])
     t2 = time.perf_counter()
     stats.update(
         candidates=int(cands.shape[0]),
         evaluated=evaluated,
         chosen=best,
+        empty_start_won=best == empty,
         network_s=round(t1 - t0, 6),
         rollout_s=round(t2 - t1, 6),
         reward_before_refine=reward,

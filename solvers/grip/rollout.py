@@ -36,6 +36,10 @@ Given an assignment ``assign (N,)`` (agent index per node, ``-1`` = unassigned):
   that gained nodes; while that shortens a tour, Stage IV runs again on the length freed (at most
   :data:`POLISH_ROUNDS` times). Kicks are seeded by the agent index, so a rollout stays deterministic.
 
+- **Stage V** (extension, ``exchange``): after Stage IV, an unvisited node is swapped in for a visited node of
+  smaller reward wherever the tour with the swap still fits its budget (largest reward gain first), then
+  Stage IV again on what is left unvisited; with ``polish`` the tours are polished once more after swaps.
+
 All tour primitives (construction, 2-opt/or-opt, insertion costs) come from :mod:`solvers.routing.kernel`.
 """
 
@@ -58,6 +62,8 @@ PRUNING_MODES = {name: code for code, name in enumerate(PRUNING_RULES)}  # the k
 V2_POLISH = 10
 #: Most Stage IV re-runs after polishing (each only while polishing freed length and Stage IV inserted).
 POLISH_ROUNDS = 3
+#: Most passes of Stage V's exchanges (each only while the previous one swapped).
+EXCHANGE_PASSES = 5
 
 
 @dataclass(frozen=True)
@@ -72,6 +78,8 @@ class RolloutConfig:
     - ``polish``: extension -- kicks of the routing kernel's iterated local search
       (:func:`~solvers.routing.kernel.perturb_route_nb`) on every tour before pruning and after Stage IV, with
       Stage IV run again on the length it frees (0 = off, the paper's pipeline).
+    - ``exchange``: extension -- Stage V after Stage IV (needs ``reinsert``): swap unvisited nodes in for
+      visited ones of smaller reward where the tour still fits (see :func:`_exchange_nb`).
     """
 
     alpha: float = 0.7
@@ -80,13 +88,14 @@ class RolloutConfig:
     reoptimize: bool = False
     reinsert: bool = True
     polish: int = 0
+    exchange: bool = False
 
     def __post_init__(self) -> None:
         a = self.alpha
         if isinstance(a, bool) or not isinstance(a, int | float) or not 0.0 <= a <= 1.0:
             raise InvalidParameterError(f"alpha must be a number in [0, 1], got {a!r}")
         check_choice("pruning", self.pruning, PRUNING_MODES)
-        for name in ("improve", "reoptimize", "reinsert"):
+        for name in ("improve", "reoptimize", "reinsert", "exchange"):
             check_bool(name, getattr(self, name))
         check_int("polish", self.polish, 0, 100_000, numpy=True)
 
@@ -274,6 +283,331 @@ def _polish_reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_poo
 
 
 @njit_cached
+def _insert_prune_nb(dist, r, m, length, u, e, budget, rew_loc, out, removed):
+    """``r[:m]`` with ``u`` inserted after position ``e`` into ``out``, then the node (other than ``u``) of
+    least reward per unit of length saved removed while the tour is over ``budget``; stops once the removed
+    reward reaches ``u``'s. Returns ``(m, length, removed reward, n_removed)`` of ``out``."""
+    n = 0
+    for t in range(m):
+        out[n] = r[t]
+        n += 1
+        if t == e:
+            out[n] = u
+            n += 1
+    length += dist[r[e], u] + dist[u, r[e + 1]] - dist[r[e], r[e + 1]]
+    lost = 0.0
+    k = 0
+    while length > budget and n > 3 and lost < rew_loc[u]:
+        best = -np.inf
+        bp = -1
+        for p in range(1, n - 1):
+            x = out[p]
+            if x == u:
+                continue
+            dL = dist[out[p - 1], x] + dist[x, out[p + 1]] - dist[out[p - 1], out[p + 1]]
+            score = dL / max(rew_loc[x], 1e-300)
+            if score > best:
+                best = score
+                bp = p
+        if bp < 0:
+            break
+        x = out[bp]
+        length -= dist[out[bp - 1], x] + dist[x, out[bp + 1]] - dist[out[bp - 1], out[bp + 1]]
+        lost += rew_loc[x]
+        removed[k] = x
+        k += 1
+        for t in range(bp, n - 1):
+            out[t] = out[t + 1]
+        n -= 1
+    return n, length, lost, k
+
+
+@njit_cached
+def _top3_nb(dist, r, m, u):
+    """The three cheapest edges ``t`` of ``r[:m]`` (between ``r[t]`` and ``r[t + 1]``) to insert ``u`` into:
+    ``(c1, e1, c2, e2, c3, e3)``, costs ascending (``e = -1``, ``c = inf`` where the tour has fewer edges)."""
+    c1 = np.inf
+    c2 = np.inf
+    c3 = np.inf
+    e1 = -1
+    e2 = -1
+    e3 = -1
+    for t in range(m - 1):
+        c = dist[r[t], u] + dist[u, r[t + 1]] - dist[r[t], r[t + 1]]
+        if c < c1:
+            c3, e3 = c2, e2
+            c2, e2 = c1, e1
+            c1, e1 = c, t
+        elif c < c2:
+            c3, e3 = c2, e2
+            c2, e2 = c, t
+        elif c < c3:
+            c3, e3 = c, t
+    return c1, e1, c2, e2, c3, e3
+
+
+@njit_cached
+def _without_nb(dist, r, p, u, c1, e1, c2, e2, c3, e3):
+    """Length change of ``r`` when ``r[p]`` is shortcut and ``u`` inserted at its cheapest place of the
+    shortened tour: ``(delta, e)``, ``e = -1`` when ``u`` takes ``r[p]``'s place, else the edge of ``r``."""
+    a = r[p - 1]
+    v = r[p]
+    b = r[p + 1]
+    ins = dist[a, u] + dist[u, b] - dist[a, b]
+    e = -1
+    if e1 >= 0 and e1 != p - 1 and e1 != p:
+        if c1 < ins:
+            ins, e = c1, e1
+    elif e2 >= 0 and e2 != p - 1 and e2 != p:
+        if c2 < ins:
+            ins, e = c2, e2
+    elif e3 >= 0 and e3 != p - 1 and e3 != p:
+        if c3 < ins:
+            ins, e = c3, e3
+    return ins - (dist[a, v] + dist[v, b] - dist[a, b]), e
+
+
+@njit_cached
+def _replace_nb(r, m, p, u, e, tmp):
+    """``r[:m]`` with ``r[p]`` removed and ``u`` inserted after ``r[e]`` (``e = -1``: at ``p``), in place."""
+    if e < 0:
+        r[p] = u
+        return
+    n = 0
+    for t in range(m):
+        if t != p:
+            tmp[n] = r[t]
+            n += 1
+        if t == e:
+            tmp[n] = u
+            n += 1
+    for t in range(m):
+        r[t] = tmp[t]
+
+
+@njit_cached
+def _movable_nb(dist, routes, ms, lengths, budgets, movable):
+    """``movable[x]``: visited location ``x`` fits into another agent's tour as it is now."""
+    M = routes.shape[0]
+    movable[:] = False
+    for j in range(M):
+        for t in range(1, ms[j] - 1):
+            x = routes[j, t]
+            for k in range(M):
+                if k == j:
+                    continue
+                _, c = rk.best_insertion_nb(dist, routes[k, 0], routes[k, ms[k] - 1], routes[k, 1:], ms[k] - 2, x)
+                if c <= budgets[k] - lengths[k]:
+                    movable[x] = True
+                    break
+
+
+@njit_cached
+def _exchange_nb(dist, routes, ms, lengths, budgets, rew_loc, phi_loc, visited, reoptimize):
+    """Stage V (extension): make room for unvisited nodes, or swap them in for visited ones of less reward.
+
+    Unvisited nodes ``u`` with ``phi > 0`` are taken by decreasing reward; for each, in this order:
+
+    1. *relocate*: a visited ``v`` moves to another agent's tour where it fits (cheapest place), and ``u``
+       takes its cheapest place in the tour ``v`` left, which must then fit (gain ``r_u``);
+    2. *swap*: over every tour and every visited ``v`` with ``r_v < r_u``, the tour with ``v`` shortcut and
+       ``u`` at its cheapest place must fit (the three cheapest edges of each tour are kept, so this is
+       ``O(m)`` per tour); the largest gain ``r_u - r_v`` is taken (ties: the shorter tour);
+    3. *1-for-k*: where no single swap fits, ``u`` goes in at its cheapest place of each tour and the tour is
+       pruned by the ratio rule until it fits (:func:`_insert_prune_nb`); the tour that loses the least
+       reward is taken if it loses less than ``r_u``.
+
+    After each pass Stage IV runs on the nodes still unvisited (a swapped-out node may fit elsewhere); at
+    most :data:`EXCHANGE_PASSES` passes, while a pass changes something. Every move is checked on the exact
+    tour lengths (and undone if rounding put a tour over its budget). ``visited (L,)`` is updated in place.
+    Returns the number of moves."""
+    M = routes.shape[0]
+    L = dist.shape[0]
+    swaps = 0
+    pool = np.empty(L, dtype=np.int64)
+    tmp = np.empty(routes.shape[1] + 1, dtype=np.int64)
+    out = np.empty(routes.shape[1], dtype=np.int64)
+    backup = np.empty(routes.shape[1], dtype=np.int64)
+    backup_k = np.empty(routes.shape[1], dtype=np.int64)
+    movable = np.zeros(L, dtype=np.bool_)
+    for _ in range(EXCHANGE_PASSES):
+        n_pool = 0
+        for x in range(L):
+            if not visited[x] and phi_loc[x] > 0.0:
+                pool[n_pool] = x
+                n_pool += 1
+        if n_pool == 0:
+            return swaps
+        order = np.argsort(-rew_loc[pool[:n_pool]], kind="mergesort")
+        swapped = False
+        stale = True
+        for k in range(n_pool):
+            u = pool[order[k]]
+            if visited[u]:
+                continue
+            if stale and M > 1:
+                _movable_nb(dist, routes, ms, lengths, budgets, movable)
+                stale = False
+            best_gain = 0.0
+            best_len = np.inf
+            bj = -1
+            bp = -1
+            be = -1
+            rel_len = np.inf
+            rj = -1
+            rp = -1
+            re = -1
+            for j in range(M):
+                m = ms[j]
+                if m <= 2:
+                    continue
+                r = routes[j]
+                c1, e1, c2, e2, c3, e3 = _top3_nb(dist, r, m, u)
+                for p in range(1, m - 1):
+                    v = r[p]
+                    gain = rew_loc[u] - rew_loc[v]
+                    if not movable[v] and (gain <= 0.0 or gain < best_gain):
+                        continue
+                    delta, e = _without_nb(dist, r, p, u, c1, e1, c2, e2, c3, e3)
+                    new = lengths[j] + delta
+                    if new > budgets[j]:
+                        continue
+                    if movable[v] and new < rel_len:
+                        rel_len = new
+                        rj = j
+                        rp = p
+                        re = e
+                    if gain > 0.0 and gain >= best_gain and (gain > best_gain or new < best_len):
+                        best_gain = gain
+                        best_len = new
+                        bj = j
+                        bp = p
+                        be = e
+            if rj >= 0:  # 1. relocate v, u takes the room
+                r = routes[rj]
+                m = ms[rj]
+                v = r[rp]
+                backup[:m] = r[:m]
+                _replace_nb(r, m, rp, u, re, tmp)
+                bk = -1
+                bq = -1
+                bc = np.inf
+                for kk in range(M):
+                    if kk == rj:
+                        continue
+                    q, c = rk.best_insertion_nb(dist, routes[kk, 0], routes[kk, ms[kk] - 1], routes[kk, 1:],
+                                                ms[kk] - 2, v)
+                    if c <= budgets[kk] - lengths[kk] and c < bc:
+                        bc = c
+                        bk = kk
+                        bq = q
+                done = False
+                if bk >= 0:
+                    mk = ms[bk]
+                    rk_ = routes[bk]
+                    backup_k[:mk] = rk_[:mk]
+                    for t in range(mk, bq + 1, -1):
+                        rk_[t] = rk_[t - 1]
+                    rk_[bq + 1] = v
+                    if reoptimize:
+                        if m > 3:
+                            rk.improve_route_nb(dist, r, m, -1)
+                        if mk + 1 > 3:
+                            rk.improve_route_nb(dist, rk_, mk + 1, -1)
+                    len_j = rk.route_length_nb(dist, r, m)
+                    len_k = rk.route_length_nb(dist, rk_, mk + 1)
+                    if len_j <= budgets[rj] and len_k <= budgets[bk]:
+                        lengths[rj] = len_j
+                        lengths[bk] = len_k
+                        ms[bk] = mk + 1
+                        done = True
+                    else:
+                        rk_[:mk] = backup_k[:mk]
+                if done:
+                    visited[u] = True
+                    swaps += 1
+                    swapped = True
+                    stale = True
+                    continue
+                r[:m] = backup[:m]
+                movable[v] = False
+            if bj < 0:
+                # no single swap: u at its cheapest position, then the tour pruned until it fits (1-for-k)
+                for j in range(M):
+                    m = ms[j]
+                    if m <= 3:
+                        continue
+                    r = routes[j]
+                    e = 0
+                    c = np.inf
+                    for t in range(m - 1):
+                        ct = dist[r[t], u] + dist[u, r[t + 1]] - dist[r[t], r[t + 1]]
+                        if ct < c:
+                            c = ct
+                            e = t
+                    _, new, lost, _ = _insert_prune_nb(dist, r, m, lengths[j], u, e, budgets[j], rew_loc, tmp, out)
+                    gain = rew_loc[u] - lost
+                    better = gain > best_gain or (gain == best_gain and new < best_len)
+                    if new <= budgets[j] and gain > 0.0 and better:
+                        best_gain = gain
+                        best_len = new
+                        bj = j
+                        be = e
+                if bj < 0:
+                    continue
+                r = routes[bj]
+                m = ms[bj]
+                backup[:m] = r[:m]
+                n, _, _, k_out = _insert_prune_nb(dist, r, m, lengths[bj], u, be, budgets[bj], rew_loc, tmp, out)
+                for t in range(n):
+                    r[t] = tmp[t]
+                if reoptimize and n > 3:
+                    rk.improve_route_nb(dist, r, n, -1)
+                new = rk.route_length_nb(dist, r, n)
+                if new > budgets[bj]:  # rounding in the incremental length: keep the tour as it was
+                    r[:m] = backup[:m]
+                    continue
+                ms[bj] = n
+                lengths[bj] = new
+                visited[u] = True
+                for t in range(k_out):
+                    visited[out[t]] = False
+                swaps += 1
+                swapped = True
+                stale = True
+                continue
+            r = routes[bj]  # 2. swap
+            m = ms[bj]
+            v = r[bp]
+            backup[:m] = r[:m]
+            _replace_nb(r, m, bp, u, be, tmp)
+            if reoptimize and m > 3:
+                rk.improve_route_nb(dist, r, m, -1)
+            new = rk.route_length_nb(dist, r, m)
+            if new > budgets[bj]:  # rounding in the incremental length: keep the tour as it was
+                r[:m] = backup[:m]
+                continue
+            lengths[bj] = new
+            visited[u] = True
+            visited[v] = False
+            swaps += 1
+            swapped = True
+            stale = True
+        if not swapped:
+            return swaps
+        n_pool = 0
+        for x in range(L):
+            if not visited[x] and phi_loc[x] > 0.0:
+                pool[n_pool] = x
+                n_pool += 1
+        if n_pool > 0 and _reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reoptimize) > 0:
+            for j in range(M):
+                for t in range(1, ms[j] - 1):
+                    visited[routes[j, t]] = True
+    return swaps
+
+
+@njit_cached
 def rollout_nb(
     dist,
     starts,
@@ -289,12 +623,14 @@ def rollout_nb(
     reoptimize,
     reinsert,
     polish,
+    exchange,
     routes,
     ms,
     lengths,
 ):
     """Stages III-IV for one assignment ``assign (N,)``; fills ``routes (M, N+2)``, ``ms (M,)`` (route sizes,
-    depots included) and ``lengths (M,)``; returns the total reward. ``polish``: kicks (0 = off)."""
+    depots included) and ``lengths (M,)``; returns the total reward. ``polish``: kicks (0 = off);
+    ``exchange``: Stage V after Stage IV."""
     M = budgets.shape[0]
     N = assign.shape[0]
     counts = np.zeros(M, dtype=np.int64)
@@ -343,6 +679,15 @@ def rollout_nb(
         _reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reoptimize)
         if polish > 0:
             _polish_reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reoptimize, polish, before)
+    if exchange and reinsert and n_pool > 0:
+        again = np.zeros(M, dtype=np.int64)  # every tour may have changed: polish them all
+        visited = np.zeros(dist.shape[0], dtype=np.bool_)
+        for j in range(M):
+            for t in range(1, ms[j] - 1):
+                visited[routes[j, t]] = True
+        if _exchange_nb(dist, routes, ms, lengths, budgets, rew_loc, phi_loc, visited, reoptimize) > 0 and polish > 0:
+            every = np.arange(D, D + N, dtype=np.int64)  # a node swapped out may have been assigned
+            _polish_reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, every, N, reoptimize, polish, again)
     total = 0.0
     for j in range(M):
         for t in range(1, ms[j] - 1):
@@ -352,7 +697,8 @@ def rollout_nb(
 
 @njit_cached
 def rollout_many_nb(
-    dist, starts, ends, budgets, rew_loc, phi_loc, D, assigns, alpha, mode, improve, reoptimize, reinsert, polish
+    dist, starts, ends, budgets, rew_loc, phi_loc, D, assigns, alpha, mode, improve, reoptimize, reinsert, polish,
+    exchange,
 ):
     """``rollout_nb`` for each row of ``assigns (S, N)``; returns the rewards ``(S,)``."""
     S = assigns.shape[0]
@@ -378,6 +724,7 @@ def rollout_many_nb(
             reoptimize,
             reinsert,
             polish,
+            exchange,
             routes,
             ms,
             lengths,
@@ -415,6 +762,7 @@ def rollout_rewards(arr: InstanceArrays, assigns: np.ndarray, cfg: RolloutConfig
         cfg.reoptimize,
         cfg.reinsert,
         int(cfg.polish),
+        cfg.exchange,
     )
 
 
@@ -442,6 +790,7 @@ def rollout_tours(
         cfg.reoptimize,
         cfg.reinsert,
         int(cfg.polish),
+        cfg.exchange,
         routes,
         ms,
         lengths,

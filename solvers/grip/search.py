@@ -45,6 +45,7 @@ SEARCH_DEFAULTS: dict[str, Any] = {
     "threads": 1,
     "reoptimize": False,  # many candidates: plain rollouts, the best few re-scored with re-optimised tours
     "polish": 0,  # ... and polished ones (the first candidate is scored as one pass scores it)
+    "exchange": False,
 }
 
 #: Phase 1 (GRIP decoding, augmentation, sampling) ends at this fraction of the limit.
@@ -92,14 +93,14 @@ def _grip_phase(
 
     from .checkpoint import load_policy
     from .features import collate
-    from .inference import CHUNK, _base_candidates, torch_threads
+    from .inference import CHUNK, EMPTY_START_MAX_NODES, _base_candidates, torch_threads
     from .policy import decode
     from .trainer import resolve_device
 
     N = instance.num_nodes
     cfg = p.rollout
     # the first candidate as one pass scores it (by default); the re-scored ones the same way
-    cfg0 = dataclasses.replace(cfg, reoptimize=True, polish=max(cfg.polish, V2_POLISH))
+    cfg0 = dataclasses.replace(cfg, reoptimize=True, polish=max(cfg.polish, V2_POLISH), exchange=cfg.reinsert)
     if p.learned:
         device = resolve_device(p.device)
         model = load_policy(p.checkpoint, device)
@@ -113,6 +114,10 @@ def _grip_phase(
             cands = [greedy[:, 0, :N].cpu().numpy()]
             scores = [float(rollout_tours(arr, cands[0][0], cfg0)[2])]
             curve.add(scores[0])
+            if p.empty_start and N <= EMPTY_START_MAX_NODES:  # the second candidate, as one pass has it
+                cands.append(np.full((1, N), -1, dtype=cands[0].dtype))
+                scores.append(float(rollout_tours(arr, cands[1][0], cfg0)[2]))
+                curve.add(max(scores))
             stats["network_s"] = round(net_s, 6)
             left = deadline - time.perf_counter()
             stats["augmented"] = bool(p.augment and 7 * net_s * AUGMENT_MARGIN < left)
@@ -134,12 +139,13 @@ def _grip_phase(
         cand = _base_candidates(instance, p, seed)
         scores = [float(rollout_tours(arr, cand[0], cfg0)[2])]
         curve.add(scores[0])
-    for k in range(1, cand.shape[0], CHUNK):
+    first = len(scores)  # scored with cfg0
+    for k in range(first, cand.shape[0], CHUNK):
         if time.perf_counter() >= deadline:
             break
         scores.extend(float(v) for v in rollout_rewards(arr, cand[k : k + CHUNK], cfg))
         curve.add(max(scores))
-    configs = [cfg0] + [cfg] * (len(scores) - 1)
+    configs = [cfg0] * first + [cfg] * (len(scores) - first)
     if p.rescore and not p.reoptimize and time.perf_counter() < deadline:
         cfg_re = cfg0
         top = np.argsort(-np.asarray(scores), kind="stable")[: p.rescore]

@@ -55,7 +55,7 @@ def test_more_candidates_never_lower_the_reward(tiny_checkpoint):
         base = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint).evaluation.reward
         more = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint, samples=16, augment=True)
         assert more.evaluation.reward >= base - 1e-12
-        assert more.stats["candidates"] == 8 + 16
+        assert more.stats["candidates"] == 8 + 16 + 1  # and the empty start
         again = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint, samples=16, augment=True, rescore=4)
         assert again.evaluation.reward >= more.evaluation.reward - 1e-12
 
@@ -169,3 +169,19 @@ def test_too_many_samples_is_one_clear_error(tiny_checkpoint):
     inst = uniform(3, 20, seed=0)
     with pytest.raises(mssbcr.InvalidParameterError, match=r"samples=1000000000000 is too many for 20 nodes"):
         mssbcr.solve(inst, "grip", checkpoint=str(tiny_checkpoint), samples=10**12)
+
+
+def test_empty_start_keeps_the_better_of_the_policy_and_empty_tours(tiny_checkpoint, monkeypatch):
+    from solvers.grip import inference
+
+    for M, N, seed in [*INSTANCES, (4, 40, 5)]:
+        inst = uniform(M, N, seed=seed)
+        both = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint)
+        policy = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint, empty_start=False)
+        empty = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint, stages="s3s4", base_assignment="none")
+        assert both.reward == pytest.approx(max(policy.reward, empty.reward))
+        assert both.stats["candidates"] == 2 and policy.stats["candidates"] == 1
+        assert both.stats["empty_start_won"] == (empty.reward > policy.reward + 1e-9)
+    assert mssbcr.solve(inst, "grip", faithful=True).stats["candidates"] == 1  # the paper has no empty start
+    monkeypatch.setattr(inference, "EMPTY_START_MAX_NODES", 39)  # above the cap: the policy's candidate only
+    assert mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint).stats["candidates"] == 1

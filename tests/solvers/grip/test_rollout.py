@@ -166,3 +166,39 @@ def test_polish_frees_length_that_stage_iv_fills():
     plain = rollout_rewards(arr, assigns, RolloutConfig(pruning="ratio", reoptimize=True))
     polished = rollout_rewards(arr, assigns, RolloutConfig(pruning="ratio", reoptimize=True, polish=10))
     assert polished.sum() > plain.sum()
+
+
+@pytest.mark.parametrize("symmetric", [True, False])
+def test_exchange_only_adds_reward_and_stays_feasible(symmetric):
+    """Stage V swaps in more reward than it swaps out: after the same Stages III-IV, never less reward, and
+    more over many random assignments; every tour fits its budget, on asymmetric matrices too."""
+    rng = np.random.default_rng(5)
+    inst = uniform(3, 50, seed=21)
+    if not symmetric:
+        d = np.array(inst.dist) * rng.uniform(0.8, 1.25, size=inst.dist.shape)
+        np.fill_diagonal(d, 0.0)
+        inst = quiet_instance(depots=inst.depots, nodes=inst.nodes, rewards=inst.rewards, budgets=inst.budgets,
+                              starts=inst.starts, ends=inst.ends, distances=d)
+    arr = InstanceArrays.of(inst)
+    assigns = rng.integers(-1, 3, size=(30, 50))
+    for polish in (0, 10):
+        base = RolloutConfig(pruning="ratio", reoptimize=True, polish=polish)
+        cfg = RolloutConfig(pruning="ratio", reoptimize=True, polish=polish, exchange=True)
+        without = rollout_rewards(arr, assigns, base)
+        with_v = rollout_rewards(arr, assigns, cfg)
+        assert np.all(with_v >= without - 1e-9) and with_v.sum() > without.sum()
+        for a in assigns[:8]:
+            tours, _lengths, reward = rollout_tours(arr, a, cfg)
+            ev = mssbcr.evaluate(inst, tours)
+            assert ev.feasible and ev.reward == pytest.approx(reward)
+            assert sorted(v for t in tours for v in t) == sorted(set(v for t in tours for v in t))
+
+
+def test_exchange_swaps_a_better_node_in():
+    """One agent, budget for one node: Stage IV takes the best ratio, Stage V swaps in the larger reward."""
+    inst = quiet_instance(depots=[[0.0, 0.0]], nodes=[[0.1, 0.0], [-0.4, 0.0]], rewards=[1.0, 3.0], budgets=[0.85])
+    arr = InstanceArrays.of(inst)
+    tours, _, reward = rollout_tours(arr, np.array([-1, -1]), RolloutConfig())
+    assert tours == [[0]] and reward == 1.0  # ratio 1/0.2 beats 3/0.8; both take 1.0 > 0.85
+    tours, _, reward = rollout_tours(arr, np.array([-1, -1]), RolloutConfig(exchange=True))
+    assert tours == [[1]] and reward == 3.0

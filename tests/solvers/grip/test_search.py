@@ -23,6 +23,7 @@ needs_weights = pytest.mark.skipif(not ckpt.resolve_checkpoint(None).is_file(), 
 def test_search_spends_the_limit_and_beats_its_own_start():
     inst = uniform(5, 60, seed=3)
     plain = mssbcr.solve(inst, "grip")
+    policy = mssbcr.solve(inst, "grip", empty_start=False)  # the greedy decoding alone
     res = mssbcr.solve(inst, "grip", search=True, time_limit=0.6)
     s = res.stats
     # every phase ran, in order, and each is at least as good as the one before
@@ -35,7 +36,8 @@ def test_search_spends_the_limit_and_beats_its_own_start():
     assert len(values) >= 2 and values[-1] == res.reward
     assert all(a <= b for a, b in itertools.pairwise(times)) and all(a < b for a, b in itertools.pairwise(values))
     assert times[0] < 0.3 * 0.6  # GRIP's decoding comes first, within its share
-    assert values[0] == pytest.approx(plain.reward)  # the first incumbent is the greedy decoding
+    assert values[0] == pytest.approx(policy.reward)  # the first incumbent is the greedy decoding
+    assert s["start_reward"] >= plain.reward - 1e-9  # the empty start is among the starting candidates too
 
 
 @needs_weights
