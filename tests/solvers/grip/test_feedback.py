@@ -204,6 +204,12 @@ def test_faithful_preset_is_the_paper_configuration():
     assert (p.pruning, p.polish, p.unassigned_bias) == ("intended", 0, 0.0)  # the paper's pipeline
     v2 = GripParams.from_kwargs()
     assert (v2.pruning, v2.polish, v2.unassigned_bias) == ("ratio", 10, -1.0) and v2.rollout.polish == 10
+    assert (v2.exchange, v2.empty_start, v2.rollout.exchange) == (True, True, True)  # Stage V, the empty start
+    assert (p.exchange, p.empty_start, p.rollout.exchange) == (False, False, False)
+    assert GripParams.from_kwargs(stages="s1s2s3").rollout.exchange is False  # no Stage IV, no Stage V
+    for name in ("exchange", "empty_start"):
+        with pytest.raises(InvalidParameterError, match=f"{name} must be"):
+            GripParams.from_kwargs(**{name: "yes"})
     with pytest.raises(InvalidParameterError, match="unassigned_bias must be a finite number, got nan"):
         GripParams.from_kwargs(unassigned_bias=float("nan"))
     with pytest.raises(InvalidParameterError, match="faithful"):
