@@ -386,20 +386,37 @@ def _replace_nb(r, m, p, u, e, tmp):
 
 
 @njit_cached
-def _movable_nb(dist, routes, ms, lengths, budgets, movable):
-    """``movable[x]``: visited location ``x`` fits into another agent's tour as it is now."""
+def _movable_nb(dist, routes, ms, lengths, budgets, tour_of, cost, movable, changed, n_changed):
+    """``movable[x]``: visited location ``x`` fits into another agent's tour as the tours are now.
+
+    ``cost[x, k]`` caches the cheapest insertion of ``x`` into tour ``k``; with ``n_changed < 0`` it is
+    computed in full, else only for the tours ``changed[:n_changed]`` (every node's entry for them, and every
+    entry of the nodes now in them), which is what a move changes. ``tour_of`` is refreshed."""
     M = routes.shape[0]
-    movable[:] = False
+    L = dist.shape[0]
+    was = tour_of.copy()
+    tour_of[:] = -1
     for j in range(M):
         for t in range(1, ms[j] - 1):
-            x = routes[j, t]
-            for k in range(M):
-                if k == j:
-                    continue
-                _, c = rk.best_insertion_nb(dist, routes[k, 0], routes[k, ms[k] - 1], routes[k, 1:], ms[k] - 2, x)
-                if c <= budgets[k] - lengths[k]:
-                    movable[x] = True
-                    break
+            tour_of[routes[j, t]] = j
+    hit = np.zeros(M, dtype=np.bool_)
+    for i in range(max(n_changed, 0)):
+        hit[changed[i]] = True
+    for x in range(L):
+        j = tour_of[x]
+        movable[x] = False
+        if j < 0:
+            continue
+        full = n_changed < 0 or hit[j] or was[x] != j
+        for k in range(M):
+            if k == j or not (full or hit[k]):
+                continue
+            _, c = rk.best_insertion_nb(dist, routes[k, 0], routes[k, ms[k] - 1], routes[k, 1:], ms[k] - 2, x)
+            cost[x, k] = c
+        for k in range(M):
+            if k != j and cost[x, k] <= budgets[k] - lengths[k]:
+                movable[x] = True
+                break
 
 
 @njit_cached
@@ -430,6 +447,9 @@ def _exchange_nb(dist, routes, ms, lengths, budgets, rew_loc, phi_loc, visited, 
     backup = np.empty(routes.shape[1], dtype=np.int64)
     backup_k = np.empty(routes.shape[1], dtype=np.int64)
     movable = np.zeros(L, dtype=np.bool_)
+    tour_of = np.full(L, -1, dtype=np.int64)
+    cost = np.empty((L, M))
+    changed = np.empty(2, dtype=np.int64)
     for _ in range(EXCHANGE_PASSES):
         n_pool = 0
         for x in range(L):
@@ -440,14 +460,14 @@ def _exchange_nb(dist, routes, ms, lengths, budgets, rew_loc, phi_loc, visited, 
             return swaps
         order = np.argsort(-rew_loc[pool[:n_pool]], kind="mergesort")
         swapped = False
-        stale = True
+        n_changed = -1  # every tour may have changed (Stage IV ran): the cache in full
         for k in range(n_pool):
             u = pool[order[k]]
             if visited[u]:
                 continue
-            if stale and M > 1:
-                _movable_nb(dist, routes, ms, lengths, budgets, movable)
-                stale = False
+            if n_changed != 0 and M > 1:
+                _movable_nb(dist, routes, ms, lengths, budgets, tour_of, cost, movable, changed, n_changed)
+                n_changed = 0
             best_gain = 0.0
             best_len = np.inf
             bj = -1
@@ -527,7 +547,9 @@ def _exchange_nb(dist, routes, ms, lengths, budgets, rew_loc, phi_loc, visited, 
                     visited[u] = True
                     swaps += 1
                     swapped = True
-                    stale = True
+                    changed[0] = rj
+                    changed[1] = bk
+                    n_changed = 2
                     continue
                 r[:m] = backup[:m]
                 movable[v] = False
@@ -574,7 +596,8 @@ def _exchange_nb(dist, routes, ms, lengths, budgets, rew_loc, phi_loc, visited, 
                     visited[out[t]] = False
                 swaps += 1
                 swapped = True
-                stale = True
+                changed[0] = bj
+                n_changed = 1
                 continue
             r = routes[bj]  # 2. swap
             m = ms[bj]
@@ -592,7 +615,8 @@ def _exchange_nb(dist, routes, ms, lengths, budgets, rew_loc, phi_loc, visited, 
             visited[v] = False
             swaps += 1
             swapped = True
-            stale = True
+            changed[0] = bj
+            n_changed = 1
         if not swapped:
             return swaps
         n_pool = 0
