@@ -5,11 +5,11 @@ Two configurations, both greedy decoding (deterministic), Stage III pruning and 
 - **the default, GRIP v2**: the shipped ``grip.pt``, a ``feedback`` model (see
   :class:`solvers.grip.policy.ModelConfig`: the assignment is decoded in rounds, each agent's committed nodes
   fed back, with a "leave unassigned" column), ``reoptimize=True`` (tours re-improved after every pruning
-  removal and reinsertion), ``pruning="ratio"`` and ``polish=10`` (the tours' iterated local search, with
-  Stage IV again on the length it frees);
+  removal and reinsertion), ``pruning="ratio"``, ``polish=10`` (the tours' iterated local search, with
+  Stage IV again on the length it frees), ``exchange=True`` (Stage V) and ``empty_start=True``;
 - **faithful** (``faithful=True``, which sets :data:`FAITHFUL_DEFAULTS`; explicit keywords win): the paper's
   architecture (``shipped:grip_faithful``, every node assigned independently, eq. 17) and pipeline
-  (``reoptimize=False``, the *intended* pruning score, no polish). Its weights were trained by an imitation
+  (``reoptimize=False``, the *intended* pruning score, no polish, no Stage V, no empty start). Its weights were trained by an imitation
   warm start on PyVRP partitions instead of REINFORCE (a measured departure in training only, see
   ``solvers/grip/weights/README.md``).
 
