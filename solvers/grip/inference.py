@@ -9,9 +9,9 @@ Two configurations, both greedy decoding (deterministic), Stage III pruning and 
   Stage IV again on the length it frees), ``exchange=True`` (Stage V) and ``empty_start=True``;
 - **faithful** (``faithful=True``, which sets :data:`FAITHFUL_DEFAULTS`; explicit keywords win): the paper's
   architecture (``shipped:grip_faithful``, every node assigned independently, eq. 17) and pipeline
-  (``reoptimize=False``, the *intended* pruning score, no polish, no Stage V, no empty start). Its weights were trained by an imitation
-  warm start on PyVRP partitions instead of REINFORCE (a measured departure in training only, see
-  ``solvers/grip/weights/README.md``).
+  (``reoptimize=False``, the *intended* pruning score, no polish, no Stage V, no empty start). Its weights
+  were trained by an imitation warm start on PyVRP partitions instead of REINFORCE (a measured departure in
+  training only, see ``solvers/grip/weights/README.md``).
 
 Options:
 

@@ -420,6 +420,20 @@ def _movable_nb(dist, routes, ms, lengths, budgets, tour_of, cost, movable, chan
 
 
 @njit_cached
+def _settle_nb(dist, r, m_old, m_new, backup, budget, reoptimize):
+    """Finish a move on tour ``r`` (now ``m_new`` entries; ``backup[:m_old]`` is the tour before it):
+    re-improve with ``reoptimize``, measure exactly, and restore the backup if rounding in the incremental
+    lengths put the tour over ``budget``. Returns the new length, or ``-1.0`` if the move was undone."""
+    if reoptimize and m_new > 3:
+        rk.improve_route_nb(dist, r, m_new, -1)
+    new = rk.route_length_nb(dist, r, m_new)
+    if new > budget:
+        r[:m_old] = backup[:m_old]
+        return -1.0
+    return new
+
+
+@njit_cached
 def _exchange_nb(dist, routes, ms, lengths, budgets, rew_loc, phi_loc, visited, reoptimize):
     """Stage V (extension): make room for unvisited nodes, or swap them in for visited ones of less reward.
 
@@ -583,36 +597,22 @@ def _exchange_nb(dist, routes, ms, lengths, budgets, rew_loc, phi_loc, visited, 
                 n, _, _, k_out = _insert_prune_nb(dist, r, m, lengths[bj], u, be, budgets[bj], rew_loc, tmp, out)
                 for t in range(n):
                     r[t] = tmp[t]
-                if reoptimize and n > 3:
-                    rk.improve_route_nb(dist, r, n, -1)
-                new = rk.route_length_nb(dist, r, n)
-                if new > budgets[bj]:  # rounding in the incremental length: keep the tour as it was
-                    r[:m] = backup[:m]
-                    continue
-                ms[bj] = n
-                lengths[bj] = new
-                visited[u] = True
-                for t in range(k_out):
-                    visited[out[t]] = False
-                swaps += 1
-                swapped = True
-                changed[0] = bj
-                n_changed = 1
+            else:  # 2. swap
+                r = routes[bj]
+                m = ms[bj]
+                backup[:m] = r[:m]
+                out[0] = r[bp]
+                k_out = 1
+                n = m
+                _replace_nb(r, m, bp, u, be, tmp)
+            new = _settle_nb(dist, r, m, n, backup, budgets[bj], reoptimize)
+            if new < 0.0:
                 continue
-            r = routes[bj]  # 2. swap
-            m = ms[bj]
-            v = r[bp]
-            backup[:m] = r[:m]
-            _replace_nb(r, m, bp, u, be, tmp)
-            if reoptimize and m > 3:
-                rk.improve_route_nb(dist, r, m, -1)
-            new = rk.route_length_nb(dist, r, m)
-            if new > budgets[bj]:  # rounding in the incremental length: keep the tour as it was
-                r[:m] = backup[:m]
-                continue
+            ms[bj] = n
             lengths[bj] = new
             visited[u] = True
-            visited[v] = False
+            for t in range(k_out):
+                visited[out[t]] = False
             swaps += 1
             swapped = True
             changed[0] = bj

@@ -135,16 +135,21 @@ def test_config_errors_name_the_field(kwargs, message):
     assert str(err.value) == message
 
 
+def _asymmetric(inst, rng):
+    """``inst`` with every distance scaled by its own factor in [0.8, 1.25]: asymmetric, possibly non-metric."""
+    d = np.array(inst.dist) * rng.uniform(0.8, 1.25, size=inst.dist.shape)
+    np.fill_diagonal(d, 0.0)
+    return quiet_instance(depots=inst.depots, nodes=inst.nodes, rewards=inst.rewards, budgets=inst.budgets,
+                          starts=inst.starts, ends=inst.ends, distances=d)
+
+
 @pytest.mark.parametrize("symmetric", [True, False])
 def test_polished_rollouts_are_feasible_deterministic_and_keep_every_node_once(symmetric):
     """``polish``: kicks before and after pruning and after Stage IV, Stage IV again on the freed length."""
     rng = np.random.default_rng(7)
     inst = uniform(3, 60, seed=11)
     if not symmetric:
-        d = np.array(inst.dist) * rng.uniform(0.8, 1.25, size=inst.dist.shape)
-        np.fill_diagonal(d, 0.0)
-        inst = quiet_instance(depots=inst.depots, nodes=inst.nodes, rewards=inst.rewards, budgets=inst.budgets,
-                              starts=inst.starts, ends=inst.ends, distances=d)
+        inst = _asymmetric(inst, rng)
     arr = InstanceArrays.of(inst)
     cfg = RolloutConfig(pruning="ratio", reoptimize=True, polish=10)
     assigns = rng.integers(-1, 3, size=(6, 60))
@@ -175,10 +180,7 @@ def test_exchange_only_adds_reward_and_stays_feasible(symmetric):
     rng = np.random.default_rng(5)
     inst = uniform(3, 50, seed=21)
     if not symmetric:
-        d = np.array(inst.dist) * rng.uniform(0.8, 1.25, size=inst.dist.shape)
-        np.fill_diagonal(d, 0.0)
-        inst = quiet_instance(depots=inst.depots, nodes=inst.nodes, rewards=inst.rewards, budgets=inst.budgets,
-                              starts=inst.starts, ends=inst.ends, distances=d)
+        inst = _asymmetric(inst, rng)
     arr = InstanceArrays.of(inst)
     assigns = rng.integers(-1, 3, size=(30, 50))
     for polish in (0, 10):
