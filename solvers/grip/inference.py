@@ -87,6 +87,7 @@ from typing import Any
 import numpy as np
 
 from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status
+from mssbcr.metrics import meets
 from mssbcr.params import check_bool, check_int, make_params
 
 from .rollout import V2_POLISH, InstanceArrays, RolloutConfig, rollout_rewards, rollout_tours
@@ -181,6 +182,10 @@ class GripParams:
             polish=self.polish,
             exchange=self.exchange if STAGES[self.stages][1] else False,
         )
+
+    def empty_start_for(self, num_nodes: int) -> bool:
+        """Whether a decoding at ``num_nodes`` nodes also scores the empty start (see ``empty_start``)."""
+        return self.empty_start and STAGES[self.stages][1] and num_nodes <= EMPTY_START_MAX_NODES
 
     @property
     def learned(self) -> bool:
@@ -296,7 +301,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         # sampling (a decoding per sample for feedback models) may use half of the scoring phase's share
         share = None if time_limit is None else t0 + 0.5 * (0.5 if p.refine_top else 0.9) * time_limit
         cands, beta = _learned_candidates(instance, p, seed, deadline=share)
-        if p.empty_start and STAGES[p.stages][1] and N <= EMPTY_START_MAX_NODES:
+        if p.empty_start_for(N):
             cands = np.concatenate([cands, np.full((1, N), -1, dtype=cands.dtype)], axis=0)
             empty = cands.shape[0] - 1
         else:
@@ -331,7 +336,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
                 known[i] = (float(again[k]), cfg_re)
     # ties (up to the order the rewards were summed in): the earlier candidate, so the greedy decoding first
     top = max(v for v, _ in known)
-    best = min(i for i in range(evaluated) if known[i][0] >= top - 1e-9 * max(1.0, abs(top)))
+    best = min(i for i in range(evaluated) if meets(known[i][0], top, 1e-9))
     order = [best, *(i for i in sorted(range(evaluated), key=lambda i: (-known[i][0], i)) if i != best)]
     tours, _, reward = rollout_tours(arr, cands[best], known[best][1])
     t2 = time.perf_counter()

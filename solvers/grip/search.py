@@ -93,7 +93,7 @@ def _grip_phase(
 
     from .checkpoint import load_policy
     from .features import collate
-    from .inference import CHUNK, EMPTY_START_MAX_NODES, _base_candidates, torch_threads
+    from .inference import CHUNK, _base_candidates, torch_threads
     from .policy import decode
     from .trainer import resolve_device
 
@@ -114,7 +114,7 @@ def _grip_phase(
             cands = [greedy[:, 0, :N].cpu().numpy()]
             scores = [float(rollout_tours(arr, cands[0][0], cfg0)[2])]
             curve.add(scores[0])
-            if p.empty_start and N <= EMPTY_START_MAX_NODES:  # the second candidate, as one pass has it
+            if p.empty_start_for(N):  # the second candidate, as one pass has it
                 cands.append(np.full((1, N), -1, dtype=cands[0].dtype))
                 scores.append(float(rollout_tours(arr, cands[1][0], cfg0)[2]))
                 curve.add(max(scores))
