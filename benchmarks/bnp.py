@@ -85,8 +85,9 @@ def run_one(group: str, inst: mssbcr.Instance, label: str, limit: float, workers
     method = label if method is None else method
     t0 = time.perf_counter()
     row: dict = {"group": group, "instance": inst.name, "method": label}
+    extra = {"workers": workers} if mssbcr.registry.get(method).exact else {}  # heuristics take no workers
     try:
-        res = mssbcr.solve(inst, method=method, time_limit=limit, workers=workers, **(params or {}))
+        res = mssbcr.solve(inst, method=method, time_limit=limit, **extra, **(params or {}))
     except mssbcr.MssbcrError as exc:  # recorded, not hidden
         row.update(error=str(exc), time_s=round(time.perf_counter() - t0, 3), proven=False)
         return row

@@ -347,3 +347,27 @@ def test_grip_one_pass_compares_configurations_resumes_and_summarises(tmp_path, 
     with out.with_suffix(".csv").open(newline="") as f:
         again = list(csv.DictReader(f))
     assert len(again) == len(got) and [r["method"] for r in again[-6:]].count("grip[v2]") == 6
+
+
+def test_bnp_benchmark_runs_exact_and_heuristic_methods_and_resumes(tmp_path, capsys):
+    """benchmarks/bnp.py passes ``workers`` to the exact methods only (a heuristic rejects it), keeps bnp's
+    statistics in its rows and skips the rows already in the CSV on a rerun."""
+    import csv
+
+    import bnp as BNP
+
+    argv = ["--tag", "t", "--sizes", "2x6", "--count", "2", "--methods", "bnp,insertion", "--time-limit", "10",
+            "--out", str(tmp_path)]
+    assert BNP.main(argv) == 0
+    rows = list(csv.DictReader(open(tmp_path / "bnp_t.csv", newline="")))
+    assert sorted((r["instance"], r["method"]) for r in rows) == [
+        ("uniform_M2_N6_s0", "bnp"), ("uniform_M2_N6_s0", "insertion"),
+        ("uniform_M2_N6_s1", "bnp"), ("uniform_M2_N6_s1", "insertion")]
+    assert all(not r["error"] for r in rows)
+    assert all(r["status"] == "optimal" and r["columns"] for r in rows if r["method"] == "bnp")
+    best = {r["instance"]: float(r["reward"]) for r in rows if r["method"] == "bnp"}
+    assert all(float(r["reward"]) <= best[r["instance"]] + 1e-9 for r in rows if r["method"] == "insertion")
+    capsys.readouterr()
+    assert BNP.main(argv) == 0
+    assert "{" not in capsys.readouterr().out.split("# bnp benchmark")[0]  # nothing solved again
+    assert len(list(csv.DictReader(open(tmp_path / "bnp_t.csv", newline="")))) == 4

@@ -223,7 +223,10 @@ def test_best_known_covers_every_chao_instance():
     assert set(best) == {p.stem for p in CHAO}
     assert best["p4.2.j"] == BestKnown(963.0, False)
     assert best["p1.2.a"] == BestKnown(0.0, True)
-    assert sum(b.proven for b in best.values()) == 114
+    assert sum(b.proven for b in best.values()) == 116
+    # Chao's heuristic values above the optimum that exact backends prove with real-valued distances
+    assert (best["p1.3.h"], best["p1.3.o"], best["p2.3.h"]) == (BestKnown(70.0, True), BestKnown(205.0, True),
+                                                               BestKnown(165.0, True))
     assert read_top_best_known(TOP / "best_known.csv") == best
 
 

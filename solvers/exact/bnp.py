@@ -13,12 +13,16 @@ on the best elementary route's prize whatever stopped it. The exact labelling ru
 (``ng_size``): a label remembers its visits only within each vertex's neighbourhood, so it prices a superset
 of the elementary routes (its ``ub_t`` is still a bound) with far fewer labels. Only elementary routes become
 columns; when every route it returns repeats a node, each cycle's node joins the neighbourhoods along the cycle
-(kept for the rest of the solve) and the type is priced again (DSSR), so column generation ends only when no
-ng-route, hence no elementary route, has a positive reduced cost. Labels are pruned by the smaller of two
-completion bounds: a fractional knapsack over the unvisited prizes and the best 2-cycle-free walk to the end
-within the remaining length (``qpath_buckets``). No triangle inequality is assumed: the labelling
-walks the direct arcs; shortest paths serve only as lower bounds on lengths. Only when the matrix is metric
-(checked, to a tolerance that the relaxed budget covers) are nodes of non-positive prize left out.
+and the type is priced again (DSSR), so column generation ends only when no ng-route, hence no elementary
+route, has a positive reduced cost. The grown neighbourhoods belong to that one pricing call (``ng_memory``):
+every call starts again from the base ones. Kept for the rest of the solve (and shared by the types), they
+collect the cycles of every dual point and type, and where routes are long the labelling then explodes (uniform
+<10,100> s5: an agent with budget 1.82 went from a complete pricing in 0.5-2 s to incomplete after 20 s).
+Labels are pruned by the smaller of two completion bounds: a fractional knapsack over the unvisited prizes and
+the best 2-cycle-free walk to the end within the remaining length (``qpath_buckets``). No triangle inequality is
+assumed: the labelling walks the direct arcs; shortest paths serve only as lower bounds on lengths. Only when
+the matrix is metric (checked, to a tolerance that the relaxed budget covers) are nodes of non-positive prize
+left out.
 
 **Bounds.** For any duals ``pi`` (``>= 0`` on ``<=`` rows, free on forced rows) the Lagrangian bound
 ``sum_i pi_i + sum_t m_t max(0, ub_t)`` is valid for the node's integer problem, so it is computed from
@@ -100,6 +104,8 @@ class BnpParams(ExactParams):
     - ``ng_size``: exact pricing over ng-routes whose neighbourhoods start as each node and its
       ``ng_size - 1`` nearest (by ``d(i, j) + d(j, i)``) and grow on the cycles that pricing returns (default
       8); 0 (or ``>= N``): elementary labelling throughout.
+    - ``ng_memory``: ``"call"`` (default): the neighbourhoods one pricing call grew are dropped when it returns;
+      ``"solve"``: they are kept for the rest of the solve and shared by all agent types.
     - ``qpath_buckets``: length buckets of the exact pricing's second completion bound, the best 2-cycle-free
       walk to the end depot (:func:`~solvers.exact._pricing._qpath_table`; default 256); 0: the knapsack bound
       alone.
@@ -122,6 +128,7 @@ class BnpParams(ExactParams):
     qpath_buckets: int = 256
     full_round_every: int = FULL_ROUND_EVERY
     compact_nodes: int = 40
+    ng_memory: str = "call"
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -135,6 +142,8 @@ class BnpParams(ExactParams):
         check_int("qpath_buckets", self.qpath_buckets, 0, 4096, numpy=True)  # table memory: n x 8 x buckets
         check_int("full_round_every", self.full_round_every, 1, 10**6, numpy=True)
         check_int("compact_nodes", self.compact_nodes, 0, 10**6, numpy=True)
+        if self.ng_memory not in ("call", "solve"):
+            raise InvalidParameterError(f"ng_memory must be 'call' or 'solve', got {self.ng_memory!r}")
         number = isinstance(self.smoothing, int | float) and not isinstance(self.smoothing, bool)
         if not (number and 0.0 <= self.smoothing < 1.0):
             raise InvalidParameterError(f"smoothing must be a number in [0, 1), got {self.smoothing!r}")
@@ -196,6 +205,19 @@ def _ng_neighbourhoods(dist: np.ndarray, D: int, N: int, size: int) -> np.ndarra
     ng = np.zeros((N, N), dtype=bool)
     ng[np.repeat(np.arange(N), size), near.ravel()] = True
     return ng
+
+
+def _grow_ng(ng: np.ndarray, routes: list[tuple[int, ...]]) -> None:
+    """Decremental state-space relaxation: for each cycle ``i, v_1, ..., v_k, i`` of a route, ``i`` joins
+    the neighbourhoods ``ng`` (``(N, N)`` bool, in place) of ``v_1..v_k``, so no later ng-route repeats that
+    cycle."""
+    for route in routes:
+        last: dict[int, int] = {}
+        for q, i in enumerate(route):
+            p = last.get(i)
+            if p is not None:
+                ng[list(route[p + 1:q]), i] = True
+            last[i] = q
 
 
 def _route_length(dist: np.ndarray, s: int, e: int, locs: list[int]) -> float:
@@ -410,15 +432,17 @@ class _BranchAndPrice:
             seconds = min(self.slice[t], 0.5 * rem, rem - 0.1)
             deadline = time.perf_counter() + max(0.02, seconds)
         best_ub = math.inf
+        # the neighbourhoods this call grows: its own copy of the base ones (ng_memory "call"), or the solve's
+        ng = None if not exact or self.ng is None else self.ng.copy() if self.prm.ng_memory == "call" else self.ng
         while True:
-            ngl = self.ng[np.ix_(nodes, nodes)] if exact and self.ng is not None else None
+            ngl = None if ng is None else ng[np.ix_(nodes, nodes)]
             routes, ub, complete = self._kernel(t, graph, thr, exact, ngl, deadline)
             best_ub = min(best_ub, ub)
             out = [r for r in routes if len(set(r)) == len(r)]
             cycles = len(out) < len(routes)
             if cycles:
                 self.stats["ng_cyclic_routes"] = self.stats.get("ng_cyclic_routes", 0) + len(routes) - len(out)
-                self._grow_ng([r for r in routes if len(set(r)) < len(r)])
+                _grow_ng(ng, [r for r in routes if len(set(r)) < len(r)])
             if out or not cycles or time.perf_counter() > deadline:  # (a run cut short by cycles: again)
                 proven = exact and complete and not (cycles and not out)  # no column and cycles left: unproven
                 if exact and not proven and not out:
@@ -492,17 +516,6 @@ class _BranchAndPrice:
         nodes = g["nodes"]
         out = [tuple(int(nodes[v]) for v in routes[q][routes[q] >= 0]) for q in range(m)]
         return out, float(ub), bool(complete)
-
-    def _grow_ng(self, routes: list[tuple[int, ...]]) -> None:
-        """Decremental state-space relaxation: for each cycle ``i, v_1, ..., v_k, i`` of a route, ``i`` joins
-        the neighbourhoods of ``v_1..v_k``, so no later ng-route repeats that cycle."""
-        for route in routes:
-            last: dict[int, int] = {}
-            for q, i in enumerate(route):
-                p = last.get(i)
-                if p is not None:
-                    self.ng[list(route[p + 1:q]), i] = True
-                last[i] = q
 
     # ---- incumbents
 

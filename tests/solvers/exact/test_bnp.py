@@ -233,10 +233,8 @@ def test_ng_pricing_bounds_the_elementary_best_and_dssr_makes_it_exact(seed):
     """ng-route pricing with the smallest neighbourhoods (each vertex alone, so 2-cycles are allowed) bounds the
     best elementary route; growing the neighbourhoods on the returned cycles (bnp's DSSR) until no route repeats a
     vertex makes the bound exact."""
-    from types import SimpleNamespace
-
     from solvers.exact._pricing import bidir_pricing, label_pricing, ng_bits
-    from solvers.exact.bnp import _BranchAndPrice
+    from solvers.exact.bnp import _grow_ng
 
     cs, cc, ce, spl, tail, head, prize, budget, skip = _pricing_case(seed)
     n = len(cs)
@@ -244,9 +242,9 @@ def test_ng_pricing_bounds_the_elementary_best_and_dssr_makes_it_exact(seed):
     succ = np.tile(np.arange(n, dtype=np.int64), (n, 1))
     stop = np.zeros(1, dtype=np.int64)
     for bidir in (True, False):
-        holder = SimpleNamespace(ng=np.eye(n, dtype=bool))
+        grown = np.eye(n, dtype=bool)
         for _ in range(n * n + 1):
-            ng = ng_bits(holder.ng)
+            ng = ng_bits(grown)
             if bidir:  # zero-length cycles make labels without end: a label limit stops those runs
                 out = bidir_pricing(cs, cc, ce, spl, tail, head, prize, budget, 0.0, 3, 10**7, 20_000, skip, ng, stop)
             else:
@@ -258,7 +256,7 @@ def test_ng_pricing_bounds_the_elementary_best_and_dssr_makes_it_exact(seed):
             cyclic = [r for r in rows if len(set(r)) < len(r)]
             if not cyclic:
                 break
-            _BranchAndPrice._grow_ng(holder, cyclic)
+            _grow_ng(grown, cyclic)
         assert not cyclic and complete, "DSSR did not end"
         assert ub == pytest.approx(truth, abs=1e-12)
         assert (vals[:m].max() if m else 0.0) == pytest.approx(truth, abs=1e-12)
@@ -268,13 +266,14 @@ def test_ng_pricing_bounds_the_elementary_best_and_dssr_makes_it_exact(seed):
 NG_SEEDS = [5, 13, 18, 20, 52, 78, 85, 246]
 
 
+@pytest.mark.parametrize("memory", ["call", "solve"])
 @pytest.mark.parametrize("seed", NG_SEEDS)
-def test_ng_relaxed_pricing_agrees_with_bruteforce(seed):
+def test_ng_relaxed_pricing_agrees_with_bruteforce(seed, memory):
     inst = _random_small(seed)
     oracle = mssbcr.solve(inst, method="bruteforce")
     # without the q-path bound, which prunes many of the cycles (it bounds elementary completions only)
     res = mssbcr.solve(inst, method="bnp", time_limit=30, warm_start=False, root_mip=False, ng_size=1,
-                       qpath_buckets=0)
+                       qpath_buckets=0, ng_memory=memory)
     assert res.stats.get("ng_cyclic_routes", 0) > 0  # the relaxation found cycles, and none reached a solution
     assert res.status is Status.OPTIMAL, res.summary()
     assert res.reward == pytest.approx(oracle.reward, rel=1e-9, abs=1e-12)
@@ -362,6 +361,7 @@ def test_statistics_are_reported():
         ({"qpath_buckets": 5000}, r"qpath_buckets must be an integer in \[0, 4096\], got 5000"),
         ({"full_round_every": 0}, r"full_round_every must be an integer in \[1, 1000000\], got 0"),
         ({"compact_nodes": -1}, r"compact_nodes must be an integer in \[0, 1000000\], got -1"),
+        ({"ng_memory": "forever"}, "ng_memory must be 'call' or 'solve', got 'forever'"),
         ({"bogus": 1}, r"unknown parameter\(s\) for method 'bnp': bogus"),
     ],
 )
