@@ -77,8 +77,10 @@ FRAC_EPS = 1e-6
 #: Default of ``full_round_every``: every this many exact rounds in a row, one prices every type even after
 #: columns were found (so a Lagrangian bound exists).
 FULL_ROUND_EVERY = 4
-#: The share of the time limit that branch-and-price has alone before a hand-over (``compact_nodes``).
-COMPACT_SHARE = 0.25
+#: The share of the time limit that branch-and-price has alone before a hand-over (``compact_nodes``): 0.15, not
+#: 0.25, gives the MILP the time that TOP's p3.2.o needs (proven in 55 s; open at 60 s with 0.25 in two of three
+#: runs) and no other instance's status on TOP sets 3 and 6 (``bnp_top36_share15.md``)
+COMPACT_SHARE = 0.15
 #: A tree that has solved fewer nodes than this in that share is slow (each node's pricing is expensive).
 COMPACT_MIN_NODES = 20
 #: Instances of up to this many reachable nodes qualify too when the warm start has a route of at least
