@@ -435,7 +435,9 @@ class _BranchAndPrice:
             deadline = time.perf_counter() + max(0.02, seconds)
         best_ub = math.inf
         # the neighbourhoods this call grows: its own copy of the base ones (ng_memory "call"), or the solve's
-        ng = None if not exact or self.ng is None else self.ng.copy() if self.prm.ng_memory == "call" else self.ng
+        ng = None
+        if exact and self.ng is not None:
+            ng = self.ng.copy() if self.prm.ng_memory == "call" else self.ng
         while True:
             ngl = None if ng is None else ng[np.ix_(nodes, nodes)]
             routes, ub, complete = self._kernel(t, graph, thr, exact, ngl, deadline)

@@ -26,8 +26,8 @@ Options:
 - ``polish``: extension -- kicks of the iterated local search on every tour (before pruning, after it, and
   after Stage IV, which then runs again on the length freed; see :mod:`solvers.grip.rollout`); default 10,
   0 = off.
-- ``exchange``: extension -- Stage V after Stage IV: swap unvisited nodes in for visited ones of smaller
-  reward where the tour still fits (see :mod:`solvers.grip.rollout`); on by default, off in the faithful
+- ``exchange``: extension -- Stage V after Stage IV: relocate, swap and 1-for-k moves that bring unvisited
+  nodes into the tours where they still fit (see :mod:`solvers.grip.rollout`); on by default, off in the faithful
   configuration and for search mode's many candidates.
 - ``empty_start``: extension -- also run Stages III-V from empty tours (no node assigned: Stage IV builds the
   tours, Stage V exchanges) and keep the better of that and the learned candidates (ties: the learned

@@ -36,9 +36,10 @@ Given an assignment ``assign (N,)`` (agent index per node, ``-1`` = unassigned):
   that gained nodes; while that shortens a tour, Stage IV runs again on the length freed (at most
   :data:`POLISH_ROUNDS` times). Kicks are seeded by the agent index, so a rollout stays deterministic.
 
-- **Stage V** (extension, ``exchange``): after Stage IV, an unvisited node is swapped in for a visited node of
-  smaller reward wherever the tour with the swap still fits its budget (largest reward gain first), then
-  Stage IV again on what is left unvisited; with ``polish`` the tours are polished once more after swaps.
+- **Stage V** (extension, ``exchange``): after Stage IV, each unvisited node (largest reward first) gets room
+  by moving a visited node to another agent's tour, or is swapped in for a visited node of smaller reward, or
+  goes in while the tour is pruned of nodes worth less in all (:func:`_exchange_nb`); then Stage IV again on
+  what is left unvisited; with ``polish`` the tours are polished once more after any move.
 
 All tour primitives (construction, 2-opt/or-opt, insertion costs) come from :mod:`solvers.routing.kernel`.
 """
@@ -78,8 +79,8 @@ class RolloutConfig:
     - ``polish``: extension -- kicks of the routing kernel's iterated local search
       (:func:`~solvers.routing.kernel.perturb_route_nb`) on every tour before pruning and after Stage IV, with
       Stage IV run again on the length it frees (0 = off, the paper's pipeline).
-    - ``exchange``: extension -- Stage V after Stage IV (needs ``reinsert``): swap unvisited nodes in for
-      visited ones of smaller reward where the tour still fits (see :func:`_exchange_nb`).
+    - ``exchange``: extension -- Stage V after Stage IV (needs ``reinsert``): relocate, swap and 1-for-k moves
+      that bring unvisited nodes into the tours where they still fit (see :func:`_exchange_nb`).
     """
 
     alpha: float = 0.7
@@ -434,6 +435,17 @@ def _settle_nb(dist, r, m_old, m_new, backup, budget, reoptimize):
 
 
 @njit_cached
+def _unvisited_nb(visited, phi_loc, pool):
+    """The unvisited locations of positive ``phi`` into ``pool``, in index order; returns how many."""
+    n = 0
+    for x in range(visited.shape[0]):
+        if not visited[x] and phi_loc[x] > 0.0:
+            pool[n] = x
+            n += 1
+    return n
+
+
+@njit_cached
 def _exchange_nb(dist, routes, ms, lengths, budgets, rew_loc, phi_loc, visited, reoptimize):
     """Stage V (extension): make room for unvisited nodes, or swap them in for visited ones of less reward.
 
@@ -465,11 +477,7 @@ def _exchange_nb(dist, routes, ms, lengths, budgets, rew_loc, phi_loc, visited, 
     cost = np.empty((L, M))
     changed = np.empty(2, dtype=np.int64)
     for _ in range(EXCHANGE_PASSES):
-        n_pool = 0
-        for x in range(L):
-            if not visited[x] and phi_loc[x] > 0.0:
-                pool[n_pool] = x
-                n_pool += 1
+        n_pool = _unvisited_nb(visited, phi_loc, pool)
         if n_pool == 0:
             return swaps
         order = np.argsort(-rew_loc[pool[:n_pool]], kind="mergesort")
@@ -574,13 +582,7 @@ def _exchange_nb(dist, routes, ms, lengths, budgets, rew_loc, phi_loc, visited, 
                     if m <= 3:
                         continue
                     r = routes[j]
-                    e = 0
-                    c = np.inf
-                    for t in range(m - 1):
-                        ct = dist[r[t], u] + dist[u, r[t + 1]] - dist[r[t], r[t + 1]]
-                        if ct < c:
-                            c = ct
-                            e = t
+                    e, _ = rk.best_insertion_nb(dist, r[0], r[m - 1], r[1:], m - 2, u)  # after r[e]
                     _, new, lost, _ = _insert_prune_nb(dist, r, m, lengths[j], u, e, budgets[j], rew_loc, tmp, out)
                     gain = rew_loc[u] - lost
                     better = gain > best_gain or (gain == best_gain and new < best_len)
@@ -619,11 +621,7 @@ def _exchange_nb(dist, routes, ms, lengths, budgets, rew_loc, phi_loc, visited, 
             n_changed = 1
         if not swapped:
             return swaps
-        n_pool = 0
-        for x in range(L):
-            if not visited[x] and phi_loc[x] > 0.0:
-                pool[n_pool] = x
-                n_pool += 1
+        n_pool = _unvisited_nb(visited, phi_loc, pool)
         if n_pool > 0 and _reinsert_nb(dist, routes, ms, lengths, budgets, phi_loc, pool, n_pool, reoptimize) > 0:
             for j in range(M):
                 for t in range(1, ms[j] - 1):
