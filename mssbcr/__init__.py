@@ -9,10 +9,11 @@ every number it reports comes from the checker :func:`evaluate`.
 >>> res = mssbcr.solve(inst, method="greedy")  # doctest: +SKIP
 """
 
-from . import datasets, generators, metrics, top
+from . import bounds, datasets, generators, metrics, top
 from .exceptions import (
     DataNotFoundError,
     FormatError,
+    InstanceTooLargeError,
     InvalidInstanceError,
     InvalidParameterError,
     InvalidSolutionError,
@@ -38,6 +39,7 @@ __all__ = [
     "Evaluation",
     "FormatError",
     "Instance",
+    "InstanceTooLargeError",
     "InstanceWarning",
     "InvalidInstanceError",
     "InvalidParameterError",
@@ -52,6 +54,7 @@ __all__ = [
     "Status",
     "UnknownMethodError",
     "__version__",
+    "bounds",
     "budget_limit",
     "datasets",
     "evaluate",

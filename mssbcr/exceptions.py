@@ -54,6 +54,12 @@ class ResultsBusyError(MssbcrError, BlockingIOError):
     """Another batch is writing the same results CSV right now (two writers would duplicate rows)."""
 
 
+class InstanceTooLargeError(MssbcrError, ValueError):
+    """The instance is too large for what was asked: its dense distance matrix (above
+    :data:`mssbcr.instance.DENSE_LIMIT` locations), or a method whose size limit it exceeds. The message
+    names the size, the limit and the methods that scale."""
+
+
 class SolverError(MssbcrError, RuntimeError):
     """A backend failed, or returned something the checker refuses (infeasible, wrong claimed value,
     a bound below its own solution, OPTIMAL without a matching bound)."""

@@ -16,11 +16,15 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .exceptions import InvalidInstanceError, shown
+from .exceptions import InstanceTooLargeError, InvalidInstanceError, shown
 
 
 class InstanceWarning(UserWarning):
     """Legal but suspicious instance data (an agent that cannot reach its end depot, an unreachable node)."""
+
+
+#: The methods that work above :data:`DENSE_LIMIT` (named in refusals).
+SCALABLE = ("insertion", "city")
 
 
 class Agent(NamedTuple):
@@ -33,6 +37,12 @@ class Agent(NamedTuple):
 
 #: Coordinates are at most this large in absolute value, so that no Euclidean distance overflows.
 MAX_COORDINATE = 1e150
+
+#: The most locations (depots + nodes) for which :attr:`Instance.dist` builds the dense matrix implicitly
+#: (5,000 locations: 200 MB). Above it an instance keeps its coordinates (or its street network) only, and
+#: distances come from :meth:`Instance.legs`, :meth:`Instance.neighbours` and
+#: :meth:`Instance.depot_distances`; the methods that need a dense matrix refuse such instances by name.
+DENSE_LIMIT = 5_000
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -191,7 +201,12 @@ class Instance:
     distances:
         Optional explicit ``(D+N, D+N)`` distance matrix, locations ordered depots then nodes: square,
         finite, non-negative, zero diagonal (it need not be symmetric). ``None`` means Euclidean distances
-        on the coordinates.
+        on the coordinates (or shortest paths on ``network``).
+    network:
+        Optional :class:`mssbcr.network.StreetNetwork`: a sparse street graph and the graph node of each
+        location; distances are its exact shortest paths, computed where needed (neighbour lists, depot rows,
+        any other leg on demand). Built by :meth:`from_graph` above :data:`DENSE_LIMIT` locations; exclusive
+        with ``distances``.
     name:
         A label carried into results and files.
 
@@ -210,6 +225,7 @@ class Instance:
     ends: np.ndarray | None = None
     distances: np.ndarray | None = None
     name: str = "instance"
+    network: Any = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -285,6 +301,19 @@ class Instance:
                 k = int(diag[0])
                 raise InvalidInstanceError(f"distances[{k}][{k}] must be 0 (diagonal), got {dist[k, k]}")
             dist = _readonly(dist)
+        if self.network is not None:
+            from .network import StreetNetwork
+
+            if not isinstance(self.network, StreetNetwork):
+                raise InvalidInstanceError(f"network must be a StreetNetwork, got {shown(self.network)}")
+            if dist is not None:
+                raise InvalidInstanceError("network and distances are exclusive: give one of them, got both")
+            L = D + nodes.shape[0]
+            if self.network.num_locations != L:
+                raise InvalidInstanceError(
+                    f"network must place {L} locations ({D} depots + {nodes.shape[0]} nodes), "
+                    f"got {self.network.num_locations}"
+                )
         set_(self, "depots", _readonly(depots))
         set_(self, "nodes", _readonly(nodes))
         set_(self, "rewards", _readonly(rewards))
@@ -328,45 +357,170 @@ class Instance:
         """``(D+N, 2)`` coordinates of all locations, depots first."""
         return np.concatenate([self.depots, self.nodes], axis=0)
 
+    @property
+    def metric(self) -> str:
+        """Where distances come from: ``"euclidean"`` (coordinates), ``"matrix"`` (``distances``) or
+        ``"network"`` (shortest paths on ``network``)."""
+        if self.distances is not None:
+            return "matrix"
+        return "network" if self.network is not None else "euclidean"
+
+    @property
+    def dense(self) -> bool:
+        """Whether :attr:`dist` is available: an explicit matrix, or at most :data:`DENSE_LIMIT` locations."""
+        return self.distances is not None or self.num_locations <= DENSE_LIMIT
+
     @cached_property
     def dist(self) -> np.ndarray:
-        """``(D+N, D+N)`` read-only float64 distance matrix, depots first then nodes."""
+        """``(D+N, D+N)`` read-only float64 distance matrix, depots first then nodes.
+
+        Built on first use for at most :data:`DENSE_LIMIT` locations; above it (a city-scale instance) it is
+        an :class:`~mssbcr.exceptions.InstanceTooLargeError`: use :meth:`legs`, :meth:`neighbours` and
+        :meth:`depot_distances`, which never build it.
+        """
         if self.distances is not None:
             return self.distances
-        c = self.coords
-        diff = c[:, None, :] - c[None, :, :]
-        d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+        L = self.num_locations
+        if L > DENSE_LIMIT:
+            raise InstanceTooLargeError(
+                f"{self.name} has {L:,} locations, above DENSE_LIMIT = {DENSE_LIMIT:,}: its dense distance matrix "
+                f"({L * L * 8 / 1e9:.1f} GB) is not built; use a method that scales ({', '.join(SCALABLE)})"
+            )
+        if self.network is not None:
+            d = self.network.all_pairs()
+        else:
+            c = self.coords
+            diff = c[:, None, :] - c[None, :, :]
+            d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
         np.fill_diagonal(d, 0.0)
         d.setflags(write=False)
         return d
+
+    def legs(self, a: Any, b: Any) -> np.ndarray:
+        """Exact distances from locations ``a`` to locations ``b`` (int arrays of one shape, elementwise),
+        without the dense matrix: read from :attr:`dist` when it is available, else from the coordinates
+        (``sqrt(dx*dx + dy*dy)``, as :attr:`dist` computes them) or the street network's shortest paths."""
+        a = np.asarray(a, dtype=np.int64)
+        b = np.asarray(b, dtype=np.int64)
+        if self.distances is not None or "dist" in self.__dict__:
+            return np.asarray(self.dist[a, b], dtype=np.float64)
+        if self.network is not None:
+            return self.network.legs(a, b)
+        c = self.coords
+        dx = c[a, 0] - c[b, 0]
+        dy = c[a, 1] - c[b, 1]
+        out = np.sqrt(dx * dx + dy * dy)
+        return np.where(a == b, 0.0, out)
+
+    def depot_distances(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(out, back)``, each ``(D, N)``: ``out[k, i]`` the distance from depot ``k`` to node ``i``,
+        ``back[k, i]`` from node ``i`` to depot ``k`` (shortest paths for a matrix or a network). Cached;
+        ``D * N`` floats each, never the dense matrix for a Euclidean or network instance."""
+        cached = self.__dict__.get("_depot_distances")
+        if cached is not None:
+            return cached
+        D, N = self.num_depots, self.num_nodes
+        if self.distances is not None:
+            from scipy.sparse.csgraph import shortest_path
+
+            out = shortest_path(self.dist, directed=True, indices=np.arange(D))[:, D:]
+            back = shortest_path(self.dist.T, directed=True, indices=np.arange(D))[:, D:]
+        elif self.network is not None:
+            out, back = self.network.depot_rows(D)
+        else:
+            out = np.empty((D, N))
+            for k in range(D):
+                dx = self.nodes[:, 0] - self.depots[k, 0]
+                dy = self.nodes[:, 1] - self.depots[k, 1]
+                out[k] = np.sqrt(dx * dx + dy * dy)
+            back = out
+        out = _readonly(out)
+        back = out if back is out or np.shares_memory(back, out) else _readonly(back)
+        object.__setattr__(self, "_depot_distances", (out, back))
+        return out, back
+
+    def neighbours(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(idx, d)``, each ``(N, k')`` with ``k' = min(k, N - 1)``: for every node its ``k'`` nearest other
+        nodes (node indices, nearest first, ties by index) and the exact distances to them (from the node).
+        Cached per ``k``. Euclidean: a ``scipy.spatial.cKDTree`` query; network: bounded Dijkstra from each
+        site; matrix: a partial sort of each row."""
+        from .params import check_int
+
+        check_int("k", k, 1)
+        cache = self.__dict__.setdefault("_neighbours", {})
+        if k in cache:
+            return cache[k]
+        N, D = self.num_nodes, self.num_depots
+        kk = min(int(k), max(N - 1, 0))
+        if kk == 0:
+            idx, d = np.zeros((N, 0), dtype=np.int64), np.zeros((N, 0))
+        elif self.distances is not None:
+            sub = np.array(self.dist[D:, D:], dtype=np.float64)
+            np.fill_diagonal(sub, np.inf)
+            part = np.argpartition(sub, kk - 1, axis=1)[:, :kk]
+            dd = np.take_along_axis(sub, part, axis=1)
+            order = np.lexsort((part, dd), axis=1)
+            idx = np.take_along_axis(part, order, axis=1).astype(np.int64)
+            d = np.take_along_axis(dd, order, axis=1)
+        elif self.network is not None:
+            idx, d = self.network.neighbours(D, kk)
+        else:
+            from scipy.spatial import cKDTree
+
+            tree = cKDTree(self.nodes)
+            _, got = tree.query(self.nodes, k=kk + 1)
+            got = np.asarray(got, dtype=np.int64).reshape(N, kk + 1)
+            rows = np.arange(N)[:, None]
+            # drop each node itself (a duplicate point may come first), keep k' others
+            keep = got != rows
+            first = np.argsort(~keep, axis=1, kind="stable")[:, :kk]
+            idx = np.take_along_axis(got, first, axis=1)
+            dx = self.nodes[idx, 0] - self.nodes[rows, 0]
+            dy = self.nodes[idx, 1] - self.nodes[rows, 1]
+            d = np.sqrt(dx * dx + dy * dy)
+            order = np.lexsort((idx, d), axis=1)
+            idx = np.take_along_axis(idx, order, axis=1)
+            d = np.take_along_axis(d, order, axis=1)
+        out = (_readonly(np.asarray(idx, dtype=np.int64)), _readonly(np.asarray(d, dtype=np.float64)))
+        cache[k] = out
+        return out
 
     def node_location(self, i: int) -> int:
         """Row/column of node ``i`` in :attr:`dist`."""
         return self.num_depots + int(i)
 
     def diagnostics(self) -> list[str]:
-        """Human-readable findings about legal but suspicious data (also emitted as warnings)."""
+        """Human-readable findings about legal but suspicious data (also emitted as warnings).
+
+        Shortest paths throughout (an explicit matrix may break the triangle inequality); ``O(M * N)`` time and
+        memory per agent row, never the dense matrix of a Euclidean or network instance.
+        """
         out: list[str] = []
         D = self.num_depots
         s, e = self.starts, self.ends
-        if self.distances is None:  # Euclidean: the direct leg is the shortest
-            d_from, d_to = self.dist[s], self.dist[:, e].T  # (M, L) each
-        else:  # an explicit matrix may break the triangle inequality: use shortest paths
+        dep_out, dep_back = self.depot_distances()  # (D, N) each
+        if self.distances is not None:
             from scipy.sparse.csgraph import shortest_path
 
-            d_from = shortest_path(self.dist, directed=True, indices=s)
-            d_to = shortest_path(self.dist.T, directed=True, indices=e)
+            depot_depot = shortest_path(self.dist, directed=True, indices=np.arange(D))[:, :D]
+        elif self.network is not None:
+            depot_depot = self.network.depot_depot(D)
+        else:
+            diff = self.depots[:, None, :] - self.depots[None, :, :]
+            depot_depot = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
         for j, a in enumerate(self.agents):
-            if a.start != a.end and d_from[j, a.end] > a.budget:
+            if a.start != a.end and depot_depot[a.start, a.end] > a.budget:
                 out.append(
                     f"{self.name}: agents[{j}].budget {a.budget:g} cannot reach its end depot {a.end} "
-                    f"(distance {d_from[j, a.end]:g}); it can only stay idle"
+                    f"(distance {depot_depot[a.start, a.end]:g}); it can only stay idle"
                 )
         if self.num_nodes:
-            trip = d_from[:, D:] + d_to[:, D:]  # (M, N) shortest out-and-back via the node
             from .solution import budget_limit  # the checker's rule (solution imports this module)
 
-            reachable = (trip <= budget_limit(self.budgets)[:, None]).any(axis=0)
+            limits = budget_limit(self.budgets)
+            reachable = np.zeros(self.num_nodes, dtype=bool)
+            for j in range(self.num_agents):  # one (N,) row at a time: O(N) memory
+                reachable |= dep_out[s[j]] + dep_back[e[j]] <= limits[j]
             bad = np.flatnonzero(~reachable)
             if bad.size:
                 shown = ", ".join(str(int(i)) for i in bad[:10]) + (", ..." if bad.size > 10 else "")
@@ -398,6 +552,10 @@ class Instance:
             return False
         if self.distances is not None:
             pairs.append((self.distances, other.distances))
+        if (self.network is None) != (other.network is None):
+            return False
+        if self.network is not None and not self.network == other.network:
+            return False
         return all(a.shape == b.shape and np.array_equal(a, b) for a, b in pairs)
 
     __hash__ = None  # type: ignore[assignment]
@@ -405,7 +563,7 @@ class Instance:
     def __repr__(self) -> str:
         return (
             f"Instance(name={self.name!r}, N={self.num_nodes}, M={self.num_agents}, D={self.num_depots}, "
-            f"distances={'explicit' if self.distances is not None else 'euclidean'})"
+            f"distances={ {'matrix': 'explicit'}.get(self.metric, self.metric)})"
         )
 
     # ------------------------------------------------------------------ constructors
@@ -423,68 +581,18 @@ class Instance:
         pos: str | Mapping[Hashable, Sequence[float]] | None = "pos",
         name: str = "graph",
     ) -> Instance:
-        """Build an instance from a weighted networkx graph (e.g. a street network).
+        """Build an instance from a weighted networkx graph (e.g. a street network) or a scipy sparse matrix.
 
         Distances are shortest-path lengths (Dijkstra on ``weight``) between the graph nodes chosen as
         ``depots`` and ``sites``. ``rewards`` is a sequence aligned with ``sites``, a mapping site -> reward,
         or the name of a node attribute. Coordinates (only for plotting and learned features) come from the
         node attribute ``pos`` or a mapping; without them, a 2-D classical MDS embedding of the distance
-        matrix is used. A site or depot that cannot reach, or be reached from, another is an error.
+        matrix is used (at most :data:`DENSE_LIMIT` locations). A site or depot that cannot reach, or be
+        reached from, another is an error. Up to :data:`DENSE_LIMIT` locations the instance holds the dense
+        ``distances``; above it a :class:`mssbcr.network.StreetNetwork` (no dense matrix is built). See
+        :func:`mssbcr.network.build_from_graph` for the details (multigraphs, sparse matrices).
         """
-        import networkx as nx
+        from .network import build_from_graph
 
-        locs = list(depots) + list(sites)
-        for label, group in (("depots", depots), ("sites", sites)):
-            for k, v in enumerate(group):
-                if v not in graph:
-                    raise InvalidInstanceError(f"{label}[{k}] = {v!r} is not a node of the graph")
-        for u, v, data in graph.edges(data=True):
-            w = data.get(weight, 1.0)
-            if not (isinstance(w, int | float) and math.isfinite(w) and w >= 0):
-                raise InvalidInstanceError(f"edge ({u!r}, {v!r}) {weight} must be finite and >= 0, got {w!r}")
-        L = len(locs)
-        dist = np.zeros((L, L))
-        for a, src in enumerate(locs):
-            lengths = nx.single_source_dijkstra_path_length(graph, src, weight=weight)
-            for b, dst in enumerate(locs):
-                if dst not in lengths:
-                    raise InvalidInstanceError(f"graph node {dst!r} cannot be reached from {src!r}")
-                dist[a, b] = 0.0 if a == b else lengths[dst]
-        if isinstance(rewards, str):
-            rew = []
-            for s in sites:
-                if rewards not in graph.nodes[s]:
-                    raise InvalidInstanceError(f"site {s!r} has no attribute {rewards!r}")
-                rew.append(float(graph.nodes[s][rewards]))
-        elif isinstance(rewards, Mapping):
-            rew = [float(rewards[s]) for s in sites]
-        else:
-            rew = list(rewards)
-        if isinstance(pos, str):
-            have = all(pos in graph.nodes[v] for v in locs)
-            coords = np.array([graph.nodes[v][pos] for v in locs], dtype=float) if have else None
-        elif pos is not None:
-            coords = np.array([pos[v] for v in locs], dtype=float)
-        else:
-            coords = None
-        if coords is None:
-            coords = _classical_mds(dist)
-        D = len(depots)
-        return cls(depots=coords[:D], nodes=coords[D:].reshape(-1, 2), rewards=rew, budgets=budgets, starts=starts,
-                   ends=ends, distances=dist, name=name)
-
-
-def _classical_mds(dist: np.ndarray) -> np.ndarray:
-    """2-D classical MDS embedding of a distance matrix (symmetrised); for drawing and features only."""
-    d = 0.5 * (dist + dist.T)
-    n = d.shape[0]
-    if n == 1:
-        return np.zeros((1, 2))
-    j = np.eye(n) - 1.0 / n
-    b = -0.5 * j @ (d**2) @ j
-    w, v = np.linalg.eigh(b)
-    order = np.argsort(w)[::-1][:2]
-    x = v[:, order] * np.sqrt(np.maximum(w[order], 0.0))
-    if x.shape[1] < 2:
-        x = np.pad(x, ((0, 0), (0, 2 - x.shape[1])))
-    return x
+        return cls(**build_from_graph(graph, depots, sites, rewards, budgets, starts=starts, ends=ends,
+                                      weight=weight, pos=pos, name=name))

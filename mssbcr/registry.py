@@ -65,6 +65,9 @@ class MethodSpec:
     - ``exact``: the method proves bounds (status OPTIMAL possible).
     - ``anytime``: the method improves with time and honours ``time_limit``.
     - ``accepts_initial``: the backend accepts an ``initial=Solution`` parameter (warm start / refinement).
+    - ``scalable``: the backend works without the dense distance matrix (instances above
+      :data:`mssbcr.instance.DENSE_LIMIT` locations); :func:`mssbcr.solve` refuses the others on such
+      instances at once, naming the limit and the methods that scale.
     - ``warmup``: ``"module:function"`` (imported lazily, like ``target``) or a callable taking no arguments
       that compiles or loads what the backend's first call would otherwise pay for (numba specialisations,
       weights). :func:`mssbcr.solve` runs it once per process, before its clock starts (see
@@ -79,6 +82,7 @@ class MethodSpec:
     exact: bool = False
     anytime: bool = False
     accepts_initial: bool = False
+    scalable: bool = False
     warmup: str | Callable[[], object] | None = None
 
     def missing(self) -> list[str]:

@@ -119,6 +119,19 @@ def tour_length(dist: np.ndarray, start: int, end: int, locs: Sequence[int] | np
     return float(dist[start, locs[0]] + dist[locs[:-1], locs[1:]].sum() + dist[locs[-1], end])
 
 
+def instance_tour_length(instance: Instance, agent: int, locs: Sequence[int] | np.ndarray) -> float:
+    """Agent ``agent``'s tour through ``locs`` (location indices) measured from :meth:`Instance.legs`, summed
+    in the order of :func:`tour_length` (first leg, the inner legs, the last leg); 0 for no locations. The
+    checker's sum for instances without a dense matrix."""
+    locs = np.asarray(locs, dtype=np.int64)
+    if locs.size == 0:
+        return 0.0
+    a = np.concatenate([[int(instance.starts[agent])], locs])
+    b = np.concatenate([locs, [int(instance.ends[agent])]])
+    legs = instance.legs(a, b)
+    return float(legs[0] + legs[1:-1].sum() + legs[-1])
+
+
 def evaluate(instance: Instance, solution: Solution | Sequence[Sequence[int]]) -> Evaluation:
     """Check ``solution`` against ``instance`` and measure it.
 
@@ -145,12 +158,16 @@ def evaluate(instance: Instance, solution: Solution | Sequence[Sequence[int]]) -
                     f"node {i} is visited twice (tours[{seen[i][0]}][{seen[i][1]}] and tours[{j}][{k}])"
                 )
             seen[i] = (j, k)
-    dist = instance.dist
+    dense = instance.dense  # above DENSE_LIMIT: legs from the coordinates or the street network, no matrix
+    dist = instance.dist if dense else None
     D = instance.num_depots
     lengths, rewards, excess = [], [], []
     for j, tour in enumerate(solution.tours):
         locs = np.asarray(tour, dtype=np.int64) + D
-        L = tour_length(dist, int(instance.starts[j]), int(instance.ends[j]), locs)
+        if dense:
+            L = tour_length(dist, int(instance.starts[j]), int(instance.ends[j]), locs)
+        else:
+            L = instance_tour_length(instance, j, locs)
         b = float(instance.budgets[j])
         over = L - b
         lengths.append(L)

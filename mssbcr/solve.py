@@ -8,7 +8,7 @@ import time
 from typing import Any
 
 from . import registry
-from .exceptions import InvalidParameterError, SolverError
+from .exceptions import InstanceTooLargeError, InvalidParameterError, SolverError
 from .instance import Instance
 from .metrics import OPTIMALITY_TOL, gap, meets
 from .params import check_int
@@ -34,6 +34,22 @@ def _check_time_limit(time_limit: float | None) -> float | None:
 def _check_seed(seed: int) -> int:
     check_int("seed", seed, 0, numpy=True)
     return int(seed)
+
+
+def _check_scale(instance: Instance, specs: list[registry.MethodSpec]) -> None:
+    """Refuse, before anything runs, a method that needs the dense matrix on an instance above the limit."""
+    if instance.dense:
+        return
+    for spec in specs:
+        if not spec.scalable:
+            from .instance import DENSE_LIMIT
+
+            scalable = ", ".join(sorted(n for n, s in registry.all_specs().items() if s.scalable))
+            raise InstanceTooLargeError(
+                f"method {spec.name!r} needs the dense distance matrix, which {instance.name} "
+                f"({instance.num_locations:,} locations) is too large for (DENSE_LIMIT = {DENSE_LIMIT:,}); "
+                f"methods that scale: {scalable}"
+            )
 
 
 def _checked(instance: Instance, method: str, out: Outcome) -> tuple[Solution | None, Any, Status, float | None]:
@@ -119,8 +135,9 @@ def solve(
     if not isinstance(refine, bool):  # a truthy "no" or -1 must not switch the local search on
         raise InvalidParameterError(f"refine must be True or False, got {refine!r}")
     spec = registry.get(method)
-    run = spec.load()
     refining = refine and method != "refine"
+    _check_scale(instance, [spec, registry.get("refine")] if refining else [spec])
+    run = spec.load()
     run_refine = registry.get("refine").load() if refining else None
     # compilation and weight loading, once per process, are not the method's time: warm up before the clock
     warm = [w for w in (spec.warm_up(), registry.get("refine").warm_up() if refining else None) if w is not None]

@@ -17,9 +17,11 @@ from typing import Any
 import numpy as np
 
 from mssbcr import Instance, Outcome, Status
-from mssbcr.params import check_bool, check_choice, make_params
+from mssbcr.params import check_bool, check_choice, check_int, make_params
+from solvers.routing.granular import DEFAULT_K
 
 from . import _local_search as ls
+from ._granular import LS_MOVES
 
 RATIOS = {"reward_per_length": ls.RATIO_REWARD_PER_LENGTH, "reward": ls.RATIO_REWARD}
 
@@ -34,14 +36,23 @@ class InsertionParams:
     - ``improve``: re-optimise the changed tour with 2-opt + or-opt after every insertion.
     - ``ratio``: the greedy key, ``"reward_per_length"`` (reward / added length; a zero added length counts as
       an infinite ratio) or ``"reward"`` (largest reward that fits).
+    - ``granular``: the city-scale search (:mod:`solvers.heuristics._granular`: no dense matrix, insertion
+      positions beside each node's ``neighbours`` nearest nodes, a lazy heap); ``None`` (default) uses it
+      exactly when the instance has no dense matrix (above :data:`mssbcr.instance.DENSE_LIMIT` locations).
+    - ``neighbours``: candidate-list size of the granular search.
     """
 
     improve: bool = True
     ratio: str = "reward_per_length"
+    granular: bool | None = None
+    neighbours: int = DEFAULT_K
 
     def __post_init__(self) -> None:
         check_bool("improve", self.improve)
         check_choice("ratio", self.ratio, RATIOS)
+        if self.granular is not None:
+            check_bool("granular", self.granular)
+        check_int("neighbours", self.neighbours, 1)
 
     @classmethod
     def from_kwargs(cls, **params: Any) -> InsertionParams:
@@ -90,6 +101,8 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     t0 = time.perf_counter()
     p = InsertionParams.from_kwargs(**params)
     deadline = None if time_limit is None else t0 + time_limit
+    if p.granular or (p.granular is None and not instance.dense):
+        return _run_granular(instance, p, t0, deadline)
     T, cnt, lens, visited = ls.empty_state(instance)
     caps = ls.caps_for(instance)
     steps = greedy_fill(
@@ -106,5 +119,31 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
             "length": float(lens.sum()),
             "time_s": time.perf_counter() - t0,
             "stopped_by_time": bool(deadline is not None and time.perf_counter() >= deadline),
+        },
+    )
+
+
+def _run_granular(instance: Instance, p: InsertionParams, t0: float, deadline: float | None) -> Outcome:
+    """``insertion`` at city scale (see :class:`InsertionParams` ``granular``)."""
+    from mssbcr.bounds import knapsack_bound
+
+    from ._granular import Granular
+
+    g = Granular(instance, p.neighbours, ratio=RATIOS[p.ratio], ls_moves=LS_MOVES if p.improve else 0)
+    st = g.empty_state()
+    steps, timed_out, rounds = g.fill(st, deadline, max_rounds=8 if p.improve else 1)
+    bound = knapsack_bound(instance)
+    return Outcome(
+        solution=st.to_solution(),
+        status=Status.FEASIBLE,
+        objective=st.reward(),
+        bound=bound,
+        stats={
+            "insertions": steps,
+            "rounds": rounds,
+            "length": float(st.lens.sum()),
+            "time_s": time.perf_counter() - t0,
+            "stopped_by_time": bool(timed_out),
+            "granular": True,
         },
     )

@@ -15,7 +15,10 @@ def _heuristic(name: str, description: str, **flags: bool) -> MethodSpec:
 
 
 INSERTION = _heuristic(
-    "insertion", "cost-benefit insertion greedy: best reward per added length over (node, agent, position), 2-opt"
+    "insertion",
+    "cost-benefit insertion greedy: best reward per added length over (node, agent, position), 2-opt; granular "
+    "above 5,000 locations",
+    scalable=True,
 )
 GREEDY = _heuristic(
     "greedy", "generalized cost-benefit greedy of Zhang & Vorobeychik (2016) extended to M agents (paper baseline)"
@@ -28,4 +31,11 @@ REFINE = _heuristic(
     "local search from an initial solution: 2-opt, or-opt, relocate, swap, insert, exchange",
     anytime=True,
     accepts_initial=True,
+)
+CITY = _heuristic(
+    "city",
+    "city scale (10,000-100,000 sites): granular insertion, then ruin and recreate of neighbouring tours until "
+    "the time limit; no dense matrix, a certified knapsack bound",
+    anytime=True,
+    scalable=True,
 )

@@ -34,6 +34,16 @@ def insertion() -> None:
     inst = tiny_instance()
     for ratio in ("reward_per_length", "reward"):
         run(inst, time_limit=None, seed=0, ratio=ratio)
+        run(inst, time_limit=None, seed=0, ratio=ratio, granular=True)
+
+
+def city() -> None:
+    """``city`` (its construction is the granular ``insertion``, compiled with it)."""
+    from .city import run
+
+    inst = tiny_instance()
+    run(inst, time_limit=None, seed=0, iterations=20)
+    insertion()
 
 
 def greedy() -> None:

@@ -1,0 +1,256 @@
+"""The granular search state: insertion and its rounds without a dense matrix (city scale).
+
+A :class:`GranularState` holds the tours as location indices (``T[j, :cnt[j]]``), their lengths, and for
+every node the agent serving it (``where``, -1 if none) and its position (``posn``). The kernels are in
+:mod:`solvers.routing.granular`; this module runs them in rounds between checks of the deadline:
+
+1. lazy cost-benefit insertion from a heap (:func:`~solvers.routing.granular.fill_nb`), each tour of at most
+   ``improve_max`` nodes re-optimised after every insertion;
+2. when the heap runs empty: 2-opt + or-opt every longer tour once (the shorter tours may fit more), push
+   every node that fits again, and go on until a round inserts nothing.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from mssbcr import Instance, Solution
+from solvers.routing import granular as gk
+
+from ._local_search import caps_for
+
+#: Pops per compiled call between two checks of the deadline.
+POPS_PER_CHECK = 4096
+
+#: Tours up to this many nodes are re-optimised by the kernel's dense 2-opt + or-opt after every insertion;
+#: longer ones by granular moves around the inserted node (at most LS_MOVES), and in full once per round.
+IMPROVE_MAX = 30
+
+#: Granular moves after one insertion, at most.
+LS_MOVES = 0
+
+
+@dataclass
+class GranularState:
+    """Tours and their bookkeeping (arrays edited in place by the kernels)."""
+
+    T: np.ndarray  # (M, N) int64 location indices
+    cnt: np.ndarray  # (M,) int64
+    lens: np.ndarray  # (M,) float64
+    where: np.ndarray  # (N,) int64 agent or -1
+    posn: np.ndarray  # (N,) int64 position in its tour
+    caps: np.ndarray  # (M,) float64 length caps
+    starts: np.ndarray
+    ends: np.ndarray
+    rewards: np.ndarray
+    D: int
+
+    def to_solution(self) -> Solution:
+        return Solution([(self.T[j, : self.cnt[j]] - self.D).tolist() for j in range(self.cnt.shape[0])])
+
+    def reward(self) -> float:
+        return float(self.rewards[self.where >= 0].sum())
+
+    def copy(self) -> GranularState:
+        return GranularState(
+            self.T.copy(),
+            self.cnt.copy(),
+            self.lens.copy(),
+            self.where.copy(),
+            self.posn.copy(),
+            self.caps,
+            self.starts,
+            self.ends,
+            self.rewards,
+            self.D,
+        )
+
+
+class Granular:
+    """The space, reverse candidate lists and heap of one instance, and the rounds of insertion."""
+
+    def __init__(
+        self,
+        instance: Instance,
+        k: int = gk.DEFAULT_K,
+        *,
+        ratio: int = gk.RATIO_REWARD_PER_LENGTH,
+        improve_max: int = IMPROVE_MAX,
+        ls_moves: int = LS_MOVES,
+    ) -> None:
+        self.instance = instance
+        self.nbr, self.geo = gk.make_space(instance, k)
+        self.rptr, self.ridx = gk.reverse_lists(self.nbr)
+        self.ratio = int(ratio)
+        self.improve_max = int(improve_max)
+        N = instance.num_nodes
+        rdeg = int(np.diff(self.rptr).max()) if N else 0
+        self.ls_moves = int(ls_moves)
+        size = max(8 * N, 1024) + 64 * (rdeg + 1)
+        self.hk = np.empty(size, dtype=np.float64)
+        self.hn = np.empty(size, dtype=np.int64)
+        self.hv = np.empty(size, dtype=np.int64)
+        self.hsize = np.zeros(2, dtype=np.int64)  # size, overflow flag
+        self.queue = np.empty(N + 1, dtype=np.int64)
+        self.inq = np.zeros(N, dtype=np.bool_)
+        self.ver = np.zeros(N, dtype=np.int64)
+        self.aver = np.zeros(instance.num_agents, dtype=np.int64)
+
+    def empty_state(self) -> GranularState:
+        inst = self.instance
+        M, N = inst.num_agents, inst.num_nodes
+        return GranularState(
+            T=np.zeros((M, max(N, 1)), dtype=np.int64),
+            cnt=np.zeros(M, dtype=np.int64),
+            lens=np.zeros(M),
+            where=np.full(N, -1, dtype=np.int64),
+            posn=np.zeros(N, dtype=np.int64),
+            caps=caps_for(inst),
+            starts=np.asarray(inst.starts, dtype=np.int64),
+            ends=np.asarray(inst.ends, dtype=np.int64),
+            rewards=np.asarray(inst.rewards, dtype=np.float64),
+            D=inst.num_depots,
+        )
+
+    def state_from(self, solution: Solution) -> GranularState:
+        st = self.empty_state()
+        for j, tour in enumerate(solution.tours):
+            n = len(tour)
+            st.T[j, :n] = np.asarray(tour, dtype=np.int64) + st.D
+            st.cnt[j] = n
+            st.where[list(tour)] = j
+            st.posn[list(tour)] = np.arange(n)
+            st.lens[j] = gk.tour_len_nb(self.geo, st.starts[j], st.ends[j], st.T, j, n)
+        return st
+
+    def _grow(self) -> None:
+        size = 2 * self.hk.shape[0]
+        for name in ("hk", "hn", "hv"):
+            old = getattr(self, name)
+            new = np.empty(size, dtype=old.dtype)
+            new[: self.hsize[0]] = old[: self.hsize[0]]
+            setattr(self, name, new)
+
+    def push_all(self, st: GranularState) -> int:
+        return int(
+            gk.push_all_nb(
+                self.geo,
+                self.nbr,
+                st.T,
+                st.cnt,
+                st.lens,
+                st.caps,
+                st.starts,
+                st.ends,
+                st.where,
+                st.posn,
+                st.rewards,
+                self.ratio,
+                self.ver,
+                self.aver,
+                self.hk,
+                self.hn,
+                self.hv,
+                self.hsize,
+            )
+        )
+
+    def drain(self, st: GranularState, deadline: float | None) -> tuple[int, bool]:
+        """Insert from the heap until it is empty or the deadline passes: ``(insertions, stopped_by_time)``."""
+        total = 0
+        while True:
+            if deadline is not None and time.perf_counter() >= deadline:
+                return total, True
+            got, code = gk.fill_nb(
+                self.geo,
+                self.nbr,
+                self.rptr,
+                self.ridx,
+                st.T,
+                st.cnt,
+                st.lens,
+                st.caps,
+                st.starts,
+                st.ends,
+                st.where,
+                st.posn,
+                st.rewards,
+                self.ratio,
+                self.improve_max,
+                self.ls_moves,
+                self.ver,
+                self.aver,
+                self.hk,
+                self.hn,
+                self.hv,
+                self.hsize,
+                POPS_PER_CHECK,
+            )
+            total += int(got)
+            if code == 0:
+                return total, False
+            if code == 2:  # the heap overflowed: grow it and push every node again
+                self._grow()
+                self.hsize[1] = 0
+                self.push_all(st)
+
+    def improve_all(self, st: GranularState, deadline: float | None, agents=None) -> int:
+        """Re-optimise every tour (or those of ``agents``): the kernel's dense 2-opt + or-opt up to
+        ``improve_max`` nodes, granular moves around every node beyond; returns how many tours changed."""
+        changed = 0
+        D = st.D
+        for j in range(st.cnt.shape[0]) if agents is None else agents:
+            n = int(st.cnt[j])
+            if n < 3:
+                continue
+            if deadline is not None and time.perf_counter() >= deadline:
+                break
+            if n <= self.improve_max:
+                changed += bool(
+                    gk.improve_tour_nb(
+                        self.geo, self.nbr, st.T, st.cnt, st.lens, st.starts, st.ends, int(j), -1, st.posn
+                    )
+                )
+                continue
+            nodes = st.T[j, :n] - D
+            self.queue[:n] = nodes
+            self.inq[nodes] = True
+            moves = gk.local_search_nb(
+                self.geo,
+                self.nbr,
+                st.T,
+                st.cnt,
+                st.lens,
+                st.caps,
+                st.starts,
+                st.ends,
+                st.where,
+                st.posn,
+                int(j),
+                self.queue,
+                n,
+                self.inq,
+                50 * n,
+            )
+            changed += bool(moves)
+        return changed
+
+    def fill(self, st: GranularState, deadline: float | None, max_rounds: int = 8) -> tuple[int, bool, int]:
+        """Rounds of insertion until a round inserts nothing: ``(insertions, stopped_by_time, rounds)``."""
+        total = 0
+        rounds = 0
+        while rounds < max_rounds:
+            rounds += 1
+            if self.push_all(st) == 0:
+                return total, False, rounds
+            got, timed_out = self.drain(st, deadline)
+            total += got
+            if timed_out:
+                return total, True, rounds
+            changed = self.improve_all(st, deadline)
+            if got == 0 and not changed:
+                break
+        return total, bool(deadline is not None and time.perf_counter() >= deadline), rounds
