@@ -476,7 +476,7 @@ def test_a_misspelt_param_is_a_usage_error_before_any_row(cli, tiny_dir, tmp_pat
                      "--no-progress")
     assert rc == 2
     line = _one_error_line(err)
-    assert "unknown parameter(s) for method 'insertion': improv" in line and "known: improve" in line
+    assert "unknown parameter(s) for method 'insertion': improv" in line and "known: granular, improve," in line
     assert not out.exists() or _rows(out) == []
 
 

@@ -97,6 +97,7 @@ class Granular:
         self.queue = np.empty(N + 1, dtype=np.int64)
         self.inq = np.zeros(N, dtype=np.bool_)
         self.ver = np.zeros(N, dtype=np.int64)
+        self.nkey = np.full(N, -np.inf)
         self.aver = np.zeros(instance.num_agents, dtype=np.int64)
 
     def empty_state(self) -> GranularState:
@@ -126,7 +127,7 @@ class Granular:
             st.lens[j] = gk.tour_len_nb(self.geo, st.starts[j], st.ends[j], st.T, j, n)
         return st
 
-    def _grow(self) -> None:
+    def grow(self) -> None:
         size = 2 * self.hk.shape[0]
         for name in ("hk", "hn", "hv"):
             old = getattr(self, name)
@@ -150,6 +151,7 @@ class Granular:
                 st.rewards,
                 self.ratio,
                 self.ver,
+                self.nkey,
                 self.aver,
                 self.hk,
                 self.hn,
@@ -182,6 +184,7 @@ class Granular:
                 self.improve_max,
                 self.ls_moves,
                 self.ver,
+                self.nkey,
                 self.aver,
                 self.hk,
                 self.hn,
@@ -193,7 +196,7 @@ class Granular:
             if code == 0:
                 return total, False
             if code == 2:  # the heap overflowed: grow it and push every node again
-                self._grow()
+                self.grow()
                 self.hsize[1] = 0
                 self.push_all(st)
 

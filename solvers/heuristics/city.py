@@ -58,81 +58,74 @@ class CityParams:
         return make_params(cls, "city", params)
 
 
-class _Search:
-    """The ruin-and-recreate loop over one granular state (``st``, edited in place; ``best`` its copy)."""
+#: Ruin-and-recreate iterations per compiled call between two checks of the deadline.
+ITERATIONS_PER_CHECK = 64
 
-    def __init__(self, g: Granular, st: GranularState, rng: np.random.Generator, region: int) -> None:
-        self.g, self.st, self.rng, self.region = g, st, rng, region
-        self.best = st.copy()
-        self.reward = st.reward()
-        self.length = float(st.lens.sum())
-        self.node_nbr = np.ascontiguousarray(g.nbr[:, : g.nbr.shape[1]])
-        self.sides = np.empty(2 * region + 2, dtype=np.int64)
 
-    def _pick(self) -> int:
-        st = self.st
-        N = st.where.shape[0]
-        for _ in range(64):
-            u = int(self.rng.integers(N))
-            if st.where[u] >= 0:
-                return u
-        served = np.flatnonzero(st.where >= 0)
-        return int(served[self.rng.integers(served.size)]) if served.size else -1
-
-    def step(self, deadline: float | None) -> bool:
-        """One iteration; returns whether it improved."""
-        g, st = self.g, self.st
-        x = self._pick()
-        if x < 0:
-            return False
-        nb = self.node_nbr[x]
-        nb = nb[nb >= 0]
-        size = int(self.rng.integers(max(1, self.region // 3), self.region + 1))
-        region = np.concatenate([[x], nb[st.where[nb] >= 0][: size - 1]]).astype(np.int64)
-        sides = self.sides
-        agents, ns = gk.remove_nodes_nb(g.geo, st.T, st.cnt, st.lens, st.starts, st.ends, st.where, st.posn, region,
-                                        sides)
-        for j in agents:  # granular 2-opt + or-opt around the gaps
-            seeds = sides[:ns][st.where[sides[:ns]] == j]
-            if seeds.size and st.cnt[j] >= 3:
-                g.queue[: seeds.size] = seeds
-                g.inq[seeds] = True
-                gk.local_search_nb(g.geo, g.nbr, st.T, st.cnt, st.lens, st.caps, st.starts, st.ends, st.where,
-                                   st.posn, int(j), g.queue, seeds.size, g.inq, 4 * int(st.cnt[j]))
-        near = g.nbr[region].ravel()
-        near = near[near >= 0]
-        cand = np.unique(np.concatenate([region, near[st.where[near] < 0]]))
-        g.hsize[0] = 0
-        gk.push_nodes_nb(g.geo, g.nbr, st.T, st.cnt, st.lens, st.caps, st.starts, st.ends, st.where, st.posn,
-                         st.rewards, g.ratio, g.ver, g.aver, g.hk, g.hn, g.hv, g.hsize, cand,
-                         np.asarray(agents, dtype=np.int64))
-        g.drain(st, deadline)
-        reward = st.reward()
-        length = float(st.lens.sum())
-        tol = 1e-9 * max(1.0, abs(self.reward))
-        better = reward > self.reward + tol or (reward >= self.reward - tol and length < self.length - 1e-12)
-        touched = np.flatnonzero((st.lens != self.best.lens) | (st.cnt != self.best.cnt))
-        if better:
-            for j in touched:
-                n = int(st.cnt[j])
-                self.best.T[j, :n] = st.T[j, :n]
-            self.best.cnt[touched] = st.cnt[touched]
-            self.best.lens[touched] = st.lens[touched]
-            improved = reward > self.reward + tol
-            self.reward, self.length = reward, length
-            return improved
-        D = st.D
-        for j in touched:  # restore the touched tours
-            st.where[st.T[j, : st.cnt[j]] - D] = -1
-        for j in touched:
-            n = int(self.best.cnt[j])
-            st.T[j, :n] = self.best.T[j, :n]
-            nodes = st.T[j, :n] - D
-            st.where[nodes] = j
-            st.posn[nodes] = np.arange(n)
-        st.cnt[touched] = self.best.cnt[touched]
-        st.lens[touched] = self.best.lens[touched]
-        return False
+def _search(
+    g: Granular,
+    st: GranularState,
+    seed: int,
+    region: int,
+    iterations: int | None,
+    deadline: float | None,
+    t0: float,
+    incumbents: list,
+) -> tuple[int, int]:
+    """Ruin and recreate on ``st`` (in place) until ``iterations`` or the deadline: ``(iterations, improvements)``."""
+    best = st.copy()
+    arew = np.array([st.rewards[st.T[j, : st.cnt[j]] - st.D].sum() for j in range(st.cnt.shape[0])])
+    out = np.zeros(5)
+    state = np.uint64(np.random.default_rng(seed).integers(1, 2**63 - 1))
+    done = 0
+    reward = float(arew.sum())
+    while iterations is None or done < iterations:
+        if deadline is not None and time.perf_counter() >= deadline:
+            break
+        chunk = ITERATIONS_PER_CHECK if iterations is None else min(ITERATIONS_PER_CHECK, iterations - done)
+        before = out[0]
+        state = gk.lns_nb(
+            g.geo,
+            g.nbr,
+            g.rptr,
+            g.ridx,
+            st.T,
+            st.cnt,
+            st.lens,
+            st.caps,
+            st.starts,
+            st.ends,
+            st.where,
+            st.posn,
+            st.rewards,
+            g.ratio,
+            g.ver,
+            g.nkey,
+            g.aver,
+            g.hk,
+            g.hn,
+            g.hv,
+            g.hsize,
+            best.T,
+            best.cnt,
+            best.lens,
+            arew,
+            region,
+            chunk,
+            state,
+            out,
+        )
+        state = np.uint64(state)
+        if int(out[4]) == done:  # no served node to start from
+            break
+        done = int(out[4])
+        if out[0] > before:
+            reward = float(arew.sum())
+            incumbents.append((time.perf_counter() - t0, reward))
+        if g.hsize[1] != 0:  # the heap overflowed in the last iteration: grow it
+            g.grow()
+            g.hsize[1] = 0
+    return done, int(out[0])
 
 
 def run(instance: Instance, *, time_limit: float | None, seed: int, **params: Any) -> Outcome:
@@ -153,14 +146,8 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     if iterations is None:
         iterations = DEFAULT_ITERATIONS if deadline is None else None
     done = improved = 0
-    search = _Search(g, st, np.random.default_rng(seed), p.region) if instance.num_nodes else None
-    while search is not None and not timed_out and (iterations is None or done < iterations):
-        if inner is not None and time.perf_counter() >= inner:
-            break
-        if search.step(inner):
-            improved += 1
-            incumbents.append((time.perf_counter() - t0, search.reward))
-        done += 1
+    if instance.num_nodes and not timed_out:
+        done, improved = _search(g, st, seed, p.region, iterations, inner, t0, incumbents)
     bound = knapsack_bound(instance)
     return Outcome(
         solution=st.to_solution(),

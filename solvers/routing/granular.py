@@ -29,10 +29,13 @@ from typing import Any
 
 import numpy as np
 
-from .kernel import IMPROVE_EPS, improve_route_nb, njit_cached
+from .kernel import IMPROVE_EPS, _xorshift, improve_route_nb, njit_cached
 
 RATIO_REWARD_PER_LENGTH = 0
 RATIO_REWARD = 1
+
+#: Candidates per node the granular 2-opt and or-opt try (the nearest of the candidate list).
+LS_K = 12
 
 #: Agents per node whose depot-side positions are candidates (their start or end depot is nearest).
 NEAR_AGENTS = 4
@@ -332,22 +335,60 @@ def _refresh_near(
     rewards,
     mode,
     ver,
+    nkey,
     hk,
     hn,
     hv,
     hsize,
 ):
     """Re-evaluate the unvisited nodes that have node ``w`` among their candidates (and ``w`` if unvisited),
-    pushing each one's new best."""
-    depots_of(geo)
+    pushing each one's new best (``nkey``: the key of each node's live entry, -inf when it has none)."""
     for t in range(rptr[w], rptr[w + 1] + 1):
         x = w if t == rptr[w + 1] else ridx[t]
         if where[x] >= 0 or rewards[x] <= 0.0:
             continue
         j, _p, _c, key = best_for_nb(geo, nbr, x, T, cnt, lens, caps, starts, ends, where, posn, rewards, mode)
         ver[x] += 1
+        nkey[x] = -np.inf
         if j >= 0:
             heap_push_nb(hk, hn, hv, hsize, key, x, ver[x])
+            nkey[x] = key
+
+
+@njit_cached
+def _new_edge_cost(geo, a, x, b):
+    return dist_nb(geo, a, x) + dist_nb(geo, x, b) - dist_nb(geo, a, b)
+
+
+@njit_cached
+def refresh_edges_nb(geo, rptr, ridx, j, a, u, b, lens, caps, where, rewards, mode, ver, nkey, hk, hn, hv, hsize):
+    """After node ``u`` went into agent ``j``'s tour between locations ``a`` and ``b``: every unvisited node
+    that has ``a``, ``u`` or ``b`` among its candidates gets the two new positions (on the edges ``(a, u)``
+    and ``(u, b)``) priced, and is pushed again when one beats the key of its live entry. (Positions that got
+    worse or stopped fitting are found when the node is popped and re-evaluated.)"""
+    D = depots_of(geo)
+    loc = D + u
+    for side in range(3):
+        w = a if side == 0 else (loc if side == 1 else b)
+        if w < D:
+            continue
+        w -= D
+        for t in range(rptr[w], rptr[w + 1] + 1):
+            x = w if t == rptr[w + 1] else ridx[t]
+            if where[x] >= 0 or rewards[x] <= 0.0:
+                continue
+            xl = D + x
+            best = -np.inf
+            for e in range(2):
+                c = _new_edge_cost(geo, a, xl, loc) if e == 0 else _new_edge_cost(geo, loc, xl, b)
+                if lens[j] + c <= caps[j]:
+                    k = _key(mode, rewards[x], c)
+                    if k > best:
+                        best = k
+            if best > nkey[x] + 1e-12 * abs(nkey[x]) or (nkey[x] == -np.inf and best > -np.inf):
+                ver[x] += 1
+                heap_push_nb(hk, hn, hv, hsize, best, x, ver[x])
+                nkey[x] = best
 
 
 @njit_cached
@@ -373,19 +414,22 @@ def seed_for_nb(geo, nbr, j, where, caps, starts, ends, rewards, mode):
 
 
 @njit_cached
-def push_all_nb(geo, nbr, T, cnt, lens, caps, starts, ends, where, posn, rewards, mode, ver, aver, hk, hn, hv, hsize):
+def push_all_nb(
+    geo, nbr, T, cnt, lens, caps, starts, ends, where, posn, rewards, mode, ver, nkey, aver, hk, hn, hv, hsize
+):
     """Empty the heap, push every unvisited node with a fitting insertion and every empty tour's best
     opening node (heap node ``-(agent + 1)``); returns how many entries."""
-    depots_of(geo)
     hsize[0] = 0
     pushed = 0
     for u in range(where.shape[0]):
         ver[u] += 1
+        nkey[u] = -np.inf
         if where[u] >= 0 or rewards[u] <= 0.0:
             continue
         j, _p, _c, key = best_for_nb(geo, nbr, u, T, cnt, lens, caps, starts, ends, where, posn, rewards, mode)
         if j >= 0:
             heap_push_nb(hk, hn, hv, hsize, key, u, ver[u])
+            nkey[u] = key
             pushed += 1
     for j in range(cnt.shape[0]):
         aver[j] += 1
@@ -417,6 +461,7 @@ def fill_nb(
     improve_max,
     ls_moves,
     ver,
+    nkey,
     aver,
     hk,
     hn,
@@ -432,9 +477,10 @@ def fill_nb(
     heap overflowed (``hsize[1]``)."""
     D = depots_of(geo)
     N = where.shape[0]
-    oldp = np.empty(N + 2, dtype=np.int64)
-    queue = np.empty(N + 1, dtype=np.int64)
-    inq = np.zeros(N, dtype=np.bool_)
+    big = ls_moves > 0  # the improvement's buffers, only when it runs
+    oldp = np.empty(N + 2 if big else 1, dtype=np.int64)
+    queue = np.empty(N + 1 if big else 1, dtype=np.int64)
+    inq = np.zeros(N if big else 1, dtype=np.bool_)
     inserted = 0
     pops = 0
     while True:
@@ -464,10 +510,12 @@ def fill_nb(
                 continue
             j, p, _c, k2 = best_for_nb(geo, nbr, u, T, cnt, lens, caps, starts, ends, where, posn, rewards, mode)
             ver[u] += 1
+            nkey[u] = -np.inf
             if j < 0:
                 continue
             if k2 < key - 1e-12 * abs(key):
                 heap_push_nb(hk, hn, hv, hsize, k2, u, ver[u])
+                nkey[u] = k2
                 continue
         n = cnt[j]
         for t in range(n, p, -1):
@@ -484,29 +532,9 @@ def fill_nb(
         lens[j] = tour_len_nb(geo, starts[j], ends[j], T, j, n)
         lo = max(p - 1, 0)
         hi = min(p + 1, n - 1)
-        for t in range(lo, hi + 1):
-            _refresh_near(
-                geo,
-                nbr,
-                rptr,
-                ridx,
-                T[j, t] - D,
-                T,
-                cnt,
-                lens,
-                caps,
-                starts,
-                ends,
-                where,
-                posn,
-                rewards,
-                mode,
-                ver,
-                hk,
-                hn,
-                hv,
-                hsize,
-            )
+        a = starts[j] if p == 0 else T[j, p - 1]
+        b = ends[j] if p == n - 1 else T[j, p + 1]
+        refresh_edges_nb(geo, rptr, ridx, j, a, u, b, lens, caps, where, rewards, mode, ver, nkey, hk, hn, hv, hsize)
         improved = False
         if ls_moves > 0 and n >= 3:
             for t in range(n):
@@ -553,6 +581,7 @@ def fill_nb(
                 rewards,
                 mode,
                 ver,
+                nkey,
                 hk,
                 hn,
                 hv,
@@ -613,7 +642,7 @@ def _two_opt_at(geo, nbr, T, cnt, starts, ends, where, posn, j, x, D, eps):
     s = starts[j]
     e = ends[j]
     rx = posn[x] + 1
-    for t in range(nbr.shape[1]):
+    for t in range(min(nbr.shape[1], LS_K)):
         y = nbr[x, t]
         if y < 0 or where[y] != j:
             continue
@@ -663,7 +692,7 @@ def _or_opt_at(geo, nbr, T, cnt, starts, ends, where, posn, j, x, D, eps, buf):
             continue
         for end in range(2):
             z0 = S0 if end == 0 else SL
-            for t in range(nbr.shape[1]):
+            for t in range(min(nbr.shape[1], LS_K)):
                 y = nbr[z0 - D, t]
                 if y < 0 or where[y] != j:
                     continue
@@ -781,7 +810,26 @@ def remove_nodes_nb(geo, T, cnt, lens, starts, ends, where, posn, nodes, sides):
 
 @njit_cached
 def push_nodes_nb(
-    geo, nbr, T, cnt, lens, caps, starts, ends, where, posn, rewards, mode, ver, aver, hk, hn, hv, hsize, nodes,
+    geo,
+    nbr,
+    T,
+    cnt,
+    lens,
+    caps,
+    starts,
+    ends,
+    where,
+    posn,
+    rewards,
+    mode,
+    ver,
+    nkey,
+    aver,
+    hk,
+    hn,
+    hv,
+    hsize,
+    nodes,
     seed_agents,
 ):
     """Push the current best insertion of each unvisited node of ``nodes`` (and an opening for each empty
@@ -793,8 +841,10 @@ def push_nodes_nb(
             continue
         j, _p, _c, key = best_for_nb(geo, nbr, u, T, cnt, lens, caps, starts, ends, where, posn, rewards, mode)
         ver[u] += 1
+        nkey[u] = -np.inf
         if j >= 0:
             heap_push_nb(hk, hn, hv, hsize, key, u, ver[u])
+            nkey[u] = key
             pushed += 1
     for a in range(seed_agents.shape[0]):
         j = seed_agents[a]
@@ -806,3 +856,219 @@ def push_nodes_nb(
             heap_push_nb(hk, hn, hv, hsize, key, -(j + 1), aver[j])
             pushed += 1
     return pushed
+
+
+@njit_cached
+def lns_nb(
+    geo,
+    nbr,
+    rptr,
+    ridx,
+    T,
+    cnt,
+    lens,
+    caps,
+    starts,
+    ends,
+    where,
+    posn,
+    rewards,
+    mode,
+    ver,
+    nkey,
+    aver,
+    hk,
+    hn,
+    hv,
+    hsize,
+    bT,
+    bcnt,
+    blens,
+    arew,
+    region,
+    iterations,
+    state,
+    out,
+):
+    """``iterations`` ruin-and-recreate steps (see :mod:`solvers.heuristics.city`) on the state, whose copy
+    ``(bT, bcnt, blens)`` and per-agent rewards ``arew`` it keeps equal to the state between steps. Random
+    draws from the xorshift ``state`` (returned). ``out`` accumulates ``[improvements, reward delta,
+    length delta, heap overflows, iterations]``; a heap overflow ends the call early (the caller grows the heap)."""
+    D = depots_of(geo)
+    N = where.shape[0]
+    M = cnt.shape[0]
+    K = nbr.shape[1]
+    sides = np.empty(2 * region + 2, dtype=np.int64)
+    queue = np.empty(N + 1, dtype=np.int64)
+    inq = np.zeros(N, dtype=np.bool_)
+    reg = np.empty(region, dtype=np.int64)
+    cand = np.empty(region * (K + 1), dtype=np.int64)
+    mark = np.zeros(N, dtype=np.bool_)
+    seen = np.zeros(M, dtype=np.bool_)
+    touched = np.empty(M, dtype=np.int64)
+    reward = 0.0
+    length = 0.0
+    for j in range(M):
+        reward += arew[j]
+        length += blens[j]
+    for _ in range(iterations):
+        # a random served node (a few draws; none served: stop)
+        x = -1
+        for _t in range(64):
+            state = _xorshift(state)
+            u = np.int64(state % np.uint64(N))
+            if where[u] >= 0:
+                x = u
+                break
+        if x < 0:
+            break
+        out[4] += 1
+        state = _xorshift(state)
+        lo = max(1, region // 3)
+        size = lo + np.int64(state % np.uint64(region - lo + 1))
+        nr = 1
+        reg[0] = x
+        for t in range(K):
+            if nr >= size:
+                break
+            v = nbr[x, t]
+            if v >= 0 and where[v] >= 0:
+                reg[nr] = v
+                nr += 1
+        agents, ns = remove_nodes_nb(geo, T, cnt, lens, starts, ends, where, posn, reg[:nr], sides)
+        for a in range(agents.shape[0]):
+            j = agents[a]
+            qn = 0
+            for t in range(ns):
+                if where[sides[t]] == j and not inq[sides[t]]:
+                    queue[qn] = sides[t]
+                    inq[sides[t]] = True
+                    qn += 1
+            if qn > 0 and cnt[j] >= 3:
+                local_search_nb(geo, nbr, T, cnt, lens, caps, starts, ends, where, posn, j, queue, qn, inq, 4 * cnt[j])
+            else:
+                for t in range(qn):
+                    inq[queue[t]] = False
+        nc = 0
+        for t in range(nr):
+            u = reg[t]
+            if not mark[u]:
+                mark[u] = True
+                cand[nc] = u
+                nc += 1
+            for q in range(K):
+                v = nbr[u, q]
+                if v >= 0 and where[v] < 0 and not mark[v]:
+                    mark[v] = True
+                    cand[nc] = v
+                    nc += 1
+        for t in range(nc):
+            mark[cand[t]] = False
+        hsize[0] = 0
+        push_nodes_nb(
+            geo,
+            nbr,
+            T,
+            cnt,
+            lens,
+            caps,
+            starts,
+            ends,
+            where,
+            posn,
+            rewards,
+            mode,
+            ver,
+            nkey,
+            aver,
+            hk,
+            hn,
+            hv,
+            hsize,
+            cand[:nc],
+            agents,
+        )
+        fill_nb(
+            geo,
+            nbr,
+            rptr,
+            ridx,
+            T,
+            cnt,
+            lens,
+            caps,
+            starts,
+            ends,
+            where,
+            posn,
+            rewards,
+            mode,
+            0,
+            0,
+            ver,
+            nkey,
+            aver,
+            hk,
+            hn,
+            hv,
+            hsize,
+            1 << 62,
+        )
+        # the tours that differ from the kept copy
+        nt = 0
+        for a in range(agents.shape[0]):
+            j = agents[a]
+            if not seen[j]:
+                seen[j] = True
+                touched[nt] = j
+                nt += 1
+        for j in range(M):
+            if not seen[j] and (cnt[j] != bcnt[j] or lens[j] != blens[j]):
+                seen[j] = True
+                touched[nt] = j
+                nt += 1
+        new_reward = reward
+        new_length = length
+        for t in range(nt):
+            j = touched[t]
+            seen[j] = False
+            r = 0.0
+            for q in range(cnt[j]):
+                r += rewards[T[j, q] - D]
+            new_reward += r - arew[j]
+            new_length += lens[j] - blens[j]
+        tol = 1e-9 * max(1.0, abs(reward))
+        better = new_reward > reward + tol or (new_reward >= reward - tol and new_length < length - 1e-12)
+        if better:
+            if new_reward > reward + tol:
+                out[0] += 1
+            out[1] += new_reward - reward
+            out[2] += new_length - length
+            reward = new_reward
+            length = new_length
+            for t in range(nt):
+                j = touched[t]
+                r = 0.0
+                for q in range(cnt[j]):
+                    bT[j, q] = T[j, q]
+                    r += rewards[T[j, q] - D]
+                bcnt[j] = cnt[j]
+                blens[j] = lens[j]
+                arew[j] = r
+        else:
+            for t in range(nt):
+                j = touched[t]
+                for q in range(cnt[j]):
+                    where[T[j, q] - D] = -1
+            for t in range(nt):
+                j = touched[t]
+                for q in range(bcnt[j]):
+                    T[j, q] = bT[j, q]
+                    where[T[j, q] - D] = j
+                    posn[T[j, q] - D] = q
+                cnt[j] = bcnt[j]
+                lens[j] = blens[j]
+        if hsize[1] != 0:
+            out[3] += 1
+            break
+    return state

@@ -22,7 +22,7 @@ from mssbcr.generators import uniform
 #: Every backend registered through an entry point: a new one is in every test below from its first day.
 SHIPPED = tuple(name for name in registry.all_specs() if name not in registry.manual_specs())
 #: The backends this repository ships; each must be registered (a lost entry point fails, it is not skipped).
-EXPECTED = ("insertion", "greedy", "el", "refine", "ortools", "pyvrp", "cpsat", "milp", "bnp", "bruteforce", "grip")
+EXPECTED = ("insertion", "city", "greedy", "el", "refine", "ortools", "pyvrp", "cpsat", "milp", "bnp", "bruteforce", "grip")
 
 #: Per-method settings that keep the suite fast on tiny instances.
 FAST = {"el": {"time_limit": 2.0}, "ortools": {"time_limit": 1.0}, "pyvrp": {"time_limit": 1.0},
@@ -113,7 +113,8 @@ def test_same_seed_same_answer(method):
 
 
 #: Search-length limits that make the wall-clock methods reproducible (their time limit is then generous).
-COUNTED = {"pyvrp": {"max_iterations": 300}, "ortools": {"solution_limit": 40}, "el": {"iterations": 200}}
+COUNTED = {"pyvrp": {"max_iterations": 300}, "ortools": {"solution_limit": 40}, "el": {"iterations": 200},
+           "city": {"iterations": 200}}
 
 
 @pytest.mark.parametrize("method", sorted(COUNTED))

@@ -1,0 +1,160 @@
+"""City scale: 10,000 to 100,000 sites, one process per run, peak memory and time side by side.
+
+Each row is one fresh Python process (``--worker``) that builds one instance and, unless the row is a build
+row, solves it with one method through :func:`mssbcr.solve` (every reward from the checker). The process
+reports the build seconds, the solve's ``runtime`` and its own peak RSS (``resource.getrusage``, which
+covers imports, the instance and the solve). Cases:
+
+- ``uniform:M:N:SEED``: :func:`mssbcr.generators.uniform`;
+- ``CITY:M:N:SEED`` (e.g. ``seattle:50:10000:0``): :func:`mssbcr.generators.incidents`;
+- ``grid:R:C:D:N:SEED``: an ``R x C`` street grid (:func:`mssbcr.network.street_grid`, unit spacing, 2%
+  jitter), ``D`` depot and ``N`` site crossings drawn without replacement, rewards ``U[0, 1]``, budgets
+  ``U[0, 2] * max(R, C)`` (the uniform generator's range on the grid's scale), built with
+  :meth:`mssbcr.Instance.from_graph` from a networkx graph (tours measured as the graph's shortest paths).
+
+Methods: ``build`` (the instance only), ``insertion``, ``city`` (at ``--time-limit``), and
+``insertion-dense``: today's dense ``insertion`` (``granular=False`` with the dense limit lifted: the
+baseline of the issue's ratios; minutes and GB at 10,000 sites). The table prints each row's reward, its
+ratio to ``insertion-dense`` and to ``insertion`` of the same case, the certified knapsack bound, time and
+peak RSS. Resumable: a rerun runs only the rows the CSV lacks.
+
+    python -m benchmarks.city_scale --cases uniform:50:10000:0,seattle:50:10000:0 \\
+        --methods build,insertion,city,insertion-dense --time-limit 10
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+FIELDS = ["case", "method", "time_limit", "reward", "bound", "build_s", "solve_s", "peak_rss_mb", "feasible",
+          "num_nodes", "num_agents", "stats"]
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def build(case: str):
+    """The instance of ``case`` (see the module docstring)."""
+    import numpy as np
+
+    import mssbcr
+
+    kind, *rest = case.split(":")
+    if kind == "grid":
+        from mssbcr.network import street_grid
+
+        R, C, D, N, seed = (int(v) for v in rest)
+        rng = np.random.default_rng(seed)
+        graph = street_grid(R, C, jitter=0.02, seed=seed)
+        chosen = rng.choice(R * C, size=D + N, replace=False)
+        return mssbcr.Instance.from_graph(
+            graph, depots=[int(v) for v in chosen[:D]], sites=[int(v) for v in chosen[D:]],
+            rewards=rng.uniform(0.0, 1.0, N), budgets=rng.uniform(0.0, 2.0, D) * max(R, C),
+            name=f"grid{R}x{C}_M{D}_N{N}_s{seed}",
+        )
+    M, N, seed = (int(v) for v in rest)
+    return mssbcr.generators.generate(kind, M, N, seed)
+
+
+def worker(case: str, method: str, time_limit: float) -> dict:
+    """One row, in this process."""
+    import mssbcr
+    import mssbcr.instance
+
+    if method == "insertion-dense":
+        mssbcr.instance.DENSE_LIMIT = 10**9
+    t0 = time.perf_counter()
+    inst = build(case)
+    build_s = time.perf_counter() - t0
+    row = {"case": case, "method": method, "time_limit": time_limit if method == "city" else "",
+           "build_s": round(build_s, 3), "num_nodes": inst.num_nodes, "num_agents": inst.num_agents}
+    if method != "build":
+        name = "insertion" if method == "insertion-dense" else method
+        params = {"granular": False} if method == "insertion-dense" else {}
+        res = mssbcr.solve(inst, name, time_limit=time_limit if method == "city" else None, **params)
+        row.update(reward=res.evaluation.reward, bound="" if res.bound is None else res.bound,
+                   solve_s=round(res.runtime, 3), feasible=res.evaluation.feasible,
+                   stats=json.dumps({k: v for k, v in res.stats.items() if isinstance(v, int | float | bool)}))
+    row["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
+    return row
+
+
+def _read(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _ratio(a: str, b: str) -> str:
+    try:
+        return f"{float(a) / float(b):.3f}"
+    except (ValueError, ZeroDivisionError):
+        return ""
+
+
+def table(rows: list[dict]) -> str:
+    """The markdown summary: one line per row, ratios to the same case's dense and granular insertion."""
+    by = {(r["case"], r["method"]): r for r in rows}
+    out = ["| case | method | reward | / insertion-dense | / insertion | bound | build s | solve s | peak RSS MB |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        dense = by.get((r["case"], "insertion-dense"), {}).get("reward", "")
+        gran = by.get((r["case"], "insertion"), {}).get("reward", "")
+        label = r["method"] + (f" ({r['time_limit']} s)" if r.get("time_limit") else "")
+        reward = f"{float(r['reward']):.1f}" if r.get("reward") else ""
+        bound = f"{float(r['bound']):.1f}" if r.get("bound") else ""
+        out.append(f"| {r['case']} | {label} | {reward} | {_ratio(r.get('reward', ''), dense)} | "
+                   f"{_ratio(r.get('reward', ''), gran)} | {bound} | {r['build_s']} | {r.get('solve_s', '')} | "
+                   f"{r['peak_rss_mb']} |")
+    return "\n".join(out) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", default="uniform:50:10000:0")
+    ap.add_argument("--methods", default="build,insertion,city")
+    ap.add_argument("--time-limit", type=float, default=10.0)
+    ap.add_argument("--out", type=Path, default=RESULTS / "city_scale.csv")
+    ap.add_argument("--worker", nargs=3, metavar=("CASE", "METHOD", "TIME_LIMIT"), help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.worker:
+        case, method, tl = args.worker
+        print(json.dumps(worker(case, method, float(tl))))
+        return 0
+    rows = _read(args.out)
+    done = {(r["case"], r["method"], r["time_limit"]) for r in rows}
+    for case in args.cases.split(","):
+        for method in args.methods.split(","):
+            tl = str(args.time_limit) if method == "city" else ""
+            if (case, method, tl) in done:
+                continue
+            cmd = [sys.executable, "-m", "benchmarks.city_scale", "--worker", case, method, str(args.time_limit)]
+            proc = subprocess.run(cmd, capture_output=True, text=True, cwd=Path(__file__).resolve().parent.parent,
+                                  env={**os.environ, "OMP_NUM_THREADS": "1"})
+            if proc.returncode != 0:
+                print(f"{case} {method}: failed ({proc.stderr.strip().splitlines()[-1:]})", file=sys.stderr)
+                continue
+            row = json.loads(proc.stdout.strip().splitlines()[-1])
+            row["time_limit"] = tl
+            rows.append(row)
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            with args.out.open("w", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=FIELDS, extrasaction="ignore")
+                w.writeheader()
+                w.writerows(rows)
+            print(f"{case} {method}: reward {row.get('reward', '-')} solve {row.get('solve_s', '-')} s "
+                  f"build {row['build_s']} s rss {row['peak_rss_mb']} MB", flush=True)
+    args.out.with_suffix(".md").write_text(table(rows))
+    print(table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,120 @@
+"""City scale: granular insertion, ``city``, the knapsack bound, and the refusal of dense-only methods."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+import mssbcr
+import mssbcr.instance
+from mssbcr import InstanceTooLargeError
+from mssbcr.bounds import knapsack_bound
+from mssbcr.generators import uniform
+from mssbcr.network import street_grid
+
+
+@pytest.fixture
+def small_limit(monkeypatch):
+    """Instances above 300 locations count as city scale (no dense matrix)."""
+    monkeypatch.setattr(mssbcr.instance, "DENSE_LIMIT", 300)
+
+
+def test_above_the_limit_no_dense_matrix_is_built(small_limit):
+    inst = uniform(5, 400, seed=2)
+    assert not inst.dense
+    res = mssbcr.solve(inst, "insertion")
+    assert res.feasible and res.stats["granular"] is True
+    assert "dist" not in inst.__dict__  # solve, the checker and the diagnostics never built it
+    with pytest.raises(InstanceTooLargeError, match=r"405 locations, above DENSE_LIMIT = 300"):
+        _ = inst.dist
+
+
+@pytest.mark.parametrize("method", ["greedy", "grip", "pyvrp", "bnp", "refine"])
+def test_dense_only_methods_refuse_at_once_by_name(small_limit, method):
+    inst = uniform(5, 400, seed=2)
+    start = time.perf_counter()
+    with pytest.raises(InstanceTooLargeError, match=rf"method '{method}' needs the dense distance matrix.*"
+                       r"DENSE_LIMIT = 300.*methods that scale: city, insertion"):
+        mssbcr.solve(inst, method)
+    assert time.perf_counter() - start < 1.0
+
+
+def test_refine_on_top_of_a_scalable_method_refuses_too(small_limit):
+    with pytest.raises(InstanceTooLargeError, match="method 'refine'"):
+        mssbcr.solve(uniform(5, 400, seed=2), "insertion", refine=True)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_granular_insertion_is_close_to_the_dense_one_on_small_instances(seed):
+    inst = uniform(5, 200, seed=seed)
+    dense = mssbcr.solve(inst, "insertion")
+    gran = mssbcr.solve(inst, "insertion", granular=True)
+    assert gran.feasible
+    assert gran.reward >= 0.95 * dense.reward  # measured 0.98-1.0 (benchmarks/city_scale.py at 10,000 sites)
+    assert gran.bound >= dense.reward  # the knapsack bound holds for every solution
+
+
+def test_city_improves_on_insertion_and_repeats_under_an_iteration_limit(small_limit):
+    inst = uniform(10, 1000, seed=4)
+    ins = mssbcr.solve(inst, "insertion")
+    a = mssbcr.solve(inst, "city", seed=3, iterations=300)
+    b = mssbcr.solve(inst, "city", seed=3, iterations=300)
+    assert a.solution == b.solution and a.stats["iterations"] == 300
+    assert a.reward > ins.reward
+    assert a.bound is not None and a.bound >= a.reward
+
+
+def test_city_honours_its_time_limit(small_limit):
+    inst = uniform(20, 3000, seed=1)
+    mssbcr.solve(uniform(3, 400, seed=0), "city", iterations=5)  # warm-up in this process
+    start = time.perf_counter()
+    res = mssbcr.solve(inst, "city", time_limit=1.0)
+    wall = time.perf_counter() - start
+    assert res.feasible and res.stats["iterations"] > 0
+    assert wall <= 1.0 * 1.10 + 0.5
+
+
+def test_city_on_a_street_network_measures_shortest_paths(small_limit):
+    graph = street_grid(25, 25, jitter=0.05, seed=1)
+    rng = np.random.default_rng(0)
+    chosen = rng.choice(625, size=404, replace=False)
+    inst = mssbcr.Instance.from_graph(graph, depots=[int(v) for v in chosen[:4]], sites=[int(v) for v in chosen[4:]],
+                                      rewards=rng.uniform(0, 1, 400), budgets=[12.0, 20.0, 30.0, 8.0])
+    assert inst.metric == "network"
+    res = mssbcr.solve(inst, "city", iterations=100)
+    assert res.feasible and res.reward > 0
+    # every tour length, measured again on the all-pairs shortest paths of the graph
+    full = inst.network.all_pairs()
+    for j, tour in enumerate(res.solution.tours):
+        if tour:
+            locs = [int(inst.starts[j])] + [4 + i for i in tour] + [int(inst.ends[j])]
+            length = sum(full[a, b] for a, b in zip(locs[:-1], locs[1:], strict=True))
+            assert res.evaluation.lengths[j] == pytest.approx(length, rel=1e-12)
+
+
+def _small_cases():
+    rng = np.random.default_rng(7)
+    for k in range(12):
+        n, m = int(rng.integers(3, 8)), int(rng.integers(1, 3))
+        inst = uniform(m, n, seed=100 + k)
+        if k % 3 == 1:  # a non-metric asymmetric matrix
+            d = rng.uniform(0.05, 1.0, (m + n, m + n))
+            np.fill_diagonal(d, 0.0)
+            inst = inst.replace(distances=d, budgets=rng.uniform(0.5, 2.5, m))
+        elif k % 3 == 2:  # open tours
+            inst = mssbcr.Instance(depots=rng.uniform(0, 1, (2 * m, 2)), nodes=inst.nodes, rewards=inst.rewards,
+                                   budgets=inst.budgets, starts=list(range(m)), ends=list(range(m, 2 * m)))
+        yield inst
+
+
+@pytest.mark.parametrize("inst", list(_small_cases()), ids=lambda i: i.name)
+def test_knapsack_bound_is_at_least_the_optimum(inst):
+    opt = mssbcr.solve(inst, "bruteforce")
+    assert knapsack_bound(inst) >= opt.reward - 1e-9
+
+
+def test_knapsack_bound_is_zero_without_reachable_reward():
+    inst = mssbcr.Instance(depots=[[0, 0]], nodes=[[5, 5]], rewards=[3.0], budgets=[1.0])
+    assert knapsack_bound(inst) == 0.0
