@@ -38,7 +38,16 @@ PathLike = str | os.PathLike[str]
 
 
 def instance_to_dict(instance: Instance) -> dict[str, Any]:
-    """The JSON-ready dictionary of ``instance`` (format ``mssbcr.instance.v1``)."""
+    """The JSON-ready dictionary of ``instance`` (format ``mssbcr.instance.v1``).
+
+    An instance on a street network (``instance.network``, built by ``Instance.from_graph`` above
+    ``DENSE_LIMIT`` locations) has no JSON form yet: it is refused rather than written as a Euclidean one.
+    """
+    if instance.network is not None:
+        raise FormatError(
+            f"{instance.name} is built on a street network ({instance.num_locations:,} locations), which "
+            "mssbcr.instance.v1 files cannot hold; keep the graph and build it again with Instance.from_graph"
+        )
     return {
         "format": INSTANCE_FORMAT,
         "name": instance.name,

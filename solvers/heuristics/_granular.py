@@ -22,6 +22,13 @@ from solvers.routing import granular as gk
 
 from ._local_search import caps_for
 
+#: Full sweeps (every unvisited node against every tour position) once the candidate positions ran dry.
+FAR_SWEEPS = 3
+
+#: A full sweep costs about (unvisited x served) position checks; above this many it is skipped (at 10,000
+#: sites it found nothing in the measured runs, where the tours fill their budgets, and cost 0.3 s each).
+FAR_SWEEP_WORK = 20_000_000
+
 #: Pops per compiled call between two checks of the deadline.
 POPS_PER_CHECK = 4096
 
@@ -98,6 +105,7 @@ class Granular:
         self.inq = np.zeros(N, dtype=np.bool_)
         self.ver = np.zeros(N, dtype=np.int64)
         self.nkey = np.full(N, -np.inf)
+        self.far = np.full((N, 5), -1, dtype=np.int64)
         self.aver = np.zeros(instance.num_agents, dtype=np.int64)
 
     def empty_state(self) -> GranularState:
@@ -186,6 +194,7 @@ class Granular:
                 self.ver,
                 self.nkey,
                 self.aver,
+                self.far,
                 self.hk,
                 self.hn,
                 self.hv,
@@ -241,19 +250,58 @@ class Granular:
             changed += bool(moves)
         return changed
 
+    def far_sweep(self, st: GranularState) -> int:
+        """Push every unvisited node's best position over all tours where it beats its candidate positions
+        (:func:`~solvers.routing.granular.far_sweep_nb`); returns how many."""
+        return int(
+            gk.far_sweep_nb(
+                self.geo,
+                st.T,
+                st.cnt,
+                st.lens,
+                st.caps,
+                st.starts,
+                st.ends,
+                st.where,
+                st.rewards,
+                self.ratio,
+                self.ver,
+                self.nkey,
+                self.far,
+                self.hk,
+                self.hn,
+                self.hv,
+                self.hsize,
+            )
+        )
+
     def fill(self, st: GranularState, deadline: float | None, max_rounds: int = 8) -> tuple[int, bool, int]:
-        """Rounds of insertion until a round inserts nothing: ``(insertions, stopped_by_time, rounds)``."""
+        """Rounds of insertion until a round inserts nothing: ``(insertions, stopped_by_time, rounds)``.
+
+        A round pushes every node, inserts from the heap and re-optimises the tours; once a round inserts
+        nothing from the candidate positions, a full sweep (:meth:`far_sweep`, at most :data:`FAR_SWEEPS`
+        times, and only while it costs at most :data:`FAR_SWEEP_WORK` checks) offers each unvisited node its best
+        position over all tours, and the rounds go on."""
         total = 0
         rounds = 0
-        while rounds < max_rounds:
+        sweeps = 0
+        while rounds < max_rounds + sweeps:
             rounds += 1
-            if self.push_all(st) == 0:
-                return total, False, rounds
-            got, timed_out = self.drain(st, deadline)
+            pushed = self.push_all(st)
+            got, timed_out = self.drain(st, deadline) if pushed else (0, False)
             total += got
             if timed_out:
                 return total, True, rounds
             changed = self.improve_all(st, deadline)
             if got == 0 and not changed:
-                break
+                served = int(st.cnt.sum())
+                work = served * (st.where.shape[0] - served)
+                if sweeps >= FAR_SWEEPS or work > FAR_SWEEP_WORK or not self.far_sweep(st):
+                    break
+                sweeps += 1
+                got, timed_out = self.drain(st, deadline)
+                total += got
+                if timed_out:
+                    return total, True, rounds
+                self.improve_all(st, deadline)
         return total, bool(deadline is not None and time.perf_counter() >= deadline), rounds

@@ -102,6 +102,7 @@ def _search(
             g.ver,
             g.nkey,
             g.aver,
+            g.far,
             g.hk,
             g.hn,
             g.hv,

@@ -289,6 +289,72 @@ def heap_pop_nb(hk, hn, hv, hsize):
 
 # ---------------------------------------------------------------------------------------------- tours
 @njit_cached
+def _insert_at(geo, T, cnt, lens, starts, ends, posn, where, j, p, u):
+    """Insert node ``u`` before tour position ``p`` of agent ``j``; refreshes ``posn``, ``where``, ``lens``."""
+    D = depots_of(geo)
+    n = cnt[j]
+    for t in range(n, p, -1):
+        T[j, t] = T[j, t - 1]
+        posn[T[j, t] - D] = t
+    T[j, p] = D + u
+    posn[u] = p
+    where[u] = j
+    cnt[j] = n + 1
+    lens[j] = tour_len_nb(geo, starts[j], ends[j], T, j, n + 1)
+
+
+@njit_cached
+def far_sweep_nb(geo, T, cnt, lens, caps, starts, ends, where, rewards, mode, ver, nkey, far, hk, hn, hv, hsize):
+    """For every unvisited node, its best fitting position over *all* tours (not only beside its candidates):
+    where it beats the key of the node's live entry, push it as a far entry (``far[u] = [version, agent,
+    position, location before, location after]``, checked again when popped). ``O(unvisited x served)``:
+    run once a round has run dry. Euclidean spaces only (a network knows only its candidate legs); returns
+    how many were pushed."""
+    if geo[0] != 1.0:
+        return 0
+    D = depots_of(geo)
+    M = cnt.shape[0]
+    pushed = 0
+    for u in range(where.shape[0]):
+        if where[u] >= 0 or rewards[u] <= 0.0:
+            continue
+        loc = D + u
+        r = rewards[u]
+        bkey = nkey[u]
+        bj = -1
+        bp = -1
+        for j in range(M):
+            n = cnt[j]
+            if n == 0:
+                continue
+            slack = caps[j] - lens[j]
+            if dist_nb(geo, starts[j], loc) + dist_nb(geo, loc, ends[j]) > caps[j]:
+                continue
+            prev = starts[j]
+            for p in range(n + 1):
+                nxt = ends[j] if p == n else T[j, p]
+                c = dist_nb(geo, prev, loc) + dist_nb(geo, loc, nxt) - dist_nb(geo, prev, nxt)
+                if c <= slack:
+                    k = _key(mode, r, c)
+                    if k > bkey + 1e-12 * abs(bkey) or (bkey == -np.inf and k > -np.inf):
+                        bkey = k
+                        bj = j
+                        bp = p
+                prev = nxt
+        if bj >= 0:
+            ver[u] += 1
+            far[u, 0] = ver[u]
+            far[u, 1] = bj
+            far[u, 2] = bp
+            far[u, 3] = starts[bj] if bp == 0 else T[bj, bp - 1]
+            far[u, 4] = ends[bj] if bp == cnt[bj] else T[bj, bp]
+            heap_push_nb(hk, hn, hv, hsize, bkey, u, ver[u])
+            nkey[u] = bkey
+            pushed += 1
+    return pushed
+
+
+@njit_cached
 def improve_tour_nb(geo, nbr, T, cnt, lens, starts, ends, j, max_iter, posn):
     """2-opt + or-opt agent ``j``'s tour on the dense matrix of its own locations; refreshes ``lens[j]``
     and ``posn``. Returns whether the tour changed."""
@@ -463,6 +529,7 @@ def fill_nb(
     ver,
     nkey,
     aver,
+    far,
     hk,
     hn,
     hv,
@@ -508,6 +575,26 @@ def fill_nb(
         else:
             if where[u] >= 0 or vv != ver[u]:
                 continue
+            if far[u, 0] == vv:  # a position found by the full sweep: insert there if it is still as good
+                far[u, 0] = -1
+                j = far[u, 1]
+                p = far[u, 2]
+                n = cnt[j]
+                a = starts[j] if p == 0 else (T[j, p - 1] if p <= n else -1)
+                b = ends[j] if p == n else (T[j, p] if p < n else -1)
+                if a == far[u, 3] and b == far[u, 4]:
+                    c = dist_nb(geo, a, D + u) + dist_nb(geo, D + u, b) - dist_nb(geo, a, b)
+                    if lens[j] + c <= caps[j] and _key(mode, rewards[u], c) >= key - 1e-12 * abs(key):
+                        ver[u] += 1
+                        nkey[u] = -np.inf
+                        _insert_at(geo, T, cnt, lens, starts, ends, posn, where, j, p, u)
+                        inserted += 1
+                        a = starts[j] if p == 0 else T[j, p - 1]
+                        b = ends[j] if p == cnt[j] - 1 else T[j, p + 1]
+                        refresh_edges_nb(
+                            geo, rptr, ridx, j, a, u, b, lens, caps, where, rewards, mode, ver, nkey, hk, hn, hv, hsize
+                        )
+                        continue
             j, p, _c, k2 = best_for_nb(geo, nbr, u, T, cnt, lens, caps, starts, ends, where, posn, rewards, mode)
             ver[u] += 1
             nkey[u] = -np.inf
@@ -877,6 +964,7 @@ def lns_nb(
     ver,
     nkey,
     aver,
+    far,
     hk,
     hn,
     hv,
@@ -1008,6 +1096,7 @@ def lns_nb(
             ver,
             nkey,
             aver,
+            far,
             hk,
             hn,
             hv,

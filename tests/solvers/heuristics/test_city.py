@@ -118,3 +118,12 @@ def test_knapsack_bound_is_at_least_the_optimum(inst):
 def test_knapsack_bound_is_zero_without_reachable_reward():
     inst = mssbcr.Instance(depots=[[0, 0]], nodes=[[5, 5]], rewards=[3.0], budgets=[1.0])
     assert knapsack_bound(inst) == 0.0
+
+
+def test_a_street_network_instance_is_not_written_as_a_euclidean_one(small_limit, tmp_path):
+    graph = street_grid(20, 20, seed=2)
+    inst = mssbcr.Instance.from_graph(graph, depots=[0], sites=list(range(1, 400)), rewards=[1.0] * 399,
+                                      budgets=[10.0])
+    with pytest.raises(mssbcr.FormatError, match="street network"):
+        mssbcr.write_instance(inst, tmp_path / "x.json")
+    assert not (tmp_path / "x.json").exists()
