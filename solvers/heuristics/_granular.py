@@ -106,6 +106,7 @@ class Granular:
         self.ver = np.zeros(N, dtype=np.int64)
         self.nkey = np.full(N, -np.inf)
         self.far = np.full((N, 5), -1, dtype=np.int64)
+        self._improved: tuple[np.ndarray, np.ndarray] | None = None  # lens, cnt after the last improve_all
         self.aver = np.zeros(instance.num_agents, dtype=np.int64)
 
     def empty_state(self) -> GranularState:
@@ -210,11 +211,20 @@ class Granular:
                 self.push_all(st)
 
     def improve_all(self, st: GranularState, deadline: float | None, agents=None) -> int:
-        """Re-optimise every tour (or those of ``agents``): the kernel's dense 2-opt + or-opt up to
-        ``improve_max`` nodes, granular moves around every node beyond; returns how many tours changed."""
+        """Re-optimise every tour that changed since the last call (or those of ``agents``): the kernel's dense
+        2-opt + or-opt up to ``improve_max`` nodes, granular moves around every node beyond; returns how many
+        tours changed. (A tour this left as it was is a local optimum of these moves: it is skipped until it
+        changes.)"""
         changed = 0
         D = st.D
-        for j in range(st.cnt.shape[0]) if agents is None else agents:
+        if agents is None:
+            last = self._improved
+            agents = (
+                range(st.cnt.shape[0])
+                if last is None or last[0].shape != st.lens.shape
+                else np.flatnonzero((st.lens != last[0]) | (st.cnt != last[1]))
+            )
+        for j in agents:
             n = int(st.cnt[j])
             if n < 3:
                 continue
@@ -248,6 +258,7 @@ class Granular:
                 50 * n,
             )
             changed += bool(moves)
+        self._improved = (st.lens.copy(), st.cnt.copy())
         return changed
 
     def far_sweep(self, st: GranularState) -> int:

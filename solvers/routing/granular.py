@@ -37,11 +37,15 @@ RATIO_REWARD = 1
 #: Candidates per node the granular 2-opt and or-opt try (the nearest of the candidate list).
 LS_K = 12
 
+#: Free nodes offered to a ruin-and-recreate refill: those among the first REFILL_K candidates of each removed node
+#: (all of them by default; 8 gave 1.063 x insertion against 1.066 x with all, uniform ⟨50,10000⟩ seed 5, 10 s).
+REFILL_K = 64
+
 #: Agents per node whose depot-side positions are candidates (their start or end depot is nearest).
 NEAR_AGENTS = 4
 
 #: Default candidate-list size (nearest nodes per node).
-DEFAULT_K = 24
+DEFAULT_K = 32
 
 
 #: Entries of ``geo``'s header: euclidean, symmetric, D, N, k, and the offsets of xy, nbr, nd, dout, dback.
@@ -1044,7 +1048,7 @@ def lns_nb(
                 mark[u] = True
                 cand[nc] = u
                 nc += 1
-            for q in range(K):
+            for q in range(min(K, REFILL_K)):
                 v = nbr[u, q]
                 if v >= 0 and where[v] < 0 and not mark[v]:
                     mark[v] = True
