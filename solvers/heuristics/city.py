@@ -146,10 +146,10 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     iterations = p.iterations
     if iterations is None:
         iterations = DEFAULT_ITERATIONS if deadline is None else None
+    bound = knapsack_bound(instance)  # before the search, so that the search's deadline covers it
     done = improved = 0
     if instance.num_nodes and not timed_out:
         done, improved = _search(g, st, seed, p.region, iterations, inner, t0, incumbents)
-    bound = knapsack_bound(instance)
     return Outcome(
         solution=st.to_solution(),
         status=Status.FEASIBLE,

@@ -45,7 +45,7 @@ REFILL_K = 64
 NEAR_AGENTS = 4
 
 #: Default candidate-list size (nearest nodes per node).
-DEFAULT_K = 32
+DEFAULT_K = 24
 
 
 #: Entries of ``geo``'s header: euclidean, symmetric, D, N, k, and the offsets of xy, nbr, nd, dout, dback.

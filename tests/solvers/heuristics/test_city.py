@@ -127,3 +127,17 @@ def test_a_street_network_instance_is_not_written_as_a_euclidean_one(small_limit
     with pytest.raises(mssbcr.FormatError, match="street network"):
         mssbcr.write_instance(inst, tmp_path / "x.json")
     assert not (tmp_path / "x.json").exists()
+
+
+def test_cli_refuses_a_dense_method_in_one_line_and_solves_with_city(small_limit, cli, tmp_path):
+    path = tmp_path / "big.json"
+    mssbcr.write_instance(uniform(5, 400, seed=9), path)
+    rc, _, err = cli("solve", path, "--method", "greedy", "--out", tmp_path / "a.csv", "--no-progress")
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc != 0 and len(lines) == 1 and "Traceback" not in err
+    assert "method 'greedy' needs the dense distance matrix" in lines[0] and "city, insertion" in lines[0]
+    rc, _, err = cli("solve", path, "--method", "city", "--param", "iterations=50", "--out", tmp_path / "b.csv",
+                     "--no-progress")
+    assert rc == 0, err
+    rows = mssbcr.read_results(tmp_path / "b.csv")
+    assert len(rows) == 1 and float(rows[0]["reward"]) > 0
