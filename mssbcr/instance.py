@@ -434,8 +434,9 @@ class Instance:
                 dy = self.nodes[:, 1] - self.depots[k, 1]
                 out[k] = np.sqrt(dx * dx + dy * dy)
             back = out
+        same = back is out or np.shares_memory(back, out)
         out = _readonly(out)
-        back = out if back is out or np.shares_memory(back, out) else _readonly(back)
+        back = out if same else _readonly(back)
         object.__setattr__(self, "_depot_distances", (out, back))
         return out, back
 
@@ -457,11 +458,14 @@ class Instance:
         elif self.distances is not None:
             sub = np.array(self.dist[D:, D:], dtype=np.float64)
             np.fill_diagonal(sub, np.inf)
-            part = np.argpartition(sub, kk - 1, axis=1)[:, :kk]
-            dd = np.take_along_axis(sub, part, axis=1)
-            order = np.lexsort((part, dd), axis=1)
-            idx = np.take_along_axis(part, order, axis=1).astype(np.int64)
-            d = np.take_along_axis(dd, order, axis=1)
+            thr = np.partition(sub, kk - 1, axis=1)[:, kk - 1]  # the k-th smallest of each row
+            idx = np.empty((N, kk), dtype=np.int64)
+            d = np.empty((N, kk))
+            for i in range(N):  # every entry up to the k-th value, by (distance, index): ties by index
+                cand = np.flatnonzero(sub[i] <= thr[i])
+                order = np.lexsort((cand, sub[i, cand]))[:kk]
+                idx[i] = cand[order]
+                d[i] = sub[i, cand[order]]
         elif self.network is not None:
             idx, d = self.network.neighbours(D, kk)
         else:

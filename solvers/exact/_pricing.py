@@ -144,7 +144,7 @@ _QPATH_EPS = 1e-6
 
 
 @njit(cache=True, nogil=True)
-def _qpath_table(cc, ce, prize, budget, buckets):
+def _qpath_table(cc, ce, prize, budget, buckets, stop):
     """The q-path completion bound: ``F[v, k]``, an upper bound on the prize a walk from ``v`` to the end depot
     collects after ``v`` (vertices may repeat, but never ``u, w, u``: 2-cycle elimination) when its length is
     at most ``(k + eps) * delta``, and ``delta`` (``F`` is None-like and ``delta <= 0`` when the bound is off).
@@ -156,7 +156,9 @@ def _qpath_table(cc, ce, prize, budget, buckets):
     bound needs every arc to weigh at least one bucket (a zero-weight cycle could be walked for ever); when the
     shortest arc is shorter than a bucket, ``delta`` shrinks to it, and below ``budget / (8 buckets)`` the bound
     is off. ``F[v, k]`` keeps the best value and the best over a different first vertex (``F2``), the standard
-    2-cycle elimination of Christofides, Mingozzi & Toth (1981)."""
+    2-cycle elimination of Christofides, Mingozzi & Toth (1981). The table costs ``O(K n^2)`` (seconds at a few
+    hundred vertices): once ``stop[0]`` is set it is abandoned and the bound is off (no pruning, still valid),
+    so a pricing call asked to stop returns within milliseconds."""
     n = ce.shape[0]
     off = (np.zeros((1, 1)), -1.0)
     if buckets <= 0 or n == 0 or not budget > 0.0:
@@ -191,6 +193,8 @@ def _qpath_table(cc, ce, prize, budget, buckets):
     F1at = np.full((n, K + 1), -1, dtype=np.int64)
     F2 = np.full((n, K + 1), neg)
     for k in range(K + 1):
+        if stop[0] != 0:
+            return off
         for v in range(n):
             b1 = 0.0 if wE[v] <= k else neg  # end the walk at v
             at = -2
@@ -460,7 +464,7 @@ def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, ng, kv, kf, k
     nskip = (n + 1) * max(skip_delta, 0.0)
     pos, ppos = _prize_bits(prize, n, W)
     weight, order, minout, minin_end = _weights(cs, cc, ce, prize)
-    qF, qdelta = _qpath_table(cc, ce, prize, budget, qbuckets)
+    qF, qdelta = _qpath_table(cc, ce, prize, budget, qbuckets, stop)
     qK = qF.shape[1] - 1
 
     cap = 1024

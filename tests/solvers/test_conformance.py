@@ -22,7 +22,8 @@ from mssbcr.generators import uniform
 #: Every backend registered through an entry point: a new one is in every test below from its first day.
 SHIPPED = tuple(name for name in registry.all_specs() if name not in registry.manual_specs())
 #: The backends this repository ships; each must be registered (a lost entry point fails, it is not skipped).
-EXPECTED = ("insertion", "city", "greedy", "el", "refine", "ortools", "pyvrp", "cpsat", "milp", "bnp", "bruteforce", "grip")
+EXPECTED = ("insertion", "city", "greedy", "el", "refine", "ortools", "pyvrp", "cpsat", "milp", "bnp", "bruteforce",
+            "grip")
 
 #: Per-method settings that keep the suite fast on tiny instances.
 FAST = {"el": {"time_limit": 2.0}, "ortools": {"time_limit": 1.0}, "pyvrp": {"time_limit": 1.0},

@@ -196,7 +196,9 @@ def test_qpath_table_bounds_every_elementary_completion(seed):
     if seed % 4 == 1:
         cc[0, 1] = np.inf  # an arc that branching removed
     budget = float(rng.uniform(0.5, 3.0) if seed % 3 == 0 else rng.integers(2, 14))
-    F, delta = _qpath_table(cc, ce, prize, budget, QPATH_BUCKETS)
+    go, stopped = np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64)
+    assert _qpath_table(cc, ce, prize, budget, QPATH_BUCKETS, stopped)[1] <= 0.0  # asked to stop: the bound is off
+    F, delta = _qpath_table(cc, ce, prize, budget, QPATH_BUCKETS, go)
     assert delta > 0.0
     for v in range(n):
         for rest in rng.uniform(0.0, budget, 6):
@@ -204,7 +206,7 @@ def test_qpath_table_bounds_every_elementary_completion(seed):
             truth = _best_completion(v, cc, ce, prize, rest)
             assert max(F[v, k], 0.0) >= truth - 1e-12, (v, rest)
     cc[0, 1] = 1e-9 * budget  # almost coincident vertices: no bucket width works, the bound is off
-    assert _qpath_table(cc, ce, prize, budget, QPATH_BUCKETS)[1] <= 0.0
+    assert _qpath_table(cc, ce, prize, budget, QPATH_BUCKETS, go)[1] <= 0.0
 
 
 @pytest.mark.parametrize("seed", range(12))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import time
 
 import numpy as np
@@ -90,7 +91,7 @@ def test_city_on_a_street_network_measures_shortest_paths(small_limit):
     for j, tour in enumerate(res.solution.tours):
         if tour:
             locs = [int(inst.starts[j])] + [4 + i for i in tour] + [int(inst.ends[j])]
-            length = sum(full[a, b] for a, b in zip(locs[:-1], locs[1:], strict=True))
+            length = sum(full[a, b] for a, b in itertools.pairwise(locs))
             assert res.evaluation.lengths[j] == pytest.approx(length, rel=1e-12)
 
 
@@ -133,11 +134,20 @@ def test_cli_refuses_a_dense_method_in_one_line_and_solves_with_city(small_limit
     path = tmp_path / "big.json"
     mssbcr.write_instance(uniform(5, 400, seed=9), path)
     rc, _, err = cli("solve", path, "--method", "greedy", "--out", tmp_path / "a.csv", "--no-progress")
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert rc != 0 and len(lines) == 1 and "Traceback" not in err
-    assert "method 'greedy' needs the dense distance matrix" in lines[0] and "city, insertion" in lines[0]
+    # the batch keeps the refusal as the instance's error row (no result is lost) and exits non-zero
+    assert rc != 0 and "Traceback" not in err
+    refusal = [ln for ln in err.splitlines() if "needs the dense distance matrix" in ln]
+    assert len(refusal) == 1 and "method 'greedy'" in refusal[0] and "city, insertion" in refusal[0]
     rc, _, err = cli("solve", path, "--method", "city", "--param", "iterations=50", "--out", tmp_path / "b.csv",
                      "--no-progress")
     assert rc == 0, err
     rows = mssbcr.read_results(tmp_path / "b.csv")
     assert len(rows) == 1 and float(rows[0]["reward"]) > 0
+
+
+def test_neighbours_of_a_matrix_break_ties_by_index():
+    d = np.array([[0, 1, 1, 1, 1], [1, 0, 2, 2, 3], [1, 2, 0, 2, 2], [1, 2, 2, 0, 2], [1, 3, 2, 2, 0]], dtype=float)
+    inst = mssbcr.Instance(depots=[[0, 0]], nodes=np.zeros((4, 2)), rewards=[1.0] * 4, budgets=[10.0], distances=d)
+    idx, dd = inst.neighbours(2)
+    assert idx.tolist() == [[1, 2], [0, 2], [0, 1], [1, 2]]
+    assert dd.tolist() == [[2, 2], [2, 2], [2, 2], [2, 2]]
