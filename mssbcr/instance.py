@@ -441,10 +441,9 @@ class Instance:
         return out, back
 
     def neighbours(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """``(idx, d)``, each ``(N, k')`` with ``k' = min(k, N - 1)``: for every node its ``k'`` nearest other
-        nodes (node indices, nearest first, ties by index) and the exact distances to them (from the node).
-        Cached per ``k``. Euclidean: a ``scipy.spatial.cKDTree`` query; network: bounded Dijkstra from each
-        site; matrix: a partial sort of each row."""
+        """``(idx, d)``, each ``(N, min(k, N - 1))``: every node's nearest other nodes (node indices, nearest first,
+        ties by index) and the exact distances to them, cached per ``k``: a ``cKDTree`` query (Euclidean), bounded
+        Dijkstra (network) or a partial sort of each row (matrix)."""
         from .params import check_int
 
         check_int("k", k, 1)
@@ -474,10 +473,8 @@ class Instance:
             tree = cKDTree(self.nodes)
             _, got = tree.query(self.nodes, k=kk + 1)
             got = np.asarray(got, dtype=np.int64).reshape(N, kk + 1)
-            rows = np.arange(N)[:, None]
-            # drop each node itself (a duplicate point may come first), keep k' others
-            keep = got != rows
-            first = np.argsort(~keep, axis=1, kind="stable")[:, :kk]
+            rows = np.arange(N)[:, None]  # below: drop each node itself (a duplicate point may come first)
+            first = np.argsort(~(got != rows), axis=1, kind="stable")[:, :kk]
             idx = np.take_along_axis(got, first, axis=1)
             dx = self.nodes[idx, 0] - self.nodes[rows, 0]
             dy = self.nodes[idx, 1] - self.nodes[rows, 1]
@@ -594,9 +591,9 @@ class Instance:
         matrix is used (at most :data:`DENSE_LIMIT` locations). A site or depot that cannot reach, or be
         reached from, another is an error. Up to :data:`DENSE_LIMIT` locations the instance holds the dense
         ``distances``; above it a :class:`mssbcr.network.StreetNetwork` (no dense matrix is built). See
-        :func:`mssbcr.network.build_from_graph` for the details (multigraphs, sparse matrices).
+        :func:`mssbcr.graphs.build_from_graph` for the details (multigraphs, sparse matrices).
         """
-        from .network import build_from_graph
+        from .graphs import build_from_graph
 
         return cls(**build_from_graph(graph, depots, sites, rewards, budgets, starts=starts, ends=ends,
                                       weight=weight, pos=pos, name=name))
