@@ -61,6 +61,10 @@ class GranularState:
     def reward(self) -> float:
         return float(self.rewards[self.where >= 0].sum())
 
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """The kernels' state tuple ``(T, cnt, lens, caps, starts, ends, where, posn, rewards)``."""
+        return (self.T, self.cnt, self.lens, self.caps, self.starts, self.ends, self.where, self.posn, self.rewards)
+
     def copy(self) -> GranularState:
         return GranularState(
             self.T.copy(),
@@ -144,30 +148,13 @@ class Granular:
             new[: self.hsize[0]] = old[: self.hsize[0]]
             setattr(self, name, new)
 
+    def heap(self) -> tuple[np.ndarray, ...]:
+        """The kernels' heap tuple ``(ver, nkey, aver, far, hk, hn, hv, hsize)`` (built anew: :meth:`grow`
+        replaces the heap arrays)."""
+        return (self.ver, self.nkey, self.aver, self.far, self.hk, self.hn, self.hv, self.hsize)
+
     def push_all(self, st: GranularState) -> int:
-        return int(
-            gk.push_all_nb(
-                self.geo,
-                self.nbr,
-                st.T,
-                st.cnt,
-                st.lens,
-                st.caps,
-                st.starts,
-                st.ends,
-                st.where,
-                st.posn,
-                st.rewards,
-                self.ratio,
-                self.ver,
-                self.nkey,
-                self.aver,
-                self.hk,
-                self.hn,
-                self.hv,
-                self.hsize,
-            )
-        )
+        return int(gk.push_all_nb(self.geo, self.nbr, st.arrays(), self.heap(), self.ratio))
 
     def drain(self, st: GranularState, deadline: float | None) -> tuple[int, bool]:
         """Insert from the heap until it is empty or the deadline passes: ``(insertions, stopped_by_time)``."""
@@ -180,26 +167,11 @@ class Granular:
                 self.nbr,
                 self.rptr,
                 self.ridx,
-                st.T,
-                st.cnt,
-                st.lens,
-                st.caps,
-                st.starts,
-                st.ends,
-                st.where,
-                st.posn,
-                st.rewards,
+                st.arrays(),
+                self.heap(),
                 self.ratio,
                 self.improve_max,
                 self.ls_moves,
-                self.ver,
-                self.nkey,
-                self.aver,
-                self.far,
-                self.hk,
-                self.hn,
-                self.hv,
-                self.hsize,
                 POPS_PER_CHECK,
             )
             total += int(got)
@@ -264,27 +236,7 @@ class Granular:
     def far_sweep(self, st: GranularState) -> int:
         """Push every unvisited node's best position over all tours where it beats its candidate positions
         (:func:`~solvers.routing.granular.far_sweep_nb`); returns how many."""
-        return int(
-            gk.far_sweep_nb(
-                self.geo,
-                st.T,
-                st.cnt,
-                st.lens,
-                st.caps,
-                st.starts,
-                st.ends,
-                st.where,
-                st.rewards,
-                self.ratio,
-                self.ver,
-                self.nkey,
-                self.far,
-                self.hk,
-                self.hn,
-                self.hv,
-                self.hsize,
-            )
-        )
+        return int(gk.far_sweep_nb(self.geo, st.arrays(), self.heap(), self.ratio))
 
     def fill(self, st: GranularState, deadline: float | None, max_rounds: int = 8) -> tuple[int, bool, int]:
         """Rounds of insertion until a round inserts nothing: ``(insertions, stopped_by_time, rounds)``.

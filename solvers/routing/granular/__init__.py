@@ -26,8 +26,8 @@ The kernels live in four modules: :mod:`.space` (the space, pricing, heap), :mod
 or-opt), :mod:`.fill` (the lazy insertion) and :mod:`.lns` (ruin and recreate); their names are re-exported here.
 """
 
-from .fill import far_sweep_nb, fill_nb, improve_tour_nb, push_all_nb, refresh_edges_nb, seed_for_nb
-from .lns import lns_nb, push_nodes_nb, remove_nodes_nb
+from .fill import far_sweep_nb, fill_nb, improve_tour_nb, push_all_nb, push_nodes_nb, refresh_edges_nb, seed_for_nb
+from .lns import lns_nb, remove_nodes_nb
 from .ls import local_search_nb
 from .space import (
     DEFAULT_K,

@@ -169,45 +169,21 @@ def best_for_nb(geo, nbr, u, T, cnt, lens, caps, starts, ends, where, posn, rewa
     bkey = -np.inf
     for t in range(nbr.shape[1]):
         v = nbr[u, t]
-        if v < 0:  # a nearby agent: the two positions beside its depots
+        if v < 0:  # a nearby agent: the gaps beside its depots
             j = -v - 1
-            n = cnt[j]
-            if n == 0:
+            if cnt[j] == 0:
                 continue
-            for side in range(2):
-                if side == 0:
-                    a = starts[j]
-                    b = T[j, 0]
-                    q = 0
-                else:
-                    a = T[j, n - 1]
-                    b = ends[j]
-                    q = n
-                c = dist_nb(geo, a, loc) + dist_nb(geo, loc, b) - dist_nb(geo, a, b)
-                if not lens[j] + c <= caps[j]:
-                    continue
-                key = _key(mode, r, c)
-                if bj < 0 or key > bkey or (key == bkey and (c < bc or (c == bc and j < bj))):
-                    bj = j
-                    bp = q
-                    bc = c
-                    bkey = key
-            continue
-        j = where[v]
-        if j < 0:
-            continue
-        p = posn[v]
+            q0, q1 = 0, cnt[j]
+        else:  # a neighbour in a tour: the gaps before and after it
+            j = where[v]
+            if j < 0:
+                continue
+            q0, q1 = posn[v], posn[v] + 1
         n = cnt[j]
-        vl = D + v
-        a = starts[j] if p == 0 else T[j, p - 1]
-        for side in range(2):
-            if side == 0:
-                c = dist_nb(geo, a, loc) + dist_nb(geo, loc, vl) - dist_nb(geo, a, vl)
-                q = p
-            else:
-                b = ends[j] if p == n - 1 else T[j, p + 1]
-                c = dist_nb(geo, vl, loc) + dist_nb(geo, loc, b) - dist_nb(geo, vl, b)
-                q = p + 1
+        for q in (q0, q1):  # the gap before tour position q, between a and b
+            a = starts[j] if q == 0 else T[j, q - 1]
+            b = ends[j] if q == n else T[j, q]
+            c = dist_nb(geo, a, loc) + dist_nb(geo, loc, b) - dist_nb(geo, a, b)
             if not lens[j] + c <= caps[j]:
                 continue
             key = _key(mode, r, c)
