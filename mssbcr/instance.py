@@ -39,9 +39,8 @@ class Agent(NamedTuple):
 MAX_COORDINATE = 1e150
 
 #: The most locations (depots + nodes) for which :attr:`Instance.dist` builds the dense matrix implicitly
-#: (5,000 locations: 200 MB). Above it an instance keeps its coordinates (or its street network) only, and
-#: distances come from :meth:`Instance.legs`, :meth:`Instance.neighbours` and
-#: :meth:`Instance.depot_distances`; the methods that need a dense matrix refuse such instances by name.
+#: (5,000 locations: 200 MB). Above it distances come from :meth:`Instance.legs`, :meth:`Instance.neighbours`
+#: and :meth:`Instance.depot_distances`; the methods that need a dense matrix refuse such instances by name.
 DENSE_LIMIT = 5_000
 
 
@@ -178,6 +177,36 @@ def _int_array(name: str, value: Any, length: int, upper: int, what: str) -> np.
     return out
 
 
+def _checked_distances(value: Any, D: int, L: int) -> np.ndarray:
+    """``value`` as :attr:`Instance.distances`: read-only, ``(L, L)``, finite, >= 0, zero diagonal."""
+    dist = _float_array("distances", value, 2)
+    if dist.shape[0] != dist.shape[1]:
+        raise InvalidInstanceError(f"distances must be a square matrix, got shape {dist.shape}")
+    if dist.shape[0] != L:
+        raise InvalidInstanceError(f"distances must be ({L}, {L}) for {D} depots + {L - D} nodes, got {dist.shape}")
+    if (neg2 := np.argwhere(dist < 0)).size:
+        a, b = (int(v) for v in neg2[0])
+        raise InvalidInstanceError(f"distances[{a}][{b}] must be >= 0, got {dist[a, b]}")
+    if (diag := np.flatnonzero(np.diag(dist) != 0)).size:
+        k = int(diag[0])
+        raise InvalidInstanceError(f"distances[{k}][{k}] must be 0 (diagonal), got {dist[k, k]}")
+    return _readonly(dist)
+
+
+def _check_network(network: Any, dist: np.ndarray | None, D: int, L: int) -> None:
+    """:attr:`Instance.network`: a StreetNetwork placing the ``L`` locations, and no explicit matrix beside it."""
+    from .network import StreetNetwork
+
+    if not isinstance(network, StreetNetwork):
+        raise InvalidInstanceError(f"network must be a StreetNetwork, got {shown(network)}")
+    if dist is not None:
+        raise InvalidInstanceError("network and distances are exclusive: give one of them, got both")
+    if network.num_locations != L:
+        raise InvalidInstanceError(
+            f"network must place {L} locations ({D} depots + {L - D} nodes), got {network.num_locations}"
+        )
+
+
 @dataclass(frozen=True, eq=False)
 class Instance:
     """An MSS-BCR instance. Immutable; arrays are read-only; validated at construction.
@@ -282,38 +311,10 @@ class Instance:
         else:
             starts = _int_array("starts", self.starts, M, D, "start")
         ends = starts.copy() if self.ends is None else _int_array("ends", self.ends, M, D, "end")
-        dist = None
-        if self.distances is not None:
-            dist = _float_array("distances", self.distances, 2)
-            L = D + nodes.shape[0]
-            if dist.shape[0] != dist.shape[1]:
-                raise InvalidInstanceError(f"distances must be a square matrix, got shape {dist.shape}")
-            if dist.shape[0] != L:
-                raise InvalidInstanceError(
-                    f"distances must be ({L}, {L}) for {D} depots + {nodes.shape[0]} nodes, got {dist.shape}"
-                )
-            neg2 = np.argwhere(dist < 0)
-            if neg2.size:
-                a, b = (int(v) for v in neg2[0])
-                raise InvalidInstanceError(f"distances[{a}][{b}] must be >= 0, got {dist[a, b]}")
-            diag = np.flatnonzero(np.diag(dist) != 0)
-            if diag.size:
-                k = int(diag[0])
-                raise InvalidInstanceError(f"distances[{k}][{k}] must be 0 (diagonal), got {dist[k, k]}")
-            dist = _readonly(dist)
+        L = D + nodes.shape[0]
+        dist = None if self.distances is None else _checked_distances(self.distances, D, L)
         if self.network is not None:
-            from .network import StreetNetwork
-
-            if not isinstance(self.network, StreetNetwork):
-                raise InvalidInstanceError(f"network must be a StreetNetwork, got {shown(self.network)}")
-            if dist is not None:
-                raise InvalidInstanceError("network and distances are exclusive: give one of them, got both")
-            L = D + nodes.shape[0]
-            if self.network.num_locations != L:
-                raise InvalidInstanceError(
-                    f"network must place {L} locations ({D} depots + {nodes.shape[0]} nodes), "
-                    f"got {self.network.num_locations}"
-                )
+            _check_network(self.network, dist, D, L)
         set_(self, "depots", _readonly(depots))
         set_(self, "nodes", _readonly(nodes))
         set_(self, "rewards", _readonly(rewards))

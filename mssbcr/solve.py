@@ -90,6 +90,33 @@ def _checked(instance: Instance, method: str, out: Outcome) -> tuple[Solution | 
     return out.solution, ev, status, bound
 
 
+def _refine_after(
+    instance: Instance,
+    run_refine: Any,
+    solution: Solution | None,
+    ev: Any,
+    status: Status,
+    bound: float | None,
+    stats: dict[str, Any],
+    time_limit: float | None,
+    seed: int,
+) -> tuple[Solution, Any, Status]:
+    """``solve(refine=True)``: the method's solution through ``refine`` within ``time_limit``, checked again;
+    its stats go to ``stats["refine"]``. Returns ``(solution, evaluation, status)``."""
+    if solution is None:
+        solution = Solution.empty(instance.num_agents)
+    ref = run_refine(instance, time_limit=time_limit, seed=seed, initial=solution)
+    solution, ev2, _, _ = _checked(instance, "refine", ref)
+    stats["refine"] = dict(ref.stats)
+    if ev is not None and ev2 is not None and ev2.reward < ev.reward - CLAIM_TOL * max(1.0, ev.reward):
+        raise SolverError(f"refine lowered the reward from {ev.reward:.10g} to {ev2.reward:.10g}")
+    if status is Status.NO_SOLUTION:
+        status = Status.FEASIBLE
+    if bound is not None and ev2 is not None and meets(ev2.reward, bound):
+        status = Status.OPTIMAL
+    return solution, ev2, status
+
+
 def solve(
     instance: Instance | str | os.PathLike[str],
     method: str = "greedy",
@@ -150,19 +177,8 @@ def solve(
     incumbents = [(float(t), float(v)) for t, v in outcome.incumbents]
     name = method
     if run_refine is not None:
-        if solution is None:
-            solution = Solution.empty(instance.num_agents)
         remaining = None if time_limit is None else max(time_limit - (time.perf_counter() - start), 1e-3)
-        ref = run_refine(instance, time_limit=remaining, seed=seed, initial=solution)
-        solution, ev2, _, _ = _checked(instance, "refine", ref)
-        stats["refine"] = dict(ref.stats)
-        if ev is not None and ev2 is not None and ev2.reward < ev.reward - CLAIM_TOL * max(1.0, ev.reward):
-            raise SolverError(f"refine lowered the reward from {ev.reward:.10g} to {ev2.reward:.10g}")
-        ev = ev2
-        if status is Status.NO_SOLUTION:
-            status = Status.FEASIBLE
-        if bound is not None and ev is not None and meets(ev.reward, bound):
-            status = Status.OPTIMAL
+        solution, ev, status = _refine_after(instance, run_refine, solution, ev, status, bound, stats, remaining, seed)
         name = f"{method}+refine"
     runtime = time.perf_counter() - start
     return Result(
