@@ -88,90 +88,12 @@ def build_from_graph(
     matrix = sp.issparse(graph)
     locs = list(depots) + list(sites)
     D = len(depots)
-    if matrix:
-        n, rows, cols, w = _sparse_arcs(graph, weight)
-        for label, group in (("depots", depots), ("sites", sites)):
-            for k, v in enumerate(group):
-                ok = isinstance(v, int | np.integer) and not isinstance(v, bool | np.bool_) and 0 <= v < n
-                if not ok:
-                    raise InvalidInstanceError(
-                        f"{label}[{k}] = {shown(v)} is not a node of the graph (node indices 0..{n - 1})"
-                    )
-        node_of = np.array([int(v) for v in locs], dtype=np.int64)
-        indptr, indices, data = _canonical(rows, cols, w, n)
-        directed = _asymmetry(indptr, indices, data, n) is not None
-    else:
-        for label, group in (("depots", depots), ("sites", sites)):
-            for k, v in enumerate(group):
-                if v not in graph:
-                    raise InvalidInstanceError(f"{label}[{k}] = {v!r} is not a node of the graph")
-        index = {v: i for i, v in enumerate(graph.nodes)}
-        n = len(index)
-        ru: list[int] = []
-        cv: list[int] = []
-        ws: list[float] = []
-        for u, v, attrs in graph.edges(data=True):
-            x = attrs.get(weight, 1.0)
-            if not _is_weight(x):
-                raise InvalidInstanceError(f"edge ({u!r}, {v!r}) {weight} must be finite and >= 0, got {x!r}")
-            ru.append(index[u])
-            cv.append(index[v])
-            ws.append(float(x))
-        directed = bool(graph.is_directed())
-        rows = np.array(ru, dtype=np.int64)
-        cols = np.array(cv, dtype=np.int64)
-        w = np.array(ws, dtype=np.float64)
-        if not directed:
-            rows, cols, w = np.concatenate([rows, cols]), np.concatenate([cols, rows]), np.concatenate([w, w])
-        indptr, indices, data = _canonical(rows, cols, w, n)
-        node_of = np.array([index[v] for v in locs], dtype=np.int64)
-    net = StreetNetwork._from_canonical(indptr, indices, data, node_of, directed)
+    net, n = _network_of(graph, matrix, depots, sites, locs, weight)
     problem = _first_unreachable(net, locs)
     if problem is not None:
         raise InvalidInstanceError(problem)
-
-    if isinstance(rewards, str):
-        if matrix:
-            raise InvalidInstanceError(
-                f"rewards must be a sequence or a mapping when graph is a sparse matrix (it has no node "
-                f"attributes), got {rewards!r}"
-            )
-        rew = []
-        for s in sites:
-            if rewards not in graph.nodes[s]:
-                raise InvalidInstanceError(f"site {s!r} has no attribute {rewards!r}")
-            rew.append(float(graph.nodes[s][rewards]))
-    elif isinstance(rewards, Mapping):
-        rew = []
-        for s in sites:
-            if s not in rewards:
-                raise InvalidInstanceError(f"rewards has no entry for site {s!r}")
-            rew.append(float(rewards[s]))
-    else:
-        rew = list(rewards)
-
-    missing_pos = None
-    if isinstance(pos, str):
-        coords = None
-        if matrix:
-            missing_pos = "a sparse matrix has no node attributes"
-        else:
-            lacking = next((v for v in locs if pos not in graph.nodes[v]), None)
-            if lacking is None:
-                coords = np.array([graph.nodes[v][pos] for v in locs], dtype=float)
-            else:
-                missing_pos = f"graph node {lacking!r} has no attribute {pos!r}"
-    elif pos is None:
-        coords = None
-        missing_pos = "pos is None"
-    elif matrix and not isinstance(pos, Mapping):
-        arr = np.asarray(pos, dtype=float)
-        if arr.shape != (n, 2):
-            raise InvalidInstanceError(f"pos must have one row per graph node ({n}, 2), got shape {arr.shape}")
-        coords = arr[node_of]
-    else:
-        coords = np.array([pos[v] for v in locs], dtype=float)
-
+    rew = _site_rewards(graph, matrix, sites, rewards)
+    coords, missing_pos = _location_coords(graph, matrix, locs, pos, n, net.locations)
     L = len(locs)
     limit = _instance.DENSE_LIMIT
     common = dict(rewards=rew, budgets=budgets, starts=starts, ends=ends, name=name)
@@ -186,6 +108,96 @@ def build_from_graph(
             f"no positions ({missing_pos}): the fallback embedding needs the dense distance matrix"
         )
     return dict(depots=coords[:D], nodes=coords[D:].reshape(-1, 2), network=net, **common)
+
+
+def _network_of(graph: Any, matrix: bool, depots: Sequence[Hashable], sites: Sequence[Hashable],
+                locs: list[Hashable], weight: str) -> tuple[StreetNetwork, int]:
+    """The :class:`StreetNetwork` of a scipy matrix or a networkx graph with the locations on it, and the
+    number of graph nodes; a depot or site that is not a node, or a bad weight, is an error naming it."""
+    if matrix:
+        n, rows, cols, w = _sparse_arcs(graph, weight)
+        for label, group in (("depots", depots), ("sites", sites)):
+            for k, v in enumerate(group):
+                ok = isinstance(v, int | np.integer) and not isinstance(v, bool | np.bool_) and 0 <= v < n
+                if not ok:
+                    raise InvalidInstanceError(
+                        f"{label}[{k}] = {shown(v)} is not a node of the graph (node indices 0..{n - 1})"
+                    )
+        node_of = np.array([int(v) for v in locs], dtype=np.int64)
+        indptr, indices, data = _canonical(rows, cols, w, n)
+        directed = _asymmetry(indptr, indices, data, n) is not None
+        return StreetNetwork._from_canonical(indptr, indices, data, node_of, directed), n
+    for label, group in (("depots", depots), ("sites", sites)):
+        for k, v in enumerate(group):
+            if v not in graph:
+                raise InvalidInstanceError(f"{label}[{k}] = {v!r} is not a node of the graph")
+    index = {v: i for i, v in enumerate(graph.nodes)}
+    n = len(index)
+    ru: list[int] = []
+    cv: list[int] = []
+    ws: list[float] = []
+    for u, v, attrs in graph.edges(data=True):
+        x = attrs.get(weight, 1.0)
+        if not _is_weight(x):
+            raise InvalidInstanceError(f"edge ({u!r}, {v!r}) {weight} must be finite and >= 0, got {x!r}")
+        ru.append(index[u])
+        cv.append(index[v])
+        ws.append(float(x))
+    directed = bool(graph.is_directed())
+    rows = np.array(ru, dtype=np.int64)
+    cols = np.array(cv, dtype=np.int64)
+    w = np.array(ws, dtype=np.float64)
+    if not directed:
+        rows, cols, w = np.concatenate([rows, cols]), np.concatenate([cols, rows]), np.concatenate([w, w])
+    indptr, indices, data = _canonical(rows, cols, w, n)
+    node_of = np.array([index[v] for v in locs], dtype=np.int64)
+    return StreetNetwork._from_canonical(indptr, indices, data, node_of, directed), n
+
+
+def _site_rewards(graph: Any, matrix: bool, sites: Sequence[Hashable],
+                  rewards: Sequence[float] | Mapping[Hashable, float] | str) -> list[float]:
+    """The sites' rewards from a node attribute name, a mapping site -> reward, or a sequence."""
+    if isinstance(rewards, str):
+        if matrix:
+            raise InvalidInstanceError(
+                f"rewards must be a sequence or a mapping when graph is a sparse matrix (it has no node "
+                f"attributes), got {rewards!r}"
+            )
+        rew = []
+        for s in sites:
+            if rewards not in graph.nodes[s]:
+                raise InvalidInstanceError(f"site {s!r} has no attribute {rewards!r}")
+            rew.append(float(graph.nodes[s][rewards]))
+        return rew
+    if isinstance(rewards, Mapping):
+        rew = []
+        for s in sites:
+            if s not in rewards:
+                raise InvalidInstanceError(f"rewards has no entry for site {s!r}")
+            rew.append(float(rewards[s]))
+        return rew
+    return list(rewards)
+
+
+def _location_coords(graph: Any, matrix: bool, locs: list[Hashable], pos: Any, n: int,
+                     node_of: np.ndarray) -> tuple[np.ndarray | None, str | None]:
+    """``(coordinates of the locations or None, why there are none)`` from ``pos`` (see
+    :func:`build_from_graph`)."""
+    if isinstance(pos, str):
+        if matrix:
+            return None, "a sparse matrix has no node attributes"
+        lacking = next((v for v in locs if pos not in graph.nodes[v]), None)
+        if lacking is None:
+            return np.array([graph.nodes[v][pos] for v in locs], dtype=float), None
+        return None, f"graph node {lacking!r} has no attribute {pos!r}"
+    if pos is None:
+        return None, "pos is None"
+    if matrix and not isinstance(pos, Mapping):
+        arr = np.asarray(pos, dtype=float)
+        if arr.shape != (n, 2):
+            raise InvalidInstanceError(f"pos must have one row per graph node ({n}, 2), got shape {arr.shape}")
+        return arr[node_of], None
+    return np.array([pos[v] for v in locs], dtype=float), None
 
 
 # ------------------------------------------------------------------------------------- a test city
