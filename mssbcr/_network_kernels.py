@@ -9,6 +9,53 @@ import numpy as np
 
 
 # ------------------------------------------------------------------------------------- the numba kernel
+def _heap_pop_py(hk, hv, size):  # pragma: no cover
+    """Pop the smallest key of the binary min-heap ``hk[:size]`` (values ``hv``): ``(key, value, size - 1)``."""
+    d = hk[0]
+    v = hv[0]
+    size -= 1
+    if size > 0:  # move the last entry to the root and sift it down
+        lk = hk[size]
+        lv = hv[size]
+        i = 0
+        while True:
+            c = 2 * i + 1
+            if c >= size:
+                break
+            if c + 1 < size and hk[c + 1] < hk[c]:
+                c += 1
+            if hk[c] < lk:
+                hk[i] = hk[c]
+                hv[i] = hv[c]
+                i = c
+            else:
+                break
+        hk[i] = lk
+        hv[i] = lv
+    return d, v, size
+
+
+def _heap_push_py(hk, hv, size, key, value):  # pragma: no cover
+    """Push ``(key, value)`` onto the min-heap ``hk[:size]`` (room is the caller's); returns ``size + 1``."""
+    i = size
+    while i > 0:
+        par = (i - 1) // 2
+        if hk[par] > key:
+            hk[i] = hk[par]
+            hv[i] = hv[par]
+            i = par
+        else:
+            break
+    hk[i] = key
+    hv[i] = value
+    return size + 1
+
+
+# the kernels call these names: the Python functions until _kernel compiles them (then their numba versions)
+_heap_pop = _heap_pop_py
+_heap_push = _heap_push_py
+
+
 def _knn_kernel_py(indptr, indices, data, site_node, node_ptr, node_sites, k, out_idx, out_d):  # pragma: no cover
     """For every site ``s``: its ``k`` nearest other sites by shortest-path distance from it, nearest first,
     ties by lower index, into ``out_idx[s]`` / ``out_d[s]``. One Dijkstra per site over the CSR arrays (binary
@@ -34,27 +81,7 @@ def _knn_kernel_py(indptr, indices, data, site_node, node_ptr, node_sites, k, ou
         count = 0
         thr = np.inf
         while size > 0:
-            d = hk[0]
-            v = hv[0]
-            size -= 1
-            if size > 0:  # move the last entry to the root and sift it down
-                lk = hk[size]
-                lv = hv[size]
-                i = 0
-                while True:
-                    c = 2 * i + 1
-                    if c >= size:
-                        break
-                    if c + 1 < size and hk[c + 1] < hk[c]:
-                        c += 1
-                    if hk[c] < lk:
-                        hk[i] = hk[c]
-                        hv[i] = hv[c]
-                        i = c
-                    else:
-                        break
-                hk[i] = lk
-                hv[i] = lv
+            d, v, size = _heap_pop(hk, hv, size)
             if done[v] == s:
                 continue  # a stale entry
             if count >= k and d > thr:
@@ -78,18 +105,7 @@ def _knn_kernel_py(indptr, indices, data, site_node, node_ptr, node_sites, k, ou
                 if seen[x] != s or nd < dist[x]:
                     dist[x] = nd
                     seen[x] = s
-                    i = size  # push and sift up
-                    size += 1
-                    while i > 0:
-                        par = (i - 1) // 2
-                        if hk[par] > nd:
-                            hk[i] = hk[par]
-                            hv[i] = hv[par]
-                            i = par
-                        else:
-                            break
-                    hk[i] = nd
-                    hv[i] = x
+                    size = _heap_push(hk, hv, size, nd, x)
         if count < k:
             return s
         # settled in nondecreasing distance: order each run of equal distances by site index
@@ -137,27 +153,7 @@ def _rows_kernel_py(indptr, indices, data, loc_ptr, loc_ids, src, tptr, tnodes, 
         size = 1
         stopped = False
         while size > 0:
-            d = hk[0]
-            v = hv[0]
-            size -= 1
-            if size > 0:
-                lk = hk[size]
-                lv = hv[size]
-                i = 0
-                while True:
-                    c = 2 * i + 1
-                    if c >= size:
-                        break
-                    if c + 1 < size and hk[c + 1] < hk[c]:
-                        c += 1
-                    if hk[c] < lk:
-                        hk[i] = hk[c]
-                        hv[i] = hv[c]
-                        i = c
-                    else:
-                        break
-                hk[i] = lk
-                hv[i] = lv
+            d, v, size = _heap_pop(hk, hv, size)
             if done[v] == s:
                 continue
             done[v] = s
@@ -176,18 +172,7 @@ def _rows_kernel_py(indptr, indices, data, loc_ptr, loc_ids, src, tptr, tnodes, 
                 if seen[x] != s or nd < dist[x]:
                     dist[x] = nd
                     seen[x] = s
-                    i = size
-                    size += 1
-                    while i > 0:
-                        par = (i - 1) // 2
-                        if hk[par] > nd:
-                            hk[i] = hk[par]
-                            hv[i] = hv[par]
-                            i = par
-                        else:
-                            break
-                    hk[i] = nd
-                    hv[i] = x
+                    size = _heap_push(hk, hv, size, nd, x)
         complete[s] = not stopped
 
 
@@ -198,11 +183,18 @@ def _kernel(name: str) -> Any:
     """A compiled kernel (``"knn"`` or ``"rows"``): ``numba.njit(cache=True)``, or plain ``njit`` where numba
     finds no place to keep a cache (a read-only install), as :func:`solvers.routing.kernel.njit_cached` does."""
     if name not in _KERNELS:
-        from numba import njit
-
-        fn = {"knn": _knn_kernel_py, "rows": _rows_kernel_py}[name]
-        try:
-            _KERNELS[name] = njit(cache=True)(fn)
-        except RuntimeError:  # "cannot cache function ...: no locator available"
-            _KERNELS[name] = njit(fn)
+        global _heap_pop, _heap_push
+        if not _KERNELS:  # the heap helpers first: the kernels resolve them when they compile
+            _heap_pop = _jit(_heap_pop_py)
+            _heap_push = _jit(_heap_push_py)
+        _KERNELS[name] = _jit({"knn": _knn_kernel_py, "rows": _rows_kernel_py}[name])
     return _KERNELS[name]
+
+
+def _jit(fn: Any) -> Any:
+    from numba import njit
+
+    try:
+        return njit(cache=True)(fn)
+    except RuntimeError:  # "cannot cache function ...: no locator available"
+        return njit(fn)
