@@ -16,7 +16,8 @@ Methods: ``build`` (the instance only), ``insertion``, ``city`` (at ``--time-lim
 ``insertion-dense``: today's dense ``insertion`` (``granular=False`` with the dense limit lifted: the
 baseline of the issue's ratios; minutes and GB at 10,000 sites). The table prints each row's reward, its
 ratio to ``insertion-dense`` and to ``insertion`` of the same case, the certified knapsack bound, time and
-peak RSS. Resumable: a rerun runs only the rows the CSV lacks.
+peak RSS. Resumable: a rerun runs only the rows the CSV lacks. ``--readme`` prints the README's table from
+the CSV.
 
     python -m benchmarks.city_scale --cases uniform:50:10000:0,seattle:50:10000:0 \\
         --methods build,insertion,city,insertion-dense --time-limit 10
@@ -116,12 +117,44 @@ def table(rows: list[dict]) -> str:
     return "\n".join(out) + "\n"
 
 
+#: The README's city-scale table: (case, label, what the dense baseline was when it did not run).
+README_CASES = (
+    ("uniform:50:10000:0", "⟨50,10000⟩ uniform s0", ""),
+    ("uniform:50:10000:1", "⟨50,10000⟩ uniform s1", ""),
+    ("seattle:50:10000:0", "Seattle ⟨50,10000⟩", ""),
+    ("grid:300:300:50:10000:0", "300×300 street grid, 10,000 sites", "not run"),
+    ("uniform:100:20000:0", "⟨100,20000⟩ uniform", "does not fit (> 12 GB)"),
+    ("uniform:200:100000:0", "⟨200,100000⟩ uniform", "does not fit (80 GB matrix)"),
+)
+
+
+def readme_table(rows: list[dict]) -> str:
+    """The README's table from the results rows: ratios to the dense ``insertion`` where it ran, else to the
+    granular ``insertion`` of the same run."""
+    by = {(r["case"], r["method"]): r for r in rows}
+    out = ["| instance | build s | dense `insertion` (before) | `insertion` | `city` at 10 s (60 s at 100k) "
+           "| certified bound |", "|---|---|---|---|---|---|"]
+    for case, label, missing in README_CASES:
+        d, i, c, b = (by.get((case, m)) for m in ("insertion-dense", "insertion", "city", "build"))
+        if i is None or c is None or b is None:
+            continue
+        base = float((d or i)["reward"])
+        dense = (f"{float(d['reward']):,.0f} in {float(d['solve_s']):.0f} s, {float(d['peak_rss_mb']) / 1024:.1f} GB"
+                 if d else missing)
+        ins = (f"{float(i['reward']):,.0f} (×{float(i['reward']) / base:.3f}) in {float(i['solve_s']):.1f} s, "
+               f"{float(i['peak_rss_mb']):.0f} MB")
+        city = f"{float(c['reward']):,.0f} (×{float(c['reward']) / base:.3f}), {float(c['peak_rss_mb']):.0f} MB"
+        out.append(f"| {label} | {float(b['build_s']):.2f} | {dense} | {ins} | {city} | {float(c['bound']):,.0f} |")
+    return "\n".join(out) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="uniform:50:10000:0")
     ap.add_argument("--methods", default="build,insertion,city")
     ap.add_argument("--time-limit", type=float, default=10.0)
     ap.add_argument("--out", type=Path, default=RESULTS / "city_scale.csv")
+    ap.add_argument("--readme", action="store_true", help="print the README's table from --out and stop")
     ap.add_argument("--worker", nargs=3, metavar=("CASE", "METHOD", "TIME_LIMIT"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
@@ -129,6 +162,9 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(worker(case, method, float(tl))))
         return 0
     rows = _read(args.out)
+    if args.readme:
+        print(readme_table(rows), end="")
+        return 0
     done = {(r["case"], r["method"], r["time_limit"]) for r in rows}
     for case in args.cases.split(","):
         for method in args.methods.split(","):

@@ -4,10 +4,11 @@ A :class:`GranularState` holds the tours as location indices (``T[j, :cnt[j]]``)
 every node the agent serving it (``where``, -1 if none) and its position (``posn``). The kernels are in
 :mod:`solvers.routing.granular`; this module runs them in rounds between checks of the deadline:
 
-1. lazy cost-benefit insertion from a heap (:func:`~solvers.routing.granular.fill_nb`), each tour of at most
-   ``improve_max`` nodes re-optimised after every insertion;
-2. when the heap runs empty: 2-opt + or-opt every longer tour once (the shorter tours may fit more), push
-   every node that fits again, and go on until a round inserts nothing.
+1. lazy cost-benefit insertion from a heap (:func:`~solvers.routing.granular.fill_nb`); with ``ls_moves > 0``
+   the changed tour is re-optimised after every insertion too (off by default: :data:`LS_MOVES`);
+2. when the heap runs empty: 2-opt + or-opt every tour that changed (the shorter tours may fit more), push
+   every node that fits again, and go on until a round inserts nothing; once the candidate positions run
+   dry, a full sweep of every tour position (:meth:`Granular.far_sweep`).
 """
 
 from __future__ import annotations
@@ -32,8 +33,8 @@ FAR_SWEEP_WORK = 20_000_000
 #: Pops per compiled call between two checks of the deadline.
 POPS_PER_CHECK = 4096
 
-#: Tours up to this many nodes are re-optimised by the kernel's dense 2-opt + or-opt after every insertion;
-#: longer ones by granular moves around the inserted node (at most LS_MOVES), and in full once per round.
+#: Tours up to this many nodes are re-optimised by the kernel's dense 2-opt + or-opt (on their own small
+#: matrix), longer ones by granular moves: once per round, and after every insertion when LS_MOVES > 0.
 IMPROVE_MAX = 30
 
 #: Granular moves after one insertion, at most.

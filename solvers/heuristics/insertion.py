@@ -33,7 +33,8 @@ STEPS_PER_CHECK = 64
 class InsertionParams:
     """Parameters of ``insertion``.
 
-    - ``improve``: re-optimise the changed tour with 2-opt + or-opt after every insertion.
+    - ``improve``: re-optimise the changed tour with 2-opt + or-opt after every insertion (granular: the
+      tours are re-optimised once per round instead, and ``False`` stops after the first round).
     - ``ratio``: the greedy key, ``"reward_per_length"`` (reward / added length; a zero added length counts as
       an infinite ratio) or ``"reward"`` (largest reward that fits).
     - ``granular``: the city-scale search (:mod:`solvers.heuristics._granular`: no dense matrix, insertion

@@ -228,8 +228,8 @@ def _pop(
 ):
     """Pop the best entry and re-evaluate it: ``(agent, position, node)`` to insert, agent -1 when the entry
     was stale, no longer fits, or went back on the heap with its current (lower) key. (Called once per pop:
-    it takes the arrays, ``fill_nb`` splats ``*st, *hp``; passing the two tuples cost 8% of ``city``'s
-    iterations.)"""
+    it takes the arrays, ``fill_nb`` splats ``*st, *hp``; with the two tuples 4,000 ``city`` iterations at
+    ⟨50,10000⟩ took 8-10% longer.)"""
     D = depots_of(geo)
     key, u, vv = heap_pop_nb(hk, hn, hv, hsize)
     tol = 1e-12 * abs(key)

@@ -16,7 +16,8 @@ RATIO_REWARD = 1
 LS_K = 12
 
 #: Free nodes offered to a ruin-and-recreate refill: those among the first REFILL_K candidates of each removed node
-#: (all of them by default; 8 gave 1.063 x insertion against 1.066 x with all, uniform ⟨50,10000⟩ seed 5, 10 s).
+#: (all of them by default; 8 gave 1.063 x insertion against 1.066 x with all, uniform ⟨50,10000⟩ seed 5, 10 s,
+#: in a one-off run of benchmarks/city_tuning.py with the constant edited).
 REFILL_K = 64
 
 #: Agents per node whose depot-side positions are candidates (their start or end depot is nearest).

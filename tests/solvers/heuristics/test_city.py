@@ -53,7 +53,7 @@ def test_granular_insertion_is_close_to_the_dense_one_on_small_instances(seed):
     dense = mssbcr.solve(inst, "insertion")
     gran = mssbcr.solve(inst, "insertion", granular=True)
     assert gran.feasible
-    assert gran.reward >= 0.95 * dense.reward  # measured 0.98-1.0 (benchmarks/city_scale.py at 10,000 sites)
+    assert gran.reward >= 0.95 * dense.reward  # 0.973-1.002 at 10,000 sites (benchmarks/results/city_scale.md)
     assert gran.bound >= dense.reward  # the knapsack bound holds for every solution
 
 
