@@ -9,7 +9,8 @@ every number it reports comes from the checker :func:`evaluate`.
 >>> res = mssbcr.solve(inst, method="greedy")  # doctest: +SKIP
 """
 
-from . import bounds, datasets, generators, metrics, top
+from . import bounds, compose, datasets, generators, metrics, top
+from .deadline import Deadline
 from .exceptions import (
     DataNotFoundError,
     FormatError,
@@ -36,6 +37,7 @@ __all__ = [
     "FEASIBILITY_TOL",
     "Agent",
     "DataNotFoundError",
+    "Deadline",
     "Evaluation",
     "FormatError",
     "Instance",
@@ -55,6 +57,7 @@ __all__ = [
     "UnknownMethodError",
     "__version__",
     "bounds",
+    "compose",
     "budget_limit",
     "datasets",
     "evaluate",

@@ -42,6 +42,8 @@ class Outcome:
     - ``bound``: a valid upper bound on the optimum, if the backend proves one.
     - ``incumbents``: ``(seconds since start, reward)`` for each improving solution (anytime methods).
     - ``stats``: the method's own statistics (JSON-serialisable values).
+    - ``pool``: other good solutions, best first, that a following stage of a pipeline may start from
+      (:class:`mssbcr.compose.Stage` ``starts``); not checked, not reported.
     """
 
     solution: Solution | None
@@ -50,6 +52,7 @@ class Outcome:
     bound: float | None = None
     incumbents: list[tuple[float, float]] = field(default_factory=list)
     stats: dict[str, Any] = field(default_factory=dict)
+    pool: list[Solution] = field(default_factory=list)
 
 
 @dataclass(frozen=True)

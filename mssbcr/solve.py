@@ -2,33 +2,18 @@
 
 from __future__ import annotations
 
-import math
 import os
 import time
 from typing import Any
 
 from . import registry
-from .exceptions import InstanceTooLargeError, InvalidParameterError, SolverError
+from .compose import CLAIM_TOL, Pipeline, Stage, checked
+from .deadline import check_time_limit
+from .exceptions import InstanceTooLargeError, InvalidParameterError
 from .instance import Instance
-from .metrics import OPTIMALITY_TOL, gap, meets
+from .metrics import OPTIMALITY_TOL, gap
 from .params import check_int
-from .registry import Outcome
 from .result import Result
-from .solution import Solution, evaluate
-from .status import Status
-
-#: Relative tolerance for a backend's claimed reward against the checker's.
-CLAIM_TOL = 1e-6
-
-
-def _check_time_limit(time_limit: float | None) -> float | None:
-    if time_limit is None:
-        return None
-    if isinstance(time_limit, bool) or not isinstance(time_limit, int | float):
-        raise InvalidParameterError(f"time_limit must be a number of seconds or None, got {time_limit!r}")
-    if not (math.isfinite(time_limit) and time_limit > 0):
-        raise InvalidParameterError(f"time_limit must be finite and > 0, got {time_limit}")
-    return float(time_limit)
 
 
 def _check_seed(seed: int) -> int:
@@ -50,71 +35,6 @@ def _check_scale(instance: Instance, specs: list[registry.MethodSpec]) -> None:
                 f"({instance.num_locations:,} locations) is too large for (DENSE_LIMIT = {DENSE_LIMIT:,}); "
                 f"methods that scale: {scalable}"
             )
-
-
-def _checked(instance: Instance, method: str, out: Outcome) -> tuple[Solution | None, Any, Status, float | None]:
-    """Verify one backend outcome; returns (solution, evaluation, status, bound)."""
-    if not isinstance(out, Outcome):
-        raise SolverError(f"method {method!r} returned {type(out).__name__}, not an Outcome")
-    status = Status(out.status)
-    bound = None if out.bound is None else float(out.bound)
-    if bound is not None and not math.isfinite(bound):
-        bound = None
-    if out.solution is None:
-        if status is not Status.NO_SOLUTION:
-            raise SolverError(f"method {method!r} returned status {status} without a solution")
-        return None, None, status, bound
-    if status is Status.NO_SOLUTION:
-        status = Status.FEASIBLE
-    ev = evaluate(instance, out.solution)
-    if not ev.feasible:
-        worst = max(range(len(ev.excess)), key=lambda j: ev.excess[j])
-        raise SolverError(
-            f"method {method!r} returned an infeasible solution: agent {worst} is over budget by "
-            f"{ev.excess[worst]:.6g} (length {ev.lengths[worst]:.6g})"
-        )
-    if out.objective is not None and abs(out.objective - ev.reward) > CLAIM_TOL * max(1.0, abs(ev.reward)):
-        raise SolverError(
-            f"method {method!r} claims reward {out.objective:.10g} but the checker measures {ev.reward:.10g}"
-        )
-    if bound is not None and bound < ev.reward - OPTIMALITY_TOL * max(1.0, abs(ev.reward)):
-        raise SolverError(
-            f"method {method!r} returned bound {bound:.10g} below its own solution's reward {ev.reward:.10g}"
-        )
-    if status is Status.OPTIMAL and (bound is None or not meets(ev.reward, bound)):
-        raise SolverError(
-            f"method {method!r} reports OPTIMAL but its bound {bound} does not meet the reward {ev.reward:.10g}"
-        )
-    if status is Status.FEASIBLE and bound is not None and meets(ev.reward, bound):
-        status = Status.OPTIMAL
-    return out.solution, ev, status, bound
-
-
-def _refine_after(
-    instance: Instance,
-    run_refine: Any,
-    solution: Solution | None,
-    ev: Any,
-    status: Status,
-    bound: float | None,
-    stats: dict[str, Any],
-    time_limit: float | None,
-    seed: int,
-) -> tuple[Solution, Any, Status]:
-    """``solve(refine=True)``: the method's solution through ``refine`` within ``time_limit``, checked again;
-    its stats go to ``stats["refine"]``. Returns ``(solution, evaluation, status)``."""
-    if solution is None:
-        solution = Solution.empty(instance.num_agents)
-    ref = run_refine(instance, time_limit=time_limit, seed=seed, initial=solution)
-    solution, ev2, _, _ = _checked(instance, "refine", ref)
-    stats["refine"] = dict(ref.stats)
-    if ev is not None and ev2 is not None and ev2.reward < ev.reward - CLAIM_TOL * max(1.0, ev.reward):
-        raise SolverError(f"refine lowered the reward from {ev.reward:.10g} to {ev2.reward:.10g}")
-    if status is Status.NO_SOLUTION:
-        status = Status.FEASIBLE
-    if bound is not None and ev2 is not None and meets(ev2.reward, bound):
-        status = Status.OPTIMAL
-    return solution, ev2, status
 
 
 def solve(
@@ -157,29 +77,28 @@ def solve(
         from .io import read_instance
 
         instance = read_instance(instance)
-    time_limit = _check_time_limit(time_limit)
+    time_limit = check_time_limit(time_limit)
     seed = _check_seed(seed)
     if not isinstance(refine, bool):  # a truthy "no" or -1 must not switch the local search on
         raise InvalidParameterError(f"refine must be True or False, got {refine!r}")
     spec = registry.get(method)
-    refining = refine and method != "refine"
-    _check_scale(instance, [spec, registry.get("refine")] if refining else [spec])
-    run = spec.load()
-    run_refine = registry.get("refine").load() if refining else None
+    specs = [spec, registry.get("refine")] if refine and method != "refine" else [spec]
+    _check_scale(instance, specs)
+    name = "+".join(s.name for s in specs)
+    run = spec.load() if len(specs) == 1 else Pipeline(name, (Stage(method, warm=False, main=True), Stage("refine")))
+    for s in specs[1:]:
+        s.load()  # a missing extra is an error before anything runs
     # compilation and weight loading, once per process, are not the method's time: warm up before the clock
-    warm = [w for w in (spec.warm_up(), registry.get("refine").warm_up() if refining else None) if w is not None]
+    warm = [w for w in (s.warm_up() for s in specs) if w is not None]
     start = time.perf_counter()
     outcome = run(instance, time_limit=time_limit, seed=seed, **params)
-    solution, ev, status, bound = _checked(instance, method, outcome)
+    solution, ev, status, bound = checked(instance, name, outcome)
     stats = dict(outcome.stats)
+    if len(specs) > 1:  # the method's own statistics at the top, as without refine
+        stats = {**stats.pop(method, {}), **stats}
     if warm:
         stats["warmup_s"] = round(sum(warm), 6)  # spent before the clock started, not in the runtime
     incumbents = [(float(t), float(v)) for t, v in outcome.incumbents]
-    name = method
-    if run_refine is not None:
-        remaining = None if time_limit is None else max(time_limit - (time.perf_counter() - start), 1e-3)
-        solution, ev, status = _refine_after(instance, run_refine, solution, ev, status, bound, stats, remaining, seed)
-        name = f"{method}+refine"
     runtime = time.perf_counter() - start
     return Result(
         instance=instance.name,
@@ -199,4 +118,4 @@ def solve(
     )
 
 
-__all__ = ["OPTIMALITY_TOL", "solve"]
+__all__ = ["CLAIM_TOL", "OPTIMALITY_TOL", "solve"]
