@@ -156,9 +156,9 @@ class Stage:
 @dataclass(frozen=True)
 class Hook:
     """A method a stage may call while it runs: the stage gets ``params[param]``, a callable
-    ``(solution=None, **params) -> Outcome | None`` that runs ``method`` (from ``solution`` unless it is ``None``) within
-    ``share`` of the time left (at most ``cap`` seconds) and returns its checked outcome (``None`` when the
-    hook cannot run: its extra is missing or less than ``min_seconds`` are left)."""
+    ``(solution=None, **params) -> Outcome | None`` that runs ``method`` (from ``solution`` unless it is
+    ``None``) within ``share`` of the time left (at most ``cap`` seconds) and returns its checked outcome
+    (``None`` when the hook cannot run: its extra is missing or less than ``min_seconds`` are left)."""
 
     param: str
     method: str
