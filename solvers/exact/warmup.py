@@ -19,7 +19,7 @@ def _heuristics() -> None:
 
 
 def _tiny():
-    from solvers.heuristics.warmup import tiny_instance
+    from solvers.routing.warmup import tiny_instance
 
     return tiny_instance()
 

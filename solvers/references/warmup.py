@@ -5,7 +5,7 @@ from __future__ import annotations
 
 
 def ortools() -> None:
-    from solvers.heuristics.warmup import tiny_instance
+    from solvers.routing.warmup import tiny_instance
 
     from .ortools_routing import run
 
@@ -13,7 +13,7 @@ def ortools() -> None:
 
 
 def pyvrp() -> None:
-    from solvers.heuristics.warmup import tiny_instance
+    from solvers.routing.warmup import tiny_instance
 
     from .pyvrp_backend import run
 
