@@ -221,9 +221,12 @@ def _csv_rows() -> list[dict[str, str]]:
 def test_best_known_covers_every_chao_instance():
     best = read_top_best_known()
     assert set(best) == {p.stem for p in CHAO}
-    assert best["p4.2.j"] == BestKnown(963.0, False)
+    # the literature's best-known values (instances/top/README.md): p4.2.j is a set-4 branch-cut-and-price optimum
+    assert best["p4.2.j"] == BestKnown(965.0, True)
     assert best["p1.2.a"] == BestKnown(0.0, True)
-    assert sum(b.proven for b in best.values()) == 116
+    assert sum(b.proven for b in best.values()) == 155
+    # Chao's too-high values replaced by the literature's (p5.3.e 110, p6.4.k 546 before)
+    assert (best["p5.3.e"].value, best["p6.4.k"].value) == (95.0, 528.0)
     # Chao's heuristic values above the optimum that exact backends prove with real-valued distances
     assert (best["p1.3.h"], best["p1.3.o"], best["p2.3.h"]) == (BestKnown(70.0, True), BestKnown(205.0, True),
                                                                BestKnown(165.0, True))
