@@ -9,14 +9,13 @@ scikit-learn's K-Means, pinned to one thread; see its docstring for what that gu
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from .exceptions import InvalidParameterError
-from .instance import Instance, InstanceWarning
+from .instance import Instance
 from .params import check_int
 
 
@@ -57,8 +56,8 @@ def uniform(
     """The GRIP paper's synthetic distribution.
 
     M + N points uniform in ``[0, 1]^2``; M of them, chosen at random, are the agents' depots (agent j starts
-    and ends at depot j); node rewards ``U[reward_range]``; budgets ``U[budget_range]``. Suspicious-data
-    warnings (unreachable nodes are common with small budgets) are silenced.
+    and ends at depot j); node rewards ``U[reward_range]``; budgets ``U[budget_range]``. Unreachable nodes are
+    common with small budgets: :meth:`Instance.diagnostics` lists them, :func:`mssbcr.solve` reports them.
 
     Draw order from ``default_rng(seed)``: the ``(M + N, 2)`` points, a permutation of them (the first M are
     depots, the rest nodes, in permutation order), the N rewards, the M budgets. The default name is
@@ -79,15 +78,13 @@ def uniform(
     nodes = pts[perm[num_agents:]]
     rewards = rng.uniform(reward_range[0], reward_range[1], size=num_nodes)
     budgets = rng.uniform(budget_range[0], budget_range[1], size=num_agents)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)
-        return Instance(
-            depots=depots,
-            nodes=nodes,
-            rewards=rewards,
-            budgets=budgets,
-            name=name or f"uniform_M{num_agents}_N{num_nodes}_s{seed}",
-        )
+    return Instance(
+        depots=depots,
+        nodes=nodes,
+        rewards=rewards,
+        budgets=budgets,
+        name=name or f"uniform_M{num_agents}_N{num_nodes}_s{seed}",
+    )
 
 
 # ---------------------------------------------------------------------------------------------- incidents
@@ -192,15 +189,13 @@ def incidents(
     perm = rng.permutation(k)
     budgets = rng.uniform(budget_range[0], budget_range[1], size=num_agents)
     default = f"{city}_M{num_agents}_N{num_nodes}_s{seed}" + (f"_p{max_points}" if subsample else "")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)
-        return Instance(
-            depots=centres[perm[:num_agents]],
-            nodes=centres[perm[num_agents:]].reshape(-1, 2),
-            rewards=sizes[perm[num_agents:]].astype(np.float64),
-            budgets=budgets,
-            name=name or default,
-        )
+    return Instance(
+        depots=centres[perm[:num_agents]],
+        nodes=centres[perm[num_agents:]].reshape(-1, 2),
+        rewards=sizes[perm[num_agents:]].astype(np.float64),
+        budgets=budgets,
+        name=name or default,
+    )
 
 
 def _clustered(

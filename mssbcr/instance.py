@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -20,7 +19,9 @@ from .exceptions import InstanceTooLargeError, InvalidInstanceError, shown
 
 
 class InstanceWarning(UserWarning):
-    """Legal but suspicious instance data (an agent that cannot reach its end depot, an unreachable node)."""
+    """Legal but suspicious instance data (an agent that cannot reach its end depot, an unreachable node),
+    reported by :func:`mssbcr.solve` and :func:`mssbcr.read_instance`; building an :class:`Instance` is silent
+    (see :meth:`Instance.diagnostics`)."""
 
 
 #: The methods that work above :data:`DENSE_LIMIT` (named in refusals).
@@ -322,8 +323,6 @@ class Instance:
         set_(self, "starts", _readonly(starts))
         set_(self, "ends", _readonly(ends))
         set_(self, "distances", dist)
-        for message in self.diagnostics():
-            warnings.warn(message, InstanceWarning, stacklevel=3)
 
     # ------------------------------------------------------------------ sizes and views
     @property
@@ -492,7 +491,8 @@ class Instance:
         return self.num_depots + int(i)
 
     def diagnostics(self) -> list[str]:
-        """Human-readable findings about legal but suspicious data (also emitted as warnings).
+        """Human-readable findings about legal but suspicious data (reported as :class:`InstanceWarning` by
+        :func:`mssbcr.solve` and :func:`mssbcr.read_instance`; building the instance does not warn).
 
         Shortest paths throughout (an explicit matrix may break the triangle inequality); ``O(M * N)`` time and
         memory per agent row, never the dense matrix of a Euclidean or network instance.

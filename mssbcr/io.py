@@ -23,12 +23,13 @@ from __future__ import annotations
 import json
 import os
 import re
+import warnings
 from pathlib import Path
 from typing import Any
 
 from .csvio import ResultsFile, ResultsWriter, read_results  # noqa: F401 (re-exported results CSV io)
 from .exceptions import FormatError, InvalidInstanceError, file_errors, shown
-from .instance import Instance
+from .instance import Instance, InstanceWarning
 from .solution import Solution
 
 INSTANCE_FORMAT = "mssbcr.instance.v1"
@@ -263,14 +264,27 @@ def _nested_too_deeply(p: Path, text: str) -> FormatError:
     return FormatError(f"{p}: {what} is nested too deeply (more than {MAX_DEPTH} levels of lists and objects)")
 
 
+def report_diagnostics(instance: Instance, stacklevel: int = 2) -> None:
+    """Each of :meth:`Instance.diagnostics` as an :class:`~mssbcr.InstanceWarning` (where instances enter:
+    :func:`read_instance`, :func:`mssbcr.solve`, the CLI and the batch)."""
+    for message in instance.diagnostics():
+        warnings.warn(message, InstanceWarning, stacklevel=stacklevel + 1)
+
+
 def read_instance(path: PathLike) -> Instance:
-    """Read an instance file: ``mssbcr.instance.v1`` JSON, or a Chao TOP / multi-source TOP text file."""
+    """Read an instance file: ``mssbcr.instance.v1`` JSON, or a Chao TOP / multi-source TOP text file.
+
+    A JSON instance's :meth:`~Instance.diagnostics` are reported as :class:`~mssbcr.InstanceWarning`; a TOP
+    file's are not (Chao's sets leave customers out of reach on purpose).
+    """
     p = _path(path)
     if p.suffix.lower() == ".txt":
         from .top import read_top
 
         return read_top(p)
-    return instance_from_dict(_load_json(p), where=str(p))
+    inst = instance_from_dict(_load_json(p), where=str(p))
+    report_diagnostics(inst, stacklevel=2)
+    return inst
 
 
 def write_instance(instance: Instance, path: PathLike) -> Path:

@@ -71,12 +71,14 @@ def solve(
     checker does not reproduce, a bound below the solution, or OPTIMAL without a matching bound raise
     :class:`~mssbcr.exceptions.SolverError`.
     """
-    if not isinstance(instance, Instance):
-        if not isinstance(instance, str | os.PathLike):
-            raise InvalidParameterError(f"instance must be an Instance or a file path, got {instance!r:.60}")
-        from .io import read_instance
+    from .io import read_instance, report_diagnostics
 
+    if isinstance(instance, Instance):
+        report_diagnostics(instance, stacklevel=2)  # a path's are reported when it is read
+    elif isinstance(instance, str | os.PathLike):
         instance = read_instance(instance)
+    else:
+        raise InvalidParameterError(f"instance must be an Instance or a file path, got {instance!r:.60}")
     time_limit = check_time_limit(time_limit)
     seed = _check_seed(seed)
     if not isinstance(refine, bool):  # a truthy "no" or -1 must not switch the local search on

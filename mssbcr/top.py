@@ -23,8 +23,8 @@ Two text formats, told apart by the number of columns of the point rows:
   source, in source order, each ending at the destination; every budget = ``tmax``.
 
 The instance name is the file stem (``p1.2.a``, ``g123_2_c``). The small-budget benchmark instances leave
-customers out of reach on purpose, so the reader silences :class:`~mssbcr.InstanceWarning`; call
-``instance.diagnostics()`` to list them.
+customers out of reach on purpose, so the reader does not report them (:func:`mssbcr.solve` on the instance
+does, as :class:`~mssbcr.InstanceWarning`); call ``instance.diagnostics()`` to list them.
 """
 
 from __future__ import annotations
@@ -32,12 +32,11 @@ from __future__ import annotations
 import csv
 import math
 import sys
-import warnings
 from pathlib import Path
 from typing import NamedTuple
 
 from .exceptions import FormatError, InvalidInstanceError, file_errors, shown
-from .instance import Instance, InstanceWarning
+from .instance import Instance
 
 #: The largest point or vehicle count a header may declare (a Python list index; larger is refused).
 MAX_COUNT = sys.maxsize
@@ -147,20 +146,18 @@ def read_top(path: str | Path) -> Instance:
         depots, nodes, rewards, starts, ends = _chao(p, rows, m)
     else:
         depots, nodes, rewards, starts, ends = _mstop(p, rows, m, lines[1][0])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)
-        try:
-            return Instance(
-                depots=depots,
-                nodes=nodes,
-                rewards=rewards,
-                budgets=[tmax] * m,
-                starts=starts,
-                ends=ends,
-                name=p.stem,
-            )
-        except InvalidInstanceError as exc:  # e.g. coordinates too large for their distances
-            raise InvalidInstanceError(f"{p}: {exc}") from None
+    try:
+        return Instance(
+            depots=depots,
+            nodes=nodes,
+            rewards=rewards,
+            budgets=[tmax] * m,
+            starts=starts,
+            ends=ends,
+            name=p.stem,
+        )
+    except InvalidInstanceError as exc:  # e.g. coordinates too large for their distances
+        raise InvalidInstanceError(f"{p}: {exc}") from None
 
 
 def _chao(p: Path, rows: list[tuple[int, list[float]]], m: int):

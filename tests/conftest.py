@@ -3,13 +3,12 @@ runner that calls ``mssbcr.cli.main`` in-process and captures its output."""
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
-from mssbcr import Instance, InstanceWarning, generators
+from mssbcr import Instance, generators
 
 
 @pytest.fixture
@@ -28,15 +27,13 @@ def line_instance() -> Instance:
     its round trip from either depot is about 14.1). The optimum is 6: agent 0 takes 0 and 1 (length 4),
     agent 1 takes 2 (length 2).
     """
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)  # node 3 is unreachable on purpose
-        return Instance(
-            depots=[[0.0, 0.0], [10.0, 0.0]],
-            nodes=[[1.0, 0.0], [2.0, 0.0], [9.0, 0.0], [5.0, 5.0]],
-            rewards=[1.0, 2.0, 3.0, 10.0],
-            budgets=[4.0, 4.0],
-            name="line",
-        )
+    return Instance(  # node 3 is unreachable on purpose
+        depots=[[0.0, 0.0], [10.0, 0.0]],
+        nodes=[[1.0, 0.0], [2.0, 0.0], [9.0, 0.0], [5.0, 5.0]],
+        rewards=[1.0, 2.0, 3.0, 10.0],
+        budgets=[4.0, 4.0],
+        name="line",
+    )
 
 
 @pytest.fixture

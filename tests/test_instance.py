@@ -41,10 +41,17 @@ def _matrix(**entries) -> list[list[float]]:
     return d.tolist()
 
 
-def test_base_instance_is_valid_and_quiet():
+def test_building_never_warns_even_with_an_unreachable_node():
+    """Suspicious data is a diagnostic, reported where instances enter (solve, read), not while building."""
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # no InstanceWarning for clean data
-        inst = Instance(**_base())
+        warnings.simplefilter("error")
+        inst = Instance(**_base(budgets=[0.5, 0.5]))
+    assert inst.diagnostics()
+
+
+def test_base_instance_is_valid_and_quiet():
+    inst = Instance(**_base())
+    assert inst.diagnostics() == []  # nothing suspicious in clean data
     assert (inst.num_agents, inst.num_depots, inst.num_nodes, inst.num_locations) == (2, 2, 4, 6)
     assert inst.agents == (mssbcr.Agent(0, 0, 4.5), mssbcr.Agent(1, 1, 2.0))
     assert inst.dist.shape == (6, 6)
@@ -128,39 +135,31 @@ def test_invalid_instance_error_is_a_value_error():
         Instance(**_base(budgets=[1.0, -3.0]))
 
 
-def test_warns_when_a_budget_cannot_reach_the_end_depot():
+def test_diagnoses_a_budget_that_cannot_reach_the_end_depot():
     # one agent from depot 0 to depot 1, 3 apart, with budget 1: it can only stay idle
-    with pytest.warns(
-        InstanceWarning, match=re.escape("agents[0].budget 1 cannot reach its end depot 1 (distance 3)")
-    ):
-        inst = Instance(
-            depots=[[0.0, 0.0], [3.0, 0.0]],
-            nodes=[],
-            rewards=[],
-            budgets=[1.0],
-            starts=[0],
-            ends=[1],
-            name="x",
-        )
+    inst = Instance(depots=[[0.0, 0.0], [3.0, 0.0]], nodes=[], rewards=[], budgets=[1.0], starts=[0], ends=[1],
+                    name="x")
     assert inst.num_nodes == 0
-    assert len(inst.diagnostics()) == 1
+    (message,) = inst.diagnostics()
+    assert "agents[0].budget 1 cannot reach its end depot 1 (distance 3)" in message
+    with pytest.warns(InstanceWarning, match=re.escape(message)):  # reported where it enters a solve
+        mssbcr.solve(inst, "greedy")
 
 
-def test_warns_for_an_unreachable_node():
+def test_diagnoses_an_unreachable_node(tmp_path):
     # node 3 at (0, 3) needs a round trip of 6 from depot 0 (budget 4.5) and 10 from depot 1 (budget 2)
     nodes = [[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [0.0, 3.0]]
-    with pytest.warns(
-        InstanceWarning,
-        match=re.escape("far: 1 node(s) cannot be reached by any agent within its budget (nodes 3)"),
-    ):
-        Instance(**_base(nodes=nodes, name="far"))
+    inst = Instance(**_base(nodes=nodes, name="far"))
+    want = "far: 1 node(s) cannot be reached by any agent within its budget (nodes 3)"
+    assert inst.diagnostics() == [want]
+    path = mssbcr.write_instance(inst, tmp_path / "far.json")
+    with pytest.warns(InstanceWarning, match=re.escape(want)):  # and where it is read
+        mssbcr.read_instance(path)
 
 
 def test_a_node_exactly_on_the_budget_is_reachable():
-    # round trip 2 * 2.25 = 4.5 = budget: legal, so no warning
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        Instance(**_base(nodes=[[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [0.0, 2.25]]))
+    # round trip 2 * 2.25 = 4.5 = budget: legal, so no diagnostic
+    assert Instance(**_base(nodes=[[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [0.0, 2.25]])).diagnostics() == []
 
 
 def test_arrays_are_read_only_copies():
@@ -184,8 +183,8 @@ def test_fields_cannot_be_reassigned():
 
 def test_replace_makes_a_validated_copy():
     inst = Instance(**_base())
-    with pytest.warns(InstanceWarning, match=r"tight: 4 node\(s\) cannot be reached"):  # replace() validates
-        other = inst.replace(budgets=[1.0, 1.0], name="tight")
+    other = inst.replace(budgets=[1.0, 1.0], name="tight")  # replace() validates
+    assert any("tight: 4 node(s) cannot be reached" in m for m in other.diagnostics())
     assert other.name == "tight" and other.budgets.tolist() == [1.0, 1.0]
     assert inst.budgets.tolist() == [4.5, 2.0]  # the original is unchanged
     assert not other.budgets.flags.writeable
@@ -243,10 +242,8 @@ def _street():
 
 def test_from_graph_uses_shortest_paths():
     g = _street()
-    with pytest.warns(InstanceWarning, match=r"nodes 2\)"):  # site e (node 2) is 14 away: out of reach
-        inst = Instance.from_graph(
-            g, depots=["a"], sites=["c", "d", "e"], rewards="calls", budgets=[8.0], name="g"
-        )
+    inst = Instance.from_graph(g, depots=["a"], sites=["c", "d", "e"], rewards="calls", budgets=[8.0], name="g")
+    assert any("nodes 2)" in m for m in inst.diagnostics())  # site e (node 2) is 14 away: out of reach
     assert inst.distances is not None
     assert inst.dist[0, 1] == 2.0  # a -> c through b, not the 5.0 edge
     assert inst.dist[0, 2] == 4.0  # a -> d
@@ -342,6 +339,6 @@ def test_huge_and_deep_values_give_one_sentence(changes, message):
 
 
 def test_coordinates_at_the_limit_keep_finite_distances():
-    with pytest.warns(InstanceWarning, match="cannot be reached"):  # budgets of 4.5 and 2 reach nothing there
-        inst = Instance(**_base(depots=[[0.0, 0.0], [-1e150, 1e150]], nodes=[[1e150, -1e150]] * 4))
+    inst = Instance(**_base(depots=[[0.0, 0.0], [-1e150, 1e150]], nodes=[[1e150, -1e150]] * 4))
+    assert any("cannot be reached" in m for m in inst.diagnostics())  # budgets of 4.5 and 2 reach nothing
     assert np.isfinite(inst.dist).all()

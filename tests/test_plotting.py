@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import warnings
 
 import numpy as np
 import pytest
@@ -12,7 +11,7 @@ from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 
 import mssbcr
-from mssbcr import Instance, InstanceWarning, InvalidParameterError, InvalidSolutionError, Solution
+from mssbcr import Instance, InvalidParameterError, InvalidSolutionError, Solution
 from mssbcr.plotting import UNVISITED_COLOR, agent_colors, node_sizes, plot_solution, save_plot
 
 
@@ -82,9 +81,7 @@ def test_structurally_wrong_solution_raises(line_instance):
 
 
 def test_instance_only_and_no_nodes():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)
-        empty = Instance(depots=[[0, 0]], nodes=[], rewards=[], budgets=[1.0], distances=[[0.0]], name="e")
+    empty = Instance(depots=[[0, 0]], nodes=[], rewards=[], budgets=[1.0], distances=[[0.0]], name="e")
     ax = plot_solution(empty, None, ax=_ax())
     assert len(ax.lines) == 0 and len(ax.collections) == 1 and ax.get_title() == "e"
 

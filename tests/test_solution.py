@@ -165,8 +165,7 @@ def test_within_the_tolerance_is_feasible():
     assert evaluate(inst, [[0]]).feasible  # length exactly 1.0 = budget
     tight = inst.replace(budgets=[1.0 - 0.5e-9])  # within the relative tolerance 1e-9
     assert evaluate(tight, [[0]]).feasible
-    with pytest.warns(mssbcr.InstanceWarning):
-        over = inst.replace(budgets=[1.0 - 1e-6])
+    over = inst.replace(budgets=[1.0 - 1e-6])
     assert not evaluate(over, [[0]]).feasible
 
 

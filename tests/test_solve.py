@@ -16,14 +16,27 @@ from mssbcr.registry import MethodSpec, register, unregister
 @pytest.fixture
 def inst() -> mssbcr.Instance:
     # two agents at their own depots, four nodes on a line; agent 0 can reach nodes 0 and 1, node 3 nobody
+    return mssbcr.Instance(
+        depots=[[0.0, 0.0], [10.0, 0.0]],
+        nodes=[[1.0, 0.0], [2.0, 0.0], [9.0, 0.0], [5.0, 0.0]],
+        rewards=[1.0, 2.0, 3.0, 4.0],
+        budgets=[4.0, 2.0],
+        name="line",
+    )
+
+
+def test_building_is_silent_and_solve_reports_the_diagnostics(inst, backend):
+    """Node 3 is out of reach: the instance says so when asked, ``solve`` reports it, the build does not."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        again = inst.replace(name="again")
+    assert any("again: 1 node(s) cannot be reached" in m for m in again.diagnostics())
+    assert any("line: 1 node(s) cannot be reached" in m and "(nodes 3)" in m for m in inst.diagnostics())
+    name = backend("good-diag", Outcome(Solution([[0, 1], [2]]), Status.FEASIBLE))
     with pytest.warns(mssbcr.InstanceWarning, match=r"line: 1 node\(s\) cannot be reached .*\(nodes 3\)"):
-        return mssbcr.Instance(
-            depots=[[0.0, 0.0], [10.0, 0.0]],
-            nodes=[[1.0, 0.0], [2.0, 0.0], [9.0, 0.0], [5.0, 0.0]],
-            rewards=[1.0, 2.0, 3.0, 4.0],
-            budgets=[4.0, 2.0],
-            name="line",
-        )
+        mssbcr.solve(inst, name)
 
 
 # Each backend below is a small, real (if deliberately wrong) solver used to exercise solve()'s checks.
