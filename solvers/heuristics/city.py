@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance, Outcome, Status
+from mssbcr import Deadline, Instance, Outcome, Status
 from mssbcr.params import check_int, make_params
 from solvers.routing import granular as gk
 
@@ -116,11 +116,12 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     """Backend of ``method="city"`` (see the module docstring)."""
     from mssbcr.bounds import knapsack_bound
 
-    t0 = time.perf_counter()
+    clock = Deadline.after(time_limit)
+    t0 = clock.start
     p = CityParams.from_kwargs(**params)
-    deadline = None if time_limit is None else t0 + time_limit
-    # leave room for the checker, the bound and the solution's conversion at the end
-    inner = None if deadline is None else deadline - min(0.05 * time_limit, 0.5)
+    deadline = clock.end if clock.limited else None
+    # the one reserve rule: room for the checker, the bound and the solution's conversion at the end
+    inner = clock.working().end if clock.limited else None
     g = Granular(instance, p.neighbours)
     st = g.empty_state()
     steps, timed_out, _ = g.fill(st, inner)

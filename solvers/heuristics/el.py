@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance, Outcome, Solution, Status, evaluate
+from mssbcr import Deadline, Instance, Outcome, Solution, Status, evaluate
 from mssbcr.params import check_choice, check_int, check_positive, make_params
 from mssbcr.solution import budget_limit
 from solvers.routing import BUILD_METHODS
@@ -217,14 +217,15 @@ def _pomc(ev: _Evaluator, n: int, budget: float, fits, rng, iters: int, deadline
 
 def run(instance: Instance, *, time_limit: float | None, seed: int, **params: Any) -> Outcome:
     """Sequential per-agent evolutionary subset search (see the module docstring)."""
-    t0 = time.perf_counter()
+    clock = Deadline.after(time_limit)
+    t0 = clock.start
     p = _params(params)
     rng = np.random.default_rng(seed)
     M, N, D = instance.num_agents, instance.num_nodes, instance.num_depots
     dist = np.ascontiguousarray(instance.dist)
     rewards = np.asarray(instance.rewards, dtype=np.float64)
-    # a small reserve for routing the result and the checker, so the whole call stays within time_limit
-    deadline = None if time_limit is None else t0 + 0.98 * time_limit - 0.005
+    # the one reserve rule: time for routing the result and the checker, so the call stays within time_limit
+    deadline = clock.working().end if clock.limited else None
     metric = instance.distances is None
     search = _eamc if p.variant == "eamc" else _pomc
 

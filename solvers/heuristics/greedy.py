@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance, Outcome, Solution, Status, evaluate
+from mssbcr import Deadline, Instance, Outcome, Solution, Status, evaluate
 from mssbcr.params import check_bool, check_choice, make_params
 from mssbcr.solution import budget_limit
 from solvers.routing import build_tour, improve_tour, insertion_costs
@@ -120,7 +120,7 @@ def _best_singleton(instance: Instance, result: list[list[int]]) -> list[list[in
 
 def run(instance: Instance, *, time_limit: float | None, seed: int, **params: Any) -> Outcome:
     """Multi-agent GCB greedy (see the module docstring)."""
-    t0 = time.perf_counter()
+    clock = Deadline.after(time_limit)
     p = _params(params)
     M, N, D = instance.num_agents, instance.num_nodes, instance.num_depots
     dist = np.ascontiguousarray(instance.dist)
@@ -129,7 +129,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     ends = [int(e) for e in instance.ends]
     budgets = [float(b) for b in instance.budgets]
     locs = D + np.arange(N, dtype=np.int64)
-    deadline = None if time_limit is None else t0 + time_limit
+    deadline = clock.working().end if clock.limited else None
 
     tours = [np.empty(0, dtype=np.int64) for _ in range(M)]
     lengths = np.zeros(M)

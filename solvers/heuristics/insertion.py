@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance, Outcome, Status
+from mssbcr import Deadline, Instance, Outcome, Status
 from mssbcr.params import check_bool, check_choice, check_int, make_params
 from solvers.routing.granular import DEFAULT_K
 
@@ -99,9 +99,10 @@ def greedy_fill(
 
 def run(instance: Instance, *, time_limit: float | None, seed: int, **params: Any) -> Outcome:
     """Backend of ``method="insertion"`` (see the module docstring)."""
-    t0 = time.perf_counter()
+    clock = Deadline.after(time_limit)
+    t0 = clock.start
     p = InsertionParams.from_kwargs(**params)
-    deadline = None if time_limit is None else t0 + time_limit
+    deadline = clock.working().end if clock.limited else None
     if p.granular or (p.granular is None and not instance.dense):
         return _run_granular(instance, p, t0, deadline)
     T, cnt, lens, visited = ls.empty_state(instance)

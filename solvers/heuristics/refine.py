@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
+from mssbcr import Deadline, Instance, InvalidParameterError, Outcome, Solution, Status, evaluate
 from mssbcr.params import check_bool, check_choice, check_int, make_params
 
 from . import _local_search as ls
@@ -112,9 +112,10 @@ def run(
     **params: Any,
 ) -> Outcome:
     """Backend of ``method="refine"`` (see the module docstring); ``seed`` is unused (deterministic)."""
-    t0 = time.perf_counter()
+    clock = Deadline.after(time_limit)
+    t0 = clock.start
     p = RefineParams.from_kwargs(**params)
-    deadline = None if time_limit is None else t0 + time_limit
+    deadline = clock.working().end if clock.limited else None
     T, cnt, lens, visited = _initial_state(instance, initial)
     # a tour the checker accepted may sit a hair above our cap: let it keep (never exceed) its length
     caps = np.maximum(ls.caps_for(instance), lens)

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance, Outcome, Solution, Status, evaluate
+from mssbcr import Deadline, Instance, Outcome, Solution, Status, evaluate
 from mssbcr.params import INT64_MAX, check_choice, check_int, check_positive, make_params
 
 from ._scaling import checker_reward, integer_model, prize_scale, repair_tours, scaled_prizes
@@ -71,9 +71,6 @@ STATUS_NAMES = {
     7: "ROUTING_OPTIMAL",
 }
 
-#: Time kept back from ``time_limit`` for reading the routes and the checker: seconds + fraction.
-RESERVE_S = 0.03
-RESERVE_FRACTION = 0.01
 
 #: Largest N for which the default first solution is ALL_UNPERFORMED (PATH_CHEAPEST_ARC above).
 ALL_UNPERFORMED_MAX_NODES = 250
@@ -109,7 +106,8 @@ class OrtoolsParams:
 
 def run(instance: Instance, *, time_limit: float | None, seed: int, **params: Any) -> Outcome:
     """Solve ``instance`` with OR-Tools routing (see the module docstring)."""
-    t0 = time.perf_counter()
+    clock = Deadline.after(time_limit)
+    t0 = clock.start
     p = make_params(OrtoolsParams, "ortools", params)
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
@@ -167,9 +165,10 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         first = "ALL_UNPERFORMED" if N <= ALL_UNPERFORMED_MAX_NODES else "PATH_CHEAPEST_ARC"
     search.first_solution_strategy = getattr(routing_enums_pb2.FirstSolutionStrategy, first)
     search.local_search_metaheuristic = getattr(routing_enums_pb2.LocalSearchMetaheuristic, p.metaheuristic)
-    budget_s = max(1.0, SECONDS_PER_NODE * N) if time_limit is None else float(time_limit)
+    if not clock.limited:
+        clock = Deadline(max(1.0, SECONDS_PER_NODE * N), t0)
     build_s = time.perf_counter() - t0
-    search_s = max(budget_s - build_s - RESERVE_S - RESERVE_FRACTION * budget_s, 0.01)
+    search_s = max(clock.working().remaining(), 0.01)
     search.time_limit.FromMilliseconds(max(1, int(search_s * 1000)))
     if p.solution_limit is not None:
         search.solution_limit = p.solution_limit

@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance, InvalidParameterError, InvalidSolutionError, Outcome, Solution, Status, evaluate
+from mssbcr import Deadline, Instance, InvalidParameterError, InvalidSolutionError, Outcome, Solution, Status, evaluate
 from mssbcr.params import check_int, check_positive, make_params
 
 from ._scaling import checker_reward, integer_model, prize_scale, repair_tours, scaled_prizes
@@ -52,9 +52,6 @@ from ._scaling import checker_reward, integer_model, prize_scale, repair_tours, 
 SECONDS_PER_NODE = 0.01
 
 
-#: Time kept back from ``time_limit`` for building the result and the checker: seconds + fraction.
-RESERVE_S = 0.03
-RESERVE_FRACTION = 0.01
 
 
 class _Deadline:
@@ -109,7 +106,8 @@ def run(
     instance: Instance, *, time_limit: float | None, seed: int, initial: Solution | None = None, **params: Any
 ) -> Outcome:
     """Solve ``instance`` with PyVRP (see the module docstring); ``initial`` warm-starts the search."""
-    t0 = time.perf_counter()
+    clock = Deadline.after(time_limit)
+    t0 = clock.start
     p = make_params(PyvrpParams, "pyvrp", params)
     initial_reward = _check_initial(instance, initial)
     import pyvrp
@@ -117,7 +115,8 @@ def run(
 
     scale, idist, budgets, allowed = integer_model(instance)
     kept = np.flatnonzero(allowed.any(axis=0))
-    budget_s = max(1.0, SECONDS_PER_NODE * instance.num_nodes) if time_limit is None else float(time_limit)
+    if not clock.limited:
+        clock = Deadline(max(1.0, SECONDS_PER_NODE * instance.num_nodes), t0)
     if kept.size == 0:
         return _nothing_reachable(instance, initial, initial_reward, t0)
     data, prizes, mat = _problem(pyvrp, instance, kept, idist, budgets, p)
@@ -135,7 +134,7 @@ def run(
     )
     # PyVRP's MaxRuntime starts counting at its first call, after the neighbourhoods and the initial local
     # search (a large share of the time at N = 1000); a deadline on our own clock covers them too.
-    stop_at = budget_s - RESERVE_S - RESERVE_FRACTION * budget_s  # seconds after t0
+    stop_at = clock.working().end - t0  # seconds after t0
     stop: Any = _Deadline(t0 + stop_at)
     if p.max_iterations is not None:
         stop = MultipleCriteria([stop, MaxIterations(p.max_iterations)])
