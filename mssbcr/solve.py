@@ -73,16 +73,16 @@ def solve(
     """
     from .io import read_instance, report_diagnostics
 
-    if isinstance(instance, Instance):
-        report_diagnostics(instance, stacklevel=2)  # a path's are reported when it is read
-    elif isinstance(instance, str | os.PathLike):
-        instance = read_instance(instance)
-    else:
+    if not isinstance(instance, Instance | str | os.PathLike):
         raise InvalidParameterError(f"instance must be an Instance or a file path, got {instance!r:.60}")
     time_limit = check_time_limit(time_limit)
     seed = _check_seed(seed)
     if not isinstance(refine, bool):  # a truthy "no" or -1 must not switch the local search on
         raise InvalidParameterError(f"refine must be True or False, got {refine!r}")
+    if isinstance(instance, Instance):
+        report_diagnostics(instance, stacklevel=2)  # a path's are reported when it is read
+    else:
+        instance = read_instance(instance)
     spec = registry.get(method)
     specs = [spec, registry.get("refine")] if refine and method != "refine" else [spec]
     _check_scale(instance, specs)
