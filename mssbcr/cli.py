@@ -39,7 +39,7 @@ from importlib.metadata import entry_points
 from typing import Any, NoReturn
 
 from . import __version__
-from .exceptions import InvalidParameterError, InvalidSolutionError, MssbcrError, UnknownMethodError
+from .exceptions import InvalidParameterError, InvalidSolutionError, MssbcrError, UnknownMethodError, error_message
 
 logger = logging.getLogger("mssbcr")
 
@@ -264,22 +264,25 @@ def cmd_methods(args: argparse.Namespace) -> int:
         ]
         print(json.dumps(rows))
         return 0
-    states = {}
-    for name, spec in specs.items():
-        missing = spec.missing()
-        if not missing:
-            states[name] = "available"
-        else:
-            extra = f"mssbcr[{spec.extra}]" if spec.extra else " ".join(missing)
-            states[name] = f"needs {extra} ({', '.join(missing)})"
     if not specs:
         print("no methods registered (is mssbcr installed with pip?)")
         return 0
+    states = {name: _install_state(spec) for name, spec in specs.items()}
     w_name = max(len(n) for n in specs)
-    w_state = max(len(s) for s in states.values())
-    for name, spec in specs.items():
-        print(f"{name:<{w_name}}  {states[name]:<{w_state}}  {spec.description}")
+    w_desc = max(len(s.description) for s in specs.values())
+    for name, spec in specs.items():  # name, when to use it, whether its extra is installed
+        print(f"{name:<{w_name}}  {spec.description:<{w_desc}}  {states[name]}")
     return 0
+
+
+def _install_state(spec: Any) -> str:
+    """``available``, or ``missing: pip install 'mssbcr[EXTRA]' (MODULES)``: what ``mssbcr methods`` says of a
+    method's extra."""
+    missing = spec.missing()
+    if not missing:
+        return "available"
+    what = f"'mssbcr[{spec.extra}]'" if spec.extra else " ".join(missing)
+    return f"missing: pip install {what} (needs {', '.join(missing)})"
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
@@ -397,8 +400,6 @@ def _add_plugins(sub: Any, wanted: str | None) -> None:
             if ep.name not in sub.choices:
                 raise MssbcrError(f"{ep.value} did not add a subcommand named {ep.name!r}")
         except Exception as exc:  # a plugin's import or register() may fail in any way; isolate it
-            from .batch import error_message
-
             reason = f"{ep.value} failed to load ({error_message(exc)})"
             if ep.name not in sub.choices:
                 # prefix_chars that no argument uses: whatever follows the name is taken as it is
@@ -454,13 +455,6 @@ def _show_warning(message: Any, category: type[Warning], *args: Any, **kwargs: A
     logger.warning("%s", " ".join(str(message).split()))
 
 
-def _one_line_error(exc: BaseException) -> str:
-    if isinstance(exc, OSError) and exc.strerror:
-        where = exc.filename if exc.filename is not None else ""
-        return f"{where}: {exc.strerror}" if where else exc.strerror
-    return " ".join(str(exc).split()) or type(exc).__name__
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``) and return the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -490,11 +484,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                     os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
                 return 1
             except UsageError as exc:
-                print(f"mssbcr: error: {_one_line_error(exc)}", file=sys.stderr)
+                print(f"mssbcr: error: {error_message(exc)}", file=sys.stderr)
                 return 2
             except (MssbcrError, OSError) as exc:
                 logger.debug("traceback", exc_info=True)
-                print(f"mssbcr: error: {_one_line_error(exc)}", file=sys.stderr)
+                print(f"mssbcr: error: {error_message(exc)}", file=sys.stderr)
                 return 1
             except MemoryError:  # e.g. generate --size 100000000x100000000, a TOP file with m = 10**11
                 logger.debug("traceback", exc_info=True)
@@ -503,7 +497,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return 1
             except Exception as exc:  # a bug (here or in a plugin): still one line; -vv logs the traceback
                 logger.debug("traceback", exc_info=True)
-                print(f"mssbcr: error: unexpected {type(exc).__name__}: {_one_line_error(exc)[:300]} (this is a "
+                print(f"mssbcr: error: unexpected {error_message(exc)[:300]} (this is a "
                       "bug; rerun with -vv for the traceback)", file=sys.stderr)
                 return 1
             except KeyboardInterrupt:

@@ -249,7 +249,8 @@ def test_missing_extra_is_one_line(cli, tiny_dir, tmp_path):
         rc, out, err = cli("methods")
         assert rc == 0
         (line,) = [ln for ln in out.splitlines() if ln.startswith("needs_xyz ")]
-        assert "needs mssbcr[xyz] (mssbcr_surely_missing_module)" in line and "test spec" in line
+        assert line.endswith("missing: pip install 'mssbcr[xyz]' (needs mssbcr_surely_missing_module)")
+        assert "test spec" in line
     finally:
         registry.unregister("needs_xyz")
     assert not (tmp_path / "o.csv").exists()
@@ -347,6 +348,17 @@ def test_methods_lists_every_registered_method(cli):
         assert ("available" in line) == spec.available
     rc, out, _ = cli("methods", "--json")
     assert rc == 0 and [r["name"] for r in json.loads(out)] == names
+
+
+def test_every_shipped_method_says_when_to_use_it_in_one_short_line():
+    for name, spec in registry.all_specs().items():
+        if spec.target.startswith("solvers."):
+            assert 0 < len(spec.description) <= 90 and "\n" not in spec.description, name
+
+
+def test_version_prints_the_package_version(cli):
+    rc, out, err = cli("--version")
+    assert (rc, out, err) == (0, f"mssbcr {mssbcr.__version__}\n", "")
 
 
 # ---------------------------------------------------------------------------------------------- generate

@@ -3,12 +3,13 @@
 from mssbcr.registry import MethodSpec
 
 
-def _solver(name: str, warmup: str, requires: tuple[str, ...], description: str) -> MethodSpec:
-    """An exact backend of the ``exact`` extra, anytime and warm-startable: ``solvers.exact.<name>:run``."""
+def _solver(name: str, requires: tuple[str, ...], description: str) -> MethodSpec:
+    """An exact method of the ``exact`` extra, anytime and warm-startable: the pipeline (warm start, then the
+    solver ``solvers.exact.<name>:run``) declared in :mod:`solvers.compose.exact`, with its warm-up."""
     return MethodSpec(
         name=name,
-        target=f"solvers.exact.{name}:run",
-        warmup=f"solvers.exact.{warmup}",
+        target=f"solvers.compose.exact:{name.upper()}",
+        warmup=f"solvers.compose.exact:warm_up_{name}",
         description=description,
         requires=requires,
         extra="exact",
@@ -20,25 +21,22 @@ def _solver(name: str, warmup: str, requires: tuple[str, ...], description: str)
 
 CPSAT = _solver(
     "cpsat",
-    "warmup:cpsat",
     ("ortools",),
-    "exact: OR-Tools CP-SAT circuit model with optional nodes; certified optimum or bound",
+    "proving optima of small, easy instances (OR-Tools CP-SAT circuit model)",
 )
 MILP = _solver(
     "milp",
-    "warmup:milp",
     ("cvxpy", "highspy"),
-    "exact: compact MILP (cvxpy model, HiGHS via highspy); certified optimum or bound",
+    "proving optima of small instances, up to about 25 nodes (compact MILP, cvxpy + HiGHS)",
 )
 BNP = _solver(
     "bnp",
-    "bnp:warm_up",
     ("highspy", "numba"),
-    "exact: branch-and-price (set-packing LP in HiGHS, numba labelling pricing); optimum or bound",
+    "proving optima at the paper's sizes, else a certified gap (branch-and-price, HiGHS)",
 )
 BRUTEFORCE = MethodSpec(
     name="bruteforce",
     target="solvers.exact.bruteforce:run",
     exact=True,
-    description="exact by enumeration, for tiny instances only (N <= 9); the test oracle",
+    description="tiny instances only (N <= 9): exact by enumeration, the test oracle",
 )

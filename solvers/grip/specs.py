@@ -6,7 +6,7 @@ GRIP = MethodSpec(
     name="grip",
     target="solvers.grip.inference:run",
     warmup="solvers.grip.inference:warm_up",
-    description="GRIP (learned): attention encoder, node-to-agent policy, pruning and reinsertion",
+    description="the best answer in milliseconds at N 10-1,000 (learned); search=True to spend a time limit",
     requires=("torch",),
     extra="grip",
 )

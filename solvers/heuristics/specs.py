@@ -16,26 +16,24 @@ def _heuristic(name: str, description: str, **flags: bool) -> MethodSpec:
 
 INSERTION = _heuristic(
     "insertion",
-    "cost-benefit insertion greedy: best reward per added length over (node, agent, position), 2-opt; granular "
-    "above 5,000 locations",
+    "a fast, good first answer at any size; the baseline every other method is measured against",
     scalable=True,
 )
 GREEDY = _heuristic(
-    "greedy", "generalized cost-benefit greedy of Zhang & Vorobeychik (2016) extended to M agents (paper baseline)"
+    "greedy", "reproducing the paper's Greedy baseline (Zhang & Vorobeychik's cost-benefit greedy)"
 )
 EL = _heuristic(
-    "el", "evolutionary subset search per agent (EAMC, Bian et al. 2020; POMC variant), paper baseline", anytime=True
+    "el", "reproducing the paper's EL baseline (EAMC per agent, variant='pomc'); weak at large N", anytime=True
 )
 REFINE = _heuristic(
     "refine",
-    "local search from an initial solution: 2-opt, or-opt, relocate, swap, insert, exchange",
+    "improving any answer by local search: refine=True or --refine after another method",
     anytime=True,
     accepts_initial=True,
 )
 CITY = _heuristic(
     "city",
-    "city scale (10,000-100,000 sites): granular insertion, then ruin and recreate of neighbouring tours until "
-    "the time limit; no dense matrix, a certified knapsack bound",
+    "city scale, 10,000-100,000 sites or a street network: insertion, then ruin and recreate",
     anytime=True,
     scalable=True,
 )

@@ -18,10 +18,12 @@ def _reference(name: str, module: str, description: str, **flags: bool) -> Metho
     )
 
 
-ORTOOLS = _reference("ortools", "ortools_routing", "OR-Tools routing with prize disjunctions and guided local search")
+ORTOOLS = _reference(
+    "ortools", "ortools_routing", "a second reference given seconds (OR-Tools routing, guided local search)"
+)
 PYVRP = _reference(
     "pyvrp",
     "pyvrp_backend",
-    "PyVRP iterated local search, one vehicle type per agent, optional prize-collecting clients",
+    "the strongest answer when it can have seconds (PyVRP iterated local search)",
     accepts_initial=True,
 )
