@@ -48,6 +48,14 @@ def solve(
 ) -> Result:
     """Solve ``instance`` with a registered ``method`` and return a checked :class:`Result`.
 
+    The method's warm-up (:meth:`MethodSpec.warm_up <mssbcr.registry.MethodSpec.warm_up>`: numba compilation,
+    weights) runs once per process before the clock starts; its seconds are in ``stats["warmup_s"]`` of the
+    call that ran it, never in ``runtime`` or the time limit.
+
+    Every solution is re-evaluated with :func:`mssbcr.evaluate`: an infeasible solution, a claimed reward the
+    checker does not reproduce, a bound below the solution, or OPTIMAL without a matching bound raise
+    :class:`~mssbcr.exceptions.SolverError`.
+
     Parameters
     ----------
     instance:
@@ -62,14 +70,6 @@ def solve(
         Pass the method's solution through the ``refine`` local search (within the remaining time).
     params:
         Method-specific keyword parameters (see the method's documentation); unknown ones are an error.
-
-    The method's warm-up (:meth:`MethodSpec.warm_up <mssbcr.registry.MethodSpec.warm_up>`: numba compilation,
-    weights) runs once per process before the clock starts; its seconds are in ``stats["warmup_s"]`` of the
-    call that ran it, never in ``runtime`` or the time limit.
-
-    Every solution is re-evaluated with :func:`mssbcr.evaluate`: an infeasible solution, a claimed reward the
-    checker does not reproduce, a bound below the solution, or OPTIMAL without a matching bound raise
-    :class:`~mssbcr.exceptions.SolverError`.
     """
     from .io import read_instance, report_diagnostics
 
