@@ -96,8 +96,7 @@ def solve(
     outcome = run(instance, time_limit=time_limit, seed=seed, **params)
     solution, ev, status, bound = checked(instance, name, outcome)
     stats = dict(outcome.stats)
-    if len(specs) > 1:  # the method's own statistics at the top, as without refine
-        stats = {**stats.pop(method, {}), **stats}
+    stats = {**stats.pop(method, {}), **stats} if len(specs) > 1 else stats  # the method's own at the top
     if warm:
         stats["warmup_s"] = round(sum(warm), 6)  # spent before the clock started, not in the runtime
     incumbents = [(float(t), float(v)) for t, v in outcome.incumbents]

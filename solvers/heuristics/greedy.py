@@ -118,6 +118,19 @@ def _best_singleton(instance: Instance, result: list[list[int]]) -> list[list[in
     return None
 
 
+def _inserted(p: Any, dist: np.ndarray, start: int, end: int, t: np.ndarray, length: float,
+              budget: float) -> tuple[np.ndarray | None, float]:
+    """The tour ``t`` (a node inserted at its cheapest position, ``length`` long), improved by the intra-tour
+    search when ``p.improve``, if it fits ``budget``; ``(None, length)`` if it does not."""
+    if _fits(length, budget):
+        return improve_tour(dist, start, end, t) if p.improve else (t, length)
+    if p.improve:
+        t2, l2 = improve_tour(dist, start, end, t)
+        if _fits(l2, budget):
+            return t2, l2
+    return None, length
+
+
 def run(instance: Instance, *, time_limit: float | None, seed: int, **params: Any) -> Outcome:
     """Multi-agent GCB greedy (see the module docstring)."""
     clock = Deadline.after(time_limit)
@@ -166,22 +179,12 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
             break
         j, i = divmod(flat, N)
         steps += 1
-        new_tour = None
         if p.marginal_cost == "insertion":
-            t = np.insert(tours[j], pos[j, i], locs[i])
-            length = lengths[j] + cost[j, i]
-            if _fits(length, budgets[j]):
-                new_tour = t
-                if p.improve:
-                    new_tour, length = improve_tour(dist, starts[j], ends[j], t)
-            elif p.improve:
-                t2, l2 = improve_tour(dist, starts[j], ends[j], t)
-                if _fits(l2, budgets[j]):
-                    new_tour, length = t2, l2
+            new_tour, length = _inserted(p, dist, starts[j], ends[j], np.insert(tours[j], pos[j, i], locs[i]),
+                                         lengths[j] + cost[j, i], budgets[j])
         else:
             t, length = build_tour(dist, starts[j], ends[j], np.append(tours[j], locs[i]))
-            if _fits(length, budgets[j]):
-                new_tour = t
+            new_tour = t if _fits(length, budgets[j]) else None
         if new_tour is None:
             active[j, i] = False
             key[j, i] = -np.inf
@@ -196,9 +199,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
 
     result = [[int(x) - D for x in t] for t in tours]
     singleton = _best_singleton(instance, result) if p.singleton and N else None
-    if singleton is not None:
-        result = singleton
-    solution = Solution(result)
+    solution = Solution(result if singleton is None else singleton)
     ev = evaluate(instance, solution)
     stats = {
         "iterations": steps,

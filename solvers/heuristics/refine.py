@@ -17,7 +17,7 @@ strictly decreases, so the search terminates. The result is never worse than ``i
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -103,6 +103,77 @@ def _initial_state(instance: Instance, initial: Solution | None):
     return ls.state_from_solution(instance, initial)
 
 
+@dataclass
+class _Search:
+    """The arrays of one ``refine`` call and its move counters; :meth:`round` is one pass of every move."""
+
+    instance: Instance
+    p: RefineParams
+    T: np.ndarray
+    cnt: np.ndarray
+    lens: np.ndarray
+    visited: np.ndarray
+    caps: np.ndarray
+    deadline: float | None
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
+        ("rounds", "insertions", "exchanges", "ejections", "relocates", "swaps"), 0))
+
+    def __post_init__(self) -> None:
+        inst = self.instance
+        self.rewards = np.asarray(inst.rewards, dtype=np.float64)
+        self.dist = inst.dist
+        self.starts = np.asarray(inst.starts, dtype=np.int64)
+        self.ends = np.asarray(inst.ends, dtype=np.int64)
+        N = inst.num_nodes
+        self.rbuf = np.empty(N + 2, dtype=np.int64)
+        self.changed = np.ones(inst.num_agents, dtype=np.bool_)
+        self.saved = np.empty(max(N, 1), dtype=np.int64)
+        self.added = np.empty(max(N, 1), dtype=np.int64)
+        self.sweeps = {name: _Sweep(dep) for name, dep in
+                       (("exchange", "gained"), ("eject", "any"), ("relocate", None), ("swap", None))}
+
+    def out_of_time(self) -> bool:
+        return self.deadline is not None and time.perf_counter() >= self.deadline
+
+    def reward(self) -> float:
+        return float(self.rewards[self.visited].sum())
+
+    def improve_changed(self) -> None:
+        """The intra-tour local search on every tour a move changed since the last call."""
+        for j in np.flatnonzero(self.changed):
+            ls.improve_agent_nb(self.dist, self.starts, self.ends, self.T, self.cnt, self.lens, int(j), self.rbuf)
+        self.changed[:] = False
+
+    def _count(self, name: str, k: int) -> int:
+        self.counts[name] += int(k)
+        return int(k)
+
+    def round(self) -> int:
+        """One round of the moves (see the module docstring); returns how many moves it made."""
+        p, inst, c = self.p, self.instance, self.counts
+        args = (self.dist, self.starts, self.ends, self.caps)
+        state = (self.T, self.cnt, self.lens)
+        c["rounds"] += 1
+        self.improve_changed()
+        moved = self._count("insertions", greedy_fill(inst, *state, self.visited, self.caps, improve=True,
+                                                      ratio=p.ratio, deadline=self.deadline))
+        D, vis, ch = inst.num_depots, self.visited, self.changed
+        if p.exchange and not self.out_of_time():
+            act = self.sweeps["exchange"].active(self.cnt, self.lens, vis)
+            moved += self._count("exchanges", ls.exchange_nb(*args, self.rewards, D, *state, vis, ch, act))
+        if p.eject and not self.out_of_time():
+            act = self.sweeps["eject"].active(self.cnt, self.lens, vis)
+            moved += self._count("ejections", ls.eject_refill_nb(*args, self.rewards, D, *state, vis, ch, act,
+                                                                 RATIOS[p.ratio], self.saved, self.added))
+        if p.inter and inst.num_agents > 1 and not self.out_of_time():
+            act = self.sweeps["relocate"].active(self.cnt, self.lens, vis)
+            moved += self._count("relocates", ls.relocate_nb(*args, *state, ch, act))
+            if not self.out_of_time():
+                act = self.sweeps["swap"].active(self.cnt, self.lens, vis)
+                moved += self._count("swaps", ls.swap_nb(*args, *state, ch, act))
+        return moved
+
+
 def run(
     instance: Instance,
     *,
@@ -115,83 +186,31 @@ def run(
     clock = Deadline.after(time_limit)
     t0 = clock.start
     p = RefineParams.from_kwargs(**params)
-    deadline = clock.working().end if clock.limited else None
     T, cnt, lens, visited = _initial_state(instance, initial)
     # a tour the checker accepted may sit a hair above our cap: let it keep (never exceed) its length
     caps = np.maximum(ls.caps_for(instance), lens)
-    rewards = np.asarray(instance.rewards, dtype=np.float64)
-    start_reward = float(rewards[visited].sum())
-    dist = instance.dist
-    D, M, N = instance.num_depots, instance.num_agents, instance.num_nodes
-    starts = np.asarray(instance.starts, dtype=np.int64)
-    ends = np.asarray(instance.ends, dtype=np.int64)
-    rbuf = np.empty(N + 2, dtype=np.int64)
-    changed = np.ones(M, dtype=np.bool_)
-    saved = np.empty(max(N, 1), dtype=np.int64)
-    added = np.empty(max(N, 1), dtype=np.int64)
-    counts = {"rounds": 0, "insertions": 0, "exchanges": 0, "ejections": 0, "relocates": 0, "swaps": 0}
+    search = _Search(instance, p, T, cnt, lens, visited, caps, clock.working().end if clock.limited else None)
+    start_reward = search.reward()
     incumbents = [(0.0, start_reward)]
     converged = False
-    sweeps = {name: _Sweep(dep) for name, dep in
-              (("exchange", "gained"), ("eject", "any"), ("relocate", None), ("swap", None))}
-
-    def out_of_time() -> bool:
-        return deadline is not None and time.perf_counter() >= deadline
-
-    while not out_of_time():
-        if p.max_rounds is not None and counts["rounds"] >= p.max_rounds:
+    while not search.out_of_time():
+        if p.max_rounds is not None and search.counts["rounds"] >= p.max_rounds:
             break
-        counts["rounds"] += 1
-        moved = 0
-        for j in np.flatnonzero(changed):
-            ls.improve_agent_nb(dist, starts, ends, T, cnt, lens, int(j), rbuf)
-        changed[:] = False
-        k = greedy_fill(instance, T, cnt, lens, visited, caps, improve=True, ratio=p.ratio, deadline=deadline)
-        counts["insertions"] += k
-        moved += k
-        if p.exchange and not out_of_time():
-            act = sweeps["exchange"].active(cnt, lens, visited)
-            k = int(ls.exchange_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, act))
-            counts["exchanges"] += k
-            moved += k
-        if p.eject and not out_of_time():
-            act = sweeps["eject"].active(cnt, lens, visited)
-            k = int(
-                ls.eject_refill_nb(
-                    dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, act,
-                    RATIOS[p.ratio], saved, added,
-                )
-            )
-            counts["ejections"] += k
-            moved += k
-        if p.inter and M > 1 and not out_of_time():
-            act = sweeps["relocate"].active(cnt, lens, visited)
-            k = int(ls.relocate_nb(dist, starts, ends, caps, T, cnt, lens, changed, act))
-            counts["relocates"] += k
-            moved += k
-            if not out_of_time():
-                act = sweeps["swap"].active(cnt, lens, visited)
-                k = int(ls.swap_nb(dist, starts, ends, caps, T, cnt, lens, changed, act))
-                counts["swaps"] += k
-                moved += k
-        reward = float(rewards[visited].sum())
+        moved = search.round()
+        reward = search.reward()
         if reward > incumbents[-1][1]:
             incumbents.append((time.perf_counter() - t0, reward))
         if moved == 0:
             converged = True
             break
-    # a final intra-tour pass over tours the last moves touched (it only shortens them)
-    for j in np.flatnonzero(changed):
-        ls.improve_agent_nb(dist, starts, ends, T, cnt, lens, int(j), rbuf)
-    solution = ls.state_to_solution(T, cnt, D)
-    reward = float(rewards[visited].sum())
+    search.improve_changed()  # a final intra-tour pass over tours the last moves touched (it only shortens them)
     return Outcome(
-        solution=solution,
+        solution=ls.state_to_solution(T, cnt, instance.num_depots),
         status=Status.FEASIBLE,
-        objective=reward,
+        objective=search.reward(),
         incumbents=incumbents,
         stats={
-            **counts,
+            **search.counts,
             "initial_reward": start_reward,
             "length": float(lens.sum()),
             "local_optimum": converged,

@@ -117,20 +117,8 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     kept = np.flatnonzero(allowed.any(axis=0))
     mat, model_start, model_end, U = _model_matrix(instance, idist, kept)
     prizes = scaled_prizes(instance.rewards, prize_scale(instance.rewards, mat, p.prize_weight))
-    manager = pywrapcp.RoutingIndexManager(len(mat), M, model_start, model_end)
-    routing = pywrapcp.RoutingModel(manager)
-    transit = routing.RegisterTransitMatrix(mat.tolist())
-    routing.SetArcCostEvaluatorOfAllVehicles(transit)
-    routing.AddDimensionWithVehicleCapacity(transit, 0, [int(b) for b in budgets], True, "distance")
-    for k, i in enumerate(kept):
-        idx = manager.NodeToIndex(U + k)
-        routing.AddDisjunction([idx], int(prizes[i]))
-        forbidden = np.flatnonzero(~allowed[:, i])
-        if forbidden.size:
-            # SetAllowedVehiclesForIndex's absl::Span argument is not wrapped in the Python API (9.15)
-            routing.VehicleVar(idx).RemoveValues([int(v) for v in forbidden])
+    manager, routing = _routing_model(pywrapcp, mat, model_start, model_end, U, kept, allowed, budgets, prizes)
 
-    total_prize = int(prizes[kept].sum())
     incumbents: list[tuple[float, float]] = []
     best_cost = [math.inf]
     best_seen: list = [-math.inf, None]  # highest reward of a solution met so far, and its tours
@@ -159,19 +147,14 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
 
     routing.AddAtSolutionCallback(on_solution)
 
-    search = pywrapcp.DefaultRoutingSearchParameters()
     first = p.first_solution
     if first is None:
         first = "ALL_UNPERFORMED" if N <= ALL_UNPERFORMED_MAX_NODES else "PATH_CHEAPEST_ARC"
-    search.first_solution_strategy = getattr(routing_enums_pb2.FirstSolutionStrategy, first)
-    search.local_search_metaheuristic = getattr(routing_enums_pb2.LocalSearchMetaheuristic, p.metaheuristic)
     if not clock.limited:
         clock = Deadline(max(1.0, SECONDS_PER_NODE * N), t0)
     build_s = time.perf_counter() - t0
     search_s = max(clock.working().remaining(), 0.01)
-    search.time_limit.FromMilliseconds(max(1, int(search_s * 1000)))
-    if p.solution_limit is not None:
-        search.solution_limit = p.solution_limit
+    search = _search_parameters(pywrapcp, routing_enums_pb2, first, p, search_s)
 
     assignment = routing.SolveWithParameters(search)
     status_name = STATUS_NAMES.get(int(routing.status()), f"UNKNOWN_{int(routing.status())}")
@@ -190,7 +173,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         "first_solution": first,
         "improvements": len(incumbents),  # solutions that raised the reward (see on_solution)
         "objective": None if assignment is None else int(assignment.ObjectiveValue()),
-        "total_prize": total_prize,
+        "total_prize": int(prizes[kept].sum()),
         "scale": scale,
         "model_nodes": int(kept.size),
         "build_s": round(build_s, 6),
@@ -201,6 +184,38 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     return Outcome(
         solution=solution, status=Status.FEASIBLE, objective=ev.reward, incumbents=incumbents, stats=stats
     )
+
+
+def _routing_model(pywrapcp: Any, mat: np.ndarray, model_start: list[int], model_end: list[int], U: int,
+                   kept: np.ndarray, allowed: np.ndarray, budgets: np.ndarray, prizes: np.ndarray) -> tuple[Any, Any]:
+    """``(index manager, routing model)``: the matrix as arc costs, each vehicle's budget as a capacity of the
+    distance dimension, each kept node optional at its prize, and kept off the vehicles that cannot reach it."""
+    M = len(model_start)
+    manager = pywrapcp.RoutingIndexManager(len(mat), M, model_start, model_end)
+    routing = pywrapcp.RoutingModel(manager)
+    transit = routing.RegisterTransitMatrix(mat.tolist())
+    routing.SetArcCostEvaluatorOfAllVehicles(transit)
+    routing.AddDimensionWithVehicleCapacity(transit, 0, [int(b) for b in budgets], True, "distance")
+    for k, i in enumerate(kept):
+        idx = manager.NodeToIndex(U + k)
+        routing.AddDisjunction([idx], int(prizes[i]))
+        forbidden = np.flatnonzero(~allowed[:, i])
+        if forbidden.size:
+            # SetAllowedVehiclesForIndex's absl::Span argument is not wrapped in the Python API (9.15)
+            routing.VehicleVar(idx).RemoveValues([int(v) for v in forbidden])
+    return manager, routing
+
+
+def _search_parameters(pywrapcp: Any, enums: Any, first: str, p: Any, search_s: float) -> Any:
+    """OR-Tools' search parameters: the first-solution strategy, the metaheuristic, the time and solution
+    limits."""
+    search = pywrapcp.DefaultRoutingSearchParameters()
+    search.first_solution_strategy = getattr(enums.FirstSolutionStrategy, first)
+    search.local_search_metaheuristic = getattr(enums.LocalSearchMetaheuristic, p.metaheuristic)
+    search.time_limit.FromMilliseconds(max(1, int(search_s * 1000)))
+    if p.solution_limit is not None:
+        search.solution_limit = p.solution_limit
+    return search
 
 
 def _model_matrix(instance: Instance, idist: np.ndarray, kept: np.ndarray
