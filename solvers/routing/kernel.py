@@ -346,6 +346,43 @@ def removal_gains_nb(dist, start, end, tour, n, out):
 
 
 @njit_cached
+def _select_nb(done, cost, near, method):
+    """The next location of :func:`build_tour_nb`: the undone one of least ``cost`` (``CHEAPEST``), of
+    largest (``FARTHEST``) or least (``NEAREST``) ``near``; ties to the first."""
+    sel = -1
+    for v in range(done.shape[0]):
+        if done[v]:
+            continue
+        if sel < 0:
+            sel = v
+        elif method == CHEAPEST:
+            if cost[v] < cost[sel]:
+                sel = v
+        elif method == FARTHEST:
+            if near[v] > near[sel]:
+                sel = v
+        elif near[v] < near[sel]:
+            sel = v
+    return sel
+
+
+@njit_cached
+def _rescan_nb(dist, loc_of, succ, S, E, ly):
+    """``(cost, predecessor)`` of the cheapest insertion of location ``ly`` into the linked route ``S .. E``."""
+    best = np.inf
+    bp = S
+    a = S
+    while a != E:
+        b = succ[a]
+        c = dist[loc_of[a], ly] + dist[ly, loc_of[b]] - dist[loc_of[a], loc_of[b]]
+        if c < best:
+            best = c
+            bp = a
+        a = b
+    return best, bp
+
+
+@njit_cached
 def build_tour_nb(dist, start, end, locs, method):
     """Insertion construction of a tour through all of ``locs``.
 
@@ -377,20 +414,7 @@ def build_tour_nb(dist, start, end, locs, method):
         pred[v] = S
         near[v] = min(dist[start, x], dist[end, x])
     for _step in range(k):
-        sel = -1
-        for v in range(k):
-            if done[v]:
-                continue
-            if sel < 0:
-                sel = v
-            elif method == CHEAPEST:
-                if cost[v] < cost[sel]:
-                    sel = v
-            elif method == FARTHEST:
-                if near[v] > near[sel]:
-                    sel = v
-            elif near[v] < near[sel]:
-                sel = v
+        sel = _select_nb(done, cost, near, method)
         u = pred[sel]
         w = succ[u]
         succ[sel] = w
@@ -407,18 +431,7 @@ def build_tour_nb(dist, start, end, locs, method):
                 near[y] = dist[lv, ly]
             if pred[y] == u:
                 # its best edge (u, w) is gone: rescan the whole route
-                best = np.inf
-                bp = S
-                a = S
-                while a != E:
-                    b = succ[a]
-                    c = dist[loc_of[a], ly] + dist[ly, loc_of[b]] - dist[loc_of[a], loc_of[b]]
-                    if c < best:
-                        best = c
-                        bp = a
-                    a = b
-                cost[y] = best
-                pred[y] = bp
+                cost[y], pred[y] = _rescan_nb(dist, loc_of, succ, S, E, ly)
             else:
                 c1 = dist[lu, ly] + dist[ly, lv] - dist[lu, lv]
                 if c1 < cost[y]:
