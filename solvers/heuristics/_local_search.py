@@ -469,6 +469,30 @@ def exchange_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, cha
 
 
 @njit_cached
+def _best_fitting_nb(rewards, visited, cost, length, cap, mode):
+    """The unvisited node of positive reward whose insertion ``cost`` keeps a tour of ``length`` within
+    ``cap`` and has the best cost-benefit key (:func:`_key`, ties by :func:`_better`); -1 if none fits."""
+    bu = -1
+    bkey = -np.inf
+    br = -np.inf
+    bc = np.inf
+    for u in range(visited.shape[0]):
+        r = rewards[u]
+        if visited[u] or r <= 0.0:
+            continue
+        c = cost[u]
+        if length + c > cap:
+            continue
+        key = _key(mode, r, c)
+        if bu < 0 or _better(key, r, c, bkey, br, bc):
+            bu = u
+            bkey = key
+            br = r
+            bc = c
+    return bu
+
+
+@njit_cached
 def eject_refill_nb(
     dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, active, mode, saved, added
 ):
@@ -510,23 +534,7 @@ def eject_refill_nb(
             gained = -rewards[x - D]
             k = 0
             while True:
-                bu = -1
-                bkey = -np.inf
-                br = -np.inf
-                bc = np.inf
-                for u in range(N):
-                    r = rewards[u]
-                    if visited[u] or r <= 0.0:
-                        continue
-                    c = rc2[u]
-                    if lens[a] + c > caps[a]:
-                        continue
-                    key = _key(mode, r, c)
-                    if bu < 0 or _better(key, r, c, bkey, br, bc):
-                        bu = u
-                        bkey = key
-                        br = r
-                        bc = c
+                bu = _best_fitting_nb(rewards, visited, rc2, lens[a], caps[a], mode)
                 if bu < 0:
                     break
                 q = rp2[bu]
