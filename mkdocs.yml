@@ -76,7 +76,7 @@ nav:
   - GRIP, the learned solver: grip.md
   - Exact solvers and certificates: exact.md
   - Batch solving and Dask: batch.md
-  - "Scale-out: details": scale-out.md
+  - Scale-out in detail: scale-out.md
   - City scale: city-scale.md
   - Reproducing the paper: paper.md
   - Results: results.md

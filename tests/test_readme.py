@@ -1,12 +1,17 @@
-"""The README's commands run as written, and CI installs exactly as the README says.
+"""The commands of the README and of the documentation site run as written, and CI installs exactly as the
+README says.
 
-Every fenced ```bash and ```python block of README.md is found here (not a hand-copied list, so a README edit
-cannot escape this file) and run in a fresh temporary folder that sees the repository's ``instances/`` through a
-symlink, with the current interpreter's ``bin/`` first on ``PATH`` (so ``mssbcr`` and ``python`` are this
-project's). Each block must exit 0 without a traceback. The only parts not run are the set-up and test commands
-themselves (:data:`SETUP_COMMANDS`: creating the venv, installing, linting and running this suite), which CI runs
-(``.ci/run``, checked here to hold the README's two set-up commands verbatim). ```json blocks are the file-format
-examples: they are read with mssbcr's own readers.
+Every fenced ```bash and ```python block of README.md and of the site's pages (``docs/*.md``) is found here (not
+a hand-copied list, so an edit cannot escape this file) and run in a fresh temporary folder that sees the
+repository's ``instances/`` through a symlink, with the current interpreter's ``bin/`` first on ``PATH`` (so
+``mssbcr`` and ``python`` are this project's); a block whose text is the same on two pages runs once. Each block
+must exit 0 without a traceback. The only parts not run are the set-up and test commands themselves
+(:data:`SETUP_COMMANDS`: creating the venv, installing, linting, building the site and running this suite), which
+CI runs (``.ci/run``, checked here to hold the README's two set-up commands verbatim; a page that shows them
+shows them verbatim too). ```console (shell) and ```py (Python) blocks on the site are illustrative, not run:
+commands that need a cluster, hours or a download (training, Dask, Slurm and Kubernetes set-ups, the full-scale
+benchmarks, the CPU-only torch index).
+```json blocks are the file-format examples of ``docs/formats.md``: they are read with mssbcr's own readers.
 """
 
 from __future__ import annotations
@@ -25,12 +30,16 @@ import mssbcr
 
 REPO = Path(__file__).resolve().parents[1]
 README = REPO / "README.md"
+DOCS = REPO / "docs"
+FORMATS = DOCS / "formats.md"
 #: ``&&``-separated commands of a bash block that are not run here: the set-up (venv, install) and the test
 #: commands (lint, this suite). CI runs them (``.ci/run``).
 SETUP_COMMANDS = ("python3 -m venv ", ". .venv/bin/activate", "pip install ", "python -m pip install ", "ruff check",
-                  "pytest")
-#: Fence languages a README block may have: the runnable ones, the file formats, and "" (the layout tree).
-KNOWN_LANGUAGES = {"bash", "python", "json", ""}
+                  "mkdocs build", "pytest")
+#: Fence languages a README block may have: the runnable ones and "" (a layout tree).
+KNOWN_LANGUAGES = {"bash", "python", ""}
+#: Fence languages a site page may have besides those: file formats and illustrative (not run) commands.
+DOC_LANGUAGES = KNOWN_LANGUAGES | {"json", "toml", "console", "py", "text"}
 #: Seconds one block may take (the slowest, the command-line block, needs about 30 s on a loaded machine).
 BLOCK_TIMEOUT = 300
 
@@ -38,9 +47,22 @@ _FENCE = re.compile(r"^```([A-Za-z0-9_+-]*)[ \t]*\n(.*?)^```[ \t]*$", re.S | re.
 
 
 def readme_blocks(text: str | None = None) -> list[tuple[str, int, str]]:
-    """``(language, first line number, body)`` of every fenced block of the README, in order."""
+    """``(language, first line number, body)`` of every fenced block of the README (or of ``text``), in order."""
     text = README.read_text(encoding="utf-8") if text is None else text
     return [(m.group(1), text.count("\n", 0, m.start()) + 1, m.group(2)) for m in _FENCE.finditer(text)]
+
+
+def doc_pages() -> list[Path]:
+    """The site's pages (``docs/*.md``, the API reference's included)."""
+    return sorted(DOCS.rglob("*.md"))
+
+
+def page_blocks() -> list[tuple[str, str, int, str]]:
+    """``(page, language, first line, body)`` of every fenced block of the README and the site's pages."""
+    out = [("README.md", *b) for b in readme_blocks()]
+    for page in doc_pages():
+        out += [(str(page.relative_to(REPO)), *b) for b in readme_blocks(page.read_text(encoding="utf-8"))]
+    return out
 
 
 def is_setup(command: str) -> bool:
@@ -63,26 +85,46 @@ def setup_commands(body: str) -> list[str]:
 
 
 BLOCKS = readme_blocks()
-RUNNABLE = [(lang, line, body) for lang, line, body in BLOCKS
-            if lang == "python" or (lang == "bash" and runnable(body).strip())]
+ALL_BLOCKS = page_blocks()
+
+
+def _runnable_blocks() -> list[tuple[str, str, int, str]]:
+    seen: set[tuple[str, str]] = set()
+    out = []
+    for page, lang, line, body in ALL_BLOCKS:
+        code = body if lang == "python" else runnable(body) if lang == "bash" else ""
+        if code.strip() and (lang, code) not in seen:
+            seen.add((lang, code))
+            out.append((page, lang, line, body))
+    return out
+
+
+RUNNABLE = _runnable_blocks()
 
 
 def test_the_readme_has_runnable_blocks():
-    assert sum(lang == "bash" for lang, _, _ in RUNNABLE) >= 2  # the main job and the command-line tour
-    assert sum(lang == "python" for lang, _, _ in RUNNABLE) >= 2
+    readme = [b for b in RUNNABLE if b[0] == "README.md"]
+    assert sum(lang == "bash" for _, lang, _, _ in readme) >= 2  # the main job and the command-line example
+    assert sum(lang == "python" for _, lang, _, _ in readme) >= 2
 
 
 def test_every_block_has_a_language_this_file_knows():
     odd = [(lang, line) for lang, line, _ in BLOCKS if lang not in KNOWN_LANGUAGES]
     assert not odd, f"README blocks with a fence language this test does not run (use bash or python): {odd}"
+    odd = [(page, lang, line) for page, lang, line, _ in ALL_BLOCKS
+           if page != "README.md" and lang not in DOC_LANGUAGES]
+    assert not odd, f"site blocks with a fence language this test does not know: {odd}"
 
 
-@pytest.mark.parametrize("lang,line,body", [b for b in BLOCKS if b[0] in ("bash", "python")],
-                         ids=[f"{b[0]}-line{b[1]}" for b in BLOCKS if b[0] in ("bash", "python")])
-def test_no_placeholders_in_commands(lang, line, body):
+_COMMAND_BLOCKS = [b for b in ALL_BLOCKS if b[1] in ("bash", "python")]
+
+
+@pytest.mark.parametrize("page,lang,line,body", _COMMAND_BLOCKS,
+                         ids=[f"{b[0]}-{b[1]}-line{b[2]}" for b in _COMMAND_BLOCKS])
+def test_no_placeholders_in_commands(page, lang, line, body):
     code = "\n".join(x.split("#", 1)[0] for x in body.splitlines())  # comments may say anything
     holes = re.findall(r"<[A-Za-z_][\w .-]*>|\.\.\.(?!\w)", code) if lang == "bash" else re.findall(r"<[a-z_]+>", code)
-    assert not holes, f"README line {line}: placeholder(s) {holes} in a command; use names the commands produce"
+    assert not holes, f"{page} line {line}: placeholder(s) {holes} in a command; use names the commands produce"
 
 
 def _env() -> dict[str, str]:
@@ -93,8 +135,8 @@ def _env() -> dict[str, str]:
     return env
 
 
-@pytest.mark.parametrize("lang,line,body", RUNNABLE, ids=[f"{b[0]}-line{b[1]}" for b in RUNNABLE])
-def test_readme_block_runs_as_written(lang, line, body, tmp_path):
+@pytest.mark.parametrize("page,lang,line,body", RUNNABLE, ids=[f"{b[0]}-{b[1]}-line{b[2]}" for b in RUNNABLE])
+def test_readme_block_runs_as_written(page, lang, line, body, tmp_path):
     work = tmp_path / "work"
     work.mkdir()
     (work / "instances").symlink_to(REPO / "instances", target_is_directory=True)
@@ -107,13 +149,13 @@ def test_readme_block_runs_as_written(lang, line, body, tmp_path):
         script.write_text(body)
         argv = [sys.executable, str(script)]
     proc = subprocess.run(argv, cwd=work, env=_env(), capture_output=True, text=True, timeout=BLOCK_TIMEOUT)
-    where = f"README line {line} ({lang} block)"
+    where = f"{page} line {line} ({lang} block)"
     assert proc.returncode == 0, f"{where} exits {proc.returncode}:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
     assert "Traceback" not in proc.stderr, f"{where} printed a traceback:\n{proc.stderr[-3000:]}"
 
 
 def test_json_blocks_are_what_the_readers_accept(tmp_path):
-    docs = [json.loads(body) for lang, _, body in BLOCKS if lang == "json"]
+    docs = [json.loads(body) for lang, _, body in readme_blocks(FORMATS.read_text(encoding="utf-8")) if lang == "json"]
     kinds = {d.get("format") for d in docs}
     assert {"mssbcr.instance.v1", "mssbcr.solution.v1"} <= kinds
     inst_doc = next(d for d in docs if d["format"] == "mssbcr.instance.v1")
@@ -137,6 +179,23 @@ def test_ci_runs_the_readmes_two_setup_commands_verbatim():
     ci = [line.strip() for line in (REPO / ".ci" / "run").read_text().splitlines()
           if line.strip() and not line.lstrip().startswith("#") and any(is_setup(p) for p in line.split("&&"))]
     assert ci == readme, f".ci/run runs {ci}, the README says {readme}"
+
+
+def test_the_site_shows_the_readmes_setup_commands_verbatim():
+    readme = set(_readme_setup_commands())
+    shown = [(page, c) for page, lang, _, body in ALL_BLOCKS if page != "README.md" and lang == "bash"
+             for c in setup_commands(body)]
+    assert shown, "the getting-started page shows the set-up commands"
+    odd = [(page, c) for page, c in shown if c not in readme]
+    assert not odd, f"site set-up commands that differ from the README's (CI runs the README's): {odd}"
+
+
+def test_the_test_command_builds_the_site_strictly():
+    tests = [c for c in _readme_setup_commands() if "pytest" in c]
+    parts = [p.strip() for p in tests[0].split("&&")]
+    assert "mkdocs build --strict" in parts, tests[0]
+    grouped = next(p for p in parts if p.startswith("pip install ") and "--group test" in p)
+    assert "--group docs" in grouped, f"the docs group is not installed before mkdocs runs: {grouped!r}"
 
 
 def test_torch_is_a_range_in_the_extra_and_pinned_in_the_constraints_file():
@@ -167,7 +226,8 @@ def test_the_dev_tools_are_a_dependency_group_the_test_command_installs():
 
 def test_the_method_table_lists_every_registered_method():
     text = README.read_text(encoding="utf-8")
-    table = text[text.index("| method | what it is | extra |"):text.index("## Install and run")]
+    start = text.index("| method | when to use it | extra |")
+    table = text[start:text.index("\n\n", start)]
     listed = {m.group(1): m.group(2) for m in re.finditer(r"^\| `([a-z_]+)` \|.*\| `?([a-z]+)`? \|$", table, re.M)}
     specs = mssbcr.registry.all_specs()
     assert set(listed) == set(specs), f"README method table {sorted(listed)} != registered {sorted(specs)}"
@@ -179,8 +239,8 @@ def test_the_method_table_lists_every_registered_method():
 def test_the_results_csv_columns_are_the_ones_written():
     from mssbcr.csvio import FIELDS
 
-    text = README.read_text(encoding="utf-8")
-    part = text[text.index("**Results CSV**"):]
+    text = FORMATS.read_text(encoding="utf-8")
+    part = text[text.index("## Results CSV"):]
     listed = part[part.index("`") + 1:]
     listed = listed[:listed.index("`")]
     assert [c.strip() for c in listed.split(",")] == list(FIELDS)
