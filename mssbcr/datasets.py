@@ -5,8 +5,8 @@ found, in this order:
 
 1. ``$MSSBCR_DATA``, if set (it must then be an existing folder; a wrong value is an error, not skipped);
 2. the source checkout: ``instances/`` beside the ``mssbcr`` package (editable installs, a plain clone);
-3. ``sys.prefix/share/mssbcr/instances`` (a wheel that ships the data as ``data-files``);
-4. ``<user base>/share/mssbcr/instances`` (the same wheel installed with ``pip install --user``).
+3. ``mssbcr/instances/`` inside the installed package (a wheel ships ``instances/`` as the data-only package
+   ``mssbcr.instances``).
 
 >>> from mssbcr import datasets
 >>> datasets.data_dir()  # doctest: +SKIP
@@ -18,8 +18,6 @@ PosixPath('/home/me/mssbcr/instances')
 from __future__ import annotations
 
 import os
-import site
-import sys
 from functools import lru_cache
 from pathlib import Path
 
@@ -36,8 +34,7 @@ _CITY_SUFFIX = ".csv.gz"
 def _candidates() -> list[tuple[str, Path]]:
     out: list[tuple[str, Path]] = []
     out.append(("source checkout", Path(__file__).resolve().parent.parent / "instances"))
-    out.append(("installed data-files", Path(sys.prefix) / "share" / "mssbcr" / "instances"))
-    out.append(("user data-files", Path(site.getuserbase()) / "share" / "mssbcr" / "instances"))
+    out.append(("installed package data", Path(__file__).resolve().parent / "instances"))
     return out
 
 

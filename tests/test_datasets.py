@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-import sys
 from pathlib import Path
 
 import pytest
@@ -36,24 +35,19 @@ def test_a_wrong_environment_variable_is_an_error(monkeypatch, tmp_path):
         datasets.data_dir()
 
 
-def test_installed_share_folders_are_the_fallbacks(monkeypatch, tmp_path):
-    # a package outside any checkout, with the data installed under sys.prefix/share or the user base
+def test_the_installed_package_data_is_the_fallback(monkeypatch, tmp_path):
+    # a package outside any checkout: the wheel ships instances/ inside it (mssbcr/instances/)
     fake_pkg = tmp_path / "site-packages" / "mssbcr"
     fake_pkg.mkdir(parents=True)
     monkeypatch.setattr(datasets, "__file__", str(fake_pkg / "datasets.py"))
-    monkeypatch.setattr(sys, "prefix", str(tmp_path / "prefix"))
-    monkeypatch.setattr(datasets.site, "getuserbase", lambda: str(tmp_path / "user"))
-    share = tmp_path / "prefix" / "share" / "mssbcr" / "instances"
-    user = tmp_path / "user" / "share" / "mssbcr" / "instances"
+    inside = fake_pkg / "instances"
     with pytest.raises(DataNotFoundError, match="the mssbcr data folder was not found") as err:
         datasets.data_dir()
-    for tried in (tmp_path / "site-packages" / "instances", share, user):
+    for tried in (tmp_path / "site-packages" / "instances", inside):
         assert str(tried) in str(err.value)
     assert isinstance(err.value, FileNotFoundError) and "MSSBCR_DATA" in str(err.value)
-    user.mkdir(parents=True)
-    assert datasets.data_dir() == user
-    share.mkdir(parents=True)
-    assert datasets.data_dir() == share  # sys.prefix before the user base
+    inside.mkdir()
+    assert datasets.data_dir() == inside
 
 
 def test_data_path_names_the_missing_file():

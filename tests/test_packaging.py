@@ -15,6 +15,7 @@ import subprocess
 import sys
 import sysconfig
 import textwrap
+import tomllib
 import zipfile
 from pathlib import Path
 
@@ -33,12 +34,27 @@ def test_version_is_written_once_and_the_licence_is_spdx():
     assert 'dynamic = ["version"]' in text and "\nversion =" not in text.split("[tool.setuptools.dynamic]")[0]
 
 
+def test_every_package_is_listed_and_the_data_travels_as_package_data():
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert "data-files" not in cfg  # deprecated in setuptools; instances/ is the package mssbcr.instances
+    listed = set(cfg["packages"])
+    code = {".".join(p.parent.relative_to(ROOT).parts) for root in ("mssbcr", "solvers")
+            for p in (ROOT / root).rglob("__init__.py")}
+    assert {p for p in listed if not p.startswith("mssbcr.instances")} == code, "pyproject's packages list"
+    folders = [ROOT / "instances", *(ROOT / "instances").rglob("*")]
+    data = {".".join(("mssbcr", *d.relative_to(ROOT).parts)) for d in folders
+            if d.is_dir() and "__pycache__" not in d.parts}
+    assert {p for p in listed if p.startswith("mssbcr.instances")} == data
+    assert cfg["package-dir"] == {"mssbcr.instances": "instances"}
+
+
 _CHECK = textwrap.dedent("""
     import sys, mssbcr
     from pathlib import Path
     assert "site-packages" in mssbcr.__file__, mssbcr.__file__
     data = mssbcr.datasets.data_dir()
     assert not str(data).startswith(sys.argv[1]), data  # not the checkout
+    assert data == Path(mssbcr.__file__).parent / "instances", data  # the package data
     tops = sorted((data / "top" / "chao1996").glob("p*.txt"))
     inst = mssbcr.read_instance(tops[0])
     ex = sorted((data / "examples").glob("*.json"))
