@@ -27,8 +27,8 @@ distances are Euclidean (in a metric a tour through a node is never shorter than
 with an explicit matrix, which need not obey the triangle inequality, every unvisited node is a candidate.
 
 Budget: ``iterations`` per agent (default ``iterations_per_node * n_j`` for ``n_j`` candidates) and the
-call's ``time_limit``, split over the agents still to run (an agent that finishes early leaves its time to
-the next ones). The default of 100 mutations per candidate is our choice: on uniform ⟨5,100⟩ (10 instances)
+call's ``time_limit``, split over the agents still to run (each gets one mutation at least, even on a loaded
+machine; an agent that finishes early leaves its time to the next ones). The default of 100 mutations per candidate is our choice: on uniform ⟨5,100⟩ (10 instances)
 20 per node gives R = 24.3, about the paper's EL, 50 gives 27.4 and 100 gives 29.1, at about 1 s per
 instance. Tour lengths of subsets already seen are cached. Every random draw comes from
 ``numpy.random.default_rng(seed)``: with ``time_limit=None`` a run is reproducible.
@@ -152,7 +152,7 @@ def _eamc(ev: _Evaluator, n: int, budget: float, fits, rng, iters: int, deadline
     pool: list[tuple[int, int]] = [(0, 0)]
     done = 0
     while done < iters:
-        if deadline is not None and time.perf_counter() > deadline:
+        if done and deadline is not None and time.perf_counter() > deadline:  # one iteration at least
             break
         done += 1
         size0, slot = pool[int(rng.integers(len(pool)))]
@@ -193,7 +193,7 @@ def _pomc(ev: _Evaluator, n: int, budget: float, fits, rng, iters: int, deadline
     cs = [0.0]
     done = 0
     while done < iters:
-        if deadline is not None and time.perf_counter() > deadline:
+        if done and deadline is not None and time.perf_counter() > deadline:  # one iteration at least
             break
         done += 1
         child = _mutate(rng, pop[int(rng.integers(len(pop)))])
