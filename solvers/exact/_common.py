@@ -1,4 +1,4 @@
-"""What the exact backends share: parameters, preprocessing, warm starts and the float-safe finish.
+"""What the exact backends share: parameters, time checks, preprocessing, the start and the float-safe finish.
 
 The float scheme (see ``FORMULATION.md``): each backend first solves a *relaxed* model — distances rounded
 down, budgets rounded up by the checker's tolerance — whose optimum and dual bound are valid upper bounds for
@@ -10,14 +10,12 @@ tolerances 1e-10), keeping the smallest valid bound.
 
 from __future__ import annotations
 
-import math
-import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from mssbcr import Instance, InvalidParameterError, Solution, evaluate
+from mssbcr import Deadline, Instance, InvalidParameterError, Solution, evaluate
 from mssbcr.params import check_bool, check_int
 from mssbcr.solution import tour_length as checker_length
 from mssbcr.solution import within_budget as checker_within_budget
@@ -31,7 +29,8 @@ class ExactParams:
     """Options shared by ``cpsat`` and ``milp``.
 
     - ``workers``: solver threads (CP-SAT ``num_workers``, HiGHS ``threads``); >= 1, default 2.
-    - ``warm_start``: seed the solver with the ``insertion`` heuristic's solution (and ``initial``).
+    - ``warm_start``: the method's pipeline first runs ``insertion`` and ``refine`` and hands their best to the
+      solver as ``initial`` (:mod:`solvers.compose.exact`); the solver itself only reads ``initial``.
     - ``preprocess``: drop agent–node pairs and arcs that no feasible tour can use.
     - ``symmetry_breaking``: order interchangeable agents (same depots and budget) by collected reward.
     - ``initial``: an optional feasible :class:`mssbcr.Solution` used as a hint / incumbent.
@@ -59,31 +58,13 @@ class ExactParams:
 C_INT_MAX = 2**31 - 1
 
 
-# --------------------------------------------------------------------------------------------- clock
+# --------------------------------------------------------------------------------------------- time
 
 
-@dataclass
-class Clock:
-    """Wall-clock bookkeeping for one call; ``time_limit=None`` means no limit."""
-
-    time_limit: float | None
-    t0: float = field(default_factory=time.perf_counter)
-
-    def elapsed(self) -> float:
-        return time.perf_counter() - self.t0
-
-    def remaining(self) -> float:
-        return math.inf if self.time_limit is None else self.time_limit - self.elapsed()
-
-    def check(self, reserve: float = 0.05) -> None:
-        """Raise :class:`OutOfTime` when less than ``reserve`` seconds are left (used while building)."""
-        if self.remaining() < reserve:
-            raise OutOfTime
-
-    def share(self, fraction: float, cap: float) -> float:
-        """``fraction`` of the time left, at most ``cap`` seconds (``cap`` without a limit)."""
-        rem = self.remaining()
-        return min(cap, fraction * rem) if math.isfinite(rem) else cap
+def check(deadline: Deadline, reserve: float = 0.05) -> None:
+    """Raise :class:`OutOfTime` when no more than ``reserve`` seconds are left (used while building)."""
+    if deadline.expired(reserve):
+        raise OutOfTime
 
 
 class OutOfTime(Exception):
@@ -93,14 +74,14 @@ class OutOfTime(Exception):
 # --------------------------------------------------------------------------------------------- preprocessing
 
 
-def shortest_paths(cost: np.ndarray, clock: Clock | None = None) -> np.ndarray:
+def shortest_paths(cost: np.ndarray, deadline: Deadline | None = None) -> np.ndarray:
     """All-pairs shortest path lengths (Floyd–Warshall); a lower bound on any walk, metric or not.
 
-    ``O(n^3)``: with ``clock``, checked once per pivot (raises :class:`OutOfTime`)."""
+    ``O(n^3)``: with ``deadline``, checked once per pivot (raises :class:`OutOfTime`)."""
     sp = np.array(cost, copy=True)
     for k in range(sp.shape[0]):
-        if clock is not None and k % 16 == 0:
-            clock.check()
+        if deadline is not None and k % 16 == 0:
+            check(deadline)
         np.minimum(sp, sp[:, k : k + 1] + sp[k : k + 1, :], out=sp)
     return sp
 
@@ -118,7 +99,7 @@ def is_metric(instance: Instance, dist: np.ndarray) -> bool:
     return instance.distances is None and dist is instance.dist
 
 
-def _dijkstra(d: np.ndarray, sources: np.ndarray, num_depots: int, clock: Clock | None) -> np.ndarray:
+def _dijkstra(d: np.ndarray, sources: np.ndarray, num_depots: int, deadline: Deadline | None) -> np.ndarray:
     """``(S, L)`` shortest path lengths from each source over the dense non-negative matrix ``d``, with only
     *nodes* (locations ``>= num_depots``) as intermediate stops (a tour never passes through a depot).
     Vectorised over the sources: ``O(L)`` steps of ``O(S L)`` each."""
@@ -131,8 +112,8 @@ def _dijkstra(d: np.ndarray, sources: np.ndarray, num_depots: int, clock: Clock 
     done[rows, sources] = True
     dd = np.asarray(d, dtype=np.float64)
     for it in range(L - num_depots):
-        if clock is not None and it % 64 == 0:
-            clock.check()
+        if deadline is not None and it % 64 == 0:
+            check(deadline)
         cand = np.where(done, np.inf, out)
         u = cand.argmin(axis=1)
         du = cand[rows, u]
@@ -145,7 +126,7 @@ def _dijkstra(d: np.ndarray, sources: np.ndarray, num_depots: int, clock: Clock 
 
 
 def depot_bounds(
-    instance: Instance, dist: np.ndarray, metric: bool, clock: Clock | None = None
+    instance: Instance, dist: np.ndarray, metric: bool, deadline: Deadline | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(head, tail)``, each ``(M, N)``: lower bounds on the length from agent ``j``'s start depot to node
     ``i`` and from node ``i`` to its end depot, in the units of ``dist``. Direct legs when ``metric``;
@@ -156,17 +137,17 @@ def depot_bounds(
         return np.asarray(dist[s, D:], dtype=np.float64), np.asarray(dist[D:, e].T, dtype=np.float64)
     us, inv_s = np.unique(s, return_inverse=True)
     ue, inv_e = np.unique(e, return_inverse=True)
-    head = _dijkstra(dist, us, D, clock)[inv_s][:, D:]
-    tail = _dijkstra(np.asarray(dist).T, ue, D, clock)[inv_e][:, D:]
+    head = _dijkstra(dist, us, D, deadline)[inv_s][:, D:]
+    tail = _dijkstra(np.asarray(dist).T, ue, D, deadline)[inv_e][:, D:]
     return head, tail
 
 
 def reachable(
-    instance: Instance, dist: np.ndarray, budgets: Sequence[float], metric: bool, clock: Clock | None = None
+    instance: Instance, dist: np.ndarray, budgets: Sequence[float], metric: bool, deadline: Deadline | None = None
 ) -> list[np.ndarray]:
     """Per agent, the nodes with ``head + tail <= budget`` (the nodes :func:`agent_graphs` keeps), without
     building any graph: cheap, for sizing a model before it is built and for the "reachable rewards" bound."""
-    heads, tails = depot_bounds(instance, dist, metric, clock)
+    heads, tails = depot_bounds(instance, dist, metric, deadline)
     margin = 1.0 if np.issubdtype(np.asarray(dist).dtype, np.integer) else LB_MARGIN
     return [np.flatnonzero((heads[j] + tails[j]) * margin <= budgets[j]) for j in range(instance.num_agents)]
 
@@ -196,7 +177,7 @@ def agent_graphs(
     dist: np.ndarray,
     budgets: Sequence[float],
     preprocess: bool,
-    clock: Clock | None = None,
+    deadline: Deadline | None = None,
     metric: bool | None = None,
 ) -> list[AgentGraph]:
     """Per agent, the nodes and arcs that can lie on a tour of length <= budget under costs ``dist``.
@@ -206,7 +187,7 @@ def agent_graphs(
     (:func:`depot_bounds`: shortest paths unless ``metric``; no triangle inequality is assumed). Float lower
     bounds are compared after :data:`LB_MARGIN`; integer ones (a CP-SAT model's costs) exactly, so removal
     never cuts off a tour that the model itself allows. With ``preprocess=False`` every node and arc is kept.
-    ``metric`` defaults to :func:`is_metric`. Vectorised; ``clock`` is checked per agent.
+    ``metric`` defaults to :func:`is_metric`. Vectorised; ``deadline`` is checked per agent.
     """
     N = instance.num_nodes
     D = instance.num_depots
@@ -214,11 +195,11 @@ def agent_graphs(
         metric = is_metric(instance, dist)
     integral = np.issubdtype(np.asarray(dist).dtype, np.integer)
     margin = 1.0 if integral else LB_MARGIN
-    heads, tails = depot_bounds(instance, dist, metric, clock)
+    heads, tails = depot_bounds(instance, dist, metric, deadline)
     out = []
     for j, agent in enumerate(instance.agents):
-        if clock is not None:
-            clock.check()
+        if deadline is not None:
+            check(deadline)
         s, e, B = agent.start, agent.end, budgets[j]
         locs = np.arange(N)
         h, t = heads[j], tails[j]
@@ -307,45 +288,13 @@ def make_feasible(instance: Instance, solution: Solution) -> tuple[Solution, int
     return Solution(tours), fixed
 
 
-def warm_start(instance: Instance, params: ExactParams, clock: Clock, share: float = 0.1) -> Solution | None:
-    """The best float-feasible start: ``initial`` and, if ``warm_start``, the ``insertion`` heuristic, the
-    better of the two then improved by the ``refine`` local search.
-
-    ``insertion`` gets ``share`` of the remaining time (at most 5 s), ``refine`` half that (at most 2 s); each
-    is skipped when its module (:mod:`solvers.heuristics.insertion`, ``.refine``) is not importable.
-    """
-    cands: list[Solution] = []
-    if params.initial is not None:
-        ev = evaluate(instance, params.initial)
-        if ev.feasible:
-            cands.append(params.initial)
-    if params.warm_start and instance.num_nodes:
-        try:
-            from solvers.heuristics.insertion import run as insertion
-        except ImportError:
-            insertion = None
-        if insertion is not None:
-            rem = clock.remaining()
-            limit = min(5.0, share * rem) if math.isfinite(rem) else 5.0
-            if limit > 0.01:
-                out = insertion(instance, time_limit=limit, seed=0)
-                if out.solution is not None and evaluate(instance, out.solution).feasible:
-                    cands.append(out.solution)
-    if params.warm_start and cands:
-        try:
-            from solvers.heuristics.refine import run as refine
-        except ImportError:
-            refine = None
-        rem = clock.remaining()
-        limit = min(2.0, 0.5 * share * rem) if math.isfinite(rem) else 2.0
-        if refine is not None and limit > 0.01:
-            best = max(cands, key=lambda s: evaluate(instance, s).reward)
-            out = refine(instance, time_limit=limit, seed=0, initial=best)
-            if out.solution is not None and evaluate(instance, out.solution).feasible:
-                cands.append(out.solution)
-    if not cands:
-        return None
-    return max(cands, key=lambda s: evaluate(instance, s).reward)
+def initial_start(instance: Instance, params: ExactParams) -> Solution | None:
+    """The user's ``initial`` when it is float-feasible, else None. The warm-start heuristics (``insertion``,
+    then ``refine``) are stages of the method's pipeline (:mod:`solvers.compose.exact`), which hands their best
+    solution to the backend as ``initial``; a backend itself runs no other method."""
+    if params.initial is not None and evaluate(instance, params.initial).feasible:
+        return params.initial
+    return None
 
 
 def reward_of(instance: Instance, solution: Solution | None) -> float:

@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance, Outcome, Solution, SolverError, Status, evaluate
+from mssbcr import Deadline, Instance, Outcome, Solution, SolverError, Status, evaluate
 from mssbcr.metrics import meets
 
-from ._common import Clock, ExactParams, make_feasible, order_for_symmetry, warm_start
+from ._common import ExactParams, initial_start, make_feasible, order_for_symmetry
 
 
 def interruptible(call: Any, stop: Any, deadline: float | None = None) -> Any:
@@ -118,7 +118,7 @@ class Incumbent:
     """What every exact backend tracks during a call: the best float-feasible solution, its value (-1 while
     there is none), the incumbent history and the bound trace; :meth:`outcome` turns them into the result."""
 
-    clock: Clock
+    deadline: Deadline
     best: Solution | None = None
     value: float = -1.0
     incumbents: list[tuple[float, float]] = field(default_factory=list)
@@ -126,14 +126,14 @@ class Incumbent:
 
     @classmethod
     def warm(
-        cls, instance: Instance, params: ExactParams, clock: Clock, classes: list[list[int]] | None = None
+        cls, instance: Instance, params: ExactParams, deadline: Deadline, classes: list[list[int]] | None = None
     ) -> tuple[Incumbent, Solution | None]:
-        """The incumbent after the warm start (:func:`warm_start`, put in the symmetry order of ``classes``),
-        and that start (or None)."""
-        start = warm_start(instance, params, clock)
+        """The incumbent that starts from ``initial`` (:func:`initial_start`, put in the symmetry order of
+        ``classes``), and that start (or None)."""
+        start = initial_start(instance, params)
         if start is not None and classes:
             start = order_for_symmetry(start, instance, classes)
-        inc = cls(clock)
+        inc = cls(deadline)
         if start is not None:
             inc.take(start, evaluate(instance, start).reward)
         return inc, start
@@ -147,7 +147,7 @@ class Incumbent:
         ``at`` is the moment to record (default: now)."""
         if value > self.value + 1e-12:
             self.best, self.value = solution, value
-            self.incumbents.append((self.clock.elapsed() if at is None else at, value))
+            self.incumbents.append((self.deadline.elapsed() if at is None else at, value))
             return True
         return False
 
@@ -156,7 +156,7 @@ class Incumbent:
         bound at that moment joins the trace. Returns the number of tours that needed fixing."""
         sol, fixed = make_feasible(instance, solution)
         value = evaluate(instance, sol).reward
-        t = self.clock.elapsed()
+        t = self.deadline.elapsed()
         if bound is not None:
             self.trace.append((t, bound))
         self.take(sol, value, at=t)
@@ -166,7 +166,7 @@ class Incumbent:
         """The final :class:`mssbcr.Outcome`: ``bound`` ends the trace (``stats["bound_trace"]``); a bound met
         within the optimality tolerance is raised to the incumbent's value and the status is OPTIMAL, otherwise
         FEASIBLE (NO_SOLUTION without an incumbent)."""
-        self.trace.append((self.clock.elapsed(), bound))
+        self.trace.append((self.deadline.elapsed(), bound))
         stats["bound_trace"] = self.trace
         if self.best is None:
             return Outcome(None, Status.NO_SOLUTION, bound=bound, incumbents=self.incumbents, stats=stats)

@@ -61,12 +61,22 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance, InvalidParameterError, Outcome, Solution, SolverError, Status, evaluate
+from mssbcr import (
+    Deadline,
+    Instance,
+    InvalidParameterError,
+    MssbcrError,
+    Outcome,
+    Solution,
+    SolverError,
+    Status,
+    evaluate,
+)
 from mssbcr.metrics import meets
 from mssbcr.params import check_bool, check_int, make_params
 from mssbcr.solution import budget_limit, within_budget
 
-from ._common import Clock, ExactParams, all_integer, shortest_paths
+from ._common import ExactParams, all_integer, shortest_paths, tour_length
 from ._skeleton import Incumbent, interruptible, new_highs
 
 #: Relative margin added to every Lagrangian bound (covers float error in duals and prize sums).
@@ -222,24 +232,17 @@ def _grow_ng(ng: np.ndarray, routes: list[tuple[int, ...]]) -> None:
             last[i] = q
 
 
-def _route_length(dist: np.ndarray, s: int, e: int, locs: list[int]) -> float:
-    if not locs:
-        return 0.0
-    a = np.asarray(locs, dtype=np.int64)
-    return float(dist[s, a[0]] + dist[a[:-1], a[1:]].sum() + dist[a[-1], e])
-
-
 # --------------------------------------------------------------------------------------------- the solver
 
 
 class _BranchAndPrice:
-    def __init__(self, instance: Instance, prm: BnpParams, clock: Clock, seed: int) -> None:
+    def __init__(self, instance: Instance, prm: BnpParams, deadline: Deadline, seed: int) -> None:
         import highspy
 
         self.hs = highspy
         self.inst = instance
         self.prm = prm
-        self.clock = clock
+        self.deadline = deadline  # the call's (its elapsed time); each search gets a deadline of its own
         self.N = N = instance.num_nodes
         self.D = instance.num_depots
         self.dist = np.asarray(instance.dist, dtype=np.float64)
@@ -297,7 +300,6 @@ class _BranchAndPrice:
         """Add the checker-feasible, new routes of type ``t``; returns how many were added (with duals
         ``pi``, ``mu``: how many of them have a positive reduced cost there)."""
         ty = self.types[t]
-        D = self.D
         costs, starts, index, vals = [], [], [], []
         nnz = 0
         positive = 0
@@ -305,7 +307,7 @@ class _BranchAndPrice:
             key = (t, route)
             if not route or key in self.col_keys or len(set(route)) < len(route):
                 continue  # a column is an elementary route (an ng-route with a cycle never enters the master)
-            L = _route_length(self.dist, ty.start, ty.end, [D + i for i in route])
+            L = tour_length(self.inst, ty.agents[0], route)
             if not within_budget(L, ty.budget):
                 continue  # only the relaxed budget admits it: it stays out (the bound counted it)
             self.col_keys[key] = self.n_art + len(self.col_type)
@@ -328,10 +330,10 @@ class _BranchAndPrice:
                            np.asarray(vals))
         return positive
 
-    def solve_lp(self) -> bool:
+    def solve_lp(self, within: Deadline) -> bool:
         t0 = time.perf_counter()
         h = self.h
-        rem = self.clock.remaining()
+        rem = within.remaining()
         # HiGHS's time_limit counts the object's run time over every run so far
         h.setOptionValue("time_limit", h.getRunTime() + max(0.05, rem - 0.05) if math.isfinite(rem) else self.inf)
         h.run()
@@ -409,7 +411,8 @@ class _BranchAndPrice:
     # ---- pricing
 
     def price(self, t: int, allowed: np.ndarray, forb: set, pi: np.ndarray, mu: float, exact: bool,
-              forced: np.ndarray, lift: float | None = None) -> tuple[list[tuple[int, ...]], float, bool]:
+              forced: np.ndarray, within: Deadline,
+              lift: float | None = None) -> tuple[list[tuple[int, ...]], float, bool]:
         """Elementary routes of type ``t`` with reduced cost > 0 (prize above ``lift`` when given), and ``ub``
         (exact only: a bound on the best elementary route's prize, at least the threshold). The exact pricing
         runs over ng-routes: while it returns routes of positive reduced cost and none of them is elementary,
@@ -423,7 +426,7 @@ class _BranchAndPrice:
         thr = mu + RC_EPS * self.scale if lift is None else max(lift, mu + RC_EPS * self.scale)
         if len(nodes) == 0:
             return [], max(thr, 0.0), True
-        rem = self.clock.remaining()
+        rem = within.remaining()
         if rem < 0.05:
             return [], math.inf, False  # no time left: no route, the trivial bound
         graph = self._pricing_graph(t, nodes, forb, prize_all)
@@ -598,7 +601,8 @@ class _BranchAndPrice:
         self.stats["time_mip"] += time.perf_counter() - t0
         self.stats["mip_solves"] = self.stats.get("mip_solves", 0) + 1
 
-    def dive(self, state: Incumbent, allowed, forb, forced, ok: np.ndarray, seconds: float) -> None:
+    def dive(self, state: Incumbent, allowed, forb, forced, ok: np.ndarray, seconds: float,
+             within: Deadline) -> None:
         """Incumbent by diving: fix the largest fractional column to 1, re-solve with heuristic pricing, until
         the LP is integral (or ``seconds`` pass). The node's bounds are restored afterwards."""
         t_end = time.perf_counter() + seconds
@@ -607,10 +611,10 @@ class _BranchAndPrice:
         fixed: list[int] = []
         try:
             for _ in range(4 * self.inst.num_agents + 4):
-                if time.perf_counter() > t_end or self.clock.remaining() < 0.2:
+                if time.perf_counter() > t_end or within.remaining() < 0.2:
                     break
                 for _round in range(3):
-                    if not self.solve_lp():
+                    if not self.solve_lp(within):
                         return
                     sol = h.getSolution()
                     y = np.asarray(sol.row_dual)
@@ -619,7 +623,7 @@ class _BranchAndPrice:
                     improving = 0
                     if self.prm.heuristic_neighbours > 0:
                         for t in range(self.T):
-                            routes, _, _ = self.price(t, allowed, forb[t], pi, float(mu[t]), False, forced)
+                            routes, _, _ = self.price(t, allowed, forb[t], pi, float(mu[t]), False, forced, within)
                             improving += self.add_columns(t, routes, pi, float(mu[t]))
                     if not improving:
                         break
@@ -648,15 +652,16 @@ class _BranchAndPrice:
             val = math.floor(val + 1e-9)
         return val
 
-    def column_generation(self, node: _Node, state: Incumbent, allowed, forb, forced,
-                          on_slow: Any = None) -> tuple[float, np.ndarray | None, bool]:
+    def column_generation(self, node: _Node, state: Incumbent, allowed, forb, forced, within: Deadline,
+                          on_slow: Any = None, slow_at: float = math.inf) -> tuple[float, np.ndarray | None, bool]:
         """Returns ``(bound, lp solution or None, converged)``; the bound is valid for the node.
 
         Duals are smoothed (Wentges): pricing runs at ``alpha * center + (1 - alpha) * LP duals``, the center
         being the duals of the best Lagrangian bound so far; any ``pi >= 0`` gives a valid bound, so bounds at
         smoothed duals count too. A round that finds nothing improving the LP at smoothed duals (mispricing) is
         repeated at the LP's own duals, and only a round at the LP's duals ends the node's column generation.
-        ``on_slow()`` (the root's incumbent search) runs once when a third of the time limit has passed.
+        ``on_slow()`` (the root's incumbent search) runs once the moment ``slow_at`` (``perf_counter``) has passed;
+        the search stops at ``within``.
         When the LP is already below what the incumbent prunes, exact pricing looks only for routes above the
         lifted thresholds of :meth:`_lift`; a lifted round that neither prunes nor finds a column is repeated at
         the plain thresholds, so only a plain round (or a prune) ends the node.
@@ -667,13 +672,12 @@ class _BranchAndPrice:
         alpha = self.prm.smoothing
         plain = False  # True: exact pricing at the plain thresholds (see _lift)
         while True:
-            if self.clock.remaining() < 0.05:
+            if within.remaining() < 0.05:
                 return bound, x, False
-            tl = self.clock.time_limit
-            if on_slow is not None and x is not None and tl is not None and self.clock.elapsed() > tl / 3:
+            if on_slow is not None and x is not None and time.perf_counter() > slow_at:
                 on_slow(x)
                 on_slow = None
-            if not self.solve_lp():
+            if not self.solve_lp(within):
                 return bound, None, False
             sol = self.h.getSolution()
             x = np.asarray(sol.col_value)
@@ -694,12 +698,13 @@ class _BranchAndPrice:
             improving = 0  # new columns with a positive reduced cost at the LP's duals
             if self.prm.heuristic_neighbours > 0:
                 for t in range(self.T):
-                    routes, _, _ = self.price(t, allowed, forb[t], pi, float(mu[t]), False, forced)
+                    routes, _, _ = self.price(t, allowed, forb[t], pi, float(mu[t]), False, forced, within)
                     improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))
                 if improving:
                     continue
             lift = None if plain else self._lift(state, pi, mu)
-            improving, ubs, exact_all, full = self._exact_round(allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift)
+            improving, ubs, exact_all, full = self._exact_round(allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift,
+                                                                within)
             plain = plain and not improving
             if full:
                 lag = self.lagrangian(pi, forced, ubs)  # valid even when a pricing was cut short (ub bounds it)
@@ -721,7 +726,8 @@ class _BranchAndPrice:
                     return bound, x, True
                 # a pricing ran out of its time slice (now doubled) without a column: price again
 
-    def _exact_round(self, allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift) -> tuple[int, list, bool, bool]:
+    def _exact_round(self, allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift,
+                     within: Deadline) -> tuple[int, list, bool, bool]:
         """Exact pricing of every type, starting with the one after the last round's stop, at duals ``pi, mu``
         (thresholds ``lift`` when given); stops after the first type with columns, except every
         ``full_round_every``-th round in a row, which prices every type so that a Lagrangian bound exists
@@ -731,7 +737,7 @@ class _BranchAndPrice:
         improving, exact_all, full = 0, True, True
         for k in range(self.T):
             t = (self._rot + k) % self.T
-            routes, ub, exact = self.price(t, allowed, forb[t], pi, float(mu[t]), True, forced,
+            routes, ub, exact = self.price(t, allowed, forb[t], pi, float(mu[t]), True, forced, within,
                                            None if lift is None else lift[t])
             exact_all &= exact
             ubs[t] = ub
@@ -830,60 +836,56 @@ def _hand_over(root_converged: bool, nodes_done: int) -> bool:
     return not root_converged or nodes_done < COMPACT_MIN_NODES
 
 
-def _compact(instance: Instance, prm: BnpParams, clock: Clock, seed: int, state: Incumbent, bound: float,
-             stats: dict[str, Any]) -> float:
-    """The hand-over: the compact MILP for the time left; returns the smaller bound (both are certified for the
-    float instance) and keeps the better solution. Without cvxpy, ``bound`` as it is."""
-    from mssbcr import registry
-
-    spec = registry.all_specs().get("milp")
-    if spec is None or not spec.available:  # the compact model needs cvxpy
-        stats["compact"] = "unavailable"
-        return bound
-    from . import milp
-
-    at = clock.elapsed()
+def _compact(instance: Instance, deadline: Deadline, workers: int, state: Incumbent, bound: float,
+             stats: dict[str, Any], hand_over: Any) -> float:
+    """The hand-over: ``hand_over`` (the pipeline's hook that runs the compact MILP for the time left); returns the
+    smaller bound (both are certified for the float instance) and keeps the better solution. Without the hook,
+    or when it cannot run (cvxpy missing), ``bound`` as it is."""
+    at = deadline.elapsed()
     # from its own warm start, not the incumbent: reduced-cost fixing against a (near-)optimal incumbent removes
     # that incumbent's own arcs, HiGHS then has no start, and p3.2.p stayed open in 42 s where a cold start
     # proves it in 12-30 s; the better of the two solutions is kept below
-    out = milp.run(instance, time_limit=max(0.1, clock.remaining() - 0.1), seed=seed, workers=prm.workers)
+    out = None if hand_over is None else hand_over(None, workers=workers)
+    if out is None:  # the compact model needs cvxpy
+        stats["compact"] = "unavailable"
+        return bound
     stats.update(compact="milp", compact_start=round(at, 3), compact_bound=out.bound,
-                 compact_status=out.status.value)
+                 compact_status=Status(out.status).value)
     if out.solution is not None:
         ev = evaluate(instance, out.solution)
         if ev.feasible:
             state.take(out.solution, ev.reward)
     if out.bound is not None and math.isfinite(out.bound):
         bound = min(bound, float(out.bound))
-        state.trace.append((clock.elapsed(), bound))
+        state.trace.append((deadline.elapsed(), bound))
     return bound
 
 
-def _pyvrp_start(instance: Instance, state: Incumbent, clock: Clock, seed: int) -> None:
-    """Improve the warm start with ``pyvrp`` (when installed) for a short while: min(10 s, 5% of the time left)."""
-    from mssbcr import MssbcrError, registry
-
-    spec = registry.all_specs().get("pyvrp")
-    limit = clock.share(0.05, 10.0)
-    if spec is None or not spec.available or limit < 0.2:
+def _improve(instance: Instance, state: Incumbent, improve: Any) -> None:
+    """Improve the incumbent with ``improve`` (the pipeline's hook running ``pyvrp`` for min(10 s, 5% of the time
+    left)); without the hook, or when it cannot run, nothing happens."""
+    if improve is None:
         return
     try:
-        out = spec.load()(instance, time_limit=limit, seed=seed, initial=state.best)
+        out = improve(state.best)
     except (ImportError, MssbcrError):  # a reference heuristic that cannot run here only costs the warm start
         return
-    if out.solution is not None:
+    if out is not None and out.solution is not None:
         ev = evaluate(instance, out.solution)
         if ev.feasible:
             state.take(out.solution, ev.reward)
 
 
-def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, **params: Any) -> Outcome:
-    """Branch-and-price; see the module docstring."""
-    clock = Clock(time_limit)
+def run(instance: Instance, *, time_limit: float | Deadline | None = None, seed: int = 0,
+        improve: Any = None, hand_over: Any = None, **params: Any) -> Outcome:
+    """Branch-and-price from ``initial`` (see the module docstring). ``improve(solution)`` and
+    ``hand_over(None, workers=...)`` are the pipeline's hooks (:mod:`solvers.compose.exact`): PyVRP after a root
+    that leaves a gap, and the compact MILP; without them both steps are skipped."""
+    deadline = Deadline.after(time_limit)
     prm: BnpParams = make_params(BnpParams, "bnp", params)
     N, M = instance.num_nodes, instance.num_agents
-    state, start = Incumbent.warm(instance, prm, clock)
-    bp = _BranchAndPrice(instance, prm, clock, seed)
+    state, start = Incumbent.warm(instance, prm, deadline)
+    bp = _BranchAndPrice(instance, prm, deadline, seed)
     root_bound = _trivial_bound(bp)
     stats = bp.stats
     if N == 0 or root_bound == 0.0:
@@ -897,23 +899,19 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         if start is not None:
             routes += [tuple(start.tours[j]) for j in ty.agents if start.tours[j]]
         bp.add_columns(t, routes)
-    tree = _Tree(instance, prm, clock, seed, bp, state, root_bound)
-    full = clock.time_limit
+    tree = _Tree(instance, prm, deadline, bp, state, root_bound, improve)
     reachable = int(_reach(bp).sum())
     longest = max((len(t) for t in state.best.tours), default=0) if state.best is not None else 0
-    handover = full is not None and _may_hand_over(reachable, longest, prm.compact_nodes)
-    if handover:  # branch-and-price alone for a share of the limit
-        clock.time_limit = clock.elapsed() + COMPACT_SHARE * clock.remaining()
-    tree.run()
+    handover = deadline.limited and _may_hand_over(reachable, longest, prm.compact_nodes)
+    # branch-and-price alone for a share of the limit (a child deadline) before a hand-over
+    tree.run(deadline.share(COMPACT_SHARE) if handover else deadline)
     final = tree.final_bound()
-    if handover:
-        clock.time_limit = full
-        if not (state.best is not None and meets(state.value, final)) and clock.remaining() > 0.5:
-            if _hand_over(bool(stats.get("root_converged", False)), tree.nodes_done):
-                final = _compact(instance, prm, clock, seed, state, final, stats)
-            else:
-                tree.resume()  # the pricing is tractable and the tree moves: branch-and-price goes on alone
-                final = tree.final_bound()
+    if handover and not (state.best is not None and meets(state.value, final)) and deadline.remaining() > 0.5:
+        if _hand_over(bool(stats.get("root_converged", False)), tree.nodes_done):
+            final = _compact(instance, deadline, prm.workers, state, final, stats, hand_over)
+        else:
+            tree.resume(deadline)  # the pricing is tractable and the tree moves: branch-and-price goes on alone
+            final = tree.final_bound()
     stats.update({
         "nodes": tree.nodes_done, "open_nodes": tree.open_nodes, "columns": len(bp.col_type),
         "warm_start": None if start is None else float(evaluate(instance, start).reward),
@@ -927,11 +925,13 @@ class _Tree:
     """The branch-and-bound tree over :class:`_BranchAndPrice` nodes, best bound first: the heap of open
     nodes, the incumbent search at the root, the branching, and the bound of what is left open."""
 
-    def __init__(self, instance: Instance, prm: BnpParams, clock: Clock, seed: int, bp: _BranchAndPrice,
-                 state: Incumbent, root_bound: float) -> None:
-        self.instance, self.prm, self.clock, self.seed, self.bp, self.state = instance, prm, clock, seed, bp, state
+    def __init__(self, instance: Instance, prm: BnpParams, deadline: Deadline, bp: _BranchAndPrice,
+                 state: Incumbent, root_bound: float, improve: Any = None) -> None:
+        self.instance, self.prm, self.deadline, self.bp, self.state = instance, prm, deadline, bp, state
+        self.improve = improve
+        self.within = deadline  # the deadline of the current run (a share of the call's before a hand-over)
         self.root_bound = root_bound
-        state.trace.append((clock.elapsed(), root_bound))
+        state.trace.append((deadline.elapsed(), root_bound))
         self.heap: list[tuple[float, int, _Node]] = []
         self.counter = 0
         heapq.heappush(self.heap, (-root_bound, self.counter, _Node(root_bound, ())))
@@ -944,9 +944,11 @@ class _Tree:
         self.global_bound = root_bound
         self.current: _Node | None = None
 
-    def run(self) -> None:
+    def run(self, within: Deadline) -> None:
+        """Solve open nodes, best bound first, until none is left or ``within`` is (nearly) spent."""
+        self.within = within
         while self.heap:
-            if self.clock.remaining() < 0.1:
+            if within.remaining() < 0.1:
                 break
             _negb, _, node = heapq.heappop(self.heap)
             self.current = node
@@ -955,14 +957,14 @@ class _Tree:
                     break
             self.current = None
 
-    def resume(self) -> None:
+    def resume(self, within: Deadline) -> None:
         """Go on after :meth:`run` stopped for time: the node it was solving goes back on the heap (its columns
-        stay in the pool), then :meth:`run` again."""
+        stay in the pool), then :meth:`run` again, until ``within``."""
         if self.current is not None:
             self.counter += 1
             heapq.heappush(self.heap, (-self.current.bound, self.counter, self.current))
             self.current = None
-        self.run()
+        self.run(within)
 
     def _pruned(self, bound: float) -> bool:
         """Whether the incumbent prunes a node of ``bound`` (within the optimality tolerance: the bound still
@@ -981,14 +983,16 @@ class _Tree:
         """Solve ``node`` by column generation, then prune it, take its integral solution or branch. False when
         the search must stop here (time, or a pricing that could not finish with nothing to branch on; the node
         stays open with its bound)."""
-        bp, state, clock = self.bp, self.state, self.clock
+        bp, state, within = self.bp, self.state, self.within
         allowed, forb, forced, ok = bp.apply(node.decisions)
 
         def search(x_now: np.ndarray | None, b: float = node.bound) -> None:
             self._incumbent_search(b, x_now, allowed, forb, forced, ok, node)
 
-        bound, x, converged = bp.column_generation(node, state, allowed, forb, forced,
-                                                   None if self.root_done else search)
+        # the root's incumbent search runs at the latest a third of the way from the call's start to ``within``
+        slow_at = self.deadline.start + (within.end - self.deadline.start) / 3
+        bound, x, converged = bp.column_generation(node, state, allowed, forb, forced, within,
+                                                   None if self.root_done else search, slow_at)
         node.bound = bound
         self.nodes_done += 1
         if not self.root_done:
@@ -1000,7 +1004,7 @@ class _Tree:
             return True
         if x is None or not converged:
             # interrupted (time) or a pricing that could not finish: keep the node open with its bound
-            if clock.remaining() < 0.1:
+            if within.remaining() < 0.1:
                 return False
             if x is None:
                 raise SolverError(f"bnp: HiGHS could not solve the restricted master LP ({bp.last_lp_status})")
@@ -1028,7 +1032,7 @@ class _Tree:
         stats["root_bound"] = bound
         stats["root_lp"] = float(self.bp.h.getInfo().objective_function_value) if x is not None else None
         stats["root_converged"] = converged
-        stats["root_time"] = self.clock.elapsed()
+        stats["root_time"] = self.deadline.elapsed()
         stats["root_columns"] = len(self.bp.col_type)
 
     def _open_gap(self, bound_now: float) -> bool:
@@ -1038,24 +1042,24 @@ class _Tree:
     def _incumbent_search(self, bound_now: float, x_now: np.ndarray | None, allowed, forb, forced, ok,
                           node: _Node) -> None:
         """The root's incumbent search: master MIP, then pyvrp and a dive while a gap remains."""
-        bp, prm, clock, state = self.bp, self.prm, self.clock, self.state
+        bp, prm, within, state = self.bp, self.prm, self.within, self.state
         self.incumbent_search_done = True
-        if prm.root_mip and clock.remaining() > 0.3:
-            bp.master_mip(state, clock.share(0.25, 20.0))
+        if prm.root_mip and within.remaining() > 0.3:
+            bp.master_mip(state, within.share(0.25, 20.0).seconds)
             self.last_mip_pool = len(bp.col_type)
         if prm.warm_start and self.instance.num_nodes >= 15 and self._open_gap(bound_now):
-            _pyvrp_start(self.instance, state, clock, self.seed)  # only when the root left a gap
+            _improve(self.instance, state, self.improve)  # only when the root left a gap
             if state.best is not None:  # its routes join the pool (the tree's later MIPs can use them)
                 for t, ty in enumerate(bp.types):
                     bp.add_columns(t, [tuple(state.best.tours[j]) for j in ty.agents if state.best.tours[j]])
-        if x_now is not None and prm.dive and self._open_gap(bound_now) and clock.remaining() > 0.5:
-            bp.dive(state, allowed, forb, forced, ok, clock.share(0.1, 10.0))
+        if x_now is not None and prm.dive and self._open_gap(bound_now) and within.remaining() > 0.5:
+            bp.dive(state, allowed, forb, forced, ok, within.share(0.1, 10.0).seconds, within)
             bp.apply(node.decisions)  # the dive changed column bounds: the node's own come back
 
     def _branch(self, node: _Node, cand: tuple, bound: float) -> None:
         """Push the two children of ``node`` on candidate ``cand``; the master MIP again when the pool has grown;
         the global bound lowered when the open nodes allow."""
-        bp, prm, clock, state, stats = self.bp, self.prm, self.clock, self.state, self.bp.stats
+        bp, prm, within, state, stats = self.bp, self.prm, self.within, self.state, self.bp.stats
         key = f"branch_{cand[0]}"
         stats[key] = stats.get(key, 0) + 1
         if cand[0] == "node":
@@ -1068,14 +1072,14 @@ class _Tree:
             self.counter += 1
             heapq.heappush(self.heap, (-bound, self.counter, _Node(bound, (*node.decisions, d), node.depth + 1)))
         self.current = None
-        if prm.root_mip and len(bp.col_type) > 1.5 * self.last_mip_pool + 50 and clock.remaining() > 1.0:
-            bp.master_mip(state, clock.share(0.05, 5.0))
+        if prm.root_mip and len(bp.col_type) > 1.5 * self.last_mip_pool + 50 and within.remaining() > 1.0:
+            bp.master_mip(state, within.share(0.05, 5.0).seconds)
             self.last_mip_pool = len(bp.col_type)
         open_b = max([-b for b, _, _ in self.heap], default=-math.inf)
         gb = max(open_b, self.tol_pruned, state.value)
         if gb < self.global_bound:
             self.global_bound = gb
-            state.trace.append((clock.elapsed(), gb))
+            state.trace.append((self.deadline.elapsed(), gb))
 
     def final_bound(self) -> float:
         """The largest bound left: open nodes (the one being solved included), tolerance-pruned ones and the
@@ -1093,16 +1097,8 @@ class _Tree:
 
 
 def warm_up() -> None:
-    """Compile the pricing kernels and the warm start's routing code (``MethodSpec.warmup``)."""
-    from mssbcr import UnknownMethodError, registry
-
-    for name in ("insertion", "refine", "milp"):  # milp: the compact hand-over (``compact_nodes``)
-        try:
-            spec = registry.get(name)
-        except UnknownMethodError:  # not installed: the warm start (or the hand-over) skips it too
-            continue
-        if spec.available:
-            spec.warm_up()
-    from solvers.heuristics.warmup import tiny_instance
+    """Compile the pricing kernels: branch-and-price alone on the tiny warm-up instance (the warm-up of the
+    ``bnp`` method, its pipeline's stages included, is :func:`solvers.compose.exact.warm_up_bnp`)."""
+    from solvers.routing.warmup import tiny_instance
 
     run(tiny_instance(), time_limit=None, seed=0, warm_start=False)

@@ -21,12 +21,11 @@ The result is OPTIMAL with ``bound == value``. Cost: ``O(2^N N^2)`` per distinct
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from mssbcr import Instance, InvalidParameterError, Outcome, Solution, SolverError, Status, evaluate
+from mssbcr import Deadline, Instance, InvalidParameterError, Outcome, Solution, SolverError, Status, evaluate
 from mssbcr.params import make_params
 from mssbcr.solution import budget_limit
 
@@ -78,7 +77,7 @@ def _order(pred: list[list[int]], S: int, last: int) -> list[int]:
     return out[::-1]
 
 
-def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, **params) -> Outcome:
+def run(instance: Instance, *, time_limit: float | Deadline | None = None, seed: int = 0, **params) -> Outcome:
     """Enumerate every partition of the nodes into agent subsets with each subset's shortest tour.
 
     ``time_limit`` is checked between stages: if it passes first, the all-idle solution is returned as
@@ -86,22 +85,58 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     practice). ``seed`` is unused (the method is deterministic).
     """
     _params(params)
-    t0 = time.perf_counter()
-    N, M, D = instance.num_nodes, instance.num_agents, instance.num_depots
+    deadline = Deadline.after(time_limit)
+    N, M = instance.num_nodes, instance.num_agents
     if N > MAX_NODES:
         raise InvalidParameterError(
             f"bruteforce enumerates subsets and accepts at most {MAX_NODES} nodes, got num_nodes={N}"
         )
-    deadline = math.inf if time_limit is None else t0 + time_limit
-    dist = instance.dist
-    rewards = instance.rewards.tolist()
     full = 1 << N
     subset_reward = [0.0] * full
+    rewards = instance.rewards.tolist()
     for S in range(1, full):
         low = (S & -S).bit_length() - 1
         subset_reward[S] = subset_reward[S & (S - 1)] + rewards[low]
+    stage1 = _shortest_tours(instance, deadline)
+    if stage1 is None:
+        return _timed_out(instance, deadline)
+    hk, feasible, tour_last = stage1
+    assigned = _assign(feasible, subset_reward, M, deadline)
+    if assigned is None:
+        return _timed_out(instance, deadline)
+    choice, value = assigned
+    # Reconstruct: the last agent's choice on the full set, then backwards.
+    tours: list[list[int]] = [[] for _ in range(M)]
+    U = full - 1
+    for j in range(M - 1, -1, -1):
+        S = choice[j][U]
+        if S:
+            _, pred = hk[instance.agents[j].start]
+            tours[j] = _order(pred, S, tour_last[j][S])
+        U ^= S
+    solution = Solution(tours)
+    ev = evaluate(instance, solution)
+    if not ev.feasible or abs(ev.reward - value) > 1e-9 * max(1.0, ev.reward):
+        raise SolverError(
+            f"bruteforce reconstructed a tour the checker measures differently (reward {ev.reward} vs "
+            f"{value}, feasible={ev.feasible}); the distances may be too close to a budget"
+        )
+    return Outcome(
+        solution=solution,
+        status=Status.OPTIMAL,
+        objective=ev.reward,
+        bound=ev.reward,
+        incumbents=[(deadline.elapsed(), ev.reward)],
+        stats={"num_start_depots": len(hk), "subsets": full},
+    )
 
-    # Stage 1: shortest tour per (agent, subset), memoised per start depot.
+
+def _shortest_tours(instance: Instance, deadline: Deadline) -> tuple[dict, list[list[bool]], list[list[int]]] | None:
+    """Stage 1: the shortest tour per (agent, subset), memoised per start depot: ``(Held-Karp tables per start,
+    per agent whether each subset fits its budget, per agent each subset's last node)``; None at the deadline."""
+    N, D = instance.num_nodes, instance.num_depots
+    dist = instance.dist
+    full = 1 << N
     hk: dict[int, tuple[list[list[float]], list[list[int]]]] = {}
     feasible: list[list[bool]] = []
     tour_last: list[list[int]] = []
@@ -125,10 +160,16 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
                 last[S] = arg
         feasible.append(feas)
         tour_last.append(last)
-        if time.perf_counter() > deadline:
-            return _timed_out(instance, t0)
+        if deadline.expired():
+            return None
+    return hk, feasible, tour_last
 
-    # Stage 2: best disjoint assignment, agent by agent, over every submask.
+
+def _assign(feasible: list[list[bool]], subset_reward: list[float], M: int,
+            deadline: Deadline) -> tuple[list[list[int]], float] | None:
+    """Stage 2: the best disjoint assignment, agent by agent, over every submask: ``(each agent's pick per set
+    of nodes still free, the best value)``; None at the deadline."""
+    full = len(subset_reward)
     best_prev = [0.0] * full
     choice: list[list[int]] = []
     for j in range(M):
@@ -147,42 +188,18 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
             best_cur[U], pick[U] = b, arg
         choice.append(pick)
         best_prev = best_cur
-        if time.perf_counter() > deadline and j < M - 1:
-            return _timed_out(instance, t0)
-
-    # Reconstruct: the last agent's choice on the full set, then backwards.
-    tours: list[list[int]] = [[] for _ in range(M)]
-    U = full - 1
-    for j in range(M - 1, -1, -1):
-        S = choice[j][U]
-        if S:
-            _, pred = hk[instance.agents[j].start]
-            tours[j] = _order(pred, S, tour_last[j][S])
-        U ^= S
-    solution = Solution(tours)
-    ev = evaluate(instance, solution)
-    if not ev.feasible or abs(ev.reward - best_prev[full - 1]) > 1e-9 * max(1.0, ev.reward):
-        raise SolverError(
-            f"bruteforce reconstructed a tour the checker measures differently (reward {ev.reward} vs "
-            f"{best_prev[full - 1]}, feasible={ev.feasible}); the distances may be too close to a budget"
-        )
-    return Outcome(
-        solution=solution,
-        status=Status.OPTIMAL,
-        objective=ev.reward,
-        bound=ev.reward,
-        incumbents=[(time.perf_counter() - t0, ev.reward)],
-        stats={"num_start_depots": len(hk), "subsets": full},
-    )
+        if deadline.expired() and j < M - 1:
+            return None
+    return choice, best_prev[full - 1]
 
 
-def _timed_out(instance: Instance, t0: float) -> Outcome:
+def _timed_out(instance: Instance, deadline: Deadline) -> Outcome:
     # The sum of all rewards is a valid bound whatever the distances (no triangle inequality needed).
     return Outcome(
         solution=Solution.empty(instance.num_agents),
         status=Status.FEASIBLE,
         objective=0.0,
         bound=float(instance.rewards.sum()),
-        incumbents=[(time.perf_counter() - t0, 0.0)],
+        incumbents=[(deadline.elapsed(), 0.0)],
         stats={"timed_out": True},
     )

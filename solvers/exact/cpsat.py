@@ -25,7 +25,7 @@ Floats (CP-SAT is integer): distances are scaled by ``K = distance_resolution / 
 
 Status OPTIMAL iff the float value meets the valid bound within :data:`mssbcr.metrics.OPTIMALITY_TOL`.
 
-Time and Ctrl-C (``FORMULATION.md``, "Warm start and time"): one :class:`~solvers.exact._common.Clock` is
+Time and Ctrl-C (``FORMULATION.md``, "Warm start and time"): one :class:`mssbcr.Deadline` is
 checked while the graphs, the root cuts and the model are built (every 2048 arcs); a model that could not be
 built in the time left even at an optimistic rate is not started; CP-SAT gets only the time that is left. When
 the deadline comes first, the warm start is returned with the reachable-rewards bound. CP-SAT runs with
@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from mssbcr import (
+    Deadline,
     Instance,
     InvalidParameterError,
     Outcome,
@@ -55,7 +56,6 @@ from mssbcr.solution import budget_limit
 
 from ._common import (
     C_INT_MAX,
-    Clock,
     OutOfTime,
     agent_graphs,
     all_integer,
@@ -63,6 +63,7 @@ from ._common import (
     reachable,
     symmetry_classes,
 )
+from ._common import check as out_of_time_check
 from ._cuts import CutParams, RootCuts, restrict, root_cuts
 from ._skeleton import FAILED, INFEASIBLE, RAN, UNPROVEN, Incumbent, interruptible, native_status, out_of_time
 
@@ -122,27 +123,27 @@ def _scaled(instance: Instance, K: float, relaxed: bool) -> tuple[np.ndarray, li
     return np.minimum(cost, cap).astype(np.int64), budgets
 
 
-_CHECK_EVERY = 2048  # model building checks the clock every so many arcs
+_CHECK_EVERY = 2048  # model building checks the deadline every so many arcs
 #: A fast machine's CP-SAT model building time per arc (measured 7e-5 s on a loaded 2-core machine): a model whose
 #: predicted size, ``sum (reachable nodes + 1)^2``, takes longer than the time left even so is not started
 OPTIMISTIC_SECONDS_PER_ARC = 5e-6
 
 
-def _build(instance, cost, budgets, weights, params, classes, hint: Solution | None, clock: Clock, cuts=None,
+def _build(instance, cost, budgets, weights, params, classes, hint: Solution | None, deadline: Deadline, cuts=None,
            reward_scale: float = 1.0):
     from ortools.sat.python import cp_model
 
     m = cp_model.CpModel()
-    graphs = restrict(agent_graphs(instance, cost, budgets, params.preprocess, clock), cuts)
+    graphs = restrict(agent_graphs(instance, cost, budgets, params.preprocess, deadline), cuts)
     M, N = instance.num_agents, instance.num_nodes
     all_arcs, node_of, ys = [], [], []
     per_node: list[list[Any]] = [[] for _ in range(N)]
     collected = []
     hint_succ = _hint_successors(hint)
-    check = _ticker(clock)
+    check = _ticker(deadline)
     for k, g in enumerate(graphs):
-        clock.check()
-        idle, y, lits = _agent(m, k, g, params, clock, check)
+        out_of_time_check(deadline)
+        idle, y, lits = _agent(m, k, g, params, deadline, check)
         for i, yv in y.items():
             per_node[i].append(yv)
         collected.append(sum(int(weights[i]) * yv for i, yv in y.items()) if y else 0)
@@ -166,20 +167,20 @@ def _build(instance, cost, budgets, weights, params, classes, hint: Solution | N
             cap = math.floor(cuts.safe_bound) if reward_scale == 1.0 else math.floor(
                 reward_scale * cuts.safe_bound) + instance.num_nodes
             m.Add(total <= cap)
-    clock.check()
+    out_of_time_check(deadline)
     m.Maximize(total)
     return _Model(m, all_arcs, node_of, ys)
 
 
-def _ticker(clock: Clock) -> Any:
-    """A ``check()`` for the building loops: the clock is checked every :data:`_CHECK_EVERY` calls."""
+def _ticker(deadline: Deadline) -> Any:
+    """A ``check()`` for the building loops: the deadline is checked every :data:`_CHECK_EVERY` calls."""
     tick = 0
 
     def check() -> None:
         nonlocal tick
         tick += 1
         if tick % _CHECK_EVERY == 0:
-            clock.check()
+            out_of_time_check(deadline)
 
     return check
 
@@ -194,7 +195,7 @@ def _hint_successors(hint: Solution | None) -> list[dict[int, int]]:
     return out
 
 
-def _agent(m, k: int, g, params, clock: Clock, check) -> tuple[Any, dict[int, Any], list[tuple[int, int, Any]]]:
+def _agent(m, k: int, g, params, deadline: Deadline, check) -> tuple[Any, dict[int, Any], list[tuple[int, int, Any]]]:
     """Agent ``k``'s variables and constraints on its graph ``g``: the circuit over its visit and arc literals,
     its budget, the length flow or arrival times (``params``) and a redundant knapsack. Returns ``(idle
     literal, node -> visit literal, (u, v, arc literal) list)``."""
@@ -220,7 +221,7 @@ def _agent(m, k: int, g, params, clock: Clock, check) -> tuple[Any, dict[int, An
         return idle, y, lits
     m.AddCircuit(circuit)
     m.Add(sum(int(c[u, v]) * x for u, v, x in lits) <= g.budget)
-    clock.check()
+    out_of_time_check(deadline)
     if params.flow:
         _add_flow(m, k, g, lits, check)
     if params.arrival_times:
@@ -395,11 +396,11 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     """Solve with CP-SAT; see the module docstring for the model and the float scheme."""
     import ortools.sat.python.cp_model  # noqa: F401  (imported before the clock starts, as always)
 
-    clock = Clock(time_limit)
+    deadline = Deadline.after(time_limit)
     prm: CpsatParams = make_params(CpsatParams, "cpsat", params)
     N = instance.num_nodes
     classes = symmetry_classes(instance) if prm.symmetry_breaking else []
-    inc, start = Incumbent.warm(instance, prm, clock, classes)
+    inc, start = Incumbent.warm(instance, prm, deadline, classes)
     r = instance.rewards
     Kr, weights, gap_units = _reward_scale(instance, inc.value)
     stats: dict[str, Any] = {"reward_scale": Kr, "warm_start": None if start is None else float(inc.value)}
@@ -407,20 +408,20 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     relaxed = [budget_limit(b) for b in instance.budgets]
     reach = None
     try:  # float graphs: every float-feasible tour lies in them (root cuts; reachable nodes for a bound)
-        reach = reachable(instance, instance.dist, relaxed, is_metric(instance, instance.dist), clock)
-        if math.isfinite(clock.remaining()) and sum(
-                float(len(n) + 1) ** 2 for n in reach) * OPTIMISTIC_SECONDS_PER_ARC > clock.remaining():
+        reach = reachable(instance, instance.dist, relaxed, is_metric(instance, instance.dist), deadline)
+        if math.isfinite(deadline.remaining()) and sum(
+                float(len(n) + 1) ** 2 for n in reach) * OPTIMISTIC_SECONDS_PER_ARC > deadline.remaining():
             # even at an optimistic rate the model could not be built in the time left: skip to the end
             return out_of_time(instance, reach, start, inc.incumbents, {**stats, "model_too_large": True})
-        fgraphs = agent_graphs(instance, instance.dist, relaxed, True, clock)
+        fgraphs = agent_graphs(instance, instance.dist, relaxed, True, deadline)
     except OutOfTime:
         return out_of_time(instance, reach, start, inc.incumbents, stats)
     if prm.root_cuts and N:
         use = inc.value if start is not None and prm.reduced_cost_fixing else None
-        cuts = root_cuts(fgraphs, r, N, classes, clock.share(0.15, 5.0),
+        cuts = root_cuts(fgraphs, r, N, classes, deadline.share(0.15, 5.0).seconds,
                          incumbent=use, int_rewards=Kr == 1.0, cliques=prm.clique_cuts)
         stats.update(cuts.stats())
-    solve = _Rounds(instance, prm, classes, clock, inc, cuts, Kr, weights, gap_units, seed, stats)
+    solve = _Rounds(instance, prm, classes, deadline, inc, cuts, Kr, weights, gap_units, seed, stats)
     bound = solve.run(reach, start)
     if isinstance(bound, Outcome):
         return bound
@@ -435,7 +436,7 @@ class _Rounds:
     instance: Instance
     prm: CpsatParams
     classes: list[list[int]]
-    clock: Clock
+    deadline: Deadline
     inc: Incumbent
     cuts: RootCuts | None
     Kr: float
@@ -445,12 +446,13 @@ class _Rounds:
     stats: dict[str, Any]
 
     def record(self, sol: Solution, bound_int: float) -> None:
-        self.inc.trace.append((self.clock.elapsed(), bound_int / self.Kr))
+        self.inc.trace.append((self.deadline.elapsed(), bound_int / self.Kr))
         self.inc.repair(self.instance, sol)
 
     def run(self, reach: list[np.ndarray] | None, start: Solution | None) -> float | Outcome:
         """The bound after the solves, or the outcome when the time ran out before the first one."""
-        instance, clock, inc, cuts, stats, Kr = self.instance, self.clock, self.inc, self.cuts, self.stats, self.Kr
+        instance, deadline, inc, cuts = self.instance, self.deadline, self.inc, self.cuts
+        stats, Kr = self.stats, self.Kr
         bmax = float(np.max(instance.budgets))
         K = self.prm.distance_resolution / bmax if bmax > 0 else 1.0
         bound = float(instance.rewards.sum())
@@ -458,18 +460,18 @@ class _Rounds:
         while True:
             cost, budgets = _scaled(instance, K, relaxed=True)
             try:
-                mod = _build(instance, cost, budgets, self.weights, self.prm, self.classes, inc.best, clock, cuts,
+                mod = _build(instance, cost, budgets, self.weights, self.prm, self.classes, inc.best, deadline, cuts,
                              Kr)
             except OutOfTime:
                 if attempt == 0:
                     return out_of_time(instance, reach, start, inc.incumbents, stats)
                 break
-            if clock.remaining() < 0.1:
+            if deadline.remaining() < 0.1:
                 if attempt == 0:
                     return out_of_time(instance, mod.node_of, start, inc.incumbents,
                                        {**stats, "num_arcs": sum(map(len, mod.arcs))})
                 break
-            solver, status = _solve(mod, self.prm, clock.remaining() - 0.05, self.seed, self.gap_units,
+            solver, status = _solve(mod, self.prm, deadline.remaining() - 0.05, self.seed, self.gap_units,
                                     self.record)
             kind = native_status("cpsat", solver.StatusName(status), STATUS_MAP,
                                  lambda mod=mod: f"it built an invalid model: {mod.model.Validate()}")
@@ -485,7 +487,7 @@ class _Rounds:
             fixed = inc.repair(instance, _tours(mod, solver.BooleanValue)) if found else 0
             stats["tours_repaired"] = stats.get("tours_repaired", 0) + fixed
             attempt += 1
-            if meets(max(inc.value, 0.0), bound) or not fixed or attempt > 2 or clock.remaining() < 0.2:
+            if meets(max(inc.value, 0.0), bound) or not fixed or attempt > 2 or deadline.remaining() < 0.2:
                 break
             K *= 1000.0
             stats["refined_distance_scale"] = K

@@ -35,21 +35,21 @@ warm start is returned instead. HiGHS runs in a worker thread: Ctrl-C interrupts
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance, Outcome, Solution, Status
+from mssbcr import Deadline, Instance, Outcome, Solution, Status
 from mssbcr.metrics import OPTIMALITY_TOL, meets
 from mssbcr.params import check_bool, make_params
 from mssbcr.solution import budget_limit
 
-from ._common import AgentGraph, Clock, OutOfTime, agent_graphs, all_integer, reachable, symmetry_classes
+from ._common import AgentGraph, OutOfTime, agent_graphs, all_integer, reachable, symmetry_classes
 from ._cuts import CutParams, RootCuts, restrict, root_cuts
+from ._milp_model import _Model, build, tours, vector
 from ._skeleton import FAILED, INFEASIBLE, Incumbent, interruptible, native_status, new_highs, out_of_time
 
 #: cvxpy's canonicalisation time (SciPy backend) per predicted arc, ``(reachable nodes + 1)^2`` per graph: measured
@@ -82,92 +82,6 @@ class MilpParams(CutParams):
         check_bool("aggregate", self.aggregate)
 
 
-@dataclass
-class _Model:
-    graphs: list[AgentGraph]  # one per group
-    groups: list[list[int]]  # the agents each graph stands for (its depot has up to len(group) routes)
-    arc_agent: np.ndarray  # (A,) group of each arc
-    arc_u: np.ndarray  # (A,) tail vertex
-    arc_v: np.ndarray  # (A,) head vertex
-    y_agent: np.ndarray  # (P,) group of each (group, node) pair
-    y_node: np.ndarray  # (P,) node index
-    cols: dict[str, tuple[int, int]]  # variable name -> (first column, size) in the standard form
-    data: dict[str, Any]
-    is_int: np.ndarray  # (num columns,) integrality
-    is_bool: np.ndarray  # (num columns,) binary columns (integer ones are the groups' route counts)
-    # cut rows ``lo <= a x`` in bulk: (lower bounds, CSR rows over the model's columns) blocks
-    cut_blocks: list[tuple[np.ndarray, Any]] = field(default_factory=list)
-
-    def add_cuts(self, cuts: RootCuts, clock: Clock | None = None) -> None:
-        """Pair conflicts, GSECs and clique cuts as rows on this model's columns (vectorised, in bulk)."""
-        import scipy.sparse as sp
-
-        x0, _ = self.cols["x"]
-        y0, _ = self.cols["y"]
-        ncol = self.data["c"].shape[0]
-        G = len(self.graphs)
-        N = int(max([int(np.max(g.nodes, initial=-1)) for g in self.graphs] + [-1])) + 1
-        posm = np.full((G, max(N, 1)), -1, dtype=np.int64)  # (group, node) -> position in y, -1 if absent
-        posm[self.y_agent, self.y_node] = np.arange(len(self.y_node))
-        pairs = np.asarray(cuts.pairs, dtype=np.int64).reshape(-1, 3)
-        if len(pairs):
-            pairs = pairs[(pairs[:, 0] < G) & (pairs[:, 1] < N) & (pairs[:, 2] < N)]
-            pi, pj = posm[pairs[:, 0], pairs[:, 1]], posm[pairs[:, 0], pairs[:, 2]]
-            ok = (pi >= 0) & (pj >= 0)
-            pi, pj = pi[ok], pj[ok]
-            q = len(pi)
-            if q:  # -y_i - y_j >= -1
-                rows = sp.csr_array((-np.ones(2 * q), (np.repeat(np.arange(q), 2),
-                                                       np.stack([y0 + pi, y0 + pj], 1).ravel())), shape=(q, ncol))
-                self.cut_blocks.append((np.full(q, -1.0), rows))
-        lo_, r_, c_, v_ = [], [], [], []
-        ends: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        for k, S, v in cuts.gsecs:
-            if clock is not None:
-                clock.check()
-            if k >= G or v >= N or posm[k, v] < 0:
-                continue
-            if k not in ends:
-                node = np.concatenate([[-1], np.asarray(self.graphs[k].nodes, dtype=np.int64)])
-                sel = np.flatnonzero(self.arc_agent == k)
-                ends[k] = (sel, node[self.arc_u[sel]], node[self.arc_v[sel]])
-            sel, nu, nv = ends[k]
-            Sa = np.fromiter(S, dtype=np.int64)
-            cols = x0 + sel[np.isin(nv, Sa) & ~np.isin(nu, Sa)]
-            row = len(lo_)
-            lo_.append(0.0)  # x(delta^-(S)) - y_v >= 0
-            r_.append(np.full(len(cols) + 1, row))
-            c_.append(np.concatenate([cols, [y0 + posm[k, v]]]))
-            v_.append(np.concatenate([np.ones(len(cols)), [-1.0]]))
-        for k, K, routes in cuts.cliques:  # sum_{i in K} y_ki <= routes
-            if k >= G:
-                continue
-            Ka = np.fromiter(K, dtype=np.int64)
-            ps = posm[k, Ka[Ka < N]]
-            ps = ps[ps >= 0]
-            if len(ps) > routes:
-                row = len(lo_)
-                lo_.append(-float(routes))
-                r_.append(np.full(len(ps), row))
-                c_.append(y0 + ps)
-                v_.append(-np.ones(len(ps)))
-        if lo_:
-            rows = sp.csr_array((np.concatenate(v_), (np.concatenate(r_), np.concatenate(c_))),
-                                shape=(len(lo_), ncol))
-            self.cut_blocks.append((np.asarray(lo_), rows))
-
-    @property
-    def num_cut_rows(self) -> int:
-        return sum(len(lo) for lo, _ in self.cut_blocks)
-
-
-def _sparse(rows, cols, vals, shape):
-    import scipy.sparse as sp
-
-    return sp.csr_array((np.asarray(vals, dtype=float), (np.asarray(rows, dtype=np.int64),
-                                                          np.asarray(cols, dtype=np.int64))), shape=shape)
-
-
 def _groups(instance: Instance, params: MilpParams) -> tuple[list[list[int]], list[list[int]]]:
     """``(groups, classes)``: the agents each graph of the model stands for, and the classes of
     interchangeable *graphs* whose rewards get ordered (none when the classes are aggregated)."""
@@ -180,10 +94,10 @@ def _groups(instance: Instance, params: MilpParams) -> tuple[list[list[int]], li
 
 
 def _graphs(instance: Instance, dist: np.ndarray, budgets: list[float], params: MilpParams,
-            groups: list[list[int]], clock: Clock) -> list[AgentGraph]:
+            groups: list[list[int]], deadline: Deadline) -> list[AgentGraph]:
     """One reduced graph per group (its agents share depots and budget, hence the graph). ``dist`` is the
     instance's matrix times a power of two (:func:`_pow2`), so it is Euclidean exactly when the instance is."""
-    graphs = agent_graphs(instance, dist, budgets, params.preprocess, clock, metric=instance.distances is None)
+    graphs = agent_graphs(instance, dist, budgets, params.preprocess, deadline, metric=instance.distances is None)
     return [graphs[g[0]] for g in groups]
 
 
@@ -214,12 +128,12 @@ def _no_solve(instance: Instance, reach, start, incumbents, cuts: RootCuts | Non
                    stats=out.stats)
 
 
-def _fits(arcs: float, clock: Clock, optimistic: bool = False) -> bool:
+def _fits(arcs: float, deadline: Deadline, optimistic: bool = False) -> bool:
     """Whether cvxpy can canonicalise a model of ``arcs`` arcs in the time left. ``get_problem_data`` cannot
     be interrupted, so it is not started when ``arcs * SECONDS_PER_ARC`` would overrun the limit (the call
     then returns the warm start); ``optimistic`` assumes a machine 8x faster (a first, cheap test on the
     predicted size ``sum (reachable nodes + 1)^2``, before any graph is built)."""
-    rem = clock.remaining()
+    rem = deadline.remaining()
     if not math.isfinite(rem):
         return True
     return arcs * SECONDS_PER_ARC / (8.0 if optimistic else 1.0) <= 0.8 * rem
@@ -227,158 +141,15 @@ def _fits(arcs: float, clock: Clock, optimistic: bool = False) -> bool:
 
 def _build(
     instance: Instance, budgets: list[float], params: MilpParams, groups: list[list[int]],
-    classes: list[list[int]], clock: Clock, cuts: RootCuts | None = None, dist: np.ndarray | None = None,
+    classes: list[list[int]], deadline: Deadline, cuts: RootCuts | None = None, dist: np.ndarray | None = None,
     rewards: np.ndarray | None = None,
 ) -> _Model | None:
-    """The cvxpy model on the groups' reduced graphs, in standard form (``get_problem_data``); ``dist``,
+    """The cvxpy model on the groups' reduced graphs, in standard form (:func:`._milp_model.build`); ``dist``,
     ``budgets`` and ``rewards`` in the model's (scaled) units."""
-    import cvxpy as cp
-
     dist = instance.dist if dist is None else dist
     rewards = instance.rewards if rewards is None else rewards
-    graphs = restrict(_graphs(instance, dist, budgets, params, groups, clock), cuts)
-    M, N = len(groups), instance.num_nodes
-    routes = np.array([len(g) for g in groups], dtype=float)
-    n_of = np.array([len(g.nodes) for g in graphs], dtype=np.int64)
-    A_of = np.array([len(g.arcs) for g in graphs], dtype=np.int64)
-    A, P = int(A_of.sum()), int(n_of.sum())
-    if A == 0:
-        return None  # no agent can serve any node: the all-idle solution is optimal
-    clock.check()
-    eps = np.zeros(M)
-    for k, g in enumerate(graphs):
-        n = len(g.nodes)
-        inner = g.cost[1:, 1:][~np.eye(n, dtype=bool)]
-        # zero-length arcs would allow a detached zero-length cycle: give every arc +eps in the flow
-        eps[k] = 0.0 if inner.size == 0 or inner.min() > 0 else 1e-7 * max(g.budget, 1e-9) / (n + 1)
-    ak = np.repeat(np.arange(M), A_of)
-    arcs = np.concatenate([np.asarray(g.arcs, dtype=np.int64).reshape(-1, 2) for g in graphs])
-    au, av = arcs[:, 0], arcs[:, 1]
-
-    def per_arc(get) -> np.ndarray:
-        return np.concatenate([np.asarray(get(g), dtype=np.float64) for g in graphs])
-
-    cost = per_arc(lambda g: g.cost[g.arcs[:, 0], g.arcs[:, 1]] if len(g.arcs) else np.zeros(0))
-    headu = per_arc(lambda g: g.head[g.arcs[:, 0]] if len(g.arcs) else np.zeros(0))
-    tailv = per_arc(lambda g: g.tail[g.arcs[:, 1]] if len(g.arcs) else np.zeros(0))
-    bud = np.array([float(g.budget) for g in graphs])
-    flow_cost = cost + eps[ak]
-    lo = np.where(au > 0, headu, 0.0) + flow_cost
-    hi = bud[ak] + eps[ak] * (n_of[ak] + 1) - np.where(av > 0, tailv, 0.0)
-    yoff = np.concatenate([[0], np.cumsum(n_of)[:-1]]).astype(np.int64)
-    yk = np.repeat(np.arange(M), n_of)
-    yn = np.concatenate([np.asarray(g.nodes, dtype=np.int64) for g in graphs])
-    ar = np.arange(A)
-    # every "vertex row": (agent, node) pairs first, then one depot row per agent
-    head_row = np.where(av > 0, yoff[ak] + av - 1, P + ak)
-    tail_row = np.where(au > 0, yoff[ak] + au - 1, P + ak)
-    x = cp.Variable(A, boolean=True, name="x")
-    y = cp.Variable(max(P, 1), boolean=True, name="y")
-    # z: routes out of each group's depot (binary for a single agent)
-    z = cp.Variable(M, boolean=True, name="z") if routes.max() == 1 else cp.Variable(M, integer=True, name="z")
-    f = cp.Variable(A, nonneg=True, name="f")
-    cons = []
-    shape = (P + M, A)
-    In = _sparse(head_row, ar, np.ones(A), shape)
-    Out = _sparse(tail_row, ar, np.ones(A), shape)
-    yz = cp.hstack([y, z]) if P else z
-    if not P:
-        In, Out = In[P:], Out[P:]
-    cons += [In @ x == yz, Out @ x == yz]
-    cons += [f >= cp.multiply(lo, x), f <= cp.multiply(hi, x)]
-    dep = np.flatnonzero(au == 0)
-    if len(dep):
-        D0 = _sparse(np.arange(len(dep)), dep, np.ones(len(dep)), (len(dep), A))
-        cons += [D0 @ f == D0 @ cp.multiply(flow_cost, x)]
-    out_n = np.flatnonzero(au != 0)
-    in_n = np.flatnonzero(av != 0)
-    if P and len(out_n):
-        Fo = _sparse(tail_row[out_n], out_n, np.ones(len(out_n)), (P, A))
-        Fi = _sparse(head_row[in_n], in_n, np.ones(len(in_n)), (P, A))
-        Co = _sparse(tail_row[out_n], out_n, flow_cost[out_n], (P, A))
-        cons += [Fo @ f - Fi @ f == Co @ x]
-    # plain budget per agent (implied by the flow into the depot; helps presolve and cuts)
-    cons += [_sparse(ak, ar, cost, (M, A)) @ x <= routes * bud]
-    if routes.max() > 1:
-        cons += [z >= 0, z <= routes]
-    r_y = np.asarray(rewards, dtype=np.float64)[yn] if P else np.zeros(1)
-    if P:
-        cons += [y <= z[yk]]
-        cons += [_sparse(yn, np.arange(P), np.ones(P), (N, P)) @ y <= 1]
-        yk_ = yk
-        for g in classes:
-            for a, b in itertools.pairwise(g):
-                if (yk_ == a).any():
-                    cons += [(r_y * (yk_ == a)) @ y >= (r_y * (yk_ == b)) @ y]
-    prob = cp.Problem(cp.Maximize(r_y @ y if P else 0 * cp.sum(z)), cons)
-    clock.check()
-    data, _, _ = prob.get_problem_data(cp.HIGHS, canon_backend=cp.SCIPY_CANON_BACKEND)
-    clock.check()
-    var_cols = data["param_prob"].var_id_to_col
-    cols = {v.name(): (var_cols[v.id], v.size) for v in (x, y, z, f)}
-    is_int = np.zeros(data["c"].shape[0], dtype=bool)
-    is_int[list(data["bool_vars_idx"]) + list(data["int_vars_idx"])] = True
-    is_bool = np.zeros_like(is_int)
-    is_bool[list(data["bool_vars_idx"])] = True
-    return _Model(graphs, groups, ak.astype(np.int64), au.astype(np.int64), av.astype(np.int64),
-                  yk.astype(np.int64), yn.astype(np.int64), cols, data, is_int, is_bool)
-
-
-def _vector(mod: _Model, instance: Instance, sol: Solution) -> np.ndarray:
-    """The standard-form column vector of a solution (for ``setSolution``)."""
-    ncol = mod.data["c"].shape[0]
-    out = np.zeros(ncol)
-    x0, _ = mod.cols["x"]
-    y0, _ = mod.cols["y"]
-    z0, _ = mod.cols["z"]
-    f0, _ = mod.cols["f"]
-    triples = zip(mod.arc_agent.tolist(), mod.arc_u.tolist(), mod.arc_v.tolist(), strict=True)
-    arc_pos = {kuv: a for a, kuv in enumerate(triples)}
-    y_pos = {(int(k), int(i)): p for p, (k, i) in enumerate(zip(mod.y_agent, mod.y_node, strict=True))}
-    group_of = {a: k for k, grp in enumerate(mod.groups) for a in grp}
-    for agent, t in enumerate(sol.tours):
-        if not t:
-            continue
-        k = group_of[agent]
-        g = mod.graphs[k]
-        vert = {int(i): v + 1 for v, i in enumerate(g.nodes)}
-        seq = [0, *(vert[i] for i in t), 0]
-        out[z0 + k] += 1.0
-        run = 0.0
-        for u, v in itertools.pairwise(seq):
-            a = arc_pos[(k, u, v)]
-            run += g.cost[u, v]
-            out[x0 + a] = 1.0
-            out[f0 + a] = run
-        for i in t:
-            out[y0 + y_pos[(k, int(i))]] = 1.0
-    return out
-
-
-def _tours(mod: _Model, col: np.ndarray, M: int) -> Solution:
-    """The routes of a column vector: per group, one route per arc out of its depot, given to its agents
-    in order (the model allows at most ``len(group)`` such arcs)."""
-    x0, nx = mod.cols["x"]
-    xs = col[x0 : x0 + nx] > 0.5
-    G = len(mod.groups)
-    succ: list[dict[int, int]] = [{} for _ in range(G)]
-    first: list[list[int]] = [[] for _ in range(G)]
-    for a in np.flatnonzero(xs[: len(mod.arc_u)]):
-        k, u, v = int(mod.arc_agent[a]), int(mod.arc_u[a]), int(mod.arc_v[a])
-        if u:
-            succ[k][u] = v
-        else:
-            first[k].append(v)
-    tours: list[list[int]] = [[] for _ in range(M)]
-    for k, grp in enumerate(mod.groups):
-        nodes = mod.graphs[k].nodes
-        for agent, v in zip(grp, first[k], strict=False):
-            t: list[int] = []
-            while v is not None and v != 0 and len(t) <= len(nodes):
-                t.append(int(nodes[v - 1]))
-                v = succ[k].get(v)
-            tours[agent] = t
-    return Solution(tours)
+    graphs = restrict(_graphs(instance, dist, budgets, params, groups, deadline), cuts)
+    return build(instance, graphs, groups, classes, deadline, rewards)
 
 
 def _highs(mod: _Model, params: MilpParams, seconds: float, seed: int, int_rewards: bool,
@@ -472,17 +243,17 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     """Solve with the length-flow MILP; see the module docstring for the model and the float scheme."""
     import highspy  # noqa: F401  (imported before the clock starts, as always)
 
-    clock = Clock(time_limit)
+    deadline = Deadline.after(time_limit)
     prm: MilpParams = make_params(MilpParams, "milp", params)
     M = instance.num_agents
     int_rewards = all_integer(instance.rewards)
     classes = symmetry_classes(instance) if prm.symmetry_breaking else []
     groups, graph_classes = _groups(instance, prm)
-    inc, start = Incumbent.warm(instance, prm, clock, classes)
+    inc, start = Incumbent.warm(instance, prm, deadline, classes)
     first = inc.value
     sc = _Scaled.of(instance, int_rewards)
     cut_stats: dict[str, Any] = {"length_scale": sc.Ls, "reward_scale": sc.Rs}
-    ready = _prepare(instance, prm, clock, groups, graph_classes, sc, inc, start, int_rewards, cut_stats)
+    ready = _prepare(instance, prm, deadline, groups, graph_classes, sc, inc, start, int_rewards, cut_stats)
     if isinstance(ready, Outcome):
         return ready
     mod, cuts, reach = ready
@@ -493,14 +264,14 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
 
     def offer(col: np.ndarray, bound: float | None) -> int:
         at = -bound / sc.Rs if bound is not None and math.isfinite(bound) else None
-        return inc.repair(instance, _tours(mod, col, M), at)
+        return inc.repair(instance, tours(mod, col, M), at)
 
     hint = _hint(mod, instance, start)
-    if clock.remaining() < max(0.1, HIGHS_SECONDS_PER_ARC * len(mod.arc_u)):
+    if deadline.remaining() < max(0.1, HIGHS_SECONDS_PER_ARC * len(mod.arc_u)):
         # HiGHS's root LP ignores interrupts and its own time limit: not started when it would overrun
         return _no_solve(instance, reach, start, inc.incumbents, cuts, sc.Rs, int_rewards,
                          {**cut_stats, "num_arcs": len(mod.arc_u)})
-    h = _highs(mod, prm, clock.remaining() - 0.05, seed, int_rewards, hint, offer)
+    h = _highs(mod, prm, deadline.remaining() - 0.05, seed, int_rewards, hint, offer)
     ms = h.getModelStatus()
     info = h.getInfo()
     stats: dict[str, Any] = {
@@ -518,10 +289,10 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     if sol_info.value_valid:
         fixed = offer(np.asarray(sol_info.col_value), None)
     stats["tours_repaired"] = fixed
-    if inc.found and not meets(inc.value, bound) and fixed and clock.remaining() > 0.2:
+    if inc.found and not meets(inc.value, bound) and fixed and deadline.remaining() > 0.2:
         # HiGHS's tolerances let a tour slip over its budget: solve again with tolerances 1e4 times tighter
         stats["tolerance_retry"] = True
-        h2 = _highs(mod, prm, clock.remaining() - 0.05, seed, int_rewards, _hint(mod, instance, inc.best), offer,
+        h2 = _highs(mod, prm, deadline.remaining() - 0.05, seed, int_rewards, _hint(mod, instance, inc.best), offer,
                     tight=True)
         if h2.getModelStatus().name in _BOUND_READ:
             b2 = -float(h2.getInfo().mip_dual_bound) / sc.Rs
@@ -556,7 +327,7 @@ class _Scaled:
         return cls(Ls, Rs, dist, [b * Ls for b in relaxed], r * Rs if Rs != 1.0 else r)
 
 
-def _prepare(instance: Instance, prm: MilpParams, clock: Clock, groups: list[list[int]],
+def _prepare(instance: Instance, prm: MilpParams, deadline: Deadline, groups: list[list[int]],
              graph_classes: list[list[int]], sc: _Scaled, inc: Incumbent, start: Solution | None, int_rewards: bool,
              cut_stats: dict[str, Any]) -> tuple[_Model | None, RootCuts | None, list[np.ndarray]] | Outcome:
     """The model with its root cuts, ``(model or None when no arc is left, cuts, reachable nodes per graph)``,
@@ -565,26 +336,26 @@ def _prepare(instance: Instance, prm: MilpParams, clock: Clock, groups: list[lis
     reach = None
     too_large = {**cut_stats, "model_too_large": True}
     try:
-        reach_all = reachable(instance, sc.dist, sc.budgets, instance.distances is None, clock)
+        reach_all = reachable(instance, sc.dist, sc.budgets, instance.distances is None, deadline)
         reach = [reach_all[g[0]] for g in groups]
-        if not _fits(sum(float(len(n) + 1) ** 2 for n in reach), clock, optimistic=True):
+        if not _fits(sum(float(len(n) + 1) ** 2 for n in reach), deadline, optimistic=True):
             return out_of_time(instance, reach, start, inc.incumbents, too_large)
-        graphs0 = _graphs(instance, sc.dist, sc.budgets, prm, groups, clock)
-        if not _fits(sum(len(g.arcs) for g in graphs0), clock):  # cvxpy could not build it in the time left
+        graphs0 = _graphs(instance, sc.dist, sc.budgets, prm, groups, deadline)
+        if not _fits(sum(len(g.arcs) for g in graphs0), deadline):  # cvxpy could not build it in the time left
             return out_of_time(instance, reach, start, inc.incumbents, too_large)
         if prm.root_cuts and instance.num_nodes:
             use = inc.value * sc.Rs if start is not None and prm.reduced_cost_fixing else None
-            cuts = root_cuts(graphs0, sc.rewards, instance.num_nodes, graph_classes, clock.share(0.15, 5.0),
+            cuts = root_cuts(graphs0, sc.rewards, instance.num_nodes, graph_classes, deadline.share(0.15, 5.0).seconds,
                              incumbent=use, int_rewards=int_rewards, caps=[len(g) for g in groups],
                              cliques=prm.clique_cuts)
             cut_stats.update(cuts.stats(sc.Rs))
         arcs_left = sum(len(g.arcs) for g in graphs0) - (0 if cuts is None else len(cuts.fixed_arcs))
         del graphs0
-        if not _fits(arcs_left, clock):
+        if not _fits(arcs_left, deadline):
             return out_of_time(instance, reach, start, inc.incumbents, {**cut_stats, "model_too_large": True})
-        mod = _build(instance, sc.budgets, prm, groups, graph_classes, clock, cuts, sc.dist, sc.rewards)
+        mod = _build(instance, sc.budgets, prm, groups, graph_classes, deadline, cuts, sc.dist, sc.rewards)
         if mod is not None and cuts is not None:
-            mod.add_cuts(cuts, clock)
+            mod.add_cuts(cuts, deadline)
     except OutOfTime:
         return out_of_time(instance, reach, start, inc.incumbents, cut_stats)
     return mod, cuts, reach
@@ -596,7 +367,7 @@ def _hint(mod: _Model, instance: Instance, sol: Solution | None) -> np.ndarray |
     if sol is None:
         return None
     try:
-        return _vector(mod, instance, sol)
+        return vector(mod, instance, sol)
     except KeyError:
         return None
 

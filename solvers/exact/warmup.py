@@ -7,17 +7,6 @@ on the heuristics' tiny warm-up instance; ``mssbcr.solve`` runs it once per proc
 from __future__ import annotations
 
 
-def _heuristics() -> None:
-    try:
-        from solvers.heuristics import warmup
-    except ImportError:
-        return
-    for name in ("insertion", "refine"):
-        fn = getattr(warmup, name, None)
-        if fn is not None:
-            fn()
-
-
 def _tiny():
     from solvers.routing.warmup import tiny_instance
 
@@ -27,12 +16,10 @@ def _tiny():
 def cpsat() -> None:
     from .cpsat import run
 
-    _heuristics()
     run(_tiny(), time_limit=None, seed=0)
 
 
 def milp() -> None:
     from .milp import run
 
-    _heuristics()
     run(_tiny(), time_limit=None, seed=0)

@@ -299,13 +299,14 @@ def test_lifted_pricing_thresholds_agree_with_bruteforce(seed):
 
 
 def test_a_route_with_a_cycle_never_enters_the_master():
-    from solvers.exact._common import Clock
     from solvers.exact.bnp import BnpParams, _BranchAndPrice
 
     inst = uniform(1, 4, 0)
-    bp = _BranchAndPrice(inst, BnpParams(), Clock(None), 0)
+    bp = _BranchAndPrice(inst, BnpParams(), mssbcr.Deadline.after(None), 0)
     assert bp.add_columns(0, [(0, 1, 0), (2, 3, 2, 3)]) == 0 and bp.col_route == []
-    assert bp.add_columns(0, [(0, 1)]) <= 1
+    assert mssbcr.evaluate(inst, mssbcr.Solution([[0, 1]])).feasible  # so the route (0, 1) is a column
+    assert bp.add_columns(0, [(0, 1)]) == 1 and bp.col_route == [(0, 1)]
+    assert bp.add_columns(0, [(0, 1)]) == 0 and bp.col_route == [(0, 1)]  # already in the pool
 
 
 # ------------------------------------------------------------------------------------------------ bounds
@@ -429,20 +430,21 @@ def test_every_fourth_exact_round_prices_every_type(every):
     """With many agent types some type nearly always has columns, and a round that stops there gives no bound:
     every ``full_round_every``-th round in a row (default FULL_ROUND_EVERY) prices every type, so a Lagrangian
     bound exists."""
-    from solvers.exact._common import Clock
     from solvers.exact.bnp import FULL_ROUND_EVERY, BnpParams, _BranchAndPrice
 
     inst = mssbcr.generators.uniform(4, 12, seed=3)  # four agents, four depots and budgets: four types
     prm = BnpParams() if every is None else BnpParams(full_round_every=every)
     k = FULL_ROUND_EVERY if every is None else every
-    bp = _BranchAndPrice(inst, prm, Clock(30.0), 0)
+    deadline = mssbcr.Deadline.after(30.0)
+    bp = _BranchAndPrice(inst, prm, deadline, 0)
     assert bp.T == 4
     allowed, forb, forced, _ = bp.apply(())
     zero_pi, zero_mu = np.zeros(inst.num_nodes), np.zeros(bp.T)
     fulls = []
     for _ in range(2 * k):
         bp.col_keys.clear()  # every pricing finds its routes again as new columns (duals 0: all improve)
-        improving, ubs, _, full = bp._exact_round(allowed, forb, forced, zero_pi, zero_mu, zero_pi, zero_mu, None)
+        improving, ubs, _, full = bp._exact_round(allowed, forb, forced, zero_pi, zero_mu, zero_pi, zero_mu, None,
+                                                  deadline)
         assert improving > 0
         fulls.append(full)
     assert fulls == ([False] * (k - 1) + [True]) * 2
