@@ -14,6 +14,7 @@ from mssbcr import InstanceTooLargeError
 from mssbcr.bounds import knapsack_bound
 from mssbcr.generators import uniform
 from mssbcr.network import street_grid
+from tests.timing import allowed
 
 
 @pytest.fixture
@@ -74,7 +75,7 @@ def test_city_honours_its_time_limit(small_limit):
     res = mssbcr.solve(inst, "city", time_limit=1.0)
     wall = time.perf_counter() - start
     assert res.feasible and res.stats["iterations"] > 0
-    assert wall <= 1.0 * 1.10 + 0.5
+    assert wall <= allowed(1.0)
 
 
 def test_city_on_a_street_network_measures_shortest_paths(small_limit):

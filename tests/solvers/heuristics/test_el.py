@@ -11,6 +11,7 @@ from fixtures import quiet, tiny
 import mssbcr
 from mssbcr import Instance, InvalidParameterError
 from mssbcr.generators import uniform
+from tests.timing import allowed
 
 VARIANTS = ["eamc", "pomc"]
 
@@ -88,7 +89,7 @@ def test_time_limit_is_split_over_agents_and_honoured(variant):
     start = time.perf_counter()
     res = mssbcr.solve(inst, "el", variant=variant, time_limit=0.8, iterations=10**9)
     wall = time.perf_counter() - start
-    assert wall <= 0.8 * 1.10 + 0.5  # shared CI cores; without the limit 10**9 iterations would run for hours
+    assert wall <= allowed(0.8)  # without the limit 10**9 iterations would run for hours
     assert res.feasible and res.stats["stopped"] == "time_limit"
     searched = [a for a in res.stats["agents"] if a["candidates"]]
     assert len(searched) >= 2  # else the check below is over (nearly) nothing

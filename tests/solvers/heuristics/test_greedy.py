@@ -11,6 +11,7 @@ from fixtures import quiet, tiny
 import mssbcr
 from mssbcr import Instance, InvalidParameterError
 from mssbcr.generators import uniform
+from tests.timing import allowed
 
 
 def cheap_small_beats_nothing_but_singleton_wins() -> Instance:
@@ -77,9 +78,10 @@ def test_time_limit_stops_the_loop_with_a_feasible_solution():
     # at 10 x 1000 the whole greedy takes over a second of CPU, so the bound below fails if the limit is ignored
     inst = uniform(10, 1000, seed=0)
     inst.dist  # noqa: B018  (distance matrix outside the timing)
+    mssbcr.solve(uniform(2, 5, seed=0), "greedy")  # the warm-up (compilation) outside the timing too
     start = time.perf_counter()
     res = mssbcr.solve(inst, "greedy", time_limit=0.01)
-    assert time.perf_counter() - start < 0.01 * 1.10 + 0.5  # shared CI cores: 10% + 0.5 s
+    assert time.perf_counter() - start < allowed(0.01)
     assert res.feasible and res.stats["stopped"] == "time_limit"
 
 

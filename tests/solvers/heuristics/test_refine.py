@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 import mssbcr
 from mssbcr import Instance, InvalidParameterError, InvalidSolutionError, Solution
+from tests.timing import allowed
 
 
 def random_feasible(inst: Instance, seed: int) -> Solution:
@@ -168,7 +169,7 @@ def test_time_limit_is_honoured():
     assert not res.stats["local_optimum"]
     # one compiled step may overrun the limit a little, more on shared CI cores: 10% + 0.5 s (that the limit
     # cut the search short is the `local_optimum` check above)
-    assert elapsed < 0.05 * 1.10 + 0.5
+    assert elapsed < allowed(0.05)
 
 
 def test_max_rounds():

@@ -21,6 +21,7 @@ from solvers.references._scaling import (
     scaled_budgets,
     scaled_distances,
 )
+from tests.timing import allowed
 
 
 def tight_budget_on_the_rounding() -> Instance:
@@ -49,7 +50,7 @@ def test_time_limit_covers_model_building():
     mssbcr.solve(uniform(2, 6, seed=0), "ortools", time_limit=0.1)  # import OR-Tools outside the timing
     start = time.perf_counter()
     res = mssbcr.solve(inst, "ortools", time_limit=0.5)
-    assert time.perf_counter() - start <= 0.5 * 1.10 + 0.5  # the whole call, on shared CI cores
+    assert time.perf_counter() - start <= allowed(0.5)  # the whole call
     # the search got what model building left (a wall-clock bound tight enough to see the building's
     # few tens of milliseconds would fail on a loaded machine)
     assert res.stats["build_s"] + res.stats["search_s"] <= 0.5

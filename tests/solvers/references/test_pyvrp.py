@@ -11,6 +11,7 @@ from fixtures import quiet
 import mssbcr
 from mssbcr import Instance, InvalidParameterError
 from mssbcr.generators import uniform
+from tests.timing import allowed
 
 pytest.importorskip("pyvrp", reason="pyvrp is the 'references' extra: pip install 'mssbcr[references]'")
 
@@ -42,7 +43,7 @@ def test_time_limit_covers_model_building():
     mssbcr.solve(uniform(2, 6, seed=0), "pyvrp", time_limit=0.1)  # import PyVRP outside the timing
     start = time.perf_counter()
     res = mssbcr.solve(uniform(5, 200, seed=0), "pyvrp", time_limit=0.5)
-    assert time.perf_counter() - start <= 0.5 * 1.10 + 0.5  # the whole call, on shared CI cores
+    assert time.perf_counter() - start <= allowed(0.5)  # the whole call
     # the search stops on the call's clock, model building included (a wall-clock bound tight enough to see
     # the building's few tens of milliseconds would fail on a loaded machine)
     assert res.stats["build_s"] < res.stats["stop_at_s"] <= 0.5
