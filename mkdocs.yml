@@ -10,6 +10,7 @@ exclude_docs: |
   hooks/
 hooks:
   - docs/hooks/repo_files.py
+  - docs/hooks/sphinx_roles.py
 validation:
   omitted_files: warn
   absolute_links: warn
