@@ -17,6 +17,60 @@ from .options import BASELINES, COMMIT_RULES, DEVICES, OBJECTIVES, PRUNING_RULES
 log = logging.getLogger(__name__)
 
 
+#: The plain flags of ``mssbcr train``: ``(flag, type, help)`` (``None`` help: the field speaks for itself).
+_FLAGS: tuple[tuple[str, type, str | None], ...] = (
+    ("--steps", int, None),
+    ("--batch-size", int, None),
+    ("--samples", int, "S, assignments sampled per instance"),
+    ("--lr", float, None),
+    ("--alpha", float, "pruning trade-off"),
+    ("--polish", int, "extension: kicks of the tours' iterated local search in rollouts"),
+    ("--imitation-steps", int, "supervised steps before REINFORCE (needs --imitation-data)"),
+    ("--imitation-lr", float, "Adam learning rate of the supervised steps"),
+    ("--imitation-lr-final", float, "decay the supervised learning rate geometrically to this value at "
+                                    "--imitation-steps"),
+    ("--imitation-tokens", int, "batch instances of similar size, about this many nodes per batch (0: "
+                                "--batch-size uniform draws)"),
+    ("--init-weights", str, "initialise the parameters that fit from this checkpoint (path or shipped:NAME) "
+                            "before step 0"),
+    ("--imitation-mix", float, "add this multiple of a labelled batch's supervised loss to every "
+                               "policy-gradient step"),
+    ("--seed", int, None),
+    ("--threads", int, "torch CPU threads"),
+    ("--val-size", int, None),
+    ("--val-every", int, None),
+    ("--embed-dim", int, None),
+    ("--layers", int, None),
+    ("--heads", int, None),
+    ("--ff-hidden", int, None),
+    ("--c1", float, None),
+    ("--beta", float, None),
+    ("--rounds", int, "decoding rounds of a --feedback model"),
+)
+#: The choice flags: ``(flag, choices, help)``.
+_CHOICES: tuple[tuple[str, tuple[str, ...], str | None], ...] = (
+    ("--pruning", PRUNING_RULES, None),
+    ("--baseline", BASELINES, "REINFORCE baseline: the S samples' mean (paper) or the greedy decoding's reward "
+                              "(self-critical)"),
+    ("--imitation-commit", COMMIT_RULES, "feedback models: teacher-forced commitments uniform, or half of them "
+                                         "grown from the depots"),
+    ("--objective", OBJECTIVES, "reinforce (paper) or self_imitation (extension: fit the best of greedy + S "
+                                "samples)"),
+    ("--rl-instances", RL_INSTANCES, "policy-gradient steps on fresh uniform instances, or on the label files' "
+                                     "instances"),
+    ("--device", DEVICES, None),
+)
+#: The switches (``store_true``, unset: the config's value): ``(flag, help)``.
+_SWITCHES: tuple[tuple[str, str], ...] = (
+    ("--reoptimize", "extension: re-improve tours"),
+    ("--imitation-visited-only", "fit only the nodes the teacher visits (label rows need 'visited')"),
+    ("--unassigned", "extension: leave-unassigned column"),
+    ("--edge-bias", "extension: node-agent geometry in eq. 16"),
+    ("--feedback", "extension (GRIP v2): decode in rounds with each agent's committed nodes fed back (needs "
+                   "--unassigned)"),
+)
+
+
 def register(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``train`` subparser; its ``func(args) -> int`` runs :func:`solvers.grip.trainer.train`."""
     p = subparsers.add_parser(
@@ -27,95 +81,18 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--run-dir", default="runs/grip", help="output folder (args.json, curve.csv, *.pt)")
     p.add_argument("--config", help="JSON file of training config fields (command-line flags override it)")
     p.add_argument("--resume", help="checkpoint to resume from (model, optimizer and step)")
-    p.add_argument("--steps", type=int)
-    p.add_argument("--batch-size", type=int)
-    p.add_argument("--samples", type=int, help="S, assignments sampled per instance")
-    p.add_argument("--lr", type=float)
-    p.add_argument("--alpha", type=float, help="pruning trade-off")
-    p.add_argument("--pruning", choices=PRUNING_RULES)
-    p.add_argument("--reoptimize", action="store_true", default=None, help="extension: re-improve tours")
-    p.add_argument(
-        "--no-reinsert",
-        action="store_false",
-        dest="reinsert",
-        default=None,
-        help="extension: train on the Stage III reward (validation still runs stages III-IV)",
-    )
-    p.add_argument("--polish", type=int, help="extension: kicks of the tours' iterated local search in rollouts")
-    p.add_argument(
-        "--baseline",
-        choices=BASELINES,
-        help="REINFORCE baseline: the S samples' mean (paper) or the greedy decoding's reward (self-critical)",
-    )
-    p.add_argument(
-        "--imitation-data",
-        nargs="+",
-        help="extension: teacher label files (python -m solvers.grip.imitation) for a supervised warm start",
-    )
-    p.add_argument("--imitation-steps", type=int, help="supervised steps before REINFORCE (needs --imitation-data)")
-    p.add_argument("--imitation-lr", type=float, help="Adam learning rate of the supervised steps")
-    p.add_argument(
-        "--imitation-visited-only",
-        action="store_true",
-        default=None,
-        help="fit only the nodes the teacher visits (label rows need 'visited')",
-    )
-    p.add_argument(
-        "--imitation-lr-final",
-        type=float,
-        help="decay the supervised learning rate geometrically to this value at --imitation-steps",
-    )
-    p.add_argument(
-        "--imitation-tokens",
-        type=int,
-        help="batch instances of similar size, about this many nodes per batch (0: --batch-size uniform draws)",
-    )
-    p.add_argument(
-        "--imitation-commit",
-        choices=COMMIT_RULES,
-        help="feedback models: teacher-forced commitments uniform, or half of them grown from the depots",
-    )
-    p.add_argument(
-        "--init-weights",
-        help="initialise the parameters that fit from this checkpoint (path or shipped:NAME) before step 0",
-    )
-    p.add_argument(
-        "--objective",
-        choices=OBJECTIVES,
-        help="reinforce (paper) or self_imitation (extension: fit the best of greedy + S samples)",
-    )
-    p.add_argument(
-        "--rl-instances",
-        choices=RL_INSTANCES,
-        help="policy-gradient steps on fresh uniform instances, or on the label files' instances",
-    )
-    p.add_argument(
-        "--imitation-mix",
-        type=float,
-        help="add this multiple of a labelled batch's supervised loss to every policy-gradient step",
-    )
-    p.add_argument("--seed", type=int)
-    p.add_argument("--device", choices=DEVICES)
-    p.add_argument("--threads", type=int, help="torch CPU threads")
-    p.add_argument("--val-size", type=int)
-    p.add_argument("--val-every", type=int)
+    for flag, kind, text in _FLAGS:
+        p.add_argument(flag, type=kind, help=text)
+    for flag, choices, text in _CHOICES:
+        p.add_argument(flag, choices=choices, help=text)
+    for flag, text in _SWITCHES:
+        p.add_argument(flag, action="store_true", default=None, help=text)
+    p.add_argument("--no-reinsert", action="store_false", dest="reinsert", default=None,
+                   help="extension: train on the Stage III reward (validation still runs stages III-IV)")
+    p.add_argument("--imitation-data", nargs="+",
+                   help="extension: teacher label files (python -m solvers.grip.imitation) for a supervised warm start")
     p.add_argument("--checkpoint-every", type=float, dest="checkpoint_every_s", help="seconds")
     p.add_argument("--time-limit", type=float, dest="time_limit_s", help="stop after this many seconds")
-    p.add_argument("--embed-dim", type=int)
-    p.add_argument("--layers", type=int)
-    p.add_argument("--heads", type=int)
-    p.add_argument("--ff-hidden", type=int)
-    p.add_argument("--c1", type=float)
-    p.add_argument("--beta", type=float)
-    p.add_argument("--unassigned", action="store_true", default=None, help="extension: leave-unassigned column")
-    p.add_argument("--edge-bias", action="store_true", default=None, help="extension: node-agent geometry in eq. 16")
-    p.add_argument(
-        "--feedback",
-        action="store_true",
-        default=None,
-        help="extension (GRIP v2): decode in rounds with each agent's committed nodes fed back (needs --unassigned)",
-    )
-    p.add_argument("--rounds", type=int, help="decoding rounds of a --feedback model")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_train)
     return p
@@ -203,10 +180,12 @@ def _require_torch() -> None:
 
 def run_train(args: argparse.Namespace) -> int:
     _require_torch()  # before the trainer's own imports, which would raise ModuleNotFoundError
+    from solvers.compose.grip import insertion_rewards  # the validation's reference method, composed there
+
     from .trainer import train
 
     cfg = config_from_args(args)
-    res = train(cfg, args.run_dir, resume=args.resume, progress=not args.no_progress)
+    res = train(cfg, args.run_dir, resume=args.resume, progress=not args.no_progress, reference=insertion_rewards)
     log.info("best validation reward %.4f after %d steps", res["best_val_reward"], res["steps"])
     print(
         f"best validation reward {res['best_val_reward']:.4f} after {res['steps']} steps; "

@@ -59,8 +59,6 @@ from solvers.routing.kernel import njit_cached
 from .options import PRUNING_RULES
 
 PRUNING_MODES = {name: code for code, name in enumerate(PRUNING_RULES)}  # the kernels' integer codes
-#: GRIP v2's polish (kicks per tour): one pass's default, and what search mode scores its first candidate with.
-V2_POLISH = 10
 #: Most Stage IV re-runs after polishing (each only while polishing freed length and Stage IV inserted).
 POLISH_ROUNDS = 3
 #: Most passes of Stage V's exchanges (each only while the previous one swapped).

@@ -4,8 +4,8 @@ from mssbcr.registry import MethodSpec
 
 GRIP = MethodSpec(
     name="grip",
-    target="solvers.grip.inference:run",
-    warmup="solvers.grip.inference:warm_up",
+    target="solvers.compose.grip:grip",
+    warmup="solvers.grip.warmup:grip",
     description="the best answer in milliseconds at N 10-1,000 (learned); search=True to spend a time limit",
     requires=("torch",),
     extra="grip",

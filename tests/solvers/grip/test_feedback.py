@@ -10,6 +10,7 @@ import pytest
 import mssbcr
 from mssbcr.exceptions import InvalidParameterError
 from mssbcr.generators import uniform
+from solvers.compose.grip import teacher
 from solvers.grip.checkpoint import load_checkpoint, save_checkpoint
 from solvers.grip.features import collate
 from solvers.grip.imitation import make_labels
@@ -141,7 +142,7 @@ def test_init_weights_copies_the_tensors_that_fit(tmp_path):
 
 def test_feedback_training_fits_labels_and_solves_feasibly(tmp_path):
     out = tmp_path / "labels.jsonl"
-    make_labels(out, 8, seed=2, teacher="insertion", time_limit=None, sizes=(2, 3, 2, 12), progress=False)
+    make_labels(out, 8, seed=2, teacher=teacher("insertion", None), sizes=(2, 3, 2, 12), progress=False)
     init = save_checkpoint(tmp_path / "f.pt", GripPolicy(ModelConfig(embed_dim=16, heads=4, layers=2)))
     cfg = TrainConfig(
         steps=30,
@@ -254,7 +255,7 @@ def test_round_decoding_log_likelihood_is_the_sum_of_committed_choices():
 
 def test_round_reinforce_fine_tunes_a_feedback_model_on_label_instances(tmp_path):
     out = tmp_path / "labels.jsonl"
-    make_labels(out, 8, seed=3, teacher="insertion", time_limit=None, sizes=(2, 3, 2, 12), progress=False)
+    make_labels(out, 8, seed=3, teacher=teacher("insertion", None), sizes=(2, 3, 2, 12), progress=False)
     init = save_checkpoint(tmp_path / "v2.pt", _model())
     common = dict(
         steps=6, batch_size=4, samples=3, lr=1e-3, min_agents=2, max_agents=3, min_nodes_per_agent=2,

@@ -14,6 +14,7 @@ import mssbcr
 from mssbcr.exceptions import InvalidParameterError
 from mssbcr.generators import uniform
 from mssbcr.solution import Solution
+from solvers.compose.grip import teacher
 from solvers.grip.imitation import load_labels, make_labels, teacher_assignment
 from solvers.grip.policy import ModelConfig
 from solvers.grip.trainer import TrainConfig, train
@@ -41,10 +42,10 @@ def test_teacher_assignment_rules():
 
 def test_label_file_round_trip_and_resume(tmp_path):
     out = tmp_path / "labels.jsonl"
-    make_labels(out, 3, seed=1, teacher="insertion", time_limit=None, sizes=SIZES, progress=False)
-    make_labels(out, 5, seed=1, teacher="insertion", time_limit=None, sizes=SIZES, progress=False)
+    make_labels(out, 3, seed=1, teacher=teacher("insertion", None), sizes=SIZES, progress=False)
+    make_labels(out, 5, seed=1, teacher=teacher("insertion", None), sizes=SIZES, progress=False)
     once = tmp_path / "once.jsonl"
-    make_labels(once, 5, seed=1, teacher="insertion", time_limit=None, sizes=SIZES, progress=False)
+    make_labels(once, 5, seed=1, teacher=teacher("insertion", None), sizes=SIZES, progress=False)
     assert out.read_text() == once.read_text()
     insts, labels, rewards = load_labels([out])
     assert len(insts) == 5
@@ -58,7 +59,7 @@ def test_label_file_round_trip_and_resume(tmp_path):
     assert all((a == b).all() for a, b in zip(labels_gz, labels, strict=True))
     # a truncated last line (interrupted run) is dropped and rewritten
     out.write_text(out.read_text()[:-10])
-    make_labels(out, 5, seed=1, teacher="insertion", time_limit=None, sizes=SIZES, progress=False)
+    make_labels(out, 5, seed=1, teacher=teacher("insertion", None), sizes=SIZES, progress=False)
     assert out.read_text() == once.read_text()
 
 
@@ -86,7 +87,7 @@ def test_load_labels_names_bad_rows(tmp_path):
 
 def test_imitation_steps_fit_the_labels(tmp_path):
     out = tmp_path / "labels.jsonl"
-    make_labels(out, 8, seed=2, teacher="insertion", time_limit=None, sizes=SIZES, progress=False)
+    make_labels(out, 8, seed=2, teacher=teacher("insertion", None), sizes=SIZES, progress=False)
     cfg = TrainConfig(
         **{
             **TINY,
@@ -134,7 +135,7 @@ def test_self_imitation_objective_trains_and_moves_validation(tmp_path):
 def test_visited_only_labels(tmp_path):
     out = tmp_path / "labels.jsonl"
     # a tight budget so that the teacher leaves nodes out
-    make_labels(out, 6, seed=3, teacher="insertion", time_limit=None, sizes=SIZES, progress=False)
+    make_labels(out, 6, seed=3, teacher=teacher("insertion", None), sizes=SIZES, progress=False)
     insts, full, _ = load_labels([out])
     _, vis_only, _ = load_labels([out], visited_only=True)
     left_out = 0

@@ -172,7 +172,7 @@ def test_too_many_samples_is_one_clear_error(tiny_checkpoint):
 
 
 def test_empty_start_keeps_the_better_of_the_policy_and_empty_tours(tiny_checkpoint, monkeypatch):
-    from solvers.grip import inference
+    from solvers.grip import options
 
     for M, N, seed in [*INSTANCES, (4, 40, 5)]:
         inst = uniform(M, N, seed=seed)
@@ -183,5 +183,5 @@ def test_empty_start_keeps_the_better_of_the_policy_and_empty_tours(tiny_checkpo
         assert both.stats["candidates"] == 2 and policy.stats["candidates"] == 1
         assert both.stats["empty_start_won"] == (empty.reward > policy.reward + 1e-9)
     assert mssbcr.solve(inst, "grip", faithful=True).stats["candidates"] == 1  # the paper has no empty start
-    monkeypatch.setattr(inference, "EMPTY_START_MAX_NODES", 39)  # above the cap: the policy's candidate only
+    monkeypatch.setattr(options, "EMPTY_START_MAX_NODES", 39)  # above the cap: the policy's candidate only
     assert mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint).stats["candidates"] == 1

@@ -1,12 +1,10 @@
 """GRIP's search mode (``method="grip", search=True``): the time it spends, its phases, its ablation start, its
-errors; and a tiny end-to-end run of benchmarks/grip_search.py."""
+errors (the benchmark script benchmarks/grip_search.py: tests/benchmarks/test_grip_search.py)."""
 
 from __future__ import annotations
 
 import itertools
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
@@ -62,12 +60,29 @@ def test_insertion_start_is_the_same_search_from_insertion():
 
 
 def test_search_with_an_unlearned_stage_needs_no_weights(tiny_checkpoint):
-    # the untrained tiny policy: the search still returns the best of its phases, checked by mssbcr.solve
+    # the untrained tiny policy: the start's first candidate is its greedy decoding scored as one pass scores
+    # it, and the start keeps the better of that and the empty start (start_reward: the checker's value)
     inst = uniform(3, 25, seed=2)
+    policy = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint, empty_start=False)
+    plain = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint)
     res = mssbcr.solve(inst, "grip", search=True, time_limit=0.3, checkpoint=tiny_checkpoint, samples=8)
-    assert res.feasible and res.reward >= res.stats["start_reward"]
+    assert res.feasible and res.incumbents[0][1] == pytest.approx(policy.reward)
+    assert res.stats["start_reward"] >= plain.reward - 1e-9
+    # no learned stage: the nearest-depot assignment, scored as one pass scores it, comes first
+    one_pass = mssbcr.solve(inst, "grip", stages="s3s4", base_assignment="nearest")
     s3 = mssbcr.solve(inst, "grip", search=True, time_limit=0.3, stages="s3s4", base_assignment="nearest")
-    assert s3.feasible and s3.reward >= s3.stats["start_reward"]
+    assert s3.feasible and s3.incumbents[0][1] == pytest.approx(one_pass.reward)
+    assert s3.stats["start_reward"] >= one_pass.reward - 1e-9
+
+
+def test_every_stat_is_there_when_the_start_uses_the_whole_limit():
+    # a busy machine once made the start use the whole limit: refine and PyVRP are skipped, and say so
+    inst = uniform(3, 25, seed=2)
+    res = mssbcr.solve(inst, "grip", search=True, time_limit=0.001, stages="s3s4", base_assignment="nearest")
+    s = res.stats
+    assert res.feasible and s["pyvrp_iterations"] == 0 and s["pyvrp_skipped"] == "no time left"
+    assert s["refine_skipped"] == "no time left" and s["refine_reward"] == s["start_reward"] == res.reward
+    assert s["pyvrp_reward"] == res.reward and s["search_s"] >= s["start_s"] > 0
 
 
 def test_search_defaults_yield_to_explicit_keywords(tiny_checkpoint):
@@ -108,19 +123,3 @@ def test_cli_param_search_true(tmp_path):
     rows = mssbcr.read_results(out)
     assert len(rows) == 1 and float(rows[0]["reward"]) > 0
 
-
-@needs_weights
-def test_benchmark_script_tiny(tmp_path):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "benchmarks"))
-    import grip_search
-
-    stem = tmp_path / "gs"
-    argv = ["--sizes", "2x10", "--count", "1", "--limit", "0.15", "--curve-size", "2x10", "--curve-count", "1",
-            "--curve-limits", "0.1", "--large-sizes", "--top", "p1.2.h", "--out", str(stem)]
-    assert grip_search.main(argv) == 0
-    text = stem.with_suffix(".md").read_text()
-    assert "| table | <2,10> | 0.15 | 1 |" in text and "p1.2.h" in text and stem.with_suffix(".png").is_file()
-    lines = stem.with_suffix(".csv").read_text().splitlines()
-    assert len(lines) == 1 + 3 * 3  # header + three methods on three instances
-    assert grip_search.main(argv) == 0  # a rerun measures nothing again
-    assert len(stem.with_suffix(".csv").read_text().splitlines()) == len(lines)

@@ -11,6 +11,7 @@ import pytest
 
 from mssbcr.exceptions import InvalidParameterError
 from mssbcr.generators import uniform
+from solvers.compose.grip import insertion_rewards
 from solvers.grip import checkpoint as ckpt
 from solvers.grip.baseline import SharedBaseline
 from solvers.grip.cli import config_from_args, register
@@ -50,7 +51,7 @@ def test_shared_baseline_advantage_and_loss():
 
 def test_training_smoke_loss_finite_and_validation_moves(tmp_path):
     cfg = TrainConfig(**TINY)
-    res = train(cfg, tmp_path / "run", progress=False)
+    res = train(cfg, tmp_path / "run", progress=False, reference=insertion_rewards)
     rows = res["curve"]
     assert [r["step"] for r in rows] == [0, 2, 4, 6]
     assert all(math.isfinite(r["loss"]) for r in rows[1:])
