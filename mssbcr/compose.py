@@ -259,11 +259,11 @@ def _starts(stage: Stage, spec: registry.MethodSpec, progress: Progress) -> list
     if not (stage.warm and spec.accepts_initial and progress.best is not None):
         return [None]
     k = stage.starts(progress) if callable(stage.starts) else stage.starts
-    out = [progress.best]
+    out: list[Solution | None] = [progress.best]
     for sol in progress.pool:
         if len(out) >= k:
             break
-        if not any(sol.tours == o.tours for o in out):
+        if not any(o is not None and sol.tours == o.tours for o in out):
             out.append(sol)
     return out
 

@@ -103,7 +103,7 @@ class Deadline:
 
     def working(self) -> Deadline:
         """The child a method searches within: this deadline less its :func:`reserve`."""
-        return self.less(reserve(self.seconds)) if self.limited else self
+        return self if self.seconds is None else self.less(reserve(self.seconds))
 
     def share(self, fraction: float, cap: float | None = None) -> Deadline:
         """A child with ``fraction`` of the time left, at most ``cap`` seconds; without a limit, ``cap``

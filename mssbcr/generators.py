@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -28,15 +29,15 @@ def _rng(seed: int) -> np.random.Generator:
 MAX_LOCATIONS = 100_000
 
 
-def _check_count(label: str, v: object, lo: int, hi: int | None = None) -> None:
+def _check_count(label: str, v: Any, lo: int, hi: int | None = None) -> None:
     check_int(label, v, lo, numpy=True)
     if hi is not None and v > hi:
         raise InvalidParameterError(f"{label} must be at most {hi:,} (a dense distance matrix), got {v:,}")
 
 
-def _check_range(label: str, r: object) -> tuple[float, float]:
+def _check_range(label: str, r: Any) -> tuple[float, float]:
     try:
-        lo, hi = (float(v) for v in r)  # type: ignore[union-attr]
+        lo, hi = (float(v) for v in r)
     except (TypeError, ValueError):
         raise InvalidParameterError(f"{label} must be a pair (low, high) of numbers, got {r!r}") from None
     if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo <= hi):

@@ -123,7 +123,7 @@ def _network_of(graph: Any, matrix: bool, depots: Sequence[Hashable], sites: Seq
                     raise InvalidInstanceError(
                         f"{label}[{k}] = {shown(v)} is not a node of the graph (node indices 0..{n - 1})"
                     )
-        node_of = np.array([int(v) for v in locs], dtype=np.int64)
+        node_of = np.array(locs, dtype=np.int64)  # checked above: graph node indices
         indptr, indices, data = _canonical(rows, cols, w, n)
         directed = _asymmetry(indptr, indices, data, n) is not None
         return StreetNetwork._from_canonical(indptr, indices, data, node_of, directed), n

@@ -251,8 +251,8 @@ class Instance:
     nodes: np.ndarray
     rewards: np.ndarray
     budgets: np.ndarray
-    starts: np.ndarray | None = None
-    ends: np.ndarray | None = None
+    starts: np.ndarray = None  # type: ignore[assignment]  # None: depot j; an array once validated
+    ends: np.ndarray = None  # type: ignore[assignment]  # None: the starts; an array once validated
     distances: np.ndarray | None = None
     name: str = "instance"
     network: Any = None
@@ -552,7 +552,7 @@ class Instance:
         ]
         if (self.distances is None) != (other.distances is None):
             return False
-        if self.distances is not None:
+        if self.distances is not None and other.distances is not None:
             pairs.append((self.distances, other.distances))
         if (self.network is None) != (other.network is None):
             return False

@@ -123,7 +123,8 @@ def instance_from_dict(data: Any, where: str = "instance") -> Instance:
         budgets.append(b)
     try:
         return Instance(depots=depots if depots else [], nodes=nodes if nodes else [], rewards=rewards,
-                        budgets=budgets, starts=starts, ends=ends, distances=distances, name=name)
+                        budgets=budgets, starts=starts, ends=ends, distances=distances,  # type: ignore[arg-type]
+                        name=name)
     except InvalidInstanceError as exc:
         raise InvalidInstanceError(f"{where}: {exc}") from None
 

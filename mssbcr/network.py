@@ -70,7 +70,7 @@ def _canonical(rows: np.ndarray, cols: np.ndarray, w: np.ndarray, n: int) -> tup
         first[1:] = (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1])
         rows, cols, w = rows[first], cols[first], w[first]
     itype = _index_dtype(n, rows.size)
-    indptr = np.zeros(n + 1, dtype=itype)
+    indptr: np.ndarray = np.zeros(n + 1, dtype=itype)
     np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
     return indptr, cols.astype(itype), w
 

@@ -36,8 +36,8 @@ def check_int(name: str, value: Any, lo: int | None = None, hi: int | None = Non
     if none and value is None:
         return
     kind = numbers.Integral if numpy else int
-    if (not isinstance(value, bool) and isinstance(value, kind) and (lo is None or value >= lo)
-            and (hi is None or value <= hi)):
+    if (not isinstance(value, bool) and isinstance(value, kind) and (lo is None or int(value) >= lo)
+            and (hi is None or int(value) <= hi)):
         return
     if lo is not None and hi is not None:
         where = f" in [{_limit(lo)}, {_limit(hi)}]"

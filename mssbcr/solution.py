@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 
@@ -16,6 +17,10 @@ from .metrics import rpcb as _rpcb
 FEASIBILITY_TOL = 1e-9
 
 
+@overload
+def budget_limit(budget: np.ndarray, share: float = 1.0) -> np.ndarray: ...
+@overload
+def budget_limit(budget: float, share: float = 1.0) -> float: ...
 def budget_limit(budget: float | np.ndarray, share: float = 1.0) -> float | np.ndarray:
     """The longest length the checker accepts for ``budget``: ``budget + share * FEASIBILITY_TOL *
     max(1, budget)`` (elementwise for arrays). ``share < 1`` keeps a margin inside the checker's tolerance
@@ -28,7 +33,7 @@ def budget_limit(budget: float | np.ndarray, share: float = 1.0) -> float | np.n
 
 def within_budget(length: float, budget: float) -> bool:
     """The checker's budget rule (:func:`evaluate`): ``length <= budget_limit(budget)``."""
-    return float(length) <= budget_limit(float(budget))
+    return bool(float(length) <= budget_limit(float(budget)))
 
 
 @dataclass(frozen=True, eq=True)
@@ -159,7 +164,7 @@ def evaluate(instance: Instance, solution: Solution | Sequence[Sequence[int]]) -
                 )
             seen[i] = (j, k)
     dense = instance.dense  # above DENSE_LIMIT: legs from the coordinates or the street network, no matrix
-    dist = instance.dist if dense else None
+    dist = instance.dist if dense else np.empty((0, 0))
     D = instance.num_depots
     lengths, rewards, excess = [], [], []
     for j, tour in enumerate(solution.tours):

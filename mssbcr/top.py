@@ -35,6 +35,8 @@ import sys
 from pathlib import Path
 from typing import NamedTuple
 
+import numpy as np
+
 from .exceptions import FormatError, InvalidInstanceError, file_errors, shown
 from .instance import Instance
 
@@ -42,7 +44,7 @@ from .instance import Instance
 MAX_COUNT = sys.maxsize
 
 #: Column names of a point row, by format.
-CHAO_COLUMNS = ("x", "y", "score")
+CHAO_COLUMNS: tuple[str, ...] = ("x", "y", "score")
 MSTOP_COLUMNS = ("x", "y", "score", "s", "v")
 
 
@@ -151,7 +153,7 @@ def read_top(path: str | Path) -> Instance:
             depots=depots,
             nodes=nodes,
             rewards=rewards,
-            budgets=[tmax] * m,
+            budgets=np.full(m, tmax),
             starts=starts,
             ends=ends,
             name=p.stem,
