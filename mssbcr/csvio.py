@@ -1,9 +1,10 @@
 """The results CSV: one row per run, appended and made durable one row at a time.
 
 The header is :data:`FIELDS`: :data:`mssbcr.result.RECORD_FIELDS` (what :meth:`mssbcr.Result.to_record`
-gives) followed by the batch columns ``time_limit`` (the requested seconds, ``none`` for no limit),
-``solution`` (the solution file written for the row, if any) and ``warnings`` (the warnings the run raised,
-one line, `` | `` between them). The file is written so that a batch killed at any moment (``kill -9``, a
+gives, ending with ``stats``: the method's statistics as one line of JSON, see :func:`row_stats`) followed by
+the batch columns ``time_limit`` (the requested seconds, ``none`` for no limit), ``solution`` (the solution
+file written for the row, if any) and ``warnings`` (the warnings the run raised, one line, `` | `` between
+them). The file is written so that a batch killed at any moment (``kill -9``, a
 power cut) loses at most the row being written and never duplicates a finished one:
 
 - each row is written with one ``write``, then flushed and ``fsync``-ed before the next task's row;
@@ -25,11 +26,17 @@ The *key* of a row (:func:`row_key`) is ``(instance, method, seed, time_limit, p
 canonical JSON of the method's parameters (sorted keys; ``""`` for none). Rerunning with another time
 limit or other parameters therefore runs again into new rows instead of skipping.
 
+Every complete row is checked when the file is read: a value that no writer of the format makes (a
+``seed`` that is not an integer, a ``stats`` cell that is not a JSON object, ...) is refused with one
+:class:`~mssbcr.FormatError` sentence naming the line, the field and the value.
+
 A file that is not a results CSV (another header, or a first line that is not the start of the header)
-is refused with :class:`~mssbcr.FormatError` and never modified. A CSV written by an older mssbcr
-(header :data:`LEGACY_FIELDS`, without the batch columns) can still be read (:attr:`ResultsFile.legacy`,
-the batch columns empty: unknown), but :class:`ResultsWriter` refuses to append to it, since its rows
-cannot be matched to a time limit; :func:`upgrade_legacy` converts one whose runs are known.
+is refused with :class:`~mssbcr.FormatError` and never modified. Older headers are read with the columns
+they lack empty: a CSV from before the ``stats`` column (:data:`PRE_STATS_FIELDS`) is resumed as it is,
+:class:`ResultsWriter` rewriting it once (atomically) with the current header and empty ``stats`` for its
+old rows; a CSV from before the batch columns (header :data:`LEGACY_FIELDS`, :attr:`ResultsFile.legacy`,
+the batch columns empty: unknown) can be read, but :class:`ResultsWriter` refuses to append to it, since
+its rows cannot be matched to a time limit; :func:`upgrade_legacy` converts one whose runs are known.
 """
 
 from __future__ import annotations
@@ -38,21 +45,31 @@ import contextlib
 import csv
 import io
 import json
+import math
 import os
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .exceptions import FormatError, InvalidParameterError, ResultsBusyError
-from .result import RECORD_FIELDS
+from ._atomic import atomic_write_text, atomic_writer
+from .exceptions import FormatError, InvalidParameterError, ResultsBusyError, shown
+from .result import RECORD_FIELDS, stats_text
 
 #: The columns a batch adds to :data:`mssbcr.result.RECORD_FIELDS` (see the module docstring).
 BATCH_FIELDS = ("time_limit", "solution", "warnings")
 #: The header of a results CSV.
 FIELDS = (*RECORD_FIELDS, *BATCH_FIELDS)
 #: The header of a results CSV written before the batch columns existed (readable, not appendable).
-LEGACY_FIELDS = tuple(RECORD_FIELDS)
+LEGACY_FIELDS = tuple(f for f in RECORD_FIELDS if f != "stats")
+#: The header of a results CSV written before the ``stats`` column existed (readable and resumable).
+PRE_STATS_FIELDS = (*LEGACY_FIELDS, *BATCH_FIELDS)
+#: Every header a results CSV may have, with the columns it lacks (read as ``""``).
+_HEADERS: dict[tuple[str, ...], tuple[str, ...]] = {
+    FIELDS: (),
+    PRE_STATS_FIELDS: ("stats",),
+    LEGACY_FIELDS: ("stats", *BATCH_FIELDS),
+}
 
 #: ``(instance, method, seed, time_limit text, params canonical JSON)``, see :func:`row_key`.
 Key = tuple[str, str, int, str, str]
@@ -110,6 +127,8 @@ def row_key(row: Mapping[str, Any], where: str = "row") -> Key:
 def _cell(value: Any) -> str:
     if value is None:
         return ""
+    if isinstance(value, Mapping):
+        return stats_text(value)  # a record built by hand may carry its stats as a dict
     if isinstance(value, list | tuple):
         return " | ".join(_cell(v) for v in value)
     if isinstance(value, float):
@@ -135,30 +154,98 @@ def format_row(record: Mapping[str, Any], fields: tuple[str, ...] = FIELDS) -> s
 
 HEADER_LINE = ",".join(FIELDS) + "\n"
 
+#: Columns holding a number (or nothing: a run without a solution) and an integer (or nothing).
+_FLOAT_FIELDS = ("reward", "length", "rpcb", "vlp", "bound", "gap", "time_s")
+_INT_FIELDS = ("num_nodes", "num_agents", "num_visited")
+
+
+def _json_object(text: str) -> dict[str, Any] | None:
+    """``text`` read as a JSON object, else ``None``."""
+    try:
+        value = json.loads(text)
+    except (ValueError, RecursionError):
+        return None
+    return value if isinstance(value, dict) else None
+
+
+def _number(text: str, kind: type) -> float | None:
+    try:
+        return kind(text)
+    except ValueError:
+        return None
+
+
+def _row_problem(row: Mapping[str, str]) -> tuple[str, str] | None:
+    """``(field, what it must be)`` for the first value of ``row`` that no writer of the format makes."""
+    if _number(row["seed"], int) is None:
+        return "seed", "an integer"
+    for name in _FLOAT_FIELDS:
+        if row[name] and _number(row[name], float) is None:
+            return name, "a number or empty"
+    for name in _INT_FIELDS:
+        if row[name] and _number(row[name], int) is None:
+            return name, "an integer or empty"
+    if row["feasible"] not in ("", "True", "False"):
+        return "feasible", "True, False or empty"
+    limit = row["time_limit"]
+    if limit not in ("", "none"):
+        seconds = _number(limit, float)
+        if seconds is None or not (math.isfinite(seconds) and seconds > 0):
+            return "time_limit", "none or a number of seconds > 0"
+    for name in ("params", "stats"):
+        if row[name] and _json_object(row[name]) is None:
+            return name, "a JSON object or empty"
+    return None
+
+
+def row_stats(row: Mapping[str, Any]) -> dict[str, Any]:
+    """The method's statistics of a results row: its ``stats`` cell read back as a dict (``{}`` for an empty
+    cell, or a row of a file from before the column). Values are as :func:`mssbcr.result.json_safe` wrote
+    them: a non-finite float comes back as the text ``"inf"``, ``"-inf"`` or ``"nan"``. A cell that is not a
+    JSON object raises :class:`FormatError` (:meth:`ResultsFile.read` refuses such rows already)."""
+    text = str(row.get("stats") or "")
+    if not text:
+        return {}
+    value = _json_object(text)
+    if value is None:
+        raise FormatError(f"field 'stats' must be a JSON object or empty, got {shown(text)}")
+    return value
+
 
 def _real(path: str | os.PathLike[str]) -> Path:
     """The real path of ``path`` (symlinks resolved), so one file has one lock whatever it is called."""
     return Path(os.path.realpath(os.fspath(path)))
 
 
+def _rewrite(path: Path, rows: Iterable[Mapping[str, str]], fields: tuple[str, ...] = FIELDS) -> None:
+    """Replace the results CSV ``path`` atomically (:mod:`mssbcr._atomic`) by ``rows`` under the header
+    ``fields`` (a row's other columns are left out)."""
+    with atomic_writer(path, newline="") as fh:
+        fh.write(",".join(fields) + "\n")
+        fh.writelines(format_row({f: r.get(f, "") for f in fields}, fields) for r in rows)
+
+
 @dataclass(frozen=True)
 class ResultsFile:
     """What an existing results CSV holds: its complete rows (as text dicts keyed by :data:`FIELDS`),
-    whether its tail was cut, and whether it is an older file without the batch columns (``legacy``: those
-    columns are ``""`` in ``rows``, meaning unknown)."""
+    whether its tail was cut, its ``header`` (:data:`FIELDS`, or an older one: the columns it lacks are
+    ``""`` in ``rows``), and whether it is an older file without the batch columns (``legacy``: those columns
+    unknown)."""
 
     path: Path
     rows: tuple[dict[str, str], ...]
     truncated_tail: bool
     legacy: bool = False
+    header: tuple[str, ...] = FIELDS
 
     @classmethod
     def read(cls, path: str | os.PathLike[str]) -> ResultsFile:
         """Read ``path`` tolerantly: a missing or empty file has no rows; a cut last line is ignored.
 
-        Raises :class:`FormatError` if the header is neither :data:`FIELDS` nor :data:`LEGACY_FIELDS`, if
-        the file has no complete line and is not the start of the header (a file that is not a results CSV,
-        e.g. a one-line JSON file), or if a complete line does not have one value per column.
+        Raises :class:`FormatError` if the header is not :data:`FIELDS` or an older one
+        (:data:`PRE_STATS_FIELDS`, :data:`LEGACY_FIELDS`), if the file has no complete line and is not the
+        start of a header (a file that is not a results CSV, e.g. a one-line JSON file), or if a complete
+        line does not have one value per column or holds a value no writer makes (see the module docstring).
         """
         p = Path(path)
         try:
@@ -170,7 +257,8 @@ class ResultsFile:
         if truncated:
             text = text[: text.rfind("\n") + 1]
         if not text:
-            if data and not HEADER_LINE.startswith(data.decode("utf-8", errors="replace")):
+            start = data.decode("utf-8", errors="replace")
+            if data and not any(",".join(h).startswith(start) for h in _HEADERS):
                 head = " ".join(data[:40].decode("utf-8", errors="replace").split())
                 raise FormatError(
                     f"{p}: not a mssbcr results CSV (it starts with {head!r}, not with the header "
@@ -179,21 +267,25 @@ class ResultsFile:
             return cls(p, (), truncated)
         lines = text.splitlines(keepends=True)
         header = tuple(next(csv.reader([lines[0]]), []))
-        if header not in (FIELDS, LEGACY_FIELDS):
+        if header not in _HEADERS:
             raise FormatError(
                 f"{p}: not a mssbcr results CSV: header must be {','.join(FIELDS)!r}, "
                 f"got {','.join(header)[:200]!r}"
             )
-        legacy = header == LEGACY_FIELDS
-        missing = dict.fromkeys(BATCH_FIELDS, "") if legacy else {}
         rows = []
         for lineno, values in enumerate(csv.reader(lines[1:]), start=2):
             if not values:
                 continue
             if len(values) != len(header):
                 raise FormatError(f"{p}: line {lineno} has {len(values)} values, expected {len(header)}")
-            rows.append({**dict(zip(header, values, strict=True)), **missing})
-        return cls(p, tuple(rows), truncated, legacy)
+            given = dict(zip(header, values, strict=True))
+            row = {f: given.get(f, "") for f in FIELDS}
+            problem = _row_problem(row)
+            if problem is not None:
+                name, what = problem
+                raise FormatError(f"{p}: line {lineno}: field {name!r} must be {what}, got {shown(row[name])}")
+            rows.append(row)
+        return cls(p, tuple(rows), truncated, header == LEGACY_FIELDS, header)
 
     def keys(self, *, with_errors: bool = True) -> set[Key]:
         """Keys of the rows; ``with_errors=False`` leaves out rows whose ``error`` is non-empty."""
@@ -249,13 +341,7 @@ def upgrade_legacy(path: str | os.PathLike[str], tasks: Iterable[Any]) -> int:
                     f"{why}; write to a new file (reading it still works)"
                 )
             upgraded.append({**row, "time_limit": next(iter(found))})
-        tmp = real.with_name(real.name + ".tmp")
-        with open(tmp, "w", encoding="utf-8", newline="") as fh:
-            fh.write(HEADER_LINE)
-            fh.writelines(format_row(r) for r in upgraded)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, real)
+        _rewrite(real, upgraded)
         return len(upgraded)
 
 
@@ -264,7 +350,9 @@ class ResultsWriter:
 
     Opening repairs the file for appending: it writes the header into a new or empty file and removes a cut
     last line (see the module docstring). ``drop_keys`` rewrites the file atomically (temporary file +
-    ``os.replace``) without the rows of those keys, so that a retried key ends up with exactly one row.
+    ``os.replace``, :mod:`mssbcr._atomic`) without the rows of those keys, so that a retried key ends up with
+    exactly one row; a file from before the ``stats`` column is rewritten the same way once, with the current
+    header (its rows' ``stats`` empty).
     """
 
     def __init__(self, path: str | os.PathLike[str], *, drop_keys: Iterable[Key] = ()) -> None:
@@ -272,15 +360,9 @@ class ResultsWriter:
         existing = check_appendable(path)  # validates the header and every complete line
         drop = set(drop_keys)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        if drop and any(row_key(r) in drop for r in existing.rows):
-            kept = [r for r in existing.rows if row_key(r) not in drop]
-            tmp = self.path.with_name(self.path.name + ".tmp")
-            with open(tmp, "w", encoding="utf-8", newline="") as fh:
-                fh.write(HEADER_LINE)
-                fh.writelines(format_row(r) for r in kept)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, self.path)
+        dropping = bool(drop) and any(row_key(r) in drop for r in existing.rows)
+        if dropping or existing.header != FIELDS:  # an older header: the rows as they are, under the current one
+            _rewrite(self.path, [r for r in existing.rows if row_key(r) not in drop])
         elif existing.truncated_tail:
             size = self.path.read_bytes().rfind(b"\n") + 1
             with open(self.path, "r+b") as fb:
@@ -381,19 +463,12 @@ def _drop_legacy_rows(path: Path, wanted: set[str]) -> int:
     """:func:`drop_method_rows` for a file of the older format, which :class:`ResultsWriter` does not append
     to: an atomic rewrite under the writer lock, its header kept."""
     with results_lock(path):
-        rows = ResultsFile.read(path).rows
-        with path.open(newline="") as f:
-            header = next(csv.reader(f))
-        keep = [r for r in rows if r["method"] not in wanted]
-        if len(keep) == len(rows):
+        existing = ResultsFile.read(path)
+        keep = [r for r in existing.rows if r["method"] not in wanted]
+        if len(keep) == len(existing.rows):
             return 0
-        tmp = path.with_name(path.name + ".tmp")
-        with tmp.open("w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=header, extrasaction="ignore")
-            w.writeheader()
-            w.writerows(keep)
-        os.replace(tmp, path)
-    return len(rows) - len(keep)
+        _rewrite(_real(path), keep, existing.header)
+    return len(existing.rows) - len(keep)
 
 
 def settings_path(path: str | os.PathLike[str]) -> Path:
@@ -425,12 +500,11 @@ def check_settings(path: str | os.PathLike[str], settings: Mapping[str, Any], fo
             hint = "pass another --tag, --redo those methods, or delete the CSV"
             raise InvalidParameterError(f"{p} was made with other settings ({text}); {hint}")
     merged = {**old, **settings}
-    side.parent.mkdir(parents=True, exist_ok=True)
-    side.write_text(json.dumps(merged, indent=1, sort_keys=True) + "\n")
+    atomic_write_text(side, json.dumps(merged, indent=1, sort_keys=True) + "\n")
 
 
 __all__ = [
-    "BATCH_FIELDS", "FIELDS", "HEADER_LINE", "LEGACY_FIELDS", "ResultsFile", "ResultsWriter", "check_appendable",
-    "check_settings", "drop_method_rows", "format_row", "params_text", "read_results", "results_lock", "row_key",
-    "settings_path", "time_limit_text", "upgrade_legacy",
+    "BATCH_FIELDS", "FIELDS", "HEADER_LINE", "LEGACY_FIELDS", "PRE_STATS_FIELDS", "ResultsFile", "ResultsWriter",
+    "check_appendable", "check_settings", "drop_method_rows", "format_row", "params_text", "read_results",
+    "results_lock", "row_key", "row_stats", "settings_path", "time_limit_text", "upgrade_legacy",
 ]

@@ -60,7 +60,7 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
-from .exceptions import InvalidParameterError, MissingDependencyError
+from .exceptions import InvalidParameterError, MissingDependencyError, error_message
 from .params import check_int
 
 #: The message of the :class:`~mssbcr.exceptions.MissingDependencyError` raised without ``distributed``.
@@ -109,7 +109,7 @@ def _write_on_client(task: Any, record: dict[str, Any], text: str) -> dict[str, 
     """Write the solution text a worker sent back to ``task.solution_path`` (atomically, as
     :func:`mssbcr.batch.write_solution_file` does) and return the record, whose ``solution`` column then
     names that path; a file that cannot be written makes the record an error row instead (not done)."""
-    from .batch import failure_record, write_solution_file
+    from .task import failure_record, write_solution_file
 
     out = Path(task.solution_path)
     try:
@@ -138,7 +138,7 @@ def _describe(exc: BaseException, retries: int) -> str:
             f"(the last was {last}; "
             "see its log: killed for memory? a crash in native code?)"
         )
-    return f"dask: task raised {name} after {retries} retries: {' '.join(str(exc).split())}"
+    return f"dask: task failed after {retries} retries: {error_message(exc)}"
 
 
 class DaskExecutor:
@@ -261,7 +261,7 @@ class DaskExecutor:
         disconnected); rows already yielded are kept, and a rerun of the batch resumes.
         """
         from . import registry
-        from .batch import failure_record
+        from .task import failure_record
 
         distributed = self._distributed
         token = uuid.uuid4().hex[:12]

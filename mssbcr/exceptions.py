@@ -86,6 +86,25 @@ def shown(value: object, width: int = 60) -> str:
     return text if len(text) <= width else text[: width - 3] + "..."
 
 
+def error_message(exc: BaseException) -> str:
+    """The one line that stands for ``exc`` wherever an error is shown: the CLI's ``mssbcr: error: ...``, a
+    results row's ``error`` column, a plugin or a warm-up that failed.
+
+    An mssbcr error is its message (it names the field and the value); an ``OSError`` with a reason is
+    ``<file>: <reason>`` (``out.csv: Permission denied``); anything else is ``<type>: <message>``
+    (``ZeroDivisionError: division by zero``). Whitespace runs become one space; an empty message gives the
+    type name alone.
+    """
+    text = " ".join(str(exc).split())
+    name = type(exc).__name__
+    if isinstance(exc, MssbcrError):
+        return text or name
+    if isinstance(exc, OSError) and exc.strerror:
+        reason = " ".join(str(exc.strerror).split())
+        return f"{exc.filename}: {reason}" if exc.filename not in (None, "") else reason
+    return f"{name}: {text}" if text else name
+
+
 @contextlib.contextmanager
 def file_errors(path: object, unusable: str | None = None) -> Iterator[None]:
     """Read a file inside this block: every reason it cannot be read (missing, a directory, not UTF-8, no

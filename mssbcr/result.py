@@ -3,13 +3,19 @@
 from __future__ import annotations
 
 import json
+import math
+import numbers
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
+from .exceptions import shown
 from .solution import Evaluation, Solution
 from .status import Status
 
-#: Columns of the results CSV, in order (see :mod:`mssbcr.io`).
+#: Columns of :meth:`Result.to_record`, the first columns of the results CSV (see :mod:`mssbcr.csvio`).
 RECORD_FIELDS = (
     "instance",
     "method",
@@ -28,7 +34,54 @@ RECORD_FIELDS = (
     "num_visited",
     "error",
     "params",
+    "stats",
 )
+
+#: Containers nested deeper than this in a method's statistics are written as their short text.
+_MAX_DEPTH = 16
+
+
+def json_safe(value: Any, _depth: int = 0) -> Any:
+    """``value`` as plain JSON data, for the ``stats`` column.
+
+    ``None``, ``bool``, ``int``, ``str`` and finite floats stay as they are (numpy scalars become the Python
+    ones, ``numpy.bool_`` a ``bool``); a non-finite float becomes the text ``"inf"``, ``"-inf"`` or ``"nan"``
+    (JSON has no such numbers); mappings become objects with string keys, sequences and arrays lists (a set
+    sorted by its entries' text); anything else its ``str`` (a :class:`~mssbcr.Status` its value).
+    """
+    if value is None or isinstance(value, bool):
+        return value
+    if isinstance(value, str):
+        return str(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, numbers.Real):
+        x = float(value)
+        return x if math.isfinite(x) else ("nan" if math.isnan(x) else ("inf" if x > 0 else "-inf"))
+    if _depth >= _MAX_DEPTH:
+        return shown(value)
+    if isinstance(value, Mapping):
+        return {str(k): json_safe(v, _depth + 1) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, list | tuple):
+        return [json_safe(v, _depth + 1) for v in value]
+    if isinstance(value, set | frozenset):
+        return sorted((json_safe(v, _depth + 1) for v in value), key=str)
+    if isinstance(value, np.generic):
+        return json_safe(value.item(), _depth + 1)
+    return str(value)
+
+
+def stats_text(stats: Mapping[str, Any] | None) -> str:
+    """The ``stats`` cell of a run: the method's statistics (:attr:`Result.stats`) as one line of JSON with
+    sorted keys (see :func:`json_safe`), ``""`` for none."""
+    if not stats:
+        return ""
+    return json.dumps(json_safe(stats), sort_keys=True, separators=(",", ":"), allow_nan=False)
+
 
 
 @dataclass(frozen=True)
@@ -96,4 +149,5 @@ class Result:
             "num_visited": ev.num_visited if ev else "",
             "error": "",
             "params": json.dumps(self.params, sort_keys=True, default=str) if self.params else "",
+            "stats": stats_text(self.stats),
         }

@@ -28,7 +28,16 @@ from mssbcr.batch import (
     run_batch,
     run_task,
 )
-from mssbcr.csvio import FIELDS, HEADER_LINE, ResultsFile, ResultsWriter, format_row, read_results, results_lock
+from mssbcr.csvio import (
+    FIELDS,
+    HEADER_LINE,
+    LEGACY_FIELDS,
+    ResultsFile,
+    ResultsWriter,
+    format_row,
+    read_results,
+    results_lock,
+)
 from mssbcr.exceptions import FormatError, InvalidParameterError, UnknownMethodError
 from mssbcr.io import instance_to_dict, write_instance
 from mssbcr.result import RECORD_FIELDS
@@ -41,9 +50,16 @@ def _keys(rows):
     return Counter((r["instance"], r["method"], int(r["seed"])) for r in rows)
 
 
+def _untimed_stats(text):
+    """A ``stats`` cell without the entries that depend on the clock (``*_s``, ``time_*``: seconds)."""
+    stats = json.loads(text) if text else {}
+    return {k: v for k, v in stats.items() if not (k.endswith("_s") or k.startswith("time_"))}
+
+
 def _without_time(rows):
-    return sorted(({k: v for k, v in r.items() if k != "time_s"} for r in rows),
-                  key=lambda r: (r["instance"], r["method"], r["seed"]))
+    """The rows without what depends on the clock: ``time_s`` and the timings in ``stats``."""
+    return sorted(({**{k: v for k, v in r.items() if k != "time_s"}, "stats": _untimed_stats(r["stats"])}
+                   for r in rows), key=lambda r: (r["instance"], r["method"], r["seed"]))
 
 
 def _task(**changes) -> Task:
@@ -537,7 +553,7 @@ def test_another_time_limit_or_params_runs_again_into_new_rows(tiny_dir, tmp_pat
 
 def test_an_older_csv_without_time_limit_is_read_but_not_appended_to(tiny_dir, tmp_path):
     path = tmp_path / "old.csv"
-    legacy = ",".join(RECORD_FIELDS) + "\n" + ",".join(["a.json", "greedy", "0"] + [""] * (len(RECORD_FIELDS) - 3))
+    legacy = ",".join(LEGACY_FIELDS) + "\n" + ",".join(["a.json", "greedy", "0"] + [""] * (len(LEGACY_FIELDS) - 3))
     path.write_text(legacy + "\n", encoding="utf-8")
     got = ResultsFile.read(path)
     assert got.legacy and got.rows[0]["instance"] == "a.json" and got.rows[0]["time_limit"] == ""
@@ -730,11 +746,32 @@ def test_both_executors_are_executors_and_workers_see_manual_specs():
     assert "greedy_alias" not in registry.manual_specs()
 
 
+@pytest.mark.parametrize(
+    ("exc", "line"),
+    [
+        (InvalidParameterError("seed must be >= 0, got -1"), "seed must be >= 0, got -1"),  # names the thing itself
+        (FormatError(""), "FormatError"),
+        (PermissionError(13, "Permission denied", "out.csv"), "out.csv: Permission denied"),
+        (OSError(28, "No space left on device"), "No space left on device"),
+        (OSError("no errno"), "OSError: no errno"),
+        (ZeroDivisionError("division by zero"), "ZeroDivisionError: division by zero"),
+        (ValueError("a bug\n  over two lines"), "ValueError: a bug over two lines"),
+        (KeyError(), "KeyError"),
+    ],
+)
+def test_an_exception_is_one_line_by_one_rule(exc, line):
+    from mssbcr.batch import error_message
+    from mssbcr.exceptions import error_message as the_rule
+
+    assert error_message is the_rule  # the batch, the CLI, the executors and the registry share it
+    assert error_message(exc) == line
+
+
 def test_a_stop_signal_inside_a_held_block_is_raised_when_the_block_ends():
-    from mssbcr.batch import _StopSignals
+    from mssbcr._signals import StopSignals
 
     done = []
-    with _StopSignals() as stop, pytest.raises(KeyboardInterrupt):
+    with StopSignals() as stop, pytest.raises(KeyboardInterrupt):
         with stop.held():
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.05)  # the handler runs here, inside the block: it must not cut it

@@ -149,9 +149,10 @@ def test_solve_on_a_dask_local_cluster_matches_local(cli, tiny_dir, tmp_path):
     rc, _, err = cli(*argv, "--executor", "dask", "--jobs", "1", "--out", tmp_path / "dask.csv")
     assert rc == 0, err
 
-    def strip(rows):
-        return sorted(({k: v for k, v in r.items() if k != "time_s"} for r in rows),
-                      key=lambda r: (r["instance"], r["seed"]))
+    def strip(rows):  # without the clock: time_s, and the seconds in stats (*_s)
+        return sorted(({k: v for k, v in r.items() if k not in ("time_s", "stats")}
+                       | {"stats": {k: v for k, v in json.loads(r["stats"]).items() if not k.endswith("_s")}}
+                       for r in rows), key=lambda r: (r["instance"], r["seed"]))
 
     assert strip(_rows(tmp_path / "dask.csv")) == strip(_rows(tmp_path / "local.csv"))
 

@@ -23,7 +23,7 @@ import pytest
 import mssbcr
 from mssbcr import InstanceWarning, generators, registry
 from mssbcr.batch import LocalExecutor, make_tasks, run_batch, run_task
-from mssbcr.csvio import read_results, row_key
+from mssbcr.csvio import read_results, row_key, row_stats
 from mssbcr.dask_executor import MISSING_MESSAGE, DaskExecutor
 
 try:  # cloudpickle ships with distributed; without them only the missing-extra tests run
@@ -68,11 +68,17 @@ def _tasks(folder: Path, method: str = "insertion", seeds=(0, 1), **kwargs):
         return make_tasks([folder], method, seeds=seeds, **kwargs)
 
 
+def _untimed(row: dict) -> dict:
+    """``row`` without what depends on the clock: ``time_s`` and the seconds in ``stats`` (``*_s``, ``time_*``)."""
+    stats = {k: v for k, v in row_stats(row).items() if not (k.endswith("_s") or k.startswith("time_"))}
+    return {**{f: v for f, v in row.items() if f != "time_s"}, "stats": stats}
+
+
 def _rows_by_key(path: Path) -> dict:
     rows = read_results(path)
     keys = [row_key(r) for r in rows]
     assert len(keys) == len(set(keys)), f"a key occurs twice in {path}"
-    return {k: {f: v for f, v in r.items() if f != "time_s"} for k, r in zip(keys, rows, strict=True)}
+    return {k: _untimed(r) for k, r in zip(keys, rows, strict=True)}
 
 
 def _wait_until(predicate, seconds: float = 20.0) -> bool:
