@@ -28,10 +28,11 @@ with an explicit matrix, which need not obey the triangle inequality, every unvi
 
 Budget: ``iterations`` per agent (default ``iterations_per_node * n_j`` for ``n_j`` candidates) and the
 call's ``time_limit``, split over the agents still to run (each gets one mutation at least, even on a loaded
-machine; an agent that finishes early leaves its time to the next ones). The default of 100 mutations per candidate is our choice: on uniform ⟨5,100⟩ (10 instances)
-20 per node gives R = 24.3, about the paper's EL, 50 gives 27.4 and 100 gives 29.1, at about 1 s per
-instance. Tour lengths of subsets already seen are cached. Every random draw comes from
-``numpy.random.default_rng(seed)``: with ``time_limit=None`` a run is reproducible.
+machine; an agent that finishes early leaves its time to the next ones). The default of 100 mutations per
+candidate is our choice: on uniform ⟨5,100⟩ (10 instances) 20 per node gives R = 24.3, about the paper's EL,
+50 gives 27.4 and 100 gives 29.1, at about 1 s per instance. Tour lengths of subsets already seen are cached.
+Every random draw comes from ``numpy.random.default_rng(seed)``: with ``time_limit=None`` a run is
+reproducible.
 """
 
 from __future__ import annotations
