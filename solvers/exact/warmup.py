@@ -1,7 +1,7 @@
 """Warm-ups of the exact backends (``MethodSpec.warmup``): what their first call would otherwise spend inside
-its time limit — importing OR-Tools / cvxpy / HiGHS (seconds each on a loaded machine) and compiling the warm
-start's numba routing code (``insertion`` and ``refine``). Each runs the backend itself, without a time limit,
-on the heuristics' tiny warm-up instance; ``mssbcr.solve`` runs it once per process before its clock starts.
+its time limit — importing OR-Tools / cvxpy / HiGHS (seconds each on a loaded machine); the warm start's stages
+are warmed by the pipelines' warm-ups (:mod:`solvers.compose.exact`). Each runs the backend itself, without a
+time limit, on the heuristics' tiny warm-up instance; ``mssbcr.solve`` runs it once per process before its clock starts.
 """
 
 from __future__ import annotations

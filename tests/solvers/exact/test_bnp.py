@@ -236,7 +236,7 @@ def test_ng_pricing_bounds_the_elementary_best_and_dssr_makes_it_exact(seed):
     best elementary route; growing the neighbourhoods on the returned cycles (bnp's DSSR) until no route repeats a
     vertex makes the bound exact."""
     from solvers.exact._pricing import bidir_pricing, label_pricing, ng_bits
-    from solvers.exact.bnp import _grow_ng
+    from solvers.exact.bnp.problem import _grow_ng
 
     cs, cc, ce, spl, tail, head, prize, budget, skip = _pricing_case(seed)
     n = len(cs)
@@ -299,7 +299,8 @@ def test_lifted_pricing_thresholds_agree_with_bruteforce(seed):
 
 
 def test_a_route_with_a_cycle_never_enters_the_master():
-    from solvers.exact.bnp import BnpParams, _BranchAndPrice
+    from solvers.exact.bnp import BnpParams
+    from solvers.exact.bnp.core import _BranchAndPrice
 
     inst = uniform(1, 4, 0)
     bp = _BranchAndPrice(inst, BnpParams(), mssbcr.Deadline.after(None), 0)
@@ -430,7 +431,8 @@ def test_every_fourth_exact_round_prices_every_type(every):
     """With many agent types some type nearly always has columns, and a round that stops there gives no bound:
     every ``full_round_every``-th round in a row (default FULL_ROUND_EVERY) prices every type, so a Lagrangian
     bound exists."""
-    from solvers.exact.bnp import FULL_ROUND_EVERY, BnpParams, _BranchAndPrice
+    from solvers.exact.bnp import FULL_ROUND_EVERY, BnpParams
+    from solvers.exact.bnp.core import _BranchAndPrice
 
     inst = mssbcr.generators.uniform(4, 12, seed=3)  # four agents, four depots and budgets: four types
     prm = BnpParams() if every is None else BnpParams(full_round_every=every)
@@ -456,7 +458,7 @@ def test_hand_over_to_the_compact_model_keeps_the_answer_exact(monkeypatch, seed
     """With no time of its own (COMPACT_SHARE tiny) the root cannot converge and the compact MILP takes over:
     the result is still the optimum, with the MILP named in the stats."""
     pytest.importorskip("cvxpy")
-    import solvers.exact.bnp as bnp_mod
+    import solvers.exact.bnp.solver as bnp_mod  # where run reads it
 
     monkeypatch.setattr(bnp_mod, "COMPACT_SHARE", 1e-9)
     inst = mssbcr.generators.uniform(2, 8, seed=40 + seed)
@@ -471,7 +473,7 @@ def test_hand_over_to_the_compact_model_keeps_the_answer_exact(monkeypatch, seed
 
 
 def test_no_hand_over_when_the_root_converges_or_the_instance_is_large(monkeypatch):
-    import solvers.exact.bnp as bnp_mod
+    import solvers.exact.bnp.solver as bnp_mod  # where run reads it
 
     inst = mssbcr.generators.uniform(2, 8, seed=3)
     res = mssbcr.solve(inst, method="bnp", time_limit=20.0)  # proven within its share: nothing handed over
@@ -482,7 +484,8 @@ def test_no_hand_over_when_the_root_converges_or_the_instance_is_large(monkeypat
 
 
 def test_a_slow_tree_or_an_unconverged_root_is_handed_over():
-    from solvers.exact.bnp import COMPACT_MIN_NODES, _hand_over
+    from solvers.exact.bnp import COMPACT_MIN_NODES
+    from solvers.exact.bnp.solver import _hand_over
 
     assert _hand_over(False, 10**6)  # the root's pricing never converged
     assert _hand_over(True, COMPACT_MIN_NODES - 1)  # converged, but each node is expensive
@@ -490,7 +493,8 @@ def test_a_slow_tree_or_an_unconverged_root_is_handed_over():
 
 
 def test_which_instances_may_hand_over():
-    from solvers.exact.bnp import COMPACT_LONG_NODES, COMPACT_LONG_ROUTE, _may_hand_over
+    from solvers.exact.bnp import COMPACT_LONG_NODES, COMPACT_LONG_ROUTE
+    from solvers.exact.bnp.solver import _may_hand_over
 
     assert _may_hand_over(33, 5, 40) and not _may_hand_over(41, 5, 40)  # small graphs
     assert _may_hand_over(COMPACT_LONG_NODES, COMPACT_LONG_ROUTE, 40)  # up to 64 nodes with long routes (TOP set 6)

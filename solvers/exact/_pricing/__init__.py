@@ -1,0 +1,55 @@
+"""Pricing of the branch-and-price backend: an elementary orienteering problem on reduced prizes (numba), in
+:mod:`.bounds` (completion bounds), :mod:`.labels` (the label store, dominance) and :mod:`.search` (the
+labelling searches).
+
+One call prices one agent type on a *local* graph of ``n`` vertices (the type's candidate nodes):
+
+- ``cs[v]``: cost start depot -> v, ``ce[v]``: cost v -> end depot, ``cc[u, v]``: cost u -> v; an arc that
+  branching removed is ``inf`` (so is the diagonal). These are the instance's direct distances: no triangle
+  inequality is assumed anywhere.
+- ``sp[u, v]`` and ``tail[v]``: *lower bounds* on the length of any walk u ~> v and v ~> end (shortest paths
+  of the full matrix); used only to prune and to declare nodes unreachable.
+- ``prize[v]``: reward minus dual, any sign.
+- ``budget``: the budget *relaxed* beyond the checker's tolerance (the caller adds a margin covering any
+  difference between the checker's float summation and this code's left-to-right sums), so every route the
+  checker accepts is generated or dominated here.
+
+Labels ``(vertex, length, prize, U)`` grow from the start depot, where ``U`` holds the visited nodes plus
+every node that can no longer be reached within the budget (Feillet et al. 2004). Label A dominates B at the
+same vertex iff ``L_A <= L_B``, ``P_A >= P_B`` and ``U_A`` is a subset of ``U_B`` (float sums are monotone, so
+every completion of B is a completion of A). A label is dropped when an upper bound on any of its completions,
+``P + knapsack``, cannot beat ``thr`` (the fractional knapsack over unreached positive-prize nodes, each
+weighing half its two cheapest arcs to distinct neighbours (:func:`_weights`), a lower bound on the length it
+adds, with capacity
+``budget - L - (min out-arc of the vertex + min in-arc of the end) / 2``), or, when smaller, ``P + F[v, k]``: the
+best prize of a 2-cycle-free walk from the label's vertex to the end depot within the remaining length, from a
+table over length buckets (:func:`_qpath_table`, ``qbuckets``; the knapsack is loose where the remaining budget
+is short and the reachable prizes lie apart, the walk bound there). Both count every elementary completion, so
+either bounds it; a relative margin of 1e-11 covers their other summation order.
+
+**ng-route relaxation** (Baldacci, Mingozzi & Roberti 2011). ``ng[x]`` is a bitset over the local vertices,
+holding ``x`` (its *neighbourhood*): a label extended to ``x`` keeps only the part of its set inside ``ng[x]``,
+``U' = (U & ng[x]) | {x} | unreachable``, so it forgets the visits to vertices far from ``x`` and may visit them
+again later. With every ``ng[x]`` full this is the elementary labelling above. Otherwise the search runs over a
+superset of the elementary routes (the ng-routes): the sets are small, dominance prunes far more, and ``ub``
+still bounds the best *elementary* route. The argument is the elementary one with "visited" replaced by
+"remembered": every label admits, as a completion, any sequence of distinct vertices outside its ``U`` that
+fits the budget (the mask never removes a vertex that such a completion could meet), dominance (``U_A`` within
+``U_B``, or the skip rule) keeps a label admitting a completion at least as good, and the knapsack bound
+counts exactly the vertices outside ``U``. Returned routes may repeat a vertex: the caller keeps only the
+elementary ones as columns and grows the neighbourhoods on the cycles found (decremental state-space
+relaxation), then prices again. :func:`ng_bits` packs a boolean neighbourhood matrix.
+
+``stop`` is a one-element int64 array polled between labels: another thread sets it to end the search early
+(the kernels release the GIL, so the caller's thread stays responsive to Ctrl-C and its clock).
+
+The return value ``ub`` is a valid upper bound on the best route's prize whenever every successor was allowed
+(``succ`` complete): ``max(thr, best found, the bounds of labels left unexpanded when the work limit hit)``.
+With a reduced ``succ`` (the heuristic pricing) ``ub`` means nothing.
+"""
+
+from .bounds import _QPATH_EPS, QPATH_BUCKETS, _qpath_table
+from .labels import ng_bits
+from .search import bidir_pricing, label_pricing
+
+__all__ = ["QPATH_BUCKETS", "_QPATH_EPS", "_qpath_table", "bidir_pricing", "label_pricing", "ng_bits"]

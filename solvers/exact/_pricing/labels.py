@@ -1,0 +1,236 @@
+"""The label store of the pricing kernels: dominance between labels (:func:`_dominated`, :func:`_covers`),
+storing and growing labels, and reading routes back from the labels' parent links (:func:`_assemble`); the
+K-best list of closed routes (:func:`_offer`); the ng bitsets (:func:`ng_bits`)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+def ng_bits(mask: np.ndarray) -> np.ndarray:
+    """``(n, W)`` uint64 bitsets of the rows of a boolean ``(n, n)`` matrix (bit ``j`` of row ``i`` is
+    ``mask[i, j]``; ``W = max(1, ceil(n / 64))``), the ``ng`` argument of the kernels."""
+    n = mask.shape[0]
+    W = max(1, (n + 63) // 64)
+    padded = np.zeros((n, 64 * W), dtype=bool)
+    padded[:, : mask.shape[1]] = mask
+    return np.ascontiguousarray(np.packbits(padded, axis=1, bitorder="little").view("<u8").astype(np.uint64))
+
+
+_DEBRUIJN = 0x03F79D71B4CB0A89
+_CTZ = np.zeros(64, dtype=np.int64)  # trailing-zero count of an isolated bit: _CTZ[(bit * _DEBRUIJN) >> 58]
+for _b in range(64):
+    _CTZ[(((1 << _b) * _DEBRUIJN) & 0xFFFFFFFFFFFFFFFF) >> 58] = _b
+assert len(set(_CTZ.tolist())) == 64
+_DEBRUIJN = np.uint64(_DEBRUIJN)
+
+
+@njit(cache=True, nogil=True)
+def _covers(Ua, Ub, W, skip, short_enough, slack, pos, ppos):
+    """Whether label A (set ``Ua``) dominates B (set ``Ub``), given ``L_A <= L_B`` and ``P_A - P_B = slack >= 0``.
+
+    Always when ``Ua`` is a subset of ``Ub``. With ``skip`` (metric matrix) also when the positive prizes of
+    ``Ua \\ Ub`` sum to at most ``slack`` and ``short_enough`` (``L_A`` plus the skip margin is <= ``L_B``): B's
+    completions, with those nodes skipped, are completions of A that are no longer and collect no less.
+    """
+    subset = True
+    for w in range(W):
+        if Ua[w] & ~Ub[w]:
+            subset = False
+            break
+    if subset:
+        return True
+    if not skip or not short_enough:
+        return False
+    pen = 0.0
+    for w in range(W):
+        m = Ua[w] & ~Ub[w] & pos[w]
+        while m:
+            low = m & (~m + np.uint64(1))
+            b = _CTZ[((low * _DEBRUIJN) >> np.uint64(58))]
+            pen += ppos[w * 64 + b]
+            if pen > slack:
+                return False
+            m ^= low
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _prize_bits(prize, n, W):
+    """Bitset of the positive-prize vertices among ``0..n-1`` and their prizes by bit (for :func:`_covers`)."""
+    one = np.uint64(1)
+    pos = np.zeros(W, dtype=np.uint64)
+    ppos = np.zeros(W * 64)
+    for v in range(n):
+        if prize[v] > 0.0:
+            pos[v >> 6] |= one << np.uint64(v & 63)
+            ppos[v] = prize[v]
+    return pos, ppos
+
+
+@njit(cache=True, nogil=True)
+def _unreachable(Unew, x, L1, sp, tail, budget, n):
+    """Add to ``Unew`` (which holds ``x``) every vertex that a label at ``x`` of length ``L1`` can no longer
+    reach and still end within ``budget``."""
+    one = np.uint64(1)
+    for i in range(n):
+        if not (Unew[i >> 6] >> np.uint64(i & 63)) & one:
+            if not L1 + sp[x, i] + tail[i] <= budget:
+                Unew[i >> 6] |= one << np.uint64(i & 63)
+
+
+@njit(cache=True, nogil=True)
+def _dominated(x, L1, P1, Unew, bucket, lnext, lL, lP, lU, lalive, W, skip, nskip, pos, ppos):
+    """Dominance of a new label ``(x, L1, P1, Unew)`` against the labels stored at ``x``: the labels it
+    dominates are unlinked from ``x``'s bucket and marked dead. Returns ``(dominated, work)``."""
+    work = 0
+    prev = -1
+    e = bucket[x]
+    while e >= 0:
+        work += 1
+        nxt = lnext[e]
+        if lL[e] <= L1 and lP[e] >= P1:
+            if _covers(lU[e], Unew, W, skip, lL[e] + nskip <= L1, lP[e] - P1, pos, ppos):
+                return True, work
+        if L1 <= lL[e] and P1 >= lP[e]:
+            if _covers(Unew, lU[e], W, skip, L1 + nskip <= lL[e], P1 - lP[e], pos, ppos):
+                lalive[e] = False
+                if prev < 0:
+                    bucket[x] = nxt
+                else:
+                    lnext[prev] = nxt
+                e = nxt
+                continue
+        prev = e
+        e = nxt
+    return False, work
+
+
+@njit(cache=True, nogil=True)
+def _new_store(cap, W, track_v):
+    """An empty label store of ``cap`` labels over ``W`` words: ``(vertex, length, prize, bound, parent, next in
+    the vertex's bucket, alive, U, V)``; ``V`` (the visited nodes alone, ``U`` holds the unreachable too) has one
+    row unless ``track_v``."""
+    return (np.empty(cap, dtype=np.int32), np.empty(cap), np.empty(cap), np.empty(cap),
+            np.empty(cap, dtype=np.int32), np.empty(cap, dtype=np.int32), np.empty(cap, dtype=np.bool_),
+            np.empty((cap, W), dtype=np.uint64), np.empty((cap if track_v else 1, W), dtype=np.uint64))
+
+
+@njit(cache=True, nogil=True)
+def _remember(out, U, ng, x):
+    """``out = (U & ng[x]) | {x}``: what a label extended to ``x`` remembers of ``U``."""
+    for w in range(out.shape[0]):
+        out[w] = U[w] & ng[x, w]
+    out[x >> 6] |= np.uint64(1) << np.uint64(x & 63)
+
+
+@njit(cache=True, nogil=True)
+def _grow(lv, lL, lP, lB, lpar, lnext, lalive):
+    """The label store's per-label arrays at twice their length."""
+    cap = lv.shape[0]
+    return (np.concatenate((lv, np.empty(cap, dtype=np.int32))), np.concatenate((lL, np.empty(cap))),
+            np.concatenate((lP, np.empty(cap))), np.concatenate((lB, np.empty(cap))),
+            np.concatenate((lpar, np.empty(cap, dtype=np.int32))),
+            np.concatenate((lnext, np.empty(cap, dtype=np.int32))),
+            np.concatenate((lalive, np.empty(cap, dtype=np.bool_))))
+
+
+@njit(cache=True, nogil=True)
+def _grow_sets(lU):
+    """The label store's ``(cap, W)`` bitsets at twice the rows."""
+    cap = lU.shape[0]
+    lU2 = np.empty((2 * cap, lU.shape[1]), dtype=np.uint64)
+    lU2[:cap] = lU
+    return lU2
+
+
+@njit(cache=True, nogil=True)
+def _store(c, x, L1, P1, B1, parent, Unew, lv, lL, lP, lB, lpar, lalive, lU, lnext, bucket):
+    """Write label ``c`` and link it at the head of ``x``'s bucket."""
+    lv[c] = x
+    lL[c] = L1
+    lP[c] = P1
+    lB[c] = B1
+    lpar[c] = parent
+    lalive[c] = True
+    for w in range(Unew.shape[0]):
+        lU[c, w] = Unew[w]
+    lnext[c] = bucket[x]
+    bucket[x] = c
+
+
+@njit(cache=True, nogil=True)
+def _depth(lpar, c):
+    """The number of vertices on the path of label ``c`` (0 for ``c = -1``)."""
+    depth = 0
+    while c >= 0:
+        depth += 1
+        c = lpar[c]
+    return depth
+
+
+@njit(cache=True, nogil=True)
+def _write_prefix(route, lv, lpar, c):
+    """Write the path of label ``c`` (its vertices from the depot) at the start of ``route``; its length."""
+    depth = _depth(lpar, c)
+    pos = depth - 1
+    while c >= 0:
+        route[pos] = lv[c]
+        pos -= 1
+        c = lpar[c]
+    return depth
+
+
+@njit(cache=True, nogil=True)
+def _best(kv, lo):
+    """The largest of ``lo`` and the values ``kv``."""
+    best = lo
+    for q in range(kv.shape[0]):
+        if kv[q] > best:
+            best = kv[q]
+    return best
+
+
+@njit(cache=True, nogil=True)
+def _assemble(kv, kf, kb, fv, fpar, bv, bpar, n):
+    """The K best as ``(values, routes padded with -1, count)``: entry ``q`` joins forward label ``kf[q]``
+    (its path from the start depot) and backward label ``kb[q]`` (its path back to the end depot); -1 = none."""
+    K = kv.shape[0]
+    width = n
+    for q in range(K):
+        if kv[q] != -np.inf:
+            width = max(width, _depth(fpar, kf[q]) + _depth(bpar, kb[q]))
+    routes = np.full((K, width), -1, dtype=np.int32)
+    out_vals = np.full(K, -np.inf)
+    m = 0
+    for q in range(K):
+        if kv[q] == -np.inf:
+            continue
+        pos = _write_prefix(routes[m], fv, fpar, kf[q])
+        c = kb[q]
+        while c >= 0:
+            routes[m, pos] = bv[c]
+            pos += 1
+            c = bpar[c]
+        out_vals[m] = kv[q]
+        m += 1
+    return out_vals, routes, m
+
+
+@njit(cache=True, nogil=True)
+def _offer(kv, kf, kb, kth, val, f, b):
+    """Put ``(val, forward label f, backward label b)`` among the K best; returns the new threshold."""
+    K = kv.shape[0]
+    worst = 0
+    for q in range(1, K):
+        if kv[q] < kv[worst]:
+            worst = q
+    kv[worst] = val
+    kf[worst] = f
+    kb[worst] = b
+    mn = kv[0]
+    for q in range(1, K):
+        if kv[q] < mn:
+            mn = kv[q]
+    return max(kth, mn)

@@ -1,0 +1,244 @@
+"""The labelling searches of the pricing: one-directional (:func:`label_pricing`, also the restricted
+heuristic pricing) and bidirectional (:func:`bidir_pricing`, forward and backward halves joined over every arc);
+see :mod:`solvers.exact._pricing`."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .bounds import QPATH_BUCKETS, _completion, _qpath_table, _weights
+from .labels import (
+    _assemble,
+    _best,
+    _dominated,
+    _grow,
+    _grow_sets,
+    _new_store,
+    _offer,
+    _prize_bits,
+    _remember,
+    _store,
+    _unreachable,
+)
+
+
+@njit(cache=True, nogil=True)
+def label_pricing(cs, cc, ce, sp, tail, prize, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta,
+                  ng, stop, qbuckets=QPATH_BUCKETS):
+    """Best routes of prize > ``thr`` on the local graph; see the module docstring.
+
+    Returns ``(vals (K,), routes (K, >= n) padded with -1, count, ub, work, complete, labels stored)``;
+    ``complete`` is False when the work or label limit stopped the search (``ub`` still bounds every route).
+    """
+    n = cs.shape[0]
+    vals = np.full(K, -np.inf)
+    ends = np.full(K, -1, dtype=np.int32)
+    unused = np.full(K, -1, dtype=np.int32)
+    lv, _lL, _lP, lB, lpar, lalive, _lU, _lV, count, ptr, _kth, work, complete = _search(
+        cs, cc, ce, sp, tail, prize, budget, np.inf, skip_delta, ng, vals, ends, unused, thr, False, work_limit,
+        max_labels, stop, succ, nsucc, False, False, qbuckets)
+    ub = _best(vals, thr)
+    if not complete:
+        for c in range(ptr, count):
+            if lalive[c] and lB[c] > ub:
+                ub = lB[c]
+    out_vals, routes, m = _assemble(vals, ends, unused, lv, lpar, lv, lpar, n)
+    return out_vals, routes, m, ub, work, complete, count
+
+
+# --------------------------------------------------------------------------------------------- bidirectional
+
+
+@njit(cache=True, nogil=True)
+def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_limit,
+            max_labels, stop, succ, nsucc, full, track_v, qbuckets):
+    """The labelling: labels of length <= ``half`` from the depot, each route closed at creation when it fits
+    (entered into the K best ``kv``; ``backward``: as the backward label of the pair). The depot extends to every
+    vertex; a label at ``v`` to every vertex when ``full``, else to ``succ[v, :nsucc]`` (the heuristic pricing).
+    ``track_v``: keep each label's memory apart from ``U`` (the bidirectional join needs it). ``ng[x]``: the
+    bitset of vertices that a label remembers across a visit to ``x`` (see the module docstring). Returns the
+    label store, the threshold and whether the search finished."""
+    n = cs.shape[0]
+    W = max(1, (n + 63) // 64)
+    one = np.uint64(1)
+    skip = skip_delta >= 0.0
+    nskip = (n + 1) * max(skip_delta, 0.0)
+    pos, ppos = _prize_bits(prize, n, W)
+    weight, order, minout, minin_end = _weights(cs, cc, ce, prize)
+    qF, qdelta = _qpath_table(cc, ce, prize, budget, qbuckets, stop)
+
+    cap = 1024
+    lv, lL, lP, lB, lpar, lnext, lalive, lU, lV = _new_store(cap, W, track_v)
+    bucket = np.full(n, -1, dtype=np.int32)
+    count, kth, work, complete, ptr = 0, kth0, 0, True, -1
+    Unew, Vnew, zeroW = np.empty(W, dtype=np.uint64), np.empty(W, dtype=np.uint64), np.zeros(W, dtype=np.uint64)
+    while True:
+        if ptr < 0:
+            v0, L0, P0, U0, V0 = -1, 0.0, 0.0, zeroW, zeroW
+        else:
+            if ptr >= count:
+                break
+            if not lalive[ptr] or lB[ptr] <= kth:
+                ptr += 1
+                continue
+            if work > work_limit or count >= max_labels or stop[0] != 0:
+                complete = False
+                break
+            v0, L0, P0, U0 = lv[ptr], lL[ptr], lP[ptr], lU[ptr]
+            if track_v:
+                V0 = lV[ptr]
+        every = v0 < 0 or full
+        for k in range(n if every else nsucc):
+            x = k if every else succ[v0, k]
+            if (U0[x >> 6] >> np.uint64(x & 63)) & one:
+                continue
+            L1 = cs[x] if v0 < 0 else L0 + cc[v0, x]
+            work += 1
+            if not L1 <= half or not L1 + tail[x] <= budget:
+                continue
+            P1 = P0 + prize[x]
+            _remember(Unew, U0, ng, x)
+            if track_v:
+                _remember(Vnew, V0, ng, x)
+            _unreachable(Unew, x, L1, sp, tail, budget, n)
+            work += n // 8 + 1
+            B1 = _completion(x, L1, P1, Unew, budget, order, prize, weight, minout[x] + minin_end, qF, qdelta)
+            if B1 <= kth:
+                continue
+            dominated, dwork = _dominated(x, L1, P1, Unew, bucket, lnext, lL, lP, lU, lalive, W, skip, nskip,
+                                          pos, ppos)
+            work += dwork
+            if dominated:
+                continue
+            if count >= cap:
+                lv, lL, lP, lB, lpar, lnext, lalive = _grow(lv, lL, lP, lB, lpar, lnext, lalive)
+                lU = _grow_sets(lU)
+                lV = _grow_sets(lV) if track_v else lV
+                if ptr >= 0:
+                    U0 = lU[ptr]
+                    if track_v:
+                        V0 = lV[ptr]
+                cap = 2 * cap
+            c = count
+            count += 1
+            _store(c, x, L1, P1, B1, ptr, Unew, lv, lL, lP, lB, lpar, lalive, lU, lnext, bucket)
+            if track_v:
+                lV[c, :] = Vnew
+            if P1 > kth and L1 + ce[x] <= budget:  # a closed route: the forward (or backward) half of a pair
+                kth = _offer(kv, kf, kb, kth, P1, -1 if backward else c, c if backward else -1)
+        ptr += 1
+    return lv, lL, lP, lB, lpar, lalive, lU, lV, count, ptr, kth, work, complete
+
+
+@njit(cache=True, nogil=True)
+def _by_vertex(bv, bP, balive, bcount, n):
+    """The live backward labels grouped by vertex, best prize first: ``(start (n+1,), labels, best prize per
+    vertex)``; vertex ``v``'s labels are ``labels[start[v]:start[v + 1]]``."""
+    bstart = np.zeros(n + 1, dtype=np.int64)
+    for c in range(bcount):
+        if balive[c]:
+            bstart[bv[c] + 1] += 1
+    for v in range(n):
+        bstart[v + 1] += bstart[v]
+    fill = bstart[:n].copy()
+    blist = np.empty(bstart[n], dtype=np.int64)
+    for c in range(bcount):
+        if balive[c]:
+            blist[fill[bv[c]]] = c
+            fill[bv[c]] += 1
+    bmax = np.full(n, -np.inf)
+    for v in range(n):
+        seg = blist[bstart[v]:bstart[v + 1]]
+        if seg.shape[0]:
+            o = np.argsort(-bP[seg])
+            blist[bstart[v]:bstart[v + 1]] = seg[o]
+            bmax[v] = bP[blist[bstart[v]]]
+    return bstart, blist, bmax
+
+
+@njit(cache=True, nogil=True)
+def _join(fv, fL, fP, fB, falive, fU, fcount, bv, bL, bP, bV, balive, bcount, cc, budget, kv, kf, kb, kth, work,
+          work_limit, stop):
+    """Join every live forward label with the backward labels over each arc (disjoint visited sets, within
+    ``budget``), entering the joins into the K best. Returns ``(kth, work, joined)``; ``joined`` is False when
+    the work limit or ``stop`` ended the join early."""
+    n = cc.shape[0]
+    W = fU.shape[1]
+    bstart, blist, bmax = _by_vertex(bv, bP, balive, bcount, n)
+    for f in range(fcount):
+        if not falive[f] or fB[f] <= kth:
+            continue
+        if work > work_limit or stop[0] != 0:
+            return kth, work, False
+        u = fv[f]
+        Lf = fL[f]
+        Pf = fP[f]
+        for v in range(n):
+            cuv = cc[u, v]
+            if Pf + bmax[v] <= kth or not Lf + cuv <= budget:
+                continue
+            if (fU[f, v >> 6] >> np.uint64(v & 63)) & np.uint64(1):
+                continue
+            for q in range(bstart[v], bstart[v + 1]):
+                b = blist[q]
+                work += 1
+                if Pf + bP[b] <= kth:
+                    break
+                if not Lf + cuv + bL[b] <= budget:
+                    continue
+                ok = True
+                for w in range(W):
+                    if fU[f, w] & bV[b, w]:
+                        ok = False
+                        break
+                if ok:
+                    kth = _offer(kv, kf, kb, kth, Pf + bP[b], f, b)
+    return kth, work, True
+
+
+@njit(cache=True, nogil=True)
+def bidir_pricing(cs, cc, ce, sp, tail, head, prize, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop,
+                  qbuckets=QPATH_BUCKETS):
+    """Exact pricing by bidirectional labelling (forward and backward labels up to half the budget, then
+    joined over every arc); the same contract as :func:`label_pricing` with every successor allowed.
+
+    Every route of length <= ``budget`` splits at its arc ``(u, v)`` where the forward length first exceeds
+    ``budget / 2``: the prefix up to ``u`` is a forward label of length <= budget/2, the suffix from ``v`` a
+    backward one shorter than budget/2 (or the route is closed by one side alone). Dominance on either side
+    keeps a label whose join is at least as good: a dominating prefix's set ``U`` is within the dominated
+    one's, so it meets the suffix's visited nodes no more than the dominated prefix did.
+    """
+    n = cs.shape[0]
+    kv = np.full(K, -np.inf)
+    kf = np.full(K, -1, dtype=np.int32)
+    kb = np.full(K, -1, dtype=np.int32)
+    half_f = 0.5 * budget
+    half_b = 0.5 * budget * (1.0 + 1e-12) + 1e-300
+    wl = work_limit // 3
+    every = np.zeros((1, 1), dtype=np.int64)  # no successor lists: every vertex follows every vertex
+    fv, fL, fP, fB, fpar, falive, fU, _fV, fcount, _fptr, kth, wf, cf = _search(
+        cs, cc, ce, sp, tail, prize, budget, half_f, skip_delta, ng, kv, kf, kb, thr, False, wl, max_labels // 2,
+        stop, every, n, True, True, qbuckets)
+    ccT = np.ascontiguousarray(cc.T)
+    spT = np.ascontiguousarray(sp.T)
+    bv, bL, bP, bB, bpar, balive, _bU, bV, bcount, _bptr, kth, wb, cb = _search(
+        ce, ccT, cs, spT, head, prize, budget, half_b, skip_delta, ng, kv, kf, kb, kth, True, work_limit - wf - wl,
+        max_labels // 2, stop, every, n, True, True, qbuckets)
+    work = wf + wb
+    complete = cf and cb
+    joined = False
+    if complete:
+        kth, work, joined = _join(fv, fL, fP, fB, falive, fU, fcount, bv, bL, bP, bV, balive, bcount, cc, budget,
+                                  kv, kf, kb, kth, work, work_limit, stop)
+    ub = _best(kv, thr)
+    if not joined:
+        complete = False
+        for f in range(fcount):
+            if falive[f] and fB[f] > ub:
+                ub = fB[f]
+        for c in range(bcount):  # a route closed by the backward side alone
+            if balive[c] and bB[c] > ub:
+                ub = bB[c]
+    out_vals, routes, m = _assemble(kv, kf, kb, fv, fpar, bv, bpar, n)
+    return out_vals, routes, m, ub, work, complete, fcount + bcount

@@ -1,0 +1,162 @@
+"""Column generation at one node of branch-and-price: Wentges-smoothed duals, heuristic then exact pricing
+rounds, the Lagrangian bound, and lifted thresholds once the incumbent could prune the node."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from mssbcr import Deadline
+from mssbcr.metrics import meets
+
+from .._skeleton import Incumbent
+from .params import BOUND_MARGIN, RC_EPS, BnpParams
+from .problem import _Type
+
+
+class ColumnGeneration:
+    """Column generation's part of :class:`~solvers.exact.bnp.core._BranchAndPrice`."""
+
+    h: Any
+    prm: BnpParams
+    types: list[_Type]
+    N: int
+    T: int
+    r: np.ndarray
+    int_rewards: bool
+    scale: float
+    stats: dict[str, Any]
+    _rot: int
+    _partial: int
+
+    def lagrangian(self, pi: np.ndarray, forced: np.ndarray, ubs: list[float]) -> float:
+        val = float(pi.sum()) + sum(len(ty.agents) * max(0.0, u) for ty, u in zip(self.types, ubs, strict=True))
+        val += BOUND_MARGIN * (float(np.abs(pi).sum()) + float(self.r.sum()) + 1.0)
+        if self.int_rewards and math.isfinite(val):
+            val = math.floor(val + 1e-9)
+        return val
+
+    def column_generation(self, bound: float, state: Incumbent, allowed, forb, forced, within: Deadline,
+                          on_slow: Any = None, slow_at: float = math.inf) -> tuple[float, np.ndarray | None, bool]:
+        """Returns ``(bound, lp solution or None, converged)`` for a node of ``bound``; the bound is valid for it.
+
+        Duals are smoothed (Wentges): pricing runs at ``alpha * center + (1 - alpha) * LP duals``, the center
+        being the duals of the best Lagrangian bound so far; any ``pi >= 0`` gives a valid bound, so bounds at
+        smoothed duals count too. A round that finds nothing improving the LP at smoothed duals (mispricing) is
+        repeated at the LP's own duals, and only a round at the LP's duals ends the node's column generation.
+        ``on_slow()`` (the root's incumbent search) runs once the moment ``slow_at`` (``perf_counter``) has passed;
+        the search stops at ``within``.
+        When the LP is already below what the incumbent prunes, exact pricing looks only for routes above the
+        lifted thresholds of :meth:`_lift`; a lifted round that neither prunes nor finds a column is repeated at
+        the plain thresholds, so only a plain round (or a prune) ends the node.
+        """
+        x = None
+        center: tuple[np.ndarray, np.ndarray] | None = None
+        alpha = self.prm.smoothing
+        plain = False  # True: exact pricing at the plain thresholds (see _lift)
+        while True:
+            if within.remaining() < 0.05:
+                return bound, x, False
+            if on_slow is not None and x is not None and time.perf_counter() > slow_at:
+                on_slow(x)
+                on_slow = None
+            if not self.solve_lp(within):
+                return bound, None, False
+            sol = self.h.getSolution()
+            x = np.asarray(sol.col_value)
+            y = np.asarray(sol.row_dual)
+            pi_lp = y[: self.N].copy()  # maximisation: HiGHS's duals of <= rows are >= 0
+            pi_lp = np.where(forced, pi_lp, np.maximum(pi_lp, 0.0))
+            # nodes in no type's graph: their dual plays no part in pricing (keep the bound tight)
+            free = ~allowed.any(axis=0) & ~forced
+            pi_lp[free] = 0.0
+            mu_lp = np.maximum(y[self.N:], 0.0)
+            a = alpha if center is not None else 0.0
+            if a > 0.0:
+                pi = a * center[0] + (1.0 - a) * pi_lp
+                mu = a * center[1] + (1.0 - a) * mu_lp
+            else:
+                pi, mu = pi_lp, mu_lp
+            lp_value = float(self.h.getInfo().objective_function_value)
+            improving = 0  # new columns with a positive reduced cost at the LP's duals
+            if self.prm.heuristic_neighbours > 0:
+                for t in range(self.T):
+                    routes, _, _ = self.price(t, allowed, forb[t], pi, float(mu[t]), False, forced, within)
+                    improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))
+                if improving:
+                    continue
+            lift = None if plain else self._lift(state, pi, mu)
+            improving, ubs, exact_all, full = self._exact_round(allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift,
+                                                                within)
+            plain = plain and not improving
+            if full:
+                lag = self.lagrangian(pi, forced, ubs)  # valid even when a pricing was cut short (ub bounds it)
+                if lag < bound or center is None:
+                    center = (pi.copy(), mu.copy())
+                bound = min(bound, lag)
+                if bound <= self._prune_level(state) or (state.best is not None and meets(state.value, bound)):
+                    return bound, x, True
+                if exact_all and bound <= lp_value + BOUND_MARGIN * (abs(lp_value) + 1.0):
+                    return bound, x, True  # the bound meets the LP: the LP is optimal for the node
+            if not improving:
+                if lift is not None:
+                    plain = True  # the lifted thresholds did not prune the node: price at the plain ones
+                    continue
+                if a > 0.0:
+                    alpha = 0.0  # mispricing: go on at the LP's own duals
+                    continue
+                if full and exact_all:
+                    return bound, x, True
+                # a pricing ran out of its time slice (now doubled) without a column: price again
+
+    def _exact_round(self, allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift,
+                     within: Deadline) -> tuple[int, list, bool, bool]:
+        """Exact pricing of every type, starting with the one after the last round's stop, at duals ``pi, mu``
+        (thresholds ``lift`` when given); stops after the first type with columns, except every
+        ``full_round_every``-th round in a row, which prices every type so that a Lagrangian bound exists
+        (with many types, some type nearly always has columns, and the bound would never move). ``(improving
+        columns at the LP's duals, ub per type, every pricing proven, every type priced)``."""
+        ubs = [math.inf] * self.T
+        improving, exact_all, full = 0, True, True
+        for k in range(self.T):
+            t = (self._rot + k) % self.T
+            routes, ub, exact = self.price(t, allowed, forb[t], pi, float(mu[t]), True, forced, within,
+                                           None if lift is None else lift[t])
+            exact_all &= exact
+            ubs[t] = ub
+            improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))
+            if improving and k < self.T - 1 and self._partial < self.prm.full_round_every - 1:
+                # columns found: re-solve the LP before pricing the other types (no bound this round)
+                self._rot = (t + 1) % self.T
+                full = False
+                break
+        self._partial = 0 if full else self._partial + 1
+        self.stats["exact_rounds"] = self.stats.get("exact_rounds", 0) + 1
+        return improving, ubs, exact_all, full
+
+    def _lift(self, state: Incumbent, pi: np.ndarray, mu: np.ndarray) -> list[float] | None:
+        """Pricing thresholds per type such that, if no type has a route above its threshold, the Lagrangian
+        bound prunes the node: the slack between the prune level and the bound at the plain thresholds
+        (``mu_t`` plus the column tolerance), shared over the agents. None when there is no slack."""
+        if state.best is None:
+            return None
+        level = state.value + (1.0 - 1e-6) if self.int_rewards else state.value  # integer bounds are floored
+        base = [float(m) + RC_EPS * self.scale for m in mu]
+        val = float(pi.sum()) + sum(len(ty.agents) * max(0.0, b) for ty, b in zip(self.types, base, strict=True))
+        val += BOUND_MARGIN * (float(np.abs(pi).sum()) + float(self.r.sum()) + 1.0)  # as in lagrangian
+        slack = level - val
+        if not slack > 1e-9 * self.scale:
+            return None
+        self.stats["lifted_rounds"] = self.stats.get("lifted_rounds", 0) + 1
+        share = 0.999 * slack / sum(len(ty.agents) for ty in self.types)
+        return [b + share for b in base]
+
+    def _prune_level(self, state: Incumbent) -> float:
+        """A node whose bound is at most this cannot hold a better solution than the incumbent."""
+        if state.best is None:
+            return -math.inf
+        return state.value
+

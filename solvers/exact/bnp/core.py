@@ -1,0 +1,66 @@
+"""The branch-and-price solver of one call: the problem data, the column pool and the master LP
+(:class:`~.master.Master`), pricing (:class:`~.pricing.Pricing`), column generation
+(:class:`~.colgen.ColumnGeneration`) and the primal heuristics (:class:`~.primal.Primal`) on one object, which
+the tree (:mod:`.tree`) drives node by node."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mssbcr import Deadline, Instance
+
+from .._common import all_integer, shortest_paths
+from .branching import Candidate, candidate
+from .colgen import ColumnGeneration
+from .master import Master
+from .params import BnpParams
+from .pricing import Pricing
+from .primal import Primal
+from .problem import _ng_neighbourhoods, _skip_margin, _types
+
+
+class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal):
+    def __init__(self, instance: Instance, prm: BnpParams, deadline: Deadline, seed: int) -> None:
+        import highspy
+
+        self.hs = highspy
+        self.inst = instance
+        self.prm = prm
+        self.deadline = deadline  # the call's (its elapsed time); each search gets a deadline of its own
+        self.N = N = instance.num_nodes
+        self.D = instance.num_depots
+        self.dist = np.asarray(instance.dist, dtype=np.float64)
+        self.sp = shortest_paths(self.dist)
+        self.skip = _skip_margin(self.dist, self.sp, np.asarray(instance.budgets, dtype=float))
+        self.metric = self.skip is not None
+        # dropping non-positive prizes skips up to N nodes of a route: the pricing's budget covers it
+        self.types = _types(instance, self.sp, 0.0 if self.skip is None else (N + 2) * self.skip)
+        self.T = len(self.types)
+        self.ng = _ng_neighbourhoods(self.dist, self.D, N, int(prm.ng_size))  # grown by _grow_ng (DSSR)
+        self.r = np.asarray(instance.rewards, dtype=np.float64)
+        self.int_rewards = all_integer(self.r)
+        self.scale = max(1.0, float(self.r.max()) if N else 1.0)
+        self.big = float(self.r.sum()) + 1.0
+        # column pool
+        self.col_type: list[int] = []
+        self.col_route: list[tuple[int, ...]] = []
+        self.col_reward: list[float] = []
+        self.col_keys: dict[tuple[int, tuple[int, ...]], int] = {}
+        self.n_art = N  # columns 0..N-1 are the artificial columns of the node rows
+        self.stats: dict[str, Any] = {
+            "types": self.T, "metric": self.metric, "lp_solves": 0, "pricing_calls": 0, "exact_pricing_calls": 0,
+            "incomplete_pricing": 0, "time_pricing": 0.0, "time_master": 0.0, "time_mip": 0.0, "labels_work": 0,
+        }
+        # HiGHS keeps one thread scheduler per process, sized by the first run: start a fresh one so that
+        # ``workers`` applies whatever ran before in this process
+        highspy.Highs.resetThreadScheduler(False)
+        self._rot = 0  # the type an exact pricing round starts with
+        self._partial = 0  # exact rounds in a row that stopped at a type with columns (no bound from them)
+        self.slice = [1.0] * self.T  # seconds an exact pricing call of each type may take (see price)
+        self._build_master(seed)
+
+    def branch_candidates(self, x: np.ndarray) -> Candidate | None:
+        """What the node's LP solution ``x`` branches on (:func:`~.branching.candidate`); None: integral."""
+        return candidate(x, self.n_art, self.col_type, self.col_route, self.r)

@@ -1,0 +1,159 @@
+"""The restricted master LP of branch-and-price in HiGHS: its rows (one per node, ``<= 1`` or ``= 1`` where
+branching forces the node, one per agent type, ``<= m_t``), the column pool (elementary, checker-feasible
+routes; columns ``0..N-1`` are the artificial columns of the node rows), a node's column bounds, and reading
+solutions back."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from mssbcr import Deadline, Instance, Solution
+from mssbcr.solution import within_budget
+
+from .._common import tour_length
+from .._skeleton import new_highs
+from .branching import Decision, restrictions
+from .params import RC_EPS, BnpParams
+from .problem import _Type
+
+
+class Master:
+    """The master's part of :class:`~solvers.exact.bnp.core._BranchAndPrice` (its attributes are set there)."""
+
+    hs: Any
+    inst: Instance
+    prm: BnpParams
+    types: list[_Type]
+    N: int
+    T: int
+    r: np.ndarray
+    scale: float
+    big: float
+    stats: dict[str, Any]
+
+    # ---- master LP
+
+    def _build_master(self, seed: int) -> None:
+        hs = self.hs
+        h = new_highs(self.prm.log)
+        h.setOptionValue("output_flag", bool(self.prm.log))
+        h.setOptionValue("threads", int(self.prm.workers))
+        h.setOptionValue("random_seed", int(seed) % (2**31 - 1))
+        h.changeObjectiveSense(hs.ObjSense.kMaximize)
+        inf = hs.kHighsInf
+        N, T = self.N, self.T
+        lo = np.zeros(N + T)
+        hi = np.concatenate([np.ones(N), [float(len(t.agents)) for t in self.types]])
+        h.addRows(N + T, lo, hi, 0, np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32), np.zeros(0))
+        if N:
+            idx = np.arange(N, dtype=np.int32)
+            h.addCols(N, np.full(N, -self.big), np.zeros(N), np.zeros(N), N, idx, idx, np.ones(N))
+        self.h = h
+        self.inf = inf
+
+    def add_columns(self, t: int, routes: list[tuple[int, ...]], pi: np.ndarray | None = None,
+                    mu: float = 0.0) -> int:
+        """Add the checker-feasible, new routes of type ``t``; returns how many were added (with duals
+        ``pi``, ``mu``: how many of them have a positive reduced cost there)."""
+        ty = self.types[t]
+        costs, starts, index, vals = [], [], [], []
+        nnz = 0
+        positive = 0
+        for route in routes:
+            key = (t, route)
+            if not route or key in self.col_keys or len(set(route)) < len(route):
+                continue  # a column is an elementary route (an ng-route with a cycle never enters the master)
+            L = tour_length(self.inst, ty.agents[0], route)
+            if not within_budget(L, ty.budget):
+                continue  # only the relaxed budget admits it: it stays out (the bound counted it)
+            self.col_keys[key] = self.n_art + len(self.col_type)
+            self.col_type.append(t)
+            self.col_route.append(route)
+            rew = float(self.r[list(route)].sum())
+            self.col_reward.append(rew)
+            if pi is None or rew - float(pi[list(route)].sum()) - mu > RC_EPS * self.scale:
+                positive += 1
+            costs.append(rew)
+            starts.append(nnz)
+            index.extend(route)
+            index.append(self.N + t)
+            vals.extend([1.0] * (len(route) + 1))
+            nnz += len(route) + 1
+        if costs:
+            k = len(costs)
+            self.h.addCols(k, np.asarray(costs), np.zeros(k), np.full(k, self.inf), nnz,
+                           np.asarray(starts, dtype=np.int32), np.asarray(index, dtype=np.int32),
+                           np.asarray(vals))
+        return positive
+
+    def solve_lp(self, within: Deadline) -> bool:
+        t0 = time.perf_counter()
+        h = self.h
+        rem = within.remaining()
+        # HiGHS's time_limit counts the object's run time over every run so far
+        h.setOptionValue("time_limit", h.getRunTime() + max(0.05, rem - 0.05) if math.isfinite(rem) else self.inf)
+        h.run()
+        self.stats["lp_solves"] += 1
+        self.stats["time_master"] += time.perf_counter() - t0
+        ms = h.getModelStatus()
+        self.last_lp_status = h.modelStatusToString(ms)
+        return ms == self.hs.HighsModelStatus.kOptimal
+
+    # ---- node restrictions
+
+    def restrictions(self, decisions: tuple[Decision, ...]) -> tuple[np.ndarray, list[set], np.ndarray]:
+        """``(allowed (T, N) bool, forbidden arcs per type as {(u, v)} with -1 = depot, forced (N,) bool)``."""
+        return restrictions([ty.reach for ty in self.types], self.N, decisions)
+
+    def column_ok(self, allowed: np.ndarray, forb: list[set]) -> np.ndarray:
+        ok = np.ones(len(self.col_type), dtype=bool)
+        any_forb = any(forb)
+        for c, (t, route) in enumerate(zip(self.col_type, self.col_route, strict=True)):
+            if not allowed[t, list(route)].all():
+                ok[c] = False
+            elif any_forb and forb[t]:
+                f = forb[t]
+                prev = -1
+                for i in (*route, -1):
+                    if (prev, i) in f:
+                        ok[c] = False
+                        break
+                    prev = i
+        return ok
+
+    def apply(self, decisions: tuple[Decision, ...]) -> tuple[np.ndarray, list[set], np.ndarray, np.ndarray]:
+        allowed, forb, forced = self.restrictions(decisions)
+        ok = self.column_ok(allowed, forb)
+        self._set_bounds(ok, forced)
+        return allowed, forb, forced, ok
+
+    def _set_bounds(self, ok: np.ndarray, forced: np.ndarray) -> None:
+        N = self.N
+        h = self.h
+        if N:
+            idx = np.arange(N, dtype=np.int32)
+            h.changeRowsBounds(N, idx, forced.astype(float), np.ones(N))
+            h.changeColsBounds(N, idx, np.zeros(N), forced.astype(float))
+        C = len(ok)
+        if C:
+            idx = np.arange(self.n_art, self.n_art + C, dtype=np.int32)
+            h.changeColsBounds(C, idx, np.zeros(C), np.where(ok, self.inf, 0.0))
+
+    def solution_of(self, chosen: list[int]) -> Solution:
+        tours: list[list[int]] = [[] for _ in range(self.inst.num_agents)]
+        used = [0] * self.T
+        for c in chosen:
+            t = self.col_type[c]
+            ty = self.types[t]
+            if used[t] < len(ty.agents):
+                tours[ty.agents[used[t]]] = list(self.col_route[c])
+                used[t] += 1
+        return Solution(tours)
+
+    def integral_solution(self, x: np.ndarray) -> Solution:
+        cols = [int(c) for c in np.flatnonzero(x[self.n_art:] > 0.5)]
+        return self.solution_of(cols)

@@ -1,0 +1,89 @@
+"""Parameters and constants of the branch-and-price backend."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from mssbcr import InvalidParameterError
+from mssbcr.params import check_bool, check_int
+
+from .._common import ExactParams
+
+#: Relative margin added to every Lagrangian bound (covers float error in duals and prize sums).
+BOUND_MARGIN = 1e-9
+#: A column enters the master when its reduced cost exceeds this (relative to the largest reward).
+RC_EPS = 1e-9
+#: Default of ``full_round_every``: every this many exact rounds in a row, one prices every type even after
+#: columns were found (so a Lagrangian bound exists).
+FULL_ROUND_EVERY = 4
+#: The share of the time left that branch-and-price has alone before a hand-over (``compact_nodes``; measured on
+#: TOP: ``FORMULATION.md``, "Branch-and-price: the hand-over").
+COMPACT_SHARE = 0.15
+#: A tree that has solved fewer nodes than this in that share is slow (each node's pricing is expensive).
+COMPACT_MIN_NODES = 20
+#: Instances of up to this many reachable nodes qualify too when the warm start has a route of at least
+#: :data:`COMPACT_LONG_ROUTE` nodes (long routes are where the labelling explodes and the MILP does well).
+COMPACT_LONG_NODES = 64
+COMPACT_LONG_ROUTE = 20
+
+
+@dataclass(frozen=True)
+class BnpParams(ExactParams):
+    """:class:`~solvers.exact._common.ExactParams` (``workers``: HiGHS threads; ``preprocess`` and
+    ``symmetry_breaking`` have no effect: reachability is always used and identical agents always share one
+    type) plus
+
+    - ``columns_per_pricing``: most columns one pricing call adds per type (default 30).
+    - ``heuristic_neighbours``: successors per vertex in the restricted (heuristic) labelling; 0 = exact only.
+    - ``root_mip``: solve the restricted master as a MIP for incumbents (root, and when the pool grew).
+    - ``max_labels``: label store limit of one exact pricing call (bounds memory; the bound stays valid).
+    - ``bidirectional``: exact pricing by bidirectional labelling (default) or forward-only labelling.
+    - ``smoothing``: Wentges dual smoothing factor in ``[0, 1)`` (0: price at the LP's duals).
+    - ``dive``: after the root, dive for an incumbent (fix the largest fractional column, re-price, repeat).
+    - ``ng_size``: exact pricing over ng-routes whose neighbourhoods start as each node and its
+      ``ng_size - 1`` nearest (by ``d(i, j) + d(j, i)``) and grow on the cycles that pricing returns (default
+      8); 0 (or ``>= N``): elementary labelling throughout.
+    - ``ng_memory``: ``"call"`` (default): the neighbourhoods one pricing call grew are dropped when it returns;
+      ``"solve"``: they are kept for the rest of the solve and shared by all agent types.
+    - ``qpath_buckets``: length buckets of the exact pricing's second completion bound, the best 2-cycle-free
+      walk to the end depot (:func:`~solvers.exact._pricing._qpath_table`; default 256); 0: the knapsack bound
+      alone.
+    - ``full_round_every``: every this many exact rounds in a row, one prices every agent type even after a
+      type returned columns (only such a round gives a Lagrangian bound; default 4, 1 = every round).
+    - ``compact_nodes``: instances with at most this many reachable nodes (or up to
+      :data:`COMPACT_LONG_NODES` with a warm-start route of :data:`COMPACT_LONG_ROUTE` nodes or more) hand the
+      rest of the time to the compact MILP when, after :data:`COMPACT_SHARE` of the limit, the root's pricing
+      has not converged or the tree is slow (default 40; 0 = never; only with a time limit).
+    """
+
+    columns_per_pricing: int = 30
+    heuristic_neighbours: int = 6
+    root_mip: bool = True
+    max_labels: int = 3_000_000
+    bidirectional: bool = True
+    smoothing: float = 0.5
+    dive: bool = True
+    ng_size: int = 8
+    qpath_buckets: int = 256
+    full_round_every: int = FULL_ROUND_EVERY
+    compact_nodes: int = 40
+    ng_memory: str = "call"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_int("columns_per_pricing", self.columns_per_pricing, 1, 10_000, numpy=True)
+        check_int("heuristic_neighbours", self.heuristic_neighbours, 0, 10_000, numpy=True)
+        check_bool("root_mip", self.root_mip)
+        check_int("max_labels", self.max_labels, 1000, 10**9, numpy=True)
+        check_bool("bidirectional", self.bidirectional)
+        check_bool("dive", self.dive)
+        check_int("ng_size", self.ng_size, 0, 10**6, numpy=True)
+        check_int("qpath_buckets", self.qpath_buckets, 0, 4096, numpy=True)  # table memory: n x 8 x buckets
+        check_int("full_round_every", self.full_round_every, 1, 10**6, numpy=True)
+        check_int("compact_nodes", self.compact_nodes, 0, 10**6, numpy=True)
+        if self.ng_memory not in ("call", "solve"):
+            raise InvalidParameterError(f"ng_memory must be 'call' or 'solve', got {self.ng_memory!r}")
+        number = isinstance(self.smoothing, int | float) and not isinstance(self.smoothing, bool)
+        if not (number and 0.0 <= self.smoothing < 1.0):
+            raise InvalidParameterError(f"smoothing must be a number in [0, 1), got {self.smoothing!r}")
+

@@ -1,0 +1,149 @@
+"""Pricing orchestration of branch-and-price: one agent type's local graph on the reduced prizes, the
+restricted (heuristic) or exact labelling kernel on it (:mod:`solvers.exact._pricing`), and the ng-route loop
+that grows the neighbourhoods on the cycles it returns (DSSR)."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from mssbcr import Deadline
+
+from .._skeleton import interruptible
+from .params import RC_EPS, BnpParams
+from .problem import _grow_ng, _Type
+
+
+class Pricing:
+    """The pricing's part of :class:`~solvers.exact.bnp.core._BranchAndPrice`."""
+
+    prm: BnpParams
+    types: list[_Type]
+    D: int
+    dist: np.ndarray
+    sp: np.ndarray
+    skip: float | None
+    metric: bool
+    ng: np.ndarray | None
+    r: np.ndarray
+    scale: float
+    slice: list[float]
+    stats: dict[str, Any]
+
+    def price(self, t: int, allowed: np.ndarray, forb: set, pi: np.ndarray, mu: float, exact: bool,
+              forced: np.ndarray, within: Deadline,
+              lift: float | None = None) -> tuple[list[tuple[int, ...]], float, bool]:
+        """Elementary routes of type ``t`` with reduced cost > 0 (prize above ``lift`` when given), and ``ub``
+        (exact only: a bound on the best elementary route's prize, at least the threshold). The exact pricing
+        runs over ng-routes: while it returns routes of positive reduced cost and none of them is elementary,
+        the neighbourhoods grow on their cycles and it runs again (every run's ``ub`` is valid; the smallest is
+        returned)."""
+        prize_all = self.r - pi
+        cand = allowed[t].copy()
+        if self.metric:
+            cand &= prize_all > 0
+        nodes = np.flatnonzero(cand)
+        thr = mu + RC_EPS * self.scale if lift is None else max(lift, mu + RC_EPS * self.scale)
+        if len(nodes) == 0:
+            return [], max(thr, 0.0), True
+        rem = within.remaining()
+        if rem < 0.05:
+            return [], math.inf, False  # no time left: no route, the trivial bound
+        graph = self._pricing_graph(t, nodes, forb, prize_all)
+        deadline = time.perf_counter() + max(0.02, rem - 0.05)  # the heuristic pricing stops at the time limit
+        if exact:
+            # a time slice per type, doubled each time it ran out without a column, and at most half the time
+            # left: a call cut short still bounds its type (ub) and returns the routes it found
+            seconds = min(self.slice[t], 0.5 * rem, rem - 0.1)
+            deadline = time.perf_counter() + max(0.02, seconds)
+        best_ub = math.inf
+        # the neighbourhoods this call grows: its own copy of the base ones (ng_memory "call"), or the solve's
+        ng = None
+        if exact and self.ng is not None:
+            ng = self.ng.copy() if self.prm.ng_memory == "call" else self.ng
+        while True:
+            ngl = None if ng is None else ng[np.ix_(nodes, nodes)]
+            routes, ub, complete = self._kernel(t, graph, thr, exact, ngl, deadline)
+            best_ub = min(best_ub, ub)
+            out = [r for r in routes if len(set(r)) == len(r)]
+            cycles = len(out) < len(routes)
+            if cycles:
+                self.stats["ng_cyclic_routes"] = self.stats.get("ng_cyclic_routes", 0) + len(routes) - len(out)
+                _grow_ng(ng, [r for r in routes if len(set(r)) < len(r)])
+            if out or not cycles or time.perf_counter() > deadline:  # (a run cut short by cycles: again)
+                proven = exact and complete and not (cycles and not out)  # no column and cycles left: unproven
+                if exact and not proven and not out:
+                    self.slice[t] *= 2.0
+                return out, float(best_ub), proven
+            self.stats["ng_reprice"] = self.stats.get("ng_reprice", 0) + 1
+
+    def _pricing_graph(self, t: int, nodes: np.ndarray, forb: set, prize_all: np.ndarray) -> dict[str, Any]:
+        """The local graph of type ``t`` on ``nodes`` (global indices), with the arcs in ``forb`` removed."""
+        ty = self.types[t]
+        locs = nodes + self.D
+        cs = self.dist[ty.start, locs].copy()
+        ce = self.dist[locs, ty.end].copy()
+        cc = self.dist[np.ix_(locs, locs)].copy()
+        np.fill_diagonal(cc, np.inf)
+        if forb:
+            pos = {int(i): k for k, i in enumerate(nodes)}
+            for a, b in forb:
+                if a == -1 and b in pos:
+                    cs[pos[b]] = np.inf
+                elif b == -1 and a in pos:
+                    ce[pos[a]] = np.inf
+                elif a in pos and b in pos:
+                    cc[pos[a], pos[b]] = np.inf
+        return {"nodes": nodes, "cs": cs, "ce": ce, "cc": cc,
+                "sp": np.ascontiguousarray(self.sp[np.ix_(locs, locs)]),
+                "tail": np.ascontiguousarray(self.sp[locs, ty.end]),
+                "head": np.ascontiguousarray(self.sp[ty.start, locs]),
+                "prize": np.ascontiguousarray(prize_all[nodes])}
+
+    def _kernel(self, t: int, g: dict[str, Any], thr: float, exact: bool, ng: np.ndarray | None,
+                deadline: float) -> tuple[list[tuple[int, ...]], float, bool]:
+        """One labelling run on the local graph ``g``: exact (``ng``: the local neighbourhoods, None =
+        elementary) or restricted to the nearest successors; ``(routes in global indices, ub, complete)``."""
+        from .._pricing import bidir_pricing, label_pricing, ng_bits
+
+        n = len(g["nodes"])
+        ty = self.types[t]
+        K = self.prm.columns_per_pricing
+        bits = ng_bits(np.ones((n, n), dtype=bool) if ng is None else ng)
+        skip = -1.0 if self.skip is None else float(self.skip)
+        common = (g["cs"], g["cc"], g["ce"], g["sp"], g["tail"])
+        if exact and self.prm.bidirectional:
+            args = (*common, g["head"], g["prize"], float(ty.relaxed), float(thr), K, 2**62, self.prm.max_labels,
+                    skip, bits)
+            fn = bidir_pricing
+            qb = int(self.prm.qpath_buckets)
+        else:
+            if exact:
+                succ, nsucc, work_limit, max_labels = np.tile(np.arange(n), (n, 1)), n, 2**62, self.prm.max_labels
+            else:
+                nsucc = min(n, self.prm.heuristic_neighbours)
+                succ = np.argsort(g["cc"], axis=1, kind="stable")[:, :nsucc]
+                work_limit, max_labels = 2_000_000, 200_000
+            args = (*common, g["prize"], float(ty.relaxed), float(thr), succ.astype(np.int64), nsucc, K,
+                    work_limit, max_labels, skip, bits)
+            fn = label_pricing
+            qb = int(self.prm.qpath_buckets) if exact else 0  # the heuristic pricing: its cheap bound alone
+        t0 = time.perf_counter()
+        stop = np.zeros(1, dtype=np.int64)  # the kernel returns within milliseconds once stop[0] is set
+        _, routes, m, ub, work, complete, _ = interruptible(
+            lambda: fn(*args, stop, qb), lambda: stop.__setitem__(0, 1), deadline
+        )
+        self.stats["time_pricing"] += time.perf_counter() - t0
+        self.stats["pricing_calls"] += 1
+        self.stats["labels_work"] += int(work)
+        if exact:
+            self.stats["exact_pricing_calls"] += 1
+            if not complete:
+                self.stats["incomplete_pricing"] += 1
+        nodes = g["nodes"]
+        out = [tuple(int(nodes[v]) for v in routes[q][routes[q] >= 0]) for q in range(m)]
+        return out, float(ub), bool(complete)
+

@@ -1,0 +1,212 @@
+"""The branch-and-bound tree of branch-and-price, best bound first: the open nodes, the root's incumbent
+search, branching (:mod:`.branching`) and the bound of what is left open."""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mssbcr import Deadline, Instance, MssbcrError, SolverError, evaluate
+from mssbcr.metrics import meets
+
+from .._skeleton import Incumbent
+from .branching import Candidate, Decision
+from .core import _BranchAndPrice
+from .params import BnpParams
+
+
+@dataclass
+class _Node:
+    bound: float
+    decisions: tuple[Decision, ...]
+    depth: int = 0
+
+
+def improve(instance: Instance, state: Incumbent, hook: Any) -> None:
+    """Improve the incumbent with ``hook`` (the pipeline's ``improve``: ``pyvrp`` for min(10 s, 5% of the time
+    left)); without the hook, or when it cannot run, nothing happens."""
+    if hook is None:
+        return
+    try:
+        out = hook(state.best)
+    except (ImportError, MssbcrError):  # a reference heuristic that cannot run here only costs the warm start
+        return
+    if out is not None and out.solution is not None:
+        ev = evaluate(instance, out.solution)
+        if ev.feasible:
+            state.take(out.solution, ev.reward)
+
+
+class _Tree:
+    """The branch-and-bound tree over :class:`_BranchAndPrice` nodes, best bound first: the heap of open
+    nodes, the incumbent search at the root, the branching, and the bound of what is left open."""
+
+    def __init__(self, instance: Instance, prm: BnpParams, deadline: Deadline, bp: _BranchAndPrice,
+                 state: Incumbent, root_bound: float, improve: Any = None) -> None:
+        self.instance, self.prm, self.deadline, self.bp, self.state = instance, prm, deadline, bp, state
+        self.improve = improve
+        self.within = deadline  # the deadline of the current run (a share of the call's before a hand-over)
+        self.root_bound = root_bound
+        state.trace.append((deadline.elapsed(), root_bound))
+        self.heap: list[tuple[float, int, _Node]] = []
+        self.counter = 0
+        heapq.heappush(self.heap, (-root_bound, self.counter, _Node(root_bound, ())))
+        self.tol_pruned = -math.inf  # largest bound of a node pruned only because it met the incumbent within tol.
+        self.nodes_done = 0
+        self.open_nodes = 0
+        self.root_done = False
+        self.incumbent_search_done = False
+        self.last_mip_pool = 0
+        self.global_bound = root_bound
+        self.current: _Node | None = None
+
+    def run(self, within: Deadline) -> None:
+        """Solve open nodes, best bound first, until none is left or ``within`` is (nearly) spent."""
+        self.within = within
+        while self.heap:
+            if within.remaining() < 0.1:
+                break
+            _negb, _, node = heapq.heappop(self.heap)
+            self.current = node
+            if self._pruned(node.bound) or not self._process(node):
+                if self.current is not None:  # the search stops at this node
+                    break
+            self.current = None
+
+    def resume(self, within: Deadline) -> None:
+        """Go on after :meth:`run` stopped for time: the node it was solving goes back on the heap (its columns
+        stay in the pool), then :meth:`run` again, until ``within``."""
+        if self.current is not None:
+            self.counter += 1
+            heapq.heappush(self.heap, (-self.current.bound, self.counter, self.current))
+            self.current = None
+        self.run(within)
+
+    def _pruned(self, bound: float) -> bool:
+        """Whether the incumbent prunes a node of ``bound`` (within the optimality tolerance: the bound still
+        counts for the final bound)."""
+        state = self.state
+        if state.best is not None and bound <= state.value:
+            self.current = None
+            return True
+        if state.best is not None and meets(state.value, bound):
+            self.tol_pruned = max(self.tol_pruned, bound)
+            self.current = None
+            return True
+        return False
+
+    def _process(self, node: _Node) -> bool:
+        """Solve ``node`` by column generation, then prune it, take its integral solution or branch. False when
+        the search must stop here (time, or a pricing that could not finish with nothing to branch on; the node
+        stays open with its bound)."""
+        bp, state, within = self.bp, self.state, self.within
+        allowed, forb, forced, ok = bp.apply(node.decisions)
+
+        def search(x_now: np.ndarray | None, b: float = node.bound) -> None:
+            self._incumbent_search(b, x_now, allowed, forb, forced, ok, node)
+
+        # the root's incumbent search runs at the latest a third of the way from the call's start to ``within``
+        slow_at = self.deadline.start + (within.end - self.deadline.start) / 3
+        bound, x, converged = bp.column_generation(node.bound, state, allowed, forb, forced, within,
+                                                   None if self.root_done else search, slow_at)
+        node.bound = bound
+        self.nodes_done += 1
+        if not self.root_done:
+            self._root_done(bound, x, converged)
+            if not self.incumbent_search_done:
+                self._incumbent_search(bound, x, allowed, forb, forced, ok, node)
+        if x is not None and converged and state.best is not None and bound <= state.value:
+            self.current = None
+            return True
+        if x is None or not converged:
+            # interrupted (time) or a pricing that could not finish: keep the node open with its bound
+            if within.remaining() < 0.1:
+                return False
+            if x is None:
+                raise SolverError(f"bnp: HiGHS could not solve the restricted master LP ({bp.last_lp_status})")
+        cand = bp.branch_candidates(x)
+        if cand is None:
+            # integral LP optimum: a solution (artificials at 0 unless the node is infeasible)
+            if np.all(x[: bp.n_art] < 1e-9):
+                bp.offer(state, bp.integral_solution(x))
+            if converged:
+                if state.best is not None and not bound <= state.value and meets(state.value, bound):
+                    self.tol_pruned = max(self.tol_pruned, bound)
+                self.current = None
+                return True
+            return False  # pricing could not finish and nothing to branch on: stop with the node's bound
+        if meets(max(state.value, 0.0), bound) and state.best is not None:
+            self.tol_pruned = max(self.tol_pruned, bound)
+            self.current = None
+            return True
+        self._branch(node, cand, bound)
+        return True
+
+    def _root_done(self, bound: float, x: np.ndarray | None, converged: bool) -> None:
+        self.root_done = True
+        stats = self.bp.stats
+        stats["root_bound"] = bound
+        stats["root_lp"] = float(self.bp.h.getInfo().objective_function_value) if x is not None else None
+        stats["root_converged"] = converged
+        stats["root_time"] = self.deadline.elapsed()
+        stats["root_columns"] = len(self.bp.col_type)
+
+    def _open_gap(self, bound_now: float) -> bool:
+        state = self.state
+        return state.best is None or not (bound_now <= state.value or meets(state.value, bound_now))
+
+    def _incumbent_search(self, bound_now: float, x_now: np.ndarray | None, allowed, forb, forced, ok,
+                          node: _Node) -> None:
+        """The root's incumbent search: master MIP, then pyvrp and a dive while a gap remains."""
+        bp, prm, within, state = self.bp, self.prm, self.within, self.state
+        self.incumbent_search_done = True
+        if prm.root_mip and within.remaining() > 0.3:
+            bp.master_mip(state, within.share(0.25, 20.0).seconds)
+            self.last_mip_pool = len(bp.col_type)
+        if prm.warm_start and self.instance.num_nodes >= 15 and self._open_gap(bound_now):
+            improve(self.instance, state, self.improve)  # only when the root left a gap
+            if state.best is not None:  # its routes join the pool (the tree's later MIPs can use them)
+                for t, ty in enumerate(bp.types):
+                    bp.add_columns(t, [tuple(state.best.tours[j]) for j in ty.agents if state.best.tours[j]])
+        if x_now is not None and prm.dive and self._open_gap(bound_now) and within.remaining() > 0.5:
+            bp.dive(state, allowed, forb, forced, ok, within.share(0.1, 10.0).seconds, within)
+            bp.apply(node.decisions)  # the dive changed column bounds: the node's own come back
+
+    def _branch(self, node: _Node, cand: Candidate, bound: float) -> None:
+        """Push the two children of ``node`` on candidate ``cand``; the master MIP again when the pool has grown;
+        the global bound lowered when the open nodes allow."""
+        bp, prm, within, state, stats = self.bp, self.prm, self.within, self.state, self.bp.stats
+        key = f"branch_{cand.name}"
+        stats[key] = stats.get(key, 0) + 1
+        for d in cand.children():
+            self.counter += 1
+            heapq.heappush(self.heap, (-bound, self.counter, _Node(bound, (*node.decisions, d), node.depth + 1)))
+        self.current = None
+        if prm.root_mip and len(bp.col_type) > 1.5 * self.last_mip_pool + 50 and within.remaining() > 1.0:
+            bp.master_mip(state, within.share(0.05, 5.0).seconds)
+            self.last_mip_pool = len(bp.col_type)
+        open_b = max([-b for b, _, _ in self.heap], default=-math.inf)
+        gb = max(open_b, self.tol_pruned, state.value)
+        if gb < self.global_bound:
+            self.global_bound = gb
+            state.trace.append((self.deadline.elapsed(), gb))
+
+    def final_bound(self) -> float:
+        """The largest bound left: open nodes (the one being solved included), tolerance-pruned ones and the
+        incumbent, at most the root's trivial bound, raised to the incumbent when it meets it."""
+        state = self.state
+        open_bounds = [nd.bound for _, _, nd in self.heap]
+        if self.current is not None:
+            open_bounds.append(self.current.bound)
+        self.open_nodes = len(open_bounds)
+        final = max([*open_bounds, self.tol_pruned, state.value if state.best is not None else 0.0])
+        final = min(final, self.root_bound)
+        if state.best is not None and meets(state.value, final):
+            final = max(final, state.value)
+        return final
+
+
