@@ -32,6 +32,9 @@ from ._granular import Granular, GranularState
 #: Iterations when neither ``time_limit`` nor ``iterations`` is given.
 DEFAULT_ITERATIONS = 2_000
 
+#: At most this many served nodes removed per iteration (the default ``region``).
+REGION = 24
+
 
 @dataclass(frozen=True)
 class CityParams:
@@ -44,7 +47,7 @@ class CityParams:
     """
 
     neighbours: int = gk.DEFAULT_K
-    region: int = 24
+    region: int = REGION
     iterations: int | None = None
 
     def __post_init__(self) -> None:

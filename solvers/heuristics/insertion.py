@@ -41,12 +41,17 @@ class InsertionParams:
       positions beside each node's ``neighbours`` nearest nodes, a lazy heap); ``None`` (default) uses it
       exactly when the instance has no dense matrix (above :data:`mssbcr.instance.DENSE_LIMIT` locations).
     - ``neighbours``: candidate-list size of the granular search.
+    - ``polish``: granular path only, with ``improve``: ruin-and-recreate iterations after the construction
+      (``city``'s move, seeded by ``seed``), the granular stand-in for the dense path's 2-opt + or-opt after
+      every insertion. ``None`` (default): ``N // 10`` when the instance has no dense matrix, else 0 (so that
+      ``granular=True`` on a small instance is the construction alone); 0: none.
     """
 
     improve: bool = True
     ratio: str = "reward_per_length"
     granular: bool | None = None
     neighbours: int = DEFAULT_K
+    polish: int | None = None
 
     def __post_init__(self) -> None:
         check_bool("improve", self.improve)
@@ -54,6 +59,8 @@ class InsertionParams:
         if self.granular is not None:
             check_bool("granular", self.granular)
         check_int("neighbours", self.neighbours, 1)
+        if self.polish is not None:
+            check_int("polish", self.polish, 0)
 
     @classmethod
     def from_kwargs(cls, **params: Any) -> InsertionParams:
@@ -104,7 +111,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     p = InsertionParams.from_kwargs(**params)
     deadline = clock.working().end if clock.limited else None
     if p.granular or (p.granular is None and not instance.dense):
-        return _run_granular(instance, p, t0, deadline)
+        return _run_granular(instance, p, t0, deadline, seed)
     T, cnt, lens, visited = ls.empty_state(instance)
     caps = ls.caps_for(instance)
     steps = greedy_fill(
@@ -125,15 +132,22 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     )
 
 
-def _run_granular(instance: Instance, p: InsertionParams, t0: float, deadline: float | None) -> Outcome:
-    """``insertion`` at city scale (see :class:`InsertionParams` ``granular``)."""
+def _run_granular(instance: Instance, p: InsertionParams, t0: float, deadline: float | None,
+                  seed: int) -> Outcome:
+    """``insertion`` at city scale (see :class:`InsertionParams` ``granular`` and ``polish``)."""
     from mssbcr.bounds import knapsack_bound
 
     from ._granular import Granular
+    from .city import REGION, _search
 
     g = Granular(instance, p.neighbours, ratio=RATIOS[p.ratio], ls_moves=LS_MOVES if p.improve else 0)
     st = g.empty_state()
     steps, timed_out, rounds = g.fill(st, deadline, max_rounds=8 if p.improve else 1)
+    construct_reward = st.reward()
+    polish = (0 if instance.dense else instance.num_nodes // 10) if p.polish is None else p.polish
+    done = 0
+    if p.improve and polish and instance.num_nodes and not timed_out:
+        done, _ = _search(g, st, seed, REGION, polish, deadline, t0, [])
     bound = knapsack_bound(instance)
     return Outcome(
         solution=st.to_solution(),
@@ -145,7 +159,9 @@ def _run_granular(instance: Instance, p: InsertionParams, t0: float, deadline: f
             "rounds": rounds,
             "length": float(st.lens.sum()),
             "time_s": time.perf_counter() - t0,
-            "stopped_by_time": bool(timed_out),
+            "stopped_by_time": bool(timed_out or (deadline is not None and time.perf_counter() >= deadline)),
             "granular": True,
+            "construct_reward": construct_reward,
+            "polish_iterations": done,
         },
     )

@@ -68,6 +68,20 @@ def test_city_improves_on_insertion_and_repeats_under_an_iteration_limit(small_l
     assert a.bound is not None and a.bound >= a.reward
 
 
+def test_insertion_polishes_its_construction_above_the_limit(small_limit):
+    """Above the limit ``insertion`` runs N // 10 ruin-and-recreate iterations after the construction (the
+    stand-in for the dense path's re-optimisation after every insertion); ``polish=0`` is the construction."""
+    inst = uniform(5, 600, seed=4)
+    plain = mssbcr.solve(inst, "insertion", polish=0)
+    res = mssbcr.solve(inst, "insertion", seed=1)
+    assert plain.stats["polish_iterations"] == 0 and res.stats["polish_iterations"] == 60
+    assert res.stats["construct_reward"] == pytest.approx(plain.reward)
+    assert res.reward > plain.reward  # 60 iterations find something on 600 sites
+    assert mssbcr.solve(inst, "insertion", seed=1).solution == res.solution  # reproducible by seed
+    with pytest.raises(mssbcr.InvalidParameterError, match="polish"):
+        mssbcr.solve(inst, "insertion", polish=-1)
+
+
 def test_city_honours_its_time_limit(small_limit):
     inst = uniform(20, 3000, seed=1)
     mssbcr.solve(uniform(3, 400, seed=0), "city", iterations=5)  # warm-up in this process
