@@ -28,7 +28,6 @@ import argparse
 import contextlib
 import json
 import math
-import os
 import warnings
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
@@ -39,8 +38,9 @@ import numpy as np
 
 import mssbcr
 from mssbcr import registry
+from mssbcr._atomic import atomic_path
 from mssbcr.batch import BatchSummary, LocalExecutor, Task, error_message, make_tasks, record_method, run_batch
-from mssbcr.csvio import check_settings, drop_method_rows, upgrade_legacy
+from mssbcr.csvio import check_settings, drop_method_rows
 from mssbcr.exceptions import InvalidParameterError, MssbcrError
 from mssbcr.params import check_int
 
@@ -230,8 +230,9 @@ def run_cli(main: Callable[[], int]) -> int:
         return 2
 
 
-def command_line(script: str, argv: Sequence[str] | None) -> str:
-    """The command that reproduces a run (for the markdown summaries)."""
+def command_line(module: str, argv: Sequence[str] | None, *, env: str = "OMP_NUM_THREADS=1 ") -> str:
+    """The command that reproduces a run of ``python -m benchmarks.<module>`` (for the markdown summaries),
+    without the one-off actions ``--redo`` and ``--no-progress``."""
     import shlex
     import sys
 
@@ -241,7 +242,7 @@ def command_line(script: str, argv: Sequence[str] | None) -> str:
             k = args.index(opt)
             del args[k : k + (2 if opt == "--redo" else 1)]
         args = [a for a in args if not a.startswith(opt + "=")]
-    return "OMP_NUM_THREADS=1 python " + " ".join([f"benchmarks/{script}", *map(shlex.quote, args)])
+    return f"{env}python -m " + " ".join([f"benchmarks.{module}", *map(shlex.quote, args)])
 
 
 # ---------------------------------------------------------------------------------------------- instances
@@ -290,9 +291,8 @@ def ensure_instances(
             path = folder / f"{name}.json"
             if not path.exists():
                 inst = mssbcr.generators.generate(kind, m, n, s, max_points=max_points)
-                tmp = path.with_name(path.name + ".tmp")
-                mssbcr.write_instance(inst, tmp)
-                os.replace(tmp, path)  # a killed run never leaves a half-written instance behind
+                with atomic_path(path) as tmp:  # a killed run never leaves a half-written instance behind
+                    mssbcr.write_instance(inst, tmp)
                 made += 1
             out.append(InstanceFile(f"{Path(subfolder).as_posix()}/{name}.json", path, kind, m, n, s))
     if made:
@@ -385,11 +385,6 @@ def run_methods(
                 tasks = [Task(p, None, error_message(exc), run.method, 0,
                               limit(run, n), run.refine, dict(run.params), label=run.label) for p in paths]
             batches.append((run, n, tasks))
-    # a CSV from before the time_limit column: its settings were checked (check_settings), so its rows take
-    # the time limits of these runs; a row none of them made keeps the file as it is (one error sentence)
-    upgraded = upgrade_legacy(csv_path, (t for _, _, tasks in batches for t in tasks))
-    if upgraded:
-        log(f"{csv_path.name}: {upgraded} row(s) from an older mssbcr given their time_limit column")
     with LocalExecutor(jobs) as ex:
         for run, n, tasks in batches:
             s = run_batch(tasks, csv_path, ex, progress=progress)

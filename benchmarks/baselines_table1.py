@@ -26,29 +26,25 @@ below.
 
 Reduced scale (what produced the committed table, on a shared 2-core machine)::
 
-    OMP_NUM_THREADS=1 python benchmarks/baselines_table1.py --count-nt 20 --count-gt 5
+    OMP_NUM_THREADS=1 python -m benchmarks.baselines_table1 --count-nt 20 --count-gt 5
 
 Full scale (the paper's 1000 instances per size; hours)::
 
-    OMP_NUM_THREADS=1 python benchmarks/baselines_table1.py --count-nt 1000 --count-gt 1000
+    OMP_NUM_THREADS=1 python -m benchmarks.baselines_table1 --count-nt 1000 --count-gt 1000
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import _common as C
-import paper
-
 import mssbcr
+from benchmarks import _common as C
+from benchmarks import paper
 
 NT = [(5, 50), (5, 100), (7, 70), (10, 100)]
 GT = [(5, 200), (5, 300), (10, 500), (20, 1000)]
@@ -123,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
         **C.weights_settings(runs),
     }, forget=redone)
     rows = C.run_timed(instances, runs, files["csv"], args)
-    md = markdown(rows, scales, [r.name for r in runs], C.command_line("baselines_table1.py", argv))
+    md = markdown(rows, scales, [r.name for r in runs], C.command_line("baselines_table1", argv))
     return C.report(md, files["md"], files["csv"], files["md"])
 
 

@@ -10,11 +10,11 @@ rows already there (resumable), and ``<out>/bnp_<tag>.md``, the summary.
 
 Examples (one process at a time on a shared machine)::
 
-    OMP_NUM_THREADS=1 python benchmarks/bnp.py --tag uniform --sizes 5x50 --count 10 --time-limit 60 \\
+    OMP_NUM_THREADS=1 python -m benchmarks.bnp --tag uniform --sizes 5x50 --count 10 --time-limit 60 \\
         --methods bnp,milp,cpsat --top-sets ""
-    OMP_NUM_THREADS=1 python benchmarks/bnp.py --tag top --sizes "" --top-sets 1,2,3 --top-every 8 \\
+    OMP_NUM_THREADS=1 python -m benchmarks.bnp --tag top --sizes "" --top-sets 1,2,3 --top-every 8 \\
         --time-limit 60 --methods bnp
-    OMP_NUM_THREADS=1 python benchmarks/bnp.py --tag ng --sizes 5x50 --count 10 --top-sets "" --time-limit 60 \\
+    OMP_NUM_THREADS=1 python -m benchmarks.bnp --tag ng --sizes 5x50 --count 10 --top-sets "" --time-limit 60 \\
         --methods "bnp[ng_size=0],bnp"      # elementary pricing against the ng-route pricing, per instance
 
 A method may carry parameters in brackets (``bnp[ng_size=0;smoothing=0.3]``); the label is the row's method.
@@ -186,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
                                                           "time_s", "root_gap", "nodes")}, default=str), flush=True)
     md = args.out / f"bnp_{args.tag}.md"
     md.write_text(f"# bnp benchmark `{args.tag}`\n\ncommand: `OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', '')} "
-                  f"python benchmarks/bnp.py {' '.join(sys.argv[1:] if argv is None else argv)}`\n\n"
+                  f"python -m benchmarks.bnp {' '.join(sys.argv[1:] if argv is None else argv)}`\n\n"
                   + summarise(rows, args.time_limit))
     print(md.read_text())
     return 0

@@ -14,13 +14,13 @@ that is not anytime-under-a-time-limit, makes the exit code 1. Workers:
 
 Reduced scale (what ``benchmarks/results/dask_throughput.md`` reports, on a 2-core machine)::
 
-    OMP_NUM_THREADS=1 python benchmarks/dask_throughput.py --instances 64 --nodes 100 --method greedy
-    OMP_NUM_THREADS=1 python benchmarks/dask_throughput.py --instances 32 --nodes 100 --method el \\
+    OMP_NUM_THREADS=1 python -m benchmarks.dask_throughput --instances 64 --nodes 100 --method greedy
+    OMP_NUM_THREADS=1 python -m benchmarks.dask_throughput --instances 32 --nodes 100 --method el \\
         --time-limit 0.5
 
 Full scale (a machine with 16+ cores)::
 
-    OMP_NUM_THREADS=1 python benchmarks/dask_throughput.py --instances 2000 --nodes 100 --method greedy \\
+    OMP_NUM_THREADS=1 python -m benchmarks.dask_throughput --instances 2000 --nodes 100 --method greedy \\
         --workers 16
 """
 
@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         f"Rows identical to the local ones (except time_s): cold {same_cold}, warm {same}"
         + (" (an anytime method under a time limit may differ run to run)." if anytime else "."),
         "",
-        "Command: `OMP_NUM_THREADS=1 python benchmarks/dask_throughput.py " + " ".join(sys.argv[1:]) + "`",
+        "Command: `OMP_NUM_THREADS=1 python -m benchmarks.dask_throughput " + " ".join(sys.argv[1:]) + "`",
         "",
     ]
     text = "\n".join(lines)

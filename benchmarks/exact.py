@@ -13,18 +13,17 @@ limit and parameters; a run is *proven* when its status is ``optimal``).
 
 Full scale (as the issue asks; hours on 2 cores)::
 
-    OMP_NUM_THREADS=1 python benchmarks/exact.py --backends cpsat,milp --count 20 --time-limit 60 \\
+    OMP_NUM_THREADS=1 python -m benchmarks.exact --backends cpsat,milp --count 20 --time-limit 60 \\
         --sizes 2x10,3x15,3x20,5x25 --top-sets 1,2,3
 
 Reduced scale (a shared machine)::
 
-    OMP_NUM_THREADS=1 python benchmarks/exact.py --count 5 --time-limit 30 --top-every 5
+    OMP_NUM_THREADS=1 python -m benchmarks.exact --count 5 --time-limit 30 --top-every 5
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import os
@@ -32,11 +31,8 @@ import statistics
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import _common as C
-
 import mssbcr
+from benchmarks import _common as C
 from mssbcr.csvio import params_text, time_limit_text
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -44,8 +40,6 @@ ROOT = Path(__file__).resolve().parent.parent
 TOP_DIR = ROOT / "instances" / "top" / "chao1996"
 #: the issue's targets: (group prefix, seconds)
 TARGETS = {"uniform_M3_N20": 10.0, "uniform_M5_N25": 60.0, "top": 60.0}
-#: columns of the CSVs the earlier version of this script wrote (not results CSVs: not resumed)
-OLD_COLUMNS = ("group", "proven", "cpu_note")
 
 
 def top_files(sets: list[int], every: int, folder: Path = TOP_DIR) -> list[Path]:
@@ -66,19 +60,6 @@ def top_instances(files: list[Path], folder: Path) -> list[C.InstanceFile]:
 def group(f: C.InstanceFile) -> str:
     """``uniform_M<m>_N<n>`` or ``top_set<k>``: the rows the summary puts together."""
     return f"uniform_M{f.num_agents}_N{f.num_nodes}" if f.kind == "uniform" else f.kind
-
-
-def check_not_old(csv_path: Path) -> None:
-    """Refuse, in one sentence, a CSV written by the earlier version of this script (its own columns)."""
-    if not csv_path.exists():
-        return
-    with csv_path.open(newline="", encoding="utf-8") as fh:
-        header = next(csv.reader(fh), [])
-    if all(c in header for c in OLD_COLUMNS):
-        raise mssbcr.InvalidParameterError(
-            f"{csv_path} was written by an earlier benchmarks/exact.py (columns {', '.join(OLD_COLUMNS)}), not a "
-            "results CSV; pass another --tag or --out"
-        )
 
 
 def rows_of(csv_path: Path, instances: list[C.InstanceFile], backends: list[str], time_limit: float,
@@ -150,9 +131,6 @@ def main(argv: list[str] | None = None) -> int:
     if sets and not top:
         print(f"no TOP files found in {args.top_dir}", file=sys.stderr)
     sizes = C.parse_sizes(args.sizes) if args.sizes.strip() and args.count > 0 else []
-    for part, wanted in (("uniform", sizes), ("top", top)):
-        if wanted:
-            check_not_old(csvs[part])  # before any instance is generated or run
     uniform = C.ensure_instances(args.out, "exact_instances", "uniform", sizes, args.count) if sizes else []
     rows = []
     for part, instances, root in (("uniform", uniform, args.out), ("top", top, top_dir)):
@@ -165,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     md = [
         "# Exact backends: proven optima and times",
         "",
-        f"Command: `{C.command_line('exact.py', argv)}`  ",
+        f"Command: `{C.command_line('exact', argv)}`  ",
         f"Time limit {args.time_limit:g} s per run, {args.workers} workers, parameters {params}; {note}.",
         "",
         summarise(rows, args.time_limit),

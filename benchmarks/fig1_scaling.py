@@ -2,12 +2,12 @@
 
 Full run (100 instances per point; hours on one core, use --jobs on a bigger machine)::
 
-    OMP_NUM_THREADS=1 python benchmarks/fig1_scaling.py --count 100
+    OMP_NUM_THREADS=1 python -m benchmarks.fig1_scaling --count 100
 
 Reduced run that produced the committed files (3 instances per point, shared 2-core machine, about 10
 minutes; GRIP's rows were then redone with the shipped weights by adding ``--redo grip``)::
 
-    OMP_NUM_THREADS=1 python benchmarks/fig1_scaling.py --count 3
+    OMP_NUM_THREADS=1 python -m benchmarks.fig1_scaling --count 3
 
 Instances: :func:`mssbcr.generators.uniform` (the paper's synthetic distribution), generator seeds
 ``SEED..SEED+count-1`` for each size ⟨M, N⟩, written once into ``<out>/fig1_instances/``. The default grid is
@@ -26,16 +26,14 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import _common as C
 import numpy as np
+
+from benchmarks import _common as C
 
 SIZES = [(5, n) for n in (50, 100, 200, 300, 500, 1000)] + [(10, n) for n in (100, 200, 300, 500, 1000)]
 METHODS = "insertion,insertion+refine,greedy,el,ortools,pyvrp,grip"
@@ -136,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = C.run_timed(instances, runs, files["csv"], args)
     names = [r.name for r in runs]
     plot(rows, names, files["png"])
-    md = summary_markdown(rows, names, C.command_line("fig1_scaling.py", argv), files["png"].name)
+    md = summary_markdown(rows, names, C.command_line("fig1_scaling", argv), files["png"].name)
     return C.report(md, files["md"], files["csv"], files["png"], files["md"])
 
 

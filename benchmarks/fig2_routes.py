@@ -2,7 +2,7 @@
 
 Full run (the paper's figure: GRIP's routes on four city instances)::
 
-    OMP_NUM_THREADS=1 python benchmarks/fig2_routes.py --method grip
+    OMP_NUM_THREADS=1 python -m benchmarks.fig2_routes --method grip
 
 The committed files come from that command, with ``--redo grip`` once the final weights were shipped (the
 markdown names the method used; ``--method pyvrp`` etc. draws another method's routes).
@@ -24,16 +24,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import _common as C
-
 import mssbcr
+from benchmarks import _common as C
 from mssbcr.plotting import plot_solution
 
 CITIES = ("denver", "los_angeles", "seattle", "toronto")
@@ -118,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         f"⟨{size[0]},{size[1]}⟩, seed {args.seed}), solved by `{run.name}`; R, RPCB and VLP re-measured by the "
         "checker from the saved solution.",
         "",
-        f"Command: `{C.command_line('fig2_routes.py', argv)}`",
+        f"Command: `{C.command_line('fig2_routes', argv)}`",
         "",
         *C.md_table(["city", "instance", "R", "RPCB", "VLP", "time (s)", "error"], table, "llrrrrl"),
         "",

@@ -30,30 +30,26 @@ default ``benchmarks/results``):
 Reduced scale (what produced the committed ``grip_ablation_records.csv`` / ``grip_ablation.md``; the extra
 policies are the shipped ones, see ``solvers/grip/weights/README.md``)::
 
-    OMP_NUM_THREADS=1 python benchmarks/grip_ablation.py --count 50 --unassigned-checkpoint shipped:grip_unassigned \
+    OMP_NUM_THREADS=1 python -m benchmarks.grip_ablation --count 50 --unassigned-checkpoint shipped:grip_unassigned \
         --extra-checkpoint previous=shipped:grip_s3reward edge=shipped:grip_edge \
         faithful-reward=shipped:grip_faithful_reward untrained=shipped:grip_untrained --jobs 2
 
 Full scale (the paper's 1000 instances per size)::
 
-    OMP_NUM_THREADS=1 python benchmarks/grip_ablation.py --count 1000
+    OMP_NUM_THREADS=1 python -m benchmarks.grip_ablation --count 1000
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import sys
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import _common as C
-import paper
-
 import mssbcr
+from benchmarks import _common as C
+from benchmarks import paper
 from mssbcr.batch import record_method
 
 SCALES = [(5, 50), (5, 100)]
@@ -183,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     C.run_methods(instances, runs, csv_path, root=root, jobs=args.jobs, progress=not args.no_progress,
                   limit=lambda r, n: limits[r.name])
     rows = C.load_rows(csv_path, instances)
-    text = markdown(rows, [r.name for r in runs], args.count, C.command_line("grip_ablation.py", argv))
+    text = markdown(rows, [r.name for r in runs], args.count, C.command_line("grip_ablation", argv))
     (root / f"{args.out}.md").write_text(text)
     print(text)
     print(f"wrote {csv_path} and {root / f'{args.out}.md'}")

@@ -10,8 +10,8 @@ checker); one CSV row per (part, instance, method), resumable (a rerun solves on
   --count-gt 25`` with one ``--grip`` label per setting);
 - ``open``: start != end, ⟨4,40⟩: a ``uniform`` instance whose agents each end at a second uniform point of
   their own (drawn after the instance from ``default_rng([seed, 1])``);
-- ``cities``: the Table 2 city instances in ``--cities-dir`` (default: the committed ones,
-  ``benchmarks/results/table2_instances``, 5 per city and size), no retraining;
+- ``cities``: the Table 2 city instances in ``--cities-dir`` (default: Table 2's 5 per city and size, seeds
+  0..4, generated once into ``benchmarks/results/table2_instances/``), no retraining;
 - ``chao``: the 387 Chao TOP files (``instances/top/chao1996``), ratio to the best-known values
   (``instances/top/best_known.csv``; instances whose best-known value is 0 are skipped in the ratio);
 - ``small``: ``uniform`` at ⟨2,10⟩ ⟨3,15⟩ ⟨4,20⟩ ⟨5,25⟩ (``--count-small`` each, seeds from 500), gap to the
@@ -34,7 +34,7 @@ tours, size-dependent rounds, the unassigned bias, Stage V and the empty start).
 Summary (``<out>.md``): per part and size the ratio of mean rewards to ``insertion`` (what the targets
 say), the mean of the per-instance ratios, and the mean seconds per instance of each method.
 
-    OMP_NUM_THREADS=1 python benchmarks/grip_one_pass.py --count-nt 1000 --count-gt 50
+    OMP_NUM_THREADS=1 python -m benchmarks.grip_one_pass --count-nt 1000 --count-gt 50
 
 The committed ``benchmarks/results/grip_one_pass.csv.gz`` is that run's CSV with two more labels,
 ``v2-imitation:checkpoint=shipped:grip_v2_imitation`` and the same with ``reoptimize=false`` (the supervised
@@ -61,6 +61,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 
 import mssbcr
+from benchmarks import _common as C
+from benchmarks import table2_cities as T
 from mssbcr.cli import parse_params
 from mssbcr.generators import uniform
 from mssbcr.top import read_top_best_known
@@ -81,6 +83,17 @@ def open_instance(M: int, N: int, seed: int) -> mssbcr.Instance:
     return with_own_ends(uniform(M, N, seed), ends, f"open_M{M}_N{N}_s{seed}")
 
 
+def city_files(folder: str | None) -> list[Path]:
+    """The ``cities`` part's instance files: ``folder``'s ``*/*.json``, or, for ``None``, the Table 2 set (5 per
+    city and size, seeds 0..4), generated once into ``benchmarks/results/table2_instances/`` as
+    ``python -m benchmarks.table2_cities`` writes it."""
+    if folder is None:
+        for city in T.CITIES:
+            C.ensure_instances(RESULTS, f"table2_instances/{city}", city, T.SIZES, 5)
+        folder = str(RESULTS / "table2_instances")
+    return sorted(Path(folder).glob("*/*.json"))
+
+
 def instances(part: str, a: argparse.Namespace) -> Iterator[tuple[str, mssbcr.Instance]]:
     """``(group, instance)`` of one part, lazily."""
     if part == "table1":
@@ -91,7 +104,7 @@ def instances(part: str, a: argparse.Namespace) -> Iterator[tuple[str, mssbcr.In
         for s in range(a.count_open):
             yield "<4,40>", open_instance(4, 40, s)
     elif part == "cities":
-        for path in sorted(Path(a.cities_dir).glob("*/*.json")):
+        for path in city_files(a.cities_dir):
             inst = mssbcr.read_instance(path)
             yield f"{path.parent.name} <{inst.num_agents},{inst.num_nodes}>", inst
     elif part == "chao":
@@ -239,7 +252,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--seed-offset", type=int, default=0, help="table1 seeds start here")
     ap.add_argument("--exact-limit", type=float, default=60.0)
     ap.add_argument("--exact-method", default="bnp")
-    ap.add_argument("--cities-dir", default=str(RESULTS / "table2_instances"))
+    ap.add_argument("--cities-dir", default=None,
+                    help="folder of <city>/*.json instances (default: Table 2's, 5 per city and size)")
     ap.add_argument(
         "--grip",
         nargs="+",
@@ -265,7 +279,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     path.parent.mkdir(parents=True, exist_ok=True)
     if not a.summary_only:
         measure(a, path, grips)
-    cmd = "python benchmarks/grip_one_pass.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    cmd = "python -m benchmarks.grip_one_pass " + " ".join(sys.argv[1:] if argv is None else argv)
     print(summarise(path, md, cmd))
     return 0
 

@@ -7,7 +7,7 @@ teacher's own partition with its left-out nodes unassigned (the ceiling of a per
 to ``insertion``; plus the share of teacher-visited nodes on the teacher's agent and of left-out nodes left
 unassigned. What produced the study in ``solvers/grip/weights/README.md``::
 
-    OMP_NUM_THREADS=1 python benchmarks/grip_rounds_study.py --checkpoint shipped:grip --rounds 6 12
+    OMP_NUM_THREADS=1 python -m benchmarks.grip_rounds_study --checkpoint shipped:grip --rounds 6 12
 
 (the other checkpoints of that study were training runs that are not shipped).
 """
@@ -23,6 +23,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 
 import mssbcr
+from solvers.compose.grip import teacher as label_teacher
 from solvers.grip.imitation import load_labels, make_labels
 
 #: (file, seed, count, teacher seconds, sizes, kind) of the held-out sets.
@@ -49,7 +50,8 @@ def study(checkpoint: str, rounds: list[int], folder: Path) -> list[str]:
     for name, seed, count, limit, sizes, kind in HELD_OUT:
         path = folder / name
         if not path.is_file():
-            make_labels(path, count, seed=seed, time_limit=limit, sizes=sizes, kind=kind, progress=False)
+            make_labels(path, count, seed=seed, teacher=label_teacher("pyvrp", limit), sizes=sizes, kind=kind,
+                        progress=False)
         insts, labels, _ = load_labels([path], visited_only=True)
         ins = np.mean([mssbcr.solve(i, "insertion").reward for i in insts])
         pairs = list(zip(insts, labels, strict=True))

@@ -18,7 +18,7 @@ Parts (each optional):
 
 Rows are appended to ``<out>.csv`` as they are measured (a rerun skips the rows already there, keyed by part,
 instance, method and limit); ``<out>.md`` is rewritten from the CSV at the end. Warm-ups (imports, numba,
-weights) run before any clock starts. Run it alone: ``OMP_NUM_THREADS=1 python benchmarks/grip_search.py``.
+weights) run before any clock starts. Run it alone: ``OMP_NUM_THREADS=1 python -m benchmarks.grip_search``.
 """
 
 from __future__ import annotations
@@ -159,6 +159,55 @@ def _compare(groups: list[dict[str, dict]], a: str, b: str) -> str:
     return f"{mean} ({wins}/{len(pairs) - wins - losses}/{losses})"
 
 
+def _top_section(top: list[dict[str, dict]], names: list[str]) -> list[str]:
+    """The Chao TOP rows (one per file, the methods' rewards beside the best-known value) and the mean
+    reward / best known per method; nothing without TOP rows."""
+    if not top:
+        return []
+    lines = ["", "## Chao TOP files (limit as in the table)", "",
+             "| file | M | N | best known | " + " | ".join(names) + " |",
+             "| --- | ---: | ---: | ---: | " + " | ".join("---:" for _ in names) + " |"]
+    for g in sorted(top, key=lambda g: next(iter(g.values()))["instance"]):
+        r0 = next(iter(g.values()))
+        lines.append(f"| {r0['instance']} | {r0['M']} | {r0['N']} | {r0['best_known']} | "
+                     + " | ".join(f"{g[n]['reward']:g}" if n in g else "n/a" for n in names) + " |")
+    bk = [g for g in top if next(iter(g.values()))["best_known"] not in ("", None)]
+    summary = []
+    for n in names:
+        rat = [g[n]["reward"] / float(next(iter(g.values()))["best_known"]) for g in bk
+               if n in g and float(next(iter(g.values()))["best_known"]) > 0]
+        summary.append(f"{np.mean(rat):.4f}" if rat else "n/a")
+    lines += ["", "Mean reward / best known: " + ", ".join(f"{n} {v}" for n, v in zip(names, summary, strict=True))
+              + f"; grip_search / pyvrp (w/t/l): {_compare(top, 'grip_search', 'pyvrp')}; "
+              + f"insertion_search / pyvrp: {_compare(top, 'insertion_search', 'pyvrp')}; "
+              + f"grip vs ins: {_compare(top, 'grip_search', 'insertion_search')}."]
+    return lines
+
+
+def _plot_curve(curve: list[tuple[tuple, list]], names: list[str], png_path: Path) -> None:
+    """The mean reward of each method against the time limit on the curve instances."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for n in names:
+        pts = sorted((k[3], np.mean([g[n]["reward"] for g in gs if n in g])) for k, gs in curve
+                     if any(n in g for g in gs))
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=n)
+    M, N = curve[0][0][1], curve[0][0][2]
+    ax.set_xscale("log")
+    ax.set_xlabel("time limit (s)")
+    ax.set_ylabel(f"mean reward, {len(curve[0][1])} instances <{M},{N}>")
+    ax.set_title("GRIP search mode vs PyVRP (equal wall-clock)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=120)
+    plt.close(fig)
+
+
 def summarise(csv_path: Path, md_path: Path, png_path: Path | None, command: str) -> str:
     rows = _rows(csv_path)
     inst = _by_instance(rows)
@@ -198,49 +247,12 @@ def summarise(csv_path: Path, md_path: Path, png_path: Path | None, command: str
             + f" | {_compare(groups, 'grip_search', 'insertion_search')} | "
             + (f"{np.mean(walls):.3f}" if walls else "n/a") + " |"
         )
-    top = [g for (part, *_), g in inst.items() if part == "top"]
-    if top:
-        lines += ["", "## Chao TOP files (limit as in the table)", "",
-                  "| file | M | N | best known | " + " | ".join(names) + " |",
-                  "| --- | ---: | ---: | ---: | " + " | ".join("---:" for _ in names) + " |"]
-        for g in sorted(top, key=lambda g: next(iter(g.values()))["instance"]):
-            r0 = next(iter(g.values()))
-            lines.append(f"| {r0['instance']} | {r0['M']} | {r0['N']} | {r0['best_known']} | "
-                         + " | ".join(f"{g[n]['reward']:g}" if n in g else "n/a" for n in names) + " |")
-        bk = [g for g in top if next(iter(g.values()))["best_known"] not in ("", None)]
-        summary = []
-        for n in names:
-            rat = [g[n]["reward"] / float(next(iter(g.values()))["best_known"]) for g in bk
-                   if n in g and float(next(iter(g.values()))["best_known"]) > 0]
-            summary.append(f"{np.mean(rat):.4f}" if rat else "n/a")
-        lines += ["", "Mean reward / best known: " + ", ".join(f"{n} {v}" for n, v in zip(names, summary, strict=True))
-                  + f"; grip_search / pyvrp (w/t/l): {_compare(top, 'grip_search', 'pyvrp')}; "
-                  + f"insertion_search / pyvrp: {_compare(top, 'insertion_search', 'pyvrp')}; "
-                  + f"grip vs ins: {_compare(top, 'grip_search', 'insertion_search')}."]
+    lines += _top_section([g for (part, *_), g in inst.items() if part == "top"], names)
     text = "\n".join(lines) + "\n"
     md_path.write_text(text)
     curve = [(k, gs) for k, gs in cells.items() if k[0] == "curve"]
     if png_path is not None and curve:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, ax = plt.subplots(figsize=(6, 4))
-        for n in names:
-            pts = sorted((k[3], np.mean([g[n]["reward"] for g in gs if n in g])) for k, gs in curve
-                         if any(n in g for g in gs))
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=n)
-        M, N = curve[0][0][1], curve[0][0][2]
-        ax.set_xscale("log")
-        ax.set_xlabel("time limit (s)")
-        ax.set_ylabel(f"mean reward, {len(curve[0][1])} instances <{M},{N}>")
-        ax.set_title("GRIP search mode vs PyVRP (equal wall-clock)")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
-        fig.tight_layout()
-        fig.savefig(png_path, dpi=120)
-        plt.close(fig)
+        _plot_curve(curve, names, png_path)
     return text
 
 
@@ -270,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     csv_path.parent.mkdir(parents=True, exist_ok=True)
     measure(args, csv_path)
     env = f"OMP_NUM_THREADS={os.environ['OMP_NUM_THREADS']} " if "OMP_NUM_THREADS" in os.environ else ""
-    command = env + "python " + " ".join(["benchmarks/grip_search.py", *(sys.argv[1:] if argv is None else argv)])
+    command = env + "python -m " + " ".join(["benchmarks.grip_search", *(sys.argv[1:] if argv is None else argv)])
     print(summarise(csv_path, md_path, png_path, command))
     return 0
 

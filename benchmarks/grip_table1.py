@@ -33,32 +33,28 @@ weights, at every scale.
 What produced the committed ``grip_table1_full_records.csv`` / ``grip_table1_full.md`` (instances written to
 a scratch folder, not committed; they are regenerated from their seeds)::
 
-    OMP_NUM_THREADS=1 python benchmarks/grip_table1.py --count-nt 1000 --count-gt 50 \
+    OMP_NUM_THREADS=1 python -m benchmarks.grip_table1 --count-nt 1000 --count-gt 50 \
         --methods grip grip_best insertion pyvrp \
         --extra-checkpoint previous=shipped:grip_s3reward edge=shipped:grip_edge \
         --out grip_table1_full --out-dir /tmp/t1 --jobs 2
 
 Full scale (1000 instances at every size; hours)::
 
-    OMP_NUM_THREADS=1 python benchmarks/grip_table1.py --count-nt 1000 --count-gt 1000
+    OMP_NUM_THREADS=1 python -m benchmarks.grip_table1 --count-nt 1000 --count-gt 1000
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import _common as C
-import paper
-
 import mssbcr
+from benchmarks import _common as C
+from benchmarks import paper
 from mssbcr.batch import record_method
 
 NT = [(5, 50), (5, 100), (7, 70), (10, 100)]
@@ -174,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
             C.run_methods(group_instances, group_runs, files["csv"], root=root, jobs=args.jobs,
                           progress=not args.no_progress, limit=lambda r, n: limits[r.name])
     rows = C.load_rows(files["csv"], instances)
-    command = C.command_line("grip_table1.py", argv)
+    command = C.command_line("grip_table1", argv)
     counts = {g: c for g, _s, c in scales}
     head = (
         f"# GRIP on Table 1 scales ({counts.get('NT', 0)} NT / {counts.get('GT', 0)} GT instances per scale, "

@@ -2,17 +2,17 @@
 
 Full run (100 instances per size; a few hours on one core)::
 
-    OMP_NUM_THREADS=1 python benchmarks/optimality_gap.py --count 100 --curve-count 10
+    OMP_NUM_THREADS=1 python -m benchmarks.optimality_gap --count 100 --curve-count 10
 
 Reduced run that produced the committed files (10 instances per size, shared 2-core machine, about 10
 minutes; GRIP's rows were then redone with the shipped weights by adding ``--redo grip``)::
 
-    OMP_NUM_THREADS=1 python benchmarks/optimality_gap.py --count 10 --exact-time-limit 30 \
+    OMP_NUM_THREADS=1 python -m benchmarks.optimality_gap --count 10 --exact-time-limit 30 \
         --anytime-limits 0.1,0.3,1 --curve-count 3
 
 The paper's sizes, with branch-and-price as the exact method (committed as ``gap_summary_large.md``)::
 
-    OMP_NUM_THREADS=1 python benchmarks/optimality_gap.py --tag _large --sizes 5x50,10x100 --count 10 \
+    OMP_NUM_THREADS=1 python -m benchmarks.optimality_gap --tag _large --sizes 5x50,10x100 --count 10 \
         --exact bnp --exact-time-limit 120 --anytime-limits 0.3,1,3 --curve-methods ""
 
 Steps (each resumable: results CSVs through :func:`mssbcr.batch.run_batch`, reruns skip finished rows):
@@ -46,7 +46,6 @@ import argparse
 import json
 import math
 import os
-import sys
 import time
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -54,12 +53,11 @@ from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import _common as C
 import numpy as np
 
 import mssbcr
+from benchmarks import _common as C
+from mssbcr._atomic import atomic_write_text
 from mssbcr.batch import error_message
 from mssbcr.metrics import OPTIMALITY_TOL, gap_to_reference
 
@@ -275,9 +273,7 @@ def redo_curves(path: Path, text: str) -> None:
     if not names or not path.exists():
         return
     kept = [c for c in read_curves(path) if c["method"] not in names]
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text("".join(json.dumps(c) + "\n" for c in kept))
-    os.replace(tmp, path)
+    atomic_write_text(path, "".join(json.dumps(c) + "\n" for c in kept))
 
 
 # ---------------------------------------------------------------------------------------------- output
@@ -361,6 +357,8 @@ def plot_vs_time(anytime: dict[float, list[dict]], curves: dict[str, np.ndarray]
 
 def summary_markdown(study: dict[str, Any], methods: Sequence[str], command: str, files: dict[str, Any],
                      grid: np.ndarray, curve_means: dict[str, np.ndarray], num_instances: int) -> str:
+    """``gap_summary<tag>.md``: the head, the exact methods, the gaps per method and size (certified, then to
+    the bound), the anytime methods, the incumbent curves and the failed runs."""
     opt = study["optima"]
     bounds = study.get("bounds", {})
     every = study["records"]
@@ -384,8 +382,23 @@ def summary_markdown(study: dict[str, Any], methods: Sequence[str], command: str
     if study["disagreements"]:
         lines += ["**Exact methods disagree** (instances left out):", ""]
         lines += [f"- {d}" for d in study["disagreements"]] + [""]
+    lines += _exact_section(study)
+    summ = summarize(recs)
+    order = list(dict.fromkeys(m for m in [*methods, *sorted({r["method"] for r in recs})] if (m,) in summ))
+    lines += _method_sections(recs, summ, order)
+    lines += _bound_tables(every, order)
+    if study["anytime"]:
+        lines += _anytime_section(study["anytime"], bool(bounds))
+    if curve_means:
+        lines += _curves_section(study, grid, curve_means)
+    lines += C.errors_section([*study["exact_rows"], *C.load_rows(files["methods"])])
+    return "\n".join(lines) + "\n"
+
+
+def _exact_section(study: dict[str, Any]) -> list[str]:
+    """The exact methods' share proven, own certified gap and time per size, and the proven instances per size."""
     per_size: dict[tuple, int] = {}
-    for inst in opt:
+    for inst in study["optima"]:
         for r in study["exact_rows"]:
             if r["instance"] == inst:
                 per_size[(int(r["num_agents"]), int(r["num_nodes"]))] = per_size.get(
@@ -397,69 +410,70 @@ def summary_markdown(study: dict[str, Any], methods: Sequence[str], command: str
     exact_table = [[key[0], f"⟨{key[1]},{key[2]}⟩", s["n"], f"{100 * s['optimal']:.0f}%", C.fmt(100 * s["mean"], 2),
                     C.fmt(100 * s["max"], 2), C.fmt(s["time_mean"], 2), C.fmt(s["time_median"], 2)]
                    for key, s in sorted(summarize(exact_ok, ("method", "M", "N")).items())]
-    lines += ["## Exact methods: share proven, own certified gap and time", "",
-              "`own gap`: the method's certified gap (bound − value) / bound at the end of its run (100 % without "
-              "a bound).", ""]
+    lines = ["## Exact methods: share proven, own certified gap and time", "",
+             "`own gap`: the method's certified gap (bound − value) / bound at the end of its run (100 % without "
+             "a bound).", ""]
     lines += C.md_table(["method", "size", "instances", "proven", "mean own gap %", "max own gap %", "mean time",
                          "median time"], exact_table, "llrrrrrr")
-    lines += ["", "Proven instances per size: " + ", ".join(f"⟨{m},{n}⟩ {c}" for (m, n), c in sorted(
+    return [*lines, "", "Proven instances per size: " + ", ".join(f"⟨{m},{n}⟩ {c}" for (m, n), c in sorted(
         per_size.items())) + ".", ""]
 
-    summ = summarize(recs)
-    order = [m for m in [*methods, *sorted({r["method"] for r in recs})] if (m,) in summ]
-    order = list(dict.fromkeys(order))
+
+def _method_sections(recs: list[dict], summ: dict[tuple, dict], order: list[str]) -> list[str]:
+    """The certified gap per method over all sizes (``summ``, :func:`summarize` of ``recs``), then per size."""
     table = [[m, summ[(m,)]["n"], C.fmt(100 * summ[(m,)]["mean"], 2), C.fmt(100 * summ[(m,)]["median"], 2),
               C.fmt(100 * summ[(m,)]["max"], 2), f"{100 * summ[(m,)]['zero']:.0f}%",
               C.fmt(summ[(m,)]["time_mean"], 3), C.fmt(summ[(m,)]["time_median"], 3)] for m in order]
-    lines += ["## Gap per method (all sizes)", ""]
+    lines = ["## Gap per method (all sizes)", ""]
     lines += C.md_table(["method", "n", "mean gap %", "median gap %", "max gap %", "gap 0", "mean time",
                          "median time"], table)
     lines.append("")
-
     by_size = summarize(recs, ("method", "M", "N"))
     sizes = sorted({(k[1], k[2]) for k in by_size})
     table = [[m, *(C.fmt(100 * by_size[(m, *s)]["mean"], 2) if (m, *s) in by_size else "" for s in sizes)]
              for m in order]
     lines += ["## Mean gap % per size", ""]
     lines += C.md_table(["method", *(f"⟨{a},{b}⟩" for a, b in sizes)], table)
-    lines.append("")
-    lines += _bound_tables(every, order)
+    return [*lines, ""]
 
-    if study["anytime"]:
-        lims = sorted(study["anytime"])
-        on_bounds = bool(bounds)
-        ms = sorted({r["method"] for v in study["anytime"].values() for r in v})
-        table = []
-        for m in ms:
-            cells = [m]
-            for lim in lims:
-                s = summarize([r for r in study["anytime"][lim] if r["method"] == m
-                               and (on_bounds or r.get("reference", "optimum") == "optimum")]).get((m,))
-                cells.append("" if s is None else f"{C.fmt(100 * s['mean'], 2)} / {C.fmt(100 * s['median'], 2)} / "
-                             f"{100 * s['zero']:.0f}%")
-            table.append(cells)
-        lines += ["## Anytime methods at several time limits", "",
-                  "Each cell: mean gap % / median gap % / share at gap 0"
-                  + (", over every instance: to the optimum where proven, else to the best bound (so an upper "
-                     "bound on the gap)." if on_bounds else "."), ""]
-        lines += C.md_table(["method", *(f"{_limit_text(lim)} s" for lim in lims)], table)
-        lines.append("")
-    if curve_means:
-        marks = [t for t in (0.01, 0.1, 1.0, 10.0, 60.0) if t <= grid[-1]]
-        idx = [int(np.searchsorted(grid, t, side="right") - 1) for t in marks]
-        n_curves = {m: sum(1 for c in study["curves"] if c["method"] == m and not c.get("error")
-                           and c["instance"] in opt) for m in curve_means}
-        bare = {m: sum(1 for c in study["curves"] if c["method"] == m and not c.get("error")
-                       and c["instance"] in opt and not c["incumbents"]) for m in curve_means}
-        table = [[m, n_curves[m], bare[m], *(C.fmt(100 * g[i], 2) for i in idx)] for m, g in curve_means.items()]
-        lines += ["## Incumbent curves: mean gap % of the best solution found by time t", "",
-                  "`no incumbents`: runs whose `Result.incumbents` is empty; their solution counts only from the "
-                  "end of the run (so an early solution the backend did not record shows as gap 100 % until then).",
-                  ""]
-        lines += C.md_table(["method", "runs", "no incumbents", *(f"t = {t:g} s" for t in marks)], table)
-        lines.append("")
-    lines += C.errors_section([*study["exact_rows"], *C.load_rows(files["methods"])])
-    return "\n".join(lines) + "\n"
+
+def _anytime_section(anytime: dict[float, list[dict]], on_bounds: bool) -> list[str]:
+    """Mean / median gap and the share at gap 0 of each anytime method at each time limit (over every instance,
+    to the bound where unproven, when ``on_bounds``)."""
+    lims = sorted(anytime)
+    table = []
+    for m in sorted({r["method"] for v in anytime.values() for r in v}):
+        cells = [m]
+        for lim in lims:
+            s = summarize([r for r in anytime[lim] if r["method"] == m
+                           and (on_bounds or r.get("reference", "optimum") == "optimum")]).get((m,))
+            cells.append("" if s is None else f"{C.fmt(100 * s['mean'], 2)} / {C.fmt(100 * s['median'], 2)} / "
+                         f"{100 * s['zero']:.0f}%")
+        table.append(cells)
+    lines = ["## Anytime methods at several time limits", "",
+             "Each cell: mean gap % / median gap % / share at gap 0"
+             + (", over every instance: to the optimum where proven, else to the best bound (so an upper "
+                "bound on the gap)." if on_bounds else "."), ""]
+    lines += C.md_table(["method", *(f"{_limit_text(lim)} s" for lim in lims)], table)
+    return [*lines, ""]
+
+
+def _curves_section(study: dict[str, Any], grid: np.ndarray, curve_means: dict[str, np.ndarray]) -> list[str]:
+    """The incumbent curves' mean gap at a few times, with the runs that recorded no incumbent."""
+    opt = study["optima"]
+    marks = [t for t in (0.01, 0.1, 1.0, 10.0, 60.0) if t <= grid[-1]]
+    idx = [int(np.searchsorted(grid, t, side="right") - 1) for t in marks]
+    n_curves = {m: sum(1 for c in study["curves"] if c["method"] == m and not c.get("error")
+                       and c["instance"] in opt) for m in curve_means}
+    bare = {m: sum(1 for c in study["curves"] if c["method"] == m and not c.get("error")
+                   and c["instance"] in opt and not c["incumbents"]) for m in curve_means}
+    table = [[m, n_curves[m], bare[m], *(C.fmt(100 * g[i], 2) for i in idx)] for m, g in curve_means.items()]
+    lines = ["## Incumbent curves: mean gap % of the best solution found by time t", "",
+             "`no incumbents`: runs whose `Result.incumbents` is empty; their solution counts only from the "
+             "end of the run (so an early solution the backend did not record shows as gap 100 % until then).",
+             ""]
+    lines += C.md_table(["method", "runs", "no incumbents", *(f"t = {t:g} s" for t in marks)], table)
+    return [*lines, ""]
 
 
 def _bound_tables(records: Sequence[dict], order: Sequence[str]) -> list[str]:
@@ -546,7 +560,7 @@ def main(argv: list[str] | None = None) -> int:
     names = [r.name for r in [*exact, *runs]]
     plot_distribution([r for r in study["records"] if r["reference"] == "optimum"], names, files["dist_png"])
     plot_vs_time(study["anytime"], curve_means, grid, files["time_png"])
-    md = summary_markdown(study, names, C.command_line("optimality_gap.py", argv), files, grid, curve_means,
+    md = summary_markdown(study, names, C.command_line("optimality_gap", argv), files, grid, curve_means,
                           len(instances))
     return C.report(md, files["md"], files["md"], files["dist_png"], files["time_png"])
 

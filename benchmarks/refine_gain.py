@@ -7,12 +7,12 @@ of the refined solution over the base one. ``refine`` runs to a local optimum (n
 
 Reduced scale (what produced the committed table on a shared 2-core machine)::
 
-    OMP_NUM_THREADS=1 python benchmarks/refine_gain.py --scale 5,50,200 --scale 10,100,200 \
+    OMP_NUM_THREADS=1 python -m benchmarks.refine_gain --scale 5,50,200 --scale 10,100,200 \
         --scale 5,200,20 --scale 20,1000,3
 
 Full scale::
 
-    OMP_NUM_THREADS=1 python benchmarks/refine_gain.py --scale 5,50,200 --scale 10,100,200 \
+    OMP_NUM_THREADS=1 python -m benchmarks.refine_gain --scale 5,50,200 --scale 10,100,200 \
         --scale 5,200,200 --scale 20,1000,50
 """
 
@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> None:
         "warm-up; the refined time includes the base method). Gain = mean over instances of",
         "(R_refined - R_base) / R_base.",
         "",
-        f"Command: `OMP_NUM_THREADS=1 python benchmarks/refine_gain.py {cmd}`",
+        f"Command: `OMP_NUM_THREADS=1 python -m benchmarks.refine_gain {cmd}`",
         f"Machine: {os.cpu_count()} logical CPUs (shared; load average {os.getloadavg()[0]:.1f} at the end "
         "of the run, so timings are pessimistic).",
         "",

@@ -11,11 +11,11 @@ For each tour size n, random uniform points in the unit square (one depot, start
 
 Reduced scale (what produced the committed table on a shared 2-core machine)::
 
-    OMP_NUM_THREADS=1 python benchmarks/routing_kernel.py --tours 200 --ortools-tours 5 --ortools-time 0.5
+    OMP_NUM_THREADS=1 python -m benchmarks.routing_kernel --tours 200 --ortools-tours 5 --ortools-time 0.5
 
 Full scale::
 
-    OMP_NUM_THREADS=1 python benchmarks/routing_kernel.py --tours 2000 --ortools-tours 20 --ortools-time 2
+    OMP_NUM_THREADS=1 python -m benchmarks.routing_kernel --tours 2000 --ortools-tours 20 --ortools-time 2
 """
 
 from __future__ import annotations
@@ -143,7 +143,7 @@ def main(argv: list[str] | None = None) -> None:
         f"(guided local search, {args.ortools_time:g} s per tour, integer-scaled matrix registered once),",
         "OR-Tools' tour re-measured on the float matrix.",
         "",
-        f"Command: `OMP_NUM_THREADS=1 python benchmarks/routing_kernel.py --tours {args.tours} "
+        f"Command: `OMP_NUM_THREADS=1 python -m benchmarks.routing_kernel --tours {args.tours} "
         f"--ortools-tours {args.ortools_tours} --ortools-time {args.ortools_time:g}`",
         f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} logical CPUs (shared; load "
         f"average {os.getloadavg()[0]:.1f} at the end of the run, so timings are pessimistic).",

@@ -3,12 +3,12 @@
 Full run (the paper's 100 instances per city and size; many hours on one core, use --jobs on a bigger
 machine)::
 
-    OMP_NUM_THREADS=1 python benchmarks/table2_cities.py --count 100
+    OMP_NUM_THREADS=1 python -m benchmarks.table2_cities --count 100
 
 Reduced run that produced the committed files (5 instances per city and size, shared 2-core machine, about
 10 minutes; GRIP's rows were then redone with the shipped weights by adding ``--redo grip``)::
 
-    OMP_NUM_THREADS=1 python benchmarks/table2_cities.py --count 5
+    OMP_NUM_THREADS=1 python -m benchmarks.table2_cities --count 5
 
 Instances: :func:`mssbcr.generators.incidents` (all of a city's points, K-Means into M + N clusters, cluster
 sizes as rewards), generator seeds ``SEED..SEED+count-1`` for each city and size ⟨M, N⟩ of the paper's
@@ -32,16 +32,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import _common as C
-import paper
+from benchmarks import _common as C
+from benchmarks import paper
 
 SIZES = [(5, 50), (10, 100), (5, 300), (10, 500)]
 CITIES = ("denver", "los_angeles", "seattle", "toronto")
@@ -201,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
         **C.weights_settings(runs),
     }, forget=redone)
     rows = C.run_timed(instances, runs, files["csv"], args)
-    md = summary_markdown(rows, cities, sizes, [r.name for r in runs], C.command_line("table2_cities.py", argv))
+    md = summary_markdown(rows, cities, sizes, [r.name for r in runs], C.command_line("table2_cities", argv))
     return C.report(md, files["md"], files["csv"], files["md"])
 
 

@@ -8,7 +8,7 @@ kicks, from the same constructed tour), GRIP's ``polish`` option. Reports the me
 mean seconds per tour of each, measured side by side in one process.
 
     pip install elkai
-    OMP_NUM_THREADS=1 python benchmarks/tsp_lkh.py --sizes 20 50 100 200 --count 10 --runs 1 --kicks 10 30 100
+    OMP_NUM_THREADS=1 python -m benchmarks.tsp_lkh --sizes 20 50 100 200 --count 10 --runs 1 --kicks 10 30 100
 
 Writes ``benchmarks/results/tsp_lkh.md``.
 """
@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         "# Routing kernel against LKH-3 (elkai)",
         "",
-        f"`python benchmarks/tsp_lkh.py {' '.join(argv if argv is not None else sys.argv[1:])}`; "
+        f"`python -m benchmarks.tsp_lkh {' '.join(argv if argv is not None else sys.argv[1:])}`; "
         f"{a.count} random uniform tours per size, LKH runs={a.runs}, one process, side by side.",
         "",
         "| n | kernel / LKH length (mean) | max | kernel ms/tour | LKH ms/tour |"

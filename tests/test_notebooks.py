@@ -136,18 +136,36 @@ def test_paper_notebook_reads_the_committed_results(tmp_path, monkeypatch):
     text = _text(book)
     assert "no Table 2 results" not in text
     assert "Rankings by mean R" in text
-    # Table 1 is the README's: every row of ours there (1000 NT / 50 GT and 20 / 5 instances) is recomputed
+    # Table 1 is the documentation's (docs/paper.md): every row of ours there (1000 NT / 50 GT and 20 / 5
+    # instances) is recomputed
     assert "instances per size: 1000 NT, 50 GT" in text and "instances per size: 20 NT, 5 GT" in text
-    rows = _readme_table1_rows()
+    rows = _docs_table1_rows()
     assert len(rows) >= 10
+    computed = [_cells(line) for line in text.splitlines() if line.startswith("| ")]
     for label, cells in rows:
-        assert " | ".join(cells) + " |" in text, f"README Table 1 row {label} is not what the notebook computes"
+        want = [float(c) for c in cells]
+        # the docs' tables round means taken from the summaries, the notebook its own means of the same rows: a
+        # mean on a rounding boundary may differ by one in the last digit
+        found = any(len(got) >= 8 and all(abs(g - w) <= 0.0101 for g, w in zip(got[-8:], want, strict=True))
+                    for got in computed)
+        assert found, f"docs/paper.md Table 1 row {label} ({' | '.join(cells)}) is not what the notebook computes"
 
 
-def _readme_table1_rows() -> list[tuple[str, list[str]]]:
-    """(label, the 8 mean-R cells) of our rows (labels in backticks) in the README's two Table 1 tables."""
-    text = (REPO / "README.md").read_text()
-    part = text[text.index("**Table 1, uniform instances"):text.index("What this says:")]
+def _cells(line: str) -> list[float]:
+    """The numeric cells at the end of a markdown table line (``| a | n | 1.0 | 2.0 |`` -> ``[1.0, 2.0]``)."""
+    out: list[float] = []
+    for cell in reversed(line.strip().strip("|").split("|")):
+        try:
+            out.append(float(cell.strip().strip("*")))
+        except ValueError:
+            break
+    return out[::-1]
+
+
+def _docs_table1_rows() -> list[tuple[str, list[str]]]:
+    """(label, the 8 mean-R cells) of our rows (labels in backticks) in docs/paper.md's two Table 1 tables."""
+    text = (REPO / "docs" / "paper.md").read_text()
+    part = text[text.index("## Table 1, uniform instances"):text.index("What this says:")]
     out = []
     for line in part.splitlines():
         if line.startswith("| `"):

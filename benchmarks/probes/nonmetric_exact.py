@@ -5,7 +5,7 @@ asymmetric noise, integer or float), a few direct arcs made 5-12x longer, someti
 exact backend's certificate is compared with ``bruteforce``: a wrong certificate is an OPTIMAL status with a
 value below the true optimum, or any bound below it.
 
-    python benchmarks/probes/nonmetric_exact.py --count 300 [--methods cpsat,milp] [--seed 0] [--save DIR]
+    python -m benchmarks.probes.nonmetric_exact --count 300 [--methods cpsat,milp] [--seed 0] [--save DIR]
 
 ``--save DIR`` writes each instance that some backend got wrong as ``DIR/<name>.json``.
 """

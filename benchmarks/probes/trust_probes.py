@@ -1,7 +1,7 @@
 """The adversarial pass of issue #11, runnable against any checkout: each probe reproduces one reported fault.
 
-    python benchmarks/probes/trust_probes.py --root /path/to/checkout --out before.json [--only NAME ...]
-    python benchmarks/probes/trust_probes.py --table before.json after.json    # markdown: probe | before | after
+    python -m benchmarks.probes.trust_probes --root /path/to/checkout --out before.json [--only NAME ...]
+    python -m benchmarks.probes.trust_probes --table before.json after.json    # markdown: probe | before | after
 
 Every probe runs in subprocesses with ``PYTHONPATH=<root>`` (so it measures that checkout's code, with the
 packages of the current environment) inside a scratch folder, and returns ``{"ok": bool, "result": str}``:
