@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import inspect
 import threading
 import time
 import warnings
@@ -114,23 +115,33 @@ class MethodSpec:
             )
         return _import_target(self.target)
 
-    def warm_up(self) -> float | None:
+    def warm_up(self, params: Mapping[str, Any] | None = None, instance: Any = None) -> float | None:
         """Run :attr:`warmup` if this process has not run it yet; returns the seconds it took, or ``None``
         when there is none or it already ran (also in another thread, which this call then waits for).
 
         Specs naming the same warm-up share one run. A warm-up that fails is reported as a
         ``RuntimeWarning`` once and not retried: the solve itself goes on (and shows any real error).
+
+        ``params`` and ``instance`` (those of the call about to run): a warm-up function that takes them
+        (``fn(params, instance)``) compiles only what that call can reach, once per process for each set of
+        parameters and kind of instance (dense matrix or not); a warm-up without them (``fn()``) compiles
+        everything its method could reach, and covers every call after it.
         """
         if self.warmup is None:
             return None
-        key = self.warmup
+        fn = None if params is None else _call_warm_up(self.warmup)
+        key = self.warmup if fn is None else (self.warmup, repr(sorted(params.items(), key=lambda kv: kv[0])),
+                                              bool(getattr(instance, "dense", True)))
         with _WARM_LOCK:
-            if key in _WARMED:
+            if key in _WARMED or self.warmup in _WARMED:
                 return None
             t0 = time.perf_counter()
             try:
-                fn = _import_target(key) if isinstance(key, str) else key
-                fn()
+                if fn is not None:
+                    fn(dict(params), instance)
+                else:
+                    fn = _import_target(key) if isinstance(key, str) else key
+                    fn()
             except Exception as exc:  # a warm-up only saves time; it must never be what breaks a solve
                 warnings.warn(
                     f"warm-up of method {self.name!r} ({key!r}) failed: {type(exc).__name__}: {exc}",
@@ -140,6 +151,16 @@ class MethodSpec:
             seconds = time.perf_counter() - t0
             _WARMED[key] = seconds
             return seconds
+
+
+def _call_warm_up(warmup: str | Callable[..., object]) -> Callable[..., object] | None:
+    """The warm-up function if it takes the call's ``(params, instance)``, else ``None`` (or if it cannot be
+    imported: :meth:`MethodSpec.warm_up` then reports that)."""
+    try:
+        fn = _import_target(warmup) if isinstance(warmup, str) else warmup
+        return fn if list(inspect.signature(fn).parameters)[:2] == ["params", "instance"] else None
+    except (ImportError, AttributeError, TypeError, ValueError):
+        return None
 
 
 def _import_target(target: str) -> Any:

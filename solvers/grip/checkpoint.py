@@ -14,11 +14,17 @@ from __future__ import annotations
 import pickle
 import threading
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from mssbcr._atomic import atomic_writer
 from mssbcr.exceptions import FormatError, InvalidParameterError
 
-from .policy import GripPolicy, ModelConfig
+if TYPE_CHECKING:  # torch is imported only where a torch policy is built (the numpy forward needs none)
+    from .numpy_forward import NumpyPolicy
+    from .policy import GripPolicy
+
+#: ``load_policy(..., device=NUMPY)``: the numpy forward of :mod:`solvers.grip.numpy_forward` (no torch).
+NUMPY = "numpy"
 
 FORMAT = "mssbcr-grip/1"
 
@@ -53,7 +59,7 @@ def resolve_checkpoint(path: str | Path | None) -> Path:
         )
     return Path(path)
 
-_CACHE: dict[tuple[str, str], GripPolicy] = {}
+_CACHE: dict[tuple[str, str], Any] = {}
 _LOCK = threading.Lock()
 
 
@@ -66,7 +72,7 @@ def save_checkpoint(
     optimizer: Any = None,
     metrics: dict[str, Any] | None = None,
 ) -> Path:
-    """Write a checkpoint atomically (temp file + rename); returns its path."""
+    """Write a checkpoint atomically (:mod:`mssbcr._atomic`: temp file, fsync, rename); returns its path."""
     import torch
 
     path = Path(path)
@@ -82,9 +88,8 @@ def save_checkpoint(
     }
     if optimizer is not None:
         blob["optimizer"] = optimizer.state_dict()
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(blob, tmp)
-    tmp.replace(path)
+    with atomic_writer(path, "wb") as fh:
+        torch.save(blob, fh)
     return path
 
 
@@ -104,6 +109,11 @@ def load_checkpoint(path: str | Path, device: str = "cpu") -> dict[str, Any]:
         raise FormatError(
             f"checkpoint {str(path)!r} is not a readable GRIP checkpoint ({first[:160]})"
         ) from exc
+    return check_format(path, blob)
+
+
+def check_format(path: Path, blob: Any) -> dict[str, Any]:
+    """``blob`` if it is a checkpoint dict of :data:`FORMAT`, else :class:`FormatError` naming ``path``."""
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         got = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
         raise FormatError(f"checkpoint {str(path)!r} must have format {FORMAT!r}, got {got!r}")
@@ -112,6 +122,8 @@ def load_checkpoint(path: str | Path, device: str = "cpu") -> dict[str, Any]:
 
 def policy_from_checkpoint(blob: dict[str, Any], device: str = "cpu") -> GripPolicy:
     """A :class:`GripPolicy` in eval mode with the checkpoint's configuration and weights."""
+    from .policy import GripPolicy, ModelConfig
+
     model = GripPolicy(ModelConfig.from_dict(blob["model_config"]))
     model.load_state_dict(blob["state_dict"])
     model.to(device)
@@ -119,9 +131,10 @@ def policy_from_checkpoint(blob: dict[str, Any], device: str = "cpu") -> GripPol
     return model
 
 
-def load_policy(path: str | Path | None = None, device: str = "cpu") -> GripPolicy:
+def load_policy(path: str | Path | None = None, device: str = "cpu") -> GripPolicy | NumpyPolicy:
     """The policy of ``path`` (``None`` = the shipped weights, ``"shipped:NAME"`` = other shipped weights, see
-    :func:`resolve_checkpoint`), loaded once per process and device.
+    :func:`resolve_checkpoint`), loaded once per process and device; ``device=NUMPY`` gives the
+    :class:`~solvers.grip.numpy_forward.NumpyPolicy` of the same weights, read without torch.
 
     The cache is keyed by the resolved path and the device; a Dask worker solving many instances reads
     the file once. Treat the returned model as read-only (it is shared).
@@ -135,7 +148,12 @@ def load_policy(path: str | Path | None = None, device: str = "cpu") -> GripPoli
     with _LOCK:
         model = _CACHE.get(key)
         if model is None:
-            model = policy_from_checkpoint(load_checkpoint(p, device), device)
+            if device == NUMPY:
+                from .numpy_forward import NumpyPolicy, read_checkpoint
+
+                model = NumpyPolicy.of(read_checkpoint(p))
+            else:
+                model = policy_from_checkpoint(load_checkpoint(p, device), device)
             _CACHE[key] = model
     return model
 

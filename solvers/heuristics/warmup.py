@@ -9,17 +9,31 @@ instance takes. ``mssbcr.solve`` runs each once per process, before its clock st
 
 from __future__ import annotations
 
-from mssbcr import Solution
+from collections.abc import Mapping
+from typing import Any
+
+from mssbcr import InvalidParameterError, Solution
 from solvers.routing.warmup import tiny_instance
 
 
-def insertion() -> None:
-    from .insertion import run
+def insertion(params: Mapping[str, Any] | None = None, instance: Any = None) -> None:
+    """``insertion``: for a call's ``params`` and ``instance``, the one search it takes (dense, or granular by
+    the backend's rule: ``granular=True``, or an instance without a dense matrix); without them, both searches
+    (the ratio is a value the compiled code reads, not a specialisation). The granular search costs most of
+    a cold warm-up (60 of 85 s on a loaded 2-core machine), and a ⟨5,50⟩ call never reaches it."""
+    from .insertion import InsertionParams, run
 
     inst = tiny_instance()
-    for ratio in ("reward_per_length", "reward"):
-        run(inst, time_limit=None, seed=0, ratio=ratio)
-        run(inst, time_limit=None, seed=0, ratio=ratio, granular=True)
+    if params is None:
+        run(inst, time_limit=None, seed=0)
+        run(inst, time_limit=None, seed=0, granular=True)
+        return
+    try:
+        p = InsertionParams.from_kwargs(**params)
+    except InvalidParameterError:
+        return  # the call itself reports it
+    granular = bool(p.granular or (p.granular is None and instance is not None and not instance.dense))
+    run(inst, time_limit=None, seed=0, **{**params, "granular": granular})
 
 
 def city() -> None:
@@ -45,11 +59,11 @@ def el() -> None:
 
 
 def refine() -> None:
-    """``refine`` from empty tours and from a solution (which reads its tours' lengths), and ``insertion``,
-    whose greedy fill it uses."""
+    """``refine`` from empty tours and from a solution (which reads its tours' lengths), and the dense
+    ``insertion``, whose greedy fill it uses (``refine`` needs a dense matrix: never the granular search)."""
     from .refine import run
 
-    insertion()
+    insertion({}, None)
     inst = tiny_instance()
     run(inst, time_limit=None, seed=0)
     run(inst, time_limit=None, seed=0, initial=Solution([[0, 1], [2]]))
