@@ -39,11 +39,12 @@ import gzip
 import json
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from mssbcr._atomic import atomic_write_text
 from mssbcr.exceptions import InvalidParameterError
 from mssbcr.generators import uniform
 from mssbcr.instance import Instance, InstanceWarning
@@ -158,8 +159,7 @@ def make_labels(
     count: int,
     *,
     seed: int = 0,
-    teacher: str = "pyvrp",
-    time_limit: float | None = 0.25,
+    teacher: Callable[[Instance], Solution],
     rule: str = "nearest_start",
     sizes: tuple[int, int, int, int] = (5, 10, 5, 100),
     kind: str = "uniform",
@@ -168,8 +168,9 @@ def make_labels(
     """Write (or extend) the label file ``out`` to ``count`` instances; returns its path.
 
     Instance ``k`` of the file uses sizes drawn from ``default_rng([seed, k])``, so an extended file equals
-    one written in one go."""
-    import mssbcr
+    one written in one go. ``teacher`` solves one instance (e.g. ``solvers.compose.grip.teacher("pyvrp",
+    0.25)``, what the command line passes); the labels are its partition."""
+    from mssbcr.solution import evaluate
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -184,20 +185,21 @@ def make_labels(
                 break  # a truncated last line from an interrupted run
         done = len(good)
         if done != len(lines):
-            out.write_text("".join(json.dumps(g) + "\n" for g in good))
+            atomic_write_text(out, "".join(json.dumps(g) + "\n" for g in good))
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=count, initial=min(done, count), desc=f"labels ({teacher})", dynamic_ncols=True)
+        name = getattr(teacher, "__name__", "teacher")
+        bar = tqdm(total=count, initial=min(done, count), desc=f"labels ({name})", dynamic_ncols=True)
     with out.open("a") as f:
         for k in range(done, count):
             M, N, s = draw_sizes(np.random.default_rng([seed, k]), *sizes)
             inst = label_instance(kind, M, N, s)
-            res = mssbcr.solve(inst, teacher, time_limit=time_limit, seed=0)
-            a = teacher_assignment(inst, res.solution, rule)
+            solution = teacher(inst)
+            a = teacher_assignment(inst, solution, rule)
             visited = np.zeros(N, dtype=bool)
-            for tour in res.solution.tours:
+            for tour in solution.tours:
                 visited[list(tour)] = True
             row = {
                 **({} if kind == "uniform" else {"kind": kind}),
@@ -206,7 +208,7 @@ def make_labels(
                 "seed": s,
                 "assign": a.tolist(),
                 "visited": visited.astype(int).tolist(),
-                "teacher_reward": res.evaluation.reward,
+                "teacher_reward": evaluate(inst, solution).reward,
             }
             f.write(json.dumps(row) + "\n")
             f.flush()
@@ -285,14 +287,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from solvers.compose.grip import teacher  # the teacher method by name, composed there
+
     a = build_parser().parse_args(argv)
     t0 = time.perf_counter()
     make_labels(
         a.out,
         a.count,
         seed=a.seed,
-        teacher=a.teacher,
-        time_limit=a.time_limit,
+        teacher=teacher(a.teacher, a.time_limit),
         rule=a.rule,
         sizes=tuple(a.sizes),
         kind=a.kind,
