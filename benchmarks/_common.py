@@ -28,6 +28,7 @@ import argparse
 import contextlib
 import json
 import math
+import re
 import warnings
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
@@ -90,26 +91,46 @@ class MethodRun:
         return self.spec.exact
 
 
-def parse_methods(text: str) -> list[MethodRun]:
-    """``"greedy,insertion+refine,grip"`` -> method runs, in order, each once.
+def parse_methods(text: str | Sequence[str]) -> list[MethodRun]:
+    """``"greedy,insertion+refine,bnp[ng_size=0;smoothing=0.3]"`` -> method runs, in order, each once.
+
+    The one method syntax of the scripts: comma-separated registry names, each optionally with ``+refine``
+    (the ``refine`` local search afterwards) or with parameters in brackets, ``;``-separated ``KEY=VALUE``
+    (values read as ``mssbcr solve --param`` reads them: a JSON literal, else text); an entry with parameters
+    is a labelled run whose label (the CSV's ``method`` text) is the entry as written. A sequence of such
+    texts (``--methods a b`` as well as ``--methods a,b``) is read as one list.
 
     Unknown names raise :class:`mssbcr.UnknownMethodError` (listing the registered ones). Methods whose
     dependencies are missing are kept: their runs become error rows naming the pip extra.
     """
+    from mssbcr.cli import parse_params
+
+    items = [text] if isinstance(text, str) else list(text)
     out: dict[str, MethodRun] = {}
-    for raw in text.split(","):
-        item = raw.strip()
+    for item in (m.group(0).strip() for part in items for m in re.finditer(r"[^,\[\]]+(?:\[[^\]]*\])?", part)):
         if not item:
             continue
-        base, plus, suffix = item.partition("+")
+        name, bracket, rest = item.partition("[")
+        base, plus, suffix = name.strip().partition("+")
         if plus and suffix != "refine":
             raise InvalidParameterError(f"method {item!r}: the only suffix is '+refine', got '+{suffix}'")
         registry.get(base)  # raises UnknownMethodError with the list of methods
-        run = MethodRun(base, bool(plus))
+        if bracket:
+            params = parse_params([kv for kv in rest.removesuffix("]").split(";") if kv.strip()])
+            run = MethodRun(base, bool(plus), item, params)
+        else:
+            run = MethodRun(base, bool(plus))
         out.setdefault(run.name, run)
     if not out:
         raise InvalidParameterError(f"--methods must name at least one method, got {text!r}")
     return list(out.values())
+
+
+def split_names(values: str | Sequence[str]) -> list[str]:
+    """``"a,b"`` or ``["a", "b,c"]`` -> ``["a", "b", "c"]``: a comma-separated list (the scripts' one list syntax),
+    also given as several words; empty items dropped."""
+    items = [values] if isinstance(values, str) else list(values)
+    return [n.strip() for part in items for n in part.split(",") if n.strip()]
 
 
 def variant(label: str, method: str, params: dict | None = None) -> MethodRun:
@@ -124,22 +145,27 @@ def variant(label: str, method: str, params: dict | None = None) -> MethodRun:
     return MethodRun(method, refine, label, p)
 
 
-def parse_sizes(text: str) -> list[tuple[int, int]]:
-    """``"5x50,10x100"`` -> ``[(5, 50), (10, 100)]`` (M agents x N nodes), each once, in order."""
-    out: dict[tuple[int, int], None] = {}
-    for raw in text.split(","):
-        item = raw.strip().lower()
-        if not item:
-            continue
-        m, sep, n = item.partition("x")
-        try:
-            size = (int(m), int(n))
-        except ValueError:
-            raise InvalidParameterError(f"size {raw.strip()!r} must be MxN, e.g. 5x50") from None
-        if not sep or size[0] < 1 or size[1] < 1:
-            raise InvalidParameterError(f"size {raw.strip()!r} must be MxN with M >= 1 and N >= 1")
-        out[size] = None
-    if not out:
+def parse_size(text: str) -> tuple[int, int]:
+    """``"5x50"`` (or ``"<5,50>"``, ``"⟨5,50⟩"``, as the summaries print sizes) -> ``(5, 50)``: M agents x N nodes,
+    both >= 1. The one size parser of the scripts."""
+    item = text.strip().lower()
+    if item[:1] in "<⟨" and item[-1:] in ">⟩":
+        item = item[1:-1].replace(",", "x")
+    m, sep, n = item.partition("x")
+    try:
+        size = (int(m), int(n))
+    except ValueError:
+        raise InvalidParameterError(f"size {text.strip()!r} must be MxN, e.g. 5x50") from None
+    if not sep or size[0] < 1 or size[1] < 1:
+        raise InvalidParameterError(f"size {text.strip()!r} must be MxN with M >= 1 and N >= 1")
+    return size
+
+
+def parse_sizes(text: str | Sequence[str], *, allow_none: bool = False) -> list[tuple[int, int]]:
+    """``"5x50,10x100"`` (or ``["5x50", "10x100"]``) -> ``[(5, 50), (10, 100)]``, each once, in order
+    (:func:`parse_size`); an empty list is refused unless ``allow_none``."""
+    out = dict.fromkeys(parse_size(item) for item in split_names(text))
+    if not out and not allow_none:
         raise InvalidParameterError(f"sizes must hold at least one MxN, got {text!r}")
     return list(out)
 
@@ -198,6 +224,16 @@ def add_common_options(ap: argparse.ArgumentParser, *, methods: str, count: int,
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     ap.add_argument("--out", type=Path, default=out, help=f"output folder (default: {out})")
     ap.add_argument("--tag", default="", help="suffix of the output file names, for another configuration")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_redo_option(ap)
+
+
+def add_stem_options(ap: argparse.ArgumentParser, stem: str) -> None:
+    """``--out STEM --out-dir FOLDER --jobs --no-progress --redo`` of the Table 1 / Table 3 GRIP scripts (files
+    ``<out-dir>/<out>_records.csv`` and ``<out-dir>/<out>.md``)."""
+    ap.add_argument("--out", default=stem, help="stem of the output files (<out>_records.csv, <out>.md)")
+    ap.add_argument("--out-dir", type=Path, default=RESULTS, help=f"output folder (default: {RESULTS})")
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_redo_option(ap)
 
@@ -511,37 +547,11 @@ def report(md: str, md_path: Path, *written: Path) -> int:
 
 
 __all__ = [
-    "NUMERIC",
-    "RESULTS",
-    "InstanceFile",
-    "MethodRun",
-    "add_common_options",
-    "add_redo_option",
-    "check_settings",
-    "command_line",
-    "drop_method_rows",
-    "ensure_instances",
-    "errors_section",
-    "fmt",
-    "load_rows",
-    "markdown",
-    "md_table",
-    "mean",
-    "new_figure",
-    "params_settings",
-    "parse_args",
-    "parse_floats",
-    "parse_methods",
-    "parse_sizes",
-    "quiet_instance_warnings",
-    "redo",
-    "report",
-    "run_cli",
-    "run_methods",
-    "run_timed",
-    "time_limit_for",
-    "variant",
-    "warm_up",
+    "NUMERIC", "RESULTS", "InstanceFile", "MethodRun", "add_common_options", "add_redo_option",
+    "add_stem_options", "check_settings", "command_line", "drop_method_rows", "ensure_instances",
+    "errors_section", "fmt", "load_rows", "markdown", "md_table", "mean", "new_figure", "params_settings",
+    "parse_args", "parse_floats", "parse_methods", "parse_size", "parse_sizes", "quiet_instance_warnings", "redo",
+    "report", "run_cli", "run_methods", "run_timed", "split_names", "time_limit_for", "variant", "warm_up",
     "weights_settings",
 ]
 

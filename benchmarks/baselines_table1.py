@@ -20,9 +20,9 @@ per 100 nodes (at least 0.1 s); a number gives them that many seconds. ``inserti
 ``refine`` run to completion (``el`` also stops at its own iteration budget, 100 mutations per candidate node
 and agent). Methods that are not installed are skipped.
 
-The committed ``baselines_table1.csv`` / ``.md`` (and ``baselines_fast_full``, ``baselines_foundation_1000``)
-were written by the earlier, non-resumable version of this script (its own CSV layout), with the commands
-below.
+The committed ``baselines_table1_records.csv`` / ``baselines_table1.md`` are the reduced run below;
+``baselines_fast_full.csv.gz`` / ``.md`` (``--tag fast_full``, see ``results/MANIFEST.md``) was written by the
+earlier, non-resumable version of this script (its own CSV layout).
 
 Reduced scale (what produced the committed table, on a shared 2-core machine)::
 

@@ -17,7 +17,8 @@ Examples (one process at a time on a shared machine)::
     OMP_NUM_THREADS=1 python -m benchmarks.bnp --tag ng --sizes 5x50 --count 10 --top-sets "" --time-limit 60 \\
         --methods "bnp[ng_size=0],bnp"      # elementary pricing against the ng-route pricing, per instance
 
-A method may carry parameters in brackets (``bnp[ng_size=0;smoothing=0.3]``); the label is the row's method.
+``--methods`` is the scripts' one method syntax (:func:`benchmarks._common.parse_methods`): registry names,
+``+refine``, parameters in brackets (``bnp[ng_size=0;smoothing=0.3]``; the entry as written is the row's method).
 """
 
 from __future__ import annotations
@@ -26,13 +27,13 @@ import argparse
 import csv
 import json
 import os
-import re
 import statistics
 import sys
 import time
 from pathlib import Path
 
 import mssbcr
+from benchmarks import _common as C
 from mssbcr import Status
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -46,12 +47,9 @@ FIELDS = ("group", "instance", "method", "status", "reward", "bound", "gap", "ti
 def instances(sizes: str, count: int, top_sets: str, top_every: int,
               seeds: str = "") -> list[tuple[str, mssbcr.Instance]]:
     out = []
-    for part in filter(None, (p.strip() for p in sizes.split(","))):
-        m, _, n = part.partition("x")
-        if not (m.isdigit() and n.isdigit()):
-            raise SystemExit(f"--sizes: expected MxN items like 5x50, got {part!r}")
+    for m, n in C.parse_sizes(sizes, allow_none=True):
         for s in [int(x) for x in seeds.split(",")] if seeds.strip() else range(count):
-            out.append((f"uniform_M{m}_N{n}", mssbcr.generators.uniform(int(m), int(n), seed=s)))
+            out.append((f"uniform_M{m}_N{n}", mssbcr.generators.uniform(m, n, seed=s)))
     sets = [int(x) for x in top_sets.split(",") if x.strip()]
     files = sorted(p for s in sets for p in TOP_DIR.glob(f"p{s}.*.txt"))[::top_every]
     for f in files:
@@ -59,35 +57,16 @@ def instances(sizes: str, count: int, top_sets: str, top_every: int,
     return out
 
 
-def parse_methods(text: str) -> list[tuple[str, str, dict]]:
-    """``"bnp,bnp[ng_size=0;smoothing=0.3],milp"`` as ``(label, method, params)`` triples; values are read as
-    JSON (numbers, true/false), else kept as strings."""
-    out = []
-    for label in re.findall(r"[^,\[\]]+(?:\[[^\]]*\])?", text):
-        label = label.strip()
-        if not label:
-            continue
-        name, _, rest = label.partition("[")
-        params = {}
-        for item in filter(None, rest.rstrip("]").split(";")):
-            k, _, v = item.partition("=")
-            try:
-                params[k.strip()] = json.loads(v)
-            except json.JSONDecodeError:
-                params[k.strip()] = v.strip()
-        out.append((label, name.strip(), params))
-    return out
-
-
 def run_one(group: str, inst: mssbcr.Instance, label: str, limit: float, workers: int, method: str | None = None,
-            params: dict | None = None) -> dict:
-    """One solve of ``inst`` by ``method`` (default: ``label``) with ``params``; its row, named ``label``."""
+            params: dict | None = None, refine: bool = False) -> dict:
+    """One solve of ``inst`` by ``method`` (default: ``label``) with ``params`` (and ``refine`` afterwards); its
+    row, named ``label``."""
     method = label if method is None else method
     t0 = time.perf_counter()
     row: dict = {"group": group, "instance": inst.name, "method": label}
     extra = {"workers": workers} if mssbcr.registry.get(method).exact else {}  # heuristics take no workers
     try:
-        res = mssbcr.solve(inst, method=method, time_limit=limit, **extra, **(params or {}))
+        res = mssbcr.solve(inst, method=method, time_limit=limit, refine=refine, **extra, **(params or {}))
     except mssbcr.MssbcrError as exc:  # recorded, not hidden
         row.update(error=str(exc), time_s=round(time.perf_counter() - t0, 3), proven=False)
         return row
@@ -164,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
             for r in csv.DictReader(fh):
                 rows.append(r)
                 done.add((r["instance"], r["method"]))
-    methods = parse_methods(args.methods)
+    methods = C.parse_methods(args.methods)
     todo = instances(args.sizes, args.count, args.top_sets, args.top_every, args.seeds)
     if args.top_files:
         keep = {f.strip() for f in args.top_files.split(",")}
@@ -175,10 +154,11 @@ def main(argv: list[str] | None = None) -> int:
         if new:
             w.writeheader()
         for group, inst in todo:
-            for label, m, params in methods:
-                if (inst.name, label) in done:
+            for run in methods:
+                if (inst.name, run.name) in done:
                     continue
-                row = run_one(group, inst, label, args.time_limit, args.workers, m, params)
+                row = run_one(group, inst, run.name, args.time_limit, args.workers, run.method, run.params,
+                              run.refine)
                 w.writerow(row)
                 fh.flush()
                 rows.append({k: ("" if row.get(k) is None else str(row.get(k, ""))) for k in FIELDS})
@@ -193,4 +173,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(C.run_cli(main))

@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import argparse
 import os
-from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -148,13 +147,10 @@ def main(argv: list[str] | None = None) -> int:
         metavar="LABEL=PATH",
         help="more policies to compare (GRIP-Full, GRIP-S1S2S3 and Full + all for each)",
     )
-    ap.add_argument("--only", nargs="*", help="run only these variants")
-    ap.add_argument("--out", default="grip_ablation", help="stem of the output files (<out>_records.csv, <out>.md)")
-    ap.add_argument("--out-dir", type=Path, default=C.RESULTS, help=f"output folder (default: {C.RESULTS})")
-    ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
-    C.add_redo_option(ap)
+    ap.add_argument("--only", nargs="*", help="run only these variants (comma-separated)")
+    C.add_stem_options(ap, "grip_ablation")
     args = ap.parse_args(argv)
+    args.only = C.split_names(args.only or [])
     root = args.out_dir.resolve()
     C.quiet_instance_warnings()
     import torch

@@ -41,7 +41,8 @@ The committed ``benchmarks/results/grip_one_pass.csv.gz`` is that run's CSV with
 GRIP v2 before its REINFORCE fine-tune; the command is in the ``.md``), compressed (``--summary-only`` reads it
 as it is); ``grip_one_pass_cities100.*`` is ``--parts cities --cities-dir DIR --grip faithful:faithful=true v2
 v2-imitation:checkpoint=shipped:grip_v2_imitation`` on 100 instances per city and size (``DIR`` written by
-``benchmarks/table2_cities.py --count 100``'s instance step, seeds 0..99).
+``python -m benchmarks.table2_cities --count 100``'s instance step, seeds 0..99). The settings sweeps'
+``grip_settings_sweep*.csv.gz`` and ``grip_one_pass_cities100.csv.gz`` are compressed the same way.
 """
 
 from __future__ import annotations

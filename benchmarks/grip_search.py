@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 import mssbcr
+from benchmarks import _common as C
 from mssbcr.generators import uniform
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,11 +51,6 @@ METHODS = {
 FIELDS = ["part", "instance", "M", "N", "method", "limit", "seed", "reward", "time_s", "best_known",
           "start_reward", "refine_reward", "evaluated", "augmented", "pyvrp_iterations", "load1"]
 DEFAULT_TOP = [f"p{s}.{m}.{x}" for s in (4, 5, 6, 7) for m in (2, 3, 4) for x in ("h", "n")]
-
-
-def _size(text: str) -> tuple[int, int]:
-    m, _, n = text.lower().partition("x")
-    return int(m), int(n)
 
 
 def _load1() -> float:
@@ -258,19 +254,22 @@ def summarise(csv_path: Path, md_path: Path, png_path: Path | None, command: str
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=_size, nargs="*", default=[(5, 50), (5, 200)], metavar="MxN")
+    ap.add_argument("--sizes", nargs="*", default=["5x50", "5x200"], metavar="MxN")
     ap.add_argument("--count", type=int, default=20)
     ap.add_argument("--limit", type=float, default=1.0)
-    ap.add_argument("--curve-size", type=_size, default=(5, 200), metavar="MxN")
+    ap.add_argument("--curve-size", default="5x200", metavar="MxN")
     ap.add_argument("--curve-count", type=int, default=5)
     ap.add_argument("--curve-limits", type=float, nargs="*", default=[0.1, 0.3, 1.0, 3.0, 10.0])
-    ap.add_argument("--large-sizes", type=_size, nargs="*", default=[(10, 500), (20, 1000)], metavar="MxN")
+    ap.add_argument("--large-sizes", nargs="*", default=["10x500", "20x1000"], metavar="MxN")
     ap.add_argument("--large-count", type=int, default=5)
     ap.add_argument("--large-limit", type=float, default=10.0)
     ap.add_argument("--top", nargs="*", default=DEFAULT_TOP, help="Chao TOP file names (no .txt)")
     ap.add_argument("--seed", type=int, default=0, help="the solvers' seed (PyVRP's, GRIP's sampling)")
     ap.add_argument("--out", default=str(RESULTS / "grip_search"), help="output stem (.csv, .md, .png)")
     args = ap.parse_args(argv)
+    args.sizes = C.parse_sizes(args.sizes, allow_none=True)
+    args.large_sizes = C.parse_sizes(args.large_sizes, allow_none=True)
+    args.curve_size = C.parse_size(args.curve_size)
     for name in ("count", "curve_count", "large_count", "seed"):
         if getattr(args, name) < 0:
             raise mssbcr.InvalidParameterError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
@@ -288,4 +287,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(C.run_cli(main))

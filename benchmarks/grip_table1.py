@@ -30,11 +30,12 @@ by default, in ``--out-dir``, default ``benchmarks/results``):
 ``--extra-checkpoint LABEL=PATH`` (``shipped:NAME`` accepted) adds ``grip[LABEL]``, greedy decoding with other
 weights, at every scale.
 
-What produced the committed ``grip_table1_full_records.csv`` / ``grip_table1_full.md`` (instances written to
-a scratch folder, not committed; they are regenerated from their seeds)::
+What produced the committed ``grip_table1_full_records.csv.gz`` (compressed: made with the faithful weights,
+then shipped as ``grip.pt``, so no rerun appends to it) / ``grip_table1_full.md`` (instances written to a scratch
+folder, regenerated from their seeds)::
 
     OMP_NUM_THREADS=1 python -m benchmarks.grip_table1 --count-nt 1000 --count-gt 50 \
-        --methods grip grip_best insertion pyvrp \
+        --methods grip,grip_best,insertion,pyvrp \
         --extra-checkpoint previous=shipped:grip_s3reward edge=shipped:grip_edge \
         --out grip_table1_full --out-dir /tmp/t1 --jobs 2
 
@@ -120,18 +121,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--count-gt", type=int, default=10)
     ap.add_argument("--time-limit", type=float, default=1.0, help="seconds per instance for the timed methods")
     ap.add_argument("--checkpoint", default=None, help="GRIP checkpoint (default: the shipped weights)")
-    ap.add_argument("--methods", nargs="+", default=list(METHODS))
-    ap.add_argument(
-        "--only-first-scales",
-        nargs="*",
-        default=["grip_best", "insertion+refine", "pyvrp"],
-        help="methods run only at <5,50> and <5,200> (the 1 s comparison)",
-    )
-    ap.add_argument("--scales", nargs="*", help="subset, e.g. 5x50 20x1000")
-    ap.add_argument("--out", default="grip_table1", help="stem of the output files (<out>_records.csv, <out>.md)")
-    ap.add_argument("--out-dir", type=Path, default=C.RESULTS, help=f"output folder (default: {C.RESULTS})")
-    ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--methods", nargs="+", default=[",".join(METHODS)],
+                    help=f"comma-separated labels (default: {','.join(METHODS)})")
+    ap.add_argument("--only-first-scales", nargs="*", default=["grip_best,insertion+refine,pyvrp"],
+                    help="comma-separated methods run only at <5,50> and <5,200> (the 1 s comparison)")
+    ap.add_argument("--scales", nargs="*", help="subset, comma-separated, e.g. 5x50,20x1000")
     ap.add_argument(
         "--extra-checkpoint",
         nargs="*",
@@ -139,8 +133,9 @@ def main(argv: list[str] | None = None) -> int:
         metavar="LABEL=PATH",
         help="more GRIP policies, each run as grip[LABEL] (greedy decoding) at every scale",
     )
-    C.add_redo_option(ap)
+    C.add_stem_options(ap, "grip_table1")
     args = ap.parse_args(argv)
+    args.methods, args.only_first_scales = C.split_names(args.methods), C.split_names(args.only_first_scales)
     root = args.out_dir.resolve()
     C.quiet_instance_warnings()
     import torch
@@ -150,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     runs, limits = method_runs(args.methods, args.time_limit, args.checkpoint, extra)
     scales = [("NT", s, args.count_nt) for s in NT] + [("GT", s, args.count_gt) for s in GT]
     if args.scales:
-        wanted = C.parse_sizes(",".join(args.scales))
+        wanted = C.parse_sizes(args.scales)
         scales = [x for x in scales if x[1] in wanted]
     instances: list[C.InstanceFile] = []
     for _group, size, count in scales:

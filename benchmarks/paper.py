@@ -9,6 +9,8 @@ import json
 from functools import cache
 from pathlib import Path
 
+from benchmarks._common import parse_size
+
 PATH = Path(__file__).resolve().parent / "data" / "paper_results.json"
 
 
@@ -17,13 +19,8 @@ def _load() -> dict:
     return json.loads(PATH.read_text())
 
 
-def _size(key: str) -> tuple[int, int]:
-    m, n = key.split("x")
-    return int(m), int(n)
-
-
 def _sized(d: dict) -> dict:
-    return {_size(k): (tuple(v) if isinstance(v, list) else v) for k, v in d.items()}
+    return {parse_size(k): (tuple(v) if isinstance(v, list) else v) for k, v in d.items()}
 
 
 def table1() -> dict[str, dict[tuple[int, int], tuple[float, float, float]]]:

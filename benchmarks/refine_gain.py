@@ -7,13 +7,13 @@ of the refined solution over the base one. ``refine`` runs to a local optimum (n
 
 Reduced scale (what produced the committed table on a shared 2-core machine)::
 
-    OMP_NUM_THREADS=1 python -m benchmarks.refine_gain --scale 5,50,200 --scale 10,100,200 \
-        --scale 5,200,20 --scale 20,1000,3
+    OMP_NUM_THREADS=1 python -m benchmarks.refine_gain --scale 5x50:200 --scale 10x100:200 \
+        --scale 5x200:20 --scale 20x1000:3
 
 Full scale::
 
-    OMP_NUM_THREADS=1 python -m benchmarks.refine_gain --scale 5,50,200 --scale 10,100,200 \
-        --scale 5,200,200 --scale 20,1000,50
+    OMP_NUM_THREADS=1 python -m benchmarks.refine_gain --scale 5x50:200 --scale 10x100:200 \
+        --scale 5x200:200 --scale 20x1000:50
 """
 
 from __future__ import annotations
@@ -27,27 +27,29 @@ import numpy as np
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import mssbcr
+from benchmarks import _common as C
 
 RESULTS = Path(__file__).parent / "results" / "refine_gain.md"
 
 
 def _scale(text: str) -> tuple[int, int, int]:
-    try:
-        m, n, s = (int(v) for v in text.split(","))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"--scale must be M,N,SEEDS, got {text!r}") from exc
-    return m, n, s
+    """``"5x50:200"`` -> ``(5, 50, 200)``: a size (:func:`benchmarks._common.parse_size`) and its number of seeds."""
+    size, sep, seeds = text.partition(":")
+    (m, n), count = C.parse_size(size), int(seeds) if seeds.strip().isdigit() else 0
+    if not sep or count < 1:
+        raise mssbcr.InvalidParameterError(f"--scale must be MxN:SEEDS with SEEDS >= 1, e.g. 5x50:200, got {text!r}")
+    return m, n, count
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scale", type=_scale, action="append", help="M,N,SEEDS (repeatable)")
-    ap.add_argument("--methods", nargs="+", default=["insertion", "greedy"])
+    ap.add_argument("--scale", action="append", help="MxN:SEEDS (repeatable), e.g. 5x50:200")
+    ap.add_argument("--methods", nargs="+", default=["insertion,greedy"], help="comma-separated base methods")
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
-    scales = args.scale or [(5, 50, 200), (10, 100, 200), (5, 200, 20), (20, 1000, 3)]
-    available = mssbcr.methods()
-    methods = [m for m in args.methods if m in available and "not installed" not in available[m]]
+    scales = [_scale(s) for s in args.scale] if args.scale else [(5, 50, 200), (10, 100, 200), (5, 200, 20),
+                                                                 (20, 1000, 3)]
+    methods = [r.method for r in C.parse_methods(args.methods) if r.spec.available]  # the installed ones
 
     warm = mssbcr.generators.uniform(2, 10, seed=0)
     for m in methods:
@@ -82,7 +84,7 @@ def main(argv: list[str] | None = None) -> None:
                 flush=True,
             )
 
-    cmd = " ".join(f"--scale {M},{N},{S}" for M, N, S in scales)
+    cmd = " ".join(f"--scale {M}x{N}:{S}" for M, N, S in scales)
     lines = [
         "# Refine gain",
         "",
@@ -110,7 +112,8 @@ def main(argv: list[str] | None = None) -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(C.run_cli(main))

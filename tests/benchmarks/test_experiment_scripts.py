@@ -41,6 +41,24 @@ def test_parse_methods_rejects(text, error, message):
         C.parse_methods(text)
 
 
+def test_parse_methods_reads_parameters_in_brackets_and_several_words():
+    runs = C.parse_methods(["bnp,bnp[ng_size=0;smoothing=0.3]", "insertion+refine"])
+    assert [(r.name, r.method, r.refine, r.params) for r in runs] == [
+        ("bnp", "bnp", False, {}), ("bnp[ng_size=0;smoothing=0.3]", "bnp", False, {"ng_size": 0, "smoothing": 0.3}),
+        ("insertion+refine", "insertion", True, {})]
+    assert C.split_names(["a,b", " c ", ""]) == ["a", "b", "c"]
+
+
+def test_parse_size_is_the_one_size_parser():
+    assert C.parse_size("5x50") == C.parse_size("<5,50>") == C.parse_size("⟨5,50⟩") == (5, 50)
+    assert C.parse_sizes(["5x50", "10x100,5x50"]) == [(5, 50), (10, 100)]
+    assert C.parse_sizes("", allow_none=True) == []
+    with pytest.raises(mssbcr.InvalidParameterError, match="at least one MxN"):
+        C.parse_sizes(" ")
+    with pytest.raises(mssbcr.InvalidParameterError, match=r"'0x5' must be MxN with M >= 1"):
+        C.parse_size("0x5")
+
+
 def test_parse_sizes_and_floats():
     assert C.parse_sizes("5x50, 10X100,5x50") == [(5, 50), (10, 100)]
     assert C.parse_floats("1,0.1,1", "--limits") == [0.1, 1.0]
