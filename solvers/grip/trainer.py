@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from mssbcr._atomic import atomic_write_text
 from mssbcr.exceptions import InvalidParameterError
 from mssbcr.params import check_bool, check_choice, check_int, check_positive, make_params
 
@@ -327,7 +328,7 @@ def train(
     device = resolve_device(cfg.device)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "args.json").write_text(json.dumps({**cfg.to_dict(), "resolved_device": device}, indent=2))
+    atomic_write_text(run_dir / "args.json", json.dumps({**cfg.to_dict(), "resolved_device": device}, indent=2))
     model, opt, start_step = _model_and_optimizer(cfg, device, resume)
     state = TrainState(step=start_step)
     best_path, last_path = run_dir / "best.pt", run_dir / "last.pt"
