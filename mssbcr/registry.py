@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from typing import Any
 
-from .exceptions import MissingDependencyError, UnknownMethodError
+from .exceptions import MissingDependencyError, UnknownMethodError, error_message
 from .solution import Solution
 from .status import Status
 
@@ -144,7 +144,7 @@ class MethodSpec:
                     fn()
             except Exception as exc:  # a warm-up only saves time; it must never be what breaks a solve
                 warnings.warn(
-                    f"warm-up of method {self.name!r} ({key!r}) failed: {type(exc).__name__}: {exc}",
+                    f"warm-up of method {self.name!r} ({key!r}) failed: {error_message(exc)}",
                     RuntimeWarning,
                     stacklevel=2,
                 )
