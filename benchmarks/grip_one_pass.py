@@ -64,6 +64,7 @@ import numpy as np
 import mssbcr
 from benchmarks import _common as C
 from benchmarks import table2_cities as T
+from mssbcr._atomic import atomic_writer
 from mssbcr.cli import parse_params
 from mssbcr.generators import uniform
 from mssbcr.top import read_top_best_known
@@ -124,8 +125,8 @@ def _done(path: Path, redo: set[str]) -> set[tuple[str, str, str]]:
         rows = list(csv.DictReader(f))
     redo = redo | {f"grip[{x}]" for x in redo}  # a --grip LABEL names the method grip[LABEL]
     keep = [r for r in rows if r["method"] not in redo]
-    if len(keep) != len(rows):
-        with path.open("w", newline="") as f:
+    if len(keep) != len(rows):  # --redo: the file rewritten atomically (a kill leaves it as it was)
+        with atomic_writer(path, "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=FIELDS)
             w.writeheader()
             w.writerows(keep)
