@@ -86,6 +86,8 @@ def grip(instance: Instance, *, time_limit: float | Deadline | None, seed: int, 
     record: list[dict[str, Any]] = []
     out = declared(p, record)(instance, time_limit=deadline, seed=seed, **params)
     stats = flat_stats(p, out.stats, record, out.objective, deadline)
+    if instance.num_nodes == 0 and p.search:
+        stats.update(refine_skipped="no nodes", pyvrp_skipped="no nodes")
     incumbents = improving(out.incumbents, out.objective, deadline.elapsed())
     return Outcome(out.solution, out.status, objective=out.objective, bound=out.bound, incumbents=incumbents,
                    stats=stats)
