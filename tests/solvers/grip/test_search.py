@@ -42,7 +42,8 @@ def test_search_spends_the_limit_and_beats_its_own_start():
 def test_the_whole_call_honours_the_limit_on_a_large_instance():
     # without deadlines the sampling, refine's rounds and PyVRP's default time (5 s here) would take far longer
     inst = uniform(10, 500, seed=0)
-    mssbcr.solve(uniform(2, 6, seed=0), "grip", search=True, time_limit=0.1)  # warm-ups outside the timing
+    # warm-ups outside the timing (a warm-up may depend on the call's parameters: the same ones)
+    mssbcr.solve(uniform(2, 6, seed=0), "grip", search=True, time_limit=0.1, samples=256)
     start = time.perf_counter()
     res = mssbcr.solve(inst, "grip", search=True, time_limit=0.8, samples=256)
     assert time.perf_counter() - start <= 0.8 * 1.10 + 0.5
