@@ -140,6 +140,7 @@ def test_time_limit_honoured(method):
     res = mssbcr.solve(inst, method, time_limit=limit, seed=0)
     wall = time.perf_counter() - start
     assert wall <= allowed(limit), f"{method} took {wall:.2f}s under a {limit}s limit"  # tests/timing.py
+    assert res.feasible and 0 < res.runtime <= allowed(limit)
 
 
 #: Explicit matrices that break the triangle inequality (asymmetric, integer or float, start != end), each with
