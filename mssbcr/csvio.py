@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import functools
 import io
 import json
 import math
@@ -168,6 +169,12 @@ def _json_object(text: str) -> dict[str, Any] | None:
     return value if isinstance(value, dict) else None
 
 
+@functools.lru_cache(maxsize=256)
+def _is_json_object(text: str) -> bool:
+    """Whether ``text`` is a JSON object (cached: a file holds few distinct ``params`` cells)."""
+    return _json_object(text) is not None
+
+
 def _number(text: str, kind: type) -> float | None:
     try:
         return kind(text)
@@ -192,9 +199,10 @@ def _row_problem(row: Mapping[str, str]) -> tuple[str, str] | None:
         seconds = _number(limit, float)
         if seconds is None or not (math.isfinite(seconds) and seconds > 0):
             return "time_limit", "none or a number of seconds > 0"
-    for name in ("params", "stats"):
-        if row[name] and _json_object(row[name]) is None:
-            return name, "a JSON object or empty"
+    if row["params"] and not _is_json_object(row["params"]):
+        return "params", "a JSON object or empty"
+    if row["stats"] and _json_object(row["stats"]) is None:
+        return "stats", "a JSON object or empty"
     return None
 
 
@@ -273,13 +281,14 @@ class ResultsFile:
                 f"got {','.join(header)[:200]!r}"
             )
         rows = []
+        current = header == FIELDS
         for lineno, values in enumerate(csv.reader(lines[1:]), start=2):
             if not values:
                 continue
             if len(values) != len(header):
                 raise FormatError(f"{p}: line {lineno} has {len(values)} values, expected {len(header)}")
             given = dict(zip(header, values, strict=True))
-            row = {f: given.get(f, "") for f in FIELDS}
+            row = given if current else {f: given.get(f, "") for f in FIELDS}
             problem = _row_problem(row)
             if problem is not None:
                 name, what = problem

@@ -107,17 +107,23 @@ def _kill_worker_always(fn, victim: tuple, task):
 
 
 def _count_checkpoint_loads() -> int:
-    """On a worker: count every GRIP checkpoint file read from now on (wraps the real loader, calls it)."""
-    from solvers.grip import checkpoint
+    """On a worker: count every GRIP checkpoint file read from now on, by torch or by the numpy forward (wraps
+    the real readers, calls them)."""
+    from solvers.grip import checkpoint, numpy_forward
 
     if not hasattr(checkpoint, "loads_seen_by_test"):
-        original = checkpoint.load_checkpoint
+        original, original_numpy = checkpoint.load_checkpoint, numpy_forward.read_checkpoint
 
         def counting(path, device="cpu"):
             checkpoint.loads_seen_by_test.append(str(path))
             return original(path, device)
 
+        def counting_numpy(path):
+            checkpoint.loads_seen_by_test.append(str(path))
+            return original_numpy(path)
+
         checkpoint.load_checkpoint = counting
+        numpy_forward.read_checkpoint = counting_numpy
     checkpoint.loads_seen_by_test = []
     checkpoint.clear_cache()
     return os.getpid()
