@@ -21,6 +21,7 @@ early once the best reward meets that bound.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -96,18 +97,27 @@ class Progress:
     incumbents: list[tuple[float, float]] = field(default_factory=list)
 
     def take(self, name: str, out: Outcome, began: float) -> None:
-        """Check ``out`` and keep its solution if it is better, its bound if it is smaller."""
+        """Check ``out`` and keep its solution if it is better, its bound if it is smaller; its incumbents join
+        the pipeline's as strict improvements, the last one the checker's reward."""
         solution, ev, _, bound = checked(self.instance, name, out)
         self.outcomes[name] = out
         offset = began - self.deadline.start
         for t, v in out.incumbents:
-            if float(v) > self.reward:
-                self.incumbents.append((round(offset + float(t), 6), float(v)))
+            self._improved(offset + float(t), float(v))
         if ev is not None and ev.reward > self.reward:
             self.best, self.reward = solution, float(ev.reward)
-            self.incumbents.append((round(self.deadline.elapsed(), 6), self.reward))
+            last = self.incumbents[-1] if self.incumbents else None
+            if last is not None and meets(last[1], self.reward, CLAIM_TOL):
+                self.incumbents[-1] = (last[0], self.reward)  # the stage's last incumbent, as the checker sums it
+            else:
+                self._improved(self.deadline.elapsed(), self.reward)
         if bound is not None:
             self.bound = bound if self.bound is None else min(self.bound, bound)
+
+    def _improved(self, t: float, v: float) -> None:
+        last = self.incumbents[-1] if self.incumbents else None
+        if last is None or v > last[1] + CLAIM_TOL * max(1.0, abs(last[1])):
+            self.incumbents.append((round(max(t, last[0] if last else 0.0), 6), v))
 
     @property
     def proven(self) -> bool:
@@ -123,7 +133,8 @@ class Stage:
       this many seconds (also the stage's limit when the call has none).
     - ``warm``: start from the best solution so far (``initial=``; only for methods that accept one).
     - ``params``: fixed parameters; ``main``: the stage also gets the call's own parameters.
-    - ``when``: run only if this returns true for the :class:`Progress` so far.
+    - ``when``: run only if this returns true for the :class:`Progress` so far (else the stage's statistics
+      say ``"skipped: <skip>"``).
     - ``optional``: skip (and say so in the stats) when the method's extra is not installed.
     - ``hooks``: methods this stage may call while it runs (see :class:`Hook`).
     - ``starts``: run the method from each of the best ``starts`` solutions so far (the best, then the
@@ -139,6 +150,7 @@ class Stage:
     params: Mapping[str, Any] = field(default_factory=dict)
     main: bool = False
     when: Callable[[Progress], bool] | None = None
+    skip: str = "not needed"
     optional: bool = False
     hooks: tuple[Hook, ...] = ()
     starts: int | Callable[[Progress], int] = 1
@@ -206,7 +218,7 @@ class Pipeline:
     def __call__(self, instance: Instance, *, time_limit: float | Deadline | None = None, seed: int = 0,
                  **params: Any) -> Outcome:
         progress = Progress(instance, Deadline.after(time_limit), seed, params)
-        stats: dict[str, Any] = {"pipeline": self.name, "stages": []}
+        stats: dict[str, Any] = {"pipeline": {"name": self.name, "stages": []}}
         initial = params.get("initial")
         if isinstance(initial, Solution) and _feasible(instance, initial):  # the backends judge any other
             progress.take("initial", Outcome(initial), progress.deadline.start)
@@ -224,7 +236,7 @@ class Pipeline:
 
     def _run_stage(self, stage: Stage, last: bool, progress: Progress, stats: dict[str, Any]) -> None:
         if stage.when is not None and not stage.when(progress):
-            stats[stage.key] = "skipped: not needed"
+            stats[stage.key] = f"skipped: {stage.skip}"
             return
         spec = stage.spec()
         if not spec.available and stage.optional:
@@ -240,6 +252,8 @@ class Pipeline:
         for hook in stage.hooks:
             kwargs[hook.param] = _hook_callable(hook, progress, sub)
         starts = _starts(stage, spec, progress)
+        began = time.perf_counter()
+        runs = []
         for rank, initial in enumerate(starts):
             if rank and deadline.expired():
                 break
@@ -249,9 +263,12 @@ class Pipeline:
             out = run(progress.instance, time_limit=part.limit(), seed=progress.seed, **kwargs)
             progress.take(stage.key, out, part.start)
             progress.pool = list(out.pool) if rank == 0 and out.pool else progress.pool
+            runs.append({"objective": out.objective, "seconds": round(part.elapsed(), 6)})
             stats[stage.key] = {**dict(out.stats), **({"hooks": sub} if sub else {})}
-        stats["stages"].append({"stage": stage.key, "seconds": round(deadline.elapsed(), 6),
-                                "reward": None if progress.best is None else progress.reward})
+        if len(runs) > 1:  # a stage run from several starts: each start's result
+            stats[stage.key]["starts"] = runs
+        stats["pipeline"]["stages"].append({"stage": stage.key, "seconds": round(time.perf_counter() - began, 6),
+                                            "reward": None if progress.best is None else progress.reward})
 
 
 def _starts(stage: Stage, spec: registry.MethodSpec, progress: Progress) -> list[Solution | None]:

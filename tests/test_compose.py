@@ -103,7 +103,8 @@ def test_stages_run_in_order_and_pass_the_best_so_far(inst, methods):
     assert p1 == {"flavour": "x"} and p2["initial"].tours == ((0,),)  # main params only to the main stage
     assert 0.9 < t1 <= 1.0 and t1 < t2 <= 2.0  # half of the time, then the rest
     assert out.objective == 3.0 and out.solution.tours == ((0, 1),) and out.status is Status.FEASIBLE
-    assert [s["stage"] for s in out.stats["stages"]] == [a, b]
+    assert [s["stage"] for s in out.stats["pipeline"]["stages"]] == [a, b]
+    assert out.incumbents == [(out.incumbents[0][0], 1.0), (out.incumbents[1][0], 3.0)]  # strict, checked
 
 
 def test_a_worse_stage_does_not_replace_the_best_and_the_smallest_bound_wins(inst, methods):
@@ -138,6 +139,7 @@ def test_when_optional_and_starts(inst, methods):
     starts = [c[2]["initial"].tours for c in methods.calls if c[0] == b]
     assert starts == [((0, 1),), ((1,),), ((0,),)]  # the best, then the pool without the repeat
     assert out.stats[skip] == "skipped: not needed" and out.stats[gone] == "unavailable"
+    assert [r["objective"] for r in out.stats[b]["starts"]] == [1.0, 1.0, 1.0]  # each start's result
 
 
 def test_a_hook_runs_inside_a_stage_within_its_share(inst, methods):
@@ -152,5 +154,5 @@ def test_a_hook_runs_inside_a_stage_within_its_share(inst, methods):
 def test_solve_with_refine_is_the_declared_two_stage_pipeline(inst):
     res = mssbcr.solve(inst, "greedy", refine=True, time_limit=5.0)
     assert res.method == "greedy+refine" and "refine" in res.stats
-    assert [s["stage"] for s in res.stats["stages"]] == ["greedy", "refine"]
+    assert [s["stage"] for s in res.stats["pipeline"]["stages"]] == ["greedy", "refine"]
     assert res.reward >= mssbcr.solve(inst, "greedy").reward

@@ -13,7 +13,7 @@ the rest of the time, when the tree is slow on a small graph; ``solvers/exact/FO
 directly runs neither the warm start nor the hooks.
 
 The pipelines' outcome carries the core's statistics at the top of ``stats`` (as a direct call of the core
-would), with ``pipeline``, ``stages`` and the warm-start stages' own statistics beside them.
+would), with ``pipeline`` (its name and stages) and the warm-start stages' own statistics beside them.
 """
 
 from __future__ import annotations

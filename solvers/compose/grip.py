@@ -107,8 +107,9 @@ def _chosen(core: dict[str, Any], record: list[dict[str, Any]]) -> tuple[Any, fl
 def flat_stats(p: GripParams, nested: dict[str, Any], record: list[dict[str, Any]], reward: float | None,
                deadline: Deadline) -> dict[str, Any]:
     """The statistics GRIP reports, from the pipeline's (``nested``) and the recorded ``refine`` starts."""
-    rewards = {s["stage"]: s["reward"] for s in nested.get("stages", [])}
-    seconds = {s["stage"]: s["seconds"] for s in nested.get("stages", [])}
+    stages = nested.get("pipeline", {}).get("stages", [])
+    rewards = {s["stage"]: s["reward"] for s in stages}
+    seconds = {s["stage"]: s["seconds"] for s in stages}
     core = nested.get("grip") if isinstance(nested.get("grip"), dict) else {}
     refined = {"refine_s": round(record[-1]["ended"] - record[0]["began"], 6) if record else None,
                "refine_skipped": None if record else _why(nested.get("refine"), "refine_top=0")}
