@@ -2,7 +2,8 @@
 :mod:`.bounds` (completion bounds), :mod:`.labels` (the label store, dominance) and :mod:`.search` (the
 labelling searches).
 
-One call prices one agent type on a *local* graph of ``n`` vertices (the type's candidate nodes):
+One call prices one agent type on a *local* graph of ``n`` vertices (the type's candidate nodes), a
+:class:`Graph` of arrays:
 
 - ``cs[v]``: cost start depot -> v, ``ce[v]``: cost v -> end depot, ``cc[u, v]``: cost u -> v; an arc that
   branching removed is ``inf`` (so is the diagonal). These are the instance's direct distances: no triangle
@@ -50,6 +51,6 @@ With a reduced ``succ`` (the heuristic pricing) ``ub`` means nothing.
 
 from .bounds import _QPATH_EPS, QPATH_BUCKETS, _qpath_table
 from .labels import ng_bits
-from .search import bidir_pricing, label_pricing
+from .search import Graph, bidir_pricing, label_pricing
 
-__all__ = ["QPATH_BUCKETS", "_QPATH_EPS", "_qpath_table", "bidir_pricing", "label_pricing", "ng_bits"]
+__all__ = ["QPATH_BUCKETS", "_QPATH_EPS", "Graph", "_qpath_table", "bidir_pricing", "label_pricing", "ng_bits"]

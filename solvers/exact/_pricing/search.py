@@ -4,6 +4,8 @@ see :mod:`solvers.exact._pricing`."""
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -23,21 +25,42 @@ from .labels import (
 )
 
 
+class Graph(NamedTuple):
+    """The local graph of one pricing call, ``n`` vertices (see :mod:`solvers.exact._pricing`): costs from the
+    start depot (``cs``), between vertices (``cc``; ``inf`` on the diagonal and on removed arcs) and to the end
+    depot (``ce``); lower bounds on the length of any walk between vertices (``sp``), to the end (``tail``) and
+    from the start (``head``); and the reduced prizes (``prize``). Every array C-contiguous float64."""
+
+    cs: np.ndarray
+    cc: np.ndarray
+    ce: np.ndarray
+    sp: np.ndarray
+    tail: np.ndarray
+    head: np.ndarray
+    prize: np.ndarray
+
+
 @njit(cache=True, nogil=True)
-def label_pricing(cs, cc, ce, sp, tail, prize, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta,
-                  ng, stop, qbuckets=QPATH_BUCKETS):
-    """Best routes of prize > ``thr`` on the local graph; see the module docstring.
+def _reverse(g):
+    """The graph of the backward search: every arc turned round, start and end depots swapped."""
+    return Graph(g.ce, np.ascontiguousarray(g.cc.T), g.cs, np.ascontiguousarray(g.sp.T), g.head, g.tail, g.prize)
+
+
+@njit(cache=True, nogil=True)
+def label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta, ng, stop,
+                  qbuckets=QPATH_BUCKETS):
+    """Best routes of prize > ``thr`` on the local graph ``g`` (a :class:`Graph`); see the module docstring.
 
     Returns ``(vals (K,), routes (K, >= n) padded with -1, count, ub, work, complete, labels stored)``;
     ``complete`` is False when the work or label limit stopped the search (``ub`` still bounds every route).
     """
-    n = cs.shape[0]
+    n = g.cs.shape[0]
     vals = np.full(K, -np.inf)
     ends = np.full(K, -1, dtype=np.int32)
     unused = np.full(K, -1, dtype=np.int32)
     lv, _lL, _lP, lB, lpar, lalive, _lU, _lV, count, ptr, _kth, work, complete = _search(
-        cs, cc, ce, sp, tail, prize, budget, np.inf, skip_delta, ng, vals, ends, unused, thr, False, work_limit,
-        max_labels, stop, succ, nsucc, False, False, qbuckets)
+        g, budget, np.inf, skip_delta, ng, vals, ends, unused, thr, False, work_limit, max_labels, stop, succ,
+        nsucc, False, False, qbuckets)
     ub = _best(vals, thr)
     if not complete:
         for c in range(ptr, count):
@@ -51,14 +74,15 @@ def label_pricing(cs, cc, ce, sp, tail, prize, budget, thr, succ, nsucc, K, work
 
 
 @njit(cache=True, nogil=True)
-def _search(cs, cc, ce, sp, tail, prize, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_limit,
-            max_labels, stop, succ, nsucc, full, track_v, qbuckets):
+def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_limit, max_labels, stop, succ,
+            nsucc, full, track_v, qbuckets):
     """The labelling: labels of length <= ``half`` from the depot, each route closed at creation when it fits
     (entered into the K best ``kv``; ``backward``: as the backward label of the pair). The depot extends to every
     vertex; a label at ``v`` to every vertex when ``full``, else to ``succ[v, :nsucc]`` (the heuristic pricing).
     ``track_v``: keep each label's memory apart from ``U`` (the bidirectional join needs it). ``ng[x]``: the
     bitset of vertices that a label remembers across a visit to ``x`` (see the module docstring). Returns the
     label store, the threshold and whether the search finished."""
+    cs, cc, ce, sp, tail, prize = g.cs, g.cc, g.ce, g.sp, g.tail, g.prize
     n = cs.shape[0]
     W = max(1, (n + 63) // 64)
     one = np.uint64(1)
@@ -198,8 +222,7 @@ def _join(fv, fL, fP, fB, falive, fU, fcount, bv, bL, bP, bV, balive, bcount, cc
 
 
 @njit(cache=True, nogil=True)
-def bidir_pricing(cs, cc, ce, sp, tail, head, prize, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop,
-                  qbuckets=QPATH_BUCKETS):
+def bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets=QPATH_BUCKETS):
     """Exact pricing by bidirectional labelling (forward and backward labels up to half the budget, then
     joined over every arc); the same contract as :func:`label_pricing` with every successor allowed.
 
@@ -209,7 +232,7 @@ def bidir_pricing(cs, cc, ce, sp, tail, head, prize, budget, thr, K, work_limit,
     keeps a label whose join is at least as good: a dominating prefix's set ``U`` is within the dominated
     one's, so it meets the suffix's visited nodes no more than the dominated prefix did.
     """
-    n = cs.shape[0]
+    n = g.cs.shape[0]
     kv = np.full(K, -np.inf)
     kf = np.full(K, -1, dtype=np.int32)
     kb = np.full(K, -1, dtype=np.int32)
@@ -218,18 +241,16 @@ def bidir_pricing(cs, cc, ce, sp, tail, head, prize, budget, thr, K, work_limit,
     wl = work_limit // 3
     every = np.zeros((1, 1), dtype=np.int64)  # no successor lists: every vertex follows every vertex
     fv, fL, fP, fB, fpar, falive, fU, _fV, fcount, _fptr, kth, wf, cf = _search(
-        cs, cc, ce, sp, tail, prize, budget, half_f, skip_delta, ng, kv, kf, kb, thr, False, wl, max_labels // 2,
-        stop, every, n, True, True, qbuckets)
-    ccT = np.ascontiguousarray(cc.T)
-    spT = np.ascontiguousarray(sp.T)
+        g, budget, half_f, skip_delta, ng, kv, kf, kb, thr, False, wl, max_labels // 2, stop, every, n, True, True,
+        qbuckets)
     bv, bL, bP, bB, bpar, balive, _bU, bV, bcount, _bptr, kth, wb, cb = _search(
-        ce, ccT, cs, spT, head, prize, budget, half_b, skip_delta, ng, kv, kf, kb, kth, True, work_limit - wf - wl,
-        max_labels // 2, stop, every, n, True, True, qbuckets)
+        _reverse(g), budget, half_b, skip_delta, ng, kv, kf, kb, kth, True, work_limit - wf - wl, max_labels // 2,
+        stop, every, n, True, True, qbuckets)
     work = wf + wb
     complete = cf and cb
     joined = False
     if complete:
-        kth, work, joined = _join(fv, fL, fP, fB, falive, fU, fcount, bv, bL, bP, bV, balive, bcount, cc, budget,
+        kth, work, joined = _join(fv, fL, fP, fB, falive, fU, fcount, bv, bL, bP, bV, balive, bcount, g.cc, budget,
                                   kv, kf, kb, kth, work, work_limit, stop)
     ub = _best(kv, thr)
     if not joined:

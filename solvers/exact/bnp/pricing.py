@@ -12,6 +12,7 @@ import numpy as np
 
 from mssbcr import Deadline
 
+from .._pricing import Graph
 from .._skeleton import interruptible
 from .params import RC_EPS, BnpParams
 from .problem import _grow_ng, _Type
@@ -66,7 +67,7 @@ class Pricing:
             ng = self.ng.copy() if self.prm.ng_memory == "call" else self.ng
         while True:
             ngl = None if ng is None else ng[np.ix_(nodes, nodes)]
-            routes, ub, complete = self._kernel(t, graph, thr, exact, ngl, deadline)
+            routes, ub, complete = self._kernel(t, nodes, graph, thr, exact, ngl, deadline)
             best_ub = min(best_ub, ub)
             out = [r for r in routes if len(set(r)) == len(r)]
             cycles = len(out) < len(routes)
@@ -80,7 +81,7 @@ class Pricing:
                 return out, float(best_ub), proven
             self.stats["ng_reprice"] = self.stats.get("ng_reprice", 0) + 1
 
-    def _pricing_graph(self, t: int, nodes: np.ndarray, forb: set, prize_all: np.ndarray) -> dict[str, Any]:
+    def _pricing_graph(self, t: int, nodes: np.ndarray, forb: set, prize_all: np.ndarray) -> Graph:
         """The local graph of type ``t`` on ``nodes`` (global indices), with the arcs in ``forb`` removed."""
         ty = self.types[t]
         locs = nodes + self.D
@@ -97,27 +98,24 @@ class Pricing:
                     ce[pos[a]] = np.inf
                 elif a in pos and b in pos:
                     cc[pos[a], pos[b]] = np.inf
-        return {"nodes": nodes, "cs": cs, "ce": ce, "cc": cc,
-                "sp": np.ascontiguousarray(self.sp[np.ix_(locs, locs)]),
-                "tail": np.ascontiguousarray(self.sp[locs, ty.end]),
-                "head": np.ascontiguousarray(self.sp[ty.start, locs]),
-                "prize": np.ascontiguousarray(prize_all[nodes])}
+        return Graph(cs, cc, ce, np.ascontiguousarray(self.sp[np.ix_(locs, locs)]),
+                     np.ascontiguousarray(self.sp[locs, ty.end]), np.ascontiguousarray(self.sp[ty.start, locs]),
+                     np.ascontiguousarray(prize_all[nodes]))
 
-    def _kernel(self, t: int, g: dict[str, Any], thr: float, exact: bool, ng: np.ndarray | None,
+    def _kernel(self, t: int, nodes: np.ndarray, g: Graph, thr: float, exact: bool, ng: np.ndarray | None,
                 deadline: float) -> tuple[list[tuple[int, ...]], float, bool]:
-        """One labelling run on the local graph ``g``: exact (``ng``: the local neighbourhoods, None =
-        elementary) or restricted to the nearest successors; ``(routes in global indices, ub, complete)``."""
+        """One labelling run on the local graph ``g`` of ``nodes`` (global indices): exact (``ng``: the local
+        neighbourhoods, None = elementary) or restricted to the nearest successors; ``(routes in global indices,
+        ub, complete)``."""
         from .._pricing import bidir_pricing, label_pricing, ng_bits
 
-        n = len(g["nodes"])
+        n = len(nodes)
         ty = self.types[t]
         K = self.prm.columns_per_pricing
         bits = ng_bits(np.ones((n, n), dtype=bool) if ng is None else ng)
         skip = -1.0 if self.skip is None else float(self.skip)
-        common = (g["cs"], g["cc"], g["ce"], g["sp"], g["tail"])
         if exact and self.prm.bidirectional:
-            args = (*common, g["head"], g["prize"], float(ty.relaxed), float(thr), K, 2**62, self.prm.max_labels,
-                    skip, bits)
+            args = (g, float(ty.relaxed), float(thr), K, 2**62, self.prm.max_labels, skip, bits)
             fn = bidir_pricing
             qb = int(self.prm.qpath_buckets)
         else:
@@ -125,10 +123,10 @@ class Pricing:
                 succ, nsucc, work_limit, max_labels = np.tile(np.arange(n), (n, 1)), n, 2**62, self.prm.max_labels
             else:
                 nsucc = min(n, self.prm.heuristic_neighbours)
-                succ = np.argsort(g["cc"], axis=1, kind="stable")[:, :nsucc]
+                succ = np.argsort(g.cc, axis=1, kind="stable")[:, :nsucc]
                 work_limit, max_labels = 2_000_000, 200_000
-            args = (*common, g["prize"], float(ty.relaxed), float(thr), succ.astype(np.int64), nsucc, K,
-                    work_limit, max_labels, skip, bits)
+            args = (g, float(ty.relaxed), float(thr), succ.astype(np.int64), nsucc, K, work_limit, max_labels, skip,
+                    bits)
             fn = label_pricing
             qb = int(self.prm.qpath_buckets) if exact else 0  # the heuristic pricing: its cheap bound alone
         t0 = time.perf_counter()
@@ -143,7 +141,6 @@ class Pricing:
             self.stats["exact_pricing_calls"] += 1
             if not complete:
                 self.stats["incomplete_pricing"] += 1
-        nodes = g["nodes"]
         out = [tuple(int(nodes[v]) for v in routes[q][routes[q] >= 0]) for q in range(m)]
         return out, float(ub), bool(complete)
 

@@ -98,7 +98,7 @@ def _best_route(cs, cc, ce, prize, budget):
 @pytest.mark.parametrize("seed", range(12))
 def test_pricing_finds_the_best_route(seed):
     from solvers.exact._common import shortest_paths
-    from solvers.exact._pricing import bidir_pricing, label_pricing, ng_bits
+    from solvers.exact._pricing import Graph, bidir_pricing, label_pricing, ng_bits
 
     rng = np.random.default_rng(100 + seed)
     n = int(rng.integers(1, 7))
@@ -120,23 +120,24 @@ def test_pricing_finds_the_best_route(seed):
     truth = _best_route(cs, cc, ce, prize, budget)
     skip = 1e-12 if metric else -1.0
     spl, tail, head = sp[2:, 2:].copy(), sp[2:, e].copy(), sp[s, 2:].copy()
+    g = Graph(cs, cc, ce, spl, tail, head, prize)
     succ = np.tile(np.arange(n, dtype=np.int64), (n, 1))
     stop = np.zeros(1, dtype=np.int64)
     ng = ng_bits(np.ones((n, n), dtype=bool))  # full neighbourhoods: elementary labelling
-    mono = label_pricing(cs, cc, ce, spl, tail, prize, budget, 0.0, succ, n, 5, 10**9, 10**6, skip, ng, stop)
-    bi = bidir_pricing(cs, cc, ce, spl, tail, head, prize, budget, 0.0, 5, 10**9, 10**6, skip, ng, stop)
+    mono = label_pricing(g, budget, 0.0, succ, n, 5, 10**9, 10**6, skip, ng, stop)
+    bi = bidir_pricing(g, budget, 0.0, 5, 10**9, 10**6, skip, ng, stop)
     for vals, _, m, ub, _, complete, _ in (mono, bi):
         assert complete
         assert ub == pytest.approx(max(truth, 0.0), abs=1e-12)
         assert (vals[:m].max() if m else 0.0) == pytest.approx(truth if truth > 0 else 0.0, abs=1e-12)
     # a stop flag or a work limit that ends the search early still gives a valid bound
     halted = np.ones(1, dtype=np.int64)
-    assert label_pricing(cs, cc, ce, spl, tail, prize, budget, 0.0, succ, n, 5, 10**9, 10**6, skip, ng,
+    assert label_pricing(g, budget, 0.0, succ, n, 5, 10**9, 10**6, skip, ng,
                          halted)[3] >= truth
-    assert bidir_pricing(cs, cc, ce, spl, tail, head, prize, budget, 0.0, 5, 10**9, 10**6, skip, ng,
+    assert bidir_pricing(g, budget, 0.0, 5, 10**9, 10**6, skip, ng,
                          halted)[3] >= truth
-    for cut in (label_pricing(cs, cc, ce, spl, tail, prize, budget, 0.0, succ, n, 5, 3, 10**6, skip, ng, stop),
-                bidir_pricing(cs, cc, ce, spl, tail, head, prize, budget, 0.0, 5, 3, 10**6, skip, ng, stop)):
+    for cut in (label_pricing(g, budget, 0.0, succ, n, 5, 3, 10**6, skip, ng, stop),
+                bidir_pricing(g, budget, 0.0, 5, 3, 10**6, skip, ng, stop)):
         assert cut[3] >= truth - 1e-12
 
 
@@ -211,18 +212,19 @@ def test_qpath_table_bounds_every_elementary_completion(seed):
 
 @pytest.mark.parametrize("seed", range(12))
 def test_pricing_with_and_without_the_qpath_bound_agree(seed):
-    from solvers.exact._pricing import bidir_pricing, label_pricing, ng_bits
+    from solvers.exact._pricing import Graph, bidir_pricing, label_pricing, ng_bits
 
     cs, cc, ce, spl, tail, head, prize, budget, skip = _pricing_case(seed)
+    g = Graph(cs, cc, ce, spl, tail, head, prize)
     n = len(cs)
     succ = np.tile(np.arange(n, dtype=np.int64), (n, 1))
     stop = np.zeros(1, dtype=np.int64)
     ng = ng_bits(np.ones((n, n), dtype=bool))
     truth = max(_best_route(cs, cc, ce, prize, budget), 0.0)
     for qb in (0, 64):
-        for out in (label_pricing(cs, cc, ce, spl, tail, prize, budget, 0.0, succ, n, 3, 10**7, 20_000, skip, ng,
+        for out in (label_pricing(g, budget, 0.0, succ, n, 3, 10**7, 20_000, skip, ng,
                                   stop, qb),
-                    bidir_pricing(cs, cc, ce, spl, tail, head, prize, budget, 0.0, 3, 10**7, 20_000, skip, ng, stop,
+                    bidir_pricing(g, budget, 0.0, 3, 10**7, 20_000, skip, ng, stop,
                                   qb)):
             vals, _, m, ub, _, complete, _ = out
             assert ub >= truth - 1e-12
@@ -235,10 +237,11 @@ def test_ng_pricing_bounds_the_elementary_best_and_dssr_makes_it_exact(seed):
     """ng-route pricing with the smallest neighbourhoods (each vertex alone, so 2-cycles are allowed) bounds the
     best elementary route; growing the neighbourhoods on the returned cycles (bnp's DSSR) until no route repeats a
     vertex makes the bound exact."""
-    from solvers.exact._pricing import bidir_pricing, label_pricing, ng_bits
+    from solvers.exact._pricing import Graph, bidir_pricing, label_pricing, ng_bits
     from solvers.exact.bnp.problem import _grow_ng
 
     cs, cc, ce, spl, tail, head, prize, budget, skip = _pricing_case(seed)
+    g = Graph(cs, cc, ce, spl, tail, head, prize)
     n = len(cs)
     truth = max(_best_route(cs, cc, ce, prize, budget), 0.0)
     succ = np.tile(np.arange(n, dtype=np.int64), (n, 1))
@@ -248,9 +251,9 @@ def test_ng_pricing_bounds_the_elementary_best_and_dssr_makes_it_exact(seed):
         for _ in range(n * n + 1):
             ng = ng_bits(grown)
             if bidir:  # zero-length cycles make labels without end: a label limit stops those runs
-                out = bidir_pricing(cs, cc, ce, spl, tail, head, prize, budget, 0.0, 3, 10**7, 20_000, skip, ng, stop)
+                out = bidir_pricing(g, budget, 0.0, 3, 10**7, 20_000, skip, ng, stop)
             else:
-                out = label_pricing(cs, cc, ce, spl, tail, prize, budget, 0.0, succ, n, 3, 10**7, 20_000, skip, ng,
+                out = label_pricing(g, budget, 0.0, succ, n, 3, 10**7, 20_000, skip, ng,
                                     stop)
             vals, routes, m, ub, _, complete, _ = out
             assert ub >= truth - 1e-12  # complete or not
