@@ -14,11 +14,14 @@ import pytest
 import mssbcr
 from benchmarks import _common as C
 from benchmarks import baselines_table1 as B1
-from benchmarks import fig1_scaling, fig2_routes
+from benchmarks import fig1_scaling, fig2_routes, paper
 from benchmarks import grip_ablation as GA
 from benchmarks import grip_table1 as G1
 from benchmarks import optimality_gap as G
 from benchmarks import table2_cities as T
+
+#: The paper's Table 1 GRIP row at <5,50> (R, RPCB, VLP), read from benchmarks/data/paper_results.json.
+GRIP_5x50 = paper.table1()["GRIP"][(5, 50)]
 
 
 # ---------------------------------------------------------------------------------------------- parsing
@@ -233,7 +236,7 @@ def test_baselines_table1_resumes_and_keeps_table1_layout(tmp_path, capsys):
     rows = mssbcr.read_results(csv)  # the shared results layout
     assert len(rows) == 8 and {r["method"] for r in rows} == {"greedy", "insertion+refine"}
     md = (tmp_path / "baselines_table1.md").read_text()
-    assert "## NT" in md and "## GT" in md and "| paper GRIP | 17.329 | 3.930 | 0.661 |  |" in md
+    assert "## NT" in md and "## GT" in md and "| paper GRIP | {:.3f} | {:.3f} | {:.3f} |  |".format(*GRIP_5x50) in md
     assert "| greedy | " in md and "Instances per scale: 2." in md
     assert "Command: `OMP_NUM_THREADS=1 python -m benchmarks.baselines_table1 --count 2" in md
     before = csv.read_text()
@@ -274,7 +277,7 @@ def test_grip_scripts_label_variants_and_resume(tmp_path, capsys):
     assert sorted(r["method"] for r in rows) == ["grip", "grip_best", "insertion"]
     assert '"samples": 1024' in next(r["params"] for r in rows if r["method"] == "grip_best")
     md = (tmp_path / "grip_table1.md").read_text()
-    assert "| ⟨5,50⟩ | 1 | grip | " in md and md.count("| 17.329 |") == 1
+    assert "| ⟨5,50⟩ | 1 | grip | " in md and md.count(f"| {GRIP_5x50[0]:.3f} |") == 1
     assert "| 5x50 | " in md and "%" in md.split("Relative reward difference")[1]
     before = csv.read_text()
     assert G1.main(args) == 0  # resumed: nothing new
@@ -286,7 +289,7 @@ def test_grip_scripts_label_variants_and_resume(tmp_path, capsys):
     rows = mssbcr.read_results(tmp_path / "extra_records.csv")
     assert sorted(r["method"] for r in rows) == ["grip", "grip[u]", "insertion"]
     md = (tmp_path / "extra.md").read_text()
-    assert "| 5x50 | grip[u] | " in md and md.count("| 17.329 |") == 2
+    assert "| 5x50 | grip[u] | " in md and md.count(f"| {GRIP_5x50[0]:.3f} |") == 2
     with pytest.raises(mssbcr.InvalidParameterError, match="LABEL=PATH"):
         G1.main([*extra[:-5], "--extra-checkpoint", "nolabel", "--out-dir", str(tmp_path)])
 

@@ -9,6 +9,7 @@ import pytest
 from fixtures import quiet, tiny
 
 import mssbcr
+from benchmarks import paper
 from mssbcr import Instance, InvalidParameterError
 from mssbcr.generators import uniform
 from tests.timing import allowed
@@ -97,9 +98,9 @@ def test_time_limit_is_split_over_agents_and_honoured(variant):
 
 
 def test_beats_the_papers_el_on_a_few_uniform_instances():
-    # Table 1 of the GRIP paper reports R = 15.229 for EL at <5,50> (mean over 1000 instances).
+    # Table 1 of the GRIP paper: R of EL at <5,50> (mean over 1000 instances; 15.229)
     mean = np.mean([mssbcr.solve(uniform(5, 50, seed=s), "el", seed=s).reward for s in range(6)])
-    assert mean > 15.229
+    assert mean > paper.table1()["EL"][(5, 50)][0]
 
 
 @pytest.mark.parametrize(

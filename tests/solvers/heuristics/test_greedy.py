@@ -9,6 +9,7 @@ import pytest
 from fixtures import quiet, tiny
 
 import mssbcr
+from benchmarks import paper
 from mssbcr import Instance, InvalidParameterError
 from mssbcr.generators import uniform
 from tests.timing import allowed
@@ -86,9 +87,9 @@ def test_time_limit_stops_the_loop_with_a_feasible_solution():
 
 
 def test_beats_the_papers_greedy_on_a_few_uniform_instances():
-    # Table 1 of the GRIP paper reports R = 15.666 for Greedy at <5,50> (mean over 1000 instances).
+    # Table 1 of the GRIP paper: R of Greedy at <5,50> (mean over 1000 instances; 15.666)
     mean = np.mean([mssbcr.solve(uniform(5, 50, seed=s), "greedy").reward for s in range(8)])
-    assert mean > 15.666
+    assert mean > paper.table1()["Greedy"][(5, 50)][0]
 
 
 @pytest.mark.parametrize(
