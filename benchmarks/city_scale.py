@@ -12,7 +12,10 @@ covers imports, the instance and the solve). Cases:
   ``U[0, 2] * max(R, C)`` (the uniform generator's range on the grid's scale), built with
   :meth:`mssbcr.Instance.from_graph` from a networkx graph (tours measured as the graph's shortest paths).
 
-Methods: ``build`` (the instance only), ``insertion``, ``city`` (at ``--time-limit``), and
+Methods: ``build`` (the instance only), ``insertion``, ``city`` (at ``--time-limit``), ``city-dask`` (the same
+``city`` run through :func:`mssbcr.batch.run_batch` on a 2-worker Dask ``LocalCluster``, the instance shipped
+to a worker as its JSON file; peak RSS there is the largest sum over the process tree, sampled every 0.2 s),
+and
 ``insertion-dense``: today's dense ``insertion`` (``granular=False`` with the dense limit lifted: the
 baseline of the issue's ratios; minutes and GB at 10,000 sites). The table prints each row's reward, its
 ratio to ``insertion-dense`` and to ``insertion`` of the same case, the certified knapsack bound, time and
@@ -63,6 +66,50 @@ def build(case: str):
     return mssbcr.generators.generate(kind, M, N, seed)
 
 
+def _dask_row(inst, time_limit: float) -> dict:
+    """``city`` on a 2-worker Dask LocalCluster through the batch: the row's reward, runtime and peak RSS of
+    this process and its children together."""
+    import tempfile
+    import threading
+
+    import psutil
+
+    import mssbcr
+    from mssbcr.batch import make_tasks, run_batch
+    from mssbcr.dask_executor import DaskExecutor
+
+    me, peak, done = psutil.Process(), [0], threading.Event()
+
+    def sample() -> None:
+        while not done.wait(0.2):
+            procs = [me, *me.children(recursive=True)]
+            total = 0
+            for p in procs:
+                try:
+                    total += p.memory_info().rss
+                except psutil.Error:
+                    pass
+            peak[0] = max(peak[0], total)
+
+    threading.Thread(target=sample, daemon=True).start()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = mssbcr.write_instance(inst, Path(tmp) / f"{inst.name}.json")
+        executor = DaskExecutor(n_workers=2)
+        try:
+            run_batch(make_tasks([path], "city", time_limit=time_limit), Path(tmp) / "out.csv", executor,
+                      progress=False)
+        finally:
+            executor.close()
+        (rec,) = mssbcr.read_results(Path(tmp) / "out.csv")
+    done.set()
+    if rec.get("error"):
+        raise RuntimeError(f"city on the Dask cluster failed: {rec['error']}")
+    return {"reward": float(rec["reward"]), "bound": rec.get("bound", ""),
+            "solve_s": round(float(rec["time_s"]), 3), "feasible": str(rec["feasible"]) in ("True", "true", "1"),
+            "stats": rec.get("stats", ""),
+            "peak_rss_mb": round(peak[0] / 2**20, 1)}
+
+
 def worker(case: str, method: str, time_limit: float) -> dict:
     """One row, in this process."""
     import mssbcr
@@ -73,8 +120,11 @@ def worker(case: str, method: str, time_limit: float) -> dict:
     t0 = time.perf_counter()
     inst = build(case)
     build_s = time.perf_counter() - t0
-    row = {"case": case, "method": method, "time_limit": time_limit if method == "city" else "",
+    row = {"case": case, "method": method, "time_limit": time_limit if method.startswith("city") else "",
            "build_s": round(build_s, 3), "num_nodes": inst.num_nodes, "num_agents": inst.num_agents}
+    if method == "city-dask":
+        row.update(_dask_row(inst, time_limit))
+        return row
     if method != "build":
         name = "insertion" if method == "insertion-dense" else method
         params = {"granular": False} if method == "insertion-dense" else {}
@@ -168,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     done = {(r["case"], r["method"], r["time_limit"]) for r in rows}
     for case in args.cases.split(","):
         for method in args.methods.split(","):
-            tl = str(args.time_limit) if method == "city" else ""
+            tl = str(args.time_limit) if method.startswith("city") else ""
             if (case, method, tl) in done:
                 continue
             cmd = [sys.executable, "-m", "benchmarks.city_scale", "--worker", case, method, str(args.time_limit)]

@@ -5,25 +5,31 @@
 2. Until the time limit (or ``iterations``): pick a random served node and remove it with the served nodes
    among its ``region`` nearest (a patch that usually spans several neighbouring tours), re-optimise the tours
    that lost nodes with granular 2-opt + or-opt, and refill with the lazy insertion from the removed nodes
-   and the unserved nodes next to them. The result is kept when it collects more reward, or the same reward
-   with less total length; otherwise only the touched tours are restored. Every step touches a region of
-   the city, never all N sites, so an iteration costs the same at 10,000 or 100,000 sites.
+   and the unserved nodes next to them. The result is kept when it collects more reward, the same reward
+   with less total length, or (threshold acceptance, ``threshold``) at most a falling allowance less reward;
+   otherwise only the touched tours are restored. The answer is the best state met. Every step touches a
+   region of the city, never all N sites, so an iteration costs the same at 10,000 or 100,000 sites.
 
 This is the decomposition of POPMUSIC / FILO in its simplest form: each subproblem is a few neighbouring
-routes plus the free sites they can reach, solved by the same local greedy, and only improvements are kept.
+routes plus the free sites they can reach, solved by the same local greedy. Threshold acceptance (Dueck and
+Scheuer's) lets the walk leave a local optimum. On the tuning instance (uniform ⟨50,10000⟩ seed 5, which no
+table reports) at 20,000 iterations, an allowance of 0 / 1 / 2 / 4 / 8 mean rewards reaches 1.051x / 1.068x /
+1.074x / 1.076x / 1.071x its ``insertion`` (``python -m benchmarks.city_tuning --param threshold --values
+0,1,2,4,8 --iterations 20000``): the default is 4.
 Deterministic for a given ``seed`` and ``iterations`` (with ``time_limit=None``). Reports the certified
 :func:`mssbcr.bounds.knapsack_bound` as its bound.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from mssbcr import Deadline, Instance, Outcome, Status
+from mssbcr import Deadline, Instance, InvalidParameterError, Outcome, Status
 from mssbcr.params import check_int, make_params
 from solvers.routing import granular as gk
 
@@ -31,6 +37,9 @@ from ._granular import Granular, GranularState
 
 #: Iterations when neither ``time_limit`` nor ``iterations`` is given.
 DEFAULT_ITERATIONS = 2_000
+
+#: The default ``threshold`` of the acceptance (see :class:`CityParams`).
+THRESHOLD = 4.0
 
 #: At most this many served nodes removed per iteration (the default ``region``).
 REGION = 24
@@ -44,17 +53,23 @@ class CityParams:
     - ``region``: at most this many served nodes removed per iteration (the picked node's nearest).
     - ``iterations``: ruin-and-recreate iterations (``None``: until the time limit, or
       :data:`DEFAULT_ITERATIONS` without one).
+    - ``threshold``: threshold acceptance; a step may lose up to this many times the mean reward of a served
+      node, the allowance falling linearly to 0 over the run (0: only improvements are kept).
     """
 
     neighbours: int = gk.DEFAULT_K
     region: int = REGION
     iterations: int | None = None
+    threshold: float = THRESHOLD
 
     def __post_init__(self) -> None:
         check_int("neighbours", self.neighbours, 1)
         check_int("region", self.region, 1)
         if self.iterations is not None:
             check_int("iterations", self.iterations, 0)
+        t = self.threshold
+        if isinstance(t, bool) or not isinstance(t, int | float) or not (math.isfinite(t) and t >= 0):
+            raise InvalidParameterError(f"threshold must be a finite number >= 0, got {t!r}")
 
     @classmethod
     def from_kwargs(cls, **params: Any) -> CityParams:
@@ -74,44 +89,44 @@ def _search(
     deadline: float | None,
     t0: float,
     incumbents: list,
+    threshold: float = 0.0,
 ) -> tuple[int, int]:
-    """Ruin and recreate on ``st`` (in place) until ``iterations`` or the deadline: ``(iterations, improvements)``."""
-    best = st.copy()
+    """Ruin and recreate on ``st`` (in place) until ``iterations`` or the deadline: ``(iterations, improvements)``.
+
+    Threshold acceptance: a step may lose up to ``threshold`` times the mean reward of a served node at the
+    start, falling linearly to 0 at the end (of the iterations, or of the time to the deadline); ``st`` ends
+    as the best state met."""
+    kept = st.copy()
     arew = np.array([st.rewards[st.T[j, : st.cnt[j]] - st.D].sum() for j in range(st.cnt.shape[0])])
+    served = max(1, int((st.where >= 0).sum()))
+    best = (st.T.copy(), st.cnt.copy(), st.lens.copy(), np.zeros(st.cnt.shape[0], dtype=np.bool_),
+            np.array([float(arew.sum()), float(st.lens.sum())]))
+    thr0 = threshold * float(arew.sum()) / served
     out = np.zeros(5)
     state = np.uint64(np.random.default_rng(seed).integers(1, 2**63 - 1))
     done = 0
-    reward = float(arew.sum())
+    begin = time.perf_counter()
     while iterations is None or done < iterations:
-        if deadline is not None and time.perf_counter() >= deadline:
+        now = time.perf_counter()
+        if deadline is not None and now >= deadline:
             break
         chunk = ITERATIONS_PER_CHECK if iterations is None else min(ITERATIONS_PER_CHECK, iterations - done)
-        before = out[0]
-        state = gk.lns_nb(
-            g.geo,
-            g.nbr,
-            g.rptr,
-            g.ridx,
-            st.arrays(),
-            g.heap(),
-            (best.T, best.cnt, best.lens),
-            arew,
-            g.ratio,
-            region,
-            chunk,
-            state,
-            out,
-        )
+        left = 1.0 - (done / iterations if iterations is not None else (now - begin) / max(deadline - begin, 1e-9))
+        before = best[4][0]
+        state = gk.lns_nb(g.geo, g.nbr, g.rptr, g.ridx, st.arrays(), g.heap(), (kept.T, kept.cnt, kept.lens), arew,
+                          g.ratio, region, chunk, state, out, thr0 * max(left, 0.0), best)
         state = np.uint64(state)
         if int(out[4]) == done:  # no served node to start from
             break
         done = int(out[4])
-        if out[0] > before:
-            reward = float(arew.sum())
-            incumbents.append((time.perf_counter() - t0, reward))
+        if best[4][0] > before:  # the best state's reward summed afresh (the kernel's is a running sum)
+            gT, gcnt = best[0], best[1]
+            exact = sum(float(st.rewards[gT[j, : gcnt[j]] - st.D].sum()) for j in range(gcnt.shape[0]))
+            incumbents.append((time.perf_counter() - t0, exact))
         if g.hsize[1] != 0:  # the heap overflowed in the last iteration: grow it
             g.grow()
             g.hsize[1] = 0
+    gk.restore_best_nb(g.geo, st.arrays(), best)
     return done, int(out[0])
 
 
@@ -136,7 +151,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     bound = knapsack_bound(instance)  # before the search, so that the search's deadline covers it
     done = improved = 0
     if instance.num_nodes and not timed_out:
-        done, improved = _search(g, st, seed, p.region, iterations, inner, t0, incumbents)
+        done, improved = _search(g, st, seed, p.region, iterations, inner, t0, incumbents, p.threshold)
     return Outcome(
         solution=st.to_solution(),
         status=Status.FEASIBLE,

@@ -27,7 +27,7 @@ or-opt), :mod:`.fill` (the lazy insertion) and :mod:`.lns` (ruin and recreate); 
 """
 
 from .fill import far_sweep_nb, fill_nb, improve_tour_nb, push_all_nb, push_nodes_nb, refresh_edges_nb, seed_for_nb
-from .lns import lns_nb, remove_nodes_nb
+from .lns import lns_nb, remove_nodes_nb, restore_best_nb
 from .ls import local_search_nb
 from .space import (
     DEFAULT_K,
@@ -72,6 +72,7 @@ __all__ = [
     "push_nodes_nb",
     "refresh_edges_nb",
     "remove_nodes_nb",
+    "restore_best_nb",
     "reverse_lists",
     "seed_for_nb",
     "tour_len_nb",

@@ -130,11 +130,12 @@ def _refill_candidates(nbr, where, nodes, cand, mark):
 
 
 @njit_cached
-def _settle(geo, st, kept, arew, agents, reward, length, seen, touched, out):
-    """Keep the state when it collects more reward, or as much with less length (then copy its changed tours
-    into ``kept = (bT, bcnt, blens)`` and ``arew``), else restore the changed tours from ``kept``. Returns the
-    kept ``(reward, length)``; ``out[0:3]`` count the improvements and the reward and length moved."""
-    T, cnt, lens, _caps, _starts, _ends, where, posn, rewards = st
+def _settle(geo, st, kept, arew, agents, reward, length, seen, touched, out, thr, dirty):
+    """Keep the state when it collects more reward, as much with less length, or (threshold acceptance) at
+    most ``thr`` less reward; then copy its changed tours into ``kept = (bT, bcnt, blens)`` and ``arew`` and
+    mark them in ``dirty``; else restore the changed tours from ``kept``. Returns the kept ``(reward,
+    length)``; ``out[0:3]`` count the improvements and the reward and length moved."""
+    T, cnt, lens, _caps, _starts, _ends, _where, _posn, rewards = st
     bT, bcnt, blens = kept
     D = depots_of(geo)
     nt = 0  # the tours that differ from the kept copy: those the ruin changed, then any other
@@ -159,7 +160,8 @@ def _settle(geo, st, kept, arew, agents, reward, length, seen, touched, out):
         new_reward += r - arew[j]
         new_length += lens[j] - blens[j]
     tol = 1e-9 * max(1.0, abs(reward))
-    if new_reward > reward + tol or (new_reward >= reward - tol and new_length < length - 1e-12):
+    if (new_reward > reward + tol or (new_reward >= reward - tol and new_length < length - 1e-12)
+            or (thr > 0.0 and reward - thr <= new_reward < reward - tol)):
         if new_reward > reward + tol:
             out[0] += 1
         out[1] += new_reward - reward
@@ -173,29 +175,67 @@ def _settle(geo, st, kept, arew, agents, reward, length, seen, touched, out):
             bcnt[j] = cnt[j]
             blens[j] = lens[j]
             arew[j] = r
+            dirty[j] = True
         return new_reward, new_length
-    for t in range(nt):
-        j = touched[t]
+    _restore_tours(D, st, kept, touched[:nt])
+    return reward, length
+
+
+@njit_cached
+def _restore_tours(D, st, src, agents):
+    """Put the tours of ``agents`` back from ``src = (bT, bcnt, blens)`` (with their ``where``, ``posn``)."""
+    T, cnt, lens, _caps, _starts, _ends, where, posn, _rewards = st
+    bT, bcnt, blens = src
+    for t in range(agents.shape[0]):
+        j = agents[t]
         for q in range(cnt[j]):
             where[T[j, q] - D] = -1
-    for t in range(nt):
-        j = touched[t]
+    for t in range(agents.shape[0]):
+        j = agents[t]
         for q in range(bcnt[j]):
             T[j, q] = bT[j, q]
             where[T[j, q] - D] = j
             posn[T[j, q] - D] = q
         cnt[j] = bcnt[j]
         lens[j] = blens[j]
-    return reward, length
 
 
 @njit_cached
-def lns_nb(geo, nbr, rptr, ridx, st, hp, kept, arew, mode, region, iterations, state, out):
+def _keep_best(st, best, reward, length):
+    """Copy the tours that differ from the best state into it when the state is better (more reward, or as
+    much with less length)."""
+    T, cnt, lens = st[0], st[1], st[2]
+    gT, gcnt, glens, dirty, gval = best
+    tol = 1e-9 * max(1.0, abs(gval[0]))
+    if not (reward > gval[0] + tol or (reward >= gval[0] - tol and length < gval[1] - 1e-12)):
+        return
+    for j in range(cnt.shape[0]):
+        if dirty[j]:
+            for q in range(cnt[j]):
+                gT[j, q] = T[j, q]
+            gcnt[j] = cnt[j]
+            glens[j] = lens[j]
+            dirty[j] = False
+    gval[0] = reward
+    gval[1] = length
+
+
+@njit_cached
+def restore_best_nb(geo, st, best):
+    """Put the best state back into ``st`` (its tours, ``where`` and ``posn``)."""
+    gT, gcnt, glens, dirty, _gval = best
+    _restore_tours(depots_of(geo), st, (gT, gcnt, glens), np.flatnonzero(dirty))
+    dirty[:] = False
+
+
+@njit_cached
+def lns_nb(geo, nbr, rptr, ridx, st, hp, kept, arew, mode, region, iterations, state, out, thr, best):
     """``iterations`` ruin-and-recreate steps (see :mod:`solvers.heuristics.city`) on the state ``st``, whose
     copy ``kept = (bT, bcnt, blens)`` and per-agent rewards ``arew`` it keeps equal to the state between
-    steps. Random draws from the xorshift ``state`` (returned). ``out`` accumulates ``[improvements, reward
-    delta, length delta, heap overflows, iterations]``; a heap overflow ends the call early (the caller grows
-    the heap)."""
+    steps. A step that loses at most ``thr`` reward is accepted too; ``best = (gT, gcnt, glens, dirty, gval)``
+    keeps the best state met (``gval = [reward, length]``; ``dirty``: the tours that differ from it). Random
+    draws from the xorshift ``state`` (returned). ``out`` accumulates ``[improvements, reward delta, length
+    delta, heap overflows, iterations]``; a heap overflow ends the call early (the caller grows the heap)."""
     where = st[6]
     hsize = hp[7]
     N = where.shape[0]
@@ -223,7 +263,8 @@ def lns_nb(geo, nbr, rptr, ridx, st, hp, kept, arew, mode, region, iterations, s
         hsize[0] = 0
         push_nodes_nb(geo, nbr, st, hp, mode, cand[:nc], agents)
         fill_nb(geo, nbr, rptr, ridx, st, hp, mode, 0, 0, 1 << 62)
-        reward, length = _settle(geo, st, kept, arew, agents, reward, length, seen, touched, out)
+        reward, length = _settle(geo, st, kept, arew, agents, reward, length, seen, touched, out, thr, best[3])
+        _keep_best(st, best, reward, length)
         if hsize[1] != 0:
             out[3] += 1
             break

@@ -82,6 +82,20 @@ def test_insertion_polishes_its_construction_above_the_limit(small_limit):
         mssbcr.solve(inst, "insertion", polish=-1)
 
 
+def test_threshold_acceptance_ends_at_the_best_state_met(small_limit):
+    """With ``threshold`` > 0 worse states are accepted on the way, but the answer is the best one met: its
+    reward is the last incumbent's, at least the hill climb's start, and a rerun repeats it."""
+    inst = uniform(5, 600, seed=3)
+    climb = mssbcr.solve(inst, "city", iterations=400, threshold=0)
+    walk = mssbcr.solve(inst, "city", iterations=400, threshold=4.0)
+    assert walk.incumbents[-1][1] == walk.reward and walk.reward >= walk.stats["construct_reward"]
+    assert [v for _, v in walk.incumbents] == sorted({v for _, v in walk.incumbents})  # strictly rising
+    assert mssbcr.solve(inst, "city", iterations=400, threshold=4.0).solution == walk.solution
+    assert climb.solution != walk.solution  # the acceptance changed the path
+    with pytest.raises(mssbcr.InvalidParameterError, match="threshold must be a finite number >= 0"):
+        mssbcr.solve(inst, "city", threshold=-1.0)
+
+
 def test_city_honours_its_time_limit(small_limit):
     inst = uniform(20, 3000, seed=1)
     mssbcr.solve(uniform(3, 400, seed=0), "city", iterations=5)  # warm-up in this process
