@@ -71,5 +71,9 @@ def test_grips_warm_up_runs_the_method_with_the_calls_params(monkeypatch):
     fake = registry.MethodSpec(name="grip", target="x:y", description="")
     monkeypatch.setattr(registry, "get", lambda name: fake if name == "grip" else spec)
     monkeypatch.setattr(fake.__class__, "load", lambda self: (lambda inst, **kw: seen.append(kw)))
+    monkeypatch.setattr(warmup, "_WARMED", set())
     warmup.grip({"augment": True}, None)
-    assert seen == [{"time_limit": None, "seed": 0, "augment": True}]
+    warmup.grip({"samples": 1024, "refine_top": 3}, None)  # counts cut to what reaches the same code
+    warmup.grip({"samples": 64, "refine_top": 2}, None)  # the same cut: already warm
+    assert seen == [{"time_limit": None, "seed": 0, "augment": True},
+                    {"time_limit": None, "seed": 0, "samples": 2, "refine_top": 1}]

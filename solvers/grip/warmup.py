@@ -15,6 +15,17 @@ from typing import Any
 from mssbcr import InvalidParameterError, registry
 from solvers.routing.warmup import tiny_instance
 
+#: The warm-up cuts these counts of a call to the smallest that reach the same code (a call with
+#: ``samples=1024`` is warmed by two samples on the tiny instance).
+SMALLEST = {"samples": 2, "rescore": 1, "refine_top": 1}
+
+#: The (cut) parameters warmed up in this process.
+_WARMED: set[str] = set()
+
+
+def _cut(params: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: min(v, SMALLEST[k]) if k in SMALLEST and type(v) is int else v for k, v in params.items()}
+
 
 def grip(params: Mapping[str, Any] | None = None, instance: Any = None) -> None:
     """The ``grip`` warm-up for a call's ``params`` (``instance``: unused, GRIP's kernels do not depend on
@@ -26,7 +37,12 @@ def grip(params: Mapping[str, Any] | None = None, instance: Any = None) -> None:
             from solvers.grip.inference import warm_up
         warm_up()
         return
+    cut = _cut(params)
+    key = repr(sorted(cut.items(), key=lambda kv: kv[0]))
+    if key in _WARMED:
+        return
     try:
-        registry.get("grip").load()(tiny_instance(), time_limit=None, seed=0, **params)
+        registry.get("grip").load()(tiny_instance(), time_limit=None, seed=0, **cut)
     except InvalidParameterError:
         return  # bad parameters, or no weights: the call itself reports it
+    _WARMED.add(key)
