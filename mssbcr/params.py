@@ -64,6 +64,14 @@ def check_positive(name: str, value: Any, *, none: bool = False) -> None:
         raise InvalidParameterError(f"{name} must be {'None or ' if none else ''}a finite number > 0, got {value!r}")
 
 
+def check_number(name: str, value: Any, lo: float) -> None:
+    """``value`` is a finite int or float >= ``lo`` (not a bool): ``{name} must be a finite number >= {lo},
+    got ...``."""
+    number = not isinstance(value, bool) and isinstance(value, int | float)
+    if not (number and math.isfinite(value) and value >= lo):
+        raise InvalidParameterError(f"{name} must be a finite number >= {lo:g}, got {value!r}")
+
+
 def check_choice(name: str, value: Any, choices: Any) -> None:
     """``value`` is one of the strings ``choices``: ``{name} must be one of 'a', 'b', got ...``."""
     if not isinstance(value, str) or value not in choices:

@@ -1,6 +1,6 @@
 """The tiny named instances in ``tests/data/`` for the backend tests (the file name says what it holds).
 
-Import as ``from fixtures import tiny, quiet`` (pytest puts ``tests/`` on the path through its conftest.py).
+Import as ``from fixtures import tiny`` (pytest puts ``tests/`` on the path through its conftest.py).
 
 - ``OpenPathsOneStranded``: agent 0 a closed tour at (0, 0) with budget 2; agent 1 must go (0, 0) -> (10, 0)
   with budget 3, so it can only stay idle. The optimum is 3 (agent 0 serves nodes 0 and 1).
@@ -12,24 +12,14 @@ Import as ``from fixtures import tiny, quiet`` (pytest puts ``tests/`` on the pa
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
-from typing import Any
 
-from mssbcr import Instance, InstanceWarning, read_instance
+from mssbcr import Instance, read_instance
 
 DATA = Path(__file__).parent / "data"
 
 
 def tiny(name: str) -> Instance:
-    """``tests/data/<name>.json``, without the warnings that these instances raise on purpose."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)
-        return read_instance(DATA / f"{name}.json")
-
-
-def quiet(**kwargs: Any) -> Instance:
-    """``Instance(**kwargs)`` without the warnings (stranded agents, unreachable nodes) a test wants."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)
-        return Instance(**kwargs)
+    """``tests/data/<name>.json`` (read as a user's file is: some of them are suspicious on purpose, and reading
+    reports it as an :class:`~mssbcr.InstanceWarning`)."""
+    return read_instance(DATA / f"{name}.json")

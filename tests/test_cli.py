@@ -7,7 +7,6 @@ import importlib.metadata
 import json
 import logging
 import textwrap
-import warnings
 from collections import Counter
 from pathlib import Path
 
@@ -20,9 +19,7 @@ from mssbcr.io import read_instance, read_solution, write_instance, write_soluti
 
 
 def _read(path: Path) -> mssbcr.Instance:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", mssbcr.InstanceWarning)  # tiny random instances: unreachable nodes
-        return read_instance(path)
+    return read_instance(path)
 
 
 def _rows(path: Path) -> list[dict[str, str]]:

@@ -15,13 +15,12 @@ import json
 import os
 import sys
 import time
-import warnings
 from pathlib import Path
 
 import pytest
 
 import mssbcr
-from mssbcr import InstanceWarning, generators, registry
+from mssbcr import generators, registry
 from mssbcr.batch import LocalExecutor, make_tasks, run_batch, run_task
 from mssbcr.csvio import read_results, row_key, row_stats
 from mssbcr.dask_executor import MISSING_MESSAGE, DaskExecutor
@@ -63,9 +62,7 @@ def instance_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _tasks(folder: Path, method: str = "insertion", seeds=(0, 1), **kwargs):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)
-        return make_tasks([folder], method, seeds=seeds, **kwargs)
+    return make_tasks([folder], method, seeds=seeds, **kwargs)
 
 
 def _untimed(row: dict) -> dict:

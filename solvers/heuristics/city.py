@@ -22,15 +22,14 @@ Deterministic for a given ``seed`` and ``iterations`` (with ``time_limit=None``)
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from mssbcr import Deadline, Instance, InvalidParameterError, Outcome, Status
-from mssbcr.params import check_int, make_params
+from mssbcr import Deadline, Instance, Outcome, Status
+from mssbcr.params import check_int, check_number, make_params
 from solvers.routing import granular as gk
 
 from ._granular import Granular, GranularState
@@ -67,9 +66,7 @@ class CityParams:
         check_int("region", self.region, 1)
         if self.iterations is not None:
             check_int("iterations", self.iterations, 0)
-        t = self.threshold
-        if isinstance(t, bool) or not isinstance(t, int | float) or not (math.isfinite(t) and t >= 0):
-            raise InvalidParameterError(f"threshold must be a finite number >= 0, got {t!r}")
+        check_number("threshold", self.threshold, 0.0)
 
     @classmethod
     def from_kwargs(cls, **params: Any) -> CityParams:

@@ -10,7 +10,6 @@ files and compares every backend with the stored optima; its re-derivation test 
 from __future__ import annotations
 
 import json
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -23,14 +22,8 @@ OPTIMA = DATA / "ConformanceOptima.json"
 COMMAND = "python tests/data/make_conformance_fixtures.py"
 
 
-def _quiet(**kwargs) -> mssbcr.Instance:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", mssbcr.InstanceWarning)
-        return mssbcr.Instance(**kwargs)
-
-
 def _named(inst: mssbcr.Instance, name: str) -> mssbcr.Instance:
-    return _quiet(depots=inst.depots, nodes=inst.nodes, rewards=inst.rewards, budgets=inst.budgets,
+    return mssbcr.Instance(depots=inst.depots, nodes=inst.nodes, rewards=inst.rewards, budgets=inst.budgets,
                   starts=inst.starts, ends=inst.ends, distances=inst.distances, name=name)
 
 
@@ -42,7 +35,7 @@ def fixtures() -> dict[str, mssbcr.Instance]:
     built = {
         "ConformanceUniformM2N6": uniform(2, 6, seed=0),
         "ConformanceUniformM3N8": uniform(3, 8, seed=1),
-        "ConformanceSharedStartEndsDiffer": _quiet(
+        "ConformanceSharedStartEndsDiffer": mssbcr.Instance(
             depots=[[0.0, 0.0], [1.0, 1.0]],
             nodes=rng.random((7, 2)).tolist(),
             rewards=rng.integers(1, 10, size=7).astype(float).tolist(),
@@ -50,21 +43,21 @@ def fixtures() -> dict[str, mssbcr.Instance]:
             starts=[0, 0],
             ends=[1, 1],
         ),
-        "AgentReachesNothing": _quiet(
+        "AgentReachesNothing": mssbcr.Instance(
             depots=[[0.0, 0.0], [0.9, 0.9]],
             nodes=[[0.1, 0.1], [0.2, 0.3], [0.4, 0.1], [0.3, 0.3], [0.5, 0.5]],
             rewards=[1.0, 2.0, 3.0, 1.5, 0.5],
             budgets=[1.2, 0.0],
         ),
         "ConformanceSingleAgentN8": uniform(1, 8, seed=3),
-        "ConformanceExplicitAsymmetricM2N5": _quiet(
+        "ConformanceExplicitAsymmetricM2N5": mssbcr.Instance(
             depots=[[0.0, 0.0], [1.0, 0.0]],
             nodes=rng.random((5, 2)).tolist(),
             rewards=[1.0, 1.0, 2.0, 3.0, 5.0],
             budgets=[1.5, 1.0],
             distances=asym.tolist(),
         ),
-        "ConformanceNoNodesTwoAgents": _quiet(depots=[[0.0, 0.0]], nodes=[], rewards=[], budgets=[1.0, 2.0]),
+        "ConformanceNoNodesTwoAgents": mssbcr.Instance(depots=[[0.0, 0.0]], nodes=[], rewards=[], budgets=[1.0, 2.0]),
     }
     return {f"{stem}.json": _named(inst, stem) for stem, inst in built.items()}
 

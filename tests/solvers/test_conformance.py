@@ -10,7 +10,6 @@ from __future__ import annotations
 import importlib.util
 import json
 import time
-import warnings
 from pathlib import Path
 
 import pytest
@@ -38,13 +37,7 @@ _DATA = Path(__file__).resolve().parents[1] / "data"
 _STORED = json.loads((_DATA / "ConformanceOptima.json").read_text())["optima"]
 
 
-def _read_quiet(path: Path) -> mssbcr.Instance:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", mssbcr.InstanceWarning)
-        return mssbcr.read_instance(path)
-
-
-FIXTURES = {file.removesuffix(".json"): _read_quiet(_DATA / file) for file in _STORED}
+FIXTURES = {file.removesuffix(".json"): mssbcr.read_instance(_DATA / file) for file in _STORED}
 
 
 def _spec_or_skip(name: str) -> registry.MethodSpec:
@@ -153,9 +146,7 @@ _NONMETRIC = json.loads((_DATA / "NonMetricExactOptima.json").read_text())["opti
 @pytest.mark.parametrize("file", sorted(_NONMETRIC))
 def test_exact_backends_certify_the_optimum_of_non_metric_matrices(method, file):
     _spec_or_skip(method)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", mssbcr.InstanceWarning)
-        inst = mssbcr.read_instance(_DATA / file)
+    inst = mssbcr.read_instance(_DATA / file)
     opt = _NONMETRIC[file]
     res = _solve(method, inst)
     assert res.status is Status.OPTIMAL, res.summary()

@@ -4,23 +4,16 @@ from __future__ import annotations
 
 import itertools
 import json
-import warnings
 from pathlib import Path
 
 import numpy as np
 
-from mssbcr import FEASIBILITY_TOL, Instance, InstanceWarning, generators
-
-
-def _quiet(**kw) -> Instance:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)
-        return Instance(**kw)
+from mssbcr import FEASIBILITY_TOL, Instance, generators, read_instance
 
 
 def line_single_agent() -> Instance:
     """One agent at 0 on a line, nodes at 1, 2, 3 (rewards 1, 1, 5), budget 6: the optimum takes all (7)."""
-    return _quiet(
+    return Instance(
         depots=[[0.0, 0.0]], nodes=[[1.0, 0.0], [2.0, 0.0], [3.0, 0.0]], rewards=[1, 1, 5], budgets=[6.0],
         name="LineSingleAgentTakesAll",
     )
@@ -28,14 +21,12 @@ def line_single_agent() -> Instance:
 
 def line_budget_short() -> Instance:
     """As above with budget 5.9: the far node (reward 5) is out of reach, the optimum is 2."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)
-        return line_single_agent().replace(budgets=[5.9], name="LineBudgetJustShort")
+    return line_single_agent().replace(budgets=[5.9], name="LineBudgetJustShort")
 
 
 def stranded_agent() -> Instance:
     """Agent 1 starts at (0,0) and must end at (10,0) with budget 3: it can only stay idle. Agent 0 serves."""
-    return _quiet(
+    return Instance(
         depots=[[0.0, 0.0], [10.0, 0.0]], nodes=[[0.5, 0.0], [0.0, 0.5], [5.0, 5.0]], rewards=[1.0, 2.0, 9.0],
         budgets=[2.0, 3.0], starts=[0, 0], ends=[0, 1], name="StrandedAgentOnlyIdle",
     )
@@ -69,7 +60,7 @@ def random_instance(M: int, N: int, seed: int, *, open_paths: bool = False, shar
         distances = base * rng.uniform(0.5, 1.5, size=base.shape)
         np.fill_diagonal(distances, 0.0)
     kind = "open" if open_paths else "shared" if shared_depot else "closed"
-    return _quiet(
+    return Instance(
         depots=depots, nodes=nodes, rewards=rewards, budgets=budgets, starts=starts, ends=ends,
         distances=distances, name=f"rand_{kind}{'_nonmetric' if non_metric else ''}_M{M}_N{N}_s{seed}",
     )
@@ -119,7 +110,7 @@ def rounding_trap() -> Instance:
     """One agent, two nodes, every distance 1.0, budget 3 - 2e-6: the full tour (length 3) is over budget in
     floats by 2e-6, yet distances rounded down at 1e6 units per budget accept it. The optimum is 1."""
     d = np.ones((3, 3)) - np.eye(3)
-    return _quiet(
+    return Instance(
         depots=[[0.0, 0.0]], nodes=[[1.0, 0.0], [0.5, 0.8]], rewards=[1.0, 1.0], budgets=[3.0 - 2e-6],
         distances=d, name="RoundingTrapTourJustOverBudget",
     )
@@ -154,17 +145,9 @@ TINY = [
 DATA = Path(__file__).resolve().parents[2] / "data"
 
 
-def _read_quiet(path: Path) -> Instance:
-    from mssbcr import read_instance
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)
-        return read_instance(path)
-
-
 #: tests/data/NonMetric*.json: explicit matrices that break the triangle inequality (the optima are stored in
 #: tests/data/NonMetricExactOptima.json; the conformance suite checks every exact backend against them)
 NONMETRIC_FILES = [
-    (name.removesuffix(".json"), lambda name=name: _read_quiet(DATA / name))
+    (name.removesuffix(".json"), lambda name=name: read_instance(DATA / name))
     for name in sorted(json.loads((DATA / "NonMetricExactOptima.json").read_text())["optima"])
 ]

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import itertools
 import time
-import warnings
 
 import numpy as np
 import pytest
@@ -54,10 +53,8 @@ def _random_small(seed: int) -> mssbcr.Instance:
         budgets[0] = 0.0
     if rng.random() < 0.4:
         budgets[:] = budgets[0]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", mssbcr.InstanceWarning)
-        return mssbcr.Instance(depots=depots, nodes=nodes, rewards=rewards, budgets=budgets, starts=starts,
-                               ends=ends, distances=dist, name=f"small{seed}")
+    return mssbcr.Instance(depots=depots, nodes=nodes, rewards=rewards, budgets=budgets, starts=starts,
+                           ends=ends, distances=dist, name=f"small{seed}")
 
 
 # seeds 166 and 245 need arc branching; the rest is a random draw (all agree on 2000 seeds offline)

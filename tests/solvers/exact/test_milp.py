@@ -53,14 +53,11 @@ def two_identical_open_agents_plus_one() -> mssbcr.Instance:
     """Agents 0 and 2 share start 0, end 1 and budget 1.6 (one class, aggregated); agent 1 is a closed tour
     at depot 2 with budget 1.1. Nine random nodes: small enough for the brute-force oracle."""
     rng = np.random.default_rng(7)
-    import warnings
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", mssbcr.InstanceWarning)
-        return mssbcr.Instance(
-            depots=[[0.0, 0.0], [1.0, 1.0], [0.5, 0.0]], nodes=rng.random((9, 2)), rewards=rng.integers(1, 9, 9),
-            budgets=[1.6, 1.1, 1.6], starts=[0, 2, 0], ends=[1, 2, 1], name="TwoIdenticalOpenAgentsPlusOne",
-        )
+    return mssbcr.Instance(
+        depots=[[0.0, 0.0], [1.0, 1.0], [0.5, 0.0]], nodes=rng.random((9, 2)), rewards=rng.integers(1, 9, 9),
+        budgets=[1.6, 1.1, 1.6], starts=[0, 2, 0], ends=[1, 2, 1], name="TwoIdenticalOpenAgentsPlusOne",
+    )
 
 
 MIXED = [two_identical_open_agents_plus_one(), random_instance(3, 9, 60, shared_depot=True)]

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
 
@@ -11,12 +9,6 @@ import mssbcr
 from mssbcr.generators import uniform
 
 torch = pytest.importorskip("torch")
-
-
-def quiet_instance(**kwargs) -> mssbcr.Instance:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", mssbcr.InstanceWarning)
-        return mssbcr.Instance(**kwargs)
 
 
 @pytest.fixture
@@ -32,7 +24,7 @@ def line_two_nodes() -> mssbcr.Instance:
     The tour through both is 2.0 long: pruning must remove one node. The intended score removes the far,
     low-reward node 1 (saves 1.8 of length, costs 0.2 reward); the printed score removes node 0.
     """
-    return quiet_instance(
+    return mssbcr.Instance(
         depots=np.array([[0.0, 0.0]]),
         nodes=np.array([[0.1, 0.0], [1.0, 0.0]]),
         rewards=np.array([1.0, 0.2]),

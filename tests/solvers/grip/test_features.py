@@ -2,20 +2,12 @@
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
 
 import mssbcr
 from mssbcr.generators import uniform
 from solvers.grip.features import AGENT_DIM, NODE_DIM, SYMMETRIES, collate, instance_features
-
-
-def quiet_instance(**kwargs) -> mssbcr.Instance:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", mssbcr.InstanceWarning)
-        return mssbcr.Instance(**kwargs)
 
 
 def test_shapes_and_unit_square_unchanged():
@@ -69,6 +61,6 @@ def test_collate_pads_and_masks(mixed_instances):
 
 
 def test_instance_without_nodes():
-    inst = quiet_instance(depots=np.zeros((1, 2)), nodes=np.zeros((0, 2)), rewards=[], budgets=[1.0])
+    inst = mssbcr.Instance(depots=np.zeros((1, 2)), nodes=np.zeros((0, 2)), rewards=[], budgets=[1.0])
     b = collate([inst])
     assert tuple(b.nodes.shape) == (1, 1, NODE_DIM) and not bool(b.node_mask.any())

@@ -3,8 +3,6 @@ options, ablation stages, errors."""
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
 
@@ -13,12 +11,6 @@ from mssbcr.generators import uniform
 from solvers.grip import checkpoint as ckpt
 
 INSTANCES = [(2, 6, 0), (3, 12, 1), (5, 30, 2), (1, 4, 3)]
-
-
-def quiet_instance(**kwargs) -> mssbcr.Instance:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", mssbcr.InstanceWarning)
-        return mssbcr.Instance(**kwargs)
 
 
 @pytest.mark.parametrize(
@@ -71,7 +63,7 @@ def test_explicit_asymmetric_distances_and_big_coordinates(tiny_checkpoint):
     rng = np.random.default_rng(0)
     d = rng.uniform(10, 200, size=(9, 9))
     np.fill_diagonal(d, 0.0)
-    inst = quiet_instance(
+    inst = mssbcr.Instance(
         depots=rng.random((2, 2)) * 1000,
         nodes=rng.random((7, 2)) * 1000,
         rewards=rng.random(7) * 30,
@@ -83,7 +75,7 @@ def test_explicit_asymmetric_distances_and_big_coordinates(tiny_checkpoint):
 
 
 def test_instance_without_nodes(tiny_checkpoint):
-    inst = quiet_instance(depots=np.zeros((1, 2)), nodes=np.zeros((0, 2)), rewards=[], budgets=[1.0])
+    inst = mssbcr.Instance(depots=np.zeros((1, 2)), nodes=np.zeros((0, 2)), rewards=[], budgets=[1.0])
     res = mssbcr.solve(inst, "grip", checkpoint=tiny_checkpoint)
     assert res.solution.tours == ((),)
 

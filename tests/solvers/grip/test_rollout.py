@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
 
@@ -11,12 +9,6 @@ import mssbcr
 from mssbcr.exceptions import InvalidParameterError
 from mssbcr.generators import uniform
 from solvers.grip.rollout import InstanceArrays, RolloutConfig, rollout_rewards, rollout_tours
-
-
-def quiet_instance(**kwargs) -> mssbcr.Instance:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", mssbcr.InstanceWarning)
-        return mssbcr.Instance(**kwargs)
 
 
 def test_intended_pruning_removes_far_cheap_node(line_two_nodes):
@@ -41,7 +33,7 @@ def test_reinsertion_takes_the_best_ratio_that_fits():
     # one agent at the origin, budget 1.05, both nodes unassigned: A at (0.5, 0) reward 0.5 (gamma 0.5/1.0),
     # B at (0, 0.1) reward 0.09 (gamma 0.09/0.2 = 0.45). A goes first; then B would add
     # d(O,B) + d(B,A) - d(O,A) = 0.1 + 0.5099 - 0.5 = 0.1099 and does not fit (1.0 + 0.11 > 1.05).
-    inst = quiet_instance(
+    inst = mssbcr.Instance(
         depots=np.array([[0.0, 0.0]]),
         nodes=np.array([[0.5, 0.0], [0.0, 0.1]]),
         rewards=np.array([0.5, 0.09]),
@@ -94,7 +86,7 @@ def test_asymmetric_matrix_and_open_tours():
     L = 2 + 6
     d = rng.uniform(0.1, 1.0, size=(L, L))
     np.fill_diagonal(d, 0.0)
-    inst = quiet_instance(
+    inst = mssbcr.Instance(
         depots=np.zeros((2, 2)),
         nodes=rng.random((6, 2)),
         rewards=rng.random(6),
@@ -139,7 +131,7 @@ def _asymmetric(inst, rng):
     """``inst`` with every distance scaled by its own factor in [0.8, 1.25]: asymmetric, possibly non-metric."""
     d = np.array(inst.dist) * rng.uniform(0.8, 1.25, size=inst.dist.shape)
     np.fill_diagonal(d, 0.0)
-    return quiet_instance(depots=inst.depots, nodes=inst.nodes, rewards=inst.rewards, budgets=inst.budgets,
+    return mssbcr.Instance(depots=inst.depots, nodes=inst.nodes, rewards=inst.rewards, budgets=inst.budgets,
                           starts=inst.starts, ends=inst.ends, distances=d)
 
 
@@ -198,7 +190,7 @@ def test_exchange_only_adds_reward_and_stays_feasible(symmetric):
 
 def test_exchange_swaps_a_better_node_in():
     """One agent, budget for one node: Stage IV takes the best ratio, Stage V swaps in the larger reward."""
-    inst = quiet_instance(depots=[[0.0, 0.0]], nodes=[[0.1, 0.0], [-0.4, 0.0]], rewards=[1.0, 3.0], budgets=[0.85])
+    inst = mssbcr.Instance(depots=[[0.0, 0.0]], nodes=[[0.1, 0.0], [-0.4, 0.0]], rewards=[1.0, 3.0], budgets=[0.85])
     arr = InstanceArrays.of(inst)
     tours, _, reward = rollout_tours(arr, np.array([-1, -1]), RolloutConfig())
     assert tours == [[0]] and reward == 1.0  # ratio 1/0.2 beats 3/0.8; both take 1.0 > 0.85

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from fixtures import quiet, tiny
+from fixtures import tiny
 
 import mssbcr
 from benchmarks import paper
@@ -19,7 +19,7 @@ VARIANTS = ["eamc", "pomc"]
 
 def line_single_agent() -> Instance:
     """One agent at 0 on a line, nodes at 1, 2, 3 (rewards 1, 1, 5), budget 6: the optimum takes all (7)."""
-    return quiet(
+    return Instance(
         depots=[[0.0, 0.0]],
         nodes=[[1.0, 0.0], [2.0, 0.0], [3.0, 0.0]],
         rewards=[1, 1, 5],
@@ -61,7 +61,7 @@ def test_stranded_agent_stays_idle():
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_zero_budget_agent_serves_a_node_on_its_depot(variant):
     # node 0 sits on the depot: its tour has length 0 and fits budget 0; node 1 is out of reach
-    inst = quiet(depots=[[0.0, 0.0]], nodes=[[0.0, 0.0], [1.0, 0.0]], rewards=[1.0, 2.0], budgets=[0.0])
+    inst = Instance(depots=[[0.0, 0.0]], nodes=[[0.0, 0.0], [1.0, 0.0]], rewards=[1.0, 2.0], budgets=[0.0])
     assert mssbcr.solve(inst, "bruteforce").reward == 1.0
     assert mssbcr.solve(inst, "el", variant=variant, iterations=200).reward == 1.0
 

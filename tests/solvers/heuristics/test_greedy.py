@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from fixtures import quiet, tiny
+from fixtures import tiny
 
 import mssbcr
 from benchmarks import paper
@@ -19,7 +19,7 @@ def cheap_small_beats_nothing_but_singleton_wins() -> Instance:
     """One agent at the origin, budget 2. Node 0 (reward 1) is 0.01 away: ratio 50, taken first. Node 1
     (reward 10) at (0, 1) costs the whole budget alone (round trip 2.0) and no longer fits after node 0
     (0.01 + 1.00005 + 1 > 2). GCB's final comparison with the best single element returns node 1."""
-    return quiet(
+    return Instance(
         depots=[[0.0, 0.0]],
         nodes=[[0.01, 0.0], [0.0, 1.0]],
         rewards=[1.0, 10.0],

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import itertools
 import time
-import warnings
 
 import numpy as np
 import pytest
-from fixtures import quiet
 
 import mssbcr
-from mssbcr import Instance, InstanceWarning, InvalidParameterError
+from mssbcr import Instance, InvalidParameterError
 from solvers.heuristics._local_search import caps_for
 
 
@@ -22,7 +20,7 @@ def two_depots_asymmetric(seed: int) -> Instance:
     c = np.vstack([depots, nodes])
     d = np.sqrt(((c[:, None] - c[None]) ** 2).sum(-1)) + rng.random((14, 14)) * 0.3
     np.fill_diagonal(d, 0.0)
-    return quiet(
+    return Instance(
         depots=depots, nodes=nodes, rewards=rng.random(12), budgets=[2.0, 1.5], starts=[0, 1], ends=[1, 0],
         distances=d, name=f"TwoDepotsAsymmetric_s{seed}",
     )
@@ -84,7 +82,7 @@ def test_reference_agreement_on_an_asymmetric_instance_with_distinct_depots():
 def ratio_versus_reward() -> Instance:
     """Depot at the origin, budget 2. Node 0 at (1, 0), reward 1 (out and back 2: ratio 0.5); node 1 at
     (0, 0.3), reward 0.4 (out and back 0.6: ratio 0.67). Both together need 2.34."""
-    return quiet(depots=[[0, 0]], nodes=[[1, 0], [0, 0.3]], rewards=[1.0, 0.4], budgets=[2.0])
+    return Instance(depots=[[0, 0]], nodes=[[1, 0], [0, 0.3]], rewards=[1.0, 0.4], budgets=[2.0])
 
 
 def test_reward_per_length_takes_the_efficient_node():
@@ -100,7 +98,7 @@ def test_ratio_reward_takes_the_largest_reward_that_fits():
 
 
 def test_colocated_nodes_have_zero_added_length_and_are_all_taken_except_zero_reward():
-    inst = quiet(depots=[[0, 0]], nodes=[[1, 0], [1, 0], [1, 0]], rewards=[1.0, 2.0, 0.0], budgets=[2.0])
+    inst = Instance(depots=[[0, 0]], nodes=[[1, 0], [1, 0], [1, 0]], rewards=[1.0, 2.0, 0.0], budgets=[2.0])
     res = mssbcr.solve(inst, "insertion")
     assert sorted(res.solution.tours[0]) == [0, 1]
     assert res.reward == 3.0
@@ -108,9 +106,7 @@ def test_colocated_nodes_have_zero_added_length_and_are_all_taken_except_zero_re
 
 def test_zero_budgets_give_the_empty_solution():
     # (no nodes at all is in the conformance suite)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", InstanceWarning)
-        zero = mssbcr.generators.uniform(3, 10, seed=0).replace(budgets=[0.0, 0.0, 0.0])
+    zero = mssbcr.generators.uniform(3, 10, seed=0).replace(budgets=[0.0, 0.0, 0.0])
     res = mssbcr.solve(zero, "insertion")
     assert res.solution == mssbcr.Solution.empty(3)
     assert res.stats["insertions"] == 0
@@ -118,7 +114,7 @@ def test_zero_budgets_give_the_empty_solution():
 
 def test_budget_is_used_up_to_the_edge():
     # points on a line: 0.4 out, 0.4 back fits budget 0.8 exactly (up to rounding)
-    inst = quiet(depots=[[0, 0]], nodes=[[0.1, 0], [0.2, 0], [0.4, 0], [0.5, 0]], rewards=[1, 1, 1, 1],
+    inst = Instance(depots=[[0, 0]], nodes=[[0.1, 0], [0.2, 0], [0.4, 0], [0.5, 0]], rewards=[1, 1, 1, 1],
                     budgets=[0.8])
     res = mssbcr.solve(inst, "insertion")
     assert sorted(res.solution.tours[0]) == [0, 1, 2]

@@ -7,7 +7,6 @@ import time
 
 import numpy as np
 import pytest
-from fixtures import quiet
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -41,7 +40,7 @@ def relocate_frees_budget() -> Instance:
     agent 0, node 1 at (0, 3) (reward 1) is near it. Initial: agent 0 serves node 0 (length 18); node 1 does
     not fit beside it (21.5) and has a lower reward (no exchange). Relocating node 0 to agent 1 (length 2)
     frees agent 0 for node 1."""
-    return quiet(depots=[[0, 0], [10, 0]], nodes=[[9, 0], [0, 3]], rewards=[2.0, 1.0], budgets=[18.5, 5.0])
+    return Instance(depots=[[0, 0], [10, 0]], nodes=[[9, 0], [0, 3]], rewards=[2.0, 1.0], budgets=[18.5, 5.0])
 
 
 def test_relocate_frees_budget_for_an_insertion():
@@ -57,7 +56,7 @@ def test_relocate_frees_budget_for_an_insertion():
 def exchange_for_higher_reward() -> Instance:
     """One agent at the origin, budget 2: node 0 at (1, 0) reward 0.5, node 1 at (0, 1) reward 0.9. Either
     fits alone (length 2), both do not (3.41)."""
-    return quiet(depots=[[0, 0]], nodes=[[1, 0], [0, 1]], rewards=[0.5, 0.9], budgets=[2.0])
+    return Instance(depots=[[0, 0]], nodes=[[1, 0], [0, 1]], rewards=[0.5, 0.9], budgets=[2.0])
 
 
 def test_exchange_swaps_in_the_higher_reward():
@@ -73,7 +72,7 @@ def one_out_two_in() -> Instance:
     """One agent at the origin, budget 2: node 0 at (1, 0) reward 1 (length 2 alone); nodes 1 at (0, 0.5) and
     2 at (0, 0.9), reward 0.6 each (length 1.8 together). Neither fits beside node 0 and neither alone beats
     it, so only eject-and-refill finds the 1.2 solution."""
-    return quiet(
+    return Instance(
         depots=[[0, 0]], nodes=[[1, 0], [0, 0.5], [0, 0.9]], rewards=[1.0, 0.6, 0.6], budgets=[2.0]
     )
 
@@ -90,7 +89,7 @@ def test_eject_and_refill_trades_one_node_for_two():
 
 def test_intra_tour_moves_shorten_a_crossing_tour():
     # four corners of a square visited in a crossing order
-    inst = quiet(depots=[[0, 0]], nodes=[[1, 0], [0, 1], [1, 1]], rewards=[1, 1, 1], budgets=[10.0])
+    inst = Instance(depots=[[0, 0]], nodes=[[1, 0], [0, 1], [1, 1]], rewards=[1, 1, 1], budgets=[10.0])
     res = mssbcr.solve(inst, "refine", initial=Solution([[0, 1, 2]]))
     assert res.evaluation.length == pytest.approx(4.0)
 
@@ -124,7 +123,7 @@ def test_asymmetric_matrix_with_distinct_depots(seed, N):
     c = np.vstack([depots, nodes])
     d = np.sqrt(((c[:, None] - c[None]) ** 2).sum(-1)) + rng.random((N + 3, N + 3)) * 0.4
     np.fill_diagonal(d, 0.0)
-    inst = quiet(depots=depots, nodes=nodes, rewards=rng.random(N), budgets=rng.uniform(0.5, 2.5, 2),
+    inst = Instance(depots=depots, nodes=nodes, rewards=rng.random(N), budgets=rng.uniform(0.5, 2.5, 2),
                     starts=[0, 1], ends=[2, 0], distances=d)
     base = mssbcr.solve(inst, "insertion")
     res = mssbcr.solve(inst, "insertion", refine=True)  # solve() checks feasibility and claimed reward

@@ -7,7 +7,6 @@ import time
 
 import numpy as np
 import pytest
-from fixtures import quiet
 
 import mssbcr
 from mssbcr import Instance, InvalidParameterError, Solution
@@ -29,7 +28,8 @@ def tight_budget_on_the_rounding() -> Instance:
     distances up makes the integer trip longer than the rounded-down budget, so the model must leave it out
     rather than return a tour the float checker refuses."""
     x = 1.0 / 3.0
-    return quiet(depots=[[0.0, 0.0]], nodes=[[x, 0.0]], rewards=[1.0], budgets=[2 * x], name="TightBudgetOnTheRounding")
+    return Instance(depots=[[0.0, 0.0]], nodes=[[x, 0.0]], rewards=[1.0], budgets=[2 * x],
+                    name="TightBudgetOnTheRounding")
 
 
 def test_rounding_never_returns_an_infeasible_tour():
@@ -71,7 +71,7 @@ def test_scaling_rounds_distances_up_and_budgets_down():
 def test_repair_drops_the_least_reward_per_saving():
     # one agent at (0,0), budget 2.1; nodes 0 (0.5,0) r=1, 1 (1,0) r=5, 2 (0,1) r=0.5. The tour 0,1,2 is
     # 0.5 + 0.5 + sqrt(2) + 1 = 3.41 > 2.1; dropping node 2 saves 1.41 for reward 0.5 (the least per saving).
-    inst = quiet(
+    inst = Instance(
         depots=[[0.0, 0.0]],
         nodes=[[0.5, 0.0], [1.0, 0.0], [0.0, 1.0]],
         rewards=[1.0, 5.0, 0.5],

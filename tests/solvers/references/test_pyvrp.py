@@ -6,7 +6,6 @@ import itertools
 import time
 
 import pytest
-from fixtures import quiet
 
 import mssbcr
 from mssbcr import Instance, InvalidParameterError
@@ -18,7 +17,7 @@ pytest.importorskip("pyvrp", reason="pyvrp is the 'references' extra: pip instal
 
 def nothing_reachable() -> Instance:
     """One agent with budget 0.1 and every node farther than 0.05: the empty solution is the only one."""
-    return quiet(
+    return Instance(
         depots=[[0.0, 0.0]],
         nodes=[[0.5, 0.5], [0.9, 0.1]],
         rewards=[1.0, 2.0],
@@ -152,7 +151,7 @@ def test_warm_start_skips_pyvrps_own_construction():
     ],
 )
 def test_bad_initial_is_named(initial, message):
-    inst = quiet(depots=[[0.0, 0.0]], nodes=[[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, 2.0], [0.5, 0.5]],
+    inst = Instance(depots=[[0.0, 0.0]], nodes=[[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, 2.0], [0.5, 0.5]],
                  rewards=[1.0] * 5, budgets=[1.0, 1.0], starts=[0, 0], ends=[0, 0])
     with pytest.raises(InvalidParameterError) as err:
         mssbcr.solve(inst, "pyvrp", time_limit=0.2, initial=initial)
