@@ -75,8 +75,8 @@ def atomic_writer(
     fd = _create(tmp)
     try:
         try:
-            text = {"encoding": encoding, "newline": newline} if mode == "w" else {}
-            fh: IO[Any] = os.fdopen(fd, mode, **text)
+            fh: IO[Any] = (os.fdopen(fd, "w", encoding=encoding, newline=newline) if mode == "w"
+                           else os.fdopen(fd, "wb"))
         except BaseException:
             os.close(fd)
             raise

@@ -85,7 +85,7 @@ def _find(paths: Iterable[str | Path], exclude: Iterable[str | Path]) -> dict[st
     for raw in paths:
         p = Path(raw)
         if p.is_dir():
-            found = []
+            found: list[str] = []
             for f in sorted(p.rglob("*")):
                 rel = f.relative_to(p)
                 if any(part.startswith(".") for part in rel.parts):
@@ -97,8 +97,8 @@ def _find(paths: Iterable[str | Path], exclude: Iterable[str | Path]) -> dict[st
                 found.append(str(f))
             if not found:
                 raise FormatError(f"{p}: no instance files (*.json, *.txt) in this folder")
-            for f in found:
-                out.setdefault(f, True)
+            for name in found:
+                out.setdefault(name, True)
         elif p.exists():
             out[str(p)] = False  # named on the command line: always a task, whatever it holds
         else:

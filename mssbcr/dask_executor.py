@@ -214,7 +214,7 @@ class DaskExecutor:
                 ) from exc
         else:
             kwargs = dict(cluster_kwargs or {})
-            scheduler_kwargs = {"allowed_failures": self.retries}
+            scheduler_kwargs: dict[str, Any] = {"allowed_failures": self.retries}
             if "dashboard_address" not in kwargs:
                 # no dashboard, and the scheduler's HTTP endpoint (health checks) on a free port rather
                 # than 8787, which another cluster on this machine may hold
