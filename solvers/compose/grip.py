@@ -163,11 +163,20 @@ def improving(points: list[tuple[float, float]], final: float | None, now: float
     return out
 
 
-def warm_up() -> None:
+def warm_up(params: dict[str, Any] | None = None, instance: Any = None) -> None:
     """The ``grip`` pipeline's warm-up: the core's (torch, weights, rollouts), then its stages' -- ``refine``
-    (``refine_top`` and search mode) and, with the ``references`` extra, ``pyvrp`` (search mode)."""
+    (``refine_top`` and search mode) and, with the ``references`` extra, ``pyvrp`` (search mode). For a
+    call's ``params`` outside search mode, only what they reach: the core's for them
+    (:func:`solvers.grip.warmup.grip`, no torch for greedy decodings) and ``refine``'s with ``refine_top``."""
     from solvers.grip.inference import warm_up as warm_core
 
+    if params is not None and params.get("search") is not True:
+        from solvers.grip.warmup import grip as warm_core_for
+
+        warm_core_for(params, instance)
+        if params.get("refine_top"):
+            registry.get("refine").warm_up()
+        return
     warm_core()
     registry.get("refine").warm_up()
     pyvrp = registry.get("pyvrp")

@@ -5,7 +5,7 @@ from mssbcr.registry import MethodSpec
 GRIP = MethodSpec(
     name="grip",
     target="solvers.compose.grip:grip",
-    warmup="solvers.grip.warmup:grip",
+    warmup="solvers.compose.grip:warm_up",
     description="the best answer in milliseconds at N 10-1,000 (learned); search=True to spend a time limit",
     requires=("torch",),
     extra="grip",
