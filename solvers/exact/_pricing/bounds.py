@@ -165,16 +165,3 @@ def _qpath_table(cc, ce, prize, budget, buckets, stop):
             F2[v, k] = b2
     return F1, delta
 
-
-@njit(cache=True, nogil=True)
-def _completion(x, L1, P1, U, budget, order, prize, weight, ends, qF, qdelta):
-    """The completion bound ``B`` of a label at ``x`` of length ``L1``, prize ``P1`` and set ``U``: ``P1`` plus
-    the smaller of the knapsack (capacity: the budget left less half of ``ends``, the vertex's cheapest out-arc
-    plus the end depot's cheapest in-arc) and the q-path table's entry (when ``qdelta > 0``)."""
-    rest = _knap(order, prize, weight, U, budget - L1 - 0.5 * ends)
-    if qdelta > 0.0:
-        kq = min(qF.shape[1] - 1, int(np.floor((budget - L1) / qdelta + _QPATH_EPS)))
-        if kq >= 0 and qF[x, kq] < rest:
-            rest = max(qF[x, kq], 0.0)
-    # the bounds sum prizes in another order than the labels do: a margin far above float error
-    return P1 + rest + 1e-11 * (abs(P1) + rest + 1.0)

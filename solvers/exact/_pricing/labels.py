@@ -118,14 +118,6 @@ def _new_store(cap, W, track_v):
 
 
 @njit(cache=True, nogil=True)
-def _remember(out, U, ng, x):
-    """``out = (U & ng[x]) | {x}``: what a label extended to ``x`` remembers of ``U``."""
-    for w in range(out.shape[0]):
-        out[w] = U[w] & ng[x, w]
-    out[x >> 6] |= np.uint64(1) << np.uint64(x & 63)
-
-
-@njit(cache=True, nogil=True)
 def _grow(lv, lL, lP, lB, lpar, lnext, lalive):
     """The label store's per-label arrays at twice their length."""
     cap = lv.shape[0]

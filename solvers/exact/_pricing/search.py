@@ -9,7 +9,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from .bounds import QPATH_BUCKETS, _completion, _qpath_table, _weights
+from .bounds import _QPATH_EPS, QPATH_BUCKETS, _knap, _qpath_table, _weights
 from .labels import (
     _assemble,
     _best,
@@ -19,7 +19,6 @@ from .labels import (
     _new_store,
     _offer,
     _prize_bits,
-    _remember,
     _store,
     _unreachable,
 )
@@ -74,24 +73,27 @@ def label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_d
 
 
 @njit(cache=True, nogil=True)
+def _prologue(g, n, W, budget, qbuckets, stop):
+    """What a search computes once: the positive-prize bitset and prizes (:func:`_prize_bits`), the knapsack's
+    weights and order (:func:`_weights`), the q-path table (:func:`_qpath_table`) and its last bucket."""
+    pos, ppos = _prize_bits(g.prize, n, W)
+    weight, order, minout, minin_end = _weights(g.cs, g.cc, g.ce, g.prize)
+    qF, qdelta = _qpath_table(g.cc, g.ce, g.prize, budget, qbuckets, stop)
+    return pos, ppos, weight, order, minout, minin_end, qF, qdelta, qF.shape[1] - 1
+
+
+@njit(cache=True, nogil=True)
 def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_limit, max_labels, stop, succ,
             nsucc, full, track_v, qbuckets):
-    """The labelling: labels of length <= ``half`` from the depot, each route closed at creation when it fits
-    (entered into the K best ``kv``; ``backward``: as the backward label of the pair). The depot extends to every
-    vertex; a label at ``v`` to every vertex when ``full``, else to ``succ[v, :nsucc]`` (the heuristic pricing).
-    ``track_v``: keep each label's memory apart from ``U`` (the bidirectional join needs it). ``ng[x]``: the
-    bitset of vertices that a label remembers across a visit to ``x`` (see the module docstring). Returns the
-    label store, the threshold and whether the search finished."""
+    """The labelling on ``g``: labels of length <= ``half`` from the depot, each route closed at creation when it
+    fits entered into the K best ``kv`` (``backward``: as a pair's backward label); the depot extends to every
+    vertex, a label at ``v`` to every vertex when ``full``, else to ``succ[v, :nsucc]``; ``track_v``: keep the
+    visits apart from ``U``; ``ng``: see the module docstring. Returns the store, the threshold and completion."""
     cs, cc, ce, sp, tail, prize = g.cs, g.cc, g.ce, g.sp, g.tail, g.prize
     n = cs.shape[0]
-    W = max(1, (n + 63) // 64)
-    one = np.uint64(1)
-    skip = skip_delta >= 0.0
-    nskip = (n + 1) * max(skip_delta, 0.0)
-    pos, ppos = _prize_bits(prize, n, W)
-    weight, order, minout, minin_end = _weights(cs, cc, ce, prize)
-    qF, qdelta = _qpath_table(cc, ce, prize, budget, qbuckets, stop)
-
+    W, one = max(1, (n + 63) // 64), np.uint64(1)
+    skip, nskip = skip_delta >= 0.0, (n + 1) * max(skip_delta, 0.0)
+    pos, ppos, weight, order, minout, minin_end, qF, qdelta, qK = _prologue(g, n, W, budget, qbuckets, stop)
     cap = 1024
     lv, lL, lP, lB, lpar, lnext, lalive, lU, lV = _new_store(cap, W, track_v)
     bucket = np.full(n, -1, dtype=np.int32)
@@ -122,12 +124,21 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
             if not L1 <= half or not L1 + tail[x] <= budget:
                 continue
             P1 = P0 + prize[x]
-            _remember(Unew, U0, ng, x)
+            for w in range(W):
+                Unew[w] = U0[w] & ng[x, w]
+            Unew[x >> 6] |= one << np.uint64(x & 63)
             if track_v:
-                _remember(Vnew, V0, ng, x)
+                for w in range(W):
+                    Vnew[w] = V0[w] & ng[x, w]
+                Vnew[x >> 6] |= one << np.uint64(x & 63)
             _unreachable(Unew, x, L1, sp, tail, budget, n)
             work += n // 8 + 1
-            B1 = _completion(x, L1, P1, Unew, budget, order, prize, weight, minout[x] + minin_end, qF, qdelta)
+            rest = _knap(order, prize, weight, Unew, budget - L1 - 0.5 * (minout[x] + minin_end))
+            if qdelta > 0.0:
+                kq = min(qK, int(np.floor((budget - L1) / qdelta + _QPATH_EPS)))
+                if kq >= 0 and qF[x, kq] < rest:
+                    rest = max(qF[x, kq], 0.0)
+            B1 = P1 + rest + 1e-11 * (abs(P1) + rest + 1.0)  # bounds sum in another order: a margin
             if B1 <= kth:
                 continue
             dominated, dwork = _dominated(x, L1, P1, Unew, bucket, lnext, lL, lP, lU, lalive, W, skip, nskip,
@@ -139,16 +150,15 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
                 lv, lL, lP, lB, lpar, lnext, lalive = _grow(lv, lL, lP, lB, lpar, lnext, lalive)
                 lU = _grow_sets(lU)
                 lV = _grow_sets(lV) if track_v else lV
-                if ptr >= 0:
-                    U0 = lU[ptr]
-                    if track_v:
-                        V0 = lV[ptr]
+                if ptr >= 0:  # the label being extended, in the new store
+                    U0, V0 = lU[ptr], (lV[ptr] if track_v else V0)
                 cap = 2 * cap
             c = count
             count += 1
             _store(c, x, L1, P1, B1, ptr, Unew, lv, lL, lP, lB, lpar, lalive, lU, lnext, bucket)
             if track_v:
-                lV[c, :] = Vnew
+                for w in range(W):
+                    lV[c, w] = Vnew[w]
             if P1 > kth and L1 + ce[x] <= budget:  # a closed route: the forward (or backward) half of a pair
                 kth = _offer(kv, kf, kb, kth, P1, -1 if backward else c, c if backward else -1)
         ptr += 1
