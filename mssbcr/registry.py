@@ -76,6 +76,10 @@ class MethodSpec:
       that compiles or loads what the backend's first call would otherwise pay for (numba specialisations,
       weights). :func:`mssbcr.solve` runs it once per process, before its clock starts (see
       :meth:`warm_up`).
+    - ``tier``: ``"module:function"`` (or a callable) taking the ``(params, instance)`` of a call about to run
+      and returning whether the call runs in a light tier with nothing to warm up (small instances in plain
+      Python instead of compiled kernels: :mod:`solvers.routing.jit`); :func:`mssbcr.solve` asks it before
+      every call, before its clock starts, and then skips the warm-up.
     """
 
     name: str
@@ -88,6 +92,7 @@ class MethodSpec:
     accepts_initial: bool = False
     scalable: bool = False
     warmup: str | Callable[[], object] | None = None
+    tier: str | Callable[[Any, Any], bool] | None = None
 
     def missing(self) -> list[str]:
         """Required modules that are not installed."""
@@ -114,6 +119,17 @@ class MethodSpec:
                 f"method {self.name!r} needs {', '.join(missing)}, which is not installed; install it with {hint}"
             )
         return _import_target(self.target)
+
+    def light(self, params: Mapping[str, Any], instance: Any) -> bool:
+        """Whether the call about to run (``params``, ``instance``) runs in the light tier (see :attr:`tier`):
+        then there is nothing to warm up. A failing ``tier`` function counts as ``False``."""
+        if self.tier is None:
+            return False
+        try:
+            fn = _import_target(self.tier) if isinstance(self.tier, str) else self.tier
+            return bool(fn(dict(params), instance))
+        except Exception:  # a tier only saves time; the warm-up and the solve go on as without it
+            return False
 
     def warm_up(self, params: Mapping[str, Any] | None = None, instance: Any = None) -> float | None:
         """Run :attr:`warmup` if this process has not run it yet; returns the seconds it took, or ``None``

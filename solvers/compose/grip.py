@@ -184,6 +184,17 @@ def warm_up(params: dict[str, Any] | None = None, instance: Any = None) -> None:
         pyvrp.warm_up()
 
 
+def tier(params: dict[str, Any], instance: Any) -> bool:
+    """``MethodSpec.tier`` of ``grip``: a greedy one pass (no samples, no search, no ``refine_top``) on a small
+    instance runs its rollouts in plain Python (:func:`solvers.routing.jit.interpret`), with nothing to warm up;
+    anything else warms up as it always did."""
+    from solvers.routing.jit import interpret
+
+    if params.get("search") or params.get("samples") or params.get("refine_top") or params.get("checkpoint"):
+        return False
+    return interpret(params, instance)
+
+
 def teacher(name: str, time_limit: float | None) -> Callable[[Instance], Any]:
     """A label teacher for :func:`solvers.grip.imitation.make_labels`: ``instance -> Solution`` by the method
     ``name`` (seed 0) within ``time_limit``."""
@@ -208,4 +219,4 @@ def insertion_rewards(instances: list[Instance]) -> np.ndarray | None:
 
 
 __all__ = ["CORE", "ONE_PASS_SHARE", "REFINE", "declared", "flat_stats", "grip", "improving", "insertion_rewards",
-           "refine_recorded", "teacher", "warm_up"]
+           "refine_recorded", "teacher", "tier", "warm_up"]

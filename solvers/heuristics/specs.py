@@ -9,6 +9,7 @@ def _heuristic(name: str, description: str, **flags: bool) -> MethodSpec:
         name=name,
         target=f"solvers.heuristics.{name}:run",
         warmup=f"solvers.heuristics.warmup:{name}",
+        tier="solvers.routing.jit:interpret",
         description=description,
         **flags,
     )

@@ -12,27 +12,16 @@ Conventions shared by every function here:
   difference is exactly 0 (the same additions in the same order), so no separate symmetric path is needed.
 
 The functions are compiled lazily with numba's on-disk cache where one can be written (:func:`njit_cached`;
-the cache makes later processes start fast). ``mssbcr.solve`` compiles or loads them before its clock starts
+the cache makes later processes start fast), or run interpreted for a process's first small calls
+(:mod:`solvers.routing.jit`). ``mssbcr.solve`` compiles or loads them before its clock starts
 (the methods' warm-ups, :mod:`solvers.heuristics.warmup`), so compilation is never charged to a time limit.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
-
-def njit_cached(fn):
-    """``numba.njit(cache=True)``, or plain ``njit`` where numba finds no place to keep a cache.
-
-    numba keeps the cache next to the source (``__pycache__``), else in the user's cache directory, else in
-    ``NUMBA_CACHE_DIR`` if set; when none of them is writable (a read-only install and home) ``cache=True``
-    raises at decoration time. The function is then compiled once per process instead.
-    """
-    try:
-        return njit(cache=True)(fn)
-    except RuntimeError:  # "cannot cache function ...: no locator available"
-        return njit(fn)
+from .jit import njit_cached
 
 #: A move is applied only if it shortens the route by more than ``IMPROVE_EPS * (1 + route length)``; this
 #: keeps floating-point noise from cycling the local searches.
