@@ -142,6 +142,11 @@ def _check_count(name: str, value: Any, lo: int, hi: int) -> int:
     return int(value)
 
 
+def _field(name: str, doc: str) -> Any:
+    """A read-only property returning the private attribute ``name``."""
+    return property(lambda self: getattr(self, name), doc=doc)
+
+
 class StreetNetwork:
     """A sparse street graph (scipy CSR, non-negative finite weights) and the graph node of each location.
 
@@ -215,30 +220,11 @@ class StreetNetwork:
         """The number of stored arcs (an undirected edge counts twice)."""
         return int(self._indices.shape[0])
 
-    @property
-    def directed(self) -> bool:
-        """``False`` for a symmetric (undirected) graph."""
-        return self._directed
-
-    @property
-    def locations(self) -> np.ndarray:
-        """``(L,)`` read-only graph node of each location."""
-        return self._locations
-
-    @property
-    def indptr(self) -> np.ndarray:
-        """Read-only CSR row pointers."""
-        return self._indptr
-
-    @property
-    def indices(self) -> np.ndarray:
-        """Read-only CSR column indices (sorted within each row)."""
-        return self._indices
-
-    @property
-    def data(self) -> np.ndarray:
-        """Read-only CSR arc lengths."""
-        return self._data
+    directed = _field("_directed", "``False`` for a symmetric (undirected) graph.")
+    locations = _field("_locations", "``(L,)`` read-only graph node of each location.")
+    indptr = _field("_indptr", "Read-only CSR row pointers.")
+    indices = _field("_indices", "Read-only CSR column indices (sorted within each row).")
+    data = _field("_data", "Read-only CSR arc lengths.")
 
     def to_scipy(self) -> sp.csr_matrix:
         """The graph as a new scipy CSR matrix."""

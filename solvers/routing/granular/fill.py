@@ -116,18 +116,26 @@ def improve_tour_nb(geo, nbr, T, cnt, lens, starts, ends, j, max_iter, posn):
 def _refresh_near(geo, nbr, rptr, ridx, w, st, hp, mode):
     """Re-evaluate the unvisited nodes that have node ``w`` among their candidates (and ``w`` if unvisited),
     pushing each one's new best (``nkey``: the key of each node's live entry, -inf when it has none)."""
+    for t in range(rptr[w], rptr[w + 1] + 1):
+        _reprice(geo, nbr, st, hp, w if t == rptr[w + 1] else ridx[t], mode)
+
+
+@njit_cached
+def _reprice(geo, nbr, st, hp, x, mode):
+    """Push unvisited node ``x``'s current best insertion (a new version; ``nkey[x]`` its key, -inf when none
+    fits). Returns whether it pushed."""
     T, cnt, lens, caps, starts, ends, where, posn, rewards = st
     ver, nkey, _aver, _far, hk, hn, hv, hsize = hp
-    for t in range(rptr[w], rptr[w + 1] + 1):
-        x = w if t == rptr[w + 1] else ridx[t]
-        if where[x] >= 0 or rewards[x] <= 0.0:
-            continue
-        j, _p, _c, key = best_for_nb(geo, nbr, x, T, cnt, lens, caps, starts, ends, where, posn, rewards, mode)
-        ver[x] += 1
-        nkey[x] = -np.inf
-        if j >= 0:
-            heap_push_nb(hk, hn, hv, hsize, key, x, ver[x])
-            nkey[x] = key
+    if where[x] >= 0 or rewards[x] <= 0.0:
+        return False
+    j, _p, _c, key = best_for_nb(geo, nbr, x, T, cnt, lens, caps, starts, ends, where, posn, rewards, mode)
+    ver[x] += 1
+    nkey[x] = -np.inf
+    if j < 0:
+        return False
+    heap_push_nb(hk, hn, hv, hsize, key, x, ver[x])
+    nkey[x] = key
+    return True
 
 
 @njit_cached
@@ -189,19 +197,11 @@ def seed_for_nb(geo, nbr, j, where, caps, starts, ends, rewards, mode):
 def push_nodes_nb(geo, nbr, st, hp, mode, nodes, seed_agents):
     """Push the current best insertion of each unvisited node of ``nodes`` and an opening for each empty
     tour among ``seed_agents`` (heap node ``-(agent + 1)``); returns how many entries."""
-    T, cnt, lens, caps, starts, ends, where, posn, rewards = st
-    ver, nkey, aver, _far, hk, hn, hv, hsize = hp
+    _T, cnt, _lens, caps, starts, ends, where, _posn, rewards = st
+    _ver, _nkey, aver, _far, hk, hn, hv, hsize = hp
     pushed = 0
     for t in range(nodes.shape[0]):
-        u = nodes[t]
-        if where[u] >= 0 or rewards[u] <= 0.0:
-            continue
-        j, _p, _c, key = best_for_nb(geo, nbr, u, T, cnt, lens, caps, starts, ends, where, posn, rewards, mode)
-        ver[u] += 1
-        nkey[u] = -np.inf
-        if j >= 0:
-            heap_push_nb(hk, hn, hv, hsize, key, u, ver[u])
-            nkey[u] = key
+        if _reprice(geo, nbr, st, hp, nodes[t], mode):
             pushed += 1
     for a in range(seed_agents.shape[0]):
         j = seed_agents[a]
