@@ -168,9 +168,10 @@ class Stage:
 @dataclass(frozen=True)
 class Hook:
     """A method a stage may call while it runs: the stage gets ``params[param]``, a callable
-    ``(solution=None, **params) -> Outcome | None`` that runs ``method`` (from ``solution`` unless it is
-    ``None``) within ``share`` of the time left (at most ``cap`` seconds) and returns its checked outcome
-    (``None`` when the hook cannot run: its extra is missing or less than ``min_seconds`` are left)."""
+    ``(solution=None, deadline=None, **params) -> Outcome | None`` that runs ``method`` (from ``solution`` unless
+    it is ``None``) within ``share`` of the time left (at most ``cap`` seconds) of ``deadline`` (the caller's
+    own, e.g. a window it was given; default: the pipeline's) and returns its checked outcome (``None`` when
+    the hook cannot run: its extra is missing or less than ``min_seconds`` are left)."""
 
     param: str
     method: str
@@ -191,11 +192,11 @@ def _hook_callable(hook: Hook, progress: Progress,
                    stats: dict[str, Any]) -> Callable[..., Outcome | None]:
     spec = registry.all_specs().get(hook.method)
 
-    def call(solution: Solution | None = None, **params: Any) -> Outcome | None:
+    def call(solution: Solution | None = None, deadline: Deadline | None = None, **params: Any) -> Outcome | None:
         if spec is None or not spec.available:
             stats[hook.method] = "unavailable"
             return None
-        deadline = progress.deadline.share(hook.share, hook.cap)
+        deadline = (deadline or progress.deadline).share(hook.share, hook.cap)
         if deadline.remaining() < hook.min_seconds:
             stats[hook.method] = "no time left"
             return None

@@ -26,13 +26,13 @@ class _Node:
     depth: int = 0
 
 
-def improve(instance: Instance, state: Incumbent, hook: Any) -> None:
+def improve(instance: Instance, state: Incumbent, hook: Any, within: Deadline) -> None:
     """Improve the incumbent with ``hook`` (the pipeline's ``improve``: ``pyvrp`` for min(10 s, 5% of the time
-    left)); without the hook, or when it cannot run, nothing happens."""
+    left in ``within``, the current run's window)); without the hook, or when it cannot run, nothing happens."""
     if hook is None:
         return
     try:
-        out = hook(state.best)
+        out = hook(state.best, deadline=within)
     except (ImportError, MssbcrError):  # a reference heuristic that cannot run here only costs the warm start
         return
     if out is not None and out.solution is not None:
@@ -168,7 +168,7 @@ class _Tree:
             bp.master_mip(state, within.share(0.25, 20.0).seconds)
             self.last_mip_pool = len(bp.col_type)
         if prm.warm_start and self.instance.num_nodes >= 15 and self._open_gap(bound_now):
-            improve(self.instance, state, self.improve)  # only when the root left a gap
+            improve(self.instance, state, self.improve, within)  # only when the root left a gap
             if state.best is not None:  # its routes join the pool (the tree's later MIPs can use them)
                 for t, ty in enumerate(bp.types):
                     bp.add_columns(t, [tuple(state.best.tours[j]) for j in ty.agents if state.best.tours[j]])
