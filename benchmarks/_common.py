@@ -176,8 +176,13 @@ def parse_floats(text: str, label: str) -> list[float]:
     for raw in text.split(","):
         if not raw.strip():
             continue
-        out.add(_positive(raw, f"{label}: {raw.strip()!r} is not a number",
-                          lambda v: f"{label}: values must be finite and > 0, got {v}"))
+        out.add(
+            _positive(
+                raw,
+                f"{label}: {raw.strip()!r} is not a number",
+                lambda v: f"{label}: values must be finite and > 0, got {v}",
+            )
+        )
     if not out:
         raise InvalidParameterError(f"{label} must hold at least one number, got {text!r}")
     return sorted(out)
@@ -197,8 +202,11 @@ def time_limit_for(run: MethodRun, num_nodes: int, setting: str) -> float | None
         return max(0.1, 0.01 * num_nodes)
     if setting == "none":
         return None
-    return _positive(setting, f"--time-limit must be 'auto', 'none' or seconds, got {setting!r}",
-                     lambda v: f"--time-limit must be finite and > 0, got {setting!r}")
+    return _positive(
+        setting,
+        f"--time-limit must be 'auto', 'none' or seconds, got {setting!r}",
+        lambda v: f"--time-limit must be finite and > 0, got {setting!r}",
+    )
 
 
 def _positive(text: str, not_a_number: str, not_positive: Callable[[float], str]) -> float:
@@ -214,13 +222,21 @@ def _positive(text: str, not_a_number: str, not_positive: Callable[[float], str]
 
 def add_common_options(ap: argparse.ArgumentParser, *, methods: str, count: int, out: Path = RESULTS) -> None:
     """``--methods --count --seed --time-limit --jobs --out --tag --no-progress`` (the same in every script)."""
-    ap.add_argument("--methods", default=methods, help=f"comma-separated registry names, '+refine' allowed "
-                    f"(default: {methods})")
+    ap.add_argument(
+        "--methods", default=methods, help=f"comma-separated registry names, '+refine' allowed (default: {methods})"
+    )
     ap.add_argument("--count", type=int, default=count, help=f"instances per size (default: {count})")
-    ap.add_argument("--seed", type=int, default=0,
-                    help="the k-th instance of a size uses generator seed SEED+k; every method gets seed 0")
-    ap.add_argument("--time-limit", default="auto",
-                    help="'auto' (anytime methods get 0.01 s per node, at least 0.1 s), 'none', or seconds")
+    ap.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="the k-th instance of a size uses generator seed SEED+k; every method gets seed 0",
+    )
+    ap.add_argument(
+        "--time-limit",
+        default="auto",
+        help="'auto' (anytime methods get 0.01 s per node, at least 0.1 s), 'none', or seconds",
+    )
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     ap.add_argument("--out", type=Path, default=out, help=f"output folder (default: {out})")
     ap.add_argument("--tag", default="", help="suffix of the output file names, for another configuration")
@@ -240,8 +256,12 @@ def add_stem_options(ap: argparse.ArgumentParser, stem: str) -> None:
 
 def add_redo_option(ap: argparse.ArgumentParser) -> None:
     """``--redo``: methods whose existing rows are removed first, so they run again."""
-    ap.add_argument("--redo", default="", help="comma-separated methods whose rows are removed from the CSVs "
-                    "first and rerun (e.g. grip after new weights)")
+    ap.add_argument(
+        "--redo",
+        default="",
+        help="comma-separated methods whose rows are removed from the CSVs "
+        "first and rerun (e.g. grip after new weights)",
+    )
 
 
 def redo(csv_paths: Iterable[Path], text: str, log: Callable[[str], None] = print) -> list[str]:
@@ -364,8 +384,11 @@ def weights_settings(runs: Iterable[MethodRun]) -> dict[str, str]:
 def params_settings(runs: Iterable[MethodRun]) -> dict[str, str]:
     """``{"params[<label>]": <params and refine as sorted JSON>}`` for the labelled runs (variants), so that a
     CSV made with other parameters under the same label is not silently resumed (:func:`check_settings`)."""
-    return {f"params[{r.name}]": json.dumps({**r.params, "refine": r.refine}, sort_keys=True)
-            for r in runs if r.label is not None}
+    return {
+        f"params[{r.name}]": json.dumps({**r.params, "refine": r.refine}, sort_keys=True)
+        for r in runs
+        if r.label is not None
+    }
 
 
 def warm_up(runs: Sequence[MethodRun]) -> None:
@@ -376,8 +399,7 @@ def warm_up(runs: Sequence[MethodRun]) -> None:
     tiny = mssbcr.generators.uniform(2, 6, seed=0)
     for run in runs:
         try:
-            mssbcr.solve(tiny, run.method, time_limit=0.1 if run.anytime else None,
-                         refine=run.refine, **run.params)
+            mssbcr.solve(tiny, run.method, time_limit=0.1 if run.anytime else None, refine=run.refine, **run.params)
         except MssbcrError:
             continue
 
@@ -414,12 +436,31 @@ def run_methods(
         for n, paths in by_n.items():
             try:
                 with contextlib.chdir(root):  # keys relative to the output folder (see InstanceFile)
-                    tasks = make_tasks(paths, run.method, seeds=[0], time_limit=limit(run, n),
-                                       refine=run.refine, params=run.params, solutions_dir=solutions_dir)
+                    tasks = make_tasks(
+                        paths,
+                        run.method,
+                        seeds=[0],
+                        time_limit=limit(run, n),
+                        refine=run.refine,
+                        params=run.params,
+                        solutions_dir=solutions_dir,
+                    )
                 tasks = [replace(t, label=run.label) for t in tasks]
             except MssbcrError as exc:  # e.g. a missing extra: one error row per instance, batch goes on
-                tasks = [Task(p, None, error_message(exc), run.method, 0,
-                              limit(run, n), run.refine, dict(run.params), label=run.label) for p in paths]
+                tasks = [
+                    Task(
+                        p,
+                        None,
+                        error_message(exc),
+                        run.method,
+                        0,
+                        limit(run, n),
+                        run.refine,
+                        dict(run.params),
+                        label=run.label,
+                    )
+                    for p in paths
+                ]
             batches.append((run, n, tasks))
     with LocalExecutor(jobs) as ex:
         for run, n, tasks in batches:
@@ -494,8 +535,11 @@ def errors_section(rows: Sequence[dict[str, Any]]) -> list[str]:
     if not failed:
         return []
     lines = ["## Failed runs", "", "Failed runs are left out of every mean above (they are retried on a rerun).", ""]
-    lines += md_table(["method", "failed runs", "first error"],
-                      [(m, len(e), e[0][:200].replace("|", "/")) for m, e in sorted(failed.items())], "lrl")
+    lines += md_table(
+        ["method", "failed runs", "first error"],
+        [(m, len(e), e[0][:200].replace("|", "/")) for m, e in sorted(failed.items())],
+        "lrl",
+    )
     return [*lines, ""]
 
 
@@ -527,13 +571,21 @@ def parse_args(ap: argparse.ArgumentParser, argv: Sequence[str] | None) -> argpa
     return args
 
 
-def run_timed(instances: Sequence[InstanceFile], runs: Sequence[MethodRun], csv_path: Path,
-              args: argparse.Namespace) -> list[dict[str, Any]]:
+def run_timed(
+    instances: Sequence[InstanceFile], runs: Sequence[MethodRun], csv_path: Path, args: argparse.Namespace
+) -> list[dict[str, Any]]:
     """:func:`run_methods` with the common options (``--out``, ``--jobs``, ``--no-progress``, ``--time-limit``
     as :func:`time_limit_for` reads it), then the CSV's rows of ``instances`` (:func:`load_rows`)."""
     if runs:
-        run_methods(instances, runs, csv_path, root=args.out, jobs=args.jobs, progress=not args.no_progress,
-                    limit=lambda r, n: time_limit_for(r, n, args.time_limit))
+        run_methods(
+            instances,
+            runs,
+            csv_path,
+            root=args.out,
+            jobs=args.jobs,
+            progress=not args.no_progress,
+            limit=lambda r, n: time_limit_for(r, n, args.time_limit),
+        )
     return load_rows(csv_path, instances)
 
 
@@ -547,11 +599,40 @@ def report(md: str, md_path: Path, *written: Path) -> int:
 
 
 __all__ = [
-    "NUMERIC", "RESULTS", "InstanceFile", "MethodRun", "add_common_options", "add_redo_option",
-    "add_stem_options", "check_settings", "command_line", "drop_method_rows", "ensure_instances",
-    "errors_section", "fmt", "load_rows", "markdown", "md_table", "mean", "new_figure", "params_settings",
-    "parse_args", "parse_floats", "parse_methods", "parse_size", "parse_sizes", "quiet_instance_warnings", "redo",
-    "report", "run_cli", "run_methods", "run_timed", "split_names", "time_limit_for", "variant", "warm_up",
+    "NUMERIC",
+    "RESULTS",
+    "InstanceFile",
+    "MethodRun",
+    "add_common_options",
+    "add_redo_option",
+    "add_stem_options",
+    "check_settings",
+    "command_line",
+    "drop_method_rows",
+    "ensure_instances",
+    "errors_section",
+    "fmt",
+    "load_rows",
+    "markdown",
+    "md_table",
+    "mean",
+    "new_figure",
+    "params_settings",
+    "parse_args",
+    "parse_floats",
+    "parse_methods",
+    "parse_size",
+    "parse_sizes",
+    "quiet_instance_warnings",
+    "redo",
+    "report",
+    "run_cli",
+    "run_methods",
+    "run_timed",
+    "split_names",
+    "time_limit_for",
+    "variant",
+    "warm_up",
     "weights_settings",
 ]
 

@@ -93,8 +93,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--count-gt", type=int, default=5, help="instances per generalisation-testing scale")
     ap.add_argument("--count", type=int, default=None, help="the same count for every scale")
     ap.add_argument("--methods", default=",".join(METHODS), help="comma-separated, e.g. greedy,el")
-    ap.add_argument("--time-limit", default="auto",
-                    help="'auto' (anytime methods get 1 s per 100 nodes, at least 0.1 s), 'none', or seconds")
+    ap.add_argument(
+        "--time-limit",
+        default="auto",
+        help="'auto' (anytime methods get 1 s per 100 nodes, at least 0.1 s), 'none', or seconds",
+    )
     ap.add_argument("--scales", default=None, help="subset of scales, e.g. '5x50,20x1000'")
     ap.add_argument("--tag", default="table1", help="output files baselines_<tag>_records.csv / baselines_<tag>.md")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
@@ -114,17 +117,22 @@ def main(argv: list[str] | None = None) -> int:
             instances += C.ensure_instances(args.out, "table1_instances", "uniform", sizes, count)
     files = paths(args.out, args.tag)
     redone = C.redo([files["csv"]], args.redo)
-    C.check_settings(files["csv"], {
-        **{f"time_limit[{r.name}]": args.time_limit for r in runs if r.anytime},
-        **C.weights_settings(runs),
-    }, forget=redone)
+    C.check_settings(
+        files["csv"],
+        {
+            **{f"time_limit[{r.name}]": args.time_limit for r in runs if r.anytime},
+            **C.weights_settings(runs),
+        },
+        forget=redone,
+    )
     rows = C.run_timed(instances, runs, files["csv"], args)
     md = markdown(rows, scales, [r.name for r in runs], C.command_line("baselines_table1", argv))
     return C.report(md, files["md"], files["csv"], files["md"])
 
 
-def markdown(rows: Sequence[dict], scales: Sequence[tuple[tuple[int, int], str]], methods: Sequence[str],
-             command: str) -> str:
+def markdown(
+    rows: Sequence[dict], scales: Sequence[tuple[tuple[int, int], str]], methods: Sequence[str], command: str
+) -> str:
     """Table 1's layout (one table per group, one row per method, R / RPCB / VLP / time per scale) from the
     CSV rows (failed runs are left out of the means and listed at the end)."""
     ok = [r for r in rows if not r["error"]]

@@ -39,13 +39,37 @@ from mssbcr import Status
 ROOT = Path(__file__).resolve().parent.parent
 TOP_DIR = ROOT / "instances" / "top" / "chao1996"
 OUT = ROOT / "benchmarks" / "results"
-FIELDS = ("group", "instance", "method", "status", "reward", "bound", "gap", "time_s", "proven", "root_bound",
-          "root_gap", "root_time", "columns", "nodes", "open_nodes", "time_pricing", "time_master", "time_mip",
-          "exact_pricing_calls", "incomplete_pricing", "warm_start", "ng_reprice", "ng_cyclic_routes", "error")
+FIELDS = (
+    "group",
+    "instance",
+    "method",
+    "status",
+    "reward",
+    "bound",
+    "gap",
+    "time_s",
+    "proven",
+    "root_bound",
+    "root_gap",
+    "root_time",
+    "columns",
+    "nodes",
+    "open_nodes",
+    "time_pricing",
+    "time_master",
+    "time_mip",
+    "exact_pricing_calls",
+    "incomplete_pricing",
+    "warm_start",
+    "ng_reprice",
+    "ng_cyclic_routes",
+    "error",
+)
 
 
-def instances(sizes: str, count: int, top_sets: str, top_every: int,
-              seeds: str = "") -> list[tuple[str, mssbcr.Instance]]:
+def instances(
+    sizes: str, count: int, top_sets: str, top_every: int, seeds: str = ""
+) -> list[tuple[str, mssbcr.Instance]]:
     out = []
     for m, n in C.parse_sizes(sizes, allow_none=True):
         for s in [int(x) for x in seeds.split(",")] if seeds.strip() else range(count):
@@ -57,8 +81,16 @@ def instances(sizes: str, count: int, top_sets: str, top_every: int,
     return out
 
 
-def run_one(group: str, inst: mssbcr.Instance, label: str, limit: float, workers: int, method: str | None = None,
-            params: dict | None = None, refine: bool = False) -> dict:
+def run_one(
+    group: str,
+    inst: mssbcr.Instance,
+    label: str,
+    limit: float,
+    workers: int,
+    method: str | None = None,
+    params: dict | None = None,
+    refine: bool = False,
+) -> dict:
     """One solve of ``inst`` by ``method`` (default: ``label``) with ``params`` (and ``refine`` afterwards); its
     row, named ``label``."""
     method = label if method is None else method
@@ -71,8 +103,14 @@ def run_one(group: str, inst: mssbcr.Instance, label: str, limit: float, workers
         row.update(error=str(exc), time_s=round(time.perf_counter() - t0, 3), proven=False)
         return row
     st = res.stats
-    row.update(status=str(res.status), reward=res.reward, bound=res.bound, gap=res.gap, time_s=round(res.runtime, 3),
-               proven=res.status is Status.OPTIMAL)
+    row.update(
+        status=str(res.status),
+        reward=res.reward,
+        bound=res.bound,
+        gap=res.gap,
+        time_s=round(res.runtime, 3),
+        proven=res.status is Status.OPTIMAL,
+    )
     for k in FIELDS[9:-1]:
         v = st.get(k, "")
         row[k] = round(v, 4) if isinstance(v, float) else v
@@ -90,10 +128,13 @@ def summarise(rows: list[dict], limit: float) -> str:
         v = r.get(k, "")
         return None if v in ("", None) else float(v)
 
-    lines = [f"time limit {limit:g} s per run; every value and bound checked by mssbcr.solve", "",
-             "| group | method | n | proven | median time (s) | mean gap | max gap | mean root gap | "
-             "median columns | median nodes | pricing s | master s |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        f"time limit {limit:g} s per run; every value and bound checked by mssbcr.solve",
+        "",
+        "| group | method | n | proven | median time (s) | mean gap | max gap | mean root gap | "
+        "median columns | median nodes | pricing s | master s |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
     for (g, m), rs in sorted(groups.items()):
         ok = [r for r in rs if not r.get("error")]
         gaps = [num(r, "gap") for r in ok if num(r, "gap") is not None]
@@ -110,10 +151,12 @@ def summarise(rows: list[dict], limit: float) -> str:
             return f"{100 * v:.2f}%" if pct else f"{v:.1f}"
 
         proven = sum(str(r.get("proven")) == "True" for r in rs)
-        lines.append(f"| {g} | {m} | {len(rs)} | {proven} | {f([float(r['time_s']) for r in rs], statistics.median)} "
-                     f"| {f(gaps, statistics.mean, True)} | {f(gaps, max, True)} | {f(rgaps, statistics.mean, True)} "
-                     f"| {f(cols, statistics.median)} | {f(nodes, statistics.median)} | {f(tp, sum)} | "
-                     f"{f(tm, sum)} |")
+        lines.append(
+            f"| {g} | {m} | {len(rs)} | {proven} | {f([float(r['time_s']) for r in rs], statistics.median)} "
+            f"| {f(gaps, statistics.mean, True)} | {f(gaps, max, True)} | {f(rgaps, statistics.mean, True)} "
+            f"| {f(cols, statistics.median)} | {f(nodes, statistics.median)} | {f(tp, sum)} | "
+            f"{f(tm, sum)} |"
+        )
     errs = [r for r in rows if r.get("error")]
     if errs:
         lines += ["", "errors:"] + [f"- {r['instance']} {r['method']}: {r['error']}" for r in errs]
@@ -157,17 +200,26 @@ def main(argv: list[str] | None = None) -> int:
             for run in methods:
                 if (inst.name, run.name) in done:
                     continue
-                row = run_one(group, inst, run.name, args.time_limit, args.workers, run.method, run.params,
-                              run.refine)
+                row = run_one(group, inst, run.name, args.time_limit, args.workers, run.method, run.params, run.refine)
                 w.writerow(row)
                 fh.flush()
                 rows.append({k: ("" if row.get(k) is None else str(row.get(k, ""))) for k in FIELDS})
-                print(json.dumps({k: row.get(k) for k in ("instance", "method", "status", "reward", "bound",
-                                                          "time_s", "root_gap", "nodes")}, default=str), flush=True)
+                print(
+                    json.dumps(
+                        {
+                            k: row.get(k)
+                            for k in ("instance", "method", "status", "reward", "bound", "time_s", "root_gap", "nodes")
+                        },
+                        default=str,
+                    ),
+                    flush=True,
+                )
     md = args.out / f"bnp_{args.tag}.md"
-    md.write_text(f"# bnp benchmark `{args.tag}`\n\ncommand: `OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', '')} "
-                  f"python -m benchmarks.bnp {' '.join(sys.argv[1:] if argv is None else argv)}`\n\n"
-                  + summarise(rows, args.time_limit))
+    md.write_text(
+        f"# bnp benchmark `{args.tag}`\n\ncommand: `OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', '')} "
+        f"python -m benchmarks.bnp {' '.join(sys.argv[1:] if argv is None else argv)}`\n\n"
+        + summarise(rows, args.time_limit)
+    )
     print(md.read_text())
     return 0
 

@@ -38,8 +38,20 @@ import sys
 import time
 from pathlib import Path
 
-FIELDS = ["case", "method", "time_limit", "reward", "bound", "build_s", "solve_s", "peak_rss_mb", "feasible",
-          "num_nodes", "num_agents", "stats"]
+FIELDS = [
+    "case",
+    "method",
+    "time_limit",
+    "reward",
+    "bound",
+    "build_s",
+    "solve_s",
+    "peak_rss_mb",
+    "feasible",
+    "num_nodes",
+    "num_agents",
+    "stats",
+]
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
@@ -58,8 +70,11 @@ def build(case: str):
         graph = street_grid(R, C, jitter=0.02, seed=seed)
         chosen = rng.choice(R * C, size=D + N, replace=False)
         return mssbcr.Instance.from_graph(
-            graph, depots=[int(v) for v in chosen[:D]], sites=[int(v) for v in chosen[D:]],
-            rewards=rng.uniform(0.0, 1.0, N), budgets=rng.uniform(0.0, 2.0, D) * max(R, C),
+            graph,
+            depots=[int(v) for v in chosen[:D]],
+            sites=[int(v) for v in chosen[D:]],
+            rewards=rng.uniform(0.0, 1.0, N),
+            budgets=rng.uniform(0.0, 2.0, D) * max(R, C),
             name=f"grid{R}x{C}_M{D}_N{N}_s{seed}",
         )
     M, N, seed = (int(v) for v in rest)
@@ -96,18 +111,23 @@ def _dask_row(inst, time_limit: float) -> dict:
         path = mssbcr.write_instance(inst, Path(tmp) / f"{inst.name}.json")
         executor = DaskExecutor(n_workers=2)
         try:
-            run_batch(make_tasks([path], "city", time_limit=time_limit), Path(tmp) / "out.csv", executor,
-                      progress=False)
+            run_batch(
+                make_tasks([path], "city", time_limit=time_limit), Path(tmp) / "out.csv", executor, progress=False
+            )
         finally:
             executor.close()
         (rec,) = mssbcr.read_results(Path(tmp) / "out.csv")
     done.set()
     if rec.get("error"):
         raise RuntimeError(f"city on the Dask cluster failed: {rec['error']}")
-    return {"reward": float(rec["reward"]), "bound": rec.get("bound", ""),
-            "solve_s": round(float(rec["time_s"]), 3), "feasible": str(rec["feasible"]) in ("True", "true", "1"),
-            "stats": rec.get("stats", ""),
-            "peak_rss_mb": round(peak[0] / 2**20, 1)}
+    return {
+        "reward": float(rec["reward"]),
+        "bound": rec.get("bound", ""),
+        "solve_s": round(float(rec["time_s"]), 3),
+        "feasible": str(rec["feasible"]) in ("True", "true", "1"),
+        "stats": rec.get("stats", ""),
+        "peak_rss_mb": round(peak[0] / 2**20, 1),
+    }
 
 
 def worker(case: str, method: str, time_limit: float) -> dict:
@@ -120,8 +140,14 @@ def worker(case: str, method: str, time_limit: float) -> dict:
     t0 = time.perf_counter()
     inst = build(case)
     build_s = time.perf_counter() - t0
-    row = {"case": case, "method": method, "time_limit": time_limit if method.startswith("city") else "",
-           "build_s": round(build_s, 3), "num_nodes": inst.num_nodes, "num_agents": inst.num_agents}
+    row = {
+        "case": case,
+        "method": method,
+        "time_limit": time_limit if method.startswith("city") else "",
+        "build_s": round(build_s, 3),
+        "num_nodes": inst.num_nodes,
+        "num_agents": inst.num_agents,
+    }
     if method == "city-dask":
         row.update(_dask_row(inst, time_limit))
         return row
@@ -129,9 +155,13 @@ def worker(case: str, method: str, time_limit: float) -> dict:
         name = "insertion" if method == "insertion-dense" else method
         params = {"granular": False} if method == "insertion-dense" else {}
         res = mssbcr.solve(inst, name, time_limit=time_limit if method == "city" else None, **params)
-        row.update(reward=res.evaluation.reward, bound="" if res.bound is None else res.bound,
-                   solve_s=round(res.runtime, 3), feasible=res.evaluation.feasible,
-                   stats=json.dumps({k: v for k, v in res.stats.items() if isinstance(v, int | float | bool)}))
+        row.update(
+            reward=res.evaluation.reward,
+            bound="" if res.bound is None else res.bound,
+            solve_s=round(res.runtime, 3),
+            feasible=res.evaluation.feasible,
+            stats=json.dumps({k: v for k, v in res.stats.items() if isinstance(v, int | float | bool)}),
+        )
     row["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
     return row
 
@@ -153,17 +183,21 @@ def _ratio(a: str, b: str) -> str:
 def table(rows: list[dict]) -> str:
     """The markdown summary: one line per row, ratios to the same case's dense and granular insertion."""
     by = {(r["case"], r["method"]): r for r in rows}
-    out = ["| case | method | reward | / insertion-dense | / insertion | bound | build s | solve s | peak RSS MB |",
-           "|---|---|---|---|---|---|---|---|---|"]
+    out = [
+        "| case | method | reward | / insertion-dense | / insertion | bound | build s | solve s | peak RSS MB |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         dense = by.get((r["case"], "insertion-dense"), {}).get("reward", "")
         gran = by.get((r["case"], "insertion"), {}).get("reward", "")
         label = r["method"] + (f" ({r['time_limit']} s)" if r.get("time_limit") else "")
         reward = f"{float(r['reward']):.1f}" if r.get("reward") else ""
         bound = f"{float(r['bound']):.1f}" if r.get("bound") else ""
-        out.append(f"| {r['case']} | {label} | {reward} | {_ratio(r.get('reward', ''), dense)} | "
-                   f"{_ratio(r.get('reward', ''), gran)} | {bound} | {r['build_s']} | {r.get('solve_s', '')} | "
-                   f"{r['peak_rss_mb']} |")
+        out.append(
+            f"| {r['case']} | {label} | {reward} | {_ratio(r.get('reward', ''), dense)} | "
+            f"{_ratio(r.get('reward', ''), gran)} | {bound} | {r['build_s']} | {r.get('solve_s', '')} | "
+            f"{r['peak_rss_mb']} |"
+        )
     return "\n".join(out) + "\n"
 
 
@@ -182,17 +216,25 @@ def readme_table(rows: list[dict]) -> str:
     """The README's table from the results rows: ratios to the dense ``insertion`` where it ran, else to the
     granular ``insertion`` of the same run."""
     by = {(r["case"], r["method"]): r for r in rows}
-    out = ["| instance | build s | dense `insertion` (before) | `insertion` | `city` at 10 s (60 s at 100k) "
-           "| certified bound |", "|---|---|---|---|---|---|"]
+    out = [
+        "| instance | build s | dense `insertion` (before) | `insertion` | `city` at 10 s (60 s at 100k) "
+        "| certified bound |",
+        "|---|---|---|---|---|---|",
+    ]
     for case, label, missing in README_CASES:
         d, i, c, b = (by.get((case, m)) for m in ("insertion-dense", "insertion", "city", "build"))
         if i is None or c is None or b is None:
             continue
         base = float((d or i)["reward"])
-        dense = (f"{float(d['reward']):,.0f} in {float(d['solve_s']):.0f} s, {float(d['peak_rss_mb']) / 1024:.1f} GB"
-                 if d else missing)
-        ins = (f"{float(i['reward']):,.0f} (×{float(i['reward']) / base:.3f}) in {float(i['solve_s']):.1f} s, "
-               f"{float(i['peak_rss_mb']):.0f} MB")
+        dense = (
+            f"{float(d['reward']):,.0f} in {float(d['solve_s']):.0f} s, {float(d['peak_rss_mb']) / 1024:.1f} GB"
+            if d
+            else missing
+        )
+        ins = (
+            f"{float(i['reward']):,.0f} (×{float(i['reward']) / base:.3f}) in {float(i['solve_s']):.1f} s, "
+            f"{float(i['peak_rss_mb']):.0f} MB"
+        )
         city = f"{float(c['reward']):,.0f} (×{float(c['reward']) / base:.3f}), {float(c['peak_rss_mb']):.0f} MB"
         out.append(f"| {label} | {float(b['build_s']):.2f} | {dense} | {ins} | {city} | {float(c['bound']):,.0f} |")
     return "\n".join(out) + "\n"
@@ -222,8 +264,13 @@ def main(argv: list[str] | None = None) -> int:
             if (case, method, tl) in done:
                 continue
             cmd = [sys.executable, "-m", "benchmarks.city_scale", "--worker", case, method, str(args.time_limit)]
-            proc = subprocess.run(cmd, capture_output=True, text=True, cwd=Path(__file__).resolve().parent.parent,
-                                  env={**os.environ, "OMP_NUM_THREADS": "1"})
+            proc = subprocess.run(
+                cmd,
+                capture_output=True,
+                text=True,
+                cwd=Path(__file__).resolve().parent.parent,
+                env={**os.environ, "OMP_NUM_THREADS": "1"},
+            )
             if proc.returncode != 0:
                 print(f"{case} {method}: failed ({proc.stderr.strip().splitlines()[-1:]})", file=sys.stderr)
                 continue
@@ -235,8 +282,11 @@ def main(argv: list[str] | None = None) -> int:
                 w = csv.DictWriter(f, fieldnames=FIELDS, extrasaction="ignore")
                 w.writeheader()
                 w.writerows(rows)
-            print(f"{case} {method}: reward {row.get('reward', '-')} solve {row.get('solve_s', '-')} s "
-                  f"build {row['build_s']} s rss {row['peak_rss_mb']} MB", flush=True)
+            print(
+                f"{case} {method}: reward {row.get('reward', '-')} solve {row.get('solve_s', '-')} s "
+                f"build {row['build_s']} s rss {row['peak_rss_mb']} MB",
+                flush=True,
+            )
     args.out.with_suffix(".md").write_text(table(rows))
     print(table(rows))
     return 0

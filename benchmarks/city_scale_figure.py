@@ -1,6 +1,6 @@
 """The README's city-scale picture: ``city`` routes over Seattle (⟨50,10000⟩ from the incident points).
 
-    python -m benchmarks.city_scale_figure --time-limit 10 --out docs/city_seattle.png
+python -m benchmarks.city_scale_figure --time-limit 10 --out docs/city_seattle.png
 """
 
 from __future__ import annotations
@@ -23,8 +23,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     inst = mssbcr.generators.incidents(args.city, args.agents, args.nodes, args.seed)
     res = mssbcr.solve(inst, "city", time_limit=args.time_limit, seed=args.seed)
-    title = (f"{args.city}, {args.agents} agents, {args.nodes:,} sites: city at {args.time_limit:g} s, reward "
-             f"{res.reward:,.0f} (bound {res.bound:,.0f})")
+    title = (
+        f"{args.city}, {args.agents} agents, {args.nodes:,} sites: city at {args.time_limit:g} s, reward "
+        f"{res.reward:,.0f} (bound {res.bound:,.0f})"
+    )
     save_plot(inst, res.solution, args.out, title=title, dpi=110, size=8.0)
     print(res.summary().splitlines()[0])
     return 0

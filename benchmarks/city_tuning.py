@@ -34,8 +34,11 @@ def main(argv: list[str] | None = None) -> int:
     budget = {"iterations": args.iterations} if args.iterations else {"time_limit": args.time_limit}
     for value in (kind(v) for v in args.values.split(",")):
         res = mssbcr.solve(inst, "city", **budget, **{args.param: value})
-        print(f"{args.param}={value}: x{res.reward / ins.reward:.4f}, {res.stats['iterations']} iterations, "
-              f"{res.stats['improvements']} improvements", flush=True)
+        print(
+            f"{args.param}={value}: x{res.reward / ins.reward:.4f}, {res.stats['iterations']} iterations, "
+            f"{res.stats['improvements']} improvements",
+            flush=True,
+        )
     return 0
 
 

@@ -62,8 +62,9 @@ def group(f: C.InstanceFile) -> str:
     return f"uniform_M{f.num_agents}_N{f.num_nodes}" if f.kind == "uniform" else f.kind
 
 
-def rows_of(csv_path: Path, instances: list[C.InstanceFile], backends: list[str], time_limit: float,
-            params: dict) -> list[dict]:
+def rows_of(
+    csv_path: Path, instances: list[C.InstanceFile], backends: list[str], time_limit: float, params: dict
+) -> list[dict]:
     """This command's rows of ``csv_path`` (its instances, backends, time limit and parameters), each with its
     ``group`` and ``proven`` (status ``optimal``, no error)."""
     by_key = {f.path: f for f in instances}
@@ -82,8 +83,7 @@ def summarise(rows: list[dict], time_limit: float) -> str:
     for r in rows:
         groups.setdefault((r["group"], r["method"]), []).append(r)
     lines = [
-        "| group | backend | n | proven | proven within target | median time (s) | max time (s) | "
-        "mean gap (%) |",
+        "| group | backend | n | proven | proven within target | median time (s) | max time (s) | mean gap (%) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for (grp, method), rs in sorted(groups.items()):
@@ -106,13 +106,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--count", type=int, default=20, help="uniform instances per size (seeds 0..count-1)")
     ap.add_argument("--top-sets", default="1,2,3", help="Chao TOP sets ('' for none)")
     ap.add_argument("--top-every", type=int, default=1, help="take every k-th TOP file (1 = all 147)")
-    ap.add_argument("--top-dir", type=Path, default=TOP_DIR,
-                    help="folder of the Chao TOP files p<set>.*.txt (default: the repository's copy)")
+    ap.add_argument(
+        "--top-dir",
+        type=Path,
+        default=TOP_DIR,
+        help="folder of the Chao TOP files p<set>.*.txt (default: the repository's copy)",
+    )
     ap.add_argument("--time-limit", type=float, default=60.0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     ap.add_argument("--note", default="", help="free text for the summary (e.g. 'CPU shared with 6 jobs')")
-    ap.add_argument("--params", default="{}", help='JSON backend parameters, e.g. \'{"root_cuts": false}\'')
+    ap.add_argument("--params", default="{}", help="JSON backend parameters, e.g. '{\"root_cuts\": false}'")
     ap.add_argument("--tag", default="", help="file name tag: exact_<tag>_uniform.csv, ... (default none)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     C.add_redo_option(ap)
@@ -137,8 +141,9 @@ def main(argv: list[str] | None = None) -> int:
         if not instances:
             continue
         C.redo([csvs[part]], args.redo)
-        C.run_methods(instances, runs, csvs[part], root=root, progress=not args.no_progress,
-                      limit=lambda r, n: args.time_limit)
+        C.run_methods(
+            instances, runs, csvs[part], root=root, progress=not args.no_progress, limit=lambda r, n: args.time_limit
+        )
         rows += rows_of(csvs[part], instances, backends, args.time_limit, params)
     md = [
         "# Exact backends: proven optima and times",

@@ -41,8 +41,11 @@ METHODS = "insertion,insertion+refine,greedy,el,ortools,pyvrp,grip"
 
 def paths(out: Path, tag: str = "") -> dict[str, Path]:
     """The files this script writes under ``out``."""
-    return {"csv": out / f"fig1_scaling{tag}.csv", "md": out / f"fig1_scaling{tag}.md",
-            "png": out / f"fig1_scaling{tag}.png"}
+    return {
+        "csv": out / f"fig1_scaling{tag}.csv",
+        "md": out / f"fig1_scaling{tag}.md",
+        "png": out / f"fig1_scaling{tag}.png",
+    }
 
 
 def curves(rows: Sequence[dict]) -> dict[tuple[int, str], list[tuple[int, float, float, float, int]]]:
@@ -55,8 +58,7 @@ def curves(rows: Sequence[dict]) -> dict[tuple[int, str], list[tuple[int, float,
     for (m, method, n), rs in sorted(groups.items()):
         rewards = np.array([r["reward"] for r in rs])
         se = float(rewards.std(ddof=1) / math.sqrt(len(rewards))) if len(rewards) > 1 else 0.0
-        out.setdefault((m, method), []).append((n, float(rewards.mean()), se, C.mean(r["time_s"] for r in rs),
-                                                len(rs)))
+        out.setdefault((m, method), []).append((n, float(rewards.mean()), se, C.mean(r["time_s"] for r in rs), len(rs)))
     return out
 
 
@@ -77,8 +79,9 @@ def plot(rows: Sequence[dict], methods: Sequence[str], path: Path) -> Path:
             n = np.array([p[0] for p in pts])
             mu = np.array([p[1] for p in pts])
             se = np.array([p[2] for p in pts])
-            ax.plot(n, mu, marker=markers[k % len(markers)], color=colors[method], label=method, linewidth=1.5,
-                    markersize=4)
+            ax.plot(
+                n, mu, marker=markers[k % len(markers)], color=colors[method], label=method, linewidth=1.5, markersize=4
+            )
             ax.fill_between(n, mu - se, mu + se, color=colors[method], alpha=0.15, linewidth=0)
         ax.set_title(f"M = {m}")
         ax.set_xlabel("number of candidate nodes N")
@@ -121,16 +124,22 @@ def summary_markdown(rows: Sequence[dict], methods: Sequence[str], command: str,
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     C.add_common_options(ap, methods=METHODS, count=100)
-    ap.add_argument("--sizes", default=",".join(f"{m}x{n}" for m, n in SIZES),
-                    help="comma-separated MxN (default: N = 50..1000 at M = 5 and N = 100..1000 at M = 10)")
+    ap.add_argument(
+        "--sizes",
+        default=",".join(f"{m}x{n}" for m, n in SIZES),
+        help="comma-separated MxN (default: N = 50..1000 at M = 5 and N = 100..1000 at M = 10)",
+    )
     args = C.parse_args(ap, argv)
     runs = C.parse_methods(args.methods)
     sizes = C.parse_sizes(args.sizes)
     files = paths(args.out, args.tag)
     instances = C.ensure_instances(args.out, "fig1_instances", "uniform", sizes, args.count, args.seed)
     redone = C.redo([files["csv"]], args.redo)
-    C.check_settings(files["csv"], {**{f"time_limit[{r.name}]": args.time_limit for r in runs if r.anytime},
-                                    **C.weights_settings(runs)}, forget=redone)
+    C.check_settings(
+        files["csv"],
+        {**{f"time_limit[{r.name}]": args.time_limit for r in runs if r.anytime}, **C.weights_settings(runs)},
+        forget=redone,
+    )
     rows = C.run_timed(instances, runs, files["csv"], args)
     names = [r.name for r in runs]
     plot(rows, names, files["png"])

@@ -38,8 +38,12 @@ CITY_LABEL = {"denver": "Denver", "los_angeles": "Los Angeles", "seattle": "Seat
 
 def paths(out: Path, tag: str = "") -> dict[str, Path]:
     """The files this script writes under ``out``."""
-    return {"csv": out / f"fig2_routes{tag}.csv", "md": out / f"fig2_routes{tag}.md",
-            "png": out / f"fig2_routes{tag}.png", "solutions": out / f"fig2_solutions{tag}"}
+    return {
+        "csv": out / f"fig2_routes{tag}.csv",
+        "md": out / f"fig2_routes{tag}.md",
+        "png": out / f"fig2_routes{tag}.png",
+        "solutions": out / f"fig2_solutions{tag}",
+    }
 
 
 def solution_file(folder: Path, f: C.InstanceFile, method: str) -> Path | None:
@@ -58,8 +62,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cities", default=",".join(CITIES), help="comma-separated, four for a full 2 x 2 figure")
     ap.add_argument("--size", default="5x100", help="MxN of every panel (default 5x100)")
     ap.add_argument("--seed", type=int, default=0, help="generator seed of every panel's instance (default 0)")
-    ap.add_argument("--time-limit", default="auto",
-                    help="'auto' (anytime methods get 0.01 s per node, at least 0.1 s), 'none', or seconds")
+    ap.add_argument(
+        "--time-limit",
+        default="auto",
+        help="'auto' (anytime methods get 0.01 s per node, at least 0.1 s), 'none', or seconds",
+    )
     ap.add_argument("--out", type=Path, default=C.RESULTS, help=f"output folder (default: {C.RESULTS})")
     ap.add_argument("--tag", default="", help="suffix of the output file names, for another configuration")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -76,10 +83,18 @@ def main(argv: list[str] | None = None) -> int:
     for city in cities:
         instances += C.ensure_instances(args.out, "fig2_instances", city, [size], 1, args.seed)
     redone = C.redo([files["csv"]], args.redo)
-    C.check_settings(files["csv"], {f"time_limit[{run.name}]": args.time_limit, **C.weights_settings([run])},
-                     forget=redone)
-    C.run_methods(instances, [run], files["csv"], root=args.out, progress=not args.no_progress,
-                  solutions_dir=files["solutions"], limit=lambda r, n: C.time_limit_for(r, n, args.time_limit))
+    C.check_settings(
+        files["csv"], {f"time_limit[{run.name}]": args.time_limit, **C.weights_settings([run])}, forget=redone
+    )
+    C.run_methods(
+        instances,
+        [run],
+        files["csv"],
+        root=args.out,
+        progress=not args.no_progress,
+        solutions_dir=files["solutions"],
+        limit=lambda r, n: C.time_limit_for(r, n, args.time_limit),
+    )
     rows = {r["instance"]: r for r in C.load_rows(files["csv"], instances) if r["method"] == run.name}
 
     fig, axes = C.new_figure(2, 2, 12.0, 12.0)
@@ -100,10 +115,16 @@ def main(argv: list[str] | None = None) -> int:
             continue
         sol = mssbcr.read_solution(sol_file)
         ev = mssbcr.evaluate(inst, sol)
-        plot_solution(inst, sol, ax=ax, title=f"{label} ⟨{f.num_agents},{f.num_nodes}⟩, {run.name}\n"
-                      f"R={ev.reward:,.0f}  VLP={ev.vlp:.3f}", legend=True)
-        table.append([label, f.path, f"{ev.reward:,.0f}", f"{ev.rpcb:,.1f}", f"{ev.vlp:.3f}",
-                      f"{row['time_s']:.2f}", ""])
+        plot_solution(
+            inst,
+            sol,
+            ax=ax,
+            title=f"{label} ⟨{f.num_agents},{f.num_nodes}⟩, {run.name}\nR={ev.reward:,.0f}  VLP={ev.vlp:.3f}",
+            legend=True,
+        )
+        table.append(
+            [label, f.path, f"{ev.reward:,.0f}", f"{ev.rpcb:,.1f}", f"{ev.vlp:.3f}", f"{row['time_s']:.2f}", ""]
+        )
     files["png"].parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(files["png"], dpi=110)
 

@@ -15,7 +15,9 @@ on idle cores. With ``--busy`` every run is repeated beside two CPU-bound proces
 started before and stopped after. Targets (issue #24, idle machine): ``grip`` <= 15 s cold and <= 2 s warm,
 ``insertion`` <= 3 s cold and <= 1 s warm.
 
-``--parts`` also says what each part costs, in a child process with timers (cold and warm cache): the
+``--parts`` also says what each part costs, in a child process with timers (cold and warm cache; as a user's
+first call runs, in the small tier of :mod:`solvers.routing.jit`, and with ``MSSBCR_JIT=always``, the compiled
+tier of every instance above 64 nodes): the
 interpreter, ``import mssbcr.cli``, the backend's import (numba among it), the warm-up (numba compilation or
 cache load; GRIP's weights, read without torch), the solve itself, and separately ``import numba`` and
 ``import torch`` (which the default GRIP call no longer pays).
@@ -62,11 +64,13 @@ if sys.argv[2] == "grip":
     load_policy(None, NUMPY)
     weights = time.perf_counter() - t2
 t3 = time.perf_counter()
-warm = spec.warm_up({}, inst) or 0.0
+light = spec.light({}, inst)  # the small tier: plain-Python kernels, nothing to warm up (solvers.routing.jit)
+warm = 0.0 if light else (spec.warm_up({}, inst) or 0.0)
 t4 = time.perf_counter()
 res = mssbcr.solve(inst, sys.argv[2])
 t5 = time.perf_counter()
-print(json.dumps({"import_cli": t1 - t0, "backend_import": t2 - t1, "weights": weights, "warm_up": warm,
+print(json.dumps({"tier": "small (plain Python)" if light else "compiled",
+                  "import_cli": t1 - t0, "backend_import": t2 - t1, "weights": weights, "warm_up": warm,
                   "solve_call": t5 - t4, "solve_runtime": res.runtime, "torch_imported": "torch" in sys.modules}))
 """
 
@@ -102,8 +106,9 @@ def busy(n: int) -> Iterator[None]:
             p.wait()
 
 
-def solve_runs(instance: Path, method: str, repeat: int, load: str, work: Path,
-               cold: int | None = None) -> list[dict[str, object]]:
+def solve_runs(
+    instance: Path, method: str, repeat: int, load: str, work: Path, cold: int | None = None
+) -> list[dict[str, object]]:
     """``repeat`` (cold, warm) pairs of whole ``mssbcr solve`` processes, each pair on a fresh cache; with
     ``cold < repeat`` the pairs after the first ``cold`` ones are warm runs only (on the last cache)."""
     rows: list[dict[str, object]] = []
@@ -116,30 +121,59 @@ def solve_runs(instance: Path, method: str, repeat: int, load: str, work: Path,
             states = ("warm",)
         for state in states:
             out = cache / f"{state}-{rep}.csv"  # a new results file: a row already there would be skipped
-            cmd = [sys.executable, "-m", "mssbcr.cli", "solve", str(instance), "--method", method, "--out", str(out),
-                   "--no-progress"]
+            cmd = [
+                sys.executable,
+                "-m",
+                "mssbcr.cli",
+                "solve",
+                str(instance),
+                "--method",
+                method,
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
             wall, cpu, _ = _timed(cmd, _env(cache))
-            rows.append({"method": method, "load": load, "cache": state, "rep": rep, "wall_s": round(wall, 3),
-                         "cpu_s": round(cpu, 3)})
+            rows.append(
+                {
+                    "method": method,
+                    "load": load,
+                    "cache": state,
+                    "rep": rep,
+                    "wall_s": round(wall, 3),
+                    "cpu_s": round(cpu, 3),
+                }
+            )
             print(f"{method:<9} {load:<4} {state}  wall {wall:6.2f} s  cpu {cpu:6.2f} s", flush=True)
     return rows
 
 
 def part_runs(instance: Path, method: str, work: Path) -> dict[str, dict[str, object]]:
-    """The parts of one solve, cold and warm (one fresh cache), timed inside the child."""
-    cache = Path(tempfile.mkdtemp(prefix=f"parts-{method}-", dir=work))
+    """The parts of one solve, cold and warm (one fresh cache each), timed inside the child: as a user's first
+    call runs (the small tier for this instance), and with ``MSSBCR_JIT=always`` (the compiled tier every
+    instance above :data:`solvers.routing.jit.MAX_NODES` nodes takes)."""
     out = {}
-    for state in ("cold", "warm"):
-        wall, cpu, stdout = _timed([sys.executable, "-c", PARTS, str(instance), method], _env(cache))
-        out[state] = {**json.loads(stdout.strip().splitlines()[-1]), "process_wall": wall, "process_cpu": cpu}
+    for tier, extra in (("default", {}), ("compiled", {"MSSBCR_JIT": "always"})):
+        cache = Path(tempfile.mkdtemp(prefix=f"parts-{method}-{tier}-", dir=work))
+        for state in ("cold", "warm"):
+            wall, cpu, stdout = _timed([sys.executable, "-c", PARTS, str(instance), method], {**_env(cache), **extra})
+            out[f"{state}, {tier}"] = {
+                **json.loads(stdout.strip().splitlines()[-1]),
+                "process_wall": wall,
+                "process_cpu": cpu,
+            }
     return out
 
 
 def import_costs(work: Path) -> dict[str, float]:
     """Wall seconds of a bare interpreter and of ``import X`` beyond it (best of two)."""
     out = {}
-    for name, code in (("python", "pass"), ("numpy", "import numpy"), ("numba", "import numba"),
-                       ("torch", "import torch")):
+    for name, code in (
+        ("python", "pass"),
+        ("numpy", "import numpy"),
+        ("numba", "import numba"),
+        ("torch", "import torch"),
+    ):
         cache = Path(tempfile.mkdtemp(prefix=f"imp-{name}-", dir=work))
         out[name] = min(_timed([sys.executable, "-c", code], _env(cache))[0] for _ in range(2))
     return {k: (v if k == "python" else v - out["python"]) for k, v in out.items()}
@@ -150,8 +184,13 @@ def _stats(rows: list[dict[str, object]], method: str, load: str, cache: str, ke
     return (vals[0], statistics.median(vals), vals[-1]) if vals else ()
 
 
-def report(rows: list[dict[str, object]], parts: dict[str, dict], imports: dict[str, float], repeat: int,
-           cold: int | None = None) -> str:
+def report(
+    rows: list[dict[str, object]],
+    parts: dict[str, dict],
+    imports: dict[str, float],
+    repeat: int,
+    cold: int | None = None,
+) -> str:
     lines = [
         "# First run: whole `mssbcr solve` processes on one ⟨5,50⟩ instance",
         "",
@@ -174,23 +213,37 @@ def report(rows: list[dict[str, object]], parts: dict[str, dict], imports: dict[
                     continue
                 c = _stats(rows, method, load, cache, "cpu_s")
                 target = TARGETS.get((str(method), cache))
-                lines.append(f"| {method} | {load} | {cache} | {' / '.join(f'{v:.2f}' for v in w)} | "
-                             f"{' / '.join(f'{v:.2f}' for v in c)} | {'' if target is None else f'<= {target:g} s'} |")
+                lines.append(
+                    f"| {method} | {load} | {cache} | {' / '.join(f'{v:.2f}' for v in w)} | "
+                    f"{' / '.join(f'{v:.2f}' for v in c)} | {'' if target is None else f'<= {target:g} s'} |"
+                )
     if parts:
-        lines += ["", "## What each part costs (seconds, one process each, timers inside it)", "",
-                  "| method | cache | import mssbcr.cli | backend import (numba) | weights (numpy, no torch) | "
-                  "warm-up (compile / cache load) | solve | whole process (wall / CPU) | torch imported |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        lines += [
+            "",
+            "## What each part costs (seconds, one process each, timers inside it)",
+            "",
+            "| method | cache, run | tier | import mssbcr.cli | backend import (numba) | "
+            "weights (numpy, no torch) | warm-up (compile / cache load) | solve | "
+            "whole process (wall / CPU) | torch imported |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        ]
         for method, states in parts.items():
             for state, p in states.items():
                 weights = "" if p["weights"] is None else f"{p['weights']:.3f}"
-                lines.append(f"| {method} | {state} | {p['import_cli']:.3f} | {p['backend_import']:.3f} | {weights} | "
-                             f"{p['warm_up']:.3f} | {p['solve_runtime']:.3f} | {p['process_wall']:.2f} / "
-                             f"{p['process_cpu']:.2f} | {p['torch_imported']} |")
+                lines.append(
+                    f"| {method} | {state} | {p['tier']} | {p['import_cli']:.3f} | "
+                    f"{p['backend_import']:.3f} | {weights} | "
+                    f"{p['warm_up']:.3f} | {p['solve_runtime']:.3f} | {p['process_wall']:.2f} / "
+                    f"{p['process_cpu']:.2f} | {p['torch_imported']} |"
+                )
     if imports:
-        lines += ["", "Imports on their own (wall s, beyond a bare interpreter of "
-                  f"{imports['python']:.3f} s): " + ", ".join(f"`import {k}` {v:.3f}" for k, v in imports.items()
-                                                               if k != "python") + "."]
+        lines += [
+            "",
+            "Imports on their own (wall s, beyond a bare interpreter of "
+            f"{imports['python']:.3f} s): "
+            + ", ".join(f"`import {k}` {v:.3f}" for k, v in imports.items() if k != "python")
+            + ".",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -198,16 +251,35 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--methods", nargs="+", default=["grip", "insertion"])
     ap.add_argument("--repeat", type=int, default=3, help="cold/warm pairs per method and load")
-    ap.add_argument("--cold", type=int, default=None,
-                    help="only this many of the pairs start cold, the others are warm runs (default: all)")
+    ap.add_argument(
+        "--cold",
+        type=int,
+        default=None,
+        help="only this many of the pairs start cold, the others are warm runs (default: all)",
+    )
     ap.add_argument("--busy", action="store_true", help="also beside two CPU-bound processes")
     ap.add_argument("--parts", action="store_true", help="also time the parts of a solve and the imports")
     ap.add_argument("--out", type=Path, default=RESULTS / "first_run", help="results path without suffix")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="mssbcr-first-run-") as tmp:
         work = Path(tmp)
-        subprocess.run([sys.executable, "-m", "mssbcr.cli", "generate", "uniform", "--size", "5x50", "--seed", "0",
-                        "-o", str(work / "inst")], check=True, capture_output=True)
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "mssbcr.cli",
+                "generate",
+                "uniform",
+                "--size",
+                "5x50",
+                "--seed",
+                "0",
+                "-o",
+                str(work / "inst"),
+            ],
+            check=True,
+            capture_output=True,
+        )
         instance = work / "inst" / "uniform_M5_N50_s0.json"
         rows: list[dict[str, object]] = []
         for load, n_busy in (("idle", 0), ("busy", 2)) if args.busy else (("idle", 0),):

@@ -68,7 +68,8 @@ def variants(
             {"checkpoint": "shipped:grip", "reoptimize": False, "pruning": "intended", "polish": 0, "exchange": False},
         ),
         "GRIP v2 pipeline, no policy (S4 + V from empty tours)": (
-            "grip", {"stages": "s3s4", "base_assignment": "none"}
+            "grip",
+            {"stages": "s3s4", "base_assignment": "none"},
         ),
         "GRIP v2, intended pruning": ("grip", {"pruning": "intended"}),
         "GRIP v2, no polish": ("grip", {"polish": 0}),
@@ -160,20 +161,32 @@ def main(argv: list[str] | None = None) -> int:
     if args.only:
         unknown = [v for v in args.only if v not in var]
         if unknown:
-            raise mssbcr.InvalidParameterError(f"--only: unknown variant(s) {', '.join(map(repr, unknown))}; "
-                                               f"choose from {', '.join(map(repr, var))}")
+            raise mssbcr.InvalidParameterError(
+                f"--only: unknown variant(s) {', '.join(map(repr, unknown))}; choose from {', '.join(map(repr, var))}"
+            )
         var = {k: v for k, v in var.items() if k in args.only}
     runs, limits = variant_runs(var)
     instances = C.ensure_instances(root, "table1_instances", "uniform", SCALES, args.count)
     csv_path = root / f"{args.out}_records.csv"
     redone = C.redo([csv_path], args.redo)
-    C.check_settings(csv_path, {
-        **{f"time_limit[{r.name}]": limits[r.name] for r in runs},
-        **C.params_settings(runs),
-        **C.weights_settings(runs),
-    }, forget=redone)
-    C.run_methods(instances, runs, csv_path, root=root, jobs=args.jobs, progress=not args.no_progress,
-                  limit=lambda r, n: limits[r.name])
+    C.check_settings(
+        csv_path,
+        {
+            **{f"time_limit[{r.name}]": limits[r.name] for r in runs},
+            **C.params_settings(runs),
+            **C.weights_settings(runs),
+        },
+        forget=redone,
+    )
+    C.run_methods(
+        instances,
+        runs,
+        csv_path,
+        root=root,
+        jobs=args.jobs,
+        progress=not args.no_progress,
+        limit=lambda r, n: limits[r.name],
+    )
     rows = C.load_rows(csv_path, instances)
     text = markdown(rows, [r.name for r in runs], args.count, C.command_line("grip_ablation", argv))
     (root / f"{args.out}.md").write_text(text)

@@ -136,8 +136,10 @@ def main(argv: list[str] | None = None) -> int:
     for item in args.checkpoint:
         label, _, path = item.partition("=")
         r = _policy_rewards(path or label, insts, labels, nearest, arrs, cfg)
-        lines.append(f"| {label} | {100 * np.mean(r['acc_v']):.1f} % | {100 * np.mean(r['acc_u']):.1f} % | "
-                     f"{ratio(r['pol']):.4f} | {ratio(r['vis']):.4f} | {ratio(r['unv']):.4f} |")
+        lines.append(
+            f"| {label} | {100 * np.mean(r['acc_v']):.1f} % | {100 * np.mean(r['acc_u']):.1f} % | "
+            f"{ratio(r['pol']):.4f} | {ratio(r['vis']):.4f} | {ratio(r['unv']):.4f} |"
+        )
     lines += ["", f"Total time {time.perf_counter() - t0:.0f} s."]
     text = "\n".join(lines) + "\n"
     args.out.write_text(text)

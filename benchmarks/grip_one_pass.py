@@ -174,9 +174,16 @@ def _table(rows: list[dict], labels: list[str], ref: str, title: str) -> list[st
     by: dict[str, dict[str, dict[str, dict]]] = defaultdict(lambda: defaultdict(dict))
     for r in rows:
         by[r["group"]][r["instance"]][r["method"]] = r
-    out = [f"### {title}", "", "| group | n | " + " | ".join(labels) + " | "
-           + " | ".join(f"{lab} / {ref}" for lab in labels if lab != ref) + " | time per instance (s) |",
-           "|---" * (3 + len(labels) + len(labels) - 1) + "|"]
+    out = [
+        f"### {title}",
+        "",
+        "| group | n | "
+        + " | ".join(labels)
+        + " | "
+        + " | ".join(f"{lab} / {ref}" for lab in labels if lab != ref)
+        + " | time per instance (s) |",
+        "|---" * (3 + len(labels) + len(labels) - 1) + "|",
+    ]
     for group in by:
         full = [g for g in by[group].values() if all(lab in g for lab in labels)]
         if not full:
@@ -204,10 +211,16 @@ def summarise(path: Path, md: Path, command: str) -> str:
             rows = list(csv.DictReader(f))
     labels = sorted({r["method"] for r in rows if r["method"] != "optimum"}, key=lambda s: (s != "insertion", s))
     grips = [lab for lab in labels if lab != "insertion"]
-    lines = ["# GRIP one pass against `insertion`", "", f"Command: `{command}`", "",
-             "Ratio of mean rewards to `insertion` in bold (the targets' measure: >= 1.05), the mean of the "
-             "per-instance ratios in parentheses. One pass = greedy decoding + stages III-V (with the default "
-             "empty start), no time limit.", ""]
+    lines = [
+        "# GRIP one pass against `insertion`",
+        "",
+        f"Command: `{command}`",
+        "",
+        "Ratio of mean rewards to `insertion` in bold (the targets' measure: >= 1.05), the mean of the "
+        "per-instance ratios in parentheses. One pass = greedy decoding + stages III-V (with the default "
+        "empty start), no time limit.",
+        "",
+    ]
     for part in PARTS:
         part_rows = [r for r in rows if r["part"] == part and r["method"] != "optimum"]
         if not part_rows:
@@ -217,22 +230,31 @@ def summarise(path: Path, md: Path, command: str) -> str:
             best = read_top_best_known()
             lines += ["Mean ratio to the best-known value (Chao instances with best-known > 0; target >= 0.95):", ""]
             for lab in labels:
-                rat = [float(r["reward"]) / best[r["instance"]].value for r in part_rows
-                       if r["method"] == lab and r["instance"] in best and best[r["instance"]].value > 0]
+                rat = [
+                    float(r["reward"]) / best[r["instance"]].value
+                    for r in part_rows
+                    if r["method"] == lab and r["instance"] in best and best[r["instance"]].value > 0
+                ]
                 lines.append(f"- {lab}: {np.mean(rat):.4f} over {len(rat)} instances")
             lines.append("")
         if part == "small":
             opt = {r["instance"]: r for r in rows if r["part"] == "small" and r["method"] == "optimum"}
-            lines += ["Mean gap to the proven optimum (target <= 2 %):", "",
-                      "| group | proven | " + " | ".join(labels) + " |", "|---" * (2 + len(labels)) + "|"]
+            lines += [
+                "Mean gap to the proven optimum (target <= 2 %):",
+                "",
+                "| group | proven | " + " | ".join(labels) + " |",
+                "|---" * (2 + len(labels)) + "|",
+            ]
             for group in dict.fromkeys(r["group"] for r in part_rows):
                 proven = {k: o for k, o in opt.items() if o["group"] == group and o["status"] == "optimal"}
                 cells = []
                 for lab in labels:
-                    gaps = [(float(proven[r["instance"]]["reward"]) - float(r["reward"]))
-                            / float(proven[r["instance"]]["reward"])
-                            for r in part_rows if r["method"] == lab and r["instance"] in proven
-                            and float(proven[r["instance"]]["reward"]) > 0]
+                    gaps = [
+                        (float(proven[r["instance"]]["reward"]) - float(r["reward"]))
+                        / float(proven[r["instance"]]["reward"])
+                        for r in part_rows
+                        if r["method"] == lab and r["instance"] in proven and float(proven[r["instance"]]["reward"]) > 0
+                    ]
                     cells.append(f"{100 * np.mean(gaps):.2f} %" if gaps else "-")
                 n_all = sum(1 for o in opt.values() if o["group"] == group)
                 lines.append(f"| {group} | {len(proven)}/{n_all} | " + " | ".join(cells) + " |")
@@ -254,16 +276,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--seed-offset", type=int, default=0, help="table1 seeds start here")
     ap.add_argument("--exact-limit", type=float, default=60.0)
     ap.add_argument("--exact-method", default="bnp")
-    ap.add_argument("--cities-dir", default=None,
-                    help="folder of <city>/*.json instances (default: Table 2's, 5 per city and size)")
+    ap.add_argument(
+        "--cities-dir", default=None, help="folder of <city>/*.json instances (default: Table 2's, 5 per city and size)"
+    )
     ap.add_argument(
         "--grip",
         nargs="+",
-        default=["faithful:faithful=true", "v2",
-                 "v2-policy:reoptimize=false,pruning=intended,polish=0,exchange=false,empty_start=false",
-                 "faithful-policy:checkpoint=shipped:grip_faithful", "v2-no-empty:empty_start=false",
-                 "v2-no-exchange:exchange=false,empty_start=false", "v2-no-policy:stages=s3s4,base_assignment=none",
-                 "v2-previous:pruning=intended,polish=0,rounds=12,unassigned_bias=0,exchange=false,empty_start=false"],
+        default=[
+            "faithful:faithful=true",
+            "v2",
+            "v2-policy:reoptimize=false,pruning=intended,polish=0,exchange=false,empty_start=false",
+            "faithful-policy:checkpoint=shipped:grip_faithful",
+            "v2-no-empty:empty_start=false",
+            "v2-no-exchange:exchange=false,empty_start=false",
+            "v2-no-policy:stages=s3s4,base_assignment=none",
+            "v2-previous:pruning=intended,polish=0,rounds=12,unassigned_bias=0,exchange=false,empty_start=false",
+        ],
         metavar="LABEL:K=V,K=V",
     )
     ap.add_argument("--redo", type=lambda s: [x for x in s.split(",") if x], default=[])

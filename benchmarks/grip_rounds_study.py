@@ -45,13 +45,17 @@ def study(checkpoint: str, rounds: list[int], folder: Path) -> list[str]:
     torch.set_num_threads(1)
     model = load_policy(checkpoint)
     plain, reopt = RolloutConfig(reoptimize=False), RolloutConfig(reoptimize=True)
-    lines = ["| set | rounds | model | model, re-optimised | teacher's partition | visited on teacher's agent "
-             "| left-out left unassigned |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| set | rounds | model | model, re-optimised | teacher's partition | visited on teacher's agent "
+        "| left-out left unassigned |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for name, seed, count, limit, sizes, kind in HELD_OUT:
         path = folder / name
         if not path.is_file():
-            make_labels(path, count, seed=seed, teacher=label_teacher("pyvrp", limit), sizes=sizes, kind=kind,
-                        progress=False)
+            make_labels(
+                path, count, seed=seed, teacher=label_teacher("pyvrp", limit), sizes=sizes, kind=kind, progress=False
+            )
         insts, labels, _ = load_labels([path], visited_only=True)
         ins = np.mean([mssbcr.solve(i, "insertion").reward for i in insts])
         pairs = list(zip(insts, labels, strict=True))
@@ -71,8 +75,10 @@ def study(checkpoint: str, rounds: list[int], folder: Path) -> list[str]:
                     unv.append(np.mean(a[~seen] == -1))
             share_vis = np.mean(vis) if vis else float("nan")
             share_unv = np.mean(unv) if unv else float("nan")
-            lines.append(f"| {name} ({len(insts)}) | {r} | {np.mean(got) / ins:.4f} | {np.mean(got_re) / ins:.4f} | "
-                         f"{teacher / ins:.4f} | {share_vis:.3f} | {share_unv:.3f} |")
+            lines.append(
+                f"| {name} ({len(insts)}) | {r} | {np.mean(got) / ins:.4f} | {np.mean(got_re) / ins:.4f} | "
+                f"{teacher / ins:.4f} | {share_vis:.3f} | {share_unv:.3f} |"
+            )
     return lines
 
 

@@ -48,8 +48,24 @@ METHODS = {
     "grip_search": ("grip", {"search": True}),
     "insertion_search": ("grip", {"search": True, "start": "insertion"}),
 }
-FIELDS = ["part", "instance", "M", "N", "method", "limit", "seed", "reward", "time_s", "best_known",
-          "start_reward", "refine_reward", "evaluated", "augmented", "pyvrp_iterations", "load1"]
+FIELDS = [
+    "part",
+    "instance",
+    "M",
+    "N",
+    "method",
+    "limit",
+    "seed",
+    "reward",
+    "time_s",
+    "best_known",
+    "start_reward",
+    "refine_reward",
+    "evaluated",
+    "augmented",
+    "pyvrp_iterations",
+    "load1",
+]
 DEFAULT_TOP = [f"p{s}.{m}.{x}" for s in (4, 5, 6, 7) for m in (2, 3, 4) for x in ("h", "n")]
 
 
@@ -76,14 +92,26 @@ def _run_one(writer, f, done, part: str, inst: mssbcr.Instance, limit: float, se
         res = mssbcr.solve(inst, method, time_limit=limit, seed=seed, **params)
         wall = time.perf_counter() - t
         s = res.stats
-        writer.writerow({
-            "part": part, "instance": inst.name, "M": inst.num_agents, "N": inst.num_nodes, "method": name,
-            "limit": repr(float(limit)), "seed": seed, "reward": repr(float(res.reward)), "time_s": round(wall, 4),
-            "best_known": "" if best is None else best, "start_reward": s.get("start_reward", ""),
-            "refine_reward": s.get("refine_reward", ""), "evaluated": s.get("evaluated", ""),
-            "augmented": s.get("augmented", ""),
-            "pyvrp_iterations": s.get("pyvrp_iterations", s.get("iterations", "")), "load1": _load1(),
-        })
+        writer.writerow(
+            {
+                "part": part,
+                "instance": inst.name,
+                "M": inst.num_agents,
+                "N": inst.num_nodes,
+                "method": name,
+                "limit": repr(float(limit)),
+                "seed": seed,
+                "reward": repr(float(res.reward)),
+                "time_s": round(wall, 4),
+                "best_known": "" if best is None else best,
+                "start_reward": s.get("start_reward", ""),
+                "refine_reward": s.get("refine_reward", ""),
+                "evaluated": s.get("evaluated", ""),
+                "augmented": s.get("augmented", ""),
+                "pyvrp_iterations": s.get("pyvrp_iterations", s.get("iterations", "")),
+                "load1": _load1(),
+            }
+        )
         f.flush()
         done.add(key)
 
@@ -160,23 +188,37 @@ def _top_section(top: list[dict[str, dict]], names: list[str]) -> list[str]:
     reward / best known per method; nothing without TOP rows."""
     if not top:
         return []
-    lines = ["", "## Chao TOP files (limit as in the table)", "",
-             "| file | M | N | best known | " + " | ".join(names) + " |",
-             "| --- | ---: | ---: | ---: | " + " | ".join("---:" for _ in names) + " |"]
+    lines = [
+        "",
+        "## Chao TOP files (limit as in the table)",
+        "",
+        "| file | M | N | best known | " + " | ".join(names) + " |",
+        "| --- | ---: | ---: | ---: | " + " | ".join("---:" for _ in names) + " |",
+    ]
     for g in sorted(top, key=lambda g: next(iter(g.values()))["instance"]):
         r0 = next(iter(g.values()))
-        lines.append(f"| {r0['instance']} | {r0['M']} | {r0['N']} | {r0['best_known']} | "
-                     + " | ".join(f"{g[n]['reward']:g}" if n in g else "n/a" for n in names) + " |")
+        lines.append(
+            f"| {r0['instance']} | {r0['M']} | {r0['N']} | {r0['best_known']} | "
+            + " | ".join(f"{g[n]['reward']:g}" if n in g else "n/a" for n in names)
+            + " |"
+        )
     bk = [g for g in top if next(iter(g.values()))["best_known"] not in ("", None)]
     summary = []
     for n in names:
-        rat = [g[n]["reward"] / float(next(iter(g.values()))["best_known"]) for g in bk
-               if n in g and float(next(iter(g.values()))["best_known"]) > 0]
+        rat = [
+            g[n]["reward"] / float(next(iter(g.values()))["best_known"])
+            for g in bk
+            if n in g and float(next(iter(g.values()))["best_known"]) > 0
+        ]
         summary.append(f"{np.mean(rat):.4f}" if rat else "n/a")
-    lines += ["", "Mean reward / best known: " + ", ".join(f"{n} {v}" for n, v in zip(names, summary, strict=True))
-              + f"; grip_search / pyvrp (w/t/l): {_compare(top, 'grip_search', 'pyvrp')}; "
-              + f"insertion_search / pyvrp: {_compare(top, 'insertion_search', 'pyvrp')}; "
-              + f"grip vs ins: {_compare(top, 'grip_search', 'insertion_search')}."]
+    lines += [
+        "",
+        "Mean reward / best known: "
+        + ", ".join(f"{n} {v}" for n, v in zip(names, summary, strict=True))
+        + f"; grip_search / pyvrp (w/t/l): {_compare(top, 'grip_search', 'pyvrp')}; "
+        + f"insertion_search / pyvrp: {_compare(top, 'insertion_search', 'pyvrp')}; "
+        + f"grip vs ins: {_compare(top, 'grip_search', 'insertion_search')}.",
+    ]
     return lines
 
 
@@ -189,8 +231,9 @@ def _plot_curve(curve: list[tuple[tuple, list]], names: list[str], png_path: Pat
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for n in names:
-        pts = sorted((k[3], np.mean([g[n]["reward"] for g in gs if n in g])) for k, gs in curve
-                     if any(n in g for g in gs))
+        pts = sorted(
+            (k[3], np.mean([g[n]["reward"] for g in gs if n in g])) for k, gs in curve if any(n in g for g in gs)
+        )
         ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=n)
     M, N = curve[0][0][1], curve[0][0][2]
     ax.set_xscale("log")
@@ -223,7 +266,8 @@ def summarise(csv_path: Path, md_path: Path, png_path: Path | None, command: str
         "Ratio = mean over instances of reward / pyvrp's reward; (w/t/l) = instances won / tied / lost against "
         "pyvrp. `grip vs ins` compares grip_search with insertion_search (the learned start's effect).",
         "",
-        "| part | size | limit (s) | n | " + " | ".join(f"mean {n}" for n in names)
+        "| part | size | limit (s) | n | "
+        + " | ".join(f"mean {n}" for n in names)
         + " | grip_search / pyvrp (w/t/l) | insertion_search / pyvrp (w/t/l) | grip vs ins (w/t/l) |"
         + " mean wall (s) grip_search |",
         "| --- | --- | ---: | ---: | " + " | ".join("---:" for _ in names) + " | ---: | ---: | ---: | ---: |",
@@ -238,10 +282,12 @@ def summarise(csv_path: Path, md_path: Path, png_path: Path | None, command: str
             means.append(f"{np.mean(v):.3f}" if v else "n/a")
         walls = [g["grip_search"]["time_s"] for g in groups if "grip_search" in g]
         lines.append(
-            f"| {part} | <{M},{N}> | {limit:g} | {len(groups)} | " + " | ".join(means)
+            f"| {part} | <{M},{N}> | {limit:g} | {len(groups)} | "
+            + " | ".join(means)
             + f" | {_compare(groups, 'grip_search', 'pyvrp')} | {_compare(groups, 'insertion_search', 'pyvrp')}"
             + f" | {_compare(groups, 'grip_search', 'insertion_search')} | "
-            + (f"{np.mean(walls):.3f}" if walls else "n/a") + " |"
+            + (f"{np.mean(walls):.3f}" if walls else "n/a")
+            + " |"
         )
     lines += _top_section([g for (part, *_), g in inst.items() if part == "top"], names)
     text = "\n".join(lines) + "\n"

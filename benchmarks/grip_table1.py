@@ -85,8 +85,9 @@ def method_calls(budget: float, checkpoint: str | None) -> dict[str, tuple[str, 
     }
 
 
-def method_runs(names: Sequence[str], budget: float, checkpoint: str | None, extra: dict[str, str] | None = None
-                ) -> tuple[list[C.MethodRun], dict[str, float | None]]:
+def method_runs(
+    names: Sequence[str], budget: float, checkpoint: str | None, extra: dict[str, str] | None = None
+) -> tuple[list[C.MethodRun], dict[str, float | None]]:
     """The runs of ``--methods`` (labels of :func:`method_calls`) and the time limit of each; each
     ``extra`` policy ``LABEL -> PATH`` adds ``grip[LABEL]`` (greedy decoding)."""
     calls = method_calls(budget, checkpoint)
@@ -96,8 +97,9 @@ def method_runs(names: Sequence[str], budget: float, checkpoint: str | None, ext
         names.append(f"grip[{label}]")
     unknown = [n for n in names if n not in calls]
     if unknown:
-        raise mssbcr.InvalidParameterError(f"--methods: unknown {', '.join(map(repr, unknown))}; "
-                                           f"choose from {', '.join(calls)}")
+        raise mssbcr.InvalidParameterError(
+            f"--methods: unknown {', '.join(map(repr, unknown))}; choose from {', '.join(calls)}"
+        )
     runs, limits = [], {}
     for name in dict.fromkeys(names):
         method, params = calls[name]
@@ -121,10 +123,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--count-gt", type=int, default=10)
     ap.add_argument("--time-limit", type=float, default=1.0, help="seconds per instance for the timed methods")
     ap.add_argument("--checkpoint", default=None, help="GRIP checkpoint (default: the shipped weights)")
-    ap.add_argument("--methods", nargs="+", default=[",".join(METHODS)],
-                    help=f"comma-separated labels (default: {','.join(METHODS)})")
-    ap.add_argument("--only-first-scales", nargs="*", default=["grip_best,insertion+refine,pyvrp"],
-                    help="comma-separated methods run only at <5,50> and <5,200> (the 1 s comparison)")
+    ap.add_argument(
+        "--methods",
+        nargs="+",
+        default=[",".join(METHODS)],
+        help=f"comma-separated labels (default: {','.join(METHODS)})",
+    )
+    ap.add_argument(
+        "--only-first-scales",
+        nargs="*",
+        default=["grip_best,insertion+refine,pyvrp"],
+        help="comma-separated methods run only at <5,50> and <5,200> (the 1 s comparison)",
+    )
     ap.add_argument("--scales", nargs="*", help="subset, comma-separated, e.g. 5x50,20x1000")
     ap.add_argument(
         "--extra-checkpoint",
@@ -152,18 +162,29 @@ def main(argv: list[str] | None = None) -> int:
         instances += C.ensure_instances(root, "table1_instances", "uniform", [size], count)
     files = paths(root, args.out)
     redone = C.redo([files["csv"]], args.redo)
-    C.check_settings(files["csv"], {
-        **{f"time_limit[{r.name}]": limits[r.name] for r in runs},
-        **C.params_settings(runs),
-        **C.weights_settings(runs),
-    }, forget=redone)
+    C.check_settings(
+        files["csv"],
+        {
+            **{f"time_limit[{r.name}]": limits[r.name] for r in runs},
+            **C.params_settings(runs),
+            **C.weights_settings(runs),
+        },
+        forget=redone,
+    )
     first = [r for r in runs if r.name in args.only_first_scales]
     every = [r for r in runs if r.name not in args.only_first_scales]
     first_instances = [f for f in instances if (f.num_agents, f.num_nodes) in FIRST_SCALES]
     for group_runs, group_instances in ((every, instances), (first, first_instances)):
         if group_runs and group_instances:
-            C.run_methods(group_instances, group_runs, files["csv"], root=root, jobs=args.jobs,
-                          progress=not args.no_progress, limit=lambda r, n: limits[r.name])
+            C.run_methods(
+                group_instances,
+                group_runs,
+                files["csv"],
+                root=root,
+                jobs=args.jobs,
+                progress=not args.no_progress,
+                limit=lambda r, n: limits[r.name],
+            )
     rows = C.load_rows(files["csv"], instances)
     command = C.command_line("grip_table1", argv)
     counts = {g: c for g, _s, c in scales}
@@ -175,8 +196,11 @@ def main(argv: list[str] | None = None) -> int:
         f"grip_best = samples={BEST_SAMPLES}, augment, rescore=8, then solve(refine=True), "
         f"time_limit={args.time_limit} s.\n\n"
     )
-    text = head + table(rows, [s for _g, s, _c in scales], [r.name for r in runs]) + "".join(
-        line + "\n" for line in C.errors_section(rows))
+    text = (
+        head
+        + table(rows, [s for _g, s, _c in scales], [r.name for r in runs])
+        + "".join(line + "\n" for line in C.errors_section(rows))
+    )
     files["md"].write_text(text)
     print(text)
     print(f"wrote {files['csv']} and {files['md']}")
@@ -221,8 +245,10 @@ def table(rows: Sequence[dict], scales: Sequence[tuple[int, int]], methods: Sequ
             if not m.startswith("grip") or mean(m) is None:
                 continue
             paper = PAPER_GRIP[size][0] if greedy_grip(m) else None
-            lines.append(f"| {size[0]}x{size[1]} | {m} | {rel(mean(m), mean('insertion'))} | "
-                         f"{rel(mean(m), mean('pyvrp'))} | {rel(mean(m), paper)} |")
+            lines.append(
+                f"| {size[0]}x{size[1]} | {m} | {rel(mean(m), mean('insertion'))} | "
+                f"{rel(mean(m), mean('pyvrp'))} | {rel(mean(m), paper)} |"
+            )
     return "\n".join(lines) + "\n"
 
 

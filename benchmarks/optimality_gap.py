@@ -94,7 +94,7 @@ def anytime_csvs(out: Path, tag: str = "") -> dict[float, Path]:
     notebooks, which do not know the limits of the run)."""
     found = {}
     for p in out.glob(f"gap_anytime_t*{tag}.csv"):
-        text = p.name[len("gap_anytime_t"): len(p.name) - len(f"{tag}.csv")]
+        text = p.name[len("gap_anytime_t") : len(p.name) - len(f"{tag}.csv")]
         try:
             found[float(text)] = p
         except ValueError:
@@ -136,8 +136,9 @@ def best_bounds(exact_rows: Sequence[dict], opt: dict[str, float]) -> dict[str, 
     return out
 
 
-def gap_records(rows: Sequence[dict], opt: dict[str, float],
-                bounds: dict[str, float] | None = None) -> list[dict[str, Any]]:
+def gap_records(
+    rows: Sequence[dict], opt: dict[str, float], bounds: dict[str, float] | None = None
+) -> list[dict[str, Any]]:
     """One record per row on an instance with a reference: ``instance, method, M, N, gap, time_s, status,
     reference``.
 
@@ -154,11 +155,18 @@ def gap_records(rows: Sequence[dict], opt: dict[str, float],
             continue
         proven = inst in opt
         reward = r["reward"] if math.isfinite(r["reward"]) else 0.0
-        out.append({
-            "instance": inst, "method": r["method"], "M": int(r["num_agents"]), "N": int(r["num_nodes"]),
-            "gap": gap_to_reference(reward, opt[inst] if proven else bounds[inst]), "time_s": r["time_s"],
-            "status": r["status"], "reference": "optimum" if proven else "bound",
-        })
+        out.append(
+            {
+                "instance": inst,
+                "method": r["method"],
+                "M": int(r["num_agents"]),
+                "N": int(r["num_nodes"]),
+                "gap": gap_to_reference(reward, opt[inst] if proven else bounds[inst]),
+                "time_s": r["time_s"],
+                "status": r["status"],
+                "reference": "optimum" if proven else "bound",
+            }
+        )
     return out
 
 
@@ -173,8 +181,13 @@ def summarize(records: Sequence[dict], by: Sequence[str] = ("method",)) -> dict[
         g = np.array([r["gap"] for r in rs])
         t = np.array([r["time_s"] for r in rs])
         out[key] = {
-            "n": len(rs), "mean": float(g.mean()), "median": float(np.median(g)), "max": float(g.max()),
-            "zero": float(np.mean(g <= ZERO_GAP)), "time_mean": float(t.mean()), "time_median": float(np.median(t)),
+            "n": len(rs),
+            "mean": float(g.mean()),
+            "median": float(np.median(g)),
+            "max": float(g.max()),
+            "zero": float(np.mean(g <= ZERO_GAP)),
+            "time_mean": float(t.mean()),
+            "time_median": float(np.median(t)),
             "optimal": float(np.mean([r["status"] == "optimal" for r in rs])),
         }
     return out
@@ -225,16 +238,21 @@ def load_study(out: Path, tag: str = "") -> dict[str, Any]:
     method_rows = C.load_rows(out / f"gap_methods{tag}.csv")
     anytime = {lim: gap_records(C.load_rows(p), opt, bounds) for lim, p in anytime_csvs(out, tag).items()}
     return {
-        "optima": opt, "bounds": bounds, "disagreements": bad, "exact_rows": exact_rows,
+        "optima": opt,
+        "bounds": bounds,
+        "disagreements": bad,
+        "exact_rows": exact_rows,
         "records": gap_records([*exact_rows, *method_rows], opt, bounds),
-        "anytime": anytime, "curves": read_curves(out / f"gap_curves{tag}.jsonl"),
+        "anytime": anytime,
+        "curves": read_curves(out / f"gap_curves{tag}.jsonl"),
         "instances": sorted({r["instance"] for r in exact_rows}),
     }
 
 
 # ---------------------------------------------------------------------------------------------- curves
-def run_curves(instances: Sequence[C.InstanceFile], runs: Sequence[C.MethodRun], path: Path,
-               limits: dict[str, float], log=print) -> int:
+def run_curves(
+    instances: Sequence[C.InstanceFile], runs: Sequence[C.MethodRun], path: Path, limits: dict[str, float], log=print
+) -> int:
     """Solve each instance with each method directly (:func:`mssbcr.solve`) and append one JSON line per run
     with its incumbents to ``path``, skipping the (instance, method, time limit) already there. Returns the
     number of runs made."""
@@ -252,12 +270,23 @@ def run_curves(instances: Sequence[C.InstanceFile], runs: Sequence[C.MethodRun],
             t0 = time.perf_counter()
             try:
                 res = mssbcr.solve(inst, run.method, time_limit=lim, seed=0, refine=run.refine)
-                rec.update(status=str(res.status), reward=res.reward if res.solution is not None else None,
-                           bound=res.bound, time_s=res.runtime, incumbents=[list(p) for p in res.incumbents],
-                           error="")
+                rec.update(
+                    status=str(res.status),
+                    reward=res.reward if res.solution is not None else None,
+                    bound=res.bound,
+                    time_s=res.runtime,
+                    incumbents=[list(p) for p in res.incumbents],
+                    error="",
+                )
             except mssbcr.MssbcrError as exc:
-                rec.update(status="", reward=None, bound=None, time_s=time.perf_counter() - t0, incumbents=[],
-                           error=error_message(exc))
+                rec.update(
+                    status="",
+                    reward=None,
+                    bound=None,
+                    time_s=time.perf_counter() - t0,
+                    incumbents=[],
+                    error=error_message(exc),
+                )
                 log(f"curve {run.name} on {f.path} failed: {rec['error']}")
             with path.open("a") as fh:
                 fh.write(json.dumps(rec) + "\n")
@@ -304,8 +333,14 @@ def plot_distribution(records: Sequence[dict], methods: Sequence[str], path: Pat
     colors = agent_colors(max(1, len(present)))
     for k, (m, g) in enumerate(zip(present, gaps, strict=True)):
         xs = np.sort(np.maximum(np.asarray(g), 0.0))
-        ax.step(np.concatenate([[0.0], xs]), np.arange(xs.size + 1) / xs.size, where="post", color=colors[k],
-                linewidth=1.4, label=m)
+        ax.step(
+            np.concatenate([[0.0], xs]),
+            np.arange(xs.size + 1) / xs.size,
+            where="post",
+            color=colors[k],
+            linewidth=1.4,
+            label=m,
+        )
     ax.set_xlabel("gap to the optimum (%)")
     ax.set_ylabel("share of instances with at most this gap")
     ax.set_title("distribution of gaps (cumulative)")
@@ -328,8 +363,7 @@ def _log_axes(ax: Any, xlabel: str, ylabel: str, title: str, legend: bool) -> No
         ax.legend(fontsize=7)
 
 
-def plot_vs_time(anytime: dict[float, list[dict]], curves: dict[str, np.ndarray], grid: np.ndarray,
-                 path: Path) -> Path:
+def plot_vs_time(anytime: dict[float, list[dict]], curves: dict[str, np.ndarray], grid: np.ndarray, path: Path) -> Path:
     """Left: mean gap against the time limit of the anytime methods; right: mean incumbent-curve gap."""
     fig, axes = C.new_figure(1, 2, 12.0, 4.6)
     ax = axes[0, 0]
@@ -348,15 +382,27 @@ def plot_vs_time(anytime: dict[float, list[dict]], curves: dict[str, np.ndarray]
     ax = axes[0, 1]
     for m, g in curves.items():
         ax.step(grid, 100 * g, where="post", label=m)
-    _log_axes(ax, "seconds since start", "mean gap of the best incumbent (%)", "incumbent curves (Result.incumbents)",
-              bool(curves))
+    _log_axes(
+        ax,
+        "seconds since start",
+        "mean gap of the best incumbent (%)",
+        "incumbent curves (Result.incumbents)",
+        bool(curves),
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     return path
 
 
-def summary_markdown(study: dict[str, Any], methods: Sequence[str], command: str, files: dict[str, Any],
-                     grid: np.ndarray, curve_means: dict[str, np.ndarray], num_instances: int) -> str:
+def summary_markdown(
+    study: dict[str, Any],
+    methods: Sequence[str],
+    command: str,
+    files: dict[str, Any],
+    grid: np.ndarray,
+    curve_means: dict[str, np.ndarray],
+    num_instances: int,
+) -> str:
     """``gap_summary<tag>.md``: the head, the exact methods, the gaps per method and size (certified, then to
     the bound), the anytime methods, the incumbent curves and the failed runs."""
     opt = study["optima"]
@@ -370,9 +416,13 @@ def summary_markdown(study: dict[str, Any], methods: Sequence[str], command: str
         "exact method. Gap = (optimum − R) / optimum (`mssbcr.metrics.gap_to_reference`), a certified gap; "
         f"`gap 0` = share of instances with gap ≤ {ZERO_GAP:g}; `optimal` = share where the method itself "
         "reports a proof; times are wall seconds per instance on one core of a shared machine."
-        + (f" On the {len(bounds)} instances that no exact method proved, the reference is the smallest "
-           "certified upper bound of the exact runs: the gap to it is an upper bound on the true gap, reported "
-           "in its own tables, never mixed into the certified ones." if bounds else ""),
+        + (
+            f" On the {len(bounds)} instances that no exact method proved, the reference is the smallest "
+            "certified upper bound of the exact runs: the gap to it is an upper bound on the true gap, reported "
+            "in its own tables, never mixed into the certified ones."
+            if bounds
+            else ""
+        ),
         "",
         f"Command: `{command}`",
         "",
@@ -401,37 +451,79 @@ def _exact_section(study: dict[str, Any]) -> list[str]:
     for inst in study["optima"]:
         for r in study["exact_rows"]:
             if r["instance"] == inst:
-                per_size[(int(r["num_agents"]), int(r["num_nodes"]))] = per_size.get(
-                    (int(r["num_agents"]), int(r["num_nodes"])), 0) + 1
+                per_size[(int(r["num_agents"]), int(r["num_nodes"]))] = (
+                    per_size.get((int(r["num_agents"]), int(r["num_nodes"])), 0) + 1
+                )
                 break
-    exact_ok = [{"method": r["method"], "M": int(r["num_agents"]), "N": int(r["num_nodes"]),
-                 "gap": r["gap"] if math.isfinite(r["gap"]) else 1.0, "time_s": r["time_s"], "status": r["status"]}
-                for r in study["exact_rows"] if not r["error"]]
-    exact_table = [[key[0], f"⟨{key[1]},{key[2]}⟩", s["n"], f"{100 * s['optimal']:.0f}%", C.fmt(100 * s["mean"], 2),
-                    C.fmt(100 * s["max"], 2), C.fmt(s["time_mean"], 2), C.fmt(s["time_median"], 2)]
-                   for key, s in sorted(summarize(exact_ok, ("method", "M", "N")).items())]
-    lines = ["## Exact methods: share proven, own certified gap and time", "",
-             "`own gap`: the method's certified gap (bound − value) / bound at the end of its run (100 % without "
-             "a bound).", ""]
-    lines += C.md_table(["method", "size", "instances", "proven", "mean own gap %", "max own gap %", "mean time",
-                         "median time"], exact_table, "llrrrrrr")
-    return [*lines, "", "Proven instances per size: " + ", ".join(f"⟨{m},{n}⟩ {c}" for (m, n), c in sorted(
-        per_size.items())) + ".", ""]
+    exact_ok = [
+        {
+            "method": r["method"],
+            "M": int(r["num_agents"]),
+            "N": int(r["num_nodes"]),
+            "gap": r["gap"] if math.isfinite(r["gap"]) else 1.0,
+            "time_s": r["time_s"],
+            "status": r["status"],
+        }
+        for r in study["exact_rows"]
+        if not r["error"]
+    ]
+    exact_table = [
+        [
+            key[0],
+            f"⟨{key[1]},{key[2]}⟩",
+            s["n"],
+            f"{100 * s['optimal']:.0f}%",
+            C.fmt(100 * s["mean"], 2),
+            C.fmt(100 * s["max"], 2),
+            C.fmt(s["time_mean"], 2),
+            C.fmt(s["time_median"], 2),
+        ]
+        for key, s in sorted(summarize(exact_ok, ("method", "M", "N")).items())
+    ]
+    lines = [
+        "## Exact methods: share proven, own certified gap and time",
+        "",
+        "`own gap`: the method's certified gap (bound − value) / bound at the end of its run (100 % without a bound).",
+        "",
+    ]
+    lines += C.md_table(
+        ["method", "size", "instances", "proven", "mean own gap %", "max own gap %", "mean time", "median time"],
+        exact_table,
+        "llrrrrrr",
+    )
+    return [
+        *lines,
+        "",
+        "Proven instances per size: " + ", ".join(f"⟨{m},{n}⟩ {c}" for (m, n), c in sorted(per_size.items())) + ".",
+        "",
+    ]
 
 
 def _method_sections(recs: list[dict], summ: dict[tuple, dict], order: list[str]) -> list[str]:
     """The certified gap per method over all sizes (``summ``, :func:`summarize` of ``recs``), then per size."""
-    table = [[m, summ[(m,)]["n"], C.fmt(100 * summ[(m,)]["mean"], 2), C.fmt(100 * summ[(m,)]["median"], 2),
-              C.fmt(100 * summ[(m,)]["max"], 2), f"{100 * summ[(m,)]['zero']:.0f}%",
-              C.fmt(summ[(m,)]["time_mean"], 3), C.fmt(summ[(m,)]["time_median"], 3)] for m in order]
+    table = [
+        [
+            m,
+            summ[(m,)]["n"],
+            C.fmt(100 * summ[(m,)]["mean"], 2),
+            C.fmt(100 * summ[(m,)]["median"], 2),
+            C.fmt(100 * summ[(m,)]["max"], 2),
+            f"{100 * summ[(m,)]['zero']:.0f}%",
+            C.fmt(summ[(m,)]["time_mean"], 3),
+            C.fmt(summ[(m,)]["time_median"], 3),
+        ]
+        for m in order
+    ]
     lines = ["## Gap per method (all sizes)", ""]
-    lines += C.md_table(["method", "n", "mean gap %", "median gap %", "max gap %", "gap 0", "mean time",
-                         "median time"], table)
+    lines += C.md_table(
+        ["method", "n", "mean gap %", "median gap %", "max gap %", "gap 0", "mean time", "median time"], table
+    )
     lines.append("")
     by_size = summarize(recs, ("method", "M", "N"))
     sizes = sorted({(k[1], k[2]) for k in by_size})
-    table = [[m, *(C.fmt(100 * by_size[(m, *s)]["mean"], 2) if (m, *s) in by_size else "" for s in sizes)]
-             for m in order]
+    table = [
+        [m, *(C.fmt(100 * by_size[(m, *s)]["mean"], 2) if (m, *s) in by_size else "" for s in sizes)] for m in order
+    ]
     lines += ["## Mean gap % per size", ""]
     lines += C.md_table(["method", *(f"⟨{a},{b}⟩" for a, b in sizes)], table)
     return [*lines, ""]
@@ -445,15 +537,30 @@ def _anytime_section(anytime: dict[float, list[dict]], on_bounds: bool) -> list[
     for m in sorted({r["method"] for v in anytime.values() for r in v}):
         cells = [m]
         for lim in lims:
-            s = summarize([r for r in anytime[lim] if r["method"] == m
-                           and (on_bounds or r.get("reference", "optimum") == "optimum")]).get((m,))
-            cells.append("" if s is None else f"{C.fmt(100 * s['mean'], 2)} / {C.fmt(100 * s['median'], 2)} / "
-                         f"{100 * s['zero']:.0f}%")
+            s = summarize(
+                [
+                    r
+                    for r in anytime[lim]
+                    if r["method"] == m and (on_bounds or r.get("reference", "optimum") == "optimum")
+                ]
+            ).get((m,))
+            cells.append(
+                ""
+                if s is None
+                else f"{C.fmt(100 * s['mean'], 2)} / {C.fmt(100 * s['median'], 2)} / {100 * s['zero']:.0f}%"
+            )
         table.append(cells)
-    lines = ["## Anytime methods at several time limits", "",
-             "Each cell: mean gap % / median gap % / share at gap 0"
-             + (", over every instance: to the optimum where proven, else to the best bound (so an upper "
-                "bound on the gap)." if on_bounds else "."), ""]
+    lines = [
+        "## Anytime methods at several time limits",
+        "",
+        "Each cell: mean gap % / median gap % / share at gap 0"
+        + (
+            ", over every instance: to the optimum where proven, else to the best bound (so an upper bound on the gap)."
+            if on_bounds
+            else "."
+        ),
+        "",
+    ]
     lines += C.md_table(["method", *(f"{_limit_text(lim)} s" for lim in lims)], table)
     return [*lines, ""]
 
@@ -463,17 +570,35 @@ def _curves_section(study: dict[str, Any], grid: np.ndarray, curve_means: dict[s
     opt = study["optima"]
     marks = [t for t in (0.01, 0.1, 1.0, 10.0, 60.0) if t <= grid[-1]]
     idx = [int(np.searchsorted(grid, t, side="right") - 1) for t in marks]
-    n_curves = {m: sum(1 for c in study["curves"] if c["method"] == m and not c.get("error")
-                       and c["instance"] in opt) for m in curve_means}
-    bare = {m: sum(1 for c in study["curves"] if c["method"] == m and not c.get("error")
-                   and c["instance"] in opt and not c["incumbents"]) for m in curve_means}
+    n_curves = {
+        m: sum(1 for c in study["curves"] if c["method"] == m and not c.get("error") and c["instance"] in opt)
+        for m in curve_means
+    }
+    bare = {
+        m: sum(
+            1
+            for c in study["curves"]
+            if c["method"] == m and not c.get("error") and c["instance"] in opt and not c["incumbents"]
+        )
+        for m in curve_means
+    }
     table = [[m, n_curves[m], bare[m], *(C.fmt(100 * g[i], 2) for i in idx)] for m, g in curve_means.items()]
-    lines = ["## Incumbent curves: mean gap % of the best solution found by time t", "",
-             "`no incumbents`: runs whose `Result.incumbents` is empty; their solution counts only from the "
-             "end of the run (so an early solution the backend did not record shows as gap 100 % until then).",
-             ""]
+    lines = [
+        "## Incumbent curves: mean gap % of the best solution found by time t",
+        "",
+        "`no incumbents`: runs whose `Result.incumbents` is empty; their solution counts only from the "
+        "end of the run (so an early solution the backend did not record shows as gap 100 % until then).",
+        "",
+    ]
     lines += C.md_table(["method", "runs", "no incumbents", *(f"t = {t:g} s" for t in marks)], table)
     return [*lines, ""]
+
+
+def _gap_cell(cell: dict | None) -> str:
+    """``mean / max (n)`` of one method and size, in percent; empty without rows."""
+    if cell is None:
+        return ""
+    return f"{C.fmt(100 * cell['mean'], 2)} / {C.fmt(100 * cell['max'], 2)} ({cell['n']})"
 
 
 def _bound_tables(records: Sequence[dict], order: Sequence[str]) -> list[str]:
@@ -482,21 +607,37 @@ def _bound_tables(records: Sequence[dict], order: Sequence[str]) -> list[str]:
     on_bound = [r for r in records if r.get("reference") == "bound"]
     if not on_bound:
         return []
-    lines = ["## Gap to the best certified bound, where no exact method proved the optimum", "",
-             "Gap = (bound − R) / bound ≥ the true gap. Cells: mean / max gap % over those instances (n).", ""]
+    lines = [
+        "## Gap to the best certified bound, where no exact method proved the optimum",
+        "",
+        "Gap = (bound − R) / bound ≥ the true gap. Cells: mean / max gap % over those instances (n).",
+        "",
+    ]
     by = summarize(on_bound, ("method", "M", "N"))
     sizes = sorted({(k[1], k[2]) for k in by})
     present = [m for m in order if any((m, *sz) in by for sz in sizes)]
-    lines += C.md_table(["method", *(f"⟨{a},{b}⟩" for a, b in sizes)], [
-        [m, *(f"{C.fmt(100 * by[(m, *sz)]['mean'], 2)} / {C.fmt(100 * by[(m, *sz)]['max'], 2)} ({by[(m, *sz)]['n']})"
-              if (m, *sz) in by else "" for sz in sizes)] for m in present])
+    lines += C.md_table(
+        ["method", *(f"⟨{a},{b}⟩" for a, b in sizes)],
+        [
+            [
+                m,
+                *(_gap_cell(by.get((m, *sz))) for sz in sizes),
+            ]
+            for m in present
+        ],
+    )
     lines.append("")
     every = summarize(records, ("method", "M", "N"))
-    lines += ["## Mean gap % per size, every instance", "",
-              "To the optimum where proven, else to the best bound (an upper bound on the gap at those sizes).", ""]
-    lines += C.md_table(["method", *(f"⟨{a},{b}⟩" for a, b in sizes)], [
-        [m, *(C.fmt(100 * every[(m, *sz)]["mean"], 2) if (m, *sz) in every else "" for sz in sizes)]
-        for m in present])
+    lines += [
+        "## Mean gap % per size, every instance",
+        "",
+        "To the optimum where proven, else to the best bound (an upper bound on the gap at those sizes).",
+        "",
+    ]
+    lines += C.md_table(
+        ["method", *(f"⟨{a},{b}⟩" for a, b in sizes)],
+        [[m, *(C.fmt(100 * every[(m, *sz)]["mean"], 2) if (m, *sz) in every else "" for sz in sizes)] for m in present],
+    )
     lines.append("")
     return lines
 
@@ -509,8 +650,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--exact-time-limit", type=float, default=60.0, help="seconds per exact run (default 60)")
     ap.add_argument("--anytime", default=ANYTIME, help=f"methods run at every --anytime-limits (default: {ANYTIME})")
     ap.add_argument("--anytime-limits", default=ANYTIME_LIMITS, help=f"seconds (default: {ANYTIME_LIMITS})")
-    ap.add_argument("--curve-methods", default=CURVE_METHODS,
-                    help=f"methods whose incumbent curves are recorded (default: {CURVE_METHODS}); '' for none")
+    ap.add_argument(
+        "--curve-methods",
+        default=CURVE_METHODS,
+        help=f"methods whose incumbent curves are recorded (default: {CURVE_METHODS}); '' for none",
+    )
     ap.add_argument("--curve-count", type=int, default=5, help="instances per size with curves (default 5)")
     args = C.parse_args(ap, argv)
     runs = C.parse_methods(args.methods)
@@ -528,17 +672,46 @@ def main(argv: list[str] | None = None) -> int:
     redo_curves(files["curves"], args.redo)
     redone = C.redo([files["exact"], files["methods"], *files["anytime"].values()], args.redo)
     C.check_settings(files["exact"], {f"time_limit[{r.name}]": args.exact_time_limit for r in exact}, forget=redone)
-    C.run_methods(instances, exact, files["exact"], root=args.out, jobs=args.jobs, progress=progress,
-                  limit=lambda r, n: args.exact_time_limit)
-    C.check_settings(files["methods"], {
-        **{f"time_limit[{r.name}]": args.exact_time_limit if r.exact else args.time_limit for r in runs if r.anytime},
-        **C.weights_settings(runs),
-    }, forget=redone)
-    C.run_methods(instances, runs, files["methods"], root=args.out, jobs=args.jobs, progress=progress,
-                  limit=lambda r, n: args.exact_time_limit if r.exact else C.time_limit_for(r, n, args.time_limit))
+    C.run_methods(
+        instances,
+        exact,
+        files["exact"],
+        root=args.out,
+        jobs=args.jobs,
+        progress=progress,
+        limit=lambda r, n: args.exact_time_limit,
+    )
+    C.check_settings(
+        files["methods"],
+        {
+            **{
+                f"time_limit[{r.name}]": args.exact_time_limit if r.exact else args.time_limit
+                for r in runs
+                if r.anytime
+            },
+            **C.weights_settings(runs),
+        },
+        forget=redone,
+    )
+    C.run_methods(
+        instances,
+        runs,
+        files["methods"],
+        root=args.out,
+        jobs=args.jobs,
+        progress=progress,
+        limit=lambda r, n: args.exact_time_limit if r.exact else C.time_limit_for(r, n, args.time_limit),
+    )
     for lim in limits:
-        C.run_methods(instances, anytime, files["anytime"][lim], root=args.out, jobs=args.jobs, progress=progress,
-                      limit=lambda r, n, lim=lim: lim)
+        C.run_methods(
+            instances,
+            anytime,
+            files["anytime"][lim],
+            root=args.out,
+            jobs=args.jobs,
+            progress=progress,
+            limit=lambda r, n, lim=lim: lim,
+        )
     if curve_runs:
         curve_limits = {r.name: args.exact_time_limit if r.exact else max(limits) for r in curve_runs}
         chosen = [f for f in instances if f.seed < args.seed + args.curve_count]
@@ -550,8 +723,9 @@ def main(argv: list[str] | None = None) -> int:
     study = load_study(args.out, args.tag)
     study["exact_rows"] = [r for r in study["exact_rows"] if r["instance"] in keep]
     study["records"] = [r for r in study["records"] if r["instance"] in keep]
-    study["anytime"] = {lim: [r for r in recs if r["instance"] in keep] for lim, recs in study["anytime"].items()
-                        if lim in limits}
+    study["anytime"] = {
+        lim: [r for r in recs if r["instance"] in keep] for lim, recs in study["anytime"].items() if lim in limits
+    }
     study["curves"] = [c for c in study["curves"] if c["instance"] in keep]
     study["optima"] = {k: v for k, v in study["optima"].items() if k in keep}
     study["bounds"] = {k: v for k, v in study["bounds"].items() if k in keep}
@@ -560,8 +734,9 @@ def main(argv: list[str] | None = None) -> int:
     names = [r.name for r in [*exact, *runs]]
     plot_distribution([r for r in study["records"] if r["reference"] == "optimum"], names, files["dist_png"])
     plot_vs_time(study["anytime"], curve_means, grid, files["time_png"])
-    md = summary_markdown(study, names, C.command_line("optimality_gap", argv), files, grid, curve_means,
-                          len(instances))
+    md = summary_markdown(
+        study, names, C.command_line("optimality_gap", argv), files, grid, curve_means, len(instances)
+    )
     return C.report(md, files["md"], files["md"], files["dist_png"], files["time_png"])
 
 

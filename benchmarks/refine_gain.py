@@ -47,8 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--methods", nargs="+", default=["insertion,greedy"], help="comma-separated base methods")
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
-    scales = [_scale(s) for s in args.scale] if args.scale else [(5, 50, 200), (10, 100, 200), (5, 200, 20),
-                                                                 (20, 1000, 3)]
+    scales = (
+        [_scale(s) for s in args.scale] if args.scale else [(5, 50, 200), (10, 100, 200), (5, 200, 20), (20, 1000, 3)]
+    )
     methods = [r.method for r in C.parse_methods(args.methods) if r.spec.available]  # the installed ones
 
     warm = mssbcr.generators.uniform(2, 10, seed=0)

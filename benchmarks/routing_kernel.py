@@ -117,9 +117,7 @@ def main(argv: list[str] | None = None) -> None:
     for n in args.sizes:
         mats = [random_matrix(n, rng) for _ in range(max(args.tours, args.ortools_tours))]
         locs = np.arange(1, n + 1, dtype=np.int64)
-        ref = [
-            tour_length(d, 0, 0, ortools_tsp(d, args.ortools_time)) for d in mats[: args.ortools_tours]
-        ]
+        ref = [tour_length(d, 0, 0, ortools_tsp(d, args.ortools_time)) for d in mats[: args.ortools_tours]]
         for m in args.methods:
             best = np.inf
             for _ in range(args.repeat):  # best of a few: the machine is shared
@@ -131,8 +129,11 @@ def main(argv: list[str] | None = None) -> None:
             rate = args.tours / best
             ratios = np.array(lengths[: args.ortools_tours]) / np.array(ref)
             rows.append((n, m, rate, float(ratios.mean()), float(ratios.max())))
-            print(f"n={n:4d} {m:9s} {rate:10.0f} tours/s  length / OR-Tools: mean {ratios.mean():.4f} "
-                  f"max {ratios.max():.4f}", flush=True)
+            print(
+                f"n={n:4d} {m:9s} {rate:10.0f} tours/s  length / OR-Tools: mean {ratios.mean():.4f} "
+                f"max {ratios.max():.4f}",
+                flush=True,
+            )
 
     lines = [
         "# Routing kernel benchmark",
@@ -151,8 +152,7 @@ def main(argv: list[str] | None = None) -> None:
         f"Import + first calls of `build_tour`, `insertion_costs`, `removal_gains` in a fresh process: "
         f"{cold:.2f} s with an empty numba cache (compilation), {warm_s:.2f} s once the cache exists.",
         "",
-        f"| n | method | tours/s ({args.tours} tours) | length / OR-Tools, mean "
-        f"({args.ortools_tours} tours) | max |",
+        f"| n | method | tours/s ({args.tours} tours) | length / OR-Tools, mean ({args.ortools_tours} tours) | max |",
         "|---:|:---|---:|---:|---:|",
     ]
     for n, m, rate, mean, worst in rows:

@@ -92,7 +92,7 @@ def md_table(name: str, heading: str | None = None) -> str:
         at = next((i for i, x in enumerate(lines) if x.lstrip("#").strip() == heading and x.startswith("#")), None)
         if at is None:
             raise LookupError(f"{name} has no section {heading!r}")
-        text = "\n".join(lines[at + 1:])
+        text = "\n".join(lines[at + 1 :])
     tables = _tables_of(text)
     if not tables:
         raise LookupError(f"{name} has no table" + (f" under {heading!r}" if heading else ""))
@@ -124,10 +124,13 @@ TABLE1_ROWS = (
     ("`greedy` (faithful GCB)", "baselines_fast_full.md", "greedy"),
     ("`insertion`", "baselines_fast_full.md", "insertion"),
     ("`insertion` + `refine`", "baselines_fast_full.md", "insertion+refine"),
-    ("`grip` (GRIP v2, the default; greedy decoding; 200 NT / 50 GT instances, `grip_table1_v2.md`)",
-     "grip_table1_v2.md", "grip"),
+    (
+        "`grip` (GRIP v2, the default; greedy decoding; 200 NT / 50 GT instances, `grip_table1_v2.md`)",
+        "grip_table1_v2.md",
+        "grip",
+    ),
     ("`grip`, `faithful=True` (the paper's model and pipeline)", "grip_table1_full.md", "grip"),
-    ("`grip`, `checkpoint=\"shipped:grip_edge\"` (extension)", "grip_table1_full.md", "grip[edge]"),
+    ('`grip`, `checkpoint="shipped:grip_edge"` (extension)', "grip_table1_full.md", "grip[edge]"),
     ("`grip`, previous weights (REINFORCE, `shipped:grip_s3reward`)", "grip_table1_full.md", "grip[previous]"),
 )
 
@@ -169,8 +172,12 @@ def table1() -> str:
 def table1_time_limited() -> str:
     """The time-limited methods of Table 1 on 20 NT / 5 GT instances (``baselines_table1.md``'s R columns)."""
     out = _header("method")
-    for method, label in (("greedy", "`greedy` (same instances)"), ("el", "`el`"), ("ortools", "`ortools`"),
-                          ("pyvrp", "`pyvrp`")):
+    for method, label in (
+        ("greedy", "`greedy` (same instances)"),
+        ("el", "`el`"),
+        ("ortools", "`ortools`"),
+        ("pyvrp", "`pyvrp`"),
+    ):
         means = mean_rewards("baselines_table1.md", method)
         out.append(_row([label, *(f"{means[s]:.2f}" for s in SIZES)]))
     return "\n".join(out) + "\n"
@@ -180,13 +187,21 @@ ONE_PASS_ROWS = (
     ("grip[v2]", "`grip` (v2, default)"),
     ("grip[v2-no-empty]", "`grip`, the policy's candidate alone (`empty_start=False`)"),
     ("grip[v2-no-exchange]", "`grip`, neither Stage V nor the empty start (`exchange=False, empty_start=False`)"),
-    ("grip[v2-no-policy]", "`grip`, v2 pipeline without a policy (`stages=\"s3s4\", base_assignment=\"none\"`: "
-                           "Stages IV–V from empty tours)"),
-    ("grip[faithful-policy]", "`grip`, the paper's policy in the v2 pipeline (`checkpoint=\"shipped:grip_faithful\"`)"),
-    ("grip[v2-policy]", "`grip`, v2 policy in the paper's pipeline (`reoptimize=False, pruning=\"intended\", "
-                        "polish=0, exchange=False, empty_start=False`)"),
-    ("grip[v2-previous]", "`grip`, the release before (`pruning=\"intended\", polish=0, rounds=12, "
-                          "unassigned_bias=0, exchange=False, empty_start=False`)"),
+    (
+        "grip[v2-no-policy]",
+        '`grip`, v2 pipeline without a policy (`stages="s3s4", base_assignment="none"`: Stages IV–V from empty tours)',
+    ),
+    ("grip[faithful-policy]", '`grip`, the paper\'s policy in the v2 pipeline (`checkpoint="shipped:grip_faithful"`)'),
+    (
+        "grip[v2-policy]",
+        '`grip`, v2 policy in the paper\'s pipeline (`reoptimize=False, pruning="intended", '
+        "polish=0, exchange=False, empty_start=False`)",
+    ),
+    (
+        "grip[v2-previous]",
+        '`grip`, the release before (`pruning="intended", polish=0, rounds=12, '
+        "unassigned_bias=0, exchange=False, empty_start=False`)",
+    ),
     ("grip[faithful]", "`grip`, `faithful=True`"),
     ("insertion", "`insertion` (its Chao ratio)"),
 )
@@ -215,8 +230,10 @@ def grip_one_pass() -> str:
     table1 = {sizes[r["group"]]: r for r in _md_rows("grip_one_pass.md", "table1")}
     open_ = {r["group"]: r for r in _md_rows("grip_one_pass.md", "open")}["<4,40>"]
     chao = chao_ratios()
-    out = [_row(["", *(_size(m, n) for m, n in SIZES), "open ⟨4,40⟩", "Chao, to best-known"]),
-           "|---" * (len(SIZES) + 3) + "|"]
+    out = [
+        _row(["", *(_size(m, n) for m, n in SIZES), "open ⟨4,40⟩", "Chao, to best-known"]),
+        "|---" * (len(SIZES) + 3) + "|",
+    ]
     for label, text in ONE_PASS_ROWS:
         if label == "insertion":
             cells = ["1"] * (len(SIZES) + 1)
@@ -234,11 +251,17 @@ def _number(text: str) -> float:
 
 def table2_ratios() -> str:
     """Table 2 at 100 instances per city and size (``table2_cities_100.md``): mean R / ``insertion``'s."""
-    means = {city: {(r["size"], r["method"]): _number(r["R"]) for r in _md_rows("table2_cities_100.md", city)}
-             for city in CITIES}
+    means = {
+        city: {(r["size"], r["method"]): _number(r["R"]) for r in _md_rows("table2_cities_100.md", city)}
+        for city in CITIES
+    }
     out = [_row(["", *(_size(m, n) for m, n in CITY_SIZES)]), "|---" * (1 + len(CITY_SIZES)) + "|"]
-    labels = (("grip", "`grip` (one pass), Denver / LA / Seattle / Toronto"), ("pyvrp", "`pyvrp` (0.5–5 s)"),
-              ("greedy", "`greedy`"), ("el", "`el`"))
+    labels = (
+        ("grip", "`grip` (one pass), Denver / LA / Seattle / Toronto"),
+        ("pyvrp", "`pyvrp` (0.5–5 s)"),
+        ("greedy", "`greedy`"),
+        ("el", "`el`"),
+    )
     for method, label in labels:
         cells = []
         for m, n in CITY_SIZES:
@@ -264,10 +287,12 @@ def headline() -> str:
     published = paper.table1()
     out = _header("method (mean R, uniform instances)", sizes)
     out.append(_row(["paper GRIP", *(f"{published['GRIP'][s][0]:.2f}" for s in sizes)]))
-    for label, name, method in (("`insertion`", "baselines_fast_full.md", "insertion"),
-                                ("`greedy`", "baselines_fast_full.md", "greedy"),
-                                ("`grip` (GRIP v2, one pass)", "grip_table1_v2.md", "grip"),
-                                ("`pyvrp` (1 s per 100 nodes; 20 / 5 instances)", "baselines_table1.md", "pyvrp")):
+    for label, name, method in (
+        ("`insertion`", "baselines_fast_full.md", "insertion"),
+        ("`greedy`", "baselines_fast_full.md", "greedy"),
+        ("`grip` (GRIP v2, one pass)", "grip_table1_v2.md", "grip"),
+        ("`pyvrp` (1 s per 100 nodes; 20 / 5 instances)", "baselines_table1.md", "pyvrp"),
+    ):
         means = mean_rewards(name, method)
         out.append(_row([label, *(f"{means[s]:.2f}" for s in sizes)]))
     return "\n".join(out) + "\n"
@@ -283,8 +308,9 @@ TABLES: dict[str, Callable[[], str]] = {
     "gap_small": lambda: md_table("gap_summary.md", "Gap per method (all sizes)"),
     "gap_small_sizes": lambda: md_table("gap_summary.md", "Mean gap % per size"),
     "gap_large": lambda: md_table("gap_summary_large.md", "Mean gap % per size"),
-    "gap_large_bound": lambda: md_table("gap_summary_large.md",
-                                        "Gap to the best certified bound, where no exact method proved the optimum"),
+    "gap_large_bound": lambda: md_table(
+        "gap_summary_large.md", "Gap to the best certified bound, where no exact method proved the optimum"
+    ),
     "exact_milp_uniform20": lambda: md_table("exact_uniform20_summary.md"),
     "bnp_side_by_side": lambda: md_table("bnp_side_by_side.md"),
     "grip_search": lambda: md_table("grip_search.md"),

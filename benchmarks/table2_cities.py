@@ -93,8 +93,9 @@ def ranking(values: dict[str, float], rel_tol: float = 1e-9) -> str:
     return text
 
 
-def summary_markdown(rows: Sequence[dict], cities: Sequence[str], sizes: Sequence[tuple[int, int]],
-                     methods: Sequence[str], command: str) -> str:
+def summary_markdown(
+    rows: Sequence[dict], cities: Sequence[str], sizes: Sequence[tuple[int, int]], methods: Sequence[str], command: str
+) -> str:
     agg = aggregate(rows)
     lines = [
         "# Table 2: methods on the city incident data",
@@ -133,8 +134,11 @@ def summary_markdown(rows: Sequence[dict], cities: Sequence[str], sizes: Sequenc
                     cells += [n_text, C.fmt(a["R"], 1), rpcb, C.fmt(a["VLP"]), C.fmt(a["time"], 2)]
                 cells += ["", "", ""] if p is None else [C.fmt(p[0], 0), C.fmt(p[1]), C.fmt(p[2])]
                 table.append(cells)
-        lines += C.md_table(["size", "method", "n", "R", "RPCB", "VLP", "time", "paper R", "paper RPCB",
-                             "paper VLP"], table, "llrrrrrrrr")
+        lines += C.md_table(
+            ["size", "method", "n", "R", "RPCB", "VLP", "time", "paper R", "paper RPCB", "paper VLP"],
+            table,
+            "llrrrrrrrr",
+        )
         lines.append("")
 
     lines += [
@@ -148,12 +152,23 @@ def summary_markdown(rows: Sequence[dict], cities: Sequence[str], sizes: Sequenc
     for city in cities:
         for size in sizes:
             paper = {k: v[size][0] for k, v in PAPER.get(city, {}).items() if size in v}
-            ours_paper = {PAPER_NAME[m]: agg[(city, size, m)]["R"] for m in methods
-                          if m in PAPER_NAME and (city, size, m) in agg and agg[(city, size, m)]["n"]}
-            ours = {m: agg[(city, size, m)]["R"] for m in methods
-                    if (city, size, m) in agg and agg[(city, size, m)]["n"]}
-            table.append([CITY_LABEL.get(city, city), f"⟨{size[0]},{size[1]}⟩", ranking(paper) or "(not in paper)",
-                          ranking(ours_paper), ranking(ours)])
+            ours_paper = {
+                PAPER_NAME[m]: agg[(city, size, m)]["R"]
+                for m in methods
+                if m in PAPER_NAME and (city, size, m) in agg and agg[(city, size, m)]["n"]
+            }
+            ours = {
+                m: agg[(city, size, m)]["R"] for m in methods if (city, size, m) in agg and agg[(city, size, m)]["n"]
+            }
+            table.append(
+                [
+                    CITY_LABEL.get(city, city),
+                    f"⟨{size[0]},{size[1]}⟩",
+                    ranking(paper) or "(not in paper)",
+                    ranking(ours_paper),
+                    ranking(ours),
+                ]
+            )
     lines += C.md_table(["city", "size", "paper", "ours (paper's methods)", "ours (all)"], table, "lllll")
     lines.append("")
 
@@ -165,8 +180,16 @@ def summary_markdown(rows: Sequence[dict], cities: Sequence[str], sizes: Sequenc
                 p = PAPER.get(city, {}).get(pname, {}).get(size)
                 if a is None or not a["n"] or p is None:
                     continue
-                vlp_rows.append([CITY_LABEL[city], f"⟨{size[0]},{size[1]}⟩", pname, C.fmt(a["VLP"]), C.fmt(p[2]),
-                                 f"{a['VLP'] - p[2]:+.3f}"])
+                vlp_rows.append(
+                    [
+                        CITY_LABEL[city],
+                        f"⟨{size[0]},{size[1]}⟩",
+                        pname,
+                        C.fmt(a["VLP"]),
+                        C.fmt(p[2]),
+                        f"{a['VLP'] - p[2]:+.3f}",
+                    ]
+                )
     if vlp_rows:
         lines += ["## VLP against the paper", ""]
         lines += C.md_table(["city", "size", "method", "our VLP", "paper VLP", "difference"], vlp_rows, "lllrrr")
@@ -178,10 +201,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     C.add_common_options(ap, methods=METHODS, count=100)
     ap.add_argument("--cities", default=",".join(CITIES), help="comma-separated (default: all four)")
-    ap.add_argument("--sizes", default=",".join(f"{m}x{n}" for m, n in SIZES),
-                    help="comma-separated MxN (default: the paper's Table 2 sizes)")
-    ap.add_argument("--max-points", type=int, default=None,
-                    help="subsample each city to this many points first (default: all points, as the paper)")
+    ap.add_argument(
+        "--sizes",
+        default=",".join(f"{m}x{n}" for m, n in SIZES),
+        help="comma-separated MxN (default: the paper's Table 2 sizes)",
+    )
+    ap.add_argument(
+        "--max-points",
+        type=int,
+        default=None,
+        help="subsample each city to this many points first (default: all points, as the paper)",
+    )
     args = C.parse_args(ap, argv)
     runs = C.parse_methods(args.methods)
     sizes = C.parse_sizes(args.sizes)
@@ -189,14 +219,19 @@ def main(argv: list[str] | None = None) -> int:
     files = paths(args.out, args.tag)
     instances = []
     for city in cities:
-        instances += C.ensure_instances(args.out, f"table2_instances/{city}", city, sizes, args.count, args.seed,
-                                        max_points=args.max_points)
+        instances += C.ensure_instances(
+            args.out, f"table2_instances/{city}", city, sizes, args.count, args.seed, max_points=args.max_points
+        )
     redone = C.redo([files["csv"]], args.redo)
-    C.check_settings(files["csv"], {
-        "max_points": args.max_points,
-        **{f"time_limit[{r.name}]": args.time_limit for r in runs if r.anytime},
-        **C.weights_settings(runs),
-    }, forget=redone)
+    C.check_settings(
+        files["csv"],
+        {
+            "max_points": args.max_points,
+            **{f"time_limit[{r.name}]": args.time_limit for r in runs if r.anytime},
+            **C.weights_settings(runs),
+        },
+        forget=redone,
+    )
     rows = C.run_timed(instances, runs, files["csv"], args)
     md = summary_markdown(rows, cities, sizes, [r.name for r in runs], C.command_line("table2_cities", argv))
     return C.report(md, files["md"], files["csv"], files["md"])

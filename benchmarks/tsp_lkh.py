@@ -81,11 +81,15 @@ def main(argv: list[str] | None = None) -> int:
                 ils[k][1].append(t1 - t0 + time.perf_counter() - t3)
                 ils[k][0].append(route_length_nb(dist, r, r.shape[0]) / lkh)
         extra = [(k, float(np.mean(v[0])), float(np.mean(v[1]))) for k, v in ils.items()]
-        rows.append((n, float(np.mean(ratios)), float(np.max(ratios)), float(np.mean(t_kernel)),
-                     float(np.mean(t_lkh)), extra))
-        print(f"n={n}: kernel/LKH length {rows[-1][1]:.4f} (max {rows[-1][2]:.4f}), "
-              f"kernel {rows[-1][3] * 1e3:.1f} ms, LKH {rows[-1][4] * 1e3:.0f} ms per tour; "
-              + ", ".join(f"{k} kicks {r:.4f} in {t * 1e3:.1f} ms" for k, r, t in extra), flush=True)
+        rows.append(
+            (n, float(np.mean(ratios)), float(np.max(ratios)), float(np.mean(t_kernel)), float(np.mean(t_lkh)), extra)
+        )
+        print(
+            f"n={n}: kernel/LKH length {rows[-1][1]:.4f} (max {rows[-1][2]:.4f}), "
+            f"kernel {rows[-1][3] * 1e3:.1f} ms, LKH {rows[-1][4] * 1e3:.0f} ms per tour; "
+            + ", ".join(f"{k} kicks {r:.4f} in {t * 1e3:.1f} ms" for k, r, t in extra),
+            flush=True,
+        )
     lines = [
         "# Routing kernel against LKH-3 (elkai)",
         "",
@@ -95,8 +99,11 @@ def main(argv: list[str] | None = None) -> int:
         "| n | kernel / LKH length (mean) | max | kernel ms/tour | LKH ms/tour |"
         + "".join(f" kernel + {k} kicks / LKH | ms/tour |" for k in a.kicks),
         "|---|---|---|---|---|" + "---|---|" * len(a.kicks),
-        *(f"| {n} | {r:.4f} | {mx:.4f} | {tk * 1e3:.1f} | {tl * 1e3:.0f} |"
-          + "".join(f" {rk:.4f} | {tt * 1e3:.1f} |" for _, rk, tt in ex) for n, r, mx, tk, tl, ex in rows),
+        *(
+            f"| {n} | {r:.4f} | {mx:.4f} | {tk * 1e3:.1f} | {tl * 1e3:.0f} |"
+            + "".join(f" {rk:.4f} | {tt * 1e3:.1f} |" for _, rk, tt in ex)
+            for n, r, mx, tk, tl, ex in rows
+        ),
         "",
     ]
     a.out.write_text("\n".join(lines))

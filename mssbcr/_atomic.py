@@ -75,8 +75,7 @@ def atomic_writer(
     fd = _create(tmp)
     try:
         try:
-            fh: IO[Any] = (os.fdopen(fd, "w", encoding=encoding, newline=newline) if mode == "w"
-                           else os.fdopen(fd, "wb"))
+            fh: IO[Any] = os.fdopen(fd, "w", encoding=encoding, newline=newline) if mode == "w" else os.fdopen(fd, "wb")
         except BaseException:
             os.close(fd)
             raise

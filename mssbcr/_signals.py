@@ -50,7 +50,6 @@ def sigint_ignored() -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
 
 
-
 class StopSignals:
     """While active (main thread only): the first SIGINT/SIGTERM sets ``signum`` and raises
     :class:`KeyboardInterrupt`; later ones only count. A wakeup pipe (:func:`signal.set_wakeup_fd`) also
@@ -130,8 +129,6 @@ class StopSignals:
                 with contextlib.suppress(OSError):
                     os.close(fd)
             self._pipe = None
-
-
 
 
 __all__ = ["StopSignals", "ignore_sigint", "sigint_ignored"]

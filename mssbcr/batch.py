@@ -106,9 +106,7 @@ def _find(paths: Iterable[str | Path], exclude: Iterable[str | Path]) -> dict[st
     return out
 
 
-def find_instance_files(
-    paths: Iterable[str | Path], *, exclude: Iterable[str | Path] = ()
-) -> list[str]:
+def find_instance_files(paths: Iterable[str | Path], *, exclude: Iterable[str | Path] = ()) -> list[str]:
     """The instance files named by ``paths``, in order, each once, as path strings.
 
     A file is taken whatever its suffix; a folder is searched recursively for ``*.json`` and ``*.txt``
@@ -119,8 +117,6 @@ def find_instance_files(
     JSON files whose ``format`` tag is not an instance's, such as solution files.)
     """
     return list(_find(paths, exclude))
-
-
 
 
 def _not_an_instance(path: str) -> str | None:
@@ -205,18 +201,28 @@ def make_tasks(
                 skipped[fmt] = skipped.get(fmt, 0) + 1
                 continue
         for seed in seeds:
-            sol_path = None if sol_dir is None else str(
-                sol_dir / solution_file_name(path, name, seed, time_limit, params)
+            sol_path = (
+                None if sol_dir is None else str(sol_dir / solution_file_name(path, name, seed, time_limit, params))
             )
-            tasks.append(Task(instance=path, instance_json=text, read_error=err, method=method, seed=seed,
-                              time_limit=time_limit, refine=refine, params=params, solution_path=sol_path))
+            tasks.append(
+                Task(
+                    instance=path,
+                    instance_json=text,
+                    read_error=err,
+                    method=method,
+                    seed=seed,
+                    time_limit=time_limit,
+                    refine=refine,
+                    params=params,
+                    solution_path=sol_path,
+                )
+            )
     if skipped:
         what = ", ".join(f"{n} {fmt!r}" for fmt, n in sorted(skipped.items()))
         logger.warning("skipped %d JSON file(s) that are not instances (%s)", sum(skipped.values()), what)
     if not tasks and skipped:
         raise FormatError("no instance files to solve: every JSON file found is a solution or another format")
     return tasks
-
 
 
 # ---------------------------------------------------------------------------------------------- one run
@@ -272,8 +278,13 @@ def run_task(task: Task) -> dict[str, Any]:
             record = failure_record(task, error_message(exc), elapsed=time.perf_counter() - start, **sizes)
         else:
             record = result.to_record()
-            record.update(instance=task.instance, method=task.name, params=params_text(task.params),
-                          time_limit=time_limit_text(task.time_limit), solution=written)
+            record.update(
+                instance=task.instance,
+                method=task.name,
+                params=params_text(task.params),
+                time_limit=time_limit_text(task.time_limit),
+                solution=written,
+            )
     lines = _warning_lines(caught)
     if lines:
         record["warnings"] = lines
@@ -281,9 +292,13 @@ def run_task(task: Task) -> dict[str, Any]:
 
 
 _PROBE_INSTANCE: dict[str, Any] = {
-    "format": INSTANCE_FORMAT, "name": "parameter-check", "depots": [[0.0, 0.0]],
-    "nodes": [[0.1, 0.0], [0.0, 0.1], [0.1, 0.1]], "rewards": [1.0, 2.0, 3.0],
-    "agents": [{"start": 0, "end": 0, "budget": 1.0}, {"start": 0, "end": 0, "budget": 0.3}], "distances": None,
+    "format": INSTANCE_FORMAT,
+    "name": "parameter-check",
+    "depots": [[0.0, 0.0]],
+    "nodes": [[0.1, 0.0], [0.0, 0.1], [0.1, 0.1]],
+    "rewards": [1.0, 2.0, 3.0],
+    "agents": [{"start": 0, "end": 0, "budget": 1.0}, {"start": 0, "end": 0, "budget": 0.3}],
+    "distances": None,
 }
 
 
@@ -306,7 +321,6 @@ def check_params(method: str, params: dict | None, *, refine: bool = False, time
             raise
         except Exception:  # not the parameters' fault: the batch reports it per row
             logger.debug("parameter check of %r:\n%s", method, traceback.format_exc())
-
 
 
 # ---------------------------------------------------------------------------------------------- batch
@@ -360,8 +374,6 @@ class BatchInterrupted(KeyboardInterrupt):
         )
 
 
-
-
 @dataclass
 class _Plan:
     """What one :func:`run_batch` call does and has done: the tasks still to run, the old error rows they
@@ -390,8 +402,14 @@ class _Plan:
             self.failures.append((row_key(record), str(record["error"])))
 
     def summary(self) -> BatchSummary:
-        return BatchSummary(out_csv=self.out_csv, total=self.total, skipped=self.total - len(self.pending),
-                            ran=self.ran, failed=len(self.failures) + self.kept_errors, failures=tuple(self.failures))
+        return BatchSummary(
+            out_csv=self.out_csv,
+            total=self.total,
+            skipped=self.total - len(self.pending),
+            ran=self.ran,
+            failed=len(self.failures) + self.kept_errors,
+            failures=tuple(self.failures),
+        )
 
 
 def _log_warnings(record: dict[str, Any]) -> None:
@@ -399,8 +417,9 @@ def _log_warnings(record: dict[str, Any]) -> None:
     lines = record.get("warnings") or []
     if isinstance(lines, list | tuple):
         for line in lines:
-            logger.warning("%s (%s, seed %s): %s", record.get("instance"), record.get("method"),
-                           record.get("seed"), line)
+            logger.warning(
+                "%s (%s, seed %s): %s", record.get("instance"), record.get("method"), record.get("seed"), line
+            )
 
 
 def _run_pending(executor: Executor, plan: _Plan, out: Path, progress: bool) -> None:
@@ -412,8 +431,9 @@ def _run_pending(executor: Executor, plan: _Plan, out: Path, progress: bool) -> 
     with (
         stop,
         ResultsWriter(out, drop_keys=plan.retried) as writer,
-        tqdm(total=len(plan.pending), desc="solve", unit="run", file=sys.stderr, disable=not progress,
-             dynamic_ncols=True) as bar,
+        tqdm(
+            total=len(plan.pending), desc="solve", unit="run", file=sys.stderr, disable=not progress, dynamic_ncols=True
+        ) as bar,
     ):
         try:
             if not plan.pending:

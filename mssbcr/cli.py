@@ -258,8 +258,13 @@ def cmd_methods(args: argparse.Namespace) -> int:
     specs = all_specs()
     if args.json:
         rows = [
-            {"name": n, "available": s.available, "missing": s.missing(), "extra": s.extra,
-             "description": s.description}
+            {
+                "name": n,
+                "available": s.available,
+                "missing": s.missing(),
+                "extra": s.extra,
+                "description": s.description,
+            }
             for n, s in specs.items()
         ]
         print(json.dumps(rows))
@@ -313,28 +318,63 @@ def _add_solve(sub: Any) -> None:
     )
     p.add_argument("paths", nargs="+", metavar="FILE_OR_DIR", help="instance files or folders")
     p.add_argument("--method", required=True, help="a method from 'mssbcr methods'")
-    p.add_argument("--time-limit", type=_positive_float, default=None, metavar="S",
-                   help="seconds per run (default: the method decides)")
-    p.add_argument("--seed", type=_int_at_least(0), nargs="+", action="extend", default=None, metavar="N",
-                   help="one or more seeds, one run each (default: 0); put it after the files")
-    p.add_argument("--jobs", type=_int_at_least(1), default=None, metavar="K",
-                   help="worker processes (default: 1, in this process; with --executor dask and no "
-                   "--scheduler: the LocalCluster's workers, default one per core)")
+    p.add_argument(
+        "--time-limit",
+        type=_positive_float,
+        default=None,
+        metavar="S",
+        help="seconds per run (default: the method decides)",
+    )
+    p.add_argument(
+        "--seed",
+        type=_int_at_least(0),
+        nargs="+",
+        action="extend",
+        default=None,
+        metavar="N",
+        help="one or more seeds, one run each (default: 0); put it after the files",
+    )
+    p.add_argument(
+        "--jobs",
+        type=_int_at_least(1),
+        default=None,
+        metavar="K",
+        help="worker processes (default: 1, in this process; with --executor dask and no "
+        "--scheduler: the LocalCluster's workers, default one per core)",
+    )
     p.add_argument("--out", required=True, metavar="CSV", help="results CSV (appended; created if missing)")
-    p.add_argument("--solutions", metavar="DIR", default=None,
-                   help="also write each solution as JSON into DIR, one file per run (named "
-                   "<instance path>.<method>.s<seed>.<hash>.json; the CSV's solution column has the path)")
-    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
-                   help="a method parameter; VALUE is parsed as JSON when possible (repeatable)")
-    p.add_argument("--params-file", metavar="TOML", default=None,
-                   help="method parameters from a TOML file (its [METHOD] table if present); --param overrides")
+    p.add_argument(
+        "--solutions",
+        metavar="DIR",
+        default=None,
+        help="also write each solution as JSON into DIR, one file per run (named "
+        "<instance path>.<method>.s<seed>.<hash>.json; the CSV's solution column has the path)",
+    )
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a method parameter; VALUE is parsed as JSON when possible (repeatable)",
+    )
+    p.add_argument(
+        "--params-file",
+        metavar="TOML",
+        default=None,
+        help="method parameters from a TOML file (its [METHOD] table if present); --param overrides",
+    )
     p.add_argument("--refine", action="store_true", help="pass each solution through the 'refine' method")
     p.add_argument("--executor", choices=("local", "dask"), default="local", help="where runs happen")
-    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                   help="Dask scheduler address or scheduler file (default: a LocalCluster)")
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="Dask scheduler address or scheduler file (default: a LocalCluster)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--no-retry-errors", action="store_true",
-                   help="treat rows with an error as done (do not retry them)")
+    p.add_argument(
+        "--no-retry-errors", action="store_true", help="treat rows with an error as done (do not retry them)"
+    )
     p.set_defaults(func=cmd_solve)
 
 
@@ -354,15 +394,33 @@ def _add_builtins(sub: Any) -> None:
         "<DIR>/<kind>_M<M>_N<N>_s<seed>.json; the same arguments give byte-identical files.",
     )
     p.add_argument("kind", choices=("uniform", "incidents"))
-    p.add_argument("--size", type=_size, nargs="+", action="extend", required=True, metavar="MxN",
-                   help="agents x nodes, e.g. 5x50 (one or more)")
+    p.add_argument(
+        "--size",
+        type=_size,
+        nargs="+",
+        action="extend",
+        required=True,
+        metavar="MxN",
+        help="agents x nodes, e.g. 5x50 (one or more)",
+    )
     p.add_argument("--count", type=_int_at_least(1), default=1, metavar="K", help="instances per size")
     p.add_argument("--seed", type=_int_at_least(0), default=0, metavar="S", help="seed of the first instance")
-    p.add_argument("--budget-range", type=float, nargs=2, default=(0.0, 2.0), metavar=("LO", "HI"),
-                   help="agent budgets ~ U[LO, HI] (default: 0 2)")
+    p.add_argument(
+        "--budget-range",
+        type=float,
+        nargs=2,
+        default=(0.0, 2.0),
+        metavar=("LO", "HI"),
+        help="agent budgets ~ U[LO, HI] (default: 0 2)",
+    )
     p.add_argument("--city", default=None, help="incidents: the city (see mssbcr.generators.cities())")
-    p.add_argument("--max-points", type=_int_at_least(1), default=None, metavar="P",
-                   help="incidents: cluster a seeded subsample of P points (faster)")
+    p.add_argument(
+        "--max-points",
+        type=_int_at_least(1),
+        default=None,
+        metavar="P",
+        help="incidents: cluster a seeded subsample of P points (faster)",
+    )
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder")
     p.set_defaults(func=cmd_generate)
 
@@ -403,9 +461,7 @@ def _add_plugins(sub: Any, wanted: str | None) -> None:
             reason = f"{ep.value} failed to load ({error_message(exc)})"
             if ep.name not in sub.choices:
                 # prefix_chars that no argument uses: whatever follows the name is taken as it is
-                p = sub.add_parser(
-                    ep.name, help=f"(unavailable: {reason})", add_help=False, prefix_chars="\0"
-                )
+                p = sub.add_parser(ep.name, help=f"(unavailable: {reason})", add_help=False, prefix_chars="\0")
                 p.add_argument("rest", nargs=argparse.REMAINDER)
                 p.set_defaults(func=_unavailable(ep.name, reason))
             if wanted is None:
@@ -473,8 +529,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 args = parser.parse_args(argv)
             except SystemExit as exc:  # argparse: --help, --version, or a usage error (already printed)
                 return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
-            level = logging.ERROR if args.quiet else (
-                logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)]
+            level = (
+                logging.ERROR if args.quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)]
+            )
             for lg in loggers:
                 lg.setLevel(level)
             try:
@@ -492,13 +549,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return 1
             except MemoryError:  # e.g. generate --size 100000000x100000000, a TOP file with m = 10**11
                 logger.debug("traceback", exc_info=True)
-                print("mssbcr: error: out of memory: the instance or its distance matrix is too large",
-                      file=sys.stderr)
+                print("mssbcr: error: out of memory: the instance or its distance matrix is too large", file=sys.stderr)
                 return 1
             except Exception as exc:  # a bug (here or in a plugin): still one line; -vv logs the traceback
                 logger.debug("traceback", exc_info=True)
-                print(f"mssbcr: error: unexpected {error_message(exc)[:300]} (this is a "
-                      "bug; rerun with -vv for the traceback)", file=sys.stderr)
+                print(
+                    f"mssbcr: error: unexpected {error_message(exc)[:300]} (this is a "
+                    "bug; rerun with -vv for the traceback)",
+                    file=sys.stderr,
+                )
                 return 1
             except KeyboardInterrupt:
                 print("mssbcr: interrupted (rows already written are kept; rerun to resume)", file=sys.stderr)

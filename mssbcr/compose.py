@@ -188,8 +188,7 @@ def _feasible(instance: Instance, solution: Solution) -> bool:
         return False
 
 
-def _hook_callable(hook: Hook, progress: Progress,
-                   stats: dict[str, Any]) -> Callable[..., Outcome | None]:
+def _hook_callable(hook: Hook, progress: Progress, stats: dict[str, Any]) -> Callable[..., Outcome | None]:
     spec = registry.all_specs().get(hook.method)
 
     def call(solution: Solution | None = None, deadline: Deadline | None = None, **params: Any) -> Outcome | None:
@@ -216,8 +215,9 @@ class Pipeline:
     name: str
     stages: tuple[Stage, ...]
 
-    def __call__(self, instance: Instance, *, time_limit: float | Deadline | None = None, seed: int = 0,
-                 **params: Any) -> Outcome:
+    def __call__(
+        self, instance: Instance, *, time_limit: float | Deadline | None = None, seed: int = 0, **params: Any
+    ) -> Outcome:
         progress = Progress(instance, Deadline.after(time_limit), seed, params)
         stats: dict[str, Any] = {"pipeline": {"name": self.name, "stages": []}}
         initial = params.get("initial")
@@ -230,10 +230,15 @@ class Pipeline:
                 stats[stage.key] = "skipped: no time left"
             else:
                 self._run_stage(stage, i == len(self.stages) - 1, progress, stats)
-        status = Status.NO_SOLUTION if progress.best is None else Status.OPTIMAL if progress.proven \
-            else Status.FEASIBLE
-        return Outcome(progress.best, status, objective=None if progress.best is None else progress.reward,
-                       bound=progress.bound, incumbents=progress.incumbents, stats=stats)
+        status = Status.NO_SOLUTION if progress.best is None else Status.OPTIMAL if progress.proven else Status.FEASIBLE
+        return Outcome(
+            progress.best,
+            status,
+            objective=None if progress.best is None else progress.reward,
+            bound=progress.bound,
+            incumbents=progress.incumbents,
+            stats=stats,
+        )
 
     def _run_stage(self, stage: Stage, last: bool, progress: Progress, stats: dict[str, Any]) -> None:
         if stage.when is not None and not stage.when(progress):
@@ -244,8 +249,11 @@ class Pipeline:
             stats[stage.key] = "unavailable"
             return
         run = spec.load()
-        deadline = progress.deadline if last and stage.share == 1.0 and stage.cap is None \
+        deadline = (
+            progress.deadline
+            if last and stage.share == 1.0 and stage.cap is None
             else progress.deadline.share(stage.share, stage.cap)
+        )
         kwargs: dict[str, Any] = dict(stage.params)
         if stage.main:  # the call's parameters, its ``initial`` included (the backend validates it)
             kwargs.update(progress.params)
@@ -268,8 +276,13 @@ class Pipeline:
             stats[stage.key] = {**dict(out.stats), **({"hooks": sub} if sub else {})}
         if len(runs) > 1:  # a stage run from several starts: each start's result
             stats[stage.key]["starts"] = runs
-        stats["pipeline"]["stages"].append({"stage": stage.key, "seconds": round(time.perf_counter() - began, 6),
-                                            "reward": None if progress.best is None else progress.reward})
+        stats["pipeline"]["stages"].append(
+            {
+                "stage": stage.key,
+                "seconds": round(time.perf_counter() - began, 6),
+                "reward": None if progress.best is None else progress.reward,
+            }
+        )
 
 
 def _starts(stage: Stage, spec: registry.MethodSpec, progress: Progress) -> list[Solution | None]:

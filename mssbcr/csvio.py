@@ -277,8 +277,7 @@ class ResultsFile:
         header = tuple(next(csv.reader([lines[0]]), []))
         if header not in _HEADERS:
             raise FormatError(
-                f"{p}: not a mssbcr results CSV: header must be {','.join(FIELDS)!r}, "
-                f"got {','.join(header)[:200]!r}"
+                f"{p}: not a mssbcr results CSV: header must be {','.join(FIELDS)!r}, got {','.join(header)[:200]!r}"
             )
         rows = []
         current = header == FIELDS
@@ -298,9 +297,7 @@ class ResultsFile:
 
     def keys(self, *, with_errors: bool = True) -> set[Key]:
         """Keys of the rows; ``with_errors=False`` leaves out rows whose ``error`` is non-empty."""
-        return {
-            row_key(r, f"{self.path}") for r in self.rows if with_errors or not r.get("error")
-        }
+        return {row_key(r, f"{self.path}") for r in self.rows if with_errors or not r.get("error")}
 
     def error_keys(self) -> set[Key]:
         """Keys that have a row with an error and no row without one."""
@@ -501,8 +498,11 @@ def check_settings(path: str | os.PathLike[str], settings: Mapping[str, Any], fo
     old: dict[str, Any] = {}
     gone = set(forget)
     if side.exists() and p.exists():
-        old = {k: v for k, v in json.loads(side.read_text()).items()
-               if not (k.endswith("]") and k[k.rfind("[") + 1: -1] in gone)}
+        old = {
+            k: v
+            for k, v in json.loads(side.read_text()).items()
+            if not (k.endswith("]") and k[k.rfind("[") + 1 : -1] in gone)
+        }
         clash = {k: (old[k], v) for k, v in settings.items() if k in old and old[k] != v}
         if clash:
             text = "; ".join(f"{k}: {a!r} before, {b!r} now" for k, (a, b) in sorted(clash.items()))
@@ -513,7 +513,23 @@ def check_settings(path: str | os.PathLike[str], settings: Mapping[str, Any], fo
 
 
 __all__ = [
-    "BATCH_FIELDS", "FIELDS", "HEADER_LINE", "LEGACY_FIELDS", "PRE_STATS_FIELDS", "ResultsFile", "ResultsWriter",
-    "check_appendable", "check_settings", "drop_method_rows", "format_row", "params_text", "read_results",
-    "results_lock", "row_key", "row_stats", "settings_path", "time_limit_text", "upgrade_legacy",
+    "BATCH_FIELDS",
+    "FIELDS",
+    "HEADER_LINE",
+    "LEGACY_FIELDS",
+    "PRE_STATS_FIELDS",
+    "ResultsFile",
+    "ResultsWriter",
+    "check_appendable",
+    "check_settings",
+    "drop_method_rows",
+    "format_row",
+    "params_text",
+    "read_results",
+    "results_lock",
+    "row_key",
+    "row_stats",
+    "settings_path",
+    "time_limit_text",
+    "upgrade_legacy",
 ]

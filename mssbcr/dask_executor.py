@@ -117,8 +117,10 @@ def _write_on_client(task: Any, record: dict[str, Any], text: str) -> dict[str, 
         write_solution_file(text, out)
     except OSError as exc:
         failed = failure_record(
-            task, f"could not write the solution file {task.solution_path}: {exc.strerror or exc}",
-            elapsed=float(record.get("time_s") or 0.0), num_nodes=record.get("num_nodes", ""),
+            task,
+            f"could not write the solution file {task.solution_path}: {exc.strerror or exc}",
+            elapsed=float(record.get("time_s") or 0.0),
+            num_nodes=record.get("num_nodes", ""),
             num_agents=record.get("num_agents", ""),
         )
         if record.get("warnings"):

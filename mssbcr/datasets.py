@@ -86,9 +86,7 @@ def city_points(city: str) -> np.ndarray:
         raise DataNotFoundError(f"city must be a city name (one of {cities()}), got {city!r}")
     path = data_dir() / "cities" / f"{city}{_CITY_SUFFIX}"
     if not path.is_file():
-        raise DataNotFoundError(
-            f"no incident data for city {city!r} (known: {', '.join(cities()) or 'none'})"
-        )
+        raise DataNotFoundError(f"no incident data for city {city!r} (known: {', '.join(cities()) or 'none'})")
     return _load_points(str(path.resolve()))
 
 

@@ -119,5 +119,4 @@ class Deadline:
         return Deadline(seconds, now)
 
 
-__all__ = ["MIN_LIMIT", "RESERVE_FIXED", "RESERVE_FRACTION", "RESERVE_MAX", "Deadline", "check_time_limit",
-           "reserve"]
+__all__ = ["MIN_LIMIT", "RESERVE_FIXED", "RESERVE_FRACTION", "RESERVE_MAX", "Deadline", "check_time_limit", "reserve"]

@@ -37,7 +37,9 @@ def _watch_parent(parent: int) -> None:
 
 
 def _init_worker(
-    manual_specs: dict[str, registry.MethodSpec], log_level: int, parent: int | None = None,
+    manual_specs: dict[str, registry.MethodSpec],
+    log_level: int,
+    parent: int | None = None,
     death_signal: bool = False,
 ) -> None:
     """Prepare a fresh worker process: see the methods registered programmatically in the parent, ignore
@@ -85,8 +87,6 @@ class Executor(Protocol):
     def close(self) -> None: ...
 
 
-
-
 class LocalExecutor:
     """Run tasks on this machine: in this process (``jobs=1``) or in ``jobs`` worker processes.
 
@@ -112,8 +112,7 @@ class LocalExecutor:
                 max_workers=self.jobs,
                 mp_context=multiprocessing.get_context("spawn"),
                 initializer=_init_worker,
-                initargs=(registry.manual_specs(), logging.getLogger("mssbcr").getEffectiveLevel(), os.getpid(),
-                          main),
+                initargs=(registry.manual_specs(), logging.getLogger("mssbcr").getEffectiveLevel(), os.getpid(), main),
             )
         return self._pool
 
@@ -174,7 +173,6 @@ class LocalExecutor:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
 
 
 __all__ = ["Executor", "LocalExecutor"]

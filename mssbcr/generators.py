@@ -123,9 +123,7 @@ def _distinct(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.column_stack([u.real, u.imag]), counts.astype(np.int64)
 
 
-def _cluster(
-    locations: np.ndarray, counts: np.ndarray, k: int, random_state: int
-) -> tuple[np.ndarray, np.ndarray]:
+def _cluster(locations: np.ndarray, counts: np.ndarray, k: int, random_state: int) -> tuple[np.ndarray, np.ndarray]:
     """K-Means centres ``(k, 2)`` and cluster sizes ``(k,)`` (int64) of points given as distinct
     ``locations`` ``(L, 2)`` with multiplicities ``counts`` ``(L,)`` (see :func:`_distinct`).
 
@@ -215,8 +213,7 @@ def _clustered(
     if distinct < k:
         used = f"{city} with max_points = {max_points}" if subsample else city
         raise InvalidParameterError(
-            f"num_agents + num_nodes = {k} clusters need at least {k} distinct points, "
-            f"but {used} has {distinct}"
+            f"num_agents + num_nodes = {k} clusters need at least {k} distinct points, but {used} has {distinct}"
         )
     centres, sizes = _cluster(locations, counts, k, int(rng.integers(0, 2**31 - 1)))
     return centres, sizes, subsample
@@ -238,14 +235,19 @@ def incident_clusters(
 
 
 # ---------------------------------------------------------------------------------------------- sets
-def generate(kind: str, num_agents: int, num_nodes: int, seed: int = 0, *,
-             budget_range: tuple[float, float] = (0.0, 2.0), max_points: int | None = None) -> Instance:
+def generate(
+    kind: str,
+    num_agents: int,
+    num_nodes: int,
+    seed: int = 0,
+    *,
+    budget_range: tuple[float, float] = (0.0, 2.0),
+    max_points: int | None = None,
+) -> Instance:
     """One instance of ``kind``: ``"uniform"`` (:func:`uniform`) or a city name (:func:`incidents`)."""
     if kind == "uniform":
         if max_points is not None:
-            raise InvalidParameterError(
-                f"max_points applies to city instances only, got {max_points!r} for uniform"
-            )
+            raise InvalidParameterError(f"max_points applies to city instances only, got {max_points!r} for uniform")
         return uniform(num_agents, num_nodes, seed, budget_range=budget_range)
     if isinstance(kind, str) and kind in cities():
         return incidents(kind, num_agents, num_nodes, seed, budget_range=budget_range, max_points=max_points)
@@ -279,9 +281,7 @@ def write_set(
     _check_range("budget_range", budget_range)
     if max_points is not None:
         if kind == "uniform":
-            raise InvalidParameterError(
-                f"max_points applies to city instances only, got {max_points!r} for uniform"
-            )
+            raise InvalidParameterError(f"max_points applies to city instances only, got {max_points!r} for uniform")
         _check_count("max_points", max_points, 1)
     pairs: list[tuple[int, int]] = []
     for q, size in enumerate(sizes):

@@ -32,8 +32,7 @@ def _first_unreachable(net: StreetNetwork, labels: list[Hashable]) -> str | None
     if miss.size:  # location 0 misses some: its row is the first with a gap
         return f"graph node {labels[int(miss[0])]!r} cannot be reached from {labels[0]!r}"
     back = np.zeros(net.num_graph_nodes, dtype=bool)
-    back[breadth_first_order(net._graph(transpose=True), int(loc[0]), directed=True,
-                             return_predecessors=False)] = True
+    back[breadth_first_order(net._graph(transpose=True), int(loc[0]), directed=True, return_predecessors=False)] = True
     j = int(np.flatnonzero(~back[loc])[0])  # the first location that cannot reach location 0 (its first target)
     return f"graph node {labels[0]!r} cannot be reached from {labels[j]!r}"
 
@@ -110,8 +109,9 @@ def build_from_graph(
     return dict(depots=coords[:D], nodes=coords[D:].reshape(-1, 2), network=net, **common)
 
 
-def _network_of(graph: Any, matrix: bool, depots: Sequence[Hashable], sites: Sequence[Hashable],
-                locs: list[Hashable], weight: str) -> tuple[StreetNetwork, int]:
+def _network_of(
+    graph: Any, matrix: bool, depots: Sequence[Hashable], sites: Sequence[Hashable], locs: list[Hashable], weight: str
+) -> tuple[StreetNetwork, int]:
     """The :class:`StreetNetwork` of a scipy matrix or a networkx graph with the locations on it, and the
     number of graph nodes; a depot or site that is not a node, or a bad weight, is an error naming it."""
     if matrix:
@@ -154,8 +154,9 @@ def _network_of(graph: Any, matrix: bool, depots: Sequence[Hashable], sites: Seq
     return StreetNetwork._from_canonical(indptr, indices, data, node_of, directed), n
 
 
-def _site_rewards(graph: Any, matrix: bool, sites: Sequence[Hashable],
-                  rewards: Sequence[float] | Mapping[Hashable, float] | str) -> list[float]:
+def _site_rewards(
+    graph: Any, matrix: bool, sites: Sequence[Hashable], rewards: Sequence[float] | Mapping[Hashable, float] | str
+) -> list[float]:
     """The sites' rewards from a node attribute name, a mapping site -> reward, or a sequence."""
     if isinstance(rewards, str):
         if matrix:
@@ -179,8 +180,9 @@ def _site_rewards(graph: Any, matrix: bool, sites: Sequence[Hashable],
     return list(rewards)
 
 
-def _location_coords(graph: Any, matrix: bool, locs: list[Hashable], pos: Any, n: int,
-                     node_of: np.ndarray) -> tuple[np.ndarray | None, str | None]:
+def _location_coords(
+    graph: Any, matrix: bool, locs: list[Hashable], pos: Any, n: int, node_of: np.ndarray
+) -> tuple[np.ndarray | None, str | None]:
     """``(coordinates of the locations or None, why there are none)`` from ``pos`` (see
     :func:`build_from_graph`)."""
     if isinstance(pos, str):
@@ -215,12 +217,16 @@ def street_grid(rows: int, cols: int, spacing: float = 1.0, jitter: float = 0.0,
     check_int("rows", rows, 1, numpy=True)
     check_int("cols", cols, 1, numpy=True)
     check_int("seed", seed, 0, numpy=True)
-    if isinstance(spacing, bool) or not isinstance(spacing, int | float | np.integer | np.floating) or not (
-        math.isfinite(spacing) and spacing > 0
+    if (
+        isinstance(spacing, bool)
+        or not isinstance(spacing, int | float | np.integer | np.floating)
+        or not (math.isfinite(spacing) and spacing > 0)
     ):
         raise InvalidParameterError(f"spacing must be a finite number > 0, got {shown(spacing)}")
-    if isinstance(jitter, bool) or not isinstance(jitter, int | float | np.integer | np.floating) or not (
-        0 <= jitter < 0.5
+    if (
+        isinstance(jitter, bool)
+        or not isinstance(jitter, int | float | np.integer | np.floating)
+        or not (0 <= jitter < 0.5)
     ):
         raise InvalidParameterError(f"jitter must be a number in [0, 0.5), got {shown(jitter)}")
     rows, cols, spacing, jitter = int(rows), int(cols), float(spacing), float(jitter)
@@ -235,7 +241,7 @@ def street_grid(rows: int, cols: int, spacing: float = 1.0, jitter: float = 0.0,
     w = np.hypot(d[:, 0], d[:, 1])
     g = nx.Graph()
     g.add_nodes_from((int(i), {"pos": (float(x), float(y))}) for i, (x, y) in enumerate(xy.tolist()))
-    g.add_edges_from((int(a), int(b), {"weight": float(x)}) for a, b, x in zip(u.tolist(), v.tolist(), w.tolist(),
-                                                                                strict=True))
+    g.add_edges_from(
+        (int(a), int(b), {"weight": float(x)}) for a, b, x in zip(u.tolist(), v.tolist(), w.tolist(), strict=True)
+    )
     return g
-

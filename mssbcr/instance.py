@@ -157,9 +157,7 @@ def _int_array(name: str, value: Any, length: int, upper: int, what: str) -> np.
     try:
         arr = np.asarray(value)
     except (TypeError, ValueError, OverflowError, RecursionError):  # ragged, or nested beyond numpy
-        raise InvalidInstanceError(
-            f"{name} must be one depot index per agent ({length}), got {shown(value)}"
-        ) from None
+        raise InvalidInstanceError(f"{name} must be one depot index per agent ({length}), got {shown(value)}") from None
     if arr.ndim != 1 or arr.shape[0] != length:
         raise InvalidInstanceError(f"{name} must have one entry per agent ({length}), got shape {arr.shape}")
     out = np.empty(length, dtype=np.int64)
@@ -296,9 +294,7 @@ class Instance:
             raise InvalidInstanceError("budgets must hold at least one agent, got none")
         neg = np.flatnonzero(budgets < 0)
         if neg.size:
-            raise InvalidInstanceError(
-                f"agents[{neg[0]}].budget must be finite and >= 0, got {budgets[neg[0]]}"
-            )
+            raise InvalidInstanceError(f"agents[{neg[0]}].budget must be finite and >= 0, got {budgets[neg[0]]}")
         if self.starts is None:
             if D == M:
                 starts = np.arange(M, dtype=np.int64)
@@ -527,8 +523,7 @@ class Instance:
             if bad.size:
                 shown = ", ".join(str(int(i)) for i in bad[:10]) + (", ..." if bad.size > 10 else "")
                 out.append(
-                    f"{self.name}: {bad.size} node(s) cannot be reached by any agent within its budget "
-                    f"(nodes {shown})"
+                    f"{self.name}: {bad.size} node(s) cannot be reached by any agent within its budget (nodes {shown})"
                 )
         return out
 
@@ -565,7 +560,7 @@ class Instance:
     def __repr__(self) -> str:
         return (
             f"Instance(name={self.name!r}, N={self.num_nodes}, M={self.num_agents}, D={self.num_depots}, "
-            f"distances={ {'matrix': 'explicit'}.get(self.metric, self.metric)})"
+            f"distances={ {'matrix': 'explicit'}.get(self.metric, self.metric) })"
         )
 
     # ------------------------------------------------------------------ constructors
@@ -596,5 +591,8 @@ class Instance:
         """
         from .graphs import build_from_graph
 
-        return cls(**build_from_graph(graph, depots, sites, rewards, budgets, starts=starts, ends=ends,
-                                      weight=weight, pos=pos, name=name))
+        return cls(
+            **build_from_graph(
+                graph, depots, sites, rewards, budgets, starts=starts, ends=ends, weight=weight, pos=pos, name=name
+            )
+        )

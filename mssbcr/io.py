@@ -79,9 +79,7 @@ def _reject_unknown(data: dict[str, Any], known: tuple[str, ...], where: str, wh
     """A misspelt optional field (``"distance"``, ``"ned"``) would silently fall back to its default."""
     unknown = [k for k in data if k not in known]
     if unknown:
-        raise FormatError(
-            f"{where}: unknown field {unknown[0]!r} in {what} (known fields: {', '.join(known)})"
-        )
+        raise FormatError(f"{where}: unknown field {unknown[0]!r} in {what} (known fields: {', '.join(known)})")
 
 
 def _check_object(data: Any, where: str, fmt: str, fields: Any, what: str) -> None:
@@ -122,9 +120,16 @@ def instance_from_dict(data: Any, where: str = "instance") -> Instance:
         b = a["budget"]
         budgets.append(b)
     try:
-        return Instance(depots=depots if depots else [], nodes=nodes if nodes else [], rewards=rewards,
-                        budgets=budgets, starts=starts, ends=ends, distances=distances,  # type: ignore[arg-type]
-                        name=name)
+        return Instance(
+            depots=depots if depots else [],
+            nodes=nodes if nodes else [],
+            rewards=rewards,
+            budgets=budgets,
+            starts=starts,
+            ends=ends,
+            distances=distances,  # type: ignore[arg-type]
+            name=name,
+        )
     except InvalidInstanceError as exc:
         raise InvalidInstanceError(f"{where}: {exc}") from None
 

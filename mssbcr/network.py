@@ -91,8 +91,7 @@ def _asymmetry(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, n: int
     t = int(bad[0])
     u, v, w = int(rows[t]), int(cols[t]), float(data[t])
     back = "is missing" if rk[pos[t]] != keys[t] else f"weighs {float(rw[pos[t]])!r}"
-    return (f"directed=False needs a symmetric graph, but edge ({u}, {v}) weighs {w!r} and edge ({v}, {u}) "
-            f"{back}")
+    return f"directed=False needs a symmetric graph, but edge ({u}, {v}) weighs {w!r} and edge ({v}, {u}) {back}"
 
 
 def _sparse_arcs(graph: Any, weight: str = "weight") -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
@@ -119,8 +118,9 @@ def _check_locations(locations: Any, n: int) -> np.ndarray:
     try:
         loc = np.asarray(locations)
     except (TypeError, ValueError, OverflowError):
-        raise InvalidInstanceError(f"locations must be a 1-D array of graph node indices, got {shown(locations)}") \
-            from None
+        raise InvalidInstanceError(
+            f"locations must be a 1-D array of graph node indices, got {shown(locations)}"
+        ) from None
     if loc.ndim != 1:
         raise InvalidInstanceError(f"locations must be a 1-D array of graph node indices, got shape {loc.shape}")
     if loc.size and loc.dtype.kind not in "iu":
@@ -375,8 +375,18 @@ class StreetNetwork:
                 np.cumsum(np.bincount(rg, minlength=runs.size), out=tptr[1:])
                 fresh = np.full((runs.size, L), np.nan)
                 complete = np.zeros(runs.size, dtype=np.bool_)
-                _kernel("rows")(self._indptr, self._indices, self._data, loc_ptr, loc_ids,
-                                np.ascontiguousarray(group[runs]), tptr, tnodes, fresh, complete)
+                _kernel("rows")(
+                    self._indptr,
+                    self._indices,
+                    self._data,
+                    loc_ptr,
+                    loc_ids,
+                    np.ascontiguousarray(group[runs]),
+                    tptr,
+                    tnodes,
+                    fresh,
+                    complete,
+                )
                 fresh[complete] = np.where(np.isnan(fresh[complete]), np.inf, fresh[complete])
                 rows[runs] = np.where(np.isnan(fresh), rows[runs], fresh)
                 got[need] = rows[ng, dst_loc[sel[need]]]
@@ -478,12 +488,15 @@ class StreetNetwork:
         }
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self._set(state["indptr"], state["indices"], state["data"], state["locations"], state["directed"],
-                  state["depots"])
+        self._set(
+            state["indptr"], state["indices"], state["data"], state["locations"], state["directed"], state["depots"]
+        )
 
     def __repr__(self) -> str:
-        return (f"StreetNetwork({self.num_graph_nodes:,} graph nodes, {self.num_arcs:,} arcs, "
-                f"{self.num_locations:,} locations, directed={self._directed})")
+        return (
+            f"StreetNetwork({self.num_graph_nodes:,} graph nodes, {self.num_arcs:,} arcs, "
+            f"{self.num_locations:,} locations, directed={self._directed})"
+        )
 
 
 # ------------------------------------------------------------------------------------- from a graph

@@ -28,16 +28,21 @@ def _limit(x: int) -> str:
     return "2**63 - 1" if x == INT64_MAX else str(x)
 
 
-def check_int(name: str, value: Any, lo: int | None = None, hi: int | None = None, *, none: bool = False,
-              numpy: bool = False) -> None:
+def check_int(
+    name: str, value: Any, lo: int | None = None, hi: int | None = None, *, none: bool = False, numpy: bool = False
+) -> None:
     """``value`` is an integer in ``[lo, hi]`` (either end open when None), never a bool; ``None`` too when
     ``none``; numpy integers too when ``numpy``. Otherwise: ``{name} must be [None or ]an integer in [lo, hi]``
     (or ``>= lo``, ``<= hi``) ``, got {value!r}``."""
     if none and value is None:
         return
     kind = numbers.Integral if numpy else int
-    if (not isinstance(value, bool) and isinstance(value, kind) and (lo is None or int(value) >= lo)
-            and (hi is None or int(value) <= hi)):
+    if (
+        not isinstance(value, bool)
+        and isinstance(value, kind)
+        and (lo is None or int(value) >= lo)
+        and (hi is None or int(value) <= hi)
+    ):
         return
     if lo is not None and hi is not None:
         where = f" in [{_limit(lo)}, {_limit(hi)}]"
@@ -85,8 +90,9 @@ def make_params(cls: type[P], method: str, params: dict[str, Any], *, what: str 
     ``what`` names something other than a method's parameters (``"training config"``: ``unknown training config
     field(s): a``); ``params`` must be a mapping with string keys."""
     if not isinstance(params, dict) or not all(isinstance(k, str) for k in params):
-        raise InvalidParameterError(f"{what or f'parameters of method {method!r}'} must be a mapping of names, "
-                                    f"got {type(params).__name__}")
+        raise InvalidParameterError(
+            f"{what or f'parameters of method {method!r}'} must be a mapping of names, got {type(params).__name__}"
+        )
     known = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     unknown = sorted(set(params) - known)
     if unknown:

@@ -98,8 +98,14 @@ def plot_solution(
                 node_colors[i] = colors[j]
     if instance.num_nodes:
         ax.scatter(
-            instance.nodes[:, 0], instance.nodes[:, 1], s=node_sizes(instance.rewards), c=node_colors,
-            edgecolors="#555555", linewidths=0.4, zorder=3, label="_nodes",
+            instance.nodes[:, 0],
+            instance.nodes[:, 1],
+            s=node_sizes(instance.rewards),
+            c=node_colors,
+            edgecolors="#555555",
+            linewidths=0.4,
+            zorder=3,
+            label="_nodes",
         )
 
     if solution is not None and ev is not None:
@@ -112,7 +118,12 @@ def plot_solution(
             if ev.excess[j] > 0:
                 label += " (OVER BUDGET)"
             ax.plot(
-                xy[:, 0], xy[:, 1], color=colors[j], linewidth=1.6, alpha=0.9, zorder=2,
+                xy[:, 0],
+                xy[:, 1],
+                color=colors[j],
+                linewidth=1.6,
+                alpha=0.9,
+                zorder=2,
                 label=label if j < MAX_LEGEND_AGENTS else "_" + label,
             )
 
@@ -120,16 +131,22 @@ def plot_solution(
     for j in range(instance.num_agents - 1, -1, -1):  # the lowest agent starting at a depot colours it
         depot_face[int(instance.starts[j])] = colors[j]
     ax.scatter(
-        instance.depots[:, 0], instance.depots[:, 1], s=DEPOT_SIZE, marker="s", c=depot_face,
-        edgecolors="black", linewidths=1.2, zorder=4, label="_depots",
+        instance.depots[:, 0],
+        instance.depots[:, 1],
+        s=DEPOT_SIZE,
+        marker="s",
+        c=depot_face,
+        edgecolors="black",
+        linewidths=1.2,
+        zorder=4,
+        label="_depots",
     )
 
     if title is None:
         title = instance.name
         if ev is not None:
-            title += (
-                f"\nR={_num(ev.reward)}  RPCB={_num(ev.rpcb)}  VLP={ev.vlp:.3f}"
-                + ("" if ev.feasible else "  INFEASIBLE")
+            title += f"\nR={_num(ev.reward)}  RPCB={_num(ev.rpcb)}  VLP={ev.vlp:.3f}" + (
+                "" if ev.feasible else "  INFEASIBLE"
             )
     ax.set_title(title, fontsize=10)
     ax.set_aspect("equal", adjustable="datalim")
@@ -138,8 +155,16 @@ def plot_solution(
         from matplotlib.lines import Line2D
 
         handles, _ = ax.get_legend_handles_labels()
-        depot = Line2D([], [], marker="s", linestyle="", markerfacecolor="white", markeredgecolor="black",
-                       markersize=8, label="depot (coloured: start of an agent)")
+        depot = Line2D(
+            [],
+            [],
+            marker="s",
+            linestyle="",
+            markerfacecolor="white",
+            markeredgecolor="black",
+            markersize=8,
+            label="depot (coloured: start of an agent)",
+        )
         ax.legend(handles=[*handles, depot], loc="best", fontsize=7, framealpha=0.85)
     return ax
 

@@ -146,8 +146,15 @@ class MethodSpec:
         if self.warmup is None:
             return None
         fn = None if params is None else _call_warm_up(self.warmup)
-        key = self.warmup if fn is None else (self.warmup, repr(sorted(params.items(), key=lambda kv: kv[0])),
-                                              bool(getattr(instance, "dense", True)))
+        key = (
+            self.warmup
+            if fn is None
+            else (
+                self.warmup,
+                repr(sorted(params.items(), key=lambda kv: kv[0])),
+                bool(getattr(instance, "dense", True)),
+            )
+        )
         with _WARM_LOCK:
             if key in _WARMED or self.warmup in _WARMED:
                 return None
@@ -244,9 +251,10 @@ def get(name: str) -> MethodSpec:
     """The spec registered as ``name``; :class:`UnknownMethodError` lists what is available."""
     specs = all_specs()
     if not isinstance(name, str) or name not in specs:
-        listing = ", ".join(
-            n if s.available else f"{n} (needs mssbcr[{s.extra}])" for n, s in specs.items()
-        ) or "none (is mssbcr installed with pip?)"
+        listing = (
+            ", ".join(n if s.available else f"{n} (needs mssbcr[{s.extra}])" for n, s in specs.items())
+            or "none (is mssbcr installed with pip?)"
+        )
         raise UnknownMethodError(f"unknown method {name!r}; available methods: {listing}")
     return specs[name]
 

@@ -83,7 +83,6 @@ def stats_text(stats: Mapping[str, Any] | None) -> str:
     return json.dumps(json_safe(stats), sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
-
 @dataclass(frozen=True)
 class Result:
     """The checked outcome of :func:`mssbcr.solve`.

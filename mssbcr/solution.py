@@ -150,9 +150,7 @@ def evaluate(instance: Instance, solution: Solution | Sequence[Sequence[int]]) -
         solution = Solution(solution)
     M, N = instance.num_agents, instance.num_nodes
     if solution.num_agents != M:
-        raise InvalidSolutionError(
-            f"solution must have one tour per agent ({M}), got {solution.num_agents}"
-        )
+        raise InvalidSolutionError(f"solution must have one tour per agent ({M}), got {solution.num_agents}")
     seen: dict[int, tuple[int, int]] = {}
     for j, tour in enumerate(solution.tours):
         for k, i in enumerate(tour):

@@ -92,8 +92,9 @@ def solve(
         s.load()  # a missing extra is an error before anything runs
     # compilation and weight loading, once per process, are not the method's time: warm up before the clock
     light = all(s.light(params if s is spec else {}, instance) for s in specs)  # small: nothing to compile
-    warm = [] if light else [w for w in (s.warm_up(params if s is spec else {}, instance) for s in specs)
-                             if w is not None]
+    warm = (
+        [] if light else [w for w in (s.warm_up(params if s is spec else {}, instance) for s in specs) if w is not None]
+    )
     start = time.perf_counter()
     outcome = run(instance, time_limit=time_limit, seed=seed, **params)
     solution, ev, status, bound = checked(instance, name, outcome)

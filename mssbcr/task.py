@@ -154,5 +154,12 @@ def failure_record(
     }
 
 
-__all__ = ["MAX_NAME_BYTES", "Task", "failure_record", "one_line", "record_method", "solution_file_name",
-           "write_solution_file"]
+__all__ = [
+    "MAX_NAME_BYTES",
+    "Task",
+    "failure_record",
+    "one_line",
+    "record_method",
+    "solution_file_name",
+    "write_solution_file",
+]

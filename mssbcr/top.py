@@ -141,9 +141,7 @@ def read_top(path: str | Path) -> Instance:
         raise FormatError(f"{p}, line {lines[0][0]}: n must be >= 2 (start and end points), got {n}")
     columns, rows = _rows(p, lines[3:])
     if len(rows) != n:
-        raise FormatError(
-            f"{p}: header line {lines[0][0]} says n = {n} points, but {len(rows)} point rows follow"
-        )
+        raise FormatError(f"{p}: header line {lines[0][0]} says n = {n} points, but {len(rows)} point rows follow")
     if columns == CHAO_COLUMNS:
         depots, nodes, rewards, starts, ends = _chao(p, rows, m)
     else:
@@ -186,9 +184,7 @@ def _mstop(p: Path, rows: list[tuple[int, list[float]]], m: int, m_line: int):
             raise FormatError(f"{p}, line {lineno}: v must be a vehicle count (integer >= 0), got {v:g}")
         if s == 1.0:
             if k == last:
-                raise FormatError(
-                    f"{p}, line {lineno}: the last point is the destination, it cannot be a source"
-                )
+                raise FormatError(f"{p}, line {lineno}: the last point is the destination, it cannot be a source")
             if v < 1:
                 raise FormatError(f"{p}, line {lineno}: a source must start v >= 1 vehicles, got {v:g}")
             _zero_score(p, lineno, [x, y, score], "source")
@@ -209,9 +205,7 @@ def _mstop(p: Path, rows: list[tuple[int, list[float]]], m: int, m_line: int):
     if not starts:
         raise FormatError(f"{p}: no point row is a source (s = 1)")
     if len(starts) != m:
-        raise FormatError(
-            f"{p}, line {m_line}: m = {m} vehicles, but the sources start {len(starts)} (sum of v)"
-        )
+        raise FormatError(f"{p}, line {m_line}: m = {m} vehicles, but the sources start {len(starts)} (sum of v)")
     dest = rows[-1][1][:2]
     end = depots.index(dest) if dest in depots else len(depots)
     if end == len(depots):
@@ -235,9 +229,7 @@ def read_top_best_known(path: str | Path | None = None) -> dict[str, BestKnown]:
     rows = list(csv.reader(_read_text(p).splitlines()))
     expected = ["instance", "best_known", "source", "proven_optimal"]
     if not rows or [c.strip() for c in rows[0]] != expected:
-        raise FormatError(
-            f"{p}, line 1: expected the header {','.join(expected)}, got {rows[0] if rows else ''}"
-        )
+        raise FormatError(f"{p}, line 1: expected the header {','.join(expected)}, got {rows[0] if rows else ''}")
     out: dict[str, BestKnown] = {}
     proven_values = {"yes": True, "no": False, "unknown": False}
     for lineno, row in enumerate(rows[1:], start=2):
@@ -253,9 +245,7 @@ def read_top_best_known(path: str | Path | None = None) -> dict[str, BestKnown]:
         if not math.isfinite(v) or v < 0:
             raise FormatError(f"{p}, line {lineno}: best_known must be finite and >= 0, got {value!r}")
         if proven not in proven_values:
-            raise FormatError(
-                f"{p}, line {lineno}: proven_optimal must be yes, no or unknown, got {proven!r}"
-            )
+            raise FormatError(f"{p}, line {lineno}: proven_optimal must be yes, no or unknown, got {proven!r}")
         if name in out:
             raise FormatError(f"{p}, line {lineno}: instance {name!r} appears twice")
         out[name] = BestKnown(v, proven_values[proven])

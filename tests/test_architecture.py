@@ -56,14 +56,23 @@ def _imported(tree: ast.AST, path: Path) -> list[tuple[int, str]]:
 
 def _solve_calls(tree: ast.AST) -> list[int]:
     """Lines that call ``mssbcr.solve(...)`` or a ``solve`` imported from mssbcr."""
-    names = {a.asname or a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module == "mssbcr"
-             for a in n.names if a.name == "solve"}
+    names = {
+        a.asname or a.name
+        for n in ast.walk(tree)
+        if isinstance(n, ast.ImportFrom) and n.module == "mssbcr"
+        for a in n.names
+        if a.name == "solve"
+    }
     lines = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Call):
             f = node.func
-            if (isinstance(f, ast.Attribute) and f.attr == "solve" and isinstance(f.value, ast.Name)
-                    and f.value.id == "mssbcr") or (isinstance(f, ast.Name) and f.id in names):
+            if (
+                isinstance(f, ast.Attribute)
+                and f.attr == "solve"
+                and isinstance(f.value, ast.Name)
+                and f.value.id == "mssbcr"
+            ) or (isinstance(f, ast.Name) and f.id in names):
                 lines.append(node.lineno)
     return lines
 
@@ -80,8 +89,11 @@ def test_a_backend_calls_no_other_method(path):
     named = {mod for _, mod in imports}
     for line, mod in imports:
         parts = mod.split(".")
-        if mod in DECLARATIONS or (mod == "mssbcr.registry" and any(d in named for d in DECLARATIONS)
-                                   and all(m in DECLARATIONS for m in named if m.startswith("mssbcr.registry."))):
+        if mod in DECLARATIONS or (
+            mod == "mssbcr.registry"
+            and any(d in named for d in DECLARATIONS)
+            and all(m in DECLARATIONS for m in named if m.startswith("mssbcr.registry."))
+        ):
             continue
         if parts[:2] in (["mssbcr", "registry"], ["mssbcr", "compose"]):
             bad.append(f"line {line}: imports {mod}")
@@ -110,8 +122,11 @@ def test_the_rule_sees_a_back_door(tmp_path):
 
 
 def test_no_module_is_over_600_lines():
-    long = {str(p.relative_to(REPO)): n for p in _modules("mssbcr", "solvers")
-            if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES}
+    long = {
+        str(p.relative_to(REPO)): n
+        for p in _modules("mssbcr", "solvers")
+        if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES
+    }
     assert not long, f"modules over {MAX_MODULE_LINES} lines: {long}"
 
 

@@ -58,14 +58,25 @@ def _untimed_stats(text):
 
 def _without_time(rows):
     """The rows without what depends on the clock: ``time_s`` and the timings in ``stats``."""
-    return sorted(({**{k: v for k, v in r.items() if k != "time_s"}, "stats": _untimed_stats(r["stats"])}
-                   for r in rows), key=lambda r: (r["instance"], r["method"], r["seed"]))
+    return sorted(
+        ({**{k: v for k, v in r.items() if k != "time_s"}, "stats": _untimed_stats(r["stats"])} for r in rows),
+        key=lambda r: (r["instance"], r["method"], r["seed"]),
+    )
 
 
 def _task(**changes) -> Task:
     inst = mssbcr.generators.uniform(2, 4, seed=0)
-    fields = dict(instance="a.json", instance_json=json.dumps(instance_to_dict(inst)), read_error=None,
-                  method="bruteforce", seed=0, time_limit=None, refine=False, params={}, solution_path=None)
+    fields = dict(
+        instance="a.json",
+        instance_json=json.dumps(instance_to_dict(inst)),
+        read_error=None,
+        method="bruteforce",
+        seed=0,
+        time_limit=None,
+        refine=False,
+        params={},
+        solution_path=None,
+    )
     fields.update(changes)
     return Task(**fields)
 
@@ -102,8 +113,13 @@ CRASHY_METHOD = textwrap.dedent(
 def crashy_method(tmp_path, monkeypatch):
     (tmp_path / "mssbcr_test_crashy.py").write_text(CRASHY_METHOD, encoding="utf-8")
     monkeypatch.syspath_prepend(str(tmp_path))
-    registry.register(mssbcr.MethodSpec(name="test_crashy", target="mssbcr_test_crashy:run",
-                                        description="empty solution; kills its process on 'crash'"))
+    registry.register(
+        mssbcr.MethodSpec(
+            name="test_crashy",
+            target="mssbcr_test_crashy:run",
+            description="empty solution; kills its process on 'crash'",
+        )
+    )
     yield "test_crashy"
     registry.unregister("test_crashy")
 
@@ -121,8 +137,9 @@ def test_workers_see_registered_methods_and_a_dead_worker_is_a_row(crashy_method
     assert len(rows) == 4 and summary.ran == 4
     assert "worker process died" in rows[str(folder / "crash.json")]["error"]
     for r in rows.values():  # a row is either the method's empty solution or a worker-death error
-        assert (r["error"] == "" and r["reward"] == "0.0" and r["status"] == "feasible") or \
-            r["error"].startswith("worker process died")
+        assert (r["error"] == "" and r["reward"] == "0.0" and r["status"] == "feasible") or r["error"].startswith(
+            "worker process died"
+        )
     # the rows taken down with the crash are retried on the next run (here without the crashing file)
     ok_tasks = [t for t in tasks if "crash" not in t.instance]
     with LocalExecutor(2) as ex:
@@ -145,8 +162,20 @@ def test_kill_9_mid_batch_then_resume(tmp_path):
         write_instance(inst, folder / f"i{k}.json")
     out = tmp_path / "res.csv"
     seeds = [str(s) for s in range(25)]
-    cmd = [sys.executable, "-m", "mssbcr", "solve", str(folder), "--method", "bruteforce", "--seed", *seeds,
-           "--out", str(out), "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "mssbcr",
+        "solve",
+        str(folder),
+        "--method",
+        "bruteforce",
+        "--seed",
+        *seeds,
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 60
@@ -171,8 +200,15 @@ def test_kill_9_mid_batch_then_resume(tmp_path):
 # ---------------------------------------------------------------------------------------------- tasks
 def test_find_instance_files(tmp_path):
     root = tmp_path / "data"
-    for rel in ("b.json", "a/x.json", "a/y.txt", "a/notes.md", ".hidden/z.json",
-                "a/.ipynb_checkpoints/w.json", "sols/s.json"):
+    for rel in (
+        "b.json",
+        "a/x.json",
+        "a/y.txt",
+        "a/notes.md",
+        ".hidden/z.json",
+        "a/.ipynb_checkpoints/w.json",
+        "sols/s.json",
+    ):
         (root / rel).parent.mkdir(parents=True, exist_ok=True)
         (root / rel).write_text("{}", encoding="utf-8")
     found = find_instance_files([root, root / "b.json", str(root) + "/./a/x.json"], exclude=[root / "sols"])
@@ -187,8 +223,9 @@ def test_find_instance_files(tmp_path):
 def test_make_tasks_reads_each_file_once_and_keeps_read_errors(tiny_dir, tmp_path):
     (tiny_dir / "p.top.txt").write_text(TINY_TOP, encoding="utf-8")
     (tiny_dir / "bad.txt").write_text("n 5\nm x\n", encoding="utf-8")
-    tasks = make_tasks([tiny_dir], "bruteforce", seeds=[3, 1, 3], time_limit=2.5, params={"x": 1},
-                       solutions_dir=tmp_path / "sols")
+    tasks = make_tasks(
+        [tiny_dir], "bruteforce", seeds=[3, 1, 3], time_limit=2.5, params={"x": 1}, solutions_dir=tmp_path / "sols"
+    )
     assert len(tasks) == 6 * 2  # seeds deduplicated, order kept
     assert [t.seed for t in tasks[:2]] == [3, 1]
     by_file = {t.instance: t for t in tasks}
@@ -272,8 +309,10 @@ def test_run_task_records(tmp_path):
     [
         ({"read_error": "a.json: malformed JSON", "instance_json": None}, "a.json: malformed JSON"),
         ({"params": {"depth": 3}}, "depth"),  # the backend refuses an unknown parameter
-        ({"instance_json": json.dumps(instance_to_dict(mssbcr.generators.uniform(2, 12, seed=0)))},
-         "at most 9 nodes"),  # the backend refuses the instance
+        (
+            {"instance_json": json.dumps(instance_to_dict(mssbcr.generators.uniform(2, 12, seed=0)))},
+            "at most 9 nodes",
+        ),  # the backend refuses the instance
         ({"instance_json": '{"format": "mssbcr.instance.v1"}'}, "a.json: missing field 'name'"),
     ],
 )
@@ -340,7 +379,7 @@ def test_values_are_one_line_and_floats_round_trip(tmp_path):
     path = tmp_path / "r.csv"
     x = 0.1 + 0.2
     with ResultsWriter(path) as w:
-        w.write(_record(error="line one\nline two\r\nthree, \"quoted\"", reward=np.float64(x)))
+        w.write(_record(error='line one\nline two\r\nthree, "quoted"', reward=np.float64(x)))
     text = path.read_text(encoding="utf-8")
     assert text.count("\n") == 2
     (row,) = read_results(path)
@@ -378,6 +417,7 @@ def test_reruns_drop_a_methods_rows_and_guard_the_settings(tmp_path):
     with pytest.raises(InvalidParameterError, match=r"other settings \(weights\[m\]: 'aa' before, 'bb' now\)"):
         check_settings(path, {"weights[m]": "bb"})
     check_settings(path, {"weights[m]": "bb"}, forget=["m"])  # its rows were redone
+
 
 def test_csv_io_is_reexported_from_io():
     import mssbcr.io
@@ -446,12 +486,29 @@ def slow_batch(tmp_path):
     out = tmp_path / "res.csv"
 
     def start(jobs: int, seconds: float, *extra: str) -> subprocess.Popen:
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]),
-               "SLOW_STARTED": str(started), "SLOW_SECONDS": str(seconds)}
-        cmd = [sys.executable, str(tmp_path / "driver.py"), "solve", str(folder), "--method", "test_slow",
-               "--jobs", str(jobs), "--out", str(out), "--no-progress", *extra]
-        return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                                start_new_session=True)
+        env = {
+            **os.environ,
+            "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]),
+            "SLOW_STARTED": str(started),
+            "SLOW_SECONDS": str(seconds),
+        }
+        cmd = [
+            sys.executable,
+            str(tmp_path / "driver.py"),
+            "solve",
+            str(folder),
+            "--method",
+            "test_slow",
+            "--jobs",
+            str(jobs),
+            "--out",
+            str(out),
+            "--no-progress",
+            *extra,
+        ]
+        return subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True
+        )
 
     return start, out, started
 
@@ -478,8 +535,9 @@ def _all_gone(procs, seconds=10.0):
     return [p.pid for p in alive]
 
 
-@pytest.mark.parametrize(("jobs", "extra"), [(1, ()), (2, ()), (2, ("--executor", "dask"))],
-                         ids=["in-process", "workers", "dask"])
+@pytest.mark.parametrize(
+    ("jobs", "extra"), [(1, ()), (2, ()), (2, ("--executor", "dask"))], ids=["in-process", "workers", "dask"]
+)
 def test_ctrl_c_stops_the_batch_with_130_and_the_cut_run_gets_no_row(slow_batch, jobs, extra):
     if extra:
         pytest.importorskip("distributed")
@@ -539,14 +597,15 @@ def test_another_time_limit_or_params_runs_again_into_new_rows(tiny_dir, tmp_pat
     out = tmp_path / "r.csv"
     first = run_batch(make_tasks([tiny_dir], "insertion"), out, progress=False)
     again = run_batch(make_tasks([tiny_dir], "insertion", time_limit=5), out, progress=False)
-    other = run_batch(make_tasks([tiny_dir], "insertion", time_limit=5, params={"improve": False}), out,
-                      progress=False)
+    other = run_batch(make_tasks([tiny_dir], "insertion", time_limit=5, params={"improve": False}), out, progress=False)
     refined = run_batch(make_tasks([tiny_dir], "insertion", time_limit=5, refine=True), out, progress=False)
     same = run_batch(make_tasks([tiny_dir], "insertion", time_limit=5.0), out, progress=False)  # 5 == 5.0
     assert [s.ran for s in (first, again, other, refined, same)] == [4, 4, 4, 4, 0]
     rows = read_results(out)
     assert Counter((r["time_limit"], r["params"], r["method"]) for r in rows) == {
-        ("none", "", "insertion"): 4, ("5.0", "", "insertion"): 4, ("5.0", '{"improve": false}', "insertion"): 4,
+        ("none", "", "insertion"): 4,
+        ("5.0", "", "insertion"): 4,
+        ("5.0", '{"improve": false}', "insertion"): 4,
         ("5.0", "", "insertion+refine"): 4,
     }
 
@@ -651,9 +710,13 @@ def test_a_solution_that_cannot_be_written_is_an_error_row_retried_on_resume(tmp
 def test_solution_file_names_differ_by_settings():
     from mssbcr.batch import solution_file_name
 
-    names = {solution_file_name("d/a.json", "greedy", 0), solution_file_name("d/a.json", "greedy", 0, 5.0),
-             solution_file_name("d/a.json", "greedy", 0, None, {"improve": False}),
-             solution_file_name("d/a.json", "greedy", 1), solution_file_name("d/a.json", "greedy+refine", 0)}
+    names = {
+        solution_file_name("d/a.json", "greedy", 0),
+        solution_file_name("d/a.json", "greedy", 0, 5.0),
+        solution_file_name("d/a.json", "greedy", 0, None, {"improve": False}),
+        solution_file_name("d/a.json", "greedy", 1),
+        solution_file_name("d/a.json", "greedy+refine", 0),
+    }
     assert len(names) == 5 and all(n.startswith("d_a.greedy") for n in names)
     long = solution_file_name("/data/" + "x" * 300 + "/inst_7.json", "greedy", 0)
     assert len(long.encode()) <= 200 and "_inst_7.greedy.s0." in long  # the end of a long path is kept
@@ -704,8 +767,9 @@ def test_warnings_of_worker_runs_are_one_line_each_with_the_run(warny_method, ti
     assert rc == 0, err
     lines = [ln for ln in err.splitlines() if "UserWarning" in ln]
     files = sorted(str(p) for p in tiny_dir.glob("*.json"))
-    assert sorted(lines) == [f"mssbcr: warning: {f} (test_warny, seed 0): UserWarning: first line second line"
-                             for f in files], err
+    assert sorted(lines) == [
+        f"mssbcr: warning: {f} (test_warny, seed 0): UserWarning: first line second line" for f in files
+    ], err
     assert "first line\nsecond" not in err and "warnings.warn" not in err  # nothing raw from the workers
     assert all(r["warnings"] == "UserWarning: first line second line" for r in read_results(out))
 

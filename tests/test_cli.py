@@ -42,8 +42,20 @@ def _one_error_line(err: str) -> str:
 # ---------------------------------------------------------------------------------------------- solve
 def test_solve_folder_one_row_per_instance_and_seed(cli, tiny_dir, tmp_path):
     out, sols = tmp_path / "res.csv", tmp_path / "sols"
-    rc, _, err = cli("solve", tiny_dir, "--method", "insertion", "--seed", "0", "1", "--out", out,
-                     "--solutions", sols, "--no-progress")
+    rc, _, err = cli(
+        "solve",
+        tiny_dir,
+        "--method",
+        "insertion",
+        "--seed",
+        "0",
+        "1",
+        "--out",
+        out,
+        "--solutions",
+        sols,
+        "--no-progress",
+    )
     assert rc == 0, err
     rows = _rows(out)
     files = sorted(str(p) for p in tiny_dir.glob("*.json"))
@@ -70,8 +82,7 @@ def test_solve_with_refine_and_params(cli, tiny_dir, tmp_path):
     assert row["method"] == "bruteforce+refine" and row["status"] == "optimal"
     # a known parameter reaches the method and the row (JSON value parsed: false -> False)
     out2 = tmp_path / "res2.csv"
-    rc, _, err = cli("solve", one, "--method", "insertion", "--param", "improve=false", "--out", out2,
-                     "--no-progress")
+    rc, _, err = cli("solve", one, "--method", "insertion", "--param", "improve=false", "--out", out2, "--no-progress")
     assert rc == 0, err
     (row,) = _rows(out2)
     assert row["error"] == "" and json.loads(row["params"]) == {"improve": False}
@@ -79,12 +90,10 @@ def test_solve_with_refine_and_params(cli, tiny_dir, tmp_path):
 
 def test_resume_after_interrupted_batch(cli, tiny_dir, tmp_path):
     out = tmp_path / "res.csv"
-    argv = ("solve", tiny_dir, "--method", "bruteforce", "--seed", "0", "1", "2", "--out", out,
-            "--no-progress")
+    argv = ("solve", tiny_dir, "--method", "bruteforce", "--seed", "0", "1", "2", "--out", out, "--no-progress")
     first = sorted(tiny_dir.glob("*.json"))[:2]
     # a first run on part of the folder ...
-    rc, _, err = cli("solve", *first, "--method", "bruteforce", "--seed", "0", "1", "2", "--out", out,
-                     "--no-progress")
+    rc, _, err = cli("solve", *first, "--method", "bruteforce", "--seed", "0", "1", "2", "--out", out, "--no-progress")
     assert rc == 0, err
     lines = out.read_text(encoding="utf-8").splitlines(keepends=True)
     assert len(lines) == 1 + 6
@@ -133,8 +142,7 @@ def test_failing_instance_inside_batch(cli, tiny_dir, tmp_path):
 
 def test_solve_jobs_two(cli, tiny_dir, tmp_path):
     out = tmp_path / "res.csv"
-    rc, _, err = cli("solve", tiny_dir, "--method", "bruteforce", "--jobs", "2", "--out", out,
-                     "--no-progress")
+    rc, _, err = cli("solve", tiny_dir, "--method", "bruteforce", "--jobs", "2", "--out", out, "--no-progress")
     assert rc == 0, err
     assert len(_rows(out)) == 4
 
@@ -147,9 +155,14 @@ def test_solve_on_a_dask_local_cluster_matches_local(cli, tiny_dir, tmp_path):
     assert rc == 0, err
 
     def strip(rows):  # without the clock: time_s, and the seconds in stats (*_s)
-        return sorted(({k: v for k, v in r.items() if k not in ("time_s", "stats")}
-                       | {"stats": {k: v for k, v in json.loads(r["stats"]).items() if not k.endswith("_s")}}
-                       for r in rows), key=lambda r: (r["instance"], r["seed"]))
+        return sorted(
+            (
+                {k: v for k, v in r.items() if k not in ("time_s", "stats")}
+                | {"stats": {k: v for k, v in json.loads(r["stats"]).items() if not k.endswith("_s")}}
+                for r in rows
+            ),
+            key=lambda r: (r["instance"], r["seed"]),
+        )
 
     assert strip(_rows(tmp_path / "dask.csv")) == strip(_rows(tmp_path / "local.csv"))
 
@@ -169,14 +182,30 @@ def test_solve_on_a_dask_local_cluster_matches_local(cli, tiny_dir, tmp_path):
         (["solve", "{tiny}", "--method", "insertion", "--jobs", "0", "--out", "{out}"], "--jobs"),
         # --param without '=' and twice the same key
         (["solve", "{tiny}", "--method", "insertion", "--param", "oops", "--out", "{out}"], "KEY=VALUE"),
-        (["solve", "{tiny}", "--method", "insertion", "--param", "a=1", "--param", "a=2", "--out", "{out}"],
-         "given twice"),
+        (
+            ["solve", "{tiny}", "--method", "insertion", "--param", "a=1", "--param", "a=2", "--out", "{out}"],
+            "given twice",
+        ),
         # a solve() argument passed as a method parameter
         (["solve", "{tiny}", "--method", "insertion", "--param", "seed=3", "--out", "{out}"], "'seed'"),
-        (["solve", "{tiny}", "--method", "insertion", "--scheduler", "tcp://x:1", "--out", "{out}"],
-         "--executor dask"),
-        (["solve", "{tiny}", "--method", "insertion", "--executor", "dask", "--scheduler", "tcp://x:1",
-          "--jobs", "2", "--out", "{out}"], "external Dask cluster"),
+        (["solve", "{tiny}", "--method", "insertion", "--scheduler", "tcp://x:1", "--out", "{out}"], "--executor dask"),
+        (
+            [
+                "solve",
+                "{tiny}",
+                "--method",
+                "insertion",
+                "--executor",
+                "dask",
+                "--scheduler",
+                "tcp://x:1",
+                "--jobs",
+                "2",
+                "--out",
+                "{out}",
+            ],
+            "external Dask cluster",
+        ),
         # missing required option
         (["solve", "{tiny}", "--method", "insertion"], "--out"),
         # an empty folder
@@ -193,18 +222,24 @@ def test_solve_on_a_dask_local_cluster_matches_local(cli, tiny_dir, tmp_path):
         # an image suffix matplotlib cannot write: refused before drawing (was a ValueError traceback)
         (["plot", "{one}", "-o", "{tmp}/fig.xyz"], "path must end in an image suffix (.avif, "),
         # --solutions naming a file: one usage error, not a FileExistsError in every row
-        (["solve", "{tiny}", "--method", "insertion", "--solutions", "{one}", "--out", "{out}"],
-         "solutions_dir must be a folder, got the file"),
+        (
+            ["solve", "{tiny}", "--method", "insertion", "--solutions", "{one}", "--out", "{out}"],
+            "solutions_dir must be a folder, got the file",
+        ),
         # a TOP file with m = 10**15 agents (8 PB of list, beyond any address space, so it fails at once even
         # with memory overcommit): one line, not a MemoryError traceback
         (["evaluate", "{data}/ChaoQuadrillionVehicles.txt", "{one}"], "out of memory"),
         # bad sizes are argparse errors
         (["generate", "uniform", "--size", "0x5", "-o", "{tmp}/gen"], "needs at least 1 agent"),
         (["generate", "uniform", "--size", "5x-1", "-o", "{tmp}/gen"], "needs at least 1 agent"),
-        (["generate", "incidents", "--size", "2x5", "--city", "atlantis", "-o", "{tmp}/gen"],
-         "--city must be one of: "),
-        (["solve", "{tiny}", "--method", "insertion", "--time-limit", "abc", "--out", "{out}"],
-         "must be a number of seconds, got 'abc'"),
+        (
+            ["generate", "incidents", "--size", "2x5", "--city", "atlantis", "-o", "{tmp}/gen"],
+            "--city must be one of: ",
+        ),
+        (
+            ["solve", "{tiny}", "--method", "insertion", "--time-limit", "abc", "--out", "{out}"],
+            "must be a number of seconds, got 'abc'",
+        ),
         (["solve", "{tiny}", "--method", "insertion", "--jobs", "-1", "--out", "{out}"], "--jobs"),
     ],
 )
@@ -212,10 +247,15 @@ def test_bad_arguments_give_one_error_line(cli, tiny_dir, tmp_path, argv, needle
     (tmp_path / "empty").mkdir()
     notcsv = tmp_path / "notes.csv"
     notcsv.write_text("a,b\n1,2\n", encoding="utf-8")
-    subst = {"tiny": str(tiny_dir), "out": str(tmp_path / "o.csv"), "empty": str(tmp_path / "empty"),
-             "notcsv": str(notcsv), "tmp": str(tmp_path),
-             "one": str(Path(__file__).parent / "data" / "TinyTwoAgentsOwnDepots.json"),
-             "data": str(Path(__file__).parent / "data")}
+    subst = {
+        "tiny": str(tiny_dir),
+        "out": str(tmp_path / "o.csv"),
+        "empty": str(tmp_path / "empty"),
+        "notcsv": str(notcsv),
+        "tmp": str(tmp_path),
+        "one": str(Path(__file__).parent / "data" / "TinyTwoAgentsOwnDepots.json"),
+        "data": str(Path(__file__).parent / "data"),
+    }
     rc, _, err = cli(*[a.format(**subst) for a in argv])
     assert rc != 0
     line = _one_error_line(err)
@@ -238,8 +278,13 @@ def test_two_batches_on_one_csv(cli, tiny_dir, tmp_path):
 
 
 def test_missing_extra_is_one_line(cli, tiny_dir, tmp_path):
-    spec = registry.MethodSpec(name="needs_xyz", target="mssbcr_nowhere:run", description="test spec",
-                               requires=("mssbcr_surely_missing_module",), extra="xyz")
+    spec = registry.MethodSpec(
+        name="needs_xyz",
+        target="mssbcr_nowhere:run",
+        description="test spec",
+        requires=("mssbcr_surely_missing_module",),
+        extra="xyz",
+    )
     registry.register(spec)
     try:
         rc, out, err = cli("solve", tiny_dir, "--method", "needs_xyz", "--out", tmp_path / "o.csv")
@@ -261,7 +306,7 @@ def test_missing_extra_is_one_line(cli, tiny_dir, tmp_path):
         (["n=3", "flag=true", "none=null"], {"n": 3, "flag": True, "none": None}),
         (["sizes=[1, 2]"], {"sizes": [1, 2]}),
         (["mode=fast"], {"mode": "fast"}),  # not JSON: kept as text
-        (["name=\"quoted\""], {"name": "quoted"}),
+        (['name="quoted"'], {"name": "quoted"}),
         (["expr=a=b"], {"expr": "a=b"}),  # only the first '=' splits
         (["empty="], {"empty": ""}),
     ],
@@ -286,8 +331,9 @@ def test_evaluate_exit_codes(cli, line_instance, tmp_path):
     rc, out, err = cli("evaluate", inst, good)
     assert rc == 0 and "reward 6 " in out and "(feasible, 3 nodes visited)" in out
     # the instance's diagnostic (node 3 is out of reach) is one warning line, not a Python warning dump
-    assert err.splitlines() == ["mssbcr: warning: line: 1 node(s) cannot be reached by any agent within its "
-                                "budget (nodes 3)"]
+    assert err.splitlines() == [
+        "mssbcr: warning: line: 1 node(s) cannot be reached by any agent within its budget (nodes 3)"
+    ]
     rc, out, _ = cli("evaluate", inst, over)
     assert rc == 1 and "INFEASIBLE" in out and "agent 0" in out and "OVER BUDGET" in out
     rc, out, err = cli("evaluate", inst, twice)
@@ -367,8 +413,7 @@ def test_generate_uniform_is_deterministic(cli, tmp_path):
     rc, _, _ = cli(*args, "-o", tmp_path / "b")
     assert rc == 0
     names = sorted(p.name for p in (tmp_path / "a").iterdir())
-    assert names == ["uniform_M2_N5_s4.json", "uniform_M2_N5_s5.json", "uniform_M3_N7_s4.json",
-                     "uniform_M3_N7_s5.json"]
+    assert names == ["uniform_M2_N5_s4.json", "uniform_M2_N5_s5.json", "uniform_M3_N7_s4.json", "uniform_M3_N7_s5.json"]
     assert out.split() == [str(tmp_path / "a" / n) for n in names]  # written size by size, then seed
     for n in names:
         assert (tmp_path / "a" / n).read_bytes() == (tmp_path / "b" / n).read_bytes()
@@ -462,8 +507,12 @@ def test_python_dash_m(tmp_path):
     import subprocess
     import sys
 
-    proc = subprocess.run([sys.executable, "-m", "mssbcr", "evaluate", str(tmp_path / "x.json"), "y.json"],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "mssbcr", "evaluate", str(tmp_path / "x.json"), "y.json"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 1
     assert proc.stderr.strip().splitlines() == [f"mssbcr: error: {tmp_path / 'x.json'}: no such file"]
 
@@ -472,8 +521,18 @@ def test_params_file_feeds_the_method_and_param_overrides(cli, tiny_dir, tmp_pat
     toml = tmp_path / "p.toml"
     toml.write_text('[insertion]\nimprove = false\nratio = "reward"\n', encoding="utf-8")
     out = tmp_path / "r.csv"
-    code, _, err = cli("solve", str(tiny_dir), "--method", "insertion", "--params-file", str(toml),
-                       "--param", "ratio=reward_per_length", "--out", str(out))
+    code, _, err = cli(
+        "solve",
+        str(tiny_dir),
+        "--method",
+        "insertion",
+        "--params-file",
+        str(toml),
+        "--param",
+        "ratio=reward_per_length",
+        "--out",
+        str(out),
+    )
     assert code == 0, err
     rows = mssbcr.read_results(out)
     assert rows and all(json.loads(r["params"]) == {"improve": False, "ratio": "reward_per_length"} for r in rows)
@@ -482,8 +541,9 @@ def test_params_file_feeds_the_method_and_param_overrides(cli, tiny_dir, tmp_pat
 # ---------------------------------------------------------------------------------------------- solve: trust
 def test_a_misspelt_param_is_a_usage_error_before_any_row(cli, tiny_dir, tmp_path):
     out = tmp_path / "res.csv"
-    rc, _, err = cli("solve", tiny_dir, "--method", "insertion", "--param", "improv=false", "--out", out,
-                     "--no-progress")
+    rc, _, err = cli(
+        "solve", tiny_dir, "--method", "insertion", "--param", "improv=false", "--out", out, "--no-progress"
+    )
     assert rc == 2
     line = _one_error_line(err)
     assert "unknown parameter(s) for method 'insertion': improv" in line and "known: granular, improve," in line
@@ -501,8 +561,9 @@ def test_out_that_is_not_a_results_csv_is_refused_byte_for_byte(cli, tiny_dir, t
 def test_another_time_limit_is_not_skipped_and_is_recorded(cli, tiny_dir, tmp_path):
     out = tmp_path / "res.csv"
     for limit, written in (("1", "4 row(s) written"), ("2", "4 row(s) written"), ("2", "0 row(s) written")):
-        rc, _, err = cli("solve", tiny_dir, "--method", "insertion", "--time-limit", limit, "--out", out,
-                         "--no-progress")
+        rc, _, err = cli(
+            "solve", tiny_dir, "--method", "insertion", "--time-limit", limit, "--out", out, "--no-progress"
+        )
         assert rc == 0 and written in err, err
     assert Counter(r["time_limit"] for r in _rows(out)) == {"1.0": 4, "2.0": 4}
 
@@ -527,8 +588,10 @@ DATA = Path(__file__).parent / "data"
         (["evaluate", "{inst}", "{data}/SolutionNodeWith5001Digits.json"], "field tours[0][0] is an integer of 5001"),
         (["plot", "{inst}", "{data}/SolutionNodeWith5001Digits.json", "-o", "{tmp}/f.png"], "5001 digits"),
         # a structurally wrong solution names its file
-        (["evaluate", "{inst}", "{data}/SolutionNodeWith401Digits.json"],
-         "SolutionNodeWith401Digits.json: tours[0][0] = an integer of about 401 digits is not a node index"),
+        (
+            ["evaluate", "{inst}", "{data}/SolutionNodeWith401Digits.json"],
+            "SolutionNodeWith401Digits.json: tours[0][0] = an integer of about 401 digits is not a node index",
+        ),
         # coordinates whose distances overflow: plot raised "Axis limits cannot be NaN or Inf"
         (["plot", "{data}/CoordinateTooLargeForDistances.json", "-o", "{tmp}/f.png"], "must be at most 1e+150"),
         (["evaluate", "{data}/ChaoCoordinateTooLarge.txt", "{sol}"], "ChaoCoordinateTooLarge.txt: nodes[0][0]"),
@@ -554,14 +617,22 @@ DATA = Path(__file__).parent / "data"
         # a DPI matplotlib cannot render: ValueError "Image size ... is too large" after drawing
         (["plot", "{inst}", "-o", "{tmp}/f.png", "--dpi", "100000"], "dpi must keep the image under 65536 pixels"),
         # --params-file: not UTF-8, nested too deeply, [METHOD] not a table
-        (["solve", "{inst}", "--method", "greedy", "--params-file", "{tmp}/latin1.toml", "--out", "{tmp}/r.csv"],
-         "latin1.toml: not UTF-8 text"),
-        (["solve", "{inst}", "--method", "greedy", "--params-file", "{tmp}/deep.toml", "--out", "{tmp}/r.csv"],
-         "deep.toml, line 1 (key 'x'): a value is nested too deeply"),
-        (["solve", "{inst}", "--method", "greedy", "--params-file", "{tmp}/scalar.toml", "--out", "{tmp}/r.csv"],
-         "scalar.toml: greedy must be a table of parameters ([greedy]), got int 3"),
-        (["solve", "{inst}", "--method", "greedy", "--params-file", "{tmp}", "--out", "{tmp}/r.csv"],
-         "is a directory, not a file"),
+        (
+            ["solve", "{inst}", "--method", "greedy", "--params-file", "{tmp}/latin1.toml", "--out", "{tmp}/r.csv"],
+            "latin1.toml: not UTF-8 text",
+        ),
+        (
+            ["solve", "{inst}", "--method", "greedy", "--params-file", "{tmp}/deep.toml", "--out", "{tmp}/r.csv"],
+            "deep.toml, line 1 (key 'x'): a value is nested too deeply",
+        ),
+        (
+            ["solve", "{inst}", "--method", "greedy", "--params-file", "{tmp}/scalar.toml", "--out", "{tmp}/r.csv"],
+            "scalar.toml: greedy must be a table of parameters ([greedy]), got int 3",
+        ),
+        (
+            ["solve", "{inst}", "--method", "greedy", "--params-file", "{tmp}", "--out", "{tmp}/r.csv"],
+            "is a directory, not a file",
+        ),
         # train --config: a JSON that is not a config object
         (["train", "--config", "{sol}", "--steps", "1", "--run-dir", "{tmp}/run"], "unknown training config field"),
         (["train", "--config", "{data}/DeeplyNestedInstance.json", "--run-dir", "{tmp}/run"], "nested too deeply"),
@@ -582,8 +653,12 @@ def test_hostile_files_give_one_error_line(cli, tmp_path, argv, needle):
     (tmp_path / "latin1.toml").write_bytes(b"x = '\xe9'\n")
     (tmp_path / "deep.toml").write_bytes(b"x = " + b"[" * 5000 + b"]" * 5000 + b"\n")
     (tmp_path / "scalar.toml").write_bytes(b"greedy = 3\n")
-    subst = {"data": str(DATA), "tmp": str(tmp_path), "inst": str(DATA / "TinyOneAgentTwoNodes.json"),
-             "sol": str(DATA / "SolutionTinyOneAgent.json")}
+    subst = {
+        "data": str(DATA),
+        "tmp": str(tmp_path),
+        "inst": str(DATA / "TinyOneAgentTwoNodes.json"),
+        "sol": str(DATA / "SolutionTinyOneAgent.json"),
+    }
     rc, _, err = cli(*[a.format(**subst) for a in argv])
     assert rc != 0
     line = _one_error_line(err)
@@ -611,13 +686,11 @@ def test_train_without_torch_names_the_extra(tmp_path):
 
     (tmp_path / "sitecustomize.py").write_text("import sys\nsys.modules['torch'] = None\n", encoding="utf-8")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])}
-    run = [sys.executable, "-m", "mssbcr", "train", "--steps", "1", "--run-dir", str(tmp_path / "run"),
-           "--no-progress"]
+    run = [sys.executable, "-m", "mssbcr", "train", "--steps", "1", "--run-dir", str(tmp_path / "run"), "--no-progress"]
     proc = subprocess.run(run, capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.strip().splitlines() == [
-        "mssbcr: error: mssbcr train needs PyTorch, which is not installed; install it with "
-        "pip install 'mssbcr[grip]'"
+        "mssbcr: error: mssbcr train needs PyTorch, which is not installed; install it with pip install 'mssbcr[grip]'"
     ]
     assert not (tmp_path / "run").exists()
     helped = subprocess.run([*run[:4], "--help"], capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path)
@@ -642,7 +715,9 @@ def test_an_unexpected_exception_is_still_one_line(cli, monkeypatch, tmp_path):
     monkeypatch.setattr("mssbcr.cli.entry_points", lambda group: eps if group == "mssbcr.commands" else [])
     rc, _, err = cli("crash")
     assert rc == 1
-    assert _one_error_line(err) == ("mssbcr: error: unexpected ValueError: a plugin bug over two lines (this is a "
-                                    "bug; rerun with -vv for the traceback)")
+    assert _one_error_line(err) == (
+        "mssbcr: error: unexpected ValueError: a plugin bug over two lines (this is a "
+        "bug; rerun with -vv for the traceback)"
+    )
     rc, _, err = cli("-vv", "crash")
     assert rc == 1 and "Traceback" in err and "ValueError: a plugin bug" in err

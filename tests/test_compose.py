@@ -62,8 +62,13 @@ def test_expiry_and_limit():
 # --------------------------------------------------------------------------------------------- pipelines
 @pytest.fixture
 def inst() -> mssbcr.Instance:
-    return mssbcr.Instance(depots=[[0.0, 0.0]], nodes=[[1.0, 0.0], [0.0, 1.0], [3.0, 0.0]],
-                           rewards=[1.0, 2.0, 5.0], budgets=[7.0], name="three")
+    return mssbcr.Instance(
+        depots=[[0.0, 0.0]],
+        nodes=[[1.0, 0.0], [0.0, 1.0], [3.0, 0.0]],
+        rewards=[1.0, 2.0, 5.0],
+        budgets=[7.0],
+        name="three",
+    )
 
 
 @pytest.fixture
@@ -82,8 +87,16 @@ def methods():
 
         mod.run = run
         sys.modules[mod.__name__] = mod
-        register(MethodSpec(name=name, target=f"{mod.__name__}:run", description="test",
-                            accepts_initial=accepts_initial, requires=requires, extra=extra))
+        register(
+            MethodSpec(
+                name=name,
+                target=f"{mod.__name__}:run",
+                description="test",
+                accepts_initial=accepts_initial,
+                requires=requires,
+                extra=extra,
+            )
+        )
         names.append(name)
         return name
 
@@ -97,7 +110,8 @@ def test_stages_run_in_order_and_pass_the_best_so_far(inst, methods):
     a = methods("c-a", Outcome(Solution([[0]]), objective=1.0))
     b = methods("c-b", Outcome(Solution([[0, 1]]), objective=3.0))
     out = Pipeline("a+b", (Stage(a, share=0.5, warm=False, main=True), Stage(b)))(
-        inst, time_limit=2.0, seed=3, flavour="x")
+        inst, time_limit=2.0, seed=3, flavour="x"
+    )
     (n1, t1, p1), (n2, t2, p2) = methods.calls
     assert (n1, n2) == (a, b)
     assert p1 == {"flavour": "x"} and p2["initial"].tours == ((0,),)  # main params only to the main stage
@@ -129,13 +143,22 @@ def test_every_outcome_is_checked(inst, methods):
 
 
 def test_when_optional_and_starts(inst, methods):
-    a = methods("c-pool", Outcome(Solution([[0, 1]]), objective=3.0,
-                                  pool=[Solution([[1]]), Solution([[0, 1]]), Solution([[0]])]))
+    a = methods(
+        "c-pool",
+        Outcome(Solution([[0, 1]]), objective=3.0, pool=[Solution([[1]]), Solution([[0, 1]]), Solution([[0]])]),
+    )
     b = methods("c-refine", Outcome(Solution([[0]]), objective=1.0))
     gone = methods("c-missing", Outcome(Solution([[0]])), requires=("no_such_module_xyz",), extra="exotic")
     skip = methods("c-skip", Outcome(Solution([[0]])))
-    out = Pipeline("p", (Stage(a, warm=False), Stage(skip, when=lambda pr: pr.reward > 100),
-                         Stage(gone, optional=True), Stage(b, starts=3)))(inst, time_limit=3.0, seed=0)
+    out = Pipeline(
+        "p",
+        (
+            Stage(a, warm=False),
+            Stage(skip, when=lambda pr: pr.reward > 100),
+            Stage(gone, optional=True),
+            Stage(b, starts=3),
+        ),
+    )(inst, time_limit=3.0, seed=0)
     starts = [c[2]["initial"].tours for c in methods.calls if c[0] == b]
     assert starts == [((0, 1),), ((1,),), ((0,),)]  # the best, then the pool without the repeat
     assert out.stats[skip] == "skipped: not needed" and out.stats[gone] == "unavailable"

@@ -42,10 +42,29 @@ BROKEN = "tests/data/MalformedJson.json"
 
 def _record(**changes) -> dict:
     """A complete record of a run that found a solution (all columns, texts as the writer makes them)."""
-    rec = {"instance": "a.json", "method": "greedy", "seed": 0, "status": "feasible", "reward": 2.5, "length": 3.0,
-           "rpcb": 0.8, "vlp": 1.0, "feasible": True, "bound": "", "gap": "", "time_s": 0.01, "num_nodes": 6,
-           "num_agents": 2, "num_visited": 4, "error": "", "params": "", "stats": "", "time_limit": "none",
-           "solution": "", "warnings": ""}
+    rec = {
+        "instance": "a.json",
+        "method": "greedy",
+        "seed": 0,
+        "status": "feasible",
+        "reward": 2.5,
+        "length": 3.0,
+        "rpcb": 0.8,
+        "vlp": 1.0,
+        "feasible": True,
+        "bound": "",
+        "gap": "",
+        "time_s": 0.01,
+        "num_nodes": 6,
+        "num_agents": 2,
+        "num_visited": 4,
+        "error": "",
+        "params": "",
+        "stats": "",
+        "time_limit": "none",
+        "solution": "",
+        "warnings": "",
+    }
     rec.update(changes)
     return rec
 
@@ -70,16 +89,31 @@ def test_a_solve_s_stats_come_back_from_the_csv(tmp_path):
 
 
 def test_numpy_scalars_and_non_finite_floats_are_written_as_json(tmp_path):
-    stats = {"int": np.int64(7), "float": np.float32(0.5), "flag": np.bool_(True), "inf": math.inf,
-             "minus_inf": -np.inf, "nan": np.float64("nan"), "array": np.array([[1, 2], [3, 4]]),
-             "nested": {"status": mssbcr.Status.OPTIMAL, 3: (1.0, None)}, "names": {"b", "a"}}
+    stats = {
+        "int": np.int64(7),
+        "float": np.float32(0.5),
+        "flag": np.bool_(True),
+        "inf": math.inf,
+        "minus_inf": -np.inf,
+        "nan": np.float64("nan"),
+        "array": np.array([[1, 2], [3, 4]]),
+        "nested": {"status": mssbcr.Status.OPTIMAL, 3: (1.0, None)},
+        "names": {"b", "a"},
+    }
     path = tmp_path / "r.csv"
     with ResultsWriter(path) as w:
         w.write(_record(stats=stats))  # a record built by hand may carry the dict itself
     (row,) = read_results(path)
     assert row_stats(row) == {
-        "int": 7, "float": 0.5, "flag": True, "inf": "inf", "minus_inf": "-inf", "nan": "nan",
-        "array": [[1, 2], [3, 4]], "nested": {"status": "optimal", "3": [1.0, None]}, "names": ["a", "b"],
+        "int": 7,
+        "float": 0.5,
+        "flag": True,
+        "inf": "inf",
+        "minus_inf": "-inf",
+        "nan": "nan",
+        "array": [[1, 2], [3, 4]],
+        "nested": {"status": "optimal", "3": [1.0, None]},
+        "names": ["a", "b"],
     }
     assert "NaN" not in row["stats"] and "Infinity" not in row["stats"]  # strict JSON, readable anywhere
 

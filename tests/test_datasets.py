@@ -72,7 +72,5 @@ def test_city_points():
 
 
 def test_unknown_city_lists_the_known_ones():
-    with pytest.raises(
-        DataNotFoundError, match="no incident data for city 'paris' \\(known: denver, los_angeles"
-    ):
+    with pytest.raises(DataNotFoundError, match="no incident data for city 'paris' \\(known: denver, los_angeles"):
         datasets.city_points("paris")

@@ -62,8 +62,10 @@ def test_the_members_lists_are_read():
 # ------------------------------------------------------------------------------------- results tables
 def test_the_results_tables_are_what_the_committed_results_give():
     stale = site_tables.stale_pages()
-    assert not stale, (f"pages whose results tables differ from benchmarks/results/: "
-                       f"{[str(p.relative_to(REPO)) for p in stale]}; run python -m benchmarks.site_tables")
+    assert not stale, (
+        f"pages whose results tables differ from benchmarks/results/: "
+        f"{[str(p.relative_to(REPO)) for p in stale]}; run python -m benchmarks.site_tables"
+    )
 
 
 def test_every_table_is_on_a_page():
@@ -77,7 +79,7 @@ def test_a_table_edited_by_hand_is_written_back():
     page = DOCS / "paper.md"
     text = page.read_text(encoding="utf-8")
     start = text.index("<!-- table: table1 -->\n") + len("<!-- table: table1 -->\n")
-    tampered = text[:start] + "| method | typed by hand |\n" + text[text.index("<!-- /table -->", start):]
+    tampered = text[:start] + "| method | typed by hand |\n" + text[text.index("<!-- /table -->", start) :]
     assert tampered != text
     assert site_tables.render(tampered) == text
 
@@ -102,8 +104,11 @@ def test_the_chao_ratios_use_the_shipped_best_known_values():
 
 # ------------------------------------------------------------------------------------------ the site
 def test_every_page_is_in_the_navigation():
-    nav = set(re.findall(r"^\s*- (?:[^:\n]+: )?\"?([\w/.-]+\.md)\"?\s*$",
-                         (REPO / "mkdocs.yml").read_text(encoding="utf-8"), re.M))
+    nav = set(
+        re.findall(
+            r"^\s*- (?:[^:\n]+: )?\"?([\w/.-]+\.md)\"?\s*$", (REPO / "mkdocs.yml").read_text(encoding="utf-8"), re.M
+        )
+    )
     pages = {str(p.relative_to(DOCS)) for p in DOCS.rglob("*.md")}
     assert pages == nav, f"pages not in the nav: {pages - nav}; nav entries without a page: {nav - pages}"
 

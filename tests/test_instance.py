@@ -93,10 +93,14 @@ def test_base_instance_is_valid_and_quiet():
         (dict(nodes=[[1.0, 0.0], [2.0, False], [3.0, 0.0], [0.0, 1.0]]), "nodes[1][1] must be a number, got False"),
         (dict(distances=[["0"] * 6] * 6), "distances[0][0] must be a number, got '0'"),
         # a ragged list: the first row whose length differs
-        (dict(nodes=[[1.0, 0.0], [2.0], [3.0, 0.0], [0.0, 1.0]]),
-         "nodes[1] has 1 entry but nodes[0] has 2 entries: every row must have the same length"),
-        (dict(depots=[[0.0, 0.0], 4.0]),
-         "depots[1] has a single number but depots[0] has 2 entries: every row must have the same length"),
+        (
+            dict(nodes=[[1.0, 0.0], [2.0], [3.0, 0.0], [0.0, 1.0]]),
+            "nodes[1] has 1 entry but nodes[0] has 2 entries: every row must have the same length",
+        ),
+        (
+            dict(depots=[[0.0, 0.0], 4.0]),
+            "depots[1] has a single number but depots[0] has 2 entries: every row must have the same length",
+        ),
         # depot index out of range, or not an index
         (dict(starts=[0, 2]), "agents[1].start must be a depot index in [0, 1], got 2"),
         (dict(ends=[-1, 1]), "agents[0].end must be a depot index in [0, 1], got -1"),
@@ -137,8 +141,9 @@ def test_invalid_instance_error_is_a_value_error():
 
 def test_diagnoses_a_budget_that_cannot_reach_the_end_depot():
     # one agent from depot 0 to depot 1, 3 apart, with budget 1: it can only stay idle
-    inst = Instance(depots=[[0.0, 0.0], [3.0, 0.0]], nodes=[], rewards=[], budgets=[1.0], starts=[0], ends=[1],
-                    name="x")
+    inst = Instance(
+        depots=[[0.0, 0.0], [3.0, 0.0]], nodes=[], rewards=[], budgets=[1.0], starts=[0], ends=[1], name="x"
+    )
     assert inst.num_nodes == 0
     (message,) = inst.diagnostics()
     assert "agents[0].budget 1 cannot reach its end depot 1 (distance 3)" in message
@@ -188,9 +193,7 @@ def test_replace_makes_a_validated_copy():
     assert other.name == "tight" and other.budgets.tolist() == [1.0, 1.0]
     assert inst.budgets.tolist() == [4.5, 2.0]  # the original is unchanged
     assert not other.budgets.flags.writeable
-    with pytest.raises(
-        InvalidInstanceError, match=re.escape("agents[1].budget must be finite and >= 0, got -2.0")
-    ):
+    with pytest.raises(InvalidInstanceError, match=re.escape("agents[1].budget must be finite and >= 0, got -2.0")):
         inst.replace(budgets=[1.0, -2.0])
     with pytest.raises(InvalidInstanceError, match=re.escape("rewards[0] must be >= 0, got -1.0")):
         inst.replace(rewards=[-1.0, 0.0, 0.0, 0.0])
@@ -297,9 +300,7 @@ def test_from_graph_rejects_negative_weights_and_disconnected_sites():
     g.add_edge("a", "b", weight=1.0)
     g.add_node("island")
     with pytest.raises(InvalidInstanceError, match="graph node 'island' cannot be reached from 'a'"):
-        Instance.from_graph(
-            g, depots=["a"], sites=["b", "island"], rewards=[1.0, 1.0], budgets=[1.0], pos=None
-        )
+        Instance.from_graph(g, depots=["a"], sites=["b", "island"], rewards=[1.0, 1.0], budgets=[1.0], pos=None)
 
 
 def _nested(levels):
@@ -314,17 +315,23 @@ def _nested(levels):
     ("changes", "message"),
     [
         # a Python int beyond the largest float: float(int) raised OverflowError
-        (dict(rewards=[1.0, 10**400, 3.0, 4.0]),
-         "rewards[1] must be finite, got an integer of about 401 digits, beyond the largest float"),
+        (
+            dict(rewards=[1.0, 10**400, 3.0, 4.0]),
+            "rewards[1] must be finite, got an integer of about 401 digits, beyond the largest float",
+        ),
         (dict(budgets=[5.0, -(10**400)]), "agents[1].budget must be finite, got an integer of about 401 digits"),
-        (dict(nodes=[[1.0, 0.0], [2.0, 10**5000], [3.0, 0.0], [1.0, 1.0]]),
-         "nodes[1][1] must be finite, got an integer of about 5001 digits"),  # str() of it would raise too
+        (
+            dict(nodes=[[1.0, 0.0], [2.0, 10**5000], [3.0, 0.0], [1.0, 1.0]]),
+            "nodes[1][1] must be finite, got an integer of about 5001 digits",
+        ),  # str() of it would raise too
         (dict(starts=[0, 10**400]), "agents[1].start must be a depot index in [0, 1], got an integer of about 401"),
         (dict(ends=[10**5000, 0]), "agents[0].end must be a depot index in [0, 1], got an integer of about 5001"),
         # a list nested far deeper than the array: one message where the number belongs, not a RecursionError
         (dict(rewards=[1.0, 2.0, 3.0, _nested(5000)]), "rewards[3] must be a number, got a list of 1 entry"),
-        (dict(nodes=[[1.0, 0.0], [2.0, _nested(5000)], [3.0, 0.0], [1.0, 1.0]]),
-         "nodes[1][1] must be a number, got a list of 1 entry"),
+        (
+            dict(nodes=[[1.0, 0.0], [2.0, _nested(5000)], [3.0, 0.0], [1.0, 1.0]]),
+            "nodes[1][1] must be a number, got a list of 1 entry",
+        ),
         (dict(starts=[0, _nested(5000)]), "starts must be one depot index per agent (2), got a list of 2 entries"),
         # finite coordinates whose Euclidean distance (or total reward) is not
         (dict(depots=[[0.0, 0.0], [-2e150, 0.0]]), "depots[1][0] must be at most 1e+150 in absolute value"),

@@ -17,9 +17,7 @@ from mssbcr.io import INSTANCE_FORMAT, instance_from_dict, instance_to_dict
 DATA = Path(__file__).parent / "data"
 
 
-@pytest.mark.parametrize(
-    "fixture", ["TinyTwoAgentsOwnDepots", "StartNotEndDepots", "ExplicitAsymmetricMatrix"]
-)
+@pytest.mark.parametrize("fixture", ["TinyTwoAgentsOwnDepots", "StartNotEndDepots", "ExplicitAsymmetricMatrix"])
 def test_instance_round_trip_is_exact(fixture, tmp_path):
     inst = mssbcr.read_instance(DATA / f"{fixture}.json")
     assert inst.name == fixture
@@ -110,10 +108,16 @@ def test_txt_files_go_to_the_top_reader():
         ("NodeCoordIsText", InvalidInstanceError, "nodes[2][0] must be a number, got '3.0'"),
         ("DistancesAsText", InvalidInstanceError, "distances[0][1] must be a number, got '1.0'"),
         # rows of different lengths: the message names the row, not the whole array
-        ("NodeWithThreeCoords", InvalidInstanceError,
-         "nodes[1] has 2 entries but nodes[0] has 3 entries: every row must have the same length"),
-        ("DistancesRaggedRow", InvalidInstanceError,
-         "distances[3] has 5 entries but distances[0] has 6 entries: every row must have the same length"),
+        (
+            "NodeWithThreeCoords",
+            InvalidInstanceError,
+            "nodes[1] has 2 entries but nodes[0] has 3 entries: every row must have the same length",
+        ),
+        (
+            "DistancesRaggedRow",
+            InvalidInstanceError,
+            "distances[3] has 5 entries but distances[0] has 6 entries: every row must have the same length",
+        ),
         # a misspelt optional field would silently fall back to its default (Euclidean, a closed tour)
         ("MisspeltDistancesField", FormatError, "unknown field 'distance' in the instance (known fields: "),
         ("AgentMisspeltEnd", FormatError, "unknown field 'ned' in agents[1] (known fields: start, end, budget)"),
@@ -172,22 +176,37 @@ def test_format_error_is_a_value_error():
     ("fixture", "error", "message"),
     [
         # 5000 levels of [[[...]]]: json.loads raised RecursionError; the message names the field
-        ("DeeplyNestedInstance.json", FormatError,
-         "field nodes[0][0]... is nested too deeply (more than 100 levels of lists and objects)"),
+        (
+            "DeeplyNestedInstance.json",
+            FormatError,
+            "field nodes[0][0]... is nested too deeply (more than 100 levels of lists and objects)",
+        ),
         # deep, but within the parser's reach: the walk stops at the level where a number belongs
         ("NodesNested900Deep.json", InvalidInstanceError, "nodes[0][0] must be a number, got a list of 1 entry"),
         # beyond Python's 4300-digit int limit: json.loads raised ValueError
         ("RewardWith5001Digits.json", FormatError, "field rewards[1] is an integer of 5001 digits, too large"),
         # beyond the largest float: float(int) raised OverflowError
-        ("BudgetWith401Digits.json", InvalidInstanceError,
-         "agents[0].budget must be finite, got an integer of about 401 digits, beyond the largest float"),
-        ("DistanceWith401Digits.json", InvalidInstanceError,
-         "distances[1][2] must be finite, got an integer of about 401 digits"),
-        ("StartDepotWith401Digits.json", InvalidInstanceError,
-         "agents[0].start must be a depot index in [0, 0], got an integer of about 401 digits"),
+        (
+            "BudgetWith401Digits.json",
+            InvalidInstanceError,
+            "agents[0].budget must be finite, got an integer of about 401 digits, beyond the largest float",
+        ),
+        (
+            "DistanceWith401Digits.json",
+            InvalidInstanceError,
+            "distances[1][2] must be finite, got an integer of about 401 digits",
+        ),
+        (
+            "StartDepotWith401Digits.json",
+            InvalidInstanceError,
+            "agents[0].start must be a depot index in [0, 0], got an integer of about 401 digits",
+        ),
         # finite coordinates whose distance is not (it was inf, and plot crashed on the axis limits)
-        ("CoordinateTooLargeForDistances.json", InvalidInstanceError,
-         "nodes[0][0] must be at most 1e+150 in absolute value (the distances would overflow), got 1e+200"),
+        (
+            "CoordinateTooLargeForDistances.json",
+            InvalidInstanceError,
+            "nodes[0][0] must be at most 1e+150 in absolute value (the distances would overflow), got 1e+200",
+        ),
         ("RewardsSumOverflows.json", InvalidInstanceError, "rewards must add up to a finite total"),
         ("ChaoCoordinateTooLarge.txt", InvalidInstanceError, "nodes[0][0] must be at most 1e+150"),
     ],
@@ -216,8 +235,10 @@ def test_hostile_solution_files_give_one_sentence(fixture, message):
 def test_a_node_index_of_401_digits_is_named_not_printed():
     inst = mssbcr.read_instance(DATA / "TinyOneAgentTwoNodes.json")
     sol = mssbcr.read_solution(DATA / "SolutionNodeWith401Digits.json")
-    with pytest.raises(mssbcr.InvalidSolutionError, match=re.escape(
-            "tours[0][0] = an integer of about 401 digits is not a node index in [0, 1]")):
+    with pytest.raises(
+        mssbcr.InvalidSolutionError,
+        match=re.escape("tours[0][0] = an integer of about 401 digits is not a node index in [0, 1]"),
+    ):
         mssbcr.evaluate(inst, sol)
     # an index too long for str() (over 4300 digits) built in Python: the message is still made
     with pytest.raises(mssbcr.InvalidSolutionError, match="an integer of about 5001 digits"):

@@ -77,8 +77,7 @@ def _agree(dense, net, exact_back=True):
 
 
 def _nx_matrix(graph, locs, weight="weight"):
-    return np.array([[nx.single_source_dijkstra_path_length(graph, s, weight=weight)[t] for t in locs]
-                     for s in locs])
+    return np.array([[nx.single_source_dijkstra_path_length(graph, s, weight=weight)[t] for t in locs] for s in locs])
 
 
 def test_undirected_grid_with_shared_nodes_agrees_with_the_dense_matrix(monkeypatch):
@@ -181,8 +180,7 @@ def test_pickle_round_trip_drops_the_caches_and_keeps_every_answer(monkeypatch):
     assert copy == net.network and copy.num_locations == 8 and not copy.data.flags.writeable
     with monkeypatch.context() as m:
         m.setattr(mssbcr.instance, "DENSE_LIMIT", 1)
-        fresh = Instance(depots=net.depots, nodes=net.nodes, rewards=net.rewards, budgets=net.budgets,
-                         network=copy)
+        fresh = Instance(depots=net.depots, nodes=net.nodes, rewards=net.rewards, budgets=net.budgets, network=copy)
     for inst in (again, fresh):
         np.testing.assert_array_equal(_all_legs(inst), want_legs)
         idx, d = inst.neighbours(3)
@@ -232,18 +230,36 @@ def _with(graph, edit):
     [
         (_street(), dict(depots=["a"], sites=["z"]), "sites[0] = 'z' is not a node of the graph"),
         (_street(), dict(depots=["q"], sites=["b"]), "depots[0] = 'q' is not a node of the graph"),
-        (_with(_street(), lambda g: g.add_edge("c", "d", weight=float("nan"))), dict(depots=["a"], sites=["b"]),
-         "edge ('c', 'd') weight must be finite and >= 0, got nan"),
-        (_with(_street(), lambda g: g.add_edge("c", "d", weight="3")), dict(depots=["a"], sites=["b"]),
-         "edge ('c', 'd') weight must be finite and >= 0, got '3'"),
-        (_with(_street(), lambda g: g.add_edge("c", "d", cost=-1)), dict(depots=["a"], sites=["b"], weight="cost"),
-         "edge ('c', 'd') cost must be finite and >= 0, got -1"),
-        (_with(_street(), lambda g: g.add_node("island", pos=(0, 0))), dict(depots=["a"], sites=["b", "island"]),
-         "graph node 'island' cannot be reached from 'a'"),
-        (nx.DiGraph([("a", "b")]), dict(depots=["a"], sites=["b"], pos=None),
-         "graph node 'a' cannot be reached from 'b'"),
-        (nx.DiGraph([("b", "a")]), dict(depots=["a"], sites=["b"], pos=None),
-         "graph node 'b' cannot be reached from 'a'"),
+        (
+            _with(_street(), lambda g: g.add_edge("c", "d", weight=float("nan"))),
+            dict(depots=["a"], sites=["b"]),
+            "edge ('c', 'd') weight must be finite and >= 0, got nan",
+        ),
+        (
+            _with(_street(), lambda g: g.add_edge("c", "d", weight="3")),
+            dict(depots=["a"], sites=["b"]),
+            "edge ('c', 'd') weight must be finite and >= 0, got '3'",
+        ),
+        (
+            _with(_street(), lambda g: g.add_edge("c", "d", cost=-1)),
+            dict(depots=["a"], sites=["b"], weight="cost"),
+            "edge ('c', 'd') cost must be finite and >= 0, got -1",
+        ),
+        (
+            _with(_street(), lambda g: g.add_node("island", pos=(0, 0))),
+            dict(depots=["a"], sites=["b", "island"]),
+            "graph node 'island' cannot be reached from 'a'",
+        ),
+        (
+            nx.DiGraph([("a", "b")]),
+            dict(depots=["a"], sites=["b"], pos=None),
+            "graph node 'a' cannot be reached from 'b'",
+        ),
+        (
+            nx.DiGraph([("b", "a")]),
+            dict(depots=["a"], sites=["b"], pos=None),
+            "graph node 'b' cannot be reached from 'a'",
+        ),
         (_street(), dict(depots=["a"], sites=["b"], rewards="calls"), "site 'b' has no attribute 'calls'"),
         (_street(), dict(depots=["a"], sites=["b", "c"], rewards={"b": 1.0}), "rewards has no entry for site 'c'"),
     ],
@@ -259,10 +275,13 @@ def test_positions_are_required_above_the_dense_limit(monkeypatch):
     monkeypatch.setattr(mssbcr.instance, "DENSE_LIMIT", 2)
     g = _street()
     for pos, why in [(None, "pos is None"), ("xy", "graph node 'a' has no attribute 'xy'")]:
-        with pytest.raises(InvalidInstanceError, match=re.escape(
-            f"pos (node positions) is required above DENSE_LIMIT = 2 locations, got 3 locations and no positions "
-            f"({why})"
-        )):
+        with pytest.raises(
+            InvalidInstanceError,
+            match=re.escape(
+                f"pos (node positions) is required above DENSE_LIMIT = 2 locations, got 3 locations and no positions "
+                f"({why})"
+            ),
+        ):
             Instance.from_graph(g, ["a"], ["b", "c"], [1.0, 1.0], [1.0], pos=pos)
     del g.nodes["c"]["pos"]
     with pytest.raises(InvalidInstanceError, match="graph node 'c' has no attribute 'pos'"):
@@ -273,18 +292,30 @@ def test_positions_are_required_above_the_dense_limit(monkeypatch):
 @pytest.mark.parametrize(
     ("graph", "kwargs", "message"),
     [
-        (sp.csr_matrix(np.ones((3, 3))), dict(sites=[3]),
-         "sites[0] = 3 is not a node of the graph (node indices 0..2)"),
+        (
+            sp.csr_matrix(np.ones((3, 3))),
+            dict(sites=[3]),
+            "sites[0] = 3 is not a node of the graph (node indices 0..2)",
+        ),
         (sp.csr_matrix(np.ones((3, 3))), dict(sites=[True]), "sites[0] = True is not a node of the graph"),
         (sp.csr_matrix(np.ones((3, 3))), dict(depots=["0"]), "depots[0] = '0' is not a node of the graph"),
         (sp.csr_matrix(np.ones((3, 2))), {}, "graph must be a square matrix, got shape (3, 2)"),
-        (sp.csr_matrix([[0.0, -2.0], [1.0, 0.0]]), dict(sites=[1]),
-         "edge (0, 1) weight must be finite and >= 0, got -2.0"),
+        (
+            sp.csr_matrix([[0.0, -2.0], [1.0, 0.0]]),
+            dict(sites=[1]),
+            "edge (0, 1) weight must be finite and >= 0, got -2.0",
+        ),
         (sp.csr_matrix([[0.0, 1.0], [0.0, 0.0]]), dict(sites=[1]), "graph node 0 cannot be reached from 1"),
-        (sp.csr_matrix(np.ones((3, 3))), dict(rewards="calls"),
-         "rewards must be a sequence or a mapping when graph is a sparse matrix (it has no node attributes)"),
-        (sp.csr_matrix(np.ones((3, 3))), dict(pos=np.zeros((2, 2))),
-         "pos must have one row per graph node (3, 2), got shape (2, 2)"),
+        (
+            sp.csr_matrix(np.ones((3, 3))),
+            dict(rewards="calls"),
+            "rewards must be a sequence or a mapping when graph is a sparse matrix (it has no node attributes)",
+        ),
+        (
+            sp.csr_matrix(np.ones((3, 3))),
+            dict(pos=np.zeros((2, 2))),
+            "pos must have one row per graph node (3, 2), got shape (2, 2)",
+        ),
     ],
 )
 def test_from_graph_errors_for_a_sparse_matrix(graph, kwargs, message):
@@ -310,14 +341,22 @@ def test_build_from_graph_returns_instance_keywords(monkeypatch):
         ((sp.csr_matrix([[0.0, np.inf], [1.0, 0.0]]), [0]), "edge (0, 1) weight must be finite and >= 0, got inf"),
         ((sp.csr_matrix((0, 0)), []), "graph must have at least one node, got a 0 x 0 matrix"),
         ((sp.csr_matrix(np.ones((2, 2))), [0, 2]), "locations[1] must be a graph node in [0, 1], got 2"),
-        ((sp.csr_matrix(np.ones((2, 2))), [0.0, 1.0]),
-         "locations must hold integer graph node indices, got dtype float64"),
-        ((sp.csr_matrix(np.ones((2, 2))), [[0]]),
-         "locations must be a 1-D array of graph node indices, got shape (1, 1)"),
-        ((sp.csr_matrix([[0.0, 1.0], [0.0, 0.0]]), [0], False),
-         "directed=False needs a symmetric graph, but edge (0, 1) weighs 1.0 and edge (1, 0) is missing"),
-        ((sp.csr_matrix([[0.0, 1.0], [2.0, 0.0]]), [0], False),
-         "directed=False needs a symmetric graph, but edge (0, 1) weighs 1.0 and edge (1, 0) weighs 2.0"),
+        (
+            (sp.csr_matrix(np.ones((2, 2))), [0.0, 1.0]),
+            "locations must hold integer graph node indices, got dtype float64",
+        ),
+        (
+            (sp.csr_matrix(np.ones((2, 2))), [[0]]),
+            "locations must be a 1-D array of graph node indices, got shape (1, 1)",
+        ),
+        (
+            (sp.csr_matrix([[0.0, 1.0], [0.0, 0.0]]), [0], False),
+            "directed=False needs a symmetric graph, but edge (0, 1) weighs 1.0 and edge (1, 0) is missing",
+        ),
+        (
+            (sp.csr_matrix([[0.0, 1.0], [2.0, 0.0]]), [0], False),
+            "directed=False needs a symmetric graph, but edge (0, 1) weighs 1.0 and edge (1, 0) weighs 2.0",
+        ),
         ((sp.csr_matrix(np.ones((2, 2))), [0], "yes"), "directed must be True or False, got 'yes'"),
     ],
 )

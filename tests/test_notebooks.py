@@ -57,8 +57,9 @@ def _run(name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, results: Pa
     else:
         monkeypatch.setenv("MSSBCR_RESULTS_DIR", str(results))
     book = nbformat.read(work / name, as_version=4)
-    client = nbclient.NotebookClient(book, timeout=CELL_TIMEOUT, kernel_name="python3",
-                                     resources={"metadata": {"path": str(work)}})
+    client = nbclient.NotebookClient(
+        book, timeout=CELL_TIMEOUT, kernel_name="python3", resources={"metadata": {"path": str(work)}}
+    )
     client.execute()  # raises CellExecutionError naming the cell and its traceback
     return book
 
@@ -99,8 +100,10 @@ def test_gap_notebook_runs_its_own_tiny_study(tmp_path, monkeypatch):
     assert not list(empty.iterdir())  # nothing written into the results folder it only reads
 
 
-@pytest.mark.skipif(not (REPO / "benchmarks" / "results" / "gap_curves.jsonl").exists(),
-                    reason="no committed gap study in benchmarks/results/")
+@pytest.mark.skipif(
+    not (REPO / "benchmarks" / "results" / "gap_curves.jsonl").exists(),
+    reason="no committed gap study in benchmarks/results/",
+)
 def test_gap_notebook_says_which_curves_are_end_only(tmp_path, monkeypatch):
     book = _run("02_optimality_gap.ipynb", tmp_path, monkeypatch, None)
     text = _text(book)
@@ -129,8 +132,10 @@ def test_paper_notebook_runs_without_results(tmp_path, monkeypatch):
     assert "Los Angeles" in text
 
 
-@pytest.mark.skipif(not (REPO / "benchmarks" / "results" / "table2_cities.csv").exists(),
-                    reason="no committed Table 2 results in benchmarks/results/")
+@pytest.mark.skipif(
+    not (REPO / "benchmarks" / "results" / "table2_cities.csv").exists(),
+    reason="no committed Table 2 results in benchmarks/results/",
+)
 def test_paper_notebook_reads_the_committed_results(tmp_path, monkeypatch):
     book = _run("03_paper_reproduction.ipynb", tmp_path, monkeypatch, None)
     text = _text(book)
@@ -146,8 +151,9 @@ def test_paper_notebook_reads_the_committed_results(tmp_path, monkeypatch):
         want = [float(c) for c in cells]
         # the docs' tables round means taken from the summaries, the notebook its own means of the same rows: a
         # mean on a rounding boundary may differ by one in the last digit
-        found = any(len(got) >= 8 and all(abs(g - w) <= 0.0101 for g, w in zip(got[-8:], want, strict=True))
-                    for got in computed)
+        found = any(
+            len(got) >= 8 and all(abs(g - w) <= 0.0101 for g, w in zip(got[-8:], want, strict=True)) for got in computed
+        )
         assert found, f"docs/paper.md Table 1 row {label} ({' | '.join(cells)}) is not what the notebook computes"
 
 
@@ -165,7 +171,7 @@ def _cells(line: str) -> list[float]:
 def _docs_table1_rows() -> list[tuple[str, list[str]]]:
     """(label, the 8 mean-R cells) of our rows (labels in backticks) in docs/paper.md's two Table 1 tables."""
     text = (REPO / "docs" / "paper.md").read_text()
-    part = text[text.index("## Table 1, uniform instances"):text.index("What this says:")]
+    part = text[text.index("## Table 1, uniform instances") : text.index("What this says:")]
     out = []
     for line in part.splitlines():
         if line.startswith("| `"):

@@ -38,12 +38,16 @@ def test_every_package_is_listed_and_the_data_travels_as_package_data():
     cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     assert "data-files" not in cfg  # deprecated in setuptools; instances/ is the package mssbcr.instances
     listed = set(cfg["packages"])
-    code = {".".join(p.parent.relative_to(ROOT).parts) for root in ("mssbcr", "solvers")
-            for p in (ROOT / root).rglob("__init__.py")}
+    code = {
+        ".".join(p.parent.relative_to(ROOT).parts)
+        for root in ("mssbcr", "solvers")
+        for p in (ROOT / root).rglob("__init__.py")
+    }
     assert {p for p in listed if not p.startswith("mssbcr.instances")} == code, "pyproject's packages list"
     folders = [ROOT / "instances", *(ROOT / "instances").rglob("*")]
-    data = {".".join(("mssbcr", *d.relative_to(ROOT).parts)) for d in folders
-            if d.is_dir() and "__pycache__" not in d.parts}
+    data = {
+        ".".join(("mssbcr", *d.relative_to(ROOT).parts)) for d in folders if d.is_dir() and "__pycache__" not in d.parts
+    }
     assert {p for p in listed if p.startswith("mssbcr.instances")} == data
     assert cfg["package-dir"] == {"mssbcr.instances": "instances"}
 
@@ -71,15 +75,25 @@ _CHECK = textwrap.dedent("""
 def test_a_wheel_install_finds_its_data_outside_the_repository(tmp_path):
     wheels = tmp_path / "wheels"
     build = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels),
-         str(ROOT)], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels), str(ROOT)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp_path,
+    )
     assert build.returncode == 0, build.stderr[-2000:]
     wheel = next(wheels.glob("mssbcr-*.whl"))
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
     py = venv / "bin" / "python"
-    target = Path(subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                                 capture_output=True, text=True, check=True).stdout.strip())
+    target = Path(
+        subprocess.run(
+            [py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    )
     # install the wheel by hand, as pip lays it out (pip itself, run from this environment, would first
     # uninstall this environment's mssbcr): packages into site-packages, <name>.data/data/ under the prefix
     with zipfile.ZipFile(wheel) as zf:
@@ -97,6 +111,7 @@ def test_a_wheel_install_finds_its_data_outside_the_repository(tmp_path):
     deps = sysconfig.get_paths()["purelib"]
     (target / "borrowed.pth").write_text(f"{deps}\n" + "".join(f"{p}\n" for p in site.getsitepackages() if p != deps))
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "MSSBCR_DATA")}
-    run = subprocess.run([py, "-c", _CHECK, str(ROOT)], capture_output=True, text=True, timeout=600,
-                         cwd=tmp_path, env=env)
+    run = subprocess.run(
+        [py, "-c", _CHECK, str(ROOT)], capture_output=True, text=True, timeout=600, cwd=tmp_path, env=env
+    )
     assert run.returncode == 0 and run.stdout.startswith("OK"), run.stdout + run.stderr[-3000:]

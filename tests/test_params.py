@@ -24,7 +24,7 @@ def test_make_params_builds_and_names_unknown_keywords():
 
 def test_load_params_top_level_and_per_method(tmp_path):
     path = tmp_path / "p.toml"
-    path.write_text('depth = 3\n[greedy]\nfast = true\n', encoding="utf-8")
+    path.write_text("depth = 3\n[greedy]\nfast = true\n", encoding="utf-8")
     assert load_params(path) == {"depth": 3}
     assert load_params(path, "greedy") == {"fast": True}
     assert load_params(path, "other") == {"depth": 3}  # no [other] table: the top level applies
@@ -53,8 +53,10 @@ def test_load_params_bad_files(tmp_path, text, message):
         (b"\xa7\x00\xff", "bad.toml: not UTF-8 text"),
         # tomllib raised RecursionError (arrays, inline tables)
         (b"x = " + b"[" * 5000 + b"]" * 5000 + b"\n", "bad.toml, line 1 (key 'x'): a value is nested too deeply"),
-        (b"[greedy]\ny = " + b"{a = " * 3000 + b"1" + b"}" * 3000 + b"\n",
-         "bad.toml, line 2 (key 'y'): a value is nested too deeply"),
+        (
+            b"[greedy]\ny = " + b"{a = " * 3000 + b"1" + b"}" * 3000 + b"\n",
+            "bad.toml, line 2 (key 'y'): a value is nested too deeply",
+        ),
         # tomllib raised ValueError: Exceeds the limit (4300 digits) for integer string conversion
         (b"[greedy]\nx = 1" + b"0" * 5000 + b"\n", "bad.toml, line 2 (key 'x'): an integer has too many digits"),
         # a [METHOD] that is not a table was read as a parameter named after the method

@@ -34,8 +34,15 @@ def test_one_line_per_busy_agent_through_its_depots(line_instance):
 
 
 def test_idle_agent_has_no_line_and_open_tours_end_at_their_end_depot():
-    inst = Instance(depots=[[0, 0], [4, 0]], nodes=[[2, 1], [1, 3]], rewards=[1, 1], budgets=[10, 10],
-                    starts=[0, 0], ends=[1, 0], name="open")
+    inst = Instance(
+        depots=[[0, 0], [4, 0]],
+        nodes=[[2, 1], [1, 3]],
+        rewards=[1, 1],
+        budgets=[10, 10],
+        starts=[0, 0],
+        ends=[1, 0],
+        name="open",
+    )
     ax = plot_solution(inst, Solution([[0], []]), ax=_ax())
     (line,) = ax.lines
     np.testing.assert_allclose(line.get_xydata(), [[0, 0], [2, 1], [4, 0]])
@@ -96,8 +103,10 @@ def test_save_plot_writes_png_and_svg(tmp_path, line_instance):
 
 
 def test_matplotlib_is_imported_lazily():
-    code = ("import sys, mssbcr, mssbcr.plotting, mssbcr.cli, mssbcr.batch; "
-            "print(sorted(m for m in ('matplotlib', 'torch', 'tqdm') if m in sys.modules))")
+    code = (
+        "import sys, mssbcr, mssbcr.plotting, mssbcr.cli, mssbcr.batch; "
+        "print(sorted(m for m in ('matplotlib', 'torch', 'tqdm') if m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
     assert out.stdout.strip() == "[]"
 

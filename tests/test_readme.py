@@ -34,8 +34,15 @@ DOCS = REPO / "docs"
 FORMATS = DOCS / "formats.md"
 #: ``&&``-separated commands of a bash block that are not run here: the set-up (venv, install) and the test
 #: commands (lint, this suite). CI runs them (``.ci/run``).
-SETUP_COMMANDS = ("python3 -m venv ", ". .venv/bin/activate", "pip install ", "python -m pip install ", "ruff check",
-                  "mkdocs build", "pytest")
+SETUP_COMMANDS = (
+    "python3 -m venv ",
+    ". .venv/bin/activate",
+    "pip install ",
+    "python -m pip install ",
+    "ruff check",
+    "mkdocs build",
+    "pytest",
+)
 #: Fence languages a README block may have: the runnable ones and "" (a layout tree).
 KNOWN_LANGUAGES = {"bash", "python", ""}
 #: Fence languages a site page may have besides those: file formats and illustrative (not run) commands.
@@ -111,16 +118,18 @@ def test_the_readme_has_runnable_blocks():
 def test_every_block_has_a_language_this_file_knows():
     odd = [(lang, line) for lang, line, _ in BLOCKS if lang not in KNOWN_LANGUAGES]
     assert not odd, f"README blocks with a fence language this test does not run (use bash or python): {odd}"
-    odd = [(page, lang, line) for page, lang, line, _ in ALL_BLOCKS
-           if page != "README.md" and lang not in DOC_LANGUAGES]
+    odd = [
+        (page, lang, line) for page, lang, line, _ in ALL_BLOCKS if page != "README.md" and lang not in DOC_LANGUAGES
+    ]
     assert not odd, f"site blocks with a fence language this test does not know: {odd}"
 
 
 _COMMAND_BLOCKS = [b for b in ALL_BLOCKS if b[1] in ("bash", "python")]
 
 
-@pytest.mark.parametrize("page,lang,line,body", _COMMAND_BLOCKS,
-                         ids=[f"{b[0]}-{b[1]}-line{b[2]}" for b in _COMMAND_BLOCKS])
+@pytest.mark.parametrize(
+    "page,lang,line,body", _COMMAND_BLOCKS, ids=[f"{b[0]}-{b[1]}-line{b[2]}" for b in _COMMAND_BLOCKS]
+)
 def test_no_placeholders_in_commands(page, lang, line, body):
     code = "\n".join(x.split("#", 1)[0] for x in body.splitlines())  # comments may say anything
     holes = re.findall(r"<[A-Za-z_][\w .-]*>|\.\.\.(?!\w)", code) if lang == "bash" else re.findall(r"<[a-z_]+>", code)
@@ -176,15 +185,22 @@ def _readme_setup_commands() -> list[str]:
 def test_ci_runs_the_readmes_two_setup_commands_verbatim():
     readme = _readme_setup_commands()
     assert len(readme) == 2, f"expected the two set-up commands (install and run; tests), found {readme}"
-    ci = [line.strip() for line in (REPO / ".ci" / "run").read_text().splitlines()
-          if line.strip() and not line.lstrip().startswith("#") and any(is_setup(p) for p in line.split("&&"))]
+    ci = [
+        line.strip()
+        for line in (REPO / ".ci" / "run").read_text().splitlines()
+        if line.strip() and not line.lstrip().startswith("#") and any(is_setup(p) for p in line.split("&&"))
+    ]
     assert ci == readme, f".ci/run runs {ci}, the README says {readme}"
 
 
 def test_the_site_shows_the_readmes_setup_commands_verbatim():
     readme = set(_readme_setup_commands())
-    shown = [(page, c) for page, lang, _, body in ALL_BLOCKS if page != "README.md" and lang == "bash"
-             for c in setup_commands(body)]
+    shown = [
+        (page, c)
+        for page, lang, _, body in ALL_BLOCKS
+        if page != "README.md" and lang == "bash"
+        for c in setup_commands(body)
+    ]
     assert shown, "the getting-started page shows the set-up commands"
     odd = [(page, c) for page, c in shown if c not in readme]
     assert not odd, f"site set-up commands that differ from the README's (CI runs the README's): {odd}"
@@ -227,7 +243,7 @@ def test_the_dev_tools_are_a_dependency_group_the_test_command_installs():
 def test_the_method_table_lists_every_registered_method():
     text = README.read_text(encoding="utf-8")
     start = text.index("| method | when to use it | extra |")
-    table = text[start:text.index("\n\n", start)]
+    table = text[start : text.index("\n\n", start)]
     listed = {m.group(1): m.group(2) for m in re.finditer(r"^\| `([a-z_]+)` \|.*\| `?([a-z]+)`? \|$", table, re.M)}
     specs = mssbcr.registry.all_specs()
     assert set(listed) == set(specs), f"README method table {sorted(listed)} != registered {sorted(specs)}"
@@ -240,7 +256,7 @@ def test_the_results_csv_columns_are_the_ones_written():
     from mssbcr.csvio import FIELDS
 
     text = FORMATS.read_text(encoding="utf-8")
-    part = text[text.index("## Results CSV"):]
-    listed = part[part.index("`") + 1:]
-    listed = listed[:listed.index("`")]
+    part = text[text.index("## Results CSV") :]
+    listed = part[part.index("`") + 1 :]
+    listed = listed[: listed.index("`")]
     assert [c.strip() for c in listed.split(",")] == list(FIELDS)

@@ -8,8 +8,20 @@ import sys
 import mssbcr
 from mssbcr import registry
 
-SHIPPED = {"insertion", "city", "greedy", "el", "refine", "ortools", "pyvrp", "cpsat", "milp", "bnp", "bruteforce",
-           "grip"}
+SHIPPED = {
+    "insertion",
+    "city",
+    "greedy",
+    "el",
+    "refine",
+    "ortools",
+    "pyvrp",
+    "cpsat",
+    "milp",
+    "bnp",
+    "bruteforce",
+    "grip",
+}
 
 
 def test_every_shipped_method_is_registered():

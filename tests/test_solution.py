@@ -197,13 +197,9 @@ def test_integral_floats_and_numpy_integers_are_accepted():
 
 
 def test_node_twice_within_one_tour_names_both_places(tiny):
-    with pytest.raises(
-        InvalidSolutionError, match=re.escape("node 1 is visited twice (tours[0][0] and tours[0][2])")
-    ):
+    with pytest.raises(InvalidSolutionError, match=re.escape("node 1 is visited twice (tours[0][0] and tours[0][2])")):
         evaluate(tiny, [[1, 0, 1], []])
-    with pytest.raises(
-        InvalidSolutionError, match=re.escape("node 2 is visited twice (tours[0][0] and tours[1][0])")
-    ):
+    with pytest.raises(InvalidSolutionError, match=re.escape("node 2 is visited twice (tours[0][0] and tours[1][0])")):
         evaluate(tiny, [[2], [2]])
 
 
@@ -218,12 +214,20 @@ def _deep_list(levels):
     ("instance", "tours", "error", "message"),
     [
         # str() of an int of over 4300 digits raises ValueError: the message names its size instead
-        ("tiny", [[10**5000], []], InvalidSolutionError,
-         "tours[0][0] = an integer of about 5001 digits is not a node index in [0, 3]"),
+        (
+            "tiny",
+            [[10**5000], []],
+            InvalidSolutionError,
+            "tours[0][0] = an integer of about 5001 digits is not a node index in [0, 3]",
+        ),
         ("tiny", [[-(10**400)], []], InvalidSolutionError, "tours[0][0] = an integer of about 401 digits"),
         # a nested list is named, not printed (its repr may be huge, or nested too deeply to print)
-        ("tiny", [[0], [_deep_list(5000)]], InvalidSolutionError,
-         "tours[1][0] must be an integer node index, got a list of 1 entry"),
+        (
+            "tiny",
+            [[0], [_deep_list(5000)]],
+            InvalidSolutionError,
+            "tours[1][0] must be an integer node index, got a list of 1 entry",
+        ),
         # not an instance: an AttributeError before
         (None, [[0], []], mssbcr.InvalidInstanceError, "instance must be an Instance, got None"),
     ],

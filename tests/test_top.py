@@ -228,8 +228,11 @@ def test_best_known_covers_every_chao_instance():
     # Chao's too-high values replaced by the literature's (p5.3.e 110, p6.4.k 546 before)
     assert (best["p5.3.e"].value, best["p6.4.k"].value) == (95.0, 528.0)
     # Chao's heuristic values above the optimum that exact backends prove with real-valued distances
-    assert (best["p1.3.h"], best["p1.3.o"], best["p2.3.h"]) == (BestKnown(70.0, True), BestKnown(205.0, True),
-                                                               BestKnown(165.0, True))
+    assert (best["p1.3.h"], best["p1.3.o"], best["p2.3.h"]) == (
+        BestKnown(70.0, True),
+        BestKnown(205.0, True),
+        BestKnown(165.0, True),
+    )
     assert read_top_best_known(TOP / "best_known.csv") == best
 
 

@@ -72,8 +72,10 @@ def test_grips_warm_up_runs_the_core_with_the_calls_params_cut(monkeypatch):
     warmup.grip({"augment": True}, None)
     warmup.grip({"samples": 1024, "refine_top": 3}, None)  # counts cut to what reaches the same code
     warmup.grip({"samples": 64, "refine_top": 2}, None)  # the same cut: already warm
-    assert seen == [{"time_limit": None, "seed": 0, "augment": True},
-                    {"time_limit": None, "seed": 0, "samples": 2, "refine_top": 1}]
+    assert seen == [
+        {"time_limit": None, "seed": 0, "augment": True},
+        {"time_limit": None, "seed": 0, "samples": 2, "refine_top": 1},
+    ]
 
 
 def test_the_grip_pipelines_warm_up_adds_refine_only_when_the_call_refines(monkeypatch):
@@ -83,8 +85,11 @@ def test_the_grip_pipelines_warm_up_adds_refine_only_when_the_call_refines(monke
     cores, refines = [], []
     monkeypatch.setattr(warmup, "grip", lambda params, instance: cores.append(dict(params)))
     refine = registry.get("refine")
-    monkeypatch.setattr(registry, "get", lambda name: types.SimpleNamespace(warm_up=lambda: refines.append(name))
-                        if name == "refine" else refine)
+    monkeypatch.setattr(
+        registry,
+        "get",
+        lambda name: types.SimpleNamespace(warm_up=lambda: refines.append(name)) if name == "refine" else refine,
+    )
     pipeline.warm_up({}, None)
     pipeline.warm_up({"refine_top": 2}, None)
     assert cores == [{}, {"refine_top": 2}] and refines == ["refine"]

@@ -51,9 +51,14 @@ def instance(seed: int) -> mssbcr.Instance:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", mssbcr.InstanceWarning)
         return mssbcr.Instance(
-            depots=pts[:D], nodes=pts[D:], rewards=rewards, budgets=budgets, starts=starts, ends=ends,
-            distances=d, name=f"probe_nonmetric_s{seed}_M{M}_N{N}{'_open' if open_paths else ''}"
-                              f"{'_int' if integer else ''}",
+            depots=pts[:D],
+            nodes=pts[D:],
+            rewards=rewards,
+            budgets=budgets,
+            starts=starts,
+            ends=ends,
+            distances=d,
+            name=f"probe_nonmetric_s{seed}_M{M}_N{N}{'_open' if open_paths else ''}{'_int' if integer else ''}",
         )
 
 
@@ -80,13 +85,17 @@ def main(argv: list[str] | None = None) -> int:
         for m in methods:
             res = mssbcr.solve(inst, m, time_limit=args.time_limit, seed=0, **extra)
             bad = (res.status is Status.OPTIMAL and res.reward < opt - tol) or (
-                res.bound is not None and res.bound < opt - tol)
+                res.bound is not None and res.bound < opt - tol
+            )
             if res.status is not Status.OPTIMAL:
                 not_opt[m] += 1
             if bad:
                 wrong[m] += 1
-                print(f"WRONG {m} {inst.name}: status {res.status.value} reward {res.reward:.6g} "
-                      f"bound {res.bound} optimum {opt:.6g}", flush=True)
+                print(
+                    f"WRONG {m} {inst.name}: status {res.status.value} reward {res.reward:.6g} "
+                    f"bound {res.bound} optimum {opt:.6g}",
+                    flush=True,
+                )
                 if args.save:
                     import pathlib
 
@@ -94,8 +103,10 @@ def main(argv: list[str] | None = None) -> int:
                     mssbcr.write_instance(inst, f"{args.save}/{inst.name}.json")
     dt = time.perf_counter() - t0
     for m in methods:
-        print(f"{m}: {wrong[m]}/{args.count} wrong certificates, {not_opt[m]} not optimal "
-              f"(seeds {args.seed}..{args.seed + args.count - 1}, {dt:.0f} s)")
+        print(
+            f"{m}: {wrong[m]}/{args.count} wrong certificates, {not_opt[m]} not optimal "
+            f"(seeds {args.seed}..{args.seed + args.count - 1}, {dt:.0f} s)"
+        )
     return 1 if any(wrong.values()) else 0
 
 

@@ -45,13 +45,19 @@ def _warm_start(progress: Progress) -> bool:
 
 
 def _insertion_wanted(progress: Progress) -> bool:
-    return (_warm_start(progress) and progress.instance.num_nodes > 0
-            and _seconds(progress.deadline, INSERTION_SHARE, INSERTION_CAP) > MIN_STAGE_SECONDS)
+    return (
+        _warm_start(progress)
+        and progress.instance.num_nodes > 0
+        and _seconds(progress.deadline, INSERTION_SHARE, INSERTION_CAP) > MIN_STAGE_SECONDS
+    )
 
 
 def _refine_wanted(progress: Progress) -> bool:
-    return (_warm_start(progress) and progress.best is not None
-            and _seconds(progress.deadline, REFINE_SHARE, REFINE_CAP) > MIN_STAGE_SECONDS)
+    return (
+        _warm_start(progress)
+        and progress.best is not None
+        and _seconds(progress.deadline, REFINE_SHARE, REFINE_CAP) > MIN_STAGE_SECONDS
+    )
 
 
 def _seconds(deadline: Deadline, share: float, cap: float) -> float:
@@ -61,14 +67,21 @@ def _seconds(deadline: Deadline, share: float, cap: float) -> float:
 
 def _core(name: str, requires: tuple[str, ...]) -> MethodSpec:
     """The solver of pipeline ``name`` (not a public method of its own)."""
-    return MethodSpec(name=name, target=f"solvers.exact.{name}:run", description=f"the {name} solver alone",
-                      requires=requires, extra="exact", exact=True, anytime=True, accepts_initial=True)
+    return MethodSpec(
+        name=name,
+        target=f"solvers.exact.{name}:run",
+        description=f"the {name} solver alone",
+        requires=requires,
+        extra="exact",
+        exact=True,
+        anytime=True,
+        accepts_initial=True,
+    )
 
 
 def _stages(core: MethodSpec, hooks: tuple[Hook, ...] = ()) -> tuple[Stage, ...]:
     return (
-        Stage("insertion", share=INSERTION_SHARE, cap=INSERTION_CAP, warm=False, when=_insertion_wanted,
-              optional=True),
+        Stage("insertion", share=INSERTION_SHARE, cap=INSERTION_CAP, warm=False, when=_insertion_wanted, optional=True),
         Stage("refine", share=REFINE_SHARE, cap=REFINE_CAP, when=_refine_wanted, optional=True),
         Stage(core, main=True, hooks=hooks),
     )
@@ -83,8 +96,9 @@ class ExactPipeline:
     core: str
     params: str  # "module:class" of the core's parameters
 
-    def __call__(self, instance: Instance, *, time_limit: float | Deadline | None = None, seed: int = 0,
-                 **params: Any) -> Outcome:
+    def __call__(
+        self, instance: Instance, *, time_limit: float | Deadline | None = None, seed: int = 0, **params: Any
+    ) -> Outcome:
         own = {k: v for k, v in params.items() if k not in ("improve", "hand_over")}
         module, _, name = self.params.partition(":")
         make_params(getattr(importlib.import_module(module), name), self.core, own)
@@ -103,10 +117,16 @@ BNP_CORE = _core("bnp", ("highspy", "numba"))
 CPSAT = ExactPipeline(Pipeline("cpsat", _stages(CPSAT_CORE)), "cpsat", "solvers.exact.cpsat:CpsatParams")
 MILP = ExactPipeline(Pipeline("milp", _stages(MILP_CORE)), "milp", "solvers.exact.milp:MilpParams")
 BNP = ExactPipeline(
-    Pipeline("bnp", _stages(BNP_CORE, (
-        Hook("improve", "pyvrp", share=IMPROVE_SHARE, cap=IMPROVE_CAP),
-        Hook("hand_over", "milp", share=1.0, min_seconds=0.1),
-    ))),
+    Pipeline(
+        "bnp",
+        _stages(
+            BNP_CORE,
+            (
+                Hook("improve", "pyvrp", share=IMPROVE_SHARE, cap=IMPROVE_CAP),
+                Hook("hand_over", "milp", share=1.0, min_seconds=0.1),
+            ),
+        ),
+    ),
     "bnp",
     "solvers.exact.bnp:BnpParams",
 )
@@ -149,5 +169,15 @@ def warm_up_bnp() -> None:
     warm_up()
 
 
-__all__ = ["BNP", "BNP_CORE", "CPSAT", "CPSAT_CORE", "MILP", "MILP_CORE", "ExactPipeline", "warm_up_bnp",
-           "warm_up_cpsat", "warm_up_milp"]
+__all__ = [
+    "BNP",
+    "BNP_CORE",
+    "CPSAT",
+    "CPSAT_CORE",
+    "MILP",
+    "MILP_CORE",
+    "ExactPipeline",
+    "warm_up_bnp",
+    "warm_up_cpsat",
+    "warm_up_milp",
+]

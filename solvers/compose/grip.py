@@ -36,17 +36,27 @@ from solvers.grip.options import GripParams
 from solvers.grip.search import MIN_PYVRP_S, REFINE_SHARE, START_SHARE
 
 #: GRIP's core (not a method of its own): one pass, or search mode's start.
-CORE = MethodSpec(name="grip", target="solvers.grip.inference:run", requires=("torch",), extra="grip",
-                  description="GRIP's core: the policy's candidates through Stages III-V, the best and a pool")
+CORE = MethodSpec(
+    name="grip",
+    target="solvers.grip.inference:run",
+    requires=("torch",),
+    extra="grip",
+    description="GRIP's core: the policy's candidates through Stages III-V, the best and a pool",
+)
 #: ``refine`` from one start, recording its reward and times (see the module docstring).
-REFINE = MethodSpec(name="refine", target="solvers.compose.grip:refine_recorded", accepts_initial=True,
-                    description="refine from one of GRIP's candidates, recorded")
+REFINE = MethodSpec(
+    name="refine",
+    target="solvers.compose.grip:refine_recorded",
+    accepts_initial=True,
+    description="refine from one of GRIP's candidates, recorded",
+)
 #: One pass with ``refine_top``: the core's share of the limit (the ``refine`` starts get the rest).
 ONE_PASS_SHARE = 0.5
 
 
-def refine_recorded(instance: Instance, *, time_limit: float | None, seed: int, record: list[dict[str, Any]],
-                    **params: Any) -> Outcome:
+def refine_recorded(
+    instance: Instance, *, time_limit: float | None, seed: int, record: list[dict[str, Any]], **params: Any
+) -> Outcome:
     """The ``refine`` method, its reward and start and end times appended to ``record``."""
     began = time.perf_counter()
     out = registry.get("refine").load()(instance, time_limit=time_limit, seed=seed, **params)
@@ -64,16 +74,25 @@ def _pyvrp_fits(progress: Progress) -> bool:
 
 def declared(p: GripParams, record: list[dict[str, Any]]) -> Pipeline:
     """The pipeline of a ``grip`` call with parameters ``p``; ``record`` collects the ``refine`` starts."""
-    refine = Stage(REFINE, starts=p.refine_top, params={"record": record}, when=lambda pr: p.refine_top > 0
-                   and _has_nodes(pr))
+    refine = Stage(
+        REFINE, starts=p.refine_top, params={"record": record}, when=lambda pr: p.refine_top > 0 and _has_nodes(pr)
+    )
     if not p.search:
         if not p.refine_top:
             return Pipeline("grip", (Stage(CORE, main=True, warm=False),))
         return Pipeline("grip", (Stage(CORE, share=ONE_PASS_SHARE, main=True, warm=False), refine))
-    start = Stage(CORE, share=START_SHARE, main=True, warm=False) if p.start == "grip" \
+    start = (
+        Stage(CORE, share=START_SHARE, main=True, warm=False)
+        if p.start == "grip"
         else Stage("insertion", share=START_SHARE, warm=False)
-    refine = Stage(REFINE, share=REFINE_SHARE / (1.0 - START_SHARE), starts=p.refine_top,
-                   params={"record": record}, when=refine.when)
+    )
+    refine = Stage(
+        REFINE,
+        share=REFINE_SHARE / (1.0 - START_SHARE),
+        starts=p.refine_top,
+        params={"record": record},
+        when=refine.when,
+    )
     return Pipeline("grip", (start, refine, Stage("pyvrp", optional=True, when=_pyvrp_fits)))
 
 
@@ -89,8 +108,9 @@ def grip(instance: Instance, *, time_limit: float | Deadline | None, seed: int, 
     if instance.num_nodes == 0 and p.search:
         stats.update(refine_skipped="no nodes", pyvrp_skipped="no nodes")
     incumbents = improving(out.incumbents, out.objective, deadline.elapsed())
-    return Outcome(out.solution, out.status, objective=out.objective, bound=out.bound, incumbents=incumbents,
-                   stats=stats)
+    return Outcome(
+        out.solution, out.status, objective=out.objective, bound=out.bound, incumbents=incumbents, stats=stats
+    )
 
 
 def _chosen(core: dict[str, Any], record: list[dict[str, Any]]) -> tuple[Any, float]:
@@ -104,15 +124,18 @@ def _chosen(core: dict[str, Any], record: list[dict[str, Any]]) -> tuple[Any, fl
     return chosen, reward
 
 
-def flat_stats(p: GripParams, nested: dict[str, Any], record: list[dict[str, Any]], reward: float | None,
-               deadline: Deadline) -> dict[str, Any]:
+def flat_stats(
+    p: GripParams, nested: dict[str, Any], record: list[dict[str, Any]], reward: float | None, deadline: Deadline
+) -> dict[str, Any]:
     """The statistics GRIP reports, from the pipeline's (``nested``) and the recorded ``refine`` starts."""
     stages = nested.get("pipeline", {}).get("stages", [])
     rewards = {s["stage"]: s["reward"] for s in stages}
     seconds = {s["stage"]: s["seconds"] for s in stages}
     core = nested.get("grip") if isinstance(nested.get("grip"), dict) else {}
-    refined = {"refine_s": round(record[-1]["ended"] - record[0]["began"], 6) if record else None,
-               "refine_skipped": None if record else _why(nested.get("refine"), "refine_top=0")}
+    refined = {
+        "refine_s": round(record[-1]["ended"] - record[0]["began"], 6) if record else None,
+        "refine_skipped": None if record else _why(nested.get("refine"), "refine_top=0"),
+    }
     if not p.search:
         stats = {k: v for k, v in core.items() if k != "pool_candidates"}
         if core:
@@ -120,21 +143,36 @@ def flat_stats(p: GripParams, nested: dict[str, Any], record: list[dict[str, Any
         return {**stats, **refined}
     start_key = "grip" if p.start == "grip" else "insertion"
     start_reward = rewards.get(start_key)
-    stats: dict[str, Any] = {"search": True, "start": p.start, "stages": p.stages, "candidates": 1, "evaluated": 1,
-                             "network_s": None, "augmented": False, "chosen": None,
-                             **{k: v for k, v in core.items() if k != "pool_candidates"}}
+    stats: dict[str, Any] = {
+        "search": True,
+        "start": p.start,
+        "stages": p.stages,
+        "candidates": 1,
+        "evaluated": 1,
+        "network_s": None,
+        "augmented": False,
+        "chosen": None,
+        **{k: v for k, v in core.items() if k != "pool_candidates"},
+    }
     if core:
         stats["chosen"] = _chosen({**core, "reward_before_refine": start_reward}, record)[0]
-    stats.update(start_reward=start_reward, start_s=seconds.get(start_key), **refined,
-                 refine_reward=rewards.get("refine", start_reward))
+    stats.update(
+        start_reward=start_reward,
+        start_s=seconds.get(start_key),
+        **refined,
+        refine_reward=rewards.get("refine", start_reward),
+    )
     if record:
         stats["refine_s"] = round(record[-1]["ended"] - deadline.start, 6)
     else:
         stats["refine_s"] = stats["start_s"]
     py = nested.get("pyvrp")
-    stats.update(pyvrp_iterations=py.get("iterations", 0) if isinstance(py, dict) else 0, pyvrp_reward=reward,
-                 pyvrp_skipped=None if isinstance(py, dict) else _why(py, "no time left"),
-                 search_s=round(deadline.elapsed(), 6))
+    stats.update(
+        pyvrp_iterations=py.get("iterations", 0) if isinstance(py, dict) else 0,
+        pyvrp_reward=reward,
+        pyvrp_skipped=None if isinstance(py, dict) else _why(py, "no time left"),
+        search_s=round(deadline.elapsed(), 6),
+    )
     return stats
 
 
@@ -218,5 +256,17 @@ def insertion_rewards(instances: list[Instance]) -> np.ndarray | None:
         return None
 
 
-__all__ = ["CORE", "ONE_PASS_SHARE", "REFINE", "declared", "flat_stats", "grip", "improving", "insertion_rewards",
-           "refine_recorded", "teacher", "tier", "warm_up"]
+__all__ = [
+    "CORE",
+    "ONE_PASS_SHARE",
+    "REFINE",
+    "declared",
+    "flat_stats",
+    "grip",
+    "improving",
+    "insertion_rewards",
+    "refine_recorded",
+    "teacher",
+    "tier",
+    "warm_up",
+]

@@ -49,9 +49,7 @@ class ExactParams:
         for name in ("warm_start", "preprocess", "symmetry_breaking", "log"):
             check_bool(name, getattr(self, name))
         if self.initial is not None and not isinstance(self.initial, Solution):
-            raise InvalidParameterError(
-                f"initial must be a mssbcr.Solution or None, got {self.initial!r:.80}"
-            )
+            raise InvalidParameterError(f"initial must be a mssbcr.Solution or None, got {self.initial!r:.80}")
 
 
 #: The largest integer the solvers' C++ ints hold (the default upper end of an exact backend's integer option).
@@ -221,8 +219,17 @@ def agent_graphs(
         arcs = np.argwhere(ok).astype(np.int32)
         if integral:
             hh, tt = np.round(hh), np.round(tt)
-        out.append(AgentGraph(nodes=locs, arcs=arcs, cost=cost, budget=B, head=hh.astype(dist.dtype),
-                              tail=tt.astype(dist.dtype), metric=bool(metric)))
+        out.append(
+            AgentGraph(
+                nodes=locs,
+                arcs=arcs,
+                cost=cost,
+                budget=B,
+                head=hh.astype(dist.dtype),
+                tail=tt.astype(dist.dtype),
+                metric=bool(metric),
+            )
+        )
     return out
 
 

@@ -81,11 +81,16 @@ class RootCuts:
 
     def stats(self, scale: float = 1.0) -> dict[str, Any]:
         """The cut counts and LP bounds (divided by the model's reward ``scale``) for an outcome's stats."""
-        return {"pair_cuts": len(self.pairs), "gsec_cuts": len(self.gsecs), "clique_cuts": len(self.cliques),
-                "cut_rounds": self.rounds,
-                "lp_bound": None if self.lp_bound is None else self.lp_bound / scale,
-                "lp_bound_before_cuts": None if self.lp_bound_before is None else self.lp_bound_before / scale,
-                "fixed_arcs": len(self.fixed_arcs), "fixed_pairs": len(self.fixed_pairs)}
+        return {
+            "pair_cuts": len(self.pairs),
+            "gsec_cuts": len(self.gsecs),
+            "clique_cuts": len(self.cliques),
+            "cut_rounds": self.rounds,
+            "lp_bound": None if self.lp_bound is None else self.lp_bound / scale,
+            "lp_bound_before_cuts": None if self.lp_bound_before is None else self.lp_bound_before / scale,
+            "fixed_arcs": len(self.fixed_arcs),
+            "fixed_pairs": len(self.fixed_pairs),
+        }
 
 
 def _node_paths(g: AgentGraph, deadline: float | None = None) -> np.ndarray | None:
@@ -211,20 +216,26 @@ def root_cuts(
     fixed_pairs: frozenset[tuple[int, int]] = frozenset()
     if incumbent is not None and loop.last is not None:
         fixed_arcs, fixed_pairs = lp.fix(loop.last_res, loop.last, incumbent, int_rewards)
-    return RootCuts(pairs, loop.gsecs, loop.last, loop.first, loop.rounds, fixed_arcs, fixed_pairs,
-                    float(incumbent or 0.0), loop.clique_cuts)
+    return RootCuts(
+        pairs,
+        loop.gsecs,
+        loop.last,
+        loop.first,
+        loop.rounds,
+        fixed_arcs,
+        fixed_pairs,
+        float(incumbent or 0.0),
+        loop.clique_cuts,
+    )
 
 
-def _conflicts(
-    graphs: list[AgentGraph], routes: list[int], t_end: float
-) -> tuple[list[np.ndarray | None], np.ndarray]:
+def _conflicts(graphs: list[AgentGraph], routes: list[int], t_end: float) -> tuple[list[np.ndarray | None], np.ndarray]:
     """Each graph's conflict matrix (``None`` past the deadline or under two nodes) and the ``(p, 3)`` pair
     conflicts of the single-route graphs (valid for any matrix: shortest-path lower bounds)."""
     adjs: list[np.ndarray | None] = []
     for g in graphs:
         adjs.append(conflict_matrix(g, t_end) if len(g.nodes) > 1 and time.perf_counter() < t_end else None)
-    pair_blocks = [_pairs_of(k, g, adjs[k]) for k, g in enumerate(graphs)
-                   if routes[k] == 1 and adjs[k] is not None]
+    pair_blocks = [_pairs_of(k, g, adjs[k]) for k, g in enumerate(graphs) if routes[k] == 1 and adjs[k] is not None]
     pairs = np.concatenate(pair_blocks) if pair_blocks else np.zeros((0, 3), dtype=np.int64)
     return adjs, pairs
 
@@ -278,17 +289,23 @@ class _RootLP:
         return self.F + self.A
 
     @classmethod
-    def build(cls, graphs: list[AgentGraph], rewards: np.ndarray, num_nodes: int, routes: list[int],
-              pairs: np.ndarray) -> _RootLP:
+    def build(
+        cls, graphs: list[AgentGraph], rewards: np.ndarray, num_nodes: int, routes: list[int], pairs: np.ndarray
+    ) -> _RootLP:
         M = len(graphs)
         n_of = np.array([len(g.nodes) for g in graphs], dtype=np.int64)
         A_of = np.array([len(g.arcs) for g in graphs], dtype=np.int64)
         arcs = np.concatenate([np.asarray(g.arcs, dtype=np.int64).reshape(-1, 2) for g in graphs])
         lp = cls(
-            M=M, A=int(A_of.sum()), P=int(n_of.sum()), ak=np.repeat(np.arange(M), A_of), au=arcs[:, 0],
-            av=arcs[:, 1], cost=_per_arc(graphs, lambda g: np.asarray(g.cost, dtype=np.float64)[g.arcs[:, 0],
-                                                                                                g.arcs[:, 1]]),
-            yoff=np.concatenate([[0], np.cumsum(n_of)[:-1]]).astype(np.int64), yk=np.repeat(np.arange(M), n_of),
+            M=M,
+            A=int(A_of.sum()),
+            P=int(n_of.sum()),
+            ak=np.repeat(np.arange(M), A_of),
+            au=arcs[:, 0],
+            av=arcs[:, 1],
+            cost=_per_arc(graphs, lambda g: np.asarray(g.cost, dtype=np.float64)[g.arcs[:, 0], g.arcs[:, 1]]),
+            yoff=np.concatenate([[0], np.cumsum(n_of)[:-1]]).astype(np.int64),
+            yk=np.repeat(np.arange(M), n_of),
             yn=np.concatenate([np.asarray(g.nodes, dtype=np.int64) for g in graphs]),
         )
         lp.A_eq, lp.b_eq = lp._equalities()
@@ -331,12 +348,12 @@ class _RootLP:
         ec += [F + d0, X + d0]
         ev += [np.ones(len(d0)), -cost[d0]]
         n_eq = base + len(d0)
-        A_eq = sp.csr_array((np.concatenate(ev), (np.concatenate(er), np.concatenate(ec))),
-                            shape=(n_eq, self.ncol))
+        A_eq = sp.csr_array((np.concatenate(ev), (np.concatenate(er), np.concatenate(ec))), shape=(n_eq, self.ncol))
         return A_eq, np.zeros(n_eq)
 
-    def _inequalities(self, graphs: list[AgentGraph], num_nodes: int, routes: list[int],
-                      pairs: np.ndarray) -> tuple[Any, np.ndarray]:
+    def _inequalities(
+        self, graphs: list[AgentGraph], num_nodes: int, routes: list[int], pairs: np.ndarray
+    ) -> tuple[Any, np.ndarray]:
         """Flow bounds per arc, the budget per graph, ``y <= z``, each node at most once, pair conflicts."""
         import scipy.sparse as sp
 
@@ -392,12 +409,12 @@ class _RootLP:
             uv += [np.ones(len(q)), np.ones(len(q))]
             ubl.append(np.ones(len(q)))
             r2 += len(q)
-        base_ub = sp.csr_array((np.concatenate(uv), (np.concatenate(ur), np.concatenate(uc))),
-                               shape=(r2, self.ncol))
+        base_ub = sp.csr_array((np.concatenate(uv), (np.concatenate(ur), np.concatenate(uc))), shape=(r2, self.ncol))
         return base_ub, np.concatenate(ubl)
 
-    def fix(self, res: Any, last: float, incumbent: float, int_rewards: bool
-            ) -> tuple[frozenset[tuple[int, int, int]], frozenset[tuple[int, int]]]:
+    def fix(
+        self, res: Any, last: float, incumbent: float, int_rewards: bool
+    ) -> tuple[frozenset[tuple[int, int, int]], frozenset[tuple[int, int]]]:
         """Reduced-cost fixing on the LP result ``res`` (value ``last``): the arcs ``(agent, tail node, head
         node; -1 = depot)`` and ``(agent, node)`` pairs at 0 that no solution better than ``incumbent`` uses."""
         A, P, X, Y = self.A, self.P, self.X, self.Y
@@ -418,8 +435,9 @@ class _CutLoop:
     """The cutting-plane loop: solve the LP with the rows found so far, separate GSECs (max-flow) and clique
     cuts on its solution, repeat while rows are found, rounds and time remain."""
 
-    def __init__(self, lp: _RootLP, graphs: list[AgentGraph], adjs: list[np.ndarray | None], routes: list[int],
-                 cliques: bool) -> None:
+    def __init__(
+        self, lp: _RootLP, graphs: list[AgentGraph], adjs: list[np.ndarray | None], routes: list[int], cliques: bool
+    ) -> None:
         self.lp, self.graphs, self.adjs, self.routes, self.cliques = lp, graphs, adjs, routes, cliques
         self.gsecs: list[tuple[int, frozenset[int], int]] = []
         self.clique_cuts: list[tuple[int, frozenset[int], int]] = []
@@ -447,9 +465,10 @@ class _CutLoop:
         lp = self.lp
         while time.perf_counter() < t_end and self.rounds < max_rounds:
             if self.extra_b:
-                ext = sp.csr_array((np.concatenate(self.extra_v),
-                                    (np.concatenate(self.extra_r), np.concatenate(self.extra_c))),
-                                   shape=(len(self.extra_b), lp.ncol))
+                ext = sp.csr_array(
+                    (np.concatenate(self.extra_v), (np.concatenate(self.extra_r), np.concatenate(self.extra_c))),
+                    shape=(len(self.extra_b), lp.ncol),
+                )
                 A_ub = sp.vstack([lp.base_ub, ext], format="csr")
                 b_ub = np.concatenate([lp.base_b, self.extra_b])
             else:
@@ -457,8 +476,16 @@ class _CutLoop:
             left = t_end - time.perf_counter()
             if left <= 0.01:
                 break
-            res = linprog(lp.obj, A_ub=A_ub, b_ub=b_ub, A_eq=lp.A_eq, b_eq=lp.b_eq, bounds=lp.bounds,
-                          method="highs", options={"time_limit": left})
+            res = linprog(
+                lp.obj,
+                A_ub=A_ub,
+                b_ub=b_ub,
+                A_eq=lp.A_eq,
+                b_eq=lp.b_eq,
+                bounds=lp.bounds,
+                method="highs",
+                options={"time_limit": left},
+            )
             if res.status != 0:
                 break
             self.last = -float(res.fun)

@@ -51,8 +51,10 @@ class _Model:
             pi, pj = pi[ok], pj[ok]
             q = len(pi)
             if q:  # -y_i - y_j >= -1
-                rows = sp.csr_array((-np.ones(2 * q), (np.repeat(np.arange(q), 2),
-                                                       np.stack([y0 + pi, y0 + pj], 1).ravel())), shape=(q, ncol))
+                rows = sp.csr_array(
+                    (-np.ones(2 * q), (np.repeat(np.arange(q), 2), np.stack([y0 + pi, y0 + pj], 1).ravel())),
+                    shape=(q, ncol),
+                )
                 self.cut_blocks.append((np.full(q, -1.0), rows))
         lo_, r_, c_, v_ = [], [], [], []
         ends: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -86,8 +88,7 @@ class _Model:
                 c_.append(y0 + ps)
                 v_.append(-np.ones(len(ps)))
         if lo_:
-            rows = sp.csr_array((np.concatenate(v_), (np.concatenate(r_), np.concatenate(c_))),
-                                shape=(len(lo_), ncol))
+            rows = sp.csr_array((np.concatenate(v_), (np.concatenate(r_), np.concatenate(c_))), shape=(len(lo_), ncol))
             self.cut_blocks.append((np.asarray(lo_), rows))
 
     @property
@@ -98,9 +99,10 @@ class _Model:
 def _sparse(rows, cols, vals, shape):
     import scipy.sparse as sp
 
-    return sp.csr_array((np.asarray(vals, dtype=float), (np.asarray(rows, dtype=np.int64),
-                                                          np.asarray(cols, dtype=np.int64))), shape=shape)
-
+    return sp.csr_array(
+        (np.asarray(vals, dtype=float), (np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64))),
+        shape=shape,
+    )
 
 
 @dataclass
@@ -216,8 +218,14 @@ def _constraints(m: _Arcs, rewards: np.ndarray, classes: list[list[int]], N: int
     return (x, y, z, f), cons, cp.Maximize(r_y @ y if P else 0 * cp.sum(z))
 
 
-def build(instance: Instance, graphs: list[AgentGraph], groups: list[list[int]], classes: list[list[int]],
-          deadline: Deadline, rewards: np.ndarray) -> _Model | None:
+def build(
+    instance: Instance,
+    graphs: list[AgentGraph],
+    groups: list[list[int]],
+    classes: list[list[int]],
+    deadline: Deadline,
+    rewards: np.ndarray,
+) -> _Model | None:
     """The cvxpy model on the groups' reduced ``graphs``, in standard form (``get_problem_data``); ``rewards``
     in the model's (scaled) units. None when no agent can serve any node (all-idle is optimal)."""
     import cvxpy as cp
@@ -237,8 +245,19 @@ def build(instance: Instance, graphs: list[AgentGraph], groups: list[list[int]],
     is_int[list(data["bool_vars_idx"]) + list(data["int_vars_idx"])] = True
     is_bool = np.zeros_like(is_int)
     is_bool[list(data["bool_vars_idx"])] = True
-    return _Model(graphs, groups, m.agent.astype(np.int64), m.u.astype(np.int64), m.v.astype(np.int64),
-                  m.y_agent.astype(np.int64), m.y_node.astype(np.int64), cols, data, is_int, is_bool)
+    return _Model(
+        graphs,
+        groups,
+        m.agent.astype(np.int64),
+        m.u.astype(np.int64),
+        m.v.astype(np.int64),
+        m.y_agent.astype(np.int64),
+        m.y_node.astype(np.int64),
+        cols,
+        data,
+        is_int,
+        is_bool,
+    )
 
 
 def vector(mod: _Model, instance: Instance, sol: Solution) -> np.ndarray:

@@ -165,8 +165,9 @@ def _shortest_tours(instance: Instance, deadline: Deadline) -> tuple[dict, list[
     return hk, feasible, tour_last
 
 
-def _assign(feasible: list[list[bool]], subset_reward: list[float], M: int,
-            deadline: Deadline) -> tuple[list[list[int]], float] | None:
+def _assign(
+    feasible: list[list[bool]], subset_reward: list[float], M: int, deadline: Deadline
+) -> tuple[list[list[int]], float] | None:
     """Stage 2: the best disjoint assignment, agent by agent, over every submask: ``(each agent's pick per set
     of nodes still free, the best value)``; None at the deadline."""
     full = len(subset_reward)

@@ -87,16 +87,12 @@ class CpsatParams(CutParams):
         super().__post_init__()
         check_positive("distance_resolution", self.distance_resolution)
         if self.distance_resolution > 1e12:  # scaled lengths must stay well inside CP-SAT's int64 arithmetic
-            raise InvalidParameterError(
-                f"distance_resolution must be at most 1e12, got {self.distance_resolution!r}"
-            )
+            raise InvalidParameterError(f"distance_resolution must be at most 1e12, got {self.distance_resolution!r}")
         check_int("linearization_level", self.linearization_level, 0, C_INT_MAX, numpy=True)
         check_bool("arrival_times", self.arrival_times)
         check_bool("flow", self.flow)
         if self.linearization_level > 2:
-            raise InvalidParameterError(
-                f"linearization_level must be 0, 1 or 2, got {self.linearization_level}"
-            )
+            raise InvalidParameterError(f"linearization_level must be 0, 1 or 2, got {self.linearization_level}")
 
 
 _EPS = 1e-12  # relative guard against float rounding when scaling to integers
@@ -129,8 +125,18 @@ _CHECK_EVERY = 2048  # model building checks the deadline every so many arcs
 OPTIMISTIC_SECONDS_PER_ARC = 5e-6
 
 
-def _build(instance, cost, budgets, weights, params, classes, hint: Solution | None, deadline: Deadline, cuts=None,
-           reward_scale: float = 1.0):
+def _build(
+    instance,
+    cost,
+    budgets,
+    weights,
+    params,
+    classes,
+    hint: Solution | None,
+    deadline: Deadline,
+    cuts=None,
+    reward_scale: float = 1.0,
+):
     from ortools.sat.python import cp_model
 
     m = cp_model.CpModel()
@@ -164,8 +170,11 @@ def _build(instance, cost, budgets, weights, params, classes, hint: Solution | N
         _add_cuts(m, cuts, all_arcs, node_of, ys, check)
         if cuts.safe_bound is not None and not isinstance(total, int):
             # the LP bound caps the objective: sum ceil(Kr r) y <= Kr * LP + (number of nodes)
-            cap = math.floor(cuts.safe_bound) if reward_scale == 1.0 else math.floor(
-                reward_scale * cuts.safe_bound) + instance.num_nodes
+            cap = (
+                math.floor(cuts.safe_bound)
+                if reward_scale == 1.0
+                else math.floor(reward_scale * cuts.safe_bound) + instance.num_nodes
+            )
             m.Add(total <= cap)
     out_of_time_check(deadline)
     m.Maximize(total)
@@ -234,10 +243,7 @@ def _agent(m, k: int, g, params, deadline: Deadline, check) -> tuple[Any, dict[i
         np.minimum.at(mins_out, g.arcs[:, 0], ac)
         np.minimum.at(mins_in, g.arcs[:, 1], ac)
     deg = np.minimum(mins_in + mins_out, 2 * g.budget + 2)
-    m.Add(
-        sum(int(deg[v]) * y[int(g.nodes[v - 1])] for v in range(1, n + 1)) + int(deg[0]) * (1 - idle)
-        <= 2 * g.budget
-    )
+    m.Add(sum(int(deg[v]) * y[int(g.nodes[v - 1])] for v in range(1, n + 1)) + int(deg[0]) * (1 - idle) <= 2 * g.budget)
     return idle, y, lits
 
 
@@ -343,8 +349,9 @@ def _tours(mod: _Model, value) -> Solution:
     return Solution(tours)
 
 
-def _solve(mod: _Model, params: CpsatParams, seconds: float, seed: int, gap_units: float,
-           on_solution) -> tuple[Any, Any]:
+def _solve(
+    mod: _Model, params: CpsatParams, seconds: float, seed: int, gap_units: float, on_solution
+) -> tuple[Any, Any]:
     from ortools.sat.python import cp_model
 
     class _Callback(cp_model.CpSolverSolutionCallback):
@@ -367,8 +374,7 @@ def _solve(mod: _Model, params: CpsatParams, seconds: float, seed: int, gap_unit
 
 
 #: CP-SAT's statuses (``CpSolver.StatusName``) as the exact skeleton reads them; OPTIMAL and FEASIBLE: it ran.
-STATUS_MAP = {"OPTIMAL": RAN, "FEASIBLE": RAN, "UNKNOWN": UNPROVEN, "INFEASIBLE": INFEASIBLE,
-              "MODEL_INVALID": FAILED}
+STATUS_MAP = {"OPTIMAL": RAN, "FEASIBLE": RAN, "UNKNOWN": UNPROVEN, "INFEASIBLE": INFEASIBLE, "MODEL_INVALID": FAILED}
 
 
 def _reward_scale(instance: Instance, value: float) -> tuple[float, np.ndarray, float]:
@@ -381,8 +387,7 @@ def _reward_scale(instance: Instance, value: float) -> tuple[float, np.ndarray, 
         return 1.0, r.astype(np.int64), 0.0
     D, d = instance.num_depots, instance.dist
     alone = [
-        float(r[i]) for i in range(N)
-        if any(d[a.start, D + i] + d[D + i, a.end] <= a.budget for a in instance.agents)
+        float(r[i]) for i in range(N) if any(d[a.start, D + i] + d[D + i, a.end] <= a.budget for a in instance.agents)
     ]
     H = max(value, max(alone, default=0.0), 0.0)
     Kr = 4.0 * max(N, 1) / (OPTIMALITY_TOL * max(1.0, H))
@@ -409,8 +414,10 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     reach = None
     try:  # float graphs: every float-feasible tour lies in them (root cuts; reachable nodes for a bound)
         reach = reachable(instance, instance.dist, relaxed, is_metric(instance, instance.dist), deadline)
-        if math.isfinite(deadline.remaining()) and sum(
-                float(len(n) + 1) ** 2 for n in reach) * OPTIMISTIC_SECONDS_PER_ARC > deadline.remaining():
+        if (
+            math.isfinite(deadline.remaining())
+            and sum(float(len(n) + 1) ** 2 for n in reach) * OPTIMISTIC_SECONDS_PER_ARC > deadline.remaining()
+        ):
             # even at an optimistic rate the model could not be built in the time left: skip to the end
             return out_of_time(instance, reach, start, inc.incumbents, {**stats, "model_too_large": True})
         fgraphs = agent_graphs(instance, instance.dist, relaxed, True, deadline)
@@ -418,8 +425,16 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
         return out_of_time(instance, reach, start, inc.incumbents, stats)
     if prm.root_cuts and N:
         use = inc.value if start is not None and prm.reduced_cost_fixing else None
-        cuts = root_cuts(fgraphs, r, N, classes, deadline.share(0.15, 5.0).seconds,
-                         incumbent=use, int_rewards=Kr == 1.0, cliques=prm.clique_cuts)
+        cuts = root_cuts(
+            fgraphs,
+            r,
+            N,
+            classes,
+            deadline.share(0.15, 5.0).seconds,
+            incumbent=use,
+            int_rewards=Kr == 1.0,
+            cliques=prm.clique_cuts,
+        )
         stats.update(cuts.stats())
     solve = _Rounds(instance, prm, classes, deadline, inc, cuts, Kr, weights, gap_units, seed, stats)
     bound = solve.run(reach, start)
@@ -460,24 +475,33 @@ class _Rounds:
         while True:
             cost, budgets = _scaled(instance, K, relaxed=True)
             try:
-                mod = _build(instance, cost, budgets, self.weights, self.prm, self.classes, inc.best, deadline, cuts,
-                             Kr)
+                mod = _build(
+                    instance, cost, budgets, self.weights, self.prm, self.classes, inc.best, deadline, cuts, Kr
+                )
             except OutOfTime:
                 if attempt == 0:
                     return out_of_time(instance, reach, start, inc.incumbents, stats)
                 break
             if deadline.remaining() < 0.1:
                 if attempt == 0:
-                    return out_of_time(instance, mod.node_of, start, inc.incumbents,
-                                       {**stats, "num_arcs": sum(map(len, mod.arcs))})
+                    return out_of_time(
+                        instance, mod.node_of, start, inc.incumbents, {**stats, "num_arcs": sum(map(len, mod.arcs))}
+                    )
                 break
-            solver, status = _solve(mod, self.prm, deadline.remaining() - 0.05, self.seed, self.gap_units,
-                                    self.record)
-            kind = native_status("cpsat", solver.StatusName(status), STATUS_MAP,
-                                 lambda mod=mod: f"it built an invalid model: {mod.model.Validate()}")
+            solver, status = _solve(mod, self.prm, deadline.remaining() - 0.05, self.seed, self.gap_units, self.record)
+            kind = native_status(
+                "cpsat",
+                solver.StatusName(status),
+                STATUS_MAP,
+                lambda mod=mod: f"it built an invalid model: {mod.model.Validate()}",
+            )
             if attempt == 0:
-                stats.update(cpsat_status=solver.StatusName(status), distance_scale=K,
-                             branches=int(solver.NumBranches()), num_arcs=int(sum(len(a) for a in mod.arcs)))
+                stats.update(
+                    cpsat_status=solver.StatusName(status),
+                    distance_scale=K,
+                    branches=int(solver.NumBranches()),
+                    num_arcs=int(sum(len(a) for a in mod.arcs)),
+                )
             bound = min(bound, self._bound(solver, mod, kind))
             if cuts is not None and cuts.safe_bound is not None:
                 bound = min(bound, math.floor(cuts.safe_bound) if Kr == 1.0 else cuts.safe_bound)

@@ -93,8 +93,14 @@ def _groups(instance: Instance, params: MilpParams) -> tuple[list[list[int]], li
     return sorted(groups), []
 
 
-def _graphs(instance: Instance, dist: np.ndarray, budgets: list[float], params: MilpParams,
-            groups: list[list[int]], deadline: Deadline) -> list[AgentGraph]:
+def _graphs(
+    instance: Instance,
+    dist: np.ndarray,
+    budgets: list[float],
+    params: MilpParams,
+    groups: list[list[int]],
+    deadline: Deadline,
+) -> list[AgentGraph]:
     """One reduced graph per group (its agents share depots and budget, hence the graph). ``dist`` is the
     instance's matrix times a power of two (:func:`_pow2`), so it is Euclidean exactly when the instance is."""
     graphs = agent_graphs(instance, dist, budgets, params.preprocess, deadline, metric=instance.distances is None)
@@ -109,8 +115,16 @@ def _pow2(x: float) -> float:
     return math.ldexp(1.0, -math.frexp(x)[1])
 
 
-def _no_solve(instance: Instance, reach, start, incumbents, cuts: RootCuts | None, Rs: float, int_rewards: bool,
-              stats: dict[str, Any]) -> Outcome:
+def _no_solve(
+    instance: Instance,
+    reach,
+    start,
+    incumbents,
+    cuts: RootCuts | None,
+    Rs: float,
+    int_rewards: bool,
+    stats: dict[str, Any],
+) -> Outcome:
     """The outcome when the model was built but the time left cannot hold a HiGHS run: the warm start with
     the reachable-rewards bound, tightened by the root LP's bound when the cut loop computed one."""
     out = out_of_time(instance, reach, start, incumbents, stats)
@@ -124,8 +138,9 @@ def _no_solve(instance: Instance, reach, start, incumbents, cuts: RootCuts | Non
     status = out.status
     if out.solution is not None and meets(value, bound):
         status = Status.OPTIMAL
-    return Outcome(out.solution, status, objective=out.objective, bound=bound, incumbents=out.incumbents,
-                   stats=out.stats)
+    return Outcome(
+        out.solution, status, objective=out.objective, bound=bound, incumbents=out.incumbents, stats=out.stats
+    )
 
 
 def _fits(arcs: float, deadline: Deadline, optimistic: bool = False) -> bool:
@@ -140,8 +155,14 @@ def _fits(arcs: float, deadline: Deadline, optimistic: bool = False) -> bool:
 
 
 def _build(
-    instance: Instance, budgets: list[float], params: MilpParams, groups: list[list[int]],
-    classes: list[list[int]], deadline: Deadline, cuts: RootCuts | None = None, dist: np.ndarray | None = None,
+    instance: Instance,
+    budgets: list[float],
+    params: MilpParams,
+    groups: list[list[int]],
+    classes: list[list[int]],
+    deadline: Deadline,
+    cuts: RootCuts | None = None,
+    dist: np.ndarray | None = None,
     rewards: np.ndarray | None = None,
 ) -> _Model | None:
     """The cvxpy model on the groups' reduced graphs, in standard form (:func:`._milp_model.build`); ``dist``,
@@ -152,8 +173,16 @@ def _build(
     return build(instance, graphs, groups, classes, deadline, rewards)
 
 
-def _highs(mod: _Model, params: MilpParams, seconds: float, seed: int, int_rewards: bool,
-           hint: np.ndarray | None, on_solution, tight: bool = False) -> Any:
+def _highs(
+    mod: _Model,
+    params: MilpParams,
+    seconds: float,
+    seed: int,
+    int_rewards: bool,
+    hint: np.ndarray | None,
+    on_solution,
+    tight: bool = False,
+) -> Any:
     import highspy
 
     data = mod.data
@@ -191,8 +220,15 @@ def _highs(mod: _Model, params: MilpParams, seconds: float, seed: int, int_rewar
         lo_rows = np.concatenate([lo_ for lo_, _ in mod.cut_blocks])
         rows = sp.vstack([m for _, m in mod.cut_blocks], format="csr")
         rows.sort_indices()
-        h.addRows(len(lo_rows), lo_rows.astype(np.float64), np.full(len(lo_rows), highspy.kHighsInf), rows.nnz,
-                  rows.indptr[:-1].astype(np.int32), rows.indices.astype(np.int32), rows.data.astype(np.float64))
+        h.addRows(
+            len(lo_rows),
+            lo_rows.astype(np.float64),
+            np.full(len(lo_rows), highspy.kHighsInf),
+            rows.nnz,
+            rows.indptr[:-1].astype(np.int32),
+            rows.indices.astype(np.int32),
+            rows.data.astype(np.float64),
+        )
     h.setOptionValue("time_limit", max(float(seconds), 0.01))
     h.setOptionValue("threads", int(params.workers))
     h.setOptionValue("random_seed", int(seed) % (2**31 - 1))
@@ -233,8 +269,14 @@ def _highs(mod: _Model, params: MilpParams, seconds: float, seed: int, int_rewar
 
 
 #: HiGHS's model statuses (``HighsModelStatus`` member names) as the exact skeleton reads them; any other: it ran.
-STATUS_MAP = {"kModelError": FAILED, "kSolveError": FAILED, "kLoadError": FAILED, "kPresolveError": FAILED,
-              "kPostsolveError": FAILED, "kInfeasible": INFEASIBLE}
+STATUS_MAP = {
+    "kModelError": FAILED,
+    "kSolveError": FAILED,
+    "kLoadError": FAILED,
+    "kPresolveError": FAILED,
+    "kPostsolveError": FAILED,
+    "kInfeasible": INFEASIBLE,
+}
 #: The statuses after which a tight retry's dual bound is read.
 _BOUND_READ = ("kOptimal", "kTimeLimit", "kInterrupt", "kHighsInterrupt")
 
@@ -269,8 +311,9 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     hint = _hint(mod, instance, start)
     if deadline.remaining() < max(0.1, HIGHS_SECONDS_PER_ARC * len(mod.arc_u)):
         # HiGHS's root LP ignores interrupts and its own time limit: not started when it would overrun
-        return _no_solve(instance, reach, start, inc.incumbents, cuts, sc.Rs, int_rewards,
-                         {**cut_stats, "num_arcs": len(mod.arc_u)})
+        return _no_solve(
+            instance, reach, start, inc.incumbents, cuts, sc.Rs, int_rewards, {**cut_stats, "num_arcs": len(mod.arc_u)}
+        )
     h = _highs(mod, prm, deadline.remaining() - 0.05, seed, int_rewards, hint, offer)
     ms = h.getModelStatus()
     info = h.getInfo()
@@ -292,8 +335,9 @@ def run(instance: Instance, *, time_limit: float | None = None, seed: int = 0, *
     if inc.found and not meets(inc.value, bound) and fixed and deadline.remaining() > 0.2:
         # HiGHS's tolerances let a tour slip over its budget: solve again with tolerances 1e4 times tighter
         stats["tolerance_retry"] = True
-        h2 = _highs(mod, prm, deadline.remaining() - 0.05, seed, int_rewards, _hint(mod, instance, inc.best), offer,
-                    tight=True)
+        h2 = _highs(
+            mod, prm, deadline.remaining() - 0.05, seed, int_rewards, _hint(mod, instance, inc.best), offer, tight=True
+        )
         if h2.getModelStatus().name in _BOUND_READ:
             b2 = -float(h2.getInfo().mip_dual_bound) / sc.Rs
             if math.isfinite(b2):
@@ -327,9 +371,18 @@ class _Scaled:
         return cls(Ls, Rs, dist, [b * Ls for b in relaxed], r * Rs if Rs != 1.0 else r)
 
 
-def _prepare(instance: Instance, prm: MilpParams, deadline: Deadline, groups: list[list[int]],
-             graph_classes: list[list[int]], sc: _Scaled, inc: Incumbent, start: Solution | None, int_rewards: bool,
-             cut_stats: dict[str, Any]) -> tuple[_Model | None, RootCuts | None, list[np.ndarray]] | Outcome:
+def _prepare(
+    instance: Instance,
+    prm: MilpParams,
+    deadline: Deadline,
+    groups: list[list[int]],
+    graph_classes: list[list[int]],
+    sc: _Scaled,
+    inc: Incumbent,
+    start: Solution | None,
+    int_rewards: bool,
+    cut_stats: dict[str, Any],
+) -> tuple[_Model | None, RootCuts | None, list[np.ndarray]] | Outcome:
     """The model with its root cuts, ``(model or None when no arc is left, cuts, reachable nodes per graph)``,
     or the outcome when the time limit cannot hold building it (``cut_stats`` gets the cuts' statistics)."""
     cuts = None
@@ -345,9 +398,17 @@ def _prepare(instance: Instance, prm: MilpParams, deadline: Deadline, groups: li
             return out_of_time(instance, reach, start, inc.incumbents, too_large)
         if prm.root_cuts and instance.num_nodes:
             use = inc.value * sc.Rs if start is not None and prm.reduced_cost_fixing else None
-            cuts = root_cuts(graphs0, sc.rewards, instance.num_nodes, graph_classes, deadline.share(0.15, 5.0).seconds,
-                             incumbent=use, int_rewards=int_rewards, caps=[len(g) for g in groups],
-                             cliques=prm.clique_cuts)
+            cuts = root_cuts(
+                graphs0,
+                sc.rewards,
+                instance.num_nodes,
+                graph_classes,
+                deadline.share(0.15, 5.0).seconds,
+                incumbent=use,
+                int_rewards=int_rewards,
+                caps=[len(g) for g in groups],
+                cliques=prm.clique_cuts,
+            )
             cut_stats.update(cuts.stats(sc.Rs))
         arcs_left = sum(len(g.arcs) for g in graphs0) - (0 if cuts is None else len(cuts.fixed_arcs))
         del graphs0

@@ -58,8 +58,9 @@ class Candidates:
         self.configs.append(cfg)
         return self.scores[-1]
 
-    def rescore(self, k: int, cfg: RolloutConfig, deadline: Deadline,
-                on_best: Callable[[float], None] | None = None) -> None:
+    def rescore(
+        self, k: int, cfg: RolloutConfig, deadline: Deadline, on_best: Callable[[float], None] | None = None
+    ) -> None:
         """Re-run the ``k`` best scored candidates, one at a time while ``deadline`` lasts, with ``cfg``;
         keep the better score of each."""
         top = np.argsort(-np.asarray(self.scores), kind="stable")[:k]

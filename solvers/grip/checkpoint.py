@@ -59,6 +59,7 @@ def resolve_checkpoint(path: str | Path | None) -> Path:
         )
     return Path(path)
 
+
 _CACHE: dict[tuple[str, str], Any] = {}
 _LOCK = threading.Lock()
 
@@ -106,9 +107,7 @@ def load_checkpoint(path: str | Path, device: str = "cpu") -> dict[str, Any]:
         # torch's own message runs to a paragraph about weights_only; its first line is the cause
         text = " ".join(str(exc).split())
         first = text.split(". ")[0].rstrip(".") if text else type(exc).__name__
-        raise FormatError(
-            f"checkpoint {str(path)!r} is not a readable GRIP checkpoint ({first[:160]})"
-        ) from exc
+        raise FormatError(f"checkpoint {str(path)!r} is not a readable GRIP checkpoint ({first[:160]})") from exc
     return check_format(path, blob)
 
 

@@ -27,14 +27,22 @@ _FLAGS: tuple[tuple[str, type, str | None], ...] = (
     ("--polish", int, "extension: kicks of the tours' iterated local search in rollouts"),
     ("--imitation-steps", int, "supervised steps before REINFORCE (needs --imitation-data)"),
     ("--imitation-lr", float, "Adam learning rate of the supervised steps"),
-    ("--imitation-lr-final", float, "decay the supervised learning rate geometrically to this value at "
-                                    "--imitation-steps"),
-    ("--imitation-tokens", int, "batch instances of similar size, about this many nodes per batch (0: "
-                                "--batch-size uniform draws)"),
-    ("--init-weights", str, "initialise the parameters that fit from this checkpoint (path or shipped:NAME) "
-                            "before step 0"),
-    ("--imitation-mix", float, "add this multiple of a labelled batch's supervised loss to every "
-                               "policy-gradient step"),
+    (
+        "--imitation-lr-final",
+        float,
+        "decay the supervised learning rate geometrically to this value at --imitation-steps",
+    ),
+    (
+        "--imitation-tokens",
+        int,
+        "batch instances of similar size, about this many nodes per batch (0: --batch-size uniform draws)",
+    ),
+    (
+        "--init-weights",
+        str,
+        "initialise the parameters that fit from this checkpoint (path or shipped:NAME) before step 0",
+    ),
+    ("--imitation-mix", float, "add this multiple of a labelled batch's supervised loss to every policy-gradient step"),
     ("--seed", int, None),
     ("--threads", int, "torch CPU threads"),
     ("--val-size", int, None),
@@ -50,14 +58,22 @@ _FLAGS: tuple[tuple[str, type, str | None], ...] = (
 #: The choice flags: ``(flag, choices, help)``.
 _CHOICES: tuple[tuple[str, tuple[str, ...], str | None], ...] = (
     ("--pruning", PRUNING_RULES, None),
-    ("--baseline", BASELINES, "REINFORCE baseline: the S samples' mean (paper) or the greedy decoding's reward "
-                              "(self-critical)"),
-    ("--imitation-commit", COMMIT_RULES, "feedback models: teacher-forced commitments uniform, or half of them "
-                                         "grown from the depots"),
-    ("--objective", OBJECTIVES, "reinforce (paper) or self_imitation (extension: fit the best of greedy + S "
-                                "samples)"),
-    ("--rl-instances", RL_INSTANCES, "policy-gradient steps on fresh uniform instances, or on the label files' "
-                                     "instances"),
+    (
+        "--baseline",
+        BASELINES,
+        "REINFORCE baseline: the S samples' mean (paper) or the greedy decoding's reward (self-critical)",
+    ),
+    (
+        "--imitation-commit",
+        COMMIT_RULES,
+        "feedback models: teacher-forced commitments uniform, or half of them grown from the depots",
+    ),
+    ("--objective", OBJECTIVES, "reinforce (paper) or self_imitation (extension: fit the best of greedy + S samples)"),
+    (
+        "--rl-instances",
+        RL_INSTANCES,
+        "policy-gradient steps on fresh uniform instances, or on the label files' instances",
+    ),
     ("--device", DEVICES, None),
 )
 #: The switches (``store_true``, unset: the config's value): ``(flag, help)``.
@@ -66,8 +82,10 @@ _SWITCHES: tuple[tuple[str, str], ...] = (
     ("--imitation-visited-only", "fit only the nodes the teacher visits (label rows need 'visited')"),
     ("--unassigned", "extension: leave-unassigned column"),
     ("--edge-bias", "extension: node-agent geometry in eq. 16"),
-    ("--feedback", "extension (GRIP v2): decode in rounds with each agent's committed nodes fed back (needs "
-                   "--unassigned)"),
+    (
+        "--feedback",
+        "extension (GRIP v2): decode in rounds with each agent's committed nodes fed back (needs --unassigned)",
+    ),
 )
 
 
@@ -87,10 +105,18 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         p.add_argument(flag, choices=choices, help=text)
     for flag, text in _SWITCHES:
         p.add_argument(flag, action="store_true", default=None, help=text)
-    p.add_argument("--no-reinsert", action="store_false", dest="reinsert", default=None,
-                   help="extension: train on the Stage III reward (validation still runs stages III-IV)")
-    p.add_argument("--imitation-data", nargs="+",
-                   help="extension: teacher label files (python -m solvers.grip.imitation) for a supervised warm start")
+    p.add_argument(
+        "--no-reinsert",
+        action="store_false",
+        dest="reinsert",
+        default=None,
+        help="extension: train on the Stage III reward (validation still runs stages III-IV)",
+    )
+    p.add_argument(
+        "--imitation-data",
+        nargs="+",
+        help="extension: teacher label files (python -m solvers.grip.imitation) for a supervised warm start",
+    )
     p.add_argument("--checkpoint-every", type=float, dest="checkpoint_every_s", help="seconds")
     p.add_argument("--time-limit", type=float, dest="time_limit_s", help="stop after this many seconds")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -129,7 +155,16 @@ _TRAIN_FIELDS = (
     "imitation_mix",
 )
 _MODEL_FIELDS = (
-    "embed_dim", "layers", "heads", "ff_hidden", "c1", "beta", "unassigned", "edge_bias", "feedback", "rounds"
+    "embed_dim",
+    "layers",
+    "heads",
+    "ff_hidden",
+    "c1",
+    "beta",
+    "unassigned",
+    "edge_bias",
+    "feedback",
+    "rounds",
 )
 
 
@@ -145,12 +180,15 @@ def config_from_args(args: argparse.Namespace) -> Any:
     if args.config:
         base = _load_json(args.config)  # FormatError naming the file: missing, not JSON, NaN, too deep, ...
         if not isinstance(base, dict):
-            raise FormatError(f"{args.config}: expected a JSON object of training config fields, got "
-                              f"{type(base).__name__}")
+            raise FormatError(
+                f"{args.config}: expected a JSON object of training config fields, got {type(base).__name__}"
+            )
         base.pop("resolved_device", None)
         if not isinstance(base.get("model", {}), dict):
-            raise FormatError(f"{args.config}: field 'model' must be an object of model config fields, got "
-                              f"{type(base['model']).__name__}")
+            raise FormatError(
+                f"{args.config}: field 'model' must be an object of model config fields, got "
+                f"{type(base['model']).__name__}"
+            )
     for name in _TRAIN_FIELDS:
         v = getattr(args, name, None)
         if v is not None:

@@ -303,16 +303,24 @@ def _swap_nb(routes, ms, j, p, e, u, ws):
     return m, 1
 
 
-Workspace = namedtuple("Workspace", ["pool", "tmp", "out", "backup", "backup_k", "movable", "tour_of", "cost",
-                                     "changed"])
+Workspace = namedtuple(
+    "Workspace", ["pool", "tmp", "out", "backup", "backup_k", "movable", "tour_of", "cost", "changed"]
+)
 
 
 @njit_cached
 def _workspace_nb(L, M, width):
-    return Workspace(np.empty(L, dtype=np.int64), np.empty(width + 1, dtype=np.int64),
-                     np.empty(width, dtype=np.int64), np.empty(width, dtype=np.int64),
-                     np.empty(width, dtype=np.int64), np.zeros(L, dtype=np.bool_), np.full(L, -1, dtype=np.int64),
-                     np.empty((L, M)), np.empty(2, dtype=np.int64))
+    return Workspace(
+        np.empty(L, dtype=np.int64),
+        np.empty(width + 1, dtype=np.int64),
+        np.empty(width, dtype=np.int64),
+        np.empty(width, dtype=np.int64),
+        np.empty(width, dtype=np.int64),
+        np.zeros(L, dtype=np.bool_),
+        np.full(L, -1, dtype=np.int64),
+        np.empty((L, M)),
+        np.empty(2, dtype=np.int64),
+    )
 
 
 @njit_cached

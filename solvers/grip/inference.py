@@ -50,8 +50,14 @@ from .rollout import InstanceArrays
 MAX_SAMPLED_ENTRIES = 2**27
 
 
-def greedy_assignments(model: Any, instances: Sequence[Instance], *, symmetries: Sequence[int] | None = None,
-                       rounds: int | None = None, unassigned_bias: float = 0.0) -> list[np.ndarray]:
+def greedy_assignments(
+    model: Any,
+    instances: Sequence[Instance],
+    *,
+    symmetries: Sequence[int] | None = None,
+    rounds: int | None = None,
+    unassigned_bias: float = 0.0,
+) -> list[np.ndarray]:
     """GRIP's decoding: the greedy assignment ``(N,)`` of ``model`` for each instance (``symmetries[b]`` of
     the unit square for instance ``b``; ``-1``: unassigned). The one decoding the runtime, search mode, the
     trainer's validation and the benchmarks use."""
@@ -66,8 +72,15 @@ def greedy_assignments(model: Any, instances: Sequence[Instance], *, symmetries:
     return [out[b, : inst.num_nodes] for b, inst in enumerate(instances)]
 
 
-def policy_assignments(instance: Instance, p: GripParams, seed: int, *, symmetries: Sequence[int] = (0,),
-                       samples: int = 0, deadline: Deadline | None = None) -> tuple[np.ndarray, float, float]:
+def policy_assignments(
+    instance: Instance,
+    p: GripParams,
+    seed: int,
+    *,
+    symmetries: Sequence[int] = (0,),
+    samples: int = 0,
+    deadline: Deadline | None = None,
+) -> tuple[np.ndarray, float, float]:
     """The policy's candidates for ``instance``: ``(assignments (C, N), beta, seconds)`` -- the greedy
     decodings on ``symmetries``, then up to ``samples`` sampled ones (drawing stops at ``deadline``), the
     model's ``beta`` and the seconds the greedy decodings took. Every evaluation of the network at run time
@@ -90,16 +103,33 @@ def policy_assignments(instance: Instance, p: GripParams, seed: int, *, symmetri
     with torch_threads(p.threads):
         t = time.perf_counter()
         if symmetries:
-            parts.append(np.stack(greedy_assignments(model, [instance] * len(symmetries), symmetries=symmetries,
-                                                     rounds=p.rounds, unassigned_bias=p.unassigned_bias)))
+            parts.append(
+                np.stack(
+                    greedy_assignments(
+                        model,
+                        [instance] * len(symmetries),
+                        symmetries=symmetries,
+                        rounds=p.rounds,
+                        unassigned_bias=p.unassigned_bias,
+                    )
+                )
+            )
         seconds = time.perf_counter() - t
         if samples:
             gen = torch.Generator(device=device).manual_seed(int(seed))
             end = None if deadline is None or not deadline.limited else deadline.end
             with torch.inference_mode():
                 batch = collate([instance], beta, [0]).to(device)
-                sampled = decode(model, batch, greedy=False, num_samples=samples, generator=gen, rounds=p.rounds,
-                                 deadline=end, unassigned_bias=p.unassigned_bias)
+                sampled = decode(
+                    model,
+                    batch,
+                    greedy=False,
+                    num_samples=samples,
+                    generator=gen,
+                    rounds=p.rounds,
+                    deadline=end,
+                    unassigned_bias=p.unassigned_bias,
+                )
             parts.append(sampled[0, :, :N].cpu().numpy())
     return np.concatenate(parts, axis=0), beta, seconds
 
@@ -148,8 +178,9 @@ def _one_pass(instance: Instance, deadline: Deadline, seed: int, p: GripParams) 
     N = instance.num_nodes
     empty, beta = -1, 1.0
     if p.learned:  # sampling (a decoding per sample for feedback models) may use half of the time
-        assign, beta, _ = policy_assignments(instance, p, seed, symmetries=range(8) if p.augment else (0,),
-                                             samples=p.samples, deadline=work.share(0.5))
+        assign, beta, _ = policy_assignments(
+            instance, p, seed, symmetries=range(8) if p.augment else (0,), samples=p.samples, deadline=work.share(0.5)
+        )
         if p.empty_start_for(N):
             assign = np.concatenate([assign, np.full((1, N), -1, dtype=assign.dtype)], axis=0)
             empty = assign.shape[0] - 1
@@ -166,9 +197,16 @@ def _one_pass(instance: Instance, deadline: Deadline, seed: int, p: GripParams) 
         c.rescore(p.rescore, dataclasses.replace(cfg, reoptimize=True), work)
     picks, sols, reward = c.best_and_pool(p.refine_top)
     stats = {
-        "stages": p.stages, "pruning": p.pruning, "candidates": int(assign.shape[0]), "evaluated": len(c.scores),
-        "chosen": picks[0], "empty_start_won": picks[0] == empty, "network_s": round(t1, 6),
-        "rollout_s": round(deadline.elapsed() - t1, 6), "reward_before_refine": reward, "pool_candidates": picks,
+        "stages": p.stages,
+        "pruning": p.pruning,
+        "candidates": int(assign.shape[0]),
+        "evaluated": len(c.scores),
+        "chosen": picks[0],
+        "empty_start_won": picks[0] == empty,
+        "network_s": round(t1, 6),
+        "rollout_s": round(deadline.elapsed() - t1, 6),
+        "reward_before_refine": reward,
+        "pool_candidates": picks,
     }
     return Outcome(sols[0], Status.FEASIBLE, objective=reward, stats=stats, pool=sols[1:])
 
@@ -190,5 +228,13 @@ def warm_up() -> None:
         run(inst, time_limit=None, seed=0, stages="s3s4", samples=2, rescore=1)
 
 
-__all__ = ["FAITHFUL_DEFAULTS", "MAX_SAMPLED_ENTRIES", "GripParams", "greedy_assignments", "policy_assignments",
-           "run", "torch_threads", "warm_up"]
+__all__ = [
+    "FAITHFUL_DEFAULTS",
+    "MAX_SAMPLED_ENTRIES",
+    "GripParams",
+    "greedy_assignments",
+    "policy_assignments",
+    "run",
+    "torch_threads",
+    "warm_up",
+]

@@ -42,9 +42,15 @@ from .model_config import ModelConfig, default_rounds
 
 #: numpy dtypes of the torch storages a checkpoint may hold.
 STORAGES = {
-    "FloatStorage": np.float32, "DoubleStorage": np.float64, "HalfStorage": np.float16,
-    "LongStorage": np.int64, "IntStorage": np.int32, "ShortStorage": np.int16, "CharStorage": np.int8,
-    "ByteStorage": np.uint8, "BoolStorage": np.bool_,
+    "FloatStorage": np.float32,
+    "DoubleStorage": np.float64,
+    "HalfStorage": np.float16,
+    "LongStorage": np.int64,
+    "IntStorage": np.int32,
+    "ShortStorage": np.int16,
+    "CharStorage": np.int8,
+    "ByteStorage": np.uint8,
+    "BoolStorage": np.bool_,
 }
 
 #: Columns of the feedback head's ``z`` (see :class:`solvers.grip.policy.FeedbackHead`).
@@ -302,14 +308,17 @@ class _Decoding:
         f2 = self.fp + _mlp(w, "feedback_head.agent_update", upd)
         hp, static, phi = self.hp, self.static, self.phi
         if rows is not None:
-            m, hp, static, phi = (np.take_along_axis(t, rows.reshape(*rows.shape, *([1] * (t.ndim - 2))), axis=1)
-                                  for t in (m, hp, static, phi))
+            m, hp, static, phi = (
+                np.take_along_axis(t, rows.reshape(*rows.shape, *([1] * (t.ndim - 2))), axis=1)
+                for t in (m, hp, static, phi)
+            )
             N = rows.shape[1]
         bb = self.b[:, None, :]
         zm = np.minimum(m / bb, F32(10.0))
         zl = np.minimum((length[:, None, :] + F32(2) * m) / bb, F32(10.0))
-        dyn = np.stack([zm, np.broadcast_to(lr[:, None, :], (B, N, M)), zl,
-                        np.broadcast_to(lc[:, None, :], (B, N, M))], axis=-1)
+        dyn = np.stack(
+            [zm, np.broadcast_to(lr[:, None, :], (B, N, M)), zl, np.broadcast_to(lc[:, None, :], (B, N, M))], axis=-1
+        )
         pre = static + dyn @ self.w_dyn
         last = np.maximum(pre, F32(0)) @ w["feedback_head.g.2.weight"].T + w["feedback_head.g.2.bias"]
         u = c1 * np.tanh(hp @ f2.transpose(0, 2, 1) + last[..., 0])
@@ -345,8 +354,9 @@ def _seed_twins(dec: _Decoding, committed: np.ndarray, bias: float) -> np.ndarra
     return committed
 
 
-def decode_rounds(policy: NumpyPolicy, nodes: np.ndarray, agents: np.ndarray, rounds: int,
-                  bias: float = 0.0) -> np.ndarray:
+def decode_rounds(
+    policy: NumpyPolicy, nodes: np.ndarray, agents: np.ndarray, rounds: int, bias: float = 0.0
+) -> np.ndarray:
     """:func:`solvers.grip.policy.decode_rounds`, greedy: the assignments ``(B, N)`` (``-1`` = unassigned)."""
     dec = _Decoding(policy, nodes, agents)
     B, N, M = nodes.shape[0], nodes.shape[1], agents.shape[1]
@@ -375,13 +385,20 @@ def decode_rounds(policy: NumpyPolicy, nodes: np.ndarray, agents: np.ndarray, ro
     return committed
 
 
-def greedy_assignments(policy: NumpyPolicy, instances: Sequence[Instance], *,
-                       symmetries: Sequence[int] | None = None, rounds: int | None = None,
-                       unassigned_bias: float = 0.0) -> list[np.ndarray]:
+def greedy_assignments(
+    policy: NumpyPolicy,
+    instances: Sequence[Instance],
+    *,
+    symmetries: Sequence[int] | None = None,
+    rounds: int | None = None,
+    unassigned_bias: float = 0.0,
+) -> list[np.ndarray]:
     """:func:`solvers.grip.inference.greedy_assignments` in numpy, for instances of one size (a batch without
     padding: the symmetries of one instance): the greedy assignment ``(N,)`` of each."""
-    feats = [instance_features(inst, policy.config.beta, 0 if symmetries is None else int(symmetries[b]))
-             for b, inst in enumerate(instances)]
+    feats = [
+        instance_features(inst, policy.config.beta, 0 if symmetries is None else int(symmetries[b]))
+        for b, inst in enumerate(instances)
+    ]
     if len({(nf.shape[0], af.shape[0]) for nf, af in feats}) != 1:
         raise ValueError("the numpy forward decodes instances of one size only (no padding)")
     nodes, agents = np.stack([nf for nf, _ in feats]), np.stack([af for _, af in feats])
@@ -407,8 +424,14 @@ def blas_threads(n: int | None) -> contextlib.AbstractContextManager[Any]:
     return threadpool_limits(n or 1, user_api="blas")
 
 
-def numpy_assignments(instance: Instance, checkpoint: str | None, symmetries: Sequence[int], rounds: int | None,
-                      unassigned_bias: float, threads: int | None = None) -> tuple[np.ndarray, float, float]:
+def numpy_assignments(
+    instance: Instance,
+    checkpoint: str | None,
+    symmetries: Sequence[int],
+    rounds: int | None,
+    unassigned_bias: float,
+    threads: int | None = None,
+) -> tuple[np.ndarray, float, float]:
     """The greedy candidates ``(len(symmetries), N)`` of ``instance``, the model's ``beta`` and the seconds the
     decodings took, as :func:`solvers.grip.inference.policy_assignments` gives them without samples
     (``threads``: BLAS threads, see :func:`blas_threads`)."""
@@ -418,10 +441,29 @@ def numpy_assignments(instance: Instance, checkpoint: str | None, symmetries: Se
     parts = [np.empty((0, N), dtype=np.int64)]
     if symmetries:
         with blas_threads(threads):
-            parts.append(np.stack(greedy_assignments(policy, [instance] * len(symmetries), symmetries=symmetries,
-                                                     rounds=rounds, unassigned_bias=unassigned_bias)))
+            parts.append(
+                np.stack(
+                    greedy_assignments(
+                        policy,
+                        [instance] * len(symmetries),
+                        symmetries=symmetries,
+                        rounds=rounds,
+                        unassigned_bias=unassigned_bias,
+                    )
+                )
+            )
     return np.concatenate(parts, axis=0), float(policy.config.beta), time.perf_counter() - t
 
 
-__all__ = ["NumpyPolicy", "blas_threads", "decode_rounds", "encode", "greedy_assignments", "independent_logits",
-           "log_softmax", "numpy_assignments", "read_checkpoint", "serves"]
+__all__ = [
+    "NumpyPolicy",
+    "blas_threads",
+    "decode_rounds",
+    "encode",
+    "greedy_assignments",
+    "independent_logits",
+    "log_softmax",
+    "numpy_assignments",
+    "read_checkpoint",
+    "serves",
+]

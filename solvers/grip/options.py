@@ -188,8 +188,13 @@ class GripParams:
 
 #: What ``faithful=True`` sets (explicit keywords win): the paper's model and pipeline.
 FAITHFUL_DEFAULTS: dict[str, Any] = {
-    "checkpoint": "shipped:grip_faithful", "reoptimize": False, "pruning": "intended", "polish": 0,
-    "exchange": False, "empty_start": False, "unassigned_bias": 0.0,
+    "checkpoint": "shipped:grip_faithful",
+    "reoptimize": False,
+    "pruning": "intended",
+    "polish": 0,
+    "exchange": False,
+    "empty_start": False,
+    "unassigned_bias": 0.0,
 }
 
 #: What ``search=True`` sets unless the call names the keyword itself.

@@ -17,8 +17,19 @@ from .encoder import Encoder
 from .features import AGENT_DIM, NODE_DIM, Batch
 from .model_config import ROUND_NODES, ModelConfig, default_rounds
 
-__all__ = ["ROUND_NODES", "FeedbackHead", "Geometry", "GripPolicy", "ModelConfig", "assignments_from", "decode",
-           "decode_rounds", "default_rounds", "edge_features", "reach_features"]
+__all__ = [
+    "ROUND_NODES",
+    "FeedbackHead",
+    "Geometry",
+    "GripPolicy",
+    "ModelConfig",
+    "assignments_from",
+    "decode",
+    "decode_rounds",
+    "default_rounds",
+    "edge_features",
+    "reach_features",
+]
 
 
 class GripPolicy(nn.Module):
@@ -233,7 +244,10 @@ def _commitment_geometry(
         if fresh.numel():
             sub_bins = torch.where(prev[0][:, fresh] < 0, bins[:, fresh], torch.full_like(bins[:, fresh], M))
             to_committed.scatter_reduce_(
-                2, sub_bins[:, None, :].expand(B, N, fresh.numel()), geo.dnn[:, :, fresh], reduce="amin",
+                2,
+                sub_bins[:, None, :].expand(B, N, fresh.numel()),
+                geo.dnn[:, :, fresh],
+                reduce="amin",
                 include_self=True,
             )
     else:
@@ -305,7 +319,12 @@ def _biased(u: torch.Tensor, bias: float) -> torch.Tensor:
 
 
 def _seed_twins(
-    model: GripPolicy, batch: Batch, geo: Geometry, h: torch.Tensor, f: torch.Tensor, committed: torch.Tensor,
+    model: GripPolicy,
+    batch: Batch,
+    geo: Geometry,
+    h: torch.Tensor,
+    f: torch.Tensor,
+    committed: torch.Tensor,
     unassigned_bias: float = 0.0,
 ) -> torch.Tensor:
     """Break the ties of identical agents (same depots and budget: every logit equal) before the rounds.
@@ -366,8 +385,13 @@ def decode_rounds(
     S = num_samples
     rep = (lambda t: t.repeat_interleave(S, dim=0)) if S > 1 else (lambda t: t)
     h, f = model.encoder(batch.nodes, batch.agents, batch.node_mask, batch.agent_mask)
-    big = Batch(rep(batch.nodes), rep(batch.node_mask), rep(batch.agents), rep(batch.agent_mask),
-                tuple(sz for sz in batch.sizes for _ in range(S)))
+    big = Batch(
+        rep(batch.nodes),
+        rep(batch.node_mask),
+        rep(batch.agents),
+        rep(batch.agent_mask),
+        tuple(sz for sz in batch.sizes for _ in range(S)),
+    )
     h, f = rep(h), rep(f)
     geo = Geometry.of(big)
     M = batch.agent_mask.shape[1]

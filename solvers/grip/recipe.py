@@ -123,8 +123,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     _train(root / "v2", [*V2, "--imitation-data", *files, "--init-weights", str(root / "faithful" / "best.pt")])
     rl_files = [str(p) for p in labels]  # the large file once
     _train(root / "rl", [*RL, "--imitation-data", *rl_files, "--init-weights", str(root / "v2" / "best.pt")])
-    print(f"faithful: {root / 'faithful' / 'best.pt'}; GRIP v2 supervised: {root / 'v2' / 'best.pt'}; "
-          f"GRIP v2: {root / 'rl' / 'best.pt'}")
+    print(
+        f"faithful: {root / 'faithful' / 'best.pt'}; GRIP v2 supervised: {root / 'v2' / 'best.pt'}; "
+        f"GRIP v2: {root / 'rl' / 'best.pt'}"
+    )
     return 0
 
 

@@ -102,8 +102,15 @@ class RolloutConfig:
 
     def kernel(self) -> KernelConfig:
         """These options as the kernels take them."""
-        return KernelConfig(float(self.alpha), PRUNING_MODES[self.pruning], bool(self.improve),
-                            bool(self.reoptimize), bool(self.reinsert), int(self.polish), bool(self.exchange))
+        return KernelConfig(
+            float(self.alpha),
+            PRUNING_MODES[self.pruning],
+            bool(self.improve),
+            bool(self.reoptimize),
+            bool(self.reinsert),
+            int(self.polish),
+            bool(self.exchange),
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,8 +136,7 @@ class InstanceArrays:
 
     def kernel(self) -> KernelInstance:
         """These arrays as the kernels take them."""
-        return KernelInstance(self.dist, self.starts, self.ends, self.budgets, self.rew_loc, self.phi_loc,
-                              int(self.D))
+        return KernelInstance(self.dist, self.starts, self.ends, self.budgets, self.rew_loc, self.phi_loc, int(self.D))
 
     @classmethod
     def of(cls, instance: Instance, beta: float = 1.0) -> InstanceArrays:
@@ -151,8 +157,7 @@ class InstanceArrays:
 
 KernelInstance = namedtuple("KernelInstance", ["dist", "starts", "ends", "budgets", "rew_loc", "phi_loc", "D"])
 #: A :class:`RolloutConfig` as the kernels take it (:meth:`RolloutConfig.kernel`).
-KernelConfig = namedtuple("KernelConfig", ["alpha", "mode", "improve", "reoptimize", "reinsert", "polish",
-                                           "exchange"])
+KernelConfig = namedtuple("KernelConfig", ["alpha", "mode", "improve", "reoptimize", "reinsert", "polish", "exchange"])
 
 
 @njit_cached
@@ -183,8 +188,9 @@ def _stage_iii_nb(k, assign, o, routes, ms, lengths, pool):
         elif o.improve and n > 1:
             rk.improve_route_nb(k.dist, routes[j], m, -1)
         m0 = m
-        m, L, n_pool = _prune_nb(k.dist, routes[j], m, k.rew_loc, k.budgets[j], o.alpha, o.mode, o.reoptimize, pool,
-                                 n_pool)
+        m, L, n_pool = _prune_nb(
+            k.dist, routes[j], m, k.rew_loc, k.budgets[j], o.alpha, o.mode, o.reoptimize, pool, n_pool
+        )
         if o.polish > 0 and m < m0:
             rk.perturb_route_nb(k.dist, routes[j], m, o.polish, j)
             L = rk.route_length_nb(k.dist, routes[j], m)
@@ -206,8 +212,9 @@ def rollout_nb(k, assign, o, routes, ms, lengths):
         before = ms.copy() if o.polish > 0 else ms  # the route sizes before Stage IV (polish only)
         _reinsert_nb(k.dist, routes, ms, lengths, k.budgets, k.phi_loc, pool, n_pool, o.reoptimize)
         if o.polish > 0:
-            _polish_reinsert_nb(k.dist, routes, ms, lengths, k.budgets, k.phi_loc, pool, n_pool, o.reoptimize,
-                                o.polish, before)
+            _polish_reinsert_nb(
+                k.dist, routes, ms, lengths, k.budgets, k.phi_loc, pool, n_pool, o.reoptimize, o.polish, before
+            )
     if o.exchange and o.reinsert and n_pool > 0:
         again = np.zeros(M, dtype=np.int64)  # every tour may have changed: polish them all
         visited = np.zeros(k.dist.shape[0], dtype=np.bool_)
@@ -217,8 +224,9 @@ def rollout_nb(k, assign, o, routes, ms, lengths):
         moved = _exchange_nb(k.dist, routes, ms, lengths, k.budgets, k.rew_loc, k.phi_loc, visited, o.reoptimize)
         if moved > 0 and o.polish > 0:
             every = np.arange(k.D, k.D + N, dtype=np.int64)  # a node swapped out may have been assigned
-            _polish_reinsert_nb(k.dist, routes, ms, lengths, k.budgets, k.phi_loc, every, N, o.reoptimize, o.polish,
-                                again)
+            _polish_reinsert_nb(
+                k.dist, routes, ms, lengths, k.budgets, k.phi_loc, every, N, o.reoptimize, o.polish, again
+            )
     total = 0.0
     for j in range(M):
         for t in range(1, ms[j] - 1):

@@ -39,8 +39,9 @@ MIN_PYVRP_S = 0.02
 AUGMENT_MARGIN = 1.25
 
 
-def _learned_start(instance: Instance, p: GripParams, seed: int, deadline: Deadline, cfg0: Any,
-                   on_best: Any, stats: dict[str, Any]) -> Candidates:
+def _learned_start(
+    instance: Instance, p: GripParams, seed: int, deadline: Deadline, cfg0: Any, on_best: Any, stats: dict[str, Any]
+) -> Candidates:
     """The greedy decoding and the empty start scored at once; then the augmented and the sampled
     decodings, not scored yet."""
     N = instance.num_nodes
@@ -55,8 +56,9 @@ def _learned_start(instance: Instance, p: GripParams, seed: int, deadline: Deadl
     if stats["augmented"]:
         c.assign = np.concatenate([c.assign, policy_assignments(instance, p, seed, symmetries=range(1, 8))[0]])
     if p.samples and not deadline.expired():  # half of what is left for the samples, the rest to score them
-        sampled = policy_assignments(instance, p, seed, symmetries=(), samples=p.samples,
-                                     deadline=deadline.share(0.5))[0]
+        sampled = policy_assignments(instance, p, seed, symmetries=(), samples=p.samples, deadline=deadline.share(0.5))[
+            0
+        ]
         c.assign = np.concatenate([c.assign, sampled])
     return c
 
@@ -69,8 +71,13 @@ def run_start(instance: Instance, deadline: Deadline, seed: int, p: GripParams) 
         if not points or v > points[-1][1]:
             points.append((round(deadline.elapsed(), 6), float(v)))
 
-    stats: dict[str, Any] = {"search": True, "start": p.start, "stages": p.stages, "network_s": None,
-                             "augmented": False}
+    stats: dict[str, Any] = {
+        "search": True,
+        "start": p.start,
+        "stages": p.stages,
+        "network_s": None,
+        "augmented": False,
+    }
     cfg = p.rollout
     # the first candidate as one pass scores it (by default); the re-scored ones the same way
     cfg0 = dataclasses.replace(cfg, reoptimize=True, polish=max(cfg.polish, V2_POLISH), exchange=cfg.reinsert)
@@ -83,8 +90,13 @@ def run_start(instance: Instance, deadline: Deadline, seed: int, p: GripParams) 
     if p.rescore and not p.reoptimize and not deadline.expired():
         c.rescore(p.rescore, cfg0, deadline, on_best)
     picks, sols, reward = c.best_and_pool(max(1, p.refine_top))
-    stats.update(candidates=int(c.assign.shape[0]), evaluated=len(c.scores), chosen=picks[0],
-                 pool_candidates=picks, start_s=round(deadline.elapsed(), 6))
+    stats.update(
+        candidates=int(c.assign.shape[0]),
+        evaluated=len(c.scores),
+        chosen=picks[0],
+        pool_candidates=picks,
+        start_s=round(deadline.elapsed(), 6),
+    )
     return Outcome(sols[0], Status.FEASIBLE, objective=reward, incumbents=points, stats=stats, pool=sols[1:])
 
 

@@ -154,7 +154,12 @@ def imitation_batch_loss(
 
 
 def imitation_step(
-    model: GripPolicy, opt: Any, cfg: TrainConfig, imit: tuple, rng: np.random.Generator, device: str,
+    model: GripPolicy,
+    opt: Any,
+    cfg: TrainConfig,
+    imit: tuple,
+    rng: np.random.Generator,
+    device: str,
     state: TrainState,
 ) -> None:
     """One supervised step (:func:`imitation_batch_loss`) at the imitation learning rate."""
@@ -183,8 +188,14 @@ def _policy_samples(model: GripPolicy, batch: Any, cfg: TrainConfig, gen: Any) -
 
 
 def reinforce_step(
-    model: GripPolicy, opt: Any, cfg: TrainConfig, baseline: SharedBaseline, rng: np.random.Generator, device: str,
-    state: TrainState, imit: tuple | None = None,
+    model: GripPolicy,
+    opt: Any,
+    cfg: TrainConfig,
+    baseline: SharedBaseline,
+    rng: np.random.Generator,
+    device: str,
+    state: TrainState,
+    imit: tuple | None = None,
 ) -> None:
     """One policy-gradient step (REINFORCE with the shared baseline, or self-imitation).
 

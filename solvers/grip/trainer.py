@@ -186,14 +186,14 @@ class TrainConfig:
         check_choice("baseline", self.baseline, BASELINES)
         if self.baseline == "greedy" and self.objective != "reinforce":
             raise InvalidParameterError("baseline='greedy' is for objective='reinforce'")
-        if isinstance(self.imitation_mix, bool) or not isinstance(self.imitation_mix, int | float) or not (
-            math.isfinite(self.imitation_mix) and self.imitation_mix >= 0
+        if (
+            isinstance(self.imitation_mix, bool)
+            or not isinstance(self.imitation_mix, int | float)
+            or not (math.isfinite(self.imitation_mix) and self.imitation_mix >= 0)
         ):
             raise InvalidParameterError(f"imitation_mix must be a finite number >= 0, got {self.imitation_mix!r}")
         if (self.imitation_mix or self.rl_instances == "labels") and not self.imitation_data:
-            raise InvalidParameterError(
-                "imitation_mix > 0 and rl_instances='labels' need imitation_data (label files)"
-            )
+            raise InvalidParameterError("imitation_mix > 0 and rl_instances='labels' need imitation_data (label files)")
         if self.init_weights is not None and not isinstance(self.init_weights, str):
             raise InvalidParameterError(f"init_weights must be a checkpoint path or None, got {self.init_weights!r}")
         check_positive("imitation_lr_final", self.imitation_lr_final, none=True)
@@ -213,8 +213,13 @@ class TrainConfig:
 
     @property
     def rollout(self) -> RolloutConfig:
-        return RolloutConfig(alpha=self.alpha, pruning=self.pruning, reoptimize=self.reoptimize, reinsert=self.reinsert,
-                             polish=self.polish)
+        return RolloutConfig(
+            alpha=self.alpha,
+            pruning=self.pruning,
+            reoptimize=self.reoptimize,
+            reinsert=self.reinsert,
+            polish=self.polish,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -278,8 +283,17 @@ def _labels(cfg: TrainConfig, start_step: int) -> tuple | None:
     return (*imit, sizes, np.argsort(sizes, kind="stable"))
 
 
-def _steps(cfg: TrainConfig, model: Any, opt: Any, state: TrainState, imit: tuple | None, device: str,
-           validate: Validator, checkpoint: Callable[[], None], bar: Any) -> None:
+def _steps(
+    cfg: TrainConfig,
+    model: Any,
+    opt: Any,
+    state: TrainState,
+    imit: tuple | None,
+    device: str,
+    validate: Validator,
+    checkpoint: Callable[[], None],
+    bar: Any,
+) -> None:
     """The training loop: steps until ``cfg.steps`` or ``cfg.time_limit_s``, validating and checkpointing."""
     t0 = last_ckpt = validate.t0 = time.perf_counter()
     baseline = SharedBaseline()
@@ -363,5 +377,16 @@ def train(
     }
 
 
-__all__ = ["CURVE_FIELDS", "TrainConfig", "commitments", "greedy_rewards", "imitation_indices", "imitation_lr_at",
-           "init_from", "resolve_device", "sample_instances", "train", "validation_set"]
+__all__ = [
+    "CURVE_FIELDS",
+    "TrainConfig",
+    "commitments",
+    "greedy_rewards",
+    "imitation_indices",
+    "imitation_lr_at",
+    "init_from",
+    "resolve_device",
+    "sample_instances",
+    "train",
+    "validation_set",
+]

@@ -42,8 +42,6 @@ CURVE_FIELDS = (
 )
 
 
-
-
 def sample_instances(rng: np.random.Generator, cfg: TrainConfig, count: int) -> list[Instance]:
     """``count`` instances of the training distribution (M, N drawn per instance)."""
     out = []
@@ -75,7 +73,6 @@ def greedy_rewards(
             out.append(float(rollout_rewards(arr, assign[None], cfg)[0]))
     model.train(was_training)
     return np.asarray(out)
-
 
 
 @dataclass
@@ -128,8 +125,9 @@ class CurveWriter:
 Reference = Callable[[list[Instance]], np.ndarray | None]
 
 
-def reference_rewards(cfg: TrainConfig, val: list[Instance], run_dir: Path,
-                      reference: Reference | None) -> np.ndarray | None:
+def reference_rewards(
+    cfg: TrainConfig, val: list[Instance], run_dir: Path, reference: Reference | None
+) -> np.ndarray | None:
     """The ``reference`` rewards of the validation set, cached in the run folder under a key of the set."""
     if not cfg.val_size or reference is None:
         return None
@@ -149,9 +147,16 @@ def reference_rewards(cfg: TrainConfig, val: list[Instance], run_dir: Path,
 class Validator:
     """Greedy decoding on the fixed validation set: writes a curve row, keeps ``best.pt``."""
 
-    def __init__(self, cfg: TrainConfig, run_dir: Path, device: str, curve: CurveWriter,
-                 on_validate: Callable[[dict[str, Any]], None] | None, bar: Any,
-                 reference: Reference | None = None) -> None:
+    def __init__(
+        self,
+        cfg: TrainConfig,
+        run_dir: Path,
+        device: str,
+        curve: CurveWriter,
+        on_validate: Callable[[dict[str, Any]], None] | None,
+        bar: Any,
+        reference: Reference | None = None,
+    ) -> None:
         self.cfg, self.device, self.curve, self.on_validate, self.bar = cfg, device, curve, on_validate, bar
         self.t0 = time.perf_counter()  # the run's clock; train() resets it once set-up is done
         self.val = validation_set(cfg)

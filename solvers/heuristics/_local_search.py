@@ -181,8 +181,9 @@ def select_insertion_nb(cost, lens, caps, rewards, visited, mode):
 
 
 @njit_cached
-def greedy_insert_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, pos, cost, mode, improve,
-                     max_steps, rbuf):
+def greedy_insert_nb(
+    dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, pos, cost, mode, improve, max_steps, rbuf
+):
     """Up to ``max_steps`` cost-benefit insertions (``cost``/``pos`` must be current for every agent).
 
     Each step inserts the best fitting (node, agent, position) (see :func:`select_insertion_nb`),
@@ -493,9 +494,7 @@ def _best_fitting_nb(rewards, visited, cost, length, cap, mode):
 
 
 @njit_cached
-def eject_refill_nb(
-    dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, active, mode, saved, added
-):
+def eject_refill_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, active, mode, saved, added):
     """Remove one visited node and refill its agent's tour greedily (cost-benefit insertion) with unvisited
     nodes, never the one just removed; keep the change if the reward rises, else restore the tour.
 

@@ -96,8 +96,13 @@ def _search(
     kept = st.copy()
     arew = np.array([st.rewards[st.T[j, : st.cnt[j]] - st.D].sum() for j in range(st.cnt.shape[0])])
     served = max(1, int((st.where >= 0).sum()))
-    best = (st.T.copy(), st.cnt.copy(), st.lens.copy(), np.zeros(st.cnt.shape[0], dtype=np.bool_),
-            np.array([float(arew.sum()), float(st.lens.sum())]))
+    best = (
+        st.T.copy(),
+        st.cnt.copy(),
+        st.lens.copy(),
+        np.zeros(st.cnt.shape[0], dtype=np.bool_),
+        np.array([float(arew.sum()), float(st.lens.sum())]),
+    )
     thr0 = threshold * float(arew.sum()) / served
     out = np.zeros(5)
     state = np.uint64(np.random.default_rng(seed).integers(1, 2**63 - 1))
@@ -110,8 +115,23 @@ def _search(
         chunk = ITERATIONS_PER_CHECK if iterations is None else min(ITERATIONS_PER_CHECK, iterations - done)
         left = 1.0 - (done / iterations if iterations is not None else (now - begin) / max(deadline - begin, 1e-9))
         before = best[4][0]
-        state = gk.lns_nb(g.geo, g.nbr, g.rptr, g.ridx, st.arrays(), g.heap(), (kept.T, kept.cnt, kept.lens), arew,
-                          g.ratio, region, chunk, state, out, thr0 * max(left, 0.0), best)
+        state = gk.lns_nb(
+            g.geo,
+            g.nbr,
+            g.rptr,
+            g.ridx,
+            st.arrays(),
+            g.heap(),
+            (kept.T, kept.cnt, kept.lens),
+            arew,
+            g.ratio,
+            region,
+            chunk,
+            state,
+            out,
+            thr0 * max(left, 0.0),
+            best,
+        )
         state = np.uint64(state)
         if int(out[4]) == done:  # no served node to start from
             break

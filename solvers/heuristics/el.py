@@ -100,9 +100,7 @@ def _route_subset_nb(dist, start, end, locs, method):
 class _Evaluator:
     """``(f, c, tour)`` of candidate subsets of one agent, cached by bit pattern."""
 
-    def __init__(
-        self, dist: np.ndarray, start: int, end: int, locs: np.ndarray, rewards: np.ndarray, method: str
-    ):
+    def __init__(self, dist: np.ndarray, start: int, end: int, locs: np.ndarray, rewards: np.ndarray, method: str):
         self.dist, self.start, self.end, self.locs, self.rewards, self.method = (
             dist,
             start,
@@ -269,9 +267,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
             agent_deadline = time.perf_counter() + max(deadline - time.perf_counter(), 0.0) / (M - j)
         ev = _Evaluator(dist, s, e, (D + cand).astype(np.int64), rewards[cand], BUILD_METHODS[p.tour_method])
         x, f, tour, done, pop = search(ev, n, B, fits, rng, iters, agent_deadline)
-        per_agent.append(
-            {"candidates": n, "iterations": done, "evaluations": ev.evaluations, "population": pop}
-        )
+        per_agent.append({"candidates": n, "iterations": done, "evaluations": ev.evaluations, "population": pop})
         if f > 0.0:
             tours[j] = [int(v) - D for v in tour]
             visited[cand[x]] = True
@@ -286,6 +282,4 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         "agents": per_agent,
         "stopped": "time_limit" if deadline is not None and time.perf_counter() > deadline else "iterations",
     }
-    return Outcome(
-        solution=solution, status=Status.FEASIBLE, objective=evl.reward, incumbents=incumbents, stats=stats
-    )
+    return Outcome(solution=solution, status=Status.FEASIBLE, objective=evl.reward, incumbents=incumbents, stats=stats)

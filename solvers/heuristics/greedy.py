@@ -118,8 +118,9 @@ def _best_singleton(instance: Instance, result: list[list[int]]) -> list[list[in
     return None
 
 
-def _inserted(p: Any, dist: np.ndarray, start: int, end: int, t: np.ndarray, length: float,
-              budget: float) -> tuple[np.ndarray | None, float]:
+def _inserted(
+    p: Any, dist: np.ndarray, start: int, end: int, t: np.ndarray, length: float, budget: float
+) -> tuple[np.ndarray | None, float]:
     """The tour ``t`` (a node inserted at its cheapest position, ``length`` long), improved by the intra-tour
     search when ``p.improve``, if it fits ``budget``; ``(None, length)`` if it does not."""
     if _fits(length, budget):
@@ -180,8 +181,15 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         j, i = divmod(flat, N)
         steps += 1
         if p.marginal_cost == "insertion":
-            new_tour, length = _inserted(p, dist, starts[j], ends[j], np.insert(tours[j], pos[j, i], locs[i]),
-                                         lengths[j] + cost[j, i], budgets[j])
+            new_tour, length = _inserted(
+                p,
+                dist,
+                starts[j],
+                ends[j],
+                np.insert(tours[j], pos[j, i], locs[i]),
+                lengths[j] + cost[j, i],
+                budgets[j],
+            )
         else:
             t, length = build_tour(dist, starts[j], ends[j], np.append(tours[j], locs[i]))
             new_tour = t if _fits(length, budgets[j]) else None

@@ -96,8 +96,22 @@ def greedy_fill(
     total = 0
     while True:
         steps = ls.greedy_insert_nb(
-            dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, pos, cost, RATIOS[ratio], improve,
-            STEPS_PER_CHECK, rbuf,
+            dist,
+            starts,
+            ends,
+            caps,
+            rewards,
+            D,
+            T,
+            cnt,
+            lens,
+            visited,
+            pos,
+            cost,
+            RATIOS[ratio],
+            improve,
+            STEPS_PER_CHECK,
+            rbuf,
         )
         total += int(steps)
         if steps < STEPS_PER_CHECK or (deadline is not None and time.perf_counter() >= deadline):
@@ -114,9 +128,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         return _run_granular(instance, p, t0, deadline, seed)
     T, cnt, lens, visited = ls.empty_state(instance)
     caps = ls.caps_for(instance)
-    steps = greedy_fill(
-        instance, T, cnt, lens, visited, caps, improve=p.improve, ratio=p.ratio, deadline=deadline
-    )
+    steps = greedy_fill(instance, T, cnt, lens, visited, caps, improve=p.improve, ratio=p.ratio, deadline=deadline)
     solution = ls.state_to_solution(T, cnt, instance.num_depots)
     reward = float(np.asarray(instance.rewards)[visited].sum())
     return Outcome(
@@ -132,8 +144,7 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     )
 
 
-def _run_granular(instance: Instance, p: InsertionParams, t0: float, deadline: float | None,
-                  seed: int) -> Outcome:
+def _run_granular(instance: Instance, p: InsertionParams, t0: float, deadline: float | None, seed: int) -> Outcome:
     """``insertion`` at city scale (see :class:`InsertionParams` ``granular`` and ``polish``)."""
     from mssbcr.bounds import knapsack_bound
 

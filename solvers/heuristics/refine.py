@@ -90,9 +90,7 @@ def _initial_state(instance: Instance, initial: Solution | None):
     if initial is None:
         return ls.empty_state(instance)
     if not isinstance(initial, Solution):
-        raise InvalidParameterError(
-            f"initial must be a mssbcr.Solution or None, got {type(initial).__name__}"
-        )
+        raise InvalidParameterError(f"initial must be a mssbcr.Solution or None, got {type(initial).__name__}")
     ev = evaluate(instance, initial)  # structural errors raise InvalidSolutionError here
     if not ev.feasible:
         j = next(k for k, e in enumerate(ev.excess) if e > 0)
@@ -115,8 +113,11 @@ class _Search:
     visited: np.ndarray
     caps: np.ndarray
     deadline: float | None
-    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
-        ("rounds", "insertions", "exchanges", "ejections", "relocates", "swaps"), 0))
+    counts: dict[str, int] = field(
+        default_factory=lambda: dict.fromkeys(
+            ("rounds", "insertions", "exchanges", "ejections", "relocates", "swaps"), 0
+        )
+    )
 
     def __post_init__(self) -> None:
         inst = self.instance
@@ -129,8 +130,10 @@ class _Search:
         self.changed = np.ones(inst.num_agents, dtype=np.bool_)
         self.saved = np.empty(max(N, 1), dtype=np.int64)
         self.added = np.empty(max(N, 1), dtype=np.int64)
-        self.sweeps = {name: _Sweep(dep) for name, dep in
-                       (("exchange", "gained"), ("eject", "any"), ("relocate", None), ("swap", None))}
+        self.sweeps = {
+            name: _Sweep(dep)
+            for name, dep in (("exchange", "gained"), ("eject", "any"), ("relocate", None), ("swap", None))
+        }
 
     def out_of_time(self) -> bool:
         return self.deadline is not None and time.perf_counter() >= self.deadline
@@ -155,16 +158,22 @@ class _Search:
         state = (self.T, self.cnt, self.lens)
         c["rounds"] += 1
         self.improve_changed()
-        moved = self._count("insertions", greedy_fill(inst, *state, self.visited, self.caps, improve=True,
-                                                      ratio=p.ratio, deadline=self.deadline))
+        moved = self._count(
+            "insertions",
+            greedy_fill(inst, *state, self.visited, self.caps, improve=True, ratio=p.ratio, deadline=self.deadline),
+        )
         D, vis, ch = inst.num_depots, self.visited, self.changed
         if p.exchange and not self.out_of_time():
             act = self.sweeps["exchange"].active(self.cnt, self.lens, vis)
             moved += self._count("exchanges", ls.exchange_nb(*args, self.rewards, D, *state, vis, ch, act))
         if p.eject and not self.out_of_time():
             act = self.sweeps["eject"].active(self.cnt, self.lens, vis)
-            moved += self._count("ejections", ls.eject_refill_nb(*args, self.rewards, D, *state, vis, ch, act,
-                                                                 RATIOS[p.ratio], self.saved, self.added))
+            moved += self._count(
+                "ejections",
+                ls.eject_refill_nb(
+                    *args, self.rewards, D, *state, vis, ch, act, RATIOS[p.ratio], self.saved, self.added
+                ),
+            )
         if p.inter and inst.num_agents > 1 and not self.out_of_time():
             act = self.sweeps["relocate"].active(self.cnt, self.lens, vis)
             moved += self._count("relocates", ls.relocate_nb(*args, *state, ch, act))

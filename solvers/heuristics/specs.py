@@ -20,9 +20,7 @@ INSERTION = _heuristic(
     "a fast, good first answer at any size; the baseline every other method is measured against",
     scalable=True,
 )
-GREEDY = _heuristic(
-    "greedy", "reproducing the paper's Greedy baseline (Zhang & Vorobeychik's cost-benefit greedy)"
-)
+GREEDY = _heuristic("greedy", "reproducing the paper's Greedy baseline (Zhang & Vorobeychik's cost-benefit greedy)")
 EL = _heuristic(
     "el", "reproducing the paper's EL baseline (EAMC per agent, variant='pomc'); weak at large N", anytime=True
 )

@@ -118,8 +118,12 @@ def repair_tours(instance: Instance, tours: Sequence[Sequence[int]]) -> tuple[li
     for j, tour in enumerate(tours):
         locs = np.asarray([int(i) for i in tour], dtype=np.int64) + D
         kept, _ = trim_to_budget(
-            instance.dist, int(instance.starts[j]), int(instance.ends[j]), locs,
-            instance.rewards[locs - D], float(instance.budgets[j]),
+            instance.dist,
+            int(instance.starts[j]),
+            int(instance.ends[j]),
+            locs,
+            instance.rewards[locs - D],
+            float(instance.budgets[j]),
         )
         dropped += len(locs) - len(kept)
         out.append([int(v) - D for v in kept])

@@ -181,13 +181,20 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         "repair_dropped": dropped,
         "chosen": chosen,
     }
-    return Outcome(
-        solution=solution, status=Status.FEASIBLE, objective=ev.reward, incumbents=incumbents, stats=stats
-    )
+    return Outcome(solution=solution, status=Status.FEASIBLE, objective=ev.reward, incumbents=incumbents, stats=stats)
 
 
-def _routing_model(pywrapcp: Any, mat: np.ndarray, model_start: list[int], model_end: list[int], U: int,
-                   kept: np.ndarray, allowed: np.ndarray, budgets: np.ndarray, prizes: np.ndarray) -> tuple[Any, Any]:
+def _routing_model(
+    pywrapcp: Any,
+    mat: np.ndarray,
+    model_start: list[int],
+    model_end: list[int],
+    U: int,
+    kept: np.ndarray,
+    allowed: np.ndarray,
+    budgets: np.ndarray,
+    prizes: np.ndarray,
+) -> tuple[Any, Any]:
     """``(index manager, routing model)``: the matrix as arc costs, each vehicle's budget as a capacity of the
     distance dimension, each kept node optional at its prize, and kept off the vehicles that cannot reach it."""
     M = len(model_start)
@@ -218,8 +225,9 @@ def _search_parameters(pywrapcp: Any, enums: Any, first: str, p: Any, search_s: 
     return search
 
 
-def _model_matrix(instance: Instance, idist: np.ndarray, kept: np.ndarray
-                  ) -> tuple[np.ndarray, list[int], list[int], int]:
+def _model_matrix(
+    instance: Instance, idist: np.ndarray, kept: np.ndarray
+) -> tuple[np.ndarray, list[int], list[int], int]:
     """``(integer matrix, start and end location per vehicle, number of depot locations)`` of the model.
 
     Its locations: the depots some vehicle starts or ends at, the kept nodes, then one virtual end per agent

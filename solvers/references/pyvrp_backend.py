@@ -52,8 +52,6 @@ from ._scaling import checker_reward, integer_model, prize_scale, repair_tours, 
 SECONDS_PER_NODE = 0.01
 
 
-
-
 class _Deadline:
     """A PyVRP stopping criterion: stop once ``time.perf_counter()`` passes ``deadline``."""
 
@@ -172,20 +170,27 @@ def run(
     }
     if initial is not None:
         stats.update(initial_reward=initial_reward, initial_dropped=warm_dropped, **warm_stats)
-    return Outcome(
-        solution=solution, status=Status.FEASIBLE, objective=reward, incumbents=incumbents, stats=stats
-    )
+    return Outcome(solution=solution, status=Status.FEASIBLE, objective=reward, incumbents=incumbents, stats=stats)
 
 
-def _nothing_reachable(instance: Instance, initial: Solution | None, initial_reward: float | None,
-                       t0: float) -> Outcome:
+def _nothing_reachable(
+    instance: Instance, initial: Solution | None, initial_reward: float | None, t0: float
+) -> Outcome:
     """The outcome when no agent reaches any node: the warm start if it collects anything, else all idle."""
     if initial is not None and initial_reward:
         # cannot happen on a metric instance (a visited node is reachable), kept as a guard
-        return Outcome(solution=initial, status=Status.FEASIBLE, objective=initial_reward,
-                       incumbents=[(time.perf_counter() - t0, initial_reward)],
-                       stats={"pyvrp_status": "no reachable node", "iterations": 0, "model_nodes": 0,
-                              "chosen": "initial solution"})
+        return Outcome(
+            solution=initial,
+            status=Status.FEASIBLE,
+            objective=initial_reward,
+            incumbents=[(time.perf_counter() - t0, initial_reward)],
+            stats={
+                "pyvrp_status": "no reachable node",
+                "iterations": 0,
+                "model_nodes": 0,
+                "chosen": "initial solution",
+            },
+        )
     return Outcome(
         solution=Solution.empty(instance.num_agents),
         status=Status.FEASIBLE,
@@ -194,8 +199,9 @@ def _nothing_reachable(instance: Instance, initial: Solution | None, initial_rew
     )
 
 
-def _problem(pyvrp: Any, instance: Instance, kept: np.ndarray, idist: np.ndarray, budgets: np.ndarray,
-             p: PyvrpParams) -> tuple[Any, np.ndarray, np.ndarray]:
+def _problem(
+    pyvrp: Any, instance: Instance, kept: np.ndarray, idist: np.ndarray, budgets: np.ndarray, p: PyvrpParams
+) -> tuple[Any, np.ndarray, np.ndarray]:
     """``(pyvrp.ProblemData, integer prizes, integer matrix)`` over the depots and the ``kept`` nodes: optional
     clients, one vehicle type per agent with its depots and budget."""
     D = instance.num_depots
@@ -222,8 +228,9 @@ def _problem(pyvrp: Any, instance: Instance, kept: np.ndarray, idist: np.ndarray
     return pyvrp.ProblemData(locations, clients, depots, vehicles, [mat], [np.zeros_like(mat)]), prizes, mat
 
 
-def _warm_solution(pyvrp: Any, data: Any, instance: Instance, kept: np.ndarray,
-                   initial: Solution | None) -> tuple[Any, int, dict[str, Any]]:
+def _warm_solution(
+    pyvrp: Any, data: Any, instance: Instance, kept: np.ndarray, initial: Solution | None
+) -> tuple[Any, int, dict[str, Any]]:
     """``initial`` as a PyVRP solution (its visits of nodes outside ``kept`` dropped), how many were dropped,
     and its integer length as PyVRP measures it; ``(None, 0, {})`` without one."""
     if initial is None:
@@ -249,8 +256,7 @@ def _tours_of(sol: Any, M: int, kept: np.ndarray) -> list[list[int]]:
     return tours
 
 
-def _tracker(pyvrp: Any, instance: Instance, kept: np.ndarray, incumbents: list[tuple[float, float]],
-             t0: float) -> Any:
+def _tracker(pyvrp: Any, instance: Instance, kept: np.ndarray, incumbents: list[tuple[float, float]], t0: float) -> Any:
     """A PyVRP callback that records anytime incumbents (seconds since ``t0``) in ``incumbents``."""
 
     class _Track(pyvrp.IteratedLocalSearchCallbacks):

@@ -50,9 +50,7 @@ def _locs(name: str, tour: Any, L: int) -> np.ndarray:
     if t.size == 0:
         return np.empty(0, dtype=np.int64)
     if t.ndim != 1 or not np.issubdtype(t.dtype, np.integer):
-        raise InvalidParameterError(
-            f"{name} must be a 1-D array of integer location indices, got {tour!r:.80}"
-        )
+        raise InvalidParameterError(f"{name} must be a 1-D array of integer location indices, got {tour!r:.80}")
     t = np.ascontiguousarray(t, dtype=np.int64)
     if not t.flags.writeable:
         t = t.copy()  # keep to the one (writable) compiled specialisation
@@ -63,9 +61,7 @@ def _locs(name: str, tour: Any, L: int) -> np.ndarray:
     return t
 
 
-def _args(
-    dist: Any, start: Any, end: Any, tour: Any, name: str = "tour"
-) -> tuple[np.ndarray, int, int, np.ndarray]:
+def _args(dist: Any, start: Any, end: Any, tour: Any, name: str = "tour") -> tuple[np.ndarray, int, int, np.ndarray]:
     d = _dist(dist)
     L = d.shape[0]
     return d, _index("start", start, L), _index("end", end, L), _locs(name, tour, L)

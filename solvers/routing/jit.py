@@ -116,8 +116,11 @@ def interpret(params: Any, instance: Any) -> bool:
     if _STATE["compiled"]:
         return False
     now = time.process_time()
-    small = (instance is not None and getattr(instance, "num_nodes", MAX_NODES + 1) <= MAX_NODES
-             and os.environ.get(ENV_VAR, "") != "always")
+    small = (
+        instance is not None
+        and getattr(instance, "num_nodes", MAX_NODES + 1) <= MAX_NODES
+        and os.environ.get(ENV_VAR, "") != "always"
+    )
     if small and (_STATE["since"] is None or now - _STATE["since"] < BUDGET_CPU_S):
         if _STATE["since"] is None:
             _STATE["since"] = now
@@ -127,5 +130,14 @@ def interpret(params: Any, instance: Any) -> bool:
     return False
 
 
-__all__ = ["BUDGET_CPU_S", "ENV_VAR", "MAX_ELEMENTS", "MAX_NODES", "Kernel", "compile_all", "compiled", "interpret",
-           "njit_cached"]
+__all__ = [
+    "BUDGET_CPU_S",
+    "ENV_VAR",
+    "MAX_ELEMENTS",
+    "MAX_NODES",
+    "Kernel",
+    "compile_all",
+    "compiled",
+    "interpret",
+    "njit_cached",
+]

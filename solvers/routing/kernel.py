@@ -106,9 +106,7 @@ def two_opt_route_nb(dist, r, m):
                 b = r[i]
                 c = r[j]
                 e = r[j + 1]
-                delta = (
-                    dist[a, c] + dist[b, e] - dist[a, b] - dist[c, e] + (B[j] - B[i]) - (F[j] - F[i])
-                )
+                delta = dist[a, c] + dist[b, e] - dist[a, b] - dist[c, e] + (B[j] - B[i]) - (F[j] - F[i])
                 if delta < -eps:
                     lo, hi = i, j
                     while lo < hi:

@@ -31,8 +31,28 @@ tmax 6.0
 
 
 def _args(out: Path, top: Path, *extra: str) -> list[str]:
-    return ["--backends", "milp", "--sizes", "2x5", "--count", "2", "--top-sets", "1", "--top-dir", str(top),
-            "--time-limit", "20", "--workers", "1", "--out", str(out), "--tag", "t", "--no-progress", *extra]
+    return [
+        "--backends",
+        "milp",
+        "--sizes",
+        "2x5",
+        "--count",
+        "2",
+        "--top-sets",
+        "1",
+        "--top-dir",
+        str(top),
+        "--time-limit",
+        "20",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+        "--tag",
+        "t",
+        "--no-progress",
+        *extra,
+    ]
 
 
 @pytest.fixture

@@ -47,8 +47,10 @@ def test_parse_methods_rejects(text, error, message):
 def test_parse_methods_reads_parameters_in_brackets_and_several_words():
     runs = C.parse_methods(["bnp,bnp[ng_size=0;smoothing=0.3]", "insertion+refine"])
     assert [(r.name, r.method, r.refine, r.params) for r in runs] == [
-        ("bnp", "bnp", False, {}), ("bnp[ng_size=0;smoothing=0.3]", "bnp", False, {"ng_size": 0, "smoothing": 0.3}),
-        ("insertion+refine", "insertion", True, {})]
+        ("bnp", "bnp", False, {}),
+        ("bnp[ng_size=0;smoothing=0.3]", "bnp", False, {"ng_size": 0, "smoothing": 0.3}),
+        ("insertion+refine", "insertion", True, {}),
+    ]
     assert C.split_names(["a,b", " c ", ""]) == ["a", "b", "c"]
 
 
@@ -91,8 +93,16 @@ def test_fmt_and_ranking_with_ties():
 
 # ---------------------------------------------------------------------------------------------- gap arithmetic
 def _row(instance, method, status, reward, error=""):
-    return {"instance": instance, "method": method, "status": status, "reward": reward, "error": error,
-            "num_agents": 2.0, "num_nodes": 10.0, "time_s": 0.5}
+    return {
+        "instance": instance,
+        "method": method,
+        "status": status,
+        "reward": reward,
+        "error": error,
+        "num_agents": 2.0,
+        "num_nodes": 10.0,
+        "time_s": 0.5,
+    }
 
 
 def test_optima_take_proven_rows_only_and_report_disagreement():
@@ -134,14 +144,22 @@ def test_unproven_instances_are_measured_against_the_smallest_bound_in_their_own
     opt, _ = G.optima(rows)
     bounds = G.best_bounds(rows, opt)
     assert opt == {"a": 4.0} and bounds == {"b": 10.0}
-    recs = G.gap_records([*rows, _row("b", "greedy", "feasible", 9.0), _row("a", "greedy", "feasible", 3.0)],
-                         opt, bounds)
+    recs = G.gap_records(
+        [*rows, _row("b", "greedy", "feasible", 9.0), _row("a", "greedy", "feasible", 3.0)], opt, bounds
+    )
     by = {(r["instance"], r["method"]): r for r in recs}
     assert ("c", "milp") not in by
     assert by[("b", "greedy")]["reference"] == "bound" and by[("b", "greedy")]["gap"] == pytest.approx(0.1)
     assert by[("a", "greedy")]["reference"] == "optimum" and by[("a", "greedy")]["gap"] == pytest.approx(0.25)
-    study = {"optima": opt, "bounds": bounds, "records": recs, "exact_rows": rows[:3], "disagreements": [],
-             "anytime": {}, "curves": []}
+    study = {
+        "optima": opt,
+        "bounds": bounds,
+        "records": recs,
+        "exact_rows": rows[:3],
+        "disagreements": [],
+        "anytime": {},
+        "curves": [],
+    }
     files = {"dist_png": Path("d.png"), "time_png": Path("t.png"), "methods": Path("/nonexistent.csv")}
     md = G.summary_markdown(study, ["bnp", "milp", "greedy"], "cmd", files, None, {}, 3)
     certified = md.split("## Gap per method (all sizes)")[1].split("##")[0]
@@ -154,17 +172,41 @@ def test_curve_gaps_follow_the_best_incumbent():
     import numpy as np
 
     grid = [0.001, 0.01, 0.1, 1.0]
-    curves = [{"instance": "a", "method": "ortools", "incumbents": [[0.005, 2.0], [0.05, 4.0]], "reward": 4.0,
-               "time_s": 0.5, "error": ""}]
+    curves = [
+        {
+            "instance": "a",
+            "method": "ortools",
+            "incumbents": [[0.005, 2.0], [0.05, 4.0]],
+            "reward": 4.0,
+            "time_s": 0.5,
+            "error": "",
+        }
+    ]
     g = G.curve_gaps(curves, {"a": 4.0}, np.array(grid))["ortools"]
     assert g.tolist() == pytest.approx([1.0, 0.5, 0.0, 0.0])
 
 
 # ---------------------------------------------------------------------------------------------- end to end
 def test_gap_study_end_to_end_resumes_and_guards_settings(tmp_path, capsys):
-    args = ["--count", "2", "--sizes", "2x6", "--exact", "bruteforce", "--methods", "greedy,insertion",
-            "--anytime", "el", "--anytime-limits", "0.05", "--curve-methods", "", "--out", str(tmp_path),
-            "--no-progress"]
+    args = [
+        "--count",
+        "2",
+        "--sizes",
+        "2x6",
+        "--exact",
+        "bruteforce",
+        "--methods",
+        "greedy,insertion",
+        "--anytime",
+        "el",
+        "--anytime-limits",
+        "0.05",
+        "--curve-methods",
+        "",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+    ]
     assert G.main(args) == 0
     study = G.load_study(tmp_path)
     assert len(study["optima"]) == 2  # bruteforce proves both
@@ -181,8 +223,7 @@ def test_gap_study_end_to_end_resumes_and_guards_settings(tmp_path, capsys):
 
 
 def test_redo_drops_only_that_methods_rows(tmp_path):
-    args = ["--count", "1", "--sizes", "2x6", "--methods", "greedy,insertion", "--out", str(tmp_path),
-            "--no-progress"]
+    args = ["--count", "1", "--sizes", "2x6", "--methods", "greedy,insertion", "--out", str(tmp_path), "--no-progress"]
     assert fig1_scaling.main(args) == 0
     csv = tmp_path / "fig1_scaling.csv"
     assert C.drop_method_rows(csv, ["insertion"]) == 1
@@ -193,14 +234,36 @@ def test_redo_drops_only_that_methods_rows(tmp_path):
 
 
 def test_city_scripts_tiny(tmp_path):
-    assert T.main(["--count", "1", "--cities", "los_angeles", "--sizes", "2x10", "--methods", "greedy",
-                   "--max-points", "2000", "--out", str(tmp_path), "--no-progress"]) == 0
+    assert (
+        T.main(
+            [
+                "--count",
+                "1",
+                "--cities",
+                "los_angeles",
+                "--sizes",
+                "2x10",
+                "--methods",
+                "greedy",
+                "--max-points",
+                "2000",
+                "--out",
+                str(tmp_path),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     md = (tmp_path / "table2_cities.md").read_text()
     assert "## Los Angeles" in md and "| ⟨2,10⟩ | greedy | 1 |" in md
     rows = mssbcr.read_results(tmp_path / "table2_cities.csv")
     assert [r["instance"] for r in rows] == ["table2_instances/los_angeles/los_angeles_M2_N10_s0_p2000.json"]
-    assert fig2_routes.main(["--method", "greedy", "--cities", "los_angeles", "--size", "2x10", "--out",
-                             str(tmp_path), "--no-progress"]) == 0
+    assert (
+        fig2_routes.main(
+            ["--method", "greedy", "--cities", "los_angeles", "--size", "2x10", "--out", str(tmp_path), "--no-progress"]
+        )
+        == 0
+    )
     assert (tmp_path / "fig2_routes.png").stat().st_size > 0
     assert "| Los Angeles |" in (tmp_path / "fig2_routes.md").read_text()
 
@@ -229,8 +292,17 @@ def test_weights_settings_fingerprint_grip_only():
 
 # ---------------------------------------------------------------------------------------------- Table 1 / Table 3
 def test_baselines_table1_resumes_and_keeps_table1_layout(tmp_path, capsys):
-    args = ["--count", "2", "--scales", "5x50,5x200", "--methods", "greedy,insertion+refine", "--out", str(tmp_path),
-            "--no-progress"]
+    args = [
+        "--count",
+        "2",
+        "--scales",
+        "5x50,5x200",
+        "--methods",
+        "greedy,insertion+refine",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+    ]
     assert B1.main(args) == 0
     csv = tmp_path / "baselines_table1_records.csv"
     rows = mssbcr.read_results(csv)  # the shared results layout
@@ -269,8 +341,21 @@ def test_a_csv_from_before_the_time_limit_column_is_refused_as_it_is(tmp_path):
 
 def test_grip_scripts_label_variants_and_resume(tmp_path, capsys):
     pytest.importorskip("torch")
-    args = ["--count-nt", "1", "--scales", "5x50", "--methods", "grip", "grip_best", "insertion", "--time-limit",
-            "0.1", "--out-dir", str(tmp_path), "--no-progress"]
+    args = [
+        "--count-nt",
+        "1",
+        "--scales",
+        "5x50",
+        "--methods",
+        "grip",
+        "grip_best",
+        "insertion",
+        "--time-limit",
+        "0.1",
+        "--out-dir",
+        str(tmp_path),
+        "--no-progress",
+    ]
     assert G1.main(args) == 0
     csv = tmp_path / "grip_table1_records.csv"
     rows = mssbcr.read_results(csv)
@@ -283,8 +368,22 @@ def test_grip_scripts_label_variants_and_resume(tmp_path, capsys):
     assert G1.main(args) == 0  # resumed: nothing new
     assert csv.read_text() == before
     untrained = Path(__file__).resolve().parents[2] / "solvers/grip/weights/ablation/grip_untrained.pt"
-    extra = ["--count-nt", "1", "--scales", "5x50", "--methods", "grip", "insertion", "--extra-checkpoint",
-             f"u={untrained}", "--out", "extra", "--out-dir", str(tmp_path), "--no-progress"]
+    extra = [
+        "--count-nt",
+        "1",
+        "--scales",
+        "5x50",
+        "--methods",
+        "grip",
+        "insertion",
+        "--extra-checkpoint",
+        f"u={untrained}",
+        "--out",
+        "extra",
+        "--out-dir",
+        str(tmp_path),
+        "--no-progress",
+    ]
     assert G1.main(extra) == 0
     rows = mssbcr.read_results(tmp_path / "extra_records.csv")
     assert sorted(r["method"] for r in rows) == ["grip", "grip[u]", "insertion"]
@@ -329,8 +428,22 @@ def test_grip_one_pass_compares_configurations_resumes_and_summarises(tmp_path, 
     from benchmarks import grip_one_pass as OP
 
     out = tmp_path / "op"
-    args = ["--parts", "open", "small", "--count-open", "2", "--count-small", "1", "--exact-limit", "20",
-            "--grip", "v2", "faithful:faithful=true", "--out", str(out)]
+    args = [
+        "--parts",
+        "open",
+        "small",
+        "--count-open",
+        "2",
+        "--count-small",
+        "1",
+        "--exact-limit",
+        "20",
+        "--grip",
+        "v2",
+        "faithful:faithful=true",
+        "--out",
+        str(out),
+    ]
     assert OP.main(args) == 0
     import csv
 
@@ -357,13 +470,28 @@ def test_bnp_benchmark_runs_exact_and_heuristic_methods_and_resumes(tmp_path, ca
 
     from benchmarks import bnp as BNP
 
-    argv = ["--tag", "t", "--sizes", "2x6", "--count", "2", "--methods", "bnp,insertion", "--time-limit", "10",
-            "--out", str(tmp_path)]
+    argv = [
+        "--tag",
+        "t",
+        "--sizes",
+        "2x6",
+        "--count",
+        "2",
+        "--methods",
+        "bnp,insertion",
+        "--time-limit",
+        "10",
+        "--out",
+        str(tmp_path),
+    ]
     assert BNP.main(argv) == 0
     rows = list(csv.DictReader(open(tmp_path / "bnp_t.csv", newline="")))
     assert sorted((r["instance"], r["method"]) for r in rows) == [
-        ("uniform_M2_N6_s0", "bnp"), ("uniform_M2_N6_s0", "insertion"),
-        ("uniform_M2_N6_s1", "bnp"), ("uniform_M2_N6_s1", "insertion")]
+        ("uniform_M2_N6_s0", "bnp"),
+        ("uniform_M2_N6_s0", "insertion"),
+        ("uniform_M2_N6_s1", "bnp"),
+        ("uniform_M2_N6_s1", "insertion"),
+    ]
     assert all(not r["error"] for r in rows)
     assert all(r["status"] == "optimal" and r["columns"] for r in rows if r["method"] == "bnp")
     best = {r["instance"]: float(r["reward"]) for r in rows if r["method"] == "bnp"}

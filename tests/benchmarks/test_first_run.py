@@ -8,8 +8,10 @@ from benchmarks import first_run
 
 
 def test_the_table_summarises_each_method_load_and_cache():
-    rows = [{"method": "insertion", "load": "idle", "cache": c, "rep": r, "wall_s": w, "cpu_s": w / 2}
-            for c, r, w in (("cold", 0, 9.0), ("warm", 0, 3.0), ("warm", 1, 1.0), ("warm", 2, 2.0))]
+    rows = [
+        {"method": "insertion", "load": "idle", "cache": c, "rep": r, "wall_s": w, "cpu_s": w / 2}
+        for c, r, w in (("cold", 0, 9.0), ("warm", 0, 3.0), ("warm", 1, 1.0), ("warm", 2, 2.0))
+    ]
     text = first_run.report(rows, {}, {}, 3, cold=1)
     assert "--repeat 3 --cold 1" in text
     assert "| insertion | idle | cold | 9.00 / 9.00 / 9.00 | 4.50 / 4.50 / 4.50 | <= 3 s |" in text

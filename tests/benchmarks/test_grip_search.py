@@ -16,8 +16,25 @@ from benchmarks import grip_search  # noqa: E402  (after the skip)
 @needs_weights
 def test_benchmark_script_tiny(tmp_path):
     stem = tmp_path / "gs"
-    argv = ["--sizes", "2x10", "--count", "1", "--limit", "0.15", "--curve-size", "2x10", "--curve-count", "1",
-            "--curve-limits", "0.1", "--large-sizes", "--top", "p1.2.h", "--out", str(stem)]
+    argv = [
+        "--sizes",
+        "2x10",
+        "--count",
+        "1",
+        "--limit",
+        "0.15",
+        "--curve-size",
+        "2x10",
+        "--curve-count",
+        "1",
+        "--curve-limits",
+        "0.1",
+        "--large-sizes",
+        "--top",
+        "p1.2.h",
+        "--out",
+        str(stem),
+    ]
     assert grip_search.main(argv) == 0
     text = stem.with_suffix(".md").read_text()
     assert "| table | <2,10> | 0.15 | 1 |" in text and "p1.2.h" in text and stem.with_suffix(".png").is_file()

@@ -23,8 +23,16 @@ COMMAND = "python tests/data/make_conformance_fixtures.py"
 
 
 def _named(inst: mssbcr.Instance, name: str) -> mssbcr.Instance:
-    return mssbcr.Instance(depots=inst.depots, nodes=inst.nodes, rewards=inst.rewards, budgets=inst.budgets,
-                  starts=inst.starts, ends=inst.ends, distances=inst.distances, name=name)
+    return mssbcr.Instance(
+        depots=inst.depots,
+        nodes=inst.nodes,
+        rewards=inst.rewards,
+        budgets=inst.budgets,
+        starts=inst.starts,
+        ends=inst.ends,
+        distances=inst.distances,
+        name=name,
+    )
 
 
 def fixtures() -> dict[str, mssbcr.Instance]:
@@ -73,8 +81,10 @@ def main() -> None:
     for file, inst in fixtures().items():
         mssbcr.write_instance(inst, DATA / file)
         optima[file] = optimum(inst)
-    about = ("optimum of each conformance fixture here, by the bruteforce backend; the instances and these values "
-             f"are written by `{COMMAND}`")
+    about = (
+        "optimum of each conformance fixture here, by the bruteforce backend; the instances and these values "
+        f"are written by `{COMMAND}`"
+    )
     OPTIMA.write_text(json.dumps({"about": about, "command": COMMAND, "optima": optima}, indent=1) + "\n")
 
 

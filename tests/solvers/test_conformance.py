@@ -22,12 +22,30 @@ from tests.timing import allowed
 #: Every backend registered through an entry point: a new one is in every test below from its first day.
 SHIPPED = tuple(name for name in registry.all_specs() if name not in registry.manual_specs())
 #: The backends this repository ships; each must be registered (a lost entry point fails, it is not skipped).
-EXPECTED = ("insertion", "city", "greedy", "el", "refine", "ortools", "pyvrp", "cpsat", "milp", "bnp", "bruteforce",
-            "grip")
+EXPECTED = (
+    "insertion",
+    "city",
+    "greedy",
+    "el",
+    "refine",
+    "ortools",
+    "pyvrp",
+    "cpsat",
+    "milp",
+    "bnp",
+    "bruteforce",
+    "grip",
+)
 
 #: Per-method settings that keep the suite fast on tiny instances.
-FAST = {"el": {"time_limit": 2.0}, "ortools": {"time_limit": 1.0}, "pyvrp": {"time_limit": 1.0},
-        "cpsat": {"time_limit": 20.0}, "milp": {"time_limit": 20.0}, "bnp": {"time_limit": 20.0}}
+FAST = {
+    "el": {"time_limit": 2.0},
+    "ortools": {"time_limit": 1.0},
+    "pyvrp": {"time_limit": 1.0},
+    "cpsat": {"time_limit": 20.0},
+    "milp": {"time_limit": 20.0},
+    "bnp": {"time_limit": 20.0},
+}
 
 
 #: The tiny fixtures, named files in tests/data (tests/data/make_conformance_fixtures.py wrote them), with their
@@ -108,8 +126,12 @@ def test_same_seed_same_answer(method):
 
 
 #: Search-length limits that make the wall-clock methods reproducible (their time limit is then generous).
-COUNTED = {"pyvrp": {"max_iterations": 300}, "ortools": {"solution_limit": 40}, "el": {"iterations": 200},
-           "city": {"iterations": 200}}
+COUNTED = {
+    "pyvrp": {"max_iterations": 300},
+    "ortools": {"solution_limit": 40},
+    "el": {"iterations": 200},
+    "city": {"iterations": 200},
+}
 
 
 @pytest.mark.parametrize("method", sorted(COUNTED))

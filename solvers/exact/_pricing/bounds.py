@@ -164,4 +164,3 @@ def _qpath_table(cc, ce, prize, budget, buckets, stop):
             F1at[v, k] = at
             F2[v, k] = b2
     return F1, delta
-

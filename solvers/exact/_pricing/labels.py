@@ -112,20 +112,32 @@ def _new_store(cap, W, track_v):
     """An empty label store of ``cap`` labels over ``W`` words: ``(vertex, length, prize, bound, parent, next in
     the vertex's bucket, alive, U, V)``; ``V`` (the visited nodes alone, ``U`` holds the unreachable too) has one
     row unless ``track_v``."""
-    return (np.empty(cap, dtype=np.int32), np.empty(cap), np.empty(cap), np.empty(cap),
-            np.empty(cap, dtype=np.int32), np.empty(cap, dtype=np.int32), np.empty(cap, dtype=np.bool_),
-            np.empty((cap, W), dtype=np.uint64), np.empty((cap if track_v else 1, W), dtype=np.uint64))
+    return (
+        np.empty(cap, dtype=np.int32),
+        np.empty(cap),
+        np.empty(cap),
+        np.empty(cap),
+        np.empty(cap, dtype=np.int32),
+        np.empty(cap, dtype=np.int32),
+        np.empty(cap, dtype=np.bool_),
+        np.empty((cap, W), dtype=np.uint64),
+        np.empty((cap if track_v else 1, W), dtype=np.uint64),
+    )
 
 
 @njit(cache=True, nogil=True)
 def _grow(lv, lL, lP, lB, lpar, lnext, lalive):
     """The label store's per-label arrays at twice their length."""
     cap = lv.shape[0]
-    return (np.concatenate((lv, np.empty(cap, dtype=np.int32))), np.concatenate((lL, np.empty(cap))),
-            np.concatenate((lP, np.empty(cap))), np.concatenate((lB, np.empty(cap))),
-            np.concatenate((lpar, np.empty(cap, dtype=np.int32))),
-            np.concatenate((lnext, np.empty(cap, dtype=np.int32))),
-            np.concatenate((lalive, np.empty(cap, dtype=np.bool_))))
+    return (
+        np.concatenate((lv, np.empty(cap, dtype=np.int32))),
+        np.concatenate((lL, np.empty(cap))),
+        np.concatenate((lP, np.empty(cap))),
+        np.concatenate((lB, np.empty(cap))),
+        np.concatenate((lpar, np.empty(cap, dtype=np.int32))),
+        np.concatenate((lnext, np.empty(cap, dtype=np.int32))),
+        np.concatenate((lalive, np.empty(cap, dtype=np.bool_))),
+    )
 
 
 @njit(cache=True, nogil=True)

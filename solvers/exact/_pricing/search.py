@@ -46,8 +46,7 @@ def _reverse(g):
 
 
 @njit(cache=True, nogil=True)
-def label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta, ng, stop,
-                  qbuckets=QPATH_BUCKETS):
+def label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets=QPATH_BUCKETS):
     """Best routes of prize > ``thr`` on the local graph ``g`` (a :class:`Graph`); see the module docstring.
 
     Returns ``(vals (K,), routes (K, >= n) padded with -1, count, ub, work, complete, labels stored)``;
@@ -58,8 +57,25 @@ def label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_d
     ends = np.full(K, -1, dtype=np.int32)
     unused = np.full(K, -1, dtype=np.int32)
     lv, _lL, _lP, lB, lpar, lalive, _lU, _lV, count, ptr, _kth, work, complete = _search(
-        g, budget, np.inf, skip_delta, ng, vals, ends, unused, thr, False, work_limit, max_labels, stop, succ,
-        nsucc, False, False, qbuckets)
+        g,
+        budget,
+        np.inf,
+        skip_delta,
+        ng,
+        vals,
+        ends,
+        unused,
+        thr,
+        False,
+        work_limit,
+        max_labels,
+        stop,
+        succ,
+        nsucc,
+        False,
+        False,
+        qbuckets,
+    )
     ub = _best(vals, thr)
     if not complete:
         for c in range(ptr, count):
@@ -83,8 +99,26 @@ def _prologue(g, n, W, budget, qbuckets, stop):
 
 
 @njit(cache=True, nogil=True)
-def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_limit, max_labels, stop, succ,
-            nsucc, full, track_v, qbuckets):
+def _search(
+    g,
+    budget,
+    half,
+    skip_delta,
+    ng,
+    kv,
+    kf,
+    kb,
+    kth0,
+    backward,
+    work_limit,
+    max_labels,
+    stop,
+    succ,
+    nsucc,
+    full,
+    track_v,
+    qbuckets,
+):
     """The labelling on ``g``: labels of length <= ``half`` from the depot, each route closed at creation when it
     fits entered into the K best ``kv`` (``backward``: as a pair's backward label); the depot extends to every
     vertex, a label at ``v`` to every vertex when ``full``, else to ``succ[v, :nsucc]``; ``track_v``: keep the
@@ -141,8 +175,7 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
             B1 = P1 + rest + 1e-11 * (abs(P1) + rest + 1.0)  # bounds sum in another order: a margin
             if B1 <= kth:
                 continue
-            dominated, dwork = _dominated(x, L1, P1, Unew, bucket, lnext, lL, lP, lU, lalive, W, skip, nskip,
-                                          pos, ppos)
+            dominated, dwork = _dominated(x, L1, P1, Unew, bucket, lnext, lL, lP, lU, lalive, W, skip, nskip, pos, ppos)
             work += dwork
             if dominated:
                 continue
@@ -183,17 +216,39 @@ def _by_vertex(bv, bP, balive, bcount, n):
             fill[bv[c]] += 1
     bmax = np.full(n, -np.inf)
     for v in range(n):
-        seg = blist[bstart[v]:bstart[v + 1]]
+        seg = blist[bstart[v] : bstart[v + 1]]
         if seg.shape[0]:
             o = np.argsort(-bP[seg])
-            blist[bstart[v]:bstart[v + 1]] = seg[o]
+            blist[bstart[v] : bstart[v + 1]] = seg[o]
             bmax[v] = bP[blist[bstart[v]]]
     return bstart, blist, bmax
 
 
 @njit(cache=True, nogil=True)
-def _join(fv, fL, fP, fB, falive, fU, fcount, bv, bL, bP, bV, balive, bcount, cc, budget, kv, kf, kb, kth, work,
-          work_limit, stop):
+def _join(
+    fv,
+    fL,
+    fP,
+    fB,
+    falive,
+    fU,
+    fcount,
+    bv,
+    bL,
+    bP,
+    bV,
+    balive,
+    bcount,
+    cc,
+    budget,
+    kv,
+    kf,
+    kb,
+    kth,
+    work,
+    work_limit,
+    stop,
+):
     """Join every live forward label with the backward labels over each arc (disjoint visited sets, within
     ``budget``), entering the joins into the K best. Returns ``(kth, work, joined)``; ``joined`` is False when
     the work limit or ``stop`` ended the join early."""
@@ -251,17 +306,73 @@ def bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, sto
     wl = work_limit // 3
     every = np.zeros((1, 1), dtype=np.int64)  # no successor lists: every vertex follows every vertex
     fv, fL, fP, fB, fpar, falive, fU, _fV, fcount, _fptr, kth, wf, cf = _search(
-        g, budget, half_f, skip_delta, ng, kv, kf, kb, thr, False, wl, max_labels // 2, stop, every, n, True, True,
-        qbuckets)
+        g,
+        budget,
+        half_f,
+        skip_delta,
+        ng,
+        kv,
+        kf,
+        kb,
+        thr,
+        False,
+        wl,
+        max_labels // 2,
+        stop,
+        every,
+        n,
+        True,
+        True,
+        qbuckets,
+    )
     bv, bL, bP, bB, bpar, balive, _bU, bV, bcount, _bptr, kth, wb, cb = _search(
-        _reverse(g), budget, half_b, skip_delta, ng, kv, kf, kb, kth, True, work_limit - wf - wl, max_labels // 2,
-        stop, every, n, True, True, qbuckets)
+        _reverse(g),
+        budget,
+        half_b,
+        skip_delta,
+        ng,
+        kv,
+        kf,
+        kb,
+        kth,
+        True,
+        work_limit - wf - wl,
+        max_labels // 2,
+        stop,
+        every,
+        n,
+        True,
+        True,
+        qbuckets,
+    )
     work = wf + wb
     complete = cf and cb
     joined = False
     if complete:
-        kth, work, joined = _join(fv, fL, fP, fB, falive, fU, fcount, bv, bL, bP, bV, balive, bcount, g.cc, budget,
-                                  kv, kf, kb, kth, work, work_limit, stop)
+        kth, work, joined = _join(
+            fv,
+            fL,
+            fP,
+            fB,
+            falive,
+            fU,
+            fcount,
+            bv,
+            bL,
+            bP,
+            bV,
+            balive,
+            bcount,
+            g.cc,
+            budget,
+            kv,
+            kf,
+            kb,
+            kth,
+            work,
+            work_limit,
+            stop,
+        )
     ub = _best(kv, thr)
     if not joined:
         complete = False

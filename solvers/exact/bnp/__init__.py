@@ -54,7 +54,6 @@ branch-and-price goes on alone. Why these numbers (TOP files measured): ``solver
 "Branch-and-price: the hand-over".
 """
 
-
 from .branching import Candidate, Decision, Kind
 from .params import (
     BOUND_MARGIN,
@@ -68,5 +67,18 @@ from .params import (
 )
 from .solver import run, warm_up
 
-__all__ = ["BOUND_MARGIN", "COMPACT_LONG_NODES", "COMPACT_LONG_ROUTE", "COMPACT_MIN_NODES", "COMPACT_SHARE",
-           "FULL_ROUND_EVERY", "RC_EPS", "BnpParams", "Candidate", "Decision", "Kind", "run", "warm_up"]
+__all__ = [
+    "BOUND_MARGIN",
+    "COMPACT_LONG_NODES",
+    "COMPACT_LONG_ROUTE",
+    "COMPACT_MIN_NODES",
+    "COMPACT_SHARE",
+    "FULL_ROUND_EVERY",
+    "RC_EPS",
+    "BnpParams",
+    "Candidate",
+    "Decision",
+    "Kind",
+    "run",
+    "warm_up",
+]

@@ -66,8 +66,9 @@ def _serve_only(allowed: np.ndarray, t: int, i: int) -> None:
     allowed[t, i] = keep
 
 
-def restrictions(reach: Sequence[np.ndarray], N: int,
-                 decisions: Sequence[Decision]) -> tuple[np.ndarray, list[set], np.ndarray]:
+def restrictions(
+    reach: Sequence[np.ndarray], N: int, decisions: Sequence[Decision]
+) -> tuple[np.ndarray, list[set], np.ndarray]:
     """``(allowed (T, N) bool, forbidden arcs per type as {(u, v)} with -1 = depot, forced (N,) bool)`` of a node
     with ``decisions``, starting from the nodes each type can reach (``reach``)."""
     T = len(reach)
@@ -99,8 +100,9 @@ def _fraction(v: float) -> float:
     return min(v - math.floor(v), math.ceil(v) - v)
 
 
-def candidate(x: np.ndarray, n_art: int, col_type: Sequence[int], col_route: Sequence[tuple[int, ...]],
-              rewards: np.ndarray) -> Candidate | None:
+def candidate(
+    x: np.ndarray, n_art: int, col_type: Sequence[int], col_route: Sequence[tuple[int, ...]], rewards: np.ndarray
+) -> Candidate | None:
     """What the LP solution ``x`` (artificial columns first) branches on: the most fractional ``y_ti`` (ties to
     the larger reward), else the most fractional ``x_tuv``; None when both are integral."""
     cols = np.flatnonzero(x[n_art:] > 1e-9)

@@ -39,8 +39,17 @@ class ColumnGeneration:
             val = math.floor(val + 1e-9)
         return val
 
-    def column_generation(self, bound: float, state: Incumbent, allowed, forb, forced, within: Deadline,
-                          on_slow: Any = None, slow_at: float = math.inf) -> tuple[float, np.ndarray | None, bool]:
+    def column_generation(
+        self,
+        bound: float,
+        state: Incumbent,
+        allowed,
+        forb,
+        forced,
+        within: Deadline,
+        on_slow: Any = None,
+        slow_at: float = math.inf,
+    ) -> tuple[float, np.ndarray | None, bool]:
         """Returns ``(bound, lp solution or None, converged)`` for a node of ``bound``; the bound is valid for it.
 
         Duals are smoothed (Wentges): pricing runs at ``alpha * center + (1 - alpha) * LP duals``, the center
@@ -73,7 +82,7 @@ class ColumnGeneration:
             # nodes in no type's graph: their dual plays no part in pricing (keep the bound tight)
             free = ~allowed.any(axis=0) & ~forced
             pi_lp[free] = 0.0
-            mu_lp = np.maximum(y[self.N:], 0.0)
+            mu_lp = np.maximum(y[self.N :], 0.0)
             a = alpha if center is not None else 0.0
             if a > 0.0:
                 pi = a * center[0] + (1.0 - a) * pi_lp
@@ -89,8 +98,9 @@ class ColumnGeneration:
                 if improving:
                     continue
             lift = None if plain else self._lift(state, pi, mu)
-            improving, ubs, exact_all, full = self._exact_round(allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift,
-                                                                within)
+            improving, ubs, exact_all, full = self._exact_round(
+                allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift, within
+            )
             plain = plain and not improving
             if full:
                 lag = self.lagrangian(pi, forced, ubs)  # valid even when a pricing was cut short (ub bounds it)
@@ -112,8 +122,9 @@ class ColumnGeneration:
                     return bound, x, True
                 # a pricing ran out of its time slice (now doubled) without a column: price again
 
-    def _exact_round(self, allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift,
-                     within: Deadline) -> tuple[int, list, bool, bool]:
+    def _exact_round(
+        self, allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift, within: Deadline
+    ) -> tuple[int, list, bool, bool]:
         """Exact pricing of every type, starting with the one after the last round's stop, at duals ``pi, mu``
         (thresholds ``lift`` when given); stops after the first type with columns, except every
         ``full_round_every``-th round in a row, which prices every type so that a Lagrangian bound exists
@@ -123,8 +134,9 @@ class ColumnGeneration:
         improving, exact_all, full = 0, True, True
         for k in range(self.T):
             t = (self._rot + k) % self.T
-            routes, ub, exact = self.price(t, allowed, forb[t], pi, float(mu[t]), True, forced, within,
-                                           None if lift is None else lift[t])
+            routes, ub, exact = self.price(
+                t, allowed, forb[t], pi, float(mu[t]), True, forced, within, None if lift is None else lift[t]
+            )
             exact_all &= exact
             ubs[t] = ub
             improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))
@@ -159,4 +171,3 @@ class ColumnGeneration:
         if state.best is None:
             return -math.inf
         return state.value
-

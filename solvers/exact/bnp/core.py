@@ -50,8 +50,16 @@ class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal):
         self.col_keys: dict[tuple[int, tuple[int, ...]], int] = {}
         self.n_art = N  # columns 0..N-1 are the artificial columns of the node rows
         self.stats: dict[str, Any] = {
-            "types": self.T, "metric": self.metric, "lp_solves": 0, "pricing_calls": 0, "exact_pricing_calls": 0,
-            "incomplete_pricing": 0, "time_pricing": 0.0, "time_master": 0.0, "time_mip": 0.0, "labels_work": 0,
+            "types": self.T,
+            "metric": self.metric,
+            "lp_solves": 0,
+            "pricing_calls": 0,
+            "exact_pricing_calls": 0,
+            "incomplete_pricing": 0,
+            "time_pricing": 0.0,
+            "time_master": 0.0,
+            "time_mip": 0.0,
+            "labels_work": 0,
         }
         # HiGHS keeps one thread scheduler per process, sized by the first run: start a fresh one so that
         # ``workers`` applies whatever ran before in this process

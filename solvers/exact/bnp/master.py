@@ -55,8 +55,7 @@ class Master:
         self.h = h
         self.inf = inf
 
-    def add_columns(self, t: int, routes: list[tuple[int, ...]], pi: np.ndarray | None = None,
-                    mu: float = 0.0) -> int:
+    def add_columns(self, t: int, routes: list[tuple[int, ...]], pi: np.ndarray | None = None, mu: float = 0.0) -> int:
         """Add the checker-feasible, new routes of type ``t``; returns how many were added (with duals
         ``pi``, ``mu``: how many of them have a positive reduced cost there)."""
         ty = self.types[t]
@@ -85,9 +84,16 @@ class Master:
             nnz += len(route) + 1
         if costs:
             k = len(costs)
-            self.h.addCols(k, np.asarray(costs), np.zeros(k), np.full(k, self.inf), nnz,
-                           np.asarray(starts, dtype=np.int32), np.asarray(index, dtype=np.int32),
-                           np.asarray(vals))
+            self.h.addCols(
+                k,
+                np.asarray(costs),
+                np.zeros(k),
+                np.full(k, self.inf),
+                nnz,
+                np.asarray(starts, dtype=np.int32),
+                np.asarray(index, dtype=np.int32),
+                np.asarray(vals),
+            )
         return positive
 
     def solve_lp(self, within: Deadline) -> bool:
@@ -155,5 +161,5 @@ class Master:
         return Solution(tours)
 
     def integral_solution(self, x: np.ndarray) -> Solution:
-        cols = [int(c) for c in np.flatnonzero(x[self.n_art:] > 0.5)]
+        cols = [int(c) for c in np.flatnonzero(x[self.n_art :] > 0.5)]
         return self.solution_of(cols)

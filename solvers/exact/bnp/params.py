@@ -86,4 +86,3 @@ class BnpParams(ExactParams):
         number = isinstance(self.smoothing, int | float) and not isinstance(self.smoothing, bool)
         if not (number and 0.0 <= self.smoothing < 1.0):
             raise InvalidParameterError(f"smoothing must be a number in [0, 1), got {self.smoothing!r}")
-

@@ -34,9 +34,18 @@ class Pricing:
     slice: list[float]
     stats: dict[str, Any]
 
-    def price(self, t: int, allowed: np.ndarray, forb: set, pi: np.ndarray, mu: float, exact: bool,
-              forced: np.ndarray, within: Deadline,
-              lift: float | None = None) -> tuple[list[tuple[int, ...]], float, bool]:
+    def price(
+        self,
+        t: int,
+        allowed: np.ndarray,
+        forb: set,
+        pi: np.ndarray,
+        mu: float,
+        exact: bool,
+        forced: np.ndarray,
+        within: Deadline,
+        lift: float | None = None,
+    ) -> tuple[list[tuple[int, ...]], float, bool]:
         """Elementary routes of type ``t`` with reduced cost > 0 (prize above ``lift`` when given), and ``ub``
         (exact only: a bound on the best elementary route's prize, at least the threshold). The exact pricing
         runs over ng-routes: while it returns routes of positive reduced cost and none of them is elementary,
@@ -98,12 +107,19 @@ class Pricing:
                     ce[pos[a]] = np.inf
                 elif a in pos and b in pos:
                     cc[pos[a], pos[b]] = np.inf
-        return Graph(cs, cc, ce, np.ascontiguousarray(self.sp[np.ix_(locs, locs)]),
-                     np.ascontiguousarray(self.sp[locs, ty.end]), np.ascontiguousarray(self.sp[ty.start, locs]),
-                     np.ascontiguousarray(prize_all[nodes]))
+        return Graph(
+            cs,
+            cc,
+            ce,
+            np.ascontiguousarray(self.sp[np.ix_(locs, locs)]),
+            np.ascontiguousarray(self.sp[locs, ty.end]),
+            np.ascontiguousarray(self.sp[ty.start, locs]),
+            np.ascontiguousarray(prize_all[nodes]),
+        )
 
-    def _kernel(self, t: int, nodes: np.ndarray, g: Graph, thr: float, exact: bool, ng: np.ndarray | None,
-                deadline: float) -> tuple[list[tuple[int, ...]], float, bool]:
+    def _kernel(
+        self, t: int, nodes: np.ndarray, g: Graph, thr: float, exact: bool, ng: np.ndarray | None, deadline: float
+    ) -> tuple[list[tuple[int, ...]], float, bool]:
         """One labelling run on the local graph ``g`` of ``nodes`` (global indices): exact (``ng``: the local
         neighbourhoods, None = elementary) or restricted to the nearest successors; ``(routes in global indices,
         ub, complete)``."""
@@ -125,8 +141,18 @@ class Pricing:
                 nsucc = min(n, self.prm.heuristic_neighbours)
                 succ = np.argsort(g.cc, axis=1, kind="stable")[:, :nsucc]
                 work_limit, max_labels = 2_000_000, 200_000
-            args = (g, float(ty.relaxed), float(thr), succ.astype(np.int64), nsucc, K, work_limit, max_labels, skip,
-                    bits)
+            args = (
+                g,
+                float(ty.relaxed),
+                float(thr),
+                succ.astype(np.int64),
+                nsucc,
+                K,
+                work_limit,
+                max_labels,
+                skip,
+                bits,
+            )
             fn = label_pricing
             qb = int(self.prm.qpath_buckets) if exact else 0  # the heuristic pricing: its cheap bound alone
         t0 = time.perf_counter()
@@ -143,4 +169,3 @@ class Pricing:
                 self.stats["incomplete_pricing"] += 1
         out = [tuple(int(nodes[v]) for v in routes[q][routes[q] >= 0]) for q in range(m)]
         return out, float(ub), bool(complete)
-

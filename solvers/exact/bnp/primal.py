@@ -89,14 +89,13 @@ class Primal:
         interruptible(m.run, halt_now)  # Ctrl-C: HiGHS stops at its next callback, KeyboardInterrupt re-raised
         sol = m.getSolution()
         if sol.value_valid:
-            x = np.asarray(sol.col_value)[self.n_art:]
+            x = np.asarray(sol.col_value)[self.n_art :]
             chosen = [self.n_art + int(c) for c in np.flatnonzero(x > 0.5)]
             self.offer(state, self.solution_of([c - self.n_art for c in chosen]))
         self.stats["time_mip"] += time.perf_counter() - t0
         self.stats["mip_solves"] = self.stats.get("mip_solves", 0) + 1
 
-    def dive(self, state: Incumbent, allowed, forb, forced, ok: np.ndarray, seconds: float,
-             within: Deadline) -> None:
+    def dive(self, state: Incumbent, allowed, forb, forced, ok: np.ndarray, seconds: float, within: Deadline) -> None:
         """Incumbent by diving: fix the largest fractional column to 1, re-solve with heuristic pricing, until
         the LP is integral (or ``seconds`` pass). The node's bounds are restored afterwards."""
         t_end = time.perf_counter() + seconds
@@ -113,7 +112,7 @@ class Primal:
                     sol = h.getSolution()
                     y = np.asarray(sol.row_dual)
                     pi = np.where(forced, y[: self.N], np.maximum(y[: self.N], 0.0))
-                    mu = np.maximum(y[self.N:], 0.0)
+                    mu = np.maximum(y[self.N :], 0.0)
                     improving = 0
                     if self.prm.heuristic_neighbours > 0:
                         for t in range(self.T):
@@ -124,7 +123,7 @@ class Primal:
                 x = np.asarray(h.getSolution().col_value)
                 if np.any(x[: self.n_art] > 1e-9):
                     return
-                lam = x[self.n_art:]
+                lam = x[self.n_art :]
                 frac = [(v, c) for c, v in enumerate(lam) if 1e-6 < v < 1 - 1e-6 and c not in fixed]
                 if not frac:
                     self.offer(state, self.integral_solution(x))
@@ -136,4 +135,3 @@ class Primal:
             for c in fixed:
                 h.changeColBounds(self.n_art + c, 0.0, self.inf)
             self.stats["time_dive"] = self.stats.get("time_dive", 0.0) + time.perf_counter() - t0
-

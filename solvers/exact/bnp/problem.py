@@ -68,7 +68,7 @@ def _grow_ng(ng: np.ndarray, routes: list[tuple[int, ...]]) -> None:
         for q, i in enumerate(route):
             p = last.get(i)
             if p is not None:
-                ng[list(route[p + 1:q]), i] = True
+                ng[list(route[p + 1 : q]), i] = True
             last[i] = q
 
 

@@ -32,8 +32,15 @@ def _hand_over(root_converged: bool, nodes_done: int) -> bool:
     return not root_converged or nodes_done < COMPACT_MIN_NODES
 
 
-def _compact(instance: Instance, deadline: Deadline, workers: int, state: Incumbent, bound: float,
-             stats: dict[str, Any], hand_over: Any) -> float:
+def _compact(
+    instance: Instance,
+    deadline: Deadline,
+    workers: int,
+    state: Incumbent,
+    bound: float,
+    stats: dict[str, Any],
+    hand_over: Any,
+) -> float:
     """The hand-over: ``hand_over`` (the pipeline's hook that runs the compact MILP for the time left); returns the
     smaller bound (both are certified for the float instance) and keeps the better solution. Without the hook,
     or when it cannot run (cvxpy missing), ``bound`` as it is."""
@@ -43,8 +50,9 @@ def _compact(instance: Instance, deadline: Deadline, workers: int, state: Incumb
     if out is None:  # the compact model needs cvxpy
         stats["compact"] = "unavailable"
         return bound
-    stats.update(compact="milp", compact_start=round(at, 3), compact_bound=out.bound,
-                 compact_status=Status(out.status).value)
+    stats.update(
+        compact="milp", compact_start=round(at, 3), compact_bound=out.bound, compact_status=Status(out.status).value
+    )
     if out.solution is not None:
         ev = evaluate(instance, out.solution)
         if ev.feasible:
@@ -55,8 +63,15 @@ def _compact(instance: Instance, deadline: Deadline, workers: int, state: Incumb
     return bound
 
 
-def run(instance: Instance, *, time_limit: float | Deadline | None = None, seed: int = 0,
-        improve: Any = None, hand_over: Any = None, **params: Any) -> Outcome:
+def run(
+    instance: Instance,
+    *,
+    time_limit: float | Deadline | None = None,
+    seed: int = 0,
+    improve: Any = None,
+    hand_over: Any = None,
+    **params: Any,
+) -> Outcome:
     """Branch-and-price from ``initial`` (see the module docstring). ``improve(solution)`` and
     ``hand_over(None, workers=...)`` are the pipeline's hooks (:mod:`solvers.compose.exact`): PyVRP after a root
     that leaves a gap, and the compact MILP; without them both steps are skipped."""
@@ -70,8 +85,14 @@ def run(instance: Instance, *, time_limit: float | Deadline | None = None, seed:
     if N == 0 or root_bound == 0.0:
         if state.best is None:
             state.take(Solution.empty(M), 0.0)
-        return Outcome(state.best, Status.OPTIMAL, objective=state.value, bound=state.value,
-                       incumbents=state.incumbents, stats=stats)
+        return Outcome(
+            state.best,
+            Status.OPTIMAL,
+            objective=state.value,
+            bound=state.value,
+            incumbents=state.incumbents,
+            stats=stats,
+        )
     # initial columns: the warm start's tours and every reachable single node
     for t, ty in enumerate(bp.types):
         routes = [(int(i),) for i in np.flatnonzero(ty.reach)]
@@ -91,10 +112,14 @@ def run(instance: Instance, *, time_limit: float | Deadline | None = None, seed:
         else:
             tree.resume(deadline)  # the pricing is tractable and the tree moves: branch-and-price goes on alone
             final = tree.final_bound()
-    stats.update({
-        "nodes": tree.nodes_done, "open_nodes": tree.open_nodes, "columns": len(bp.col_type),
-        "warm_start": None if start is None else float(evaluate(instance, start).reward),
-    })
+    stats.update(
+        {
+            "nodes": tree.nodes_done,
+            "open_nodes": tree.open_nodes,
+            "columns": len(bp.col_type),
+            "warm_start": None if start is None else float(evaluate(instance, start).reward),
+        }
+    )
     if "root_bound" in stats and state.best is not None and stats["root_bound"] > 0:
         stats["root_gap"] = (stats["root_bound"] - state.value) / stats["root_bound"]
     return state.outcome(final, stats)

@@ -45,8 +45,16 @@ class _Tree:
     """The branch-and-bound tree over :class:`_BranchAndPrice` nodes, best bound first: the heap of open
     nodes, the incumbent search at the root, the branching, and the bound of what is left open."""
 
-    def __init__(self, instance: Instance, prm: BnpParams, deadline: Deadline, bp: _BranchAndPrice,
-                 state: Incumbent, root_bound: float, improve: Any = None) -> None:
+    def __init__(
+        self,
+        instance: Instance,
+        prm: BnpParams,
+        deadline: Deadline,
+        bp: _BranchAndPrice,
+        state: Incumbent,
+        root_bound: float,
+        improve: Any = None,
+    ) -> None:
         self.instance, self.prm, self.deadline, self.bp, self.state = instance, prm, deadline, bp, state
         self.improve = improve
         self.within = deadline  # the deadline of the current run (a share of the call's before a hand-over)
@@ -111,8 +119,9 @@ class _Tree:
 
         # the root's incumbent search runs at the latest a third of the way from the call's start to ``within``
         slow_at = self.deadline.start + (within.end - self.deadline.start) / 3
-        bound, x, converged = bp.column_generation(node.bound, state, allowed, forb, forced, within,
-                                                   None if self.root_done else search, slow_at)
+        bound, x, converged = bp.column_generation(
+            node.bound, state, allowed, forb, forced, within, None if self.root_done else search, slow_at
+        )
         node.bound = bound
         self.nodes_done += 1
         if not self.root_done:
@@ -159,8 +168,9 @@ class _Tree:
         state = self.state
         return state.best is None or not (bound_now <= state.value or meets(state.value, bound_now))
 
-    def _incumbent_search(self, bound_now: float, x_now: np.ndarray | None, allowed, forb, forced, ok,
-                          node: _Node) -> None:
+    def _incumbent_search(
+        self, bound_now: float, x_now: np.ndarray | None, allowed, forb, forced, ok, node: _Node
+    ) -> None:
         """The root's incumbent search: master MIP, then pyvrp and a dive while a gap remains."""
         bp, prm, within, state = self.bp, self.prm, self.within, self.state
         self.incumbent_search_done = True
@@ -208,5 +218,3 @@ class _Tree:
         if state.best is not None and meets(state.value, final):
             final = max(final, state.value)
         return final
-
-

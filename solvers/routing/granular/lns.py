@@ -160,8 +160,11 @@ def _settle(geo, st, kept, arew, agents, reward, length, seen, touched, out, thr
         new_reward += r - arew[j]
         new_length += lens[j] - blens[j]
     tol = 1e-9 * max(1.0, abs(reward))
-    if (new_reward > reward + tol or (new_reward >= reward - tol and new_length < length - 1e-12)
-            or (thr > 0.0 and reward - thr <= new_reward < reward - tol)):
+    if (
+        new_reward > reward + tol
+        or (new_reward >= reward - tol and new_length < length - 1e-12)
+        or (thr > 0.0 and reward - thr <= new_reward < reward - tol)
+    ):
         if new_reward > reward + tol:
             out[0] += 1
         out[1] += new_reward - reward

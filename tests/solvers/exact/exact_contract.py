@@ -179,8 +179,9 @@ def test_ctrl_c_raises_keyboard_interrupt_promptly(method):
     import subprocess
     import sys
 
-    proc = subprocess.Popen([sys.executable, "-c", _SIGINT_CHILD, method], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _SIGINT_CHILD, method], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
         assert proc.stdout.readline().strip() == "solving"
         time.sleep(3.0)  # inside the solver by now (no warm start, no root cuts: the model builds in < 1 s)
@@ -204,8 +205,13 @@ def test_ctrl_c_raises_keyboard_interrupt_promptly(method):
 def test_scaled_instance_gives_the_scaled_optimum(method, length, reward):
     # milp failed here before ("HiGHS failed with status Solve error"): HiGHS saw budgets and rewards of 1e12
     base = random_instance(2, 7, 31, open_paths=True)
-    big = base.replace(depots=base.depots * length, nodes=base.nodes * length, rewards=base.rewards * reward,
-                       budgets=base.budgets * length, name=f"scaled_{length:g}")
+    big = base.replace(
+        depots=base.depots * length,
+        nodes=base.nodes * length,
+        rewards=base.rewards * reward,
+        budgets=base.budgets * length,
+        name=f"scaled_{length:g}",
+    )
     oracle = mssbcr.solve(big, method="bruteforce")
     if length > 1:  # (tiny budgets: the checker's absolute 1e-9 tolerance makes it another instance)
         assert oracle.reward == pytest.approx(reward * mssbcr.solve(base, method="bruteforce").reward, rel=1e-9)

@@ -14,7 +14,10 @@ from mssbcr import FEASIBILITY_TOL, Instance, generators, read_instance
 def line_single_agent() -> Instance:
     """One agent at 0 on a line, nodes at 1, 2, 3 (rewards 1, 1, 5), budget 6: the optimum takes all (7)."""
     return Instance(
-        depots=[[0.0, 0.0]], nodes=[[1.0, 0.0], [2.0, 0.0], [3.0, 0.0]], rewards=[1, 1, 5], budgets=[6.0],
+        depots=[[0.0, 0.0]],
+        nodes=[[1.0, 0.0], [2.0, 0.0], [3.0, 0.0]],
+        rewards=[1, 1, 5],
+        budgets=[6.0],
         name="LineSingleAgentTakesAll",
     )
 
@@ -27,13 +30,19 @@ def line_budget_short() -> Instance:
 def stranded_agent() -> Instance:
     """Agent 1 starts at (0,0) and must end at (10,0) with budget 3: it can only stay idle. Agent 0 serves."""
     return Instance(
-        depots=[[0.0, 0.0], [10.0, 0.0]], nodes=[[0.5, 0.0], [0.0, 0.5], [5.0, 5.0]], rewards=[1.0, 2.0, 9.0],
-        budgets=[2.0, 3.0], starts=[0, 0], ends=[0, 1], name="StrandedAgentOnlyIdle",
+        depots=[[0.0, 0.0], [10.0, 0.0]],
+        nodes=[[0.5, 0.0], [0.0, 0.5], [5.0, 5.0]],
+        rewards=[1.0, 2.0, 9.0],
+        budgets=[2.0, 3.0],
+        starts=[0, 0],
+        ends=[0, 1],
+        name="StrandedAgentOnlyIdle",
     )
 
 
-def random_instance(M: int, N: int, seed: int, *, open_paths: bool = False, shared_depot: bool = False,
-                    non_metric: bool = False) -> Instance:
+def random_instance(
+    M: int, N: int, seed: int, *, open_paths: bool = False, shared_depot: bool = False, non_metric: bool = False
+) -> Instance:
     """A seeded random instance: ``uniform`` rewards/points; optionally start != end, one shared depot (all
     agents interchangeable), or an explicit asymmetric, non-metric distance matrix."""
     rng = np.random.default_rng(seed)
@@ -61,8 +70,14 @@ def random_instance(M: int, N: int, seed: int, *, open_paths: bool = False, shar
         np.fill_diagonal(distances, 0.0)
     kind = "open" if open_paths else "shared" if shared_depot else "closed"
     return Instance(
-        depots=depots, nodes=nodes, rewards=rewards, budgets=budgets, starts=starts, ends=ends,
-        distances=distances, name=f"rand_{kind}{'_nonmetric' if non_metric else ''}_M{M}_N{N}_s{seed}",
+        depots=depots,
+        nodes=nodes,
+        rewards=rewards,
+        budgets=budgets,
+        starts=starts,
+        ends=ends,
+        distances=distances,
+        name=f"rand_{kind}{'_nonmetric' if non_metric else ''}_M{M}_N{N}_s{seed}",
     )
 
 
@@ -111,8 +126,12 @@ def rounding_trap() -> Instance:
     floats by 2e-6, yet distances rounded down at 1e6 units per budget accept it. The optimum is 1."""
     d = np.ones((3, 3)) - np.eye(3)
     return Instance(
-        depots=[[0.0, 0.0]], nodes=[[1.0, 0.0], [0.5, 0.8]], rewards=[1.0, 1.0], budgets=[3.0 - 2e-6],
-        distances=d, name="RoundingTrapTourJustOverBudget",
+        depots=[[0.0, 0.0]],
+        nodes=[[1.0, 0.0], [0.5, 0.8]],
+        rewards=[1.0, 1.0],
+        budgets=[3.0 - 2e-6],
+        distances=d,
+        name="RoundingTrapTourJustOverBudget",
     )
 
 

@@ -53,8 +53,16 @@ def _random_small(seed: int) -> mssbcr.Instance:
         budgets[0] = 0.0
     if rng.random() < 0.4:
         budgets[:] = budgets[0]
-    return mssbcr.Instance(depots=depots, nodes=nodes, rewards=rewards, budgets=budgets, starts=starts,
-                           ends=ends, distances=dist, name=f"small{seed}")
+    return mssbcr.Instance(
+        depots=depots,
+        nodes=nodes,
+        rewards=rewards,
+        budgets=budgets,
+        starts=starts,
+        ends=ends,
+        distances=dist,
+        name=f"small{seed}",
+    )
 
 
 # seeds 166 and 245 need arc branching; the rest is a random draw (all agree on 2000 seeds offline)
@@ -129,12 +137,12 @@ def test_pricing_finds_the_best_route(seed):
         assert (vals[:m].max() if m else 0.0) == pytest.approx(truth if truth > 0 else 0.0, abs=1e-12)
     # a stop flag or a work limit that ends the search early still gives a valid bound
     halted = np.ones(1, dtype=np.int64)
-    assert label_pricing(g, budget, 0.0, succ, n, 5, 10**9, 10**6, skip, ng,
-                         halted)[3] >= truth
-    assert bidir_pricing(g, budget, 0.0, 5, 10**9, 10**6, skip, ng,
-                         halted)[3] >= truth
-    for cut in (label_pricing(g, budget, 0.0, succ, n, 5, 3, 10**6, skip, ng, stop),
-                bidir_pricing(g, budget, 0.0, 5, 3, 10**6, skip, ng, stop)):
+    assert label_pricing(g, budget, 0.0, succ, n, 5, 10**9, 10**6, skip, ng, halted)[3] >= truth
+    assert bidir_pricing(g, budget, 0.0, 5, 10**9, 10**6, skip, ng, halted)[3] >= truth
+    for cut in (
+        label_pricing(g, budget, 0.0, succ, n, 5, 3, 10**6, skip, ng, stop),
+        bidir_pricing(g, budget, 0.0, 5, 3, 10**6, skip, ng, stop),
+    ):
         assert cut[3] >= truth - 1e-12
 
 
@@ -156,8 +164,17 @@ def _pricing_case(seed: int):
     sp = shortest_paths(full)
     cc = full[2:, 2:].copy()
     np.fill_diagonal(cc, np.inf)
-    return full[0, 2:].copy(), cc, full[2:, 1].copy(), sp[2:, 2:].copy(), sp[2:, 1].copy(), sp[0, 2:].copy(), \
-        prize, budget, skip
+    return (
+        full[0, 2:].copy(),
+        cc,
+        full[2:, 1].copy(),
+        sp[2:, 2:].copy(),
+        sp[2:, 1].copy(),
+        sp[0, 2:].copy(),
+        prize,
+        budget,
+        skip,
+    )
 
 
 def _best_completion(v, cc, ce, prize, rest):
@@ -219,10 +236,10 @@ def test_pricing_with_and_without_the_qpath_bound_agree(seed):
     ng = ng_bits(np.ones((n, n), dtype=bool))
     truth = max(_best_route(cs, cc, ce, prize, budget), 0.0)
     for qb in (0, 64):
-        for out in (label_pricing(g, budget, 0.0, succ, n, 3, 10**7, 20_000, skip, ng,
-                                  stop, qb),
-                    bidir_pricing(g, budget, 0.0, 3, 10**7, 20_000, skip, ng, stop,
-                                  qb)):
+        for out in (
+            label_pricing(g, budget, 0.0, succ, n, 3, 10**7, 20_000, skip, ng, stop, qb),
+            bidir_pricing(g, budget, 0.0, 3, 10**7, 20_000, skip, ng, stop, qb),
+        ):
             vals, _, m, ub, _, complete, _ = out
             assert ub >= truth - 1e-12
             if complete:
@@ -250,8 +267,7 @@ def test_ng_pricing_bounds_the_elementary_best_and_dssr_makes_it_exact(seed):
             if bidir:  # zero-length cycles make labels without end: a label limit stops those runs
                 out = bidir_pricing(g, budget, 0.0, 3, 10**7, 20_000, skip, ng, stop)
             else:
-                out = label_pricing(g, budget, 0.0, succ, n, 3, 10**7, 20_000, skip, ng,
-                                    stop)
+                out = label_pricing(g, budget, 0.0, succ, n, 3, 10**7, 20_000, skip, ng, stop)
             vals, routes, m, ub, _, complete, _ = out
             assert ub >= truth - 1e-12  # complete or not
             rows = [tuple(int(v) for v in routes[q][routes[q] >= 0]) for q in range(m)]
@@ -274,8 +290,16 @@ def test_ng_relaxed_pricing_agrees_with_bruteforce(seed, memory):
     inst = _random_small(seed)
     oracle = mssbcr.solve(inst, method="bruteforce")
     # without the q-path bound, which prunes many of the cycles (it bounds elementary completions only)
-    res = mssbcr.solve(inst, method="bnp", time_limit=30, warm_start=False, root_mip=False, ng_size=1,
-                       qpath_buckets=0, ng_memory=memory)
+    res = mssbcr.solve(
+        inst,
+        method="bnp",
+        time_limit=30,
+        warm_start=False,
+        root_mip=False,
+        ng_size=1,
+        qpath_buckets=0,
+        ng_memory=memory,
+    )
     assert res.stats.get("ng_cyclic_routes", 0) > 0  # the relaxation found cycles, and none reached a solution
     assert res.status is Status.OPTIMAL, res.summary()
     assert res.reward == pytest.approx(oracle.reward, rel=1e-9, abs=1e-12)
@@ -408,8 +432,9 @@ def test_ctrl_c_raises_keyboard_interrupt_promptly(method):  # replaces the cont
     import subprocess
     import sys
 
-    proc = subprocess.Popen([sys.executable, "-c", _SIGINT_CHILD], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _SIGINT_CHILD], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
         assert proc.stdout.readline().strip() == "solving"
         time.sleep(3.0)  # inside the pricing or the master by now
@@ -445,8 +470,9 @@ def test_every_fourth_exact_round_prices_every_type(every):
     fulls = []
     for _ in range(2 * k):
         bp.col_keys.clear()  # every pricing finds its routes again as new columns (duals 0: all improve)
-        improving, ubs, _, full = bp._exact_round(allowed, forb, forced, zero_pi, zero_mu, zero_pi, zero_mu, None,
-                                                  deadline)
+        improving, ubs, _, full = bp._exact_round(
+            allowed, forb, forced, zero_pi, zero_mu, zero_pi, zero_mu, None, deadline
+        )
         assert improving > 0
         fulls.append(full)
     assert fulls == ([False] * (k - 1) + [True]) * 2

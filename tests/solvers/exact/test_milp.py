@@ -55,8 +55,13 @@ def two_identical_open_agents_plus_one() -> mssbcr.Instance:
     rng = np.random.default_rng(7)
 
     return mssbcr.Instance(
-        depots=[[0.0, 0.0], [1.0, 1.0], [0.5, 0.0]], nodes=rng.random((9, 2)), rewards=rng.integers(1, 9, 9),
-        budgets=[1.6, 1.1, 1.6], starts=[0, 2, 0], ends=[1, 2, 1], name="TwoIdenticalOpenAgentsPlusOne",
+        depots=[[0.0, 0.0], [1.0, 1.0], [0.5, 0.0]],
+        nodes=rng.random((9, 2)),
+        rewards=rng.integers(1, 9, 9),
+        budgets=[1.6, 1.1, 1.6],
+        starts=[0, 2, 0],
+        ends=[1, 2, 1],
+        name="TwoIdenticalOpenAgentsPlusOne",
     )
 
 
@@ -75,7 +80,6 @@ def test_aggregated_classes_equal_bruteforce_and_per_agent_model(inst, warm):
     # one graph per class of interchangeable agents, one per agent without aggregation
     assert agg.stats["graphs"] == len({(a.start, a.end, a.budget) for a in inst.agents})
     assert per.stats["graphs"] == inst.num_agents
-
 
 
 @pytest.mark.parametrize("name", ["aggregate", "clique_cuts"])

@@ -62,8 +62,9 @@ def test_pair_conflicts_bound_a_pair_by_the_shortest_path_not_the_direct_arc():
     # depot, a, b, c: the direct arc a -> b is 10, but a -> c -> b is 2, so 0 -> a -> c -> b -> 0 (length 4) fits
     # the budget 5; bounding the pair by the direct arc (1 + 10 + 1 > 5) called a and b a conflict
     d = [[0, 1, 1, 1], [1, 0, 10, 1], [1, 10, 0, 1], [1, 1, 1, 0]]
-    inst = mssbcr.Instance(depots=[[0, 0]], nodes=[[0, 1], [1, 0], [1, 1]], rewards=[1, 1, 1], budgets=[5.0],
-                           distances=d)
+    inst = mssbcr.Instance(
+        depots=[[0, 0]], nodes=[[0, 1], [1, 0], [1, 1]], rewards=[1, 1, 1], budgets=[5.0], distances=d
+    )
     graphs = agent_graphs(inst, inst.dist, [5.0], preprocess=True)
     assert pair_conflicts(graphs) == []
     assert mssbcr.solve(inst, method="bruteforce").reward == 3.0
@@ -85,7 +86,6 @@ def test_depot_bounds_are_shortest_paths_through_nodes():
 def test_shortest_paths_fix_a_non_metric_matrix():
     d = np.array([[0.0, 5.0, 1.0], [5.0, 0.0, 1.0], [1.0, 1.0, 0.0]])
     assert shortest_paths(d)[0, 1] == 2.0
-
 
 
 def four_far_nodes_and_a_hub() -> mssbcr.Instance:

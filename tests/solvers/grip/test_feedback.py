@@ -258,9 +258,24 @@ def test_round_reinforce_fine_tunes_a_feedback_model_on_label_instances(tmp_path
     make_labels(out, 8, seed=3, teacher=teacher("insertion", None), sizes=(2, 3, 2, 12), progress=False)
     init = save_checkpoint(tmp_path / "v2.pt", _model())
     common = dict(
-        steps=6, batch_size=4, samples=3, lr=1e-3, min_agents=2, max_agents=3, min_nodes_per_agent=2,
-        max_nodes=12, imitation_data=(str(out),), imitation_visited_only=True, imitation_tokens=24,
-        init_weights=str(init), val_size=4, val_every=3, threads=1, device="cpu", model=CFG, reoptimize=True,
+        steps=6,
+        batch_size=4,
+        samples=3,
+        lr=1e-3,
+        min_agents=2,
+        max_agents=3,
+        min_nodes_per_agent=2,
+        max_nodes=12,
+        imitation_data=(str(out),),
+        imitation_visited_only=True,
+        imitation_tokens=24,
+        init_weights=str(init),
+        val_size=4,
+        val_every=3,
+        threads=1,
+        device="cpu",
+        model=CFG,
+        reoptimize=True,
     )
     res = train(TrainConfig(**common, rl_instances="labels", imitation_mix=0.5), tmp_path / "rl", progress=False)
     rows = res["curve"][1:]
@@ -274,8 +289,11 @@ def test_round_reinforce_fine_tunes_a_feedback_model_on_label_instances(tmp_path
     res2 = train(TrainConfig(**{**common, "steps": 2, "val_every": 2}), tmp_path / "rl2", progress=False)
     assert res2["steps"] == 2
     # self-critical baseline (the greedy decoding's reward) with polished rollouts: the policy moves too
-    res3 = train(TrainConfig(**{**common, "steps": 2, "val_every": 2}, baseline="greedy", polish=5),
-                 tmp_path / "rl3", progress=False)
+    res3 = train(
+        TrainConfig(**{**common, "steps": 2, "val_every": 2}, baseline="greedy", polish=5),
+        tmp_path / "rl3",
+        progress=False,
+    )
     after3 = load_checkpoint(res3["last_path"])["state_dict"]
     assert res3["steps"] == 2 and any(not torch.equal(before[k], after3[k]) for k in before)
     assert all(math.isfinite(r["loss"]) for r in res3["curve"][1:])
@@ -338,8 +356,10 @@ def test_incremental_commitment_geometry_equals_the_full_pass(monkeypatch):
     model = _model()
     batch = collate([uniform(3, 40, seed=1), uniform(3, 33, seed=4)], 1.0, [0, 3])
     with torch.inference_mode():
-        fast = [decode(model, batch, rounds=5),
-                decode(model, batch, greedy=False, num_samples=3, generator=torch.Generator().manual_seed(1))]
+        fast = [
+            decode(model, batch, rounds=5),
+            decode(model, batch, greedy=False, num_samples=3, generator=torch.Generator().manual_seed(1)),
+        ]
         full = pol._commitment_geometry
 
         def always_full(geo, c, onehot, count):
@@ -347,8 +367,10 @@ def test_incremental_commitment_geometry_equals_the_full_pass(monkeypatch):
             return full(geo, c, onehot, count)
 
         monkeypatch.setattr(pol, "_commitment_geometry", always_full)
-        slow = [decode(model, batch, rounds=5),
-                decode(model, batch, greedy=False, num_samples=3, generator=torch.Generator().manual_seed(1))]
+        slow = [
+            decode(model, batch, rounds=5),
+            decode(model, batch, greedy=False, num_samples=3, generator=torch.Generator().manual_seed(1)),
+        ]
     for a, b in zip(fast, slow, strict=True):
         assert torch.equal(a, b)
 
@@ -361,8 +383,10 @@ def test_scoring_only_the_free_nodes_decodes_as_scoring_all(monkeypatch):
     model = _model()
     batch = collate([uniform(3, 40, seed=1), uniform(3, 33, seed=4)], 1.0, [0, 3])
     with torch.inference_mode():
-        fast = [decode(model, batch, rounds=5),
-                decode(model, batch, greedy=False, num_samples=3, generator=torch.Generator().manual_seed(1))]
+        fast = [
+            decode(model, batch, rounds=5),
+            decode(model, batch, greedy=False, num_samples=3, generator=torch.Generator().manual_seed(1)),
+        ]
         forward = pol.FeedbackHead.forward
 
         def every_node(self, hp, fp, f_null, h, batch, geo, committed, rows=None):
@@ -370,8 +394,10 @@ def test_scoring_only_the_free_nodes_decodes_as_scoring_all(monkeypatch):
             return u if rows is None else u.gather(1, rows[..., None].expand(*rows.shape, u.shape[-1]))
 
         monkeypatch.setattr(pol.FeedbackHead, "forward", every_node)
-        slow = [decode(model, batch, rounds=5),
-                decode(model, batch, greedy=False, num_samples=3, generator=torch.Generator().manual_seed(1))]
+        slow = [
+            decode(model, batch, rounds=5),
+            decode(model, batch, greedy=False, num_samples=3, generator=torch.Generator().manual_seed(1)),
+        ]
     for a, b in zip(fast, slow, strict=True):
         assert torch.equal(a, b)
 
@@ -382,6 +408,8 @@ def test_the_unassigned_bias_moves_nodes_between_the_agents_and_stage_iv():
     model = _model()
     batch = collate([uniform(3, 40, seed=1), uniform(3, 33, seed=4)], 1.0, [0, 3])
     with torch.inference_mode():
-        left = {b: int((decode(model, batch, rounds=4, unassigned_bias=b)[batch.node_mask[:, None, :]] < 0).sum())
-                for b in (-50.0, -1.0, 0.0, 1.0, 50.0)}
+        left = {
+            b: int((decode(model, batch, rounds=4, unassigned_bias=b)[batch.node_mask[:, None, :]] < 0).sum())
+            for b in (-50.0, -1.0, 0.0, 1.0, 50.0)
+        }
     assert left[-50.0] <= left[-1.0] <= left[0.0] <= left[1.0] <= left[50.0] == 73 and left[-50.0] < left[50.0]

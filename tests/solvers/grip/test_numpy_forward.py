@@ -26,13 +26,23 @@ CHECKPOINTS = [None, "shipped:grip_faithful", "shipped:grip_edge"]
 def shared_depot(num_agents: int, num_nodes: int, seed: int) -> mssbcr.Instance:
     """Agents alike (one depot, one budget), as in the TOP sets: the feedback decoding seeds the twins."""
     rng = np.random.default_rng(seed)
-    return mssbcr.Instance(depots=[[0.5, 0.5]], nodes=rng.random((num_nodes, 2)), rewards=rng.random(num_nodes),
-                           budgets=[1.2] * num_agents, starts=[0] * num_agents, ends=[0] * num_agents)
+    return mssbcr.Instance(
+        depots=[[0.5, 0.5]],
+        nodes=rng.random((num_nodes, 2)),
+        rewards=rng.random(num_nodes),
+        budgets=[1.2] * num_agents,
+        starts=[0] * num_agents,
+        ends=[0] * num_agents,
+    )
 
 
 INSTANCES = {
-    "u2x10": uniform(2, 10, seed=4), "u3x20": uniform(3, 20, seed=2), "u5x50a": uniform(5, 50, seed=0),
-    "u5x50b": uniform(5, 50, seed=1), "u10x100": uniform(10, 100, seed=3), "twins3x40": shared_depot(3, 40, 5),
+    "u2x10": uniform(2, 10, seed=4),
+    "u3x20": uniform(3, 20, seed=2),
+    "u5x50a": uniform(5, 50, seed=0),
+    "u5x50b": uniform(5, 50, seed=1),
+    "u10x100": uniform(10, 100, seed=3),
+    "twins3x40": shared_depot(3, 40, 5),
 }
 
 
@@ -51,10 +61,10 @@ def test_greedy_assignments_equal_torchs(checkpoint, name):
     inst = INSTANCES[name]
     model, policy = load_policy(checkpoint, "cpu"), load_policy(checkpoint, NUMPY)
     for syms, bias, rounds in (([0], -1.0, None), ([3, 6], 0.0, None), ([0, 5], -1.0, 3)):
-        want = inference.greedy_assignments(model, [inst] * len(syms), symmetries=syms, rounds=rounds,
-                                            unassigned_bias=bias)
-        got = nf.greedy_assignments(policy, [inst] * len(syms), symmetries=syms, rounds=rounds,
-                                    unassigned_bias=bias)
+        want = inference.greedy_assignments(
+            model, [inst] * len(syms), symmetries=syms, rounds=rounds, unassigned_bias=bias
+        )
+        got = nf.greedy_assignments(policy, [inst] * len(syms), symmetries=syms, rounds=rounds, unassigned_bias=bias)
         for sym, a, b in zip(syms, want, got, strict=True):
             assert b.dtype == np.int64
             if model.config.feedback or name != "twins3x40":
@@ -102,8 +112,12 @@ def test_a_wider_fc_and_an_untrained_checkpoint_decode_alike(tmp_path):
     from solvers.grip.policy import GripPolicy, ModelConfig
 
     torch.manual_seed(3)
-    for k, cfg in enumerate((ModelConfig(embed_dim=16, heads=2, layers=2, ff_hidden=24, unassigned=True),
-                             ModelConfig(embed_dim=16, heads=4, layers=1, unassigned=True, feedback=True))):
+    for k, cfg in enumerate(
+        (
+            ModelConfig(embed_dim=16, heads=2, layers=2, ff_hidden=24, unassigned=True),
+            ModelConfig(embed_dim=16, heads=4, layers=1, unassigned=True, feedback=True),
+        )
+    ):
         path = save_checkpoint(tmp_path / f"m{k}.pt", GripPolicy(cfg).eval())
         model, policy = load_policy(str(path), "cpu"), load_policy(str(path), NUMPY)
         for inst in (INSTANCES["u5x50b"], INSTANCES["twins3x40"]):

@@ -131,8 +131,15 @@ def _asymmetric(inst, rng):
     """``inst`` with every distance scaled by its own factor in [0.8, 1.25]: asymmetric, possibly non-metric."""
     d = np.array(inst.dist) * rng.uniform(0.8, 1.25, size=inst.dist.shape)
     np.fill_diagonal(d, 0.0)
-    return mssbcr.Instance(depots=inst.depots, nodes=inst.nodes, rewards=inst.rewards, budgets=inst.budgets,
-                          starts=inst.starts, ends=inst.ends, distances=d)
+    return mssbcr.Instance(
+        depots=inst.depots,
+        nodes=inst.nodes,
+        rewards=inst.rewards,
+        budgets=inst.budgets,
+        starts=inst.starts,
+        ends=inst.ends,
+        distances=d,
+    )
 
 
 @pytest.mark.parametrize("symmetric", [True, False])

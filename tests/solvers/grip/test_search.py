@@ -118,9 +118,25 @@ def test_cli_param_search_true(tmp_path):
     path = tmp_path / "u.json"
     write_instance(uniform(2, 12, seed=0), path)
     out = tmp_path / "r.csv"
-    code = main(["solve", str(path), "--method", "grip", "--time-limit", "0.3", "--param", "search=true",
-                 "--param", "start=insertion", "--out", str(out), "--no-progress", "--jobs", "1"])
+    code = main(
+        [
+            "solve",
+            str(path),
+            "--method",
+            "grip",
+            "--time-limit",
+            "0.3",
+            "--param",
+            "search=true",
+            "--param",
+            "start=insertion",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--jobs",
+            "1",
+        ]
+    )
     assert code == 0
     rows = mssbcr.read_results(out)
     assert len(rows) == 1 and float(rows[0]["reward"]) > 0
-

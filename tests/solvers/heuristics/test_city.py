@@ -37,8 +37,11 @@ def test_above_the_limit_no_dense_matrix_is_built(small_limit):
 def test_dense_only_methods_refuse_at_once_by_name(small_limit, method):
     inst = uniform(5, 400, seed=2)
     start = time.perf_counter()
-    with pytest.raises(InstanceTooLargeError, match=rf"method '{method}' needs the dense distance matrix.*"
-                       r"DENSE_LIMIT = 300.*methods that scale: city, insertion"):
+    with pytest.raises(
+        InstanceTooLargeError,
+        match=rf"method '{method}' needs the dense distance matrix.*"
+        r"DENSE_LIMIT = 300.*methods that scale: city, insertion",
+    ):
         mssbcr.solve(inst, method)
     assert time.perf_counter() - start < 1.0
 
@@ -110,8 +113,13 @@ def test_city_on_a_street_network_measures_shortest_paths(small_limit):
     graph = street_grid(25, 25, jitter=0.05, seed=1)
     rng = np.random.default_rng(0)
     chosen = rng.choice(625, size=404, replace=False)
-    inst = mssbcr.Instance.from_graph(graph, depots=[int(v) for v in chosen[:4]], sites=[int(v) for v in chosen[4:]],
-                                      rewards=rng.uniform(0, 1, 400), budgets=[12.0, 20.0, 30.0, 8.0])
+    inst = mssbcr.Instance.from_graph(
+        graph,
+        depots=[int(v) for v in chosen[:4]],
+        sites=[int(v) for v in chosen[4:]],
+        rewards=rng.uniform(0, 1, 400),
+        budgets=[12.0, 20.0, 30.0, 8.0],
+    )
     assert inst.metric == "network"
     res = mssbcr.solve(inst, "city", iterations=100)
     assert res.feasible and res.reward > 0
@@ -134,8 +142,14 @@ def _small_cases():
             np.fill_diagonal(d, 0.0)
             inst = inst.replace(distances=d, budgets=rng.uniform(0.5, 2.5, m))
         elif k % 3 == 2:  # open tours
-            inst = mssbcr.Instance(depots=rng.uniform(0, 1, (2 * m, 2)), nodes=inst.nodes, rewards=inst.rewards,
-                                   budgets=inst.budgets, starts=list(range(m)), ends=list(range(m, 2 * m)))
+            inst = mssbcr.Instance(
+                depots=rng.uniform(0, 1, (2 * m, 2)),
+                nodes=inst.nodes,
+                rewards=inst.rewards,
+                budgets=inst.budgets,
+                starts=list(range(m)),
+                ends=list(range(m, 2 * m)),
+            )
         yield inst
 
 
@@ -152,8 +166,7 @@ def test_knapsack_bound_is_zero_without_reachable_reward():
 
 def test_a_street_network_instance_is_not_written_as_a_euclidean_one(small_limit, tmp_path):
     graph = street_grid(20, 20, seed=2)
-    inst = mssbcr.Instance.from_graph(graph, depots=[0], sites=list(range(1, 400)), rewards=[1.0] * 399,
-                                      budgets=[10.0])
+    inst = mssbcr.Instance.from_graph(graph, depots=[0], sites=list(range(1, 400)), rewards=[1.0] * 399, budgets=[10.0])
     with pytest.raises(mssbcr.FormatError, match="street network"):
         mssbcr.write_instance(inst, tmp_path / "x.json")
     assert not (tmp_path / "x.json").exists()
@@ -167,8 +180,9 @@ def test_cli_refuses_a_dense_method_in_one_line_and_solves_with_city(small_limit
     assert rc != 0 and "Traceback" not in err
     refusal = [ln for ln in err.splitlines() if "needs the dense distance matrix" in ln]
     assert len(refusal) == 1 and "method 'greedy'" in refusal[0] and "city, insertion" in refusal[0]
-    rc, _, err = cli("solve", path, "--method", "city", "--param", "iterations=50", "--out", tmp_path / "b.csv",
-                     "--no-progress")
+    rc, _, err = cli(
+        "solve", path, "--method", "city", "--param", "iterations=50", "--out", tmp_path / "b.csv", "--no-progress"
+    )
     assert rc == 0, err
     rows = mssbcr.read_results(tmp_path / "b.csv")
     assert len(rows) == 1 and float(rows[0]["reward"]) > 0

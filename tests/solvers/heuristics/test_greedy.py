@@ -69,9 +69,7 @@ def test_deterministic():
 def test_improve_never_hurts_on_average_and_every_variant_is_feasible():
     rewards = {}
     for improve in (True, False):
-        rewards[improve] = [
-            mssbcr.solve(uniform(5, 60, seed=s), "greedy", improve=improve).reward for s in range(4)
-        ]
+        rewards[improve] = [mssbcr.solve(uniform(5, 60, seed=s), "greedy", improve=improve).reward for s in range(4)]
     assert sum(rewards[True]) >= sum(rewards[False]) - 1e-9
 
 
@@ -104,4 +102,3 @@ def test_bad_parameters_are_named(params, message):
     with pytest.raises(InvalidParameterError) as err:
         mssbcr.solve(uniform(2, 5, seed=0), "greedy", **params)
     assert message in str(err.value)
-

@@ -21,8 +21,14 @@ def two_depots_asymmetric(seed: int) -> Instance:
     d = np.sqrt(((c[:, None] - c[None]) ** 2).sum(-1)) + rng.random((14, 14)) * 0.3
     np.fill_diagonal(d, 0.0)
     return Instance(
-        depots=depots, nodes=nodes, rewards=rng.random(12), budgets=[2.0, 1.5], starts=[0, 1], ends=[1, 0],
-        distances=d, name=f"TwoDepotsAsymmetric_s{seed}",
+        depots=depots,
+        nodes=nodes,
+        rewards=rng.random(12),
+        budgets=[2.0, 1.5],
+        starts=[0, 1],
+        ends=[1, 0],
+        distances=d,
+        name=f"TwoDepotsAsymmetric_s{seed}",
     )
 
 
@@ -114,8 +120,9 @@ def test_zero_budgets_give_the_empty_solution():
 
 def test_budget_is_used_up_to_the_edge():
     # points on a line: 0.4 out, 0.4 back fits budget 0.8 exactly (up to rounding)
-    inst = Instance(depots=[[0, 0]], nodes=[[0.1, 0], [0.2, 0], [0.4, 0], [0.5, 0]], rewards=[1, 1, 1, 1],
-                    budgets=[0.8])
+    inst = Instance(
+        depots=[[0, 0]], nodes=[[0.1, 0], [0.2, 0], [0.4, 0], [0.5, 0]], rewards=[1, 1, 1, 1], budgets=[0.8]
+    )
     res = mssbcr.solve(inst, "insertion")
     assert sorted(res.solution.tours[0]) == [0, 1, 2]
 

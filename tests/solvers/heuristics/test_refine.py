@@ -72,9 +72,7 @@ def one_out_two_in() -> Instance:
     """One agent at the origin, budget 2: node 0 at (1, 0) reward 1 (length 2 alone); nodes 1 at (0, 0.5) and
     2 at (0, 0.9), reward 0.6 each (length 1.8 together). Neither fits beside node 0 and neither alone beats
     it, so only eject-and-refill finds the 1.2 solution."""
-    return Instance(
-        depots=[[0, 0]], nodes=[[1, 0], [0, 0.5], [0, 0.9]], rewards=[1.0, 0.6, 0.6], budgets=[2.0]
-    )
+    return Instance(depots=[[0, 0]], nodes=[[1, 0], [0, 0.5], [0, 0.9]], rewards=[1.0, 0.6, 0.6], budgets=[2.0])
 
 
 def test_eject_and_refill_trades_one_node_for_two():
@@ -123,8 +121,15 @@ def test_asymmetric_matrix_with_distinct_depots(seed, N):
     c = np.vstack([depots, nodes])
     d = np.sqrt(((c[:, None] - c[None]) ** 2).sum(-1)) + rng.random((N + 3, N + 3)) * 0.4
     np.fill_diagonal(d, 0.0)
-    inst = Instance(depots=depots, nodes=nodes, rewards=rng.random(N), budgets=rng.uniform(0.5, 2.5, 2),
-                    starts=[0, 1], ends=[2, 0], distances=d)
+    inst = Instance(
+        depots=depots,
+        nodes=nodes,
+        rewards=rng.random(N),
+        budgets=rng.uniform(0.5, 2.5, 2),
+        starts=[0, 1],
+        ends=[2, 0],
+        distances=d,
+    )
     base = mssbcr.solve(inst, "insertion")
     res = mssbcr.solve(inst, "insertion", refine=True)  # solve() checks feasibility and claimed reward
     assert res.reward >= base.reward - 1e-12

@@ -9,8 +9,14 @@ from tests.solvers.heuristics.warmup_probe import compiled_while_solving
 
 
 def test_heuristics_compile_nothing_after_their_warm_up():
-    runs = [("insertion", {}), ("insertion", {"ratio": "reward", "improve": False}), ("greedy", {}),
-            ("el", {}), ("el", {"variant": "pomc"}), ("refine", {})]
+    runs = [
+        ("insertion", {}),
+        ("insertion", {"ratio": "reward", "improve": False}),
+        ("greedy", {}),
+        ("el", {}),
+        ("el", {"variant": "pomc"}),
+        ("refine", {}),
+    ]
     assert compiled_while_solving(runs) == {}
 
 

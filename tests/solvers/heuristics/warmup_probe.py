@@ -53,7 +53,10 @@ def compiled_while_solving(runs: list[tuple[str, dict]], timeout: float = 240) -
     """``{numba function: [specialisations before, after]}`` of those solving ``runs`` added after the
     warm-ups of their methods (in a fresh process)."""
     out = subprocess.run(
-        [sys.executable, "-c", SCRIPT, json.dumps(runs)], capture_output=True, text=True, timeout=timeout,
+        [sys.executable, "-c", SCRIPT, json.dumps(runs)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
         check=False,
     )
     assert out.returncode == 0, out.stderr[-2000:]

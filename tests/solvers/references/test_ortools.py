@@ -28,8 +28,9 @@ def tight_budget_on_the_rounding() -> Instance:
     distances up makes the integer trip longer than the rounded-down budget, so the model must leave it out
     rather than return a tour the float checker refuses."""
     x = 1.0 / 3.0
-    return Instance(depots=[[0.0, 0.0]], nodes=[[x, 0.0]], rewards=[1.0], budgets=[2 * x],
-                    name="TightBudgetOnTheRounding")
+    return Instance(
+        depots=[[0.0, 0.0]], nodes=[[x, 0.0]], rewards=[1.0], budgets=[2 * x], name="TightBudgetOnTheRounding"
+    )
 
 
 def test_rounding_never_returns_an_infeasible_tour():

@@ -151,8 +151,14 @@ def test_warm_start_skips_pyvrps_own_construction():
     ],
 )
 def test_bad_initial_is_named(initial, message):
-    inst = Instance(depots=[[0.0, 0.0]], nodes=[[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, 2.0], [0.5, 0.5]],
-                 rewards=[1.0] * 5, budgets=[1.0, 1.0], starts=[0, 0], ends=[0, 0])
+    inst = Instance(
+        depots=[[0.0, 0.0]],
+        nodes=[[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, 2.0], [0.5, 0.5]],
+        rewards=[1.0] * 5,
+        budgets=[1.0, 1.0],
+        starts=[0, 0],
+        ends=[0, 0],
+    )
     with pytest.raises(InvalidParameterError) as err:
         mssbcr.solve(inst, "pyvrp", time_limit=0.2, initial=initial)
     assert message in str(err.value)

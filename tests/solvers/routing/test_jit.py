@@ -34,8 +34,9 @@ print(json.dumps(out))
 
 def _probe(env_extra: dict[str, str], *methods: str) -> dict:
     env = {**os.environ, **env_extra}
-    proc = subprocess.run([sys.executable, "-c", _PROBE, *methods], capture_output=True, text=True, cwd=ROOT,
-                          env=env, timeout=900)
+    proc = subprocess.run(
+        [sys.executable, "-c", _PROBE, *methods], capture_output=True, text=True, cwd=ROOT, env=env, timeout=900
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 

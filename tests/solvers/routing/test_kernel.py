@@ -271,6 +271,7 @@ def test_trim_to_budget_wants_one_reward_per_position():
     with pytest.raises(InvalidParameterError, match="rewards must hold one finite reward per tour position"):
         trim_to_budget(euclid(5, 0), 0, 0, [1, 2], [1.0], 1.0)
 
+
 # --------------------------------------------------------------------------- validation and helpers
 def test_is_symmetric():
     assert is_symmetric(euclid(6, 13))
