@@ -88,9 +88,26 @@ def plot_solution(
 
         ax = Figure(figsize=(7.0, 7.0), layout="constrained").add_subplot()
     colors = agent_colors(instance.num_agents)
-    coords = instance.coords
-    D = instance.num_depots
+    _draw_nodes(ax, instance, solution, colors)
+    if solution is not None and ev is not None:
+        _draw_tours(ax, instance, solution, ev, colors)
+    _draw_depots(ax, instance, colors)
+    if title is None:
+        title = instance.name
+        if ev is not None:
+            title += f"\nR={_num(ev.reward)}  RPCB={_num(ev.rpcb)}  VLP={ev.vlp:.3f}" + (
+                "" if ev.feasible else "  INFEASIBLE"
+            )
+    ax.set_title(title, fontsize=10)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.tick_params(labelsize=8)
+    if legend:
+        _legend(ax)
+    return ax
 
+
+def _draw_nodes(ax: Axes, instance: Instance, solution: Solution | None, colors: list[Any]) -> None:
+    """The nodes, one scatter collection, coloured by the agent serving them, sized by reward."""
     node_colors: list[Any] = [UNVISITED_COLOR] * instance.num_nodes
     if solution is not None:
         for j, tour in enumerate(solution.tours):
@@ -108,26 +125,32 @@ def plot_solution(
             label="_nodes",
         )
 
-    if solution is not None and ev is not None:
-        for j, tour in enumerate(solution.tours):
-            if not tour:
-                continue
-            locs = [int(instance.starts[j]), *(D + i for i in tour), int(instance.ends[j])]
-            xy = coords[locs]
-            label = f"agent {j}: R={_num(ev.rewards[j])}, L={_num(ev.lengths[j])}/{_num(instance.budgets[j])}"
-            if ev.excess[j] > 0:
-                label += " (OVER BUDGET)"
-            ax.plot(
-                xy[:, 0],
-                xy[:, 1],
-                color=colors[j],
-                linewidth=1.6,
-                alpha=0.9,
-                zorder=2,
-                label=label if j < MAX_LEGEND_AGENTS else "_" + label,
-            )
 
-    depot_face: list[Any] = ["white"] * D
+def _draw_tours(ax: Axes, instance: Instance, solution: Solution, ev: Any, colors: list[Any]) -> None:
+    """One line per agent with a non-empty tour, through its depots; the legend label carries R and L."""
+    coords, D = instance.coords, instance.num_depots
+    for j, tour in enumerate(solution.tours):
+        if not tour:
+            continue
+        locs = [int(instance.starts[j]), *(D + i for i in tour), int(instance.ends[j])]
+        xy = coords[locs]
+        label = f"agent {j}: R={_num(ev.rewards[j])}, L={_num(ev.lengths[j])}/{_num(instance.budgets[j])}"
+        if ev.excess[j] > 0:
+            label += " (OVER BUDGET)"
+        ax.plot(
+            xy[:, 0],
+            xy[:, 1],
+            color=colors[j],
+            linewidth=1.6,
+            alpha=0.9,
+            zorder=2,
+            label=label if j < MAX_LEGEND_AGENTS else "_" + label,
+        )
+
+
+def _draw_depots(ax: Axes, instance: Instance, colors: list[Any]) -> None:
+    """The depots as squares, each coloured by the lowest agent starting there (white: none)."""
+    depot_face: list[Any] = ["white"] * instance.num_depots
     for j in range(instance.num_agents - 1, -1, -1):  # the lowest agent starting at a depot colours it
         depot_face[int(instance.starts[j])] = colors[j]
     ax.scatter(
@@ -142,31 +165,23 @@ def plot_solution(
         label="_depots",
     )
 
-    if title is None:
-        title = instance.name
-        if ev is not None:
-            title += f"\nR={_num(ev.reward)}  RPCB={_num(ev.rpcb)}  VLP={ev.vlp:.3f}" + (
-                "" if ev.feasible else "  INFEASIBLE"
-            )
-    ax.set_title(title, fontsize=10)
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.tick_params(labelsize=8)
-    if legend:
-        from matplotlib.lines import Line2D
 
-        handles, _ = ax.get_legend_handles_labels()
-        depot = Line2D(
-            [],
-            [],
-            marker="s",
-            linestyle="",
-            markerfacecolor="white",
-            markeredgecolor="black",
-            markersize=8,
-            label="depot (coloured: start of an agent)",
-        )
-        ax.legend(handles=[*handles, depot], loc="best", fontsize=7, framealpha=0.85)
-    return ax
+def _legend(ax: Axes) -> None:
+    """The agents' lines and one entry for the depots."""
+    from matplotlib.lines import Line2D
+
+    handles, _ = ax.get_legend_handles_labels()
+    depot = Line2D(
+        [],
+        [],
+        marker="s",
+        linestyle="",
+        markerfacecolor="white",
+        markeredgecolor="black",
+        markersize=8,
+        label="depot (coloured: start of an agent)",
+    )
+    ax.legend(handles=[*handles, depot], loc="best", fontsize=7, framealpha=0.85)
 
 
 def save_plot(

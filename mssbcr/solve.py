@@ -37,6 +37,15 @@ def _check_scale(instance: Instance, specs: list[registry.MethodSpec]) -> None:
             )
 
 
+def _warm_up(specs: list[registry.MethodSpec], params: dict[str, Any], instance: Instance) -> list[float]:
+    """Compilation and weight loading, once per process, are not the method's time: the warm-ups' seconds, run
+    before the clock; none for a call in its methods' light tier (small instances: nothing to compile)."""
+    own = [params if i == 0 else {} for i in range(len(specs))]
+    if all(s.light(p, instance) for s, p in zip(specs, own, strict=True)):
+        return []
+    return [w for w in (s.warm_up(p, instance) for s, p in zip(specs, own, strict=True)) if w is not None]
+
+
 def solve(
     instance: Instance | str | os.PathLike[str],
     method: str = "greedy",
@@ -90,20 +99,29 @@ def solve(
     run = spec.load() if len(specs) == 1 else Pipeline(name, (Stage(method, warm=False, main=True), Stage("refine")))
     for s in specs[1:]:
         s.load()  # a missing extra is an error before anything runs
-    # compilation and weight loading, once per process, are not the method's time: warm up before the clock
-    light = all(s.light(params if s is spec else {}, instance) for s in specs)  # small: nothing to compile
-    warm = (
-        [] if light else [w for w in (s.warm_up(params if s is spec else {}, instance) for s in specs) if w is not None]
-    )
+    warm = _warm_up(specs, params, instance)
     start = time.perf_counter()
     outcome = run(instance, time_limit=time_limit, seed=seed, **params)
-    solution, ev, status, bound = checked(instance, name, outcome)
+    checks = checked(instance, name, outcome)
     stats = dict(outcome.stats)
     stats = {**stats.pop(method, {}), **stats} if len(specs) > 1 else stats  # the method's own at the top
     if warm:
         stats["warmup_s"] = round(sum(warm), 6)  # spent before the clock started, not in the runtime
-    incumbents = [(float(t), float(v)) for t, v in outcome.incumbents]
-    runtime = time.perf_counter() - start
+    return _result(instance, name, seed, checks, time.perf_counter() - start, stats, outcome, params)
+
+
+def _result(
+    instance: Instance,
+    name: str,
+    seed: int,
+    checks: tuple,
+    runtime: float,
+    stats: dict[str, Any],
+    outcome: Any,
+    params: dict[str, Any],
+) -> Result:
+    """The :class:`Result` of a checked outcome (``checks``: :func:`mssbcr.compose.checked`'s tuple)."""
+    solution, ev, status, bound = checks
     return Result(
         instance=instance.name,
         method=name,
@@ -117,7 +135,7 @@ def solve(
         num_nodes=instance.num_nodes,
         num_agents=instance.num_agents,
         stats=stats,
-        incumbents=tuple(incumbents),
+        incumbents=tuple((float(t), float(v)) for t, v in outcome.incumbents),
         params={k: v for k, v in params.items() if k != "initial"},
     )
 

@@ -181,15 +181,8 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
         j, i = divmod(flat, N)
         steps += 1
         if p.marginal_cost == "insertion":
-            new_tour, length = _inserted(
-                p,
-                dist,
-                starts[j],
-                ends[j],
-                np.insert(tours[j], pos[j, i], locs[i]),
-                lengths[j] + cost[j, i],
-                budgets[j],
-            )
+            cand, length = np.insert(tours[j], pos[j, i], locs[i]), lengths[j] + cost[j, i]
+            new_tour, length = _inserted(p, dist, starts[j], ends[j], cand, length, budgets[j])
         else:
             t, length = build_tour(dist, starts[j], ends[j], np.append(tours[j], locs[i]))
             new_tour = t if _fits(length, budgets[j]) else None
@@ -208,13 +201,14 @@ def run(instance: Instance, *, time_limit: float | None, seed: int, **params: An
     result = [[int(x) - D for x in t] for t in tours]
     singleton = _best_singleton(instance, result) if p.singleton and N else None
     solution = Solution(result if singleton is None else singleton)
-    ev = evaluate(instance, solution)
-    stats = {
-        "iterations": steps,
-        "accepted": accepted,
-        "discarded": discarded,
-        "stopped": stopped,
-        "singleton_won": singleton is not None,
-        "marginal_cost": p.marginal_cost,
-    }
-    return Outcome(solution=solution, status=Status.FEASIBLE, objective=ev.reward, stats=stats)
+    stats = dict(
+        iterations=steps,
+        accepted=accepted,
+        discarded=discarded,
+        stopped=stopped,
+        singleton_won=singleton is not None,
+        marginal_cost=p.marginal_cost,
+    )
+    return Outcome(
+        solution=solution, status=Status.FEASIBLE, objective=evaluate(instance, solution).reward, stats=stats
+    )

@@ -98,27 +98,11 @@ def _prologue(g, n, W, budget, qbuckets, stop):
     return pos, ppos, weight, order, minout, minin_end, qF, qdelta, qF.shape[1] - 1
 
 
+# a hand-laid numba kernel, kept as written (the formatter would spread it over 97 lines)
+# fmt: off
 @njit(cache=True, nogil=True)
-def _search(
-    g,
-    budget,
-    half,
-    skip_delta,
-    ng,
-    kv,
-    kf,
-    kb,
-    kth0,
-    backward,
-    work_limit,
-    max_labels,
-    stop,
-    succ,
-    nsucc,
-    full,
-    track_v,
-    qbuckets,
-):
+def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_limit, max_labels, stop, succ,
+            nsucc, full, track_v, qbuckets):
     """The labelling on ``g``: labels of length <= ``half`` from the depot, each route closed at creation when it
     fits entered into the K best ``kv`` (``backward``: as a pair's backward label); the depot extends to every
     vertex, a label at ``v`` to every vertex when ``full``, else to ``succ[v, :nsucc]``; ``track_v``: keep the
@@ -175,7 +159,8 @@ def _search(
             B1 = P1 + rest + 1e-11 * (abs(P1) + rest + 1.0)  # bounds sum in another order: a margin
             if B1 <= kth:
                 continue
-            dominated, dwork = _dominated(x, L1, P1, Unew, bucket, lnext, lL, lP, lU, lalive, W, skip, nskip, pos, ppos)
+            dominated, dwork = _dominated(x, L1, P1, Unew, bucket, lnext, lL, lP, lU, lalive, W, skip, nskip,
+                                          pos, ppos)
             work += dwork
             if dominated:
                 continue
@@ -196,6 +181,7 @@ def _search(
                 kth = _offer(kv, kf, kb, kth, P1, -1 if backward else c, c if backward else -1)
         ptr += 1
     return lv, lL, lP, lB, lpar, lalive, lU, lV, count, ptr, kth, work, complete
+# fmt: on
 
 
 @njit(cache=True, nogil=True)
@@ -286,6 +272,8 @@ def _join(
     return kth, work, True
 
 
+# a hand-laid numba kernel, kept as written (the formatter would spread it over 97 lines)
+# fmt: off
 @njit(cache=True, nogil=True)
 def bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets=QPATH_BUCKETS):
     """Exact pricing by bidirectional labelling (forward and backward labels up to half the budget, then
@@ -306,73 +294,17 @@ def bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, sto
     wl = work_limit // 3
     every = np.zeros((1, 1), dtype=np.int64)  # no successor lists: every vertex follows every vertex
     fv, fL, fP, fB, fpar, falive, fU, _fV, fcount, _fptr, kth, wf, cf = _search(
-        g,
-        budget,
-        half_f,
-        skip_delta,
-        ng,
-        kv,
-        kf,
-        kb,
-        thr,
-        False,
-        wl,
-        max_labels // 2,
-        stop,
-        every,
-        n,
-        True,
-        True,
-        qbuckets,
-    )
+        g, budget, half_f, skip_delta, ng, kv, kf, kb, thr, False, wl, max_labels // 2, stop, every, n, True, True,
+        qbuckets)
     bv, bL, bP, bB, bpar, balive, _bU, bV, bcount, _bptr, kth, wb, cb = _search(
-        _reverse(g),
-        budget,
-        half_b,
-        skip_delta,
-        ng,
-        kv,
-        kf,
-        kb,
-        kth,
-        True,
-        work_limit - wf - wl,
-        max_labels // 2,
-        stop,
-        every,
-        n,
-        True,
-        True,
-        qbuckets,
-    )
+        _reverse(g), budget, half_b, skip_delta, ng, kv, kf, kb, kth, True, work_limit - wf - wl, max_labels // 2,
+        stop, every, n, True, True, qbuckets)
     work = wf + wb
     complete = cf and cb
     joined = False
     if complete:
-        kth, work, joined = _join(
-            fv,
-            fL,
-            fP,
-            fB,
-            falive,
-            fU,
-            fcount,
-            bv,
-            bL,
-            bP,
-            bV,
-            balive,
-            bcount,
-            g.cc,
-            budget,
-            kv,
-            kf,
-            kb,
-            kth,
-            work,
-            work_limit,
-            stop,
-        )
+        kth, work, joined = _join(fv, fL, fP, fB, falive, fU, fcount, bv, bL, bP, bV, balive, bcount, g.cc, budget,
+                                  kv, kf, kb, kth, work, work_limit, stop)
     ub = _best(kv, thr)
     if not joined:
         complete = False
@@ -384,3 +316,4 @@ def bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, sto
                 ub = bB[c]
     out_vals, routes, m = _assemble(kv, kf, kb, fv, fpar, bv, bpar, n)
     return out_vals, routes, m, ub, work, complete, fcount + bcount
+# fmt: on
