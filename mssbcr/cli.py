@@ -133,7 +133,7 @@ def _exit_now_if_a_solver_still_runs(code: int) -> None:
 
 # ---------------------------------------------------------------------------------------------- commands
 def cmd_solve(args: argparse.Namespace) -> int:
-    from .batch import BatchInterrupted, LocalExecutor, check_params, make_tasks, run_batch
+    from .batch import BatchInterrupted, Executor, LocalExecutor, check_params, make_tasks, run_batch
     from .csvio import check_appendable
 
     params = parse_params(args.param)
@@ -159,6 +159,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         check_params(args.method, params, refine=args.refine)  # a misspelt --param: once, not in every row
     except (UnknownMethodError, InvalidParameterError) as exc:
         raise UsageError(str(exc)) from None
+    executor: Executor
     if args.executor == "dask":
         try:
             from .dask_executor import DaskExecutor

@@ -120,16 +120,17 @@ def instance_from_dict(data: Any, where: str = "instance") -> Instance:
         b = a["budget"]
         budgets.append(b)
     try:
-        return Instance(
-            depots=depots if depots else [],
-            nodes=nodes if nodes else [],
-            rewards=rewards,
-            budgets=budgets,
-            starts=starts,
-            ends=ends,
-            distances=distances,  # type: ignore[arg-type]
-            name=name,
-        )
+        fields: dict[str, Any] = {
+            "depots": depots if depots else [],
+            "nodes": nodes if nodes else [],
+            "rewards": rewards,
+            "budgets": budgets,
+            "starts": starts,
+            "ends": ends,
+            "distances": distances,
+            "name": name,
+        }  # lists: Instance validates and converts
+        return Instance(**fields)
     except InvalidInstanceError as exc:
         raise InvalidInstanceError(f"{where}: {exc}") from None
 

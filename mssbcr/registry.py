@@ -146,25 +146,23 @@ class MethodSpec:
         if self.warmup is None:
             return None
         fn = None if params is None else _call_warm_up(self.warmup)
-        key = (
-            self.warmup
-            if fn is None
-            else (
+        key: object = self.warmup
+        if fn is not None and params is not None:
+            key = (
                 self.warmup,
                 repr(sorted(params.items(), key=lambda kv: kv[0])),
                 bool(getattr(instance, "dense", True)),
             )
-        )
         with _WARM_LOCK:
             if key in _WARMED or self.warmup in _WARMED:
                 return None
             t0 = time.perf_counter()
             try:
                 if fn is not None:
-                    fn(dict(params), instance)
+                    fn(dict(params or {}), instance)
                 else:
-                    fn = _import_target(key) if isinstance(key, str) else key
-                    fn()
+                    plain = _import_target(self.warmup) if isinstance(self.warmup, str) else self.warmup
+                    plain()
             except Exception as exc:  # a warm-up only saves time; it must never be what breaks a solve
                 warnings.warn(
                     f"warm-up of method {self.name!r} ({key!r}) failed: {error_message(exc)}",

@@ -40,6 +40,8 @@ SETUP_COMMANDS = (
     "pip install ",
     "python -m pip install ",
     "ruff check",
+    "ruff format --check",
+    "mypy",
     "mkdocs build",
     "pytest",
 )
@@ -230,7 +232,7 @@ def test_the_dev_tools_are_a_dependency_group_the_test_command_installs():
     meta = tomllib.loads((REPO / "pyproject.toml").read_text())
     group = meta["dependency-groups"]["test"]
     names = {re.match(r"[A-Za-z0-9_.-]+", s).group(0).lower() for s in group}
-    assert {"pytest", "ruff", "hypothesis", "nbmake"} <= names, f"the test group holds {group}"
+    assert {"pytest", "ruff", "mypy", "hypothesis", "nbmake"} <= names, f"the test group holds {group}"
     assert "test" not in meta["project"]["optional-dependencies"], "the dev tools are a group, not an extra"
     tests = [c for c in _readme_setup_commands() if "pytest" in c]
     assert len(tests) == 1, tests
@@ -238,6 +240,8 @@ def test_the_dev_tools_are_a_dependency_group_the_test_command_installs():
     upgrade = next(i for i, p in enumerate(parts) if p.startswith("python -m pip install ") and '"pip>=25.1"' in p)
     grouped = next(i for i, p in enumerate(parts) if p.startswith("pip install ") and "--group test" in p)
     assert upgrade < grouped, f"pip >= 25.1 (for --group) must be installed before the group: {tests[0]!r}"
+    for check in ("ruff check .", "ruff format --check .", "mypy", "mkdocs build --strict"):
+        assert check in parts, f"the test command runs {check!r} (the hygiene CI holds the code to): {tests[0]!r}"
 
 
 def test_the_method_table_lists_every_registered_method():
