@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import argparse
 import os
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -56,7 +58,8 @@ def solution_file(folder: Path, f: C.InstanceFile, method: str) -> Path | None:
     return found[0] if len(found) == 1 else None
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
+    """The command-line options."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--method", default="grip", help="one registry name, '+refine' allowed (default: grip)")
     ap.add_argument("--cities", default=",".join(CITIES), help="comma-separated, four for a full 2 x 2 figure")
@@ -71,7 +74,50 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tag", default="", help="suffix of the output file names, for another configuration")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     C.add_redo_option(ap)
-    args = C.parse_args(ap, argv)
+    return ap
+
+
+def _panel(ax: Any, f: C.InstanceFile, row: dict | None, solutions: Path, method: str) -> list[str]:
+    """Draw instance ``f``'s solution by ``method`` on ``ax`` (a failed panel without one); its table row."""
+    inst = mssbcr.read_instance(f.file)
+    label = CITY_LABEL.get(f.kind, f.kind)
+    sol_file = solution_file(solutions, f, method)
+    if row is None or row["error"] or sol_file is None:
+        why = "not run" if row is None else (row["error"] or "no solution file")
+        plot_solution(inst, None, ax=ax, title=f"{label}: {method} failed\n{why[:70]}", legend=False)
+        return [label, f.path, "", "", "", "", why[:120].replace("|", "/")]
+    sol = mssbcr.read_solution(sol_file)
+    ev = mssbcr.evaluate(inst, sol)
+    plot_solution(
+        inst,
+        sol,
+        ax=ax,
+        title=f"{label} ⟨{f.num_agents},{f.num_nodes}⟩, {method}\nR={ev.reward:,.0f}  VLP={ev.vlp:.3f}",
+        legend=True,
+    )
+    return [label, f.path, f"{ev.reward:,.0f}", f"{ev.rpcb:,.1f}", f"{ev.vlp:.3f}", f"{row['time_s']:.2f}", ""]
+
+
+def _figure(
+    instances: Sequence[C.InstanceFile], rows: dict[str, dict], files: dict[str, Path], method: str
+) -> list[list[str]]:
+    """The 2 x 2 figure, saved to ``files["png"]`` (panels in ``instances`` order, the rest blank); the
+    table rows of the panels."""
+    fig, axes = C.new_figure(2, 2, 12.0, 12.0)
+    table = []
+    for k, ax in enumerate(axes.ravel()):
+        if k >= len(instances):
+            ax.set_axis_off()
+            continue
+        f = instances[k]
+        table.append(_panel(ax, f, rows.get(f.path), files["solutions"], method))
+    files["png"].parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(files["png"], dpi=110)
+    return table
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = C.parse_args(_parser(), argv)
     runs = C.parse_methods(args.method)
     if len(runs) != 1:
         raise mssbcr.InvalidParameterError(f"--method must name one method, got {args.method!r}")
@@ -96,37 +142,7 @@ def main(argv: list[str] | None = None) -> int:
         limit=lambda r, n: C.time_limit_for(r, n, args.time_limit),
     )
     rows = {r["instance"]: r for r in C.load_rows(files["csv"], instances) if r["method"] == run.name}
-
-    fig, axes = C.new_figure(2, 2, 12.0, 12.0)
-    table = []
-    for k, ax in enumerate(axes.ravel()):
-        if k >= len(instances):
-            ax.set_axis_off()
-            continue
-        f = instances[k]
-        inst = mssbcr.read_instance(f.file)
-        row = rows.get(f.path)
-        label = CITY_LABEL.get(f.kind, f.kind)
-        sol_file = solution_file(files["solutions"], f, run.name)
-        if row is None or row["error"] or sol_file is None:
-            why = "not run" if row is None else (row["error"] or "no solution file")
-            plot_solution(inst, None, ax=ax, title=f"{label}: {run.name} failed\n{why[:70]}", legend=False)
-            table.append([label, f.path, "", "", "", "", why[:120].replace("|", "/")])
-            continue
-        sol = mssbcr.read_solution(sol_file)
-        ev = mssbcr.evaluate(inst, sol)
-        plot_solution(
-            inst,
-            sol,
-            ax=ax,
-            title=f"{label} ⟨{f.num_agents},{f.num_nodes}⟩, {run.name}\nR={ev.reward:,.0f}  VLP={ev.vlp:.3f}",
-            legend=True,
-        )
-        table.append(
-            [label, f.path, f"{ev.reward:,.0f}", f"{ev.rpcb:,.1f}", f"{ev.vlp:.3f}", f"{row['time_s']:.2f}", ""]
-        )
-    files["png"].parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(files["png"], dpi=110)
+    table = _figure(instances, rows, files, run.name)
 
     lines = [
         f"# Fig. 2: planned routes on the city data ({run.name})",

@@ -117,7 +117,8 @@ def paths(out_dir: Path, out: str = "grip_table1") -> dict[str, Path]:
     return {"csv": out_dir / f"{out}_records.csv", "md": out_dir / f"{out}.md"}
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
+    """The command-line options."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--count-nt", type=int, default=50)
     ap.add_argument("--count-gt", type=int, default=10)
@@ -144,26 +145,31 @@ def main(argv: list[str] | None = None) -> int:
         help="more GRIP policies, each run as grip[LABEL] (greedy decoding) at every scale",
     )
     C.add_stem_options(ap, "grip_table1")
-    args = ap.parse_args(argv)
-    args.methods, args.only_first_scales = C.split_names(args.methods), C.split_names(args.only_first_scales)
-    root = args.out_dir.resolve()
-    C.quiet_instance_warnings()
-    import torch
+    return ap
 
-    torch.set_num_threads(1)
-    extra = C.parse_extra(args.extra_checkpoint)
-    runs, limits = method_runs(args.methods, args.time_limit, args.checkpoint, extra)
+
+def _scales(args: argparse.Namespace) -> list[tuple[str, tuple[int, int], int]]:
+    """``(group, (M, N), count)`` of each scale to run: Table 1's, or the ``--scales`` subset of them."""
     scales = [("NT", s, args.count_nt) for s in NT] + [("GT", s, args.count_gt) for s in GT]
     if args.scales:
         wanted = C.parse_sizes(args.scales)
         scales = [x for x in scales if x[1] in wanted]
-    instances: list[C.InstanceFile] = []
-    for _group, size, count in scales:
-        instances += C.ensure_instances(root, "table1_instances", "uniform", [size], count)
-    files = paths(root, args.out)
-    redone = C.redo([files["csv"]], args.redo)
+    return scales
+
+
+def _run(
+    args: argparse.Namespace,
+    root: Path,
+    runs: Sequence[C.MethodRun],
+    limits: dict[str, float | None],
+    instances: Sequence[C.InstanceFile],
+    csv: Path,
+) -> None:
+    """Solve: ``--redo`` and the settings check first, then every method at every scale except those of
+    ``--only-first-scales``, which run at :data:`FIRST_SCALES` only."""
+    redone = C.redo([csv], args.redo)
     C.check_settings(
-        files["csv"],
+        csv,
         {
             **{f"time_limit[{r.name}]": limits[r.name] for r in runs},
             **C.params_settings(runs),
@@ -179,14 +185,22 @@ def main(argv: list[str] | None = None) -> int:
             C.run_methods(
                 group_instances,
                 group_runs,
-                files["csv"],
+                csv,
                 root=root,
                 jobs=args.jobs,
                 progress=not args.no_progress,
                 limit=lambda r, n: limits[r.name],
             )
-    rows = C.load_rows(files["csv"], instances)
-    command = C.command_line("grip_table1", argv)
+
+
+def _markdown(
+    rows: Sequence[dict],
+    scales: Sequence[tuple[str, tuple[int, int], int]],
+    methods: Sequence[str],
+    command: str,
+    time_limit: float,
+) -> str:
+    """The summary: the counts, command and settings, the tables of :func:`table`, then the errors."""
     counts = {g: c for g, _s, c in scales}
     head = (
         f"# GRIP on Table 1 scales ({counts.get('NT', 0)} NT / {counts.get('GT', 0)} GT instances per scale, "
@@ -194,13 +208,34 @@ def main(argv: list[str] | None = None) -> int:
         f"Command: `{command}`; shared 2-core CPU, 1 torch thread; "
         f"total solve time {sum(r['time_s'] for r in rows if r['time_s'] == r['time_s']):.0f} s.\n"
         f"grip_best = samples={BEST_SAMPLES}, augment, rescore=8, then solve(refine=True), "
-        f"time_limit={args.time_limit} s.\n\n"
+        f"time_limit={time_limit} s.\n\n"
     )
-    text = (
+    return (
         head
-        + table(rows, [s for _g, s, _c in scales], [r.name for r in runs])
+        + table(rows, [s for _g, s, _c in scales], methods)
         + "".join(line + "\n" for line in C.errors_section(rows))
     )
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    args.methods, args.only_first_scales = C.split_names(args.methods), C.split_names(args.only_first_scales)
+    root = args.out_dir.resolve()
+    C.quiet_instance_warnings()
+    import torch
+
+    torch.set_num_threads(1)
+    extra = C.parse_extra(args.extra_checkpoint)
+    runs, limits = method_runs(args.methods, args.time_limit, args.checkpoint, extra)
+    scales = _scales(args)
+    instances: list[C.InstanceFile] = []
+    for _group, size, count in scales:
+        instances += C.ensure_instances(root, "table1_instances", "uniform", [size], count)
+    files = paths(root, args.out)
+    _run(args, root, runs, limits, instances, files["csv"])
+    rows = C.load_rows(files["csv"], instances)
+    command = C.command_line("grip_table1", argv)
+    text = _markdown(rows, scales, [r.name for r in runs], command, args.time_limit)
     files["md"].write_text(text)
     print(text)
     print(f"wrote {files['csv']} and {files['md']}")

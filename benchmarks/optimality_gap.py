@@ -642,7 +642,8 @@ def _bound_tables(records: Sequence[dict], order: Sequence[str]) -> list[str]:
     return lines
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
+    """The command-line options: the common ones and the exact, anytime and curve steps'."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     C.add_common_options(ap, methods=METHODS, count=100)
     ap.add_argument("--sizes", default=",".join(f"{m}x{n}" for m, n in SIZES), help="comma-separated MxN")
@@ -656,19 +657,21 @@ def main(argv: list[str] | None = None) -> int:
         help=f"methods whose incumbent curves are recorded (default: {CURVE_METHODS}); '' for none",
     )
     ap.add_argument("--curve-count", type=int, default=5, help="instances per size with curves (default 5)")
-    args = C.parse_args(ap, argv)
-    runs = C.parse_methods(args.methods)
-    exact = C.parse_methods(args.exact)
-    anytime = C.parse_methods(args.anytime)
-    curve_runs = C.parse_methods(args.curve_methods) if args.curve_methods.strip() else []
-    sizes = C.parse_sizes(args.sizes)
-    limits = C.parse_floats(args.anytime_limits, "--anytime-limits")
-    if not (math.isfinite(args.exact_time_limit) and args.exact_time_limit > 0):
-        raise mssbcr.InvalidParameterError(f"--exact-time-limit must be finite and > 0, got {args.exact_time_limit}")
-    files = paths(args.out, args.tag, limits)
-    progress = not args.no_progress
-    instances = C.ensure_instances(args.out, "gap_instances", "uniform", sizes, args.count, args.seed)
+    return ap
 
+
+def _run_results(
+    args: argparse.Namespace,
+    instances: Sequence[C.InstanceFile],
+    files: dict[str, Any],
+    exact: Sequence[C.MethodRun],
+    runs: Sequence[C.MethodRun],
+    anytime: Sequence[C.MethodRun],
+    limits: Sequence[float],
+) -> None:
+    """Steps 2 to 4 of the module docstring, up to the curves: the exact runs, the methods, and the anytime
+    methods at each limit, each into its results CSV (``--redo`` applied first)."""
+    progress = not args.no_progress
     redo_curves(files["curves"], args.redo)
     redone = C.redo([files["exact"], files["methods"], *files["anytime"].values()], args.redo)
     C.check_settings(files["exact"], {f"time_limit[{r.name}]": args.exact_time_limit for r in exact}, forget=redone)
@@ -712,15 +715,29 @@ def main(argv: list[str] | None = None) -> int:
             progress=progress,
             limit=lambda r, n, lim=lim: lim,
         )
-    if curve_runs:
-        curve_limits = {r.name: args.exact_time_limit if r.exact else max(limits) for r in curve_runs}
-        chosen = [f for f in instances if f.seed < args.seed + args.curve_count]
-        C.warm_up(curve_runs)  # imports and compilation out of the first curve's clock
-        made = run_curves(chosen, curve_runs, files["curves"], curve_limits)
-        print(f"{made} incumbent curve run(s) added to {files['curves']}")
 
+
+def _run_curve_step(
+    args: argparse.Namespace,
+    instances: Sequence[C.InstanceFile],
+    path: Path,
+    curve_runs: Sequence[C.MethodRun],
+    limits: Sequence[float],
+) -> None:
+    """The incumbent curves of ``curve_runs`` on the first ``--curve-count`` instances of each size."""
+    if not curve_runs:
+        return
+    curve_limits = {r.name: args.exact_time_limit if r.exact else max(limits) for r in curve_runs}
+    chosen = [f for f in instances if f.seed < args.seed + args.curve_count]
+    C.warm_up(curve_runs)  # imports and compilation out of the first curve's clock
+    made = run_curves(chosen, curve_runs, path, curve_limits)
+    print(f"{made} incumbent curve run(s) added to {path}")
+
+
+def _study_of(out: Path, tag: str, instances: Sequence[C.InstanceFile], limits: Sequence[float]) -> dict[str, Any]:
+    """:func:`load_study` restricted to this run's ``instances`` and anytime ``limits``."""
     keep = {f.path for f in instances}
-    study = load_study(args.out, args.tag)
+    study = load_study(out, tag)
     study["exact_rows"] = [r for r in study["exact_rows"] if r["instance"] in keep]
     study["records"] = [r for r in study["records"] if r["instance"] in keep]
     study["anytime"] = {
@@ -729,6 +746,26 @@ def main(argv: list[str] | None = None) -> int:
     study["curves"] = [c for c in study["curves"] if c["instance"] in keep]
     study["optima"] = {k: v for k, v in study["optima"].items() if k in keep}
     study["bounds"] = {k: v for k, v in study["bounds"].items() if k in keep}
+    return study
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = C.parse_args(_parser(), argv)
+    runs = C.parse_methods(args.methods)
+    exact = C.parse_methods(args.exact)
+    anytime = C.parse_methods(args.anytime)
+    curve_runs = C.parse_methods(args.curve_methods) if args.curve_methods.strip() else []
+    sizes = C.parse_sizes(args.sizes)
+    limits = C.parse_floats(args.anytime_limits, "--anytime-limits")
+    if not (math.isfinite(args.exact_time_limit) and args.exact_time_limit > 0):
+        raise mssbcr.InvalidParameterError(f"--exact-time-limit must be finite and > 0, got {args.exact_time_limit}")
+    files = paths(args.out, args.tag, limits)
+    instances = C.ensure_instances(args.out, "gap_instances", "uniform", sizes, args.count, args.seed)
+
+    _run_results(args, instances, files, exact, runs, anytime, limits)
+    _run_curve_step(args, instances, files["curves"], curve_runs, limits)
+
+    study = _study_of(args.out, args.tag, instances, limits)
     grid = np.geomspace(1e-3, max([args.exact_time_limit, *limits]), 400)
     curve_means = curve_gaps(study["curves"], study["optima"], grid)
     names = [r.name for r in [*exact, *runs]]

@@ -61,7 +61,11 @@ def paths(out: Path, tag: str = "") -> dict[str, Path]:
     }
 
 
-def aggregate(rows: Sequence[dict]) -> dict[tuple[str, tuple[int, int], str], dict[str, float]]:
+#: ``(city, (M, N), method) -> means``, as :func:`aggregate` gives them.
+Agg = dict[tuple[str, tuple[int, int], str], dict[str, float]]
+
+
+def aggregate(rows: Sequence[dict]) -> Agg:
     """``(city, (M, N), method) -> {n, R, RPCB, VLP, time, failed}`` over the rows without an error."""
     groups: dict[tuple[str, tuple[int, int], str], list[dict]] = {}
     for r in rows:
@@ -93,11 +97,9 @@ def ranking(values: dict[str, float], rel_tol: float = 1e-9) -> str:
     return text
 
 
-def summary_markdown(
-    rows: Sequence[dict], cities: Sequence[str], sizes: Sequence[tuple[int, int]], methods: Sequence[str], command: str
-) -> str:
-    agg = aggregate(rows)
-    lines = [
+def _intro_lines(command: str) -> list[str]:
+    """The summary's title, the notes on what is (not) comparable with the paper, and the command."""
+    return [
         "# Table 2: methods on the city incident data",
         "",
         "City instances from `mssbcr.generators.incidents` (all points of each city, K-Means into M + N "
@@ -117,31 +119,44 @@ def summary_markdown(
         f"Command: `{command}`",
         "",
     ]
-    for city in cities:
-        lines += [f"## {CITY_LABEL.get(city, city)}", ""]
-        table = []
-        for size in sizes:
-            m, n = size
-            for name in methods:
-                a = agg.get((city, size, name))
-                p = PAPER.get(city, {}).get(PAPER_NAME.get(name, ""), {}).get(size)
-                cells = [f"⟨{m},{n}⟩", name]
-                if a is None or a["n"] == 0:
-                    cells += ["0" if a is None else f"0 ({a['failed']} failed)", "", "", "", ""]
-                else:
-                    n_text = str(a["n"]) + (f" ({a['failed']} failed)" if a["failed"] else "")
-                    rpcb = C.fmt(a["RPCB"], 0 if a["RPCB"] >= 100 else 3)
-                    cells += [n_text, C.fmt(a["R"], 1), rpcb, C.fmt(a["VLP"]), C.fmt(a["time"], 2)]
-                cells += ["", "", ""] if p is None else [C.fmt(p[0], 0), C.fmt(p[1]), C.fmt(p[2])]
-                table.append(cells)
-        lines += C.md_table(
+
+
+def _city_row(agg: Agg, city: str, size: tuple[int, int], name: str) -> list[str]:
+    """One row of a city's table: our means for method ``name`` at ``size`` beside the paper's."""
+    m, n = size
+    a = agg.get((city, size, name))
+    p = PAPER.get(city, {}).get(PAPER_NAME.get(name, ""), {}).get(size)
+    cells = [f"⟨{m},{n}⟩", name]
+    if a is None or a["n"] == 0:
+        cells += ["0" if a is None else f"0 ({a['failed']} failed)", "", "", "", ""]
+    else:
+        n_text = str(a["n"]) + (f" ({a['failed']} failed)" if a["failed"] else "")
+        rpcb = C.fmt(a["RPCB"], 0 if a["RPCB"] >= 100 else 3)
+        cells += [n_text, C.fmt(a["R"], 1), rpcb, C.fmt(a["VLP"]), C.fmt(a["time"], 2)]
+    cells += ["", "", ""] if p is None else [C.fmt(p[0], 0), C.fmt(p[1]), C.fmt(p[2])]
+    return cells
+
+
+def _city_section(agg: Agg, city: str, sizes: Sequence[tuple[int, int]], methods: Sequence[str]) -> list[str]:
+    """The section of one city: a row per size and method (:func:`_city_row`)."""
+    table = [_city_row(agg, city, size, name) for size in sizes for name in methods]
+    return [
+        f"## {CITY_LABEL.get(city, city)}",
+        "",
+        *C.md_table(
             ["size", "method", "n", "R", "RPCB", "VLP", "time", "paper R", "paper RPCB", "paper VLP"],
             table,
             "llrrrrrrrr",
-        )
-        lines.append("")
+        ),
+        "",
+    ]
 
-    lines += [
+
+def _rankings_section(
+    agg: Agg, cities: Sequence[str], sizes: Sequence[tuple[int, int]], methods: Sequence[str]
+) -> list[str]:
+    """The method rankings by mean R per city and size: the paper's, ours of its methods, ours of all."""
+    lines = [
         "## Rankings by mean R",
         "",
         "`paper`: the paper's order of EL, Greedy and GRIP; `ours (paper's methods)`: our order of the same "
@@ -151,7 +166,7 @@ def summary_markdown(
     table = []
     for city in cities:
         for size in sizes:
-            paper = {k: v[size][0] for k, v in PAPER.get(city, {}).items() if size in v}
+            theirs = {k: v[size][0] for k, v in PAPER.get(city, {}).items() if size in v}
             ours_paper = {
                 PAPER_NAME[m]: agg[(city, size, m)]["R"]
                 for m in methods
@@ -164,14 +179,18 @@ def summary_markdown(
                 [
                     CITY_LABEL.get(city, city),
                     f"⟨{size[0]},{size[1]}⟩",
-                    ranking(paper) or "(not in paper)",
+                    ranking(theirs) or "(not in paper)",
                     ranking(ours_paper),
                     ranking(ours),
                 ]
             )
     lines += C.md_table(["city", "size", "paper", "ours (paper's methods)", "ours (all)"], table, "lllll")
     lines.append("")
+    return lines
 
+
+def _vlp_section(agg: Agg, cities: Sequence[str], sizes: Sequence[tuple[int, int]]) -> list[str]:
+    """Our VLP of the paper's methods beside the paper's (no section when no such method ran)."""
     vlp_rows = []
     for city in cities:
         for size in sizes:
@@ -190,10 +209,27 @@ def summary_markdown(
                         f"{a['VLP'] - p[2]:+.3f}",
                     ]
                 )
-    if vlp_rows:
-        lines += ["## VLP against the paper", ""]
-        lines += C.md_table(["city", "size", "method", "our VLP", "paper VLP", "difference"], vlp_rows, "lllrrr")
-        lines.append("")
+    if not vlp_rows:
+        return []
+    return [
+        "## VLP against the paper",
+        "",
+        *C.md_table(["city", "size", "method", "our VLP", "paper VLP", "difference"], vlp_rows, "lllrrr"),
+        "",
+    ]
+
+
+def summary_markdown(
+    rows: Sequence[dict], cities: Sequence[str], sizes: Sequence[tuple[int, int]], methods: Sequence[str], command: str
+) -> str:
+    """The summary: a table per city beside the paper's Table 2, the rankings by mean R, and VLP against the
+    paper, then the errors of ``rows``."""
+    agg = aggregate(rows)
+    lines = _intro_lines(command)
+    for city in cities:
+        lines += _city_section(agg, city, sizes, methods)
+    lines += _rankings_section(agg, cities, sizes, methods)
+    lines += _vlp_section(agg, cities, sizes)
     return C.markdown(lines, rows)
 
 
