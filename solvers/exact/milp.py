@@ -173,21 +173,12 @@ def _build(
     return build(instance, graphs, groups, classes, deadline, rewards)
 
 
-def _highs(
-    mod: _Model,
-    params: MilpParams,
-    seconds: float,
-    seed: int,
-    int_rewards: bool,
-    hint: np.ndarray | None,
-    on_solution,
-    tight: bool = False,
-) -> Any:
+def _highs_lp(mod: _Model) -> Any:
+    """The cvxpy standard-form data of ``mod`` as a ``highspy.HighsLp`` (integer columns at least 0, binary ones at
+    most 1)."""
     import highspy
 
     data = mod.data
-    h = new_highs(verbose=bool(params.log))
-    h.setOptionValue("output_flag", bool(params.log))
     A = data["A"].tocsc()
     b = data["b"]
     n_eq = data["dims"].zero
@@ -213,22 +204,47 @@ def _highs(
     lp.a_matrix_.value_ = A.data
     kinds = highspy.HighsVarType
     lp.integrality_ = [kinds.kInteger if v else kinds.kContinuous for v in mod.is_int]
-    h.passModel(lp)
-    if mod.cut_blocks:  # all cut rows in one call (one row at a time costs seconds on large models)
-        import scipy.sparse as sp
+    return lp
 
-        lo_rows = np.concatenate([lo_ for lo_, _ in mod.cut_blocks])
-        rows = sp.vstack([m for _, m in mod.cut_blocks], format="csr")
-        rows.sort_indices()
-        h.addRows(
-            len(lo_rows),
-            lo_rows.astype(np.float64),
-            np.full(len(lo_rows), highspy.kHighsInf),
-            rows.nnz,
-            rows.indptr[:-1].astype(np.int32),
-            rows.indices.astype(np.int32),
-            rows.data.astype(np.float64),
-        )
+
+def _add_cut_rows(h: Any, mod: _Model) -> None:
+    """All of ``mod``'s cut rows in one ``addRows`` call (one row at a time costs seconds on large models)."""
+    import highspy
+    import scipy.sparse as sp
+
+    lo_rows = np.concatenate([lo_ for lo_, _ in mod.cut_blocks])
+    rows = sp.vstack([m for _, m in mod.cut_blocks], format="csr")
+    rows.sort_indices()
+    h.addRows(
+        len(lo_rows),
+        lo_rows.astype(np.float64),
+        np.full(len(lo_rows), highspy.kHighsInf),
+        rows.nnz,
+        rows.indptr[:-1].astype(np.int32),
+        rows.indices.astype(np.int32),
+        rows.data.astype(np.float64),
+    )
+
+
+def _highs(
+    mod: _Model,
+    params: MilpParams,
+    seconds: float,
+    seed: int,
+    int_rewards: bool,
+    hint: np.ndarray | None,
+    on_solution,
+    tight: bool = False,
+) -> Any:
+    """HiGHS run on ``mod`` for ``seconds`` (warm-started from ``hint``, incumbents to ``on_solution``; ``tight``:
+    feasibility tolerances 1e-10); returns the ``highspy.Highs`` object after the run."""
+    import highspy
+
+    h = new_highs(verbose=bool(params.log))
+    h.setOptionValue("output_flag", bool(params.log))
+    h.passModel(_highs_lp(mod))
+    if mod.cut_blocks:
+        _add_cut_rows(h, mod)
     h.setOptionValue("time_limit", max(float(seconds), 0.01))
     h.setOptionValue("threads", int(params.workers))
     h.setOptionValue("random_seed", int(seed) % (2**31 - 1))

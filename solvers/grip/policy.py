@@ -355,6 +355,56 @@ def _seed_twins(
     return committed
 
 
+def _encode_replicated(model: GripPolicy, batch: Batch, S: int) -> tuple[Batch, torch.Tensor, torch.Tensor]:
+    """The encoder run once on ``batch``; ``(batch, node embeddings, agent embeddings)`` with every instance
+    repeated ``S`` times in a row (``B * S`` rows, the samples of an instance side by side)."""
+    rep = (lambda t: t.repeat_interleave(S, dim=0)) if S > 1 else (lambda t: t)
+    h, f = model.encoder(batch.nodes, batch.agents, batch.node_mask, batch.agent_mask)
+    big = Batch(
+        rep(batch.nodes),
+        rep(batch.node_mask),
+        rep(batch.agents),
+        rep(batch.agent_mask),
+        tuple(sz for sz in batch.sizes for _ in range(S)),
+    )
+    return big, rep(h), rep(f)
+
+
+def _round_logp(
+    model: GripPolicy,
+    big: Batch,
+    geo: Geometry,
+    h: torch.Tensor,
+    f: torch.Tensor,
+    committed: torch.Tensor,
+    proj: tuple[torch.Tensor, torch.Tensor],
+    free: torch.Tensor,
+    K: int,
+    unassigned_bias: float,
+) -> torch.Tensor:
+    """One round's log-probabilities ``(BS, N, M + 1)`` given ``committed``; with fewer than ``N`` free nodes per
+    row (``K`` at most) the head scores the free ones only and the committed nodes' rows are 0 (ignored)."""
+    nmask = big.node_mask
+    M = big.agent_mask.shape[1]
+    if K < nmask.shape[1]:  # score the free nodes only (first in each row; the rest are committed nodes, ignored)
+        rows = free.to(torch.uint8).argsort(dim=1, descending=True, stable=True)[:, :K]
+        sub = torch.log_softmax(_biased(model.head(big, geo, h, f, committed, rows, proj), unassigned_bias), -1)
+        return torch.zeros((*nmask.shape, M + 1), dtype=sub.dtype, device=sub.device).scatter(
+            1, rows[..., None].expand(*rows.shape, M + 1), sub
+        )
+    return torch.log_softmax(_biased(model.head(big, geo, h, f, committed, None, proj), unassigned_bias), -1)
+
+
+def _choose(logp: torch.Tensor, nmask: torch.Tensor, greedy: bool, generator: torch.Generator | None) -> torch.Tensor:
+    """Each node's choice ``(BS, N)``: the argmax of ``logp`` (greedy) or a draw from it (padding nodes: uniform)."""
+    if greedy:
+        return logp.argmax(dim=-1)
+    M1 = logp.shape[-1]
+    probs = torch.nan_to_num(logp.exp(), nan=0.0).reshape(-1, M1)
+    probs = torch.where(nmask.reshape(-1, 1), probs, torch.full_like(probs, 1.0 / M1))
+    return torch.multinomial(probs, 1, generator=generator).reshape(nmask.shape)
+
+
 def decode_rounds(
     model: GripPolicy,
     batch: Batch,
@@ -383,16 +433,7 @@ def decode_rounds(
     """
     B, N = batch.node_mask.shape
     S = num_samples
-    rep = (lambda t: t.repeat_interleave(S, dim=0)) if S > 1 else (lambda t: t)
-    h, f = model.encoder(batch.nodes, batch.agents, batch.node_mask, batch.agent_mask)
-    big = Batch(
-        rep(batch.nodes),
-        rep(batch.node_mask),
-        rep(batch.agents),
-        rep(batch.agent_mask),
-        tuple(sz for sz in batch.sizes for _ in range(S)),
-    )
-    h, f = rep(h), rep(f)
+    big, h, f = _encode_replicated(model, batch, S)
     geo = Geometry.of(big)
     M = batch.agent_mask.shape[1]
     nmask = big.node_mask
@@ -406,20 +447,8 @@ def decode_rounds(
         K = int(free.sum(dim=1).max())
         if K == 0:  # every node committed
             break
-        if K < N:  # score the free nodes only (first in each row; the rest are committed nodes, ignored)
-            rows = free.to(torch.uint8).argsort(dim=1, descending=True, stable=True)[:, :K]
-            sub = torch.log_softmax(_biased(model.head(big, geo, h, f, committed, rows, proj), unassigned_bias), -1)
-            logp = torch.zeros((*nmask.shape, M + 1), dtype=sub.dtype, device=sub.device).scatter(
-                1, rows[..., None].expand(*rows.shape, M + 1), sub
-            )
-        else:
-            logp = torch.log_softmax(_biased(model.head(big, geo, h, f, committed, None, proj), unassigned_bias), -1)
-        if greedy:
-            choice = logp.argmax(dim=-1)
-        else:
-            probs = torch.nan_to_num(logp.exp(), nan=0.0).reshape(-1, M + 1)
-            probs = torch.where(nmask.reshape(-1, 1), probs, torch.full_like(probs, 1.0 / (M + 1)))
-            choice = torch.multinomial(probs, 1, generator=generator).reshape(nmask.shape)
+        logp = _round_logp(model, big, geo, h, f, committed, proj, free, K, unassigned_bias)
+        choice = _choose(logp, nmask, greedy, generator)
         conf = logp.gather(2, choice[..., None])[..., 0]
         if r == rounds - 1:
             committed = torch.where(free & (choice < M), choice, committed)

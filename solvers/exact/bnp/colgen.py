@@ -74,29 +74,14 @@ class ColumnGeneration:
                 on_slow = None
             if not self.solve_lp(within):
                 return bound, None, False
-            sol = self.h.getSolution()
-            x = np.asarray(sol.col_value)
-            y = np.asarray(sol.row_dual)
-            pi_lp = y[: self.N].copy()  # maximisation: HiGHS's duals of <= rows are >= 0
-            pi_lp = np.where(forced, pi_lp, np.maximum(pi_lp, 0.0))
-            # nodes in no type's graph: their dual plays no part in pricing (keep the bound tight)
-            free = ~allowed.any(axis=0) & ~forced
-            pi_lp[free] = 0.0
-            mu_lp = np.maximum(y[self.N :], 0.0)
+            x, pi_lp, mu_lp = self._lp_solution(allowed, forced)
             a = alpha if center is not None else 0.0
-            if a > 0.0:
-                pi = a * center[0] + (1.0 - a) * pi_lp
-                mu = a * center[1] + (1.0 - a) * mu_lp
-            else:
-                pi, mu = pi_lp, mu_lp
+            pi, mu = _smoothed(center, a, pi_lp, mu_lp)
             lp_value = float(self.h.getInfo().objective_function_value)
-            improving = 0  # new columns with a positive reduced cost at the LP's duals
-            if self.prm.heuristic_neighbours > 0:
-                for t in range(self.T):
-                    routes, _, _ = self.price(t, allowed, forb[t], pi, float(mu[t]), False, forced, within)
-                    improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))
-                if improving:
-                    continue
+            if self.prm.heuristic_neighbours > 0 and self._heuristic_round(
+                allowed, forb, forced, pi, mu, pi_lp, mu_lp, within
+            ):
+                continue  # heuristic columns improve the LP: re-solve it before exact pricing
             lift = None if plain else self._lift(state, pi, mu)
             improving, ubs, exact_all, full = self._exact_round(
                 allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift, within
@@ -121,6 +106,29 @@ class ColumnGeneration:
                 if full and exact_all:
                     return bound, x, True
                 # a pricing ran out of its time slice (now doubled) without a column: price again
+
+    def _lp_solution(self, allowed, forced) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(x, pi, mu)`` of the LP just solved: its solution, its node duals (made ``>= 0`` except at forced nodes,
+        0 at nodes in no type's graph) and its type duals (``>= 0``)."""
+        sol = self.h.getSolution()
+        x = np.asarray(sol.col_value)
+        y = np.asarray(sol.row_dual)
+        pi_lp = y[: self.N].copy()  # maximisation: HiGHS's duals of <= rows are >= 0
+        pi_lp = np.where(forced, pi_lp, np.maximum(pi_lp, 0.0))
+        # nodes in no type's graph: their dual plays no part in pricing (keep the bound tight)
+        free = ~allowed.any(axis=0) & ~forced
+        pi_lp[free] = 0.0
+        mu_lp = np.maximum(y[self.N :], 0.0)
+        return x, pi_lp, mu_lp
+
+    def _heuristic_round(self, allowed, forb, forced, pi, mu, pi_lp, mu_lp, within: Deadline) -> int:
+        """Heuristic pricing of every type at duals ``pi, mu``; the number of new columns with a positive reduced
+        cost at the LP's duals ``pi_lp, mu_lp``."""
+        improving = 0
+        for t in range(self.T):
+            routes, _, _ = self.price(t, allowed, forb[t], pi, float(mu[t]), False, forced, within)
+            improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))
+        return improving
 
     def _exact_round(
         self, allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift, within: Deadline
@@ -171,3 +179,12 @@ class ColumnGeneration:
         if state.best is None:
             return -math.inf
         return state.value
+
+
+def _smoothed(
+    center: tuple[np.ndarray, np.ndarray] | None, a: float, pi_lp: np.ndarray, mu_lp: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Wentges-smoothed duals ``a * center + (1 - a) * LP duals``; the LP's own duals when ``a`` is 0."""
+    if a > 0.0:
+        return a * center[0] + (1.0 - a) * pi_lp, a * center[1] + (1.0 - a) * mu_lp
+    return pi_lp, mu_lp
