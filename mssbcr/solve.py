@@ -39,10 +39,13 @@ def _check_scale(instance: Instance, specs: list[registry.MethodSpec]) -> None:
 
 def _warm_up(specs: list[registry.MethodSpec], params: dict[str, Any], instance: Instance) -> list[float]:
     """Compilation and weight loading, once per process, are not the method's time: the warm-ups' seconds, run
-    before the clock; none for a call in its methods' light tier (small instances: nothing to compile)."""
+    before the clock. A call in its methods' light tier (small instances: nothing to compile) has none, but
+    what the tier's decision itself loaded (weights) counts when it took a noticeable time (over 1 ms)."""
     own = [params if i == 0 else {} for i in range(len(specs))]
+    t0 = time.perf_counter()
     if all(s.light(p, instance) for s, p in zip(specs, own, strict=True)):
-        return []
+        spent = time.perf_counter() - t0
+        return [spent] if spent > 1e-3 else []
     return [w for w in (s.warm_up(p, instance) for s, p in zip(specs, own, strict=True)) if w is not None]
 
 

@@ -224,13 +224,20 @@ def warm_up(params: dict[str, Any] | None = None, instance: Any = None) -> None:
 
 def tier(params: dict[str, Any], instance: Any) -> bool:
     """``MethodSpec.tier`` of ``grip``: a greedy one pass (no samples, no search, no ``refine_top``) on a small
-    instance runs its rollouts in plain Python (:func:`solvers.routing.jit.interpret`), with nothing to warm up;
-    anything else warms up as it always did."""
+    instance runs its rollouts in plain Python (:func:`solvers.routing.jit.interpret`), with nothing to compile;
+    the shipped weights are read here (numpy, no torch), before the clock. Anything else warms up as it always
+    did."""
     from solvers.routing.jit import interpret
 
     if params.get("search") or params.get("samples") or params.get("refine_top") or params.get("checkpoint"):
         return False
-    return interpret(params, instance)
+    if not interpret(params, instance):
+        return False
+    from solvers.grip.checkpoint import NUMPY, load_policy, resolve_checkpoint
+
+    if resolve_checkpoint(None).is_file():
+        load_policy(None, NUMPY)  # cached per process: the weights are not the call's time
+    return True
 
 
 def teacher(name: str, time_limit: float | None) -> Callable[[Instance], Any]:

@@ -25,6 +25,8 @@ import sys
 import time
 from typing import Any
 
+import numpy as np
+
 #: An instance with at most this many nodes may run interpreted (a ⟨5,50⟩ insertion: 0.06 s, GRIP: 0.9 s).
 MAX_NODES = 64
 #: CPU seconds of this process after which even small instances run compiled (what loading the cache costs).
@@ -72,7 +74,8 @@ class Kernel:
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         if not _STATE["compiled"]:
             if _STATE["interpreted"] and not any(getattr(a, "size", 0) > MAX_ELEMENTS for a in args):
-                return self.py_func(*args, **kwargs)
+                with np.errstate(over="ignore"):  # integer wrap-around (the xorshift generators), as compiled
+                    return self.py_func(*args, **kwargs)
             compile_all()
         return self.dispatcher()(*args, **kwargs)
 
@@ -100,7 +103,7 @@ def compile_all() -> None:
         if not isinstance(namespace, dict):
             continue
         for name, value in list(namespace.items()):
-            if isinstance(value, Kernel):
+            if type(value) is Kernel:  # type(), not isinstance(): no __class__ lookups on foreign objects
                 namespace[name] = value.dispatcher()
 
 

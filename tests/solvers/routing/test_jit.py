@@ -23,7 +23,7 @@ from solvers.routing import jit
 out = {}
 for method in sys.argv[1:]:
     res = mssbcr.solve(uniform(5, 50, seed=3), method)
-    out[method] = [res.reward, [list(t) for t in res.solution.tours], "warmup_s" in res.stats]
+    out[method] = [res.reward, [list(t) for t in res.solution.tours], res.stats.get("warmup_s", 0.0)]
 out["numba"] = "numba" in sys.modules
 out["compiled"] = jit.compiled()
 big = mssbcr.solve(uniform(5, 120, seed=3), "insertion")  # above MAX_NODES: the process compiles
@@ -50,7 +50,8 @@ def test_a_small_first_call_runs_interpreted_with_the_compiled_answers():
     full = _probe({jit.ENV_VAR: "always"}, *methods)
     for m in methods:
         assert light[m][:2] == full[m][:2], m  # the same reward and tours as the compiled kernels
-        assert not light[m][2]  # nothing warmed up for the light call
+        # nothing compiled before the light call: no warm-up, or only GRIP's weights (numpy, well under 1 s)
+        assert light[m][2] == 0.0 if m != "grip" else light[m][2] < 1.0
 
 
 def test_a_kernel_is_its_python_function_while_interpreted(monkeypatch):
