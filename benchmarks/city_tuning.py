@@ -3,7 +3,7 @@
 Each value of one ``city`` parameter runs at ``--time-limit`` (or for ``--iterations``, which a loaded machine
 does not change) in this process after one ``insertion``; the line shows the reward's ratio to that
 ``insertion``, the iterations and the improvements. The defaults' comments (``region`` 24, ``neighbours`` 24,
-``REFILL_K``, ``threshold`` 4) cite these runs:
+``REFILL_K``, ``threshold`` 2) cite these runs:
 
     python -m benchmarks.city_tuning --param region --values 8,12,24,48
     python -m benchmarks.city_tuning --param neighbours --values 16,24,32,40,48

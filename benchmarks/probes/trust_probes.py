@@ -39,30 +39,17 @@ class Ctx:
 
     def py(self, code: str, timeout: float = 300, env: dict | None = None, cwd: Path | None = None):
         """Run ``code`` in a fresh interpreter; returns (rc, stdout, stderr, wall seconds)."""
-        t0 = time.perf_counter()
-        try:
-            p = subprocess.run(
-                [sys.executable, "-c", textwrap.dedent(code)],
-                capture_output=True,
-                text=True,
-                timeout=timeout,
-                env=env or self.env,
-                cwd=cwd or self.work,
-            )
-            return p.returncode, p.stdout, p.stderr, time.perf_counter() - t0
-        except subprocess.TimeoutExpired as e:
-            return None, e.stdout or "", e.stderr or "", time.perf_counter() - t0
+        return self._run([sys.executable, "-c", textwrap.dedent(code)], timeout, env, cwd)
 
     def cli(self, *args: str, timeout: float = 300, env: dict | None = None, cwd: Path | None = None):
+        """Run ``mssbcr ARGS`` in a fresh interpreter; returns (rc, stdout, stderr, wall seconds)."""
+        return self._run([sys.executable, "-m", "mssbcr", *args], timeout, env, cwd)
+
+    def _run(self, cmd: list[str], timeout: float, env: dict | None, cwd: Path | None):
         t0 = time.perf_counter()
         try:
             p = subprocess.run(
-                [sys.executable, "-m", "mssbcr", *args],
-                capture_output=True,
-                text=True,
-                timeout=timeout,
-                env=env or self.env,
-                cwd=cwd or self.work,
+                cmd, capture_output=True, text=True, timeout=timeout, env=env or self.env, cwd=cwd or self.work
             )
             return p.returncode, p.stdout, p.stderr, time.perf_counter() - t0
         except subprocess.TimeoutExpired as e:

@@ -158,14 +158,8 @@ class GripParams:
         """The Stage III-V configuration of these parameters."""
         from .rollout import RolloutConfig
 
-        return RolloutConfig(
-            alpha=self.alpha,
-            pruning=self.pruning,
-            reoptimize=self.reoptimize,
-            reinsert=STAGES[self.stages][1],
-            polish=self.polish,
-            exchange=self.exchange if STAGES[self.stages][1] else False,
-        )
+        reinsert = STAGES[self.stages][1]
+        return RolloutConfig.of(self, reinsert=reinsert, exchange=self.exchange if reinsert else False)
 
     def empty_start_for(self, num_nodes: int) -> bool:
         """Whether a decoding at ``num_nodes`` nodes also scores the empty start (see ``empty_start``)."""

@@ -51,6 +51,7 @@ from __future__ import annotations
 
 from collections import namedtuple
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -90,6 +91,13 @@ class RolloutConfig:
     reinsert: bool = True
     polish: int = 0
     exchange: bool = False
+
+    @classmethod
+    def of(cls, options: Any, **fields: Any) -> RolloutConfig:
+        """The rollout options of a GRIP parameters or training object (its ``alpha``, ``pruning``,
+        ``reoptimize`` and ``polish``), with ``fields`` on top."""
+        common = {name: getattr(options, name) for name in ("alpha", "pruning", "reoptimize", "polish")}
+        return cls(**{**common, **fields})
 
     def __post_init__(self) -> None:
         a = self.alpha

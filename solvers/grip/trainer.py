@@ -213,13 +213,7 @@ class TrainConfig:
 
     @property
     def rollout(self) -> RolloutConfig:
-        return RolloutConfig(
-            alpha=self.alpha,
-            pruning=self.pruning,
-            reoptimize=self.reoptimize,
-            reinsert=self.reinsert,
-            polish=self.polish,
-        )
+        return RolloutConfig.of(self, reinsert=self.reinsert)
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)

@@ -6,16 +6,19 @@
    among its ``region`` nearest (a patch that usually spans several neighbouring tours), re-optimise the tours
    that lost nodes with granular 2-opt + or-opt, and refill with the lazy insertion from the removed nodes
    and the unserved nodes next to them. The result is kept when it collects more reward, the same reward
-   with less total length, or (threshold acceptance, ``threshold``) at most a falling allowance less reward;
+   with less total length, or (record-to-record travel, ``threshold``) at most a falling allowance below the
+   best reward met;
    otherwise only the touched tours are restored. The answer is the best state met. Every step touches a
    region of the city, never all N sites, so an iteration costs the same at 10,000 or 100,000 sites.
 
 This is the decomposition of POPMUSIC / FILO in its simplest form: each subproblem is a few neighbouring
-routes plus the free sites they can reach, solved by the same local greedy. Threshold acceptance (Dueck and
-Scheuer's) lets the walk leave a local optimum. On the tuning instance (uniform ⟨50,10000⟩ seed 5, which no
-table reports) at 20,000 iterations, an allowance of 0 / 1 / 2 / 4 / 8 mean rewards reaches 1.051x / 1.068x /
-1.074x / 1.076x / 1.071x its ``insertion`` (``python -m benchmarks.city_tuning --param threshold --values
-0,1,2,4,8 --iterations 20000``): the default is 4.
+routes plus the free sites they can reach, solved by the same local greedy. Record-to-record travel (Dueck's)
+lets the walk leave a local optimum without drifting: a step is kept when it ends at most an allowance below the
+best reward met. On the tuning instance (uniform ⟨50,10000⟩ seed 5, which no table reports) at 20,000
+iterations an allowance of 0 / 1 / 2 / 4 / 8 mean rewards reaches 1.051x / 1.064x / 1.072x / 1.069x / 1.071x
+its ``insertion`` (``python -m benchmarks.city_tuning --param threshold --values 0,1,2,4,8 --iterations
+20000``): the default is 2. (Measured from the current state instead, plain threshold accepting, 4 reached
+1.076x there but drifted below its own start on the street grid.)
 Deterministic for a given ``seed`` and ``iterations`` (with ``time_limit=None``). Reports the certified
 :func:`mssbcr.bounds.knapsack_bound` as its bound.
 """
@@ -38,7 +41,7 @@ from ._granular import Granular, GranularState
 DEFAULT_ITERATIONS = 2_000
 
 #: The default ``threshold`` of the acceptance (see :class:`CityParams`).
-THRESHOLD = 4.0
+THRESHOLD = 2.0
 
 #: At most this many served nodes removed per iteration (the default ``region``).
 REGION = 24
@@ -52,8 +55,9 @@ class CityParams:
     - ``region``: at most this many served nodes removed per iteration (the picked node's nearest).
     - ``iterations``: ruin-and-recreate iterations (``None``: until the time limit, or
       :data:`DEFAULT_ITERATIONS` without one).
-    - ``threshold``: threshold acceptance; a step may lose up to this many times the mean reward of a served
-      node, the allowance falling linearly to 0 over the run (0: only improvements are kept).
+    - ``threshold``: record-to-record travel; a step may end up to this many times the mean reward of a served
+      node below the best reward met, the allowance falling linearly to 0 over the run (0: only improvements
+      are kept).
     """
 
     neighbours: int = gk.DEFAULT_K
@@ -90,9 +94,9 @@ def _search(
 ) -> tuple[int, int]:
     """Ruin and recreate on ``st`` (in place) until ``iterations`` or the deadline: ``(iterations, improvements)``.
 
-    Threshold acceptance: a step may lose up to ``threshold`` times the mean reward of a served node at the
-    start, falling linearly to 0 at the end (of the iterations, or of the time to the deadline); ``st`` ends
-    as the best state met."""
+    Record-to-record travel: a step may end up to ``threshold`` times the mean reward of a served node (at the
+    start) below the best reward met, the allowance falling linearly to 0 at the end (of the iterations, or of
+    the time to the deadline); ``st`` ends as the best state met."""
     kept = st.copy()
     arew = np.array([st.rewards[st.T[j, : st.cnt[j]] - st.D].sum() for j in range(st.cnt.shape[0])])
     served = max(1, int((st.where >= 0).sum()))

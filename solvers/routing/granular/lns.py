@@ -130,9 +130,10 @@ def _refill_candidates(nbr, where, nodes, cand, mark):
 
 
 @njit_cached
-def _settle(geo, st, kept, arew, agents, reward, length, seen, touched, out, thr, dirty):
-    """Keep the state when it collects more reward, as much with less length, or (threshold acceptance) at
-    most ``thr`` less reward; then copy its changed tours into ``kept = (bT, bcnt, blens)`` and ``arew`` and
+def _settle(geo, st, kept, arew, agents, reward, length, seen, touched, out, thr, dirty, record):
+    """Keep the state when it collects more reward, as much with less length, or (record-to-record travel)
+    at most ``thr`` less than the best state's reward ``record``; then copy its changed tours into
+    ``kept = (bT, bcnt, blens)`` and ``arew`` and
     mark them in ``dirty``; else restore the changed tours from ``kept``. Returns the kept ``(reward,
     length)``; ``out[0:3]`` count the improvements and the reward and length moved."""
     T, cnt, lens, _caps, _starts, _ends, _where, _posn, rewards = st
@@ -163,7 +164,7 @@ def _settle(geo, st, kept, arew, agents, reward, length, seen, touched, out, thr
     if (
         new_reward > reward + tol
         or (new_reward >= reward - tol and new_length < length - 1e-12)
-        or (thr > 0.0 and reward - thr <= new_reward < reward - tol)
+        or (thr > 0.0 and record - thr <= new_reward < reward - tol)
     ):
         if new_reward > reward + tol:
             out[0] += 1
@@ -233,12 +234,13 @@ def restore_best_nb(geo, st, best):
 
 @njit_cached
 def lns_nb(geo, nbr, rptr, ridx, st, hp, kept, arew, mode, region, iterations, state, out, thr, best):
-    """``iterations`` ruin-and-recreate steps (see :mod:`solvers.heuristics.city`) on the state ``st``, whose
-    copy ``kept = (bT, bcnt, blens)`` and per-agent rewards ``arew`` it keeps equal to the state between
-    steps. A step that loses at most ``thr`` reward is accepted too; ``best = (gT, gcnt, glens, dirty, gval)``
-    keeps the best state met (``gval = [reward, length]``; ``dirty``: the tours that differ from it). Random
-    draws from the xorshift ``state`` (returned). ``out`` accumulates ``[improvements, reward delta, length
-    delta, heap overflows, iterations]``; a heap overflow ends the call early (the caller grows the heap)."""
+    """``iterations`` ruin-and-recreate steps (see :mod:`solvers.heuristics.city`) on the state ``st``, whose copy
+    ``kept = (bT, bcnt, blens)`` and per-agent rewards ``arew`` it keeps equal to the state between steps. A step
+    that ends at most ``thr`` below the best reward met is accepted too (record-to-record travel); ``best = (gT,
+    gcnt, glens, dirty, gval)`` keeps the best state met (``gval = [reward, length]``; ``dirty``: the tours that
+    differ from it). Random draws from the xorshift ``state`` (returned). ``out`` accumulates ``[improvements,
+    reward delta, length delta, heap overflows, iterations]``; a heap overflow ends the call early (the caller grows
+    the heap)."""
     where = st[6]
     hsize = hp[7]
     N = where.shape[0]
@@ -266,7 +268,9 @@ def lns_nb(geo, nbr, rptr, ridx, st, hp, kept, arew, mode, region, iterations, s
         hsize[0] = 0
         push_nodes_nb(geo, nbr, st, hp, mode, cand[:nc], agents)
         fill_nb(geo, nbr, rptr, ridx, st, hp, mode, 0, 0, 1 << 62)
-        reward, length = _settle(geo, st, kept, arew, agents, reward, length, seen, touched, out, thr, best[3])
+        reward, length = _settle(
+            geo, st, kept, arew, agents, reward, length, seen, touched, out, thr, best[3], best[4][0]
+        )
         _keep_best(st, best, reward, length)
         if hsize[1] != 0:
             out[3] += 1
