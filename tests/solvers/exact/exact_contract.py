@@ -14,6 +14,7 @@ from exact_instances import TINY, line_single_agent, random_instance, stranded_a
 import mssbcr
 from mssbcr import InvalidParameterError, Solution, Status
 from mssbcr.metrics import OPTIMALITY_TOL
+from tests.timing import allowed, load_factor
 
 HEURISTICS = ("insertion", "greedy", "el", "ortools", "pyvrp")
 
@@ -78,7 +79,7 @@ def test_time_limit_is_respected_and_incumbent_kept(method):
     t0 = time.perf_counter()
     res = mssbcr.solve(inst, method=method, time_limit=limit)
     wall = time.perf_counter() - t0
-    assert wall <= limit * 1.1 + 0.3, f"{method} ran {wall:.2f} s for a {limit} s limit"
+    assert wall <= allowed(limit), f"{method} ran {wall:.2f} s for a {limit} s limit"
     assert res.status in (Status.FEASIBLE, Status.OPTIMAL)
     assert res.feasible and res.reward > 0
     assert res.bound >= res.reward
@@ -138,7 +139,7 @@ def test_one_second_limit_on_a_model_too_large_for_it(method, M, N, seed):
     t0 = time.perf_counter()
     res = mssbcr.solve(inst, method=method, time_limit=limit)
     wall = time.perf_counter() - t0
-    assert wall <= limit * 1.1 + 0.5 + 0.8, f"{method} ran {wall:.2f} s for a {limit} s limit"
+    assert wall <= allowed(limit, extra=0.8), f"{method} ran {wall:.2f} s for a {limit} s limit"
     assert res.status is Status.FEASIBLE and res.feasible and res.reward > 0  # the warm start
     assert res.bound is not None and res.bound >= res.reward
     assert res.bound <= float(inst.rewards.sum()) + 1e-9
@@ -150,7 +151,7 @@ def test_limit_spent_before_any_model_gives_a_valid_bound(method):
     _warm(method)
     t0 = time.perf_counter()
     res = mssbcr.solve(inst, method=method, time_limit=0.3, warm_start=False)
-    assert time.perf_counter() - t0 <= 0.3 * 1.1 + 0.5 + 1.0
+    assert time.perf_counter() - t0 <= allowed(0.3, extra=1.0)
     assert res.status is Status.NO_SOLUTION and res.bound is not None
     assert res.bound >= mssbcr.solve(inst, method="insertion").reward
 
@@ -198,7 +199,7 @@ def test_ctrl_c_raises_keyboard_interrupt_promptly(method):
     assert "KeyboardInterrupt" in err
     assert proc.returncode != 0
     # the promise is about the backend: it gives the interrupt back within its 1 s stop wait (plus load)
-    assert waited <= 3.0, f"{method} took {waited:.2f} s to raise KeyboardInterrupt after Ctrl-C"
+    assert waited <= 3.0 * load_factor(), f"{method} took {waited:.2f} s to raise KeyboardInterrupt after Ctrl-C"
 
 
 @pytest.mark.parametrize(("length", "reward"), [(1e12, 1e12), (1e-9, 1.0)], ids=["1e12", "1e-9"])

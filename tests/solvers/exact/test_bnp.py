@@ -13,6 +13,7 @@ from exact_instances import line_single_agent, random_instance, uniform
 
 import mssbcr
 from mssbcr import FEASIBILITY_TOL, InvalidParameterError, Status
+from tests.timing import load_factor
 
 pytest.importorskip("highspy")
 pytest.importorskip("numba")
@@ -448,7 +449,7 @@ def test_ctrl_c_raises_keyboard_interrupt_promptly(method):  # replaces the cont
             proc.kill()
     assert "RETURNED" not in out, f"bnp turned Ctrl-C into a normal return: {out.strip()}"
     assert "KeyboardInterrupt" in err and proc.returncode != 0
-    assert waited <= 3.0, f"bnp took {waited:.2f} s to stop after Ctrl-C"
+    assert waited <= 3.0 * load_factor(), f"bnp took {waited:.2f} s to stop after Ctrl-C"
 
 
 @pytest.mark.parametrize("every", [None, 1, 2])

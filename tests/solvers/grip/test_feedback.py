@@ -23,6 +23,7 @@ from solvers.grip.trainer import (
     init_from,
     train,
 )
+from tests.timing import allowed
 
 torch = pytest.importorskip("torch")
 
@@ -228,7 +229,7 @@ def test_sampling_the_shipped_feedback_model_honours_the_time_limit():
     inst = uniform(5, 50, seed=1)
     start = time.perf_counter()
     res = mssbcr.solve(inst, "grip", samples=1024, augment=True, time_limit=0.4)
-    assert time.perf_counter() - start <= 0.4 * 1.1 + 0.5
+    assert time.perf_counter() - start <= allowed(0.4)
     assert res.stats["evaluated"] >= 1 and res.feasible
 
 

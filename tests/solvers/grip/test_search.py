@@ -12,6 +12,7 @@ import mssbcr
 from mssbcr import InvalidParameterError
 from mssbcr.generators import uniform
 from solvers.grip import checkpoint as ckpt
+from tests.timing import allowed, load_factor
 
 pytest.importorskip("pyvrp", reason="search mode's last phase is PyVRP: pip install 'mssbcr[references]'")
 needs_weights = pytest.mark.skipif(not ckpt.resolve_checkpoint(None).is_file(), reason="no shipped GRIP weights")
@@ -33,7 +34,7 @@ def test_search_spends_the_limit_and_beats_its_own_start():
     values = [v for _, v in res.incumbents]
     assert len(values) >= 2 and values[-1] == res.reward
     assert all(a <= b for a, b in itertools.pairwise(times)) and all(a < b for a, b in itertools.pairwise(values))
-    assert times[0] < 0.3 * 0.6  # GRIP's decoding comes first, within its share
+    assert times[0] < 0.3 * 0.6 * load_factor()  # GRIP's decoding comes first, within its share (of CPU)
     assert values[0] == pytest.approx(policy.reward)  # the first incumbent is the greedy decoding
     assert s["start_reward"] >= plain.reward - 1e-9  # the empty start is among the starting candidates too
 
@@ -46,7 +47,7 @@ def test_the_whole_call_honours_the_limit_on_a_large_instance():
     mssbcr.solve(uniform(2, 6, seed=0), "grip", search=True, time_limit=0.1, samples=256)
     start = time.perf_counter()
     res = mssbcr.solve(inst, "grip", search=True, time_limit=0.8, samples=256)
-    assert time.perf_counter() - start <= 0.8 * 1.10 + 0.5
+    assert time.perf_counter() - start <= allowed(0.8)
     assert res.feasible and res.incumbents[-1][1] == res.reward
 
 

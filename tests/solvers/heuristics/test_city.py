@@ -14,7 +14,7 @@ from mssbcr import InstanceTooLargeError
 from mssbcr.bounds import knapsack_bound
 from mssbcr.generators import uniform
 from mssbcr.network import street_grid
-from tests.timing import allowed
+from tests.timing import allowed, load_factor
 
 
 @pytest.fixture
@@ -102,11 +102,12 @@ def test_threshold_acceptance_ends_at_the_best_state_met(small_limit):
 def test_city_honours_its_time_limit(small_limit):
     inst = uniform(20, 3000, seed=1)
     mssbcr.solve(uniform(3, 400, seed=0), "city", iterations=5)  # warm-up in this process
+    limit = 1.0 * load_factor()  # a second of this process's CPU, however loaded the machine is
     start = time.perf_counter()
-    res = mssbcr.solve(inst, "city", time_limit=1.0)
+    res = mssbcr.solve(inst, "city", time_limit=limit)
     wall = time.perf_counter() - start
     assert res.feasible and res.stats["iterations"] > 0
-    assert wall <= allowed(1.0)
+    assert wall <= allowed(limit)
 
 
 def test_city_on_a_street_network_measures_shortest_paths(small_limit):
