@@ -303,8 +303,9 @@ def test_stopping_early_cancels_the_rest(executor, instance_dir):
 
 def test_tasks_cancelled_on_the_cluster_raise_connection_error(executor, instance_dir):
     tasks = _tasks(instance_dir, seeds=(0,))
-    # the others wait 8 s: on a clean checkout the first task may spend seconds compiling (cold numba caches)
-    fn = functools.partial(_slow_after_first, run_task, tasks[0].key, 8.0)
+    # the others wait 20 s (they are cancelled before): on a clean checkout the first task may spend many
+    # seconds compiling (cold numba caches, in a worker that earlier tests switched to the compiled kernels)
+    fn = functools.partial(_slow_after_first, run_task, tasks[0].key, 20.0)
     gen = executor.map_unordered(fn, tasks)
     assert row_key(next(gen)) == tasks[0].key  # the only fast task
     distributed = pytest.importorskip("distributed")

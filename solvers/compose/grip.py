@@ -227,9 +227,10 @@ def tier(params: dict[str, Any], instance: Any) -> bool:
     instance runs its rollouts in plain Python (:func:`solvers.routing.jit.interpret`), with nothing to compile;
     the shipped weights are read here (numpy, no torch), before the clock. Anything else warms up as it always
     did."""
-    from solvers.routing.jit import interpret
+    from solvers.routing.jit import compile_all, interpret
 
     if params.get("search") or params.get("samples") or params.get("refine_top") or params.get("checkpoint"):
+        compile_all()  # this call runs compiled (and so does the process from now on)
         return False
     if not interpret(params, instance):
         return False

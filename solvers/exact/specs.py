@@ -10,6 +10,7 @@ def _solver(name: str, requires: tuple[str, ...], description: str) -> MethodSpe
         name=name,
         target=f"solvers.compose.exact:{name.upper()}",
         warmup=f"solvers.compose.exact:warm_up_{name}",
+        tier="solvers.routing.jit:compiled_tier",
         description=description,
         requires=requires,
         extra="exact",

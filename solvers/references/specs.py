@@ -10,6 +10,7 @@ def _reference(name: str, module: str, description: str, **flags: bool) -> Metho
         name=name,
         target=f"solvers.references.{module}:run",
         warmup=f"solvers.references.warmup:{name}",
+        tier="solvers.routing.jit:compiled_tier",
         description=description,
         requires=(name,),
         extra="references",

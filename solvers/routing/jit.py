@@ -133,6 +133,13 @@ def interpret(params: Any, instance: Any) -> bool:
     return False
 
 
+def compiled_tier(params: Any, instance: Any) -> bool:
+    """``MethodSpec.tier`` of a method that always runs compiled (the exact solvers, the references): the process
+    switches to the compiled tier before the call, whatever an earlier small call chose."""
+    compile_all()
+    return False
+
+
 __all__ = [
     "BUDGET_CPU_S",
     "ENV_VAR",
@@ -141,6 +148,7 @@ __all__ = [
     "Kernel",
     "compile_all",
     "compiled",
+    "compiled_tier",
     "interpret",
     "njit_cached",
 ]
