@@ -27,6 +27,22 @@ def _cut(params: Mapping[str, Any]) -> dict[str, Any]:
     return {k: min(v, SMALLEST[k]) if k in SMALLEST and type(v) is int else v for k, v in params.items()}
 
 
+def _weights(params: Mapping[str, Any]) -> None:
+    """Load the weights of a greedy one pass on the CPU (the numpy forward's, cached per process) before the
+    clock, as the first warm-up did; other calls' weights load with their first warm-up."""
+    if params.get("samples") or params.get("device", "auto") not in ("auto", "cpu"):
+        return
+    from .checkpoint import NUMPY, load_policy
+    from .numpy_forward import serves
+
+    try:
+        checkpoint = params.get("checkpoint")
+        if serves(checkpoint, "cpu", 0):
+            load_policy(checkpoint, NUMPY)
+    except (InvalidParameterError, TypeError, ValueError, OSError):
+        return  # no weights, or bad parameters: the call itself reports them
+
+
 def grip(params: Mapping[str, Any], instance: Any = None) -> None:
     """The core's warm-up for a call's ``params`` (not search mode; ``instance``: unused, GRIP's kernels do
     not depend on it)."""
@@ -35,6 +51,7 @@ def grip(params: Mapping[str, Any], instance: Any = None) -> None:
     cut = _cut(params)
     key = repr(sorted(cut.items(), key=lambda kv: kv[0]))
     if key in _WARMED:
+        _weights(params)  # compiled already; the weights (cached per process) may have been dropped since
         return
     try:
         run(tiny_instance(), time_limit=None, seed=0, **cut)
