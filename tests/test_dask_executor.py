@@ -301,8 +301,19 @@ def test_stopping_early_cancels_the_rest(executor, instance_dir):
     assert _wait_until(lambda: not executor.client.futures), executor.client.futures
 
 
+def _warm_insertion() -> bool:
+    """In a worker: the tasks' method compiled and warmed up, so that its first task is fast whatever tier
+    (interpreted or compiled) earlier tests left the worker in."""
+    import mssbcr
+    from solvers.routing import jit
+
+    jit.compile_all()
+    return mssbcr.solve(mssbcr.generators.uniform(2, 5, seed=0), "insertion").feasible
+
+
 def test_tasks_cancelled_on_the_cluster_raise_connection_error(executor, instance_dir):
     tasks = _tasks(instance_dir, seeds=(0,))
+    assert all(executor.client.run(_warm_insertion).values())
     # the others wait 20 s (they are cancelled before): on a clean checkout the first task may spend many
     # seconds compiling (cold numba caches, in a worker that earlier tests switched to the compiled kernels)
     fn = functools.partial(_slow_after_first, run_task, tasks[0].key, 20.0)
