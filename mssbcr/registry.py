@@ -94,6 +94,24 @@ class MethodSpec:
     warmup: str | Callable[[], object] | None = None
     tier: str | Callable[[Any, Any], bool] | None = None
 
+    @classmethod
+    def in_package(
+        cls,
+        package: str,
+        name: str,
+        description: str,
+        *,
+        module: str | None = None,
+        attr: str = "run",
+        warmup: str | None = None,
+        **fields: Any,
+    ) -> MethodSpec:
+        """The spec of method ``name`` laid out as a backend package lays out its methods: the callable
+        ``<package>.<module>:<attr>`` (``module``: the method's name unless given) and the warm-up ``warmup``,
+        by default ``<package>.warmup:<name>``; ``fields``: the other attributes."""
+        target = f"{package}.{module or name}:{attr}"
+        return cls(name, target, description, warmup=warmup or f"{package}.warmup:{name}", **fields)
+
     def missing(self) -> list[str]:
         """Required modules that are not installed."""
         out = []

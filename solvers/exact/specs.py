@@ -6,12 +6,14 @@ from mssbcr.registry import MethodSpec
 def _solver(name: str, requires: tuple[str, ...], description: str) -> MethodSpec:
     """An exact method of the ``exact`` extra, anytime and warm-startable: the pipeline (warm start, then the
     solver ``solvers.exact.<name>:run``) declared in :mod:`solvers.compose.exact`, with its warm-up."""
-    return MethodSpec(
-        name=name,
-        target=f"solvers.compose.exact:{name.upper()}",
+    return MethodSpec.in_package(
+        "solvers.compose",
+        name,
+        description,
+        module="exact",
+        attr=name.upper(),
         warmup=f"solvers.compose.exact:warm_up_{name}",
         tier="solvers.routing.jit:compiled_tier",
-        description=description,
         requires=requires,
         extra="exact",
         exact=True,

@@ -5,14 +5,7 @@ from mssbcr.registry import MethodSpec
 
 def _heuristic(name: str, description: str, **flags: bool) -> MethodSpec:
     """A core heuristic, ``solvers.heuristics.<name>:run``, warmed up by ``solvers.heuristics.warmup:<name>``."""
-    return MethodSpec(
-        name=name,
-        target=f"solvers.heuristics.{name}:run",
-        warmup=f"solvers.heuristics.warmup:{name}",
-        tier="solvers.routing.jit:interpret",
-        description=description,
-        **flags,
-    )
+    return MethodSpec.in_package("solvers.heuristics", name, description, tier="solvers.routing.jit:interpret", **flags)
 
 
 INSERTION = _heuristic(

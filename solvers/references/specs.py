@@ -6,12 +6,12 @@ from mssbcr.registry import MethodSpec
 def _reference(name: str, module: str, description: str, **flags: bool) -> MethodSpec:
     """An anytime reference heuristic of the ``references`` extra that needs the package ``name``:
     ``solvers.references.<module>:run``, warmed up by ``solvers.references.warmup:<name>``."""
-    return MethodSpec(
-        name=name,
-        target=f"solvers.references.{module}:run",
-        warmup=f"solvers.references.warmup:{name}",
+    return MethodSpec.in_package(
+        "solvers.references",
+        name,
+        description,
+        module=module,
         tier="solvers.routing.jit:compiled_tier",
-        description=description,
         requires=(name,),
         extra="references",
         anytime=True,
