@@ -43,6 +43,7 @@ time), ``gap_distribution.png`` (box plots of gap and time per method, cumulativ
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -675,15 +676,8 @@ def _run_results(
     redo_curves(files["curves"], args.redo)
     redone = C.redo([files["exact"], files["methods"], *files["anytime"].values()], args.redo)
     C.check_settings(files["exact"], {f"time_limit[{r.name}]": args.exact_time_limit for r in exact}, forget=redone)
-    C.run_methods(
-        instances,
-        exact,
-        files["exact"],
-        root=args.out,
-        jobs=args.jobs,
-        progress=progress,
-        limit=lambda r, n: args.exact_time_limit,
-    )
+    run = functools.partial(C.run_methods, instances, root=args.out, jobs=args.jobs, progress=progress)
+    run(exact, files["exact"], limit=lambda r, n: args.exact_time_limit)
     C.check_settings(
         files["methods"],
         {
@@ -696,25 +690,13 @@ def _run_results(
         },
         forget=redone,
     )
-    C.run_methods(
-        instances,
+    run(
         runs,
         files["methods"],
-        root=args.out,
-        jobs=args.jobs,
-        progress=progress,
         limit=lambda r, n: args.exact_time_limit if r.exact else C.time_limit_for(r, n, args.time_limit),
     )
     for lim in limits:
-        C.run_methods(
-            instances,
-            anytime,
-            files["anytime"][lim],
-            root=args.out,
-            jobs=args.jobs,
-            progress=progress,
-            limit=lambda r, n, lim=lim: lim,
-        )
+        run(anytime, files["anytime"][lim], limit=lambda r, n, lim=lim: lim)
 
 
 def _run_curve_step(
