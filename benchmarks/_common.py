@@ -30,7 +30,7 @@ import json
 import math
 import re
 import warnings
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -589,6 +589,36 @@ def run_timed(
     return load_rows(csv_path, instances)
 
 
+def run_labelled(
+    csv_path: Path,
+    runs: Sequence[MethodRun],
+    limits: Mapping[str, float | None],
+    args: argparse.Namespace,
+    root: Path,
+    groups: Iterable[tuple[Sequence[InstanceFile], Sequence[MethodRun]]],
+) -> None:
+    """Solve into ``csv_path`` with a time limit per run label (``limits``): ``--redo`` and the settings check of
+    all ``runs`` first (their limits, parameters and weights), then :func:`run_methods` of each ``(instances,
+    runs)`` group that has both (``--jobs``, ``--no-progress``; keys relative to ``root``)."""
+    redone = redo([csv_path], args.redo)
+    check_settings(
+        csv_path,
+        {**{f"time_limit[{r.name}]": limits[r.name] for r in runs}, **params_settings(runs), **weights_settings(runs)},
+        forget=redone,
+    )
+    for group_instances, group_runs in groups:
+        if group_runs and group_instances:
+            run_methods(
+                group_instances,
+                group_runs,
+                csv_path,
+                root=root,
+                jobs=args.jobs,
+                progress=not args.no_progress,
+                limit=lambda r, n: limits[r.name],
+            )
+
+
 def report(md: str, md_path: Path, *written: Path) -> int:
     """Write the summary ``md`` to ``md_path``, print it and the files the script wrote; the exit status, 0."""
     md_path.write_text(md)
@@ -627,6 +657,7 @@ __all__ = [
     "redo",
     "report",
     "run_cli",
+    "run_labelled",
     "run_methods",
     "run_timed",
     "split_names",

@@ -168,25 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     runs, limits = variant_runs(var)
     instances = C.ensure_instances(root, "table1_instances", "uniform", SCALES, args.count)
     csv_path = root / f"{args.out}_records.csv"
-    redone = C.redo([csv_path], args.redo)
-    C.check_settings(
-        csv_path,
-        {
-            **{f"time_limit[{r.name}]": limits[r.name] for r in runs},
-            **C.params_settings(runs),
-            **C.weights_settings(runs),
-        },
-        forget=redone,
-    )
-    C.run_methods(
-        instances,
-        runs,
-        csv_path,
-        root=root,
-        jobs=args.jobs,
-        progress=not args.no_progress,
-        limit=lambda r, n: limits[r.name],
-    )
+    C.run_labelled(csv_path, runs, limits, args, root, [(instances, runs)])
     rows = C.load_rows(csv_path, instances)
     text = markdown(rows, [r.name for r in runs], args.count, C.command_line("grip_ablation", argv))
     (root / f"{args.out}.md").write_text(text)

@@ -167,30 +167,10 @@ def _run(
 ) -> None:
     """Solve: ``--redo`` and the settings check first, then every method at every scale except those of
     ``--only-first-scales``, which run at :data:`FIRST_SCALES` only."""
-    redone = C.redo([csv], args.redo)
-    C.check_settings(
-        csv,
-        {
-            **{f"time_limit[{r.name}]": limits[r.name] for r in runs},
-            **C.params_settings(runs),
-            **C.weights_settings(runs),
-        },
-        forget=redone,
-    )
     first = [r for r in runs if r.name in args.only_first_scales]
     every = [r for r in runs if r.name not in args.only_first_scales]
     first_instances = [f for f in instances if (f.num_agents, f.num_nodes) in FIRST_SCALES]
-    for group_runs, group_instances in ((every, instances), (first, first_instances)):
-        if group_runs and group_instances:
-            C.run_methods(
-                group_instances,
-                group_runs,
-                csv,
-                root=root,
-                jobs=args.jobs,
-                progress=not args.no_progress,
-                limit=lambda r, n: limits[r.name],
-            )
+    C.run_labelled(csv, runs, limits, args, root, [(instances, every), (first_instances, first)])
 
 
 def _markdown(
