@@ -89,6 +89,11 @@ def _rows(csv_path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+def _verdict(ok: bool, result: str) -> dict:
+    """A probe's answer: whether the promise held (``ok``) and what it saw (``result``)."""
+    return {"ok": ok, "result": result}
+
+
 # ------------------------------------------------------------------------------------------- certificates
 @probe
 def nonmetric_certificates(ctx: Ctx) -> dict:
@@ -105,12 +110,11 @@ def nonmetric_certificates(ctx: Ctx) -> dict:
     )
     lines = [ln for ln in p.stdout.splitlines() if "wrong certificates" in ln]
     if not lines:
-        return {"ok": False, "result": f"crashed rc={p.returncode}: {p.stderr.strip().splitlines()[-1:]}"}
+        return _verdict(False, f"crashed rc={p.returncode}: {p.stderr.strip().splitlines()[-1:]}")
     wrong = [int(ln.split(":")[1].split("/")[0]) for ln in lines]
-    return {
-        "ok": sum(wrong) == 0,
-        "result": "; ".join(ln.split(" (")[0] for ln in lines) + f" ({time.perf_counter() - t0:.0f} s)",
-    }
+    return _verdict(
+        sum(wrong) == 0, "; ".join(ln.split(" (")[0] for ln in lines) + f" ({time.perf_counter() - t0:.0f} s)"
+    )
 
 
 @probe
@@ -133,14 +137,14 @@ def milp_scaled_1e12(ctx: Ctx) -> dict:
     """
     rc, out, err, _ = ctx.py(code, timeout=300)
     if rc != 0:
-        return {"ok": False, "result": f"crashed: {err.strip().splitlines()[-1] if err.strip() else rc}"}
+        return _verdict(False, f"crashed: {err.strip().splitlines()[-1] if err.strip() else rc}")
     res = eval(out.strip().splitlines()[-1])
     good = sum(1 for st, eq in res if st == "optimal" and eq)
-    return {
-        "ok": good == len(res),
-        "result": f"{good}/{len(res)} scaled instances solved to the scaled optimum"
+    return _verdict(
+        good == len(res),
+        f"{good}/{len(res)} scaled instances solved to the scaled optimum"
         + ("" if good == len(res) else f" ({[st for st, eq in res if not eq][:1]})"),
-    }
+    )
 
 
 # ------------------------------------------------------------------------------------------- time limits
@@ -168,16 +172,15 @@ def _timed(ctx: Ctx, method: str, m: int, n: int, limit: float, cap: float, extr
     rc, out, err, _wall = ctx.py(code, timeout=cap)
     allowed = 1.1 * limit + 0.5
     if rc is None:
-        return {"ok": False, "result": f"{method} <{m},{n}> at {limit} s: killed after {cap:.0f} s"}
+        return _verdict(False, f"{method} <{m},{n}> at {limit} s: killed after {cap:.0f} s")
     if rc != 0:
-        return {"ok": False, "result": f"{method} <{m},{n}> at {limit} s: error {err.strip().splitlines()[-1:]}"}
+        return _verdict(False, f"{method} <{m},{n}> at {limit} s: error {err.strip().splitlines()[-1:]}")
     took, reward, status = out.split()[-3:]
     took = float(took)
-    return {
-        "ok": took <= allowed,
-        "result": f"{method} <{m},{n}> at {limit} s: {took:.1f} s (allowed "
-        f"{allowed:.1f}), {status}, R={float(reward):.2f}",
-    }
+    return _verdict(
+        took <= allowed,
+        f"{method} <{m},{n}> at {limit} s: {took:.1f} s (allowed {allowed:.1f}), {status}, R={float(reward):.2f}",
+    )
 
 
 #: The exact backends' time-limit probes: (method, M, N, limit, cap), each registered as ``<method>_time_<M>x<N>``.
@@ -203,14 +206,14 @@ def cold_numba_refine(ctx: Ctx) -> dict:
     with tempfile.TemporaryDirectory() as cache:
         rc, out, err, _ = ctx.py(code, timeout=200, env={**ctx.env, "NUMBA_CACHE_DIR": cache})
     if rc != 0:
-        return {"ok": False, "result": f"error {err.strip().splitlines()[-1:]}"}
+        return _verdict(False, f"error {err.strip().splitlines()[-1:]}")
     w1, r1, rt1, w2, r2 = map(float, out.split()[-5:])
     ok = abs(r1 - r2) <= 1e-6 * max(1, r2) and rt1 <= 1.6
-    return {
-        "ok": ok,
-        "result": f"cold cache: first call R={r1:.2f} (time_s {rt1:.1f}, wall {w1:.1f} s), "
+    return _verdict(
+        ok,
+        f"cold cache: first call R={r1:.2f} (time_s {rt1:.1f}, wall {w1:.1f} s), "
         f"warm call R={r2:.2f} (wall {w2:.1f} s)",
-    }
+    )
 
 
 @probe
@@ -227,9 +230,9 @@ def cold_grip_first_call(ctx: Ctx) -> dict:
     with tempfile.TemporaryDirectory() as cache:
         rc, out, err, _ = ctx.py(code, timeout=200, env={**ctx.env, "NUMBA_CACHE_DIR": cache})
     if rc != 0:
-        return {"ok": False, "result": f"error {err.strip().splitlines()[-1:]}"}
+        return _verdict(False, f"error {err.strip().splitlines()[-1:]}")
     wall, rt, rew = map(float, out.split()[-3:])
-    return {"ok": rt <= 2.7, "result": f"grip at 2 s, cold cache: time_s {rt:.1f}, wall {wall:.1f} s, R={rew:.2f}"}
+    return _verdict(rt <= 2.7, f"grip at 2 s, cold cache: time_s {rt:.1f}, wall {wall:.1f} s, R={rew:.2f}")
 
 
 # ------------------------------------------------------------------------------------------- interrupts
@@ -252,11 +255,11 @@ def _ctrl_c(ctx: Ctx, method: str) -> dict:
     done = [r for r in rows if not r.get("error")]
     errs = [r for r in rows if r.get("error")]
     ok = rc == 130 and not errs and len(done) <= 1
-    return {
-        "ok": ok,
-        "result": f"{method}: exit {rc}, {len(done)} ok row(s) and {len(errs)} error row(s) "
+    return _verdict(
+        ok,
+        f"{method}: exit {rc}, {len(done)} ok row(s) and {len(errs)} error row(s) "
         f"written after Ctrl-C at 6 s (3 instances x 20 s)",
-    }
+    )
 
 
 @probe
@@ -281,11 +284,11 @@ def rerun_other_time_limit(ctx: Ctx) -> dict:
     has_col = bool(rows) and "time_limit" in rows[0]
     refused = rc not in (0, None) and "Traceback" not in se
     ok = (has_col and len(rows) == 6) or (refused and len(rows) == 3)
-    return {
-        "ok": ok,
-        "result": f"rerun at another limit: exit {rc}, {len(rows)} rows, time_limit column "
+    return _verdict(
+        ok,
+        f"rerun at another limit: exit {rc}, {len(rows)} rows, time_limit column "
         f"{'yes' if has_col else 'no'}; {(so + se).strip().splitlines()[-1][:90] if (so + se).strip() else ''}",
-    }
+    )
 
 
 @probe
@@ -319,7 +322,7 @@ def kill_parent_workers(ctx: Ctx) -> dict:
             k.kill()
         results.append((sig.name, len(kids), len(alive)))
     ok = all(a == 0 for _, _, a in results)
-    return {"ok": ok, "result": "; ".join(f"{s}: {a} of {k} worker(s) alive 5 s later" for s, k, a in results)}
+    return _verdict(ok, "; ".join(f"{s}: {a} of {k} worker(s) alive 5 s later" for s, k, a in results))
 
 
 @probe
@@ -338,10 +341,10 @@ def symlink_lock(ctx: Ctx) -> dict:
     rows = _rows(real)
     keys = [(r["instance"], r["method"], r["seed"]) for r in rows]
     dup = len(keys) - len(set(keys))
-    return {
-        "ok": dup == 0 and rc not in (0, None),
-        "result": f"second batch through a symlink: exit {rc}, {dup} duplicate key(s) in {len(rows)} rows",
-    }
+    return _verdict(
+        dup == 0 and rc not in (0, None),
+        f"second batch through a symlink: exit {rc}, {dup} duplicate key(s) in {len(rows)} rows",
+    )
 
 
 @probe
@@ -351,10 +354,9 @@ def out_not_a_csv(ctx: Ctx) -> dict:
     f.write_bytes(b'{"keep": "me"}')
     rc, _, _err, _ = ctx.cli("solve", str(d), "--method", "greedy", "--out", str(f), "--no-progress")
     kept = f.read_bytes() == b'{"keep": "me"}'
-    return {
-        "ok": kept and rc not in (0, None),
-        "result": f"--out on a JSON file: exit {rc}, file {'kept' if kept else 'OVERWRITTEN'}",
-    }
+    return _verdict(
+        kept and rc not in (0, None), f"--out on a JSON file: exit {rc}, file {'kept' if kept else 'OVERWRITTEN'}"
+    )
 
 
 @probe
@@ -395,11 +397,11 @@ def solution_names(ctx: Ctx) -> dict:
     rows = _rows(ctx.work / "sn.csv")
     ok_rows = [r for r in rows if not r["error"]]
     ok = len(files) == len(names) and len(ok_rows) == len(names) and not any(outside.iterdir())
-    return {
-        "ok": ok,
-        "result": f"6 runs with colliding/non-ASCII/long names: exit {rc}, {len(files)} solution "
+    return _verdict(
+        ok,
+        f"6 runs with colliding/non-ASCII/long names: exit {rc}, {len(files)} solution "
         f"file(s), {len(ok_rows)} ok row(s)",
-    }
+    )
 
 
 # ------------------------------------------------------------------------------------------- one sentence
@@ -427,7 +429,7 @@ def deep_nesting(ctx: Ctx) -> dict:
         rc, _, err, _ = ctx.cli(*args)
         outs.append((args[0], rc, "Traceback" in err))
     ok = all(rc not in (0, None) and not tb for _, rc, tb in outs)
-    return {"ok": ok, "result": ", ".join(f"{c} exit {rc}{' TRACEBACK' if tb else ''}" for c, rc, tb in outs)}
+    return _verdict(ok, ", ".join(f"{c} exit {rc}{' TRACEBACK' if tb else ''}" for c, rc, tb in outs))
 
 
 @probe
@@ -443,10 +445,7 @@ def huge_digits(ctx: Ctx) -> dict:
         _rc2, _, _err2, _ = ctx.cli("solve", str(f), "--method", "greedy", "--out", str(ctx.work / "h.csv"))
         outs.append((len(lit), rc, "Traceback" in err, _one_sentence(rc, err)))
     ok = all(os_ for *_, os_ in outs)
-    return {
-        "ok": ok,
-        "result": ", ".join(f"{n} digits: exit {rc}{' TRACEBACK' if tb else ''}" for n, rc, tb, _ in outs),
-    }
+    return _verdict(ok, ", ".join(f"{n} digits: exit {rc}{' TRACEBACK' if tb else ''}" for n, rc, tb, _ in outs))
 
 
 @probe
@@ -466,10 +465,10 @@ def params_file(ctx: Ctx) -> dict:
             "solve", str(d), "--method", "greedy", "--out", str(ctx.work / "pf.csv"), "--params-file", str(f)
         )
         outs.append((label, rc, _one_sentence(rc, err)))
-    return {
-        "ok": all(o for *_, o in outs),
-        "result": ", ".join(f"{lab}: exit {rc}{'' if o else ' (not one sentence)'}" for lab, rc, o in outs),
-    }
+    return _verdict(
+        all(o for *_, o in outs),
+        ", ".join(f"{lab}: exit {rc}{'' if o else ' (not one sentence)'}" for lab, rc, o in outs),
+    )
 
 
 @probe
@@ -488,10 +487,10 @@ def train_without_torch(ctx: Ctx) -> dict:
     )
     env = {**ctx.env, "PYTHONPATH": f"{site}{os.pathsep}{ctx.root}"}
     rc, _, err, _ = ctx.cli("train", "--steps", "1", "--run-dir", str(ctx.work / "tr"), env=env)
-    return {
-        "ok": _one_sentence(rc, err) and rc == 2,
-        "result": f"train without torch: exit {rc}; {err.strip().splitlines()[-1][:100] if err.strip() else ''}",
-    }
+    return _verdict(
+        _one_sentence(rc, err) and rc == 2,
+        f"train without torch: exit {rc}; {err.strip().splitlines()[-1][:100] if err.strip() else ''}",
+    )
 
 
 @probe
@@ -502,7 +501,7 @@ def misspelt_param(ctx: Ctx) -> dict:
         "solve", str(d), "--method", "greedy", "--param", "bogus_param=1", "--out", str(out), "--no-progress"
     )
     rows = _rows(out)
-    return {"ok": rc == 2 and not rows, "result": f"misspelt --param: exit {rc}, {len(rows)} row(s) written"}
+    return _verdict(rc == 2 and not rows, f"misspelt --param: exit {rc}, {len(rows)} row(s) written")
 
 
 @probe
@@ -527,7 +526,7 @@ def worker_warnings(ctx: Ctx) -> dict:
         "solve", str(d), "--method", "greedy", "--jobs", "2", "--out", str(ctx.work / "ww.csv"), "--no-progress"
     )
     raw = [ln for ln in err.splitlines() if ln.startswith((" ", "\t")) or "warnings.warn" in ln or ".py:" in ln]
-    return {"ok": rc == 0 and not raw, "result": f"exit {rc}, {len(raw)} raw multi-line warning line(s) on stderr"}
+    return _verdict(rc == 0 and not raw, f"exit {rc}, {len(raw)} raw multi-line warning line(s) on stderr")
 
 
 @probe
@@ -539,10 +538,9 @@ def solution_json_in_folder(ctx: Ctx) -> dict:
     rows = _rows(out)
     errs = [r for r in rows if r["error"]]
     ok = rc == 0 and len(rows) == 2 and not errs
-    return {
-        "ok": ok,
-        "result": f"folder with 2 instances + 1 solution: exit {rc}, {len(rows)} row(s), {len(errs)} error row(s)",
-    }
+    return _verdict(
+        ok, f"folder with 2 instances + 1 solution: exit {rc}, {len(rows)} row(s), {len(errs)} error row(s)"
+    )
 
 
 @probe
@@ -568,11 +566,10 @@ def readme_commands(ctx: Ctx) -> dict:
             rc = p.returncode
             if rc != 0:
                 failed.append(f"`{line[:50]}` exit {rc}")
-    return {
-        "ok": not failed,
-        "result": f"{ran - len(failed)}/{ran} README CLI lines ran"
-        + (f"; first failure {failed[0]}" if failed else ""),
-    }
+    return _verdict(
+        not failed,
+        f"{ran - len(failed)}/{ran} README CLI lines ran" + (f"; first failure {failed[0]}" if failed else ""),
+    )
 
 
 def main() -> int:
@@ -603,7 +600,7 @@ def main() -> int:
             try:
                 r = PROBES[name](ctx)
             except Exception as e:  # a probe that breaks is a failed probe, reported as such
-                r = {"ok": False, "result": f"probe error: {type(e).__name__}: {e}"[:200]}
+                r = _verdict(False, f"probe error: {type(e).__name__}: {e}"[:200])
             r["probe_s"] = round(time.perf_counter() - t0, 1)
             results[name] = r
             print(f"{name}: {'ok' if r['ok'] else 'FAIL'} ({r['probe_s']} s) {r['result']}", flush=True)
