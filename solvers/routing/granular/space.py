@@ -198,6 +198,14 @@ def best_for_nb(geo, nbr, u, T, cnt, lens, caps, starts, ends, where, posn, rewa
 
 # ---------------------------------------------------------------------------------------------- heap
 @njit_cached
+def _heap_set(hk, hn, hv, i, key, node, ver):
+    """Write entry ``i`` of the heap ``(hk, hn, hv)``."""
+    hk[i] = key
+    hn[i] = node
+    hv[i] = ver
+
+
+@njit_cached
 def heap_push_nb(hk, hn, hv, hsize, key, node, ver):
     """Push onto the max-heap ``(hk, hn, hv)`` of size ``hsize[0]``; when it is full the entry is dropped and
     ``hsize[1]`` set (the caller grows the heap and pushes everything again)."""
@@ -210,13 +218,9 @@ def heap_push_nb(hk, hn, hv, hsize, key, node, ver):
         parent = (i - 1) // 2
         if hk[parent] >= key:
             break
-        hk[i] = hk[parent]
-        hn[i] = hn[parent]
-        hv[i] = hv[parent]
+        _heap_set(hk, hn, hv, i, hk[parent], hn[parent], hv[parent])
         i = parent
-    hk[i] = key
-    hn[i] = node
-    hv[i] = ver
+    _heap_set(hk, hn, hv, i, key, node, ver)
 
 
 @njit_cached
@@ -236,11 +240,7 @@ def heap_pop_nb(hk, hn, hv, hsize):
                 c += 1
             if hk[c] <= lk:
                 break
-            hk[i] = hk[c]
-            hn[i] = hn[c]
-            hv[i] = hv[c]
+            _heap_set(hk, hn, hv, i, hk[c], hn[c], hv[c])
             i = c
-        hk[i] = lk
-        hn[i] = ln
-        hv[i] = lv
+        _heap_set(hk, hn, hv, i, lk, ln, lv)
     return key, node, ver
