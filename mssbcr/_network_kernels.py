@@ -9,6 +9,12 @@ import numpy as np
 
 
 # ------------------------------------------------------------------------------------- the numba kernel
+def _heap_set_py(hk, hv, i, key, value):  # pragma: no cover
+    """Write entry ``i`` of the heap ``(hk, hv)``."""
+    hk[i] = key
+    hv[i] = value
+
+
 def _heap_pop_py(hk, hv, size):  # pragma: no cover
     """Pop the smallest key of the binary min-heap ``hk[:size]`` (values ``hv``): ``(key, value, size - 1)``."""
     d = hk[0]
@@ -25,13 +31,11 @@ def _heap_pop_py(hk, hv, size):  # pragma: no cover
             if c + 1 < size and hk[c + 1] < hk[c]:
                 c += 1
             if hk[c] < lk:
-                hk[i] = hk[c]
-                hv[i] = hv[c]
+                _heap_set(hk, hv, i, hk[c], hv[c])
                 i = c
             else:
                 break
-        hk[i] = lk
-        hv[i] = lv
+        _heap_set(hk, hv, i, lk, lv)
     return d, v, size
 
 
@@ -41,17 +45,16 @@ def _heap_push_py(hk, hv, size, key, value):  # pragma: no cover
     while i > 0:
         par = (i - 1) // 2
         if hk[par] > key:
-            hk[i] = hk[par]
-            hv[i] = hv[par]
+            _heap_set(hk, hv, i, hk[par], hv[par])
             i = par
         else:
             break
-    hk[i] = key
-    hv[i] = value
+    _heap_set(hk, hv, i, key, value)
     return size + 1
 
 
 # the kernels call these names: the Python functions until _kernel compiles them (then their numba versions)
+_heap_set = _heap_set_py
 _heap_pop = _heap_pop_py
 _heap_push = _heap_push_py
 
@@ -75,9 +78,7 @@ def _knn_kernel_py(indptr, indices, data, site_node, node_ptr, node_sites, k, ou
         src = site_node[s]
         dist[src] = 0.0
         seen[src] = s
-        hk[0] = 0.0
-        hv[0] = src
-        size = 1
+        size = _heap_push(hk, hv, 0, 0.0, src)
         count = 0
         thr = np.inf
         while size > 0:
@@ -148,9 +149,7 @@ def _rows_kernel_py(indptr, indices, data, loc_ptr, loc_ids, src, tptr, tnodes, 
         root = src[s]
         dist[root] = 0.0
         seen[root] = s
-        hk[0] = 0.0
-        hv[0] = root
-        size = 1
+        size = _heap_push(hk, hv, 0, 0.0, root)
         stopped = False
         while size > 0:
             d, v, size = _heap_pop(hk, hv, size)
@@ -183,8 +182,9 @@ def _kernel(name: str) -> Any:
     """A compiled kernel (``"knn"`` or ``"rows"``): ``numba.njit(cache=True)``, or plain ``njit`` where numba
     finds no place to keep a cache (a read-only install), as :func:`solvers.routing.kernel.njit_cached` does."""
     if name not in _KERNELS:
-        global _heap_pop, _heap_push
+        global _heap_set, _heap_pop, _heap_push
         if not _KERNELS:  # the heap helpers first: the kernels resolve them when they compile
+            _heap_set = _jit(_heap_set_py)
             _heap_pop = _jit(_heap_pop_py)
             _heap_push = _jit(_heap_push_py)
         _KERNELS[name] = _jit({"knn": _knn_kernel_py, "rows": _rows_kernel_py}[name])
