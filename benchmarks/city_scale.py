@@ -12,7 +12,9 @@ covers imports, the instance and the solve). Cases:
   ``U[0, 2] * max(R, C)`` (the uniform generator's range on the grid's scale), built with
   :meth:`mssbcr.Instance.from_graph` from a networkx graph (tours measured as the graph's shortest paths).
 
-Methods: ``build`` (the instance only), ``insertion``, ``city`` (at ``--time-limit``), ``city-dask`` (the same
+Methods: ``build`` (the instance only), ``insertion``, ``city`` (at ``--time-limit``), ``grip`` (one pass: GRIP
+on cells, then ``city`` for ``N // 10`` iterations, ``solvers/compose/cells.py``), ``grip-search``
+(``search=True`` at ``--time-limit``), ``city-dask`` (the same
 ``city`` run through :func:`mssbcr.batch.run_batch` on a 2-worker Dask ``LocalCluster``, the instance shipped
 to a worker as its JSON file; peak RSS there is the largest sum over the process tree, sampled every 0.2 s),
 and
@@ -53,6 +55,9 @@ FIELDS = [
     "stats",
 ]
 RESULTS = Path(__file__).resolve().parent / "results"
+
+#: Methods run at ``--time-limit`` (the others without one).
+TIMED = ("city", "grip-search")
 
 
 def build(case: str):
@@ -143,7 +148,7 @@ def worker(case: str, method: str, time_limit: float) -> dict:
     row = {
         "case": case,
         "method": method,
-        "time_limit": time_limit if method.startswith("city") else "",
+        "time_limit": time_limit if method.startswith(TIMED) else "",
         "build_s": round(build_s, 3),
         "num_nodes": inst.num_nodes,
         "num_agents": inst.num_agents,
@@ -152,9 +157,9 @@ def worker(case: str, method: str, time_limit: float) -> dict:
         row.update(_dask_row(inst, time_limit))
         return row
     if method != "build":
-        name = "insertion" if method == "insertion-dense" else method
-        params = {"granular": False} if method == "insertion-dense" else {}
-        res = mssbcr.solve(inst, name, time_limit=time_limit if method == "city" else None, **params)
+        name = {"insertion-dense": "insertion", "grip-search": "grip"}.get(method, method)
+        params = {"insertion-dense": {"granular": False}, "grip-search": {"search": True}}.get(method, {})
+        res = mssbcr.solve(inst, name, time_limit=time_limit if method in TIMED else None, **params)
         row.update(
             reward=res.evaluation.reward,
             bound="" if res.bound is None else res.bound,
@@ -260,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
     done = {(r["case"], r["method"], r["time_limit"]) for r in rows}
     for case in args.cases.split(","):
         for method in args.methods.split(","):
-            tl = str(args.time_limit) if method.startswith("city") else ""
+            tl = str(args.time_limit) if method.startswith(TIMED) else ""
             if (case, method, tl) in done:
                 continue
             cmd = [sys.executable, "-m", "benchmarks.city_scale", "--worker", case, method, str(args.time_limit)]

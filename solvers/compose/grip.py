@@ -102,6 +102,18 @@ def grip(instance: Instance, *, time_limit: float | Deadline | None, seed: int, 
     p = GripParams.from_kwargs(**params)
     if p.search and not deadline.limited:
         raise InvalidParameterError("search=True needs a time_limit (search mode spends the whole limit), got None")
+    if not instance.dense:  # city scale: GRIP on cells, then city (solvers/compose/cells.py)
+        from solvers.compose import cells
+
+        out = cells.declared(instance, p, params)(instance, time_limit=deadline, seed=seed, **params)
+        return Outcome(
+            out.solution,
+            out.status,
+            objective=out.objective,
+            bound=out.bound,
+            incumbents=improving(out.incumbents, out.objective, deadline.elapsed()),
+            stats=cells.flat_stats(out.stats),
+        )
     record: list[dict[str, Any]] = []
     out = declared(p, record)(instance, time_limit=deadline, seed=seed, **params)
     stats = flat_stats(p, out.stats, record, out.objective, deadline)
@@ -208,6 +220,16 @@ def warm_up(params: dict[str, Any] | None = None, instance: Any = None) -> None:
     (:func:`solvers.grip.warmup.grip`, no torch for greedy decodings) and ``refine``'s with ``refine_top``."""
     from solvers.grip.inference import warm_up as warm_core
 
+    if instance is not None and not instance.dense:  # city scale: the cells' core, then city
+        from solvers.compose.cells import _OWN, CELL_DEFAULTS
+        from solvers.grip.warmup import grip as warm_core_for
+
+        own = {k: v for k, v in (params or {}).items() if k not in _OWN}
+        warm_core_for({**CELL_DEFAULTS, **own})
+        registry.get("city").warm_up()
+        if (params or {}).get("start") == "insertion":
+            registry.get("insertion").warm_up()
+        return
     if params is not None and params.get("search") is not True:
         from solvers.grip.warmup import grip as warm_core_for
 

@@ -168,8 +168,12 @@ def _batch_norm(w: dict[str, np.ndarray], name: str, x: np.ndarray, eps: float =
 
 
 def _softmax(u: np.ndarray) -> np.ndarray:
-    e = np.exp(u - u.max(axis=-1, keepdims=True))
-    return e / e.sum(axis=-1, keepdims=True)
+    """Softmax over the last axis, computed in ``u``'s own memory (a fresh temporary of the caller's): the same
+    values as ``exp(u - max) / sum``, without three more arrays of its size (the attention's ``N x N`` ones)."""
+    np.subtract(u, u.max(axis=-1, keepdims=True), out=u)
+    np.exp(u, out=u)
+    u /= u.sum(axis=-1, keepdims=True)
+    return u
 
 
 def log_softmax(u: np.ndarray) -> np.ndarray:
@@ -185,7 +189,9 @@ def _attention(w: dict[str, np.ndarray], name: str, q: np.ndarray, kv: np.ndarra
     Q = (q @ w[f"{name}.wq.weight"].T).reshape(B, Tq, heads, dh).transpose(0, 2, 1, 3)
     Y = (kv @ w[f"{name}.wy.weight"].T).reshape(B, Tk, heads, dh).transpose(0, 2, 1, 3)
     S = (kv @ w[f"{name}.ws.weight"].T).reshape(B, Tk, heads, dh).transpose(0, 2, 1, 3)
-    t = _softmax((Q @ Y.transpose(0, 1, 3, 2)) * F32(1.0 / math.sqrt(dh)))  # (B, K, Tq, Tk)
+    u = Q @ Y.transpose(0, 1, 3, 2)
+    u *= F32(1.0 / math.sqrt(dh))
+    t = _softmax(u)  # (B, K, Tq, Tk)
     out = (t @ S).transpose(0, 2, 1, 3).reshape(B, Tq, d)
     return out @ w[f"{name}.wa.weight"].T
 

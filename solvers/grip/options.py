@@ -118,6 +118,12 @@ class GripParams:
     commits more nodes to agents); 0: the policy as trained."""
     faithful: bool = False
     """The paper's model and pipeline: sets :data:`FAITHFUL_DEFAULTS` (explicit keywords win)."""
+    cell_agents: int = 3
+    """City scale (instances above :data:`mssbcr.instance.DENSE_LIMIT` locations): agents per cell of the
+    decomposition GRIP runs on (``solvers/compose/cells.py``); ignored on smaller instances."""
+    city_iterations: int | None = None
+    """City scale: ``city``'s ruin-and-recreate iterations from the cells' merged answer; ``None``: ``N // 10``
+    (as ``insertion``'s polish) outside search mode, until the deadline in it; ignored on smaller instances."""
 
     def __post_init__(self) -> None:
         if isinstance(self.checkpoint, os.PathLike):
@@ -141,6 +147,8 @@ class GripParams:
         check_int("threads", self.threads, 1, 4096, none=True)
         check_bool("faithful", self.faithful)
         check_int("rounds", self.rounds, 1, 1000, none=True)
+        check_int("cell_agents", self.cell_agents, 1, 10_000)
+        check_int("city_iterations", self.city_iterations, 0, 2**63 - 1, none=True)
         b = self.unassigned_bias
         if isinstance(b, bool) or not isinstance(b, int | float) or not math.isfinite(b):
             raise InvalidParameterError(f"unassigned_bias must be a finite number, got {b!r}")

@@ -31,11 +31,12 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Deadline, Instance, Outcome, Status
+from mssbcr import Deadline, Instance, Outcome, Solution, Status
 from mssbcr.params import check_int, check_number, make_params
 from solvers.routing import granular as gk
 
 from ._granular import Granular, GranularState
+from .refine import checked_initial
 
 #: Iterations when neither ``time_limit`` nor ``iterations`` is given.
 DEFAULT_ITERATIONS = 2_000
@@ -151,18 +152,26 @@ def _search(
     return done, int(out[0])
 
 
-def run(instance: Instance, *, time_limit: float | None, seed: int, **params: Any) -> Outcome:
-    """Backend of ``method="city"`` (see the module docstring)."""
+def run(
+    instance: Instance, *, time_limit: float | None, seed: int, initial: Solution | None = None, **params: Any
+) -> Outcome:
+    """Backend of ``method="city"`` (see the module docstring); from ``initial`` (a feasible solution, filled
+    further before the search) when given."""
     from mssbcr.bounds import knapsack_bound
 
     clock = Deadline.after(time_limit)
     t0 = clock.start
     p = CityParams.from_kwargs(**params)
+    initial = checked_initial(instance, initial)
     deadline = clock.end if clock.limited else None
     # the one reserve rule: room for the checker, the bound and the solution's conversion at the end
     inner = clock.working().end if clock.limited else None
     g = Granular(instance, p.neighbours)
-    st = g.empty_state()
+    if initial is None:
+        st = g.empty_state()
+    else:  # a tour the checker accepted may sit a hair above the kernels' cap: it keeps (never exceeds) its length
+        st = g.state_from(initial)
+        st.caps = np.maximum(st.caps, st.lens)
     steps, timed_out, _ = g.fill(st, inner)
     incumbents = [(time.perf_counter() - t0, st.reward())]
     construct_s = time.perf_counter() - t0

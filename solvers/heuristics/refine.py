@@ -86,9 +86,11 @@ class _Sweep:
         return act
 
 
-def _initial_state(instance: Instance, initial: Solution | None):
+def checked_initial(instance: Instance, initial: Solution | None) -> Solution | None:
+    """``initial`` when it is ``None`` or a feasible :class:`~mssbcr.Solution` of ``instance``; otherwise one
+    sentence (:class:`~mssbcr.InvalidParameterError`, or the checker's for a malformed solution)."""
     if initial is None:
-        return ls.empty_state(instance)
+        return None
     if not isinstance(initial, Solution):
         raise InvalidParameterError(f"initial must be a mssbcr.Solution or None, got {type(initial).__name__}")
     ev = evaluate(instance, initial)  # structural errors raise InvalidSolutionError here
@@ -98,7 +100,12 @@ def _initial_state(instance: Instance, initial: Solution | None):
             f"initial solution is infeasible: agents[{j}] tour length {ev.lengths[j]:.10g} exceeds its "
             f"budget {float(instance.budgets[j]):.10g}"
         )
-    return ls.state_from_solution(instance, initial)
+    return initial
+
+
+def _initial_state(instance: Instance, initial: Solution | None):
+    initial = checked_initial(instance, initial)
+    return ls.empty_state(instance) if initial is None else ls.state_from_solution(instance, initial)
 
 
 @dataclass

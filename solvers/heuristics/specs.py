@@ -27,5 +27,6 @@ CITY = _heuristic(
     "city",
     "city scale, 10,000-100,000 sites or a street network: insertion, then ruin and recreate",
     anytime=True,
+    accepts_initial=True,
     scalable=True,
 )

@@ -33,14 +33,14 @@ def test_above_the_limit_no_dense_matrix_is_built(small_limit):
         _ = inst.dist
 
 
-@pytest.mark.parametrize("method", ["greedy", "grip", "pyvrp", "bnp", "refine"])
+@pytest.mark.parametrize("method", ["greedy", "pyvrp", "bnp", "refine"])
 def test_dense_only_methods_refuse_at_once_by_name(small_limit, method):
     inst = uniform(5, 400, seed=2)
     start = time.perf_counter()
     with pytest.raises(
         InstanceTooLargeError,
         match=rf"method '{method}' needs the dense distance matrix.*"
-        r"DENSE_LIMIT = 300.*methods that scale: city, insertion",
+        r"DENSE_LIMIT = 300.*methods that scale: city, grip, insertion",
     ):
         mssbcr.solve(inst, method)
     assert time.perf_counter() - start < 1.0
@@ -180,7 +180,7 @@ def test_cli_refuses_a_dense_method_in_one_line_and_solves_with_city(small_limit
     # the batch keeps the refusal as the instance's error row (no result is lost) and exits non-zero
     assert rc != 0 and "Traceback" not in err
     refusal = [ln for ln in err.splitlines() if "needs the dense distance matrix" in ln]
-    assert len(refusal) == 1 and "method 'greedy'" in refusal[0] and "city, insertion" in refusal[0]
+    assert len(refusal) == 1 and "method 'greedy'" in refusal[0] and "city, grip, insertion" in refusal[0]
     rc, _, err = cli(
         "solve", path, "--method", "city", "--param", "iterations=50", "--out", tmp_path / "b.csv", "--no-progress"
     )

@@ -1,0 +1,212 @@
+"""``grip`` at city scale (above :data:`mssbcr.instance.DENSE_LIMIT` locations): GRIP on cells, then ``city``.
+
+GRIP's encoder attends over all nodes and its Stages III-V read a dense matrix, so on a 10,000-site instance it
+runs on a decomposition instead (the issue's "GRIP on each subproblem"):
+
+1. **Cells.** The agents are grouped by k-means on their depots (start and end midpoints), ``cell_agents``
+   agents per group on average (:func:`partition`). Each site goes to the cell of the agent it is cheapest
+   for relative to that agent's budget (``(d(start, i) + d(i, end)) / budget``; a site no agent reaches goes
+   nowhere), at most :data:`CELL_NODES` per cell (the cheapest kept; fewer where ``DENSE_LIMIT`` is lower).
+   A cell is a small Euclidean instance with a dense matrix of its own: its agents' depots and its sites.
+2. **GRIP's core on every cell** (:data:`~solvers.compose.grip.CORE`, one pass, each cell an equal share of
+   the time left, with :data:`CELL_DEFAULTS` unless the call says otherwise), the tours mapped back to the
+   whole instance's indices: one feasible solution, every agent within its budget.
+3. **``city`` from it** (:mod:`solvers.heuristics.city`): the sites the cells left out are inserted where
+   they fit (a site near a cell's border may suit a neighbouring cell's agent), then ``city_iterations``
+   ruin-and-recreate iterations (``N // 10`` by default, as ``insertion``'s polish; in search mode, until the
+   deadline).
+
+Both are stages of one :class:`~mssbcr.compose.Pipeline`, so every result is checked and the bound is
+``city``'s certified knapsack bound. Street-network instances at this size are refused: a cell's dense
+matrix would need a shortest-path search from every one of its sites.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from typing import Any
+
+import numpy as np
+
+import mssbcr.instance
+from mssbcr import Deadline, Instance, InstanceTooLargeError, InvalidParameterError, Outcome, Solution, Status
+from mssbcr.compose import Pipeline, Stage, checked
+from mssbcr.registry import MethodSpec
+from solvers.grip.options import GripParams
+
+#: A cell keeps at most this many sites (the cheapest for its agents).
+CELL_NODES = 2_000
+
+#: GRIP's settings on a cell unless the call gives its own: the tours are long there (a 10,000-site city has
+#: about a hundred sites per tour), so re-optimising after every pruning removal costs 4x the time and, measured
+#: on a 3-agent cell of 971 sites (uniform <50,10000> seed 1), collected less (206.2 against 213.8); two kicks
+#: of the tours' local search instead of ten (210.9 in 0.9 s against 213.8 in 2.6 s).
+CELL_DEFAULTS: dict[str, Any] = {"reoptimize": False, "polish": 2}
+
+#: Search mode at city scale: the cells' share of the limit (``city`` gets the rest).
+SEARCH_CELLS_SHARE = 0.5
+
+#: Parameters of the call that are the decomposition's, not the core's.
+_OWN = ("cell_agents", "city_iterations", "search", "start", "initial")
+
+
+def partition(instance: Instance, cell_agents: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The cells of ``instance``: ``(agents, nodes)`` index arrays, agents grouped by k-means on their depots
+    (about ``cell_agents`` each), each reachable site in the cell of the agent it is cheapest for relative to
+    the budget (see the module docstring); cells without agents are dropped."""
+    M, N = instance.num_agents, instance.num_nodes
+    out, back = instance.depot_distances()
+    s, e, b = instance.starts, instance.ends, np.asarray(instance.budgets, dtype=np.float64)
+    best = np.full(N, np.inf)
+    owner = np.full(N, -1, dtype=np.int64)
+    for j in range(M):  # one agent's row at a time: M * N floats never live at once
+        ratio = (out[s[j]] + back[e[j]]) / b[j] if b[j] > 0 else np.full(N, np.inf)
+        better = ratio < best
+        best[better], owner[better] = ratio[better], j
+    owner[best > 1.0 + 1e-12] = -1  # no agent reaches the site
+    labels = _groups(instance, cell_agents, seed)
+    cells = []
+    for c in range(int(labels.max()) + 1):
+        agents = np.flatnonzero(labels == c)
+        if agents.size == 0:
+            continue
+        nodes = np.flatnonzero(np.isin(owner, agents))
+        cap = min(CELL_NODES, mssbcr.instance.DENSE_LIMIT - 2 * agents.size)  # a cell has its dense matrix
+        if nodes.size > cap:
+            nodes = np.sort(nodes[np.argsort(best[nodes], kind="stable")[: max(cap, 0)]])
+        cells.append((agents, nodes))
+    return cells
+
+
+def _groups(instance: Instance, cell_agents: int, seed: int) -> np.ndarray:
+    """A group label per agent: k-means (:func:`scipy.cluster.vq.kmeans2`, k-means++ seeded by ``seed``) on the
+    midpoints of the agents' start and end depots, ``ceil(M / cell_agents)`` groups."""
+    from scipy.cluster.vq import kmeans2
+
+    M = instance.num_agents
+    k = math.ceil(M / cell_agents)
+    if k <= 1:
+        return np.zeros(M, dtype=np.int64)
+    pos = (instance.depots[instance.starts] + instance.depots[instance.ends]) / 2.0
+    if k >= M or np.unique(pos, axis=0).shape[0] < k:
+        return np.arange(M, dtype=np.int64) % k
+    with warnings.catch_warnings():  # an empty cluster is dropped by the caller
+        warnings.simplefilter("ignore")
+        _, labels = kmeans2(pos, k, seed=np.random.default_rng(seed), minit="++")
+    return np.asarray(labels, dtype=np.int64)
+
+
+def cell_instance(instance: Instance, agents: np.ndarray, nodes: np.ndarray, index: int) -> Instance:
+    """The cell of ``agents`` and ``nodes``: their depots (renumbered) and sites, Euclidean, with its own
+    dense matrix."""
+    s, e = instance.starts[agents], instance.ends[agents]
+    depots, inverse = np.unique(np.concatenate([s, e]), return_inverse=True)
+    return Instance(
+        depots=instance.depots[depots],
+        nodes=instance.nodes[nodes],
+        rewards=instance.rewards[nodes],
+        budgets=instance.budgets[agents],
+        starts=inverse[: agents.size],
+        ends=inverse[agents.size :],
+        name=f"{instance.name}/cell{index}",
+    )
+
+
+def run_cells(instance: Instance, *, time_limit: float | Deadline | None, seed: int, **params: Any) -> Outcome:
+    """GRIP's core on each cell (see the module docstring), the tours merged: a feasible solution of the whole
+    instance. A cell the deadline leaves no time for keeps empty tours (``city`` fills them)."""
+    from solvers.compose.grip import CORE
+
+    deadline = Deadline.after(time_limit)
+    core_params = {**CELL_DEFAULTS, **{k: v for k, v in params.items() if k not in _OWN}}
+    p = GripParams.from_kwargs(**params)
+    t0 = time.perf_counter()
+    cells = partition(instance, p.cell_agents, seed)
+    partition_s = time.perf_counter() - t0
+    tours: list[list[int]] = [[] for _ in range(instance.num_agents)]
+    core = CORE.load()
+    totals = {"network_s": 0.0, "rollout_s": 0.0}
+    solved = 0
+    for i, (agents, nodes) in enumerate(cells):
+        if deadline.limited and deadline.expired():
+            break
+        part = deadline.share(1.0 / (len(cells) - i)) if deadline.limited else deadline
+        sub = cell_instance(instance, agents, nodes, i)
+        out = core(sub, time_limit=part.limit(), seed=seed, **core_params)
+        solution = checked(sub, "grip", out)[0]
+        if solution is not None:
+            for a, tour in zip(agents, solution.tours, strict=True):
+                tours[int(a)] = [int(nodes[k]) for k in tour]
+        for key in totals:
+            totals[key] += float(out.stats.get(key) or 0.0)
+        solved += 1
+    solution = Solution(tours)
+    reward = float(instance.rewards[[i for t in tours for i in t]].sum())
+    sizes = [int(n.size) for _, n in cells]
+    return Outcome(
+        solution,
+        Status.FEASIBLE,
+        objective=reward,
+        incumbents=[(deadline.elapsed(), reward)],
+        stats={
+            "cells": len(cells),
+            "cells_solved": solved,
+            "cell_sites_max": max(sizes, default=0),
+            "cell_sites_mean": round(float(np.mean(sizes)), 1) if sizes else 0.0,
+            "partition_s": round(partition_s, 6),
+            **{k: round(v, 6) for k, v in totals.items()},
+            "cells_s": round(deadline.elapsed(), 6),
+        },
+    )
+
+
+#: The cells stage's method (not registered: a stage of ``grip`` at city scale).
+CELLS = MethodSpec(
+    name="grip-cells",
+    target="solvers.compose.cells:run_cells",
+    requires=("torch",),
+    extra="grip",
+    scalable=True,
+    description="GRIP's core on each cell of a city-scale instance, the tours merged",
+)
+
+
+def declared(instance: Instance, p: GripParams, params: dict[str, Any]) -> Pipeline:
+    """``grip`` at city scale with parameters ``p`` (the call's ``params``): the cells, then ``city`` from their
+    answer."""
+    if instance.network is not None:
+        raise InstanceTooLargeError(
+            f"method 'grip' at city scale needs coordinates: {instance.name} is a street network with "
+            f"{instance.num_locations:,} locations (a cell's matrix would need a shortest-path search from every "
+            "site); use 'insertion' or 'city'"
+        )
+    if params.get("refine_top"):  # search mode's own default is not the caller's choice
+        raise InvalidParameterError(
+            f"refine_top must be 0 above DENSE_LIMIT (refine needs the dense matrix; city refines the cells' "
+            f"answer instead), got {params['refine_top']!r}"
+        )
+    if p.search:
+        first = Stage(CELLS, share=SEARCH_CELLS_SHARE, main=True) if p.start == "grip" else Stage("insertion")
+        iterations = p.city_iterations
+    else:
+        first = Stage(CELLS, main=True)
+        iterations = instance.num_nodes // 10 if p.city_iterations is None else p.city_iterations
+    city = Stage("city", params={} if iterations is None else {"iterations": iterations})
+    return Pipeline("grip", (first, city))
+
+
+def flat_stats(nested: dict[str, Any]) -> dict[str, Any]:
+    """GRIP's statistics at city scale: the cells' (or the start's), and ``city``'s prefixed ``city_``."""
+    stages = nested.get("pipeline", {}).get("stages", [])
+    first = stages[0]["stage"] if stages else "grip-cells"
+    start = nested.get(first) if isinstance(nested.get(first), dict) else {}
+    city = nested.get("city")
+    stats: dict[str, Any] = {"scale": "cells" if first == "grip-cells" else first, **start}
+    stats["start_reward"] = stages[0]["reward"] if stages else None
+    if isinstance(city, dict):
+        stats.update({f"city_{k}": v for k, v in city.items()})
+    else:
+        stats["city_skipped"] = city
+    return stats
