@@ -245,6 +245,33 @@ def readme_table(rows: list[dict]) -> str:
     return "\n".join(out) + "\n"
 
 
+def _grip_cell(r: dict | None, base: float, timed: bool = False) -> str:
+    if r is None:
+        return "not run"
+    took = "" if timed else f" in {float(r['solve_s']):.1f} s"
+    return f"{float(r['reward']):,.0f} (×{float(r['reward']) / base:.3f}){took}, {float(r['peak_rss_mb']):.0f} MB"
+
+
+def grip_table(rows: list[dict]) -> str:
+    """GRIP at city scale beside ``insertion`` and ``city`` of the same cases: reward, its ratio to the dense
+    ``insertion`` where it ran (else the granular one), time and peak RSS."""
+    by = {(r["case"], r["method"]): r for r in rows}
+    out = [
+        "| instance | `insertion` | `grip` one pass (cells, then `city` N/10 iterations) | `grip` search at 10 s "
+        "| `city` at 10 s |",
+        "|---|---|---|---|---|",
+    ]
+    for case, label, _ in README_CASES:
+        i, g = by.get((case, "insertion")), by.get((case, "grip"))
+        if i is None or g is None:
+            continue
+        base = float((by.get((case, "insertion-dense")) or i)["reward"])
+        s, c = by.get((case, "grip-search")), by.get((case, "city"))
+        cells = (_grip_cell(i, base), _grip_cell(g, base), _grip_cell(s, base, True), _grip_cell(c, base, True))
+        out.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="uniform:50:10000:0")

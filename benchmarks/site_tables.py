@@ -279,6 +279,13 @@ def city_scale() -> str:
     return readme_table(_read_csv("city_scale.csv"))
 
 
+def city_scale_grip() -> str:
+    """GRIP at city scale beside ``insertion`` and ``city`` (:func:`benchmarks.city_scale.grip_table`)."""
+    from benchmarks.city_scale import grip_table
+
+    return grip_table(_read_csv("city_scale.csv"))
+
+
 def headline() -> str:
     """The README's headline: mean R at four Table 1 sizes, the paper's GRIP beside ours."""
     from benchmarks import paper
@@ -305,6 +312,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "grip_one_pass": grip_one_pass,
     "table2_ratios": table2_ratios,
     "city_scale": city_scale,
+    "city_scale_grip": city_scale_grip,
     "gap_small": lambda: md_table("gap_summary.md", "Gap per method (all sizes)"),
     "gap_small_sizes": lambda: md_table("gap_summary.md", "Mean gap % per size"),
     "gap_large": lambda: md_table("gap_summary_large.md", "Mean gap % per size"),
