@@ -7,9 +7,7 @@ GRIP = MethodSpec(
     target="solvers.compose.grip:grip",
     warmup="solvers.compose.grip:warm_up",
     tier="solvers.compose.grip:tier",
-    description=(
-        "the best answer in milliseconds at N 10-1,000 (learned), on cells at city scale; search=True for a limit"
-    ),
+    description="the best answer in milliseconds at N 10-1,000 (learned); search=True to spend a time limit",
     requires=("torch",),
     extra="grip",
     scalable=True,
