@@ -31,8 +31,12 @@ from solvers.routing.kernel import (
     tour_length_nb,
 )
 
-RATIO_REWARD_PER_LENGTH = 0
-RATIO_REWARD = 1
+from ._insertion_kernels import (
+    RATIO_REWARD,
+    RATIO_REWARD_PER_LENGTH,
+    _best_fitting_nb,
+    select_insertion_nb,
+)
 
 #: Share of the checker's relative tolerance (:data:`mssbcr.FEASIBILITY_TOL`) the searches may use: tours are
 #: kept within ``budget + CAP_SHARE * FEASIBILITY_TOL * max(1, budget)``, far inside what the checker accepts
@@ -130,57 +134,6 @@ def recompute_row_nb(dist, starts, ends, T, cnt, j, D, visited, pos, cost):
 
 
 @njit_cached
-def _key(mode, r, c):
-    """The insertion key of a node of reward ``r`` at added length ``c``: ``r / c`` (infinite for a free
-    insertion) under RATIO_REWARD_PER_LENGTH, else ``r``."""
-    if mode == RATIO_REWARD_PER_LENGTH:
-        return np.inf if c <= 0.0 else r / c
-    return r
-
-
-@njit_cached
-def _better(key, r, c, bkey, br, bc):
-    if key != bkey:
-        return key > bkey
-    if r != br:
-        return r > br
-    return c < bc
-
-
-@njit_cached
-def select_insertion_nb(cost, lens, caps, rewards, visited, mode):
-    """The (agent, node) insertion that fits its agent's cap with the best key, or (-1, -1).
-
-    Key: ``reward / delta`` (``mode`` 0; a delta <= 0 counts as an infinite ratio) or ``reward`` (``mode`` 1);
-    ties go to the higher reward, then the smaller delta, then the lower node, then the lower agent. Nodes of
-    reward 0 are never inserted (they add length and no reward).
-    """
-    M = cost.shape[0]
-    N = visited.shape[0]
-    bj = -1
-    bi = -1
-    bkey = -np.inf
-    br = -np.inf
-    bc = np.inf
-    for i in range(N):
-        r = rewards[i]
-        if visited[i] or r <= 0.0:
-            continue
-        for j in range(M):
-            c = cost[j, i]
-            if lens[j] + c > caps[j]:
-                continue
-            key = _key(mode, r, c)
-            if bj < 0 or _better(key, r, c, bkey, br, bc):
-                bj = j
-                bi = i
-                bkey = key
-                br = r
-                bc = c
-    return bj, bi
-
-
-@njit_cached
 def greedy_insert_nb(
     dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, pos, cost, mode, improve, max_steps, rbuf
 ):
@@ -245,6 +198,41 @@ def _best_insertion_skip(dist, s, e, tour, n, skip, loc):
 
 
 @njit_cached
+def _pair_moved(dist, starts, ends, T, cnt, lens, changed, active, a, b):
+    """After a move between the tours of agents ``a`` and ``b``: their exact lengths, and both changed and
+    active."""
+    lens[a] = tour_length_nb(dist, starts[a], ends[a], T[a, : cnt[a]])
+    lens[b] = tour_length_nb(dist, starts[b], ends[b], T[b, : cnt[b]])
+    changed[a] = True
+    changed[b] = True
+    active[a] = True
+    active[b] = True
+
+
+@njit_cached
+def _relocate_at(dist, starts, ends, caps, T, cnt, lens, changed, active, a, p):
+    """The first improving relocation of position ``p`` of agent ``a``'s tour to another agent (see
+    :func:`relocate_nb`); returns whether one was applied."""
+    x = T[a, p]
+    new_a = _len_without(dist, starts[a], ends[a], T[a], cnt[a], p, lens[a])
+    gain = lens[a] - new_a
+    for b in range(cnt.shape[0]):
+        if not (active[a] or active[b]):
+            continue
+        if b == a:
+            continue
+        q, c = best_insertion_nb(dist, starts[b], ends[b], T[b], cnt[b], x)
+        if lens[b] + c > caps[b]:
+            continue
+        if c < gain - IMPROVE_EPS * (1.0 + lens[a] + lens[b]):
+            remove_at_nb(T, cnt, a, p)
+            insert_at_nb(T, cnt, b, q, x)
+            _pair_moved(dist, starts, ends, T, cnt, lens, changed, active, a, b)
+            return True
+    return False
+
+
+@njit_cached
 def relocate_nb(dist, starts, ends, caps, T, cnt, lens, changed, active):
     """Move one visited node to another agent where that shortens the total length and fits the cap.
 
@@ -252,36 +240,13 @@ def relocate_nb(dist, starts, ends, caps, T, cnt, lens, changed, active):
     agents touched in ``changed``. Only pairs with an ``active`` agent are tried (a pair of tours that had no
     improving move before has none while both stay unchanged); agents it modifies become active.
     """
-    M = cnt.shape[0]
     moves = 0
-    for a in range(M):
+    for a in range(cnt.shape[0]):
         p = 0
         while p < cnt[a]:
-            x = T[a, p]
-            new_a = _len_without(dist, starts[a], ends[a], T[a], cnt[a], p, lens[a])
-            gain = lens[a] - new_a
-            done = False
-            for b in range(M):
-                if not (active[a] or active[b]):
-                    continue
-                if b == a:
-                    continue
-                q, c = best_insertion_nb(dist, starts[b], ends[b], T[b], cnt[b], x)
-                if lens[b] + c > caps[b]:
-                    continue
-                if c < gain - IMPROVE_EPS * (1.0 + lens[a] + lens[b]):
-                    remove_at_nb(T, cnt, a, p)
-                    insert_at_nb(T, cnt, b, q, x)
-                    lens[a] = tour_length_nb(dist, starts[a], ends[a], T[a, : cnt[a]])
-                    lens[b] = tour_length_nb(dist, starts[b], ends[b], T[b, : cnt[b]])
-                    changed[a] = True
-                    changed[b] = True
-                    active[a] = True
-                    active[b] = True
-                    moves += 1
-                    done = True
-                    break
-            if not done:
+            if _relocate_at(dist, starts, ends, caps, T, cnt, lens, changed, active, a, p):
+                moves += 1
+            else:
                 p += 1
     return moves
 
@@ -341,12 +306,7 @@ def swap_nb(dist, starts, ends, caps, T, cnt, lens, changed, active):
                         insert_at_nb(T, cnt, a, pa, y)
                         remove_at_nb(T, cnt, b, q)
                         insert_at_nb(T, cnt, b, pb, x)
-                        lens[a] = tour_length_nb(dist, sa, ea, T[a, : cnt[a]])
-                        lens[b] = tour_length_nb(dist, sb, eb, T[b, : cnt[b]])
-                        changed[a] = True
-                        changed[b] = True
-                        active[a] = True
-                        active[b] = True
+                        _pair_moved(dist, starts, ends, T, cnt, lens, changed, active, a, b)
                         moves += 1
                         applied = True
                         _cross_row(dist, sa, ea, T[a], cnt[a], T[b], cnt[b], ra_c, ra_p)
@@ -412,97 +372,92 @@ def _row_after_insert(dist, s, e, tour, n, q, D, visited, skip, rc, rp):
 
 
 @njit_cached
-def exchange_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, active):
-    """Replace a visited node by an unvisited one of higher reward (at its best position) within the cap.
-
-    For each visited node, the unvisited replacement of largest reward gain (ties: shorter tour, lower node)
-    is applied. Returns the number of moves applied. Only ``active`` agents are tried (an unchanged tour has
-    no new exchange unless a node became unvisited); a move makes every agent active. The insertion costs
-    into the tour without the node come in O(1) from the agent's row (:func:`_skip_cost`).
-    """
-    M = cnt.shape[0]
+def _exchange_at(dist, s, e, cap, rewards, D, T, cnt, lens, visited, a, p, rc, rp):
+    """The exchange of position ``p`` of agent ``a``'s tour (see :func:`exchange_nb`; ``rc``/``rp``: the
+    agent's row); returns whether it was applied."""
     N = visited.shape[0]
-    rc = np.empty(N, dtype=np.float64)
-    rp = np.empty(N, dtype=np.int64)
-    moves = 0
-    for a in range(M):
-        if not active[a]:
-            continue
-        s = starts[a]
-        e = ends[a]
-        _agent_row_nb(dist, s, e, T[a], cnt[a], D, visited, rc, rp)
-        p = 0
-        while p < cnt[a]:
-            x = T[a, p]
-            rx = rewards[x - D]
-            wo = _len_without(dist, s, e, T[a], cnt[a], p, lens[a])
-            best_gain = 0.0
-            best_len = np.inf
-            bu = -1
-            bq = 0
-            for u in range(N):
-                if visited[u]:
-                    continue
-                g = rewards[u] - rx
-                if g <= 0.0 or g < best_gain:
-                    continue
-                q, c = _skip_cost(dist, s, e, T[a], cnt[a], p, D + u, rc[u], rp[u])
-                nl = wo + c
-                if nl > caps[a]:
-                    continue
-                if g > best_gain or nl < best_len:
-                    best_gain = g
-                    best_len = nl
-                    bu = u
-                    bq = q
-            if bu >= 0:
-                remove_at_nb(T, cnt, a, p)
-                insert_at_nb(T, cnt, a, bq, D + bu)
-                visited[x - D] = False
-                visited[bu] = True
-                lens[a] = tour_length_nb(dist, s, e, T[a, : cnt[a]])
-                changed[a] = True
-                active[:] = True  # a node became unvisited: every agent may use it
-                moves += 1
-                _agent_row_nb(dist, s, e, T[a], cnt[a], D, visited, rc, rp)
-            p += 1
-    return moves
-
-
-@njit_cached
-def _best_fitting_nb(rewards, visited, cost, length, cap, mode):
-    """The unvisited node of positive reward whose insertion ``cost`` keeps a tour of ``length`` within
-    ``cap`` and has the best cost-benefit key (:func:`_key`, ties by :func:`_better`); -1 if none fits."""
+    x = T[a, p]
+    rx = rewards[x - D]
+    wo = _len_without(dist, s, e, T[a], cnt[a], p, lens[a])
+    best_gain = 0.0
+    best_len = np.inf
     bu = -1
-    bkey = -np.inf
-    br = -np.inf
-    bc = np.inf
-    for u in range(visited.shape[0]):
-        r = rewards[u]
-        if visited[u] or r <= 0.0:
+    bq = 0
+    for u in range(N):
+        if visited[u]:
             continue
-        c = cost[u]
-        if length + c > cap:
+        g = rewards[u] - rx
+        if g <= 0.0 or g < best_gain:
             continue
-        key = _key(mode, r, c)
-        if bu < 0 or _better(key, r, c, bkey, br, bc):
+        q, c = _skip_cost(dist, s, e, T[a], cnt[a], p, D + u, rc[u], rp[u])
+        nl = wo + c
+        if nl > cap:
+            continue
+        if g > best_gain or nl < best_len:
+            best_gain = g
+            best_len = nl
             bu = u
-            bkey = key
-            br = r
-            bc = c
-    return bu
+            bq = q
+    if bu < 0:
+        return False
+    remove_at_nb(T, cnt, a, p)
+    insert_at_nb(T, cnt, a, bq, D + bu)
+    visited[x - D] = False
+    visited[bu] = True
+    lens[a] = tour_length_nb(dist, s, e, T[a, : cnt[a]])
+    return True
 
 
 @njit_cached
-def eject_refill_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, active, mode, saved, added):
-    """Remove one visited node and refill its agent's tour greedily (cost-benefit insertion) with unvisited
-    nodes, never the one just removed; keep the change if the reward rises, else restore the tour.
+def _eject_refill_at(dist, s, e, cap, rewards, D, T, cnt, lens, visited, a, p, rc, rp, rc2, rp2, mode, saved, added):
+    """The eject-and-refill of position ``p`` of agent ``a``'s tour (see :func:`eject_refill_nb`; ``rc``/``rp``:
+    the agent's row, ``rc2``/``rp2``: scratch rows); returns whether it was kept (else the tour is restored)."""
+    N = visited.shape[0]
+    n0 = cnt[a]
+    len0 = lens[a]
+    for t in range(n0):
+        saved[t] = T[a, t]
+    x = T[a, p]
+    for u in range(N):
+        if not visited[u]:
+            q, c = _skip_cost(dist, s, e, T[a], n0, p, D + u, rc[u], rp[u])
+            rp2[u] = q
+            rc2[u] = c
+    remove_at_nb(T, cnt, a, p)
+    lens[a] = tour_length_nb(dist, s, e, T[a, : cnt[a]])
+    gained = -rewards[x - D]
+    k = 0
+    while True:
+        bu = _best_fitting_nb(rewards, visited, rc2, lens[a], cap, mode)
+        if bu < 0:
+            break
+        q = rp2[bu]
+        insert_at_nb(T, cnt, a, q, D + bu)
+        visited[bu] = True
+        added[k] = bu
+        k += 1
+        lens[a] = tour_length_nb(dist, s, e, T[a, : cnt[a]])
+        gained += rewards[bu]
+        _row_after_insert(dist, s, e, T[a], cnt[a], q, D, visited, x, rc2, rp2)
+    if gained > 1e-12:
+        visited[x - D] = False
+        return True
+    for t in range(k):
+        visited[added[t]] = False
+    for t in range(n0):
+        T[a, t] = saved[t]
+    cnt[a] = n0
+    lens[a] = len0
+    return False
 
-    This reaches "one out, several in" trades that the single exchange cannot. ``saved`` and ``added`` are
-    ``(N,)`` int64 scratch buffers. Only ``active`` agents are tried; a kept move makes every agent active.
-    Insertion costs are kept per agent and updated incrementally (:func:`_skip_cost`,
-    :func:`_row_after_insert`). Returns the number of moves kept.
-    """
+
+@njit_cached
+def _single_tour_sweep(
+    dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, active, eject, mode, saved, added
+):
+    """Try every position of every ``active`` agent's tour in turn with :func:`_eject_refill_at` (``eject``) or
+    :func:`_exchange_at`; a move applied marks its agent changed and every agent active (the unvisited set
+    changed) and refreshes the agent's row of insertion costs. Returns the number of moves applied."""
     N = visited.shape[0]
     M = cnt.shape[0]
     rc = np.empty(N, dtype=np.float64)
@@ -518,47 +473,49 @@ def eject_refill_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited,
         _agent_row_nb(dist, s, e, T[a], cnt[a], D, visited, rc, rp)
         p = 0
         while p < cnt[a]:
-            n0 = cnt[a]
-            len0 = lens[a]
-            for t in range(n0):
-                saved[t] = T[a, t]
-            x = T[a, p]
-            for u in range(N):
-                if not visited[u]:
-                    q, c = _skip_cost(dist, s, e, T[a], n0, p, D + u, rc[u], rp[u])
-                    rp2[u] = q
-                    rc2[u] = c
-            remove_at_nb(T, cnt, a, p)
-            lens[a] = tour_length_nb(dist, s, e, T[a, : cnt[a]])
-            gained = -rewards[x - D]
-            k = 0
-            while True:
-                bu = _best_fitting_nb(rewards, visited, rc2, lens[a], caps[a], mode)
-                if bu < 0:
-                    break
-                q = rp2[bu]
-                insert_at_nb(T, cnt, a, q, D + bu)
-                visited[bu] = True
-                added[k] = bu
-                k += 1
-                lens[a] = tour_length_nb(dist, s, e, T[a, : cnt[a]])
-                gained += rewards[bu]
-                _row_after_insert(dist, s, e, T[a], cnt[a], q, D, visited, x, rc2, rp2)
-            if gained > 1e-12:
-                visited[x - D] = False
+            if eject:
+                moved = _eject_refill_at(
+                    dist, s, e, caps[a], rewards, D, T, cnt, lens, visited, a, p, rc, rp, rc2, rp2, mode, saved, added
+                )
+            else:
+                moved = _exchange_at(dist, s, e, caps[a], rewards, D, T, cnt, lens, visited, a, p, rc, rp)
+            if moved:
                 changed[a] = True
-                active[:] = True  # the unvisited set changed
+                active[:] = True
                 moves += 1
                 _agent_row_nb(dist, s, e, T[a], cnt[a], D, visited, rc, rp)
-            else:
-                for t in range(k):
-                    visited[added[t]] = False
-                for t in range(n0):
-                    T[a, t] = saved[t]
-                cnt[a] = n0
-                lens[a] = len0
             p += 1
     return moves
+
+
+@njit_cached
+def exchange_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, active):
+    """Replace a visited node by an unvisited one of higher reward (at its best position) within the cap.
+
+    For each visited node, the unvisited replacement of largest reward gain (ties: shorter tour, lower node)
+    is applied. Returns the number of moves applied. Only ``active`` agents are tried (an unchanged tour has
+    no new exchange unless a node became unvisited); a move makes every agent active. The insertion costs
+    into the tour without the node come in O(1) from the agent's row (:func:`_skip_cost`).
+    """
+    none = np.empty(0, dtype=np.int64)
+    return _single_tour_sweep(
+        dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, active, False, 0, none, none
+    )
+
+
+@njit_cached
+def eject_refill_nb(dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, active, mode, saved, added):
+    """Remove one visited node and refill its agent's tour greedily (cost-benefit insertion) with unvisited
+    nodes, never the one just removed; keep the change if the reward rises, else restore the tour.
+
+    This reaches "one out, several in" trades that the single exchange cannot. ``saved`` and ``added`` are
+    ``(N,)`` int64 scratch buffers. Only ``active`` agents are tried; a kept move makes every agent active.
+    Insertion costs are kept per agent and updated incrementally (:func:`_skip_cost`,
+    :func:`_row_after_insert`). Returns the number of moves kept.
+    """
+    return _single_tour_sweep(
+        dist, starts, ends, caps, rewards, D, T, cnt, lens, visited, changed, active, True, mode, saved, added
+    )
 
 
 @njit_cached
