@@ -47,6 +47,8 @@ from mssbcr.params import check_int
 
 #: Default output folder of the scripts.
 RESULTS = Path(__file__).resolve().parent / "results"
+#: The Chao et al. (1996) TOP files shipped with the repository.
+TOP_DIR = Path(__file__).resolve().parent.parent / "instances" / "top" / "chao1996"
 
 #: Numeric columns of the results CSV converted by :func:`load_rows` (empty text becomes ``nan``).
 NUMERIC = ("reward", "length", "rpcb", "vlp", "bound", "gap", "time_s", "num_nodes", "num_agents", "num_visited")
@@ -186,6 +188,11 @@ def parse_floats(text: str, label: str) -> list[float]:
     if not out:
         raise InvalidParameterError(f"{label} must hold at least one number, got {text!r}")
     return sorted(out)
+
+
+def top_files(sets: Iterable[int], every: int, folder: Path = TOP_DIR) -> list[Path]:
+    """Chao TOP files of the given sets in ``folder`` (every ``every``-th in sorted order)."""
+    return sorted(p for s in sets for p in folder.glob(f"p{s}.*.txt"))[::every]
 
 
 def time_limit_for(run: MethodRun, num_nodes: int, setting: str) -> float | None:
@@ -631,6 +638,7 @@ def report(md: str, md_path: Path, *written: Path) -> int:
 __all__ = [
     "NUMERIC",
     "RESULTS",
+    "TOP_DIR",
     "InstanceFile",
     "MethodRun",
     "add_common_options",
@@ -662,6 +670,7 @@ __all__ = [
     "run_timed",
     "split_names",
     "time_limit_for",
+    "top_files",
     "variant",
     "warm_up",
     "weights_settings",

@@ -37,7 +37,6 @@ from benchmarks import _common as C
 from mssbcr import Status
 
 ROOT = Path(__file__).resolve().parent.parent
-TOP_DIR = ROOT / "instances" / "top" / "chao1996"
 OUT = ROOT / "benchmarks" / "results"
 FIELDS = (
     "group",
@@ -75,8 +74,7 @@ def instances(
         for s in [int(x) for x in seeds.split(",")] if seeds.strip() else range(count):
             out.append((f"uniform_M{m}_N{n}", mssbcr.generators.uniform(m, n, seed=s)))
     sets = [int(x) for x in top_sets.split(",") if x.strip()]
-    files = sorted(p for s in sets for p in TOP_DIR.glob(f"p{s}.*.txt"))[::top_every]
-    for f in files:
+    for f in C.top_files(sets, top_every):
         out.append((f"top_set{f.name.split('.')[0][1:]}", mssbcr.read_instance(f)))
     return out
 

@@ -36,15 +36,8 @@ from benchmarks import _common as C
 from mssbcr.csvio import params_text, time_limit_text
 
 ROOT = Path(__file__).resolve().parent.parent
-#: the Chao et al. (1996) TOP files shipped with the repository (``--top-dir`` reads another copy)
-TOP_DIR = ROOT / "instances" / "top" / "chao1996"
 #: the issue's targets: (group prefix, seconds)
 TARGETS = {"uniform_M3_N20": 10.0, "uniform_M5_N25": 60.0, "top": 60.0}
-
-
-def top_files(sets: list[int], every: int, folder: Path = TOP_DIR) -> list[Path]:
-    """Chao TOP files of the given sets in ``folder`` (every ``every``-th in sorted order)."""
-    return sorted(p for s in sets for p in folder.glob(f"p{s}.*.txt"))[::every]
 
 
 def top_instances(files: list[Path], folder: Path) -> list[C.InstanceFile]:
@@ -109,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--top-dir",
         type=Path,
-        default=TOP_DIR,
+        default=C.TOP_DIR,
         help="folder of the Chao TOP files p<set>.*.txt (default: the repository's copy)",
     )
     ap.add_argument("--time-limit", type=float, default=60.0)
@@ -131,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
 
     sets = [int(s) for s in args.top_sets.split(",") if s.strip()]
     top_dir = args.top_dir.resolve()
-    top = top_instances(top_files(sets, args.top_every, top_dir), top_dir) if sets else []
+    top = top_instances(C.top_files(sets, args.top_every, top_dir), top_dir) if sets else []
     if sets and not top:
         print(f"no TOP files found in {args.top_dir}", file=sys.stderr)
     sizes = C.parse_sizes(args.sizes) if args.sizes.strip() and args.count > 0 else []

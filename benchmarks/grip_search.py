@@ -40,7 +40,6 @@ from mssbcr.generators import uniform
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
-TOP_DIR = ROOT / "instances" / "top" / "chao1996"
 BEST_KNOWN = ROOT / "instances" / "top" / "best_known.csv"
 
 METHODS = {
@@ -149,7 +148,7 @@ def measure(args: argparse.Namespace, csv_path: Path) -> None:
         if args.top:
             best = _best_known()
             for name in args.top:
-                inst = mssbcr.read_instance(TOP_DIR / f"{name}.txt")
+                inst = mssbcr.read_instance(C.TOP_DIR / f"{name}.txt")
                 _run_one(writer, f, done, "top", inst, args.limit, args.seed, best.get(name))
                 print(f"top {name} done", flush=True)
 
