@@ -217,59 +217,65 @@ README_CASES = (
 )
 
 
-def readme_table(rows: list[dict]) -> str:
-    """The README's table from the results rows: ratios to the dense ``insertion`` where it ran, else to the
-    granular ``insertion`` of the same run."""
-    by = {(r["case"], r["method"]): r for r in rows}
-    out = [
-        "| instance | build s | dense `insertion` (before) | `insertion` | `city` at 10 s (60 s at 100k) "
-        "| certified bound |",
-        "|---|---|---|---|---|---|",
-    ]
-    for case, label, missing in README_CASES:
-        d, i, c, b = (by.get((case, m)) for m in ("insertion-dense", "insertion", "city", "build"))
-        if i is None or c is None or b is None:
-            continue
-        base = float((d or i)["reward"])
-        dense = (
-            f"{float(d['reward']):,.0f} in {float(d['solve_s']):.0f} s, {float(d['peak_rss_mb']) / 1024:.1f} GB"
-            if d
-            else missing
-        )
-        ins = (
-            f"{float(i['reward']):,.0f} (×{float(i['reward']) / base:.3f}) in {float(i['solve_s']):.1f} s, "
-            f"{float(i['peak_rss_mb']):.0f} MB"
-        )
-        city = f"{float(c['reward']):,.0f} (×{float(c['reward']) / base:.3f}), {float(c['peak_rss_mb']):.0f} MB"
-        out.append(f"| {label} | {float(b['build_s']):.2f} | {dense} | {ins} | {city} | {float(c['bound']):,.0f} |")
-    return "\n".join(out) + "\n"
-
-
-def _grip_cell(r: dict | None, base: float, timed: bool = False) -> str:
+def _result(r: dict | None, base: float, timed: bool = False) -> str:
+    """One method's cell: reward, its ratio to ``base``, the solve time (unless ``timed``: it spent its limit)
+    and peak RSS."""
     if r is None:
         return "not run"
     took = "" if timed else f" in {float(r['solve_s']):.1f} s"
     return f"{float(r['reward']):,.0f} (×{float(r['reward']) / base:.3f}){took}, {float(r['peak_rss_mb']):.0f} MB"
 
 
+def _cases(rows: list[dict], *needed: str):
+    """``(label, missing, row_of, base)`` for each README case whose ``needed`` methods all ran; ``row_of(method)``
+    its row (or ``None``), ``base`` the reward the ratios are to (the dense ``insertion`` where it ran, else the
+    granular one)."""
+    by = {(r["case"], r["method"]): r for r in rows}
+    for case, label, missing in README_CASES:
+        if all((case, m) in by for m in needed):
+            base = float((by.get((case, "insertion-dense")) or by[(case, "insertion")])["reward"])
+            yield label, missing, (lambda m, case=case: by.get((case, m))), base
+
+
+def _markdown(columns: tuple[str, ...], lines: list[tuple[str, ...]]) -> str:
+    head = "| " + " | ".join(columns) + " |\n" + "|" + "---|" * len(columns) + "\n"
+    return head + "".join("| " + " | ".join(line) + " |\n" for line in lines)
+
+
+def readme_table(rows: list[dict]) -> str:
+    """The README's table from the results rows: ratios to the dense ``insertion`` where it ran, else to the
+    granular ``insertion`` of the same run."""
+    lines = []
+    for label, missing, row, base in _cases(rows, "insertion", "city", "build"):
+        d, c = row("insertion-dense"), row("city")
+        dense = (
+            f"{float(d['reward']):,.0f} in {float(d['solve_s']):.0f} s, {float(d['peak_rss_mb']) / 1024:.1f} GB"
+            if d
+            else missing
+        )
+        build = f"{float(row('build')['build_s']):.2f}"
+        lines.append(
+            (label, build, dense, _result(row("insertion"), base), _result(c, base, True), f"{float(c['bound']):,.0f}")
+        )
+    columns = ("instance", "build s", "dense `insertion` (before)", "`insertion`", "`city` at 10 s (60 s at 100k)")
+    return _markdown((*columns, "certified bound"), lines)
+
+
 def grip_table(rows: list[dict]) -> str:
     """GRIP at city scale beside ``insertion`` and ``city`` of the same cases: reward, its ratio to the dense
     ``insertion`` where it ran (else the granular one), time and peak RSS."""
-    by = {(r["case"], r["method"]): r for r in rows}
-    out = [
-        "| instance | `insertion` | `grip` one pass (cells, then `city` N/10 iterations) | `grip` search at 10 s "
-        "| `city` at 10 s |",
-        "|---|---|---|---|---|",
+    lines = [
+        (
+            label,
+            *(
+                _result(row(m), base, m != "grip" and m != "insertion")
+                for m in ("insertion", "grip", "grip-search", "city")
+            ),
+        )
+        for label, _, row, base in _cases(rows, "insertion", "grip")
     ]
-    for case, label, _ in README_CASES:
-        i, g = by.get((case, "insertion")), by.get((case, "grip"))
-        if i is None or g is None:
-            continue
-        base = float((by.get((case, "insertion-dense")) or i)["reward"])
-        s, c = by.get((case, "grip-search")), by.get((case, "city"))
-        cells = (_grip_cell(i, base), _grip_cell(g, base), _grip_cell(s, base, True), _grip_cell(c, base, True))
-        out.append(f"| {label} | " + " | ".join(cells) + " |")
-    return "\n".join(out) + "\n"
+    columns = ("instance", "`insertion`", "`grip` one pass (cells, then `city` N/10 iterations)")
+    return _markdown((*columns, "`grip` search at 10 s", "`city` at 10 s"), lines)
 
 
 def main(argv: list[str] | None = None) -> int:

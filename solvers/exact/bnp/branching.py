@@ -29,35 +29,34 @@ class Kind(Enum):
     FORCE_ARC = "force_arc"  #: ``(a, b)`` is type ``t``'s only arc out of ``a`` and into ``b``
 
 
+#: A removal's complement: the other child of the same branching.
+_WITH = {Kind.RM_NODE: Kind.ONLY, Kind.RM_ARC: Kind.FORCE_ARC}
+
+
 @dataclass(frozen=True)
 class Decision:
-    """One branching decision; ``a``, ``b`` are nodes (``-1``: the depot), ``b`` unused for node decisions."""
+    """One branching decision; ``a``, ``b`` are nodes (``-1``: the depot), ``b`` unused for node decisions.
+
+    A fractional quantity to branch on (:func:`candidate`) is its removal, ``RM_NODE`` of ``y_ta`` or ``RM_ARC``
+    of ``x_tab``: :meth:`children` are that removal and its complement."""
 
     kind: Kind
     t: int
     a: int
     b: int = -1
 
-
-@dataclass(frozen=True)
-class Candidate:
-    """A fractional quantity to branch on: ``y_ti`` (``arc`` False: node ``u``) or ``x_tuv`` (``arc`` True)."""
-
-    arc: bool
-    t: int
-    u: int
-    v: int = -1
-
     @property
     def name(self) -> str:
         """``"node"`` or ``"arc"`` (the key of the branching statistics, ``branch_<name>``)."""
-        return "arc" if self.arc else "node"
+        return "node" if self.kind in (Kind.RM_NODE, Kind.ONLY) else "arc"
 
     def children(self) -> tuple[Decision, Decision]:
-        """The two decisions that split the parent: without, then with."""
-        if self.arc:
-            return Decision(Kind.RM_ARC, self.t, self.u, self.v), Decision(Kind.FORCE_ARC, self.t, self.u, self.v)
-        return Decision(Kind.RM_NODE, self.t, self.u), Decision(Kind.ONLY, self.t, self.u)
+        """The two decisions that split the parent on this removal's quantity: without, then with."""
+        return self, Decision(_WITH[self.kind], self.t, self.a, self.b)
+
+
+#: What :func:`candidate` returns: a removal decision, branched on with :meth:`Decision.children`.
+Candidate = Decision
 
 
 def _serve_only(allowed: np.ndarray, t: int, i: int) -> None:
@@ -123,11 +122,11 @@ def candidate(
     for (t, i), v in yt.items():
         f = _fraction(v)
         if f > FRAC_EPS and f + 1e-9 * rewards[i] > best:
-            best, arg = f + 1e-9 * rewards[i], Candidate(False, t, i)
+            best, arg = f + 1e-9 * rewards[i], Decision(Kind.RM_NODE, t, i)
     if arg is not None:
         return arg
     for (t, u, v), val in xa.items():
         f = _fraction(val)
         if f > FRAC_EPS and f > best:
-            best, arg = f, Candidate(True, t, u, v)
+            best, arg = f, Decision(Kind.RM_ARC, t, u, v)
     return arg
