@@ -3,7 +3,8 @@
 Each row is one fresh Python process (``--worker``) that builds one instance and, unless the row is a build
 row, solves it with one method through :func:`mssbcr.solve` (every reward from the checker). The process
 reports the build seconds, the solve's ``runtime`` and its own peak RSS (``resource.getrusage``, which
-covers imports, the instance and the solve). Cases:
+covers imports, the instance and the solve), plus, where ``grip`` forked workers for its cells, their number
+times the largest worker's peak (an upper bound: the pages a worker shares with its parent count twice). Cases:
 
 - ``uniform:M:N:SEED``: :func:`mssbcr.generators.uniform`;
 - ``CITY:M:N:SEED`` (e.g. ``seattle:50:10000:0``): :func:`mssbcr.generators.incidents`;
@@ -167,7 +168,11 @@ def worker(case: str, method: str, time_limit: float) -> dict:
             feasible=res.evaluation.feasible,
             stats=json.dumps({k: v for k, v in res.stats.items() if isinstance(v, int | float | bool)}),
         )
-    row["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    workers = int(json.loads(row.get("stats") or "{}").get("workers") or 0)
+    if workers > 1:  # grip's forked cell workers
+        peak += workers * resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    row["peak_rss_mb"] = round(peak / 1024, 1)
     return row
 
 

@@ -10,7 +10,8 @@ runs on a decomposition instead (the issue's "GRIP on each subproblem"):
    A cell is a small Euclidean instance with a dense matrix of its own: its agents' depots and its sites.
 2. **GRIP's core on every cell** (:data:`~solvers.compose.grip.CORE`, one pass, each cell an equal share of
    the time left, with :data:`CELL_DEFAULTS` unless the call says otherwise), the tours mapped back to the
-   whole instance's indices: one feasible solution, every agent within its budget.
+   whole instance's indices: one feasible solution, every agent within its budget. The cells are independent,
+   so ``workers`` processes forked from this one solve them side by side (:func:`workers_for`).
 3. **``city`` from it** (:mod:`solvers.heuristics.city`): the sites the cells left out are inserted where
    they fit (a site near a cell's border may suit a neighbouring cell's agent), then ``city_iterations``
    ruin-and-recreate iterations (``N // 10`` by default, as ``insertion``'s polish; in search mode, until the
@@ -39,6 +40,10 @@ from solvers.grip.options import GripParams
 #: A cell keeps at most this many sites (the cheapest for its agents).
 CELL_NODES = 2_000
 
+#: A cell of several agents with more sites than this is split in two (:func:`partition`): k-means on the depots
+#: balances agents, not sites, and a cell's network pass and rollouts grow faster than its sites.
+CELL_SPLIT = 1_200
+
 #: GRIP's settings on a cell unless the call gives its own: the tours are long there (a 10,000-site city has
 #: about a hundred sites per tour), so re-optimising after every pruning removal costs 4x the time and, measured
 #: on a 3-agent cell of 971 sites (uniform <50,10000> seed 1), collected less (206.2 against 213.8); two kicks
@@ -49,7 +54,7 @@ CELL_DEFAULTS: dict[str, Any] = {"reoptimize": False, "polish": 2}
 SEARCH_CELLS_SHARE = 0.5
 
 #: Parameters of the call that are the decomposition's, not the core's.
-_OWN = ("cell_agents", "city_iterations", "search", "start", "initial")
+_OWN = ("cell_agents", "city_iterations", "workers", "search", "start", "initial")
 
 
 def partition(instance: Instance, cell_agents: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -67,17 +72,37 @@ def partition(instance: Instance, cell_agents: int, seed: int) -> list[tuple[np.
         best[better], owner[better] = ratio[better], j
     owner[best > 1.0 + 1e-12] = -1  # no agent reaches the site
     labels = _groups(instance, cell_agents, seed)
+    pending = [np.flatnonzero(labels == c) for c in range(int(labels.max()) + 1)]
     cells = []
-    for c in range(int(labels.max()) + 1):
-        agents = np.flatnonzero(labels == c)
+    while pending:
+        agents = pending.pop(0)
         if agents.size == 0:
             continue
         nodes = np.flatnonzero(np.isin(owner, agents))
+        if nodes.size > CELL_SPLIT and agents.size > 1:  # k-means grouped many agents' sites together: halve
+            pending[:0] = _halves(instance, agents, seed)
+            continue
         cap = min(CELL_NODES, mssbcr.instance.DENSE_LIMIT - 2 * agents.size)  # a cell has its dense matrix
         if nodes.size > cap:
             nodes = np.sort(nodes[np.argsort(best[nodes], kind="stable")[: max(cap, 0)]])
         cells.append((agents, nodes))
     return cells
+
+
+def _halves(instance: Instance, agents: np.ndarray, seed: int) -> list[np.ndarray]:
+    """``agents`` in two groups: 2-means on their depot midpoints, or halves along x where 2-means leaves one
+    group empty (agents on one spot)."""
+    from scipy.cluster.vq import kmeans2
+
+    pos = (instance.depots[instance.starts[agents]] + instance.depots[instance.ends[agents]]) / 2.0
+    if np.unique(pos, axis=0).shape[0] >= 2:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            _, labels = kmeans2(pos, 2, seed=np.random.default_rng(seed), minit="++")
+        if 0 < int(np.count_nonzero(labels)) < agents.size:
+            return [agents[labels == 0], agents[labels == 1]]
+    order = np.argsort(pos[:, 0], kind="stable")
+    return [np.sort(agents[order[: agents.size // 2]]), np.sort(agents[order[agents.size // 2 :]])]
 
 
 def _groups(instance: Instance, cell_agents: int, seed: int) -> np.ndarray:
@@ -114,34 +139,121 @@ def cell_instance(instance: Instance, agents: np.ndarray, nodes: np.ndarray, ind
     )
 
 
-def run_cells(instance: Instance, *, time_limit: float | Deadline | None, seed: int, **params: Any) -> Outcome:
-    """GRIP's core on each cell (see the module docstring), the tours merged: a feasible solution of the whole
-    instance. A cell the deadline leaves no time for keeps empty tours (``city`` fills them)."""
+def _solve_cell(
+    instance: Instance, cell: tuple[np.ndarray, np.ndarray], index: int, limit: float | None, seed: int, params: dict
+) -> tuple[list[list[int]] | None, dict[str, float]]:
+    """GRIP's core on one cell: its tours in the whole instance's indices (``None``: no checked answer) and its
+    network and rollout seconds."""
     from solvers.compose.grip import CORE
 
+    agents, nodes = cell
+    sub = cell_instance(instance, agents, nodes, index)
+    out = CORE.load()(sub, time_limit=limit, seed=seed, **params)
+    solution = checked(sub, "grip", out)[0]
+    tours = None if solution is None else [[int(nodes[k]) for k in tour] for tour in solution.tours]
+    return tours, {key: float(out.stats.get(key) or 0.0) for key in ("network_s", "rollout_s")}
+
+
+def workers_for(requested: int | None, cells: int, device: str = "cpu") -> int:
+    """How many processes solve ``cells`` cells (see ``GripParams.workers``): ``requested``, or the cores this
+    process may use; 1 where forking is unsafe or impossible (no ``fork``, a daemon or other worker process
+    unless asked, other threads running, the network on a GPU or CUDA started: CUDA does not survive a fork),
+    and never more than there are cells."""
+    import multiprocessing
+    import os
+    import sys
+    import threading
+
+    if requested is None:
+        if multiprocessing.parent_process() is not None:  # a batch's or a Dask worker: its jobs share the cores
+            return 1
+        requested = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    safe = (
+        "fork" in multiprocessing.get_all_start_methods()
+        and not multiprocessing.current_process().daemon  # a daemon may not have children
+        and threading.active_count() == 1  # a lock another thread holds would stay held in the child
+        and device == "cpu"
+        and not ("torch" in sys.modules and sys.modules["torch"].cuda.is_initialized())
+    )
+    return max(1, min(requested, cells)) if safe else 1
+
+
+#: What forked workers read (set in the parent just before they fork): the instance, cells, their start order,
+#: seed, core parameters, worker count and the deadline's end (``perf_counter`` is one clock in a forked child).
+_FORKED: tuple[Any, ...] | None = None
+
+
+def _forked_cell(k: int) -> tuple[int, list[list[int]] | None, dict[str, float]]:
+    """The ``k``-th cell to start, in a forked worker: skipped when the deadline has passed, else an equal share
+    of the time left among the cells not yet started (they start in order, ``workers`` at a time)."""
+    assert _FORKED is not None
+    instance, cells, order, seed, params, workers, end = _FORKED
+    i = int(order[k])
+    limit = None
+    if math.isfinite(end):
+        left = end - time.perf_counter()
+        if left <= 0:
+            return i, None, {}
+        limit = max(left / math.ceil((len(cells) - k) / workers), 1e-3)
+    return i, *_solve_cell(instance, cells[i], i, limit, seed, params)
+
+
+def _cells_forked(instance: Instance, cells: list, deadline: Deadline, seed: int, params: dict, workers: int):
+    """The cells in ``workers`` forked processes, the largest first (so that no large cell starts last while the
+    other workers idle): ``(index, tours, seconds)`` per cell started."""
+    import multiprocessing
+
+    from mssbcr._signals import ignore_sigint
+
+    global _FORKED
+    order = np.argsort([-int(n.size) for _, n in cells], kind="stable")
+    _FORKED = (instance, cells, order, seed, params, workers, deadline.end)
+    pool = multiprocessing.get_context("fork").Pool(workers, initializer=ignore_sigint)
+    try:
+        done = list(pool.imap_unordered(_forked_cell, range(len(cells)), chunksize=1))
+        pool.close()
+    finally:
+        pool.terminate()  # on Ctrl-C or an error too: no worker outlives the call
+        pool.join()
+        _FORKED = None
+    return sorted((d for d in done if d[2]), key=lambda d: d[0])
+
+
+def _cells_here(instance: Instance, cells: list, deadline: Deadline, seed: int, params: dict):
+    """The cells in this process, each an equal share of the time left: ``(index, tours, seconds)`` per cell
+    started."""
+    done = []
+    for i, cell in enumerate(cells):
+        if deadline.limited and deadline.expired():
+            break
+        limit = deadline.share(1.0 / (len(cells) - i)).limit() if deadline.limited else None
+        done.append((i, *_solve_cell(instance, cell, i, limit, seed, params)))
+    return done
+
+
+def run_cells(instance: Instance, *, time_limit: float | Deadline | None, seed: int, **params: Any) -> Outcome:
+    """GRIP's core on each cell (see the module docstring), the tours merged: a feasible solution of the whole
+    instance. The cells run in ``workers`` forked processes (the same answer as in one: each cell's run depends
+    on its cell and the seed only). A cell the deadline leaves no time for keeps empty tours (``city`` fills
+    them)."""
     deadline = Deadline.after(time_limit)
     core_params = {**CELL_DEFAULTS, **{k: v for k, v in params.items() if k not in _OWN}}
     p = GripParams.from_kwargs(**params)
     t0 = time.perf_counter()
     cells = partition(instance, p.cell_agents, seed)
     partition_s = time.perf_counter() - t0
+    workers = workers_for(p.workers, len(cells), p.device)
+    if workers > 1:
+        done = _cells_forked(instance, cells, deadline, seed, core_params, workers)
+    else:
+        done = _cells_here(instance, cells, deadline, seed, core_params)
     tours: list[list[int]] = [[] for _ in range(instance.num_agents)]
-    core = CORE.load()
     totals = {"network_s": 0.0, "rollout_s": 0.0}
-    solved = 0
-    for i, (agents, nodes) in enumerate(cells):
-        if deadline.limited and deadline.expired():
-            break
-        part = deadline.share(1.0 / (len(cells) - i)) if deadline.limited else deadline
-        sub = cell_instance(instance, agents, nodes, i)
-        out = core(sub, time_limit=part.limit(), seed=seed, **core_params)
-        solution = checked(sub, "grip", out)[0]
-        if solution is not None:
-            for a, tour in zip(agents, solution.tours, strict=True):
-                tours[int(a)] = [int(nodes[k]) for k in tour]
+    for i, cell_tours, seconds in done:
+        for a, tour in zip(cells[i][0], cell_tours or (), strict=cell_tours is not None):
+            tours[int(a)] = tour
         for key in totals:
-            totals[key] += float(out.stats.get(key) or 0.0)
-        solved += 1
+            totals[key] += seconds.get(key, 0.0)
     solution = Solution(tours)
     reward = float(instance.rewards[[i for t in tours for i in t]].sum())
     sizes = [int(n.size) for _, n in cells]
@@ -152,7 +264,8 @@ def run_cells(instance: Instance, *, time_limit: float | Deadline | None, seed: 
         incumbents=[(deadline.elapsed(), reward)],
         stats={
             "cells": len(cells),
-            "cells_solved": solved,
+            "cells_solved": len(done),
+            "workers": workers,
             "cell_sites_max": max(sizes, default=0),
             "cell_sites_mean": round(float(np.mean(sizes)), 1) if sizes else 0.0,
             "partition_s": round(partition_s, 6),

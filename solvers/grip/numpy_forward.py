@@ -314,10 +314,8 @@ class _Decoding:
         f2 = self.fp + _mlp(w, "feedback_head.agent_update", upd)
         hp, static, phi = self.hp, self.static, self.phi
         if rows is not None:
-            m, hp, static, phi = (
-                np.take_along_axis(t, rows.reshape(*rows.shape, *([1] * (t.ndim - 2))), axis=1)
-                for t in (m, hp, static, phi)
-            )
+            b = np.arange(B)[:, None]  # whole rows of each batch entry (take_along_axis indexes every element)
+            m, hp, static, phi = m[b, rows], hp[b, rows], static[b, rows], phi[b, rows]
             N = rows.shape[1]
         bb = self.b[:, None, :]
         zm = np.minimum(m / bb, F32(10.0))

@@ -124,6 +124,10 @@ class GripParams:
     city_iterations: int | None = None
     """City scale: ``city``'s ruin-and-recreate iterations from the cells' merged answer; ``None``: ``N // 10``
     (as ``insertion``'s polish) outside search mode, until the deadline in it; ignored on smaller instances."""
+    workers: int | None = None
+    """City scale: processes solving the cells side by side (forked from this one, so nothing is imported or
+    compiled again); ``None``: the cores this process may use, or 1 inside a worker process (a batch's, a Dask
+    worker) or while other threads run; the answer does not depend on it. Ignored on smaller instances."""
 
     def __post_init__(self) -> None:
         if isinstance(self.checkpoint, os.PathLike):
@@ -149,6 +153,7 @@ class GripParams:
         check_int("rounds", self.rounds, 1, 1000, none=True)
         check_int("cell_agents", self.cell_agents, 1, 10_000)
         check_int("city_iterations", self.city_iterations, 0, 2**63 - 1, none=True)
+        check_int("workers", self.workers, 1, 4096, none=True)
         b = self.unassigned_bias
         if isinstance(b, bool) or not isinstance(b, int | float) or not math.isfinite(b):
             raise InvalidParameterError(f"unassigned_bias must be a finite number, got {b!r}")

@@ -47,6 +47,46 @@ def test_a_cell_keeps_its_cheapest_sites_above_the_cap(monkeypatch):
     np.testing.assert_allclose(sub.depots[sub.starts], inst.depots[inst.starts[agents]])
 
 
+def test_a_cell_with_too_many_sites_is_split_between_its_agents(monkeypatch):
+    monkeypatch.setattr(cells, "CELL_SPLIT", 100)
+    inst = uniform(9, 600, seed=4, budget_range=(0.2, 0.8))
+    parts = cells.partition(inst, cell_agents=9, seed=0)  # one k-means group: the splits make the cells
+    assert len(parts) > 1
+    assert sorted(np.concatenate([a for a, _ in parts]).tolist()) == list(range(9))
+    nodes = np.concatenate([n for _, n in parts])
+    assert len(set(nodes.tolist())) == nodes.size
+    assert all(n.size <= 100 for a, n in parts if a.size > 1)  # only a single agent's cell may hold more
+    whole = cells.partition(inst, cell_agents=9, seed=0)
+    assert all((a1 == a2).all() and (n1 == n2).all() for (a1, n1), (a2, n2) in zip(parts, whole, strict=True))
+
+
+def test_the_cells_run_side_by_side_with_the_answer_of_one_process(small_limit):
+    inst = uniform(9, 700, seed=6)
+    one = mssbcr.solve(inst, "grip", city_iterations=50, workers=1)
+    two = mssbcr.solve(inst, "grip", city_iterations=50, workers=2)
+    assert one.stats["workers"] == 1 and two.stats["workers"] == 2 and two.stats["cells_solved"] >= 2
+    assert two.solution.tours == one.solution.tours
+    timed = mssbcr.solve(inst, "grip", city_iterations=50, workers=2, time_limit=1.0)
+    assert timed.feasible and timed.runtime <= allowed(1.0, 0.5)
+
+
+def test_the_cells_stay_in_one_process_where_forking_is_unsafe():
+    import threading
+
+    assert cells.workers_for(4, 3) == 3 and cells.workers_for(2, 1) == 1
+    assert cells.workers_for(4, 3, device="cuda") == 1  # CUDA does not survive a fork
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        assert cells.workers_for(4, 3) == 1  # a lock the other thread holds would stay held in a child
+    finally:
+        stop.set()
+        other.join()
+    with pytest.raises(InvalidParameterError, match="workers must be"):
+        mssbcr.solve(uniform(2, 20, seed=0), "grip", workers=0)
+
+
 def test_grip_above_the_limit_runs_on_cells_and_beats_their_merged_answer(small_limit):
     inst = uniform(6, 500, seed=3)
     assert not inst.dense
