@@ -14,8 +14,9 @@ times the largest worker's peak (an upper bound: the pages a worker shares with 
   :meth:`mssbcr.Instance.from_graph` from a networkx graph (tours measured as the graph's shortest paths).
 
 Methods: ``build`` (the instance only), ``insertion``, ``city`` (at ``--time-limit``), ``grip`` (one pass: GRIP
-on cells, then ``city`` for ``N // 10`` iterations, ``solvers/compose/cells.py``), ``grip-search``
-(``search=True`` at ``--time-limit``), ``city-dask`` (the same
+on cells, then ``city`` for ``N // 2`` iterations, ``solvers/compose/cells.py``), ``insertion-polish``
+(``insertion`` with as many ruin-and-recreate iterations, ``polish=N // 2``: the same effort after the
+construction), ``grip-search`` (``search=True`` at ``--time-limit``), ``city-dask`` (the same
 ``city`` run through :func:`mssbcr.batch.run_batch` on a 2-worker Dask ``LocalCluster``, the instance shipped
 to a worker as its JSON file; peak RSS there is the largest sum over the process tree, sampled every 0.2 s),
 and
@@ -158,8 +159,15 @@ def worker(case: str, method: str, time_limit: float) -> dict:
         row.update(_dask_row(inst, time_limit))
         return row
     if method != "build":
-        name = {"insertion-dense": "insertion", "grip-search": "grip"}.get(method, method)
-        params = {"insertion-dense": {"granular": False}, "grip-search": {"search": True}}.get(method, {})
+        from solvers.compose.cells import ONE_PASS_ITERATIONS
+
+        name = {"insertion-dense": "insertion", "insertion-polish": "insertion", "grip-search": "grip"}
+        name = name.get(method, method)
+        params = {
+            "insertion-dense": {"granular": False},
+            "insertion-polish": {"polish": int(inst.num_nodes * ONE_PASS_ITERATIONS)},  # grip's one-pass effort
+            "grip-search": {"search": True},
+        }.get(method, {})
         res = mssbcr.solve(inst, name, time_limit=time_limit if method in TIMED else None, **params)
         row.update(
             reward=res.evaluation.reward,
@@ -273,13 +281,13 @@ def grip_table(rows: list[dict]) -> str:
         (
             label,
             *(
-                _result(row(m), base, m != "grip" and m != "insertion")
-                for m in ("insertion", "grip", "grip-search", "city")
+                _result(row(m), base, m not in ("grip", "insertion", "insertion-polish"))
+                for m in ("insertion", "insertion-polish", "grip", "grip-search", "city")
             ),
         )
         for label, _, row, base in _cases(rows, "insertion", "grip")
     ]
-    columns = ("instance", "`insertion`", "`grip` one pass (cells, then `city` N/10 iterations)")
+    columns = ("instance", "`insertion`", "`insertion`, `polish` = N/2", "`grip` one pass (cells, then `city` N/2)")
     return _markdown((*columns, "`grip` search at 10 s", "`city` at 10 s"), lines)
 
 

@@ -14,7 +14,7 @@ runs on a decomposition instead (the issue's "GRIP on each subproblem"):
    so ``workers`` processes forked from this one solve them side by side (:func:`workers_for`).
 3. **``city`` from it** (:mod:`solvers.heuristics.city`): the sites the cells left out are inserted where
    they fit (a site near a cell's border may suit a neighbouring cell's agent), then ``city_iterations``
-   ruin-and-recreate iterations (``N // 10`` by default, as ``insertion``'s polish; in search mode, until the
+   ruin-and-recreate iterations (:data:`ONE_PASS_ITERATIONS` per site by default; in search mode, until the
    deadline).
 
 Both are stages of one :class:`~mssbcr.compose.Pipeline`, so every result is checked and the bound is
@@ -52,6 +52,12 @@ CELL_DEFAULTS: dict[str, Any] = {"reoptimize": False, "polish": 2}
 
 #: Search mode at city scale: the cells' share of the limit (``city`` gets the rest).
 SEARCH_CELLS_SHARE = 0.5
+
+#: ``city``'s ruin-and-recreate iterations per site in a one pass (``city_iterations=None``): measured on uniform
+#: <50,10000> seed 0 (``python -m benchmarks.city_scale --methods grip,insertion-polish``), 0.1 per site (as
+#: ``insertion``'s polish) collected 1.023x the dense ``insertion`` in 1.3 s, 0.3 per site 1.041x in 1.6 s, 0.6 per
+#: site 1.059x in 2.0 s; the cells' answer is worth its time only with a polish that keeps up with it.
+ONE_PASS_ITERATIONS = 0.5
 
 #: Parameters of the call that are the decomposition's, not the core's.
 _OWN = ("cell_agents", "city_iterations", "workers", "search", "start", "initial")
@@ -305,7 +311,7 @@ def declared(instance: Instance, p: GripParams, params: dict[str, Any]) -> Pipel
         iterations = p.city_iterations
     else:
         first = Stage(CELLS, main=True)
-        iterations = instance.num_nodes // 10 if p.city_iterations is None else p.city_iterations
+        iterations = int(instance.num_nodes * ONE_PASS_ITERATIONS) if p.city_iterations is None else p.city_iterations
     city = Stage("city", params={} if iterations is None else {"iterations": iterations})
     return Pipeline("grip", (first, city))
 

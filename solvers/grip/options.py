@@ -122,8 +122,9 @@ class GripParams:
     """City scale (instances above :data:`mssbcr.instance.DENSE_LIMIT` locations): agents per cell of the
     decomposition GRIP runs on (``solvers/compose/cells.py``); ignored on smaller instances."""
     city_iterations: int | None = None
-    """City scale: ``city``'s ruin-and-recreate iterations from the cells' merged answer; ``None``: ``N // 10``
-    (as ``insertion``'s polish) outside search mode, until the deadline in it; ignored on smaller instances."""
+    """City scale: ``city``'s ruin-and-recreate iterations from the cells' merged answer; ``None``: ``N // 2``
+    (``solvers.compose.cells.ONE_PASS_ITERATIONS``) outside search mode, until the deadline in it; ignored on
+    smaller instances."""
     workers: int | None = None
     """City scale: processes solving the cells side by side (forked from this one, so nothing is imported or
     compiled again); ``None``: the cores this process may use, or 1 inside a worker process (a batch's, a Dask

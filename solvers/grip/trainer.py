@@ -330,9 +330,21 @@ def train(
     have the same model configuration). ``reference``: the validation set's reference rewards for the curve's
     ``val_ratio_insertion`` (``mssbcr train`` passes ``solvers.compose.grip.insertion_rewards``; ``None``: NaN).
     """
-    import torch
+    from .inference import torch_threads
 
-    torch.set_num_threads(cfg.threads)
+    with torch_threads(cfg.threads):  # restored after: training leaves the caller's torch setting alone
+        return _train(cfg, run_dir, resume, progress, on_validate, reference)
+
+
+def _train(
+    cfg: TrainConfig,
+    run_dir: str | Path,
+    resume: str | Path | None,
+    progress: bool,
+    on_validate: Callable[[dict[str, Any]], None] | None,
+    reference: Reference | None,
+) -> dict[str, Any]:
+    """:func:`train`'s body, under ``cfg.threads`` torch threads."""
     device = resolve_device(cfg.device)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)

@@ -67,8 +67,16 @@ def test_training_smoke_loss_finite_and_validation_moves(tmp_path):
 
 
 def test_stage_iii_reward_training_still_validates_the_full_pipeline(tmp_path):
-    cfg = TrainConfig(**{**TINY, "steps": 2, "reinsert": False})
-    res = train(cfg, tmp_path / "s3", progress=False)
+    import torch
+
+    cfg = TrainConfig(**{**TINY, "steps": 2, "reinsert": False, "threads": 1})
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        res = train(cfg, tmp_path / "s3", progress=False)
+        assert torch.get_num_threads() == 2  # training ran on one thread and left the caller's setting alone
+    finally:
+        torch.set_num_threads(before)
     full = train(TrainConfig(**{**TINY, "steps": 2}), tmp_path / "full", progress=False)
     # same initial weights, same validation pipeline (stages III-IV): the same step-0 validation reward
     assert res["curve"][0]["val_reward"] == pytest.approx(full["curve"][0]["val_reward"])
