@@ -7,6 +7,7 @@ worker processes keep out of the way.
 - :func:`sigint_ignored` (the parent, while it spawns workers): a worker inherits an ignored SIGINT, so a
   Ctrl-C while it still imports cannot print a traceback from it.
 - :func:`ignore_sigint` (a worker): the parent handles Ctrl-C and stops the workers.
+- :func:`forked_helper` (a process forked to compute for its parent): no inherited handler or wakeup fd.
 
 Signal handlers can only be set in the main thread; elsewhere these are no-ops and the defaults apply.
 """
@@ -29,6 +30,18 @@ def ignore_sigint() -> None:
     """Ignore SIGINT in this process from now on (no-op outside the main thread)."""
     with contextlib.suppress(ValueError, OSError):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def forked_helper() -> None:
+    """The initializer of a process forked to compute for its parent (GRIP's cell workers): SIGINT ignored (the
+    parent handles Ctrl-C), SIGTERM back to the default (the parent's ``terminate`` ends it without running an
+    inherited handler that raises), and no wakeup fd (the parent's :class:`StopSignals` pipe is inherited; a
+    signal to the helper written there would read as one to the parent)."""
+    with contextlib.suppress(ValueError, OSError):
+        signal.set_wakeup_fd(-1)
+    for signum, disposition in ((signal.SIGINT, signal.SIG_IGN), (signal.SIGTERM, signal.SIG_DFL)):
+        with contextlib.suppress(ValueError, OSError):
+            signal.signal(signum, disposition)
 
 
 @contextlib.contextmanager

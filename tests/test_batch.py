@@ -842,3 +842,24 @@ def test_a_stop_signal_inside_a_held_block_is_raised_when_the_block_ends():
             done.append("written")
             done.append("counted")
     assert done == ["written", "counted"] and stop.signum == signal.SIGINT
+
+
+def _helper_state(_: int) -> tuple:
+    import signal
+
+    return signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM), signal.set_wakeup_fd(-1)
+
+
+def test_a_forked_helper_inherits_no_stop_handler_and_no_wakeup_pipe():
+    import multiprocessing
+    import signal
+
+    from mssbcr._signals import StopSignals, forked_helper
+
+    with StopSignals() as stop:  # the handlers and the wakeup pipe of a CLI run
+        assert signal.getsignal(signal.SIGTERM) == stop._handler
+        with multiprocessing.get_context("fork").Pool(1, initializer=forked_helper) as pool:
+            sigint, sigterm, wakeup = pool.map(_helper_state, [0])[0]
+    assert sigint == signal.SIG_IGN and sigterm == signal.SIG_DFL  # terminate() ends it without a traceback
+    assert wakeup == -1  # a signal to the helper is not written into the parent's pipe
+    assert not stop.check()

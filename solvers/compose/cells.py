@@ -168,7 +168,6 @@ def workers_for(requested: int | None, cells: int, device: str = "cpu") -> int:
     import multiprocessing
     import os
     import sys
-    import threading
 
     if requested is None:
         if multiprocessing.parent_process() is not None:  # a batch's or a Dask worker: its jobs share the cores
@@ -177,11 +176,22 @@ def workers_for(requested: int | None, cells: int, device: str = "cpu") -> int:
     safe = (
         "fork" in multiprocessing.get_all_start_methods()
         and not multiprocessing.current_process().daemon  # a daemon may not have children
-        and threading.active_count() == 1  # a lock another thread holds would stay held in the child
+        and not _busy_threads()  # a lock another thread holds would stay held in the child
         and device == "cpu"
         and not ("torch" in sys.modules and sys.modules["torch"].cuda.is_initialized())
     )
     return max(1, min(requested, cells)) if safe else 1
+
+
+def _busy_threads() -> bool:
+    """Whether threads other than the main one run that are not daemons. Daemon threads are background services
+    (a progress bar's monitor, a Jupyter kernel's I/O, a Dask client's event loop) that the forked workers never
+    call into: the workers run compiled kernels on their own copy of the data and return through a pipe. A
+    non-daemon thread is the caller's own work, which may hold any lock at the moment of the fork."""
+    import threading
+
+    main = threading.main_thread()
+    return any(t is not main and not t.daemon and t.is_alive() for t in threading.enumerate())
 
 
 #: What forked workers read (set in the parent just before they fork): the instance, cells, their start order,
@@ -209,14 +219,22 @@ def _cells_forked(instance: Instance, cells: list, deadline: Deadline, seed: int
     other workers idle): ``(index, tours, seconds)`` per cell started."""
     import multiprocessing
 
-    from mssbcr._signals import ignore_sigint
+    from mssbcr._signals import forked_helper
 
     global _FORKED
     order = np.argsort([-int(n.size) for _, n in cells], kind="stable")
     _FORKED = (instance, cells, order, seed, params, workers, deadline.end)
-    pool = multiprocessing.get_context("fork").Pool(workers, initializer=ignore_sigint)
+    pool = multiprocessing.get_context("fork").Pool(workers, initializer=forked_helper)
+    done = []
     try:
-        done = list(pool.imap_unordered(_forked_cell, range(len(cells)), chunksize=1))
+        results = pool.imap_unordered(_forked_cell, range(len(cells)), chunksize=1)
+        for _ in cells:
+            # past the deadline (and a grace for the last cells' answers) the cells not back stay empty
+            wait = max(deadline.remaining() * 1.1 + 0.5, 0.5) if deadline.limited else None
+            try:
+                done.append(results.next(timeout=wait))
+            except multiprocessing.TimeoutError:
+                break
         pool.close()
     finally:
         pool.terminate()  # on Ctrl-C or an error too: no worker outlives the call

@@ -128,7 +128,7 @@ class GripParams:
     workers: int | None = None
     """City scale: processes solving the cells side by side (forked from this one, so nothing is imported or
     compiled again); ``None``: the cores this process may use, or 1 inside a worker process (a batch's, a Dask
-    worker) or while other threads run; the answer does not depend on it. Ignored on smaller instances."""
+    worker) or while other non-daemon threads run; the answer does not depend on it. Ignored on smaller instances."""
 
     def __post_init__(self) -> None:
         if isinstance(self.checkpoint, os.PathLike):

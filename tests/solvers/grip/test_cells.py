@@ -77,12 +77,16 @@ def test_the_cells_stay_in_one_process_where_forking_is_unsafe():
     assert cells.workers_for(4, 3, device="cuda") == 1  # CUDA does not survive a fork
     stop = threading.Event()
     other = threading.Thread(target=stop.wait)
-    other.start()
+    service = threading.Thread(target=stop.wait, daemon=True)  # a progress monitor, a kernel's I/O thread
+    service.start()
     try:
-        assert cells.workers_for(4, 3) == 1  # a lock the other thread holds would stay held in a child
+        assert cells.workers_for(4, 3) == 3
+        other.start()
+        assert cells.workers_for(4, 3) == 1  # a lock the caller's thread holds would stay held in a child
     finally:
         stop.set()
         other.join()
+        service.join()
     with pytest.raises(InvalidParameterError, match="workers must be"):
         mssbcr.solve(uniform(2, 20, seed=0), "grip", workers=0)
 

@@ -122,7 +122,11 @@ def test_a_wider_fc_and_an_untrained_checkpoint_decode_alike(tmp_path):
         model, policy = load_policy(str(path), "cpu"), load_policy(str(path), NUMPY)
         for inst in (INSTANCES["u5x50b"], INSTANCES["twins3x40"]):
             want = inference.greedy_assignments(model, [inst], unassigned_bias=-1.0)[0]
-            assert np.array_equal(nf.greedy_assignments(policy, [inst], unassigned_bias=-1.0)[0], want)
+            got = nf.greedy_assignments(policy, [inst], unassigned_bias=-1.0)[0]
+            if cfg.feedback or inst is not INSTANCES["twins3x40"]:
+                assert np.array_equal(got, want), (k, inst.name)
+            else:  # alike agents tie exactly; which wins depends on the rounding of torch's thread count
+                _assert_ties(policy, inst, 0, want, got)
 
 
 def test_grip_answers_are_the_torch_paths(monkeypatch):
