@@ -1,6 +1,7 @@
 """The branch-and-price solver of one call: the problem data, the column pool and the master LP
 (:class:`~.master.Master`), pricing (:class:`~.pricing.Pricing`), column generation
-(:class:`~.colgen.ColumnGeneration`) and the primal heuristics (:class:`~.primal.Primal`) on one object, which
+(:class:`~.colgen.ColumnGeneration`), the primal heuristics (:class:`~.primal.Primal`) and the root's route
+enumeration (:class:`~.enumeration.Enumeration`) on one object, which
 the tree (:mod:`.tree`) drives node by node."""
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from mssbcr import Deadline, Instance
 from .._common import all_integer, shortest_paths
 from .branching import Candidate, candidate
 from .colgen import ColumnGeneration
+from .enumeration import Enumeration
 from .master import Master
 from .params import BnpParams
 from .pricing import Pricing
@@ -21,7 +23,7 @@ from .primal import Primal
 from .problem import _ng_neighbourhoods, _skip_margin, _types
 
 
-class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal):
+class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal, Enumeration):
     def __init__(self, instance: Instance, prm: BnpParams, deadline: Deadline, seed: int) -> None:
         import highspy
 

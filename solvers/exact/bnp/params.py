@@ -50,6 +50,12 @@ class BnpParams(ExactParams):
       alone.
     - ``full_round_every``: every this many exact rounds in a row, one prices every agent type even after a
       type returned columns (only such a round gives a Lagrangian bound; default 4, 1 = every round).
+    - ``enumeration_gap``: at a converged root whose relative gap to the incumbent is at most this, list every
+      route that could be in a better solution and solve the set packing over them as a MIP, within 30% of the
+      time left (:mod:`.enumeration`; default 0 = never: on the TOP set-4 files the tree leaves open, root gaps
+      of 0.7-1.3%, the enumeration passes millions of labels without finishing).
+    - ``enumeration_labels``: labels one type's enumeration may store before it gives up (default 2,000,000;
+      about 40 bytes each).
     - ``compact_nodes``: instances with at most this many reachable nodes (or up to
       :data:`COMPACT_LONG_NODES` with a warm-start route of :data:`COMPACT_LONG_ROUTE` nodes or more) hand the
       rest of the time to the compact MILP when, after :data:`COMPACT_SHARE` of the limit, the root's pricing
@@ -68,6 +74,8 @@ class BnpParams(ExactParams):
     full_round_every: int = FULL_ROUND_EVERY
     compact_nodes: int = 40
     ng_memory: str = "call"
+    enumeration_gap: float = 0.0
+    enumeration_labels: int = 2_000_000
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -81,6 +89,10 @@ class BnpParams(ExactParams):
         check_int("qpath_buckets", self.qpath_buckets, 0, 4096, numpy=True)  # table memory: n x 8 x buckets
         check_int("full_round_every", self.full_round_every, 1, 10**6, numpy=True)
         check_int("compact_nodes", self.compact_nodes, 0, 10**6, numpy=True)
+        check_int("enumeration_labels", self.enumeration_labels, 1000, 10**9, numpy=True)
+        gap = self.enumeration_gap
+        if isinstance(gap, bool) or not isinstance(gap, int | float) or not 0.0 <= gap <= 1.0:
+            raise InvalidParameterError(f"enumeration_gap must be a number in [0, 1], got {gap!r}")
         if self.ng_memory not in ("call", "solve"):
             raise InvalidParameterError(f"ng_memory must be 'call' or 'solve', got {self.ng_memory!r}")
         number = isinstance(self.smoothing, int | float) and not isinstance(self.smoothing, bool)

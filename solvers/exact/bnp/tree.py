@@ -18,6 +18,9 @@ from .branching import Candidate, Decision
 from .core import _BranchAndPrice
 from .params import BnpParams
 
+#: The share of the time left that the root's route enumeration (and its MIP) may take.
+ENUMERATION_SHARE = 0.3
+
 
 @dataclass
 class _Node:
@@ -128,6 +131,8 @@ class _Tree:
             self._root_done(bound, x, converged)
             if not self.incumbent_search_done:
                 self._incumbent_search(bound, x, allowed, forb, forced, ok, node)
+            if x is not None and converged:
+                bound = node.bound = self._root_enumeration(bound, allowed, forced)
         if x is not None and converged and state.best is not None and bound <= state.value:
             self.current = None
             return True
@@ -163,6 +168,24 @@ class _Tree:
         stats["root_converged"] = converged
         stats["root_time"] = self.deadline.elapsed()
         stats["root_columns"] = len(self.bp.col_type)
+
+    def _root_enumeration(self, bound: float, allowed, forced) -> float:
+        """The root's bound after route enumeration (:mod:`.enumeration`) where the root's relative gap is at
+        most ``enumeration_gap``; ``bound`` itself where it does not run or cannot finish."""
+        bp, state, within = self.bp, self.state, self.within
+        gap = self.prm.enumeration_gap
+        z = max(state.value, 0.0)  # without an incumbent: the empty solution's 0
+        if gap <= 0 or not self._open_gap(bound) or bound - z > gap * max(abs(bound), 1e-9):
+            return bound
+        if within.remaining() < 0.5 or not bp.solve_lp(within):
+            return bound
+        _, pi, _ = bp._lp_solution(allowed, forced)
+        enumerated = bp.enumerate_root(state, pi, allowed, within.share(ENUMERATION_SHARE))
+        if enumerated is None:
+            return bound
+        if enumerated < bound:
+            state.trace.append((self.deadline.elapsed(), enumerated))
+        return min(bound, enumerated)
 
     def _open_gap(self, bound_now: float) -> bool:
         state = self.state

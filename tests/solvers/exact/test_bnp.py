@@ -391,6 +391,8 @@ def test_statistics_are_reported():
         ({"full_round_every": 0}, r"full_round_every must be an integer in \[1, 1000000\], got 0"),
         ({"compact_nodes": -1}, r"compact_nodes must be an integer in \[0, 1000000\], got -1"),
         ({"ng_memory": "forever"}, "ng_memory must be 'call' or 'solve', got 'forever'"),
+        ({"enumeration_gap": -0.1}, r"enumeration_gap must be a number in \[0, 1\], got -0.1"),
+        ({"enumeration_labels": 5}, r"enumeration_labels must be an integer in \[1000, 1000000000\], got 5"),
         ({"bogus": 1}, r"unknown parameter\(s\) for method 'bnp': bogus"),
     ],
 )

@@ -1,0 +1,163 @@
+"""Route enumeration (Baldacci, Christofides & Mingozzi 2008): every elementary route of one agent type whose
+reduced prize reaches a threshold, on the local :class:`~solvers.exact._pricing.search.Graph` of a pricing call.
+
+The labelling is the exact one of :mod:`solvers.exact._pricing` with the ng-memory full (elementary) and
+without dominance between different visited sets, so no route above the threshold is lost: labels grow one
+vertex a level, and of two labels at the same vertex with the same visited set only the shorter is kept (every
+completion of the longer one is a completion of the shorter, with the same prize). A label is dropped when its
+completion bound (the knapsack and the q-path table of the pricing) cannot reach the threshold. The search
+gives up (``complete`` False) when the labels or the routes would pass their limits, or when ``stop[0]`` is
+set: then nothing may be concluded from what it returned.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .bounds import _QPATH_EPS, _knap
+from .labels import _unreachable
+from .search import _prologue
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+
+
+@njit(cache=True, nogil=True)
+def _slot(table, mask, x, V, lv, lV, W):
+    """The slot of the label ``(x, V)`` in the open-addressing ``table`` of label indices (-1: empty): the one
+    holding a label at ``x`` with visited set ``V``, or the empty slot where it goes."""
+    h = np.uint64(x + 1) * _GOLDEN
+    for w in range(W):
+        h ^= V[w] + _GOLDEN + (h << np.uint64(6)) + (h >> np.uint64(2))
+    m = np.int64(mask)
+    s = np.int64(h & np.uint64(mask))
+    while True:
+        e = table[s]
+        if e < 0:
+            return s
+        if lv[e] == x:
+            same = True
+            for w in range(W):
+                if lV[e, w] != V[w]:
+                    same = False
+                    break
+            if same:
+                return s
+        s = (s + np.int64(1)) & m
+
+
+@njit(cache=True, nogil=True)
+def _bound(g, pre, x, L1, P1, V, budget, n):
+    """An upper bound on the prize of any elementary completion of a label ``(x, L1, P1, V)`` (the pricing's
+    knapsack and q-path bounds over the vertices it can still reach)."""
+    _pos, _ppos, weight, order, minout, minin_end, qF, qdelta, qK = pre
+    U = V.copy()
+    _unreachable(U, x, L1, g.sp, g.tail, budget, n)
+    rest = _knap(order, g.prize, weight, U, budget - L1 - 0.5 * (minout[x] + minin_end))
+    if qdelta > 0.0:
+        kq = min(qK, int(np.floor((budget - L1) / qdelta + _QPATH_EPS)))
+        if kq >= 0 and qF[x, kq] < rest:
+            rest = max(qF[x, kq], 0.0)
+    return P1 + rest + 1e-11 * (abs(P1) + rest + 1.0)
+
+
+@njit(cache=True, nogil=True)
+def _level(g, pre, budget, thr, lo, hi, count, lv, lL, lP, lpar, lV, stop):
+    """The labels one vertex longer than those in ``[lo, hi)`` (from the depot when ``hi == 0``), stored from
+    ``count`` on; returns the new count, or -1 when the store is full or ``stop`` is set."""
+    n, W = g.cs.shape[0], lV.shape[1]
+    one = np.uint64(1)
+    cap = lv.shape[0]
+    size = 1
+    while size < 2 * min(max(hi - lo, 1) * n, cap - count) + 2:
+        size *= 2
+    table = np.full(size, -1, dtype=np.int64)
+    V1 = np.empty(W, dtype=np.uint64)
+    for p in range(lo, max(hi, lo + 1)):
+        if stop[0] != 0:
+            return -1
+        depot = hi == 0
+        for x in range(n):
+            if not depot and (lV[p, x >> 6] >> np.uint64(x & 63)) & one:
+                continue
+            L1 = g.cs[x] if depot else lL[p] + g.cc[lv[p], x]
+            if not L1 + g.tail[x] <= budget:
+                continue
+            P1 = g.prize[x] if depot else lP[p] + g.prize[x]
+            for w in range(W):
+                V1[w] = 0 if depot else lV[p, w]
+            V1[x >> 6] |= one << np.uint64(x & 63)
+            if _bound(g, pre, x, L1, P1, V1, budget, n) < thr:
+                continue
+            s = _slot(table, size - 1, x, V1, lv, lV, W)
+            e = table[s]
+            if e >= 0:  # the same vertex and visited set: keep the shorter
+                if L1 < lL[e]:
+                    lL[e], lP[e], lpar[e] = L1, P1, -1 if depot else p
+                continue
+            if count >= cap:
+                return -1
+            lv[count], lL[count], lP[count], lpar[count] = x, L1, P1, -1 if depot else p
+            lV[count, :] = V1
+            table[s] = count
+            count += 1
+    return count
+
+
+@njit(cache=True, nogil=True)
+def enumerate_routes(g, budget, thr, max_labels, max_routes, stop, qbuckets):
+    """Every elementary route on ``g`` within ``budget`` with prize ``>= thr`` (see the module docstring).
+
+    Returns ``(starts (R + 1,), vertices, prizes (R,), complete, labels)``: route ``q`` is
+    ``vertices[starts[q]:starts[q + 1]]`` in visiting order."""
+    n = g.cs.shape[0]
+    W = max(1, (n + 63) // 64)
+    pre = _prologue(g, n, W, budget, qbuckets, stop)
+    lv = np.empty(max_labels, dtype=np.int32)
+    lL, lP = np.empty(max_labels), np.empty(max_labels)
+    lpar = np.empty(max_labels, dtype=np.int64)
+    lV = np.empty((max_labels, W), dtype=np.uint64)
+    closed = np.empty(max_routes, dtype=np.int64)
+    nclosed, lo, hi, complete = 0, 0, 0, True
+    while True:
+        count = _level(g, pre, budget, thr, lo, hi, hi, lv, lL, lP, lpar, lV, stop)
+        if count < 0:
+            complete = False
+            break
+        for e in range(hi, count):
+            if lP[e] >= thr and lL[e] + g.ce[lv[e]] <= budget:
+                if nclosed >= max_routes:
+                    complete = False
+                    break
+                closed[nclosed] = e
+                nclosed += 1
+        if not complete or count == hi:
+            break
+        lo, hi = hi, count
+    if not complete:
+        return np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), False, hi
+    starts, vertices, prizes = _routes(closed[:nclosed], lv, lP, lpar)
+    return starts, vertices, prizes, True, hi
+
+
+@njit(cache=True, nogil=True)
+def _routes(closed, lv, lP, lpar):
+    """The routes ending at the labels ``closed``, read back along the parents: ``(starts, vertices, prizes)``."""
+    R = closed.shape[0]
+    starts = np.zeros(R + 1, dtype=np.int64)
+    for q in range(R):
+        k, e = 0, closed[q]
+        while e >= 0:
+            k += 1
+            e = lpar[e]
+        starts[q + 1] = starts[q] + k
+    vertices = np.empty(starts[R], dtype=np.int64)
+    prizes = np.empty(R)
+    for q in range(R):
+        e, k = closed[q], starts[q + 1] - 1
+        prizes[q] = lP[e]
+        while e >= 0:
+            vertices[k] = lv[e]
+            k -= 1
+            e = lpar[e]
+    return starts, vertices, prizes

@@ -1,0 +1,159 @@
+"""Route enumeration at the root (Baldacci, Christofides & Mingozzi 2008), the step that closes a small root gap.
+
+At duals ``pi >= 0`` with per-type bounds ``ub_t`` on the best route's reduced prize, the Lagrangian bound is
+``L = sum_i pi_i + sum_t m_t max(0, ub_t)``, and a solution ``S`` is worth at most
+``sum_i pi_i + sum_{c in S} (r_c - pi . a_c)``. Each type's other ``m_t - 1`` routes are worth at most
+``max(0, ub_t)``, so a route ``c`` of type ``t`` in a solution better than the incumbent ``z`` has reduced prize
+above ``max(0, ub_t) - (L - z)`` (with integer rewards, ``>= max(0, ub_t) - (L - z - 1)``: better means by
+at least one). :func:`~solvers.exact._pricing.enumeration.enumerate_routes` lists every such elementary route
+of every type; the set packing over them (node rows ``<= 1``, type rows ``<= m_t``) solved by HiGHS as a MIP
+holds every solution better than ``z``, so ``max(z, its dual bound)`` is a certified bound on the whole problem
+and, once HiGHS proves its MIP, the optimum. The enumeration gives up past ``enumeration_labels`` labels (then
+nothing is concluded and the tree goes on); it runs when the root's relative gap is at most
+``enumeration_gap``. Valid for any matrix: the labelling walks the direct arcs, keeps every vertex the type may
+visit (whatever its reduced prize), and only the checker's budget admits a route.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from mssbcr import Deadline, Instance, Solution
+from mssbcr.solution import within_budget
+
+from .._common import tour_length
+from .._skeleton import Incumbent, interruptible, new_highs
+from .params import BOUND_MARGIN, BnpParams
+from .problem import _Type
+
+#: Routes one enumeration may list (the MIP's columns) before it gives up.
+MAX_ROUTES = 1_000_000
+
+
+class Enumeration:
+    """The root enumeration's part of :class:`~solvers.exact.bnp.core._BranchAndPrice`."""
+
+    hs: Any
+    inst: Instance
+    prm: BnpParams
+    types: list[_Type]
+    N: int
+    T: int
+    r: np.ndarray
+    scale: float
+    int_rewards: bool
+    stats: dict[str, Any]
+
+    def enumerate_root(self, state: Incumbent, pi: np.ndarray, allowed: np.ndarray, within: Deadline) -> float | None:
+        """The certified bound after enumerating at the root duals ``pi`` (an improving solution found is offered
+        to ``state``), or None when the enumeration could not finish."""
+        t0 = time.perf_counter()
+        if state.best is None:
+            self.offer(state, Solution.empty(self.inst.num_agents))  # worth 0: the threshold below starts there
+        z = state.value
+        ubs = []
+        for t in range(self.T):
+            _, ub, _ = self.price(t, allowed, set(), pi, 0.0, True, np.zeros(self.N, dtype=bool), within)
+            ubs.append(max(0.0, float(ub)))
+        L = float(pi.sum()) + sum(len(ty.agents) * u for ty, u in zip(self.types, ubs, strict=True))
+        L += BOUND_MARGIN * (abs(L) + 1.0)
+        slack = (L - z - 1.0) if self.int_rewards else (L - z)
+        if not math.isfinite(slack):
+            return None
+        if slack < 0:
+            return z
+        tol = 1e-9 * self.scale * (self.N + 1)
+        columns: dict[tuple[int, frozenset], tuple[float, tuple[int, ...]]] = {}
+        for t in range(self.T):
+            found = self._enumerate_type(t, allowed, pi, ubs[t] - slack - tol, within)
+            if found is None:
+                self.stats["enumeration_time"] = time.perf_counter() - t0
+                return None
+            for length, route in found:
+                key = (t, frozenset(route))
+                if key not in columns or length < columns[key][0]:
+                    columns[key] = (length, route)
+        self.stats["enumerated_routes"] = len(columns)
+        bound = self._packing_mip(state, [(t, route) for (t, _), (_, route) in columns.items()], within)
+        self.stats["enumeration_time"] = time.perf_counter() - t0
+        return None if bound is None else max(bound, z)
+
+    def _enumerate_type(
+        self, t: int, allowed: np.ndarray, pi: np.ndarray, thr: float, within: Deadline
+    ) -> list[tuple[float, tuple[int, ...]]] | None:
+        """Every checker-feasible elementary route of type ``t`` with reduced prize ``>= thr``: ``(length,
+        route)`` pairs; None when the enumeration gave up."""
+        from .._pricing.enumeration import enumerate_routes
+
+        ty = self.types[t]
+        nodes = np.flatnonzero(allowed[t])
+        if nodes.size == 0:
+            return []
+        g = self._pricing_graph(t, nodes, set(), self.r - pi)
+        stop = np.zeros(1, dtype=np.int64)
+        args = (g, float(ty.relaxed), float(thr), int(self.prm.enumeration_labels), MAX_ROUTES, stop)
+        starts, verts, _, complete, labels = interruptible(
+            lambda: enumerate_routes(*args, int(self.prm.qpath_buckets)),
+            lambda: stop.__setitem__(0, 1),
+            time.perf_counter() + max(0.0, within.remaining() - 0.1),
+        )
+        self.stats["enumeration_labels"] = self.stats.get("enumeration_labels", 0) + int(labels)
+        if not complete:
+            self.stats["enumeration_gave_up"] = True
+            return None
+        out = []
+        for q in range(len(starts) - 1):
+            route = tuple(int(nodes[v]) for v in verts[starts[q] : starts[q + 1]])
+            length = tour_length(self.inst, ty.agents[0], route)
+            if within_budget(length, ty.budget):
+                out.append((length, route))
+        return out
+
+    def _packing_mip(self, state: Incumbent, cols: list[tuple[int, tuple[int, ...]]], within: Deadline) -> float | None:
+        """The set packing over ``cols`` as a HiGHS MIP: its best solution offered to ``state``; returns its dual
+        bound (its optimum when proven), or None when HiGHS ends without one."""
+        hs, N, T = self.hs, self.N, self.T
+        if not cols:
+            return max(state.value, 0.0)
+        m = new_highs(self.prm.log)
+        m.setOptionValue("output_flag", bool(self.prm.log))
+        m.setOptionValue("threads", int(self.prm.workers))
+        m.setOptionValue("mip_rel_gap", 0.0)
+        m.setOptionValue("mip_abs_gap", 1.0 - 1e-6 if self.int_rewards else 1e-9 * self.scale)
+        m.setOptionValue("time_limit", max(0.05, within.remaining() - 0.1))
+        m.changeObjectiveSense(hs.ObjSense.kMaximize)
+        hi = np.concatenate([np.ones(N), [float(len(ty.agents)) for ty in self.types]])
+        m.addRows(N + T, np.zeros(N + T), hi, 0, np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0))
+        starts, index = [], []
+        for t, route in cols:
+            starts.append(len(index))
+            index.extend([*route, N + t])
+        K = len(cols)
+        cost = np.array([float(self.r[list(route)].sum()) for _, route in cols])
+        m.addCols(K, cost, np.zeros(K), np.ones(K), len(index), np.asarray(starts, dtype=np.int32),
+                  np.asarray(index, dtype=np.int32), np.ones(len(index)))  # fmt: skip
+        m.changeColsIntegrality(K, np.arange(K, dtype=np.int32), np.array([hs.HighsVarType.kInteger] * K))
+        halt = {"now": False}
+        m.cbMipInterrupt.subscribe(lambda e: e.interrupt() if halt["now"] else None)
+        interruptible(m.run, lambda: halt.__setitem__("now", True))
+        sol = m.getSolution()
+        if sol.value_valid:
+            x = np.asarray(sol.col_value)
+            tours: list[list[int]] = [[] for _ in range(self.inst.num_agents)]
+            used = {t: list(ty.agents) for t, ty in enumerate(self.types)}
+            for c in np.flatnonzero(x > 0.5):
+                t, route = cols[int(c)]
+                tours[used[t].pop(0)] = list(route)
+            self.offer(state, Solution(tours))  # (the empty one too: no route beats the empty solution)
+        info = m.getInfo()
+        self.stats["enumeration_mip"] = m.modelStatusToString(m.getModelStatus())
+        bound = float(info.mip_dual_bound)
+        if m.getModelStatus() == hs.HighsModelStatus.kOptimal:
+            bound = max(float(info.objective_function_value), bound)
+        if not math.isfinite(bound):
+            return None
+        return math.floor(bound + 1e-6) if self.int_rewards else bound  # an integer optimum is at most its floor

@@ -1,0 +1,91 @@
+"""Route enumeration at the root of ``bnp`` (``solvers/exact/bnp/enumeration.py``): the kernel lists exactly
+the routes a brute force lists, and a root closed by enumeration certifies the brute-force optimum."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from exact_instances import random_instance, uniform
+
+import mssbcr
+from mssbcr import Status
+
+pytest.importorskip("highspy")
+pytest.importorskip("numba")
+
+
+def _graph(rng, n, metric):
+    from solvers.exact._pricing import Graph
+
+    pts = rng.random((n + 1, 2))
+    D = np.sqrt(((pts[:, None] - pts[None]) ** 2).sum(-1))
+    if not metric:
+        D = D * rng.uniform(0.3, 2.0, D.shape)  # asymmetric, no triangle inequality
+    full = D.copy()
+    for k in range(n + 1):
+        full = np.minimum(full, full[:, [k]] + full[[k], :])
+    cc = D[1:, 1:].copy()
+    np.fill_diagonal(cc, np.inf)
+    sp = np.ascontiguousarray(full[1:, 1:])
+    np.fill_diagonal(sp, 0.0)
+    c = np.ascontiguousarray
+    return Graph(c(D[0, 1:]), c(cc), c(D[1:, 0]), sp, c(full[1:, 0]), c(full[0, 1:]), rng.uniform(-0.3, 1.0, n))
+
+
+def _length(g, route):
+    return g.cs[route[0]] + sum(g.cc[a, b] for a, b in itertools.pairwise(route)) + g.ce[route[-1]]
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_kernel_lists_every_route_above_the_threshold(seed):
+    from solvers.exact._pricing.enumeration import enumerate_routes
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 8))
+    g = _graph(rng, n, metric=seed % 3 != 0)
+    budget, thr = float(rng.uniform(0.8, 2.5)), float(rng.uniform(-0.5, 1.5))
+    starts, verts, prizes, complete, _ = enumerate_routes(g, budget, thr, 100_000, 100_000, np.zeros(1, np.int64), 64)
+    assert complete
+    got: dict[frozenset, list[float]] = {}
+    for q in range(len(prizes)):
+        route = tuple(verts[starts[q] : starts[q + 1]])
+        assert prizes[q] == pytest.approx(g.prize[list(route)].sum())
+        got.setdefault(frozenset(route), []).append(_length(g, route))
+    want: dict[frozenset, float] = {}
+    for k in range(1, n + 1):
+        for route in itertools.permutations(range(n), k):
+            if _length(g, route) <= budget and g.prize[list(route)].sum() >= thr:
+                want[frozenset(route)] = min(want.get(frozenset(route), np.inf), _length(g, route))
+    assert set(got) == set(want)
+    for s, lengths in got.items():  # one route per last vertex, the shortest among them the shortest of all
+        assert min(lengths) == pytest.approx(want[s], rel=1e-12)
+
+
+def test_the_kernel_gives_up_past_its_label_limit():
+    from solvers.exact._pricing.enumeration import enumerate_routes
+
+    g = _graph(np.random.default_rng(0), 12, metric=True)
+    *_, complete, labels = enumerate_routes(g, 3.0, -10.0, 1000, 100_000, np.zeros(1, np.int64), 64)
+    assert not complete and labels <= 1000
+
+
+# roots 2-6% above the optimum (without a warm start or an incumbent search), metric and non-metric with open paths
+@pytest.mark.parametrize(
+    "inst",
+    [uniform(2, 14, 34), *(random_instance(2, 9, s, non_metric=True, open_paths=True) for s in (26, 31, 38))],
+    ids=["uniform-2x14", "nonmetric-open-26", "nonmetric-open-31", "nonmetric-open-38"],
+)
+def test_a_root_closed_by_enumeration_certifies_the_optimum(inst):
+    oracle = mssbcr.solve(inst, method="milp" if inst.num_nodes > 9 else "bruteforce", time_limit=60)
+    assert oracle.status is Status.OPTIMAL
+    # no warm start and no incumbent search: the root leaves a gap that only the enumeration closes
+    res = mssbcr.solve(
+        inst, method="bnp", time_limit=60, enumeration_gap=1.0, warm_start=False, root_mip=False, dive=False
+    )
+    assert res.status is Status.OPTIMAL, res.summary()
+    assert res.reward == pytest.approx(oracle.reward, rel=1e-9)
+    assert res.bound >= oracle.reward - 1e-9
+    assert res.stats["root_bound"] > 1.01 * res.reward  # the root left a gap, and the enumeration closed it there
+    assert res.stats["enumerated_routes"] > 0 and res.stats["nodes"] == 1 and res.stats["enumeration_mip"] == "Optimal"
