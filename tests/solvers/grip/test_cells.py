@@ -145,3 +145,40 @@ def test_city_starts_from_an_initial_solution_and_keeps_it_feasible(small_limit)
         far = [[int(np.argmax(np.hypot(*(inst.nodes - inst.depots[0]).T)))]] + [[] for _ in range(3)]
         tiny = inst.replace(budgets=np.full(4, 1e-3))
         mssbcr.solve(tiny, "city", initial=Solution(far))
+
+
+def test_ctrl_c_stops_grip_at_city_scale_with_130_and_no_worker_left(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    psutil = pytest.importorskip("psutil")
+    path = mssbcr.write_instance(uniform(12, mssbcr.instance.DENSE_LIMIT + 200, seed=0), tmp_path / "city.json")
+    cmd = [sys.executable, "-m", "mssbcr", "solve", str(path), "--method", "grip", "--param", "search=true"]
+    cmd += ["--time-limit", "60", "--out", str(tmp_path / "out.csv"), "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        end = time.monotonic() + 60
+        children: list = []
+        while time.monotonic() < end and proc.poll() is None:  # until the cells' workers run (one core: none)
+            children = psutil.Process(proc.pid).children(recursive=True)
+            if len(children) >= 2 or ((os.cpu_count() or 1) < 2 and time.monotonic() > end - 55):
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.3)
+        t0 = time.monotonic()
+        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole process group
+        _, err = proc.communicate(timeout=30)
+        took = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert "interrupted (SIGINT)" in err and "Traceback" not in err, err
+    assert took < 10.0, took
+    _, alive = psutil.wait_procs(children, timeout=10)
+    assert alive == []
