@@ -108,8 +108,8 @@ def _level(g, pre, budget, thr, lo, hi, count, lv, lL, lP, lpar, lV, stop):
 def enumerate_routes(g, budget, thr, max_labels, max_routes, stop, qbuckets):
     """Every elementary route on ``g`` within ``budget`` with prize ``>= thr`` (see the module docstring).
 
-    Returns ``(starts (R + 1,), vertices, prizes (R,), complete, labels)``: route ``q`` is
-    ``vertices[starts[q]:starts[q + 1]]`` in visiting order."""
+    Returns ``(starts (R + 1,), vertices, prizes (R,), lengths (R,), complete, labels)``: route ``q`` is
+    ``vertices[starts[q]:starts[q + 1]]`` in visiting order, its length summed from the start depot on."""
     n = g.cs.shape[0]
     W = max(1, (n + 63) // 64)
     pre = _prologue(g, n, W, budget, qbuckets, stop)
@@ -135,9 +135,12 @@ def enumerate_routes(g, budget, thr, max_labels, max_routes, stop, qbuckets):
             break
         lo, hi = hi, count
     if not complete:
-        return np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), False, hi
+        return np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0), False, hi
     starts, vertices, prizes = _routes(closed[:nclosed], lv, lP, lpar)
-    return starts, vertices, prizes, True, hi
+    lengths = np.empty(nclosed)
+    for q in range(nclosed):
+        lengths[q] = lL[closed[q]] + g.ce[lv[closed[q]]]
+    return starts, vertices, prizes, lengths, True, hi
 
 
 @njit(cache=True, nogil=True)

@@ -30,8 +30,8 @@ from .._skeleton import Incumbent, interruptible, new_highs
 from .params import BOUND_MARGIN, BnpParams
 from .problem import _Type
 
-#: Routes one enumeration may list (the MIP's columns) before it gives up.
-MAX_ROUTES = 1_000_000
+#: Routes one type's enumeration may list (the MIP's columns) before it gives up.
+MAX_ROUTES = 500_000
 
 
 class Enumeration:
@@ -78,6 +78,9 @@ class Enumeration:
                 if key not in columns or length < columns[key][0]:
                     columns[key] = (length, route)
         self.stats["enumerated_routes"] = len(columns)
+        if within.limited and within.remaining() < 0.2:
+            self.stats["enumeration_time"] = time.perf_counter() - t0
+            return None
         bound = self._packing_mip(state, [(t, route) for (t, _), (_, route) in columns.items()], within)
         self.stats["enumeration_time"] = time.perf_counter() - t0
         return None if bound is None else max(bound, z)
@@ -96,7 +99,7 @@ class Enumeration:
         g = self._pricing_graph(t, nodes, set(), self.r - pi)
         stop = np.zeros(1, dtype=np.int64)
         args = (g, float(ty.relaxed), float(thr), int(self.prm.enumeration_labels), MAX_ROUTES, stop)
-        starts, verts, _, complete, labels = interruptible(
+        starts, verts, _, lengths, complete, labels = interruptible(
             lambda: enumerate_routes(*args, int(self.prm.qpath_buckets)),
             lambda: stop.__setitem__(0, 1),
             time.perf_counter() + max(0.0, within.remaining() - 0.1),
@@ -107,10 +110,15 @@ class Enumeration:
             return None
         out = []
         for q in range(len(starts) - 1):
-            route = tuple(int(nodes[v]) for v in verts[starts[q] : starts[q + 1]])
-            length = tour_length(self.inst, ty.agents[0], route)
-            if within_budget(length, ty.budget):
-                out.append((length, route))
+            if q % 4096 == 0 and within.expired():
+                return None
+            route = tuple(int(v) for v in nodes[verts[starts[q] : starts[q + 1]]])
+            length = float(lengths[q])
+            if length + 1e-9 * (1.0 + abs(length)) > ty.budget:  # near the budget: the checker's own sum decides
+                length = tour_length(self.inst, ty.agents[0], route)
+                if not within_budget(length, ty.budget):
+                    continue
+            out.append((length, route))
         return out
 
     def _packing_mip(self, state: Incumbent, cols: list[tuple[int, tuple[int, ...]]], within: Deadline) -> float | None:
@@ -138,8 +146,15 @@ class Enumeration:
                   np.asarray(index, dtype=np.int32), np.ones(len(index)))  # fmt: skip
         m.changeColsIntegrality(K, np.arange(K, dtype=np.int32), np.array([hs.HighsVarType.kInteger] * K))
         halt = {"now": False}
-        m.cbMipInterrupt.subscribe(lambda e: e.interrupt() if halt["now"] else None)
-        interruptible(m.run, lambda: halt.__setitem__("now", True))
+        end = time.perf_counter() + max(0.05, within.remaining() - 0.1) if within.limited else math.inf
+
+        def stop(e: Any) -> None:  # HiGHS's own time limit is not checked everywhere (seen: 5 minutes over)
+            if halt["now"] or time.perf_counter() > end:
+                e.interrupt()
+
+        m.cbMipInterrupt.subscribe(stop)
+        m.cbSimplexInterrupt.subscribe(stop)
+        interruptible(m.run, lambda: halt.__setitem__("now", True), end if within.limited else None)
         sol = m.getSolution()
         if sol.value_valid:
             x = np.asarray(sol.col_value)

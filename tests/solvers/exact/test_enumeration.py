@@ -46,12 +46,14 @@ def test_the_kernel_lists_every_route_above_the_threshold(seed):
     n = int(rng.integers(3, 8))
     g = _graph(rng, n, metric=seed % 3 != 0)
     budget, thr = float(rng.uniform(0.8, 2.5)), float(rng.uniform(-0.5, 1.5))
-    starts, verts, prizes, complete, _ = enumerate_routes(g, budget, thr, 100_000, 100_000, np.zeros(1, np.int64), 64)
+    stop = np.zeros(1, np.int64)
+    starts, verts, prizes, lengths, complete, _ = enumerate_routes(g, budget, thr, 100_000, 100_000, stop, 64)
     assert complete
     got: dict[frozenset, list[float]] = {}
     for q in range(len(prizes)):
         route = tuple(verts[starts[q] : starts[q + 1]])
         assert prizes[q] == pytest.approx(g.prize[list(route)].sum())
+        assert lengths[q] == pytest.approx(_length(g, route), rel=1e-12)
         got.setdefault(frozenset(route), []).append(_length(g, route))
     want: dict[frozenset, float] = {}
     for k in range(1, n + 1):
