@@ -148,12 +148,9 @@ def main(argv: list[str] | None = None) -> int:
         lp = float(h.getInfo().objective_function_value)
         sr = subset_row_cuts(h, A)
         cl = clique_cuts(pool_lp(A, rew, typ, copies), A)
-        print(
-            f"{name}: root {seconds:.1f} s, converged {converged}, bound {bound:.2f}, pool LP {lp:.2f} "
-            f"({A.shape[0]} columns); with 3-SR cuts {sr[1]:.2f} ({sr[0]} cuts); with clique cuts {cl[1]:.2f} "
-            f"({cl[0]} cuts)",
-            flush=True,
-        )
+        line = f"{name}: root {seconds:.1f} s, converged {converged}, bound {bound:.2f}, pool LP {lp:.2f} "
+        line += f"({A.shape[0]} columns); with 3-SR cuts {sr[1]:.2f} ({sr[0]} cuts); "
+        print(line + f"with clique cuts {cl[1]:.2f} ({cl[0]} cuts)", flush=True)
     return 0
 
 

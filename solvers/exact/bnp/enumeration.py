@@ -37,15 +37,15 @@ MAX_ROUTES = 500_000
 class Enumeration:
     """The root enumeration's part of :class:`~solvers.exact.bnp.core._BranchAndPrice`."""
 
+    N: int
+    T: int
+    types: list[_Type]
+    r: np.ndarray
+    int_rewards: bool
+    scale: float
     hs: Any
     inst: Instance
     prm: BnpParams
-    types: list[_Type]
-    N: int
-    T: int
-    r: np.ndarray
-    scale: float
-    int_rewards: bool
     stats: dict[str, Any]
 
     def enumerate_root(self, state: Incumbent, pi: np.ndarray, allowed: np.ndarray, within: Deadline) -> float | None:
