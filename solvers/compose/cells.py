@@ -54,9 +54,11 @@ CELL_DEFAULTS: dict[str, Any] = {"reoptimize": False, "polish": 2}
 SEARCH_CELLS_SHARE = 0.5
 
 #: ``city``'s ruin-and-recreate iterations per site in a one pass (``city_iterations=None``): measured on uniform
-#: <50,10000> seed 0 (``python -m benchmarks.city_scale --methods grip,insertion-polish``), 0.1 per site (as
-#: ``insertion``'s polish) collected 1.023x the dense ``insertion`` in 1.3 s, 0.3 per site 1.041x in 1.6 s, 0.6 per
-#: site 1.059x in 2.0 s; the cells' answer is worth its time only with a polish that keeps up with it.
+#: <50,10000> seed 0 (``mssbcr.solve(inst, "grip", city_iterations=k)``, k = 1,000 / 3,000 / 6,000), 0.1 per site
+#: (as ``insertion``'s polish) collected 1.023x the dense ``insertion`` in 1.3 s, 0.3 per site 1.041x in 1.6 s, 0.6
+#: per site 1.059x in 2.0 s; the cells' answer is worth its time only with a polish that keeps up with it (the
+#: default's row beside ``insertion`` with as many iterations: ``python -m benchmarks.city_scale --methods
+#: grip,insertion-polish``).
 ONE_PASS_ITERATIONS = 0.5
 
 #: Parameters of the call that are the decomposition's, not the core's.

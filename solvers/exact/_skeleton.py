@@ -1,12 +1,13 @@
-"""What every exact backend's ``run`` shares around its native solver: running it so that Ctrl-C and a
-deadline stop it (:func:`interruptible`), a quiet HiGHS, the incumbent and bound bookkeeping that ends in the
-:class:`mssbcr.Outcome` (:class:`Incumbent`), the outcome when the time runs out before the solver could start
-(:func:`out_of_time`), and the meaning of the native statuses (each backend's ``STATUS_MAP``,
+"""What every exact backend's ``run`` shares around its native solver: running it so that Ctrl-C and a deadline stop
+it (:func:`interruptible`, for HiGHS :func:`run_highs`), a quiet HiGHS, the incumbent and bound bookkeeping that
+ends in the :class:`mssbcr.Outcome` (:class:`Incumbent`), the outcome when the time runs out before the solver
+could start (:func:`out_of_time`), and the meaning of the native statuses (each backend's ``STATUS_MAP``,
 :func:`native_status`)."""
 
 from __future__ import annotations
 
 import contextlib
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -61,6 +62,22 @@ def interruptible(call: Any, stop: Any, deadline: float | None = None) -> Any:
     if "error" in box:
         raise box["error"]
     return box["value"]
+
+
+def run_highs(h: Any, seconds: float | None) -> None:
+    """``h.run()`` stopped ``seconds`` from now (``None``: no limit) and on Ctrl-C (the KeyboardInterrupt is
+    raised again, :func:`interruptible`): HiGHS checks its own ``time_limit`` coarsely (a MIP of a million columns
+    ran 5 minutes past it), so its simplex, IPM and MIP callbacks interrupt it at the deadline."""
+    end = math.inf if seconds is None else time.perf_counter() + max(float(seconds), 0.01)
+    halt = {"now": False}
+
+    def stop(e: Any) -> None:
+        if halt["now"] or time.perf_counter() > end:
+            e.interrupt()
+
+    for callback in (h.cbMipInterrupt, h.cbSimplexInterrupt, h.cbIpmInterrupt):
+        callback.subscribe(stop)
+    interruptible(h.run, lambda: halt.__setitem__("now", True))
 
 
 def new_highs(verbose: bool = False) -> Any:

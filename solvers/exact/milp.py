@@ -36,7 +36,6 @@ warm start is returned instead. HiGHS runs in a worker thread: Ctrl-C interrupts
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -50,7 +49,7 @@ from mssbcr.solution import budget_limit
 from ._common import AgentGraph, OutOfTime, agent_graphs, all_integer, reachable, symmetry_classes
 from ._cuts import CutParams, RootCuts, restrict, root_cuts
 from ._milp_model import _Model, build, tours, vector
-from ._skeleton import FAILED, INFEASIBLE, Incumbent, interruptible, native_status, new_highs, out_of_time
+from ._skeleton import FAILED, INFEASIBLE, Incumbent, native_status, new_highs, out_of_time, run_highs
 
 #: cvxpy's canonicalisation time (SciPy backend) per predicted arc, ``(reachable nodes + 1)^2`` per graph: measured
 #: 3e-5 s per actual arc on uniform <10,200> (1e5 arcs, a loaded 2-core machine); the prediction counts ~1.4x more
@@ -265,22 +264,7 @@ def _highs(
         on_solution(np.asarray(e.data_out.mip_solution), float(e.data_out.mip_dual_bound))
 
     h.cbMipImprovingSolution.subscribe(cb)
-    # HiGHS checks its own time_limit coarsely; these interrupts stop it at the deadline (or on Ctrl-C)
-    deadline = time.perf_counter() + max(float(seconds), 0.01)
-    halt = {"now": False}
-
-    def stop(e) -> None:
-        if halt["now"] or time.perf_counter() > deadline:
-            e.interrupt()
-
-    h.cbMipInterrupt.subscribe(stop)
-    h.cbSimplexInterrupt.subscribe(stop)
-    h.cbIpmInterrupt.subscribe(stop)
-
-    def halt_now() -> None:
-        halt["now"] = True
-
-    interruptible(h.run, halt_now)
+    run_highs(h, seconds)
     return h
 
 

@@ -26,7 +26,7 @@ from mssbcr import Deadline, Instance, Solution
 from mssbcr.solution import within_budget
 
 from .._common import tour_length
-from .._skeleton import Incumbent, interruptible, new_highs
+from .._skeleton import Incumbent, interruptible, new_highs, run_highs
 from .params import BOUND_MARGIN, BnpParams
 from .problem import _Type
 
@@ -145,16 +145,7 @@ class Enumeration:
         m.addCols(K, cost, np.zeros(K), np.ones(K), len(index), np.asarray(starts, dtype=np.int32),
                   np.asarray(index, dtype=np.int32), np.ones(len(index)))  # fmt: skip
         m.changeColsIntegrality(K, np.arange(K, dtype=np.int32), np.array([hs.HighsVarType.kInteger] * K))
-        halt = {"now": False}
-        end = time.perf_counter() + max(0.05, within.remaining() - 0.1) if within.limited else math.inf
-
-        def stop(e: Any) -> None:  # HiGHS's own time limit is not checked everywhere (seen: 5 minutes over)
-            if halt["now"] or time.perf_counter() > end:
-                e.interrupt()
-
-        m.cbMipInterrupt.subscribe(stop)
-        m.cbSimplexInterrupt.subscribe(stop)
-        interruptible(m.run, lambda: halt.__setitem__("now", True), end if within.limited else None)
+        run_highs(m, max(0.05, within.remaining() - 0.1) if within.limited else None)
         sol = m.getSolution()
         if sol.value_valid:
             x = np.asarray(sol.col_value)

@@ -10,7 +10,7 @@ import numpy as np
 
 from mssbcr import Deadline, Instance, Solution, evaluate
 
-from .._skeleton import Incumbent, interruptible, new_highs
+from .._skeleton import Incumbent, new_highs, run_highs
 from .params import BnpParams
 from .problem import _Type
 
@@ -58,18 +58,6 @@ class Primal:
         m.changeColsIntegrality(C, idx, np.array([hs.HighsVarType.kInteger] * C))
         m.setOptionValue("time_limit", float(seconds))
         m.setOptionValue("mip_rel_gap", 0.0)
-        deadline = time.perf_counter() + seconds
-        halt = {"now": False}
-
-        def stop(e) -> None:
-            if halt["now"] or time.perf_counter() > deadline:
-                e.interrupt()
-
-        def halt_now() -> None:
-            halt["now"] = True
-
-        m.cbMipInterrupt.subscribe(stop)
-        m.cbSimplexInterrupt.subscribe(stop)
         if state.best is not None:
             start = np.zeros(self.n_art + C)
             ok = True
@@ -86,7 +74,7 @@ class Primal:
                 s.col_value = list(start)
                 s.value_valid = True
                 m.setSolution(s)
-        interruptible(m.run, halt_now)  # Ctrl-C: HiGHS stops at its next callback, KeyboardInterrupt re-raised
+        run_highs(m, seconds)
         sol = m.getSolution()
         if sol.value_valid:
             x = np.asarray(sol.col_value)[self.n_art :]
