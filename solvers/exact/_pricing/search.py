@@ -56,7 +56,7 @@ def label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_d
     vals = np.full(K, -np.inf)
     ends = np.full(K, -1, dtype=np.int32)
     unused = np.full(K, -1, dtype=np.int32)
-    lv, _lL, _lP, lB, lpar, lalive, _lU, _lV, count, ptr, _kth, work, complete = _search(
+    lv, _lL, _lP, lB, lpar, lalive, _lU, _lV, count, pending, _kth, work, complete = _search(
         g,
         budget,
         np.inf,
@@ -78,7 +78,7 @@ def label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_d
     )
     ub = _best(vals, thr)
     if not complete:
-        for c in range(ptr, count):
+        for c in pending:
             if lalive[c] and lB[c] > ub:
                 ub = lB[c]
     out_vals, routes, m = _assemble(vals, ends, unused, lv, lpar, lv, lpar, n)
@@ -98,6 +98,41 @@ def _prologue(g, n, W, budget, qbuckets, stop):
     return pos, ppos, weight, order, minout, minin_end, qF, qdelta, qF.shape[1] - 1
 
 
+@njit(cache=True, nogil=True)
+def _heap_push(hk, hi, hs, key, idx):
+    """Push label ``idx`` of length ``key`` on the binary min-heap ``(hk, hi)`` of ``hs`` entries; the new size."""
+    j = hs
+    while j > 0:
+        up = (j - 1) >> 1
+        if hk[up] <= key:
+            break
+        hk[j], hi[j] = hk[up], hi[up]
+        j = up
+    hk[j], hi[j] = key, idx
+    return hs + 1
+
+
+@njit(cache=True, nogil=True)
+def _heap_pop(hk, hi, hs):
+    """Drop the shortest entry of the min-heap ``(hk, hi)`` of ``hs`` entries; the new size."""
+    hs -= 1
+    key, idx = hk[hs], hi[hs]
+    j = 0
+    while True:
+        c = 2 * j + 1
+        if c >= hs:
+            break
+        if c + 1 < hs and hk[c + 1] < hk[c]:
+            c += 1
+        if key <= hk[c]:
+            break
+        hk[j], hi[j] = hk[c], hi[c]
+        j = c
+    if hs > 0:
+        hk[j], hi[j] = key, idx
+    return hs
+
+
 # a hand-laid numba kernel, kept as written (the formatter would spread it over 97 lines)
 # fmt: off
 @njit(cache=True, nogil=True)
@@ -114,21 +149,26 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
     pos, ppos, weight, order, minout, minin_end, qF, qdelta, qK = _prologue(g, n, W, budget, qbuckets, stop)
     cap = 1024
     lv, lL, lP, lB, lpar, lnext, lalive, lU, lV = _new_store(cap, W, track_v)
+    hk, hi, hs = np.empty(cap), np.empty(cap, dtype=np.int32), 0  # the labels to extend, shortest first
     bucket = np.full(n, -1, dtype=np.int32)
     count, kth, work, complete, ptr = 0, kth0, 0, True, -1
     Unew, Vnew, zeroW = np.empty(W, dtype=np.uint64), np.empty(W, dtype=np.uint64), np.zeros(W, dtype=np.uint64)
+    first = True
     while True:
-        if ptr < 0:
+        if first:
             v0, L0, P0, U0, V0 = -1, 0.0, 0.0, zeroW, zeroW
+            first = False
         else:
-            if ptr >= count:
+            if hs == 0:
                 break
+            ptr = hi[0]
             if not lalive[ptr] or lB[ptr] <= kth:
-                ptr += 1
+                hs = _heap_pop(hk, hi, hs)
                 continue
             if work > work_limit or count >= max_labels or stop[0] != 0:
                 complete = False
                 break
+            hs = _heap_pop(hk, hi, hs)
             v0, L0, P0, U0 = lv[ptr], lL[ptr], lP[ptr], lU[ptr]
             if track_v:
                 V0 = lV[ptr]
@@ -168,6 +208,7 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
                 lv, lL, lP, lB, lpar, lnext, lalive = _grow(lv, lL, lP, lB, lpar, lnext, lalive)
                 lU = _grow_sets(lU)
                 lV = _grow_sets(lV) if track_v else lV
+                hk, hi = np.concatenate((hk, np.empty(cap))), np.concatenate((hi, np.empty(cap, dtype=np.int32)))
                 if ptr >= 0:  # the label being extended, in the new store
                     U0, V0 = lU[ptr], (lV[ptr] if track_v else V0)
                 cap = 2 * cap
@@ -177,10 +218,10 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
             if track_v:
                 for w in range(W):
                     lV[c, w] = Vnew[w]
+            hs = _heap_push(hk, hi, hs, L1, c)
             if P1 > kth and L1 + ce[x] <= budget:  # a closed route: the forward (or backward) half of a pair
                 kth = _offer(kv, kf, kb, kth, P1, -1 if backward else c, c if backward else -1)
-        ptr += 1
-    return lv, lL, lP, lB, lpar, lalive, lU, lV, count, ptr, kth, work, complete
+    return lv, lL, lP, lB, lpar, lalive, lU, lV, count, hi[:hs].copy(), kth, work, complete
 # fmt: on
 
 
