@@ -81,6 +81,36 @@ def _unreachable(Unew, x, L1, sp, tail, budget, n):
 
 
 @njit(cache=True, nogil=True)
+def _reach_order(sp, tail, n):
+    """For each vertex ``x``, the vertices by ``sp[x, i] + tail[i]`` (the shortest way on through ``i`` to the
+    end) longest first, and those values: the order in which :func:`_unreachable_sorted` meets them."""
+    uord = np.empty((n, n), dtype=np.int32)
+    uval = np.empty((n, n))
+    for x in range(n):
+        far = sp[x] + tail
+        o = np.argsort(-far)
+        for k in range(n):
+            uord[x, k] = o[k]
+            uval[x, k] = far[o[k]]
+    return uord, uval
+
+
+@njit(cache=True, nogil=True)
+def _unreachable_sorted(Unew, x, L1, sp, tail, budget, uord, uval):
+    """:func:`_unreachable` in the order of :func:`_reach_order`: it stops at the first vertex that is reachable
+    with a relative margin of 1e-9 (float sums of another order cannot make a later one unreachable), so it
+    costs the number of unreachable vertices rather than ``n``; the same vertices are added."""
+    one = np.uint64(1)
+    stop_at = budget - L1 - 1e-9 * (abs(budget) + abs(L1) + 1.0)
+    for k in range(uord.shape[1]):
+        if uval[x, k] < stop_at:
+            break
+        i = uord[x, k]
+        if not L1 + sp[x, i] + tail[i] <= budget:
+            Unew[i >> 6] |= one << np.uint64(i & 63)
+
+
+@njit(cache=True, nogil=True)
 def _dominated(x, L1, P1, Unew, bucket, lnext, lL, lP, lU, lalive, W, skip, nskip, pos, ppos):
     """Dominance of a new label ``(x, L1, P1, Unew)`` against the labels stored at ``x``: the labels it
     dominates are unlinked from ``x``'s bucket and marked dead. Returns ``(dominated, work)``."""
@@ -104,6 +134,66 @@ def _dominated(x, L1, P1, Unew, bucket, lnext, lL, lP, lU, lalive, W, skip, nski
                 continue
         prev = e
         e = nxt
+    return False, work
+
+
+@njit(cache=True, nogil=True)
+def _new_segments(n, first):
+    """Empty per-vertex label lists in one pool: vertex ``x``'s live labels are ``sI[s0[x] : s0[x] + sn[x]]``,
+    with their lengths ``sL`` and prizes ``sP`` beside them (a scan of a vertex's labels reads contiguous
+    memory); ``sc[x]`` is the room of its segment, ``first`` at the start. Returns ``(s0, sn, sc, sL, sP, sI,
+    end)``, ``end`` the first unused slot of the pool."""
+    s0 = np.arange(n).astype(np.int64) * first
+    pcap = max(1024, 2 * n * first)
+    return (s0, np.zeros(n, dtype=np.int64), np.full(n, first, dtype=np.int64), np.empty(pcap), np.empty(pcap),
+            np.empty(pcap, dtype=np.int32), n * first)
+
+
+@njit(cache=True, nogil=True)
+def _seg_insert(x, L1, P1, c, s0, sn, sc, sL, sP, sI, end):
+    """Append label ``c`` (length ``L1``, prize ``P1``) to vertex ``x``'s list; a full segment moves to the end
+    of the pool at twice its room (the pool doubles when it must). Returns ``(sL, sP, sI, end)``."""
+    if sn[x] == sc[x]:
+        room = 2 * sc[x]
+        if end + room > sL.shape[0]:
+            grow = max(sL.shape[0], room)
+            sL = np.concatenate((sL, np.empty(grow)))
+            sP = np.concatenate((sP, np.empty(grow)))
+            sI = np.concatenate((sI, np.empty(grow, dtype=np.int32)))
+        a, b = s0[x], end
+        for k in range(sn[x]):
+            sL[b + k], sP[b + k], sI[b + k] = sL[a + k], sP[a + k], sI[a + k]
+        s0[x], sc[x] = b, room
+        end += room
+    k = s0[x] + sn[x]
+    sL[k], sP[k], sI[k] = L1, P1, c
+    sn[x] += 1
+    return sL, sP, sI, end
+
+
+@njit(cache=True, nogil=True)
+def _dominated_seg(x, L1, P1, Unew, s0, sn, sL, sP, sI, lU, lalive, W, skip, nskip, pos, ppos):
+    """:func:`_dominated` over the per-vertex lists of :func:`_new_segments`: the labels at ``x`` that the new
+    one dominates leave the list (the last one, already scanned, takes the place) and are marked dead. Returns
+    ``(dominated, work)``."""
+    work = 0
+    a = s0[x]
+    k = sn[x]
+    while k > 0:  # newest first (the labels that dominate a new one tend to be recent)
+        k -= 1
+        work += 1
+        q = a + k
+        Le, Pe = sL[q], sP[q]
+        if Le <= L1 and Pe >= P1:
+            if _covers(lU[sI[q]], Unew, W, skip, Le + nskip <= L1, Pe - P1, pos, ppos):
+                return True, work
+        if L1 <= Le and P1 >= Pe:
+            e = sI[q]
+            if _covers(Unew, lU[e], W, skip, L1 + nskip <= Le, P1 - Pe, pos, ppos):
+                lalive[e] = False
+                last = a + sn[x] - 1
+                sL[q], sP[q], sI[q] = sL[last], sP[last], sI[last]  # (already scanned)
+                sn[x] -= 1
     return False, work
 
 

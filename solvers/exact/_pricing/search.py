@@ -13,14 +13,17 @@ from .bounds import _QPATH_EPS, QPATH_BUCKETS, _knap, _qpath_table, _weights
 from .labels import (
     _assemble,
     _best,
-    _dominated,
+    _dominated_seg,
     _grow,
     _grow_sets,
+    _new_segments,
     _new_store,
     _offer,
     _prize_bits,
+    _reach_order,
+    _seg_insert,
     _store,
-    _unreachable,
+    _unreachable_sorted,
 )
 
 
@@ -147,10 +150,12 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
     W, one = max(1, (n + 63) // 64), np.uint64(1)
     skip, nskip = skip_delta >= 0.0, (n + 1) * max(skip_delta, 0.0)
     pos, ppos, weight, order, minout, minin_end, qF, qdelta, qK = _prologue(g, n, W, budget, qbuckets, stop)
+    uord, uval = _reach_order(sp, tail, n)
     cap = 1024
     lv, lL, lP, lB, lpar, lnext, lalive, lU, lV = _new_store(cap, W, track_v)
     hk, hi, hs = np.empty(cap), np.empty(cap, dtype=np.int32), 0  # the labels to extend, shortest first
-    bucket = np.full(n, -1, dtype=np.int32)
+    bucket = np.full(n, -1, dtype=np.int32)  # (the linked lists of _store, unused: the segments hold the labels)
+    s0, sn, sc, sL, sP, sI, send = _new_segments(n, 16)
     count, kth, work, complete, ptr = 0, kth0, 0, True, -1
     Unew, Vnew, zeroW = np.empty(W, dtype=np.uint64), np.empty(W, dtype=np.uint64), np.zeros(W, dtype=np.uint64)
     first = True
@@ -182,6 +187,13 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
             if not L1 <= half or not L1 + tail[x] <= budget:
                 continue
             P1 = P0 + prize[x]
+            kq = -1
+            if qdelta > 0.0:  # the q-path bound alone first: it costs nothing and often prunes
+                kq = min(qK, int(np.floor((budget - L1) / qdelta + _QPATH_EPS)))
+                if kq >= 0:
+                    q = max(qF[x, kq], 0.0)
+                    if P1 + q + 1e-11 * (abs(P1) + q + 1.0) <= kth:
+                        continue
             for w in range(W):
                 Unew[w] = U0[w] & ng[x, w]
             Unew[x >> 6] |= one << np.uint64(x & 63)
@@ -189,18 +201,16 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
                 for w in range(W):
                     Vnew[w] = V0[w] & ng[x, w]
                 Vnew[x >> 6] |= one << np.uint64(x & 63)
-            _unreachable(Unew, x, L1, sp, tail, budget, n)
+            _unreachable_sorted(Unew, x, L1, sp, tail, budget, uord, uval)
             work += n // 8 + 1
             rest = _knap(order, prize, weight, Unew, budget - L1 - 0.5 * (minout[x] + minin_end))
-            if qdelta > 0.0:
-                kq = min(qK, int(np.floor((budget - L1) / qdelta + _QPATH_EPS)))
-                if kq >= 0 and qF[x, kq] < rest:
-                    rest = max(qF[x, kq], 0.0)
+            if kq >= 0 and qF[x, kq] < rest:
+                rest = max(qF[x, kq], 0.0)
             B1 = P1 + rest + 1e-11 * (abs(P1) + rest + 1.0)  # bounds sum in another order: a margin
             if B1 <= kth:
                 continue
-            dominated, dwork = _dominated(x, L1, P1, Unew, bucket, lnext, lL, lP, lU, lalive, W, skip, nskip,
-                                          pos, ppos)
+            dominated, dwork = _dominated_seg(x, L1, P1, Unew, s0, sn, sL, sP, sI, lU, lalive, W, skip, nskip,
+                                              pos, ppos)
             work += dwork
             if dominated:
                 continue
@@ -215,6 +225,7 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
             c = count
             count += 1
             _store(c, x, L1, P1, B1, ptr, Unew, lv, lL, lP, lB, lpar, lalive, lU, lnext, bucket)
+            sL, sP, sI, send = _seg_insert(x, L1, P1, c, s0, sn, sc, sL, sP, sI, send)
             if track_v:
                 for w in range(W):
                     lV[c, w] = Vnew[w]
