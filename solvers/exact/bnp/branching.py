@@ -104,9 +104,23 @@ def candidate(
 ) -> Candidate | None:
     """What the LP solution ``x`` (artificial columns first) branches on: the most fractional ``y_ti`` (ties to
     the larger reward), else the most fractional ``x_tuv``; None when both are integral."""
+    ranked = candidates(x, n_art, col_type, col_route, rewards, 1)
+    return ranked[0] if ranked else None
+
+
+def candidates(
+    x: np.ndarray,
+    n_art: int,
+    col_type: Sequence[int],
+    col_route: Sequence[tuple[int, ...]],
+    rewards: np.ndarray,
+    k: int,
+) -> list[Candidate]:
+    """The ``k`` most fractional ``y_ti`` of the LP solution ``x`` (ties to the larger reward), most fractional
+    first; where every ``y`` is integral, the ``k`` most fractional ``x_tuv``; empty when both are integral."""
     cols = np.flatnonzero(x[n_art:] > 1e-9)
     if len(cols) == 0:
-        return None
+        return []
     yt: dict[tuple[int, int], float] = {}
     xa: dict[tuple[int, int, int], float] = {}
     for c in cols:
@@ -118,15 +132,9 @@ def candidate(
             xa[t, prev, i] = xa.get((t, prev, i), 0.0) + lam
             prev = i
         xa[t, prev, -1] = xa.get((t, prev, -1), 0.0) + lam
-    best, arg = 0.0, None
-    for (t, i), v in yt.items():
-        f = _fraction(v)
-        if f > FRAC_EPS and f + 1e-9 * rewards[i] > best:
-            best, arg = f + 1e-9 * rewards[i], Decision(Kind.RM_NODE, t, i)
-    if arg is not None:
-        return arg
-    for (t, u, v), val in xa.items():
-        f = _fraction(val)
-        if f > FRAC_EPS and f > best:
-            best, arg = f, Decision(Kind.RM_ARC, t, u, v)
-    return arg
+    fy = [(_fraction(v), t, i) for (t, i), v in yt.items()]
+    ys = [(f + 1e-9 * rewards[i], Decision(Kind.RM_NODE, t, i)) for f, t, i in fy if f > FRAC_EPS]
+    if not ys:
+        ys = [(f, Decision(Kind.RM_ARC, t, u, v)) for (t, u, v), val in xa.items() if (f := _fraction(val)) > FRAC_EPS]
+    ys.sort(key=lambda fd: -fd[0])  # stable: among equal scores, the first met (the order of the columns)
+    return [d for _, d in ys[:k]]

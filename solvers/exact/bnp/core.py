@@ -13,7 +13,7 @@ import numpy as np
 from mssbcr import Deadline, Instance
 
 from .._common import all_integer, shortest_paths
-from .branching import Candidate, candidate
+from .branching import Candidate, Decision, candidate, candidates
 from .colgen import ColumnGeneration
 from .enumeration import Enumeration
 from .master import Master
@@ -71,6 +71,34 @@ class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal, Enumeration):
         self.slice = [1.0] * self.T  # seconds an exact pricing call of each type may take (see price)
         self._build_master(seed)
 
-    def branch_candidates(self, x: np.ndarray) -> Candidate | None:
-        """What the node's LP solution ``x`` branches on (:func:`~.branching.candidate`); None: integral."""
-        return candidate(x, self.n_art, self.col_type, self.col_route, self.r)
+    def branch_candidates(
+        self, x: np.ndarray, decisions: tuple[Decision, ...] = (), within: Deadline | None = None
+    ) -> Candidate | None:
+        """What the node's LP solution ``x`` (the LP just solved, at the node of ``decisions``) branches on; None:
+        integral. With ``strong_branching`` of k > 1 (and ``within``), the k most fractional quantities
+        (:func:`~.branching.candidates`) are tried on the column pool: each child's restricted master LP,
+        re-solved without pricing, and the candidate whose two children lose the most (the product of the two
+        losses) wins; else the most fractional (:func:`~.branching.candidate`). The pool's LP values only rank
+        the candidates: no bound is taken from them."""
+        k = int(self.prm.strong_branching)
+        if k <= 1 or within is None:
+            return candidate(x, self.n_art, self.col_type, self.col_route, self.r)
+        ranked = candidates(x, self.n_art, self.col_type, self.col_route, self.r, k)
+        if len(ranked) <= 1:
+            return ranked[0] if ranked else None
+        lp = float(self.h.getInfo().objective_function_value)
+        tiny = 1e-6 * self.scale
+        best, arg = -1.0, ranked[0]
+        for cand in ranked:
+            if within.remaining() < 0.5:
+                break
+            score = 1.0
+            for d in cand.children():
+                self.apply((*decisions, d))
+                value = float(self.h.getInfo().objective_function_value) if self.solve_lp(within) else lp
+                score *= max(lp - value, tiny)
+            self.stats["strong_lps"] = self.stats.get("strong_lps", 0) + 2
+            if score > best:
+                best, arg = score, cand
+        self.apply(decisions)  # the node's own column bounds again
+        return arg

@@ -142,7 +142,7 @@ class _Tree:
                 return False
             if x is None:
                 raise SolverError(f"bnp: HiGHS could not solve the restricted master LP ({bp.last_lp_status})")
-        cand = bp.branch_candidates(x)
+        cand = bp.branch_candidates(x, node.decisions, within)
         if cand is None:
             # integral LP optimum: a solution (artificials at 0 unless the node is infeasible)
             if np.all(x[: bp.n_art] < 1e-9):
