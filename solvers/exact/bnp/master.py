@@ -115,16 +115,33 @@ class Master:
         """``(allowed (T, N) bool, forbidden arcs per type as {(u, v)} with -1 = depot, forced (N,) bool)``."""
         return restrictions([ty.reach for ty in self.types], self.N, decisions)
 
+    def _incidence(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The pool's routes as flat arrays ``(type of each visit, node of each visit, first visit of each
+        column)``, rebuilt when the pool has grown (every column is a non-empty route)."""
+        C = len(self.col_type)
+        cached = getattr(self, "_inc", None)
+        if cached is None or cached[0] != C:
+            lengths = np.fromiter((len(r) for r in self.col_route), dtype=np.int64, count=C)
+            nodes = np.fromiter((i for r in self.col_route for i in r), dtype=np.int64, count=int(lengths.sum()))
+            types = np.repeat(np.asarray(self.col_type, dtype=np.int64), lengths)
+            starts = np.concatenate(([0], np.cumsum(lengths)[:-1])) if C else np.zeros(0, dtype=np.int64)
+            self._inc = cached = (C, types, nodes, starts)
+        return cached[1], cached[2], cached[3]
+
     def column_ok(self, allowed: np.ndarray, forb: list[set]) -> np.ndarray:
-        ok = np.ones(len(self.col_type), dtype=bool)
-        any_forb = any(forb)
-        for c, (t, route) in enumerate(zip(self.col_type, self.col_route, strict=True)):
-            if not allowed[t, list(route)].all():
-                ok[c] = False
-            elif any_forb and forb[t]:
-                f = forb[t]
+        """Which pool columns a node with ``allowed`` nodes per type and forbidden arcs ``forb`` admits."""
+        C = len(self.col_type)
+        if C == 0:
+            return np.ones(0, dtype=bool)
+        types, nodes, starts = self._incidence()
+        ok = ~np.logical_or.reduceat(~allowed[types, nodes], starts)
+        if any(forb):
+            for c in np.flatnonzero(ok):
+                f = forb[self.col_type[c]]
+                if not f:
+                    continue
                 prev = -1
-                for i in (*route, -1):
+                for i in (*self.col_route[c], -1):
                     if (prev, i) in f:
                         ok[c] = False
                         break

@@ -66,8 +66,9 @@ def _random_small(seed: int) -> mssbcr.Instance:
     )
 
 
-# seeds 166 and 245 need arc branching; the rest is a random draw (all agree on 2000 seeds offline)
-SEEDS = [166, 245, *range(40)]
+# seeds 166 and 245 needed arc branching with the pricing's first label order, 2520 needs it with the
+# shortest-first order; the rest is a random draw (all agree on 2000 seeds offline)
+SEEDS = [166, 245, 2520, *range(40)]
 
 
 @pytest.mark.parametrize("seed", SEEDS)
@@ -395,6 +396,7 @@ def test_statistics_are_reported():
         ({"ng_memory": "forever"}, "ng_memory must be 'call' or 'solve', got 'forever'"),
         ({"enumeration_gap": -0.1}, r"enumeration_gap must be a number in \[0, 1\], got -0.1"),
         ({"enumeration_labels": 5}, r"enumeration_labels must be an integer in \[1000, 1000000000\], got 5"),
+        ({"strong_branching": -1}, r"strong_branching must be an integer in \[0, 10000\], got -1"),
         ({"bogus": 1}, r"unknown parameter\(s\) for method 'bnp': bogus"),
     ],
 )

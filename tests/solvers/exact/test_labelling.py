@@ -1,0 +1,128 @@
+"""The labelling's store and order (issue 25): the shortest-first heap, the per-vertex segments, the sorted
+unreachable test, and strong branching on the column pool. Each part is checked against the plain version it
+replaced, on random inputs (non-metric and with infinite entries where the real graphs have them)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from exact_instances import uniform
+
+import mssbcr
+from mssbcr import Status
+
+pytest.importorskip("highspy")
+pytest.importorskip("numba")
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_sorted_unreachable_adds_exactly_the_vertices_the_plain_scan_adds(seed):
+    from solvers.exact._pricing.labels import _reach_order, _unreachable, _unreachable_sorted
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 140))
+    W = max(1, (n + 63) // 64)
+    sp = rng.uniform(0, 3, (n, n)) * (rng.random((n, n)) < 0.9)
+    sp[rng.random((n, n)) < 0.05] = np.inf
+    tail = rng.uniform(0, 3, n)
+    tail[rng.random(n) < 0.05] = np.inf
+    if seed % 3 == 0:  # ties and values at the budget exactly
+        sp = np.round(sp * 4) / 4
+        tail = np.round(tail * 4) / 4
+    uord, uval = _reach_order(sp, tail, n)
+    for _ in range(50):
+        x = int(rng.integers(0, n))
+        budget = float(rng.uniform(0, 8))
+        L1 = float(rng.choice([rng.uniform(0, budget), budget - 2.0, budget - 2.25, 0.0]))
+        U0 = rng.integers(0, 2**63, W, dtype=np.int64).astype(np.uint64) * np.uint64(rng.random() < 0.5)
+        a, b = U0.copy(), U0.copy()
+        _unreachable(a, x, L1, sp, tail, budget, n)
+        _unreachable_sorted(b, x, L1, sp, tail, budget, uord, uval)
+        assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_heap_pops_in_length_order(seed):
+    from solvers.exact._pricing.search import _heap_pop, _heap_push
+
+    rng = np.random.default_rng(seed)
+    keys = rng.choice([rng.uniform(0, 10, 300), np.round(rng.uniform(0, 10, 300))])  # with ties
+    hk, hi, hs = np.empty(300), np.empty(300, dtype=np.int32), 0
+    popped = []
+    for j, key in enumerate(keys):
+        hs = _heap_push(hk, hi, hs, float(key), j)
+        if rng.random() < 0.3:  # interleaved pops
+            popped.append(keys[hi[0]])
+            assert hk[0] == min(keys[hi[:hs]])
+            hs = _heap_pop(hk, hi, hs)
+    while hs:
+        popped.append(keys[hi[0]])
+        assert hk[0] == min(keys[hi[:hs]])
+        hs = _heap_pop(hk, hi, hs)
+    assert len(popped) == len(keys) and sorted(popped) == sorted(keys)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_segments_hold_the_labels_the_linked_lists_hold(seed):
+    """The same sequence of labels offered to the segment store and to the linked-list store: the same verdicts
+    and the same labels left alive (the segments move labels, the lists unlink them)."""
+    from solvers.exact._pricing.labels import (
+        _dominated,
+        _dominated_seg,
+        _new_segments,
+        _new_store,
+        _prize_bits,
+        _seg_insert,
+        _store,
+    )
+
+    rng = np.random.default_rng(seed)
+    n, W, cap = 5, 1, 4000
+    prize = rng.uniform(-1, 2, n)
+    pos, ppos = _prize_bits(prize, n, W)
+    lv, lL, lP, lB, lpar, lnext, lalive, lU, _ = _new_store(cap, W, False)
+    bucket = np.full(n, -1, dtype=np.int32)
+    s0, sn, sc, sL, sP, sI, end = _new_segments(n, 2)  # small segments: they move and the pool grows
+    alive2 = np.zeros(cap, dtype=bool)
+    count = 0
+    for _ in range(cap):
+        x = int(rng.integers(0, n))
+        L1, P1 = float(rng.integers(0, 30)), float(rng.integers(0, 30))
+        U = np.array([rng.integers(0, 32)], dtype=np.uint64)
+        skip = bool(seed % 2)
+        d1, _w = _dominated(x, L1, P1, U, bucket, lnext, lL, lP, lU, lalive, W, skip, 0.5, pos, ppos)
+        d2, _w = _dominated_seg(x, L1, P1, U, s0, sn, sL, sP, sI, lU, alive2, W, skip, 0.5, pos, ppos)
+        assert d1 == d2
+        if d1:
+            continue
+        _store(count, x, L1, P1, 0.0, -1, U, lv, lL, lP, lB, lpar, lalive, lU, lnext, bucket)
+        alive2[count] = True
+        sL, sP, sI, end = _seg_insert(x, L1, P1, count, s0, sn, sc, sL, sP, sI, end)
+        count += 1
+    assert np.array_equal(lalive[:count], alive2[:count])
+    for x in range(n):  # a vertex's segment holds exactly its live labels
+        held = sorted(int(i) for i in sI[s0[x] : s0[x] + sn[x]])
+        assert held == [c for c in range(count) if lv[c] == x and alive2[c]]
+
+
+def test_strong_branching_ranks_candidates_and_keeps_the_optimum():
+    inst = uniform(3, 30, seed=5)  # a tree of 11 nodes
+    weak = mssbcr.solve(inst, method="bnp", time_limit=60, strong_branching=1, warm_start=False, root_mip=False)
+    strong = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, root_mip=False)
+    assert weak.status is Status.OPTIMAL and strong.status is Status.OPTIMAL
+    assert strong.reward == pytest.approx(weak.reward, rel=1e-9)
+    assert strong.stats["nodes"] > 1 and strong.stats["strong_lps"] >= 2  # it branched, trying the pool
+    assert "strong_lps" not in weak.stats
+
+
+def test_candidates_start_with_the_single_candidate():
+    from solvers.exact.bnp.branching import Kind, candidate, candidates
+
+    rng = np.random.default_rng(0)
+    routes = [tuple(rng.choice(12, size=int(rng.integers(1, 5)), replace=False)) for _ in range(30)]
+    x = np.concatenate([np.zeros(12), rng.uniform(0, 0.6, 30)])
+    rewards = rng.uniform(1, 5, 12)
+    ranked = candidates(x, 12, [0] * 30, routes, rewards, 8)
+    assert ranked and ranked[0] == candidate(x, 12, [0] * 30, routes, rewards)
+    assert len(ranked) <= 8 and all(d.kind is Kind.RM_NODE for d in ranked)
+    assert candidates(np.zeros(42), 12, [0] * 30, routes, rewards, 8) == []
