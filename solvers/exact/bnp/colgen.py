@@ -79,7 +79,7 @@ class ColumnGeneration:
             pi, mu = _smoothed(center, a, pi_lp, mu_lp)
             lp_value = float(self.h.getInfo().objective_function_value)
             if self.prm.heuristic_neighbours > 0 and self._heuristic_round(
-                allowed, forb, forced, pi, mu, pi_lp, mu_lp, within
+                allowed, forb, forced, pi, mu, pi_lp, mu_lp, within, x
             ):
                 continue  # heuristic columns improve the LP: re-solve it before exact pricing
             lift = None if plain else self._lift(state, pi, mu)
@@ -121,10 +121,18 @@ class ColumnGeneration:
         mu_lp = np.maximum(y[self.N :], 0.0)
         return x, pi_lp, mu_lp
 
-    def _heuristic_round(self, allowed, forb, forced, pi, mu, pi_lp, mu_lp, within: Deadline) -> int:
-        """Heuristic pricing of every type at duals ``pi, mu``; the number of new columns with a positive reduced
-        cost at the LP's duals ``pi_lp, mu_lp``."""
+    def _heuristic_round(self, allowed, forb, forced, pi, mu, pi_lp, mu_lp, within: Deadline, x=None) -> int:
+        """Heuristic pricing of every type at duals ``pi, mu``: first the LP solution ``x``'s routes filled up
+        (:meth:`~.pricing.Pricing.improve`), then, where they give nothing, the restricted labelling; the number
+        of new columns with a positive reduced cost at the LP's duals ``pi_lp, mu_lp``."""
         improving = 0
+        if x is not None and self.prm.improve_columns:
+            for t in range(self.T):
+                routes = self.improve(t, allowed, forb[t], pi, float(mu[t]), x)
+                improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))
+            if improving:
+                self.stats["improve_rounds"] = self.stats.get("improve_rounds", 0) + 1
+                return improving
         for t in range(self.T):
             routes, _, _ = self.price(t, allowed, forb[t], pi, float(mu[t]), False, forced, within)
             improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))

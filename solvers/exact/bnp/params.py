@@ -56,6 +56,9 @@ class BnpParams(ExactParams):
       of 0.7-1.3%, the enumeration passes millions of labels without finishing).
     - ``enumeration_labels``: labels one type's enumeration may store before it gives up (default 2,000,000;
       about 40 bytes each).
+    - ``improve_columns``: heuristic pricing starts from the LP solution's routes, filled up on the reduced
+      prizes by cheapest insertion (:mod:`solvers.exact._pricing.improve`; default True), before the
+      restricted labelling.
     - ``strong_branching``: a node branches on the best of this many most fractional quantities, each tried on
       the column pool (its two children's restricted master LPs, without pricing; default 8); 1 (or 0): the
       most fractional.
@@ -80,6 +83,7 @@ class BnpParams(ExactParams):
     enumeration_gap: float = 0.0
     enumeration_labels: int = 2_000_000
     strong_branching: int = 8
+    improve_columns: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -95,6 +99,7 @@ class BnpParams(ExactParams):
         check_int("compact_nodes", self.compact_nodes, 0, 10**6, numpy=True)
         check_int("enumeration_labels", self.enumeration_labels, 1000, 10**9, numpy=True)
         check_int("strong_branching", self.strong_branching, 0, 10_000, numpy=True)
+        check_bool("improve_columns", self.improve_columns)
         gap = self.enumeration_gap
         if isinstance(gap, bool) or not isinstance(gap, int | float) or not 0.0 <= gap <= 1.0:
             raise InvalidParameterError(f"enumeration_gap must be a number in [0, 1], got {gap!r}")

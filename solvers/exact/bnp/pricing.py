@@ -18,6 +18,10 @@ from .params import RC_EPS, BnpParams
 from .problem import _grow_ng, _Type
 
 
+#: Seeds of the local-search pricing (:meth:`Pricing.improve`): the LP's routes of a type, largest value first.
+IMPROVE_SEEDS = 40
+
+
 class Pricing:
     """The pricing's part of :class:`~solvers.exact.bnp.core._BranchAndPrice`."""
 
@@ -33,6 +37,41 @@ class Pricing:
     scale: float
     slice: list[float]
     stats: dict[str, Any]
+    n_art: int
+    col_type: list[int]
+    col_route: list[tuple[int, ...]]
+
+    def improve(
+        self, t: int, allowed: np.ndarray, forb: set, pi: np.ndarray, mu: float, x: np.ndarray
+    ) -> list[tuple[int, ...]]:
+        """Heuristic columns of type ``t``: the routes of type ``t`` in the LP solution ``x`` (at most
+        :data:`IMPROVE_SEEDS`, largest value first) filled up on the reduced prizes ``r - pi`` by
+        :func:`~solvers.exact._pricing.improve.improve_routes`; those of reduced cost above ``mu`` (a
+        proposal: :meth:`add_columns` keeps the elementary ones that fit the checker's budget)."""
+        from .._pricing.improve import improve_routes
+
+        prize_all = self.r - pi
+        cand = allowed[t].copy()
+        if self.metric:
+            cand &= prize_all > 0
+        nodes = np.flatnonzero(cand)
+        lam = x[self.n_art :]
+        cols = [int(c) for c in np.flatnonzero(lam > 1e-9) if self.col_type[c] == t]
+        if len(nodes) == 0 or not cols:
+            return []
+        cols = sorted(cols, key=lambda c: -lam[c])[:IMPROVE_SEEDS]
+        local = np.full(self.N, -1, dtype=np.int32)
+        local[nodes] = np.arange(len(nodes), dtype=np.int32)
+        seeds = np.full((len(cols), max(len(self.col_route[c]) for c in cols)), -1, dtype=np.int32)
+        for row, c in enumerate(cols):
+            mapped = [int(local[i]) for i in self.col_route[c] if local[i] >= 0]
+            seeds[row, : len(mapped)] = mapped
+        g = self._pricing_graph(t, nodes, forb, prize_all)
+        thr = mu + RC_EPS * self.scale
+        t0 = time.perf_counter()
+        out, _vals, m = improve_routes(g.cs, g.cc, g.ce, g.prize, float(self.types[t].budget), seeds, thr)
+        self.stats["time_improve"] = self.stats.get("time_improve", 0.0) + time.perf_counter() - t0
+        return [tuple(int(nodes[v]) for v in out[q][out[q] >= 0]) for q in range(m)]
 
     def price(
         self,

@@ -397,6 +397,7 @@ def test_statistics_are_reported():
         ({"enumeration_gap": -0.1}, r"enumeration_gap must be a number in \[0, 1\], got -0.1"),
         ({"enumeration_labels": 5}, r"enumeration_labels must be an integer in \[1000, 1000000000\], got 5"),
         ({"strong_branching": -1}, r"strong_branching must be an integer in \[0, 10000\], got -1"),
+        ({"improve_columns": "yes"}, "improve_columns must be True or False, got 'yes'"),
         ({"bogus": 1}, r"unknown parameter\(s\) for method 'bnp': bogus"),
     ],
 )

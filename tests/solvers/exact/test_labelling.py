@@ -126,3 +126,41 @@ def test_candidates_start_with_the_single_candidate():
     assert ranked and ranked[0] == candidate(x, 12, [0] * 30, routes, rewards)
     assert len(ranked) <= 8 and all(d.kind is Kind.RM_NODE for d in ranked)
     assert candidates(np.zeros(42), 12, [0] * 30, routes, rewards, 8) == []
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_improved_routes_fit_the_budget_and_collect_what_they_say(seed):
+    from solvers.exact._pricing.improve import improve_routes
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 30))
+    pts = rng.random((n + 1, 2))
+    D = np.sqrt(((pts[:, None] - pts[None]) ** 2).sum(-1))
+    if seed % 2:
+        D = D * rng.uniform(0.3, 2.0, D.shape)  # asymmetric, no triangle inequality
+    cc = D[1:, 1:].copy()
+    np.fill_diagonal(cc, np.inf)
+    cc[rng.random((n, n)) < 0.1] = np.inf  # arcs that branching removed
+    cs, ce = D[0, 1:].copy(), D[1:, 0].copy()
+    prize = rng.uniform(-1, 2, n)
+    budget = float(rng.uniform(0.5, 4))
+    seeds = np.full((6, n), -1, dtype=np.int32)
+    for row in range(6):
+        k = int(rng.integers(0, n + 1))
+        seeds[row, :k] = rng.permutation(n)[:k]
+    out, vals, m = improve_routes(cs, cc, ce, prize, budget, seeds, 0.0)
+    for q in range(m):
+        r = out[q][out[q] >= 0]
+        assert len(set(r.tolist())) == len(r) > 0 and (prize[r] > 0).all()
+        L = cs[r[0]] + sum(cc[a, b] for a, b in zip(r[:-1], r[1:], strict=True)) + ce[r[-1]]
+        assert L <= budget + 1e-9
+        assert vals[q] == pytest.approx(prize[r].sum()) and vals[q] > 0.0
+
+
+def test_improved_columns_keep_the_optimum():
+    inst = uniform(3, 30, seed=5)
+    off = mssbcr.solve(inst, method="bnp", time_limit=60, improve_columns=False, warm_start=False, root_mip=False)
+    on = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, root_mip=False)
+    assert on.status is Status.OPTIMAL and off.status is Status.OPTIMAL
+    assert on.reward == pytest.approx(off.reward, rel=1e-9)
+    assert on.stats.get("improve_rounds", 0) >= 1 and "improve_rounds" not in off.stats
