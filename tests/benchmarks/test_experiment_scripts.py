@@ -500,3 +500,39 @@ def test_bnp_benchmark_runs_exact_and_heuristic_methods_and_resumes(tmp_path, ca
     assert BNP.main(argv) == 0
     assert "{" not in capsys.readouterr().out.split("# bnp benchmark")[0]  # nothing solved again
     assert len(list(csv.DictReader(open(tmp_path / "bnp_t.csv", newline="")))) == 4
+
+
+def test_bnp_compare_puts_two_runs_in_one_csv_and_counts_the_proofs(tmp_path, capsys):
+    """benchmarks/bnp_compare.py relabels the two runs, writes both in one CSV and names the instances that one
+    run proves and the other does not (the TOP rows beside the shipped best-known values)."""
+    import csv
+
+    from benchmarks import bnp_compare as CMP
+    from benchmarks.bnp import FIELDS
+
+    def write(path, rows):
+        with open(path, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=FIELDS, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(rows)
+
+    def row(name, proven, t, reward, bound):
+        st = "optimal" if proven else "feasible"
+        return {"group": "top_set4", "instance": name, "method": "bnp", "status": st, "proven": str(proven),
+                "time_s": t, "reward": reward, "bound": bound, "gap": 0.0}  # fmt: skip
+
+    write(tmp_path / "a.csv", [row("p4.2.a", True, 0.1, 206, 206), row("p4.2.h", False, 60, 827, 839)])
+    write(tmp_path / "b.csv", [row("p4.2.a", True, 0.2, 206, 206), row("p4.2.h", True, 33.3, 835, 835)])
+    argv = ["--base", str(tmp_path / "a.csv"), "--base-label", "old", "--new", str(tmp_path / "b.csv")]
+    assert CMP.main([*argv, "--out", str(tmp_path / "c")]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "c.csv", newline="")))
+    assert [(r["instance"], r["method"]) for r in rows] == [
+        ("p4.2.a", "old"),
+        ("p4.2.h", "old"),
+        ("p4.2.a", "bnp"),
+        ("p4.2.h", "bnp"),
+    ]
+    md = (tmp_path / "c.md").read_text()
+    assert "- `old`: 1 proven, summed time 60.1 s" in md and "- `bnp`: 2 proven, summed time 33.5 s" in md
+    assert "- proven by `bnp` only: p4.2.h" in md and "- proven by `old` only: none" in md
+    assert "equals the literature's best-known value: yes" in md and "| p4.2.h | 835 |" in md
