@@ -145,8 +145,15 @@ def _new_segments(n, first):
     end)``, ``end`` the first unused slot of the pool."""
     s0 = np.arange(n).astype(np.int64) * first
     pcap = max(1024, 2 * n * first)
-    return (s0, np.zeros(n, dtype=np.int64), np.full(n, first, dtype=np.int64), np.empty(pcap), np.empty(pcap),
-            np.empty(pcap, dtype=np.int32), n * first)
+    return (
+        s0,
+        np.zeros(n, dtype=np.int64),
+        np.full(n, first, dtype=np.int64),
+        np.empty(pcap),
+        np.empty(pcap),
+        np.empty(pcap, dtype=np.int32),
+        n * first,
+    )
 
 
 @njit(cache=True, nogil=True)

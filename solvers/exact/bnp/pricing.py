@@ -17,7 +17,6 @@ from .._skeleton import interruptible
 from .params import RC_EPS, BnpParams
 from .problem import _grow_ng, _Type
 
-
 #: Seeds of the local-search pricing (:meth:`Pricing.improve`): the LP's routes of a type, largest value first.
 IMPROVE_SEEDS = 40
 

@@ -4,6 +4,8 @@ replaced, on random inputs (non-metric and with infinite entries where the real 
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from exact_instances import uniform
@@ -152,7 +154,7 @@ def test_improved_routes_fit_the_budget_and_collect_what_they_say(seed):
     for q in range(m):
         r = out[q][out[q] >= 0]
         assert len(set(r.tolist())) == len(r) > 0 and (prize[r] > 0).all()
-        L = cs[r[0]] + sum(cc[a, b] for a, b in zip(r[:-1], r[1:], strict=True)) + ce[r[-1]]
+        L = cs[r[0]] + sum(cc[a, b] for a, b in itertools.pairwise(r)) + ce[r[-1]]
         assert L <= budget + 1e-9
         assert vals[q] == pytest.approx(prize[r].sum()) and vals[q] > 0.0
 
