@@ -44,7 +44,11 @@ def _cell(r: dict | None) -> str:
     if r is None:
         return "- | - | -"
     mark = "**proven**" if _proven(r) else r.get("status", "")
-    return f"{mark} | {float(r['time_s']):.1f} | {r.get('reward', '')} / {r.get('bound', '')}"
+    return f"{mark} | {float(r['time_s']):.1f} | {_num(r.get('reward'))} / {_num(r.get('bound'))}"
+
+
+def _num(v) -> str:
+    return "-" if v in ("", None) else f"{float(v):.8g}"
 
 
 def compare(base: list[dict], new: list[dict], base_label: str, new_label: str, limit: float) -> str:

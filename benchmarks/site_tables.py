@@ -321,6 +321,8 @@ TABLES: dict[str, Callable[[], str]] = {
     ),
     "exact_milp_uniform20": lambda: md_table("exact_uniform20_summary.md"),
     "bnp_side_by_side": lambda: md_table("bnp_side_by_side.md"),
+    "bnp_v3_top4": lambda: md_table("bnp_v3_top4.md"),
+    "bnp_v3_regression": lambda: md_table("bnp_v3_regression.md"),
     "grip_search": lambda: md_table("grip_search.md"),
     "grip_ablation": lambda: md_table("grip_ablation.md"),
 }
