@@ -37,7 +37,14 @@ looks only for routes above thresholds lifted so that finding none prunes the no
 parent's solutions:
 node-type ``y_ti`` (``i`` not served by ``t`` | ``i`` served by ``t``: removed from the other types, its row
 forced to 1 with an artificial column so the LP stays feasible), then arcs ``x_tuv`` (removed | the only arc
-out of ``u`` and into ``v`` for ``t``). An LP optimum with every ``y`` and ``x`` integral is integral.
+out of ``u`` and into ``v`` for ``t``). An LP optimum with every ``y`` and ``x`` integral is integral. Of the
+8 most fractional quantities of the kind in turn (``strong_branching``), the node branches on the one whose
+two children lose the most restricted-master LP value on the column pool (LPs re-solved without pricing; they
+rank, they bound nothing).
+
+**Heuristic pricing** (:mod:`.colgen`): the LP's own routes filled up by cheapest insertion on the reduced
+prizes (``improve_columns``, :mod:`solvers.exact._pricing.improve`), then, where they give no column, the
+labelling restricted to each vertex's nearest successors; exact pricing alone ends a node.
 
 **Incumbents** (:mod:`.primal`): ``initial`` (the ``bnp`` pipeline's warm start, :mod:`solvers.compose.exact`),
 the pipeline's ``improve`` hook (``pyvrp``) after a root that leaves a gap, the restricted master solved as a
