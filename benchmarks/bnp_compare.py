@@ -67,10 +67,12 @@ def compare(base: list[dict], new: list[dict], base_label: str, new_label: str, 
     lines.append(f"- proven by `{base_label}` only: {', '.join(lost) or 'none'}")
     known = read_top_best_known()
     reached = [k for k in names if k in known and _proven(n[k]) and float(n[k]["reward"]) == known[k].value]
-    lines.append(
-        f"- every `{new_label}` proof equals the literature's best-known value: "
-        f"{'yes' if len(reached) == sum(_proven(n[k]) for k in names if k in known) else 'NO'}"
-    )
+    proofs = sum(_proven(n[k]) for k in names if k in known)
+    if proofs:  # (TOP files only: the literature has no value for the generated instances)
+        lines.append(
+            f"- every `{new_label}` proof of a TOP file equals the literature's best-known value: "
+            f"{'yes' if len(reached) == proofs else 'NO'}"
+        )
     lines += [
         "",
         f"| instance | best known | `{base_label}` | s | reward / bound | `{new_label}` | s | reward / bound |",
@@ -100,7 +102,11 @@ def main(argv: list[str] | None = None) -> int:
         w.writeheader()
         w.writerows(base + new)
     head = f"# `{args.base_label}` and `{args.new_label}` side by side\n\n"
-    head += f"command: `python -m benchmarks.bnp_compare {' '.join(sys.argv[1:] if argv is None else argv)}`\n\n"
+    given = list(sys.argv[1:] if argv is None else argv)
+    if "--title" in given:  # the title is the paragraph below, not part of the command line shown
+        at = given.index("--title")
+        given[at : at + 2] = ["--title", "'...'"]
+    head += f"command: `python -m benchmarks.bnp_compare {' '.join(given)}`\n\n"
     if args.title:
         head += args.title + "\n\n"
     text = head + compare(base, new, args.base_label, args.new_label, args.time_limit)
