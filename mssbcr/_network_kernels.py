@@ -7,56 +7,12 @@ from typing import Any
 
 import numpy as np
 
+from ._heap import heap_pop, heap_push
 
 # ------------------------------------------------------------------------------------- the numba kernel
-def _heap_set_py(hk, hv, i, key, value):  # pragma: no cover
-    """Write entry ``i`` of the heap ``(hk, hv)``."""
-    hk[i] = key
-    hv[i] = value
-
-
-def _heap_pop_py(hk, hv, size):  # pragma: no cover
-    """Pop the smallest key of the binary min-heap ``hk[:size]`` (values ``hv``): ``(key, value, size - 1)``."""
-    d = hk[0]
-    v = hv[0]
-    size -= 1
-    if size > 0:  # move the last entry to the root and sift it down
-        lk = hk[size]
-        lv = hv[size]
-        i = 0
-        while True:
-            c = 2 * i + 1
-            if c >= size:
-                break
-            if c + 1 < size and hk[c + 1] < hk[c]:
-                c += 1
-            if hk[c] < lk:
-                _heap_set(hk, hv, i, hk[c], hv[c])
-                i = c
-            else:
-                break
-        _heap_set(hk, hv, i, lk, lv)
-    return d, v, size
-
-
-def _heap_push_py(hk, hv, size, key, value):  # pragma: no cover
-    """Push ``(key, value)`` onto the min-heap ``hk[:size]`` (room is the caller's); returns ``size + 1``."""
-    i = size
-    while i > 0:
-        par = (i - 1) // 2
-        if hk[par] > key:
-            _heap_set(hk, hv, i, hk[par], hv[par])
-            i = par
-        else:
-            break
-    _heap_set(hk, hv, i, key, value)
-    return size + 1
-
-
 # the kernels call these names: the Python functions until _kernel compiles them (then their numba versions)
-_heap_set = _heap_set_py
-_heap_pop = _heap_pop_py
-_heap_push = _heap_push_py
+_heap_pop = heap_pop
+_heap_push = heap_push
 
 
 def _knn_kernel_py(indptr, indices, data, site_node, node_ptr, node_sites, k, out_idx, out_d):  # pragma: no cover
@@ -182,11 +138,10 @@ def _kernel(name: str) -> Any:
     """A compiled kernel (``"knn"`` or ``"rows"``): ``numba.njit(cache=True)``, or plain ``njit`` where numba
     finds no place to keep a cache (a read-only install), as :func:`solvers.routing.kernel.njit_cached` does."""
     if name not in _KERNELS:
-        global _heap_set, _heap_pop, _heap_push
+        global _heap_pop, _heap_push
         if not _KERNELS:  # the heap helpers first: the kernels resolve them when they compile
-            _heap_set = _jit(_heap_set_py)
-            _heap_pop = _jit(_heap_pop_py)
-            _heap_push = _jit(_heap_push_py)
+            _heap_pop = _jit(heap_pop)
+            _heap_push = _jit(heap_push)
         _KERNELS[name] = _jit({"knn": _knn_kernel_py, "rows": _rows_kernel_py}[name])
     return _KERNELS[name]
 

@@ -535,4 +535,5 @@ def test_bnp_compare_puts_two_runs_in_one_csv_and_counts_the_proofs(tmp_path, ca
     md = (tmp_path / "c.md").read_text()
     assert "- `old`: 1 proven, summed time 60.1 s" in md and "- `bnp`: 2 proven, summed time 33.5 s" in md
     assert "- proven by `bnp` only: p4.2.h" in md and "- proven by `old` only: none" in md
-    assert "proof of a TOP file equals the literature's best-known value: yes" in md and "| p4.2.h | 835 | feasible | 60.0 | 827 / 839 | **proven** | 33.3 | 835 / 835 |" in md
+    assert "proof of a TOP file equals the literature's best-known value: yes" in md
+    assert "| p4.2.h | 835 | feasible | 60.0 | 827 / 839 | **proven** | 33.3 | 835 / 835 |" in md

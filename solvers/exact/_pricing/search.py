@@ -9,6 +9,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from mssbcr._heap import heap_pop, heap_push
+
 from .bounds import _QPATH_EPS, QPATH_BUCKETS, _knap, _qpath_table, _weights
 from .labels import (
     _assemble,
@@ -101,39 +103,9 @@ def _prologue(g, n, W, budget, qbuckets, stop):
     return pos, ppos, weight, order, minout, minin_end, qF, qdelta, qF.shape[1] - 1
 
 
-@njit(cache=True, nogil=True)
-def _heap_push(hk, hi, hs, key, idx):
-    """Push label ``idx`` of length ``key`` on the binary min-heap ``(hk, hi)`` of ``hs`` entries; the new size."""
-    j = hs
-    while j > 0:
-        up = (j - 1) >> 1
-        if hk[up] <= key:
-            break
-        hk[j], hi[j] = hk[up], hi[up]
-        j = up
-    hk[j], hi[j] = key, idx
-    return hs + 1
-
-
-@njit(cache=True, nogil=True)
-def _heap_pop(hk, hi, hs):
-    """Drop the shortest entry of the min-heap ``(hk, hi)`` of ``hs`` entries; the new size."""
-    hs -= 1
-    key, idx = hk[hs], hi[hs]
-    j = 0
-    while True:
-        c = 2 * j + 1
-        if c >= hs:
-            break
-        if c + 1 < hs and hk[c + 1] < hk[c]:
-            c += 1
-        if key <= hk[c]:
-            break
-        hk[j], hi[j] = hk[c], hi[c]
-        j = c
-    if hs > 0:
-        hk[j], hi[j] = key, idx
-    return hs
+# the binary heap of the labels to extend (shortest first), shared with the street network's Dijkstra
+_heap_push = njit(cache=True)(heap_push)  # (as the network compiles them: one cache entry per signature)
+_heap_pop = njit(cache=True)(heap_pop)
 
 
 # a hand-laid numba kernel, kept as written (the formatter would spread it over 97 lines)
@@ -168,12 +140,12 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
                 break
             ptr = hi[0]
             if not lalive[ptr] or lB[ptr] <= kth:
-                hs = _heap_pop(hk, hi, hs)
+                _, _, hs = _heap_pop(hk, hi, hs)
                 continue
             if work > work_limit or count >= max_labels or stop[0] != 0:
                 complete = False
                 break
-            hs = _heap_pop(hk, hi, hs)
+            _, _, hs = _heap_pop(hk, hi, hs)
             v0, L0, P0, U0 = lv[ptr], lL[ptr], lP[ptr], lU[ptr]
             if track_v:
                 V0 = lV[ptr]

@@ -56,11 +56,13 @@ def test_heap_pops_in_length_order(seed):
         if rng.random() < 0.3:  # interleaved pops
             popped.append(keys[hi[0]])
             assert hk[0] == min(keys[hi[:hs]])
-            hs = _heap_pop(hk, hi, hs)
+            key, j, hs = _heap_pop(hk, hi, hs)
+            assert key == keys[j]
     while hs:
         popped.append(keys[hi[0]])
         assert hk[0] == min(keys[hi[:hs]])
-        hs = _heap_pop(hk, hi, hs)
+        key, j, hs = _heap_pop(hk, hi, hs)
+        assert key == keys[j]
     assert len(popped) == len(keys) and sorted(popped) == sorted(keys)
 
 
