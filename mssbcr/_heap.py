@@ -9,16 +9,11 @@ from __future__ import annotations
 def heap_push(hk, hv, size, key, value):  # pragma: no cover (run compiled)
     """Push ``(key, value)`` onto the heap of ``size`` entries; returns ``size + 1``."""
     i = size
-    while i > 0:
+    while i > 0 and hk[(i - 1) // 2] > key:  # sift up: the parent moves down
         par = (i - 1) // 2
-        if hk[par] > key:
-            hk[i] = hk[par]
-            hv[i] = hv[par]
-            i = par
-        else:
-            break
-    hk[i] = key
-    hv[i] = value
+        hk[i], hv[i] = hk[par], hv[par]
+        i = par
+    hk[i], hv[i] = key, value
     return size + 1
 
 
@@ -31,18 +26,13 @@ def heap_pop(hk, hv, size):  # pragma: no cover (run compiled)
         lk = hk[size]
         lv = hv[size]
         i = 0
-        while True:
+        while 2 * i + 1 < size:  # sift down: the smaller child moves up
             c = 2 * i + 1
-            if c >= size:
-                break
             if c + 1 < size and hk[c + 1] < hk[c]:
                 c += 1
-            if hk[c] < lk:
-                hk[i] = hk[c]
-                hv[i] = hv[c]
-                i = c
-            else:
+            if not hk[c] < lk:
                 break
-        hk[i] = lk
-        hv[i] = lv
+            hk[i], hv[i] = hk[c], hv[c]
+            i = c
+        hk[i], hv[i] = lk, lv
     return d, v, size
