@@ -70,6 +70,8 @@ class BnpParams(ExactParams):
 
     columns_per_pricing: int = 30
     heuristic_neighbours: int = 6
+    improve_columns: bool = True
+    strong_branching: int = 8
     root_mip: bool = True
     max_labels: int = 3_000_000
     bidirectional: bool = True
@@ -82,8 +84,6 @@ class BnpParams(ExactParams):
     ng_memory: str = "call"
     enumeration_gap: float = 0.0
     enumeration_labels: int = 2_000_000
-    strong_branching: int = 8
-    improve_columns: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
