@@ -223,8 +223,17 @@ def _new_store(cap, W, track_v):
 
 
 @njit(cache=True, nogil=True)
-def _grow(lv, lL, lP, lB, lpar, lnext, lalive):
-    """The label store's per-label arrays at twice their length."""
+def _masked(dst, src, ng, x, W):
+    """``dst = (src & ng[x]) | {x}`` over ``W`` words: a remembered set after the move to ``x``."""
+    for w in range(W):
+        dst[w] = src[w] & ng[x, w]
+    dst[x >> 6] |= np.uint64(1) << np.uint64(x & 63)
+
+
+@njit(cache=True, nogil=True)
+def _grow(lv, lL, lP, lB, lpar, lnext, lalive, hk, hi):
+    """The label store's per-label arrays, and the heap ``(hk, hi)`` of the labels to extend, at twice their
+    length."""
     cap = lv.shape[0]
     return (
         np.concatenate((lv, np.empty(cap, dtype=np.int32))),
@@ -234,6 +243,8 @@ def _grow(lv, lL, lP, lB, lpar, lnext, lalive):
         np.concatenate((lpar, np.empty(cap, dtype=np.int32))),
         np.concatenate((lnext, np.empty(cap, dtype=np.int32))),
         np.concatenate((lalive, np.empty(cap, dtype=np.bool_))),
+        np.concatenate((hk, np.empty(hk.shape[0]))),
+        np.concatenate((hi, np.empty(hi.shape[0], dtype=np.int32))),
     )
 
 

@@ -18,6 +18,7 @@ from .labels import (
     _dominated_seg,
     _grow,
     _grow_sets,
+    _masked,
     _new_segments,
     _new_store,
     _offer,
@@ -108,6 +109,25 @@ _heap_push = njit(cache=True)(heap_push)  # (as the network compiles them: one c
 _heap_pop = njit(cache=True)(heap_pop)
 
 
+@njit(cache=True, nogil=True)
+def _drop_done(hk, hi, hs, lalive, lB, kth):
+    """Pop the labels at the top of the heap that are dead or whose bound no longer beats ``kth``; the size."""
+    while hs > 0 and (not lalive[hi[0]] or lB[hi[0]] <= kth):
+        _, _, hs = _heap_pop(hk, hi, hs)
+    return hs
+
+
+@njit(cache=True, nogil=True)
+def _qpath_at(qF, qdelta, qK, x, budget, L1):
+    """``(bucket, bound >= 0)`` of the q-path table for a label at ``x`` of length ``L1``; ``(-1, inf)`` without
+    the table."""
+    if qdelta > 0.0:
+        kq = min(qK, int(np.floor((budget - L1) / qdelta + _QPATH_EPS)))
+        if kq >= 0:
+            return kq, max(qF[x, kq], 0.0)
+    return -1, np.inf
+
+
 # a hand-laid numba kernel, kept as written (the formatter would spread it over 97 lines)
 # fmt: off
 @njit(cache=True, nogil=True)
@@ -136,12 +156,10 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
             v0, L0, P0, U0, V0 = -1, 0.0, 0.0, zeroW, zeroW
             first = False
         else:
+            hs = _drop_done(hk, hi, hs, lalive, lB, kth)
             if hs == 0:
                 break
             ptr = hi[0]
-            if not lalive[ptr] or lB[ptr] <= kth:
-                _, _, hs = _heap_pop(hk, hi, hs)
-                continue
             if work > work_limit or count >= max_labels or stop[0] != 0:
                 complete = False
                 break
@@ -159,25 +177,15 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
             if not L1 <= half or not L1 + tail[x] <= budget:
                 continue
             P1 = P0 + prize[x]
-            kq = -1
-            if qdelta > 0.0:  # the q-path bound alone first: it costs nothing and often prunes
-                kq = min(qK, int(np.floor((budget - L1) / qdelta + _QPATH_EPS)))
-                if kq >= 0:
-                    q = max(qF[x, kq], 0.0)
-                    if P1 + q + 1e-11 * (abs(P1) + q + 1.0) <= kth:
-                        continue
-            for w in range(W):
-                Unew[w] = U0[w] & ng[x, w]
-            Unew[x >> 6] |= one << np.uint64(x & 63)
+            _kq, q = _qpath_at(qF, qdelta, qK, x, budget, L1)
+            if P1 + q + 1e-11 * (abs(P1) + q + 1.0) <= kth:  # the q-path bound alone first: no set needed
+                continue
+            _masked(Unew, U0, ng, x, W)
             if track_v:
-                for w in range(W):
-                    Vnew[w] = V0[w] & ng[x, w]
-                Vnew[x >> 6] |= one << np.uint64(x & 63)
+                _masked(Vnew, V0, ng, x, W)
             _unreachable_sorted(Unew, x, L1, sp, tail, budget, uord, uval)
             work += n // 8 + 1
-            rest = _knap(order, prize, weight, Unew, budget - L1 - 0.5 * (minout[x] + minin_end))
-            if kq >= 0 and qF[x, kq] < rest:
-                rest = max(qF[x, kq], 0.0)
+            rest = min(_knap(order, prize, weight, Unew, budget - L1 - 0.5 * (minout[x] + minin_end)), q)
             B1 = P1 + rest + 1e-11 * (abs(P1) + rest + 1.0)  # bounds sum in another order: a margin
             if B1 <= kth:
                 continue
@@ -187,10 +195,8 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
             if dominated:
                 continue
             if count >= cap:
-                lv, lL, lP, lB, lpar, lnext, lalive = _grow(lv, lL, lP, lB, lpar, lnext, lalive)
-                lU = _grow_sets(lU)
-                lV = _grow_sets(lV) if track_v else lV
-                hk, hi = np.concatenate((hk, np.empty(cap))), np.concatenate((hi, np.empty(cap, dtype=np.int32)))
+                lv, lL, lP, lB, lpar, lnext, lalive, hk, hi = _grow(lv, lL, lP, lB, lpar, lnext, lalive, hk, hi)
+                lU, lV = _grow_sets(lU), (_grow_sets(lV) if track_v else lV)
                 if ptr >= 0:  # the label being extended, in the new store
                     U0, V0 = lU[ptr], (lV[ptr] if track_v else V0)
                 cap = 2 * cap
@@ -199,8 +205,7 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
             _store(c, x, L1, P1, B1, ptr, Unew, lv, lL, lP, lB, lpar, lalive, lU, lnext, bucket)
             sL, sP, sI, send = _seg_insert(x, L1, P1, c, s0, sn, sc, sL, sP, sI, send)
             if track_v:
-                for w in range(W):
-                    lV[c, w] = Vnew[w]
+                lV[c, :] = Vnew
             hs = _heap_push(hk, hi, hs, L1, c)
             if P1 > kth and L1 + ce[x] <= budget:  # a closed route: the forward (or backward) half of a pair
                 kth = _offer(kv, kf, kb, kth, P1, -1 if backward else c, c if backward else -1)
