@@ -111,33 +111,6 @@ def _unreachable_sorted(Unew, x, L1, sp, tail, budget, uord, uval):
 
 
 @njit(cache=True, nogil=True)
-def _dominated(x, L1, P1, Unew, bucket, lnext, lL, lP, lU, lalive, W, skip, nskip, pos, ppos):
-    """Dominance of a new label ``(x, L1, P1, Unew)`` against the labels stored at ``x``: the labels it
-    dominates are unlinked from ``x``'s bucket and marked dead. Returns ``(dominated, work)``."""
-    work = 0
-    prev = -1
-    e = bucket[x]
-    while e >= 0:
-        work += 1
-        nxt = lnext[e]
-        if lL[e] <= L1 and lP[e] >= P1:
-            if _covers(lU[e], Unew, W, skip, lL[e] + nskip <= L1, lP[e] - P1, pos, ppos):
-                return True, work
-        if L1 <= lL[e] and P1 >= lP[e]:
-            if _covers(Unew, lU[e], W, skip, L1 + nskip <= lL[e], P1 - lP[e], pos, ppos):
-                lalive[e] = False
-                if prev < 0:
-                    bucket[x] = nxt
-                else:
-                    lnext[prev] = nxt
-                e = nxt
-                continue
-        prev = e
-        e = nxt
-    return False, work
-
-
-@njit(cache=True, nogil=True)
 def _new_segments(n, first):
     """Empty per-vertex label lists in one pool: vertex ``x``'s live labels are ``sI[s0[x] : s0[x] + sn[x]]``,
     with their lengths ``sL`` and prizes ``sP`` beside them (a scan of a vertex's labels reads contiguous
@@ -179,10 +152,10 @@ def _seg_insert(x, L1, P1, c, s0, sn, sc, sL, sP, sI, end):
 
 
 @njit(cache=True, nogil=True)
-def _dominated_seg(x, L1, P1, Unew, s0, sn, sL, sP, sI, lU, lalive, W, skip, nskip, pos, ppos):
-    """:func:`_dominated` over the per-vertex lists of :func:`_new_segments`: the labels at ``x`` that the new
-    one dominates leave the list (the last one, already scanned, takes the place) and are marked dead. Returns
-    ``(dominated, work)``."""
+def _dominated(x, L1, P1, Unew, s0, sn, sL, sP, sI, lU, lalive, W, skip, nskip, pos, ppos):
+    """Dominance of a new label ``(x, L1, P1, Unew)`` against the labels at ``x`` (the per-vertex lists of
+    :func:`_new_segments`): the labels it dominates leave the list (the last one, already scanned, takes the
+    place) and are marked dead. Returns ``(dominated, work)``."""
     work = 0
     a = s0[x]
     k = sn[x]
@@ -206,15 +179,14 @@ def _dominated_seg(x, L1, P1, Unew, s0, sn, sL, sP, sI, lU, lalive, W, skip, nsk
 
 @njit(cache=True, nogil=True)
 def _new_store(cap, W, track_v):
-    """An empty label store of ``cap`` labels over ``W`` words: ``(vertex, length, prize, bound, parent, next in
-    the vertex's bucket, alive, U, V)``; ``V`` (the visited nodes alone, ``U`` holds the unreachable too) has one
+    """An empty label store of ``cap`` labels over ``W`` words: ``(vertex, length, prize, bound, parent, alive, U,
+    V)``; ``V`` (the visited nodes alone, ``U`` holds the unreachable too) has one
     row unless ``track_v``."""
     return (
         np.empty(cap, dtype=np.int32),
         np.empty(cap),
         np.empty(cap),
         np.empty(cap),
-        np.empty(cap, dtype=np.int32),
         np.empty(cap, dtype=np.int32),
         np.empty(cap, dtype=np.bool_),
         np.empty((cap, W), dtype=np.uint64),
@@ -231,7 +203,7 @@ def _masked(dst, src, ng, x, W):
 
 
 @njit(cache=True, nogil=True)
-def _grow(lv, lL, lP, lB, lpar, lnext, lalive, hk, hi):
+def _grow(lv, lL, lP, lB, lpar, lalive, hk, hi):
     """The label store's per-label arrays, and the heap ``(hk, hi)`` of the labels to extend, at twice their
     length."""
     cap = lv.shape[0]
@@ -241,7 +213,6 @@ def _grow(lv, lL, lP, lB, lpar, lnext, lalive, hk, hi):
         np.concatenate((lP, np.empty(cap))),
         np.concatenate((lB, np.empty(cap))),
         np.concatenate((lpar, np.empty(cap, dtype=np.int32))),
-        np.concatenate((lnext, np.empty(cap, dtype=np.int32))),
         np.concatenate((lalive, np.empty(cap, dtype=np.bool_))),
         np.concatenate((hk, np.empty(hk.shape[0]))),
         np.concatenate((hi, np.empty(hi.shape[0], dtype=np.int32))),
@@ -258,8 +229,8 @@ def _grow_sets(lU):
 
 
 @njit(cache=True, nogil=True)
-def _store(c, x, L1, P1, B1, parent, Unew, lv, lL, lP, lB, lpar, lalive, lU, lnext, bucket):
-    """Write label ``c`` and link it at the head of ``x``'s bucket."""
+def _store(c, x, L1, P1, B1, parent, Unew, lv, lL, lP, lB, lpar, lalive, lU):
+    """Write label ``c``."""
     lv[c] = x
     lL[c] = L1
     lP[c] = P1
@@ -268,8 +239,6 @@ def _store(c, x, L1, P1, B1, parent, Unew, lv, lL, lP, lB, lpar, lalive, lU, lne
     lalive[c] = True
     for w in range(Unew.shape[0]):
         lU[c, w] = Unew[w]
-    lnext[c] = bucket[x]
-    bucket[x] = c
 
 
 @njit(cache=True, nogil=True)

@@ -15,7 +15,7 @@ from .bounds import _QPATH_EPS, QPATH_BUCKETS, _knap, _qpath_table, _weights
 from .labels import (
     _assemble,
     _best,
-    _dominated_seg,
+    _dominated,
     _grow,
     _grow_sets,
     _masked,
@@ -144,9 +144,8 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
     pos, ppos, weight, order, minout, minin_end, qF, qdelta, qK = _prologue(g, n, W, budget, qbuckets, stop)
     uord, uval = _reach_order(sp, tail, n)
     cap = 1024
-    lv, lL, lP, lB, lpar, lnext, lalive, lU, lV = _new_store(cap, W, track_v)
+    lv, lL, lP, lB, lpar, lalive, lU, lV = _new_store(cap, W, track_v)
     hk, hi, hs = np.empty(cap), np.empty(cap, dtype=np.int32), 0  # the labels to extend, shortest first
-    bucket = np.full(n, -1, dtype=np.int32)  # (the linked lists of _store, unused: the segments hold the labels)
     s0, sn, sc, sL, sP, sI, send = _new_segments(n, 16)
     count, kth, work, complete, ptr = 0, kth0, 0, True, -1
     Unew, Vnew, zeroW = np.empty(W, dtype=np.uint64), np.empty(W, dtype=np.uint64), np.zeros(W, dtype=np.uint64)
@@ -189,20 +188,20 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
             B1 = P1 + rest + 1e-11 * (abs(P1) + rest + 1.0)  # bounds sum in another order: a margin
             if B1 <= kth:
                 continue
-            dominated, dwork = _dominated_seg(x, L1, P1, Unew, s0, sn, sL, sP, sI, lU, lalive, W, skip, nskip,
-                                              pos, ppos)
+            dominated, dwork = _dominated(x, L1, P1, Unew, s0, sn, sL, sP, sI, lU, lalive, W, skip, nskip, pos,
+                                          ppos)
             work += dwork
             if dominated:
                 continue
             if count >= cap:
-                lv, lL, lP, lB, lpar, lnext, lalive, hk, hi = _grow(lv, lL, lP, lB, lpar, lnext, lalive, hk, hi)
+                lv, lL, lP, lB, lpar, lalive, hk, hi = _grow(lv, lL, lP, lB, lpar, lalive, hk, hi)
                 lU, lV = _grow_sets(lU), (_grow_sets(lV) if track_v else lV)
                 if ptr >= 0:  # the label being extended, in the new store
                     U0, V0 = lU[ptr], (lV[ptr] if track_v else V0)
                 cap = 2 * cap
             c = count
             count += 1
-            _store(c, x, L1, P1, B1, ptr, Unew, lv, lL, lP, lB, lpar, lalive, lU, lnext, bucket)
+            _store(c, x, L1, P1, B1, ptr, Unew, lv, lL, lP, lB, lpar, lalive, lU)
             sL, sP, sI, send = _seg_insert(x, L1, P1, c, s0, sn, sc, sL, sP, sI, send)
             if track_v:
                 lV[c, :] = Vnew

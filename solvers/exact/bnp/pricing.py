@@ -49,11 +49,7 @@ class Pricing:
         proposal: :meth:`add_columns` keeps the elementary ones that fit the checker's budget)."""
         from .._pricing.improve import improve_routes
 
-        prize_all = self.r - pi
-        cand = allowed[t].copy()
-        if self.metric:
-            cand &= prize_all > 0
-        nodes = np.flatnonzero(cand)
+        prize_all, nodes = self._candidates(t, allowed, pi)
         lam = x[self.n_art :]
         cols = [int(c) for c in np.flatnonzero(lam > 1e-9) if self.col_type[c] == t]
         if len(nodes) == 0 or not cols:
@@ -89,11 +85,7 @@ class Pricing:
         runs over ng-routes: while it returns routes of positive reduced cost and none of them is elementary,
         the neighbourhoods grow on their cycles and it runs again (every run's ``ub`` is valid; the smallest is
         returned)."""
-        prize_all = self.r - pi
-        cand = allowed[t].copy()
-        if self.metric:
-            cand &= prize_all > 0
-        nodes = np.flatnonzero(cand)
+        prize_all, nodes = self._candidates(t, allowed, pi)
         thr = mu + RC_EPS * self.scale if lift is None else max(lift, mu + RC_EPS * self.scale)
         if len(nodes) == 0:
             return [], max(thr, 0.0), True
@@ -127,6 +119,15 @@ class Pricing:
                     self.slice[t] *= 2.0
                 return out, float(best_ub), proven
             self.stats["ng_reprice"] = self.stats.get("ng_reprice", 0) + 1
+
+    def _candidates(self, t: int, allowed: np.ndarray, pi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(reduced prizes r - pi of every node, the nodes type t may visit)``; on a metric matrix only those of
+        positive reduced prize (skipping one never lengthens a route)."""
+        prize_all = self.r - pi
+        cand = allowed[t].copy()
+        if self.metric:
+            cand &= prize_all > 0
+        return prize_all, np.flatnonzero(cand)
 
     def _pricing_graph(self, t: int, nodes: np.ndarray, forb: set, prize_all: np.ndarray) -> Graph:
         """The local graph of type ``t`` on ``nodes`` (global indices), with the arcs in ``forb`` removed."""

@@ -68,24 +68,17 @@ def test_heap_pops_in_length_order(seed):
 
 @pytest.mark.parametrize("seed", range(6))
 def test_segments_hold_the_labels_the_linked_lists_hold(seed):
-    """The same sequence of labels offered to the segment store and to the linked-list store: the same verdicts
-    and the same labels left alive (the segments move labels, the lists unlink them)."""
-    from solvers.exact._pricing.labels import (
-        _dominated,
-        _dominated_seg,
-        _new_segments,
-        _new_store,
-        _prize_bits,
-        _seg_insert,
-        _store,
-    )
+    """The same sequence of labels offered to the segment store and to a plain reference (each vertex's live
+    labels in a Python list, the new label checked against all of them, dominated ones removed): the same
+    verdicts and the same labels left alive."""
+    from solvers.exact._pricing.labels import _covers, _dominated, _new_segments, _prize_bits, _seg_insert
 
     rng = np.random.default_rng(seed)
     n, W, cap = 5, 1, 4000
     prize = rng.uniform(-1, 2, n)
     pos, ppos = _prize_bits(prize, n, W)
-    lv, lL, lP, lB, lpar, lnext, lalive, lU, _ = _new_store(cap, W, False)
-    bucket = np.full(n, -1, dtype=np.int32)
+    lL, lP, lU = np.empty(cap), np.empty(cap), np.empty((cap, W), dtype=np.uint64)
+    lists: list[list[int]] = [[] for _ in range(n)]  # the reference store
     s0, sn, sc, sL, sP, sI, end = _new_segments(n, 2)  # small segments: they move and the pool grows
     alive2 = np.zeros(cap, dtype=bool)
     count = 0
@@ -94,19 +87,31 @@ def test_segments_hold_the_labels_the_linked_lists_hold(seed):
         L1, P1 = float(rng.integers(0, 30)), float(rng.integers(0, 30))
         U = np.array([rng.integers(0, 32)], dtype=np.uint64)
         skip = bool(seed % 2)
-        d1, _w = _dominated(x, L1, P1, U, bucket, lnext, lL, lP, lU, lalive, W, skip, 0.5, pos, ppos)
-        d2, _w = _dominated_seg(x, L1, P1, U, s0, sn, sL, sP, sI, lU, alive2, W, skip, 0.5, pos, ppos)
+        d1 = any(
+            lL[e] <= L1 and lP[e] >= P1 and _covers(lU[e], U, W, skip, lL[e] + 0.5 <= L1, lP[e] - P1, pos, ppos)
+            for e in lists[x]
+        )
+        d2, _w = _dominated(x, L1, P1, U, s0, sn, sL, sP, sI, lU, alive2, W, skip, 0.5, pos, ppos)
         assert d1 == d2
         if d1:
             continue
-        _store(count, x, L1, P1, 0.0, -1, U, lv, lL, lP, lB, lpar, lalive, lU, lnext, bucket)
+        lists[x] = [
+            e
+            for e in lists[x]
+            if not (
+                L1 <= lL[e] and P1 >= lP[e] and _covers(U, lU[e], W, skip, L1 + 0.5 <= lL[e], P1 - lP[e], pos, ppos)
+            )
+        ]
+        lL[count], lP[count], lU[count] = L1, P1, U
+        lists[x].append(count)
         alive2[count] = True
         sL, sP, sI, end = _seg_insert(x, L1, P1, count, s0, sn, sc, sL, sP, sI, end)
         count += 1
-    assert np.array_equal(lalive[:count], alive2[:count])
+    live = sorted(e for vertex in lists for e in vertex)
+    assert live == [c for c in range(count) if alive2[c]]
     for x in range(n):  # a vertex's segment holds exactly its live labels
         held = sorted(int(i) for i in sI[s0[x] : s0[x] + sn[x]])
-        assert held == [c for c in range(count) if lv[c] == x and alive2[c]]
+        assert held == sorted(lists[x])
 
 
 def test_strong_branching_ranks_candidates_and_keeps_the_optimum():
