@@ -31,6 +31,8 @@ class ColumnGeneration:
     stats: dict[str, Any]
     _rot: int
     _partial: int
+    ng: np.ndarray | None
+    lp_value: float
 
     def lagrangian(self, pi: np.ndarray, forced: np.ndarray, ubs: list[float]) -> float:
         val = float(pi.sum()) + sum(len(ty.agents) * max(0.0, u) for ty, u in zip(self.types, ubs, strict=True))
@@ -77,7 +79,7 @@ class ColumnGeneration:
             x, pi_lp, mu_lp = self._lp_solution(allowed, forced)
             a = alpha if center is not None else 0.0
             pi, mu = _smoothed(center, a, pi_lp, mu_lp)
-            lp_value = float(self.h.getInfo().objective_function_value)
+            lp_value = self.lp_value
             if self.prm.heuristic_neighbours > 0 and self._heuristic_round(
                 allowed, forb, forced, pi, mu, pi_lp, mu_lp, within, x
             ):
@@ -95,6 +97,8 @@ class ColumnGeneration:
                 if bound <= self._prune_level(state) or (state.best is not None and meets(state.value, bound)):
                     return bound, x, True
                 if exact_all and bound <= lp_value + BOUND_MARGIN * (abs(lp_value) + 1.0):
+                    if self._cycles_out(x):
+                        continue
                     return bound, x, True  # the bound meets the LP: the LP is optimal for the node
             if not improving:
                 if lift is not None:
@@ -104,8 +108,20 @@ class ColumnGeneration:
                     alpha = 0.0  # mispricing: go on at the LP's own duals
                     continue
                 if full and exact_all:
+                    if self._cycles_out(x):
+                        continue
                     return bound, x, True
                 # a pricing ran out of its time slice (now doubled) without a column: price again
+
+    def _cycles_out(self, x: np.ndarray) -> bool:
+        """``ng_columns``: whether the converged LP ``x`` used columns with a cycle, now out of the pool (the
+        neighbourhoods grew on their cycles: pricing goes on); a node converges on elementary routes alone."""
+        if not self.prm.ng_columns or self.ng is None:
+            return False
+        used = self.drop_cycles(x)
+        if used:
+            self.stats["ng_grow_rounds"] = self.stats.get("ng_grow_rounds", 0) + 1
+        return used > 0
 
     def _lp_solution(self, allowed, forced) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(x, pi, mu)`` of the LP just solved: its solution, its node duals (made ``>= 0`` except at forced nodes,

@@ -50,6 +50,8 @@ class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal, Enumeration):
         self.col_route: list[tuple[int, ...]] = []
         self.col_reward: list[float] = []
         self.col_keys: dict[tuple[int, tuple[int, ...]], int] = {}
+        self.col_cyclic: list[int] = []
+        self.col_dead: list[int] = []
         self.n_art = N  # columns 0..N-1 are the artificial columns of the node rows
         self.stats: dict[str, Any] = {
             "types": self.T,
@@ -86,7 +88,8 @@ class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal, Enumeration):
         ranked = candidates(x, self.n_art, self.col_type, self.col_route, self.r, k)
         if len(ranked) <= 1:
             return ranked[0] if ranked else None
-        lp = float(self.h.getInfo().objective_function_value)
+        lam = x[self.n_art :]
+        lp = float(np.dot(self.col_reward[: len(lam)], lam)) - self.big * float(x[: self.n_art].sum())  # x's value
         tiny = 1e-6 * self.scale
         best, arg = -1.0, ranked[0]
         for cand in ranked:
@@ -95,7 +98,7 @@ class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal, Enumeration):
             score = 1.0
             for d in cand.children():
                 self.apply((*decisions, d))
-                value = float(self.h.getInfo().objective_function_value) if self.solve_lp(within) else lp
+                value = self.lp_value if self.solve_lp(within) else lp
                 score *= max(lp - value, tiny)
             self.stats["strong_lps"] = self.stats.get("strong_lps", 0) + 2
             if score > best:

@@ -18,7 +18,7 @@ from .._common import tour_length
 from .._skeleton import new_highs
 from .branching import Decision, restrictions
 from .params import RC_EPS, BnpParams
-from .problem import _Type
+from .problem import _grow_ng, _Type, ng_route
 
 
 class Master:
@@ -34,6 +34,9 @@ class Master:
     scale: float
     big: float
     stats: dict[str, Any]
+    ng: np.ndarray | None
+    col_cyclic: list[int]  # pooled ng-routes with a cycle that are still ng-routes (ng_columns)
+    col_dead: list[int]  # pooled columns that are no longer ng-routes (out of every LP)
 
     # ---- master LP
 
@@ -64,24 +67,31 @@ class Master:
         positive = 0
         for route in routes:
             key = (t, route)
-            if not route or key in self.col_keys or len(set(route)) < len(route):
-                continue  # a column is an elementary route (an ng-route with a cycle never enters the master)
+            if not route or key in self.col_keys:
+                continue
+            cyclic = len(set(route)) < len(route)
+            if cyclic and not (self.prm.ng_columns and self.ng is not None and ng_route(route, self.ng)):
+                continue  # a column is elementary, or (ng_columns) an ng-route of the current neighbourhoods
             L = tour_length(self.inst, ty.agents[0], route)
             if not within_budget(L, ty.budget):
                 continue  # only the relaxed budget admits it: it stays out (the bound counted it)
             self.col_keys[key] = self.n_art + len(self.col_type)
             self.col_type.append(t)
             self.col_route.append(route)
-            rew = float(self.r[list(route)].sum())
+            if cyclic:
+                self.col_cyclic.append(len(self.col_type) - 1)
+                self.stats["ng_cyclic_columns"] = self.stats.get("ng_cyclic_columns", 0) + 1
+            rew = float(self.r[list(route)].sum())  # a node visited twice counts twice (as in pricing)
             self.col_reward.append(rew)
             if pi is None or rew - float(pi[list(route)].sum()) - mu > RC_EPS * self.scale:
                 positive += 1
+            rows, counts = np.unique(np.asarray(route, dtype=np.int64), return_counts=True)
             costs.append(rew)
             starts.append(nnz)
-            index.extend(route)
+            index.extend(rows.tolist())
             index.append(self.N + t)
-            vals.extend([1.0] * (len(route) + 1))
-            nnz += len(route) + 1
+            vals.extend([*counts.astype(float).tolist(), 1.0])
+            nnz += len(rows) + 1
         if costs:
             k = len(costs)
             self.h.addCols(
@@ -107,7 +117,26 @@ class Master:
         self.stats["time_master"] += time.perf_counter() - t0
         ms = h.getModelStatus()
         self.last_lp_status = h.modelStatusToString(ms)
+        # the value, kept: HiGHS's info does not survive a column added after the run
+        self.lp_value = float(h.getInfo().objective_function_value)
         return ms == self.hs.HighsModelStatus.kOptimal
+
+    def drop_cycles(self, x: np.ndarray) -> int:
+        """``ng_columns``: grow the neighbourhoods on the cycles of the columns that ``x`` uses, and take every
+        pooled column that is no longer an ng-route out of the LP (for good: neighbourhoods only grow); how many
+        columns of ``x`` had a cycle (0: ``x`` uses elementary routes alone)."""
+        lam = x[self.n_art :]
+        used = [c for c in self.col_cyclic if c < len(lam) and lam[c] > 1e-9]  # (x may predate columns)
+        if not used:
+            return 0
+        _grow_ng(self.ng, [self.col_route[c] for c in used])
+        dead = [c for c in self.col_cyclic if not ng_route(self.col_route[c], self.ng)]
+        self.col_cyclic = [c for c in self.col_cyclic if c not in set(dead)]
+        self.col_dead.extend(dead)
+        idx = np.asarray(dead, dtype=np.int32) + self.n_art
+        self.h.changeColsBounds(len(dead), idx, np.zeros(len(dead)), np.zeros(len(dead)))
+        self.stats["ng_dropped_columns"] = self.stats.get("ng_dropped_columns", 0) + len(dead)
+        return len(used)
 
     # ---- node restrictions
 
@@ -135,6 +164,8 @@ class Master:
             return np.ones(0, dtype=bool)
         types, nodes, starts = self._incidence()
         ok = ~np.logical_or.reduceat(~allowed[types, nodes], starts)
+        if self.col_dead:
+            ok[self.col_dead] = False
         if any(forb):
             for c in np.flatnonzero(ok):
                 f = forb[self.col_type[c]]

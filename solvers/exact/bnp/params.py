@@ -62,6 +62,11 @@ class BnpParams(ExactParams):
     - ``strong_branching``: a node branches on the best of this many most fractional quantities, each tried on
       the column pool (its two children's restricted master LPs, without pricing; default 8); 1 (or 0): the
       most fractional.
+    - ``ng_columns``: the exact pricing's ng-routes enter the master as they are (a route through a node twice
+      has coefficient 2 in its row, so it is never part of an integral solution): no re-pricing on cycles; the
+      neighbourhoods (kept for the solve) grow only on the cycles of the columns a converged LP uses, whose
+      columns then leave the pool, until a node's LP uses elementary routes alone (default False: every
+      pricing call grows its neighbourhoods until its routes are elementary).
     - ``compact_nodes``: instances with at most this many reachable nodes (or up to
       :data:`COMPACT_LONG_NODES` with a warm-start route of :data:`COMPACT_LONG_ROUTE` nodes or more) hand the
       rest of the time to the compact MILP when, after :data:`COMPACT_SHARE` of the limit, the root's pricing
@@ -72,6 +77,7 @@ class BnpParams(ExactParams):
     heuristic_neighbours: int = 6
     improve_columns: bool = True
     strong_branching: int = 8
+    ng_columns: bool = True
     root_mip: bool = True
     max_labels: int = 3_000_000
     bidirectional: bool = True
@@ -100,6 +106,7 @@ class BnpParams(ExactParams):
         check_int("enumeration_labels", self.enumeration_labels, 1000, 10**9, numpy=True)
         check_int("strong_branching", self.strong_branching, 0, 10_000, numpy=True)
         check_bool("improve_columns", self.improve_columns)
+        check_bool("ng_columns", self.ng_columns)
         gap = self.enumeration_gap
         if isinstance(gap, bool) or not isinstance(gap, int | float) or not 0.0 <= gap <= 1.0:
             raise InvalidParameterError(f"enumeration_gap must be a number in [0, 1], got {gap!r}")

@@ -59,7 +59,7 @@ class Pricing:
         local[nodes] = np.arange(len(nodes), dtype=np.int32)
         seeds = np.full((len(cols), max(len(self.col_route[c]) for c in cols)), -1, dtype=np.int32)
         for row, c in enumerate(cols):
-            mapped = [int(local[i]) for i in self.col_route[c] if local[i] >= 0]
+            mapped = [int(local[i]) for i in dict.fromkeys(self.col_route[c]) if local[i] >= 0]  # (ng: a cycle)
             seeds[row, : len(mapped)] = mapped
         g = self._pricing_graph(t, nodes, forb, prize_all)
         thr = mu + RC_EPS * self.scale
@@ -100,6 +100,12 @@ class Pricing:
             seconds = min(self.slice[t], 0.5 * rem, rem - 0.1)
             deadline = time.perf_counter() + max(0.02, seconds)
         best_ub = math.inf
+        if exact and self.prm.ng_columns and self.ng is not None:
+            # ng-routes enter the master as they are: one run at the solve's neighbourhoods, cycles included
+            routes, ub, complete = self._kernel(t, nodes, graph, thr, exact, self.ng[np.ix_(nodes, nodes)], deadline)
+            if not complete and not routes:
+                self.slice[t] *= 2.0
+            return routes, float(ub), complete
         # the neighbourhoods this call grows: its own copy of the base ones (ng_memory "call"), or the solve's
         ng = None
         if exact and self.ng is not None:

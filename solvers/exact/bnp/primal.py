@@ -29,6 +29,7 @@ class Primal:
     n_art: int
     col_type: list[int]
     col_keys: dict[tuple[int, tuple[int, ...]], int]
+    col_cyclic: list[int]
     stats: dict[str, Any]
 
     def offer(self, state: Incumbent, sol: Solution) -> None:
@@ -112,7 +113,8 @@ class Primal:
                 if np.any(x[: self.n_art] > 1e-9):
                     return
                 lam = x[self.n_art :]
-                frac = [(v, c) for c, v in enumerate(lam) if 1e-6 < v < 1 - 1e-6 and c not in fixed]
+                cyclic = set(self.col_cyclic)  # (ng_columns) never part of an integral solution: never fixed
+                frac = [(v, c) for c, v in enumerate(lam) if 1e-6 < v < 1 - 1e-6 and c not in fixed and c not in cyclic]
                 if not frac:
                     self.offer(state, self.integral_solution(x))
                     return

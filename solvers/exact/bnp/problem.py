@@ -72,6 +72,19 @@ def _grow_ng(ng: np.ndarray, routes: list[tuple[int, ...]]) -> None:
             last[i] = q
 
 
+def ng_route(route: tuple[int, ...], ng: np.ndarray) -> bool:
+    """Whether ``route`` is an ng-route of the neighbourhoods ``ng`` (``ng[v, u]``: ``u`` is in ``v``'s): no
+    node repeats while it is in the memory, which after ``v`` keeps ``v`` and the remembered nodes in ``v``'s
+    neighbourhood."""
+    memory: set[int] = set()
+    for v in route:
+        if v in memory:
+            return False
+        memory = {u for u in memory if ng[v, u]}
+        memory.add(v)
+    return True
+
+
 def reach(types: list[_Type], N: int) -> np.ndarray:
     """The nodes some agent type can reach at all."""
     out = np.zeros(N, dtype=bool)

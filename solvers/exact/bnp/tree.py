@@ -131,6 +131,10 @@ class _Tree:
             self._root_done(bound, x, converged)
             if not self.incumbent_search_done:
                 self._incumbent_search(bound, x, allowed, forb, forced, ok, node)
+            elif converged and self.prm.root_mip and self._open_gap(bound) and self._pool_grew(1.2):
+                # the search ran early (a slow root): the converged root's pool, as a MIP, once more
+                bp.master_mip(state, within.share(0.25, 20.0).seconds)
+                self.last_mip_pool = len(bp.col_type)
             if x is not None and converged:
                 bound = node.bound = self._root_enumeration(bound, allowed, forced)
         if x is not None and converged and state.best is not None and bound <= state.value:
@@ -164,7 +168,7 @@ class _Tree:
         self.root_done = True
         stats = self.bp.stats
         stats["root_bound"] = bound
-        stats["root_lp"] = float(self.bp.h.getInfo().objective_function_value) if x is not None else None
+        stats["root_lp"] = self.bp.lp_value if x is not None else None
         stats["root_converged"] = converged
         stats["root_time"] = self.deadline.elapsed()
         stats["root_columns"] = len(self.bp.col_type)
@@ -219,7 +223,7 @@ class _Tree:
             self.counter += 1
             heapq.heappush(self.heap, (-bound, self.counter, _Node(bound, (*node.decisions, d), node.depth + 1)))
         self.current = None
-        if prm.root_mip and len(bp.col_type) > 1.5 * self.last_mip_pool + 50 and within.remaining() > 1.0:
+        if prm.root_mip and self._pool_grew(1.5) and within.remaining() > 1.0:
             bp.master_mip(state, within.share(0.05, 5.0).seconds)
             self.last_mip_pool = len(bp.col_type)
         open_b = max([-b for b, _, _ in self.heap], default=-math.inf)
@@ -227,6 +231,10 @@ class _Tree:
         if gb < self.global_bound:
             self.global_bound = gb
             state.trace.append((self.deadline.elapsed(), gb))
+
+    def _pool_grew(self, factor: float) -> bool:
+        """Whether the pool has grown past ``factor`` times (plus 50) its size at the last master MIP."""
+        return len(self.bp.col_type) > factor * self.last_mip_pool + 50
 
     def final_bound(self) -> float:
         """The largest bound left: open nodes (the one being solved included), tolerance-pruned ones and the

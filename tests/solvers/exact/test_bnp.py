@@ -288,23 +288,22 @@ def test_ng_pricing_bounds_the_elementary_best_and_dssr_makes_it_exact(seed):
 NG_SEEDS = [5, 13, 18, 20, 52, 78, 85, 246]
 
 
-@pytest.mark.parametrize("memory", ["call", "solve"])
+@pytest.mark.parametrize("memory", ["call", "solve", "columns"])
 @pytest.mark.parametrize("seed", NG_SEEDS)
 def test_ng_relaxed_pricing_agrees_with_bruteforce(seed, memory):
+    """ng-routes of single-node neighbourhoods (cycles everywhere): re-priced until elementary (``call``,
+    ``solve``: DSSR), or in the master as columns until a converged LP uses one (``columns``); either way the
+    brute-force optimum, and no cycle in a solution."""
     inst = _random_small(seed)
     oracle = mssbcr.solve(inst, method="bruteforce")
     # without the q-path bound, which prunes many of the cycles (it bounds elementary completions only)
+    mode = {"ng_columns": True} if memory == "columns" else {"ng_columns": False, "ng_memory": memory}
     res = mssbcr.solve(
-        inst,
-        method="bnp",
-        time_limit=30,
-        warm_start=False,
-        root_mip=False,
-        ng_size=1,
-        qpath_buckets=0,
-        ng_memory=memory,
+        inst, method="bnp", time_limit=30, warm_start=False, root_mip=False, ng_size=1, qpath_buckets=0, **mode
     )
-    assert res.stats.get("ng_cyclic_routes", 0) > 0  # the relaxation found cycles, and none reached a solution
+    # the relaxation found cycles, and none reached a solution
+    key = "ng_cyclic_columns" if memory == "columns" else "ng_cyclic_routes"
+    assert res.stats.get(key, 0) > 0
     assert res.status is Status.OPTIMAL, res.summary()
     assert res.reward == pytest.approx(oracle.reward, rel=1e-9, abs=1e-12)
     assert res.bound >= oracle.reward - 1e-9
