@@ -1,20 +1,27 @@
 """Exact solver ``bnp``: branch-and-price on the set-packing formulation (Boussier, Feillet & Gendreau 2007).
 
 **Master.** Agents with the same start, end and budget form one *type* ``t`` with ``m_t`` copies. A column is
-``(t, route)``: an elementary route that an agent of type ``t`` can drive within its budget, measured as the
-checker measures it (:func:`mssbcr.within_budget`); its value is the route's
-reward. The LP ``max sum r_c l_c`` s.t. ``sum_{c ni i} l_c <= 1`` per node (``= 1`` where branching forces
-the node), ``sum_{c in t} l_c <= m_t`` per type, ``l >= 0`` is solved by HiGHS (highspy), columns added with
-``addCols`` and every re-solve warm-started from the previous basis.
+``(t, route)``: a route that an agent of type ``t`` can drive within its budget, measured as the checker
+measures it (:func:`mssbcr.within_budget`); its value is the route's reward. Routes are elementary, or
+(``ng_columns``, the default) ng-routes that pass a node twice: such a column has coefficient 2 in that node's
+row (and its reward twice), so it is never part of an integral solution. The LP ``max sum r_c l_c`` s.t.
+``sum_{c ni i} a_ic l_c <= 1`` per node (``= 1`` where branching forces the node), ``sum_{c in t} l_c <= m_t``
+per type, ``l >= 0`` is solved by HiGHS (highspy), columns added with ``addCols`` and every re-solve
+warm-started from the previous basis.
 
 **Pricing** (:mod:`.pricing`, kernels in :mod:`solvers.exact._pricing`) per type on prizes ``r_i - pi_i``:
 first a restricted labelling (each vertex
 extends only to its nearest successors), then the exact labelling, which returns a valid upper bound ``ub_t``
 on the best elementary route's prize whatever stopped it. The exact labelling runs over *ng-routes*
 (``ng_size``): a label remembers its visits only within each vertex's neighbourhood, so it prices a superset
-of the elementary routes (its ``ub_t`` is still a bound) with far fewer labels. Only elementary routes become
-columns; when every route it returns repeats a node, each cycle's node joins the neighbourhoods along the cycle
-and the type is priced again (DSSR), so column generation ends only when no ng-route, hence no elementary
+of the elementary routes (its ``ub_t`` is still a bound) with far fewer labels. With ``ng_columns`` (default)
+its routes enter the master as they are, cycles included, and the node's LP is the ng-route relaxation; the
+neighbourhoods, kept for the solve, grow (DSSR) only on the cycles of the columns a converged LP uses, which then
+leave the pool with every pooled route that is no longer an ng-route, and column generation goes on: a node
+converges on elementary routes alone (TOP p4.2.k at 60 s: a root bound of 1,028 converged in 44 s, where pricing
+until elementary left the root at 1,137 unconverged; the optimum is 1,022). Without it, only elementary routes
+become columns; when every route it returns repeats a node, each cycle's node joins the neighbourhoods along the
+cycle and the type is priced again, so column generation ends only when no ng-route, hence no elementary
 route, has a positive reduced cost. The grown neighbourhoods belong to that one pricing call (``ng_memory``):
 every call starts again from the base ones. Kept for the rest of the solve (and shared by the types), they
 collect the cycles of every dual point and type, and where routes are long the labelling then explodes (uniform

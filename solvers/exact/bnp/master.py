@@ -71,6 +71,8 @@ class Master:
                 continue
             cyclic = len(set(route)) < len(route)
             if cyclic and not (self.prm.ng_columns and self.ng is not None and ng_route(route, self.ng)):
+                if self.prm.ng_columns:  # (a pricing route that is no ng-route: counted, the tests want none)
+                    self.stats["ng_rejected"] = self.stats.get("ng_rejected", 0) + 1
                 continue  # a column is elementary, or (ng_columns) an ng-route of the current neighbourhoods
             L = tour_length(self.inst, ty.agents[0], route)
             if not within_budget(L, ty.budget):
@@ -209,5 +211,7 @@ class Master:
         return Solution(tours)
 
     def integral_solution(self, x: np.ndarray) -> Solution:
-        cols = [int(c) for c in np.flatnonzero(x[self.n_art :] > 0.5)]
+        """The elementary columns at 1 in ``x`` (a cyclic ng-route column is at most 1/2, within tolerances)."""
+        cyclic = set(self.col_cyclic)
+        cols = [int(c) for c in np.flatnonzero(x[self.n_art :] > 0.5) if int(c) not in cyclic]
         return self.solution_of(cols)

@@ -115,6 +115,8 @@ class Primal:
                 lam = x[self.n_art :]
                 cyclic = set(self.col_cyclic)  # (ng_columns) never part of an integral solution: never fixed
                 frac = [(v, c) for c, v in enumerate(lam) if 1e-6 < v < 1 - 1e-6 and c not in fixed and c not in cyclic]
+                if not frac and any(lam[c] > 1e-6 for c in cyclic if c < len(lam)):
+                    return  # fractional on cyclic columns alone: nothing the dive may fix
                 if not frac:
                     self.offer(state, self.integral_solution(x))
                     return

@@ -131,10 +131,9 @@ class _Tree:
             self._root_done(bound, x, converged)
             if not self.incumbent_search_done:
                 self._incumbent_search(bound, x, allowed, forb, forced, ok, node)
-            elif converged and self.prm.root_mip and self._open_gap(bound) and self._pool_grew(1.2):
-                # the search ran early (a slow root): the converged root's pool, as a MIP, once more
-                bp.master_mip(state, within.share(0.25, 20.0).seconds)
-                self.last_mip_pool = len(bp.col_type)
+            elif converged and self._open_gap(bound):
+                # the search ran early (a slow root): again from the converged root's LP and pool
+                self._incumbent_search(bound, x, allowed, forb, forced, ok, node, mip=self._pool_grew(1.2))
             if x is not None and converged:
                 bound = node.bound = self._root_enumeration(bound, allowed, forced)
         if x is not None and converged and state.best is not None and bound <= state.value:
@@ -196,12 +195,12 @@ class _Tree:
         return state.best is None or not (bound_now <= state.value or meets(state.value, bound_now))
 
     def _incumbent_search(
-        self, bound_now: float, x_now: np.ndarray | None, allowed, forb, forced, ok, node: _Node
+        self, bound_now: float, x_now: np.ndarray | None, allowed, forb, forced, ok, node: _Node, mip: bool = True
     ) -> None:
-        """The root's incumbent search: master MIP, then pyvrp and a dive while a gap remains."""
+        """The root's incumbent search: master MIP (``mip``), then pyvrp and a dive while a gap remains."""
         bp, prm, within, state = self.bp, self.prm, self.within, self.state
         self.incumbent_search_done = True
-        if prm.root_mip and within.remaining() > 0.3:
+        if mip and prm.root_mip and within.remaining() > 0.3:
             bp.master_mip(state, within.share(0.25, 20.0).seconds)
             self.last_mip_pool = len(bp.col_type)
         if prm.warm_start and self.instance.num_nodes >= 15 and self._open_gap(bound_now):

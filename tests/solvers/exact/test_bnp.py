@@ -304,9 +304,29 @@ def test_ng_relaxed_pricing_agrees_with_bruteforce(seed, memory):
     # the relaxation found cycles, and none reached a solution
     key = "ng_cyclic_columns" if memory == "columns" else "ng_cyclic_routes"
     assert res.stats.get(key, 0) > 0
+    if memory == "columns":  # every cyclic route pricing returned was an ng-route (the master's own test)
+        assert res.stats.get("ng_rejected", 0) == 0
     assert res.status is Status.OPTIMAL, res.summary()
     assert res.reward == pytest.approx(oracle.reward, rel=1e-9, abs=1e-12)
     assert res.bound >= oracle.reward - 1e-9
+
+
+def test_ng_columns_leave_the_pool_when_a_converged_lp_uses_them():
+    """With single-node neighbourhoods, some converged LP uses a cyclic column: the neighbourhoods grow on its
+    cycle, the column (and every other pooled route no longer an ng-route) leaves, and the node converges again
+    on elementary routes, with the brute-force optimum."""
+    grown = 0
+    for seed in NG_SEEDS:
+        inst = _random_small(seed)
+        res = mssbcr.solve(
+            inst, method="bnp", time_limit=30, warm_start=False, root_mip=False, ng_size=1, qpath_buckets=0
+        )
+        assert res.status is Status.OPTIMAL
+        assert res.reward == pytest.approx(mssbcr.solve(inst, method="bruteforce").reward, rel=1e-9, abs=1e-12)
+        if res.stats.get("ng_grow_rounds", 0):
+            assert res.stats["ng_dropped_columns"] >= res.stats["ng_grow_rounds"]
+            grown += 1
+    assert grown >= 2
 
 
 # seeds where a node's LP falls below the incumbent, so its exact pricing runs at lifted thresholds (18, 75, 355:
@@ -330,11 +350,40 @@ def test_a_route_with_a_cycle_never_enters_the_master():
     from solvers.exact.bnp.core import _BranchAndPrice
 
     inst = uniform(1, 4, 0)
-    bp = _BranchAndPrice(inst, BnpParams(), mssbcr.Deadline.after(None), 0)
+    bp = _BranchAndPrice(inst, BnpParams(ng_columns=False, ng_size=1), mssbcr.Deadline.after(None), 0)
     assert bp.add_columns(0, [(0, 1, 0), (2, 3, 2, 3)]) == 0 and bp.col_route == []
     assert mssbcr.evaluate(inst, mssbcr.Solution([[0, 1]])).feasible  # so the route (0, 1) is a column
     assert bp.add_columns(0, [(0, 1)]) == 1 and bp.col_route == [(0, 1)]
     assert bp.add_columns(0, [(0, 1)]) == 0 and bp.col_route == [(0, 1)]  # already in the pool
+
+
+def test_an_ng_route_column_is_never_part_of_an_integral_solution():
+    """``ng_columns``: an ng-route through a node twice enters the pool (worth its visits), an LP value of 1/2 on it
+    (plus float noise) gives no tour, and once a converged LP uses it, its cycle grows the neighbourhoods and the
+    column leaves every LP; routes that are still ng-routes come in."""
+    from solvers.exact.bnp import BnpParams
+    from solvers.exact.bnp.core import _BranchAndPrice
+
+    inst = mssbcr.Instance(
+        depots=[[0.0, 0.0]],
+        nodes=[[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [0.0, 1.0]],
+        rewards=[1, 2, 5, 1],
+        budgets=[100.0],
+    )
+    bp = _BranchAndPrice(inst, BnpParams(ng_size=1), mssbcr.Deadline.after(None), 0)
+    assert bp.add_columns(0, [(0, 1, 0)]) == 1 and bp.col_cyclic == [0]
+    assert bp.col_reward == [4.0]  # node 0 twice
+    x = np.zeros(bp.n_art + 1)
+    x[bp.n_art] = 0.5 + 1e-12
+    assert all(not tour for tour in bp.integral_solution(x).tours)
+    allowed = np.ones((1, 4), dtype=bool)
+    assert bp.column_ok(allowed, [set()]).tolist() == [True]
+    assert bp.drop_cycles(x) == 1 and bp.ng[1, 0]
+    assert bp.col_dead == [0] and bp.col_cyclic == [] and bp.column_ok(allowed, [set()]).tolist() == [False]
+    assert bp.drop_cycles(x) == 0  # nothing cyclic is left in use
+    assert bp.add_columns(0, [(0, 1, 2, 0), (1, 0, 1)]) == 2  # 2 forgets 0; 0 forgets 1
+    assert bp.col_route[1:] == [(0, 1, 2, 0), (1, 0, 1)] and bp.col_cyclic == [1, 2]
+    assert bp.add_columns(0, [(2, 0, 1, 0)]) == 0 and bp.stats["ng_rejected"] == 1  # 1 now remembers 0
 
 
 # ------------------------------------------------------------------------------------------------ bounds

@@ -173,3 +173,27 @@ def test_improved_columns_keep_the_optimum():
     assert on.status is Status.OPTIMAL and off.status is Status.OPTIMAL
     assert on.reward == pytest.approx(off.reward, rel=1e-9)
     assert on.stats.get("improve_rounds", 0) >= 1 and "improve_rounds" not in off.stats
+
+
+def test_ng_route_follows_the_memory():
+    """``ng_route``: a node may come back once it has left the memory (which after ``v`` keeps ``v`` and the
+    remembered nodes in ``v``'s neighbourhood); growing the neighbourhoods on a route's cycles (DSSR) makes it no
+    ng-route; elementary routes are ng-routes of any neighbourhoods."""
+    from solvers.exact.bnp.problem import _grow_ng, ng_route
+
+    ng = np.eye(5, dtype=bool)
+    assert ng_route((0, 1, 0), ng)
+    assert not ng_route((0, 0), ng)
+    ng[1, 0] = True  # 1 remembers 0
+    assert not ng_route((0, 1, 0), ng)
+    assert ng_route((0, 1, 2, 0), ng)  # 2 forgets 0
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        ng = rng.random((6, 6)) < 0.3
+        np.fill_diagonal(ng, True)
+        route = tuple(int(v) for v in rng.integers(0, 6, size=int(rng.integers(1, 9))))
+        if len(set(route)) == len(route):
+            assert ng_route(route, ng)
+        elif ng_route(route, ng):
+            _grow_ng(ng, [route])
+            assert not ng_route(route, ng)
