@@ -323,6 +323,8 @@ TABLES: dict[str, Callable[[], str]] = {
     "bnp_side_by_side": lambda: md_table("bnp_side_by_side.md"),
     "bnp_v3_top4": lambda: md_table("bnp_v3_top4.md"),
     "bnp_v3_regression": lambda: md_table("bnp_v3_regression.md"),
+    "bnp_v4_top4": lambda: md_table("bnp_v4_top4.md"),
+    "bnp_v4_regression": lambda: md_table("bnp_v4_regression.md"),
     "grip_search": lambda: md_table("grip_search.md"),
     "grip_ablation": lambda: md_table("grip_ablation.md"),
 }

@@ -18,8 +18,8 @@ of the elementary routes (its ``ub_t`` is still a bound) with far fewer labels. 
 its routes enter the master as they are, cycles included, and the node's LP is the ng-route relaxation; the
 neighbourhoods, kept for the solve, grow (DSSR) only on the cycles of the columns a converged LP uses, which then
 leave the pool with every pooled route that is no longer an ng-route, and column generation goes on: a node
-converges on elementary routes alone (TOP p4.2.k at 60 s: a root bound of 1,028 converged in 44 s, where pricing
-until elementary left the root at 1,137 unconverged; the optimum is 1,022). Without it, only elementary routes
+converges on elementary routes alone (TOP p4.2.k at 60 s: a root bound of 1,028 against 1,071 with pricing until
+elementary; the optimum is 1,022; ``solvers/exact/FORMULATION.md``). Without it, only elementary routes
 become columns; when every route it returns repeats a node, each cycle's node joins the neighbourhoods along the
 cycle and the type is priced again, so column generation ends only when no ng-route, hence no elementary
 route, has a positive reduced cost. The grown neighbourhoods belong to that one pricing call (``ng_memory``):

@@ -43,8 +43,9 @@ class BnpParams(ExactParams):
     - ``ng_size``: exact pricing over ng-routes whose neighbourhoods start as each node and its
       ``ng_size - 1`` nearest (by ``d(i, j) + d(j, i)``) and grow on the cycles that pricing returns (default
       8); 0 (or ``>= N``): elementary labelling throughout.
-    - ``ng_memory``: ``"call"`` (default): the neighbourhoods one pricing call grew are dropped when it returns;
-      ``"solve"``: they are kept for the rest of the solve and shared by all agent types.
+    - ``ng_memory`` (with ``ng_columns=False`` only): ``"call"`` (default): the neighbourhoods one pricing call
+      grew are dropped when it returns; ``"solve"``: they are kept for the rest of the solve and shared by all
+      agent types.
     - ``qpath_buckets``: length buckets of the exact pricing's second completion bound, the best 2-cycle-free
       walk to the end depot (:func:`~solvers.exact._pricing._qpath_table`; default 256); 0: the knapsack bound
       alone.
