@@ -70,7 +70,8 @@ class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal, Enumeration):
         highspy.Highs.resetThreadScheduler(False)
         self._rot = 0  # the type an exact pricing round starts with
         self._partial = 0  # exact rounds in a row that stopped at a type with columns (no bound from them)
-        self.slice = [1.0] * self.T  # seconds an exact pricing call of each type may take (see price)
+        # seconds (or labelling work, slice_work) an exact pricing call of each type may take (see price)
+        self.slice = [float(prm.slice_work) if prm.slice_work > 0 else 1.0] * self.T
         self._build_master(seed)
 
     def branch_candidates(

@@ -68,6 +68,12 @@ class BnpParams(ExactParams):
       neighbourhoods (kept for the solve) grow only on the cycles of the columns a converged LP uses, whose
       columns then leave the pool, until a node's LP uses elementary routes alone (default False: every
       pricing call grows its neighbourhoods until its routes are elementary).
+    - ``slice_work``: an exact pricing call of a type may do this much labelling work (the kernel's count of
+      label extensions and dominance checks; about 1.4e8 per second on the development machine) before it
+      returns with the routes it has and a valid ``ub``, doubled each time a call ran out without a column; 0
+      (default): the slice is 1 second of wall-clock time, doubled the same way. With work slices the column
+      generation's path no longer depends on the machine's load (the time limit, the master MIP's and the
+      dive's seconds and the incumbent search's start still do).
     - ``compact_nodes``: instances with at most this many reachable nodes (or up to
       :data:`COMPACT_LONG_NODES` with a warm-start route of :data:`COMPACT_LONG_ROUTE` nodes or more) hand the
       rest of the time to the compact MILP when, after :data:`COMPACT_SHARE` of the limit, the root's pricing
@@ -79,6 +85,7 @@ class BnpParams(ExactParams):
     improve_columns: bool = True
     strong_branching: int = 8
     ng_columns: bool = True
+    slice_work: int = 0
     root_mip: bool = True
     max_labels: int = 3_000_000
     bidirectional: bool = True
@@ -108,6 +115,7 @@ class BnpParams(ExactParams):
         check_int("strong_branching", self.strong_branching, 0, 10_000, numpy=True)
         check_bool("improve_columns", self.improve_columns)
         check_bool("ng_columns", self.ng_columns)
+        check_int("slice_work", self.slice_work, 0, 2**60, numpy=True)
         gap = self.enumeration_gap
         if isinstance(gap, bool) or not isinstance(gap, int | float) or not 0.0 <= gap <= 1.0:
             raise InvalidParameterError(f"enumeration_gap must be a number in [0, 1], got {gap!r}")

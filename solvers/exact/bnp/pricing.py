@@ -94,15 +94,22 @@ class Pricing:
             return [], math.inf, False  # no time left: no route, the trivial bound
         graph = self._pricing_graph(t, nodes, forb, prize_all)
         deadline = time.perf_counter() + max(0.02, rem - 0.05)  # the heuristic pricing stops at the time limit
+        work = 2**62
         if exact:
-            # a time slice per type, doubled each time it ran out without a column, and at most half the time
-            # left: a call cut short still bounds its type (ub) and returns the routes it found
-            seconds = min(self.slice[t], 0.5 * rem, rem - 0.1)
+            # a slice per type (seconds, or labelling work with slice_work), doubled each time it ran out without
+            # a column, and at most half the time left: a call cut short still bounds its type (ub) and returns
+            # the routes it found
+            seconds = min(0.5 * rem, rem - 0.1)
+            if self.prm.slice_work > 0:
+                work = int(self.slice[t])
+            else:
+                seconds = min(self.slice[t], seconds)
             deadline = time.perf_counter() + max(0.02, seconds)
         best_ub = math.inf
         if exact and self.prm.ng_columns and self.ng is not None:
             # ng-routes enter the master as they are: one run at the solve's neighbourhoods, cycles included
-            routes, ub, complete = self._kernel(t, nodes, graph, thr, exact, self.ng[np.ix_(nodes, nodes)], deadline)
+            ngl = self.ng[np.ix_(nodes, nodes)]
+            routes, ub, complete = self._kernel(t, nodes, graph, thr, exact, ngl, deadline, work)
             if not complete and not routes:
                 self.slice[t] *= 2.0
             return routes, float(ub), complete
@@ -112,7 +119,7 @@ class Pricing:
             ng = self.ng.copy() if self.prm.ng_memory == "call" else self.ng
         while True:
             ngl = None if ng is None else ng[np.ix_(nodes, nodes)]
-            routes, ub, complete = self._kernel(t, nodes, graph, thr, exact, ngl, deadline)
+            routes, ub, complete = self._kernel(t, nodes, graph, thr, exact, ngl, deadline, work)
             best_ub = min(best_ub, ub)
             out = [r for r in routes if len(set(r)) == len(r)]
             cycles = len(out) < len(routes)
@@ -163,11 +170,19 @@ class Pricing:
         )
 
     def _kernel(
-        self, t: int, nodes: np.ndarray, g: Graph, thr: float, exact: bool, ng: np.ndarray | None, deadline: float
+        self,
+        t: int,
+        nodes: np.ndarray,
+        g: Graph,
+        thr: float,
+        exact: bool,
+        ng: np.ndarray | None,
+        deadline: float,
+        work: int = 2**62,
     ) -> tuple[list[tuple[int, ...]], float, bool]:
         """One labelling run on the local graph ``g`` of ``nodes`` (global indices): exact (``ng``: the local
-        neighbourhoods, None = elementary) or restricted to the nearest successors; ``(routes in global indices,
-        ub, complete)``."""
+        neighbourhoods, None = elementary; at most ``work`` labelling work) or restricted to the nearest
+        successors; ``(routes in global indices, ub, complete)``."""
         from .._pricing import bidir_pricing, label_pricing, ng_bits
 
         n = len(nodes)
@@ -176,12 +191,12 @@ class Pricing:
         bits = ng_bits(np.ones((n, n), dtype=bool) if ng is None else ng)
         skip = -1.0 if self.skip is None else float(self.skip)
         if exact and self.prm.bidirectional:
-            args = (g, float(ty.relaxed), float(thr), K, 2**62, self.prm.max_labels, skip, bits)
+            args = (g, float(ty.relaxed), float(thr), K, work, self.prm.max_labels, skip, bits)
             fn = bidir_pricing
             qb = int(self.prm.qpath_buckets)
         else:
             if exact:
-                succ, nsucc, work_limit, max_labels = np.tile(np.arange(n), (n, 1)), n, 2**62, self.prm.max_labels
+                succ, nsucc, work_limit, max_labels = np.tile(np.arange(n), (n, 1)), n, work, self.prm.max_labels
             else:
                 nsucc = min(n, self.prm.heuristic_neighbours)
                 succ = np.argsort(g.cc, axis=1, kind="stable")[:, :nsucc]

@@ -329,6 +329,24 @@ def test_ng_columns_leave_the_pool_when_a_converged_lp_uses_them():
     assert grown >= 2
 
 
+def test_work_slices_make_the_path_independent_of_the_clock():
+    """``slice_work``: exact pricing calls cut by a small work slice (doubled when a call ends without a column)
+    still reach the brute-force optimum, and two runs take the same path (labels, calls, cut calls, bound), as
+    long as the time limit does not end them."""
+    for seed in (5, 13, 85):
+        inst = _random_small(seed)
+        oracle = mssbcr.solve(inst, method="bruteforce")
+        kw = dict(time_limit=60, warm_start=False, root_mip=False, dive=False, slice_work=20, heuristic_neighbours=0)
+        runs = [mssbcr.solve(inst, method="bnp", **kw) for _ in range(2)]
+        for res in runs:
+            assert res.status is Status.OPTIMAL
+            assert res.reward == pytest.approx(oracle.reward, rel=1e-9, abs=1e-12)
+        keys = ("labels_work", "exact_pricing_calls", "incomplete_pricing", "lp_solves", "nodes")
+        assert runs[0].stats["incomplete_pricing"] > 0  # the slices did cut calls
+        assert [runs[0].stats[k] for k in keys] == [runs[1].stats[k] for k in keys]
+        assert runs[0].bound == runs[1].bound
+
+
 # seeds where a node's LP falls below the incumbent, so its exact pricing runs at lifted thresholds (18, 75, 355:
 # non-metric)
 LIFT_SEEDS = [7, 18, 71, 75, 150, 355]
