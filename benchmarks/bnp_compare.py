@@ -85,9 +85,28 @@ def compare(base: list[dict], new: list[dict], base_label: str, new_label: str, 
     return "\n".join(lines) + "\n"
 
 
+def report(new: list[dict], label: str, limit: float) -> str:
+    """The markdown of one run alone (no ``--base``): its summary, proofs, summed time and the best-known
+    values beside every instance."""
+    known = read_top_best_known()
+    proven = [r for r in new if _proven(r)]
+    lines = [summarise(new, limit), "", f"on the {len(new)} instances of the run:", ""]
+    lines.append(f"- `{label}`: {len(proven)} proven, summed time {sum(float(r['time_s']) for r in new):.1f} s")
+    with_known = [r for r in proven if r["instance"] in known]
+    if with_known:
+        same = all(float(r["reward"]) == known[r["instance"]].value for r in with_known)
+        lines.append(f"- every proof of a TOP file equals the literature's best-known value: {'yes' if same else 'NO'}")
+    lines += ["", f"| instance | best known | `{label}` | s | reward / bound |", "| --- | --- | --- | --- | --- |"]
+    for r in new:
+        bk = known.get(r["instance"])
+        ref = "-" if bk is None else f"{bk.value:g}{'' if bk.proven else ' (unproven)'}"
+        lines.append(f"| {r['instance']} | {ref} | {_cell(r)} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--base", type=Path, required=True)
+    ap.add_argument("--base", type=Path, help="the run to compare with (omitted: the --new run alone)")
     ap.add_argument("--base-label", default="bnp (before)")
     ap.add_argument("--new", type=Path, required=True)
     ap.add_argument("--new-label", default="bnp")
@@ -95,13 +114,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--title", default="", help="a paragraph under the heading (what ran, when, beside what)")
     ap.add_argument("--out", type=Path, required=True, help="path without suffix: writes <out>.csv and <out>.md")
     args = ap.parse_args(argv)
-    base, new = _read(args.base, args.base_label), _read(args.new, args.new_label)
+    new = _read(args.new, args.new_label)
+    base = [] if args.base is None else _read(args.base, args.base_label)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     with open(args.out.with_suffix(".csv"), "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=FIELDS, extrasaction="ignore")
         w.writeheader()
         w.writerows(base + new)
-    head = f"# `{args.base_label}` and `{args.new_label}` side by side\n\n"
+    if args.base is None:
+        head = f"# `{args.new_label}`\n\n"
+    else:
+        head = f"# `{args.base_label}` and `{args.new_label}` side by side\n\n"
     given = list(sys.argv[1:] if argv is None else argv)
     if "--title" in given:  # the title is the paragraph below, not part of the command line shown
         at = given.index("--title")
@@ -109,7 +132,10 @@ def main(argv: list[str] | None = None) -> int:
     head += f"command: `python -m benchmarks.bnp_compare {' '.join(given)}`\n\n"
     if args.title:
         head += args.title + "\n\n"
-    text = head + compare(base, new, args.base_label, args.new_label, args.time_limit)
+    if args.base is None:
+        text = head + report(new, args.new_label, args.time_limit)
+    else:
+        text = head + compare(base, new, args.base_label, args.new_label, args.time_limit)
     args.out.with_suffix(".md").write_text(text)
     print(text)
     return 0

@@ -537,3 +537,9 @@ def test_bnp_compare_puts_two_runs_in_one_csv_and_counts_the_proofs(tmp_path, ca
     assert "- proven by `bnp` only: p4.2.h" in md and "- proven by `old` only: none" in md
     assert "proof of a TOP file equals the literature's best-known value: yes" in md
     assert "| p4.2.h | 835 | feasible | 60.0 | 827 / 839 | **proven** | 33.3 | 835 / 835 |" in md
+    # one run alone (no --base): its proofs beside the best-known values; a wrong proof is flagged
+    write(tmp_path / "d.csv", [row("p4.2.a", True, 0.2, 206, 206), row("p4.2.h", True, 3.0, 830, 830)])
+    assert CMP.main(["--new", str(tmp_path / "d.csv"), "--new-label", "one", "--out", str(tmp_path / "e")]) == 0
+    md = (tmp_path / "e.md").read_text()
+    assert md.startswith("# `one`") and "- `one`: 2 proven, summed time 3.2 s" in md
+    assert "best-known value: NO" in md and "| p4.2.h | 835 | **proven** | 3.0 | 830 / 830 |" in md
