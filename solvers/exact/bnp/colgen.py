@@ -31,7 +31,7 @@ class ColumnGeneration:
     stats: dict[str, Any]
     _rot: int
     _partial: int
-    ng: np.ndarray | None
+    ng_live: bool
     lp_value: float
 
     def lagrangian(self, pi: np.ndarray, forced: np.ndarray, ubs: list[float]) -> float:
@@ -116,7 +116,7 @@ class ColumnGeneration:
     def _cycles_out(self, x: np.ndarray) -> bool:
         """``ng_columns``: whether the converged LP ``x`` used columns with a cycle, now out of the pool (the
         neighbourhoods grew on their cycles: pricing goes on); a node converges on elementary routes alone."""
-        if not self.prm.ng_columns or self.ng is None:
+        if not self.ng_live:
             return False
         used = self.drop_cycles(x)
         if used:

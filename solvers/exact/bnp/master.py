@@ -70,8 +70,8 @@ class Master:
             if not route or key in self.col_keys:
                 continue
             cyclic = len(set(route)) < len(route)
-            if cyclic and not (self.prm.ng_columns and self.ng is not None and ng_route(route, self.ng)):
-                if self.prm.ng_columns:  # (a pricing route that is no ng-route: counted, the tests want none)
+            if cyclic and not (self.ng_live and ng_route(route, self.ng)):
+                if self.ng_live:  # (a pricing route that is no ng-route: counted, the tests want none)
                     self.stats["ng_rejected"] = self.stats.get("ng_rejected", 0) + 1
                 continue  # a column is elementary, or (ng_columns) an ng-route of the current neighbourhoods
             L = tour_length(self.inst, ty.agents[0], route)
@@ -123,6 +123,11 @@ class Master:
         self.lp_value = float(h.getInfo().objective_function_value)
         return ms == self.hs.HighsModelStatus.kOptimal
 
+    @property
+    def ng_live(self) -> bool:
+        """Whether ng-route columns are in use: ``ng_columns`` and neighbourhoods smaller than the graph."""
+        return self.prm.ng_columns and self.ng is not None
+
     def drop_cycles(self, x: np.ndarray) -> int:
         """``ng_columns``: grow the neighbourhoods on the cycles of the columns that ``x`` uses, and take every
         pooled column that is no longer an ng-route out of the LP (for good: neighbourhoods only grow); how many
@@ -132,8 +137,9 @@ class Master:
         if not used:
             return 0
         _grow_ng(self.ng, [self.col_route[c] for c in used])
-        dead = [c for c in self.col_cyclic if not ng_route(self.col_route[c], self.ng)]
-        self.col_cyclic = [c for c in self.col_cyclic if c not in set(dead)]
+        alive = [ng_route(self.col_route[c], self.ng) for c in self.col_cyclic]
+        dead = [c for c, a in zip(self.col_cyclic, alive, strict=True) if not a]
+        self.col_cyclic = [c for c, a in zip(self.col_cyclic, alive, strict=True) if a]
         self.col_dead.extend(dead)
         idx = np.asarray(dead, dtype=np.int32) + self.n_art
         self.h.changeColsBounds(len(dead), idx, np.zeros(len(dead)), np.zeros(len(dead)))

@@ -66,7 +66,7 @@ class BnpParams(ExactParams):
     - ``ng_columns``: the exact pricing's ng-routes enter the master as they are (a route through a node twice
       has coefficient 2 in its row, so it is never part of an integral solution): no re-pricing on cycles; the
       neighbourhoods (kept for the solve) grow only on the cycles of the columns a converged LP uses, whose
-      columns then leave the pool, until a node's LP uses elementary routes alone (default False: every
+      columns then leave the pool, until a node's LP uses elementary routes alone (default True; False: every
       pricing call grows its neighbourhoods until its routes are elementary).
     - ``slice_work``: an exact pricing call of a type may do this much labelling work (the kernel's count of
       label extensions and dominance checks; about 1.4e8 per second on the development machine) before it

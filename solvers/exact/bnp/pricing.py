@@ -37,6 +37,7 @@ class Pricing:
     slice: list[float]
     stats: dict[str, Any]
     n_art: int
+    ng_live: bool
     col_type: list[int]
     col_route: list[tuple[int, ...]]
 
@@ -106,7 +107,7 @@ class Pricing:
                 seconds = min(self.slice[t], seconds)
             deadline = time.perf_counter() + max(0.02, seconds)
         best_ub = math.inf
-        if exact and self.prm.ng_columns and self.ng is not None:
+        if exact and self.ng_live:
             # ng-routes enter the master as they are: one run at the solve's neighbourhoods, cycles included
             ngl = self.ng[np.ix_(nodes, nodes)]
             routes, ub, complete = self._kernel(t, nodes, graph, thr, exact, ngl, deadline, work)
