@@ -41,6 +41,18 @@ counts exactly the vertices outside ``U``. Returned routes may repeat a vertex: 
 elementary ones as columns and grows the neighbourhoods on the cycles found (decremental state-space
 relaxation), then prices again. :func:`ng_bits` packs a boolean neighbourhood matrix.
 
+**Subset-row cuts** (Jepsen, Petersen, Spoorendonk & Pisinger 2008; rank-1 cuts with multiplier 1/2 on three
+nodes, full memory). A cut on a node set ``S`` is ``sum_r floor(|r & S| / 2) lambda_r <= 1`` (``|r & S|``
+counting repeated visits); its dual ``sigma >= 0`` costs a route ``sigma`` at every second visit to ``S``. Each
+label keeps the parity of its visits to each cut's set (``cuts = (cS, sig)``: the bitset of the cuts holding
+each vertex and their duals; :func:`cut_bits`) and pays ``sigma`` when a visit makes the parity even. Label A
+dominates B when, besides the above, ``P_A`` minus the duals of the cuts where A's parity is odd and B's even is
+still ``>= P_B`` (with the skip rule: that difference is the slack): a completion costs A at most one more
+payment per such cut than it costs B. A joined pair pays once more for each cut odd on both halves. Full memory
+is what keeps two rules of the pricing valid: dropping a vertex from a route never raises its cut payments (the
+counts only fall), so the skip dominance and the metric pricing's removal of non-positive prizes stand; the
+completion bounds ignore the cuts (payments only lower a route's prize).
+
 ``stop`` is a one-element int64 array polled between labels: another thread sets it to end the search early
 (the kernels release the GIL, so the caller's thread stays responsive to Ctrl-C and its clock).
 
@@ -50,7 +62,17 @@ With a reduced ``succ`` (the heuristic pricing) ``ub`` means nothing.
 """
 
 from .bounds import _QPATH_EPS, QPATH_BUCKETS, _qpath_table
-from .labels import ng_bits
-from .search import Graph, bidir_pricing, label_pricing
+from .labels import cut_bits, ng_bits
+from .search import Graph, bidir_pricing, label_pricing, no_cuts
 
-__all__ = ["QPATH_BUCKETS", "_QPATH_EPS", "Graph", "_qpath_table", "bidir_pricing", "label_pricing", "ng_bits"]
+__all__ = [
+    "QPATH_BUCKETS",
+    "_QPATH_EPS",
+    "Graph",
+    "_qpath_table",
+    "bidir_pricing",
+    "cut_bits",
+    "label_pricing",
+    "ng_bits",
+    "no_cuts",
+]

@@ -18,6 +18,20 @@ def ng_bits(mask: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.packbits(padded, axis=1, bitorder="little").view("<u8").astype(np.uint64))
 
 
+def cut_bits(member: np.ndarray, duals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The ``cuts`` argument of the kernels: ``(cS, sig)`` with ``cS`` the ``(n, Wc)`` uint64 bitsets of a boolean
+    ``(n, C)`` membership matrix (bit ``c`` of row ``v``: vertex ``v`` is in cut ``c``'s set; ``Wc = max(1,
+    ceil(C / 64))``) and ``sig`` the cuts' duals (``>= 0``) padded with zeros to ``64 Wc``."""
+    n, C = member.shape
+    Wc = max(1, (C + 63) // 64)
+    sig = np.zeros(64 * Wc)
+    sig[:C] = duals
+    padded = np.zeros((n, 64 * Wc), dtype=bool)
+    padded[:, :C] = member
+    cS = np.packbits(padded, axis=1, bitorder="little").view("<u8").astype(np.uint64)
+    return np.ascontiguousarray(cS.reshape(n, Wc)), sig
+
+
 _DEBRUIJN = 0x03F79D71B4CB0A89
 _CTZ = np.zeros(64, dtype=np.int64)  # trailing-zero count of an isolated bit: _CTZ[(bit * _DEBRUIJN) >> 58]
 for _b in range(64):
@@ -152,10 +166,26 @@ def _seg_insert(x, L1, P1, c, s0, sn, sc, sL, sP, sI, end):
 
 
 @njit(cache=True, nogil=True)
-def _dominated(x, L1, P1, Unew, s0, sn, sL, sP, sI, lU, lalive, W, skip, nskip, pos, ppos):
-    """Dominance of a new label ``(x, L1, P1, Unew)`` against the labels at ``x`` (the per-vertex lists of
-    :func:`_new_segments`): the labels it dominates leave the list (the last one, already scanned, takes the
-    place) and are marked dead. Returns ``(dominated, work)``."""
+def _bitsum(a, b, sig, flip):
+    """The cut duals ``sig`` summed over the bits of ``a & ~b`` (``flip``) or ``a & b`` (the cuts a label pays
+    for and another does not; the cuts two halves of a route both hold once)."""
+    pen = 0.0
+    for w in range(a.shape[0]):
+        m = a[w] & ~b[w] if flip else a[w] & b[w]
+        while m:
+            low = m & (~m + np.uint64(1))
+            pen += sig[w * 64 + _CTZ[((low * _DEBRUIJN) >> np.uint64(58))]]
+            m ^= low
+    return pen
+
+
+@njit(cache=True, nogil=True)
+def _dominated(x, L1, P1, Unew, Cnew, s0, sn, sL, sP, sI, lU, lC, sig, lalive, W, skip, nskip, pos, ppos):
+    """Dominance of a new label ``(x, L1, P1, Unew, cut states Cnew)`` against the labels at ``x`` (the per-vertex
+    lists of :func:`_new_segments`): the labels it dominates leave the list (the last one, already scanned,
+    takes the place) and are marked dead. A label with an odd count in a cut the other's count is even in may
+    pay that cut's dual once more on any completion: its prize counts less by that dual. Returns
+    ``(dominated, work)``."""
     work = 0
     a = s0[x]
     k = sn[x]
@@ -165,11 +195,14 @@ def _dominated(x, L1, P1, Unew, s0, sn, sL, sP, sI, lU, lalive, W, skip, nskip, 
         q = a + k
         Le, Pe = sL[q], sP[q]
         if Le <= L1 and Pe >= P1:
-            if _covers(lU[sI[q]], Unew, W, skip, Le + nskip <= L1, Pe - P1, pos, ppos):
+            e = sI[q]
+            slack = Pe - P1 - _bitsum(lC[e], Cnew, sig, True)
+            if slack >= 0.0 and _covers(lU[e], Unew, W, skip, Le + nskip <= L1, slack, pos, ppos):
                 return True, work
         if L1 <= Le and P1 >= Pe:
             e = sI[q]
-            if _covers(Unew, lU[e], W, skip, L1 + nskip <= Le, P1 - Pe, pos, ppos):
+            slack = P1 - Pe - _bitsum(Cnew, lC[e], sig, True)
+            if slack >= 0.0 and _covers(Unew, lU[e], W, skip, L1 + nskip <= Le, slack, pos, ppos):
                 lalive[e] = False
                 last = a + sn[x] - 1
                 sL[q], sP[q], sI[q] = sL[last], sP[last], sI[last]  # (already scanned)

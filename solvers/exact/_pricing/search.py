@@ -15,6 +15,7 @@ from .bounds import _QPATH_EPS, QPATH_BUCKETS, _knap, _qpath_table, _weights
 from .labels import (
     _assemble,
     _best,
+    _bitsum,
     _dominated,
     _grow,
     _grow_sets,
@@ -51,18 +52,34 @@ def _reverse(g):
     return Graph(g.ce, np.ascontiguousarray(g.cc.T), g.cs, np.ascontiguousarray(g.sp.T), g.head, g.tail, g.prize)
 
 
-@njit(cache=True, nogil=True)
-def label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets=QPATH_BUCKETS):
+def no_cuts(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``cuts`` argument of the kernels without subset-row cuts: ``(cS (n, 1) zeros, sig (64,) zeros)``."""
+    return np.zeros((n, 1), dtype=np.uint64), np.zeros(64)
+
+
+def label_pricing(
+    g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets=QPATH_BUCKETS, cuts=None
+):
     """Best routes of prize > ``thr`` on the local graph ``g`` (a :class:`Graph`); see the module docstring.
+    ``cuts``: ``(cS, sig)``, the subset-row cuts (:func:`solvers.exact._pricing.cut_bits`; None: none).
 
     Returns ``(vals (K,), routes (K, >= n) padded with -1, count, ub, work, complete, labels stored)``;
     ``complete`` is False when the work or label limit stopped the search (``ub`` still bounds every route).
     """
+    cS, sig = no_cuts(g.cs.shape[0]) if cuts is None else cuts
+    return _label_pricing(
+        g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets, cS, sig
+    )
+
+
+@njit(cache=True, nogil=True)
+def _label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets, cS, sig):
+    """:func:`label_pricing` itself."""
     n = g.cs.shape[0]
     vals = np.full(K, -np.inf)
     ends = np.full(K, -1, dtype=np.int32)
     unused = np.full(K, -1, dtype=np.int32)
-    lv, _lL, _lP, lB, lpar, lalive, _lU, _lV, count, pending, _kth, work, complete = _search(
+    lv, _lL, _lP, lB, lpar, lalive, _lU, _lV, _lC, count, pending, _kth, work, complete = _search(
         g,
         budget,
         np.inf,
@@ -81,6 +98,8 @@ def label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_d
         False,
         False,
         qbuckets,
+        cS,
+        sig,
     )
     ub = _best(vals, thr)
     if not complete:
@@ -132,11 +151,13 @@ def _qpath_at(qF, qdelta, qK, x, budget, L1):
 # fmt: off
 @njit(cache=True, nogil=True)
 def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_limit, max_labels, stop, succ,
-            nsucc, full, track_v, qbuckets):
+            nsucc, full, track_v, qbuckets, cS, sig):
     """The labelling on ``g``: labels of length <= ``half`` from the depot, each route closed at creation when it
     fits entered into the K best ``kv`` (``backward``: as a pair's backward label); the depot extends to every
     vertex, a label at ``v`` to every vertex when ``full``, else to ``succ[v, :nsucc]``; ``track_v``: keep the
-    visits apart from ``U``; ``ng``: see the module docstring. Returns the store, the threshold and completion."""
+    visits apart from ``U``; ``ng``: see the module docstring; ``cS``, ``sig``: the subset-row cuts (each label
+    keeps the parity of its visits to each cut's set, ``lC``, and pays the cut's dual at every second visit).
+    Returns the store, the threshold and completion."""
     cs, cc, ce, sp, tail, prize = g.cs, g.cc, g.ce, g.sp, g.tail, g.prize
     n = cs.shape[0]
     W, one = max(1, (n + 63) // 64), np.uint64(1)
@@ -145,6 +166,9 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
     uord, uval = _reach_order(sp, tail, n)
     cap = 1024
     lv, lL, lP, lB, lpar, lalive, lU, lV = _new_store(cap, W, track_v)
+    Wc = cS.shape[1]
+    lC = np.empty((cap, Wc), dtype=np.uint64)  # the labels' cut parities
+    Cnew, zeroC = np.empty(Wc, dtype=np.uint64), np.zeros(Wc, dtype=np.uint64)
     hk, hi, hs = np.empty(cap), np.empty(cap, dtype=np.int32), 0  # the labels to extend, shortest first
     s0, sn, sc, sL, sP, sI, send = _new_segments(n, 16)
     count, kth, work, complete, ptr = 0, kth0, 0, True, -1
@@ -152,7 +176,7 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
     first = True
     while True:
         if first:
-            v0, L0, P0, U0, V0 = -1, 0.0, 0.0, zeroW, zeroW
+            v0, L0, P0, U0, V0, C0 = -1, 0.0, 0.0, zeroW, zeroW, zeroC
             first = False
         else:
             hs = _drop_done(hk, hi, hs, lalive, lB, kth)
@@ -163,7 +187,7 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
                 complete = False
                 break
             _, _, hs = _heap_pop(hk, hi, hs)
-            v0, L0, P0, U0 = lv[ptr], lL[ptr], lP[ptr], lU[ptr]
+            v0, L0, P0, U0, C0 = lv[ptr], lL[ptr], lP[ptr], lU[ptr], lC[ptr]
             if track_v:
                 V0 = lV[ptr]
         every = v0 < 0 or full
@@ -175,7 +199,7 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
             work += 1
             if not L1 <= half or not L1 + tail[x] <= budget:
                 continue
-            P1 = P0 + prize[x]
+            P1 = P0 + prize[x] - _bitsum(C0, cS[x], sig, False)  # a second visit to a cut's set pays its dual
             _kq, q = _qpath_at(qF, qdelta, qK, x, budget, L1)
             if P1 + q + 1e-11 * (abs(P1) + q + 1.0) <= kth:  # the q-path bound alone first: no set needed
                 continue
@@ -188,27 +212,30 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
             B1 = P1 + rest + 1e-11 * (abs(P1) + rest + 1.0)  # bounds sum in another order: a margin
             if B1 <= kth:
                 continue
-            dominated, dwork = _dominated(x, L1, P1, Unew, s0, sn, sL, sP, sI, lU, lalive, W, skip, nskip, pos,
-                                          ppos)
+            for w in range(Wc):
+                Cnew[w] = C0[w] ^ cS[x, w]
+            dominated, dwork = _dominated(x, L1, P1, Unew, Cnew, s0, sn, sL, sP, sI, lU, lC, sig, lalive, W, skip,
+                                          nskip, pos, ppos)
             work += dwork
             if dominated:
                 continue
             if count >= cap:
                 lv, lL, lP, lB, lpar, lalive, hk, hi = _grow(lv, lL, lP, lB, lpar, lalive, hk, hi)
-                lU, lV = _grow_sets(lU), (_grow_sets(lV) if track_v else lV)
+                lU, lV, lC = _grow_sets(lU), (_grow_sets(lV) if track_v else lV), _grow_sets(lC)
                 if ptr >= 0:  # the label being extended, in the new store
-                    U0, V0 = lU[ptr], (lV[ptr] if track_v else V0)
+                    U0, V0, C0 = lU[ptr], (lV[ptr] if track_v else V0), lC[ptr]
                 cap = 2 * cap
             c = count
             count += 1
             _store(c, x, L1, P1, B1, ptr, Unew, lv, lL, lP, lB, lpar, lalive, lU)
+            lC[c, :] = Cnew
             sL, sP, sI, send = _seg_insert(x, L1, P1, c, s0, sn, sc, sL, sP, sI, send)
             if track_v:
                 lV[c, :] = Vnew
             hs = _heap_push(hk, hi, hs, L1, c)
             if P1 > kth and L1 + ce[x] <= budget:  # a closed route: the forward (or backward) half of a pair
                 kth = _offer(kv, kf, kb, kth, P1, -1 if backward else c, c if backward else -1)
-    return lv, lL, lP, lB, lpar, lalive, lU, lV, count, hi[:hs].copy(), kth, work, complete
+    return lv, lL, lP, lB, lpar, lalive, lU, lV, lC, count, hi[:hs].copy(), kth, work, complete
 # fmt: on
 
 
@@ -246,11 +273,14 @@ def _join(
     fB,
     falive,
     fU,
+    fC,
     fcount,
     bv,
     bL,
     bP,
     bV,
+    bC,
+    sig,
     balive,
     bcount,
     cc,
@@ -264,7 +294,8 @@ def _join(
     stop,
 ):
     """Join every live forward label with the backward labels over each arc (disjoint visited sets, within
-    ``budget``), entering the joins into the K best. Returns ``(kth, work, joined)``; ``joined`` is False when
+    ``budget``), entering the joins into the K best (a cut both halves visited an odd number of times pays its
+    dual once more). Returns ``(kth, work, joined)``; ``joined`` is False when
     the work limit or ``stop`` ended the join early."""
     n = cc.shape[0]
     W = fU.shape[1]
@@ -296,16 +327,25 @@ def _join(
                         ok = False
                         break
                 if ok:
-                    kth = _offer(kv, kf, kb, kth, Pf + bP[b], f, b)
+                    val = Pf + bP[b] - _bitsum(fC[f], bC[b], sig, False)
+                    if val > kth:
+                        kth = _offer(kv, kf, kb, kth, val, f, b)
     return kth, work, True
 
 
 # a hand-laid numba kernel, kept as written (the formatter would spread it over 97 lines)
 # fmt: off
-@njit(cache=True, nogil=True)
-def bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets=QPATH_BUCKETS):
+def bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets=QPATH_BUCKETS, cuts=None):
     """Exact pricing by bidirectional labelling (forward and backward labels up to half the budget, then
     joined over every arc); the same contract as :func:`label_pricing` with every successor allowed.
+    """
+    cS, sig = no_cuts(g.cs.shape[0]) if cuts is None else cuts
+    return _bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets, cS, sig)
+
+
+@njit(cache=True, nogil=True)
+def _bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets, cS, sig):
+    """:func:`bidir_pricing` itself.
 
     Every route of length <= ``budget`` splits at its arc ``(u, v)`` where the forward length first exceeds
     ``budget / 2``: the prefix up to ``u`` is a forward label of length <= budget/2, the suffix from ``v`` a
@@ -321,18 +361,18 @@ def bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, sto
     half_b = 0.5 * budget * (1.0 + 1e-12) + 1e-300
     wl = work_limit // 3
     every = np.zeros((1, 1), dtype=np.int64)  # no successor lists: every vertex follows every vertex
-    fv, fL, fP, fB, fpar, falive, fU, _fV, fcount, _fptr, kth, wf, cf = _search(
+    fv, fL, fP, fB, fpar, falive, fU, _fV, fC, fcount, _fptr, kth, wf, cf = _search(
         g, budget, half_f, skip_delta, ng, kv, kf, kb, thr, False, wl, max_labels // 2, stop, every, n, True, True,
-        qbuckets)
-    bv, bL, bP, bB, bpar, balive, _bU, bV, bcount, _bptr, kth, wb, cb = _search(
+        qbuckets, cS, sig)
+    bv, bL, bP, bB, bpar, balive, _bU, bV, bC, bcount, _bptr, kth, wb, cb = _search(
         _reverse(g), budget, half_b, skip_delta, ng, kv, kf, kb, kth, True, work_limit - wf - wl, max_labels // 2,
-        stop, every, n, True, True, qbuckets)
+        stop, every, n, True, True, qbuckets, cS, sig)
     work = wf + wb
     complete = cf and cb
     joined = False
     if complete:
-        kth, work, joined = _join(fv, fL, fP, fB, falive, fU, fcount, bv, bL, bP, bV, balive, bcount, g.cc, budget,
-                                  kv, kf, kb, kth, work, work_limit, stop)
+        kth, work, joined = _join(fv, fL, fP, fB, falive, fU, fC, fcount, bv, bL, bP, bV, bC, sig, balive, bcount,
+                                  g.cc, budget, kv, kf, kb, kth, work, work_limit, stop)
     ub = _best(kv, thr)
     if not joined:
         complete = False

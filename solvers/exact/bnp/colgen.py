@@ -13,7 +13,7 @@ from mssbcr import Deadline
 from mssbcr.metrics import meets
 
 from .._skeleton import Incumbent
-from .params import BOUND_MARGIN, RC_EPS, BnpParams
+from .params import BOUND_MARGIN, RC_EPS, SR_TIME_SHARE, BnpParams
 from .problem import _Type
 
 
@@ -33,9 +33,20 @@ class ColumnGeneration:
     _partial: int
     ng_live: bool
     lp_value: float
+    separating: bool
+    deadline: Deadline
+    cuts: list[tuple[int, int, int]]
+    n_art: int
+    col_route: list[tuple[int, ...]]
 
-    def lagrangian(self, pi: np.ndarray, forced: np.ndarray, ubs: list[float]) -> float:
+    def lagrangian(
+        self, pi: np.ndarray, forced: np.ndarray, ubs: list[float], sigma: np.ndarray | None = None
+    ) -> float:
+        """The Lagrangian bound at node duals ``pi`` and cut duals ``sigma`` (every row's right side is 1) with
+        ``ubs`` bounding each type's best route there."""
         val = float(pi.sum()) + sum(len(ty.agents) * max(0.0, u) for ty, u in zip(self.types, ubs, strict=True))
+        if sigma is not None:
+            val += float(sigma.sum())
         val += BOUND_MARGIN * (float(np.abs(pi).sum()) + float(self.r.sum()) + 1.0)
         if self.int_rewards and math.isfinite(val):
             val = math.floor(val + 1e-9)
@@ -90,7 +101,7 @@ class ColumnGeneration:
             )
             plain = plain and not improving
             if full:
-                lag = self.lagrangian(pi, forced, ubs)  # valid even when a pricing was cut short (ub bounds it)
+                lag = self.lagrangian(pi, forced, ubs, mu[self.T :])  # valid even when a pricing was cut short
                 if lag < bound or center is None:
                     center = (pi.copy(), mu.copy())
                 bound = min(bound, lag)
@@ -98,6 +109,9 @@ class ColumnGeneration:
                     return bound, x, True
                 if exact_all and bound <= lp_value + BOUND_MARGIN * (abs(lp_value) + 1.0):
                     if self._cycles_out(x):
+                        continue
+                    if self._cuts_in(x):
+                        center = None  # smoothing starts again in the duals' new space
                         continue
                     return bound, x, True  # the bound meets the LP: the LP is optimal for the node
             if not improving:
@@ -109,6 +123,9 @@ class ColumnGeneration:
                     continue
                 if full and exact_all:
                     if self._cycles_out(x):
+                        continue
+                    if self._cuts_in(x):
+                        center = None
                         continue
                     return bound, x, True
                 # a pricing ran out of its time slice (now doubled) without a column: price again
@@ -123,6 +140,26 @@ class ColumnGeneration:
             self.stats["ng_grow_rounds"] = self.stats.get("ng_grow_rounds", 0) + 1
         return used > 0
 
+    def _cuts_in(self, x: np.ndarray) -> bool:
+        """Whether subset-row cuts that the converged LP ``x`` violates were added (only while the tree lets this
+        node separate, up to ``sr_cuts`` in all, ``sr_per_round`` a round, and only in the first
+        :data:`~.params.SR_TIME_SHARE` of the time limit): column generation goes on."""
+        room = int(self.prm.sr_cuts) - len(self.cuts)
+        if not self.separating or room <= 0:
+            return False
+        dl = self.deadline
+        if dl.seconds is not None and dl.elapsed() > SR_TIME_SHARE * dl.seconds:
+            return False  # the rest of the time is the tree's (each cut makes every later pricing costlier)
+        from .cuts import separate
+
+        t0 = time.perf_counter()
+        found = separate(self.col_route, x[self.n_art :], set(self.cuts), min(room, int(self.prm.sr_per_round)))
+        self.add_cuts(found)
+        self.stats["time_separation"] = self.stats.get("time_separation", 0.0) + time.perf_counter() - t0
+        if found:
+            self.stats["sr_rounds"] = self.stats.get("sr_rounds", 0) + 1
+        return bool(found)
+
     def _lp_solution(self, allowed, forced) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(x, pi, mu)`` of the LP just solved: its solution, its node duals (made ``>= 0`` except at forced nodes,
         0 at nodes in no type's graph) and its type duals (``>= 0``)."""
@@ -134,7 +171,7 @@ class ColumnGeneration:
         # nodes in no type's graph: their dual plays no part in pricing (keep the bound tight)
         free = ~allowed.any(axis=0) & ~forced
         pi_lp[free] = 0.0
-        mu_lp = np.maximum(y[self.N :], 0.0)
+        mu_lp = np.maximum(y[self.N :], 0.0)  # the types' duals, then the cuts' (>= 0)
         return x, pi_lp, mu_lp
 
     def _heuristic_round(self, allowed, forb, forced, pi, mu, pi_lp, mu_lp, within: Deadline, x=None) -> int:
@@ -145,13 +182,13 @@ class ColumnGeneration:
         if x is not None and self.prm.improve_columns:
             for t in range(self.T):
                 routes = self.improve(t, allowed, forb[t], pi, float(mu[t]), x)
-                improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))
+                improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]), mu_lp[self.T :])
             if improving:
                 self.stats["improve_rounds"] = self.stats.get("improve_rounds", 0) + 1
                 return improving
         for t in range(self.T):
-            routes, _, _ = self.price(t, allowed, forb[t], pi, float(mu[t]), False, forced, within)
-            improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))
+            routes, _, _ = self.price(t, allowed, forb[t], pi, float(mu[t]), False, forced, within, None, mu[self.T :])
+            improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]), mu_lp[self.T :])
         return improving
 
     def _exact_round(
@@ -167,11 +204,20 @@ class ColumnGeneration:
         for k in range(self.T):
             t = (self._rot + k) % self.T
             routes, ub, exact = self.price(
-                t, allowed, forb[t], pi, float(mu[t]), True, forced, within, None if lift is None else lift[t]
+                t,
+                allowed,
+                forb[t],
+                pi,
+                float(mu[t]),
+                True,
+                forced,
+                within,
+                None if lift is None else lift[t],
+                mu[self.T :],
             )
             exact_all &= exact
             ubs[t] = ub
-            improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]))
+            improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]), mu_lp[self.T :])
             if improving and k < self.T - 1 and self._partial < self.prm.full_round_every - 1:
                 # columns found: re-solve the LP before pricing the other types (no bound this round)
                 self._rot = (t + 1) % self.T
@@ -188,8 +234,9 @@ class ColumnGeneration:
         if state.best is None:
             return None
         level = state.value + (1.0 - 1e-6) if self.int_rewards else state.value  # integer bounds are floored
-        base = [float(m) + RC_EPS * self.scale for m in mu]
-        val = float(pi.sum()) + sum(len(ty.agents) * max(0.0, b) for ty, b in zip(self.types, base, strict=True))
+        base = [float(m) + RC_EPS * self.scale for m in mu[: self.T]]
+        val = float(pi.sum()) + float(mu[self.T :].sum())  # (the cuts' duals, as in lagrangian)
+        val += sum(len(ty.agents) * max(0.0, b) for ty, b in zip(self.types, base, strict=True))
         val += BOUND_MARGIN * (float(np.abs(pi).sum()) + float(self.r.sum()) + 1.0)  # as in lagrangian
         slack = level - val
         if not slack > 1e-9 * self.scale:
@@ -209,6 +256,6 @@ def _smoothed(
     center: tuple[np.ndarray, np.ndarray] | None, a: float, pi_lp: np.ndarray, mu_lp: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Wentges-smoothed duals ``a * center + (1 - a) * LP duals``; the LP's own duals when ``a`` is 0."""
-    if a > 0.0:
+    if a > 0.0 and center is not None and len(center[1]) == len(mu_lp):
         return a * center[0] + (1.0 - a) * pi_lp, a * center[1] + (1.0 - a) * mu_lp
     return pi_lp, mu_lp

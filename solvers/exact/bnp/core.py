@@ -52,6 +52,9 @@ class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal, Enumeration):
         self.col_keys: dict[tuple[int, tuple[int, ...]], int] = {}
         self.col_cyclic: list[int] = []
         self.col_dead: list[int] = []
+        self.cuts: list[tuple[int, int, int]] = []  # subset-row cuts (:mod:`.cuts`), rows N + T + k of the master
+        self.node_cuts: dict[int, list[int]] = {}
+        self.separating = False  # the tree sets it while a node may separate cuts (the root)
         self.n_art = N  # columns 0..N-1 are the artificial columns of the node rows
         self.stats: dict[str, Any] = {
             "types": self.T,

@@ -1,5 +1,6 @@
 """The restricted master LP of branch-and-price in HiGHS: its rows (one per node, ``<= 1`` or ``= 1`` where
-branching forces the node, one per agent type, ``<= m_t``), the column pool (elementary, checker-feasible
+branching forces the node, one per agent type, ``<= m_t``, then the subset-row cuts of :mod:`.cuts`), the
+column pool (elementary, checker-feasible
 routes; columns ``0..N-1`` are the artificial columns of the node rows), a node's column bounds, and reading
 solutions back."""
 
@@ -17,11 +18,12 @@ from mssbcr.solution import within_budget
 from .._common import tour_length
 from .._skeleton import new_highs
 from .branching import Decision, restrictions
+from .cuts import Cuts
 from .params import RC_EPS, BnpParams
 from .problem import _grow_ng, _Type, ng_route
 
 
-class Master:
+class Master(Cuts):
     """The master's part of :class:`~solvers.exact.bnp.core._BranchAndPrice` (its attributes are set there)."""
 
     hs: Any
@@ -58,9 +60,16 @@ class Master:
         self.h = h
         self.inf = inf
 
-    def add_columns(self, t: int, routes: list[tuple[int, ...]], pi: np.ndarray | None = None, mu: float = 0.0) -> int:
+    def add_columns(
+        self,
+        t: int,
+        routes: list[tuple[int, ...]],
+        pi: np.ndarray | None = None,
+        mu: float = 0.0,
+        sigma: np.ndarray | None = None,
+    ) -> int:
         """Add the checker-feasible, new routes of type ``t``; returns how many were added (with duals
-        ``pi``, ``mu``: how many of them have a positive reduced cost there)."""
+        ``pi``, ``mu`` and the cuts' ``sigma``: how many of them have a positive reduced cost there)."""
         ty = self.types[t]
         costs, starts, index, vals = [], [], [], []
         nnz = 0
@@ -85,15 +94,22 @@ class Master:
                 self.stats["ng_cyclic_columns"] = self.stats.get("ng_cyclic_columns", 0) + 1
             rew = float(self.r[list(route)].sum())  # a node visited twice counts twice (as in pricing)
             self.col_reward.append(rew)
-            if pi is None or rew - float(pi[list(route)].sum()) - mu > RC_EPS * self.scale:
+            coefs = self.cut_coefficients(route)
+            if pi is None:
                 positive += 1
+            else:
+                pay = sum(float(sigma[k]) * a for k, a in coefs) if sigma is not None and len(sigma) else 0.0
+                if rew - float(pi[list(route)].sum()) - mu - pay > RC_EPS * self.scale:
+                    positive += 1
             rows, counts = np.unique(np.asarray(route, dtype=np.int64), return_counts=True)
             costs.append(rew)
             starts.append(nnz)
             index.extend(rows.tolist())
             index.append(self.N + t)
             vals.extend([*counts.astype(float).tolist(), 1.0])
-            nnz += len(rows) + 1
+            index.extend(self.N + self.T + k for k, _ in coefs)
+            vals.extend(a for _, a in coefs)
+            nnz += len(rows) + 1 + len(coefs)
         if costs:
             k = len(costs)
             self.h.addCols(

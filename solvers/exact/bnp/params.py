@@ -25,6 +25,8 @@ COMPACT_MIN_NODES = 20
 #: :data:`COMPACT_LONG_ROUTE` nodes (long routes are where the labelling explodes and the MILP does well).
 COMPACT_LONG_NODES = 64
 COMPACT_LONG_ROUTE = 20
+#: Subset-row cuts are separated only in this share of the time limit (the rest is the tree's).
+SR_TIME_SHARE = 0.5
 
 
 @dataclass(frozen=True)
@@ -74,6 +76,11 @@ class BnpParams(ExactParams):
       (default): the slice is 1 second of wall-clock time, doubled the same way. With work slices the column
       generation's path no longer depends on the machine's load (the time limit, the master MIP's and the
       dive's seconds and the incumbent search's start still do).
+    - ``sr_cuts``: subset-row cuts (rank-1, three nodes, multiplier 1/2, full memory; :mod:`.cuts`) the root
+      may add to the master, separated each time its column generation converges, at most ``sr_per_round`` a
+      time, until none is violated by 0.05 or this many are in, within the first half of the time limit
+      (:data:`SR_TIME_SHARE`; default 100); 0: none.
+    - ``sr_per_round``: most cuts one separation adds (default 20).
     - ``compact_nodes``: instances with at most this many reachable nodes (or up to
       :data:`COMPACT_LONG_NODES` with a warm-start route of :data:`COMPACT_LONG_ROUTE` nodes or more) hand the
       rest of the time to the compact MILP when, after :data:`COMPACT_SHARE` of the limit, the root's pricing
@@ -98,6 +105,8 @@ class BnpParams(ExactParams):
     ng_memory: str = "call"
     enumeration_gap: float = 0.0
     enumeration_labels: int = 2_000_000
+    sr_cuts: int = 100
+    sr_per_round: int = 20
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -116,6 +125,8 @@ class BnpParams(ExactParams):
         check_bool("improve_columns", self.improve_columns)
         check_bool("ng_columns", self.ng_columns)
         check_int("slice_work", self.slice_work, 0, 2**60, numpy=True)
+        check_int("sr_cuts", self.sr_cuts, 0, 100_000, numpy=True)
+        check_int("sr_per_round", self.sr_per_round, 1, 100_000, numpy=True)
         gap = self.enumeration_gap
         if isinstance(gap, bool) or not isinstance(gap, int | float) or not 0.0 <= gap <= 1.0:
             raise InvalidParameterError(f"enumeration_gap must be a number in [0, 1], got {gap!r}")

@@ -40,6 +40,7 @@ class Pricing:
     ng_live: bool
     col_type: list[int]
     col_route: list[tuple[int, ...]]
+    local_cuts: Any
 
     def improve(
         self, t: int, allowed: np.ndarray, forb: set, pi: np.ndarray, mu: float, x: np.ndarray
@@ -80,12 +81,14 @@ class Pricing:
         forced: np.ndarray,
         within: Deadline,
         lift: float | None = None,
+        sigma: np.ndarray | None = None,
     ) -> tuple[list[tuple[int, ...]], float, bool]:
         """Elementary routes of type ``t`` with reduced cost > 0 (prize above ``lift`` when given), and ``ub``
         (exact only: a bound on the best elementary route's prize, at least the threshold). The exact pricing
         runs over ng-routes: while it returns routes of positive reduced cost and none of them is elementary,
         the neighbourhoods grow on their cycles and it runs again (every run's ``ub`` is valid; the smallest is
-        returned)."""
+        returned). ``sigma``: the subset-row cuts' duals (:mod:`.cuts`; None: priced without them, which only
+        overestimates a route's reduced cost)."""
         prize_all, nodes = self._candidates(t, allowed, pi)
         thr = mu + RC_EPS * self.scale if lift is None else max(lift, mu + RC_EPS * self.scale)
         if len(nodes) == 0:
@@ -94,6 +97,7 @@ class Pricing:
         if rem < 0.05:
             return [], math.inf, False  # no time left: no route, the trivial bound
         graph = self._pricing_graph(t, nodes, forb, prize_all)
+        cuts = self.local_cuts(nodes, sigma)
         deadline = time.perf_counter() + max(0.02, rem - 0.05)  # the heuristic pricing stops at the time limit
         work = 2**62
         if exact:
@@ -110,7 +114,7 @@ class Pricing:
         if exact and self.ng_live:
             # ng-routes enter the master as they are: one run at the solve's neighbourhoods, cycles included
             ngl = self.ng[np.ix_(nodes, nodes)]
-            routes, ub, complete = self._kernel(t, nodes, graph, thr, exact, ngl, deadline, work)
+            routes, ub, complete = self._kernel(t, nodes, graph, thr, exact, ngl, deadline, work, cuts)
             if not complete and not routes:
                 self.slice[t] *= 2.0
             return routes, float(ub), complete
@@ -120,7 +124,7 @@ class Pricing:
             ng = self.ng.copy() if self.prm.ng_memory == "call" else self.ng
         while True:
             ngl = None if ng is None else ng[np.ix_(nodes, nodes)]
-            routes, ub, complete = self._kernel(t, nodes, graph, thr, exact, ngl, deadline, work)
+            routes, ub, complete = self._kernel(t, nodes, graph, thr, exact, ngl, deadline, work, cuts)
             best_ub = min(best_ub, ub)
             out = [r for r in routes if len(set(r)) == len(r)]
             cycles = len(out) < len(routes)
@@ -180,10 +184,12 @@ class Pricing:
         ng: np.ndarray | None,
         deadline: float,
         work: int = 2**62,
+        cuts: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[list[tuple[int, ...]], float, bool]:
         """One labelling run on the local graph ``g`` of ``nodes`` (global indices): exact (``ng``: the local
         neighbourhoods, None = elementary; at most ``work`` labelling work) or restricted to the nearest
-        successors; ``(routes in global indices, ub, complete)``."""
+        successors, with the subset-row cuts ``cuts`` (:meth:`~.cuts.Cuts.local_cuts`); ``(routes in global
+        indices, ub, complete)``."""
         from .._pricing import bidir_pricing, label_pricing, ng_bits
 
         n = len(nodes)
@@ -219,7 +225,7 @@ class Pricing:
         t0 = time.perf_counter()
         stop = np.zeros(1, dtype=np.int64)  # the kernel returns within milliseconds once stop[0] is set
         _, routes, m, ub, work, complete, _ = interruptible(
-            lambda: fn(*args, stop, qb), lambda: stop.__setitem__(0, 1), deadline
+            lambda: fn(*args, stop, qb, cuts), lambda: stop.__setitem__(0, 1), deadline
         )
         self.stats["time_pricing"] += time.perf_counter() - t0
         self.stats["pricing_calls"] += 1

@@ -105,8 +105,11 @@ class Primal:
                     improving = 0
                     if self.prm.heuristic_neighbours > 0:
                         for t in range(self.T):
-                            routes, _, _ = self.price(t, allowed, forb[t], pi, float(mu[t]), False, forced, within)
-                            improving += self.add_columns(t, routes, pi, float(mu[t]))
+                            sig = mu[self.T :]
+                            routes, _, _ = self.price(
+                                t, allowed, forb[t], pi, float(mu[t]), False, forced, within, None, sig
+                            )
+                            improving += self.add_columns(t, routes, pi, float(mu[t]), sig)
                     if not improving:
                         break
                 x = np.asarray(h.getSolution().col_value)

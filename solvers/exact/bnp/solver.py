@@ -130,4 +130,7 @@ def warm_up() -> None:
     ``bnp`` method, its pipeline's stages included, is :func:`solvers.compose.exact.warm_up_bnp`)."""
     from solvers.routing.warmup import tiny_instance
 
+    from .cuts import _violated
+
     run(tiny_instance(), time_limit=None, seed=0, warm_start=False)
+    _violated(np.zeros((1, 3), dtype=np.int64), np.zeros(1), 0.0)  # the separation (a tiny root separates none)

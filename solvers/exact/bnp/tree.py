@@ -122,10 +122,12 @@ class _Tree:
 
         # the root's incumbent search runs at the latest a third of the way from the call's start to ``within``
         slow_at = self.deadline.start + (within.end - self.deadline.start) / 3
+        bp.separating = not self.root_done  # subset-row cuts at the root (valid at every node after it)
         bound, x, converged = bp.column_generation(
             node.bound, state, allowed, forb, forced, within, None if self.root_done else search, slow_at
         )
         node.bound = bound
+        bp.separating = False
         self.nodes_done += 1
         if not self.root_done:
             self._root_done(bound, x, converged)

@@ -70,7 +70,8 @@ def test_heap_pops_in_length_order(seed):
 def test_segments_hold_the_labels_the_linked_lists_hold(seed):
     """The same sequence of labels offered to the segment store and to a plain reference (each vertex's live
     labels in a Python list, the new label checked against all of them, dominated ones removed): the same
-    verdicts and the same labels left alive."""
+    verdicts and the same labels left alive. Odd seeds give the labels cut parities: a label odd in a cut the
+    other is even in counts that cut's dual less."""
     from solvers.exact._pricing.labels import _covers, _dominated, _new_segments, _prize_bits, _seg_insert
 
     rng = np.random.default_rng(seed)
@@ -78,6 +79,13 @@ def test_segments_hold_the_labels_the_linked_lists_hold(seed):
     prize = rng.uniform(-1, 2, n)
     pos, ppos = _prize_bits(prize, n, W)
     lL, lP, lU = np.empty(cap), np.empty(cap), np.empty((cap, W), dtype=np.uint64)
+    lC = np.zeros((cap, 1), dtype=np.uint64)
+    sig = np.zeros(64)
+    sig[:3] = [0.0, 1.5, 4.0] if seed % 2 else 0.0
+
+    def pen(a, b):  # the duals of the cuts odd in a and even in b
+        return sum(sig[k] for k in range(3) if (int(a[0]) >> k) & 1 and not (int(b[0]) >> k) & 1)
+
     lists: list[list[int]] = [[] for _ in range(n)]  # the reference store
     s0, sn, sc, sL, sP, sI, end = _new_segments(n, 2)  # small segments: they move and the pool grows
     alive2 = np.zeros(cap, dtype=bool)
@@ -86,12 +94,15 @@ def test_segments_hold_the_labels_the_linked_lists_hold(seed):
         x = int(rng.integers(0, n))
         L1, P1 = float(rng.integers(0, 30)), float(rng.integers(0, 30))
         U = np.array([rng.integers(0, 32)], dtype=np.uint64)
-        skip = bool(seed % 2)
+        C = np.array([rng.integers(0, 8) if seed % 2 else 0], dtype=np.uint64)
+        skip = bool(seed % 3 == 1)
         d1 = any(
-            lL[e] <= L1 and lP[e] >= P1 and _covers(lU[e], U, W, skip, lL[e] + 0.5 <= L1, lP[e] - P1, pos, ppos)
+            lL[e] <= L1
+            and lP[e] - pen(lC[e], C) >= P1
+            and _covers(lU[e], U, W, skip, lL[e] + 0.5 <= L1, lP[e] - pen(lC[e], C) - P1, pos, ppos)
             for e in lists[x]
         )
-        d2, _w = _dominated(x, L1, P1, U, s0, sn, sL, sP, sI, lU, alive2, W, skip, 0.5, pos, ppos)
+        d2, _w = _dominated(x, L1, P1, U, C, s0, sn, sL, sP, sI, lU, lC, sig, alive2, W, skip, 0.5, pos, ppos)
         assert d1 == d2
         if d1:
             continue
@@ -99,10 +110,12 @@ def test_segments_hold_the_labels_the_linked_lists_hold(seed):
             e
             for e in lists[x]
             if not (
-                L1 <= lL[e] and P1 >= lP[e] and _covers(U, lU[e], W, skip, L1 + 0.5 <= lL[e], P1 - lP[e], pos, ppos)
+                L1 <= lL[e]
+                and P1 - pen(C, lC[e]) >= lP[e]
+                and _covers(U, lU[e], W, skip, L1 + 0.5 <= lL[e], P1 - pen(C, lC[e]) - lP[e], pos, ppos)
             )
         ]
-        lL[count], lP[count], lU[count] = L1, P1, U
+        lL[count], lP[count], lU[count], lC[count] = L1, P1, U, C
         lists[x].append(count)
         alive2[count] = True
         sL, sP, sI, end = _seg_insert(x, L1, P1, count, s0, sn, sc, sL, sP, sI, end)

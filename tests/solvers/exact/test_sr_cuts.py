@@ -1,0 +1,209 @@
+"""Subset-row cuts in branch-and-price: the pricing kernels with cut duals against brute force, the separation
+against the cuts' definition, and ``bnp`` with cuts against the brute-force optimum."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+import mssbcr
+from mssbcr import Status
+
+
+def _cut_case(seed: int):
+    """A local pricing graph of 3..7 vertices (metric with positive prizes for even seeds, else a non-metric
+    integer matrix with prizes of both signs) and 1..5 random three-vertex cuts with duals."""
+    from solvers.exact._common import shortest_paths
+
+    rng = np.random.default_rng(900 + seed)
+    n = int(rng.integers(3, 8))
+    if seed % 2 == 0:
+        pts = rng.random((n + 2, 2))
+        full = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+        prize, budget, skip = rng.uniform(0.05, 1.0, n), float(rng.uniform(1.0, 3.0)), 1e-12
+    else:
+        full = rng.integers(0, 6, size=(n + 2, n + 2)).astype(float)
+        np.fill_diagonal(full, 0.0)
+        prize, budget, skip = rng.uniform(-0.5, 1.0, n), float(rng.integers(4, 16)), -1.0
+    sp = shortest_paths(full)
+    cc = full[2:, 2:].copy()
+    np.fill_diagonal(cc, np.inf)
+    C = int(rng.integers(1, 6))
+    sets = [tuple(sorted(rng.choice(n, 3, replace=False).tolist())) for _ in range(C)]
+    duals = rng.uniform(0.0, 0.8, C)
+    g = (full[0, 2:].copy(), cc, full[2:, 1].copy(), sp[2:, 2:].copy(), sp[2:, 1].copy(), sp[0, 2:].copy(), prize)
+    return g, budget, skip, sets, duals
+
+
+def _value(route, prize, sets, duals) -> float:
+    """A route's reduced prize with the cuts' payments: ``sigma * floor(visits to S / 2)`` per cut."""
+    pay = sum(d * (sum(route.count(v) for v in S) // 2) for S, d in zip(sets, duals, strict=True))
+    return float(sum(prize[list(route)])) - pay
+
+
+def _best_route(g, budget, sets, duals) -> float:
+    cs, cc, ce, _sp, _tail, _head, prize = g
+    n = len(cs)
+    best = 0.0
+    for k in range(1, n + 1):
+        for perm in itertools.permutations(range(n), k):
+            L = cs[perm[0]] + sum(cc[a, b] for a, b in itertools.pairwise(perm)) + ce[perm[-1]]
+            if L <= budget:
+                best = max(best, _value(list(perm), prize, sets, duals))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_pricing_with_cut_duals_finds_the_best_route(seed):
+    """Both kernels, with parity states per cut, find the best elementary route's prize net of the cut payments
+    (metric with the skip rule, non-metric with negative prizes), every returned value is its route's, and a
+    search stopped early still bounds it."""
+    from solvers.exact._pricing import Graph, bidir_pricing, cut_bits, label_pricing, ng_bits
+
+    gt, budget, skip, sets, duals = _cut_case(seed)
+    g = Graph(*gt)
+    n = len(gt[0])
+    member = np.zeros((n, len(sets)), dtype=bool)
+    for c, S in enumerate(sets):
+        member[list(S), c] = True
+    cuts = cut_bits(member, duals)
+    truth = _best_route(gt, budget, sets, duals)
+    succ = np.tile(np.arange(n, dtype=np.int64), (n, 1))
+    stop = np.zeros(1, dtype=np.int64)
+    ng = ng_bits(np.ones((n, n), dtype=bool))
+    for qb in (0, 64):
+        for out in (
+            label_pricing(g, budget, 0.0, succ, n, 4, 10**8, 10**6, skip, ng, stop, qb, cuts),
+            bidir_pricing(g, budget, 0.0, 4, 10**8, 10**6, skip, ng, stop, qb, cuts),
+        ):
+            vals, routes, m, ub, _, complete, _ = out
+            assert complete
+            assert ub == pytest.approx(truth, abs=1e-12)
+            assert (vals[:m].max() if m else 0.0) == pytest.approx(truth, abs=1e-12)
+            for q in range(m):
+                route = [int(v) for v in routes[q][routes[q] >= 0]]
+                assert vals[q] == pytest.approx(_value(route, gt[6], sets, duals), abs=1e-12)
+    halted = np.ones(1, dtype=np.int64)
+    assert bidir_pricing(g, budget, 0.0, 4, 10**8, 10**6, skip, ng, halted, 64, cuts)[3] >= truth - 1e-12
+    # without the cuts' duals the best is at least as good (payments only lower a route's prize)
+    plain = bidir_pricing(g, budget, 0.0, 4, 10**8, 10**6, skip, ng, stop)[3]
+    assert plain >= truth - 1e-12
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_separation_finds_exactly_the_violated_triples(seed):
+    """``_violated`` against the cut's definition over every triple, and ``separate``'s choice: violated cuts
+    only, most violated first, none already known, each node in at most ``PER_NODE``."""
+    from solvers.exact.bnp.cuts import MIN_VIOLATION, PER_NODE, _violated, separate
+
+    rng = np.random.default_rng(seed)
+    n = 9
+    routes = [tuple(rng.choice(n, int(rng.integers(1, 5)), replace=False).tolist()) for _ in range(12)]
+    if seed % 2:
+        routes.append((0, 1, 0))  # a cyclic ng-route: node 0 counts twice
+    lam = rng.choice([0.0, 0.5, 1 / 3, 2 / 3, 1.0], len(routes))
+    A = np.zeros((len(routes), n), dtype=np.int64)
+    for r, route in enumerate(routes):
+        for i in route:
+            A[r, i] += 1
+    triples, vals = _violated(A, lam, 0.0)
+    truth = {}
+    for S in itertools.combinations(range(n), 3):
+        v = sum(x * (sum(route.count(i) for i in S) // 2) for route, x in zip(routes, lam, strict=True))
+        if v > 1.0:
+            truth[S] = v
+    got = {tuple(int(i) for i in t): v for t, v in zip(triples, vals, strict=True)}
+    assert got.keys() == truth.keys()
+    for S, v in truth.items():
+        assert got[S] == pytest.approx(v, abs=1e-12)
+    known = set(list(truth)[:1])
+    out = separate(routes, lam, known, 1000)
+    assert all(S not in known and truth.get(S, 0.0) > 1.0 + MIN_VIOLATION for S in out)
+    assert [truth[S] for S in out] == sorted((truth[S] for S in out), reverse=True)
+    counts = {}
+    for S in out:
+        for i in S:
+            counts[i] = counts.get(i, 0) + 1
+    assert max(counts.values(), default=0) <= PER_NODE
+    if truth and any(v > 1.0 + MIN_VIOLATION for S, v in truth.items() if S not in known):
+        assert out  # something violated enough is found
+
+
+def test_cut_rows_hold_every_columns_coefficient():
+    """A cut row added after columns holds their coefficients, and a column added after the cut gets its own:
+    ``floor(visits to S / 2)``, read back from the master LP."""
+    from solvers.exact.bnp import BnpParams
+    from solvers.exact.bnp.core import _BranchAndPrice
+
+    rng = np.random.default_rng(3)
+    inst = mssbcr.Instance(
+        depots=rng.random((1, 2)), nodes=rng.random((8, 2)), rewards=np.ones(8), budgets=[10.0, 10.0]
+    )
+    bp = _BranchAndPrice(inst, BnpParams(ng_size=1), mssbcr.Deadline.after(None), 0)
+    before = [(0, 1, 2), (1, 3), (4,), (2, 0)]
+    bp.add_columns(0, before)
+    bp.add_cuts([(0, 1, 2), (2, 3, 4)])
+    after = [(0, 2, 1, 3), (3, 4, 5), (1, 5)]
+    bp.add_columns(0, after)
+    lp = bp.h.getLp()
+    starts, index, value = (np.asarray(a) for a in (lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_))
+    for route in before + after:
+        col = bp.col_keys[(0, route)]
+        part = slice(starts[col], starts[col + 1])
+        rows = dict(zip(index[part].tolist(), value[part].tolist(), strict=True))
+        for k, S in enumerate(bp.cuts):
+            want = sum(route.count(i) for i in S) // 2
+            assert rows.get(bp.N + bp.T + k, 0.0) == want, (route, S)
+        assert bp.cut_coefficients(route) == [
+            (k, float(sum(route.count(i) for i in S) // 2))
+            for k, S in enumerate(bp.cuts)
+            if sum(route.count(i) for i in S) >= 2
+        ]
+
+
+# seeds of exact_instances.random_instance (M = 2 + seed % 3, N = 15 + seed % 11, the kind by seed % 4) whose
+# roots separate cuts; 1, 9, 10 and 37 are roots the cuts lower (51 of 120 seeds separate, all agree offline)
+CUT_SEEDS = [1, 7, 9, 10, 11, 19, 31, 37]
+
+
+@pytest.mark.parametrize("seed", CUT_SEEDS)
+def test_bnp_with_cuts_agrees_with_bnp_without(seed):
+    from exact_instances import random_instance
+
+    kind = dict(open_paths=seed % 4 == 1, shared_depot=seed % 4 == 2, non_metric=seed % 4 == 3)
+    inst = random_instance(2 + seed % 3, 15 + seed % 11, seed, **kind)
+    cut = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, sr_cuts=60, sr_per_round=10)
+    plain = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, sr_cuts=0)
+    assert cut.stats["sr_cuts"] > 0
+    assert cut.status is Status.OPTIMAL and plain.status is Status.OPTIMAL
+    assert cut.reward == pytest.approx(plain.reward, rel=1e-9)
+    assert cut.stats["root_bound"] <= plain.stats["root_bound"] + 1e-7  # (both are bounds on the same optimum)
+    assert cut.stats["root_bound"] >= plain.reward - 1e-7
+
+
+def test_cuts_tighten_roots():
+    from exact_instances import random_instance
+
+    lower = 0
+    for seed in (1, 9, 10, 37):
+        kind = dict(open_paths=seed % 4 == 1, shared_depot=seed % 4 == 2, non_metric=seed % 4 == 3)
+        inst = random_instance(2 + seed % 3, 15 + seed % 11, seed, **kind)
+        cut = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, sr_cuts=60, sr_per_round=10)
+        plain = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, sr_cuts=0)
+        lower += cut.stats["root_bound"] < plain.stats["root_bound"] - 1e-6
+    assert lower >= 3
+
+
+@pytest.mark.parametrize("seed", [71, 166, 398])
+def test_bnp_with_cuts_agrees_with_bruteforce(seed):
+    """Small instances (explicit non-metric matrices among them) whose roots separate cuts: the brute-force
+    optimum."""
+    from test_bnp import _random_small
+
+    inst = _random_small(seed)
+    res = mssbcr.solve(inst, method="bnp", time_limit=30, warm_start=False, root_mip=False, sr_cuts=50, dive=False)
+    assert res.stats.get("sr_cuts", 0) > 0
+    assert res.status is Status.OPTIMAL
+    assert res.reward == pytest.approx(mssbcr.solve(inst, method="bruteforce").reward, rel=1e-9, abs=1e-12)
