@@ -79,7 +79,9 @@ class BnpParams(ExactParams):
     - ``sr_cuts``: subset-row cuts (rank-1, three nodes, multiplier 1/2, full memory; :mod:`.cuts`) the root
       may add to the master, separated each time its column generation converges, at most ``sr_per_round`` a
       time, until none is violated by 0.05 or this many are in, within the first half of the time limit
-      (:data:`SR_TIME_SHARE`; default 100); 0: none.
+      (:data:`SR_TIME_SHARE`); default 0: none (with 100 they prove TOP p4.4.l, p4.4.p and p4.3.j at 60 s, but
+      every cut makes the pricing costlier and ⟨5,50⟩ and the two-agent TOP files lose time and proofs:
+      ``FORMULATION.md``, "subset-row cuts").
     - ``sr_per_round``: most cuts one separation adds (default 20).
     - ``compact_nodes``: instances with at most this many reachable nodes (or up to
       :data:`COMPACT_LONG_NODES` with a warm-start route of :data:`COMPACT_LONG_ROUTE` nodes or more) hand the
@@ -105,7 +107,7 @@ class BnpParams(ExactParams):
     ng_memory: str = "call"
     enumeration_gap: float = 0.0
     enumeration_labels: int = 2_000_000
-    sr_cuts: int = 100
+    sr_cuts: int = 0
     sr_per_round: int = 20
 
     def __post_init__(self) -> None:

@@ -85,8 +85,7 @@ def test_random_small_agrees_with_bruteforce(seed):
 def test_arc_branching_is_exercised():
     # an instance whose node branching leaves a fractional arc (rare: one of the first 3,000 seeds with the
     # pricing's shortest-first label order; which one depends on the order in which ties among routes arrive)
-    # (without cuts: the root's subset-row cuts leave this one nothing to branch on)
-    res = mssbcr.solve(_random_small(2520), method="bnp", time_limit=30, warm_start=False, root_mip=False, sr_cuts=0)
+    res = mssbcr.solve(_random_small(2520), method="bnp", time_limit=30, warm_start=False, root_mip=False)
     assert res.stats.get("branch_arc", 0) >= 1 and res.status is Status.OPTIMAL
 
 
@@ -357,7 +356,7 @@ LIFT_SEEDS = [7, 18, 71, 75, 150, 355]
 def test_lifted_pricing_thresholds_agree_with_bruteforce(seed):
     inst = _random_small(seed)
     oracle = mssbcr.solve(inst, method="bruteforce")
-    res = mssbcr.solve(inst, method="bnp", time_limit=30, ng_size=1, sr_cuts=0)  # (cuts close the root here)
+    res = mssbcr.solve(inst, method="bnp", time_limit=30, ng_size=1)
     assert res.stats.get("lifted_rounds", 0) > 0
     assert res.status is Status.OPTIMAL, res.summary()
     assert res.reward == pytest.approx(oracle.reward, rel=1e-9, abs=1e-12)

@@ -84,14 +84,7 @@ def test_a_root_closed_by_enumeration_certifies_the_optimum(inst):
     assert oracle.status is Status.OPTIMAL
     # no warm start and no incumbent search: the root leaves a gap that only the enumeration closes
     res = mssbcr.solve(
-        inst,
-        method="bnp",
-        time_limit=60,
-        enumeration_gap=1.0,
-        warm_start=False,
-        root_mip=False,
-        dive=False,
-        sr_cuts=0,  # (the cuts close some of these roots themselves)
+        inst, method="bnp", time_limit=60, enumeration_gap=1.0, warm_start=False, root_mip=False, dive=False
     )
     assert res.status is Status.OPTIMAL, res.summary()
     assert res.reward == pytest.approx(oracle.reward, rel=1e-9)
