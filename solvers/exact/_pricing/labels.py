@@ -262,8 +262,8 @@ def _grow_sets(lU):
 
 
 @njit(cache=True, nogil=True)
-def _store(c, x, L1, P1, B1, parent, Unew, lv, lL, lP, lB, lpar, lalive, lU):
-    """Write label ``c``."""
+def _store(c, x, L1, P1, B1, parent, Unew, lv, lL, lP, lB, lpar, lalive, lU, Cnew, lC):
+    """Write label ``c`` (its cut parities ``Cnew`` into ``lC``)."""
     lv[c] = x
     lL[c] = L1
     lP[c] = P1
@@ -272,6 +272,7 @@ def _store(c, x, L1, P1, B1, parent, Unew, lv, lL, lP, lB, lpar, lalive, lU):
     lalive[c] = True
     for w in range(Unew.shape[0]):
         lU[c, w] = Unew[w]
+    lC[c] = Cnew
 
 
 @njit(cache=True, nogil=True)

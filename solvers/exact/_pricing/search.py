@@ -155,9 +155,8 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
     """The labelling on ``g``: labels of length <= ``half`` from the depot, each route closed at creation when it
     fits entered into the K best ``kv`` (``backward``: as a pair's backward label); the depot extends to every
     vertex, a label at ``v`` to every vertex when ``full``, else to ``succ[v, :nsucc]``; ``track_v``: keep the
-    visits apart from ``U``; ``ng``: see the module docstring; ``cS``, ``sig``: the subset-row cuts (each label
-    keeps the parity of its visits to each cut's set, ``lC``, and pays the cut's dual at every second visit).
-    Returns the store, the threshold and completion."""
+    visits apart from ``U``; ``ng``, ``cS``, ``sig`` (the cuts: labels keep parities ``lC``): see the module
+    docstring. Returns the store, the threshold and completion."""
     cs, cc, ce, sp, tail, prize = g.cs, g.cc, g.ce, g.sp, g.tail, g.prize
     n = cs.shape[0]
     W, one = max(1, (n + 63) // 64), np.uint64(1)
@@ -166,9 +165,7 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
     uord, uval = _reach_order(sp, tail, n)
     cap = 1024
     lv, lL, lP, lB, lpar, lalive, lU, lV = _new_store(cap, W, track_v)
-    Wc = cS.shape[1]
-    lC = np.empty((cap, Wc), dtype=np.uint64)  # the labels' cut parities
-    Cnew, zeroC = np.empty(Wc, dtype=np.uint64), np.zeros(Wc, dtype=np.uint64)
+    lC, Cnew, zeroC = np.empty((cap, cS.shape[1]), np.uint64), np.empty(cS.shape[1], np.uint64), np.zeros_like(cS[0])
     hk, hi, hs = np.empty(cap), np.empty(cap, dtype=np.int32), 0  # the labels to extend, shortest first
     s0, sn, sc, sL, sP, sI, send = _new_segments(n, 16)
     count, kth, work, complete, ptr = 0, kth0, 0, True, -1
@@ -188,8 +185,7 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
                 break
             _, _, hs = _heap_pop(hk, hi, hs)
             v0, L0, P0, U0, C0 = lv[ptr], lL[ptr], lP[ptr], lU[ptr], lC[ptr]
-            if track_v:
-                V0 = lV[ptr]
+            V0 = lV[ptr] if track_v else V0
         every = v0 < 0 or full
         for k in range(n if every else nsucc):
             x = k if every else succ[v0, k]
@@ -212,8 +208,7 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
             B1 = P1 + rest + 1e-11 * (abs(P1) + rest + 1.0)  # bounds sum in another order: a margin
             if B1 <= kth:
                 continue
-            for w in range(Wc):
-                Cnew[w] = C0[w] ^ cS[x, w]
+            Cnew[:] = C0 ^ cS[x]
             dominated, dwork = _dominated(x, L1, P1, Unew, Cnew, s0, sn, sL, sP, sI, lU, lC, sig, lalive, W, skip,
                                           nskip, pos, ppos)
             work += dwork
@@ -227,8 +222,7 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
                 cap = 2 * cap
             c = count
             count += 1
-            _store(c, x, L1, P1, B1, ptr, Unew, lv, lL, lP, lB, lpar, lalive, lU)
-            lC[c, :] = Cnew
+            _store(c, x, L1, P1, B1, ptr, Unew, lv, lL, lP, lB, lpar, lalive, lU, Cnew, lC)
             sL, sP, sI, send = _seg_insert(x, L1, P1, c, s0, sn, sc, sL, sP, sI, send)
             if track_v:
                 lV[c, :] = Vnew
