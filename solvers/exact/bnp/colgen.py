@@ -34,6 +34,7 @@ class ColumnGeneration:
     ng_live: bool
     lp_value: float
     separating: bool
+    allow_cuts: bool
     deadline: Deadline
     cuts: list[tuple[int, int, int]]
     n_art: int
@@ -142,10 +143,11 @@ class ColumnGeneration:
 
     def _cuts_in(self, x: np.ndarray) -> bool:
         """Whether subset-row cuts that the converged LP ``x`` violates were added (only while the tree lets this
-        node separate, up to ``sr_cuts`` in all, ``sr_per_round`` a round, and only in the first
+        node separate, with integer rewards unless ``sr_fractional``, not on an instance the compact MILP may take
+        over, up to ``sr_cuts`` in all, ``sr_per_round`` a round, and only in the first
         :data:`~.params.SR_TIME_SHARE` of the time limit): column generation goes on."""
         room = int(self.prm.sr_cuts) - len(self.cuts)
-        if not self.separating or room <= 0:
+        if not (self.separating and self.allow_cuts) or room <= 0 or not (self.int_rewards or self.prm.sr_fractional):
             return False
         dl = self.deadline
         if dl.seconds is not None and dl.elapsed() > SR_TIME_SHARE * dl.seconds:

@@ -55,6 +55,7 @@ class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal, Enumeration):
         self.cuts: list[tuple[int, int, int]] = []  # subset-row cuts (:mod:`.cuts`), rows N + T + k of the master
         self.node_cuts: dict[int, list[int]] = {}
         self.separating = False  # the tree sets it while a node may separate cuts (the root)
+        self.allow_cuts = True  # False: none this solve (an instance the compact MILP may take over)
         self.n_art = N  # columns 0..N-1 are the artificial columns of the node rows
         self.stats: dict[str, Any] = {
             "types": self.T,

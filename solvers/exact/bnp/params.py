@@ -79,9 +79,14 @@ class BnpParams(ExactParams):
     - ``sr_cuts``: subset-row cuts (rank-1, three nodes, multiplier 1/2, full memory; :mod:`.cuts`) the root
       may add to the master, separated each time its column generation converges, at most ``sr_per_round`` a
       time, until none is violated by 0.05 or this many are in, within the first half of the time limit
-      (:data:`SR_TIME_SHARE`); default 0: none (with 100 they prove TOP p4.4.l, p4.4.p and p4.3.j at 60 s, but
-      every cut makes the pricing costlier and ⟨5,50⟩ and the two-agent TOP files lose time and proofs:
+      (:data:`SR_TIME_SHARE`; default 100); 0: none. Not on an instance that may go to the compact MILP
+      (``compact_nodes``: the cuts' re-convergence runs past its share; TOP p3.2.m, p3.3.o/s/t were lost that
+      way). Only where every reward is an integer, unless
+      ``sr_fractional``: there the bound is floored, so a root the cuts bring within one unit of the incumbent
+      is a proof (TOP set 4 at 60 s: 35 proven against 32); with real rewards the tree must close the gap
+      anyway and every cut makes its pricing costlier (⟨5,50⟩: summed time 75 s to 156 s, one proof lost;
       ``FORMULATION.md``, "subset-row cuts").
+    - ``sr_fractional``: separate the cuts also when some reward is not an integer (default False).
     - ``sr_per_round``: most cuts one separation adds (default 20).
     - ``compact_nodes``: instances with at most this many reachable nodes (or up to
       :data:`COMPACT_LONG_NODES` with a warm-start route of :data:`COMPACT_LONG_ROUTE` nodes or more) hand the
@@ -107,8 +112,9 @@ class BnpParams(ExactParams):
     ng_memory: str = "call"
     enumeration_gap: float = 0.0
     enumeration_labels: int = 2_000_000
-    sr_cuts: int = 0
+    sr_cuts: int = 100
     sr_per_round: int = 20
+    sr_fractional: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -129,6 +135,7 @@ class BnpParams(ExactParams):
         check_int("slice_work", self.slice_work, 0, 2**60, numpy=True)
         check_int("sr_cuts", self.sr_cuts, 0, 100_000, numpy=True)
         check_int("sr_per_round", self.sr_per_round, 1, 100_000, numpy=True)
+        check_bool("sr_fractional", self.sr_fractional)
         gap = self.enumeration_gap
         if isinstance(gap, bool) or not isinstance(gap, int | float) or not 0.0 <= gap <= 1.0:
             raise InvalidParameterError(f"enumeration_gap must be a number in [0, 1], got {gap!r}")

@@ -103,6 +103,8 @@ def run(
     reachable = int(reach(bp.types, bp.N).sum())
     longest = max((len(t) for t in state.best.tours), default=0) if state.best is not None else 0
     handover = deadline.limited and _may_hand_over(reachable, longest, prm.compact_nodes)
+    # no cuts where the compact MILP may take over: their re-convergence would run past its short share
+    bp.allow_cuts = not handover
     # branch-and-price alone for a share of the limit (a child deadline) before a hand-over
     tree.run(deadline.share(COMPACT_SHARE) if handover else deadline)
     final = tree.final_bound()

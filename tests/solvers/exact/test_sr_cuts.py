@@ -174,8 +174,17 @@ def test_bnp_with_cuts_agrees_with_bnp_without(seed):
 
     kind = dict(open_paths=seed % 4 == 1, shared_depot=seed % 4 == 2, non_metric=seed % 4 == 3)
     inst = random_instance(2 + seed % 3, 15 + seed % 11, seed, **kind)
-    cut = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, sr_cuts=60, sr_per_round=10)
-    plain = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, sr_cuts=0)
+    cut = mssbcr.solve(
+        inst,
+        method="bnp",
+        time_limit=60,
+        warm_start=False,
+        compact_nodes=0,
+        sr_cuts=60,
+        sr_per_round=10,
+        sr_fractional=True,
+    )
+    plain = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, compact_nodes=0, sr_cuts=0)
     assert cut.stats["sr_cuts"] > 0
     assert cut.status is Status.OPTIMAL and plain.status is Status.OPTIMAL
     assert cut.reward == pytest.approx(plain.reward, rel=1e-9)
@@ -190,8 +199,17 @@ def test_cuts_tighten_roots():
     for seed in (1, 9, 10, 37):
         kind = dict(open_paths=seed % 4 == 1, shared_depot=seed % 4 == 2, non_metric=seed % 4 == 3)
         inst = random_instance(2 + seed % 3, 15 + seed % 11, seed, **kind)
-        cut = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, sr_cuts=60, sr_per_round=10)
-        plain = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, sr_cuts=0)
+        cut = mssbcr.solve(
+            inst,
+            method="bnp",
+            time_limit=60,
+            warm_start=False,
+            compact_nodes=0,
+            sr_cuts=60,
+            sr_per_round=10,
+            sr_fractional=True,
+        )
+        plain = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, compact_nodes=0, sr_cuts=0)
         lower += cut.stats["root_bound"] < plain.stats["root_bound"] - 1e-6
     assert lower >= 3
 
@@ -203,7 +221,41 @@ def test_bnp_with_cuts_agrees_with_bruteforce(seed):
     from test_bnp import _random_small
 
     inst = _random_small(seed)
-    res = mssbcr.solve(inst, method="bnp", time_limit=30, warm_start=False, root_mip=False, sr_cuts=50, dive=False)
+    res = mssbcr.solve(
+        inst,
+        method="bnp",
+        time_limit=30,
+        warm_start=False,
+        compact_nodes=0,
+        root_mip=False,
+        sr_cuts=50,
+        dive=False,
+        sr_fractional=True,
+    )
     assert res.stats.get("sr_cuts", 0) > 0
     assert res.status is Status.OPTIMAL
     assert res.reward == pytest.approx(mssbcr.solve(inst, method="bruteforce").reward, rel=1e-9, abs=1e-12)
+
+
+def test_cuts_by_default_only_with_integer_rewards():
+    """By default the root separates cuts where every reward is an integer (the floored bound turns a root within
+    one unit into a proof), not where some reward is real (``sr_fractional`` separates them there too), and not on
+    an instance that may go to the compact MILP (``compact_nodes=0`` here, else this one would)."""
+    from exact_instances import random_instance
+
+    inst = random_instance(2 + 37 % 3, 15 + 37 % 11, 37, open_paths=True)  # a root the cuts lower (above)
+    real = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, compact_nodes=0)
+    assert "sr_cuts" not in real.stats
+    assert (
+        mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, compact_nodes=0, sr_fractional=True).stats[
+            "sr_cuts"
+        ]
+        > 0
+    )
+    whole = inst.replace(rewards=np.round(10 * np.asarray(inst.rewards)))
+    res = mssbcr.solve(whole, method="bnp", time_limit=60, warm_start=False, compact_nodes=0)
+    plain = mssbcr.solve(whole, method="bnp", time_limit=60, warm_start=False, compact_nodes=0, sr_cuts=0)
+    assert res.stats.get("sr_cuts", 0) > 0 and "sr_cuts" not in plain.stats
+    assert res.status is Status.OPTIMAL and res.reward == pytest.approx(plain.reward)
+    # an instance the compact MILP may take over (at most compact_nodes reachable nodes, a time limit): none
+    assert "sr_cuts" not in mssbcr.solve(whole, method="bnp", time_limit=60, warm_start=False).stats
