@@ -144,16 +144,22 @@ class ColumnGeneration:
     def _cuts_in(self, x: np.ndarray) -> bool:
         """Whether subset-row cuts that the converged LP ``x`` violates were added (only while the tree lets this
         node separate, with integer rewards unless ``sr_fractional``, not on an instance the compact MILP may take
-        over, up to ``sr_cuts`` in all, ``sr_per_round`` a round, and only in the first
-        :data:`~.params.SR_TIME_SHARE` of the time limit): column generation goes on."""
+        over nor where the first converged root's fractional routes average over ``sr_max_route`` nodes, up to
+        ``sr_cuts`` in all, ``sr_per_round`` a round, and only in the first :data:`~.params.SR_TIME_SHARE` of
+        the time limit): column generation goes on."""
         room = int(self.prm.sr_cuts) - len(self.cuts)
         if not (self.separating and self.allow_cuts) or room <= 0 or not (self.int_rewards or self.prm.sr_fractional):
             return False
         dl = self.deadline
         if dl.seconds is not None and dl.elapsed() > SR_TIME_SHARE * dl.seconds:
             return False  # the rest of the time is the tree's (each cut makes every later pricing costlier)
-        from .cuts import separate
+        from .cuts import route_nodes, separate
 
+        if not self.cuts:  # the first converged root decides for the solve: long routes, no cuts
+            self.stats["sr_route_nodes"] = nodes = round(route_nodes(self.col_route, x[self.n_art :]), 2)
+            if nodes > self.prm.sr_max_route:
+                self.allow_cuts = False
+                return False
         t0 = time.perf_counter()
         found = separate(self.col_route, x[self.n_art :], set(self.cuts), min(room, int(self.prm.sr_per_round)))
         self.add_cuts(found)

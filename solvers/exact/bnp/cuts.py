@@ -51,6 +51,12 @@ def _violated(A, x, eps):
     return out[:m], val[:m]
 
 
+def route_nodes(routes: list[tuple[int, ...]], lam: np.ndarray) -> float:
+    """The mean number of visits of the fractional columns of ``lam`` (0 without any)."""
+    frac = [c for c in np.flatnonzero((lam > 1e-9) & (lam < 1.0 - 1e-6)) if c < len(routes)]
+    return float(np.mean([len(routes[c]) for c in frac])) if frac else 0.0
+
+
 def separate(routes: list[tuple[int, ...]], lam: np.ndarray, known: set, limit: int) -> list[tuple[int, int, int]]:
     """Up to ``limit`` subset-row cuts the master LP's column values ``lam`` (over the pool's ``routes``) violate
     by more than :data:`MIN_VIOLATION`, most violated first, none in ``known``, each node in at most

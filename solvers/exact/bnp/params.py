@@ -87,6 +87,10 @@ class BnpParams(ExactParams):
       anyway and every cut makes its pricing costlier (⟨5,50⟩: summed time 75 s to 156 s, one proof lost;
       ``FORMULATION.md``, "subset-row cuts").
     - ``sr_fractional``: separate the cuts also when some reward is not an integer (default False).
+    - ``sr_max_route``: no cuts in a solve whose first converged root LP's fractional routes visit more than this
+      many nodes on average (default 20): a cut's parity, once odd, splits the labels for the rest of a route, so
+      the pricing's cost grows with the routes' length (TOP p4.2.h, routes of 27 nodes: a call 5 times slower,
+      the proof lost; p5.2.t, p5.3.z lost too).
     - ``sr_per_round``: most cuts one separation adds (default 20).
     - ``compact_nodes``: instances with at most this many reachable nodes (or up to
       :data:`COMPACT_LONG_NODES` with a warm-start route of :data:`COMPACT_LONG_ROUTE` nodes or more) hand the
@@ -115,6 +119,7 @@ class BnpParams(ExactParams):
     sr_cuts: int = 100
     sr_per_round: int = 20
     sr_fractional: bool = False
+    sr_max_route: float = 20.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -136,6 +141,9 @@ class BnpParams(ExactParams):
         check_int("sr_cuts", self.sr_cuts, 0, 100_000, numpy=True)
         check_int("sr_per_round", self.sr_per_round, 1, 100_000, numpy=True)
         check_bool("sr_fractional", self.sr_fractional)
+        mr = self.sr_max_route
+        if isinstance(mr, bool) or not isinstance(mr, int | float) or not mr >= 0:
+            raise InvalidParameterError(f"sr_max_route must be a number >= 0, got {mr!r}")
         gap = self.enumeration_gap
         if isinstance(gap, bool) or not isinstance(gap, int | float) or not 0.0 <= gap <= 1.0:
             raise InvalidParameterError(f"enumeration_gap must be a number in [0, 1], got {gap!r}")
