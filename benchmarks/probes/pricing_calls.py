@@ -38,11 +38,11 @@ def capture(name: str, limit: float, calls: int) -> list[tuple]:
     seen: list[tuple] = []
     orig = P.Pricing._kernel
 
-    def keep(self, t, nodes, g, thr, exact, ng, deadline):
+    def keep(self, t, nodes, g, thr, exact, ng, deadline, *rest):  # (rest: the work slice and the cuts)
         if exact:
             skip = -1.0 if self.skip is None else float(self.skip)
             seen.append((tuple(g), float(thr), ng, float(self.types[t].relaxed), self.prm.columns_per_pricing, skip))
-        return orig(self, t, nodes, g, thr, exact, ng, deadline)
+        return orig(self, t, nodes, g, thr, exact, ng, deadline, *rest)
 
     P.Pricing._kernel = keep
     try:

@@ -180,12 +180,27 @@ def _bitsum(a, b, sig, flip):
 
 
 @njit(cache=True, nogil=True)
-def _dominated(x, L1, P1, Unew, Cnew, s0, sn, sL, sP, sI, lU, lC, sig, lalive, W, skip, nskip, pos, ppos):
+def _cut_step(C0, cS, x, sig, Cnew):
+    """The move to ``x`` of a label with cut parities ``C0``: the new parities into ``Cnew``; the duals paid (the
+    cuts whose parity the visit makes even)."""
+    pen = 0.0
+    for w in range(C0.shape[0]):
+        m = C0[w] & cS[x, w]
+        Cnew[w] = C0[w] ^ cS[x, w]
+        while m:
+            low = m & (~m + np.uint64(1))
+            pen += sig[w * 64 + _CTZ[((low * _DEBRUIJN) >> np.uint64(58))]]
+            m ^= low
+    return pen
+
+
+@njit(cache=True, nogil=True)
+def _dominated(x, L1, P1, Unew, Cnew, s0, sn, sL, sP, sI, lU, lC, sig, lalive, W, skip, nskip, pos, ppos, anycut):
     """Dominance of a new label ``(x, L1, P1, Unew, cut states Cnew)`` against the labels at ``x`` (the per-vertex
     lists of :func:`_new_segments`): the labels it dominates leave the list (the last one, already scanned,
     takes the place) and are marked dead. A label with an odd count in a cut the other's count is even in may
-    pay that cut's dual once more on any completion: its prize counts less by that dual. Returns
-    ``(dominated, work)``."""
+    pay that cut's dual once more on any completion: its prize counts less by that dual (``anycut`` False: no cut
+    has a dual, the parities are not read). Returns ``(dominated, work)``."""
     work = 0
     a = s0[x]
     k = sn[x]
@@ -196,12 +211,12 @@ def _dominated(x, L1, P1, Unew, Cnew, s0, sn, sL, sP, sI, lU, lC, sig, lalive, W
         Le, Pe = sL[q], sP[q]
         if Le <= L1 and Pe >= P1:
             e = sI[q]
-            slack = Pe - P1 - _bitsum(lC[e], Cnew, sig, True)
+            slack = Pe - P1 - (_bitsum(lC[e], Cnew, sig, True) if anycut else 0.0)
             if slack >= 0.0 and _covers(lU[e], Unew, W, skip, Le + nskip <= L1, slack, pos, ppos):
                 return True, work
         if L1 <= Le and P1 >= Pe:
             e = sI[q]
-            slack = P1 - Pe - _bitsum(Cnew, lC[e], sig, True)
+            slack = P1 - Pe - (_bitsum(Cnew, lC[e], sig, True) if anycut else 0.0)
             if slack >= 0.0 and _covers(Unew, lU[e], W, skip, L1 + nskip <= Le, slack, pos, ppos):
                 lalive[e] = False
                 last = a + sn[x] - 1

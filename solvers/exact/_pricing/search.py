@@ -16,6 +16,7 @@ from .labels import (
     _assemble,
     _best,
     _bitsum,
+    _cut_step,
     _dominated,
     _grow,
     _grow_sets,
@@ -165,7 +166,8 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
     uord, uval = _reach_order(sp, tail, n)
     cap = 1024
     lv, lL, lP, lB, lpar, lalive, lU, lV = _new_store(cap, W, track_v)
-    lC, Cnew, zeroC = np.empty((cap, cS.shape[1]), np.uint64), np.empty(cS.shape[1], np.uint64), np.zeros_like(cS[0])
+    lC, Cnew, zeroC = np.empty((cap, cS.shape[1]), np.uint64), np.zeros(cS.shape[1], np.uint64), np.zeros_like(cS[0])
+    anycut = sig.max() > 0.0  # (no cut: the parities stay 0 and nothing below touches them)
     hk, hi, hs = np.empty(cap), np.empty(cap, dtype=np.int32), 0  # the labels to extend, shortest first
     s0, sn, sc, sL, sP, sI, send = _new_segments(n, 16)
     count, kth, work, complete, ptr = 0, kth0, 0, True, -1
@@ -195,7 +197,7 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
             work += 1
             if not L1 <= half or not L1 + tail[x] <= budget:
                 continue
-            P1 = P0 + prize[x] - _bitsum(C0, cS[x], sig, False)  # a second visit to a cut's set pays its dual
+            P1 = P0 + prize[x] - (_cut_step(C0, cS, x, sig, Cnew) if anycut else 0.0)  # (an even parity pays)
             _kq, q = _qpath_at(qF, qdelta, qK, x, budget, L1)
             if P1 + q + 1e-11 * (abs(P1) + q + 1.0) <= kth:  # the q-path bound alone first: no set needed
                 continue
@@ -208,9 +210,8 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
             B1 = P1 + rest + 1e-11 * (abs(P1) + rest + 1.0)  # bounds sum in another order: a margin
             if B1 <= kth:
                 continue
-            Cnew[:] = C0 ^ cS[x]
             dominated, dwork = _dominated(x, L1, P1, Unew, Cnew, s0, sn, sL, sP, sI, lU, lC, sig, lalive, W, skip,
-                                          nskip, pos, ppos)
+                                          nskip, pos, ppos, anycut)
             work += dwork
             if dominated:
                 continue
@@ -294,6 +295,7 @@ def _join(
     n = cc.shape[0]
     W = fU.shape[1]
     bstart, blist, bmax = _by_vertex(bv, bP, balive, bcount, n)
+    anycut = sig.max() > 0.0
     for f in range(fcount):
         if not falive[f] or fB[f] <= kth:
             continue
@@ -321,7 +323,7 @@ def _join(
                         ok = False
                         break
                 if ok:
-                    val = Pf + bP[b] - _bitsum(fC[f], bC[b], sig, False)
+                    val = Pf + bP[b] - (_bitsum(fC[f], bC[b], sig, False) if anycut else 0.0)
                     if val > kth:
                         kth = _offer(kv, kf, kb, kth, val, f, b)
     return kth, work, True

@@ -102,7 +102,7 @@ def test_segments_hold_the_labels_the_linked_lists_hold(seed):
             and _covers(lU[e], U, W, skip, lL[e] + 0.5 <= L1, lP[e] - pen(lC[e], C) - P1, pos, ppos)
             for e in lists[x]
         )
-        d2, _w = _dominated(x, L1, P1, U, C, s0, sn, sL, sP, sI, lU, lC, sig, alive2, W, skip, 0.5, pos, ppos)
+        d2, _w = _dominated(x, L1, P1, U, C, s0, sn, sL, sP, sI, lU, lC, sig, alive2, W, skip, 0.5, pos, ppos, seed % 2)
         assert d1 == d2
         if d1:
             continue

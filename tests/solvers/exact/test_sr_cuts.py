@@ -165,7 +165,7 @@ def test_cut_rows_hold_every_columns_coefficient():
 
 # seeds of exact_instances.random_instance (M = 2 + seed % 3, N = 15 + seed % 11, the kind by seed % 4) whose
 # roots separate cuts; 1, 9, 10 and 37 are roots the cuts lower (51 of 120 seeds separate, all agree offline)
-CUT_SEEDS = [1, 7, 9, 10, 11, 19, 31, 37]
+CUT_SEEDS = [1, 7, 9, 10, 11, 23, 31, 37]
 
 
 @pytest.mark.parametrize("seed", CUT_SEEDS)
