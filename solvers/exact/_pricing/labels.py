@@ -183,15 +183,9 @@ def _bitsum(a, b, sig, flip):
 def _cut_step(C0, cS, x, sig, Cnew):
     """The move to ``x`` of a label with cut parities ``C0``: the new parities into ``Cnew``; the duals paid (the
     cuts whose parity the visit makes even)."""
-    pen = 0.0
     for w in range(C0.shape[0]):
-        m = C0[w] & cS[x, w]
         Cnew[w] = C0[w] ^ cS[x, w]
-        while m:
-            low = m & (~m + np.uint64(1))
-            pen += sig[w * 64 + _CTZ[((low * _DEBRUIJN) >> np.uint64(58))]]
-            m ^= low
-    return pen
+    return _bitsum(C0, cS[x], sig, False)
 
 
 @njit(cache=True, nogil=True)

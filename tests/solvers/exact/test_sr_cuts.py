@@ -13,28 +13,17 @@ from mssbcr import Status
 
 
 def _cut_case(seed: int):
-    """A local pricing graph of 3..7 vertices (metric with positive prizes for even seeds, else a non-metric
-    integer matrix with prizes of both signs) and 1..5 random three-vertex cuts with duals."""
-    from solvers.exact._common import shortest_paths
+    """The local pricing graph of ``test_bnp._pricing_case`` (3..7 vertices, metric with positive prizes for even
+    seeds, else non-metric with prizes of both signs) and 1..5 random three-vertex cuts with duals."""
+    from test_bnp import _pricing_case
 
+    cs, cc, ce, sp, tail, head, prize, budget, skip = _pricing_case(seed)
     rng = np.random.default_rng(900 + seed)
-    n = int(rng.integers(3, 8))
-    if seed % 2 == 0:
-        pts = rng.random((n + 2, 2))
-        full = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
-        prize, budget, skip = rng.uniform(0.05, 1.0, n), float(rng.uniform(1.0, 3.0)), 1e-12
-    else:
-        full = rng.integers(0, 6, size=(n + 2, n + 2)).astype(float)
-        np.fill_diagonal(full, 0.0)
-        prize, budget, skip = rng.uniform(-0.5, 1.0, n), float(rng.integers(4, 16)), -1.0
-    sp = shortest_paths(full)
-    cc = full[2:, 2:].copy()
-    np.fill_diagonal(cc, np.inf)
+    n = len(cs)
     C = int(rng.integers(1, 6))
     sets = [tuple(sorted(rng.choice(n, 3, replace=False).tolist())) for _ in range(C)]
     duals = rng.uniform(0.0, 0.8, C)
-    g = (full[0, 2:].copy(), cc, full[2:, 1].copy(), sp[2:, 2:].copy(), sp[2:, 1].copy(), sp[0, 2:].copy(), prize)
-    return g, budget, skip, sets, duals
+    return (cs, cc, ce, sp, tail, head, prize), budget, skip, sets, duals
 
 
 def _value(route, prize, sets, duals) -> float:
@@ -168,23 +157,20 @@ def test_cut_rows_hold_every_columns_coefficient():
 CUT_SEEDS = [1, 7, 9, 10, 11, 23, 31, 37]
 
 
-@pytest.mark.parametrize("seed", CUT_SEEDS)
-def test_bnp_with_cuts_agrees_with_bnp_without(seed):
+def _with_and_without(seed: int):
+    """``bnp`` with cuts (whatever the rewards) and without them on the random instance of ``seed``."""
     from exact_instances import random_instance
 
     kind = dict(open_paths=seed % 4 == 1, shared_depot=seed % 4 == 2, non_metric=seed % 4 == 3)
     inst = random_instance(2 + seed % 3, 15 + seed % 11, seed, **kind)
-    cut = mssbcr.solve(
-        inst,
-        method="bnp",
-        time_limit=60,
-        warm_start=False,
-        compact_nodes=0,
-        sr_cuts=60,
-        sr_per_round=10,
-        sr_fractional=True,
-    )
-    plain = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, compact_nodes=0, sr_cuts=0)
+    common = dict(method="bnp", time_limit=60, warm_start=False, compact_nodes=0)
+    cut = mssbcr.solve(inst, **common, sr_cuts=60, sr_per_round=10, sr_fractional=True)
+    return cut, mssbcr.solve(inst, **common, sr_cuts=0)
+
+
+@pytest.mark.parametrize("seed", CUT_SEEDS)
+def test_bnp_with_cuts_agrees_with_bnp_without(seed):
+    cut, plain = _with_and_without(seed)
     assert cut.stats["sr_cuts"] > 0
     assert cut.status is Status.OPTIMAL and plain.status is Status.OPTIMAL
     assert cut.reward == pytest.approx(plain.reward, rel=1e-9)
@@ -193,23 +179,9 @@ def test_bnp_with_cuts_agrees_with_bnp_without(seed):
 
 
 def test_cuts_tighten_roots():
-    from exact_instances import random_instance
-
     lower = 0
     for seed in (1, 9, 10, 37):
-        kind = dict(open_paths=seed % 4 == 1, shared_depot=seed % 4 == 2, non_metric=seed % 4 == 3)
-        inst = random_instance(2 + seed % 3, 15 + seed % 11, seed, **kind)
-        cut = mssbcr.solve(
-            inst,
-            method="bnp",
-            time_limit=60,
-            warm_start=False,
-            compact_nodes=0,
-            sr_cuts=60,
-            sr_per_round=10,
-            sr_fractional=True,
-        )
-        plain = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, compact_nodes=0, sr_cuts=0)
+        cut, plain = _with_and_without(seed)
         lower += cut.stats["root_bound"] < plain.stats["root_bound"] - 1e-6
     assert lower >= 3
 
