@@ -92,15 +92,16 @@ def test_arc_branching_is_exercised():
 # ------------------------------------------------------------------------------------------------ pricing
 
 
-def _best_route(cs, cc, ce, prize, budget):
-    """Max prize over every elementary route start -> ... -> end of length <= budget (plain enumeration)."""
+def _best_route(cs, cc, ce, prize, budget, value=None):
+    """Max prize (or ``value(route)``) over every elementary route start -> ... -> end of length <= budget (plain
+    enumeration)."""
     n = len(cs)
     best = 0.0
     for k in range(1, n + 1):
         for perm in itertools.permutations(range(n), k):
             L = cs[perm[0]] + sum(cc[a, b] for a, b in itertools.pairwise(perm)) + ce[perm[-1]]
             if L <= budget:
-                best = max(best, float(sum(prize[list(perm)])))
+                best = max(best, float(sum(prize[list(perm)])) if value is None else value(list(perm)))
     return best
 
 

@@ -33,15 +33,11 @@ def _value(route, prize, sets, duals) -> float:
 
 
 def _best_route(g, budget, sets, duals) -> float:
+    """The best elementary route's reduced prize net of the cuts' payments (``test_bnp._best_route``)."""
+    from test_bnp import _best_route as best
+
     cs, cc, ce, _sp, _tail, _head, prize = g
-    n = len(cs)
-    best = 0.0
-    for k in range(1, n + 1):
-        for perm in itertools.permutations(range(n), k):
-            L = cs[perm[0]] + sum(cc[a, b] for a, b in itertools.pairwise(perm)) + ce[perm[-1]]
-            if L <= budget:
-                best = max(best, _value(list(perm), prize, sets, duals))
-    return best
+    return best(cs, cc, ce, prize, budget, lambda route: _value(route, prize, sets, duals))
 
 
 @pytest.mark.parametrize("seed", range(30))
