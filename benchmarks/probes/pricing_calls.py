@@ -1,8 +1,9 @@
 """Probe (issue #25): the exact pricing kernel of two checkouts on the same pricing calls.
 
 Runs ``bnp`` on a TOP file for ``--time-limit`` seconds with the current code, keeping every exact pricing
-call's arguments (the local graph at that call's duals, its threshold, its ng-neighbourhoods), and keeps about
-``--calls`` of them, evenly spread. Then each checkout's ``solvers/exact/_pricing`` (copied to a temporary
+call's arguments (the local graph at that call's duals, its threshold, its ng-neighbourhoods, its subset-row
+cuts), and keeps about ``--calls`` of them, evenly spread (``--cut-calls``: of those with a cut dual alone, for
+checkouts whose kernels take cuts, 294c47a on). Then each checkout's ``solvers/exact/_pricing`` (copied to a temporary
 folder first, so that numba's cache files of the checkout are left alone) runs ``bidir_pricing`` on those
 calls, twice; the second pass is timed. Prints per call and checkout the seconds, the labels stored, the bound
 ``ub`` and the best value found, then the totals; the answers of the two must agree call by call (the routes
@@ -31,8 +32,9 @@ from benchmarks import _common as C
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def capture(name: str, limit: float, calls: int) -> list[tuple]:
-    """The arguments of about ``calls`` exact pricing calls of ``bnp`` on TOP file ``name``."""
+def capture(name: str, limit: float, calls: int, cut_calls: bool = False) -> list[tuple]:
+    """The arguments of about ``calls`` exact pricing calls of ``bnp`` on TOP file ``name`` (``cut_calls``: of
+    those with a subset-row cut dual alone)."""
     from solvers.exact.bnp import pricing as P
 
     seen: list[tuple] = []
@@ -41,7 +43,10 @@ def capture(name: str, limit: float, calls: int) -> list[tuple]:
     def keep(self, t, nodes, g, thr, exact, ng, deadline, *rest):  # (rest: the work slice and the cuts)
         if exact:
             skip = -1.0 if self.skip is None else float(self.skip)
-            seen.append((tuple(g), float(thr), ng, float(self.types[t].relaxed), self.prm.columns_per_pricing, skip))
+            cuts = rest[1] if len(rest) > 1 else None
+            seen.append(
+                (tuple(g), float(thr), ng, float(self.types[t].relaxed), self.prm.columns_per_pricing, skip, cuts)
+            )
         return orig(self, t, nodes, g, thr, exact, ng, deadline, *rest)
 
     P.Pricing._kernel = keep
@@ -51,6 +56,8 @@ def capture(name: str, limit: float, calls: int) -> list[tuple]:
             mssbcr.solve(mssbcr.read_instance(ROOT / "instances/top/chao1996" / f"{name}.txt"), "bnp", time_limit=limit)
     finally:
         P.Pricing._kernel = orig
+    if cut_calls:
+        seen = [c for c in seen if c[-1] is not None and c[-1][1].max() > 0]
     return seen[:: max(1, len(seen) // calls)]
 
 
@@ -66,13 +73,15 @@ def load(root: Path, tag: str, scratch: Path):
 
 
 def run(mod, call: tuple) -> tuple[float, int, float, float]:
-    """``(seconds, labels, ub, best value)`` of one call of ``mod.bidir_pricing``."""
-    g, thr, ng, budget, K, skip = call
+    """``(seconds, labels, ub, best value)`` of one call of ``mod.bidir_pricing`` (with the call's subset-row cuts,
+    if it had any with a dual)."""
+    g, thr, ng, budget, K, skip, cuts = call
+    extra = {"cuts": cuts} if cuts is not None and cuts[1].max() > 0 else {}
     n = len(g[0])
     bits = mod.ng_bits(np.ones((n, n), dtype=bool) if ng is None else ng)
     t0 = time.perf_counter()
     vals, _routes, m, ub, _work, _complete, labels = mod.bidir_pricing(
-        mod.Graph(*g), budget, thr, K, 2**62, 3_000_000, skip, bits, np.zeros(1, dtype=np.int64), 256
+        mod.Graph(*g), budget, thr, K, 2**62, 3_000_000, skip, bits, np.zeros(1, dtype=np.int64), 256, **extra
     )
     return time.perf_counter() - t0, int(labels), float(ub), float(np.max(vals[:m])) if m else -np.inf
 
@@ -82,9 +91,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--file", default="p4.2.h", help="a TOP file of instances/top/chao1996")
     ap.add_argument("--time-limit", type=float, default=15.0)
     ap.add_argument("--calls", type=int, default=12)
+    ap.add_argument("--cut-calls", action="store_true", help="keep only the calls with subset-row cut duals")
     ap.add_argument("--roots", default=".", help="checkouts, comma separated (each with solvers/exact/_pricing)")
     args = ap.parse_args(argv)
-    calls = capture(args.file, args.time_limit, args.calls)
+    calls = capture(args.file, args.time_limit, args.calls, args.cut_calls)
     roots = [Path(r).resolve() for r in args.roots.split(",")]
     with tempfile.TemporaryDirectory() as scratch:
         mods = [load(r, f"_pricing_probe{i}", Path(scratch)) for i, r in enumerate(roots)]

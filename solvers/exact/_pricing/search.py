@@ -7,7 +7,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import literally, njit
 
 from mssbcr._heap import heap_pop, heap_push
 
@@ -80,28 +80,17 @@ def _label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_
     vals = np.full(K, -np.inf)
     ends = np.full(K, -1, dtype=np.int32)
     unused = np.full(K, -1, dtype=np.int32)
-    lv, _lL, _lP, lB, lpar, lalive, _lU, _lV, _lC, count, pending, _kth, work, complete = _search(
-        g,
-        budget,
-        np.inf,
-        skip_delta,
-        ng,
-        vals,
-        ends,
-        unused,
-        thr,
-        False,
-        work_limit,
-        max_labels,
-        stop,
-        succ,
-        nsucc,
-        False,
-        False,
-        qbuckets,
-        cS,
-        sig,
-    )
+    if sig.max() > 0.0:  # (a constant flag: each case compiles its own search)
+        found = _search(
+            True, g, budget, np.inf, skip_delta, ng, vals, ends, unused, thr, False, work_limit, max_labels, stop,
+            succ, nsucc, False, False, qbuckets, cS, sig
+        )  # fmt: skip
+    else:
+        found = _search(
+            False, g, budget, np.inf, skip_delta, ng, vals, ends, unused, thr, False, work_limit, max_labels, stop,
+            succ, nsucc, False, False, qbuckets, cS, sig
+        )  # fmt: skip
+    lv, _lL, _lP, lB, lpar, lalive, _lU, _lV, _lC, count, pending, _kth, work, complete = found
     ub = _best(vals, thr)
     if not complete:
         for c in pending:
@@ -151,7 +140,7 @@ def _qpath_at(qF, qdelta, qK, x, budget, L1):
 # a hand-laid numba kernel, kept as written (the formatter would spread it over 97 lines)
 # fmt: off
 @njit(cache=True, nogil=True)
-def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_limit, max_labels, stop, succ,
+def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_limit, max_labels, stop, succ,
             nsucc, full, track_v, qbuckets, cS, sig):
     """The labelling on ``g``: labels of length <= ``half`` from the depot, each route closed at creation when it
     fits entered into the K best ``kv`` (``backward``: as a pair's backward label); the depot extends to every
@@ -167,7 +156,7 @@ def _search(g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_li
     cap = 1024
     lv, lL, lP, lB, lpar, lalive, lU, lV = _new_store(cap, W, track_v)
     lC, Cnew, zeroC = np.empty((cap, cS.shape[1]), np.uint64), np.zeros(cS.shape[1], np.uint64), np.zeros_like(cS[0])
-    anycut = sig.max() > 0.0  # (no cut: the parities stay 0 and nothing below touches them)
+    literally(anycut)  # (a constant: without a cut dual the parities stay 0 and nothing below touches them)
     hk, hi, hs = np.empty(cap), np.empty(cap, dtype=np.int32), 0  # the labels to extend, shortest first
     s0, sn, sc, sL, sP, sI, send = _new_segments(n, 16)
     count, kth, work, complete, ptr = 0, kth0, 0, True, -1
@@ -331,6 +320,21 @@ def _join(
 
 # a hand-laid numba kernel, kept as written (the formatter would spread it over 97 lines)
 # fmt: off
+@njit(cache=True, nogil=True)
+def _halves(anycut, g, budget, half_f, half_b, skip_delta, ng, kv, kf, kb, thr, wl, work_limit, max_labels, stop,
+            qbuckets, cS, sig):
+    """The forward search (work ``wl`` at most) and then the backward one of :func:`_bidir_pricing` (the rest of
+    ``work_limit``), each up to ``max_labels``, sharing the K best; ``anycut``: a constant, as in :func:`_search`."""
+    literally(anycut)
+    n = g.cs.shape[0]
+    every = np.zeros((1, 1), dtype=np.int64)  # no successor lists: every vertex follows every vertex
+    fwd = _search(anycut, g, budget, half_f, skip_delta, ng, kv, kf, kb, thr, False, wl, max_labels, stop, every, n,
+                  True, True, qbuckets, cS, sig)
+    bwd = _search(anycut, _reverse(g), budget, half_b, skip_delta, ng, kv, kf, kb, fwd[11], True,
+                  work_limit - fwd[12] - wl, max_labels, stop, every, n, True, True, qbuckets, cS, sig)
+    return fwd, bwd
+
+
 def bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets=QPATH_BUCKETS, cuts=None):
     """Exact pricing by bidirectional labelling (forward and backward labels up to half the budget, then
     joined over every arc); the same contract as :func:`label_pricing` with every successor allowed.
@@ -356,13 +360,14 @@ def _bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, st
     half_f = 0.5 * budget
     half_b = 0.5 * budget * (1.0 + 1e-12) + 1e-300
     wl = work_limit // 3
-    every = np.zeros((1, 1), dtype=np.int64)  # no successor lists: every vertex follows every vertex
-    fv, fL, fP, fB, fpar, falive, fU, _fV, fC, fcount, _fptr, kth, wf, cf = _search(
-        g, budget, half_f, skip_delta, ng, kv, kf, kb, thr, False, wl, max_labels // 2, stop, every, n, True, True,
-        qbuckets, cS, sig)
-    bv, bL, bP, bB, bpar, balive, _bU, bV, bC, bcount, _bptr, kth, wb, cb = _search(
-        _reverse(g), budget, half_b, skip_delta, ng, kv, kf, kb, kth, True, work_limit - wf - wl, max_labels // 2,
-        stop, every, n, True, True, qbuckets, cS, sig)
+    if sig.max() > 0.0:  # (a constant flag: each case compiles its own searches)
+        fwd, bwd = _halves(True, g, budget, half_f, half_b, skip_delta, ng, kv, kf, kb, thr, wl, work_limit,
+                           max_labels // 2, stop, qbuckets, cS, sig)
+    else:
+        fwd, bwd = _halves(False, g, budget, half_f, half_b, skip_delta, ng, kv, kf, kb, thr, wl, work_limit,
+                           max_labels // 2, stop, qbuckets, cS, sig)
+    fv, fL, fP, fB, fpar, falive, fU, _fV, fC, fcount, _fptr, _kth, wf, cf = fwd
+    bv, bL, bP, bB, bpar, balive, _bU, bV, bC, bcount, _bptr, kth, wb, cb = bwd
     work = wf + wb
     complete = cf and cb
     joined = False
