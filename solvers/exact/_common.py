@@ -256,6 +256,16 @@ def all_integer(values: np.ndarray, limit: float = 2.0**40) -> bool:
     return bool(np.all(values == np.round(values)) and np.all(np.abs(values) < limit))
 
 
+def reward_unit(values: np.ndarray) -> float:
+    """The largest ``u`` of which every value is an integer multiple, for integer values (their greatest common
+    divisor; 1 when all are 0): every solution's value is then a multiple of ``u``, so a bound may be floored to
+    one. 0.0 when a value is not an integer (no unit)."""
+    if not all_integer(values):
+        return 0.0
+    g = int(np.gcd.reduce(np.abs(np.asarray(values)).astype(np.int64))) if np.size(values) else 0
+    return float(g) if g > 0 else 1.0
+
+
 # --------------------------------------------------------------------------------------------- float finish
 
 

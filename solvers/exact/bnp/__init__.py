@@ -45,7 +45,8 @@ real rewards the tree has the last word anyway and their costlier pricing slows 
 the Lagrangian bound ``sum_i pi_i + sum_k sigma_k + sum_t m_t max(0, ub_t)`` is valid for the node's integer
 problem, so it is computed from
 HiGHS's duals at every pricing round with exact pricing of every type, in floats plus a relative margin of 1e-9
-(floored when all rewards are integers). A round stops at the first type with columns, except every fourth in a
+(floored to a multiple of the rewards' greatest common divisor when all are integers: every solution's value is one).
+A round stops at the first type with columns, except every fourth in a
 row (:data:`FULL_ROUND_EVERY`), which prices them all: with many types some type nearly always has columns.
 The bound is never the LP value itself. When the LP is already below what the incumbent prunes, exact pricing
 looks only for routes above thresholds lifted so that finding none prunes the node.

@@ -27,6 +27,7 @@ class ColumnGeneration:
     T: int
     r: np.ndarray
     int_rewards: bool
+    unit: float
     scale: float
     stats: dict[str, Any]
     _rot: int
@@ -49,8 +50,8 @@ class ColumnGeneration:
         if sigma is not None:
             val += float(sigma.sum())
         val += BOUND_MARGIN * (float(np.abs(pi).sum()) + float(self.r.sum()) + 1.0)
-        if self.int_rewards and math.isfinite(val):
-            val = math.floor(val + 1e-9)
+        if self.unit and math.isfinite(val):  # a multiple of the reward unit bounds every solution's value
+            val = self.unit * math.floor((val + 1e-9) / self.unit)
         return val
 
     def column_generation(
@@ -241,7 +242,7 @@ class ColumnGeneration:
         (``mu_t`` plus the column tolerance), shared over the agents. None when there is no slack."""
         if state.best is None:
             return None
-        level = state.value + (1.0 - 1e-6) if self.int_rewards else state.value  # integer bounds are floored
+        level = state.value + (self.unit - 1e-6) if self.unit else state.value  # bounds are floored to the unit
         base = [float(m) + RC_EPS * self.scale for m in mu[: self.T]]
         val = float(pi.sum()) + float(mu[self.T :].sum())  # (the cuts' duals, as in lagrangian)
         val += sum(len(ty.agents) * max(0.0, b) for ty, b in zip(self.types, base, strict=True))

@@ -12,7 +12,7 @@ import numpy as np
 
 from mssbcr import Deadline, Instance
 
-from .._common import all_integer, shortest_paths
+from .._common import reward_unit, shortest_paths
 from .branching import Candidate, Decision, candidate, candidates
 from .colgen import ColumnGeneration
 from .enumeration import Enumeration
@@ -42,7 +42,8 @@ class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal, Enumeration):
         self.T = len(self.types)
         self.ng = _ng_neighbourhoods(self.dist, self.D, N, int(prm.ng_size))  # grown by _grow_ng (DSSR)
         self.r = np.asarray(instance.rewards, dtype=np.float64)
-        self.int_rewards = all_integer(self.r)
+        self.unit = reward_unit(self.r)  # every solution's value is a multiple of it (0: rewards not integer)
+        self.int_rewards = self.unit > 0.0
         self.scale = max(1.0, float(self.r.max()) if N else 1.0)
         self.big = float(self.r.sum()) + 1.0
         # column pool

@@ -42,6 +42,7 @@ class Enumeration:
     types: list[_Type]
     r: np.ndarray
     int_rewards: bool
+    unit: float
     scale: float
     hs: Any
     inst: Instance
@@ -61,7 +62,7 @@ class Enumeration:
             ubs.append(max(0.0, float(ub)))
         L = float(pi.sum()) + sum(len(ty.agents) * u for ty, u in zip(self.types, ubs, strict=True))
         L += BOUND_MARGIN * (abs(L) + 1.0)
-        slack = (L - z - 1.0) if self.int_rewards else (L - z)
+        slack = (L - z - self.unit) if self.unit else (L - z)  # better: by a reward unit at least
         if not math.isfinite(slack):
             return None
         if slack < 0:
@@ -131,7 +132,7 @@ class Enumeration:
         m.setOptionValue("output_flag", bool(self.prm.log))
         m.setOptionValue("threads", int(self.prm.workers))
         m.setOptionValue("mip_rel_gap", 0.0)
-        m.setOptionValue("mip_abs_gap", 1.0 - 1e-6 if self.int_rewards else 1e-9 * self.scale)
+        m.setOptionValue("mip_abs_gap", self.unit - 1e-6 if self.unit else 1e-9 * self.scale)
         m.setOptionValue("time_limit", max(0.05, within.remaining() - 0.1))
         m.changeObjectiveSense(hs.ObjSense.kMaximize)
         hi = np.concatenate([np.ones(N), [float(len(ty.agents)) for ty in self.types]])
@@ -162,4 +163,6 @@ class Enumeration:
             bound = max(float(info.objective_function_value), bound)
         if not math.isfinite(bound):
             return None
-        return math.floor(bound + 1e-6) if self.int_rewards else bound  # an integer optimum is at most its floor
+        if self.unit:  # the optimum is a multiple of the reward unit
+            return self.unit * math.floor((bound + 1e-6) / self.unit)
+        return bound

@@ -420,6 +420,60 @@ def test_bound_under_time_out_covers_the_optimum():
         assert res.reward <= opt.reward + 1e-9
 
 
+def test_reward_unit_is_the_greatest_common_divisor_of_integer_rewards():
+    from solvers.exact._common import reward_unit
+
+    assert reward_unit(np.array([5.0, 10.0, 15.0, 0.0])) == 5.0
+    assert reward_unit(np.array([6.0, 12.0, 18.0])) == 6.0
+    assert reward_unit(np.array([5.0, 7.0])) == 1.0
+    assert reward_unit(np.array([0.0, 0.0])) == 1.0 and reward_unit(np.zeros(0)) == 1.0
+    assert reward_unit(np.array([5.0, 2.5])) == 0.0 and reward_unit(np.array([1.0, np.inf])) == 0.0
+
+
+def _scaled_rewards(inst: mssbcr.Instance, unit: float) -> mssbcr.Instance:
+    """``inst`` with integer rewards, each a multiple of ``unit`` (its rewards rounded up, times ``unit``)."""
+    return inst.replace(rewards=np.ceil(np.asarray(inst.rewards) * 4) * unit)
+
+
+@pytest.mark.parametrize("seed", [3, 11, 29, 75, 150])
+@pytest.mark.parametrize("unit", [5.0, 6.0])
+def test_bounds_are_floored_to_the_reward_unit(seed, unit):
+    # every solution's value is a multiple of the rewards' gcd, so is every bound bnp reports; the answer stays exact
+    inst = _scaled_rewards(_random_small(seed), unit)
+    oracle = mssbcr.solve(inst, method="bruteforce")
+    res = mssbcr.solve(inst, method="bnp", time_limit=30, warm_start=False, root_mip=False)
+    assert res.status is Status.OPTIMAL, res.summary()
+    assert res.reward == pytest.approx(oracle.reward, rel=1e-9, abs=1e-12)
+    assert res.bound >= oracle.reward - 1e-9 and res.bound % unit == 0.0
+
+
+def test_the_lagrangian_bound_is_floored_to_the_reward_unit():
+    from solvers.exact.bnp import BnpParams
+    from solvers.exact.bnp.core import _BranchAndPrice
+
+    rng = np.random.default_rng(5)
+    for unit in (1.0, 5.0, 6.0):
+        inst = _scaled_rewards(uniform(2, 12, 1), unit)
+        bp = _BranchAndPrice(inst, BnpParams(), mssbcr.Deadline.after(None), 0)
+        assert bp.unit == unit
+        for _ in range(20):
+            pi = rng.uniform(0, 3 * unit, inst.num_nodes)
+            ubs = list(rng.uniform(-unit, 4 * unit, bp.T))
+            raw = float(pi.sum()) + sum(len(ty.agents) * max(0.0, u) for ty, u in zip(bp.types, ubs, strict=True))
+            val = bp.lagrangian(pi, np.zeros(inst.num_nodes, dtype=bool), ubs)
+            assert val % unit == 0.0 and raw - unit < val and raw - 1e-9 <= val + unit
+
+
+def test_bounds_under_time_out_are_multiples_of_the_reward_unit():
+    inst = _scaled_rewards(uniform(3, 30, 4), 5.0)
+    mssbcr.solve(uniform(2, 5, 0), method="bnp", time_limit=5)
+    opt = mssbcr.solve(inst, method="bnp", time_limit=60)
+    assert opt.status is Status.OPTIMAL
+    for limit in (0.05, 0.3, 1.0):
+        res = mssbcr.solve(inst, method="bnp", time_limit=limit)
+        assert res.bound >= opt.reward - 1e-9 and res.bound % 5.0 == 0.0
+
+
 def test_agrees_with_milp_on_nonmetric_open_instance():
     pytest.importorskip("cvxpy")
     inst = random_instance(3, 11, 53, non_metric=True, open_paths=True)
