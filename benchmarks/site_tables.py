@@ -325,6 +325,10 @@ TABLES: dict[str, Callable[[], str]] = {
     "bnp_v3_regression": lambda: md_table("bnp_v3_regression.md"),
     "bnp_v4_top4": lambda: md_table("bnp_v4_top4.md"),
     "bnp_v4_regression": lambda: md_table("bnp_v4_regression.md"),
+    "bnp_v5_final_top4": lambda: md_table("bnp_v5_final_top4.md"),
+    "bnp_v5_final_top5": lambda: md_table("bnp_v5_final_top5.md"),
+    "bnp_v5_final_top7": lambda: md_table("bnp_v5_final_top7.md"),
+    "bnp_v5_final_regression": lambda: md_table("bnp_v5_final_regression.md"),
     "grip_search": lambda: md_table("grip_search.md"),
     "grip_ablation": lambda: md_table("grip_ablation.md"),
 }

@@ -32,14 +32,16 @@ assumed: the labelling walks the direct arcs; shortest paths serve only as lower
 the matrix is metric (checked, to a tolerance that the relaxed budget covers) are nodes of non-positive prize
 left out.
 
-**Cuts** (:mod:`.cuts`, ``sr_cuts``; where every reward is an integer, unless ``sr_fractional``): each time
-the root's column generation converges, subset-row cuts (three nodes, multiplier 1/2, full memory:
-``sum_r floor(|r & S| / 2) l_r <= 1``) that its LP violates join the master as rows, up to ``sr_per_round`` a
-round and ``sr_cuts`` in all, within the first half of the time limit, and column generation goes on; they stay
-for the whole tree. Their duals ``sigma >= 0`` enter pricing (a label keeps the parity of its visits to each
-cut's set and pays ``sigma`` at every second visit; dominance accounts for the parities) and the bound. With
-integer rewards the bound is floored, so a root they bring within one unit of the incumbent is a proof; with
-real rewards the tree has the last word anyway and their costlier pricing slows it, so they stay off there.
+**Cuts** (:mod:`.cuts`, ``sr_cuts``; where every reward is an integer, unless ``sr_fractional``): each time the
+root's column generation converges, subset-row cuts (three nodes, multiplier 1/2, full memory: ``sum_r floor(|r &
+S| / 2) l_r <= 1``) that its LP violates join the master as rows, up to ``sr_per_round`` a round and ``sr_cuts``
+in all, within the first half of the time limit, and column generation goes on; they stay for the whole tree,
+unless the root's column generation after a round takes longer than ``sr_patience`` times the root before them:
+then their rows are relaxed (duals 0) and the solve goes on without them. Their duals ``sigma >= 0`` enter pricing
+(a label keeps the parity of its visits to each cut's set and pays ``sigma`` at every second visit; dominance
+accounts for the parities) and the bound. With integer rewards the bound is floored, so a root they bring within
+one unit of the incumbent is a proof; with real rewards the tree has the last word anyway and their costlier
+pricing slows it, so they stay off there.
 
 **Bounds.** For any duals ``pi`` (``>= 0`` on ``<=`` rows, free on forced rows) and cut duals ``sigma >= 0``
 the Lagrangian bound ``sum_i pi_i + sum_k sigma_k + sum_t m_t max(0, ub_t)`` is valid for the node's integer
@@ -88,6 +90,7 @@ from .params import (
     COMPACT_SHARE,
     FULL_ROUND_EVERY,
     RC_EPS,
+    SR_PATIENCE_FLOOR,
     SR_TIME_SHARE,
     BnpParams,
 )
@@ -101,6 +104,7 @@ __all__ = [
     "COMPACT_SHARE",
     "FULL_ROUND_EVERY",
     "RC_EPS",
+    "SR_PATIENCE_FLOOR",
     "SR_TIME_SHARE",
     "BnpParams",
     "Candidate",

@@ -13,7 +13,7 @@ from mssbcr import Deadline
 from mssbcr.metrics import meets
 
 from .._skeleton import Incumbent
-from .params import BOUND_MARGIN, RC_EPS, SR_TIME_SHARE, BnpParams
+from .params import BOUND_MARGIN, RC_EPS, SR_PATIENCE_FLOOR, SR_TIME_SHARE, BnpParams
 from .problem import _Type
 
 
@@ -36,6 +36,8 @@ class ColumnGeneration:
     lp_value: float
     separating: bool
     allow_cuts: bool
+    cut_clock: tuple[float, float] | None
+    inf: float
     deadline: Deadline
     cuts: list[tuple[int, int, int]]
     n_art: int
@@ -87,6 +89,8 @@ class ColumnGeneration:
             if on_slow is not None and x is not None and time.perf_counter() > slow_at:
                 on_slow(x)
                 on_slow = None
+            if self._cuts_overdue():
+                center = None  # the cuts' duals are 0 from here: smoothing starts again
             if not self.solve_lp(within):
                 return bound, None, False
             x, pi_lp, mu_lp = self._lp_solution(allowed, forced)
@@ -99,7 +103,7 @@ class ColumnGeneration:
                 continue  # heuristic columns improve the LP: re-solve it before exact pricing
             lift = None if plain else self._lift(state, pi, mu)
             improving, ubs, exact_all, full = self._exact_round(
-                allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift, within
+                allowed, forb, forced, pi, mu, pi_lp, mu_lp, lift, self._cut_within(within)
             )
             plain = plain and not improving
             if full:
@@ -167,7 +171,41 @@ class ColumnGeneration:
         self.stats["time_separation"] = self.stats.get("time_separation", 0.0) + time.perf_counter() - t0
         if found:
             self.stats["sr_rounds"] = self.stats.get("sr_rounds", 0) + 1
+            now = self.deadline.elapsed()
+            self.cut_clock = (now if self.cut_clock is None else self.cut_clock[0], now)
         return bool(found)
+
+    def _cut_due(self) -> float:
+        """The solve's seconds at which :meth:`_cuts_overdue` relaxes the root's cuts (inf: never)."""
+        clock = self.cut_clock
+        if clock is None or not self.separating:
+            return math.inf
+        return clock[1] + float(self.prm.sr_patience) * max(clock[0], SR_PATIENCE_FLOOR)
+
+    def _cut_within(self, within: Deadline) -> Deadline:
+        """``within``, ending no later than the cuts are due to be relaxed (an exact pricing call under them can
+        take many seconds: it stops there, and the next round runs without them)."""
+        due = self._cut_due()
+        if not math.isfinite(due):
+            return within
+        return within.share(1.0, max(0.0, due - self.deadline.elapsed()) + 0.01)
+
+    def _cuts_overdue(self) -> bool:
+        """``sr_patience``: whether the root's column generation since its latest cuts went in has taken longer
+        than ``sr_patience`` times the seconds the root took before its first ones (at least
+        :data:`~.params.SR_PATIENCE_FLOOR`); if so, the cuts' rows are relaxed (no upper bound: their duals are
+        0, so the pricing runs without their parities again) and no more are separated this solve. Relaxing
+        rows only relaxes the LP, so every bound stays valid; the columns priced meanwhile stay in the pool."""
+        elapsed = self.deadline.elapsed()
+        if elapsed <= self._cut_due():
+            return False
+        k = len(self.cuts)
+        rows = np.arange(self.N + self.T, self.N + self.T + k, dtype=np.int32)
+        self.h.changeRowsBounds(k, rows, np.full(k, -self.inf), np.full(k, self.inf))
+        self.cut_clock = None
+        self.allow_cuts = False
+        self.stats["sr_relaxed"] = round(elapsed, 3)
+        return True
 
     def _lp_solution(self, allowed, forced) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(x, pi, mu)`` of the LP just solved: its solution, its node duals (made ``>= 0`` except at forced nodes,

@@ -227,3 +227,30 @@ def test_cuts_by_default_only_with_integer_rewards():
     assert res.status is Status.OPTIMAL and res.reward == pytest.approx(plain.reward)
     # an instance the compact MILP may take over (at most compact_nodes reachable nodes, a time limit): none
     assert "sr_cuts" not in mssbcr.solve(whole, method="bnp", time_limit=60, warm_start=False).stats
+
+
+@pytest.mark.parametrize("seed", [1, 10])
+def test_cuts_relaxed_when_the_root_takes_too_long_with_them(seed):
+    """``sr_patience=0``: the root's first cuts are relaxed the moment column generation goes on after them (their
+    duals are 0 from there, no more are separated), and the solve still proves the optimum without them."""
+    from exact_instances import random_instance
+
+    kind = dict(open_paths=seed % 4 == 1, shared_depot=seed % 4 == 2, non_metric=seed % 4 == 3)
+    inst = random_instance(2 + seed % 3, 15 + seed % 11, seed, **kind)
+    common = dict(method="bnp", time_limit=60, warm_start=False, compact_nodes=0, sr_fractional=True)
+    relaxed = mssbcr.solve(inst, **common, sr_cuts=60, sr_per_round=10, sr_patience=0)
+    kept = mssbcr.solve(inst, **common, sr_cuts=60, sr_per_round=10, sr_patience=float("inf"))
+    plain = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, compact_nodes=0, sr_cuts=0)
+    assert "sr_relaxed" in relaxed.stats and "sr_relaxed" not in kept.stats
+    assert relaxed.stats["sr_rounds"] == 1 and 0 < relaxed.stats["sr_cuts"] <= 10
+    assert relaxed.status is Status.OPTIMAL and kept.status is Status.OPTIMAL
+    assert relaxed.reward == pytest.approx(plain.reward, rel=1e-9) == kept.reward
+    assert relaxed.stats["root_bound"] >= plain.reward - 1e-7  # (every bound taken with the cuts stays valid)
+
+
+@pytest.mark.parametrize("bad", [-1.0, "1", True, float("nan")])
+def test_sr_patience_is_checked(bad):
+    from exact_instances import random_instance
+
+    with pytest.raises(mssbcr.InvalidParameterError, match="sr_patience"):
+        mssbcr.solve(random_instance(2, 8, 0), method="bnp", time_limit=5, sr_patience=bad)
