@@ -36,7 +36,7 @@ class ColumnGeneration:
     lp_value: float
     separating: bool
     allow_cuts: bool
-    cut_clock: tuple[float, float] | None
+    cut_at: float | None
     inf: float
     deadline: Deadline
     cuts: list[tuple[int, int, int]]
@@ -171,16 +171,15 @@ class ColumnGeneration:
         self.stats["time_separation"] = self.stats.get("time_separation", 0.0) + time.perf_counter() - t0
         if found:
             self.stats["sr_rounds"] = self.stats.get("sr_rounds", 0) + 1
-            now = self.deadline.elapsed()
-            self.cut_clock = (now if self.cut_clock is None else self.cut_clock[0], now)
+            self.cut_at = self.deadline.elapsed()
         return bool(found)
 
     def _cut_due(self) -> float:
         """The solve's seconds at which :meth:`_cuts_overdue` relaxes the root's cuts (inf: never)."""
-        clock = self.cut_clock
-        if clock is None or not self.separating:
+        at = self.cut_at
+        if at is None or not self.separating:
             return math.inf
-        return clock[1] + float(self.prm.sr_patience) * max(clock[0], SR_PATIENCE_FLOOR)
+        return at + float(self.prm.sr_patience) * max(at, SR_PATIENCE_FLOOR)
 
     def _cut_within(self, within: Deadline) -> Deadline:
         """``within``, ending no later than the cuts are due to be relaxed (an exact pricing call under them can
@@ -192,17 +191,18 @@ class ColumnGeneration:
 
     def _cuts_overdue(self) -> bool:
         """``sr_patience``: whether the root's column generation since its latest cuts went in has taken longer
-        than ``sr_patience`` times the seconds the root took before its first ones (at least
-        :data:`~.params.SR_PATIENCE_FLOOR`); if so, the cuts' rows are relaxed (no upper bound: their duals are
-        0, so the pricing runs without their parities again) and no more are separated this solve. Relaxing
-        rows only relaxes the LP, so every bound stays valid; the columns priced meanwhile stay in the pool."""
+        than ``sr_patience`` times the solve's seconds until then (at least :data:`~.params.SR_PATIENCE_FLOOR`;
+        so each round may take longer than the last, as the root's time grows with every round); if so, the
+        cuts' rows are relaxed (no upper bound: their duals are 0, so the pricing runs without their parities
+        again) and no more are separated this solve. Relaxing rows only relaxes the LP, so every bound stays
+        valid; the columns priced meanwhile stay in the pool."""
         elapsed = self.deadline.elapsed()
         if elapsed <= self._cut_due():
             return False
         k = len(self.cuts)
         rows = np.arange(self.N + self.T, self.N + self.T + k, dtype=np.int32)
         self.h.changeRowsBounds(k, rows, np.full(k, -self.inf), np.full(k, self.inf))
-        self.cut_clock = None
+        self.cut_at = None
         self.allow_cuts = False
         self.stats["sr_relaxed"] = round(elapsed, 3)
         return True

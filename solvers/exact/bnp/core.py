@@ -57,8 +57,7 @@ class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal, Enumeration):
         self.node_cuts: dict[int, list[int]] = {}
         self.separating = False  # the tree sets it while a node may separate cuts (the root)
         self.allow_cuts = True  # False: none this solve (an instance the compact MILP may take over)
-        # sr_patience: the solve's seconds when the root's first cuts went in, and when its latest did
-        self.cut_clock: tuple[float, float] | None = None
+        self.cut_at: float | None = None  # the solve's seconds when the root's latest cuts went in (sr_patience)
         self.n_art = N  # columns 0..N-1 are the artificial columns of the node rows
         self.stats: dict[str, Any] = {
             "types": self.T,

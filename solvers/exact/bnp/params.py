@@ -27,7 +27,7 @@ COMPACT_LONG_NODES = 64
 COMPACT_LONG_ROUTE = 20
 #: Subset-row cuts are separated only in this share of the time limit (the rest is the tree's).
 SR_TIME_SHARE = 0.5
-#: ``sr_patience`` counts in multiples of the root's seconds before its first cuts, but of no fewer than these.
+#: ``sr_patience`` counts in multiples of the solve's seconds until a round of cuts, but of no fewer than these.
 SR_PATIENCE_FLOOR = 5.0
 
 
@@ -94,12 +94,13 @@ class BnpParams(ExactParams):
       the pricing's cost grows with the routes' length (TOP p4.2.h, routes of 27 nodes: a call 5 times slower,
       the proof lost; p5.2.t, p5.3.z lost too).
     - ``sr_per_round``: most cuts one separation adds (default 20).
-    - ``sr_patience``: when the root's column generation after its latest cuts has run longer than this many
-      times the seconds the root took before its first ones (at least :data:`SR_PATIENCE_FLOOR`), the cuts are
+    - ``sr_patience``: when the root's column generation after a round of cuts has run longer than this many
+      times the solve's seconds until that round went in (at least :data:`SR_PATIENCE_FLOOR`), the cuts are
       relaxed (their rows lose their bound, so their duals are 0 and the pricing runs without them) and no more
       are separated (default 1.5; ``inf``: never). TOP p7.4.o and p7.4.q, proven without cuts in 46 s and 37 s,
       were lost to one round's re-convergence (49 s after a root of 4.9 s; none in the 47 s after 12.9 s),
-      where p4.3.j's four rounds took 1.4-6.8 s each after a root of 1.8 s and proved it.
+      where p4.3.j's four rounds took 1.4, 2.0, 6.8 and 6.2 s after 1.8, 3.2, 5.2 and 12.1 s and proved it
+      (a patience counted from the first round alone, 7.5 s a round, lost it under load).
     - ``compact_nodes``: instances with at most this many reachable nodes (or up to
       :data:`COMPACT_LONG_NODES` with a warm-start route of :data:`COMPACT_LONG_ROUTE` nodes or more) hand the
       rest of the time to the compact MILP when, after :data:`COMPACT_SHARE` of the limit, the root's pricing
