@@ -62,6 +62,9 @@ FIELDS = (
     "warm_start",
     "ng_reprice",
     "ng_cyclic_routes",
+    "sr_cuts",
+    "sr_rounds",
+    "sr_relaxed",
     "error",
 )
 
@@ -181,9 +184,16 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict] = []
     if path.exists():
         with open(path, newline="") as fh:
-            for r in csv.DictReader(fh):
+            reader = csv.DictReader(fh)
+            for r in reader:
                 rows.append(r)
                 done.add((r["instance"], r["method"]))
+            header = tuple(reader.fieldnames or ())
+        if header != FIELDS:  # a run of an older release: its rows again under today's columns (new ones empty)
+            with open(path, "w", newline="") as fh:
+                w = csv.DictWriter(fh, fieldnames=FIELDS, extrasaction="ignore", restval="")
+                w.writeheader()
+                w.writerows(rows)
     methods = C.parse_methods(args.methods)
     todo = instances(args.sizes, args.count, args.top_sets, args.top_every, args.seeds)
     if args.top_files:

@@ -500,6 +500,18 @@ def test_bnp_benchmark_runs_exact_and_heuristic_methods_and_resumes(tmp_path, ca
     assert BNP.main(argv) == 0
     assert "{" not in capsys.readouterr().out.split("# bnp benchmark")[0]  # nothing solved again
     assert len(list(csv.DictReader(open(tmp_path / "bnp_t.csv", newline="")))) == 4
+    # a CSV of an older release (without the cut columns) is resumed under today's columns
+    old = tmp_path / "old"
+    old.mkdir()
+    legacy = [f for f in BNP.FIELDS if not f.startswith("sr_")]
+    with open(old / "bnp_t.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=legacy, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(r for r in rows if r["instance"] == "uniform_M2_N6_s0")
+    assert BNP.main([*argv[:-1], str(old)]) == 0
+    again = list(csv.DictReader(open(old / "bnp_t.csv", newline="")))
+    assert tuple(again[0]) == BNP.FIELDS and len(again) == 4
+    assert sorted(r["instance"] for r in again) == sorted(r["instance"] for r in rows)
 
 
 def test_bnp_compare_puts_two_runs_in_one_csv_and_counts_the_proofs(tmp_path, capsys):
