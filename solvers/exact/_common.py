@@ -10,6 +10,7 @@ tolerances 1e-10), keeping the smallest valid bound.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -264,6 +265,14 @@ def reward_unit(values: np.ndarray) -> float:
         return 0.0
     g = int(np.gcd.reduce(np.abs(np.asarray(values)).astype(np.int64))) if np.size(values) else 0
     return float(g) if g > 0 else 1.0
+
+
+def floor_to_unit(value: float, unit: float, tol: float) -> float:
+    """``value`` floored to a multiple of ``unit`` (:func:`reward_unit`), ``tol`` forgiving round-off; as it is
+    when ``unit`` is 0 (no unit) or ``value`` is not finite."""
+    if not unit or not math.isfinite(value):
+        return value
+    return unit * math.floor((value + tol) / unit)
 
 
 # --------------------------------------------------------------------------------------------- float finish

@@ -12,6 +12,7 @@ import numpy as np
 from mssbcr import Deadline
 from mssbcr.metrics import meets
 
+from .._common import floor_to_unit
 from .._skeleton import Incumbent
 from .params import BOUND_MARGIN, RC_EPS, SR_PATIENCE_FLOOR, SR_TIME_SHARE, BnpParams
 from .problem import _Type
@@ -26,7 +27,6 @@ class ColumnGeneration:
     N: int
     T: int
     r: np.ndarray
-    int_rewards: bool
     unit: float
     scale: float
     stats: dict[str, Any]
@@ -52,9 +52,7 @@ class ColumnGeneration:
         if sigma is not None:
             val += float(sigma.sum())
         val += BOUND_MARGIN * (float(np.abs(pi).sum()) + float(self.r.sum()) + 1.0)
-        if self.unit and math.isfinite(val):  # a multiple of the reward unit bounds every solution's value
-            val = self.unit * math.floor((val + 1e-9) / self.unit)
-        return val
+        return floor_to_unit(val, self.unit, 1e-9)  # every solution's value is a multiple of the reward unit
 
     def column_generation(
         self,
@@ -153,7 +151,7 @@ class ColumnGeneration:
         ``sr_cuts`` in all, ``sr_per_round`` a round, and only in the first :data:`~.params.SR_TIME_SHARE` of
         the time limit): column generation goes on."""
         room = int(self.prm.sr_cuts) - len(self.cuts)
-        if not (self.separating and self.allow_cuts) or room <= 0 or not (self.int_rewards or self.prm.sr_fractional):
+        if not (self.separating and self.allow_cuts) or room <= 0 or not (self.unit or self.prm.sr_fractional):
             return False
         dl = self.deadline
         if dl.seconds is not None and dl.elapsed() > SR_TIME_SHARE * dl.seconds:

@@ -43,7 +43,6 @@ class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal, Enumeration):
         self.ng = _ng_neighbourhoods(self.dist, self.D, N, int(prm.ng_size))  # grown by _grow_ng (DSSR)
         self.r = np.asarray(instance.rewards, dtype=np.float64)
         self.unit = reward_unit(self.r)  # every solution's value is a multiple of it (0: rewards not integer)
-        self.int_rewards = self.unit > 0.0
         self.scale = max(1.0, float(self.r.max()) if N else 1.0)
         self.big = float(self.r.sum()) + 1.0
         # column pool

@@ -25,7 +25,7 @@ import numpy as np
 from mssbcr import Deadline, Instance, Solution
 from mssbcr.solution import within_budget
 
-from .._common import tour_length
+from .._common import floor_to_unit, tour_length
 from .._skeleton import Incumbent, interruptible, new_highs, run_highs
 from .params import BOUND_MARGIN, BnpParams
 from .problem import _Type
@@ -41,7 +41,6 @@ class Enumeration:
     T: int
     types: list[_Type]
     r: np.ndarray
-    int_rewards: bool
     unit: float
     scale: float
     hs: Any
@@ -163,6 +162,4 @@ class Enumeration:
             bound = max(float(info.objective_function_value), bound)
         if not math.isfinite(bound):
             return None
-        if self.unit:  # the optimum is a multiple of the reward unit
-            return self.unit * math.floor((bound + 1e-6) / self.unit)
-        return bound
+        return floor_to_unit(bound, self.unit, 1e-6)  # the optimum is a multiple of the reward unit
