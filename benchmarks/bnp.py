@@ -65,6 +65,7 @@ FIELDS = (
     "sr_cuts",
     "sr_rounds",
     "sr_relaxed",
+    "cutoff",
     "error",
 )
 
@@ -112,12 +113,22 @@ def run_one(
         time_s=round(res.runtime, 3),
         proven=res.status is Status.OPTIMAL,
     )
-    for k in FIELDS[9:-1]:
+    for k in FIELDS[9:-2]:
         v = st.get(k, "")
         row[k] = round(v, 4) if isinstance(v, float) else v
     if method != "bnp":
         row["root_bound"] = st.get("lp_bound", "")
+    row["cutoff"] = (params or {}).get("cutoff", "")
     return row
+
+
+def anchor_cutoffs() -> dict[str, float]:
+    """``--cutoff best-known``: per TOP file whose best-known value is a proven optimum, that optimum minus one,
+    the upper bound the branch-cut-and-price anchor is run with (VRPSolverDemos ``TOP/chao.batch``: ``-u`` =
+    minus the optimal profit plus one), so only solutions worth the optimum are searched for."""
+    from mssbcr.top import read_top_best_known
+
+    return {name: bk.value - 1.0 for name, bk in read_top_best_known().items() if bk.proven}
 
 
 def summarise(rows: list[dict], limit: float) -> str:
@@ -177,6 +188,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--time-limit", type=float, default=60.0)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument(
+        "--cutoff",
+        default="",
+        choices=("", "best-known"),
+        help="best-known: bnp on a TOP file with a proven optimum gets cutoff = that optimum - 1 (the anchor's -u)",
+    )
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / f"bnp_{args.tag}.csv"
@@ -195,6 +212,7 @@ def main(argv: list[str] | None = None) -> int:
                 w.writeheader()
                 w.writerows(rows)
     methods = C.parse_methods(args.methods)
+    cutoffs = anchor_cutoffs() if args.cutoff else {}
     todo = instances(args.sizes, args.count, args.top_sets, args.top_every, args.seeds)
     if args.top_files:
         keep = {f.strip() for f in args.top_files.split(",")}
@@ -208,7 +226,10 @@ def main(argv: list[str] | None = None) -> int:
             for run in methods:
                 if (inst.name, run.name) in done:
                     continue
-                row = run_one(group, inst, run.name, args.time_limit, args.workers, run.method, run.params, run.refine)
+                params = dict(run.params or {})
+                if group.startswith("top_") and inst.name in cutoffs and run.method.startswith("bnp"):
+                    params["cutoff"] = cutoffs[inst.name]
+                row = run_one(group, inst, run.name, args.time_limit, args.workers, run.method, params, run.refine)
                 w.writerow(row)
                 fh.flush()
                 rows.append({k: ("" if row.get(k) is None else str(row.get(k, ""))) for k in FIELDS})

@@ -133,13 +133,22 @@ def out_of_time(
 @dataclass
 class Incumbent:
     """What every exact backend tracks during a call: the best float-feasible solution, its value (-1 while
-    there is none), the incumbent history and the bound trace; :meth:`outcome` turns them into the result."""
+    there is none), the incumbent history and the bound trace, and an optional ``cutoff`` (:attr:`level`);
+    :meth:`outcome` turns them into the result."""
 
     deadline: Deadline
     best: Solution | None = None
     value: float = -1.0
     incumbents: list[tuple[float, float]] = field(default_factory=list)
     trace: list[tuple[float, float]] = field(default_factory=list)
+    #: a value the caller asks to beat (``bnp``'s ``cutoff``): no solution worth at most it is searched for
+    cutoff: float = -math.inf
+
+    @property
+    def level(self) -> float:
+        """What a node's bound must exceed to be searched: the incumbent's value or the cutoff, the larger
+        (-inf with neither)."""
+        return max(self.value if self.best is not None else -math.inf, self.cutoff)
 
     @classmethod
     def warm(

@@ -18,18 +18,28 @@ def ng_bits(mask: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.packbits(padded, axis=1, bitorder="little").view("<u8").astype(np.uint64))
 
 
-def cut_bits(member: np.ndarray, duals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The ``cuts`` argument of the kernels: ``(cS, sig)`` with ``cS`` the ``(n, Wc)`` uint64 bitsets of a boolean
-    ``(n, C)`` membership matrix (bit ``c`` of row ``v``: vertex ``v`` is in cut ``c``'s set; ``Wc = max(1,
-    ceil(C / 64))``) and ``sig`` the cuts' duals (``>= 0``) padded with zeros to ``64 Wc``."""
+def cut_bits(
+    member: np.ndarray, duals: np.ndarray, memory: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ``cuts`` argument of the kernels: ``(cS, sig, cM)`` with ``cS`` the ``(n, Wc)`` uint64 bitsets of a
+    boolean ``(n, C)`` membership matrix (bit ``c`` of row ``v``: vertex ``v`` is in cut ``c``'s set; ``Wc = max(1,
+    ceil(C / 64))``), ``sig`` the cuts' duals (``>= 0``) padded with zeros to ``64 Wc``, and ``cM`` the bitsets of
+    the boolean ``(n, C)`` ``memory`` (vertex ``v`` is in cut ``c``'s memory; it must hold the cut's set; None:
+    full memory, every vertex)."""
     n, C = member.shape
     Wc = max(1, (C + 63) // 64)
     sig = np.zeros(64 * Wc)
     sig[:C] = duals
-    padded = np.zeros((n, 64 * Wc), dtype=bool)
-    padded[:, :C] = member
-    cS = np.packbits(padded, axis=1, bitorder="little").view("<u8").astype(np.uint64)
-    return np.ascontiguousarray(cS.reshape(n, Wc)), sig
+
+    def bits(mask: np.ndarray, pad: bool) -> np.ndarray:
+        padded = np.full((n, 64 * Wc), pad, dtype=bool)
+        padded[:, :C] = mask
+        out = np.packbits(padded, axis=1, bitorder="little").view("<u8").astype(np.uint64)
+        return np.ascontiguousarray(out.reshape(n, Wc))
+
+    if memory is not None and np.any(member & ~memory):
+        raise ValueError("cut_bits: a cut's memory must hold its set")
+    return bits(member, False), sig, bits(np.ones((n, C), dtype=bool) if memory is None else memory, True)
 
 
 _DEBRUIJN = 0x03F79D71B4CB0A89
@@ -180,12 +190,33 @@ def _bitsum(a, b, sig, flip):
 
 
 @njit(cache=True, nogil=True)
-def _cut_step(C0, cS, x, sig, Cnew):
-    """The move to ``x`` of a label with cut parities ``C0``: the new parities into ``Cnew``; the duals paid (the
-    cuts whose parity the visit makes even)."""
+def _cut_step(C0, cS, cM, x, sig, Cnew):
+    """The move to ``x`` of a label with cut parities ``C0``: the new parities into ``Cnew`` (a cut whose memory
+    ``cM`` does not hold ``x`` forgets its parity first); the duals paid (the cuts whose parity the visit makes
+    even: ``x`` is in their set, so in their memory)."""
     for w in range(C0.shape[0]):
-        Cnew[w] = C0[w] ^ cS[x, w]
+        Cnew[w] = (C0[w] & cM[x, w]) ^ cS[x, w]
     return _bitsum(C0, cS[x], sig, False)
+
+
+@njit(cache=True, nogil=True)
+def _skip_costs(pos, ppos, prize, cM, sig, n):
+    """The skip dominance's price of leaving out each vertex under limited-memory cuts: its positive prize plus
+    the duals of the cuts whose memory does not hold it (left out of a route, such a vertex no longer resets
+    the cut's parity there, so the two parts around it may pay the dual once more); ``pos`` and ``ppos`` (of
+    :func:`_prize_bits`) updated in place. With full memory nothing changes."""
+    one = np.uint64(1)
+    for v in range(n):
+        extra = 0.0
+        for w in range(cM.shape[1]):
+            m = ~cM[v, w]
+            while m:
+                low = m & (~m + one)
+                extra += sig[w * 64 + _CTZ[((low * _DEBRUIJN) >> np.uint64(58))]]
+                m ^= low
+        if extra > 0.0:
+            ppos[v] = max(prize[v], 0.0) + extra
+            pos[v >> 6] |= one << np.uint64(v & 63)
 
 
 @njit(cache=True, nogil=True)

@@ -27,6 +27,7 @@ from .labels import (
     _prize_bits,
     _reach_order,
     _seg_insert,
+    _skip_costs,
     _store,
     _unreachable_sorted,
 )
@@ -53,28 +54,29 @@ def _reverse(g):
     return Graph(g.ce, np.ascontiguousarray(g.cc.T), g.cs, np.ascontiguousarray(g.sp.T), g.head, g.tail, g.prize)
 
 
-def no_cuts(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The ``cuts`` argument of the kernels without subset-row cuts: ``(cS (n, 1) zeros, sig (64,) zeros)``."""
-    return np.zeros((n, 1), dtype=np.uint64), np.zeros(64)
+def no_cuts(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ``cuts`` argument of the kernels without subset-row cuts: ``(cS (n, 1) zeros, sig (64,) zeros, cM (n, 1)
+    ones)``."""
+    return np.zeros((n, 1), dtype=np.uint64), np.zeros(64), np.full((n, 1), ~np.uint64(0), dtype=np.uint64)
 
 
 def label_pricing(
     g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets=QPATH_BUCKETS, cuts=None
 ):
     """Best routes of prize > ``thr`` on the local graph ``g`` (a :class:`Graph`); see the module docstring.
-    ``cuts``: ``(cS, sig)``, the subset-row cuts (:func:`solvers.exact._pricing.cut_bits`; None: none).
+    ``cuts``: ``(cS, sig, cM)``, the subset-row cuts (:func:`solvers.exact._pricing.cut_bits`; None: none).
 
     Returns ``(vals (K,), routes (K, >= n) padded with -1, count, ub, work, complete, labels stored)``;
     ``complete`` is False when the work or label limit stopped the search (``ub`` still bounds every route).
     """
-    cS, sig = no_cuts(g.cs.shape[0]) if cuts is None else cuts
+    cS, sig, cM = no_cuts(g.cs.shape[0]) if cuts is None else cuts
     return _label_pricing(
-        g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets, cS, sig
+        g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets, cS, sig, cM
     )
 
 
 @njit(cache=True, nogil=True)
-def _label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets, cS, sig):
+def _label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets, cS, sig, cM):
     """:func:`label_pricing` itself."""
     n = g.cs.shape[0]
     vals = np.full(K, -np.inf)
@@ -83,12 +85,12 @@ def _label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_
     if sig.max() > 0.0:  # (a constant flag: each case compiles its own search)
         found = _search(
             True, g, budget, np.inf, skip_delta, ng, vals, ends, unused, thr, False, work_limit, max_labels, stop,
-            succ, nsucc, False, False, qbuckets, cS, sig
+            succ, nsucc, False, False, qbuckets, cS, sig, cM
         )  # fmt: skip
     else:
         found = _search(
             False, g, budget, np.inf, skip_delta, ng, vals, ends, unused, thr, False, work_limit, max_labels, stop,
-            succ, nsucc, False, False, qbuckets, cS, sig
+            succ, nsucc, False, False, qbuckets, cS, sig, cM
         )  # fmt: skip
     lv, _lL, _lP, lB, lpar, lalive, _lU, _lV, _lC, count, pending, _kth, work, complete = found
     ub = _best(vals, thr)
@@ -141,7 +143,7 @@ def _qpath_at(qF, qdelta, qK, x, budget, L1):
 # fmt: off
 @njit(cache=True, nogil=True)
 def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_limit, max_labels, stop, succ,
-            nsucc, full, track_v, qbuckets, cS, sig):
+            nsucc, full, track_v, qbuckets, cS, sig, cM):
     """The labelling on ``g``: labels of length <= ``half`` from the depot, each route closed at creation when it
     fits entered into the K best ``kv`` (``backward``: as a pair's backward label); the depot extends to every
     vertex, a label at ``v`` to every vertex when ``full``, else to ``succ[v, :nsucc]``; ``track_v``: keep the
@@ -152,6 +154,8 @@ def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward,
     W, one = max(1, (n + 63) // 64), np.uint64(1)
     skip, nskip = skip_delta >= 0.0, (n + 1) * max(skip_delta, 0.0)
     pos, ppos, weight, order, minout, minin_end, qF, qdelta, qK = _prologue(g, n, W, budget, qbuckets, stop)
+    if anycut:
+        _skip_costs(pos, ppos, prize, cM, sig, n)  # (limited memory: a skipped vertex may join two segments)
     uord, uval = _reach_order(sp, tail, n)
     cap = 1024
     lv, lL, lP, lB, lpar, lalive, lU, lV = _new_store(cap, W, track_v)
@@ -186,7 +190,7 @@ def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward,
             work += 1
             if not L1 <= half or not L1 + tail[x] <= budget:
                 continue
-            P1 = P0 + prize[x] - (_cut_step(C0, cS, x, sig, Cnew) if anycut else 0.0)  # (an even parity pays)
+            P1 = P0 + prize[x] - (_cut_step(C0, cS, cM, x, sig, Cnew) if anycut else 0.0)  # (an even parity pays)
             _kq, q = _qpath_at(qF, qdelta, qK, x, budget, L1)
             if P1 + q + 1e-11 * (abs(P1) + q + 1.0) <= kth:  # the q-path bound alone first: no set needed
                 continue
@@ -322,16 +326,16 @@ def _join(
 # fmt: off
 @njit(cache=True, nogil=True)
 def _halves(anycut, g, budget, half_f, half_b, skip_delta, ng, kv, kf, kb, thr, wl, work_limit, max_labels, stop,
-            qbuckets, cS, sig):
+            qbuckets, cS, sig, cM):
     """The forward search (work ``wl`` at most) and then the backward one of :func:`_bidir_pricing` (the rest of
     ``work_limit``), each up to ``max_labels``, sharing the K best; ``anycut``: a constant, as in :func:`_search`."""
     literally(anycut)
     n = g.cs.shape[0]
     every = np.zeros((1, 1), dtype=np.int64)  # no successor lists: every vertex follows every vertex
     fwd = _search(anycut, g, budget, half_f, skip_delta, ng, kv, kf, kb, thr, False, wl, max_labels, stop, every, n,
-                  True, True, qbuckets, cS, sig)
+                  True, True, qbuckets, cS, sig, cM)
     bwd = _search(anycut, _reverse(g), budget, half_b, skip_delta, ng, kv, kf, kb, fwd[11], True,
-                  work_limit - fwd[12] - wl, max_labels, stop, every, n, True, True, qbuckets, cS, sig)
+                  work_limit - fwd[12] - wl, max_labels, stop, every, n, True, True, qbuckets, cS, sig, cM)
     return fwd, bwd
 
 
@@ -339,12 +343,12 @@ def bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, sto
     """Exact pricing by bidirectional labelling (forward and backward labels up to half the budget, then
     joined over every arc); the same contract as :func:`label_pricing` with every successor allowed.
     """
-    cS, sig = no_cuts(g.cs.shape[0]) if cuts is None else cuts
-    return _bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets, cS, sig)
+    cS, sig, cM = no_cuts(g.cs.shape[0]) if cuts is None else cuts
+    return _bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets, cS, sig, cM)
 
 
 @njit(cache=True, nogil=True)
-def _bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets, cS, sig):
+def _bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets, cS, sig, cM):
     """:func:`bidir_pricing` itself.
 
     Every route of length <= ``budget`` splits at its arc ``(u, v)`` where the forward length first exceeds
@@ -362,10 +366,10 @@ def _bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, st
     wl = work_limit // 3
     if sig.max() > 0.0:  # (a constant flag: each case compiles its own searches)
         fwd, bwd = _halves(True, g, budget, half_f, half_b, skip_delta, ng, kv, kf, kb, thr, wl, work_limit,
-                           max_labels // 2, stop, qbuckets, cS, sig)
+                           max_labels // 2, stop, qbuckets, cS, sig, cM)
     else:
         fwd, bwd = _halves(False, g, budget, half_f, half_b, skip_delta, ng, kv, kf, kb, thr, wl, work_limit,
-                           max_labels // 2, stop, qbuckets, cS, sig)
+                           max_labels // 2, stop, qbuckets, cS, sig, cM)
     fv, fL, fP, fB, fpar, falive, fU, _fV, fC, fcount, _fptr, _kth, wf, cf = fwd
     bv, bL, bP, bB, bpar, balive, _bU, bV, bC, bcount, _bptr, kth, wb, cb = bwd
     work = wf + wb

@@ -40,6 +40,7 @@ class ColumnGeneration:
     inf: float
     deadline: Deadline
     cuts: list[tuple[int, int, int]]
+    add_cuts: Any
     n_art: int
     col_route: list[tuple[int, ...]]
 
@@ -109,7 +110,7 @@ class ColumnGeneration:
                 if lag < bound or center is None:
                     center = (pi.copy(), mu.copy())
                 bound = min(bound, lag)
-                if bound <= self._prune_level(state) or (state.best is not None and meets(state.value, bound)):
+                if bound <= self._prune_level(state) or (math.isfinite(state.level) and meets(state.level, bound)):
                     return bound, x, True
                 if exact_all and bound <= lp_value + BOUND_MARGIN * (abs(lp_value) + 1.0):
                     if self._cycles_out(x):
@@ -156,7 +157,7 @@ class ColumnGeneration:
         dl = self.deadline
         if dl.seconds is not None and dl.elapsed() > SR_TIME_SHARE * dl.seconds:
             return False  # the rest of the time is the tree's (each cut makes every later pricing costlier)
-        from .cuts import route_nodes, separate
+        from .cuts import memories, route_nodes, separate
 
         if not self.cuts:  # the first converged root decides for the solve: long routes, no cuts
             self.stats["sr_route_nodes"] = nodes = round(route_nodes(self.col_route, x[self.n_art :]), 2)
@@ -165,7 +166,8 @@ class ColumnGeneration:
                 return False
         t0 = time.perf_counter()
         found = separate(self.col_route, x[self.n_art :], set(self.cuts), min(room, int(self.prm.sr_per_round)))
-        self.add_cuts(found)
+        limited = self.prm.sr_memory == "limited"
+        self.add_cuts(found, memories(self.col_route, x[self.n_art :], found) if limited else None)
         self.stats["time_separation"] = self.stats.get("time_separation", 0.0) + time.perf_counter() - t0
         if found:
             self.stats["sr_rounds"] = self.stats.get("sr_rounds", 0) + 1
@@ -276,9 +278,9 @@ class ColumnGeneration:
         """Pricing thresholds per type such that, if no type has a route above its threshold, the Lagrangian
         bound prunes the node: the slack between the prune level and the bound at the plain thresholds
         (``mu_t`` plus the column tolerance), shared over the agents. None when there is no slack."""
-        if state.best is None:
+        if not math.isfinite(state.level):
             return None
-        level = state.value + (self.unit - 1e-6) if self.unit else state.value  # bounds are floored to the unit
+        level = state.level + (self.unit - 1e-6) if self.unit else state.level  # bounds are floored to the unit
         base = [float(m) + RC_EPS * self.scale for m in mu[: self.T]]
         val = float(pi.sum()) + float(mu[self.T :].sum())  # (the cuts' duals, as in lagrangian)
         val += sum(len(ty.agents) * max(0.0, b) for ty, b in zip(self.types, base, strict=True))
@@ -291,10 +293,9 @@ class ColumnGeneration:
         return [b + share for b in base]
 
     def _prune_level(self, state: Incumbent) -> float:
-        """A node whose bound is at most this cannot hold a better solution than the incumbent."""
-        if state.best is None:
-            return -math.inf
-        return state.value
+        """A node whose bound is at most this cannot hold a better solution than the incumbent (or than the
+        ``cutoff``: :attr:`~solvers.exact._skeleton.Incumbent.level`)."""
+        return state.level
 
 
 def _smoothed(

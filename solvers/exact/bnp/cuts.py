@@ -57,6 +57,38 @@ def route_nodes(routes: list[tuple[int, ...]], lam: np.ndarray) -> float:
     return float(np.mean([len(routes[c]) for c in frac])) if frac else 0.0
 
 
+def coefficient(route: tuple[int, ...], S: tuple[int, ...], memory: frozenset[int] | None) -> int:
+    """``route``'s coefficient in the cut on ``S`` with ``memory`` (None: full memory, ``floor(|route & S| / 2)``):
+    walking the route, a vertex outside the memory resets the count of visits to ``S``, and every second visit
+    of a count adds one (so never more than with full memory)."""
+    if memory is None:
+        return sum(1 for i in route if i in S) // 2
+    coef = odd = 0
+    for i in route:
+        if i not in memory:
+            odd = 0
+        elif i in S:
+            coef += odd
+            odd ^= 1
+    return coef
+
+
+def memories(routes: list[tuple[int, ...]], lam: np.ndarray, sets: list[tuple[int, int, int]]) -> list[frozenset[int]]:
+    """The limited memory of each cut on ``sets`` (Pecin, Pessoa, Poggi & Uchoa 2017): its three nodes and, on
+    every route of the LP solution ``lam`` visiting the set twice or more, the nodes from its first visit to the
+    set to its last, so that those routes keep their full-memory coefficient and the cut stays as violated."""
+    support = [c for c in np.flatnonzero(lam > 1e-9) if c < len(routes)]
+    out = []
+    for S in sets:
+        mem = set(S)
+        for c in support:
+            at = [p for p, i in enumerate(routes[c]) if i in S]
+            if len(at) >= 2:
+                mem.update(routes[c][at[0] : at[-1] + 1])
+        out.append(frozenset(mem))
+    return out
+
+
 def separate(routes: list[tuple[int, ...]], lam: np.ndarray, known: set, limit: int) -> list[tuple[int, int, int]]:
     """Up to ``limit`` subset-row cuts the master LP's column values ``lam`` (over the pool's ``routes``) violate
     by more than :data:`MIN_VIOLATION`, most violated first, none in ``known``, each node in at most
@@ -100,6 +132,7 @@ class Cuts:
     stats: dict[str, Any]
     col_route: list[tuple[int, ...]]
     cuts: list[tuple[int, int, int]]
+    cut_mem: list[frozenset[int] | None]
     node_cuts: dict[int, list[int]]
 
     def cut_coefficients(self, route: tuple[int, ...]) -> list[tuple[int, float]]:
@@ -110,26 +143,37 @@ class Cuts:
         for i in route:
             for k in self.node_cuts.get(i, ()):
                 count[k] = count.get(k, 0) + 1
-        return [(k, float(c // 2)) for k, c in sorted(count.items()) if c >= 2]
+        out = []
+        for k, c in sorted(count.items()):
+            if c >= 2:
+                a = c // 2 if self.cut_mem[k] is None else coefficient(route, self.cuts[k], self.cut_mem[k])
+                if a:
+                    out.append((k, float(a)))
+        return out
 
-    def add_cuts(self, sets: list[tuple[int, int, int]]) -> None:
-        """Add the cuts on ``sets`` as rows of the master, with every pooled column's coefficient."""
+    def add_cuts(self, sets: list[tuple[int, int, int]], mems: list[frozenset[int]] | None = None) -> None:
+        """Add the cuts on ``sets`` (with the limited memories ``mems``; None: full memory) as rows of the master,
+        with every pooled column's coefficient."""
         if not sets:
             return
         first = len(self.cuts)
         for q, S in enumerate(sets):
             self.cuts.append(S)
+            self.cut_mem.append(None if mems is None else mems[q])
             for v in S:
                 self.node_cuts.setdefault(v, []).append(first + q)
         starts, index, vals = [], [], []
-        for S in sets:
+        for q, S in enumerate(sets):
             starts.append(len(index))
             member = set(S)
+            mem = None if mems is None else mems[q]
             for c, route in enumerate(self.col_route):
                 k = sum(1 for i in route if i in member)
                 if k >= 2:
-                    index.append(self.n_art + c)
-                    vals.append(float(k // 2))
+                    a = coefficient(route, S, mem) if mem is not None else k // 2
+                    if a:
+                        index.append(self.n_art + c)
+                        vals.append(float(a))
         k = len(sets)
         self.h.addRows(
             k,
@@ -155,11 +199,31 @@ class Cuts:
         local = np.full(self.N, -1, dtype=np.int64)
         local[nodes] = np.arange(len(nodes))
         member = np.zeros((len(nodes), len(live)), dtype=bool)
+        memory = np.ones((len(nodes), len(live)), dtype=bool)
         for q, k in enumerate(live):
             for v in self.cuts[int(k)]:
                 if local[v] >= 0:
                     member[local[v], q] = True
+            mem = self.cut_mem[int(k)]
+            if mem is not None:
+                memory[:, q] = [int(v) in mem for v in nodes]
         keep = member.any(axis=0)
         if not keep.any():
             return None
-        return cut_bits(member[:, keep], sigma[live[keep]])
+        return cut_bits(member[:, keep], sigma[live[keep]], memory[:, keep])
+
+    def reset_cost(self, sigma: np.ndarray | None) -> np.ndarray | None:
+        """Per node, the duals of the cuts of positive dual whose limited memory does not hold it: how much more a
+        route may pay once the node is left out of it (it no longer resets those cuts' counts there); None when
+        every such cut has full memory. A vertex of non-positive reduced prize may leave the metric pricing's
+        graph only where its prize plus this is not positive."""
+        if sigma is None or not self.cuts:
+            return None
+        out = np.zeros(self.N)
+        for k in np.flatnonzero(sigma > 1e-12):
+            mem = self.cut_mem[int(k)]
+            if mem is not None:
+                outside = np.ones(self.N, dtype=bool)
+                outside[list(mem)] = False
+                out[outside] += sigma[int(k)]
+        return out if out.any() else None

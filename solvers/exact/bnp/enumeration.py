@@ -54,7 +54,7 @@ class Enumeration:
         t0 = time.perf_counter()
         if state.best is None:
             self.offer(state, Solution.empty(self.inst.num_agents))  # worth 0: the threshold below starts there
-        z = state.value
+        z = state.level  # (the cutoff when higher: only solutions above it are listed)
         ubs = []
         for t in range(self.T):
             _, ub, _ = self.price(t, allowed, set(), pi, 0.0, True, np.zeros(self.N, dtype=bool), within)
@@ -126,7 +126,7 @@ class Enumeration:
         bound (its optimum when proven), or None when HiGHS ends without one."""
         hs, N, T = self.hs, self.N, self.T
         if not cols:
-            return max(state.value, 0.0)
+            return max(state.level, 0.0)
         m = new_highs(self.prm.log)
         m.setOptionValue("output_flag", bool(self.prm.log))
         m.setOptionValue("threads", int(self.prm.workers))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from mssbcr import InvalidParameterError
@@ -94,6 +95,11 @@ class BnpParams(ExactParams):
       the pricing's cost grows with the routes' length (TOP p4.2.h, routes of 27 nodes: a call 5 times slower,
       the proof lost; p5.2.t, p5.3.z lost too).
     - ``sr_per_round``: most cuts one separation adds (default 20).
+    - ``sr_memory``: ``"limited"`` (default): each cut has a limited memory (Pecin, Pessoa, Poggi & Uchoa 2017),
+      its nodes and those the LP's routes visit between their visits to it (:func:`.cuts.memories`); a route's
+      count of visits to the set restarts at every node outside the memory, so the pricing's labels forget the
+      cut's parity there and dominate each other far more often; ``"full"``: every route counts all its
+      visits (Jepsen et al. 2008).
     - ``sr_patience``: when the root's column generation after a round of cuts has run longer than this many
       times the solve's seconds until that round went in (at least :data:`SR_PATIENCE_FLOOR`), the cuts are
       relaxed (their rows lose their bound, so their duals are 0 and the pricing runs without them) and no more
@@ -101,6 +107,13 @@ class BnpParams(ExactParams):
       were lost to one round's re-convergence (49 s after a root of 4.9 s; none in the 47 s after 12.9 s),
       where p4.3.j's four rounds took 1.4, 2.0, 6.8 and 6.2 s after 1.8, 3.2, 5.2 and 12.1 s and proved it
       (a patience counted from the first round alone, 7.5 s a round, lost it under load).
+    - ``cutoff``: a value the caller already has (a known solution's reward, the literature's best-known value):
+      only solutions worth more are searched for, so every node whose bound is at most it is pruned, as a MIP
+      solver's objective cutoff (default None: none). The certified bound is then the larger of the cutoff and
+      what is left open: a cutoff below the optimum changes nothing but the time (the optimum is found and
+      proven); one at or above it ends with the bound at the cutoff and whatever the search found, never a
+      wrong certificate. The branch-cut-and-price anchor of TOP set 4 runs so, with the optimum minus one
+      (``benchmarks.bnp --cutoff best-known``).
     - ``compact_nodes``: instances with at most this many reachable nodes (or up to
       :data:`COMPACT_LONG_NODES` with a warm-start route of :data:`COMPACT_LONG_ROUTE` nodes or more) hand the
       rest of the time to the compact MILP when, after :data:`COMPACT_SHARE` of the limit, the root's pricing
@@ -130,6 +143,8 @@ class BnpParams(ExactParams):
     sr_fractional: bool = False
     sr_max_route: float = 20.0
     sr_patience: float = 1.5
+    sr_memory: str = "limited"
+    cutoff: float | None = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -157,9 +172,14 @@ class BnpParams(ExactParams):
         pat = self.sr_patience
         if isinstance(pat, bool) or not isinstance(pat, int | float) or not pat >= 0:
             raise InvalidParameterError(f"sr_patience must be a number >= 0 (inf: never), got {pat!r}")
+        cut = self.cutoff
+        if cut is not None and (isinstance(cut, bool) or not isinstance(cut, int | float) or not math.isfinite(cut)):
+            raise InvalidParameterError(f"cutoff must be a finite number or None, got {cut!r}")
         gap = self.enumeration_gap
         if isinstance(gap, bool) or not isinstance(gap, int | float) or not 0.0 <= gap <= 1.0:
             raise InvalidParameterError(f"enumeration_gap must be a number in [0, 1], got {gap!r}")
+        if self.sr_memory not in ("limited", "full"):
+            raise InvalidParameterError(f"sr_memory must be 'limited' or 'full', got {self.sr_memory!r}")
         if self.ng_memory not in ("call", "solve"):
             raise InvalidParameterError(f"ng_memory must be 'call' or 'solve', got {self.ng_memory!r}")
         number = isinstance(self.smoothing, int | float) and not isinstance(self.smoothing, bool)

@@ -41,6 +41,7 @@ class Pricing:
     col_type: list[int]
     col_route: list[tuple[int, ...]]
     local_cuts: Any
+    reset_cost: Any
 
     def improve(
         self, t: int, allowed: np.ndarray, forb: set, pi: np.ndarray, mu: float, x: np.ndarray
@@ -89,7 +90,7 @@ class Pricing:
         the neighbourhoods grow on their cycles and it runs again (every run's ``ub`` is valid; the smallest is
         returned). ``sigma``: the subset-row cuts' duals (:mod:`.cuts`; None: priced without them, which only
         overestimates a route's reduced cost)."""
-        prize_all, nodes = self._candidates(t, allowed, pi)
+        prize_all, nodes = self._candidates(t, allowed, pi, sigma)
         thr = mu + RC_EPS * self.scale if lift is None else max(lift, mu + RC_EPS * self.scale)
         if len(nodes) == 0:
             return [], max(thr, 0.0), True
@@ -138,13 +139,18 @@ class Pricing:
                 return out, float(best_ub), proven
             self.stats["ng_reprice"] = self.stats.get("ng_reprice", 0) + 1
 
-    def _candidates(self, t: int, allowed: np.ndarray, pi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _candidates(
+        self, t: int, allowed: np.ndarray, pi: np.ndarray, sigma: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """``(reduced prizes r - pi of every node, the nodes type t may visit)``; on a metric matrix only those of
-        positive reduced prize (skipping one never lengthens a route)."""
+        positive reduced prize (skipping one never lengthens a route), or, under limited-memory cuts of duals
+        ``sigma``, of positive prize plus :meth:`~.cuts.Cuts.reset_cost` (skipping one may join two parts of a
+        route that pay a cut apart)."""
         prize_all = self.r - pi
         cand = allowed[t].copy()
         if self.metric:
-            cand &= prize_all > 0
+            reset = self.reset_cost(sigma)
+            cand &= prize_all + (0.0 if reset is None else reset) > 0
         return prize_all, np.flatnonzero(cand)
 
     def _pricing_graph(self, t: int, nodes: np.ndarray, forb: set, prize_all: np.ndarray) -> Graph:

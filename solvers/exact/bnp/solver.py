@@ -79,6 +79,8 @@ def run(
     prm: BnpParams = make_params(BnpParams, "bnp", params)
     N, M = instance.num_nodes, instance.num_agents
     state, start = Incumbent.warm(instance, prm, deadline)
+    if prm.cutoff is not None:
+        state.cutoff = float(prm.cutoff)
     bp = _BranchAndPrice(instance, prm, deadline, seed)
     root_bound = float(bp.r[reach(bp.types, bp.N)].sum())  # the rewards some type can reach
     stats = bp.stats
@@ -108,7 +110,7 @@ def run(
     # branch-and-price alone for a share of the limit (a child deadline) before a hand-over
     tree.run(deadline.share(COMPACT_SHARE) if handover else deadline)
     final = tree.final_bound()
-    if handover and not (state.best is not None and meets(state.value, final)) and deadline.remaining() > 0.5:
+    if handover and not (math.isfinite(state.level) and meets(state.level, final)) and deadline.remaining() > 0.5:
         if _hand_over(bool(stats.get("root_converged", False)), tree.nodes_done):
             final = _compact(instance, deadline, prm.workers, state, final, stats, hand_over)
         else:

@@ -101,10 +101,11 @@ class _Tree:
         """Whether the incumbent prunes a node of ``bound`` (within the optimality tolerance: the bound still
         counts for the final bound)."""
         state = self.state
-        if state.best is not None and bound <= state.value:
+        level = state.level  # the incumbent's value, or the cutoff when higher
+        if bound <= level:
             self.current = None
             return True
-        if state.best is not None and meets(state.value, bound):
+        if math.isfinite(level) and meets(level, bound):
             self.tol_pruned = max(self.tol_pruned, bound)
             self.current = None
             return True
@@ -138,7 +139,7 @@ class _Tree:
                 self._incumbent_search(bound, x, allowed, forb, forced, ok, node, mip=self._pool_grew(1.2))
             if x is not None and converged:
                 bound = node.bound = self._root_enumeration(bound, allowed, forced)
-        if x is not None and converged and state.best is not None and bound <= state.value:
+        if x is not None and converged and bound <= state.level:
             self.current = None
             return True
         if x is None or not converged:
@@ -153,12 +154,12 @@ class _Tree:
             if np.all(x[: bp.n_art] < 1e-9):
                 bp.offer(state, bp.integral_solution(x))
             if converged:
-                if state.best is not None and not bound <= state.value and meets(state.value, bound):
+                if math.isfinite(state.level) and not bound <= state.level and meets(state.level, bound):
                     self.tol_pruned = max(self.tol_pruned, bound)
                 self.current = None
                 return True
             return False  # pricing could not finish and nothing to branch on: stop with the node's bound
-        if meets(max(state.value, 0.0), bound) and state.best is not None:
+        if math.isfinite(state.level) and meets(max(state.level, 0.0), bound):
             self.tol_pruned = max(self.tol_pruned, bound)
             self.current = None
             return True
@@ -179,7 +180,7 @@ class _Tree:
         most ``enumeration_gap``; ``bound`` itself where it does not run or cannot finish."""
         bp, state, within = self.bp, self.state, self.within
         gap = self.prm.enumeration_gap
-        z = max(state.value, 0.0)  # without an incumbent: the empty solution's 0
+        z = max(state.level, 0.0)  # without an incumbent: the empty solution's 0
         if gap <= 0 or not self._open_gap(bound) or bound - z > gap * max(abs(bound), 1e-9):
             return bound
         if within.remaining() < 0.5 or not bp.solve_lp(within):
@@ -194,7 +195,8 @@ class _Tree:
 
     def _open_gap(self, bound_now: float) -> bool:
         state = self.state
-        return state.best is None or not (bound_now <= state.value or meets(state.value, bound_now))
+        level = state.level
+        return not math.isfinite(level) or not (bound_now <= level or meets(level, bound_now))
 
     def _incumbent_search(
         self, bound_now: float, x_now: np.ndarray | None, allowed, forb, forced, ok, node: _Node, mip: bool = True
@@ -228,7 +230,7 @@ class _Tree:
             bp.master_mip(state, within.share(0.05, 5.0).seconds)
             self.last_mip_pool = len(bp.col_type)
         open_b = max([-b for b, _, _ in self.heap], default=-math.inf)
-        gb = max(open_b, self.tol_pruned, state.value)
+        gb = max(open_b, self.tol_pruned, state.value, state.cutoff)
         if gb < self.global_bound:
             self.global_bound = gb
             state.trace.append((self.deadline.elapsed(), gb))
@@ -245,7 +247,8 @@ class _Tree:
         if self.current is not None:
             open_bounds.append(self.current.bound)
         self.open_nodes = len(open_bounds)
-        final = max([*open_bounds, self.tol_pruned, state.value if state.best is not None else 0.0])
+        # (nodes the cutoff pruned had bounds of at most it)
+        final = max([*open_bounds, self.tol_pruned, state.value if state.best is not None else 0.0, state.cutoff])
         final = min(final, self.root_bound)
         if state.best is not None and meets(state.value, final):
             final = max(final, state.value)

@@ -26,25 +26,42 @@ def _cut_case(seed: int):
     return (cs, cc, ce, sp, tail, head, prize), budget, skip, sets, duals
 
 
-def _value(route, prize, sets, duals) -> float:
-    """A route's reduced prize with the cuts' payments: ``sigma * floor(visits to S / 2)`` per cut."""
-    pay = sum(d * (sum(route.count(v) for v in S) // 2) for S, d in zip(sets, duals, strict=True))
+def _value(route, prize, sets, duals, mems=None) -> float:
+    """A route's reduced prize with the cuts' payments: ``sigma * floor(visits to S / 2)`` per cut, or with
+    limited memories ``mems`` the count restarting at every vertex outside the memory (written here from the
+    definition, apart from ``solvers.exact.bnp.cuts.coefficient``)."""
+    pay = 0.0
+    for q, (S, d) in enumerate(zip(sets, duals, strict=True)):
+        if mems is None:
+            pay += d * (sum(route.count(v) for v in S) // 2)
+            continue
+        parts, run = [], []  # the maximal runs of the route inside the memory
+        for v in route:
+            if v in mems[q]:
+                run.append(v)
+            else:
+                parts.append(run)
+                run = []
+        parts.append(run)
+        pay += d * sum(sum(1 for v in part if v in S) // 2 for part in parts)
     return float(sum(prize[list(route)])) - pay
 
 
-def _best_route(g, budget, sets, duals) -> float:
+def _best_route(g, budget, sets, duals, mems=None) -> float:
     """The best elementary route's reduced prize net of the cuts' payments (``test_bnp._best_route``)."""
     from test_bnp import _best_route as best
 
     cs, cc, ce, _sp, _tail, _head, prize = g
-    return best(cs, cc, ce, prize, budget, lambda route: _value(route, prize, sets, duals))
+    return best(cs, cc, ce, prize, budget, lambda route: _value(route, prize, sets, duals, mems))
 
 
+@pytest.mark.parametrize("limited", [False, True], ids=["full", "limited"])
 @pytest.mark.parametrize("seed", range(30))
-def test_pricing_with_cut_duals_finds_the_best_route(seed):
+def test_pricing_with_cut_duals_finds_the_best_route(seed, limited):
     """Both kernels, with parity states per cut, find the best elementary route's prize net of the cut payments
-    (metric with the skip rule, non-metric with negative prizes), every returned value is its route's, and a
-    search stopped early still bounds it."""
+    (metric with the skip rule, non-metric with negative prizes; full memory, or random limited memories whose
+    outside vertices reset a cut's count), every returned value is its route's, and a search stopped early
+    still bounds it."""
     from solvers.exact._pricing import Graph, bidir_pricing, cut_bits, label_pricing, ng_bits
 
     gt, budget, skip, sets, duals = _cut_case(seed)
@@ -53,8 +70,15 @@ def test_pricing_with_cut_duals_finds_the_best_route(seed):
     member = np.zeros((n, len(sets)), dtype=bool)
     for c, S in enumerate(sets):
         member[list(S), c] = True
-    cuts = cut_bits(member, duals)
-    truth = _best_route(gt, budget, sets, duals)
+    mems = None
+    if limited:
+        rng = np.random.default_rng(700 + seed)
+        memory = member | (rng.random(member.shape) < 0.4)
+        mems = [frozenset(np.flatnonzero(memory[:, c]).tolist()) for c in range(len(sets))]
+        cuts = cut_bits(member, duals, memory)
+    else:
+        cuts = cut_bits(member, duals)
+    truth = _best_route(gt, budget, sets, duals, mems)
     succ = np.tile(np.arange(n, dtype=np.int64), (n, 1))
     stop = np.zeros(1, dtype=np.int64)
     ng = ng_bits(np.ones((n, n), dtype=bool))
@@ -69,7 +93,7 @@ def test_pricing_with_cut_duals_finds_the_best_route(seed):
             assert (vals[:m].max() if m else 0.0) == pytest.approx(truth, abs=1e-12)
             for q in range(m):
                 route = [int(v) for v in routes[q][routes[q] >= 0]]
-                assert vals[q] == pytest.approx(_value(route, gt[6], sets, duals), abs=1e-12)
+                assert vals[q] == pytest.approx(_value(route, gt[6], sets, duals, mems), abs=1e-12)
     halted = np.ones(1, dtype=np.int64)
     assert bidir_pricing(g, budget, 0.0, 4, 10**8, 10**6, skip, ng, halted, 64, cuts)[3] >= truth - 1e-12
     # without the cuts' duals the best is at least as good (payments only lower a route's prize)
@@ -184,8 +208,8 @@ def test_cuts_tighten_roots():
 
 @pytest.mark.parametrize("seed", [71, 166, 398])
 def test_bnp_with_cuts_agrees_with_bruteforce(seed):
-    """Small instances (explicit non-metric matrices among them) whose roots separate cuts: the brute-force
-    optimum."""
+    """Small instances (explicit non-metric matrices among them) whose roots separate cuts (full memory): the
+    brute-force optimum."""
     from test_bnp import _random_small
 
     inst = _random_small(seed)
@@ -199,6 +223,7 @@ def test_bnp_with_cuts_agrees_with_bruteforce(seed):
         sr_cuts=50,
         dive=False,
         sr_fractional=True,
+        sr_memory="full",
     )
     assert res.stats.get("sr_cuts", 0) > 0
     assert res.status is Status.OPTIMAL
@@ -254,3 +279,113 @@ def test_sr_patience_is_checked(bad):
 
     with pytest.raises(mssbcr.InvalidParameterError, match="sr_patience"):
         mssbcr.solve(random_instance(2, 8, 0), method="bnp", time_limit=5, sr_patience=bad)
+
+
+def _lm_coefficient(route, S, mem) -> int:
+    """A route's coefficient in a limited-memory cut, from the definition: ``floor(visits to S / 2)`` summed over
+    the maximal runs of the route inside the memory."""
+    total, run = 0, 0
+    for v in [*route, None]:
+        if v is not None and v in mem:
+            run += v in S
+        else:
+            total += run // 2
+            run = 0
+    return total
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_limited_memory_coefficients(seed):
+    """``coefficient`` against the definition; never above the full-memory one; the memories of
+    ``memories`` keep the full-memory coefficient of every route of the LP solution (so the cut stays as
+    violated), and hold the cut's set."""
+    from solvers.exact.bnp.cuts import coefficient, memories
+
+    rng = np.random.default_rng(seed)
+    n = 10
+    routes = [tuple(rng.choice(n, int(rng.integers(1, 8)), replace=False).tolist()) for _ in range(15)]
+    routes.append((0, 3, 1, 0, 2))  # a cyclic ng-route
+    sets = [tuple(sorted(rng.choice(n, 3, replace=False).tolist())) for _ in range(6)]
+    for S in sets:
+        for _ in range(5):
+            mem = frozenset(S) | frozenset(np.flatnonzero(rng.random(n) < 0.4).tolist())
+            for r in routes:
+                assert coefficient(r, S, mem) == _lm_coefficient(r, S, mem)
+                assert coefficient(r, S, mem) <= coefficient(r, S, None) == sum(r.count(i) for i in S) // 2
+    lam = np.where(rng.random(len(routes)) < 0.5, rng.uniform(0.1, 0.9, len(routes)), 0.0)
+    mems = memories(routes, lam, sets)
+    for S, mem in zip(sets, mems, strict=True):
+        assert set(S) <= mem
+        for c, r in enumerate(routes):
+            if lam[c] > 0:
+                assert coefficient(r, S, mem) == coefficient(r, S, None)
+
+
+def test_limited_memory_cut_rows():
+    """A limited-memory cut row holds each pooled column's limited-memory coefficient, before and after the
+    cut went in, and :meth:`cut_coefficients` agrees."""
+    from solvers.exact.bnp import BnpParams
+    from solvers.exact.bnp.core import _BranchAndPrice
+
+    rng = np.random.default_rng(4)
+    inst = mssbcr.Instance(
+        depots=rng.random((1, 2)), nodes=rng.random((8, 2)), rewards=np.ones(8), budgets=[10.0, 10.0]
+    )
+    bp = _BranchAndPrice(inst, BnpParams(ng_size=1), mssbcr.Deadline.after(None), 0)
+    before = [(0, 5, 1, 2), (1, 3), (0, 1), (2, 6, 0)]
+    bp.add_columns(0, before)
+    mems = [frozenset({0, 1, 2}), frozenset({2, 3, 4, 7})]
+    bp.add_cuts([(0, 1, 2), (2, 3, 4)], mems)
+    after = [(0, 2, 6, 1, 3), (3, 7, 4, 5), (2, 4), (3, 5, 4)]
+    bp.add_columns(0, after)
+    lp = bp.h.getLp()
+    starts, index, value = (np.asarray(a) for a in (lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_))
+    for route in before + after:
+        col = bp.col_keys[(0, route)]
+        part = slice(starts[col], starts[col + 1])
+        rows = dict(zip(index[part].tolist(), value[part].tolist(), strict=True))
+        want = [_lm_coefficient(route, S, m) for S, m in zip(bp.cuts, mems, strict=True)]
+        for k, w in enumerate(want):
+            assert rows.get(bp.N + bp.T + k, 0.0) == w, (route, bp.cuts[k])
+        assert bp.cut_coefficients(route) == [(k, float(w)) for k, w in enumerate(want) if w]
+    assert bp.cut_coefficients((0, 5, 1, 2)) == [(0, 1.0)]  # 5 is outside the first memory: 0 and 1 pair up, 2 not
+    assert bp.cut_coefficients((0, 2, 6, 1, 3)) == [(0, 1.0)]
+
+
+@pytest.mark.parametrize("seed", CUT_SEEDS[:4])
+def test_full_and_limited_memory_agree(seed):
+    """``sr_memory="full"`` and the default limited memory both prove the optimum of the cut-free solve."""
+    from exact_instances import random_instance
+
+    kind = dict(open_paths=seed % 4 == 1, shared_depot=seed % 4 == 2, non_metric=seed % 4 == 3)
+    inst = random_instance(2 + seed % 3, 15 + seed % 11, seed, **kind)
+    common = dict(method="bnp", time_limit=60, warm_start=False, compact_nodes=0, sr_cuts=60, sr_per_round=10)
+    full = mssbcr.solve(inst, **common, sr_fractional=True, sr_memory="full")
+    limited = mssbcr.solve(inst, **common, sr_fractional=True)
+    plain = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, compact_nodes=0, sr_cuts=0)
+    assert full.stats["sr_cuts"] > 0 and limited.stats["sr_cuts"] > 0
+    assert full.status is Status.OPTIMAL and limited.status is Status.OPTIMAL
+    assert full.reward == pytest.approx(plain.reward, rel=1e-9) == limited.reward
+
+
+@pytest.mark.parametrize("bad", ["partial", 1, None])
+def test_sr_memory_is_checked(bad):
+    from exact_instances import random_instance
+
+    with pytest.raises(mssbcr.InvalidParameterError, match="sr_memory"):
+        mssbcr.solve(random_instance(2, 8, 0), method="bnp", time_limit=5, sr_memory=bad)
+
+
+@pytest.mark.parametrize("seed", [71, 166, 398])
+def test_limited_memory_cuts_agree_with_bruteforce(seed):
+    """As :func:`test_bnp_with_cuts_agrees_with_bruteforce`, the cuts' memories limited (metric and non-metric)."""
+    from test_bnp import _random_small
+
+    inst = _random_small(seed)
+    res = mssbcr.solve(
+        inst, method="bnp", time_limit=30, warm_start=False, compact_nodes=0, root_mip=False, sr_cuts=50,
+        dive=False, sr_fractional=True, sr_memory="limited",
+    )  # fmt: skip
+    assert res.stats.get("sr_cuts", 0) > 0
+    assert res.status is Status.OPTIMAL
+    assert res.reward == pytest.approx(mssbcr.solve(inst, method="bruteforce").reward, rel=1e-9, abs=1e-12)
