@@ -17,6 +17,13 @@ Examples (one process at a time on a shared machine)::
     OMP_NUM_THREADS=1 python -m benchmarks.bnp --tag ng --sizes 5x50 --count 10 --top-sets "" --time-limit 60 \\
         --methods "bnp[ng_size=0],bnp"      # elementary pricing against the ng-route pricing, per instance
 
+``--cutoff best-known`` runs ``bnp`` as the branch-cut-and-price anchor of TOP set 4 is run (VRPSolverDemos
+``TOP/chao.batch``, ``-u``): on every TOP file whose best-known value is a proven optimum, with that optimum minus
+one as its ``cutoff``, so that only solutions worth the optimum are searched for (the ``cutoff`` column)::
+
+    OMP_NUM_THREADS=1 python -m benchmarks.bnp --tag top4_cutoff --sizes "" --top-sets 4 --time-limit 60 \
+        --methods bnp --cutoff best-known
+
 ``--methods`` is the scripts' one method syntax (:func:`benchmarks._common.parse_methods`): registry names,
 ``+refine``, parameters in brackets (``bnp[ng_size=0;smoothing=0.3]``; the entry as written is the row's method).
 """

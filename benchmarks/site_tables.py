@@ -329,6 +329,11 @@ TABLES: dict[str, Callable[[], str]] = {
     "bnp_v5_patience_top5": lambda: md_table("bnp_v5_patience_top5.md"),
     "bnp_v5_patience_top7": lambda: md_table("bnp_v5_patience_top7.md"),
     "bnp_v5_patience_regression": lambda: md_table("bnp_v5_patience_regression.md"),
+    "bnp_v6_memory_top4": lambda: md_table("bnp_v6_memory_top4.md"),
+    "bnp_v6_cutoff_top4": lambda: md_table("bnp_v6_cutoff_top4.md"),
+    "bnp_v6_memory_top5": lambda: md_table("bnp_v6_memory_top5.md"),
+    "bnp_v6_memory_top7": lambda: md_table("bnp_v6_memory_top7.md"),
+    "bnp_v6_memory_regression": lambda: md_table("bnp_v6_memory_regression.md"),
     "grip_search": lambda: md_table("grip_search.md"),
     "grip_ablation": lambda: md_table("grip_ablation.md"),
 }

@@ -514,6 +514,30 @@ def test_bnp_benchmark_runs_exact_and_heuristic_methods_and_resumes(tmp_path, ca
     assert sorted(r["instance"] for r in again) == sorted(r["instance"] for r in rows)
 
 
+def test_bnp_benchmark_cutoff_from_the_best_known_optimum(tmp_path):
+    """``--cutoff best-known``: bnp on a TOP file whose best-known value is proven gets the optimum minus one as
+    its cutoff (the anchor's ``-u``), recorded in the row, and still finds and proves the optimum; a file without
+    a proven optimum (none here) or another method would run without one."""
+    import csv
+
+    from benchmarks import bnp as BNP
+    from mssbcr.top import read_top_best_known
+
+    known = read_top_best_known()
+    files = ["p1.2.f", "p1.3.a", "p1.3.o"]
+    assert all(known[f].proven for f in files)
+    argv = ["--tag", "c", "--sizes", "", "--top-sets", "1", "--top-files", ",".join(files), "--methods", "bnp",
+            "--time-limit", "20", "--out", str(tmp_path), "--cutoff", "best-known"]  # fmt: skip
+    assert BNP.main(argv) == 0
+    rows = list(csv.DictReader(open(tmp_path / "bnp_c.csv", newline="")))
+    assert sorted(r["instance"] for r in rows) == files
+    for r in rows:
+        assert float(r["cutoff"]) == known[r["instance"]].value - 1
+        assert r["status"] == "optimal" and float(r["reward"]) == known[r["instance"]].value
+    assert BNP.anchor_cutoffs()["p1.3.o"] == known["p1.3.o"].value - 1 and "p1.2.h" not in BNP.anchor_cutoffs()
+    assert all(known[f].proven for f in BNP.anchor_cutoffs())
+
+
 def test_bnp_compare_puts_two_runs_in_one_csv_and_counts_the_proofs(tmp_path, capsys):
     """benchmarks/bnp_compare.py relabels the two runs, writes both in one CSV and names the instances that one
     run proves and the other does not (the TOP rows beside the shipped best-known values)."""

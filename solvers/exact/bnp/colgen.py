@@ -14,7 +14,7 @@ from mssbcr.metrics import meets
 
 from .._common import floor_to_unit
 from .._skeleton import Incumbent
-from .params import BOUND_MARGIN, RC_EPS, SR_PATIENCE_FLOOR, SR_TIME_SHARE, BnpParams
+from .params import BOUND_MARGIN, RC_EPS, SR_LIMITED_ROUTE, SR_PATIENCE_FLOOR, SR_TIME_SHARE, BnpParams
 from .problem import _Type
 
 
@@ -41,6 +41,7 @@ class ColumnGeneration:
     deadline: Deadline
     cuts: list[tuple[int, int, int]]
     add_cuts: Any
+    cut_limited: bool
     n_art: int
     col_route: list[tuple[int, ...]]
 
@@ -164,10 +165,12 @@ class ColumnGeneration:
             if nodes > self.prm.sr_max_route:
                 self.allow_cuts = False
                 return False
+            mode = self.prm.sr_memory
+            self.cut_limited = mode == "limited" or (mode == "auto" and nodes >= SR_LIMITED_ROUTE)
+            self.stats["sr_memory"] = "limited" if self.cut_limited else "full"
         t0 = time.perf_counter()
         found = separate(self.col_route, x[self.n_art :], set(self.cuts), min(room, int(self.prm.sr_per_round)))
-        limited = self.prm.sr_memory == "limited"
-        self.add_cuts(found, memories(self.col_route, x[self.n_art :], found) if limited else None)
+        self.add_cuts(found, memories(self.col_route, x[self.n_art :], found) if self.cut_limited else None)
         self.stats["time_separation"] = self.stats.get("time_separation", 0.0) + time.perf_counter() - t0
         if found:
             self.stats["sr_rounds"] = self.stats.get("sr_rounds", 0) + 1

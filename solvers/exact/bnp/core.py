@@ -55,6 +55,7 @@ class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal, Enumeration):
         self.cuts: list[tuple[int, int, int]] = []  # subset-row cuts (:mod:`.cuts`), rows N + T + k of the master
         self.node_cuts: dict[int, list[int]] = {}
         self.cut_mem: list[frozenset[int] | None] = []  # each cut's limited memory (None: full)
+        self.cut_limited = False  # the solve's cuts get limited memories (sr_memory, decided at the first root)
         self.separating = False  # the tree sets it while a node may separate cuts (the root)
         self.allow_cuts = True  # False: none this solve (an instance the compact MILP may take over)
         self.cut_at: float | None = None  # the solve's seconds when the root's latest cuts went in (sr_patience)

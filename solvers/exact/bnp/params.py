@@ -28,6 +28,8 @@ COMPACT_LONG_NODES = 64
 COMPACT_LONG_ROUTE = 20
 #: Subset-row cuts are separated only in this share of the time limit (the rest is the tree's).
 SR_TIME_SHARE = 0.5
+#: ``sr_memory="auto"``: limited memory where the first converged root's fractional routes average this many nodes.
+SR_LIMITED_ROUTE = 17.0
 #: ``sr_patience`` counts in multiples of the solve's seconds until a round of cuts, but of no fewer than these.
 SR_PATIENCE_FLOOR = 5.0
 
@@ -95,11 +97,17 @@ class BnpParams(ExactParams):
       the pricing's cost grows with the routes' length (TOP p4.2.h, routes of 27 nodes: a call 5 times slower,
       the proof lost; p5.2.t, p5.3.z lost too).
     - ``sr_per_round``: most cuts one separation adds (default 20).
-    - ``sr_memory``: ``"limited"`` (default): each cut has a limited memory (Pecin, Pessoa, Poggi & Uchoa 2017),
+    - ``sr_memory``: ``"full"`` (default): every route counts all its visits (Jepsen et al. 2008); ``"auto"``:
+      ``"limited"`` where the first converged root's fractional routes
+      average at least :data:`SR_LIMITED_ROUTE` nodes, else ``"full"`` (measured: limited memory proves TOP
+      p4.4.p, 19 nodes a route, in 11 s and p4.4.o, 18, in 11.5 s against 43 s, but loses p6.3.k, 13, and
+      slows p6.3.m, p5.4.x and p5.3.t, 13-16: on short routes full memory is cheap and each cut stronger);
+      ``"limited"``: each cut has a limited memory (Pecin, Pessoa, Poggi & Uchoa 2017),
       its nodes and those the LP's routes visit between their visits to it (:func:`.cuts.memories`); a route's
       count of visits to the set restarts at every node outside the memory, so the pricing's labels forget the
-      cut's parity there and dominate each other far more often; ``"full"``: every route counts all its
-      visits (Jepsen et al. 2008).
+      cut's parity there and dominate each other far more often. Limited memory is not the default: on TOP set 7
+      at 60 s it left p7.4.m, p7.4.o and p7.4.q one unit open (proven with full memory), and ``"auto"`` was
+      not measured as a whole (``docs/exact.md``).
     - ``sr_patience``: when the root's column generation after a round of cuts has run longer than this many
       times the solve's seconds until that round went in (at least :data:`SR_PATIENCE_FLOOR`), the cuts are
       relaxed (their rows lose their bound, so their duals are 0 and the pricing runs without them) and no more
@@ -110,10 +118,12 @@ class BnpParams(ExactParams):
     - ``cutoff``: a value the caller already has (a known solution's reward, the literature's best-known value):
       only solutions worth more are searched for, so every node whose bound is at most it is pruned, as a MIP
       solver's objective cutoff (default None: none). The certified bound is then the larger of the cutoff and
-      what is left open: a cutoff below the optimum changes nothing but the time (the optimum is found and
-      proven); one at or above it ends with the bound at the cutoff and whatever the search found, never a
-      wrong certificate. The branch-cut-and-price anchor of TOP set 4 runs so, with the optimum minus one
-      (``benchmarks.bnp --cutoff best-known``).
+      what is left open: with a cutoff below the optimum a search that ends finds and proves the optimum as
+      without it (the path differs: the lifted pricing thresholds start at the cutoff, so within a time limit
+      the proofs may differ); one at or above it ends with the bound at the cutoff and whatever the search
+      found, never a wrong certificate. The branch-cut-and-price anchor of TOP set 4 runs so, with the optimum
+      minus one (``benchmarks.bnp --cutoff best-known``; at 60 s it proves 35 of the 60 files against 36
+      without, ``bnp_v6_cutoff_top4.md``).
     - ``compact_nodes``: instances with at most this many reachable nodes (or up to
       :data:`COMPACT_LONG_NODES` with a warm-start route of :data:`COMPACT_LONG_ROUTE` nodes or more) hand the
       rest of the time to the compact MILP when, after :data:`COMPACT_SHARE` of the limit, the root's pricing
@@ -143,7 +153,7 @@ class BnpParams(ExactParams):
     sr_fractional: bool = False
     sr_max_route: float = 20.0
     sr_patience: float = 1.5
-    sr_memory: str = "limited"
+    sr_memory: str = "full"
     cutoff: float | None = None
 
     def __post_init__(self) -> None:
@@ -178,8 +188,8 @@ class BnpParams(ExactParams):
         gap = self.enumeration_gap
         if isinstance(gap, bool) or not isinstance(gap, int | float) or not 0.0 <= gap <= 1.0:
             raise InvalidParameterError(f"enumeration_gap must be a number in [0, 1], got {gap!r}")
-        if self.sr_memory not in ("limited", "full"):
-            raise InvalidParameterError(f"sr_memory must be 'limited' or 'full', got {self.sr_memory!r}")
+        if self.sr_memory not in ("auto", "limited", "full"):
+            raise InvalidParameterError(f"sr_memory must be 'auto', 'limited' or 'full', got {self.sr_memory!r}")
         if self.ng_memory not in ("call", "solve"):
             raise InvalidParameterError(f"ng_memory must be 'call' or 'solve', got {self.ng_memory!r}")
         number = isinstance(self.smoothing, int | float) and not isinstance(self.smoothing, bool)

@@ -354,16 +354,20 @@ def test_limited_memory_cut_rows():
 
 @pytest.mark.parametrize("seed", CUT_SEEDS[:4])
 def test_full_and_limited_memory_agree(seed):
-    """``sr_memory="full"`` and the default limited memory both prove the optimum of the cut-free solve."""
+    """``sr_memory="full"`` (the default), ``"limited"`` and ``"auto"`` all prove the optimum of the cut-free solve."""
     from exact_instances import random_instance
 
     kind = dict(open_paths=seed % 4 == 1, shared_depot=seed % 4 == 2, non_metric=seed % 4 == 3)
     inst = random_instance(2 + seed % 3, 15 + seed % 11, seed, **kind)
     common = dict(method="bnp", time_limit=60, warm_start=False, compact_nodes=0, sr_cuts=60, sr_per_round=10)
     full = mssbcr.solve(inst, **common, sr_fractional=True, sr_memory="full")
-    limited = mssbcr.solve(inst, **common, sr_fractional=True)
+    limited = mssbcr.solve(inst, **common, sr_fractional=True, sr_memory="limited")
     plain = mssbcr.solve(inst, method="bnp", time_limit=60, warm_start=False, compact_nodes=0, sr_cuts=0)
     assert full.stats["sr_cuts"] > 0 and limited.stats["sr_cuts"] > 0
+    assert full.stats["sr_memory"] == "full" and limited.stats["sr_memory"] == "limited"
+    auto = mssbcr.solve(inst, **common, sr_fractional=True, sr_memory="auto")
+    assert auto.stats["sr_memory"] == ("limited" if auto.stats["sr_route_nodes"] >= 17 else "full")
+    assert auto.status is Status.OPTIMAL and auto.reward == pytest.approx(plain.reward, rel=1e-9)
     assert full.status is Status.OPTIMAL and limited.status is Status.OPTIMAL
     assert full.reward == pytest.approx(plain.reward, rel=1e-9) == limited.reward
 
