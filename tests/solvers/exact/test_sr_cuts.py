@@ -140,9 +140,9 @@ def test_separation_finds_exactly_the_violated_triples(seed):
         assert out  # something violated enough is found
 
 
-def test_cut_rows_hold_every_columns_coefficient():
-    """A cut row added after columns holds their coefficients, and a column added after the cut gets its own:
-    ``floor(visits to S / 2)``, read back from the master LP."""
+def _cut_rows(before, sets, after, mems=None):
+    """A master of 8 nodes with the columns ``before``, the cuts on ``sets`` (memories ``mems``), then the columns
+    ``after``: ``(bp, {route: {row: coefficient}})`` read back from the master LP."""
     from solvers.exact.bnp import BnpParams
     from solvers.exact.bnp.core import _BranchAndPrice
 
@@ -151,17 +151,24 @@ def test_cut_rows_hold_every_columns_coefficient():
         depots=rng.random((1, 2)), nodes=rng.random((8, 2)), rewards=np.ones(8), budgets=[10.0, 10.0]
     )
     bp = _BranchAndPrice(inst, BnpParams(ng_size=1), mssbcr.Deadline.after(None), 0)
-    before = [(0, 1, 2), (1, 3), (4,), (2, 0)]
     bp.add_columns(0, before)
-    bp.add_cuts([(0, 1, 2), (2, 3, 4)])
-    after = [(0, 2, 1, 3), (3, 4, 5), (1, 5)]
+    bp.add_cuts(sets, mems)
     bp.add_columns(0, after)
     lp = bp.h.getLp()
     starts, index, value = (np.asarray(a) for a in (lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_))
+    out = {}
     for route in before + after:
         col = bp.col_keys[(0, route)]
         part = slice(starts[col], starts[col + 1])
-        rows = dict(zip(index[part].tolist(), value[part].tolist(), strict=True))
+        out[route] = dict(zip(index[part].tolist(), value[part].tolist(), strict=True))
+    return bp, out
+
+
+def test_cut_rows_hold_every_columns_coefficient():
+    """A cut row added after columns holds their coefficients, and a column added after the cut gets its own:
+    ``floor(visits to S / 2)``, read back from the master LP."""
+    bp, cols = _cut_rows([(0, 1, 2), (1, 3), (4,), (2, 0)], [(0, 1, 2), (2, 3, 4)], [(0, 2, 1, 3), (3, 4, 5), (1, 5)])
+    for route, rows in cols.items():
         for k, S in enumerate(bp.cuts):
             want = sum(route.count(i) for i in S) // 2
             assert rows.get(bp.N + bp.T + k, 0.0) == want, (route, S)
@@ -324,26 +331,11 @@ def test_limited_memory_coefficients(seed):
 def test_limited_memory_cut_rows():
     """A limited-memory cut row holds each pooled column's limited-memory coefficient, before and after the
     cut went in, and :meth:`cut_coefficients` agrees."""
-    from solvers.exact.bnp import BnpParams
-    from solvers.exact.bnp.core import _BranchAndPrice
-
-    rng = np.random.default_rng(4)
-    inst = mssbcr.Instance(
-        depots=rng.random((1, 2)), nodes=rng.random((8, 2)), rewards=np.ones(8), budgets=[10.0, 10.0]
-    )
-    bp = _BranchAndPrice(inst, BnpParams(ng_size=1), mssbcr.Deadline.after(None), 0)
-    before = [(0, 5, 1, 2), (1, 3), (0, 1), (2, 6, 0)]
-    bp.add_columns(0, before)
     mems = [frozenset({0, 1, 2}), frozenset({2, 3, 4, 7})]
-    bp.add_cuts([(0, 1, 2), (2, 3, 4)], mems)
+    before = [(0, 5, 1, 2), (1, 3), (0, 1), (2, 6, 0)]
     after = [(0, 2, 6, 1, 3), (3, 7, 4, 5), (2, 4), (3, 5, 4)]
-    bp.add_columns(0, after)
-    lp = bp.h.getLp()
-    starts, index, value = (np.asarray(a) for a in (lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_))
-    for route in before + after:
-        col = bp.col_keys[(0, route)]
-        part = slice(starts[col], starts[col + 1])
-        rows = dict(zip(index[part].tolist(), value[part].tolist(), strict=True))
+    bp, cols = _cut_rows(before, [(0, 1, 2), (2, 3, 4)], after, mems)
+    for route, rows in cols.items():
         want = [_lm_coefficient(route, S, m) for S, m in zip(bp.cuts, mems, strict=True)]
         for k, w in enumerate(want):
             assert rows.get(bp.N + bp.T + k, 0.0) == w, (route, bp.cuts[k])
