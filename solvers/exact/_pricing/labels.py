@@ -200,11 +200,13 @@ def _cut_step(C0, cS, cM, x, sig, Cnew):
 
 
 @njit(cache=True, nogil=True)
-def _skip_costs(pos, ppos, prize, cM, sig, n):
+def _skip_costs(anycut, pos, ppos, prize, cM, sig, n):
     """The skip dominance's price of leaving out each vertex under limited-memory cuts: its positive prize plus
     the duals of the cuts whose memory does not hold it (left out of a route, such a vertex no longer resets
     the cut's parity there, so the two parts around it may pay the dual once more); ``pos`` and ``ppos`` (of
-    :func:`_prize_bits`) updated in place. With full memory nothing changes."""
+    :func:`_prize_bits`) updated in place. With full memory (or ``anycut`` False: no cut dual) nothing changes."""
+    if not anycut:
+        return
     one = np.uint64(1)
     for v in range(n):
         extra = 0.0

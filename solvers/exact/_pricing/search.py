@@ -151,11 +151,9 @@ def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward,
     docstring. Returns the store, the threshold and completion."""
     cs, cc, ce, sp, tail, prize = g.cs, g.cc, g.ce, g.sp, g.tail, g.prize
     n = cs.shape[0]
-    W, one = max(1, (n + 63) // 64), np.uint64(1)
-    skip, nskip = skip_delta >= 0.0, (n + 1) * max(skip_delta, 0.0)
+    W, one, skip, nskip = max(1, (n + 63) // 64), np.uint64(1), skip_delta >= 0.0, (n + 1) * max(skip_delta, 0.0)
     pos, ppos, weight, order, minout, minin_end, qF, qdelta, qK = _prologue(g, n, W, budget, qbuckets, stop)
-    if anycut:
-        _skip_costs(pos, ppos, prize, cM, sig, n)  # (limited memory: a skipped vertex may join two segments)
+    _skip_costs(anycut, pos, ppos, prize, cM, sig, n)  # (limited memory: a skipped vertex may join two runs)
     uord, uval = _reach_order(sp, tail, n)
     cap = 1024
     lv, lL, lP, lB, lpar, lalive, lU, lV = _new_store(cap, W, track_v)
