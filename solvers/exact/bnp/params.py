@@ -67,6 +67,11 @@ class BnpParams(ExactParams):
     - ``improve_columns``: heuristic pricing starts from the LP solution's routes, filled up on the reduced
       prizes by cheapest insertion (:mod:`solvers.exact._pricing.improve`; default True), before the
       restricted labelling.
+    - ``improve_moves``: each filled route is then searched on for at most this many rounds of 2-opt, insertion
+      and the best exchange of a vertex for one outside of larger reduced prize, and proposed too (default 10;
+      0: the filled routes alone). Where routes are long the exact pricing takes seconds a call and these
+      columns carry the column generation between calls (TOP set 4 at 60 s: p4.2.h and p4.4.p proven, p4.4.o in
+      11 s against 33 s; ``FORMULATION.md``, "Columns from the LP's routes").
     - ``strong_branching``: a node branches on the best of this many most fractional quantities, each tried on
       the column pool (its two children's restricted master LPs, without pricing; default 8); 1 (or 0): the
       most fractional.
@@ -133,6 +138,7 @@ class BnpParams(ExactParams):
     columns_per_pricing: int = 30
     heuristic_neighbours: int = 6
     improve_columns: bool = True
+    improve_moves: int = 10
     strong_branching: int = 8
     ng_columns: bool = True
     slice_work: int = 0
@@ -171,6 +177,7 @@ class BnpParams(ExactParams):
         check_int("enumeration_labels", self.enumeration_labels, 1000, 10**9, numpy=True)
         check_int("strong_branching", self.strong_branching, 0, 10_000, numpy=True)
         check_bool("improve_columns", self.improve_columns)
+        check_int("improve_moves", self.improve_moves, 0, 10_000, numpy=True)
         check_bool("ng_columns", self.ng_columns)
         check_int("slice_work", self.slice_work, 0, 2**60, numpy=True)
         check_int("sr_cuts", self.sr_cuts, 0, 100_000, numpy=True)

@@ -67,7 +67,8 @@ class Pricing:
         g = self._pricing_graph(t, nodes, forb, prize_all)
         thr = mu + RC_EPS * self.scale
         t0 = time.perf_counter()
-        out, _vals, m = improve_routes(g.cs, g.cc, g.ce, g.prize, float(self.types[t].budget), seeds, thr)
+        budget, moves = float(self.types[t].budget), int(self.prm.improve_moves)
+        out, _vals, m = improve_routes(g.cs, g.cc, g.ce, g.prize, budget, seeds, thr, moves)
         self.stats["time_improve"] = self.stats.get("time_improve", 0.0) + time.perf_counter() - t0
         return [tuple(int(nodes[v]) for v in out[q][out[q] >= 0]) for q in range(m)]
 

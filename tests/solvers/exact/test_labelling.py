@@ -150,8 +150,9 @@ def test_candidates_start_with_the_single_candidate():
     assert candidates(np.zeros(42), 12, [0] * 30, routes, rewards, 8) == []
 
 
+@pytest.mark.parametrize("moves", [0, 10])
 @pytest.mark.parametrize("seed", range(12))
-def test_improved_routes_fit_the_budget_and_collect_what_they_say(seed):
+def test_improved_routes_fit_the_budget_and_collect_what_they_say(seed, moves):
     from solvers.exact._pricing.improve import improve_routes
 
     rng = np.random.default_rng(seed)
@@ -170,13 +171,40 @@ def test_improved_routes_fit_the_budget_and_collect_what_they_say(seed):
     for row in range(6):
         k = int(rng.integers(0, n + 1))
         seeds[row, :k] = rng.permutation(n)[:k]
-    out, vals, m = improve_routes(cs, cc, ce, prize, budget, seeds, 0.0)
+    out, vals, m = improve_routes(cs, cc, ce, prize, budget, seeds, 0.0, moves)
     for q in range(m):
         r = out[q][out[q] >= 0]
         assert len(set(r.tolist())) == len(r) > 0 and (prize[r] > 0).all()
         L = cs[r[0]] + sum(cc[a, b] for a, b in itertools.pairwise(r)) + ce[r[-1]]
         assert L <= budget + 1e-9
         assert vals[q] == pytest.approx(prize[r].sum()) and vals[q] > 0.0
+
+
+def test_searched_routes_beat_the_filled_ones():
+    """``moves``: on a circle of sites whose seed visits them out of order, 2-opt untangles the route, the length
+    saved takes more sites and an exchange swaps a poor site for a rich one; the searched route is emitted after
+    the filled one of its seed and collects more."""
+    from solvers.exact._pricing.improve import improve_routes
+
+    n = 24
+    ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    pts = np.vstack([[0.0, 0.0], np.c_[np.cos(ang), np.sin(ang)]])
+    D = np.sqrt(((pts[:, None] - pts[None]) ** 2).sum(-1))
+    cc = D[1:, 1:].copy()
+    np.fill_diagonal(cc, np.inf)
+    cs, ce = D[0, 1:].copy(), D[1:, 0].copy()
+    prize = np.linspace(1.0, 2.0, n)
+    seeds = np.full((1, n), -1, dtype=np.int32)
+    seeds[0, :6] = [0, 3, 1, 4, 2, 5]  # crossing itself
+    budget = 6.0
+    out0, vals0, m0 = improve_routes(cs, cc, ce, prize, budget, seeds, 0.0, 0)
+    out, vals, m = improve_routes(cs, cc, ce, prize, budget, seeds, 0.0, 10)
+    assert m0 == 1 and m == 2
+    assert (out[0] == out0[0]).all() and vals[0] == vals0[0]
+    assert vals[1] > vals[0] + 1.0
+    r = out[1][out[1] >= 0]
+    L = cs[r[0]] + sum(cc[a, b] for a, b in itertools.pairwise(r)) + ce[r[-1]]
+    assert L <= budget + 1e-9 and len(set(r.tolist())) == len(r)
 
 
 def test_improved_columns_keep_the_optimum():
