@@ -86,16 +86,15 @@ class BnpParams(ExactParams):
       (default): the slice is 1 second of wall-clock time, doubled the same way. With work slices the column
       generation's path no longer depends on the machine's load (the time limit, the master MIP's and the
       dive's seconds and the incumbent search's start still do).
-    - ``sr_cuts``: subset-row cuts (rank-1, three nodes, multiplier 1/2, full memory; :mod:`.cuts`) the root
-      may add to the master, separated each time its column generation converges, at most ``sr_per_round`` a
-      time, until none is violated by 0.05 or this many are in, within the first half of the time limit
-      (:data:`SR_TIME_SHARE`; default 100); 0: none. Not on an instance that may go to the compact MILP
-      (``compact_nodes``: the cuts' re-convergence runs past its share; TOP p3.2.m, p3.3.o/s/t were lost that
-      way). Only where every reward is an integer, unless
-      ``sr_fractional``: there the bound is floored, so a root the cuts bring within one unit of the incumbent
-      is a proof (TOP set 4 at 60 s: 35 proven against 32); with real rewards the tree must close the gap
-      anyway and every cut makes its pricing costlier (⟨5,50⟩: summed time 75 s to 156 s, one proof lost;
-      ``FORMULATION.md``, "subset-row cuts").
+    - ``sr_cuts``: subset-row cuts (rank-1, three nodes, multiplier 1/2, full memory; :mod:`.cuts`) the root may add
+      to the master, separated each time its column generation converges, at most ``sr_per_round`` a time, until
+      none is violated by 0.05 or this many are in, within the first half of the time limit (:data:`SR_TIME_SHARE`;
+      default 150: with ``improve_moves`` TOP p6.3.m's root needs more than the 100 of before); 0: none. Not on an
+      instance that may go to the compact MILP (``compact_nodes``: the cuts' re-convergence runs past its share; TOP
+      p3.2.m, p3.3.o/s/t were lost that way). Only where every reward is an integer, unless ``sr_fractional``: there
+      the bound is floored, so a root the cuts bring within one unit of the incumbent is a proof (TOP set 4 at 60 s:
+      35 proven against 32); with real rewards the tree must close the gap anyway and every cut makes its pricing
+      costlier (⟨5,50⟩: summed time 75 s to 156 s, one proof lost; ``FORMULATION.md``, "subset-row cuts").
     - ``sr_fractional``: separate the cuts also when some reward is not an integer (default False).
     - ``sr_max_route``: no cuts in a solve whose first converged root LP's fractional routes visit more than this
       many nodes on average (default 20): a cut's parity, once odd, splits the labels for the rest of a route, so
@@ -154,7 +153,7 @@ class BnpParams(ExactParams):
     ng_memory: str = "call"
     enumeration_gap: float = 0.0
     enumeration_labels: int = 2_000_000
-    sr_cuts: int = 100
+    sr_cuts: int = 150
     sr_per_round: int = 20
     sr_fractional: bool = False
     sr_max_route: float = 20.0
