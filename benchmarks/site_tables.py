@@ -334,6 +334,12 @@ TABLES: dict[str, Callable[[], str]] = {
     "bnp_v6_memory_top5": lambda: md_table("bnp_v6_memory_top5.md"),
     "bnp_v6_memory_top7": lambda: md_table("bnp_v6_memory_top7.md"),
     "bnp_v6_memory_regression": lambda: md_table("bnp_v6_memory_regression.md"),
+    "bnp_v7_top4": lambda: md_table("bnp_v7_top4.md"),
+    "bnp_v7_moves_top4": lambda: md_table("bnp_v7_moves_top4.md"),
+    "bnp_v7_top5": lambda: md_table("bnp_v7_top5.md"),
+    "bnp_v7_top7": lambda: md_table("bnp_v7_top7.md"),
+    "bnp_v7_regression": lambda: md_table("bnp_v7_regression.md"),
+    "bnp_v7_top7_pair": lambda: md_table("bnp_v7_top7_pair.md"),
     "grip_search": lambda: md_table("grip_search.md"),
     "grip_ablation": lambda: md_table("grip_ablation.md"),
 }

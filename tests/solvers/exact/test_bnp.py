@@ -84,8 +84,11 @@ def test_random_small_agrees_with_bruteforce(seed):
 
 def test_arc_branching_is_exercised():
     # an instance whose node branching leaves a fractional arc (rare: one of the first 3,000 seeds with the
-    # pricing's shortest-first label order; which one depends on the order in which ties among routes arrive)
-    res = mssbcr.solve(_random_small(2520), method="bnp", time_limit=30, warm_start=False, root_mip=False)
+    # pricing's shortest-first label order; which one depends on the order in which ties among routes arrive, and
+    # on the heuristic columns: this one with the filled LP routes alone, improve_moves=0)
+    res = mssbcr.solve(
+        _random_small(2520), method="bnp", time_limit=30, warm_start=False, root_mip=False, improve_moves=0
+    )
     assert res.stats.get("branch_arc", 0) >= 1 and res.status is Status.OPTIMAL
 
 

@@ -180,8 +180,9 @@ def test_cut_rows_hold_every_columns_coefficient():
 
 
 # seeds of exact_instances.random_instance (M = 2 + seed % 3, N = 15 + seed % 11, the kind by seed % 4) whose
-# roots separate cuts; 1, 9, 10 and 37 are roots the cuts lower (51 of 120 seeds separate, all agree offline)
-CUT_SEEDS = [1, 7, 9, 10, 11, 23, 31, 37]
+# roots separate cuts; 1, 9, 10 and 37 are roots the cuts lower (51 of 120 seeds separate, all agree offline;
+# with the searched heuristic columns, improve_moves, seed 11's root no longer separates and 13 took its place)
+CUT_SEEDS = [1, 7, 9, 10, 13, 23, 31, 37]
 
 
 def _with_and_without(seed: int):
