@@ -70,8 +70,8 @@ class BnpParams(ExactParams):
     - ``improve_moves``: each filled route is then searched on for at most this many rounds of 2-opt, insertion
       and the best exchange of a vertex for one outside of larger reduced prize, and proposed too (default 10;
       0: the filled routes alone). Where routes are long the exact pricing takes seconds a call and these
-      columns carry the column generation between calls (TOP set 4 at 60 s: p4.2.h and p4.4.p proven, p4.4.o in
-      11 s against 33 s; ``FORMULATION.md``, "Columns from the LP's routes").
+      columns carry the column generation between calls (TOP set 4 at 60 s, with ``sr_cuts=150``: 35 proven against
+      34, p4.4.o in 14 s against 34 s, ``bnp_v7_top4.md``; ``FORMULATION.md``, "Searched columns").
     - ``strong_branching``: a node branches on the best of this many most fractional quantities, each tried on
       the column pool (its two children's restricted master LPs, without pricing; default 8); 1 (or 0): the
       most fractional.
