@@ -42,17 +42,7 @@ def _fill(cs, cc, ce, prize, budget, route, m, inside):
             if inside[v] or not prize[v] > 0.0:
                 continue
             for p in range(m + 1):
-                a = cs[v] if p == 0 else cc[route[p - 1], v]
-                b = ce[v] if p == m else cc[v, route[p]]
-                if m == 0:
-                    old = 0.0
-                elif p == 0:
-                    old = cs[route[0]]
-                elif p == m:
-                    old = ce[route[m - 1]]
-                else:
-                    old = cc[route[p - 1], route[p]]
-                d = a + b - old
+                d = _insertion(cs, cc, ce, route, m, v, p)
                 if not L + d <= budget:
                     continue
                 score = prize[v] / max(d, 1e-12)
