@@ -22,11 +22,15 @@ every completion of B is a completion of A). A label is dropped when an upper bo
 ``P + knapsack``, cannot beat ``thr`` (the fractional knapsack over unreached positive-prize nodes, each
 weighing half its two cheapest arcs to distinct neighbours (:func:`_weights`), a lower bound on the length it
 adds, with capacity
-``budget - L - (min out-arc of the vertex + min in-arc of the end) / 2``), or, when smaller, ``P + F[v, k]``: the
-best prize of a 2-cycle-free walk from the label's vertex to the end depot within the remaining length, from a
-table over length buckets (:func:`_qpath_table`, ``qbuckets``; the knapsack is loose where the remaining budget
-is short and the reachable prizes lie apart, the walk bound there). Both count every elementary completion, so
-either bounds it; a relative margin of 1e-11 covers their other summation order.
+``budget - L - (min out-arc of the vertex + min in-arc of the end) / 2``), or, when smaller, ``P + F[v, s, k]``:
+the best prize of a walk from the label's vertex to the end depot within the remaining length, free of 2-cycles
+and an ng-walk over each vertex's three nearest ng-neighbours (``s``: those of them the label remembers), from a
+table over length buckets (:func:`_ngpath_table`, ``qbuckets``; the knapsack is loose where the remaining budget
+is short and the reachable prizes lie apart, the walk bound there; without memory it is the q-path bound,
+:func:`_qpath_table`, and the memory is what keeps a long walk from circling a few close prizes). Both count
+every ng-route completion, so either bounds it; a relative margin of 1e-11 covers their other summation order.
+The bidirectional search cuts its backward labels by a third bound, the best forward label each could still be
+joined with after a walk of what is left of its half (:func:`.bounds._join_table`).
 
 **ng-route relaxation** (Baldacci, Mingozzi & Roberti 2011). ``ng[x]`` is a bitset over the local vertices,
 holding ``x`` (its *neighbourhood*): a label extended to ``x`` keeps only the part of its set inside ``ng[x]``,

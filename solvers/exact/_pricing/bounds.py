@@ -83,31 +83,22 @@ def _weights(cs, cc, ce, prize):
 
 #: Length buckets of the q-path completion bound (:func:`_qpath_table`); 0 turns it off.
 QPATH_BUCKETS = 256
+#: The memory of the pricing's ng-path completion bound (:func:`_ngpath_table`): each vertex's this many nearest
+#: ng-neighbours (the table grows as ``2 ** NG_WALK``).
+NG_WALK = 3
 #: Slack in the bucket arithmetic: arc weights are rounded down after subtracting it and a remaining length's
 #: bucket rounded down after adding it, so float error in the divisions can only loosen the bound.
 _QPATH_EPS = 1e-6
 
 
 @njit(cache=True, nogil=True)
-def _qpath_table(cc, ce, prize, budget, buckets, stop):
-    """The q-path completion bound: ``F[v, k]``, an upper bound on the prize a walk from ``v`` to the end depot
-    collects after ``v`` (vertices may repeat, but never ``u, w, u``: 2-cycle elimination) when its length is
-    at most ``(k + eps) * delta``, and ``delta`` (``F`` is None-like and ``delta <= 0`` when the bound is off).
-
-    Lengths are measured in buckets of ``delta = budget / buckets``: an arc weighs
-    ``floor(c / delta - eps)`` (at most its length in buckets), and a walk of length ``<= r`` weighs at most
-    ``floor(r / delta + eps)`` buckets, so every walk that fits is counted: a relaxation. Every elementary (and
-    ng-) completion of a label is such a walk, so ``P + F[x, k]`` bounds it whatever the label's set ``U``. The
-    bound needs every arc to weigh at least one bucket (a zero-weight cycle could be walked for ever); when the
-    shortest arc is shorter than a bucket, ``delta`` shrinks to it, and below ``budget / (8 buckets)`` the bound
-    is off. ``F[v, k]`` keeps the best value and the best over a different first vertex (``F2``), the standard
-    2-cycle elimination of Christofides, Mingozzi & Toth (1981). The table costs ``O(K n^2)`` (seconds at a few
-    hundred vertices): once ``stop[0]`` is set it is abandoned and the bound is off (no pruning, still valid),
-    so a pricing call asked to stop returns within milliseconds."""
-    n = ce.shape[0]
-    off = (np.zeros((1, 1)), -1.0)
+def _bucket_width(cc, budget, buckets):
+    """The bucket width ``delta`` of the q-path and join tables: ``budget / buckets``, or the shortest arc when
+    that is shorter, so that every arc weighs at least one bucket; -1 (the tables are off) when ``buckets <= 0``,
+    there is no vertex or budget, or ``delta`` would fall below ``budget / (8 buckets)``."""
+    n = cc.shape[0]
     if buckets <= 0 or n == 0 or not budget > 0.0:
-        return off
+        return -1.0
     shortest = np.inf
     for v in range(n):
         for w in range(n):
@@ -117,6 +108,103 @@ def _qpath_table(cc, ce, prize, budget, buckets, stop):
     if shortest < delta:
         delta = shortest
     if not delta >= budget / (8.0 * buckets) or not delta > 0.0:
+        return -1.0
+    return delta
+
+
+@njit(cache=True, nogil=True)
+def _qpath_table(cc, ce, prize, budget, buckets, stop):
+    """The q-path completion bound: ``F[v, k]``, an upper bound on the prize a walk from ``v`` to the end depot
+    collects after ``v`` (vertices may repeat, but never ``u, w, u``: 2-cycle elimination) when its length is
+    at most ``(k + eps) * delta``, and ``delta`` (``F`` is None-like and ``delta <= 0`` when the bound is off):
+    :func:`_ngpath_table` without memory."""
+    F, delta = _ngpath_table(cc, ce, prize, budget, buckets, stop, np.zeros((cc.shape[0], 0), dtype=np.int64))
+    return F[:, 0, :], delta
+
+
+@njit(cache=True, nogil=True)
+def _ng_nearest(cc, ng, m):
+    """For each vertex ``v`` its (at most) ``m`` nearest others by ``c(v, u) + c(u, v)`` within its ng-neighbourhood
+    (bitsets ``ng``), -1 where there are fewer: the memory of :func:`_ngpath_table`, within every label's."""
+    n = cc.shape[0]
+    N = np.full((n, m), -1, dtype=np.int64)
+    for v in range(n):
+        d = np.full(n, np.inf)
+        for u in range(n):
+            if u != v and (ng[v, u >> 6] >> np.uint64(u & 63)) & np.uint64(1):
+                d[u] = cc[v, u] + cc[u, v]
+        o = np.argsort(d)
+        for i in range(min(m, n)):
+            if d[o[i]] < np.inf:
+                N[v, i] = o[i]
+    return N
+
+
+@njit(cache=True, nogil=True)
+def _ng_moves(N):
+    """``T[v, s, x]``: the memory state at ``x`` after the move ``v -> x`` from state ``s`` at ``v`` (bit ``i`` of a
+    state at ``v``: ``N[v, i]`` is remembered), -1 where the move is forbidden (``x`` is remembered, or ``x = v``)."""
+    n, m = N.shape
+    T = np.full((n, 1 << m, n), -1, dtype=np.int64)
+    for v in range(n):
+        for s in range(1 << m):
+            for x in range(n):
+                if x == v:
+                    continue
+                forbidden = False
+                for i in range(m):
+                    if (s >> i) & 1 and N[v, i] == x:
+                        forbidden = True
+                if forbidden:
+                    continue
+                s2 = 0
+                for j in range(m):
+                    y = N[x, j]
+                    if y < 0:
+                        continue
+                    if y == v:
+                        s2 |= 1 << j
+                    else:
+                        for i in range(m):
+                            if (s >> i) & 1 and N[v, i] == y:
+                                s2 |= 1 << j
+                T[v, s, x] = s2
+    return T
+
+
+@njit(cache=True, nogil=True)
+def _ng_state(N, x, U):
+    """The memory state at ``x`` of a label whose set is ``U`` (bit ``i``: ``N[x, i]`` is in ``U``)."""
+    s = 0
+    for i in range(N.shape[1]):
+        y = N[x, i]
+        if y >= 0 and (U[y >> 6] >> np.uint64(y & 63)) & np.uint64(1):
+            s |= 1 << i
+    return s
+
+
+@njit(cache=True, nogil=True)
+def _ngpath_table(cc, ce, prize, budget, buckets, stop, N):
+    """The ng-path completion bound: ``F[v, s, k]``, an upper bound on the prize a walk from ``v`` to the end depot
+    collects after ``v`` when its length is at most ``(k + eps) * delta`` and it starts with memory ``s`` (bits
+    over ``N[v]``), and ``delta`` (``F`` is None-like and ``delta <= 0`` when the bound is off).
+
+    The walks are ng-walks over the small neighbourhoods ``N`` (:func:`_ng_nearest`: a vertex's memory is within
+    its ng-neighbourhood, so every ng-route's completion is such a walk, its memory within the label's), kept free
+    of 2-cycles (``u, w, u``) besides: ``F`` keeps the best value and the best over a different first vertex
+    (``F2``), the elimination of Christofides, Mingozzi & Toth (1981). With ``N`` of no column it is the q-path
+    bound: walks without memory.
+
+    Lengths are measured in buckets of ``delta = budget / buckets`` (:func:`_bucket_width`): an arc weighs
+    ``floor(c / delta - eps)`` (at most its length in buckets), and a walk of length ``<= r`` weighs at most
+    ``floor(r / delta + eps)`` buckets, so every walk that fits is counted: a relaxation. The bound needs every arc
+    to weigh at least one bucket (a zero-weight cycle could be walked for ever). The table costs ``O(2^m K n^2)``
+    for ``m`` columns of ``N`` (seconds at a few hundred vertices): once ``stop[0]`` is set it is abandoned and
+    the bound is off (no pruning, still valid), so a pricing call asked to stop returns within milliseconds."""
+    n = ce.shape[0]
+    off = (np.zeros((1, 1, 1)), -1.0)
+    delta = _bucket_width(cc, budget, buckets)
+    if not delta > 0.0:
         return off
     K = int(budget / delta + _QPATH_EPS)  # every remaining length's bucket is <= K (see the docstring)
     if K > 8 * buckets:
@@ -133,34 +221,144 @@ def _qpath_table(cc, ce, prize, budget, buckets, stop):
     wE = np.empty(n, dtype=np.int64)
     for v in range(n):
         wE[v] = max(0, int(np.floor(ce[v] / delta - _QPATH_EPS))) if ce[v] < np.inf else big
+    T = _ng_moves(N)
+    S = T.shape[1]
     neg = -np.inf
-    F1 = np.full((n, K + 1), neg)
-    F1at = np.full((n, K + 1), -1, dtype=np.int64)
-    F2 = np.full((n, K + 1), neg)
+    F1 = np.full((n, S, K + 1), neg)
+    F1at = np.full((n, S, K + 1), -1, dtype=np.int64)
+    F2 = np.full((n, S, K + 1), neg)
     for k in range(K + 1):
         if stop[0] != 0:
             return off
         for v in range(n):
-            b1 = 0.0 if wE[v] <= k else neg  # end the walk at v
-            at = -2
-            b2 = neg
-            for u in range(n):
-                w = W[v, u]
-                if w > k:
-                    continue
-                r = k - w
-                f = F1[u, r] if F1at[u, r] != v else F2[u, r]  # from u, not straight back to v
-                if f == neg:
-                    continue
-                val = prize[u] + f
-                if val > b1:
-                    if at != u:
-                        b2 = b1
-                    b1 = val
-                    at = u
-                elif val > b2 and u != at:
-                    b2 = val
-            F1[v, k] = b1
-            F1at[v, k] = at
-            F2[v, k] = b2
+            for s in range(S):
+                b1 = 0.0 if wE[v] <= k else neg  # end the walk at v
+                at = -2
+                b2 = neg
+                for u in range(n):
+                    w = W[v, u]
+                    if w > k:
+                        continue
+                    s2 = T[v, s, u]
+                    if s2 < 0:
+                        continue
+                    r = k - w
+                    f = F1[u, s2, r] if F1at[u, s2, r] != v else F2[u, s2, r]  # from u, not straight back to v
+                    if f == neg:
+                        continue
+                    val = prize[u] + f
+                    if val > b1:
+                        if at != u:
+                            b2 = b1
+                        b1 = val
+                        at = u
+                    elif val > b2 and u != at:
+                        b2 = val
+                F1[v, s, k] = b1
+                F1at[v, s, k] = at
+                F2[v, s, k] = b2
     return F1, delta
+
+
+@njit(cache=True, nogil=True)
+def _join_table(fv, fL, fP, fcount, gr, off, half, delta, stop, N):
+    """The join completion bound of the backward labels: ``H[w, s, k]``, an upper bound on what a backward label at
+    ``w`` with memory state ``s`` (over ``N[w]``, as :func:`_ngpath_table`) and length ``Lb`` with ``half - Lb <=
+    (k + eps) * delta`` still collects (the prizes of the vertices its
+    extensions add, then the prize of the forward label it is joined with), from the complete forward search's
+    labels ``fv, fL, fP`` (their first ``fcount``; at most ``half_f``, so that ``off = budget - half`` bounds
+    them) on ``gr``, the graph of the backward search; ``(H, last bucket)``; ``(zeros, -1)`` when ``delta <= 0``
+    (no q-path buckets) or ``stop[0]`` is set.
+
+    Every route through a backward label ``b`` (a suffix from ``w``) has a first arc ``(u, v)`` past the forward
+    split (:func:`_bidir_pricing`): its prefix up to ``u`` is a forward label, and the route's part from ``v`` to
+    ``w``, walked by ``b``'s extensions, has length at most ``half - Lb`` (the suffix from ``v`` is a backward
+    label). ``H`` relaxes that part to a walk (as :func:`_qpath_table`) and the forward label to the best one at
+    ``u`` of length at most what is left: ``J[x, k]``, the best forward prize at a vertex ``u`` with an arc to
+    ``x`` (or 0 from the depot), of length at most ``off + (k + 1) delta - c(u, x)``, then ``H[w, k] = max(J[w,
+    k], max_x prize[x] + H[x, k - w(w, x)])`` with arc weights rounded down in buckets, the walk kept free of
+    2-cycles and an ng-walk over ``N`` as in :func:`_ngpath_table`. Cut duals and the halves'
+    overlap are left out (both only lower a join), and a forward label pruned by its bound was at most the
+    threshold then, so the table bounds every join a backward label's extensions can make; dominated forward
+    labels are counted beside their dominators (no shorter, no better). ``O(2^m K n^2)`` for ``K`` buckets."""
+    n = gr.cs.shape[0]
+    off_tab = (np.zeros((1, 1, 1)), -1)
+    if not delta > 0.0 or n == 0:
+        return off_tab
+    K = int(half / delta + _QPATH_EPS)
+    Kf = int((off + half) / delta + _QPATH_EPS) + 1  # every forward label's bucket floor(L / delta - eps) <= Kf
+    neg = -np.inf
+    Fb = np.full((n, Kf + 1), neg)
+    for c in range(fcount):
+        j = min(Kf, max(0, int(np.floor(fL[c] / delta - _QPATH_EPS))))
+        u = fv[c]
+        if fP[c] > Fb[u, j]:
+            Fb[u, j] = fP[c]
+    for u in range(n):  # best forward prize of length in bucket <= j
+        for j in range(1, Kf + 1):
+            if Fb[u, j - 1] > Fb[u, j]:
+                Fb[u, j] = Fb[u, j - 1]
+    cc, ce, prize = gr.cc, gr.ce, gr.prize
+    Wa = np.empty((n, n), dtype=np.int64)
+    for w in range(n):
+        for x in range(n):
+            c = cc[w, x]
+            Wa[w, x] = K + 1 if w == x or not c < np.inf else max(1, int(np.floor(c / delta - _QPATH_EPS)))
+    T = _ng_moves(N)
+    S = T.shape[1]
+    H = np.full((n, S, K + 1), neg)
+    Hat = np.full((n, S, K + 1), -1, dtype=np.int64)
+    H2 = np.full((n, S, K + 1), neg)
+    for k in range(K + 1):
+        if stop[0] != 0:
+            return off_tab
+        room = off + (k + 1) * delta  # the most a forward label plus its arc may take
+        for w in range(n):
+            j0 = 0.0 if ce[w] <= room else neg  # from the depot: the backward label closes the route
+            for u in range(n):
+                c = cc[w, u]  # (the backward graph's arc w -> u is the route's arc u -> w)
+                if not c < np.inf or c > room:
+                    continue
+                j = int(np.floor((room - c) / delta + _QPATH_EPS))
+                f = Fb[u, min(j, Kf)]
+                if f > j0:
+                    j0 = f
+            for s in range(S):
+                b1 = j0
+                at = -2  # the walk's first vertex (-2: none, the join is made at w)
+                b2 = neg
+                for x in range(n):
+                    wx = Wa[w, x]
+                    if wx > k:
+                        continue
+                    s2 = T[w, s, x]
+                    if s2 < 0:
+                        continue
+                    r = k - wx
+                    h = H[x, s2, r] if Hat[x, s2, r] != w else H2[x, s2, r]  # from x, not straight back to w
+                    if h == neg:
+                        continue
+                    val = prize[x] + h
+                    if val > b1:
+                        if at != x:
+                            b2 = b1
+                        b1 = val
+                        at = x
+                    elif val > b2 and x != at:
+                        b2 = val
+                H[w, s, k] = b1
+                Hat[w, s, k] = at
+                H2[w, s, k] = b2
+    return H, K
+
+
+@njit(cache=True, nogil=True)
+def _join_at(H, hK, delta, x, s, half, L1):
+    """:func:`_join_table`'s bound for a backward label at ``x`` with memory state ``s`` and length ``L1`` (may be
+    ``-inf``: no join); ``inf`` without the table."""
+    if hK >= 0:
+        k = min(hK, int(np.floor((half - L1) / delta + _QPATH_EPS)))
+        if k >= 0:
+            return H[x, s, k]
+        return -np.inf
+    return np.inf

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .bounds import _QPATH_EPS, _knap
+from .bounds import _QPATH_EPS, _knap, _ng_state
 from .labels import _unreachable
 from .search import _prologue
 
@@ -50,14 +50,14 @@ def _slot(table, mask, x, V, lv, lV, W):
 def _bound(g, pre, x, L1, P1, V, budget, n):
     """An upper bound on the prize of any elementary completion of a label ``(x, L1, P1, V)`` (the pricing's
     knapsack and q-path bounds over the vertices it can still reach)."""
-    _pos, _ppos, weight, order, minout, minin_end, qF, qdelta, qK = pre
+    _pos, _ppos, weight, order, minout, minin_end, qF, qdelta, qK, qN = pre
     U = V.copy()
     _unreachable(U, x, L1, g.sp, g.tail, budget, n)
     rest = _knap(order, g.prize, weight, U, budget - L1 - 0.5 * (minout[x] + minin_end))
     if qdelta > 0.0:
         kq = min(qK, int(np.floor((budget - L1) / qdelta + _QPATH_EPS)))
-        if kq >= 0 and qF[x, kq] < rest:
-            rest = max(qF[x, kq], 0.0)
+        if kq >= 0:  # (an elementary completion avoids every visited vertex: the memory is U's)
+            rest = min(rest, max(qF[x, _ng_state(qN, x, U), kq], 0.0))
     return P1 + rest + 1e-11 * (abs(P1) + rest + 1.0)
 
 
@@ -112,7 +112,8 @@ def enumerate_routes(g, budget, thr, max_labels, max_routes, stop, qbuckets):
     ``vertices[starts[q]:starts[q + 1]]`` in visiting order, its length summed from the start depot on."""
     n = g.cs.shape[0]
     W = max(1, (n + 63) // 64)
-    pre = _prologue(g, n, W, budget, qbuckets, stop)
+    every = np.full((n, W), ~np.uint64(0), dtype=np.uint64)  # elementary: every vertex's memory is every vertex
+    pre = _prologue(g, n, W, budget, qbuckets, stop, every)
     lv = np.empty(max_labels, dtype=np.int32)
     lL, lP = np.empty(max_labels), np.empty(max_labels)
     lpar = np.empty(max_labels, dtype=np.int64)

@@ -11,7 +11,19 @@ from numba import literally, njit
 
 from mssbcr._heap import heap_pop, heap_push
 
-from .bounds import _QPATH_EPS, QPATH_BUCKETS, _knap, _qpath_table, _weights
+from .bounds import (
+    _QPATH_EPS,
+    NG_WALK,
+    QPATH_BUCKETS,
+    _bucket_width,
+    _join_at,
+    _join_table,
+    _knap,
+    _ng_nearest,
+    _ng_state,
+    _ngpath_table,
+    _weights,
+)
 from .labels import (
     _assemble,
     _best,
@@ -82,15 +94,16 @@ def _label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_
     vals = np.full(K, -np.inf)
     ends = np.full(K, -1, dtype=np.int32)
     unused = np.full(K, -1, dtype=np.int32)
+    pre = _prologue(g, n, max(1, (n + 63) // 64), budget, qbuckets, stop, ng)
     if sig.max() > 0.0:  # (a constant flag: each case compiles its own search)
         found = _search(
             True, g, budget, np.inf, skip_delta, ng, vals, ends, unused, thr, False, work_limit, max_labels, stop,
-            succ, nsucc, False, False, qbuckets, cS, sig, cM
+            succ, nsucc, False, False, pre, cS, sig, cM, np.zeros((1, 1, 1)), -1, -1.0
         )  # fmt: skip
     else:
         found = _search(
             False, g, budget, np.inf, skip_delta, ng, vals, ends, unused, thr, False, work_limit, max_labels, stop,
-            succ, nsucc, False, False, qbuckets, cS, sig, cM
+            succ, nsucc, False, False, pre, cS, sig, cM, np.zeros((1, 1, 1)), -1, -1.0
         )  # fmt: skip
     lv, _lL, _lP, lB, lpar, lalive, _lU, _lV, _lC, count, pending, _kth, work, complete = found
     ub = _best(vals, thr)
@@ -106,13 +119,29 @@ def _label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_
 
 
 @njit(cache=True, nogil=True)
-def _prologue(g, n, W, budget, qbuckets, stop):
+def _prologue(g, n, W, budget, qbuckets, stop, ng):
     """What a search computes once: the positive-prize bitset and prizes (:func:`_prize_bits`), the knapsack's
-    weights and order (:func:`_weights`), the q-path table (:func:`_qpath_table`) and its last bucket."""
+    weights and order (:func:`_weights`), the ng-path table (:func:`_ngpath_table`, over the
+    :data:`NG_WALK` nearest of each ng-neighbourhood ``ng``), its last bucket and those neighbours."""
     pos, ppos = _prize_bits(g.prize, n, W)
     weight, order, minout, minin_end = _weights(g.cs, g.cc, g.ce, g.prize)
-    qF, qdelta = _qpath_table(g.cc, g.ce, g.prize, budget, qbuckets, stop)
-    return pos, ppos, weight, order, minout, minin_end, qF, qdelta, qF.shape[1] - 1
+    N = _ng_nearest(g.cc, ng, NG_WALK)
+    qF, qdelta = _ngpath_table(g.cc, g.ce, g.prize, budget, qbuckets, stop, N)
+    return pos, ppos, weight, order, minout, minin_end, qF, qdelta, qF.shape[2] - 1, N
+
+
+@njit(cache=True, nogil=True)
+def _symmetric(g):
+    """Whether ``g`` is its own reverse (:func:`_reverse`) in what :func:`_prologue` reads: ``cc`` equal to its
+    transpose and the same costs from the start depot as to the end."""
+    n = g.cs.shape[0]
+    for v in range(n):
+        if g.cs[v] != g.ce[v]:
+            return False
+        for u in range(v + 1, n):
+            if g.cc[v, u] != g.cc[u, v]:
+                return False
+    return True
 
 
 # the binary heap of the labels to extend (shortest first), shared with the street network's Dijkstra
@@ -130,12 +159,12 @@ def _drop_done(hk, hi, hs, lalive, lB, kth):
 
 @njit(cache=True, nogil=True)
 def _qpath_at(qF, qdelta, qK, x, budget, L1):
-    """``(bucket, bound >= 0)`` of the q-path table for a label at ``x`` of length ``L1``; ``(-1, inf)`` without
-    the table."""
+    """``(bucket, bound >= 0)`` of the ng-path table for a label at ``x`` of length ``L1``, with no vertex of its
+    memory known (the state any label may take); ``(-1, inf)`` without the table."""
     if qdelta > 0.0:
         kq = min(qK, int(np.floor((budget - L1) / qdelta + _QPATH_EPS)))
         if kq >= 0:
-            return kq, max(qF[x, kq], 0.0)
+            return kq, max(qF[x, 0, kq], 0.0)
     return -1, np.inf
 
 
@@ -143,7 +172,7 @@ def _qpath_at(qF, qdelta, qK, x, budget, L1):
 # fmt: off
 @njit(cache=True, nogil=True)
 def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_limit, max_labels, stop, succ,
-            nsucc, full, track_v, qbuckets, cS, sig, cM):
+            nsucc, full, track_v, pre, cS, sig, cM, hT, hK, hdelta):
     """The labelling on ``g``: labels of length <= ``half`` from the depot, each route closed at creation when it
     fits entered into the K best ``kv`` (``backward``: as a pair's backward label); the depot extends to every
     vertex, a label at ``v`` to every vertex when ``full``, else to ``succ[v, :nsucc]``; ``track_v``: keep the
@@ -152,7 +181,7 @@ def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward,
     cs, cc, ce, sp, tail, prize = g.cs, g.cc, g.ce, g.sp, g.tail, g.prize
     n = cs.shape[0]
     W, one, skip, nskip = max(1, (n + 63) // 64), np.uint64(1), skip_delta >= 0.0, (n + 1) * max(skip_delta, 0.0)
-    pos, ppos, weight, order, minout, minin_end, qF, qdelta, qK = _prologue(g, n, W, budget, qbuckets, stop)
+    pos, ppos, weight, order, minout, minin_end, qF, qdelta, qK, qN = pre
     _skip_costs(anycut, pos, ppos, prize, cM, sig, n)  # (limited memory: a skipped vertex may join two runs)
     uord, uval = _reach_order(sp, tail, n)
     cap = 1024
@@ -189,7 +218,8 @@ def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward,
             if not L1 <= half or not L1 + tail[x] <= budget:
                 continue
             P1 = P0 + prize[x] - (_cut_step(C0, cS, cM, x, sig, Cnew) if anycut else 0.0)  # (an even parity pays)
-            _kq, q = _qpath_at(qF, qdelta, qK, x, budget, L1)
+            kq, q = _qpath_at(qF, qdelta, qK, x, budget, L1)
+            q = min(q, _join_at(hT, hK, hdelta, x, 0, half, L1))
             if P1 + q + 1e-11 * (abs(P1) + q + 1.0) <= kth:  # the q-path bound alone first: no set needed
                 continue
             _masked(Unew, U0, ng, x, W)
@@ -197,6 +227,11 @@ def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward,
                 _masked(Vnew, V0, ng, x, W)
             _unreachable_sorted(Unew, x, L1, sp, tail, budget, uord, uval)
             work += n // 8 + 1
+            if qN.shape[1] > 0:  # the memory it has: the tables' entries for it
+                st = _ng_state(qN, x, Unew)
+                if kq >= 0:
+                    q = min(q, max(qF[x, st, kq], 0.0))
+                q = min(q, _join_at(hT, hK, hdelta, x, st, half, L1))
             rest = min(_knap(order, prize, weight, Unew, budget - L1 - 0.5 * (minout[x] + minin_end)), q)
             B1 = P1 + rest + 1e-11 * (abs(P1) + rest + 1.0)  # bounds sum in another order: a margin
             if B1 <= kth:
@@ -324,29 +359,43 @@ def _join(
 # fmt: off
 @njit(cache=True, nogil=True)
 def _halves(anycut, g, budget, half_f, half_b, skip_delta, ng, kv, kf, kb, thr, wl, work_limit, max_labels, stop,
-            qbuckets, cS, sig, cM):
+            qbuckets, cS, sig, cM, join_bound):
     """The forward search (work ``wl`` at most) and then the backward one of :func:`_bidir_pricing` (the rest of
     ``work_limit``), each up to ``max_labels``, sharing the K best; ``anycut``: a constant, as in :func:`_search`."""
     literally(anycut)
     n = g.cs.shape[0]
     every = np.zeros((1, 1), dtype=np.int64)  # no successor lists: every vertex follows every vertex
+    W = max(1, (n + 63) // 64)
+    pre = _prologue(g, n, W, budget, qbuckets, stop, ng)
     fwd = _search(anycut, g, budget, half_f, skip_delta, ng, kv, kf, kb, thr, False, wl, max_labels, stop, every, n,
-                  True, True, qbuckets, cS, sig, cM)
-    bwd = _search(anycut, _reverse(g), budget, half_b, skip_delta, ng, kv, kf, kb, fwd[11], True,
-                  work_limit - fwd[12] - wl, max_labels, stop, every, n, True, True, qbuckets, cS, sig, cM)
+                  True, True, pre, cS, sig, cM, np.zeros((1, 1, 1)), -1, -1.0)
+    gr = _reverse(g)
+    if not _symmetric(g):  # (a symmetric graph is its own reverse: the same tables)
+        pre = _prologue(gr, n, W, budget, qbuckets, stop, ng)
+    hdelta = _bucket_width(g.cc, budget, qbuckets) if join_bound and fwd[13] else -1.0
+    hT, hK = _join_table(fwd[0], fwd[1], fwd[2], fwd[9], gr, budget - half_b, half_b, hdelta, stop, pre[9])
+    bwd = _search(anycut, gr, budget, half_b, skip_delta, ng, kv, kf, kb, fwd[11], True,
+                  work_limit - fwd[12] - wl, max_labels, stop, every, n, True, True, pre, cS, sig, cM, hT, hK,
+                  hdelta)
     return fwd, bwd
 
 
-def bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets=QPATH_BUCKETS, cuts=None):
+def bidir_pricing(
+    g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets=QPATH_BUCKETS, cuts=None, join_bound=True
+):
     """Exact pricing by bidirectional labelling (forward and backward labels up to half the budget, then
     joined over every arc); the same contract as :func:`label_pricing` with every successor allowed.
+    ``join_bound``: the backward labels are also cut by the forward labels' join bound (:func:`_join_table`;
+    it needs the q-path buckets, ``qbuckets > 0``).
     """
     cS, sig, cM = no_cuts(g.cs.shape[0]) if cuts is None else cuts
-    return _bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets, cS, sig, cM)
+    return _bidir_pricing(
+        g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets, cS, sig, cM, join_bound
+    )
 
 
 @njit(cache=True, nogil=True)
-def _bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets, cS, sig, cM):
+def _bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, stop, qbuckets, cS, sig, cM, join_bound):
     """:func:`bidir_pricing` itself.
 
     Every route of length <= ``budget`` splits at its arc ``(u, v)`` where the forward length first exceeds
@@ -364,10 +413,10 @@ def _bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, st
     wl = work_limit // 3
     if sig.max() > 0.0:  # (a constant flag: each case compiles its own searches)
         fwd, bwd = _halves(True, g, budget, half_f, half_b, skip_delta, ng, kv, kf, kb, thr, wl, work_limit,
-                           max_labels // 2, stop, qbuckets, cS, sig, cM)
+                           max_labels // 2, stop, qbuckets, cS, sig, cM, join_bound)
     else:
         fwd, bwd = _halves(False, g, budget, half_f, half_b, skip_delta, ng, kv, kf, kb, thr, wl, work_limit,
-                           max_labels // 2, stop, qbuckets, cS, sig, cM)
+                           max_labels // 2, stop, qbuckets, cS, sig, cM, join_bound)
     fv, fL, fP, fB, fpar, falive, fU, _fV, fC, fcount, _fptr, _kth, wf, cf = fwd
     bv, bL, bP, bB, bpar, balive, _bU, bV, bC, bcount, _bptr, kth, wb, cb = bwd
     work = wf + wb

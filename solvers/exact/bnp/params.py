@@ -56,6 +56,10 @@ class BnpParams(ExactParams):
     - ``qpath_buckets``: length buckets of the exact pricing's second completion bound, the best 2-cycle-free
       walk to the end depot (:func:`~solvers.exact._pricing._qpath_table`; default 256); 0: the knapsack bound
       alone.
+    - ``join_bound``: the bidirectional pricing's backward labels are also cut by a third bound, from the forward
+      labels it already has: the best forward label each one could still be joined with, after a 2-cycle-free
+      walk of at most what is left of its half (:func:`~solvers.exact._pricing.bounds._join_table`; default True;
+      needs ``qpath_buckets > 0``).
     - ``full_round_every``: every this many exact rounds in a row, one prices every agent type even after a
       type returned columns (only such a round gives a Lagrangian bound; default 4, 1 = every round).
     - ``enumeration_gap``: at a converged root whose relative gap to the incumbent is at most this, list every
@@ -148,6 +152,7 @@ class BnpParams(ExactParams):
     dive: bool = True
     ng_size: int = 8
     qpath_buckets: int = 256
+    join_bound: bool = True
     full_round_every: int = FULL_ROUND_EVERY
     compact_nodes: int = 40
     ng_memory: str = "call"
@@ -171,6 +176,7 @@ class BnpParams(ExactParams):
         check_bool("dive", self.dive)
         check_int("ng_size", self.ng_size, 0, 10**6, numpy=True)
         check_int("qpath_buckets", self.qpath_buckets, 0, 4096, numpy=True)  # table memory: n x 8 x buckets
+        check_bool("join_bound", self.join_bound)
         check_int("full_round_every", self.full_round_every, 1, 10**6, numpy=True)
         check_int("compact_nodes", self.compact_nodes, 0, 10**6, numpy=True)
         check_int("enumeration_labels", self.enumeration_labels, 1000, 10**9, numpy=True)

@@ -231,8 +231,9 @@ class Pricing:
             qb = int(self.prm.qpath_buckets) if exact else 0  # the heuristic pricing: its cheap bound alone
         t0 = time.perf_counter()
         stop = np.zeros(1, dtype=np.int64)  # the kernel returns within milliseconds once stop[0] is set
+        extra = (self.prm.join_bound,) if fn is bidir_pricing else ()
         _, routes, m, ub, work, complete, _ = interruptible(
-            lambda: fn(*args, stop, qb, cuts), lambda: stop.__setitem__(0, 1), deadline
+            lambda: fn(*args, stop, qb, cuts, *extra), lambda: stop.__setitem__(0, 1), deadline
         )
         self.stats["time_pricing"] += time.perf_counter() - t0
         self.stats["pricing_calls"] += 1

@@ -232,6 +232,49 @@ def test_qpath_table_bounds_every_elementary_completion(seed):
     assert _qpath_table(cc, ce, prize, budget, QPATH_BUCKETS, go)[1] <= 0.0
 
 
+@pytest.mark.parametrize("seed", range(24))
+def test_ngpath_table_bounds_every_elementary_completion_its_memory_allows(seed):
+    """The ng-path completion bound is a relaxation: for every vertex, memory state and remaining length, the
+    table's entry is at least the best elementary completion that avoids the vertices the state remembers
+    (metric, integer non-metric, negative prizes, forbidden arcs, ng-neighbourhoods of every size), and more
+    memory never raises it."""
+    from solvers.exact._pricing import _QPATH_EPS, ng_bits
+    from solvers.exact._pricing.bounds import _ng_nearest, _ngpath_table
+
+    rng = np.random.default_rng(800 + seed)
+    n = int(rng.integers(2, 7))
+    if seed % 3 == 0:
+        pts = rng.random((n + 1, 2))
+        full = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+        prize = rng.uniform(0.05, 1.0, n)
+    else:
+        full = rng.integers(1, 6, size=(n + 1, n + 1)).astype(float)
+        prize = rng.uniform(-0.5, 1.0, n)
+    cc, ce = full[:n, :n].copy(), full[:n, n].copy()
+    np.fill_diagonal(cc, np.inf)
+    if seed % 4 == 1:
+        cc[0, 1] = np.inf
+    mask = rng.random((n, n)) < 0.6
+    np.fill_diagonal(mask, True)
+    N = _ng_nearest(cc, ng_bits(mask), 3)
+    for v in range(n):  # each vertex's memory is within its neighbourhood, nearest first
+        assert all(mask[v, u] and u != v for u in N[v] if u >= 0)
+    budget = float(rng.uniform(0.5, 3.0) if seed % 3 == 0 else rng.integers(2, 14))
+    F, delta = _ngpath_table(cc, ce, prize, budget, 64, np.zeros(1, dtype=np.int64), N)
+    assert delta > 0.0 and F.shape[1] == 8
+    for v in range(n):
+        for st in range(8):
+            assert np.all(F[v, st] <= F[v, 0] + 1e-12)
+            banned = {int(N[v, i]) for i in range(3) if (st >> i) & 1 and N[v, i] >= 0}
+            for rest in rng.uniform(0.0, budget, 4):
+                k = min(F.shape[2] - 1, int(np.floor(rest / delta + _QPATH_EPS)))
+                ok = [u for u in range(n) if u not in banned]
+                sub = np.ix_(ok, ok)
+                w = ok.index(v)
+                truth = _best_completion(w, cc[sub], ce[ok], prize[ok], rest)
+                assert max(F[v, st, k], 0.0) >= truth - 1e-12, (v, st, rest)
+
+
 @pytest.mark.parametrize("seed", range(12))
 def test_pricing_with_and_without_the_qpath_bound_agree(seed):
     from solvers.exact._pricing import Graph, bidir_pricing, label_pricing, ng_bits
@@ -252,6 +295,103 @@ def test_pricing_with_and_without_the_qpath_bound_agree(seed):
             assert ub >= truth - 1e-12
             if complete:
                 assert (vals[:m].max() if m else 0.0) == pytest.approx(truth, abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(24))
+def test_join_table_bounds_every_route_through_a_backward_label(seed):
+    """The join bound is a relaxation: for every elementary suffix ``w -> ... -> end`` no longer than half the
+    budget (a backward label and its extensions' start), its prize plus the table's entry at its vertex and
+    remaining half is at least the best elementary route that ends with it (metric, integer non-metric, prizes of
+    both signs, a removed arc), with the forward labels of a complete elementary forward search."""
+    from solvers.exact._pricing import Graph, ng_bits
+    from solvers.exact._pricing.bounds import _bucket_width, _join_at, _join_table, _ng_nearest, _ng_state
+    from solvers.exact._pricing.search import _prologue, _reverse, _search, no_cuts
+
+    cs, cc, ce, spl, tail, head, prize, budget, skip = _pricing_case(seed)
+    n = len(cs)
+    cc[cc == 0.0] = 1.0  # (a zero-length arc turns the buckets off; the shortest paths stay lower bounds)
+    if seed % 4 == 1:
+        cc[0, 1] = np.inf
+    g = Graph(cs, cc, ce, spl, tail, head, prize)
+    ng, stop = ng_bits(np.ones((n, n), dtype=bool)), np.zeros(1, dtype=np.int64)
+    cS, sig, cM = no_cuts(n)
+    K = 10**5  # the K best never fill: no forward label is cut by a threshold
+    kv, kf, kb = np.full(K, -np.inf), np.full(K, -1, dtype=np.int32), np.full(K, -1, dtype=np.int32)
+    every = np.zeros((1, 1), dtype=np.int64)
+    half_b = 0.5 * budget * (1.0 + 1e-12) + 1e-300
+    pre = _prologue(g, n, 1, budget, 64, stop, ng)
+    fwd = _search(False, g, budget, 0.5 * budget, skip, ng, kv, kf, kb, -np.inf, False, 10**12, 10**7, stop, every, n,
+                  True, True, pre, cS, sig, cM, np.zeros((1, 1, 1)), -1, -1.0)  # fmt: skip
+    assert fwd[13]
+    delta = _bucket_width(cc, budget, 64)
+    assert delta > 0.0
+    N = _ng_nearest(cc, ng, 3)
+    H, hK = _join_table(fwd[0], fwd[1], fwd[2], fwd[9], _reverse(g), budget - half_b, half_b, delta, stop, N)
+    assert hK >= 0
+    for k in range(1, n + 1):
+        for suf in itertools.permutations(range(n), k):
+            Lb = sum(cc[a, b] for a, b in itertools.pairwise(suf)) + ce[suf[-1]]
+            if not Lb <= half_b:
+                continue
+            Pb = float(prize[list(suf)].sum())
+            best = -np.inf  # the best elementary route ending with suf
+            others = [u for u in range(n) if u not in suf]
+            for j in range(len(others) + 1):
+                for pre in itertools.permutations(others, j):
+                    path = list(pre) + list(suf)
+                    L = cs[path[0]] + sum(cc[a, b] for a, b in itertools.pairwise(path)) + ce[path[-1]]
+                    if L <= budget:
+                        best = max(best, float(prize[path].sum()))
+            if best > -np.inf:
+                Ub = np.zeros(1, dtype=np.uint64)  # an elementary backward label remembers all it visited
+                for u in suf:
+                    Ub[0] |= np.uint64(1) << np.uint64(u)
+                st = _ng_state(N, suf[0], Ub)
+                assert Pb + _join_at(H, hK, delta, suf[0], st, half_b, Lb) >= best - 1e-9, (suf, Lb)
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_pricing_with_and_without_the_join_bound_agree(seed):
+    """The forward labels' join bound on the backward labels (``_join_table``) is a relaxation: on graphs of 14-30
+    vertices (metric and integer non-metric with prizes of both signs, removed arcs, small ng-neighbourhoods, and
+    for seeds 2 mod 4 subset-row cut duals) the pricing finds the same best value and bound with it as without it.
+    (It may store a few more labels: a label it cuts no longer dominates others.)"""
+    from solvers.exact._common import shortest_paths
+    from solvers.exact._pricing import Graph, bidir_pricing, cut_bits, ng_bits
+
+    rng = np.random.default_rng(900 + seed)
+    n = int(rng.integers(14, 31))
+    if seed % 2 == 0:
+        pts = rng.random((n + 2, 2))
+        full = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+        prize, budget, skip = rng.uniform(0.05, 1.0, n), float(rng.uniform(1.0, 2.5)), 1e-12
+    else:
+        full = rng.integers(1, 9, size=(n + 2, n + 2)).astype(float)
+        np.fill_diagonal(full, 0.0)
+        prize, budget, skip = rng.uniform(-0.5, 1.0, n), float(rng.integers(8, 20)), -1.0
+    sp = shortest_paths(full)
+    cc = full[2:, 2:].copy()
+    np.fill_diagonal(cc, np.inf)
+    if seed % 3 == 1:
+        cc[rng.integers(0, n, 6), rng.integers(0, n, 6)] = np.inf  # arcs that branching removed
+    g = Graph(full[0, 2:].copy(), cc, full[2:, 1].copy(), sp[2:, 2:].copy(), sp[2:, 1].copy(), sp[0, 2:].copy(), prize)
+    near = np.argsort(full[2:, 2:] + full[2:, 2:].T, axis=1)[:, :4]
+    mask = np.zeros((n, n), dtype=bool)
+    mask[np.arange(n)[:, None], near] = True
+    ng = ng_bits(mask | np.eye(n, dtype=bool))
+    cuts = None
+    if seed % 4 == 2:
+        member = np.zeros((n, 3), dtype=bool)
+        for c in range(3):
+            member[rng.choice(n, 3, replace=False), c] = True
+        cuts = cut_bits(member, rng.uniform(0.1, 0.6, 3))
+    stop = np.zeros(1, dtype=np.int64)
+    thr = float(rng.uniform(0.0, 1.0))
+    runs = [bidir_pricing(g, budget, thr, 1, 10**10, 10**7, skip, ng, stop, 64, cuts, jb) for jb in (False, True)]
+    (v0, _, m0, ub0, _, c0, _), (v1, _, m1, ub1, _, c1, _) = runs
+    assert c0 and c1
+    assert ub1 == pytest.approx(ub0, abs=1e-9)
+    assert (v1[:m1].max() if m1 else thr) == pytest.approx(v0[:m0].max() if m0 else thr, abs=1e-9)
 
 
 @pytest.mark.parametrize("seed", range(16))
