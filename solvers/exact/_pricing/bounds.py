@@ -184,6 +184,43 @@ def _ng_state(N, x, U):
 
 
 @njit(cache=True, nogil=True)
+def _ng_split(T):
+    """For each vertex ``v`` of the moves ``T`` (:func:`_ng_moves`), the successors whose move is the same from
+    every state (``free``, ``nfree[v]`` of them: their state after the move, or that it is forbidden, does not
+    depend on what ``v`` remembers) and the others (``tied``): a table row scans the first once for all states."""
+    n, S, _ = T.shape
+    free = np.empty((n, n), dtype=np.int64)
+    tied = np.empty((n, n), dtype=np.int64)
+    nfree = np.zeros(n, dtype=np.int64)
+    ntied = np.zeros(n, dtype=np.int64)
+    for v in range(n):
+        for u in range(n):
+            same = T[v, 0, u] >= 0
+            for st in range(1, S):
+                if T[v, st, u] != T[v, 0, u]:
+                    same = False
+            if same:
+                free[v, nfree[v]] = u
+                nfree[v] += 1
+            elif u != v:
+                tied[v, ntied[v]] = u
+                ntied[v] += 1
+    return free, nfree, tied, ntied
+
+
+@njit(cache=True, nogil=True)
+def _top2(b1, at, b2, val, u):
+    """The best value ``b1`` (at ``at``) and the best at another vertex ``b2``, after offering ``val`` at ``u``."""
+    if val > b1:
+        if at != u:
+            b2 = b1
+        return val, u, b2
+    if val > b2 and u != at:
+        b2 = val
+    return b1, at, b2
+
+
+@njit(cache=True, nogil=True)
 def _ngpath_table(cc, ce, prize, budget, buckets, stop, N):
     """The ng-path completion bound: ``F[v, s, k]``, an upper bound on the prize a walk from ``v`` to the end depot
     collects after ``v`` when its length is at most ``(k + eps) * delta`` and it starts with memory ``s`` (bits
@@ -223,6 +260,7 @@ def _ngpath_table(cc, ce, prize, budget, buckets, stop, N):
         wE[v] = max(0, int(np.floor(ce[v] / delta - _QPATH_EPS))) if ce[v] < np.inf else big
     T = _ng_moves(N)
     S = T.shape[1]
+    free, nfree, tied, ntied = _ng_split(T)
     neg = -np.inf
     F1 = np.full((n, S, K + 1), neg)
     F1at = np.full((n, S, K + 1), -1, dtype=np.int64)
@@ -231,11 +269,28 @@ def _ngpath_table(cc, ce, prize, budget, buckets, stop, N):
         if stop[0] != 0:
             return off
         for v in range(n):
+            i1, i1at, i2, i2at = neg, -1, neg, -1  # the best two moves whose state does not depend on v's
+            for q in range(nfree[v]):
+                u = free[v, q]
+                w = W[v, u]
+                if w > k:
+                    continue
+                s2 = T[v, 0, u]
+                r = k - w
+                f = F1[u, s2, r] if F1at[u, s2, r] != v else F2[u, s2, r]  # from u, not straight back to v
+                if f == neg:
+                    continue
+                val = prize[u] + f
+                if val > i1:
+                    i2, i2at, i1, i1at = i1, i1at, val, u
+                elif val > i2:
+                    i2, i2at = val, u
             for s in range(S):
-                b1 = 0.0 if wE[v] <= k else neg  # end the walk at v
-                at = -2
-                b2 = neg
-                for u in range(n):
+                b1, at, b2 = (0.0 if wE[v] <= k else neg), -2, neg  # end the walk at v
+                b1, at, b2 = _top2(b1, at, b2, i1, i1at)
+                b1, at, b2 = _top2(b1, at, b2, i2, i2at)
+                for q in range(ntied[v]):
+                    u = tied[v, q]
                     w = W[v, u]
                     if w > k:
                         continue
@@ -243,17 +298,10 @@ def _ngpath_table(cc, ce, prize, budget, buckets, stop, N):
                     if s2 < 0:
                         continue
                     r = k - w
-                    f = F1[u, s2, r] if F1at[u, s2, r] != v else F2[u, s2, r]  # from u, not straight back to v
+                    f = F1[u, s2, r] if F1at[u, s2, r] != v else F2[u, s2, r]
                     if f == neg:
                         continue
-                    val = prize[u] + f
-                    if val > b1:
-                        if at != u:
-                            b2 = b1
-                        b1 = val
-                        at = u
-                    elif val > b2 and u != at:
-                        b2 = val
+                    b1, at, b2 = _top2(b1, at, b2, prize[u] + f, u)
                 F1[v, s, k] = b1
                 F1at[v, s, k] = at
                 F2[v, s, k] = b2
@@ -306,6 +354,7 @@ def _join_table(fv, fL, fP, fcount, gr, off, half, delta, stop, N):
             Wa[w, x] = K + 1 if w == x or not c < np.inf else max(1, int(np.floor(c / delta - _QPATH_EPS)))
     T = _ng_moves(N)
     S = T.shape[1]
+    free, nfree, tied, ntied = _ng_split(T)
     H = np.full((n, S, K + 1), neg)
     Hat = np.full((n, S, K + 1), -1, dtype=np.int64)
     H2 = np.full((n, S, K + 1), neg)
@@ -323,11 +372,28 @@ def _join_table(fv, fL, fP, fcount, gr, off, half, delta, stop, N):
                 f = Fb[u, min(j, Kf)]
                 if f > j0:
                     j0 = f
+            i1, i1at, i2, i2at = neg, -1, neg, -1  # as in _ngpath_table: the moves free of the state first
+            for q in range(nfree[w]):
+                x = free[w, q]
+                wx = Wa[w, x]
+                if wx > k:
+                    continue
+                s2 = T[w, 0, x]
+                r = k - wx
+                h = H[x, s2, r] if Hat[x, s2, r] != w else H2[x, s2, r]  # from x, not straight back to w
+                if h == neg:
+                    continue
+                val = prize[x] + h
+                if val > i1:
+                    i2, i2at, i1, i1at = i1, i1at, val, x
+                elif val > i2:
+                    i2, i2at = val, x
             for s in range(S):
-                b1 = j0
-                at = -2  # the walk's first vertex (-2: none, the join is made at w)
-                b2 = neg
-                for x in range(n):
+                b1, at, b2 = j0, -2, neg  # (-2: the join is made at w, no walk)
+                b1, at, b2 = _top2(b1, at, b2, i1, i1at)
+                b1, at, b2 = _top2(b1, at, b2, i2, i2at)
+                for q in range(ntied[w]):
+                    x = tied[w, q]
                     wx = Wa[w, x]
                     if wx > k:
                         continue
@@ -335,17 +401,10 @@ def _join_table(fv, fL, fP, fcount, gr, off, half, delta, stop, N):
                     if s2 < 0:
                         continue
                     r = k - wx
-                    h = H[x, s2, r] if Hat[x, s2, r] != w else H2[x, s2, r]  # from x, not straight back to w
+                    h = H[x, s2, r] if Hat[x, s2, r] != w else H2[x, s2, r]
                     if h == neg:
                         continue
-                    val = prize[x] + h
-                    if val > b1:
-                        if at != x:
-                            b2 = b1
-                        b1 = val
-                        at = x
-                    elif val > b2 and x != at:
-                        b2 = val
+                    b1, at, b2 = _top2(b1, at, b2, prize[x] + h, x)
                 H[w, s, k] = b1
                 Hat[w, s, k] = at
                 H2[w, s, k] = b2

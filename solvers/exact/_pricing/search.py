@@ -94,16 +94,17 @@ def _label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_
     vals = np.full(K, -np.inf)
     ends = np.full(K, -1, dtype=np.int32)
     unused = np.full(K, -1, dtype=np.int32)
-    pre = _prologue(g, n, max(1, (n + 63) // 64), budget, qbuckets, stop, ng)
+    W = max(1, (n + 63) // 64)
+    pre = _prologue(g, n, W, budget, qbuckets, stop, ng)
     if sig.max() > 0.0:  # (a constant flag: each case compiles its own search)
         found = _search(
             True, g, budget, np.inf, skip_delta, ng, vals, ends, unused, thr, False, work_limit, max_labels, stop,
-            succ, nsucc, False, False, pre, cS, sig, cM, np.zeros((1, 1, 1)), -1, -1.0
+            succ, nsucc, False, False, pre, cS, sig, cM, np.zeros((1, 1, 1)), -1, -1.0, False, _no_join(W)
         )  # fmt: skip
     else:
         found = _search(
             False, g, budget, np.inf, skip_delta, ng, vals, ends, unused, thr, False, work_limit, max_labels, stop,
-            succ, nsucc, False, False, pre, cS, sig, cM, np.zeros((1, 1, 1)), -1, -1.0
+            succ, nsucc, False, False, pre, cS, sig, cM, np.zeros((1, 1, 1)), -1, -1.0, False, _no_join(W)
         )  # fmt: skip
     lv, _lL, _lP, lB, lpar, lalive, _lU, _lV, _lC, count, pending, _kth, work, complete = found
     ub = _best(vals, thr)
@@ -172,12 +173,14 @@ def _qpath_at(qF, qdelta, qK, x, budget, L1):
 # fmt: off
 @njit(cache=True, nogil=True)
 def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_limit, max_labels, stop, succ,
-            nsucc, full, track_v, pre, cS, sig, cM, hT, hK, hdelta):
+            nsucc, full, track_v, pre, cS, sig, cM, hT, hK, hdelta, joining, fj):
     """The labelling on ``g``: labels of length <= ``half`` from the depot, each route closed at creation when it
     fits entered into the K best ``kv`` (``backward``: as a pair's backward label); the depot extends to every
     vertex, a label at ``v`` to every vertex when ``full``, else to ``succ[v, :nsucc]``; ``track_v``: keep the
     visits apart from ``U``; ``ng``, ``cS``, ``sig`` (the cuts: labels keep parities ``lC``): see the module
-    docstring. Returns the store, the threshold and completion."""
+    docstring; ``pre``: its :func:`_prologue`; ``hT, hK, hdelta``: the join bound (:func:`_join_table`; ``hK < 0``:
+    none); ``joining``: each stored (backward) label is joined with the forward labels ``fj`` at once
+    (:func:`_join_one`). Returns the store, the threshold and completion."""
     cs, cc, ce, sp, tail, prize = g.cs, g.cc, g.ce, g.sp, g.tail, g.prize
     n = cs.shape[0]
     W, one, skip, nskip = max(1, (n + 63) // 64), np.uint64(1), skip_delta >= 0.0, (n + 1) * max(skip_delta, 0.0)
@@ -256,6 +259,9 @@ def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward,
             hs = _heap_push(hk, hi, hs, L1, c)
             if P1 > kth and L1 + ce[x] <= budget:  # a closed route: the forward (or backward) half of a pair
                 kth = _offer(kv, kf, kb, kth, P1, -1 if backward else c, c if backward else -1)
+            if joining:  # joined with the forward labels at once: the threshold rises during the search
+                kth, jwork = _join_one(x, L1, P1, Vnew, Cnew, c, cc, budget, fj, kv, kf, kb, kth, sig, anycut)
+                work += jwork
     return lv, lL, lP, lB, lpar, lalive, lU, lV, lC, count, hi[:hs].copy(), kth, work, complete
 # fmt: on
 
@@ -284,6 +290,60 @@ def _by_vertex(bv, bP, balive, bcount, n):
             blist[bstart[v] : bstart[v + 1]] = seg[o]
             bmax[v] = bP[blist[bstart[v]]]
     return bstart, blist, bmax
+
+
+@njit(cache=True, nogil=True)
+def _no_join(W):
+    """The ``fj`` argument of :func:`_search` when it joins nothing (every array empty)."""
+    return (
+        np.zeros(1, dtype=np.int64),
+        np.zeros(0, dtype=np.int64),
+        np.zeros(0),
+        np.zeros(0),
+        np.zeros(0),
+        np.zeros((1, W), dtype=np.uint64),
+        np.zeros((1, 1), dtype=np.uint64),
+    )
+
+
+@njit(cache=True, nogil=True)
+def _forward_join(fv, fL, fP, falive, fU, fC, fcount, n):
+    """The complete forward search's live labels as :func:`_join_one` reads them: ``(start, labels, best prize per
+    vertex, lengths, prizes, sets, cut parities)``, each vertex's labels best prize first (:func:`_by_vertex`)."""
+    fstart, flist, fmax = _by_vertex(fv, fP, falive, fcount, n)
+    return fstart, flist, fmax, fL, fP, fU, fC
+
+
+@njit(cache=True, nogil=True)
+def _join_one(x, Lb, Pb, bV, bC, b, cc, budget, fj, kv, kf, kb, kth, sig, anycut):
+    """Join the new backward label ``b`` (at ``x``, length ``Lb``, prize ``Pb``, visited set ``bV``, cut parities
+    ``bC``) with every live forward label ``fj`` (:func:`_forward_join`) over each arc ``u -> x`` of the route
+    (``cc`` is the backward graph: ``cc[x, u]``), as :func:`_join` does for all pairs at the end: disjoint sets,
+    within ``budget``, a cut odd on both halves paid once more. Returns ``(kth, work)``."""
+    fstart, flist, fmax, fL, fP, fU, fC = fj
+    work = 0
+    W = bV.shape[0]
+    for u in range(fmax.shape[0]):
+        c = cc[x, u]
+        if Pb + fmax[u] <= kth or not Lb + c <= budget:
+            continue
+        for q in range(fstart[u], fstart[u + 1]):
+            f = flist[q]
+            work += 1
+            if fP[f] + Pb <= kth:
+                break
+            if not fL[f] + c + Lb <= budget:
+                continue
+            ok = True
+            for w in range(W):
+                if fU[f, w] & bV[w]:
+                    ok = False
+                    break
+            if ok:
+                val = fP[f] + Pb - (_bitsum(fC[f], bC, sig, False) if anycut else 0.0)
+                if val > kth:
+                    kth = _offer(kv, kf, kb, kth, val, f, b)
+    return kth, work
 
 
 @njit(cache=True, nogil=True)
@@ -368,16 +428,18 @@ def _halves(anycut, g, budget, half_f, half_b, skip_delta, ng, kv, kf, kb, thr, 
     W = max(1, (n + 63) // 64)
     pre = _prologue(g, n, W, budget, qbuckets, stop, ng)
     fwd = _search(anycut, g, budget, half_f, skip_delta, ng, kv, kf, kb, thr, False, wl, max_labels, stop, every, n,
-                  True, True, pre, cS, sig, cM, np.zeros((1, 1, 1)), -1, -1.0)
+                  True, True, pre, cS, sig, cM, np.zeros((1, 1, 1)), -1, -1.0, False, _no_join(W))
     gr = _reverse(g)
     if not _symmetric(g):  # (a symmetric graph is its own reverse: the same tables)
         pre = _prologue(gr, n, W, budget, qbuckets, stop, ng)
     hdelta = _bucket_width(g.cc, budget, qbuckets) if join_bound and fwd[13] else -1.0
     hT, hK = _join_table(fwd[0], fwd[1], fwd[2], fwd[9], gr, budget - half_b, half_b, hdelta, stop, pre[9])
+    joining = join_bound and fwd[13]  # (a complete forward search: every pair is met when its backward label is)
+    fj = _forward_join(fwd[0], fwd[1], fwd[2], fwd[5], fwd[6], fwd[8], fwd[9], n) if joining else _no_join(W)
     bwd = _search(anycut, gr, budget, half_b, skip_delta, ng, kv, kf, kb, fwd[11], True,
                   work_limit - fwd[12] - wl, max_labels, stop, every, n, True, True, pre, cS, sig, cM, hT, hK,
-                  hdelta)
-    return fwd, bwd
+                  hdelta, joining, fj)
+    return fwd, bwd, joining
 
 
 def bidir_pricing(
@@ -385,8 +447,9 @@ def bidir_pricing(
 ):
     """Exact pricing by bidirectional labelling (forward and backward labels up to half the budget, then
     joined over every arc); the same contract as :func:`label_pricing` with every successor allowed.
-    ``join_bound``: the backward labels are also cut by the forward labels' join bound (:func:`_join_table`;
-    it needs the q-path buckets, ``qbuckets > 0``).
+    ``join_bound``: once the forward search is complete, each backward label is joined with the forward labels
+    when it is stored (:func:`_join_one`: the K-th best rises during the backward search, not only in a join at
+    the end) and is cut by their join bound too (:func:`_join_table`; that one needs ``qbuckets > 0``).
     """
     cS, sig, cM = no_cuts(g.cs.shape[0]) if cuts is None else cuts
     return _bidir_pricing(
@@ -412,17 +475,17 @@ def _bidir_pricing(g, budget, thr, K, work_limit, max_labels, skip_delta, ng, st
     half_b = 0.5 * budget * (1.0 + 1e-12) + 1e-300
     wl = work_limit // 3
     if sig.max() > 0.0:  # (a constant flag: each case compiles its own searches)
-        fwd, bwd = _halves(True, g, budget, half_f, half_b, skip_delta, ng, kv, kf, kb, thr, wl, work_limit,
+        fwd, bwd, joining = _halves(True, g, budget, half_f, half_b, skip_delta, ng, kv, kf, kb, thr, wl, work_limit,
                            max_labels // 2, stop, qbuckets, cS, sig, cM, join_bound)
     else:
-        fwd, bwd = _halves(False, g, budget, half_f, half_b, skip_delta, ng, kv, kf, kb, thr, wl, work_limit,
+        fwd, bwd, joining = _halves(False, g, budget, half_f, half_b, skip_delta, ng, kv, kf, kb, thr, wl, work_limit,
                            max_labels // 2, stop, qbuckets, cS, sig, cM, join_bound)
     fv, fL, fP, fB, fpar, falive, fU, _fV, fC, fcount, _fptr, _kth, wf, cf = fwd
     bv, bL, bP, bB, bpar, balive, _bU, bV, bC, bcount, _bptr, kth, wb, cb = bwd
     work = wf + wb
     complete = cf and cb
-    joined = False
-    if complete:
+    joined = complete and joining  # every pair was joined as its backward label was stored
+    if complete and not joining:
         kth, work, joined = _join(fv, fL, fP, fB, falive, fU, fC, fcount, bv, bL, bP, bV, bC, sig, balive, bcount,
                                   g.cc, budget, kv, kf, kb, kth, work, work_limit, stop)
     ub = _best(kv, thr)

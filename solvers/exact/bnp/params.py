@@ -56,10 +56,11 @@ class BnpParams(ExactParams):
     - ``qpath_buckets``: length buckets of the exact pricing's second completion bound, the best 2-cycle-free
       walk to the end depot (:func:`~solvers.exact._pricing._qpath_table`; default 256); 0: the knapsack bound
       alone.
-    - ``join_bound``: the bidirectional pricing's backward labels are also cut by a third bound, from the forward
-      labels it already has: the best forward label each one could still be joined with, after a 2-cycle-free
-      walk of at most what is left of its half (:func:`~solvers.exact._pricing.bounds._join_table`; default True;
-      needs ``qpath_buckets > 0``).
+    - ``join_bound``: the bidirectional pricing joins each backward label with the forward labels it already has
+      as soon as it is stored, so the threshold of the K best rises during the backward search, and cuts the
+      backward labels by a third bound: the best forward label each one could still be joined with, after an
+      ng-walk of at most what is left of its half (:func:`~solvers.exact._pricing.bounds._join_table`; the bound
+      needs ``qpath_buckets > 0``; default True; False: one join of all pairs at the end, as before).
     - ``full_round_every``: every this many exact rounds in a row, one prices every agent type even after a
       type returned columns (only such a round gives a Lagrangian bound; default 4, 1 = every round).
     - ``enumeration_gap``: at a converged root whose relative gap to the incumbent is at most this, list every

@@ -275,6 +275,59 @@ def test_ngpath_table_bounds_every_elementary_completion_its_memory_allows(seed)
                 assert max(F[v, st, k], 0.0) >= truth - 1e-12, (v, st, rest)
 
 
+def _ngpath_reference(cc, ce, prize, delta, K, N):
+    """The ng-path table's recursion as written in its docstring, every state and move in plain loops."""
+    n, m = N.shape
+    W = [[int(max(1, np.floor(cc[v, u] / delta - 1e-6))) if v != u and cc[v, u] < np.inf else K + 1 for u in range(n)]
+         for v in range(n)]  # fmt: skip
+    wE = [int(max(0, np.floor(ce[v] / delta - 1e-6))) if ce[v] < np.inf else K + 1 for v in range(n)]
+
+    def move(v, st, x):  # the state at x after v -> x, None if x is v or remembered
+        remembered = {int(N[v, i]) for i in range(m) if (st >> i) & 1}
+        if x == v or x in remembered:
+            return None
+        return sum(1 << j for j in range(m) if N[x, j] >= 0 and int(N[x, j]) in remembered | {v})
+
+    best = np.full((n, 1 << m, K + 1, n + 1), -np.inf)  # [v, state, k, first vertex (n: none)]
+    for k in range(K + 1):
+        for v in range(n):
+            for st in range(1 << m):
+                if wE[v] <= k:
+                    best[v, st, k, n] = 0.0
+                for x in range(n):
+                    s2 = move(v, st, x)
+                    if s2 is None or W[v][x] > k:
+                        continue
+                    rest = best[x, s2, k - W[v][x]]
+                    f = max(rest[y] for y in range(n + 1) if y != v)  # not straight back to v
+                    best[v, st, k, x] = prize[x] + f
+    return best.max(axis=3)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_ngpath_table_is_its_recursion(seed):
+    """The ng-path table (which scans the moves that no state changes once per vertex) equals its recursion
+    evaluated state by state, on random graphs with removed arcs, prizes of both signs and partial
+    neighbourhoods."""
+    from solvers.exact._pricing import ng_bits
+    from solvers.exact._pricing.bounds import _ng_nearest, _ngpath_table
+
+    rng = np.random.default_rng(1300 + seed)
+    n = int(rng.integers(3, 8))
+    cc = rng.integers(1, 7, size=(n, n)).astype(float)
+    np.fill_diagonal(cc, np.inf)
+    cc[rng.integers(0, n, 2), rng.integers(0, n, 2)] = np.inf
+    ce = rng.integers(0, 5, size=n).astype(float)
+    prize = rng.uniform(-0.5, 1.0, n)
+    mask = rng.random((n, n)) < 0.7
+    np.fill_diagonal(mask, True)
+    N = _ng_nearest(cc, ng_bits(mask), 3)
+    F, delta = _ngpath_table(cc, ce, prize, 12.0, 12, np.zeros(1, dtype=np.int64), N)
+    ref = _ngpath_reference(cc, ce, prize, delta, F.shape[2] - 1, N)
+    assert np.array_equal(np.isinf(F), np.isinf(ref))
+    assert np.allclose(F[np.isfinite(F)], ref[np.isfinite(ref)], atol=1e-12)
+
+
 @pytest.mark.parametrize("seed", range(12))
 def test_pricing_with_and_without_the_qpath_bound_agree(seed):
     from solvers.exact._pricing import Graph, bidir_pricing, label_pricing, ng_bits
@@ -305,7 +358,7 @@ def test_join_table_bounds_every_route_through_a_backward_label(seed):
     both signs, a removed arc), with the forward labels of a complete elementary forward search."""
     from solvers.exact._pricing import Graph, ng_bits
     from solvers.exact._pricing.bounds import _bucket_width, _join_at, _join_table, _ng_nearest, _ng_state
-    from solvers.exact._pricing.search import _prologue, _reverse, _search, no_cuts
+    from solvers.exact._pricing.search import _no_join, _prologue, _reverse, _search, no_cuts
 
     cs, cc, ce, spl, tail, head, prize, budget, skip = _pricing_case(seed)
     n = len(cs)
@@ -321,7 +374,7 @@ def test_join_table_bounds_every_route_through_a_backward_label(seed):
     half_b = 0.5 * budget * (1.0 + 1e-12) + 1e-300
     pre = _prologue(g, n, 1, budget, 64, stop, ng)
     fwd = _search(False, g, budget, 0.5 * budget, skip, ng, kv, kf, kb, -np.inf, False, 10**12, 10**7, stop, every, n,
-                  True, True, pre, cS, sig, cM, np.zeros((1, 1, 1)), -1, -1.0)  # fmt: skip
+                  True, True, pre, cS, sig, cM, np.zeros((1, 1, 1)), -1, -1.0, False, _no_join(1))  # fmt: skip
     assert fwd[13]
     delta = _bucket_width(cc, budget, 64)
     assert delta > 0.0
@@ -352,16 +405,18 @@ def test_join_table_bounds_every_route_through_a_backward_label(seed):
 
 @pytest.mark.parametrize("seed", range(16))
 def test_pricing_with_and_without_the_join_bound_agree(seed):
-    """The forward labels' join bound on the backward labels (``_join_table``) is a relaxation: on graphs of 14-30
-    vertices (metric and integer non-metric with prizes of both signs, removed arcs, small ng-neighbourhoods, and
-    for seeds 2 mod 4 subset-row cut duals) the pricing finds the same best value and bound with it as without it.
-    (It may store a few more labels: a label it cuts no longer dominates others.)"""
+    """The backward labels joined as they come and cut by the forward labels' join bound (``join_bound``): on graphs
+    of 14-22 vertices (metric and integer non-metric with prizes of both signs, removed arcs, for seeds 2 mod 4
+    subset-row cut duals), elementary labelling finds the same best value and bound with it as without it; with
+    small ng-neighbourhoods (odd seeds) every route either returns is what it says (its length within the budget,
+    its value its prizes less its cut payments). (Joined before dominance can remove a backward label, the ng-routes
+    found may be better ones: only the elementary best is the same.)"""
     from solvers.exact._common import shortest_paths
     from solvers.exact._pricing import Graph, bidir_pricing, cut_bits, ng_bits
 
     rng = np.random.default_rng(900 + seed)
-    n = int(rng.integers(14, 31))
-    if seed % 2 == 0:
+    n = int(rng.integers(14, 23))
+    if seed % 4 in (0, 2):
         pts = rng.random((n + 2, 2))
         full = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
         prize, budget, skip = rng.uniform(0.05, 1.0, n), float(rng.uniform(1.0, 2.5)), 1e-12
@@ -375,23 +430,37 @@ def test_pricing_with_and_without_the_join_bound_agree(seed):
     if seed % 3 == 1:
         cc[rng.integers(0, n, 6), rng.integers(0, n, 6)] = np.inf  # arcs that branching removed
     g = Graph(full[0, 2:].copy(), cc, full[2:, 1].copy(), sp[2:, 2:].copy(), sp[2:, 1].copy(), sp[0, 2:].copy(), prize)
-    near = np.argsort(full[2:, 2:] + full[2:, 2:].T, axis=1)[:, :4]
-    mask = np.zeros((n, n), dtype=bool)
-    mask[np.arange(n)[:, None], near] = True
-    ng = ng_bits(mask | np.eye(n, dtype=bool))
-    cuts = None
+    elementary = seed % 2 == 0
+    if elementary:
+        mask = np.ones((n, n), dtype=bool)
+    else:
+        near = np.argsort(full[2:, 2:] + full[2:, 2:].T, axis=1)[:, :4]
+        mask = np.eye(n, dtype=bool)
+        mask[np.arange(n)[:, None], near] = True
+    member, duals, cuts = np.zeros((n, 0), dtype=bool), np.zeros(0), None
     if seed % 4 == 2:
         member = np.zeros((n, 3), dtype=bool)
         for c in range(3):
             member[rng.choice(n, 3, replace=False), c] = True
-        cuts = cut_bits(member, rng.uniform(0.1, 0.6, 3))
+        duals = rng.uniform(0.1, 0.6, 3)
+        cuts = cut_bits(member, duals)
     stop = np.zeros(1, dtype=np.int64)
     thr = float(rng.uniform(0.0, 1.0))
-    runs = [bidir_pricing(g, budget, thr, 1, 10**10, 10**7, skip, ng, stop, 64, cuts, jb) for jb in (False, True)]
-    (v0, _, m0, ub0, _, c0, _), (v1, _, m1, ub1, _, c1, _) = runs
-    assert c0 and c1
-    assert ub1 == pytest.approx(ub0, abs=1e-9)
-    assert (v1[:m1].max() if m1 else thr) == pytest.approx(v0[:m0].max() if m0 else thr, abs=1e-9)
+    runs = []
+    for jb in (False, True):
+        vals, routes, m, ub, _, complete, _ = bidir_pricing(
+            g, budget, thr, 3, 10**10, 10**7, skip, ng_bits(mask), stop, 64, cuts, jb
+        )
+        assert complete
+        for q in range(m):
+            r = [int(v) for v in routes[q] if v >= 0]
+            length = g.cs[r[0]] + sum(cc[a, b] for a, b in itertools.pairwise(r)) + g.ce[r[-1]]
+            value = prize[r].sum() - sum(duals[k] * (member[r, k].sum() // 2) for k in range(len(duals)))
+            assert length <= budget + 1e-9 and vals[q] == pytest.approx(value, abs=1e-9)
+        runs.append((vals[:m].max() if m else thr, ub))
+    if elementary:
+        assert runs[1][0] == pytest.approx(runs[0][0], abs=1e-9)
+        assert runs[1][1] == pytest.approx(runs[0][1], abs=1e-9)
 
 
 @pytest.mark.parametrize("seed", range(16))
