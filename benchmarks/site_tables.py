@@ -340,6 +340,10 @@ TABLES: dict[str, Callable[[], str]] = {
     "bnp_v7_top7": lambda: md_table("bnp_v7_top7.md"),
     "bnp_v7_regression": lambda: md_table("bnp_v7_regression.md"),
     "bnp_v7_top7_pair": lambda: md_table("bnp_v7_top7_pair.md"),
+    "bnp_v8_top4": lambda: md_table("bnp_v8_top4.md"),
+    "bnp_v8_top5": lambda: md_table("bnp_v8_top5.md"),
+    "bnp_v8_top7": lambda: md_table("bnp_v8_top7.md"),
+    "bnp_v8_regression": lambda: md_table("bnp_v8_regression.md"),
     "grip_search": lambda: md_table("grip_search.md"),
     "grip_ablation": lambda: md_table("grip_ablation.md"),
 }

@@ -221,6 +221,62 @@ def _top2(b1, at, b2, val, u):
 
 
 @njit(cache=True, nogil=True)
+def _arc_buckets(cc, ce, delta, big):
+    """The arcs' weights in buckets of ``delta``, rounded down (``floor(c / delta - eps)``; at least 1 between
+    vertices, ``big`` on the diagonal and removed arcs), and those of the arcs to the end (at least 0)."""
+    n = cc.shape[0]
+    W = np.empty((n, n), dtype=np.int64)
+    for v in range(n):
+        for w in range(n):
+            c = cc[v, w]
+            W[v, w] = big if v == w or not c < np.inf else max(1, int(np.floor(c / delta - _QPATH_EPS)))
+    wE = np.empty(n, dtype=np.int64)
+    for v in range(n):
+        wE[v] = max(0, int(np.floor(ce[v] / delta - _QPATH_EPS))) if ce[v] < np.inf else big
+    return W, wE
+
+
+@njit(cache=True, nogil=True)
+def _walk_row(F1, F1at, F2, v, k, base, W, T, split, prize):
+    """Entries ``(v, s, k)`` of a walk table (:func:`_ngpath_table`, :func:`_join_table`) for every state ``s``:
+    the best of ``base`` (the walk ends at ``v``: no first vertex) and of every move ``v -> u`` allowed from ``s``
+    that fits ``k`` buckets, ``prize[u]`` plus the table at ``u`` not straight back to ``v``; ``F1at`` the best one's
+    first vertex, ``F2`` the best with another. The moves no state changes (``split``: :func:`_ng_split`) are
+    scanned once for all states."""
+    free, nfree, tied, ntied = split
+    neg = -np.inf
+    i1, i1at, i2, i2at = neg, -1, neg, -1  # the best two free moves
+    for q in range(nfree[v]):
+        u = free[v, q]
+        w = W[v, u]
+        if w > k:
+            continue
+        s2, r = T[v, 0, u], k - w
+        f = F1[u, s2, r] if F1at[u, s2, r] != v else F2[u, s2, r]  # from u, not straight back to v
+        if f == neg:
+            continue
+        val = prize[u] + f
+        if val > i1:
+            i2, i2at, i1, i1at = i1, i1at, val, u
+        elif val > i2:
+            i2, i2at = val, u
+    for s in range(T.shape[1]):
+        b1, at, b2 = _top2(base, -2, neg, i1, i1at)
+        b1, at, b2 = _top2(b1, at, b2, i2, i2at)
+        for q in range(ntied[v]):
+            u = tied[v, q]
+            w = W[v, u]
+            s2 = T[v, s, u]
+            if w > k or s2 < 0:
+                continue
+            r = k - w
+            f = F1[u, s2, r] if F1at[u, s2, r] != v else F2[u, s2, r]
+            if f != neg:
+                b1, at, b2 = _top2(b1, at, b2, prize[u] + f, u)
+        F1[v, s, k], F1at[v, s, k], F2[v, s, k] = b1, at, b2
+
+
+@njit(cache=True, nogil=True)
 def _ngpath_table(cc, ce, prize, budget, buckets, stop, N):
     """The ng-path completion bound: ``F[v, s, k]``, an upper bound on the prize a walk from ``v`` to the end depot
     collects after ``v`` when its length is at most ``(k + eps) * delta`` and it starts with memory ``s`` (bits
@@ -246,65 +302,16 @@ def _ngpath_table(cc, ce, prize, budget, buckets, stop, N):
     K = int(budget / delta + _QPATH_EPS)  # every remaining length's bucket is <= K (see the docstring)
     if K > 8 * buckets:
         return off
-    big = K + 1
-    W = np.empty((n, n), dtype=np.int64)
-    for v in range(n):
-        for w in range(n):
-            c = cc[v, w]
-            if v == w or not c < np.inf:
-                W[v, w] = big
-            else:
-                W[v, w] = max(1, int(np.floor(c / delta - _QPATH_EPS)))
-    wE = np.empty(n, dtype=np.int64)
-    for v in range(n):
-        wE[v] = max(0, int(np.floor(ce[v] / delta - _QPATH_EPS))) if ce[v] < np.inf else big
+    W, wE = _arc_buckets(cc, ce, delta, K + 1)
     T = _ng_moves(N)
-    S = T.shape[1]
-    free, nfree, tied, ntied = _ng_split(T)
-    neg = -np.inf
-    F1 = np.full((n, S, K + 1), neg)
-    F1at = np.full((n, S, K + 1), -1, dtype=np.int64)
-    F2 = np.full((n, S, K + 1), neg)
+    split = _ng_split(T)
+    F = (np.full((n, T.shape[1], K + 1), -np.inf), np.full((n, T.shape[1], K + 1), -1, dtype=np.int64))
+    F1, F1at, F2 = F[0], F[1], F[0].copy()
     for k in range(K + 1):
         if stop[0] != 0:
             return off
         for v in range(n):
-            i1, i1at, i2, i2at = neg, -1, neg, -1  # the best two moves whose state does not depend on v's
-            for q in range(nfree[v]):
-                u = free[v, q]
-                w = W[v, u]
-                if w > k:
-                    continue
-                s2 = T[v, 0, u]
-                r = k - w
-                f = F1[u, s2, r] if F1at[u, s2, r] != v else F2[u, s2, r]  # from u, not straight back to v
-                if f == neg:
-                    continue
-                val = prize[u] + f
-                if val > i1:
-                    i2, i2at, i1, i1at = i1, i1at, val, u
-                elif val > i2:
-                    i2, i2at = val, u
-            for s in range(S):
-                b1, at, b2 = (0.0 if wE[v] <= k else neg), -2, neg  # end the walk at v
-                b1, at, b2 = _top2(b1, at, b2, i1, i1at)
-                b1, at, b2 = _top2(b1, at, b2, i2, i2at)
-                for q in range(ntied[v]):
-                    u = tied[v, q]
-                    w = W[v, u]
-                    if w > k:
-                        continue
-                    s2 = T[v, s, u]
-                    if s2 < 0:
-                        continue
-                    r = k - w
-                    f = F1[u, s2, r] if F1at[u, s2, r] != v else F2[u, s2, r]
-                    if f == neg:
-                        continue
-                    b1, at, b2 = _top2(b1, at, b2, prize[u] + f, u)
-                F1[v, s, k] = b1
-                F1at[v, s, k] = at
-                F2[v, s, k] = b2
+            _walk_row(F1, F1at, F2, v, k, 0.0 if wE[v] <= k else -np.inf, W, T, split, prize)  # (0: end at v)
     return F1, delta
 
 
@@ -347,17 +354,11 @@ def _join_table(fv, fL, fP, fcount, gr, off, half, delta, stop, N):
             if Fb[u, j - 1] > Fb[u, j]:
                 Fb[u, j] = Fb[u, j - 1]
     cc, ce, prize = gr.cc, gr.ce, gr.prize
-    Wa = np.empty((n, n), dtype=np.int64)
-    for w in range(n):
-        for x in range(n):
-            c = cc[w, x]
-            Wa[w, x] = K + 1 if w == x or not c < np.inf else max(1, int(np.floor(c / delta - _QPATH_EPS)))
+    Wa, _ = _arc_buckets(cc, ce, delta, K + 1)
     T = _ng_moves(N)
-    S = T.shape[1]
-    free, nfree, tied, ntied = _ng_split(T)
-    H = np.full((n, S, K + 1), neg)
-    Hat = np.full((n, S, K + 1), -1, dtype=np.int64)
-    H2 = np.full((n, S, K + 1), neg)
+    split = _ng_split(T)
+    H, Hat = np.full((n, T.shape[1], K + 1), neg), np.full((n, T.shape[1], K + 1), -1, dtype=np.int64)
+    H2 = H.copy()
     for k in range(K + 1):
         if stop[0] != 0:
             return off_tab
@@ -368,46 +369,10 @@ def _join_table(fv, fL, fP, fcount, gr, off, half, delta, stop, N):
                 c = cc[w, u]  # (the backward graph's arc w -> u is the route's arc u -> w)
                 if not c < np.inf or c > room:
                     continue
-                j = int(np.floor((room - c) / delta + _QPATH_EPS))
-                f = Fb[u, min(j, Kf)]
+                f = Fb[u, min(int(np.floor((room - c) / delta + _QPATH_EPS)), Kf)]
                 if f > j0:
                     j0 = f
-            i1, i1at, i2, i2at = neg, -1, neg, -1  # as in _ngpath_table: the moves free of the state first
-            for q in range(nfree[w]):
-                x = free[w, q]
-                wx = Wa[w, x]
-                if wx > k:
-                    continue
-                s2 = T[w, 0, x]
-                r = k - wx
-                h = H[x, s2, r] if Hat[x, s2, r] != w else H2[x, s2, r]  # from x, not straight back to w
-                if h == neg:
-                    continue
-                val = prize[x] + h
-                if val > i1:
-                    i2, i2at, i1, i1at = i1, i1at, val, x
-                elif val > i2:
-                    i2, i2at = val, x
-            for s in range(S):
-                b1, at, b2 = j0, -2, neg  # (-2: the join is made at w, no walk)
-                b1, at, b2 = _top2(b1, at, b2, i1, i1at)
-                b1, at, b2 = _top2(b1, at, b2, i2, i2at)
-                for q in range(ntied[w]):
-                    x = tied[w, q]
-                    wx = Wa[w, x]
-                    if wx > k:
-                        continue
-                    s2 = T[w, s, x]
-                    if s2 < 0:
-                        continue
-                    r = k - wx
-                    h = H[x, s2, r] if Hat[x, s2, r] != w else H2[x, s2, r]
-                    if h == neg:
-                        continue
-                    b1, at, b2 = _top2(b1, at, b2, prize[x] + h, x)
-                H[w, s, k] = b1
-                Hat[w, s, k] = at
-                H2[w, s, k] = b2
+            _walk_row(H, Hat, H2, w, k, j0, Wa, T, split, prize)  # (the join at w itself: no first vertex)
     return H, K
 
 

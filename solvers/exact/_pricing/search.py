@@ -145,6 +145,18 @@ def _symmetric(g):
     return True
 
 
+@njit(cache=True, nogil=True)
+def _state_bounds(q, qF, qN, kq, hT, hK, hdelta, x, U, half, L1):
+    """``q`` lowered to the ng-path table's entry (bucket ``kq``) and the join table's for the memory state that a
+    label at ``x`` with set ``U`` has (:func:`_ng_state`); ``q`` as it is without memory columns."""
+    if qN.shape[1] > 0:
+        st = _ng_state(qN, x, U)
+        if kq >= 0:
+            q = min(q, max(qF[x, st, kq], 0.0))
+        q = min(q, _join_at(hT, hK, hdelta, x, st, half, L1))
+    return q
+
+
 # the binary heap of the labels to extend (shortest first), shared with the street network's Dijkstra
 _heap_push = njit(cache=True)(heap_push)  # (as the network compiles them: one cache entry per signature)
 _heap_pop = njit(cache=True)(heap_pop)
@@ -174,20 +186,16 @@ def _qpath_at(qF, qdelta, qK, x, budget, L1):
 @njit(cache=True, nogil=True)
 def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward, work_limit, max_labels, stop, succ,
             nsucc, full, track_v, pre, cS, sig, cM, hT, hK, hdelta, joining, fj):
-    """The labelling on ``g``: labels of length <= ``half`` from the depot, each route closed at creation when it
-    fits entered into the K best ``kv`` (``backward``: as a pair's backward label); the depot extends to every
-    vertex, a label at ``v`` to every vertex when ``full``, else to ``succ[v, :nsucc]``; ``track_v``: keep the
-    visits apart from ``U``; ``ng``, ``cS``, ``sig`` (the cuts: labels keep parities ``lC``): see the module
-    docstring; ``pre``: its :func:`_prologue`; ``hT, hK, hdelta``: the join bound (:func:`_join_table`; ``hK < 0``:
-    none); ``joining``: each stored (backward) label is joined with the forward labels ``fj`` at once
-    (:func:`_join_one`). Returns the store, the threshold and completion."""
-    cs, cc, ce, sp, tail, prize = g.cs, g.cc, g.ce, g.sp, g.tail, g.prize
-    n = cs.shape[0]
+    """The labelling on ``g`` (``ng``, cuts ``cS, sig``, parities ``lC``: module docstring): labels up to ``half``
+    from the depot, a route closed at creation entered into the K best ``kv`` (``backward``: as a backward half);
+    to every vertex from the depot or when ``full``, else to ``succ[v, :nsucc]``; ``track_v``: visits apart from
+    ``U``; ``pre``: :func:`_prologue`; ``hT, hK, hdelta``: join bound; ``joining``: join ``fj`` (:func:`_join_one`)."""
+    cs, cc, ce, sp, tail, prize, n = g.cs, g.cc, g.ce, g.sp, g.tail, g.prize, g.cs.shape[0]
     W, one, skip, nskip = max(1, (n + 63) // 64), np.uint64(1), skip_delta >= 0.0, (n + 1) * max(skip_delta, 0.0)
     pos, ppos, weight, order, minout, minin_end, qF, qdelta, qK, qN = pre
     _skip_costs(anycut, pos, ppos, prize, cM, sig, n)  # (limited memory: a skipped vertex may join two runs)
     uord, uval = _reach_order(sp, tail, n)
-    cap = 1024
+    cap, first = 1024, True
     lv, lL, lP, lB, lpar, lalive, lU, lV = _new_store(cap, W, track_v)
     lC, Cnew, zeroC = np.empty((cap, cS.shape[1]), np.uint64), np.zeros(cS.shape[1], np.uint64), np.zeros_like(cS[0])
     literally(anycut)  # (a constant: without a cut dual the parities stay 0 and nothing below touches them)
@@ -195,7 +203,6 @@ def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward,
     s0, sn, sc, sL, sP, sI, send = _new_segments(n, 16)
     count, kth, work, complete, ptr = 0, kth0, 0, True, -1
     Unew, Vnew, zeroW = np.empty(W, dtype=np.uint64), np.empty(W, dtype=np.uint64), np.zeros(W, dtype=np.uint64)
-    first = True
     while True:
         if first:
             v0, L0, P0, U0, V0, C0 = -1, 0.0, 0.0, zeroW, zeroW, zeroC
@@ -209,8 +216,7 @@ def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward,
                 complete = False
                 break
             _, _, hs = _heap_pop(hk, hi, hs)
-            v0, L0, P0, U0, C0 = lv[ptr], lL[ptr], lP[ptr], lU[ptr], lC[ptr]
-            V0 = lV[ptr] if track_v else V0
+            v0, L0, P0, U0, C0, V0 = lv[ptr], lL[ptr], lP[ptr], lU[ptr], lC[ptr], (lV[ptr] if track_v else V0)
         every = v0 < 0 or full
         for k in range(n if every else nsucc):
             x = k if every else succ[v0, k]
@@ -230,11 +236,7 @@ def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward,
                 _masked(Vnew, V0, ng, x, W)
             _unreachable_sorted(Unew, x, L1, sp, tail, budget, uord, uval)
             work += n // 8 + 1
-            if qN.shape[1] > 0:  # the memory it has: the tables' entries for it
-                st = _ng_state(qN, x, Unew)
-                if kq >= 0:
-                    q = min(q, max(qF[x, st, kq], 0.0))
-                q = min(q, _join_at(hT, hK, hdelta, x, st, half, L1))
+            q = _state_bounds(q, qF, qN, kq, hT, hK, hdelta, x, Unew, half, L1)
             rest = min(_knap(order, prize, weight, Unew, budget - L1 - 0.5 * (minout[x] + minin_end)), q)
             B1 = P1 + rest + 1e-11 * (abs(P1) + rest + 1.0)  # bounds sum in another order: a margin
             if B1 <= kth:
@@ -260,8 +262,7 @@ def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward,
             if P1 > kth and L1 + ce[x] <= budget:  # a closed route: the forward (or backward) half of a pair
                 kth = _offer(kv, kf, kb, kth, P1, -1 if backward else c, c if backward else -1)
             if joining:  # joined with the forward labels at once: the threshold rises during the search
-                kth, jwork = _join_one(x, L1, P1, Vnew, Cnew, c, cc, budget, fj, kv, kf, kb, kth, sig, anycut)
-                work += jwork
+                kth, work = _join_one(x, L1, P1, Vnew, Cnew, c, cc, budget, fj, kv, kf, kb, kth, work, sig, anycut)
     return lv, lL, lP, lB, lpar, lalive, lU, lV, lC, count, hi[:hs].copy(), kth, work, complete
 # fmt: on
 
@@ -315,13 +316,12 @@ def _forward_join(fv, fL, fP, falive, fU, fC, fcount, n):
 
 
 @njit(cache=True, nogil=True)
-def _join_one(x, Lb, Pb, bV, bC, b, cc, budget, fj, kv, kf, kb, kth, sig, anycut):
+def _join_one(x, Lb, Pb, bV, bC, b, cc, budget, fj, kv, kf, kb, kth, work, sig, anycut):
     """Join the new backward label ``b`` (at ``x``, length ``Lb``, prize ``Pb``, visited set ``bV``, cut parities
     ``bC``) with every live forward label ``fj`` (:func:`_forward_join`) over each arc ``u -> x`` of the route
     (``cc`` is the backward graph: ``cc[x, u]``), as :func:`_join` does for all pairs at the end: disjoint sets,
-    within ``budget``, a cut odd on both halves paid once more. Returns ``(kth, work)``."""
+    within ``budget``, a cut odd on both halves paid once more. Returns ``(kth, work)``, the work added to ``work``."""
     fstart, flist, fmax, fL, fP, fU, fC = fj
-    work = 0
     W = bV.shape[0]
     for u in range(fmax.shape[0]):
         c = cc[x, u]
