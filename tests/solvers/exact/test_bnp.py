@@ -198,14 +198,9 @@ def _best_completion(v, cc, ce, prize, rest):
     return best
 
 
-@pytest.mark.parametrize("seed", range(24))
-def test_qpath_table_bounds_every_elementary_completion(seed):
-    """The q-path completion bound is a relaxation: for every vertex and remaining length, the table's entry at
-    that length's bucket is at least the best elementary completion (metric, integer non-metric, negative
-    prizes, forbidden arcs), and it is off where an arc is shorter than an eighth of a bucket."""
-    from solvers.exact._pricing import _QPATH_EPS, QPATH_BUCKETS, _qpath_table
-
-    rng = np.random.default_rng(700 + seed)
+def _completion_case(rng, seed: int):
+    """``(n, cc, ce, prize)`` of 2-6 vertices: metric with positive prizes (seeds 0 mod 3) or integer non-metric
+    with prizes of both signs; for seeds 1 mod 4 the arc 0 -> 1 removed (as branching does)."""
     n = int(rng.integers(2, 7))
     if seed % 3 == 0:
         pts = rng.random((n + 1, 2))
@@ -217,7 +212,19 @@ def test_qpath_table_bounds_every_elementary_completion(seed):
     cc, ce = full[:n, :n].copy(), full[:n, n].copy()
     np.fill_diagonal(cc, np.inf)
     if seed % 4 == 1:
-        cc[0, 1] = np.inf  # an arc that branching removed
+        cc[0, 1] = np.inf
+    return n, cc, ce, prize
+
+
+@pytest.mark.parametrize("seed", range(24))
+def test_qpath_table_bounds_every_elementary_completion(seed):
+    """The q-path completion bound is a relaxation: for every vertex and remaining length, the table's entry at
+    that length's bucket is at least the best elementary completion (metric, integer non-metric, negative
+    prizes, forbidden arcs), and it is off where an arc is shorter than an eighth of a bucket."""
+    from solvers.exact._pricing import _QPATH_EPS, QPATH_BUCKETS, _qpath_table
+
+    rng = np.random.default_rng(700 + seed)
+    n, cc, ce, prize = _completion_case(rng, seed)
     budget = float(rng.uniform(0.5, 3.0) if seed % 3 == 0 else rng.integers(2, 14))
     go, stopped = np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64)
     assert _qpath_table(cc, ce, prize, budget, QPATH_BUCKETS, stopped)[1] <= 0.0  # asked to stop: the bound is off
@@ -242,18 +249,7 @@ def test_ngpath_table_bounds_every_elementary_completion_its_memory_allows(seed)
     from solvers.exact._pricing.bounds import _ng_nearest, _ngpath_table
 
     rng = np.random.default_rng(800 + seed)
-    n = int(rng.integers(2, 7))
-    if seed % 3 == 0:
-        pts = rng.random((n + 1, 2))
-        full = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
-        prize = rng.uniform(0.05, 1.0, n)
-    else:
-        full = rng.integers(1, 6, size=(n + 1, n + 1)).astype(float)
-        prize = rng.uniform(-0.5, 1.0, n)
-    cc, ce = full[:n, :n].copy(), full[:n, n].copy()
-    np.fill_diagonal(cc, np.inf)
-    if seed % 4 == 1:
-        cc[0, 1] = np.inf
+    n, cc, ce, prize = _completion_case(rng, seed)
     mask = rng.random((n, n)) < 0.6
     np.fill_diagonal(mask, True)
     N = _ng_nearest(cc, ng_bits(mask), 3)
