@@ -344,6 +344,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "bnp_v8_top5": lambda: md_table("bnp_v8_top5.md"),
     "bnp_v8_top7": lambda: md_table("bnp_v8_top7.md"),
     "bnp_v8_regression": lambda: md_table("bnp_v8_regression.md"),
+    "bnp_v8_uniform10x100_600s": lambda: md_table("bnp_v8_uniform10x100_600s.md"),
     "grip_search": lambda: md_table("grip_search.md"),
     "grip_ablation": lambda: md_table("grip_ablation.md"),
 }
