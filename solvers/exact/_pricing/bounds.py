@@ -386,3 +386,59 @@ def _join_at(H, hK, delta, x, s, half, L1):
             return H[x, s, k]
         return -np.inf
     return np.inf
+
+
+@njit(cache=True, nogil=True)
+def _arc_bounds(F, G, cs, cc, ce, prize, budget, delta):
+    """Reduced-cost fixing's bound of every arc: ``A[u, v]``, an upper bound on the prize of every route that takes
+    the arc ``u -> v`` (``A[n, v]``: the arc from the start depot, ``A[u, n]``: to the end), from the walk tables of
+    the graph (``F[v, k]``: after ``v`` to the end depot, :func:`_ngpath_table`) and of its reverse (``G[u, k]``:
+    from the start depot to ``u``, before ``u``) over buckets of ``delta``: the best ``G[u, k1] + prize[u] + prize[v]
+    + F[v, k2]`` with ``k2`` the most buckets the rest of the budget allows after a prefix of weight ``k1`` (a prefix
+    of length ``a`` weighs at most ``a / delta + eps`` buckets, so ``a >= (k1 - eps) delta``); ``-inf`` where no
+    route fits."""
+    n = cs.shape[0]
+    K = F.shape[1] - 1
+    neg = -np.inf
+    A = np.full((n + 1, n + 1), neg)
+    for v in range(n):  # from the start depot, and to the end
+        if cs[v] <= budget and F[v, min(K, int(np.floor((budget - cs[v]) / delta + _QPATH_EPS)))] > neg:
+            A[n, v] = prize[v] + F[v, min(K, int(np.floor((budget - cs[v]) / delta + _QPATH_EPS)))]
+        if ce[v] <= budget and G[v, min(K, int(np.floor((budget - ce[v]) / delta + _QPATH_EPS)))] > neg:
+            A[v, n] = prize[v] + G[v, min(K, int(np.floor((budget - ce[v]) / delta + _QPATH_EPS)))]
+    for u in range(n):
+        for v in range(n):
+            c = cc[u, v]
+            if u == v or not c <= budget:
+                continue
+            best = neg
+            for k1 in range(K + 1):
+                g = G[u, k1]
+                rest = budget - (k1 - _QPATH_EPS) * delta - c
+                if rest < 0.0:
+                    break
+                if g == neg:
+                    continue
+                f = F[v, min(K, int(np.floor(rest / delta + _QPATH_EPS)))]
+                if f > neg and g + f > best:
+                    best = g + f
+            if best > neg:
+                A[u, v] = best + prize[u] + prize[v]
+    return A
+
+
+def arc_bounds(cs, cc, ce, prize, budget: float, buckets: int) -> np.ndarray | None:
+    """:func:`_arc_bounds` of the graph ``cs, cc, ce`` (``inf``: no arc) with ``prize`` under ``budget``, from its
+    ng-path tables over each vertex's :data:`NG_WALK` nearest (every elementary route is such a walk); None when
+    the tables are off (no buckets, or arcs too short for them)."""
+    from .labels import ng_bits
+
+    n = cs.shape[0]
+    stop = np.zeros(1, dtype=np.int64)
+    full = ng_bits(np.ones((n, n), dtype=bool))  # every vertex in every neighbourhood: the nearest overall
+    ccT = np.ascontiguousarray(cc.T)
+    Fo, d1 = _ngpath_table(cc, ce, prize, budget, buckets, stop, _ng_nearest(cc, full, NG_WALK))
+    Go, d2 = _ngpath_table(ccT, cs, prize, budget, buckets, stop, _ng_nearest(ccT, full, NG_WALK))
+    if not d1 > 0.0 or d1 != d2:
+        return None
+    return _arc_bounds(Fo[:, 0, :], Go[:, 0, :], cs, cc, ce, prize, budget, d1)

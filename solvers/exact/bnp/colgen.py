@@ -44,17 +44,21 @@ class ColumnGeneration:
     cut_limited: bool
     n_art: int
     col_route: list[tuple[int, ...]]
+    node_lag: tuple[float, np.ndarray, list[float]] | None
 
     def lagrangian(
         self, pi: np.ndarray, forced: np.ndarray, ubs: list[float], sigma: np.ndarray | None = None
     ) -> float:
         """The Lagrangian bound at node duals ``pi`` and cut duals ``sigma`` (every row's right side is 1) with
         ``ubs`` bounding each type's best route there."""
+        return floor_to_unit(self._lagrangian_raw(pi, ubs, sigma), self.unit, 1e-9)  # (solutions: multiples of it)
+
+    def _lagrangian_raw(self, pi: np.ndarray, ubs: list[float], sigma: np.ndarray | None) -> float:
+        """:meth:`lagrangian` before it is rounded down to the reward unit (its margin included)."""
         val = float(pi.sum()) + sum(len(ty.agents) * max(0.0, u) for ty, u in zip(self.types, ubs, strict=True))
         if sigma is not None:
             val += float(sigma.sum())
-        val += BOUND_MARGIN * (float(np.abs(pi).sum()) + float(self.r.sum()) + 1.0)
-        return floor_to_unit(val, self.unit, 1e-9)  # every solution's value is a multiple of the reward unit
+        return val + BOUND_MARGIN * (float(np.abs(pi).sum()) + float(self.r.sum()) + 1.0)
 
     def column_generation(
         self,
@@ -80,6 +84,7 @@ class ColumnGeneration:
         the plain thresholds, so only a plain round (or a prune) ends the node.
         """
         x = None
+        self.node_lag = None
         center: tuple[np.ndarray, np.ndarray] | None = None
         alpha = self.prm.smoothing
         plain = False  # True: exact pricing at the plain thresholds (see _lift)
@@ -110,6 +115,8 @@ class ColumnGeneration:
                 lag = self.lagrangian(pi, forced, ubs, mu[self.T :])  # valid even when a pricing was cut short
                 if lag < bound or center is None:
                     center = (pi.copy(), mu.copy())
+                if lag <= bound and not forced.any():  # (the root's best: reduced-cost fixing, :mod:`.fixing`)
+                    self.node_lag = (self._lagrangian_raw(pi, ubs, mu[self.T :]), pi.copy(), list(ubs))
                 bound = min(bound, lag)
                 if bound <= self._prune_level(state) or (math.isfinite(state.level) and meets(state.level, bound)):
                     return bound, x, True

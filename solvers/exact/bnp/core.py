@@ -6,6 +6,7 @@ the tree (:mod:`.tree`) drives node by node."""
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -13,9 +14,11 @@ import numpy as np
 from mssbcr import Deadline, Instance
 
 from .._common import reward_unit, shortest_paths
+from .._skeleton import Incumbent
 from .branching import Candidate, Decision, candidate, candidates
 from .colgen import ColumnGeneration
 from .enumeration import Enumeration
+from .fixing import ArcFixing
 from .master import Master
 from .params import BnpParams
 from .pricing import Pricing
@@ -23,7 +26,7 @@ from .primal import Primal
 from .problem import _ng_neighbourhoods, _skip_margin, _types
 
 
-class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal, Enumeration):
+class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal, Enumeration, ArcFixing):
     def __init__(self, instance: Instance, prm: BnpParams, deadline: Deadline, seed: int) -> None:
         import highspy
 
@@ -60,6 +63,12 @@ class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal, Enumeration):
         self.allow_cuts = True  # False: none this solve (an instance the compact MILP may take over)
         self.cut_at: float | None = None  # the solve's seconds when the root's latest cuts went in (sr_patience)
         self.n_art = N  # columns 0..N-1 are the artificial columns of the node rows
+        # reduced-cost fixing (:mod:`.fixing`): each type's arc bounds at the root's duals, and the threshold
+        self.node_lag: tuple[float, np.ndarray, list[float]] | None = None  # a node's best Lagrangian (L, pi, ubs)
+        self.arc_bound: list[np.ndarray | None] = [None] * self.T
+        self.arc_need = [math.inf] * self.T
+        self.fix_state: Incumbent | None = None
+        self._fixed_cache: dict[int, tuple[float, np.ndarray | None]] = {}
         self.stats: dict[str, Any] = {
             "types": self.T,
             "metric": self.metric,

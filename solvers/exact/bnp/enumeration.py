@@ -27,7 +27,7 @@ from mssbcr.solution import within_budget
 
 from .._common import floor_to_unit, tour_length
 from .._skeleton import Incumbent, interruptible, new_highs, run_highs
-from .params import BOUND_MARGIN, BnpParams
+from .params import BnpParams
 from .problem import _Type
 
 #: Routes one type's enumeration may list (the MIP's columns) before it gives up.
@@ -48,19 +48,17 @@ class Enumeration:
     prm: BnpParams
     stats: dict[str, Any]
 
-    def enumerate_root(self, state: Incumbent, pi: np.ndarray, allowed: np.ndarray, within: Deadline) -> float | None:
-        """The certified bound after enumerating at the root duals ``pi`` (an improving solution found is offered
-        to ``state``), or None when the enumeration could not finish."""
+    def enumerate_root(
+        self, state: Incumbent, lag: tuple[float, np.ndarray, list[float]], allowed: np.ndarray, within: Deadline
+    ) -> float | None:
+        """The certified bound after enumerating at the root's Lagrangian ``lag`` (``(L, pi, ubs)``, L unrounded:
+        the column generation's best, :attr:`~.colgen.ColumnGeneration.node_lag`; an improving solution found is
+        offered to ``state``), or None when the enumeration could not finish."""
         t0 = time.perf_counter()
         if state.best is None:
             self.offer(state, Solution.empty(self.inst.num_agents))  # worth 0: the threshold below starts there
         z = state.level  # (the cutoff when higher: only solutions above it are listed)
-        ubs = []
-        for t in range(self.T):
-            _, ub, _ = self.price(t, allowed, set(), pi, 0.0, True, np.zeros(self.N, dtype=bool), within)
-            ubs.append(max(0.0, float(ub)))
-        L = float(pi.sum()) + sum(len(ty.agents) * u for ty, u in zip(self.types, ubs, strict=True))
-        L += BOUND_MARGIN * (abs(L) + 1.0)
+        L, pi, ubs = lag[0], lag[1], [max(0.0, float(u)) for u in lag[2]]
         slack = (L - z - self.unit) if self.unit else (L - z)  # better: by a reward unit at least
         if not math.isfinite(slack):
             return None
@@ -96,7 +94,7 @@ class Enumeration:
         nodes = np.flatnonzero(allowed[t])
         if nodes.size == 0:
             return []
-        g = self._pricing_graph(t, nodes, set(), self.r - pi)
+        g = self._pricing_graph(t, nodes, set(), self.r - pi, nodes)  # (without the arcs the root fixed)
         stop = np.zeros(1, dtype=np.int64)
         args = (g, float(ty.relaxed), float(thr), int(self.prm.enumeration_labels), MAX_ROUTES, stop)
         starts, verts, _, lengths, complete, labels = interruptible(

@@ -69,6 +69,10 @@ class BnpParams(ExactParams):
       of 0.7-1.3%, the enumeration passes millions of labels without finishing).
     - ``enumeration_labels``: labels one type's enumeration may store before it gives up (default 2,000,000;
       about 40 bytes each).
+    - ``arc_fixing``: reduced-cost fixing of arcs (:mod:`.fixing`): at the root's best Lagrangian duals, each arc
+      gets a bound on the prize of every route through it (from the walk tables of the graph and of its reverse),
+      and every node after the root prices without the arcs whose bound shows that no route through them is in a
+      solution better than the incumbent (more of them as the incumbent improves; default True).
     - ``improve_columns``: heuristic pricing starts from the LP solution's routes, filled up on the reduced
       prizes by cheapest insertion (:mod:`solvers.exact._pricing.improve`; default True), before the
       restricted labelling.
@@ -159,6 +163,7 @@ class BnpParams(ExactParams):
     ng_memory: str = "call"
     enumeration_gap: float = 0.0
     enumeration_labels: int = 2_000_000
+    arc_fixing: bool = True
     sr_cuts: int = 150
     sr_per_round: int = 20
     sr_fractional: bool = False
@@ -181,6 +186,7 @@ class BnpParams(ExactParams):
         check_int("full_round_every", self.full_round_every, 1, 10**6, numpy=True)
         check_int("compact_nodes", self.compact_nodes, 0, 10**6, numpy=True)
         check_int("enumeration_labels", self.enumeration_labels, 1000, 10**9, numpy=True)
+        check_bool("arc_fixing", self.arc_fixing)
         check_int("strong_branching", self.strong_branching, 0, 10_000, numpy=True)
         check_bool("improve_columns", self.improve_columns)
         check_int("improve_moves", self.improve_moves, 0, 10_000, numpy=True)

@@ -42,6 +42,8 @@ class Pricing:
     col_route: list[tuple[int, ...]]
     local_cuts: Any
     reset_cost: Any
+    fixed_graph: Any
+    fixed_arcs: Any
 
     def improve(
         self, t: int, allowed: np.ndarray, forb: set, pi: np.ndarray, mu: float, x: np.ndarray
@@ -98,7 +100,7 @@ class Pricing:
         rem = within.remaining()
         if rem < 0.05:
             return [], math.inf, False  # no time left: no route, the trivial bound
-        graph = self._pricing_graph(t, nodes, forb, prize_all)
+        graph = self._pricing_graph(t, nodes, forb, prize_all, np.flatnonzero(allowed[t]))
         cuts = self.local_cuts(nodes, sigma)
         deadline = time.perf_counter() + max(0.02, rem - 0.05)  # the heuristic pricing stops at the time limit
         work = 2**62
@@ -154,14 +156,24 @@ class Pricing:
             cand &= prize_all + (0.0 if reset is None else reset) > 0
         return prize_all, np.flatnonzero(cand)
 
-    def _pricing_graph(self, t: int, nodes: np.ndarray, forb: set, prize_all: np.ndarray) -> Graph:
-        """The local graph of type ``t`` on ``nodes`` (global indices), with the arcs in ``forb`` removed."""
+    def _pricing_graph(
+        self, t: int, nodes: np.ndarray, forb: set, prize_all: np.ndarray, through: np.ndarray | None = None
+    ) -> Graph:
+        """The local graph of type ``t`` on ``nodes`` (global indices), with the arcs in ``forb`` removed; with
+        ``through`` (the vertices the type may visit), also without the arcs the root fixed
+        (:meth:`~.fixing.ArcFixing.fixed_graph`: each with its detour through the vertices of ``through`` left
+        out of ``nodes``)."""
         ty = self.types[t]
         locs = nodes + self.D
-        cs = self.dist[ty.start, locs].copy()
-        ce = self.dist[locs, ty.end].copy()
-        cc = self.dist[np.ix_(locs, locs)].copy()
-        np.fill_diagonal(cc, np.inf)
+        fixed = None if through is None else self.fixed_graph(t, nodes, through, forb)
+        if fixed is not None:
+            cs, cc, ce = fixed
+            forb = set()  # (applied before the detours)
+        else:
+            cs = self.dist[ty.start, locs].copy()
+            ce = self.dist[locs, ty.end].copy()
+            cc = self.dist[np.ix_(locs, locs)].copy()
+            np.fill_diagonal(cc, np.inf)
         if forb:
             pos = {int(i): k for k, i in enumerate(nodes)}
             for a, b in forb:
@@ -203,7 +215,8 @@ class Pricing:
         ty = self.types[t]
         K = self.prm.columns_per_pricing
         bits = ng_bits(np.ones((n, n), dtype=bool) if ng is None else ng)
-        skip = -1.0 if self.skip is None else float(self.skip)
+        # (the skip dominance assumes that skipping a vertex never lengthens a route: not so without fixed arcs)
+        skip = -1.0 if self.skip is None or self.fixed_arcs(t) is not None else float(self.skip)
         if exact and self.prm.bidirectional:
             args = (g, float(ty.relaxed), float(thr), K, work, self.prm.max_labels, skip, bits)
             fn = bidir_pricing

@@ -131,14 +131,16 @@ class _Tree:
         bp.separating = False
         self.nodes_done += 1
         if not self.root_done:
+            root_lag = bp.node_lag  # (before the incumbent search's dive re-prices)
             self._root_done(bound, x, converged)
             if not self.incumbent_search_done:
                 self._incumbent_search(bound, x, allowed, forb, forced, ok, node)
             elif converged and self._open_gap(bound):
                 # the search ran early (a slow root): again from the converged root's LP and pool
                 self._incumbent_search(bound, x, allowed, forb, forced, ok, node, mip=self._pool_grew(1.2))
+            bp.fix_arcs(state, allowed, root_lag)  # the nodes after the root price without the fixed arcs
             if x is not None and converged:
-                bound = node.bound = self._root_enumeration(bound, allowed, forced)
+                bound = node.bound = self._root_enumeration(bound, allowed, root_lag)
         if x is not None and converged and bound <= state.level:
             self.current = None
             return True
@@ -175,18 +177,18 @@ class _Tree:
         stats["root_time"] = self.deadline.elapsed()
         stats["root_columns"] = len(self.bp.col_type)
 
-    def _root_enumeration(self, bound: float, allowed, forced) -> float:
-        """The root's bound after route enumeration (:mod:`.enumeration`) where the root's relative gap is at
-        most ``enumeration_gap``; ``bound`` itself where it does not run or cannot finish."""
+    def _root_enumeration(self, bound: float, allowed, lag) -> float:
+        """The root's bound after route enumeration (:mod:`.enumeration`) at its best Lagrangian ``lag`` where the
+        root's relative gap is at most ``enumeration_gap``; ``bound`` itself where it does not run or cannot
+        finish."""
         bp, state, within = self.bp, self.state, self.within
         gap = self.prm.enumeration_gap
         z = max(state.level, 0.0)  # without an incumbent: the empty solution's 0
-        if gap <= 0 or not self._open_gap(bound) or bound - z > gap * max(abs(bound), 1e-9):
+        if gap <= 0 or lag is None or not self._open_gap(bound) or bound - z > gap * max(abs(bound), 1e-9):
             return bound
-        if within.remaining() < 0.5 or not bp.solve_lp(within):
+        if within.remaining() < 0.5:
             return bound
-        _, pi, _ = bp._lp_solution(allowed, forced)
-        enumerated = bp.enumerate_root(state, pi, allowed, within.share(ENUMERATION_SHARE))
+        enumerated = bp.enumerate_root(state, lag, allowed, within.share(ENUMERATION_SHARE))
         if enumerated is None:
             return bound
         if enumerated < bound:

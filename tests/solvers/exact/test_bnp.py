@@ -864,3 +864,87 @@ def test_which_instances_may_hand_over():
     assert not _may_hand_over(50, COMPACT_LONG_ROUTE - 1, 40)  # <5,50>: routes of at most 17 nodes
     assert not _may_hand_over(COMPACT_LONG_NODES + 1, 60, 40)  # <10,100>: the MILP is hopeless there
     assert not _may_hand_over(10, 5, 0) and not _may_hand_over(0, 0, 40)  # off; nothing reachable
+
+
+# ------------------------------------------------------------------------------------- reduced-cost fixing
+
+
+@pytest.mark.parametrize("seed", range(24))
+def test_arc_bounds_bound_every_route_through_the_arc(seed):
+    """Reduced-cost fixing's arc bounds are a relaxation: every elementary route that fits the budget collects at
+    most the bound of each of its arcs, those from the start depot and to the end included (metric, integer
+    non-metric, negative prizes, a removed arc, start != end)."""
+    from solvers.exact._pricing.bounds import arc_bounds
+
+    rng = np.random.default_rng(900 + seed)
+    n, cc, ce, prize = _completion_case(rng, seed)
+    cs = rng.permutation(ce) if seed % 2 else ce.copy()  # start != end: another depot's arcs
+    budget = float(rng.uniform(0.5, 3.0) if seed % 3 == 0 else rng.integers(2, 14))
+    A = arc_bounds(cs, cc, ce, prize, budget, 64)
+    assert A is not None and A.shape == (n + 1, n + 1) and not (A == np.inf).any()
+    assert (A[n, :n][cs > budget] == -np.inf).all() and (A[:n, n][ce > budget] == -np.inf).all()  # no route fits
+    seen = 0
+    for k in range(1, n + 1):
+        for perm in itertools.permutations(range(n), k):
+            L = cs[perm[0]] + sum(cc[a, b] for a, b in itertools.pairwise(perm)) + ce[perm[-1]]
+            if not L <= budget:
+                continue
+            p = float(prize[list(perm)].sum())
+            for a, b in itertools.pairwise((n, *perm, n)):  # (n: the depot, as a row the start, as a column the end)
+                assert p <= A[a, b] + 1e-9, (perm, a, b)
+            seen += 1
+    assert seen > 0 or not np.isfinite(A).any()
+
+
+def test_detours_through_left_out_vertices_are_shortest_paths():
+    from solvers.exact.bnp.fixing import _through
+
+    M = np.array([[np.inf, np.inf, 5.0, 1.0], [1.0, np.inf, np.inf, 9.0], [np.inf, 1.0, np.inf, 1.0],
+                  [2.0, 7.0, 3.0, np.inf]])  # fmt: skip
+    _through(M, 1, 3)  # vertices 1 and 2 may be passed through; 0 may not
+    assert M[0, 1] == 6.0  # 0 -> 2 -> 1
+    assert M[3, 1] == 4.0  # start -> 2 -> 1
+    assert M[2, 0] == 2.0  # 2 -> 1 -> 0
+    assert M[0, 3] == 1.0  # kept: the direct arc is shorter
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_arc_fixing_agrees_with_bruteforce(seed):
+    inst = _random_small(seed)
+    oracle = mssbcr.solve(inst, method="bruteforce")
+    res = mssbcr.solve(inst, method="bnp", time_limit=30, arc_fixing=True)
+    assert res.status is Status.OPTIMAL, res.summary()
+    assert res.reward == pytest.approx(oracle.reward, rel=1e-9, abs=1e-12)
+    assert res.bound >= oracle.reward - 1e-9
+
+
+@pytest.mark.parametrize(
+    "inst",
+    [
+        pytest.param(lambda: _top("p2.2.k"), id="p2.2.k"),
+        pytest.param(lambda: _top("p3.2.l"), id="p3.2.l"),
+        pytest.param(lambda: random_instance(3, 30, 11, non_metric=True, open_paths=True), id="nonmetric-open"),
+        pytest.param(lambda: random_instance(2, 30, 5, non_metric=True), id="nonmetric"),
+    ],
+)
+def test_the_tree_after_fixed_arcs_keeps_the_optimum(inst):
+    """Without subset-row cuts, master MIP or dive the tree branches after the root with arcs fixed (metric TOP
+    files: with the detours through the vertices the pricing leaves out; non-metric, open paths, one type per
+    agent); the optimum is the one found without fixing."""
+    inst = inst()
+    kw = dict(time_limit=60, sr_cuts=0, root_mip=False, dive=False)
+    a = mssbcr.solve(inst, method="bnp", arc_fixing=True, **kw)
+    b = mssbcr.solve(inst, method="bnp", arc_fixing=False, **kw)
+    assert a.status is Status.OPTIMAL and b.status is Status.OPTIMAL, (a.summary(), b.summary())
+    assert a.reward == pytest.approx(b.reward, rel=1e-9)
+    assert a.stats["arcs_fixed"] > 0 and a.stats["nodes"] > 1 and "arcs_fixed" not in b.stats
+    assert mssbcr.solve(inst, method="bnp", **kw).stats["arcs_fixed"] > 0  # (the default)
+
+
+def _top(name: str) -> mssbcr.Instance:
+    import warnings
+    from pathlib import Path
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # (unreachable nodes)
+        return mssbcr.read_instance(Path(__file__).resolve().parents[3] / "instances/top/chao1996" / f"{name}.txt")
