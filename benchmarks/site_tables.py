@@ -345,6 +345,10 @@ TABLES: dict[str, Callable[[], str]] = {
     "bnp_v8_top7": lambda: md_table("bnp_v8_top7.md"),
     "bnp_v8_regression": lambda: md_table("bnp_v8_regression.md"),
     "bnp_v8_uniform10x100_600s": lambda: md_table("bnp_v8_uniform10x100_600s.md"),
+    "bnp_v9_top4": lambda: md_table("bnp_v9_top4.md"),
+    "bnp_v9_top7": lambda: md_table("bnp_v9_top7.md"),
+    "bnp_v9_open4": lambda: md_table("bnp_v9_open4.md"),
+    "bnp_v9_regression": lambda: md_table("bnp_v9_regression.md"),
     "grip_search": lambda: md_table("grip_search.md"),
     "grip_ablation": lambda: md_table("grip_ablation.md"),
 }

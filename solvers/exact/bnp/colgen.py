@@ -115,8 +115,7 @@ class ColumnGeneration:
                 lag = self.lagrangian(pi, forced, ubs, mu[self.T :])  # valid even when a pricing was cut short
                 if lag < bound or center is None:
                     center = (pi.copy(), mu.copy())
-                if lag <= bound and not forced.any():  # (the root's best: reduced-cost fixing, :mod:`.fixing`)
-                    self.node_lag = (self._lagrangian_raw(pi, ubs, mu[self.T :]), pi.copy(), list(ubs))
+                self._keep_lag(lag, bound, pi, mu, ubs, forced)
                 bound = min(bound, lag)
                 if bound <= self._prune_level(state) or (math.isfinite(state.level) and meets(state.level, bound)):
                     return bound, x, True
@@ -142,6 +141,12 @@ class ColumnGeneration:
                         continue
                     return bound, x, True
                 # a pricing ran out of its time slice (now doubled) without a column: price again
+
+    def _keep_lag(self, lag: float, bound: float, pi: np.ndarray, mu: np.ndarray, ubs: list, forced) -> None:
+        """Keep ``(L unrounded, pi, ubs)`` as :attr:`node_lag` when ``lag`` is the node's best bound so far and no
+        node is forced (the root's: reduced-cost fixing, :mod:`.fixing`, and the enumeration take it)."""
+        if lag <= bound and not forced.any():
+            self.node_lag = (self._lagrangian_raw(pi, ubs, mu[self.T :]), pi.copy(), list(ubs))
 
     def _cycles_out(self, x: np.ndarray) -> bool:
         """``ng_columns``: whether the converged LP ``x`` used columns with a cycle, now out of the pool (the

@@ -72,7 +72,11 @@ class BnpParams(ExactParams):
     - ``arc_fixing``: reduced-cost fixing of arcs (:mod:`.fixing`): at the root's best Lagrangian duals, each arc
       gets a bound on the prize of every route through it (from the walk tables of the graph and of its reverse),
       and every node after the root prices without the arcs whose bound shows that no route through them is in a
-      solution better than the incumbent (more of them as the incumbent improves; default True).
+      solution better than the incumbent (more of them as the incumbent improves). Default False: it fixes
+      55-80% of the arcs of the TOP set-4 files left open, but the pricing on such a graph runs without the skip
+      dominance (the fixed arcs break the triangle inequality it rests on), and at 60 s a file set 4 has 36
+      proofs with it against 38 without (p4.2.j, p4.3.j lost) and set 7 41 against 40, where sets 1, 2, 3, 6 and
+      ⟨5,50⟩ take 169.6 s against 179.8 s (``bnp_v9_top4.md``, ``bnp_v9_top7.md``, ``bnp_v9_regression.md``).
     - ``improve_columns``: heuristic pricing starts from the LP solution's routes, filled up on the reduced
       prizes by cheapest insertion (:mod:`solvers.exact._pricing.improve`; default True), before the
       restricted labelling.
@@ -163,7 +167,7 @@ class BnpParams(ExactParams):
     ng_memory: str = "call"
     enumeration_gap: float = 0.0
     enumeration_labels: int = 2_000_000
-    arc_fixing: bool = True
+    arc_fixing: bool = False
     sr_cuts: int = 150
     sr_per_round: int = 20
     sr_fractional: bool = False

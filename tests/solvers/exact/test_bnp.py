@@ -727,6 +727,7 @@ def test_statistics_are_reported():
         ({"enumeration_labels": 5}, r"enumeration_labels must be an integer in \[1000, 1000000000\], got 5"),
         ({"strong_branching": -1}, r"strong_branching must be an integer in \[0, 10000\], got -1"),
         ({"improve_columns": "yes"}, "improve_columns must be True or False, got 'yes'"),
+        ({"arc_fixing": "on"}, "arc_fixing must be True or False, got 'on'"),
         ({"bogus": 1}, r"unknown parameter\(s\) for method 'bnp': bogus"),
     ],
 )
@@ -938,7 +939,7 @@ def test_the_tree_after_fixed_arcs_keeps_the_optimum(inst):
     assert a.status is Status.OPTIMAL and b.status is Status.OPTIMAL, (a.summary(), b.summary())
     assert a.reward == pytest.approx(b.reward, rel=1e-9)
     assert a.stats["arcs_fixed"] > 0 and a.stats["nodes"] > 1 and "arcs_fixed" not in b.stats
-    assert mssbcr.solve(inst, method="bnp", **kw).stats["arcs_fixed"] > 0  # (the default)
+    assert "arcs_fixed" not in mssbcr.solve(inst, method="bnp", **kw).stats  # (off by default)
 
 
 def _top(name: str) -> mssbcr.Instance:
