@@ -401,11 +401,15 @@ def _arc_bounds(F, G, cs, cc, ce, prize, budget, delta):
     K = F.shape[1] - 1
     neg = -np.inf
     A = np.full((n + 1, n + 1), neg)
-    for v in range(n):  # from the start depot, and to the end
-        if cs[v] <= budget and F[v, min(K, int(np.floor((budget - cs[v]) / delta + _QPATH_EPS)))] > neg:
-            A[n, v] = prize[v] + F[v, min(K, int(np.floor((budget - cs[v]) / delta + _QPATH_EPS)))]
-        if ce[v] <= budget and G[v, min(K, int(np.floor((budget - ce[v]) / delta + _QPATH_EPS)))] > neg:
-            A[v, n] = prize[v] + G[v, min(K, int(np.floor((budget - ce[v]) / delta + _QPATH_EPS)))]
+    for v in range(n):  # from the start depot (the rest after v: F), and to the end (the part before v: G)
+        if cs[v] <= budget:
+            f = F[v, min(K, int(np.floor((budget - cs[v]) / delta + _QPATH_EPS)))]
+            if f > neg:
+                A[n, v] = prize[v] + f
+        if ce[v] <= budget:
+            g = G[v, min(K, int(np.floor((budget - ce[v]) / delta + _QPATH_EPS)))]
+            if g > neg:
+                A[v, n] = prize[v] + g
     for u in range(n):
         for v in range(n):
             c = cc[u, v]

@@ -28,8 +28,6 @@ from typing import Any
 
 import numpy as np
 
-from mssbcr import Instance
-
 from .._skeleton import Incumbent
 from .params import BnpParams
 from .problem import _Type
@@ -46,7 +44,6 @@ class ArcFixing:
     unit: float
     scale: float
     dist: np.ndarray
-    inst: Instance
     prm: BnpParams
     stats: dict[str, Any]
     _pricing_graph: Any
@@ -109,7 +106,7 @@ class ArcFixing:
         if mask is None:
             return None
         ty = self.types[t]
-        drop = np.setdiff1d(through, nodes, assume_unique=False)
+        drop = np.setdiff1d(through, nodes)
         allv = np.concatenate([nodes, drop])
         m = len(allv)
         locs = allv + self.D

@@ -943,9 +943,8 @@ def test_the_tree_after_fixed_arcs_keeps_the_optimum(inst):
 
 
 def _top(name: str) -> mssbcr.Instance:
-    import warnings
     from pathlib import Path
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # (unreachable nodes)
-        return mssbcr.read_instance(Path(__file__).resolve().parents[3] / "instances/top/chao1996" / f"{name}.txt")
+    from mssbcr.top import read_top
+
+    return read_top(Path(__file__).resolve().parents[3] / "instances/top/chao1996" / f"{name}.txt")
