@@ -45,6 +45,7 @@ class ColumnGeneration:
     n_art: int
     col_route: list[tuple[int, ...]]
     node_lag: tuple[float, np.ndarray, list[float]] | None
+    node_center: tuple[np.ndarray, np.ndarray] | None
 
     def lagrangian(
         self, pi: np.ndarray, forced: np.ndarray, ubs: list[float], sigma: np.ndarray | None = None
@@ -70,6 +71,7 @@ class ColumnGeneration:
         within: Deadline,
         on_slow: Any = None,
         slow_at: float = math.inf,
+        center0: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[float, np.ndarray | None, bool]:
         """Returns ``(bound, lp solution or None, converged)`` for a node of ``bound``; the bound is valid for it.
 
@@ -78,14 +80,15 @@ class ColumnGeneration:
         smoothed duals count too. A round that finds nothing improving the LP at smoothed duals (mispricing) is
         repeated at the LP's own duals, and only a round at the LP's duals ends the node's column generation.
         ``on_slow()`` (the root's incumbent search) runs once the moment ``slow_at`` (``perf_counter``) has passed;
-        the search stops at ``within``.
+        the search stops at ``within``. ``center0``: the first center (a parent node's best duals, which bound
+        the child too, as any duals do); :attr:`node_center` is the node's center when it returns.
         When the LP is already below what the incumbent prunes, exact pricing looks only for routes above the
         lifted thresholds of :meth:`_lift`; a lifted round that neither prunes nor finds a column is repeated at
         the plain thresholds, so only a plain round (or a prune) ends the node.
         """
         x = None
         self.node_lag = None
-        center: tuple[np.ndarray, np.ndarray] | None = None
+        center = self.node_center = center0
         alpha = self.prm.smoothing
         plain = False  # True: exact pricing at the plain thresholds (see _lift)
         while True:
@@ -95,12 +98,15 @@ class ColumnGeneration:
                 on_slow(x)
                 on_slow = None
             if self._cuts_overdue():
-                center = None  # the cuts' duals are 0 from here: smoothing starts again
+                center = self.node_center = None  # the cuts' duals are 0 from here: smoothing starts again
             if not self.solve_lp(within):
                 return bound, None, False
             x, pi_lp, mu_lp = self._lp_solution(allowed, forced)
             a = alpha if center is not None else 0.0
             pi, mu = _smoothed(center, a, pi_lp, mu_lp)
+            if a > 0.0 and center0 is not None:
+                pi[~allowed.any(axis=0) & ~forced] = 0.0  # (a node in no graph, as in the LP's duals: an inherited
+                # center may hold a dual there, which would only loosen the bound)
             lp_value = self.lp_value
             if self.prm.heuristic_neighbours > 0 and self._heuristic_round(
                 allowed, forb, forced, pi, mu, pi_lp, mu_lp, within, x
@@ -114,7 +120,7 @@ class ColumnGeneration:
             if full:
                 lag = self.lagrangian(pi, forced, ubs, mu[self.T :])  # valid even when a pricing was cut short
                 if lag < bound or center is None:
-                    center = (pi.copy(), mu.copy())
+                    center = self.node_center = (pi.copy(), mu.copy())
                 self._keep_lag(lag, bound, pi, mu, ubs, forced)
                 bound = min(bound, lag)
                 if bound <= self._prune_level(state) or (math.isfinite(state.level) and meets(state.level, bound)):
@@ -123,7 +129,7 @@ class ColumnGeneration:
                     if self._cycles_out(x):
                         continue
                     if self._cuts_in(x):
-                        center = None  # smoothing starts again in the duals' new space
+                        center = self.node_center = None  # smoothing starts again in the duals' new space
                         continue
                     return bound, x, True  # the bound meets the LP: the LP is optimal for the node
             if not improving:
@@ -137,7 +143,7 @@ class ColumnGeneration:
                     if self._cycles_out(x):
                         continue
                     if self._cuts_in(x):
-                        center = None
+                        center = self.node_center = None
                         continue
                     return bound, x, True
                 # a pricing ran out of its time slice (now doubled) without a column: price again

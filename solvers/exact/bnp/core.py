@@ -65,6 +65,7 @@ class _BranchAndPrice(Master, Pricing, ColumnGeneration, Primal, Enumeration, Ar
         self.n_art = N  # columns 0..N-1 are the artificial columns of the node rows
         # reduced-cost fixing (:mod:`.fixing`): each type's arc bounds at the root's duals, and the threshold
         self.node_lag: tuple[float, np.ndarray, list[float]] | None = None  # a node's best Lagrangian (L, pi, ubs)
+        self.node_center: tuple[np.ndarray, np.ndarray] | None = None  # a node's smoothing center at its end
         self.arc_bound: list[np.ndarray | None] = [None] * self.T
         self.arc_need = [math.inf] * self.T
         self.fix_state: Incumbent | None = None

@@ -46,6 +46,8 @@ class BnpParams(ExactParams):
     - ``max_labels``: label store limit of one exact pricing call (bounds memory; the bound stays valid).
     - ``bidirectional``: exact pricing by bidirectional labelling (default) or forward-only labelling.
     - ``smoothing``: Wentges dual smoothing factor in ``[0, 1)`` (0: price at the LP's duals).
+    - ``inherit_duals``: a child node's smoothing starts from its parent's center (the duals of the parent's best
+      Lagrangian bound) rather than from its own first LP's duals (default True).
     - ``dive``: after the root, dive for an incumbent (fix the largest fractional column, re-price, repeat).
     - ``ng_size``: exact pricing over ng-routes whose neighbourhoods start as each node and its
       ``ng_size - 1`` nearest (by ``d(i, j) + d(j, i)``) and grow on the cycles that pricing returns (default
@@ -158,6 +160,7 @@ class BnpParams(ExactParams):
     max_labels: int = 3_000_000
     bidirectional: bool = True
     smoothing: float = 0.5
+    inherit_duals: bool = True
     dive: bool = True
     ng_size: int = 8
     qpath_buckets: int = 256
@@ -193,6 +196,7 @@ class BnpParams(ExactParams):
         check_bool("arc_fixing", self.arc_fixing)
         check_int("strong_branching", self.strong_branching, 0, 10_000, numpy=True)
         check_bool("improve_columns", self.improve_columns)
+        check_bool("inherit_duals", self.inherit_duals)
         check_int("improve_moves", self.improve_moves, 0, 10_000, numpy=True)
         check_bool("ng_columns", self.ng_columns)
         check_int("slice_work", self.slice_work, 0, 2**60, numpy=True)

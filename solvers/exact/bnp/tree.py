@@ -27,6 +27,7 @@ class _Node:
     bound: float
     decisions: tuple[Decision, ...]
     depth: int = 0
+    center: tuple[np.ndarray, np.ndarray] | None = None  # the parent's smoothing center (inherit_duals)
 
 
 def improve(instance: Instance, state: Incumbent, hook: Any, within: Deadline) -> None:
@@ -125,9 +126,9 @@ class _Tree:
         slow_at = self.deadline.start + (within.end - self.deadline.start) / 3
         bp.separating = not self.root_done  # subset-row cuts at the root (valid at every node after it)
         bound, x, converged = bp.column_generation(
-            node.bound, state, allowed, forb, forced, within, None if self.root_done else search, slow_at
+            node.bound, state, allowed, forb, forced, within, None if self.root_done else search, slow_at, node.center
         )
-        node.bound = bound
+        node.bound, node.center = bound, bp.node_center if self.prm.inherit_duals else None
         bp.separating = False
         self.nodes_done += 1
         if not self.root_done:
@@ -226,7 +227,8 @@ class _Tree:
         stats[key] = stats.get(key, 0) + 1
         for d in cand.children():
             self.counter += 1
-            heapq.heappush(self.heap, (-bound, self.counter, _Node(bound, (*node.decisions, d), node.depth + 1)))
+            child = _Node(bound, (*node.decisions, d), node.depth + 1, node.center)
+            heapq.heappush(self.heap, (-bound, self.counter, child))
         self.current = None
         if prm.root_mip and self._pool_grew(1.5) and within.remaining() > 1.0:
             bp.master_mip(state, within.share(0.05, 5.0).seconds)
