@@ -44,6 +44,11 @@ from .labels import (
     _unreachable_sorted,
 )
 
+#: ``skip_delta`` at most this: the heuristic dominance of :func:`bidir_pricing` and :func:`label_pricing` (a label
+#: with no greater length and no smaller prize dominates whatever the sets; the routes found are elementary under
+#: elementary memory, but ``ub`` bounds nothing).
+RELAXED = -2.0
+
 
 class Graph(NamedTuple):
     """The local graph of one pricing call, ``n`` vertices (see :mod:`solvers.exact._pricing`): costs from the
@@ -194,6 +199,8 @@ def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward,
     W, one, skip, nskip = max(1, (n + 63) // 64), np.uint64(1), skip_delta >= 0.0, (n + 1) * max(skip_delta, 0.0)
     pos, ppos, weight, order, minout, minin_end, qF, qdelta, qK, qN = pre
     _skip_costs(anycut, pos, ppos, prize, cM, sig, n)  # (limited memory: a skipped vertex may join two runs)
+    if skip_delta <= RELAXED:  # heuristic dominance: on length and prize alone (skipping is free; no bound then)
+        skip, nskip, pos = True, 0.0, np.zeros(W, dtype=np.uint64)
     uord, uval = _reach_order(sp, tail, n)
     cap, first = 1024, True
     lv, lL, lP, lB, lpar, lalive, lU, lV = _new_store(cap, W, track_v)

@@ -244,8 +244,10 @@ class ColumnGeneration:
 
     def _heuristic_round(self, allowed, forb, forced, pi, mu, pi_lp, mu_lp, within: Deadline, x=None) -> int:
         """Heuristic pricing of every type at duals ``pi, mu``: first the LP solution ``x``'s routes filled up
-        (:meth:`~.pricing.Pricing.improve`), then, where they give nothing, the restricted labelling; the number
-        of new columns with a positive reduced cost at the LP's duals ``pi_lp, mu_lp``."""
+        (:meth:`~.pricing.Pricing.improve`), then, where they give nothing, the restricted labelling, then
+        (``relaxed_pricing``) the bidirectional labelling under the heuristic dominance, type by type until one
+        gives columns; the number of new columns with a positive reduced cost at the LP's duals ``pi_lp,
+        mu_lp``."""
         improving = 0
         if x is not None and self.prm.improve_columns:
             for t in range(self.T):
@@ -257,6 +259,16 @@ class ColumnGeneration:
         for t in range(self.T):
             routes, _, _ = self.price(t, allowed, forb[t], pi, float(mu[t]), False, forced, within, None, mu[self.T :])
             improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]), mu_lp[self.T :])
+        if improving or not self.prm.relaxed_pricing:
+            return improving
+        for k in range(self.T):  # the heuristic dominance, from the type after the last exact round's stop
+            t = (self._rot + k) % self.T
+            sig = mu[self.T :]
+            routes, _, _ = self.price(t, allowed, forb[t], pi, float(mu[t]), False, forced, within, None, sig, True)
+            improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]), mu_lp[self.T :])
+            if improving:
+                self.stats["relaxed_rounds"] = self.stats.get("relaxed_rounds", 0) + 1
+                break
         return improving
 
     def _exact_round(

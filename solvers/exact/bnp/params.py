@@ -87,6 +87,12 @@ class BnpParams(ExactParams):
       0: the filled routes alone). Where routes are long the exact pricing takes seconds a call and these
       columns carry the column generation between calls (TOP set 4 at 60 s, with ``sr_cuts=150``: 35 proven against
       34, p4.4.o in 14 s against 34 s, ``bnp_v7_top4.md``; ``FORMULATION.md``, "Searched columns").
+    - ``relaxed_pricing``: where the filled routes and the restricted labelling give no column, the
+      bidirectional labelling runs with elementary memory under the heuristic dominance (a label of no greater
+      length and no smaller prize dominates, whatever the visited sets), which keeps a few labels per vertex and
+      finds elementary routes at a fraction of an exact call's time; its ``ub`` bounds nothing, so only exact
+      rounds move the bound. Default False: it halves the root's exact calls on TOP p4.2.k (14 against 28) but
+      costs more than it saves in the tree, where lifted exact calls are cheap (``bnp_v10_relaxed.md``).
     - ``strong_branching``: a node branches on the best of this many most fractional quantities, each tried on
       the column pool (its two children's restricted master LPs, without pricing; default 8); 1 (or 0): the
       most fractional.
@@ -153,6 +159,7 @@ class BnpParams(ExactParams):
     heuristic_neighbours: int = 6
     improve_columns: bool = True
     improve_moves: int = 10
+    relaxed_pricing: bool = False
     strong_branching: int = 8
     ng_columns: bool = True
     slice_work: int = 0
@@ -197,6 +204,7 @@ class BnpParams(ExactParams):
         check_int("strong_branching", self.strong_branching, 0, 10_000, numpy=True)
         check_bool("improve_columns", self.improve_columns)
         check_bool("inherit_duals", self.inherit_duals)
+        check_bool("relaxed_pricing", self.relaxed_pricing)
         check_int("improve_moves", self.improve_moves, 0, 10_000, numpy=True)
         check_bool("ng_columns", self.ng_columns)
         check_int("slice_work", self.slice_work, 0, 2**60, numpy=True)

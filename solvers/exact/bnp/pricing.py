@@ -19,6 +19,8 @@ from .problem import _grow_ng, _Type
 
 #: Seeds of the local-search pricing (:meth:`Pricing.improve`): the LP's routes of a type, largest value first.
 IMPROVE_SEEDS = 40
+#: The label store limit of a pricing call under the heuristic dominance (``relaxed_pricing``).
+RELAXED_LABELS = 400_000
 
 
 class Pricing:
@@ -86,9 +88,12 @@ class Pricing:
         within: Deadline,
         lift: float | None = None,
         sigma: np.ndarray | None = None,
+        relaxed: bool = False,
     ) -> tuple[list[tuple[int, ...]], float, bool]:
         """Elementary routes of type ``t`` with reduced cost > 0 (prize above ``lift`` when given), and ``ub``
-        (exact only: a bound on the best elementary route's prize, at least the threshold). The exact pricing
+        (exact only: a bound on the best elementary route's prize, at least the threshold). Not ``exact``: the
+        restricted labelling, or with ``relaxed`` the bidirectional one under the heuristic dominance (on length
+        and prize alone, :data:`~solvers.exact._pricing.search.RELAXED`). The exact pricing
         runs over ng-routes: while it returns routes of positive reduced cost and none of them is elementary,
         the neighbourhoods grow on their cycles and it runs again (every run's ``ub`` is valid; the smallest is
         returned). ``sigma``: the subset-row cuts' duals (:mod:`.cuts`; None: priced without them, which only
@@ -128,7 +133,7 @@ class Pricing:
             ng = self.ng.copy() if self.prm.ng_memory == "call" else self.ng
         while True:
             ngl = None if ng is None else ng[np.ix_(nodes, nodes)]
-            routes, ub, complete = self._kernel(t, nodes, graph, thr, exact, ngl, deadline, work, cuts)
+            routes, ub, complete = self._kernel(t, nodes, graph, thr, exact, ngl, deadline, work, cuts, relaxed)
             best_ub = min(best_ub, ub)
             out = [r for r in routes if len(set(r)) == len(r)]
             cycles = len(out) < len(routes)
@@ -204,12 +209,15 @@ class Pricing:
         deadline: float,
         work: int = 2**62,
         cuts: tuple[np.ndarray, np.ndarray] | None = None,
+        relaxed: bool = False,
     ) -> tuple[list[tuple[int, ...]], float, bool]:
         """One labelling run on the local graph ``g`` of ``nodes`` (global indices): exact (``ng``: the local
         neighbourhoods, None = elementary; at most ``work`` labelling work) or restricted to the nearest
-        successors, with the subset-row cuts ``cuts`` (:meth:`~.cuts.Cuts.local_cuts`); ``(routes in global
-        indices, ub, complete)``."""
+        successors, or (``relaxed``) bidirectional under the heuristic dominance, with the subset-row cuts ``cuts``
+        (:meth:`~.cuts.Cuts.local_cuts`); ``(routes in global indices, ub, complete)``; ``ub`` bounds nothing
+        unless ``exact``."""
         from .._pricing import bidir_pricing, label_pricing, ng_bits
+        from .._pricing.search import RELAXED
 
         n = len(nodes)
         ty = self.types[t]
@@ -217,7 +225,11 @@ class Pricing:
         bits = ng_bits(np.ones((n, n), dtype=bool) if ng is None else ng)
         # (the skip dominance assumes that skipping a vertex never lengthens a route: not so without fixed arcs)
         skip = -1.0 if self.skip is None or self.fixed_arcs(t) is not None else float(self.skip)
-        if exact and self.prm.bidirectional:
+        if relaxed and not exact:
+            args = (g, float(ty.relaxed), float(thr), K, 2**62, RELAXED_LABELS, RELAXED, bits)
+            fn = bidir_pricing
+            qb = int(self.prm.qpath_buckets)
+        elif exact and self.prm.bidirectional:
             args = (g, float(ty.relaxed), float(thr), K, work, self.prm.max_labels, skip, bits)
             fn = bidir_pricing
             qb = int(self.prm.qpath_buckets)

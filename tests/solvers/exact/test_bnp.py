@@ -728,6 +728,8 @@ def test_statistics_are_reported():
         ({"strong_branching": -1}, r"strong_branching must be an integer in \[0, 10000\], got -1"),
         ({"improve_columns": "yes"}, "improve_columns must be True or False, got 'yes'"),
         ({"arc_fixing": "on"}, "arc_fixing must be True or False, got 'on'"),
+        ({"inherit_duals": 0}, "inherit_duals must be True or False, got 0"),
+        ({"relaxed_pricing": "no"}, "relaxed_pricing must be True or False, got 'no'"),
         ({"bogus": 1}, r"unknown parameter\(s\) for method 'bnp': bogus"),
     ],
 )
@@ -940,6 +942,51 @@ def test_the_tree_after_fixed_arcs_keeps_the_optimum(inst):
     assert a.reward == pytest.approx(b.reward, rel=1e-9)
     assert a.stats["arcs_fixed"] > 0 and a.stats["nodes"] > 1 and "arcs_fixed" not in b.stats
     assert "arcs_fixed" not in mssbcr.solve(inst, method="bnp", **kw).stats  # (off by default)
+
+
+@pytest.mark.parametrize(
+    "inst",
+    [
+        pytest.param(lambda: _top("p2.2.k"), id="p2.2.k"),
+        pytest.param(lambda: _top("p3.2.l"), id="p3.2.l"),
+        pytest.param(lambda: random_instance(3, 30, 11, non_metric=True, open_paths=True), id="nonmetric-open"),
+        pytest.param(lambda: random_instance(2, 30, 5, non_metric=True), id="nonmetric"),
+    ],
+)
+def test_child_nodes_start_from_their_parents_duals(inst, monkeypatch):
+    """With ``inherit_duals`` every node after the root starts its smoothing at a center, the duals its parent
+    ended with (every one a vector over the nodes and one over the types); without it none does; the optimum
+    is the same."""
+    from solvers.exact.bnp.colgen import ColumnGeneration
+
+    inst = inst()
+    real = ColumnGeneration.column_generation
+    seen: list = []
+
+    def spy(self, *args, **kwargs):
+        start = args[8] if len(args) > 8 else kwargs.get("center0")
+        out = real(self, *args, **kwargs)
+        seen.append((self, start, self.node_center))  # (the end: what its children get)
+        return out
+
+    monkeypatch.setattr(ColumnGeneration, "column_generation", spy)
+    kw = dict(time_limit=60, sr_cuts=0, root_mip=False, dive=False, seed=0)
+    res = {}
+    for on in (True, False):
+        seen.clear()
+        res[on] = mssbcr.solve(inst, method="bnp", inherit_duals=on, **kw)
+        calls = [(a, b) for bp, a, b in seen if bp is seen[-1][0]]  # (not a warm-up solve's)
+        starts, ends = [a for a, _ in calls], [b for _, b in calls]
+        assert res[on].stats["nodes"] > 1 and len(calls) == res[on].stats["nodes"]
+        assert starts[0] is None  # the root
+        if on:
+            assert all(c is not None for c in starts[1:]) and ends[0] is not None
+            assert any(c is ends[0] for c in starts[1:])  # the root's children: the root's own center
+            assert all(len(c[0]) == inst.num_nodes and len(c[1]) >= 1 for c in starts[1:])
+        else:
+            assert all(c is None for c in starts)
+    assert res[True].status is Status.OPTIMAL and res[False].status is Status.OPTIMAL
+    assert res[True].reward == pytest.approx(res[False].reward, rel=1e-9)
 
 
 def _top(name: str) -> mssbcr.Instance:

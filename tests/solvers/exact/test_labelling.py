@@ -238,3 +238,90 @@ def test_ng_route_follows_the_memory():
         elif ng_route(route, ng):
             _grow_ng(ng, [route])
             assert not ng_route(route, ng)
+
+
+def _kernel_graph(rng, n, metric):
+    from solvers.exact._pricing import Graph
+
+    pts = rng.random((n + 1, 2))
+    D = np.sqrt(((pts[:, None] - pts[None]) ** 2).sum(-1))
+    if not metric:
+        D = D * rng.uniform(0.3, 2.0, D.shape)  # asymmetric, no triangle inequality
+    full = D.copy()
+    for k in range(n + 1):
+        full = np.minimum(full, full[:, [k]] + full[[k], :])
+    cc = D[1:, 1:].copy()
+    np.fill_diagonal(cc, np.inf)
+    sp = np.ascontiguousarray(full[1:, 1:])
+    np.fill_diagonal(sp, 0.0)
+    c = np.ascontiguousarray
+    return Graph(c(D[0, 1:]), c(cc), c(D[1:, 0]), sp, c(full[1:, 0]), c(full[0, 1:]), rng.uniform(-0.3, 1.0, n))
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_heuristic_dominance_finds_true_elementary_routes(seed):
+    """``RELAXED``: the bidirectional labelling under the heuristic dominance, with elementary memory, returns
+    elementary routes within the budget worth what it says, above the threshold and never above the exact
+    pricing's best (odd seeds: with a subset-row cut whose dual the routes pay)."""
+    from solvers.exact._pricing import bidir_pricing, cut_bits, ng_bits
+    from solvers.exact._pricing.search import RELAXED
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(4, 18))
+    g = _kernel_graph(rng, n, metric=seed % 4 != 3)
+    budget, thr = float(rng.uniform(1.0, 3.0)), 0.0
+    bits = ng_bits(np.ones((n, n), dtype=bool))
+    cuts, S, dual = None, [], 0.0
+    if seed % 2:
+        S, dual = list(rng.choice(n, 3, replace=False)), float(rng.uniform(0.1, 0.6))
+        member = np.zeros((n, 1), dtype=bool)
+        member[S, 0] = True
+        cuts = cut_bits(member, np.array([dual]))
+    stop = np.zeros(1, np.int64)
+    ex = bidir_pricing(g, budget, thr, 10, 2**62, 10**6, -1.0, bits, stop, 64, cuts)
+    hv, hr, hm, _ub, _w, _c, _hl = bidir_pricing(g, budget, thr, 10, 2**62, 10**6, RELAXED, bits, stop, 64, cuts)
+    assert ex[5]  # (the exact search finished: its best is the best)
+    for q in range(hm):
+        r = hr[q][hr[q] >= 0]
+        assert len(set(r.tolist())) == len(r) > 0
+        L = g.cs[r[0]] + sum(g.cc[a, b] for a, b in itertools.pairwise(r)) + g.ce[r[-1]]
+        assert L <= budget * (1 + 1e-12) + 1e-12
+        paid = dual * (sum(1 for v in r if v in S) // 2)
+        assert hv[q] == pytest.approx(g.prize[r].sum() - paid, abs=1e-9)
+        assert ex[2] > 0 and thr < hv[q] <= max(ex[0][: ex[2]]) + 1e-9
+
+
+def test_heuristic_dominance_mostly_finds_the_best_route_with_far_fewer_labels():
+    """Over 40 random graphs with an improving route: the heuristic dominance finds one on at least 90% of them
+    (40 when written), the exact best on at least 40% (22), and stores fewer labels than the exact search on at
+    least 90% (39)."""
+    from solvers.exact._pricing import bidir_pricing, ng_bits
+    from solvers.exact._pricing.search import RELAXED
+
+    rng = np.random.default_rng(11)
+    found = best = fewer = tried = 0
+    while tried < 40:
+        n = int(rng.integers(10, 20))
+        g = _kernel_graph(rng, n, metric=tried % 4 != 3)
+        budget = float(rng.uniform(1.5, 3.0))
+        bits, stop = ng_bits(np.ones((n, n), dtype=bool)), np.zeros(1, np.int64)
+        ex = bidir_pricing(g, budget, 0.0, 5, 2**62, 10**6, -1.0, bits, stop, 64)
+        if ex[2] == 0 or not ex[5]:
+            continue
+        tried += 1
+        hv, _hr, hm, _ub, _w, _c, hl = bidir_pricing(g, budget, 0.0, 5, 2**62, 10**6, RELAXED, bits, stop, 64)
+        found += hm > 0
+        best += hm > 0 and max(hv[:hm]) >= max(ex[0][: ex[2]]) - 1e-9
+        fewer += hl < ex[6]
+    assert found >= 36 and best >= 16 and fewer >= 36, (found, best, fewer)
+
+
+def test_relaxed_pricing_keeps_the_optimum_and_prices_with_it():
+    inst = uniform(3, 30, seed=5)
+    kw = dict(time_limit=60, warm_start=False, root_mip=False, improve_columns=False, heuristic_neighbours=1)
+    off = mssbcr.solve(inst, method="bnp", **kw)  # (off by default)
+    on = mssbcr.solve(inst, method="bnp", relaxed_pricing=True, **kw)
+    assert on.status is Status.OPTIMAL and off.status is Status.OPTIMAL
+    assert on.reward == pytest.approx(off.reward, rel=1e-9)
+    assert on.stats.get("relaxed_rounds", 0) >= 1 and "relaxed_rounds" not in off.stats
+    assert on.stats["exact_pricing_calls"] < off.stats["exact_pricing_calls"]
