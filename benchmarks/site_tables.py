@@ -349,6 +349,10 @@ TABLES: dict[str, Callable[[], str]] = {
     "bnp_v9_top7": lambda: md_table("bnp_v9_top7.md"),
     "bnp_v9_open4": lambda: md_table("bnp_v9_open4.md"),
     "bnp_v9_regression": lambda: md_table("bnp_v9_regression.md"),
+    "bnp_v10_top4": lambda: md_table("bnp_v10_top4.md"),
+    "bnp_v10_relaxed": lambda: md_table("bnp_v10_relaxed.md"),
+    "bnp_v10_regression": lambda: md_table("bnp_v10_regression.md"),
+    "bnp_v10_top7": lambda: md_table("bnp_v10_top7.md"),
     "grip_search": lambda: md_table("grip_search.md"),
     "grip_ablation": lambda: md_table("grip_ablation.md"),
 }

@@ -199,6 +199,23 @@ def _cut_step(C0, cS, cM, x, sig, Cnew):
     return _bitsum(C0, cS[x], sig, False)
 
 
+#: ``skip_delta`` at most this: the heuristic dominance of the kernels (a label of no greater length and no smaller
+#: prize dominates whatever the sets; under elementary memory the routes found are elementary, but ``ub`` bounds
+#: nothing).
+RELAXED = -2.0
+
+
+@njit(cache=True, nogil=True)
+def _skip_rule(anycut, pos, ppos, prize, cM, sig, n, skip_delta):
+    """``(skip, its margin over a route, pos)`` of a search with ``skip_delta`` (< 0: no skip dominance;
+    :data:`RELAXED`: the heuristic dominance, the skip rule with no margin and nothing to pay for a skipped vertex),
+    the skip costs of limited-memory cuts in ``pos, ppos`` first (:func:`_skip_costs`)."""
+    _skip_costs(anycut, pos, ppos, prize, cM, sig, n)  # (limited memory: a skipped vertex may join two runs)
+    if skip_delta <= RELAXED:
+        return True, 0.0, np.zeros(pos.shape[0], dtype=np.uint64)
+    return skip_delta >= 0.0, (n + 1) * max(skip_delta, 0.0), pos
+
+
 @njit(cache=True, nogil=True)
 def _skip_costs(anycut, pos, ppos, prize, cM, sig, n):
     """The skip dominance's price of leaving out each vertex under limited-memory cuts: its positive prize plus

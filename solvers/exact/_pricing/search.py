@@ -39,15 +39,10 @@ from .labels import (
     _prize_bits,
     _reach_order,
     _seg_insert,
-    _skip_costs,
+    _skip_rule,
     _store,
     _unreachable_sorted,
 )
-
-#: ``skip_delta`` at most this: the heuristic dominance of :func:`bidir_pricing` and :func:`label_pricing` (a label
-#: with no greater length and no smaller prize dominates whatever the sets; the routes found are elementary under
-#: elementary memory, but ``ub`` bounds nothing).
-RELAXED = -2.0
 
 
 class Graph(NamedTuple):
@@ -196,11 +191,9 @@ def _search(anycut, g, budget, half, skip_delta, ng, kv, kf, kb, kth0, backward,
     to every vertex from the depot or when ``full``, else to ``succ[v, :nsucc]``; ``track_v``: visits apart from
     ``U``; ``pre``: :func:`_prologue`; ``hT, hK, hdelta``: join bound; ``joining``: join ``fj`` (:func:`_join_one`)."""
     cs, cc, ce, sp, tail, prize, n = g.cs, g.cc, g.ce, g.sp, g.tail, g.prize, g.cs.shape[0]
-    W, one, skip, nskip = max(1, (n + 63) // 64), np.uint64(1), skip_delta >= 0.0, (n + 1) * max(skip_delta, 0.0)
+    W, one = max(1, (n + 63) // 64), np.uint64(1)
     pos, ppos, weight, order, minout, minin_end, qF, qdelta, qK, qN = pre
-    _skip_costs(anycut, pos, ppos, prize, cM, sig, n)  # (limited memory: a skipped vertex may join two runs)
-    if skip_delta <= RELAXED:  # heuristic dominance: on length and prize alone (skipping is free; no bound then)
-        skip, nskip, pos = True, 0.0, np.zeros(W, dtype=np.uint64)
+    skip, nskip, pos = _skip_rule(anycut, pos, ppos, prize, cM, sig, n, skip_delta)  # (and RELAXED)
     uord, uval = _reach_order(sp, tail, n)
     cap, first = 1024, True
     lv, lL, lP, lB, lpar, lalive, lU, lV = _new_store(cap, W, track_v)

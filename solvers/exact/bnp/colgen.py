@@ -80,14 +80,12 @@ class ColumnGeneration:
         smoothed duals count too. A round that finds nothing improving the LP at smoothed duals (mispricing) is
         repeated at the LP's own duals, and only a round at the LP's duals ends the node's column generation.
         ``on_slow()`` (the root's incumbent search) runs once the moment ``slow_at`` (``perf_counter``) has passed;
-        the search stops at ``within``. ``center0``: the first center (a parent node's best duals, which bound
-        the child too, as any duals do); :attr:`node_center` is the node's center when it returns.
+        the search stops at ``within``. ``center0``: the first center (the parent's, :attr:`node_center` at its end).
         When the LP is already below what the incumbent prunes, exact pricing looks only for routes above the
         lifted thresholds of :meth:`_lift`; a lifted round that neither prunes nor finds a column is repeated at
         the plain thresholds, so only a plain round (or a prune) ends the node.
         """
-        x = None
-        self.node_lag = None
+        x, self.node_lag = None, None
         center = self.node_center = center0
         alpha = self.prm.smoothing
         plain = False  # True: exact pricing at the plain thresholds (see _lift)
@@ -103,10 +101,7 @@ class ColumnGeneration:
                 return bound, None, False
             x, pi_lp, mu_lp = self._lp_solution(allowed, forced)
             a = alpha if center is not None else 0.0
-            pi, mu = _smoothed(center, a, pi_lp, mu_lp)
-            if a > 0.0 and center0 is not None:
-                pi[~allowed.any(axis=0) & ~forced] = 0.0  # (a node in no graph, as in the LP's duals: an inherited
-                # center may hold a dual there, which would only loosen the bound)
+            pi, mu = _smoothed(center, a, pi_lp, mu_lp, ~allowed.any(axis=0) & ~forced)
             lp_value = self.lp_value
             if self.prm.heuristic_neighbours > 0 and self._heuristic_round(
                 allowed, forb, forced, pi, mu, pi_lp, mu_lp, within, x
@@ -332,9 +327,13 @@ class ColumnGeneration:
 
 
 def _smoothed(
-    center: tuple[np.ndarray, np.ndarray] | None, a: float, pi_lp: np.ndarray, mu_lp: np.ndarray
+    center: tuple[np.ndarray, np.ndarray] | None, a: float, pi_lp: np.ndarray, mu_lp: np.ndarray, free: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Wentges-smoothed duals ``a * center + (1 - a) * LP duals``; the LP's own duals when ``a`` is 0."""
+    """Wentges-smoothed duals ``a * center + (1 - a) * LP duals``; the LP's own duals when ``a`` is 0. At the
+    ``free`` nodes (in no type's graph, not forced) the dual is 0, as in the LP's: a center inherited from a parent
+    node may hold one there, which would only loosen the bound."""
     if a > 0.0 and center is not None and len(center[1]) == len(mu_lp):
-        return a * center[0] + (1.0 - a) * pi_lp, a * center[1] + (1.0 - a) * mu_lp
+        pi = a * center[0] + (1.0 - a) * pi_lp
+        pi[free] = 0.0
+        return pi, a * center[1] + (1.0 - a) * mu_lp
     return pi_lp, mu_lp

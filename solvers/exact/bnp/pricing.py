@@ -93,7 +93,7 @@ class Pricing:
         """Elementary routes of type ``t`` with reduced cost > 0 (prize above ``lift`` when given), and ``ub``
         (exact only: a bound on the best elementary route's prize, at least the threshold). Not ``exact``: the
         restricted labelling, or with ``relaxed`` the bidirectional one under the heuristic dominance (on length
-        and prize alone, :data:`~solvers.exact._pricing.search.RELAXED`). The exact pricing
+        and prize alone, :data:`~solvers.exact._pricing.labels.RELAXED`). The exact pricing
         runs over ng-routes: while it returns routes of positive reduced cost and none of them is elementary,
         the neighbourhoods grow on their cycles and it runs again (every run's ``ub`` is valid; the smallest is
         returned). ``sigma``: the subset-row cuts' duals (:mod:`.cuts`; None: priced without them, which only
@@ -217,7 +217,7 @@ class Pricing:
         (:meth:`~.cuts.Cuts.local_cuts`); ``(routes in global indices, ub, complete)``; ``ub`` bounds nothing
         unless ``exact``."""
         from .._pricing import bidir_pricing, label_pricing, ng_bits
-        from .._pricing.search import RELAXED
+        from .._pricing.labels import RELAXED
 
         n = len(nodes)
         ty = self.types[t]

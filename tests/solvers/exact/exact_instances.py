@@ -170,3 +170,24 @@ NONMETRIC_FILES = [
     (name.removesuffix(".json"), lambda name=name: read_instance(DATA / name))
     for name in sorted(json.loads((DATA / "NonMetricExactOptima.json").read_text())["optima"])
 ]
+
+
+def pricing_graph(rng, n: int, metric: bool):
+    """A random local graph of a pricing call on ``n`` vertices (the kernels' :class:`~solvers.exact._pricing.Graph`):
+    Euclidean, or (not ``metric``) scaled arc by arc, asymmetric and without the triangle inequality; the
+    lower bounds are its shortest paths, the prizes in ``[-0.3, 1)``."""
+    from solvers.exact._pricing import Graph
+
+    pts = rng.random((n + 1, 2))
+    D = np.sqrt(((pts[:, None] - pts[None]) ** 2).sum(-1))
+    if not metric:
+        D = D * rng.uniform(0.3, 2.0, D.shape)  # asymmetric, no triangle inequality
+    full = D.copy()
+    for k in range(n + 1):
+        full = np.minimum(full, full[:, [k]] + full[[k], :])
+    cc = D[1:, 1:].copy()
+    np.fill_diagonal(cc, np.inf)
+    sp = np.ascontiguousarray(full[1:, 1:])
+    np.fill_diagonal(sp, 0.0)
+    c = np.ascontiguousarray
+    return Graph(c(D[0, 1:]), c(cc), c(D[1:, 0]), sp, c(full[1:, 0]), c(full[0, 1:]), rng.uniform(-0.3, 1.0, n))

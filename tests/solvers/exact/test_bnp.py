@@ -921,15 +921,17 @@ def test_arc_fixing_agrees_with_bruteforce(seed):
     assert res.bound >= oracle.reward - 1e-9
 
 
-@pytest.mark.parametrize(
-    "inst",
-    [
-        pytest.param(lambda: _top("p2.2.k"), id="p2.2.k"),
-        pytest.param(lambda: _top("p3.2.l"), id="p3.2.l"),
-        pytest.param(lambda: random_instance(3, 30, 11, non_metric=True, open_paths=True), id="nonmetric-open"),
-        pytest.param(lambda: random_instance(2, 30, 5, non_metric=True), id="nonmetric"),
-    ],
-)
+#: Instances whose tree branches after the root without cuts, MIP or dive (TOP files: metric; random ones:
+#: non-metric, open paths, one type per agent).
+TREE_INSTANCES = [
+    pytest.param(lambda: _top("p2.2.k"), id="p2.2.k"),
+    pytest.param(lambda: _top("p3.2.l"), id="p3.2.l"),
+    pytest.param(lambda: random_instance(3, 30, 11, non_metric=True, open_paths=True), id="nonmetric-open"),
+    pytest.param(lambda: random_instance(2, 30, 5, non_metric=True), id="nonmetric"),
+]
+
+
+@pytest.mark.parametrize("inst", TREE_INSTANCES)
 def test_the_tree_after_fixed_arcs_keeps_the_optimum(inst):
     """Without subset-row cuts, master MIP or dive the tree branches after the root with arcs fixed (metric TOP
     files: with the detours through the vertices the pricing leaves out; non-metric, open paths, one type per
@@ -944,15 +946,7 @@ def test_the_tree_after_fixed_arcs_keeps_the_optimum(inst):
     assert "arcs_fixed" not in mssbcr.solve(inst, method="bnp", **kw).stats  # (off by default)
 
 
-@pytest.mark.parametrize(
-    "inst",
-    [
-        pytest.param(lambda: _top("p2.2.k"), id="p2.2.k"),
-        pytest.param(lambda: _top("p3.2.l"), id="p3.2.l"),
-        pytest.param(lambda: random_instance(3, 30, 11, non_metric=True, open_paths=True), id="nonmetric-open"),
-        pytest.param(lambda: random_instance(2, 30, 5, non_metric=True), id="nonmetric"),
-    ],
-)
+@pytest.mark.parametrize("inst", TREE_INSTANCES)
 def test_child_nodes_start_from_their_parents_duals(inst, monkeypatch):
     """With ``inherit_duals`` every node after the root starts its smoothing at a center, the duals its parent
     ended with (every one a vector over the nodes and one over the types); without it none does; the optimum

@@ -7,31 +7,13 @@ import itertools
 
 import numpy as np
 import pytest
-from exact_instances import random_instance, uniform
+from exact_instances import pricing_graph, random_instance, uniform
 
 import mssbcr
 from mssbcr import Status
 
 pytest.importorskip("highspy")
 pytest.importorskip("numba")
-
-
-def _graph(rng, n, metric):
-    from solvers.exact._pricing import Graph
-
-    pts = rng.random((n + 1, 2))
-    D = np.sqrt(((pts[:, None] - pts[None]) ** 2).sum(-1))
-    if not metric:
-        D = D * rng.uniform(0.3, 2.0, D.shape)  # asymmetric, no triangle inequality
-    full = D.copy()
-    for k in range(n + 1):
-        full = np.minimum(full, full[:, [k]] + full[[k], :])
-    cc = D[1:, 1:].copy()
-    np.fill_diagonal(cc, np.inf)
-    sp = np.ascontiguousarray(full[1:, 1:])
-    np.fill_diagonal(sp, 0.0)
-    c = np.ascontiguousarray
-    return Graph(c(D[0, 1:]), c(cc), c(D[1:, 0]), sp, c(full[1:, 0]), c(full[0, 1:]), rng.uniform(-0.3, 1.0, n))
 
 
 def _length(g, route):
@@ -44,7 +26,7 @@ def test_the_kernel_lists_every_route_above_the_threshold(seed):
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(3, 8))
-    g = _graph(rng, n, metric=seed % 3 != 0)
+    g = pricing_graph(rng, n, metric=seed % 3 != 0)
     budget, thr = float(rng.uniform(0.8, 2.5)), float(rng.uniform(-0.5, 1.5))
     stop = np.zeros(1, np.int64)
     starts, verts, prizes, lengths, complete, _ = enumerate_routes(g, budget, thr, 100_000, 100_000, stop, 64)
@@ -68,7 +50,7 @@ def test_the_kernel_lists_every_route_above_the_threshold(seed):
 def test_the_kernel_gives_up_past_its_label_limit():
     from solvers.exact._pricing.enumeration import enumerate_routes
 
-    g = _graph(np.random.default_rng(0), 12, metric=True)
+    g = pricing_graph(np.random.default_rng(0), 12, metric=True)
     *_, complete, labels = enumerate_routes(g, 3.0, -10.0, 1000, 100_000, np.zeros(1, np.int64), 64)
     assert not complete and labels <= 1000
 

@@ -8,7 +8,7 @@ import itertools
 
 import numpy as np
 import pytest
-from exact_instances import uniform
+from exact_instances import pricing_graph, uniform
 
 import mssbcr
 from mssbcr import Status
@@ -240,35 +240,17 @@ def test_ng_route_follows_the_memory():
             assert not ng_route(route, ng)
 
 
-def _kernel_graph(rng, n, metric):
-    from solvers.exact._pricing import Graph
-
-    pts = rng.random((n + 1, 2))
-    D = np.sqrt(((pts[:, None] - pts[None]) ** 2).sum(-1))
-    if not metric:
-        D = D * rng.uniform(0.3, 2.0, D.shape)  # asymmetric, no triangle inequality
-    full = D.copy()
-    for k in range(n + 1):
-        full = np.minimum(full, full[:, [k]] + full[[k], :])
-    cc = D[1:, 1:].copy()
-    np.fill_diagonal(cc, np.inf)
-    sp = np.ascontiguousarray(full[1:, 1:])
-    np.fill_diagonal(sp, 0.0)
-    c = np.ascontiguousarray
-    return Graph(c(D[0, 1:]), c(cc), c(D[1:, 0]), sp, c(full[1:, 0]), c(full[0, 1:]), rng.uniform(-0.3, 1.0, n))
-
-
 @pytest.mark.parametrize("seed", range(16))
 def test_heuristic_dominance_finds_true_elementary_routes(seed):
     """``RELAXED``: the bidirectional labelling under the heuristic dominance, with elementary memory, returns
     elementary routes within the budget worth what it says, above the threshold and never above the exact
     pricing's best (odd seeds: with a subset-row cut whose dual the routes pay)."""
     from solvers.exact._pricing import bidir_pricing, cut_bits, ng_bits
-    from solvers.exact._pricing.search import RELAXED
+    from solvers.exact._pricing.labels import RELAXED
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(4, 18))
-    g = _kernel_graph(rng, n, metric=seed % 4 != 3)
+    g = pricing_graph(rng, n, metric=seed % 4 != 3)
     budget, thr = float(rng.uniform(1.0, 3.0)), 0.0
     bits = ng_bits(np.ones((n, n), dtype=bool))
     cuts, S, dual = None, [], 0.0
@@ -296,13 +278,13 @@ def test_heuristic_dominance_mostly_finds_the_best_route_with_far_fewer_labels()
     (40 when written), the exact best on at least 40% (22), and stores fewer labels than the exact search on at
     least 90% (39)."""
     from solvers.exact._pricing import bidir_pricing, ng_bits
-    from solvers.exact._pricing.search import RELAXED
+    from solvers.exact._pricing.labels import RELAXED
 
     rng = np.random.default_rng(11)
     found = best = fewer = tried = 0
     while tried < 40:
         n = int(rng.integers(10, 20))
-        g = _kernel_graph(rng, n, metric=tried % 4 != 3)
+        g = pricing_graph(rng, n, metric=tried % 4 != 3)
         budget = float(rng.uniform(1.5, 3.0))
         bits, stop = ng_bits(np.ones((n, n), dtype=bool)), np.zeros(1, np.int64)
         ex = bidir_pricing(g, budget, 0.0, 5, 2**62, 10**6, -1.0, bits, stop, 64)
