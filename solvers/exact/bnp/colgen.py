@@ -256,9 +256,9 @@ class ColumnGeneration:
             improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]), mu_lp[self.T :])
         if improving or not self.prm.relaxed_pricing:
             return improving
+        sig = mu[self.T :]
         for k in range(self.T):  # the heuristic dominance, from the type after the last exact round's stop
             t = (self._rot + k) % self.T
-            sig = mu[self.T :]
             routes, _, _ = self.price(t, allowed, forb[t], pi, float(mu[t]), False, forced, within, None, sig, True)
             improving += self.add_columns(t, routes, pi_lp, float(mu_lp[t]), mu_lp[self.T :])
             if improving:

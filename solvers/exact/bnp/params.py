@@ -91,8 +91,9 @@ class BnpParams(ExactParams):
       bidirectional labelling runs with elementary memory under the heuristic dominance (a label of no greater
       length and no smaller prize dominates, whatever the visited sets), which keeps a few labels per vertex and
       finds elementary routes at a fraction of an exact call's time; its ``ub`` bounds nothing, so only exact
-      rounds move the bound. Default False: it halves the root's exact calls on TOP p4.2.k (14 against 28) but
-      costs more than it saves in the tree, where lifted exact calls are cheap (``bnp_v10_relaxed.md``).
+      rounds move the bound. Default False: a call takes a fifth of an exact one's time on TOP p4.2.k
+      (``benchmarks.probes.heuristic_dominance``) but in the tree, where lifted exact calls are cheap, it costs
+      more than it saves (``bnp_v10_relaxed.md``).
     - ``strong_branching``: a node branches on the best of this many most fractional quantities, each tried on
       the column pool (its two children's restricted master LPs, without pricing; default 8); 1 (or 0): the
       most fractional.
