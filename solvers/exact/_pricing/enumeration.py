@@ -84,8 +84,10 @@ def _level(g, pre, budget, thr, lo, hi, count, lv, lL, lP, lpar, lV, stop):
             if not L1 + g.tail[x] <= budget:
                 continue
             P1 = g.prize[x] if depot else lP[p] + g.prize[x]
-            for w in range(W):
-                V1[w] = 0 if depot else lV[p, w]
+            for w in range(W):  # (not ``0 if depot else lV[p, w]``: numba unifies int64 and uint64 to float64,
+                V1[w] = lV[p, w]  # which loses the low bits of a set holding a vertex of index 53 or more)
+            if depot:
+                V1[:] = 0
             V1[x >> 6] |= one << np.uint64(x & 63)
             if _bound(g, pre, x, L1, P1, V1, budget, n) < thr:
                 continue

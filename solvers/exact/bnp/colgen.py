@@ -144,10 +144,13 @@ class ColumnGeneration:
                 # a pricing ran out of its time slice (now doubled) without a column: price again
 
     def _keep_lag(self, lag: float, bound: float, pi: np.ndarray, mu: np.ndarray, ubs: list, forced) -> None:
-        """Keep ``(L unrounded, pi, ubs)`` as :attr:`node_lag` when ``lag`` is the node's best bound so far and no
-        node is forced (the root's: reduced-cost fixing, :mod:`.fixing`, and the enumeration take it)."""
-        if lag <= bound and not forced.any():
-            self.node_lag = (self._lagrangian_raw(pi, ubs, mu[self.T :]), pi.copy(), list(ubs))
+        """Keep ``(L unrounded, pi, ubs)`` as :attr:`node_lag` when ``lag`` is the node's best Lagrangian so far,
+        even where it is above the bound the node inherited (the root's: reduced-cost fixing, :mod:`.fixing`, takes
+        it; any node's: the enumeration; at forced nodes ``pi`` is free, which bounds the node's solutions, all of
+        which serve them)."""
+        raw = self._lagrangian_raw(pi, ubs, mu[self.T :])
+        if self.node_lag is None or raw <= self.node_lag[0] or (lag <= bound and not forced.any()):
+            self.node_lag = (raw, pi.copy(), list(ubs))
 
     def _cycles_out(self, x: np.ndarray) -> bool:
         """``ng_columns``: whether the converged LP ``x`` used columns with a cycle, now out of the pool (the

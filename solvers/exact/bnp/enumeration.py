@@ -1,4 +1,5 @@
-"""Route enumeration at the root (Baldacci, Christofides & Mingozzi 2008), the step that closes a small root gap.
+"""Route enumeration (Baldacci, Christofides & Mingozzi 2008), the step that closes a small gap: at the root, and at
+the tree's nodes whose gap is smaller still.
 
 At duals ``pi >= 0`` with per-type bounds ``ub_t`` on the best route's reduced prize, the Lagrangian bound is
 ``L = sum_i pi_i + sum_t m_t max(0, ub_t)``, and a solution ``S`` is worth at most
@@ -10,7 +11,13 @@ of every type; the set packing over them (node rows ``<= 1``, type rows ``<= m_t
 holds every solution better than ``z``, so ``max(z, its dual bound)`` is a certified bound on the whole problem
 and, once HiGHS proves its MIP, the optimum. The enumeration gives up past ``enumeration_labels`` labels (then
 nothing is concluded and the tree goes on); it runs when the root's relative gap is at most
-``enumeration_gap``. Valid for any matrix: the labelling walks the direct arcs, keeps every vertex the type may
+``enumeration_gap``, and at a tree node when the node's is at most ``node_enumeration``.
+
+At a tree node the same holds for the node's subtree: its duals are free at its forced nodes (whose rows the
+node's solutions meet with equality, so ``pi . a`` sums to ``sum pi`` there as above), its routes walk only the
+vertices and arcs it allows, and the MIP's forced rows are ``= 1``; its bound then replaces the node's. Cut duals
+``sigma >= 0`` only lower a route's reduced prize, so listing by the prize without them lists a superset.
+Valid for any matrix: the labelling walks the direct arcs, keeps every vertex the type may
 visit (whatever its reduced prize), and only the checker's budget admits a route.
 """
 
@@ -49,11 +56,20 @@ class Enumeration:
     stats: dict[str, Any]
 
     def enumerate_root(
-        self, state: Incumbent, lag: tuple[float, np.ndarray, list[float]], allowed: np.ndarray, within: Deadline
+        self,
+        state: Incumbent,
+        lag: tuple[float, np.ndarray, list[float]],
+        allowed: np.ndarray,
+        within: Deadline,
+        forb: list[set] | None = None,
+        forced: np.ndarray | None = None,
+        max_labels: int | None = None,
     ) -> float | None:
-        """The certified bound after enumerating at the root's Lagrangian ``lag`` (``(L, pi, ubs)``, L unrounded:
+        """The certified bound after enumerating at a node's Lagrangian ``lag`` (``(L, pi, ubs)``, L unrounded:
         the column generation's best, :attr:`~.colgen.ColumnGeneration.node_lag`; an improving solution found is
-        offered to ``state``), or None when the enumeration could not finish."""
+        offered to ``state``), or None when the enumeration could not finish. The root's by default; a tree
+        node's with its forbidden arcs ``forb`` (per type) and ``forced`` nodes, its labels capped at
+        ``max_labels`` (default ``enumeration_labels``)."""
         t0 = time.perf_counter()
         if state.best is None:
             self.offer(state, Solution.empty(self.inst.num_agents))  # worth 0: the threshold below starts there
@@ -67,7 +83,8 @@ class Enumeration:
         tol = 1e-9 * self.scale * (self.N + 1)
         columns: dict[tuple[int, frozenset], tuple[float, tuple[int, ...]]] = {}
         for t in range(self.T):
-            found = self._enumerate_type(t, allowed, pi, ubs[t] - slack - tol, within)
+            arcs = set() if forb is None else forb[t]
+            found = self._enumerate_type(t, allowed, pi, ubs[t] - slack - tol, within, arcs, max_labels)
             if found is None:
                 self.stats["enumeration_time"] = time.perf_counter() - t0
                 return None
@@ -79,24 +96,33 @@ class Enumeration:
         if within.limited and within.remaining() < 0.2:
             self.stats["enumeration_time"] = time.perf_counter() - t0
             return None
-        bound = self._packing_mip(state, [(t, route) for (t, _), (_, route) in columns.items()], within)
+        cols = [(t, route) for (t, _), (_, route) in columns.items()]
+        bound = self._packing_mip(state, cols, within, forced)
         self.stats["enumeration_time"] = time.perf_counter() - t0
         return None if bound is None else max(bound, z)
 
     def _enumerate_type(
-        self, t: int, allowed: np.ndarray, pi: np.ndarray, thr: float, within: Deadline
+        self,
+        t: int,
+        allowed: np.ndarray,
+        pi: np.ndarray,
+        thr: float,
+        within: Deadline,
+        forb: set,
+        max_labels: int | None,
     ) -> list[tuple[float, tuple[int, ...]]] | None:
-        """Every checker-feasible elementary route of type ``t`` with reduced prize ``>= thr``: ``(length,
-        route)`` pairs; None when the enumeration gave up."""
+        """Every checker-feasible elementary route of type ``t`` with reduced prize ``>= thr`` that avoids the arcs
+        ``forb``: ``(length, route)`` pairs; None when the enumeration gave up."""
         from .._pricing.enumeration import enumerate_routes
 
         ty = self.types[t]
         nodes = np.flatnonzero(allowed[t])
         if nodes.size == 0:
             return []
-        g = self._pricing_graph(t, nodes, set(), self.r - pi, nodes)  # (without the arcs the root fixed)
+        g = self._pricing_graph(t, nodes, forb, self.r - pi, nodes)  # (without the arcs the root fixed)
         stop = np.zeros(1, dtype=np.int64)
-        args = (g, float(ty.relaxed), float(thr), int(self.prm.enumeration_labels), MAX_ROUTES, stop)
+        cap = int(self.prm.enumeration_labels if max_labels is None else max_labels)
+        args = (g, float(ty.relaxed), float(thr), cap, MAX_ROUTES, stop)
         starts, verts, _, lengths, complete, labels = interruptible(
             lambda: enumerate_routes(*args, int(self.prm.qpath_buckets)),
             lambda: stop.__setitem__(0, 1),
@@ -119,12 +145,15 @@ class Enumeration:
             out.append((length, route))
         return out
 
-    def _packing_mip(self, state: Incumbent, cols: list[tuple[int, tuple[int, ...]]], within: Deadline) -> float | None:
-        """The set packing over ``cols`` as a HiGHS MIP: its best solution offered to ``state``; returns its dual
-        bound (its optimum when proven), or None when HiGHS ends without one."""
+    def _packing_mip(
+        self, state: Incumbent, cols: list[tuple[int, tuple[int, ...]]], within: Deadline, forced: np.ndarray | None
+    ) -> float | None:
+        """The set packing over ``cols`` as a HiGHS MIP (the ``forced`` nodes' rows ``= 1``): its best solution
+        offered to ``state``; returns its dual bound (its optimum when proven), or None when HiGHS ends without
+        one (or, with forced nodes, proves that no listed solution serves them: then ``-inf``)."""
         hs, N, T = self.hs, self.N, self.T
         if not cols:
-            return max(state.level, 0.0)
+            return -math.inf if forced is not None and forced.any() else max(state.level, 0.0)
         m = new_highs(self.prm.log)
         m.setOptionValue("output_flag", bool(self.prm.log))
         m.setOptionValue("threads", int(self.prm.workers))
@@ -133,15 +162,21 @@ class Enumeration:
         m.setOptionValue("time_limit", max(0.05, within.remaining() - 0.1))
         m.changeObjectiveSense(hs.ObjSense.kMaximize)
         hi = np.concatenate([np.ones(N), [float(len(ty.agents)) for ty in self.types]])
-        m.addRows(N + T, np.zeros(N + T), hi, 0, np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0))
+        lo = np.zeros(N + T)
+        if forced is not None:
+            lo[:N] = forced.astype(float)
+        m.addRows(N + T, lo, hi, 0, np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0))
         starts, index = [], []
         for t, route in cols:
             starts.append(len(index))
             index.extend([*route, N + t])
         K = len(cols)
         cost = np.array([float(self.r[list(route)].sum()) for _, route in cols])
-        m.addCols(K, cost, np.zeros(K), np.ones(K), len(index), np.asarray(starts, dtype=np.int32),
-                  np.asarray(index, dtype=np.int32), np.ones(len(index)))  # fmt: skip
+        built = m.addCols(K, cost, np.zeros(K), np.ones(K), len(index), np.asarray(starts, dtype=np.int32),
+                          np.asarray(index, dtype=np.int32), np.ones(len(index)))  # fmt: skip
+        if built != hs.HighsStatus.kOk or m.getNumCol() != K:  # (a route through a node twice would do it)
+            self.stats["enumeration_mip"] = "not built"
+            return None
         m.changeColsIntegrality(K, np.arange(K, dtype=np.int32), np.array([hs.HighsVarType.kInteger] * K))
         run_highs(m, max(0.05, within.remaining() - 0.1) if within.limited else None)
         sol = m.getSolution()
@@ -155,6 +190,11 @@ class Enumeration:
             self.offer(state, Solution(tours))  # (the empty one too: no route beats the empty solution)
         info = m.getInfo()
         self.stats["enumeration_mip"] = m.modelStatusToString(m.getModelStatus())
+        if m.getModelStatus() == hs.HighsModelStatus.kInfeasible:
+            return -math.inf  # (only with forced rows: no listed solution serves them, none better than z does)
+        stopped = (hs.HighsModelStatus.kTimeLimit, hs.HighsModelStatus.kInterrupt)
+        if m.getModelStatus() != hs.HighsModelStatus.kOptimal and m.getModelStatus() not in stopped:
+            return None  # (only a proof, or a dual bound where it was stopped, concludes anything)
         bound = float(info.mip_dual_bound)
         if m.getModelStatus() == hs.HighsModelStatus.kOptimal:
             bound = max(float(info.objective_function_value), bound)

@@ -32,6 +32,8 @@ SR_TIME_SHARE = 0.5
 SR_LIMITED_ROUTE = 17.0
 #: ``sr_patience`` counts in multiples of the solve's seconds until a round of cuts, but of no fewer than these.
 SR_PATIENCE_FLOOR = 5.0
+#: Labels one type's enumeration at a tree node (``node_enumeration``) may store before it gives up.
+NODE_ENUMERATION_LABELS = 400_000
 
 
 @dataclass(frozen=True)
@@ -69,6 +71,11 @@ class BnpParams(ExactParams):
       route that could be in a better solution and solve the set packing over them as a MIP, within 30% of the
       time left (:mod:`.enumeration`; default 0 = never: on the TOP set-4 files the tree leaves open, root gaps
       of 0.7-1.3%, the enumeration passes millions of labels without finishing).
+    - ``node_enumeration``: at a converged tree node whose relative gap to the incumbent is at most this, the
+      same enumeration over the node's graph (its forced nodes' rows ``= 1``) at the node's best Lagrangian, at
+      most :data:`NODE_ENUMERATION_LABELS` labels a type, within 15% of the time left; where it finishes, its
+      bound is the node's whole subtree's (so a node it proves is pruned); each node whose enumeration gives up
+      halves the gap at which the next may start (default 0.006; 0 = never).
     - ``enumeration_labels``: labels one type's enumeration may store before it gives up (default 2,000,000;
       about 40 bytes each).
     - ``arc_fixing``: reduced-cost fixing of arcs (:mod:`.fixing`): at the root's best Lagrangian duals, each arc
@@ -177,6 +184,7 @@ class BnpParams(ExactParams):
     compact_nodes: int = 40
     ng_memory: str = "call"
     enumeration_gap: float = 0.0
+    node_enumeration: float = 0.006
     enumeration_labels: int = 2_000_000
     arc_fixing: bool = False
     sr_cuts: int = 150
@@ -221,9 +229,10 @@ class BnpParams(ExactParams):
         cut = self.cutoff
         if cut is not None and (isinstance(cut, bool) or not isinstance(cut, int | float) or not math.isfinite(cut)):
             raise InvalidParameterError(f"cutoff must be a finite number or None, got {cut!r}")
-        gap = self.enumeration_gap
-        if isinstance(gap, bool) or not isinstance(gap, int | float) or not 0.0 <= gap <= 1.0:
-            raise InvalidParameterError(f"enumeration_gap must be a number in [0, 1], got {gap!r}")
+        for name in ("enumeration_gap", "node_enumeration"):
+            gap = getattr(self, name)
+            if isinstance(gap, bool) or not isinstance(gap, int | float) or not 0.0 <= gap <= 1.0:
+                raise InvalidParameterError(f"{name} must be a number in [0, 1], got {gap!r}")
         if self.sr_memory not in ("auto", "limited", "full"):
             raise InvalidParameterError(f"sr_memory must be 'auto', 'limited' or 'full', got {self.sr_memory!r}")
         if self.ng_memory not in ("call", "solve"):

@@ -16,10 +16,12 @@ from mssbcr.metrics import meets
 from .._skeleton import Incumbent
 from .branching import Candidate, Decision
 from .core import _BranchAndPrice
-from .params import BnpParams
+from .params import NODE_ENUMERATION_LABELS, BnpParams
 
 #: The share of the time left that the root's route enumeration (and its MIP) may take.
 ENUMERATION_SHARE = 0.3
+#: The share of the time left that a tree node's route enumeration (and its MIP) may take.
+NODE_ENUMERATION_SHARE = 0.15
 
 
 @dataclass
@@ -75,6 +77,7 @@ class _Tree:
         self.last_mip_pool = 0
         self.global_bound = root_bound
         self.current: _Node | None = None
+        self.node_enumeration = prm.node_enumeration  # (halved below the gap of a node whose enumeration gave up)
 
     def run(self, within: Deadline) -> None:
         """Solve open nodes, best bound first, until none is left or ``within`` is (nearly) spent."""
@@ -131,7 +134,9 @@ class _Tree:
         node.bound, node.center = bound, bp.node_center if self.prm.inherit_duals else None
         bp.separating = False
         self.nodes_done += 1
-        if not self.root_done:
+        if self.root_done and x is not None and converged:
+            bound = node.bound = self._node_enumeration(bound, allowed, forb, forced, bp.node_lag)
+        elif not self.root_done:
             root_lag = bp.node_lag  # (before the incumbent search's dive re-prices)
             self._root_done(bound, x, converged)
             if not self.incumbent_search_done:
@@ -195,6 +200,26 @@ class _Tree:
         if enumerated < bound:
             state.trace.append((self.deadline.elapsed(), enumerated))
         return min(bound, enumerated)
+
+    def _node_enumeration(self, bound: float, allowed, forb, forced, lag) -> float:
+        """A converged tree node's bound after route enumeration at its best Lagrangian ``lag`` (its subtree's:
+        :mod:`.enumeration`) where its relative gap to the incumbent is at most ``node_enumeration`` (halved
+        below the gap of each node whose enumeration gave up); ``bound`` itself where it does not run or cannot
+        finish, at most :data:`~.params.NODE_ENUMERATION_LABELS` labels a type."""
+        bp, state, within = self.bp, self.state, self.within
+        z = max(state.level, 0.0)
+        gap = (bound - z) / max(abs(bound), 1e-9)
+        if lag is None or not self._open_gap(bound) or gap > self.node_enumeration or within.remaining() < 0.5:
+            return bound
+        stats = bp.stats
+        stats["node_enumerations"] = stats.get("node_enumerations", 0) + 1
+        labels = min(int(self.prm.enumeration_labels), NODE_ENUMERATION_LABELS)
+        done = bp.enumerate_root(state, lag, allowed, within.share(NODE_ENUMERATION_SHARE), forb, forced, labels)
+        if done is None:
+            stats["node_enumerations_open"] = stats.get("node_enumerations_open", 0) + 1
+            self.node_enumeration = min(self.node_enumeration, gap / 2)
+            return bound
+        return min(bound, done)
 
     def _open_gap(self, bound_now: float) -> bool:
         state = self.state

@@ -724,6 +724,8 @@ def test_statistics_are_reported():
         ({"compact_nodes": -1}, r"compact_nodes must be an integer in \[0, 1000000\], got -1"),
         ({"ng_memory": "forever"}, "ng_memory must be 'call' or 'solve', got 'forever'"),
         ({"enumeration_gap": -0.1}, r"enumeration_gap must be a number in \[0, 1\], got -0.1"),
+        ({"node_enumeration": 1.5}, r"node_enumeration must be a number in \[0, 1\], got 1.5"),
+        ({"node_enumeration": True}, r"node_enumeration must be a number in \[0, 1\], got True"),
         ({"enumeration_labels": 5}, r"enumeration_labels must be an integer in \[1000, 1000000000\], got 5"),
         ({"strong_branching": -1}, r"strong_branching must be an integer in \[0, 10000\], got -1"),
         ({"improve_columns": "yes"}, "improve_columns must be True or False, got 'yes'"),
@@ -981,6 +983,37 @@ def test_child_nodes_start_from_their_parents_duals(inst, monkeypatch):
             assert all(c is None for c in starts)
     assert res[True].status is Status.OPTIMAL and res[False].status is Status.OPTIMAL
     assert res[True].reward == pytest.approx(res[False].reward, rel=1e-9)
+
+
+@pytest.mark.parametrize("inst", TREE_INSTANCES)
+def test_enumerating_tree_nodes_keeps_the_optimum(inst, monkeypatch):
+    """With ``node_enumeration=1`` every converged tree node with a gap lists its subtree's routes (its forced
+    nodes' rows ``= 1``, its arcs and vertices only) and solves their packing: the optimum is the one the tree
+    finds without it, the enumerations finish, some at nodes with forced nodes, and their bounds prune."""
+    from solvers.exact.bnp.enumeration import Enumeration
+
+    inst = inst()
+    real = Enumeration.enumerate_root
+    seen: list = []
+
+    def spy(self, state, lag, allowed, within, forb=None, forced=None, max_labels=None):
+        out = real(self, state, lag, allowed, within, forb, forced, max_labels)
+        seen.append((forced is not None and bool(forced.any()), out, state.level))
+        return out
+
+    monkeypatch.setattr(Enumeration, "enumerate_root", spy)
+    kw = dict(time_limit=60, sr_cuts=0, root_mip=False, dive=False, seed=0)
+    ref = mssbcr.solve(inst, method="bnp", node_enumeration=0.0, **kw)
+    assert not seen and "node_enumerations" not in ref.stats
+    res = mssbcr.solve(inst, method="bnp", node_enumeration=1.0, **kw)
+    assert ref.status is Status.OPTIMAL and res.status is Status.OPTIMAL, (ref.summary(), res.summary())
+    assert res.reward == pytest.approx(ref.reward, rel=1e-9)
+    assert res.stats["node_enumerations"] == len(seen) > 0
+    done = [(f, out, z) for f, out, z in seen if out is not None]
+    assert len(done) == len(seen) - res.stats.get("node_enumerations_open", 0) > 0
+    assert any(f for f, _, _ in done) or res.stats["nodes"] <= 3  # (a tree of one branching has no forced node)
+    assert all(out <= ref.reward + 1e-9 for _, out, _ in done)  # each a subtree's bound: none above the optimum
+    assert res.stats["nodes"] <= ref.stats["nodes"]
 
 
 def _top(name: str) -> mssbcr.Instance:

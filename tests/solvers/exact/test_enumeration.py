@@ -47,6 +47,51 @@ def test_the_kernel_lists_every_route_above_the_threshold(seed):
         assert min(lengths) == pytest.approx(want[s], rel=1e-12)
 
 
+def _elementary_routes(g, budget, thr):
+    """Every elementary route of ``g`` within ``budget`` with prize ``>= thr``, by depth-first search (arcs are
+    positive: a path longer than the budget has no completion): ``{visited set: shortest length}``."""
+    n, want = len(g.prize), {}
+
+    def walk(route, length, prize):
+        total = length + g.ce[route[-1]]
+        if total <= budget and prize >= thr:
+            key = frozenset(route)
+            want[key] = min(want.get(key, np.inf), total)
+        for x in range(n):
+            if x not in route and length + g.cc[route[-1], x] <= budget:
+                walk([*route, x], length + g.cc[route[-1], x], prize + g.prize[x])
+
+    for x in range(n):
+        if g.cs[x] <= budget:
+            walk([x], g.cs[x], g.prize[x])
+    return want
+
+
+@pytest.mark.parametrize("seed", [100, 101, 103])
+def test_the_kernel_lists_elementary_routes_through_vertices_past_the_53rd(seed):
+    # a visited set with a vertex of index 53 or more once lost its low bits (numba unified the depot's int 0
+    # with the uint64 set to float64): routes came back through vertex 0 twice and the packing MIP was not built
+    from solvers.exact._pricing.enumeration import enumerate_routes
+
+    rng = np.random.default_rng(seed)
+    g = pricing_graph(rng, 70, metric=True)
+    budget, thr = 0.55, 0.5
+    starts, verts, prizes, lengths, complete, _ = enumerate_routes(
+        g, budget, thr, 2_000_000, 500_000, np.zeros(1, np.int64), 64
+    )
+    assert complete
+    routes = [tuple(int(v) for v in verts[starts[q] : starts[q + 1]]) for q in range(len(prizes))]
+    assert all(len(set(r)) == len(r) for r in routes)
+    assert any(max(r) - min(r) > 52 for r in routes)  # sets whose low bits a float64 loses
+    want = _elementary_routes(g, budget, thr)
+    got: dict[frozenset, float] = {}
+    for r, length in zip(routes, lengths, strict=True):
+        got[frozenset(r)] = min(got.get(frozenset(r), np.inf), float(length))
+    assert set(got) == set(want)
+    for key, length in got.items():
+        assert length == pytest.approx(want[key], rel=1e-12)
+
+
 def test_the_kernel_gives_up_past_its_label_limit():
     from solvers.exact._pricing.enumeration import enumerate_routes
 
