@@ -72,6 +72,9 @@ FIELDS = (
     "sr_cuts",
     "sr_rounds",
     "sr_relaxed",
+    "node_enumerations",
+    "node_enumerations_open",
+    "node_enumeration_s",
     "cutoff",
     "error",
 )

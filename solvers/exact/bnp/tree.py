@@ -20,8 +20,9 @@ from .params import NODE_ENUMERATION_LABELS, BnpParams
 
 #: The share of the time left that the root's route enumeration (and its MIP) may take.
 ENUMERATION_SHARE = 0.3
-#: The share of the time left that a tree node's route enumeration (and its MIP) may take.
-NODE_ENUMERATION_SHARE = 0.15
+#: The share of the time left that a tree node's route enumeration (and its MIP) may take, and at most the seconds
+#: of this many tree nodes (the mean since the root): where nodes are cheap, branching is the better bet.
+NODE_ENUMERATION_SHARE, NODE_ENUMERATION_NODES = 0.15, 2.0
 
 
 @dataclass
@@ -78,6 +79,7 @@ class _Tree:
         self.global_bound = root_bound
         self.current: _Node | None = None
         self.node_enumeration = prm.node_enumeration  # (halved below the gap of a node whose enumeration gave up)
+        self.tree_start = 0.0  # when the root's processing (its incumbent search included) ended
 
     def run(self, within: Deadline) -> None:
         """Solve open nodes, best bound first, until none is left or ``within`` is (nearly) spent."""
@@ -147,6 +149,7 @@ class _Tree:
             bp.fix_arcs(state, allowed, root_lag)  # the nodes after the root price without the fixed arcs
             if x is not None and converged:
                 bound = node.bound = self._root_enumeration(bound, allowed, root_lag)
+            self.tree_start = self.deadline.elapsed()
         if x is not None and converged and bound <= state.level:
             self.current = None
             return True
@@ -205,7 +208,9 @@ class _Tree:
         """A converged tree node's bound after route enumeration at its best Lagrangian ``lag`` (its subtree's:
         :mod:`.enumeration`) where its relative gap to the incumbent is at most ``node_enumeration`` (halved
         below the gap of each node whose enumeration gave up); ``bound`` itself where it does not run or cannot
-        finish, at most :data:`~.params.NODE_ENUMERATION_LABELS` labels a type."""
+        finish: at most :data:`~.params.NODE_ENUMERATION_LABELS` labels a type, within
+        :data:`NODE_ENUMERATION_SHARE` of the time left and :data:`NODE_ENUMERATION_NODES` times the mean
+        seconds of a tree node."""
         bp, state, within = self.bp, self.state, self.within
         z = max(state.level, 0.0)
         gap = (bound - z) / max(abs(bound), 1e-9)
@@ -214,7 +219,11 @@ class _Tree:
         stats = bp.stats
         stats["node_enumerations"] = stats.get("node_enumerations", 0) + 1
         labels = min(int(self.prm.enumeration_labels), NODE_ENUMERATION_LABELS)
-        done = bp.enumerate_root(state, lag, allowed, within.share(NODE_ENUMERATION_SHARE), forb, forced, labels)
+        t0 = self.deadline.elapsed()
+        per_node = (t0 - self.tree_start) / max(1, self.nodes_done - 1)  # (this node's own time included)
+        window = within.share(NODE_ENUMERATION_SHARE, max(0.5, NODE_ENUMERATION_NODES * per_node))
+        done = bp.enumerate_root(state, lag, allowed, window, forb, forced, labels)
+        stats["node_enumeration_s"] = stats.get("node_enumeration_s", 0.0) + self.deadline.elapsed() - t0
         if done is None:
             stats["node_enumerations_open"] = stats.get("node_enumerations_open", 0) + 1
             self.node_enumeration = min(self.node_enumeration, gap / 2)
