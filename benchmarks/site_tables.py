@@ -353,6 +353,9 @@ TABLES: dict[str, Callable[[], str]] = {
     "bnp_v10_relaxed": lambda: md_table("bnp_v10_relaxed.md"),
     "bnp_v10_regression": lambda: md_table("bnp_v10_regression.md"),
     "bnp_v10_top7": lambda: md_table("bnp_v10_top7.md"),
+    "bnp_v11_top4": lambda: md_table("bnp_v11_top4.md"),
+    "bnp_v11_top4_first": lambda: md_table("bnp_v11_top4_first.md"),
+    "bnp_v11_regression": lambda: md_table("bnp_v11_regression.md"),
     "grip_search": lambda: md_table("grip_search.md"),
     "grip_ablation": lambda: md_table("grip_ablation.md"),
 }

@@ -75,7 +75,10 @@ class BnpParams(ExactParams):
       same enumeration over the node's graph (its forced nodes' rows ``= 1``) at the node's best Lagrangian, at
       most :data:`NODE_ENUMERATION_LABELS` labels a type, within 15% of the time left; where it finishes, its
       bound is the node's whole subtree's (so a node it proves is pruned); each node whose enumeration gives up
-      halves the gap at which the next may start (default 0.006; 0 = never).
+      halves the gap at which the next may start; the window is also at most twice the mean seconds of a tree
+      node (``tree.NODE_ENUMERATION_NODES``). Default 0 = never: with 0.006, TOP set 4 at 60 s has 38 proofs as
+      without it, 14 of its 23 tries give up where routes are long, and the summed time grows from 1,638.7 s to
+      1,663.4 s (``bnp_v11_top4.md``).
     - ``enumeration_labels``: labels one type's enumeration may store before it gives up (default 2,000,000;
       about 40 bytes each).
     - ``arc_fixing``: reduced-cost fixing of arcs (:mod:`.fixing`): at the root's best Lagrangian duals, each arc
@@ -184,7 +187,7 @@ class BnpParams(ExactParams):
     compact_nodes: int = 40
     ng_memory: str = "call"
     enumeration_gap: float = 0.0
-    node_enumeration: float = 0.006
+    node_enumeration: float = 0.0
     enumeration_labels: int = 2_000_000
     arc_fixing: bool = False
     sr_cuts: int = 150
