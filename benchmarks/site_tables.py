@@ -356,6 +356,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "bnp_v11_top4": lambda: md_table("bnp_v11_top4.md"),
     "bnp_v11_top4_first": lambda: md_table("bnp_v11_top4_first.md"),
     "bnp_v11_regression": lambda: md_table("bnp_v11_regression.md"),
+    "bnp_v11_cutoff_top4": lambda: md_table("bnp_v11_cutoff_top4.md"),
     "grip_search": lambda: md_table("grip_search.md"),
     "grip_ablation": lambda: md_table("grip_ablation.md"),
 }

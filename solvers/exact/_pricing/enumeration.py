@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from .bounds import _QPATH_EPS, _knap, _ng_state
-from .labels import _reach_order, _unreachable_sorted
+from .labels import _unreachable
 from .search import _prologue
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
@@ -47,12 +47,12 @@ def _slot(table, mask, x, V, lv, lV, W):
 
 
 @njit(cache=True, nogil=True)
-def _bound(g, pre, reach, x, L1, P1, V, budget):
+def _bound(g, pre, x, L1, P1, V, budget, n):
     """An upper bound on the prize of any elementary completion of a label ``(x, L1, P1, V)`` (the pricing's
-    knapsack and q-path bounds over the vertices it can still reach; ``reach``: :func:`~.labels._reach_order`)."""
+    knapsack and q-path bounds over the vertices it can still reach)."""
     _pos, _ppos, weight, order, minout, minin_end, qF, qdelta, qK, qN = pre
     U = V.copy()
-    _unreachable_sorted(U, x, L1, g.sp, g.tail, budget, reach[0], reach[1])
+    _unreachable(U, x, L1, g.sp, g.tail, budget, n)
     rest = _knap(order, g.prize, weight, U, budget - L1 - 0.5 * (minout[x] + minin_end))
     if qdelta > 0.0:
         kq = min(qK, int(np.floor((budget - L1) / qdelta + _QPATH_EPS)))
@@ -62,7 +62,7 @@ def _bound(g, pre, reach, x, L1, P1, V, budget):
 
 
 @njit(cache=True, nogil=True)
-def _level(g, pre, reach, budget, thr, lo, hi, count, lv, lL, lP, lpar, lV, stop):
+def _level(g, pre, budget, thr, lo, hi, count, lv, lL, lP, lpar, lV, stop):
     """The labels one vertex longer than those in ``[lo, hi)`` (from the depot when ``hi == 0``), stored from
     ``count`` on; returns the new count, or -1 when the store is full or ``stop`` is set."""
     n, W = g.cs.shape[0], lV.shape[1]
@@ -89,13 +89,13 @@ def _level(g, pre, reach, budget, thr, lo, hi, count, lv, lL, lP, lpar, lV, stop
             if depot:
                 V1[:] = 0
             V1[x >> 6] |= one << np.uint64(x & 63)
+            if _bound(g, pre, x, L1, P1, V1, budget, n) < thr:
+                continue
             s = _slot(table, size - 1, x, V1, lv, lV, W)
             e = table[s]
-            if e >= 0:  # the same vertex and visited set: keep the shorter (whose bound is no smaller, so it
-                if L1 < lL[e]:  # passes as the stored one did: the bound is computed once a vertex and set)
+            if e >= 0:  # the same vertex and visited set: keep the shorter
+                if L1 < lL[e]:
                     lL[e], lP[e], lpar[e] = L1, P1, -1 if depot else p
-                continue
-            if _bound(g, pre, reach, x, L1, P1, V1, budget) < thr:
                 continue
             if count >= cap:
                 return -1
@@ -116,7 +116,6 @@ def enumerate_routes(g, budget, thr, max_labels, max_routes, stop, qbuckets):
     W = max(1, (n + 63) // 64)
     every = np.full((n, W), ~np.uint64(0), dtype=np.uint64)  # elementary: every vertex's memory is every vertex
     pre = _prologue(g, n, W, budget, qbuckets, stop, every)
-    reach = _reach_order(g.sp, g.tail, n)
     lv = np.empty(max_labels, dtype=np.int32)
     lL, lP = np.empty(max_labels), np.empty(max_labels)
     lpar = np.empty(max_labels, dtype=np.int64)
@@ -124,7 +123,7 @@ def enumerate_routes(g, budget, thr, max_labels, max_routes, stop, qbuckets):
     closed = np.empty(max_routes, dtype=np.int64)
     nclosed, lo, hi, complete = 0, 0, 0, True
     while True:
-        count = _level(g, pre, reach, budget, thr, lo, hi, hi, lv, lL, lP, lpar, lV, stop)
+        count = _level(g, pre, budget, thr, lo, hi, hi, lv, lL, lP, lpar, lV, stop)
         if count < 0:
             complete = False
             break
