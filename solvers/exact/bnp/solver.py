@@ -138,3 +138,18 @@ def warm_up() -> None:
 
     run(tiny_instance(), time_limit=None, seed=0, warm_start=False)
     _violated(np.zeros((1, 3), dtype=np.int64), np.zeros(1), 0.0)  # the separation (a tiny root separates none)
+    _warm_enumeration()
+
+
+def _warm_enumeration() -> None:
+    """Compile the route enumeration (``enumeration_gap``, ``node_enumeration``) on a graph of three vertices: a
+    tiny solve never enumerates, and its first call would otherwise compile inside a node's short window."""
+    from .._pricing import Graph
+    from .._pricing.enumeration import enumerate_routes
+
+    d = np.array([[0.0, 1.0, 1.0, 1.0], [1.0, 0.0, 1.0, 1.0], [1.0, 1.0, 0.0, 1.0], [1.0, 1.0, 1.0, 0.0]])
+    cc = d[1:, 1:].copy()
+    np.fill_diagonal(cc, np.inf)
+    c = np.ascontiguousarray
+    g = Graph(c(d[0, 1:]), c(cc), c(d[1:, 0]), c(d[1:, 1:]), c(d[1:, 0]), c(d[0, 1:]), np.ones(3))
+    enumerate_routes(g, 3.0, 0.0, 1000, 1000, np.zeros(1, np.int64), 8)
