@@ -55,7 +55,7 @@ class Enumeration:
     prm: BnpParams
     stats: dict[str, Any]
 
-    def enumerate_root(
+    def enumerate_node(
         self,
         state: Incumbent,
         lag: tuple[float, np.ndarray, list[float]],

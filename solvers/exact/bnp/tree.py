@@ -197,7 +197,7 @@ class _Tree:
             return bound
         if within.remaining() < 0.5:
             return bound
-        enumerated = bp.enumerate_root(state, lag, allowed, within.share(ENUMERATION_SHARE))
+        enumerated = bp.enumerate_node(state, lag, allowed, within.share(ENUMERATION_SHARE))
         if enumerated is None:
             return bound
         if enumerated < bound:
@@ -222,7 +222,7 @@ class _Tree:
         t0 = self.deadline.elapsed()
         per_node = (t0 - self.tree_start) / max(1, self.nodes_done - 1)  # (this node's own time included)
         window = within.share(NODE_ENUMERATION_SHARE, max(0.5, NODE_ENUMERATION_NODES * per_node))
-        done = bp.enumerate_root(state, lag, allowed, window, forb, forced, labels)
+        done = bp.enumerate_node(state, lag, allowed, window, forb, forced, labels)
         stats["node_enumeration_s"] = stats.get("node_enumeration_s", 0.0) + self.deadline.elapsed() - t0
         if done is None:
             stats["node_enumerations_open"] = stats.get("node_enumerations_open", 0) + 1

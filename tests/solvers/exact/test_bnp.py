@@ -994,7 +994,7 @@ def test_enumerating_tree_nodes_keeps_the_optimum(inst, monkeypatch):
     from solvers.exact.bnp.enumeration import Enumeration
 
     inst = inst()
-    real = Enumeration.enumerate_root
+    real = Enumeration.enumerate_node
     seen: list = []
 
     def spy(self, state, lag, allowed, within, forb=None, forced=None, max_labels=None):
@@ -1003,7 +1003,7 @@ def test_enumerating_tree_nodes_keeps_the_optimum(inst, monkeypatch):
         seen.append((forced is not None and bool(forced.any()), out, self.stats.get("enumeration_mip")))
         return out
 
-    monkeypatch.setattr(Enumeration, "enumerate_root", spy)
+    monkeypatch.setattr(Enumeration, "enumerate_node", spy)
     kw = dict(time_limit=60, sr_cuts=0, root_mip=False, dive=False, seed=0)
     ref = mssbcr.solve(inst, method="bnp", node_enumeration=0.0, **kw)
     assert not seen and "node_enumerations" not in ref.stats
