@@ -20,6 +20,10 @@ from .labels import _unreachable
 from .search import _prologue
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+#: The memory of the enumeration's ng-path completion bound: each vertex's this many nearest (the pricing's
+#: table has :data:`~solvers.exact._pricing.bounds.NG_WALK`; the table is built once a listing, and grows as
+#: ``2 ** ENUM_WALK``).
+ENUM_WALK = 6
 
 
 @njit(cache=True, nogil=True)
@@ -47,41 +51,71 @@ def _slot(table, mask, x, V, lv, lV, W):
 
 
 @njit(cache=True, nogil=True)
-def _bound(g, pre, x, L1, P1, V, budget, n):
+def _bound(g, pre, q0F, x, L1, P1, V, U, budget, n, thr):
     """An upper bound on the prize of any elementary completion of a label ``(x, L1, P1, V)`` (the pricing's
-    knapsack and q-path bounds over the vertices it can still reach)."""
+    knapsack and q-path bounds over the vertices it can still reach; ``U`` is scratch room of ``V``'s size). The
+    q-path bound at ``V``'s own memory state is tried first: it is one table entry, and where it already falls
+    below ``thr`` the unreachable scan and the knapsack are skipped (the state of ``V``'s superset ``U`` only
+    lowers the entry)."""
     _pos, _ppos, weight, order, minout, minin_end, qF, qdelta, qK, qN = pre
-    U = V.copy()
-    _unreachable(U, x, L1, g.sp, g.tail, budget, n)
-    rest = _knap(order, g.prize, weight, U, budget - L1 - 0.5 * (minout[x] + minin_end))
+    kq = -1
     if qdelta > 0.0:
         kq = min(qK, int(np.floor((budget - L1) / qdelta + _QPATH_EPS)))
-        if kq >= 0:  # (an elementary completion avoids every visited vertex: the memory is U's)
-            rest = min(rest, max(qF[x, _ng_state(qN, x, U), kq], 0.0))
+        if kq >= 0:
+            for q0 in (q0F[x, kq], qF[x, _ng_state(qN, x, V), kq]):  # (the first: without memory, a small table)
+                q0 = max(q0, 0.0)
+                b0 = P1 + q0 + 1e-11 * (abs(P1) + q0 + 1.0)
+                if b0 < thr:
+                    return b0
+    U[:] = V
+    _unreachable(U, x, L1, g.sp, g.tail, budget, n)
+    rest = _knap(order, g.prize, weight, U, budget - L1 - 0.5 * (minout[x] + minin_end))
+    if kq >= 0:  # (an elementary completion avoids every visited vertex: the memory is U's)
+        rest = min(rest, max(qF[x, _ng_state(qN, x, U), kq], 0.0))
     return P1 + rest + 1e-11 * (abs(P1) + rest + 1.0)
 
 
 @njit(cache=True, nogil=True)
-def _level(g, pre, budget, thr, lo, hi, count, lv, lL, lP, lpar, lV, stop):
-    """The labels one vertex longer than those in ``[lo, hi)`` (from the depot when ``hi == 0``), stored from
-    ``count`` on; returns the new count, or -1 when the store is full or ``stop`` is set."""
+def _successors(g):
+    """Each vertex's successors by the shortest way on to the end through them, ``c(v, x) + tail(x)``, nearest
+    first (row ``n``: from the start depot, by ``cs(x) + tail(x)``): a label's extensions are tried in this order
+    and stop at the first that cannot end within the budget."""
+    n = g.cs.shape[0]
+    order = np.empty((n + 1, n), dtype=np.int64)
+    for v in range(n + 1):
+        far = (g.cs if v == n else g.cc[v]) + g.tail
+        order[v] = np.argsort(far, kind="mergesort")
+    return order
+
+
+@njit(cache=True, nogil=True)
+def _level(g, pre, q0F, budget, thr, lo, hi, count, lv, lL, lP, lpar, lV, stop, succ):
+    """The labels one vertex longer than those in ``[lo, hi)`` (from the depot when ``hi == 0``; each label's
+    extensions in the order ``succ`` of :func:`_successors`), stored from ``count`` on; returns the new count, or
+    -1 when the store is full or ``stop`` is set."""
     n, W = g.cs.shape[0], lV.shape[1]
     one = np.uint64(1)
     cap = lv.shape[0]
-    size = 1
-    while size < 2 * min(max(hi - lo, 1) * n, cap - count) + 2:
+    size = 1024
+    while size < 8 * (hi - lo):
         size *= 2
     table = np.full(size, -1, dtype=np.int64)
+    first = count
     V1 = np.empty(W, dtype=np.uint64)
+    U = np.empty(W, dtype=np.uint64)
     for p in range(lo, max(hi, lo + 1)):
         if stop[0] != 0:
             return -1
         depot = hi == 0
-        for x in range(n):
-            if not depot and (lV[p, x >> 6] >> np.uint64(x & 63)) & one:
-                continue
+        row = n if depot else lv[p]
+        for k in range(n):
+            x = succ[row, k]
             L1 = g.cs[x] if depot else lL[p] + g.cc[lv[p], x]
             if not L1 + g.tail[x] <= budget:
+                if L1 + g.tail[x] > budget + 1e-9 * (abs(budget) + 1.0):
+                    break  # (so are the rest, by more than float round-off: the order is by c(v, x) + tail(x))
+                continue
+            if not depot and (lV[p, x >> 6] >> np.uint64(x & 63)) & one:
                 continue
             P1 = g.prize[x] if depot else lP[p] + g.prize[x]
             for w in range(W):  # (not ``0 if depot else lV[p, w]``: numba unifies int64 and uint64 to float64,
@@ -89,7 +123,7 @@ def _level(g, pre, budget, thr, lo, hi, count, lv, lL, lP, lpar, lV, stop):
             if depot:
                 V1[:] = 0
             V1[x >> 6] |= one << np.uint64(x & 63)
-            if _bound(g, pre, x, L1, P1, V1, budget, n) < thr:
+            if _bound(g, pre, q0F, x, L1, P1, V1, U, budget, n, thr) < thr:
                 continue
             s = _slot(table, size - 1, x, V1, lv, lV, W)
             e = table[s]
@@ -103,6 +137,11 @@ def _level(g, pre, budget, thr, lo, hi, count, lv, lL, lP, lpar, lV, stop):
             lV[count, :] = V1
             table[s] = count
             count += 1
+            if 4 * (count - first) > size:  # (a quarter full: twice the room, this level's labels entered again)
+                size *= 2
+                table = np.full(size, -1, dtype=np.int64)
+                for e in range(first, count):
+                    table[_slot(table, size - 1, lv[e], lV[e], lv, lV, W)] = e
     return count
 
 
@@ -115,15 +154,17 @@ def enumerate_routes(g, budget, thr, max_labels, max_routes, stop, qbuckets):
     n = g.cs.shape[0]
     W = max(1, (n + 63) // 64)
     every = np.full((n, W), ~np.uint64(0), dtype=np.uint64)  # elementary: every vertex's memory is every vertex
-    pre = _prologue(g, n, W, budget, qbuckets, stop, every)
+    pre = _prologue(g, n, W, budget, qbuckets, stop, every, ENUM_WALK)
     lv = np.empty(max_labels, dtype=np.int32)
     lL, lP = np.empty(max_labels), np.empty(max_labels)
     lpar = np.empty(max_labels, dtype=np.int64)
     lV = np.empty((max_labels, W), dtype=np.uint64)
     closed = np.empty(max_routes, dtype=np.int64)
+    succ = _successors(g)
+    q0F = np.ascontiguousarray(pre[6][:, 0, :])  # (the table's memoryless state: an L2-sized copy)
     nclosed, lo, hi, complete = 0, 0, 0, True
     while True:
-        count = _level(g, pre, budget, thr, lo, hi, hi, lv, lL, lP, lpar, lV, stop)
+        count = _level(g, pre, q0F, budget, thr, lo, hi, hi, lv, lL, lP, lpar, lV, stop, succ)
         if count < 0:
             complete = False
             break

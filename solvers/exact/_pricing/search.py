@@ -95,7 +95,7 @@ def _label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_
     ends = np.full(K, -1, dtype=np.int32)
     unused = np.full(K, -1, dtype=np.int32)
     W = max(1, (n + 63) // 64)
-    pre = _prologue(g, n, W, budget, qbuckets, stop, ng)
+    pre = _prologue(g, n, W, budget, qbuckets, stop, ng, NG_WALK)
     if sig.max() > 0.0:  # (a constant flag: each case compiles its own search)
         found = _search(
             True, g, budget, np.inf, skip_delta, ng, vals, ends, unused, thr, False, work_limit, max_labels, stop,
@@ -120,13 +120,13 @@ def _label_pricing(g, budget, thr, succ, nsucc, K, work_limit, max_labels, skip_
 
 
 @njit(cache=True, nogil=True)
-def _prologue(g, n, W, budget, qbuckets, stop, ng):
+def _prologue(g, n, W, budget, qbuckets, stop, ng, walk):
     """What a search computes once: the positive-prize bitset and prizes (:func:`_prize_bits`), the knapsack's
-    weights and order (:func:`_weights`), the ng-path table (:func:`_ngpath_table`, over the
-    :data:`NG_WALK` nearest of each ng-neighbourhood ``ng``), its last bucket and those neighbours."""
+    weights and order (:func:`_weights`), the ng-path table (:func:`_ngpath_table`, over the ``walk`` nearest of
+    each ng-neighbourhood ``ng``; the pricing's :data:`NG_WALK`), its last bucket and those neighbours."""
     pos, ppos = _prize_bits(g.prize, n, W)
     weight, order, minout, minin_end = _weights(g.cs, g.cc, g.ce, g.prize)
-    N = _ng_nearest(g.cc, ng, NG_WALK)
+    N = _ng_nearest(g.cc, ng, walk)
     qF, qdelta = _ngpath_table(g.cc, g.ce, g.prize, budget, qbuckets, stop, N)
     return pos, ppos, weight, order, minout, minin_end, qF, qdelta, qF.shape[2] - 1, N
 
@@ -426,12 +426,12 @@ def _halves(anycut, g, budget, half_f, half_b, skip_delta, ng, kv, kf, kb, thr, 
     n = g.cs.shape[0]
     every = np.zeros((1, 1), dtype=np.int64)  # no successor lists: every vertex follows every vertex
     W = max(1, (n + 63) // 64)
-    pre = _prologue(g, n, W, budget, qbuckets, stop, ng)
+    pre = _prologue(g, n, W, budget, qbuckets, stop, ng, NG_WALK)
     fwd = _search(anycut, g, budget, half_f, skip_delta, ng, kv, kf, kb, thr, False, wl, max_labels, stop, every, n,
                   True, True, pre, cS, sig, cM, np.zeros((1, 1, 1)), -1, -1.0, False, _no_join(W))
     gr = _reverse(g)
     if not _symmetric(g):  # (a symmetric graph is its own reverse: the same tables)
-        pre = _prologue(gr, n, W, budget, qbuckets, stop, ng)
+        pre = _prologue(gr, n, W, budget, qbuckets, stop, ng, NG_WALK)
     hdelta = _bucket_width(g.cc, budget, qbuckets) if join_bound and fwd[13] else -1.0
     hT, hK = _join_table(fwd[0], fwd[1], fwd[2], fwd[9], gr, budget - half_b, half_b, hdelta, stop, pre[9])
     joining = join_bound and fwd[13]  # (a complete forward search: every pair is met when its backward label is)

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -64,18 +65,22 @@ class Enumeration:
         forb: list[set] | None = None,
         forced: np.ndarray | None = None,
         max_labels: int | None = None,
+        packing: Callable[[], Deadline] | None = None,
     ) -> float | None:
         """The certified bound after enumerating at a node's Lagrangian ``lag`` (``(L, pi, ubs)``, L unrounded:
         the column generation's best, :attr:`~.colgen.ColumnGeneration.node_lag`; an improving solution found is
         offered to ``state``), or None when the enumeration could not finish. The root's by default; a tree
         node's with its forbidden arcs ``forb`` (per type) and ``forced`` nodes, its labels capped at
-        ``max_labels`` (default ``enumeration_labels``)."""
+        ``max_labels`` (default ``enumeration_labels``). The listing runs within ``within``, the packing within
+        the deadline ``packing()`` gives once the listing is done (default: ``within`` too)."""
         t0 = time.perf_counter()
         if state.best is None:
             self.offer(state, Solution.empty(self.inst.num_agents))  # worth 0: the threshold below starts there
         z = state.level  # (the cutoff when higher: only solutions above it are listed)
         L, pi, ubs = lag[0], lag[1], [max(0.0, float(u)) for u in lag[2]]
-        slack = (L - z - self.unit) if self.unit else (L - z)  # better: by a reward unit at least
+        if self.unit:  # better: worth a multiple of the unit above the incumbent's (or the cutoff's) floor
+            z = floor_to_unit(z, self.unit, 1e-9)
+        slack = (L - z - self.unit) if self.unit else (L - z)
         if not math.isfinite(slack):
             return None
         if slack < 0:
@@ -93,11 +98,12 @@ class Enumeration:
                 if key not in columns or length < columns[key][0]:
                     columns[key] = (length, route)
         self.stats["enumerated_routes"] = len(columns)
-        if within.limited and within.remaining() < 0.2:
+        window = within if packing is None else packing()
+        if window.limited and window.remaining() < 0.2:
             self.stats["enumeration_time"] = time.perf_counter() - t0
             return None
         cols = [(t, route) for (t, _), (_, route) in columns.items()]
-        bound = self._packing_mip(state, cols, within, forced)
+        bound = self._packing_mip(state, cols, window, forced)
         self.stats["enumeration_time"] = time.perf_counter() - t0
         return None if bound is None else max(bound, z)
 
@@ -148,32 +154,78 @@ class Enumeration:
     def _packing_mip(
         self, state: Incumbent, cols: list[tuple[int, tuple[int, ...]]], within: Deadline, forced: np.ndarray | None
     ) -> float | None:
-        """The set packing over ``cols`` as a HiGHS MIP (the ``forced`` nodes' rows ``= 1``): its best solution
-        offered to ``state``; returns its dual bound (its optimum when proven), or None when HiGHS ends without
-        one (or, with forced nodes, proves that no listed solution serves them: then ``-inf``)."""
-        hs, N, T = self.hs, self.N, self.T
+        """The set packing over ``cols`` (the ``forced`` nodes' rows ``= 1``), reduced by its LP and solved as a
+        MIP (:mod:`.packing`); its best solution offered to ``state``. Returns the bound on every solution better
+        than the incumbent (``-inf``: there is none among the listed routes), or None when nothing could be
+        concluded in time."""
+        from .packing import pool_matrix, reduce_pool, with_cuts
+
+        N, T, unit = self.N, self.T, self.unit
         if not cols:
-            return -math.inf if forced is not None and forced.any() else max(state.level, 0.0)
-        m = new_highs(self.prm.log)
-        m.setOptionValue("output_flag", bool(self.prm.log))
-        m.setOptionValue("threads", int(self.prm.workers))
-        m.setOptionValue("mip_rel_gap", 0.0)
-        m.setOptionValue("mip_abs_gap", self.unit - 1e-6 if self.unit else 1e-9 * self.scale)
-        m.setOptionValue("time_limit", max(0.05, within.remaining() - 0.1))
-        m.changeObjectiveSense(hs.ObjSense.kMaximize)
+            return -math.inf
+        z = state.level
+        target = unit * (math.floor(z / unit + 1e-9) + 1) if unit else z  # (a better solution reaches it)
+        A = pool_matrix(cols, N, T)
+        cost = np.asarray(A[:N].T @ self.r, dtype=float)
         hi = np.concatenate([np.ones(N), [float(len(ty.agents)) for ty in self.types]])
         lo = np.zeros(N + T)
         if forced is not None:
             lo[:N] = forced.astype(float)
-        m.addRows(N + T, lo, hi, 0, np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0))
-        starts, index = [], []
-        for t, route in cols:
-            starts.append(len(index))
-            index.extend([*route, N + t])
+        tol = 1e-9 * self.scale * (N + 1)
+        M = self.inst.num_agents
+        reduced = reduce_pool(A, cost, lo, hi, N, M, target, tol, within, bool(self.prm.log), int(self.prm.workers))
+        if reduced is None:
+            return None
+        pool_bound, keep, cliques = reduced
+        self.stats["enumeration_kept"] = int(keep.sum())
+        self.stats["enumeration_cliques"] = len(cliques)
+        if pool_bound < target - tol or not keep.any():
+            self.stats["enumeration_mip"] = "reduced"
+            return -math.inf
+        idx = np.flatnonzero(keep)
+        cols = [cols[c] for c in idx]
+        A, cost = A[:, idx], cost[idx]
+        cliques = [np.searchsorted(idx, q) for q in cliques]  # (their columns are kept ones)
+        weights = np.rint(cost / unit) if unit else cost
+        if unit and np.abs(weights * unit - cost).max() <= 1e-6 * unit:
+            bound = self._packing_cpsat(state, cols, A, weights, lo, hi, cliques, round(target / unit), within)
+        else:
+            bound = self._packing_highs(state, cols, with_cuts(A, cliques), cost, lo, hi, len(cliques), within)
+        if bound is not None:
+            bound = min(bound, pool_bound)
+        return None if bound is None else floor_to_unit(bound, unit, 1e-6)  # the optimum is a multiple of the unit
+
+    def _packing_cpsat(self, state, cols, A, weights, lo, hi, cliques, target: int, within: Deadline) -> float | None:
+        """:meth:`_packing_mip` by CP-SAT (every reward a multiple of the unit): the bound, in rewards."""
+        from .packing import solve_cpsat
+
+        workers = int(self.prm.workers)
+        status, chosen, bound = solve_cpsat(A, weights, lo, hi, self.N, target, workers, within, cliques)
+        self.stats["enumeration_mip"] = status
+        if chosen is not None:
+            self._offer_columns(state, cols, chosen)
+        if status == "infeasible":
+            return -math.inf
+        return None if status == "invalid" or not math.isfinite(bound) else bound * self.unit
+
+    def _packing_highs(self, state, cols, A, cost, lo, hi, cuts: int, within: Deadline) -> float | None:
+        """:meth:`_packing_mip` by HiGHS, its presolve and sub-MIP heuristics off (its presolve of a large pool
+        runs minutes past its time limit, out of reach of the interrupt callbacks): the bound."""
+        hs = self.hs
+        m = new_highs(self.prm.log)
+        m.setOptionValue("output_flag", bool(self.prm.log))
+        m.setOptionValue("threads", int(self.prm.workers))
+        m.setOptionValue("presolve", "off")
+        m.setOptionValue("mip_heuristic_effort", 0.0)
+        m.setOptionValue("mip_rel_gap", 0.0)
+        m.setOptionValue("mip_abs_gap", 1e-9 * self.scale)
+        m.setOptionValue("time_limit", max(0.05, within.remaining() - 0.1))
+        m.changeObjectiveSense(hs.ObjSense.kMaximize)
+        lo, hi = np.concatenate([lo, np.zeros(cuts)]), np.concatenate([hi, np.ones(cuts)])  # (the clique rows)
+        m.addRows(lo.size, lo, hi, 0, np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0))
         K = len(cols)
-        cost = np.array([float(self.r[list(route)].sum()) for _, route in cols])
-        built = m.addCols(K, cost, np.zeros(K), np.ones(K), len(index), np.asarray(starts, dtype=np.int32),
-                          np.asarray(index, dtype=np.int32), np.ones(len(index)))  # fmt: skip
+        built = m.addCols(K, cost, np.zeros(K), np.ones(K), A.nnz, A.indptr[:-1].astype(np.int32),
+                          A.indices.astype(np.int32), A.data)  # fmt: skip
         if built != hs.HighsStatus.kOk or m.getNumCol() != K:  # (a route through a node twice would do it)
             self.stats["enumeration_mip"] = "not built"
             return None
@@ -181,23 +233,24 @@ class Enumeration:
         run_highs(m, max(0.05, within.remaining() - 0.1) if within.limited else None)
         sol = m.getSolution()
         if sol.value_valid:
-            x = np.asarray(sol.col_value)
-            tours: list[list[int]] = [[] for _ in range(self.inst.num_agents)]
-            used = {t: list(ty.agents) for t, ty in enumerate(self.types)}
-            for c in np.flatnonzero(x > 0.5):
-                t, route = cols[int(c)]
-                tours[used[t].pop(0)] = list(route)
-            self.offer(state, Solution(tours))  # (the empty one too: no route beats the empty solution)
-        info = m.getInfo()
-        self.stats["enumeration_mip"] = m.modelStatusToString(m.getModelStatus())
-        if m.getModelStatus() == hs.HighsModelStatus.kInfeasible:
+            self._offer_columns(state, cols, np.flatnonzero(np.asarray(sol.col_value) > 0.5))
+        info, status = m.getInfo(), m.getModelStatus()
+        self.stats["enumeration_mip"] = m.modelStatusToString(status)
+        if status == hs.HighsModelStatus.kInfeasible:
             return -math.inf  # (only with forced rows: no listed solution serves them, none better than z does)
         stopped = (hs.HighsModelStatus.kTimeLimit, hs.HighsModelStatus.kInterrupt)
-        if m.getModelStatus() != hs.HighsModelStatus.kOptimal and m.getModelStatus() not in stopped:
+        if status != hs.HighsModelStatus.kOptimal and status not in stopped:
             return None  # (only a proof, or a dual bound where it was stopped, concludes anything)
         bound = float(info.mip_dual_bound)
-        if m.getModelStatus() == hs.HighsModelStatus.kOptimal:
+        if status == hs.HighsModelStatus.kOptimal:
             bound = max(float(info.objective_function_value), bound)
-        if not math.isfinite(bound):
-            return None
-        return floor_to_unit(bound, self.unit, 1e-6)  # the optimum is a multiple of the reward unit
+        return bound if math.isfinite(bound) else None
+
+    def _offer_columns(self, state: Incumbent, cols: list[tuple[int, tuple[int, ...]]], chosen) -> None:
+        """The solution made of the columns ``chosen`` of ``cols``, offered to ``state``."""
+        tours: list[list[int]] = [[] for _ in range(self.inst.num_agents)]
+        used = {t: list(ty.agents) for t, ty in enumerate(self.types)}
+        for c in chosen:
+            t, route = cols[int(c)]
+            tours[used[t].pop(0)] = list(route)
+        self.offer(state, Solution(tours))

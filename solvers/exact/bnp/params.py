@@ -68,9 +68,11 @@ class BnpParams(ExactParams):
     - ``full_round_every``: every this many exact rounds in a row, one prices every agent type even after a
       type returned columns (only such a round gives a Lagrangian bound; default 4, 1 = every round).
     - ``enumeration_gap``: at a converged root whose relative gap to the incumbent is at most this, list every
-      route that could be in a better solution and solve the set packing over them as a MIP, within 30% of the
-      time left (:mod:`.enumeration`; default 0 = never: on the TOP set-4 files the tree leaves open, root gaps
-      of 0.7-1.3%, the enumeration passes millions of labels without finishing).
+      route that could be in a better solution (within 45% of the time left) and solve the set packing over them
+      (within 70% of what is then left): its LP priced by inspection, reduced by its central duals and clique
+      cuts, then CP-SAT where rewards are integers, else HiGHS (:mod:`.enumeration`, :mod:`.packing`). Default 0 =
+      never: on the TOP set-4 files the tree leaves open the listing or the packing does not finish within 60 s
+      (p4.3.o and p4.2.g with the anchor's cutoff: ``benchmarks.probes.enumeration_packing``).
     - ``node_enumeration``: at a converged tree node whose relative gap to the incumbent is at most this, the
       same enumeration over the node's graph (its forced nodes' rows ``= 1``) at the node's best Lagrangian, at
       most :data:`NODE_ENUMERATION_LABELS` labels a type, within 15% of the time left; where it finishes, its
@@ -81,6 +83,9 @@ class BnpParams(ExactParams):
       1,663.4 s (``bnp_v11_top4.md``).
     - ``enumeration_labels``: labels one type's enumeration may store before it gives up (default 2,000,000;
       about 40 bytes each).
+    - ``enumeration_wait``: the root's enumeration (``enumeration_gap``) waits until this share of the time from
+      the call's start to the limit has passed, the tree going on meanwhile (it closes many gaps sooner, and the
+      incumbent it finds shortens the listing); 0: at once (default 0.3).
     - ``arc_fixing``: reduced-cost fixing of arcs (:mod:`.fixing`): at the root's best Lagrangian duals, each arc
       gets a bound on the prize of every route through it (from the walk tables of the graph and of its reverse),
       and every node after the root prices without the arcs whose bound shows that no route through them is in a
@@ -189,6 +194,7 @@ class BnpParams(ExactParams):
     enumeration_gap: float = 0.0
     node_enumeration: float = 0.0
     enumeration_labels: int = 2_000_000
+    enumeration_wait: float = 0.3
     arc_fixing: bool = False
     sr_cuts: int = 150
     sr_per_round: int = 20
@@ -232,7 +238,7 @@ class BnpParams(ExactParams):
         cut = self.cutoff
         if cut is not None and (isinstance(cut, bool) or not isinstance(cut, int | float) or not math.isfinite(cut)):
             raise InvalidParameterError(f"cutoff must be a finite number or None, got {cut!r}")
-        for name in ("enumeration_gap", "node_enumeration"):
+        for name in ("enumeration_gap", "node_enumeration", "enumeration_wait"):
             gap = getattr(self, name)
             if isinstance(gap, bool) or not isinstance(gap, int | float) or not 0.0 <= gap <= 1.0:
                 raise InvalidParameterError(f"{name} must be a number in [0, 1], got {gap!r}")

@@ -142,8 +142,9 @@ def warm_up() -> None:
 
 
 def _warm_enumeration() -> None:
-    """Compile the route enumeration (``enumeration_gap``, ``node_enumeration``) on a graph of three vertices: a
-    tiny solve never enumerates, and its first call would otherwise compile inside a node's short window."""
+    """Compile the route enumeration (``enumeration_gap``, ``node_enumeration``) on a graph of three vertices (a
+    tiny solve never enumerates, and its first call would otherwise compile inside a node's short window) and
+    import what its packing runs on."""
     from .._pricing import Graph
     from .._pricing.enumeration import enumerate_routes
 
@@ -153,3 +154,8 @@ def _warm_enumeration() -> None:
     c = np.ascontiguousarray
     g = Graph(c(d[0, 1:]), c(cc), c(d[1:, 0]), c(d[1:, 1:]), c(d[1:, 0]), c(d[0, 1:]), np.ones(3))
     enumerate_routes(g, 3.0, 0.0, 1000, 1000, np.zeros(1, np.int64), 8)
+    import ortools.sat.python.cp_model  # noqa: F401  (the packing's solvers, imported before the clock starts)
+
+    from .packing import warm_up
+
+    warm_up()

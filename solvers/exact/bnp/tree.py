@@ -18,8 +18,9 @@ from .branching import Candidate, Decision
 from .core import _BranchAndPrice
 from .params import NODE_ENUMERATION_LABELS, BnpParams
 
-#: The share of the time left that the root's route enumeration (and its MIP) may take.
-ENUMERATION_SHARE = 0.3
+#: The share of the time left that the root's route listing may take, and then its packing (:mod:`.packing`):
+#: a finished listing is the shortest way to the proof, so its packing gets most of what is left.
+ENUMERATION_SHARE, PACKING_SHARE = 0.45, 0.7
 #: The share of the time left that a tree node's route enumeration (and its MIP) may take, and at most the seconds
 #: of this many tree nodes (the mean since the root): where nodes are cheap, branching is the better bet.
 NODE_ENUMERATION_SHARE, NODE_ENUMERATION_NODES = 0.15, 2.0
@@ -80,6 +81,9 @@ class _Tree:
         self.current: _Node | None = None
         self.node_enumeration = prm.node_enumeration  # (halved below the gap of a node whose enumeration gave up)
         self.tree_start = 0.0  # when the root's processing (its incumbent search included) ended
+        self.deferred: tuple[Any, Any, float] | None = (
+            None  # the root's (allowed, Lagrangian, bound) until it enumerates
+        )
 
     def run(self, within: Deadline) -> None:
         """Solve open nodes, best bound first, until none is left or ``within`` is (nearly) spent."""
@@ -87,6 +91,10 @@ class _Tree:
         while self.heap:
             if within.remaining() < 0.1:
                 break
+            if self.deferred is not None and self._enumeration_due():
+                self._deferred_enumeration()
+                if within.remaining() < 0.1:
+                    break
             _negb, _, node = heapq.heappop(self.heap)
             self.current = node
             if self._pruned(node.bound) or not self._process(node):
@@ -148,7 +156,10 @@ class _Tree:
                 self._incumbent_search(bound, x, allowed, forb, forced, ok, node, mip=self._pool_grew(1.2))
             bp.fix_arcs(state, allowed, root_lag)  # the nodes after the root price without the fixed arcs
             if x is not None and converged:
-                bound = node.bound = self._root_enumeration(bound, allowed, root_lag)
+                if self._enumeration_due():
+                    bound = node.bound = self._root_enumeration(bound, allowed, root_lag)
+                elif self.prm.enumeration_gap > 0:
+                    self.deferred = (allowed, root_lag, bound)  # (run from :meth:`run` once the tree had its share)
             self.tree_start = self.deadline.elapsed()
         if x is not None and converged and bound <= state.level:
             self.current = None
@@ -186,23 +197,53 @@ class _Tree:
         stats["root_time"] = self.deadline.elapsed()
         stats["root_columns"] = len(self.bp.col_type)
 
-    def _root_enumeration(self, bound: float, allowed, lag) -> float:
+    def _root_enumeration(self, bound: float, allowed, lag, gap_of: float | None = None) -> float:
         """The root's bound after route enumeration (:mod:`.enumeration`) at its best Lagrangian ``lag`` where the
-        root's relative gap is at most ``enumeration_gap``; ``bound`` itself where it does not run or cannot
-        finish."""
+        root's relative gap (of ``gap_of``, default ``bound``) is at most ``enumeration_gap``; ``bound`` itself
+        where it does not run or cannot finish."""
         bp, state, within = self.bp, self.state, self.within
         gap = self.prm.enumeration_gap
         z = max(state.level, 0.0)  # without an incumbent: the empty solution's 0
-        if gap <= 0 or lag is None or not self._open_gap(bound) or bound - z > gap * max(abs(bound), 1e-9):
+        b = bound if gap_of is None else gap_of
+        if gap <= 0 or lag is None or not self._open_gap(b) or b - z > gap * max(abs(b), 1e-9):
             return bound
         if within.remaining() < 0.5:
             return bound
-        enumerated = bp.enumerate_node(state, lag, allowed, within.share(ENUMERATION_SHARE))
+        enumerated = bp.enumerate_node(
+            state, lag, allowed, within.share(ENUMERATION_SHARE), packing=lambda: within.share(PACKING_SHARE)
+        )
         if enumerated is None:
             return bound
-        if enumerated < bound:
+        if enumerated < min(b, self.global_bound):
             state.trace.append((self.deadline.elapsed(), enumerated))
         return min(bound, enumerated)
+
+    def _enumeration_due(self) -> bool:
+        """Whether the root's enumeration may run now: once ``enumeration_wait`` of the time from the call's start
+        to the current run's end has passed (the tree closes many gaps before that, and the incumbent it finds
+        shrinks the listing); at once without a time limit."""
+        within = self.within
+        if not within.limited:
+            return True
+        return self.deadline.elapsed() >= self.prm.enumeration_wait * (within.end - self.deadline.start)
+
+    def _deferred_enumeration(self) -> None:
+        """The root's enumeration, run from the tree at its due time once the root's gap to the incumbent is
+        within ``enumeration_gap`` (until then it waits): its bound holds for every solution, so it caps every
+        open node's."""
+        assert self.deferred is not None
+        allowed, lag, root_bound = self.deferred
+        z = max(self.state.level, 0.0)
+        if root_bound - z > self.prm.enumeration_gap * max(abs(root_bound), 1e-9):
+            return
+        self.deferred = None
+        enumerated = self._root_enumeration(math.inf, allowed, lag, root_bound)
+        if enumerated < math.inf:
+            capped = [(-min(-nb, enumerated), c, nd) for nb, c, nd in self.heap]
+            for _, _, nd in capped:
+                nd.bound = min(nd.bound, enumerated)
+            self.heap = capped
+            heapq.heapify(self.heap)
 
     def _node_enumeration(self, bound: float, allowed, forb, forced, lag) -> float:
         """A converged tree node's bound after route enumeration at its best Lagrangian ``lag`` (its subtree's:

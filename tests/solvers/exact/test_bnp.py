@@ -353,7 +353,7 @@ def test_join_table_bounds_every_route_through_a_backward_label(seed):
     remaining half is at least the best elementary route that ends with it (metric, integer non-metric, prizes of
     both signs, a removed arc), with the forward labels of a complete elementary forward search."""
     from solvers.exact._pricing import Graph, ng_bits
-    from solvers.exact._pricing.bounds import _bucket_width, _join_at, _join_table, _ng_nearest, _ng_state
+    from solvers.exact._pricing.bounds import NG_WALK, _bucket_width, _join_at, _join_table, _ng_nearest, _ng_state
     from solvers.exact._pricing.search import _no_join, _prologue, _reverse, _search, no_cuts
 
     cs, cc, ce, spl, tail, head, prize, budget, skip = _pricing_case(seed)
@@ -368,7 +368,7 @@ def test_join_table_bounds_every_route_through_a_backward_label(seed):
     kv, kf, kb = np.full(K, -np.inf), np.full(K, -1, dtype=np.int32), np.full(K, -1, dtype=np.int32)
     every = np.zeros((1, 1), dtype=np.int64)
     half_b = 0.5 * budget * (1.0 + 1e-12) + 1e-300
-    pre = _prologue(g, n, 1, budget, 64, stop, ng)
+    pre = _prologue(g, n, 1, budget, 64, stop, ng, NG_WALK)
     fwd = _search(False, g, budget, 0.5 * budget, skip, ng, kv, kf, kb, -np.inf, False, 10**12, 10**7, stop, every, n,
                   True, True, pre, cS, sig, cM, np.zeros((1, 1, 1)), -1, -1.0, False, _no_join(1))  # fmt: skip
     assert fwd[13]
@@ -725,6 +725,7 @@ def test_statistics_are_reported():
         ({"ng_memory": "forever"}, "ng_memory must be 'call' or 'solve', got 'forever'"),
         ({"enumeration_gap": -0.1}, r"enumeration_gap must be a number in \[0, 1\], got -0.1"),
         ({"node_enumeration": 1.5}, r"node_enumeration must be a number in \[0, 1\], got 1.5"),
+        ({"enumeration_wait": -1}, r"enumeration_wait must be a number in \[0, 1\], got -1"),
         ({"node_enumeration": True}, r"node_enumeration must be a number in \[0, 1\], got True"),
         ({"enumeration_labels": 5}, r"enumeration_labels must be an integer in \[1000, 1000000000\], got 5"),
         ({"strong_branching": -1}, r"strong_branching must be an integer in \[0, 10000\], got -1"),

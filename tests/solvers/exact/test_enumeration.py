@@ -4,6 +4,7 @@ the routes a brute force lists, and a root closed by enumeration certifies the b
 from __future__ import annotations
 
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -111,10 +112,108 @@ def test_a_root_closed_by_enumeration_certifies_the_optimum(inst):
     assert oracle.status is Status.OPTIMAL
     # no warm start and no incumbent search: the root leaves a gap that only the enumeration closes
     res = mssbcr.solve(
-        inst, method="bnp", time_limit=60, enumeration_gap=1.0, warm_start=False, root_mip=False, dive=False
+        inst,
+        method="bnp",
+        time_limit=60,
+        enumeration_gap=1.0,
+        enumeration_wait=0.0,
+        warm_start=False,
+        root_mip=False,
+        dive=False,
     )
     assert res.status is Status.OPTIMAL, res.summary()
     assert res.reward == pytest.approx(oracle.reward, rel=1e-9)
     assert res.bound >= oracle.reward - 1e-9
     assert res.stats["root_bound"] > 1.01 * res.reward  # the root left a gap, and the enumeration closed it there
-    assert res.stats["enumerated_routes"] > 0 and res.stats["nodes"] == 1 and res.stats["enumeration_mip"] == "Optimal"
+    assert res.stats["enumerated_routes"] > 0 and res.stats["nodes"] == 1
+    assert res.stats["enumeration_mip"] in ("Optimal", "optimal", "infeasible", "reduced")
+
+
+def _random_pool(seed: int, N: int = 7, K: int = 18, T: int = 2):
+    """``K`` random columns over ``N`` nodes and ``T`` types (``(type, route)``), integer rewards 1-9."""
+    rng = np.random.default_rng(seed)
+    r = rng.integers(1, 10, N).astype(float)
+    cols = []
+    for _ in range(K):
+        route = tuple(int(v) for v in rng.choice(N, int(rng.integers(1, 4)), replace=False))
+        cols.append((int(rng.integers(0, T)), route))
+    return r, cols, [int(m) for m in rng.integers(1, 3, T)]
+
+
+def _packings(cols, m, N, forced=()):
+    """Every packing of ``cols`` (node rows <= 1, the ``forced`` nodes' = 1, type ``t`` at most ``m[t]``)."""
+    for k in range(len(cols) + 1):
+        for S in itertools.combinations(range(len(cols)), k):
+            nodes = [v for c in S for v in cols[c][1]]
+            if len(nodes) != len(set(nodes)) or not set(forced) <= set(nodes):
+                continue
+            if all(sum(cols[c][0] == t for c in S) <= m[t] for t in range(len(m))):
+                yield S
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_the_pool_reduction_keeps_every_column_of_a_better_packing(seed):
+    """The pool's LP with its clique cuts (:func:`solvers.exact.bnp.packing.reduce_pool`) bounds every packing
+    worth at least the target and keeps each of its columns, the target set near the best so that some columns
+    go; every cut is a clique of the conflict graph."""
+    from solvers.exact.bnp.packing import pool_matrix, reduce_pool
+
+    r, cols, m = _random_pool(seed)
+    N, T = r.size, len(m)
+    A = pool_matrix(cols, N, T)
+    cost = np.asarray(A[:N].T @ r)
+    lo, hi = np.zeros(N + T), np.concatenate([np.ones(N), np.asarray(m, float)])
+    values = {S: float(cost[list(S)].sum()) for S in _packings(cols, m, N)}
+    best = max(values.values())
+    for target in (best - 3, best, best + 1):
+        out = reduce_pool(A, cost, lo, hi, N, sum(m), target, 1e-9, mssbcr.Deadline.after(None))
+        assert out is not None
+        bound, keep, cliques = out
+        assert target > best or bound >= best - 1e-9
+        for S, v in values.items():
+            if v >= target:
+                assert keep[list(S)].all(), (target, S)
+        for q in cliques:  # (every clique cut's columns pairwise share a node, and are kept ones)
+            assert keep[q].all()
+            for a, b in itertools.combinations(q, 2):
+                assert set(cols[a][1]) & set(cols[b][1]), (a, b)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_cpsat_packing_is_the_brute_force_one(seed):
+    """:func:`solvers.exact.bnp.packing.solve_cpsat` on small pools: the best packing worth at least the target, or
+    infeasible where none is, with forced nodes too."""
+    from solvers.exact.bnp.packing import pool_matrix, solve_cpsat
+
+    r, cols, m = _random_pool(seed)
+    N, T = r.size, len(m)
+    A = pool_matrix(cols, N, T)
+    w = np.rint(np.asarray(A[:N].T @ r)).astype(np.int64)
+    hi = np.concatenate([np.ones(N), np.asarray(m, float)])
+    for forced in ((), (int(seed % N),)):
+        lo = np.zeros(N + T)
+        lo[list(forced)] = 1.0
+        values = [int(w[list(S)].sum()) for S in _packings(cols, m, N, forced)]
+        best = max(values, default=None)
+        for target in (best - 2, best, best + 1) if best is not None else (0,):
+            status, chosen, bound = solve_cpsat(A, w, lo, hi, N, target, 1, mssbcr.Deadline.after(10.0))
+            if best is None or target > best:
+                assert status == "infeasible" and chosen is None
+            else:
+                assert status == "optimal" and bound == best and int(w[chosen].sum()) == best
+                assert tuple(sorted(int(c) for c in chosen)) in set(_packings(cols, m, N, forced))
+
+
+def test_a_cutoff_between_two_units_still_finds_the_optimum():
+    """With integer rewards and a cutoff half a unit below the optimum, the root enumeration lists the routes of
+    every solution above the cutoff (a better solution is worth the cutoff's floor plus one unit, not the cutoff
+    plus one): the optimum is found and certified."""
+    from mssbcr.top import read_top
+
+    inst = read_top(Path(__file__).resolve().parents[3] / "instances" / "top" / "chao1996" / "p2.2.k.txt")
+    ref = mssbcr.solve(inst, method="bnp", time_limit=60)
+    assert ref.status is Status.OPTIMAL
+    kw = dict(time_limit=60, enumeration_gap=1.0, enumeration_wait=0.0, warm_start=False, root_mip=False, dive=False)
+    res = mssbcr.solve(inst, method="bnp", cutoff=ref.reward - 0.5, **kw)
+    assert res.status is Status.OPTIMAL, res.summary()
+    assert res.reward == ref.reward and res.stats.get("enumerated_routes", 0) > 0
