@@ -8,15 +8,15 @@ target ``tau`` (better than the incumbent) has at most ``M`` routes, so each of 
 ``rc_c >= tau - D(y) - (M - 1) max(0, max rc)``: the others are dropped, and ``D(y) + M max(0, max rc)`` bounds
 every packing of the pool. This holds for any ``y``; the pool's LP optimum makes it strong. It is found by
 pricing the pool by inspection (simplex rounds over a growing subset, :data:`LP_BATCH` columns a time), and its
-duals are then taken from an interior point solve without crossover on the LP's columns: a central optimal dual
-drops about half again as many columns as a vertex one (TOP p4.3.o: 16,433 of 42,283 kept against 24,708).
+duals are then taken from an interior point solve without crossover on the LP's columns (central optimal duals).
+Rounds of clique cuts (sets of columns that pairwise share a node) tighten the LP and reduce the pool again.
 
 **The MIP.** With a reward unit, CP-SAT (``linearization_level=2``, the workers of ``bnp``) maximises the
-integer weights under the node rows as at-most-one (exactly-one where forced) constraints and the objective at
-least the target: a proof of infeasibility says that no listed solution beats the incumbent. On the pools of TOP
-p4.3.o and p4.2.g (16 and 15 thousand columns) it proves in 14 and 21 s what HiGHS does not in 120 s (HiGHS's
-presolve alone ran 132 s past a 100 s limit there, out of reach of its interrupt callbacks). Without a unit the
-MIP stays HiGHS's, with its presolve and sub-MIP heuristics off for that reason.
+integer weights under the node rows as at-most-one (exactly-one where forced) constraints, the cliques, and the
+objective at least the target: a proof of infeasibility says that no listed solution beats the incumbent. On the
+pools of TOP p4.3.o and p4.2.g it proves in 10 and 60 s what HiGHS did not in more than three times a 120 s limit
+(``python -m benchmarks.probes.enumeration_packing``: HiGHS's presolve is out of reach of its interrupt callbacks).
+Without a unit the MIP stays HiGHS's, with its presolve and sub-MIP heuristics off for that reason.
 """
 
 from __future__ import annotations

@@ -71,8 +71,9 @@ class BnpParams(ExactParams):
       route that could be in a better solution (within 45% of the time left) and solve the set packing over them
       (within 70% of what is then left): its LP priced by inspection, reduced by its central duals and clique
       cuts, then CP-SAT where rewards are integers, else HiGHS (:mod:`.enumeration`, :mod:`.packing`). Default 0 =
-      never: on the TOP set-4 files the tree leaves open the listing or the packing does not finish within 60 s
-      (p4.3.o and p4.2.g with the anchor's cutoff: ``benchmarks.probes.enumeration_packing``).
+      never: with 0.03 and the anchor's cutoff, the nine TOP set-4 files the tree leaves open and p4.2.h at 60 s
+      have 2 proofs as without it (``bnp_v12_cutoff_open.md``): a root, its listing and the packing do not fit in
+      60 s.
     - ``node_enumeration``: at a converged tree node whose relative gap to the incumbent is at most this, the
       same enumeration over the node's graph (its forced nodes' rows ``= 1``) at the node's best Lagrangian, at
       most :data:`NODE_ENUMERATION_LABELS` labels a type, within 15% of the time left; where it finishes, its

@@ -202,10 +202,8 @@ class _Tree:
         root's relative gap (of ``gap_of``, default ``bound``) is at most ``enumeration_gap``; ``bound`` itself
         where it does not run or cannot finish."""
         bp, state, within = self.bp, self.state, self.within
-        gap = self.prm.enumeration_gap
-        z = max(state.level, 0.0)  # without an incumbent: the empty solution's 0
         b = bound if gap_of is None else gap_of
-        if gap <= 0 or lag is None or not self._open_gap(b) or b - z > gap * max(abs(b), 1e-9):
+        if lag is None or not self._open_gap(b) or not self._within_enumeration_gap(b):
             return bound
         if within.remaining() < 0.5:
             return bound
@@ -227,14 +225,20 @@ class _Tree:
             return True
         return self.deadline.elapsed() >= self.prm.enumeration_wait * (within.end - self.deadline.start)
 
+    def _within_enumeration_gap(self, root_bound: float) -> bool:
+        """Whether the root's relative gap to the incumbent (the empty solution's 0 without one) is at most
+        ``enumeration_gap`` (never where that is 0)."""
+        gap = self.prm.enumeration_gap
+        z = max(self.state.level, 0.0)
+        return gap > 0 and root_bound - z <= gap * max(abs(root_bound), 1e-9)
+
     def _deferred_enumeration(self) -> None:
         """The root's enumeration, run from the tree at its due time once the root's gap to the incumbent is
         within ``enumeration_gap`` (until then it waits): its bound holds for every solution, so it caps every
         open node's."""
         assert self.deferred is not None
         allowed, lag, root_bound = self.deferred
-        z = max(self.state.level, 0.0)
-        if root_bound - z > self.prm.enumeration_gap * max(abs(root_bound), 1e-9):
+        if not self._within_enumeration_gap(root_bound):
             return
         self.deferred = None
         enumerated = self._root_enumeration(math.inf, allowed, lag, root_bound)
