@@ -17,13 +17,17 @@ from numba import njit
 
 from .bounds import _QPATH_EPS, _knap, _ng_state
 from .labels import _unreachable
-from .search import _prologue
+from .search import _prologue, _reverse
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 #: The memory of the enumeration's ng-path completion bound: each vertex's this many nearest (the pricing's
 #: table has :data:`~solvers.exact._pricing.bounds.NG_WALK`; the table is built once a listing, and grows as
 #: ``2 ** ENUM_WALK``).
 ENUM_WALK = 6
+#: The backward labels at a vertex are joined in chunks of this many by prize, each chunk scanned by length
+#: (:func:`_by_vertex`): a chunk whose best prize misses the threshold ends the scan, a pair too long ends
+#: the chunk's.
+JOIN_CHUNK = 32
 
 
 @njit(cache=True, nogil=True)
@@ -89,10 +93,10 @@ def _successors(g):
 
 
 @njit(cache=True, nogil=True)
-def _level(g, pre, q0F, budget, thr, lo, hi, count, lv, lL, lP, lpar, lV, stop, succ):
-    """The labels one vertex longer than those in ``[lo, hi)`` (from the depot when ``hi == 0``; each label's
-    extensions in the order ``succ`` of :func:`_successors`), stored from ``count`` on; returns the new count, or
-    -1 when the store is full or ``stop`` is set."""
+def _level(g, pre, q0F, budget, half, thr, lo, hi, count, lv, lL, lP, lpar, lV, stop, succ):
+    """The labels one vertex longer than those in ``[lo, hi)`` (from the depot when ``lo == hi``; each label's
+    extensions in the order ``succ`` of :func:`_successors`) whose length is at most ``half``, stored from
+    ``count`` on; returns the new count, or -1 when the store is full or ``stop`` is set."""
     n, W = g.cs.shape[0], lV.shape[1]
     one = np.uint64(1)
     cap = lv.shape[0]
@@ -106,7 +110,7 @@ def _level(g, pre, q0F, budget, thr, lo, hi, count, lv, lL, lP, lpar, lV, stop, 
     for p in range(lo, max(hi, lo + 1)):
         if stop[0] != 0:
             return -1
-        depot = hi == 0
+        depot = hi == lo
         row = n if depot else lv[p]
         for k in range(n):
             x = succ[row, k]
@@ -115,7 +119,7 @@ def _level(g, pre, q0F, budget, thr, lo, hi, count, lv, lL, lP, lpar, lV, stop, 
                 if L1 + g.tail[x] > budget + 1e-9 * (abs(budget) + 1.0):
                     break  # (so are the rest, by more than float round-off: the order is by c(v, x) + tail(x))
                 continue
-            if not depot and (lV[p, x >> 6] >> np.uint64(x & 63)) & one:
+            if L1 > half or (not depot and (lV[p, x >> 6] >> np.uint64(x & 63)) & one):
                 continue
             P1 = g.prize[x] if depot else lP[p] + g.prize[x]
             for w in range(W):  # (not ``0 if depot else lV[p, w]``: numba unifies int64 and uint64 to float64,
@@ -146,65 +150,212 @@ def _level(g, pre, q0F, budget, thr, lo, hi, count, lv, lL, lP, lpar, lV, stop, 
 
 
 @njit(cache=True, nogil=True)
+def _labels(g, budget, half, thr, start, lv, lL, lP, lpar, lV, stop, qbuckets):
+    """Every label of ``g`` (the whole search's, or the backward one's on the reversed graph) no longer than
+    ``half``, level by level from ``start`` on in the stores: returns their end, or -1 when the store is full or
+    ``stop`` is set."""
+    n = g.cs.shape[0]
+    W = lV.shape[1]
+    every = np.full((n, W), ~np.uint64(0), dtype=np.uint64)  # elementary: every vertex's memory is every vertex
+    pre = _prologue(g, n, W, budget, qbuckets, stop, every, ENUM_WALK)
+    succ = _successors(g)
+    q0F = np.ascontiguousarray(pre[6][:, 0, :])  # (the table's memoryless state: an L2-sized copy)
+    lo = hi = start
+    while True:
+        count = _level(g, pre, q0F, budget, half, thr, lo, hi, hi, lv, lL, lP, lpar, lV, stop, succ)
+        if count < 0 or count == hi:
+            return count
+        lo, hi = hi, count
+
+
+@njit(cache=True, nogil=True)
 def enumerate_routes(g, budget, thr, max_labels, max_routes, stop, qbuckets):
-    """Every elementary route on ``g`` within ``budget`` with prize ``>= thr`` (see the module docstring).
+    """Every elementary route on ``g`` within ``budget`` with prize ``>= thr`` (see the module docstring), each
+    visited set once, by its shortest route.
+
+    Bidirectional: the labels of the forward search no longer than half the budget, those of the backward search
+    (on the reversed graph) no longer than half too, and the routes joined over the arc on which the forward
+    length passes half (:func:`_join`; a route that never passes it is closed by the forward search). Of the
+    shortest route through a set, each part is a label or has one of the same vertex, set and length (a shorter
+    part would give a shorter route), so that route is found.
 
     Returns ``(starts (R + 1,), vertices, prizes (R,), lengths (R,), complete, labels)``: route ``q`` is
     ``vertices[starts[q]:starts[q + 1]]`` in visiting order, its length summed from the start depot on."""
     n = g.cs.shape[0]
     W = max(1, (n + 63) // 64)
-    every = np.full((n, W), ~np.uint64(0), dtype=np.uint64)  # elementary: every vertex's memory is every vertex
-    pre = _prologue(g, n, W, budget, qbuckets, stop, every, ENUM_WALK)
     lv = np.empty(max_labels, dtype=np.int32)
     lL, lP = np.empty(max_labels), np.empty(max_labels)
     lpar = np.empty(max_labels, dtype=np.int64)
     lV = np.empty((max_labels, W), dtype=np.uint64)
-    closed = np.empty(max_routes, dtype=np.int64)
-    succ = _successors(g)
-    q0F = np.ascontiguousarray(pre[6][:, 0, :])  # (the table's memoryless state: an L2-sized copy)
-    nclosed, lo, hi, complete = 0, 0, 0, True
-    while True:
-        count = _level(g, pre, q0F, budget, thr, lo, hi, hi, lv, lL, lP, lpar, lV, stop, succ)
-        if count < 0:
-            complete = False
-            break
-        for e in range(hi, count):
-            if lP[e] >= thr and lL[e] + g.ce[lv[e]] <= budget:
-                if nclosed >= max_routes:
-                    complete = False
-                    break
-                closed[nclosed] = e
-                nclosed += 1
-        if not complete or count == hi:
-            break
-        lo, hi = hi, count
-    if not complete:
-        return np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0), False, hi
-    starts, vertices, prizes = _routes(closed[:nclosed], lv, lP, lpar)
-    lengths = np.empty(nclosed)
-    for q in range(nclosed):
-        lengths[q] = lL[closed[q]] + g.ce[lv[closed[q]]]
-    return starts, vertices, prizes, lengths, True, hi
+    half = 0.5 * budget
+    nf = _labels(g, budget, half, thr, 0, lv, lL, lP, lpar, lV, stop, qbuckets)
+    nb = -1
+    if nf >= 0:  # (backward parts are shorter than half: the slack only absorbs the sums' round-off)
+        back = half + 1e-9 * (abs(half) + 1.0)
+        nb = _labels(_reverse(g), budget, back, thr, nf, lv, lL, lP, lpar, lV, stop, qbuckets)
+    if nb < 0:
+        return _given_up(max(nf, 0))
+    return _join(g, budget, half, thr, nf, nb, lv, lL, lP, lpar, lV, max_routes, stop)
 
 
 @njit(cache=True, nogil=True)
-def _routes(closed, lv, lP, lpar):
-    """The routes ending at the labels ``closed``, read back along the parents: ``(starts, vertices, prizes)``."""
-    R = closed.shape[0]
+def _given_up(labels):
+    """What :func:`enumerate_routes` returns when it gives up after ``labels`` labels."""
+    return np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0), False, labels
+
+
+@njit(cache=True, nogil=True)
+def _by_vertex(n, nf, nb, lv, lL, lP):
+    """The backward labels ``[nf, nb)`` grouped by vertex, each group by prize (largest first) in chunks of
+    :data:`JOIN_CHUNK`, each chunk by length (shortest first): ``(first (n + 1,), labels, chunks, top, low,
+    short)``, vertex ``j``'s chunks ``first[j]`` to ``first[j + 1]``, chunk ``c``'s labels
+    ``labels[chunks[c]:chunks[c + 1]]``, its largest and smallest prizes ``top[c]``, ``low[c]`` and its shortest
+    length ``short[c]``."""
+    count = np.zeros(n + 1, dtype=np.int64)
+    for b in range(nf, nb):
+        count[lv[b] + 1] += 1
+    for j in range(n):
+        count[j + 1] += count[j]
+    scale = 1.0
+    for b in range(nf, nb):
+        scale = max(scale, 4.0 * (abs(lP[b]) + 1.0))
+    keys = np.empty(nb - nf)
+    for b in range(nf, nb):
+        keys[b - nf] = lv[b] * scale - lP[b]
+    labels = np.argsort(keys, kind="mergesort") + nf
+    first = np.zeros(n + 1, dtype=np.int64)
+    for j in range(n):
+        first[j + 1] = first[j] + (count[j + 1] - count[j] + JOIN_CHUNK - 1) // JOIN_CHUNK
+    C = first[n]
+    chunks = np.empty(C + 1, dtype=np.int64)
+    chunks[C] = nb - nf
+    top, low, short = np.empty(C), np.empty(C), np.empty(C)
+    for j in range(n):
+        for c in range(first[j], first[j + 1]):
+            a = count[j] + (c - first[j]) * JOIN_CHUNK
+            e = min(a + JOIN_CHUNK, count[j + 1])
+            chunks[c] = a
+            top[c], low[c] = lP[labels[a]], lP[labels[e - 1]]
+            part = labels[a:e].copy()
+            labels[a:e] = part[np.argsort(lL[part], kind="mergesort")]
+            short[c] = lL[labels[a]]
+    return first, labels, chunks, top, low, short
+
+
+@njit(cache=True, nogil=True)
+def _join(g, budget, half, thr, nf, nb, lv, lL, lP, lpar, lV, max_routes, stop):
+    """The routes of :func:`enumerate_routes` from its forward labels ``[0, nf)`` and backward ones ``[nf, nb)``:
+    a forward label (or the start depot) at ``i``, an arc ``(i, j)`` past half the budget, a backward label at
+    ``j`` with no common vertex, prizes summing to ``thr`` or more, lengths to the budget or less (the backward
+    labels at ``j`` are scanned by length and the scan stops at the budget: on TOP that test is what rejects most
+    pairs); each set once (:func:`_slot` on the set alone), by its shortest route. Gives up when the store is
+    full or ``stop`` is set."""
+    n, W = g.cs.shape[0], lV.shape[1]
+    first, blabels, chunks, top, low, short = _by_vertex(n, nf, nb, lv, lL, lP)
+    rf = np.empty(max_routes, dtype=np.int64)  # each route's forward label (-1: the depot) and backward (-1: none)
+    rb = np.empty(max_routes, dtype=np.int64)
+    rL, rP = np.empty(max_routes), np.empty(max_routes)
+    rV = np.empty((max_routes, W), dtype=np.uint64)
+    rv = np.zeros(max_routes, dtype=np.int32)  # (one key vertex for every route: sets alone are hashed)
+    size = 1024
+    table = np.full(size, -1, dtype=np.int64)
+    V = np.empty(W, dtype=np.uint64)
+    R = 0
+    for f in range(-1, nf):
+        if stop[0] != 0:
+            return _given_up(nb)
+        Lf, Pf = (0.0, 0.0) if f < 0 else (lL[f], lP[f])
+        if f >= 0 and Pf >= thr and Lf + g.ce[lv[f]] <= budget:  # a route that never passes half
+            V[:] = lV[f]
+            R, size, table = _keep(f, -1, Lf + g.ce[lv[f]], Pf, V, rf, rb, rL, rP, rV, rv, R, size, table)
+            if R < 0:
+                return _given_up(nb)
+        for j in range(n):
+            c = g.cs[j] if f < 0 else g.cc[lv[f], j]
+            if not Lf + c > half or not Lf + c + g.tail[j] <= budget:
+                continue
+            if f >= 0 and (lV[f, j >> 6] >> np.uint64(j & 63)) & np.uint64(1):
+                continue
+            for h in range(first[j], first[j + 1]):
+                if Pf + top[h] < thr:
+                    break  # (so are the later chunks: by prize)
+                if not Lf + c + short[h] <= budget:
+                    continue
+                every = Pf + low[h] >= thr
+                for k in range(chunks[h], chunks[h + 1]):
+                    b = blabels[k]
+                    total = Lf + c + lL[b]
+                    if not total <= budget:
+                        break  # (so are the rest of the chunk: by length)
+                    if not every and Pf + lP[b] < thr:
+                        continue
+                    clash = False
+                    for w in range(W):
+                        V[w] = lV[b, w]
+                        if f >= 0:
+                            clash = clash or (V[w] & lV[f, w]) != 0
+                            V[w] |= lV[f, w]
+                    if clash:
+                        continue
+                    R, size, table = _keep(f, b, total, Pf + lP[b], V, rf, rb, rL, rP, rV, rv, R, size, table)
+                    if R < 0:
+                        return _given_up(nb)
+    starts, vertices = _joined(R, rf, rb, lv, lpar)
+    return starts, vertices, rP[:R].copy(), rL[:R].copy(), True, nb
+
+
+@njit(cache=True, nogil=True)
+def _keep(f, b, length, prize, V, rf, rb, rL, rP, rV, rv, R, size, table):
+    """Route ``(f, b)`` with set ``V`` into the store, or in place of the stored route with that set if shorter:
+    ``(R, size, table)`` (R -1: the store is full)."""
+    W = V.shape[0]
+    s = _slot(table, size - 1, 0, V, rv, rV, W)
+    e = table[s]
+    if e >= 0:
+        if length < rL[e]:
+            rf[e], rb[e], rL[e] = f, b, length
+        return R, size, table
+    if R >= rf.shape[0]:
+        return -1, size, table
+    rf[R], rb[R], rL[R], rP[R] = f, b, length, prize
+    rV[R, :] = V
+    table[s] = R
+    R += 1
+    if 4 * R > size:
+        size *= 2
+        table = np.full(size, -1, dtype=np.int64)
+        for e in range(R):
+            table[_slot(table, size - 1, 0, rV[e], rv, rV, W)] = e
+    return R, size, table
+
+
+@njit(cache=True, nogil=True)
+def _joined(R, rf, rb, lv, lpar):
+    """The vertices of the stored routes: the forward label's back along its parents, then the backward label's
+    along its parents (toward the end depot): ``(starts, vertices)``."""
     starts = np.zeros(R + 1, dtype=np.int64)
     for q in range(R):
-        k, e = 0, closed[q]
+        k = 0
+        for e0 in (rf[q], rb[q]):
+            e = e0
+            while e >= 0:
+                k += 1
+                e = lpar[e]
+        starts[q + 1] = starts[q] + k
+    vertices = np.empty(starts[R], dtype=np.int64)
+    for q in range(R):
+        e, k = rf[q], starts[q]
         while e >= 0:
             k += 1
             e = lpar[e]
-        starts[q + 1] = starts[q] + k
-    vertices = np.empty(starts[R], dtype=np.int64)
-    prizes = np.empty(R)
-    for q in range(R):
-        e, k = closed[q], starts[q + 1] - 1
-        prizes[q] = lP[e]
+        e, at = rf[q], k - 1
+        while e >= 0:
+            vertices[at] = lv[e]
+            at -= 1
+            e = lpar[e]
+        e = rb[q]
         while e >= 0:
             vertices[k] = lv[e]
-            k -= 1
+            k += 1
             e = lpar[e]
-    return starts, vertices, prizes
+    return starts, vertices
