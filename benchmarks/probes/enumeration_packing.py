@@ -42,7 +42,7 @@ def capture(name: str, limit: float) -> tuple[list, np.ndarray, int, list[int], 
     inst = mssbcr.read_instance(path)
     box: dict = {}
 
-    def keep(self, state, cols, within, forced):
+    def keep(self, state, cols, within, forced, *_):
         box.update(cols=list(cols), r=self.r, N=self.N, m=[len(ty.agents) for ty in self.types], z=state.level)
         raise _Listed
 

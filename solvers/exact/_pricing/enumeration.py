@@ -8,6 +8,11 @@ completion of the longer one is a completion of the shorter, with the same prize
 completion bound (the knapsack and the q-path table of the pricing) cannot reach the threshold. The search
 gives up (``complete`` False) when the labels or the routes would pass their limits, or when ``stop[0]`` is
 set: then nothing may be concluded from what it returned.
+
+Since issue 25's stop 41 the listing is bidirectional (:func:`enumerate_routes`): labels only up to half the
+budget, from the start depot forward and from the end depot backward, joined over the arc on which the forward
+length passes half. On TOP p4.3.o's root (98 vertices, the anchor's cutoff) the one-way search stored 2.54
+million labels for 42,283 sets; the two halves store 0.36 and 0.45 million.
 """
 
 from __future__ import annotations

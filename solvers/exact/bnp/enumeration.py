@@ -66,17 +66,20 @@ class Enumeration:
         forced: np.ndarray | None = None,
         max_labels: int | None = None,
         packing: Callable[[], Deadline] | None = None,
+        level: float | None = None,
     ) -> float | None:
         """The certified bound after enumerating at a node's Lagrangian ``lag`` (``(L, pi, ubs)``, L unrounded:
         the column generation's best, :attr:`~.colgen.ColumnGeneration.node_lag`; an improving solution found is
         offered to ``state``), or None when the enumeration could not finish. The root's by default; a tree
         node's with its forbidden arcs ``forb`` (per type) and ``forced`` nodes, its labels capped at
         ``max_labels`` (default ``enumeration_labels``). The listing runs within ``within``, the packing within
-        the deadline ``packing()`` gives once the listing is done (default: ``within`` too)."""
+        the deadline ``packing()`` gives once the listing is done (default: ``within`` too). With ``level`` above
+        the incumbent's, only the solutions better than ``level`` are listed: the bound is then ``level`` where
+        none is found, and the best of them, proven, where one is."""
         t0 = time.perf_counter()
         if state.best is None:
             self.offer(state, Solution.empty(self.inst.num_agents))  # worth 0: the threshold below starts there
-        z = state.level  # (the cutoff when higher: only solutions above it are listed)
+        z = state.level if level is None else max(state.level, level)  # (the cutoff's when higher)
         L, pi, ubs = lag[0], lag[1], [max(0.0, float(u)) for u in lag[2]]
         if self.unit:  # better: worth a multiple of the unit above the incumbent's (or the cutoff's) floor
             z = floor_to_unit(z, self.unit, 1e-9)
@@ -103,7 +106,7 @@ class Enumeration:
             self.stats["enumeration_time"] = time.perf_counter() - t0
             return None
         cols = [(t, route) for (t, _), (_, route) in columns.items()]
-        bound = self._packing_mip(state, cols, window, forced)
+        bound = self._packing_mip(state, cols, window, forced, z)
         self.stats["enumeration_time"] = time.perf_counter() - t0
         return None if bound is None else max(bound, z)
 
@@ -152,18 +155,22 @@ class Enumeration:
         return out
 
     def _packing_mip(
-        self, state: Incumbent, cols: list[tuple[int, tuple[int, ...]]], within: Deadline, forced: np.ndarray | None
+        self,
+        state: Incumbent,
+        cols: list[tuple[int, tuple[int, ...]]],
+        within: Deadline,
+        forced: np.ndarray | None,
+        z: float,
     ) -> float | None:
         """The set packing over ``cols`` (the ``forced`` nodes' rows ``= 1``), reduced by its LP and solved as a
         MIP (:mod:`.packing`); its best solution offered to ``state``. Returns the bound on every solution better
-        than the incumbent (``-inf``: there is none among the listed routes), or None when nothing could be
-        concluded in time."""
+        than ``z`` (the incumbent's level or above; ``-inf``: there is none among the listed routes), or None
+        when nothing could be concluded in time."""
         from .packing import pool_matrix, reduce_pool, with_cuts
 
         N, T, unit = self.N, self.T, self.unit
         if not cols:
             return -math.inf
-        z = state.level
         target = unit * (math.floor(z / unit + 1e-9) + 1) if unit else z  # (a better solution reaches it)
         A = pool_matrix(cols, N, T)
         cost = np.asarray(A[:N].T @ self.r, dtype=float)

@@ -21,6 +21,12 @@ from .params import NODE_ENUMERATION_LABELS, BnpParams
 #: The share of the time left that the root's route listing may take, and then its packing (:mod:`.packing`):
 #: a finished listing is the shortest way to the proof, so its packing gets most of what is left.
 ENUMERATION_SHARE, PACKING_SHARE = 0.45, 0.7
+#: The root's enumeration that gave up is tried again once the gap to the incumbent is this share of the gap it
+#: gave up at, or less.
+ENUMERATION_RETRY = 0.8
+#: The root's enumeration lists first above its Lagrangian bound less this share of its gap to the incumbent,
+#: then one unit below the bound that proved, then two, four, ... (:meth:`_Tree._first_level`).
+ENUMERATION_FIRST = 0.25
 #: The share of the time left that a tree node's route enumeration (and its MIP) may take, and at most the seconds
 #: of this many tree nodes (the mean since the root): where nodes are cheap, branching is the better bet.
 NODE_ENUMERATION_SHARE, NODE_ENUMERATION_NODES = 0.15, 2.0
@@ -81,9 +87,10 @@ class _Tree:
         self.current: _Node | None = None
         self.node_enumeration = prm.node_enumeration  # (halved below the gap of a node whose enumeration gave up)
         self.tree_start = 0.0  # when the root's processing (its incumbent search included) ended
-        self.deferred: tuple[Any, Any, float] | None = (
-            None  # the root's (allowed, Lagrangian, bound) until it enumerates
-        )
+        # the root's (allowed, Lagrangian, bound, gap of the last try that gave up) until it enumerates
+        self.deferred: tuple[Any, Any, float, float] | None = None
+        self.enumeration_complete = False  # (whether the last root enumeration reached the incumbent's level)
+        self.level_step = 0.5  # (units below the last bound the root's enumeration lists above next, halved)
 
     def run(self, within: Deadline) -> None:
         """Solve open nodes, best bound first, until none is left or ``within`` is (nearly) spent."""
@@ -156,10 +163,10 @@ class _Tree:
                 self._incumbent_search(bound, x, allowed, forb, forced, ok, node, mip=self._pool_grew(1.2))
             bp.fix_arcs(state, allowed, root_lag)  # the nodes after the root price without the fixed arcs
             if x is not None and converged:
-                if self._enumeration_due():
-                    bound = node.bound = self._root_enumeration(bound, allowed, root_lag)
-                elif self.prm.enumeration_gap > 0:
-                    self.deferred = (allowed, root_lag, bound)  # (run from :meth:`run` once the tree had its share)
+                if self.prm.enumeration_gap > 0:  # (run from :meth:`run` once due: at once when it is)
+                    self.deferred = (allowed, root_lag, bound, math.inf)
+                    if self._enumeration_due():
+                        bound = node.bound = min(bound, self._deferred_enumeration())
             self.tree_start = self.deadline.elapsed()
         if x is not None and converged and bound <= state.level:
             self.current = None
@@ -203,18 +210,51 @@ class _Tree:
         where it does not run or cannot finish."""
         bp, state, within = self.bp, self.state, self.within
         b = bound if gap_of is None else gap_of
+        self.enumeration_complete = False
         if lag is None or not self._open_gap(b) or not self._within_enumeration_gap(b):
             return bound
-        if within.remaining() < 0.5:
-            return bound
-        enumerated = bp.enumerate_node(
-            state, lag, allowed, within.share(ENUMERATION_SHARE), packing=lambda: within.share(PACKING_SHARE)
-        )
-        if enumerated is None:
-            return bound
-        if enumerated < min(b, self.global_bound):
-            state.trace.append((self.deadline.elapsed(), enumerated))
-        return min(bound, enumerated)
+        best, level = math.inf, self._first_level(float(lag[0]))
+        self.level_step = 0.5
+        while within.remaining() >= 0.5:
+            enumerated = bp.enumerate_node(
+                state,
+                lag,
+                allowed,
+                within.share(ENUMERATION_SHARE),
+                packing=lambda: within.share(PACKING_SHARE),
+                level=level,
+            )
+            if enumerated is None:
+                break
+            best = min(best, enumerated)
+            if level is None or best <= state.level:  # (at the incumbent's own level, or proven)
+                self.enumeration_complete = True
+                break
+            level = self._next_level(best, level)
+        if best < min(b, self.global_bound):
+            state.trace.append((self.deadline.elapsed(), best))
+        return min(bound, best)
+
+    def _first_level(self, L: float) -> float | None:
+        """The level the root's enumeration lists above first: its Lagrangian bound ``L`` less
+        :data:`ENUMERATION_FIRST` of its gap to the incumbent (None: the incumbent's own, where that is as close).
+        Each listing ends with a bound (the level, where no solution beats it) or the proven optimum (one does),
+        and the lists grow steeply with the gap: the first levels are cheap bounds, and where the incumbent is far
+        below the optimum, the list above the optimum is much shorter than the incumbent's."""
+        return self._level_or_none(L - max(ENUMERATION_FIRST * (L - max(self.state.level, 0.0)), 2.0 * self.bp.unit))
+
+    def _next_level(self, bound: float, level: float) -> float | None:
+        """The level after one whose listing proved ``bound`` (a multiple of the unit, where there is one): one
+        unit below the bound, then two, four, ...; without a unit, twice as far below the bound as ``level``."""
+        unit = self.bp.unit
+        if not unit:
+            return self._level_or_none(bound - 2.0 * max(bound - level, 1e-9 * max(abs(bound), 1.0)))
+        self.level_step *= 2.0
+        return self._level_or_none(bound - self.level_step * unit)
+
+    def _level_or_none(self, level: float) -> float | None:
+        """``level``, or None where it is not above the incumbent's by a unit (then the incumbent's is listed)."""
+        return level if level > max(self.state.level, 0.0) + self.bp.unit else None
 
     def _enumeration_due(self) -> bool:
         """Whether the root's enumeration may run now: once ``enumeration_wait`` of the time from the call's start
@@ -232,22 +272,29 @@ class _Tree:
         z = max(self.state.level, 0.0)
         return gap > 0 and root_bound - z <= gap * max(abs(root_bound), 1e-9)
 
-    def _deferred_enumeration(self) -> None:
+    def _deferred_enumeration(self) -> float:
         """The root's enumeration, run from the tree at its due time once the root's gap to the incumbent is
         within ``enumeration_gap`` (until then it waits): its bound holds for every solution, so it caps every
-        open node's."""
+        open node's (and is returned; inf where it did not run or gave up). One that gives up is tried again once
+        a better incumbent has shrunk the gap to :data:`ENUMERATION_RETRY` of the gap it gave up at (the listing
+        grows steeply with the gap)."""
         assert self.deferred is not None
-        allowed, lag, root_bound = self.deferred
-        if not self._within_enumeration_gap(root_bound):
-            return
+        allowed, lag, root_bound, failed = self.deferred
+        gap = root_bound - max(self.state.level, 0.0)
+        if not self._within_enumeration_gap(root_bound) or gap > ENUMERATION_RETRY * failed:
+            return math.inf
         self.deferred = None
         enumerated = self._root_enumeration(math.inf, allowed, lag, root_bound)
-        if enumerated < math.inf:
-            capped = [(-min(-nb, enumerated), c, nd) for nb, c, nd in self.heap]
-            for _, _, nd in capped:
-                nd.bound = min(nd.bound, enumerated)
-            self.heap = capped
-            heapq.heapify(self.heap)
+        if not self.enumeration_complete:  # (gave up, or too little time was left: again after a better incumbent)
+            self.deferred = (allowed, lag, root_bound, gap)
+        if enumerated == math.inf:
+            return enumerated
+        capped = [(-min(-nb, enumerated), c, nd) for nb, c, nd in self.heap]
+        for _, _, nd in capped:
+            nd.bound = min(nd.bound, enumerated)
+        self.heap = capped
+        heapq.heapify(self.heap)
+        return enumerated
 
     def _node_enumeration(self, bound: float, allowed, forb, forced, lag) -> float:
         """A converged tree node's bound after route enumeration at its best Lagrangian ``lag`` (its subtree's:
