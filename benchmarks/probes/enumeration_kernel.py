@@ -10,10 +10,10 @@ it from two worktrees to compare two kernels on the same graphs:
     OMP_NUM_THREADS=1 python -m benchmarks.probes.enumeration_kernel
 
 ``--capture p4.3.o --save FILE.npz`` runs ``bnp`` on that TOP file with the anchor's cutoff (the proven optimum
-less one), ``enumeration_gap=0.05`` and ``enumeration_wait=0``, and saves the arguments of its first listing (a
-root's, of its largest agent type); ``--load FILE.npz`` lists that graph as well as the random ones, so that two
-kernels are timed on the same root (``PYTHONPATH=<worktree> python benchmarks/probes/enumeration_kernel.py --load
-FILE.npz`` from two worktrees).
+less one), ``enumeration_gap=0.05`` and ``enumeration_wait=0``, and saves the arguments of its listing of the
+lowest threshold (the root's enumeration lists at several levels: the last, longest one); ``--load FILE.npz``
+lists that graph as well as the random ones, so that two kernels are timed on the same root
+(``PYTHONPATH=<worktree> python benchmarks/probes/enumeration_kernel.py --load FILE.npz`` from two worktrees).
 """
 
 from __future__ import annotations
@@ -44,12 +44,8 @@ def graph(n: int, seed: int):
     return Graph(c(d[0, 1:]), c(inner), c(d[1:, 0]), c(sp), c(d[1:, 0]), c(d[0, 1:]), rng.uniform(-0.3, 1.0, n))
 
 
-class _Captured(Exception):
-    """Raised by the captured kernel to end the solve once its arguments are saved."""
-
-
 def capture(name: str, save: Path) -> None:
-    """Save the arguments of the first listing of ``bnp`` on TOP file ``name`` (see the module docstring)."""
+    """Save the arguments of the lowest-threshold listing of ``bnp`` on TOP file ``name`` (the module docstring)."""
     import mssbcr
     import solvers.exact._pricing.enumeration as E
     from benchmarks import _common as C
@@ -59,21 +55,22 @@ def capture(name: str, save: Path) -> None:
     inst = mssbcr.read_instance(next(f for f in C.top_files([int(name[1])], 1) if f.name == f"{name}.txt"))
     real = E.enumerate_routes
 
+    lowest = [np.inf]
+
     def keep(g, budget, thr, max_labels, max_routes, stop, qbuckets):
-        if g.cs.shape[0] < CAPTURE_MIN_VERTICES:
-            return real(g, budget, thr, max_labels, max_routes, stop, qbuckets)
-        np.savez(save, *g, budget=budget, thr=thr, qbuckets=qbuckets)
-        raise _Captured
+        if g.cs.shape[0] >= CAPTURE_MIN_VERTICES and thr < lowest[0]:
+            lowest[0] = thr
+            np.savez(save, *g, budget=budget, thr=thr, qbuckets=qbuckets)
+        return real(g, budget, thr, max_labels, max_routes, stop, qbuckets)
 
     E.enumerate_routes = keep
     try:
-        mssbcr.solve(
+        res = mssbcr.solve(
             inst, method="bnp", time_limit=400, cutoff=bk.value - 1, enumeration_gap=0.05, enumeration_wait=0.0
         )  # fmt: skip
-    except _Captured:
-        print(f"saved {save}")
     finally:
         E.enumerate_routes = real
+    print(f"{res.status}, {res.reward} / {res.bound}; saved {save}, the listing of the lowest threshold {lowest[0]}")
 
 
 def loaded(path: Path):

@@ -70,10 +70,12 @@ class BnpParams(ExactParams):
     - ``enumeration_gap``: at a converged root whose relative gap to the incumbent is at most this, list every
       route that could be in a better solution (within 45% of the time left) and solve the set packing over them
       (within 70% of what is then left): its LP priced by inspection, reduced by its central duals and clique
-      cuts, then CP-SAT where rewards are integers, else HiGHS (:mod:`.enumeration`, :mod:`.packing`). Default 0 =
-      never: with 0.03 and the anchor's cutoff, the nine TOP set-4 files the tree leaves open and p4.2.h at 60 s
-      have 2 proofs as without it (``bnp_v12_cutoff_open.md``): a root, its listing and the packing do not fit in
-      60 s.
+      cuts, then CP-SAT where rewards are integers, else HiGHS (:mod:`.enumeration`, :mod:`.packing`). The listing
+      runs at levels above the incumbent's in turn (each finished one certifies a bound or proves the optimum;
+      :meth:`~.tree._Tree._first_level`) and is tried again after a better incumbent where it gave up. Default 0
+      = never: with 0.03, TOP set 4 at 60 s has 39 proofs against 38 (``bnp_v13_top4.md``), but sets 1-3, 6 and
+      ⟨5,50⟩ lose one proof (a ⟨5,50⟩ instance of float rewards) and take 207.4 s against 170.8 s
+      (``bnp_v13_regression.md``).
     - ``node_enumeration``: at a converged tree node whose relative gap to the incumbent is at most this, the
       same enumeration over the node's graph (its forced nodes' rows ``= 1``) at the node's best Lagrangian, at
       most :data:`NODE_ENUMERATION_LABELS` labels a type, within 15% of the time left; where it finishes, its

@@ -224,6 +224,7 @@ class _Tree:
                 packing=lambda: within.share(PACKING_SHARE),
                 level=level,
             )
+            bp.stats["enumeration_levels"] = bp.stats.get("enumeration_levels", 0) + 1
             if enumerated is None:
                 break
             best = min(best, enumerated)

@@ -129,6 +129,37 @@ def test_a_root_closed_by_enumeration_certifies_the_optimum(inst):
     assert res.stats["enumeration_mip"] in ("Optimal", "optimal", "infeasible", "reduced")
 
 
+@pytest.mark.parametrize(
+    "inst",
+    [uniform(2, 14, 34), *(random_instance(2, 9, s, non_metric=True, open_paths=True) for s in (26, 31))],
+    ids=["uniform-2x14", "nonmetric-open-26", "nonmetric-open-31"],
+)
+def test_every_level_of_the_root_enumeration_certifies_a_valid_bound(inst, monkeypatch):
+    # the root's enumeration lists above levels in turn (a quarter of the gap below the Lagrangian, then 1, 2, 4
+    # units below the bound proved): each listing's bound holds for the optimum, and the last one proves it
+    from solvers.exact.bnp.enumeration import Enumeration
+
+    oracle = mssbcr.solve(inst, method="milp" if inst.num_nodes > 9 else "bruteforce", time_limit=60)
+    calls: list[tuple[float | None, float | None]] = []
+    real = Enumeration.enumerate_node
+
+    def spy(self, state, lag, allowed, within, *args, **kw):
+        out = real(self, state, lag, allowed, within, *args, **kw)
+        calls.append((kw.get("level"), out))
+        return out
+
+    monkeypatch.setattr(Enumeration, "enumerate_node", spy)
+    kw = dict(enumeration_gap=1.0, enumeration_wait=0.0, warm_start=False, root_mip=False, dive=False)
+    res = mssbcr.solve(inst, method="bnp", time_limit=60, **kw)
+    assert res.status is Status.OPTIMAL and res.reward == pytest.approx(oracle.reward, rel=1e-9)
+    assert calls and calls[-1][1] is not None
+    for level, bound in calls:
+        assert bound is None or bound >= oracle.reward - 1e-9, (level, bound, oracle.reward)
+        if level is not None and bound is not None and bound > oracle.reward + 1e-9:
+            assert bound <= level + 1e-9  # (a level above the optimum: no listed packing beats it)
+    assert res.stats["enumeration_levels"] == len(calls)
+
+
 def _random_pool(seed: int, N: int = 7, K: int = 18, T: int = 2):
     """``K`` random columns over ``N`` nodes and ``T`` types (``(type, route)``), integer rewards 1-9."""
     rng = np.random.default_rng(seed)
