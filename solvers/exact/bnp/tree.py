@@ -89,8 +89,6 @@ class _Tree:
         self.tree_start = 0.0  # when the root's processing (its incumbent search included) ended
         # the root's (allowed, Lagrangian, bound, gap of the last try that gave up) until it enumerates
         self.deferred: tuple[Any, Any, float, float] | None = None
-        self.enumeration_complete = False  # (whether the last root enumeration reached the incumbent's level)
-        self.level_step = 0.5  # (units below the last bound the root's enumeration lists above next, halved)
 
     def run(self, within: Deadline) -> None:
         """Solve open nodes, best bound first, until none is left or ``within`` is (nearly) spent."""
@@ -204,17 +202,14 @@ class _Tree:
         stats["root_time"] = self.deadline.elapsed()
         stats["root_columns"] = len(self.bp.col_type)
 
-    def _root_enumeration(self, bound: float, allowed, lag, gap_of: float | None = None) -> float:
+    def _root_enumeration(self, allowed, lag, root_bound: float) -> tuple[float, bool]:
         """The root's bound after route enumeration (:mod:`.enumeration`) at its best Lagrangian ``lag`` where the
-        root's relative gap (of ``gap_of``, default ``bound``) is at most ``enumeration_gap``; ``bound`` itself
-        where it does not run or cannot finish."""
+        root's relative gap (of ``root_bound``) is at most ``enumeration_gap`` (inf where it does not run or no
+        listing finishes), and whether it reached the incumbent's own level (or proved the optimum)."""
         bp, state, within = self.bp, self.state, self.within
-        b = bound if gap_of is None else gap_of
-        self.enumeration_complete = False
-        if lag is None or not self._open_gap(b) or not self._within_enumeration_gap(b):
-            return bound
-        best, level = math.inf, self._first_level(float(lag[0]))
-        self.level_step = 0.5
+        if lag is None or not self._open_gap(root_bound) or not self._within_enumeration_gap(root_bound):
+            return math.inf, False
+        best, level, step, complete = math.inf, self._first_level(float(lag[0])), 1.0, False
         while within.remaining() >= 0.5:
             enumerated = bp.enumerate_node(
                 state,
@@ -229,12 +224,12 @@ class _Tree:
                 break
             best = min(best, enumerated)
             if level is None or best <= state.level:  # (at the incumbent's own level, or proven)
-                self.enumeration_complete = True
+                complete = True
                 break
-            level = self._next_level(best, level)
-        if best < min(b, self.global_bound):
+            level, step = self._next_level(best, level, step), 2.0 * step
+        if best < min(root_bound, self.global_bound):
             state.trace.append((self.deadline.elapsed(), best))
-        return min(bound, best)
+        return best, complete
 
     def _first_level(self, L: float) -> float | None:
         """The level the root's enumeration lists above first: its Lagrangian bound ``L`` less
@@ -244,14 +239,14 @@ class _Tree:
         below the optimum, the list above the optimum is much shorter than the incumbent's."""
         return self._level_or_none(L - max(ENUMERATION_FIRST * (L - max(self.state.level, 0.0)), 2.0 * self.bp.unit))
 
-    def _next_level(self, bound: float, level: float) -> float | None:
-        """The level after one whose listing proved ``bound`` (a multiple of the unit, where there is one): one
-        unit below the bound, then two, four, ...; without a unit, twice as far below the bound as ``level``."""
+    def _next_level(self, bound: float, level: float, step: float) -> float | None:
+        """The level after one whose listing proved ``bound`` (a multiple of the unit, where there is one): ``step``
+        units below the bound (the caller doubles it: one, two, four, ...); without a unit, twice as far below the
+        bound as ``level``."""
         unit = self.bp.unit
         if not unit:
             return self._level_or_none(bound - 2.0 * max(bound - level, 1e-9 * max(abs(bound), 1.0)))
-        self.level_step *= 2.0
-        return self._level_or_none(bound - self.level_step * unit)
+        return self._level_or_none(bound - step * unit)
 
     def _level_or_none(self, level: float) -> float | None:
         """``level``, or None where it is not above the incumbent's by a unit (then the incumbent's is listed)."""
@@ -285,8 +280,8 @@ class _Tree:
         if not self._within_enumeration_gap(root_bound) or gap > ENUMERATION_RETRY * failed:
             return math.inf
         self.deferred = None
-        enumerated = self._root_enumeration(math.inf, allowed, lag, root_bound)
-        if not self.enumeration_complete:  # (gave up, or too little time was left: again after a better incumbent)
+        enumerated, complete = self._root_enumeration(allowed, lag, root_bound)
+        if not complete:  # (gave up, or too little time was left: again after a better incumbent)
             self.deferred = (allowed, lag, root_bound, gap)
         if enumerated == math.inf:
             return enumerated
